@@ -1,0 +1,7 @@
+file(GLOB PINNBAKE_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
+foreach(src ${PINNBAKE_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE pinnbake_lib benchmark::benchmark)
+  target_compile_definitions(${name} PRIVATE PINNBAKE_TESTDATA_DIR="${CMAKE_SOURCE_DIR}/testdata")
+endforeach()

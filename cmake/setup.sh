@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Idempotent set-up for a fresh Debian 12 machine: the build's Debian packages and the Node.js
+# packages the conformance tests use (installed into the build tree, pinned in tests/js/package.json).
+# Usage: cmake/setup.sh [BUILD_DIR]   (default: build)
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+build=${1:-$here/build}
+
+packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohmann-json3-dev libopenexr-dev
+          libgtest-dev libcli11-dev libbenchmark-dev libssl-dev nodejs npm)
+missing=()
+for p in "${packages[@]}"; do
+  # nodejs may come from another repository with npm inside it: accept any installed node + npm.
+  if [ "$p" = npm ] && command -v npm >/dev/null 2>&1; then continue; fi
+  if [ "$p" = nodejs ] && command -v node >/dev/null 2>&1; then continue; fi
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  echo "setup: installing ${missing[*]}" >&2
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
+fi
+
+mkdir -p "$build/js"
+cp "$here/tests/js/package.json" "$build/js/package.json"
+[ -f "$here/tests/js/package-lock.json" ] && cp "$here/tests/js/package-lock.json" "$build/js/package-lock.json"
+if [ ! -d "$build/js/node_modules/gltf-validator" ] || [ ! -d "$build/js/node_modules/three" ]; then
+  echo "setup: installing gltf-validator and three into $build/js" >&2
+  (cd "$build/js" && npm install --no-audit --no-fund --loglevel=error >&2)
+fi

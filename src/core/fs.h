@@ -1,0 +1,19 @@
+// File helpers shared by every writer: atomic replace and whole-file reads.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+namespace pinnbake {
+
+// Writes bytes to a temporary file in path's folder, flushes it and renames it over path, so readers
+// see either the old file or the complete new one. Throws Error(io) naming path.
+void write_file_atomic(const std::string& path, std::string_view bytes);
+
+// Throws Error(io) naming path.
+std::string read_file(const std::string& path);
+
+// Lower-case hex SHA-256 of bytes / of a file's contents (reports name inputs and outputs by it).
+std::string sha256_hex(std::string_view bytes);
+
+}  // namespace pinnbake

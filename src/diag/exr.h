@@ -1,0 +1,64 @@
+// OpenEXR loss diagnostics: one single-part scanline file per baked asset, float32 channels named
+// "layer.channel", and a reader for `pinnbake diag`.
+//
+// Layers, per baked node (layer names sanitised to [A-Za-z0-9_] and made unique; the header maps them
+// back to node names and indices):
+//   <node>.momentum|energy|keys|total        the training waterfall (fit/result.h), columns x rows
+//   <node>_history.momentum|energy|keys|total  row r = the mean loss term at the row's iteration,
+//                                             repeated along x
+// The data window is columns x rows of the largest waterfall; a node with fewer rows repeats its last
+// row. Header attributes (all prefixed "pinnbake"): version, model, mode, seed, node table, and per layer
+// the row iterations, learned parameters and iteration counts.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "fit/result.h"
+
+namespace pinnbake::diag {
+
+struct NodeDiagnostics {
+  std::string name;  // glTF node name (may be empty or clash: sanitised for the layer name)
+  int node = -1;
+  const fit::FitReport* report = nullptr;
+};
+
+struct ExrHeader {
+  std::string version;
+  std::string model;  // "spring"
+  std::string mode;   // "exact" | "soft"
+  unsigned long long seed = 0;
+  std::string input;  // input file name, informative
+};
+
+// Throws Error(io) on failure; writes atomically (temp + rename). Nodes without a waterfall are skipped.
+void write_loss_exr(const std::string& path, const ExrHeader& header, const std::vector<NodeDiagnostics>& nodes);
+
+// What `pinnbake diag` prints, read back through OpenEXR.
+struct NodeSummary {
+  std::string layer;
+  std::string name;
+  int node = -1;
+  int rows = 0;
+  int columns = 0;
+  fit::LossTerms final_loss;  // last history row
+  double worst_time = 0;      // seconds: column of the largest final-row total
+  double worst_total = 0;
+  std::vector<int> iterations;
+};
+struct ExrSummary {
+  ExrHeader header;
+  int width = 0, height = 0;
+  std::vector<NodeSummary> nodes;
+};
+
+// Throws Error(bad_input) for a file that is not a pinnbake diagnostics EXR, Error(io) when unreadable.
+ExrSummary read_loss_exr(const std::string& path);
+
+// Raw channel read-back (tests): width*height floats, row-major, of "layer.channel".
+std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height);
+
+std::string sanitize_layer_name(const std::string& name);  // "Arm.L 01" -> "Arm_L_01"; empty -> "node"
+
+}  // namespace pinnbake::diag

@@ -1,0 +1,31 @@
+// Stage 1: read a .gltf (embedded data URIs or external files beside it) or .glb into memory.
+// External URIs that are absolute, carry a scheme other than data:, or resolve outside the asset's
+// folder are refused: pinnbake never reads outside it. Files and element counts are size-limited.
+// Images are not decoded (pinnbake never looks at pixels); their URIs / bufferViews are kept so the
+// writer can carry them over unchanged.
+#pragma once
+
+#include <tiny_gltf.h>
+
+#include <cstdint>
+#include <string>
+
+namespace pinnbake::gltf {
+
+struct LoadLimits {
+  std::uintmax_t max_file_bytes = std::uintmax_t{1} << 31;  // 2 GiB, any single file read
+  std::size_t max_elements = std::size_t{1} << 24;           // any accessor count, any array length
+};
+
+struct Asset {
+  std::string path;     // as given
+  std::string dir;      // folder of `path`; every external URI resolves inside it
+  bool binary = false;  // read from .glb
+  tinygltf::Model model;
+};
+
+// Throws Error(bad_input) for malformed or unsafe files ("IN: buffers[0].uri: ..."), Error(io) when the
+// file cannot be read. Does not run the animation checks: see validate.h.
+Asset load(const std::string& path, const LoadLimits& limits = {});
+
+}  // namespace pinnbake::gltf

@@ -1,0 +1,51 @@
+// First- and quasi-second-order minimisers over a flat parameter vector: Adam and L-BFGS with a
+// strong-Wolfe line search. Both are deterministic (no threads, no randomness) and treat a non-finite
+// loss or gradient as a failure: they stop, restore the best finite point seen, and say so.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <string>
+
+namespace pinnbake::nn {
+
+// Returns the loss at x and writes its gradient (grad is pre-sized; the objective overwrites it).
+using Objective = std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd& grad)>;
+// Called after every completed iteration with (iteration index from 0, loss); return false to stop.
+using IterationCallback = std::function<bool(int iteration, double loss)>;
+
+struct AdamOptions {
+  int iterations = 0;
+  double learning_rate = 1e-3;
+  double beta1 = 0.9;
+  double beta2 = 0.999;
+  double epsilon = 1e-8;
+};
+
+struct LbfgsOptions {
+  int max_iterations = 2000;
+  int history = 20;
+  double relative_tolerance = 1e-12;  // stop when |f_k - f_{k+1}| <= tol * max(|f_k|, |f_{k+1}|, 1e-300)
+                                      // for `patience` consecutive iterations
+  int patience = 5;
+  double gradient_tolerance = 1e-12;  // stop when ||g||_inf <= tol
+  int max_line_search_evaluations = 25;
+};
+
+enum class StopReason { iterations, converged_loss, converged_gradient, line_search, non_finite, callback };
+const char* to_string(StopReason);
+
+struct OptimResult {
+  int iterations = 0;
+  int evaluations = 0;  // objective calls
+  double loss = 0;
+  StopReason reason = StopReason::iterations;
+  bool failed() const { return reason == StopReason::non_finite; }
+};
+
+OptimResult adam(const Objective& f, Eigen::VectorXd& x, const AdamOptions& options,
+                 const IterationCallback& callback = {});
+OptimResult lbfgs(const Objective& f, Eigen::VectorXd& x, const LbfgsOptions& options,
+                  const IterationCallback& callback = {});
+
+}  // namespace pinnbake::nn

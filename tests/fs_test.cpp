@@ -1,0 +1,39 @@
+#include "core/fs.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "core/error.h"
+#include "test_util.h"
+
+namespace pinnbake {
+
+TEST(Sha256, KnownVectors) {
+  // FIPS 180-2 test vectors.
+  EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+}
+
+TEST(WriteFileAtomic, ReplacesAndLeavesNoTemporaries) {
+  test::TempDir dir;
+  const auto p = (dir / "a.txt").string();
+  write_file_atomic(p, "one");
+  write_file_atomic(p, "two");
+  EXPECT_EQ(read_file(p), "two");
+  int files = 0;
+  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
+  EXPECT_EQ(files, 1);
+}
+
+TEST(WriteFileAtomic, MissingFolderIsAnIoError) {
+  try {
+    write_file_atomic("/nonexistent-folder/x/a.txt", "x");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::io);
+    EXPECT_NE(std::string(e.what()).find("/nonexistent-folder/x/a.txt"), std::string::npos);
+  }
+}
+
+}  // namespace pinnbake

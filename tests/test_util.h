@@ -1,0 +1,45 @@
+// Shared helpers for the tests: paths, temp folders, running the CLI, and the two independent
+// conformance oracles (the Khronos glTF-Validator and three.js), both run through Node.js.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace pinnbake::test {
+
+std::filesystem::path testdata(const std::string& name);  // PINNBAKE_TESTDATA_DIR / name
+std::filesystem::path assets_dir();                       // ../shared/assets (may not exist)
+bool have_assets();                                       // false: the test should GTEST_SKIP() with a message
+
+// A fresh empty folder under the system temp dir, removed when the object dies.
+struct TempDir {
+  TempDir();
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  std::filesystem::path path;
+  std::filesystem::path operator/(const std::string& name) const { return path / name; }
+};
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out;  // stdout
+  std::string err;  // stderr
+};
+// Runs a command line through /bin/sh with stdin from /dev/null, capturing stdout and stderr.
+RunResult run(const std::string& command_line);
+// Runs the pinnbake CLI with the given arguments (already shell-quoted where needed).
+RunResult pinnbake(const std::string& args);
+std::string quote(const std::string& s);  // shell single-quote
+
+// Khronos glTF-Validator on a file (external resources resolved). Counts per severity and the issue codes.
+struct ValidatorReport {
+  int errors = -1, warnings = -1, infos = -1, hints = -1;
+  std::vector<std::string> error_codes, warning_codes;
+  std::string raw;  // the JSON report, for failure messages
+};
+ValidatorReport validate_with_khronos(const std::filesystem::path& file);
+bool have_node_tools();  // node and the npm packages in PINNBAKE_JS_DIR
+
+}  // namespace pinnbake::test
