@@ -31,13 +31,24 @@ if(PINNBAKE_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# One library per layer would add nothing but link lines: the layers are folders of one library.
-file(GLOB PINNBAKE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*/*.cpp)
-add_library(pinnbake_lib STATIC ${PINNBAKE_SOURCES})
-target_include_directories(pinnbake_lib PUBLIC ${CMAKE_SOURCE_DIR}/src)
-target_compile_definitions(pinnbake_lib PUBLIC PINNBAKE_VERSION="${PROJECT_VERSION}")
-target_link_libraries(pinnbake_lib PUBLIC TinyGLTF::TinyGLTF Eigen3::Eigen nlohmann_json::nlohmann_json
-                      OpenEXR::OpenEXR OpenSSL::Crypto Threads::Threads)
+# One static library per layer (src/<layer>), linked in the data-flow order; a layer sees only the
+# layers below it.
+function(pinnbake_layer name)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${name}/*.cpp)
+  add_library(pinnbake_${name} STATIC ${srcs})
+  target_include_directories(pinnbake_${name} PUBLIC ${CMAKE_SOURCE_DIR}/src)
+  target_link_libraries(pinnbake_${name} PUBLIC ${ARGN})
+endfunction()
+pinnbake_layer(core OpenSSL::Crypto Threads::Threads)
+target_compile_definitions(pinnbake_core PUBLIC PINNBAKE_VERSION="${PROJECT_VERSION}")
+pinnbake_layer(gltf pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
+pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
+pinnbake_layer(physics pinnbake_nn)
+pinnbake_layer(fit pinnbake_physics)
+pinnbake_layer(diag pinnbake_fit OpenEXR::OpenEXR)
+pinnbake_layer(bake pinnbake_gltf pinnbake_fit pinnbake_diag)
+add_library(pinnbake_lib INTERFACE)
+target_link_libraries(pinnbake_lib INTERFACE pinnbake_bake)
 
 add_executable(pinnbake tools/pinnbake.cpp)
 target_link_libraries(pinnbake PRIVATE pinnbake_lib CLI11::CLI11)

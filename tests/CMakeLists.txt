@@ -1,11 +1,10 @@
 find_package(GTest CONFIG REQUIRED)
 include(GoogleTest)
 
-# One binary for every *_test.cpp (one test file per source file); ctest sees each TEST.
-file(GLOB PINNBAKE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
-add_executable(pinnbake_tests ${PINNBAKE_TEST_SOURCES} test_util.cpp)
-target_link_libraries(pinnbake_tests PRIVATE pinnbake_lib GTest::gtest_main)
-target_compile_definitions(pinnbake_tests PRIVATE
+add_library(pinnbake_test_util STATIC test_util.cpp)
+target_include_directories(pinnbake_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(pinnbake_test_util PUBLIC pinnbake_core nlohmann_json::nlohmann_json GTest::gtest)
+target_compile_definitions(pinnbake_test_util PUBLIC
   PINNBAKE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   PINNBAKE_TESTDATA_DIR="${CMAKE_SOURCE_DIR}/testdata"
   PINNBAKE_ASSETS_DIR="${CMAKE_SOURCE_DIR}/../shared/assets"
@@ -13,6 +12,20 @@ target_compile_definitions(pinnbake_tests PRIVATE
   PINNBAKE_JS_SCRIPTS="${CMAKE_CURRENT_SOURCE_DIR}/js"
   PINNBAKE_EXE="$<TARGET_FILE:pinnbake>"
   PINNBAKE_GEN_EXE="$<TARGET_FILE:pinnbake_gen_testdata>")
-add_dependencies(pinnbake_tests pinnbake pinnbake_gen_testdata)
-gtest_discover_tests(pinnbake_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY_TIMEOUT 60
-                     PROPERTIES TIMEOUT 600)
+
+# One test binary per layer folder (tests/<layer>/*_test.cpp, one test file per source file), linked
+# against that layer only; ctest sees each TEST.
+function(pinnbake_tests layer)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/*_test.cpp)
+  if(NOT srcs)
+    return()
+  endif()
+  add_executable(${layer}_tests ${srcs})
+  target_link_libraries(${layer}_tests PRIVATE $<IF:$<STREQUAL:${layer},tools>,pinnbake_bake,pinnbake_${layer}> pinnbake_test_util GTest::gtest_main)
+  add_dependencies(${layer}_tests pinnbake pinnbake_gen_testdata)
+  gtest_discover_tests(${layer}_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 600)
+endfunction()
+foreach(layer core gltf nn physics fit diag bake tools)
+  pinnbake_tests(${layer})
+endforeach()
