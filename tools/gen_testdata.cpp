@@ -1,1 +1,475 @@
-int main() { return 0; }
+// pinnbake_gen_testdata OUTDIR: writes the files of testdata/ from the analytic motions in
+// testdata_motions.h. Deliberately independent of pinnbake's own glTF writer (JSON by nlohmann::json,
+// bytes by hand) so the files can test that writer. Output is deterministic: no timestamps, no
+// version strings, nlohmann's shortest round-trip number formatting.
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "testdata_motions.h"
+
+namespace {
+
+using nlohmann::json;
+using namespace pinnbake::testdata;
+namespace fs = std::filesystem;
+
+constexpr int kFloat = 5126, kUShort = 5123;
+constexpr int kArrayBuffer = 34962, kElementArrayBuffer = 34963;
+
+// One glTF document under construction: JSON plus buffer 0's bytes.
+class Doc {
+ public:
+  Doc() {
+    j_["asset"] = {{"version", "2.0"}, {"generator", "pinnbake_gen_testdata"}};
+    j_["scene"] = 0;
+    j_["scenes"] = json::array({json{{"nodes", json::array({0})}}});
+    j_["nodes"] = json::array({json{{"name", "Anchor"}}});
+  }
+
+  json& root() { return j_; }
+  const std::string& bin() const { return bin_; }
+
+  int add_view(const std::string& bytes, int target = 0) {
+    while (bin_.size() % 4) bin_.push_back('\0');
+    json v{{"buffer", 0}, {"byteOffset", bin_.size()}, {"byteLength", bytes.size()}};
+    if (target) v["target"] = target;
+    bin_ += bytes;
+    return push("bufferViews", std::move(v));
+  }
+
+  // Float accessor over a new view, with min/max from the float32 values (the validator checks
+  // them bit for bit).
+  int add_floats(const std::vector<double>& values, int components, int target = 0) {
+    const auto f = to_floats(values);
+    const int view = add_view(bytes_of(f), target);
+    return add_float_accessor(view, f, components);
+  }
+
+  int add_float_accessor(int view, const std::vector<float>& f, int components) {
+    json a{{"bufferView", view},
+           {"componentType", kFloat},
+           {"count", f.size() / components},
+           {"type", type_name(components)}};
+    set_min_max(a, f, components);
+    return push("accessors", std::move(a));
+  }
+
+  int add_indices(const std::vector<std::uint16_t>& idx) {
+    std::string b(idx.size() * 2, '\0');
+    std::memcpy(b.data(), idx.data(), b.size());
+    const int view = add_view(b, kElementArrayBuffer);
+    return push("accessors", json{{"bufferView", view}, {"componentType", kUShort}, {"count", idx.size()}, {"type", "SCALAR"}});
+  }
+
+  int add_node(json node, int parent = 0) {
+    const int n = push("nodes", std::move(node));
+    j_["nodes"][parent]["children"].push_back(n);
+    return n;
+  }
+
+  int push(const char* array, json v) {
+    auto& a = j_[array];
+    if (a.is_null()) a = json::array();
+    a.push_back(std::move(v));
+    return static_cast<int>(a.size()) - 1;
+  }
+
+  static std::vector<float> to_floats(const std::vector<double>& v) {
+    std::vector<float> f(v.size());
+    for (std::size_t i = 0; i < v.size(); ++i) f[i] = static_cast<float>(v[i]);
+    return f;
+  }
+  static std::string bytes_of(const std::vector<float>& f) {
+    std::string b(f.size() * 4, '\0');
+    std::memcpy(b.data(), f.data(), b.size());  // the build machines are little-endian like glTF
+    return b;
+  }
+  static const char* type_name(int components) {
+    switch (components) {
+      case 1: return "SCALAR";
+      case 2: return "VEC2";
+      case 3: return "VEC3";
+      case 4: return "VEC4";
+    }
+    throw std::runtime_error("bad component count");
+  }
+  static void set_min_max(json& a, const std::vector<float>& f, int components) {
+    json mn = json::array(), mx = json::array();
+    for (int c = 0; c < components; ++c) {
+      float lo = f[c], hi = f[c];
+      for (std::size_t i = c; i < f.size(); i += components) lo = std::min(lo, f[i]), hi = std::max(hi, f[i]);
+      mn.push_back(static_cast<double>(lo));
+      mx.push_back(static_cast<double>(hi));
+    }
+    a["min"] = mn;
+    a["max"] = mx;
+  }
+
+ private:
+  json j_;
+  std::string bin_;
+};
+
+// A regular tetrahedron 0.5 m across, so viewers show each mass.
+const std::vector<double> kTetraPositions{0.25, 0.25, 0.25, 0.25, -0.25, -0.25, -0.25, 0.25, -0.25, -0.25, -0.25, 0.25};
+const std::vector<std::uint16_t> kTetraIndices{0, 1, 2, 0, 3, 1, 0, 2, 3, 1, 3, 2};
+
+int add_material(Doc& d, const char* name, std::array<double, 4> color) {
+  return d.push("materials", json{{"name", name},
+                                  {"doubleSided", true},
+                                  {"pbrMetallicRoughness",
+                                   {{"baseColorFactor", {color[0], color[1], color[2], color[3]}},
+                                    {"metallicFactor", 0.0},
+                                    {"roughnessFactor", 0.8}}}});
+}
+
+int add_tetra_mesh(Doc& d) {
+  const int material = add_material(d, "MassMaterial", {0.8, 0.3, 0.1, 1.0});
+  const int pos = d.add_floats(kTetraPositions, 3, kArrayBuffer);
+  const int idx = d.add_indices(kTetraIndices);
+  return d.push("meshes", json{{"name", "Tetra"},
+                               {"primitives", json::array({json{{"attributes", {{"POSITION", pos}}},
+                                                                {"indices", idx},
+                                                                {"material", material}}})}});
+}
+
+std::vector<double> key_times(const Keys& k) {
+  std::vector<double> t(k.count);
+  for (int i = 0; i < k.count; ++i) t[i] = k.time(i);
+  return t;
+}
+
+std::vector<double> spring_values(const Spring& s, const std::vector<double>& times) {
+  std::vector<double> v;
+  for (double t : times)
+    for (double x : s.position(t)) v.push_back(x);
+  return v;
+}
+
+// CUBICSPLINE output layout: in-tangent, value, out-tangent per key.
+std::vector<double> spring_cubic_values(const Spring& s, const std::vector<double>& times) {
+  std::vector<double> v;
+  for (double t : times) {
+    const Vec3 x = s.position(t), dx = s.velocity(t);
+    v.insert(v.end(), dx.begin(), dx.end());
+    v.insert(v.end(), x.begin(), x.end());
+    v.insert(v.end(), dx.begin(), dx.end());
+  }
+  return v;
+}
+
+struct Channel {
+  int node;
+  const char* path;
+  const char* interpolation;
+  int input;
+  int output;
+};
+
+int add_animation(Doc& d, const std::string& name, const std::vector<Channel>& channels, json extras = nullptr) {
+  json a{{"name", name}, {"channels", json::array()}, {"samplers", json::array()}};
+  for (const auto& c : channels) {
+    const int s = static_cast<int>(a["samplers"].size());
+    a["samplers"].push_back({{"input", c.input}, {"output", c.output}, {"interpolation", c.interpolation}});
+    a["channels"].push_back({{"sampler", s}, {"target", {{"node", c.node}, {"path", c.path}}}});
+  }
+  if (!extras.is_null()) a["extras"] = std::move(extras);
+  return d.push("animations", std::move(a));
+}
+
+// A node named `name` under Anchor showing `mesh`, animated along s at `keys`.
+void add_spring_node(Doc& d, int mesh, const char* name, const Spring& s, const Keys& keys, const char* interpolation,
+                     std::vector<Channel>& channels, int parent = 0) {
+  const auto times = key_times(keys);
+  const int node = d.add_node(json{{"name", name}, {"mesh", mesh}}, parent);
+  const int input = d.add_floats(times, 1);
+  const bool cubic = std::string(interpolation) == "CUBICSPLINE";
+  const int output = d.add_floats(cubic ? spring_cubic_values(s, times) : spring_values(s, times), 3);
+  channels.push_back({node, "translation", interpolation, input, output});
+}
+
+std::string base64(const std::string& in) {
+  static const char* a = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  std::size_t i = 0;
+  for (; i + 2 < in.size(); i += 3) {
+    const unsigned v = (unsigned char)in[i] << 16 | (unsigned char)in[i + 1] << 8 | (unsigned char)in[i + 2];
+    out += a[v >> 18 & 63], out += a[v >> 12 & 63], out += a[v >> 6 & 63], out += a[v & 63];
+  }
+  if (i + 1 == in.size()) {
+    const unsigned v = (unsigned char)in[i] << 16;
+    out += a[v >> 18 & 63], out += a[v >> 12 & 63], out += "==";
+  } else if (i + 2 == in.size()) {
+    const unsigned v = (unsigned char)in[i] << 16 | (unsigned char)in[i + 1] << 8;
+    out += a[v >> 18 & 63], out += a[v >> 12 & 63], out += a[v >> 6 & 63], out += '=';
+  }
+  return out;
+}
+
+void write_bytes(const fs::path& p, const std::string& bytes) {
+  std::ofstream f(p, std::ios::binary | std::ios::trunc);
+  f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!f) throw std::runtime_error(p.string() + ": cannot write");
+}
+
+enum class Form { separate_bin, data_uri, glb };
+
+void emit(Doc& d, const fs::path& dir, const std::string& stem, Form form) {
+  json& j = d.root();
+  std::string bin = d.bin();
+  while (bin.size() % 4) bin.push_back('\0');
+  json buffer{{"byteLength", bin.size()}};
+  if (form == Form::separate_bin) buffer["uri"] = stem + ".bin";
+  if (form == Form::data_uri) buffer["uri"] = "data:application/octet-stream;base64," + base64(bin);
+  j["buffers"] = json::array({buffer});
+  if (form == Form::glb) {
+    std::string text = j.dump();
+    while (text.size() % 4) text.push_back(' ');
+    auto u32 = [](std::uint32_t v) {
+      std::string s(4, '\0');
+      for (int k = 0; k < 4; ++k) s[k] = static_cast<char>(v >> (8 * k) & 0xff);
+      return s;
+    };
+    const std::uint32_t total = 12 + 8 + text.size() + 8 + bin.size();
+    write_bytes(dir / (stem + ".glb"), "glTF" + u32(2) + u32(total) + u32(text.size()) + "JSON" + text +
+                                           u32(bin.size()) + std::string("BIN\0", 4) + bin);
+    return;
+  }
+  if (form == Form::separate_bin) write_bytes(dir / (stem + ".bin"), bin);
+  write_bytes(dir / (stem + ".gltf"), j.dump(2) + "\n");
+}
+
+// ---- PNG by hand: stored (uncompressed) deflate blocks, CRC-32 per chunk, Adler-32 over the rows.
+
+std::uint32_t crc32(const std::string& s) {
+  std::uint32_t c = 0xffffffffu;
+  for (unsigned char b : s) {
+    c ^= b;
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xedb88320u & (0u - (c & 1u)));
+  }
+  return ~c;
+}
+
+std::uint32_t adler32(const std::string& s) {
+  std::uint32_t a = 1, b = 0;
+  for (unsigned char x : s) a = (a + x) % 65521u, b = (b + a) % 65521u;
+  return b << 16 | a;
+}
+
+std::string be32(std::uint32_t v) {
+  std::string s(4, '\0');
+  for (int k = 0; k < 4; ++k) s[k] = static_cast<char>(v >> (24 - 8 * k) & 0xff);
+  return s;
+}
+
+std::string png_chunk(const char* type, const std::string& data) {
+  const std::string body = std::string(type, 4) + data;
+  return be32(static_cast<std::uint32_t>(data.size())) + body + be32(crc32(body));
+}
+
+// An 8x8 RGB checkerboard (2x2-pixel squares).
+std::string checker_png() {
+  constexpr int n = 8;
+  std::string raw;
+  for (int y = 0; y < n; ++y) {
+    raw.push_back('\0');  // filter type None
+    for (int x = 0; x < n; ++x) {
+      const bool light = ((x / 2) + (y / 2)) % 2 == 0;
+      const char rgb[3] = {static_cast<char>(light ? 0xf0 : 0x20), static_cast<char>(light ? 0xf0 : 0x60),
+                           static_cast<char>(light ? 0xf0 : 0xc0)};
+      raw.append(rgb, 3);
+    }
+  }
+  // zlib header (deflate, 32K window, no dictionary, check bits), one final stored block.
+  std::string z{'\x78', '\x01', '\x01'};
+  const auto len = static_cast<std::uint16_t>(raw.size()), nlen = static_cast<std::uint16_t>(~len);
+  z += static_cast<char>(len & 0xff), z += static_cast<char>(len >> 8);
+  z += static_cast<char>(nlen & 0xff), z += static_cast<char>(nlen >> 8);
+  z += raw + be32(adler32(raw));
+  std::string ihdr = be32(n) + be32(n);
+  ihdr += std::string{'\x08', '\x02', '\x00', '\x00', '\x00'};  // 8-bit RGB, deflate, no filter, no interlace
+  return std::string("\x89PNG\r\n\x1a\n", 8) + png_chunk("IHDR", ihdr) + png_chunk("IDAT", z) + png_chunk("IEND", "");
+}
+
+// ---- the files
+
+void spring_simple(const fs::path& dir, const std::string& stem, const Spring& s, const Keys& k, const char* interp,
+                   Form form) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  std::vector<Channel> ch;
+  add_spring_node(d, mesh, "Mass", s, k, interp, ch);
+  add_animation(d, "Spring", ch);
+  emit(d, dir, stem, form);
+}
+
+void spring_sparse(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  const int node = d.add_node(json{{"name", "Mass"}, {"mesh", mesh}});
+  const auto times = key_times(sparse_keys);
+  const int input = d.add_floats(times, 1);
+  const auto truth = Doc::to_floats(spring_values(appendix_a, times));
+  auto base = truth;
+  std::vector<std::uint16_t> odd;
+  std::vector<float> odd_values;
+  for (int i = 1; i < sparse_keys.count; i += 2) {
+    odd.push_back(static_cast<std::uint16_t>(i));
+    for (int c = 0; c < 3; ++c) odd_values.push_back(truth[3 * i + c]), base[3 * i + c] = 0.0f;
+  }
+  const int base_view = d.add_view(Doc::bytes_of(base));
+  // min/max describe the effective (sparse-substituted) values.
+  const int output = d.add_float_accessor(base_view, truth, 3);
+  std::string idx_bytes(odd.size() * 2, '\0');
+  std::memcpy(idx_bytes.data(), odd.data(), idx_bytes.size());
+  const int idx_view = d.add_view(idx_bytes);
+  const int val_view = d.add_view(Doc::bytes_of(odd_values));
+  d.root()["accessors"][output]["sparse"] = {{"count", odd.size()},
+                                             {"indices", {{"bufferView", idx_view}, {"componentType", kUShort}}},
+                                             {"values", {{"bufferView", val_view}}}};
+  add_animation(d, "Spring", {{node, "translation", "LINEAR", input, output}});
+  emit(d, dir, "spring_sparse", Form::separate_bin);
+}
+
+void multi_anim(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  std::vector<Channel> bounce, sway;
+  add_spring_node(d, mesh, "MassA", bounce_spring, bounce_keys, "LINEAR", bounce);
+  add_spring_node(d, mesh, "MassB", sway_spring, sway_keys, "LINEAR", sway);
+  add_animation(d, "Bounce", bounce);
+  add_animation(d, "Sway", sway);
+  emit(d, dir, "multi_anim", Form::glb);
+}
+
+void chain(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  std::vector<Channel> ch;
+  int parent = 0;
+  for (int i = 0; i < chain_links; ++i) {
+    add_spring_node(d, mesh, ("Link" + std::to_string(i)).c_str(), chain_spring(i), chain_keys, "LINEAR", ch, parent);
+    parent = ch.back().node;
+  }
+  add_animation(d, "Rope", ch);
+  emit(d, dir, "chain", Form::separate_bin);
+}
+
+void passthrough(const fs::path& dir) {
+  Doc d;
+  auto& j = d.root();
+  // Textured tetrahedron.
+  const int pos = d.add_floats(kTetraPositions, 3, kArrayBuffer);
+  const int uv = d.add_floats({0, 0, 1, 0, 0, 1, 1, 1}, 2, kArrayBuffer);
+  const int idx = d.add_indices(kTetraIndices);
+  d.push("samplers", json{{"magFilter", 9728}, {"minFilter", 9728}, {"wrapS", 10497}, {"wrapT", 10497}});
+  d.push("images", json{{"uri", "checker.png"}, {"mimeType", "image/png"}, {"name", "Checker"}});
+  d.push("textures", json{{"sampler", 0}, {"source", 0}});
+  d.push("materials", json{{"name", "Checker"},
+                           {"doubleSided", true},
+                           {"pbrMetallicRoughness",
+                            {{"baseColorTexture", {{"index", 0}}}, {"metallicFactor", 0.0}, {"roughnessFactor", 0.9}}}});
+  const int plain = add_material(d, "Plain", {0.2, 0.6, 0.9, 1.0});
+  const int textured = d.push(
+      "meshes", json{{"name", "CheckerTetra"},
+                     {"primitives", json::array({json{{"attributes", {{"POSITION", pos}, {"TEXCOORD_0", uv}}},
+                                                      {"indices", idx},
+                                                      {"material", 0}}})}});
+  // Morph tetrahedron: target 0 lifts the apex, target 1 spreads the base.
+  const int t0 = d.add_floats({0, 0.4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, 3, kArrayBuffer);
+  const int t1 = d.add_floats({0, 0, 0, 0.2, 0, -0.2, -0.2, 0, -0.2, -0.2, 0, 0.2}, 3, kArrayBuffer);
+  const int morph = d.push(
+      "meshes", json{{"name", "MorphTetra"},
+                     {"weights", {0.0, 0.0}},
+                     {"primitives", json::array({json{{"attributes", {{"POSITION", pos}}},
+                                                      {"indices", idx},
+                                                      {"material", plain},
+                                                      {"targets", json::array({json{{"POSITION", t0}},
+                                                                               json{{"POSITION", t1}}})}}})}});
+  d.push("cameras", json{{"name", "View"},
+                         {"type", "perspective"},
+                         {"perspective", {{"yfov", 0.8}, {"znear", 0.1}, {"zfar", 100.0}, {"aspectRatio", 1.5}}}});
+
+  const auto times = key_times(passthrough_keys);
+  const int input = d.add_floats(times, 1);
+  const int mass = d.add_node(json{{"name", "Mass"},
+                                   {"mesh", textured},
+                                   {"extras", {{"role", "spring mass"}, {"mass_kg", 1.0}}}});
+  const int spinner = d.add_node(json{{"name", "Spinner"}, {"mesh", textured}, {"translation", {2.0, 0.0, 0.0}}});
+  const int spinner2 = d.add_node(json{{"name", "Spinner2"}, {"mesh", textured}, {"translation", {-2.0, 0.0, 0.0}}});
+  const int morph_node = d.add_node(json{{"name", "Morph"}, {"mesh", morph}, {"translation", {0.0, -2.0, 0.0}}});
+  d.add_node(json{{"name", "Camera"}, {"camera", 0}, {"translation", {0.0, 1.0, 12.0}}});
+
+  std::vector<double> scale, rot, rot_cubic, weights;
+  for (double t : times) {
+    for (double x : passthrough_scale.position(t)) scale.push_back(1.0 + x);
+    const auto q = passthrough_rotation(t), dq = passthrough_rotation_rate(t);
+    rot.insert(rot.end(), q.begin(), q.end());
+    rot_cubic.insert(rot_cubic.end(), dq.begin(), dq.end());
+    rot_cubic.insert(rot_cubic.end(), q.begin(), q.end());
+    rot_cubic.insert(rot_cubic.end(), dq.begin(), dq.end());
+    for (double w : passthrough_weights(t)) weights.push_back(w);
+  }
+  const int out_translation = d.add_floats(spring_values(appendix_a, times), 3);
+  const int out_scale = d.add_floats(scale, 3);
+  const int out_rot = d.add_floats(rot, 4);
+  const int out_rot_cubic = d.add_floats(rot_cubic, 4);
+  const int out_weights = d.add_floats(weights, 1);
+  add_animation(d, "Everything",
+                {{mass, "translation", "LINEAR", input, out_translation},
+                 {mass, "scale", "LINEAR", input, out_scale},
+                 {spinner, "rotation", "LINEAR", input, out_rot},
+                 {spinner2, "rotation", "CUBICSPLINE", input, out_rot_cubic},
+                 {morph_node, "weights", "LINEAR", input, out_weights}},
+                json{{"author", "pinnbake_gen_testdata"}, {"take", 3}, {"tags", {"spring", "passthrough"}}});
+  j["extras"] = {{"purpose", "every object kind the writer must carry over"}};
+  emit(d, dir, "passthrough", Form::separate_bin);
+  write_bytes(dir / "checker.png", checker_png());
+}
+
+void demo(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  std::vector<Channel> ch;
+  for (const auto& m : demo_masses) add_spring_node(d, mesh, m.name, m.spring, m.keys, "LINEAR", ch);
+  add_animation(d, "Demo", ch);
+  emit(d, dir, "demo", Form::separate_bin);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::cerr << "usage: pinnbake_gen_testdata OUTDIR\n";
+    return 1;
+  }
+  try {
+    const fs::path dir = argv[1];
+    fs::create_directories(dir);
+    spring_simple(dir, "spring_linear", appendix_a, linear_keys, "LINEAR", Form::separate_bin);
+    spring_simple(dir, "spring_step", appendix_a, linear_keys, "STEP", Form::separate_bin);
+    spring_simple(dir, "spring_cubic", appendix_a, cubic_keys, "CUBICSPLINE", Form::glb);
+    spring_simple(dir, "spring_keys5", keys5_spring, keys5_keys, "LINEAR", Form::separate_bin);
+    spring_simple(dir, "spring_damped", damped_spring, damped_keys, "LINEAR", Form::separate_bin);
+    spring_sparse(dir);
+    spring_simple(dir, "spring_embedded", appendix_a, embedded_keys, "LINEAR", Form::data_uri);
+    multi_anim(dir);
+    chain(dir);
+    passthrough(dir);
+    demo(dir);
+  } catch (const std::exception& e) {
+    std::cerr << "pinnbake_gen_testdata: " << e.what() << "\n";
+    return 3;
+  }
+  return 0;
+}

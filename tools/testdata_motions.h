@@ -1,0 +1,143 @@
+// The analytic motions behind every file in testdata/ (see testdata/README.md). The generator writes
+// its keys from these numbers and the tests compute the analytic truth from the same numbers, so a
+// change here changes both (and the committed files must then be regenerated).
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <numbers>
+
+namespace pinnbake::testdata {
+
+using Vec3 = std::array<double, 3>;
+
+// A mass on a (possibly damped) spring about the parent origin:
+//   undamped: x(t) = x0 cos(w t) + (v0 / w) sin(w t)
+//   damped:   x(t) = e^{-zeta w t} (A cos(wd t) + B sin(wd t)), wd = w sqrt(1 - zeta^2),
+//             A = x0, B = (v0 + zeta w x0) / wd
+// so x(0) = x0, x'(0) = v0 and x'' + 2 zeta w x' + w^2 x = 0 in every component.
+struct Spring {
+  Vec3 x0{};
+  Vec3 v0{};
+  double omega = 1.0;  // rad/s, natural angular frequency
+  double zeta = 0.0;   // damping ratio, < 1
+
+  double damped_omega() const { return omega * std::sqrt(1.0 - zeta * zeta); }
+
+  Vec3 position(double t) const {
+    const double wd = damped_omega(), decay = std::exp(-zeta * omega * t);
+    const double c = std::cos(wd * t), s = std::sin(wd * t);
+    Vec3 x{};
+    for (int k = 0; k < 3; ++k) {
+      const double b = (v0[k] + zeta * omega * x0[k]) / wd;
+      x[k] = decay * (x0[k] * c + b * s);
+    }
+    return x;
+  }
+
+  Vec3 velocity(double t) const {
+    const double wd = damped_omega(), decay = std::exp(-zeta * omega * t);
+    const double c = std::cos(wd * t), s = std::sin(wd * t);
+    Vec3 v{};
+    for (int k = 0; k < 3; ++k) {
+      const double a = x0[k], b = (v0[k] + zeta * omega * x0[k]) / wd;
+      // d/dt of e^{-zeta w t}(a c + b s)
+      v[k] = decay * (-zeta * omega * (a * c + b * s) + wd * (-a * s + b * c));
+    }
+    return v;
+  }
+};
+
+// `count` keys evenly spaced over [t0, t1] (both ends included).
+struct Keys {
+  double t0 = 0.0, t1 = 1.0;
+  int count = 2;
+  double time(int i) const { return i == count - 1 ? t1 : t0 + (t1 - t0) * i / (count - 1); }
+};
+
+inline constexpr double pi = std::numbers::pi;
+
+// Appendix A in 3D: the one motion most files share.
+inline const Spring appendix_a{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 1.0, 0.0};
+
+// spring_linear / spring_step: a key every 0.1 s over 3 s.
+inline const Keys linear_keys{0.0, 3.0, 31};
+// spring_cubic: 7 keys over 3 s, tangents = appendix_a.velocity().
+inline const Keys cubic_keys{0.0, 3.0, 7};
+
+// spring_keys5: what an animator sets - 5 keys over 1.5 periods of w = 2 rad/s.
+inline const Spring keys5_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.0};
+inline const Keys keys5_keys{0.0, 1.5 * 2.0 * pi / 2.0, 5};
+
+// spring_damped: zeta = 0.1, 7 keys over 2 damped periods.
+inline const Spring damped_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.1};
+inline const Keys damped_keys{0.0, 2.0 * 2.0 * pi / (2.0 * std::sqrt(1.0 - 0.1 * 0.1)), 7};
+
+// spring_sparse: appendix_a at 11 keys; the base bufferView holds the even keys right and zeros at
+// the odd keys, the sparse part substitutes the odd keys, so the effective curve is appendix_a.
+inline const Keys sparse_keys{0.0, 3.0, 11};
+
+// spring_embedded: appendix_a at 13 keys, buffer as a data URI.
+inline const Keys embedded_keys{0.0, 3.0, 13};
+
+// multi_anim: "Bounce" moves MassA, "Sway" moves MassB, over different time ranges.
+inline const Spring bounce_spring{{0.0, 2.0, 0.0}, {0.0, 0.0, 1.0}, 2.0, 0.0};
+inline const Keys bounce_keys{0.0, 2.0, 11};
+inline const Spring sway_spring{{1.5, 0.0, 0.0}, {0.0, 0.0, 2.0}, 1.5, 0.0};
+inline const Keys sway_keys{0.5, 3.5, 13};
+
+// chain: Link0..Link4, each the child of the previous, each x(t) = A cos(w t - phi_i) +
+// C sin(w t - phi_i) about its parent, phi_i = i * chain_phase.
+inline constexpr int chain_links = 5;
+inline constexpr double chain_omega = 1.5;
+inline constexpr double chain_phase = pi / 4.0;
+inline const Vec3 chain_a{0.6, -0.3, 0.0};
+inline const Vec3 chain_c{0.0, 0.0, 0.4};
+inline Spring chain_spring(int i) {
+  // cos(wt - phi) = cos phi cos wt + sin phi sin wt; sin(wt - phi) = cos phi sin wt - sin phi cos wt
+  const double cp = std::cos(i * chain_phase), sp = std::sin(i * chain_phase);
+  Spring s;
+  s.omega = chain_omega;
+  for (int k = 0; k < 3; ++k) {
+    s.x0[k] = chain_a[k] * cp - chain_c[k] * sp;
+    s.v0[k] = chain_omega * (chain_a[k] * sp + chain_c[k] * cp);
+  }
+  return s;
+}
+inline const Keys chain_keys{0.0, 4.0, 17};
+
+// passthrough: every channel kind the writer must carry over.
+//   Mass: translation appendix_a at passthrough_keys (LINEAR), scale 1 + passthrough_scale (LINEAR)
+//   Spinner: rotation about +Y by angle(t) (LINEAR), Spinner2: the same angle (CUBICSPLINE, exact tangents)
+//   Morph: weights w0 = 0.5 + 0.5 cos(w t), w1 = 0.5 - 0.5 cos(w t) (LINEAR)
+inline const Keys passthrough_keys{0.0, 2.0, 9};
+inline const Spring passthrough_scale{{0.2, -0.1, 0.2}, {0.0, 0.3, 0.0}, 2.0, 0.0};
+inline const Spring passthrough_angle{{1.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 1.5, 0.0};  // x component, rad
+inline constexpr double passthrough_weight_omega = 1.5;
+
+inline std::array<double, 4> passthrough_rotation(double t) {
+  const double a = passthrough_angle.position(t)[0];
+  return {0.0, std::sin(a / 2), 0.0, std::cos(a / 2)};
+}
+inline std::array<double, 4> passthrough_rotation_rate(double t) {
+  const double a = passthrough_angle.position(t)[0], da = passthrough_angle.velocity(t)[0];
+  return {0.0, 0.5 * da * std::cos(a / 2), 0.0, -0.5 * da * std::sin(a / 2)};
+}
+inline std::array<double, 2> passthrough_weights(double t) {
+  const double c = std::cos(passthrough_weight_omega * t);
+  return {0.5 + 0.5 * c, 0.5 - 0.5 * c};
+}
+
+// demo: the README demo - three masses, few keys each, different w.
+struct DemoMass {
+  const char* name;
+  Spring spring;
+  Keys keys;
+};
+inline const std::array<DemoMass, 3> demo_masses{{
+    {"Slow", {{2.0, 0.0, 0.0}, {0.0, 2.0, 0.0}, 1.0, 0.0}, {0.0, 4.0, 4}},
+    {"Medium", {{0.0, 1.5, 0.0}, {0.0, 0.0, 3.0}, 2.0, 0.0}, {0.0, 3.0, 5}},
+    {"Fast", {{1.0, 0.0, 1.0}, {0.0, 3.0, 0.0}, 3.0, 0.0}, {0.0, 2.5, 6}},
+}};
+
+}  // namespace pinnbake::testdata
