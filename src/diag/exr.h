@@ -46,10 +46,14 @@ struct NodeSummary {
   double worst_time = 0;      // seconds: column of the largest final-row total
   double worst_total = 0;
   std::vector<int> iterations;
+  std::vector<double> times;  // column times, seconds (float32 precision)
+  std::string params;         // "omega=... k=... m=... c=... anchor=x,y,z L0=..." as written
+  std::string counts;         // "adam=... lbfgs=... evals=... seconds=..." as written
 };
 struct ExrSummary {
   ExrHeader header;
   int width = 0, height = 0;
+  int clamped = 0;  // non-finite or out-of-float-range values the writer clamped to +-FLT_MAX
   std::vector<NodeSummary> nodes;
 };
 

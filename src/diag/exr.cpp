@@ -1,0 +1,413 @@
+// OpenEXR loss diagnostics. File layout (one single-part scanline file, ZIP, FLOAT channels):
+//
+//   data window   (0,0)-(columns-1, rows-1): columns = the shared waterfall time grid, rows = the
+//                 largest waterfall's row count; a node with fewer rows repeats its last row.
+//   channels      <L>.momentum <L>.energy <L>.keys <L>.total                 waterfall pixels
+//                 <L>_history.momentum|energy|keys|total                     row r = history[r], along x
+//                 L = sanitize_layer_name(node name), made unique with _2, _3, ... so that neither L
+//                 nor L_history equals another node's L or L_history. L is [A-Za-z0-9_] only, so the
+//                 '.' is the one layer separator and EXR's name sort keeps each layer's channels together.
+//   attributes    pinnbakeVersion  string      pinnbake version that wrote the file
+//                 pinnbakeModel    string      "spring"
+//                 pinnbakeMode     string      "exact" | "soft"
+//                 pinnbakeSeed     string      decimal uint64 (no 64-bit integer attribute in EXR)
+//                 pinnbakeInput    string      input file name
+//                 pinnbakeNodes    stringvector "L=index:name", one per layer, in write order; the marker
+//                                              that makes a file a pinnbake diagnostics file
+//                 pinnbakeClamped  int         values clamped to +-FLT_MAX (non-finite in the report)
+//                 pinnbake.L.iterations floatvector  row iterations (exact: checked <= 2^24)
+//                 pinnbake.L.times      floatvector  column times, seconds
+//                 pinnbake.L.params     string "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
+//                 pinnbake.L.counts     string "adam=.. lbfgs=.. evals=.. seconds=.."
+//   A bake without any waterfall gets a 1x1 file with the one channel "empty" and an empty table.
+//   Layer names are capped at kMaxLayerChars so every attribute name stays far below the 255-character
+//   limit of Imf::Name (which truncates silently).
+//
+// The file is encoded in memory and handed to write_file_atomic, so the temporary-then-rename and
+// the cleanup of the temporary on failure are the same code every other writer uses; reading goes
+// through read_file too, which separates "cannot read the bytes" (io) from "the bytes are not a
+// pinnbake diagnostics EXR" (bad_input).
+#include "diag/exr.h"
+
+#include <ImfChannelList.h>
+#include <ImfFloatVectorAttribute.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfInputFile.h>
+#include <ImfIntAttribute.h>
+#include <ImfOutputFile.h>
+#include <ImfStdIO.h>
+#include <ImfStringAttribute.h>
+#include <ImfStringVectorAttribute.h>
+
+#include <algorithm>
+#include <cfloat>
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace pinnbake::diag {
+
+namespace {
+
+// Long enough for any sensible node name, short enough that "pinnbake.<L>_history..." and the
+// attribute names stay well inside Imf::Name's 255 characters.
+constexpr std::size_t kMaxLayerChars = 48;
+// Floats represent every integer up to 2^24 exactly; iteration counts are stored as floats.
+constexpr int kMaxExactIteration = 1 << 24;
+// Reader guard against corrupt headers announcing absurd data windows (pixels per channel).
+constexpr long long kMaxPixels = 1LL << 26;
+
+constexpr const char* kTermNames[4] = {"momentum", "energy", "keys", "total"};
+constexpr const char* kAttrNodes = "pinnbakeNodes";
+constexpr const char* kEmptyChannel = "empty";  // the one channel of a file without nodes
+const std::string kHistorySuffix = "_history";
+
+const std::vector<float>& plane(const fit::Waterfall& w, int term) {
+  switch (term) {
+    case 0: return w.momentum;
+    case 1: return w.energy;
+    case 2: return w.keys;
+    default: return w.total;
+  }
+}
+
+double history_term(const fit::LossTerms& l, int term) {
+  switch (term) {
+    case 0: return l.momentum;
+    case 1: return l.energy;
+    case 2: return l.keys;
+    default: return l.total;
+  }
+}
+
+double& history_term(fit::LossTerms& l, int term) {
+  switch (term) {
+    case 0: return l.momentum;
+    case 1: return l.energy;
+    case 2: return l.keys;
+    default: return l.total;
+  }
+}
+
+// float32 conversion that never produces inf/NaN (and never converts an out-of-range double, which
+// is undefined behaviour): such values become +-FLT_MAX and are counted.
+struct Clamper {
+  int count = 0;
+  float operator()(double v) {
+    if (std::isnan(v)) {
+      ++count;
+      return FLT_MAX;
+    }
+    if (v > static_cast<double>(FLT_MAX)) {
+      ++count;
+      return FLT_MAX;
+    }
+    if (v < -static_cast<double>(FLT_MAX)) {
+      ++count;
+      return -FLT_MAX;
+    }
+    return static_cast<float>(v);
+  }
+};
+
+std::string fmt_g(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.9g", v);
+  return buf;
+}
+
+std::string one_line(std::string s) {
+  std::replace(s.begin(), s.end(), '\n', ' ');
+  std::replace(s.begin(), s.end(), '\r', ' ');
+  return s;
+}
+
+std::string params_string(const fit::FitReport& r) {
+  return "omega=" + fmt_g(r.omega) + " k=" + fmt_g(r.stiffness) + " m=" + fmt_g(r.mass) +
+         " c=" + fmt_g(r.damping) + " anchor=" + fmt_g(r.anchor[0]) + "," + fmt_g(r.anchor[1]) + "," +
+         fmt_g(r.anchor[2]) + " L0=" + fmt_g(r.rest_length);
+}
+
+std::string counts_string(const fit::FitReport& r) {
+  return "adam=" + std::to_string(r.adam_iterations) + " lbfgs=" + std::to_string(r.lbfgs_iterations) +
+         " evals=" + std::to_string(r.evaluations) + " seconds=" + fmt_g(r.seconds);
+}
+
+std::string attr_name(const std::string& layer, const char* what) { return "pinnbake." + layer + "." + what; }
+
+struct Layer {
+  const NodeDiagnostics* node;
+  std::string name;
+};
+
+}  // namespace
+
+std::string sanitize_layer_name(const std::string& name) {
+  std::string out;
+  for (std::size_t i = 0; i < name.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(name[i]);
+    if (c >= 0x80) {
+      // One '_' per UTF-8 code point: skip its continuation bytes.
+      while (i + 1 < name.size() && (static_cast<unsigned char>(name[i + 1]) & 0xC0) == 0x80) ++i;
+      out += '_';
+    } else if ((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_') {
+      out += static_cast<char>(c);
+    } else {
+      out += '_';
+    }
+  }
+  if (out.empty()) return "node";
+  // A leading digit would make the layer look like a number to tools that parse channel names.
+  if (out[0] >= '0' && out[0] <= '9') out.insert(out.begin(), '_');
+  if (out.size() > kMaxLayerChars) out.resize(kMaxLayerChars);
+  return out;
+}
+
+void write_loss_exr(const std::string& path, const ExrHeader& header, const std::vector<NodeDiagnostics>& nodes) {
+  std::vector<Layer> layers;
+  std::set<std::string> used;
+  int columns = -1, height = 0;
+  for (const NodeDiagnostics& nd : nodes) {
+    if (!nd.report) continue;
+    const fit::Waterfall& w = nd.report->waterfall;
+    if (w.rows() == 0 || w.columns() == 0) continue;
+    const std::string who = path + ": node " + std::to_string(nd.node) + " \"" + nd.name + "\": waterfall ";
+    const std::size_t n = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(w.columns());
+    for (int t = 0; t < 4; ++t)
+      if (plane(w, t).size() != n)
+        fail(Exit::internal, who + kTermNames[t] + " has " + std::to_string(plane(w, t).size()) +
+                                 " values, expected rows x columns = " + std::to_string(n));
+    if (w.history.size() != static_cast<std::size_t>(w.rows()))
+      fail(Exit::internal, who + "history has " + std::to_string(w.history.size()) + " rows, expected " +
+                               std::to_string(w.rows()));
+    for (int it : w.iterations)
+      if (it < 0 || it > kMaxExactIteration)
+        fail(Exit::internal, who + "iteration " + std::to_string(it) + " is not storable exactly as float");
+    if (columns >= 0 && w.columns() != columns)
+      fail(Exit::internal, who + "has " + std::to_string(w.columns()) + " columns, other nodes " +
+                               std::to_string(columns) + ": the diagnostic grid must be shared");
+    columns = w.columns();
+    height = std::max(height, w.rows());
+
+    const std::string base = sanitize_layer_name(nd.name);
+    std::string layer = base;
+    for (int k = 2; used.count(layer) || used.count(layer + kHistorySuffix); ++k)
+      layer = base + "_" + std::to_string(k);
+    used.insert(layer);
+    used.insert(layer + kHistorySuffix);
+    layers.push_back({&nd, layer});
+  }
+  // A bake where every node fell back still gets a file (1x1, an empty node table), so `pinnbake
+  // diag` can say so instead of failing on a missing file; EXR needs a channel, hence kEmptyChannel.
+  const int width = layers.empty() ? 1 : columns;
+  if (layers.empty()) height = 1;
+
+  Clamper clamp;
+  const std::size_t npix = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  // planes[8 * layer + term], term 0..3 the waterfall, 4..7 the history.
+  std::vector<std::vector<float>> planes(layers.size() * 8, std::vector<float>(npix));
+  for (std::size_t li = 0; li < layers.size(); ++li) {
+    const fit::Waterfall& w = layers[li].node->report->waterfall;
+    for (int y = 0; y < height; ++y) {
+      const int src = std::min(y, w.rows() - 1);
+      for (int t = 0; t < 4; ++t) {
+        const std::vector<float>& p = plane(w, t);
+        const float h = clamp(history_term(w.history[static_cast<std::size_t>(src)], t));
+        for (int x = 0; x < width; ++x) {
+          const std::size_t dst = static_cast<std::size_t>(y) * width + x;
+          planes[li * 8 + t][dst] = clamp(p[static_cast<std::size_t>(src) * width + x]);
+          planes[li * 8 + 4 + t][dst] = h;
+        }
+      }
+    }
+  }
+
+  std::string bytes;
+  try {
+    Imf::Header hdr(width, height, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y, Imf::ZIP_COMPRESSION);
+    hdr.insert("pinnbakeVersion", Imf::StringAttribute(header.version));
+    hdr.insert("pinnbakeModel", Imf::StringAttribute(header.model));
+    hdr.insert("pinnbakeMode", Imf::StringAttribute(header.mode));
+    hdr.insert("pinnbakeSeed", Imf::StringAttribute(std::to_string(header.seed)));
+    hdr.insert("pinnbakeInput", Imf::StringAttribute(header.input));
+    Imf::StringVector table;
+    for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
+    hdr.insert(kAttrNodes, Imf::StringVectorAttribute(table));
+
+    Imf::FrameBuffer fb;
+    for (std::size_t li = 0; li < layers.size(); ++li) {
+      const Layer& l = layers[li];
+      const fit::FitReport& r = *l.node->report;
+      Imf::FloatVector its(r.waterfall.iterations.begin(), r.waterfall.iterations.end());
+      Imf::FloatVector times;
+      for (double t : r.waterfall.times) times.push_back(clamp(t));
+      hdr.insert(attr_name(l.name, "iterations"), Imf::FloatVectorAttribute(its));
+      hdr.insert(attr_name(l.name, "times"), Imf::FloatVectorAttribute(times));
+      hdr.insert(attr_name(l.name, "params"), Imf::StringAttribute(params_string(r)));
+      hdr.insert(attr_name(l.name, "counts"), Imf::StringAttribute(counts_string(r)));
+      for (int t = 0; t < 8; ++t) {
+        const std::string ch = (t < 4 ? l.name : l.name + kHistorySuffix) + "." + kTermNames[t % 4];
+        hdr.channels().insert(ch, Imf::Channel(Imf::FLOAT));
+        fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(planes[li * 8 + t].data()), sizeof(float),
+                                 sizeof(float) * static_cast<std::size_t>(width)));
+      }
+    }
+    hdr.insert("pinnbakeClamped", Imf::IntAttribute(clamp.count));
+    std::vector<float> empty_pixel(1, 0.0f);
+    if (layers.empty()) {
+      hdr.channels().insert(kEmptyChannel, Imf::Channel(Imf::FLOAT));
+      fb.insert(kEmptyChannel, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(empty_pixel.data()), sizeof(float),
+                                          sizeof(float)));
+    }
+
+    Imf::StdOSStream os;
+    {
+      Imf::OutputFile file(os, hdr);
+      file.setFrameBuffer(fb);
+      file.writePixels(height);
+    }  // the destructor writes the line offset table: the bytes are complete only after it
+    bytes = os.str();
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    fail(Exit::io, path + ": cannot encode OpenEXR: " + one_line(e.what()));
+  }
+  write_file_atomic(path, bytes);
+}
+
+namespace {
+
+[[noreturn]] void bad(const std::string& path, const std::string& why) { fail(Exit::bad_input, path + ": " + why); }
+
+const Imf::FloatVector& float_vector(const Imf::Header& h, const std::string& path, const std::string& name) {
+  const auto* a = h.findTypedAttribute<Imf::FloatVectorAttribute>(name);
+  if (!a) bad(path, "missing float vector attribute " + name);
+  return a->value();
+}
+
+std::string string_attr(const Imf::Header& h, const std::string& name) {
+  const auto* a = h.findTypedAttribute<Imf::StringAttribute>(name);
+  return a ? a->value() : std::string();
+}
+
+// Reads whole channels (all rows); the caller checked that they exist.
+std::vector<std::vector<float>> read_channels(Imf::InputFile& file, const std::vector<std::string>& names) {
+  const Imath::Box2i dw = file.header().dataWindow();
+  const std::size_t w = static_cast<std::size_t>(dw.max.x - dw.min.x + 1);
+  const std::size_t h = static_cast<std::size_t>(dw.max.y - dw.min.y + 1);
+  std::vector<std::vector<float>> out(names.size(), std::vector<float>(w * h));
+  Imf::FrameBuffer fb;
+  for (std::size_t i = 0; i < names.size(); ++i)
+    fb.insert(names[i], Imf::Slice::Make(Imf::FLOAT, out[i].data(), dw, sizeof(float), sizeof(float) * w));
+  file.setFrameBuffer(fb);
+  file.readPixels(dw.min.y, dw.max.y);
+  return out;
+}
+
+// Opens the bytes of path and runs f(InputFile&), mapping every OpenEXR failure to bad_input.
+template <class F>
+auto with_exr(const std::string& path, F f) {
+  const std::string bytes = read_file(path);
+  try {
+    Imf::StdISStream is;
+    is.str(bytes);
+    Imf::InputFile file(is);
+    const Imath::Box2i dw = file.header().dataWindow();
+    const long long w = static_cast<long long>(dw.max.x) - dw.min.x + 1;
+    const long long h = static_cast<long long>(dw.max.y) - dw.min.y + 1;
+    if (w <= 0 || h <= 0 || w * h > kMaxPixels)
+      bad(path, "implausible data window " + std::to_string(w) + "x" + std::to_string(h));
+    return f(file, static_cast<int>(w), static_cast<int>(h));
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    bad(path, "not a readable OpenEXR file: " + one_line(e.what()));
+  }
+}
+
+}  // namespace
+
+ExrSummary read_loss_exr(const std::string& path) {
+  return with_exr(path, [&](Imf::InputFile& file, int width, int height) {
+    const Imf::Header& h = file.header();
+    const auto* table = h.findTypedAttribute<Imf::StringVectorAttribute>(kAttrNodes);
+    if (!table) bad(path, "not a pinnbake loss diagnostics file");
+    ExrSummary s;
+    s.width = width;
+    s.height = height;
+    s.header.version = string_attr(h, "pinnbakeVersion");
+    s.header.model = string_attr(h, "pinnbakeModel");
+    s.header.mode = string_attr(h, "pinnbakeMode");
+    s.header.input = string_attr(h, "pinnbakeInput");
+    const std::string seed = string_attr(h, "pinnbakeSeed");
+    if (!seed.empty()) {
+      std::size_t used = 0;
+      try {
+        s.header.seed = std::stoull(seed, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != seed.size() || seed[0] == '-') bad(path, "pinnbakeSeed \"" + seed + "\" is not a 64-bit number");
+    }
+    if (const auto* c = h.findTypedAttribute<Imf::IntAttribute>("pinnbakeClamped")) s.clamped = c->value();
+
+    for (const std::string& entry : table->value()) {
+      const std::size_t eq = entry.find('=');
+      const std::size_t colon = eq == std::string::npos ? eq : entry.find(':', eq);
+      if (colon == std::string::npos || eq == 0) bad(path, "pinnbakeNodes entry \"" + entry + "\" is not layer=index:name");
+      NodeSummary n;
+      n.layer = entry.substr(0, eq);
+      n.name = entry.substr(colon + 1);
+      const std::string index = entry.substr(eq + 1, colon - eq - 1);
+      try {
+        std::size_t used = 0;
+        n.node = std::stoi(index, &used);
+        if (used != index.size()) throw std::invalid_argument(index);
+      } catch (const std::exception&) {
+        bad(path, "pinnbakeNodes entry \"" + entry + "\" has no node index");
+      }
+
+      for (float it : float_vector(h, path, attr_name(n.layer, "iterations"))) n.iterations.push_back(static_cast<int>(it));
+      for (float t : float_vector(h, path, attr_name(n.layer, "times"))) n.times.push_back(t);
+      n.params = string_attr(h, attr_name(n.layer, "params"));
+      n.counts = string_attr(h, attr_name(n.layer, "counts"));
+      n.rows = static_cast<int>(n.iterations.size());
+      n.columns = width;
+      if (n.rows < 1 || n.rows > height)
+        bad(path, "layer " + n.layer + ": " + std::to_string(n.rows) + " iterations for " + std::to_string(height) + " rows");
+      if (static_cast<int>(n.times.size()) != width)
+        bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
+
+      std::vector<std::string> names{n.layer + ".total"};
+      for (const char* t : kTermNames) names.push_back(n.layer + kHistorySuffix + "." + t);
+      for (const std::string& c : names)
+        if (!h.channels().findChannel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
+      const auto data = read_channels(file, names);
+
+      const std::size_t last = static_cast<std::size_t>(n.rows - 1) * static_cast<std::size_t>(width);
+      for (int t = 0; t < 4; ++t) history_term(n.final_loss, t) = data[1 + t][last];
+      int worst = 0;
+      for (int x = 1; x < width; ++x)
+        if (data[0][last + x] > data[0][last + worst]) worst = x;
+      n.worst_time = n.times[static_cast<std::size_t>(worst)];
+      n.worst_total = data[0][last + worst];
+      s.nodes.push_back(std::move(n));
+    }
+    return s;
+  });
+}
+
+std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height) {
+  return with_exr(path, [&](Imf::InputFile& file, int w, int h) {
+    if (!file.header().channels().findChannel(channel)) bad(path, "no channel " + channel);
+    if (width) *width = w;
+    if (height) *height = h;
+    return std::move(read_channels(file, {channel})[0]);
+  });
+}
+
+}  // namespace pinnbake::diag

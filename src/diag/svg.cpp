@@ -1,0 +1,315 @@
+#include "diag/svg.h"
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+#include <sstream>
+
+namespace pinnbake::diag {
+
+namespace {
+
+// Canvas and plot area, pixels. The right margin holds the time colorbar.
+constexpr double kWidth = 720, kHeight = 540;
+constexpr double kLeft = 80, kRight = 620, kTop = 70, kBottom = 480;
+constexpr double kBarX = 650, kBarW = 14, kBarTop = kTop + 20, kBarBottom = kBottom - 20;
+// Fraction of the data extent added around it so dots on the border stay whole.
+constexpr double kPad = 0.06;
+// A total spread below this (relative to the positions' magnitude, scene units) is "no motion":
+// PCA has no direction then, and the view falls back to x-y with kEmptySpan scene units of extent.
+constexpr double kRelDegenerate = 1e-9;
+constexpr double kEmptySpan = 1.0;
+// Second principal variance below this fraction of the first: the motion is a line, and the second
+// axis is chosen from the world axes rather than from numerical noise.
+constexpr double kRelLine = 1e-12;
+constexpr int kMaxTicks = 40;  // per axis, a guard for pathological ranges
+
+// Viridis at nine stops (matplotlib's table), interpolated linearly in sRGB.
+constexpr unsigned kViridis[9] = {0x440154, 0x472d7b, 0x3b528b, 0x2c728e, 0x21918c,
+                                  0x28ae80, 0x5ec962, 0xaddc30, 0xfde725};
+
+using Vec3 = Eigen::Vector3d;
+
+bool finite3(const std::array<double, 3>& p) {
+  return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
+}
+
+// Fixed-point, C-locale-independent enough for %f, and never "-0.00".
+std::string num(double v, int decimals = 2) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+  std::string s = buf;
+  if (s[0] == '-' && s.find_first_not_of("-0.") == std::string::npos) s.erase(0, 1);
+  return s;
+}
+
+std::string hex_color(unsigned rgb) {
+  char buf[8];
+  std::snprintf(buf, sizeof buf, "#%06x", rgb & 0xffffffu);
+  return buf;
+}
+
+std::string viridis(double t) {
+  if (!(t >= 0)) t = 0;  // also NaN
+  if (t > 1) t = 1;
+  const double f = t * 8;
+  const int i = std::min(7, static_cast<int>(f));
+  const double a = f - i;
+  unsigned out = 0;
+  for (int shift = 16; shift >= 0; shift -= 8) {
+    const double c0 = (kViridis[i] >> shift) & 0xff, c1 = (kViridis[i + 1] >> shift) & 0xff;
+    out |= static_cast<unsigned>(std::lround(c0 + (c1 - c0) * a)) << shift;
+  }
+  return hex_color(out);
+}
+
+// XML text/attribute escaping; drops characters XML 1.0 forbids and replaces invalid UTF-8 with U+FFFD.
+std::string xml_escape(const std::string& s) {
+  std::string out;
+  for (std::size_t i = 0; i < s.size();) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x80) {
+      switch (c) {
+        case '&': out += "&amp;"; break;
+        case '<': out += "&lt;"; break;
+        case '>': out += "&gt;"; break;
+        case '"': out += "&quot;"; break;
+        case '\'': out += "&apos;"; break;
+        default:
+          if (c >= 0x20 || c == '\t' || c == '\n' || c == '\r') out += static_cast<char>(c);
+      }
+      ++i;
+      continue;
+    }
+    const int len = (c & 0xE0) == 0xC0 ? 2 : (c & 0xF0) == 0xE0 ? 3 : (c & 0xF8) == 0xF0 ? 4 : 0;
+    bool ok = len > 0 && c >= 0xC2 && c <= 0xF4 && i + len <= s.size();
+    for (int k = 1; ok && k < len; ++k) ok = (static_cast<unsigned char>(s[i + k]) & 0xC0) == 0x80;
+    if (ok) {
+      out.append(s, i, len);
+      i += len;
+    } else {
+      out += "\xEF\xBF\xBD";
+      ++i;
+    }
+  }
+  return out;
+}
+
+struct Axes {
+  Vec3 u = Vec3::UnitX(), v = Vec3::UnitY();
+};
+
+// The largest |component| positive, so the orientation does not depend on the eigensolver's sign.
+Vec3 canonical_sign(Vec3 e) {
+  int k = 0;
+  for (int i = 1; i < 3; ++i)
+    if (std::abs(e[i]) > std::abs(e[k]) + 1e-12) k = i;
+  return e[k] < 0 ? Vec3(-e) : e;
+}
+
+Axes plane_of_motion(const std::vector<std::array<double, 3>>& pts) {
+  Axes ax;
+  std::vector<Vec3> p;
+  for (const auto& q : pts)
+    if (finite3(q)) p.emplace_back(q[0], q[1], q[2]);
+  if (p.size() < 2) return ax;
+  Vec3 mean = Vec3::Zero();
+  for (const Vec3& q : p) mean += q;
+  mean /= static_cast<double>(p.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const Vec3& q : p) cov += (q - mean) * (q - mean).transpose();
+  cov /= static_cast<double>(p.size());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+  if (es.info() != Eigen::Success) return ax;
+  const Eigen::Vector3d lam = es.eigenvalues();  // ascending
+  const double scale = kRelDegenerate * std::max(1.0, mean.norm());
+  if (!(lam[2] > scale * scale)) return ax;
+  ax.u = canonical_sign(es.eigenvectors().col(2));
+  if (lam[1] > kRelLine * lam[2]) {
+    ax.v = es.eigenvectors().col(1);
+  } else {
+    int k = 0;
+    for (int i = 1; i < 3; ++i)
+      if (std::abs(ax.u[i]) < std::abs(ax.u[k])) k = i;
+    const Vec3 w = Vec3::Unit(k);
+    ax.v = w - w.dot(ax.u) * ax.u;
+  }
+  ax.v = canonical_sign(ax.v.normalized());
+  return ax;
+}
+
+std::string axis_label(const Vec3& e) {
+  static const char* names[3] = {"x", "y", "z"};
+  for (int i = 0; i < 3; ++i)
+    if (std::abs(e[i] - 1) < 1e-9) return std::string(names[i]) + " (scene units)";
+  return "along (" + num(e[0], 3) + ", " + num(e[1], 3) + ", " + num(e[2], 3) + ") (scene units)";
+}
+
+double nice_step(double x) {
+  const double e = std::floor(std::log10(x));
+  const double b = std::pow(10.0, e);
+  const double f = x / b;
+  return (f <= 1.5 ? 1 : f <= 3 ? 2 : f <= 7 ? 5 : 10) * b;
+}
+
+int tick_decimals(double step) { return std::clamp(static_cast<int>(-std::floor(std::log10(step) + 1e-9)), 0, 9); }
+
+}  // namespace
+
+std::string plot_svg(const PlotData& data) {
+  const Axes ax = plane_of_motion(data.baked);
+  auto project = [&](const std::array<double, 3>& q) -> std::optional<std::array<double, 2>> {
+    if (!finite3(q)) return std::nullopt;
+    const Vec3 p(q[0], q[1], q[2]);
+    const double a = p.dot(ax.u), b = p.dot(ax.v);
+    if (!std::isfinite(a) || !std::isfinite(b)) return std::nullopt;
+    return std::array<double, 2>{a, b};
+  };
+
+  // Extent of everything drawn, in projected scene units.
+  double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+  for (const auto* set : {&data.baked, &data.original, &data.keys})
+    for (const auto& q : *set)
+      if (const auto p = project(q))
+        for (int k = 0; k < 2; ++k) {
+          lo[k] = std::min(lo[k], (*p)[k]);
+          hi[k] = std::max(hi[k], (*p)[k]);
+        }
+  double center[2], span = 0;  // largest extent, scene units
+  for (int k = 0; k < 2; ++k) {
+    if (lo[k] > hi[k]) lo[k] = hi[k] = 0;  // nothing finite
+    center[k] = 0.5 * (lo[k] + hi[k]);
+    span = std::max(span, hi[k] - lo[k]);
+  }
+  const double magnitude = std::max({1.0, std::abs(center[0]), std::abs(center[1])});
+  double du = kEmptySpan, dv = kEmptySpan;
+  if (span > kRelDegenerate * magnitude) {
+    // A straight-line motion has no extent across: only the along-track extent sets the scale.
+    du = std::max(hi[0] - lo[0], span * 1e-3);
+    dv = std::max(hi[1] - lo[1], span * 1e-3);
+  }
+  // Equal aspect: one scale for both axes, fitted to the tighter direction of the plot area.
+  const double pw = kRight - kLeft, ph = kBottom - kTop;
+  const double scale = std::min(pw / (du * (1 + 2 * kPad)), ph / (dv * (1 + 2 * kPad)));
+  const double cx = 0.5 * (kLeft + kRight), cy = 0.5 * (kTop + kBottom);
+  auto px = [&](double a) { return cx + (a - center[0]) * scale; };
+  auto py = [&](double b) { return cy - (b - center[1]) * scale; };
+
+  std::ostringstream o;
+  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(kWidth, 0) << "\" height=\""
+    << num(kHeight, 0) << "\" viewBox=\"0 0 " << num(kWidth, 0) << " " << num(kHeight, 0) << "\">\n";
+  o << "<title>" << xml_escape(data.title) << "</title>\n";
+  o << "<defs><linearGradient id=\"pinnbake-time\" x1=\"0\" y1=\"1\" x2=\"0\" y2=\"0\">";
+  for (int i = 0; i < 9; ++i)
+    o << "<stop offset=\"" << num(i / 8.0, 3) << "\" stop-color=\"" << hex_color(kViridis[i]) << "\"/>";
+  o << "</linearGradient></defs>\n";
+  o << "<rect x=\"0\" y=\"0\" width=\"" << num(kWidth, 0) << "\" height=\"" << num(kHeight, 0)
+    << "\" fill=\"#ffffff\"/>\n";
+
+  // Grid and ticks: the same step on both axes, as the aspect is equal.
+  const double half_u = 0.5 * pw / scale, half_v = 0.5 * ph / scale;
+  const double step = nice_step(std::max(half_u, half_v) / 4);
+  const int dec = tick_decimals(step);
+  o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n";
+  for (int axis = 0; axis < 2; ++axis) {
+    const double a0 = center[axis] - (axis == 0 ? half_u : half_v), a1 = center[axis] + (axis == 0 ? half_u : half_v);
+    const double k0 = std::ceil(a0 / step), k1 = std::floor(a1 / step);
+    for (double k = k0; k <= k1 && k - k0 < kMaxTicks; k += 1) {
+      const double val = k * step;
+      if (axis == 0) {
+        const double x = px(val);
+        o << "<line x1=\"" << num(x) << "\" y1=\"" << num(kTop) << "\" x2=\"" << num(x) << "\" y2=\"" << num(kBottom)
+          << "\" stroke=\"#e8e8e8\" stroke-width=\"1\"/>"
+          << "<text x=\"" << num(x) << "\" y=\"" << num(kBottom + 16) << "\" text-anchor=\"middle\">" << num(val, dec)
+          << "</text>\n";
+      } else {
+        const double y = py(val);
+        o << "<line x1=\"" << num(kLeft) << "\" y1=\"" << num(y) << "\" x2=\"" << num(kRight) << "\" y2=\"" << num(y)
+          << "\" stroke=\"#e8e8e8\" stroke-width=\"1\"/>"
+          << "<text x=\"" << num(kLeft - 6) << "\" y=\"" << num(y + 4) << "\" text-anchor=\"end\">" << num(val, dec)
+          << "</text>\n";
+      }
+    }
+  }
+  o << "<text x=\"" << num(cx) << "\" y=\"" << num(kBottom + 36) << "\" text-anchor=\"middle\">"
+    << xml_escape(axis_label(ax.u)) << "</text>\n";
+  o << "<text x=\"" << num(kLeft - 56) << "\" y=\"" << num(cy) << "\" text-anchor=\"middle\" transform=\"rotate(-90 "
+    << num(kLeft - 56) << " " << num(cy) << ")\">" << xml_escape(axis_label(ax.v)) << "</text>\n";
+  o << "</g>\n";
+  o << "<rect x=\"" << num(kLeft) << "\" y=\"" << num(kTop) << "\" width=\"" << num(pw) << "\" height=\"" << num(ph)
+    << "\" fill=\"none\" stroke=\"#999999\" stroke-width=\"1\"/>\n";
+
+  // Original curve, dashed; a non-finite sample breaks the polyline.
+  std::string pts;
+  auto flush = [&] {
+    if (!pts.empty())
+      o << "<polyline class=\"original\" points=\"" << pts
+        << "\" fill=\"none\" stroke=\"#888888\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"/>\n";
+    pts.clear();
+  };
+  for (const auto& q : data.original) {
+    if (const auto p = project(q)) {
+      if (!pts.empty()) pts += ' ';
+      pts += num(px((*p)[0])) + "," + num(py((*p)[1]));
+    } else {
+      flush();
+    }
+  }
+  flush();
+
+  // Baked path as segments, each colored by its mid time.
+  double t0 = INFINITY, t1 = -INFINITY;
+  for (double t : data.times)
+    if (std::isfinite(t)) t0 = std::min(t0, t), t1 = std::max(t1, t);
+  const std::size_t n = data.baked.size();
+  auto tnorm = [&](std::size_t i) {
+    if (i < data.times.size() && std::isfinite(data.times[i]) && t1 > t0) return (data.times[i] - t0) / (t1 - t0);
+    return n > 1 ? static_cast<double>(i) / static_cast<double>(n - 1) : 0.0;
+  };
+  o << "<g fill=\"none\" stroke-width=\"2.5\" stroke-linecap=\"round\">\n";
+  for (std::size_t i = 0; i + 1 < n; ++i) {
+    const auto a = project(data.baked[i]), b = project(data.baked[i + 1]);
+    if (!a || !b) continue;
+    o << "<line class=\"seg\" x1=\"" << num(px((*a)[0])) << "\" y1=\"" << num(py((*a)[1])) << "\" x2=\""
+      << num(px((*b)[0])) << "\" y2=\"" << num(py((*b)[1])) << "\" stroke=\"" << viridis(0.5 * (tnorm(i) + tnorm(i + 1)))
+      << "\"/>\n";
+  }
+  // A single sample has no segment: show it as a dot in its time color.
+  if (n == 1)
+    if (const auto a = project(data.baked[0]))
+      o << "<circle class=\"sample\" cx=\"" << num(px((*a)[0])) << "\" cy=\"" << num(py((*a)[1]))
+        << "\" r=\"3\" fill=\"" << viridis(0) << "\"/>\n";
+  o << "</g>\n";
+
+  for (const auto& q : data.keys)
+    if (const auto p = project(q))
+      o << "<circle class=\"key\" cx=\"" << num(px((*p)[0])) << "\" cy=\"" << num(py((*p)[1]))
+        << "\" r=\"4\" fill=\"#d62728\" stroke=\"#ffffff\" stroke-width=\"1\"/>\n";
+
+  o << "<text x=\"" << num(kLeft) << "\" y=\"28\" font-family=\"sans-serif\" font-size=\"18\" font-weight=\"bold\" "
+       "fill=\"#222222\">"
+    << xml_escape(data.title) << "</text>\n";
+  o << "<text x=\"" << num(kLeft) << "\" y=\"50\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#555555\">"
+    << xml_escape(data.subtitle) << "</text>\n";
+
+  // Time colorbar.
+  const double bt0 = std::isfinite(t0) ? t0 : 0, bt1 = std::isfinite(t1) ? t1 : 0;
+  o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n"
+    << "<rect x=\"" << num(kBarX) << "\" y=\"" << num(kBarTop) << "\" width=\"" << num(kBarW) << "\" height=\""
+    << num(kBarBottom - kBarTop) << "\" fill=\"url(#pinnbake-time)\" stroke=\"#999999\" stroke-width=\"0.5\"/>\n"
+    << "<text x=\"" << num(kBarX + kBarW / 2) << "\" y=\"" << num(kBarTop - 8)
+    << "\" text-anchor=\"middle\">" << num(bt1, 3) << " s</text>\n"
+    << "<text x=\"" << num(kBarX + kBarW / 2) << "\" y=\"" << num(kBarBottom + 16)
+    << "\" text-anchor=\"middle\">" << num(bt0, 3) << " s</text>\n"
+    << "<text x=\"" << num(kBarX + kBarW / 2) << "\" y=\"" << num(kBarBottom + 32)
+    << "\" text-anchor=\"middle\">time</text>\n"
+    << "</g>\n";
+  o << "</svg>\n";
+  return o.str();
+}
+
+}  // namespace pinnbake::diag

@@ -1,0 +1,374 @@
+#include "diag/exr.h"
+
+#include <ImfChannelList.h>
+#include <ImfFloatVectorAttribute.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfInputFile.h>
+#include <ImfIntAttribute.h>
+#include <ImfOutputFile.h>
+#include <ImfStringAttribute.h>
+#include <ImfStringVectorAttribute.h>
+#include <gtest/gtest.h>
+
+#include <cfloat>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <set>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "test_util.h"
+
+namespace pinnbake::diag {
+namespace {
+
+namespace fs = std::filesystem;
+using test::TempDir;
+
+// A waterfall with distinct, known values per (term, row, column); the final row's total peaks at
+// column peak_col.
+fit::FitReport make_report(int rows, int cols, double base, int peak_col) {
+  fit::FitReport r;
+  r.omega = 2;
+  r.stiffness = 4;
+  r.mass = 1;
+  r.damping = 0.5;
+  r.anchor = {0, 1, 2};
+  r.rest_length = 0.25;
+  r.adam_iterations = 300;
+  r.lbfgs_iterations = 40;
+  r.evaluations = 412;
+  r.seconds = 1.5;
+  fit::Waterfall& w = r.waterfall;
+  for (int x = 0; x < cols; ++x) w.times.push_back(0.1 * x);
+  for (int y = 0; y < rows; ++y) w.iterations.push_back(y == 0 ? 0 : 1 << (2 * y));
+  for (int y = 0; y < rows; ++y) {
+    for (int x = 0; x < cols; ++x) {
+      const double v = base + 0.125 * y + 0.001 * x;
+      w.momentum.push_back(static_cast<float>(v));
+      w.energy.push_back(static_cast<float>(v * 2));
+      w.keys.push_back(static_cast<float>(v * 3));
+      // Decreasing in x except a peak, so the argmax is unambiguous.
+      w.total.push_back(static_cast<float>((y == rows - 1 && x == peak_col) ? 100 + base : base - 0.01 * x));
+    }
+    w.history.push_back({base + y, base + y + 0.5, base / (y + 1), 1.0 / 3.0 + y});
+  }
+  return r;
+}
+
+ExrHeader make_header() {
+  ExrHeader h;
+  h.version = "0.1.0";
+  h.model = "spring";
+  h.mode = "exact";
+  h.seed = 18446744073709551557ULL;  // above 2^53: a double or float would not hold it
+  h.input = "scene.gltf";
+  return h;
+}
+
+float expected_term(const fit::FitReport& r, int term, int y, int x) {
+  const fit::Waterfall& w = r.waterfall;
+  const std::size_t i = static_cast<std::size_t>(std::min(y, w.rows() - 1)) * w.columns() + x;
+  const std::vector<float>* p[4] = {&w.momentum, &w.energy, &w.keys, &w.total};
+  return (*p[term])[i];
+}
+
+float expected_history(const fit::FitReport& r, int term, int y) {
+  const fit::LossTerms& l = r.waterfall.history[std::min<std::size_t>(y, r.waterfall.history.size() - 1)];
+  const double v[4] = {l.momentum, l.energy, l.keys, l.total};
+  return static_cast<float>(v[term]);
+}
+
+const char* kTerms[4] = {"momentum", "energy", "keys", "total"};
+
+std::set<std::string> channel_names(const std::string& path) {
+  Imf::InputFile f(path.c_str());
+  std::set<std::string> out;
+  for (auto it = f.header().channels().begin(); it != f.header().channels().end(); ++it) {
+    EXPECT_EQ(it.channel().type, Imf::FLOAT) << it.name();
+    out.insert(it.name());
+  }
+  return out;
+}
+
+std::set<std::string> layer_channels(const std::string& layer) {
+  std::set<std::string> s;
+  for (const char* t : kTerms) {
+    s.insert(layer + "." + t);
+    s.insert(layer + "_history." + t);
+  }
+  return s;
+}
+
+TEST(SanitizeLayerName, Cases) {
+  EXPECT_EQ(sanitize_layer_name(""), "node");
+  EXPECT_EQ(sanitize_layer_name("Arm.L 01"), "Arm_L_01");
+  EXPECT_EQ(sanitize_layer_name("a.b.c"), "a_b_c");
+  EXPECT_EQ(sanitize_layer_name("Hip Bone"), "Hip_Bone");
+  EXPECT_EQ(sanitize_layer_name("ok_Name9"), "ok_Name9");
+  EXPECT_EQ(sanitize_layer_name("B\xC3\xA4ume"), "B_ume");                // one '_' per code point
+  EXPECT_EQ(sanitize_layer_name("\xE6\x97\xA5\xE6\x9C\xAC"), "__");       // two CJK characters
+  EXPECT_EQ(sanitize_layer_name("\xF0\x9F\x98\x80x"), "_x");              // 4-byte emoji
+  EXPECT_EQ(sanitize_layer_name("3dNode"), "_3dNode");
+  EXPECT_EQ(sanitize_layer_name("..."), "___");
+  const std::string longname = sanitize_layer_name(std::string(300, 'a'));
+  EXPECT_GE(longname.size(), 16u);
+  EXPECT_LE(longname.size(), 64u);  // keeps "pinnbake.<L>_history.iterations" far below 255
+  EXPECT_EQ(longname.find_first_not_of('a'), std::string::npos);
+}
+
+TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport a = make_report(3, 5, 1.0, 2);
+  const fit::FitReport b = make_report(5, 5, 7.0, 4);
+  const fit::FitReport empty;  // no waterfall: skipped
+  write_loss_exr(path, make_header(), {{"Arm.L", 3, &a}, {"NoDiag", 4, &empty}, {"Arm L", 7, &b}});
+
+  // Channels: the exact set, all FLOAT.
+  std::set<std::string> want = layer_channels("Arm_L");
+  for (const auto& c : layer_channels("Arm_L_2")) want.insert(c);
+  EXPECT_EQ(channel_names(path), want);
+
+  // Every pixel, through the raw reader.
+  for (const auto& [layer, rep] : {std::pair{std::string("Arm_L"), &a}, std::pair{std::string("Arm_L_2"), &b}}) {
+    for (int t = 0; t < 4; ++t) {
+      int w = 0, h = 0;
+      const std::vector<float> px = read_exr_channel(path, layer + "." + kTerms[t], &w, &h);
+      ASSERT_EQ(w, 5);
+      ASSERT_EQ(h, 5);
+      ASSERT_EQ(px.size(), 25u);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+          ASSERT_EQ(px[y * w + x], expected_term(*rep, t, y, x)) << layer << " " << kTerms[t] << " " << x << "," << y;
+      const std::vector<float> hist = read_exr_channel(path, layer + "_history." + kTerms[t], &w, &h);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+          ASSERT_EQ(hist[y * w + x], expected_history(*rep, t, y)) << layer << " history " << kTerms[t] << " " << y;
+    }
+  }
+
+  // Header attributes, read with OpenEXR directly.
+  {
+    Imf::InputFile f(path.c_str());
+    const Imf::Header& h = f.header();
+    EXPECT_EQ(h.compression(), Imf::ZIP_COMPRESSION);
+    EXPECT_EQ(h.dataWindow().min, Imath::V2i(0, 0));
+    EXPECT_EQ(h.dataWindow().max, Imath::V2i(4, 4));
+    EXPECT_EQ(h.typedAttribute<Imf::StringVectorAttribute>("pinnbakeNodes").value(),
+              (std::vector<std::string>{"Arm_L=3:Arm.L", "Arm_L_2=7:Arm L"}));
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeSeed").value(), "18446744073709551557");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeModel").value(), "spring");
+    EXPECT_EQ(h.typedAttribute<Imf::IntAttribute>("pinnbakeClamped").value(), 0);
+    EXPECT_EQ(h.typedAttribute<Imf::FloatVectorAttribute>("pinnbake.Arm_L.iterations").value(),
+              (std::vector<float>{0, 4, 16}));
+    EXPECT_EQ(h.typedAttribute<Imf::FloatVectorAttribute>("pinnbake.Arm_L_2.iterations").value(),
+              (std::vector<float>{0, 4, 16, 64, 256}));
+    EXPECT_EQ(h.typedAttribute<Imf::FloatVectorAttribute>("pinnbake.Arm_L.times").value(),
+              (std::vector<float>{0.0f, 0.1f, 0.2f, 0.3f, 0.4f}));
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L.params").value(),
+              "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.counts").value(),
+              "adam=300 lbfgs=40 evals=412 seconds=1.5");
+    for (auto it = h.begin(); it != h.end(); ++it) EXPECT_LT(std::string(it.name()).size(), 64u) << it.name();
+  }
+
+  // The summary reader.
+  const ExrSummary s = read_loss_exr(path);
+  EXPECT_EQ(s.width, 5);
+  EXPECT_EQ(s.height, 5);
+  EXPECT_EQ(s.header.version, "0.1.0");
+  EXPECT_EQ(s.header.model, "spring");
+  EXPECT_EQ(s.header.mode, "exact");
+  EXPECT_EQ(s.header.seed, 18446744073709551557ULL);
+  EXPECT_EQ(s.header.input, "scene.gltf");
+  EXPECT_EQ(s.clamped, 0);
+  ASSERT_EQ(s.nodes.size(), 2u);
+  const NodeSummary& na = s.nodes[0];
+  const NodeSummary& nb = s.nodes[1];
+  EXPECT_EQ(na.layer, "Arm_L");
+  EXPECT_EQ(na.name, "Arm.L");
+  EXPECT_EQ(na.node, 3);
+  EXPECT_EQ(na.rows, 3);
+  EXPECT_EQ(na.columns, 5);
+  EXPECT_EQ(na.iterations, (std::vector<int>{0, 4, 16}));
+  EXPECT_EQ(nb.layer, "Arm_L_2");
+  EXPECT_EQ(nb.name, "Arm L");
+  EXPECT_EQ(nb.node, 7);
+  EXPECT_EQ(nb.rows, 5);
+  // final_loss: the node's own last history row (row 2 for a, not the repeated row 4).
+  EXPECT_EQ(na.final_loss.momentum, static_cast<float>(1.0 + 2));
+  EXPECT_EQ(na.final_loss.energy, static_cast<float>(1.0 + 2 + 0.5));
+  EXPECT_EQ(na.final_loss.keys, static_cast<float>(1.0 / 3));
+  EXPECT_EQ(na.final_loss.total, static_cast<float>(1.0 / 3.0 + 2));
+  EXPECT_EQ(nb.final_loss.momentum, static_cast<float>(7.0 + 4));
+  // worst: the constructed peak columns 2 and 4.
+  EXPECT_NEAR(na.worst_time, 0.2, 1e-6);
+  EXPECT_NEAR(na.worst_total, 101.0, 1e-5);
+  EXPECT_NEAR(nb.worst_time, 0.4, 1e-6);
+  EXPECT_NEAR(nb.worst_total, 107.0, 1e-5);
+  EXPECT_EQ(na.params, "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
+}
+
+TEST(LossExr, LayerNamesAvoidHistoryClashes) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport r = make_report(2, 3, 1.0, 0);
+  write_loss_exr(path, make_header(), {{"Arm", 0, &r}, {"Arm_history", 1, &r}, {"Arm", 2, &r}, {"", 3, &r}});
+  const std::set<std::string> got = channel_names(path);
+  EXPECT_EQ(got.size(), 4u * 8u);  // no channel shared between two nodes
+  const ExrSummary s = read_loss_exr(path);
+  ASSERT_EQ(s.nodes.size(), 4u);
+  std::set<std::string> layers;
+  for (const NodeSummary& n : s.nodes) {
+    layers.insert(n.layer);
+    for (const auto& c : layer_channels(n.layer)) EXPECT_TRUE(got.count(c)) << c;
+  }
+  EXPECT_EQ(layers.size(), 4u);
+  for (const NodeSummary& a : s.nodes)
+    for (const NodeSummary& b : s.nodes) EXPECT_NE(a.layer, b.layer + "_history");
+  EXPECT_EQ(s.nodes[0].layer, "Arm");
+  EXPECT_EQ(s.nodes[3].layer, "node");
+  EXPECT_EQ(s.nodes[3].name, "");
+  EXPECT_EQ(s.nodes[2].node, 2);
+}
+
+TEST(LossExr, NonFiniteValuesAreClampedAndCounted) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  fit::FitReport r = make_report(1, 4, 1.0, 0);
+  r.waterfall.momentum[0] = std::numeric_limits<float>::quiet_NaN();
+  r.waterfall.momentum[1] = std::numeric_limits<float>::infinity();
+  r.waterfall.energy[2] = -std::numeric_limits<float>::infinity();
+  r.waterfall.history[0].total = 1e300;  // finite double, not a float
+  write_loss_exr(path, make_header(), {{"n", 0, &r}});
+  const std::vector<float> m = read_exr_channel(path, "n.momentum", nullptr, nullptr);
+  EXPECT_EQ(m[0], FLT_MAX);
+  EXPECT_EQ(m[1], FLT_MAX);
+  EXPECT_EQ(m[2], r.waterfall.momentum[2]);
+  EXPECT_EQ(read_exr_channel(path, "n.energy", nullptr, nullptr)[2], -FLT_MAX);
+  for (float v : read_exr_channel(path, "n_history.total", nullptr, nullptr)) EXPECT_EQ(v, FLT_MAX);
+  const ExrSummary s = read_loss_exr(path);
+  EXPECT_EQ(s.clamped, 4);  // three pixels and one history value (one row: each written once)
+  EXPECT_EQ(s.nodes.at(0).final_loss.total, FLT_MAX);
+}
+
+TEST(LossExr, MissingFolderIsIoErrorAndLeavesNothing) {
+  TempDir dir;
+  const std::string path = (dir / "missing" / "loss.exr").string();
+  const fit::FitReport r = make_report(2, 3, 1.0, 0);
+  try {
+    write_loss_exr(path, make_header(), {{"n", 0, &r}});
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::io);
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_TRUE(fs::is_empty(dir.path));
+}
+
+TEST(LossExr, ReplacesAnExistingFileOnlyWithACompleteOne) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  { std::ofstream(path) << "old contents"; }
+  const fit::FitReport a = make_report(2, 3, 1.0, 1);
+  write_loss_exr(path, make_header(), {{"first", 0, &a}});
+  ASSERT_EQ(read_loss_exr(path).nodes.at(0).name, "first");
+
+  const fit::FitReport b = make_report(4, 6, 2.0, 5);
+  write_loss_exr(path, make_header(), {{"second", 1, &b}});
+  const ExrSummary s = read_loss_exr(path);
+  ASSERT_EQ(s.nodes.size(), 1u);
+  EXPECT_EQ(s.nodes[0].name, "second");
+  EXPECT_EQ(s.width, 6);
+  EXPECT_EQ(s.height, 4);
+  EXPECT_NEAR(s.nodes[0].worst_time, 0.5, 1e-6);
+
+  // A write that fails (grids differ) keeps the previous file intact and leaves no temporary.
+  const std::string before = read_file(path);
+  const fit::FitReport c = make_report(2, 7, 1.0, 0);
+  EXPECT_THROW(write_loss_exr(path, make_header(), {{"x", 0, &a}, {"y", 1, &c}}), Error);
+  EXPECT_EQ(read_file(path), before);
+  int entries = 0;
+  for (const auto& e : fs::directory_iterator(dir.path)) {
+    (void)e;
+    ++entries;
+  }
+  EXPECT_EQ(entries, 1);
+}
+
+TEST(LossExr, NoWaterfallsGivesAnEmptyNodeTable) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport empty;
+  write_loss_exr(path, make_header(), {{"a", 0, &empty}, {"b", 1, nullptr}});
+  const ExrSummary s = read_loss_exr(path);
+  EXPECT_TRUE(s.nodes.empty());
+  EXPECT_EQ(s.header.seed, 18446744073709551557ULL);
+  EXPECT_EQ(channel_names(path), (std::set<std::string>{"empty"}));
+}
+
+void expect_error(const std::string& path, Exit code) {
+  try {
+    read_loss_exr(path);
+    FAIL() << "no error for " << path;
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), code) << e.what();
+    EXPECT_EQ(std::string(e.what()).rfind(path + ": ", 0), 0u) << e.what();
+    EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
+  }
+}
+
+TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
+  TempDir dir;
+  const std::string text = (dir / "notes.exr").string();
+  { std::ofstream(text) << "this is not an OpenEXR file\n"; }
+  expect_error(text, Exit::bad_input);
+  expect_error((dir / "absent.exr").string(), Exit::io);
+
+  // A valid EXR written by someone else: no node table.
+  const std::string plain = (dir / "plain.exr").string();
+  {
+    Imf::Header h(2, 2);
+    h.channels().insert("R", Imf::Channel(Imf::FLOAT));
+    std::vector<float> px(4, 0.5f);
+    Imf::FrameBuffer fb;
+    fb.insert("R", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(px.data()), sizeof(float), 2 * sizeof(float)));
+    Imf::OutputFile f(plain.c_str(), h);
+    f.setFrameBuffer(fb);
+    f.writePixels(2);
+  }
+  try {
+    read_loss_exr(plain);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::bad_input);
+    EXPECT_EQ(std::string(e.what()), plain + ": not a pinnbake loss diagnostics file");
+  }
+
+  // Truncated diagnostics files: every prefix is an error, never a crash or garbage.
+  const std::string good = (dir / "good.exr").string();
+  const fit::FitReport r = make_report(6, 16, 1.0, 3);
+  write_loss_exr(good, make_header(), {{"n", 0, &r}});
+  const std::string bytes = read_file(good);
+  const std::string cut = (dir / "cut.exr").string();
+  for (std::size_t len : {std::size_t{0}, std::size_t{3}, std::size_t{40}, bytes.size() / 2, bytes.size() - 9}) {
+    write_file_atomic(cut, std::string_view(bytes).substr(0, len));
+    expect_error(cut, Exit::bad_input);
+  }
+}
+
+TEST(LossExr, UnknownChannelIsAnError) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport r = make_report(2, 3, 1.0, 0);
+  write_loss_exr(path, make_header(), {{"n", 0, &r}});
+  EXPECT_THROW(read_exr_channel(path, "n.nothing", nullptr, nullptr), Error);
+}
+
+}  // namespace
+}  // namespace pinnbake::diag
