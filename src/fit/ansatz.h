@@ -1,0 +1,54 @@
+// How keys enter the curve. The fitted curve is f(tau) = g(tau) + D(tau) N(tau) with N the network:
+//
+// exact: g is a C1 piecewise-cubic Hermite interpolant of the keys (tangents: the key velocity where
+//   given, else the natural cubic spline's), so g(tau_k) = y_k and g'(tau_k) = v_k; D vanishes at every key
+//   (and so does D' at keys with a velocity), so keys hold to rounding whatever N does.
+//   D is piecewise, on key interval i with local s in [0, 1] and width h:
+//       D = sigma_i h sin(pi s)/pi * (s if the left key has a velocity) * (1 - s if the right key has one)
+//   with sigma_i = (-1)^i, which makes D' continuous (|D'| = 1 at position-only keys, from both sides) and
+//   keeps |D| <= h/pi: no product over keys, so nothing under- or overflows for any key count or spacing.
+//   Before the first / after the last key D = (tau - tau_k)^m (m = 2 with a velocity), signed to match.
+// soft: g = 0, D = 1: f = N, and the keys are a penalty term (the thesis's form).
+//
+// The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "fit/problem.h"
+#include "fit/settings.h"
+
+namespace pinnbake::fit {
+
+class Ansatz {
+ public:
+  Ansatz() = default;
+  Ansatz(const std::vector<UnitKey>& keys, KeyMode mode);
+
+  // g and its first two derivatives (columns of *g, 3 x 3) and D, D', D'' at tau.
+  void at(double tau, Eigen::Matrix3d* g, Eigen::Vector3d* D) const;
+
+  // g and D tabulated at fixed points (the collocation points stay fixed through training).
+  struct Table {
+    int n = 0;
+    Eigen::MatrixXd g;  // 3 x 3n: g | g' | g''
+    Eigen::MatrixXd D;  // 3 x n: rows D, D', D''
+  };
+  Table table(const Eigen::VectorXd& tau) const;
+
+  // f = g + D N with derivatives, for streams of order 1 (f, f') or 2 (f, f', f'').
+  static void wrap(const Table& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f);
+  // dL/dN from dL/df (both 3 x (1 + order) n).
+  static void adjoint(const Table& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN);
+
+  KeyMode mode() const { return mode_; }
+
+ private:
+  KeyMode mode_ = KeyMode::soft;
+  std::vector<double> tau_;
+  std::vector<Eigen::Vector3d> y_, m_;  // key values and Hermite tangents (dy/dtau)
+  std::vector<int> order_;              // 1: position key, 2: position and velocity
+};
+
+}  // namespace pinnbake::fit

@@ -1,0 +1,118 @@
+#include "fit/estimate.h"
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <functional>
+
+namespace pinnbake::fit {
+
+namespace {
+
+constexpr double kMinOmega = 0.1;   // rad per clip: slower motion is a straight line over the clip
+constexpr int kOmegaSamples = 600;  // log scan
+constexpr double kZetaGrid[] = {0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9};
+constexpr int kRefineRounds = 3;
+
+int equations(const std::vector<UnitKey>& keys) {
+  int e = 0;
+  for (const UnitKey& k : keys) e += k.has_velocity ? 2 : 1;
+  return e;
+}
+
+double golden(const std::function<double(double)>& f, double a, double b, int iterations = 60) {
+  const double r = 0.5 * (std::sqrt(5.0) - 1);
+  double c = b - r * (b - a), d = a + r * (b - a), fc = f(c), fd = f(d);
+  for (int i = 0; i < iterations; ++i) {
+    if (fc < fd) {
+      b = d, d = c, fd = fc, c = b - r * (b - a), fc = f(c);
+    } else {
+      a = c, c = d, fc = fd, d = a + r * (b - a), fd = f(d);
+    }
+  }
+  return fc < fd ? c : d;
+}
+
+}  // namespace
+
+double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+  const int unknowns = o.anchor_free ? 3 : 2;
+  const int rows = equations(keys);
+  const double decay = zeta * omega, wd = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
+  Eigen::MatrixXd A(rows, unknowns);
+  Eigen::MatrixXd b(rows, 3);
+  const Eigen::Vector3d offset = o.anchor + o.gravity / (omega * omega);
+  int r = 0;
+  for (const UnitKey& k : keys) {
+    const double e = std::exp(-decay * k.tau), c = std::cos(wd * k.tau), s = std::sin(wd * k.tau);
+    A(r, 0) = e * c;
+    A(r, 1) = e * s;
+    if (o.anchor_free) A(r, 2) = 1;
+    b.row(r) = (o.anchor_free ? k.y : Eigen::Vector3d(k.y - offset)).transpose();
+    ++r;
+    if (k.has_velocity) {
+      A(r, 0) = e * (-decay * c - wd * s);
+      A(r, 1) = e * (-decay * s + wd * c);
+      if (o.anchor_free) A(r, 2) = 0;
+      b.row(r) = k.v.transpose();
+      ++r;
+    }
+  }
+  const Eigen::MatrixXd x = A.colPivHouseholderQr().solve(b);
+  return (A * x - b).squaredNorm();
+}
+
+SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& o) {
+  SpringEstimate est;
+  est.omega2 = o.fallback_omega2;
+  est.gamma = o.gamma;
+  const int unknowns = o.anchor_free ? 3 : 2;
+  const int rows = equations(keys);
+  if (rows <= unknowns) return est;
+  est.identifiable = true;
+
+  // Above the keys' Nyquist rate any frequency aliases onto a slower one that fits as well.
+  double min_gap = 1;
+  for (std::size_t i = 1; i < keys.size(); ++i) min_gap = std::min(min_gap, keys[i].tau - keys[i - 1].tau);
+  const bool velocities = rows > static_cast<int>(keys.size());
+  const double max_omega = std::max(2 * kMinOmega, (velocities ? 2 : 1) * M_PI / min_gap);
+
+  const double fixed_zeta = o.gamma > 0 ? -1 : 0;  // -1: derive from gamma per omega
+  auto zeta_of = [&](double omega) { return fixed_zeta < 0 ? std::min(0.99, o.gamma / (2 * omega)) : 0.0; };
+  double best = INFINITY, best_omega = kMinOmega, best_zeta = 0;
+  const double step = std::log(max_omega / kMinOmega) / (kOmegaSamples - 1);
+  for (int i = 0; i < kOmegaSamples; ++i) {
+    const double omega = kMinOmega * std::exp(step * i);
+    if (o.scan_damping) {
+      for (double zeta : kZetaGrid) {
+        const double r = spring_fit_residual(keys, o, omega, zeta);
+        if (r < best) best = r, best_omega = omega, best_zeta = zeta;
+      }
+    } else {
+      const double zeta = zeta_of(omega);
+      const double r = spring_fit_residual(keys, o, omega, zeta);
+      if (r < best) best = r, best_omega = omega, best_zeta = zeta;
+    }
+  }
+  // Refine on the log scale around the best sample, then zeta, alternately.
+  for (int round = 0; round < kRefineRounds; ++round) {
+    const double lw = std::log(best_omega);
+    const double lo = lw - step, hi = lw + step;
+    const double zeta_now = best_zeta;
+    best_omega = std::exp(golden(
+        [&](double l) {
+          const double w = std::exp(l);
+          return spring_fit_residual(keys, o, w, o.scan_damping ? zeta_now : zeta_of(w));
+        },
+        lo, hi));
+    if (o.scan_damping) best_zeta = golden([&](double z) { return spring_fit_residual(keys, o, best_omega, z); }, 0, 0.99);
+    else best_zeta = zeta_of(best_omega);
+    if (!o.scan_damping) break;
+  }
+  best = spring_fit_residual(keys, o, best_omega, best_zeta);
+  est.omega2 = best_omega * best_omega;
+  est.gamma = 2 * best_zeta * best_omega;
+  est.rms = std::sqrt(best / rows);
+  return est;
+}
+
+}  // namespace pinnbake::fit

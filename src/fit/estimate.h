@@ -1,0 +1,38 @@
+// A cheap classical estimate of the spring's frequency (and damping) from the keys, to start a learnable
+// stiffness in the right basin: for each trial (omega, zeta) the keys are fitted by linear least squares
+// with the analytic solution about the anchor,
+//     y(tau) = c + e^{-zeta omega tau} (A cos(omega_d tau) + B sin(omega_d tau)),  omega_d = omega sqrt(1 - zeta^2)
+// (c = anchor + g / omega^2, or free per axis when the anchor is learned), position and velocity keys both
+// giving equations; the trial with the smallest residual wins after a log scan of omega (and a grid of zeta)
+// and a golden-section refinement. All in the unit problem (fit/problem.h).
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "fit/problem.h"
+
+namespace pinnbake::fit {
+
+struct SpringEstimate {
+  bool identifiable = false;  // false: fewer equations than unknowns, omega2/gamma are the fallbacks given
+  double omega2 = 0;          // (omega T)^2
+  double gamma = 0;           // 2 zeta omega T
+  double rms = 0;             // RMS residual of the best trial (unit positions)
+};
+
+struct EstimateOptions {
+  Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
+  bool anchor_free = false;
+  Eigen::Vector3d gravity = Eigen::Vector3d::Zero();
+  bool scan_damping = false;
+  double gamma = 0;            // used when not scanning
+  double fallback_omega2 = 0;  // returned when not identifiable
+};
+
+SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& options);
+
+// Residual sum of squares of the least-squares fit at one trial, for tests and the scan.
+double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
+
+}  // namespace pinnbake::fit

@@ -1,0 +1,67 @@
+// Everything a fit can be told, in physical (scene) units, with the built-in defaults. These
+// initialisers are THE defaults: the CLI help, the config-file reader and the README table all read
+// them from a default-constructed FitSettings (bake/options.cpp), never from a copy.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+
+#include "nn/mlp.h"
+
+namespace pinnbake::fit {
+
+enum class KeyMode {
+  exact,  // keys hold by construction: f = g + D N (hard constraints / theory of functional connections)
+  soft,   // the thesis's penalty form: keys are a loss term and can be missed (noisy, measured data)
+};
+const char* to_string(KeyMode);
+
+enum class AnchorMode {
+  parent_origin,  // the thesis's spring anchor: the origin of the node's parent space
+  point,          // a fixed point in the parent space
+  learned,        // a learnable point, initialised at `anchor`
+};
+
+struct FitSettings {
+  KeyMode keys = KeyMode::exact;
+  int collocation = 100;  // linearly spaced points over the clip (thesis: 1, 10, 100); raised to
+                          // kCollocationPerInterval per key interval when keys are denser
+  // Loss weights (thesis section 4.1.1 best values). In exact mode w_b has nothing left to do.
+  double w_momentum = 1e-3;
+  double w_energy = 0;
+  double w_keys = 1e-1;
+
+  // Physics. Only omega^2 = k/m is identifiable from motion: the mass is kept for reporting k and energy.
+  double mass = 1;                   // kg
+  std::optional<double> stiffness;   // N/m; unset: estimated from the keys (classical least squares)
+  bool learn_stiffness = true;       // train omega (initialised from `stiffness` or the estimate)
+  double damping = 0;                // N s/m
+  bool learn_damping = false;
+  std::array<double, 3> gravity{0, 0, 0};  // m/s^2 in the parent space
+  AnchorMode anchor_mode = AnchorMode::parent_origin;
+  std::array<double, 3> anchor{0, 0, 0};   // point / initial learned anchor
+  double rest_length = 0;                  // m
+  std::optional<double> energy;            // total energy H in J; unset: from a key with position and velocity
+
+  // Network and training.
+  nn::MlpShape network{1, 16, 5, 3};
+  std::uint64_t seed = 1;
+  int adam_iterations = 0;  // measured: an Adam warm-up before L-BFGS never helped (notes/fitting-facts.md)
+  double adam_learning_rate = 1e-3;
+  int lbfgs_iterations = 2000;
+  double lbfgs_tolerance = 1e-12;  // relative loss change
+  int lbfgs_history = 20;
+
+  bool diagnostics = true;  // record the training waterfall
+};
+
+// Named constants of the fitting method.
+constexpr int kCollocationPerInterval = 8;   // fewer and the net satisfies physics only at the points
+constexpr int kMaxCollocation = 1024;        // beyond this the keys alone define the curve
+constexpr int kDenseKeyIntervals = kMaxCollocation / kCollocationPerInterval;
+constexpr int kDiagnosticColumns = 128;      // waterfall time grid
+constexpr int kDiagnosticRows = 64;          // waterfall rows (log-spaced iterations)
+constexpr double kMaxOmegaT = 1e4;           // |omega T| beyond this is a diverged stiffness
+
+}  // namespace pinnbake::fit
