@@ -11,7 +11,8 @@ namespace pinnbake::nn {
 
 // Returns the loss at x and writes its gradient (grad is pre-sized; the objective overwrites it).
 using Objective = std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd& grad)>;
-// Called after every completed iteration with (iteration index from 0, loss); return false to stop.
+// Called after every completed iteration with (iteration index from 0, loss); x already holds the new
+// iterate when it runs (the fit records diagnostics from it). Return false to stop.
 using IterationCallback = std::function<bool(int iteration, double loss)>;
 
 struct AdamOptions {

@@ -1,0 +1,615 @@
+#include "gltf/write.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+#include <system_error>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace pinnbake::gltf {
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// The Khronos validator's unit-length threshold for rotation outputs: a replacement quaternion further
+// from unit length than this would make the written file invalid.
+constexpr double kUnitQuaternionTolerance = 5e-4;
+// Views start on a multiple of this many bytes (the largest glTF component size).
+constexpr std::size_t kViewAlignment = 4;
+
+// Extensions whose JSON holds accessor or bufferView indices this writer does not renumber: a file
+// using them would come out silently corrupted after accessors are dropped.
+const char* const kUnsupportedExtensions[] = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                                              "KHR_meshopt_compression", "EXT_structural_metadata",
+                                              "EXT_feature_metadata"};
+
+[[noreturn]] void bad(const std::string& file, const std::string& object, const std::string& reason) {
+  fail(Exit::bad_input, file + ": " + object + ": " + reason);
+}
+
+int expected_components(const tinygltf::Model& m, const tinygltf::AnimationSampler& s, Path path) {
+  switch (path) {
+    case Path::translation:
+    case Path::scale: return 3;
+    case Path::rotation: return 4;
+    case Path::weights: break;
+  }
+  // Weights: as many per key as the original sampler carries (the target mesh's morph target count).
+  if (s.input < 0 || s.output < 0 || s.input >= static_cast<int>(m.accessors.size()) ||
+      s.output >= static_cast<int>(m.accessors.size()))
+    return -1;
+  const std::size_t keys = m.accessors[s.input].count * (s.interpolation == "CUBICSPLINE" ? 3 : 1);
+  return keys == 0 ? -1 : static_cast<int>(m.accessors[s.output].count / keys);
+}
+
+bool parse_path(const std::string& s, Path& p) {
+  for (Path c : {Path::translation, Path::rotation, Path::scale, Path::weights})
+    if (s == to_string(c)) return p = c, true;
+  return false;
+}
+
+void check_numbers(const std::string& file, const std::string& where, const char* what, const std::vector<double>& v) {
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    // A finite double past FLT_MAX becomes inf in the float32 accessor.
+    if (!std::isfinite(v[i]) || std::abs(v[i]) > std::numeric_limits<float>::max())
+      bad(file, where, std::string(what) + "[" + std::to_string(i) + "] is not a finite float32 number");
+  }
+}
+
+void check_replacements(const Asset& in, const std::vector<Track>& reps) {
+  const auto& m = in.model;
+  std::set<std::pair<int, int>> seen;
+  for (const Track& t : reps) {
+    const std::string where = t.where();
+    if (t.animation < 0 || t.animation >= static_cast<int>(m.animations.size()))
+      bad(in.path, where, "replacement names no animation");
+    const auto& anim = m.animations[t.animation];
+    if (t.channel < 0 || t.channel >= static_cast<int>(anim.channels.size()))
+      bad(in.path, where, "replacement names no channel");
+    if (!seen.insert({t.animation, t.channel}).second) bad(in.path, where, "replaced twice");
+    const auto& ch = anim.channels[t.channel];
+    if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
+      bad(in.path, where + ".sampler", "unresolved reference");
+    Path path{};
+    if (!parse_path(ch.target_path, path)) bad(in.path, where + ".target.path", "unsupported path '" + ch.target_path + "'");
+    if (path != t.path)
+      bad(in.path, where, std::string("replacement is for path ") + to_string(t.path) + ", the channel targets " +
+                              ch.target_path);
+    if (t.node >= 0 && t.node != ch.target_node)
+      bad(in.path, where, "replacement is for node " + std::to_string(t.node) + ", the channel targets node " +
+                              std::to_string(ch.target_node));
+    const int comps = expected_components(m, anim.samplers[ch.sampler], path);
+    if (comps <= 0 || t.components != comps)
+      bad(in.path, where, "replacement has " + std::to_string(t.components) + " components per key, the channel needs " +
+                              std::to_string(comps));
+    const std::size_t n = t.times.size(), want = n * static_cast<std::size_t>(comps);
+    if (n == 0) bad(in.path, where, "replacement has no keys");
+    if (t.values.size() != want)
+      bad(in.path, where, "replacement has " + std::to_string(t.values.size()) + " values for " + std::to_string(n) +
+                              " keys of " + std::to_string(comps));
+    const bool cubic = t.interpolation == Interpolation::cubic;
+    if (cubic && (t.in_tangents.size() != want || t.out_tangents.size() != want))
+      bad(in.path, where, "CUBICSPLINE replacement needs in and out tangents for every key");
+    if (!cubic && (!t.in_tangents.empty() || !t.out_tangents.empty()))
+      bad(in.path, where, std::string("tangents given for a ") + to_string(t.interpolation) + " replacement");
+    check_numbers(in.path, where, "times", t.times);
+    check_numbers(in.path, where, "values", t.values);
+    check_numbers(in.path, where, "in_tangents", t.in_tangents);
+    check_numbers(in.path, where, "out_tangents", t.out_tangents);
+    if (t.times[0] < 0) bad(in.path, where, "negative key time " + std::to_string(t.times[0]));
+    for (std::size_t i = 1; i < n; ++i) {
+      // Strictly increasing as written (float32), not only as given.
+      if (!(static_cast<float>(t.times[i]) > static_cast<float>(t.times[i - 1])))
+        bad(in.path, where, "times not strictly increasing (in float32) at key " + std::to_string(i));
+    }
+    if (path == Path::rotation) {
+      for (std::size_t k = 0; k < n; ++k) {
+        const double* q = &t.values[4 * k];
+        const double len = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+        if (std::abs(len - 1.0) > kUnitQuaternionTolerance)
+          bad(in.path, where, "rotation at key " + std::to_string(k) + " is not a unit quaternion (length " +
+                                  std::to_string(len) + ")");
+      }
+    }
+  }
+}
+
+void check_extensions(const Asset& in) {
+  const auto& m = in.model;
+  std::set<std::string> used(m.extensionsUsed.begin(), m.extensionsUsed.end());
+  used.insert(m.extensionsRequired.begin(), m.extensionsRequired.end());
+  for (std::size_t i = 0; i < m.meshes.size(); ++i)
+    for (std::size_t p = 0; p < m.meshes[i].primitives.size(); ++p)
+      for (const auto& [name, value] : m.meshes[i].primitives[p].extensions) used.insert(name);
+  for (const auto& v : m.bufferViews)
+    for (const auto& [name, value] : v.extensions) used.insert(name);
+  for (const char* ext : kUnsupportedExtensions)
+    if (used.count(ext))
+      bad(in.path, "extensionsUsed", std::string(ext) + " holds accessor/bufferView references pinnbake cannot rewrite");
+}
+
+// ---- references to accessors and bufferViews, visited in one place so marking and renumbering
+// cannot disagree.
+
+template <class F>
+void for_each_instancing_attribute(tinygltf::Node& node, F&& f) {
+  auto it = node.extensions.find("EXT_mesh_gpu_instancing");
+  if (it == node.extensions.end() || !it->second.IsObject()) return;
+  auto& obj = it->second.Get<tinygltf::Value::Object>();
+  auto attrs = obj.find("attributes");
+  if (attrs == obj.end() || !attrs->second.IsObject()) return;
+  for (auto& [name, v] : attrs->second.Get<tinygltf::Value::Object>()) {
+    if (!v.IsNumber()) continue;
+    int a = v.GetNumberAsInt();
+    f(a);
+    v = tinygltf::Value(a);
+  }
+}
+
+// f(int& accessor) for every accessor reference outside animations.
+template <class F>
+void for_each_static_accessor_ref(tinygltf::Model& m, F&& f) {
+  for (auto& mesh : m.meshes) {
+    for (auto& p : mesh.primitives) {
+      for (auto& [name, a] : p.attributes) f(a);
+      if (p.indices >= 0) f(p.indices);
+      for (auto& target : p.targets)
+        for (auto& [name, a] : target) f(a);
+    }
+  }
+  for (auto& skin : m.skins)
+    if (skin.inverseBindMatrices >= 0) f(skin.inverseBindMatrices);
+  for (auto& node : m.nodes) for_each_instancing_attribute(node, f);
+}
+
+template <class F>
+void for_each_view_ref(tinygltf::Model& m, F&& f) {
+  for (auto& a : m.accessors) {
+    if (a.bufferView >= 0) f(a.bufferView);
+    if (a.sparse.isSparse) {
+      f(a.sparse.indices.bufferView);
+      f(a.sparse.values.bufferView);
+    }
+  }
+  for (auto& img : m.images)
+    if (img.bufferView >= 0) f(img.bufferView);
+}
+
+std::vector<char> used_accessors(tinygltf::Model& m) {
+  std::vector<char> used(m.accessors.size(), 0);
+  auto mark = [&](int& a) {
+    if (a >= 0 && a < static_cast<int>(used.size())) used[a] = 1;
+  };
+  for_each_static_accessor_ref(m, mark);
+  for (auto& anim : m.animations) {
+    std::vector<char> sampler_used(anim.samplers.size(), 0);
+    for (auto& ch : anim.channels)
+      if (ch.sampler >= 0 && ch.sampler < static_cast<int>(anim.samplers.size())) sampler_used[ch.sampler] = 1;
+    for (std::size_t s = 0; s < anim.samplers.size(); ++s) {
+      if (!sampler_used[s]) continue;
+      mark(anim.samplers[s].input);
+      mark(anim.samplers[s].output);
+    }
+  }
+  return used;
+}
+
+std::vector<char> used_views(tinygltf::Model& m, const std::vector<char>& accessor_kept) {
+  std::vector<char> used(m.bufferViews.size(), 0);
+  auto mark = [&](int v) {
+    if (v >= 0 && v < static_cast<int>(used.size())) used[v] = 1;
+  };
+  for (std::size_t i = 0; i < m.accessors.size(); ++i) {
+    if (!accessor_kept[i]) continue;
+    const auto& a = m.accessors[i];
+    mark(a.bufferView);
+    if (a.sparse.isSparse) mark(a.sparse.indices.bufferView), mark(a.sparse.values.bufferView);
+  }
+  for (const auto& img : m.images) mark(img.bufferView);
+  return used;
+}
+
+// ---- new accessor data
+
+struct NewView {
+  int index;  // into the working model's bufferViews
+  std::string bytes;
+};
+
+class Builder {
+ public:
+  explicit Builder(tinygltf::Model& m) : m_(m) {}
+
+  int add_float_accessor(const std::vector<float>& f, int components) {
+    tinygltf::BufferView view;
+    view.buffer = 0;
+    view.byteLength = f.size() * sizeof(float);
+    const int vi = static_cast<int>(m_.bufferViews.size());
+    m_.bufferViews.push_back(view);
+    NewView nv{vi, std::string(f.size() * sizeof(float), '\0')};
+    std::memcpy(nv.bytes.data(), f.data(), nv.bytes.size());  // glTF and every supported host are little-endian
+    new_views_.push_back(std::move(nv));
+
+    tinygltf::Accessor a;
+    a.bufferView = vi;
+    a.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+    a.count = f.size() / components;
+    a.type = components == 1   ? TINYGLTF_TYPE_SCALAR
+             : components == 2 ? TINYGLTF_TYPE_VEC2
+             : components == 3 ? TINYGLTF_TYPE_VEC3
+                               : TINYGLTF_TYPE_VEC4;
+    // min/max of the stored float32 values: the validator compares them exactly.
+    a.minValues.assign(components, std::numeric_limits<double>::infinity());
+    a.maxValues.assign(components, -std::numeric_limits<double>::infinity());
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      const std::size_t c = i % components;
+      a.minValues[c] = std::min(a.minValues[c], static_cast<double>(f[i]));
+      a.maxValues[c] = std::max(a.maxValues[c], static_cast<double>(f[i]));
+    }
+    m_.accessors.push_back(a);
+    return static_cast<int>(m_.accessors.size()) - 1;
+  }
+
+  const std::vector<NewView>& new_views() const { return new_views_; }
+
+ private:
+  tinygltf::Model& m_;
+  std::vector<NewView> new_views_;
+};
+
+std::vector<float> to_float(const std::vector<double>& v) {
+  std::vector<float> f(v.size());
+  std::transform(v.begin(), v.end(), f.begin(), [](double x) { return static_cast<float>(x); });
+  return f;
+}
+
+// Weights tracks keep a SCALAR layout whatever the target count; others use VECn.
+int accessor_components(const Track& t) { return t.path == Path::weights ? 1 : t.components; }
+
+int output_accessor(Builder& b, const Track& t) {
+  if (t.interpolation != Interpolation::cubic) return b.add_float_accessor(to_float(t.values), accessor_components(t));
+  std::vector<float> f;
+  f.reserve(3 * t.values.size());
+  const std::size_t c = static_cast<std::size_t>(t.components);
+  for (std::size_t k = 0; k < t.times.size(); ++k) {
+    for (const auto* src : {&t.in_tangents, &t.values, &t.out_tangents})
+      for (std::size_t i = 0; i < c; ++i) f.push_back(static_cast<float>((*src)[k * c + i]));
+  }
+  return b.add_float_accessor(f, accessor_components(t));
+}
+
+// Applies the replacements of one animation to `anim` (the original or its keep_original copy).
+void apply(Builder& b, tinygltf::Animation& anim, const std::vector<const Track*>& reps) {
+  std::vector<std::pair<const std::vector<double>*, int>> inputs;  // shared time accessors
+  for (const Track* t : reps) {
+    int input = -1;
+    for (const auto& [times, acc] : inputs)
+      if (*times == t->times) input = acc;
+    if (input < 0) {
+      input = b.add_float_accessor(to_float(t->times), 1);
+      inputs.push_back({&t->times, input});
+    }
+    tinygltf::AnimationSampler s;
+    s.input = input;
+    s.output = output_accessor(b, *t);
+    s.interpolation = to_string(t->interpolation);
+    auto& ch = anim.channels[t->channel];
+    int users = 0;
+    for (const auto& other : anim.channels) users += other.sampler == ch.sampler;
+    if (users == 1) {
+      // The sampler's own extras/extensions describe the curve, which is gone; start clean.
+      anim.samplers[ch.sampler] = s;
+    } else {
+      anim.samplers.push_back(s);
+      ch.sampler = static_cast<int>(anim.samplers.size()) - 1;
+    }
+  }
+}
+
+// Drops samplers no channel uses, except those already unused in the input (they are not ours to drop).
+void drop_unused_samplers(tinygltf::Animation& anim, const std::vector<char>& droppable) {
+  std::vector<char> used(anim.samplers.size(), 0);
+  for (const auto& ch : anim.channels)
+    if (ch.sampler >= 0 && ch.sampler < static_cast<int>(used.size())) used[ch.sampler] = 1;
+  std::vector<int> map(anim.samplers.size(), -1);
+  std::vector<tinygltf::AnimationSampler> kept;
+  for (std::size_t s = 0; s < anim.samplers.size(); ++s) {
+    const bool may_drop = s >= droppable.size() || droppable[s];
+    if (used[s] || !may_drop) {
+      map[s] = static_cast<int>(kept.size());
+      kept.push_back(std::move(anim.samplers[s]));
+    }
+  }
+  anim.samplers = std::move(kept);
+  for (auto& ch : anim.channels)
+    if (ch.sampler >= 0 && ch.sampler < static_cast<int>(map.size())) ch.sampler = map[ch.sampler];
+}
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+
+std::string percent_encode(const std::string& s) {
+  static const char* hex = "0123456789ABCDEF";
+  std::string r;
+  for (unsigned char c : s) {
+    if (std::isalnum(c) || c == '-' || c == '.' || c == '_' || c == '~') {
+      r += static_cast<char>(c);
+    } else {
+      r += '%', r += hex[c >> 4], r += hex[c & 15];
+    }
+  }
+  return r;
+}
+
+std::string percent_decode(const std::string& s) {
+  auto digit = [](char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+  };
+  std::string r;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (s[i] == '%' && i + 2 < s.size() && digit(s[i + 1]) >= 0 && digit(s[i + 2]) >= 0) {
+      r += static_cast<char>(digit(s[i + 1]) << 4 | digit(s[i + 2]));
+      i += 2;
+    } else {
+      r += s[i];
+    }
+  }
+  return r;
+}
+
+std::string base64(const std::vector<unsigned char>& in) {
+  static const char* a = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((in.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < in.size(); i += 3) {
+    const unsigned v = unsigned{in[i]} << 16 | unsigned{in[i + 1]} << 8 | in[i + 2];
+    out += a[v >> 18 & 63], out += a[v >> 12 & 63], out += a[v >> 6 & 63], out += a[v & 63];
+  }
+  if (i + 1 == in.size()) {
+    const unsigned v = unsigned{in[i]} << 16;
+    out += a[v >> 18 & 63], out += a[v >> 12 & 63], out += "==";
+  } else if (i + 2 == in.size()) {
+    const unsigned v = unsigned{in[i]} << 16 | unsigned{in[i + 1]} << 8;
+    out += a[v >> 18 & 63], out += a[v >> 12 & 63], out += a[v >> 6 & 63], out += '=';
+  }
+  return out;
+}
+
+bool is_data_uri(const std::string& uri) { return uri.rfind("data:", 0) == 0; }
+
+// tinygltf drops images it cannot re-encode from pixels (pinnbake never decodes them); this writer
+// keeps each image exactly as the input referenced it.
+bool keep_image_uri(const std::string*, const std::string*, const tinygltf::Image* image, bool, std::string* out_uri,
+                    void*) {
+  *out_uri = image->uri;
+  return true;
+}
+
+// Canonical form for "is this the same file" checks on paths that may not exist yet.
+fs::path canonical_or_self(const fs::path& p) {
+  std::error_code ec;
+  fs::path c = fs::weakly_canonical(fs::absolute(p, ec), ec);
+  return ec ? p : c;
+}
+
+bool same_file(const fs::path& a, const fs::path& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec)) return true;
+  return canonical_or_self(a) == canonical_or_self(b);
+}
+
+}  // namespace
+
+std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
+                               const WriteOptions& options) {
+  const fs::path out(out_path);
+  const std::string ext = lower(out.extension().string());
+  if (ext != ".glb" && ext != ".gltf")
+    fail(Exit::usage, out_path + ": the output must end in .gltf or .glb");
+  const bool binary = ext == ".glb";
+  const bool embed = options.embed && !binary;
+
+  check_extensions(in);
+  check_replacements(in, replacements);
+
+  // ---- the files read and the files to write: never one for the other.
+  const fs::path in_dir = in.dir.empty() ? fs::path(".") : fs::path(in.dir);
+  const fs::path out_dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  std::vector<fs::path> inputs{fs::path(in.path)};
+  for (const auto& b : in.model.buffers)
+    if (!b.uri.empty() && !is_data_uri(b.uri)) inputs.push_back(in_dir / percent_decode(b.uri));
+  const bool copy_images = !same_file(in_dir, out_dir);
+  std::vector<std::pair<fs::path, fs::path>> image_copies;  // from, to
+  std::set<std::string> image_targets;
+  for (std::size_t i = 0; i < in.model.images.size(); ++i) {
+    const auto& uri = in.model.images[i].uri;
+    if (uri.empty() || is_data_uri(uri)) continue;
+    const fs::path rel = fs::path(percent_decode(uri)).lexically_normal();
+    inputs.push_back(in_dir / rel);
+    if (!copy_images || !image_targets.insert(rel.string()).second) continue;
+    std::error_code ec;
+    if (!fs::is_regular_file(in_dir / rel, ec))
+      bad(in.path, "images[" + std::to_string(i) + "].uri", "file not found: " + (in_dir / rel).string());
+    image_copies.push_back({in_dir / rel, out_dir / rel});
+  }
+  const std::string bin_name = out.stem().string() + ".bin";
+  const fs::path bin_path = out_dir / bin_name;
+  const bool separate_bin = !binary && !embed;
+  for (const auto& p : inputs) {
+    if (same_file(p, out)) fail(Exit::bad_input, out_path + ": refusing to overwrite the input file " + p.string());
+    if (separate_bin && same_file(p, bin_path))
+      fail(Exit::bad_input, bin_path.string() + ": refusing to overwrite the input file " + p.string());
+  }
+  for (const auto& [from, to] : image_copies)
+    if (same_file(to, out) || (separate_bin && same_file(to, bin_path)))
+      fail(Exit::bad_input, to.string() + ": an image of the input would overwrite the output");
+
+  // ---- the new model
+  tinygltf::Model m = in.model;
+  const tinygltf::Model& orig = in.model;
+  // Usage in the input, measured on the untouched copy.
+  const std::vector<char> orig_accessor_used = used_accessors(m);
+  const std::vector<char> orig_view_used = used_views(m, std::vector<char>(m.accessors.size(), 1));
+  const std::size_t orig_accessors = m.accessors.size(), orig_views = m.bufferViews.size();
+
+  std::map<int, std::vector<const Track*>> by_animation;
+  for (const Track& t : replacements) by_animation[t.animation].push_back(&t);
+
+  std::vector<std::vector<char>> droppable_samplers(m.animations.size());
+  for (std::size_t a = 0; a < m.animations.size(); ++a) {
+    const auto& anim = m.animations[a];
+    droppable_samplers[a].assign(anim.samplers.size(), 0);
+    for (const auto& ch : anim.channels)
+      if (ch.sampler >= 0 && ch.sampler < static_cast<int>(anim.samplers.size())) droppable_samplers[a][ch.sampler] = 1;
+  }
+
+  Builder builder(m);
+  for (const auto& [a, reps] : by_animation) {
+    if (options.keep_original) {
+      tinygltf::Animation copy = m.animations[a];
+      copy.name = (copy.name.empty() ? "animation " + std::to_string(a) : copy.name) + " (pinnbake)";
+      apply(builder, copy, reps);
+      // In the copy every sampler is ours: whatever no channel uses goes.
+      drop_unused_samplers(copy, {});
+      m.animations.push_back(std::move(copy));
+    } else {
+      apply(builder, m.animations[a], reps);
+      drop_unused_samplers(m.animations[a], droppable_samplers[a]);
+    }
+  }
+
+  // ---- drop accessors and views that lost their last user, renumber the rest
+  const std::vector<char> now_used = used_accessors(m);
+  std::vector<char> keep_accessor(m.accessors.size(), 1);
+  for (std::size_t i = 0; i < orig_accessors; ++i)
+    if (orig_accessor_used[i] && !now_used[i]) keep_accessor[i] = 0;
+  std::vector<int> accessor_map(m.accessors.size(), -1);
+  {
+    std::vector<tinygltf::Accessor> kept;
+    for (std::size_t i = 0; i < m.accessors.size(); ++i) {
+      if (!keep_accessor[i]) continue;
+      accessor_map[i] = static_cast<int>(kept.size());
+      kept.push_back(std::move(m.accessors[i]));
+    }
+    const std::vector<char> views_now = used_views(m, keep_accessor);
+    m.accessors = std::move(kept);
+    auto remap = [&](int& a) {
+      if (a >= 0 && a < static_cast<int>(accessor_map.size())) a = accessor_map[a];
+    };
+    for_each_static_accessor_ref(m, remap);
+    for (auto& anim : m.animations)
+      for (auto& s : anim.samplers) remap(s.input), remap(s.output);
+
+    std::vector<int> view_map(m.bufferViews.size(), -1);
+    std::vector<std::pair<const tinygltf::BufferView*, const std::string*>> sources;  // new view order
+    std::vector<tinygltf::BufferView> kept_views;
+    std::map<int, const std::string*> new_bytes;
+    for (const auto& nv : builder.new_views()) new_bytes[nv.index] = &nv.bytes;
+    for (std::size_t v = 0; v < m.bufferViews.size(); ++v) {
+      if (v < orig_views && orig_view_used[v] && !views_now[v]) continue;
+      view_map[v] = static_cast<int>(kept_views.size());
+      kept_views.push_back(m.bufferViews[v]);
+      sources.push_back({v < orig_views ? &orig.bufferViews[v] : nullptr, v < orig_views ? nullptr : new_bytes.at(v)});
+    }
+    for_each_view_ref(m, [&](int& v) {
+      if (v >= 0 && v < static_cast<int>(view_map.size())) v = view_map[v];
+    });
+
+    // ---- one buffer: the kept views in their original order, then the new ones
+    std::vector<unsigned char> bytes;
+    for (std::size_t k = 0; k < kept_views.size(); ++k) {
+      auto& view = kept_views[k];
+      const unsigned char* src = nullptr;
+      std::size_t len = 0;
+      // Keep each view's offset modulo the alignment, so accessor offsets that were aligned through
+      // the view offset stay aligned.
+      std::size_t phase = 0;
+      if (sources[k].first) {
+        const auto& ov = *sources[k].first;
+        if (ov.buffer < 0 || ov.buffer >= static_cast<int>(in.model.buffers.size()))
+          bad(in.path, "bufferViews[" + std::to_string(&ov - orig.bufferViews.data()) + "].buffer", "unresolved reference");
+        const auto& data = in.model.buffers[ov.buffer].data;
+        if (ov.byteOffset > data.size() || ov.byteLength > data.size() - ov.byteOffset)
+          bad(in.path, "bufferViews[" + std::to_string(&ov - orig.bufferViews.data()) + "]", "runs past its buffer");
+        src = data.data() + ov.byteOffset;
+        len = ov.byteLength;
+        phase = ov.byteOffset % kViewAlignment;
+      } else {
+        src = reinterpret_cast<const unsigned char*>(sources[k].second->data());
+        len = sources[k].second->size();
+      }
+      while (bytes.size() % kViewAlignment != phase) bytes.push_back(0);
+      view.buffer = 0;
+      view.byteOffset = bytes.size();
+      view.byteLength = len;
+      bytes.insert(bytes.end(), src, src + len);
+    }
+    while (bytes.size() % kViewAlignment) bytes.push_back(0);
+    m.bufferViews = std::move(kept_views);
+
+    tinygltf::Buffer buffer;
+    if (!in.model.buffers.empty()) {
+      buffer.name = in.model.buffers[0].name;
+      buffer.extras = in.model.buffers[0].extras;
+      buffer.extensions = in.model.buffers[0].extensions;
+    }
+    buffer.data = std::move(bytes);
+    m.buffers.clear();
+    if (!buffer.data.empty()) m.buffers.push_back(std::move(buffer));
+  }
+
+  // ---- serialize in memory
+  std::vector<unsigned char> text_buffer_bytes;
+  if (!binary && !m.buffers.empty()) text_buffer_bytes = std::move(m.buffers[0].data);  // its uri is set below
+  tinygltf::TinyGLTF writer;
+  writer.SetImageWriter(&keep_image_uri, nullptr);
+  std::ostringstream stream;
+  if (!writer.WriteGltfSceneToStream(&m, stream, !binary, binary))
+    fail(Exit::internal, out_path + ": tinygltf could not serialize the asset");
+  std::string main_bytes = stream.str();
+  if (!binary && !m.buffers.empty()) {
+    json j = json::parse(main_bytes);
+    auto& b = j["buffers"][0];
+    b["byteLength"] = text_buffer_bytes.size();
+    b["uri"] = embed ? "data:application/octet-stream;base64," + base64(text_buffer_bytes) : percent_encode(bin_name);
+    main_bytes = j.dump(2) + "\n";
+  }
+
+  // ---- write: images and .bin first, the main file last, so a reader never sees a main file whose
+  // resources are missing.
+  std::vector<std::string> written{out_path};
+  for (const auto& [from, to] : image_copies) {
+    if (same_file(from, to)) continue;
+    std::error_code ec;
+    fs::create_directories(to.parent_path(), ec);
+    if (ec) fail(Exit::io, to.string() + ": cannot create folder: " + ec.message());
+    write_file_atomic(to.string(), read_file(from.string()));
+    written.push_back(to.string());
+  }
+  if (separate_bin && !m.buffers.empty()) {
+    write_file_atomic(bin_path.string(),
+                      std::string_view(reinterpret_cast<const char*>(text_buffer_bytes.data()), text_buffer_bytes.size()));
+    written.push_back(bin_path.string());
+  }
+  write_file_atomic(out_path, main_bytes);
+  return written;
+}
+
+}  // namespace pinnbake::gltf

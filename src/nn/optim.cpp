@@ -1,0 +1,329 @@
+// GCC 12's AVX-512 intrinsics trip -Wmaybe-uninitialized on their own `__Y = __Y` idiom once Eigen's
+// kernels are inlined (GCC bug 105593, fixed in 12.3); the pragma must precede the first Eigen include.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+#include "nn/optim.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace pinnbake::nn {
+
+namespace {
+
+// Strong-Wolfe constants (Nocedal & Wright, p. 142): sufficient decrease and curvature.
+constexpr double kC1 = 1e-4;
+constexpr double kC2 = 0.9;
+// A curvature pair is kept only if s'y > kMinCurvature * y'y: the gamma = s'y/y'y scaling it feeds must not
+// collapse to round-off (strong Wolfe gives s'y > 0 in exact arithmetic).
+constexpr double kMinCurvature = std::numeric_limits<double>::epsilon();
+// Interpolated trial steps keep this fraction of the bracket away from its ends (else bisect), so the
+// bracket shrinks geometrically.
+constexpr double kBracketMargin = 0.1;
+// Extrapolation while the loss still falls: the next step lies this many previous increments ahead.
+constexpr double kExtrapolateMin = 1.1;
+constexpr double kExtrapolateMax = 4.0;
+// A non-finite trial point halves the step back toward the last finite one.
+constexpr double kBacktrack = 0.5;
+// A bracket narrower than this many ulps of the step is exhausted.
+constexpr double kMinBracket = 1e-14;
+
+bool finite(double f, const Eigen::VectorXd& g) { return std::isfinite(f) && g.allFinite(); }
+
+struct Trial {
+  double a = 0, f = 0, d = 0;  // step, loss, directional derivative
+  bool ok = true;              // finite loss and gradient
+};
+
+// Minimiser of the cubic through (a1, f1, d1), (a2, f2, d2) (N&W eq. 3.59); NaN if there is none.
+double cubic_min(const Trial& p, const Trial& q) {
+  const double d1 = p.d + q.d - 3 * (p.f - q.f) / (p.a - q.a);
+  const double disc = d1 * d1 - p.d * q.d;
+  if (!(disc >= 0)) return std::numeric_limits<double>::quiet_NaN();
+  const double d2 = std::copysign(std::sqrt(disc), q.a - p.a);
+  return q.a - (q.a - p.a) * (q.d + d2 - d1) / (q.d - p.d + 2 * d2);
+}
+
+// Minimiser of the quadratic through (a1, f1) with slope d1 and (a2, f2); NaN if it opens downward.
+double quadratic_min(const Trial& p, const Trial& q) {
+  const double h = q.a - p.a;
+  const double curv = q.f - p.f - p.d * h;
+  if (!(curv > 0)) return std::numeric_limits<double>::quiet_NaN();
+  return p.a - p.d * h * h / (2 * curv);
+}
+
+enum class SearchStatus { wolfe, decrease_only, failed, non_finite };
+
+// Strong-Wolfe line search (N&W algorithms 3.5 and 3.6) along d from (x, f0, dphi0 < 0). On success
+// x_out/f_out/g_out hold the accepted point.
+class LineSearch {
+ public:
+  LineSearch(const Objective& fun, const Eigen::VectorXd& x, double f0, const Eigen::VectorXd& d, double dphi0,
+             int max_evals, int& evaluations)
+      : fun_(fun), x_(x), f0_(f0), d_(d), dphi0_(dphi0), max_evals_(max_evals), evaluations_(evaluations),
+        xt_(x.size()), gt_(x.size()) {}
+
+  SearchStatus run(double a0, Eigen::VectorXd& x_out, double& f_out, Eigen::VectorXd& g_out) {
+    x_lo_ = &x_out;
+    g_lo_ = &g_out;
+    Trial prev{0, f0_, dphi0_, true};
+    double a = a0;
+    double a_bad = std::numeric_limits<double>::infinity();  // smallest step known to be non-finite
+    while (used_ < max_evals_) {
+      const Trial cur = eval(a);
+      if (!cur.ok) {
+        a_bad = a;
+        a = prev.a + kBacktrack * (a - prev.a);
+        if (a - prev.a <= kMinBracket * a) break;
+        continue;
+      }
+      if (cur.f > f0_ + kC1 * cur.a * dphi0_ || (prev.a > 0 && cur.f >= prev.f)) return zoom(prev, cur, f_out);
+      if (std::abs(cur.d) <= -kC2 * dphi0_) return accept(cur, f_out);
+      keep_lo(cur);
+      if (cur.d >= 0) return zoom(cur, prev, f_out);
+      const double lo = cur.a + kExtrapolateMin * (cur.a - prev.a), hi = cur.a + kExtrapolateMax * (cur.a - prev.a);
+      double next = cubic_min(prev, cur);
+      next = std::isfinite(next) ? std::clamp(next, lo, hi) : hi;
+      if (next >= a_bad) next = cur.a + kBacktrack * (a_bad - cur.a);
+      prev = cur;
+      a = next;
+    }
+    return give_up(prev, f_out);
+  }
+
+ private:
+  Trial eval(double a) {
+    xt_ = x_ + a * d_;
+    Trial t;
+    t.a = a;
+    t.f = fun_(xt_, gt_);
+    ++evaluations_;
+    ++used_;
+    t.ok = finite(t.f, gt_);
+    if (t.ok) {
+      t.d = gt_.dot(d_);
+      any_finite_ = true;
+    }
+    return t;
+  }
+
+  // The last evaluated point becomes the best point of the bracket.
+  void keep_lo(const Trial& t) {
+    x_lo_->swap(xt_);
+    g_lo_->swap(gt_);
+    lo_f_ = t.f;
+    have_lo_ = true;
+  }
+
+  SearchStatus accept(const Trial& t, double& f_out) {
+    keep_lo(t);
+    f_out = t.f;
+    return SearchStatus::wolfe;
+  }
+
+  SearchStatus give_up(const Trial& lo, double& f_out) {
+    if (have_lo_ && lo.a > 0) {
+      f_out = lo_f_;
+      return SearchStatus::decrease_only;
+    }
+    return any_finite_ ? SearchStatus::failed : SearchStatus::non_finite;
+  }
+
+  // lo: lowest point so far satisfying sufficient decrease (its x/g are in x_lo_/g_lo_ when lo.a > 0);
+  // hi: the other end of a bracket holding a strong-Wolfe step.
+  SearchStatus zoom(Trial lo, Trial hi, double& f_out) {
+    while (used_ < max_evals_) {
+      const double left = std::min(lo.a, hi.a), right = std::max(lo.a, hi.a), width = right - left;
+      if (width <= kMinBracket * right) break;
+      double a = std::numeric_limits<double>::quiet_NaN();
+      if (hi.ok) {
+        a = cubic_min(lo, hi);
+        if (!(a >= left + kBracketMargin * width && a <= right - kBracketMargin * width)) a = quadratic_min(lo, hi);
+      }
+      if (!(a >= left + kBracketMargin * width && a <= right - kBracketMargin * width)) a = 0.5 * (left + right);
+      const Trial t = eval(a);
+      if (!t.ok || t.f > f0_ + kC1 * t.a * dphi0_ || t.f >= lo.f) {
+        hi = t;
+        continue;
+      }
+      if (std::abs(t.d) <= -kC2 * dphi0_) return accept(t, f_out);
+      if (t.d * (hi.a - lo.a) >= 0) hi = lo;
+      lo = t;
+      keep_lo(t);
+    }
+    return give_up(lo, f_out);
+  }
+
+  const Objective& fun_;
+  const Eigen::VectorXd& x_;
+  const double f0_;
+  const Eigen::VectorXd& d_;
+  const double dphi0_;
+  const int max_evals_;
+  int& evaluations_;
+  int used_ = 0;
+  bool any_finite_ = false;
+  bool have_lo_ = false;
+  double lo_f_ = 0;
+  Eigen::VectorXd xt_, gt_;
+  Eigen::VectorXd* x_lo_ = nullptr;
+  Eigen::VectorXd* g_lo_ = nullptr;
+};
+
+}  // namespace
+
+const char* to_string(StopReason r) {
+  switch (r) {
+    case StopReason::iterations: return "iterations";
+    case StopReason::converged_loss: return "converged_loss";
+    case StopReason::converged_gradient: return "converged_gradient";
+    case StopReason::line_search: return "line_search";
+    case StopReason::non_finite: return "non_finite";
+    case StopReason::callback: return "callback";
+  }
+  return "unknown";
+}
+
+OptimResult adam(const Objective& f, Eigen::VectorXd& x, const AdamOptions& o, const IterationCallback& callback) {
+  OptimResult r;
+  const Eigen::Index n = x.size();
+  Eigen::VectorXd g(n), m = Eigen::VectorXd::Zero(n), v = Eigen::VectorXd::Zero(n), best = x;
+  double best_loss = std::numeric_limits<double>::infinity();
+  bool have_best = false;
+  double b1t = 1, b2t = 1;  // beta^t for the bias corrections
+  auto fail_non_finite = [&](double loss) {
+    if (have_best) x = best;
+    r.loss = have_best ? best_loss : loss;
+    r.reason = StopReason::non_finite;
+    return r;
+  };
+  for (int it = 0; it < o.iterations; ++it) {
+    const double loss = f(x, g);
+    ++r.evaluations;
+    if (!finite(loss, g)) return fail_non_finite(loss);
+    if (loss < best_loss) {
+      best_loss = loss;
+      best = x;
+      have_best = true;
+    }
+    b1t *= o.beta1;
+    b2t *= o.beta2;
+    m = o.beta1 * m + (1 - o.beta1) * g;
+    v = o.beta2 * v + (1 - o.beta2) * g.cwiseAbs2();
+    x.array() -= o.learning_rate * (m.array() / (1 - b1t)) / ((v.array() / (1 - b2t)).sqrt() + o.epsilon);
+    r.iterations = it + 1;
+    r.loss = loss;
+    if (callback && !callback(it, loss)) {
+      r.reason = StopReason::callback;
+      break;
+    }
+  }
+  // One more evaluation so the reported loss is that of the returned x.
+  const double loss = f(x, g);
+  ++r.evaluations;
+  if (!finite(loss, g)) return fail_non_finite(loss);
+  r.loss = loss;
+  return r;
+}
+
+OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& o, const IterationCallback& callback) {
+  OptimResult r;
+  const Eigen::Index n = x.size();
+  Eigen::VectorXd g(n);
+  double f = fun(x, g);
+  r.evaluations = 1;
+  r.loss = f;
+  if (!finite(f, g)) {
+    r.reason = StopReason::non_finite;
+    return r;
+  }
+  if (g.lpNorm<Eigen::Infinity>() <= o.gradient_tolerance) {
+    r.reason = StopReason::converged_gradient;
+    return r;
+  }
+
+  const int m = std::max(1, o.history);
+  Eigen::MatrixXd S(n, m), Y(n, m);
+  std::vector<double> rho(m), alpha(m);
+  int count = 0, newest = -1;  // stored pairs; column of the newest
+  Eigen::VectorXd d(n), x_new(n), g_new(n);
+  int quiet = 0;
+  r.reason = StopReason::iterations;
+
+  for (int k = 0; k < o.max_iterations; ++k) {
+    SearchStatus status = SearchStatus::failed;
+    double f_new = f;
+    for (bool retried = false;; retried = true) {
+      double a0 = 1;
+      if (count == 0) {
+        d = -g;
+        a0 = 1 / g.norm();
+      } else {
+        // Two-loop recursion, H0 = gamma I with gamma = s'y / y'y of the newest pair.
+        d = g;
+        for (int j = 0, c = newest; j < count; ++j, c = (c + m - 1) % m) {
+          alpha[c] = rho[c] * S.col(c).dot(d);
+          d -= alpha[c] * Y.col(c);
+        }
+        d *= S.col(newest).dot(Y.col(newest)) / Y.col(newest).squaredNorm();
+        for (int j = 0, c = (newest + m - count + 1) % m; j < count; ++j, c = (c + 1) % m) {
+          const double beta = rho[c] * Y.col(c).dot(d);
+          d += (alpha[c] - beta) * S.col(c);
+        }
+        d = -d;
+      }
+      double dphi0 = g.dot(d);
+      if (!(dphi0 < 0)) {  // round-off in the history: start over from steepest descent
+        count = 0;
+        d = -g;
+        dphi0 = -g.squaredNorm();
+        a0 = 1 / g.norm();
+      }
+      LineSearch ls(fun, x, f, d, dphi0, o.max_line_search_evaluations, r.evaluations);
+      status = ls.run(a0, x_new, f_new, g_new);
+      if (status == SearchStatus::wolfe || status == SearchStatus::decrease_only) break;
+      if (count == 0 || retried) break;
+      count = 0;  // a stale history can point nowhere useful: retry once along -g
+    }
+    if (status == SearchStatus::failed || status == SearchStatus::non_finite) {
+      r.reason = status == SearchStatus::non_finite ? StopReason::non_finite : StopReason::line_search;
+      break;  // x is still the best finite point
+    }
+
+    newest = (newest + 1) % m;
+    S.col(newest) = x_new - x;
+    Y.col(newest) = g_new - g;
+    const double sy = S.col(newest).dot(Y.col(newest));
+    if (sy > kMinCurvature * Y.col(newest).squaredNorm()) {
+      rho[newest] = 1 / sy;
+      count = std::min(count + 1, m);
+    } else {
+      newest = (newest + m - 1) % m;  // skip the pair
+    }
+    const double f_old = f;
+    x.swap(x_new);
+    g.swap(g_new);
+    f = f_new;
+    r.iterations = k + 1;
+    r.loss = f;
+
+    if (callback && !callback(k, f)) {
+      r.reason = StopReason::callback;
+      break;
+    }
+    if (g.lpNorm<Eigen::Infinity>() <= o.gradient_tolerance) {
+      r.reason = StopReason::converged_gradient;
+      break;
+    }
+    quiet = std::abs(f_old - f) <= o.relative_tolerance * std::max({std::abs(f_old), std::abs(f), 1e-300}) ? quiet + 1
+                                                                                                           : 0;
+    if (quiet >= o.patience) {
+      r.reason = StopReason::converged_loss;
+      break;
+    }
+  }
+  return r;
+}
+
+}  // namespace pinnbake::nn

@@ -1,0 +1,290 @@
+#include "gltf/load.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <functional>
+#include <fstream>
+#include <sstream>
+
+#include "core/error.h"
+#include "synthetic.h"
+#include "test_util.h"
+
+namespace pinnbake::gltf {
+namespace {
+
+namespace fs = std::filesystem;
+using test::Gltf;
+
+// A one-channel translation animation over three keys; the bytes are known to the test.
+Gltf simple() {
+  Gltf g;
+  const int n = g.node();
+  const int in = g.times({0.f, 1.f, 2.f});
+  const int out = g.accessor(g.view_of(std::vector<float>{0, 0, 0, 1, 2, 3, 4, 5, 6}), test::FLOAT, "VEC3", 3);
+  g.animate(n, "translation", in, out);
+  return g;
+}
+
+// Runs f, which must throw pinnbake::Error with `code`; returns the message.
+template <typename F>
+std::string error_of(F&& f, Exit code) {
+  try {
+    f();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), code) << e.what();
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a pinnbake::Error: " << e.what();
+    return {};
+  }
+  ADD_FAILURE() << "no error thrown";
+  return {};
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST(Load, EmbeddedExternalAndGlbCarryTheSameBytes) {
+  test::TempDir dir;
+  const Gltf g = simple();
+  g.write_embedded(dir / "embedded.gltf");
+  g.write_external(dir / "external.gltf");
+  g.write_glb(dir / "binary.glb");
+  for (const char* name : {"embedded.gltf", "external.gltf", "binary.glb"}) {
+    SCOPED_TRACE(name);
+    const Asset a = load((dir / name).string());
+    EXPECT_EQ(a.path, (dir / name).string());
+    EXPECT_EQ(fs::path(a.dir), dir.path);
+    EXPECT_EQ(a.binary, std::string(name) == "binary.glb");
+    ASSERT_EQ(a.model.buffers.size(), 1u);
+    EXPECT_EQ(std::string(a.model.buffers[0].data.begin(), a.model.buffers[0].data.end()), g.bin);
+    ASSERT_EQ(a.model.animations.size(), 1u);
+    EXPECT_EQ(a.model.animations[0].channels[0].target_path, "translation");
+  }
+}
+
+TEST(Load, GlbIsRecognisedByItsMagicWhateverTheExtension) {
+  test::TempDir dir;
+  simple().write_glb(dir / "actually_binary.gltf");
+  const Asset a = load((dir / "actually_binary.gltf").string());
+  EXPECT_TRUE(a.binary);
+  EXPECT_EQ(a.model.accessors.size(), 2u);
+}
+
+TEST(Load, RelativePathHasDotAsFolder) {
+  test::TempDir dir;
+  simple().write_embedded(dir / "a.gltf");
+  const fs::path old = fs::current_path();
+  fs::current_path(dir.path);
+  Asset a;
+  EXPECT_NO_THROW(a = load("a.gltf"));
+  fs::current_path(old);
+  EXPECT_EQ(a.dir, ".");
+}
+
+TEST(Load, ImagesKeepTheirJsonUriAndMimeTypeAndAreNotDecoded) {
+  test::TempDir dir;
+  Gltf g = simple();
+  const std::string png_data_uri = "data:image/png;base64," + test::base64("\x89PNG not really a png");
+  const std::size_t at = g.append(std::string("jpeg bytes").data(), 10);
+  const int view = g.view(at, 10);
+  g.doc["images"] = {{{"uri", png_data_uri}},
+                     {{"uri", "tex%20ture.png"}, {"mimeType", "image/png"}},
+                     {{"bufferView", view}, {"mimeType", "image/jpeg"}},
+                     {{"uri", "missing.png"}}};
+  test::write_bytes(dir / "tex ture.png", "not a png either");
+  g.write_external(dir / "a.gltf");
+  const Asset a = load((dir / "a.gltf").string());
+  ASSERT_EQ(a.model.images.size(), 4u);
+  EXPECT_EQ(a.model.images[0].uri, png_data_uri);
+  EXPECT_EQ(a.model.images[0].mimeType, "");  // absent in the JSON, so absent here
+  EXPECT_EQ(a.model.images[1].uri, "tex%20ture.png");
+  EXPECT_EQ(a.model.images[1].mimeType, "image/png");
+  EXPECT_EQ(a.model.images[2].uri, "");
+  EXPECT_EQ(a.model.images[2].bufferView, view);
+  EXPECT_EQ(a.model.images[2].mimeType, "image/jpeg");
+  EXPECT_EQ(a.model.images[3].uri, "missing.png");
+  for (const auto& img : a.model.images) EXPECT_TRUE(img.image.empty());
+}
+
+TEST(Load, RefusesUrisOutsideTheAssetFolder) {
+  test::TempDir root;
+  fs::create_directories(root / "asset/sub");
+  const fs::path dir = root / "asset";
+  test::write_bytes(root / "x.bin", simple().bin);  // exists, so only the path check can refuse it
+  const std::vector<std::string> uris = {"/etc/passwd",  (root / "x.bin").string(), "../x.bin", "sub/../../x.bin",
+                                         "%2e%2e/x.bin", "%2E%2E%2Fx.bin",          "..%5cx.bin", "http://example.com/x.bin",
+                                         "file:///etc/passwd", "C:\\x.bin",          "C:/x.bin", "\\\\server\\share\\x.bin"};
+  for (const std::string& uri : uris) {
+    SCOPED_TRACE(uri);
+    nlohmann::json d = simple().with_buffer(uri);
+    test::write_bytes(dir / "a.gltf", d.dump());
+    const std::string msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    EXPECT_NE(msg.find((dir / "a.gltf").string() + ": buffers[0].uri: refers outside the asset folder: " + uri),
+              std::string::npos)
+        << msg;
+  }
+  for (const char* uri : {"../x.png", "https://example.com/x.png", "/x.png"}) {
+    SCOPED_TRACE(uri);
+    nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
+    d["images"] = {{{"uri", std::string(uri)}}};
+    test::write_bytes(dir / "a.gltf", d.dump());
+    const std::string msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    EXPECT_NE(msg.find(std::string("images[0].uri: refers outside the asset folder: ") + uri), std::string::npos) << msg;
+  }
+}
+
+TEST(Load, RefusesASymlinkThatLeavesTheFolder) {
+  test::TempDir root;
+  fs::create_directories(root / "asset");
+  test::write_bytes(root / "x.bin", simple().bin);
+  fs::create_symlink(root / "x.bin", root / "asset/link.bin");
+  test::write_bytes(root / "asset/a.gltf", simple().with_buffer("link.bin").dump());
+  const std::string msg = error_of([&] { load((root / "asset/a.gltf").string()); }, Exit::bad_input);
+  EXPECT_NE(msg.find("buffers[0].uri: refers outside the asset folder: link.bin"), std::string::npos) << msg;
+}
+
+TEST(Load, SubfolderAndDotSegmentsInsideTheFolderAreFine) {
+  test::TempDir dir;
+  fs::create_directories(dir / "sub");
+  test::write_bytes(dir / "sub/d.bin", simple().bin);
+  test::write_bytes(dir / "a.gltf", simple().with_buffer("./sub/../sub/d.bin").dump());
+  EXPECT_EQ(load((dir / "a.gltf").string()).model.buffers[0].data.size(), simple().bin.size());
+}
+
+TEST(Load, MissingFilesAreIoErrors) {
+  test::TempDir dir;
+  std::string msg = error_of([&] { load((dir / "nope.gltf").string()); }, Exit::io);
+  EXPECT_NE(msg.find((dir / "nope.gltf").string() + ": cannot open"), std::string::npos) << msg;
+  error_of([&] { load(dir.path.string()); }, Exit::io);  // a folder
+  test::write_bytes(dir / "a.gltf", simple().with_buffer("gone.bin").dump());
+  msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::io);
+  EXPECT_NE(msg.find("buffers[0].uri: cannot open gone.bin"), std::string::npos) << msg;
+}
+
+TEST(Load, EveryTruncationOfAGlbIsABadInputError) {
+  test::TempDir dir;
+  const std::string glb = simple().glb();
+  for (std::size_t n = 0; n < glb.size(); ++n) {
+    SCOPED_TRACE(n);
+    test::write_bytes(dir / "t.glb", glb.substr(0, n));
+    error_of([&] { load((dir / "t.glb").string()); }, Exit::bad_input);
+  }
+}
+
+TEST(Load, GarbageIsABadInputError) {
+  test::TempDir dir;
+  const std::vector<std::string> inputs = {"", "{", "not json", "[1,2]", "{\"asset\":{\"version\":\"2.0\"}", "\x01\x02\x03",
+                                           "{}", "{\"asset\":{\"version\":\"2.0\"},\"accessors\":[{\"count\":\"x\"}]}",
+                                           std::string("glTF\x02\0\0\0\xff\xff\xff\xff", 12)};
+  for (const std::string& bytes : inputs) {
+    SCOPED_TRACE(bytes);
+    test::write_bytes(dir / "g.gltf", bytes);
+    const std::string msg = error_of([&] { load((dir / "g.gltf").string()); }, Exit::bad_input);
+    EXPECT_EQ(msg.rfind((dir / "g.gltf").string() + ": ", 0), 0u) << msg;
+  }
+  test::write_bytes(dir / "g.glb", "{\"asset\":{\"version\":\"2.0\"}}");
+  error_of([&] { load((dir / "g.glb").string()); }, Exit::bad_input);
+}
+
+TEST(Load, EnforcesTheFileSizeLimitOnEveryRead) {
+  test::TempDir dir;
+  Gltf g = simple();
+  const std::string padding(4096, 'x');  // unreferenced bytes so the .bin outgrows the .gltf
+  g.append(padding.data(), padding.size());
+  g.write_external(dir / "a.gltf");
+  const auto json_bytes = fs::file_size(dir / "a.gltf");
+  LoadLimits limits;
+  limits.max_file_bytes = json_bytes - 1;
+  error_of([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  // The .gltf fits, the .bin does not.
+  limits.max_file_bytes = json_bytes;
+  ASSERT_LT(limits.max_file_bytes, g.bin.size());
+  const std::string msg = error_of([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  EXPECT_NE(msg.find("exceeds the limit"), std::string::npos) << msg;
+}
+
+TEST(Load, EnforcesTheElementLimit) {
+  test::TempDir dir;
+  simple().write_embedded(dir / "a.gltf");
+  LoadLimits limits;
+  limits.max_elements = 2;  // the animation accessors have 3 elements
+  const std::string msg = error_of([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  EXPECT_NE(msg.find("accessors[0].count: 3 exceeds the limit of 2"), std::string::npos) << msg;
+}
+
+TEST(Load, ChannelsWithoutANodeKeepTheirPlace) {
+  // tinygltf drops such channels; the loader must put them back so channel indices match the JSON.
+  test::TempDir dir;
+  Gltf g = simple();
+  auto& channels = g.doc["animations"][0]["channels"];
+  const nlohmann::json pointer_channel = {
+      {"sampler", 0},
+      {"target", {{"path", "pointer"}, {"extensions", {{"KHR_animation_pointer", {{"pointer", "/x"}}}}}}}};
+  channels.insert(channels.begin(), pointer_channel);
+  g.write_embedded(dir / "a.gltf");
+  const Asset a = load((dir / "a.gltf").string());
+  ASSERT_EQ(a.model.animations[0].channels.size(), 2u);
+  EXPECT_EQ(a.model.animations[0].channels[0].target_node, -1);
+  EXPECT_EQ(a.model.animations[0].channels[0].target_path, "pointer");
+  EXPECT_EQ(a.model.animations[0].channels[1].target_node, 0);
+  EXPECT_EQ(a.model.animations[0].channels[1].target_path, "translation");
+}
+
+TEST(Load, StructuralAnimationErrorsNameTheObject) {
+  test::TempDir dir;
+  struct Case {
+    std::function<void(nlohmann::json&)> edit;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {[](auto& d) { d["animations"] = nlohmann::json::array(); }, "animations: empty array"},
+      {[](auto& d) { d["animations"][0].erase("channels"); }, "animations[0]: property 'channels' must be defined"},
+      {[](auto& d) { d["animations"][0]["samplers"] = nlohmann::json::array(); }, "animations[0].samplers: empty array"},
+      {[](auto& d) { d["animations"][0]["samplers"][0].erase("input"); },
+       "animations[0].samplers[0]: property 'input' must be defined"},
+      {[](auto& d) { d["animations"][0]["samplers"][0]["output"] = "1"; }, "animations[0].samplers[0].output: not an integer"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.expected);
+    nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
+    c.edit(d);
+    test::write_bytes(dir / "a.gltf", d.dump());
+    const std::string msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    EXPECT_EQ(msg.rfind((dir / "a.gltf").string() + ": " + c.expected, 0), 0u) << msg;
+  }
+}
+
+TEST(Load, EveryRealAssetLoads) {
+  if (!test::have_assets()) GTEST_SKIP() << "no assets at " << test::assets_dir();
+  int files = 0;
+  for (const auto& e : fs::recursive_directory_iterator(test::assets_dir())) {
+    const std::string ext = e.path().extension().string();
+    if ((ext != ".gltf" && ext != ".glb") || e.path().parent_path().filename() == "ValidatorTests-animation") continue;
+    SCOPED_TRACE(e.path().string());
+    ++files;
+    Asset a;
+    ASSERT_NO_THROW(a = load(e.path().string())) << e.path();
+    EXPECT_EQ(a.binary, ext == ".glb");
+    // Image URIs come back exactly as written (compared with the JSON, read independently).
+    if (ext == ".gltf") {
+      const auto j = nlohmann::json::parse(slurp(e.path()));
+      ASSERT_EQ(a.model.images.size(), j.value("images", nlohmann::json::array()).size());
+      for (std::size_t i = 0; i < a.model.images.size(); ++i)
+        EXPECT_EQ(a.model.images[i].uri, j["images"][i].value("uri", ""));
+      ASSERT_EQ(a.model.animations.size(), j.value("animations", nlohmann::json::array()).size());
+      for (std::size_t i = 0; i < a.model.animations.size(); ++i)
+        EXPECT_EQ(a.model.animations[i].channels.size(), j["animations"][i]["channels"].size());
+    }
+  }
+  EXPECT_EQ(files, 16) << "MANIFEST.md lists 16 sample-model files";
+}
+
+}  // namespace
+}  // namespace pinnbake::gltf
