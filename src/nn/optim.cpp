@@ -64,6 +64,9 @@ class LineSearch {
       : fun_(fun), x_(x), f0_(f0), d_(d), dphi0_(dphi0), max_evals_(max_evals), evaluations_(evaluations),
         xt_(x.size()), gt_(x.size()) {}
 
+  // Whether some trial point had a non-finite loss or gradient.
+  bool saw_non_finite() const { return any_non_finite_; }
+
   SearchStatus run(double a0, Eigen::VectorXd& x_out, double& f_out, Eigen::VectorXd& g_out) {
     x_lo_ = &x_out;
     g_lo_ = &g_out;
@@ -104,6 +107,8 @@ class LineSearch {
     if (t.ok) {
       t.d = gt_.dot(d_);
       any_finite_ = true;
+    } else {
+      any_non_finite_ = true;
     }
     return t;
   }
@@ -164,6 +169,7 @@ class LineSearch {
   int& evaluations_;
   int used_ = 0;
   bool any_finite_ = false;
+  bool any_non_finite_ = false;
   bool have_lo_ = false;
   double lo_f_ = 0;
   Eigen::VectorXd xt_, gt_;
@@ -247,9 +253,13 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
   Eigen::MatrixXd S(n, m), Y(n, m);
   std::vector<double> rho(m), alpha(m);
   int count = 0, newest = -1;  // stored pairs; column of the newest
-  Eigen::VectorXd d(n), x_new(n), g_new(n);
+  Eigen::VectorXd d(n), x_new(n), g_new(n), s_new(n), y_new(n);
   int quiet = 0;
   r.reason = StopReason::iterations;
+  // The last line search was cut short by non-finite trials (no strong-Wolfe step): the iterates are
+  // pressed against a region where the objective is not finite, so a stop that follows is that failure
+  // and not convergence.
+  bool blocked = false;
 
   for (int k = 0; k < o.max_iterations; ++k) {
     SearchStatus status = SearchStatus::failed;
@@ -282,24 +292,27 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
       }
       LineSearch ls(fun, x, f, d, dphi0, o.max_line_search_evaluations, r.evaluations);
       status = ls.run(a0, x_new, f_new, g_new);
+      blocked = status != SearchStatus::wolfe && ls.saw_non_finite();
       if (status == SearchStatus::wolfe || status == SearchStatus::decrease_only) break;
       if (count == 0 || retried) break;
       count = 0;  // a stale history can point nowhere useful: retry once along -g
     }
     if (status == SearchStatus::failed || status == SearchStatus::non_finite) {
-      r.reason = status == SearchStatus::non_finite ? StopReason::non_finite : StopReason::line_search;
+      r.reason = StopReason::line_search;
       break;  // x is still the best finite point
     }
 
-    newest = (newest + 1) % m;
-    S.col(newest) = x_new - x;
-    Y.col(newest) = g_new - g;
-    const double sy = S.col(newest).dot(Y.col(newest));
-    if (sy > kMinCurvature * Y.col(newest).squaredNorm()) {
+    // The pair is tested before it is stored: with a full history its column holds the oldest kept pair,
+    // which a rejected pair must not overwrite.
+    s_new = x_new - x;
+    y_new = g_new - g;
+    const double sy = s_new.dot(y_new);
+    if (sy > kMinCurvature * y_new.squaredNorm()) {
+      newest = (newest + 1) % m;
+      S.col(newest) = s_new;
+      Y.col(newest) = y_new;
       rho[newest] = 1 / sy;
       count = std::min(count + 1, m);
-    } else {
-      newest = (newest + m - 1) % m;  // skip the pair
     }
     const double f_old = f;
     x.swap(x_new);
@@ -323,6 +336,8 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
       break;
     }
   }
+  if (blocked && r.reason != StopReason::callback && r.reason != StopReason::converged_gradient)
+    r.reason = StopReason::non_finite;
   return r;
 }
 
