@@ -206,6 +206,8 @@ std::vector<Track> extract_tracks(const Asset& asset) {
     const auto& anim = m.animations[a];
     for (std::size_t c = 0; c < anim.channels.size(); ++c) {
       const auto& ch = anim.channels[c];
+      // No target.node: the target belongs to an extension (spec 3.11); validate() ignores it too.
+      if (ch.target_node < 0) continue;
       Track t;
       t.animation = static_cast<int>(a);
       t.channel = static_cast<int>(c);

@@ -10,7 +10,7 @@
 
 namespace pinnbake::gltf {
 
-// Tracks in (animation, channel) order.
+// Tracks in (animation, channel) order. Channels without target.node (an extension's target) are skipped.
 std::vector<Track> extract_tracks(const Asset& asset);
 
 // Reads any accessor as doubles (count * components, element-major), sparse and normalized aware.

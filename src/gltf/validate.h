@@ -2,6 +2,10 @@
 // single-reason checks. Each finding names one glTF object and one reason, e.g.
 //   animations[0].samplers[2].input: times not strictly increasing at key 7
 // Runs on a loaded Asset; extract_tracks() may assume every check passed.
+// Choices (details at the top of validate.cpp): channels without target.node are ignored; CUBICSPLINE
+// needs >= 2 keys (as the Khronos validator), STEP/LINEAR >= 1; times finite, >= 0, strictly increasing;
+// rotation keys unit length within the validator's tolerance; each data check reports its first bad key.
+// Missing input min/max and byteStride on sampler views are not findings (the data decodes the same).
 #pragma once
 
 #include <string>

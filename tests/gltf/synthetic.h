@@ -94,6 +94,28 @@ struct Gltf {
     return static_cast<int>(doc["animations"].size()) - 1;
   }
 
+  // Makes accessor `a` sparse: `indices` (UNSIGNED_BYTE/SHORT/INT per index_type) replace the elements
+  // at those indices with `values` (the accessor's own element layout, raw bytes).
+  template <typename I, typename V>
+  void sparse(int a, const std::vector<I>& indices, int index_type, const std::vector<V>& values) {
+    const int iv = view_of(indices);
+    const int vv = view_of(values);
+    doc["accessors"][a]["sparse"] = {{"count", indices.size()},
+                                     {"indices", {{"bufferView", iv}, {"componentType", index_type}}},
+                                     {"values", {{"bufferView", vv}}}};
+  }
+  // A node showing a one-triangle mesh with `targets` morph targets (0: a plain mesh).
+  int morph_node(int targets) {
+    const std::vector<float> p = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+    const int pos = accessor(view_of(p), FLOAT, "VEC3", 3);
+    doc["accessors"][pos]["min"] = {0, 0, 0};
+    doc["accessors"][pos]["max"] = {1, 1, 0};
+    nlohmann::json prim = {{"attributes", {{"POSITION", pos}}}};
+    for (int i = 0; i < targets; ++i) prim["targets"].push_back({{"POSITION", pos}});
+    doc["meshes"].push_back({{"primitives", {prim}}});
+    return node({{"mesh", static_cast<int>(doc["meshes"].size()) - 1}});
+  }
+
   nlohmann::json with_buffer(const std::string& uri) const {
     nlohmann::json d = doc;
     if (!bin.empty()) {
