@@ -1,0 +1,142 @@
+// Time to accuracy of fit_spring on the thesis appendix A in 3D: x0 = (3, 5, 0) m, v0 = (5, 3, 0) m/s,
+// m = k = 100 (omega = 1 rad/s, given, not learned), T = 3 s, one key with position and velocity at t = 0.
+// Error = max position error over 300 times in [0, 3] s against x(t) = x0 cos t + v0 sin t.
+//
+//   ToAccuracy/mode/N  fit CPU time until the error first is <= 1 mm (the observer stops the fit there);
+//                      the observer's own error evaluation is timed separately and subtracted
+//   DefaultFit/mode/N  a full default fit (no observer): CPU time, iterations, final error
+// mode: 0 = exact keys, 1 = soft (penalty) keys; N = collocation points. Default settings otherwise
+// (diagnostics on, as the CLI runs them). Times are thread CPU time: the machine is shared.
+#include <benchmark/benchmark.h>
+
+#include <time.h>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "fit/train.h"
+
+namespace {
+
+using namespace pinnbake;
+
+constexpr double kTargetError = 1e-3;  // m
+constexpr double kClip = 3.0;          // s
+constexpr int kErrorSamples = 300;
+
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+const Eigen::Vector3d kX0(3, 5, 0), kV0(5, 3, 0);
+
+struct Reference {
+  std::vector<double> times;
+  std::vector<Eigen::Vector3d> x;
+  Reference() {
+    for (int i = 0; i < kErrorSamples; ++i) {
+      const double t = kClip * i / (kErrorSamples - 1.0);
+      times.push_back(t);
+      x.push_back(kX0 * std::cos(t) + kV0 * std::sin(t));  // omega = 1
+    }
+  }
+  double max_error(const fit::Curve& c) const {
+    std::vector<Eigen::Vector3d> pos;
+    c.evaluate(times, &pos);
+    double e = 0;
+    for (std::size_t i = 0; i < pos.size(); ++i) e = std::max(e, (pos[i] - x[i]).norm());
+    return e;
+  }
+};
+
+fit::Problem problem() {
+  fit::Problem p;
+  p.start = 0;
+  p.end = kClip;
+  p.keys.push_back(fit::Key{0, kX0, kV0});
+  return p;
+}
+
+fit::FitSettings settings(benchmark::State& state) {
+  fit::FitSettings s;
+  s.keys = state.range(0) == 0 ? fit::KeyMode::exact : fit::KeyMode::soft;
+  s.collocation = static_cast<int>(state.range(1));
+  s.mass = 100;
+  s.stiffness = 100;
+  s.learn_stiffness = false;
+  return s;
+}
+
+void ToAccuracy(benchmark::State& state) {
+  const Reference ref;
+  const fit::Problem p = problem();
+  const fit::FitSettings s = settings(state);
+  double fit_s = 0, observer_s = 0, best = std::numeric_limits<double>::infinity();
+  int iterations = -1, runs = 0, reached = 0;
+  for (auto _ : state) {
+    double obs = 0;
+    int at = -1;
+    best = std::numeric_limits<double>::infinity();
+    const double t0 = cpu_seconds();
+    const fit::Fit f = fit::fit_spring(p, s, [&](int it, const fit::Curve& c) {
+      const double o0 = cpu_seconds();
+      const double e = ref.max_error(c);
+      best = std::min(best, e);
+      obs += cpu_seconds() - o0;
+      if (e <= kTargetError) {
+        at = it;
+        return false;
+      }
+      return true;
+    });
+    const double total = cpu_seconds() - t0;
+    benchmark::DoNotOptimize(f.report.final_loss.total);
+    ++runs;
+    fit_s += total - obs;
+    observer_s += obs;
+    if (at >= 0) ++reached;
+    iterations = at;
+  }
+  state.counters["reached"] = reached == runs ? 1 : 0;
+  state.counters["ms_to_1mm"] = reached == runs ? 1e3 * fit_s / runs : std::numeric_limits<double>::quiet_NaN();
+  state.counters["iters_to_1mm"] = iterations;
+  state.counters["observer_ms"] = 1e3 * observer_s / runs;
+  state.counters["best_err_m"] = best;
+}
+
+void DefaultFit(benchmark::State& state) {
+  const Reference ref;
+  const fit::Problem p = problem();
+  const fit::FitSettings s = settings(state);
+  double fit_s = 0, err = 0;
+  int runs = 0;
+  fit::FitReport rep;
+  for (auto _ : state) {
+    const double t0 = cpu_seconds();
+    const fit::Fit f = fit::fit_spring(p, s);
+    fit_s += cpu_seconds() - t0;
+    ++runs;
+    rep = f.report;
+    err = f.curve ? ref.max_error(*f.curve) : std::numeric_limits<double>::quiet_NaN();
+  }
+  state.counters["fit_ms"] = 1e3 * fit_s / runs;
+  state.counters["lbfgs_iters"] = rep.lbfgs_iterations;
+  state.counters["evals"] = rep.evaluations;
+  state.counters["final_err_m"] = err;
+}
+
+void Args(benchmark::internal::Benchmark* b) {
+  for (int mode : {0, 1})
+    for (int n : {10, 100}) b->Args({mode, n});
+  b->ArgNames({"soft", "N"})->Unit(benchmark::kMillisecond)->Iterations(3);
+}
+
+BENCHMARK(ToAccuracy)->Apply(Args);
+BENCHMARK(DefaultFit)->Apply(Args);
+
+}  // namespace
+
+BENCHMARK_MAIN();
