@@ -1,1 +1,190 @@
-int main() { return 0; }
+// The pinnbake command line: a thin layer over src/bake. Every error is one line on stderr and a
+// documented exit code (src/core/error.h, README "Exit codes").
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "bake/bake.h"
+#include "bake/report.h"
+#include "core/error.h"
+#include "diag/exr.h"
+#include "gltf/extract.h"
+#include "gltf/inspect.h"
+#include "gltf/load.h"
+#include "gltf/validate.h"
+
+namespace {
+
+using namespace pinnbake;
+
+int run_inspect(const std::string& input, bool json) {
+  const gltf::Asset asset = gltf::load(input);
+  gltf::require_valid(asset);
+  const gltf::Summary summary = gltf::inspect(asset, gltf::extract_tracks(asset));
+  if (json) std::cout << gltf::to_json(summary).dump(2) << "\n";
+  else std::cout << gltf::to_text(summary);
+  return 0;
+}
+
+nlohmann::json diag_json(const diag::ExrSummary& s) {
+  nlohmann::json nodes = nlohmann::json::array();
+  for (const diag::NodeSummary& n : s.nodes)
+    nodes.push_back({{"layer", n.layer},
+                     {"name", n.name},
+                     {"node", n.node},
+                     {"rows", n.rows},
+                     {"columns", n.columns},
+                     {"final_loss",
+                      {{"momentum", n.final_loss.momentum}, {"energy", n.final_loss.energy}, {"keys", n.final_loss.keys}, {"total", n.final_loss.total}}},
+                     {"worst_time", n.worst_time},
+                     {"worst_total", n.worst_total},
+                     {"iterations", n.iterations.empty() ? 0 : n.iterations.back()},
+                     {"params", n.params},
+                     {"counts", n.counts}});
+  return {{"version", s.header.version}, {"model", s.header.model}, {"mode", s.header.mode},
+          {"seed", s.header.seed},       {"input", s.header.input},  {"width", s.width},
+          {"height", s.height},          {"clamped", s.clamped},     {"nodes", nodes}};
+}
+
+int run_diag(const std::string& file, bool json) {
+  const diag::ExrSummary s = diag::read_loss_exr(file);
+  if (json) {
+    std::cout << diag_json(s).dump(2) << "\n";
+    return 0;
+  }
+  std::printf("%s: pinnbake %s, %s %s, seed %llu, input %s, %d nodes\n", file.c_str(), s.header.version.c_str(),
+              s.header.model.c_str(), s.header.mode.c_str(), s.header.seed, s.header.input.c_str(),
+              static_cast<int>(s.nodes.size()));
+  std::printf("  %-20s %5s %-20s %11s %11s %11s %11s %9s\n", "layer", "node", "name", "momentum", "energy", "keys",
+              "total", "worst t");
+  for (const diag::NodeSummary& n : s.nodes)
+    std::printf("  %-20.20s %5d %-20.20s %11.4g %11.4g %11.4g %11.4g %9.4g\n", n.layer.c_str(), n.node, n.name.c_str(),
+                n.final_loss.momentum, n.final_loss.energy, n.final_loss.keys, n.final_loss.total, n.worst_time);
+  if (s.clamped) std::printf("  %d values were non-finite or out of float range and were clamped\n", s.clamped);
+  return 0;
+}
+
+// A one-line progress bar on a terminal; nothing otherwise.
+struct ProgressBar {
+  bool enabled = false;
+  void operator()(int done, int total, const std::string& file) const {
+    if (!enabled) return;
+    constexpr int kWidth = 30;
+    const int filled = total ? done * kWidth / total : kWidth;
+    std::fprintf(stderr, "\r  %s [%s%s] %d/%d", file.c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
+                 std::string(static_cast<size_t>(kWidth - filled), '.').c_str(), done, total);
+    if (done == total) std::fprintf(stderr, "\r\033[K");
+    std::fflush(stderr);
+  }
+};
+
+int run_bake(const bake::BakeOptions& options) {
+  ProgressBar bar;
+  bar.enabled = !options.quiet && isatty(STDERR_FILENO);
+  const bake::RunSummary summary = bake::bake_all(options, [&bar](int d, int t, const std::string& f) { bar(d, t, f); });
+  for (const bake::FileResult& f : summary.files) {
+    for (const std::string& w : f.warnings) std::fprintf(stderr, "pinnbake: warning: %s\n", w.c_str());
+    if (f.error != Exit::ok) {
+      std::fprintf(stderr, "pinnbake: error: %s\n", f.error_message.c_str());
+      continue;
+    }
+    if (options.quiet) continue;
+    std::fputs(bake::summary_table(f).c_str(), stderr);
+    for (const std::string& p : f.written) std::fprintf(stderr, "  wrote %s\n", p.c_str());
+    if (!f.diagnostics.empty()) std::fprintf(stderr, "  wrote %s\n", f.diagnostics.c_str());
+    if (!f.report.empty()) std::fprintf(stderr, "  wrote %s\n", f.report.c_str());
+  }
+  if (!summary.report.empty() && !options.quiet) std::fprintf(stderr, "  wrote %s\n", summary.report.c_str());
+  if (summary.exit == Exit::strict)
+    std::fprintf(stderr, "pinnbake: error: --strict: a track fell back or missed a key by more than --key-tolerance\n");
+  return static_cast<int>(summary.exit);
+}
+
+std::string setting_help(const bake::SettingSpec& s) {
+  const bake::NodeSettings defaults;
+  std::string h = s.help + " (default " + s.show(defaults);
+  if (!s.range.empty()) h += ", range " + s.range;
+  return h + ")";
+}
+
+int main_impl(int argc, char** argv) {
+  CLI::App app{"pinnbake " PINNBAKE_VERSION ": bake physics (spring PINNs) into glTF 2.0 animation.\n"
+               "Exit codes: 0 ok, 1 usage, 2 bad input, 3 I/O, 4 --strict failure, 5 internal error."};
+  app.set_version_flag("--version", "pinnbake " PINNBAKE_VERSION);
+  app.require_subcommand(1);
+
+  std::string input;
+  bool json = false;
+  CLI::App* inspect = app.add_subcommand("inspect", "Show animations, animated nodes and their tracks");
+  inspect->add_option("IN", input, "glTF file (.gltf or .glb)")->required();
+  inspect->add_flag("--json", json, "machine-readable output");
+
+  std::string exr;
+  CLI::App* diagc = app.add_subcommand("diag", "Summarise a loss-diagnostics EXR written by bake");
+  diagc->add_option("FILE", exr, "OUT.loss.exr")->required();
+  diagc->add_flag("--json", json, "machine-readable output");
+
+  CLI::App* optionsc = app.add_subcommand("options", "Print the table of per-node settings (Markdown)");
+
+  bake::BakeOptions o;
+  std::string shard = "0/1";
+  CLI::App* bakec = app.add_subcommand("bake", "Fit a model per selected track and write dense samplers");
+  bakec->add_option("IN", o.inputs, "input glTF files (.gltf or .glb)")->required();
+  bakec->add_option("-o", o.output, "output file (one input) or folder (several inputs); the format follows the extension")->required();
+  bakec->add_option("--nodes", o.nodes, "node name globs or indices, comma-separated (default: every animated node)")
+      ->delimiter(',');
+  bakec->add_option("--paths", o.paths, "channel paths to bake: translation,rotation,scale,weights or all (default translation)")
+      ->delimiter(',');
+  bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)");
+  bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)");
+  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics");
+  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track");
+  bakec->add_option("--config", o.config, "JSON config: {\"defaults\": {...}, \"nodes\": {\"GLOB\": {...}}}");
+  bakec->add_option("--jobs", o.jobs, "parallel fits (default 0: all hardware threads, range [0, 256])");
+  bakec->add_option("--shard", shard, "bake the I-th of N shares of the sorted inputs, 0 <= I < N (default 0/1)");
+  bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back or missed a key by more than --key-tolerance");
+  bakec->add_flag("--keep-original", o.keep_original, "add the baked animation beside the original one");
+  bakec->add_flag("--embed", o.embed, ".gltf output: buffers as data URIs instead of a sibling .bin");
+  bakec->add_flag("-q,--quiet", o.quiet, "no summary table or progress bar (warnings and errors still print)");
+  std::map<std::string, std::string> texts;
+  for (const bake::SettingSpec& s : bake::setting_specs())
+    bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::Success& e) {
+    return app.exit(e);  // --help, --version
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "pinnbake: error: %s (see pinnbake --help)\n", e.what());
+    return static_cast<int>(Exit::usage);
+  }
+
+  if (inspect->parsed()) return run_inspect(input, json);
+  if (diagc->parsed()) return run_diag(exr, json);
+  if (optionsc->parsed()) {
+    std::cout << bake::settings_markdown();
+    return 0;
+  }
+  for (const bake::SettingSpec& s : bake::setting_specs())
+    if (bakec->count("--" + s.name)) o.cli_settings[s.name] = bake::cli_value(s.name, texts[s.name]);
+  o.shard = bake::parse_shard(shard);
+  return run_bake(o);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return main_impl(argc, argv);
+  } catch (const pinnbake::Error& e) {
+    std::fprintf(stderr, "pinnbake: error: %s\n", e.what());
+    return static_cast<int>(e.code());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pinnbake: internal error: %s\n", e.what());
+    return static_cast<int>(pinnbake::Exit::internal);
+  }
+}

@@ -18,7 +18,7 @@
 //                 pinnbake.L.iterations floatvector  row iterations (exact: checked <= 2^24)
 //                 pinnbake.L.times      floatvector  column times, seconds
 //                 pinnbake.L.params     string "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
-//                 pinnbake.L.counts     string "adam=.. lbfgs=.. evals=.. seconds=.."
+//                 pinnbake.L.counts     string "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
 //   A bake without any waterfall gets a 1x1 file with the one channel "empty" and an empty table.
 //   Layer names are capped at kMaxLayerChars so every attribute name stays far below the 255-character
 //   limit of Imf::Name (which truncates silently).
@@ -134,7 +134,7 @@ std::string params_string(const fit::FitReport& r) {
 
 std::string counts_string(const fit::FitReport& r) {
   return "adam=" + std::to_string(r.adam_iterations) + " lbfgs=" + std::to_string(r.lbfgs_iterations) +
-         " evals=" + std::to_string(r.evaluations) + " seconds=" + fmt_g(r.seconds);
+         " evals=" + std::to_string(r.evaluations);  // no seconds: the file must be byte-identical between runs
 }
 
 std::string attr_name(const std::string& layer, const char* what) { return "pinnbake." + layer + "." + what; }
@@ -167,7 +167,8 @@ std::string sanitize_layer_name(const std::string& name) {
   return out;
 }
 
-void write_loss_exr(const std::string& path, const ExrHeader& header, const std::vector<NodeDiagnostics>& nodes) {
+std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
+                                        const std::vector<NodeDiagnostics>& nodes) {
   std::vector<Layer> layers;
   std::set<std::string> used;
   int columns = -1, height = 0;
@@ -277,6 +278,9 @@ void write_loss_exr(const std::string& path, const ExrHeader& header, const std:
     fail(Exit::io, path + ": cannot encode OpenEXR: " + one_line(e.what()));
   }
   write_file_atomic(path, bytes);
+  std::vector<std::string> names(nodes.size());
+  for (const Layer& l : layers) names[static_cast<std::size_t>(l.node - nodes.data())] = l.name;
+  return names;
 }
 
 namespace {

@@ -33,7 +33,9 @@ struct ExrHeader {
 };
 
 // Throws Error(io) on failure; writes atomically (temp + rename). Nodes without a waterfall are skipped.
-void write_loss_exr(const std::string& path, const ExrHeader& header, const std::vector<NodeDiagnostics>& nodes);
+// Returns the layer name of each node ("" for a skipped one), for the report.
+std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
+                                        const std::vector<NodeDiagnostics>& nodes);
 
 // What `pinnbake diag` prints, read back through OpenEXR.
 struct NodeSummary {
@@ -48,7 +50,7 @@ struct NodeSummary {
   std::vector<int> iterations;
   std::vector<double> times;  // column times, seconds (float32 precision)
   std::string params;         // "omega=... k=... m=... c=... anchor=x,y,z L0=..." as written
-  std::string counts;         // "adam=... lbfgs=... evals=... seconds=..." as written
+  std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
 };
 struct ExrSummary {
   ExrHeader header;

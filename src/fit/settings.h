@@ -52,6 +52,9 @@ struct FitSettings {
   int lbfgs_iterations = 2000;
   double lbfgs_tolerance = 1e-12;  // relative loss change
   int lbfgs_history = 20;
+  // Stop when the curve moves less than this fraction of the keys' extent per 20 iterations (twice in a
+  // row); 0: run to the iteration caps / loss tolerance.
+  double convergence = 1e-6;
 
   bool diagnostics = true;  // record the training waterfall
 };

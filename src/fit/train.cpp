@@ -31,6 +31,10 @@ constexpr double kInputScale = 2;
 
 // Snapshots for the waterfall: every iteration up to here, then geometrically spaced.
 constexpr int kDenseSnapshotIterations = 16;
+// Convergence: the unit curve moved less than FitSettings::convergence over kConvergenceWindows
+// consecutive windows of kConvergenceWindow iterations.
+constexpr int kConvergenceWindow = 20;
+constexpr int kConvergenceWindows = 2;
 constexpr double kSnapshotGrowth = 1.05;
 
 Eigen::MatrixXd net_input(const Eigen::VectorXd& tau) {
@@ -60,6 +64,7 @@ void check_settings(const FitSettings& s) {
   if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
     bad("the spring network maps t to a 3D position with at least one hidden layer");
   if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
+  if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
 }
 
 class Trainer {
@@ -149,6 +154,12 @@ class Trainer {
     }
     wf.iterations.push_back(iteration);
     wf.history.push_back(terms_at(x));
+  }
+
+  // The unit curve on the diagnostic grid (3 x columns), for the convergence test.
+  Eigen::MatrixXd grid_curve(const Eigen::VectorXd& x) {
+    physics_forward(x.head(P_), in_g_, tab_g_, ws_g_, f_g_);
+    return f_g_.leftCols(kDiagnosticColumns);
   }
 
   double grid_rms_residual(const Eigen::VectorXd& x) {
@@ -387,9 +398,24 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
 
   nn::Objective objective = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& g) { return trainer.objective(xx, g); };
   bool stopped_by_observer = false;
+  // Converged when the curve itself stops moving: a criterion in the units the output is judged in,
+  // where a relative loss change would keep polishing a residual far below anything visible.
+  Eigen::MatrixXd last_curve = trainer.grid_curve(x);
+  int quiet_windows = 0;
+  bool converged = false;
   nn::IterationCallback callback = [&](int, double) {
     ++iteration;
     maybe_snapshot(false);
+    if (s.convergence > 0 && iteration % kConvergenceWindow == 0) {
+      Eigen::MatrixXd now = trainer.grid_curve(x);
+      const double moved = (now - last_curve).cwiseAbs().maxCoeff();
+      last_curve = std::move(now);
+      quiet_windows = moved < s.convergence ? quiet_windows + 1 : 0;
+      if (quiet_windows >= kConvergenceWindows) {
+        converged = true;
+        return false;
+      }
+    }
     if (observer) {
       const Curve now(trainer.net(), x.head(trainer.P()), trainer.ansatz(), scaling, true);
       if (!observer(iteration, now)) {
@@ -410,7 +436,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.evaluations += r.evaluations;
     failed = r.failed();
   }
-  if (!failed && !stopped_by_observer && s.lbfgs_iterations > 0) {
+  if (!failed && !stopped_by_observer && !converged && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;
     lo.max_iterations = s.lbfgs_iterations;
     lo.history = s.lbfgs_history;

@@ -172,7 +172,7 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
     EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L.params").value(),
               "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
     EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.counts").value(),
-              "adam=300 lbfgs=40 evals=412 seconds=1.5");
+              "adam=300 lbfgs=40 evals=412");
     for (auto it = h.begin(); it != h.end(); ++it) EXPECT_LT(std::string(it.name()).size(), 64u) << it.name();
   }
 

@@ -1,0 +1,313 @@
+#include "bake/bake.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <set>
+
+#include "bake/report.h"
+#include "bake/sample.h"
+#include "bake/select.h"
+#include "core/fs.h"
+#include "core/parallel.h"
+#include "diag/exr.h"
+#include "diag/svg.h"
+#include "gltf/evaluate.h"
+#include "gltf/extract.h"
+#include "gltf/validate.h"
+#include "gltf/write.h"
+
+namespace pinnbake::bake {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string with_suffix(const std::string& output, const std::string& suffix) {
+  return fs::path(output).replace_extension("").string() + suffix;
+}
+
+bool same_file(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
+}
+
+void check_output_name(const std::string& input, const std::string& output) {
+  const std::string ext = fs::path(output).extension().string();
+  if (ext != ".glb" && ext != ".gltf")
+    fail(Exit::usage, output + ": output must end in .glb or .gltf (the format follows the extension)");
+  if (same_file(input, output)) fail(Exit::usage, output + ": output would overwrite the input");
+}
+
+long long file_bytes(const std::string& path) {
+  std::error_code ec;
+  const auto n = fs::file_size(path, ec);
+  return ec ? 0 : static_cast<long long>(n);
+}
+
+// Key misses of the written curve (float32 as stored) against the original key values.
+void measure_keys(const gltf::Track& original, const gltf::Track& written, NodeResult* n) {
+  const size_t c = static_cast<size_t>(original.components);
+  std::vector<double> v(c);
+  double sum = 0;
+  n->max_key_miss = 0;
+  for (size_t k = 0; k < original.times.size(); ++k) {
+    gltf::evaluate(written, original.times[k], v.data());
+    double d2 = 0;
+    for (size_t j = 0; j < c; ++j) d2 += (v[j] - original.values[k * c + j]) * (v[j] - original.values[k * c + j]);
+    n->max_key_miss = std::max(n->max_key_miss, std::sqrt(d2));
+    sum += d2;
+  }
+  n->rms_key_miss = std::sqrt(sum / static_cast<double>(original.times.size()));
+}
+
+std::vector<std::array<double, 3>> points(const std::vector<double>& values) {
+  std::vector<std::array<double, 3>> p(values.size() / 3);
+  for (size_t i = 0; i < p.size(); ++i) p[i] = {values[3 * i], values[3 * i + 1], values[3 * i + 2]};
+  return p;
+}
+
+void write_plot(const std::string& path, const NodeResult& n, const gltf::Track& original, const gltf::Track& written) {
+  diag::PlotData d;
+  d.title = n.name.empty() ? "nodes[" + std::to_string(n.node) + "]" : n.name;
+  d.times = written.times;
+  std::vector<double> baked, orig;
+  for (double t : d.times) {
+    for (const gltf::Track* tr : {&written, &original}) {
+      const std::vector<double> v = gltf::evaluate(*tr, t);
+      (tr == &written ? baked : orig).insert((tr == &written ? baked : orig).end(), v.begin(), v.end());
+    }
+  }
+  d.baked = points(baked);
+  d.original = points(orig);
+  d.keys = points(original.values);
+  char sub[256];
+  if (n.fit.model_name == "spring" && !n.fit.fell_back)
+    std::snprintf(sub, sizeof sub, "spring %s  omega=%.4g rad/s  max key miss %.3g", fit::to_string(n.fit.settings.fit.keys),
+                  n.fit.report.omega, n.max_key_miss);
+  else
+    std::snprintf(sub, sizeof sub, "%s  max key miss %.3g", n.fit.model_name.c_str(), n.max_key_miss);
+  d.subtitle = sub;
+  write_file_atomic(path, diag::plot_svg(d));
+}
+
+}  // namespace
+
+FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
+                     const Config& config, const Progress& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  check_output_name(input, output);
+  FileResult result;
+  result.input = input;
+  result.output = output;
+
+  const gltf::Asset asset = gltf::load(input);
+  gltf::require_valid(asset);
+  const std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
+  result.input_bytes = file_bytes(input);
+  result.input_sha256 = sha256_hex(read_file(input));
+
+  Diagnostics diagnostics;
+  const std::vector<int> selected = select_tracks(asset, tracks, options.nodes, parse_paths(options.paths), diagnostics);
+
+  // Settings resolve per node, before any fit, so a bad value fails the file before work is spent.
+  std::map<int, NodeSettings> per_node;
+  for (int i : selected) {
+    const int node = tracks[static_cast<size_t>(i)].node;
+    if (!per_node.count(node)) per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings));
+  }
+
+  std::vector<TrackFit> fits(selected.size());
+  std::mutex progress_mutex;
+  int done = 0;
+  parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(selected.size()), [&](int i) {
+    const int t = selected[static_cast<size_t>(i)];
+    const gltf::Track& track = tracks[static_cast<size_t>(t)];
+    fits[static_cast<size_t>(i)] = fit_track(asset, track, t, per_node.at(track.node));
+    if (progress) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      progress(++done, static_cast<int>(selected.size()), input);
+    }
+  });
+
+  // A node animated by several animations gets one layer per animation.
+  std::map<int, int> tracks_per_node;
+  for (int t : selected) ++tracks_per_node[tracks[static_cast<size_t>(t)].node];
+
+  std::vector<gltf::Track> replacements;
+  std::vector<int> written_index(fits.size(), -1);  // into replacements
+  for (size_t i = 0; i < fits.size(); ++i) {
+    TrackFit& f = fits[i];
+    const gltf::Track& original = tracks[static_cast<size_t>(f.track)];
+    NodeResult n;
+    n.name = asset.model.nodes[static_cast<size_t>(original.node)].name;
+    n.node = original.node;
+    n.animation = original.animation;
+    n.channel = original.channel;
+    n.path = original.path;
+    n.keys = original.key_count();
+    n.interpolation = gltf::to_string(original.interpolation);
+    for (const std::string& w : f.warnings) diagnostics.warn(w);
+    if (f.model) {
+      Sampled s = sample_track(original, *f.model, f.settings, f.model_name == "resample");
+      if (!s.finite) {
+        f.fell_back = true;
+        f.message = "the fitted curve is not finite: original curve kept";
+        f.model.reset();
+      } else {
+        measure_keys(original, s.track, &n);
+        n.samples = s.track.key_count();
+        n.interpolation = gltf::to_string(s.track.interpolation);
+        n.max_deviation = s.max_deviation;
+        written_index[i] = static_cast<int>(replacements.size());
+        replacements.push_back(std::move(s.track));
+      }
+    }
+    if (f.fell_back) {
+      n.status = NodeStatus::fell_back;
+      n.samples = original.key_count();
+      diagnostics.warn(asset.path + ": " + original.where() + ": " + node_label(asset, original.node) + ": " + f.message);
+    } else if (n.max_key_miss > f.settings.key_tolerance) {
+      n.status = NodeStatus::missed_keys;
+    }
+    n.fit = std::move(f);
+    result.nodes.push_back(std::move(n));
+  }
+
+  gltf::WriteOptions wo;
+  wo.embed = options.embed;
+  wo.keep_original = options.keep_original;
+  result.written = gltf::write(asset, replacements, output, wo);
+  for (const std::string& p : result.written) result.output_bytes += file_bytes(p);
+  result.output_sha256 = sha256_hex(read_file(output));
+
+  if (!options.no_diagnostics) {
+    std::vector<diag::NodeDiagnostics> nd;
+    std::vector<size_t> owner;
+    std::string mode;
+    std::uint64_t seed = 0;
+    for (size_t i = 0; i < result.nodes.size(); ++i) {
+      const NodeResult& n = result.nodes[i];
+      if (n.fit.model_name != "spring" || n.fit.report.waterfall.rows() == 0) continue;
+      std::string name = n.name;
+      if (tracks_per_node[n.node] > 1) name += "_anim" + std::to_string(n.animation);
+      nd.push_back({name, n.node, &n.fit.report});
+      owner.push_back(i);
+      if (mode.empty()) {
+        mode = fit::to_string(n.fit.settings.fit.keys);
+        seed = n.fit.settings.fit.seed;
+      }
+    }
+    if (!nd.empty()) {
+      result.diagnostics = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
+      diag::ExrHeader h{PINNBAKE_VERSION, "spring", mode, seed, fs::path(input).filename().string()};
+      const std::vector<std::string> layers = diag::write_loss_exr(result.diagnostics, h, nd);
+      for (size_t k = 0; k < owner.size(); ++k) result.nodes[owner[k]].layer = layers[k];
+    }
+  }
+
+  if (!options.plots.empty()) {
+    std::error_code ec;
+    fs::create_directories(options.plots, ec);
+    if (ec) fail(Exit::io, options.plots + ": cannot create the plot folder: " + ec.message());
+    const std::string stem = fs::path(output).stem().string();
+    std::set<std::string> used;
+    for (size_t i = 0; i < result.nodes.size(); ++i) {
+      NodeResult& n = result.nodes[i];
+      if (n.path != gltf::Path::translation || written_index[i] < 0) continue;
+      std::string base = diag::sanitize_layer_name(n.name) + (tracks_per_node[n.node] > 1 ? "_anim" + std::to_string(n.animation) : "");
+      std::string name = base;
+      for (int k = 2; used.count(name); ++k) name = base + "_" + std::to_string(k);
+      used.insert(name);
+      n.plot = (fs::path(options.plots) / (stem + "." + name + ".svg")).string();
+      write_plot(n.plot, n, tracks[static_cast<size_t>(n.fit.track)], replacements[static_cast<size_t>(written_index[i])]);
+    }
+  }
+
+  result.warnings = std::move(diagnostics.warnings);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Shard& shard) {
+  std::sort(inputs.begin(), inputs.end());
+  std::vector<std::string> out;
+  for (size_t i = 0; i < inputs.size(); ++i)
+    if (static_cast<int>(i % static_cast<size_t>(shard.count)) == shard.index) out.push_back(inputs[i]);
+  return out;
+}
+
+RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
+  if (options.inputs.empty()) fail(Exit::usage, "bake: no input files");
+  if (options.output.empty()) fail(Exit::usage, "bake: -o OUT is required");
+  if (options.jobs < 0 || options.jobs > kMaxJobs)
+    fail(Exit::usage, "--jobs: expected 0 (all hardware threads) to " + std::to_string(kMaxJobs));
+  for (const auto& [key, value] : options.cli_settings) {
+    NodeSettings scratch;  // bad CLI values fail before any input is read
+    apply_setting(scratch, key, value, "--" + key);
+  }
+  parse_paths(options.paths);
+
+  std::error_code ec;
+  const bool to_folder = options.inputs.size() > 1 || fs::is_directory(options.output, ec) ||
+                         options.output.back() == '/';
+  if (to_folder) {
+    if (!options.diagnostics.empty())
+      fail(Exit::usage, "--diagnostics PATH names one file: with several inputs the EXRs go beside each output");
+    std::set<std::string> names;
+    for (const std::string& in : options.inputs)
+      if (!names.insert(fs::path(in).filename().string()).second)
+        fail(Exit::usage, in + ": two inputs named " + fs::path(in).filename().string() + " would write the same output");
+  }
+  const Config config = options.config.empty() ? Config{} : load_config(options.config);
+
+  RunSummary summary;
+  const std::vector<std::string> inputs = shard_inputs(options.inputs, options.shard);
+  if (to_folder && !inputs.empty()) {
+    fs::create_directories(options.output, ec);
+    if (ec) fail(Exit::io, options.output + ": cannot create the output folder: " + ec.message());
+  }
+  const bool combined = to_folder && !options.report.empty();
+  for (const std::string& in : inputs) {
+    const std::string out = to_folder ? (fs::path(options.output) / fs::path(in).filename()).string() : options.output;
+    FileResult r;
+    try {
+      r = bake_file(in, out, options, config, progress);
+    } catch (const Error& e) {
+      r = FileResult{};
+      r.input = in;
+      r.output = out;
+      r.error = e.code();
+      r.error_message = e.what();
+    } catch (const std::exception& e) {
+      r = FileResult{};
+      r.input = in;
+      r.output = out;
+      r.error = Exit::internal;
+      r.error_message = in + ": internal error: " + e.what();
+    }
+    if (r.error == Exit::usage && !to_folder) throw Error(r.error, r.error_message);
+    if (!combined) {
+      r.report = options.report.empty() || to_folder ? with_suffix(out, ".report.json") : options.report;
+      if (r.error == Exit::ok) write_report(r.report, {r});
+      else r.report.clear();
+    }
+    if (r.error != Exit::ok && summary.exit == Exit::ok) summary.exit = r.error;
+    summary.files.push_back(std::move(r));
+  }
+  if (combined) {
+    summary.report = options.report;
+    write_report(summary.report, summary.files);
+  }
+  if (summary.exit == Exit::ok && options.strict)
+    for (const FileResult& f : summary.files)
+      for (const NodeResult& n : f.nodes)
+        if (n.status != NodeStatus::ok) summary.exit = Exit::strict;
+  return summary;
+}
+
+}  // namespace pinnbake::bake

@@ -1,0 +1,70 @@
+// The bake, end to end: load -> validate -> extract -> select tracks -> per-node settings -> fit a model
+// per track (in parallel) -> sample -> write the glTF -> EXR diagnostics, SVG plots -> JSON report.
+//
+// Output bytes (glTF, EXR, SVG) depend only on the inputs and settings: fits are single-threaded and
+// written by index, so any --jobs gives the same files. The report adds wall-clock seconds.
+// Several inputs: each is baked in turn into the output folder under its own file name; --shard I/N
+// keeps the inputs whose position in the sorted input list is I modulo N.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "bake/config.h"
+#include "bake/model.h"
+#include "bake/options.h"
+#include "core/error.h"
+
+namespace pinnbake::bake {
+
+struct NodeResult {
+  TrackFit fit;
+  std::string name;  // node name
+  int node = -1, animation = -1, channel = -1;
+  gltf::Path path = gltf::Path::translation;
+  std::string interpolation;  // written interpolation
+  NodeStatus status = NodeStatus::ok;
+  int keys = 0;
+  int samples = 0;
+  double max_key_miss = 0, rms_key_miss = 0;  // scene units, measured on the written (float32) curve
+  double max_deviation = 0;                   // cubic output: written curve vs the model
+  std::string layer;                          // EXR layer, "" when none
+  std::string plot;                           // SVG path, "" when none
+};
+
+struct FileResult {
+  std::string input, output;
+  std::string input_sha256, output_sha256;
+  long long input_bytes = 0, output_bytes = 0;  // output_bytes: every file written for the glTF (.bin too)
+  std::vector<std::string> written;             // glTF files written
+  std::string diagnostics;                      // EXR path, "" when none
+  std::string report;                           // this file's report path, "" when combined
+  std::vector<NodeResult> nodes;
+  std::vector<std::string> warnings;
+  double seconds = 0;
+  Exit error = Exit::ok;  // non-ok: this input failed (message in error_message), nothing written
+  std::string error_message;
+};
+
+// Progress: (fits done, fits in this file, file label). Called from worker threads, serialised.
+using Progress = std::function<void(int done, int total, const std::string& file)>;
+
+// Bakes one input into `output`. Throws Error for a failing input (nothing is written then).
+FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
+                     const Config& config, const Progress& progress = {});
+
+struct RunSummary {
+  std::vector<FileResult> files;
+  std::string report;  // combined report path (--report with several inputs), "" otherwise
+  Exit exit = Exit::ok;
+};
+
+// The inputs of this shard, in sorted order.
+std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Shard& shard);
+
+// Bakes every input of the shard; a failing input is recorded and the others go on. Throws Error(usage)
+// for inconsistent options (e.g. several inputs without an output folder).
+RunSummary bake_all(const BakeOptions& options, const Progress& progress = {});
+
+}  // namespace pinnbake::bake

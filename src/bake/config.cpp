@@ -1,0 +1,106 @@
+#include "bake/config.h"
+
+#include <fnmatch.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace pinnbake::bake {
+
+using nlohmann::json;
+
+namespace {
+
+json to_json(const tinygltf::Value& v) {
+  switch (v.Type()) {
+    case tinygltf::NULL_TYPE: return nullptr;
+    case tinygltf::BOOL_TYPE: return v.Get<bool>();
+    case tinygltf::INT_TYPE: return v.Get<int>();
+    case tinygltf::REAL_TYPE: return v.Get<double>();
+    case tinygltf::STRING_TYPE: return v.Get<std::string>();
+    case tinygltf::ARRAY_TYPE: {
+      json a = json::array();
+      for (size_t i = 0; i < v.ArrayLen(); ++i) a.push_back(to_json(v.Get(static_cast<int>(i))));
+      return a;
+    }
+    case tinygltf::OBJECT_TYPE: {
+      json o = json::object();
+      for (const std::string& k : v.Keys()) o[k] = to_json(v.Get(k));
+      return o;
+    }
+    default: return nullptr;  // binary values do not occur in JSON extras
+  }
+}
+
+void apply_all(NodeSettings& s, const json& settings, const std::string& where) {
+  for (const auto& [key, value] : settings.items()) apply_setting(s, key, value, where);
+}
+
+// Checks every key of a settings object without keeping the result, so a typo in a glob that matches
+// no node of this file is still reported.
+void check_object(const json& settings, const std::string& where) {
+  if (!settings.is_object()) fail(Exit::bad_input, where + ": expected an object of settings");
+  NodeSettings scratch;
+  apply_all(scratch, settings, where);
+}
+
+}  // namespace
+
+bool glob_match(const std::string& pattern, const std::string& name) {
+  return fnmatch(pattern.c_str(), name.c_str(), 0) == 0;
+}
+
+Config load_config(const std::string& path) {
+  Config c;
+  c.path = path;
+  const std::string text = read_file(path);
+  nlohmann::ordered_json doc;  // ordered: "nodes" globs apply in file order
+  try {
+    doc = nlohmann::ordered_json::parse(text);
+  } catch (const json::exception& e) {
+    fail(Exit::bad_input, path + ": not valid JSON: " + e.what());
+  }
+  if (!doc.is_object()) fail(Exit::bad_input, path + ": expected a JSON object with \"defaults\" and/or \"nodes\"");
+  auto plain = [](const nlohmann::ordered_json& v) { return json::parse(v.dump()); };
+  for (const auto& [key, value] : doc.items()) {
+    if (key == "defaults") {
+      c.defaults = plain(value);
+      check_object(c.defaults, path + ": defaults");
+    } else if (key == "nodes") {
+      if (!value.is_object()) fail(Exit::bad_input, path + ": nodes: expected an object {\"GLOB\": {settings}}");
+      for (const auto& [glob, settings] : value.items()) {
+        c.nodes.emplace_back(glob, plain(settings));
+        check_object(c.nodes.back().second, path + ": nodes." + glob);
+      }
+    } else {
+      fail(Exit::usage, path + ": unknown key '" + key + "' (expected \"defaults\" or \"nodes\")");
+    }
+  }
+  return c;
+}
+
+json node_extras(const gltf::Asset& asset, int node) {
+  const tinygltf::Node& n = asset.model.nodes.at(static_cast<size_t>(node));
+  if (!n.extras.IsObject() || !n.extras.Has("pinnbake")) return nullptr;
+  json e = to_json(n.extras.Get("pinnbake"));
+  if (!e.is_object())
+    fail(Exit::bad_input, asset.path + ": nodes[" + std::to_string(node) + "].extras.pinnbake: expected an object");
+  return e;
+}
+
+NodeSettings resolve_settings(const Config& config, const gltf::Asset& asset, int node,
+                              const std::map<std::string, json>& cli) {
+  NodeSettings s;
+  const std::string& name = asset.model.nodes.at(static_cast<size_t>(node)).name;
+  apply_all(s, config.defaults, config.path + ": defaults");
+  for (const auto& [glob, settings] : config.nodes)
+    if (glob_match(glob, name)) apply_all(s, settings, config.path + ": nodes." + glob);
+  const std::string extras_where = asset.path + ": nodes[" + std::to_string(node) + "].extras.pinnbake";
+  const json extras = node_extras(asset, node);
+  if (!extras.is_null()) apply_all(s, extras, extras_where);
+  for (const auto& [key, value] : cli) apply_setting(s, key, value, "--" + key);
+  check_settings(s, asset.path + ": nodes[" + std::to_string(node) + "] '" + name + "'");
+  return s;
+}
+
+}  // namespace pinnbake::bake

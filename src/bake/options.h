@@ -1,0 +1,100 @@
+// Every bake option, its default, range and help, in ONE table. The CLI (tools/pinnbake.cpp) registers its
+// options from it, the config-file and node-extras readers (bake/config.h) parse with it, and
+// `pinnbake options --markdown` prints the README's table from it: a default is written nowhere else.
+//
+// Two kinds of settings:
+//   NodeSettings  - may differ per node: CLI > node extras.pinnbake > config "nodes" glob > config
+//                   "defaults" > built-in. Keys are the long CLI names without "--" (e.g. "key-tolerance").
+//   BakeOptions   - per run (paths, jobs, shard, strictness); CLI only.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fit/settings.h"
+
+namespace pinnbake::bake {
+
+enum class Method { spring, resample };
+enum class OutputMode { linear, cubic };
+enum class VelocityKeys { auto_, on, off };
+const char* to_string(Method);
+const char* to_string(OutputMode);
+const char* to_string(VelocityKeys);
+
+struct NodeSettings {
+  Method method = Method::spring;
+  OutputMode output = OutputMode::linear;
+  double fps = 60;                 // samples per second of LINEAR output (key times always included)
+  double tolerance = 1e-4;         // scene units: max distance of CUBICSPLINE output from the network
+  double key_tolerance = 1e-4;     // scene units: a written key further off is "missed-keys"
+  VelocityKeys velocity_keys = VelocityKeys::auto_;
+  std::string anchor_node;         // non-empty: anchor at this node's rest position (fit.anchor_mode = point)
+  fit::FitSettings fit;
+};
+
+// One settable key of NodeSettings.
+struct SettingSpec {
+  std::string name;     // CLI long name without "--", config / extras key
+  std::string value;    // value syntax for the help text: "N", "X", "X,Y,Z", "exact|soft", ...
+  std::string range;    // human-readable range, "" when the syntax says it all
+  std::string help;
+  // Parses a value given as a JSON value (config, extras) or a CLI string (converted by the parser).
+  std::function<void(NodeSettings&, const nlohmann::json&)> set;
+  std::function<std::string(const NodeSettings&)> show;  // the current value in CLI syntax
+};
+const std::vector<SettingSpec>& setting_specs();
+const SettingSpec* find_setting(const std::string& name);
+
+// Applies `value` to `key`; throws Error(usage) "WHERE: KEY: reason" naming the source (e.g.
+// "--fps", "config.json: nodes.Arm*", "scene.gltf: nodes[3].extras.pinnbake").
+void apply_setting(NodeSettings& s, const std::string& key, const nlohmann::json& value, const std::string& where);
+// CLI strings: numbers, booleans (on/off/true/false/1/0), lists ("0,-9.81,0") become JSON first.
+nlohmann::json cli_value(const std::string& key, const std::string& text);
+
+// Settings checked together after all layers are applied (ranges that depend on each other).
+void check_settings(const NodeSettings& s, const std::string& where);
+
+// The settings a node used, as JSON in CLI syntax (report.json "settings").
+nlohmann::json settings_json(const NodeSettings& s);
+
+struct Shard {
+  int index = 0, count = 1;  // bake the inputs i with i % count == index
+};
+
+// Per-run options (CLI only).
+struct BakeOptions {
+  std::vector<std::string> inputs;
+  std::string output;                // file (one input) or folder (several inputs, or ends in '/')
+  std::vector<std::string> nodes;    // name globs or indices; empty: every node with a selected path track
+  std::vector<std::string> paths{"translation"};  // which channel paths to bake
+  std::string report;                // "" -> OUT.report.json
+  std::string diagnostics;           // "" -> OUT.loss.exr
+  bool no_diagnostics = false;
+  std::string plots;                 // folder for SVG plots, "" none
+  std::string config;                // JSON config file
+  int jobs = 0;                      // 0: all hardware threads
+  Shard shard;
+  bool strict = false;
+  bool keep_original = false;
+  bool embed = false;
+  bool quiet = false;
+  std::map<std::string, nlohmann::json> cli_settings;  // NodeSettings keys given on the command line
+};
+
+// Per-run option limits (shared by the CLI and its tests).
+constexpr int kMaxJobs = 256;
+constexpr int kMaxShards = 1 << 20;
+
+// "I/N" -> Shard; throws Error(usage).
+Shard parse_shard(const std::string& text);
+
+// Markdown table of every setting with default and range (README, `pinnbake options`).
+std::string settings_markdown();
+
+}  // namespace pinnbake::bake

@@ -1,0 +1,156 @@
+#include "bake/report.h"
+
+#include <cmath>
+#include <cstdio>
+
+#include "core/fs.h"
+
+namespace pinnbake::bake {
+
+using nlohmann::json;
+
+namespace {
+
+json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+json node_json(const NodeResult& n) {
+  const bool spring = n.fit.model_name == "spring";
+  const fit::FitReport& r = n.fit.report;
+  json j = {
+      {"name", n.name},
+      {"node", n.node},
+      {"animation", n.animation},
+      {"channel", n.channel},
+      {"path", gltf::to_string(n.path)},
+      {"model", n.fit.model_name},
+      {"mode", spring ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
+      {"status", to_string(n.status)},
+      {"message", n.fit.message},
+      {"keys", n.keys},
+      {"samples", n.samples},
+      {"interpolation", n.interpolation},
+      {"max_key_miss", num(n.max_key_miss)},
+      {"rms_key_miss", num(n.rms_key_miss)},
+      {"max_cubic_deviation", num(n.max_deviation)},
+      {"layer", n.layer.empty() ? json(nullptr) : json(n.layer)},
+      {"plot", n.plot.empty() ? json(nullptr) : json(n.plot)},
+      {"warnings", n.fit.warnings},
+      {"settings", settings_json(n.fit.settings)},
+  };
+  if (spring && !n.fit.fell_back) {
+    j["max_velocity_miss"] = num(r.max_velocity_miss);
+    j["rms_residual"] = num(r.rms_residual);
+    j["omega"] = num(r.omega);
+    j["stiffness"] = num(r.stiffness);
+    j["mass"] = num(r.mass);
+    j["damping"] = num(r.damping);
+    j["anchor"] = {num(r.anchor[0]), num(r.anchor[1]), num(r.anchor[2])};
+    j["rest_length"] = num(r.rest_length);
+    j["final_loss"] = {{"momentum", num(r.final_loss.momentum)}, {"energy", num(r.final_loss.energy)},
+                       {"keys", num(r.final_loss.keys)}, {"total", num(r.final_loss.total)}};
+  } else {
+    for (const char* k : {"max_velocity_miss", "rms_residual", "omega", "stiffness", "mass", "damping", "anchor",
+                          "rest_length", "final_loss"})
+      j[k] = nullptr;
+  }
+  j["iterations"] = {{"adam", r.adam_iterations}, {"lbfgs", r.lbfgs_iterations}, {"evaluations", r.evaluations}};
+  j["seconds"] = num(r.seconds);
+  return j;
+}
+
+struct Counts {
+  int nodes = 0, ok = 0, missed = 0, fell_back = 0;
+  void add(const FileResult& f) {
+    for (const NodeResult& n : f.nodes) {
+      ++nodes;
+      if (n.status == NodeStatus::ok) ++ok;
+      if (n.status == NodeStatus::missed_keys) ++missed;
+      if (n.status == NodeStatus::fell_back) ++fell_back;
+    }
+  }
+  json to_json() const { return {{"nodes", nodes}, {"ok", ok}, {"missed_keys", missed}, {"fell_back", fell_back}}; }
+};
+
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+}  // namespace
+
+json file_json(const FileResult& f) {
+  Counts c;
+  c.add(f);
+  json j = {
+      {"input", {{"path", f.input}, {"bytes", f.input_bytes}, {"sha256", f.input_sha256}}},
+      {"status", f.error == Exit::ok ? "ok" : "error"},
+      {"warnings", f.warnings},
+      {"seconds", num(f.seconds)},
+      {"totals", c.to_json()},
+  };
+  if (f.error != Exit::ok) {
+    j["error"] = {{"exit_code", static_cast<int>(f.error)}, {"message", f.error_message}};
+    j["output"] = nullptr;
+  } else {
+    json files = json::array();
+    for (const std::string& p : f.written) files.push_back(p);
+    j["output"] = {{"path", f.output}, {"bytes", f.output_bytes}, {"sha256", f.output_sha256}, {"files", files}};
+  }
+  j["diagnostics"] = f.diagnostics.empty() ? json(nullptr) : json(f.diagnostics);
+  json nodes = json::array();
+  for (const NodeResult& n : f.nodes) nodes.push_back(node_json(n));
+  j["nodes"] = nodes;
+  return j;
+}
+
+json report_json(const std::vector<FileResult>& files) {
+  Counts c;
+  double seconds = 0;
+  long long bytes = 0;
+  int failed = 0;
+  json list = json::array();
+  for (const FileResult& f : files) {
+    c.add(f);
+    seconds += f.seconds;
+    bytes += f.output_bytes;
+    failed += f.error != Exit::ok;
+    list.push_back(file_json(f));
+  }
+  json totals = c.to_json();
+  totals["files"] = files.size();
+  totals["failed_files"] = failed;
+  totals["output_bytes"] = bytes;
+  totals["seconds"] = num(seconds);
+  return {{"pinnbake", PINNBAKE_VERSION}, {"schema", kReportSchema}, {"files", list}, {"totals", totals}};
+}
+
+void write_report(const std::string& path, const std::vector<FileResult>& files) {
+  write_file_atomic(path, report_json(files).dump(2) + "\n");
+}
+
+std::string summary_table(const FileResult& f) {
+  std::string out = f.input + " -> " + f.output + "\n";
+  char line[512];
+  std::snprintf(line, sizeof line, "  %-24s %-11s %-8s %5s %7s %10s %10s %9s %6s %7s  %s\n", "node", "path", "model",
+                "keys", "samples", "key miss", "residual", "omega", "iters", "ms", "status");
+  out += line;
+  Counts c;
+  c.add(f);
+  for (const NodeResult& n : f.nodes) {
+    const fit::FitReport& r = n.fit.report;
+    const bool spring = n.fit.model_name == "spring" && !n.fit.fell_back;
+    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-8s %5d %7d %10s %10s %9s %6d %7.1f  %s\n", n.name.c_str(),
+                  gltf::to_string(n.path), n.fit.model_name.c_str(), n.keys, n.samples,
+                  fmt("%.3g", n.max_key_miss).c_str(), spring ? fmt("%.3g", r.rms_residual).c_str() : "-",
+                  spring ? fmt("%.5g", r.omega).c_str() : "-", r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds,
+                  to_string(n.status));
+    out += line;
+  }
+  std::snprintf(line, sizeof line, "  %d tracks: %d ok, %d missed keys, %d fell back; %lld bytes written in %.2f s\n",
+                c.nodes, c.ok, c.missed, c.fell_back, f.output_bytes, f.seconds);
+  out += line;
+  return out;
+}
+
+}  // namespace pinnbake::bake

@@ -1,0 +1,24 @@
+// Stage 7 of a bake: the JSON report (schema in README "Report") and the terminal summary.
+// Everything in the report but "seconds" is reproducible; non-finite numbers are written as null.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "bake/bake.h"
+
+namespace pinnbake::bake {
+
+constexpr int kReportSchema = 1;
+
+nlohmann::json file_json(const FileResult& file);
+// {"pinnbake": version, "schema": 1, "files": [...], "totals": {...}}
+nlohmann::json report_json(const std::vector<FileResult>& files);
+void write_report(const std::string& path, const std::vector<FileResult>& files);
+
+// A fixed-width table, one row per baked track, and a totals line.
+std::string summary_table(const FileResult& file);
+
+}  // namespace pinnbake::bake

@@ -1,0 +1,142 @@
+#include "bake/sample.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "gltf/evaluate.h"
+
+namespace pinnbake::bake {
+
+namespace {
+
+double f32(double v) { return static_cast<double>(static_cast<float>(v)); }
+
+// Keeps times whose float32 value increases strictly; a key time wins over a frame it collides with.
+std::vector<double> float_distinct(const std::vector<std::pair<double, bool>>& sorted) {
+  std::vector<double> out;
+  std::vector<bool> is_key;
+  for (const auto& [t, key] : sorted) {
+    const double ft = f32(t);
+    if (!out.empty() && ft <= out.back()) {
+      if (key && !is_key.back()) {
+        out.back() = ft;
+        is_key.back() = true;
+      }
+      continue;
+    }
+    out.push_back(ft);
+    is_key.push_back(key);
+  }
+  return out;
+}
+
+bool all_finite(const std::vector<double>& v) {
+  return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
+}
+
+std::vector<double> rounded(std::vector<double> v) {
+  for (double& x : v) x = f32(x);
+  return v;
+}
+
+double distance(const double* a, const double* b, int n) {
+  double s = 0;
+  for (int i = 0; i < n; ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
+  return std::sqrt(s);
+}
+
+// Passes of the cubic refinement: each can halve every interval, so 40 passes reach 2^-40 of the clip.
+constexpr int kMaxCubicPasses = 40;
+
+}  // namespace
+
+std::vector<double> sample_times(const std::vector<double>& key_times, double fps) {
+  const double t0 = key_times.front(), t1 = key_times.back();
+  std::vector<std::pair<double, bool>> all;
+  for (double t : key_times) all.emplace_back(t, true);
+  const double gap = kMinFrameGap / fps;
+  const long long k0 = static_cast<long long>(std::ceil(t0 * fps - kMinFrameGap));
+  const long long k1 = static_cast<long long>(std::floor(t1 * fps + kMinFrameGap));
+  size_t next_key = 0;
+  for (long long k = k0; k <= k1; ++k) {
+    const double t = static_cast<double>(k) / fps;
+    if (t < t0 || t > t1) continue;
+    while (next_key < key_times.size() && key_times[next_key] < t - gap) ++next_key;
+    if (next_key < key_times.size() && std::abs(key_times[next_key] - t) <= gap) continue;
+    all.emplace_back(t, false);
+  }
+  std::sort(all.begin(), all.end());
+  return float_distinct(all);
+}
+
+Sampled sample_track(const gltf::Track& original, const TrackModel& model, const NodeSettings& settings,
+                     bool keep_step) {
+  Sampled out;
+  gltf::Track& t = out.track;
+  t.animation = original.animation;
+  t.channel = original.channel;
+  t.sampler = original.sampler;
+  t.node = original.node;
+  t.path = original.path;
+  t.components = original.components;
+  const int c = original.components;
+  const bool step = keep_step && original.interpolation == gltf::Interpolation::step;
+
+  if (step || settings.output == OutputMode::linear) {
+    t.interpolation = step ? gltf::Interpolation::step : gltf::Interpolation::linear;
+    t.times = sample_times(original.times, settings.fps);
+    model.evaluate(t.times, &t.values, nullptr);
+    out.finite = all_finite(t.values);
+    t.values = rounded(std::move(t.values));
+    return out;
+  }
+
+  // cubic: refine knots until the played curve is within tolerance of the model.
+  t.interpolation = gltf::Interpolation::cubic;
+  std::vector<std::pair<double, bool>> keys;
+  for (double k : original.times) keys.emplace_back(k, true);
+  std::vector<double> knots = float_distinct(keys);
+  std::vector<double> test_times, want, got(static_cast<size_t>(c));
+  for (int pass = 0;; ++pass) {
+    std::vector<double> values, rates;
+    model.evaluate(knots, &values, &rates);
+    if (!all_finite(values) || !all_finite(rates)) {
+      out.finite = false;
+      return out;
+    }
+    t.times = knots;
+    t.values = rounded(values);
+    t.out_tangents = rounded(rates);
+    t.in_tangents = t.out_tangents;
+    test_times.clear();
+    for (size_t i = 0; i + 1 < knots.size(); ++i)
+      for (int j = 1; j <= kCubicTestPoints; ++j)
+        test_times.push_back(knots[i] + (knots[i + 1] - knots[i]) * j / (kCubicTestPoints + 1));
+    model.evaluate(test_times, &want, nullptr);
+    if (!all_finite(want)) {
+      out.finite = false;
+      return out;
+    }
+    std::vector<double> next;
+    out.max_deviation = 0;
+    for (size_t i = 0; i + 1 < knots.size(); ++i) {
+      double worst = 0;
+      for (int j = 0; j < kCubicTestPoints; ++j) {
+        const size_t s = i * kCubicTestPoints + static_cast<size_t>(j);
+        gltf::evaluate(t, test_times[s], got.data());
+        worst = std::max(worst, distance(got.data(), &want[s * static_cast<size_t>(c)], c));
+      }
+      next.push_back(knots[i]);
+      const double mid = f32(0.5 * (knots[i] + knots[i + 1]));
+      const bool can_split = knots[i + 1] - knots[i] > kMinCubicInterval && mid > knots[i] && mid < knots[i + 1];
+      if (worst > settings.tolerance && can_split && pass < kMaxCubicPasses) next.push_back(mid);
+      else out.max_deviation = std::max(out.max_deviation, worst);
+    }
+    next.push_back(knots.back());
+    if (next.size() == knots.size()) break;
+    knots = std::move(next);
+  }
+  return out;
+}
+
+}  // namespace pinnbake::bake

@@ -1,0 +1,35 @@
+// Stage 5 of a bake: turn a fitted model into a new dense sampler for its track.
+//   linear: samples on the absolute frame grid k / fps inside the key range, plus every key time;
+//   cubic:  CUBICSPLINE knots starting at the key times, each interval halved until the curve a viewer
+//           plays (spec Hermite of the float32-rounded knots and exact tangents) stays within
+//           `tolerance` of the model at 7 interior test points.
+// STEP tracks stay STEP (only their dense samples are written) when the model is the original curve.
+// Times are float32-distinct and strictly increasing, as the file will store them.
+#pragma once
+
+#include <vector>
+
+#include "bake/model.h"
+#include "bake/options.h"
+#include "gltf/track.h"
+
+namespace pinnbake::bake {
+
+// Frame grid k / fps within [front, back] of the key times, merged with them (frames closer than
+// kMinFrameGap / fps to a key are dropped), float32-distinct.
+std::vector<double> sample_times(const std::vector<double>& key_times, double fps);
+
+struct Sampled {
+  gltf::Track track;          // the replacement (animation/channel/sampler/node/path copied from the original)
+  double max_deviation = 0;   // cubic: max distance of the written curve from the model at the test points
+  bool finite = true;         // false: the model produced a non-finite number (the caller falls back)
+};
+
+Sampled sample_track(const gltf::Track& original, const TrackModel& model, const NodeSettings& settings,
+                     bool keep_step);
+
+constexpr double kMinFrameGap = 1e-3;        // frames: fraction of a frame below which a frame duplicates a key
+constexpr double kMinCubicInterval = 1e-4;   // s: cubic intervals are not split below this
+constexpr int kCubicTestPoints = 7;          // interior points per interval where the cubic error is measured
+
+}  // namespace pinnbake::bake

@@ -1,0 +1,65 @@
+#include "bake/select.h"
+
+#include <algorithm>
+#include <cctype>
+
+#include "bake/config.h"
+
+namespace pinnbake::bake {
+
+std::vector<gltf::Path> parse_paths(const std::vector<std::string>& names) {
+  std::vector<gltf::Path> out;
+  for (const std::string& n : names) {
+    if (n == "all") return {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale, gltf::Path::weights};
+    bool found = false;
+    for (gltf::Path p : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale, gltf::Path::weights})
+      if (n == gltf::to_string(p)) {
+        out.push_back(p);
+        found = true;
+      }
+    if (!found) fail(Exit::usage, "--paths: unknown path '" + n + "' (expected translation, rotation, scale, weights or all)");
+  }
+  return out;
+}
+
+std::string node_label(const gltf::Asset& asset, int node) {
+  return "nodes[" + std::to_string(node) + "] '" + asset.model.nodes.at(static_cast<size_t>(node)).name + "'";
+}
+
+namespace {
+
+bool is_index(const std::string& s) {
+  return !s.empty() && s.size() < 10 && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
+}
+
+bool matches(const std::string& selector, const gltf::Asset& asset, int node) {
+  if (is_index(selector)) return std::stoi(selector) == node;
+  return glob_match(selector, asset.model.nodes.at(static_cast<size_t>(node)).name);
+}
+
+}  // namespace
+
+std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
+                               const std::vector<std::string>& selectors, const std::vector<gltf::Path>& paths,
+                               Diagnostics& diagnostics) {
+  std::vector<int> out;
+  std::vector<bool> used(selectors.size(), false);
+  for (size_t i = 0; i < tracks.size(); ++i) {
+    const gltf::Track& t = tracks[i];
+    bool chosen = selectors.empty();
+    for (size_t s = 0; s < selectors.size(); ++s)
+      if (matches(selectors[s], asset, t.node)) chosen = used[s] = true;
+    if (!chosen || std::find(paths.begin(), paths.end(), t.path) == paths.end()) continue;
+    if (t.key_count() < 2) {
+      diagnostics.warn(asset.path + ": " + t.where() + ": " + node_label(asset, t.node) +
+                       " has a single key: nothing to interpolate, left unchanged");
+      continue;
+    }
+    out.push_back(static_cast<int>(i));
+  }
+  for (size_t s = 0; s < selectors.size(); ++s)
+    if (!used[s]) diagnostics.warn(asset.path + ": --nodes " + selectors[s] + ": matches no animated node");
+  return out;
+}
+
+}  // namespace pinnbake::bake

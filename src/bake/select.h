@@ -1,0 +1,26 @@
+// Stage 2 of a bake: which tracks to bake. A selector is a node index ("3") or a name glob ("Arm*");
+// no selectors means every node. Only tracks whose path is in `paths` are taken; tracks with fewer than
+// two keys have nothing to interpolate and are left alone (with a warning).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "gltf/load.h"
+#include "gltf/track.h"
+
+namespace pinnbake::bake {
+
+// Throws Error(usage) for an unknown path name.
+std::vector<gltf::Path> parse_paths(const std::vector<std::string>& names);
+
+// Indices into `tracks`, in track order. Selectors that match nothing in this asset give a warning.
+std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
+                               const std::vector<std::string>& selectors, const std::vector<gltf::Path>& paths,
+                               Diagnostics& diagnostics);
+
+// "nodes[3] 'Arm.L'": how reports and messages name a node.
+std::string node_label(const gltf::Asset& asset, int node);
+
+}  // namespace pinnbake::bake
