@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <limits>
@@ -95,6 +96,7 @@ void check_replacements(const Asset& in, const std::vector<Track>& reps) {
                               std::to_string(comps));
     const std::size_t n = t.times.size(), want = n * static_cast<std::size_t>(comps);
     if (n == 0) bad(in.path, where, "replacement has no keys");
+    if (t.interpolation == Interpolation::cubic && n < 2) bad(in.path, where, "CUBICSPLINE replacement needs at least 2 keys");
     if (t.values.size() != want)
       bad(in.path, where, "replacement has " + std::to_string(t.values.size()) + " values for " + std::to_string(n) +
                               " keys of " + std::to_string(comps));
@@ -192,16 +194,10 @@ std::vector<char> used_accessors(tinygltf::Model& m) {
     if (a >= 0 && a < static_cast<int>(used.size())) used[a] = 1;
   };
   for_each_static_accessor_ref(m, mark);
-  for (auto& anim : m.animations) {
-    std::vector<char> sampler_used(anim.samplers.size(), 0);
-    for (auto& ch : anim.channels)
-      if (ch.sampler >= 0 && ch.sampler < static_cast<int>(anim.samplers.size())) sampler_used[ch.sampler] = 1;
-    for (std::size_t s = 0; s < anim.samplers.size(); ++s) {
-      if (!sampler_used[s]) continue;
-      mark(anim.samplers[s].input);
-      mark(anim.samplers[s].output);
-    }
-  }
+  // Every sampler counts, channel or not: a sampler the input already left unused is kept, and so
+  // must be the accessors it names (the ones this writer orphans are gone before this is asked).
+  for (auto& anim : m.animations)
+    for (auto& s : anim.samplers) mark(s.input), mark(s.output);
   return used;
 }
 
@@ -415,6 +411,97 @@ bool same_file(const fs::path& a, const fs::path& b) {
   return canonical_or_self(a) == canonical_or_self(b);
 }
 
+
+json to_json(const tinygltf::Value& v) {
+  switch (v.Type()) {
+    case tinygltf::BOOL_TYPE: return v.Get<bool>();
+    case tinygltf::INT_TYPE: return v.Get<int>();
+    case tinygltf::REAL_TYPE: return v.Get<double>();
+    case tinygltf::STRING_TYPE: return v.Get<std::string>();
+    case tinygltf::ARRAY_TYPE: {
+      json a = json::array();
+      for (const auto& e : v.Get<tinygltf::Value::Array>()) a.push_back(to_json(e));
+      return a;
+    }
+    case tinygltf::OBJECT_TYPE: {
+      json o = json::object();
+      for (const auto& [k, e] : v.Get<tinygltf::Value::Object>()) o[k] = to_json(e);
+      return o;
+    }
+    default: return nullptr;
+  }
+}
+
+template <class T>
+void restore(const std::vector<T>& objects, json& array, bool extensions = true) {
+  if (!array.is_array() || array.size() != objects.size()) return;
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    if (extensions && !objects[i].extensions.empty()) {
+      json e = json::object();
+      for (const auto& [name, value] : objects[i].extensions) e[name] = to_json(value);
+      array[i]["extensions"] = std::move(e);
+    }
+    if (objects[i].extras.Type() != tinygltf::NULL_TYPE && !array[i].contains("extras"))
+      array[i]["extras"] = to_json(objects[i].extras);
+  }
+}
+
+// tinygltf 2.7 writes an object with no members as null ("nodes": [null]); glTF has no null values
+// outside extras, so every null is an empty object.
+void nulls_to_empty_objects(json& j) {
+  if (j.is_null()) {
+    j = json::object();
+  } else if (j.is_array()) {
+    for (auto& e : j) nulls_to_empty_objects(e);
+  } else if (j.is_object()) {
+    for (auto& [key, value] : j.items())
+      if (key != "extras") nulls_to_empty_objects(value);
+  }
+}
+
+// tinygltf 2.7 serializes no `extensions` on these objects (and no `extras` on some). Animation
+// samplers' extensions cannot be restored: tinygltf 2.7 parses them from the animation object.
+void restore_lost_properties(const tinygltf::Model& m, json& j) {
+  auto member = [](json& o, const char* key) -> json* {
+    auto it = o.find(key);
+    return it == o.end() ? nullptr : &*it;
+  };
+  if (json* a = member(j, "accessors")) restore(m.accessors, *a);
+  if (json* a = member(j, "bufferViews")) restore(m.bufferViews, *a);
+  if (json* a = member(j, "buffers")) restore(m.buffers, *a);
+  if (json* a = member(j, "skins")) restore(m.skins, *a);
+  if (json* a = member(j, "samplers")) restore(m.samplers, *a);
+  if (json* anims = member(j, "animations"); anims && anims->size() == m.animations.size())
+    for (std::size_t a = 0; a < m.animations.size(); ++a)
+      if (json* samplers = member((*anims)[a], "samplers")) restore(m.animations[a].samplers, *samplers, false);
+}
+
+void put_u32(std::string& out, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) out += static_cast<char>(v >> (8 * i) & 0xff);
+}
+
+// GLB container (spec 4.4): JSON chunk padded with spaces, BIN chunk padded with zeros.
+std::string glb(std::string json_text, const std::vector<unsigned char>& bin) {
+  while (json_text.size() % 4) json_text += ' ';
+  std::string b(bin.begin(), bin.end());
+  while (b.size() % 4) b += '\0';
+  std::string out;
+  const std::size_t total = 12 + 8 + json_text.size() + (b.empty() ? 0 : 8 + b.size());
+  if (total > std::numeric_limits<std::uint32_t>::max()) fail(Exit::bad_input, "GLB output would exceed 4 GiB");
+  out.reserve(total);
+  out += "glTF";
+  put_u32(out, 2);
+  put_u32(out, static_cast<std::uint32_t>(total));
+  put_u32(out, static_cast<std::uint32_t>(json_text.size()));
+  out += "JSON";
+  out += json_text;
+  if (!b.empty()) {
+    put_u32(out, static_cast<std::uint32_t>(b.size()));
+    out += std::string("BIN\0", 4);
+    out += b;
+  }
+  return out;
+}
 }  // namespace
 
 std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
@@ -502,13 +589,13 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     if (orig_accessor_used[i] && !now_used[i]) keep_accessor[i] = 0;
   std::vector<int> accessor_map(m.accessors.size(), -1);
   {
+    const std::vector<char> views_now = used_views(m, keep_accessor);
     std::vector<tinygltf::Accessor> kept;
     for (std::size_t i = 0; i < m.accessors.size(); ++i) {
       if (!keep_accessor[i]) continue;
       accessor_map[i] = static_cast<int>(kept.size());
       kept.push_back(std::move(m.accessors[i]));
     }
-    const std::vector<char> views_now = used_views(m, keep_accessor);
     m.accessors = std::move(kept);
     auto remap = [&](int& a) {
       if (a >= 0 && a < static_cast<int>(accessor_map.size())) a = accessor_map[a];
@@ -575,22 +662,28 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     if (!buffer.data.empty()) m.buffers.push_back(std::move(buffer));
   }
 
-  // ---- serialize in memory
-  std::vector<unsigned char> text_buffer_bytes;
-  if (!binary && !m.buffers.empty()) text_buffer_bytes = std::move(m.buffers[0].data);  // its uri is set below
+  // ---- serialize in memory: tinygltf writes the JSON (its buffer left empty, so it base64-encodes
+  // nothing), then the parts tinygltf 2.7 loses are put back and the buffer is attached by hand.
+  std::vector<unsigned char> buffer_bytes;
+  if (!m.buffers.empty()) buffer_bytes = std::move(m.buffers[0].data);
   tinygltf::TinyGLTF writer;
   writer.SetImageWriter(&keep_image_uri, nullptr);
   std::ostringstream stream;
-  if (!writer.WriteGltfSceneToStream(&m, stream, !binary, binary))
+  if (!writer.WriteGltfSceneToStream(&m, stream, false, false))
     fail(Exit::internal, out_path + ": tinygltf could not serialize the asset");
-  std::string main_bytes = stream.str();
-  if (!binary && !m.buffers.empty()) {
-    json j = json::parse(main_bytes);
+  json j = json::parse(stream.str(), nullptr, false);
+  if (j.is_discarded()) fail(Exit::internal, out_path + ": tinygltf wrote JSON that does not parse");
+  nulls_to_empty_objects(j);
+  restore_lost_properties(m, j);
+  if (!m.buffers.empty()) {
     auto& b = j["buffers"][0];
-    b["byteLength"] = text_buffer_bytes.size();
-    b["uri"] = embed ? "data:application/octet-stream;base64," + base64(text_buffer_bytes) : percent_encode(bin_name);
-    main_bytes = j.dump(2) + "\n";
+    b["byteLength"] = buffer_bytes.size();
+    if (binary)
+      b.erase("uri");
+    else
+      b["uri"] = embed ? "data:application/octet-stream;base64," + base64(buffer_bytes) : percent_encode(bin_name);
   }
+  const std::string main_bytes = binary ? glb(j.dump(), buffer_bytes) : j.dump(2) + "\n";
 
   // ---- write: images and .bin first, the main file last, so a reader never sees a main file whose
   // resources are missing.
@@ -605,7 +698,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   }
   if (separate_bin && !m.buffers.empty()) {
     write_file_atomic(bin_path.string(),
-                      std::string_view(reinterpret_cast<const char*>(text_buffer_bytes.data()), text_buffer_bytes.size()));
+                      std::string_view(reinterpret_cast<const char*>(buffer_bytes.data()), buffer_bytes.size()));
     written.push_back(bin_path.string());
   }
   write_file_atomic(out_path, main_bytes);

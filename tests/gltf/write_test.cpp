@@ -1,0 +1,670 @@
+#include "gltf/write.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "core/error.h"
+#include "gltf/evaluate.h"
+#include "gltf/extract.h"
+#include "gltf/validate.h"
+#include "synthetic.h"
+#include "test_util.h"
+
+namespace pinnbake::gltf {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// A written number is the float32 nearest the double asked for: half an ulp, 2^-24 relative, is 6e-8.
+constexpr double kFloat32Tolerance = 1e-6;  // relative to max(1, |value|)
+// Dense resampling rate of the round-trip tests.
+constexpr double kResampleFps = 60.0;
+// Padding the writer may put before a view (keeping its 4-byte phase) and after the last one.
+constexpr std::size_t kMaxPadPerView = 3;
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::uint32_t u32(const std::string& s, std::size_t at) {
+  std::uint32_t v = 0;
+  for (int i = 3; i >= 0; --i) v = v << 8 | static_cast<unsigned char>(s[at + i]);
+  return v;
+}
+
+// The JSON of a .gltf or of a .glb's first chunk, read without the code under test.
+json json_of(const fs::path& p) {
+  const std::string bytes = slurp(p);
+  if (bytes.size() >= 20 && bytes.compare(0, 4, "glTF") == 0) return json::parse(bytes.substr(20, u32(bytes, 12)));
+  return json::parse(bytes);
+}
+
+// The Khronos validator reports, per input, run once.
+const test::ValidatorReport& input_report(const fs::path& p) {
+  static std::map<std::string, test::ValidatorReport> cache;
+  auto it = cache.find(p.string());
+  if (it == cache.end()) it = cache.emplace(p.string(), test::validate_with_khronos(p)).first;
+  return it->second;
+}
+
+// Raw element bytes of an accessor (byteStride honoured), or, for sparse / view-less accessors, the
+// decoded numbers' bytes: what "bit-identical" compares.
+std::string raw_elements(const tinygltf::Model& m, int index) {
+  const auto& a = m.accessors.at(index);
+  if (a.bufferView < 0 || a.sparse.isSparse) {
+    const std::vector<double> v = read_accessor(m, index);
+    return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(double));
+  }
+  const auto& view = m.bufferViews.at(a.bufferView);
+  const auto& data = m.buffers.at(view.buffer).data;
+  const std::size_t elem = element_byte_size(a.type, a.componentType);
+  const std::size_t stride = view.byteStride ? view.byteStride : elem;
+  std::string out;
+  for (std::size_t i = 0; i < a.count; ++i) {
+    const std::size_t at = view.byteOffset + a.byteOffset + i * stride;
+    out.append(reinterpret_cast<const char*>(data.data() + at), elem);
+  }
+  return out;
+}
+
+// o[key], or an empty value of the same kind when absent (a reference: safe in range-for chains).
+const json& member(const json& o, const char* key, bool object = false) {
+  static const json empty_array = json::array(), empty_object = json::object();
+  const auto it = o.find(key);
+  return it != o.end() ? *it : object ? empty_object : empty_array;
+}
+
+// `j` without members that only spell out a schema default (tinygltf 2.7 drops some and writes
+// others, e.g. texture wrap modes) and without empty `extensions` / `extras` objects, so that two
+// documents meaning the same compare equal. A non-default value on either side still differs.
+json without_defaults(json j) {
+  static const std::multimap<std::string, json> defaults = {
+      {"texCoord", 0},           {"wrapS", 10497},          {"wrapT", 10497},
+      {"emissiveFactor", {0, 0, 0}}, {"alphaMode", "OPAQUE"}, {"alphaCutoff", 0.5},
+      {"doubleSided", false},    {"metallicFactor", 1},     {"roughnessFactor", 1},
+      {"baseColorFactor", {1, 1, 1, 1}}, {"scale", 1},      {"strength", 1},
+      {"scale", {1, 1, 1}},      {"rotation", {0, 0, 0, 1}}, {"translation", {0, 0, 0}},
+      {"mode", 4},               {"extensions", json::object()}, {"extras", json::object()}};
+  if (j.is_array()) {
+    for (auto& e : j) e = without_defaults(e);
+  } else if (j.is_object()) {
+    json out = json::object();
+    for (auto& [key, value] : j.items()) {
+      json v = without_defaults(value);
+      bool is_default = false;
+      for (auto [it, end] = defaults.equal_range(key); it != end; ++it) is_default |= it->second == v;
+      if (!is_default && !(key == "pbrMetallicRoughness" && v.empty())) out[key] = std::move(v);
+    }
+    j = std::move(out);
+  }
+  return j;
+}
+
+// {key: o[key]}, or {} when o has no such member.
+json pick(const json& o, const char* key) {
+  json r = json::object();
+  if (o.contains(key)) r[key] = o[key];
+  return r;
+}
+
+// Accessors and bufferViews nothing in the document points at, counted from the JSON.
+struct Unreferenced {
+  int accessors = 0, views = 0;
+};
+Unreferenced unreferenced(const json& j) {
+  std::set<int> acc, views;
+  for (const auto& mesh : member(j, "meshes"))
+    for (const auto& p : member(mesh, "primitives")) {
+      for (const auto& [k, v] : member(p, "attributes", true).items()) acc.insert(v.get<int>());
+      if (p.contains("indices")) acc.insert(p["indices"].get<int>());
+      for (const auto& t : member(p, "targets"))
+        for (const auto& [k, v] : t.items()) acc.insert(v.get<int>());
+    }
+  for (const auto& s : member(j, "skins"))
+    if (s.contains("inverseBindMatrices")) acc.insert(s["inverseBindMatrices"].get<int>());
+  for (const auto& a : member(j, "animations"))
+    for (const auto& s : member(a, "samplers")) acc.insert(s["input"].get<int>()), acc.insert(s["output"].get<int>());
+  for (const auto& a : member(j, "accessors")) {
+    if (a.contains("bufferView")) views.insert(a["bufferView"].get<int>());
+    if (a.contains("sparse")) {
+      views.insert(a["sparse"]["indices"]["bufferView"].get<int>());
+      views.insert(a["sparse"]["values"]["bufferView"].get<int>());
+    }
+  }
+  for (const auto& im : member(j, "images"))
+    if (im.contains("bufferView")) views.insert(im["bufferView"].get<int>());
+  Unreferenced u;
+  u.accessors = static_cast<int>(member(j, "accessors").size() - acc.size());
+  u.views = static_cast<int>(member(j, "bufferViews").size() - views.size());
+  return u;
+}
+
+// A dense stand-in for `t`: the key times plus a kResampleFps grid over the key range, values from the
+// spec evaluation of the original; STEP stays STEP, anything else becomes LINEAR.
+Track resample(const Track& t) {
+  std::vector<double> times = t.times;
+  const double t0 = t.times.front(), t1 = t.times.back();
+  for (int k = 1; t0 + k / kResampleFps < t1; ++k) times.push_back(t0 + k / kResampleFps);
+  std::sort(times.begin(), times.end());
+  // Distinct in float32, as written.
+  std::vector<double> kept;
+  for (double x : times)
+    if (kept.empty() || static_cast<float>(x) > static_cast<float>(kept.back())) kept.push_back(x);
+  Track r = t;
+  r.times = kept;
+  r.interpolation = t.interpolation == Interpolation::step ? Interpolation::step : Interpolation::linear;
+  r.in_tangents.clear();
+  r.out_tangents.clear();
+  r.values.clear();
+  for (double x : kept) {
+    const std::vector<double> v = evaluate(t, x);
+    r.values.insert(r.values.end(), v.begin(), v.end());
+  }
+  return r;
+}
+
+bool near(double want, double got) { return std::abs(want - got) <= kFloat32Tolerance * std::max(1.0, std::abs(want)); }
+
+std::vector<fs::path> round_trip_inputs() {
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(test::testdata("")))
+    if (e.path().extension() == ".gltf" || e.path().extension() == ".glb") files.push_back(e.path());
+  if (test::have_assets()) {
+    for (const auto& e : fs::recursive_directory_iterator(test::assets_dir())) {
+      const auto ext = e.path().extension();
+      if ((ext != ".gltf" && ext != ".glb") || e.path().string().find("ValidatorTests") != std::string::npos) continue;
+      files.push_back(e.path());
+    }
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+enum class Which { translation, all };
+
+// Replaces tracks of `input`, writes it as .glb, .gltf + .bin and embedded .gltf, and checks each output.
+void round_trip(const fs::path& input, Which which) {
+  const Asset in = load(input.string());
+  const std::vector<Track> tracks = extract_tracks(in);
+  std::vector<Track> reps;
+  for (const Track& t : tracks)
+    if (which == Which::all || t.path == Path::translation) reps.push_back(resample(t));
+  std::set<std::pair<int, int>> replaced;
+  for (const Track& r : reps) replaced.insert({r.animation, r.channel});
+
+  const json in_json = json_of(input);
+  const Unreferenced in_unref = unreferenced(in_json);
+  const test::ValidatorReport& in_report = input_report(input);
+  const std::string in_bytes = slurp(input);
+
+  struct Form {
+    const char* name;
+    WriteOptions options;
+  };
+  for (const Form& form : {Form{"out.glb", {}}, Form{"out.gltf", {}}, Form{"embedded.gltf", {true, false}}}) {
+    SCOPED_TRACE(form.name);
+    test::TempDir dir;
+    const fs::path out = dir / form.name;
+    const std::vector<std::string> written = write(in, reps, out.string(), form.options);
+    ASSERT_FALSE(written.empty());
+    EXPECT_EQ(written[0], out.string());
+    EXPECT_EQ(slurp(input), in_bytes) << "the input changed";
+
+    const bool external_bin = std::string(form.name) == "out.gltf";
+    EXPECT_EQ(fs::exists(dir / "out.bin"), external_bin && !in.model.buffers.empty());
+    for (const auto& e : fs::directory_iterator(dir.path))
+      EXPECT_TRUE(std::find(written.begin(), written.end(), e.path().string()) != written.end())
+          << "not reported as written: " << e.path();
+
+    const json j = json_of(out);
+    if (j.contains("buffers")) {
+      ASSERT_EQ(j["buffers"].size(), 1u);
+      const json& b = j["buffers"][0];
+      const std::string uri = b.value("uri", "");
+      const std::string want_uri = std::string(form.name) == "out.glb"  ? ""
+                                   : std::string(form.name) == "out.gltf" ? "out.bin"
+                                                                          : uri.substr(0, 5);
+      EXPECT_EQ(uri.substr(0, std::string(form.name) == "embedded.gltf" ? 5 : std::string::npos), want_uri);
+      if (std::string(form.name) == "embedded.gltf") {
+        EXPECT_EQ(uri.substr(0, 5), "data:");
+      }
+      // No dead bytes: the buffer is the views plus alignment padding.
+      std::size_t sum = 0;
+      for (const auto& v : j["bufferViews"]) sum += v["byteLength"].get<std::size_t>();
+      const std::size_t len = b["byteLength"].get<std::size_t>();
+      EXPECT_EQ(len % 4, 0u);
+      EXPECT_GE(len, sum);
+      EXPECT_LE(len, sum + kMaxPadPerView * (j["bufferViews"].size() + 1));
+    }
+    const Unreferenced out_unref = unreferenced(j);
+    EXPECT_EQ(out_unref.accessors, in_unref.accessors);
+    EXPECT_EQ(out_unref.views, in_unref.views);
+    for (const auto& anim : member(j, "animations"))
+      for (const auto& s : member(anim, "samplers")) {
+        const json& a = j["accessors"][s["input"].get<int>()];
+        EXPECT_TRUE(a.contains("min") && a.contains("max")) << "sampler input without bounds: " << a.dump();
+      }
+    for (const char* key : {"nodes", "meshes", "materials", "images", "textures", "samplers", "cameras", "skins", "scenes"})
+      EXPECT_EQ(j.value(key, json::array()).size(), in_json.value(key, json::array()).size()) << key;
+    for (const char* key : {"nodes", "materials", "textures", "samplers", "cameras", "scenes", "scene", "extras",
+                            "extensions", "extensionsUsed", "extensionsRequired"})
+      EXPECT_EQ(without_defaults(pick(j, key)), without_defaults(pick(in_json, key))) << key;
+    EXPECT_EQ(j["asset"].value("generator", ""), in_json["asset"].value("generator", ""));
+
+    const Asset back = load(out.string());
+    EXPECT_NO_THROW(require_valid(back));
+    ASSERT_EQ(back.model.animations.size(), in.model.animations.size());
+    const std::vector<Track> got = extract_tracks(back);
+    ASSERT_EQ(got.size(), tracks.size());
+    std::size_t r = 0;
+    for (std::size_t i = 0; i < tracks.size(); ++i) {
+      const Track& orig = tracks[i];
+      const Track& g = got[i];
+      SCOPED_TRACE(orig.where());
+      ASSERT_EQ(g.animation, orig.animation);
+      ASSERT_EQ(g.channel, orig.channel);
+      EXPECT_EQ(g.node, orig.node);
+      EXPECT_EQ(g.path, orig.path);
+      const auto& och = in.model.animations[orig.animation].channels[orig.channel];
+      const auto& gch = back.model.animations[g.animation].channels[g.channel];
+      const auto& os = in.model.animations[orig.animation].samplers[och.sampler];
+      const auto& gs = back.model.animations[g.animation].samplers[gch.sampler];
+      if (!replaced.count({orig.animation, orig.channel})) {
+        EXPECT_EQ(gs.interpolation, os.interpolation);
+        EXPECT_TRUE(raw_elements(back.model, gs.input) == raw_elements(in.model, os.input)) << "input not bit-identical";
+        EXPECT_TRUE(raw_elements(back.model, gs.output) == raw_elements(in.model, os.output)) << "output not bit-identical";
+        continue;
+      }
+      const Track& rep = reps[r++];
+      ASSERT_EQ(g.key_count(), rep.key_count());
+      EXPECT_EQ(g.interpolation, rep.interpolation);
+      // The original at the asked time (the written time is that time in float32).
+      std::vector<double> want(orig.components);
+      for (int k = 0; k < g.key_count(); ++k) {
+        EXPECT_EQ(g.times[k], static_cast<double>(static_cast<float>(rep.times[k]))) << "key " << k;
+        evaluate(orig, rep.times[k], want.data());
+        for (int c = 0; c < orig.components; ++c)
+          EXPECT_PRED2(near, want[c], g.values[k * orig.components + c]) << "key " << k << " component " << c;
+      }
+    }
+
+    if (test::have_node_tools()) {
+      const test::ValidatorReport rep = test::validate_with_khronos(out);
+      EXPECT_EQ(rep.errors, 0) << rep.raw;
+      for (const auto& code : rep.warning_codes)
+        EXPECT_NE(std::find(in_report.warning_codes.begin(), in_report.warning_codes.end(), code),
+                  in_report.warning_codes.end())
+            << "new warning " << code << "\n"
+            << rep.raw;
+    }
+  }
+}
+
+TEST(WriteRoundTrip, TranslationTracksOfEveryFile) {
+  if (!test::have_node_tools()) std::cerr << "node tools absent: the Khronos validator checks are skipped\n";
+  for (const fs::path& f : round_trip_inputs()) {
+    SCOPED_TRACE(f.string());
+    try {
+      round_trip(f, Which::translation);
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << f << ": " << e.what();
+    }
+  }
+  if (!test::have_assets()) GTEST_SKIP() << "testdata checked; " << test::assets_dir() << " absent, real assets skipped";
+}
+
+TEST(WriteRoundTrip, AllTracksOfEveryFile) {
+  for (const fs::path& f : round_trip_inputs()) {
+    SCOPED_TRACE(f.string());
+    try {
+      round_trip(f, Which::all);
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << f << ": " << e.what();
+    }
+  }
+  if (!test::have_assets()) GTEST_SKIP() << "testdata checked; " << test::assets_dir() << " absent, real assets skipped";
+}
+
+// ---- hand-computed bytes
+
+// One node, one LINEAR translation channel over 3 keys; nothing else in the buffer.
+test::Gltf one_channel() {
+  test::Gltf g;
+  const int n = g.node();
+  const int in = g.times({0.f, 1.f, 2.f});
+  const int out = g.accessor(g.view_of(std::vector<float>{0, 0, 0, 1, 2, 3, 4, 5, 6}), test::FLOAT, "VEC3", 3);
+  g.doc["accessors"][out]["min"] = {0, 0, 0};
+  g.doc["accessors"][out]["max"] = {4, 5, 6};
+  g.animate(n, "translation", in, out);
+  return g;
+}
+
+Track replacement(int animation, int channel, std::vector<double> times, std::vector<double> values) {
+  Track t;
+  t.animation = animation;
+  t.channel = channel;
+  t.path = Path::translation;
+  t.interpolation = Interpolation::linear;
+  t.components = 3;
+  t.times = std::move(times);
+  t.values = std::move(values);
+  return t;
+}
+
+std::string floats(std::initializer_list<float> f) {
+  std::string s(f.size() * 4, '\0');
+  std::memcpy(s.data(), std::data(f), s.size());
+  return s;
+}
+
+TEST(Write, GlbHoldsExactlyTheNewDataAndNothingOld) {
+  test::TempDir dir;
+  one_channel().write_external(dir / "in.gltf");
+  const Asset in = load((dir / "in.gltf").string());
+  const auto written =
+      write(in, {replacement(0, 0, {0.0, 0.5, 1.5, 2.0}, {1, 2, 3, -1, -2, -3, 0.25, 0.5, 0.75, 7, 8, 9})},
+            (dir / "out.glb").string());
+  EXPECT_EQ(written, std::vector<std::string>{(dir / "out.glb").string()});
+  const std::string glb = slurp(dir / "out.glb");
+  ASSERT_GE(glb.size(), 20u);
+  EXPECT_EQ(glb.substr(0, 4), "glTF");
+  EXPECT_EQ(u32(glb, 4), 2u);
+  EXPECT_EQ(u32(glb, 8), glb.size());
+  const std::uint32_t json_len = u32(glb, 12);
+  EXPECT_EQ(json_len % 4, 0u);
+  EXPECT_EQ(glb.substr(16, 4), "JSON");
+  const std::size_t bin_at = 20 + json_len;
+  ASSERT_EQ(glb.size(), bin_at + 8 + 64);
+  EXPECT_EQ(u32(glb, bin_at), 64u);
+  EXPECT_EQ(glb.substr(bin_at + 4, 4), std::string("BIN\0", 4));
+  // Times (4 floats) then values (12 floats): the old 12 + 36 bytes are gone.
+  EXPECT_EQ(glb.substr(bin_at + 8), floats({0, 0.5f, 1.5f, 2}) + floats({1, 2, 3, -1, -2, -3, 0.25f, 0.5f, 0.75f, 7, 8, 9}));
+
+  const json j = json::parse(glb.substr(20, json_len));
+  ASSERT_EQ(j["accessors"].size(), 2u);
+  ASSERT_EQ(j["bufferViews"].size(), 2u);
+  EXPECT_EQ(j["buffers"][0]["byteLength"], 64);
+  const json& s = j["animations"][0]["samplers"][0];
+  const json& ti = j["accessors"][s["input"].get<int>()];
+  const json& to = j["accessors"][s["output"].get<int>()];
+  EXPECT_EQ(ti["min"], json::array({0.0}));
+  EXPECT_EQ(ti["max"], json::array({2.0}));
+  EXPECT_EQ(ti["count"], 4);
+  EXPECT_EQ(to["min"], json::array({-1.0, -2.0, -3.0}));
+  EXPECT_EQ(to["max"], json::array({7.0, 8.0, 9.0}));
+  EXPECT_EQ(to["type"], "VEC3");
+  EXPECT_EQ(j["bufferViews"][ti["bufferView"].get<int>()].value("byteOffset", 0), 0);
+  EXPECT_EQ(j["bufferViews"][to["bufferView"].get<int>()]["byteOffset"], 16);
+}
+
+TEST(Write, SeparateBinIsNamedAfterTheOutputStem) {
+  test::TempDir dir;
+  one_channel().write_external(dir / "in.gltf");
+  const Asset in = load((dir / "in.gltf").string());
+  const auto written = write(in, {replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2})}, (dir / "my scene.gltf").string());
+  ASSERT_EQ(written.size(), 2u);
+  EXPECT_EQ(written[1], (dir / "my scene.bin").string());
+  EXPECT_EQ(slurp(dir / "my scene.bin"), floats({0, 1}) + floats({1, 1, 1, 2, 2, 2}));
+  EXPECT_EQ(json_of(dir / "my scene.gltf")["buffers"][0]["uri"], "my%20scene.bin");
+  EXPECT_EQ(extract_tracks(load((dir / "my scene.gltf").string()))[0].values, (std::vector<double>{1, 1, 1, 2, 2, 2}));
+}
+
+TEST(Write, EmbedWritesOneFileWithADataUri) {
+  test::TempDir dir;
+  one_channel().write_external(dir / "in.gltf");
+  const Asset in = load((dir / "in.gltf").string());
+  WriteOptions o;
+  o.embed = true;
+  const auto written = write(in, {replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2})}, (dir / "e.gltf").string(), o);
+  EXPECT_EQ(written, std::vector<std::string>{(dir / "e.gltf").string()});
+  EXPECT_FALSE(fs::exists(dir / "e.bin"));
+  const json j = json_of(dir / "e.gltf");
+  EXPECT_EQ(j["buffers"][0]["uri"], "data:application/octet-stream;base64," + test::base64(floats({0, 1, 1, 1, 1, 2, 2, 2})));
+  EXPECT_EQ(j["buffers"][0]["byteLength"], 32);
+}
+
+TEST(Write, RepeatedTimesShareOneInputAccessor) {
+  const Asset in = load(test::testdata("passthrough.gltf").string());
+  const std::vector<Track> tracks = extract_tracks(in);
+  ASSERT_EQ(tracks.size(), 5u);
+  const std::size_t static_accessors = in.model.accessors.size() - 1 - 5;  // passthrough: one shared input + 5 outputs
+
+  auto count_inputs = [](const json& j) {
+    std::set<int> inputs;
+    for (const auto& s : j["animations"][0]["samplers"]) inputs.insert(s["input"].get<int>());
+    return inputs.size();
+  };
+  test::TempDir dir;
+  std::vector<Track> same;
+  for (const Track& t : tracks) same.push_back(resample(t));
+  write(in, same, (dir / "same.glb").string());
+  const json a = json_of(dir / "same.glb");
+  EXPECT_EQ(count_inputs(a), 1u);
+  EXPECT_EQ(a["accessors"].size(), static_accessors + 1 + 5);
+
+  // Two time grids: two input accessors, whichever channels carry them.
+  std::vector<Track> two = same;
+  for (std::size_t i = 0; i < two.size(); i += 2) {
+    for (double& t : two[i].times) t *= 0.5;
+  }
+  write(in, two, (dir / "two.glb").string());
+  const json b = json_of(dir / "two.glb");
+  EXPECT_EQ(count_inputs(b), 2u);
+  EXPECT_EQ(b["accessors"].size(), static_accessors + 2 + 5);
+
+  // Only some channels replaced: the original shared input stays for the others, used once more.
+  std::vector<Track> some{same[0], same[1]};
+  write(in, some, (dir / "some.glb").string());
+  const json c = json_of(dir / "some.glb");
+  EXPECT_EQ(count_inputs(c), 2u);
+  EXPECT_EQ(c["accessors"].size(), static_accessors + 1 + 3 + 1 + 2);
+}
+
+TEST(Write, KeepOriginalAddsTheBakedAnimationBesideTheOriginal) {
+  const Asset in = load(test::testdata("multi_anim.glb").string());
+  const std::vector<Track> tracks = extract_tracks(in);
+  ASSERT_EQ(tracks.size(), 2u);
+  test::TempDir dir;
+  WriteOptions o;
+  o.keep_original = true;
+  write(in, {resample(tracks[1])}, (dir / "k.glb").string(), o);
+  const Asset back = load((dir / "k.glb").string());
+  ASSERT_EQ(back.model.animations.size(), 3u);
+  EXPECT_EQ(back.model.animations[2].name, in.model.animations[1].name + " (pinnbake)");
+  const std::vector<Track> got = extract_tracks(back);
+  ASSERT_EQ(got.size(), 3u);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(got[i].times, tracks[i].times);
+    EXPECT_EQ(got[i].values, tracks[i].values);
+  }
+  EXPECT_EQ(got[2].node, tracks[1].node);
+  EXPECT_EQ(got[2].key_count(), resample(tracks[1]).key_count());
+  if (test::have_node_tools()) {
+    const auto rep = test::validate_with_khronos(dir / "k.glb");
+    EXPECT_EQ(rep.errors, 0) << rep.raw;
+    EXPECT_EQ(rep.warnings, 0) << rep.raw;
+  }
+}
+
+TEST(Write, NonFiniteReplacementWritesNothingAndKeepsTheExistingOutput) {
+  const Asset in = load(test::testdata("spring_linear.gltf").string());
+  const Track good = resample(extract_tracks(in)[0]);
+  for (const char* name : {"o.gltf", "o.glb"}) {
+    SCOPED_TRACE(name);
+    test::TempDir dir;
+    write(in, {good}, (dir / name).string());
+    std::map<std::string, std::string> before;
+    for (const auto& e : fs::directory_iterator(dir.path)) before[e.path().filename().string()] = slurp(e.path());
+    for (double bad : {std::nan(""), std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                       1e39 /* finite, but inf in float32 */}) {
+      for (int where = 0; where < 2; ++where) {
+        Track t = good;
+        (where == 0 ? t.values[4] : t.times[2]) = bad;
+        try {
+          write(in, {t}, (dir / name).string());
+          ADD_FAILURE() << "no error for " << bad;
+        } catch (const Error& e) {
+          EXPECT_EQ(e.code(), Exit::bad_input) << e.what();
+          EXPECT_NE(std::string(e.what()).find("animations[0].channels[0]"), std::string::npos) << e.what();
+        }
+        std::map<std::string, std::string> after;
+        for (const auto& e : fs::directory_iterator(dir.path)) after[e.path().filename().string()] = slurp(e.path());
+        EXPECT_TRUE(after == before) << "the folder changed";
+      }
+    }
+  }
+}
+
+TEST(Write, BadReplacementsAreRejectedBeforeAnythingIsWritten) {
+  const Asset in = load(test::testdata("spring_linear.gltf").string());
+  const Track good = resample(extract_tracks(in)[0]);
+  std::vector<std::pair<const char*, Track>> cases;
+  Track t = good;
+  t.channel = 1;
+  cases.push_back({"no channel", t});
+  t = good;
+  t.animation = 3;
+  cases.push_back({"no animation", t});
+  t = good;
+  t.path = Path::scale;
+  cases.push_back({"wrong path", t});
+  t = good;
+  t.values.pop_back();
+  cases.push_back({"short values", t});
+  t = good;
+  std::swap(t.times[1], t.times[2]);
+  cases.push_back({"decreasing times", t});
+  t = good;
+  ASSERT_GT(t.times.size(), 61u);
+  ASSERT_GE(t.times[60], 1.0);
+  t.times[61] = t.times[60] + 1e-9;  // distinct in double, equal in float32 (ulp at 1 s: 1.2e-7 s)
+  cases.push_back({"times equal in float32", t});
+  t = good;
+  t.times[0] = -0.5;
+  cases.push_back({"negative time", t});
+  for (const auto& [what, rep] : cases) {
+    SCOPED_TRACE(what);
+    test::TempDir dir;
+    EXPECT_THROW(
+        {
+          try {
+            write(in, {rep}, (dir / "o.glb").string());
+          } catch (const Error& e) {
+            EXPECT_EQ(e.code(), Exit::bad_input) << e.what();
+            throw;
+          }
+        },
+        Error);
+    EXPECT_TRUE(fs::is_empty(dir.path));
+  }
+  test::TempDir dir;
+  EXPECT_THROW(write(in, {good, good}, (dir / "o.glb").string()), Error);  // the same channel twice
+  EXPECT_TRUE(fs::is_empty(dir.path));
+}
+
+TEST(Write, NeverOverwritesItsInput) {
+  test::TempDir dir;
+  one_channel().write_external(dir / "in.gltf", "in.bin");
+  const std::string gltf = slurp(dir / "in.gltf"), bin = slurp(dir / "in.bin");
+  const Asset in = load((dir / "in.gltf").string());
+  const Track r = replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2});
+  EXPECT_THROW(write(in, {r}, (dir / "in.gltf").string()), Error);
+  // in.gltf's sibling .bin would be in.bin: the input's buffer.
+  EXPECT_THROW(write(in, {r}, (dir / "sub" / ".." / "in.gltf").string()), Error);
+  EXPECT_EQ(slurp(dir / "in.gltf"), gltf);
+  EXPECT_EQ(slurp(dir / "in.bin"), bin);
+}
+
+TEST(Write, ExternalImagesAreCopiedBesideTheOutput) {
+  const Asset in = load(test::testdata("passthrough.gltf").string());
+  const std::string png = slurp(test::testdata("checker.png"));
+  ASSERT_FALSE(png.empty());
+  const Track r = resample(extract_tracks(in)[0]);
+  for (const char* name : {"a.gltf", "a.glb"}) {
+    SCOPED_TRACE(name);
+    test::TempDir dir;
+    const fs::path out = dir.path / "deeper" / name;
+    fs::create_directories(out.parent_path());
+    const auto written = write(in, {r}, out.string());
+    EXPECT_NE(std::find(written.begin(), written.end(), (out.parent_path() / "checker.png").string()), written.end());
+    EXPECT_EQ(slurp(out.parent_path() / "checker.png"), png);
+    const json j = json_of(out);
+    ASSERT_EQ(j["images"].size(), 1u);
+    EXPECT_EQ(j["images"][0]["uri"], "checker.png");
+    EXPECT_EQ(j["textures"], json_of(test::testdata("passthrough.gltf"))["textures"]);
+    if (test::have_node_tools()) {
+      const auto rep = test::validate_with_khronos(out);
+      EXPECT_EQ(rep.errors, 0) << rep.raw;
+      EXPECT_EQ(rep.warnings, 0) << rep.raw;
+    }
+  }
+}
+
+TEST(Write, BufferViewImagesStayInTheBuffer) {
+  // A GLB whose image lives in a bufferView (a 1-byte stand-in: pixels are never decoded).
+  test::Gltf g = one_channel();
+  const std::string pixels = "\x89PNG-not-really";
+  const std::size_t at = g.append(pixels.data(), pixels.size());
+  const int view = g.view(at, pixels.size());
+  g.doc["images"] = json::array({{{"bufferView", view}, {"mimeType", "image/png"}}});
+  test::TempDir dir;
+  g.write_glb(dir / "in.glb");
+  const Asset in = load((dir / "in.glb").string());
+  for (const char* name : {"o.glb", "o.gltf"}) {
+    SCOPED_TRACE(name);
+    write(in, {replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2})}, (dir / name).string());
+    const Asset back = load((dir / name).string());
+    ASSERT_EQ(back.model.images.size(), 1u);
+    const auto& im = back.model.images[0];
+    EXPECT_EQ(im.mimeType, "image/png");
+    ASSERT_GE(im.bufferView, 0);
+    const auto& v = back.model.bufferViews[im.bufferView];
+    const auto& data = back.model.buffers[v.buffer].data;
+    EXPECT_EQ(std::string(data.begin() + v.byteOffset, data.begin() + v.byteOffset + v.byteLength), pixels);
+  }
+}
+
+TEST(Write, ExtensionsAndExtrasTinygltfDropsAreKept) {
+  test::Gltf g = one_channel();
+  const json ext = {{"EXT_pinnbake_test", {{"k", 1}}}};
+  g.doc["accessors"][0]["extensions"] = ext;  // the time accessor: replaced, so it goes
+  g.doc["accessors"][1]["extras"] = {{"x", 2}};
+  g.doc["bufferViews"][0]["extensions"] = ext;
+  g.doc["animations"][0]["samplers"][0]["extras"] = {{"a", 3}};
+  const int n2 = g.node({{"name", "static"}});
+  const int skin_ibm = g.accessor(g.view_of(std::vector<float>{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}), test::FLOAT,
+                                  "MAT4", 1);
+  g.doc["skins"] = json::array({{{"joints", {n2}}, {"inverseBindMatrices", skin_ibm}, {"extensions", ext}, {"extras", {{"s", 1}}}}});
+  g.doc["extensionsUsed"] = {"EXT_pinnbake_test"};
+  test::TempDir dir;
+  g.write_external(dir / "in.gltf");
+  const Asset in = load((dir / "in.gltf").string());
+  // Replace nothing: every object survives with its extensions.
+  write(in, {}, (dir / "o.gltf").string());
+  const json j = json_of(dir / "o.gltf");
+  EXPECT_EQ(j["accessors"][0]["extensions"], ext);
+  EXPECT_EQ(j["accessors"][1]["extras"], json({{"x", 2}}));
+  EXPECT_EQ(j["bufferViews"][0]["extensions"], ext);
+  EXPECT_EQ(j["animations"][0]["samplers"][0]["extras"], json({{"a", 3}}));
+  EXPECT_EQ(j["skins"][0]["extensions"], ext);
+  EXPECT_EQ(j["skins"][0]["extras"], json({{"s", 1}}));
+  EXPECT_EQ(j["accessors"][j["skins"][0]["inverseBindMatrices"].get<int>()]["type"], "MAT4");
+}
+
+}  // namespace
+}  // namespace pinnbake::gltf
