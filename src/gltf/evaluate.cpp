@@ -10,7 +10,7 @@ namespace pinnbake::gltf {
 namespace {
 
 // Below this angle (radians) between two unit quaternions sin(theta) is too small to divide by; the
-// normalised lerp used instead differs from slerp by O(theta^3), far below float resolution.
+// lerp used instead differs from slerp by O(theta^2), far below float resolution.
 constexpr double min_slerp_angle = 1e-9;
 
 void normalize4(double* q) {
@@ -36,8 +36,9 @@ void slerp(const double* q0, const double* q1_in, double s, double* out) {
   }
   const double theta = 2.0 * std::atan2(std::sqrt(diff), std::sqrt(sum));
   if (theta < min_slerp_angle) {
+    // Not normalised: slerp keeps the keys' own length (stored keys are unit only to within the
+    // validator's tolerance), and a key time must give back the stored key exactly.
     for (int i = 0; i < 4; ++i) out[i] = (1.0 - s) * q0[i] + s * q1[i];
-    normalize4(out);
     return;
   }
   const double sin_theta = std::sin(theta);

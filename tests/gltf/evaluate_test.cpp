@@ -101,6 +101,14 @@ TEST(Evaluate, SlerpOfNearlyEqualKeysStaysUnit) {
   expect_near(r, about_y(0.3 + 0.5e-12), arithmetic_tol, "tiny angle");
 }
 
+TEST(Evaluate, RepeatedSlightlyNonUnitRotationKeysComeBackAsStored) {
+  // SimpleSkin.gltf holds (0, 0, 0.707, 0.707) twice in a row (length 0.99985): a hold, not a turn.
+  const std::vector<double> q = {0, 0, 0.707, 0.707};
+  const Track t = track(Path::rotation, Interpolation::linear, 4, {0, 1, 2}, concat(concat(about_y(0.0), q), q));
+  EXPECT_EQ(evaluate(t, 1.0), q);
+  expect_near(evaluate(t, 1.5), q, arithmetic_tol, "between equal keys");
+}
+
 // x(t) = t^3 - 2 t on keys with its exact derivative as tangents: a cubic Hermite reproduces any cubic
 // exactly, but only when the tangents are scaled by the key interval (here 2 s and 0.5 s).
 TEST(Evaluate, CubicSplineIsHermiteWithTangentsScaledByTheInterval) {
