@@ -2,7 +2,8 @@ find_package(GTest CONFIG REQUIRED)
 include(GoogleTest)
 
 add_library(pinnbake_test_util STATIC test_util.cpp)
-target_include_directories(pinnbake_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# tools/ for testdata_motions.h: the analytic truth behind testdata/.
+target_include_directories(pinnbake_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/tools)
 target_link_libraries(pinnbake_test_util PUBLIC pinnbake_core nlohmann_json::nlohmann_json GTest::gtest)
 target_compile_definitions(pinnbake_test_util PUBLIC
   PINNBAKE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

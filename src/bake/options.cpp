@@ -195,7 +195,11 @@ std::vector<SettingSpec> make_specs() {
       [](NodeSettings& n, const json& v) { n.fit.network.hidden_layers = integer(v, 1, kMaxHidden); },
       [](const NodeSettings& n) { return std::to_string(n.fit.network.hidden_layers); });
   add("seed", "N", "[0, 2^53]", "weight initialisation seed (same seed: same bytes)",
-      [](NodeSettings& n, const json& v) { n.fit.seed = static_cast<std::uint64_t>(number(v, 0, kMaxSeed)); },
+      [](NodeSettings& n, const json& v) {
+        const double x = number(v, 0, kMaxSeed);
+        if (x != std::floor(x)) throw BadValue{"expected an integer, got " + v.dump()};
+        n.fit.seed = static_cast<std::uint64_t>(x);
+      },
       [](const NodeSettings& n) { return std::to_string(n.fit.seed); });
   add("adam-iterations", "N", "[0, 1e6]", "Adam iterations before L-BFGS",
       [](NodeSettings& n, const json& v) { n.fit.adam_iterations = integer(v, 0, kMaxIterations); },

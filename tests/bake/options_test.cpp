@@ -1,0 +1,148 @@
+#include "bake/options.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "core/error.h"
+
+namespace pinnbake::bake {
+namespace {
+
+using nlohmann::json;
+
+// The message of the Error that `f` throws, with its exit code checked.
+template <class F>
+std::string error_of(F f, Exit code = Exit::usage) {
+  try {
+    f();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), code) << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "no error thrown";
+  return "";
+}
+
+TEST(Options, NamesAreUniqueAndFindable) {
+  std::set<std::string> names;
+  for (const SettingSpec& s : setting_specs()) {
+    EXPECT_TRUE(names.insert(s.name).second) << s.name;
+    EXPECT_EQ(find_setting(s.name), &s);
+    EXPECT_FALSE(s.help.empty()) << s.name;
+  }
+  EXPECT_EQ(find_setting("no-such"), nullptr);
+  // The names scripts outside the project call (issue 4) must exist.
+  for (const char* fixed : {"method", "keys", "fps", "output", "tolerance", "seed", "key-tolerance"})
+    EXPECT_TRUE(names.count(fixed)) << fixed;
+}
+
+TEST(Options, DefaultsAreTheBuiltInOnes) {
+  const json d = settings_json(NodeSettings{});
+  EXPECT_EQ(d["method"], "spring");
+  EXPECT_EQ(d["keys"], "exact");
+  EXPECT_EQ(d["output"], "linear");
+  EXPECT_EQ(d["fps"], "60");
+  EXPECT_EQ(d["collocation"], "100");   // thesis: 100 collocation points
+  EXPECT_EQ(d["w-momentum"], "0.001");  // thesis section 4.1.1
+  EXPECT_EQ(d["w-keys"], "0.1");
+  EXPECT_EQ(d["w-energy"], "0");
+  EXPECT_EQ(d["width"], "16");
+  EXPECT_EQ(d["hidden-layers"], "5");
+  EXPECT_EQ(d["anchor"], "parent");
+  EXPECT_EQ(d["stiffness"], "auto");
+}
+
+TEST(Options, CliValuesBecomeJson) {
+  EXPECT_EQ(cli_value("fps", "30"), json(30.0));
+  EXPECT_EQ(cli_value("learn-damping", "on"), json(true));
+  EXPECT_EQ(cli_value("learn-damping", "false"), json(false));
+  EXPECT_EQ(cli_value("gravity", "0,-9.81,0"), json({0.0, -9.81, 0.0}));
+  EXPECT_EQ(cli_value("keys", "soft"), json("soft"));
+  EXPECT_EQ(cli_value("anchor", "node:Arm.L"), json("node:Arm.L"));
+  EXPECT_EQ(cli_value("gravity", "1,x,2"), json("1,x,2"));  // left for the setter to reject
+}
+
+TEST(Options, AppliesEveryKindOfValue) {
+  NodeSettings s;
+  apply_setting(s, "fps", 24, "--fps");
+  apply_setting(s, "keys", "soft", "--keys");
+  apply_setting(s, "gravity", json({0.0, -9.81, 0.0}), "--gravity");
+  apply_setting(s, "stiffness", 250, "--stiffness");
+  apply_setting(s, "learn-stiffness", false, "--learn-stiffness");
+  apply_setting(s, "anchor", json({1.0, 2.0, 3.0}), "--anchor");
+  EXPECT_EQ(s.fps, 24);
+  EXPECT_EQ(s.fit.keys, fit::KeyMode::soft);
+  EXPECT_EQ(s.fit.gravity[1], -9.81);
+  ASSERT_TRUE(s.fit.stiffness);
+  EXPECT_EQ(*s.fit.stiffness, 250);
+  EXPECT_FALSE(s.fit.learn_stiffness);
+  EXPECT_EQ(s.fit.anchor_mode, fit::AnchorMode::point);
+  EXPECT_EQ(s.fit.anchor[2], 3);
+  apply_setting(s, "anchor", "node:Root", "x");
+  EXPECT_EQ(s.anchor_node, "Root");
+  EXPECT_EQ(s.fit.anchor_mode, fit::AnchorMode::point);
+  apply_setting(s, "anchor", "learned", "x");
+  EXPECT_TRUE(s.anchor_node.empty());
+  EXPECT_EQ(s.fit.anchor_mode, fit::AnchorMode::learned);
+  apply_setting(s, "stiffness", "auto", "x");
+  EXPECT_FALSE(s.fit.stiffness);
+}
+
+TEST(Options, ShownValuesParseBackToTheSameSettings) {
+  NodeSettings s;
+  apply_setting(s, "gravity", json({0.5, -9.81, 0.25}), "t");
+  apply_setting(s, "anchor", json({1.0, 2.0, 3.0}), "t");
+  apply_setting(s, "damping", 0.125, "t");
+  const json shown = settings_json(s);
+  NodeSettings back;
+  for (const auto& [key, text] : shown.items()) apply_setting(back, key, cli_value(key, text.get<std::string>()), "t");
+  EXPECT_EQ(settings_json(back), shown);
+}
+
+TEST(Options, BadValuesNameTheKeyAndTheSource) {
+  NodeSettings s;
+  EXPECT_EQ(error_of([&] { apply_setting(s, "fps", 0, "--fps"); }), "--fps: fps: 0 is out of range (0, 1000]");
+  EXPECT_EQ(error_of([&] { apply_setting(s, "fps", "abc", "--fps"); }), "--fps: fps: expected a number, got \"abc\"");
+  EXPECT_EQ(error_of([&] { apply_setting(s, "keys", "maybe", "cfg.json: defaults"); }),
+            "cfg.json: defaults: keys: expected exact|soft, got \"maybe\"");
+  EXPECT_EQ(error_of([&] { apply_setting(s, "colour", 1, "x.gltf: nodes[2].extras.pinnbake"); }),
+            "x.gltf: nodes[2].extras.pinnbake: unknown setting 'colour'");
+  EXPECT_NE(error_of([&] { apply_setting(s, "collocation", 2.5, "c"); }).find("expected an integer"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "seed", 1.5, "c"); }).find("expected an integer"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "gravity", json({1, 2}), "c"); }).find("expected X,Y,Z"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "damping", -1, "c"); }).find("out of range"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "mass", 0, "c"); }).find("out of range"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "learn-damping", "sometimes", "c"); }).find("on/off"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "anchor", "node:", "c"); }).find("node:NAME"), std::string::npos);
+  EXPECT_NE(error_of([&] { apply_setting(s, "tolerance", std::nan(""), "c"); }).find("out of range"), std::string::npos);
+}
+
+TEST(Options, CombinationsAreChecked) {
+  NodeSettings s;
+  s.fit.w_momentum = 0;
+  EXPECT_NE(error_of([&] { check_settings(s, "n"); }).find("cannot both be 0"), std::string::npos);
+  NodeSettings soft;
+  soft.fit.keys = fit::KeyMode::soft;
+  soft.fit.w_keys = 0;
+  EXPECT_NE(error_of([&] { check_settings(soft, "n"); }).find("w-keys"), std::string::npos);
+  check_settings(NodeSettings{}, "n");
+}
+
+TEST(Options, ShardsParse) {
+  EXPECT_EQ(parse_shard("0/1").index, 0);
+  EXPECT_EQ(parse_shard("2/3").index, 2);
+  EXPECT_EQ(parse_shard("2/3").count, 3);
+  for (const char* bad : {"3/2", "-1/2", "1", "a/b", "1/0", "0.5/2", "1/", "/2"})
+    EXPECT_NE(error_of([&] { parse_shard(bad); }).find("--shard"), std::string::npos) << bad;
+}
+
+TEST(Options, MarkdownTableListsEverySettingWithItsDefault) {
+  const std::string md = settings_markdown();
+  for (const SettingSpec& s : setting_specs()) EXPECT_NE(md.find("| `--" + s.name + "` |"), std::string::npos) << s.name;
+  EXPECT_NE(md.find("| `--fps` | `N` | `60` | (0, 1000] |"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace pinnbake::bake

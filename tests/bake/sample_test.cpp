@@ -1,0 +1,135 @@
+#include "bake/sample.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "gltf/evaluate.h"
+
+namespace pinnbake::bake {
+namespace {
+
+// x(t) = (sin 3t, cos 2t, t^2 / 4) with its exact rate: an independent smooth truth.
+class Analytic final : public TrackModel {
+ public:
+  int components() const override { return 3; }
+  void evaluate(const std::vector<double>& times, std::vector<double>* v, std::vector<double>* r) const override {
+    v->clear();
+    if (r) r->clear();
+    for (double t : times) {
+      v->insert(v->end(), {std::sin(3 * t), std::cos(2 * t), t * t / 4});
+      if (r) r->insert(r->end(), {3 * std::cos(3 * t), -2 * std::sin(2 * t), t / 2});
+    }
+  }
+  std::array<double, 3> at(double t) const { return {std::sin(3 * t), std::cos(2 * t), t * t / 4}; }
+};
+
+gltf::Track keys_at(std::vector<double> times, gltf::Interpolation interp = gltf::Interpolation::linear) {
+  gltf::Track t;
+  t.animation = 0;
+  t.channel = 0;
+  t.node = 0;
+  t.interpolation = interp;
+  t.times = std::move(times);
+  Analytic().evaluate(t.times, &t.values, nullptr);
+  return t;
+}
+
+TEST(SampleTimes, FramesOnTheAbsoluteGridPlusEveryKey) {
+  const std::vector<double> t = sample_times({0.01, 0.5, 1.0}, 10);
+  // frames 0.1 ... 1.0 (1.0 is a key), keys 0.01 and 0.5 (0.5 is also a frame)
+  const std::vector<double> want = {0.01, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0};
+  ASSERT_EQ(t.size(), want.size());
+  for (size_t i = 0; i < t.size(); ++i) EXPECT_EQ(t[i], static_cast<double>(static_cast<float>(want[i]))) << i;
+}
+
+TEST(SampleTimes, AFrameCloserThanTheGapToAKeyIsDropped) {
+  const std::vector<double> t = sample_times({0.0, 0.10000001, 0.2}, 10);
+  EXPECT_EQ(t.size(), 3u);
+  EXPECT_EQ(t[1], static_cast<double>(static_cast<float>(0.10000001)));
+}
+
+TEST(SampleTimes, StrictlyIncreasingInFloat32) {
+  // Keys closer than float32 resolution at t = 1000 s collapse to one time.
+  const std::vector<double> t = sample_times({1000.0, 1000.00001, 1001.0}, 60);
+  for (size_t i = 1; i < t.size(); ++i) EXPECT_LT(static_cast<float>(t[i - 1]), static_cast<float>(t[i]));
+}
+
+TEST(SampleTrack, LinearWritesTheModelAtTheFrames) {
+  const gltf::Track orig = keys_at({0, 0.5, 2});
+  NodeSettings s;
+  s.fps = 30;
+  const Sampled out = sample_track(orig, Analytic(), s, false);
+  EXPECT_TRUE(out.finite);
+  EXPECT_EQ(out.track.interpolation, gltf::Interpolation::linear);
+  EXPECT_EQ(out.track.key_count(), 61);
+  for (int k = 0; k < out.track.key_count(); ++k) {
+    const auto want = Analytic().at(out.track.times[k]);
+    for (int j = 0; j < 3; ++j) EXPECT_NEAR(out.track.values[3 * k + j], want[j], 1e-7);
+  }
+}
+
+TEST(SampleTrack, CubicStaysWithinToleranceWithFarFewerKnots) {
+  const gltf::Track orig = keys_at({0, 1, 2, 3});
+  NodeSettings s;
+  s.output = OutputMode::cubic;
+  s.tolerance = 1e-4;
+  const Sampled out = sample_track(orig, Analytic(), s, false);
+  ASSERT_TRUE(out.finite);
+  EXPECT_EQ(out.track.interpolation, gltf::Interpolation::cubic);
+  double worst = 0;
+  for (int i = 0; i <= 3000; ++i) {
+    const double t = i * 1e-3;
+    const auto got = gltf::evaluate(out.track, t);
+    const auto want = Analytic().at(t);
+    worst = std::max(worst, std::hypot(got[0] - want[0], got[1] - want[1], got[2] - want[2]));
+  }
+  // The refinement checks 7 points per interval; a dense independent check may exceed it a little.
+  EXPECT_LE(worst, 2e-4);
+  EXPECT_LE(out.max_deviation, 1e-4);
+  // A linear curve needs ~ sqrt(max|x''| / 8 / tol) * T ~ 300 samples at this tolerance; cubic far fewer.
+  EXPECT_LT(out.track.key_count(), 40);
+  for (double k : orig.times) EXPECT_NE(std::find(out.track.times.begin(), out.track.times.end(), k), out.track.times.end());
+}
+
+TEST(SampleTrack, StepStaysStepWhenResampled) {
+  const gltf::Track orig = keys_at({0, 0.5, 1}, gltf::Interpolation::step);
+  class Original final : public TrackModel {
+   public:
+    explicit Original(const gltf::Track& t) : t_(t) {}
+    int components() const override { return 3; }
+    void evaluate(const std::vector<double>& times, std::vector<double>* v, std::vector<double>*) const override {
+      v->clear();
+      for (double t : times) {
+        const auto x = gltf::evaluate(t_, t);
+        v->insert(v->end(), x.begin(), x.end());
+      }
+    }
+    const gltf::Track& t_;
+  };
+  NodeSettings s;
+  s.fps = 10;
+  const Sampled out = sample_track(orig, Original(orig), s, true);
+  EXPECT_EQ(out.track.interpolation, gltf::Interpolation::step);
+  EXPECT_EQ(out.track.key_count(), 11);
+  // t = 0.3 holds the key at 0 exactly (float32).
+  EXPECT_EQ(out.track.values[3 * 3 + 1], static_cast<double>(static_cast<float>(orig.values[1])));
+}
+
+TEST(SampleTrack, NonFiniteModelIsReported) {
+  class Bad final : public TrackModel {
+   public:
+    int components() const override { return 3; }
+    void evaluate(const std::vector<double>& times, std::vector<double>* v, std::vector<double>* r) const override {
+      v->assign(3 * times.size(), std::nan(""));
+      if (r) r->assign(3 * times.size(), 0.0);
+    }
+  };
+  NodeSettings s;
+  EXPECT_FALSE(sample_track(keys_at({0, 1}), Bad(), s, false).finite);
+  s.output = OutputMode::cubic;
+  EXPECT_FALSE(sample_track(keys_at({0, 1}), Bad(), s, false).finite);
+}
+
+}  // namespace
+}  // namespace pinnbake::bake

@@ -1,0 +1,62 @@
+#include "bake/select.h"
+
+#include <gtest/gtest.h>
+
+#include "gltf/extract.h"
+#include "test_util.h"
+
+namespace pinnbake::bake {
+namespace {
+
+// passthrough.gltf: Mass (translation, scale), Spinner and Spinner2 (rotation), Morph (weights).
+struct Passthrough {
+  gltf::Asset asset = gltf::load(test::testdata("passthrough.gltf").string());
+  std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
+  std::vector<std::string> names(const std::vector<int>& picked) const {
+    std::vector<std::string> out;
+    for (int i : picked)
+      out.push_back(asset.model.nodes[tracks[i].node].name + "/" + gltf::to_string(tracks[i].path));
+    return out;
+  }
+};
+
+TEST(Select, DefaultIsEveryTranslationTrack) {
+  Passthrough p;
+  Diagnostics d;
+  EXPECT_EQ(p.names(select_tracks(p.asset, p.tracks, {}, parse_paths({"translation"}), d)),
+            std::vector<std::string>{"Mass/translation"});
+  EXPECT_TRUE(d.warnings.empty());
+}
+
+TEST(Select, AllPathsAndGlobs) {
+  Passthrough p;
+  Diagnostics d;
+  const auto all = p.names(select_tracks(p.asset, p.tracks, {"Spin*", "Morph"}, parse_paths({"all"}), d));
+  EXPECT_EQ(all, (std::vector<std::string>{"Spinner/rotation", "Spinner2/rotation", "Morph/weights"}));
+}
+
+TEST(Select, ByIndexAndWarnsForSelectorsMatchingNothing) {
+  Passthrough p;
+  Diagnostics d;
+  int mass = -1;
+  for (size_t i = 0; i < p.asset.model.nodes.size(); ++i)
+    if (p.asset.model.nodes[i].name == "Mass") mass = static_cast<int>(i);
+  ASSERT_GE(mass, 0);
+  const auto picked = select_tracks(p.asset, p.tracks, {std::to_string(mass), "Nobody*"}, parse_paths({"translation", "scale"}), d);
+  EXPECT_EQ(p.names(picked), (std::vector<std::string>{"Mass/translation", "Mass/scale"}));
+  ASSERT_EQ(d.warnings.size(), 1u);
+  EXPECT_NE(d.warnings[0].find("--nodes Nobody*: matches no animated node"), std::string::npos);
+}
+
+TEST(Select, UnknownPathIsAUsageError) {
+  try {
+    parse_paths({"translation", "colour"});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::usage);
+    EXPECT_NE(std::string(e.what()).find("'colour'"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::bake
