@@ -303,8 +303,13 @@ Shard parse_shard(const std::string& text) {
 std::string settings_markdown() {
   const NodeSettings defaults;
   std::string out = "| setting | value | default | range | meaning |\n|---|---|---|---|---|\n";
+  auto cell = [](std::string text) {  // a '|' inside a GitHub table cell must be escaped, even in code
+    for (size_t at = text.find('|'); at != std::string::npos; at = text.find('|', at + 2)) text.insert(at, "\\");
+    return text;
+  };
   for (const SettingSpec& s : setting_specs())
-    out += "| `--" + s.name + "` | `" + s.value + "` | `" + s.show(defaults) + "` | " + s.range + " | " + s.help + " |\n";
+    out += "| `--" + s.name + "` | `" + cell(s.value) + "` | `" + cell(s.show(defaults)) + "` | " + s.range + " | " +
+           cell(s.help) + " |\n";
   return out;
 }
 
