@@ -1,0 +1,264 @@
+// End-to-end bakes through the CLI, checked against the analytic motions of testdata/ (issue 2 + 4
+// acceptance): spring bakes hit the keys and follow the true spring between them, resample reproduces
+// the original curve, cubic output stays within --tolerance with fewer bytes, --keep-original keeps the
+// original animation. Every written file also passes the Khronos validator.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstring>
+
+#include "cli_util.h"
+
+namespace pinnbake::test::cli {
+namespace {
+
+namespace td = pinnbake::testdata;
+
+// A written key may differ from the analytic value by the float32 rounding of the stored key and of the
+// written sample (each <= 0.5 ulp, ~3e-8 relative): 1e-6 of the motion's extent leaves room for both.
+constexpr double kKeyHit = 1e-6;
+// Between keys the baked spring must follow the true spring within 1 % of the amplitude.
+constexpr double kBetweenKeys = 0.01;
+// Resampled values are the original curve rounded to float32: |v| <= 6 scene units, half an ulp < 4e-7.
+constexpr double kResample = 1e-6;
+// Points per clip where the baked curve is compared with the analytic motion.
+constexpr int kDenseSamples = 997;
+
+struct Motion {
+  std::string node;
+  td::Spring spring;
+  td::Keys keys;
+};
+struct SpringCase {
+  std::string file;
+  std::string out;   // output name: both formats are written and reloaded
+  std::string args;  // extra bake options
+  std::vector<Motion> motions;
+};
+
+std::vector<SpringCase> spring_cases() {
+  std::vector<SpringCase> c = {
+      {"spring_linear.gltf", "out.glb", "", {{"Mass", td::appendix_a, td::linear_keys}}},
+      {"spring_step.gltf", "out.gltf", "", {{"Mass", td::appendix_a, td::linear_keys}}},
+      {"spring_cubic.glb", "out.glb", "", {{"Mass", td::appendix_a, td::cubic_keys}}},
+      {"spring_keys5.gltf", "out.gltf", "", {{"Mass", td::keys5_spring, td::keys5_keys}}},
+      // Zero damping is the default and cannot follow a decaying motion; the damped file is baked the way
+      // its README entry says it should be.
+      {"spring_damped.gltf", "out.glb", "--learn-damping on", {{"Mass", td::damped_spring, td::damped_keys}}},
+      {"spring_sparse.gltf", "out.gltf", "", {{"Mass", td::appendix_a, td::sparse_keys}}},
+      {"spring_embedded.gltf", "out.glb", "", {{"Mass", td::appendix_a, td::embedded_keys}}},
+      {"multi_anim.glb", "out.gltf", "", {{"MassA", td::bounce_spring, td::bounce_keys}, {"MassB", td::sway_spring, td::sway_keys}}},
+      {"demo.gltf", "out.glb", "", {}},
+      {"chain.gltf", "out.gltf", "", {}},
+  };
+  for (const td::DemoMass& m : td::demo_masses) c[8].motions.push_back({m.name, m.spring, m.keys});
+  for (int i = 0; i < td::chain_links; ++i) c[9].motions.push_back({"Link" + std::to_string(i), td::chain_spring(i), td::chain_keys});
+  return c;
+}
+
+class SpringBake : public ::testing::TestWithParam<SpringCase> {};
+
+// Observed (default settings, seed 1): every key within 1.8e-7 of the amplitude (float32 rounding only,
+// the exact-mode fit itself misses by < 1e-16 m). Between keys the worst is 0.095 % of the amplitude
+// (chain Link0, 17 keys); demo's few-key masses 0.062 %, spring_keys5 0.058 %, spring_damped (damping
+// learned) 0.050 %, the dense spring_linear / step / sparse / embedded files <= 0.012 %.
+TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
+  const SpringCase& c = GetParam();
+  TempDir tmp;
+  const fs::path out = tmp / c.out;
+  const RunResult r = bake(quote(testdata(c.file).string()) + " -o " + quote(out.string()) + " --method spring " + c.args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded in = load(testdata(c.file)), baked = load(out);
+  EXPECT_EQ(baked.asset.model.nodes.size(), in.asset.model.nodes.size());
+  EXPECT_EQ(baked.asset.model.meshes.size(), in.asset.model.meshes.size());
+  EXPECT_EQ(baked.asset.model.animations.size(), in.asset.model.animations.size());
+
+  for (const Motion& m : c.motions) {
+    SCOPED_TRACE(c.file + ": " + m.node);
+    const gltf::Track* t = find_track(baked, m.node, gltf::Path::translation);
+    ASSERT_NE(t, nullptr);
+    EXPECT_EQ(t->interpolation, gltf::Interpolation::linear);
+    EXPECT_GT(t->key_count(), m.keys.count);  // dense samples, not the keys
+    double amplitude = 0;
+    for (int i = 0; i <= kDenseSamples; ++i)
+      amplitude = std::max(amplitude, distance(vec(m.spring.position(m.keys.t0 + (m.keys.t1 - m.keys.t0) * i / kDenseSamples)),
+                                               {0, 0, 0}));
+    double worst_key = 0, worst_between = 0;
+    for (int k = 0; k < m.keys.count; ++k) {
+      const double tk = m.keys.time(k);
+      worst_key = std::max(worst_key, distance(gltf::evaluate(*t, tk), vec(m.spring.position(tk))));
+    }
+    for (int i = 0; i <= kDenseSamples; ++i) {
+      const double ti = m.keys.t0 + (m.keys.t1 - m.keys.t0) * i / kDenseSamples;
+      worst_between = std::max(worst_between, distance(gltf::evaluate(*t, ti), vec(m.spring.position(ti))));
+    }
+    EXPECT_LE(worst_key, kKeyHit * amplitude);
+    EXPECT_LE(worst_between, kBetweenKeys * amplitude);
+    std::printf("  observed %-20s %-6s key miss %.2e, between keys %.4f %% of amplitude %.3g m\n", c.file.c_str(),
+                m.node.c_str(), worst_key / amplitude, 100 * worst_between / amplitude, amplitude);
+  }
+  expect_validator_clean(out, testdata(c.file));
+}
+
+INSTANTIATE_TEST_SUITE_P(Testdata, SpringBake, ::testing::ValuesIn(spring_cases()),
+                         [](const ::testing::TestParamInfo<SpringCase>& i) {
+                           std::string n = i.param.file;
+                           for (char& ch : n)
+                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+                           return n;
+                         });
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
+}
+
+// Everything a bake must keep: object counts.
+void expect_same_objects(const tinygltf::Model& a, const tinygltf::Model& b) {
+  EXPECT_EQ(a.nodes.size(), b.nodes.size());
+  EXPECT_EQ(a.meshes.size(), b.meshes.size());
+  EXPECT_EQ(a.materials.size(), b.materials.size());
+  EXPECT_EQ(a.textures.size(), b.textures.size());
+  EXPECT_EQ(a.images.size(), b.images.size());
+  EXPECT_EQ(a.cameras.size(), b.cameras.size());
+  EXPECT_EQ(a.skins.size(), b.skins.size());
+  EXPECT_EQ(a.scenes.size(), b.scenes.size());
+  EXPECT_EQ(a.animations.size(), b.animations.size());
+}
+
+// Every written time of every baked track reproduces the input's curve (spec evaluation of the input).
+void expect_resampled(const Loaded& in, const Loaded& baked, const std::set<gltf::Path>& paths) {
+  int checked = 0;
+  for (const gltf::Track& t : baked.tracks) {
+    if (!paths.count(t.path)) continue;
+    const gltf::Track* orig = find_track(in, t.node, t.path, t.animation);
+    ASSERT_NE(orig, nullptr);
+    SCOPED_TRACE(t.where() + " " + gltf::to_string(t.path));
+    EXPECT_GE(t.key_count(), orig->key_count());
+    EXPECT_DOUBLE_EQ(t.times.front(), orig->times.front());
+    EXPECT_FLOAT_EQ(static_cast<float>(t.times.back()), static_cast<float>(orig->times.back()));
+    double worst = 0;
+    for (double time : t.times) {
+      const std::vector<double> want = gltf::evaluate(*orig, time), got = gltf::evaluate(t, time);
+      for (size_t j = 0; j < want.size(); ++j) worst = std::max(worst, std::abs(want[j] - got[j]));
+    }
+    EXPECT_LE(worst, kResample);
+    ++checked;
+  }
+  EXPECT_GT(checked, 0);
+}
+
+TEST(ResampleBake, EveryTestdataFileReproducesItsCurveOnAllPaths) {
+  for (const char* file : {"spring_linear.gltf", "spring_step.gltf", "spring_cubic.glb", "spring_keys5.gltf",
+                           "spring_damped.gltf", "spring_sparse.gltf", "spring_embedded.gltf", "multi_anim.glb",
+                           "chain.gltf", "passthrough.gltf", "demo.gltf"}) {
+    SCOPED_TRACE(file);
+    TempDir tmp;
+    const fs::path out = tmp / "out.glb";
+    const RunResult r = bake(quote(testdata(file).string()) + " -o " + quote(out.string()) + " --method resample --paths all");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Loaded in = load(testdata(file)), baked = load(out);
+    expect_same_objects(in.asset.model, baked.asset.model);
+    expect_resampled(in, baked, {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale, gltf::Path::weights});
+    expect_validator_clean(out, testdata(file));
+  }
+}
+
+TEST(ResampleBake, PassthroughKeepsUntouchedChannelsBitIdentical) {
+  TempDir tmp;
+  const fs::path in_path = testdata("passthrough.gltf");
+  const fs::path out = tmp / "out.gltf";
+  const RunResult r = bake(quote(in_path.string()) + " -o " + quote(out.string()) + " --method resample");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded in = load(in_path), baked = load(out);
+  expect_same_objects(in.asset.model, baked.asset.model);
+  expect_resampled(in, baked, {gltf::Path::translation});
+  ASSERT_EQ(baked.tracks.size(), in.tracks.size());
+  int untouched = 0;
+  for (const gltf::Track& t : in.tracks) {
+    if (t.path == gltf::Path::translation) continue;
+    SCOPED_TRACE(t.where());
+    const gltf::Track* b = find_track(baked, t.node, t.path, t.animation);
+    ASSERT_NE(b, nullptr);
+    EXPECT_EQ(b->interpolation, t.interpolation);
+    EXPECT_TRUE(same_bits(b->times, t.times));
+    EXPECT_TRUE(same_bits(b->values, t.values));
+    EXPECT_TRUE(same_bits(b->in_tangents, t.in_tangents));
+    EXPECT_TRUE(same_bits(b->out_tangents, t.out_tangents));
+    // Same storage too: component type and normalisation of both accessors.
+    const auto& sa = in.asset.model.animations[static_cast<size_t>(t.animation)].samplers[static_cast<size_t>(t.sampler)];
+    const auto& sb = baked.asset.model.animations[static_cast<size_t>(b->animation)].samplers[static_cast<size_t>(b->sampler)];
+    for (auto [ia, ib] : {std::pair{sa.input, sb.input}, std::pair{sa.output, sb.output}}) {
+      const auto& aa = in.asset.model.accessors[static_cast<size_t>(ia)];
+      const auto& ab = baked.asset.model.accessors[static_cast<size_t>(ib)];
+      EXPECT_EQ(aa.componentType, ab.componentType);
+      EXPECT_EQ(aa.type, ab.type);
+      EXPECT_EQ(aa.normalized, ab.normalized);
+      EXPECT_EQ(aa.count, ab.count);
+    }
+    ++untouched;
+  }
+  EXPECT_EQ(untouched, 4);  // Mass scale, Spinner rotation, Spinner2 rotation, Morph weights
+  expect_validator_clean(out, in_path);
+}
+
+// Cubic output of the same fit: within --tolerance of the linear bake at every linear sample (where the
+// linear curve is the model rounded to float32), and smaller.
+TEST(CubicBake, StaysWithinToleranceOfTheLinearBakeWithFewerBytes) {
+  constexpr double kTolerance = 1e-4;    // m, --tolerance
+  constexpr double kFloat32Slack = 1e-6;  // m: float32 rounding of both written curves at |x| <= 6 m
+  TempDir tmp;
+  const fs::path in_path = testdata("spring_keys5.gltf");
+  const fs::path linear = tmp / "linear.glb", cubic = tmp / "cubic.glb";
+  RunResult r = bake(quote(in_path.string()) + " -o " + quote(linear.string()) + " --fps 60 --output linear");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = bake(quote(in_path.string()) + " -o " + quote(cubic.string()) + " --output cubic --tolerance 1e-4");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded l = load(linear), c = load(cubic);
+  const gltf::Track* tl = find_track(l, "Mass", gltf::Path::translation);
+  const gltf::Track* tc = find_track(c, "Mass", gltf::Path::translation);
+  ASSERT_TRUE(tl && tc);
+  EXPECT_EQ(tc->interpolation, gltf::Interpolation::cubic);
+  double worst = 0;
+  for (double t : tl->times) worst = std::max(worst, distance(gltf::evaluate(*tc, t), gltf::evaluate(*tl, t)));
+  EXPECT_LE(worst, kTolerance + kFloat32Slack);
+  const auto lb = fs::file_size(linear), cb = fs::file_size(cubic);
+  EXPECT_LT(cb, lb);
+  // Observed on spring_keys5: max distance 9.7e-5 m; 49 cubic knots in 3400 bytes vs 287 linear samples in
+  // 6032 bytes.
+  std::printf("  observed cubic vs linear: max distance %.3g m, %ju vs %ju bytes, %d vs %d keys\n", worst,
+              static_cast<std::uintmax_t>(cb), static_cast<std::uintmax_t>(lb), tc->key_count(), tl->key_count());
+  const nlohmann::json rep = read_json(tmp / "cubic.report.json");
+  EXPECT_LE(rep["files"][0]["nodes"][0]["max_cubic_deviation"].get<double>(), kTolerance);
+  expect_validator_clean(linear, in_path);
+  expect_validator_clean(cubic, in_path);
+}
+
+TEST(KeepOriginal, AddsTheBakedAnimationBesideTheUnchangedOriginal) {
+  TempDir tmp;
+  const fs::path in_path = testdata("spring_linear.gltf");
+  const fs::path out = tmp / "out.gltf";
+  const RunResult r = bake(quote(in_path.string()) + " -o " + quote(out.string()) + " --method resample --keep-original");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded in = load(in_path), baked = load(out);
+  ASSERT_EQ(in.asset.model.animations.size(), 1u);
+  ASSERT_EQ(baked.asset.model.animations.size(), 2u);
+  EXPECT_EQ(baked.asset.model.animations[0].name, in.asset.model.animations[0].name);
+  EXPECT_EQ(baked.asset.model.animations[1].name, in.asset.model.animations[0].name + " (pinnbake)");
+  const gltf::Track* orig = find_track(baked, "Mass", gltf::Path::translation, 0);
+  const gltf::Track* added = find_track(baked, "Mass", gltf::Path::translation, 1);
+  ASSERT_TRUE(orig && added);
+  EXPECT_TRUE(same_bits(orig->times, in.tracks[0].times));
+  EXPECT_TRUE(same_bits(orig->values, in.tracks[0].values));
+  EXPECT_GT(added->key_count(), orig->key_count());
+  expect_validator_clean(out, in_path);
+
+  // Without the flag the original is replaced.
+  const fs::path out2 = tmp / "replaced.gltf";
+  ASSERT_EQ(bake(quote(in_path.string()) + " -o " + quote(out2.string()) + " --method resample").exit_code, 0);
+  const Loaded replaced = load(out2);
+  ASSERT_EQ(replaced.asset.model.animations.size(), 1u);
+  EXPECT_GT(replaced.tracks.at(0).key_count(), in.tracks[0].key_count());
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli

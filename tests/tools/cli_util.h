@@ -1,0 +1,144 @@
+// Helpers for the CLI tests (tests/tools/cli_*_test.cpp): run `pinnbake bake`, reload what it wrote
+// with the gltf layer, check the Khronos validator, hash files with the system's sha256sum.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "gltf/evaluate.h"
+#include "gltf/extract.h"
+#include "gltf/load.h"
+#include "test_util.h"
+#include "../../tools/testdata_motions.h"
+
+namespace pinnbake::test::cli {
+
+namespace fs = std::filesystem;
+
+inline std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+inline void spit(const fs::path& p, const std::string& bytes) {
+  std::ofstream out(p, std::ios::binary);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+inline nlohmann::json read_json(const fs::path& p) { return nlohmann::json::parse(slurp(p)); }
+
+// `pinnbake bake ARGS`, quiet, two workers (the test machine's cores are shared).
+inline RunResult bake(const std::string& args) { return pinnbake("bake -q --jobs 2 " + args); }
+
+// Exactly one line on stderr, as every pinnbake error promises.
+inline bool one_line(const std::string& err) {
+  return !err.empty() && err.back() == '\n' && std::count(err.begin(), err.end(), '\n') == 1;
+}
+
+struct Loaded {
+  gltf::Asset asset;
+  std::vector<gltf::Track> tracks;
+};
+
+inline Loaded load(const fs::path& p) {
+  Loaded l;
+  l.asset = gltf::load(p.string());
+  l.tracks = gltf::extract_tracks(l.asset);
+  return l;
+}
+
+inline int node_index(const Loaded& l, const std::string& name) {
+  for (size_t i = 0; i < l.asset.model.nodes.size(); ++i)
+    if (l.asset.model.nodes[i].name == name) return static_cast<int>(i);
+  return -1;
+}
+
+// The track animating `node` along `path` in animation `animation` (-1: any); null when there is none.
+inline const gltf::Track* find_track(const Loaded& l, int node, gltf::Path path, int animation = -1) {
+  for (const gltf::Track& t : l.tracks)
+    if (t.node == node && t.path == path && (animation < 0 || t.animation == animation)) return &t;
+  return nullptr;
+}
+inline const gltf::Track* find_track(const Loaded& l, const std::string& name, gltf::Path path, int animation = -1) {
+  return find_track(l, node_index(l, name), path, animation);
+}
+
+inline double distance(const std::vector<double>& a, const std::vector<double>& b) {
+  double d2 = 0;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) d2 += (a[i] - b[i]) * (a[i] - b[i]);
+  return std::sqrt(d2);
+}
+inline std::vector<double> vec(const testdata::Vec3& v) { return {v[0], v[1], v[2]}; }
+
+// Validator report of a file, cached for inputs that several tests check against.
+inline ValidatorReport validator(const fs::path& file, bool cache = false) {
+  static std::mutex m;
+  static std::map<std::string, ValidatorReport> reports;
+  if (!cache) return validate_with_khronos(file);
+  std::lock_guard<std::mutex> lock(m);
+  const std::string key = fs::absolute(file).string();
+  auto it = reports.find(key);
+  if (it == reports.end()) it = reports.emplace(key, validate_with_khronos(file)).first;
+  return it->second;
+}
+
+// The validator passes `output` with 0 errors and no warning code that `input` did not have already.
+// Without Node the check cannot run; tests whose point is the validator skip instead (see have_node_tools).
+inline void expect_validator_clean(const fs::path& output, const fs::path& input) {
+  if (!have_node_tools()) return;
+  const ValidatorReport out = validator(output);
+  ASSERT_GE(out.errors, 0) << "validator did not run on " << output << ": " << out.raw;
+  EXPECT_EQ(out.errors, 0) << output << ": " << out.raw;
+  const ValidatorReport in = validator(input, true);
+  ASSERT_GE(in.errors, 0) << "validator did not run on " << input << ": " << in.raw;
+  const std::set<std::string> allowed(in.warning_codes.begin(), in.warning_codes.end());
+  for (const std::string& code : out.warning_codes)
+    EXPECT_TRUE(allowed.count(code)) << output << ": warning " << code << " that " << input << " did not have: " << out.raw;
+}
+
+// sha256sum(1), independent of the code under test.
+inline std::string sha256sum(const fs::path& p) {
+  const RunResult r = run("sha256sum " + quote(p.string()));
+  return r.exit_code == 0 ? r.out.substr(0, 64) : "sha256sum failed: " + r.err;
+}
+
+// Files (not folders) in `dir`, by name.
+inline std::set<std::string> files_in(const fs::path& dir) {
+  std::set<std::string> names;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (e.is_regular_file()) names.insert(e.path().filename().string());
+  return names;
+}
+
+// Copies a testdata .gltf with its .bin (and any image) into `dir`.
+inline fs::path copy_testdata(const std::string& name, const fs::path& dir) {
+  const fs::path src = testdata(name);
+  fs::copy_file(src, dir / name, fs::copy_options::overwrite_existing);
+  if (src.extension() == ".gltf") {
+    const nlohmann::json j = read_json(src);
+    for (const char* list : {"buffers", "images"})
+      if (j.contains(list))
+        for (const auto& b : j[list])
+          if (b.contains("uri") && b["uri"].get<std::string>().rfind("data:", 0) != 0)
+            fs::copy_file(src.parent_path() / b["uri"].get<std::string>(), dir / b["uri"].get<std::string>(),
+                          fs::copy_options::overwrite_existing);
+  }
+  return dir / name;
+}
+
+}  // namespace pinnbake::test::cli
