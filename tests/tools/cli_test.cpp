@@ -1,0 +1,268 @@
+// The bake's bookkeeping through the CLI: the JSON report (fields, analytic values, sha256 checked with
+// sha256sum), the EXR diagnostics seen by `pinnbake diag --json`, determinism over --jobs and runs,
+// --shard coverage, and the precedence of the settings sources (CLI > node extras > config globs >
+// config defaults > built-in) with errors naming key and source.
+#include <gtest/gtest.h>
+
+#include "cli_util.h"
+
+namespace pinnbake::test::cli {
+namespace {
+
+namespace td = pinnbake::testdata;
+
+constexpr int kUsage = 1;
+// The fit identifies omega from 4-6 keys; observed within 1.2e-4 relative of the true omega on demo.
+constexpr double kOmegaRel = 1e-2;
+constexpr int kMinExrSide = 64;  // rows (iterations) and columns (collocation times) of a node's waterfall
+
+// demo.gltf baked once with default spring settings and --jobs 2, shared by the report, EXR and
+// determinism tests (each bake costs about a second per node).
+class DemoBake : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir;
+    result_ = new RunResult(bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out().string())));
+  }
+  static void TearDownTestSuite() {
+    delete result_;
+    delete dir_;
+    result_ = nullptr;
+    dir_ = nullptr;
+  }
+  static fs::path out() { return *dir_ / "demo.glb"; }
+  static fs::path exr() { return *dir_ / "demo.loss.exr"; }
+  static fs::path report() { return *dir_ / "demo.report.json"; }
+  void SetUp() override { ASSERT_EQ(result_->exit_code, 0) << result_->err; }
+
+  static TempDir* dir_;
+  static RunResult* result_;
+};
+TempDir* DemoBake::dir_ = nullptr;
+RunResult* DemoBake::result_ = nullptr;
+
+TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
+  const nlohmann::json rep = read_json(report());
+  ASSERT_EQ(rep["files"].size(), 1u);
+  const nlohmann::json& nodes = rep["files"][0]["nodes"];
+  ASSERT_EQ(nodes.size(), td::demo_masses.size());
+  const Loaded in = load(testdata("demo.gltf"));
+  for (size_t i = 0; i < td::demo_masses.size(); ++i) {
+    const td::DemoMass& m = td::demo_masses[i];
+    const nlohmann::json& n = nodes[i];
+    SCOPED_TRACE(m.name);
+    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "max_key_miss", "rms_key_miss", "omega",
+                              "stiffness", "mass", "damping", "iterations", "seconds", "status", "settings"})
+      EXPECT_TRUE(n.contains(field)) << field;
+    EXPECT_EQ(n["name"], m.name);
+    EXPECT_EQ(n["node"].get<int>(), node_index(in, m.name));
+    EXPECT_EQ(n["animation"], 0);
+    EXPECT_EQ(n["model"], "spring");
+    EXPECT_EQ(n["mode"], "exact");
+    EXPECT_EQ(n["status"], "ok");
+    EXPECT_EQ(n["keys"].get<int>(), m.keys.count);
+    EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
+    EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
+    EXPECT_NEAR(n["omega"].get<double>(), m.spring.omega, kOmegaRel * m.spring.omega);
+    EXPECT_EQ(n["mass"].get<double>(), 1.0);  // built-in --mass
+    // k = m omega^2 for the reported numbers themselves.
+    EXPECT_NEAR(n["stiffness"].get<double>(), n["mass"].get<double>() * std::pow(n["omega"].get<double>(), 2),
+                1e-9 * n["stiffness"].get<double>());
+    EXPECT_EQ(n["damping"].get<double>(), 0.0);  // --learn-damping off by default
+    EXPECT_GT(n["iterations"]["lbfgs"].get<int>(), 0);
+    EXPECT_TRUE(n["seconds"].is_number());
+    EXPECT_GE(n["seconds"].get<double>(), 0.0);
+    ASSERT_TRUE(n["settings"].is_object());
+    EXPECT_EQ(n["settings"]["method"], "spring");
+    EXPECT_EQ(std::stod(n["settings"]["fps"].get<std::string>()), 60.0);
+  }
+  EXPECT_EQ(rep["totals"]["nodes"], 3);
+  EXPECT_EQ(rep["totals"]["ok"], 3);
+  EXPECT_EQ(rep["totals"]["fell_back"], 0);
+  EXPECT_EQ(rep["totals"]["missed_keys"], 0);
+}
+
+TEST_F(DemoBake, ReportHashesAreTheFilesSha256) {
+  const nlohmann::json f = read_json(report())["files"][0];
+  EXPECT_EQ(f["input"]["path"], testdata("demo.gltf").string());
+  EXPECT_EQ(f["input"]["sha256"], sha256sum(testdata("demo.gltf")));
+  EXPECT_EQ(f["input"]["bytes"].get<std::uintmax_t>(), fs::file_size(testdata("demo.gltf")));
+  EXPECT_EQ(f["output"]["path"], out().string());
+  EXPECT_EQ(f["output"]["sha256"], sha256sum(out()));
+  EXPECT_EQ(f["output"]["bytes"].get<std::uintmax_t>(), fs::file_size(out()));  // a .glb is one file
+  EXPECT_EQ(f["diagnostics"], exr().string());
+  expect_validator_clean(out(), testdata("demo.gltf"));
+}
+
+TEST_F(DemoBake, DiagJsonListsEveryBakedNodeWithAWaterfall) {
+  const RunResult r = pinnbake("diag --json " + quote(exr().string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json d = nlohmann::json::parse(r.out);
+  EXPECT_EQ(d["model"], "spring");
+  EXPECT_EQ(d["input"], "demo.gltf");
+  ASSERT_EQ(d["nodes"].size(), td::demo_masses.size());
+  const nlohmann::json rep = read_json(report())["files"][0]["nodes"];
+  for (size_t i = 0; i < td::demo_masses.size(); ++i) {
+    const nlohmann::json& n = d["nodes"][i];
+    EXPECT_EQ(n["name"], td::demo_masses[i].name);
+    EXPECT_EQ(n["node"], rep[i]["node"]);
+    EXPECT_EQ(n["layer"], rep[i]["layer"]);
+    EXPECT_GE(n["rows"].get<int>(), kMinExrSide);
+    EXPECT_GE(n["columns"].get<int>(), kMinExrSide);
+  }
+  // A file that is not an EXR is bad input, one line.
+  const RunResult bad = pinnbake("diag --json " + quote(report().string()));
+  EXPECT_EQ(bad.exit_code, 2) << bad.err;
+  EXPECT_TRUE(one_line(bad.err)) << bad.err;
+}
+
+// Everything in the report but wall time and the paths of this run.
+nlohmann::json reproducible(nlohmann::json j) {
+  if (j.is_object()) {
+    for (const char* k : {"seconds", "path", "files", "plot", "diagnostics", "report"}) j.erase(k);
+    for (auto& [k, v] : j.items()) v = reproducible(v);
+  } else if (j.is_array()) {
+    for (auto& v : j) v = reproducible(v);
+  }
+  return j;
+}
+
+TEST_F(DemoBake, JobsAndRepeatedRunsGiveIdenticalBytes) {
+  TempDir tmp;
+  for (const char* jobs : {"1", "2"}) {
+    SCOPED_TRACE(std::string("--jobs ") + jobs);
+    const fs::path o = tmp / (std::string("jobs") + jobs + ".glb");
+    const RunResult r = pinnbake("bake -q --jobs " + std::string(jobs) + " " + quote(testdata("demo.gltf").string()) +
+                                 " -o " + quote(o.string()));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_TRUE(slurp(o) == slurp(out())) << "glb differs";
+    EXPECT_TRUE(slurp(tmp / (std::string("jobs") + jobs + ".loss.exr")) == slurp(exr())) << "EXR differs";
+    EXPECT_EQ(reproducible(read_json(tmp / (std::string("jobs") + jobs + ".report.json"))), reproducible(read_json(report())));
+  }
+}
+
+TEST(Shard, SharesOfFiveInputsCoverEachExactlyOnce) {
+  const std::vector<std::string> names = {"spring_linear.gltf", "spring_keys5.gltf", "spring_sparse.gltf",
+                                          "spring_embedded.gltf", "demo.gltf"};
+  TempDir tmp;
+  for (int n = 1; n <= 4; ++n) {
+    std::map<std::string, int> seen;
+    for (int i = 0; i < n; ++i) {
+      // Shares follow the sorted input list, not the command-line order: alternate the order.
+      std::string args;
+      for (size_t k = 0; k < names.size(); ++k)
+        args += " " + quote(testdata(names[(i % 2) ? names.size() - 1 - k : k]).string());
+      const fs::path dir = tmp / ("n" + std::to_string(n) + "_i" + std::to_string(i));
+      const RunResult r = bake(args + " -o " + quote(dir.string() + "/") + " --method resample --no-diagnostics --shard " +
+                               std::to_string(i) + "/" + std::to_string(n));
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+      for (const std::string& f : files_in(dir))
+        if (fs::path(f).extension() == ".gltf") ++seen[f];
+    }
+    SCOPED_TRACE("N = " + std::to_string(n));
+    ASSERT_EQ(seen.size(), names.size());
+    for (const std::string& name : names) EXPECT_EQ(seen[name], 1) << name;
+  }
+}
+
+// ---- settings precedence ------------------------------------------------------------------------
+
+// demo.gltf + .bin in `dir`, with extras.pinnbake on node `node` (its name is kept).
+fs::path demo_with_extras(const fs::path& dir, int node, const nlohmann::json& extras) {
+  nlohmann::json j = read_json(testdata("demo.gltf"));
+  j["nodes"][node]["extras"]["pinnbake"] = extras;
+  fs::copy_file(testdata("demo.bin"), dir / "demo.bin");
+  spit(dir / "demo.gltf", j.dump(1));
+  return dir / "demo.gltf";
+}
+
+double setting(const nlohmann::json& node, const char* key) { return std::stod(node["settings"][key].get<std::string>()); }
+
+TEST(Config, PrecedenceCliOverExtrasOverGlobsOverDefaultsOverBuiltIn) {
+  TempDir tmp;
+  const fs::path in = demo_with_extras(tmp.path, 1, {{"fps", 30}, {"tolerance", 0.001}});  // node 1 = Slow
+  // Globs apply in file order, later wins: "*" after "F*" gives Fast seed 8, "M*" after "*" Medium seed 10.
+  spit(tmp / "config.json", R"({
+    "defaults": {"fps": 24, "key-tolerance": 0.006, "tolerance": 0.003, "w-keys": 0.2},
+    "nodes": {
+      "S*": {"fps": 25, "key-tolerance": 0.005},
+      "F*": {"seed": 9},
+      "*":  {"seed": 8},
+      "M*": {"fps": 26, "seed": 10}
+    }
+  })");
+  const fs::path out = tmp / "out.glb";
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --method resample --config " +
+                           quote((tmp / "config.json").string()) + " --tolerance 0.002");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json nodes = read_json(tmp / "out.report.json")["files"][0]["nodes"];
+  ASSERT_EQ(nodes.size(), 3u);
+  struct Want {
+    const char* name;
+    double fps, tolerance, key_tolerance, seed;
+    int samples;  // frames k/fps over the key range plus the key times that are not frames (hand-counted)
+  };
+  const Want want[] = {
+      {"Slow", 30, 0.002, 0.005, 8, 121},    // extras fps; glob key-tolerance; keys 0,4/3,8/3,4 are all frames
+      {"Medium", 26, 0.002, 0.006, 10, 81},  // 79 frames over [0, 3] + keys 0.75 and 2.25
+      {"Fast", 24, 0.002, 0.006, 8, 61},     // defaults fps; 61 frames over [0, 2.5], every key a frame
+  };
+  const Loaded baked = load(out);
+  for (size_t i = 0; i < 3; ++i) {
+    SCOPED_TRACE(want[i].name);
+    EXPECT_EQ(nodes[i]["name"], want[i].name);
+    EXPECT_EQ(setting(nodes[i], "fps"), want[i].fps);
+    EXPECT_EQ(setting(nodes[i], "tolerance"), want[i].tolerance);  // CLI beats Slow's extras and the defaults
+    EXPECT_EQ(setting(nodes[i], "key-tolerance"), want[i].key_tolerance);
+    EXPECT_EQ(setting(nodes[i], "seed"), want[i].seed);
+    EXPECT_EQ(setting(nodes[i], "w-keys"), 0.2);          // config defaults
+    EXPECT_EQ(setting(nodes[i], "lbfgs-history"), 20.0);  // built-in
+    EXPECT_EQ(nodes[i]["samples"].get<int>(), want[i].samples);
+    const gltf::Track* t = find_track(baked, want[i].name, gltf::Path::translation);
+    ASSERT_NE(t, nullptr);
+    EXPECT_EQ(t->key_count(), want[i].samples);
+  }
+  expect_validator_clean(out, testdata("demo.gltf"));
+}
+
+struct BadConfig {
+  std::string name;
+  std::string config;      // config.json text ("" none)
+  nlohmann::json extras;   // Slow's extras.pinnbake (null none)
+  std::vector<std::string> mentions;
+};
+
+class BadConfigTest : public ::testing::TestWithParam<BadConfig> {};
+
+TEST_P(BadConfigTest, ExitsOneNamingKeyAndSource) {
+  const BadConfig& c = GetParam();
+  TempDir tmp;
+  const fs::path in = c.extras.is_null() ? testdata("demo.gltf") : demo_with_extras(tmp.path, 1, c.extras);
+  std::string args = quote(in.string()) + " -o " + quote((tmp / "out.glb").string()) + " --method resample";
+  if (!c.config.empty()) {
+    spit(tmp / "config.json", c.config);
+    args += " --config " + quote((tmp / "config.json").string());
+  }
+  const RunResult r = bake(args);
+  EXPECT_EQ(r.exit_code, kUsage) << r.err;
+  EXPECT_TRUE(one_line(r.err)) << r.err;
+  for (const std::string& m : c.mentions) EXPECT_NE(r.err.find(m), std::string::npos) << "'" << m << "' not in: " << r.err;
+  EXPECT_FALSE(fs::exists(tmp / "out.glb"));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Config, BadConfigTest,
+    ::testing::Values(
+        BadConfig{"UnknownDefaultsKey", R"({"defaults": {"fsp": 30}})", nullptr, {"config.json", "defaults", "fsp"}},
+        BadConfig{"UnknownGlobKey", R"({"nodes": {"S*": {"stifness": 3}}})", nullptr, {"config.json", "nodes.S*", "stifness"}},
+        // A typo in a glob that matches no node of this file is still an error.
+        BadConfig{"UnknownKeyInUnmatchedGlob", R"({"nodes": {"Nobody": {"sed": 3}}})", nullptr, {"config.json", "Nobody", "sed"}},
+        BadConfig{"BadDefaultsValue", R"({"defaults": {"fps": -1}})", nullptr, {"config.json", "defaults", "fps"}},
+        BadConfig{"BadGlobValue", R"({"nodes": {"M*": {"keys": "maybe"}}})", nullptr, {"config.json", "nodes.M*", "keys"}},
+        BadConfig{"UnknownTopLevelKey", R"({"default": {}})", nullptr, {"config.json", "default"}},
+        BadConfig{"UnknownExtrasKey", "", {{"fsp", 30}}, {"demo.gltf", "nodes[1].extras.pinnbake", "fsp"}},
+        BadConfig{"BadExtrasValue", "", {{"fps", "fast"}}, {"demo.gltf", "nodes[1].extras.pinnbake", "fps"}}),
+    [](const ::testing::TestParamInfo<BadConfig>& i) { return i.param.name; });
+
+}  // namespace
+}  // namespace pinnbake::test::cli
