@@ -54,7 +54,7 @@ struct FitSettings {
   int lbfgs_history = 20;
   // Stop when the curve moves less than this fraction of the keys' extent per 20 iterations (twice in a
   // row); 0: run to the iteration caps / loss tolerance.
-  double convergence = 1e-6;
+  double convergence = 1e-5;
 
   bool diagnostics = true;  // record the training waterfall
 };

@@ -85,9 +85,17 @@ class Trainer {
     tau_g_ = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0);
     in_g_ = net_input(tau_g_);
     tab_g_ = ansatz_.table(tau_g_);
-    w_m_ = s.w_momentum;
-    w_e_ = s.w_energy;
+    // The weights are the thesis's, which weigh terms in physical units (N^2, J^2, m^2): converted to the
+    // unit terms here so that the thesis's appendix-A balance (physics ~100x the keys at m = k = 100,
+    // T = 3 s) is what its weights give, then normalised so the largest is 1.
+    const double rs = constants.residual_scale, T2 = scaling.T * scaling.T;
+    w_m_ = s.w_momentum * std::pow(s.mass * rs / T2, 2);
+    w_e_ = s.w_energy * std::pow(s.mass * scaling.S * rs / T2, 2);
     w_b_ = s.keys == KeyMode::soft ? s.w_keys : 0;
+    const double largest = std::max({w_m_, w_e_, w_b_});
+    w_m_ /= largest;
+    w_e_ /= largest;
+    w_b_ /= largest;
   }
 
   int P() const { return P_; }
@@ -150,7 +158,7 @@ class Trainer {
       wf.momentum.push_back(static_cast<float>(m));
       wf.energy.push_back(static_cast<float>(e));
       wf.keys.push_back(static_cast<float>(kk));
-      wf.total.push_back(static_cast<float>(w_m_ * m + w_e_ * e + (s_.keys == KeyMode::soft ? s_.w_keys : 0) * kk));
+      wf.total.push_back(static_cast<float>(w_m_ * m + w_e_ * e + w_b_ * kk));
     }
     wf.iterations.push_back(iteration);
     wf.history.push_back(terms_at(x));
