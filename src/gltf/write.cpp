@@ -466,6 +466,7 @@ void restore_lost_properties(const tinygltf::Model& m, json& j) {
     auto it = o.find(key);
     return it == o.end() ? nullptr : &*it;
   };
+  if (json* asset = member(j, "asset"); asset && !m.asset.minVersion.empty()) (*asset)["minVersion"] = m.asset.minVersion;
   if (json* a = member(j, "accessors")) restore(m.accessors, *a);
   if (json* a = member(j, "bufferViews")) restore(m.bufferViews, *a);
   if (json* a = member(j, "buffers")) restore(m.buffers, *a);
@@ -481,13 +482,13 @@ void put_u32(std::string& out, std::uint32_t v) {
 }
 
 // GLB container (spec 4.4): JSON chunk padded with spaces, BIN chunk padded with zeros.
-std::string glb(std::string json_text, const std::vector<unsigned char>& bin) {
+std::string glb(const std::string& path, std::string json_text, const std::vector<unsigned char>& bin) {
   while (json_text.size() % 4) json_text += ' ';
   std::string b(bin.begin(), bin.end());
   while (b.size() % 4) b += '\0';
   std::string out;
   const std::size_t total = 12 + 8 + json_text.size() + (b.empty() ? 0 : 8 + b.size());
-  if (total > std::numeric_limits<std::uint32_t>::max()) fail(Exit::bad_input, "GLB output would exceed 4 GiB");
+  if (total > std::numeric_limits<std::uint32_t>::max()) fail(Exit::bad_input, path + ": GLB output would exceed 4 GiB");
   out.reserve(total);
   out += "glTF";
   put_u32(out, 2);
@@ -683,7 +684,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     else
       b["uri"] = embed ? "data:application/octet-stream;base64," + base64(buffer_bytes) : percent_encode(bin_name);
   }
-  const std::string main_bytes = binary ? glb(j.dump(), buffer_bytes) : j.dump(2) + "\n";
+  const std::string main_bytes = binary ? glb(out_path, j.dump(), buffer_bytes) : j.dump(2) + "\n";
 
   // ---- write: images and .bin first, the main file last, so a reader never sees a main file whose
   // resources are missing.

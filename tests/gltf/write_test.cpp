@@ -264,10 +264,55 @@ void round_trip(const fs::path& input, Which which) {
     for (const char* key : {"nodes", "materials", "textures", "samplers", "cameras", "scenes", "scene", "extras",
                             "extensions", "extensionsUsed", "extensionsRequired"})
       EXPECT_EQ(without_defaults(pick(j, key)), without_defaults(pick(in_json, key))) << key;
-    EXPECT_EQ(j["asset"].value("generator", ""), in_json["asset"].value("generator", ""));
+    EXPECT_EQ(without_defaults(j["asset"]), without_defaults(in_json["asset"]));
 
     const Asset back = load(out.string());
+    // Meshes and skins: the same JSON but for accessor numbers, and bit-identical accessor data.
+    auto same_data = [&](int a_in, int a_out) {
+      EXPECT_TRUE(raw_elements(back.model, a_out) == raw_elements(in.model, a_in)) << "accessor " << a_in;
+      const json& ai = in_json["accessors"][a_in];
+      const json& ao = j["accessors"][a_out];
+      for (const char* k : {"type", "componentType", "count", "normalized", "min", "max", "name"})
+        EXPECT_EQ(ao.value(k, json()), ai.value(k, json())) << "accessor " << a_in << " " << k;
+    };
+    ASSERT_EQ(back.model.meshes.size(), in.model.meshes.size());
+    for (std::size_t i = 0; i < in.model.meshes.size(); ++i) {
+      json mi = in_json["meshes"][i], mo = j["meshes"][i];
+      const auto& pi = in.model.meshes[i].primitives;
+      const auto& po = back.model.meshes[i].primitives;
+      ASSERT_EQ(po.size(), pi.size());
+      for (std::size_t p = 0; p < pi.size(); ++p) {
+        ASSERT_EQ(po[p].attributes.size(), pi[p].attributes.size());
+        for (const auto& [name, a] : pi[p].attributes) same_data(a, po[p].attributes.at(name));
+        ASSERT_EQ(po[p].indices >= 0, pi[p].indices >= 0);
+        if (pi[p].indices >= 0) same_data(pi[p].indices, po[p].indices);
+        ASSERT_EQ(po[p].targets.size(), pi[p].targets.size());
+        for (std::size_t t = 0; t < pi[p].targets.size(); ++t)
+          for (const auto& [name, a] : pi[p].targets[t]) same_data(a, po[p].targets[t].at(name));
+        for (json* m : {&mi, &mo})
+          for (const char* k : {"attributes", "indices", "targets"}) (*m)["primitives"][p].erase(k);
+      }
+      EXPECT_EQ(without_defaults(mo), without_defaults(mi)) << "meshes[" << i << "]";
+    }
+    ASSERT_EQ(back.model.skins.size(), in.model.skins.size());
+    for (std::size_t i = 0; i < in.model.skins.size(); ++i) {
+      json si = in_json["skins"][i], so = j["skins"][i];
+      if (in.model.skins[i].inverseBindMatrices >= 0)
+        same_data(in.model.skins[i].inverseBindMatrices, back.model.skins[i].inverseBindMatrices);
+      si.erase("inverseBindMatrices"), so.erase("inverseBindMatrices");
+      EXPECT_EQ(without_defaults(so), without_defaults(si)) << "skins[" << i << "]";
+    }
+
     EXPECT_NO_THROW(require_valid(back));
+    // Animations: names, extras and channel targets as they were; only sampler numbers may move.
+    for (std::size_t a = 0; a < in_json.value("animations", json::array()).size(); ++a) {
+      json ai = in_json["animations"][a], ao = j["animations"][a];
+      for (json* x : {&ai, &ao}) {
+        x->erase("samplers");
+        for (auto& ch : (*x)["channels"]) ch.erase("sampler");
+      }
+      EXPECT_EQ(without_defaults(ao), without_defaults(ai)) << "animations[" << a << "]";
+    }
     ASSERT_EQ(back.model.animations.size(), in.model.animations.size());
     const std::vector<Track> got = extract_tracks(back);
     ASSERT_EQ(got.size(), tracks.size());
