@@ -1,0 +1,107 @@
+// The real assets in /work/shared/assets (see its MANIFEST.md) through the CLI: every sample model
+// bakes with `--paths all --method resample` and with the default spring on translation tracks, and the
+// Khronos validator passes each output with 0 errors and no warning the input did not have. The
+// validator's own animation test inputs (ValidatorTests-animation) that it reports errors for must be
+// refused with exit 2 and one line naming the file, and nothing written.
+#include <gtest/gtest.h>
+
+#include "cli_util.h"
+
+namespace pinnbake::test::cli {
+namespace {
+
+constexpr int kBadInput = 2;
+const char* const kValidatorTests = "ValidatorTests-animation";
+
+std::vector<fs::path> sample_models() {
+  std::vector<fs::path> files;
+  for (const auto& dir : fs::directory_iterator(assets_dir())) {
+    if (!dir.is_directory() || dir.path().filename() == kValidatorTests) continue;
+    for (const auto& f : fs::directory_iterator(dir.path()))
+      if (f.path().extension() == ".gltf" || f.path().extension() == ".glb") files.push_back(f.path());
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+TEST(Assets, EverySampleModelBakesValidatorClean) {
+  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  if (!have_node_tools()) GTEST_SKIP() << "node or gltf-validator missing: the validator is this test's oracle";
+  const std::vector<fs::path> files = sample_models();
+  ASSERT_FALSE(files.empty());
+  TempDir tmp;
+  int baked_tracks = 0;
+  for (const fs::path& in : files) {
+    const std::string label = in.parent_path().filename().string() + "/" + in.filename().string();
+    for (const char* mode : {"resample", "spring"}) {
+      SCOPED_TRACE(label + " " + mode);
+      // One folder per input file: OUT.report.json and OUT.bin would collide between X.gltf and X.glb.
+      const fs::path dir = tmp / (in.parent_path().filename().string() + in.extension().string() + "_" + mode);
+      fs::create_directories(dir);
+      const fs::path out = dir / in.filename();
+      const std::string args = std::string(mode) == "resample" ? " --paths all --method resample" : "";
+      const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + args);
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+      ASSERT_TRUE(fs::exists(out));
+      expect_validator_clean(out, in);
+      const nlohmann::json rep = read_json(fs::path(out).replace_extension(".report.json"));
+      for (const auto& n : rep["files"][0]["nodes"]) {
+        EXPECT_NE(n["status"], "fell-back") << n.dump();
+        ++baked_tracks;
+      }
+      // Nothing but animation data changes.
+      const Loaded a = load(in), b = load(out);
+      EXPECT_EQ(a.asset.model.nodes.size(), b.asset.model.nodes.size());
+      EXPECT_EQ(a.asset.model.meshes.size(), b.asset.model.meshes.size());
+      EXPECT_EQ(a.asset.model.skins.size(), b.asset.model.skins.size());
+      EXPECT_EQ(a.asset.model.materials.size(), b.asset.model.materials.size());
+      EXPECT_EQ(a.tracks.size(), b.tracks.size());
+    }
+  }
+  EXPECT_GT(baked_tracks, 0);
+}
+
+// The expected report the validator's authors ship beside each input says whether it is invalid.
+int expected_errors(const fs::path& gltf) {
+  const fs::path rep = fs::path(gltf.string() + ".report.json");
+  return fs::exists(rep) ? read_json(rep)["issues"]["numErrors"].get<int>() : -1;
+}
+
+TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
+  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  const fs::path dir = assets_dir() / kValidatorTests;
+  ASSERT_TRUE(fs::is_directory(dir));
+  TempDir tmp;
+  int refused = 0, baked = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const fs::path in = e.path();
+    if (in.extension() != ".gltf") continue;
+    const std::string name = in.filename().string();
+    SCOPED_TRACE(name);
+    const int errors = expected_errors(in);
+    ASSERT_GE(errors, 0) << "no expected report beside " << in;
+    // valid.gltf passes the validator only because it never reads accessors without a bufferView; their
+    // data is all zeros (spec 3.6.2), so its two key times are 0, 0: not strictly increasing, which pinnbake
+    // must refuse like any other non-increasing input.
+    const bool invalid = errors > 0 || name == "valid.gltf";
+    const fs::path out = tmp / (in.stem().string() + ".glb");
+    const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --paths all --method resample");
+    if (invalid) {
+      EXPECT_EQ(r.exit_code, kBadInput) << "validator expects " << errors << " errors; pinnbake said: " << r.err;
+      EXPECT_TRUE(one_line(r.err)) << r.err;
+      EXPECT_NE(r.err.find(name), std::string::npos) << r.err;
+      EXPECT_FALSE(fs::exists(out));
+      ++refused;
+    } else {
+      EXPECT_EQ(r.exit_code, 0) << r.err;
+      ASSERT_TRUE(fs::exists(out));
+      expect_validator_clean(out, in);
+      ++baked;
+    }
+  }
+  EXPECT_GT(refused, 0);
+  EXPECT_GT(baked, 0);
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli

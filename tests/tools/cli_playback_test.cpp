@@ -1,0 +1,140 @@
+// Baked files played by an independent player: three.js (GLTFLoader + AnimationMixer, run in Node by
+// tests/js/playback.mjs) must put every animated node where the glTF spec evaluation (gltf::evaluate)
+// of the same file says, within float32 precision. Covers LINEAR and CUBICSPLINE output, .glb and .gltf
+// with a sibling .bin, clips that start after 0, and rotation / scale / weights channels.
+#include <gtest/gtest.h>
+
+#include "cli_util.h"
+
+namespace pinnbake::test::cli {
+namespace {
+
+// three keeps keys and results in Float32Arrays: 1e-5 relative to the value (at least 1 scene unit)
+// leaves room for a few float32 roundings (6e-8 each) of the interpolation.
+constexpr double kPlaybackRel = 1e-5;
+constexpr int kSampleTimes = 37;  // per clip; t = T i / 37 rarely lands on a 60 fps frame
+
+struct Playback {
+  std::vector<double> times;
+  nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
+};
+
+Playback play(const fs::path& file, const std::vector<double>& times) {
+  std::string list;
+  for (double t : times) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", t);
+    list += (list.empty() ? "" : ",") + std::string(buf);
+  }
+  const auto script = fs::path(PINNBAKE_JS_SCRIPTS) / "playback.mjs";
+  const RunResult r = run("PINNBAKE_JS_DIR=" + quote(PINNBAKE_JS_DIR) + " node " + quote(script.string()) + " " +
+                          quote(fs::absolute(file).string()) + " " + list);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  Playback p;
+  const nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+  if (j.is_discarded()) {
+    ADD_FAILURE() << "playback.mjs printed no JSON: " << r.out << r.err;
+    return p;
+  }
+  p.times = j["times"].get<std::vector<double>>();
+  p.nodes = j["nodes"];
+  return p;
+}
+
+const char* three_property(gltf::Path p) {
+  switch (p) {
+    case gltf::Path::translation: return "translation";
+    case gltf::Path::rotation: return "rotation";
+    case gltf::Path::scale: return "scale";
+    case gltf::Path::weights: return "weights";
+  }
+  return "";
+}
+
+// Plays `file` with three and compares every track of it with the spec evaluation at the same times.
+void expect_three_matches_spec(const fs::path& file) {
+  const Loaded l = load(file);
+  ASSERT_FALSE(l.tracks.empty());
+  // Every clip plays from 0; sample up to a little past the longest one (both clamp at the end).
+  double end = 0;
+  for (const gltf::Track& t : l.tracks) end = std::max(end, t.times.back());
+  std::vector<double> times;
+  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(end * i / kSampleTimes);
+  times.push_back(end + 0.25);
+  const Playback p = play(file, times);
+  ASSERT_EQ(p.times.size(), times.size());
+  int compared = 0;
+  double worst = 0;
+  for (const gltf::Track& t : l.tracks) {
+    SCOPED_TRACE(file.filename().string() + " " + t.where() + " " + gltf::to_string(t.path));
+    const std::string key = std::to_string(t.node);
+    ASSERT_TRUE(p.nodes.contains(key)) << "three has no object for node " << t.node;
+    const nlohmann::json& got = p.nodes[key][three_property(t.path)];
+    ASSERT_EQ(got.size(), times.size());
+    for (size_t i = 0; i < times.size(); ++i) {
+      const std::vector<double> want = gltf::evaluate(t, times[i]);
+      std::vector<double> g = got[i].get<std::vector<double>>();
+      ASSERT_EQ(g.size(), want.size()) << "t = " << times[i];
+      double dot = 0, scale = 1;
+      for (size_t k = 0; k < want.size(); ++k) dot += g[k] * want[k], scale = std::max(scale, std::abs(want[k]));
+      if (t.path == gltf::Path::rotation && dot < 0)  // q and -q are the same rotation
+        for (double& x : g) x = -x;
+      const double d = distance(g, want);
+      worst = std::max(worst, d / scale);
+      EXPECT_LE(d, kPlaybackRel * scale) << "t = " << times[i];
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 0);
+  std::printf("  observed %s: three.js vs spec, worst %.2e relative over %d samples\n", file.filename().string().c_str(),
+              worst, compared);
+}
+
+class ThreePlayback : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  }
+  TempDir tmp_;
+};
+
+// Observed: three and the spec evaluation agree to 2e-16 relative on translation (LINEAR and CUBICSPLINE)
+// and to 4.6e-8 on the resampled rotations / scale / weights (three slerps in float32).
+TEST_F(ThreePlayback, SpringLinearGlb) {
+  const fs::path out = tmp_ / "demo.glb";
+  const RunResult r = bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_three_matches_spec(out);
+}
+
+TEST_F(ThreePlayback, SpringCubicGltfWithBin) {
+  const fs::path out = tmp_ / "keys5.gltf";
+  const RunResult r = bake(quote(testdata("spring_keys5.gltf").string()) + " -o " + quote(out.string()) + " --output cubic");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(load(out).tracks.at(0).interpolation, gltf::Interpolation::cubic);
+  expect_three_matches_spec(out);
+}
+
+TEST_F(ThreePlayback, TwoClipsStartingAtDifferentTimes) {
+  const fs::path out = tmp_ / "multi.glb";
+  const RunResult r = bake(quote(testdata("multi_anim.glb").string()) + " -o " + quote(out.string()) + " --method resample");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_three_matches_spec(out);
+}
+
+TEST_F(ThreePlayback, EveryPathResampledWithTexturesPresent) {
+  const fs::path out = tmp_ / "passthrough.glb";
+  const RunResult r = bake(quote(testdata("passthrough.gltf").string()) + " -o " + quote(out.string()) +
+                           " --method resample --paths all");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_three_matches_spec(out);
+}
+
+TEST_F(ThreePlayback, UntouchedCubicRotationAndStepInputs) {
+  // The inputs themselves: CUBICSPLINE rotation (passthrough Spinner2) and STEP translation.
+  expect_three_matches_spec(testdata("passthrough.gltf"));
+  expect_three_matches_spec(testdata("spring_step.gltf"));
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli
