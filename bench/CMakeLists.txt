@@ -4,4 +4,6 @@ foreach(src ${PINNBAKE_BENCH_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE pinnbake_lib benchmark::benchmark)
   target_compile_definitions(${name} PRIVATE PINNBAKE_TESTDATA_DIR="${CMAKE_SOURCE_DIR}/testdata")
+  # tests/gltf/synthetic.h builds the benchmark's input files, as it does the tests'.
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 endforeach()

@@ -49,12 +49,12 @@ struct FitSettings {
   std::uint64_t seed = 1;
   int adam_iterations = 0;  // measured: an Adam warm-up before L-BFGS never helped (notes/fitting-facts.md)
   double adam_learning_rate = 1e-3;
-  int lbfgs_iterations = 2000;
+  int lbfgs_iterations = 1000;
   double lbfgs_tolerance = 1e-12;  // relative loss change
   int lbfgs_history = 20;
   // Stop when the curve moves less than this fraction of the keys' extent per 20 iterations (twice in a
   // row); 0: run to the iteration caps / loss tolerance.
-  double convergence = 1e-5;
+  double convergence = 1e-4;
 
   bool diagnostics = true;  // record the training waterfall
 };

@@ -1,0 +1,77 @@
+// The baker at scale: one file with 256 spring nodes (5 position keys over 1.5 periods each, a spread of
+// frequencies), baked with the defaults (spring, exact keys, EXR diagnostics, report) at --jobs 1 and 2.
+// Counters: nodes per second (wall time, the number a pipeline sees) and the speed-up of --jobs 2.
+//
+//   build/bench/bake_bench
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <numbers>
+
+#include "bake/bake.h"
+#include "gltf/synthetic.h"
+
+namespace {
+
+using namespace pinnbake;
+namespace fs = std::filesystem;
+
+constexpr int kNodes = 256;
+constexpr int kKeys = 5;
+
+fs::path make_asset() {
+  const fs::path dir = fs::temp_directory_path() / "pinnbake_bake_bench";
+  fs::create_directories(dir);
+  const fs::path file = dir / "springs256.gltf";
+  test::Gltf g;
+  nlohmann::json root = {{"name", "Anchor"}, {"children", nlohmann::json::array()}};
+  const int root_index = g.node(root);
+  for (int n = 0; n < kNodes; ++n) {
+    const double w = 1.0 + 0.37 * (n % 11), clip = 1.5 * 2 * std::numbers::pi / w;
+    const double x0[3] = {1.0 + 0.01 * n, 0.5, -0.25}, v0[3] = {0.0, 2.0, 1.0 + 0.005 * n};
+    std::vector<float> times, values;
+    for (int k = 0; k < kKeys; ++k) {
+      const double t = clip * k / (kKeys - 1);
+      times.push_back(static_cast<float>(t));
+      for (int j = 0; j < 3; ++j) values.push_back(static_cast<float>(x0[j] * std::cos(w * t) + v0[j] / w * std::sin(w * t)));
+    }
+    const int in = g.times(times);
+    const int out = g.accessor(g.view_of(values), test::FLOAT, "VEC3", kKeys);
+    const int node = g.node({{"name", "Mass" + std::to_string(n)}});
+    g.doc["nodes"][root_index]["children"].push_back(node);
+    g.animate(node, "translation", in, out);
+  }
+  g.doc["scenes"] = {{{"nodes", {root_index}}}};
+  g.doc["scene"] = 0;
+  g.write_external(file, "springs256.bin");
+  return file;
+}
+
+void BakeSprings(benchmark::State& state) {
+  static const fs::path input = make_asset();
+  static double jobs1_seconds = 0;
+  bake::BakeOptions o;
+  o.inputs = {input.string()};
+  o.output = (input.parent_path() / ("out" + std::to_string(state.range(0)) + ".glb")).string();
+  o.jobs = static_cast<int>(state.range(0));
+  o.quiet = true;
+  double seconds = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const bake::RunSummary s = bake::bake_all(o);
+    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (s.exit != Exit::ok || s.files[0].nodes.size() != kNodes) state.SkipWithError("bake failed");
+    state.SetIterationTime(seconds);
+  }
+  if (state.range(0) == 1) jobs1_seconds = seconds;
+  state.counters["nodes_per_s"] = kNodes / seconds;
+  state.counters["ms_per_node"] = 1e3 * seconds / kNodes;
+  if (state.range(0) > 1 && jobs1_seconds > 0) state.counters["speedup"] = jobs1_seconds / seconds;
+}
+BENCHMARK(BakeSprings)->ArgName("jobs")->Arg(1)->Arg(2)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
