@@ -35,6 +35,8 @@ struct SpringCase {
   std::string args;  // extra bake options
   std::vector<Motion> motions;
 };
+// ctest shows the parameter: its name, not a byte dump.
+void PrintTo(const SpringCase& c, std::ostream* os) { *os << c.file; }
 
 std::vector<SpringCase> spring_cases() {
   std::vector<SpringCase> c = {
@@ -258,6 +260,7 @@ TEST(KeepOriginal, AddsTheBakedAnimationBesideTheUnchangedOriginal) {
   const Loaded replaced = load(out2);
   ASSERT_EQ(replaced.asset.model.animations.size(), 1u);
   EXPECT_GT(replaced.tracks.at(0).key_count(), in.tracks[0].key_count());
+  expect_validator_clean(out2, in_path);
 }
 
 }  // namespace

@@ -33,6 +33,8 @@ struct BadInput {
   // Makes TMP/in/bad.gltf (with TMP/in/spring_linear.bin) broken; returns the input path to bake.
   std::function<fs::path(const fs::path& tmp)> make;
 };
+// ctest shows the parameter: its name, not a byte dump.
+void PrintTo(const BadInput& c, std::ostream* os) { *os << c.name; }
 
 // A copy of spring_linear.gltf + .bin in TMP/in, with `edit` applied to the JSON and `edit_bin` to the bin.
 fs::path broken_copy(const fs::path& tmp, const std::function<void(nlohmann::json&)>& edit,
@@ -126,6 +128,8 @@ struct BadOption {
   std::string args;     // appended to "bake IN -o OUT"
   std::string mention;  // the option or value the message must name
 };
+// ctest shows the parameter: its name, not a byte dump.
+void PrintTo(const BadOption& c, std::ostream* os) { *os << c.name; }
 
 class BadOptionTest : public ::testing::TestWithParam<BadOption> {};
 
@@ -219,6 +223,7 @@ TEST(CliStrict, ForcedFallBackExitsFourWritesValidFileWithTheOriginalCurve) {
                              " --stiffness 1e12 --learn-stiffness off");
   EXPECT_EQ(lax.exit_code, 0) << lax.err;
   EXPECT_NE(lax.err.find("warning"), std::string::npos) << lax.err;
+  expect_validator_clean(tmp / "b.glb", in_path);
 }
 
 }  // namespace

@@ -157,7 +157,10 @@ TEST(Shard, SharesOfFiveInputsCoverEachExactlyOnce) {
                                std::to_string(i) + "/" + std::to_string(n));
       ASSERT_EQ(r.exit_code, 0) << r.err;
       for (const std::string& f : files_in(dir))
-        if (fs::path(f).extension() == ".gltf") ++seen[f];
+        if (fs::path(f).extension() == ".gltf") {
+          ++seen[f];
+          if (n == 1) expect_validator_clean(dir / f, testdata(f));
+        }
     }
     SCOPED_TRACE("N = " + std::to_string(n));
     ASSERT_EQ(seen.size(), names.size());
@@ -231,6 +234,8 @@ struct BadConfig {
   nlohmann::json extras;   // Slow's extras.pinnbake (null none)
   std::vector<std::string> mentions;
 };
+// ctest shows the parameter: its name, not a byte dump.
+void PrintTo(const BadConfig& c, std::ostream* os) { *os << c.name; }
 
 class BadConfigTest : public ::testing::TestWithParam<BadConfig> {};
 
