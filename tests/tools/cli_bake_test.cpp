@@ -60,10 +60,11 @@ std::vector<SpringCase> spring_cases() {
 
 class SpringBake : public ::testing::TestWithParam<SpringCase> {};
 
-// Observed (default settings, seed 1): every key within 1.8e-7 of the amplitude (float32 rounding only,
-// the exact-mode fit itself misses by < 1e-16 m). Between keys the worst is 0.095 % of the amplitude
-// (chain Link0, 17 keys); demo's few-key masses 0.062 %, spring_keys5 0.058 %, spring_damped (damping
-// learned) 0.050 %, the dense spring_linear / step / sparse / embedded files <= 0.012 %.
+// Observed (defaults as of e7c3347: convergence 1e-4, L-BFGS cap 1000; seed 1): every key within 1.8e-7
+// of the amplitude (float32 rounding only; the exact-mode fit itself misses by < 1e-16 m). Between keys the
+// worst is 0.11 % of the amplitude (chain Link0, 17 keys); demo's few-key masses 0.099 %, spring_keys5
+// 0.087 %, spring_damped (damping learned) 0.070 %, the dense spring_linear / step / sparse / embedded /
+// cubic files <= 0.022 %.
 TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
   const SpringCase& c = GetParam();
   TempDir tmp;
@@ -225,8 +226,8 @@ TEST(CubicBake, StaysWithinToleranceOfTheLinearBakeWithFewerBytes) {
   EXPECT_LE(worst, kTolerance + kFloat32Slack);
   const auto lb = fs::file_size(linear), cb = fs::file_size(cubic);
   EXPECT_LT(cb, lb);
-  // Observed on spring_keys5: max distance 9.7e-5 m; 49 cubic knots in 3400 bytes vs 287 linear samples in
-  // 6032 bytes.
+  // Observed on spring_keys5: max distance 9.5e-5 m; 51 cubic knots in 3480 bytes vs 287 linear samples in
+  // 6028 bytes.
   std::printf("  observed cubic vs linear: max distance %.3g m, %ju vs %ju bytes, %d vs %d keys\n", worst,
               static_cast<std::uintmax_t>(cb), static_cast<std::uintmax_t>(lb), tc->key_count(), tl->key_count());
   const nlohmann::json rep = read_json(tmp / "cubic.report.json");
