@@ -258,10 +258,12 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   if (to_folder) {
     if (!options.diagnostics.empty())
       fail(Exit::usage, "--diagnostics PATH names one file: with several inputs the EXRs go beside each output");
-    std::set<std::string> names;
+    // Outputs, and their .bin / .report.json / .loss.exr beside them, are named by the input's stem.
+    std::set<std::string> stems;
     for (const std::string& in : options.inputs)
-      if (!names.insert(fs::path(in).filename().string()).second)
-        fail(Exit::usage, in + ": two inputs named " + fs::path(in).filename().string() + " would write the same output");
+      if (!stems.insert(fs::path(in).stem().string()).second)
+        fail(Exit::usage, in + ": another input has the stem '" + fs::path(in).stem().string() +
+                              "': their outputs in " + options.output + " would overwrite each other");
   }
   const Config config = options.config.empty() ? Config{} : load_config(options.config);
 

@@ -251,7 +251,8 @@ void apply_setting(NodeSettings& s, const std::string& key, const json& value, c
   try {
     spec->set(s, value);
   } catch (const BadValue& e) {
-    fail(Exit::usage, where + ": " + key + ": " + e.reason);
+    // "--fps: 0 is out of range", but "cfg.json: defaults: fps: 0 is out of range"
+    fail(Exit::usage, where + ": " + (where == "--" + key ? "" : key + ": ") + e.reason);
   }
 }
 

@@ -360,6 +360,16 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.anchor = {a[0], a[1], a[2]};
   };
 
+  // A stiffness no clip can show (omega T beyond kMaxOmegaT) would only be found out after training.
+  if (!(std::sqrt(c.omega2) <= kMaxOmegaT)) {
+    physical(c);
+    rep.status = FitStatus::diverged;
+    rep.message = "stiffness out of reach (omega T = " + std::to_string(std::sqrt(c.omega2)) + " > " +
+                  std::to_string(static_cast<int>(kMaxOmegaT)) + ")";
+    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    return result;
+  }
+
   const int collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
   Trainer trainer(problem, s, scaling, keys, c, collocation);
   Eigen::VectorXd x = trainer.initial_point();

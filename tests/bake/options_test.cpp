@@ -103,8 +103,8 @@ TEST(Options, ShownValuesParseBackToTheSameSettings) {
 
 TEST(Options, BadValuesNameTheKeyAndTheSource) {
   NodeSettings s;
-  EXPECT_EQ(error_of([&] { apply_setting(s, "fps", 0, "--fps"); }), "--fps: fps: 0 is out of range (0, 1000]");
-  EXPECT_EQ(error_of([&] { apply_setting(s, "fps", "abc", "--fps"); }), "--fps: fps: expected a number, got \"abc\"");
+  EXPECT_EQ(error_of([&] { apply_setting(s, "fps", 0, "--fps"); }), "--fps: 0 is out of range (0, 1000]");
+  EXPECT_EQ(error_of([&] { apply_setting(s, "fps", "abc", "--fps"); }), "--fps: expected a number, got \"abc\"");
   EXPECT_EQ(error_of([&] { apply_setting(s, "keys", "maybe", "cfg.json: defaults"); }),
             "cfg.json: defaults: keys: expected exact|soft, got \"maybe\"");
   EXPECT_EQ(error_of([&] { apply_setting(s, "colour", 1, "x.gltf: nodes[2].extras.pinnbake"); }),

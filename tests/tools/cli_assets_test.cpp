@@ -83,7 +83,10 @@ TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
     // valid.gltf passes the validator only because it never reads accessors without a bufferView; their
     // data is all zeros (spec 3.6.2), so its two key times are 0, 0: not strictly increasing, which pinnbake
     // must refuse like any other non-increasing input.
-    const bool invalid = errors > 0 || name == "valid.gltf";
+    // sampler_input_no_bounds only lacks the input accessor's min/max, which pinnbake always writes:
+    // like gltfpack, it repairs that instead of refusing (src/gltf/validate.cpp), so the bake must be clean.
+    const bool repaired = name == "sampler_input_no_bounds.gltf";
+    const bool invalid = (errors > 0 && !repaired) || name == "valid.gltf";
     const fs::path out = tmp / (in.stem().string() + ".glb");
     const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --paths all --method resample");
     if (invalid) {
