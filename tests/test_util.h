@@ -2,9 +2,13 @@
 // conformance oracles (the Khronos glTF-Validator and three.js), both run through Node.js.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <string>
 #include <vector>
+
+#include "core/error.h"
 
 namespace pinnbake::test {
 
@@ -41,5 +45,18 @@ struct ValidatorReport {
 };
 ValidatorReport validate_with_khronos(const std::filesystem::path& file);
 bool have_node_tools();  // node and the npm packages in PINNBAKE_JS_DIR
+
+// The message of the pinnbake::Error that f() throws; the test fails when it throws none or another code.
+template <class F>
+std::string error_message(F&& f, Exit code) {
+  try {
+    f();
+  } catch (const Error& e) {
+    EXPECT_EQ(static_cast<int>(e.code()), static_cast<int>(code)) << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "no pinnbake::Error thrown";
+  return "";
+}
 
 }  // namespace pinnbake::test

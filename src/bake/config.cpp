@@ -11,27 +11,6 @@ using nlohmann::json;
 
 namespace {
 
-json to_json(const tinygltf::Value& v) {
-  switch (v.Type()) {
-    case tinygltf::NULL_TYPE: return nullptr;
-    case tinygltf::BOOL_TYPE: return v.Get<bool>();
-    case tinygltf::INT_TYPE: return v.Get<int>();
-    case tinygltf::REAL_TYPE: return v.Get<double>();
-    case tinygltf::STRING_TYPE: return v.Get<std::string>();
-    case tinygltf::ARRAY_TYPE: {
-      json a = json::array();
-      for (size_t i = 0; i < v.ArrayLen(); ++i) a.push_back(to_json(v.Get(static_cast<int>(i))));
-      return a;
-    }
-    case tinygltf::OBJECT_TYPE: {
-      json o = json::object();
-      for (const std::string& k : v.Keys()) o[k] = to_json(v.Get(k));
-      return o;
-    }
-    default: return nullptr;  // binary values do not occur in JSON extras
-  }
-}
-
 void apply_all(NodeSettings& s, const json& settings, const std::string& where) {
   for (const auto& [key, value] : settings.items()) apply_setting(s, key, value, where);
 }
@@ -82,7 +61,7 @@ Config load_config(const std::string& path) {
 json node_extras(const gltf::Asset& asset, int node) {
   const tinygltf::Node& n = asset.model.nodes.at(static_cast<size_t>(node));
   if (!n.extras.IsObject() || !n.extras.Has("pinnbake")) return nullptr;
-  json e = to_json(n.extras.Get("pinnbake"));
+  json e = gltf::to_json(n.extras.Get("pinnbake"));
   if (!e.is_object())
     fail(Exit::bad_input, asset.path + ": nodes[" + std::to_string(node) + "].extras.pinnbake: expected an object");
   return e;

@@ -287,7 +287,9 @@ void Curve::evaluate(const std::vector<double>& times, std::vector<Eigen::Vector
   const Ansatz::Table tab = ansatz_.table(tau);
   Eigen::MatrixXd N = Eigen::MatrixXd::Zero(3, 2 * n), f;
   if (use_network_) {
-    nn::Workspace ws;
+    // Reused per thread: a fresh workspace of a few hundred KB is mmap'ed and page-faulted in on every
+    // call (3.3 ms per 300 times, measured; 0.17 ms reused), and the bake evaluates curves many times.
+    thread_local nn::Workspace ws;
     net_.forward(params_, net_input(tau), 1, ws);
     to_tau_derivatives(ws.out, n, 1);
     N = ws.out;
@@ -301,26 +303,31 @@ void Curve::evaluate(const std::vector<double>& times, std::vector<Eigen::Vector
   }
 }
 
-Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& observer) {
-  const auto started = std::chrono::steady_clock::now();
+namespace {
+
+// Everything a fit needs before training: the unit problem and the spring's constants in unit terms.
+struct Prepared {
+  Scaling scaling;
+  std::vector<UnitKey> keys;
+  physics::SpringConstants constants;
+  int collocation = 0;
+  std::string message;  // a note for the report, e.g. an unidentifiable stiffness
+};
+
+Prepared prepare(const Problem& problem, const FitSettings& s) {
   check_problem(problem);
   check_settings(s);
-
+  Prepared pr;
   const Eigen::Vector3d anchor_x = s.anchor_mode == AnchorMode::parent_origin
                                        ? Eigen::Vector3d::Zero()
                                        : Eigen::Vector3d(s.anchor[0], s.anchor[1], s.anchor[2]);
-  const Scaling scaling = make_scaling(problem, anchor_x);
-  std::vector<UnitKey> keys = unit_keys(problem, scaling);
-  const int K = static_cast<int>(keys.size());
-  const double T = scaling.T, S = scaling.S;
+  pr.scaling = make_scaling(problem, anchor_x);
+  pr.keys = unit_keys(problem, pr.scaling);
+  const int K = static_cast<int>(pr.keys.size());
+  const double T = pr.scaling.T, S = pr.scaling.S;
 
-  Fit result;
-  FitReport& rep = result.report;
-  rep.mass = s.mass;
-  rep.rest_length = s.rest_length;
-
-  physics::SpringConstants c;
-  c.anchor = scaling.y(anchor_x);
+  physics::SpringConstants& c = pr.constants;
+  c.anchor = pr.scaling.y(anchor_x);
   c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
   c.rest_length = s.rest_length / S;
   c.gamma = s.damping / s.mass * T;
@@ -337,20 +344,56 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     eo.scan_damping = s.learn_damping;
     eo.gamma = c.gamma;
     eo.fallback_omega2 = 4 * M_PI * M_PI;  // one period per clip
-    const SpringEstimate est = estimate_spring(keys, eo);
+    const SpringEstimate est = estimate_spring(pr.keys, eo);
     c.omega2 = est.omega2;
     if (s.learn_damping) c.gamma = est.gamma;
     if (!est.identifiable)
-      rep.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip";
+      pr.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip";
   }
   if (s.energy) c.energy = *s.energy / s.mass * T * T / (S * S);
-  for (const UnitKey& k : keys)
+  for (const UnitKey& k : pr.keys)
     if (k.has_velocity) {
       c.energy_key_position = k.y;
       c.energy_key_velocity = k.v;
       break;
     }
   c.residual_scale = std::max(1.0, c.omega2);
+  pr.collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
+  return pr;
+}
+
+}  // namespace
+
+ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings) {
+  const Prepared pr = prepare(problem, settings);
+  auto held = std::make_shared<const FitSettings>(settings);  // the Trainer keeps a reference to it
+  auto trainer = std::make_shared<Trainer>(problem, *held, pr.scaling, pr.keys, pr.constants, pr.collocation);
+  ObjectiveProbe probe;
+  probe.x0 = trainer->initial_point();
+  probe.network_params = trainer->P();
+  probe.f = [held, trainer](const Eigen::VectorXd& x, Eigen::VectorXd* grad) {
+    Eigen::VectorXd g(x.size());
+    const double v = trainer->objective(x, g);
+    if (grad) *grad = g;
+    return v;
+  };
+  return probe;
+}
+
+Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& observer) {
+  const auto started = std::chrono::steady_clock::now();
+  const Prepared pr = prepare(problem, s);
+  const Scaling& scaling = pr.scaling;
+  const std::vector<UnitKey>& keys = pr.keys;
+  const physics::SpringConstants& c = pr.constants;
+  const int K = static_cast<int>(keys.size());
+  const double T = scaling.T;
+
+  Fit result;
+  FitReport& rep = result.report;
+  rep.mass = s.mass;
+  rep.rest_length = s.rest_length;
+  rep.message = pr.message;
 
   auto physical = [&](const physics::SpringConstants& k) {
     rep.omega = std::sqrt(k.omega2) / T;
@@ -370,8 +413,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     return result;
   }
 
-  const int collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
-  Trainer trainer(problem, s, scaling, keys, c, collocation);
+  Trainer trainer(problem, s, scaling, keys, c, pr.collocation);
   Eigen::VectorXd x = trainer.initial_point();
 
   auto finish_keys = [&](const Curve& curve) {

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -46,6 +47,16 @@ struct Fit {
 // Optional observer of training, e.g. the benchmark's time-to-accuracy: called after every iteration with
 // the iteration count and the curve as it is then; return false to stop early.
 using FitObserver = std::function<bool(int iteration, const Curve& curve)>;
+
+// The objective the optimisers minimise, for gradient checks: x = network weights (the first
+// network_params entries) then the physical parameters; f returns the loss and, if grad is non-null,
+// its exact gradient. x0 is the starting point fit_spring() would use.
+struct ObjectiveProbe {
+  Eigen::VectorXd x0;
+  int network_params = 0;
+  std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd* grad)> f;
+};
+ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings);
 
 // Throws Error(bad_input) for an invalid problem (check_problem) or settings out of range.
 Fit fit_spring(const Problem& problem, const FitSettings& settings, const FitObserver& observer = {});

@@ -479,4 +479,24 @@ Asset load(const std::string& path, const LoadLimits& limits) {
   return asset;
 }
 
+nlohmann::json to_json(const tinygltf::Value& v) {
+  switch (v.Type()) {
+    case tinygltf::BOOL_TYPE: return v.Get<bool>();
+    case tinygltf::INT_TYPE: return v.Get<int>();
+    case tinygltf::REAL_TYPE: return v.Get<double>();
+    case tinygltf::STRING_TYPE: return v.Get<std::string>();
+    case tinygltf::ARRAY_TYPE: {
+      nlohmann::json a = nlohmann::json::array();
+      for (const auto& e : v.Get<tinygltf::Value::Array>()) a.push_back(to_json(e));
+      return a;
+    }
+    case tinygltf::OBJECT_TYPE: {
+      nlohmann::json o = nlohmann::json::object();
+      for (const auto& [k, e] : v.Get<tinygltf::Value::Object>()) o[k] = to_json(e);
+      return o;
+    }
+    default: return nullptr;
+  }
+}
+
 }  // namespace pinnbake::gltf

@@ -5,6 +5,7 @@
 // writer can carry them over unchanged.
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <tiny_gltf.h>
 
 #include <cstdint>
@@ -27,5 +28,8 @@ struct Asset {
 // Throws Error(bad_input) for malformed or unsafe files ("IN: buffers[0].uri: ..."), Error(io) when the
 // file cannot be read. Does not run the animation checks: see validate.h.
 Asset load(const std::string& path, const LoadLimits& limits = {});
+
+// An extras / extensions value as JSON (binary values, which JSON extras cannot hold, become null).
+nlohmann::json to_json(const tinygltf::Value& value);
 
 }  // namespace pinnbake::gltf

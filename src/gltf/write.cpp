@@ -412,26 +412,6 @@ bool same_file(const fs::path& a, const fs::path& b) {
 }
 
 
-json to_json(const tinygltf::Value& v) {
-  switch (v.Type()) {
-    case tinygltf::BOOL_TYPE: return v.Get<bool>();
-    case tinygltf::INT_TYPE: return v.Get<int>();
-    case tinygltf::REAL_TYPE: return v.Get<double>();
-    case tinygltf::STRING_TYPE: return v.Get<std::string>();
-    case tinygltf::ARRAY_TYPE: {
-      json a = json::array();
-      for (const auto& e : v.Get<tinygltf::Value::Array>()) a.push_back(to_json(e));
-      return a;
-    }
-    case tinygltf::OBJECT_TYPE: {
-      json o = json::object();
-      for (const auto& [k, e] : v.Get<tinygltf::Value::Object>()) o[k] = to_json(e);
-      return o;
-    }
-    default: return nullptr;
-  }
-}
-
 template <class T>
 void restore(const std::vector<T>& objects, json& array, bool extensions = true) {
   if (!array.is_array() || array.size() != objects.size()) return;

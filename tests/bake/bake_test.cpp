@@ -59,20 +59,12 @@ TEST(Bake, RefusesToOverwriteItsInputAndLeavesOutputsAlone) {
   test::TempDir dir;
   fs::copy(test::testdata("spring_cubic.glb"), dir / "x.glb");
   const std::string before = read_file((dir / "x.glb").string());
-  try {
-    bake_all(quick((dir / "x.glb").string(), (dir / "x.glb").string()));
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::usage);
-    EXPECT_NE(std::string(e.what()).find("would overwrite the input"), std::string::npos);
-  }
-  EXPECT_EQ(read_file((dir / "x.glb").string()), before);
-  try {
-    bake_all(quick((dir / "x.glb").string(), (dir / "y.fbx").string()));
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::usage);
-  }
+  const std::string x = (dir / "x.glb").string();
+  EXPECT_NE(test::error_message([&] { bake_all(quick(x, x)); }, Exit::usage).find("would overwrite the input"),
+            std::string::npos);
+  EXPECT_EQ(read_file(x), before);
+  EXPECT_NE(test::error_message([&] { bake_all(quick(x, (dir / "y.fbx").string())); }, Exit::usage).find(".glb or .gltf"),
+            std::string::npos);
 }
 
 TEST(Bake, ABadInputInABatchIsRecordedAndTheOthersAreBaked) {

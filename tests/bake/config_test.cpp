@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include "core/error.h"
 #include "gltf/synthetic.h"
 #include "test_util.h"
@@ -63,17 +65,7 @@ TEST(Config, NoConfigMeansBuiltInDefaults) {
   EXPECT_EQ(settings_json(resolve_settings(Config{}, a, 1, {})), settings_json(NodeSettings{}));
 }
 
-template <class F>
-std::string error_of(F f, Exit code) {
-  try {
-    f();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), code) << e.what();
-    return e.what();
-  }
-  ADD_FAILURE() << "no error thrown";
-  return "";
-}
+std::string error_of(const std::function<void()>& f, Exit code) { return test::error_message(f, code); }
 
 TEST(Config, ErrorsNameTheKeyAndWhereItCameFrom) {
   TempDir dir;

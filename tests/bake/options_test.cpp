@@ -3,27 +3,18 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <set>
 
 #include "core/error.h"
+#include "test_util.h"
 
 namespace pinnbake::bake {
 namespace {
 
 using nlohmann::json;
 
-// The message of the Error that `f` throws, with its exit code checked.
-template <class F>
-std::string error_of(F f, Exit code = Exit::usage) {
-  try {
-    f();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), code) << e.what();
-    return e.what();
-  }
-  ADD_FAILURE() << "no error thrown";
-  return "";
-}
+std::string error_of(const std::function<void()>& f, Exit code = Exit::usage) { return test::error_message(f, code); }
 
 TEST(Options, NamesAreUniqueAndFindable) {
   std::set<std::string> names;

@@ -99,13 +99,8 @@ TEST(Problem, AnchorNodeIsExpressedInTheParentSpace) {
   EXPECT_EQ(aw.head<3>(), Eigen::Vector3d(3, 2, 3));
 
   apply_setting(s, "anchor", "node:Nobody", "--anchor");
-  try {
-    make_problem(a, t, s, d);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::bad_input);
-    EXPECT_NE(std::string(e.what()).find("anchor node 'Nobody' does not exist"), std::string::npos);
-  }
+  EXPECT_NE(test::error_message([&] { make_problem(a, t, s, d); }, Exit::bad_input).find("anchor node 'Nobody' does not exist"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -49,13 +49,8 @@ TEST(Select, ByIndexAndWarnsForSelectorsMatchingNothing) {
 }
 
 TEST(Select, UnknownPathIsAUsageError) {
-  try {
-    parse_paths({"translation", "colour"});
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::usage);
-    EXPECT_NE(std::string(e.what()).find("'colour'"), std::string::npos);
-  }
+  EXPECT_NE(test::error_message([] { parse_paths({"translation", "colour"}); }, Exit::usage).find("'colour'"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -63,7 +63,9 @@ TEST_P(AnsatzKeys, KeysHoldExactlyWhateverTheNetwork) {
       for (int k = 0; k < K; ++k) {
         const UnitKey& key = keys[static_cast<std::size_t>(k)];
         EXPECT_LE((f.col(k) - key.y).cwiseAbs().maxCoeff(), 1e-12 * (1 + key.y.norm())) << "key " << k;
-        if (key.has_velocity) EXPECT_LE((f.col(K + k) - key.v).norm(), 1e-9 * (1 + key.v.norm())) << "velocity " << k;
+        if (key.has_velocity) {
+          EXPECT_LE((f.col(K + k) - key.v).norm(), 1e-9 * (1 + key.v.norm())) << "velocity " << k;
+        }
       }
       // Bounded between the keys: no product of (tau - tau_i) that under- or overflows.
       const Eigen::MatrixXd g = wrapped(a, Eigen::VectorXd::LinSpaced(2001, 0, 1));

@@ -191,7 +191,9 @@ TEST(FitSpring, ThesisKeyCountsHitEveryKey) {
     const Fit f = fit_spring(keys_on(kAppendixA, K, 3), FitSettings{});
     ASSERT_EQ(f.report.status, FitStatus::ok) << K << ": " << f.report.message;
     EXPECT_LE(f.report.max_key_miss, 1e-9 * 6) << K;
-    if (K >= 7) EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-2) << K;
+    if (K >= 7) {
+      EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-2) << K;
+    }
   }
 }
 
@@ -205,6 +207,66 @@ TEST(FitSpring, RejectsNonsense) {
   Problem empty;
   empty.end = 1;
   EXPECT_THROW(fit_spring(empty, FitSettings{}), Error);
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+
+// The whole objective - network, derivative streams, key ansatz, spring residual, energy, soft keys -
+// against central differences in every weight and every learnable physical parameter.
+void expect_gradient_matches_finite_differences(const Problem& p, const FitSettings& s) {
+  const ObjectiveProbe probe = spring_objective(p, s);
+  Eigen::VectorXd x = probe.x0;
+  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.7 * static_cast<double>(i) + 0.3);  // off the start
+  Eigen::VectorXd g;
+  probe.f(x, &g);
+  ASSERT_EQ(g.size(), x.size());
+  ASSERT_GT(g.size(), probe.network_params);  // physical parameters are part of x
+  double worst = 0;
+  for (Eigen::Index i = 0; i < x.size(); ++i) {
+    const double h = 1e-6 * std::max(1.0, std::abs(x[i]));
+    Eigen::VectorXd a = x, b = x;
+    a[i] += h;
+    b[i] -= h;
+    const double fd = (probe.f(a, nullptr) - probe.f(b, nullptr)) / (2 * h);
+    const double rel = std::abs(fd - g[i]) / std::max(1e-8, std::max(std::abs(fd), std::abs(g[i])));
+    // tiny components are compared absolutely against the gradient's scale
+    if (std::abs(fd - g[i]) > 1e-7 * g.cwiseAbs().maxCoeff()) worst = std::max(worst, rel);
+  }
+  EXPECT_LE(worst, 1e-6);
+}
+
+TEST(FitObjective, GradientMatchesFiniteDifferencesExactMode) {
+  FitSettings s;
+  s.learn_damping = true;
+  s.damping = 0.2;
+  s.anchor_mode = AnchorMode::learned;
+  s.w_energy = 1e-3;
+  s.collocation = 20;
+  Problem p = appendix_a_problem();
+  p.keys.push_back(Key{1.5, kAppendixA.x(1.5), std::nullopt});
+  expect_gradient_matches_finite_differences(p, s);
+}
+
+TEST(FitObjective, GradientMatchesFiniteDifferencesSoftModeWithRestLengthAndGravity) {
+  FitSettings s;
+  s.keys = KeyMode::soft;
+  s.rest_length = 0.5;
+  s.gravity = {0, -9.81, 0};
+  s.stiffness = 80;
+  s.collocation = 20;
+  expect_gradient_matches_finite_differences(keys_on(kAppendixA, 5, 3), s);
+}
+
+TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
+  const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
+  EXPECT_EQ(f.report.status, FitStatus::dense_keys);
+  ASSERT_TRUE(f.curve);
+  EXPECT_LE(f.report.max_key_miss, 1e-9 * 6);
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);  // the C1 spline of keys 0.01 s apart
 }
 
 }  // namespace
