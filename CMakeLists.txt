@@ -24,10 +24,11 @@ find_package(OpenSSL REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wshadow)
 # GCC 12's middle-end warnings fire falsely inside Eigen's fixed-size AVX-512 reductions and
-# libstdc++'s string copies at -O2/-O3 (GCC bugs 105329, 105651, 106247; fixed in GCC 13). They point
-# into system headers, not at our code, so they are off for GCC 12 only.
+# transposes (_mm512_undefined_pd) and libstdc++'s string copies at -O2/-O3 (GCC bugs 105329, 105593,
+# 105651, 106247; fixed in GCC 13). They point into system headers, not at our code, so they are off for
+# GCC 12 only; GCC 13 and Clang builds keep them.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
-  add_compile_options(-Wno-array-bounds -Wno-maybe-uninitialized -Wno-restrict)
+  add_compile_options(-Wno-array-bounds -Wno-maybe-uninitialized -Wno-uninitialized -Wno-restrict)
 endif()
 if(PINNBAKE_NATIVE)
   add_compile_options(-march=native)
