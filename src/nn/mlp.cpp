@@ -4,6 +4,7 @@
 
 #include "nn/mlp.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -83,6 +84,338 @@ void tanh_streams(const double* z, double* e, double* s, double* d1, double* d2,
     }
   }
 }
+
+// ---------------------------------------------------------------------------------------------------------
+// Width-16 fast path. At the thesis size (16x16 weights times 16 x 3N columns, N ~ 100) Eigen's GEMM spends
+// as much time packing as multiplying, and the separate tanh / stream passes stream every layer through L2.
+// Here each 16-row column is NP SIMD packets; products are register-blocked kernels reading the
+// column-major operands in place, and points are processed in chunks so a chunk's pre-activations,
+// activations and adjoints stay in L1 between the product and the elementwise work. Every output column
+// is computed by the same operation sequence whatever the blocking, chunking or ISA tail handling, so
+// streams agree across orders and results do not depend on N's remainder; there is no threading, so the
+// floating-point order is fixed.
+namespace fast {
+
+using Eigen::internal::padd;
+using Eigen::internal::pcmp_lt;
+using Eigen::internal::pdiv;
+using Eigen::internal::pexp;
+using Eigen::internal::pmadd;
+using Eigen::internal::pmul;
+using Eigen::internal::pselect;
+using Eigen::internal::pset1;
+using Eigen::internal::psub;
+using Packet = Eigen::internal::packet_traits<double>::type;
+constexpr int kPS = static_cast<int>(sizeof(Packet) / sizeof(double));
+constexpr int kW = kFixedWidth;
+constexpr int kNP = kW / kPS;  // packets per 16-row column
+// Accumulator packets a kernel keeps live: half the register file (32 zmm with AVX-512, 16 otherwise),
+// which is also enough independent FMA chains to cover the FMA latency.
+constexpr int kAccRegs = kPS == 8 ? 16 : 8;
+// Points per chunk: 16 points x 5 streams x 16 rows x 8 bytes = 10 KB per array, L1-resident.
+constexpr int kChunk = 16;
+static_assert(kPS >= 2 && kW % kPS == 0, "fast path needs SIMD packets dividing the width");
+
+inline Packet ld(const double* p) { return Eigen::internal::ploadu<Packet>(p); }
+inline void st(double* p, const Packet& v) { Eigen::internal::pstoreu(p, v); }
+
+// tanh by the same split as tanh_streams: 1 - 2/(1+e^{2z}) (Eigen's vectorised exp), Taylor below
+// kTanhSeriesBelow. A NaN fails the comparison and takes the exp branch, like the scalar path.
+inline Packet ptanh(const Packet& z) {
+  const Packet one = pset1<Packet>(1.0), two = pset1<Packet>(2.0);
+  const Packet q = psub(one, pdiv(two, padd(one, pexp(pmul(two, z)))));
+  const Packet z2 = pmul(z, z);
+  Packet s = pset1<Packet>(kT15);
+  s = pmadd(s, z2, pset1<Packet>(kT13));
+  s = pmadd(s, z2, pset1<Packet>(kT11));
+  s = pmadd(s, z2, pset1<Packet>(kT9));
+  s = pmadd(s, z2, pset1<Packet>(kT7));
+  s = pmadd(s, z2, pset1<Packet>(kT5));
+  s = pmadd(s, z2, pset1<Packet>(kT3));
+  const Packet p = pmadd(pmul(z, z2), s, z);
+  const Packet small = pcmp_lt(Eigen::internal::pabs(z), pset1<Packet>(kTanhSeriesBelow));
+  return pselect(small, p, q);
+}
+
+// out[:, c] = bias + Wm in[:, c] for c < C. Wm: (RP*kPS) x K column-major; in: columns of ldin doubles
+// (first K used); out: columns of RP*kPS doubles. bias may be null (zero).
+template <int RP, int C>
+inline void mm_block(const double* Wm, int K, const double* in, int ldin, double* out, const double* bias) {
+  constexpr int R = RP * kPS;
+  Packet acc[C][RP];
+  for (int r = 0; r < RP; ++r) {
+    const Packet b0 = bias ? ld(bias + r * kPS) : pset1<Packet>(0.0);
+    for (int c = 0; c < C; ++c) acc[c][r] = b0;
+  }
+  for (int k = 0; k < K; ++k) {
+    Packet w[RP];
+    for (int r = 0; r < RP; ++r) w[r] = ld(Wm + k * R + r * kPS);
+    for (int c = 0; c < C; ++c) {
+      const Packet s = pset1<Packet>(in[c * ldin + k]);
+      for (int r = 0; r < RP; ++r) acc[c][r] = pmadd(w[r], s, acc[c][r]);
+    }
+  }
+  for (int c = 0; c < C; ++c)
+    for (int r = 0; r < RP; ++r) st(out + c * R + r * kPS, acc[c][r]);
+}
+
+template <int RP>
+void mm_cols(const double* Wm, int K, const double* in, int ldin, double* out, const double* bias, int count) {
+  constexpr int R = RP * kPS;
+  constexpr int C = kAccRegs / RP > 0 ? kAccRegs / RP : 1;
+  int c = 0;
+  for (; c + C <= count; c += C) mm_block<RP, C>(Wm, K, in + c * ldin, ldin, out + c * R, bias);
+  if constexpr (C >= 4)
+    if (c + 2 <= count) {
+      mm_block<RP, 2>(Wm, K, in + c * ldin, ldin, out + c * R, bias);
+      c += 2;
+    }
+  for (; c < count; ++c) mm_block<RP, 1>(Wm, K, in + c * ldin, ldin, out + c * R, bias);
+}
+
+// dW[:, kb .. kb+KB) += sum_c G[:, c] A[kb .. kb+KB, c]^T, columns in order c = 0 .. count-1.
+// dW: (RP*kPS) x K column-major; G: columns of RP*kPS doubles; A: columns of K doubles.
+template <int RP, int KB>
+inline void outer_block(double* dW, Eigen::Index K, Eigen::Index kb, const double* G, const double* A, int count) {
+  constexpr int R = RP * kPS;
+  Packet acc[KB][RP];
+  for (int k = 0; k < KB; ++k)
+    for (int r = 0; r < RP; ++r) acc[k][r] = ld(dW + (kb + k) * R + r * kPS);
+  for (int c = 0; c < count; ++c) {
+    Packet g[RP];
+    for (int r = 0; r < RP; ++r) g[r] = ld(G + c * R + r * kPS);
+    for (int k = 0; k < KB; ++k) {
+      const Packet s = pset1<Packet>(A[c * K + kb + k]);
+      for (int r = 0; r < RP; ++r) acc[k][r] = pmadd(g[r], s, acc[k][r]);
+    }
+  }
+  for (int k = 0; k < KB; ++k)
+    for (int r = 0; r < RP; ++r) st(dW + (kb + k) * R + r * kPS, acc[k][r]);
+}
+
+template <int RP>
+void outer(double* dW, int K, const double* G, const double* A, int count) {
+  constexpr int KB = kAccRegs / RP > 0 ? kAccRegs / RP : 1;
+  Eigen::Index kb = 0;
+  for (; kb + KB <= K; kb += KB) outer_block<RP, KB>(dW, K, kb, G, A, count);
+  for (; kb < K; ++kb) outer_block<RP, 1>(dW, K, kb, G, A, count);
+}
+
+struct Dims {
+  int D, H, N, S, order;
+  Eigen::Index col(int stream, int point) const { return static_cast<Eigen::Index>(stream) * N + point; }
+};
+
+// Activation of points [j0, j0+cnt) of one hidden layer: a = tanh(z) and the chain rule into the
+// derivative streams (the same formulas as the generic path, with FMAs).
+void activate(const Dims& d, const double* z, double* a, int j0, int cnt) {
+  const Packet one = pset1<Packet>(1.0), m2 = pset1<Packet>(-2.0);
+  for (int j = j0; j < j0 + cnt; ++j)
+    for (int p = 0; p < kNP; ++p) {
+      const Eigen::Index o0 = d.col(0, j) * kW + p * kPS;
+      const Packet t = ptanh(ld(z + o0));
+      st(a + o0, t);
+      if (d.order == 0) continue;
+      const Packet d1 = psub(one, pmul(t, t));
+      const Packet d2 = pmul(pmul(m2, t), d1);
+      for (int i = 0; i < d.D; ++i) {
+        const Eigen::Index oi = d.col(1 + i, j) * kW + p * kPS;
+        const Packet zi = ld(z + oi);
+        st(a + oi, pmul(d1, zi));
+        if (d.order == 2) {
+          const Eigen::Index oii = d.col(1 + d.D + i, j) * kW + p * kPS;
+          st(a + oii, pmadd(d1, ld(z + oii), pmul(pmul(d2, zi), zi)));
+        }
+      }
+    }
+}
+
+// Adjoints of a hidden layer's outputs -> adjoints of its pre-activations, in place in G, for points
+// [j0, j0+cnt); t = tanh(z) is the layer's value stream, the derivatives of tanh are rebuilt from it.
+// db accumulates the value-stream adjoints (the bias gradient) in point order.
+void adjoint(const Dims& d, double* G, const double* z, const double* a, int j0, int cnt, Packet* db) {
+  const Packet one = pset1<Packet>(1.0), m2 = pset1<Packet>(-2.0), two = pset1<Packet>(2.0),
+               four = pset1<Packet>(4.0);
+  for (int j = j0; j < j0 + cnt; ++j)
+    for (int p = 0; p < kNP; ++p) {
+      const Eigen::Index o0 = d.col(0, j) * kW + p * kPS;
+      const Packet t = ld(a + o0);
+      const Packet d1 = psub(one, pmul(t, t));
+      Packet g0 = pmul(ld(G + o0), d1);
+      if (d.order >= 1) {
+        const Packet d2 = pmul(pmul(m2, t), d1);
+        // -2 d1^2 + 4 t^2 d1
+        const Packet d3 = pmadd(pmul(m2, d1), d1, pmul(pmul(four, pmul(t, t)), d1));
+        for (int i = 0; i < d.D; ++i) {
+          const Eigen::Index oi = d.col(1 + i, j) * kW + p * kPS;
+          const Packet zi = ld(z + oi), ai = ld(G + oi);
+          if (d.order == 1) {
+            g0 = pmadd(pmul(ai, d2), zi, g0);
+            st(G + oi, pmul(ai, d1));
+          } else {
+            const Eigen::Index oii = d.col(1 + d.D + i, j) * kW + p * kPS;
+            const Packet zii = ld(z + oii), aii = ld(G + oii);
+            const Packet curv = pmadd(pmul(d3, zi), zi, pmul(d2, zii));
+            g0 = padd(g0, pmadd(pmul(ai, d2), zi, pmul(aii, curv)));
+            st(G + oi, pmadd(ai, d1, pmul(pmul(two, aii), pmul(d2, zi))));
+            st(G + oii, pmul(aii, d1));
+          }
+        }
+      }
+      st(G + o0, g0);
+      db[p] = padd(db[p], g0);
+    }
+}
+
+constexpr int out_packets(int outputs) { return (outputs + kPS - 1) / kPS; }
+
+// The fast path covers width 16 with at least one hidden layer, at most 16 inputs (the first layer's
+// gradient block lives on the stack) and up to two output packets.
+bool applies(const MlpShape& sh) {
+  return sh.width == kW && sh.hidden_layers >= 1 && sh.inputs <= kW && out_packets(sh.outputs) <= 2;
+}
+
+template <int OP>
+void last_forward(const Dims& d, int O, const double* WL, const double* bL, const double* aH, Workspace& ws) {
+  constexpr int R = OP * kPS;
+  alignas(64) double Wp[R * kW] = {};
+  alignas(64) double bp[R] = {};
+  for (int k = 0; k < kW; ++k)
+    for (int r = 0; r < O; ++r) Wp[k * R + r] = WL[k * O + r];
+  for (int r = 0; r < O; ++r) bp[r] = bL[r];
+  const Eigen::Index SN = d.col(d.S, 0);
+  Eigen::MatrixXd& pad = ws.scratch[2];
+  ensure(pad, R, SN);
+  mm_cols<OP>(Wp, kW, aH, kW, pad.data(), bp, d.N);
+  mm_cols<OP>(Wp, kW, aH + d.col(1, 0) * kW, kW, pad.data() + d.col(1, 0) * R, nullptr,
+              static_cast<int>(SN - d.N));
+  ensure(ws.out, O, SN);
+  ws.out = pad.topRows(O);
+}
+
+void forward(const MlpShape& sh, const double* p, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+             Workspace& ws) {
+  const Dims d{sh.inputs, sh.hidden_layers, static_cast<int>(x.cols()), 1 + sh.inputs * order, order};
+  const Eigen::Index SN = d.col(d.S, 0);
+  const Layout lay{d.H};
+  ws.cache.resize(lay.cache_size());
+  ws.scratch.resize(4);
+
+  Eigen::MatrixXd& x0 = ws.cache[lay.act(0)];
+  ensure(x0, d.D, SN);
+  x0.leftCols(d.N) = x;
+  x0.rightCols(SN - d.N).setZero();
+  if (order >= 1)
+    for (int i = 0; i < d.D; ++i) x0.block(i, d.col(1 + i, 0), 1, d.N).setOnes();
+
+  const double* in = x0.data();
+  int K = d.D;
+  for (int l = 0; l < d.H; ++l) {
+    const double* Wl = p;
+    const double* bl = p + kW * K;
+    p += kW * K + kW;
+    Eigen::MatrixXd& zc = ws.cache[lay.pre(l)];
+    Eigen::MatrixXd& ac = ws.cache[lay.act(l + 1)];
+    ensure(zc, kW, SN);
+    ensure(ac, kW, SN);
+    for (int j0 = 0; j0 < d.N; j0 += kChunk) {
+      const int cnt = std::min(kChunk, d.N - j0);
+      for (int s = 0; s < d.S; ++s)
+        mm_cols<kNP>(Wl, K, in + d.col(s, j0) * K, K, zc.data() + d.col(s, j0) * kW, s == 0 ? bl : nullptr, cnt);
+      activate(d, zc.data(), ac.data(), j0, cnt);
+    }
+    in = ac.data();
+    K = kW;
+  }
+  if (out_packets(sh.outputs) == 1)
+    last_forward<1>(d, sh.outputs, p, p + sh.outputs * kW, in, ws);
+  else
+    last_forward<2>(d, sh.outputs, p, p + sh.outputs * kW, in, ws);
+  ws.n = d.N;
+  ws.order = order;
+  ws.streams = d.S;
+}
+
+// Last layer of backward: its weight and bias gradients, and the adjoint of the last hidden activation
+// into G (kW x SN).
+template <int OP>
+void last_backward(const Dims& d, int O, const double* WL, const double* aH, Workspace& ws, double* gW, double* gb,
+                   double* G) {
+  constexpr int R = OP * kPS;
+  const Eigen::Index SN = d.col(d.S, 0);
+  Eigen::MatrixXd& pad = ws.scratch[3];
+  ensure(pad, R, SN);
+  pad.topRows(O) = ws.d_out;
+  if (O < R) pad.bottomRows(R - O).setZero();
+  alignas(64) double WT[kW * R] = {};  // W_L^T, kW x R, zero beyond column O
+  for (int k = 0; k < kW; ++k)
+    for (int r = 0; r < O; ++r) WT[r * kW + k] = WL[k * O + r];
+  alignas(64) double dW[R * kW] = {};
+  constexpr int KB = kAccRegs / OP;
+  static_assert(kW % KB == 0);
+  for (int kb = 0; kb < kW; kb += KB) outer_block<OP, KB>(dW, kW, kb, pad.data(), aH, static_cast<int>(SN));
+  for (int k = 0; k < kW; ++k)
+    for (int r = 0; r < O; ++r) gW[k * O + r] += dW[k * R + r];
+  for (int r = 0; r < O; ++r) {
+    double sum = 0;
+    for (int j = 0; j < d.N; ++j) sum += ws.d_out(r, j);
+    gb[r] += sum;
+  }
+  mm_cols<kNP>(WT, O, pad.data(), R, G, nullptr, static_cast<int>(SN));
+}
+
+void backward(const MlpShape& sh, const double* params, Workspace& ws, double* grad) {
+  const Dims d{sh.inputs, sh.hidden_layers, ws.n, ws.streams, ws.order};
+  const Eigen::Index SN = d.col(d.S, 0);
+  const Layout lay{d.H};
+  const int O = sh.outputs;
+  Eigen::Index off = 0;
+  for (int l = 0; l < d.H; ++l) off += kW * (l == 0 ? d.D : kW) + kW;
+
+  ensure(ws.scratch[0], kW, SN);
+  ensure(ws.scratch[1], kW, SN);
+  const double* aH = ws.cache[lay.act(d.H)].data();
+  if (out_packets(O) == 1)
+    last_backward<1>(d, O, params + off, aH, ws, grad + off, grad + off + O * kW, ws.scratch[0].data());
+  else
+    last_backward<2>(d, O, params + off, aH, ws, grad + off, grad + off + O * kW, ws.scratch[0].data());
+
+  int cur = 0;
+  for (int l = d.H - 1; l >= 0; --l) {
+    const int K = l == 0 ? d.D : kW;
+    off -= kW * K + kW;
+    const double* Wl = params + off;
+    double* G = ws.scratch[cur].data();
+    double* Gprev = ws.scratch[1 - cur].data();
+    const double* z = ws.cache[lay.pre(l)].data();
+    const double* a = ws.cache[lay.act(l + 1)].data();
+    const double* ain = ws.cache[lay.act(l)].data();
+    alignas(64) double WT[kW * kW];
+    if (l > 0)
+      for (int k = 0; k < kW; ++k)
+        for (int r = 0; r < kW; ++r) WT[r * kW + k] = Wl[k * kW + r];
+    // Gradients of this call start from zero and are added to grad at the end ("adds to grad").
+    alignas(64) double dW[kW * kW] = {};
+    Packet db[kNP];
+    for (int p = 0; p < kNP; ++p) db[p] = pset1<Packet>(0.0);
+    for (int j0 = 0; j0 < d.N; j0 += kChunk) {
+      const int cnt = std::min(kChunk, d.N - j0);
+      adjoint(d, G, z, a, j0, cnt, db);
+      for (int s = 0; s < d.S; ++s) {
+        const Eigen::Index c = d.col(s, j0);
+        outer<kNP>(dW, K, G + c * kW, ain + c * K, cnt);
+        if (l > 0) mm_cols<kNP>(WT, kW, G + c * kW, kW, Gprev + c * kW, nullptr, cnt);
+      }
+    }
+    for (int k = 0; k < kW * K; ++k) grad[off + k] += dW[k];
+    alignas(64) double dbs[kW];
+    for (int p = 0; p < kNP; ++p) st(dbs + p * kPS, db[p]);
+    for (int r = 0; r < kW; ++r) grad[off + kW * K + r] += dbs[r];
+    cur = 1 - cur;
+  }
+}
+
+}  // namespace fast
 
 template <int R>
 struct Impl {
@@ -282,8 +615,8 @@ void Mlp::forward(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::
                              std::to_string(shape_.inputs) + " inputs");
   if (order < 0 || order > 2)
     fail(Exit::internal, "nn: Mlp::forward: order " + std::to_string(order) + " is not 0, 1 or 2");
-  if (shape_.width == kFixedWidth)
-    Impl<kFixedWidth>::forward(shape_, params.data(), x, order, ws);
+  if (fast::applies(shape_))
+    fast::forward(shape_, params.data(), x, order, ws);
   else
     Impl<Eigen::Dynamic>::forward(shape_, params.data(), x, order, ws);
 }
@@ -298,8 +631,8 @@ void Mlp::backward(const Eigen::Ref<const Eigen::VectorXd>& params, Workspace& w
     fail(Exit::internal, "nn: Mlp::backward: d_out is " + std::to_string(ws.d_out.rows()) + "x" +
                              std::to_string(ws.d_out.cols()) + ", the last forward gave " +
                              std::to_string(shape_.outputs) + "x" + std::to_string(SN));
-  if (shape_.width == kFixedWidth)
-    Impl<kFixedWidth>::backward(shape_, params.data(), ws, grad.data());
+  if (fast::applies(shape_))
+    fast::backward(shape_, params.data(), ws, grad.data());
   else
     Impl<Eigen::Dynamic>::backward(shape_, params.data(), ws, grad.data());
 }

@@ -329,3 +329,56 @@ TEST(Mlp, TanhKeepsRelativeAccuracyNearZero) {
 
 }  // namespace
 }  // namespace pinnbake::nn
+
+namespace pinnbake::nn {
+namespace {
+
+TEST(Mlp, Width16TanhKeepsRelativeAccuracyNearZero) {
+  // The width-16 path has its own SIMD tanh. A 1-16-3 net with all first-layer weights 1, zero biases and
+  // one-hot output rows returns tanh(x) of neurons 0, 7 and 15 (first, middle and last SIMD lane block).
+  // 19 points: one full chunk of 16 plus a 3-point tail, so every column-block kernel runs.
+  const Mlp net({1, 16, 1, 3});
+  const auto sp = spans(net.shape());
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(net.num_params());
+  p.segment(sp[0].w, 16).setOnes();
+  const int picked[3] = {0, 7, 15};
+  for (int r = 0; r < 3; ++r) p[sp[1].w + static_cast<Eigen::Index>(picked[r]) * 3 + r] = 1.0;
+  Eigen::MatrixXd x(1, 19);
+  x << 1e-300, 1e-12, 3e-5, 0.01, 0.124, 0.126, 0.6, 25.0, -1e-12, -0.124, -0.126, -0.6, -25.0, 800.0, -800.0,
+      0.0, 2.5, -3.7, 0.3;
+  const Eigen::MatrixXd out = run(net, p, x, 2);
+  const int N = 19;
+  for (int n = 0; n < N; ++n) {
+    const double t = std::tanh(x(0, n));
+    for (int r = 0; r < 3; ++r) {
+      EXPECT_LE(std::abs(out(r, n) - t), 1e-14 * std::abs(t)) << x(0, n) << " output " << r;
+      EXPECT_LE(std::abs(out(r, N + n) - (1 - t * t)), 1e-14) << x(0, n) << " output " << r;
+      EXPECT_LE(std::abs(out(r, 2 * N + n) - (-2 * t * (1 - t * t))), 1e-14) << x(0, n) << " output " << r;
+    }
+  }
+}
+
+TEST(Mlp, ColumnsDoNotDependOnBatchSize) {
+  // On the width-16 path each output column is one fixed operation sequence whatever the chunking and
+  // kernel blocking, so a point evaluated in a batch of 37 (chunks 16 + 16 + 5) and alone gives the same
+  // bits. (The generic path's Eigen GEMM and array exp split columns by batch size, so it is not held to this.)
+  for (const Case& c : kCases) {
+    if (c.width != 16) continue;
+    const Mlp net({c.inputs, c.width, c.hidden, 3});
+    const Eigen::VectorXd p = test_params(net, 12, true);
+    const int N = 37;
+    const Eigen::MatrixXd x = random_x(c.inputs, N, 12);
+    const Eigen::MatrixXd all = run(net, p, x, 2);
+    const int S = 1 + 2 * c.inputs;
+    for (int n : {0, 7, 15, 16, 31, 36}) {
+      const Eigen::MatrixXd one = run(net, p, x.col(n), 2);
+      for (int s = 0; s < S; ++s)
+        EXPECT_EQ(one.col(s), all.col(static_cast<Eigen::Index>(s) * N + n))
+            << "point " << n << " stream " << s << " width " << c.width << " depth " << c.hidden << " D "
+            << c.inputs;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::nn
