@@ -178,6 +178,12 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     result.nodes.push_back(std::move(n));
   }
 
+  const fs::path parent = fs::path(output).parent_path();
+  if (!parent.empty()) {
+    std::error_code ec;
+    fs::create_directories(parent, ec);
+    if (ec) fail(Exit::io, output + ": cannot create its folder: " + ec.message());
+  }
   gltf::WriteOptions wo;
   wo.embed = options.embed;
   wo.keep_original = options.keep_original;

@@ -23,6 +23,16 @@ BakeOptions quick(const std::string& in, const std::string& out) {
   return o;
 }
 
+// Regression: the README's demo command writes into out/, which does not exist on a fresh clone.
+TEST(Bake, CreatesTheOutputFolder) {
+  test::TempDir dir;
+  BakeOptions o = quick(test::testdata("spring_cubic.glb").string(), (dir / "out" / "sub" / "x.glb").string());
+  o.cli_settings = {{"method", "resample"}};
+  EXPECT_EQ(bake_all(o).exit, Exit::ok);
+  EXPECT_TRUE(fs::exists(dir / "out" / "sub" / "x.glb"));
+  EXPECT_TRUE(fs::exists(dir / "out" / "sub" / "x.report.json"));
+}
+
 TEST(Bake, ShardsCoverEveryInputExactlyOnce) {
   const std::vector<std::string> inputs = {"e.glb", "a.gltf", "d.gltf", "b.glb", "c.gltf"};
   for (int n = 1; n <= 6; ++n) {
