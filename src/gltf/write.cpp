@@ -15,6 +15,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "gltf/extract.h"
 
 namespace pinnbake::gltf {
 
@@ -532,6 +533,18 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   // ---- the new model
   tinygltf::Model m = in.model;
   const tinygltf::Model& orig = in.model;
+  // The spec requires min/max on every sampler input; files without them load (the data decodes the same)
+  // and leave with them, untouched channels included. Only the bounds are added: the bytes stay identical.
+  for (const auto& anim : orig.animations)
+    for (const auto& sampler : anim.samplers) {
+      if (sampler.input < 0 || sampler.input >= static_cast<int>(orig.accessors.size())) continue;
+      tinygltf::Accessor& acc = m.accessors[static_cast<std::size_t>(sampler.input)];
+      if (!acc.minValues.empty() && !acc.maxValues.empty()) continue;
+      const std::vector<double> t = read_accessor(orig, sampler.input);
+      if (t.empty()) continue;
+      acc.minValues = {*std::min_element(t.begin(), t.end())};
+      acc.maxValues = {*std::max_element(t.begin(), t.end())};
+    }
   // Usage in the input, measured on the untouched copy.
   const std::vector<char> orig_accessor_used = used_accessors(m);
   const std::vector<char> orig_view_used = used_views(m, std::vector<char>(m.accessors.size(), 1));

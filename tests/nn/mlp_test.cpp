@@ -1,5 +1,8 @@
 // GCC 12 false positive in its AVX-512 intrinsics under Eigen (bug 105593); must precede Eigen.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+// The replaced global operator delete below free()s what the replaced operator new malloc()s; GCC 12
+// flags that free() (-Wmismatched-new-delete) in sanitizer builds without seeing the pairing.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 
 #include "nn/mlp.h"
 
