@@ -23,14 +23,12 @@ void parallel_for(int jobs, int count, const std::function<void(int)>& fn) {
       }
     }
   };
+  // Workers are threads even for one job: measured, a fit on the main thread ran ~15 % slower (glibc's
+  // main arena trims and re-faults the heap top between fits; thread arenas keep it).
   const int threads = std::clamp(jobs, 1, count);
-  if (threads == 1) {
-    worker();
-  } else {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-    for (std::thread& t : pool) t.join();
-  }
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+  for (std::thread& t : pool) t.join();
   for (const std::exception_ptr& e : errors)
     if (e) std::rethrow_exception(e);
 }
