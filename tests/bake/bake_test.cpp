@@ -87,10 +87,15 @@ TEST(Bake, ABadInputInABatchIsRecordedAndTheOthersAreBaked) {
   const RunSummary s = bake_all(o);
   EXPECT_EQ(s.exit, Exit::bad_input);
   ASSERT_EQ(s.files.size(), 2u);
-  EXPECT_EQ(s.files[0].error, Exit::bad_input);
-  EXPECT_NE(s.files[0].error_message.find("broken.gltf"), std::string::npos);
+  // Inputs are baked in sorted order (for sharding), which depends on where the temp dir and the
+  // checkout are: find each by name.
+  const bool broken_first = s.files[0].input == o.inputs[0];
+  const FileResult& broken = s.files[broken_first ? 0 : 1];
+  const FileResult& good = s.files[broken_first ? 1 : 0];
+  EXPECT_EQ(broken.error, Exit::bad_input);
+  EXPECT_NE(broken.error_message.find("broken.gltf"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir / "out" / "broken.gltf"));
-  EXPECT_EQ(s.files[1].error, Exit::ok);
+  EXPECT_EQ(good.error, Exit::ok);
   EXPECT_TRUE(fs::exists(dir / "out" / "spring_cubic.glb"));
   EXPECT_TRUE(fs::exists(dir / "out" / "spring_cubic.report.json"));
 }
