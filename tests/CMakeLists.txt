@@ -1,6 +1,14 @@
 find_package(GTest CONFIG REQUIRED)
 include(GoogleTest)
 
+# The real-asset tests read the shared Khronos samples beside the checkout (../shared/assets), or the
+# machine's /work/shared/assets when the checkout lives elsewhere; they skip with a message when neither exists.
+set(default_assets "${CMAKE_SOURCE_DIR}/../shared/assets")
+if(NOT IS_DIRECTORY "${default_assets}" AND IS_DIRECTORY "/work/shared/assets")
+  set(default_assets "/work/shared/assets")
+endif()
+set(PINNBAKE_ASSETS_DIR "${default_assets}" CACHE PATH "Khronos sample assets for the real-asset tests")
+
 add_library(pinnbake_test_util STATIC test_util.cpp)
 # tools/ for testdata_motions.h: the analytic truth behind testdata/.
 target_include_directories(pinnbake_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/tools)
@@ -8,7 +16,7 @@ target_link_libraries(pinnbake_test_util PUBLIC pinnbake_core nlohmann_json::nlo
 target_compile_definitions(pinnbake_test_util PUBLIC
   PINNBAKE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   PINNBAKE_TESTDATA_DIR="${CMAKE_SOURCE_DIR}/testdata"
-  PINNBAKE_ASSETS_DIR="${CMAKE_SOURCE_DIR}/../shared/assets"
+  PINNBAKE_ASSETS_DIR="${PINNBAKE_ASSETS_DIR}"
   PINNBAKE_JS_DIR="${CMAKE_BINARY_DIR}/js"
   PINNBAKE_JS_SCRIPTS="${CMAKE_CURRENT_SOURCE_DIR}/js"
   PINNBAKE_EXE="$<TARGET_FILE:pinnbake>"

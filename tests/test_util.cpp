@@ -16,7 +16,11 @@ namespace fs = std::filesystem;
 namespace pinnbake::test {
 
 fs::path testdata(const std::string& name) { return fs::path(PINNBAKE_TESTDATA_DIR) / name; }
-fs::path assets_dir() { return fs::path(PINNBAKE_ASSETS_DIR); }
+// PINNBAKE_ASSETS_DIR in the environment wins (a checkout elsewhere), then the configured ../shared/assets.
+fs::path assets_dir() {
+  if (const char* env = std::getenv("PINNBAKE_ASSETS_DIR"); env && *env) return fs::path(env);
+  return fs::path(PINNBAKE_ASSETS_DIR);
+}
 bool have_assets() { return fs::is_directory(assets_dir()); }
 
 TempDir::TempDir() {
