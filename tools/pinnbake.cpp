@@ -170,7 +170,7 @@ int main_impl(int argc, char** argv) {
     return 0;
   }
   for (const bake::SettingSpec& s : bake::setting_specs())
-    if (bakec->count("--" + s.name)) o.cli_settings[s.name] = bake::cli_value(s.name, texts[s.name]);
+    if (bakec->count("--" + s.name)) o.cli_settings[s.name] = bake::cli_value(texts[s.name]);
   o.shard = bake::parse_shard(shard);
   return run_bake(o);
 }

@@ -30,12 +30,6 @@ std::string with_suffix(const std::string& output, const std::string& suffix) {
   return fs::path(output).replace_extension("").string() + suffix;
 }
 
-bool same_file(const std::string& a, const std::string& b) {
-  std::error_code ec;
-  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
-  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
-}
-
 void check_output_name(const std::string& input, const std::string& output) {
   const std::string ext = fs::path(output).extension().string();
   if (ext != ".glb" && ext != ".gltf")
@@ -75,22 +69,20 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   diag::PlotData d;
   d.title = n.name.empty() ? "nodes[" + std::to_string(n.node) + "]" : n.name;
   d.times = written.times;
-  std::vector<double> baked, orig;
+  d.baked = points(written.values);  // the written samples, at their own times
+  std::vector<double> orig;
   for (double t : d.times) {
-    for (const gltf::Track* tr : {&written, &original}) {
-      const std::vector<double> v = gltf::evaluate(*tr, t);
-      (tr == &written ? baked : orig).insert((tr == &written ? baked : orig).end(), v.begin(), v.end());
-    }
+    const std::vector<double> v = gltf::evaluate(original, t);
+    orig.insert(orig.end(), v.begin(), v.end());
   }
-  d.baked = points(baked);
   d.original = points(orig);
   d.keys = points(original.values);
   char sub[256];
-  if (n.fit.model_name == "spring" && !n.fit.fell_back)
+  if (n.fit.fitted_spring())
     std::snprintf(sub, sizeof sub, "spring %s  omega=%.4g rad/s  max key miss %.3g", fit::to_string(n.fit.settings.fit.keys),
                   n.fit.report.omega, n.max_key_miss);
   else
-    std::snprintf(sub, sizeof sub, "%s  max key miss %.3g", n.fit.model_name.c_str(), n.max_key_miss);
+    std::snprintf(sub, sizeof sub, "%s  max key miss %.3g", to_string(n.fit.method), n.max_key_miss);
   d.subtitle = sub;
   write_file_atomic(path, diag::plot_svg(d));
 }
@@ -108,8 +100,11 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   const gltf::Asset asset = gltf::load(input);
   gltf::require_valid(asset);
   const std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
-  result.input_bytes = file_bytes(input);
-  result.input_sha256 = sha256_hex(read_file(input));
+  {
+    const std::string bytes = read_file(input);
+    result.input_bytes = static_cast<long long>(bytes.size());
+    result.input_sha256 = sha256_hex(bytes);
+  }
 
   Diagnostics diagnostics;
   const std::vector<int> selected = select_tracks(asset, tracks, options.nodes, parse_paths(options.paths), diagnostics);
@@ -134,9 +129,13 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     }
   });
 
-  // A node animated by several animations gets one layer per animation.
+  // What EXR layers and plot files are named after; a node animated by several animations gets one
+  // per animation.
   std::map<int, int> tracks_per_node;
   for (int t : selected) ++tracks_per_node[tracks[static_cast<size_t>(t)].node];
+  auto label = [&](const NodeResult& n) {
+    return tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
+  };
 
   std::vector<gltf::Track> replacements;
   std::vector<int> written_index(fits.size(), -1);  // into replacements
@@ -153,7 +152,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     n.interpolation = gltf::to_string(original.interpolation);
     for (const std::string& w : f.warnings) diagnostics.warn(w);
     if (f.model) {
-      Sampled s = sample_track(original, *f.model, f.settings, f.model_name == "resample");
+      Sampled s = sample_track(original, *f.model, f.settings, f.method == Method::resample);
       if (!s.finite) {
         f.fell_back = true;
         f.message = "the fitted curve is not finite: original curve kept";
@@ -198,10 +197,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     std::uint64_t seed = 0;
     for (size_t i = 0; i < result.nodes.size(); ++i) {
       const NodeResult& n = result.nodes[i];
-      if (n.fit.model_name != "spring" || n.fit.report.waterfall.rows() == 0) continue;
-      std::string name = n.name;
-      if (tracks_per_node[n.node] > 1) name += "_anim" + std::to_string(n.animation);
-      nd.push_back({name, n.node, &n.fit.report});
+      if (n.fit.method != Method::spring || n.fit.report.waterfall.rows() == 0) continue;
+      nd.push_back({label(n), n.node, &n.fit.report});
       owner.push_back(i);
       if (mode.empty()) {
         mode = fit::to_string(n.fit.settings.fit.keys);
@@ -221,16 +218,19 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     fs::create_directories(options.plots, ec);
     if (ec) fail(Exit::io, options.plots + ": cannot create the plot folder: " + ec.message());
     const std::string stem = fs::path(output).stem().string();
-    std::set<std::string> used;
-    for (size_t i = 0; i < result.nodes.size(); ++i) {
-      NodeResult& n = result.nodes[i];
-      if (n.path != gltf::Path::translation || written_index[i] < 0) continue;
-      std::string base = diag::sanitize_layer_name(n.name) + (tracks_per_node[n.node] > 1 ? "_anim" + std::to_string(n.animation) : "");
-      std::string name = base;
-      for (int k = 2; used.count(name); ++k) name = base + "_" + std::to_string(k);
-      used.insert(name);
-      n.plot = (fs::path(options.plots) / (stem + "." + name + ".svg")).string();
-      write_plot(n.plot, n, tracks[static_cast<size_t>(n.fit.track)], replacements[static_cast<size_t>(written_index[i])]);
+    std::vector<size_t> plotted;
+    std::vector<std::string> labels;
+    for (size_t i = 0; i < result.nodes.size(); ++i)
+      if (result.nodes[i].path == gltf::Path::translation && written_index[i] >= 0) {
+        plotted.push_back(i);
+        labels.push_back(label(result.nodes[i]));
+      }
+    const std::vector<std::string> names = diag::layer_names(labels);  // the EXR's layer names, where both exist
+    for (size_t k = 0; k < plotted.size(); ++k) {
+      NodeResult& n = result.nodes[plotted[k]];
+      n.plot = (fs::path(options.plots) / (stem + "." + names[k] + ".svg")).string();
+      write_plot(n.plot, n, tracks[static_cast<size_t>(n.fit.track)],
+                 replacements[static_cast<size_t>(written_index[plotted[k]])]);
     }
   }
 
@@ -283,20 +283,19 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   for (const std::string& in : inputs) {
     const std::string out = to_folder ? (fs::path(options.output) / fs::path(in).filename()).string() : options.output;
     FileResult r;
+    auto failed = [&](Exit code, const std::string& message) {
+      r = FileResult{};
+      r.input = in;
+      r.output = out;
+      r.error = code;
+      r.error_message = message;
+    };
     try {
       r = bake_file(in, out, options, config, progress);
     } catch (const Error& e) {
-      r = FileResult{};
-      r.input = in;
-      r.output = out;
-      r.error = e.code();
-      r.error_message = e.what();
+      failed(e.code(), e.what());
     } catch (const std::exception& e) {
-      r = FileResult{};
-      r.input = in;
-      r.output = out;
-      r.error = Exit::internal;
-      r.error_message = in + ": internal error: " + e.what();
+      failed(Exit::internal, in + ": internal error: " + e.what());
     }
     if (r.error == Exit::usage && !to_folder) throw Error(r.error, r.error_message);
     if (!combined) {

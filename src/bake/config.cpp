@@ -2,6 +2,7 @@
 
 #include <fnmatch.h>
 
+#include "bake/select.h"
 #include "core/error.h"
 #include "core/fs.h"
 
@@ -58,12 +59,19 @@ Config load_config(const std::string& path) {
   return c;
 }
 
+namespace {
+
+std::string extras_where(const gltf::Asset& asset, int node) {
+  return asset.path + ": nodes[" + std::to_string(node) + "].extras.pinnbake";
+}
+
+}  // namespace
+
 json node_extras(const gltf::Asset& asset, int node) {
   const tinygltf::Node& n = asset.model.nodes.at(static_cast<size_t>(node));
   if (!n.extras.IsObject() || !n.extras.Has("pinnbake")) return nullptr;
   json e = gltf::to_json(n.extras.Get("pinnbake"));
-  if (!e.is_object())
-    fail(Exit::bad_input, asset.path + ": nodes[" + std::to_string(node) + "].extras.pinnbake: expected an object");
+  if (!e.is_object()) fail(Exit::bad_input, extras_where(asset, node) + ": expected an object");
   return e;
 }
 
@@ -74,11 +82,10 @@ NodeSettings resolve_settings(const Config& config, const gltf::Asset& asset, in
   apply_all(s, config.defaults, config.path + ": defaults");
   for (const auto& [glob, settings] : config.nodes)
     if (glob_match(glob, name)) apply_all(s, settings, config.path + ": nodes." + glob);
-  const std::string extras_where = asset.path + ": nodes[" + std::to_string(node) + "].extras.pinnbake";
   const json extras = node_extras(asset, node);
-  if (!extras.is_null()) apply_all(s, extras, extras_where);
+  if (!extras.is_null()) apply_all(s, extras, extras_where(asset, node));
   for (const auto& [key, value] : cli) apply_setting(s, key, value, "--" + key);
-  check_settings(s, asset.path + ": nodes[" + std::to_string(node) + "] '" + name + "'");
+  check_settings(s, asset.path + ": " + node_label(asset, node));
   return s;
 }
 

@@ -82,12 +82,12 @@ TrackFit fit_track(const gltf::Asset& asset, const gltf::Track& track, int track
     out.warnings.push_back(asset.path + ": " + track.where() + ": the spring models translation only; " +
                            gltf::to_string(track.path) + " is resampled");
   if (!spring) {
-    out.model_name = "resample";
+    out.method = Method::resample;
     out.model = original_curve(track);
     out.settings = std::move(settings);
     return out;
   }
-  out.model_name = "spring";
+  out.method = Method::spring;
   Diagnostics d;
   const fit::Problem problem = make_problem(asset, track, settings, d);
   out.warnings = std::move(d.warnings);

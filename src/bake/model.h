@@ -34,12 +34,15 @@ const char* to_string(NodeStatus);  // "ok", "missed-keys", "fell-back"
 struct TrackFit {
   int track = -1;  // index into the asset's tracks
   NodeSettings settings;
-  std::string model_name;                    // "spring" | "resample"
+  Method method = Method::resample;          // the model actually used (spring fits translations only)
   std::shared_ptr<const TrackModel> model;   // null when the fit fell back
   bool fell_back = false;
   std::string message;                       // why it fell back, or a fit note
   fit::FitReport report;                     // spring fits: learned physics, misses, iterations, waterfall
   std::vector<std::string> warnings;
+
+  // A spring fit that produced a curve: the report's physics fields apply.
+  bool fitted_spring() const { return method == Method::spring && !fell_back; }
 };
 
 // Never throws for a failing fit (that is a fall-back); throws Error for bad settings or input.

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "fit/train.h"
 
 namespace pinnbake::bake {
 
@@ -256,8 +257,7 @@ void apply_setting(NodeSettings& s, const std::string& key, const json& value, c
   }
 }
 
-json cli_value(const std::string& key, const std::string& text) {
-  (void)key;
+json cli_value(const std::string& text) {
   double x = 0;
   if (is_number_text(text, &x)) return x;
   if (text == "on" || text == "true" || text == "yes") return true;
@@ -277,8 +277,11 @@ json cli_value(const std::string& key, const std::string& text) {
 }
 
 void check_settings(const NodeSettings& s, const std::string& where) {
-  if (s.fit.w_momentum == 0 && s.fit.w_energy == 0)
-    fail(Exit::usage, where + ": w-momentum and w-energy cannot both be 0 (nothing would be physical)");
+  try {
+    fit::check_settings(s.fit);
+  } catch (const Error& e) {
+    fail(e.code(), where + ": " + e.what());
+  }
   if (s.fit.keys == fit::KeyMode::soft && s.fit.w_keys == 0)
     fail(Exit::usage, where + ": w-keys cannot be 0 in soft mode (keys would be ignored)");
   if (s.fit.adam_iterations == 0 && s.fit.lbfgs_iterations == 0 && s.method == Method::spring)

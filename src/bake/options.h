@@ -55,7 +55,7 @@ const SettingSpec* find_setting(const std::string& name);
 // "--fps", "config.json: nodes.Arm*", "scene.gltf: nodes[3].extras.pinnbake").
 void apply_setting(NodeSettings& s, const std::string& key, const nlohmann::json& value, const std::string& where);
 // CLI strings: numbers, booleans (on/off/true/false/1/0), lists ("0,-9.81,0") become JSON first.
-nlohmann::json cli_value(const std::string& key, const std::string& text);
+nlohmann::json cli_value(const std::string& text);
 
 // Settings checked together after all layers are applied (ranges that depend on each other).
 void check_settings(const NodeSettings& s, const std::string& where);

@@ -14,7 +14,7 @@ namespace {
 json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
 json node_json(const NodeResult& n) {
-  const bool spring = n.fit.model_name == "spring";
+  const bool spring = n.fit.method == Method::spring;
   const fit::FitReport& r = n.fit.report;
   json j = {
       {"name", n.name},
@@ -22,7 +22,7 @@ json node_json(const NodeResult& n) {
       {"animation", n.animation},
       {"channel", n.channel},
       {"path", gltf::to_string(n.path)},
-      {"model", n.fit.model_name},
+      {"model", to_string(n.fit.method)},
       {"mode", spring ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
       {"status", to_string(n.status)},
       {"message", n.fit.message},
@@ -37,7 +37,7 @@ json node_json(const NodeResult& n) {
       {"warnings", n.fit.warnings},
       {"settings", settings_json(n.fit.settings)},
   };
-  if (spring && !n.fit.fell_back) {
+  if (n.fit.fitted_spring()) {
     j["max_velocity_miss"] = num(r.max_velocity_miss);
     j["rms_residual"] = num(r.rms_residual);
     j["omega"] = num(r.omega);
@@ -139,9 +139,9 @@ std::string summary_table(const FileResult& f) {
   c.add(f);
   for (const NodeResult& n : f.nodes) {
     const fit::FitReport& r = n.fit.report;
-    const bool spring = n.fit.model_name == "spring" && !n.fit.fell_back;
+    const bool spring = n.fit.fitted_spring();
     std::snprintf(line, sizeof line, "  %-24.24s %-11s %-8s %5d %7d %10s %10s %9s %6d %7.1f  %s\n", n.name.c_str(),
-                  gltf::to_string(n.path), n.fit.model_name.c_str(), n.keys, n.samples,
+                  gltf::to_string(n.path), to_string(n.fit.method), n.keys, n.samples,
                   fmt("%.3g", n.max_key_miss).c_str(), spring ? fmt("%.3g", r.rms_residual).c_str() : "-",
                   spring ? fmt("%.5g", r.omega).c_str() : "-", r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds,
                   to_string(n.status));

@@ -72,4 +72,21 @@ std::string sha256_hex(std::string_view bytes) {
   return s;
 }
 
+namespace {
+
+// Canonical form for "is this the same file" checks on paths that may not exist yet.
+fs::path canonical_or_self(const fs::path& p) {
+  std::error_code ec;
+  fs::path c = fs::weakly_canonical(fs::absolute(p, ec), ec);
+  return ec ? p : c;
+}
+
+}  // namespace
+
+bool same_file(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec)) return true;
+  return canonical_or_self(a) == canonical_or_self(b);
+}
+
 }  // namespace pinnbake

@@ -13,6 +13,9 @@ void write_file_atomic(const std::string& path, std::string_view bytes);
 // Throws Error(io) naming path.
 std::string read_file(const std::string& path);
 
+// True when both paths name the same file, also when neither exists yet (compared canonically).
+bool same_file(const std::string& a, const std::string& b);
+
 // Lower-case hex SHA-256 of bytes / of a file's contents (reports name inputs and outputs by it).
 std::string sha256_hex(std::string_view bytes);
 

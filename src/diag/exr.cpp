@@ -167,10 +167,23 @@ std::string sanitize_layer_name(const std::string& name) {
   return out;
 }
 
+std::vector<std::string> layer_names(const std::vector<std::string>& names) {
+  std::set<std::string> used;
+  std::vector<std::string> out;
+  for (const std::string& name : names) {
+    const std::string base = sanitize_layer_name(name);
+    std::string layer = base;
+    for (int k = 2; used.count(layer) || used.count(layer + kHistorySuffix); ++k) layer = base + "_" + std::to_string(k);
+    used.insert(layer);
+    used.insert(layer + kHistorySuffix);
+    out.push_back(layer);
+  }
+  return out;
+}
+
 std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
                                         const std::vector<NodeDiagnostics>& nodes) {
   std::vector<Layer> layers;
-  std::set<std::string> used;
   int columns = -1, height = 0;
   for (const NodeDiagnostics& nd : nodes) {
     if (!nd.report) continue;
@@ -194,13 +207,13 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     columns = w.columns();
     height = std::max(height, w.rows());
 
-    const std::string base = sanitize_layer_name(nd.name);
-    std::string layer = base;
-    for (int k = 2; used.count(layer) || used.count(layer + kHistorySuffix); ++k)
-      layer = base + "_" + std::to_string(k);
-    used.insert(layer);
-    used.insert(layer + kHistorySuffix);
-    layers.push_back({&nd, layer});
+    layers.push_back({&nd, ""});
+  }
+  {
+    std::vector<std::string> names;
+    for (const Layer& l : layers) names.push_back(l.node->name);
+    names = layer_names(names);
+    for (std::size_t i = 0; i < layers.size(); ++i) layers[i].name = names[i];
   }
   // A bake where every node fell back still gets a file (1x1, an empty node table), so `pinnbake
   // diag` can say so instead of failing on a missing file; EXR needs a channel, hence kEmptyChannel.

@@ -66,5 +66,7 @@ ExrSummary read_loss_exr(const std::string& path);
 std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height);
 
 std::string sanitize_layer_name(const std::string& name);  // "Arm.L 01" -> "Arm_L_01"; empty -> "node"
+// Sanitised, unique layer names for the given node names, in order (neither L nor L_history repeats).
+std::vector<std::string> layer_names(const std::vector<std::string>& names);
 
 }  // namespace pinnbake::diag

@@ -51,30 +51,22 @@ Eigen::VectorXd linspace(int n) {
   return Eigen::VectorXd::LinSpaced(n, 0.0, 1.0);
 }
 
-void check_settings(const FitSettings& s) {
-  auto bad = [](const std::string& what) { fail(Exit::usage, "fit settings: " + what); };
-  if (s.collocation < 1 || s.collocation > kMaxCollocation) bad("collocation must be in [1, " + std::to_string(kMaxCollocation) + "]");
-  if (!(s.mass > 0) || !std::isfinite(s.mass)) bad("mass must be > 0");
-  if (s.stiffness && !(*s.stiffness > 0 && std::isfinite(*s.stiffness))) bad("stiffness must be > 0");
-  if (!(s.damping >= 0) || !std::isfinite(s.damping)) bad("damping must be >= 0");
-  if (!(s.rest_length >= 0) || !std::isfinite(s.rest_length)) bad("rest length must be >= 0");
-  for (double w : {s.w_momentum, s.w_energy, s.w_keys})
-    if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be >= 0");
-  if (s.w_momentum == 0 && s.w_energy == 0) bad("w_momentum and w_energy cannot both be 0");
-  if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
-    bad("the spring network maps t to a 3D position with at least one hidden layer");
-  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
-  if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
-}
+
+// Everything a fit needs before training: the unit problem and the spring's constants in unit terms.
+struct Prepared {
+  Scaling scaling;
+  std::vector<UnitKey> keys;
+  physics::SpringConstants constants;
+  int collocation = 0;
+  std::string message;  // a note for the report, e.g. an unidentifiable stiffness
+};
 
 class Trainer {
  public:
-  Trainer(const Problem& problem, const FitSettings& s, const Scaling& scaling, std::vector<UnitKey> keys,
-          physics::SpringConstants constants, int collocation)
-      : s_(s), scaling_(scaling), keys_(std::move(keys)), ansatz_(keys_, s.keys), model_(constants),
-        net_(s.network), P_(net_.num_params()), Q_(model_.num_params()) {
-    (void)problem;
-    tau_c_ = linspace(collocation);
+  Trainer(const FitSettings& s, const Prepared& pr)
+      : s_(s), keys_(pr.keys), ansatz_(keys_, s.keys), model_(pr.constants), net_(s.network),
+        P_(net_.num_params()), Q_(model_.num_params()) {
+    tau_c_ = linspace(pr.collocation);
     in_c_ = net_input(tau_c_);
     tab_c_ = ansatz_.table(tau_c_);
     Eigen::VectorXd tk(keys_.size());
@@ -82,15 +74,15 @@ class Trainer {
     in_k_ = net_input(tk);
     tab_k_ = ansatz_.table(tk);
     for (const UnitKey& k : keys_) velocity_keys_ += k.has_velocity ? 1 : 0;
-    tau_g_ = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0);
-    in_g_ = net_input(tau_g_);
-    tab_g_ = ansatz_.table(tau_g_);
+    const Eigen::VectorXd tau_g = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0);
+    in_g_ = net_input(tau_g);
+    tab_g_ = ansatz_.table(tau_g);
     // The weights are the thesis's, which weigh terms in physical units (N^2, J^2, m^2): converted to the
     // unit terms here so that the thesis's appendix-A balance (physics ~100x the keys at m = k = 100,
     // T = 3 s) is what its weights give, then normalised so the largest is 1.
-    const double rs = constants.residual_scale, T2 = scaling.T * scaling.T;
+    const double rs = pr.constants.residual_scale, T2 = pr.scaling.T * pr.scaling.T;
     w_m_ = s.w_momentum * std::pow(s.mass * rs / T2, 2);
-    w_e_ = s.w_energy * std::pow(s.mass * scaling.S * rs / T2, 2);
+    w_e_ = s.w_energy * std::pow(s.mass * pr.scaling.S * rs / T2, 2);
     w_b_ = s.keys == KeyMode::soft ? s.w_keys : 0;
     const double largest = std::max({w_m_, w_e_, w_b_});
     w_m_ /= largest;
@@ -125,8 +117,7 @@ class Trainer {
     double Lb = 0;
     if (w_b_ > 0) Lb = key_loss(p, &grad);
     grad.tail(Q_) += dth;
-    last_ = LossTerms{t.momentum, t.energy, Lb, w_m_ * t.momentum + w_e_ * t.energy + w_b_ * Lb};
-    return last_.total;
+    return w_m_ * t.momentum + w_e_ * t.energy + w_b_ * Lb;
   }
 
   LossTerms terms_at(const Eigen::VectorXd& x) {
@@ -234,7 +225,6 @@ class Trainer {
   }
 
   const FitSettings& s_;
-  Scaling scaling_;
   std::vector<UnitKey> keys_;
   Ansatz ansatz_;
   physics::Spring model_;
@@ -242,12 +232,11 @@ class Trainer {
   int P_, Q_;
   int velocity_keys_ = 0;
   double w_m_ = 0, w_e_ = 0, w_b_ = 0;
-  Eigen::VectorXd tau_c_, tau_g_;
+  Eigen::VectorXd tau_c_;
   Eigen::MatrixXd in_c_, in_k_, in_g_;
   Ansatz::Table tab_c_, tab_k_, tab_g_;
   nn::Workspace ws_c_, ws_k_, ws_g_;
   Eigen::MatrixXd f_c_, df_c_, f_k_, df_k_, f_g_;
-  LossTerms last_;
 };
 
 // Rows of the final waterfall: log-spaced over the iterations run, each the latest snapshot at or before
@@ -274,6 +263,22 @@ Waterfall resample_rows(const Waterfall& snaps, int total_iterations, const std:
 }
 
 }  // namespace
+
+void check_settings(const FitSettings& s) {
+  auto bad = [](const std::string& what) { fail(Exit::usage, "fit settings: " + what); };
+  if (s.collocation < 1 || s.collocation > kMaxCollocation) bad("collocation must be in [1, " + std::to_string(kMaxCollocation) + "]");
+  if (!(s.mass > 0) || !std::isfinite(s.mass)) bad("mass must be > 0");
+  if (s.stiffness && !(*s.stiffness > 0 && std::isfinite(*s.stiffness))) bad("stiffness must be > 0");
+  if (!(s.damping >= 0) || !std::isfinite(s.damping)) bad("damping must be >= 0");
+  if (!(s.rest_length >= 0) || !std::isfinite(s.rest_length)) bad("rest length must be >= 0");
+  for (double w : {s.w_momentum, s.w_energy, s.w_keys})
+    if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be >= 0");
+  if (s.w_momentum == 0 && s.w_energy == 0) bad("w_momentum and w_energy cannot both be 0");
+  if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
+    bad("the spring network maps t to a 3D position with at least one hidden layer");
+  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
+  if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
+}
 
 Curve::Curve(nn::Mlp net, Eigen::VectorXd params, Ansatz ansatz, Scaling scaling, bool use_network)
     : net_(std::move(net)), params_(std::move(params)), ansatz_(std::move(ansatz)), scaling_(scaling),
@@ -305,14 +310,6 @@ void Curve::evaluate(const std::vector<double>& times, std::vector<Eigen::Vector
 
 namespace {
 
-// Everything a fit needs before training: the unit problem and the spring's constants in unit terms.
-struct Prepared {
-  Scaling scaling;
-  std::vector<UnitKey> keys;
-  physics::SpringConstants constants;
-  int collocation = 0;
-  std::string message;  // a note for the report, e.g. an unidentifiable stiffness
-};
 
 Prepared prepare(const Problem& problem, const FitSettings& s) {
   check_problem(problem);
@@ -367,7 +364,7 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
 ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings) {
   const Prepared pr = prepare(problem, settings);
   auto held = std::make_shared<const FitSettings>(settings);  // the Trainer keeps a reference to it
-  auto trainer = std::make_shared<Trainer>(problem, *held, pr.scaling, pr.keys, pr.constants, pr.collocation);
+  auto trainer = std::make_shared<Trainer>(*held, pr);
   ObjectiveProbe probe;
   probe.x0 = trainer->initial_point();
   probe.network_params = trainer->P();
@@ -413,7 +410,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     return result;
   }
 
-  Trainer trainer(problem, s, scaling, keys, c, pr.collocation);
+  Trainer trainer(s, pr);
   Eigen::VectorXd x = trainer.initial_point();
 
   auto finish_keys = [&](const Curve& curve) {
@@ -457,12 +454,11 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   maybe_snapshot(true);
 
   nn::Objective objective = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& g) { return trainer.objective(xx, g); };
-  bool stopped_by_observer = false;
+  bool stopped = false;  // by the convergence test or the observer: no further optimiser runs
   // Converged when the curve itself stops moving: a criterion in the units the output is judged in,
   // where a relative loss change would keep polishing a residual far below anything visible.
   Eigen::MatrixXd last_curve = trainer.grid_curve(x);
   int quiet_windows = 0;
-  bool converged = false;
   nn::IterationCallback callback = [&](int, double) {
     ++iteration;
     maybe_snapshot(false);
@@ -472,14 +468,14 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
       last_curve = std::move(now);
       quiet_windows = moved < s.convergence ? quiet_windows + 1 : 0;
       if (quiet_windows >= kConvergenceWindows) {
-        converged = true;
+        stopped = true;
         return false;
       }
     }
     if (observer) {
       const Curve now(trainer.net(), x.head(trainer.P()), trainer.ansatz(), scaling, true);
       if (!observer(iteration, now)) {
-        stopped_by_observer = true;
+        stopped = true;
         return false;
       }
     }
@@ -496,7 +492,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.evaluations += r.evaluations;
     failed = r.failed();
   }
-  if (!failed && !stopped_by_observer && !converged && s.lbfgs_iterations > 0) {
+  if (!failed && !stopped && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;
     lo.max_iterations = s.lbfgs_iterations;
     lo.history = s.lbfgs_history;

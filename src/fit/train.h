@@ -58,6 +58,9 @@ struct ObjectiveProbe {
 };
 ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings);
 
+// Throws Error(usage) "fit settings: ..." for settings out of range or contradicting each other.
+void check_settings(const FitSettings& settings);
+
 // Throws Error(bad_input) for an invalid problem (check_problem) or settings out of range.
 Fit fit_spring(const Problem& problem, const FitSettings& settings, const FitObserver& observer = {});
 

@@ -399,20 +399,6 @@ bool keep_image_uri(const std::string*, const std::string*, const tinygltf::Imag
   return true;
 }
 
-// Canonical form for "is this the same file" checks on paths that may not exist yet.
-fs::path canonical_or_self(const fs::path& p) {
-  std::error_code ec;
-  fs::path c = fs::weakly_canonical(fs::absolute(p, ec), ec);
-  return ec ? p : c;
-}
-
-bool same_file(const fs::path& a, const fs::path& b) {
-  std::error_code ec;
-  if (fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec)) return true;
-  return canonical_or_self(a) == canonical_or_self(b);
-}
-
-
 template <class T>
 void restore(const std::vector<T>& objects, json& array, bool extensions = true) {
   if (!array.is_array() || array.size() != objects.size()) return;
@@ -504,7 +490,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   std::vector<fs::path> inputs{fs::path(in.path)};
   for (const auto& b : in.model.buffers)
     if (!b.uri.empty() && !is_data_uri(b.uri)) inputs.push_back(in_dir / percent_decode(b.uri));
-  const bool copy_images = !same_file(in_dir, out_dir);
+  const bool copy_images = !same_file(in_dir.string(), out_dir.string());
   std::vector<std::pair<fs::path, fs::path>> image_copies;  // from, to
   std::set<std::string> image_targets;
   for (std::size_t i = 0; i < in.model.images.size(); ++i) {
@@ -522,12 +508,12 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   const fs::path bin_path = out_dir / bin_name;
   const bool separate_bin = !binary && !embed;
   for (const auto& p : inputs) {
-    if (same_file(p, out)) fail(Exit::bad_input, out_path + ": refusing to overwrite the input file " + p.string());
-    if (separate_bin && same_file(p, bin_path))
+    if (same_file(p.string(), out.string())) fail(Exit::bad_input, out_path + ": refusing to overwrite the input file " + p.string());
+    if (separate_bin && same_file(p.string(), bin_path.string()))
       fail(Exit::bad_input, bin_path.string() + ": refusing to overwrite the input file " + p.string());
   }
   for (const auto& [from, to] : image_copies)
-    if (same_file(to, out) || (separate_bin && same_file(to, bin_path)))
+    if (same_file(to.string(), out.string()) || (separate_bin && same_file(to.string(), bin_path.string())))
       fail(Exit::bad_input, to.string() + ": an image of the input would overwrite the output");
 
   // ---- the new model
@@ -683,7 +669,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   // resources are missing.
   std::vector<std::string> written{out_path};
   for (const auto& [from, to] : image_copies) {
-    if (same_file(from, to)) continue;
+    if (same_file(from.string(), to.string())) continue;
     std::error_code ec;
     fs::create_directories(to.parent_path(), ec);
     if (ec) fail(Exit::io, to.string() + ": cannot create folder: " + ec.message());

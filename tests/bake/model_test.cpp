@@ -35,7 +35,7 @@ TEST(Model, SpringFitFollowsTheAnalyticMotion) {
   const Loaded l("spring_keys5.gltf");
   const TrackFit f = fit_track(l.asset, l.tracks[0], 0, NodeSettings{});
   ASSERT_FALSE(f.fell_back) << f.message;
-  EXPECT_EQ(f.model_name, "spring");
+  EXPECT_EQ(f.method, Method::spring);
   EXPECT_NEAR(f.report.omega, testdata::keys5_spring.omega, 0.01 * testdata::keys5_spring.omega);
   std::vector<double> times, v;
   for (int i = 0; i <= 100; ++i) times.push_back(testdata::keys5_keys.t1 * i / 100);
@@ -66,7 +66,7 @@ TEST(Model, SpringOnANonTranslationTrackIsResampledWithAWarning) {
   for (size_t i = 0; i < l.tracks.size(); ++i) {
     if (l.tracks[i].path != gltf::Path::rotation) continue;
     const TrackFit f = fit_track(l.asset, l.tracks[i], static_cast<int>(i), NodeSettings{});
-    EXPECT_EQ(f.model_name, "resample");
+    EXPECT_EQ(f.method, Method::resample);
     ASSERT_EQ(f.warnings.size(), 1u);
     EXPECT_NE(f.warnings[0].find("translation only"), std::string::npos);
     return;

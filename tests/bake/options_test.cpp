@@ -46,13 +46,13 @@ TEST(Options, DefaultsAreTheBuiltInOnes) {
 }
 
 TEST(Options, CliValuesBecomeJson) {
-  EXPECT_EQ(cli_value("fps", "30"), json(30.0));
-  EXPECT_EQ(cli_value("learn-damping", "on"), json(true));
-  EXPECT_EQ(cli_value("learn-damping", "false"), json(false));
-  EXPECT_EQ(cli_value("gravity", "0,-9.81,0"), json({0.0, -9.81, 0.0}));
-  EXPECT_EQ(cli_value("keys", "soft"), json("soft"));
-  EXPECT_EQ(cli_value("anchor", "node:Arm.L"), json("node:Arm.L"));
-  EXPECT_EQ(cli_value("gravity", "1,x,2"), json("1,x,2"));  // left for the setter to reject
+  EXPECT_EQ(cli_value("30"), json(30.0));
+  EXPECT_EQ(cli_value("on"), json(true));
+  EXPECT_EQ(cli_value("false"), json(false));
+  EXPECT_EQ(cli_value("0,-9.81,0"), json({0.0, -9.81, 0.0}));
+  EXPECT_EQ(cli_value("soft"), json("soft"));
+  EXPECT_EQ(cli_value("node:Arm.L"), json("node:Arm.L"));
+  EXPECT_EQ(cli_value("1,x,2"), json("1,x,2"));  // left for the setter to reject
 }
 
 TEST(Options, AppliesEveryKindOfValue) {
@@ -88,7 +88,7 @@ TEST(Options, ShownValuesParseBackToTheSameSettings) {
   apply_setting(s, "damping", 0.125, "t");
   const json shown = settings_json(s);
   NodeSettings back;
-  for (const auto& [key, text] : shown.items()) apply_setting(back, key, cli_value(key, text.get<std::string>()), "t");
+  for (const auto& [key, text] : shown.items()) apply_setting(back, key, cli_value(text.get<std::string>()), "t");
   EXPECT_EQ(settings_json(back), shown);
 }
 
