@@ -18,6 +18,7 @@
 #include <limits>
 
 #include "fit/ansatz.h"
+#include "fit/input.h"
 #include "fit/problem.h"
 #include "nn/mlp.h"
 #include "nn/optim.h"
@@ -29,8 +30,6 @@ using namespace pinnbake;
 
 // One core of the 2-core AMD EPYC (AVX-512): 2 FMA pipes x 8 doubles x 2 FLOP x ~3.6 GHz.
 constexpr double kPeakGflops = 116.0;
-// The fit feeds the network xi = 2 tau - 1 (fit/train.cpp kInputScale).
-constexpr double kInputScale = 2;
 
 // The appendix-A problem of the fit, built the way fit_spring builds it (exact keys, w = 1, T = 3 s).
 struct SpringEpoch {
@@ -56,7 +55,7 @@ struct SpringEpoch {
     model = physics::Spring(c);
     const Eigen::VectorXd tau = Eigen::VectorXd::LinSpaced(n, 0.0, 1.0);
     tab = ansatz.table(tau);
-    in = (kInputScale * tau.array() - 1).matrix().transpose();
+    in = fit::net_input(tau);
   }
 
   Eigen::VectorXd initial_point() const {
@@ -69,14 +68,12 @@ struct SpringEpoch {
   double operator()(const Eigen::VectorXd& x, Eigen::VectorXd& grad) {
     grad.setZero();
     net.forward(x, in, 2, ws);
-    ws.out.middleCols(n, n) *= kInputScale;
-    ws.out.middleCols(2 * n, n) *= kInputScale * kInputScale;
+    fit::to_tau_derivatives(ws.out, n, 2);
     fit::Ansatz::wrap(tab, ws.out, 2, &f);
     df.setZero(3, 3 * n);
     const physics::Terms t = model.evaluate(f, n, nullptr, 1e-3, 0, &df, nullptr);
     fit::Ansatz::adjoint(tab, df, 2, &ws.d_out);
-    ws.d_out.middleCols(n, n) *= kInputScale;
-    ws.d_out.middleCols(2 * n, n) *= kInputScale * kInputScale;
+    fit::to_tau_derivatives(ws.d_out, n, 2);
     net.backward(x, ws, grad);
     return 1e-3 * t.momentum;
   }

@@ -7,12 +7,25 @@
 
 #include "core/error.h"
 #include "fit/estimate.h"
+#include "fit/input.h"
 #include "nn/optim.h"
 #include "physics/spring.h"
 
 namespace pinnbake::fit {
 
 const char* to_string(KeyMode m) { return m == KeyMode::exact ? "exact" : "soft"; }
+
+// d xi / d tau for the network input xi = 2 tau - 1 (fit/input.h); const, so local to this file.
+constexpr double kInputScale = 2;
+
+Eigen::MatrixXd net_input(const Eigen::VectorXd& tau) {
+  return (kInputScale * tau.array() - 1).matrix().transpose();
+}
+
+void to_tau_derivatives(Eigen::MatrixXd& streams, int n, int order) {
+  if (order >= 1) streams.middleCols(n, n) *= kInputScale;
+  if (order >= 2) streams.middleCols(2 * n, n) *= kInputScale * kInputScale;
+}
 
 const char* to_string(FitStatus s) {
   switch (s) {
@@ -25,10 +38,6 @@ const char* to_string(FitStatus s) {
 
 namespace {
 
-// The network sees xi = 2 tau - 1 in [-1, 1] (tanh nets train better on centred inputs); streams are
-// converted to tau-derivatives right after the forward pass and back before the backward pass.
-constexpr double kInputScale = 2;
-
 // Snapshots for the waterfall: every iteration up to here, then geometrically spaced.
 constexpr int kDenseSnapshotIterations = 16;
 // Convergence: the unit curve moved less than FitSettings::convergence over kConvergenceWindows
@@ -36,15 +45,6 @@ constexpr int kDenseSnapshotIterations = 16;
 constexpr int kConvergenceWindow = 20;
 constexpr int kConvergenceWindows = 2;
 constexpr double kSnapshotGrowth = 1.05;
-
-Eigen::MatrixXd net_input(const Eigen::VectorXd& tau) {
-  return (kInputScale * tau.array() - 1).matrix().transpose();
-}
-
-void to_tau_derivatives(Eigen::MatrixXd& streams, int n, int order) {
-  if (order >= 1) streams.middleCols(n, n) *= kInputScale;
-  if (order >= 2) streams.middleCols(2 * n, n) *= kInputScale * kInputScale;
-}
 
 Eigen::VectorXd linspace(int n) {
   if (n == 1) return Eigen::VectorXd::Constant(1, 0.5);

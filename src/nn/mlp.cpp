@@ -14,7 +14,7 @@ namespace pinnbake::nn {
 
 namespace {
 
-// The thesis width: compiled with 16-row matrix types so Eigen unrolls the small products.
+// The thesis width, served by the hand-blocked fast path below (16 rows = whole SIMD packets).
 constexpr int kFixedWidth = 16;
 
 // Below this |z| the exp form of tanh loses relative accuracy (1 - 2/(1+e^{2z}) cancels), so a
@@ -53,7 +53,9 @@ void ensure(Eigen::MatrixXd& m, Eigen::Index rows, Eigen::Index cols) {
 //   cache[H + 1 + l]          layer l's s', s'', s''' side by side (width x 3N)
 //   cache[2H + 1 + l]         layer l's stacked pre-activations z, z_i, z_ii (width x S*N)
 //   scratch[0], scratch[1]    adjoint ping-pong (width x S*N)
-//   scratch[2]                exp(2z) temporary (width x N)
+//   scratch[2]                generic path: exp(2z) temporary (width x N); fast path: the last layer's
+//                             padded outputs (whole packets x S*N)
+//   scratch[3]                fast path only: the padded output adjoints (whole packets x S*N)
 struct Layout {
   int h;
   int act(int l) const { return l; }
@@ -417,162 +419,138 @@ void backward(const MlpShape& sh, const double* params, Workspace& ws, double* g
 
 }  // namespace fast
 
-template <int R>
-struct Impl {
-  using Mat = Eigen::Matrix<double, R, Eigen::Dynamic>;
-  using MapM = Eigen::Map<Mat>;
-  using CMapM = Eigen::Map<const Mat>;
-  using Sq = Eigen::Matrix<double, R, R>;
-  using Last = Eigen::Matrix<double, Eigen::Dynamic, R>;
+// Any other shape: Eigen's GEMM for the products, then whole-array elementwise passes.
+namespace generic {
 
-  static void forward(const MlpShape& sh, const double* p, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
-                      Workspace& ws) {
-    const int D = sh.inputs, H = sh.hidden_layers, w = sh.width, N = static_cast<int>(x.cols());
-    const int S = 1 + D * order;
-    const Eigen::Index SN = static_cast<Eigen::Index>(S) * N;
-    const Layout lay{H};
-    ws.cache.resize(lay.cache_size());
-    ws.scratch.resize(3);
+void forward(const MlpShape& sh, const double* p, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+             Workspace& ws) {
+  const int D = sh.inputs, H = sh.hidden_layers, w = sh.width, N = static_cast<int>(x.cols());
+  const int S = 1 + D * order;
+  const Eigen::Index SN = static_cast<Eigen::Index>(S) * N;
+  const Layout lay{H};
+  ws.cache.resize(lay.cache_size());
+  ws.scratch.resize(3);
 
-    Eigen::MatrixXd& x0 = ws.cache[lay.act(0)];
-    ensure(x0, D, SN);
-    x0.leftCols(N) = x;
-    x0.rightCols(SN - N).setZero();
-    if (order >= 1)
-      for (int i = 0; i < D; ++i) x0.block(i, static_cast<Eigen::Index>(1 + i) * N, 1, N).setOnes();
+  Eigen::MatrixXd& x0 = ws.cache[lay.act(0)];
+  ensure(x0, D, SN);
+  x0.leftCols(N) = x;
+  x0.rightCols(SN - N).setZero();
+  if (order >= 1)
+    for (int i = 0; i < D; ++i) x0.block(i, static_cast<Eigen::Index>(1 + i) * N, 1, N).setOnes();
 
-    ensure(ws.scratch[2], w, N);
-    const Eigen::Index wn = static_cast<Eigen::Index>(w) * N;
-    for (int l = 0; l < H; ++l) {
-      const int fan_in = l == 0 ? D : w;
-      Eigen::Map<const Eigen::MatrixXd> Wd(p, w, fan_in);
-      Eigen::Map<const Eigen::VectorXd> b(p + static_cast<Eigen::Index>(w) * fan_in, w);
-      p += static_cast<Eigen::Index>(w) * fan_in + w;
+  ensure(ws.scratch[2], w, N);
+  const Eigen::Index wn = static_cast<Eigen::Index>(w) * N;
+  int fan_in = D;
+  for (int l = 0; l < H; ++l) {
+    Eigen::Map<const Eigen::MatrixXd> W(p, w, fan_in);
+    Eigen::Map<const Eigen::VectorXd> b(p + static_cast<Eigen::Index>(w) * fan_in, w);
+    p += static_cast<Eigen::Index>(w) * fan_in + w;
+    fan_in = w;
 
-      Eigen::MatrixXd& zc = ws.cache[lay.pre(l)];
-      Eigen::MatrixXd& dc = ws.cache[lay.deriv(l)];
-      Eigen::MatrixXd& ac = ws.cache[lay.act(l + 1)];
-      ensure(zc, w, SN);
-      ensure(dc, w, 3 * static_cast<Eigen::Index>(N));
-      ensure(ac, w, SN);
-      MapM z(zc.data(), w, SN);
-      if (l == 0) {
-        z.noalias() = Wd * ws.cache[lay.act(0)];
-      } else {
-        Eigen::Map<const Sq> W(Wd.data(), w, w);
-        z.noalias() = W * CMapM(ws.cache[lay.act(l)].data(), w, SN);
+    Eigen::MatrixXd& zc = ws.cache[lay.pre(l)];
+    Eigen::MatrixXd& dc = ws.cache[lay.deriv(l)];
+    Eigen::MatrixXd& ac = ws.cache[lay.act(l + 1)];
+    ensure(zc, w, SN);
+    ensure(dc, w, 3 * static_cast<Eigen::Index>(N));
+    ensure(ac, w, SN);
+    zc.noalias() = W * ws.cache[lay.act(l)];
+    zc.leftCols(N).colwise() += b;
+
+    double* zp = zc.data();
+    double* ap = ac.data();
+    double* d1 = dc.data();
+    double* d2 = d1 + wn;
+    double* d3 = d2 + wn;
+    tanh_streams(zp, ws.scratch[2].data(), ap, d1, d2, d3, wn, order);
+    for (int i = 0; i < D && order >= 1; ++i) {
+      const double* zi = zp + (1 + i) * wn;
+      double* ai = ap + (1 + i) * wn;
+      for (Eigen::Index k = 0; k < wn; ++k) ai[k] = d1[k] * zi[k];
+      if (order == 2) {
+        const double* zii = zp + (1 + D + i) * wn;
+        double* aii = ap + (1 + D + i) * wn;
+        for (Eigen::Index k = 0; k < wn; ++k) aii[k] = d2[k] * zi[k] * zi[k] + d1[k] * zii[k];
       }
-      z.leftCols(N).colwise() += b;
+    }
+  }
 
-      double* zp = zc.data();
-      double* ap = ac.data();
-      double* d1 = dc.data();
-      double* d2 = d1 + wn;
-      double* d3 = d2 + wn;
-      tanh_streams(zp, ws.scratch[2].data(), ap, d1, d2, d3, wn, order);
-      for (int i = 0; i < D && order >= 1; ++i) {
-        const double* zi = zp + (1 + i) * wn;
-        double* ai = ap + (1 + i) * wn;
-        for (Eigen::Index k = 0; k < wn; ++k) ai[k] = d1[k] * zi[k];
-        if (order == 2) {
-          const double* zii = zp + (1 + D + i) * wn;
-          double* aii = ap + (1 + D + i) * wn;
-          for (Eigen::Index k = 0; k < wn; ++k) aii[k] = d2[k] * zi[k] * zi[k] + d1[k] * zii[k];
+  Eigen::Map<const Eigen::MatrixXd> W(p, sh.outputs, fan_in);
+  Eigen::Map<const Eigen::VectorXd> b(p + static_cast<Eigen::Index>(sh.outputs) * fan_in, sh.outputs);
+  ensure(ws.out, sh.outputs, SN);
+  ws.out.noalias() = W * ws.cache[lay.act(H)];
+  ws.out.leftCols(N).colwise() += b;
+  ws.n = N;
+  ws.order = order;
+  ws.streams = S;
+}
+
+void backward(const MlpShape& sh, const double* params, Workspace& ws, double* grad) {
+  const int D = sh.inputs, H = sh.hidden_layers, w = sh.width, N = ws.n, order = ws.order;
+  const Eigen::Index SN = static_cast<Eigen::Index>(ws.streams) * N;
+  const Eigen::Index wn = static_cast<Eigen::Index>(w) * N;
+  const Layout lay{H};
+
+  Eigen::Index off = 0;
+  for (int l = 0; l < H; ++l) off += static_cast<Eigen::Index>(w) * (l == 0 ? D : w) + w;
+
+  const int fan_last = H == 0 ? D : w;
+  Eigen::Map<Eigen::MatrixXd> dWL(grad + off, sh.outputs, fan_last);
+  Eigen::Map<Eigen::VectorXd> dbL(grad + off + static_cast<Eigen::Index>(sh.outputs) * fan_last, sh.outputs);
+  dWL.noalias() += ws.d_out * ws.cache[lay.act(H)].transpose();
+  dbL += ws.d_out.leftCols(N).rowwise().sum();
+  // Without hidden layers the last layer's input is the network input, which needs no adjoint.
+  if (H == 0) return;
+  ensure(ws.scratch[0], w, SN);
+  ensure(ws.scratch[1], w, SN);
+  ws.scratch[0].noalias() = Eigen::Map<const Eigen::MatrixXd>(params + off, sh.outputs, w).transpose() * ws.d_out;
+
+  int cur = 0;
+  for (int l = H - 1; l >= 0; --l) {
+    const int fan_in = l == 0 ? D : w;
+    off -= static_cast<Eigen::Index>(w) * fan_in + w;
+    Eigen::MatrixXd& Gm = ws.scratch[cur];
+    double* G = Gm.data();
+    const double* zp = ws.cache[lay.pre(l)].data();
+    const double* d1 = ws.cache[lay.deriv(l)].data();
+    const double* d2 = d1 + wn;
+    const double* d3 = d2 + wn;
+
+    // Adjoints of a+ -> adjoints of z, in place: element k of every stream is read before it is written,
+    // and the value adjoint is not read by the stream terms.
+    for (Eigen::Index k = 0; k < wn; ++k) G[k] *= d1[k];
+    for (int i = 0; i < D && order >= 1; ++i) {
+      double* Gi = G + (1 + i) * wn;
+      const double* zi = zp + (1 + i) * wn;
+      if (order == 1) {
+        for (Eigen::Index k = 0; k < wn; ++k) {
+          const double Ai = Gi[k];
+          G[k] += Ai * d2[k] * zi[k];
+          Gi[k] = Ai * d1[k];
+        }
+      } else {
+        double* Gii = G + (1 + D + i) * wn;
+        const double* zii = zp + (1 + D + i) * wn;
+        for (Eigen::Index k = 0; k < wn; ++k) {
+          const double Ai = Gi[k], Aii = Gii[k];
+          G[k] += Ai * d2[k] * zi[k] + Aii * (d3[k] * zi[k] * zi[k] + d2[k] * zii[k]);
+          Gi[k] = Ai * d1[k] + 2.0 * Aii * d2[k] * zi[k];
+          Gii[k] = Aii * d1[k];
         }
       }
     }
-
-    const int fan_in = H == 0 ? D : w;
-    Eigen::Map<const Eigen::MatrixXd> Wd(p, sh.outputs, fan_in);
-    Eigen::Map<const Eigen::VectorXd> b(p + static_cast<Eigen::Index>(sh.outputs) * fan_in, sh.outputs);
-    ensure(ws.out, sh.outputs, SN);
-    if (H == 0) {
-      ws.out.noalias() = Wd * ws.cache[lay.act(0)];
-    } else {
-      Eigen::Map<const Last> W(Wd.data(), sh.outputs, w);
-      ws.out.noalias() = W * CMapM(ws.cache[lay.act(H)].data(), w, SN);
+    Eigen::Map<Eigen::MatrixXd> dW(grad + off, w, fan_in);
+    Eigen::Map<Eigen::VectorXd> db(grad + off + static_cast<Eigen::Index>(w) * fan_in, w);
+    dW.noalias() += Gm * ws.cache[lay.act(l)].transpose();
+    // The network input needs no adjoint.
+    if (l > 0) {
+      ws.scratch[1 - cur].noalias() = Eigen::Map<const Eigen::MatrixXd>(params + off, w, w).transpose() * Gm;
+      cur = 1 - cur;
     }
-    ws.out.leftCols(N).colwise() += b;
-    ws.n = N;
-    ws.order = order;
-    ws.streams = S;
+    db += Gm.leftCols(N).rowwise().sum();
   }
+}
 
-  static void backward(const MlpShape& sh, const double* params, Workspace& ws, double* grad) {
-    const int D = sh.inputs, H = sh.hidden_layers, w = sh.width, N = ws.n, order = ws.order;
-    const Eigen::Index SN = static_cast<Eigen::Index>(ws.streams) * N;
-    const Eigen::Index wn = static_cast<Eigen::Index>(w) * N;
-    const Layout lay{H};
-
-    Eigen::Index off_last = 0;
-    for (int l = 0; l < H; ++l) off_last += static_cast<Eigen::Index>(w) * (l == 0 ? D : w) + w;
-
-    const int fan_last = H == 0 ? D : w;
-    {
-      Eigen::Map<Eigen::MatrixXd> dW(grad + off_last, sh.outputs, fan_last);
-      Eigen::Map<Eigen::VectorXd> db(grad + off_last + static_cast<Eigen::Index>(sh.outputs) * fan_last, sh.outputs);
-      const Eigen::MatrixXd& a = ws.cache[lay.act(H)];
-      dW.noalias() += ws.d_out * a.transpose();
-      db += ws.d_out.leftCols(N).rowwise().sum();
-      if (H == 0) return;
-      ensure(ws.scratch[0], w, SN);
-      ensure(ws.scratch[1], w, SN);
-      Eigen::Map<const Last> W(params + off_last, sh.outputs, w);
-      MapM(ws.scratch[0].data(), w, SN).noalias() = W.transpose() * ws.d_out;
-    }
-
-    int cur = 0;
-    Eigen::Index off = off_last;
-    for (int l = H - 1; l >= 0; --l) {
-      const int fan_in = l == 0 ? D : w;
-      off -= static_cast<Eigen::Index>(w) * fan_in + w;
-      double* G = ws.scratch[cur].data();
-      const double* zp = ws.cache[lay.pre(l)].data();
-      const double* d1 = ws.cache[lay.deriv(l)].data();
-      const double* d2 = d1 + wn;
-      const double* d3 = d2 + wn;
-
-      // Adjoints of a+ -> adjoints of z, in place: element k of every stream is read before it is written,
-      // and the value adjoint is not read by the stream terms.
-      for (Eigen::Index k = 0; k < wn; ++k) G[k] *= d1[k];
-      {
-        for (int i = 0; i < D && order >= 1; ++i) {
-          double* Gi = G + (1 + i) * wn;
-          const double* zi = zp + (1 + i) * wn;
-          if (order == 1) {
-            for (Eigen::Index k = 0; k < wn; ++k) {
-              const double Ai = Gi[k];
-              G[k] += Ai * d2[k] * zi[k];
-              Gi[k] = Ai * d1[k];
-            }
-          } else {
-            double* Gii = G + (1 + D + i) * wn;
-            const double* zii = zp + (1 + D + i) * wn;
-            for (Eigen::Index k = 0; k < wn; ++k) {
-              const double Ai = Gi[k], Aii = Gii[k];
-              G[k] += Ai * d2[k] * zi[k] + Aii * (d3[k] * zi[k] * zi[k] + d2[k] * zii[k]);
-              Gi[k] = Ai * d1[k] + 2.0 * Aii * d2[k] * zi[k];
-              Gii[k] = Aii * d1[k];
-            }
-          }
-        }
-      }
-      Eigen::Map<Eigen::MatrixXd> dW(grad + off, w, fan_in);
-      Eigen::Map<Eigen::VectorXd> db(grad + off + static_cast<Eigen::Index>(w) * fan_in, w);
-      MapM Gm(G, w, SN);
-      if (l == 0) {
-        dW.noalias() += Gm * ws.cache[lay.act(0)].transpose();
-      } else {
-        Eigen::Map<Sq> dWs(dW.data(), w, w);
-        dWs.noalias() += Gm * CMapM(ws.cache[lay.act(l)].data(), w, SN).transpose();
-        Eigen::Map<const Sq> W(params + off, w, w);
-        MapM(ws.scratch[1 - cur].data(), w, SN).noalias() = W.transpose() * Gm;
-        cur = 1 - cur;
-      }
-      db += Gm.leftCols(N).rowwise().sum();
-    }
-  }
-};
+}  // namespace generic
 
 }  // namespace
 
@@ -618,7 +596,7 @@ void Mlp::forward(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::
   if (fast::applies(shape_))
     fast::forward(shape_, params.data(), x, order, ws);
   else
-    Impl<Eigen::Dynamic>::forward(shape_, params.data(), x, order, ws);
+    generic::forward(shape_, params.data(), x, order, ws);
 }
 
 void Mlp::backward(const Eigen::Ref<const Eigen::VectorXd>& params, Workspace& ws,
@@ -634,7 +612,7 @@ void Mlp::backward(const Eigen::Ref<const Eigen::VectorXd>& params, Workspace& w
   if (fast::applies(shape_))
     fast::backward(shape_, params.data(), ws, grad.data());
   else
-    Impl<Eigen::Dynamic>::backward(shape_, params.data(), ws, grad.data());
+    generic::backward(shape_, params.data(), ws, grad.data());
 }
 
 double Mlp::flops(int n, int order, bool with_backward) const {

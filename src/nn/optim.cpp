@@ -83,7 +83,7 @@ class LineSearch {
       }
       if (cur.f > f0_ + kC1 * cur.a * dphi0_ || (prev.a > 0 && cur.f >= prev.f)) return zoom(prev, cur, f_out);
       if (std::abs(cur.d) <= -kC2 * dphi0_) return accept(cur, f_out);
-      keep_lo(cur);
+      keep_lo();
       if (cur.d >= 0) return zoom(cur, prev, f_out);
       const double lo = cur.a + kExtrapolateMin * (cur.a - prev.a), hi = cur.a + kExtrapolateMax * (cur.a - prev.a);
       double next = cubic_min(prev, cur);
@@ -113,23 +113,22 @@ class LineSearch {
     return t;
   }
 
-  // The last evaluated point becomes the best point of the bracket.
-  void keep_lo(const Trial& t) {
+  // The last evaluated point becomes the best point of the bracket. Every Trial that becomes the bracket's
+  // low end with a > 0 is kept here first, so lo.a > 0 says x_lo_/g_lo_ hold lo.
+  void keep_lo() {
     x_lo_->swap(xt_);
     g_lo_->swap(gt_);
-    lo_f_ = t.f;
-    have_lo_ = true;
   }
 
   SearchStatus accept(const Trial& t, double& f_out) {
-    keep_lo(t);
+    keep_lo();
     f_out = t.f;
     return SearchStatus::wolfe;
   }
 
   SearchStatus give_up(const Trial& lo, double& f_out) {
-    if (have_lo_ && lo.a > 0) {
-      f_out = lo_f_;
+    if (lo.a > 0) {
+      f_out = lo.f;
       return SearchStatus::decrease_only;
     }
     return any_finite_ ? SearchStatus::failed : SearchStatus::non_finite;
@@ -155,7 +154,7 @@ class LineSearch {
       if (std::abs(t.d) <= -kC2 * dphi0_) return accept(t, f_out);
       if (t.d * (hi.a - lo.a) >= 0) hi = lo;
       lo = t;
-      keep_lo(t);
+      keep_lo();
     }
     return give_up(lo, f_out);
   }
@@ -170,8 +169,6 @@ class LineSearch {
   int used_ = 0;
   bool any_finite_ = false;
   bool any_non_finite_ = false;
-  bool have_lo_ = false;
-  double lo_f_ = 0;
   Eigen::VectorXd xt_, gt_;
   Eigen::VectorXd* x_lo_ = nullptr;
   Eigen::VectorXd* g_lo_ = nullptr;
@@ -266,10 +263,8 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
     double f_new = f;
     for (bool retried = false;; retried = true) {
       double a0 = 1;
-      if (count == 0) {
-        d = -g;
-        a0 = 1 / g.norm();
-      } else {
+      double dphi0 = 0;  // not a descent slope: no history means steepest descent below
+      if (count > 0) {
         // Two-loop recursion, H0 = gamma I with gamma = s'y / y'y of the newest pair.
         d = g;
         for (int j = 0, c = newest; j < count; ++j, c = (c + m - 1) % m) {
@@ -282,9 +277,9 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
           d += (alpha[c] - beta) * S.col(c);
         }
         d = -d;
+        dphi0 = g.dot(d);
       }
-      double dphi0 = g.dot(d);
-      if (!(dphi0 < 0)) {  // round-off in the history: start over from steepest descent
+      if (!(dphi0 < 0)) {  // no history, or round-off in it: start over from steepest descent
         count = 0;
         d = -g;
         dphi0 = -g.squaredNorm();

@@ -112,7 +112,7 @@ Eigen::MatrixXd run(const Mlp& net, const Eigen::VectorXd& p, const Eigen::Matri
 struct Case {
   int inputs, width, hidden;
 };
-const Case kCases[] = {{1, 16, 5}, {1, 16, 1}, {1, 7, 5}, {1, 7, 1}, {2, 16, 5}, {2, 16, 1}, {2, 7, 5}, {2, 7, 1}};
+const Case kCases[] = {{1, 16, 5}, {1, 16, 1}, {1, 7, 5}, {1, 7, 1}, {2, 16, 5}, {2, 16, 1}, {2, 7, 5}, {2, 7, 1}, {1, 7, 0}};
 
 TEST(Mlp, ValueMatchesScalarReference) {
   for (const Case& c : kCases) {
@@ -330,11 +330,6 @@ TEST(Mlp, TanhKeepsRelativeAccuracyNearZero) {
   }
 }
 
-}  // namespace
-}  // namespace pinnbake::nn
-
-namespace pinnbake::nn {
-namespace {
 
 TEST(Mlp, Width16TanhKeepsRelativeAccuracyNearZero) {
   // The width-16 path has its own SIMD tanh. A 1-16-3 net with all first-layer weights 1, zero biases and
