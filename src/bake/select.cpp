@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <optional>
 
 #include "bake/config.h"
 
@@ -11,13 +12,9 @@ std::vector<gltf::Path> parse_paths(const std::vector<std::string>& names) {
   std::vector<gltf::Path> out;
   for (const std::string& n : names) {
     if (n == "all") return {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale, gltf::Path::weights};
-    bool found = false;
-    for (gltf::Path p : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale, gltf::Path::weights})
-      if (n == gltf::to_string(p)) {
-        out.push_back(p);
-        found = true;
-      }
-    if (!found) fail(Exit::usage, "--paths: unknown path '" + n + "' (expected translation, rotation, scale, weights or all)");
+    const std::optional<gltf::Path> p = gltf::parse_path(n);
+    if (!p) fail(Exit::usage, "--paths: unknown path '" + n + "' (expected translation, rotation, scale, weights or all)");
+    out.push_back(*p);
   }
   return out;
 }

@@ -131,6 +131,16 @@ std::size_t element_byte_size(int type, int component_type) {
          (static_cast<std::size_t>(component_byte_size(component_type) * rows) + 3) / 4 * 4;
 }
 
+int path_components(const tinygltf::Model& model, Path path, int node) {
+  switch (path) {
+    case Path::translation:
+    case Path::scale: return 3;
+    case Path::rotation: return 4;
+    case Path::weights: break;
+  }
+  return morph_target_count(model, node);
+}
+
 int morph_target_count(const tinygltf::Model& model, int node) {
   if (node < 0 || static_cast<std::size_t>(node) >= model.nodes.size()) return -1;
   const int mesh = model.nodes[static_cast<std::size_t>(node)].mesh;
@@ -217,11 +227,10 @@ std::vector<Track> extract_tracks(const Asset& asset) {
       if (ch.sampler < 0 || static_cast<std::size_t>(ch.sampler) >= anim.samplers.size()) bad("sampler does not resolve");
       const auto& smp = anim.samplers[static_cast<std::size_t>(ch.sampler)];
 
-      if (ch.target_path == "translation") t.path = Path::translation, t.components = 3;
-      else if (ch.target_path == "rotation") t.path = Path::rotation, t.components = 4;
-      else if (ch.target_path == "scale") t.path = Path::scale, t.components = 3;
-      else if (ch.target_path == "weights") t.path = Path::weights, t.components = morph_target_count(m, t.node);
-      else bad("unsupported target.path '" + ch.target_path + "'");
+      const std::optional<Path> path = parse_path(ch.target_path);
+      if (!path) bad("unsupported target.path '" + ch.target_path + "'");
+      t.path = *path;
+      t.components = path_components(m, t.path, t.node);
       if (t.components <= 0) bad("weights target has no morph targets");
 
       if (smp.interpolation == "LINEAR") t.interpolation = Interpolation::linear;
@@ -229,30 +238,31 @@ std::vector<Track> extract_tracks(const Asset& asset) {
       else if (smp.interpolation == "CUBICSPLINE") t.interpolation = Interpolation::cubic;
       else bad("unknown interpolation '" + smp.interpolation + "'");
 
+      std::vector<double> out;
+      // Only the reads: their errors name the accessor, and this adds the channel to them.
       try {
         t.times = read_accessor(m, smp.input);
-        const std::vector<double> out = read_accessor(m, smp.output);
-        const std::size_t keys = t.times.size(), width = static_cast<std::size_t>(t.components);
-        const std::size_t per_key = t.interpolation == Interpolation::cubic ? 3 * width : width;
-        if (out.size() != keys * per_key)
-          bad("output holds " + std::to_string(out.size()) + " numbers, expected " + std::to_string(keys * per_key));
-        if (t.interpolation == Interpolation::cubic) {
-          // Each key stores (in-tangent, value, out-tangent), glTF 2.0 spec 3.11.
-          t.in_tangents.resize(keys * width);
-          t.values.resize(keys * width);
-          t.out_tangents.resize(keys * width);
-          for (std::size_t k = 0; k < keys; ++k) {
-            const double* src = out.data() + k * per_key;
-            std::copy_n(src, width, t.in_tangents.data() + k * width);
-            std::copy_n(src + width, width, t.values.data() + k * width);
-            std::copy_n(src + 2 * width, width, t.out_tangents.data() + k * width);
-          }
-        } else {
-          t.values = out;
-        }
+        out = read_accessor(m, smp.output);
       } catch (const Error& e) {
-        if (std::string(e.what()).rfind(asset.path + ": ", 0) == 0) throw;
         bad(e.what());
+      }
+      const std::size_t keys = t.times.size(), width = static_cast<std::size_t>(t.components);
+      const std::size_t per_key = t.interpolation == Interpolation::cubic ? 3 * width : width;
+      if (out.size() != keys * per_key)
+        bad("output holds " + std::to_string(out.size()) + " numbers, expected " + std::to_string(keys * per_key));
+      if (t.interpolation == Interpolation::cubic) {
+        // Each key stores (in-tangent, value, out-tangent), glTF 2.0 spec 3.11.
+        t.in_tangents.resize(keys * width);
+        t.values.resize(keys * width);
+        t.out_tangents.resize(keys * width);
+        for (std::size_t k = 0; k < keys; ++k) {
+          const double* src = out.data() + k * per_key;
+          std::copy_n(src, width, t.in_tangents.data() + k * width);
+          std::copy_n(src + width, width, t.values.data() + k * width);
+          std::copy_n(src + 2 * width, width, t.out_tangents.data() + k * width);
+        }
+      } else {
+        t.values = std::move(out);
       }
       tracks.push_back(std::move(t));
     }

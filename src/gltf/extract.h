@@ -27,5 +27,7 @@ std::size_t element_byte_size(int type, int component_type);
 // Morph target count of the node's mesh (its first primitive's targets), 0 when it has none, -1 when
 // the node or its mesh does not resolve.
 int morph_target_count(const tinygltf::Model& model, int node);
+// Numbers per key of a channel animating `path` on `node`: 3, 4, or morph_target_count() for weights.
+int path_components(const tinygltf::Model& model, Path path, int node);
 
 }  // namespace pinnbake::gltf

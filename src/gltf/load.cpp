@@ -121,32 +121,12 @@ bool ignore_image(tinygltf::Image* image, const int, std::string*, std::string*,
   return true;
 }
 
-// The same decoding tinygltf applies (dlib::urldecode) before it opens a file, so the path judged here
-// is the path it would read.
 int hex_digit(unsigned char c) {
   if (c >= '0' && c <= '9') return c - '0';
   if (c >= 'a' && c <= 'f') return c - 'a' + 10;
   if (c >= 'A' && c <= 'F') return c - 'A' + 10;
   return -1;
 }
-std::string url_decode(const std::string& s) {
-  std::string r;
-  for (std::size_t i = 0; i < s.size(); ++i) {
-    if (s[i] == '+') {
-      r += ' ';
-    } else if (s[i] == '%' && i + 2 < s.size()) {
-      const int hi = hex_digit(static_cast<unsigned char>(s[i + 1]));
-      const int lo = hex_digit(static_cast<unsigned char>(s[i + 2]));
-      // tinygltf decodes malformed escapes to garbage bytes; refusing them below is safer than guessing
-      r += (hi < 0 || lo < 0) ? '\0' : static_cast<char>(hi << 4 | lo);
-      i += 2;
-    } else {
-      r += s[i];
-    }
-  }
-  return r;
-}
-
 bool has_scheme(const std::string& uri) {
   // RFC 3986: scheme = ALPHA *( ALPHA / DIGIT / "+" / "-" / "." ) ":" - also catches "C:\".
   if (uri.empty() || !std::isalpha(static_cast<unsigned char>(uri[0]))) return false;
@@ -411,6 +391,26 @@ std::string first_line(const std::string& s) {
 
 }  // namespace
 
+// The same decoding tinygltf applies (dlib::urldecode) before it opens a file, so the path judged here
+// is the path it would read.
+std::string url_decode(const std::string& s) {
+  std::string r;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (s[i] == '+') {
+      r += ' ';
+    } else if (s[i] == '%' && i + 2 < s.size()) {
+      const int hi = hex_digit(static_cast<unsigned char>(s[i + 1]));
+      const int lo = hex_digit(static_cast<unsigned char>(s[i + 2]));
+      // tinygltf decodes malformed escapes to garbage bytes; refusing them below is safer than guessing
+      r += (hi < 0 || lo < 0) ? '\0' : static_cast<char>(hi << 4 | lo);
+      i += 2;
+    } else {
+      r += s[i];
+    }
+  }
+  return r;
+}
+
 Asset load(const std::string& path, const LoadLimits& limits) {
   Source src = read_source(path, limits);
   Asset asset;
@@ -428,34 +428,34 @@ Asset load(const std::string& path, const LoadLimits& limits) {
   if (ec) fail(Exit::io, path + ": cannot resolve its folder: " + ec.message());
   gate.max_file_bytes = limits.max_file_bytes;
   {
-    std::set<std::string> buffer_files;
-    const auto resolve = [&](const json* arr, std::set<std::string>& into) {
-      if (!arr || !arr->is_array()) return;
-      for (const json& o : *arr) {
-        const json* uri = member(o, "uri");
-        if (!uri || !uri->is_string() || uri->get<std::string>().rfind("data:", 0) == 0) continue;
-        const std::string c = gated(gate, (parent / url_decode(uri->get<std::string>())).string());
-        if (!c.empty()) into.insert(c);
-      }
+    const auto resolved = [&](const json& uri) { return gated(gate, (parent / url_decode(uri.get<std::string>())).string()); };
+    const auto external = [](const json* uri) {
+      return uri && uri->is_string() && uri->get<std::string>().rfind("data:", 0) != 0;
     };
-    std::set<std::string> image_files;
-    resolve(member(src.doc, "buffers"), buffer_files);
-    // A missing .bin is an I/O problem, not a malformed asset (tinygltf only says "File not found").
+    std::set<std::string> buffer_files;
     if (const json* buffers = member(src.doc, "buffers"); buffers && buffers->is_array()) {
+      asset.buffer_files.resize(buffers->size());
       for (std::size_t i = 0; i < buffers->size(); ++i) {
         const json* uri = member((*buffers)[i], "uri");
-        if (!uri || !uri->is_string() || uri->get<std::string>().rfind("data:", 0) == 0) continue;
-        const std::string c = gated(gate, (parent / url_decode(uri->get<std::string>())).string());
+        if (!external(uri)) continue;
+        const std::string c = resolved(*uri);
         if (c.empty())
           fail(Exit::bad_input, path + ": " + item("buffers", i) + ".uri: refers outside the asset folder: " +
                                     uri->get<std::string>());
+        // A missing .bin is an I/O problem, not a malformed asset (tinygltf only says "File not found").
         if (!gate_file_exists(c, &gate))
           fail(Exit::io, path + ": " + item("buffers", i) + ".uri: cannot open " + uri->get<std::string>());
+        buffer_files.insert(c);
+        asset.buffer_files[i] = c;
       }
     }
-    resolve(member(src.doc, "images"), image_files);
-    for (const auto& f : image_files)
-      if (!buffer_files.count(f)) gate.image_only.insert(f);
+    if (const json* images = member(src.doc, "images"); images && images->is_array()) {
+      for (const json& image : *images) {
+        const json* uri = member(image, "uri");
+        if (!external(uri)) continue;
+        if (const std::string c = resolved(*uri); !c.empty() && !buffer_files.count(c)) gate.image_only.insert(c);
+      }
+    }
   }
 
   tinygltf::TinyGLTF loader;

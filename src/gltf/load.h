@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace pinnbake::gltf {
 
@@ -22,12 +23,19 @@ struct Asset {
   std::string path;     // as given
   std::string dir;      // folder of `path`; every external URI resolves inside it
   bool binary = false;  // read from .glb
+  // Per entry of model.buffers: the canonical path of the external file it was read from, empty for a
+  // data: URI or the GLB chunk. Resolved once here so that nothing decodes a uri a second, different way.
+  std::vector<std::string> buffer_files;
   tinygltf::Model model;
 };
 
 // Throws Error(bad_input) for malformed or unsafe files ("IN: buffers[0].uri: ..."), Error(io) when the
 // file cannot be read. Does not run the animation checks: see validate.h.
 Asset load(const std::string& path, const LoadLimits& limits = {});
+
+// A relative uri as the path tinygltf opens (tinygltf's own decoding: %XX escapes, '+' as a space);
+// a malformed escape becomes '\0', which no file name holds.
+std::string url_decode(const std::string& uri);
 
 // An extras / extensions value as JSON (binary values, which JSON extras cannot hold, become null).
 nlohmann::json to_json(const tinygltf::Value& value);

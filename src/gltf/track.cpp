@@ -21,6 +21,12 @@ const char* to_string(Interpolation i) {
   return "?";
 }
 
+std::optional<Path> parse_path(std::string_view s) {
+  for (Path p : {Path::translation, Path::rotation, Path::scale, Path::weights})
+    if (s == to_string(p)) return p;
+  return std::nullopt;
+}
+
 std::string Track::where() const {
   return "animations[" + std::to_string(animation) + "].channels[" + std::to_string(channel) + "]";
 }

@@ -6,7 +6,9 @@
 // derivatives per second (the spec multiplies them by the key interval when evaluating).
 #pragma once
 
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace pinnbake::gltf {
@@ -16,6 +18,8 @@ enum class Interpolation { step, linear, cubic };
 
 const char* to_string(Path);           // "translation", ...
 const char* to_string(Interpolation);  // "STEP", "LINEAR", "CUBICSPLINE"
+// The inverse of to_string(Path): a glTF target.path, nullopt for any other string.
+std::optional<Path> parse_path(std::string_view);
 
 struct Track {
   int animation = -1;  // index into gltf.animations

@@ -27,8 +27,9 @@ namespace pinnbake::gltf {
 
 namespace {
 
-// Khronos glTF-Validator's unitLengthThresholdVec4: slightly above the largest length error of a
-// unit quaternion quantized to normalized signed bytes. Dimensionless.
+// Khronos glTF-Validator's unitLengthThresholdVec4, applied like it (|sqrt(x²+y²+z²+w²) - 1| on the
+// decoded values): slightly above the largest length error of a unit quaternion quantized to
+// normalized signed bytes. Dimensionless. The writer checks its float32 replacements more tightly.
 constexpr double unit_quaternion_tolerance = 0.00769;
 
 std::string idx(const std::string& array, std::size_t i) { return array + "[" + std::to_string(i) + "]"; }
@@ -303,11 +304,12 @@ std::vector<Finding> validate(const Asset& asset) {
         continue;
       }
       const std::string& path = ch.target_path;
-      const bool trs = path == "translation" || path == "rotation" || path == "scale";
-      if (!trs && path != "weights") {
+      const std::optional<Path> parsed = parse_path(path);
+      if (!parsed) {
         ck.add(cw + ".target.path", "unknown path '" + path + "'");
         continue;
       }
+      const bool trs = *parsed != Path::weights;
       if (auto [it, fresh] = targets.emplace(std::make_pair(ch.target_node, path), ci); !fresh)
         ck.add(cw + ".target", "same node and path as channels[" + std::to_string(it->second) + "]");
       const auto& node = m.nodes[static_cast<std::size_t>(ch.target_node)];
@@ -315,9 +317,8 @@ std::vector<Finding> validate(const Asset& asset) {
       if (trs && !node.matrix.empty())
         ck.add(cw + ".target.node", "node " + std::to_string(ch.target_node) + " has a matrix; " + path +
                                         " cannot animate it");
-      int width = path == "rotation" ? 4 : 3;
-      if (path == "weights") {
-        width = morph_target_count(m, ch.target_node);
+      const int width = path_components(m, *parsed, ch.target_node);
+      if (!trs) {
         if (width <= 0) {
           ck.add(cw + ".target.node",
                  "node " + std::to_string(ch.target_node) + (width < 0 ? " has an unresolved mesh" : " has no morph targets") +

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <system_error>
@@ -24,8 +25,9 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-// The Khronos validator's unit-length threshold for rotation outputs: a replacement quaternion further
-// from unit length than this would make the written file invalid.
+// Largest |length - 1| of a replacement rotation, dimensionless. Deliberately tighter than the Khronos
+// validator's 0.00769 (unitLengthThresholdVec4, see validate.cpp), which exists to admit byte-quantized
+// quaternions: replacements are written as float32, so any larger error is a caller's bug, not rounding.
 constexpr double kUnitQuaternionTolerance = 5e-4;
 // Views start on a multiple of this many bytes (the largest glTF component size).
 constexpr std::size_t kViewAlignment = 4;
@@ -38,27 +40,6 @@ const char* const kUnsupportedExtensions[] = {"KHR_draco_mesh_compression", "EXT
 
 [[noreturn]] void bad(const std::string& file, const std::string& object, const std::string& reason) {
   fail(Exit::bad_input, file + ": " + object + ": " + reason);
-}
-
-int expected_components(const tinygltf::Model& m, const tinygltf::AnimationSampler& s, Path path) {
-  switch (path) {
-    case Path::translation:
-    case Path::scale: return 3;
-    case Path::rotation: return 4;
-    case Path::weights: break;
-  }
-  // Weights: as many per key as the original sampler carries (the target mesh's morph target count).
-  if (s.input < 0 || s.output < 0 || s.input >= static_cast<int>(m.accessors.size()) ||
-      s.output >= static_cast<int>(m.accessors.size()))
-    return -1;
-  const std::size_t keys = m.accessors[s.input].count * (s.interpolation == "CUBICSPLINE" ? 3 : 1);
-  return keys == 0 ? -1 : static_cast<int>(m.accessors[s.output].count / keys);
-}
-
-bool parse_path(const std::string& s, Path& p) {
-  for (Path c : {Path::translation, Path::rotation, Path::scale, Path::weights})
-    if (s == to_string(c)) return p = c, true;
-  return false;
 }
 
 void check_numbers(const std::string& file, const std::string& where, const char* what, const std::vector<double>& v) {
@@ -83,15 +64,16 @@ void check_replacements(const Asset& in, const std::vector<Track>& reps) {
     const auto& ch = anim.channels[t.channel];
     if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
       bad(in.path, where + ".sampler", "unresolved reference");
-    Path path{};
-    if (!parse_path(ch.target_path, path)) bad(in.path, where + ".target.path", "unsupported path '" + ch.target_path + "'");
+    const std::optional<Path> parsed = parse_path(ch.target_path);
+    if (!parsed) bad(in.path, where + ".target.path", "unsupported path '" + ch.target_path + "'");
+    const Path path = *parsed;
     if (path != t.path)
       bad(in.path, where, std::string("replacement is for path ") + to_string(t.path) + ", the channel targets " +
                               ch.target_path);
     if (t.node >= 0 && t.node != ch.target_node)
       bad(in.path, where, "replacement is for node " + std::to_string(t.node) + ", the channel targets node " +
                               std::to_string(ch.target_node));
-    const int comps = expected_components(m, anim.samplers[ch.sampler], path);
+    const int comps = path_components(m, path, ch.target_node);
     if (comps <= 0 || t.components != comps)
       bad(in.path, where, "replacement has " + std::to_string(t.components) + " components per key, the channel needs " +
                               std::to_string(comps));
@@ -351,25 +333,6 @@ std::string percent_encode(const std::string& s) {
   return r;
 }
 
-std::string percent_decode(const std::string& s) {
-  auto digit = [](char c) {
-    if (c >= '0' && c <= '9') return c - '0';
-    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-    return -1;
-  };
-  std::string r;
-  for (std::size_t i = 0; i < s.size(); ++i) {
-    if (s[i] == '%' && i + 2 < s.size() && digit(s[i + 1]) >= 0 && digit(s[i + 2]) >= 0) {
-      r += static_cast<char>(digit(s[i + 1]) << 4 | digit(s[i + 2]));
-      i += 2;
-    } else {
-      r += s[i];
-    }
-  }
-  return r;
-}
-
 std::string base64(const std::vector<unsigned char>& in) {
   static const char* a = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   std::string out;
@@ -488,15 +451,15 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   const fs::path in_dir = in.dir.empty() ? fs::path(".") : fs::path(in.dir);
   const fs::path out_dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
   std::vector<fs::path> inputs{fs::path(in.path)};
-  for (const auto& b : in.model.buffers)
-    if (!b.uri.empty() && !is_data_uri(b.uri)) inputs.push_back(in_dir / percent_decode(b.uri));
+  for (const std::string& f : in.buffer_files)
+    if (!f.empty()) inputs.push_back(f);
   const bool copy_images = !same_file(in_dir.string(), out_dir.string());
   std::vector<std::pair<fs::path, fs::path>> image_copies;  // from, to
   std::set<std::string> image_targets;
   for (std::size_t i = 0; i < in.model.images.size(); ++i) {
     const auto& uri = in.model.images[i].uri;
     if (uri.empty() || is_data_uri(uri)) continue;
-    const fs::path rel = fs::path(percent_decode(uri)).lexically_normal();
+    const fs::path rel = fs::path(url_decode(uri)).lexically_normal();
     inputs.push_back(in_dir / rel);
     if (!copy_images || !image_targets.insert(rel.string()).second) continue;
     std::error_code ec;

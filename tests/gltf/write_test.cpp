@@ -236,13 +236,12 @@ void round_trip(const fs::path& input, Which which) {
       ASSERT_EQ(j["buffers"].size(), 1u);
       const json& b = j["buffers"][0];
       const std::string uri = b.value("uri", "");
-      const std::string want_uri = std::string(form.name) == "out.glb"  ? ""
-                                   : std::string(form.name) == "out.gltf" ? "out.bin"
-                                                                          : uri.substr(0, 5);
-      EXPECT_EQ(uri.substr(0, std::string(form.name) == "embedded.gltf" ? 5 : std::string::npos), want_uri);
-      if (std::string(form.name) == "embedded.gltf") {
-        EXPECT_EQ(uri.substr(0, 5), "data:");
-      }
+      // .glb: no uri (the BIN chunk); .gltf: the sibling file; embedded: a base64 data URI (prefix only).
+      const bool embedded = std::string(form.name) == "embedded.gltf";
+      const std::string want_uri = std::string(form.name) == "out.glb" ? ""
+                                   : embedded                         ? "data:application/octet-stream;base64,"
+                                                                      : "out.bin";
+      EXPECT_EQ(embedded ? uri.substr(0, want_uri.size()) : uri, want_uri);
       // No dead bytes: the buffer is the views plus alignment padding.
       std::size_t sum = 0;
       for (const auto& v : j["bufferViews"]) sum += v["byteLength"].get<std::size_t>();
@@ -629,8 +628,16 @@ TEST(Write, NeverOverwritesItsInput) {
   const Asset in = load((dir / "in.gltf").string());
   const Track r = replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2});
   EXPECT_THROW(write(in, {r}, (dir / "in.gltf").string()), Error);
-  // in.gltf's sibling .bin would be in.bin: the input's buffer.
-  EXPECT_THROW(write(in, {r}, (dir / "sub" / ".." / "in.gltf").string()), Error);
+  // A different output whose sibling .bin is in.bin, the input's buffer: only the .bin guard can refuse it.
+  const fs::path other = dir / "in.GLTF";
+  try {
+    write(in, {r}, other.string());
+    ADD_FAILURE() << "overwrote the input's .bin";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "in.bin").string() + ": refusing to overwrite"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(other));  // case-sensitive file systems only: in.GLTF is a name of its own
   EXPECT_EQ(slurp(dir / "in.gltf"), gltf);
   EXPECT_EQ(slurp(dir / "in.bin"), bin);
 }
@@ -687,7 +694,7 @@ TEST(Write, BufferViewImagesStayInTheBuffer) {
 TEST(Write, ExtensionsAndExtrasTinygltfDropsAreKept) {
   test::Gltf g = one_channel();
   const json ext = {{"EXT_pinnbake_test", {{"k", 1}}}};
-  g.doc["accessors"][0]["extensions"] = ext;  // the time accessor: replaced, so it goes
+  g.doc["accessors"][0]["extensions"] = ext;  // the time accessor: nothing is replaced, so it stays
   g.doc["accessors"][1]["extras"] = {{"x", 2}};
   g.doc["bufferViews"][0]["extensions"] = ext;
   g.doc["animations"][0]["samplers"][0]["extras"] = {{"a", 3}};
