@@ -45,7 +45,7 @@ std::string quote(const std::string& s) {
   return q + "'";
 }
 
-static std::string slurp(const fs::path& p) {
+std::string slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   std::ostringstream ss;
   ss << in.rdbuf();

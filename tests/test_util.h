@@ -12,6 +12,8 @@
 
 namespace pinnbake::test {
 
+// A file's bytes, "" when it cannot be read (a missing output then fails the comparison, not the test run).
+std::string slurp(const std::filesystem::path& p);
 std::filesystem::path testdata(const std::string& name);  // PINNBAKE_TESTDATA_DIR / name
 std::filesystem::path assets_dir();                       // ../shared/assets (may not exist)
 bool have_assets();                                       // false: the test should GTEST_SKIP() with a message
@@ -54,6 +56,9 @@ std::string error_message(F&& f, Exit code) {
   } catch (const Error& e) {
     EXPECT_EQ(static_cast<int>(e.code()), static_cast<int>(code)) << e.what();
     return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a pinnbake::Error: " << e.what();
+    return "";
   }
   ADD_FAILURE() << "no pinnbake::Error thrown";
   return "";

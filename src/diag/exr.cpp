@@ -312,6 +312,14 @@ std::string string_attr(const Imf::Header& h, const std::string& name) {
 }
 
 // Reads whole channels (all rows); the caller checked that they exist.
+// What `diag` reads of a layer: its waterfall total, then its four history terms.
+constexpr std::size_t kSummaryChannels = 5;
+std::vector<std::string> summary_channels(const std::string& layer) {
+  std::vector<std::string> names{layer + ".total"};
+  for (const char* t : kTermNames) names.push_back(layer + kHistorySuffix + "." + t);
+  return names;
+}
+
 std::vector<std::vector<float>> read_channels(Imf::InputFile& file, const std::vector<std::string>& names) {
   const Imath::Box2i dw = file.header().dataWindow();
   const std::size_t w = static_cast<std::size_t>(dw.max.x - dw.min.x + 1);
@@ -399,20 +407,28 @@ ExrSummary read_loss_exr(const std::string& path) {
       if (static_cast<int>(n.times.size()) != width)
         bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
 
-      std::vector<std::string> names{n.layer + ".total"};
-      for (const char* t : kTermNames) names.push_back(n.layer + kHistorySuffix + "." + t);
-      for (const std::string& c : names)
+      for (const std::string& c : summary_channels(n.layer))
         if (!h.channels().findChannel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
-      const auto data = read_channels(file, names);
+      s.nodes.push_back(std::move(n));
+    }
 
+    // One read of every layer's channels: a ZIP block decodes all its channels at once, so a read per
+    // layer would decompress the whole file once per layer (measured: 41 s for 256 nodes).
+    if (s.nodes.empty()) return s;  // OpenEXR refuses a read into an empty frame buffer
+    std::vector<std::string> names;
+    for (const NodeSummary& n : s.nodes)
+      for (const std::string& c : summary_channels(n.layer)) names.push_back(c);
+    const auto data = read_channels(file, names);
+    for (std::size_t i = 0; i < s.nodes.size(); ++i) {
+      NodeSummary& n = s.nodes[i];
+      const std::vector<float>& total = data[kSummaryChannels * i];
       const std::size_t last = static_cast<std::size_t>(n.rows - 1) * static_cast<std::size_t>(width);
-      for (int t = 0; t < 4; ++t) history_term(n.final_loss, t) = data[1 + t][last];
+      for (int t = 0; t < 4; ++t) history_term(n.final_loss, t) = data[kSummaryChannels * i + 1 + t][last];
       int worst = 0;
       for (int x = 1; x < width; ++x)
-        if (data[0][last + x] > data[0][last + worst]) worst = x;
+        if (total[last + x] > total[last + worst]) worst = x;
       n.worst_time = n.times[static_cast<std::size_t>(worst)];
-      n.worst_total = data[0][last + worst];
-      s.nodes.push_back(std::move(n));
+      n.worst_total = total[last + worst];
     }
     return s;
   });

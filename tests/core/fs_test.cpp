@@ -27,13 +27,18 @@ TEST(WriteFileAtomic, ReplacesAndLeavesNoTemporaries) {
 }
 
 TEST(WriteFileAtomic, MissingFolderIsAnIoError) {
-  try {
-    write_file_atomic("/nonexistent-folder/x/a.txt", "x");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::io);
-    EXPECT_NE(std::string(e.what()).find("/nonexistent-folder/x/a.txt"), std::string::npos);
-  }
+  EXPECT_NE(test::error_message([] { write_file_atomic("/nonexistent-folder/x/a.txt", "x"); }, Exit::io)
+                .find("/nonexistent-folder/x/a.txt"),
+            std::string::npos);
+}
+
+TEST(SameFile, SpellingsOfOneFileExistingOrNot) {
+  test::TempDir dir;
+  const std::string a = (dir / "a.txt").string();
+  EXPECT_TRUE(same_file(a, (dir / "sub" / ".." / "a.txt").string()));  // neither exists yet
+  write_file_atomic(a, "x");
+  EXPECT_TRUE(same_file(a, (dir / "." / "a.txt").string()));
+  EXPECT_FALSE(same_file(a, (dir / "b.txt").string()));
 }
 
 }  // namespace pinnbake

@@ -260,13 +260,8 @@ TEST(LossExr, MissingFolderIsIoErrorAndLeavesNothing) {
   TempDir dir;
   const std::string path = (dir / "missing" / "loss.exr").string();
   const fit::FitReport r = make_report(2, 3, 1.0, 0);
-  try {
-    write_loss_exr(path, make_header(), {{"n", 0, &r}});
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::io);
-    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
-  }
+  EXPECT_NE(test::error_message([&] { write_loss_exr(path, make_header(), {{"n", 0, &r}}); }, Exit::io).find(path),
+            std::string::npos);
   EXPECT_FALSE(fs::exists(path));
   EXPECT_TRUE(fs::is_empty(dir.path));
 }
@@ -313,14 +308,9 @@ TEST(LossExr, NoWaterfallsGivesAnEmptyNodeTable) {
 }
 
 void expect_error(const std::string& path, Exit code) {
-  try {
-    read_loss_exr(path);
-    FAIL() << "no error for " << path;
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), code) << e.what();
-    EXPECT_EQ(std::string(e.what()).rfind(path + ": ", 0), 0u) << e.what();
-    EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
-  }
+  const std::string message = test::error_message([&] { read_loss_exr(path); }, code);
+  EXPECT_EQ(message.rfind(path + ": ", 0), 0u) << message;
+  EXPECT_EQ(message.find('\n'), std::string::npos) << message;
 }
 
 TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
@@ -342,13 +332,8 @@ TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
     f.setFrameBuffer(fb);
     f.writePixels(2);
   }
-  try {
-    read_loss_exr(plain);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), Exit::bad_input);
-    EXPECT_EQ(std::string(e.what()), plain + ": not a pinnbake loss diagnostics file");
-  }
+  EXPECT_EQ(test::error_message([&] { read_loss_exr(plain); }, Exit::bad_input),
+            plain + ": not a pinnbake loss diagnostics file");
 
   // Truncated diagnostics files: every prefix is an error, never a crash or garbage.
   const std::string good = (dir / "good.exr").string();

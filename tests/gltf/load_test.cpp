@@ -27,29 +27,6 @@ Gltf simple() {
   return g;
 }
 
-// Runs f, which must throw pinnbake::Error with `code`; returns the message.
-template <typename F>
-std::string error_of(F&& f, Exit code) {
-  try {
-    f();
-  } catch (const Error& e) {
-    EXPECT_EQ(e.code(), code) << e.what();
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a pinnbake::Error: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "no error thrown";
-  return {};
-}
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 TEST(Load, EmbeddedExternalAndGlbCarryTheSameBytes) {
   test::TempDir dir;
   const Gltf g = simple();
@@ -125,7 +102,7 @@ TEST(Load, RefusesUrisOutsideTheAssetFolder) {
     SCOPED_TRACE(uri);
     nlohmann::json d = simple().with_buffer(uri);
     test::write_bytes(dir / "a.gltf", d.dump());
-    const std::string msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    const std::string msg = test::error_message([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
     EXPECT_NE(msg.find((dir / "a.gltf").string() + ": buffers[0].uri: refers outside the asset folder: " + uri),
               std::string::npos)
         << msg;
@@ -135,7 +112,7 @@ TEST(Load, RefusesUrisOutsideTheAssetFolder) {
     nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
     d["images"] = {{{"uri", std::string(uri)}}};
     test::write_bytes(dir / "a.gltf", d.dump());
-    const std::string msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    const std::string msg = test::error_message([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
     EXPECT_NE(msg.find(std::string("images[0].uri: refers outside the asset folder: ") + uri), std::string::npos) << msg;
   }
 }
@@ -146,7 +123,7 @@ TEST(Load, RefusesASymlinkThatLeavesTheFolder) {
   test::write_bytes(root / "x.bin", simple().bin);
   fs::create_symlink(root / "x.bin", root / "asset/link.bin");
   test::write_bytes(root / "asset/a.gltf", simple().with_buffer("link.bin").dump());
-  const std::string msg = error_of([&] { load((root / "asset/a.gltf").string()); }, Exit::bad_input);
+  const std::string msg = test::error_message([&] { load((root / "asset/a.gltf").string()); }, Exit::bad_input);
   EXPECT_NE(msg.find("buffers[0].uri: refers outside the asset folder: link.bin"), std::string::npos) << msg;
 }
 
@@ -160,11 +137,11 @@ TEST(Load, SubfolderAndDotSegmentsInsideTheFolderAreFine) {
 
 TEST(Load, MissingFilesAreIoErrors) {
   test::TempDir dir;
-  std::string msg = error_of([&] { load((dir / "nope.gltf").string()); }, Exit::io);
+  std::string msg = test::error_message([&] { load((dir / "nope.gltf").string()); }, Exit::io);
   EXPECT_NE(msg.find((dir / "nope.gltf").string() + ": cannot open"), std::string::npos) << msg;
-  error_of([&] { load(dir.path.string()); }, Exit::io);  // a folder
+  test::error_message([&] { load(dir.path.string()); }, Exit::io);  // a folder
   test::write_bytes(dir / "a.gltf", simple().with_buffer("gone.bin").dump());
-  msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::io);
+  msg = test::error_message([&] { load((dir / "a.gltf").string()); }, Exit::io);
   EXPECT_NE(msg.find("buffers[0].uri: cannot open gone.bin"), std::string::npos) << msg;
 }
 
@@ -174,7 +151,7 @@ TEST(Load, EveryTruncationOfAGlbIsABadInputError) {
   for (std::size_t n = 0; n < glb.size(); ++n) {
     SCOPED_TRACE(n);
     test::write_bytes(dir / "t.glb", glb.substr(0, n));
-    error_of([&] { load((dir / "t.glb").string()); }, Exit::bad_input);
+    test::error_message([&] { load((dir / "t.glb").string()); }, Exit::bad_input);
   }
 }
 
@@ -186,11 +163,11 @@ TEST(Load, GarbageIsABadInputError) {
   for (const std::string& bytes : inputs) {
     SCOPED_TRACE(bytes);
     test::write_bytes(dir / "g.gltf", bytes);
-    const std::string msg = error_of([&] { load((dir / "g.gltf").string()); }, Exit::bad_input);
+    const std::string msg = test::error_message([&] { load((dir / "g.gltf").string()); }, Exit::bad_input);
     EXPECT_EQ(msg.rfind((dir / "g.gltf").string() + ": ", 0), 0u) << msg;
   }
   test::write_bytes(dir / "g.glb", "{\"asset\":{\"version\":\"2.0\"}}");
-  error_of([&] { load((dir / "g.glb").string()); }, Exit::bad_input);
+  test::error_message([&] { load((dir / "g.glb").string()); }, Exit::bad_input);
 }
 
 TEST(Load, EnforcesTheFileSizeLimitOnEveryRead) {
@@ -202,11 +179,11 @@ TEST(Load, EnforcesTheFileSizeLimitOnEveryRead) {
   const auto json_bytes = fs::file_size(dir / "a.gltf");
   LoadLimits limits;
   limits.max_file_bytes = json_bytes - 1;
-  error_of([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  test::error_message([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
   // The .gltf fits, the .bin does not.
   limits.max_file_bytes = json_bytes;
   ASSERT_LT(limits.max_file_bytes, g.bin.size());
-  const std::string msg = error_of([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  const std::string msg = test::error_message([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
   EXPECT_NE(msg.find("exceeds the limit"), std::string::npos) << msg;
 }
 
@@ -215,7 +192,7 @@ TEST(Load, EnforcesTheElementLimit) {
   simple().write_embedded(dir / "a.gltf");
   LoadLimits limits;
   limits.max_elements = 2;  // the animation accessors have 3 elements
-  const std::string msg = error_of([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  const std::string msg = test::error_message([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
   EXPECT_NE(msg.find("accessors[0].count: 3 exceeds the limit of 2"), std::string::npos) << msg;
 }
 
@@ -256,7 +233,7 @@ TEST(Load, StructuralAnimationErrorsNameTheObject) {
     nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
     c.edit(d);
     test::write_bytes(dir / "a.gltf", d.dump());
-    const std::string msg = error_of([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    const std::string msg = test::error_message([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
     EXPECT_EQ(msg.rfind((dir / "a.gltf").string() + ": " + c.expected, 0), 0u) << msg;
   }
 }
@@ -274,7 +251,7 @@ TEST(Load, EveryRealAssetLoads) {
     EXPECT_EQ(a.binary, ext == ".glb");
     // Image URIs come back exactly as written (compared with the JSON, read independently).
     if (ext == ".gltf") {
-      const auto j = nlohmann::json::parse(slurp(e.path()));
+      const auto j = nlohmann::json::parse(test::slurp(e.path()));
       ASSERT_EQ(a.model.images.size(), j.value("images", nlohmann::json::array()).size());
       for (std::size_t i = 0; i < a.model.images.size(); ++i)
         EXPECT_EQ(a.model.images[i].uri, j["images"][i].value("uri", ""));

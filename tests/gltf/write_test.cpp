@@ -34,13 +34,6 @@ constexpr double kResampleFps = 60.0;
 // Padding the writer may put before a view (keeping its 4-byte phase) and after the last one.
 constexpr std::size_t kMaxPadPerView = 3;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 std::uint32_t u32(const std::string& s, std::size_t at) {
   std::uint32_t v = 0;
   for (int i = 3; i >= 0; --i) v = v << 8 | static_cast<unsigned char>(s[at + i]);
@@ -49,7 +42,7 @@ std::uint32_t u32(const std::string& s, std::size_t at) {
 
 // The JSON of a .gltf or of a .glb's first chunk, read without the code under test.
 json json_of(const fs::path& p) {
-  const std::string bytes = slurp(p);
+  const std::string bytes = test::slurp(p);
   if (bytes.size() >= 20 && bytes.compare(0, 4, "glTF") == 0) return json::parse(bytes.substr(20, u32(bytes, 12)));
   return json::parse(bytes);
 }
@@ -210,7 +203,7 @@ void round_trip(const fs::path& input, Which which) {
   const json in_json = json_of(input);
   const Unreferenced in_unref = unreferenced(in_json);
   const test::ValidatorReport& in_report = input_report(input);
-  const std::string in_bytes = slurp(input);
+  const std::string in_bytes = test::slurp(input);
 
   struct Form {
     const char* name;
@@ -223,7 +216,7 @@ void round_trip(const fs::path& input, Which which) {
     const std::vector<std::string> written = write(in, reps, out.string(), form.options);
     ASSERT_FALSE(written.empty());
     EXPECT_EQ(written[0], out.string());
-    EXPECT_EQ(slurp(input), in_bytes) << "the input changed";
+    EXPECT_EQ(test::slurp(input), in_bytes) << "the input changed";
 
     const bool external_bin = std::string(form.name) == "out.gltf";
     EXPECT_EQ(fs::exists(dir / "out.bin"), external_bin && !in.model.buffers.empty());
@@ -424,7 +417,7 @@ TEST(Write, GlbHoldsExactlyTheNewDataAndNothingOld) {
       write(in, {replacement(0, 0, {0.0, 0.5, 1.5, 2.0}, {1, 2, 3, -1, -2, -3, 0.25, 0.5, 0.75, 7, 8, 9})},
             (dir / "out.glb").string());
   EXPECT_EQ(written, std::vector<std::string>{(dir / "out.glb").string()});
-  const std::string glb = slurp(dir / "out.glb");
+  const std::string glb = test::slurp(dir / "out.glb");
   ASSERT_GE(glb.size(), 20u);
   EXPECT_EQ(glb.substr(0, 4), "glTF");
   EXPECT_EQ(u32(glb, 4), 2u);
@@ -463,7 +456,7 @@ TEST(Write, SeparateBinIsNamedAfterTheOutputStem) {
   const auto written = write(in, {replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2})}, (dir / "my scene.gltf").string());
   ASSERT_EQ(written.size(), 2u);
   EXPECT_EQ(written[1], (dir / "my scene.bin").string());
-  EXPECT_EQ(slurp(dir / "my scene.bin"), floats({0, 1}) + floats({1, 1, 1, 2, 2, 2}));
+  EXPECT_EQ(test::slurp(dir / "my scene.bin"), floats({0, 1}) + floats({1, 1, 1, 2, 2, 2}));
   EXPECT_EQ(json_of(dir / "my scene.gltf")["buffers"][0]["uri"], "my%20scene.bin");
   EXPECT_EQ(extract_tracks(load((dir / "my scene.gltf").string()))[0].values, (std::vector<double>{1, 1, 1, 2, 2, 2}));
 }
@@ -553,7 +546,7 @@ TEST(Write, NonFiniteReplacementWritesNothingAndKeepsTheExistingOutput) {
     test::TempDir dir;
     write(in, {good}, (dir / name).string());
     std::map<std::string, std::string> before;
-    for (const auto& e : fs::directory_iterator(dir.path)) before[e.path().filename().string()] = slurp(e.path());
+    for (const auto& e : fs::directory_iterator(dir.path)) before[e.path().filename().string()] = test::slurp(e.path());
     for (double bad : {std::nan(""), std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
                        1e39 /* finite, but inf in float32 */}) {
       for (int where = 0; where < 2; ++where) {
@@ -567,7 +560,7 @@ TEST(Write, NonFiniteReplacementWritesNothingAndKeepsTheExistingOutput) {
           EXPECT_NE(std::string(e.what()).find("animations[0].channels[0]"), std::string::npos) << e.what();
         }
         std::map<std::string, std::string> after;
-        for (const auto& e : fs::directory_iterator(dir.path)) after[e.path().filename().string()] = slurp(e.path());
+        for (const auto& e : fs::directory_iterator(dir.path)) after[e.path().filename().string()] = test::slurp(e.path());
         EXPECT_TRUE(after == before) << "the folder changed";
       }
     }
@@ -624,7 +617,7 @@ TEST(Write, BadReplacementsAreRejectedBeforeAnythingIsWritten) {
 TEST(Write, NeverOverwritesItsInput) {
   test::TempDir dir;
   one_channel().write_external(dir / "in.gltf", "in.bin");
-  const std::string gltf = slurp(dir / "in.gltf"), bin = slurp(dir / "in.bin");
+  const std::string gltf = test::slurp(dir / "in.gltf"), bin = test::slurp(dir / "in.bin");
   const Asset in = load((dir / "in.gltf").string());
   const Track r = replacement(0, 0, {0, 1}, {1, 1, 1, 2, 2, 2});
   EXPECT_THROW(write(in, {r}, (dir / "in.gltf").string()), Error);
@@ -638,13 +631,13 @@ TEST(Write, NeverOverwritesItsInput) {
         << e.what();
   }
   EXPECT_FALSE(fs::exists(other));  // case-sensitive file systems only: in.GLTF is a name of its own
-  EXPECT_EQ(slurp(dir / "in.gltf"), gltf);
-  EXPECT_EQ(slurp(dir / "in.bin"), bin);
+  EXPECT_EQ(test::slurp(dir / "in.gltf"), gltf);
+  EXPECT_EQ(test::slurp(dir / "in.bin"), bin);
 }
 
 TEST(Write, ExternalImagesAreCopiedBesideTheOutput) {
   const Asset in = load(test::testdata("passthrough.gltf").string());
-  const std::string png = slurp(test::testdata("checker.png"));
+  const std::string png = test::slurp(test::testdata("checker.png"));
   ASSERT_FALSE(png.empty());
   const Track r = resample(extract_tracks(in)[0]);
   for (const char* name : {"a.gltf", "a.glb"}) {
@@ -654,7 +647,7 @@ TEST(Write, ExternalImagesAreCopiedBesideTheOutput) {
     fs::create_directories(out.parent_path());
     const auto written = write(in, {r}, out.string());
     EXPECT_NE(std::find(written.begin(), written.end(), (out.parent_path() / "checker.png").string()), written.end());
-    EXPECT_EQ(slurp(out.parent_path() / "checker.png"), png);
+    EXPECT_EQ(test::slurp(out.parent_path() / "checker.png"), png);
     const json j = json_of(out);
     ASSERT_EQ(j["images"].size(), 1u);
     EXPECT_EQ(j["images"][0]["uri"], "checker.png");

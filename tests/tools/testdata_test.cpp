@@ -16,13 +16,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // The files the generator owns: everything in testdata/ except the hand-written README.
 std::set<std::string> generated_files(const fs::path& dir) {
   std::set<std::string> names;
