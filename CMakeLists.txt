@@ -13,6 +13,13 @@ option(PINNBAKE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
 
+# Rebuilds in several trees (worktrees, the sanitizer tree in CI) reuse objects through ccache when the
+# machine has it; nothing depends on it.
+find_program(PINNBAKE_CCACHE ccache)
+if(PINNBAKE_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${PINNBAKE_CCACHE})
+endif()
+
 find_package(TinyGLTF CONFIG REQUIRED)
 find_package(Eigen3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
