@@ -15,7 +15,7 @@
 #include <limits>
 #include <vector>
 
-#include "fit/train.h"
+#include "fit/spring_fit.h"
 
 namespace {
 
@@ -93,7 +93,7 @@ void ToAccuracy(benchmark::State& state) {
       return true;
     });
     const double total = cpu_seconds() - t0;
-    benchmark::DoNotOptimize(f.report.final_loss.total);
+    benchmark::DoNotOptimize(f.report.final_loss.get("total"));
     ++runs;
     fit_s += total - obs;
     observer_s += obs;

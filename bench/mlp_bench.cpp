@@ -36,8 +36,9 @@ struct SpringEpoch {
   nn::Mlp net{nn::MlpShape{1, 16, 5, 3}};
   fit::Ansatz ansatz;
   physics::Spring model{physics::SpringConstants{}};
-  fit::Ansatz::Table tab;
-  Eigen::MatrixXd in, f, df;
+  fit::Ansatz::Tabulated tab;
+  Eigen::MatrixXd in, f;
+  physics::Streams fs, df;
   nn::Workspace ws;
   int n;
 
@@ -54,7 +55,7 @@ struct SpringEpoch {
     c.residual_scale = std::max(1.0, c.omega2);
     model = physics::Spring(c);
     const Eigen::VectorXd tau = Eigen::VectorXd::LinSpaced(n, 0.0, 1.0);
-    tab = ansatz.table(tau);
+    tab = ansatz.tabulate(tau);
     in = fit::net_input(tau);
   }
 
@@ -70,12 +71,14 @@ struct SpringEpoch {
     net.forward(x, in, 2, ws);
     fit::to_tau_derivatives(ws.out, n, 2);
     fit::Ansatz::wrap(tab, ws.out, 2, &f);
-    df.setZero(3, 3 * n);
-    const physics::Terms t = model.evaluate(f, n, nullptr, 1e-3, 0, &df, nullptr);
-    fit::Ansatz::adjoint(tab, df, 2, &ws.d_out);
+    fs.data = f;
+    fs.n = n;
+    df.zero_like(fs);
+    const physics::Evaluation t = model.evaluate(fs, nullptr, {1e-3, 0}, &df, nullptr);
+    fit::Ansatz::adjoint(tab, df.data, 2, &ws.d_out);
     fit::to_tau_derivatives(ws.d_out, n, 2);
     net.backward(x, ws, grad);
-    return 1e-3 * t.momentum;
+    return 1e-3 * t.terms[0];
   }
 };
 

@@ -32,19 +32,21 @@ int run_inspect(const std::string& input, bool json) {
 
 nlohmann::json diag_json(const diag::ExrSummary& s) {
   nlohmann::json nodes = nlohmann::json::array();
-  for (const diag::NodeSummary& n : s.nodes)
+  for (const diag::NodeSummary& n : s.nodes) {
+    nlohmann::json loss = nlohmann::json::object();
+    for (std::size_t i = 0; i < n.final_loss.names.size(); ++i) loss[n.final_loss.names[i]] = n.final_loss.values[i];
     nodes.push_back({{"layer", n.layer},
                      {"name", n.name},
                      {"node", n.node},
                      {"rows", n.rows},
                      {"columns", n.columns},
-                     {"final_loss",
-                      {{"momentum", n.final_loss.momentum}, {"energy", n.final_loss.energy}, {"keys", n.final_loss.keys}, {"total", n.final_loss.total}}},
+                     {"final_loss", loss},
                      {"worst_time", n.worst_time},
                      {"worst_total", n.worst_total},
                      {"iterations", n.iterations.empty() ? 0 : n.iterations.back()},
                      {"params", n.params},
                      {"counts", n.counts}});
+  }
   return {{"version", s.header.version}, {"model", s.header.model}, {"mode", s.header.mode},
           {"seed", s.header.seed},       {"input", s.header.input},  {"width", s.width},
           {"height", s.height},          {"clamped", s.clamped},     {"nodes", nodes}};
@@ -59,11 +61,18 @@ int run_diag(const std::string& file, bool json) {
   std::printf("%s: pinnbake %s, %s %s, seed %llu, input %s, %d nodes\n", file.c_str(), s.header.version.c_str(),
               s.header.model.c_str(), s.header.mode.c_str(), s.header.seed, s.header.input.c_str(),
               static_cast<int>(s.nodes.size()));
-  std::printf("  %-20s %5s %-20s %11s %11s %11s %11s %9s\n", "layer", "node", "name", "momentum", "energy", "keys",
-              "total", "worst t");
-  for (const diag::NodeSummary& n : s.nodes)
-    std::printf("  %-20.20s %5d %-20.20s %11.4g %11.4g %11.4g %11.4g %9.4g\n", n.layer.c_str(), n.node, n.name.c_str(),
-                n.final_loss.momentum, n.final_loss.energy, n.final_loss.keys, n.final_loss.total, n.worst_time);
+  std::printf("  %-20s %5s %-20s %11s %9s  %s\n", "layer", "node", "name", "total", "worst t", "final loss terms");
+  for (const diag::NodeSummary& n : s.nodes) {
+    std::string terms;
+    char buf[96];
+    for (std::size_t i = 0; i < n.final_loss.names.size(); ++i)
+      if (n.final_loss.names[i] != "total") {
+        std::snprintf(buf, sizeof buf, "%s%s=%.4g", terms.empty() ? "" : " ", n.final_loss.names[i].c_str(), n.final_loss.values[i]);
+        terms += buf;
+      }
+    std::printf("  %-20.20s %5d %-20.20s %11.4g %9.4g  %s\n", n.layer.c_str(), n.node, n.name.c_str(),
+                n.final_loss.get("total"), n.worst_time, terms.c_str());
+  }
   if (s.clamped) std::printf("  %d values were non-finite or out of float range and were clamped\n", s.clamped);
   return 0;
 }

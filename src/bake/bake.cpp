@@ -77,13 +77,18 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   }
   d.original = points(orig);
   d.keys = points(original.values);
-  char sub[256];
-  if (n.fit.fitted_spring())
-    std::snprintf(sub, sizeof sub, "spring %s  omega=%.4g rad/s  max key miss %.3g", fit::to_string(n.fit.settings.fit.keys),
-                  n.fit.report.omega, n.max_key_miss);
-  else
-    std::snprintf(sub, sizeof sub, "%s  max key miss %.3g", to_string(n.fit.method), n.max_key_miss);
-  d.subtitle = sub;
+  std::string sub = to_string(n.fit.method);
+  char buf[128];
+  if (n.fit.fitted()) {
+    sub += std::string(" ") + fit::to_string(n.fit.settings.fit.keys);
+    for (const fit::Parameter& p : n.fit.report.parameters)
+      if (p.learned && p.value.size() == 1) {
+        std::snprintf(buf, sizeof buf, "  %s=%.4g %s", p.symbol.c_str(), p.value[0], p.unit.c_str());
+        sub += buf;
+      }
+  }
+  std::snprintf(buf, sizeof buf, "  max key miss %.3g", n.max_key_miss);
+  d.subtitle = sub + buf;
   write_file_atomic(path, diag::plot_svg(d));
 }
 
@@ -115,17 +120,16 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     const int node = tracks[static_cast<size_t>(i)].node;
     if (!per_node.count(node)) per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings));
   }
+  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node);
 
-  std::vector<TrackFit> fits(selected.size());
+  std::vector<UnitFit> fits(units.size());
   std::mutex progress_mutex;
   int done = 0;
-  parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(selected.size()), [&](int i) {
-    const int t = selected[static_cast<size_t>(i)];
-    const gltf::Track& track = tracks[static_cast<size_t>(t)];
-    fits[static_cast<size_t>(i)] = fit_track(asset, track, t, per_node.at(track.node));
+  parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(units.size()), [&](int i) {
+    fits[static_cast<size_t>(i)] = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
-      progress(++done, static_cast<int>(selected.size()), input);
+      progress(++done, static_cast<int>(units.size()), input);
     }
   });
 
@@ -138,38 +142,55 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   };
 
   std::vector<gltf::Track> replacements;
-  std::vector<int> written_index(fits.size(), -1);  // into replacements
+  std::vector<int> written_index(fits.size(), -1);  // first output's index into replacements
   for (size_t i = 0; i < fits.size(); ++i) {
-    TrackFit& f = fits[i];
-    const gltf::Track& original = tracks[static_cast<size_t>(f.track)];
+    UnitFit& f = fits[i];
+    const gltf::Track& first = tracks[static_cast<size_t>(f.outputs.front().track)];
     NodeResult n;
-    n.name = asset.model.nodes[static_cast<size_t>(original.node)].name;
-    n.node = original.node;
-    n.animation = original.animation;
-    n.channel = original.channel;
-    n.path = original.path;
-    n.keys = original.key_count();
-    n.interpolation = gltf::to_string(original.interpolation);
+    n.name = asset.model.nodes[static_cast<size_t>(first.node)].name;
+    n.node = first.node;
+    n.animation = first.animation;
+    n.channel = first.channel;
+    n.path = first.path;
+    n.interpolation = gltf::to_string(first.interpolation);
     for (const std::string& w : f.warnings) diagnostics.warn(w);
-    if (f.model) {
-      Sampled s = sample_track(original, *f.model, f.settings, f.method == Method::resample);
-      if (!s.finite) {
+    // Every output is sampled before any is kept: a unit falls back as a whole.
+    std::vector<Sampled> sampled;
+    for (const UnitOutput& o : f.outputs) {
+      if (!o.model) break;
+      sampled.push_back(sample_track(tracks[static_cast<size_t>(o.track)], *o.model, f.settings, f.method == Method::resample));
+      if (!sampled.back().finite) {
         f.fell_back = true;
         f.message = "the fitted curve is not finite: original curve kept";
-        f.model.reset();
-      } else {
-        measure_keys(original, s.track, &n);
-        n.samples = s.track.key_count();
-        n.interpolation = gltf::to_string(s.track.interpolation);
-        n.max_deviation = s.max_deviation;
-        written_index[i] = static_cast<int>(replacements.size());
-        replacements.push_back(std::move(s.track));
+        break;
       }
+    }
+    if (f.fell_back || sampled.size() != f.outputs.size()) {
+      f.fell_back = true;
+      for (UnitOutput& o : f.outputs) o.model.reset();
+    }
+    for (size_t k = 0; k < f.outputs.size(); ++k) {
+      const gltf::Track& original = tracks[static_cast<size_t>(f.outputs[k].track)];
+      n.keys += original.key_count();
+      if (f.fell_back) {
+        n.samples += original.key_count();
+        continue;
+      }
+      NodeResult m;
+      measure_keys(original, sampled[k].track, &m);
+      n.max_key_miss = std::max(n.max_key_miss, m.max_key_miss);
+      n.rms_key_miss = std::max(n.rms_key_miss, m.rms_key_miss);
+      n.samples += sampled[k].track.key_count();
+      n.max_deviation = std::max(n.max_deviation, sampled[k].max_deviation);
+      if (k == 0) {
+        n.interpolation = gltf::to_string(sampled[k].track.interpolation);
+        written_index[i] = static_cast<int>(replacements.size());
+      }
+      replacements.push_back(std::move(sampled[k].track));
     }
     if (f.fell_back) {
       n.status = NodeStatus::fell_back;
-      n.samples = original.key_count();
-      diagnostics.warn(asset.path + ": " + original.where() + ": " + node_label(asset, original.node) + ": " + f.message);
+      diagnostics.warn(asset.path + ": " + first.where() + ": " + node_label(asset, first.node) + ": " + f.message);
     } else if (n.max_key_miss > f.settings.key_tolerance) {
       n.status = NodeStatus::missed_keys;
     }
@@ -193,21 +214,23 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   if (!options.no_diagnostics) {
     std::vector<diag::NodeDiagnostics> nd;
     std::vector<size_t> owner;
-    std::string mode;
+    std::string mode, models;
     std::uint64_t seed = 0;
     for (size_t i = 0; i < result.nodes.size(); ++i) {
       const NodeResult& n = result.nodes[i];
-      if (n.fit.method != Method::spring || n.fit.report.waterfall.rows() == 0) continue;
+      if (!is_physics(n.fit.method) || n.fit.report.waterfall.rows() == 0) continue;
       nd.push_back({label(n), n.node, &n.fit.report});
       owner.push_back(i);
       if (mode.empty()) {
         mode = fit::to_string(n.fit.settings.fit.keys);
         seed = n.fit.settings.fit.seed;
       }
+      const std::string model = to_string(n.fit.method);
+      if (("," + models + ",").find("," + model + ",") == std::string::npos) models += (models.empty() ? "" : ",") + model;
     }
     if (!nd.empty()) {
       result.diagnostics = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
-      diag::ExrHeader h{PINNBAKE_VERSION, "spring", mode, seed, fs::path(input).filename().string()};
+      diag::ExrHeader h{PINNBAKE_VERSION, models, mode, seed, fs::path(input).filename().string()};
       const std::vector<std::string> layers = diag::write_loss_exr(result.diagnostics, h, nd);
       for (size_t k = 0; k < owner.size(); ++k) result.nodes[owner[k]].layer = layers[k];
     }
@@ -229,7 +252,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     for (size_t k = 0; k < plotted.size(); ++k) {
       NodeResult& n = result.nodes[plotted[k]];
       n.plot = (fs::path(options.plots) / (stem + "." + names[k] + ".svg")).string();
-      write_plot(n.plot, n, tracks[static_cast<size_t>(n.fit.track)],
+      write_plot(n.plot, n, tracks[static_cast<size_t>(n.fit.outputs.front().track)],
                  replacements[static_cast<size_t>(written_index[plotted[k]])]);
     }
   }

@@ -18,16 +18,17 @@
 
 namespace pinnbake::bake {
 
+// One fit unit's result (a node's track; a chain reports on its top node).
 struct NodeResult {
-  TrackFit fit;
+  UnitFit fit;
   std::string name;  // node name
   int node = -1, animation = -1, channel = -1;
   gltf::Path path = gltf::Path::translation;
   std::string interpolation;  // written interpolation
   NodeStatus status = NodeStatus::ok;
-  int keys = 0;
-  int samples = 0;
-  double max_key_miss = 0, rms_key_miss = 0;  // scene units, measured on the written (float32) curve
+  int keys = 0;     // over the unit's tracks
+  int samples = 0;  // written, over the unit's tracks
+  double max_key_miss = 0, rms_key_miss = 0;  // scene units, on the written (float32) curves; worst track
   double max_deviation = 0;                   // cubic output: written curve vs the model
   std::string layer;                          // EXR layer, "" when none
   std::string plot;                           // SVG path, "" when none

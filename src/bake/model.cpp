@@ -4,7 +4,7 @@
 
 #include "bake/problem.h"
 #include "core/error.h"
-#include "fit/train.h"
+#include "fit/spring_fit.h"
 #include "gltf/evaluate.h"
 
 namespace pinnbake::bake {
@@ -73,34 +73,52 @@ std::shared_ptr<const TrackModel> original_curve(const gltf::Track& track) {
   return std::make_shared<OriginalCurve>(track);
 }
 
-TrackFit fit_track(const gltf::Asset& asset, const gltf::Track& track, int track_index, NodeSettings settings) {
-  TrackFit out;
-  out.track = track_index;
-  // The spring models a translation; other paths are resampled whatever the method says.
-  const bool spring = settings.method == Method::spring && track.path == gltf::Path::translation;
-  if (settings.method == Method::spring && !spring)
-    out.warnings.push_back(asset.path + ": " + track.where() + ": the spring models translation only; " +
-                           gltf::to_string(track.path) + " is resampled");
-  if (!spring) {
-    out.method = Method::resample;
-    out.model = original_curve(track);
-    out.settings = std::move(settings);
-    return out;
-  }
-  out.method = Method::spring;
+FitUnit track_unit(const gltf::Track& track, int track_index, NodeSettings settings) {
+  FitUnit u;
+  u.method = settings.method;
+  u.tracks = {track_index};
+  u.nodes = {track.node};
+  u.settings = std::move(settings);
+  return u;
+}
+
+namespace {
+
+UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, UnitFit out) {
   Diagnostics d;
-  const fit::Problem problem = make_problem(asset, track, settings, d);
+  const fit::Problem problem = make_problem(asset, track, out.settings, d);
   out.warnings = std::move(d.warnings);
-  fit::Fit f = fit::fit_spring(problem, settings.fit);
+  fit::Fit f = fit::fit_spring(problem, out.settings.fit);
   out.report = std::move(f.report);
-  out.settings = std::move(settings);
   if (out.report.status == fit::FitStatus::diverged || !f.curve) {
     out.fell_back = true;
     out.message = "fit failed (" + out.report.message + "): original curve kept";
     return out;
   }
   if (out.report.status == fit::FitStatus::dense_keys) out.message = out.report.message;
-  out.model = std::make_shared<SpringCurve>(std::move(f.curve));
+  out.outputs[0].model = std::make_shared<SpringCurve>(std::move(f.curve));
+  return out;
+}
+
+}  // namespace
+
+UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, const FitUnit& unit) {
+  UnitFit out;
+  out.unit = unit;
+  out.settings = unit.settings;
+  for (int t : unit.tracks) out.outputs.push_back({t, nullptr});
+  const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
+  // The spring models a translation; other paths are resampled whatever the method says.
+  const bool spring = unit.method == Method::spring && track.path == gltf::Path::translation;
+  if (unit.method == Method::spring && !spring)
+    out.warnings.push_back(asset.path + ": " + track.where() + ": the spring models translation only; " +
+                           gltf::to_string(track.path) + " is resampled");
+  if (spring) {
+    out.method = Method::spring;
+    return fit_spring_unit(asset, track, std::move(out));
+  }
+  out.method = Method::resample;
+  for (UnitOutput& o : out.outputs) o.model = original_curve(tracks[static_cast<size_t>(o.track)]);
   return out;
 }
 

@@ -5,7 +5,7 @@
 #include <sstream>
 
 #include "core/error.h"
-#include "fit/train.h"
+#include "fit/spring_fit.h"
 
 namespace pinnbake::bake {
 

@@ -21,6 +21,8 @@
 namespace pinnbake::bake {
 
 enum class Method { spring, resample };
+// True for the physics models (trained networks), false for the original curve resampled.
+inline bool is_physics(Method m) { return m != Method::resample; }
 enum class OutputMode { linear, cubic };
 enum class VelocityKeys { auto_, on, off };
 const char* to_string(Method);

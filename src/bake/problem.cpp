@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "bake/select.h"
+#include "gltf/scene.h"
 
 namespace pinnbake::bake {
 
@@ -12,46 +13,7 @@ namespace {
 // Tangents that differ by more than this (relative to their size) are a deliberate kink.
 constexpr double kTangentMismatch = 1e-6;
 
-std::vector<int> parents(const tinygltf::Model& model) {
-  std::vector<int> p(model.nodes.size(), -1);
-  for (size_t i = 0; i < model.nodes.size(); ++i)
-    for (int c : model.nodes[i].children)
-      if (c >= 0 && static_cast<size_t>(c) < p.size()) p[static_cast<size_t>(c)] = static_cast<int>(i);
-  return p;
-}
-
-Eigen::Matrix4d local_matrix(const tinygltf::Node& n) {
-  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-  if (n.matrix.size() == 16) {
-    for (int c = 0; c < 4; ++c)
-      for (int r = 0; r < 4; ++r) m(r, c) = n.matrix[static_cast<size_t>(4 * c + r)];  // column-major
-    return m;
-  }
-  Eigen::Affine3d a = Eigen::Affine3d::Identity();
-  if (n.translation.size() == 3) a.translate(Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]));
-  if (n.rotation.size() == 4)
-    a.rotate(Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2]).normalized());
-  if (n.scale.size() == 3) a.scale(Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]));
-  return a.matrix();
-}
-
-int find_node(const tinygltf::Model& model, const std::string& name) {
-  for (size_t i = 0; i < model.nodes.size(); ++i)
-    if (model.nodes[i].name == name) return static_cast<int>(i);
-  return -1;
-}
-
 }  // namespace
-
-Eigen::Matrix4d rest_world_matrix(const tinygltf::Model& model, int node) {
-  const std::vector<int> p = parents(model);
-  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-  // Bounded walk: a malformed file with a cycle in children must not hang the bake.
-  size_t steps = 0;
-  for (int n = node; n >= 0 && steps <= p.size(); n = p[static_cast<size_t>(n)], ++steps)
-    m = local_matrix(model.nodes[static_cast<size_t>(n)]) * m;
-  return m;
-}
 
 bool uses_velocity_keys(const gltf::Track& track, const NodeSettings& settings) {
   if (track.interpolation != gltf::Interpolation::cubic) return false;
@@ -61,15 +23,15 @@ bool uses_velocity_keys(const gltf::Track& track, const NodeSettings& settings) 
 fit::Problem make_problem(const gltf::Asset& asset, const gltf::Track& track, NodeSettings& settings,
                           Diagnostics& diagnostics) {
   if (!settings.anchor_node.empty()) {
-    const int a = find_node(asset.model, settings.anchor_node);
+    const int a = gltf::find_node(asset.model, settings.anchor_node);
     if (a < 0)
       fail(Exit::bad_input, asset.path + ": " + node_label(asset, track.node) + ": anchor node '" +
                                 settings.anchor_node + "' does not exist");
-    const std::vector<int> p = parents(asset.model);
+    const std::vector<int> p = gltf::parents(asset.model);
     const int parent = p[static_cast<size_t>(track.node)];
     Eigen::Matrix4d to_parent = Eigen::Matrix4d::Identity();
-    if (parent >= 0) to_parent = rest_world_matrix(asset.model, parent).inverse();
-    const Eigen::Vector4d w = to_parent * rest_world_matrix(asset.model, a).col(3);
+    if (parent >= 0) to_parent = gltf::rest_world_matrix(asset.model, parent).inverse();
+    const Eigen::Vector4d w = to_parent * gltf::rest_world_matrix(asset.model, a).col(3);
     settings.fit.anchor = {w[0] / w[3], w[1] / w[3], w[2] / w[3]};
   }
   const bool velocities = uses_velocity_keys(track, settings);

@@ -20,7 +20,4 @@ fit::Problem make_problem(const gltf::Asset& asset, const gltf::Track& track, No
 // True when the settings give this track velocity keys.
 bool uses_velocity_keys(const gltf::Track& track, const NodeSettings& settings);
 
-// Rest (non-animated) world matrix of a node, from matrix or TRS of it and its ancestors.
-Eigen::Matrix4d rest_world_matrix(const tinygltf::Model& model, int node);
-
 }  // namespace pinnbake::bake

@@ -14,7 +14,6 @@ namespace {
 json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
 json node_json(const NodeResult& n) {
-  const bool spring = n.fit.method == Method::spring;
   const fit::FitReport& r = n.fit.report;
   json j = {
       {"name", n.name},
@@ -23,7 +22,7 @@ json node_json(const NodeResult& n) {
       {"channel", n.channel},
       {"path", gltf::to_string(n.path)},
       {"model", to_string(n.fit.method)},
-      {"mode", spring ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
+      {"mode", is_physics(n.fit.method) ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
       {"status", to_string(n.status)},
       {"message", n.fit.message},
       {"keys", n.keys},
@@ -37,21 +36,21 @@ json node_json(const NodeResult& n) {
       {"warnings", n.fit.warnings},
       {"settings", settings_json(n.fit.settings)},
   };
-  if (n.fit.fitted_spring()) {
+  if (n.fit.fitted()) {
     j["max_velocity_miss"] = num(r.max_velocity_miss);
     j["rms_residual"] = num(r.rms_residual);
-    j["omega"] = num(r.omega);
-    j["stiffness"] = num(r.stiffness);
-    j["mass"] = num(r.mass);
-    j["damping"] = num(r.damping);
-    j["anchor"] = {num(r.anchor[0]), num(r.anchor[1]), num(r.anchor[2])};
-    j["rest_length"] = num(r.rest_length);
-    j["final_loss"] = {{"momentum", num(r.final_loss.momentum)}, {"energy", num(r.final_loss.energy)},
-                       {"keys", num(r.final_loss.keys)}, {"total", num(r.final_loss.total)}};
+    json params = json::object();
+    for (const fit::Parameter& p : r.parameters) {
+      json v = json::array();
+      for (double x : p.value) v.push_back(num(x));
+      params[p.name] = {{"value", p.value.size() == 1 ? v[0] : v}, {"unit", p.unit}, {"learned", p.learned}};
+    }
+    j["parameters"] = params;
+    json loss = json::object();
+    for (std::size_t i = 0; i < r.final_loss.names.size(); ++i) loss[r.final_loss.names[i]] = num(r.final_loss.values[i]);
+    j["final_loss"] = loss;
   } else {
-    for (const char* k : {"max_velocity_miss", "rms_residual", "omega", "stiffness", "mass", "damping", "anchor",
-                          "rest_length", "final_loss"})
-      j[k] = nullptr;
+    for (const char* k : {"max_velocity_miss", "rms_residual", "parameters", "final_loss"}) j[k] = nullptr;
   }
   j["iterations"] = {{"adam", r.adam_iterations}, {"lbfgs", r.lbfgs_iterations}, {"evaluations", r.evaluations}};
   j["seconds"] = num(r.seconds);
@@ -132,19 +131,23 @@ void write_report(const std::string& path, const std::vector<FileResult>& files)
 std::string summary_table(const FileResult& f) {
   std::string out = f.input + " -> " + f.output + "\n";
   char line[512];
-  std::snprintf(line, sizeof line, "  %-24s %-11s %-8s %5s %7s %10s %10s %9s %6s %7s  %s\n", "node", "path", "model",
-                "keys", "samples", "key miss", "residual", "omega", "iters", "ms", "status");
+  std::snprintf(line, sizeof line, "  %-24s %-11s %-8s %5s %7s %10s %10s %6s %7s  %-11s %s\n", "node", "path", "model",
+                "keys", "samples", "key miss", "residual", "iters", "ms", "status", "learned");
   out += line;
   Counts c;
   c.add(f);
   for (const NodeResult& n : f.nodes) {
     const fit::FitReport& r = n.fit.report;
-    const bool spring = n.fit.fitted_spring();
-    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-8s %5d %7d %10s %10s %9s %6d %7.1f  %s\n", n.name.c_str(),
+    const bool fitted = n.fit.fitted();
+    std::string learned;
+    if (fitted)
+      for (const fit::Parameter& p : r.parameters)
+        if (p.learned && p.value.size() == 1) learned += (learned.empty() ? "" : " ") + p.symbol + "=" + fmt("%.5g", p.value[0]);
+    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-8s %5d %7d %10s %10s %6d %7.1f  %-11s %s\n", n.name.c_str(),
                   gltf::to_string(n.path), to_string(n.fit.method), n.keys, n.samples,
-                  fmt("%.3g", n.max_key_miss).c_str(), spring ? fmt("%.3g", r.rms_residual).c_str() : "-",
-                  spring ? fmt("%.5g", r.omega).c_str() : "-", r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds,
-                  to_string(n.status));
+                  fmt("%.3g", n.max_key_miss).c_str(), fitted ? fmt("%.3g", r.rms_residual).c_str() : "-",
+                  r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds, to_string(n.status),
+                  learned.empty() ? "-" : learned.c_str());
     out += line;
   }
   std::snprintf(line, sizeof line, "  %d tracks: %d ok, %d missed keys, %d fell back; %lld bytes written in %.2f s\n",

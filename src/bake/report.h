@@ -11,7 +11,7 @@
 
 namespace pinnbake::bake {
 
-constexpr int kReportSchema = 1;
+constexpr int kReportSchema = 2;
 
 nlohmann::json file_json(const FileResult& file);
 // {"pinnbake": version, "schema": 1, "files": [...], "totals": {...}}

@@ -59,4 +59,14 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
   return out;
 }
 
+std::vector<FitUnit> make_units(const gltf::Asset&, const std::vector<gltf::Track>& tracks,
+                                const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node) {
+  std::vector<FitUnit> units;
+  for (int t : selected) {
+    const gltf::Track& track = tracks[static_cast<size_t>(t)];
+    units.push_back(track_unit(track, t, per_node.at(track.node)));
+  }
+  return units;
+}
+
 }  // namespace pinnbake::bake

@@ -3,9 +3,12 @@
 // two keys have nothing to interpolate and are left alone (with a warning).
 #pragma once
 
+#include <map>
 #include <string>
 #include <vector>
 
+#include "bake/model.h"
+#include "bake/options.h"
 #include "core/error.h"
 #include "gltf/load.h"
 #include "gltf/track.h"
@@ -19,6 +22,11 @@ std::vector<gltf::Path> parse_paths(const std::vector<std::string>& names);
 std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
                                const std::vector<std::string>& selectors, const std::vector<gltf::Path>& paths,
                                Diagnostics& diagnostics);
+
+// Groups the selected tracks into fit units (bake/model.h), in track order: each spring or resampled track
+// is its own unit.
+std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
+                                const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node);
 
 // "nodes[3] 'Arm.L'": how reports and messages name a node.
 std::string node_label(const gltf::Asset& asset, int node);

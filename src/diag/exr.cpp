@@ -61,37 +61,9 @@ constexpr int kMaxExactIteration = 1 << 24;
 // Reader guard against corrupt headers announcing absurd data windows (pixels per channel).
 constexpr long long kMaxPixels = 1LL << 26;
 
-constexpr const char* kTermNames[4] = {"momentum", "energy", "keys", "total"};
 constexpr const char* kAttrNodes = "pinnbakeNodes";
 constexpr const char* kEmptyChannel = "empty";  // the one channel of a file without nodes
 const std::string kHistorySuffix = "_history";
-
-const std::vector<float>& plane(const fit::Waterfall& w, int term) {
-  switch (term) {
-    case 0: return w.momentum;
-    case 1: return w.energy;
-    case 2: return w.keys;
-    default: return w.total;
-  }
-}
-
-double history_term(const fit::LossTerms& l, int term) {
-  switch (term) {
-    case 0: return l.momentum;
-    case 1: return l.energy;
-    case 2: return l.keys;
-    default: return l.total;
-  }
-}
-
-double& history_term(fit::LossTerms& l, int term) {
-  switch (term) {
-    case 0: return l.momentum;
-    case 1: return l.energy;
-    case 2: return l.keys;
-    default: return l.total;
-  }
-}
 
 // float32 conversion that never produces inf/NaN (and never converts an out-of-range double, which
 // is undefined behaviour): such values become +-FLT_MAX and are counted.
@@ -127,9 +99,12 @@ std::string one_line(std::string s) {
 }
 
 std::string params_string(const fit::FitReport& r) {
-  return "omega=" + fmt_g(r.omega) + " k=" + fmt_g(r.stiffness) + " m=" + fmt_g(r.mass) +
-         " c=" + fmt_g(r.damping) + " anchor=" + fmt_g(r.anchor[0]) + "," + fmt_g(r.anchor[1]) + "," +
-         fmt_g(r.anchor[2]) + " L0=" + fmt_g(r.rest_length);
+  std::string out;
+  for (const fit::Parameter& p : r.parameters) {
+    out += (out.empty() ? "" : " ") + p.symbol + "=";
+    for (std::size_t i = 0; i < p.value.size(); ++i) out += (i ? "," : "") + fmt_g(p.value[i]);
+  }
+  return out;
 }
 
 std::string counts_string(const fit::FitReport& r) {
@@ -191,13 +166,17 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     if (w.rows() == 0 || w.columns() == 0) continue;
     const std::string who = path + ": node " + std::to_string(nd.node) + " \"" + nd.name + "\": waterfall ";
     const std::size_t n = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(w.columns());
-    for (int t = 0; t < 4; ++t)
-      if (plane(w, t).size() != n)
-        fail(Exit::internal, who + kTermNames[t] + " has " + std::to_string(plane(w, t).size()) +
+    if (w.planes.size() != w.terms.size() || w.terms.empty())
+      fail(Exit::internal, who + "has " + std::to_string(w.planes.size()) + " planes for " + std::to_string(w.terms.size()) + " terms");
+    for (std::size_t t = 0; t < w.terms.size(); ++t)
+      if (w.planes[t].size() != n)
+        fail(Exit::internal, who + w.terms[t] + " has " + std::to_string(w.planes[t].size()) +
                                  " values, expected rows x columns = " + std::to_string(n));
     if (w.history.size() != static_cast<std::size_t>(w.rows()))
       fail(Exit::internal, who + "history has " + std::to_string(w.history.size()) + " rows, expected " +
                                std::to_string(w.rows()));
+    for (const std::vector<double>& h : w.history)
+      if (h.size() != w.terms.size()) fail(Exit::internal, who + "a history row does not have one value per term");
     for (int it : w.iterations)
       if (it < 0 || it > kMaxExactIteration)
         fail(Exit::internal, who + "iteration " + std::to_string(it) + " is not storable exactly as float");
@@ -222,19 +201,21 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
 
   Clamper clamp;
   const std::size_t npix = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
-  // planes[8 * layer + term], term 0..3 the waterfall, 4..7 the history.
-  std::vector<std::vector<float>> planes(layers.size() * 8, std::vector<float>(npix));
+  // Per layer: its terms' waterfall planes, then their history planes.
+  std::vector<std::vector<std::vector<float>>> planes(layers.size());
   for (std::size_t li = 0; li < layers.size(); ++li) {
     const fit::Waterfall& w = layers[li].node->report->waterfall;
+    const std::size_t terms = w.terms.size();
+    planes[li].assign(2 * terms, std::vector<float>(npix));
     for (int y = 0; y < height; ++y) {
       const int src = std::min(y, w.rows() - 1);
-      for (int t = 0; t < 4; ++t) {
-        const std::vector<float>& p = plane(w, t);
-        const float h = clamp(history_term(w.history[static_cast<std::size_t>(src)], t));
+      for (std::size_t t = 0; t < terms; ++t) {
+        const std::vector<float>& p = w.planes[t];
+        const float h = clamp(w.history[static_cast<std::size_t>(src)][t]);
         for (int x = 0; x < width; ++x) {
           const std::size_t dst = static_cast<std::size_t>(y) * width + x;
-          planes[li * 8 + t][dst] = clamp(p[static_cast<std::size_t>(src) * width + x]);
-          planes[li * 8 + 4 + t][dst] = h;
+          planes[li][t][dst] = clamp(p[static_cast<std::size_t>(src) * width + x]);
+          planes[li][terms + t][dst] = h;
         }
       }
     }
@@ -263,10 +244,11 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       hdr.insert(attr_name(l.name, "times"), Imf::FloatVectorAttribute(times));
       hdr.insert(attr_name(l.name, "params"), Imf::StringAttribute(params_string(r)));
       hdr.insert(attr_name(l.name, "counts"), Imf::StringAttribute(counts_string(r)));
-      for (int t = 0; t < 8; ++t) {
-        const std::string ch = (t < 4 ? l.name : l.name + kHistorySuffix) + "." + kTermNames[t % 4];
+      const std::vector<std::string>& terms = r.waterfall.terms;
+      for (std::size_t t = 0; t < 2 * terms.size(); ++t) {
+        const std::string ch = (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()];
         hdr.channels().insert(ch, Imf::Channel(Imf::FLOAT));
-        fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(planes[li * 8 + t].data()), sizeof(float),
+        fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(planes[li][t].data()), sizeof(float),
                                  sizeof(float) * static_cast<std::size_t>(width)));
       }
     }
@@ -311,14 +293,25 @@ std::string string_attr(const Imf::Header& h, const std::string& name) {
   return a ? a->value() : std::string();
 }
 
-// Reads whole channels (all rows); the caller checked that they exist.
-// What `diag` reads of a layer: its waterfall total, then its four history terms.
-constexpr std::size_t kSummaryChannels = 5;
-std::vector<std::string> summary_channels(const std::string& layer) {
-  std::vector<std::string> names{layer + ".total"};
-  for (const char* t : kTermNames) names.push_back(layer + kHistorySuffix + "." + t);
+// What `diag` reads of a layer: its waterfall total, then its history terms.
+std::vector<std::string> summary_channels(const NodeSummary& n) {
+  std::vector<std::string> names{n.layer + ".total"};
+  for (const std::string& t : n.final_loss.names) names.push_back(n.layer + kHistorySuffix + "." + t);
   return names;
 }
+
+// A layer's term names, in the EXR's (sorted) channel order: the channels "<layer>_history.<term>".
+std::vector<std::string> layer_terms(const Imf::Header& h, const std::string& layer) {
+  std::vector<std::string> terms;
+  const std::string prefix = layer + kHistorySuffix + ".";
+  for (auto it = h.channels().begin(); it != h.channels().end(); ++it) {
+    const std::string name = it.name();
+    if (name.compare(0, prefix.size(), prefix) == 0) terms.push_back(name.substr(prefix.size()));
+  }
+  return terms;
+}
+
+// Reads whole channels (all rows); the caller checked that they exist.
 
 std::vector<std::vector<float>> read_channels(Imf::InputFile& file, const std::vector<std::string>& names) {
   const Imath::Box2i dw = file.header().dataWindow();
@@ -407,7 +400,8 @@ ExrSummary read_loss_exr(const std::string& path) {
       if (static_cast<int>(n.times.size()) != width)
         bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
 
-      for (const std::string& c : summary_channels(n.layer))
+      n.final_loss.names = layer_terms(h, n.layer);
+      for (const std::string& c : summary_channels(n))
         if (!h.channels().findChannel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
       s.nodes.push_back(std::move(n));
     }
@@ -416,14 +410,17 @@ ExrSummary read_loss_exr(const std::string& path) {
     // layer would decompress the whole file once per layer (measured: 41 s for 256 nodes).
     if (s.nodes.empty()) return s;  // OpenEXR refuses a read into an empty frame buffer
     std::vector<std::string> names;
-    for (const NodeSummary& n : s.nodes)
-      for (const std::string& c : summary_channels(n.layer)) names.push_back(c);
+    std::vector<std::size_t> first;  // per node, its first channel in names
+    for (const NodeSummary& n : s.nodes) {
+      first.push_back(names.size());
+      for (const std::string& c : summary_channels(n)) names.push_back(c);
+    }
     const auto data = read_channels(file, names);
     for (std::size_t i = 0; i < s.nodes.size(); ++i) {
       NodeSummary& n = s.nodes[i];
-      const std::vector<float>& total = data[kSummaryChannels * i];
+      const std::vector<float>& total = data[first[i]];
       const std::size_t last = static_cast<std::size_t>(n.rows - 1) * static_cast<std::size_t>(width);
-      for (int t = 0; t < 4; ++t) history_term(n.final_loss, t) = data[kSummaryChannels * i + 1 + t][last];
+      for (std::size_t t = 0; t < n.final_loss.names.size(); ++t) n.final_loss.values.push_back(data[first[i] + 1 + t][last]);
       int worst = 0;
       for (int x = 1; x < width; ++x)
         if (total[last + x] > total[last + worst]) worst = x;

@@ -3,9 +3,9 @@
 //
 // Layers, per baked node (layer names sanitised to [A-Za-z0-9_] and made unique; the header maps them
 // back to node names and indices):
-//   <node>.momentum|energy|keys|total        the training waterfall (fit/result.h), columns x rows
-//   <node>_history.momentum|energy|keys|total  row r = the mean loss term at the row's iteration,
-//                                             repeated along x
+//   <node>.<term>          the training waterfall (fit/result.h), columns x rows, one channel per loss
+//                          term of the node's model (spring: momentum, energy, keys, total)
+//   <node>_history.<term>  row r = the mean loss term at the row's iteration, repeated along x
 // The data window is columns x rows of the largest waterfall; a node with fewer rows repeats its last
 // row. Header attributes (all prefixed "pinnbake"): version, model, mode, seed, node table, and per layer
 // the row iterations, learned parameters and iteration counts.
@@ -26,7 +26,7 @@ struct NodeDiagnostics {
 
 struct ExrHeader {
   std::string version;
-  std::string model;  // "spring"
+  std::string model;  // the models of the layers, comma-separated: "spring"
   std::string mode;   // "exact" | "soft"
   unsigned long long seed = 0;
   std::string input;  // input file name, informative
@@ -44,12 +44,12 @@ struct NodeSummary {
   int node = -1;
   int rows = 0;
   int columns = 0;
-  fit::LossTerms final_loss;  // last history row
+  fit::Losses final_loss;     // last history row, per term (the layer's channels, sorted by name)
   double worst_time = 0;      // seconds: column of the largest final-row total
   double worst_total = 0;
   std::vector<int> iterations;
   std::vector<double> times;  // column times, seconds (float32 precision)
-  std::string params;         // "omega=... k=... m=... c=... anchor=x,y,z L0=..." as written
+  std::string params;         // the model's parameters "symbol=value ..." as written (spring: "omega=.. k=.. ...")
   std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
 };
 struct ExrSummary {

@@ -43,7 +43,12 @@ double sin_pi(double s) { return std::sin(M_PI * std::min(s, 1 - s)); }
 
 }  // namespace
 
-Ansatz::Ansatz(const std::vector<UnitKey>& keys, KeyMode mode) : mode_(mode) {
+Ansatz::Ansatz(const std::vector<UnitKey>& keys, KeyMode mode) : mode_(mode), keys_(keys) {
+  key_points_.resize(1, static_cast<Eigen::Index>(keys.size()));
+  for (std::size_t i = 0; i < keys.size(); ++i) {
+    key_points_(0, static_cast<Eigen::Index>(i)) = keys[i].tau;
+    velocity_keys_ += keys[i].has_velocity ? 1 : 0;
+  }
   if (mode_ == KeyMode::soft) return;
   for (const UnitKey& k : keys) {
     tau_.push_back(k.tau);
@@ -97,8 +102,8 @@ void Ansatz::at(double tau, Eigen::Matrix3d* g, Eigen::Vector3d* D) const {
   *D = Eigen::Vector3d(sigma * h * phi, sigma * phi1, sigma * phi2 / h);
 }
 
-Ansatz::Table Ansatz::table(const Eigen::VectorXd& tau) const {
-  Table t;
+Ansatz::Tabulated Ansatz::tabulate(const Eigen::VectorXd& tau) const {
+  Tabulated t;
   t.n = static_cast<int>(tau.size());
   t.g.resize(3, 3 * t.n);
   t.D.resize(3, t.n);
@@ -112,7 +117,7 @@ Ansatz::Table Ansatz::table(const Eigen::VectorXd& tau) const {
   return t;
 }
 
-void Ansatz::wrap(const Table& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f) {
+void Ansatz::wrap(const Tabulated& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f) {
   const int n = t.n;
   f->resize(3, (1 + order) * n);
   const auto D = t.D.row(0).replicate<3, 1>().array();
@@ -128,7 +133,7 @@ void Ansatz::wrap(const Table& t, const Eigen::MatrixXd& N, int order, Eigen::Ma
   }
 }
 
-void Ansatz::adjoint(const Table& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN) {
+void Ansatz::adjoint(const Tabulated& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN) {
   const int n = t.n;
   dN->resize(3, (1 + order) * n);
   const auto D = t.D.row(0).replicate<3, 1>().array();
@@ -145,6 +150,42 @@ void Ansatz::adjoint(const Table& t, const Eigen::MatrixXd& df, int order, Eigen
     dN->middleCols(0, n) = D * F0 + D1 * F1;
     dN->middleCols(n, n) = D * F1;
   }
+}
+
+std::unique_ptr<KeyConstraint::Table> Ansatz::table(const Eigen::MatrixXd& points) const {
+  return std::make_unique<Tabulated>(tabulate(points.row(0).transpose()));
+}
+
+void Ansatz::wrap(const Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const {
+  f->n = t.n;
+  f->dims = 1;
+  f->order = order;
+  wrap(static_cast<const Tabulated&>(t), N, order, &f->data);
+}
+
+void Ansatz::adjoint(const Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const {
+  adjoint(static_cast<const Tabulated&>(t), df.data, df.order, dN);
+}
+
+double Ansatz::key_loss(const physics::Streams& f, double weight, physics::Streams* df, std::vector<double>* per_key) const {
+  const int K = static_cast<int>(keys_.size());
+  if (per_key) per_key->assign(static_cast<std::size_t>(K), 0.0);
+  double Lp = 0, Lv = 0;
+  for (int k = 0; k < K; ++k) {
+    const UnitKey& key = keys_[static_cast<std::size_t>(k)];
+    const Eigen::Vector3d e = f.data.col(k) - key.y;
+    Lp += e.squaredNorm() / K;
+    double miss = e.squaredNorm();
+    if (df) df->data.col(k) += weight * 2 * e / K;
+    if (key.has_velocity) {
+      const Eigen::Vector3d ev = f.data.col(K + k) - key.v;
+      Lv += ev.squaredNorm() / velocity_keys_;
+      miss += ev.squaredNorm();
+      if (df) df->data.col(K + k) += weight * 2 * ev / velocity_keys_;
+    }
+    if (per_key) (*per_key)[static_cast<std::size_t>(k)] = miss;
+  }
+  return Lp + Lv;
 }
 
 }  // namespace pinnbake::fit

@@ -10,18 +10,21 @@
 //   Before the first / after the last key D = (tau - tau_k)^m (m = 2 with a velocity), signed to match.
 // soft: g = 0, D = 1: f = N, and the keys are a penalty term (the thesis's form).
 //
-// The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out.
+// The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out. The Ansatz is the
+// KeyConstraint (fit/constraint.h) of every model with one input tau and a 3-vector output: the
+// translation spring, and the rotational spring's rotation vector.
 #pragma once
 
 #include <Eigen/Core>
 #include <vector>
 
+#include "fit/constraint.h"
 #include "fit/problem.h"
 #include "fit/settings.h"
 
 namespace pinnbake::fit {
 
-class Ansatz {
+class Ansatz final : public KeyConstraint {
  public:
   Ansatz() = default;
   Ansatz(const std::vector<UnitKey>& keys, KeyMode mode);
@@ -30,23 +33,36 @@ class Ansatz {
   void at(double tau, Eigen::Matrix3d* g, Eigen::Vector3d* D) const;
 
   // g and D tabulated at fixed points (the collocation points stay fixed through training).
-  struct Table {
-    int n = 0;
+  struct Tabulated : KeyConstraint::Table {
     Eigen::MatrixXd g;  // 3 x 3n: g | g' | g''
     Eigen::MatrixXd D;  // 3 x n: rows D, D', D''
   };
-  Table table(const Eigen::VectorXd& tau) const;
+  Tabulated tabulate(const Eigen::VectorXd& tau) const;
 
   // f = g + D N with derivatives, for streams of order 1 (f, f') or 2 (f, f', f'').
-  static void wrap(const Table& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f);
+  static void wrap(const Tabulated& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f);
   // dL/dN from dL/df (both 3 x (1 + order) n).
-  static void adjoint(const Table& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN);
+  static void adjoint(const Tabulated& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN);
 
   KeyMode mode() const { return mode_; }
 
+  // KeyConstraint. Key loss (thesis eq. 13): mean squared position miss + mean squared velocity miss.
+  int dims() const override { return 1; }
+  int outputs() const override { return 3; }
+  bool soft() const override { return mode_ == KeyMode::soft; }
+  std::unique_ptr<Table> table(const Eigen::MatrixXd& points) const override;
+  void wrap(const Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override;
+  void adjoint(const Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const override;
+  const Eigen::MatrixXd& key_points() const override { return key_points_; }
+  double key_loss(const physics::Streams& f, double weight, physics::Streams* df,
+                  std::vector<double>* per_key) const override;
+
  private:
   KeyMode mode_ = KeyMode::soft;
-  std::vector<double> tau_;
+  std::vector<UnitKey> keys_;
+  Eigen::MatrixXd key_points_;          // 1 x K key taus
+  int velocity_keys_ = 0;
+  std::vector<double> tau_;             // exact mode: the keys the wrap interpolates
   std::vector<Eigen::Vector3d> y_, m_;  // key values and Hermite tangents (dy/dtau)
   std::vector<int> order_;              // 1: position key, 2: position and velocity
 };

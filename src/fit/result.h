@@ -1,31 +1,47 @@
 // What a fit returns besides the curve itself: learned physics, key misses, residuals and the
 // training record that the EXR diagnostics (diag/exr.h) and the JSON report are made from.
-// Everything here is in physical (scene) units unless the name says nondimensional.
+// Model-agnostic: parameters and loss terms are named lists, so the report, the EXR, the summary table
+// and the plots iterate over them and never name a model's fields. Physical (scene) units unless the
+// name says nondimensional.
 #pragma once
 
-#include <array>
+#include <cmath>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace pinnbake::fit {
 
-// Mean loss terms, nondimensional (see fit/train.h for the scaling).
-struct LossTerms {
-  double momentum = 0;
-  double energy = 0;
-  double keys = 0;
-  double total = 0;  // w_m momentum + w_e energy + w_b keys
+// One physical parameter of a fitted model, as reported.
+struct Parameter {
+  std::string name;           // report key, e.g. "stiffness"
+  std::string symbol;         // short form for one-line summaries, e.g. "k"
+  std::string unit;           // e.g. "N/m"
+  std::vector<double> value;  // one number, or a vector (an anchor point)
+  bool learned = false;       // trained with the network (else fixed or derived from the settings)
 };
 
-// The training "waterfall": rows = training progress (log-spaced iterations, first row = the
-// initial network, last row = the returned one), columns = a fixed time grid over the clip. Pixel =
-// that term's squared residual at that time after that many iterations (keys: the squared key miss of
-// the keys that fall in that column, 0 elsewhere; total: the weighted sum).
+// Mean loss terms, nondimensional: the model's terms, then "keys" (L_b), then "total" (the weighted sum).
+struct Losses {
+  std::vector<std::string> names;
+  std::vector<double> values;
+  double get(std::string_view name) const {
+    for (std::size_t i = 0; i < names.size(); ++i)
+      if (names[i] == name) return values[i];
+    return NAN;
+  }
+};
+
+// The training "waterfall": rows = training progress (log-spaced iterations, first row = the initial
+// network, last row = the returned one), columns = a fixed time grid over the clip. Pixel = that term's
+// squared residual at that time after that many iterations (keys: the squared key miss of the keys that
+// fall in that column, 0 elsewhere; total: the weighted sum). Terms as in Losses::names.
 struct Waterfall {
-  std::vector<double> times;    // columns, seconds
-  std::vector<int> iterations;  // rows: optimiser iterations completed (Adam then L-BFGS, counted together)
-  std::vector<float> momentum, energy, keys, total;  // rows x columns, row-major
-  std::vector<LossTerms> history;                    // per row: the mean loss terms at that iteration
+  std::vector<std::string> terms;
+  std::vector<double> times;               // columns, seconds
+  std::vector<int> iterations;             // rows: optimiser iterations completed (Adam then L-BFGS together)
+  std::vector<std::vector<float>> planes;  // per term: rows x columns, row-major
+  std::vector<std::vector<double>> history;  // per row: the mean loss terms at that iteration
 
   int rows() const { return static_cast<int>(iterations.size()); }
   int columns() const { return static_cast<int>(times.size()); }
@@ -38,20 +54,15 @@ struct FitReport {
   FitStatus status = FitStatus::ok;
   std::string message;  // why, when status != ok
 
-  // Learned (or fixed) physics. omega = sqrt(k / m): the only stiffness motion identifies.
-  double omega = 0;      // rad/s
-  double stiffness = 0;  // N/m, = m omega^2 with the configured mass
-  double mass = 0;       // kg, as configured (not identifiable from motion)
-  double damping = 0;    // N s/m
-  std::array<double, 3> anchor{0, 0, 0};
-  double rest_length = 0;
+  std::string model;                  // "spring", ...
+  std::vector<Parameter> parameters;  // in report order
 
   // How well keys and physics were met.
   double max_key_miss = 0;       // scene units
   double rms_key_miss = 0;       // scene units
   double max_velocity_miss = 0;  // scene units / s, over velocity keys
-  double rms_residual = 0;       // nondimensional momentum residual, RMS over the diagnostic grid
-  LossTerms final_loss;
+  double rms_residual = 0;       // nondimensional main residual (term 0), RMS over the diagnostic grid
+  Losses final_loss;
 
   int adam_iterations = 0;
   int lbfgs_iterations = 0;
@@ -59,6 +70,17 @@ struct FitReport {
   double seconds = 0;
 
   Waterfall waterfall;  // empty when diagnostics were not requested
+
+  const Parameter* parameter(std::string_view name) const {
+    for (const Parameter& p : parameters)
+      if (p.name == name) return &p;
+    return nullptr;
+  }
+  // The parameter's first number, NaN when the model has no such parameter.
+  double value(std::string_view name) const {
+    const Parameter* p = parameter(name);
+    return p && !p->value.empty() ? p->value[0] : NAN;
+  }
 };
 
 }  // namespace pinnbake::fit

@@ -6,25 +6,23 @@
 #include <string>
 
 #include "core/error.h"
-#include "fit/estimate.h"
 #include "fit/input.h"
+#include "fit/settings.h"
 #include "nn/optim.h"
-#include "physics/spring.h"
 
 namespace pinnbake::fit {
 
-const char* to_string(KeyMode m) { return m == KeyMode::exact ? "exact" : "soft"; }
-
-// d xi / d tau for the network input xi = 2 tau - 1 (fit/input.h); const, so local to this file.
+// d xi / d c for the network input xi = 2 c - 1 (fit/input.h); const, so local to this file.
 constexpr double kInputScale = 2;
 
-Eigen::MatrixXd net_input(const Eigen::VectorXd& tau) {
-  return (kInputScale * tau.array() - 1).matrix().transpose();
-}
+Eigen::MatrixXd net_input(const Eigen::MatrixXd& points) { return (kInputScale * points.array() - 1).matrix(); }
+Eigen::MatrixXd net_input(const Eigen::VectorXd& tau) { return (kInputScale * tau.array() - 1).matrix().transpose(); }
 
-void to_tau_derivatives(Eigen::MatrixXd& streams, int n, int order) {
-  if (order >= 1) streams.middleCols(n, n) *= kInputScale;
-  if (order >= 2) streams.middleCols(2 * n, n) *= kInputScale * kInputScale;
+void to_unit_derivatives(Eigen::MatrixXd& streams, int n, int dims, int order) {
+  for (int i = 0; i < dims; ++i) {
+    if (order >= 1) streams.middleCols(static_cast<Eigen::Index>(1 + i) * n, n) *= kInputScale;
+    if (order >= 2) streams.middleCols(static_cast<Eigen::Index>(1 + dims + i) * n, n) *= kInputScale * kInputScale;
+  }
 }
 
 const char* to_string(FitStatus s) {
@@ -40,61 +38,43 @@ namespace {
 
 // Snapshots for the waterfall: every iteration up to here, then geometrically spaced.
 constexpr int kDenseSnapshotIterations = 16;
-// Convergence: the unit curve moved less than FitSettings::convergence over kConvergenceWindows
+constexpr double kSnapshotGrowth = 1.05;
+// Convergence: the unit field moved less than TrainSettings::convergence over kConvergenceWindows
 // consecutive windows of kConvergenceWindow iterations.
 constexpr int kConvergenceWindow = 20;
 constexpr int kConvergenceWindows = 2;
-constexpr double kSnapshotGrowth = 1.05;
 
-Eigen::VectorXd linspace(int n) {
-  if (n == 1) return Eigen::VectorXd::Constant(1, 0.5);
-  return Eigen::VectorXd::LinSpaced(n, 0.0, 1.0);
-}
-
-
-// Everything a fit needs before training: the unit problem and the spring's constants in unit terms.
-struct Prepared {
-  Scaling scaling;
-  std::vector<UnitKey> keys;
-  physics::SpringConstants constants;
-  int collocation = 0;
-  std::string message;  // a note for the report, e.g. an unidentifiable stiffness
+// The network and its constraint at one fixed point set.
+struct PointSet {
+  Eigen::MatrixXd input;  // network input
+  std::unique_ptr<KeyConstraint::Table> table;
+  nn::Workspace ws;
+  physics::Streams f, df;
+  int n = 0;
 };
 
 class Trainer {
  public:
-  Trainer(const FitSettings& s, const Prepared& pr)
-      : s_(s), keys_(pr.keys), ansatz_(keys_, s.keys), model_(pr.constants), net_(s.network),
-        P_(net_.num_params()), Q_(model_.num_params()) {
-    tau_c_ = linspace(pr.collocation);
-    in_c_ = net_input(tau_c_);
-    tab_c_ = ansatz_.table(tau_c_);
-    Eigen::VectorXd tk(keys_.size());
-    for (std::size_t i = 0; i < keys_.size(); ++i) tk[static_cast<Eigen::Index>(i)] = keys_[i].tau;
-    in_k_ = net_input(tk);
-    tab_k_ = ansatz_.table(tk);
-    for (const UnitKey& k : keys_) velocity_keys_ += k.has_velocity ? 1 : 0;
-    const Eigen::VectorXd tau_g = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0);
-    in_g_ = net_input(tau_g);
-    tab_g_ = ansatz_.table(tau_g);
-    // The weights are the thesis's, which weigh terms in physical units (N^2, J^2, m^2): converted to the
-    // unit terms here so that the thesis's appendix-A balance (physics ~100x the keys at m = k = 100,
-    // T = 3 s) is what its weights give, then normalised so the largest is 1.
-    const double rs = pr.constants.residual_scale, T2 = pr.scaling.T * pr.scaling.T;
-    w_m_ = s.w_momentum * std::pow(s.mass * rs / T2, 2);
-    w_e_ = s.w_energy * std::pow(s.mass * pr.scaling.S * rs / T2, 2);
-    w_b_ = s.keys == KeyMode::soft ? s.w_keys : 0;
-    const double largest = std::max({w_m_, w_e_, w_b_});
-    w_m_ /= largest;
-    w_e_ /= largest;
-    w_b_ /= largest;
+  Trainer(const TrainProblem& pr, const TrainSettings& s)
+      : pr_(pr), s_(s), model_(*pr.model), con_(*pr.constraint), net_(s.network), P_(net_.num_params()),
+        Q_(model_.num_params()) {
+    init(c_, pr.collocation);
+    init(g_, pr.grid);
+    init(k_, con_.key_points());
+    const int G = g_.n;
+    columns_ = static_cast<int>(pr.column_times.size());
+    column_of_.resize(static_cast<std::size_t>(G));
+    for (int j = 0; j < G; ++j)
+      column_of_[static_cast<std::size_t>(j)] = pr.grid_column.empty() ? j : pr.grid_column[static_cast<std::size_t>(j)];
+    for (double w : pr.weights) value_weights_.push_back(w > 0 ? 1.0 : 0.0);
+    value_weights_[0] = 1;  // the main residual is always measured
+    names_ = model_.terms();
+    names_.push_back("keys");
+    names_.push_back("total");
   }
 
   int P() const { return P_; }
-  int Q() const { return Q_; }
   const nn::Mlp& net() const { return net_; }
-  const physics::Spring& model() const { return model_; }
-  const Ansatz& ansatz() const { return ansatz_; }
 
   Eigen::VectorXd initial_point() const {
     Eigen::VectorXd x(P_ + Q_);
@@ -108,142 +88,131 @@ class Trainer {
     grad.setZero();
     const auto p = x.head(P_);
     const double* theta = x.data() + P_;
-    const int n = static_cast<int>(tau_c_.size());
-    physics_forward(p, in_c_, tab_c_, ws_c_, f_c_);
-    df_c_.setZero(3, 3 * n);
+    forward(p, c_, 2);
+    c_.df.zero_like(c_.f);
     Eigen::VectorXd dth = Eigen::VectorXd::Zero(Q_);
-    const physics::Terms t = model_.evaluate(f_c_, n, theta, w_m_, w_e_, &df_c_, dth.data());
-    physics_backward(p, tab_c_, df_c_, ws_c_, grad.head(P_));
+    const physics::Evaluation t = model_.evaluate(c_.f, theta, pr_.weights, &c_.df, dth.data());
+    backward(p, c_, grad.head(P_));
     double Lb = 0;
-    if (w_b_ > 0) Lb = key_loss(p, &grad);
+    if (pr_.key_weight > 0) Lb = key_loss(p, &grad);
     grad.tail(Q_) += dth;
-    return w_m_ * t.momentum + w_e_ * t.energy + w_b_ * Lb;
+    double loss = 0;
+    for (std::size_t i = 0; i < t.terms.size(); ++i) loss += pr_.weights[i] * t.terms[i];
+    return loss + pr_.key_weight * Lb;
   }
 
-  LossTerms terms_at(const Eigen::VectorXd& x) {
+  // The mean loss terms at x, named: model terms, keys, total.
+  Losses losses_at(const Eigen::VectorXd& x) {
     const auto p = x.head(P_);
-    const int n = static_cast<int>(tau_c_.size());
-    physics_forward(p, in_c_, tab_c_, ws_c_, f_c_);
-    const physics::Terms t = model_.evaluate(f_c_, n, x.data() + P_, w_m_, w_e_ > 0 ? w_e_ : 1, nullptr, nullptr);
+    forward(p, c_, 2);
+    const physics::Evaluation t = model_.evaluate(c_.f, x.data() + P_, value_weights_, nullptr, nullptr);
     const double Lb = key_loss(p, nullptr);
-    const double energy = w_e_ > 0 ? t.energy : 0;
-    return LossTerms{t.momentum, energy, Lb, w_m_ * t.momentum + w_e_ * energy + w_b_ * Lb};
+    Losses l;
+    l.names = names_;
+    double total = 0;
+    for (std::size_t i = 0; i < t.terms.size(); ++i) {
+      const double v = pr_.weights[i] > 0 || i == 0 ? t.terms[i] : 0;
+      l.values.push_back(v);
+      total += pr_.weights[i] * v;
+    }
+    l.values.push_back(Lb);
+    l.values.push_back(total + pr_.key_weight * Lb);
+    return l;
   }
 
   // One waterfall row at x.
   void snapshot(const Eigen::VectorXd& x, int iteration, Waterfall& wf) {
     const auto p = x.head(P_);
-    const int n = kDiagnosticColumns;
-    physics_forward(p, in_g_, tab_g_, ws_g_, f_g_);
-    const physics::Terms t = model_.evaluate(f_g_, n, x.data() + P_, 1, w_e_ > 0 ? 1 : 0, nullptr, nullptr);
-    std::vector<double> key_sq(static_cast<std::size_t>(n), 0.0);
-    const std::vector<double> misses = key_misses(p);
-    for (std::size_t k = 0; k < keys_.size(); ++k) {
-      const auto c = static_cast<std::size_t>(std::lround(std::clamp(keys_[k].tau, 0.0, 1.0) * (n - 1)));
-      key_sq[c] += misses[k];
+    forward(p, g_, 2);
+    const physics::Evaluation t = model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr);
+    const int terms = static_cast<int>(t.terms.size());
+    if (wf.planes.empty()) {
+      wf.terms = names_;
+      wf.planes.resize(static_cast<std::size_t>(terms + 2));
     }
-    for (int c = 0; c < n; ++c) {
-      const double m = t.residual.col(c).squaredNorm();
-      const double e = w_e_ > 0 ? t.energy_residual[c] * t.energy_residual[c] : 0;
-      const double kk = key_sq[static_cast<std::size_t>(c)];
-      wf.momentum.push_back(static_cast<float>(m));
-      wf.energy.push_back(static_cast<float>(e));
-      wf.keys.push_back(static_cast<float>(kk));
-      wf.total.push_back(static_cast<float>(w_m_ * m + w_e_ * e + w_b_ * kk));
+    // Per column: each term's pointwise sum, then the key misses.
+    Eigen::MatrixXd col = Eigen::MatrixXd::Zero(terms + 1, columns_);
+    for (int j = 0; j < g_.n; ++j) col.col(column_of_[static_cast<std::size_t>(j)]).head(terms) += t.pointwise.col(j);
+    std::vector<double> misses;
+    key_loss(p, nullptr, &misses);
+    const Eigen::MatrixXd& kp = con_.key_points();
+    for (std::size_t k = 0; k < misses.size(); ++k) {
+      const double tau = std::clamp(kp(0, static_cast<Eigen::Index>(k)), 0.0, 1.0);
+      col(terms, std::lround(tau * (columns_ - 1))) += misses[k];
+    }
+    for (int c = 0; c < columns_; ++c) {
+      double total = 0;
+      for (int i = 0; i < terms; ++i) {
+        wf.planes[static_cast<std::size_t>(i)].push_back(static_cast<float>(col(i, c)));
+        total += pr_.weights[static_cast<std::size_t>(i)] * col(i, c);
+      }
+      wf.planes[static_cast<std::size_t>(terms)].push_back(static_cast<float>(col(terms, c)));
+      wf.planes[static_cast<std::size_t>(terms + 1)].push_back(static_cast<float>(total + pr_.key_weight * col(terms, c)));
     }
     wf.iterations.push_back(iteration);
-    wf.history.push_back(terms_at(x));
+    wf.history.push_back(losses_at(x).values);
   }
 
-  // The unit curve on the diagnostic grid (3 x columns), for the convergence test.
-  Eigen::MatrixXd grid_curve(const Eigen::VectorXd& x) {
-    physics_forward(x.head(P_), in_g_, tab_g_, ws_g_, f_g_);
-    return f_g_.leftCols(kDiagnosticColumns);
+  // The unit field on the diagnostic grid, for the convergence test.
+  Eigen::MatrixXd grid_values(const Eigen::VectorXd& x) {
+    forward(x.head(P_), g_, 2);
+    return g_.f.value();
   }
 
   double grid_rms_residual(const Eigen::VectorXd& x) {
-    physics_forward(x.head(P_), in_g_, tab_g_, ws_g_, f_g_);
-    const physics::Terms t = model_.evaluate(f_g_, kDiagnosticColumns, x.data() + P_, 1, 0, nullptr, nullptr);
-    return std::sqrt(t.residual.squaredNorm() / kDiagnosticColumns);
+    forward(x.head(P_), g_, 2);
+    const physics::Evaluation t = model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr);
+    return std::sqrt(t.pointwise.row(0).sum() / g_.n);
   }
 
  private:
-  void physics_forward(const Eigen::Ref<const Eigen::VectorXd>& p, const Eigen::MatrixXd& in, const Ansatz::Table& tab,
-                       nn::Workspace& ws, Eigen::MatrixXd& f) const {
-    net_.forward(p, in, 2, ws);
-    to_tau_derivatives(ws.out, tab.n, 2);
-    Ansatz::wrap(tab, ws.out, 2, &f);
+  void init(PointSet& ps, const Eigen::MatrixXd& points) {
+    ps.n = static_cast<int>(points.cols());
+    ps.input = net_input(points);
+    ps.table = con_.table(points);
   }
 
-  void physics_backward(const Eigen::Ref<const Eigen::VectorXd>& p, const Ansatz::Table& tab, const Eigen::MatrixXd& df,
-                        nn::Workspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
-    Ansatz::adjoint(tab, df, 2, &ws.d_out);
-    to_tau_derivatives(ws.d_out, tab.n, 2);
-    net_.backward(p, ws, grad);
+  void forward(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) const {
+    net_.forward(p, ps.input, order, ps.ws);
+    to_unit_derivatives(ps.ws.out, ps.n, model_.inputs(), order);
+    con_.wrap(*ps.table, ps.ws.out, order, &ps.f);
   }
 
-  // Per key: squared position miss + squared velocity miss (unit problem).
-  std::vector<double> key_misses(const Eigen::Ref<const Eigen::VectorXd>& p) {
-    const int K = static_cast<int>(keys_.size());
-    net_.forward(p, in_k_, 1, ws_k_);
-    to_tau_derivatives(ws_k_.out, K, 1);
-    Ansatz::wrap(tab_k_, ws_k_.out, 1, &f_k_);
-    std::vector<double> out(static_cast<std::size_t>(K));
-    for (int k = 0; k < K; ++k) {
-      double m = (f_k_.col(k) - keys_[static_cast<std::size_t>(k)].y).squaredNorm();
-      if (keys_[static_cast<std::size_t>(k)].has_velocity) m += (f_k_.col(K + k) - keys_[static_cast<std::size_t>(k)].v).squaredNorm();
-      out[static_cast<std::size_t>(k)] = m;
-    }
-    return out;
+  void backward(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, Eigen::Ref<Eigen::VectorXd> grad) const {
+    con_.adjoint(*ps.table, ps.df, &ps.ws.d_out);
+    to_unit_derivatives(ps.ws.d_out, ps.n, model_.inputs(), ps.df.order);
+    net_.backward(p, ps.ws, grad);
   }
 
-  // L_b = mean position-key miss^2 + mean velocity-key miss^2 (thesis eq. 13); adds w_b dL_b/dp to grad.
-  double key_loss(const Eigen::Ref<const Eigen::VectorXd>& p, Eigen::VectorXd* grad) {
-    const int K = static_cast<int>(keys_.size());
-    net_.forward(p, in_k_, 1, ws_k_);
-    to_tau_derivatives(ws_k_.out, K, 1);
-    Ansatz::wrap(tab_k_, ws_k_.out, 1, &f_k_);
-    df_k_.setZero(3, 2 * K);
-    double Lp = 0, Lv = 0;
-    for (int k = 0; k < K; ++k) {
-      const UnitKey& key = keys_[static_cast<std::size_t>(k)];
-      const Eigen::Vector3d e = f_k_.col(k) - key.y;
-      Lp += e.squaredNorm() / K;
-      df_k_.col(k) = w_b_ * 2 * e / K;
-      if (key.has_velocity) {
-        const Eigen::Vector3d ev = f_k_.col(K + k) - key.v;
-        Lv += ev.squaredNorm() / velocity_keys_;
-        df_k_.col(K + k) = w_b_ * 2 * ev / velocity_keys_;
-      }
-    }
-    if (grad) {
-      Ansatz::adjoint(tab_k_, df_k_, 1, &ws_k_.d_out);
-      to_tau_derivatives(ws_k_.d_out, K, 1);
-      net_.backward(p, ws_k_, grad->head(P_));
-    }
-    return Lp + Lv;
+  // L_b at the key points; adds key_weight dL_b/dp to grad when non-null.
+  double key_loss(const Eigen::Ref<const Eigen::VectorXd>& p, Eigen::VectorXd* grad, std::vector<double>* misses = nullptr) {
+    forward(p, k_, 1);
+    if (grad) k_.df.zero_like(k_.f);
+    const double L = con_.key_loss(k_.f, pr_.key_weight, grad ? &k_.df : nullptr, misses);
+    if (grad) backward(p, k_, grad->head(P_));
+    return L;
   }
 
-  const FitSettings& s_;
-  std::vector<UnitKey> keys_;
-  Ansatz ansatz_;
-  physics::Spring model_;
+  const TrainProblem& pr_;
+  const TrainSettings& s_;
+  const physics::Model& model_;
+  const KeyConstraint& con_;
   nn::Mlp net_;
   int P_, Q_;
-  int velocity_keys_ = 0;
-  double w_m_ = 0, w_e_ = 0, w_b_ = 0;
-  Eigen::VectorXd tau_c_;
-  Eigen::MatrixXd in_c_, in_k_, in_g_;
-  Ansatz::Table tab_c_, tab_k_, tab_g_;
-  nn::Workspace ws_c_, ws_k_, ws_g_;
-  Eigen::MatrixXd f_c_, df_c_, f_k_, df_k_, f_g_;
+  PointSet c_, g_, k_;
+  int columns_ = 0;
+  std::vector<int> column_of_;
+  std::vector<double> value_weights_;
+  std::vector<std::string> names_;
 };
 
 // Rows of the final waterfall: log-spaced over the iterations run, each the latest snapshot at or before
 // its target iteration (a short training repeats rows; their iteration labels say so).
 Waterfall resample_rows(const Waterfall& snaps, int total_iterations, const std::vector<double>& times) {
   Waterfall out;
+  out.terms = snaps.terms;
   out.times = times;
+  out.planes.resize(snaps.planes.size());
   const int cols = static_cast<int>(times.size());
   for (int r = 0; r < kDiagnosticRows; ++r) {
     const double target = std::pow(total_iterations + 1.0, static_cast<double>(r) / (kDiagnosticRows - 1)) - 1;
@@ -254,121 +223,51 @@ Waterfall resample_rows(const Waterfall& snaps, int total_iterations, const std:
     out.iterations.push_back(snaps.iterations[static_cast<std::size_t>(pick)]);
     out.history.push_back(snaps.history[static_cast<std::size_t>(pick)]);
     const auto from = static_cast<std::ptrdiff_t>(pick) * cols;
-    out.momentum.insert(out.momentum.end(), snaps.momentum.begin() + from, snaps.momentum.begin() + from + cols);
-    out.energy.insert(out.energy.end(), snaps.energy.begin() + from, snaps.energy.begin() + from + cols);
-    out.keys.insert(out.keys.end(), snaps.keys.begin() + from, snaps.keys.begin() + from + cols);
-    out.total.insert(out.total.end(), snaps.total.begin() + from, snaps.total.begin() + from + cols);
+    for (std::size_t t = 0; t < snaps.planes.size(); ++t)
+      out.planes[t].insert(out.planes[t].end(), snaps.planes[t].begin() + from, snaps.planes[t].begin() + from + cols);
   }
   return out;
 }
 
+void check_problem(const TrainProblem& pr) {
+  if (!pr.model || !pr.constraint) fail(Exit::internal, "train: no model or constraint");
+  if (pr.weights.size() != pr.model->terms().size()) fail(Exit::internal, "train: one weight per model term expected");
+  if (pr.constraint->dims() != pr.model->inputs() || pr.constraint->outputs() != pr.model->outputs())
+    fail(Exit::internal, "train: the constraint and the model disagree on inputs or outputs");
+  if (pr.collocation.rows() != pr.model->inputs() || pr.grid.rows() != pr.model->inputs() || pr.collocation.cols() < 1 ||
+      pr.grid.cols() < 1 || pr.column_times.empty())
+    fail(Exit::internal, "train: empty or mis-shaped point sets");
+  if (!pr.grid_column.empty() && pr.grid_column.size() != static_cast<std::size_t>(pr.grid.cols()))
+    fail(Exit::internal, "train: one column per grid point expected");
+  for (int c : pr.grid_column)
+    if (c < 0 || c >= static_cast<int>(pr.column_times.size())) fail(Exit::internal, "train: grid column out of range");
+}
+
+nn::MlpShape network_of(const TrainProblem& pr, nn::MlpShape shape) {
+  shape.inputs = pr.model->inputs();
+  shape.outputs = pr.model->outputs();
+  return shape;
+}
+
 }  // namespace
 
-void check_settings(const FitSettings& s) {
-  auto bad = [](const std::string& what) { fail(Exit::usage, "fit settings: " + what); };
-  if (s.collocation < 1 || s.collocation > kMaxCollocation) bad("collocation must be in [1, " + std::to_string(kMaxCollocation) + "]");
-  if (!(s.mass > 0) || !std::isfinite(s.mass)) bad("mass must be > 0");
-  if (s.stiffness && !(*s.stiffness > 0 && std::isfinite(*s.stiffness))) bad("stiffness must be > 0");
-  if (!(s.damping >= 0) || !std::isfinite(s.damping)) bad("damping must be >= 0");
-  if (!(s.rest_length >= 0) || !std::isfinite(s.rest_length)) bad("rest length must be >= 0");
-  for (double w : {s.w_momentum, s.w_energy, s.w_keys})
-    if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be >= 0");
-  if (s.w_momentum == 0 && s.w_energy == 0) bad("w_momentum and w_energy cannot both be 0");
-  if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
-    bad("the spring network maps t to a 3D position with at least one hidden layer");
-  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
-  if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
-}
-
-Curve::Curve(nn::Mlp net, Eigen::VectorXd params, Ansatz ansatz, Scaling scaling, bool use_network)
-    : net_(std::move(net)), params_(std::move(params)), ansatz_(std::move(ansatz)), scaling_(scaling),
-      use_network_(use_network) {}
-
-void Curve::evaluate(const std::vector<double>& times, std::vector<Eigen::Vector3d>* pos,
-                     std::vector<Eigen::Vector3d>* vel) const {
-  const int n = static_cast<int>(times.size());
-  Eigen::VectorXd tau(n);
-  for (int j = 0; j < n; ++j) tau[j] = scaling_.tau(times[static_cast<std::size_t>(j)]);
-  const Ansatz::Table tab = ansatz_.table(tau);
-  Eigen::MatrixXd N = Eigen::MatrixXd::Zero(3, 2 * n), f;
-  if (use_network_) {
-    // Reused per thread: a fresh workspace of a few hundred KB is mmap'ed and page-faulted in on every
-    // call (3.3 ms per 300 times, measured; 0.17 ms reused), and the bake evaluates curves many times.
-    thread_local nn::Workspace ws;
-    net_.forward(params_, net_input(tau), 1, ws);
-    to_tau_derivatives(ws.out, n, 1);
-    N = ws.out;
-  }
-  Ansatz::wrap(tab, N, 1, &f);
-  if (pos) pos->resize(static_cast<std::size_t>(n));
-  if (vel) vel->resize(static_cast<std::size_t>(n));
-  for (int j = 0; j < n; ++j) {
-    if (pos) (*pos)[static_cast<std::size_t>(j)] = scaling_.x(f.col(j));
-    if (vel) (*vel)[static_cast<std::size_t>(j)] = f.col(n + j) * (scaling_.S / scaling_.T);
-  }
-}
-
-namespace {
-
-
-Prepared prepare(const Problem& problem, const FitSettings& s) {
+Eigen::VectorXd initial_point(const TrainProblem& problem, const TrainSettings& settings) {
   check_problem(problem);
-  check_settings(s);
-  Prepared pr;
-  const Eigen::Vector3d anchor_x = s.anchor_mode == AnchorMode::parent_origin
-                                       ? Eigen::Vector3d::Zero()
-                                       : Eigen::Vector3d(s.anchor[0], s.anchor[1], s.anchor[2]);
-  pr.scaling = make_scaling(problem, anchor_x);
-  pr.keys = unit_keys(problem, pr.scaling);
-  const int K = static_cast<int>(pr.keys.size());
-  const double T = pr.scaling.T, S = pr.scaling.S;
-
-  physics::SpringConstants& c = pr.constants;
-  c.anchor = pr.scaling.y(anchor_x);
-  c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
-  c.rest_length = s.rest_length / S;
-  c.gamma = s.damping / s.mass * T;
-  c.learn_gamma = s.learn_damping;
-  c.learn_anchor = s.anchor_mode == AnchorMode::learned;
-  c.learn_omega = s.learn_stiffness;
-  if (s.stiffness) {
-    c.omega2 = *s.stiffness / s.mass * T * T;
-  } else {
-    EstimateOptions eo;
-    eo.anchor = c.anchor;
-    eo.anchor_free = c.learn_anchor;
-    eo.gravity = c.gravity;
-    eo.scan_damping = s.learn_damping;
-    eo.gamma = c.gamma;
-    eo.fallback_omega2 = 4 * M_PI * M_PI;  // one period per clip
-    const SpringEstimate est = estimate_spring(pr.keys, eo);
-    c.omega2 = est.omega2;
-    if (s.learn_damping) c.gamma = est.gamma;
-    if (!est.identifiable)
-      pr.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip";
-  }
-  if (s.energy) c.energy = *s.energy / s.mass * T * T / (S * S);
-  for (const UnitKey& k : pr.keys)
-    if (k.has_velocity) {
-      c.energy_key_position = k.y;
-      c.energy_key_velocity = k.v;
-      break;
-    }
-  c.residual_scale = std::max(1.0, c.omega2);
-  pr.collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
-  return pr;
+  TrainSettings s = settings;
+  s.network = network_of(problem, s.network);
+  return Trainer(problem, s).initial_point();
 }
 
-}  // namespace
-
-ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings) {
-  const Prepared pr = prepare(problem, settings);
-  auto held = std::make_shared<const FitSettings>(settings);  // the Trainer keeps a reference to it
-  auto trainer = std::make_shared<Trainer>(*held, pr);
+ObjectiveProbe objective_probe(const TrainProblem& problem, const TrainSettings& settings) {
+  check_problem(problem);
+  auto held_problem = std::make_shared<const TrainProblem>(problem);  // the Trainer keeps references to both
+  auto held = std::make_shared<TrainSettings>(settings);
+  held->network = network_of(problem, held->network);
+  auto trainer = std::make_shared<Trainer>(*held_problem, *held);
   ObjectiveProbe probe;
   probe.x0 = trainer->initial_point();
   probe.network_params = trainer->P();
-  probe.f = [held, trainer](const Eigen::VectorXd& x, Eigen::VectorXd* grad) {
+  probe.f = [held_problem, held, trainer](const Eigen::VectorXd& x, Eigen::VectorXd* grad) {
     Eigen::VectorXd g(x.size());
     const double v = trainer->objective(x, g);
     if (grad) *grad = g;
@@ -377,70 +276,16 @@ ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& setti
   return probe;
 }
 
-Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& observer) {
+Trained train(const TrainProblem& problem, const TrainSettings& settings, const TrainObserver& observer) {
+  check_problem(problem);
   const auto started = std::chrono::steady_clock::now();
-  const Prepared pr = prepare(problem, s);
-  const Scaling& scaling = pr.scaling;
-  const std::vector<UnitKey>& keys = pr.keys;
-  const physics::SpringConstants& c = pr.constants;
-  const int K = static_cast<int>(keys.size());
-  const double T = scaling.T;
-
-  Fit result;
-  FitReport& rep = result.report;
-  rep.mass = s.mass;
-  rep.rest_length = s.rest_length;
-  rep.message = pr.message;
-
-  auto physical = [&](const physics::SpringConstants& k) {
-    rep.omega = std::sqrt(k.omega2) / T;
-    rep.stiffness = s.mass * rep.omega * rep.omega;
-    rep.damping = k.gamma / T * s.mass;
-    const Eigen::Vector3d a = scaling.x(k.anchor);
-    rep.anchor = {a[0], a[1], a[2]};
-  };
-
-  // A stiffness no clip can show (omega T beyond kMaxOmegaT) would only be found out after training.
-  if (!(std::sqrt(c.omega2) <= kMaxOmegaT)) {
-    physical(c);
-    rep.status = FitStatus::diverged;
-    rep.message = "stiffness out of reach (omega T = " + std::to_string(std::sqrt(c.omega2)) + " > " +
-                  std::to_string(static_cast<int>(kMaxOmegaT)) + ")";
-    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    return result;
-  }
-
-  Trainer trainer(s, pr);
-  Eigen::VectorXd x = trainer.initial_point();
-
-  auto finish_keys = [&](const Curve& curve) {
-    std::vector<double> times;
-    for (const Key& k : problem.keys) times.push_back(k.time);
-    std::vector<Eigen::Vector3d> pos, vel;
-    curve.evaluate(times, &pos, &vel);
-    double sum = 0;
-    rep.max_key_miss = rep.max_velocity_miss = 0;
-    for (int k = 0; k < K; ++k) {
-      const Key& key = problem.keys[static_cast<std::size_t>(k)];
-      const double m = (pos[static_cast<std::size_t>(k)] - key.position).norm();
-      rep.max_key_miss = std::max(rep.max_key_miss, m);
-      sum += m * m;
-      if (key.velocity) rep.max_velocity_miss = std::max(rep.max_velocity_miss, (vel[static_cast<std::size_t>(k)] - *key.velocity).norm());
-    }
-    rep.rms_key_miss = std::sqrt(sum / K);
-  };
-
-  // Keys this dense already are the curve: the network would only add noise between them.
-  if (K - 1 > kDenseKeyIntervals) {
-    rep.status = FitStatus::dense_keys;
-    rep.message = std::to_string(K) + " keys: denser than " + std::to_string(kDenseKeyIntervals) +
-                  " intervals per clip, the key interpolant is used as is";
-    physical(c);
-    result.curve = std::make_shared<Curve>(trainer.net(), x.head(trainer.P()), trainer.ansatz(), scaling, false);
-    finish_keys(*result.curve);
-    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    return result;
-  }
+  TrainSettings s = settings;
+  s.network = network_of(problem, s.network);
+  Trainer trainer(problem, s);
+  Trained out;
+  out.network_params = trainer.P();
+  Eigen::VectorXd& x = out.x;
+  x = trainer.initial_point();
 
   Waterfall snaps;
   int iteration = 0, last_snapshot = -1;
@@ -454,81 +299,83 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   maybe_snapshot(true);
 
   nn::Objective objective = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& g) { return trainer.objective(xx, g); };
-  bool stopped = false;  // by the convergence test or the observer: no further optimiser runs
-  // Converged when the curve itself stops moving: a criterion in the units the output is judged in,
+  bool stopped = false;  // by the convergence test, the budget or the observer: no further optimiser runs
+  // Converged when the field itself stops moving: a criterion in the units the output is judged in,
   // where a relative loss change would keep polishing a residual far below anything visible.
-  Eigen::MatrixXd last_curve = trainer.grid_curve(x);
+  Eigen::MatrixXd last_values = trainer.grid_values(x);
   int quiet_windows = 0;
   nn::IterationCallback callback = [&](int, double) {
     ++iteration;
     maybe_snapshot(false);
     if (s.convergence > 0 && iteration % kConvergenceWindow == 0) {
-      Eigen::MatrixXd now = trainer.grid_curve(x);
-      const double moved = (now - last_curve).cwiseAbs().maxCoeff();
-      last_curve = std::move(now);
+      Eigen::MatrixXd now = trainer.grid_values(x);
+      const double moved = (now - last_values).cwiseAbs().maxCoeff();
+      last_values = std::move(now);
       quiet_windows = moved < s.convergence ? quiet_windows + 1 : 0;
       if (quiet_windows >= kConvergenceWindows) {
-        stopped = true;
+        out.converged = stopped = true;
         return false;
       }
     }
-    if (observer) {
-      const Curve now(trainer.net(), x.head(trainer.P()), trainer.ansatz(), scaling, true);
-      if (!observer(iteration, now)) {
-        stopped = true;
-        return false;
-      }
+    if (s.max_seconds > 0 && std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() > s.max_seconds) {
+      out.capped = stopped = true;
+      return false;
+    }
+    if (observer && !observer(iteration, x)) {
+      stopped = true;
+      return false;
     }
     return true;
   };
 
-  bool failed = false;
   if (s.adam_iterations > 0) {
     nn::AdamOptions ao;
     ao.iterations = s.adam_iterations;
     ao.learning_rate = s.adam_learning_rate;
     const nn::OptimResult r = nn::adam(objective, x, ao, callback);
-    rep.adam_iterations = r.iterations;
-    rep.evaluations += r.evaluations;
-    failed = r.failed();
+    out.adam_iterations = r.iterations;
+    out.evaluations += r.evaluations;
+    out.failed = r.failed();
   }
-  if (!failed && !stopped && s.lbfgs_iterations > 0) {
+  if (!out.failed && !stopped && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;
     lo.max_iterations = s.lbfgs_iterations;
     lo.history = s.lbfgs_history;
     lo.relative_tolerance = s.lbfgs_tolerance;
     const nn::OptimResult r = nn::lbfgs(objective, x, lo, callback);
-    rep.lbfgs_iterations = r.iterations;
-    rep.evaluations += r.evaluations;
-    failed = r.failed();
+    out.lbfgs_iterations = r.iterations;
+    out.evaluations += r.evaluations;
+    out.failed = r.failed();
+    if (r.reason == nn::StopReason::iterations) out.capped = true;
   }
   maybe_snapshot(true);
 
-  const physics::SpringConstants learned = trainer.model().resolve(x.data() + trainer.P());
-  physical(learned);
-  rep.final_loss = trainer.terms_at(x);
-  rep.rms_residual = trainer.grid_rms_residual(x);
-  result.curve = std::make_shared<Curve>(trainer.net(), x.head(trainer.P()), trainer.ansatz(), scaling, true);
-  finish_keys(*result.curve);
+  out.final_loss = trainer.losses_at(x);
+  out.rms_residual = trainer.grid_rms_residual(x);
+  if (s.diagnostics && snaps.rows() > 0) out.waterfall = resample_rows(snaps, iteration, problem.column_times);
+  return out;
+}
 
-  std::string why;
-  if (failed) why = "training produced a non-finite loss";
-  else if (!(std::sqrt(learned.omega2) <= kMaxOmegaT)) why = "stiffness ran away (omega T = " + std::to_string(std::sqrt(learned.omega2)) + ")";
-  else if (!std::isfinite(rep.final_loss.total) || !std::isfinite(rep.rms_residual) || !std::isfinite(rep.max_key_miss))
-    why = "the fitted curve is not finite";
-  if (!why.empty()) {
-    rep.status = FitStatus::diverged;
-    rep.message = why;
-    result.curve.reset();
+Field::Field(nn::Mlp net, Eigen::VectorXd params, std::shared_ptr<const KeyConstraint> constraint, bool use_network)
+    : net_(std::move(net)), params_(std::move(params)), constraint_(std::move(constraint)), use_network_(use_network) {}
+
+physics::Streams Field::evaluate(const Eigen::MatrixXd& points, int order) const {
+  const int n = static_cast<int>(points.cols());
+  const int dims = constraint_->dims();
+  const auto table = constraint_->table(points);
+  physics::Streams f;
+  if (use_network_) {
+    // Reused per thread: a fresh workspace of a few hundred KB is mmap'ed and page-faulted in on every
+    // call (3.3 ms per 300 times, measured; 0.17 ms reused), and the bake evaluates curves many times.
+    thread_local nn::Workspace ws;
+    net_.forward(params_, net_input(points), order, ws);
+    to_unit_derivatives(ws.out, n, dims, order);
+    constraint_->wrap(*table, ws.out, order, &f);
+  } else {
+    const Eigen::MatrixXd N = Eigen::MatrixXd::Zero(constraint_->outputs(), physics::Streams::count(dims, order) * n);
+    constraint_->wrap(*table, N, order, &f);
   }
-  if (s.diagnostics && snaps.rows() > 0) {
-    std::vector<double> times(kDiagnosticColumns);
-    for (int cidx = 0; cidx < kDiagnosticColumns; ++cidx)
-      times[static_cast<std::size_t>(cidx)] = scaling.t0 + T * cidx / (kDiagnosticColumns - 1.0);
-    rep.waterfall = resample_rows(snaps, iteration, times);
-  }
-  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  return result;
+  return f;
 }
 
 }  // namespace pinnbake::fit

@@ -1,67 +1,99 @@
-// Stage 4: fit one node's keys. fit_spring() builds the unit problem (fit/problem.h), the key ansatz
-// (fit/ansatz.h) and the spring physics (physics/spring.h), starts a learnable stiffness from the
-// classical estimate (fit/estimate.h), trains the network and physical parameters together (Adam, then
-// L-BFGS with a strong-Wolfe line search) and returns the fitted curve with its FitReport.
+// Stage 4, model-agnostic: train a network behind a key constraint so that a physics model holds.
 //
-// Deterministic: the result depends only on the problem, the settings and the seed - one fit runs on one
-// thread, and nothing reads the clock except the reported seconds.
-// A diverged fit (non-finite loss, runaway stiffness, non-finite curve) is returned with
-// status == diverged and must not be used; the caller keeps the original curve.
+//   TrainProblem = physics::Model (residual on typed derivative streams, named terms and parameters)
+//                + KeyConstraint (how keys enter: exact by construction, or a soft penalty)
+//                + points (collocation, diagnostic grid), all in unit coordinates
+//   train()      = Adam, then L-BFGS with a strong-Wolfe line search, over the network weights and the
+//                  model's parameters together; stops when the fitted field stops moving on the
+//                  diagnostic grid, at the iteration caps or at the wall-clock budget; records the
+//                  waterfall snapshots.
+// The network sees xi = 2 c - 1 for every unit coordinate c (fit/input.h). A model-specific fit (the
+// spring: fit/spring_fit.h) builds the problem, calls train() and turns the result into physical units.
+//
+// Deterministic: the result depends only on the problem and the settings - one fit runs on one thread and
+// nothing reads the clock except the wall-clock budget (off unless set) and the reported seconds.
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <vector>
 
-#include "fit/ansatz.h"
-#include "fit/problem.h"
+#include "fit/constraint.h"
 #include "fit/result.h"
-#include "fit/settings.h"
 #include "nn/mlp.h"
+#include "physics/model.h"
 
 namespace pinnbake::fit {
 
-// The fitted motion in physical units: x(t) = center + S f(tau(t)).
-class Curve {
- public:
-  Curve(nn::Mlp net, Eigen::VectorXd params, Ansatz ansatz, Scaling scaling, bool use_network);
-  // Positions (and, if vel is non-null, velocities in units/s) at the given times.
-  void evaluate(const std::vector<double>& times, std::vector<Eigen::Vector3d>* pos,
-                std::vector<Eigen::Vector3d>* vel = nullptr) const;
-  const Scaling& scaling() const { return scaling_; }
-
- private:
-  nn::Mlp net_;
-  Eigen::VectorXd params_;
-  Ansatz ansatz_;
-  Scaling scaling_;
-  bool use_network_;
+struct TrainSettings {
+  nn::MlpShape network;
+  std::uint64_t seed = 1;
+  int adam_iterations = 0;
+  double adam_learning_rate = 1e-3;
+  int lbfgs_iterations = 1000;
+  double lbfgs_tolerance = 1e-12;
+  int lbfgs_history = 20;
+  double convergence = 1e-4;  // stop when the unit field moves less than this per window (0: never)
+  double max_seconds = 0;     // wall-clock budget per fit; 0: none
+  bool diagnostics = true;    // record the waterfall
 };
 
-struct Fit {
-  std::shared_ptr<const Curve> curve;  // null when status == diverged
-  FitReport report;
+struct TrainProblem {
+  const physics::Model* model = nullptr;
+  const KeyConstraint* constraint = nullptr;
+  Eigen::MatrixXd collocation;       // dims x n: where the physics is enforced
+  Eigen::MatrixXd grid;              // dims x G: the diagnostic grid (waterfall, convergence, rms residual)
+  std::vector<int> grid_column;      // per grid point its waterfall column; empty: point j is column j
+  std::vector<double> column_times;  // seconds per waterfall column
+  std::vector<double> weights;       // per model term
+  double key_weight = 0;             // soft keys (L_b); 0 for exact constraints
 };
 
-// Optional observer of training, e.g. the benchmark's time-to-accuracy: called after every iteration with
-// the iteration count and the curve as it is then; return false to stop early.
-using FitObserver = std::function<bool(int iteration, const Curve& curve)>;
+// The trained state. x = network weights (the first network_params entries) then the model's parameters.
+struct Trained {
+  Eigen::VectorXd x;
+  int network_params = 0;
+  int adam_iterations = 0, lbfgs_iterations = 0, evaluations = 0;
+  bool failed = false;     // a non-finite loss the optimiser could not leave
+  bool converged = false;  // stopped because the field stopped moving
+  bool capped = false;     // stopped by an iteration cap or the wall-clock budget
+  Losses final_loss;
+  double rms_residual = 0;
+  Waterfall waterfall;  // empty without diagnostics
+};
 
-// The objective the optimisers minimise, for gradient checks: x = network weights (the first
-// network_params entries) then the physical parameters; f returns the loss and, if grad is non-null,
-// its exact gradient. x0 is the starting point fit_spring() would use.
+// Called after every iteration with the iteration count and the state; return false to stop.
+using TrainObserver = std::function<bool(int iteration, const Eigen::VectorXd& x)>;
+
+// The objective the optimisers minimise, for gradient checks: f returns the loss at x and, if grad is
+// non-null, its exact gradient. x0 is the starting point train() uses.
 struct ObjectiveProbe {
   Eigen::VectorXd x0;
   int network_params = 0;
   std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd* grad)> f;
 };
-ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings);
 
-// Throws Error(usage) "fit settings: ..." for settings out of range or contradicting each other.
-void check_settings(const FitSettings& settings);
+// The network's initial weights followed by the model's initial parameters.
+Eigen::VectorXd initial_point(const TrainProblem& problem, const TrainSettings& settings);
+Trained train(const TrainProblem& problem, const TrainSettings& settings, const TrainObserver& observer = {});
+// The problem is copied; the model and constraint it points to must outlive the probe.
+ObjectiveProbe objective_probe(const TrainProblem& problem, const TrainSettings& settings);
 
-// Throws Error(bad_input) for an invalid problem (check_problem) or settings out of range.
-Fit fit_spring(const Problem& problem, const FitSettings& settings, const FitObserver& observer = {});
+// A trained network behind its constraint: the fitted field at any unit points.
+class Field {
+ public:
+  // use_network false: the constraint's interpolant alone (N = 0), e.g. for keys too dense to fit.
+  Field(nn::Mlp net, Eigen::VectorXd params, std::shared_ptr<const KeyConstraint> constraint, bool use_network);
+  // The field's streams up to `order` (1 or 2) at the points (dims x n).
+  physics::Streams evaluate(const Eigen::MatrixXd& points, int order) const;
+
+ private:
+  nn::Mlp net_;
+  Eigen::VectorXd params_;
+  std::shared_ptr<const KeyConstraint> constraint_;
+  bool use_network_;
+};
 
 }  // namespace pinnbake::fit

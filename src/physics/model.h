@@ -1,36 +1,76 @@
-// The physics a fit enforces, behind one interface so the spring f(t) and the rope f(t, u) share the
-// training loop. A model sees the (wrapped) network output at the collocation points as derivative
-// streams laid out like nn::Workspace::out (3 x S*N: value, d/dx_i, d2/dx_i^2) and returns its loss terms,
-// per-point residuals and, when asked, the adjoints of the weighted terms with respect to the streams and to
-// its learnable parameters. Everything is nondimensional (see fit/problem.h for the scaling).
+// The physics a fit enforces, behind one interface so the spring f(t), the rope f(t, u) and the rotational
+// spring share the trainer (fit/train.h). A model sees the network output after the key constraint as
+// typed derivative Streams at the collocation points and returns its named loss terms with per-point
+// squared residuals and, when asked, the adjoints of the weighted terms with respect to the streams and to
+// its learnable parameters. Everything is nondimensional (fit/problem.h gives the scaling).
 //
 // Learnable physical parameters are unconstrained reals theta (e.g. log omega^2), so any optimiser step
 // keeps the physical values valid (positive stiffness, non-negative damping).
 #pragma once
 
 #include <Eigen/Core>
+#include <string>
 #include <vector>
 
 namespace pinnbake::physics {
 
-struct Terms {
-  double momentum = 0;      // L_m: mean squared momentum residual
-  double energy = 0;        // L_e: mean squared energy deviation (0 when the model has no reference energy)
-  Eigen::MatrixXd residual; // 3 x N momentum residual at each point (nondimensional)
-  Eigen::VectorXd energy_residual;  // N: H(point) - H_total
+// Derivative streams of a vector field y(x), x in R^D, over n points, up to order 2, in the layout of
+// nn::Workspace::out: block 0 the value, block 1 + i the first derivative d/dx_i, block 1 + D + i the pure
+// second derivative d2/dx_i^2 (mixed second derivatives are not carried). Each block is rows x n.
+struct Streams {
+  Eigen::MatrixXd data;  // rows x (count() * n)
+  int n = 0;
+  int dims = 1;
+  int order = 2;
+
+  Streams() = default;
+  Streams(int rows, int points, int input_dims, int derivative_order)
+      : data(Eigen::MatrixXd::Zero(rows, count(input_dims, derivative_order) * points)), n(points),
+        dims(input_dims), order(derivative_order) {}
+
+  static int count(int dims, int order) { return 1 + dims * order; }
+  int count() const { return count(dims, order); }
+  int rows() const { return static_cast<int>(data.rows()); }
+
+  // Zeroed streams of the same shape as `like` (reuses this one's memory when the size matches).
+  void zero_like(const Streams& like) {
+    data.setZero(like.data.rows(), like.data.cols());
+    n = like.n;
+    dims = like.dims;
+    order = like.order;
+  }
+
+  auto block(int s) { return data.middleCols(static_cast<Eigen::Index>(s) * n, n); }
+  auto block(int s) const { return data.middleCols(static_cast<Eigen::Index>(s) * n, n); }
+  auto value() { return block(0); }
+  auto value() const { return block(0); }
+  auto d(int i) { return block(1 + i); }
+  auto d(int i) const { return block(1 + i); }
+  auto dd(int i) { return block(1 + dims + i); }
+  auto dd(int i) const { return block(1 + dims + i); }
+};
+
+// One evaluation of a model's loss terms.
+struct Evaluation {
+  std::vector<double> terms;  // per term (Model::terms() order): the mean squared residual
+  Eigen::MatrixXd pointwise;  // terms x n: each point's squared residual (the waterfall's pixels)
 };
 
 class Model {
  public:
   virtual ~Model() = default;
-  virtual int inputs() const = 0;      // network inputs D: 1 (t) or 2 (t, u)
+  virtual int inputs() const = 0;   // network inputs D: 1 (t) or 2 (t, u)
+  virtual int outputs() const = 0;  // network outputs per point
+  // Loss term names, e.g. {"momentum", "energy"}; term 0 is the residual the report's rms_residual is of.
+  virtual std::vector<std::string> terms() const = 0;
   virtual int num_params() const = 0;  // learnable parameters
   virtual std::vector<double> initial_params() const = 0;
 
-  // f: 3 x S*N streams (order 2) over n points. With df/dtheta non-null, ADDS w_m dL_m/df + w_e dL_e/df
-  // to *df (same shape as f) and the same weighted derivative w.r.t. theta to dtheta[0..num_params).
-  virtual Terms evaluate(const Eigen::MatrixXd& f, int n, const double* theta, double w_m, double w_e,
-                         Eigen::MatrixXd* df, double* dtheta) const = 0;
+  // f: streams of order 2 over the points. weights: one per term; a term whose weight is 0 may be skipped
+  // (then reported as 0). With df and dtheta non-null, ADDS sum_i w_i dL_i/df to *df (same shape as f)
+  // and the same weighted derivative with respect to theta to dtheta[0 .. num_params).
+  virtual Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
+                              double* dtheta) const = 0;
 };
 
 }  // namespace pinnbake::physics

@@ -60,8 +60,14 @@ SpringConstants Spring::resolve(const double* theta) const {
   return k;
 }
 
-Terms Spring::evaluate(const Eigen::MatrixXd& f, int n, const double* theta, double w_m, double w_e,
-                       Eigen::MatrixXd* df, double* dtheta) const {
+std::vector<std::string> Spring::terms() const { return {"momentum", "energy"}; }
+
+Evaluation Spring::evaluate(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
+                            double* dtheta) const {
+  const int n = fs.n;
+  const Eigen::MatrixXd& f = fs.data;
+  Eigen::MatrixXd* df = dfs ? &dfs->data : nullptr;
+  const double w_m = weights[0], w_e = weights[1];
   const SpringConstants k = resolve(theta);
   const double inv2 = 1 / (c_.residual_scale * c_.residual_scale);
   const double L0 = k.rest_length;
@@ -84,9 +90,8 @@ Terms Spring::evaluate(const Eigen::MatrixXd& f, int n, const double* theta, dou
     }
   }
 
-  Terms t;
-  t.residual.resize(3, n);
-  t.energy_residual.setZero(n);
+  Evaluation t;
+  t.pointwise.setZero(2, n);
   double mom = 0, en = 0;
   double g_omega2 = 0, g_gamma = 0;
   Eigen::Vector3d g_anchor = Eigen::Vector3d::Zero();
@@ -97,13 +102,14 @@ Terms Spring::evaluate(const Eigen::MatrixXd& f, int n, const double* theta, dou
     const Eigen::Vector3d d = y - k.anchor;
     const SpringForce s = spring_force(d, L0);
     const Eigen::Vector3d r = y2 + k.gamma * y1 + k.omega2 * s.F - k.gravity;
-    t.residual.col(j) = r * std::sqrt(inv2);
+    t.pointwise(0, j) = (r * std::sqrt(inv2)).squaredNorm();
     mom += r.squaredNorm();
     double e = 0;
     if (energy_on) {
       const double h = 0.5 * y1.squaredNorm() + 0.5 * k.omega2 * (s.rho - L0) * (s.rho - L0) - k.gravity.dot(y);
       e = h - h0;
-      t.energy_residual[j] = e * std::sqrt(inv2);
+      const double es = e * std::sqrt(inv2);
+      t.pointwise(1, j) = es * es;
       en += e * e;
     }
     if (!df) continue;
@@ -123,8 +129,7 @@ Terms Spring::evaluate(const Eigen::MatrixXd& f, int n, const double* theta, dou
       g_anchor += ce * (-k.omega2 * s.F - dh0_danchor);
     }
   }
-  t.momentum = mom * inv2 / n;
-  t.energy = energy_on ? en * inv2 / n : 0;
+  t.terms = {mom * inv2 / n, energy_on ? en * inv2 / n : 0};
   if (df && dtheta) {
     int i = 0;
     if (c_.learn_omega) dtheta[i++] += g_omega2 * k.omega2;  // d omega2 / d log omega2 = omega2

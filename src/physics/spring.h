@@ -36,10 +36,13 @@ class Spring final : public Model {
  public:
   explicit Spring(const SpringConstants& c);
   int inputs() const override { return 1; }
+  int outputs() const override { return 3; }
+  // {"momentum", "energy"}: L_m and L_e (the energy term is 0 without a reference energy).
+  std::vector<std::string> terms() const override;
   int num_params() const override;
   std::vector<double> initial_params() const override;
-  Terms evaluate(const Eigen::MatrixXd& f, int n, const double* theta, double w_m, double w_e, Eigen::MatrixXd* df,
-                 double* dtheta) const override;
+  Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
+                      double* dtheta) const override;
 
   // The physical constants that theta stands for.
   SpringConstants resolve(const double* theta) const;

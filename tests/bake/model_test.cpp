@@ -33,13 +33,13 @@ TEST(Model, OriginalCurveEvaluatesTheTrackAndItsRate) {
 
 TEST(Model, SpringFitFollowsTheAnalyticMotion) {
   const Loaded l("spring_keys5.gltf");
-  const TrackFit f = fit_track(l.asset, l.tracks[0], 0, NodeSettings{});
+  const UnitFit f = fit_unit(l.asset, l.tracks, track_unit(l.tracks[0], 0, NodeSettings{}));
   ASSERT_FALSE(f.fell_back) << f.message;
   EXPECT_EQ(f.method, Method::spring);
-  EXPECT_NEAR(f.report.omega, testdata::keys5_spring.omega, 0.01 * testdata::keys5_spring.omega);
+  EXPECT_NEAR(f.report.value("omega"), testdata::keys5_spring.omega, 0.01 * testdata::keys5_spring.omega);
   std::vector<double> times, v;
   for (int i = 0; i <= 100; ++i) times.push_back(testdata::keys5_keys.t1 * i / 100);
-  f.model->evaluate(times, &v, nullptr);
+  f.outputs[0].model->evaluate(times, &v, nullptr);
   double worst = 0, amplitude = 0;
   for (size_t i = 0; i < times.size(); ++i) {
     const auto x = testdata::keys5_spring.position(times[i]);
@@ -55,9 +55,9 @@ TEST(Model, RunawayStiffnessFallsBack) {
   s.fit.stiffness = 1e12;  // omega T ~ 5e6, far beyond what a clip can show
   s.fit.learn_stiffness = false;
   s.fit.lbfgs_iterations = 5;
-  const TrackFit f = fit_track(l.asset, l.tracks[0], 0, s);
+  const UnitFit f = fit_unit(l.asset, l.tracks, track_unit(l.tracks[0], 0, s));
   EXPECT_TRUE(f.fell_back);
-  EXPECT_EQ(f.model, nullptr);
+  EXPECT_EQ(f.outputs[0].model, nullptr);
   EXPECT_NE(f.message.find("original curve kept"), std::string::npos);
 }
 
@@ -65,7 +65,7 @@ TEST(Model, SpringOnANonTranslationTrackIsResampledWithAWarning) {
   const Loaded l("passthrough.gltf");
   for (size_t i = 0; i < l.tracks.size(); ++i) {
     if (l.tracks[i].path != gltf::Path::rotation) continue;
-    const TrackFit f = fit_track(l.asset, l.tracks[i], static_cast<int>(i), NodeSettings{});
+    const UnitFit f = fit_unit(l.asset, l.tracks, track_unit(l.tracks[i], static_cast<int>(i), NodeSettings{}));
     EXPECT_EQ(f.method, Method::resample);
     ASSERT_EQ(f.warnings.size(), 1u);
     EXPECT_NE(f.warnings[0].find("translation only"), std::string::npos);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "gltf/scene.h"
 #include "gltf/synthetic.h"
 #include "test_util.h"
 
@@ -95,7 +96,7 @@ TEST(Problem, AnchorNodeIsExpressedInTheParentSpace) {
   EXPECT_NEAR(s.fit.anchor[1], -1, 1e-15);
   EXPECT_NEAR(s.fit.anchor[2], 0, 1e-15);
   EXPECT_EQ(s.fit.anchor_mode, fit::AnchorMode::point);
-  const Eigen::Vector4d aw = rest_world_matrix(a.model, 3).col(3);
+  const Eigen::Vector4d aw = gltf::rest_world_matrix(a.model, 3).col(3);
   EXPECT_EQ(aw.head<3>(), Eigen::Vector3d(3, 2, 3));
 
   apply_setting(s, "anchor", "node:Nobody", "--anchor");

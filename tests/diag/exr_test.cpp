@@ -32,27 +32,26 @@ using test::TempDir;
 // column peak_col.
 fit::FitReport make_report(int rows, int cols, double base, int peak_col) {
   fit::FitReport r;
-  r.omega = 2;
-  r.stiffness = 4;
-  r.mass = 1;
-  r.damping = 0.5;
-  r.anchor = {0, 1, 2};
-  r.rest_length = 0.25;
+  r.parameters = {{"omega", "omega", "rad/s", {2}, true}, {"stiffness", "k", "N/m", {4}, true},
+                  {"mass", "m", "kg", {1}, false},        {"damping", "c", "N s/m", {0.5}, false},
+                  {"anchor", "anchor", "m", {0, 1, 2}, false}, {"rest_length", "L0", "m", {0.25}, false}};
   r.adam_iterations = 300;
   r.lbfgs_iterations = 40;
   r.evaluations = 412;
   r.seconds = 1.5;
   fit::Waterfall& w = r.waterfall;
+  w.terms = {"momentum", "energy", "keys", "total"};
+  w.planes.resize(4);
   for (int x = 0; x < cols; ++x) w.times.push_back(0.1 * x);
   for (int y = 0; y < rows; ++y) w.iterations.push_back(y == 0 ? 0 : 1 << (2 * y));
   for (int y = 0; y < rows; ++y) {
     for (int x = 0; x < cols; ++x) {
       const double v = base + 0.125 * y + 0.001 * x;
-      w.momentum.push_back(static_cast<float>(v));
-      w.energy.push_back(static_cast<float>(v * 2));
-      w.keys.push_back(static_cast<float>(v * 3));
+      w.planes[0].push_back(static_cast<float>(v));
+      w.planes[1].push_back(static_cast<float>(v * 2));
+      w.planes[2].push_back(static_cast<float>(v * 3));
       // Decreasing in x except a peak, so the argmax is unambiguous.
-      w.total.push_back(static_cast<float>((y == rows - 1 && x == peak_col) ? 100 + base : base - 0.01 * x));
+      w.planes[3].push_back(static_cast<float>((y == rows - 1 && x == peak_col) ? 100 + base : base - 0.01 * x));
     }
     w.history.push_back({base + y, base + y + 0.5, base / (y + 1), 1.0 / 3.0 + y});
   }
@@ -72,14 +71,12 @@ ExrHeader make_header() {
 float expected_term(const fit::FitReport& r, int term, int y, int x) {
   const fit::Waterfall& w = r.waterfall;
   const std::size_t i = static_cast<std::size_t>(std::min(y, w.rows() - 1)) * w.columns() + x;
-  const std::vector<float>* p[4] = {&w.momentum, &w.energy, &w.keys, &w.total};
-  return (*p[term])[i];
+  return w.planes[static_cast<std::size_t>(term)][i];
 }
 
 float expected_history(const fit::FitReport& r, int term, int y) {
-  const fit::LossTerms& l = r.waterfall.history[std::min<std::size_t>(y, r.waterfall.history.size() - 1)];
-  const double v[4] = {l.momentum, l.energy, l.keys, l.total};
-  return static_cast<float>(v[term]);
+  const std::vector<double>& l = r.waterfall.history[std::min<std::size_t>(y, r.waterfall.history.size() - 1)];
+  return static_cast<float>(l[static_cast<std::size_t>(term)]);
 }
 
 const char* kTerms[4] = {"momentum", "energy", "keys", "total"};
@@ -200,11 +197,11 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   EXPECT_EQ(nb.node, 7);
   EXPECT_EQ(nb.rows, 5);
   // final_loss: the node's own last history row (row 2 for a, not the repeated row 4).
-  EXPECT_EQ(na.final_loss.momentum, static_cast<float>(1.0 + 2));
-  EXPECT_EQ(na.final_loss.energy, static_cast<float>(1.0 + 2 + 0.5));
-  EXPECT_EQ(na.final_loss.keys, static_cast<float>(1.0 / 3));
-  EXPECT_EQ(na.final_loss.total, static_cast<float>(1.0 / 3.0 + 2));
-  EXPECT_EQ(nb.final_loss.momentum, static_cast<float>(7.0 + 4));
+  EXPECT_EQ(na.final_loss.get("momentum"), static_cast<float>(1.0 + 2));
+  EXPECT_EQ(na.final_loss.get("energy"), static_cast<float>(1.0 + 2 + 0.5));
+  EXPECT_EQ(na.final_loss.get("keys"), static_cast<float>(1.0 / 3));
+  EXPECT_EQ(na.final_loss.get("total"), static_cast<float>(1.0 / 3.0 + 2));
+  EXPECT_EQ(nb.final_loss.get("momentum"), static_cast<float>(7.0 + 4));
   // worst: the constructed peak columns 2 and 4.
   EXPECT_NEAR(na.worst_time, 0.2, 1e-6);
   EXPECT_NEAR(na.worst_total, 101.0, 1e-5);
@@ -240,20 +237,20 @@ TEST(LossExr, NonFiniteValuesAreClampedAndCounted) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   fit::FitReport r = make_report(1, 4, 1.0, 0);
-  r.waterfall.momentum[0] = std::numeric_limits<float>::quiet_NaN();
-  r.waterfall.momentum[1] = std::numeric_limits<float>::infinity();
-  r.waterfall.energy[2] = -std::numeric_limits<float>::infinity();
-  r.waterfall.history[0].total = 1e300;  // finite double, not a float
+  r.waterfall.planes[0][0] = std::numeric_limits<float>::quiet_NaN();
+  r.waterfall.planes[0][1] = std::numeric_limits<float>::infinity();
+  r.waterfall.planes[1][2] = -std::numeric_limits<float>::infinity();
+  r.waterfall.history[0][3] = 1e300;  // finite double, not a float
   write_loss_exr(path, make_header(), {{"n", 0, &r}});
   const std::vector<float> m = read_exr_channel(path, "n.momentum", nullptr, nullptr);
   EXPECT_EQ(m[0], FLT_MAX);
   EXPECT_EQ(m[1], FLT_MAX);
-  EXPECT_EQ(m[2], r.waterfall.momentum[2]);
+  EXPECT_EQ(m[2], r.waterfall.planes[0][2]);
   EXPECT_EQ(read_exr_channel(path, "n.energy", nullptr, nullptr)[2], -FLT_MAX);
   for (float v : read_exr_channel(path, "n_history.total", nullptr, nullptr)) EXPECT_EQ(v, FLT_MAX);
   const ExrSummary s = read_loss_exr(path);
   EXPECT_EQ(s.clamped, 4);  // three pixels and one history value (one row: each written once)
-  EXPECT_EQ(s.nodes.at(0).final_loss.total, FLT_MAX);
+  EXPECT_EQ(s.nodes.at(0).final_loss.get("total"), FLT_MAX);
 }
 
 TEST(LossExr, MissingFolderIsIoErrorAndLeavesNothing) {

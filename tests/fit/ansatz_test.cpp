@@ -39,7 +39,7 @@ Eigen::Vector3d net(double t, int d) {
 }
 
 Eigen::MatrixXd wrapped(const Ansatz& a, const Eigen::VectorXd& tau) {
-  const auto tab = a.table(tau);
+  const auto tab = a.tabulate(tau);
   const int n = static_cast<int>(tau.size());
   Eigen::MatrixXd N(3, 3 * n), f;
   for (int j = 0; j < n; ++j)
@@ -107,7 +107,7 @@ TEST(Ansatz, AdjointIsTheTransposeOfTheWrap) {
   const auto keys = random_keys(4, true, true, 5);
   const Ansatz a(keys, KeyMode::exact);
   const Eigen::VectorXd tau = Eigen::VectorXd::LinSpaced(9, 0, 1);
-  const auto tab = a.table(tau);
+  const auto tab = a.tabulate(tau);
   std::mt19937 rng(1);
   std::normal_distribution<double> N01;
   Eigen::MatrixXd dN(3, 27), df(3, 27);

@@ -1,230 +1,146 @@
+// The generic trainer over models that are not the spring: a decay law y' = -lambda y behind the key
+// ansatz (one input), and a transport law y_t + a y_u = 0 over two inputs behind a soft constraint, so the
+// interface is exercised by something other than the model it was first written for.
 #include "fit/train.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
 
-#include "core/error.h"
+#include "fit/ansatz.h"
 
 namespace pinnbake::fit {
 namespace {
 
-// x(t) = e^{-zeta w t} (x0 cos(wd t) + ((v0 + zeta w x0)/wd) sin(wd t)) about the origin.
-struct Analytic {
-  Eigen::Vector3d x0, v0;
-  double w = 1, zeta = 0;
-  Eigen::Vector3d x(double t) const {
-    const double wd = w * std::sqrt(1 - zeta * zeta);
-    return std::exp(-zeta * w * t) * (x0 * std::cos(wd * t) + (v0 + zeta * w * x0) / wd * std::sin(wd * t));
+// y' + lambda y = 0 in the unit problem, lambda = exp(theta) learnable.
+class Decay final : public physics::Model {
+ public:
+  explicit Decay(double lambda0) : lambda0_(lambda0) {}
+  int inputs() const override { return 1; }
+  int outputs() const override { return 3; }
+  std::vector<std::string> terms() const override { return {"decay"}; }
+  int num_params() const override { return 1; }
+  std::vector<double> initial_params() const override { return {std::log(lambda0_)}; }
+  physics::Evaluation evaluate(const physics::Streams& f, const double* theta, const std::vector<double>& w,
+                               physics::Streams* df, double* dtheta) const override {
+    const double lambda = std::exp(theta[0]);
+    physics::Evaluation e;
+    e.pointwise.setZero(1, f.n);
+    double sum = 0, g = 0;
+    for (int j = 0; j < f.n; ++j) {
+      const Eigen::Vector3d r = f.d(0).col(j) + lambda * f.value().col(j);
+      e.pointwise(0, j) = r.squaredNorm();
+      sum += r.squaredNorm();
+      if (!df) continue;
+      const Eigen::Vector3d dr = w[0] * 2.0 / f.n * r;
+      df->d(0).col(j) += dr;
+      df->value().col(j) += lambda * dr;
+      g += dr.dot(f.value().col(j)) * lambda;
+    }
+    e.terms = {sum / f.n};
+    if (dtheta) dtheta[0] += g;
+    return e;
   }
-  Eigen::Vector3d v(double t, double h = 1e-6) const { return (x(t + h) - x(t - h)) / (2 * h); }
-  double amplitude(double T) const {
-    double a = 0;
-    for (int i = 0; i <= 3000; ++i) a = std::max(a, x(T * i / 3000).norm());
-    return a;
+
+ private:
+  double lambda0_;
+};
+
+// y_t + a y_u = 0 over (t, u), a fixed; one output.
+class Transport final : public physics::Model {
+ public:
+  int inputs() const override { return 2; }
+  int outputs() const override { return 1; }
+  std::vector<std::string> terms() const override { return {"transport", "smooth"}; }
+  int num_params() const override { return 0; }
+  std::vector<double> initial_params() const override { return {}; }
+  physics::Evaluation evaluate(const physics::Streams& f, const double*, const std::vector<double>& w,
+                               physics::Streams* df, double*) const override {
+    physics::Evaluation e;
+    e.pointwise.setZero(2, f.n);
+    double s0 = 0, s1 = 0;
+    for (int j = 0; j < f.n; ++j) {
+      const double r = f.d(0)(0, j) + 0.5 * f.d(1)(0, j);
+      const double q = f.dd(0)(0, j) - f.dd(1)(0, j);  // exercises the second-derivative blocks
+      e.pointwise(0, j) = r * r;
+      e.pointwise(1, j) = q * q;
+      s0 += r * r;
+      s1 += q * q;
+      if (!df) continue;
+      df->d(0)(0, j) += w[0] * 2 * r / f.n;
+      df->d(1)(0, j) += w[0] * 0.5 * 2 * r / f.n;
+      df->dd(0)(0, j) += w[1] * 2 * q / f.n;
+      df->dd(1)(0, j) -= w[1] * 2 * q / f.n;
+    }
+    e.terms = {s0 / f.n, s1 / f.n};
+    return e;
   }
 };
 
-double max_error(const Curve& c, const Analytic& a, double T, int samples = 300) {
-  std::vector<double> times;
-  for (int i = 0; i < samples; ++i) times.push_back(T * i / (samples - 1.0));
-  std::vector<Eigen::Vector3d> pos;
-  c.evaluate(times, &pos);
-  double e = 0;
-  for (int i = 0; i < samples; ++i) e = std::max(e, (pos[static_cast<std::size_t>(i)] - a.x(times[static_cast<std::size_t>(i)])).norm());
-  return e;
-}
-
-const Analytic kAppendixA{Eigen::Vector3d(3, 5, 0), Eigen::Vector3d(5, 3, 0), 1.0, 0.0};
-
-Problem appendix_a_problem() {
-  Problem p;
-  p.start = 0;
-  p.end = 3;
-  p.keys.push_back(Key{0, kAppendixA.x0, kAppendixA.v0});
-  return p;
-}
-
-FitSettings appendix_a_settings(KeyMode mode) {
-  FitSettings s;
-  s.keys = mode;
-  s.mass = 100;
-  s.stiffness = 100;
-  s.learn_stiffness = false;
-  s.collocation = 100;
-  return s;
-}
-
-TEST(FitSpring, AppendixASoftModeMatchesTheAnalyticSolution) {
-  const Fit f = fit_spring(appendix_a_problem(), appendix_a_settings(KeyMode::soft));
-  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  const double amp = kAppendixA.amplitude(3);
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3 * amp);
-  EXPECT_NEAR(f.report.omega, 1.0, 1e-12);
-  EXPECT_NEAR(f.report.stiffness, 100, 1e-9);
-}
-
-TEST(FitSpring, AppendixAExactModeMatchesTheAnalyticSolutionAndHitsTheKey) {
-  const Fit f = fit_spring(appendix_a_problem(), appendix_a_settings(KeyMode::exact));
-  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3 * kAppendixA.amplitude(3));
-  EXPECT_LE(f.report.max_key_miss, 1e-12 * 5);
-  EXPECT_LE(f.report.max_velocity_miss, 1e-9 * 5);
-}
-
-Problem keys_on(const Analytic& a, int K, double T) {
-  Problem p;
-  p.start = 0;
-  p.end = T;
-  for (int k = 0; k < K; ++k) {
-    const double t = T * k / (K - 1.0);
-    p.keys.push_back(Key{t, a.x(t), std::nullopt});
+// f = N over (t, u); keys are values at points (soft).
+class SoftField final : public KeyConstraint {
+ public:
+  SoftField(Eigen::MatrixXd points, Eigen::RowVectorXd values) : points_(std::move(points)), values_(std::move(values)) {}
+  int dims() const override { return 2; }
+  int outputs() const override { return 1; }
+  bool soft() const override { return true; }
+  std::unique_ptr<Table> table(const Eigen::MatrixXd& p) const override {
+    auto t = std::make_unique<Table>();
+    t->n = static_cast<int>(p.cols());
+    return t;
   }
-  return p;
-}
-
-// 5 position keys over 1.5 periods, stiffness learned from a start that is wrong by 2x.
-TEST(FitSpring, LearnsTheFrequencyFromPositionKeys) {
-  const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
-  const double T = 1.5 * 2 * M_PI / a.w;
-  for (bool given_wrong : {true, false}) {
-    FitSettings s;
-    if (given_wrong) s.stiffness = 2 * a.w * a.w;  // mass 1: k = 2 w^2
-    const Fit f = fit_spring(keys_on(a, 5, T), s);
-    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-    EXPECT_NEAR(f.report.omega, a.w, 0.01 * a.w) << "start given wrong by 2x: " << given_wrong;
-    EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "start given wrong by 2x: " << given_wrong;
-    EXPECT_LE(f.report.max_key_miss, 1e-9 * a.amplitude(T));
+  void wrap(const Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override {
+    f->n = t.n;
+    f->dims = 2;
+    f->order = order;
+    f->data = N.leftCols(static_cast<Eigen::Index>(physics::Streams::count(2, order)) * t.n);
   }
-}
-
-TEST(FitSpring, LearnsDampedMotion) {
-  const Analytic a{Eigen::Vector3d(1, -0.5, 0.4), Eigen::Vector3d(0.5, 1.0, -0.2), 3.0, 0.1};
-  const double T = 2 * 2 * M_PI / a.w;
-  FitSettings s;
-  s.learn_damping = true;
-  const Fit f = fit_spring(keys_on(a, 7, T), s);
-  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  EXPECT_NEAR(f.report.omega, a.w, 0.01 * a.w);
-  EXPECT_NEAR(f.report.damping, 2 * a.zeta * a.w * s.mass, 0.01 * 2 * a.zeta * a.w * s.mass + 1e-3);
-  EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T));
-}
-
-Problem impossible_keys(unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> U(-10, 10);
-  Problem p;
-  p.start = 0;
-  p.end = 2;
-  for (int k = 0; k < 7; ++k) p.keys.push_back(Key{2.0 * k / 6, Eigen::Vector3d(U(rng), U(rng), U(rng)), std::nullopt});
-  return p;
-}
-
-TEST(FitSpring, ExactModeHitsPhysicallyImpossibleKeys) {
-  const Problem p = impossible_keys(3);
-  const Fit f = fit_spring(p, FitSettings{});
-  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  std::vector<double> times;
-  for (const Key& k : p.keys) times.push_back(k.time);
-  std::vector<Eigen::Vector3d> pos;
-  f.curve->evaluate(times, &pos);
-  for (std::size_t k = 0; k < p.keys.size(); ++k)
-    EXPECT_LE((pos[k] - p.keys[k].position).norm(), 1e-9 * p.keys[k].position.norm()) << "key " << k;
-  std::vector<double> dense;
-  for (int i = 0; i <= 500; ++i) dense.push_back(2.0 * i / 500);
-  f.curve->evaluate(dense, &pos);
-  for (const auto& x : pos) ASSERT_TRUE(x.allFinite());
-}
-
-// Thesis section 3.4: with keys off any physical path the penalty form converges to a path that
-// "averages out" the keys instead of meeting them. Observed here: misses of the order of the keys'
-// spread (several scene units on keys spread over +-10), finite and converged.
-TEST(FitSpring, SoftModeMissesImpossibleKeysAsTheThesisDescribes) {
-  FitSettings s;
-  s.keys = KeyMode::soft;
-  const Fit f = fit_spring(impossible_keys(3), s);
-  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  EXPECT_TRUE(std::isfinite(f.report.final_loss.total));
-  EXPECT_GT(f.report.max_key_miss, 0.1);
-  EXPECT_LT(f.report.max_key_miss, 20);
-}
-
-TEST(FitSpring, SameSeedIsBitIdentical) {
-  FitSettings s;
-  const Fit a = fit_spring(impossible_keys(5), s), b = fit_spring(impossible_keys(5), s);
-  std::vector<double> times{0.1, 0.77, 1.3, 1.99};
-  std::vector<Eigen::Vector3d> pa, pb;
-  a.curve->evaluate(times, &pa);
-  b.curve->evaluate(times, &pb);
-  for (std::size_t i = 0; i < times.size(); ++i) EXPECT_EQ(pa[i], pb[i]);
-  EXPECT_EQ(a.report.omega, b.report.omega);
-  EXPECT_EQ(a.report.lbfgs_iterations, b.report.lbfgs_iterations);
-}
-
-TEST(FitSpring, WaterfallHasTheDiagnosticShape) {
-  const Fit f = fit_spring(keys_on(kAppendixA, 7, 3), FitSettings{});
-  const Waterfall& w = f.report.waterfall;
-  ASSERT_EQ(w.rows(), kDiagnosticRows);
-  ASSERT_EQ(w.columns(), kDiagnosticColumns);
-  EXPECT_EQ(w.momentum.size(), static_cast<std::size_t>(kDiagnosticRows * kDiagnosticColumns));
-  EXPECT_EQ(w.iterations.front(), 0);
-  EXPECT_EQ(w.iterations.back(), f.report.adam_iterations + f.report.lbfgs_iterations);
-  for (int r = 1; r < w.rows(); ++r) EXPECT_GE(w.iterations[static_cast<std::size_t>(r)], w.iterations[static_cast<std::size_t>(r - 1)]);
-  // Training lowers the physics loss.
-  EXPECT_LT(w.history.back().momentum, w.history.front().momentum);
-  EXPECT_DOUBLE_EQ(w.history.back().total, f.report.final_loss.total);
-  EXPECT_DOUBLE_EQ(w.times.front(), 0);
-  EXPECT_DOUBLE_EQ(w.times.back(), 3);
-}
-
-TEST(FitSpring, DenseKeysUseTheInterpolant) {
-  const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
-  EXPECT_EQ(f.report.status, FitStatus::dense_keys);
-  ASSERT_TRUE(f.curve);
-  EXPECT_LE(f.report.max_key_miss, 1e-12 * 10);
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);
-}
-
-TEST(FitSpring, ThesisKeyCountsHitEveryKey) {
-  for (int K : {2, 7, 31}) {
-    const Fit f = fit_spring(keys_on(kAppendixA, K, 3), FitSettings{});
-    ASSERT_EQ(f.report.status, FitStatus::ok) << K << ": " << f.report.message;
-    EXPECT_LE(f.report.max_key_miss, 1e-9 * 6) << K;
-    if (K >= 7) {
-      EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-2) << K;
+  void adjoint(const Table&, const physics::Streams& df, Eigen::MatrixXd* dN) const override { *dN = df.data; }
+  const Eigen::MatrixXd& key_points() const override { return points_; }
+  double key_loss(const physics::Streams& f, double weight, physics::Streams* df, std::vector<double>* per_key) const override {
+    const int K = static_cast<int>(points_.cols());
+    if (per_key) per_key->assign(static_cast<std::size_t>(K), 0.0);
+    double L = 0;
+    for (int k = 0; k < K; ++k) {
+      const double e = f.value()(0, k) - values_[k];
+      L += e * e / K;
+      if (df) df->value()(0, k) += weight * 2 * e / K;
+      if (per_key) (*per_key)[static_cast<std::size_t>(k)] = e * e;
     }
+    return L;
   }
+
+ private:
+  Eigen::MatrixXd points_;
+  Eigen::RowVectorXd values_;
+};
+
+TrainProblem decay_problem(const Decay& model, const Ansatz& ansatz) {
+  TrainProblem p;
+  p.model = &model;
+  p.constraint = &ansatz;
+  p.collocation = Eigen::VectorXd::LinSpaced(40, 0, 1).transpose();
+  p.grid = Eigen::VectorXd::LinSpaced(16, 0, 1).transpose();
+  for (int c = 0; c < 16; ++c) p.column_times.push_back(c / 15.0);
+  p.weights = {1};
+  return p;
 }
 
-TEST(FitSpring, RejectsNonsense) {
-  Problem p = appendix_a_problem();
-  p.keys[0].position[1] = NAN;
-  EXPECT_THROW(fit_spring(p, FitSettings{}), Error);
-  FitSettings s;
-  s.mass = -1;
-  EXPECT_THROW(fit_spring(appendix_a_problem(), s), Error);
-  Problem empty;
-  empty.end = 1;
-  EXPECT_THROW(fit_spring(empty, FitSettings{}), Error);
+std::vector<UnitKey> decay_keys(double lambda) {
+  const Eigen::Vector3d y0(1, -0.5, 0.25);
+  UnitKey a, b;
+  a.tau = 0;
+  a.y = y0;
+  b.tau = 1;
+  b.y = y0 * std::exp(-lambda);
+  return {a, b};
 }
 
-}  // namespace
-}  // namespace pinnbake::fit
-
-namespace pinnbake::fit {
-namespace {
-
-// The whole objective - network, derivative streams, key ansatz, spring residual, energy, soft keys -
-// against central differences in every weight and every learnable physical parameter.
-void expect_gradient_matches_finite_differences(const Problem& p, const FitSettings& s) {
-  const ObjectiveProbe probe = spring_objective(p, s);
+double worst_gradient_error(const ObjectiveProbe& probe) {
   Eigen::VectorXd x = probe.x0;
-  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.7 * static_cast<double>(i) + 0.3);  // off the start
+  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.3 * static_cast<double>(i) + 0.2);
   Eigen::VectorXd g;
   probe.f(x, &g);
-  ASSERT_EQ(g.size(), x.size());
-  ASSERT_GT(g.size(), probe.network_params);  // physical parameters are part of x
   double worst = 0;
   for (Eigen::Index i = 0; i < x.size(); ++i) {
     const double h = 1e-6 * std::max(1.0, std::abs(x[i]));
@@ -232,41 +148,109 @@ void expect_gradient_matches_finite_differences(const Problem& p, const FitSetti
     a[i] += h;
     b[i] -= h;
     const double fd = (probe.f(a, nullptr) - probe.f(b, nullptr)) / (2 * h);
-    const double rel = std::abs(fd - g[i]) / std::max(1e-8, std::max(std::abs(fd), std::abs(g[i])));
-    // tiny components are compared absolutely against the gradient's scale
-    if (std::abs(fd - g[i]) > 1e-7 * g.cwiseAbs().maxCoeff()) worst = std::max(worst, rel);
+    if (std::abs(fd - g[i]) > 1e-7 * g.cwiseAbs().maxCoeff())
+      worst = std::max(worst, std::abs(fd - g[i]) / std::max(std::abs(fd), std::abs(g[i])));
   }
-  EXPECT_LE(worst, 1e-6);
+  return worst;
 }
 
-TEST(FitObjective, GradientMatchesFiniteDifferencesExactMode) {
-  FitSettings s;
-  s.learn_damping = true;
-  s.damping = 0.2;
-  s.anchor_mode = AnchorMode::learned;
-  s.w_energy = 1e-3;
-  s.collocation = 20;
-  Problem p = appendix_a_problem();
-  p.keys.push_back(Key{1.5, kAppendixA.x(1.5), std::nullopt});
-  expect_gradient_matches_finite_differences(p, s);
+TEST(Train, LearnsTheDecayRateOfAnotherModel) {
+  const double lambda = 1.7;
+  const Decay model(0.5);  // started 3.4x too slow
+  const Ansatz ansatz(decay_keys(lambda), KeyMode::exact);
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 12, 2, 3};
+  s.convergence = 0;
+  s.lbfgs_iterations = 400;
+  const Trained t = train(decay_problem(model, ansatz), s);
+  ASSERT_FALSE(t.failed);
+  EXPECT_NEAR(std::exp(t.x[t.network_params]), lambda, 0.01 * lambda);
+  // The field against the analytic y0 e^{-lambda tau}.
+  const Field field(nn::Mlp(s.network), t.x.head(t.network_params), std::make_shared<Ansatz>(ansatz), true);
+  const Eigen::MatrixXd tau = Eigen::VectorXd::LinSpaced(101, 0, 1).transpose();
+  const physics::Streams f = field.evaluate(tau, 1);
+  const Eigen::Vector3d y0(1, -0.5, 0.25);
+  double worst = 0;
+  for (int j = 0; j < 101; ++j) worst = std::max(worst, (f.value().col(j) - y0 * std::exp(-lambda * tau(0, j))).norm());
+  EXPECT_LE(worst, 1e-4);
+  EXPECT_EQ(t.final_loss.names, (std::vector<std::string>{"decay", "keys", "total"}));
 }
 
-TEST(FitObjective, GradientMatchesFiniteDifferencesSoftModeWithRestLengthAndGravity) {
-  FitSettings s;
-  s.keys = KeyMode::soft;
-  s.rest_length = 0.5;
-  s.gravity = {0, -9.81, 0};
-  s.stiffness = 80;
-  s.collocation = 20;
-  expect_gradient_matches_finite_differences(keys_on(kAppendixA, 5, 3), s);
+TEST(Train, WaterfallNamesTheModelsTerms) {
+  const Decay model(1.0);
+  const Ansatz ansatz(decay_keys(1.0), KeyMode::exact);
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 8, 2, 3};
+  s.lbfgs_iterations = 30;
+  const Trained t = train(decay_problem(model, ansatz), s);
+  const Waterfall& w = t.waterfall;
+  EXPECT_EQ(w.terms, (std::vector<std::string>{"decay", "keys", "total"}));
+  ASSERT_EQ(w.planes.size(), 3u);
+  EXPECT_EQ(w.planes[0].size(), static_cast<std::size_t>(w.rows() * w.columns()));
+  EXPECT_EQ(w.columns(), 16);
+  EXPECT_EQ(w.history.back(), t.final_loss.values);
+  EXPECT_LT(w.history.back()[0], w.history.front()[0]);
 }
 
-TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
-  const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
-  EXPECT_EQ(f.report.status, FitStatus::dense_keys);
-  ASSERT_TRUE(f.curve);
-  EXPECT_LE(f.report.max_key_miss, 1e-9 * 6);
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);  // the C1 spline of keys 0.01 s apart
+TEST(Train, IterationCapIsReported) {
+  const Decay model(1.0);
+  const Ansatz ansatz(decay_keys(2.0), KeyMode::exact);
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 8, 2, 3};
+  s.convergence = 0;
+  s.lbfgs_tolerance = 0;
+  s.lbfgs_iterations = 7;
+  const Trained t = train(decay_problem(model, ansatz), s);
+  EXPECT_EQ(t.lbfgs_iterations, 7);
+  EXPECT_TRUE(t.capped);
+  EXPECT_FALSE(t.converged);
+}
+
+TEST(Train, GradientOfAOneInputModelMatchesFiniteDifferences) {
+  const Decay model(0.8);
+  const Ansatz ansatz(decay_keys(1.2), KeyMode::soft);
+  TrainProblem p = decay_problem(model, ansatz);
+  p.key_weight = 0.3;
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 6, 2, 3};
+  const ObjectiveProbe probe = objective_probe(p, s);
+  EXPECT_EQ(probe.x0.size(), probe.network_params + 1);
+  EXPECT_LE(worst_gradient_error(probe), 1e-6);
+}
+
+TEST(Train, GradientOfATwoInputModelMatchesFiniteDifferences) {
+  const Transport model;
+  Eigen::MatrixXd kp(2, 3);
+  kp << 0, 0.5, 1, 0.2, 0.9, 0.4;
+  const SoftField con(kp, Eigen::RowVector3d(0.3, -0.2, 0.7));
+  TrainProblem p;
+  p.model = &model;
+  p.constraint = &con;
+  Eigen::MatrixXd pts(2, 12);
+  for (int j = 0; j < 12; ++j) pts.col(j) << (j % 4) / 3.0, (j / 4) / 2.0;
+  p.collocation = pts;
+  p.grid = pts;
+  for (int j = 0; j < 12; ++j) p.grid_column.push_back(j % 4);  // columns = t, summed over u
+  p.column_times = {0, 1, 2, 3};
+  p.weights = {1, 0.1};
+  p.key_weight = 1;
+  TrainSettings s;
+  s.network = nn::MlpShape{2, 6, 2, 1};
+  EXPECT_LE(worst_gradient_error(objective_probe(p, s)), 1e-6);
+  s.lbfgs_iterations = 5;
+  const Trained t = train(p, s);
+  EXPECT_EQ(t.waterfall.columns(), 4);
+  EXPECT_EQ(t.waterfall.terms, (std::vector<std::string>{"transport", "smooth", "keys", "total"}));
+}
+
+TEST(Train, MismatchedModelAndConstraintAreRefused) {
+  const Transport model;  // two inputs
+  const Ansatz ansatz(decay_keys(1.0), KeyMode::exact);  // one input
+  TrainProblem p;
+  p.model = &model;
+  p.constraint = &ansatz;
+  p.weights = {1, 1};
+  EXPECT_ANY_THROW(train(p, TrainSettings{}));
 }
 
 }  // namespace

@@ -8,6 +8,17 @@
 namespace pinnbake::physics {
 namespace {
 
+// Model::evaluate on plain 3 x 3n stream matrices (value | d/dtau | d2/dtau2).
+Evaluation eval(const Spring& s, const Eigen::MatrixXd& f, int n, const double* theta, double w_m, double w_e,
+                Eigen::MatrixXd* df = nullptr, double* dtheta = nullptr) {
+  Streams in(3, n, 1, 2);
+  in.data = f;
+  Streams out(3, n, 1, 2);
+  const Evaluation e = s.evaluate(in, theta, {w_m, w_e}, df ? &out : nullptr, dtheta);
+  if (df) *df += out.data;
+  return e;
+}
+
 // Streams (3 x 3n) of the analytic damped spring about `anchor` with gravity, in the unit problem.
 Eigen::MatrixXd analytic_streams(const SpringConstants& c, int n) {
   const double w = std::sqrt(c.omega2 - c.gamma * c.gamma / 4);
@@ -33,8 +44,8 @@ TEST(Spring, AnalyticDampedSolutionHasZeroResidual) {
   c.gravity = Eigen::Vector3d(0, -3, 0);
   c.anchor = Eigen::Vector3d(0.2, 0.1, -0.1);
   const int n = 50;
-  const Terms t = Spring(c).evaluate(analytic_streams(c, n), n, nullptr, 1, 0, nullptr, nullptr);
-  EXPECT_LT(t.momentum, 1e-24);
+  const Evaluation t = eval(Spring(c), analytic_streams(c, n), n, nullptr, 1, 0);
+  EXPECT_LT(t.terms[0], 1e-24);
 }
 
 TEST(Spring, RestoringSignNotTheThesisSign) {
@@ -50,8 +61,8 @@ TEST(Spring, RestoringSignNotTheThesisSign) {
     g(0, j) = std::exp(3 * t), g(0, n + j) = 3 * std::exp(3 * t), g(0, 2 * n + j) = 9 * std::exp(3 * t);
   }
   const Spring s(c);
-  EXPECT_LT(s.evaluate(f, n, nullptr, 1, 0, nullptr, nullptr).momentum, 1e-26);
-  EXPECT_GT(s.evaluate(g, n, nullptr, 1, 0, nullptr, nullptr).momentum, 1.0);
+  EXPECT_LT(eval(s, f, n, nullptr, 1, 0).terms[0], 1e-26);
+  EXPECT_GT(eval(s, g, n, nullptr, 1, 0).terms[0], 1.0);
 }
 
 TEST(Spring, ConservedEnergyOfUndampedMotion) {
@@ -61,8 +72,8 @@ TEST(Spring, ConservedEnergyOfUndampedMotion) {
   const Eigen::MatrixXd f = analytic_streams(c, n);
   c.energy_key_position = Eigen::Vector3d(f.col(0));
   c.energy_key_velocity = Eigen::Vector3d(f.col(n));
-  const Terms t = Spring(c).evaluate(f, n, nullptr, 1, 1, nullptr, nullptr);
-  EXPECT_LT(t.energy, 1e-24);
+  const Evaluation t = eval(Spring(c), f, n, nullptr, 1, 1);
+  EXPECT_LT(t.terms[1], 1e-24);
 }
 
 // Every adjoint against central finite differences, with a rest length (nonlinear force), learnable
@@ -88,12 +99,12 @@ TEST(Spring, GradientsMatchFiniteDifferences) {
   for (double& v : theta) v += 0.1 * U(rng);
   const double wm = 0.7, we = 0.4;
   auto loss = [&](const Eigen::MatrixXd& ff, const std::vector<double>& th) {
-    const Terms t = s.evaluate(ff, n, th.data(), wm, we, nullptr, nullptr);
-    return wm * t.momentum + we * t.energy;
+    const Evaluation t = eval(s, ff, n, th.data(), wm, we);
+    return wm * t.terms[0] + we * t.terms[1];
   };
   Eigen::MatrixXd df = Eigen::MatrixXd::Zero(3, 3 * n);
   std::vector<double> dth(theta.size(), 0.0);
-  s.evaluate(f, n, theta.data(), wm, we, &df, dth.data());
+  eval(s, f, n, theta.data(), wm, we, &df, dth.data());
   const double h = 1e-6;
   for (int i = 0; i < f.size(); ++i) {
     Eigen::MatrixXd fp = f, fm = f;

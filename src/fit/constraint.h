@@ -1,0 +1,44 @@
+// How keys enter a fit, behind one interface for every model: a KeyConstraint turns the network's raw
+// derivative streams N into the fitted field's streams f at fixed points (and maps adjoints back), and
+// states the keys as targets for the soft (penalty) form. Exact constraints build the keys into f (the
+// spring's f = g + D N, fit/ansatz.h; the rope's top motion and start state), so the trainer's key loss
+// is then only a measurement. Points are columns of unit coordinates (tau, and u for the rope).
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <vector>
+
+#include "physics/model.h"
+
+namespace pinnbake::fit {
+
+class KeyConstraint {
+ public:
+  // Whatever the constraint precomputes at a fixed point set (the collocation points stay fixed).
+  struct Table {
+    virtual ~Table() = default;
+    int n = 0;
+  };
+
+  virtual ~KeyConstraint() = default;
+  virtual int dims() const = 0;     // unit coordinates per point
+  virtual int outputs() const = 0;  // rows of f (and of N)
+  // False: keys hold by construction and the key loss only measures round-off.
+  virtual bool soft() const = 0;
+
+  virtual std::unique_ptr<Table> table(const Eigen::MatrixXd& points) const = 0;
+  // f from the network's streams N (rows x count * n, nn::Workspace::out layout in unit coordinates), order 1 or 2.
+  virtual void wrap(const Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const = 0;
+  // dL/dN (into *dN, same layout as N) from dL/df.
+  virtual void adjoint(const Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const = 0;
+
+  // The keys: their points (dims x K) and the loss of the fitted streams f (order 1) at those points.
+  virtual const Eigen::MatrixXd& key_points() const = 0;
+  // Returns the key loss L_b; fills per_key (K squared misses) when non-null; with df non-null ADDS
+  // weight * dL_b/df to it.
+  virtual double key_loss(const physics::Streams& f, double weight, physics::Streams* df,
+                          std::vector<double>* per_key) const = 0;
+};
+
+}  // namespace pinnbake::fit

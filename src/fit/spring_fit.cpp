@@ -1,0 +1,271 @@
+#include "fit/spring_fit.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+
+#include "core/error.h"
+#include "fit/estimate.h"
+#include "physics/spring.h"
+
+namespace pinnbake::fit {
+
+const char* to_string(KeyMode m) { return m == KeyMode::exact ? "exact" : "soft"; }
+
+namespace {
+
+Eigen::MatrixXd linspace_row(int n) {
+  if (n == 1) return Eigen::MatrixXd::Constant(1, 1, 0.5);
+  return Eigen::VectorXd::LinSpaced(n, 0.0, 1.0).transpose();
+}
+
+// Everything a spring fit needs before training: the unit problem and the spring's constants in unit terms.
+struct Prepared {
+  Scaling scaling;
+  std::vector<UnitKey> keys;
+  physics::SpringConstants constants;
+  int collocation = 0;
+  std::string message;  // a note for the report, e.g. an unidentifiable stiffness
+};
+
+Prepared prepare(const Problem& problem, const FitSettings& s) {
+  check_problem(problem);
+  check_settings(s);
+  Prepared pr;
+  const Eigen::Vector3d anchor_x = s.anchor_mode == AnchorMode::parent_origin
+                                       ? Eigen::Vector3d::Zero()
+                                       : Eigen::Vector3d(s.anchor[0], s.anchor[1], s.anchor[2]);
+  pr.scaling = make_scaling(problem, anchor_x);
+  pr.keys = unit_keys(problem, pr.scaling);
+  const int K = static_cast<int>(pr.keys.size());
+  const double T = pr.scaling.T, S = pr.scaling.S;
+
+  physics::SpringConstants& c = pr.constants;
+  c.anchor = pr.scaling.y(anchor_x);
+  c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
+  c.rest_length = s.rest_length / S;
+  c.gamma = s.damping / s.mass * T;
+  c.learn_gamma = s.learn_damping;
+  c.learn_anchor = s.anchor_mode == AnchorMode::learned;
+  c.learn_omega = s.learn_stiffness;
+  if (s.stiffness) {
+    c.omega2 = *s.stiffness / s.mass * T * T;
+  } else {
+    EstimateOptions eo;
+    eo.anchor = c.anchor;
+    eo.anchor_free = c.learn_anchor;
+    eo.gravity = c.gravity;
+    eo.scan_damping = s.learn_damping;
+    eo.gamma = c.gamma;
+    eo.fallback_omega2 = 4 * M_PI * M_PI;  // one period per clip
+    const SpringEstimate est = estimate_spring(pr.keys, eo);
+    c.omega2 = est.omega2;
+    if (s.learn_damping) c.gamma = est.gamma;
+    if (!est.identifiable)
+      pr.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip";
+  }
+  if (s.energy) c.energy = *s.energy / s.mass * T * T / (S * S);
+  for (const UnitKey& k : pr.keys)
+    if (k.has_velocity) {
+      c.energy_key_position = k.y;
+      c.energy_key_velocity = k.v;
+      break;
+    }
+  c.residual_scale = std::max(1.0, c.omega2);
+  pr.collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
+  return pr;
+}
+
+// The spring's model, constraint and points, owned together so the TrainProblem's pointers stay valid.
+struct SpringSetup {
+  Prepared pr;
+  physics::Spring model;
+  std::shared_ptr<Ansatz> ansatz;
+  TrainProblem problem;
+
+  SpringSetup(const Problem& p, const FitSettings& s)
+      : pr(prepare(p, s)), model(pr.constants), ansatz(std::make_shared<Ansatz>(pr.keys, s.keys)) {
+    problem.model = &model;
+    problem.constraint = ansatz.get();
+    problem.collocation = linspace_row(pr.collocation);
+    problem.grid = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0).transpose();
+    for (int c = 0; c < kDiagnosticColumns; ++c)
+      problem.column_times.push_back(pr.scaling.t0 + pr.scaling.T * c / (kDiagnosticColumns - 1.0));
+    // The weights are the thesis's, which weigh terms in physical units (N^2, J^2, m^2): converted to the
+    // unit terms here so that the thesis's appendix-A balance (physics ~100x the keys at m = k = 100,
+    // T = 3 s) is what its weights give, then normalised so the largest is 1.
+    const double rs = pr.constants.residual_scale, T2 = pr.scaling.T * pr.scaling.T;
+    double w_m = s.w_momentum * std::pow(s.mass * rs / T2, 2);
+    double w_e = s.w_energy * std::pow(s.mass * pr.scaling.S * rs / T2, 2);
+    double w_b = s.keys == KeyMode::soft ? s.w_keys : 0;
+    const double largest = std::max({w_m, w_e, w_b});
+    problem.weights = {w_m / largest, w_e / largest};
+    problem.key_weight = w_b / largest;
+  }
+  SpringSetup(const SpringSetup&) = delete;
+  SpringSetup& operator=(const SpringSetup&) = delete;
+};
+
+// The report's parameters, in the order the EXR header and the table show them.
+std::vector<Parameter> parameters(const physics::SpringConstants& k, const Scaling& scaling, const FitSettings& s) {
+  const double omega = std::sqrt(k.omega2) / scaling.T;
+  const Eigen::Vector3d a = scaling.x(k.anchor);
+  return {
+      {"omega", "omega", "rad/s", {omega}, s.learn_stiffness},
+      {"stiffness", "k", "N/m", {s.mass * omega * omega}, s.learn_stiffness},
+      {"mass", "m", "kg", {s.mass}, false},
+      {"damping", "c", "N s/m", {k.gamma / scaling.T * s.mass}, s.learn_damping},
+      {"anchor", "anchor", "m", {a[0], a[1], a[2]}, s.anchor_mode == AnchorMode::learned},
+      {"rest_length", "L0", "m", {s.rest_length}, false},
+  };
+}
+
+double since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+void check_settings(const FitSettings& s) {
+  auto bad = [](const std::string& what) { fail(Exit::usage, "fit settings: " + what); };
+  if (s.collocation < 1 || s.collocation > kMaxCollocation) bad("collocation must be in [1, " + std::to_string(kMaxCollocation) + "]");
+  if (!(s.mass > 0) || !std::isfinite(s.mass)) bad("mass must be > 0");
+  if (s.stiffness && !(*s.stiffness > 0 && std::isfinite(*s.stiffness))) bad("stiffness must be > 0");
+  if (!(s.damping >= 0) || !std::isfinite(s.damping)) bad("damping must be >= 0");
+  if (!(s.rest_length >= 0) || !std::isfinite(s.rest_length)) bad("rest length must be >= 0");
+  for (double w : {s.w_momentum, s.w_energy, s.w_keys})
+    if (!(w >= 0) || !std::isfinite(w)) bad("loss weights must be >= 0");
+  if (s.w_momentum == 0 && s.w_energy == 0) bad("w_momentum and w_energy cannot both be 0");
+  if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
+    bad("the spring network maps t to a 3D position with at least one hidden layer");
+  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
+  if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
+}
+
+TrainSettings train_settings(const FitSettings& s) {
+  TrainSettings t;
+  t.network = s.network;
+  t.seed = s.seed;
+  t.adam_iterations = s.adam_iterations;
+  t.adam_learning_rate = s.adam_learning_rate;
+  t.lbfgs_iterations = s.lbfgs_iterations;
+  t.lbfgs_tolerance = s.lbfgs_tolerance;
+  t.lbfgs_history = s.lbfgs_history;
+  t.convergence = s.convergence;
+  t.diagnostics = s.diagnostics;
+  return t;
+}
+
+Curve::Curve(Field field, Scaling scaling) : field_(std::move(field)), scaling_(scaling) {}
+
+void Curve::evaluate(const std::vector<double>& times, std::vector<Eigen::Vector3d>* pos,
+                     std::vector<Eigen::Vector3d>* vel) const {
+  const int n = static_cast<int>(times.size());
+  Eigen::MatrixXd tau(1, n);
+  for (int j = 0; j < n; ++j) tau(0, j) = scaling_.tau(times[static_cast<std::size_t>(j)]);
+  const physics::Streams f = field_.evaluate(tau, 1);
+  if (pos) pos->resize(static_cast<std::size_t>(n));
+  if (vel) vel->resize(static_cast<std::size_t>(n));
+  for (int j = 0; j < n; ++j) {
+    if (pos) (*pos)[static_cast<std::size_t>(j)] = scaling_.x(f.value().col(j));
+    if (vel) (*vel)[static_cast<std::size_t>(j)] = f.d(0).col(j) * (scaling_.S / scaling_.T);
+  }
+}
+
+ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings) {
+  auto setup = std::make_shared<SpringSetup>(problem, settings);
+  ObjectiveProbe probe = objective_probe(setup->problem, train_settings(settings));
+  auto f = std::move(probe.f);
+  probe.f = [setup, f](const Eigen::VectorXd& x, Eigen::VectorXd* grad) { return f(x, grad); };
+  return probe;
+}
+
+Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& observer) {
+  const auto started = std::chrono::steady_clock::now();
+  const SpringSetup setup(problem, s);
+  const Prepared& pr = setup.pr;
+  const Scaling& scaling = pr.scaling;
+  const physics::SpringConstants& c = pr.constants;
+  const int K = static_cast<int>(pr.keys.size());
+  const TrainSettings ts = train_settings(s);
+  nn::MlpShape shape = ts.network;
+
+  Fit result;
+  FitReport& rep = result.report;
+  rep.model = "spring";
+  rep.message = pr.message;
+  rep.parameters = parameters(c, scaling, s);
+
+  // A stiffness no clip can show (omega T beyond kMaxOmegaT) would only be found out after training.
+  if (!(std::sqrt(c.omega2) <= kMaxOmegaT)) {
+    rep.status = FitStatus::diverged;
+    rep.message = "stiffness out of reach (omega T = " + std::to_string(std::sqrt(c.omega2)) + " > " +
+                  std::to_string(static_cast<int>(kMaxOmegaT)) + ")";
+    rep.seconds = since(started);
+    return result;
+  }
+
+  auto finish_keys = [&](const Curve& curve) {
+    std::vector<double> times;
+    for (const Key& k : problem.keys) times.push_back(k.time);
+    std::vector<Eigen::Vector3d> pos, vel;
+    curve.evaluate(times, &pos, &vel);
+    double sum = 0;
+    rep.max_key_miss = rep.max_velocity_miss = 0;
+    for (int k = 0; k < K; ++k) {
+      const Key& key = problem.keys[static_cast<std::size_t>(k)];
+      const double m = (pos[static_cast<std::size_t>(k)] - key.position).norm();
+      rep.max_key_miss = std::max(rep.max_key_miss, m);
+      sum += m * m;
+      if (key.velocity) rep.max_velocity_miss = std::max(rep.max_velocity_miss, (vel[static_cast<std::size_t>(k)] - *key.velocity).norm());
+    }
+    rep.rms_key_miss = std::sqrt(sum / K);
+  };
+
+  // Keys this dense already are the curve: the network would only add noise between them.
+  if (K - 1 > kDenseKeyIntervals) {
+    rep.status = FitStatus::dense_keys;
+    rep.message = std::to_string(K) + " keys: denser than " + std::to_string(kDenseKeyIntervals) +
+                  " intervals per clip, the key interpolant is used as is";
+    const nn::Mlp net(shape);
+    result.curve = std::make_shared<Curve>(Field(net, Eigen::VectorXd::Zero(net.num_params()), setup.ansatz, false), scaling);
+    finish_keys(*result.curve);
+    rep.seconds = since(started);
+    return result;
+  }
+
+  const nn::Mlp net(shape);
+  TrainObserver watch;
+  if (observer)
+    watch = [&](int iteration, const Eigen::VectorXd& x) {
+      return observer(iteration, Curve(Field(net, x.head(net.num_params()), setup.ansatz, true), scaling));
+    };
+  Trained t = train(setup.problem, ts, watch);
+
+  const physics::SpringConstants learned = setup.model.resolve(t.x.data() + t.network_params);
+  rep.parameters = parameters(learned, scaling, s);
+  rep.final_loss = std::move(t.final_loss);
+  rep.rms_residual = t.rms_residual;
+  rep.adam_iterations = t.adam_iterations;
+  rep.lbfgs_iterations = t.lbfgs_iterations;
+  rep.evaluations = t.evaluations;
+  rep.waterfall = std::move(t.waterfall);
+  result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup.ansatz, true), scaling);
+  finish_keys(*result.curve);
+
+  std::string why;
+  if (t.failed) why = "training produced a non-finite loss";
+  else if (!(std::sqrt(learned.omega2) <= kMaxOmegaT)) why = "stiffness ran away (omega T = " + std::to_string(std::sqrt(learned.omega2)) + ")";
+  else if (!std::isfinite(rep.final_loss.get("total")) || !std::isfinite(rep.rms_residual) || !std::isfinite(rep.max_key_miss))
+    why = "the fitted curve is not finite";
+  if (!why.empty()) {
+    rep.status = FitStatus::diverged;
+    rep.message = why;
+    result.curve.reset();
+  }
+  rep.seconds = since(started);
+  return result;
+}
+
+}  // namespace pinnbake::fit

@@ -1,0 +1,59 @@
+// Stage 4 for the translation spring: fit one node's keys. fit_spring() builds the unit problem
+// (fit/problem.h), the key ansatz (fit/ansatz.h, the KeyConstraint) and the spring physics
+// (physics/spring.h, the Model), starts a learnable stiffness from the classical estimate
+// (fit/estimate.h), trains with the generic trainer (fit/train.h) and returns the fitted curve in
+// physical units with its FitReport (parameters omega, stiffness, mass, damping, anchor, rest_length).
+//
+// A diverged fit (non-finite loss, runaway stiffness, non-finite curve) is returned with
+// status == diverged and no curve; the caller keeps the original curve.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "fit/ansatz.h"
+#include "fit/problem.h"
+#include "fit/result.h"
+#include "fit/settings.h"
+#include "fit/train.h"
+
+namespace pinnbake::fit {
+
+// The fitted motion in physical units: x(t) = center + S f(tau(t)).
+class Curve {
+ public:
+  Curve(Field field, Scaling scaling);
+  // Positions (and, if vel is non-null, velocities in units/s) at the given times.
+  void evaluate(const std::vector<double>& times, std::vector<Eigen::Vector3d>* pos,
+                std::vector<Eigen::Vector3d>* vel = nullptr) const;
+  const Scaling& scaling() const { return scaling_; }
+
+ private:
+  Field field_;
+  Scaling scaling_;
+};
+
+struct Fit {
+  std::shared_ptr<const Curve> curve;  // null when status == diverged
+  FitReport report;
+};
+
+// Optional observer of training, e.g. the benchmark's time-to-accuracy: called after every iteration with
+// the iteration count and the curve as it is then; return false to stop early.
+using FitObserver = std::function<bool(int iteration, const Curve& curve)>;
+
+// The spring fit's objective (network weights, then the learnable physical parameters), for gradient checks.
+ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings);
+
+// Throws Error(usage) "fit settings: ..." for settings out of range or contradicting each other.
+void check_settings(const FitSettings& settings);
+
+// The trainer's settings from a fit's settings (network, optimisers, stops).
+TrainSettings train_settings(const FitSettings& settings);
+
+// Throws Error(bad_input) for an invalid problem (check_problem) or settings out of range.
+Fit fit_spring(const Problem& problem, const FitSettings& settings, const FitObserver& observer = {});
+
+}  // namespace pinnbake::fit

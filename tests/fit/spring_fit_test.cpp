@@ -1,0 +1,273 @@
+#include "fit/spring_fit.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "core/error.h"
+
+namespace pinnbake::fit {
+namespace {
+
+// x(t) = e^{-zeta w t} (x0 cos(wd t) + ((v0 + zeta w x0)/wd) sin(wd t)) about the origin.
+struct Analytic {
+  Eigen::Vector3d x0, v0;
+  double w = 1, zeta = 0;
+  Eigen::Vector3d x(double t) const {
+    const double wd = w * std::sqrt(1 - zeta * zeta);
+    return std::exp(-zeta * w * t) * (x0 * std::cos(wd * t) + (v0 + zeta * w * x0) / wd * std::sin(wd * t));
+  }
+  Eigen::Vector3d v(double t, double h = 1e-6) const { return (x(t + h) - x(t - h)) / (2 * h); }
+  double amplitude(double T) const {
+    double a = 0;
+    for (int i = 0; i <= 3000; ++i) a = std::max(a, x(T * i / 3000).norm());
+    return a;
+  }
+};
+
+double max_error(const Curve& c, const Analytic& a, double T, int samples = 300) {
+  std::vector<double> times;
+  for (int i = 0; i < samples; ++i) times.push_back(T * i / (samples - 1.0));
+  std::vector<Eigen::Vector3d> pos;
+  c.evaluate(times, &pos);
+  double e = 0;
+  for (int i = 0; i < samples; ++i) e = std::max(e, (pos[static_cast<std::size_t>(i)] - a.x(times[static_cast<std::size_t>(i)])).norm());
+  return e;
+}
+
+const Analytic kAppendixA{Eigen::Vector3d(3, 5, 0), Eigen::Vector3d(5, 3, 0), 1.0, 0.0};
+
+Problem appendix_a_problem() {
+  Problem p;
+  p.start = 0;
+  p.end = 3;
+  p.keys.push_back(Key{0, kAppendixA.x0, kAppendixA.v0});
+  return p;
+}
+
+FitSettings appendix_a_settings(KeyMode mode) {
+  FitSettings s;
+  s.keys = mode;
+  s.mass = 100;
+  s.stiffness = 100;
+  s.learn_stiffness = false;
+  s.collocation = 100;
+  return s;
+}
+
+TEST(FitSpring, AppendixASoftModeMatchesTheAnalyticSolution) {
+  const Fit f = fit_spring(appendix_a_problem(), appendix_a_settings(KeyMode::soft));
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  const double amp = kAppendixA.amplitude(3);
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3 * amp);
+  EXPECT_NEAR(f.report.value("omega"), 1.0, 1e-12);
+  EXPECT_NEAR(f.report.value("stiffness"), 100, 1e-9);
+}
+
+TEST(FitSpring, AppendixAExactModeMatchesTheAnalyticSolutionAndHitsTheKey) {
+  const Fit f = fit_spring(appendix_a_problem(), appendix_a_settings(KeyMode::exact));
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3 * kAppendixA.amplitude(3));
+  EXPECT_LE(f.report.max_key_miss, 1e-12 * 5);
+  EXPECT_LE(f.report.max_velocity_miss, 1e-9 * 5);
+}
+
+Problem keys_on(const Analytic& a, int K, double T) {
+  Problem p;
+  p.start = 0;
+  p.end = T;
+  for (int k = 0; k < K; ++k) {
+    const double t = T * k / (K - 1.0);
+    p.keys.push_back(Key{t, a.x(t), std::nullopt});
+  }
+  return p;
+}
+
+// 5 position keys over 1.5 periods, stiffness learned from a start that is wrong by 2x.
+TEST(FitSpring, LearnsTheFrequencyFromPositionKeys) {
+  const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
+  const double T = 1.5 * 2 * M_PI / a.w;
+  for (bool given_wrong : {true, false}) {
+    FitSettings s;
+    if (given_wrong) s.stiffness = 2 * a.w * a.w;  // mass 1: k = 2 w^2
+    const Fit f = fit_spring(keys_on(a, 5, T), s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+    EXPECT_NEAR(f.report.value("omega"), a.w, 0.01 * a.w) << "start given wrong by 2x: " << given_wrong;
+    EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "start given wrong by 2x: " << given_wrong;
+    EXPECT_LE(f.report.max_key_miss, 1e-9 * a.amplitude(T));
+  }
+}
+
+TEST(FitSpring, LearnsDampedMotion) {
+  const Analytic a{Eigen::Vector3d(1, -0.5, 0.4), Eigen::Vector3d(0.5, 1.0, -0.2), 3.0, 0.1};
+  const double T = 2 * 2 * M_PI / a.w;
+  FitSettings s;
+  s.learn_damping = true;
+  const Fit f = fit_spring(keys_on(a, 7, T), s);
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  EXPECT_NEAR(f.report.value("omega"), a.w, 0.01 * a.w);
+  EXPECT_NEAR(f.report.value("damping"), 2 * a.zeta * a.w * s.mass, 0.01 * 2 * a.zeta * a.w * s.mass + 1e-3);
+  EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T));
+}
+
+Problem impossible_keys(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> U(-10, 10);
+  Problem p;
+  p.start = 0;
+  p.end = 2;
+  for (int k = 0; k < 7; ++k) p.keys.push_back(Key{2.0 * k / 6, Eigen::Vector3d(U(rng), U(rng), U(rng)), std::nullopt});
+  return p;
+}
+
+TEST(FitSpring, ExactModeHitsPhysicallyImpossibleKeys) {
+  const Problem p = impossible_keys(3);
+  const Fit f = fit_spring(p, FitSettings{});
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  std::vector<double> times;
+  for (const Key& k : p.keys) times.push_back(k.time);
+  std::vector<Eigen::Vector3d> pos;
+  f.curve->evaluate(times, &pos);
+  for (std::size_t k = 0; k < p.keys.size(); ++k)
+    EXPECT_LE((pos[k] - p.keys[k].position).norm(), 1e-9 * p.keys[k].position.norm()) << "key " << k;
+  std::vector<double> dense;
+  for (int i = 0; i <= 500; ++i) dense.push_back(2.0 * i / 500);
+  f.curve->evaluate(dense, &pos);
+  for (const auto& x : pos) ASSERT_TRUE(x.allFinite());
+}
+
+// Thesis section 3.4: with keys off any physical path the penalty form converges to a path that
+// "averages out" the keys instead of meeting them. Observed here: misses of the order of the keys'
+// spread (several scene units on keys spread over +-10), finite and converged.
+TEST(FitSpring, SoftModeMissesImpossibleKeysAsTheThesisDescribes) {
+  FitSettings s;
+  s.keys = KeyMode::soft;
+  const Fit f = fit_spring(impossible_keys(3), s);
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  EXPECT_TRUE(std::isfinite(f.report.final_loss.get("total")));
+  EXPECT_GT(f.report.max_key_miss, 0.1);
+  EXPECT_LT(f.report.max_key_miss, 20);
+}
+
+TEST(FitSpring, SameSeedIsBitIdentical) {
+  FitSettings s;
+  const Fit a = fit_spring(impossible_keys(5), s), b = fit_spring(impossible_keys(5), s);
+  std::vector<double> times{0.1, 0.77, 1.3, 1.99};
+  std::vector<Eigen::Vector3d> pa, pb;
+  a.curve->evaluate(times, &pa);
+  b.curve->evaluate(times, &pb);
+  for (std::size_t i = 0; i < times.size(); ++i) EXPECT_EQ(pa[i], pb[i]);
+  EXPECT_EQ(a.report.value("omega"), b.report.value("omega"));
+  EXPECT_EQ(a.report.lbfgs_iterations, b.report.lbfgs_iterations);
+}
+
+TEST(FitSpring, WaterfallHasTheDiagnosticShape) {
+  const Fit f = fit_spring(keys_on(kAppendixA, 7, 3), FitSettings{});
+  const Waterfall& w = f.report.waterfall;
+  ASSERT_EQ(w.rows(), kDiagnosticRows);
+  ASSERT_EQ(w.columns(), kDiagnosticColumns);
+  EXPECT_EQ(w.planes[0].size(), static_cast<std::size_t>(kDiagnosticRows * kDiagnosticColumns));
+  EXPECT_EQ(w.iterations.front(), 0);
+  EXPECT_EQ(w.iterations.back(), f.report.adam_iterations + f.report.lbfgs_iterations);
+  for (int r = 1; r < w.rows(); ++r) EXPECT_GE(w.iterations[static_cast<std::size_t>(r)], w.iterations[static_cast<std::size_t>(r - 1)]);
+  // Training lowers the physics loss.
+  EXPECT_LT(w.history.back()[0], w.history.front()[0]);
+  EXPECT_DOUBLE_EQ(w.history.back().back(), f.report.final_loss.get("total"));
+  EXPECT_DOUBLE_EQ(w.times.front(), 0);
+  EXPECT_DOUBLE_EQ(w.times.back(), 3);
+}
+
+TEST(FitSpring, DenseKeysUseTheInterpolant) {
+  const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
+  EXPECT_EQ(f.report.status, FitStatus::dense_keys);
+  ASSERT_TRUE(f.curve);
+  EXPECT_LE(f.report.max_key_miss, 1e-12 * 10);
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);
+}
+
+TEST(FitSpring, ThesisKeyCountsHitEveryKey) {
+  for (int K : {2, 7, 31}) {
+    const Fit f = fit_spring(keys_on(kAppendixA, K, 3), FitSettings{});
+    ASSERT_EQ(f.report.status, FitStatus::ok) << K << ": " << f.report.message;
+    EXPECT_LE(f.report.max_key_miss, 1e-9 * 6) << K;
+    if (K >= 7) {
+      EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-2) << K;
+    }
+  }
+}
+
+TEST(FitSpring, RejectsNonsense) {
+  Problem p = appendix_a_problem();
+  p.keys[0].position[1] = NAN;
+  EXPECT_THROW(fit_spring(p, FitSettings{}), Error);
+  FitSettings s;
+  s.mass = -1;
+  EXPECT_THROW(fit_spring(appendix_a_problem(), s), Error);
+  Problem empty;
+  empty.end = 1;
+  EXPECT_THROW(fit_spring(empty, FitSettings{}), Error);
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+
+// The whole objective - network, derivative streams, key ansatz, spring residual, energy, soft keys -
+// against central differences in every weight and every learnable physical parameter.
+void expect_gradient_matches_finite_differences(const Problem& p, const FitSettings& s) {
+  const ObjectiveProbe probe = spring_objective(p, s);
+  Eigen::VectorXd x = probe.x0;
+  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.7 * static_cast<double>(i) + 0.3);  // off the start
+  Eigen::VectorXd g;
+  probe.f(x, &g);
+  ASSERT_EQ(g.size(), x.size());
+  ASSERT_GT(g.size(), probe.network_params);  // physical parameters are part of x
+  double worst = 0;
+  for (Eigen::Index i = 0; i < x.size(); ++i) {
+    const double h = 1e-6 * std::max(1.0, std::abs(x[i]));
+    Eigen::VectorXd a = x, b = x;
+    a[i] += h;
+    b[i] -= h;
+    const double fd = (probe.f(a, nullptr) - probe.f(b, nullptr)) / (2 * h);
+    const double rel = std::abs(fd - g[i]) / std::max(1e-8, std::max(std::abs(fd), std::abs(g[i])));
+    // tiny components are compared absolutely against the gradient's scale
+    if (std::abs(fd - g[i]) > 1e-7 * g.cwiseAbs().maxCoeff()) worst = std::max(worst, rel);
+  }
+  EXPECT_LE(worst, 1e-6);
+}
+
+TEST(FitObjective, GradientMatchesFiniteDifferencesExactMode) {
+  FitSettings s;
+  s.learn_damping = true;
+  s.damping = 0.2;
+  s.anchor_mode = AnchorMode::learned;
+  s.w_energy = 1e-3;
+  s.collocation = 20;
+  Problem p = appendix_a_problem();
+  p.keys.push_back(Key{1.5, kAppendixA.x(1.5), std::nullopt});
+  expect_gradient_matches_finite_differences(p, s);
+}
+
+TEST(FitObjective, GradientMatchesFiniteDifferencesSoftModeWithRestLengthAndGravity) {
+  FitSettings s;
+  s.keys = KeyMode::soft;
+  s.rest_length = 0.5;
+  s.gravity = {0, -9.81, 0};
+  s.stiffness = 80;
+  s.collocation = 20;
+  expect_gradient_matches_finite_differences(keys_on(kAppendixA, 5, 3), s);
+}
+
+TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
+  const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
+  EXPECT_EQ(f.report.status, FitStatus::dense_keys);
+  ASSERT_TRUE(f.curve);
+  EXPECT_LE(f.report.max_key_miss, 1e-9 * 6);
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);  // the C1 spline of keys 0.01 s apart
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
