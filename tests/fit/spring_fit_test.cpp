@@ -6,6 +6,7 @@
 #include <random>
 
 #include "core/error.h"
+#include "fit/probe_check.h"
 
 namespace pinnbake::fit {
 namespace {
@@ -219,24 +220,8 @@ namespace {
 // against central differences in every weight and every learnable physical parameter.
 void expect_gradient_matches_finite_differences(const Problem& p, const FitSettings& s) {
   const ObjectiveProbe probe = spring_objective(p, s);
-  Eigen::VectorXd x = probe.x0;
-  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.7 * static_cast<double>(i) + 0.3);  // off the start
-  Eigen::VectorXd g;
-  probe.f(x, &g);
-  ASSERT_EQ(g.size(), x.size());
-  ASSERT_GT(g.size(), probe.network_params);  // physical parameters are part of x
-  double worst = 0;
-  for (Eigen::Index i = 0; i < x.size(); ++i) {
-    const double h = 1e-6 * std::max(1.0, std::abs(x[i]));
-    Eigen::VectorXd a = x, b = x;
-    a[i] += h;
-    b[i] -= h;
-    const double fd = (probe.f(a, nullptr) - probe.f(b, nullptr)) / (2 * h);
-    const double rel = std::abs(fd - g[i]) / std::max(1e-8, std::max(std::abs(fd), std::abs(g[i])));
-    // tiny components are compared absolutely against the gradient's scale
-    if (std::abs(fd - g[i]) > 1e-7 * g.cwiseAbs().maxCoeff()) worst = std::max(worst, rel);
-  }
-  EXPECT_LE(worst, 1e-6);
+  ASSERT_GT(probe.x0.size(), probe.network_params);  // physical parameters are part of x
+  EXPECT_LE(test::worst_gradient_error(probe), 1e-6);
 }
 
 TEST(FitObjective, GradientMatchesFiniteDifferencesExactMode) {

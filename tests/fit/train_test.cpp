@@ -8,6 +8,7 @@
 #include <cmath>
 
 #include "fit/ansatz.h"
+#include "fit/probe_check.h"
 
 namespace pinnbake::fit {
 namespace {
@@ -136,24 +137,6 @@ std::vector<UnitKey> decay_keys(double lambda) {
   return {a, b};
 }
 
-double worst_gradient_error(const ObjectiveProbe& probe) {
-  Eigen::VectorXd x = probe.x0;
-  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.3 * static_cast<double>(i) + 0.2);
-  Eigen::VectorXd g;
-  probe.f(x, &g);
-  double worst = 0;
-  for (Eigen::Index i = 0; i < x.size(); ++i) {
-    const double h = 1e-6 * std::max(1.0, std::abs(x[i]));
-    Eigen::VectorXd a = x, b = x;
-    a[i] += h;
-    b[i] -= h;
-    const double fd = (probe.f(a, nullptr) - probe.f(b, nullptr)) / (2 * h);
-    if (std::abs(fd - g[i]) > 1e-7 * g.cwiseAbs().maxCoeff())
-      worst = std::max(worst, std::abs(fd - g[i]) / std::max(std::abs(fd), std::abs(g[i])));
-  }
-  return worst;
-}
-
 TEST(Train, LearnsTheDecayRateOfAnotherModel) {
   const double lambda = 1.7;
   const Decay model(0.5);  // started 3.4x too slow
@@ -215,7 +198,7 @@ TEST(Train, GradientOfAOneInputModelMatchesFiniteDifferences) {
   s.network = nn::MlpShape{1, 6, 2, 3};
   const ObjectiveProbe probe = objective_probe(p, s);
   EXPECT_EQ(probe.x0.size(), probe.network_params + 1);
-  EXPECT_LE(worst_gradient_error(probe), 1e-6);
+  EXPECT_LE(test::worst_gradient_error(probe), 1e-6);
 }
 
 TEST(Train, GradientOfATwoInputModelMatchesFiniteDifferences) {
@@ -236,7 +219,7 @@ TEST(Train, GradientOfATwoInputModelMatchesFiniteDifferences) {
   p.key_weight = 1;
   TrainSettings s;
   s.network = nn::MlpShape{2, 6, 2, 1};
-  EXPECT_LE(worst_gradient_error(objective_probe(p, s)), 1e-6);
+  EXPECT_LE(test::worst_gradient_error(objective_probe(p, s)), 1e-6);
   s.lbfgs_iterations = 5;
   const Trained t = train(p, s);
   EXPECT_EQ(t.waterfall.columns(), 4);

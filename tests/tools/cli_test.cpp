@@ -51,9 +51,16 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     const td::DemoMass& m = td::demo_masses[i];
     const nlohmann::json& n = nodes[i];
     SCOPED_TRACE(m.name);
-    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "max_key_miss", "rms_key_miss", "omega",
-                              "stiffness", "mass", "damping", "iterations", "seconds", "status", "settings"})
+    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "max_key_miss", "rms_key_miss",
+                              "parameters", "final_loss", "iterations", "seconds", "status", "settings"})
       EXPECT_TRUE(n.contains(field)) << field;
+    const nlohmann::json& p = n["parameters"];
+    for (const char* param : {"omega", "stiffness", "mass", "damping", "anchor", "rest_length"})
+      EXPECT_TRUE(p.contains(param)) << param;
+    for (const char* term : {"momentum", "energy", "keys", "total"}) EXPECT_TRUE(n["final_loss"].contains(term)) << term;
+    EXPECT_EQ(p["omega"]["unit"], "rad/s");
+    EXPECT_TRUE(p["omega"]["learned"].get<bool>());
+    EXPECT_FALSE(p["mass"]["learned"].get<bool>());
     EXPECT_EQ(n["name"], m.name);
     EXPECT_EQ(n["node"].get<int>(), node_index(in, m.name));
     EXPECT_EQ(n["animation"], 0);
@@ -63,12 +70,12 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     EXPECT_EQ(n["keys"].get<int>(), m.keys.count);
     EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
     EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
-    EXPECT_NEAR(n["omega"].get<double>(), m.spring.omega, kOmegaRel * m.spring.omega);
-    EXPECT_EQ(n["mass"].get<double>(), 1.0);  // built-in --mass
+    const double omega = p["omega"]["value"].get<double>(), mass = p["mass"]["value"].get<double>();
+    EXPECT_NEAR(omega, m.spring.omega, kOmegaRel * m.spring.omega);
+    EXPECT_EQ(mass, 1.0);  // built-in --mass
     // k = m omega^2 for the reported numbers themselves.
-    EXPECT_NEAR(n["stiffness"].get<double>(), n["mass"].get<double>() * std::pow(n["omega"].get<double>(), 2),
-                1e-9 * n["stiffness"].get<double>());
-    EXPECT_EQ(n["damping"].get<double>(), 0.0);  // --learn-damping off by default
+    EXPECT_NEAR(p["stiffness"]["value"].get<double>(), mass * omega * omega, 1e-9 * p["stiffness"]["value"].get<double>());
+    EXPECT_EQ(p["damping"]["value"].get<double>(), 0.0);  // --learn-damping off by default
     EXPECT_GT(n["iterations"]["lbfgs"].get<int>(), 0);
     EXPECT_TRUE(n["seconds"].is_number());
     EXPECT_GE(n["seconds"].get<double>(), 0.0);
