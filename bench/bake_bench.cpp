@@ -8,18 +8,18 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <numbers>
 
 #include "bake/bake.h"
 #include "gltf/synthetic.h"
+#include "springs256.h"
 
 namespace {
 
 using namespace pinnbake;
 namespace fs = std::filesystem;
 
-constexpr int kNodes = 256;
-constexpr int kKeys = 5;
+constexpr int kNodes = bench::kSprings;
+constexpr int kKeys = bench::kSpringKeys;
 
 fs::path make_asset() {
   const fs::path dir = fs::temp_directory_path() / "pinnbake_bake_bench";
@@ -29,13 +29,12 @@ fs::path make_asset() {
   nlohmann::json root = {{"name", "Anchor"}, {"children", nlohmann::json::array()}};
   const int root_index = g.node(root);
   for (int n = 0; n < kNodes; ++n) {
-    const double w = 1.0 + 0.37 * (n % 11), clip = 1.5 * 2 * std::numbers::pi / w;
-    const double x0[3] = {1.0 + 0.01 * n, 0.5, -0.25}, v0[3] = {0.0, 2.0, 1.0 + 0.005 * n};
+    const bench::SpringSpec spec = bench::spring_spec(n);
     std::vector<float> times, values;
     for (int k = 0; k < kKeys; ++k) {
-      const double t = clip * k / (kKeys - 1);
+      const double t = spec.key_time(k);
       times.push_back(static_cast<float>(t));
-      for (int j = 0; j < 3; ++j) values.push_back(static_cast<float>(x0[j] * std::cos(w * t) + v0[j] / w * std::sin(w * t)));
+      for (int j = 0; j < 3; ++j) values.push_back(static_cast<float>(spec.x(t)[j]));
     }
     const int in = g.times(times);
     const int out = g.accessor(g.view_of(values), test::FLOAT, "VEC3", kKeys);

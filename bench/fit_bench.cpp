@@ -5,6 +5,9 @@
 //   ToAccuracy/mode/N  fit CPU time until the error first is <= 1 mm (the observer stops the fit there);
 //                      the observer's own error evaluation is timed separately and subtracted
 //   DefaultFit/mode/N  a full default fit (no observer): CPU time, iterations, final error
+//   Springs256         bake_bench's 256 springs (5 keys over 1.5 periods), each fitted with the defaults from
+//                      float32 keys as a file stores them: total CPU time, iterations, fits stopped at the cap,
+//                      and the worst and mean max error against the analytic spring, relative to amplitude
 // mode: 0 = exact keys, 1 = soft (penalty) keys; N = collocation points. Default settings otherwise
 // (diagnostics on, as the CLI runs them). Times are thread CPU time: the machine is shared.
 #include <benchmark/benchmark.h>
@@ -16,6 +19,7 @@
 #include <vector>
 
 #include "fit/spring_fit.h"
+#include "springs256.h"
 
 namespace {
 
@@ -136,6 +140,56 @@ void Args(benchmark::internal::Benchmark* b) {
 
 BENCHMARK(ToAccuracy)->Apply(Args);
 BENCHMARK(DefaultFit)->Apply(Args);
+
+}  // namespace
+
+namespace {
+
+void Springs256(benchmark::State& state) {
+  for (auto _ : state) {
+    double cpu = 0, worst = 0, mean = 0;
+    int iterations = 0, capped = 0;
+    for (int n = 0; n < bench::kSprings; ++n) {
+      const bench::SpringSpec spec = bench::spring_spec(n);
+      fit::Problem p;
+      p.start = 0;
+      p.end = static_cast<float>(spec.clip);
+      for (int k = 0; k < bench::kSpringKeys; ++k) {
+        const float t = static_cast<float>(spec.key_time(k));
+        p.keys.push_back(fit::Key{t, spec.x(t).cast<float>().cast<double>(), std::nullopt});
+      }
+      p.end = p.keys.back().time;
+      const fit::FitSettings s;
+      const double t0 = cpu_seconds();
+      const fit::Fit f = fit::fit_spring(p, s);
+      cpu += cpu_seconds() - t0;
+      iterations += f.report.lbfgs_iterations;
+      capped += f.report.lbfgs_iterations >= s.lbfgs_iterations;
+      double err = INFINITY, amplitude = 0;
+      if (f.curve) {
+        std::vector<double> times;
+        for (int i = 0; i < kErrorSamples; ++i) times.push_back(p.end * i / (kErrorSamples - 1.0));
+        std::vector<Eigen::Vector3d> pos;
+        f.curve->evaluate(times, &pos);
+        err = 0;
+        for (std::size_t i = 0; i < times.size(); ++i) {
+          err = std::max(err, (pos[i] - spec.x(times[i])).norm());
+          amplitude = std::max(amplitude, spec.x(times[i]).norm());
+        }
+        err /= amplitude;
+      }
+      worst = std::max(worst, err);
+      mean += err / bench::kSprings;
+    }
+    state.SetIterationTime(cpu);
+    state.counters["cpu_s"] = cpu;
+    state.counters["mean_iters"] = static_cast<double>(iterations) / bench::kSprings;
+    state.counters["capped"] = capped;
+    state.counters["worst_rel_err"] = worst;
+    state.counters["mean_rel_err"] = mean;
+  }
+}
+BENCHMARK(Springs256)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 
 }  // namespace
 
