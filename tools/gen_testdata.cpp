@@ -459,6 +459,7 @@ int main(int argc, char** argv) {
     spring_simple(dir, "spring_linear", appendix_a, linear_keys, "LINEAR", Form::separate_bin);
     spring_simple(dir, "spring_step", appendix_a, linear_keys, "STEP", Form::separate_bin);
     spring_simple(dir, "spring_cubic", appendix_a, cubic_keys, "CUBICSPLINE", Form::glb);
+    spring_simple(dir, "spring_appendix_a", appendix_a, appendix_keys, "CUBICSPLINE", Form::glb);
     spring_simple(dir, "spring_keys5", keys5_spring, keys5_keys, "LINEAR", Form::separate_bin);
     spring_simple(dir, "spring_damped", damped_spring, damped_keys, "LINEAR", Form::separate_bin);
     spring_sparse(dir);

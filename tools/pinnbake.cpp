@@ -11,6 +11,7 @@
 #include "bake/bake.h"
 #include "bake/report.h"
 #include "core/error.h"
+#include "core/parallel.h"
 #include "diag/exr.h"
 #include "gltf/extract.h"
 #include "gltf/inspect.h"
@@ -178,6 +179,7 @@ int main_impl(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  pinnbake::keep_heap();
   try {
     return main_impl(argc, argv);
   } catch (const pinnbake::Error& e) {

@@ -65,6 +65,10 @@ inline const Keys linear_keys{0.0, 3.0, 31};
 // spring_cubic: 7 keys over 3 s, tangents = appendix_a.velocity().
 inline const Keys cubic_keys{0.0, 3.0, 7};
 
+// spring_appendix_a: the thesis's appendix-A problem as a file (bench/peer.sh): position and velocity
+// at both ends of the 3 s clip, two CUBICSPLINE keys.
+inline const Keys appendix_keys{0.0, 3.0, 2};
+
 // spring_keys5: what an animator sets - 5 keys over 1.5 periods of w = 2 rad/s.
 inline const Spring keys5_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.0};
 inline const Keys keys5_keys{0.0, 1.5 * 2.0 * pi / 2.0, 5};

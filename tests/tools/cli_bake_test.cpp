@@ -52,6 +52,7 @@ std::vector<SpringCase> spring_cases() {
       {"multi_anim.glb", "out.gltf", "", {{"MassA", td::bounce_spring, td::bounce_keys}, {"MassB", td::sway_spring, td::sway_keys}}},
       {"demo.gltf", "out.glb", "", {}},
       {"chain.gltf", "out.gltf", "", {}},
+      {"spring_appendix_a.glb", "out.glb", "", {{"Mass", td::appendix_a, td::appendix_keys}}},
   };
   for (const td::DemoMass& m : td::demo_masses) c[8].motions.push_back({m.name, m.spring, m.keys});
   for (int i = 0; i < td::chain_links; ++i) c[9].motions.push_back({"Link" + std::to_string(i), td::chain_spring(i), td::chain_keys});
@@ -151,8 +152,8 @@ void expect_resampled(const Loaded& in, const Loaded& baked, const std::set<gltf
 }
 
 TEST(ResampleBake, EveryTestdataFileReproducesItsCurveOnAllPaths) {
-  for (const char* file : {"spring_linear.gltf", "spring_step.gltf", "spring_cubic.glb", "spring_keys5.gltf",
-                           "spring_damped.gltf", "spring_sparse.gltf", "spring_embedded.gltf", "multi_anim.glb",
+  for (const char* file : {"spring_linear.gltf", "spring_step.gltf", "spring_cubic.glb", "spring_appendix_a.glb",
+                           "spring_keys5.gltf", "spring_damped.gltf", "spring_sparse.gltf", "spring_embedded.gltf", "multi_anim.glb",
                            "chain.gltf", "passthrough.gltf", "demo.gltf"}) {
     SCOPED_TRACE(file);
     TempDir tmp;
