@@ -26,7 +26,14 @@ find_package(nlohmann_json CONFIG REQUIRED)
 find_package(OpenEXR CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
-# SHA-256 for the report; OpenSSL ships a CMake module, not a config file.
+# SHA-256 for the report; OpenSSL ships a CMake module, not a config file. Linked statically: the
+# shared libcrypto costs every start ~120 page faults and 21,000 relocations for one hash function
+# (bench/README.md, "Process start"), the static archive adds only the SHA-256 code.
+set(OPENSSL_USE_STATIC_LIBS TRUE)
+if(OPENSSL_CRYPTO_LIBRARY AND NOT OPENSSL_CRYPTO_LIBRARY MATCHES "\\.a$")  # a tree configured before
+  unset(OPENSSL_CRYPTO_LIBRARY CACHE)
+  unset(OPENSSL_SSL_LIBRARY CACHE)
+endif()
 find_package(OpenSSL REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wshadow)
@@ -40,6 +47,8 @@ endif()
 if(PINNBAKE_NATIVE)
   add_compile_options(-march=native)
 endif()
+# Fewer, shorter-hashed dynamic dependencies: every start pays for each shared library's relocations.
+add_link_options(LINKER:-O1,--as-needed)
 if(PINNBAKE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

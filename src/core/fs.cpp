@@ -1,6 +1,10 @@
 #include "core/fs.h"
 
-#include <openssl/evp.h>
+// The low-level SHA256_* calls are deprecated in OpenSSL 3 in favour of EVP, but EVP_Digest (and
+// SHA256(), which wraps it) pull the whole provider machinery out of the static libcrypto: 4.4 MB of
+// code and ~100 more page faults at every start. These pull only the hash.
+#define OPENSSL_SUPPRESS_DEPRECATED
+#include <openssl/sha.h>
 
 #include <cerrno>
 #include <cstdio>
@@ -38,7 +42,8 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
     left -= static_cast<std::size_t>(n);
   }
   const int saved = errno;
-  ok = ok && ::fsync(fd) == 0;
+  // No fsync: the rename alone gives readers the old or the complete new file; an fsync per file
+  // waited 1-6 ms each for the disk (three per bake: a third of a one-node bake's wall time).
   // mkstemp creates 0600; outputs are ordinary files.
   ok = ok && ::fchmod(fd, 0644) == 0;
   ok = (::close(fd) == 0) && ok;
@@ -59,13 +64,14 @@ std::string read_file(const std::string& path) {
 }
 
 std::string sha256_hex(std::string_view bytes) {
-  unsigned char digest[EVP_MAX_MD_SIZE];
-  unsigned int len = 0;
-  if (EVP_Digest(bytes.data(), bytes.size(), digest, &len, EVP_sha256(), nullptr) != 1)
-    fail(Exit::internal, "SHA-256 failed");
+  unsigned char digest[SHA256_DIGEST_LENGTH];
+  SHA256_CTX ctx;
+  SHA256_Init(&ctx);
+  SHA256_Update(&ctx, bytes.data(), bytes.size());
+  SHA256_Final(digest, &ctx);
   static const char* hex = "0123456789abcdef";
   std::string s;
-  for (unsigned int i = 0; i < len; ++i) {
+  for (int i = 0; i < SHA256_DIGEST_LENGTH; ++i) {
     s += hex[digest[i] >> 4];
     s += hex[digest[i] & 15];
   }
