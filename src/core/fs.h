@@ -6,8 +6,10 @@
 
 namespace pinnbake {
 
-// Writes bytes to a temporary file in path's folder, flushes it and renames it over path, so readers
-// see either the old file or the complete new one. Throws Error(io) naming path.
+// Writes bytes to a temporary file in path's folder and renames it over path, so readers (and a
+// pinnbake that fails half-way) see either the old file or the complete new one. Not synced to disk:
+// after a power loss the filesystem's own rename ordering decides (ext4 flushes a file renamed over
+// another first). Throws Error(io) naming path.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
 // Throws Error(io) naming path.
