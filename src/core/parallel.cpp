@@ -1,5 +1,7 @@
 #include "core/parallel.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <atomic>
 #include <exception>
@@ -23,14 +25,25 @@ void parallel_for(int jobs, int count, const std::function<void(int)>& fn) {
       }
     }
   };
-  // Workers are threads even for one job: measured, a fit on the main thread ran ~15 % slower (glibc's
-  // main arena trims and re-faults the heap top between fits; thread arenas keep it).
   const int threads = std::clamp(jobs, 1, count);
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-  for (std::thread& t : pool) t.join();
+  if (threads == 1) {
+    // No thread start, and the main arena's pages are already faulted in by the load. (Without
+    // keep_heap() the main arena trims its top between fits: measured ~15 % slower fits.)
+    worker();
+  } else {
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+    for (std::thread& t : pool) t.join();
+  }
   for (const std::exception_ptr& e : errors)
     if (e) std::rethrow_exception(e);
+}
+
+void keep_heap() {
+  // Large fixed thresholds (not the dynamic defaults): no trim of an arena's top, and blocks up to
+  // 256 MiB come from the arenas instead of a fresh mmap that faults in and is unmapped at free.
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
 }
 
 }  // namespace pinnbake

@@ -1,6 +1,11 @@
 // Runs fn(0) ... fn(count - 1) on up to `jobs` threads. Work is handed out by an atomic counter and
 // each call writes only its own result slot, so results never depend on the thread count or timing.
-// The first exception (lowest index) is rethrown after every thread has stopped.
+// The first exception (lowest index) is rethrown after every thread has stopped. One job runs on the
+// calling thread.
+//
+// keep_heap() sets the process's malloc policy for baking (the CLI calls it first): freed memory is
+// never trimmed or unmapped, because a fit allocates and frees the same buffers at every evaluation and
+// every page given back faults in again (~30 us each on small VMs).
 #pragma once
 
 #include <functional>
@@ -9,5 +14,6 @@ namespace pinnbake {
 
 int hardware_jobs();  // std::thread::hardware_concurrency(), at least 1
 void parallel_for(int jobs, int count, const std::function<void(int)>& fn);
+void keep_heap();
 
 }  // namespace pinnbake
