@@ -243,6 +243,9 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
   std::string bytes;
   try {
     Imf::Header hdr(width, height, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y, Imf::ZIP_COMPRESSION);
+    // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one
+    // 128 x 64 waterfall, for a file only ~10 % smaller.
+    hdr.zipCompressionLevel() = 1;
     hdr.insert("pinnbakeVersion", Imf::StringAttribute(header.version));
     hdr.insert("pinnbakeModel", Imf::StringAttribute(header.model));
     hdr.insert("pinnbakeMode", Imf::StringAttribute(header.mode));
