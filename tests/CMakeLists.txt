@@ -38,3 +38,10 @@ endfunction()
 foreach(layer core gltf nn physics fit diag bake tools)
   pinnbake_tests(${layer})
 endforeach()
+
+# The README's Slurm recipe on a real single-node cluster the script starts and stops itself (needs root,
+# slurm-wlm and munge from cmake/setup.sh). Skips with a message where the cluster cannot start, fails
+# there under CI=true.
+add_test(NAME slurm.shards COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/run_shards.sh $<TARGET_FILE:pinnbake>
+         ${CMAKE_SOURCE_DIR}/testdata)
+set_tests_properties(slurm.shards PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
