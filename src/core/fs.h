@@ -7,9 +7,8 @@
 namespace pinnbake {
 
 // Writes bytes to a temporary file in path's folder and renames it over path, so readers (and a
-// pinnbake that fails half-way) see either the old file or the complete new one. Not synced to disk:
-// after a power loss the filesystem's own rename ordering decides (ext4 flushes a file renamed over
-// another first). Throws Error(io) naming path.
+// pinnbake that fails half-way) see either the old file or the complete new one; the temporary is
+// fsynced before the rename, so that holds after a power loss too. Throws Error(io) naming path.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
 // Throws Error(io) naming path.
