@@ -92,6 +92,8 @@ class Trainer {
     c_.df.zero_like(c_.f);
     Eigen::VectorXd dth = Eigen::VectorXd::Zero(Q_);
     const physics::Evaluation t = model_.evaluate(c_.f, theta, pr_.weights, &c_.df, dth.data());
+    last_x_ = x;
+    last_terms_ = t.terms;
     backward(p, c_, grad.head(P_));
     double Lb = 0;
     if (pr_.key_weight > 0) Lb = key_loss(p, &grad);
@@ -104,8 +106,16 @@ class Trainer {
   // The mean loss terms at x, named: model terms, keys, total.
   Losses losses_at(const Eigen::VectorXd& x) {
     const auto p = x.head(P_);
-    forward(p, c_, 2);
-    const physics::Evaluation t = model_.evaluate(c_.f, x.data() + P_, value_weights_, nullptr, nullptr);
+    // The optimisers call back at the point they evaluated last: its terms are the objective's (the same
+    // arithmetic; a model skips only zero-weight terms, and these report 0 here anyway).
+    std::vector<double> terms;
+    if (pr_.weights[0] > 0 && last_x_.size() == x.size() && last_x_ == x) {
+      terms = last_terms_;
+    } else {
+      forward(p, c_, 2);
+      terms = model_.evaluate(c_.f, x.data() + P_, value_weights_, nullptr, nullptr).terms;
+    }
+    const physics::Evaluation t{terms, {}};
     const double Lb = key_loss(p, nullptr);
     Losses l;
     l.names = names_;
@@ -204,6 +214,8 @@ class Trainer {
   std::vector<int> column_of_;
   std::vector<double> value_weights_;
   std::vector<std::string> names_;
+  Eigen::VectorXd last_x_;  // the point of the last objective call and its model terms
+  std::vector<double> last_terms_;
 };
 
 // Rows of the final waterfall: log-spaced over the iterations run, each the latest snapshot at or before
