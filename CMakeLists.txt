@@ -10,6 +10,7 @@ endif()
 
 option(PINNBAKE_NATIVE "Tune for this CPU (-march=native); the fits are FLOP-bound" ON)
 option(PINNBAKE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+# The demo (README command 1) turns both off: it needs neither GoogleTest nor Google Benchmark.
 option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
 
@@ -28,6 +29,8 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 # SHA-256 for the report; OpenSSL ships a CMake module, not a config file.
 find_package(OpenSSL REQUIRED)
+# PNG waterfalls (diag/png.h); libpng ships a CMake module, not a config file.
+find_package(PNG REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wshadow)
 # GCC 12's middle-end warnings fire falsely inside Eigen's fixed-size AVX-512 reductions and
@@ -59,7 +62,7 @@ pinnbake_layer(gltf pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_jso
 pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
-pinnbake_layer(diag pinnbake_fit OpenEXR::OpenEXR)
+pinnbake_layer(diag pinnbake_fit OpenEXR::OpenEXR PNG::PNG)
 pinnbake_layer(bake pinnbake_gltf pinnbake_fit pinnbake_diag)
 add_library(pinnbake_lib INTERFACE)
 target_link_libraries(pinnbake_lib INTERFACE pinnbake_bake)

@@ -1,13 +1,22 @@
 #!/usr/bin/env bash
-# Idempotent set-up for a fresh Debian 12 machine: the build's Debian packages and the Node.js
-# packages the conformance tests use (installed into the build tree, pinned in tests/js/package.json).
-# Usage: cmake/setup.sh [BUILD_DIR]   (default: build)
+# Idempotent set-up for a fresh Debian 12 machine. Two purposes:
+#   --runtime  the Debian packages that build the pinnbake CLI (README command 1, the demo)
+#   --tests    (default) those, plus GoogleTest, Google Benchmark, Node.js and the npm packages the
+#              conformance tests use (installed into BUILD_DIR/js, pinned in tests/js/package-lock.json)
+# Usage: cmake/setup.sh [--runtime | --tests] [BUILD_DIR]   (default: --tests build)
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
+purpose=tests
+case "${1:-}" in
+  --runtime) purpose=runtime; shift ;;
+  --tests) shift ;;
+  -*) echo "usage: cmake/setup.sh [--runtime | --tests] [BUILD_DIR]" >&2; exit 1 ;;
+esac
 build=${1:-$here/build}
 
 packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohmann-json3-dev libopenexr-dev
-          libgtest-dev libcli11-dev libbenchmark-dev libssl-dev nodejs npm)
+          libcli11-dev libssl-dev libpng-dev)
+[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev nodejs npm)
 missing=()
 for p in "${packages[@]}"; do
   # nodejs may come from another repository with npm inside it: accept any installed node + npm.
@@ -22,6 +31,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
 fi
+[ "$purpose" = tests ] || exit 0
 
 mkdir -p "$build/js"
 cp "$here/tests/js/package.json" "$build/js/package.json"

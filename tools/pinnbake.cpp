@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -12,6 +13,7 @@
 #include "bake/report.h"
 #include "core/error.h"
 #include "diag/exr.h"
+#include "diag/png.h"
 #include "gltf/extract.h"
 #include "gltf/inspect.h"
 #include "gltf/load.h"
@@ -50,8 +52,10 @@ nlohmann::json diag_json(const diag::ExrSummary& s) {
           {"height", s.height},          {"clamped", s.clamped},     {"nodes", nodes}};
 }
 
-int run_diag(const std::string& file, bool json) {
+int run_diag(const std::string& file, bool json, const std::string& png_dir) {
   const diag::ExrSummary s = diag::read_loss_exr(file);
+  if (!png_dir.empty())
+    for (const std::string& p : diag::write_waterfall_pngs(file, png_dir)) std::fprintf(stderr, "  wrote %s\n", p.c_str());
   if (json) {
     std::cout << diag_json(s).dump(2) << "\n";
     return 0;
@@ -94,9 +98,12 @@ int run_bake(const bake::BakeOptions& options) {
     }
     if (options.quiet) continue;
     std::fputs(bake::summary_table(f).c_str(), stderr);
-    for (const std::string& p : f.written) std::fprintf(stderr, "  wrote %s\n", p.c_str());
-    if (!f.diagnostics.empty()) std::fprintf(stderr, "  wrote %s\n", f.diagnostics.c_str());
-    if (!f.report.empty()) std::fprintf(stderr, "  wrote %s\n", f.report.c_str());
+    std::vector<std::string> paths = f.written;
+    if (!f.diagnostics.empty()) paths.push_back(f.diagnostics);
+    if (!f.report.empty()) paths.push_back(f.report);
+    for (const bake::NodeResult& n : f.nodes)
+      if (!n.plot.empty()) paths.push_back(n.plot);
+    for (const std::string& p : paths) std::fprintf(stderr, "  wrote %s\n", p.c_str());
   }
   if (!summary.report.empty() && !options.quiet) std::fprintf(stderr, "  wrote %s\n", summary.report.c_str());
   if (summary.exit == Exit::strict)
@@ -104,55 +111,95 @@ int run_bake(const bake::BakeOptions& options) {
   return static_cast<int>(summary.exit);
 }
 
+constexpr const char* kPerNode = " [per node]";
+
 std::string setting_help(const bake::SettingSpec& s) {
   const bake::NodeSettings defaults;
   std::string h = s.help + " (default " + s.show(defaults);
-  if (!s.range.empty()) h += ", range " + s.range;
-  return h + ")";
+  if (s.range) h += ", range " + s.range->text();
+  return h + ")" + kPerNode;
+}
+
+// `pinnbake`, `pinnbake --help` and an unknown command: the commands, one line each.
+std::string usage(const CLI::App& app) {
+  std::string out = "usage: pinnbake COMMAND [ARGS] [OPTIONS]\n\ncommands:\n";
+  for (const CLI::App* c : app.get_subcommands([](const CLI::App*) { return true; })) {
+    std::string name = c->get_name();
+    name.resize(std::max<std::size_t>(name.size(), 9), ' ');
+    out += "  " + name + " " + c->get_description() + "\n";
+  }
+  return out + "\n`pinnbake COMMAND --help` shows a command's options; `pinnbake --version` the version.\n"
+               "Exit codes: 0 ok, 1 usage, 2 bad input, 3 I/O, 4 --strict failure, 5 internal error.\n";
 }
 
 int main_impl(int argc, char** argv) {
-  CLI::App app{"pinnbake " PINNBAKE_VERSION ": bake physics (spring PINNs) into glTF 2.0 animation.\n"
-               "Exit codes: 0 ok, 1 usage, 2 bad input, 3 I/O, 4 --strict failure, 5 internal error."};
+  CLI::App app{"pinnbake " PINNBAKE_VERSION ": bake physics (spring PINNs) into glTF 2.0 animation."};
   app.set_version_flag("--version", "pinnbake " PINNBAKE_VERSION);
   app.require_subcommand(1);
 
   std::string input;
   bool json = false;
-  CLI::App* inspect = app.add_subcommand("inspect", "Show animations, animated nodes and their tracks");
+  CLI::App* inspect = app.add_subcommand("inspect", "show animations, animated nodes and their tracks");
   inspect->add_option("IN", input, "glTF file (.gltf or .glb)")->required();
   inspect->add_flag("--json", json, "machine-readable output");
 
-  std::string exr;
-  CLI::App* diagc = app.add_subcommand("diag", "Summarise a loss-diagnostics EXR written by bake");
-  diagc->add_option("FILE", exr, "OUT.loss.exr")->required();
-  diagc->add_flag("--json", json, "machine-readable output");
-
-  CLI::App* optionsc = app.add_subcommand("options", "Print the table of per-node settings (Markdown)");
-
   bake::BakeOptions o;
   std::string shard = "0/1";
-  CLI::App* bakec = app.add_subcommand("bake", "Fit a model per selected track and write dense samplers");
-  bakec->add_option("IN", o.inputs, "input glTF files (.gltf or .glb)")->required();
-  bakec->add_option("-o", o.output, "output file (one input) or folder (several inputs); the format follows the extension")->required();
+  CLI::App* bakec = app.add_subcommand("bake", "fit a model per selected track and write dense samplers");
+
+  std::string exr, png_dir;
+  CLI::App* diagc = app.add_subcommand("diag", "summarise a loss-diagnostics EXR written by bake; --png renders it");
+  diagc->add_option("FILE", exr, "OUT.loss.exr")->required()->type_name("FILE");
+  diagc->add_flag("--json", json, "machine-readable output");
+  diagc->add_option("--png", png_dir, "folder for one PNG per node: each loss term's waterfall and the loss history")
+      ->type_name("DIR");
+
+  CLI::App* optionsc = app.add_subcommand("options", "print the table of per-node settings (Markdown)");
+  app.set_help_flag();  // after the commands, which keep their own --help: the top-level help is usage()
+
+  if (argc < 2 || std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help") {
+    std::fputs(usage(app).c_str(), argc < 2 ? stderr : stdout);
+    return argc < 2 ? static_cast<int>(Exit::usage) : 0;
+  }
+  const auto verbs = app.get_subcommands([&](const CLI::App* c) { return c->get_name() == argv[1]; });
+  if (argv[1][0] != '-' && verbs.empty()) {
+    std::fprintf(stderr, "pinnbake: error: unknown command '%s'\n%s", argv[1], usage(app).c_str());
+    return static_cast<int>(Exit::usage);
+  }
+
+  // bake --help: per-run options and settings in the groups below, in this order; settings marked.
+  const std::string io = "Input/output", selection = "Selection", diagnostics = "Diagnostics", batch = "Batch";
+  bakec->footer(std::string("Options marked") + kPerNode +
+                " are settings: they may also come from --config FILE.json and from a node's extras.pinnbake\n"
+                "(command line > node extras > config nodes globs > config defaults > built-in); "
+                "`pinnbake options` prints them as a table.");
+  bakec->add_option("IN", o.inputs, "input glTF files (.gltf or .glb)")->required()->type_name("FILE...")->group(io);
+  bakec->add_option("-o", o.output, "output file (one input) or folder (several inputs); the format follows the extension")
+      ->required()->type_name("OUT")->group(io);
+  bakec->add_option("--config", o.config, "JSON config: {\"defaults\": {...}, \"nodes\": {\"GLOB\": {...}}}")->type_name("FILE")->group(io);
+  bakec->add_flag("--keep-original", o.keep_original, "add the baked animation beside the original one")->group(io);
+  bakec->add_flag("--embed", o.embed, ".gltf output: buffers as data URIs instead of a sibling .bin")->group(io);
   bakec->add_option("--nodes", o.nodes, "node name globs or indices, comma-separated (default: every animated node)")
-      ->delimiter(',');
+      ->delimiter(',')->type_name("GLOB,...")->group(selection);
   bakec->add_option("--paths", o.paths, "channel paths to bake: translation,rotation,scale,weights or all (default translation)")
-      ->delimiter(',');
-  bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)");
-  bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)");
-  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics");
-  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track");
-  bakec->add_option("--config", o.config, "JSON config: {\"defaults\": {...}, \"nodes\": {\"GLOB\": {...}}}");
-  bakec->add_option("--jobs", o.jobs, "parallel fits (default 0: all hardware threads, range [0, 256])");
-  bakec->add_option("--shard", shard, "bake the I-th of N shares of the sorted inputs, 0 <= I < N (default 0/1)");
-  bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back or missed a key by more than --key-tolerance");
-  bakec->add_flag("--keep-original", o.keep_original, "add the baked animation beside the original one");
-  bakec->add_flag("--embed", o.embed, ".gltf output: buffers as data URIs instead of a sibling .bin");
-  bakec->add_flag("-q,--quiet", o.quiet, "no summary table or progress bar (warnings and errors still print)");
+      ->delimiter(',')->type_name("PATH,...")->group(selection);
   std::map<std::string, std::string> texts;
-  for (const bake::SettingSpec& s : bake::setting_specs())
-    bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value);
+  for (const std::string& group : bake::kSettingGroups)
+    for (const bake::SettingSpec& s : bake::setting_specs())
+      if (s.group == group) bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value)->group(group);
+  bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)")
+      ->type_name("FILE")->group(diagnostics);
+  bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
+  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics")->group(diagnostics);
+  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track")->type_name("DIR")->group(diagnostics);
+  bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back or missed a key by more than --key-tolerance")
+      ->group(diagnostics);
+  bakec->add_flag("-q,--quiet", o.quiet, "no summary table or progress bar (warnings and errors still print)")
+      ->group(diagnostics);
+  bakec->add_option("--jobs", o.jobs, "parallel fits, 0: all hardware threads (default 0, range " + bake::kJobsRange.text() + ")")
+      ->type_name("N")->group(batch);
+  bakec->add_option("--shard", shard, "bake the I-th of N shares of the sorted inputs, 0 <= I < N (default 0/1)")
+      ->type_name("I/N")->group(batch);
 
   try {
     app.parse(argc, argv);
@@ -164,7 +211,7 @@ int main_impl(int argc, char** argv) {
   }
 
   if (inspect->parsed()) return run_inspect(input, json);
-  if (diagc->parsed()) return run_diag(exr, json);
+  if (diagc->parsed()) return run_diag(exr, json, png_dir);
   if (optionsc->parsed()) {
     std::cout << bake::settings_markdown();
     return 0;

@@ -250,8 +250,9 @@ std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Sha
 RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   if (options.inputs.empty()) fail(Exit::usage, "bake: no input files");
   if (options.output.empty()) fail(Exit::usage, "bake: -o OUT is required");
-  if (options.jobs < 0 || options.jobs > kMaxJobs)
-    fail(Exit::usage, "--jobs: expected 0 (all hardware threads) to " + std::to_string(kMaxJobs));
+  if (!kJobsRange.contains(options.jobs))
+    fail(Exit::usage, "--jobs: " + std::to_string(options.jobs) + " is out of range " + kJobsRange.text() +
+                          " (0: all hardware threads)");
   for (const auto& [key, value] : options.cli_settings) {
     NodeSettings scratch;  // bad CLI values fail before any input is read
     apply_setting(scratch, key, value, "--" + key);

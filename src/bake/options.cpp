@@ -36,17 +36,14 @@ std::string fmt(double v) {
   return s.str();
 }
 
-double number(const json& v, double lo, double hi, bool lo_open = false) {
+// Type checks only: apply_setting() has checked every number against the spec's range already.
+double number(const json& v) {
   if (!v.is_number()) throw BadValue{"expected a number, got " + v.dump()};
-  const double x = v.get<double>();
-  const bool above = lo_open ? x > lo : x >= lo;
-  if (!std::isfinite(x) || !above || x > hi)
-    throw BadValue{fmt(x) + " is out of range " + (lo_open ? "(" : "[") + fmt(lo) + ", " + fmt(hi) + "]"};
-  return x;
+  return v.get<double>();
 }
 
-int integer(const json& v, double lo, double hi) {
-  const double x = number(v, lo, hi);
+int integer(const json& v) {
+  const double x = number(v);
   if (x != std::floor(x)) throw BadValue{"expected an integer, got " + v.dump()};
   return static_cast<int>(x);
 }
@@ -69,7 +66,7 @@ E choice(const json& v, std::initializer_list<std::pair<const char*, E>> options
 std::array<double, 3> vec3(const json& v) {
   if (!v.is_array() || v.size() != 3) throw BadValue{"expected X,Y,Z, got " + v.dump()};
   std::array<double, 3> out{};
-  for (int i = 0; i < 3; ++i) out[i] = number(v[i], -1e12, 1e12);
+  for (int i = 0; i < 3; ++i) out[i] = number(v[i]);
   return out;
 }
 
@@ -83,72 +80,90 @@ constexpr int kMaxWidth = 256;
 constexpr int kMaxHidden = 16;
 constexpr int kMaxIterations = 1000000;
 constexpr double kMaxSeed = 9007199254740992.0;  // 2^53: every seed is exact in JSON
+constexpr Range kPositive{0, kMaxPhysical, true};
+constexpr Range kNonNegative{0, kMaxPhysical};
+constexpr Range kCoordinate{-kMaxPhysical, kMaxPhysical};
+constexpr Range kWeight{0, kMaxWeight};
+constexpr Range kIterations{0, kMaxIterations};
+constexpr Range kFraction{0, 1};
+
+// "1e12" rather than "1000000000000", "2^53" rather than "9007199254740992": the bounds read as written.
+std::string bound_text(double v) {
+  if (v < 0) return "-" + bound_text(-v);
+  int exponent = 0;
+  if (v >= (1 << 20) && std::frexp(v, &exponent) == 0.5) return "2^" + std::to_string(exponent - 1);
+  const int decade = static_cast<int>(std::lround(std::log10(v > 0 ? v : 1)));
+  if (v >= 1e6 && std::pow(10.0, decade) == v) return "1e" + std::to_string(decade);
+  return fmt(v);
+}
 
 std::vector<SettingSpec> make_specs() {
   std::vector<SettingSpec> s;
-  auto add = [&](std::string name, std::string value, std::string range, std::string help,
+  auto add = [&](std::string name, std::string value, std::string group, std::optional<Range> range, std::string help,
                  std::function<void(NodeSettings&, const json&)> set, std::function<std::string(const NodeSettings&)> show) {
-    s.push_back({std::move(name), std::move(value), std::move(range), std::move(help), std::move(set), std::move(show)});
+    s.push_back({std::move(name), std::move(value), std::move(group), range, std::move(help), std::move(set), std::move(show)});
   };
-  add("method", "spring|resample", "", "spring: fit a spring PINN; resample: evaluate the original curve",
+  const std::string model = kSettingGroups[0], keys = kSettingGroups[1], training = kSettingGroups[2],
+                    sampling = kSettingGroups[3];
+  add("method", "spring|resample", model, std::nullopt, "spring: fit a spring PINN; resample: evaluate the original curve",
       [](NodeSettings& n, const json& v) { n.method = choice<Method>(v, {{"spring", Method::spring}, {"resample", Method::resample}}); },
       [](const NodeSettings& n) { return std::string(to_string(n.method)); });
-  add("keys", "exact|soft", "", "exact: every key holds by construction; soft: keys are a penalty (thesis)",
+  add("keys", "exact|soft", keys, std::nullopt, "exact: every key holds by construction; soft: keys are a penalty (thesis)",
       [](NodeSettings& n, const json& v) { n.fit.keys = choice<fit::KeyMode>(v, {{"exact", fit::KeyMode::exact}, {"soft", fit::KeyMode::soft}}); },
       [](const NodeSettings& n) { return std::string(fit::to_string(n.fit.keys)); });
-  add("output", "linear|cubic", "", "linear: samples at --fps; cubic: CUBICSPLINE with exact tangents within --tolerance",
+  add("output", "linear|cubic", sampling, std::nullopt, "linear: samples at --fps; cubic: CUBICSPLINE with exact tangents within --tolerance",
       [](NodeSettings& n, const json& v) { n.output = choice<OutputMode>(v, {{"linear", OutputMode::linear}, {"cubic", OutputMode::cubic}}); },
       [](const NodeSettings& n) { return std::string(to_string(n.output)); });
-  add("fps", "N", "(0, 1000]", "samples per second of linear output; key times are always included",
-      [](NodeSettings& n, const json& v) { n.fps = number(v, 0, kMaxFps, true); },
+  add("fps", "N", sampling, Range{0, kMaxFps, true}, "samples per second of linear output; key times are always included",
+      [](NodeSettings& n, const json& v) { n.fps = number(v); },
       [](const NodeSettings& n) { return fmt(n.fps); });
-  add("tolerance", "X", "(0, 1e12]", "scene units: max distance of cubic output from the fitted curve",
-      [](NodeSettings& n, const json& v) { n.tolerance = number(v, 0, kMaxPhysical, true); },
+  add("tolerance", "X", sampling, kPositive, "scene units: max distance of cubic output from the fitted curve",
+      [](NodeSettings& n, const json& v) { n.tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.tolerance); });
-  add("key-tolerance", "X", "[0, 1e12]", "scene units: a written key further off counts as missed (--strict fails)",
-      [](NodeSettings& n, const json& v) { n.key_tolerance = number(v, 0, kMaxPhysical); },
+  add("key-tolerance", "X", keys, kNonNegative, "scene units: a written key further off counts as missed (--strict fails)",
+      [](NodeSettings& n, const json& v) { n.key_tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.key_tolerance); });
-  add("velocity-keys", "auto|on|off", "", "CUBICSPLINE tangents as velocity keys (auto: when the track is CUBICSPLINE)",
+  add("velocity-keys", "auto|on|off", keys, std::nullopt, "CUBICSPLINE tangents as velocity keys (auto: when the track is CUBICSPLINE)",
       [](NodeSettings& n, const json& v) {
         n.velocity_keys = choice<VelocityKeys>(v, {{"auto", VelocityKeys::auto_}, {"on", VelocityKeys::on}, {"off", VelocityKeys::off}});
       },
       [](const NodeSettings& n) { return std::string(to_string(n.velocity_keys)); });
-  add("collocation", "N", "[1, " + std::to_string(fit::kMaxCollocation) + "]",
+  add("collocation", "N", training, Range{1, fit::kMaxCollocation},
       "physics points over the clip (raised to " + std::to_string(fit::kCollocationPerInterval) + " per key interval)",
-      [](NodeSettings& n, const json& v) { n.fit.collocation = integer(v, 1, fit::kMaxCollocation); },
+      [](NodeSettings& n, const json& v) { n.fit.collocation = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.collocation); });
-  add("w-momentum", "X", "[0, 1e6]", "weight of the momentum residual L_m (eq. 5)",
-      [](NodeSettings& n, const json& v) { n.fit.w_momentum = number(v, 0, kMaxWeight); },
+  add("w-momentum", "X", training, kWeight, "weight of the momentum residual L_m (eq. 5)",
+      [](NodeSettings& n, const json& v) { n.fit.w_momentum = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.w_momentum); });
-  add("w-energy", "X", "[0, 1e6]", "weight of the energy residual L_e (eq. 12)",
-      [](NodeSettings& n, const json& v) { n.fit.w_energy = number(v, 0, kMaxWeight); },
+  add("w-energy", "X", training, kWeight, "weight of the energy residual L_e (eq. 12)",
+      [](NodeSettings& n, const json& v) { n.fit.w_energy = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.w_energy); });
-  add("w-keys", "X", "[0, 1e6]", "weight of the key loss L_b in soft mode (eq. 13)",
-      [](NodeSettings& n, const json& v) { n.fit.w_keys = number(v, 0, kMaxWeight); },
+  add("w-keys", "X", training, kWeight, "weight of the key loss L_b in soft mode (eq. 13)",
+      [](NodeSettings& n, const json& v) { n.fit.w_keys = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.w_keys); });
-  add("mass", "KG", "(0, 1e12]", "mass m; motion only identifies k/m, m scales the reported k and energy",
-      [](NodeSettings& n, const json& v) { n.fit.mass = number(v, 0, kMaxPhysical, true); },
+  add("mass", "KG", model, kPositive, "mass m; motion only identifies k/m, m scales the reported k and energy",
+      [](NodeSettings& n, const json& v) { n.fit.mass = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.mass); });
-  add("stiffness", "auto|N_PER_M", "(0, 1e12]", "spring constant k; auto: classical estimate from the keys",
+  add("stiffness", "auto|N_PER_M", model, kPositive, "spring constant k; auto: classical estimate from the keys",
       [](NodeSettings& n, const json& v) {
         if (v.is_string() && v.get<std::string>() == "auto") n.fit.stiffness.reset();
-        else if (v.is_number()) n.fit.stiffness = number(v, 0, kMaxPhysical, true);
+        else if (v.is_number()) n.fit.stiffness = number(v);
         else throw BadValue{"expected auto or a number, got " + v.dump()};
       },
       [](const NodeSettings& n) { return n.fit.stiffness ? fmt(*n.fit.stiffness) : std::string("auto"); });
-  add("learn-stiffness", "on|off", "", "train k/m together with the network",
+  add("learn-stiffness", "on|off", model, std::nullopt, "train k/m together with the network",
       [](NodeSettings& n, const json& v) { n.fit.learn_stiffness = boolean(v); },
       [](const NodeSettings& n) { return std::string(n.fit.learn_stiffness ? "on" : "off"); });
-  add("damping", "NS_PER_M", "[0, 1e12]", "damping c (initial value when learned)",
-      [](NodeSettings& n, const json& v) { n.fit.damping = number(v, 0, kMaxPhysical); },
+  add("damping", "NS_PER_M", model, kNonNegative, "damping c (initial value when learned)",
+      [](NodeSettings& n, const json& v) { n.fit.damping = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.damping); });
-  add("learn-damping", "on|off", "", "train the damping (initialised from the keys when --damping is 0)",
+  add("learn-damping", "on|off", model, std::nullopt, "train the damping (initialised from the keys when --damping is 0)",
       [](NodeSettings& n, const json& v) { n.fit.learn_damping = boolean(v); },
       [](const NodeSettings& n) { return std::string(n.fit.learn_damping ? "on" : "off"); });
-  add("gravity", "X,Y,Z", "", "gravity g in the parent space, scene units/s^2 (glTF is Y-up: 0,-9.81,0)",
+  add("gravity", "X,Y,Z", model, kCoordinate, "gravity g in the parent space, scene units/s^2 (glTF is Y-up: 0,-9.81,0)",
       [](NodeSettings& n, const json& v) { n.fit.gravity = vec3(v); },
       [](const NodeSettings& n) { return show_vec3(n.fit.gravity); });
-  add("anchor", "parent|learned|X,Y,Z|node:NAME", "",
+  add("anchor", "parent|learned|X,Y,Z|node:NAME", model, kCoordinate,
       "spring anchor: the parent's origin, a learned point, a point in the parent space, or a node's rest position",
       [](NodeSettings& n, const json& v) {
         n.anchor_node.clear();
@@ -179,47 +194,47 @@ std::vector<SettingSpec> make_specs() {
         }
         return std::string("?");
       });
-  add("rest-length", "X", "[0, 1e12]", "spring rest length L0, scene units",
-      [](NodeSettings& n, const json& v) { n.fit.rest_length = number(v, 0, kMaxPhysical); },
+  add("rest-length", "X", model, kNonNegative, "spring rest length L0, scene units",
+      [](NodeSettings& n, const json& v) { n.fit.rest_length = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.rest_length); });
-  add("energy", "auto|J", "[-1e12, 1e12]", "total energy H for L_e; auto: from a key with position and velocity",
+  add("energy", "auto|J", model, kCoordinate, "total energy H for L_e; auto: from a key with position and velocity",
       [](NodeSettings& n, const json& v) {
         if (v.is_string() && v.get<std::string>() == "auto") n.fit.energy.reset();
-        else if (v.is_number()) n.fit.energy = number(v, -kMaxPhysical, kMaxPhysical);
+        else if (v.is_number()) n.fit.energy = number(v);
         else throw BadValue{"expected auto or a number, got " + v.dump()};
       },
       [](const NodeSettings& n) { return n.fit.energy ? fmt(*n.fit.energy) : std::string("auto"); });
-  add("width", "N", "[1, 256]", "neurons per hidden layer",
-      [](NodeSettings& n, const json& v) { n.fit.network.width = integer(v, 1, kMaxWidth); },
+  add("width", "N", model, Range{1, kMaxWidth}, "neurons per hidden layer",
+      [](NodeSettings& n, const json& v) { n.fit.network.width = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.network.width); });
-  add("hidden-layers", "N", "[1, 16]", "tanh hidden layers (thesis: 5, i.e. Linear(1,16) + four Linear(16,16))",
-      [](NodeSettings& n, const json& v) { n.fit.network.hidden_layers = integer(v, 1, kMaxHidden); },
+  add("hidden-layers", "N", model, Range{1, kMaxHidden}, "tanh hidden layers (thesis: 5, i.e. Linear(1,16) + four Linear(16,16))",
+      [](NodeSettings& n, const json& v) { n.fit.network.hidden_layers = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.network.hidden_layers); });
-  add("seed", "N", "[0, 2^53]", "weight initialisation seed (same seed: same bytes)",
+  add("seed", "N", training, Range{0, kMaxSeed}, "weight initialisation seed (same seed: same bytes)",
       [](NodeSettings& n, const json& v) {
-        const double x = number(v, 0, kMaxSeed);
+        const double x = number(v);
         if (x != std::floor(x)) throw BadValue{"expected an integer, got " + v.dump()};
         n.fit.seed = static_cast<std::uint64_t>(x);
       },
       [](const NodeSettings& n) { return std::to_string(n.fit.seed); });
-  add("adam-iterations", "N", "[0, 1e6]", "Adam iterations before L-BFGS",
-      [](NodeSettings& n, const json& v) { n.fit.adam_iterations = integer(v, 0, kMaxIterations); },
+  add("adam-iterations", "N", training, kIterations, "Adam iterations before L-BFGS",
+      [](NodeSettings& n, const json& v) { n.fit.adam_iterations = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.adam_iterations); });
-  add("adam-lr", "X", "(0, 1]", "Adam learning rate",
-      [](NodeSettings& n, const json& v) { n.fit.adam_learning_rate = number(v, 0, 1, true); },
+  add("adam-lr", "X", training, Range{0, 1, true}, "Adam learning rate",
+      [](NodeSettings& n, const json& v) { n.fit.adam_learning_rate = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.adam_learning_rate); });
-  add("lbfgs-iterations", "N", "[0, 1e6]", "L-BFGS iteration cap",
-      [](NodeSettings& n, const json& v) { n.fit.lbfgs_iterations = integer(v, 0, kMaxIterations); },
+  add("lbfgs-iterations", "N", training, kIterations, "L-BFGS iteration cap",
+      [](NodeSettings& n, const json& v) { n.fit.lbfgs_iterations = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.lbfgs_iterations); });
-  add("lbfgs-tolerance", "X", "[0, 1]", "L-BFGS stops when the relative loss change stays below this",
-      [](NodeSettings& n, const json& v) { n.fit.lbfgs_tolerance = number(v, 0, 1); },
+  add("lbfgs-tolerance", "X", training, kFraction, "L-BFGS stops when the relative loss change stays below this",
+      [](NodeSettings& n, const json& v) { n.fit.lbfgs_tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.lbfgs_tolerance); });
-  add("lbfgs-history", "N", "[1, 100]", "L-BFGS memory (correction pairs)",
-      [](NodeSettings& n, const json& v) { n.fit.lbfgs_history = integer(v, 1, 100); },
+  add("lbfgs-history", "N", training, Range{1, 100}, "L-BFGS memory (correction pairs)",
+      [](NodeSettings& n, const json& v) { n.fit.lbfgs_history = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.lbfgs_history); });
-  add("convergence", "X", "[0, 1]",
+  add("convergence", "X", training, kFraction,
       "stop training when the curve moves less than this fraction of its extent per 20 iterations (0: never)",
-      [](NodeSettings& n, const json& v) { n.fit.convergence = number(v, 0, 1); },
+      [](NodeSettings& n, const json& v) { n.fit.convergence = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.convergence); });
   return s;
 }
@@ -234,6 +249,10 @@ bool is_number_text(const std::string& t, double* out) {
 }
 
 }  // namespace
+
+std::string Range::text() const {
+  return (lo_open ? "(" : "[") + bound_text(lo) + ", " + bound_text(hi) + "]";
+}
 
 const std::vector<SettingSpec>& setting_specs() {
   static const std::vector<SettingSpec> specs = make_specs();
@@ -250,6 +269,10 @@ void apply_setting(NodeSettings& s, const std::string& key, const json& value, c
   const SettingSpec* spec = find_setting(key);
   if (!spec) fail(Exit::usage, where + ": unknown setting '" + key + "'");
   try {
+    if (spec->range)
+      for (const json& x : value.is_array() ? value : json::array({value}))
+        if (x.is_number() && !spec->range->contains(x.get<double>()))
+          throw BadValue{fmt(x.get<double>()) + " is out of range " + spec->range->text()};
     spec->set(s, value);
   } catch (const BadValue& e) {
     // "--fps: 0 is out of range", but "cfg.json: defaults: fps: 0 is out of range"
@@ -312,7 +335,7 @@ std::string settings_markdown() {
     return text;
   };
   for (const SettingSpec& s : setting_specs())
-    out += "| `--" + s.name + "` | `" + cell(s.value) + "` | `" + cell(s.show(defaults)) + "` | " + s.range + " | " +
+    out += "| `--" + s.name + "` | `" + cell(s.value) + "` | `" + cell(s.show(defaults)) + "` | " + (s.range ? s.range->text() : "") + " | " +
            cell(s.help) + " |\n";
   return out;
 }

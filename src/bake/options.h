@@ -1,6 +1,7 @@
 // Every bake option, its default, range and help, in ONE table. The CLI (tools/pinnbake.cpp) registers its
-// options from it, the config-file and node-extras readers (bake/config.h) parse with it, and
-// `pinnbake options --markdown` prints the README's table from it: a default is written nowhere else.
+// options and its grouped `bake --help` from it, the config-file and node-extras readers (bake/config.h)
+// parse with it, and `pinnbake options` prints the README's table from it: a default or a range is written
+// nowhere else.
 //
 // Two kinds of settings:
 //   NodeSettings  - may differ per node: CLI > node extras.pinnbake > config "nodes" glob > config
@@ -38,20 +39,32 @@ struct NodeSettings {
   fit::FitSettings fit;
 };
 
+// An interval of allowed values. The value check and every text that shows it (help, README table,
+// error messages) use the same object, so they cannot disagree.
+struct Range {
+  double lo = 0, hi = 0;
+  bool lo_open = false;  // (lo, hi]: lo itself is excluded
+  bool contains(double x) const { return (lo_open ? x > lo : x >= lo) && x <= hi; }  // false for NaN
+  std::string text() const;  // "(0, 1e12]", "[0, 2^53]", "[1, 1024]"
+};
+
 // One settable key of NodeSettings.
 struct SettingSpec {
   std::string name;     // CLI long name without "--", config / extras key
   std::string value;    // value syntax for the help text: "N", "X", "X,Y,Z", "exact|soft", ...
-  std::string range;    // human-readable range, "" when the syntax says it all
+  std::string group;    // `bake --help` group: one of the kSettingGroups
+  std::optional<Range> range;  // every number in the value (each of X,Y,Z) must lie in it; none for choices
   std::string help;
   // Parses a value given as a JSON value (config, extras) or a CLI string (converted by the parser).
   std::function<void(NodeSettings&, const nlohmann::json&)> set;
   std::function<std::string(const NodeSettings&)> show;  // the current value in CLI syntax
 };
 const std::vector<SettingSpec>& setting_specs();
+// The groups settings fall in, in `bake --help` order (the CLI puts its per-run groups around them).
+inline const std::vector<std::string> kSettingGroups{"Model", "Keys", "Training", "Output sampling"};
 const SettingSpec* find_setting(const std::string& name);
 
-// Applies `value` to `key`; throws Error(usage) "WHERE: KEY: reason" naming the source (e.g.
+// Applies `value` to `key` after checking it against the spec's range; throws Error(usage) "WHERE: KEY: reason" naming the source (e.g.
 // "--fps", "config.json: nodes.Arm*", "scene.gltf: nodes[3].extras.pinnbake").
 void apply_setting(NodeSettings& s, const std::string& key, const nlohmann::json& value, const std::string& where);
 // CLI strings: numbers, booleans (on/off/true/false/1/0), lists ("0,-9.81,0") become JSON first.
@@ -89,6 +102,7 @@ struct BakeOptions {
 
 // Per-run option limits (shared by the CLI and its tests).
 constexpr int kMaxJobs = 256;
+inline constexpr Range kJobsRange{0, kMaxJobs};  // --jobs; 0: all hardware threads
 constexpr int kMaxShards = 1 << 20;
 
 // "I/N" -> Shard; throws Error(usage).

@@ -333,10 +333,28 @@ std::vector<std::vector<float>> read_channels(Imf::InputFile& file, const std::v
   return out;
 }
 
+// OpenEXR's message without the sentence naming the in-memory stream ("... file "(string)". "): the
+// caller names the file.
+std::string openexr_reason(const std::string& what) {
+  std::string reason = one_line(what);
+  const std::string stream = "\"(string)\".";
+  for (auto at = reason.find(stream); at != std::string::npos; at = reason.find(stream)) {
+    const auto sentence = reason.rfind(". ", at);
+    const auto begin = sentence == std::string::npos ? 0 : sentence + 2;
+    auto end = at + stream.size();
+    while (end < reason.size() && reason[end] == ' ') ++end;
+    reason.erase(begin, end - begin);
+  }
+  return reason.empty() ? "unreadable" : reason;
+}
+
 // Opens the bytes of path and runs f(InputFile&), mapping every OpenEXR failure to bad_input.
 template <class F>
 auto with_exr(const std::string& path, F f) {
   const std::string bytes = read_file(path);
+  static constexpr char kMagic[] = {0x76, 0x2f, 0x31, 0x01};  // every OpenEXR file starts with it
+  if (bytes.size() < sizeof kMagic || bytes.compare(0, sizeof kMagic, kMagic, sizeof kMagic) != 0)
+    bad(path, "not an OpenEXR file (no EXR magic number)");
   try {
     Imf::StdISStream is;
     is.str(bytes);
@@ -350,7 +368,7 @@ auto with_exr(const std::string& path, F f) {
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
-    bad(path, "not a readable OpenEXR file: " + one_line(e.what()));
+    bad(path, "truncated or corrupt OpenEXR file: " + openexr_reason(e.what()));
   }
 }
 
@@ -431,6 +449,51 @@ ExrSummary read_loss_exr(const std::string& path) {
       n.worst_total = total[last + worst];
     }
     return s;
+  });
+}
+
+std::vector<LayerLosses> read_loss_layers(const std::string& path) {
+  const ExrSummary summary = read_loss_exr(path);
+  return with_exr(path, [&](Imf::InputFile& file, int width, int) {
+    std::vector<LayerLosses> out;
+    out.reserve(summary.nodes.size());  // targets point into it
+    std::vector<std::string> names;
+    std::vector<std::vector<float>*> targets;
+    for (const NodeSummary& n : summary.nodes) {
+      LayerLosses& l = out.emplace_back();
+      l.layer = n.layer;
+      l.name = n.name;
+      l.node = n.node;
+      l.rows = n.rows;
+      l.columns = n.columns;
+      l.iterations = n.iterations;
+      l.times.assign(n.times.begin(), n.times.end());
+      const std::string plane_prefix = n.layer + ".", history_prefix = n.layer + kHistorySuffix + ".";
+      for (auto c = file.header().channels().begin(); c != file.header().channels().end(); ++c) {
+        const std::string channel = c.name();
+        if (channel.rfind(plane_prefix, 0) == 0) l.terms.push_back({channel.substr(plane_prefix.size()), {}, {}});
+      }
+      for (LayerLosses::Term& t : l.terms) {
+        names.push_back(plane_prefix + t.name);
+        targets.push_back(&t.waterfall);
+        if (file.header().channels().findChannel(history_prefix + t.name)) {
+          names.push_back(history_prefix + t.name);
+          targets.push_back(&t.history);
+        }
+      }
+    }
+    if (names.empty()) return out;
+    std::vector<std::vector<float>> data = read_channels(file, names);
+    for (std::size_t i = 0; i < names.size(); ++i) *targets[i] = std::move(data[i]);
+    for (LayerLosses& l : out)
+      for (LayerLosses::Term& t : l.terms) {
+        t.waterfall.resize(static_cast<std::size_t>(l.rows) * static_cast<std::size_t>(width));
+        if (t.history.empty()) continue;
+        std::vector<float> rows(static_cast<std::size_t>(l.rows));
+        for (int r = 0; r < l.rows; ++r) rows[static_cast<std::size_t>(r)] = t.history[static_cast<std::size_t>(r) * width];
+        t.history = std::move(rows);
+      }
+    return out;
   });
 }
 

@@ -62,6 +62,24 @@ struct ExrSummary {
 // Throws Error(bad_input) for a file that is not a pinnbake diagnostics EXR, Error(io) when unreadable.
 ExrSummary read_loss_exr(const std::string& path);
 
+// Every loss term of every layer, for renderers (diag/png.h). The terms are whatever <layer>.<term>
+// channels the file has, in its channel order, each with its <layer>_history.<term> rows when present;
+// planes are cropped to the layer's own rows. Errors as read_loss_exr.
+struct LayerLosses {
+  std::string layer, name;
+  int node = -1;
+  int rows = 0, columns = 0;
+  std::vector<int> iterations;  // per row
+  std::vector<double> times;    // per column, seconds
+  struct Term {
+    std::string name;
+    std::vector<float> waterfall;  // rows x columns, row-major
+    std::vector<float> history;    // rows; empty when the file has no history channel for the term
+  };
+  std::vector<Term> terms;
+};
+std::vector<LayerLosses> read_loss_layers(const std::string& path);
+
 // Raw channel read-back (tests): width*height floats, row-major, of "layer.channel".
 std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height);
 

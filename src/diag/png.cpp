@@ -1,0 +1,289 @@
+#include "diag/png.h"
+
+#include <png.h>
+
+#include <algorithm>
+#include <cfloat>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace pinnbake::diag {
+
+using namespace png_layout;
+
+namespace {
+
+using Rgb = std::array<unsigned char, 3>;
+constexpr Rgb kWhite{255, 255, 255}, kInk{40, 40, 40}, kFrame{150, 150, 150}, kGrid{225, 225, 225};
+// Okabe-Ito: distinguishable for every common colour-vision deficiency; cycled for many terms.
+constexpr Rgb kLineColours[] = {{230, 159, 0}, {86, 180, 233}, {0, 158, 115}, {213, 94, 0},
+                                {0, 114, 178}, {204, 121, 167}, {240, 228, 66}, {0, 0, 0}};
+// matplotlib's viridis at u = 0, 0.1, ..., 1; linear in between (the map is nearly linear at this step).
+constexpr Rgb kViridis[] = {{68, 1, 84},    {72, 36, 117},  {65, 68, 135},  {53, 95, 141},
+                            {42, 120, 142}, {33, 145, 140}, {34, 168, 132}, {68, 191, 112},
+                            {122, 209, 81}, {189, 223, 38}, {253, 231, 37}};
+constexpr int kMaxDecades = 16;   // colour and history scales span at most this many decades below the top
+constexpr int kFontScale = 2;     // 3x5 glyphs drawn as 6x10 pixels
+constexpr int kAdvance = 4 * kFontScale;
+constexpr int kGlyphHeight = 5 * kFontScale;
+constexpr int kColourBarGap = 12, kColourBarWidth = 14;
+
+// 3x5 glyphs, rows top to bottom, '#' = ink. Lower case is drawn as upper case; anything else as '?'.
+const std::map<char, const char*>& font() {
+  static const std::map<char, const char*> glyphs{
+      {' ', "..............."}, {'0', "####.##.##.####"}, {'1', ".#.##..#..#.###"}, {'2', "###..#####..###"},
+      {'3', "###..#.##..####"}, {'4', "#.##.####..#..#"}, {'5', "####..###..####"}, {'6', "####..####.####"},
+      {'7', "###..#..#.#..#."}, {'8', "####.#####.####"}, {'9', "####.####..####"}, {'A', ".#.#.#####.##.#"},
+      {'B', "##.#.###.#.###."}, {'C', ".###..#..#...##"}, {'D', "##.#.##.##.###."}, {'E', "####..##.#..###"},
+      {'F', "####..##.#..#.."}, {'G', ".###..#.##.#.##"}, {'H', "#.##.#####.##.#"},  {'I', "###.#..#..#.###"},
+      {'J', "..#..#..##.#.#."}, {'K', "#.##.###.#.##.#"}, {'L', "#..#..#..#..###"}, {'M', "#.########.##.#"},
+      {'N', "##.#.##.##.##.#"}, {'O', ".#.#.##.##.#.#."}, {'P', "##.#.###.#..#.."}, {'Q', ".#.#.##.###..##"},
+      {'R', "##.#.###.#.##.#"}, {'S', ".###...#...###."}, {'T', "###.#..#..#..#."}, {'U', "#.##.##.##.####"},
+      {'V', "#.##.##.##.#.#."}, {'W', "#.##.########.#"},  {'X', "#.##.#.#.#.##.#"}, {'Y', "#.##.#.#..#..#."},
+      {'Z', "###..#.#.#..###"}, {'.', ".............#."}, {',', "..........#.#.."}, {'-', "......###......"},
+      {'+', "....#.###.#...."}, {'_', "............###"}, {'(', "..#.#..#..#...#"}, {')', "#...#..#..#.#.."},
+      {':', "....#.....#...."}, {'=', "...###...###..."}, {'/', "..#..#.#.#..#.."}, {'^', ".#.#.#........."},
+      {'?', "###..#.##....#."}, {'[', "##.#..#..#..##."}, {']', ".##..#..#..#.##"}, {'*', "#.#.#.#.#......"},
+      {'%', "#....#.#.#....#"}, {'|', ".#..#..#..#..#."}, {'#', "#.####.####.#.#"}, {'<', "..#.#.#...#...#"},
+      {'>', "#...#...#.#.#.."}};
+  return glyphs;
+}
+
+struct Canvas {
+  int width, height;
+  std::vector<unsigned char> rgb;
+  Canvas(int w, int h) : width(w), height(h), rgb(static_cast<std::size_t>(w) * h * 3, 255) {}
+
+  void pixel(int x, int y, const Rgb& c) {
+    if (x < 0 || y < 0 || x >= width || y >= height) return;
+    std::copy(c.begin(), c.end(), rgb.begin() + (static_cast<std::ptrdiff_t>(y) * width + x) * 3);
+  }
+  void rect(int x, int y, int w, int h, const Rgb& c) {
+    for (int j = y; j < y + h; ++j)
+      for (int i = x; i < x + w; ++i) pixel(i, j, c);
+  }
+  void frame(int x, int y, int w, int h, const Rgb& c) {
+    rect(x - 1, y - 1, w + 2, 1, c);
+    rect(x - 1, y + h, w + 2, 1, c);
+    rect(x - 1, y - 1, 1, h + 2, c);
+    rect(x + w, y - 1, 1, h + 2, c);
+  }
+  // Two pixels thick, so a curve stays visible beside its neighbours.
+  void line(int x0, int y0, int x1, int y1, const Rgb& c) {
+    const int steps = std::max(std::abs(x1 - x0), std::abs(y1 - y0));
+    for (int s = 0; s <= steps; ++s) {
+      const double f = steps ? static_cast<double>(s) / steps : 0;
+      const int x = static_cast<int>(std::lround(x0 + f * (x1 - x0))), y = static_cast<int>(std::lround(y0 + f * (y1 - y0)));
+      rect(x, y, 2, 2, c);
+    }
+  }
+  // Text with its top-left corner at (x, y); returns the width drawn.
+  int text(int x, int y, const std::string& s, const Rgb& c) {
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      char ch = s[i];
+      if (ch >= 'a' && ch <= 'z') ch = static_cast<char>(ch - 'a' + 'A');
+      auto g = font().find(ch);
+      const char* bits = g == font().end() ? font().at('?') : g->second;
+      for (int r = 0; r < 5; ++r)
+        for (int k = 0; k < 3; ++k)
+          if (bits[r * 3 + k] == '#')
+            rect(x + static_cast<int>(i) * kAdvance + k * kFontScale, y + r * kFontScale, kFontScale, kFontScale, c);
+    }
+    return static_cast<int>(s.size()) * kAdvance;
+  }
+  void text_right(int right, int y, const std::string& s, const Rgb& c) { text(right - text_width(s), y, s, c); }
+  void text_centred(int centre, int y, const std::string& s, const Rgb& c) { text(centre - text_width(s) / 2, y, s, c); }
+  static int text_width(const std::string& s) { return static_cast<int>(s.size()) * kAdvance - kFontScale; }
+};
+
+std::string number_label(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
+std::string decade_label(int d) { return "1e" + std::to_string(d); }
+
+// A log10 scale over whole decades: [lo, hi] covers every finite positive value (at most kMaxDecades
+// below the largest); `empty` when there is none (an all-zero term, e.g. keys in exact mode).
+struct LogScale {
+  int lo = 0, hi = 1;
+  bool empty = true;
+  void include(float v) {
+    if (!(v > 0) || v >= FLT_MAX) return;  // zero, negative, clamped non-finite
+    const double l = std::log10(static_cast<double>(v));
+    const int dlo = static_cast<int>(std::floor(l)), dhi = static_cast<int>(std::ceil(l));
+    if (empty) {
+      lo = dlo;
+      hi = dhi;
+      empty = false;
+    }
+    lo = std::min(lo, dlo);
+    hi = std::max(hi, dhi);
+  }
+  void finish() {
+    if (hi <= lo) hi = lo + 1;
+    lo = std::max(lo, hi - kMaxDecades);
+  }
+  // 0 at the bottom decade, 1 at the top; non-positive values at the bottom, clamped ones at the top.
+  double unit(float v) const {
+    if (!(v > 0)) return 0;
+    return std::clamp((std::log10(static_cast<double>(v)) - lo) / (hi - lo), 0.0, 1.0);
+  }
+  int step() const { return (hi - lo + 5) / 6; }  // at most about 6 labelled decades
+};
+
+void waterfall_panel(Canvas& c, int top, const LayerLosses& l, const LayerLosses::Term& t) {
+  const int y0 = top + kPlotTop;
+  LogScale scale;
+  for (float v : t.waterfall) scale.include(v);
+  scale.finish();
+  c.text(kPlotLeft, top + 6, t.name + " (log10: time across, training down)", kInk);
+  for (int py = 0; py < kPlotHeight; ++py) {
+    const std::size_t row = static_cast<std::size_t>(py) * static_cast<std::size_t>(l.rows) / kPlotHeight;
+    for (int px = 0; px < kPlotWidth; ++px) {
+      const std::size_t col = static_cast<std::size_t>(px) * static_cast<std::size_t>(l.columns) / kPlotWidth;
+      c.pixel(kPlotLeft + px, y0 + py, viridis(scale.unit(t.waterfall[row * l.columns + col])));
+    }
+  }
+  c.frame(kPlotLeft, y0, kPlotWidth, kPlotHeight, kFrame);
+  if (scale.empty) c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight / 2 - kGlyphHeight / 2, "all zero", kWhite);
+
+  // x: time at five ticks; y: the iteration of the first, middle and last rows.
+  for (int k = 0; k <= 4; ++k) {
+    const int px = k * (kPlotWidth - 1) / 4;
+    const std::size_t col = static_cast<std::size_t>(px) * static_cast<std::size_t>(l.columns) / kPlotWidth;
+    c.rect(kPlotLeft + px, y0 + kPlotHeight + 1, 1, 4, kInk);
+    c.text_centred(kPlotLeft + px, y0 + kPlotHeight + 7, number_label(l.times[col]), kInk);
+  }
+  c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 22, "time (s)", kInk);
+  for (int k = 0; k <= 2; ++k) {
+    const int py = k * (kPlotHeight - 1) / 2;
+    const std::size_t row = static_cast<std::size_t>(py) * static_cast<std::size_t>(l.rows) / kPlotHeight;
+    c.rect(kPlotLeft - 5, y0 + py, 4, 1, kInk);
+    c.text_right(kPlotLeft - 8, y0 + py - (k == 0 ? 0 : k == 2 ? kGlyphHeight : kGlyphHeight / 2),
+                 std::to_string(l.iterations[row]), kInk);
+  }
+  c.text_right(kPlotLeft - 8, y0 + kPlotHeight / 2 + kGlyphHeight, "iter.", kInk);
+
+  // Colour bar: the top decade at the top.
+  const int bx = kPlotLeft + kPlotWidth + kColourBarGap;
+  for (int py = 0; py < kPlotHeight; ++py)
+    c.rect(bx, y0 + py, kColourBarWidth, 1, viridis(1.0 - static_cast<double>(py) / (kPlotHeight - 1)));
+  c.frame(bx, y0, kColourBarWidth, kPlotHeight, kFrame);
+  if (scale.empty) return;
+  for (int d = scale.hi; d >= scale.lo; d -= scale.step()) {
+    const int py = static_cast<int>(std::lround(static_cast<double>(scale.hi - d) / (scale.hi - scale.lo) * (kPlotHeight - 1)));
+    c.rect(bx + kColourBarWidth + 1, y0 + py, 3, 1, kInk);
+    c.text(bx + kColourBarWidth + 6, std::clamp(y0 + py - kGlyphHeight / 2, y0 - 2, y0 + kPlotHeight - kGlyphHeight + 2),
+           decade_label(d), kInk);
+  }
+}
+
+void history_panel(Canvas& c, int top, const LayerLosses& l) {
+  const int y0 = top + kPlotTop;
+  LogScale scale;
+  for (const LayerLosses::Term& t : l.terms)
+    for (float v : t.history) scale.include(v);
+  scale.finish();
+  c.text(kPlotLeft, top + 6, "loss history (mean per row, log10)", kInk);
+  c.frame(kPlotLeft, y0, kPlotWidth, kPlotHeight, kFrame);
+  auto y_of = [&](double u) { return y0 + static_cast<int>(std::lround((1.0 - u) * (kPlotHeight - 2))); };
+  if (!scale.empty)
+    for (int d = scale.hi; d >= scale.lo; d -= scale.step()) {
+      const int y = y_of(static_cast<double>(d - scale.lo) / (scale.hi - scale.lo));
+      c.rect(kPlotLeft, y, kPlotWidth, 1, kGrid);
+      c.text_right(kPlotLeft - 8, std::clamp(y - kGlyphHeight / 2, y0 - 2, y0 + kPlotHeight - kGlyphHeight + 2),
+                   decade_label(d), kInk);
+    }
+  auto x_of = [&](int row) { return kPlotLeft + (l.rows > 1 ? row * (kPlotWidth - 2) / (l.rows - 1) : 0); };
+  for (int k = 0; k <= 2; ++k) {
+    const int row = k * (l.rows - 1) / 2;
+    c.rect(x_of(row), y0 + kPlotHeight + 1, 1, 4, kInk);
+    c.text_centred(x_of(row), y0 + kPlotHeight + 7, std::to_string(l.iterations[static_cast<std::size_t>(row)]), kInk);
+  }
+  c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 22, "iteration (rows as in the waterfalls)", kInk);
+
+  int legend_y = y0;
+  for (std::size_t i = 0; i < l.terms.size(); ++i) {
+    const LayerLosses::Term& t = l.terms[i];
+    const Rgb& colour = kLineColours[i % std::size(kLineColours)];
+    if (!scale.empty)
+      for (std::size_t r = 1; r < t.history.size(); ++r)
+        if (t.history[r - 1] > 0 && t.history[r] > 0)
+          c.line(x_of(static_cast<int>(r - 1)), y_of(scale.unit(t.history[r - 1])), x_of(static_cast<int>(r)),
+                 y_of(scale.unit(t.history[r])), colour);
+    const int lx = kPlotLeft + kPlotWidth + kColourBarGap;
+    c.rect(lx, legend_y + 2, 10, 6, colour);
+    c.text(lx + 14, legend_y, t.name.substr(0, 10), kInk);
+    legend_y += kGlyphHeight + 6;
+  }
+  if (scale.empty) c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight / 2, "all zero", kInk);
+}
+
+}  // namespace
+
+std::array<unsigned char, 3> viridis(double u) {
+  constexpr int n = static_cast<int>(std::size(kViridis)) - 1;
+  const double x = std::clamp(std::isnan(u) ? 0.0 : u, 0.0, 1.0) * n;
+  const int i = std::min(static_cast<int>(x), n - 1);
+  const double f = x - i;
+  Rgb out{};
+  for (int k = 0; k < 3; ++k)
+    out[static_cast<std::size_t>(k)] = static_cast<unsigned char>(
+        std::lround(kViridis[i][static_cast<std::size_t>(k)] * (1 - f) + kViridis[i + 1][static_cast<std::size_t>(k)] * f));
+  return out;
+}
+
+std::string waterfall_png(const LayerLosses& l) {
+  const std::size_t cells = static_cast<std::size_t>(l.rows) * static_cast<std::size_t>(l.columns);
+  const std::string who = "layer " + l.layer + ": ";
+  if (l.rows < 1 || l.columns < 1 || l.iterations.size() != static_cast<std::size_t>(l.rows) ||
+      l.times.size() != static_cast<std::size_t>(l.columns))
+    fail(Exit::internal, who + "inconsistent grid for a PNG");
+  for (const LayerLosses::Term& t : l.terms)
+    if (t.waterfall.size() != cells || (!t.history.empty() && t.history.size() != static_cast<std::size_t>(l.rows)))
+      fail(Exit::internal, who + "term " + t.name + " does not match the grid");
+
+  const int terms = static_cast<int>(l.terms.size());
+  Canvas c(kPngWidth, png_height(terms));
+  c.text(8, 6, l.name + "  (layer " + l.layer + ", node " + std::to_string(l.node) + ")", kInk);
+  for (int i = 0; i < terms; ++i) waterfall_panel(c, kTitleHeight + i * kPanelHeight, l, l.terms[static_cast<std::size_t>(i)]);
+  history_panel(c, kTitleHeight + terms * kPanelHeight, l);
+
+  png_image image{};
+  image.version = PNG_IMAGE_VERSION;
+  image.width = static_cast<png_uint_32>(c.width);
+  image.height = static_cast<png_uint_32>(c.height);
+  image.format = PNG_FORMAT_RGB;
+  png_alloc_size_t size = 0;
+  std::string bytes;
+  if (png_image_write_get_memory_size(image, size, 0, c.rgb.data(), 0, nullptr)) {
+    bytes.resize(size);
+    if (!png_image_write_to_memory(&image, bytes.data(), &size, 0, c.rgb.data(), 0, nullptr)) bytes.clear();
+    bytes.resize(size);
+  }
+  if (bytes.empty()) fail(Exit::internal, who + "libpng: " + image.message);
+  png_image_free(&image);
+  return bytes;
+}
+
+std::vector<std::string> write_waterfall_pngs(const std::string& exr_path, const std::string& dir) {
+  const std::vector<LayerLosses> layers = read_loss_layers(exr_path);
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) fail(Exit::io, dir + ": cannot create the PNG folder: " + ec.message());
+  const std::string stem = std::filesystem::path(exr_path).stem().string();
+  std::vector<std::string> paths;
+  for (const LayerLosses& l : layers) {
+    paths.push_back((std::filesystem::path(dir) / (stem + "." + l.layer + ".png")).string());
+    write_file_atomic(paths.back(), waterfall_png(l));
+  }
+  return paths;
+}
+
+}  // namespace pinnbake::diag

@@ -1,0 +1,39 @@
+// PNG renderings of the loss diagnostics, for people without an EXR viewer. One image per EXR layer
+// (node), top to bottom:
+//   a title line (node name, layer, index);
+//   per loss term the file has (discovered from its channels, not a fixed list): the waterfall as a
+//   heat map - time across, training progress (the rows' iterations) down, log10 of the value through
+//   viridis - with tick labels, axis names and a colour bar in decades;
+//   the loss history: every term's mean loss per row as a line, log10 scale, with a legend.
+// 8-bit RGB through libpng, deterministic bytes; labels in a built-in 3x5 bitmap font.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "diag/exr.h"
+
+namespace pinnbake::diag {
+
+// Layout, in pixels (the image is kPngWidth x png_height(terms)).
+namespace png_layout {
+constexpr int kPlotLeft = 88, kPlotWidth = 384;   // plot area of every panel, x
+constexpr int kPlotTop = 24, kPlotHeight = 160;   // plot area, y within its panel
+constexpr int kPanelHeight = kPlotTop + kPlotHeight + 40;
+constexpr int kTitleHeight = 24;                  // above the first panel
+constexpr int kPngWidth = kPlotLeft + kPlotWidth + 104;
+}  // namespace png_layout
+constexpr int png_height(int terms) { return png_layout::kTitleHeight + (terms + 1) * png_layout::kPanelHeight; }
+
+// The colour map: viridis (perceptually uniform, colour-blind safe), u in [0, 1] (clamped).
+std::array<unsigned char, 3> viridis(double u);
+
+// The PNG bytes of one layer (the HTML report embeds the same images).
+std::string waterfall_png(const LayerLosses& layer);
+
+// Writes DIR/<exr stem>.<layer>.png for every layer of the diagnostics file (DIR is created, every
+// file written atomically); returns the paths in layer order. Errors as read_loss_layers, Error(io) for DIR.
+std::vector<std::string> write_waterfall_pngs(const std::string& exr_path, const std::string& dir);
+
+}  // namespace pinnbake::diag
