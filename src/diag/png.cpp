@@ -28,6 +28,7 @@ constexpr Rgb kViridis[] = {{68, 1, 84},    {72, 36, 117},  {65, 68, 135},  {53,
                             {42, 120, 142}, {33, 145, 140}, {34, 168, 132}, {68, 191, 112},
                             {122, 209, 81}, {189, 223, 38}, {253, 231, 37}};
 constexpr int kMaxDecades = 16;   // colour and history scales span at most this many decades below the top
+constexpr double kDecadeSlack = 1e-6;  // log10 units: float rounding of an exact decade (float eps ~ 5e-8)
 constexpr int kFontScale = 2;     // 3x5 glyphs drawn as 6x10 pixels
 constexpr int kAdvance = 4 * kFontScale;
 constexpr int kGlyphHeight = 5 * kFontScale;
@@ -115,8 +116,9 @@ struct LogScale {
   bool empty = true;
   void include(float v) {
     if (!(v > 0) || v >= FLT_MAX) return;  // zero, negative, clamped non-finite
+    // A decade stored as float (1e-6f) lies a hair off 10^-6; it must not widen the scale by a decade.
     const double l = std::log10(static_cast<double>(v));
-    const int dlo = static_cast<int>(std::floor(l)), dhi = static_cast<int>(std::ceil(l));
+    const int dlo = static_cast<int>(std::floor(l + kDecadeSlack)), dhi = static_cast<int>(std::ceil(l - kDecadeSlack));
     if (empty) {
       lo = dlo;
       hi = dhi;

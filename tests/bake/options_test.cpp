@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <set>
@@ -108,6 +109,47 @@ TEST(Options, BadValuesNameTheKeyAndTheSource) {
   EXPECT_NE(error_of([&] { apply_setting(s, "learn-damping", "sometimes", "c"); }).find("on/off"), std::string::npos);
   EXPECT_NE(error_of([&] { apply_setting(s, "anchor", "node:", "c"); }).find("node:NAME"), std::string::npos);
   EXPECT_NE(error_of([&] { apply_setting(s, "tolerance", std::nan(""), "c"); }).find("out of range"), std::string::npos);
+}
+
+TEST(Range, TextReadsAsWritten) {
+  EXPECT_EQ((Range{0, 1e12, true}.text()), "(0, 1e12]");
+  EXPECT_EQ((Range{-1e12, 1e12}.text()), "[-1e12, 1e12]");
+  EXPECT_EQ((Range{0, 1e6}.text()), "[0, 1e6]");
+  EXPECT_EQ((Range{0, 9007199254740992.0}.text()), "[0, 2^53]");
+  EXPECT_EQ((Range{1, 1024}.text()), "[1, 1024]");
+  EXPECT_EQ((Range{0, 1000, true}.text()), "(0, 1000]");
+  EXPECT_EQ((Range{0.5, 2.5}.text()), "[0.5, 2.5]");
+}
+
+TEST(Range, ContainsHonoursOpenAndClosedBounds) {
+  const Range open{0, 1, true}, closed{0, 1};
+  EXPECT_FALSE(open.contains(0));
+  EXPECT_TRUE(closed.contains(0));
+  EXPECT_TRUE(open.contains(1));
+  EXPECT_FALSE(closed.contains(1.0000001));
+  EXPECT_FALSE(closed.contains(std::nan("")));
+  EXPECT_FALSE(closed.contains(-INFINITY));
+}
+
+// Issue 14: the table said (0, 1e12] and the error (0, 1000000000000]. Both now print the spec's Range.
+TEST(Options, ErrorAndTableShowTheSameRange) {
+  const std::string md = settings_markdown();
+  for (const SettingSpec& spec : setting_specs()) {
+    if (!spec.range) continue;
+    SCOPED_TRACE(spec.name);
+    const double outside = spec.range->hi * 2 + 1;
+    const json value = spec.value.find("X,Y,Z") != std::string::npos ? json({0.0, outside, 0.0}) : json(outside);
+    NodeSettings s;
+    EXPECT_NE(error_of([&] { apply_setting(s, spec.name, value, "--" + spec.name); }).find(" is out of range " + spec.range->text()),
+              std::string::npos);
+    EXPECT_NE(md.find("| `--" + spec.name + "` | `"), std::string::npos);
+    EXPECT_NE(md.find("` | " + spec.range->text() + " | " + spec.help.substr(0, 10)), std::string::npos);
+  }
+}
+
+TEST(Options, EverySettingHasAHelpGroup) {
+  for (const SettingSpec& s : setting_specs())
+    EXPECT_NE(std::find(kSettingGroups.begin(), kSettingGroups.end(), s.group), kSettingGroups.end()) << s.name;
 }
 
 TEST(Options, CombinationsAreChecked) {

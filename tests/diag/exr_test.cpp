@@ -307,10 +307,11 @@ TEST(LossExr, NoWaterfallsGivesAnEmptyNodeTable) {
   EXPECT_EQ(channel_names(path), (std::set<std::string>{"empty"}));
 }
 
-void expect_error(const std::string& path, Exit code) {
+std::string expect_error(const std::string& path, Exit code) {
   const std::string message = test::error_message([&] { read_loss_exr(path); }, code);
   EXPECT_EQ(message.rfind(path + ": ", 0), 0u) << message;
   EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  return message;
 }
 
 TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
@@ -344,6 +345,59 @@ TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
   for (std::size_t len : {std::size_t{0}, std::size_t{3}, std::size_t{40}, bytes.size() / 2, bytes.size() - 9}) {
     write_file_atomic(cut, std::string_view(bytes).substr(0, len));
     expect_error(cut, Exit::bad_input);
+  }
+}
+
+// Issue 14: `diag` on a non-EXR or truncated file printed OpenEXR's name for its in-memory stream.
+TEST(LossExr, NonExrAndTruncatedFilesDoNotLeakTheStreamName) {
+  TempDir dir;
+  const std::string text = (dir / "notes.exr").string();
+  { std::ofstream(text) << "this is not an OpenEXR file\n"; }
+  EXPECT_EQ(expect_error(text, Exit::bad_input), text + ": not an OpenEXR file (no EXR magic number)");
+  const std::string good = (dir / "good.exr").string(), cut = (dir / "cut.exr").string();
+  const fit::FitReport r = make_report(6, 16, 1.0, 3);
+  write_loss_exr(good, make_header(), {{"n", 0, &r}});
+  const std::string bytes = read_file(good);
+  for (std::size_t len : {std::size_t{6}, std::size_t{40}, bytes.size() / 2, bytes.size() - 9}) {
+    write_file_atomic(cut, std::string_view(bytes).substr(0, len));
+    const std::string message = expect_error(cut, Exit::bad_input);
+    EXPECT_EQ(message.find("(string)"), std::string::npos) << message;
+    EXPECT_NE(message.find("truncated or corrupt OpenEXR file: "), std::string::npos) << message;
+  }
+}
+
+TEST(LossExr, ReadLossLayersFindsEveryTermOfEveryLayerCroppedToItsRows) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport a = make_report(3, 5, 1.0, 2);
+  const fit::FitReport b = make_report(5, 5, 7.0, 4);
+  write_loss_exr(path, make_header(), {{"A", 1, &a}, {"B", 2, &b}});
+  const std::vector<LayerLosses> layers = read_loss_layers(path);
+  ASSERT_EQ(layers.size(), 2u);
+  const fit::FitReport* reports[2] = {&a, &b};
+  for (int li = 0; li < 2; ++li) {
+    const LayerLosses& l = layers[static_cast<std::size_t>(li)];
+    const fit::FitReport& r = *reports[li];
+    SCOPED_TRACE(l.layer);
+    EXPECT_EQ(l.node, li + 1);
+    EXPECT_EQ(l.rows, r.waterfall.rows());
+    EXPECT_EQ(l.columns, 5);
+    EXPECT_EQ(l.iterations, r.waterfall.iterations);
+    ASSERT_EQ(l.times.size(), 5u);
+    EXPECT_FLOAT_EQ(static_cast<float>(l.times[4]), 0.4f);
+    std::vector<std::string> names;
+    for (const LayerLosses::Term& t : l.terms) names.push_back(t.name);
+    EXPECT_EQ(names, (std::vector<std::string>{"energy", "keys", "momentum", "total"}));  // EXR's channel order
+    const int term_of[4] = {1, 2, 0, 3};  // index into kTerms
+    for (std::size_t t = 0; t < l.terms.size(); ++t) {
+      ASSERT_EQ(l.terms[t].waterfall.size(), static_cast<std::size_t>(l.rows * 5));
+      ASSERT_EQ(l.terms[t].history.size(), static_cast<std::size_t>(l.rows));
+      for (int y = 0; y < l.rows; ++y) {
+        EXPECT_EQ(l.terms[t].history[static_cast<std::size_t>(y)], expected_history(r, term_of[t], y));
+        for (int x = 0; x < 5; ++x)
+          EXPECT_EQ(l.terms[t].waterfall[static_cast<std::size_t>(y * 5 + x)], expected_term(r, term_of[t], y, x));
+      }
+    }
   }
 }
 
