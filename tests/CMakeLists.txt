@@ -33,8 +33,13 @@ function(pinnbake_tests layer)
   target_link_libraries(${layer}_tests PRIVATE $<IF:$<STREQUAL:${layer},tools>,pinnbake_bake,pinnbake_${layer}> pinnbake_test_util GTest::gtest_main)
   add_dependencies(${layer}_tests pinnbake pinnbake_gen_testdata)
   gtest_discover_tests(${layer}_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY_TIMEOUT 60
-                       PROPERTIES TIMEOUT 600)
+                       TEST_FILTER "-ReadmeSlow.*" PROPERTIES TIMEOUT 600)
 endfunction()
 foreach(layer core gltf nn physics fit diag bake tools)
   pinnbake_tests(${layer})
 endforeach()
+
+# README command 1 in a fresh clone: a whole build of the CLI, minutes on a loaded 2-core machine
+# (`ctest -L slow` runs it alone, `ctest -LE slow` skips it).
+gtest_discover_tests(tools_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY_TIMEOUT 60
+                     TEST_FILTER "ReadmeSlow.*" PROPERTIES TIMEOUT 1800 LABELS slow)

@@ -2,7 +2,11 @@
 // CI must run its test command verbatim.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <set>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "bake/options.h"
 #include "core/fs.h"
@@ -23,8 +27,8 @@ TEST(Readme, SettingsTableIsTheOneTheCodePrints) {
       << "update README.md from `pinnbake options`";
 }
 
-// The README's first two shell blocks are the demo and test commands; .ci/run must contain the second.
-TEST(Readme, CiRunsTheReadmeTestCommand) {
+// The README's first two shell blocks: command 1 (the demo) and command 2 (the test suite).
+std::vector<std::string> readme_commands() {
   const std::string readme = source("README.md");
   std::vector<std::string> blocks;
   for (size_t at = readme.find("```sh\n"); at != std::string::npos && blocks.size() < 2; at = readme.find("```sh\n", at)) {
@@ -33,10 +37,52 @@ TEST(Readme, CiRunsTheReadmeTestCommand) {
     blocks.push_back(readme.substr(at, close - at));
     at = close + 3;
   }
+  return blocks;
+}
+
+// .ci/run must contain command 2.
+TEST(Readme, CiRunsTheReadmeTestCommand) {
+  const std::vector<std::string> blocks = readme_commands();
   ASSERT_EQ(blocks.size(), 2u);
   EXPECT_NE(blocks[0].find("pinnbake bake testdata/demo.gltf"), std::string::npos);
   EXPECT_NE(blocks[1].find("ctest"), std::string::npos);
   EXPECT_NE(source(".ci/run").find(blocks[1]), std::string::npos) << blocks[1];
+}
+
+// Issue 14: command 1, run in a fresh clone of this checkout's committed HEAD, configures no test or
+// benchmark tree, builds the CLI and nothing else, and prints every file it wrote. A whole build: the
+// ReadmeSlow suite has its own label ("slow") and timeout in tests/CMakeLists.txt.
+TEST(ReadmeSlow, CommandOneInAFreshCloneBuildsOnlyTheCliAndPrintsEveryWrittenPath) {
+  namespace fs = std::filesystem;
+  const std::string src = PINNBAKE_SOURCE_DIR;
+  if (test::run("git -C " + test::quote(src) + " rev-parse --git-dir").exit_code != 0)
+    GTEST_SKIP() << src << " is not a git checkout: nothing to clone";
+  const std::vector<std::string> blocks = readme_commands();
+  ASSERT_EQ(blocks.size(), 2u);
+  test::TempDir dir;
+  const fs::path clone = dir / "clone";
+  const test::RunResult cloned = test::run("git clone -q " + test::quote(src) + " " + test::quote(clone.string()));
+  ASSERT_EQ(cloned.exit_code, 0) << cloned.err;
+
+  const test::RunResult r = test::run("cd " + test::quote(clone.string()) + " && " + blocks[0]);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  const fs::path build = clone / "build-demo";
+  EXPECT_TRUE(fs::is_regular_file(build / "pinnbake"));
+  EXPECT_FALSE(fs::exists(build / "pinnbake_gen_testdata"));  // the CLI target only
+  EXPECT_FALSE(fs::exists(build / "tests"));                  // not even configured
+  EXPECT_FALSE(fs::exists(build / "bench"));
+  EXPECT_EQ(r.out.find("_tests"), std::string::npos) << r.out;
+
+  std::set<std::string> printed, written;
+  std::istringstream lines(r.err);
+  for (std::string line; std::getline(lines, line);)
+    if (line.rfind("  wrote ", 0) == 0) printed.insert(line.substr(8));
+  for (const auto& e : fs::recursive_directory_iterator(clone / "out"))
+    if (e.is_regular_file()) written.insert(fs::relative(e.path(), clone).string());
+  EXPECT_EQ(printed, written) << r.err;
+  for (const char* f : {"out/demo.glb", "out/demo.loss.exr", "out/demo.report.json", "out/plots/demo.Slow.svg",
+                        "out/png/demo.loss.Slow.png"})
+    EXPECT_TRUE(written.count(f)) << f;
 }
 
 }  // namespace
