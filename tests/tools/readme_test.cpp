@@ -64,7 +64,9 @@ TEST(ReadmeSlow, CommandOneInAFreshCloneBuildsOnlyTheCliAndPrintsEveryWrittenPat
   const test::RunResult cloned = test::run("git clone -q " + test::quote(src) + " " + test::quote(clone.string()));
   ASSERT_EQ(cloned.exit_code, 0) << cloned.err;
 
-  const test::RunResult r = test::run("cd " + test::quote(clone.string()) + " && " + blocks[0]);
+  // CCACHE_BASEDIR: with ccache (CMakeLists.txt uses it when present) objects are shared between clones.
+  const test::RunResult r = test::run("cd " + test::quote(clone.string()) + " && export CCACHE_BASEDIR=" +
+                                      test::quote(clone.string()) + " && " + blocks[0]);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   const fs::path build = clone / "build-demo";
   EXPECT_TRUE(fs::is_regular_file(build / "pinnbake"));
