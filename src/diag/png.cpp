@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "diag/colour.h"
 
 namespace pinnbake::diag {
 
@@ -23,10 +24,6 @@ constexpr Rgb kWhite{255, 255, 255}, kInk{40, 40, 40}, kFrame{150, 150, 150}, kG
 // Okabe-Ito: distinguishable for every common colour-vision deficiency; cycled for many terms.
 constexpr Rgb kLineColours[] = {{230, 159, 0}, {86, 180, 233}, {0, 158, 115}, {213, 94, 0},
                                 {0, 114, 178}, {204, 121, 167}, {240, 228, 66}, {0, 0, 0}};
-// matplotlib's viridis at u = 0, 0.1, ..., 1; linear in between (the map is nearly linear at this step).
-constexpr Rgb kViridis[] = {{68, 1, 84},    {72, 36, 117},  {65, 68, 135},  {53, 95, 141},
-                            {42, 120, 142}, {33, 145, 140}, {34, 168, 132}, {68, 191, 112},
-                            {122, 209, 81}, {189, 223, 38}, {253, 231, 37}};
 constexpr int kMaxDecades = 16;   // colour and history scales span at most this many decades below the top
 constexpr double kDecadeSlack = 1e-6;  // log10 units: float rounding of an exact decade (float eps ~ 5e-8)
 constexpr int kFontScale = 2;     // 3x5 glyphs drawn as 6x10 pixels
@@ -228,18 +225,6 @@ void history_panel(Canvas& c, int top, const LayerLosses& l) {
 }
 
 }  // namespace
-
-std::array<unsigned char, 3> viridis(double u) {
-  constexpr int n = static_cast<int>(std::size(kViridis)) - 1;
-  const double x = std::clamp(std::isnan(u) ? 0.0 : u, 0.0, 1.0) * n;
-  const int i = std::min(static_cast<int>(x), n - 1);
-  const double f = x - i;
-  Rgb out{};
-  for (int k = 0; k < 3; ++k)
-    out[static_cast<std::size_t>(k)] = static_cast<unsigned char>(
-        std::lround(kViridis[i][static_cast<std::size_t>(k)] * (1 - f) + kViridis[i + 1][static_cast<std::size_t>(k)] * f));
-  return out;
-}
 
 std::string waterfall_png(const LayerLosses& l) {
   const std::size_t cells = static_cast<std::size_t>(l.rows) * static_cast<std::size_t>(l.columns);

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "diag/colour.h"
 #include "diag/exr.h"
 
 namespace pinnbake::diag {
@@ -25,9 +26,6 @@ constexpr int kTitleHeight = 24;                  // above the first panel
 constexpr int kPngWidth = kPlotLeft + kPlotWidth + 104;
 }  // namespace png_layout
 constexpr int png_height(int terms) { return png_layout::kTitleHeight + (terms + 1) * png_layout::kPanelHeight; }
-
-// The colour map: viridis (perceptually uniform, colour-blind safe), u in [0, 1] (clamped).
-std::array<unsigned char, 3> viridis(double u);
 
 // The PNG bytes of one layer (the HTML report embeds the same images).
 std::string waterfall_png(const LayerLosses& layer);

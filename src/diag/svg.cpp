@@ -8,6 +8,8 @@
 #include <optional>
 #include <sstream>
 
+#include "diag/colour.h"
+
 namespace pinnbake::diag {
 
 namespace {
@@ -27,9 +29,6 @@ constexpr double kEmptySpan = 1.0;
 constexpr double kRelLine = 1e-12;
 constexpr int kMaxTicks = 40;  // per axis, a guard for pathological ranges
 
-// Viridis at nine stops (matplotlib's table), interpolated linearly in sRGB.
-constexpr unsigned kViridis[9] = {0x440154, 0x472d7b, 0x3b528b, 0x2c728e, 0x21918c,
-                                  0x28ae80, 0x5ec962, 0xaddc30, 0xfde725};
 
 using Vec3 = Eigen::Vector3d;
 
@@ -52,18 +51,9 @@ std::string hex_color(unsigned rgb) {
   return buf;
 }
 
-std::string viridis(double t) {
-  if (!(t >= 0)) t = 0;  // also NaN
-  if (t > 1) t = 1;
-  const double f = t * 8;
-  const int i = std::min(7, static_cast<int>(f));
-  const double a = f - i;
-  unsigned out = 0;
-  for (int shift = 16; shift >= 0; shift -= 8) {
-    const double c0 = (kViridis[i] >> shift) & 0xff, c1 = (kViridis[i + 1] >> shift) & 0xff;
-    out |= static_cast<unsigned>(std::lround(c0 + (c1 - c0) * a)) << shift;
-  }
-  return hex_color(out);
+std::string viridis_hex(double t) {
+  const std::array<unsigned char, 3> c = viridis(t);
+  return hex_color(static_cast<unsigned>(c[0]) << 16 | static_cast<unsigned>(c[1]) << 8 | c[2]);
 }
 
 // XML text/attribute escaping; drops characters XML 1.0 forbids and replaces invalid UTF-8 with U+FFFD.
@@ -205,7 +195,7 @@ std::string plot_svg(const PlotData& data) {
   o << "<title>" << xml_escape(data.title) << "</title>\n";
   o << "<defs><linearGradient id=\"pinnbake-time\" x1=\"0\" y1=\"1\" x2=\"0\" y2=\"0\">";
   for (int i = 0; i < 9; ++i)
-    o << "<stop offset=\"" << num(i / 8.0, 3) << "\" stop-color=\"" << hex_color(kViridis[i]) << "\"/>";
+    o << "<stop offset=\"" << num(i / 8.0, 3) << "\" stop-color=\"" << viridis_hex(i / 8.0) << "\"/>";
   o << "</linearGradient></defs>\n";
   o << "<rect x=\"0\" y=\"0\" width=\"" << num(kWidth, 0) << "\" height=\"" << num(kHeight, 0)
     << "\" fill=\"#ffffff\"/>\n";
@@ -275,14 +265,14 @@ std::string plot_svg(const PlotData& data) {
     const auto a = project(data.baked[i]), b = project(data.baked[i + 1]);
     if (!a || !b) continue;
     o << "<line class=\"seg\" x1=\"" << num(px((*a)[0])) << "\" y1=\"" << num(py((*a)[1])) << "\" x2=\""
-      << num(px((*b)[0])) << "\" y2=\"" << num(py((*b)[1])) << "\" stroke=\"" << viridis(0.5 * (tnorm(i) + tnorm(i + 1)))
+      << num(px((*b)[0])) << "\" y2=\"" << num(py((*b)[1])) << "\" stroke=\"" << viridis_hex(0.5 * (tnorm(i) + tnorm(i + 1)))
       << "\"/>\n";
   }
   // A single sample has no segment: show it as a dot in its time color.
   if (n == 1)
     if (const auto a = project(data.baked[0]))
       o << "<circle class=\"sample\" cx=\"" << num(px((*a)[0])) << "\" cy=\"" << num(py((*a)[1]))
-        << "\" r=\"3\" fill=\"" << viridis(0) << "\"/>\n";
+        << "\" r=\"3\" fill=\"" << viridis_hex(0) << "\"/>\n";
   o << "</g>\n";
 
   for (const auto& q : data.keys)
