@@ -86,8 +86,19 @@ int run_bake(const bake::BakeOptions& options) {
   ProgressBar bar;
   bar.enabled = !options.quiet && isatty(STDERR_FILENO);
   const bake::RunSummary summary = bake::bake_all(options, [&bar](int d, int t, const std::string& f) { bar(d, t, f); });
+  // --quiet: silence on success; warnings become one line pointing at the report(s), which hold each once.
+  std::size_t warnings = 0;
+  std::string where;
   for (const bake::FileResult& f : summary.files) {
-    for (const std::string& w : f.warnings) std::fprintf(stderr, "pinnbake: warning: %s\n", w.c_str());
+    warnings += f.warnings.size();
+    if (!f.warnings.empty() && where.empty()) where = summary.report.empty() ? f.report : summary.report;
+  }
+  if (options.quiet && warnings > 0)
+    std::fprintf(stderr, "pinnbake: %zu warning%s: see %s\n", warnings, warnings == 1 ? "" : "s",
+                 summary.files.size() > 1 && summary.report.empty() ? "the reports" : where.c_str());
+  for (const bake::FileResult& f : summary.files) {
+    if (!options.quiet)
+      for (const std::string& w : f.warnings) std::fprintf(stderr, "pinnbake: warning: %s\n", w.c_str());
     if (f.error != Exit::ok) {
       std::fprintf(stderr, "pinnbake: error: %s\n", f.error_message.c_str());
       continue;
@@ -149,10 +160,17 @@ int main_impl(int argc, char** argv) {
   bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back or missed a key by more than --key-tolerance");
   bakec->add_flag("--keep-original", o.keep_original, "add the baked animation beside the original one");
   bakec->add_flag("--embed", o.embed, ".gltf output: buffers as data URIs instead of a sibling .bin");
-  bakec->add_flag("-q,--quiet", o.quiet, "no summary table or progress bar (warnings and errors still print)");
+  bakec->add_flag("-q,--quiet", o.quiet, "print nothing on success; warnings become one line pointing at the report");
   std::map<std::string, std::string> texts;
   for (const bake::SettingSpec& s : bake::setting_specs())
     bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value);
+  std::map<std::string, std::string> limit_texts;
+  for (const bake::LimitSpec& l : bake::limit_specs())
+    bakec->add_option("--" + l.name, limit_texts[l.name],
+                      l.help + " (default " + l.show(o.limits) + ", range " + l.range + ")")
+        ->type_name(l.value);
+  bool limits_table = false;
+  optionsc->add_flag("--limits", limits_table, "print the table of input and cost limits instead");
 
   try {
     app.parse(argc, argv);
@@ -166,9 +184,11 @@ int main_impl(int argc, char** argv) {
   if (inspect->parsed()) return run_inspect(input, json);
   if (diagc->parsed()) return run_diag(exr, json);
   if (optionsc->parsed()) {
-    std::cout << bake::settings_markdown();
+    std::cout << (limits_table ? bake::limits_markdown() : bake::settings_markdown());
     return 0;
   }
+  for (const bake::LimitSpec& l : bake::limit_specs())
+    if (bakec->count("--" + l.name)) l.set(o.limits, limit_texts[l.name]);
   for (const bake::SettingSpec& s : bake::setting_specs())
     if (bakec->count("--" + s.name)) o.cli_settings[s.name] = bake::cli_value(texts[s.name]);
   o.shard = bake::parse_shard(shard);

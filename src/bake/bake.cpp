@@ -26,13 +26,18 @@ namespace fs = std::filesystem;
 
 namespace {
 
+std::string fmt_count(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.12g", v);
+  return buf;
+}
+
 std::string with_suffix(const std::string& output, const std::string& suffix) {
   return fs::path(output).replace_extension("").string() + suffix;
 }
 
 void check_output_name(const std::string& input, const std::string& output) {
-  const std::string ext = fs::path(output).extension().string();
-  if (ext != ".glb" && ext != ".gltf")
+  if (gltf::output_format(output).empty())
     fail(Exit::usage, output + ": output must end in .glb or .gltf (the format follows the extension)");
   if (same_file(input, output)) fail(Exit::usage, output + ": output would overwrite the input");
 }
@@ -87,10 +92,15 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   write_file_atomic(path, diag::plot_svg(d));
 }
 
+// What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.
+double linear_samples(const gltf::Track& t, double fps) {
+  return static_cast<double>(t.key_count()) + (t.times.back() - t.times.front()) * fps + 1;
+}
+
 }  // namespace
 
 FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
-                     const Config& config, const Progress& progress) {
+                     const Config& config, const Progress& progress, gltf::OutputClaims* claims) {
   const auto start = std::chrono::steady_clock::now();
   check_output_name(input, output);
   FileResult result;
@@ -113,7 +123,30 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   std::map<int, NodeSettings> per_node;
   for (int i : selected) {
     const int node = tracks[static_cast<size_t>(i)].node;
-    if (!per_node.count(node)) per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings));
+    if (!per_node.count(node))
+      per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings, options.limits,
+                                              &diagnostics.warnings));
+  }
+
+  // Sample budgets, checked before any fit for what is known up front (LINEAR/STEP output); cubic
+  // refinement stops at the per-track budget by itself and is counted after sampling.
+  const CostLimits& limits = options.limits;
+  {
+    double file_samples = 0;
+    for (int i : selected) {
+      const gltf::Track& t = tracks[static_cast<size_t>(i)];
+      const NodeSettings& ns = per_node.at(t.node);
+      const bool step = t.interpolation == gltf::Interpolation::step;
+      const double n = ns.output == OutputMode::linear || step ? linear_samples(t, ns.fps) : t.key_count();
+      if (n > static_cast<double>(limits.max_samples))
+        fail(Exit::bad_input, input + ": " + t.where() + ": " + node_label(asset, t.node) + ": " + fmt_count(n) +
+                                  " samples at --fps " + fmt_count(ns.fps) + " exceed --max-samples " +
+                                  std::to_string(limits.max_samples));
+      file_samples += n;
+    }
+    if (file_samples > static_cast<double>(limits.max_file_samples))
+      fail(Exit::bad_input, input + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
+                                std::to_string(limits.max_file_samples));
   }
 
   std::vector<TrackFit> fits(selected.size());
@@ -139,6 +172,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
 
   std::vector<gltf::Track> replacements;
   std::vector<int> written_index(fits.size(), -1);  // into replacements
+  long long total_samples = 0;
   for (size_t i = 0; i < fits.size(); ++i) {
     TrackFit& f = fits[i];
     const gltf::Track& original = tracks[static_cast<size_t>(f.track)];
@@ -152,12 +186,13 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     n.interpolation = gltf::to_string(original.interpolation);
     for (const std::string& w : f.warnings) diagnostics.warn(w);
     if (f.model) {
-      Sampled s = sample_track(original, *f.model, f.settings, f.method == Method::resample);
+      Sampled s = sample_track(original, *f.model, f.settings, f.method == Method::resample, limits.max_samples);
       if (!s.finite) {
         f.fell_back = true;
-        f.message = "the fitted curve is not finite: original curve kept";
+        f.message = "the fitted curve is not finite in float32: original curve kept";
         f.model.reset();
       } else {
+        total_samples += s.track.key_count();
         measure_keys(original, s.track, &n);
         n.samples = s.track.key_count();
         n.interpolation = gltf::to_string(s.track.interpolation);
@@ -172,10 +207,16 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       diagnostics.warn(asset.path + ": " + original.where() + ": " + node_label(asset, original.node) + ": " + f.message);
     } else if (n.max_key_miss > f.settings.key_tolerance) {
       n.status = NodeStatus::missed_keys;
+    } else if (n.interpolation == "CUBICSPLINE" && f.model && n.max_deviation > f.settings.tolerance) {
+      n.status = NodeStatus::tolerance_not_met;
     }
     n.fit = std::move(f);
     result.nodes.push_back(std::move(n));
   }
+
+  if (total_samples > limits.max_file_samples)
+    fail(Exit::bad_input, input + ": " + std::to_string(total_samples) + " output samples exceed --max-file-samples " +
+                              std::to_string(limits.max_file_samples));
 
   const fs::path parent = fs::path(output).parent_path();
   if (!parent.empty()) {
@@ -186,6 +227,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   gltf::WriteOptions wo;
   wo.embed = options.embed;
   wo.keep_original = options.keep_original;
+  wo.claims = claims;
   result.written = gltf::write(asset, replacements, output, wo);
   for (const std::string& p : result.written) result.output_bytes += file_bytes(p);
   result.output_sha256 = sha256_hex(read_file(output));
@@ -234,7 +276,10 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     }
   }
 
-  result.warnings = std::move(diagnostics.warnings);
+  // Each warning once (several tracks of a node share its settings' warnings).
+  std::set<std::string> seen;
+  for (std::string& w : diagnostics.warnings)
+    if (seen.insert(w).second) result.warnings.push_back(std::move(w));
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }
@@ -252,10 +297,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   if (options.output.empty()) fail(Exit::usage, "bake: -o OUT is required");
   if (options.jobs < 0 || options.jobs > kMaxJobs)
     fail(Exit::usage, "--jobs: expected 0 (all hardware threads) to " + std::to_string(kMaxJobs));
-  for (const auto& [key, value] : options.cli_settings) {
-    NodeSettings scratch;  // bad CLI values fail before any input is read
-    apply_setting(scratch, key, value, "--" + key);
-  }
+  check_cli_caps(options.cli_settings, options.limits);  // bad CLI values fail before any input is read
   parse_paths(options.paths);
 
   std::error_code ec;
@@ -280,6 +322,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
     if (ec) fail(Exit::io, options.output + ": cannot create the output folder: " + ec.message());
   }
   const bool combined = to_folder && !options.report.empty();
+  gltf::OutputClaims claims;  // one folder: no input's output replaces another's resource
   for (const std::string& in : inputs) {
     const std::string out = to_folder ? (fs::path(options.output) / fs::path(in).filename()).string() : options.output;
     FileResult r;
@@ -291,7 +334,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
       r.error_message = message;
     };
     try {
-      r = bake_file(in, out, options, config, progress);
+      r = bake_file(in, out, options, config, progress, to_folder ? &claims : nullptr);
     } catch (const Error& e) {
       failed(e.code(), e.what());
     } catch (const std::exception& e) {

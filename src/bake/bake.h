@@ -15,6 +15,7 @@
 #include "bake/model.h"
 #include "bake/options.h"
 #include "core/error.h"
+#include "gltf/write.h"
 
 namespace pinnbake::bake {
 
@@ -51,8 +52,9 @@ struct FileResult {
 using Progress = std::function<void(int done, int total, const std::string& file)>;
 
 // Bakes one input into `output`. Throws Error for a failing input (nothing is written then).
+// `claims`: the files earlier inputs of a batch wrote into the same folder (gltf::WriteOptions::claims).
 FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
-                     const Config& config, const Progress& progress = {});
+                     const Config& config, const Progress& progress = {}, gltf::OutputClaims* claims = nullptr);
 
 struct RunSummary {
   std::vector<FileResult> files;

@@ -76,14 +76,22 @@ json node_extras(const gltf::Asset& asset, int node) {
 }
 
 NodeSettings resolve_settings(const Config& config, const gltf::Asset& asset, int node,
-                              const std::map<std::string, json>& cli) {
+                              const std::map<std::string, json>& cli, const CostLimits& limits,
+                              std::vector<std::string>* warnings) {
   NodeSettings s;
   const std::string& name = asset.model.nodes.at(static_cast<size_t>(node)).name;
   apply_all(s, config.defaults, config.path + ": defaults");
   for (const auto& [glob, settings] : config.nodes)
     if (glob_match(glob, name)) apply_all(s, settings, config.path + ": nodes." + glob);
   const json extras = node_extras(asset, node);
-  if (!extras.is_null()) apply_all(s, extras, extras_where(asset, node));
+  if (!extras.is_null()) {
+    try {
+      apply_all(s, extras, extras_where(asset, node));
+    } catch (const Error& e) {
+      fail(Exit::bad_input, e.what());
+    }
+  }
+  cap_settings(s, limits, asset.path + ": " + node_label(asset, node), warnings);
   for (const auto& [key, value] : cli) apply_setting(s, key, value, "--" + key);
   check_settings(s, asset.path + ": " + node_label(asset, node));
   return s;

@@ -32,8 +32,11 @@ bool glob_match(const std::string& pattern, const std::string& name);
 // The node's extras.pinnbake as JSON (null when absent). Throws Error(bad_input) when it is not an object.
 nlohmann::json node_extras(const gltf::Asset& asset, int node);
 
-// Merges every source for one node and checks the result.
+// Merges every source for one node and checks the result. What the asset's extras get wrong is the input's
+// fault: Error(bad_input). The file-borne layers (config, extras) are capped by `limits` before the command
+// line applies (cap_settings; a warning per lowered value goes to `warnings`).
 NodeSettings resolve_settings(const Config& config, const gltf::Asset& asset, int node,
-                              const std::map<std::string, nlohmann::json>& cli);
+                              const std::map<std::string, nlohmann::json>& cli, const CostLimits& limits = {},
+                              std::vector<std::string>* warnings = nullptr);
 
 }  // namespace pinnbake::bake

@@ -14,6 +14,7 @@ const char* to_string(NodeStatus s) {
     case NodeStatus::ok: return "ok";
     case NodeStatus::missed_keys: return "missed-keys";
     case NodeStatus::fell_back: return "fell-back";
+    case NodeStatus::tolerance_not_met: return "tolerance-not-met";
   }
   return "?";
 }

@@ -28,8 +28,10 @@ class TrackModel {
 // The original glTF curve (spec evaluation, bake/resample).
 std::shared_ptr<const TrackModel> original_curve(const gltf::Track& track);
 
-enum class NodeStatus { ok, missed_keys, fell_back };
-const char* to_string(NodeStatus);  // "ok", "missed-keys", "fell-back"
+// tolerance_not_met: cubic output whose refinement hit a cap (depth, --max-samples) before --tolerance;
+// the report's max_cubic_deviation says how far it got.
+enum class NodeStatus { ok, missed_keys, fell_back, tolerance_not_met };
+const char* to_string(NodeStatus);  // "ok", "missed-keys", "fell-back", "tolerance-not-met"
 
 struct TrackFit {
   int track = -1;  // index into the asset's tracks

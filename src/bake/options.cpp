@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "fit/train.h"
+#include "gltf/load.h"
 
 namespace pinnbake::bake {
 
@@ -302,6 +303,104 @@ Shard parse_shard(const std::string& text) {
       n > kMaxShards || i < 0 || i >= n)
     fail(Exit::usage, "--shard: expected I/N with 0 <= I < N <= " + std::to_string(kMaxShards) + ", got '" + text + "'");
   return {static_cast<int>(i), static_cast<int>(n)};
+}
+
+namespace {
+
+constexpr double kMaxSamples = 1e12;    // any sample budget: far above what memory could hold
+constexpr double kMaxFitSeconds = 1e6;  // s
+
+// A whole number in [lo, hi] from a CLI string, or Error(usage) naming the option.
+double cli_number(const std::string& name, const std::string& text, double lo, double hi, bool lo_open, bool whole) {
+  double x = 0;
+  const bool ok = is_number_text(text, &x) && std::isfinite(x) && (lo_open ? x > lo : x >= lo) && x <= hi &&
+                  (!whole || x == std::floor(x));
+  if (!ok)
+    fail(Exit::usage, "--" + name + ": expected " + (whole ? "an integer" : "a number") + " in " + (lo_open ? "(" : "[") +
+                          fmt(lo) + ", " + fmt(hi) + "], got '" + text + "'");
+  return x;
+}
+
+std::vector<LimitSpec> make_limits() {
+  std::vector<LimitSpec> l;
+  l.push_back({"max-samples", "N", "[1, 1e12]", "output samples per track: more is an error (exit 2); cubic refinement stops there",
+               [](CostLimits& c, const std::string& t) { c.max_samples = static_cast<long long>(cli_number("max-samples", t, 1, kMaxSamples, false, true)); },
+               [](const CostLimits& c) { return std::to_string(c.max_samples); }});
+  l.push_back({"max-file-samples", "N", "[1, 1e12]", "output samples per input file, all tracks: more is an error (exit 2)",
+               [](CostLimits& c, const std::string& t) { c.max_file_samples = static_cast<long long>(cli_number("max-file-samples", t, 1, kMaxSamples, false, true)); },
+               [](const CostLimits& c) { return std::to_string(c.max_file_samples); }});
+  l.push_back({"fit-seconds", "S", "(0, 1e6]", "wall clock per fit; then the best curve so far is used (status capped)",
+               [](CostLimits& c, const std::string& t) { c.fit_seconds = cli_number("fit-seconds", t, 0, kMaxFitSeconds, true, false); },
+               [](const CostLimits& c) { return fmt(c.fit_seconds); }});
+  l.push_back({"max-width", "N", "[1, " + std::to_string(kMaxWidth) + "]", "cap on --width from node extras and config (lowered, with a warning)",
+               [](CostLimits& c, const std::string& t) { c.max_width = static_cast<int>(cli_number("max-width", t, 1, kMaxWidth, false, true)); },
+               [](const CostLimits& c) { return std::to_string(c.max_width); }});
+  l.push_back({"max-layers", "N", "[1, " + std::to_string(kMaxHidden) + "]", "cap on --hidden-layers from node extras and config",
+               [](CostLimits& c, const std::string& t) { c.max_layers = static_cast<int>(cli_number("max-layers", t, 1, kMaxHidden, false, true)); },
+               [](const CostLimits& c) { return std::to_string(c.max_layers); }});
+  l.push_back({"max-iterations", "N", "[0, 1e6]", "cap on --adam-iterations and --lbfgs-iterations from node extras and config",
+               [](CostLimits& c, const std::string& t) { c.max_iterations = static_cast<int>(cli_number("max-iterations", t, 0, kMaxIterations, false, true)); },
+               [](const CostLimits& c) { return std::to_string(c.max_iterations); }});
+  return l;
+}
+
+// The settings a cap bounds: key, the value's place, the cap.
+struct Capped {
+  const char* key;
+  int* value;
+  int cap;
+  const char* limit;
+};
+std::vector<Capped> capped(NodeSettings& s, const CostLimits& c) {
+  return {{"width", &s.fit.network.width, c.max_width, "max-width"},
+          {"hidden-layers", &s.fit.network.hidden_layers, c.max_layers, "max-layers"},
+          {"adam-iterations", &s.fit.adam_iterations, c.max_iterations, "max-iterations"},
+          {"lbfgs-iterations", &s.fit.lbfgs_iterations, c.max_iterations, "max-iterations"}};
+}
+
+}  // namespace
+
+const std::vector<LimitSpec>& limit_specs() {
+  static const std::vector<LimitSpec> specs = make_limits();
+  return specs;
+}
+
+void cap_settings(NodeSettings& s, const CostLimits& limits, const std::string& where, std::vector<std::string>* warnings) {
+  for (const Capped& c : capped(s, limits))
+    if (*c.value > c.cap) {
+      if (warnings)
+        warnings->push_back(where + ": " + c.key + " " + std::to_string(*c.value) + " is above --" + c.limit + " " +
+                            std::to_string(c.cap) + ": " + std::to_string(c.cap) + " used");
+      *c.value = c.cap;
+    }
+  s.fit.max_seconds = limits.fit_seconds;
+}
+
+void check_cli_caps(const std::map<std::string, json>& cli, const CostLimits& limits) {
+  NodeSettings s;
+  for (const auto& [key, value] : cli) apply_setting(s, key, value, "--" + key);
+  for (const Capped& c : capped(s, limits))
+    if (cli.count(c.key) && *c.value > c.cap)
+      fail(Exit::usage, std::string("--") + c.key + ": " + std::to_string(*c.value) + " is above --" + c.limit + " " +
+                            std::to_string(c.cap) + " (raise --" + c.limit + ")");
+}
+
+std::string limits_markdown() {
+  const CostLimits c;
+  const gltf::LoadLimits l;
+  std::string out = "| limit | value | default | range | meaning |\n|---|---|---|---|---|\n";
+  for (const LimitSpec& s : limit_specs())
+    out += "| `--" + s.name + "` | `" + s.value + "` | `" + s.show(c) + "` | " + s.range + " | " + s.help + " |\n";
+  const auto fixed = [&](const std::string& what, std::uintmax_t v, const std::string& help) {
+    out += "| " + what + " | | `" + std::to_string(v) + "` | fixed | " + help + " |\n";
+  };
+  fixed("file size", l.max_file_bytes, "bytes of any file read (the glTF, each .bin)");
+  fixed("elements", l.max_elements, "entries of any JSON array or object, any accessor count");
+  fixed("JSON depth", l.max_depth, "nesting of JSON arrays and objects");
+  fixed("key length", l.max_key_bytes, "bytes of a JSON object key");
+  fixed("string length", l.max_string_bytes, "bytes of a JSON string (data: URIs hold whole buffers)");
+  fixed("index", gltf::kMaxIndex, "any glTF index, checked in 64 bits");
+  return out;
 }
 
 std::string settings_markdown() {

@@ -67,6 +67,33 @@ struct Shard {
   int index = 0, count = 1;  // bake the inputs i with i % count == index
 };
 
+// Bounds on what one input may cost, per run (CLI only): a pipeline baking files it did not write sets them.
+// Node extras and config files cannot raise a node's network or iteration caps above them (the values
+// are lowered, with a warning); a command-line setting above them is a usage error.
+struct CostLimits {
+  long long max_samples = 1000000;        // output samples (keys) per track
+  long long max_file_samples = 10000000;  // output samples per input file, all tracks together
+  double fit_seconds = fit::FitSettings{}.max_seconds;  // wall clock per fit (fit::FitSettings::max_seconds)
+  int max_width = 64;
+  int max_layers = 8;
+  int max_iterations = 10000;  // Adam and L-BFGS, each
+};
+
+// One per-run limit: CLI name (without "--"), default, range, meaning; `set` parses and range-checks a CLI
+// string (Error(usage) naming the option).
+struct LimitSpec {
+  std::string name, value, range, help;
+  std::function<void(CostLimits&, const std::string&)> set;
+  std::function<std::string(const CostLimits&)> show;
+};
+const std::vector<LimitSpec>& limit_specs();
+
+// Lowers what `limits` caps in `s` (network size, iterations), one warning per lowered value naming
+// `where`; sets the fit's wall-clock budget.
+void cap_settings(NodeSettings& s, const CostLimits& limits, const std::string& where, std::vector<std::string>* warnings);
+// Error(usage) when a command-line setting exceeds a cap.
+void check_cli_caps(const std::map<std::string, nlohmann::json>& cli, const CostLimits& limits);
+
 // Per-run options (CLI only).
 struct BakeOptions {
   std::vector<std::string> inputs;
@@ -85,6 +112,7 @@ struct BakeOptions {
   bool embed = false;
   bool quiet = false;
   std::map<std::string, nlohmann::json> cli_settings;  // NodeSettings keys given on the command line
+  CostLimits limits;
 };
 
 // Per-run option limits (shared by the CLI and its tests).
@@ -96,5 +124,7 @@ Shard parse_shard(const std::string& text);
 
 // Markdown table of every setting with default and range (README, `pinnbake options`).
 std::string settings_markdown();
+// Markdown table of the input and cost limits with their defaults (README "Limits", `pinnbake options --limits`).
+std::string limits_markdown();
 
 }  // namespace pinnbake::bake

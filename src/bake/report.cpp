@@ -59,16 +59,20 @@ json node_json(const NodeResult& n) {
 }
 
 struct Counts {
-  int nodes = 0, ok = 0, missed = 0, fell_back = 0;
+  int nodes = 0, ok = 0, missed = 0, fell_back = 0, tolerance_not_met = 0;
   void add(const FileResult& f) {
     for (const NodeResult& n : f.nodes) {
       ++nodes;
       if (n.status == NodeStatus::ok) ++ok;
       if (n.status == NodeStatus::missed_keys) ++missed;
       if (n.status == NodeStatus::fell_back) ++fell_back;
+      if (n.status == NodeStatus::tolerance_not_met) ++tolerance_not_met;
     }
   }
-  json to_json() const { return {{"nodes", nodes}, {"ok", ok}, {"missed_keys", missed}, {"fell_back", fell_back}}; }
+  json to_json() const {
+    return {{"nodes", nodes}, {"ok", ok}, {"missed_keys", missed}, {"fell_back", fell_back},
+            {"tolerance_not_met", tolerance_not_met}};
+  }
 };
 
 std::string fmt(const char* f, double v) {
@@ -147,8 +151,9 @@ std::string summary_table(const FileResult& f) {
                   to_string(n.status));
     out += line;
   }
-  std::snprintf(line, sizeof line, "  %d tracks: %d ok, %d missed keys, %d fell back; %lld bytes written in %.2f s\n",
-                c.nodes, c.ok, c.missed, c.fell_back, f.output_bytes, f.seconds);
+  std::snprintf(line, sizeof line,
+                "  %d tracks: %d ok, %d missed keys, %d fell back, %d tolerance not met; %lld bytes written in %.2f s\n",
+                c.nodes, c.ok, c.missed, c.fell_back, c.tolerance_not_met, f.output_bytes, f.seconds);
   out += line;
   return out;
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "gltf/evaluate.h"
 
@@ -30,8 +31,9 @@ std::vector<double> float_distinct(const std::vector<std::pair<double, bool>>& s
   return out;
 }
 
+// Finite in float32 as the file stores it: a double past FLT_MAX is finite but becomes inf when written.
 bool all_finite(const std::vector<double>& v) {
-  return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
+  return std::all_of(v.begin(), v.end(), [](double x) { return std::abs(x) <= std::numeric_limits<float>::max(); });
 }
 
 std::vector<double> rounded(std::vector<double> v) {
@@ -45,8 +47,6 @@ double distance(const double* a, const double* b, int n) {
   return std::sqrt(s);
 }
 
-// Passes of the cubic refinement: each can halve every interval, so 40 passes reach 2^-40 of the clip.
-constexpr int kMaxCubicPasses = 40;
 
 }  // namespace
 
@@ -70,7 +70,7 @@ std::vector<double> sample_times(const std::vector<double>& key_times, double fp
 }
 
 Sampled sample_track(const gltf::Track& original, const TrackModel& model, const NodeSettings& settings,
-                     bool keep_step) {
+                     bool keep_step, long long max_samples) {
   Sampled out;
   gltf::Track& t = out.track;
   t.animation = original.animation;
@@ -119,6 +119,9 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
     }
     std::vector<double> next;
     out.max_deviation = 0;
+    // Each pass halves an interval at most once, so the pass count is every piece's depth bound.
+    const bool deeper = pass < kMaxCubicDepth;
+    long long budget = max_samples - static_cast<long long>(knots.size());  // new knots this pass may add
     for (size_t i = 0; i + 1 < knots.size(); ++i) {
       double worst = 0;
       for (int j = 0; j < kCubicTestPoints; ++j) {
@@ -129,8 +132,12 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
       next.push_back(knots[i]);
       const double mid = f32(0.5 * (knots[i] + knots[i + 1]));
       const bool can_split = knots[i + 1] - knots[i] > kMinCubicInterval && mid > knots[i] && mid < knots[i + 1];
-      if (worst > settings.tolerance && can_split && pass < kMaxCubicPasses) next.push_back(mid);
-      else out.max_deviation = std::max(out.max_deviation, worst);
+      if (worst > settings.tolerance && can_split && deeper && budget > 0) {
+        next.push_back(mid);
+        --budget;
+      } else {
+        out.max_deviation = std::max(out.max_deviation, worst);
+      }
     }
     next.push_back(knots.back());
     if (next.size() == knots.size()) break;

@@ -22,14 +22,20 @@ std::vector<double> sample_times(const std::vector<double>& key_times, double fp
 struct Sampled {
   gltf::Track track;          // the replacement (animation/channel/sampler/node/path copied from the original)
   double max_deviation = 0;   // cubic: max distance of the written curve from the model at the test points
-  bool finite = true;         // false: the model produced a non-finite number (the caller falls back)
+  // false: the model produced a number float32 cannot hold (non-finite, or finite beyond FLT_MAX); the
+  // caller falls back to the original curve
+  bool finite = true;
 };
 
+// `max_samples` bounds the cubic knots: refinement stops there (and at kMaxCubicDepth halvings of a key
+// interval, and at kMinCubicInterval), leaving max_deviation above the tolerance; the caller reports that.
+// Linear output is not bounded here (its size is known up front: the caller checks it).
 Sampled sample_track(const gltf::Track& original, const TrackModel& model, const NodeSettings& settings,
-                     bool keep_step);
+                     bool keep_step, long long max_samples = CostLimits{}.max_samples);
 
 constexpr double kMinFrameGap = 1e-3;        // frames: fraction of a frame below which a frame duplicates a key
 constexpr double kMinCubicInterval = 1e-4;   // s: cubic intervals are not split below this
 constexpr int kCubicTestPoints = 7;          // interior points per interval where the cubic error is measured
+constexpr int kMaxCubicDepth = 16;           // halvings of one key interval: 65,536 pieces at most
 
 }  // namespace pinnbake::bake

@@ -55,7 +55,7 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
     out.push_back(static_cast<int>(i));
   }
   for (size_t s = 0; s < selectors.size(); ++s)
-    if (!used[s]) diagnostics.warn(asset.path + ": --nodes " + selectors[s] + ": matches no animated node");
+    if (!used[s]) fail(Exit::usage, asset.path + ": --nodes " + selectors[s] + ": matches no animated node");
   return out;
 }
 

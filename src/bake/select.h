@@ -15,7 +15,8 @@ namespace pinnbake::bake {
 // Throws Error(usage) for an unknown path name.
 std::vector<gltf::Path> parse_paths(const std::vector<std::string>& names);
 
-// Indices into `tracks`, in track order. Selectors that match nothing in this asset give a warning.
+// Indices into `tracks`, in track order. A selector that matches no animated node of this asset is
+// Error(usage) naming it (a typo must not bake nothing and succeed).
 std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
                                const std::vector<std::string>& selectors, const std::vector<gltf::Path>& paths,
                                Diagnostics& diagnostics);

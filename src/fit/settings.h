@@ -56,6 +56,7 @@ struct FitSettings {
   // row); 0: run to the iteration caps / loss tolerance.
   double convergence = 1e-4;
 
+  double max_seconds = 60;  // s, wall clock per fit: then the best curve so far is used (status capped)
   bool diagnostics = true;  // record the training waterfall
 };
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstring>
 #include <filesystem>
+#include <optional>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -40,6 +41,9 @@ struct FsGate {
   // loader, which ignores the bytes, so they are never opened (they may be large textures).
   std::set<std::string> image_only;
   std::string refusal;  // first refused read, reported instead of tinygltf's generic message
+  // An asset from memory: external buffers were refused before tinygltf runs, so what it asks for can only
+  // be an image, which is answered without touching the file system.
+  bool from_memory = false;
 };
 
 bool inside(const fs::path& root, const fs::path& p) {
@@ -61,6 +65,7 @@ std::string gated(const FsGate& gate, const std::string& p) {
 
 bool gate_file_exists(const std::string& p, void* user) {
   const auto& gate = *static_cast<FsGate*>(user);
+  if (gate.from_memory) return true;
   const std::string c = gated(gate, p);
   std::error_code ec;
   return !c.empty() && fs::is_regular_file(c, ec);
@@ -71,6 +76,10 @@ std::string gate_expand(const std::string& p, void*) { return p; }
 
 bool gate_read(std::vector<unsigned char>* out, std::string* err, const std::string& p, void* user) {
   auto& gate = *static_cast<FsGate*>(user);
+  if (gate.from_memory) {
+    out->assign(1, 0);  // see image_only below
+    return true;
+  }
   const std::string c = gated(gate, p);
   if (c.empty()) {
     if (gate.refusal.empty()) gate.refusal = "refused to read outside the asset folder: " + p;
@@ -174,23 +183,68 @@ struct Source {
   json doc;  // the glTF JSON (GLB: its JSON chunk)
 };
 
-Source read_source(const std::string& path, const LoadLimits& limits) {
-  std::error_code ec;
-  const auto status = fs::status(path, ec);
-  if (ec || !fs::exists(status)) fail(Exit::io, path + ": cannot open: no such file");
-  if (!fs::is_regular_file(status)) fail(Exit::io, path + ": cannot open: not a regular file");
-  const auto size = fs::file_size(path, ec);
-  if (ec) fail(Exit::io, path + ": cannot open: " + ec.message());
-  if (size > limits.max_file_bytes)
-    fail(Exit::bad_input,
-         path + ": " + std::to_string(size) + " bytes exceeds the limit of " + std::to_string(limits.max_file_bytes));
-  std::ifstream in(path, std::ios::binary);
-  if (!in) fail(Exit::io, path + ": cannot open: " + std::strerror(errno));
-  Source s;
-  s.bytes.resize(static_cast<std::size_t>(size));
-  if (size > 0) in.read(s.bytes.data(), static_cast<std::streamsize>(size));
-  if (!in) fail(Exit::io, path + ": cannot read");
+// Linear pre-scan of the raw JSON text before any parser sees it: tinygltf 2.7 walks the document
+// recursively (50,000 levels overflow the stack) and copies nested values level by level (quadratic in
+// the depth), so depth, key and string lengths and every array's length are bounded here first.
+void scan_json(const std::string& path, std::string_view text, const LoadLimits& limits) {
+  const auto bad = [&](std::size_t at, const std::string& what, std::size_t limit, const char* unit) {
+    fail(Exit::bad_input, path + ": JSON " + what + " at byte " + std::to_string(at) + " exceeds the limit of " +
+                              std::to_string(limit) + " " + unit);
+  };
+  std::vector<std::size_t> commas;  // per open array or object: separators so far
+  std::vector<char> open;           // '[' or '{'
+  char last = 0;                    // last structural character outside strings ('"' for a string)
+  bool in_string = false, escape = false, is_key = false;
+  std::size_t string_bytes = 0;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      if (escape) {
+        escape = false;
+      } else if (c == '\\') {
+        escape = true;
+      } else if (c == '"') {
+        in_string = false;
+        last = '"';
+        continue;
+      }
+      if (++string_bytes > (is_key ? limits.max_key_bytes : limits.max_string_bytes))
+        bad(i, is_key ? "object key" : "string", is_key ? limits.max_key_bytes : limits.max_string_bytes, "bytes");
+      continue;
+    }
+    switch (c) {
+      case '"':
+        in_string = true;
+        string_bytes = 0;
+        is_key = !open.empty() && open.back() == '{' && (last == '{' || last == ',');
+        break;
+      case '[':
+      case '{':
+        if (open.size() >= limits.max_depth) bad(i, "nesting", limits.max_depth, "levels");
+        open.push_back(c);
+        commas.push_back(0);
+        break;
+      case ']':
+      case '}':
+        if (!open.empty()) open.pop_back(), commas.pop_back();
+        break;
+      case ',':
+        if (!open.empty() && ++commas.back() >= limits.max_elements)
+          bad(i, open.back() == '[' ? "array" : "object", limits.max_elements, "elements");
+        break;
+      default: break;
+    }
+    if (c != ' ' && c != '\n' && c != '\r' && c != '\t') last = c;
+  }
+}
 
+// A .gltf or .glb already in memory; `path` names it in messages.
+Source parse_source(const std::string& path, std::string bytes, const LoadLimits& limits) {
+  if (bytes.size() > limits.max_file_bytes)
+    fail(Exit::bad_input, path + ": " + std::to_string(bytes.size()) + " bytes exceeds the limit of " +
+                              std::to_string(limits.max_file_bytes));
+  Source s;
+  s.bytes = std::move(bytes);
   // The magic decides, not the extension: a .glb renamed to .gltf still loads.
   s.binary = s.bytes.size() >= 4 && read_u32le(s.bytes, 0) == glb_magic;
   if (!s.binary && lower_extension(path) == ".glb") fail(Exit::bad_input, path + ": not a GLB file (no glTF magic)");
@@ -217,6 +271,7 @@ Source read_source(const std::string& path, const LoadLimits& limits) {
     }
     json_text = std::string_view(s.bytes).substr(glb_header_bytes + glb_chunk_header_bytes, chunk_length);
   }
+  scan_json(path, json_text, limits);
   try {
     s.doc = json::parse(json_text.begin(), json_text.end());
   } catch (const json::exception& e) {
@@ -224,6 +279,24 @@ Source read_source(const std::string& path, const LoadLimits& limits) {
   }
   if (!s.doc.is_object()) fail(Exit::bad_input, path + ": the glTF JSON is not an object");
   return s;
+}
+
+Source read_source(const std::string& path, const LoadLimits& limits) {
+  std::error_code ec;
+  const auto status = fs::status(path, ec);
+  if (ec || !fs::exists(status)) fail(Exit::io, path + ": cannot open: no such file");
+  if (!fs::is_regular_file(status)) fail(Exit::io, path + ": cannot open: not a regular file");
+  const auto size = fs::file_size(path, ec);
+  if (ec) fail(Exit::io, path + ": cannot open: " + ec.message());
+  if (size > limits.max_file_bytes)
+    fail(Exit::bad_input,
+         path + ": " + std::to_string(size) + " bytes exceeds the limit of " + std::to_string(limits.max_file_bytes));
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(Exit::io, path + ": cannot open: " + std::strerror(errno));
+  std::string bytes(static_cast<std::size_t>(size), '\0');
+  if (size > 0) in.read(bytes.data(), static_cast<std::streamsize>(size));
+  if (!in) fail(Exit::io, path + ": cannot read");
+  return parse_source(path, std::move(bytes), limits);
 }
 
 const json* member(const json& o, const char* key) {
@@ -234,12 +307,88 @@ const json* member(const json& o, const char* key) {
 
 std::string item(const std::string& array, std::size_t i) { return array + "[" + std::to_string(i) + "]"; }
 
+// Object members that hold an index into a top-level array (spec 5.x), and arrays of indices. tinygltf
+// narrows them to int, so each is checked in 64 bits first: 4294967297 must not become 1.
+bool is_index_key(const std::string& key) {
+  static const std::set<std::string> keys{"scene",    "node",   "mesh",   "skin",  "camera",  "skeleton",
+                                          "inverseBindMatrices", "indices", "material", "bufferView", "buffer",
+                                          "source",   "sampler", "input", "output", "index"};
+  return keys.count(key) > 0;
+}
+bool is_index_array_key(const std::string& key) { return key == "children" || key == "joints" || key == "nodes"; }
+
+void check_index(const std::string& path, const std::string& where, const json& v) {
+  if (!v.is_number_integer() || v.is_number_float())
+    fail(Exit::bad_input, path + ": " + where + ": " + v.dump() + " is not an index (a non-negative integer)");
+  if (v.is_number_unsigned() ? v.get<std::uint64_t>() > kMaxIndex : v.get<std::int64_t>() < 0)
+    fail(Exit::bad_input, path + ": " + where + ": index " + v.dump() + " is out of range [0, " +
+                              std::to_string(kMaxIndex) + "]");
+}
+
+// Every index outside extras and extensions (their contents are not glTF's to type).
+void check_indices(const std::string& path, const json& j, const std::string& where) {
+  if (j.is_array()) {
+    for (std::size_t i = 0; i < j.size(); ++i)
+      if (j[i].is_structured()) check_indices(path, j[i], where + "[" + std::to_string(i) + "]");
+    return;
+  }
+  if (!j.is_object()) return;
+  for (const auto& [key, v] : j.items()) {
+    if (key == "extras" || key == "extensions") continue;
+    const std::string w = where.empty() ? key : where + "." + key;
+    if (v.is_number() && is_index_key(key)) {
+      check_index(path, w, v);
+    } else if (v.is_array() && is_index_array_key(key)) {
+      for (std::size_t i = 0; i < v.size(); ++i)
+        if (v[i].is_number()) check_index(path, w + "[" + std::to_string(i) + "]", v[i]);
+      check_indices(path, v, w);
+    } else if (key == "attributes" && v.is_object()) {
+      for (const auto& [name, a] : v.items()) check_index(path, w + "." + name, a);
+    } else if (key == "targets" && v.is_array()) {
+      for (std::size_t t = 0; t < v.size(); ++t)
+        if (v[t].is_object())
+          for (const auto& [name, a] : v[t].items()) check_index(path, w + "[" + std::to_string(t) + "]." + name, a);
+    } else if (v.is_structured()) {
+      check_indices(path, v, w);
+    }
+  }
+}
+
+// "2.0" -> {2, 0}; nothing unless MAJOR.MINOR in decimal digits (spec 5.2: "<major>.<minor>").
+std::optional<std::pair<unsigned long, unsigned long>> parse_version(const std::string& v) {
+  const std::size_t dot = v.find('.');
+  const auto digits = [](const std::string& d) {
+    return !d.empty() && d.size() <= 9 && std::all_of(d.begin(), d.end(), [](unsigned char c) { return std::isdigit(c); });
+  };
+  if (dot == std::string::npos || !digits(v.substr(0, dot)) || !digits(v.substr(dot + 1))) return std::nullopt;
+  return std::make_pair(std::stoul(v.substr(0, dot)), std::stoul(v.substr(dot + 1)));
+}
+
+// pinnbake reads glTF 2.x written for a 2.0 reader: asset.version 2.x, asset.minVersion (if any) <= 2.0.
+void check_version(const std::string& path, const json& doc) {
+  const json* asset = member(doc, "asset");
+  if (!asset || !asset->is_object()) fail(Exit::bad_input, path + ": asset: property must be defined as an object");
+  const json* version = member(*asset, "version");
+  if (!version || !version->is_string()) fail(Exit::bad_input, path + ": asset.version: must be defined as a string");
+  const auto v = parse_version(version->get<std::string>());
+  if (!v || v->first != 2)
+    fail(Exit::bad_input, path + ": asset.version: " + version->dump() + " is not glTF 2.x");
+  if (const json* min = member(*asset, "minVersion")) {
+    const auto mv = min->is_string() ? parse_version(min->get<std::string>()) : std::nullopt;
+    if (!mv) fail(Exit::bad_input, path + ": asset.minVersion: " + min->dump() + " is not MAJOR.MINOR");
+    if (*mv > std::make_pair(2ul, 0ul))
+      fail(Exit::bad_input, path + ": asset.minVersion: " + min->dump() + " needs a newer reader than glTF 2.0");
+  }
+}
+
 // The structural checks tinygltf either skips or answers with a message that names no object. They run
 // on the raw JSON before tinygltf sees it.
 void check_json(const std::string& path, const json& doc, bool binary, const LoadLimits& limits) {
   const auto bad = [&](const std::string& object, const std::string& reason) {
     fail(Exit::bad_input, path + ": " + object + ": " + reason);
   };
+  check_version(path, doc);
+  check_indices(path, doc, "");
   for (const auto& [key, value] : doc.items())
     if (value.is_array() && value.size() > limits.max_elements)
       bad(key, std::to_string(value.size()) + " entries exceed the limit of " + std::to_string(limits.max_elements));
@@ -320,8 +469,14 @@ void check_json(const std::string& path, const json& doc, bool binary, const Loa
           bad(ws + ".interpolation", "not a string");
       }
       const json& channels = anim["channels"];
-      for (std::size_t c = 0; c < channels.size(); ++c)
-        if (!channels[c].is_object()) bad(where + ".channels[" + std::to_string(c) + "]", "not an object");
+      for (std::size_t c = 0; c < channels.size(); ++c) {
+        const std::string wc = where + ".channels[" + std::to_string(c) + "]";
+        if (!channels[c].is_object()) bad(wc, "not an object");
+        const json* target = member(channels[c], "target");
+        if (!target) bad(wc, "property 'target' must be defined");
+        if (!target->is_object()) bad(wc + ".target", "not an object");
+        if (!member(channels[c], "sampler")) bad(wc, "property 'sampler' must be defined");
+      }
     }
   }
 }
@@ -411,8 +566,10 @@ std::string url_decode(const std::string& s) {
   return r;
 }
 
-Asset load(const std::string& path, const LoadLimits& limits) {
-  Source src = read_source(path, limits);
+namespace {
+
+// `from_memory`: there is no folder, so every external URI is refused.
+Asset load_source(const std::string& path, Source src, const LoadLimits& limits, bool from_memory) {
   Asset asset;
   asset.path = path;
   asset.binary = src.binary;
@@ -427,6 +584,7 @@ Asset load(const std::string& path, const LoadLimits& limits) {
   gate.root = fs::weakly_canonical(parent, ec);
   if (ec) fail(Exit::io, path + ": cannot resolve its folder: " + ec.message());
   gate.max_file_bytes = limits.max_file_bytes;
+  gate.from_memory = from_memory;
   {
     const auto resolved = [&](const json& uri) { return gated(gate, (parent / url_decode(uri.get<std::string>())).string()); };
     const auto external = [](const json* uri) {
@@ -438,7 +596,7 @@ Asset load(const std::string& path, const LoadLimits& limits) {
       for (std::size_t i = 0; i < buffers->size(); ++i) {
         const json* uri = member((*buffers)[i], "uri");
         if (!external(uri)) continue;
-        const std::string c = resolved(*uri);
+        const std::string c = from_memory ? std::string() : resolved(*uri);
         if (c.empty())
           fail(Exit::bad_input, path + ": " + item("buffers", i) + ".uri: refers outside the asset folder: " +
                                     uri->get<std::string>());
@@ -476,7 +634,21 @@ Asset load(const std::string& path, const LoadLimits& limits) {
 
   restore_channels(path, src.doc, asset.model);
   restore_images(path, src.doc, asset.model);
+  if (const json* animations = member(src.doc, "animations"))
+    for (const json& anim : *animations) asset.channels_json.emplace_back(anim["channels"].begin(), anim["channels"].end());
+  if (const json* used = member(src.doc, "extensionsUsed")) asset.extensions_used = *used;
+  if (const json* required = member(src.doc, "extensionsRequired")) asset.extensions_required = *required;
   return asset;
+}
+
+}  // namespace
+
+Asset load(const std::string& path, const LoadLimits& limits) {
+  return load_source(path, read_source(path, limits), limits, false);
+}
+
+Asset load_memory(const std::string& bytes, const std::string& name, const LoadLimits& limits) {
+  return load_source(name, parse_source(name, bytes, limits), limits, true);
 }
 
 nlohmann::json to_json(const tinygltf::Value& v) {

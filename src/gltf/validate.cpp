@@ -1,5 +1,6 @@
 #include "gltf/validate.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -251,11 +252,103 @@ bool float_or_normalized(const tinygltf::Accessor& acc) {
                             ct == TINYGLTF_COMPONENT_TYPE_SHORT || ct == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
 }
 
+// Every index between the top-level objects that pinnbake or its writer follows resolves, and the nodes
+// form a forest (spec 3.5.3: no loops, at most one parent, scene roots have none).
+void scene_graph(Checker& ck) {
+  const auto& m = ck.m;
+  const std::size_t n = m.nodes.size();
+  const auto ref = [&](const std::string& where, int i, std::size_t size, const char* what) {
+    if (i >= 0 && !in_range(i, size)) ck.add(where, unresolved(i, size, what));
+  };
+  std::vector<int> parent(n, -1);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& node = m.nodes[i];
+    const std::string w = idx("nodes", i);
+    ref(w + ".mesh", node.mesh, m.meshes.size(), "meshes");
+    ref(w + ".skin", node.skin, m.skins.size(), "skins");
+    ref(w + ".camera", node.camera, m.cameras.size(), "cameras");
+    for (std::size_t c = 0; c < node.children.size(); ++c) {
+      const int child = node.children[c];
+      const std::string wc = w + idx(".children", c);
+      if (!in_range(child, n)) {
+        ck.add(wc, unresolved(child, n, "nodes"));
+      } else if (parent[static_cast<std::size_t>(child)] >= 0) {
+        ck.add(wc, "node " + std::to_string(child) + " already has the parent nodes[" +
+                       std::to_string(parent[static_cast<std::size_t>(child)]) + "]: the scene graph must be a forest");
+      } else {
+        parent[static_cast<std::size_t>(child)] = static_cast<int>(i);
+      }
+    }
+  }
+  // With at most one parent each, a loop is a parent chain that comes back to where it started.
+  std::vector<char> state(n, 0);  // 0 unvisited, 1 on the chain being walked, 2 done
+  for (std::size_t i = 0; i < n; ++i) {
+    if (state[i]) continue;
+    std::vector<std::size_t> chain;
+    for (std::size_t at = i;;) {
+      state[at] = 1;
+      chain.push_back(at);
+      const int p = parent[at];
+      if (p < 0 || state[static_cast<std::size_t>(p)] == 2) break;
+      if (state[static_cast<std::size_t>(p)] == 1) {
+        ck.add(idx("nodes", static_cast<std::size_t>(p)), "is its own ancestor (a loop through nodes[" +
+                                                              std::to_string(at) + "]): the scene graph must be a forest");
+        break;
+      }
+      at = static_cast<std::size_t>(p);
+    }
+    for (std::size_t c : chain) state[c] = 2;
+  }
+  for (std::size_t s = 0; s < m.scenes.size(); ++s) {
+    std::set<int> roots;
+    for (std::size_t k = 0; k < m.scenes[s].nodes.size(); ++k) {
+      const int r = m.scenes[s].nodes[k];
+      const std::string w = idx("scenes", s) + idx(".nodes", k);
+      if (!in_range(r, n)) ck.add(w, unresolved(r, n, "nodes"));
+      else if (parent[static_cast<std::size_t>(r)] >= 0)
+        ck.add(w, "node " + std::to_string(r) + " is not a root (its parent is nodes[" +
+                      std::to_string(parent[static_cast<std::size_t>(r)]) + "])");
+      else if (!roots.insert(r).second)
+        ck.add(w, "node " + std::to_string(r) + " is listed twice");
+    }
+  }
+  if (m.defaultScene >= 0 && !in_range(m.defaultScene, m.scenes.size()))
+    ck.add("scene", unresolved(m.defaultScene, m.scenes.size(), "scenes"));
+  for (std::size_t s = 0; s < m.skins.size(); ++s) {
+    const auto& skin = m.skins[s];
+    const std::string w = idx("skins", s);
+    ref(w + ".skeleton", skin.skeleton, n, "nodes");
+    ref(w + ".inverseBindMatrices", skin.inverseBindMatrices, m.accessors.size(), "accessors");
+    for (std::size_t j = 0; j < skin.joints.size(); ++j)
+      if (!in_range(skin.joints[j], n)) ck.add(w + idx(".joints", j), unresolved(skin.joints[j], n, "nodes"));
+  }
+  for (std::size_t i = 0; i < m.meshes.size(); ++i)
+    for (std::size_t p = 0; p < m.meshes[i].primitives.size(); ++p) {
+      const auto& prim = m.meshes[i].primitives[p];
+      const std::string w = idx("meshes", i) + idx(".primitives", p);
+      for (const auto& [name, a] : prim.attributes) ref(w + ".attributes." + name, a, m.accessors.size(), "accessors");
+      ref(w + ".indices", prim.indices, m.accessors.size(), "accessors");
+      ref(w + ".material", prim.material, m.materials.size(), "materials");
+      for (std::size_t t = 0; t < prim.targets.size(); ++t)
+        for (const auto& [name, a] : prim.targets[t])
+          ref(w + idx(".targets", t) + "." + name, a, m.accessors.size(), "accessors");
+    }
+  for (std::size_t i = 0; i < m.accessors.size(); ++i)
+    ref(idx("accessors", i) + ".bufferView", m.accessors[i].bufferView, m.bufferViews.size(), "bufferViews");
+  for (std::size_t i = 0; i < m.bufferViews.size(); ++i)
+    ref(idx("bufferViews", i) + ".buffer", m.bufferViews[i].buffer, m.buffers.size(), "buffers");
+  for (std::size_t i = 0; i < m.textures.size(); ++i) {
+    ref(idx("textures", i) + ".source", m.textures[i].source, m.images.size(), "images");
+    ref(idx("textures", i) + ".sampler", m.textures[i].sampler, m.samplers.size(), "samplers");
+  }
+}
+
 }  // namespace
 
 std::vector<Finding> validate(const Asset& asset) {
   const auto& m = asset.model;
   Checker ck{m, {}, {}, {}};
+  scene_graph(ck);
   for (std::size_t ai = 0; ai < m.animations.size(); ++ai) {
     const auto& anim = m.animations[ai];
     const std::string aw = idx("animations", ai);

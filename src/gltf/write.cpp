@@ -407,6 +407,24 @@ void restore_lost_properties(const tinygltf::Model& m, json& j) {
       if (json* samplers = member((*anims)[a], "samplers")) restore(m.animations[a].samplers, *samplers, false);
 }
 
+// Channels are written as the input has them, only their sampler renumbered: tinygltf 2.7 writes a
+// target without a node as "node": -1 and drops what it does not know. extensionsUsed/Required likewise.
+void restore_verbatim(const Asset& in, const std::vector<int>& source_animation, json& j) {
+  if (json* anims = j.contains("animations") ? &j["animations"] : nullptr; anims && anims->size() == source_animation.size())
+    for (std::size_t a = 0; a < anims->size(); ++a) {
+      const std::size_t src = static_cast<std::size_t>(source_animation[a]);
+      json* channels = (*anims)[a].contains("channels") ? &(*anims)[a]["channels"] : nullptr;
+      if (src >= in.channels_json.size() || !channels || channels->size() != in.channels_json[src].size()) continue;
+      for (std::size_t c = 0; c < channels->size(); ++c) {
+        json original = in.channels_json[src][c];
+        original["sampler"] = (*channels)[c]["sampler"];
+        (*channels)[c] = std::move(original);
+      }
+    }
+  if (!in.extensions_used.is_null()) j["extensionsUsed"] = in.extensions_used;
+  if (!in.extensions_required.is_null()) j["extensionsRequired"] = in.extensions_required;
+}
+
 void put_u32(std::string& out, std::uint32_t v) {
   for (int i = 0; i < 4; ++i) out += static_cast<char>(v >> (8 * i) & 0xff);
 }
@@ -435,11 +453,16 @@ std::string glb(const std::string& path, std::string json_text, const std::vecto
 }
 }  // namespace
 
+std::string output_format(const std::string& out_path) {
+  const std::string ext = lower(fs::path(out_path).extension().string());
+  return ext == ".glb" || ext == ".gltf" ? ext : "";
+}
+
 std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
                                const WriteOptions& options) {
   const fs::path out(out_path);
-  const std::string ext = lower(out.extension().string());
-  if (ext != ".glb" && ext != ".gltf")
+  const std::string ext = output_format(out_path);
+  if (ext.empty())
     fail(Exit::usage, out_path + ": the output must end in .gltf or .glb");
   const bool binary = ext == ".glb";
   const bool embed = options.embed && !binary;
@@ -511,8 +534,11 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   }
 
   Builder builder(m);
+  std::vector<int> source_animation(m.animations.size());  // per output animation: the input's it came from
+  for (std::size_t a = 0; a < source_animation.size(); ++a) source_animation[a] = static_cast<int>(a);
   for (const auto& [a, reps] : by_animation) {
     if (options.keep_original) {
+      source_animation.push_back(a);
       tinygltf::Animation copy = m.animations[a];
       copy.name = (copy.name.empty() ? "animation " + std::to_string(a) : copy.name) + " (pinnbake)";
       apply(builder, copy, reps);
@@ -618,6 +644,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   if (j.is_discarded()) fail(Exit::internal, out_path + ": tinygltf wrote JSON that does not parse");
   nulls_to_empty_objects(j);
   restore_lost_properties(m, j);
+  restore_verbatim(in, source_animation, j);
   if (!m.buffers.empty()) {
     auto& b = j["buffers"][0];
     b["byteLength"] = buffer_bytes.size();
@@ -627,6 +654,28 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
       b["uri"] = embed ? "data:application/octet-stream;base64," + base64(buffer_bytes) : percent_encode(bin_name);
   }
   const std::string main_bytes = binary ? glb(out_path, j.dump(), buffer_bytes) : j.dump(2) + "\n";
+
+  // ---- claims: nothing another input's write produced is replaced by something else.
+  std::vector<std::pair<std::string, OutputClaims::Claim>> claims;
+  if (options.claims) {
+    const auto canonical = [](const fs::path& p) {
+      std::error_code ec;
+      const fs::path c = fs::weakly_canonical(fs::absolute(p, ec), ec);
+      return ec ? fs::absolute(p).lexically_normal().string() : c.string();
+    };
+    claims.push_back({canonical(out), {"", in.path}});
+    if (separate_bin && !m.buffers.empty()) claims.push_back({canonical(bin_path), {"", in.path}});
+    for (const auto& [from, to] : image_copies) claims.push_back({canonical(to), {canonical(from), in.path}});
+    for (const auto& [target, claim] : claims) {
+      auto it = options.claims->files.find(target);
+      if (it == options.claims->files.end()) continue;
+      const auto& prior = it->second;
+      if (!claim.source.empty() && claim.source == prior.source) continue;  // the same image copied again
+      fail(Exit::io, target + ": written for " + prior.input + (prior.source.empty() ? "" : " (from " + prior.source + ")") +
+                         "; " + in.path + " would overwrite it" + (claim.source.empty() ? "" : " with " + claim.source) +
+                         ": bake these inputs into different folders");
+    }
+  }
 
   // ---- write: images and .bin first, the main file last, so a reader never sees a main file whose
   // resources are missing.
@@ -645,6 +694,8 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     written.push_back(bin_path.string());
   }
   write_file_atomic(out_path, main_bytes);
+  if (options.claims)
+    for (auto& [target, claim] : claims) options.claims->files.emplace(target, std::move(claim));
   return written;
 }
 
