@@ -12,6 +12,7 @@ option(PINNBAKE_NATIVE "Tune for this CPU (-march=native); the fits are FLOP-bou
 option(PINNBAKE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
+option(PINNBAKE_FUZZ "Build the libFuzzer target pinnbake_fuzz (clang: -DCMAKE_CXX_COMPILER=clang++)" OFF)
 
 # Rebuilds in several trees (worktrees, the sanitizer tree in CI) reuse objects through ccache when the
 # machine has it; nothing depends on it.
@@ -39,6 +40,14 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
 endif()
 if(PINNBAKE_NATIVE)
   add_compile_options(-march=native)
+endif()
+if(PINNBAKE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PINNBAKE_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Every library instrumented for coverage and the sanitizers; only the fuzz target links libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 if(PINNBAKE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
@@ -69,6 +78,12 @@ target_link_libraries(pinnbake PRIVATE pinnbake_lib CLI11::CLI11)
 
 add_executable(pinnbake_gen_testdata tools/gen_testdata.cpp)
 target_link_libraries(pinnbake_gen_testdata PRIVATE pinnbake_lib)
+
+if(PINNBAKE_FUZZ)
+  add_executable(pinnbake_fuzz tools/fuzz_bake.cpp)
+  target_link_libraries(pinnbake_fuzz PRIVATE pinnbake_lib)
+  target_link_options(pinnbake_fuzz PRIVATE -fsanitize=fuzzer)
+endif()
 
 if(PINNBAKE_TESTS)
   enable_testing()

@@ -7,7 +7,8 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 build=${1:-$here/build}
 
 packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohmann-json3-dev libopenexr-dev
-          libgtest-dev libcli11-dev libbenchmark-dev libssl-dev nodejs npm)
+          libgtest-dev libcli11-dev libbenchmark-dev libssl-dev nodejs npm
+          clang libclang-rt-14-dev)  # clang + libFuzzer: the fuzz target (tools/fuzz.sh)
 missing=()
 for p in "${packages[@]}"; do
   # nodejs may come from another repository with npm inside it: accept any installed node + npm.

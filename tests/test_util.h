@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -47,6 +48,20 @@ struct ValidatorReport {
 };
 ValidatorReport validate_with_khronos(const std::filesystem::path& file);
 bool have_node_tools();  // node and the npm packages in PINNBAKE_JS_DIR
+
+// Guards a check that needs node and the npm packages: true when they are there. Otherwise the check can
+// never pass silently: in CI (CI=true, which has them) the test fails, locally it is marked skipped
+// (GTEST_SKIP) and the caller leaves only that check out.
+inline bool node_tools(const std::string& check) {
+  if (have_node_tools()) return true;
+  const char* ci = std::getenv("CI");
+  if (ci && std::string(ci) == "true") {
+    ADD_FAILURE() << "node or its modules missing in CI (run cmake/setup.sh): cannot run " << check;
+  } else {
+    [&] { GTEST_SKIP() << "node or its modules missing: " << check << " skipped (run cmake/setup.sh)"; }();
+  }
+  return false;
+}
 
 // The message of the pinnbake::Error that f() throws; the test fails when it throws none or another code.
 template <class F>

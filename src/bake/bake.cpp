@@ -99,25 +99,32 @@ double linear_samples(const gltf::Track& t, double fps) {
 
 }  // namespace
 
-FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
-                     const Config& config, const Progress& progress, gltf::OutputClaims* claims) {
-  const auto start = std::chrono::steady_clock::now();
-  check_output_name(input, output);
-  FileResult result;
-  result.input = input;
-  result.output = output;
+namespace {
 
-  const gltf::Asset asset = gltf::load(input);
-  gltf::require_valid(asset);
-  const std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
-  {
-    const std::string bytes = read_file(input);
-    result.input_bytes = static_cast<long long>(bytes.size());
-    result.input_sha256 = sha256_hex(bytes);
-  }
-
+// Everything of a bake between loading and writing: the tracks, the per-track results and replacements.
+struct Baked {
+  std::vector<gltf::Track> tracks;
+  std::vector<NodeResult> nodes;
+  std::vector<gltf::Track> replacements;
+  std::vector<int> written_index;  // per node result: into replacements, -1 when nothing is written
+  std::map<int, int> tracks_per_node;
   Diagnostics diagnostics;
+};
+
+Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress) {
+  Baked b;
+  const std::vector<std::pair<int, int>> none;
+  gltf::require_valid(asset, &none);  // structure now; key data once the baked channels are known
+  b.tracks = gltf::extract_tracks(asset);
+  const std::vector<gltf::Track>& tracks = b.tracks;
+
+  Diagnostics& diagnostics = b.diagnostics;
   const std::vector<int> selected = select_tracks(asset, tracks, options.nodes, parse_paths(options.paths), diagnostics);
+  {
+    std::vector<std::pair<int, int>> baked;
+    for (int i : selected) baked.emplace_back(tracks[static_cast<size_t>(i)].animation, tracks[static_cast<size_t>(i)].channel);
+    gltf::require_valid(asset, &baked);
+  }
 
   // Settings resolve per node, before any fit, so a bad value fails the file before work is spent.
   std::map<int, NodeSettings> per_node;
@@ -139,13 +146,13 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       const bool step = t.interpolation == gltf::Interpolation::step;
       const double n = ns.output == OutputMode::linear || step ? linear_samples(t, ns.fps) : t.key_count();
       if (n > static_cast<double>(limits.max_samples))
-        fail(Exit::bad_input, input + ": " + t.where() + ": " + node_label(asset, t.node) + ": " + fmt_count(n) +
+        fail(Exit::bad_input, asset.path + ": " + t.where() + ": " + node_label(asset, t.node) + ": " + fmt_count(n) +
                                   " samples at --fps " + fmt_count(ns.fps) + " exceed --max-samples " +
                                   std::to_string(limits.max_samples));
       file_samples += n;
     }
     if (file_samples > static_cast<double>(limits.max_file_samples))
-      fail(Exit::bad_input, input + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
+      fail(Exit::bad_input, asset.path + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
                                 std::to_string(limits.max_file_samples));
   }
 
@@ -158,20 +165,15 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     fits[static_cast<size_t>(i)] = fit_track(asset, track, t, per_node.at(track.node));
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
-      progress(++done, static_cast<int>(selected.size()), input);
+      progress(++done, static_cast<int>(selected.size()), asset.path);
     }
   });
 
-  // What EXR layers and plot files are named after; a node animated by several animations gets one
-  // per animation.
-  std::map<int, int> tracks_per_node;
-  for (int t : selected) ++tracks_per_node[tracks[static_cast<size_t>(t)].node];
-  auto label = [&](const NodeResult& n) {
-    return tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
-  };
+  for (int t : selected) ++b.tracks_per_node[tracks[static_cast<size_t>(t)].node];
 
-  std::vector<gltf::Track> replacements;
-  std::vector<int> written_index(fits.size(), -1);  // into replacements
+  std::vector<gltf::Track>& replacements = b.replacements;
+  std::vector<int>& written_index = b.written_index;
+  written_index.assign(fits.size(), -1);
   long long total_samples = 0;
   for (size_t i = 0; i < fits.size(); ++i) {
     TrackFit& f = fits[i];
@@ -211,12 +213,42 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       n.status = NodeStatus::tolerance_not_met;
     }
     n.fit = std::move(f);
-    result.nodes.push_back(std::move(n));
+    b.nodes.push_back(std::move(n));
   }
 
   if (total_samples > limits.max_file_samples)
-    fail(Exit::bad_input, input + ": " + std::to_string(total_samples) + " output samples exceed --max-file-samples " +
+    fail(Exit::bad_input, asset.path + ": " + std::to_string(total_samples) + " output samples exceed --max-file-samples " +
                               std::to_string(limits.max_file_samples));
+
+  return b;
+}
+
+}  // namespace
+
+FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
+                     const Config& config, const Progress& progress, gltf::OutputClaims* claims) {
+  const auto start = std::chrono::steady_clock::now();
+  check_output_name(input, output);
+  FileResult result;
+  result.input = input;
+  result.output = output;
+  const gltf::Asset asset = gltf::load(input);
+  Baked b = bake_asset(asset, options, config, progress);
+  {
+    const std::string bytes = read_file(input);
+    result.input_bytes = static_cast<long long>(bytes.size());
+    result.input_sha256 = sha256_hex(bytes);
+  }
+  result.nodes = std::move(b.nodes);
+  const std::vector<gltf::Track>& tracks = b.tracks;
+  const std::vector<gltf::Track>& replacements = b.replacements;
+  const std::vector<int>& written_index = b.written_index;
+  Diagnostics& diagnostics = b.diagnostics;
+  // What EXR layers and plot files are named after; a node animated by several animations gets one
+  // per animation.
+  auto label = [&](const NodeResult& n) {
+    return b.tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
+  };
 
   const fs::path parent = fs::path(output).parent_path();
   if (!parent.empty()) {
@@ -282,6 +314,12 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     if (seen.insert(w).second) result.warnings.push_back(std::move(w));
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
+}
+
+std::string bake_memory(const std::string& bytes, const std::string& name, const BakeOptions& options) {
+  const gltf::Asset asset = gltf::load_memory(bytes, name);
+  const Baked b = bake_asset(asset, options, Config{}, {});
+  return gltf::serialize(asset, b.replacements, ".glb").main;
 }
 
 std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Shard& shard) {

@@ -56,6 +56,10 @@ using Progress = std::function<void(int done, int total, const std::string& file
 FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
                      const Config& config, const Progress& progress = {}, gltf::OutputClaims* claims = nullptr);
 
+// The same bake from bytes in memory to GLB bytes, no file read or written (no diagnostics, no plots):
+// the fuzzer's entry. `name` stands for the path in messages; external URIs are refused.
+std::string bake_memory(const std::string& bytes, const std::string& name, const BakeOptions& options);
+
 struct RunSummary {
   std::vector<FileResult> files;
   std::string report;  // combined report path (--report with several inputs), "" otherwise

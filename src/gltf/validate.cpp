@@ -22,7 +22,8 @@
 //    the decoded data; pinnbake decodes them correctly, so they are not findings.
 //  - Each data check reports its first offending key only: a broken 10^5-key track is one finding.
 //  - Data checks read the effective data (a missing bufferView reads as zeros, sparse substituted),
-//    unlike the Khronos validator, which skips accessors without a bufferView.
+//    unlike the Khronos validator, which skips accessors without a bufferView. Their findings carry the
+//    sampler, so a bake refuses the file only when it bakes a channel of that sampler.
 
 namespace pinnbake::gltf {
 
@@ -80,7 +81,11 @@ struct Checker {
   std::map<int, bool> accessor_ok;  // accessor index -> its layout checks passed (checked once)
   std::set<int> views_checked;
 
-  void add(std::string object, std::string reason) { out.push_back({std::move(object), std::move(reason)}); }
+  // Set while the key data of one sampler is checked: its findings refuse the file only when it is baked.
+  int data_animation = -1, data_sampler = -1;
+  void add(std::string object, std::string reason) {
+    out.push_back({std::move(object), std::move(reason), data_animation, data_sampler});
+  }
 
   // bufferView `v` (already known to resolve) lies inside its buffer.
   bool view_ok(int v) {
@@ -374,14 +379,18 @@ std::vector<Finding> validate(const Asset& asset) {
         } else if (ip == "CUBICSPLINE" && acc.count < 2) {
           ck.add(sw + ".input", "CUBICSPLINE needs at least 2 keys, has " + std::to_string(acc.count));
         } else if (layout) {
+          ck.data_animation = static_cast<int>(ai), ck.data_sampler = static_cast<int>(si);
           ck.times(sw + ".input", s.input);
+          ck.data_animation = ck.data_sampler = -1;
         }
       }
       if (!in_range(s.output, m.accessors.size())) {
         ck.add(sw + ".output", unresolved(s.output, m.accessors.size(), "accessors"));
       } else if (ck.accessor(s.output)) {
         output_ok[si] = true;
+        ck.data_animation = static_cast<int>(ai), ck.data_sampler = static_cast<int>(si);
         ck.values_finite(sw + ".output", s.output);
+        ck.data_animation = ck.data_sampler = -1;
       }
     }
 
@@ -460,7 +469,9 @@ std::vector<Finding> validate(const Asset& asset) {
           const double* v = q.data() + k * stride + first;
           const double len = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
           if (!(std::abs(len - 1.0) <= unit_quaternion_tolerance)) {
+            ck.data_animation = static_cast<int>(ai), ck.data_sampler = ch.sampler;
             ck.add(sw, "rotation at key " + std::to_string(k) + " is not a unit quaternion (length " + num(len) + ")");
+            ck.data_animation = ck.data_sampler = -1;
             break;
           }
         }
@@ -472,8 +483,18 @@ std::vector<Finding> validate(const Asset& asset) {
 
 std::string format(const Asset& asset, const Finding& f) { return asset.path + ": " + f.object + ": " + f.reason; }
 
-void require_valid(const Asset& asset) {
-  const auto findings = validate(asset);
+void require_valid(const Asset& asset, const std::vector<std::pair<int, int>>* baked) {
+  std::vector<Finding> findings = validate(asset);
+  if (baked) {
+    std::set<std::pair<int, int>> baked_samplers;  // (animation, sampler) of every baked channel
+    for (const auto& [a, c] : *baked)
+      if (a >= 0 && static_cast<std::size_t>(a) < asset.model.animations.size() && c >= 0 &&
+          static_cast<std::size_t>(c) < asset.model.animations[a].channels.size())
+        baked_samplers.insert({a, asset.model.animations[a].channels[c].sampler});
+    std::erase_if(findings, [&](const Finding& f) {
+      return f.sampler >= 0 && !baked_samplers.count({f.animation, f.sampler});
+    });
+  }
   if (findings.empty()) return;
   std::string msg = format(asset, findings.front());
   if (findings.size() > 1) msg += " (and " + std::to_string(findings.size() - 1) + " more)";

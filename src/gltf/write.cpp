@@ -458,49 +458,15 @@ std::string output_format(const std::string& out_path) {
   return ext == ".glb" || ext == ".gltf" ? ext : "";
 }
 
-std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
-                               const WriteOptions& options) {
-  const fs::path out(out_path);
+Serialized serialize(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
+                     const WriteOptions& options) {
   const std::string ext = output_format(out_path);
-  if (ext.empty())
-    fail(Exit::usage, out_path + ": the output must end in .gltf or .glb");
+  if (ext.empty()) fail(Exit::usage, out_path + ": the output must end in .gltf or .glb");
   const bool binary = ext == ".glb";
   const bool embed = options.embed && !binary;
-
+  const std::string bin_name = fs::path(out_path).stem().string() + ".bin";
   check_extensions(in);
   check_replacements(in, replacements);
-
-  // ---- the files read and the files to write: never one for the other.
-  const fs::path in_dir = in.dir.empty() ? fs::path(".") : fs::path(in.dir);
-  const fs::path out_dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  std::vector<fs::path> inputs{fs::path(in.path)};
-  for (const std::string& f : in.buffer_files)
-    if (!f.empty()) inputs.push_back(f);
-  const bool copy_images = !same_file(in_dir.string(), out_dir.string());
-  std::vector<std::pair<fs::path, fs::path>> image_copies;  // from, to
-  std::set<std::string> image_targets;
-  for (std::size_t i = 0; i < in.model.images.size(); ++i) {
-    const auto& uri = in.model.images[i].uri;
-    if (uri.empty() || is_data_uri(uri)) continue;
-    const fs::path rel = fs::path(url_decode(uri)).lexically_normal();
-    inputs.push_back(in_dir / rel);
-    if (!copy_images || !image_targets.insert(rel.string()).second) continue;
-    std::error_code ec;
-    if (!fs::is_regular_file(in_dir / rel, ec))
-      bad(in.path, "images[" + std::to_string(i) + "].uri", "file not found: " + (in_dir / rel).string());
-    image_copies.push_back({in_dir / rel, out_dir / rel});
-  }
-  const std::string bin_name = out.stem().string() + ".bin";
-  const fs::path bin_path = out_dir / bin_name;
-  const bool separate_bin = !binary && !embed;
-  for (const auto& p : inputs) {
-    if (same_file(p.string(), out.string())) fail(Exit::bad_input, out_path + ": refusing to overwrite the input file " + p.string());
-    if (separate_bin && same_file(p.string(), bin_path.string()))
-      fail(Exit::bad_input, bin_path.string() + ": refusing to overwrite the input file " + p.string());
-  }
-  for (const auto& [from, to] : image_copies)
-    if (same_file(to.string(), out.string()) || (separate_bin && same_file(to.string(), bin_path.string())))
-      fail(Exit::bad_input, to.string() + ": an image of the input would overwrite the output");
 
   // ---- the new model
   tinygltf::Model m = in.model;
@@ -653,7 +619,54 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     else
       b["uri"] = embed ? "data:application/octet-stream;base64," + base64(buffer_bytes) : percent_encode(bin_name);
   }
-  const std::string main_bytes = binary ? glb(out_path, j.dump(), buffer_bytes) : j.dump(2) + "\n";
+  Serialized out;
+  out.main = binary ? glb(out_path, j.dump(), buffer_bytes) : j.dump(2) + "\n";
+  if (!binary && !embed && !m.buffers.empty()) out.bin.assign(buffer_bytes.begin(), buffer_bytes.end());
+  return out;
+}
+
+std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
+                               const WriteOptions& options) {
+  const fs::path out(out_path);
+  const std::string ext = output_format(out_path);
+  if (ext.empty())
+    fail(Exit::usage, out_path + ": the output must end in .gltf or .glb");
+  const bool binary = ext == ".glb";
+  const bool embed = options.embed && !binary;
+
+  // ---- the files read and the files to write: never one for the other.
+  const fs::path in_dir = in.dir.empty() ? fs::path(".") : fs::path(in.dir);
+  const fs::path out_dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  std::vector<fs::path> inputs{fs::path(in.path)};
+  for (const std::string& f : in.buffer_files)
+    if (!f.empty()) inputs.push_back(f);
+  const bool copy_images = !same_file(in_dir.string(), out_dir.string());
+  std::vector<std::pair<fs::path, fs::path>> image_copies;  // from, to
+  std::set<std::string> image_targets;
+  for (std::size_t i = 0; i < in.model.images.size(); ++i) {
+    const auto& uri = in.model.images[i].uri;
+    if (uri.empty() || is_data_uri(uri)) continue;
+    const fs::path rel = fs::path(url_decode(uri)).lexically_normal();
+    inputs.push_back(in_dir / rel);
+    if (!copy_images || !image_targets.insert(rel.string()).second) continue;
+    std::error_code ec;
+    if (!fs::is_regular_file(in_dir / rel, ec))
+      bad(in.path, "images[" + std::to_string(i) + "].uri", "file not found: " + (in_dir / rel).string());
+    image_copies.push_back({in_dir / rel, out_dir / rel});
+  }
+  const std::string bin_name = out.stem().string() + ".bin";
+  const fs::path bin_path = out_dir / bin_name;
+  const bool separate_bin = !binary && !embed;
+  for (const auto& p : inputs) {
+    if (same_file(p.string(), out.string())) fail(Exit::bad_input, out_path + ": refusing to overwrite the input file " + p.string());
+    if (separate_bin && same_file(p.string(), bin_path.string()))
+      fail(Exit::bad_input, bin_path.string() + ": refusing to overwrite the input file " + p.string());
+  }
+  for (const auto& [from, to] : image_copies)
+    if (same_file(to.string(), out.string()) || (separate_bin && same_file(to.string(), bin_path.string())))
+      fail(Exit::bad_input, to.string() + ": an image of the input would overwrite the output");
+
+  const Serialized bytes = serialize(in, replacements, out_path, options);
 
   // ---- claims: nothing another input's write produced is replaced by something else.
   std::vector<std::pair<std::string, OutputClaims::Claim>> claims;
@@ -664,7 +677,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
       return ec ? fs::absolute(p).lexically_normal().string() : c.string();
     };
     claims.push_back({canonical(out), {"", in.path}});
-    if (separate_bin && !m.buffers.empty()) claims.push_back({canonical(bin_path), {"", in.path}});
+    if (!bytes.bin.empty()) claims.push_back({canonical(bin_path), {"", in.path}});
     for (const auto& [from, to] : image_copies) claims.push_back({canonical(to), {canonical(from), in.path}});
     for (const auto& [target, claim] : claims) {
       auto it = options.claims->files.find(target);
@@ -688,12 +701,11 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     write_file_atomic(to.string(), read_file(from.string()));
     written.push_back(to.string());
   }
-  if (separate_bin && !m.buffers.empty()) {
-    write_file_atomic(bin_path.string(),
-                      std::string_view(reinterpret_cast<const char*>(buffer_bytes.data()), buffer_bytes.size()));
+  if (!bytes.bin.empty()) {
+    write_file_atomic(bin_path.string(), bytes.bin);
     written.push_back(bin_path.string());
   }
-  write_file_atomic(out_path, main_bytes);
+  write_file_atomic(out_path, bytes.main);
   if (options.claims)
     for (auto& [target, claim] : claims) options.claims->files.emplace(target, std::move(claim));
   return written;

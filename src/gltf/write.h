@@ -42,6 +42,15 @@ struct WriteOptions {
 // ".glb" or ".gltf" from the output path's extension in any case (X.GLB is a GLB), "" for anything else.
 std::string output_format(const std::string& out_path);
 
+// The bytes write() would put in `out_path` (its format decides GLB or JSON) and, for a .gltf without
+// embed, its sibling .bin (empty otherwise), in memory and nothing written: the fuzzer's exit. Throws
+// like write() for bad replacements.
+struct Serialized {
+  std::string main, bin;
+};
+Serialized serialize(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
+                     const WriteOptions& options = {});
+
 // Returns the paths written (the output first). Throws Error(io) on write failure, Error(bad_input)
 // for a replacement that names no channel or carries non-finite numbers (nothing is written then).
 std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,

@@ -340,7 +340,7 @@ void round_trip(const fs::path& input, Which which) {
       }
     }
 
-    if (test::have_node_tools()) {
+    if (test::node_tools("the Khronos validator check")) {
       const test::ValidatorReport rep = test::validate_with_khronos(out);
       EXPECT_EQ(rep.errors, 0) << rep.raw;
       for (const auto& code : rep.warning_codes)
@@ -353,7 +353,6 @@ void round_trip(const fs::path& input, Which which) {
 }
 
 TEST(WriteRoundTrip, TranslationTracksOfEveryFile) {
-  if (!test::have_node_tools()) std::cerr << "node tools absent: the Khronos validator checks are skipped\n";
   for (const fs::path& f : round_trip_inputs()) {
     SCOPED_TRACE(f.string());
     try {
@@ -531,7 +530,7 @@ TEST(Write, KeepOriginalAddsTheBakedAnimationBesideTheOriginal) {
   }
   EXPECT_EQ(got[2].node, tracks[1].node);
   EXPECT_EQ(got[2].key_count(), resample(tracks[1]).key_count());
-  if (test::have_node_tools()) {
+  if (test::node_tools("the Khronos validator check")) {
     const auto rep = test::validate_with_khronos(dir / "k.glb");
     EXPECT_EQ(rep.errors, 0) << rep.raw;
     EXPECT_EQ(rep.warnings, 0) << rep.raw;
@@ -652,7 +651,7 @@ TEST(Write, ExternalImagesAreCopiedBesideTheOutput) {
     ASSERT_EQ(j["images"].size(), 1u);
     EXPECT_EQ(j["images"][0]["uri"], "checker.png");
     EXPECT_EQ(j["textures"], json_of(test::testdata("passthrough.gltf"))["textures"]);
-    if (test::have_node_tools()) {
+    if (test::node_tools("the Khronos validator check")) {
       const auto rep = test::validate_with_khronos(out);
       EXPECT_EQ(rep.errors, 0) << rep.raw;
       EXPECT_EQ(rep.warnings, 0) << rep.raw;

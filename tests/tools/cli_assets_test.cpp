@@ -24,9 +24,10 @@ std::vector<fs::path> sample_models() {
   return files;
 }
 
+// The validator checks need node (expect_validator_clean fails in CI or marks the test skipped without
+// it); the exit code, the report and the unchanged structure are checked whatever is installed.
 TEST(Assets, EverySampleModelBakesValidatorClean) {
   if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
-  if (!have_node_tools()) GTEST_SKIP() << "node or gltf-validator missing: the validator is this test's oracle";
   const std::vector<fs::path> files = sample_models();
   ASSERT_FALSE(files.empty());
   TempDir tmp;

@@ -90,9 +90,9 @@ inline ValidatorReport validator(const fs::path& file, bool cache = false) {
 }
 
 // The validator passes `output` with 0 errors and no warning code that `input` did not have already.
-// Without Node the check cannot run; tests whose point is the validator skip instead (see have_node_tools).
+// Without Node the check cannot run: the test fails in CI or is marked skipped (node_tools), never passes.
 inline void expect_validator_clean(const fs::path& output, const fs::path& input) {
-  if (!have_node_tools()) return;
+  if (!node_tools("the Khronos validator check of " + output.string())) return;
   const ValidatorReport out = validator(output);
   ASSERT_GE(out.errors, 0) << "validator did not run on " << output << ": " << out.raw;
   EXPECT_EQ(out.errors, 0) << output << ": " << out.raw;
