@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <set>
 
+#include <nlohmann/json.hpp>
+
 #include "core/fs.h"
 #include "gltf/extract.h"
 #include "gltf/synthetic.h"
@@ -98,6 +100,125 @@ TEST(Bake, ABadInputInABatchIsRecordedAndTheOthersAreBaked) {
   EXPECT_EQ(good.error, Exit::ok);
   EXPECT_TRUE(fs::exists(dir / "out" / "spring_cubic.glb"));
   EXPECT_TRUE(fs::exists(dir / "out" / "spring_cubic.report.json"));
+}
+
+// One node "N" with a LINEAR translation track over `times` / `values` (3 per key), as a .gltf with an
+// embedded buffer.
+fs::path one_track(const fs::path& file, const std::vector<float>& times, const std::vector<float>& values,
+                   const nlohmann::json& extras = nullptr) {
+  test::Gltf g;
+  nlohmann::json node = {{"name", "N"}};
+  if (!extras.is_null()) node["extras"] = {{"pinnbake", extras}};
+  const int n = g.node(node);
+  const int in = g.times(times);
+  const int out = g.accessor(g.view_of(values), test::FLOAT, "VEC3", values.size() / 3);
+  g.animate(n, "translation", in, out);
+  g.write_embedded(file);
+  return file;
+}
+
+// Regression (issue 9): a clip whose last key is at 10,000 s took 1.77 GB; a pipeline must be able to bound
+// each file's samples. Linear output is counted before any fit.
+TEST(Bake, SampleBudgetsAreCheckedBeforeFitting) {
+  test::TempDir dir;
+  const std::string in = one_track(dir / "long.gltf", {0, 5000, 10000}, {0, 0, 0, 1, 0, 0, 0, 0, 0}).string();
+  BakeOptions o = quick(in, (dir / "out.glb").string());
+  o.limits.max_samples = 100000;  // 60 fps over 10,000 s is 600,001 samples
+  EXPECT_EQ(test::error_message([&] { bake_file(in, o.output, o, Config{}); }, Exit::bad_input),
+            in + ": animations[0].channels[0]: nodes[0] 'N': 600004 samples at --fps 60 exceed --max-samples 100000");
+  o.limits.max_samples = 1000000;
+  o.limits.max_file_samples = 500000;
+  EXPECT_EQ(test::error_message([&] { bake_file(in, o.output, o, Config{}); }, Exit::bad_input),
+            in + ": 600004 output samples exceed --max-file-samples 500000");
+  EXPECT_FALSE(fs::exists(dir / "out.glb"));
+  // Within the budgets it bakes (resampled: the point here is the sampling, not the fit).
+  o.limits.max_file_samples = 1000000;
+  o.cli_settings = {{"method", "resample"}};
+  const FileResult r = bake_file(in, o.output, o, Config{});
+  ASSERT_EQ(r.nodes.size(), 1u);
+  EXPECT_EQ(r.nodes[0].samples, 600001);
+}
+
+// Regression (issue 9): 1e-12 from node extras wrote 49,153 keys for a 4-key track and said ok.
+TEST(Bake, UnreachableCubicToleranceIsToleranceNotMetWithItsDeviation) {
+  test::TempDir dir;
+  const std::string in = one_track(dir / "t.gltf", {0, 1, 2, 3}, {0, 0, 0, 1, 2, 0, 0, 1, 0, 2, 0, 1},
+                                   {{"output", "cubic"}, {"tolerance", 1e-12}, {"method", "resample"}})
+                             .string();
+  BakeOptions o = quick(in, (dir / "out.glb").string());
+  o.limits.max_samples = 64;
+  const FileResult r = bake_file(in, o.output, o, Config{});
+  ASSERT_EQ(r.nodes.size(), 1u);
+  EXPECT_EQ(r.nodes[0].status, NodeStatus::tolerance_not_met);
+  EXPECT_STREQ(to_string(r.nodes[0].status), "tolerance-not-met");
+  EXPECT_LE(r.nodes[0].samples, 64);
+  EXPECT_GT(r.nodes[0].max_deviation, 1e-12);
+  o.strict = true;
+  EXPECT_EQ(bake_all(o).exit, Exit::strict);
+}
+
+// Regression (issue 9, item 6): finite keys near FLT_MAX exited 2 "not a finite float32 number" because
+// the fitted curve overshot float32; the file is fine, the track falls back.
+TEST(Bake, ACurveBeyondFloat32FallsBackAndTheFileIsWritten) {
+  test::TempDir dir;
+  const float big = 3.0e38f;
+  const std::string in =
+      one_track(dir / "big.gltf", {0, 1, 2, 3}, {0, 0, 0, big, big, big, -big, -big, -big, big, 0, 0}).string();
+  BakeOptions o = quick(in, (dir / "out.glb").string());
+  const RunSummary s = bake_all(o);
+  ASSERT_EQ(s.files.size(), 1u);
+  EXPECT_EQ(s.exit, Exit::ok) << s.files[0].error_message;
+  ASSERT_EQ(s.files[0].nodes.size(), 1u);
+  EXPECT_EQ(s.files[0].nodes[0].status, NodeStatus::fell_back);
+  const auto before = gltf::extract_tracks(gltf::load(in));
+  const auto after = gltf::extract_tracks(gltf::load((dir / "out.glb").string()));
+  EXPECT_EQ(after[0].values, before[0].values);
+}
+
+// Regression (issue 9): `-o X.GLB` was refused; the extension's case does not matter.
+TEST(Bake, UpperCaseOutputExtensionIsAGlb) {
+  test::TempDir dir;
+  BakeOptions o = quick(test::testdata("spring_cubic.glb").string(), (dir / "X.GLB").string());
+  o.cli_settings = {{"method", "resample"}};
+  EXPECT_EQ(bake_all(o).exit, Exit::ok);
+  EXPECT_EQ(read_file((dir / "X.GLB").string()).substr(0, 4), "glTF");
+  EXPECT_TRUE(fs::exists(dir / "X.report.json"));
+}
+
+// Regression (issue 9): two inputs in one folder that both reference checker.png (different images)
+// ended up sharing the second input's image. The second is refused (exit 3) naming both.
+TEST(Bake, BatchInputsNeverOverwriteEachOthersResources) {
+  test::TempDir dir;
+  std::vector<std::string> inputs;
+  for (const char* sub : {"a", "b"}) {
+    fs::create_directories(dir / sub);
+    fs::copy_file(test::testdata("passthrough.gltf"), dir / sub / (std::string(sub) + ".gltf"));
+    fs::copy_file(test::testdata("passthrough.bin"), dir / sub / "passthrough.bin");
+    test::write_bytes(dir / sub / "checker.png", std::string("image of ") + sub);
+    inputs.push_back((dir / sub / (std::string(sub) + ".gltf")).string());
+  }
+  BakeOptions o = quick(inputs[0], (dir / "out").string() + "/");
+  o.inputs = inputs;
+  o.cli_settings = {{"method", "resample"}};
+  const RunSummary s = bake_all(o);
+  EXPECT_EQ(s.exit, Exit::io);
+  ASSERT_EQ(s.files.size(), 2u);
+  EXPECT_EQ(s.files[0].error, Exit::ok);
+  EXPECT_EQ(s.files[1].error, Exit::io);
+  EXPECT_NE(s.files[1].error_message.find(inputs[0]), std::string::npos) << s.files[1].error_message;
+  EXPECT_NE(s.files[1].error_message.find(inputs[1]), std::string::npos) << s.files[1].error_message;
+  EXPECT_EQ(read_file((dir / "out" / "checker.png").string()), "image of a");
+}
+
+// The fuzzer's entry bakes exactly what a file bake writes.
+TEST(Bake, InMemoryBakeIsTheFileBake) {
+  test::TempDir dir;
+  const std::string in = test::testdata("spring_cubic.glb").string();
+  BakeOptions o = quick(in, (dir / "out.glb").string());
+  o.cli_settings = {{"method", "resample"}};
+  o.no_diagnostics = true;
+  ASSERT_EQ(bake_all(o).exit, Exit::ok);
+  EXPECT_EQ(bake_memory(read_file(in), "mem.glb", o), read_file((dir / "out.glb").string()));
 }
 
 }  // namespace

@@ -81,11 +81,42 @@ TEST(Config, ErrorsNameTheKeyAndWhereItCameFrom) {
   EXPECT_NE(error_of([&] { load_config((dir / "missing.json").string()); }, Exit::io).find("missing.json"), std::string::npos);
 
   const gltf::Asset a = two_nodes(dir, {{"keys", "hard"}});
-  EXPECT_EQ(error_of([&] { resolve_settings(Config{}, a, 0, {}); }, Exit::usage),
+  // The asset's extras are input: a bad value there is a bad input, not a usage error (issue 9).
+  EXPECT_EQ(error_of([&] { resolve_settings(Config{}, a, 0, {}); }, Exit::bad_input),
             a.path + ": nodes[0].extras.pinnbake: keys: expected exact|soft, got \"hard\"");
   TempDir dir2;
   const gltf::Asset b = two_nodes(dir2, json(3));
   EXPECT_EQ(error_of([&] { node_extras(b, 0); }, Exit::bad_input), b.path + ": nodes[0].extras.pinnbake: expected an object");
+}
+
+// Regression (issue 9): node extras asking for width 256 and 16 layers made one track cost 91 s; a file
+// cannot raise network size or iteration caps above the run's --max-width/--max-layers/--max-iterations.
+TEST(Config, FileBorneSettingsAreCappedAndTheCommandLineIsChecked) {
+  TempDir dir;
+  const gltf::Asset a = two_nodes(dir, {{"width", 256}, {"hidden-layers", 16}, {"lbfgs-iterations", 1000000}});
+  CostLimits limits;
+  limits.max_width = 32;
+  limits.max_layers = 4;
+  limits.max_iterations = 500;
+  limits.fit_seconds = 7;
+  std::vector<std::string> warnings;
+  const NodeSettings s = resolve_settings(Config{}, a, 0, {}, limits, &warnings);
+  EXPECT_EQ(s.fit.network.width, 32);
+  EXPECT_EQ(s.fit.network.hidden_layers, 4);
+  EXPECT_EQ(s.fit.lbfgs_iterations, 500);
+  EXPECT_EQ(s.fit.max_seconds, 7);
+  ASSERT_EQ(warnings.size(), 3u);
+  EXPECT_EQ(warnings[0], a.path + ": nodes[0] 'Arm.L': width 256 is above --max-width 32: 32 used");
+  // Below the caps nothing changes; the command line wins over extras and may use the caps' full range.
+  const NodeSettings leg = resolve_settings(Config{}, a, 1, {{"width", json(32)}}, limits, &warnings);
+  EXPECT_EQ(leg.fit.network.width, 32);
+  EXPECT_EQ(leg.fit.network.hidden_layers, NodeSettings{}.fit.network.hidden_layers);
+  EXPECT_EQ(warnings.size(), 3u);
+  EXPECT_EQ(error_of([&] { check_cli_caps({{"width", json(33)}}, limits); }, Exit::usage),
+            "--width: 33 is above --max-width 32 (raise --max-width)");
+  EXPECT_EQ(error_of([&] { check_cli_caps({{"adam-iterations", json(501)}}, limits); }, Exit::usage),
+            "--adam-iterations: 501 is above --max-iterations 500 (raise --max-iterations)");
+  EXPECT_NO_THROW(check_cli_caps({{"width", json(32)}, {"lbfgs-iterations", json(500)}}, limits));
 }
 
 }  // namespace

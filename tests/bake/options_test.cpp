@@ -135,5 +135,30 @@ TEST(Options, MarkdownTableListsEverySettingWithItsDefault) {
   EXPECT_NE(md.find("| `--fps` | `N` | `60` | (0, 1000] |"), std::string::npos);
 }
 
+TEST(Options, LimitsParseTheirRangeAndAreTabled) {
+  CostLimits c;
+  const auto set = [&](const std::string& name, const std::string& text) {
+    for (const LimitSpec& l : limit_specs())
+      if (l.name == name) return l.set(c, text);
+    ADD_FAILURE() << "no limit " << name;
+  };
+  set("max-samples", "1000");
+  EXPECT_EQ(c.max_samples, 1000);
+  set("fit-seconds", "0.5");
+  EXPECT_EQ(c.fit_seconds, 0.5);
+  set("max-width", "256");
+  EXPECT_EQ(c.max_width, 256);
+  EXPECT_EQ(error_of([&] { set("max-width", "257"); }), "--max-width: expected an integer in [1, 256], got '257'");
+  EXPECT_EQ(error_of([&] { set("max-samples", "1.5"); }), "--max-samples: expected an integer in [1, 1e+12], got '1.5'");
+  EXPECT_EQ(error_of([&] { set("fit-seconds", "0"); }), "--fit-seconds: expected a number in (0, 1e+06], got '0'");
+  EXPECT_NE(error_of([&] { set("max-iterations", "lots"); }).find("--max-iterations"), std::string::npos);
+  // The fit budget's default is the fit layer's.
+  EXPECT_EQ(CostLimits{}.fit_seconds, fit::FitSettings{}.max_seconds);
+  const std::string md = limits_markdown();
+  for (const LimitSpec& l : limit_specs()) EXPECT_NE(md.find("| `--" + l.name + "` |"), std::string::npos) << l.name;
+  EXPECT_NE(md.find("| `--max-samples` | `N` | `1000000` | [1, 1e12] |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| JSON depth | | `256` | fixed |"), std::string::npos) << md;
+}
+
 }  // namespace
 }  // namespace pinnbake::bake

@@ -77,16 +77,16 @@ TEST(SampleTrack, CubicStaysWithinToleranceWithFarFewerKnots) {
   const Sampled out = sample_track(orig, Analytic(), s, false);
   ASSERT_TRUE(out.finite);
   EXPECT_EQ(out.track.interpolation, gltf::Interpolation::cubic);
+  // Dense and independent of the refinement's own test points: every 1/600 s, within the tolerance itself.
   double worst = 0;
-  for (int i = 0; i <= 3000; ++i) {
-    const double t = i * 1e-3;
+  for (int i = 0; i <= 1800; ++i) {
+    const double t = i / 600.0;
     const auto got = gltf::evaluate(out.track, t);
     const auto want = Analytic().at(t);
     worst = std::max(worst, std::hypot(got[0] - want[0], got[1] - want[1], got[2] - want[2]));
   }
-  // The refinement checks 7 points per interval; a dense independent check may exceed it a little.
-  EXPECT_LE(worst, 2e-4);
-  EXPECT_LE(out.max_deviation, 1e-4);
+  EXPECT_LE(worst, s.tolerance);
+  EXPECT_LE(out.max_deviation, s.tolerance);
   // A linear curve needs ~ sqrt(max|x''| / 8 / tol) * T ~ 300 samples at this tolerance; cubic far fewer.
   EXPECT_LT(out.track.key_count(), 40);
   for (double k : orig.times) EXPECT_NE(std::find(out.track.times.begin(), out.track.times.end(), k), out.track.times.end());
@@ -129,6 +129,54 @@ TEST(SampleTrack, NonFiniteModelIsReported) {
   EXPECT_FALSE(sample_track(keys_at({0, 1}), Bad(), s, false).finite);
   s.output = OutputMode::cubic;
   EXPECT_FALSE(sample_track(keys_at({0, 1}), Bad(), s, false).finite);
+}
+
+// Regression (issue 9, item 6): keys near FLT_MAX are valid, but a fitted curve beyond them overflowed
+// float32 and the writer blamed the file (exit 2). A curve float32 cannot hold is reported like a
+// non-finite one, so the track falls back.
+TEST(SampleTrack, CurveBeyondFloat32IsReportedNotWritten) {
+  class Huge final : public TrackModel {
+   public:
+    int components() const override { return 3; }
+    void evaluate(const std::vector<double>& times, std::vector<double>* v, std::vector<double>* r) const override {
+      v->assign(3 * times.size(), 3.5e38);  // finite in double, inf in float32
+      if (r) r->assign(3 * times.size(), 0.0);
+    }
+  };
+  NodeSettings s;
+  EXPECT_FALSE(sample_track(keys_at({0, 1}), Huge(), s, false).finite);
+  s.output = OutputMode::cubic;
+  EXPECT_FALSE(sample_track(keys_at({0, 1}), Huge(), s, false).finite);
+}
+
+// Regression (issue 9): an unreachable tolerance (1e-12 from node extras) wrote 49,153 keys for a 4-key
+// track (1.09 GB), reported ok with a deviation above the tolerance. Refinement stops at --max-samples and
+// at kMaxCubicDepth halvings, and says how far it got.
+TEST(SampleTrack, UnreachableCubicToleranceStopsAtTheCaps) {
+  const gltf::Track orig = keys_at({0, 1, 2, 3});
+  NodeSettings s;
+  s.output = OutputMode::cubic;
+  s.tolerance = 1e-12;  // below float32 resolution of the values: unreachable
+  const Sampled capped = sample_track(orig, Analytic(), s, false, 100);
+  ASSERT_TRUE(capped.finite);
+  EXPECT_LE(capped.track.key_count(), 100);
+  EXPECT_GT(capped.track.key_count(), 50);
+  EXPECT_GT(capped.max_deviation, s.tolerance);
+  // The reported deviation is the written curve's, measured independently at the test points' density.
+  double worst = 0;
+  const auto& t = capped.track.times;
+  for (size_t i = 0; i + 1 < t.size(); ++i)
+    for (int j = 1; j <= kCubicTestPoints; ++j) {
+      const double x = t[i] + (t[i + 1] - t[i]) * j / (kCubicTestPoints + 1);
+      const auto got = gltf::evaluate(capped.track, x);
+      const auto want = Analytic().at(x);
+      worst = std::max(worst, std::hypot(got[0] - want[0], got[1] - want[1], got[2] - want[2]));
+    }
+  EXPECT_NEAR(capped.max_deviation, worst, 1e-9);
+  // Without a sample cap the depth cap bounds it: at most 2^kMaxCubicDepth pieces per key interval.
+  const Sampled deep = sample_track(orig, Analytic(), s, false, 1LL << 40);
+  EXPECT_LE(deep.track.key_count(), 3 * (1 << kMaxCubicDepth) + 1);
+  EXPECT_GT(deep.max_deviation, s.tolerance);
 }
 
 }  // namespace

@@ -35,17 +35,21 @@ TEST(Select, AllPathsAndGlobs) {
   EXPECT_EQ(all, (std::vector<std::string>{"Spinner/rotation", "Spinner2/rotation", "Morph/weights"}));
 }
 
-TEST(Select, ByIndexAndWarnsForSelectorsMatchingNothing) {
+// Regression (issue 9): a --nodes pattern matching nothing was a warning and an exit-0 bake of nothing.
+TEST(Select, ByIndexAndASelectorMatchingNothingIsAUsageError) {
   Passthrough p;
   Diagnostics d;
   int mass = -1;
   for (size_t i = 0; i < p.asset.model.nodes.size(); ++i)
     if (p.asset.model.nodes[i].name == "Mass") mass = static_cast<int>(i);
   ASSERT_GE(mass, 0);
-  const auto picked = select_tracks(p.asset, p.tracks, {std::to_string(mass), "Nobody*"}, parse_paths({"translation", "scale"}), d);
+  const auto picked = select_tracks(p.asset, p.tracks, {std::to_string(mass)}, parse_paths({"translation", "scale"}), d);
   EXPECT_EQ(p.names(picked), (std::vector<std::string>{"Mass/translation", "Mass/scale"}));
-  ASSERT_EQ(d.warnings.size(), 1u);
-  EXPECT_NE(d.warnings[0].find("--nodes Nobody*: matches no animated node"), std::string::npos);
+  EXPECT_TRUE(d.warnings.empty());
+  EXPECT_EQ(test::error_message([&] {
+              select_tracks(p.asset, p.tracks, {std::to_string(mass), "Nobody*"}, parse_paths({"translation"}), d);
+            }, Exit::usage),
+            p.asset.path + ": --nodes Nobody*: matches no animated node");
 }
 
 TEST(Select, UnknownPathIsAUsageError) {

@@ -238,6 +238,126 @@ TEST(Load, StructuralAnimationErrorsNameTheObject) {
   }
 }
 
+// Regression (issue 9): 50,000 nested arrays in extras overflowed the stack inside tinygltf (bake and
+// inspect segfaulted); 4,000 levels cost 7.6 s and 1.76 GB. The raw text is scanned first.
+TEST(Load, DeepNestingIsABadInputNotACrash) {
+  test::TempDir dir;
+  const auto nested = [](std::size_t depth) {
+    // the glTF object and "asset" are two levels; extras holds the rest
+    return R"({"asset":{"version":"2.0"},"extras":)" + std::string(depth - 1, '[') + std::string(depth - 1, ']') + "}";
+  };
+  test::write_bytes(dir / "deep.gltf", nested(50000));
+  const std::string msg = test::error_message([&] { load((dir / "deep.gltf").string()); }, Exit::bad_input);
+  EXPECT_EQ(msg, (dir / "deep.gltf").string() + ": JSON nesting at byte 290 exceeds the limit of 256 levels");
+  LoadLimits limits;
+  test::write_bytes(dir / "edge.gltf", nested(limits.max_depth));
+  EXPECT_NO_THROW(load((dir / "edge.gltf").string()));
+  test::write_bytes(dir / "over.gltf", nested(limits.max_depth + 1));
+  test::error_message([&] { load((dir / "over.gltf").string()); }, Exit::bad_input);
+  // Brackets inside strings are text, not nesting.
+  test::write_bytes(dir / "text.gltf", R"({"asset":{"version":"2.0","generator":")" + std::string(1000, '[') + R"(\""}})");
+  EXPECT_NO_THROW(load((dir / "text.gltf").string()));
+}
+
+TEST(Load, KeyStringAndArrayLengthsAreLimited) {
+  test::TempDir dir;
+  LoadLimits limits;
+  limits.max_key_bytes = 8;
+  limits.max_string_bytes = 16;
+  limits.max_elements = 4;
+  const std::string path = (dir / "a.gltf").string();
+  const auto refused = [&](const std::string& json, const std::string& expected) {
+    test::write_bytes(path, json);
+    const std::string msg = test::error_message([&] { load(path, limits); }, Exit::bad_input);
+    EXPECT_NE(msg.find(expected), std::string::npos) << msg;
+  };
+  refused(R"({"asset":{"version":"2.0"},"extras":{"123456789":1}})", "JSON object key at byte 47 exceeds the limit of 8 bytes");
+  refused(R"({"asset":{"version":"2.0"},"extras":"12345678901234567"})", "JSON string at byte 53 exceeds the limit of 16 bytes");
+  refused(R"({"asset":{"version":"2.0"},"extras":[[1,2,3,4,5]]})", "JSON array at byte 46 exceeds the limit of 4 elements");
+  test::write_bytes(path, R"({"asset":{"version":"2.0"},"extras":{"12345678":"1234567890123456","k":[1,2,3,4]}})");
+  EXPECT_NO_THROW(load(path, limits));
+}
+
+// Regression (issue 9): node 4294967297 animated node 1, sampler 2^32 became sampler 0, node 2^31 was
+// written as -2147483648: tinygltf narrows to int. Every index is checked in 64 bits first.
+TEST(Load, IndicesAreCheckedIn64BitsBeforeNarrowing) {
+  test::TempDir dir;
+  struct Case {
+    std::function<void(nlohmann::json&)> edit;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {[](auto& d) { d["animations"][0]["channels"][0]["target"]["node"] = 4294967297ull; },
+       "animations[0].channels[0].target.node: index 4294967297 is out of range [0, 2147483647]"},
+      {[](auto& d) { d["animations"][0]["channels"][0]["sampler"] = 4294967296ull; },
+       "animations[0].channels[0].sampler: index 4294967296 is out of range"},
+      {[](auto& d) { d["animations"][0]["channels"][0]["target"]["node"] = 2147483648ull; },
+       "animations[0].channels[0].target.node: index 2147483648 is out of range"},
+      {[](auto& d) { d["accessors"][0]["bufferView"] = -1; }, "accessors[0].bufferView: index -1 is out of range"},
+      {[](auto& d) { d["animations"][0]["samplers"][0]["input"] = 0.5; }, "animations[0].samplers[0].input: 0.5 is not an index"},
+      {[](auto& d) { d["nodes"][0]["children"] = {4294967296ull}; }, "nodes[0].children[0]: index 4294967296 is out of range"},
+      {[](auto& d) { d["meshes"] = {{{"primitives", {{{"attributes", {{"POSITION", 1ull << 40}}}}}}}}; },
+       "meshes[0].primitives[0].attributes.POSITION: index 1099511627776 is out of range"},
+      // Regression: "target": 0 was accepted and written as node -1.
+      {[](auto& d) { d["animations"][0]["channels"][0]["target"] = 0; }, "animations[0].channels[0].target: not an object"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.expected);
+    nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
+    c.edit(d);
+    test::write_bytes(dir / "a.gltf", d.dump());
+    const std::string msg = test::error_message([&] { load((dir / "a.gltf").string()); }, Exit::bad_input);
+    EXPECT_EQ(msg.rfind((dir / "a.gltf").string() + ": " + c.expected, 0), 0u) << msg;
+  }
+  // Extras are not glTF's to type: a huge "node" there is data.
+  nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
+  d["extras"] = {{"node", 1ull << 40}};
+  test::write_bytes(dir / "a.gltf", d.dump());
+  EXPECT_NO_THROW(load((dir / "a.gltf").string()));
+}
+
+// Regression (issue 9): asset.version "1.0", "3.0", "AAAA" and minVersion "2.1" baked with exit 0.
+TEST(Load, AssetVersionMustBe2xAndMinVersionAtMost20) {
+  test::TempDir dir;
+  const auto with = [&](nlohmann::json asset) {
+    nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
+    d["asset"] = std::move(asset);
+    test::write_bytes(dir / "v.gltf", d.dump());
+    return (dir / "v.gltf").string();
+  };
+  for (const char* v : {"1.0", "3.0", "AAAA", "2", "2.", "2.0.1", "-2.0", ""}) {
+    SCOPED_TRACE(v);
+    const std::string p = with({{"version", v}});
+    EXPECT_EQ(test::error_message([&] { load(p); }, Exit::bad_input),
+              p + ": asset.version: " + nlohmann::json(v).dump() + " is not glTF 2.x");
+  }
+  const std::string p = with({{"version", "2.0"}, {"minVersion", "2.1"}});
+  EXPECT_EQ(test::error_message([&] { load(p); }, Exit::bad_input),
+            p + ": asset.minVersion: \"2.1\" needs a newer reader than glTF 2.0");
+  const std::string q = with({{"version", 2.0}});
+  EXPECT_EQ(test::error_message([&] { load(q); }, Exit::bad_input), q + ": asset.version: must be defined as a string");
+  for (const nlohmann::json& ok : {nlohmann::json{{"version", "2.0"}}, nlohmann::json{{"version", "2.1"}},
+                                   nlohmann::json{{"version", "2.0"}, {"minVersion", "2.0"}},
+                                   nlohmann::json{{"version", "2.5"}, {"minVersion", "1.9"}}}) {
+    SCOPED_TRACE(ok.dump());
+    const std::string r = with(ok);
+    EXPECT_NO_THROW(load(r));
+  }
+}
+
+TEST(Load, FromMemoryMatchesTheFileAndRefusesExternalUris) {
+  test::TempDir dir;
+  const Gltf g = simple();
+  const Asset a = load_memory(g.glb(), "mem.glb");
+  EXPECT_EQ(a.path, "mem.glb");
+  ASSERT_EQ(a.model.buffers.size(), 1u);
+  EXPECT_EQ(std::string(a.model.buffers[0].data.begin(), a.model.buffers[0].data.end()), g.bin);
+  g.write_external(dir / "x.gltf");
+  const std::string msg =
+      test::error_message([&] { load_memory(test::slurp(dir / "x.gltf"), "mem.gltf"); }, Exit::bad_input);
+  EXPECT_EQ(msg.rfind("mem.gltf: buffers[0].uri: refers outside the asset folder: data.bin", 0), 0u) << msg;
+}
+
 TEST(Load, EveryRealAssetLoads) {
   if (!test::have_assets()) GTEST_SKIP() << "no assets at " << test::assets_dir();
   int files = 0;

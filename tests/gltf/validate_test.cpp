@@ -403,6 +403,96 @@ TEST(Validate, SparseIndicesPastTheirBufferView) {
               "data runs past the end of bufferViews[1]: byteOffset 2 + stride 2 x 1 + element 2 bytes > byteLength 4");
 }
 
+// --- scene graph (regression, issue 9: loops, shared children and an unresolved scene baked with exit 0
+// and the output carried the loop)
+
+TEST(Validate, NodeLoopIsRefused) {
+  Gltf g = simple();
+  g.node();
+  g.doc["nodes"][0]["children"] = {1};
+  g.doc["nodes"][1]["children"] = {0};
+  const auto f = findings_of(g);
+  ASSERT_EQ(f.size(), 1u) << show(f);
+  EXPECT_EQ(f[0].object, "nodes[0]");
+  EXPECT_EQ(f[0].reason, "is its own ancestor (a loop through nodes[1]): the scene graph must be a forest");
+}
+
+TEST(Validate, SelfParentIsALoop) {
+  Gltf g = simple();
+  g.doc["nodes"][0]["children"] = {0};
+  expect_only(findings_of(g), "nodes[0]", "is its own ancestor (a loop through nodes[0]): the scene graph must be a forest");
+}
+
+TEST(Validate, NodeWithTwoParentsIsRefused) {
+  Gltf g = simple();
+  g.node();
+  g.node();
+  g.doc["nodes"][1]["children"] = {0};
+  g.doc["nodes"][2]["children"] = {0};
+  expect_only(findings_of(g), "nodes[2].children[0]",
+              "node 0 already has the parent nodes[1]: the scene graph must be a forest");
+}
+
+TEST(Validate, UnresolvedSceneAndSceneNodes) {
+  Gltf g = simple();
+  g.doc["scenes"] = {{{"nodes", {0}}}};
+  g.doc["scene"] = 1;
+  expect_only(findings_of(g), "scene", "unresolved reference 1 (1 scenes)");
+  g.doc["scene"] = 0;
+  g.doc["scenes"][0]["nodes"] = {3};
+  expect_only(findings_of(g), "scenes[0].nodes[0]", "unresolved reference 3 (1 nodes)");
+}
+
+TEST(Validate, SceneRootsHaveNoParent) {
+  Gltf g = simple();
+  g.node();
+  g.doc["nodes"][1]["children"] = {0};
+  g.doc["scenes"] = {{{"nodes", {1, 0}}}};
+  expect_only(findings_of(g), "scenes[0].nodes[1]", "node 0 is not a root (its parent is nodes[1])");
+}
+
+TEST(Validate, BadIndicesAnywhereAreFound) {
+  Gltf g = simple();
+  g.doc["nodes"][0]["mesh"] = 2;
+  g.doc["nodes"][0]["children"] = {7};
+  const auto f = findings_of(g);
+  ASSERT_EQ(f.size(), 2u) << show(f);
+  EXPECT_EQ(f[0].object, "nodes[0].mesh");
+  EXPECT_EQ(f[0].reason, "unresolved reference 2 (0 meshes)");
+  EXPECT_EQ(f[1].object, "nodes[0].children[0]");
+  EXPECT_EQ(f[1].reason, "unresolved reference 7 (1 nodes)");
+}
+
+// Regression (issue 9): the Khronos validator's valid.gltf (times from an accessor without a bufferView,
+// all zeros) was refused although the default bake selects none of its channels.
+TEST(Validate, KeyDataFindingsRefuseOnlyWhenTheirSamplerIsBaked) {
+  Gltf g = translation({0.f, 1.f, 1.f}, {0, 0, 0, 1, 2, 3, 4, 5, 6});
+  const int n2 = g.node();
+  const int in = g.times({0.f, 1.f});
+  const int out = g.accessor(g.view_of(std::vector<float>{0, 0, 0, 1, 1, 1}), test::FLOAT, "VEC3", 2);
+  g.doc["animations"][0]["samplers"].push_back({{"input", in}, {"output", out}});
+  g.doc["animations"][0]["channels"].push_back({{"sampler", 1}, {"target", {{"node", n2}, {"path", "translation"}}}});
+  test::TempDir dir;
+  g.write_embedded(dir / "a.gltf");
+  const Asset a = load((dir / "a.gltf").string());
+  const auto f = validate(a);
+  ASSERT_EQ(f.size(), 1u) << show(f);
+  EXPECT_EQ(f[0].animation, 0);
+  EXPECT_EQ(f[0].sampler, 0);
+  const std::vector<std::pair<int, int>> none, second{{0, 1}}, first{{0, 0}};
+  EXPECT_NO_THROW(require_valid(a, &none));
+  EXPECT_NO_THROW(require_valid(a, &second));
+  EXPECT_NE(test::error_message([&] { require_valid(a, &first); }, Exit::bad_input).find("times not strictly increasing"),
+            std::string::npos);
+  test::error_message([&] { require_valid(a); }, Exit::bad_input);
+  // Structural findings stay errors whatever is baked.
+  g.doc["nodes"][0]["children"] = {0};
+  g.write_embedded(dir / "b.gltf");
+  const Asset b = load((dir / "b.gltf").string());
+  EXPECT_NE(test::error_message([&] { require_valid(b, &none); }, Exit::bad_input).find("nodes[0]: is its own ancestor"),
+            std::string::npos);
+}
+
 // --- require_valid / format ---
 
 TEST(Validate, RequireValidThrowsTheFirstFindingAndCountsTheRest) {

@@ -710,5 +710,91 @@ TEST(Write, ExtensionsAndExtrasTinygltfDropsAreKept) {
   EXPECT_EQ(j["accessors"][j["skins"][0]["inverseBindMatrices"].get<int>()]["type"], "MAT4");
 }
 
+// Regression (issue 9): a channel whose target has no node (legal glTF; how KHR_animation_pointer channels
+// look) was written as "node": -1 and the pointer extension was dropped.
+TEST(Write, ChannelsWithoutANodeAndExtensionsUsedPassThroughVerbatim) {
+  test::Gltf g = one_channel();
+  const json pointer = {{"sampler", 0},
+                        {"target", {{"path", "pointer"},
+                                    {"extensions", {{"KHR_animation_pointer", {{"pointer", "/nodes/0/translation"}}}}}}},
+                        {"extras", {{"why", "kept"}}}};
+  g.doc["animations"][0]["channels"].push_back(pointer);
+  g.doc["animations"][0]["channels"][0]["extensions"] = {{"EXT_pinnbake_channel", {{"k", 1}}}};
+  g.doc["extensionsUsed"] = {"KHR_animation_pointer", "EXT_pinnbake_channel"};
+  test::TempDir dir;
+  g.write_external(dir / "in.gltf");
+  const Asset in = load((dir / "in.gltf").string());
+  for (bool keep : {false, true}) {
+    SCOPED_TRACE(keep);
+    WriteOptions o;
+    o.keep_original = keep;
+    write(in, {replacement(0, 0, {0, 1, 2}, {1, 1, 1, 2, 2, 2, 3, 3, 3})}, (dir / "out.gltf").string(), o);
+    const json j = json_of(dir / "out.gltf");
+    EXPECT_EQ(j["extensionsUsed"], g.doc["extensionsUsed"]);
+    for (std::size_t a = 0; a < j["animations"].size(); ++a) {
+      const json& ch = j["animations"][a]["channels"];
+      ASSERT_EQ(ch.size(), 2u);
+      json expected = pointer;
+      expected["sampler"] = ch[1]["sampler"];
+      EXPECT_EQ(ch[1], expected);
+      EXPECT_EQ(ch[0]["extensions"], g.doc["animations"][0]["channels"][0]["extensions"]);
+      EXPECT_EQ(ch[0]["target"], g.doc["animations"][0]["channels"][0]["target"]);
+      // The pointer channel still plays the original curve: its sampler reads the original accessors.
+      const json& s = j["animations"][a]["samplers"][ch[1]["sampler"].get<int>()];
+      EXPECT_EQ(j["accessors"][s["input"].get<int>()]["count"], 3);
+    }
+    if (test::node_tools("the Khronos validator check")) {
+      const auto rin = test::validate_with_khronos(dir / "in.gltf"), rout = test::validate_with_khronos(dir / "out.gltf");
+      EXPECT_EQ(rout.errors, rin.errors) << rout.raw;
+      EXPECT_EQ(rout.warning_codes, rin.warning_codes) << rout.raw;
+    }
+  }
+}
+
+TEST(Write, SerializeIsWhatWriteWrites) {
+  const Asset in = load(test::testdata("spring_linear.gltf").string());
+  const Track r = resample(extract_tracks(in)[0]);
+  test::TempDir dir;
+  write(in, {r}, (dir / "o.glb").string());
+  EXPECT_EQ(serialize(in, {r}, "o.glb").main, test::slurp(dir / "o.glb"));
+  write(in, {r}, (dir / "o.gltf").string());
+  const Serialized s = serialize(in, {r}, (dir / "o.gltf").string());
+  EXPECT_EQ(s.main, test::slurp(dir / "o.gltf"));
+  EXPECT_EQ(s.bin, test::slurp(dir / "o.bin"));
+  EXPECT_EQ(output_format("X.GLB"), ".glb");
+  EXPECT_EQ(output_format("x.Gltf"), ".gltf");
+  EXPECT_EQ(output_format("x.glb.bak"), "");
+}
+
+// Regression (issue 9): two inputs baked into one folder that both reference checker.png (different
+// files) ended up sharing the second input's image.
+TEST(Write, ClaimsKeepOneFolderOfOutputsFromOverwritingEachOther) {
+  test::TempDir dir;
+  fs::create_directories(dir / "a");
+  fs::create_directories(dir / "b");
+  fs::create_directories(dir / "out");
+  for (const char* sub : {"a", "b"}) {
+    fs::copy_file(test::testdata("passthrough.gltf"), dir / sub / (std::string(sub) + ".gltf"));
+    fs::copy_file(test::testdata("passthrough.bin"), dir / sub / "passthrough.bin");
+  }
+  test::write_bytes(dir / "a" / "checker.png", "image of a");
+  test::write_bytes(dir / "b" / "checker.png", "image of b");
+  fs::copy_file(dir / "a" / "checker.png", dir / "out" / "other.png");
+  OutputClaims claims;
+  WriteOptions o;
+  o.claims = &claims;
+  const Asset a = load((dir / "a" / "a.gltf").string()), b = load((dir / "b" / "b.gltf").string());
+  write(a, {}, (dir / "out" / "a.gltf").string(), o);
+  const std::string msg =
+      test::error_message([&] { write(b, {}, (dir / "out" / "b.gltf").string(), o); }, Exit::io);
+  EXPECT_NE(msg.find("checker.png: written for " + a.path), std::string::npos) << msg;
+  EXPECT_NE(msg.find(b.path + " would overwrite it"), std::string::npos) << msg;
+  EXPECT_EQ(test::slurp(dir / "out" / "checker.png"), "image of a");
+  EXPECT_FALSE(fs::exists(dir / "out" / "b.gltf"));
+  // The same source image again is no conflict.
+  fs::copy_file(dir / "a" / "a.gltf", dir / "a" / "c.gltf");
+  EXPECT_NO_THROW(write(load((dir / "a" / "c.gltf").string()), {}, (dir / "out" / "c.gltf").string(), o));
+}
+
 }  // namespace
 }  // namespace pinnbake::gltf

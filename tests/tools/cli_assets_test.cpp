@@ -107,5 +107,19 @@ TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
   EXPECT_GT(baked, 0);
 }
 
+// Regression (issue 9): valid.gltf was refused by the default bake (translations) for its scale channel's
+// all-zero times, a channel that bake does not select: an unbaked channel never makes pinnbake refuse.
+TEST(Assets, UnselectedBrokenChannelDoesNotRefuseTheFile) {
+  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  const fs::path in = assets_dir() / kValidatorTests / "valid.gltf";
+  ASSERT_TRUE(fs::exists(in));
+  TempDir tmp;
+  const RunResult r = bake(quote(in.string()) + " -o " + quote((tmp / "v.gltf").string()));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  expect_validator_clean(tmp / "v.gltf", in);
+  const RunResult all = bake(quote(in.string()) + " -o " + quote((tmp / "w.glb").string()) + " --paths all");
+  EXPECT_EQ(all.exit_code, kBadInput) << all.err;
+}
+
 }  // namespace
 }  // namespace pinnbake::test::cli

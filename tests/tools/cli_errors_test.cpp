@@ -179,21 +179,64 @@ TEST(CliOutput, OutputExtensionMustBeGlbOrGltf) {
   EXPECT_TRUE(files_in(tmp.path).empty());
 }
 
-TEST(CliOutput, NodesMatchingNothingIsAWarningOnly) {
+// Regression (issue 9): a --nodes pattern matching nothing baked nothing and exited 0.
+TEST(CliOutput, NodesMatchingNothingIsExitOneNamingThePattern) {
   TempDir tmp;
   const fs::path out = tmp / "a.glb";
   const RunResult r = bake(quote(testdata("spring_linear.gltf").string()) + " -o " + quote(out.string()) +
                            " --method resample --nodes 'NoSuchNode*'");
+  EXPECT_EQ(r.exit_code, kUsage) << r.err;
+  EXPECT_TRUE(one_line(r.err)) << r.err;
+  EXPECT_NE(r.err.find("--nodes NoSuchNode*: matches no animated node"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+// Regression (issue 9): -o X.GLB was refused as "not .glb or .gltf".
+TEST(CliOutput, UpperCaseExtensionIsFine) {
+  TempDir tmp;
+  const RunResult r = bake(quote(testdata("spring_linear.gltf").string()) + " -o " + quote((tmp / "X.GLB").string()) +
+                           " --method resample");
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("NoSuchNode*"), std::string::npos) << r.err;
-  ASSERT_TRUE(fs::exists(out));
-  // Nothing selected: the animation is the original one.
-  const Loaded in = load(testdata("spring_linear.gltf")), baked = load(out);
-  ASSERT_EQ(baked.tracks.size(), 1u);
-  EXPECT_EQ(baked.tracks[0].times, in.tracks[0].times);
-  EXPECT_EQ(baked.tracks[0].values, in.tracks[0].values);
-  expect_validator_clean(out, testdata("spring_linear.gltf"));
+  EXPECT_EQ(slurp(tmp / "X.GLB").substr(0, 4), "glTF");
+  expect_validator_clean(tmp / "X.GLB", testdata("spring_linear.gltf"));
+}
+
+// --quiet prints nothing on success; warnings become one line pointing at the report, which has each once.
+TEST(CliOutput, QuietIsSilentOnSuccessAndWarningsAreOneLine) {
+  TempDir tmp;
+  const RunResult ok = bake(quote(testdata("spring_linear.gltf").string()) + " -o " + quote((tmp / "a.glb").string()) +
+                            " --method resample");
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_EQ(ok.out, "");
+  EXPECT_EQ(ok.err, "");
+  // A forced fall-back warns once.
+  const RunResult warned = bake(quote(testdata("spring_linear.gltf").string()) + " -o " +
+                                quote((tmp / "b.glb").string()) + " --stiffness 1e12 --learn-stiffness off");
+  EXPECT_EQ(warned.exit_code, 0) << warned.err;
+  EXPECT_EQ(warned.out, "");
+  EXPECT_EQ(warned.err, "pinnbake: 1 warning: see " + (tmp / "b.report.json").string() + "\n");
+  const nlohmann::json rep = read_json(tmp / "b.report.json");
+  EXPECT_EQ(rep["files"][0]["warnings"].size(), 1u);
+}
+
+// The soft (penalty) form end to end: with the keys' weight far below the physics', keys are missed,
+// the report says so and --strict exits 4 with the file written.
+TEST(CliStrict, SoftModeMissedKeysExitFourUnderStrict) {
+  TempDir tmp;
+  const fs::path in = testdata("spring_linear.gltf");
+  const std::string soft = " --keys soft --w-keys 1e-6 --w-momentum 1 --learn-stiffness off --stiffness 1";
+  const RunResult lax = bake(quote(in.string()) + " -o " + quote((tmp / "a.glb").string()) + soft);
+  EXPECT_EQ(lax.exit_code, 0) << lax.err;
+  const nlohmann::json rep = read_json(tmp / "a.report.json");
+  const auto& node = rep["files"][0]["nodes"][0];
+  EXPECT_EQ(node["status"], "missed-keys") << node.dump();
+  EXPECT_EQ(node["mode"], "soft");
+  EXPECT_GT(node["max_key_miss"].get<double>(), 1e-4);
+  EXPECT_EQ(rep["totals"]["missed_keys"], 1);
+  expect_validator_clean(tmp / "a.glb", in);
+  const RunResult strict = bake(quote(in.string()) + " -o " + quote((tmp / "b.glb").string()) + soft + " --strict");
+  EXPECT_EQ(strict.exit_code, kStrict) << strict.err;
+  EXPECT_TRUE(fs::exists(tmp / "b.glb"));
 }
 
 // A spring of k = 1e12 N/m with k frozen has omega*T = 3e6 over the 3 s clip, far past the fit's limit:
@@ -222,7 +265,7 @@ TEST(CliStrict, ForcedFallBackExitsFourWritesValidFileWithTheOriginalCurve) {
   const RunResult lax = bake(quote(in_path.string()) + " -o " + quote((tmp / "b.glb").string()) +
                              " --stiffness 1e12 --learn-stiffness off");
   EXPECT_EQ(lax.exit_code, 0) << lax.err;
-  EXPECT_NE(lax.err.find("warning"), std::string::npos) << lax.err;
+  EXPECT_NE(lax.err.find("1 warning: see"), std::string::npos) << lax.err;
   expect_validator_clean(tmp / "b.glb", in_path);
 }
 

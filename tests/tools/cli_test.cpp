@@ -11,7 +11,7 @@ namespace {
 
 namespace td = pinnbake::testdata;
 
-constexpr int kUsage = 1;
+constexpr int kUsage = 1, kBadInput = 2;
 // The fit identifies omega from 4-6 keys; observed within 1.2e-4 relative of the true omega on demo.
 constexpr double kOmegaRel = 1e-2;
 constexpr int kMinExrSide = 64;  // rows (iterations) and columns (collocation times) of a node's waterfall
@@ -239,7 +239,8 @@ void PrintTo(const BadConfig& c, std::ostream* os) { *os << c.name; }
 
 class BadConfigTest : public ::testing::TestWithParam<BadConfig> {};
 
-TEST_P(BadConfigTest, ExitsOneNamingKeyAndSource) {
+// Config and command line are usage (exit 1); what the input's extras get wrong is bad input (exit 2).
+TEST_P(BadConfigTest, ExitsOneOrTwoNamingKeyAndSource) {
   const BadConfig& c = GetParam();
   TempDir tmp;
   const fs::path in = c.extras.is_null() ? testdata("demo.gltf") : demo_with_extras(tmp.path, 1, c.extras);
@@ -249,7 +250,7 @@ TEST_P(BadConfigTest, ExitsOneNamingKeyAndSource) {
     args += " --config " + quote((tmp / "config.json").string());
   }
   const RunResult r = bake(args);
-  EXPECT_EQ(r.exit_code, kUsage) << r.err;
+  EXPECT_EQ(r.exit_code, c.extras.is_null() ? kUsage : kBadInput) << r.err;
   EXPECT_TRUE(one_line(r.err)) << r.err;
   for (const std::string& m : c.mentions) EXPECT_NE(r.err.find(m), std::string::npos) << "'" << m << "' not in: " << r.err;
   EXPECT_FALSE(fs::exists(tmp / "out.glb"));

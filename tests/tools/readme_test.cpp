@@ -23,6 +23,16 @@ TEST(Readme, SettingsTableIsTheOneTheCodePrints) {
       << "update README.md from `pinnbake options`";
 }
 
+TEST(Readme, LimitsTableIsTheOneTheCodePrints) {
+  const std::string readme = source("README.md");
+  const std::string begin = "<!-- limits-table:begin -->\n", end = "<!-- limits-table:end -->";
+  const auto a = readme.find(begin), b = readme.find(end);
+  ASSERT_NE(a, std::string::npos);
+  ASSERT_NE(b, std::string::npos);
+  EXPECT_EQ(readme.substr(a + begin.size(), b - a - begin.size()), bake::limits_markdown())
+      << "update README.md from `pinnbake options --limits`";
+}
+
 // The README's first two shell blocks are the demo and test commands; .ci/run must contain the second.
 TEST(Readme, CiRunsTheReadmeTestCommand) {
   const std::string readme = source("README.md");
