@@ -461,6 +461,7 @@ int main(int argc, char** argv) {
     spring_simple(dir, "spring_cubic", appendix_a, cubic_keys, "CUBICSPLINE", Form::glb);
     spring_simple(dir, "spring_keys5", keys5_spring, keys5_keys, "LINEAR", Form::separate_bin);
     spring_simple(dir, "spring_damped", damped_spring, damped_keys, "LINEAR", Form::separate_bin);
+    spring_simple(dir, "spring_long", long_spring, long_keys, "LINEAR", Form::data_uri);
     spring_sparse(dir);
     spring_simple(dir, "spring_embedded", appendix_a, embedded_keys, "LINEAR", Form::data_uri);
     multi_anim(dir);

@@ -69,6 +69,11 @@ inline const Keys cubic_keys{0.0, 3.0, 7};
 inline const Spring keys5_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.0};
 inline const Keys keys5_keys{0.0, 1.5 * 2.0 * pi / 2.0, 5};
 
+// spring_long (issue 9's cost case): a slow spring whose last key is at 10,000 s; 60 fps gives 600,001
+// samples, the bench figure of bench/README.md "Long clip".
+inline const Spring long_spring{{1.0, 0.5, 0.0}, {0.0, 0.0, 0.0}, 0.0005, 0.0};
+inline const Keys long_keys{0.0, 10000.0, 5};
+
 // spring_damped: zeta = 0.1, 7 keys over 2 damped periods.
 inline const Spring damped_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.1};
 inline const Keys damped_keys{0.0, 2.0 * 2.0 * pi / (2.0 * std::sqrt(1.0 - 0.1 * 0.1)), 7};
