@@ -338,10 +338,13 @@ void scene_graph(Checker& ck) {
         for (const auto& [name, a] : prim.targets[t])
           ref(w + idx(".targets", t) + "." + name, a, m.accessors.size(), "accessors");
     }
+  // Accessors and views the animation checks already looked at have their findings.
   for (std::size_t i = 0; i < m.accessors.size(); ++i)
-    ref(idx("accessors", i) + ".bufferView", m.accessors[i].bufferView, m.bufferViews.size(), "bufferViews");
+    if (!ck.accessor_ok.count(static_cast<int>(i)))
+      ref(idx("accessors", i) + ".bufferView", m.accessors[i].bufferView, m.bufferViews.size(), "bufferViews");
   for (std::size_t i = 0; i < m.bufferViews.size(); ++i)
-    ref(idx("bufferViews", i) + ".buffer", m.bufferViews[i].buffer, m.buffers.size(), "buffers");
+    if (!ck.views_checked.count(static_cast<int>(i)))
+      ref(idx("bufferViews", i) + ".buffer", m.bufferViews[i].buffer, m.buffers.size(), "buffers");
   for (std::size_t i = 0; i < m.textures.size(); ++i) {
     ref(idx("textures", i) + ".source", m.textures[i].source, m.images.size(), "images");
     ref(idx("textures", i) + ".sampler", m.textures[i].sampler, m.samplers.size(), "samplers");
@@ -353,7 +356,6 @@ void scene_graph(Checker& ck) {
 std::vector<Finding> validate(const Asset& asset) {
   const auto& m = asset.model;
   Checker ck{m, {}, {}, {}};
-  scene_graph(ck);
   for (std::size_t ai = 0; ai < m.animations.size(); ++ai) {
     const auto& anim = m.animations[ai];
     const std::string aw = idx("animations", ai);
@@ -478,6 +480,7 @@ std::vector<Finding> validate(const Asset& asset) {
       }
     }
   }
+  scene_graph(ck);
   return std::move(ck.out);
 }
 

@@ -189,11 +189,21 @@ TEST(Load, EnforcesTheFileSizeLimitOnEveryRead) {
 
 TEST(Load, EnforcesTheElementLimit) {
   test::TempDir dir;
-  simple().write_embedded(dir / "a.gltf");
+  // 8 keys; no JSON array or object of this file has more than 7 entries.
+  Gltf g;
+  const int n = g.node();
+  const int in = g.times({0, 1, 2, 3, 4, 5, 6, 7});
+  const int out = g.accessor(g.view_of(std::vector<float>(24, 0.f)), test::FLOAT, "VEC3", 8);
+  g.animate(n, "translation", in, out);
+  g.write_embedded(dir / "a.gltf");
   LoadLimits limits;
-  limits.max_elements = 2;  // the animation accessors have 3 elements
+  limits.max_elements = 7;
   const std::string msg = test::error_message([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
-  EXPECT_NE(msg.find("accessors[0].count: 3 exceeds the limit of 2"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("accessors[0].count: 8 exceeds the limit of 7"), std::string::npos) << msg;
+  // JSON objects count their members against the same limit.
+  limits.max_elements = 2;
+  const std::string obj = test::error_message([&] { load((dir / "a.gltf").string(), limits); }, Exit::bad_input);
+  EXPECT_NE(obj.find("exceeds the limit of 2 elements"), std::string::npos) << obj;
 }
 
 TEST(Load, ChannelsWithoutANodeKeepTheirPlace) {
@@ -248,7 +258,7 @@ TEST(Load, DeepNestingIsABadInputNotACrash) {
   };
   test::write_bytes(dir / "deep.gltf", nested(50000));
   const std::string msg = test::error_message([&] { load((dir / "deep.gltf").string()); }, Exit::bad_input);
-  EXPECT_EQ(msg, (dir / "deep.gltf").string() + ": JSON nesting at byte 290 exceeds the limit of 256 levels");
+  EXPECT_EQ(msg, (dir / "deep.gltf").string() + ": JSON nesting at byte 291 exceeds the limit of 256 levels");
   LoadLimits limits;
   test::write_bytes(dir / "edge.gltf", nested(limits.max_depth));
   EXPECT_NO_THROW(load((dir / "edge.gltf").string()));
@@ -271,9 +281,9 @@ TEST(Load, KeyStringAndArrayLengthsAreLimited) {
     const std::string msg = test::error_message([&] { load(path, limits); }, Exit::bad_input);
     EXPECT_NE(msg.find(expected), std::string::npos) << msg;
   };
-  refused(R"({"asset":{"version":"2.0"},"extras":{"123456789":1}})", "JSON object key at byte 47 exceeds the limit of 8 bytes");
+  refused(R"({"asset":{"version":"2.0"},"extras":{"123456789":1}})", "JSON object key at byte 46 exceeds the limit of 8 bytes");
   refused(R"({"asset":{"version":"2.0"},"extras":"12345678901234567"})", "JSON string at byte 53 exceeds the limit of 16 bytes");
-  refused(R"({"asset":{"version":"2.0"},"extras":[[1,2,3,4,5]]})", "JSON array at byte 46 exceeds the limit of 4 elements");
+  refused(R"({"asset":{"version":"2.0"},"extras":[[1,2,3,4,5]]})", "JSON array at byte 45 exceeds the limit of 4 elements");
   test::write_bytes(path, R"({"asset":{"version":"2.0"},"extras":{"12345678":"1234567890123456","k":[1,2,3,4]}})");
   EXPECT_NO_THROW(load(path, limits));
 }
