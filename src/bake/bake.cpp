@@ -319,7 +319,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
 std::string bake_memory(const std::string& bytes, const std::string& name, const BakeOptions& options) {
   const gltf::Asset asset = gltf::load_memory(bytes, name);
   const Baked b = bake_asset(asset, options, Config{}, {});
-  return gltf::serialize(asset, b.replacements, ".glb").main;
+  return gltf::serialize(asset, b.replacements, "memory.glb").main;
 }
 
 std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Shard& shard) {

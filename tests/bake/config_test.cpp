@@ -96,14 +96,14 @@ TEST(Config, FileBorneSettingsAreCappedAndTheCommandLineIsChecked) {
   const gltf::Asset a = two_nodes(dir, {{"width", 256}, {"hidden-layers", 16}, {"lbfgs-iterations", 1000000}});
   CostLimits limits;
   limits.max_width = 32;
-  limits.max_layers = 4;
-  limits.max_iterations = 500;
+  limits.max_layers = 6;
+  limits.max_iterations = 2000;  // the defaults (5 layers, 1000 iterations) stay below the caps
   limits.fit_seconds = 7;
   std::vector<std::string> warnings;
   const NodeSettings s = resolve_settings(Config{}, a, 0, {}, limits, &warnings);
   EXPECT_EQ(s.fit.network.width, 32);
-  EXPECT_EQ(s.fit.network.hidden_layers, 4);
-  EXPECT_EQ(s.fit.lbfgs_iterations, 500);
+  EXPECT_EQ(s.fit.network.hidden_layers, 6);
+  EXPECT_EQ(s.fit.lbfgs_iterations, 2000);
   EXPECT_EQ(s.fit.max_seconds, 7);
   ASSERT_EQ(warnings.size(), 3u);
   EXPECT_EQ(warnings[0], a.path + ": nodes[0] 'Arm.L': width 256 is above --max-width 32: 32 used");
@@ -114,9 +114,9 @@ TEST(Config, FileBorneSettingsAreCappedAndTheCommandLineIsChecked) {
   EXPECT_EQ(warnings.size(), 3u);
   EXPECT_EQ(error_of([&] { check_cli_caps({{"width", json(33)}}, limits); }, Exit::usage),
             "--width: 33 is above --max-width 32 (raise --max-width)");
-  EXPECT_EQ(error_of([&] { check_cli_caps({{"adam-iterations", json(501)}}, limits); }, Exit::usage),
-            "--adam-iterations: 501 is above --max-iterations 500 (raise --max-iterations)");
-  EXPECT_NO_THROW(check_cli_caps({{"width", json(32)}, {"lbfgs-iterations", json(500)}}, limits));
+  EXPECT_EQ(error_of([&] { check_cli_caps({{"adam-iterations", json(2001)}}, limits); }, Exit::usage),
+            "--adam-iterations: 2001 is above --max-iterations 2000 (raise --max-iterations)");
+  EXPECT_NO_THROW(check_cli_caps({{"width", json(32)}, {"lbfgs-iterations", json(2000)}}, limits));
 }
 
 }  // namespace

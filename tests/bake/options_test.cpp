@@ -149,8 +149,8 @@ TEST(Options, LimitsParseTheirRangeAndAreTabled) {
   set("max-width", "256");
   EXPECT_EQ(c.max_width, 256);
   EXPECT_EQ(error_of([&] { set("max-width", "257"); }), "--max-width: expected an integer in [1, 256], got '257'");
-  EXPECT_EQ(error_of([&] { set("max-samples", "1.5"); }), "--max-samples: expected an integer in [1, 1e+12], got '1.5'");
-  EXPECT_EQ(error_of([&] { set("fit-seconds", "0"); }), "--fit-seconds: expected a number in (0, 1e+06], got '0'");
+  EXPECT_EQ(error_of([&] { set("max-samples", "1.5"); }), "--max-samples: expected an integer in [1, 1000000000000], got '1.5'");
+  EXPECT_EQ(error_of([&] { set("fit-seconds", "0"); }), "--fit-seconds: expected a number in (0, 1000000], got '0'");
   EXPECT_NE(error_of([&] { set("max-iterations", "lots"); }).find("--max-iterations"), std::string::npos);
   // The fit budget's default is the fit layer's.
   EXPECT_EQ(CostLimits{}.fit_seconds, fit::FitSettings{}.max_seconds);
