@@ -13,6 +13,7 @@ option(PINNBAKE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 # The demo (README command 1) turns both off: it needs neither GoogleTest nor Google Benchmark.
 option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
+option(PINNBAKE_FUZZ "Build the libFuzzer target pinnbake_fuzz (clang: -DCMAKE_CXX_COMPILER=clang++)" OFF)
 
 # Rebuilds in several trees (worktrees, the sanitizer tree in CI) reuse objects through ccache when the
 # machine has it; nothing depends on it.
@@ -52,6 +53,14 @@ if(PINNBAKE_NATIVE)
 endif()
 # Fewer, shorter-hashed dynamic dependencies: every start pays for each shared library's relocations.
 add_link_options(LINKER:-O1,--as-needed)
+if(PINNBAKE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PINNBAKE_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Every library instrumented for coverage and the sanitizers; only the fuzz target links libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(PINNBAKE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
@@ -81,6 +90,12 @@ target_link_libraries(pinnbake PRIVATE pinnbake_lib CLI11::CLI11)
 
 add_executable(pinnbake_gen_testdata tools/gen_testdata.cpp)
 target_link_libraries(pinnbake_gen_testdata PRIVATE pinnbake_lib)
+
+if(PINNBAKE_FUZZ)
+  add_executable(pinnbake_fuzz tools/fuzz_bake.cpp)
+  target_link_libraries(pinnbake_fuzz PRIVATE pinnbake_lib)
+  target_link_options(pinnbake_fuzz PRIVATE -fsanitize=fuzzer)
+endif()
 
 if(PINNBAKE_TESTS)
   enable_testing()

@@ -16,8 +16,9 @@ build=${1:-$here/build}
 
 packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohmann-json3-dev libopenexr-dev
           libcli11-dev libssl-dev libpng-dev)
-# slurm-wlm and munge: the tests' own Slurm cluster (tests/slurm/run_shards.sh).
-[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev nodejs npm slurm-wlm munge)
+# slurm-wlm and munge: the tests' own Slurm cluster (tests/slurm/run_shards.sh); clang and libFuzzer: the
+# fuzz target (tools/fuzz.sh).
+[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev nodejs npm slurm-wlm munge clang libclang-rt-14-dev)
 missing=()
 for p in "${packages[@]}"; do
   # nodejs may come from another repository with npm inside it: accept any installed node + npm.

@@ -26,13 +26,18 @@ namespace fs = std::filesystem;
 
 namespace {
 
+std::string fmt_count(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.12g", v);
+  return buf;
+}
+
 std::string with_suffix(const std::string& output, const std::string& suffix) {
   return fs::path(output).replace_extension("").string() + suffix;
 }
 
 void check_output_name(const std::string& input, const std::string& output) {
-  const std::string ext = fs::path(output).extension().string();
-  if (ext != ".glb" && ext != ".gltf")
+  if (gltf::output_format(output).empty())
     fail(Exit::usage, output + ": output must end in .glb or .gltf (the format follows the extension)");
   if (same_file(input, output)) fail(Exit::usage, output + ": output would overwrite the input");
 }
@@ -92,33 +97,68 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   write_file_atomic(path, diag::plot_svg(d));
 }
 
+// What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.
+double linear_samples(const gltf::Track& t, double fps) {
+  return static_cast<double>(t.key_count()) + (t.times.back() - t.times.front()) * fps + 1;
+}
+
 }  // namespace
 
-FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
-                     const Config& config, const Progress& progress) {
-  const auto start = std::chrono::steady_clock::now();
-  check_output_name(input, output);
-  FileResult result;
-  result.input = input;
-  result.output = output;
+namespace {
 
-  const gltf::Asset asset = gltf::load(input);
-  gltf::require_valid(asset);
-  const std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
-  {
-    const std::string bytes = read_file(input);
-    result.input_bytes = static_cast<long long>(bytes.size());
-    result.input_sha256 = sha256_hex(bytes);
-  }
-
+// Everything of a bake between loading and writing: the tracks, the per-track results and replacements.
+struct Baked {
+  std::vector<gltf::Track> tracks;
+  std::vector<NodeResult> nodes;
+  std::vector<gltf::Track> replacements;
+  std::vector<int> written_index;  // per node result: into replacements, -1 when nothing is written
+  std::map<int, int> tracks_per_node;
   Diagnostics diagnostics;
+};
+
+Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress) {
+  Baked b;
+  const std::vector<std::pair<int, int>> none;
+  gltf::require_valid(asset, &none);  // structure now; key data once the baked channels are known
+  b.tracks = gltf::extract_tracks(asset);
+  const std::vector<gltf::Track>& tracks = b.tracks;
+
+  Diagnostics& diagnostics = b.diagnostics;
   const std::vector<int> selected = select_tracks(asset, tracks, options.nodes, parse_paths(options.paths), diagnostics);
+  {
+    std::vector<std::pair<int, int>> baked;
+    for (int i : selected) baked.emplace_back(tracks[static_cast<size_t>(i)].animation, tracks[static_cast<size_t>(i)].channel);
+    gltf::require_valid(asset, &baked);
+  }
 
   // Settings resolve per node, before any fit, so a bad value fails the file before work is spent.
   std::map<int, NodeSettings> per_node;
   for (int i : selected) {
     const int node = tracks[static_cast<size_t>(i)].node;
-    if (!per_node.count(node)) per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings));
+    if (!per_node.count(node))
+      per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings, options.limits,
+                                              &diagnostics.warnings));
+  }
+
+  // Sample budgets, checked before any fit for what is known up front (LINEAR/STEP output); cubic
+  // refinement stops at the per-track budget by itself and is counted after sampling.
+  const CostLimits& limits = options.limits;
+  {
+    double file_samples = 0;
+    for (int i : selected) {
+      const gltf::Track& t = tracks[static_cast<size_t>(i)];
+      const NodeSettings& ns = per_node.at(t.node);
+      const bool step = t.interpolation == gltf::Interpolation::step;
+      const double n = ns.output == OutputMode::linear || step ? linear_samples(t, ns.fps) : t.key_count();
+      if (n > static_cast<double>(limits.max_samples))
+        fail(Exit::bad_input, asset.path + ": " + t.where() + ": " + node_label(asset, t.node) + ": " + fmt_count(n) +
+                                  " samples at --fps " + fmt_count(ns.fps) + " exceed --max-samples " +
+                                  std::to_string(limits.max_samples));
+      file_samples += n;
+    }
+    if (file_samples > static_cast<double>(limits.max_file_samples))
+      fail(Exit::bad_input, asset.path + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
+                                std::to_string(limits.max_file_samples));
   }
   const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node);
 
@@ -129,20 +169,16 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     fits[static_cast<size_t>(i)] = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
-      progress(++done, static_cast<int>(units.size()), input);
+      progress(++done, static_cast<int>(units.size()), asset.path);
     }
   });
 
-  // What EXR layers and plot files are named after; a node animated by several animations gets one
-  // per animation.
-  std::map<int, int> tracks_per_node;
-  for (int t : selected) ++tracks_per_node[tracks[static_cast<size_t>(t)].node];
-  auto label = [&](const NodeResult& n) {
-    return tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
-  };
+  for (int t : selected) ++b.tracks_per_node[tracks[static_cast<size_t>(t)].node];
 
-  std::vector<gltf::Track> replacements;
-  std::vector<int> written_index(fits.size(), -1);  // first output's index into replacements
+  std::vector<gltf::Track>& replacements = b.replacements;
+  std::vector<int>& written_index = b.written_index;
+  written_index.assign(fits.size(), -1);  // first output's index into replacements
+  long long total_samples = 0;
   for (size_t i = 0; i < fits.size(); ++i) {
     UnitFit& f = fits[i];
     const gltf::Track& first = tracks[static_cast<size_t>(f.outputs.front().track)];
@@ -158,10 +194,11 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     std::vector<Sampled> sampled;
     for (const UnitOutput& o : f.outputs) {
       if (!o.model) break;
-      sampled.push_back(sample_track(tracks[static_cast<size_t>(o.track)], *o.model, f.settings, f.method == Method::resample));
+      sampled.push_back(sample_track(tracks[static_cast<size_t>(o.track)], *o.model, f.settings, f.method == Method::resample,
+                                  limits.max_samples));
       if (!sampled.back().finite) {
         f.fell_back = true;
-        f.message = "the fitted curve is not finite: original curve kept";
+        f.message = "the fitted curve is not finite in float32: original curve kept";
         break;
       }
     }
@@ -176,6 +213,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
         n.samples += original.key_count();
         continue;
       }
+      total_samples += sampled[k].track.key_count();
       NodeResult m;
       measure_keys(original, sampled[k].track, &m);
       n.max_key_miss = std::max(n.max_key_miss, m.max_key_miss);
@@ -193,10 +231,46 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       diagnostics.warn(asset.path + ": " + first.where() + ": " + node_label(asset, first.node) + ": " + f.message);
     } else if (n.max_key_miss > f.settings.key_tolerance) {
       n.status = NodeStatus::missed_keys;
+    } else if (n.interpolation == "CUBICSPLINE" && n.max_deviation > f.settings.tolerance) {
+      n.status = NodeStatus::tolerance_not_met;
     }
     n.fit = std::move(f);
-    result.nodes.push_back(std::move(n));
+    b.nodes.push_back(std::move(n));
   }
+
+  if (total_samples > limits.max_file_samples)
+    fail(Exit::bad_input, asset.path + ": " + std::to_string(total_samples) + " output samples exceed --max-file-samples " +
+                              std::to_string(limits.max_file_samples));
+
+  return b;
+}
+
+}  // namespace
+
+FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
+                     const Config& config, const Progress& progress, gltf::OutputClaims* claims) {
+  const auto start = std::chrono::steady_clock::now();
+  check_output_name(input, output);
+  FileResult result;
+  result.input = input;
+  result.output = output;
+  const gltf::Asset asset = gltf::load(input);
+  Baked b = bake_asset(asset, options, config, progress);
+  {
+    const std::string bytes = read_file(input);
+    result.input_bytes = static_cast<long long>(bytes.size());
+    result.input_sha256 = sha256_hex(bytes);
+  }
+  result.nodes = std::move(b.nodes);
+  const std::vector<gltf::Track>& tracks = b.tracks;
+  const std::vector<gltf::Track>& replacements = b.replacements;
+  const std::vector<int>& written_index = b.written_index;
+  Diagnostics& diagnostics = b.diagnostics;
+  // What EXR layers and plot files are named after; a node animated by several animations gets one
+  // per animation.
+  auto label = [&](const NodeResult& n) {
+    return b.tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
+  };
 
   const fs::path parent = fs::path(output).parent_path();
   if (!parent.empty()) {
@@ -207,6 +281,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   gltf::WriteOptions wo;
   wo.embed = options.embed;
   wo.keep_original = options.keep_original;
+  wo.claims = claims;
   result.written = gltf::write(asset, replacements, output, wo);
   for (const std::string& p : result.written) result.output_bytes += file_bytes(p);
   result.output_sha256 = sha256_hex(read_file(output));
@@ -257,9 +332,18 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     }
   }
 
-  result.warnings = std::move(diagnostics.warnings);
+  // Each warning once (several tracks of a node share its settings' warnings).
+  std::set<std::string> seen;
+  for (std::string& w : diagnostics.warnings)
+    if (seen.insert(w).second) result.warnings.push_back(std::move(w));
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
+}
+
+std::string bake_memory(const std::string& bytes, const std::string& name, const BakeOptions& options) {
+  const gltf::Asset asset = gltf::load_memory(bytes, name);
+  const Baked b = bake_asset(asset, options, Config{}, {});
+  return gltf::serialize(asset, b.replacements, "memory.glb").main;
 }
 
 std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Shard& shard) {
@@ -276,10 +360,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   if (!kJobsRange.contains(options.jobs))
     fail(Exit::usage, "--jobs: " + std::to_string(options.jobs) + " is out of range " + kJobsRange.text() +
                           " (0: all hardware threads)");
-  for (const auto& [key, value] : options.cli_settings) {
-    NodeSettings scratch;  // bad CLI values fail before any input is read
-    apply_setting(scratch, key, value, "--" + key);
-  }
+  check_cli_caps(options.cli_settings, options.limits);  // bad CLI values fail before any input is read
   parse_paths(options.paths);
 
   std::error_code ec;
@@ -304,6 +385,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
     if (ec) fail(Exit::io, options.output + ": cannot create the output folder: " + ec.message());
   }
   const bool combined = to_folder && !options.report.empty();
+  gltf::OutputClaims claims;  // one folder: no input's output replaces another's resource
   for (const std::string& in : inputs) {
     const std::string out = to_folder ? (fs::path(options.output) / fs::path(in).filename()).string() : options.output;
     FileResult r;
@@ -315,7 +397,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
       r.error_message = message;
     };
     try {
-      r = bake_file(in, out, options, config, progress);
+      r = bake_file(in, out, options, config, progress, to_folder ? &claims : nullptr);
     } catch (const Error& e) {
       failed(e.code(), e.what());
     } catch (const std::exception& e) {

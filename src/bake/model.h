@@ -29,8 +29,10 @@ class TrackModel {
 // The original glTF curve (spec evaluation, bake/resample).
 std::shared_ptr<const TrackModel> original_curve(const gltf::Track& track);
 
-enum class NodeStatus { ok, missed_keys, fell_back };
-const char* to_string(NodeStatus);  // "ok", "missed-keys", "fell-back"
+// tolerance_not_met: cubic output whose refinement hit a cap (depth, --max-samples) before --tolerance;
+// the report's max_cubic_deviation says how far it got.
+enum class NodeStatus { ok, missed_keys, fell_back, tolerance_not_met };
+const char* to_string(NodeStatus);  // "ok", "missed-keys", "fell-back", "tolerance-not-met"
 
 // What one fit covers: the spring and the resampler take one node's track; the rope takes a chain of nodes.
 // Selection (bake/select.h) groups the selected tracks into units.

@@ -153,6 +153,7 @@ TrainSettings train_settings(const FitSettings& s) {
   t.lbfgs_tolerance = s.lbfgs_tolerance;
   t.lbfgs_history = s.lbfgs_history;
   t.convergence = s.convergence;
+  t.max_seconds = s.max_seconds;
   t.diagnostics = s.diagnostics;
   return t;
 }
