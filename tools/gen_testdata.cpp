@@ -437,6 +437,31 @@ void passthrough(const fs::path& dir) {
   write_bytes(dir / "checker.png", checker_png());
 }
 
+void holds(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  std::vector<Channel> ch;
+  {
+    std::vector<double> times, values;
+    for (std::size_t i = 0; i < hold_y.size(); ++i) {
+      times.push_back(static_cast<double>(i));
+      values.insert(values.end(), {0.0, hold_y[i], 0.0});
+    }
+    const int node = d.add_node(json{{"name", "Hold"}, {"mesh", mesh}});
+    ch.push_back({node, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)});
+  }
+  add_spring_node(d, mesh, "Step", appendix_a, step_keys, "STEP", ch);
+  {
+    const auto times = key_times(still_keys);
+    std::vector<double> values;
+    for (std::size_t i = 0; i < times.size(); ++i) values.insert(values.end(), still_position.begin(), still_position.end());
+    const int node = d.add_node(json{{"name", "Still"}, {"mesh", mesh}});
+    ch.push_back({node, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)});
+  }
+  add_animation(d, "Holds", ch);
+  emit(d, dir, "holds", Form::separate_bin);
+}
+
 void demo(const fs::path& dir) {
   Doc d;
   const int mesh = add_tetra_mesh(d);
@@ -461,6 +486,8 @@ int main(int argc, char** argv) {
     spring_simple(dir, "spring_cubic", appendix_a, cubic_keys, "CUBICSPLINE", Form::glb);
     spring_simple(dir, "spring_keys5", keys5_spring, keys5_keys, "LINEAR", Form::separate_bin);
     spring_simple(dir, "spring_damped", damped_spring, damped_keys, "LINEAR", Form::separate_bin);
+    spring_simple(dir, "spring_damped15", damped15_spring, damped15_keys, "LINEAR", Form::separate_bin);
+    holds(dir);
     spring_sparse(dir);
     spring_simple(dir, "spring_embedded", appendix_a, embedded_keys, "LINEAR", Form::data_uri);
     multi_anim(dir);

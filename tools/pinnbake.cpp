@@ -45,7 +45,9 @@ nlohmann::json diag_json(const diag::ExrSummary& s) {
                      {"worst_total", n.worst_total},
                      {"iterations", n.iterations.empty() ? 0 : n.iterations.back()},
                      {"params", n.params},
-                     {"counts", n.counts}});
+                     {"counts", n.counts},
+                     {"model", n.model},
+                     {"status", n.status}});
   }
   return {{"version", s.header.version}, {"model", s.header.model}, {"mode", s.header.mode},
           {"seed", s.header.seed},       {"input", s.header.input},  {"width", s.width},

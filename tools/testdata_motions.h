@@ -60,10 +60,12 @@ inline constexpr double pi = std::numbers::pi;
 // Appendix A in 3D: the one motion most files share.
 inline const Spring appendix_a{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 1.0, 0.0};
 
-// spring_linear / spring_step: a key every 0.1 s over 3 s.
-inline const Keys linear_keys{0.0, 3.0, 31};
-// spring_cubic: 7 keys over 3 s, tangents = appendix_a.velocity().
-inline const Keys cubic_keys{0.0, 3.0, 7};
+// spring_linear / spring_step: a key every 0.3 s over 3 s. Sparse enough that the straight lines through
+// the keys miss the spring by 1.1 % of its amplitude, so a bake that follows it tests the physics.
+inline const Keys linear_keys{0.0, 3.0, 11};
+// spring_cubic: 3 keys over 3 s, tangents = appendix_a.velocity(): the Hermite curve through them misses
+// the spring by 1.3 % of its amplitude (with 7 keys it was within 0.02 %, leaving the physics untested).
+inline const Keys cubic_keys{0.0, 3.0, 3};
 
 // spring_keys5: what an animator sets - 5 keys over 1.5 periods of w = 2 rad/s.
 inline const Spring keys5_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.0};
@@ -127,6 +129,20 @@ inline std::array<double, 2> passthrough_weights(double t) {
   const double c = std::cos(passthrough_weight_omega * t);
   return {0.5 + 0.5 * c, 0.5 - 0.5 * c};
 }
+
+// spring_damped15: a decaying bounce as an animator keys it, zeta = 0.15, 6 LINEAR keys over 5 s.
+inline const Spring damped15_spring{{1.0, 0.0, 0.0}, {0.0, 1.5, 0.0}, 2.0, 0.15};
+inline const Keys damped15_keys{0.0, 5.0, 6};
+
+// holds: what the animator means, not physics.
+//   Hold:  y = hold_y[i] at t = i (LINEAR): 0 -> 1, held over keys 1..3, back to 0
+//   Step:  appendix_a at step_keys (STEP)
+//   Still: every key at still_position (LINEAR), a constant track
+inline constexpr std::array<double, 5> hold_y{0.0, 1.0, 1.0, 1.0, 0.0};
+inline constexpr int hold_first = 1, hold_last = 3;  // the held keys
+inline const Keys step_keys{0.0, 3.0, 7};
+inline const Vec3 still_position{0.5, 1.0, -0.25};
+inline const Keys still_keys{0.0, 2.0, 5};
 
 // demo: the README demo - three masses, few keys each, different w.
 struct DemoMass {

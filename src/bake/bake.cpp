@@ -154,6 +154,16 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     n.path = first.path;
     n.interpolation = gltf::to_string(first.interpolation);
     for (const std::string& w : f.warnings) diagnostics.warn(w);
+    if (f.kept) {  // the writer keeps the input's channel, accessors and all
+      for (const UnitOutput& o : f.outputs) {
+        n.keys += tracks[static_cast<size_t>(o.track)].key_count();
+        n.samples += tracks[static_cast<size_t>(o.track)].key_count();
+      }
+      n.status = NodeStatus::kept;
+      n.fit = std::move(f);
+      result.nodes.push_back(std::move(n));
+      continue;
+    }
     // Every output is sampled before any is kept: a unit falls back as a whole.
     std::vector<Sampled> sampled;
     for (const UnitOutput& o : f.outputs) {
@@ -193,6 +203,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       diagnostics.warn(asset.path + ": " + first.where() + ": " + node_label(asset, first.node) + ": " + f.message);
     } else if (n.max_key_miss > f.settings.key_tolerance) {
       n.status = NodeStatus::missed_keys;
+    } else if (f.fitted() && f.report.capped) {
+      n.status = NodeStatus::capped;
     }
     n.fit = std::move(f);
     result.nodes.push_back(std::move(n));
@@ -219,13 +231,13 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     for (size_t i = 0; i < result.nodes.size(); ++i) {
       const NodeResult& n = result.nodes[i];
       if (!is_physics(n.fit.method) || n.fit.report.waterfall.rows() == 0) continue;
-      nd.push_back({label(n), n.node, &n.fit.report});
+      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status)});
       owner.push_back(i);
       if (mode.empty()) {
         mode = fit::to_string(n.fit.settings.fit.keys);
         seed = n.fit.settings.fit.seed;
       }
-      const std::string model = to_string(n.fit.method);
+      const std::string model = n.fit.model();
       if (("," + models + ",").find("," + model + ",") == std::string::npos) models += (models.empty() ? "" : ",") + model;
     }
     if (!nd.empty()) {
@@ -336,7 +348,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   if (summary.exit == Exit::ok && options.strict)
     for (const FileResult& f : summary.files)
       for (const NodeResult& n : f.nodes)
-        if (n.status != NodeStatus::ok) summary.exit = Exit::strict;
+        if (strict_failure(n.status)) summary.exit = Exit::strict;
   return summary;
 }
 

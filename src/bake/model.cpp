@@ -1,5 +1,6 @@
 #include "bake/model.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "bake/problem.h"
@@ -12,10 +13,19 @@ namespace pinnbake::bake {
 const char* to_string(NodeStatus s) {
   switch (s) {
     case NodeStatus::ok: return "ok";
+    case NodeStatus::capped: return "capped";
+    case NodeStatus::kept: return "kept";
     case NodeStatus::missed_keys: return "missed-keys";
     case NodeStatus::fell_back: return "fell-back";
   }
   return "?";
+}
+
+bool strict_failure(NodeStatus s) { return s == NodeStatus::missed_keys || s == NodeStatus::fell_back; }
+
+std::string UnitFit::model() const {
+  if (is_physics(method) && !fell_back && !kept && report.status == fit::FitStatus::dense_keys) return "interpolant";
+  return to_string(method);
 }
 
 namespace {
@@ -84,23 +94,187 @@ FitUnit track_unit(const gltf::Track& track, int track_index, NodeSettings setti
 
 namespace {
 
-UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, UnitFit out) {
+// Seconds by which a hold reaches past its key times: a sample time stored as float32 may round just
+// outside the hold, and must still play the held value.
+double f32(double v) { return static_cast<double>(static_cast<float>(v)); }
+
+// Holds and moving stretches of one track stitched into one curve: a hold plays its value, a stretch its
+// own spring fit. Times before the first or after the last piece take the nearest piece's end.
+class StitchedCurve final : public TrackModel {
+ public:
+  struct Piece {
+    double start = 0, end = 0;
+    std::shared_ptr<const TrackModel> model;  // null: a hold at `value`
+    std::vector<double> value;
+  };
+  StitchedCurve(int components, std::vector<Piece> pieces) : components_(components), pieces_(std::move(pieces)) {}
+  int components() const override { return components_; }
+  void evaluate(const std::vector<double>& times, std::vector<double>* values, std::vector<double>* rates) const override {
+    const size_t c = static_cast<size_t>(components_);
+    values->assign(times.size() * c, 0.0);
+    if (rates) rates->assign(times.size() * c, 0.0);
+    std::vector<std::vector<double>> at(pieces_.size());  // per stretch: the times it evaluates
+    std::vector<std::vector<size_t>> index(pieces_.size());
+    for (size_t i = 0; i < times.size(); ++i) {
+      const size_t p = piece(times[i]);
+      if (!pieces_[p].model) {
+        std::copy(pieces_[p].value.begin(), pieces_[p].value.end(), values->begin() + static_cast<long>(i * c));
+        continue;
+      }
+      at[p].push_back(std::clamp(times[i], pieces_[p].start, pieces_[p].end));
+      index[p].push_back(i);
+    }
+    std::vector<double> v, r;
+    for (size_t p = 0; p < pieces_.size(); ++p) {
+      if (at[p].empty()) continue;
+      pieces_[p].model->evaluate(at[p], &v, rates ? &r : nullptr);
+      for (size_t k = 0; k < index[p].size(); ++k)
+        for (size_t j = 0; j < c; ++j) {
+          (*values)[index[p][k] * c + j] = v[k * c + j];
+          if (rates) (*rates)[index[p][k] * c + j] = r[k * c + j];
+        }
+    }
+  }
+
+ private:
+  // Holds win at their edges (and over the float32 rounding of them); otherwise the stretch containing t.
+  size_t piece(double t) const {
+    for (size_t p = 0; p < pieces_.size(); ++p)
+      if (!pieces_[p].model && t >= std::min(pieces_[p].start, f32(pieces_[p].start)) &&
+          t <= std::max(pieces_[p].end, f32(pieces_[p].end)))
+        return p;
+    for (size_t p = 0; p < pieces_.size(); ++p)
+      if (t <= pieces_[p].end) return p;
+    return pieces_.size() - 1;
+  }
+
+  int components_;
+  std::vector<Piece> pieces_;
+};
+
+// The report of a stitched fit: the longest stretch's parameters, losses and waterfall; misses, iterations
+// and time over every stretch; capped or dense when any stretch was.
+void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
+  if (longest) {
+    into->status = r.status;
+    into->message = r.message;
+    into->model = r.model;
+    into->parameters = r.parameters;
+    into->final_loss = r.final_loss;
+    into->rms_residual = r.rms_residual;
+    into->waterfall = r.waterfall;
+  }
+  if (r.status == fit::FitStatus::dense_keys) into->status = r.status;
+  into->max_key_miss = std::max(into->max_key_miss, r.max_key_miss);
+  into->rms_key_miss = std::max(into->rms_key_miss, r.rms_key_miss);
+  into->max_velocity_miss = std::max(into->max_velocity_miss, r.max_velocity_miss);
+  into->adam_iterations += r.adam_iterations;
+  into->lbfgs_iterations += r.lbfgs_iterations;
+  into->evaluations += r.evaluations;
+  into->seconds += r.seconds;
+  into->capped = into->capped || r.capped;
+  into->converged = into->converged && r.converged;
+}
+
+UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
   Diagnostics d;
   const fit::Problem problem = make_problem(asset, track, out.settings, d);
   out.warnings = std::move(d.warnings);
-  fit::Fit f = fit::fit_spring(problem, out.settings.fit);
-  out.report = std::move(f.report);
-  if (out.report.status == fit::FitStatus::diverged || !f.curve) {
-    out.fell_back = true;
-    out.message = "fit failed (" + out.report.message + "): original curve kept";
-    return out;
+  // The moving stretches: from the start (or a hold's last key) to the next hold's first key (or the end).
+  const int K = track.key_count();
+  std::vector<std::pair<int, int>> stretches;
+  int from = 0;
+  for (const Hold& h : holds) {
+    if (h.first > from) stretches.emplace_back(from, h.first);
+    from = h.last;
+  }
+  if (from < K - 1) stretches.emplace_back(from, K - 1);
+  size_t longest = 0;
+  for (size_t i = 1; i < stretches.size(); ++i)
+    if (problem.keys[static_cast<size_t>(stretches[i].second)].time - problem.keys[static_cast<size_t>(stretches[i].first)].time >
+        problem.keys[static_cast<size_t>(stretches[longest].second)].time - problem.keys[static_cast<size_t>(stretches[longest].first)].time)
+      longest = i;
+
+  std::vector<StitchedCurve::Piece> pieces;
+  auto is_hold_edge = [&](int k) {
+    return std::any_of(holds.begin(), holds.end(), [&](const Hold& h) { return k == h.first || k == h.last; });
+  };
+  out.report.converged = true;
+  for (size_t i = 0; i < stretches.size(); ++i) {
+    const auto [a, b] = stretches[i];
+    fit::Problem sub;
+    sub.start = a == 0 ? problem.start : problem.keys[static_cast<size_t>(a)].time;
+    sub.end = b == K - 1 ? problem.end : problem.keys[static_cast<size_t>(b)].time;
+    for (int k = a; k <= b; ++k) {
+      fit::Key key = problem.keys[static_cast<size_t>(k)];
+      if (is_hold_edge(k)) key.velocity = Eigen::Vector3d::Zero();  // arrive and leave at rest
+      sub.keys.push_back(key);
+    }
+    fit::Fit f = fit::fit_spring(sub, out.settings.fit);
+    if (f.report.status == fit::FitStatus::diverged || !f.curve) {
+      out.report = std::move(f.report);
+      out.fell_back = true;
+      out.message = "fit failed (" + out.report.message + "): original curve kept";
+      return out;
+    }
+    merge_report(&out.report, f.report, i == longest);
+    pieces.push_back({sub.start, sub.end, std::make_shared<SpringCurve>(std::move(f.curve)), {}});
   }
   if (out.report.status == fit::FitStatus::dense_keys) out.message = out.report.message;
-  out.outputs[0].model = std::make_shared<SpringCurve>(std::move(f.curve));
+  if (stretches.empty()) {  // every key in one hold (CUBICSPLINE tangents aside): nothing moves
+    out.method = Method::resample;
+    out.message = "every key is in one hold: written as held";
+  } else if (stretches.size() > 1 && out.message.empty())
+    out.message = std::to_string(stretches.size()) + " stretches between holds fitted separately; the longest's parameters are reported";
+  if (holds.empty()) {
+    out.outputs[0].model = std::move(pieces.front().model);
+    return out;
+  }
+  for (const Hold& h : holds) {
+    const size_t c = static_cast<size_t>(track.components);
+    std::vector<double> v(track.values.begin() + static_cast<long>(static_cast<size_t>(h.first) * c),
+                          track.values.begin() + static_cast<long>(static_cast<size_t>(h.first + 1) * c));
+    pieces.push_back({track.times[static_cast<size_t>(h.first)], track.times[static_cast<size_t>(h.last)], nullptr, v});
+  }
+  std::sort(pieces.begin(), pieces.end(), [](const auto& x, const auto& y) { return x.start < y.start; });
+  out.outputs[0].model = std::make_shared<StitchedCurve>(track.components, std::move(pieces));
   return out;
 }
 
 }  // namespace
+
+std::vector<Hold> find_holds(const gltf::Track& track, double tolerance) {
+  const size_t c = static_cast<size_t>(track.components);
+  auto distance = [&](int a, int b) {
+    double s = 0;
+    for (size_t j = 0; j < c; ++j) {
+      const double d = track.values[static_cast<size_t>(a) * c + j] - track.values[static_cast<size_t>(b) * c + j];
+      s += d * d;
+    }
+    return std::sqrt(s);
+  };
+  std::vector<Hold> out;
+  const int K = track.key_count();
+  for (int first = 0; first + 1 < K;) {
+    int last = first;
+    while (last + 1 < K && distance(first, last + 1) <= tolerance) ++last;
+    if (last > first) out.push_back({first, last});
+    first = last + 1;  // the interval after a hold always moves (or its next key would be in the hold)
+  }
+  return out;
+}
+
+bool is_constant(const gltf::Track& track, double tolerance) {
+  const std::vector<Hold> h = find_holds(track, tolerance);
+  if (h.size() != 1 || h[0].first != 0 || h[0].last != track.key_count() - 1) return false;
+  if (track.interpolation != gltf::Interpolation::cubic) return true;
+  // A Hermite segment moves at most about |tangent| * its length away from its equal end values.
+  double longest = 0, steepest = 0;
+  for (size_t k = 0; k + 1 < track.times.size(); ++k) longest = std::max(longest, track.times[k + 1] - track.times[k]);
+  for (const std::vector<double>* t : {&track.in_tangents, &track.out_tangents})
+    for (double m : *t) steepest = std::max(steepest, std::abs(m));
+  return steepest * longest <= tolerance;
+}
 
 UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, const FitUnit& unit) {
   UnitFit out;
@@ -108,6 +282,23 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   out.settings = unit.settings;
   for (int t : unit.tracks) out.outputs.push_back({t, nullptr});
   const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
+  const std::vector<Hold> holds = find_holds(track, unit.settings.key_tolerance);
+  out.holds = static_cast<int>(holds.size());
+  const auto all = [&](auto pred) {
+    return std::all_of(unit.tracks.begin(), unit.tracks.end(), [&](int t) { return pred(tracks[static_cast<size_t>(t)]); });
+  };
+  if (all([&](const gltf::Track& t) { return t.interpolation == gltf::Interpolation::step; }) &&
+      unit.settings.step == StepMode::keep) {
+    out.kept = true;
+    out.message = "STEP track kept as it is (--step bake bakes it)";
+  } else if (all([&](const gltf::Track& t) { return is_constant(t, unit.settings.key_tolerance); })) {
+    out.kept = true;
+    out.message = "constant track kept as it is";
+  }
+  if (out.kept) {
+    out.method = Method::resample;
+    return out;
+  }
   // The spring models a translation; other paths are resampled whatever the method says.
   const bool spring = unit.method == Method::spring && track.path == gltf::Path::translation;
   if (unit.method == Method::spring && !spring)
@@ -115,7 +306,9 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
                            gltf::to_string(track.path) + " is resampled");
   if (spring) {
     out.method = Method::spring;
-    return fit_spring_unit(asset, track, std::move(out));
+    // A STEP track baked as a spring is not held between its keys: its holds are steps, not rests.
+    return fit_spring_unit(asset, track, track.interpolation == gltf::Interpolation::step ? std::vector<Hold>{} : holds,
+                           std::move(out));
   }
   out.method = Method::resample;
   for (UnitOutput& o : out.outputs) o.model = original_curve(tracks[static_cast<size_t>(o.track)]);

@@ -29,8 +29,13 @@ class TrackModel {
 // The original glTF curve (spec evaluation, bake/resample).
 std::shared_ptr<const TrackModel> original_curve(const gltf::Track& track);
 
-enum class NodeStatus { ok, missed_keys, fell_back };
-const char* to_string(NodeStatus);  // "ok", "missed-keys", "fell-back"
+// ok: written as fitted; capped: written, but training stopped at its iteration cap or time budget;
+// kept: the input channel passes through bit-identical (STEP kept, a constant track); missed-keys: a
+// written key is further than key-tolerance from its input key; fell-back: the fit failed, the original
+// curve is written. --strict fails on missed-keys and fell-back only.
+enum class NodeStatus { ok, capped, kept, missed_keys, fell_back };
+const char* to_string(NodeStatus);  // "ok", "capped", "kept", "missed-keys", "fell-back"
+bool strict_failure(NodeStatus);
 
 // What one fit covers: the spring and the resampler take one node's track; the rope takes a chain of nodes.
 // Selection (bake/select.h) groups the selected tracks into units.
@@ -40,6 +45,19 @@ struct FitUnit {
   std::vector<int> nodes;            // the nodes it drives, top first
   NodeSettings settings;             // the (top) node's settings
 };
+
+// A hold: keys first..last (last > first) all within the key tolerance of key `first`, which every
+// animation tool plays as the curve standing still. The written curve equals key `first`'s value over
+// [times[first], times[last]]; the spring fits the moving stretches between holds, each on its own, arriving
+// at and leaving each hold with zero velocity.
+struct Hold {
+  int first = 0, last = 0;
+};
+// The maximal holds of a track, in time order (distance: Euclidean over the components).
+std::vector<Hold> find_holds(const gltf::Track& track, double tolerance);
+// True when the track never moves: one hold over every key (and, CUBICSPLINE, tangents that cannot move
+// the curve by more than the tolerance).
+bool is_constant(const gltf::Track& track, double tolerance);
 
 // One curve a fit produces: it replaces the curve of a track of the asset.
 struct UnitOutput {
@@ -53,18 +71,25 @@ struct UnitFit {
   NodeSettings settings;             // as used (e.g. an anchor node resolved to a point)
   std::vector<UnitOutput> outputs;
   bool fell_back = false;
-  std::string message;               // why it fell back, or a fit note
+  bool kept = false;                 // the input channel is written unchanged (no outputs have a model)
+  std::string message;               // why it fell back or was kept, or a fit note
+  int holds = 0;                     // holds in the unit's (first) track
   fit::FitReport report;             // physics fits: learned parameters, misses, iterations, waterfall
   std::vector<std::string> warnings;
 
   // A physics model that produced a curve: the report's physics fields apply.
-  bool fitted() const { return is_physics(method) && !fell_back; }
+  bool fitted() const { return is_physics(method) && !fell_back && !kept; }
+  // The model as reported: to_string(method), or "interpolant" where keys too dense for the network
+  // made the physics fit use the key interpolant as is.
+  std::string model() const;
 };
 
 // The unit of every selected track when each track is its own unit (spring, resample).
 FitUnit track_unit(const gltf::Track& track, int track_index, NodeSettings settings);
 
-// Never throws for a failing fit (that is a fall-back); throws Error for bad settings or input.
+// A unit is kept (the input channel passes through) when its track is STEP and the settings say
+// --step keep, or when it is constant. Never throws for a failing fit (that is a fall-back); throws Error
+// for bad settings or input.
 UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, const FitUnit& unit);
 
 }  // namespace pinnbake::bake

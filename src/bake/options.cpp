@@ -21,6 +21,7 @@ const char* to_string(VelocityKeys v) {
   }
   return "?";
 }
+const char* to_string(StepMode m) { return m == StepMode::keep ? "keep" : "bake"; }
 
 namespace {
 
@@ -113,6 +114,9 @@ std::vector<SettingSpec> make_specs() {
         n.velocity_keys = choice<VelocityKeys>(v, {{"auto", VelocityKeys::auto_}, {"on", VelocityKeys::on}, {"off", VelocityKeys::off}});
       },
       [](const NodeSettings& n) { return std::string(to_string(n.velocity_keys)); });
+  add("step", "keep|bake", "", "STEP tracks: keep them bit-identical, or bake them with the method (resample stays STEP)",
+      [](NodeSettings& n, const json& v) { n.step = choice<StepMode>(v, {{"keep", StepMode::keep}, {"bake", StepMode::bake}}); },
+      [](const NodeSettings& n) { return std::string(to_string(n.step)); });
   add("collocation", "N", "[1, " + std::to_string(fit::kMaxCollocation) + "]",
       "physics points over the clip (raised to " + std::to_string(fit::kCollocationPerInterval) + " per key interval)",
       [](NodeSettings& n, const json& v) { n.fit.collocation = integer(v, 1, fit::kMaxCollocation); },

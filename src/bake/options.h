@@ -25,9 +25,11 @@ enum class Method { spring, resample };
 inline bool is_physics(Method m) { return m != Method::resample; }
 enum class OutputMode { linear, cubic };
 enum class VelocityKeys { auto_, on, off };
+enum class StepMode { keep, bake };  // keep: a STEP track passes through bit-identical
 const char* to_string(Method);
 const char* to_string(OutputMode);
 const char* to_string(VelocityKeys);
+const char* to_string(StepMode);
 
 struct NodeSettings {
   Method method = Method::spring;
@@ -36,6 +38,7 @@ struct NodeSettings {
   double tolerance = 1e-4;         // scene units: max distance of CUBICSPLINE output from the network
   double key_tolerance = 1e-4;     // scene units: a written key further off is "missed-keys"
   VelocityKeys velocity_keys = VelocityKeys::auto_;
+  StepMode step = StepMode::keep;
   std::string anchor_node;         // non-empty: anchor at this node's rest position (fit.anchor_mode = point)
   fit::FitSettings fit;
 };

@@ -21,12 +21,13 @@ json node_json(const NodeResult& n) {
       {"animation", n.animation},
       {"channel", n.channel},
       {"path", gltf::to_string(n.path)},
-      {"model", to_string(n.fit.method)},
+      {"model", n.fit.model()},
       {"mode", is_physics(n.fit.method) ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
       {"status", to_string(n.status)},
       {"message", n.fit.message},
       {"keys", n.keys},
       {"samples", n.samples},
+      {"holds", n.fit.holds},
       {"interpolation", n.interpolation},
       {"max_key_miss", num(n.max_key_miss)},
       {"rms_key_miss", num(n.rms_key_miss)},
@@ -58,16 +59,22 @@ json node_json(const NodeResult& n) {
 }
 
 struct Counts {
-  int nodes = 0, ok = 0, missed = 0, fell_back = 0;
+  int nodes = 0, ok = 0, capped = 0, kept = 0, missed = 0, fell_back = 0;
   void add(const FileResult& f) {
     for (const NodeResult& n : f.nodes) {
       ++nodes;
-      if (n.status == NodeStatus::ok) ++ok;
-      if (n.status == NodeStatus::missed_keys) ++missed;
-      if (n.status == NodeStatus::fell_back) ++fell_back;
+      switch (n.status) {
+        case NodeStatus::ok: ++ok; break;
+        case NodeStatus::capped: ++capped; break;
+        case NodeStatus::kept: ++kept; break;
+        case NodeStatus::missed_keys: ++missed; break;
+        case NodeStatus::fell_back: ++fell_back; break;
+      }
     }
   }
-  json to_json() const { return {{"nodes", nodes}, {"ok", ok}, {"missed_keys", missed}, {"fell_back", fell_back}}; }
+  json to_json() const {
+    return {{"nodes", nodes}, {"ok", ok}, {"capped", capped}, {"kept", kept}, {"missed_keys", missed}, {"fell_back", fell_back}};
+  }
 };
 
 std::string fmt(const char* f, double v) {
@@ -77,6 +84,24 @@ std::string fmt(const char* f, double v) {
 }
 
 }  // namespace
+
+std::string table_name(const NodeResult& n) {
+  if (n.name.empty()) return "#" + std::to_string(n.node);
+  std::string out;
+  for (unsigned char ch : n.name) {
+    if (ch == '\n') out += "\\n";
+    else if (ch == '\t') out += "\\t";
+    else if (ch == '\r') out += "\\r";
+    else if (ch == '\\') out += "\\\\";
+    else if (ch < 0x20 || ch == 0x7f) {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", static_cast<unsigned>(ch));
+      out += hex;
+    }
+    else out += static_cast<char>(ch);
+  }
+  return out;
+}
 
 json file_json(const FileResult& f) {
   Counts c;
@@ -131,7 +156,7 @@ void write_report(const std::string& path, const std::vector<FileResult>& files)
 std::string summary_table(const FileResult& f) {
   std::string out = f.input + " -> " + f.output + "\n";
   char line[512];
-  std::snprintf(line, sizeof line, "  %-24s %-11s %-8s %5s %7s %10s %10s %6s %7s  %-11s %s\n", "node", "path", "model",
+  std::snprintf(line, sizeof line, "  %-24s %-11s %-11s %5s %7s %10s %10s %6s %7s  %-11s %s\n", "node", "path", "model",
                 "keys", "samples", "key miss", "residual", "iters", "ms", "status", "learned");
   out += line;
   Counts c;
@@ -143,15 +168,18 @@ std::string summary_table(const FileResult& f) {
     if (fitted)
       for (const fit::Parameter& p : r.parameters)
         if (p.learned && p.value.size() == 1) learned += (learned.empty() ? "" : " ") + p.symbol + "=" + fmt("%.5g", p.value[0]);
-    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-8s %5d %7d %10s %10s %6d %7.1f  %-11s %s\n", n.name.c_str(),
-                  gltf::to_string(n.path), to_string(n.fit.method), n.keys, n.samples,
+    std::string status = to_string(n.status);
+    if (n.fit.model() == "interpolant") status += " (dense keys)";
+    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-11s %5d %7d %10s %10s %6d %7.1f  %-11s %s\n",
+                  table_name(n).c_str(), gltf::to_string(n.path), n.fit.model().c_str(), n.keys, n.samples,
                   fmt("%.3g", n.max_key_miss).c_str(), fitted ? fmt("%.3g", r.rms_residual).c_str() : "-",
-                  r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds, to_string(n.status),
+                  r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds, status.c_str(),
                   learned.empty() ? "-" : learned.c_str());
     out += line;
   }
-  std::snprintf(line, sizeof line, "  %d tracks: %d ok, %d missed keys, %d fell back; %lld bytes written in %.2f s\n",
-                c.nodes, c.ok, c.missed, c.fell_back, f.output_bytes, f.seconds);
+  std::snprintf(line, sizeof line,
+                "  %d tracks: %d ok, %d capped, %d kept, %d missed keys, %d fell back; %lld bytes written in %.2f s\n",
+                c.nodes, c.ok, c.capped, c.kept, c.missed, c.fell_back, f.output_bytes, f.seconds);
   out += line;
   return out;
 }

@@ -11,12 +11,16 @@
 
 namespace pinnbake::bake {
 
-constexpr int kReportSchema = 2;
+// 3: statuses capped and kept, model interpolant, totals count every status, holds per node.
+constexpr int kReportSchema = 3;
 
 nlohmann::json file_json(const FileResult& file);
-// {"pinnbake": version, "schema": 1, "files": [...], "totals": {...}}
+// {"pinnbake": version, "schema": kReportSchema, "files": [...], "totals": {...}}
 nlohmann::json report_json(const std::vector<FileResult>& files);
 void write_report(const std::string& path, const std::vector<FileResult>& files);
+
+// A node's name for the table: "#<index>" when unnamed, control characters (and backslashes) escaped C-style.
+std::string table_name(const NodeResult& n);
 
 // A fixed-width table, one row per baked track, and a totals line.
 std::string summary_table(const FileResult& file);

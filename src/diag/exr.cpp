@@ -19,6 +19,8 @@
 //                 pinnbake.L.times      floatvector  column times, seconds
 //                 pinnbake.L.params     string "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
 //                 pinnbake.L.counts     string "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
+//                 pinnbake.L.model      string the model as the report names it ("spring", ...)
+//                 pinnbake.L.status     string the node's status as the report names it ("ok", "capped", ...)
 //   A bake without any waterfall gets a 1x1 file with the one channel "empty" and an empty table.
 //   Layer names are capped at kMaxLayerChars so every attribute name stays far below the 255-character
 //   limit of Imf::Name (which truncates silently).
@@ -244,6 +246,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       hdr.insert(attr_name(l.name, "times"), Imf::FloatVectorAttribute(times));
       hdr.insert(attr_name(l.name, "params"), Imf::StringAttribute(params_string(r)));
       hdr.insert(attr_name(l.name, "counts"), Imf::StringAttribute(counts_string(r)));
+      hdr.insert(attr_name(l.name, "model"), Imf::StringAttribute(l.node->model));
+      hdr.insert(attr_name(l.name, "status"), Imf::StringAttribute(l.node->status));
       const std::vector<std::string>& terms = r.waterfall.terms;
       for (std::size_t t = 0; t < 2 * terms.size(); ++t) {
         const std::string ch = (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()];
@@ -393,6 +397,8 @@ ExrSummary read_loss_exr(const std::string& path) {
       for (float t : float_vector(h, path, attr_name(n.layer, "times"))) n.times.push_back(t);
       n.params = string_attr(h, attr_name(n.layer, "params"));
       n.counts = string_attr(h, attr_name(n.layer, "counts"));
+      n.model = string_attr(h, attr_name(n.layer, "model"));
+      n.status = string_attr(h, attr_name(n.layer, "status"));
       n.rows = static_cast<int>(n.iterations.size());
       n.columns = width;
       if (n.rows < 1 || n.rows > height)

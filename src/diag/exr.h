@@ -8,7 +8,7 @@
 //   <node>_history.<term>  row r = the mean loss term at the row's iteration, repeated along x
 // The data window is columns x rows of the largest waterfall; a node with fewer rows repeats its last
 // row. Header attributes (all prefixed "pinnbake"): version, model, mode, seed, node table, and per layer
-// the row iterations, learned parameters and iteration counts.
+// the row iterations, learned parameters, iteration counts, model and status.
 #pragma once
 
 #include <string>
@@ -22,6 +22,8 @@ struct NodeDiagnostics {
   std::string name;  // glTF node name (may be empty or clash: sanitised for the layer name)
   int node = -1;
   const fit::FitReport* report = nullptr;
+  std::string model;   // as the report names it: "spring", ...
+  std::string status;  // as the report names it: "ok", "capped", ...
 };
 
 struct ExrHeader {
@@ -51,6 +53,7 @@ struct NodeSummary {
   std::vector<double> times;  // column times, seconds (float32 precision)
   std::string params;         // the model's parameters "symbol=value ..." as written (spring: "omega=.. k=.. ...")
   std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
+  std::string model, status;  // as the report names them
 };
 struct ExrSummary {
   ExrHeader header;

@@ -66,6 +66,8 @@ struct FitReport {
 
   int adam_iterations = 0;
   int lbfgs_iterations = 0;
+  bool capped = false;     // training stopped at an iteration cap or the wall-clock budget (curve still used)
+  bool converged = false;  // training stopped because the curve stopped moving
   int evaluations = 0;
   double seconds = 0;
 

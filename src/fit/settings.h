@@ -37,7 +37,7 @@ struct FitSettings {
   std::optional<double> stiffness;   // N/m; unset: estimated from the keys (classical least squares)
   bool learn_stiffness = true;       // train omega (initialised from `stiffness` or the estimate)
   double damping = 0;                // N s/m
-  bool learn_damping = false;
+  bool learn_damping = true;         // started from the keys' classical estimate (decay fitted with omega)
   std::array<double, 3> gravity{0, 0, 0};  // m/s^2 in the parent space
   AnchorMode anchor_mode = AnchorMode::parent_origin;
   std::array<double, 3> anchor{0, 0, 0};   // point / initial learned anchor

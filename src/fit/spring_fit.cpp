@@ -250,6 +250,8 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   rep.adam_iterations = t.adam_iterations;
   rep.lbfgs_iterations = t.lbfgs_iterations;
   rep.evaluations = t.evaluations;
+  rep.capped = t.capped;
+  rep.converged = t.converged;
   rep.waterfall = std::move(t.waterfall);
   result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup.ansatz, true), scaling);
   finish_keys(*result.curve);

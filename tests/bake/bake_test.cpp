@@ -65,6 +65,23 @@ TEST(Bake, FallBackKeepsTheOriginalCurveBitForBit) {
   EXPECT_TRUE(fs::exists(dir / "out.report.json"));
 }
 
+// Regression: fits stopped at the L-BFGS cap reported "ok".
+TEST(Bake, AFitStoppedAtItsIterationCapIsCappedWrittenAndPassesStrict) {
+  test::TempDir dir;
+  BakeOptions o = quick(test::testdata("spring_keys5.gltf").string(), (dir / "out.glb").string());
+  o.cli_settings = {{"lbfgs-iterations", 3}, {"convergence", 0}};
+  o.strict = true;
+  const RunSummary s = bake_all(o);
+  EXPECT_EQ(s.exit, Exit::ok);
+  ASSERT_EQ(s.files.size(), 1u);
+  ASSERT_EQ(s.files[0].nodes.size(), 1u);
+  const NodeResult& n = s.files[0].nodes[0];
+  EXPECT_EQ(n.status, NodeStatus::capped);
+  EXPECT_EQ(n.fit.report.lbfgs_iterations, 3);
+  EXPECT_TRUE(n.fit.report.capped);
+  EXPECT_GT(n.samples, n.keys);  // written as baked, not kept
+}
+
 TEST(Bake, RefusesToOverwriteItsInputAndLeavesOutputsAlone) {
   test::TempDir dir;
   fs::copy(test::testdata("spring_cubic.glb"), dir / "x.glb");

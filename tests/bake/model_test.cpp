@@ -26,9 +26,10 @@ TEST(Model, OriginalCurveEvaluatesTheTrackAndItsRate) {
   m->evaluate({1.25}, &v, &r);
   const auto want = gltf::evaluate(l.tracks[0], 1.25);
   for (int j = 0; j < 3; ++j) EXPECT_EQ(v[j], want[j]);
-  // The Hermite curve's rate is close to the spring's x'(t) between knots 0.5 s apart.
-  const auto x1 = testdata::appendix_a.velocity(1.25);
-  for (int j = 0; j < 3; ++j) EXPECT_NEAR(r[j], x1[j], 2e-2) << j;
+  // At a knot the Hermite curve's rate is its tangent there: the spring's x'(t), stored as float32.
+  m->evaluate({1.5}, &v, &r);
+  const auto x1 = testdata::appendix_a.velocity(1.5);
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(r[j], x1[j], 1e-5) << j;
 }
 
 TEST(Model, SpringFitFollowsTheAnalyticMotion) {
@@ -72,6 +73,95 @@ TEST(Model, SpringOnANonTranslationTrackIsResampledWithAWarning) {
     return;
   }
   FAIL() << "no rotation track in passthrough.gltf";
+}
+
+gltf::Track track_of(std::vector<double> ys, gltf::Interpolation interpolation = gltf::Interpolation::linear) {
+  gltf::Track t;
+  t.node = 0;
+  t.interpolation = interpolation;
+  for (size_t i = 0; i < ys.size(); ++i) {
+    t.times.push_back(static_cast<double>(i));
+    t.values.insert(t.values.end(), {0.0, ys[i], 0.0});
+  }
+  if (interpolation == gltf::Interpolation::cubic) t.in_tangents = t.out_tangents = std::vector<double>(t.values.size(), 0.0);
+  return t;
+}
+
+TEST(Model, HoldsAreMaximalRunsOfKeysWithinTheTolerance) {
+  auto holds = [](std::vector<double> ys, double tol) {
+    std::vector<std::pair<int, int>> out;
+    for (const Hold& h : find_holds(track_of(std::move(ys)), tol)) out.emplace_back(h.first, h.last);
+    return out;
+  };
+  using V = std::vector<std::pair<int, int>>;
+  EXPECT_EQ(holds({0, 1, 1, 1, 0}, 1e-4), (V{{1, 3}}));
+  EXPECT_EQ(holds({0, 0, 1, 1}, 1e-4), (V{{0, 1}, {2, 3}}));
+  EXPECT_EQ(holds({0, 1, 2, 3}, 1e-4), V{});
+  EXPECT_EQ(holds({0, 1, 1 + 5e-5, 1 + 1e-4, 2}, 1e-4), (V{{1, 3}}));   // within the tolerance of the run's first key
+  EXPECT_EQ(holds({0, 1, 1 + 6e-5, 1 + 1.2e-4, 2}, 1e-4), (V{{1, 2}}));  // the third drifted out
+  EXPECT_EQ(holds({0, 1, 1, 2}, 0), (V{{1, 2}}));
+}
+
+TEST(Model, ConstantTracksNeverMove) {
+  EXPECT_TRUE(is_constant(track_of({2, 2, 2}), 1e-4));
+  EXPECT_FALSE(is_constant(track_of({2, 2, 2.1}), 1e-4));
+  EXPECT_TRUE(is_constant(track_of({2, 2}, gltf::Interpolation::cubic), 1e-4));
+  gltf::Track moving = track_of({2, 2}, gltf::Interpolation::cubic);
+  moving.out_tangents[1] = 1;  // equal values, but the Hermite curve bulges between them
+  EXPECT_FALSE(is_constant(moving, 1e-4));
+}
+
+TEST(Model, StepAndConstantTracksAreKeptUnlessStepBakeIsAsked) {
+  gltf::Asset asset;
+  asset.model.nodes.resize(1);
+  const std::vector<gltf::Track> tracks = {track_of({0, 1, 2}, gltf::Interpolation::step), track_of({3, 3, 3})};
+  NodeSettings s;
+  for (int i = 0; i < 2; ++i) {
+    const UnitFit f = fit_unit(asset, tracks, track_unit(tracks[static_cast<size_t>(i)], i, s));
+    EXPECT_TRUE(f.kept) << i;
+    EXPECT_FALSE(f.fitted()) << i;
+    EXPECT_EQ(f.outputs.at(0).model, nullptr) << i;
+  }
+  s.step = StepMode::bake;
+  s.method = Method::resample;
+  const UnitFit baked = fit_unit(asset, tracks, track_unit(tracks[0], 0, s));
+  EXPECT_FALSE(baked.kept);
+  EXPECT_NE(baked.outputs.at(0).model, nullptr);
+}
+
+// The written curve equals the held value over the hold, at its edges and just inside them; the stretches
+// around it are springs that hit their keys.
+TEST(Model, ASpringWithAHoldIsStitchedFromStretchesAndTheHold) {
+  gltf::Asset asset;
+  asset.model.nodes.resize(1);
+  const std::vector<gltf::Track> tracks = {track_of({0, 1, 1, 1, 0})};
+  const UnitFit f = fit_unit(asset, tracks, track_unit(tracks[0], 0, NodeSettings{}));
+  ASSERT_FALSE(f.fell_back) << f.message;
+  EXPECT_EQ(f.holds, 1);
+  EXPECT_TRUE(f.fitted());
+  ASSERT_NE(f.outputs.at(0).model, nullptr);
+  std::vector<double> times = {0, 1, 1 + 1e-9, 2, 3 - 1e-9, 3, 4}, values, rates;
+  f.outputs[0].model->evaluate(times, &values, &rates);
+  const std::vector<double> want_y = {0, 1, 1, 1, 1, 1, 0};
+  for (size_t i = 0; i < times.size(); ++i) {
+    EXPECT_NEAR(values[3 * i + 1], want_y[i], 1e-9) << "t = " << times[i];
+    if (times[i] >= 1 && times[i] <= 3) {
+      EXPECT_EQ(values[3 * i + 1], 1.0) << "t = " << times[i];  // exactly the held value
+      EXPECT_EQ(rates[3 * i + 1], 0.0) << "t = " << times[i];
+    }
+  }
+  // Arrives and leaves at rest: the stretches' own velocity at the hold edges is zero.
+  f.outputs[0].model->evaluate({1 - 1e-6, 3 + 1e-6}, &values, &rates);
+  EXPECT_NEAR(rates[1], 0.0, 1e-3);
+  EXPECT_NEAR(rates[4], 0.0, 1e-3);
+}
+
+TEST(Model, StrictFailsOnMissedKeysAndFallBacksOnly) {
+  EXPECT_FALSE(strict_failure(NodeStatus::ok));
+  EXPECT_FALSE(strict_failure(NodeStatus::capped));
+  EXPECT_FALSE(strict_failure(NodeStatus::kept));
+  EXPECT_TRUE(strict_failure(NodeStatus::missed_keys));
+  EXPECT_TRUE(strict_failure(NodeStatus::fell_back));
 }
 
 }  // namespace

@@ -123,7 +123,8 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   const fit::FitReport a = make_report(3, 5, 1.0, 2);
   const fit::FitReport b = make_report(5, 5, 7.0, 4);
   const fit::FitReport empty;  // no waterfall: skipped
-  write_loss_exr(path, make_header(), {{"Arm.L", 3, &a}, {"NoDiag", 4, &empty}, {"Arm L", 7, &b}});
+  write_loss_exr(path, make_header(),
+                 {{"Arm.L", 3, &a, "spring", "ok"}, {"NoDiag", 4, &empty, "spring", "ok"}, {"Arm L", 7, &b, "spring", "capped"}});
 
   // Channels: the exact set, all FLOAT.
   std::set<std::string> want = layer_channels("Arm_L");
@@ -170,6 +171,9 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
               "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
     EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.counts").value(),
               "adam=300 lbfgs=40 evals=412");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L.status").value(), "ok");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.status").value(), "capped");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.model").value(), "spring");
     for (auto it = h.begin(); it != h.end(); ++it) EXPECT_LT(std::string(it.name()).size(), 64u) << it.name();
   }
 
@@ -196,6 +200,9 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   EXPECT_EQ(nb.name, "Arm L");
   EXPECT_EQ(nb.node, 7);
   EXPECT_EQ(nb.rows, 5);
+  EXPECT_EQ(na.status, "ok");
+  EXPECT_EQ(nb.status, "capped");
+  EXPECT_EQ(nb.model, "spring");
   // final_loss: the node's own last history row (row 2 for a, not the repeated row 4).
   EXPECT_EQ(na.final_loss.get("momentum"), static_cast<float>(1.0 + 2));
   EXPECT_EQ(na.final_loss.get("energy"), static_cast<float>(1.0 + 2 + 0.5));

@@ -111,6 +111,37 @@ TEST(FitSpring, LearnsDampedMotion) {
   EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T));
 }
 
+// Issue 8: damping is learned by default; undamped motion must come out undamped (ratio c / (2 m omega)).
+TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
+  const FitSettings s;
+  ASSERT_TRUE(s.learn_damping);
+  for (const Analytic& a : {Analytic{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0},
+                            Analytic{Eigen::Vector3d(3, 5, 0), Eigen::Vector3d(5, 3, 0), 1.0, 0.0}}) {
+    const double T = 1.5 * 2 * M_PI / a.w;
+    const Fit f = fit_spring(keys_on(a, 6, T), s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+    EXPECT_LE(f.report.value("damping") / (2 * s.mass * f.report.value("omega")), 1e-3) << "w = " << a.w;
+    EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "w = " << a.w;
+  }
+}
+
+// The trainer's stop reasons reach the report: the bake calls a capped fit "capped".
+TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
+  const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
+  FitSettings s;
+  s.lbfgs_iterations = 3;
+  s.convergence = 0;
+  const Fit capped = fit_spring(keys_on(a, 5, 1.5 * M_PI), s);
+  EXPECT_TRUE(capped.report.capped);
+  EXPECT_FALSE(capped.report.converged);
+  EXPECT_EQ(capped.report.lbfgs_iterations, 3);
+  s.lbfgs_iterations = 100000;
+  s.convergence = 1e-2;
+  const Fit converged = fit_spring(keys_on(a, 5, 1.5 * M_PI), s);
+  EXPECT_FALSE(converged.report.capped);
+  EXPECT_TRUE(converged.report.converged);
+}
+
 Problem impossible_keys(unsigned seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> U(-10, 10);

@@ -21,6 +21,8 @@ constexpr double kKeyHit = 1e-6;
 constexpr double kBetweenKeys = 0.01;
 // Resampled values are the original curve rounded to float32: |v| <= 6 scene units, half an ulp < 4e-7.
 constexpr double kResample = 1e-6;
+// The bake must be at least this many times closer to the truth than the key interpolant alone.
+constexpr double kPhysicsGain = 10;
 // Points per clip where the baked curve is compared with the analytic motion.
 constexpr int kDenseSamples = 997;
 
@@ -41,20 +43,20 @@ void PrintTo(const SpringCase& c, std::ostream* os) { *os << c.file; }
 std::vector<SpringCase> spring_cases() {
   std::vector<SpringCase> c = {
       {"spring_linear.gltf", "out.glb", "", {{"Mass", td::appendix_a, td::linear_keys}}},
-      {"spring_step.gltf", "out.gltf", "", {{"Mass", td::appendix_a, td::linear_keys}}},
+      {"spring_step.gltf", "out.gltf", "--step bake", {{"Mass", td::appendix_a, td::linear_keys}}},
       {"spring_cubic.glb", "out.glb", "", {{"Mass", td::appendix_a, td::cubic_keys}}},
       {"spring_keys5.gltf", "out.gltf", "", {{"Mass", td::keys5_spring, td::keys5_keys}}},
-      // Zero damping is the default and cannot follow a decaying motion; the damped file is baked the way
-      // its README entry says it should be.
-      {"spring_damped.gltf", "out.glb", "--learn-damping on", {{"Mass", td::damped_spring, td::damped_keys}}},
+      // Damping is learned by default: a keyed decay bakes as a decay.
+      {"spring_damped.gltf", "out.glb", "", {{"Mass", td::damped_spring, td::damped_keys}}},
+      {"spring_damped15.gltf", "out.glb", "", {{"Mass", td::damped15_spring, td::damped15_keys}}},
       {"spring_sparse.gltf", "out.gltf", "", {{"Mass", td::appendix_a, td::sparse_keys}}},
       {"spring_embedded.gltf", "out.glb", "", {{"Mass", td::appendix_a, td::embedded_keys}}},
       {"multi_anim.glb", "out.gltf", "", {{"MassA", td::bounce_spring, td::bounce_keys}, {"MassB", td::sway_spring, td::sway_keys}}},
       {"demo.gltf", "out.glb", "", {}},
       {"chain.gltf", "out.gltf", "", {}},
   };
-  for (const td::DemoMass& m : td::demo_masses) c[8].motions.push_back({m.name, m.spring, m.keys});
-  for (int i = 0; i < td::chain_links; ++i) c[9].motions.push_back({"Link" + std::to_string(i), td::chain_spring(i), td::chain_keys});
+  for (const td::DemoMass& m : td::demo_masses) c[9].motions.push_back({m.name, m.spring, m.keys});
+  for (int i = 0; i < td::chain_links; ++i) c[10].motions.push_back({"Link" + std::to_string(i), td::chain_spring(i), td::chain_keys});
   return c;
 }
 
@@ -86,7 +88,15 @@ TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
     for (int i = 0; i <= kDenseSamples; ++i)
       amplitude = std::max(amplitude, distance(vec(m.spring.position(m.keys.t0 + (m.keys.t1 - m.keys.t0) * i / kDenseSamples)),
                                                {0, 0, 0}));
-    double worst_key = 0, worst_between = 0;
+    // The key interpolant alone (the input's own curve through the keys, no network): the bake must be
+    // much closer to the truth than that, or this motion does not test the physics.
+    const gltf::Track* keyed = find_track(in, m.node, gltf::Path::translation);
+    ASSERT_NE(keyed, nullptr);
+    double worst_key = 0, worst_between = 0, worst_interpolant = 0;
+    for (int i = 0; i <= kDenseSamples; ++i) {
+      const double ti = m.keys.t0 + (m.keys.t1 - m.keys.t0) * i / kDenseSamples;
+      worst_interpolant = std::max(worst_interpolant, distance(gltf::evaluate(*keyed, ti), vec(m.spring.position(ti))));
+    }
     for (int k = 0; k < m.keys.count; ++k) {
       const double tk = m.keys.time(k);
       worst_key = std::max(worst_key, distance(gltf::evaluate(*t, tk), vec(m.spring.position(tk))));
@@ -97,8 +107,10 @@ TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
     }
     EXPECT_LE(worst_key, kKeyHit * amplitude);
     EXPECT_LE(worst_between, kBetweenKeys * amplitude);
-    std::printf("  observed %-20s %-6s key miss %.2e, between keys %.4f %% of amplitude %.3g m\n", c.file.c_str(),
-                m.node.c_str(), worst_key / amplitude, 100 * worst_between / amplitude, amplitude);
+    EXPECT_LE(kPhysicsGain * worst_between, worst_interpolant);
+    std::printf("  observed %-20s %-6s key miss %.2e, between keys %.4f %% of amplitude %.3g m, key interpolant %.3f %%\n",
+                c.file.c_str(), m.node.c_str(), worst_key / amplitude, 100 * worst_between / amplitude, amplitude,
+                100 * worst_interpolant / amplitude);
   }
   expect_validator_clean(out, testdata(c.file));
 }
@@ -113,6 +125,114 @@ INSTANTIATE_TEST_SUITE_P(Testdata, SpringBake, ::testing::ValuesIn(spring_cases(
 
 bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
   return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
+}
+
+// A written curve that holds: every written sample in [from, to] and the spec evaluation at dense times
+// there equal `value` within kKeyHit of `extent`.
+void expect_held(const gltf::Track& t, double from, double to, const std::vector<double>& value, double extent) {
+  double worst = 0;
+  int samples = 0;
+  for (int k = 0; k < t.key_count(); ++k)
+    if (t.times[static_cast<size_t>(k)] >= from && t.times[static_cast<size_t>(k)] <= to) {
+      worst = std::max(worst, distance(gltf::evaluate(t, t.times[static_cast<size_t>(k)]), value));
+      ++samples;
+    }
+  EXPECT_GE(samples, 2);  // both hold edges are written samples
+  for (int i = 0; i <= kDenseSamples; ++i) worst = std::max(worst, distance(gltf::evaluate(t, from + (to - from) * i / kDenseSamples), value));
+  EXPECT_LE(worst, kKeyHit * extent) << "over [" << from << ", " << to << "]";
+}
+
+// The input's sampler of `t` and the baked file's are the same data: accessor storage and every bit.
+void expect_same_channel(const Loaded& in, const Loaded& baked, const gltf::Track& t) {
+  const gltf::Track* b = find_track(baked, t.node, t.path, t.animation);
+  ASSERT_NE(b, nullptr);
+  EXPECT_EQ(b->interpolation, t.interpolation);
+  EXPECT_TRUE(same_bits(b->times, t.times));
+  EXPECT_TRUE(same_bits(b->values, t.values));
+  const auto& sa = in.asset.model.animations[static_cast<size_t>(t.animation)].samplers[static_cast<size_t>(t.sampler)];
+  const auto& sb = baked.asset.model.animations[static_cast<size_t>(b->animation)].samplers[static_cast<size_t>(b->sampler)];
+  for (auto [ia, ib] : {std::pair{sa.input, sb.input}, std::pair{sa.output, sb.output}}) {
+    const auto& aa = in.asset.model.accessors[static_cast<size_t>(ia)];
+    const auto& ab = baked.asset.model.accessors[static_cast<size_t>(ib)];
+    EXPECT_EQ(aa.componentType, ab.componentType);
+    EXPECT_EQ(aa.type, ab.type);
+    EXPECT_EQ(aa.count, ab.count);
+  }
+}
+
+// Regression (issue 8): holds became arcs, STEP became smooth motion, constant tracks drifted.
+TEST(HoldBake, HoldsHoldStepAndConstantTracksPassThroughBitIdentical) {
+  for (const char* output : {"linear", "cubic"}) {
+    SCOPED_TRACE(output);
+    TempDir tmp;
+    const fs::path out = tmp / "holds.glb";
+    const RunResult r = bake(quote(testdata("holds.gltf").string()) + " -o " + quote(out.string()) + " --strict --output " + output);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Loaded in = load(testdata("holds.gltf")), baked = load(out);
+    const gltf::Track* hold = find_track(baked, "Hold", gltf::Path::translation);
+    ASSERT_NE(hold, nullptr);
+    EXPECT_GT(hold->key_count(), static_cast<int>(td::hold_y.size()));  // baked, not kept
+    expect_held(*hold, td::hold_first, td::hold_last, {0, td::hold_y[td::hold_first], 0}, 1.0);
+    // The motion arrives at and leaves the hold at rest: the slope over the frame beside each edge is a
+    // small fraction of the stretch's mean speed (1 m/s), where a curve through the keys alone has it all.
+    constexpr double kFrame = 1.0 / 60;
+    for (double edge : {static_cast<double>(td::hold_first), static_cast<double>(td::hold_last)}) {
+      const double side = edge == td::hold_first ? -kFrame : kFrame;
+      const double slope = distance(gltf::evaluate(*hold, edge + side), gltf::evaluate(*hold, edge)) / kFrame;
+      EXPECT_LE(slope, 0.25) << "at the hold edge t = " << edge;
+    }
+    for (const char* name : {"Step", "Still"}) {
+      SCOPED_TRACE(name);
+      expect_same_channel(in, baked, *find_track(in, name, gltf::Path::translation));
+    }
+    const nlohmann::json rep = read_json(tmp / "holds.report.json");
+    const nlohmann::json& nodes = rep["files"][0]["nodes"];
+    ASSERT_EQ(nodes.size(), 3u);
+    EXPECT_EQ(nodes[0]["name"], "Hold");
+    EXPECT_EQ(nodes[0]["holds"], 1);
+    EXPECT_EQ(nodes[0]["model"], "spring");
+    EXPECT_EQ(nodes[1]["status"], "kept");
+    EXPECT_EQ(nodes[2]["status"], "kept");
+    EXPECT_EQ(rep["totals"]["kept"], 2);
+    expect_validator_clean(out, testdata("holds.gltf"));
+  }
+}
+
+// --step bake asks for the physics: the STEP track is then fitted like any other.
+TEST(HoldBake, StepBakeBakesTheStepTrack) {
+  TempDir tmp;
+  const fs::path out = tmp / "holds.glb";
+  const RunResult r = bake(quote(testdata("holds.gltf").string()) + " -o " + quote(out.string()) + " --nodes Step --step bake");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded baked = load(out);
+  const gltf::Track* t = find_track(baked, "Step", gltf::Path::translation);
+  ASSERT_NE(t, nullptr);
+  EXPECT_EQ(t->interpolation, gltf::Interpolation::linear);
+  EXPECT_GT(t->key_count(), td::step_keys.count);
+  EXPECT_EQ(read_json(tmp / "holds.report.json")["files"][0]["nodes"][0]["status"], "ok");
+}
+
+// Regression (issue 8): BoxAnimated's box held at y = 2.52 between its two equal keys swung up to 2.92.
+TEST(HoldBake, BoxAnimatedHoldsBetweenItsEqualKeys) {
+  if (!have_assets()) GTEST_SKIP() << "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not checked";
+  const fs::path in = assets_dir() / "BoxAnimated" / "BoxAnimated.gltf";
+  if (!fs::exists(in)) GTEST_SKIP() << in << " missing";
+  for (const char* output : {"linear", "cubic"}) {
+    SCOPED_TRACE(output);
+    TempDir tmp;
+    const fs::path out = tmp / "box.glb";
+    const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --output " + output);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Loaded src = load(in);
+    const gltf::Track* orig = find_track(src, 0, gltf::Path::translation);
+    ASSERT_NE(orig, nullptr);
+    ASSERT_EQ(orig->key_count(), 4);
+    const std::vector<double> held(orig->values.begin() + 3, orig->values.begin() + 6);
+    const Loaded baked = load(out);
+    const gltf::Track* t = find_track(baked, 0, gltf::Path::translation);
+    ASSERT_NE(t, nullptr);
+    expect_held(*t, orig->times[1], orig->times[2], held, held[1]);
+  }
 }
 
 // Everything a bake must keep: object counts.
@@ -262,6 +382,52 @@ TEST(KeepOriginal, AddsTheBakedAnimationBesideTheUnchangedOriginal) {
   ASSERT_EQ(replaced.asset.model.animations.size(), 1u);
   EXPECT_GT(replaced.tracks.at(0).key_count(), in.tracks[0].key_count());
   expect_validator_clean(out2, in_path);
+}
+
+// The README's pipeline recipe: config defaults.method = resample, node extras method = spring on the marked
+// node only, a folder of assets baked in one run.
+TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
+  TempDir tmp;
+  const fs::path lib = tmp / "library";
+  fs::create_directories(lib);
+  const fs::path demo = copy_testdata("demo.gltf", lib);
+  copy_testdata("spring_keys5.gltf", lib);
+  nlohmann::json j = read_json(demo);
+  for (auto& n : j["nodes"])
+    if (n.value("name", "") == "Fast") n["extras"]["pinnbake"]["method"] = "spring";
+  spit(demo, j.dump(2));
+  spit(tmp / "bake.json", R"({ "defaults": { "method": "resample" } })");
+  const RunResult r = bake(quote((lib / "demo.gltf").string()) + " " + quote((lib / "spring_keys5.gltf").string()) +
+                           " -o " + quote((tmp / "baked").string() + "/") + " --config " + quote((tmp / "bake.json").string()) +
+                           " --strict");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  int springs = 0, resampled = 0;
+  for (const char* stem : {"demo", "spring_keys5"}) {
+    const nlohmann::json rep = read_json(tmp / "baked" / (std::string(stem) + ".report.json"));
+    for (const nlohmann::json& n : rep["files"][0]["nodes"]) {
+      const bool marked = n["name"] == "Fast";
+      EXPECT_EQ(n["model"], marked ? "spring" : "resample") << n["name"];
+      EXPECT_EQ(n["settings"]["method"], marked ? "spring" : "resample") << n["name"];
+      (marked ? springs : resampled)++;
+    }
+  }
+  EXPECT_EQ(springs, 1);
+  EXPECT_EQ(resampled, 3);  // Slow, Medium and spring_keys5's Mass
+  // The resampled nodes reproduce their input curves; the marked one was fitted (dense samples off the keys'
+  // straight lines).
+  const Loaded in = load(lib / "demo.gltf"), baked = load(tmp / "baked" / "demo.gltf");
+  for (const char* name : {"Slow", "Medium"}) {
+    const gltf::Track* a = find_track(in, name, gltf::Path::translation);
+    const gltf::Track* b = find_track(baked, name, gltf::Path::translation);
+    ASSERT_TRUE(a && b) << name;
+    for (double t : b->times) EXPECT_LE(distance(gltf::evaluate(*a, t), gltf::evaluate(*b, t)), kResample) << name;
+  }
+  const gltf::Track* a = find_track(in, "Fast", gltf::Path::translation);
+  const gltf::Track* b = find_track(baked, "Fast", gltf::Path::translation);
+  ASSERT_TRUE(a && b);
+  double off = 0;
+  for (double t : b->times) off = std::max(off, distance(gltf::evaluate(*a, t), gltf::evaluate(*b, t)));
+  EXPECT_GT(off, 1e-2);  // the spring bends between keys; the key interpolant is straight
 }
 
 }  // namespace

@@ -16,8 +16,8 @@ namespace {
 constexpr int kUsage = 1, kBadInput = 2, kIo = 3, kStrict = 4;
 
 // spring_linear.gltf's layout (testdata generator): times = accessor 2 at byte 72 of spring_linear.bin,
-// translations = accessor 3 at byte 196.
-constexpr std::size_t kTimesOffset = 72, kValuesOffset = 196;
+// translations = accessor 3 at byte 116 (after 11 float times).
+constexpr std::size_t kTimesOffset = 72, kValuesOffset = 116;
 
 void put_float(std::string& bytes, std::size_t at, float v) { std::memcpy(&bytes[at], &v, sizeof v); }
 float get_float(const std::string& bytes, std::size_t at) {

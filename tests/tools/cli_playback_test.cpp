@@ -136,5 +136,46 @@ TEST_F(ThreePlayback, UntouchedCubicRotationAndStepInputs) {
   expect_three_matches_spec(testdata("spring_step.gltf"));
 }
 
+// three.js plays node `node`'s translation at `value` within 1e-6 of `extent` over [from, to].
+void expect_three_holds(const fs::path& file, int node, double from, double to, const std::vector<double>& value,
+                        double extent) {
+  std::vector<double> times;
+  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(from + (to - from) * i / kSampleTimes);
+  const Playback p = play(file, times);
+  const std::string key = std::to_string(node);
+  ASSERT_TRUE(p.nodes.contains(key)) << "three has no object for node " << node;
+  const nlohmann::json& got = p.nodes[key]["translation"];
+  ASSERT_EQ(got.size(), times.size());
+  double worst = 0;
+  for (size_t i = 0; i < times.size(); ++i) worst = std::max(worst, distance(got[i].get<std::vector<double>>(), value));
+  EXPECT_LE(worst, 1e-6 * extent) << file << " node " << node << " over [" << from << ", " << to << "]";
+  std::printf("  observed %s node %d: three.js hold off by %.2e\n", file.filename().string().c_str(), node, worst);
+}
+
+// Regression (issue 8): holds must play as holds in a viewer, LINEAR and CUBICSPLINE output alike.
+TEST_F(ThreePlayback, HoldsPlayAsHolds) {
+  for (const char* output : {"linear", "cubic"}) {
+    SCOPED_TRACE(output);
+    const fs::path out = tmp_ / (std::string("holds_") + output + ".glb");
+    const RunResult r = bake(quote(testdata("holds.gltf").string()) + " -o " + quote(out.string()) + " --output " + output);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Loaded l = load(out);
+    expect_three_holds(out, node_index(l, "Hold"), testdata::hold_first, testdata::hold_last,
+                       {0, testdata::hold_y[testdata::hold_first], 0}, 1.0);
+    expect_three_matches_spec(out);
+  }
+  if (!have_assets()) GTEST_SKIP() << "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not played";
+  const fs::path in = assets_dir() / "BoxAnimated" / "BoxAnimated.gltf";
+  if (!fs::exists(in)) GTEST_SKIP() << in << " missing";
+  const fs::path out = tmp_ / "box.glb";
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded src = load(in);
+  const gltf::Track* orig = find_track(src, 0, gltf::Path::translation);
+  ASSERT_NE(orig, nullptr);
+  const std::vector<double> held(orig->values.begin() + 3, orig->values.begin() + 6);
+  expect_three_holds(out, 0, orig->times[1], orig->times[2], held, held[1]);
+}
+
 }  // namespace
 }  // namespace pinnbake::test::cli

@@ -4,6 +4,10 @@
 // config defaults > built-in) with errors naming key and source.
 #include <gtest/gtest.h>
 
+#include <iterator>
+#include <map>
+#include <sstream>
+
 #include "cli_util.h"
 
 namespace pinnbake::test::cli {
@@ -22,7 +26,8 @@ class DemoBake : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir;
-    result_ = new RunResult(bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out().string())));
+    // Not quiet: the summary table is checked against the report.
+    result_ = new RunResult(pinnbake("bake --jobs 2 " + quote(testdata("demo.gltf").string()) + " -o " + quote(out().string())));
   }
   static void TearDownTestSuite() {
     delete result_;
@@ -47,6 +52,7 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
   const nlohmann::json& nodes = rep["files"][0]["nodes"];
   ASSERT_EQ(nodes.size(), td::demo_masses.size());
   const Loaded in = load(testdata("demo.gltf"));
+  std::map<std::string, int> statuses;
   for (size_t i = 0; i < td::demo_masses.size(); ++i) {
     const td::DemoMass& m = td::demo_masses[i];
     const nlohmann::json& n = nodes[i];
@@ -59,7 +65,10 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     EXPECT_EQ(n["animation"], 0);
     EXPECT_EQ(n["model"], "spring");
     EXPECT_EQ(n["mode"], "exact");
-    EXPECT_EQ(n["status"], "ok");
+    // Training that stopped at the L-BFGS cap (the built-in 1000) is still written, and says so.
+    const bool at_cap = n["iterations"]["lbfgs"].get<int>() >= 1000;
+    EXPECT_EQ(n["status"], at_cap ? "capped" : "ok");
+    statuses[n["status"].get<std::string>()]++;
     EXPECT_EQ(n["keys"].get<int>(), m.keys.count);
     EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
     EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
@@ -68,7 +77,8 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     // k = m omega^2 for the reported numbers themselves.
     EXPECT_NEAR(n["stiffness"].get<double>(), n["mass"].get<double>() * std::pow(n["omega"].get<double>(), 2),
                 1e-9 * n["stiffness"].get<double>());
-    EXPECT_EQ(n["damping"].get<double>(), 0.0);  // --learn-damping off by default
+    // Damping is learned by default; undamped motion stays undamped (ratio c / (2 m omega)).
+    EXPECT_LE(n["damping"].get<double>() / (2 * n["mass"].get<double>() * n["omega"].get<double>()), 1e-3);
     EXPECT_GT(n["iterations"]["lbfgs"].get<int>(), 0);
     EXPECT_TRUE(n["seconds"].is_number());
     EXPECT_GE(n["seconds"].get<double>(), 0.0);
@@ -76,10 +86,43 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     EXPECT_EQ(n["settings"]["method"], "spring");
     EXPECT_EQ(std::stod(n["settings"]["fps"].get<std::string>()), 60.0);
   }
-  EXPECT_EQ(rep["totals"]["nodes"], 3);
-  EXPECT_EQ(rep["totals"]["ok"], 3);
-  EXPECT_EQ(rep["totals"]["fell_back"], 0);
-  EXPECT_EQ(rep["totals"]["missed_keys"], 0);
+  // The totals count each status and add up to the nodes, in the file's totals and the run's.
+  for (const nlohmann::json& totals : {rep["totals"], rep["files"][0]["totals"]}) {
+    EXPECT_EQ(totals["nodes"], 3);
+    EXPECT_EQ(totals["ok"], statuses["ok"]);
+    EXPECT_EQ(totals["capped"], statuses["capped"]);
+    EXPECT_EQ(totals["kept"], 0);
+    EXPECT_EQ(totals["fell_back"], 0);
+    EXPECT_EQ(totals["missed_keys"], 0);
+    EXPECT_EQ(totals["ok"].get<int>() + totals["capped"].get<int>() + totals["kept"].get<int>() +
+                  totals["missed_keys"].get<int>() + totals["fell_back"].get<int>(),
+              totals["nodes"].get<int>());
+  }
+}
+
+// The summary table on stderr gives each node's status as the report does, and the totals line counts them.
+TEST_F(DemoBake, TableShowsCappedWhereTheReportDoes) {
+  const nlohmann::json rep = read_json(report());
+  std::map<std::string, int> count;
+  for (const nlohmann::json& n : rep["files"][0]["nodes"]) {
+    const std::string name = n["name"], status = n["status"];
+    ++count[status];
+    bool found = false;
+    std::istringstream lines(result_->err);
+    for (std::string line; std::getline(lines, line);) {
+      std::istringstream words(line);
+      std::vector<std::string> w{std::istream_iterator<std::string>(words), {}};
+      if (w.size() < 11 || w[0] != name) continue;
+      found = true;
+      EXPECT_EQ(w[2], n["model"]) << line;
+      EXPECT_EQ(w[9], status) << line;
+    }
+    EXPECT_TRUE(found) << name << " not in\n" << result_->err;
+  }
+  char totals[128];
+  std::snprintf(totals, sizeof totals, "3 tracks: %d ok, %d capped, 0 kept, 0 missed keys, 0 fell back", count["ok"],
+                count["capped"]);
+  EXPECT_NE(result_->err.find(totals), std::string::npos) << result_->err;
 }
 
 TEST_F(DemoBake, ReportHashesAreTheFilesSha256) {
@@ -107,6 +150,8 @@ TEST_F(DemoBake, DiagJsonListsEveryBakedNodeWithAWaterfall) {
     EXPECT_EQ(n["name"], td::demo_masses[i].name);
     EXPECT_EQ(n["node"], rep[i]["node"]);
     EXPECT_EQ(n["layer"], rep[i]["layer"]);
+    EXPECT_EQ(n["status"], rep[i]["status"]);  // the EXR header tells what the report does
+    EXPECT_EQ(n["model"], rep[i]["model"]);
     EXPECT_GE(n["rows"].get<int>(), kMinExrSide);
     EXPECT_GE(n["columns"].get<int>(), kMinExrSide);
   }

@@ -1,0 +1,69 @@
+#include "bake/report.h"
+
+#include <gtest/gtest.h>
+
+namespace pinnbake::bake {
+namespace {
+
+NodeResult node(std::string name, int index, NodeStatus status) {
+  NodeResult n;
+  n.name = std::move(name);
+  n.node = index;
+  n.status = status;
+  n.fit.method = Method::spring;
+  return n;
+}
+
+TEST(Report, UnnamedNodesShowTheirIndexAndControlCharactersAreEscaped) {
+  EXPECT_EQ(table_name(node("", 7, NodeStatus::ok)), "#7");
+  EXPECT_EQ(table_name(node("Arm.L", 0, NodeStatus::ok)), "Arm.L");
+  EXPECT_EQ(table_name(node("a\nb\tc\rd\\e", 0, NodeStatus::ok)), "a\\nb\\tc\\rd\\\\e");
+  EXPECT_EQ(table_name(node(std::string("x\x01y\x7f", 4), 0, NodeStatus::ok)), "x\\x01y\\x7f");
+  EXPECT_EQ(table_name(node("Grüße", 0, NodeStatus::ok)), "Grüße");  // UTF-8 passes through
+}
+
+TEST(Report, TotalsCountEveryStatusOnceAndTheTableAgrees) {
+  FileResult f;
+  f.input = "in.gltf";
+  f.output = "out.glb";
+  f.nodes = {node("a", 0, NodeStatus::ok), node("b", 1, NodeStatus::capped), node("c", 2, NodeStatus::capped),
+             node("d", 3, NodeStatus::kept), node("", 4, NodeStatus::missed_keys), node("f\ng", 5, NodeStatus::fell_back)};
+  f.nodes[3].fit.kept = true;
+  f.nodes[3].fit.method = Method::resample;  // as fit_unit leaves a kept unit
+  f.nodes[5].fit.fell_back = true;
+  const nlohmann::json j = report_json({f});
+  for (const nlohmann::json& t : {j["totals"], j["files"][0]["totals"]}) {
+    EXPECT_EQ(t["nodes"], 6);
+    EXPECT_EQ(t["ok"], 1);
+    EXPECT_EQ(t["capped"], 2);
+    EXPECT_EQ(t["kept"], 1);
+    EXPECT_EQ(t["missed_keys"], 1);
+    EXPECT_EQ(t["fell_back"], 1);
+  }
+  EXPECT_EQ(j["schema"], kReportSchema);
+  const nlohmann::json& nodes = j["files"][0]["nodes"];
+  EXPECT_EQ(nodes[1]["status"], "capped");
+  EXPECT_EQ(nodes[3]["status"], "kept");
+  EXPECT_EQ(nodes[3]["model"], "resample");
+  EXPECT_TRUE(nodes[3]["parameters"].is_null());  // kept: no physics was fitted
+  EXPECT_EQ(nodes[4]["name"], "");                // the report keeps the name as it is
+  const std::string table = summary_table(f);
+  EXPECT_NE(table.find("6 tracks: 1 ok, 2 capped, 1 kept, 1 missed keys, 1 fell back"), std::string::npos) << table;
+  EXPECT_NE(table.find("  #4 "), std::string::npos) << table;
+  EXPECT_NE(table.find("  f\\ng "), std::string::npos) << table;
+  // One line per node, a header, the file line and the totals: no name broke a line.
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 9) << table;
+}
+
+TEST(Report, DenseKeysAreReportedAsTheInterpolantWithTheReason) {
+  FileResult f;
+  f.nodes = {node("dense", 0, NodeStatus::ok)};
+  f.nodes[0].fit.report.status = fit::FitStatus::dense_keys;
+  EXPECT_EQ(report_json({f})["files"][0]["nodes"][0]["model"], "interpolant");
+  const std::string table = summary_table(f);
+  EXPECT_NE(table.find("interpolant"), std::string::npos) << table;
+  EXPECT_NE(table.find("ok (dense keys)"), std::string::npos) << table;
+}
+
+}  // namespace
+}  // namespace pinnbake::bake
