@@ -115,10 +115,16 @@ TEST(FitSpring, LearnsDampedMotion) {
 TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
   const FitSettings s;
   ASSERT_TRUE(s.learn_damping);
-  for (const Analytic& a : {Analytic{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0},
-                            Analytic{Eigen::Vector3d(3, 5, 0), Eigen::Vector3d(5, 3, 0), 1.0, 0.0}}) {
-    const double T = 1.5 * 2 * M_PI / a.w;
-    const Fit f = fit_spring(keys_on(a, 6, T), s);
+  struct Case {
+    Analytic a;
+    int keys;
+    double T;
+  };
+  for (const Case& c : {Case{{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0}, 6, 1.5 * M_PI},
+                        Case{kAppendixA, 11, 3.0}}) {
+    const Analytic& a = c.a;
+    const double T = c.T;
+    const Fit f = fit_spring(keys_on(a, c.keys, T), s);
     ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
     EXPECT_LE(f.report.value("damping") / (2 * s.mass * f.report.value("omega")), 1e-3) << "w = " << a.w;
     EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "w = " << a.w;

@@ -142,13 +142,16 @@ void expect_held(const gltf::Track& t, double from, double to, const std::vector
   EXPECT_LE(worst, kKeyHit * extent) << "over [" << from << ", " << to << "]";
 }
 
-// The input's sampler of `t` and the baked file's are the same data: accessor storage and every bit.
+// The input's sampler of `t` and the baked file's are the same data: every bit, and the same storage
+// (component type and normalisation of both accessors).
 void expect_same_channel(const Loaded& in, const Loaded& baked, const gltf::Track& t) {
   const gltf::Track* b = find_track(baked, t.node, t.path, t.animation);
   ASSERT_NE(b, nullptr);
   EXPECT_EQ(b->interpolation, t.interpolation);
   EXPECT_TRUE(same_bits(b->times, t.times));
   EXPECT_TRUE(same_bits(b->values, t.values));
+  EXPECT_TRUE(same_bits(b->in_tangents, t.in_tangents));
+  EXPECT_TRUE(same_bits(b->out_tangents, t.out_tangents));
   const auto& sa = in.asset.model.animations[static_cast<size_t>(t.animation)].samplers[static_cast<size_t>(t.sampler)];
   const auto& sb = baked.asset.model.animations[static_cast<size_t>(b->animation)].samplers[static_cast<size_t>(b->sampler)];
   for (auto [ia, ib] : {std::pair{sa.input, sb.input}, std::pair{sa.output, sb.output}}) {
@@ -156,6 +159,7 @@ void expect_same_channel(const Loaded& in, const Loaded& baked, const gltf::Trac
     const auto& ab = baked.asset.model.accessors[static_cast<size_t>(ib)];
     EXPECT_EQ(aa.componentType, ab.componentType);
     EXPECT_EQ(aa.type, ab.type);
+    EXPECT_EQ(aa.normalized, ab.normalized);
     EXPECT_EQ(aa.count, ab.count);
   }
 }
@@ -300,24 +304,7 @@ TEST(ResampleBake, PassthroughKeepsUntouchedChannelsBitIdentical) {
   for (const gltf::Track& t : in.tracks) {
     if (t.path == gltf::Path::translation) continue;
     SCOPED_TRACE(t.where());
-    const gltf::Track* b = find_track(baked, t.node, t.path, t.animation);
-    ASSERT_NE(b, nullptr);
-    EXPECT_EQ(b->interpolation, t.interpolation);
-    EXPECT_TRUE(same_bits(b->times, t.times));
-    EXPECT_TRUE(same_bits(b->values, t.values));
-    EXPECT_TRUE(same_bits(b->in_tangents, t.in_tangents));
-    EXPECT_TRUE(same_bits(b->out_tangents, t.out_tangents));
-    // Same storage too: component type and normalisation of both accessors.
-    const auto& sa = in.asset.model.animations[static_cast<size_t>(t.animation)].samplers[static_cast<size_t>(t.sampler)];
-    const auto& sb = baked.asset.model.animations[static_cast<size_t>(b->animation)].samplers[static_cast<size_t>(b->sampler)];
-    for (auto [ia, ib] : {std::pair{sa.input, sb.input}, std::pair{sa.output, sb.output}}) {
-      const auto& aa = in.asset.model.accessors[static_cast<size_t>(ia)];
-      const auto& ab = baked.asset.model.accessors[static_cast<size_t>(ib)];
-      EXPECT_EQ(aa.componentType, ab.componentType);
-      EXPECT_EQ(aa.type, ab.type);
-      EXPECT_EQ(aa.normalized, ab.normalized);
-      EXPECT_EQ(aa.count, ab.count);
-    }
+    expect_same_channel(in, baked, t);
     ++untouched;
   }
   EXPECT_EQ(untouched, 4);  // Mass scale, Spinner rotation, Spinner2 rotation, Morph weights
