@@ -57,9 +57,11 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     const td::DemoMass& m = td::demo_masses[i];
     const nlohmann::json& n = nodes[i];
     SCOPED_TRACE(m.name);
-    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "max_key_miss", "rms_key_miss", "omega",
-                              "stiffness", "mass", "damping", "iterations", "seconds", "status", "settings"})
+    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "holds", "max_key_miss", "rms_key_miss",
+                              "parameters", "iterations", "seconds", "status", "settings"})
       EXPECT_TRUE(n.contains(field)) << field;
+    // The report's parameters, by name (schema 2 on): {value, unit, learned}.
+    auto param = [&](const char* name) { return n["parameters"][name]["value"].get<double>(); };
     EXPECT_EQ(n["name"], m.name);
     EXPECT_EQ(n["node"].get<int>(), node_index(in, m.name));
     EXPECT_EQ(n["animation"], 0);
@@ -70,15 +72,16 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     EXPECT_EQ(n["status"], at_cap ? "capped" : "ok");
     statuses[n["status"].get<std::string>()]++;
     EXPECT_EQ(n["keys"].get<int>(), m.keys.count);
+    EXPECT_EQ(n["holds"], 0);
     EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
     EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
-    EXPECT_NEAR(n["omega"].get<double>(), m.spring.omega, kOmegaRel * m.spring.omega);
-    EXPECT_EQ(n["mass"].get<double>(), 1.0);  // built-in --mass
+    EXPECT_NEAR(param("omega"), m.spring.omega, kOmegaRel * m.spring.omega);
+    EXPECT_EQ(param("mass"), 1.0);  // built-in --mass
     // k = m omega^2 for the reported numbers themselves.
-    EXPECT_NEAR(n["stiffness"].get<double>(), n["mass"].get<double>() * std::pow(n["omega"].get<double>(), 2),
-                1e-9 * n["stiffness"].get<double>());
+    EXPECT_NEAR(param("stiffness"), param("mass") * std::pow(param("omega"), 2), 1e-9 * param("stiffness"));
     // Damping is learned by default; undamped motion stays undamped (ratio c / (2 m omega)).
-    EXPECT_LE(n["damping"].get<double>() / (2 * n["mass"].get<double>() * n["omega"].get<double>()), 1e-3);
+    EXPECT_LE(param("damping") / (2 * param("mass") * param("omega")), 1e-3);
+    EXPECT_TRUE(n["parameters"]["damping"]["learned"].get<bool>());
     EXPECT_GT(n["iterations"]["lbfgs"].get<int>(), 0);
     EXPECT_TRUE(n["seconds"].is_number());
     EXPECT_GE(n["seconds"].get<double>(), 0.0);
