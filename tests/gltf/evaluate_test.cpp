@@ -164,7 +164,8 @@ TEST(EvaluateTestdata, KeysReproduceTheStoredValuesAndLinearErrorIsBounded) {
   const auto t = extract_tracks(load(test::testdata("spring_linear.gltf").string())).at(0);
   const auto& s = testdata::appendix_a;
   // Linear interpolation error <= h^2/8 max|x''| = h^2/8 w^2 max|x|, with |x| <= sqrt(x0^2 + (v0/w)^2).
-  const double h = 0.1, amp = std::sqrt(34.0);
+  const testdata::Keys& k = testdata::linear_keys;
+  const double h = (k.t1 - k.t0) / (k.count - 1), amp = std::sqrt(34.0);
   const double bound = h * h / 8 * amp + float_key_tol;
   double worst = 0;
   for (int i = 0; i + 1 < t.key_count(); ++i) {
@@ -185,8 +186,9 @@ TEST(EvaluateTestdata, KeysReproduceTheStoredValuesAndLinearErrorIsBounded) {
 TEST(EvaluateTestdata, CubicSplineMatchesTheSpringWithinTheHermiteBound) {
   const auto t = extract_tracks(load(test::testdata("spring_cubic.glb").string())).at(0);
   const auto& s = testdata::appendix_a;
-  // Hermite with exact tangents: error <= h^4/384 max|x''''| = h^4/384 w^4 max|x|, h = 0.5 s.
-  const double h = 0.5, amp = std::sqrt(34.0);
+  // Hermite with exact tangents: error <= h^4/384 max|x''''| = h^4/384 w^4 max|x|, h the key spacing.
+  const testdata::Keys& k = testdata::cubic_keys;
+  const double h = (k.t1 - k.t0) / (k.count - 1), amp = std::sqrt(34.0);
   const double bound = std::pow(h, 4) / 384 * amp + 4 * float_key_tol;
   for (double time = 0.0; time <= 3.0; time += 0.01) {
     const auto got = evaluate(t, time);

@@ -65,7 +65,7 @@ class SpringBake : public ::testing::TestWithParam<SpringCase> {};
 // Observed (defaults as of issue 8: damping learned, convergence 1e-4, L-BFGS cap 1000; seed 1): every key
 // within 1.8e-7 of the amplitude (float32 rounding only). Between keys the worst is 0.13 % of the amplitude
 // (chain Link4, 17 keys; the key interpolant there is 1.75 %, 14x further); demo 0.12 % (Fast), spring_keys5
-// 0.068 %, spring_damped 0.054 %, spring_damped15 0.076 % (zeta 0.15 learned: 6.6 % with damping off), the
+// 0.068 %, spring_damped 0.054 %, spring_damped15 0.076 % (zeta 0.15 learned; 8.2 % with --learn-damping off), the
 // 11-key spring_linear / step / sparse and 3-key cubic files <= 0.018 % where their interpolants are >= 1.1 %.
 TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
   const SpringCase& c = GetParam();
