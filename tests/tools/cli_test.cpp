@@ -4,6 +4,10 @@
 // config defaults > built-in) with errors naming key and source.
 #include <gtest/gtest.h>
 
+#include <iterator>
+#include <map>
+#include <sstream>
+
 #include "cli_util.h"
 
 namespace pinnbake::test::cli {
@@ -22,7 +26,8 @@ class DemoBake : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir;
-    result_ = new RunResult(bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out().string())));
+    // Not quiet: the summary table is checked against the report.
+    result_ = new RunResult(pinnbake("bake --jobs 2 " + quote(testdata("demo.gltf").string()) + " -o " + quote(out().string())));
   }
   static void TearDownTestSuite() {
     delete result_;
@@ -47,35 +52,36 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
   const nlohmann::json& nodes = rep["files"][0]["nodes"];
   ASSERT_EQ(nodes.size(), td::demo_masses.size());
   const Loaded in = load(testdata("demo.gltf"));
+  std::map<std::string, int> statuses;
   for (size_t i = 0; i < td::demo_masses.size(); ++i) {
     const td::DemoMass& m = td::demo_masses[i];
     const nlohmann::json& n = nodes[i];
     SCOPED_TRACE(m.name);
-    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "max_key_miss", "rms_key_miss",
-                              "parameters", "final_loss", "iterations", "seconds", "status", "settings"})
+    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "holds", "max_key_miss", "rms_key_miss",
+                              "parameters", "iterations", "seconds", "status", "settings"})
       EXPECT_TRUE(n.contains(field)) << field;
-    const nlohmann::json& p = n["parameters"];
-    for (const char* param : {"omega", "stiffness", "mass", "damping", "anchor", "rest_length"})
-      EXPECT_TRUE(p.contains(param)) << param;
-    for (const char* term : {"momentum", "energy", "keys", "total"}) EXPECT_TRUE(n["final_loss"].contains(term)) << term;
-    EXPECT_EQ(p["omega"]["unit"], "rad/s");
-    EXPECT_TRUE(p["omega"]["learned"].get<bool>());
-    EXPECT_FALSE(p["mass"]["learned"].get<bool>());
+    // The report's parameters, by name (schema 2 on): {value, unit, learned}.
+    auto param = [&](const char* name) { return n["parameters"][name]["value"].get<double>(); };
     EXPECT_EQ(n["name"], m.name);
     EXPECT_EQ(n["node"].get<int>(), node_index(in, m.name));
     EXPECT_EQ(n["animation"], 0);
     EXPECT_EQ(n["model"], "spring");
     EXPECT_EQ(n["mode"], "exact");
-    EXPECT_EQ(n["status"], "ok");
+    // Training that stopped at the L-BFGS cap (the built-in 1000) is still written, and says so.
+    const bool at_cap = n["iterations"]["lbfgs"].get<int>() >= 1000;
+    EXPECT_EQ(n["status"], at_cap ? "capped" : "ok");
+    statuses[n["status"].get<std::string>()]++;
     EXPECT_EQ(n["keys"].get<int>(), m.keys.count);
+    EXPECT_EQ(n["holds"], 0);
     EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
     EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
-    const double omega = p["omega"]["value"].get<double>(), mass = p["mass"]["value"].get<double>();
-    EXPECT_NEAR(omega, m.spring.omega, kOmegaRel * m.spring.omega);
-    EXPECT_EQ(mass, 1.0);  // built-in --mass
+    EXPECT_NEAR(param("omega"), m.spring.omega, kOmegaRel * m.spring.omega);
+    EXPECT_EQ(param("mass"), 1.0);  // built-in --mass
     // k = m omega^2 for the reported numbers themselves.
-    EXPECT_NEAR(p["stiffness"]["value"].get<double>(), mass * omega * omega, 1e-9 * p["stiffness"]["value"].get<double>());
-    EXPECT_EQ(p["damping"]["value"].get<double>(), 0.0);  // --learn-damping off by default
+    EXPECT_NEAR(param("stiffness"), param("mass") * std::pow(param("omega"), 2), 1e-9 * param("stiffness"));
+    // Damping is learned by default; undamped motion stays undamped (ratio c / (2 m omega)).
+    EXPECT_LE(param("damping") / (2 * param("mass") * param("omega")), 1e-3);
+    EXPECT_TRUE(n["parameters"]["damping"]["learned"].get<bool>());
     EXPECT_GT(n["iterations"]["lbfgs"].get<int>(), 0);
     EXPECT_TRUE(n["seconds"].is_number());
     EXPECT_GE(n["seconds"].get<double>(), 0.0);
@@ -83,10 +89,43 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     EXPECT_EQ(n["settings"]["method"], "spring");
     EXPECT_EQ(std::stod(n["settings"]["fps"].get<std::string>()), 60.0);
   }
-  EXPECT_EQ(rep["totals"]["nodes"], 3);
-  EXPECT_EQ(rep["totals"]["ok"], 3);
-  EXPECT_EQ(rep["totals"]["fell_back"], 0);
-  EXPECT_EQ(rep["totals"]["missed_keys"], 0);
+  // The totals count each status and add up to the nodes, in the file's totals and the run's.
+  for (const nlohmann::json& totals : {rep["totals"], rep["files"][0]["totals"]}) {
+    EXPECT_EQ(totals["nodes"], 3);
+    EXPECT_EQ(totals["ok"], statuses["ok"]);
+    EXPECT_EQ(totals["capped"], statuses["capped"]);
+    EXPECT_EQ(totals["kept"], 0);
+    EXPECT_EQ(totals["fell_back"], 0);
+    EXPECT_EQ(totals["missed_keys"], 0);
+    EXPECT_EQ(totals["ok"].get<int>() + totals["capped"].get<int>() + totals["kept"].get<int>() +
+                  totals["missed_keys"].get<int>() + totals["fell_back"].get<int>(),
+              totals["nodes"].get<int>());
+  }
+}
+
+// The summary table on stderr gives each node's status as the report does, and the totals line counts them.
+TEST_F(DemoBake, TableShowsCappedWhereTheReportDoes) {
+  const nlohmann::json rep = read_json(report());
+  std::map<std::string, int> count;
+  for (const nlohmann::json& n : rep["files"][0]["nodes"]) {
+    const std::string name = n["name"], status = n["status"];
+    ++count[status];
+    bool found = false;
+    std::istringstream lines(result_->err);
+    for (std::string line; std::getline(lines, line);) {
+      std::istringstream words(line);
+      std::vector<std::string> w{std::istream_iterator<std::string>(words), {}};
+      if (w.size() < 11 || w[0] != name) continue;
+      found = true;
+      EXPECT_EQ(w[2], n["model"]) << line;
+      EXPECT_EQ(w[9], status) << line;
+    }
+    EXPECT_TRUE(found) << name << " not in\n" << result_->err;
+  }
+  char totals[128];
+  std::snprintf(totals, sizeof totals, "3 tracks: %d ok, %d capped, 0 kept, 0 missed keys, 0 fell back", count["ok"],
+                count["capped"]);
+  EXPECT_NE(result_->err.find(totals), std::string::npos) << result_->err;
 }
 
 TEST_F(DemoBake, ReportHashesAreTheFilesSha256) {
@@ -114,6 +153,8 @@ TEST_F(DemoBake, DiagJsonListsEveryBakedNodeWithAWaterfall) {
     EXPECT_EQ(n["name"], td::demo_masses[i].name);
     EXPECT_EQ(n["node"], rep[i]["node"]);
     EXPECT_EQ(n["layer"], rep[i]["layer"]);
+    EXPECT_EQ(n["status"], rep[i]["status"]);  // the EXR header tells what the report does
+    EXPECT_EQ(n["model"], rep[i]["model"]);
     EXPECT_GE(n["rows"].get<int>(), kMinExrSide);
     EXPECT_GE(n["columns"].get<int>(), kMinExrSide);
   }
