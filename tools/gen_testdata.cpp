@@ -446,6 +446,44 @@ void demo(const fs::path& dir) {
   emit(d, dir, "demo", Form::separate_bin);
 }
 
+// Rotational springs: Single (LINEAR), Flipped (the same keys, every other one negated: q and -q),
+// Cubic (CUBICSPLINE, exact dq/dt tangents), Stepped (STEP), all about torsion_axis from torsion_rest, and
+// Damped (a 3-axis damped rotation vector, LINEAR).
+void torsion(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  const json rest = {torsion_rest[0], torsion_rest[1], torsion_rest[2], torsion_rest[3]};
+  const int single = d.add_node(json{{"name", "Single"}, {"mesh", mesh}, {"rotation", rest}, {"translation", {-3.0, 0.0, 0.0}}});
+  const int flipped = d.add_node(json{{"name", "Flipped"}, {"mesh", mesh}, {"rotation", rest}, {"translation", {-1.0, 0.0, 0.0}}});
+  const int cubic = d.add_node(json{{"name", "Cubic"}, {"mesh", mesh}, {"rotation", rest}, {"translation", {1.0, 0.0, 0.0}}});
+  const int stepped = d.add_node(json{{"name", "Stepped"}, {"mesh", mesh}, {"rotation", rest}, {"translation", {3.0, 0.0, 0.0}}});
+  const int damped = d.add_node(json{{"name", "Damped"}, {"mesh", mesh}, {"translation", {0.0, 2.0, 0.0}}});
+  const auto times = key_times(torsion_keys);
+  std::vector<double> rot, flip, rot_cubic;
+  for (std::size_t i = 0; i < times.size(); ++i) {
+    const Quat q = torsion_rotation(times[i]), dq = torsion_rotation_rate(times[i]);
+    const double sign = i % 2 ? -1.0 : 1.0;
+    for (double x : q) rot.push_back(x), flip.push_back(sign * x);
+    rot_cubic.insert(rot_cubic.end(), dq.begin(), dq.end());
+    rot_cubic.insert(rot_cubic.end(), q.begin(), q.end());
+    rot_cubic.insert(rot_cubic.end(), dq.begin(), dq.end());
+  }
+  const auto damped_times = key_times(torsion_damped_keys);
+  std::vector<double> rot_damped;
+  for (double t : damped_times)
+    for (double x : torsion_damped_rotation(t)) rot_damped.push_back(x);
+  const int input = d.add_floats(times, 1), damped_input = d.add_floats(damped_times, 1);
+  const int out_rot = d.add_floats(rot, 4), out_flip = d.add_floats(flip, 4), out_cubic = d.add_floats(rot_cubic, 4);
+  const int out_damped = d.add_floats(rot_damped, 4);
+  add_animation(d, "Torsion",
+                {{single, "rotation", "LINEAR", input, out_rot},
+                 {flipped, "rotation", "LINEAR", input, out_flip},
+                 {cubic, "rotation", "CUBICSPLINE", input, out_cubic},
+                 {stepped, "rotation", "STEP", input, out_rot},
+                 {damped, "rotation", "LINEAR", damped_input, out_damped}});
+  emit(d, dir, "torsion", Form::separate_bin);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -467,6 +505,7 @@ int main(int argc, char** argv) {
     chain(dir);
     passthrough(dir);
     demo(dir);
+    torsion(dir);
   } catch (const std::exception& e) {
     std::cerr << "pinnbake_gen_testdata: " << e.what() << "\n";
     return 3;

@@ -140,4 +140,43 @@ inline const std::array<DemoMass, 3> demo_masses{{
     {"Fast", {{1.0, 0.0, 1.0}, {0.0, 3.0, 0.0}, 3.0, 0.0}, {0.0, 2.5, 6}},
 }};
 
+// torsion: rotational springs (issue 12). Quaternions x, y, z, w; qmul is the Hamilton product and
+// qexp(r) = exp(r/2) = (sin(|r|/2) r/|r|, cos(|r|/2)), the rotation by |r| about r.
+using Quat = std::array<double, 4>;
+inline Quat qmul(const Quat& a, const Quat& b) {
+  return {a[3] * b[0] + a[0] * b[3] + a[1] * b[2] - a[2] * b[1], a[3] * b[1] - a[0] * b[2] + a[1] * b[3] + a[2] * b[0],
+          a[3] * b[2] + a[0] * b[1] - a[1] * b[0] + a[2] * b[3], a[3] * b[3] - a[0] * b[0] - a[1] * b[1] - a[2] * b[2]};
+}
+inline Quat qexp(const Vec3& r) {
+  const double a = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+  const double s = a > 0 ? std::sin(a / 2) / a : 0.5;
+  return {s * r[0], s * r[1], s * r[2], std::cos(a / 2)};
+}
+
+// A single-axis torsional oscillator (exact for the rotational spring at any angle): node "Single" (and
+// "Flipped", "Cubic", "Stepped") turns about torsion_axis by angle(t) relative to its rest rotation,
+//   q(t) = torsion_rest * qexp(torsion_axis angle(t)),  angle(t) = torsion_angle.position(t)[0]
+// with an amplitude of 120 degrees.
+inline const Vec3 torsion_axis{1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0};
+inline const Quat torsion_rest{0.0, 0.0, 0.25881904510252074, 0.96592582628906831};  // 30 degrees about +Z
+inline const Spring torsion_angle{{2.0 * pi / 3.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 2.0, 0.0};
+inline const Keys torsion_keys{0.0, pi, 9};  // one period, a key every 45 degrees of phase
+
+inline Quat torsion_rotation(double t) {
+  const double a = torsion_angle.position(t)[0];
+  return qmul(torsion_rest, qexp({torsion_axis[0] * a, torsion_axis[1] * a, torsion_axis[2] * a}));
+}
+// dq/dt = torsion_rest * d/dt qexp(axis angle) = torsion_rest * (cos(a/2) axis, -sin(a/2)) angle'/2.
+inline Quat torsion_rotation_rate(double t) {
+  const double a = torsion_angle.position(t)[0], da = torsion_angle.velocity(t)[0];
+  const double c = 0.5 * da * std::cos(a / 2);
+  return qmul(torsion_rest, {c * torsion_axis[0], c * torsion_axis[1], c * torsion_axis[2], -0.5 * da * std::sin(a / 2)});
+}
+
+// A damped 3-axis torsion at small angles (node "Damped", rest rotation identity): the rotation vector is
+// the damped spring theta(t) = torsion_damped.position(t), the exact solution of the linear model.
+inline const Spring torsion_damped{{0.10, -0.05, 0.08}, {0.10, 0.20, -0.15}, 2.0, 0.1};
+inline const Keys torsion_damped_keys{0.0, 2.0 * 2.0 * pi / (2.0 * std::sqrt(1.0 - 0.1 * 0.1)), 13};
+inline Quat torsion_damped_rotation(double t) { return qexp(torsion_damped.position(t)); }
+
 }  // namespace pinnbake::testdata

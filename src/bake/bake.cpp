@@ -19,6 +19,7 @@
 #include "gltf/extract.h"
 #include "gltf/validate.h"
 #include "gltf/write.h"
+#include "physics/torsion.h"
 
 namespace pinnbake::bake {
 
@@ -43,7 +44,7 @@ long long file_bytes(const std::string& path) {
   return ec ? 0 : static_cast<long long>(n);
 }
 
-// Key misses of the written curve (float32 as stored) against the original key values.
+// Key misses of the written curve (float32 as stored) against the original key values (rotations: angles).
 void measure_keys(const gltf::Track& original, const gltf::Track& written, NodeResult* n) {
   const size_t c = static_cast<size_t>(original.components);
   std::vector<double> v(c);
@@ -51,9 +52,9 @@ void measure_keys(const gltf::Track& original, const gltf::Track& written, NodeR
   n->max_key_miss = 0;
   for (size_t k = 0; k < original.times.size(); ++k) {
     gltf::evaluate(written, original.times[k], v.data());
-    double d2 = 0;
-    for (size_t j = 0; j < c; ++j) d2 += (v[j] - original.values[k * c + j]) * (v[j] - original.values[k * c + j]);
-    n->max_key_miss = std::max(n->max_key_miss, std::sqrt(d2));
+    const double d = value_distance(original.path, v.data(), &original.values[k * c], original.components);
+    const double d2 = d * d;
+    n->max_key_miss = std::max(n->max_key_miss, d);
     sum += d2;
   }
   n->rms_key_miss = std::sqrt(sum / static_cast<double>(original.times.size()));
@@ -65,19 +66,30 @@ std::vector<std::array<double, 3>> points(const std::vector<double>& values) {
   return p;
 }
 
+// Rotations are plotted as their rotation vectors (radians) relative to the fitted anchor orientation.
+std::vector<std::array<double, 3>> plot_points(const std::vector<double>& values, const NodeResult& n) {
+  const fit::Parameter* anchor = n.fit.report.parameter("anchor");
+  if (n.path != gltf::Path::rotation || !anchor || anchor->value.size() != 4) return points(values);
+  std::vector<Eigen::Quaterniond> q;
+  for (size_t i = 0; i + 3 < values.size(); i += 4) q.push_back(physics::from_xyzw(&values[i]));
+  std::vector<std::array<double, 3>> p;
+  for (const Eigen::Vector3d& v : physics::rotation_vectors(physics::from_xyzw(anchor->value.data()), q)) p.push_back({v[0], v[1], v[2]});
+  return p;
+}
+
 void write_plot(const std::string& path, const NodeResult& n, const gltf::Track& original, const gltf::Track& written) {
   diag::PlotData d;
   d.title = n.name.empty() ? "nodes[" + std::to_string(n.node) + "]" : n.name;
   d.times = written.times;
-  d.baked = points(written.values);  // the written samples, at their own times
+  d.baked = plot_points(written.values, n);  // the written samples, at their own times
   std::vector<double> orig;
   for (double t : d.times) {
     const std::vector<double> v = gltf::evaluate(original, t);
     orig.insert(orig.end(), v.begin(), v.end());
   }
-  d.original = points(orig);
-  d.keys = points(original.values);
-  std::string sub = to_string(n.fit.method);
+  d.original = plot_points(orig, n);
+  d.keys = plot_points(original.values, n);
+  std::string sub = n.fit.model();
   char buf[128];
   if (n.fit.fitted()) {
     sub += std::string(" ") + fit::to_string(n.fit.settings.fit.keys);
@@ -225,7 +237,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
         mode = fit::to_string(n.fit.settings.fit.keys);
         seed = n.fit.settings.fit.seed;
       }
-      const std::string model = to_string(n.fit.method);
+      const std::string model = n.fit.model();
       if (("," + models + ",").find("," + model + ",") == std::string::npos) models += (models.empty() ? "" : ",") + model;
     }
     if (!nd.empty()) {
@@ -244,7 +256,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     std::vector<size_t> plotted;
     std::vector<std::string> labels;
     for (size_t i = 0; i < result.nodes.size(); ++i)
-      if (result.nodes[i].path == gltf::Path::translation && written_index[i] >= 0) {
+      if (written_index[i] >= 0 && (result.nodes[i].path == gltf::Path::translation ||
+                                    (result.nodes[i].path == gltf::Path::rotation && result.nodes[i].fit.fitted()))) {
         plotted.push_back(i);
         labels.push_back(label(result.nodes[i]));
       }

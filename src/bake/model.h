@@ -59,6 +59,8 @@ struct UnitFit {
 
   // A physics model that produced a curve: the report's physics fields apply.
   bool fitted() const { return is_physics(method) && !fell_back; }
+  // The model's name for reports: the physics fit's own ("spring", "torsion") when one ran, else the method.
+  std::string model() const { return is_physics(method) && !report.model.empty() ? report.model : to_string(method); }
 };
 
 // The unit of every selected track when each track is its own unit (spring, resample).

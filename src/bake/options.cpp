@@ -83,6 +83,8 @@ constexpr int kMaxWidth = 256;
 constexpr int kMaxHidden = 16;
 constexpr int kMaxIterations = 1000000;
 constexpr double kMaxSeed = 9007199254740992.0;  // 2^53: every seed is exact in JSON
+// A given anchor quaternion further from unit length is a typo, not rounding (the glTF validator's bound).
+constexpr double kUnitQuaternionTolerance = 0.00769;
 
 std::vector<SettingSpec> make_specs() {
   std::vector<SettingSpec> s;
@@ -102,10 +104,10 @@ std::vector<SettingSpec> make_specs() {
   add("fps", "N", "(0, 1000]", "samples per second of linear output; key times are always included",
       [](NodeSettings& n, const json& v) { n.fps = number(v, 0, kMaxFps, true); },
       [](const NodeSettings& n) { return fmt(n.fps); });
-  add("tolerance", "X", "(0, 1e12]", "scene units: max distance of cubic output from the fitted curve",
+  add("tolerance", "X", "(0, 1e12]", "scene units (radians on rotation tracks): max distance of cubic output from the fitted curve",
       [](NodeSettings& n, const json& v) { n.tolerance = number(v, 0, kMaxPhysical, true); },
       [](const NodeSettings& n) { return fmt(n.tolerance); });
-  add("key-tolerance", "X", "[0, 1e12]", "scene units: a written key further off counts as missed (--strict fails)",
+  add("key-tolerance", "X", "[0, 1e12]", "scene units (radians on rotation tracks): a written key further off counts as missed (--strict fails)",
       [](NodeSettings& n, const json& v) { n.key_tolerance = number(v, 0, kMaxPhysical); },
       [](const NodeSettings& n) { return fmt(n.key_tolerance); });
   add("velocity-keys", "auto|on|off", "", "CUBICSPLINE tangents as velocity keys (auto: when the track is CUBICSPLINE)",
@@ -189,6 +191,45 @@ std::vector<SettingSpec> make_specs() {
         else throw BadValue{"expected auto or a number, got " + v.dump()};
       },
       [](const NodeSettings& n) { return n.fit.energy ? fmt(*n.fit.energy) : std::string("auto"); });
+  add("inertia", "KG_M2", "(0, 1e12]",
+      "rotation tracks: moment of inertia I; motion only identifies kappa/I, I scales the reported kappa and energy",
+      [](NodeSettings& n, const json& v) { n.fit.torsion.inertia = number(v, 0, kMaxPhysical, true); },
+      [](const NodeSettings& n) { return fmt(n.fit.torsion.inertia); });
+  add("torsion-stiffness", "auto|N_M_PER_RAD", "(0, 1e12]",
+      "rotation tracks: torsion constant kappa; auto: classical estimate from the keys (learned with --learn-stiffness)",
+      [](NodeSettings& n, const json& v) {
+        if (v.is_string() && v.get<std::string>() == "auto") n.fit.torsion.stiffness.reset();
+        else if (v.is_number()) n.fit.torsion.stiffness = number(v, 0, kMaxPhysical, true);
+        else throw BadValue{"expected auto or a number, got " + v.dump()};
+      },
+      [](const NodeSettings& n) { return n.fit.torsion.stiffness ? fmt(*n.fit.torsion.stiffness) : std::string("auto"); });
+  add("torsion-damping", "NMS_PER_RAD", "[0, 1e12]",
+      "rotation tracks: damping c (initial value when learned with --learn-damping)",
+      [](NodeSettings& n, const json& v) { n.fit.torsion.damping = number(v, 0, kMaxPhysical); },
+      [](const NodeSettings& n) { return fmt(n.fit.torsion.damping); });
+  add("rotation-anchor", "rest|X,Y,Z,W", "",
+      "rotation tracks: the orientation the torsion spring pulls to: the node's rest rotation or a quaternion",
+      [](NodeSettings& n, const json& v) {
+        if (v.is_string() && v.get<std::string>() == "rest") {
+          n.fit.torsion.anchor.reset();
+          return;
+        }
+        if (!v.is_array() || v.size() != 4) throw BadValue{"expected rest or X,Y,Z,W, got " + v.dump()};
+        std::array<double, 4> q{};
+        double len = 0;
+        for (int i = 0; i < 4; ++i) {
+          q[static_cast<size_t>(i)] = number(v[static_cast<size_t>(i)], -1, 1);
+          len += q[static_cast<size_t>(i)] * q[static_cast<size_t>(i)];
+        }
+        if (std::abs(std::sqrt(len) - 1) > kUnitQuaternionTolerance)
+          throw BadValue{"the quaternion " + v.dump() + " is not of unit length"};
+        n.fit.torsion.anchor = q;
+      },
+      [](const NodeSettings& n) {
+        if (!n.fit.torsion.anchor) return std::string("rest");
+        const auto& q = *n.fit.torsion.anchor;
+        return fmt(q[0]) + "," + fmt(q[1]) + "," + fmt(q[2]) + "," + fmt(q[3]);
+      });
   add("width", "N", "[1, 256]", "neurons per hidden layer",
       [](NodeSettings& n, const json& v) { n.fit.network.width = integer(v, 1, kMaxWidth); },
       [](const NodeSettings& n) { return std::to_string(n.fit.network.width); });

@@ -21,7 +21,7 @@ json node_json(const NodeResult& n) {
       {"animation", n.animation},
       {"channel", n.channel},
       {"path", gltf::to_string(n.path)},
-      {"model", to_string(n.fit.method)},
+      {"model", n.fit.model()},
       {"mode", is_physics(n.fit.method) ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
       {"status", to_string(n.status)},
       {"message", n.fit.message},
@@ -144,7 +144,7 @@ std::string summary_table(const FileResult& f) {
       for (const fit::Parameter& p : r.parameters)
         if (p.learned && p.value.size() == 1) learned += (learned.empty() ? "" : " ") + p.symbol + "=" + fmt("%.5g", p.value[0]);
     std::snprintf(line, sizeof line, "  %-24.24s %-11s %-8s %5d %7d %10s %10s %6d %7.1f  %-11s %s\n", n.name.c_str(),
-                  gltf::to_string(n.path), to_string(n.fit.method), n.keys, n.samples,
+                  gltf::to_string(n.path), n.fit.model().c_str(), n.keys, n.samples,
                   fmt("%.3g", n.max_key_miss).c_str(), fitted ? fmt("%.3g", r.rms_residual).c_str() : "-",
                   r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds, to_string(n.status),
                   learned.empty() ? "-" : learned.c_str());

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "gltf/evaluate.h"
+#include "physics/torsion.h"
 
 namespace pinnbake::bake {
 
@@ -44,6 +45,15 @@ double distance(const double* a, const double* b, int n) {
   for (int i = 0; i < n; ++i) s += (a[i] - b[i]) * (a[i] - b[i]);
   return std::sqrt(s);
 }
+
+}  // namespace
+
+double value_distance(gltf::Path path, const double* a, const double* b, int n) {
+  if (path == gltf::Path::rotation && n == 4) return physics::rotation_angle(physics::from_xyzw(a), physics::from_xyzw(b));
+  return distance(a, b, n);
+}
+
+namespace {
 
 // Passes of the cubic refinement: each can halve every interval, so 40 passes reach 2^-40 of the clip.
 constexpr int kMaxCubicPasses = 40;
@@ -124,7 +134,7 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
       for (int j = 0; j < kCubicTestPoints; ++j) {
         const size_t s = i * kCubicTestPoints + static_cast<size_t>(j);
         gltf::evaluate(t, test_times[s], got.data());
-        worst = std::max(worst, distance(got.data(), &want[s * static_cast<size_t>(c)], c));
+        worst = std::max(worst, value_distance(t.path, got.data(), &want[s * static_cast<size_t>(c)], c));
       }
       next.push_back(knots[i]);
       const double mid = f32(0.5 * (knots[i] + knots[i + 1]));

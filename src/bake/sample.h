@@ -25,6 +25,10 @@ struct Sampled {
   bool finite = true;         // false: the model produced a non-finite number (the caller falls back)
 };
 
+// How far apart two values of a track are: Euclidean, but the rotation angle in radians for rotations
+// (q and -q are the same rotation).
+double value_distance(gltf::Path path, const double* a, const double* b, int components);
+
 Sampled sample_track(const gltf::Track& original, const TrackModel& model, const NodeSettings& settings,
                      bool keep_step);
 

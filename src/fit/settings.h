@@ -23,6 +23,16 @@ enum class AnchorMode {
   learned,        // a learnable point, initialised at `anchor`
 };
 
+// The rotational spring's physics (fit/rotation_fit.h), in SI rotational units. Only omega^2 = kappa/I
+// is identifiable from motion; the inertia scales the reported stiffness and energy. learn_stiffness and
+// learn_damping of FitSettings apply to it as to the translation spring.
+struct TorsionSettings {
+  double inertia = 1;                         // moment of inertia I, kg m^2
+  std::optional<double> stiffness;            // kappa, N m/rad; unset: estimated from the keys
+  double damping = 0;                         // c, N m s/rad
+  std::optional<std::array<double, 4>> anchor;  // anchor orientation x, y, z, w; unset: the node's rest rotation
+};
+
 struct FitSettings {
   KeyMode keys = KeyMode::exact;
   int collocation = 100;  // linearly spaced points over the clip (thesis: 1, 10, 100); raised to
@@ -57,6 +67,8 @@ struct FitSettings {
   double convergence = 1e-4;
 
   bool diagnostics = true;  // record the training waterfall
+
+  TorsionSettings torsion;  // rotation tracks
 };
 
 // Named constants of the fitting method.

@@ -61,17 +61,47 @@ TEST(Model, RunawayStiffnessFallsBack) {
   EXPECT_NE(f.message.find("original curve kept"), std::string::npos);
 }
 
-TEST(Model, SpringOnANonTranslationTrackIsResampledWithAWarning) {
+TEST(Model, SpringOnAScaleTrackIsResampledWithAWarning) {
   const Loaded l("passthrough.gltf");
   for (size_t i = 0; i < l.tracks.size(); ++i) {
-    if (l.tracks[i].path != gltf::Path::rotation) continue;
+    if (l.tracks[i].path != gltf::Path::scale) continue;
     const UnitFit f = fit_unit(l.asset, l.tracks, track_unit(l.tracks[i], static_cast<int>(i), NodeSettings{}));
     EXPECT_EQ(f.method, Method::resample);
     ASSERT_EQ(f.warnings.size(), 1u);
-    EXPECT_NE(f.warnings[0].find("translation only"), std::string::npos);
+    EXPECT_NE(f.warnings[0].find("translation and non-STEP rotation only"), std::string::npos);
     return;
   }
-  FAIL() << "no rotation track in passthrough.gltf";
+  FAIL() << "no scale track in passthrough.gltf";
+}
+
+// The rotational spring on rotation tracks (issue 12); STEP rotations stay STEP (resampled, kept).
+TEST(Model, SpringOnARotationTrackFitsTheRotationalSpring) {
+  const Loaded l("torsion.gltf");
+  int fitted = 0, stepped = 0;
+  for (size_t i = 0; i < l.tracks.size(); ++i) {
+    const gltf::Track& t = l.tracks[i];
+    if (t.path != gltf::Path::rotation) continue;
+    const UnitFit f = fit_unit(l.asset, l.tracks, track_unit(t, static_cast<int>(i), NodeSettings{}));
+    if (t.interpolation == gltf::Interpolation::step) {
+      EXPECT_EQ(f.method, Method::resample);
+      ++stepped;
+      continue;
+    }
+    SCOPED_TRACE(l.asset.model.nodes[static_cast<size_t>(t.node)].name);
+    EXPECT_EQ(f.method, Method::spring);
+    EXPECT_FALSE(f.fell_back) << f.message;
+    EXPECT_EQ(f.report.model, "torsion");
+    ASSERT_NE(f.outputs[0].model, nullptr);
+    EXPECT_EQ(f.outputs[0].model->components(), 4);
+    // The rest rotation is the default anchor.
+    const fit::Parameter* a = f.report.parameter("anchor");
+    ASSERT_NE(a, nullptr);
+    const std::vector<double>& rest = l.asset.model.nodes[static_cast<size_t>(t.node)].rotation;
+    for (size_t k = 0; k < 4; ++k) EXPECT_NEAR(a->value[k], rest.empty() ? (k == 3 ? 1.0 : 0.0) : rest[k], 1e-7);
+    ++fitted;
+  }
+  EXPECT_EQ(fitted, 4);
+  EXPECT_EQ(stepped, 1);
 }
 
 }  // namespace

@@ -5,6 +5,8 @@
 // refused with exit 2 and one line naming the file, and nothing written.
 #include <gtest/gtest.h>
 
+#include <chrono>
+
 #include "cli_util.h"
 
 namespace pinnbake::test::cli {
@@ -104,6 +106,55 @@ TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
   }
   EXPECT_GT(refused, 0);
   EXPECT_GT(baked, 0);
+}
+
+
+// Every sample model's rotations through the rotational spring (issue 12): validator-clean, every key of
+// every rotation track within 1e-6 rad as written (float32), STEP rotations kept as STEP, dense tracks
+// kept as their key interpolant (which passes through every key). Prints each file's bake time.
+TEST(Assets, EverySampleModelBakesRotationsWithTheRotationalSpring) {
+  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  const std::vector<fs::path> files = sample_models();
+  ASSERT_FALSE(files.empty());
+  TempDir tmp;
+  int rotation_tracks = 0;
+  for (const fs::path& in : files) {
+    const std::string label = in.parent_path().filename().string() + "/" + in.filename().string();
+    SCOPED_TRACE(label);
+    const fs::path dir = tmp / (in.parent_path().filename().string() + in.extension().string());
+    fs::create_directories(dir);
+    const fs::path out = dir / in.filename();
+    const auto start = std::chrono::steady_clock::now();
+    const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --paths rotation --method spring");
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    expect_validator_clean(out, in);
+    const Loaded a = load(in), b = load(out);
+    ASSERT_EQ(a.tracks.size(), b.tracks.size());
+    int fitted = 0;
+    double worst = 0;
+    for (const gltf::Track& t : a.tracks) {
+      if (t.path != gltf::Path::rotation || t.key_count() < 2) continue;
+      const gltf::Track* w = find_track(b, t.node, t.path, t.animation);
+      ASSERT_NE(w, nullptr);
+      if (t.interpolation == gltf::Interpolation::step) {
+        EXPECT_EQ(w->interpolation, gltf::Interpolation::step) << t.where();
+      } else {
+        ++fitted;
+      }
+      for (int k = 0; k < t.key_count(); ++k) {
+        const std::vector<double> want(t.values.begin() + 4 * k, t.values.begin() + 4 * k + 4);
+        worst = std::max(worst, rotation_angle(gltf::evaluate(*w, t.times[static_cast<size_t>(k)]), want));
+      }
+      ++rotation_tracks;
+    }
+    EXPECT_LE(worst, 1e-6);
+    const nlohmann::json rep = read_json(fs::path(out).replace_extension(".report.json"));
+    for (const auto& n : rep["files"][0]["nodes"]) EXPECT_NE(n["status"], "fell-back") << n.dump();
+    std::printf("  observed %-45s %3d rotation tracks fitted, worst key %.2e rad, %.2f s\n", label.c_str(), fitted, worst,
+                seconds);
+  }
+  EXPECT_GT(rotation_tracks, 0);
 }
 
 }  // namespace

@@ -264,5 +264,84 @@ TEST(KeepOriginal, AddsTheBakedAnimationBesideTheUnchangedOriginal) {
   expect_validator_clean(out2, in_path);
 }
 
+
+// ---- rotational springs (issue 12) on testdata/torsion.gltf.
+
+// The issue's bound for the single-axis oscillator, as played (rad).
+constexpr double kTorsionSingle = 1e-3;
+// A written rotation key: float32 rounding of the stored and the written quaternion (rad).
+constexpr double kRotationKeyHit = 1e-6;
+// Validator-grade unit length of every written quaternion (float32 rounding only).
+constexpr double kUnitLength = 1e-6;
+
+struct RotationMotion {
+  const char* node;
+  td::Quat (*rotation)(double);
+  td::Keys keys;
+  double bound;  // rad, between keys
+};
+
+void expect_torsion_baked(const std::string& output_args) {
+  TempDir tmp;
+  const fs::path out = tmp / "torsion.glb";
+  const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) +
+                           " --paths rotation --method spring " + output_args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded in = load(testdata("torsion.gltf")), baked = load(out);
+  double damped_amplitude = 0;
+  for (int i = 0; i <= kDenseSamples; ++i) {
+    const td::Vec3 x = td::torsion_damped.position(td::torsion_damped_keys.t1 * i / kDenseSamples);
+    damped_amplitude = std::max(damped_amplitude, std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]));
+  }
+  const std::vector<RotationMotion> motions = {
+      {"Single", td::torsion_rotation, td::torsion_keys, kTorsionSingle},
+      {"Flipped", td::torsion_rotation, td::torsion_keys, kTorsionSingle},
+      {"Cubic", td::torsion_rotation, td::torsion_keys, kTorsionSingle},
+      {"Damped", td::torsion_damped_rotation, td::torsion_damped_keys, kBetweenKeys * damped_amplitude},
+  };
+  for (const RotationMotion& m : motions) {
+    SCOPED_TRACE(std::string(m.node) + " " + output_args);
+    const gltf::Track* t = find_track(baked, m.node, gltf::Path::rotation);
+    ASSERT_NE(t, nullptr);
+    EXPECT_GT(t->key_count(), m.keys.count);
+    double worst_key = 0, worst_between = 0;
+    for (int k = 0; k < m.keys.count; ++k)
+      worst_key = std::max(worst_key, rotation_angle(gltf::evaluate(*t, m.keys.time(k)), vec(m.rotation(m.keys.time(k)))));
+    for (int i = 0; i <= kDenseSamples; ++i) {
+      const double ti = m.keys.t0 + (m.keys.t1 - m.keys.t0) * i / kDenseSamples;
+      worst_between = std::max(worst_between, rotation_angle(gltf::evaluate(*t, ti), vec(m.rotation(ti))));
+    }
+    EXPECT_LE(worst_key, kRotationKeyHit);
+    EXPECT_LE(worst_between, m.bound);
+    // Unit quaternions, each on the same side as the one before: a player's slerp between written samples
+    // takes the short way, which is the fitted curve's way (no spin).
+    for (int k = 0; k < t->key_count(); ++k) {
+      const double* q = &t->values[static_cast<size_t>(4 * k)];
+      EXPECT_NEAR(std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), 1.0, kUnitLength) << k;
+      if (k) EXPECT_GT(q[0] * q[-4] + q[1] * q[-3] + q[2] * q[-2] + q[3] * q[-1], 0.0) << k;
+    }
+    std::printf("  observed torsion %-8s %s: key miss %.2e rad, between keys %.2e rad, %d samples\n", m.node,
+                output_args.c_str(), worst_key, worst_between, t->key_count());
+  }
+  // STEP rotations stay STEP and keep their curve.
+  const gltf::Track* step = find_track(baked, "Stepped", gltf::Path::rotation);
+  const gltf::Track* step_in = find_track(in, "Stepped", gltf::Path::rotation);
+  ASSERT_TRUE(step && step_in);
+  EXPECT_EQ(step->interpolation, gltf::Interpolation::step);
+  for (int i = 0; i <= kDenseSamples; ++i) {
+    const double ti = td::torsion_keys.t1 * i / kDenseSamples;
+    EXPECT_LE(distance(gltf::evaluate(*step, ti), gltf::evaluate(*step_in, ti)), kResample) << ti;
+  }
+  const nlohmann::json rep = read_json(fs::path(out).replace_extension(".report.json"));
+  int torsion = 0;
+  for (const auto& n : rep["files"][0]["nodes"])
+    if (n.contains("model") && n["model"] == "torsion") ++torsion;
+  EXPECT_EQ(torsion, 4) << rep.dump();
+  expect_validator_clean(out, testdata("torsion.gltf"));
+}
+
+TEST(RotationBake, TorsionLinearFollowsTheAnalyticRotation) { expect_torsion_baked(""); }
+TEST(RotationBake, TorsionCubicFollowsTheAnalyticRotation) { expect_torsion_baked("--output cubic --tolerance 1e-4"); }
+
 }  // namespace
 }  // namespace pinnbake::test::cli

@@ -136,5 +136,38 @@ TEST_F(ThreePlayback, UntouchedCubicRotationAndStepInputs) {
   expect_three_matches_spec(testdata("spring_step.gltf"));
 }
 
+
+// The rotational spring as three.js plays it (issue 12): the single-axis oscillator (120 degrees) within
+// 1e-3 rad of the analytic rotation at any time, keys within float32 rounding; sign-flipped keys (q, -q)
+// play the same motion, without a spin.
+TEST_F(ThreePlayback, TorsionPlaysTheAnalyticRotation) {
+  namespace td = pinnbake::testdata;
+  const fs::path out = tmp_ / "torsion.glb";
+  const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) + " --paths rotation");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_three_matches_spec(out);
+  const Loaded l = load(out);
+  std::vector<double> times;
+  for (int k = 0; k < td::torsion_keys.count; ++k) times.push_back(td::torsion_keys.time(k));
+  const size_t keys = times.size();
+  constexpr int kDense = 400;
+  for (int i = 0; i <= kDense; ++i) times.push_back(td::torsion_keys.t1 * i / kDense);
+  const Playback p = play(out, times);
+  ASSERT_EQ(p.times.size(), times.size());
+  for (const char* node : {"Single", "Flipped", "Cubic"}) {
+    SCOPED_TRACE(node);
+    const nlohmann::json& got = p.nodes[std::to_string(node_index(l, node))]["rotation"];
+    ASSERT_EQ(got.size(), times.size());
+    double worst_key = 0, worst = 0;
+    for (size_t i = 0; i < times.size(); ++i) {
+      const double a = rotation_angle(got[i].get<std::vector<double>>(), vec(td::torsion_rotation(times[i])));
+      (i < keys ? worst_key : worst) = std::max(i < keys ? worst_key : worst, a);
+    }
+    EXPECT_LE(worst_key, 1e-6);
+    EXPECT_LE(worst, 1e-3);
+    std::printf("  observed three.js torsion %-8s: keys %.2e rad, everywhere %.2e rad\n", node, worst_key, worst);
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::test::cli

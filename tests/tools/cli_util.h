@@ -76,6 +76,20 @@ inline double distance(const std::vector<double>& a, const std::vector<double>& 
   return std::sqrt(d2);
 }
 inline std::vector<double> vec(const testdata::Vec3& v) { return {v[0], v[1], v[2]}; }
+inline std::vector<double> vec(const testdata::Quat& q) { return {q[0], q[1], q[2], q[3]}; }
+
+// The angle (radians, in [0, pi]) between two rotations given as quaternions x, y, z, w of any length and
+// sign, from |a - b| and |a + b| of the unit quaternions (accurate for tiny angles, unlike acos).
+inline double rotation_angle(const std::vector<double>& a, const std::vector<double>& b) {
+  const double na = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3]);
+  const double nb = std::sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2] + b[3] * b[3]);
+  double d = 0, s = 0;
+  for (int i = 0; i < 4; ++i) {
+    d += (a[i] / na - b[i] / nb) * (a[i] / na - b[i] / nb);
+    s += (a[i] / na + b[i] / nb) * (a[i] / na + b[i] / nb);
+  }
+  return 4 * std::atan2(std::sqrt(std::min(d, s)), std::sqrt(std::max(d, s)));
+}
 
 // Validator report of a file, cached for inputs that several tests check against.
 inline ValidatorReport validator(const fs::path& file, bool cache = false) {

@@ -1,0 +1,179 @@
+// The rotational spring fit against analytic torsion (tools/testdata_motions.h, in double precision here;
+// the baked float32 files are tested through the CLI): keys hold to rounding, the motion between keys
+// follows the true oscillator, tangents enter as rotation-vector velocities, sign flips change nothing.
+#include "fit/rotation_fit.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/error.h"
+#include "physics/torsion.h"
+#include "testdata_motions.h"
+
+namespace pinnbake::fit {
+namespace {
+
+namespace td = pinnbake::testdata;
+using Eigen::Quaterniond;
+
+Quaterniond quat(const td::Quat& q) { return physics::from_xyzw(q.data()); }
+
+// Exact keys: misses are round-off of theta -> q (rad).
+constexpr double kKeyExact = 1e-9;
+// Between keys: the bound for the single-axis oscillator (rad).
+constexpr double kSingleAxis = 1e-3;
+
+RotationProblem single_axis(bool flip, bool rates) {
+  RotationProblem p;
+  p.start = td::torsion_keys.t0;
+  p.end = td::torsion_keys.t1;
+  p.anchor = quat(td::torsion_rest);
+  for (int k = 0; k < td::torsion_keys.count; ++k) {
+    RotationKey key;
+    key.time = td::torsion_keys.time(k);
+    key.rotation = quat(td::torsion_rotation(key.time));
+    if (rates) key.rate = physics::to_xyzw(quat(td::torsion_rotation_rate(key.time)));
+    if (flip && k % 2) {
+      key.rotation.coeffs() *= -1;
+      if (key.rate) *key.rate *= -1;
+    }
+    p.keys.push_back(key);
+  }
+  return p;
+}
+
+struct Errors {
+  double keys = 0, between = 0;
+};
+
+template <class Truth>
+Errors errors(const RotationCurve& c, const RotationProblem& p, const Truth& truth) {
+  Errors e;
+  std::vector<double> key_times;
+  for (const RotationKey& k : p.keys) key_times.push_back(k.time);
+  std::vector<Quaterniond> q;
+  c.evaluate(key_times, &q);
+  for (size_t k = 0; k < q.size(); ++k) e.keys = std::max(e.keys, physics::rotation_angle(q[k], p.keys[k].rotation));
+  std::vector<double> times;
+  for (int i = 0; i <= 600; ++i) times.push_back(p.start + (p.end - p.start) * i / 600);
+  c.evaluate(times, &q);
+  for (size_t i = 0; i < times.size(); ++i) e.between = std::max(e.between, physics::rotation_angle(q[i], truth(times[i])));
+  return e;
+}
+
+TEST(RotationFit, KeysBecomeRotationVectorsAboutTheAnchor) {
+  const Problem theta = rotation_vector_problem(single_axis(true, true));
+  const Eigen::Vector3d axis(td::torsion_axis[0], td::torsion_axis[1], td::torsion_axis[2]);
+  for (const Key& k : theta.keys) {
+    EXPECT_LT((k.position - td::torsion_angle.position(k.time)[0] * axis).norm(), 1e-12) << k.time;
+    ASSERT_TRUE(k.velocity.has_value());
+    EXPECT_LT((*k.velocity - td::torsion_angle.velocity(k.time)[0] * axis).norm(), 1e-12) << k.time;
+  }
+}
+
+// Observed (seed 1, defaults): keys within 2e-16 rad, between keys 2.5e-4 rad (LINEAR keys) and
+// 1.1e-5 rad (with tangents) of the analytic oscillator.
+TEST(RotationFit, SingleAxisOscillatorWithin1e3RadOfTheAnalyticSolution) {
+  for (bool rates : {false, true}) {
+    SCOPED_TRACE(rates ? "with tangents" : "keys only");
+    const RotationProblem p = single_axis(false, rates);
+    const RotationFit f = fit_rotation(p, FitSettings{});
+    ASSERT_TRUE(f.curve) << f.report.message;
+    EXPECT_EQ(f.report.model, "torsion");
+    const Errors e = errors(*f.curve, p, [](double t) { return quat(td::torsion_rotation(t)); });
+    EXPECT_LE(e.keys, kKeyExact);
+    EXPECT_LE(f.report.max_key_miss, kKeyExact);
+    EXPECT_LE(e.between, kSingleAxis);
+    EXPECT_NEAR(f.report.value("omega"), td::torsion_angle.omega, 1e-2);
+    std::printf("  observed single axis %s: keys %.2e rad, between %.2e rad, omega %.6f\n", rates ? "cubic" : "linear",
+                e.keys, e.between, f.report.value("omega"));
+  }
+}
+
+TEST(RotationFit, SignFlippedKeysFitTheSameCurve) {
+  const RotationFit a = fit_rotation(single_axis(false, false), FitSettings{});
+  const RotationFit b = fit_rotation(single_axis(true, false), FitSettings{});
+  ASSERT_TRUE(a.curve && b.curve);
+  std::vector<double> times;
+  for (int i = 0; i <= 200; ++i) times.push_back(td::torsion_keys.t1 * i / 200);
+  std::vector<Quaterniond> qa, qb;
+  a.curve->evaluate(times, &qa);
+  b.curve->evaluate(times, &qb);
+  for (size_t i = 0; i < times.size(); ++i) {
+    EXPECT_LT((qa[i].coeffs() - qb[i].coeffs()).norm(), 1e-12) << times[i];
+    // Consecutive samples a 1/200 of a period apart: no spin, the same sign.
+    if (i) EXPECT_GT(qb[i].coeffs().dot(qb[i - 1].coeffs()), 0.99) << times[i];
+  }
+}
+
+TEST(RotationFit, RatesAreTheExactDerivativeOfTheRotation) {
+  const RotationFit f = fit_rotation(single_axis(false, false), FitSettings{});
+  ASSERT_TRUE(f.curve);
+  const double h = 1e-6;
+  for (double t : {0.1, 0.9, 1.7, 2.9}) {
+    std::vector<Quaterniond> q, qp, qm;
+    std::vector<Eigen::Vector4d> dq;
+    f.curve->evaluate({t}, &q, &dq);
+    f.curve->evaluate({t + h}, &qp);
+    f.curve->evaluate({t - h}, &qm);
+    const Eigen::Vector4d fd = (physics::to_xyzw(qp[0]) - physics::to_xyzw(qm[0])) / (2 * h);
+    EXPECT_LT((dq[0] - fd).norm(), 1e-7 * std::max(1.0, fd.norm())) << t;
+    EXPECT_NEAR(q[0].norm(), 1.0, 1e-15);
+  }
+}
+
+// Observed (seed 1, damping learned): 0.2 % of the amplitude.
+TEST(RotationFit, DampedThreeAxisSmallAnglesWithinOnePercentOfTheAmplitude) {
+  RotationProblem p;
+  p.start = td::torsion_damped_keys.t0;
+  p.end = td::torsion_damped_keys.t1;
+  for (int k = 0; k < td::torsion_damped_keys.count; ++k)
+    p.keys.push_back({td::torsion_damped_keys.time(k), quat(td::torsion_damped_rotation(td::torsion_damped_keys.time(k))), {}});
+  FitSettings s;
+  s.learn_damping = true;
+  const RotationFit f = fit_rotation(p, s);
+  ASSERT_TRUE(f.curve) << f.report.message;
+  double amplitude = 0;
+  for (int i = 0; i <= 600; ++i) {
+    const td::Vec3 x = td::torsion_damped.position(p.end * i / 600);
+    amplitude = std::max(amplitude, std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]));
+  }
+  const Errors e = errors(*f.curve, p, [](double t) { return quat(td::torsion_damped_rotation(t)); });
+  EXPECT_LE(e.keys, kKeyExact);
+  EXPECT_LE(e.between, 1e-2 * amplitude);
+  std::printf("  observed damped 3-axis: keys %.2e rad, between %.3f %% of the amplitude %.3g rad, damping %.4g\n", e.keys,
+              100 * e.between / amplitude, amplitude, f.report.value("damping"));
+}
+
+TEST(RotationFit, ReportsRotationalParameters) {
+  FitSettings s;
+  s.torsion.inertia = 2.5;
+  const RotationFit f = fit_rotation(single_axis(false, false), s);
+  for (const char* name : {"omega", "torsion_stiffness", "inertia", "damping", "anchor"}) EXPECT_NE(f.report.parameter(name), nullptr) << name;
+  EXPECT_DOUBLE_EQ(f.report.value("inertia"), 2.5);
+  EXPECT_NEAR(f.report.value("torsion_stiffness"), 2.5 * f.report.value("omega") * f.report.value("omega"), 1e-9);
+  EXPECT_EQ(f.report.parameter("anchor")->value.size(), 4u);
+}
+
+TEST(RotationFit, BadKeysAndSettingsAreRefused) {
+  RotationProblem p = single_axis(false, false);
+  p.keys[2].rotation.coeffs().setZero();
+  try {
+    fit_rotation(p, FitSettings{});
+    FAIL() << "a zero quaternion was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::bad_input);
+  }
+  FitSettings s;
+  s.torsion.inertia = 0;
+  try {
+    fit_rotation(single_axis(false, false), s);
+    FAIL() << "a zero inertia was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::usage);
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
