@@ -160,7 +160,7 @@ inline Quat qexp(const Vec3& r) {
 inline const Vec3 torsion_axis{1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0};
 inline const Quat torsion_rest{0.0, 0.0, 0.25881904510252074, 0.96592582628906831};  // 30 degrees about +Z
 inline const Spring torsion_angle{{2.0 * pi / 3.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, 2.0, 0.0};
-inline const Keys torsion_keys{0.0, pi, 9};  // one period, a key every 45 degrees of phase
+inline const Keys torsion_keys{0.0, 1.5 * pi, 7};  // 1.5 periods, a key every 90 degrees of phase
 
 inline Quat torsion_rotation(double t) {
   const double a = torsion_angle.position(t)[0];

@@ -146,11 +146,12 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   });
 
   // What EXR layers and plot files are named after; a node animated by several animations gets one
-  // per animation.
+  // per animation; a rotation's are <node>_rotation.<term>.
   std::map<int, int> tracks_per_node;
   for (int t : selected) ++tracks_per_node[tracks[static_cast<size_t>(t)].node];
   auto label = [&](const NodeResult& n) {
-    return tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
+    const std::string base = tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
+    return n.path == gltf::Path::rotation ? base + "_rotation" : base;
   };
 
   std::vector<gltf::Track> replacements;
