@@ -284,8 +284,11 @@ struct RotationMotion {
 void expect_torsion_baked(const std::string& output_args) {
   TempDir tmp;
   const fs::path out = tmp / "torsion.glb";
-  const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) +
-                           " --paths rotation --method spring " + output_args);
+  // Zero damping (the default) cannot follow a decaying motion: the damped node learns its damping.
+  const fs::path config = tmp / "config.json";
+  spit(config, R"({"nodes": {"Damped": {"learn-damping": true}}})");
+  const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) + " --config " +
+                           quote(config.string()) + " --paths rotation --method spring " + output_args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const Loaded in = load(testdata("torsion.gltf")), baked = load(out);
   double damped_amplitude = 0;
