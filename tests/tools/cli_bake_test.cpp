@@ -288,7 +288,8 @@ void expect_torsion_baked(const std::string& output_args) {
   const fs::path config = tmp / "config.json";
   spit(config, R"({"nodes": {"Damped": {"learn-damping": true}}})");
   const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) + " --config " +
-                           quote(config.string()) + " --paths rotation --method spring " + output_args);
+                           quote(config.string()) + " --paths rotation --method spring --plots " +
+                           quote((tmp / "plots").string()) + " " + output_args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const Loaded in = load(testdata("torsion.gltf")), baked = load(out);
   double damped_amplitude = 0;
@@ -337,8 +338,14 @@ void expect_torsion_baked(const std::string& output_args) {
   }
   const nlohmann::json rep = read_json(fs::path(out).replace_extension(".report.json"));
   int torsion = 0;
-  for (const auto& n : rep["files"][0]["nodes"])
-    if (n.contains("model") && n["model"] == "torsion") ++torsion;
+  for (const auto& n : rep["files"][0]["nodes"]) {
+    if (n["model"] != "torsion") continue;
+    ++torsion;
+    // EXR layers <node>_rotation.<term>; plots of the rotation vector beside them.
+    EXPECT_EQ(n["layer"], n["name"].get<std::string>() + "_rotation") << n.dump();
+    EXPECT_TRUE(fs::exists(n["plot"].get<std::string>())) << n.dump();
+    EXPECT_EQ(n["parameters"]["anchor"]["value"].size(), 4u) << n.dump();
+  }
   EXPECT_EQ(torsion, 4) << rep.dump();
   expect_validator_clean(out, testdata("torsion.gltf"));
 }
