@@ -350,6 +350,9 @@ void expect_torsion_baked(const std::string& output_args) {
   expect_validator_clean(out, testdata("torsion.gltf"));
 }
 
+// Observed (seed 1, defaults): keys within 2.9e-7 rad (float32); between keys the 120-degree single-axis
+// nodes 8.4e-4 rad LINEAR, 8.5e-4 (6.1e-4 with tangents) cubic in 46-53 knots; Damped 3.3e-4 rad = 0.24 %
+// of its amplitude.
 TEST(RotationBake, TorsionLinearFollowsTheAnalyticRotation) { expect_torsion_baked(""); }
 TEST(RotationBake, TorsionCubicFollowsTheAnalyticRotation) { expect_torsion_baked("--output cubic --tolerance 1e-4"); }
 
