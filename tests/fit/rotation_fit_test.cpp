@@ -106,7 +106,9 @@ TEST(RotationFit, SignFlippedKeysFitTheSameCurve) {
   for (size_t i = 0; i < times.size(); ++i) {
     EXPECT_LT((qa[i].coeffs() - qb[i].coeffs()).norm(), 1e-12) << times[i];
     // Consecutive samples a 1/200 of a period apart: no spin, the same sign.
-    if (i) EXPECT_GT(qb[i].coeffs().dot(qb[i - 1].coeffs()), 0.99) << times[i];
+    if (i) {
+      EXPECT_GT(qb[i].coeffs().dot(qb[i - 1].coeffs()), 0.99) << times[i];
+    }
   }
 }
 

@@ -322,7 +322,9 @@ void expect_torsion_baked(const std::string& output_args) {
     for (int k = 0; k < t->key_count(); ++k) {
       const double* q = &t->values[static_cast<size_t>(4 * k)];
       EXPECT_NEAR(std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), 1.0, kUnitLength) << k;
-      if (k) EXPECT_GT(q[0] * q[-4] + q[1] * q[-3] + q[2] * q[-2] + q[3] * q[-1], 0.0) << k;
+      if (k) {
+        EXPECT_GT(q[0] * q[-4] + q[1] * q[-3] + q[2] * q[-2] + q[3] * q[-1], 0.0) << k;
+      }
     }
     std::printf("  observed torsion %-8s %s: key miss %.2e rad, between keys %.2e rad, %d samples\n", m.node,
                 output_args.c_str(), worst_key, worst_between, t->key_count());
