@@ -81,8 +81,8 @@ struct UnitFit {
 
   // A physics model that produced a curve: the report's physics fields apply.
   bool fitted() const { return is_physics(method) && !fell_back && !kept; }
-  // The model as reported: to_string(method), or "interpolant" where keys too dense for the network
-  // made the physics fit use the key interpolant as is.
+  // The model as reported: the physics fit's own ("spring", "torsion") when one ran, "interpolant" where
+  // keys too dense for the network made it use the key interpolant as is, else the method.
   std::string model() const;
 };
 

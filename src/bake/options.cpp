@@ -98,6 +98,8 @@ std::string bound_text(double v) {
   if (v >= 1e6 && std::pow(10.0, decade) == v) return "1e" + std::to_string(decade);
   return fmt(v);
 }
+// A given anchor quaternion further from unit length is a typo, not rounding (the glTF validator's bound).
+constexpr double kUnitQuaternionTolerance = 0.00769;
 
 std::vector<SettingSpec> make_specs() {
   std::vector<SettingSpec> s;
@@ -119,10 +121,10 @@ std::vector<SettingSpec> make_specs() {
   add("fps", "N", sampling, Range{0, kMaxFps, true}, "samples per second of linear output; key times are always included",
       [](NodeSettings& n, const json& v) { n.fps = number(v); },
       [](const NodeSettings& n) { return fmt(n.fps); });
-  add("tolerance", "X", sampling, kPositive, "scene units: max distance of cubic output from the fitted curve",
+  add("tolerance", "X", sampling, kPositive, "scene units (radians on rotation tracks): max distance of cubic output from the fitted curve",
       [](NodeSettings& n, const json& v) { n.tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.tolerance); });
-  add("key-tolerance", "X", keys, kNonNegative, "scene units: a written key further off counts as missed (--strict fails)",
+  add("key-tolerance", "X", keys, kNonNegative, "scene units (radians on rotation tracks): a written key further off counts as missed (--strict fails)",
       [](NodeSettings& n, const json& v) { n.key_tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.key_tolerance); });
   add("velocity-keys", "auto|on|off", keys, std::nullopt, "CUBICSPLINE tangents as velocity keys (auto: when the track is CUBICSPLINE)",
@@ -209,6 +211,45 @@ std::vector<SettingSpec> make_specs() {
         else throw BadValue{"expected auto or a number, got " + v.dump()};
       },
       [](const NodeSettings& n) { return n.fit.energy ? fmt(*n.fit.energy) : std::string("auto"); });
+  add("inertia", "KG_M2", model, kPositive,
+      "rotation tracks: moment of inertia I; motion only identifies kappa/I, I scales the reported kappa and energy",
+      [](NodeSettings& n, const json& v) { n.fit.torsion.inertia = number(v); },
+      [](const NodeSettings& n) { return fmt(n.fit.torsion.inertia); });
+  add("torsion-stiffness", "auto|N_M_PER_RAD", model, kPositive,
+      "rotation tracks: torsion constant kappa; auto: classical estimate from the keys (learned with --learn-stiffness)",
+      [](NodeSettings& n, const json& v) {
+        if (v.is_string() && v.get<std::string>() == "auto") n.fit.torsion.stiffness.reset();
+        else if (v.is_number()) n.fit.torsion.stiffness = number(v);
+        else throw BadValue{"expected auto or a number, got " + v.dump()};
+      },
+      [](const NodeSettings& n) { return n.fit.torsion.stiffness ? fmt(*n.fit.torsion.stiffness) : std::string("auto"); });
+  add("torsion-damping", "NMS_PER_RAD", model, kNonNegative,
+      "rotation tracks: damping c (initial value when learned with --learn-damping)",
+      [](NodeSettings& n, const json& v) { n.fit.torsion.damping = number(v); },
+      [](const NodeSettings& n) { return fmt(n.fit.torsion.damping); });
+  add("rotation-anchor", "rest|X,Y,Z,W", model, Range{-1, 1},
+      "rotation tracks: the orientation the torsion spring pulls to: the node's rest rotation or a quaternion",
+      [](NodeSettings& n, const json& v) {
+        if (v.is_string() && v.get<std::string>() == "rest") {
+          n.fit.torsion.anchor.reset();
+          return;
+        }
+        if (!v.is_array() || v.size() != 4) throw BadValue{"expected rest or X,Y,Z,W, got " + v.dump()};
+        std::array<double, 4> q{};
+        double len = 0;
+        for (int i = 0; i < 4; ++i) {
+          q[static_cast<size_t>(i)] = number(v[static_cast<size_t>(i)]);
+          len += q[static_cast<size_t>(i)] * q[static_cast<size_t>(i)];
+        }
+        if (std::abs(std::sqrt(len) - 1) > kUnitQuaternionTolerance)
+          throw BadValue{"the quaternion " + v.dump() + " is not of unit length"};
+        n.fit.torsion.anchor = q;
+      },
+      [](const NodeSettings& n) {
+        if (!n.fit.torsion.anchor) return std::string("rest");
+        const auto& q = *n.fit.torsion.anchor;
+        return fmt(q[0]) + "," + fmt(q[1]) + "," + fmt(q[2]) + "," + fmt(q[3]);
+      });
   add("width", "N", model, Range{1, kMaxWidth}, "neurons per hidden layer",
       [](NodeSettings& n, const json& v) { n.fit.network.width = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.network.width); });

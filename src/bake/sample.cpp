@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "gltf/evaluate.h"
+#include "physics/torsion.h"
 
 namespace pinnbake::bake {
 
@@ -47,6 +48,14 @@ double distance(const double* a, const double* b, int n) {
   return std::sqrt(s);
 }
 
+}  // namespace
+
+double value_distance(gltf::Path path, const double* a, const double* b, int n) {
+  if (path == gltf::Path::rotation && n == 4) return physics::rotation_angle(physics::from_xyzw(a), physics::from_xyzw(b));
+  return distance(a, b, n);
+}
+
+namespace {
 
 }  // namespace
 
@@ -127,7 +136,7 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
       for (int j = 0; j < kCubicTestPoints; ++j) {
         const size_t s = i * kCubicTestPoints + static_cast<size_t>(j);
         gltf::evaluate(t, test_times[s], got.data());
-        worst = std::max(worst, distance(got.data(), &want[s * static_cast<size_t>(c)], c));
+        worst = std::max(worst, value_distance(t.path, got.data(), &want[s * static_cast<size_t>(c)], c));
       }
       next.push_back(knots[i]);
       const double mid = f32(0.5 * (knots[i] + knots[i + 1]));

@@ -27,6 +27,10 @@ struct Sampled {
   bool finite = true;
 };
 
+// How far apart two values of a track are: Euclidean, but the rotation angle in radians for rotations
+// (q and -q are the same rotation).
+double value_distance(gltf::Path path, const double* a, const double* b, int components);
+
 // `max_samples` bounds the cubic knots: refinement stops there (and at kMaxCubicDepth halvings of a key
 // interval, and at kMinCubicInterval), leaving max_deviation above the tolerance; the caller reports that.
 // Linear output is not bounded here (its size is known up front: the caller checks it).

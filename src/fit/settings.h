@@ -23,6 +23,16 @@ enum class AnchorMode {
   learned,        // a learnable point, initialised at `anchor`
 };
 
+// The rotational spring's physics (fit/rotation_fit.h), in SI rotational units. Only omega^2 = kappa/I
+// is identifiable from motion; the inertia scales the reported stiffness and energy. learn_stiffness and
+// learn_damping of FitSettings apply to it as to the translation spring.
+struct TorsionSettings {
+  double inertia = 1;                         // moment of inertia I, kg m^2
+  std::optional<double> stiffness;            // kappa, N m/rad; unset: estimated from the keys
+  double damping = 0;                         // c, N m s/rad
+  std::optional<std::array<double, 4>> anchor;  // anchor orientation x, y, z, w; unset: the node's rest rotation
+};
+
 struct FitSettings {
   KeyMode keys = KeyMode::exact;
   int collocation = 100;  // linearly spaced points over the clip (thesis: 1, 10, 100); raised to
@@ -58,6 +68,8 @@ struct FitSettings {
 
   double max_seconds = 60;  // s, wall clock per fit: then the best curve so far is used (status capped)
   bool diagnostics = true;  // record the training waterfall
+
+  TorsionSettings torsion;  // rotation tracks
 };
 
 // Named constants of the fitting method.
