@@ -1,0 +1,61 @@
+// The reference integrator of the rope: a discrete chain of point masses joined by springs, the top node
+// driven along a given motion, under gravity and velocity damping. It is the rope bake's oracle (the tests
+// and the report's "distance to the integrator") and the start state's source.
+//
+// Discretisation (the same one physics/rope.h's residual uses): node i carries the lumped mass
+// rho (l_{i-1} + l_i) / 2 of the rope around it (the bottom node half its segment), segment s the tension
+// T_s = k (|x_{s+1} - x_s| / l_s - 1) with k = rho c^2 (tension per unit strain, c the wave speed), so
+//     m_i x_i'' = T_i e_i - T_{i-1} e_{i-1} + m_i g - m_i gamma x_i',   e_s = (x_{s+1} - x_s) / |x_{s+1} - x_s|
+// and rho cancels: only c, gamma, g and the rest lengths matter. Springs pull and push (a rope under
+// compression is a spring too, as in the continuous model).
+//
+// Velocity Verlet with a fixed step no longer than kStabilityFraction of the fastest segment's wave
+// crossing time (l / c) and no longer than max_step: the step depends on the chain, never on a frame rate.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <vector>
+
+namespace pinnbake::physics {
+
+struct ChainSpec {
+  std::vector<double> rest;  // segment rest lengths l_s > 0 (m), nodes - 1 of them
+  double wave_speed = 50;    // c = sqrt(k / rho), m/s
+  double damping = 1;        // gamma, 1/s
+  Eigen::Vector3d gravity{0, -9.81, 0};
+
+  int nodes() const { return static_cast<int>(rest.size()) + 1; }
+  // Lumped mass of node i per unit line density (m).
+  double mass(int i) const;
+};
+
+struct ChainState {
+  std::vector<Eigen::Vector3d> x, v;  // per node, top first
+};
+
+// The top node's prescribed motion: position and velocity at time t.
+using TopMotion = std::function<void(double t, Eigen::Vector3d* x, Eigen::Vector3d* v)>;
+
+// Fraction of l / c a step may take (Verlet is stable below 2 / omega_max ~ l / c).
+constexpr double kStabilityFraction = 0.2;
+// Longest step whatever the stiffness, s: keeps the swing (~10 rad/s) resolved to ~1e-7.
+constexpr double kMaxChainStep = 1e-3;
+
+// Accelerations of every node (the top's entry is unused, set to zero).
+void chain_accelerations(const ChainSpec& spec, const ChainState& s, std::vector<Eigen::Vector3d>* a);
+
+// The state at each of `times` (ascending, >= t0), integrated from `start` at t0. The top follows `top`.
+std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& start, const TopMotion& top, double t0,
+                                       const std::vector<double>& times, double max_step = kMaxChainStep);
+
+// The chain hanging at rest under gravity below a fixed top at `top` (the static solution, by damped
+// relaxation until the largest speed is below kRestSpeed), from the straight pose along gravity.
+constexpr double kRestSpeed = 1e-10;  // m/s
+ChainState hanging_rest(const ChainSpec& spec, const Eigen::Vector3d& top);
+
+// Total energy per unit line density (kinetic + elastic + gravity), m^3/s^2: conserved without damping
+// when the top is fixed.
+double chain_energy(const ChainSpec& spec, const ChainState& s);
+
+}  // namespace pinnbake::physics

@@ -1,0 +1,114 @@
+#include "physics/chain.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace pinnbake::physics {
+namespace {
+
+const TopMotion kFixedAtOrigin = [](double, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+  x->setZero();
+  v->setZero();
+};
+
+ChainSpec chain(int nodes, double l, double c, double gamma) {
+  ChainSpec s;
+  s.rest.assign(static_cast<std::size_t>(nodes - 1), l);
+  s.wave_speed = c;
+  s.damping = gamma;
+  return s;
+}
+
+TEST(Chain, LumpedMassesSumToTheLength) {
+  ChainSpec s;
+  s.rest = {0.1, 0.3, 0.2};
+  EXPECT_DOUBLE_EQ(s.mass(0), 0.05);
+  EXPECT_DOUBLE_EQ(s.mass(1), 0.2);
+  EXPECT_DOUBLE_EQ(s.mass(3), 0.1);
+}
+
+// Static sag: segment s carries the weight of every node below it, strain = g M_below / c^2.
+TEST(Chain, HangingRestMatchesTheStaticSag) {
+  const ChainSpec s = chain(8, 0.25, 20, 1);
+  const ChainState r = hanging_rest(s, Eigen::Vector3d(0, 2, 0));
+  double y = 2;
+  for (int seg = 0; seg + 1 < s.nodes(); ++seg) {
+    double below = 0;
+    for (int j = seg + 1; j < s.nodes(); ++j) below += s.mass(j);
+    y -= 0.25 * (1 + 9.81 * below / (20.0 * 20.0));
+    EXPECT_NEAR(r.x[static_cast<std::size_t>(seg + 1)].y(), y, 1e-9) << "node " << seg + 1;
+    EXPECT_NEAR(r.x[static_cast<std::size_t>(seg + 1)].x(), 0, 1e-12);
+  }
+}
+
+// A stiff two-node chain is a simple pendulum: small-oscillation period 2 pi sqrt(L / g).
+TEST(Chain, PendulumPeriod) {
+  const ChainSpec s = chain(2, 1.0, 300, 0);
+  const double strain = 9.81 * s.mass(1) / (300.0 * 300.0);
+  const double L = 1.0 * (1 + strain), theta = 0.01;
+  ChainState st;
+  st.x = {Eigen::Vector3d::Zero(), Eigen::Vector3d(L * std::sin(theta), -L * std::cos(theta), 0)};
+  st.v.assign(2, Eigen::Vector3d::Zero());
+  std::vector<double> times;
+  for (int k = 1; k <= 4000; ++k) times.push_back(k * 1e-3);
+  const auto states = simulate_chain(s, st, kFixedAtOrigin, 0, times);
+  // Downward zero crossings of x, interpolated linearly.
+  std::vector<double> crossings;
+  for (std::size_t k = 1; k < states.size(); ++k) {
+    const double a = states[k - 1].x[1].x(), b = states[k].x[1].x();
+    if (a > 0 && b <= 0) crossings.push_back(times[k - 1] + 1e-3 * a / (a - b));
+  }
+  ASSERT_GE(crossings.size(), 2u);
+  const double period = crossings[1] - crossings[0];
+  const double expected = 2 * M_PI * std::sqrt(L / 9.81) * (1 + theta * theta / 16);
+  EXPECT_NEAR(period / expected, 1, 2e-4);
+}
+
+// Without damping and with a fixed top the energy is conserved (Verlet: bounded oscillation, no drift).
+TEST(Chain, EnergyIsConservedWithoutDamping) {
+  const ChainSpec s = chain(6, 0.2, 30, 0);
+  ChainState st = hanging_rest(s, Eigen::Vector3d::Zero());
+  for (int i = 1; i < s.nodes(); ++i) st.v[static_cast<std::size_t>(i)] = Eigen::Vector3d(0.3 * i, 0, 0.1);
+  const double e0 = chain_energy(s, st);
+  std::vector<double> times;
+  for (int k = 1; k <= 20; ++k) times.push_back(0.1 * k);
+  for (const ChainState& x : simulate_chain(s, st, kFixedAtOrigin, 0, times))
+    EXPECT_NEAR(chain_energy(s, x) / e0, 1, 1e-5);
+}
+
+// Damping takes energy out.
+TEST(Chain, DampingDissipates) {
+  const ChainSpec s = chain(6, 0.2, 30, 1);
+  ChainState st = hanging_rest(s, Eigen::Vector3d::Zero());
+  for (int i = 1; i < s.nodes(); ++i) st.v[static_cast<std::size_t>(i)] = Eigen::Vector3d(0.3 * i, 0, 0);
+  const double e0 = chain_energy(s, st);
+  const auto x = simulate_chain(s, st, kFixedAtOrigin, 0, {1.0, 2.0});
+  EXPECT_LT(chain_energy(s, x[0]), e0);
+  EXPECT_LT(chain_energy(s, x[1]), chain_energy(s, x[0]));
+}
+
+// Galilean invariance: without gravity and damping, a straight chain moving with its top at constant
+// velocity stays rigid.
+TEST(Chain, DrivenTopCarriesARigidChain) {
+  ChainSpec s = chain(4, 0.3, 40, 0);
+  s.gravity.setZero();
+  const Eigen::Vector3d v(1.5, -0.5, 2);
+  ChainState st;
+  for (int i = 0; i < 4; ++i) {
+    st.x.push_back(Eigen::Vector3d(0, -0.3 * i, 0));
+    st.v.push_back(v);
+  }
+  const TopMotion moving = [v](double t, Eigen::Vector3d* x, Eigen::Vector3d* vel) {
+    *x = v * t;
+    *vel = v;
+  };
+  const auto out = simulate_chain(s, st, moving, 0, {0.5, 1.25});
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_LT((out[1].x[static_cast<std::size_t>(i)] - (st.x[static_cast<std::size_t>(i)] + 1.25 * v)).norm(), 1e-10);
+    EXPECT_LT((out[1].v[static_cast<std::size_t>(i)] - v).norm(), 1e-10);
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::physics
