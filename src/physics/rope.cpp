@@ -1,0 +1,117 @@
+#include "physics/rope.h"
+
+#include <cmath>
+
+#include "core/error.h"
+#include "physics/spring.h"
+
+namespace pinnbake::physics {
+
+namespace {
+
+// Below this nondimensional segment length the direction is undefined (two nodes on top of each other).
+constexpr double kMinSegment = 1e-12;
+
+double sigmoid(double x) { return 1 / (1 + std::exp(-x)); }
+
+}  // namespace
+
+Rope::Rope(const RopeConstants& c) : c_(c) {
+  if (c_.nodes() < 2 || c_.rest.size() + 1 != c_.mu.size()) fail(Exit::internal, "rope: a chain needs N >= 2 nodes and N - 1 segments");
+}
+
+std::vector<std::string> Rope::terms() const { return {"momentum", "constitutive"}; }
+
+int Rope::num_params() const { return (c_.learn_omega && !c_.inextensible ? 1 : 0) + (c_.learn_gamma ? 1 : 0); }
+
+std::vector<double> Rope::initial_params() const {
+  std::vector<double> p;
+  if (c_.learn_omega && !c_.inextensible) p.push_back(std::log(c_.omega2));
+  if (c_.learn_gamma) p.push_back(softplus_inverse(std::max(c_.gamma, 1e-3)));
+  return p;
+}
+
+RopeConstants Rope::resolve(const double* theta) const {
+  RopeConstants k = c_;
+  int i = 0;
+  if (c_.learn_omega && !c_.inextensible) k.omega2 = std::exp(theta[i++]);
+  if (c_.learn_gamma) k.gamma = softplus(theta[i++]);
+  return k;
+}
+
+Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
+                          double* dtheta) const {
+  const int n = fs.n, N = c_.nodes(), S = N - 1;
+  const Eigen::MatrixXd& f = fs.data;
+  Eigen::MatrixXd* df = dfs ? &dfs->data : nullptr;
+  const RopeConstants k = resolve(theta);
+  const double inv2 = 1 / (k.residual_scale * k.residual_scale);
+  const double kc = k.constitutive_scale;
+  const double inv_omega2 = k.inextensible ? 0 : 1 / k.omega2;
+  const double cm = weights[0] * 2.0 / (n * S) * inv2, cc = weights[1] * 2.0 / (n * S);
+  const int P0 = 3 * N;  // first tension row
+
+  Evaluation ev;
+  ev.pointwise.setZero(2, n);
+  double mom = 0, con = 0, g_omega2 = 0, g_gamma = 0;
+  std::vector<Eigen::Vector3d> e(static_cast<std::size_t>(S)), r(static_cast<std::size_t>(N));
+  std::vector<double> len(static_cast<std::size_t>(S));
+  for (int j = 0; j < n; ++j) {
+    auto y = [&](int i) { return f.block<3, 1>(3 * i, j); };
+    auto y1 = [&](int i) { return f.block<3, 1>(3 * i, n + j); };
+    auto y2 = [&](int i) { return f.block<3, 1>(3 * i, 2 * n + j); };
+    auto P = [&](int s) { return s < S ? f(P0 + s, j) : 0.0; };
+    for (int s = 0; s < S; ++s) {
+      const Eigen::Vector3d d = y(s + 1) - y(s);
+      len[static_cast<std::size_t>(s)] = std::max(d.norm(), kMinSegment);
+      e[static_cast<std::size_t>(s)] = d / len[static_cast<std::size_t>(s)];
+    }
+    double pm = 0, pc = 0;
+    for (int i = 1; i < N; ++i) {
+      const Eigen::Vector3d F = P(i) * (i < S ? e[static_cast<std::size_t>(i)] : Eigen::Vector3d::Zero()) -
+                                P(i - 1) * e[static_cast<std::size_t>(i - 1)];
+      r[static_cast<std::size_t>(i)] = y2(i) + k.gamma * y1(i) - F / k.mu[static_cast<std::size_t>(i)] - k.gravity;
+      pm += r[static_cast<std::size_t>(i)].squaredNorm();
+    }
+    std::vector<double> q(static_cast<std::size_t>(S));
+    for (int s = 0; s < S; ++s) {
+      q[static_cast<std::size_t>(s)] =
+          kc * (len[static_cast<std::size_t>(s)] / k.rest[static_cast<std::size_t>(s)] - 1 - P(s) * inv_omega2);
+      pc += q[static_cast<std::size_t>(s)] * q[static_cast<std::size_t>(s)];
+    }
+    ev.pointwise(0, j) = pm * inv2 / S;
+    ev.pointwise(1, j) = pc / S;
+    mom += pm;
+    con += pc;
+    if (!df) continue;
+    // Adjoints: rho_i = dL/dr_i, kappa_s = dL/dq_s.
+    std::vector<Eigen::Vector3d> rho(static_cast<std::size_t>(N), Eigen::Vector3d::Zero());
+    for (int i = 1; i < N; ++i) {
+      rho[static_cast<std::size_t>(i)] = cm * r[static_cast<std::size_t>(i)];
+      df->block<3, 1>(3 * i, 2 * n + j) += rho[static_cast<std::size_t>(i)];
+      df->block<3, 1>(3 * i, n + j) += k.gamma * rho[static_cast<std::size_t>(i)];
+      g_gamma += rho[static_cast<std::size_t>(i)].dot(y1(i));
+    }
+    for (int s = 0; s < S; ++s) {
+      const auto ss = static_cast<std::size_t>(s);
+      // P_s e_s enters r_s with -1/mu_s (s >= 1) and r_{s+1} with +1/mu_{s+1}.
+      Eigen::Vector3d a = rho[ss + 1] / k.mu[ss + 1];
+      if (s >= 1) a -= rho[ss] / k.mu[ss];
+      const double kappa = cc * q[ss];
+      (*df)(P0 + s, j) += a.dot(e[ss]) - kappa * kc * inv_omega2;
+      if (!k.inextensible) g_omega2 += kappa * kc * P(s) * inv_omega2 * inv_omega2;
+      const Eigen::Vector3d dd = P(s) * (a - e[ss] * e[ss].dot(a)) / len[ss] + kappa * kc / k.rest[ss] * e[ss];
+      df->block<3, 1>(3 * (s + 1), j) += dd;
+      df->block<3, 1>(3 * s, j) -= dd;
+    }
+  }
+  ev.terms = {mom * inv2 / (n * S), weights[1] != 0 ? con / (n * S) : 0};
+  if (df && dtheta) {
+    int i = 0;
+    if (c_.learn_omega && !c_.inextensible) dtheta[i++] += g_omega2 * k.omega2;  // d omega2 / d log omega2
+    if (c_.learn_gamma) dtheta[i] += g_gamma * sigmoid(theta[i]);
+  }
+  return ev;
+}
+
+}  // namespace pinnbake::physics

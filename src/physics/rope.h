@@ -1,0 +1,63 @@
+// The rope's physics on one time window, as a physics::Model: the chain of physics/chain.h (same lumped
+// masses, same springs) in the mixed form, which is what trains at realistic stiffness
+// (notes/rope-facts.md: the displacement form, tension from the strain, fails at c = 50 m/s because the
+// stretch modes dominate its residual). Semi-discrete: the network maps the window's time tau to every
+// node's position and every segment's tension (one small network per window, the previous window's end
+// state carried over exactly: rope-facts.md measured that one network over the whole clip, f(t) or f(t, u),
+// does not train).
+//
+// Nondimensional: tau = (t - t_w) / T_w on the window, y = (x - center) / S (S the chain's rest length).
+// Rows of the streams: node i's position in rows 3i .. 3i+2 (N nodes, top first; the top's rows are the
+// prescribed motion), then segment s's tension P_s = T_s T_w^2 / (rho S^2) in row 3N + s. With
+//     mu_i = m_i / (rho S),   l_s = rest / S,   omega2 = (c T_w / S)^2,   gam = gamma T_w,   g = g T_w^2 / S
+// the terms are
+//     momentum      r_i = y_i'' + gam y_i' - (P_i e_i - P_{i-1} e_{i-1}) / mu_i - g      (free nodes i >= 1)
+//     constitutive  q_s = kc (|d_s| / l_s - 1 - P_s / omega2)                                 (segments)
+// with d_s = y_{s+1} - y_s, e_s = d_s / |d_s|, and no segment below the last node (the free end's zero
+// tension holds by construction). The inextensible limit is omega2 = infinity: q_s = kc (|d_s| / l_s - 1).
+// Each term is the mean over points and over nodes (segments) of the squared residual; the momentum is
+// divided by residual_scale^2.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "physics/model.h"
+
+namespace pinnbake::physics {
+
+struct RopeConstants {
+  std::vector<double> mu;    // per node (N), the top's unused
+  std::vector<double> rest;  // per segment (N - 1)
+  double omega2 = 1;         // initial value when learned; ignored when inextensible
+  bool inextensible = false;
+  double gamma = 0;          // initial value when learned
+  Eigen::Vector3d gravity = Eigen::Vector3d::Zero();
+  double constitutive_scale = 1;  // kc
+  double residual_scale = 1;
+  bool learn_omega = false;
+  bool learn_gamma = false;
+
+  int nodes() const { return static_cast<int>(mu.size()); }
+};
+
+// theta layout: [log omega2]? [softplus^-1 gamma]?, each present when learned.
+class Rope final : public Model {
+ public:
+  explicit Rope(const RopeConstants& c);
+  int inputs() const override { return 1; }
+  int outputs() const override { return 3 * c_.nodes() + c_.nodes() - 1; }
+  std::vector<std::string> terms() const override;  // {"momentum", "constitutive"}
+  int num_params() const override;
+  std::vector<double> initial_params() const override;
+  Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
+                      double* dtheta) const override;
+
+  RopeConstants resolve(const double* theta) const;
+  const RopeConstants& constants() const { return c_; }
+
+ private:
+  RopeConstants c_;
+};
+
+}  // namespace pinnbake::physics

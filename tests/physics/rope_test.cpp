@@ -1,0 +1,117 @@
+#include "physics/rope.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "physics/chain.h"
+
+namespace pinnbake::physics {
+namespace {
+
+// The unit constants of a chain on a window of length Tw, lengths scaled by S.
+RopeConstants unit_constants(const ChainSpec& spec, double Tw, double S) {
+  RopeConstants c;
+  for (int i = 0; i < spec.nodes(); ++i) c.mu.push_back(spec.mass(i) / S);
+  for (double l : spec.rest) c.rest.push_back(l / S);
+  c.omega2 = std::pow(spec.wave_speed * Tw / S, 2);
+  c.gamma = spec.damping * Tw;
+  c.gravity = spec.gravity * (Tw * Tw / S);
+  c.constitutive_scale = 10;
+  return c;
+}
+
+// The integrator's static solution (an independent computation) zeroes both residuals.
+TEST(Rope, HangingRestHasZeroResidual) {
+  ChainSpec spec;
+  spec.rest = {0.25, 0.25, 0.3, 0.2};
+  spec.wave_speed = 20;
+  const ChainState rest = hanging_rest(spec, Eigen::Vector3d(0, 1, 0));
+  const double Tw = 0.25, S = 1.0;
+  const Rope rope(unit_constants(spec, Tw, S));
+  const int N = spec.nodes(), n = 3;
+  Streams f(rope.outputs(), n, 1, 2);
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i < N; ++i) f.value().block(3 * i, j, 3, 1) = rest.x[static_cast<std::size_t>(i)] / S;
+    for (int s = 0; s + 1 < N; ++s) {
+      const double strain = (rest.x[static_cast<std::size_t>(s + 1)] - rest.x[static_cast<std::size_t>(s)]).norm() /
+                                spec.rest[static_cast<std::size_t>(s)] - 1;
+      f.value()(3 * N + s, j) = rope.constants().omega2 * strain;
+    }
+  }
+  const Evaluation e = rope.evaluate(f, nullptr, {1, 1}, nullptr, nullptr);
+  EXPECT_LT(e.terms[0], 1e-18);
+  EXPECT_LT(e.terms[1], 1e-18);
+  // A wrong tension shows up in the momentum term.
+  f.value()(3 * N, 0) *= 1.1;
+  EXPECT_GT(rope.evaluate(f, nullptr, {1, 1}, nullptr, nullptr).terms[0], 1e-8);
+}
+
+// Free fall without tension: y'' = g, with damping y'' + gam y' = g.
+TEST(Rope, FreeFallWithDampingHasZeroMomentumResidual) {
+  RopeConstants c;
+  c.mu = {0.5, 0.5};
+  c.rest = {1};
+  c.gamma = 0.7;
+  c.gravity = Eigen::Vector3d(0, -2, 0);
+  const Rope rope(c);
+  Streams f(rope.outputs(), 1, 1, 2);
+  f.value().block(0, 0, 3, 1) = Eigen::Vector3d(0, 0, 0);
+  f.value().block(3, 0, 3, 1) = Eigen::Vector3d(0, -1, 0);
+  f.d(0).block(3, 0, 3, 1) = Eigen::Vector3d(1, 2, 0);
+  f.dd(0).block(3, 0, 3, 1) = c.gravity - c.gamma * Eigen::Vector3d(1, 2, 0);
+  EXPECT_LT(rope.evaluate(f, nullptr, {1, 1}, nullptr, nullptr).terms[0], 1e-30);
+}
+
+double relative_error(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-8}); }
+
+void check_gradients(bool inextensible) {
+  RopeConstants c;
+  c.mu = {0.1, 0.2, 0.25, 0.1};
+  c.rest = {0.2, 0.3, 0.25};
+  c.omega2 = 40;
+  c.inextensible = inextensible;
+  c.gamma = 0.3;
+  c.gravity = Eigen::Vector3d(0.1, -0.5, 0.05);
+  c.constitutive_scale = 3;
+  c.residual_scale = 0.7;
+  c.learn_omega = true;
+  c.learn_gamma = true;
+  const Rope rope(c);
+  const int n = 5;
+  Streams f(rope.outputs(), n, 1, 2);
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int k = 0; k < f.data.size(); ++k) f.data(k) = u(rng);
+  const std::vector<double> theta0 = rope.initial_params();
+  const std::vector<double> w = {0.8, 1.3};
+  auto loss = [&](const Streams& s, const std::vector<double>& th) {
+    const Evaluation e = rope.evaluate(s, th.data(), w, nullptr, nullptr);
+    return w[0] * e.terms[0] + w[1] * e.terms[1];
+  };
+  Streams df;
+  df.zero_like(f);
+  std::vector<double> dth(theta0.size(), 0.0);
+  rope.evaluate(f, theta0.data(), w, &df, dth.data());
+  const double h = 1e-5;
+  for (int k = 0; k < f.data.size(); ++k) {
+    Streams p = f, m = f;
+    p.data(k) += h;
+    m.data(k) -= h;
+    const double fd = (loss(p, theta0) - loss(m, theta0)) / (2 * h);
+    EXPECT_LT(relative_error(df.data(k), fd), 1e-6) << "stream entry " << k;
+  }
+  ASSERT_EQ(static_cast<int>(dth.size()), inextensible ? 1 : 2);
+  for (std::size_t i = 0; i < theta0.size(); ++i) {
+    auto tp = theta0, tm = theta0;
+    tp[i] += h;
+    tm[i] -= h;
+    EXPECT_LT(relative_error(dth[i], (loss(f, tp) - loss(f, tm)) / (2 * h)), 1e-6) << "theta " << i;
+  }
+}
+
+TEST(Rope, AdjointsMatchFiniteDifferences) { check_gradients(false); }
+TEST(Rope, AdjointsMatchFiniteDifferencesInextensible) { check_gradients(true); }
+
+}  // namespace
+}  // namespace pinnbake::physics
