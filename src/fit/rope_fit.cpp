@@ -1,0 +1,500 @@
+#include "fit/rope_fit.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <random>
+#include <string>
+
+#include "core/error.h"
+
+namespace pinnbake::fit {
+
+namespace {
+
+// The diagnostic grid per window (convergence, waterfall columns).
+constexpr int kWindowGrid = 16;
+// Keys this close to a window's start (in tau) belong to the previous window's end.
+constexpr double kKeyTauEpsilon = 1e-9;
+
+double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
+// The KeyConstraint of one window. Rows as physics/rope.h: node positions (top first), then tensions.
+class RopeWindow final : public KeyConstraint {
+ public:
+  struct Tab : Table {
+    std::vector<Ansatz::Tabulated> node;  // free nodes 1 .. N-1
+    Eigen::MatrixXd top;                  // 3 x 3n: y | y' | y'' of the top
+  };
+
+  RopeWindow(int nodes, std::vector<Ansatz> ansatz, std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> top,
+             Eigen::VectorXd static_tension, Eigen::MatrixXd key_points, std::vector<std::vector<UnitKey>> keys)
+      : N_(nodes), ansatz_(std::move(ansatz)), top_(std::move(top)), P_(std::move(static_tension)),
+        key_points_(std::move(key_points)), keys_(std::move(keys)) {}
+
+  int dims() const override { return 1; }
+  int outputs() const override { return 4 * N_ - 1; }
+  bool soft() const override { return false; }
+
+  std::unique_ptr<Table> table(const Eigen::MatrixXd& points) const override {
+    auto t = std::make_unique<Tab>();
+    t->n = static_cast<int>(points.cols());
+    for (const Ansatz& a : ansatz_) t->node.push_back(a.tabulate(points.row(0).transpose()));
+    t->top.setZero(3, 3 * t->n);
+    for (int j = 0; j < t->n; ++j) {
+      Eigen::Vector3d x, v;
+      top_(points(0, j), &x, &v);
+      t->top.col(j) = x;
+      t->top.col(t->n + j) = v;
+    }
+    return t;
+  }
+
+  void wrap(const Table& tt, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override {
+    const Tab& t = static_cast<const Tab&>(tt);
+    const int n = t.n, cols = (1 + order) * n;
+    f->n = n;
+    f->dims = 1;
+    f->order = order;
+    f->data.setZero(outputs(), cols);
+    f->data.topRows(3) = t.top.leftCols(cols);
+    Eigen::MatrixXd Ni, fi;
+    for (int i = 1; i < N_; ++i) {
+      Ni.resize(3, cols);
+      for (int b = 0; b <= order; ++b) Ni.middleCols(b * n, n) = N.block(3 * i, b * n, 3, n);
+      Ansatz::wrap(t.node[static_cast<std::size_t>(i - 1)], Ni, order, &fi);
+      f->data.middleRows(3 * i, 3) = fi;
+    }
+    // Tensions: the static tension plus the network (derivatives of the offset are zero).
+    for (int b = 0; b <= order; ++b) f->data.block(3 * N_, b * n, N_ - 1, n) = N.block(3 * N_, b * n, N_ - 1, n);
+    f->data.block(3 * N_, 0, N_ - 1, n).colwise() += P_;
+  }
+
+  void adjoint(const Table& tt, const physics::Streams& df, Eigen::MatrixXd* dN) const override {
+    const Tab& t = static_cast<const Tab&>(tt);
+    const int n = t.n, order = df.order, cols = (1 + order) * n;
+    dN->setZero(outputs(), cols);
+    Eigen::MatrixXd dfi(3, cols), dNi;
+    for (int i = 1; i < N_; ++i) {
+      dfi = df.data.middleRows(3 * i, 3);
+      Ansatz::adjoint(t.node[static_cast<std::size_t>(i - 1)], dfi, order, &dNi);
+      dN->middleRows(3 * i, 3) = dNi;
+    }
+    dN->bottomRows(N_ - 1) = df.data.bottomRows(N_ - 1);
+  }
+
+  const Eigen::MatrixXd& key_points() const override { return key_points_; }
+
+  // Squared misses of the start state (key 0: every free node's position and velocity) and of the node keys.
+  double key_loss(const physics::Streams& f, double weight, physics::Streams* df, std::vector<double>* per_key) const override {
+    const int K = static_cast<int>(key_points_.cols());
+    if (per_key) per_key->assign(static_cast<std::size_t>(K), 0.0);
+    double L = 0;
+    for (int k = 0; k < K; ++k) {
+      double miss = 0;
+      for (std::size_t m = 0; m < keys_[static_cast<std::size_t>(k)].size(); ++m) {
+        const UnitKey& key = keys_[static_cast<std::size_t>(k)][m];
+        const int i = key_node_[static_cast<std::size_t>(k)][m];
+        const Eigen::Vector3d e = f.data.block<3, 1>(3 * i, k) - key.y;
+        miss += e.squaredNorm();
+        if (df) df->data.block<3, 1>(3 * i, k) += weight * 2 * e / K;
+        if (key.has_velocity) {
+          const Eigen::Vector3d ev = f.data.block<3, 1>(3 * i, K + k) - key.v;
+          miss += ev.squaredNorm();
+          if (df) df->data.block<3, 1>(3 * i, K + k) += weight * 2 * ev / K;
+        }
+      }
+      L += miss / K;
+      if (per_key) (*per_key)[static_cast<std::size_t>(k)] = miss;
+    }
+    return L;
+  }
+
+  std::vector<std::vector<int>> key_node_;  // per key point, the node of each key
+
+ private:
+  int N_;
+  std::vector<Ansatz> ansatz_;
+  std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> top_;
+  Eigen::VectorXd P_;
+  Eigen::MatrixXd key_points_;
+  std::vector<std::vector<UnitKey>> keys_;
+};
+
+// Everything one window's training needs, owned together so the TrainProblem's pointers stay valid.
+struct WindowSetup {
+  double t0 = 0, T = 1, S = 1;
+  Eigen::Vector3d center;
+  physics::Rope model;
+  std::shared_ptr<RopeWindow> constraint;
+  TrainProblem problem;
+
+  WindowSetup(const RopeProblem& p, const RopeSettings& s, const physics::ChainState& state, double start, double length,
+              int first_column, std::vector<double>* column_times)
+      : t0(start), T(length), S(chain_length(p)), center(state.x[0]), model(constants(p, s, length, chain_length(p))) {
+    const int N = static_cast<int>(p.rest.size()) + 1;
+    const physics::RopeConstants& c = model.constants();
+    // Per free node: the start key, then the keys in (t0, t0 + T].
+    std::vector<std::vector<UnitKey>> node_keys(static_cast<std::size_t>(N));
+    std::vector<std::pair<double, std::pair<int, Eigen::Vector3d>>> later;
+    for (int i = 1; i < N; ++i) {
+      UnitKey k;
+      k.tau = 0;
+      k.y = (state.x[static_cast<std::size_t>(i)] - center) / S;
+      k.has_velocity = true;
+      k.v = state.v[static_cast<std::size_t>(i)] * (T / S);
+      node_keys[static_cast<std::size_t>(i)].push_back(k);
+    }
+    for (const NodeKey& nk : p.keys) {
+      const double tau = (nk.time - t0) / T;
+      if (tau <= kKeyTauEpsilon || tau > 1 + kKeyTauEpsilon) continue;
+      UnitKey k;
+      k.tau = std::min(tau, 1.0);
+      k.y = (nk.position - center) / S;
+      node_keys[static_cast<std::size_t>(nk.node)].push_back(k);
+      later.push_back({k.tau, {nk.node, k.y}});
+    }
+    std::vector<Ansatz> ansatz;
+    for (int i = 1; i < N; ++i) {
+      auto& ks = node_keys[static_cast<std::size_t>(i)];
+      std::sort(ks.begin(), ks.end(), [](const UnitKey& a, const UnitKey& b) { return a.tau < b.tau; });
+      ansatz.emplace_back(ks, KeyMode::exact);
+    }
+    // Key points: tau = 0 (every node's start state), then each node key.
+    Eigen::MatrixXd kp(1, 1 + static_cast<Eigen::Index>(later.size()));
+    kp(0, 0) = 0;
+    std::vector<std::vector<UnitKey>> keys(1 + later.size());
+    std::vector<std::vector<int>> key_node(1 + later.size());
+    for (int i = 1; i < N; ++i) {
+      keys[0].push_back(node_keys[static_cast<std::size_t>(i)][0]);
+      key_node[0].push_back(i);
+    }
+    for (std::size_t k = 0; k < later.size(); ++k) {
+      kp(0, static_cast<Eigen::Index>(k + 1)) = later[k].first;
+      UnitKey u;
+      u.tau = later[k].first;
+      u.y = later[k].second.second;
+      keys[k + 1].push_back(u);
+      key_node[k + 1].push_back(later[k].second.first);
+    }
+    // The static tension below each segment: the weight of the nodes under it.
+    Eigen::VectorXd P = Eigen::VectorXd::Zero(N - 1);
+    const double g = c.gravity.norm();
+    for (int seg = 0; seg + 1 < N; ++seg)
+      for (int j = seg + 1; j < N; ++j) P[seg] += c.mu[static_cast<std::size_t>(j)] * g;
+    const TopMotion_t top = [motion = p.top, t0 = t0, T = T, S = S, center = center](double tau, Eigen::Vector3d* y,
+                                                                                         Eigen::Vector3d* v) {
+      Eigen::Vector3d x, xv;
+      motion(t0 + tau * T, &x, &xv);
+      *y = (x - center) / S;
+      *v = xv * (T / S);
+    };
+    constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, P, kp, keys);
+    constraint->key_node_ = key_node;
+
+    problem.model = &model;
+    problem.constraint = constraint.get();
+    std::mt19937_64 rng(s.seed * 7919 + static_cast<std::uint64_t>(first_column));
+    problem.collocation.resize(1, s.points);
+    for (int j = 0; j < s.points; ++j) problem.collocation(0, j) = (j + uniform01(rng)) / s.points;
+    problem.grid = Eigen::VectorXd::LinSpaced(kWindowGrid, 0.0, 1.0).transpose();
+    for (int j = 0; j < kWindowGrid; ++j) column_times->push_back(t0 + T * j / (kWindowGrid - 1.0));
+    problem.column_times = *column_times;
+    problem.grid_column.clear();
+    for (int j = 0; j < kWindowGrid; ++j) problem.grid_column.push_back(first_column + j);
+    problem.weights = {1, 1};
+    problem.key_weight = 0;
+  }
+  WindowSetup(const WindowSetup&) = delete;
+  WindowSetup& operator=(const WindowSetup&) = delete;
+
+  using TopMotion_t = std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)>;
+
+  static double chain_length(const RopeProblem& p) {
+    double L = 0;
+    for (double l : p.rest) L += l;
+    return L;
+  }
+
+  static physics::RopeConstants constants(const RopeProblem& p, const RopeSettings& s, double T, double S) {
+    physics::ChainSpec spec;
+    spec.rest = p.rest;
+    physics::RopeConstants c;
+    for (int i = 0; i < spec.nodes(); ++i) c.mu.push_back(spec.mass(i) / S);
+    for (double l : p.rest) c.rest.push_back(l / S);
+    c.inextensible = s.inextensible;
+    c.omega2 = std::pow(s.wave_speed * T / S, 2);
+    c.gamma = s.damping * T;
+    c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
+    c.constitutive_scale = s.constitutive_scale;
+    c.residual_scale = std::max(c.gravity.norm(), 1e-3);
+    return c;
+  }
+};
+
+std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const RopeSettings& s) {
+  const double D = p.end_time - p.start_time;
+  const int W = std::max(1, static_cast<int>(std::ceil(D / s.window - 1e-9)));
+  std::vector<std::pair<double, double>> w;
+  for (int i = 0; i < W; ++i) w.push_back({p.start_time + D * i / W, D / W});
+  return w;
+}
+
+void check_problem(const RopeProblem& p) {
+  const int N = static_cast<int>(p.rest.size()) + 1;
+  if (N < 2) fail(Exit::bad_input, "rope: a chain needs at least two nodes");
+  for (double l : p.rest)
+    if (!(l > 0) || !std::isfinite(l)) fail(Exit::bad_input, "rope: a chain segment has zero length");
+  if (!(p.end_time > p.start_time)) fail(Exit::bad_input, "rope: empty clip");
+  if (p.start.x.size() != static_cast<std::size_t>(N) || p.start.v.size() != p.start.x.size())
+    fail(Exit::internal, "rope: the start state has the wrong node count");
+  if (!p.top) fail(Exit::internal, "rope: no top motion");
+  for (const NodeKey& k : p.keys)
+    if (k.node < 1 || k.node >= N || !k.position.allFinite() || !(k.time >= p.start_time && k.time <= p.end_time))
+      fail(Exit::bad_input, "rope: a key on chain node " + std::to_string(k.node) + " is outside the chain or the clip");
+}
+
+TrainSettings window_train_settings(const RopeSettings& s) {
+  TrainSettings t;
+  t.network = s.network;
+  t.seed = s.seed;
+  t.lbfgs_iterations = s.lbfgs_iterations;
+  t.convergence = s.convergence;
+  t.diagnostics = s.diagnostics;
+  return t;
+}
+
+double since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+void check_rope_settings(const RopeSettings& s) {
+  auto bad = [](const std::string& what) { fail(Exit::usage, "rope settings: " + what); };
+  if (!(s.wave_speed > 0) || !std::isfinite(s.wave_speed)) bad("wave speed must be > 0");
+  if (!(s.damping >= 0) || !std::isfinite(s.damping)) bad("damping must be >= 0");
+  for (double g : s.gravity)
+    if (!std::isfinite(g)) bad("gravity must be finite");
+  if (!(s.window > 0) || !std::isfinite(s.window)) bad("window must be > 0");
+  if (s.points < 4 || s.points > kMaxCollocation) bad("points must be in [4, " + std::to_string(kMaxCollocation) + "]");
+  if (s.network.width < 1 || s.network.hidden_layers < 1) bad("the network needs at least one hidden layer");
+  if (s.lbfgs_iterations < 1) bad("iterations must be >= 1");
+  if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
+}
+
+RopeCurve::RopeCurve(std::vector<RopeWindowFit> windows, int nodes) : windows_(std::move(windows)), nodes_(nodes) {}
+
+void RopeCurve::evaluate(const std::vector<double>& times, std::vector<std::vector<Eigen::Vector3d>>* pos,
+                         std::vector<std::vector<Eigen::Vector3d>>* vel) const {
+  const std::size_t n = times.size();
+  if (pos) pos->assign(n, {});
+  if (vel) vel->assign(n, {});
+  // Group the times by window (each at its tau) and evaluate each window once.
+  std::vector<std::vector<std::size_t>> of(windows_.size());
+  for (std::size_t j = 0; j < n; ++j) {
+    std::size_t w = 0;
+    while (w + 1 < windows_.size() && times[j] > windows_[w].t0 + windows_[w].T) ++w;
+    of[w].push_back(j);
+  }
+  for (std::size_t w = 0; w < windows_.size(); ++w) {
+    if (of[w].empty()) continue;
+    const RopeWindowFit& win = windows_[w];
+    Eigen::MatrixXd tau(1, static_cast<Eigen::Index>(of[w].size()));
+    for (std::size_t k = 0; k < of[w].size(); ++k) tau(0, static_cast<Eigen::Index>(k)) = (times[of[w][k]] - win.t0) / win.T;
+    const physics::Streams f = win.field.evaluate(tau, 1);
+    for (std::size_t k = 0; k < of[w].size(); ++k) {
+      const auto c = static_cast<Eigen::Index>(k);
+      for (int i = 0; i < nodes_; ++i) {
+        if (pos) (*pos)[of[w][k]].push_back(win.center + win.S * f.value().block<3, 1>(3 * i, c));
+        if (vel) (*vel)[of[w][k]].push_back(f.d(0).block<3, 1>(3 * i, c) * (win.S / win.T));
+      }
+    }
+  }
+}
+
+std::vector<std::vector<Eigen::Vector3d>> integrate_rope(const RopeProblem& p, const RopeSettings& s,
+                                                         const std::vector<double>& times) {
+  physics::ChainSpec spec;
+  spec.rest = p.rest;
+  spec.wave_speed = s.inextensible ? kInextensibleWaveSpeed : s.wave_speed;
+  spec.damping = s.damping;
+  spec.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]);
+  std::vector<std::vector<Eigen::Vector3d>> out;
+  for (const physics::ChainState& st : physics::simulate_chain(spec, p.start, p.top, p.start_time, times)) out.push_back(st.x);
+  return out;
+}
+
+double rope_lag(const std::vector<std::vector<Eigen::Vector3d>>& pos, const std::vector<double>& times) {
+  const std::size_t n = pos.size();
+  if (n < 3) return 0;
+  // The sideways direction: the top's largest displacement from its start.
+  Eigen::Vector3d dir = Eigen::Vector3d::Zero();
+  for (const auto& p : pos)
+    if ((p.front() - pos[0].front()).norm() > dir.norm()) dir = p.front() - pos[0].front();
+  if (dir.norm() == 0) return 0;
+  dir.normalize();
+  std::vector<double> top(n), bottom(n);
+  for (std::size_t j = 0; j < n; ++j) {
+    top[j] = dir.dot(pos[j].front() - pos[0].front());
+    bottom[j] = dir.dot(pos[j].back() - pos[0].back());
+  }
+  const double dt = (times.back() - times.front()) / static_cast<double>(n - 1);
+  // The shift of best alignment, refined by a parabola through the best sample and its neighbours.
+  const std::size_t max_shift = n / 2;
+  std::vector<double> score(max_shift + 1, 0);
+  for (std::size_t k = 0; k <= max_shift; ++k) {
+    double sum = 0;
+    for (std::size_t j = 0; j + k < n; ++j) sum += top[j] * bottom[j + k];
+    score[k] = sum / static_cast<double>(n - k);
+  }
+  const std::size_t best = static_cast<std::size_t>(std::max_element(score.begin(), score.end()) - score.begin());
+  double shift = static_cast<double>(best);
+  if (best > 0 && best < max_shift) {
+    const double a = score[best - 1], b = score[best], c = score[best + 1];
+    const double den = a - 2 * b + c;
+    if (den < 0) shift += 0.5 * (a - c) / den;
+  }
+  return shift * dt;
+}
+
+ObjectiveProbe rope_objective(const RopeProblem& p, const RopeSettings& s) {
+  check_problem(p);
+  check_rope_settings(s);
+  std::vector<double> columns;
+  const auto w = windows_of(p, s);
+  auto setup = std::make_shared<WindowSetup>(p, s, p.start, w[0].first, w[0].second, 0, &columns);
+  ObjectiveProbe probe = objective_probe(setup->problem, window_train_settings(s));
+  auto f = std::move(probe.f);
+  probe.f = [setup, f](const Eigen::VectorXd& x, Eigen::VectorXd* grad) { return f(x, grad); };
+  return probe;
+}
+
+RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
+  const auto started = std::chrono::steady_clock::now();
+  check_problem(p);
+  check_rope_settings(s);
+  const int N = static_cast<int>(p.rest.size()) + 1;
+  RopeFit result;
+  FitReport& rep = result.report;
+  rep.model = "rope";
+  const TrainSettings ts = window_train_settings(s);
+
+  std::vector<RopeWindowFit> fits;
+  std::vector<double> columns;
+  physics::ChainState state = p.start;
+  Eigen::VectorXd loss_sum;
+  double residual2 = 0;
+  bool failed = false;
+  const auto windows = windows_of(p, s);
+  for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
+    const WindowSetup setup(p, s, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
+    Trained t = train(setup.problem, ts);
+    failed = t.failed;
+    rep.adam_iterations += t.adam_iterations;
+    rep.lbfgs_iterations += t.lbfgs_iterations;
+    rep.evaluations += t.evaluations;
+    residual2 += t.rms_residual * t.rms_residual;
+    const Eigen::Map<const Eigen::VectorXd> l(t.final_loss.values.data(), static_cast<Eigen::Index>(t.final_loss.values.size()));
+    if (w == 0) {
+      rep.final_loss.names = t.final_loss.names;
+      loss_sum = l;
+    } else {
+      loss_sum += l;
+    }
+    nn::MlpShape shape = ts.network;
+    shape.inputs = 1;
+    shape.outputs = setup.model.outputs();
+    RopeWindowFit fit{setup.t0, setup.T, setup.center, setup.S,
+                      Field(nn::Mlp(shape), t.x.head(t.network_params), setup.constraint, true)};
+    // The end state, carried over exactly into the next window.
+    const physics::Streams end = fit.field.evaluate(Eigen::MatrixXd::Constant(1, 1, 1.0), 1);
+    for (int i = 0; i < N; ++i) {
+      state.x[static_cast<std::size_t>(i)] = setup.center + setup.S * end.value().block<3, 1>(3 * i, 0);
+      state.v[static_cast<std::size_t>(i)] = end.d(0).block<3, 1>(3 * i, 0) * (setup.S / setup.T);
+    }
+    if (s.diagnostics && !t.waterfall.planes.empty()) {
+      // Windows side by side: each window's own columns, its rows resampled alike (kDiagnosticRows).
+      Waterfall& wf = rep.waterfall;
+      if (wf.planes.empty()) {
+        wf.terms = t.waterfall.terms;
+        wf.iterations = t.waterfall.iterations;
+        wf.history = t.waterfall.history;
+        wf.planes.resize(t.waterfall.planes.size());
+      }
+      const int cols = static_cast<int>(t.waterfall.times.size()), first = cols - kWindowGrid;
+      std::vector<std::vector<float>> merged(wf.planes.size());
+      const int old_cols = static_cast<int>(wf.times.size());
+      for (std::size_t pl = 0; pl < wf.planes.size(); ++pl)
+        for (int r = 0; r < t.waterfall.rows(); ++r) {
+          for (int c = 0; c < old_cols; ++c) merged[pl].push_back(wf.planes[pl][static_cast<std::size_t>(r * old_cols + c)]);
+          for (int c = first; c < cols; ++c) merged[pl].push_back(t.waterfall.planes[pl][static_cast<std::size_t>(r * cols + c)]);
+        }
+      wf.planes = std::move(merged);
+      wf.times.insert(wf.times.end(), t.waterfall.times.begin() + first, t.waterfall.times.end());
+      for (int r = 0; r < t.waterfall.rows(); ++r) {
+        wf.iterations[static_cast<std::size_t>(r)] = std::max(wf.iterations[static_cast<std::size_t>(r)], t.waterfall.iterations[static_cast<std::size_t>(r)]);
+        for (std::size_t k = 0; k < wf.history[static_cast<std::size_t>(r)].size(); ++k)
+          wf.history[static_cast<std::size_t>(r)][k] += t.waterfall.history[static_cast<std::size_t>(r)][k];
+      }
+    }
+    fits.push_back(std::move(fit));
+  }
+  const int W = static_cast<int>(fits.size());
+  for (int k = 0; k < loss_sum.size(); ++k) rep.final_loss.values.push_back(loss_sum[k] / W);
+  rep.rms_residual = std::sqrt(residual2 / W);
+  result.curve = std::make_shared<RopeCurve>(std::move(fits), N);
+
+  // Checks over the clip: stretch, keys, the integrator's solution and the lag.
+  std::vector<double> times;
+  const int frames = std::max(2, static_cast<int>(std::ceil((p.end_time - p.start_time) * kRopeCheckRate)) + 1);
+  for (int j = 0; j < frames; ++j) times.push_back(p.start_time + (p.end_time - p.start_time) * j / (frames - 1.0));
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  result.curve->evaluate(times, &pos);
+  const auto ref = integrate_rope(p, s, times);
+  for (std::size_t j = 0; j < times.size(); ++j) {
+    for (int seg = 0; seg + 1 < N; ++seg)
+      result.max_stretch = std::max(result.max_stretch, (pos[j][static_cast<std::size_t>(seg + 1)] - pos[j][static_cast<std::size_t>(seg)]).norm() /
+                                                            p.rest[static_cast<std::size_t>(seg)] - 1);
+    for (int i = 0; i < N; ++i)
+      result.integrator_distance = std::max(result.integrator_distance, (pos[j][static_cast<std::size_t>(i)] - ref[j][static_cast<std::size_t>(i)]).norm());
+  }
+  result.lag = rope_lag(pos, times);
+  result.integrator_lag = rope_lag(ref, times);
+  if (!p.keys.empty()) {
+    std::vector<double> kt;
+    for (const NodeKey& k : p.keys) kt.push_back(k.time);
+    std::vector<std::vector<Eigen::Vector3d>> kp;
+    result.curve->evaluate(kt, &kp);
+    double sum = 0;
+    for (std::size_t k = 0; k < p.keys.size(); ++k) {
+      const double m = (kp[k][static_cast<std::size_t>(p.keys[k].node)] - p.keys[k].position).norm();
+      rep.max_key_miss = std::max(rep.max_key_miss, m);
+      sum += m * m;
+    }
+    rep.rms_key_miss = std::sqrt(sum / static_cast<double>(p.keys.size()));
+  }
+  const double L = WindowSetup::chain_length(p);
+  rep.parameters.clear();
+  // The inextensible limit has no finite wave speed to report (and the report never holds a non-finite number).
+  if (!s.inextensible) rep.parameters.push_back({"wave_speed", "c", "m/s", {s.wave_speed}, false});
+  const std::vector<Parameter> rest_of = {
+      {"damping", "gamma", "1/s", {s.damping}, false},
+      {"gravity", "g", "m/s^2", {s.gravity[0], s.gravity[1], s.gravity[2]}, false},
+      {"window", "T_w", "s", {windows[0].second}, false},
+      {"max_stretch", "stretch", "%", {100 * result.max_stretch}, false},
+      {"integrator_distance", "d_ref", "% of length", {100 * result.integrator_distance / L}, false},
+      {"lag", "lag", "s", {result.lag}, false},
+      {"integrator_lag", "lag_ref", "s", {result.integrator_lag}, false},
+  };
+  rep.parameters.insert(rep.parameters.end(), rest_of.begin(), rest_of.end());
+  if (failed || !std::isfinite(rep.rms_residual) || !std::isfinite(result.integrator_distance)) {
+    rep.status = FitStatus::diverged;
+    rep.message = failed ? "training produced a non-finite loss" : "the fitted chain is not finite";
+    result.curve.reset();
+  }
+  rep.seconds = since(started);
+  return result;
+}
+
+}  // namespace pinnbake::fit

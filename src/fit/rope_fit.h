@@ -1,0 +1,112 @@
+// Stage 4 for the rope: fit a chain of nodes hanging from a driven top. fit_rope() splits the clip into
+// equal time windows of about `window` seconds and trains one small network per window, in order, on the
+// rope residual (physics/rope.h, the Model) behind RopeWindow (the KeyConstraint):
+//   - the top node follows its world motion exactly (its rows are the prescribed motion, N is ignored);
+//   - every other node starts from the state the previous window ended in (the input's pose and velocity
+//     for the first window) exactly: per node the spring's Ansatz (fit/ansatz.h) with a position-and-
+//     velocity key at tau = 0;
+//   - keys on nodes below the top that fall in the window are keys of that node's Ansatz: met to rounding;
+//   - the free end carries no tension by construction (no segment below it).
+// notes/rope-facts.md has the measurements behind this design (one network over the clip and the
+// displacement form do not train; windows carried over exactly and the mixed form do).
+//
+// The report's parameters are the physics used (wave speed, damping, gravity, window), the max stretch
+// and the distance to the reference integrator (physics/chain.h) driven by the same top motion.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <memory>
+#include <vector>
+
+#include "fit/ansatz.h"
+#include "fit/result.h"
+#include "fit/train.h"
+#include "physics/chain.h"
+#include "physics/rope.h"
+
+namespace pinnbake::fit {
+
+// A key on a chain node below the top, world space.
+struct NodeKey {
+  int node = 1;  // chain index, >= 1
+  double time = 0;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+};
+
+struct RopeProblem {
+  std::vector<double> rest;  // segment rest lengths, world units (nodes - 1 of them)
+  physics::ChainState start; // world pose and velocity of every node at `start_time`
+  physics::TopMotion top;    // world motion of the top node
+  std::vector<NodeKey> keys; // keys on lower nodes (strictly inside (start_time, end_time])
+  double start_time = 0, end_time = 0;
+};
+
+struct RopeSettings {
+  double wave_speed = 50;     // m/s: sqrt(tension per unit strain / line density); stretch ~ g L / c^2
+  bool inextensible = false;  // the limit c -> infinity: segments keep their rest lengths
+  double damping = 1;         // 1/s
+  std::array<double, 3> gravity{0, -9.81, 0};  // m/s^2, world space
+  double window = 0.25;       // s, the clip is split into equal windows no longer than this
+  int points = 48;            // collocation points per window (jittered)
+  nn::MlpShape network{1, 16, 3, 0};  // outputs are set from the chain
+  std::uint64_t seed = 1;
+  int lbfgs_iterations = 1000;  // per window
+  double convergence = 1e-5;    // per window: stop when the unit field moves less than this
+  double constitutive_scale = 100;  // kc of physics/rope.h: strain misses weighed against momentum
+  bool diagnostics = true;
+};
+
+// Throws Error(usage) "rope settings: ..." for settings out of range.
+void check_rope_settings(const RopeSettings& s);
+
+// One trained window.
+struct RopeWindowFit {
+  double t0 = 0, T = 1;
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  double S = 1;
+  Field field;
+};
+
+// The fitted chain in world space.
+class RopeCurve {
+ public:
+  RopeCurve(std::vector<RopeWindowFit> windows, int nodes);
+  int nodes() const { return nodes_; }
+  // World positions (and velocities, per second) of every node at `times`: out[time][node].
+  void evaluate(const std::vector<double>& times, std::vector<std::vector<Eigen::Vector3d>>* pos,
+                std::vector<std::vector<Eigen::Vector3d>>* vel = nullptr) const;
+
+ private:
+  std::vector<RopeWindowFit> windows_;
+  int nodes_;
+};
+
+struct RopeFit {
+  std::shared_ptr<const RopeCurve> curve;  // null when status == diverged
+  FitReport report;
+  double max_stretch = 0;           // max over segments and frames of |segment| / rest - 1
+  double integrator_distance = 0;   // max over nodes and frames of |x - x_ref|, world units
+  double integrator_lag = 0;        // (see rope_lag) of the integrator
+  double lag = 0;                   // of the fit
+};
+
+// The bottom's lag behind the top: the time shift (s) that best aligns the bottom's sideways motion with
+// the top's, by cross-correlation over the clip at the given frames.
+double rope_lag(const std::vector<std::vector<Eigen::Vector3d>>& pos, const std::vector<double>& times);
+
+// The chain integrated by physics/chain.h from the problem's start state at `times`.
+std::vector<std::vector<Eigen::Vector3d>> integrate_rope(const RopeProblem& problem, const RopeSettings& settings,
+                                                         const std::vector<double>& times);
+
+// The first window's problem, for gradient checks.
+ObjectiveProbe rope_objective(const RopeProblem& problem, const RopeSettings& settings);
+
+RopeFit fit_rope(const RopeProblem& problem, const RopeSettings& settings);
+
+// The report's sampling of the clip for stretch and integrator distance: frames per second.
+constexpr double kRopeCheckRate = 120;
+// The inextensible limit's stand-in wave speed in the integrator, m/s (a 2 m chain stretches ~2e-5).
+constexpr double kInextensibleWaveSpeed = 1000;
+
+}  // namespace pinnbake::fit

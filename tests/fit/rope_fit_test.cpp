@@ -1,0 +1,75 @@
+#include "fit/rope_fit.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace pinnbake::fit {
+namespace {
+
+constexpr int kNodes = 8;
+constexpr double kSegment = 0.25, kLength = kSegment * (kNodes - 1);
+
+// The acceptance chain: 8 nodes hanging straight along -y from (0, 2, 0), the top swinging sideways
+// x = A (1 - cos(pi t)) over 2 s (starting at rest), every node starting at rest.
+RopeProblem test_chain(double amplitude = 0.25) {
+  RopeProblem p;
+  p.rest.assign(kNodes - 1, kSegment);
+  for (int i = 0; i < kNodes; ++i) {
+    p.start.x.push_back(Eigen::Vector3d(0, 2 - kSegment * i, 0));
+    p.start.v.push_back(Eigen::Vector3d::Zero());
+  }
+  p.top = [amplitude](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = Eigen::Vector3d(amplitude * (1 - std::cos(M_PI * t)), 2, 0);
+    *v = Eigen::Vector3d(amplitude * M_PI * std::sin(M_PI * t), 0, 0);
+  };
+  p.start_time = 0;
+  p.end_time = 2;
+  return p;
+}
+
+TEST(RopeFit, ObjectiveGradientMatchesFiniteDifferences) {
+  RopeSettings s;
+  s.points = 8;
+  const ObjectiveProbe probe = rope_objective(test_chain(), s);
+  Eigen::VectorXd g;
+  probe.f(probe.x0, &g);
+  const double h = 1e-6;
+  for (int k = 0; k < probe.x0.size(); k += 7) {
+    Eigen::VectorXd xp = probe.x0, xm = probe.x0;
+    xp[k] += h;
+    xm[k] -= h;
+    const double fd = (probe.f(xp, nullptr) - probe.f(xm, nullptr)) / (2 * h);
+    EXPECT_LT(std::abs(g[k] - fd), 1e-6 * std::max({std::abs(fd), std::abs(g[k]), 1e-3 * g.cwiseAbs().maxCoeff()})) << "x[" << k << "]";
+  }
+}
+
+void expect_acceptance(const RopeProblem& p, const RopeSettings& s) {
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  // The top on its motion.
+  std::vector<double> times;
+  for (int j = 0; j <= 60; ++j) times.push_back(2.0 * j / 60);
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  fit.curve->evaluate(times, &pos);
+  double top_miss = 0;
+  for (std::size_t j = 0; j < times.size(); ++j) {
+    Eigen::Vector3d x, v;
+    p.top(times[j], &x, &v);
+    top_miss = std::max(top_miss, (pos[j][0] - x).norm());
+  }
+  std::printf("rope c=%g inext=%d: %.3f s, %d its, distance %.3f %% of length, stretch %.2f %%, lag %.4f s vs %.4f s, top %.2g m, key %.2g m\n",
+              s.wave_speed, s.inextensible, fit.report.seconds, fit.report.lbfgs_iterations, 100 * fit.integrator_distance / kLength,
+              100 * fit.max_stretch, fit.lag, fit.integrator_lag, top_miss, fit.report.max_key_miss);
+  EXPECT_LT(top_miss, 1e-6);
+  EXPECT_LT(fit.integrator_distance, 0.015 * kLength);
+  EXPECT_LT(fit.max_stretch, 0.035);
+  EXPECT_NEAR(fit.lag, fit.integrator_lag, 0.1 * fit.integrator_lag);
+}
+
+TEST(RopeFit, SwingingChainFollowsTheIntegrator) {
+  expect_acceptance(test_chain(), RopeSettings{});
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
