@@ -232,11 +232,21 @@ struct WindowSetup {
   }
 };
 
+// Equal windows no longer than s.window between consecutive breaks, the breaks being the clip's ends and
+// every key time: a key then ends its window, which gives the chain the whole window to reach it
+// (measured: a 5 cm key in mid-window stretched the chain 6.6 %, at a window's end 2.3 %).
 std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const RopeSettings& s) {
-  const double D = p.end_time - p.start_time;
-  const int W = std::max(1, static_cast<int>(std::ceil(D / s.window - 1e-9)));
+  std::vector<double> breaks = {p.start_time, p.end_time};
+  for (const NodeKey& k : p.keys) breaks.push_back(k.time);
+  std::sort(breaks.begin(), breaks.end());
+  const double eps = kKeyTauEpsilon * (p.end_time - p.start_time);
   std::vector<std::pair<double, double>> w;
-  for (int i = 0; i < W; ++i) w.push_back({p.start_time + D * i / W, D / W});
+  for (std::size_t b = 0; b + 1 < breaks.size(); ++b) {
+    const double D = breaks[b + 1] - breaks[b];
+    if (D <= eps) continue;
+    const int n = std::max(1, static_cast<int>(std::ceil(D / s.window - 1e-9)));
+    for (int i = 0; i < n; ++i) w.push_back({breaks[b] + D * i / n, D / n});
+  }
   return w;
 }
 
@@ -340,13 +350,27 @@ double rope_lag(const std::vector<std::vector<Eigen::Vector3d>>& pos, const std:
     bottom[j] = dir.dot(pos[j].back() - pos[0].back());
   }
   const double dt = (times.back() - times.front()) / static_cast<double>(n - 1);
-  // The shift of best alignment, refined by a parabola through the best sample and its neighbours.
+  // The shift of best (Pearson) correlation over the overlap, refined by a parabola through the best
+  // sample and its neighbours.
   const std::size_t max_shift = n / 2;
   std::vector<double> score(max_shift + 1, 0);
   for (std::size_t k = 0; k <= max_shift; ++k) {
-    double sum = 0;
-    for (std::size_t j = 0; j + k < n; ++j) sum += top[j] * bottom[j + k];
-    score[k] = sum / static_cast<double>(n - k);
+    const std::size_t m = n - k;
+    double ma = 0, mb = 0;
+    for (std::size_t j = 0; j < m; ++j) {
+      ma += top[j];
+      mb += bottom[j + k];
+    }
+    ma /= static_cast<double>(m);
+    mb /= static_cast<double>(m);
+    double ab = 0, aa = 0, bb = 0;
+    for (std::size_t j = 0; j < m; ++j) {
+      const double a = top[j] - ma, b = bottom[j + k] - mb;
+      ab += a * b;
+      aa += a * a;
+      bb += b * b;
+    }
+    score[k] = aa > 0 && bb > 0 ? ab / std::sqrt(aa * bb) : 0;
   }
   const std::size_t best = static_cast<std::size_t>(std::max_element(score.begin(), score.end()) - score.begin());
   double shift = static_cast<double>(best);
@@ -481,7 +505,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const std::vector<Parameter> rest_of = {
       {"damping", "gamma", "1/s", {s.damping}, false},
       {"gravity", "g", "m/s^2", {s.gravity[0], s.gravity[1], s.gravity[2]}, false},
-      {"window", "T_w", "s", {windows[0].second}, false},
+      {"window", "T_w", "s", {s.window}, false},
       {"max_stretch", "stretch", "%", {100 * result.max_stretch}, false},
       {"integrator_distance", "d_ref", "% of length", {100 * result.integrator_distance / L}, false},
       {"lag", "lag", "s", {result.lag}, false},

@@ -53,7 +53,7 @@ struct RopeSettings {
   std::uint64_t seed = 1;
   int lbfgs_iterations = 1000;  // per window
   double convergence = 1e-5;    // per window: stop when the unit field moves less than this
-  double constitutive_scale = 100;  // kc of physics/rope.h: strain misses weighed against momentum
+  double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (measured: 10 beats 30 and 300)
   bool diagnostics = true;
 };
 

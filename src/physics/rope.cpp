@@ -55,7 +55,8 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
   ev.pointwise.setZero(2, n);
   double mom = 0, con = 0, g_omega2 = 0, g_gamma = 0;
   std::vector<Eigen::Vector3d> e(static_cast<std::size_t>(S)), r(static_cast<std::size_t>(N));
-  std::vector<double> len(static_cast<std::size_t>(S));
+  std::vector<double> len(static_cast<std::size_t>(S)), q(static_cast<std::size_t>(S));
+  std::vector<Eigen::Vector3d> rho(static_cast<std::size_t>(N), Eigen::Vector3d::Zero());
   for (int j = 0; j < n; ++j) {
     auto y = [&](int i) { return f.block<3, 1>(3 * i, j); };
     auto y1 = [&](int i) { return f.block<3, 1>(3 * i, n + j); };
@@ -73,7 +74,6 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
       r[static_cast<std::size_t>(i)] = y2(i) + k.gamma * y1(i) - F / k.mu[static_cast<std::size_t>(i)] - k.gravity;
       pm += r[static_cast<std::size_t>(i)].squaredNorm();
     }
-    std::vector<double> q(static_cast<std::size_t>(S));
     for (int s = 0; s < S; ++s) {
       q[static_cast<std::size_t>(s)] =
           kc * (len[static_cast<std::size_t>(s)] / k.rest[static_cast<std::size_t>(s)] - 1 - P(s) * inv_omega2);
@@ -85,7 +85,6 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
     con += pc;
     if (!df) continue;
     // Adjoints: rho_i = dL/dr_i, kappa_s = dL/dq_s.
-    std::vector<Eigen::Vector3d> rho(static_cast<std::size_t>(N), Eigen::Vector3d::Zero());
     for (int i = 1; i < N; ++i) {
       rho[static_cast<std::size_t>(i)] = cm * r[static_cast<std::size_t>(i)];
       df->block<3, 1>(3 * i, 2 * n + j) += rho[static_cast<std::size_t>(i)];

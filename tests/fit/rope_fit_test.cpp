@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "core/error.h"
+
 namespace pinnbake::fit {
 namespace {
 
@@ -67,8 +69,58 @@ void expect_acceptance(const RopeProblem& p, const RopeSettings& s) {
   EXPECT_NEAR(fit.lag, fit.integrator_lag, 0.1 * fit.integrator_lag);
 }
 
-TEST(RopeFit, SwingingChainFollowsTheIntegrator) {
-  expect_acceptance(test_chain(), RopeSettings{});
+// Figures measured at the defaults (1 core): c = 50 m/s 0.65 % of the length, c = 150 m/s 0.33 %,
+// inextensible 0.41 %; the acceptance bound is 1.5 %.
+TEST(RopeFit, SwingingChainFollowsTheIntegrator) { expect_acceptance(test_chain(), RopeSettings{}); }
+
+TEST(RopeFit, StiffChainFollowsTheIntegrator) {
+  RopeSettings s;
+  s.wave_speed = 150;
+  expect_acceptance(test_chain(), s);
+}
+
+TEST(RopeFit, InextensibleChainFollowsTheIntegrator) {
+  RopeSettings s;
+  s.inextensible = true;
+  expect_acceptance(test_chain(), s);
+}
+
+// The bottom node keyed twice, 5 cm beside where the free chain would be: the keys hold to rounding and
+// the chain stays within the stretch bound getting there (measured 2.8 %).
+TEST(RopeFit, KeyedBottomMeetsItsKeys) {
+  RopeProblem p = test_chain();
+  const RopeSettings s;
+  const double t1 = 0.9, t2 = 1.6, d = 0.05;
+  const auto ref = integrate_rope(p, s, {t1, t2});
+  p.keys = {{kNodes - 1, t1, ref[0].back() + Eigen::Vector3d(d, 0, 0)},
+            {kNodes - 1, t2, ref[1].back() + Eigen::Vector3d(-d, 0, 0.4 * d)}};
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  std::printf("keyed bottom: key miss %.2g m, stretch %.2f %%, distance %.2f %%\n", fit.report.max_key_miss,
+              100 * fit.max_stretch, 100 * fit.integrator_distance / kLength);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_LT(fit.max_stretch, 0.035);
+}
+
+TEST(RopeFit, RejectsBadSettings) {
+  RopeSettings s;
+  s.window = 0;
+  EXPECT_THROW(check_rope_settings(s), Error);
+  s = RopeSettings{};
+  s.damping = -1;
+  EXPECT_THROW(check_rope_settings(s), Error);
+}
+
+TEST(RopeFit, LagOfAShiftedCopy) {
+  // The bottom is the top delayed by 0.25 s: the lag is 0.25 s.
+  std::vector<double> times;
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  for (int j = 0; j <= 200; ++j) {
+    const double t = 2.0 * j / 200;
+    times.push_back(t);
+    pos.push_back({Eigen::Vector3d(std::sin(3 * t), 0, 0), Eigen::Vector3d(std::sin(3 * (t - 0.25)) + std::sin(3 * 0.25), 0, 0)});
+  }
+  EXPECT_NEAR(rope_lag(pos, times), 0.25, 0.01);
 }
 
 }  // namespace
