@@ -52,17 +52,29 @@ void check_numbers(const std::string& file, const std::string& where, const char
 
 void check_replacements(const Asset& in, const std::vector<Track>& reps) {
   const auto& m = in.model;
-  std::set<std::pair<int, int>> seen;
+  std::set<std::pair<int, int>> seen, new_channels;
   for (const Track& t : reps) {
     const std::string where = t.where();
     if (t.animation < 0 || t.animation >= static_cast<int>(m.animations.size()))
       bad(in.path, where, "replacement names no animation");
     const auto& anim = m.animations[t.animation];
-    if (t.channel < 0 || t.channel >= static_cast<int>(anim.channels.size()))
+    // channel -1: a new channel of the animation for (node, path), which no channel of it targets yet.
+    tinygltf::AnimationChannel added;
+    if (t.channel == -1) {
+      if (t.node < 0 || t.node >= static_cast<int>(m.nodes.size())) bad(in.path, where, "new channel names no node");
+      for (const auto& ch : anim.channels)
+        if (ch.target_node == t.node && ch.target_path == to_string(t.path))
+          bad(in.path, where, "new channel for a node and path the animation already animates");
+      if (!new_channels.insert({t.animation, t.node * 4 + static_cast<int>(t.path)}).second)
+        bad(in.path, where, "new channel added twice");
+      added.target_node = t.node;
+      added.target_path = to_string(t.path);
+    } else if (t.channel < 0 || t.channel >= static_cast<int>(anim.channels.size())) {
       bad(in.path, where, "replacement names no channel");
-    if (!seen.insert({t.animation, t.channel}).second) bad(in.path, where, "replaced twice");
-    const auto& ch = anim.channels[t.channel];
-    if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
+    }
+    if (t.channel >= 0 && !seen.insert({t.animation, t.channel}).second) bad(in.path, where, "replaced twice");
+    const auto& ch = t.channel >= 0 ? anim.channels[t.channel] : added;
+    if (t.channel >= 0 && (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size())))
       bad(in.path, where + ".sampler", "unresolved reference");
     const std::optional<Path> parsed = parse_path(ch.target_path);
     if (!parsed) bad(in.path, where + ".target.path", "unsupported path '" + ch.target_path + "'");
@@ -283,6 +295,15 @@ void apply(Builder& b, tinygltf::Animation& anim, const std::vector<const Track*
     s.input = input;
     s.output = output_accessor(b, *t);
     s.interpolation = to_string(t->interpolation);
+    if (t->channel < 0) {
+      anim.samplers.push_back(s);
+      tinygltf::AnimationChannel added;
+      added.sampler = static_cast<int>(anim.samplers.size()) - 1;
+      added.target_node = t->node;
+      added.target_path = to_string(t->path);
+      anim.channels.push_back(added);
+      continue;
+    }
     auto& ch = anim.channels[t->channel];
     int users = 0;
     for (const auto& other : anim.channels) users += other.sampler == ch.sampler;

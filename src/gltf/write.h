@@ -1,7 +1,8 @@
 // Stage 6: write an asset with some channels' samplers replaced by new data.
 //
 // A replacement is a Track naming (animation, channel) with new times/values (and tangents for
-// CUBICSPLINE). The writer adds float32 accessors (min/max on every input accessor), shares one time
+// CUBICSPLINE); channel -1 adds a new channel (and sampler) to the animation for (node, path), which no
+// channel of that animation may target yet (the rope animates chain nodes the input left unanimated). The writer adds float32 accessors (min/max on every input accessor), shares one time
 // accessor per animation between replacements whose times coincide, drops accessors, bufferViews and
 // bytes that no longer have a user, and keeps everything else: meshes, skins, materials, textures,
 // images (URIs copied beside the output when the output folder differs), cameras, extensions, extras,

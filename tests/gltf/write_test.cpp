@@ -538,6 +538,44 @@ TEST(Write, KeepOriginalAddsTheBakedAnimationBesideTheOriginal) {
   }
 }
 
+// channel -1 adds a channel: the rope animates chain nodes the input left unanimated.
+TEST(Write, NewChannelAnimatesANodeTheInputLeftStill) {
+  const Asset in = load(test::testdata("spring_linear.gltf").string());
+  const std::vector<Track> tracks = extract_tracks(in);
+  ASSERT_EQ(tracks.size(), 1u);
+  Track added;
+  added.animation = 0;
+  added.channel = -1;
+  added.node = tracks[0].node;
+  added.path = Path::rotation;
+  added.interpolation = Interpolation::linear;
+  added.components = 4;
+  added.times = {0, 1};
+  added.values = {0, 0, 0, 1, 0, 0, std::sin(0.25), std::cos(0.25)};
+  test::TempDir dir;
+  write(in, {added}, (dir / "n.glb").string());
+  const std::vector<Track> got = extract_tracks(load((dir / "n.glb").string()));
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].values, tracks[0].values);
+  EXPECT_EQ(got[1].node, added.node);
+  EXPECT_EQ(got[1].path, Path::rotation);
+  EXPECT_EQ(got[1].channel, 1);
+  ASSERT_EQ(got[1].values.size(), 8u);
+  EXPECT_NEAR(got[1].values[6], std::sin(0.25), 1e-7);
+  if (test::have_node_tools()) {
+    const auto rep = test::validate_with_khronos(dir / "n.glb");
+    EXPECT_EQ(rep.errors, 0) << rep.raw;
+  }
+  // A new channel for what the animation already animates, or twice, is rejected.
+  Track dup = added;
+  dup.path = Path::translation;
+  dup.components = 3;
+  dup.values = {0, 0, 0, 1, 1, 1};
+  EXPECT_THROW(write(in, {dup}, (dir / "d.glb").string()), Error);
+  EXPECT_THROW(write(in, {added, added}, (dir / "d.glb").string()), Error);
+  EXPECT_FALSE(fs::exists(dir / "d.glb"));
+}
+
 TEST(Write, NonFiniteReplacementWritesNothingAndKeepsTheExistingOutput) {
   const Asset in = load(test::testdata("spring_linear.gltf").string());
   const Track good = resample(extract_tracks(in)[0]);
