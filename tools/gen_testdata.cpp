@@ -365,6 +365,25 @@ void chain(const fs::path& dir) {
   emit(d, dir, "chain", Form::separate_bin);
 }
 
+// The rope acceptance chain: RopeTop under Anchor at (0, 2, 0) with seven links 0.25 m apart hanging along
+// -y, none animated; the top keyed (LINEAR, 30 fps) swinging sideways x = A (1 - cos(pi t)) over 2 s.
+void rope_chain(const fs::path& dir) {
+  Doc d;
+  std::vector<double> times, values;
+  for (int k = 0; k <= rope_top_frames; ++k) {
+    const double t = rope_clip * k / rope_top_frames;
+    times.push_back(t);
+    const Vec3 x = rope_top(t);
+    values.insert(values.end(), {x[0], x[1], x[2]});
+  }
+  int parent = d.add_node(json{{"name", "RopeTop"}, {"translation", {0, 2, 0}}});
+  const int top = parent;
+  for (int i = 1; i < rope_nodes; ++i)
+    parent = d.add_node(json{{"name", "RopeLink" + std::to_string(i)}, {"translation", {0, -rope_segment, 0}}}, parent);
+  add_animation(d, "Swing", {{top, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)}});
+  emit(d, dir, "rope_chain", Form::separate_bin);
+}
+
 void passthrough(const fs::path& dir) {
   Doc d;
   auto& j = d.root();
@@ -465,6 +484,7 @@ int main(int argc, char** argv) {
     spring_simple(dir, "spring_embedded", appendix_a, embedded_keys, "LINEAR", Form::data_uri);
     multi_anim(dir);
     chain(dir);
+    rope_chain(dir);
     passthrough(dir);
     demo(dir);
   } catch (const std::exception& e) {

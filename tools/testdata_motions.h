@@ -106,6 +106,16 @@ inline Spring chain_spring(int i) {
 }
 inline const Keys chain_keys{0.0, 4.0, 17};
 
+// rope_chain: RopeTop at (0, 2, 0) and rope_nodes - 1 links rope_segment apart along -y (unanimated); the
+// top keyed LINEAR at rope_top_frames + 1 times over rope_clip seconds on x = rope_amplitude (1 - cos(pi t)),
+// starting at rest.
+inline constexpr int rope_nodes = 8;
+inline constexpr double rope_segment = 0.25;
+inline constexpr double rope_clip = 2.0;
+inline constexpr int rope_top_frames = 60;
+inline constexpr double rope_amplitude = 0.25;
+inline Vec3 rope_top(double t) { return {rope_amplitude * (1 - std::cos(pi * t)), 2.0, 0.0}; }
+
 // passthrough: every channel kind the writer must carry over.
 //   Mass: translation appendix_a at passthrough_keys (LINEAR), scale 1 + passthrough_scale (LINEAR)
 //   Spinner: rotation about +Y by angle(t) (LINEAR), Spinner2: the same angle (CUBICSPLINE, exact tangents)

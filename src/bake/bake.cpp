@@ -145,7 +145,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   std::vector<int> written_index(fits.size(), -1);  // first output's index into replacements
   for (size_t i = 0; i < fits.size(); ++i) {
     UnitFit& f = fits[i];
-    const gltf::Track& first = tracks[static_cast<size_t>(f.outputs.front().track)];
+    const gltf::Track& first = tracks[static_cast<size_t>(f.unit.tracks.front())];
     NodeResult n;
     n.name = asset.model.nodes[static_cast<size_t>(first.node)].name;
     n.node = first.node;
@@ -158,7 +158,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     std::vector<Sampled> sampled;
     for (const UnitOutput& o : f.outputs) {
       if (!o.model) break;
-      sampled.push_back(sample_track(tracks[static_cast<size_t>(o.track)], *o.model, f.settings, f.method == Method::resample));
+      sampled.push_back(sample_track(o.original(tracks), *o.model, f.settings, f.method == Method::resample));
       if (!sampled.back().finite) {
         f.fell_back = true;
         f.message = "the fitted curve is not finite: original curve kept";
@@ -170,16 +170,19 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       for (UnitOutput& o : f.outputs) o.model.reset();
     }
     for (size_t k = 0; k < f.outputs.size(); ++k) {
-      const gltf::Track& original = tracks[static_cast<size_t>(f.outputs[k].track)];
-      n.keys += original.key_count();
+      const gltf::Track& original = f.outputs[k].original(tracks);
+      const bool added = f.outputs[k].track < 0;  // a new channel has no keys to meet
+      if (!added) n.keys += original.key_count();
       if (f.fell_back) {
-        n.samples += original.key_count();
+        if (!added) n.samples += original.key_count();
         continue;
       }
-      NodeResult m;
-      measure_keys(original, sampled[k].track, &m);
-      n.max_key_miss = std::max(n.max_key_miss, m.max_key_miss);
-      n.rms_key_miss = std::max(n.rms_key_miss, m.rms_key_miss);
+      if (!added) {
+        NodeResult m;
+        measure_keys(original, sampled[k].track, &m);
+        n.max_key_miss = std::max(n.max_key_miss, m.max_key_miss);
+        n.rms_key_miss = std::max(n.rms_key_miss, m.rms_key_miss);
+      }
       n.samples += sampled[k].track.key_count();
       n.max_deviation = std::max(n.max_deviation, sampled[k].max_deviation);
       if (k == 0) {
@@ -244,7 +247,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     std::vector<size_t> plotted;
     std::vector<std::string> labels;
     for (size_t i = 0; i < result.nodes.size(); ++i)
-      if (result.nodes[i].path == gltf::Path::translation && written_index[i] >= 0) {
+      // A rope's outputs are its chain's channels, not the top's keyed curve: no per-node plot.
+      if (result.nodes[i].path == gltf::Path::translation && written_index[i] >= 0 && result.nodes[i].fit.method != Method::rope) {
         plotted.push_back(i);
         labels.push_back(label(result.nodes[i]));
       }

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "bake/problem.h"
+#include "bake/rope.h"
 #include "core/error.h"
 #include "fit/spring_fit.h"
 #include "gltf/evaluate.h"
@@ -108,6 +109,7 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   out.settings = unit.settings;
   for (int t : unit.tracks) out.outputs.push_back({t, nullptr});
   const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
+  if (unit.method == Method::rope) return fit_rope_unit(asset, tracks, std::move(out));
   // The spring models a translation; other paths are resampled whatever the method says.
   const bool spring = unit.method == Method::spring && track.path == gltf::Path::translation;
   if (unit.method == Method::spring && !spring)

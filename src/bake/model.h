@@ -43,8 +43,14 @@ struct FitUnit {
 
 // One curve a fit produces: it replaces the curve of a track of the asset.
 struct UnitOutput {
-  int track = -1;                           // index into the asset's tracks
+  int track = -1;                           // index into the asset's tracks; -1: a new channel, `added`
   std::shared_ptr<const TrackModel> model;  // null when the fit fell back
+  gltf::Track added;                        // track == -1: animation, node, path, components and key times
+                                            // of the new channel (channel -1, no values: nothing to meet)
+
+  const gltf::Track& original(const std::vector<gltf::Track>& tracks) const {
+    return track >= 0 ? tracks[static_cast<std::size_t>(track)] : added;
+  }
 };
 
 struct UnitFit {

@@ -11,7 +11,15 @@ namespace pinnbake::bake {
 
 using nlohmann::json;
 
-const char* to_string(Method m) { return m == Method::spring ? "spring" : "resample"; }
+const char* to_string(Method m) {
+  switch (m) {
+    case Method::spring: return "spring";
+    case Method::resample: return "resample";
+    case Method::rope: return "rope";
+  }
+  return "?";
+}
+const char* to_string(RopeOutput o) { return o == RopeOutput::rotation ? "rotation" : "translation"; }
 const char* to_string(OutputMode m) { return m == OutputMode::linear ? "linear" : "cubic"; }
 const char* to_string(VelocityKeys v) {
   switch (v) {
@@ -90,8 +98,11 @@ std::vector<SettingSpec> make_specs() {
                  std::function<void(NodeSettings&, const json&)> set, std::function<std::string(const NodeSettings&)> show) {
     s.push_back({std::move(name), std::move(value), std::move(range), std::move(help), std::move(set), std::move(show)});
   };
-  add("method", "spring|resample", "", "spring: fit a spring PINN; resample: evaluate the original curve",
-      [](NodeSettings& n, const json& v) { n.method = choice<Method>(v, {{"spring", Method::spring}, {"resample", Method::resample}}); },
+  add("method", "spring|resample|rope", "",
+      "spring: fit a spring PINN; resample: evaluate the original curve; rope: the node is the top of a chain",
+      [](NodeSettings& n, const json& v) {
+        n.method = choice<Method>(v, {{"spring", Method::spring}, {"resample", Method::resample}, {"rope", Method::rope}});
+      },
       [](const NodeSettings& n) { return std::string(to_string(n.method)); });
   add("keys", "exact|soft", "", "exact: every key holds by construction; soft: keys are a penalty (thesis)",
       [](NodeSettings& n, const json& v) { n.fit.keys = choice<fit::KeyMode>(v, {{"exact", fit::KeyMode::exact}, {"soft", fit::KeyMode::soft}}); },
@@ -221,6 +232,41 @@ std::vector<SettingSpec> make_specs() {
       "stop training when the curve moves less than this fraction of its extent per 20 iterations (0: never)",
       [](NodeSettings& n, const json& v) { n.fit.convergence = number(v, 0, 1); },
       [](const NodeSettings& n) { return fmt(n.fit.convergence); });
+  add("rope-end", "NAME", "", "rope: the chain's last node, followed where a node has several children (\"\": stop there)",
+      [](NodeSettings& n, const json& v) {
+        if (!v.is_string()) throw BadValue{"expected a node name, got " + v.dump()};
+        n.rope_end = v.get<std::string>();
+      },
+      [](const NodeSettings& n) { return n.rope_end; });
+  add("rope-output", "rotation|translation", "",
+      "rope: per chain node its local rotation (bones swing along the rope, lengths kept) or its translation",
+      [](NodeSettings& n, const json& v) {
+        n.rope_output = choice<RopeOutput>(v, {{"rotation", RopeOutput::rotation}, {"translation", RopeOutput::translation}});
+      },
+      [](const NodeSettings& n) { return std::string(to_string(n.rope_output)); });
+  add("wave-speed", "inextensible|M_PER_S", "(0, 1e12]",
+      "rope: wave speed c = sqrt(tension per unit strain / line density); stretch under its own weight ~ g L / c^2",
+      [](NodeSettings& n, const json& v) {
+        if (v.is_string() && v.get<std::string>() == "inextensible") {
+          n.rope.inextensible = true;
+        } else {
+          n.rope.wave_speed = number(v, 0, kMaxPhysical, true);
+          n.rope.inextensible = false;
+        }
+      },
+      [](const NodeSettings& n) { return n.rope.inextensible ? std::string("inextensible") : fmt(n.rope.wave_speed); });
+  add("rope-damping", "PER_S", "[0, 1e12]", "rope: damping gamma (1/s); below ~0.5/s a rope is chaotic (README, limits)",
+      [](NodeSettings& n, const json& v) { n.rope.damping = number(v, 0, kMaxPhysical); },
+      [](const NodeSettings& n) { return fmt(n.rope.damping); });
+  add("rope-gravity", "X,Y,Z", "", "rope: gravity in world space, scene units/s^2",
+      [](NodeSettings& n, const json& v) { n.rope.gravity = vec3(v); },
+      [](const NodeSettings& n) { return show_vec3(n.rope.gravity); });
+  add("rope-window", "S", "(0, 1e12]", "rope: training window, s (the clip is split into equal windows ending at key times)",
+      [](NodeSettings& n, const json& v) { n.rope.window = number(v, 0, kMaxPhysical, true); },
+      [](const NodeSettings& n) { return fmt(n.rope.window); });
+  add("rope-points", "N", "[4, " + std::to_string(fit::kMaxCollocation) + "]", "rope: collocation points per window",
+      [](NodeSettings& n, const json& v) { n.rope.points = integer(v, 4, fit::kMaxCollocation); },
+      [](const NodeSettings& n) { return std::to_string(n.rope.points); });
   return s;
 }
 
@@ -284,6 +330,14 @@ void check_settings(const NodeSettings& s, const std::string& where) {
   }
   if (s.fit.keys == fit::KeyMode::soft && s.fit.w_keys == 0)
     fail(Exit::usage, where + ": w-keys cannot be 0 in soft mode (keys would be ignored)");
+  if (s.method == Method::rope) {
+    try {
+      fit::check_rope_settings(s.rope);
+    } catch (const Error& e) {
+      fail(e.code(), where + ": " + e.what());
+    }
+    if (s.fit.lbfgs_iterations == 0) fail(Exit::usage, where + ": lbfgs-iterations cannot be 0 for the rope");
+  }
   if (s.fit.adam_iterations == 0 && s.fit.lbfgs_iterations == 0 && s.method == Method::spring)
     fail(Exit::usage, where + ": adam-iterations and lbfgs-iterations cannot both be 0");
 }

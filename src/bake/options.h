@@ -16,18 +16,23 @@
 
 #include <nlohmann/json.hpp>
 
+#include "fit/rope_fit.h"
 #include "fit/settings.h"
 
 namespace pinnbake::bake {
 
-enum class Method { spring, resample };
+enum class Method { spring, resample, rope };
 // True for the physics models (trained networks), false for the original curve resampled.
 inline bool is_physics(Method m) { return m != Method::resample; }
 enum class OutputMode { linear, cubic };
 enum class VelocityKeys { auto_, on, off };
+// What the rope writes per chain node: its local rotation (bones swing along the rope, lengths kept) or
+// its local translation.
+enum class RopeOutput { rotation, translation };
 const char* to_string(Method);
 const char* to_string(OutputMode);
 const char* to_string(VelocityKeys);
+const char* to_string(RopeOutput);
 
 struct NodeSettings {
   Method method = Method::spring;
@@ -38,6 +43,10 @@ struct NodeSettings {
   VelocityKeys velocity_keys = VelocityKeys::auto_;
   std::string anchor_node;         // non-empty: anchor at this node's rest position (fit.anchor_mode = point)
   fit::FitSettings fit;
+  // --method rope: the node is the top of a chain (bake/rope.h).
+  std::string rope_end;            // non-empty: the chain follows this descendant where a node has several children
+  RopeOutput rope_output = RopeOutput::rotation;
+  fit::RopeSettings rope;          // physics and windows (seed, iterations and diagnostics come from `fit`)
 };
 
 // One settable key of NodeSettings.

@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <cctype>
 #include <optional>
+#include <set>
 
 #include "bake/config.h"
+#include "bake/rope.h"
 
 namespace pinnbake::bake {
 
@@ -59,11 +61,30 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
   return out;
 }
 
-std::vector<FitUnit> make_units(const gltf::Asset&, const std::vector<gltf::Track>& tracks,
+std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
                                 const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node) {
   std::vector<FitUnit> units;
+  // Rope tops first: each takes its chain, whose nodes' selected tracks are then part of it.
+  std::set<int> in_chain;
   for (int t : selected) {
     const gltf::Track& track = tracks[static_cast<size_t>(t)];
+    const NodeSettings& s = per_node.at(track.node);
+    if (s.method != Method::rope || in_chain.count(track.node)) continue;
+    // One unit per top: its translation track when selected, else its first selected track.
+    bool better = false;
+    for (int o : selected)
+      if (tracks[static_cast<size_t>(o)].node == track.node && tracks[static_cast<size_t>(o)].path == gltf::Path::translation &&
+          tracks[static_cast<size_t>(o)].animation == track.animation && o != t)
+        better = track.path != gltf::Path::translation;
+    if (better) continue;
+    FitUnit u = track_unit(track, t, s);
+    u.nodes = rope_chain(asset, track.node, s);
+    for (int n : u.nodes) in_chain.insert(n);
+    units.push_back(std::move(u));
+  }
+  for (int t : selected) {
+    const gltf::Track& track = tracks[static_cast<size_t>(t)];
+    if (in_chain.count(track.node)) continue;
     units.push_back(track_unit(track, t, per_node.at(track.node)));
   }
   return units;

@@ -24,7 +24,7 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
                                Diagnostics& diagnostics);
 
 // Groups the selected tracks into fit units (bake/model.h), in track order: each spring or resampled track
-// is its own unit.
+// is its own unit; a rope top (--method rope) takes its chain (bake/rope.h), whose tracks join it.
 std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
                                 const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node);
 

@@ -1,0 +1,264 @@
+#include "bake/rope.h"
+
+#include <Eigen/Geometry>
+#include <cmath>
+
+#include "bake/select.h"
+#include "core/error.h"
+#include "gltf/evaluate.h"
+#include "gltf/scene.h"
+
+namespace pinnbake::bake {
+
+namespace {
+
+// Step of the central difference that gives world velocities (glTF evaluation has no derivative), s.
+constexpr double kVelocityStep = 1e-6;
+
+struct Trs {
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d s = Eigen::Vector3d::Ones();
+  Eigen::Matrix4d matrix() const {
+    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+    m.topLeftCorner<3, 3>() = r.toRotationMatrix() * s.asDiagonal();
+    m.topRightCorner<3, 1>() = t;
+    return m;
+  }
+};
+
+// The scene as one animation plays it: local TRS per node at a time, world matrices up the parents.
+class Scene {
+ public:
+  Scene(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, int animation)
+      : model_(asset.model), parents_(gltf::parents(asset.model)) {
+    for (const gltf::Track& t : tracks)
+      if (t.animation == animation && t.path != gltf::Path::weights) own_.push_back(&t);
+  }
+
+  Trs local(int node, double time) const {
+    const tinygltf::Node& n = model_.nodes[static_cast<std::size_t>(node)];
+    Trs p;
+    if (n.translation.size() == 3) p.t = Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
+    if (n.rotation.size() == 4) p.r = Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2]);
+    if (n.scale.size() == 3) p.s = Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]);
+    for (const gltf::Track* t : own_) {
+      if (t->node != node) continue;
+      const std::vector<double> v = gltf::evaluate(*t, time);
+      if (t->path == gltf::Path::translation) p.t = Eigen::Vector3d(v[0], v[1], v[2]);
+      if (t->path == gltf::Path::rotation) p.r = Eigen::Quaterniond(v[3], v[0], v[1], v[2]).normalized();
+      if (t->path == gltf::Path::scale) p.s = Eigen::Vector3d(v[0], v[1], v[2]);
+    }
+    return p;
+  }
+
+  Eigen::Matrix4d local_matrix(int node, double time) const {
+    // A node given by a matrix cannot be animated: its matrix is its local transform.
+    if (model_.nodes[static_cast<std::size_t>(node)].matrix.size() == 16) return gltf::local_matrix(model_.nodes[static_cast<std::size_t>(node)]);
+    return local(node, time).matrix();
+  }
+
+  Eigen::Matrix4d world(int node, double time) const {
+    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+    for (int n = node, guard = 0; n >= 0 && guard <= static_cast<int>(parents_.size()); n = parents_[static_cast<std::size_t>(n)], ++guard)
+      m = local_matrix(n, time) * m;
+    return m;
+  }
+  Eigen::Matrix4d parent_world(int node, double time) const {
+    const int p = parents_[static_cast<std::size_t>(node)];
+    return p < 0 ? Eigen::Matrix4d::Identity() : world(p, time);
+  }
+
+  Eigen::Vector3d position(int node, double time) const { return world(node, time).topRightCorner<3, 1>(); }
+
+ private:
+  const tinygltf::Model& model_;
+  std::vector<int> parents_;
+  std::vector<const gltf::Track*> own_;
+};
+
+Eigen::Quaterniond rotation_of(const Eigen::Matrix3d& linear) {
+  return Eigen::Quaterniond(Eigen::Matrix3d(linear.colwise().normalized())).normalized();
+}
+
+// Per chain node, its local transform at each time, from the rope's world positions.
+class ChainOutput {
+ public:
+  ChainOutput(std::shared_ptr<const Scene> scene, std::vector<int> chain, std::shared_ptr<const fit::RopeCurve> curve, RopeOutput mode)
+      : scene_(std::move(scene)), chain_(std::move(chain)), curve_(std::move(curve)), mode_(mode) {}
+
+  // locals[time][chain index]
+  std::vector<std::vector<Trs>> locals(const std::vector<double>& times) const {
+    std::vector<std::vector<Eigen::Vector3d>> pos;
+    curve_->evaluate(times, &pos);
+    const int N = static_cast<int>(chain_.size());
+    std::vector<std::vector<Trs>> out(times.size());
+    for (std::size_t j = 0; j < times.size(); ++j) {
+      const double t = times[j];
+      Eigen::Matrix4d parent = scene_->parent_world(chain_[0], t);
+      for (int i = 0; i < N; ++i) {
+        Trs p = scene_->local(chain_[static_cast<std::size_t>(i)], t);
+        if (mode_ == RopeOutput::translation && i > 0) {
+          // The node's local translation that puts it on the rope.
+          const Eigen::Vector4d x = parent.inverse() * pos[j][static_cast<std::size_t>(i)].homogeneous();
+          p.t = x.head<3>();
+        }
+        if (mode_ == RopeOutput::rotation && i + 1 < N) {
+          // Swing the bone so its child points at the rope's next node, from where the node really is.
+          const Eigen::Matrix4d M = parent * p.matrix();
+          const Eigen::Vector3d here = M.topRightCorner<3, 1>();
+          const Eigen::Vector3d c = scene_->local(chain_[static_cast<std::size_t>(i + 1)], t).t;
+          const Eigen::Vector3d u = M.topLeftCorner<3, 3>() * c;
+          const Eigen::Vector3d d = pos[j][static_cast<std::size_t>(i + 1)] - here;
+          if (u.norm() > 0 && d.norm() > 0) {
+            const Eigen::Quaterniond q = Eigen::Quaterniond::FromTwoVectors(u, d);
+            const Eigen::Quaterniond Rw = rotation_of(parent.topLeftCorner<3, 3>());
+            p.r = (Rw.conjugate() * q * Rw * p.r).normalized();
+          }
+        }
+        out[j].push_back(p);
+        parent = parent * p.matrix();
+      }
+    }
+    return out;
+  }
+
+ private:
+  std::shared_ptr<const Scene> scene_;
+  std::vector<int> chain_;
+  std::shared_ptr<const fit::RopeCurve> curve_;
+  RopeOutput mode_;
+};
+
+// One chain node's channel as a TrackModel.
+class RopeChannel final : public TrackModel {
+ public:
+  RopeChannel(std::shared_ptr<const ChainOutput> out, int index, RopeOutput mode) : out_(std::move(out)), index_(index), mode_(mode) {}
+  int components() const override { return mode_ == RopeOutput::rotation ? 4 : 3; }
+  void evaluate(const std::vector<double>& times, std::vector<double>* values, std::vector<double>* rates) const override {
+    fill(times, values);
+    if (!rates) return;
+    // Rates by central differences (the composed transform has no closed-form derivative here).
+    std::vector<double> tp, tm, a, b;
+    for (double t : times) tp.push_back(t + kVelocityStep), tm.push_back(t - kVelocityStep);
+    fill(tp, &a);
+    fill(tm, &b);
+    rates->resize(a.size());
+    for (std::size_t k = 0; k < a.size(); ++k) (*rates)[k] = (a[k] - b[k]) / (2 * kVelocityStep);
+  }
+
+ private:
+  void fill(const std::vector<double>& times, std::vector<double>* values) const {
+    const auto locals = out_->locals(times);
+    values->clear();
+    Eigen::Quaterniond last = Eigen::Quaterniond::Identity();
+    for (std::size_t j = 0; j < times.size(); ++j) {
+      const Trs& p = locals[j][static_cast<std::size_t>(index_)];
+      if (mode_ == RopeOutput::translation) {
+        values->insert(values->end(), {p.t[0], p.t[1], p.t[2]});
+        continue;
+      }
+      Eigen::Quaterniond q = p.r;
+      // Same hemisphere as the previous sample, so LINEAR slerps the short way between samples.
+      if (j > 0 && q.dot(last) < 0) q.coeffs() = -q.coeffs();
+      else if (j == 0 && q.w() < 0) q.coeffs() = -q.coeffs();
+      last = q;
+      values->insert(values->end(), {q.x(), q.y(), q.z(), q.w()});
+    }
+  }
+
+  std::shared_ptr<const ChainOutput> out_;
+  int index_;
+  RopeOutput mode_;
+};
+
+}  // namespace
+
+std::vector<int> rope_chain(const gltf::Asset& asset, int top, const NodeSettings& settings) {
+  return gltf::chain_from(asset.model, top, settings.rope_end);
+}
+
+UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, UnitFit out) {
+  const FitUnit& unit = out.unit;
+  const gltf::Track& top_track = tracks[static_cast<std::size_t>(unit.tracks.front())];
+  const std::vector<int>& chain = unit.nodes;
+  const int N = static_cast<int>(chain.size());
+  out.method = Method::rope;
+  out.outputs.clear();
+  const std::string where = asset.path + ": " + node_label(asset, chain[0]);
+  if (N < 2) {
+    out.method = Method::resample;
+    out.outputs.push_back({unit.tracks.front(), original_curve(top_track), {}});
+    out.warnings.push_back(where + ": --method rope on a node without children: resampled");
+    return out;
+  }
+  auto scene = std::make_shared<Scene>(asset, tracks, top_track.animation);
+  const double t0 = top_track.times.front(), t1 = top_track.times.back();
+
+  fit::RopeProblem p;
+  p.start_time = t0;
+  p.end_time = t1;
+  for (int i = 0; i < N; ++i) {
+    const int node = chain[static_cast<std::size_t>(i)];
+    const Eigen::Vector3d x = scene->position(node, t0);
+    p.start.x.push_back(x);
+    p.start.v.push_back((scene->position(node, t0 + kVelocityStep) - x) / kVelocityStep);
+    if (i > 0) p.rest.push_back((x - p.start.x[static_cast<std::size_t>(i - 1)]).norm());
+  }
+  for (std::size_t s = 0; s < p.rest.size(); ++s)
+    if (!(p.rest[s] > 0)) fail(Exit::bad_input, where + ": chain nodes " + std::to_string(s) + " and " + std::to_string(s + 1) + " coincide");
+  const int top = chain[0];
+  p.top = [scene, top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = scene->position(top, t);
+    *v = (scene->position(top, t + kVelocityStep) - scene->position(top, t - kVelocityStep)) / (2 * kVelocityStep);
+  };
+  for (const gltf::Track& t : tracks) {
+    if (t.animation != top_track.animation || t.path != gltf::Path::translation) continue;
+    for (int i = 1; i < N; ++i)
+      if (t.node == chain[static_cast<std::size_t>(i)])
+        for (double k : t.times)
+          if (k > t0 && k <= t1) p.keys.push_back({i, k, scene->position(t.node, k)});
+  }
+
+  fit::RopeSettings rs = out.settings.rope;
+  rs.seed = out.settings.fit.seed;
+  rs.lbfgs_iterations = out.settings.fit.lbfgs_iterations;
+  rs.diagnostics = out.settings.fit.diagnostics;
+  fit::RopeFit f = fit::fit_rope(p, rs);
+  out.report = std::move(f.report);
+  if (!f.curve) {
+    out.fell_back = true;
+    out.message = "rope fit failed (" + out.report.message + "): original curves kept";
+    out.outputs.push_back({unit.tracks.front(), nullptr, {}});
+    return out;
+  }
+  std::string names;
+  for (int n : chain) names += (names.empty() ? "" : ", ") + asset.model.nodes[static_cast<std::size_t>(n)].name;
+  out.message = "chain: " + names;
+
+  const RopeOutput mode = out.settings.rope_output;
+  const gltf::Path path = mode == RopeOutput::rotation ? gltf::Path::rotation : gltf::Path::translation;
+  auto output = std::make_shared<const ChainOutput>(scene, chain, f.curve, mode);
+  // Rotation: every node but the last (its child would point nowhere); translation: every node below the top.
+  const int first = mode == RopeOutput::rotation ? 0 : 1, last = mode == RopeOutput::rotation ? N - 2 : N - 1;
+  for (int i = first; i <= last; ++i) {
+    const int node = chain[static_cast<std::size_t>(i)];
+    UnitOutput o;
+    o.model = std::make_shared<RopeChannel>(output, i, mode);
+    for (std::size_t k = 0; k < tracks.size(); ++k)
+      if (tracks[k].animation == top_track.animation && tracks[k].node == node && tracks[k].path == path) o.track = static_cast<int>(k);
+    if (o.track < 0) {
+      o.added.animation = top_track.animation;
+      o.added.channel = -1;
+      o.added.node = node;
+      o.added.path = path;
+      o.added.interpolation = gltf::Interpolation::linear;
+      o.added.components = mode == RopeOutput::rotation ? 4 : 3;
+      o.added.times = top_track.times;
+    }
+    out.outputs.push_back(std::move(o));
+  }
+  return out;
+}
+
+}  // namespace pinnbake::bake
