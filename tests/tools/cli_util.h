@@ -134,4 +134,32 @@ inline fs::path copy_testdata(const std::string& name, const fs::path& dir) {
   return dir / name;
 }
 
+// Plays `file` with three.js (tests/js/playback.mjs) at `times`: per node its local TRS and weights.
+struct Playback {
+  std::vector<double> times;
+  nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
+};
+
+inline Playback play(const fs::path& file, const std::vector<double>& times) {
+  std::string list;
+  for (double t : times) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", t);
+    list += (list.empty() ? "" : ",") + std::string(buf);
+  }
+  const auto script = fs::path(PINNBAKE_JS_SCRIPTS) / "playback.mjs";
+  const RunResult r = run("PINNBAKE_JS_DIR=" + quote(PINNBAKE_JS_DIR) + " node " + quote(script.string()) + " " +
+                          quote(fs::absolute(file).string()) + " " + list);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  Playback p;
+  const nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+  if (j.is_discarded()) {
+    ADD_FAILURE() << "playback.mjs printed no JSON: " << r.out << r.err;
+    return p;
+  }
+  p.times = j["times"].get<std::vector<double>>();
+  p.nodes = j["nodes"];
+  return p;
+}
+
 }  // namespace pinnbake::test::cli

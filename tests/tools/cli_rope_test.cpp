@@ -1,0 +1,106 @@
+// Issue 7's rope acceptance, as three.js plays the output: the 8-node test chain (testdata/rope_chain.gltf)
+// baked with --method rope, its nodes' world positions composed through the hierarchy from three.js's
+// local transforms, against the reference integrator (physics/chain.h) driven by the input's top.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include "cli_util.h"
+#include "fit/rope_fit.h"
+#include "gltf/evaluate.h"
+#include "physics/chain.h"
+
+namespace pinnbake::test::cli {
+namespace {
+
+constexpr double kFrameRate = 30;   // compared frames per second
+constexpr double kTopTolerance = 1e-6;  // m
+constexpr double kDistanceBound = 0.015;  // of the chain length
+constexpr double kStretchBound = 0.035;
+constexpr double kLagBound = 0.1;  // relative
+// Step of the one-sided difference that gives the start velocity, as the bake takes it.
+constexpr double kStartStep = 1e-6;
+
+// World positions per frame and chain node (nodes 1 .. 8 of the file, Anchor 0 at the origin).
+std::vector<std::vector<Eigen::Vector3d>> world_positions(const Playback& p, int nodes) {
+  std::vector<std::vector<Eigen::Vector3d>> out(p.times.size());
+  for (std::size_t j = 0; j < p.times.size(); ++j) {
+    Eigen::Affine3d m = Eigen::Affine3d::Identity();
+    for (int i = 1; i <= nodes; ++i) {
+      const nlohmann::json& n = p.nodes[std::to_string(i)];
+      const auto t = n["translation"][j].get<std::vector<double>>();
+      const auto r = n["rotation"][j].get<std::vector<double>>();
+      const auto s = n["scale"][j].get<std::vector<double>>();
+      m = m * Eigen::Translation3d(t[0], t[1], t[2]) * Eigen::Quaterniond(r[3], r[0], r[1], r[2]) *
+          Eigen::Scaling(s[0], s[1], s[2]);
+      out[j].push_back(m.translation());
+    }
+  }
+  return out;
+}
+
+TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
+  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  TempDir dir;
+  const fs::path in = testdata("rope_chain.gltf");
+  const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.glb").string()) + " --nodes RopeTop --method rope");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_validator_clean(dir / "out.glb", in);
+
+  const Loaded input = load(in);
+  const gltf::Track* top = find_track(input, "RopeTop", gltf::Path::translation);
+  ASSERT_NE(top, nullptr);
+  const int N = testdata::rope_nodes;
+  std::vector<double> times;
+  for (int k = 0; k <= static_cast<int>(testdata::rope_clip * kFrameRate); ++k) times.push_back(k / kFrameRate);
+  const Playback p = play(dir / "out.glb", times);
+  ASSERT_EQ(p.times.size(), times.size());
+  const auto got = world_positions(p, N);
+
+  // The reference: the input's top as glTF plays it, the chain straight and moving with it at t = 0.
+  const physics::TopMotion motion = [top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    const auto a = gltf::evaluate(*top, t), b = gltf::evaluate(*top, t + kStartStep), c = gltf::evaluate(*top, t - kStartStep);
+    *x = Eigen::Vector3d(a[0], a[1], a[2]);
+    *v = (Eigen::Vector3d(b[0], b[1], b[2]) - Eigen::Vector3d(c[0], c[1], c[2])) / (2 * kStartStep);
+  };
+  physics::ChainSpec spec;
+  spec.rest.assign(N - 1, testdata::rope_segment);
+  physics::ChainState start;
+  const auto a0 = gltf::evaluate(*top, 0), a1 = gltf::evaluate(*top, kStartStep);
+  const Eigen::Vector3d v0 = (Eigen::Vector3d(a1[0], a1[1], a1[2]) - Eigen::Vector3d(a0[0], a0[1], a0[2])) / kStartStep;
+  for (int i = 0; i < N; ++i) {
+    start.x.push_back(Eigen::Vector3d(a0[0], a0[1] - testdata::rope_segment * i, a0[2]));
+    start.v.push_back(v0);
+  }
+  std::vector<std::vector<Eigen::Vector3d>> ref;
+  for (const auto& s : physics::simulate_chain(spec, start, motion, 0, times)) ref.push_back(s.x);
+
+  const double L = testdata::rope_segment * (N - 1);
+  double top_miss = 0, distance = 0, stretch = 0;
+  for (std::size_t j = 0; j < times.size(); ++j) {
+    Eigen::Vector3d x, v;
+    motion(times[j], &x, &v);
+    top_miss = std::max(top_miss, (got[j][0] - x).norm());
+    for (int i = 0; i < N; ++i) distance = std::max(distance, (got[j][static_cast<std::size_t>(i)] - ref[j][static_cast<std::size_t>(i)]).norm());
+    for (int s = 0; s + 1 < N; ++s)
+      stretch = std::max(stretch, (got[j][static_cast<std::size_t>(s + 1)] - got[j][static_cast<std::size_t>(s)]).norm() / testdata::rope_segment - 1);
+  }
+  const double lag = fit::rope_lag(got, times), ref_lag = fit::rope_lag(ref, times);
+  std::printf("  observed rope_chain: top %.2g m, distance %.3f %% of length, stretch %.3f %%, lag %.4f s (integrator %.4f s)\n",
+              top_miss, 100 * distance / L, 100 * stretch, lag, ref_lag);
+  EXPECT_LE(top_miss, kTopTolerance);
+  EXPECT_LE(distance, kDistanceBound * L);
+  EXPECT_LE(stretch, kStretchBound);
+  EXPECT_NEAR(lag, ref_lag, kLagBound * ref_lag);
+
+  // The report lists the chain; the bytes do not depend on --jobs.
+  const nlohmann::json rep = read_json(dir / "out.report.json");
+  EXPECT_NE(rep.dump().find("RopeTop, RopeLink1, RopeLink2, RopeLink3, RopeLink4, RopeLink5, RopeLink6, RopeLink7"), std::string::npos);
+  const RunResult again = pinnbake("bake -q --jobs 1 " + quote(in.string()) + " -o " + quote((dir / "again.glb").string()) +
+                                   " --nodes RopeTop --method rope");
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_EQ(sha256sum(dir / "out.glb"), sha256sum(dir / "again.glb"));
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli
