@@ -15,6 +15,7 @@
 #include <limits>
 #include <vector>
 
+#include "fit/rope_fit.h"
 #include "fit/spring_fit.h"
 
 namespace {
@@ -134,8 +135,40 @@ void Args(benchmark::internal::Benchmark* b) {
   b->ArgNames({"soft", "N"})->Unit(benchmark::kMillisecond)->Iterations(3);
 }
 
+// The rope acceptance chain (issue 7): 8 nodes 0.25 m apart hanging along -y, the top on
+// x = 0.25 (1 - cos(pi t)) over 2 s, default rope settings; one default fit per iteration.
+void RopeFit(benchmark::State& state) {
+  fit::RopeProblem p;
+  p.rest.assign(7, 0.25);
+  for (int i = 0; i < 8; ++i) {
+    p.start.x.push_back(Eigen::Vector3d(0, 2 - 0.25 * i, 0));
+    p.start.v.push_back(Eigen::Vector3d::Zero());
+  }
+  p.top = [](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = Eigen::Vector3d(0.25 * (1 - std::cos(M_PI * t)), 2, 0);
+    *v = Eigen::Vector3d(0.25 * M_PI * std::sin(M_PI * t), 0, 0);
+  };
+  p.end_time = 2;
+  fit::RopeSettings s;
+  s.wave_speed = static_cast<double>(state.range(0));
+  double fit_s = 0;
+  int runs = 0;
+  fit::RopeFit f;
+  for (auto _ : state) {
+    const double t0 = cpu_seconds();
+    f = fit::fit_rope(p, s);
+    fit_s += cpu_seconds() - t0;
+    ++runs;
+  }
+  state.counters["fit_ms"] = 1e3 * fit_s / runs;
+  state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
+  state.counters["evals"] = f.report.evaluations;
+  state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
+}
+
 BENCHMARK(ToAccuracy)->Apply(Args);
 BENCHMARK(DefaultFit)->Apply(Args);
+BENCHMARK(RopeFit)->Arg(50)->ArgName("c")->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 
