@@ -55,3 +55,31 @@ TEST(Select, UnknownPathIsAUsageError) {
 
 }  // namespace
 }  // namespace pinnbake::bake
+
+namespace pinnbake::bake {
+namespace {
+
+// A rope top takes its chain as one unit; the chain's own selected tracks join it rather than fitting alone.
+TEST(Select, RopeTopGroupsItsChain) {
+  const gltf::Asset asset = gltf::load(test::testdata("rope_chain.gltf").string());
+  const std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
+  Diagnostics d;
+  const std::vector<int> selected = select_tracks(asset, tracks, {}, {gltf::Path::translation}, d);
+  ASSERT_EQ(selected.size(), 1u);
+  std::map<int, NodeSettings> per_node;
+  NodeSettings rope;
+  rope.method = Method::rope;
+  per_node[tracks[static_cast<size_t>(selected[0])].node] = rope;
+  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node);
+  ASSERT_EQ(units.size(), 1u);
+  EXPECT_EQ(units[0].method, Method::rope);
+  ASSERT_EQ(units[0].nodes.size(), 8u);
+  EXPECT_EQ(asset.model.nodes[static_cast<size_t>(units[0].nodes.front())].name, "RopeTop");
+  EXPECT_EQ(asset.model.nodes[static_cast<size_t>(units[0].nodes.back())].name, "RopeLink7");
+  // rope-end stops the chain at the named node.
+  per_node.begin()->second.rope_end = "RopeLink3";
+  EXPECT_EQ(make_units(asset, tracks, selected, per_node)[0].nodes.size(), 4u);
+}
+
+}  // namespace
+}  // namespace pinnbake::bake
