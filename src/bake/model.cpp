@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "bake/problem.h"
+#include "bake/rope.h"
 #include "core/error.h"
 #include "fit/rotation_fit.h"
 #include "fit/spring_fit.h"
@@ -368,6 +369,7 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   out.settings = unit.settings;
   for (int t : unit.tracks) out.outputs.push_back({t, nullptr});
   const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
+  if (unit.method == Method::rope) return fit_rope_unit(asset, tracks, std::move(out));
   const std::vector<Hold> holds = find_holds(track, unit.settings.key_tolerance);
   out.holds = static_cast<int>(holds.size());
   const auto all = [&](auto pred) {
