@@ -209,7 +209,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       }
       n.status = NodeStatus::kept;
       n.fit = std::move(f);
-      result.nodes.push_back(std::move(n));
+      b.nodes.push_back(std::move(n));
       continue;
     }
     // Every output is sampled before any is kept: a unit falls back as a whole.
