@@ -7,37 +7,6 @@ namespace pinnbake::fit {
 
 namespace {
 
-// Tangents of the natural cubic spline through (tau_i, y_i), i.e. the C2 interpolant with zero end
-// curvature (Thomas algorithm on the second derivatives).
-std::vector<Eigen::Vector3d> natural_spline_tangents(const std::vector<double>& t, const std::vector<Eigen::Vector3d>& y) {
-  const int K = static_cast<int>(t.size());
-  std::vector<Eigen::Vector3d> m(K, Eigen::Vector3d::Zero());
-  if (K < 2) return m;
-  if (K == 2) {
-    m[0] = m[1] = (y[1] - y[0]) / (t[1] - t[0]);
-    return m;
-  }
-  std::vector<double> h(K - 1);
-  for (int i = 0; i + 1 < K; ++i) h[i] = t[i + 1] - t[i];
-  // Interior equations i = 1..K-2: h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1} = rhs_i, M_0 = M_{K-1} = 0.
-  std::vector<Eigen::Vector3d> M(K, Eigen::Vector3d::Zero()), rhs(K, Eigen::Vector3d::Zero());
-  std::vector<double> diag(K, 0), upper(K, 0);
-  for (int i = 1; i + 1 < K; ++i) {
-    diag[i] = 2 * (h[i - 1] + h[i]);
-    upper[i] = h[i];
-    rhs[i] = 6 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
-  }
-  for (int i = 2; i + 1 < K; ++i) {
-    const double w = h[i - 1] / diag[i - 1];
-    diag[i] -= w * upper[i - 1];
-    rhs[i] -= w * rhs[i - 1];
-  }
-  for (int i = K - 2; i >= 1; --i) M[i] = (rhs[i] - upper[i] * M[i + 1]) / diag[i];
-  for (int i = 0; i + 1 < K; ++i) m[i] = (y[i + 1] - y[i]) / h[i] - h[i] * (2 * M[i] + M[i + 1]) / 6;
-  m[K - 1] = (y[K - 1] - y[K - 2]) / h[K - 2] + h[K - 2] * (M[K - 2] + 2 * M[K - 1]) / 6;
-  return m;
-}
-
 // sin(pi s) that is exactly 0 at s = 0 and s = 1, so D vanishes exactly at the key times.
 double sin_pi(double s) { return std::sin(M_PI * std::min(s, 1 - s)); }
 
@@ -50,47 +19,33 @@ Ansatz::Ansatz(const std::vector<UnitKey>& keys, KeyMode mode) : mode_(mode), ke
     velocity_keys_ += keys[i].has_velocity ? 1 : 0;
   }
   if (mode_ == KeyMode::soft) return;
+  interpolant_ = KeyInterpolant(keys);
   for (const UnitKey& k : keys) {
     tau_.push_back(k.tau);
-    y_.push_back(k.y);
     order_.push_back(k.has_velocity ? 2 : 1);
   }
-  m_ = natural_spline_tangents(tau_, y_);
-  for (std::size_t i = 0; i < keys.size(); ++i)
-    if (keys[i].has_velocity) m_[i] = keys[i].v;
 }
 
 void Ansatz::at(double tau, Eigen::Matrix3d* g, Eigen::Vector3d* D) const {
-  if (mode_ == KeyMode::soft) {
-    g->setZero();
-    *D = Eigen::Vector3d(1, 0, 0);
-    return;
-  }
+  const Tabulated t = tabulate(Eigen::VectorXd::Constant(1, tau));
+  *g = t.g;
+  *D = t.D.col(0);
+}
+
+Eigen::Vector3d Ansatz::D_at(double tau) const {
+  if (mode_ == KeyMode::soft) return Eigen::Vector3d(1, 0, 0);
   const int K = static_cast<int>(tau_.size());
-  // g: Hermite inside the keys (the key times themselves included, so the curvature there is the
-  // inside one), the end tangent's straight line outside.
   if (K == 1 || tau < tau_.front() || tau > tau_.back()) {
     const int e = (K == 1 || tau < tau_.front()) ? 0 : K - 1;
     const double dt = tau - tau_[e];
-    g->col(0) = y_[e] + m_[e] * dt;
-    g->col(1) = m_[e];
-    g->col(2).setZero();
     // Sign: D' must match the neighbouring interval's D' at the key (see the header).
     const double sign = (K == 1 || e == 0) ? 1.0 : ((K - 2) % 2 == 0 ? -1.0 : 1.0);
-    if (order_[e] == 1) *D = Eigen::Vector3d(sign * dt, sign, 0);
-    else *D = Eigen::Vector3d(dt * dt, 2 * dt, 2);
-    return;
+    if (order_[e] == 1) return Eigen::Vector3d(sign * dt, sign, 0);
+    return Eigen::Vector3d(dt * dt, 2 * dt, 2);
   }
   const int i = std::clamp(static_cast<int>(std::upper_bound(tau_.begin(), tau_.end(), tau) - tau_.begin()) - 1, 0, K - 2);
   const double h = tau_[i + 1] - tau_[i];
   const double s = (tau - tau_[i]) / h;
-  const double s2 = s * s, s3 = s2 * s;
-  const Eigen::Vector3d &p0 = y_[i], &p1 = y_[i + 1];
-  const Eigen::Vector3d m0 = m_[i] * h, m1 = m_[i + 1] * h;
-  g->col(0) = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1;
-  g->col(1) = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / h;
-  g->col(2) = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / (h * h);
-
   // phi(s) = sin(pi s)/pi * a(s) * b(s), a = s or 1, b = 1 - s or 1.
   const double sn = sin_pi(s) / M_PI, sn1 = std::cos(M_PI * s), sn2 = -M_PI * std::sin(M_PI * s);
   const bool left = order_[i] == 2, right = order_[i + 1] == 2;
@@ -99,21 +54,15 @@ void Ansatz::at(double tau, Eigen::Matrix3d* g, Eigen::Vector3d* D) const {
   const double ab = a * b, ab1 = a1 * b + a * b1, ab2 = 2 * a1 * b1;
   const double phi = sn * ab, phi1 = sn1 * ab + sn * ab1, phi2 = sn2 * ab + 2 * sn1 * ab1 + sn * ab2;
   const double sigma = (i % 2 == 0) ? 1.0 : -1.0;
-  *D = Eigen::Vector3d(sigma * h * phi, sigma * phi1, sigma * phi2 / h);
+  return Eigen::Vector3d(sigma * h * phi, sigma * phi1, sigma * phi2 / h);
 }
 
 Ansatz::Tabulated Ansatz::tabulate(const Eigen::VectorXd& tau) const {
   Tabulated t;
   t.n = static_cast<int>(tau.size());
-  t.g.resize(3, 3 * t.n);
+  t.g = mode_ == KeyMode::soft ? Eigen::MatrixXd::Zero(3, 3 * t.n) : interpolant_.values(interpolant_.weights(tau));
   t.D.resize(3, t.n);
-  Eigen::Matrix3d g;
-  Eigen::Vector3d D;
-  for (int j = 0; j < t.n; ++j) {
-    at(tau[j], &g, &D);
-    for (int c = 0; c < 3; ++c) t.g.col(c * t.n + j) = g.col(c);
-    t.D.col(j) = D;
-  }
+  for (int j = 0; j < t.n; ++j) t.D.col(j) = D_at(tau[j]);
   return t;
 }
 

@@ -1,7 +1,7 @@
 // How keys enter the curve. The fitted curve is f(tau) = g(tau) + D(tau) N(tau) with N the network:
 //
-// exact: g is a C1 piecewise-cubic Hermite interpolant of the keys (tangents: the key velocity where
-//   given, else the natural cubic spline's), so g(tau_k) = y_k and g'(tau_k) = v_k; D vanishes at every key
+// exact: g is the keys' interpolant (fit/interpolant.h: C1 piecewise-cubic Hermite, tangents the key
+//   velocity where given, else the natural cubic spline's), so g(tau_k) = y_k and g'(tau_k) = v_k; D vanishes at every key
 //   (and so does D' at keys with a velocity), so keys hold to rounding whatever N does.
 //   D is piecewise, on key interval i with local s in [0, 1] and width h:
 //       D = sigma_i h sin(pi s)/pi * (s if the left key has a velocity) * (1 - s if the right key has one)
@@ -10,15 +10,18 @@
 //   Before the first / after the last key D = (tau - tau_k)^m (m = 2 with a velocity), signed to match.
 // soft: g = 0, D = 1: f = N, and the keys are a penalty term (the thesis's form).
 //
-// The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out. The Ansatz is the
-// KeyConstraint (fit/constraint.h) of every model with one input tau and a 3-vector output: the
-// translation spring, and the rotational spring's rotation vector.
+// The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out. The rope's free
+// nodes use this form per node (fit/rope_fit.h). The springs' exact keys use fit/key_correction.h
+// instead: with f = g + D N the exact solution needs N = (f - g) / D, which is not smooth at the keys
+// (g''' jumps there), and training stalls on that kink (measured: a 6e-4 .. 8e-3 rad floor over seeds on
+// testdata/torsion.gltf against 7e-5 with the correction form).
 #pragma once
 
 #include <Eigen/Core>
 #include <vector>
 
 #include "fit/constraint.h"
+#include "fit/interpolant.h"
 #include "fit/problem.h"
 #include "fit/settings.h"
 
@@ -62,8 +65,10 @@ class Ansatz final : public KeyConstraint {
   std::vector<UnitKey> keys_;
   Eigen::MatrixXd key_points_;          // 1 x K key taus
   int velocity_keys_ = 0;
-  std::vector<double> tau_;             // exact mode: the keys the wrap interpolates
-  std::vector<Eigen::Vector3d> y_, m_;  // key values and Hermite tangents (dy/dtau)
+  Eigen::Vector3d D_at(double tau) const;  // D, D', D''
+
+  KeyInterpolant interpolant_;          // exact mode: g
+  std::vector<double> tau_;             // exact mode: the key times D vanishes at
   std::vector<int> order_;              // 1: position key, 2: position and velocity
 };
 

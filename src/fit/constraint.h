@@ -27,6 +27,9 @@ class KeyConstraint {
   // False: keys hold by construction and the key loss only measures round-off.
   virtual bool soft() const = 0;
 
+  // The points the network is evaluated at for a fit at `points` (the same, or more: the wrap may use
+  // the network at the keys too); N in wrap and adjoint covers these, in this order.
+  virtual Eigen::MatrixXd network_points(const Eigen::MatrixXd& points) const { return points; }
   virtual std::unique_ptr<Table> table(const Eigen::MatrixXd& points) const = 0;
   // f from the network's streams N (rows x count * n, nn::Workspace::out layout in unit coordinates), order 1 or 2.
   virtual void wrap(const Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const = 0;

@@ -63,8 +63,10 @@ struct FitSettings {
   double lbfgs_tolerance = 1e-12;  // relative loss change
   int lbfgs_history = 20;
   // Stop when the curve moves less than this fraction of the keys' extent per 20 iterations (twice in a
-  // row); 0: run to the iteration caps / loss tolerance.
-  double convergence = 1e-4;
+  // row); 0: run to the iteration caps / loss tolerance. Measured on testdata/torsion.gltf, seeds 1-8:
+  // 1e-4 stops while the error still falls (worst 8.7e-4 rad); 3e-5 gives 3.4e-4 .. 5.5e-4 rad at
+  // about 1.4x the iterations.
+  double convergence = 3e-5;
 
   double max_seconds = 60;  // s, wall clock per fit: then the best curve so far is used (status capped)
   bool diagnostics = true;  // record the training waterfall

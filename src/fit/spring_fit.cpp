@@ -7,6 +7,7 @@
 
 #include "core/error.h"
 #include "fit/estimate.h"
+#include "fit/key_correction.h"
 #include "physics/spring.h"
 
 namespace pinnbake::fit {
@@ -81,13 +82,14 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
 struct SpringSetup {
   Prepared pr;
   physics::Spring model;
-  std::shared_ptr<Ansatz> ansatz;
+  std::shared_ptr<KeyConstraint> constraint;  // exact: KeyCorrection; soft: the Ansatz's penalty form
   TrainProblem problem;
 
   SpringSetup(const Problem& p, const FitSettings& s)
-      : pr(prepare(p, s)), model(pr.constants), ansatz(std::make_shared<Ansatz>(pr.keys, s.keys)) {
+      : pr(prepare(p, s)), model(pr.constants), constraint(s.keys == KeyMode::exact ? std::shared_ptr<KeyConstraint>(std::make_shared<KeyCorrection>(pr.keys))
+                                         : std::make_shared<Ansatz>(pr.keys, s.keys)) {
     problem.model = &model;
-    problem.constraint = ansatz.get();
+    problem.constraint = constraint.get();
     problem.collocation = linspace_row(pr.collocation);
     problem.grid = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0).transpose();
     for (int c = 0; c < kDiagnosticColumns; ++c)
@@ -230,7 +232,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.message = std::to_string(K) + " keys: denser than " + std::to_string(kDenseKeyIntervals) +
                   " intervals per clip, the key interpolant is used as is";
     const nn::Mlp net(shape);
-    result.curve = std::make_shared<Curve>(Field(net, Eigen::VectorXd::Zero(net.num_params()), setup.ansatz, false), scaling);
+    result.curve = std::make_shared<Curve>(Field(net, Eigen::VectorXd::Zero(net.num_params()), setup.constraint, false), scaling);
     finish_keys(*result.curve);
     rep.seconds = since(started);
     return result;
@@ -240,7 +242,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   TrainObserver watch;
   if (observer)
     watch = [&](int iteration, const Eigen::VectorXd& x) {
-      return observer(iteration, Curve(Field(net, x.head(net.num_params()), setup.ansatz, true), scaling));
+      return observer(iteration, Curve(Field(net, x.head(net.num_params()), setup.constraint, true), scaling));
     };
   Trained t = train(setup.problem, ts, watch);
 
@@ -254,7 +256,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   rep.capped = t.capped;
   rep.converged = t.converged;
   rep.waterfall = std::move(t.waterfall);
-  result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup.ansatz, true), scaling);
+  result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup.constraint, true), scaling);
   finish_keys(*result.curve);
 
   std::string why;

@@ -1,5 +1,5 @@
 // Stage 4 for the translation spring: fit one node's keys. fit_spring() builds the unit problem
-// (fit/problem.h), the key ansatz (fit/ansatz.h, the KeyConstraint) and the spring physics
+// (fit/problem.h), the exact keys (fit/key_correction.h; the soft form: fit/ansatz.h) and the spring physics
 // (physics/spring.h, the Model), starts a learnable stiffness from the classical estimate
 // (fit/estimate.h), trains with the generic trainer (fit/train.h) and returns the fitted curve in
 // physical units with its FitReport (parameters omega, stiffness, mass, damping, anchor, rest_length).

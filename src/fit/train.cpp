@@ -50,7 +50,8 @@ struct PointSet {
   std::unique_ptr<KeyConstraint::Table> table;
   nn::Workspace ws;
   physics::Streams f, df;
-  int n = 0;
+  int n = 0;      // points
+  int net_n = 0;  // points the network sees (KeyConstraint::network_points)
 };
 
 class Trainer {
@@ -178,19 +179,21 @@ class Trainer {
  private:
   void init(PointSet& ps, const Eigen::MatrixXd& points) {
     ps.n = static_cast<int>(points.cols());
-    ps.input = net_input(points);
+    const Eigen::MatrixXd net_points = con_.network_points(points);
+    ps.net_n = static_cast<int>(net_points.cols());
+    ps.input = net_input(net_points);
     ps.table = con_.table(points);
   }
 
   void forward(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) const {
     net_.forward(p, ps.input, order, ps.ws);
-    to_unit_derivatives(ps.ws.out, ps.n, model_.inputs(), order);
+    to_unit_derivatives(ps.ws.out, ps.net_n, model_.inputs(), order);
     con_.wrap(*ps.table, ps.ws.out, order, &ps.f);
   }
 
   void backward(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, Eigen::Ref<Eigen::VectorXd> grad) const {
     con_.adjoint(*ps.table, ps.df, &ps.ws.d_out);
-    to_unit_derivatives(ps.ws.d_out, ps.n, model_.inputs(), ps.df.order);
+    to_unit_derivatives(ps.ws.d_out, ps.net_n, model_.inputs(), ps.df.order);
     net_.backward(p, ps.ws, grad);
   }
 
@@ -372,19 +375,20 @@ Field::Field(nn::Mlp net, Eigen::VectorXd params, std::shared_ptr<const KeyConst
     : net_(std::move(net)), params_(std::move(params)), constraint_(std::move(constraint)), use_network_(use_network) {}
 
 physics::Streams Field::evaluate(const Eigen::MatrixXd& points, int order) const {
-  const int n = static_cast<int>(points.cols());
   const int dims = constraint_->dims();
   const auto table = constraint_->table(points);
+  const Eigen::MatrixXd net_points = constraint_->network_points(points);
+  const int net_n = static_cast<int>(net_points.cols());
   physics::Streams f;
   if (use_network_) {
     // Reused per thread: a fresh workspace of a few hundred KB is mmap'ed and page-faulted in on every
     // call (3.3 ms per 300 times, measured; 0.17 ms reused), and the bake evaluates curves many times.
     thread_local nn::Workspace ws;
-    net_.forward(params_, net_input(points), order, ws);
-    to_unit_derivatives(ws.out, n, dims, order);
+    net_.forward(params_, net_input(net_points), order, ws);
+    to_unit_derivatives(ws.out, net_n, dims, order);
     constraint_->wrap(*table, ws.out, order, &f);
   } else {
-    const Eigen::MatrixXd N = Eigen::MatrixXd::Zero(constraint_->outputs(), physics::Streams::count(dims, order) * n);
+    const Eigen::MatrixXd N = Eigen::MatrixXd::Zero(constraint_->outputs(), physics::Streams::count(dims, order) * net_n);
     constraint_->wrap(*table, N, order, &f);
   }
   return f;

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <random>
 
 #include "core/error.h"
@@ -130,6 +132,27 @@ TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
     EXPECT_LE(f.report.value("damping") / (2 * s.mass * f.report.value("omega")), 1e-3) << "w = " << a.w;
     EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "w = " << a.w;
   }
+}
+
+// Regression: with f = g + D N the exact curve needs a network with a kink at every key, and training
+// stalled at 6e-4 .. 8e-3 rad over seeds on testdata/torsion.gltf's oscillator (keys every quarter period).
+// The same motion in metres, seeds 1-4 at the default settings: g + D N 2.6e-3 .. 7.1e-3 m, the key
+// correction form (fit/key_correction.h) 1.7e-4 .. 4.7e-4 m (amplitude 2.09 m).
+TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
+  const Analytic a{Eigen::Vector3d(2 * M_PI / 3, 0, 0), Eigen::Vector3d::Zero(), 2.0, 0.0};
+  const double T = 1.5 * M_PI;
+  double worst = 0;
+  for (std::uint64_t seed : {1, 2, 3, 4}) {
+    FitSettings s;
+    s.seed = seed;
+    const Fit f = fit_spring(keys_on(a, 7, T), s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+    const double e = max_error(*f.curve, a, T, 1000);
+    std::printf("  seed %d: %.2e after %d iterations\n", static_cast<int>(seed), e, f.report.lbfgs_iterations);
+    worst = std::max(worst, e);
+  }
+  std::printf("  observed worst error over seeds 1-4: %.2e m (%.2e of the amplitude)\n", worst, worst / a.amplitude(T));
+  EXPECT_LE(worst, 5e-4 * a.amplitude(T));
 }
 
 // The trainer's stop reasons reach the report: the bake calls a capped fit "capped".

@@ -1,0 +1,38 @@
+// The keys' interpolant as a linear map. Through unit keys (tau_k, y_k, and v_k = dy/dtau where a key
+// has a velocity) the curve g is the C1 piecewise-cubic Hermite interpolant with tangents v_k where
+// given and the natural cubic spline's elsewhere (C2 where no key has a velocity); before the first and
+// after the last key it is the end tangent's straight line. g is linear in the key data:
+//     g^(j)(tau) = sum_k A_j(tau)_k y_k + sum_k B_j(tau)_k v_k,   j = 0, 1, 2 (value, d/dtau, d2/dtau2)
+// so the same weights interpolate the keys (the Ansatz's g, fit/ansatz.h) and a network's misses at the
+// keys (fit/key_correction.h).
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "fit/problem.h"
+
+namespace pinnbake::fit {
+
+class KeyInterpolant {
+ public:
+  KeyInterpolant() = default;
+  explicit KeyInterpolant(const std::vector<UnitKey>& keys);
+
+  struct Weights {
+    Eigen::MatrixXd A[3], B[3];  // n x K: the weights of key values and of key velocities in g, g', g''
+  };
+  Weights weights(const Eigen::VectorXd& tau) const;
+  // g | g' | g'' at the weights' points (3 x 3n) for the keys' own data.
+  Eigen::MatrixXd values(const Weights& w) const;
+
+  int keys() const { return static_cast<int>(tau_.size()); }
+  const std::vector<double>& times() const { return tau_; }
+
+ private:
+  std::vector<double> tau_;
+  Eigen::MatrixXd Y_, V_;  // 3 x K key values and velocities (0 where a key has none)
+  Eigen::MatrixXd T_, U_;  // K x K: the Hermite tangents m = T y + U v
+};
+
+}  // namespace pinnbake::fit

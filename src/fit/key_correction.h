@@ -1,0 +1,47 @@
+// Exact keys for the springs (translation and rotation vector): the constrained expression of the theory
+// of functional connections,
+//     f(tau) = N(tau) + G[y_k - N(tau_k), v_k - N'(tau_k)](tau)
+// with N the network and G the keys' interpolant (fit/interpolant.h) applied to the network's misses at
+// the keys. Keys (and key velocities) hold to rounding whatever N does, and f is as smooth as N: the exact
+// solution is N itself with a zero correction, which the Ansatz's f = g + D N cannot offer (fit/ansatz.h).
+// The network is therefore also evaluated at the key times: network_points() appends them to the fit's
+// points, and the wrap and its adjoint read and write N there.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "fit/ansatz.h"
+#include "fit/constraint.h"
+#include "fit/interpolant.h"
+
+namespace pinnbake::fit {
+
+class KeyCorrection final : public KeyConstraint {
+ public:
+  explicit KeyCorrection(const std::vector<UnitKey>& keys);
+
+  struct Table : KeyConstraint::Table {
+    KeyInterpolant::Weights w;
+    Eigen::MatrixXd g;  // 3 x 3n: the keys' interpolant g | g' | g''
+  };
+
+  int dims() const override { return 1; }
+  int outputs() const override { return 3; }
+  bool soft() const override { return false; }
+  Eigen::MatrixXd network_points(const Eigen::MatrixXd& points) const override;
+  std::unique_ptr<KeyConstraint::Table> table(const Eigen::MatrixXd& points) const override;
+  void wrap(const KeyConstraint::Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override;
+  void adjoint(const KeyConstraint::Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const override;
+  const Eigen::MatrixXd& key_points() const override { return measure_.key_points(); }
+  double key_loss(const physics::Streams& f, double weight, physics::Streams* df,
+                  std::vector<double>* per_key) const override {
+    return measure_.key_loss(f, weight, df, per_key);
+  }
+
+ private:
+  KeyInterpolant interpolant_;
+  Ansatz measure_;  // the soft form: its key loss measures the (rounding-level) misses
+};
+
+}  // namespace pinnbake::fit

@@ -1,0 +1,121 @@
+#include "fit/key_correction.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace pinnbake::fit {
+namespace {
+
+std::vector<UnitKey> some_keys(int K, bool velocities, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> U(-1, 1);
+  std::vector<UnitKey> keys(static_cast<std::size_t>(K));
+  for (int k = 0; k < K; ++k) {
+    UnitKey& key = keys[static_cast<std::size_t>(k)];
+    key.tau = K == 1 ? 0.3 : (k + 0.3 * (k % 2) * (k + 1 < K)) / (K - 1.0);
+    key.y = Eigen::Vector3d(U(rng), U(rng), U(rng));
+    key.has_velocity = velocities && k % 2 == 0;
+    key.v = Eigen::Vector3d(U(rng), U(rng), U(rng));
+  }
+  return keys;
+}
+
+// An arbitrary smooth network output per axis, analytic derivatives d = 0, 1, 2.
+Eigen::Vector3d net(double t, int d) {
+  Eigen::Vector3d v;
+  for (int i = 0; i < 3; ++i) {
+    const double w = 2.5 + i, a = 1.1 - 0.4 * i;
+    v[i] = d == 0 ? a * std::sin(w * t) + 0.2 * i : d == 1 ? a * w * std::cos(w * t) : -a * w * w * std::sin(w * t);
+  }
+  return v;
+}
+
+// f at `tau` (order 2) for the network above, through the constraint's own point layout.
+physics::Streams wrapped(const KeyCorrection& c, const Eigen::VectorXd& tau, Eigen::Vector3d (*N)(double, int) = net) {
+  const Eigen::MatrixXd points = tau.transpose();
+  const Eigen::MatrixXd at = c.network_points(points);
+  const int m = static_cast<int>(at.cols());
+  Eigen::MatrixXd streams(3, 3 * m);
+  for (int p = 0; p < m; ++p)
+    for (int d = 0; d < 3; ++d) streams.col(d * m + p) = N(at(0, p), d);
+  physics::Streams f;
+  c.wrap(*c.table(points), streams, 2, &f);
+  return f;
+}
+
+TEST(KeyCorrection, KeysAndKeyVelocitiesHoldWhateverTheNetwork) {
+  for (int K : {1, 2, 5, 40})
+    for (bool vel : {false, true}) {
+      const auto keys = some_keys(K, vel, 3u + static_cast<unsigned>(K));
+      const KeyCorrection c(keys);
+      Eigen::VectorXd tau(K);
+      for (int k = 0; k < K; ++k) tau[k] = keys[static_cast<std::size_t>(k)].tau;
+      const physics::Streams f = wrapped(c, tau);
+      for (int k = 0; k < K; ++k) {
+        const UnitKey& key = keys[static_cast<std::size_t>(k)];
+        EXPECT_LE((f.value().col(k) - key.y).norm(), 1e-12) << "K " << K << " key " << k;
+        if (key.has_velocity) EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
+      }
+    }
+}
+
+// The point of the form: a network that already is a curve through the keys comes out unchanged, so the
+// exact solution is reachable with a smooth network (f = g + D N would need a kinked N).
+TEST(KeyCorrection, ANetworkThroughTheKeysIsLeftUnchanged) {
+  std::vector<UnitKey> keys;
+  for (double t : {0.0, 0.2, 0.45, 0.7, 1.0}) {
+    UnitKey k;
+    k.tau = t;
+    k.y = net(t, 0);
+    k.has_velocity = t == 0.45;
+    k.v = net(t, 1);
+    keys.push_back(k);
+  }
+  const KeyCorrection c(keys);
+  const Eigen::VectorXd tau = Eigen::VectorXd::LinSpaced(37, -0.05, 1.05);
+  const physics::Streams f = wrapped(c, tau);
+  for (int p = 0; p < 37; ++p)
+    for (int d = 0; d < 3; ++d) EXPECT_LE((f.block(d).col(p) - net(tau[p], d)).norm(), 1e-12) << tau[p];
+}
+
+TEST(KeyCorrection, DerivativesMatchFiniteDifferences) {
+  const KeyCorrection c(some_keys(6, true, 9));
+  const double h = 1e-5;
+  for (double t : {-0.1, 0.03, 0.21, 0.5, 0.77, 0.98, 1.05}) {
+    Eigen::VectorXd tau(3);
+    tau << t - h, t, t + h;
+    const physics::Streams f = wrapped(c, tau);
+    const Eigen::Vector3d d1 = (f.value().col(2) - f.value().col(0)) / (2 * h);
+    const Eigen::Vector3d d2 = (f.d(0).col(2) - f.d(0).col(0)) / (2 * h);
+    EXPECT_LE((f.d(0).col(1) - d1).norm(), 1e-6 * (1 + d1.norm())) << "t " << t;
+    EXPECT_LE((f.dd(0).col(1) - d2).norm(), 1e-5 * (1 + d2.norm())) << "t " << t;
+  }
+}
+
+TEST(KeyCorrection, AdjointIsTheTransposeOfTheWrap) {
+  const KeyCorrection c(some_keys(4, true, 5));
+  const Eigen::MatrixXd points = Eigen::VectorXd::LinSpaced(9, 0, 1).transpose();
+  const auto table = c.table(points);
+  const int m = static_cast<int>(c.network_points(points).cols());
+  ASSERT_EQ(m, 9 + 4);
+  std::mt19937 rng(1);
+  std::normal_distribution<double> N01;
+  for (int order : {1, 2}) {
+    Eigen::MatrixXd dN(3, (1 + order) * m);
+    physics::Streams df(3, 9, 1, order), f1, f0;
+    for (Eigen::Index i = 0; i < dN.size(); ++i) dN.data()[i] = N01(rng);
+    for (Eigen::Index i = 0; i < df.data.size(); ++i) df.data.data()[i] = N01(rng);
+    // The wrap is affine in N: its linear part is wrap(N) - wrap(0).
+    c.wrap(*table, dN, order, &f1);
+    c.wrap(*table, Eigen::MatrixXd::Zero(3, (1 + order) * m), order, &f0);
+    Eigen::MatrixXd adj;
+    c.adjoint(*table, df, &adj);
+    ASSERT_EQ(adj.cols(), dN.cols());
+    EXPECT_NEAR((df.data.array() * (f1.data - f0.data).array()).sum(), (adj.array() * dN.array()).sum(), 1e-10) << order;
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
