@@ -211,6 +211,84 @@ std::vector<char> used_views(tinygltf::Model& m, const std::vector<char>& access
   return used;
 }
 
+// ---- the bytes each kept view's users read
+
+// One reader of a byte range [begin, end) of a view: an accessor's elements or one sparse part, with
+// the offset field that moves when the range does.
+struct Use {
+  std::size_t begin = 0, end = 0;
+  std::size_t* accessor_offset = nullptr;  // accessor.byteOffset
+  int* sparse_offset = nullptr;            // sparse indices/values byteOffset
+};
+
+struct ViewUses {
+  // An image (it reads the view whole), a byteStride (interleaved vertex data) or a range that does not
+  // fit the view: every byte stays where it is.
+  bool whole = false;
+  std::vector<Use> uses;
+};
+
+std::vector<ViewUses> view_uses(tinygltf::Model& m) {
+  std::vector<ViewUses> out(m.bufferViews.size());
+  const auto add = [&](int view, std::size_t offset, std::size_t count, std::size_t elem, Use use) {
+    if (view < 0 || view >= static_cast<int>(out.size())) return;
+    ViewUses& v = out[static_cast<std::size_t>(view)];
+    const auto& bv = m.bufferViews[static_cast<std::size_t>(view)];
+    if (bv.byteStride != 0 || elem == 0 || offset > bv.byteLength ||
+        (count > 0 && (bv.byteLength - offset) / elem < count)) {
+      v.whole = true;
+      return;
+    }
+    use.begin = offset;
+    use.end = offset + count * elem;
+    v.uses.push_back(use);
+  };
+  for (auto& a : m.accessors) {
+    const std::size_t elem = element_byte_size(a.type, a.componentType);
+    if (a.bufferView >= 0) add(a.bufferView, a.byteOffset, a.count, elem, {0, 0, &a.byteOffset, nullptr});
+    if (a.sparse.isSparse) {
+      const std::size_t n = a.sparse.count < 0 ? 0 : static_cast<std::size_t>(a.sparse.count);
+      const auto offset = [](int o) { return o < 0 ? std::numeric_limits<std::size_t>::max() : static_cast<std::size_t>(o); };
+      add(a.sparse.indices.bufferView, offset(a.sparse.indices.byteOffset), n,
+          static_cast<std::size_t>(component_byte_size(a.sparse.indices.componentType)),
+          {0, 0, nullptr, &a.sparse.indices.byteOffset});
+      add(a.sparse.values.bufferView, offset(a.sparse.values.byteOffset), n, elem,
+          {0, 0, nullptr, &a.sparse.values.byteOffset});
+    }
+  }
+  for (const auto& img : m.images)
+    if (img.bufferView >= 0 && img.bufferView < static_cast<int>(out.size())) out[static_cast<std::size_t>(img.bufferView)].whole = true;
+  return out;
+}
+
+// Appends to `bytes` the parts of the view `src` (len bytes) its users read, in order, merged where they
+// touch or overlap, and moves the users' offsets with them. Each part keeps its offset modulo
+// kViewAlignment, so every accessor stays aligned to its component size; a part lands no later than
+// it was, so a view never grows. A view its users read whole is copied as it was.
+void append_view(std::vector<unsigned char>& bytes, const unsigned char* src, std::size_t len, ViewUses& v) {
+  const std::size_t start = bytes.size();
+  if (v.whole || v.uses.empty()) {
+    bytes.insert(bytes.end(), src, src + len);
+    return;
+  }
+  std::sort(v.uses.begin(), v.uses.end(), [](const Use& a, const Use& b) { return a.begin < b.begin; });
+  std::size_t i = 0;
+  while (i < v.uses.size()) {
+    std::size_t end = v.uses[i].end, j = i + 1;
+    while (j < v.uses.size() && v.uses[j].begin <= end) end = std::max(end, v.uses[j].end), ++j;
+    const std::size_t begin = v.uses[i].begin;
+    while ((bytes.size() - start) % kViewAlignment != begin % kViewAlignment) bytes.push_back(0);
+    const std::size_t at = bytes.size() - start;
+    bytes.insert(bytes.end(), src + begin, src + end);
+    for (std::size_t k = i; k < j; ++k) {
+      Use& u = v.uses[k];
+      if (u.accessor_offset) *u.accessor_offset = *u.accessor_offset - begin + at;
+      if (u.sparse_offset) *u.sparse_offset = static_cast<int>(static_cast<std::size_t>(*u.sparse_offset) - begin + at);
+    }
+    i = j;
+  }
+}
+
 // ---- new accessor data
 
 struct NewView {
@@ -574,6 +652,8 @@ Serialized serialize(const Asset& in, const std::vector<Track>& replacements, co
     for_each_view_ref(m, [&](int& v) {
       if (v >= 0 && v < static_cast<int>(view_map.size())) v = view_map[v];
     });
+    m.bufferViews = kept_views;
+    std::vector<ViewUses> uses = view_uses(m);
 
     // ---- one buffer: the kept views in their original order, then the new ones
     std::vector<unsigned char> bytes;
@@ -601,8 +681,8 @@ Serialized serialize(const Asset& in, const std::vector<Track>& replacements, co
       while (bytes.size() % kViewAlignment != phase) bytes.push_back(0);
       view.buffer = 0;
       view.byteOffset = bytes.size();
-      view.byteLength = len;
-      bytes.insert(bytes.end(), src, src + len);
+      append_view(bytes, src, len, uses[k]);
+      view.byteLength = bytes.size() - view.byteOffset;
     }
     while (bytes.size() % kViewAlignment) bytes.push_back(0);
     m.bufferViews = std::move(kept_views);

@@ -4,7 +4,9 @@
 // CUBICSPLINE); channel -1 adds a new channel (and sampler) to the animation for (node, path), which no
 // channel of that animation may target yet (the rope animates chain nodes the input left unanimated). The writer adds float32 accessors (min/max on every input accessor), shares one time
 // accessor per animation between replacements whose times coincide, drops accessors, bufferViews and
-// bytes that no longer have a user, and keeps everything else: meshes, skins, materials, textures,
+// bytes that no longer have a user (also inside a view other accessors still read, unless it has a
+// byteStride or an image reads it: the buffer never outgrows the input's plus the new data), and keeps
+// everything else: meshes, skins, materials, textures,
 // images (URIs copied beside the output when the output folder differs), cameras, extensions, extras,
 // names and all other channels with bit-identical data.
 //

@@ -147,6 +147,55 @@ Unreferenced unreferenced(const json& j) {
   return u;
 }
 
+// Bytes of one element of a tightly packed accessor (glTF 2.0 spec 3.6.2.4: matrix columns start on
+// 4-byte boundaries), from the JSON's type and componentType.
+std::size_t packed_element_bytes(const std::string& type, int component_type) {
+  const std::size_t c = component_type == test::BYTE || component_type == test::UBYTE    ? 1
+                        : component_type == test::SHORT || component_type == test::USHORT ? 2
+                                                                                           : 4;
+  const std::map<std::string, std::pair<std::size_t, std::size_t>> shape = {  // columns, rows
+      {"SCALAR", {1, 1}}, {"VEC2", {1, 2}}, {"VEC3", {1, 3}}, {"VEC4", {1, 4}},
+      {"MAT2", {2, 2}},   {"MAT3", {3, 3}}, {"MAT4", {4, 4}}};
+  const auto [cols, rows] = shape.at(type);
+  return cols == 1 ? rows * c : cols * ((rows * c + 3) / 4 * 4);
+}
+
+// Bytes of bufferViews that something reads but that neither an accessor nor a sparse part reads:
+// views with a byteStride or read by an image count as read whole; views nothing reads are not counted.
+std::size_t unread_view_bytes(const json& j) {
+  const json& views = member(j, "bufferViews");
+  std::vector<std::vector<std::pair<std::size_t, std::size_t>>> reads(views.size());
+  std::vector<char> whole(views.size(), 0);
+  for (const auto& im : member(j, "images"))
+    if (im.contains("bufferView")) whole[im["bufferView"].get<std::size_t>()] = 1;
+  const auto read = [&](const json& ref, std::size_t count, std::size_t elem) {
+    const std::size_t v = ref["bufferView"].get<std::size_t>(), at = ref.value("byteOffset", std::size_t{0});
+    if (views[v].contains("byteStride")) whole[v] = 1;
+    reads[v].push_back({at, at + count * elem});
+  };
+  for (const auto& a : member(j, "accessors")) {
+    const std::size_t elem = packed_element_bytes(a["type"], a["componentType"]);
+    if (a.contains("bufferView")) read(a, a["count"], elem);
+    if (a.contains("sparse")) {
+      const json& sp = a["sparse"];
+      read(sp["indices"], sp["count"], packed_element_bytes("SCALAR", sp["indices"]["componentType"]));
+      read(sp["values"], sp["count"], elem);
+    }
+  }
+  std::size_t unread = 0;
+  for (std::size_t v = 0; v < views.size(); ++v) {
+    if (whole[v] || reads[v].empty()) continue;
+    std::sort(reads[v].begin(), reads[v].end());
+    std::size_t covered = 0, end = 0;
+    for (const auto& [b, e] : reads[v]) {
+      if (e > std::max(b, end)) covered += e - std::max(b, end);
+      end = std::max(end, e);
+    }
+    unread += views[v]["byteLength"].get<std::size_t>() - covered;
+  }
+  return unread;
+}
+
 // A dense stand-in for `t`: the key times plus a kResampleFps grid over the key range, values from the
 // spec evaluation of the original; STEP stays STEP, anything else becomes LINEAR.
 Track resample(const Track& t) {
@@ -204,6 +253,9 @@ void round_trip(const fs::path& input, Which which) {
   const Unreferenced in_unref = unreferenced(in_json);
   const test::ValidatorReport& in_report = input_report(input);
   const std::string in_bytes = test::slurp(input);
+  std::size_t in_buffer_bytes = 0, baked_bytes = 0;
+  for (const auto& b : in.model.buffers) in_buffer_bytes += b.data.size();
+  for (const Track& r : reps) baked_bytes += (r.times.size() + r.values.size() + r.in_tangents.size() + r.out_tangents.size()) * sizeof(float);
 
   struct Form {
     const char* name;
@@ -242,6 +294,9 @@ void round_trip(const fs::path& input, Which which) {
       EXPECT_EQ(len % 4, 0u);
       EXPECT_GE(len, sum);
       EXPECT_LE(len, sum + kMaxPadPerView * (j["bufferViews"].size() + 1));
+      // Nor inside a view: the replaced samplers' bytes left even a view that kept channels still read.
+      EXPECT_EQ(unread_view_bytes(j), 0u);
+      EXPECT_LE(len, in_buffer_bytes + baked_bytes + kMaxPadPerView * (in.model.buffers.size() + 1));
     }
     const Unreferenced out_unref = unreferenced(j);
     EXPECT_EQ(out_unref.accessors, in_unref.accessors);
@@ -446,6 +501,100 @@ TEST(Write, GlbHoldsExactlyTheNewDataAndNothingOld) {
   EXPECT_EQ(to["type"], "VEC3");
   EXPECT_EQ(j["bufferViews"][ti["bufferView"].get<int>()].value("byteOffset", 0), 0);
   EXPECT_EQ(j["bufferViews"][to["bufferView"].get<int>()]["byteOffset"], 16);
+}
+
+// Regression (issue 9): the replaced sampler's bytes stayed in the output when its accessors shared a
+// bufferView with a channel the bake left alone, so an output could be larger than the input plus the
+// baked samples.
+TEST(Write, DeadBytesInAViewSharedWithAnUnchangedChannelAreDropped) {
+  test::Gltf g;
+  const int na = g.node(), nb = g.node();
+  const std::vector<float> a_times = {0, 1, 2, 3}, b_times = {0, 0.5f, 4};
+  const std::vector<float> a_values = {0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3}, b_values = {5, 6, 7, 8, 9, 10, -1, -2, -3};
+  // One view, the replaced channel's data interleaved with the kept one's: A times, B times, A values, B values.
+  const std::size_t at_a_times = g.append(a_times), at_b_times = g.append(b_times), at_a_values = g.append(a_values),
+                    at_b_values = g.append(b_values);
+  const int view = g.view(at_a_times, g.bin.size() - at_a_times);
+  const auto accessor = [&](std::size_t at, const char* type, std::size_t count) {
+    return g.accessor(view, test::FLOAT, type, count, at - at_a_times);
+  };
+  const int ai = accessor(at_a_times, "SCALAR", 4), bi = accessor(at_b_times, "SCALAR", 3);
+  const int ao = accessor(at_a_values, "VEC3", 4), bo = accessor(at_b_values, "VEC3", 3);
+  g.doc["accessors"][ai]["min"] = {0}, g.doc["accessors"][ai]["max"] = {3};
+  g.doc["accessors"][bi]["min"] = {0}, g.doc["accessors"][bi]["max"] = {4};
+  g.doc["animations"] = {{{"samplers", {{{"input", ai}, {"output", ao}}, {{"input", bi}, {"output", bo}}}},
+                          {"channels", {{{"sampler", 0}, {"target", {{"node", na}, {"path", "translation"}}}},
+                                        {{"sampler", 1}, {"target", {{"node", nb}, {"path", "translation"}}}}}}}};
+  test::TempDir dir;
+  g.write_glb(dir / "in.glb");
+  const Asset in = load((dir / "in.glb").string());
+  const Track baked = replacement(0, 0, {0, 0.5, 1, 2, 3}, {0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4});
+  const std::size_t baked_bytes = (5 + 15) * sizeof(float);
+  write(in, {baked}, (dir / "out.glb").string());
+
+  // The buffers (the JSON grows by the new accessors' few lines): the BIN chunk holds B's times and values
+  // (12 + 36 bytes), then the baked times and values, nothing else.
+  const std::string glb = test::slurp(dir / "out.glb");
+  const std::size_t bin_at = 20 + u32(glb, 12);
+  ASSERT_GE(glb.size(), bin_at + 8);
+  EXPECT_LE(u32(glb, bin_at), g.bin.size() + baked_bytes);
+  EXPECT_EQ(glb.substr(bin_at + 8), floats({0, 0.5f, 4}) + floats({5, 6, 7, 8, 9, 10, -1, -2, -3}) + floats({0, 0.5f, 1, 2, 3}) +
+                                        floats({0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4}));
+  const json j = json::parse(glb.substr(20, u32(glb, 12)));
+  const json& kept_view = j["bufferViews"][0];
+  EXPECT_EQ(kept_view["byteLength"], 48);
+  EXPECT_EQ(unread_view_bytes(j), 0u);
+
+  const Asset back = load((dir / "out.glb").string());
+  const auto& s = back.model.animations.at(0).samplers.at(static_cast<std::size_t>(back.model.animations[0].channels.at(1).sampler));
+  EXPECT_EQ(raw_elements(back.model, s.input), raw_elements(in.model, bi));
+  EXPECT_EQ(raw_elements(back.model, s.output), raw_elements(in.model, bo));
+  EXPECT_EQ(extract_tracks(back).at(0).values, baked.values);
+  if (test::node_tools("the Khronos validator check")) {
+    const auto rin = test::validate_with_khronos(dir / "in.glb"), rout = test::validate_with_khronos(dir / "out.glb");
+    EXPECT_EQ(rin.errors, 0) << rin.raw;
+    EXPECT_EQ(rout.errors, 0) << rout.raw;
+    EXPECT_EQ(rout.warning_codes, rin.warning_codes) << rout.raw;
+  }
+}
+
+// Regression (issue 9): as above on a real asset. BoxAnimated's view 2 holds both samplers' times; RiggedSimple's
+// view 5 the translation and the scale values. Baking the translation leaves the other channel's bytes alone.
+TEST(Write, DeadBytesOfRealAssetsSharedViewsAreDropped) {
+  if (!test::have_assets()) GTEST_SKIP() << test::assets_dir() << " absent";
+  for (const char* name : {"BoxAnimated/BoxAnimated.glb", "RiggedSimple/RiggedSimple.gltf"}) {
+    const fs::path input = test::assets_dir() / name;
+    SCOPED_TRACE(input.string());
+    if (!fs::exists(input)) GTEST_SKIP() << input << " absent";
+    const Asset in = load(input.string());
+    std::vector<Track> reps;
+    for (const Track& t : extract_tracks(in))
+      if (t.path == Path::translation) reps.push_back(resample(t));
+    ASSERT_EQ(reps.size(), 1u);
+    std::size_t in_bytes = 0, baked_bytes = (reps[0].times.size() + reps[0].values.size()) * sizeof(float);
+    for (const auto& b : in.model.buffers) in_bytes += b.data.size();
+    test::TempDir dir;
+    write(in, reps, (dir / "out.glb").string());
+    const json j = json_of(dir / "out.glb");
+    EXPECT_EQ(unread_view_bytes(j), 0u);  // 16 and 600 bytes before the fix
+    EXPECT_LE(j["buffers"][0]["byteLength"].get<std::size_t>(), in_bytes + baked_bytes);
+    const Asset back = load((dir / "out.glb").string());
+    for (const Track& t : extract_tracks(in)) {
+      if (t.path == Path::translation) continue;
+      const auto& os = in.model.animations[t.animation].samplers[in.model.animations[t.animation].channels[t.channel].sampler];
+      const auto& gs = back.model.animations[t.animation].samplers[back.model.animations[t.animation].channels[t.channel].sampler];
+      EXPECT_EQ(raw_elements(back.model, gs.input), raw_elements(in.model, os.input)) << t.where();
+      EXPECT_EQ(raw_elements(back.model, gs.output), raw_elements(in.model, os.output)) << t.where();
+    }
+    if (test::node_tools("the Khronos validator check")) {
+      const auto rout = test::validate_with_khronos(dir / "out.glb");
+      EXPECT_EQ(rout.errors, 0) << rout.raw;
+      for (const auto& code : rout.warning_codes)
+        EXPECT_NE(std::find(input_report(input).warning_codes.begin(), input_report(input).warning_codes.end(), code),
+                  input_report(input).warning_codes.end())
+            << "new warning " << code << "\n" << rout.raw;
+    }
+  }
 }
 
 TEST(Write, SeparateBinIsNamedAfterTheOutputStem) {
