@@ -9,6 +9,7 @@
 #include <limits>
 
 #include "cli_util.h"
+#include "gltf/synthetic.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -267,6 +268,52 @@ TEST(CliStrict, ForcedFallBackExitsFourWritesValidFileWithTheOriginalCurve) {
   EXPECT_EQ(lax.exit_code, 0) << lax.err;
   EXPECT_NE(lax.err.find("1 warning: see"), std::string::npos) << lax.err;
   expect_validator_clean(tmp / "b.glb", in_path);
+}
+
+// The file `in` baked with `args` has its one track fall back through the fit itself (not through the
+// k = 1e12 check before training): status fell-back with `message`, training ran, exit 0 (4 with
+// --strict), the original curve written bit for bit, the output validator-clean.
+void expect_trained_fall_back(const fs::path& in, const fs::path& tmp, const std::string& args, const std::string& message) {
+  for (const bool strict : {false, true}) {
+    SCOPED_TRACE(strict ? "--strict" : "lax");
+    const fs::path out = tmp / (strict ? "strict.glb" : "lax.glb");
+    const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " " + args + (strict ? " --strict" : ""));
+    EXPECT_EQ(r.exit_code, strict ? kStrict : 0) << r.err;
+    ASSERT_TRUE(fs::exists(out)) << r.err;
+    const Loaded before = load(in), after = load(out);
+    ASSERT_EQ(after.tracks.size(), 1u);
+    EXPECT_EQ(after.tracks[0].interpolation, before.tracks[0].interpolation);
+    EXPECT_EQ(after.tracks[0].times, before.tracks[0].times);
+    EXPECT_EQ(after.tracks[0].values, before.tracks[0].values);
+    const nlohmann::json node = read_json(tmp / (strict ? "strict.report.json" : "lax.report.json"))["files"][0]["nodes"][0];
+    EXPECT_EQ(node["status"], "fell-back") << node.dump();
+    EXPECT_NE(node.value("message", "").find(message), std::string::npos) << node.dump();
+    EXPECT_GT(node["iterations"]["lbfgs"].get<int>(), 0) << "no training: " << node.dump();
+    expect_validator_clean(out, in);
+  }
+}
+
+// Issue 9: a real divergence. Gravity 1e9 scene units/s^2 (valid, absurd) pulls the learned stiffness past
+// omega T = 1e4 within 100 L-BFGS iterations (observed 3.3e4), from a start the pre-training check accepts.
+TEST(CliFallBack, RunawayStiffnessInTrainingKeepsTheOriginalCurve) {
+  TempDir tmp;
+  expect_trained_fall_back(testdata("spring_linear.gltf"), tmp.path, "--gravity 1e9,0,0 --lbfgs-iterations 100",
+                           "stiffness ran away");
+}
+
+// Issue 9: a non-finite sample. Keys near FLT_MAX are a valid file; the fitted curve overshoots float32
+// between them, so its samples cannot be written and the track keeps its keys.
+TEST(CliFallBack, ACurveBeyondFloat32KeepsTheOriginalCurve) {
+  TempDir tmp;
+  const float big = 3.0e38f;
+  test::Gltf g;
+  const int n = g.node({{"name", "N"}});
+  const int times = g.times({0, 1, 2, 3});
+  const int values = g.accessor(g.view_of(std::vector<float>{0, 0, 0, big, big, big, -big, -big, -big, big, 0, 0}),
+                                test::FLOAT, "VEC3", 4);
+  g.animate(n, "translation", times, values);
+  g.write_embedded(tmp / "big.gltf");
+  expect_trained_fall_back(tmp / "big.gltf", tmp.path, "--lbfgs-iterations 100", "not finite in float32");
 }
 
 }  // namespace
