@@ -1,7 +1,8 @@
 // Baked files played by an independent player: three.js (GLTFLoader + AnimationMixer, run in Node by
 // tests/js/playback.mjs) must put every animated node where the glTF spec evaluation (gltf::evaluate)
 // of the same file says, within float32 precision. Covers LINEAR and CUBICSPLINE output, .glb and .gltf
-// with a sibling .bin, clips that start after 0, and rotation / scale / weights channels.
+// with a sibling .bin, clips that start after 0, rotation / scale / weights channels, and STEP probed exactly
+// at and just before its key times.
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
@@ -107,6 +108,57 @@ TEST_F(ThreePlayback, UntouchedCubicRotationAndStepInputs) {
   // The inputs themselves: CUBICSPLINE rotation (passthrough Spinner2) and STEP translation.
   expect_three_matches_spec(testdata("passthrough.gltf"));
   expect_three_matches_spec(testdata("spring_step.gltf"));
+}
+
+// Probes this long before a key time must still see the previous key's STEP value (a 60 fps frame is 17 ms).
+constexpr double kJustBefore = 1e-4;  // s
+
+// The glTF spec's STEP interpolation (3.11, appendix C), independent of gltf::evaluate: from t_k up to, not
+// including, t_{k+1} the value is key k's; before the first key the first, from the last key on the last.
+std::vector<double> step_value(const gltf::Track& t, double time) {
+  std::size_t k = 0;
+  while (k + 1 < t.times.size() && t.times[k + 1] <= time) ++k;
+  const auto c = static_cast<std::ptrdiff_t>(t.components);
+  return {t.values.begin() + static_cast<std::ptrdiff_t>(k) * c, t.values.begin() + static_cast<std::ptrdiff_t>(k + 1) * c};
+}
+
+// Regression (issue 9): playback was probed at T i / 37, which never lands on a key, so a STEP jump a frame
+// early or late went unseen. three.js must jump exactly at every key time (float32 key times, passed
+// exactly) and hold the previous value until then.
+TEST_F(ThreePlayback, StepJumpsExactlyAtTheKeyTimes) {
+  const fs::path in = testdata("spring_step.gltf"), kept = tmp_ / "kept.glb", baked = tmp_ / "baked.gltf";
+  ASSERT_EQ(bake(quote(in.string()) + " -o " + quote(kept.string())).exit_code, 0);
+  ASSERT_EQ(bake(quote(in.string()) + " -o " + quote(baked.string()) + " --step bake --method resample --fps 7").exit_code, 0);
+  for (const fs::path& file : {in, kept, baked}) {
+    SCOPED_TRACE(file.filename().string());
+    const Loaded l = load(file);
+    ASSERT_EQ(l.tracks.size(), 1u);
+    const gltf::Track& t = l.tracks[0];
+    ASSERT_EQ(t.interpolation, gltf::Interpolation::step);
+    std::vector<double> times;
+    for (double k : t.times) {
+      if (k - kJustBefore >= 0) times.push_back(k - kJustBefore);
+      times.push_back(k);
+    }
+    const Playback p = play(file, times);
+    const nlohmann::json& got = p.nodes[std::to_string(t.node)]["translation"];
+    ASSERT_EQ(got.size(), times.size());
+    int jumps = 0;
+    for (size_t i = 0; i < times.size(); ++i) {
+      const std::vector<double> want = step_value(t, times[i]);
+      double scale = 1;
+      for (double x : want) scale = std::max(scale, std::abs(x));
+      EXPECT_LE(distance(got[i].get<std::vector<double>>(), want), kPlaybackRel * scale) << "t = " << times[i];
+      if (i > 0 && distance(want, step_value(t, times[i - 1])) > 0) ++jumps;
+    }
+    // Each key that changes the value (the resampled clip repeats values between the input's keys) was
+    // probed on both sides of its jump.
+    int changes = 0;
+    for (int k = 1; k < t.key_count(); ++k) changes += step_value(t, t.times[k]) != step_value(t, t.times[k - 1]);
+    EXPECT_GE(changes, 10);
+    EXPECT_EQ(jumps, changes);
+    std::printf("  observed %s: three.js STEP on both sides of %d key times\n", file.filename().string().c_str(), jumps);
+  }
 }
 
 // three.js plays node `node`'s translation at `value` within 1e-6 of `extent` over [from, to].
