@@ -225,7 +225,7 @@ int main_impl(int argc, char** argv) {
       ->type_name("I/N")->group(batch);
   std::map<std::string, std::string> limit_texts;
   for (const bake::LimitSpec& l : bake::limit_specs())
-    bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range + ")")
+    bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range.text() + ")")
         ->type_name(l.value)->group(batch);
   bool limits_table = false;
   optionsc->add_flag("--limits", limits_table, "print the table of input and cost limits instead");

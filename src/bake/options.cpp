@@ -432,36 +432,26 @@ namespace {
 constexpr double kMaxSamples = 1e12;    // any sample budget: far above what memory could hold
 constexpr double kMaxFitSeconds = 1e6;  // s
 
-// A whole number in [lo, hi] from a CLI string, or Error(usage) naming the option.
-double cli_number(const std::string& name, const std::string& text, double lo, double hi, bool lo_open, bool whole) {
-  double x = 0;
-  const bool ok = is_number_text(text, &x) && std::isfinite(x) && (lo_open ? x > lo : x >= lo) && x <= hi &&
-                  (!whole || x == std::floor(x));
-  if (!ok)
-    fail(Exit::usage, "--" + name + ": expected " + (whole ? "an integer" : "a number") + " in " + (lo_open ? "(" : "[") +
-                          fmt(lo) + ", " + fmt(hi) + "], got '" + text + "'");
-  return x;
-}
-
 std::vector<LimitSpec> make_limits() {
   std::vector<LimitSpec> l;
-  l.push_back({"max-samples", "N", "[1, 1e12]", "output samples per track: more is an error (exit 2); cubic refinement stops there",
-               [](CostLimits& c, const std::string& t) { c.max_samples = static_cast<long long>(cli_number("max-samples", t, 1, kMaxSamples, false, true)); },
+  const Range samples{1, kMaxSamples};
+  l.push_back({"max-samples", "N", samples, true, "output samples per track: more is an error (exit 2); cubic refinement stops there",
+               [](CostLimits& c, double x) { c.max_samples = static_cast<long long>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_samples); }});
-  l.push_back({"max-file-samples", "N", "[1, 1e12]", "output samples per input file, all tracks: more is an error (exit 2)",
-               [](CostLimits& c, const std::string& t) { c.max_file_samples = static_cast<long long>(cli_number("max-file-samples", t, 1, kMaxSamples, false, true)); },
+  l.push_back({"max-file-samples", "N", samples, true, "output samples per input file, all tracks: more is an error (exit 2)",
+               [](CostLimits& c, double x) { c.max_file_samples = static_cast<long long>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_file_samples); }});
-  l.push_back({"fit-seconds", "S", "(0, 1e6]", "wall clock per fit; then the best curve so far is used (status capped)",
-               [](CostLimits& c, const std::string& t) { c.fit_seconds = cli_number("fit-seconds", t, 0, kMaxFitSeconds, true, false); },
-               [](const CostLimits& c) { return fmt(c.fit_seconds); }});
-  l.push_back({"max-width", "N", "[1, " + std::to_string(kMaxWidth) + "]", "cap on --width from node extras and config (lowered, with a warning)",
-               [](CostLimits& c, const std::string& t) { c.max_width = static_cast<int>(cli_number("max-width", t, 1, kMaxWidth, false, true)); },
+  l.push_back({"fit-seconds", "S", Range{0, kMaxFitSeconds, true}, false,
+               "wall clock per fit; then the best curve so far is used (status capped)",
+               [](CostLimits& c, double x) { c.fit_seconds = x; }, [](const CostLimits& c) { return fmt(c.fit_seconds); }});
+  l.push_back({"max-width", "N", Range{1, kMaxWidth}, true, "cap on --width from node extras and config (lowered, with a warning)",
+               [](CostLimits& c, double x) { c.max_width = static_cast<int>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_width); }});
-  l.push_back({"max-layers", "N", "[1, " + std::to_string(kMaxHidden) + "]", "cap on --hidden-layers from node extras and config",
-               [](CostLimits& c, const std::string& t) { c.max_layers = static_cast<int>(cli_number("max-layers", t, 1, kMaxHidden, false, true)); },
+  l.push_back({"max-layers", "N", Range{1, kMaxHidden}, true, "cap on --hidden-layers from node extras and config",
+               [](CostLimits& c, double x) { c.max_layers = static_cast<int>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_layers); }});
-  l.push_back({"max-iterations", "N", "[0, 1e6]", "cap on --adam-iterations and --lbfgs-iterations from node extras and config",
-               [](CostLimits& c, const std::string& t) { c.max_iterations = static_cast<int>(cli_number("max-iterations", t, 0, kMaxIterations, false, true)); },
+  l.push_back({"max-iterations", "N", kIterations, true, "cap on --adam-iterations and --lbfgs-iterations from node extras and config",
+               [](CostLimits& c, double x) { c.max_iterations = static_cast<int>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_iterations); }});
   return l;
 }
@@ -481,6 +471,14 @@ std::vector<Capped> capped(NodeSettings& s, const CostLimits& c) {
 }
 
 }  // namespace
+
+void LimitSpec::set(CostLimits& c, const std::string& text) const {
+  double x = 0;
+  if (!is_number_text(text, &x) || !range.contains(x) || (whole && x != std::floor(x)))
+    fail(Exit::usage, "--" + name + ": expected " + (whole ? "an integer" : "a number") + " in " + range.text() + ", got '" +
+                          text + "'");
+  store(c, x);
+}
 
 const std::vector<LimitSpec>& limit_specs() {
   static const std::vector<LimitSpec> specs = make_limits();
@@ -512,7 +510,7 @@ std::string limits_markdown() {
   const gltf::LoadLimits l;
   std::string out = "| limit | value | default | range | meaning |\n|---|---|---|---|---|\n";
   for (const LimitSpec& s : limit_specs())
-    out += "| `--" + s.name + "` | `" + s.value + "` | `" + s.show(c) + "` | " + s.range + " | " + s.help + " |\n";
+    out += "| `--" + s.name + "` | `" + s.value + "` | `" + s.show(c) + "` | " + s.range.text() + " | " + s.help + " |\n";
   const auto fixed = [&](const std::string& what, std::uintmax_t v, const std::string& help) {
     out += "| " + what + " | | `" + std::to_string(v) + "` | fixed | " + help + " |\n";
   };

@@ -106,12 +106,17 @@ struct CostLimits {
   int max_iterations = 10000;  // Adam and L-BFGS, each
 };
 
-// One per-run limit: CLI name (without "--"), default, range, meaning; `set` parses and range-checks a CLI
-// string (Error(usage) naming the option).
+// One per-run limit: CLI name (without "--"), value syntax, range (the check, the help text and the README
+// table all show this one object), meaning.
 struct LimitSpec {
-  std::string name, value, range, help;
-  std::function<void(CostLimits&, const std::string&)> set;
+  std::string name, value;
+  Range range;
+  bool whole = true;  // integers only
+  std::string help;
+  std::function<void(CostLimits&, double)> store;  // a value already checked against `range`
   std::function<std::string(const CostLimits&)> show;
+  // Parses and range-checks a CLI string, then stores it; Error(usage) naming the option.
+  void set(CostLimits& c, const std::string& text) const;
 };
 const std::vector<LimitSpec>& limit_specs();
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <functional>
 #include <set>
+#include <sstream>
 
 #include "core/error.h"
 #include "test_util.h"
@@ -191,13 +192,23 @@ TEST(Options, LimitsParseTheirRangeAndAreTabled) {
   set("max-width", "256");
   EXPECT_EQ(c.max_width, 256);
   EXPECT_EQ(error_of([&] { set("max-width", "257"); }), "--max-width: expected an integer in [1, 256], got '257'");
-  EXPECT_EQ(error_of([&] { set("max-samples", "1.5"); }), "--max-samples: expected an integer in [1, 1000000000000], got '1.5'");
-  EXPECT_EQ(error_of([&] { set("fit-seconds", "0"); }), "--fit-seconds: expected a number in (0, 1000000], got '0'");
+  EXPECT_EQ(error_of([&] { set("max-samples", "1.5"); }), "--max-samples: expected an integer in [1, 1e12], got '1.5'");
+  EXPECT_EQ(error_of([&] { set("fit-seconds", "0"); }), "--fit-seconds: expected a number in (0, 1e6], got '0'");
   EXPECT_NE(error_of([&] { set("max-iterations", "lots"); }).find("--max-iterations"), std::string::npos);
   // The fit budget's default is the fit layer's.
   EXPECT_EQ(CostLimits{}.fit_seconds, fit::FitSettings{}.max_seconds);
   const std::string md = limits_markdown();
-  for (const LimitSpec& l : limit_specs()) EXPECT_NE(md.find("| `--" + l.name + "` |"), std::string::npos) << l.name;
+  // Say once: the table row, the help's range and the error all show the limit's one Range; its bounds pass.
+  for (const LimitSpec& l : limit_specs()) {
+    EXPECT_NE(md.find("| `--" + l.name + "` | `" + l.value + "` | `" + l.show(CostLimits{}) + "` | " + l.range.text() + " |"),
+              std::string::npos)
+        << l.name;
+    EXPECT_NE(error_of([&] { l.set(c, "1e300"); }).find(" in " + l.range.text() + ", got '1e300'"), std::string::npos) << l.name;
+    std::ostringstream hi;
+    hi.precision(17);
+    hi << l.range.hi;
+    EXPECT_NO_THROW(l.set(c, hi.str())) << l.name;
+  }
   EXPECT_NE(md.find("| `--max-samples` | `N` | `1000000` | [1, 1e12] |"), std::string::npos) << md;
   EXPECT_NE(md.find("| JSON depth | | `256` | fixed |"), std::string::npos) << md;
 }
