@@ -1,7 +1,6 @@
 #include "bake/bake.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -11,6 +10,7 @@
 #include "bake/report.h"
 #include "bake/sample.h"
 #include "bake/select.h"
+#include "core/clock.h"
 #include "core/fs.h"
 #include "core/parallel.h"
 #include "diag/exr.h"
@@ -276,7 +276,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
 
 FileResult bake_file(const std::string& input, const std::string& output, const BakeOptions& options,
                      const Config& config, const Progress& progress, gltf::OutputClaims* claims) {
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = Clock::now();
   check_output_name(input, output);
   FileResult result;
   result.input = input;
@@ -367,7 +367,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   std::set<std::string> seen;
   for (std::string& w : diagnostics.warnings)
     if (seen.insert(w).second) result.warnings.push_back(std::move(w));
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.seconds = seconds_since(start);
   return result;
 }
 

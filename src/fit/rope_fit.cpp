@@ -1,11 +1,11 @@
 #include "fit/rope_fit.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <random>
 #include <string>
 
+#include "core/clock.h"
 #include "core/error.h"
 
 namespace pinnbake::fit {
@@ -274,9 +274,6 @@ TrainSettings window_train_settings(const RopeSettings& s) {
   return t;
 }
 
-double since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
 
 }  // namespace
 
@@ -395,7 +392,7 @@ ObjectiveProbe rope_objective(const RopeProblem& p, const RopeSettings& s) {
 }
 
 RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
-  const auto started = std::chrono::steady_clock::now();
+  const auto started = Clock::now();
   check_problem(p);
   check_rope_settings(s);
   const int N = static_cast<int>(p.rest.size()) + 1;
@@ -517,7 +514,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     rep.message = failed ? "training produced a non-finite loss" : "the fitted chain is not finite";
     result.curve.reset();
   }
-  rep.seconds = since(started);
+  rep.seconds = seconds_since(started);
   return result;
 }
 

@@ -1,10 +1,10 @@
 #include "fit/spring_fit.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <string>
 
+#include "core/clock.h"
 #include "core/error.h"
 #include "fit/estimate.h"
 #include "fit/key_correction.h"
@@ -97,13 +97,14 @@ struct SpringSetup {
     // The weights are the thesis's, which weigh terms in physical units (N^2, J^2, m^2): converted to the
     // unit terms here so that the thesis's appendix-A balance (physics ~100x the keys at m = k = 100,
     // T = 3 s) is what its weights give, then normalised so the largest is 1.
-    const double rs = pr.constants.residual_scale, T2 = pr.scaling.T * pr.scaling.T;
-    double w_m = s.w_momentum * std::pow(s.mass * rs / T2, 2);
-    double w_e = s.w_energy * std::pow(s.mass * pr.scaling.S * rs / T2, 2);
-    double w_b = s.keys == KeyMode::soft ? s.w_keys : 0;
-    const double largest = std::max({w_m, w_e, w_b});
-    problem.weights = {w_m / largest, w_e / largest};
-    problem.key_weight = w_b / largest;
+    // In logarithms: a mass of 1e-300 kg (in range) squares to 0 in doubles, and 0 / 0 was the loss.
+    const double log_scale = std::log(s.mass) + std::log(pr.constants.residual_scale) - 2 * std::log(pr.scaling.T);
+    const double log_m = std::log(s.w_momentum) + 2 * log_scale;
+    const double log_e = std::log(s.w_energy) + 2 * (log_scale + std::log(pr.scaling.S));
+    const double log_b = s.keys == KeyMode::soft ? std::log(s.w_keys) : -HUGE_VAL;
+    const double largest = std::max({log_m, log_e, log_b});
+    problem.weights = {std::exp(log_m - largest), std::exp(log_e - largest)};
+    problem.key_weight = std::exp(log_b - largest);
   }
   SpringSetup(const SpringSetup&) = delete;
   SpringSetup& operator=(const SpringSetup&) = delete;
@@ -123,9 +124,6 @@ std::vector<Parameter> parameters(const physics::SpringConstants& k, const Scali
   };
 }
 
-double since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
 
 }  // namespace
 
@@ -185,7 +183,7 @@ ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& setti
 }
 
 Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& observer) {
-  const auto started = std::chrono::steady_clock::now();
+  const auto started = Clock::now();
   const SpringSetup setup(problem, s);
   const Prepared& pr = setup.pr;
   const Scaling& scaling = pr.scaling;
@@ -205,7 +203,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.status = FitStatus::diverged;
     rep.message = "stiffness out of reach (omega T = " + std::to_string(std::sqrt(c.omega2)) + " > " +
                   std::to_string(static_cast<int>(kMaxOmegaT)) + ")";
-    rep.seconds = since(started);
+    rep.seconds = seconds_since(started);
     return result;
   }
 
@@ -234,7 +232,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     const nn::Mlp net(shape);
     result.curve = std::make_shared<Curve>(Field(net, Eigen::VectorXd::Zero(net.num_params()), setup.constraint, false), scaling);
     finish_keys(*result.curve);
-    rep.seconds = since(started);
+    rep.seconds = seconds_since(started);
     return result;
   }
 
@@ -269,7 +267,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.message = why;
     result.curve.reset();
   }
-  rep.seconds = since(started);
+  rep.seconds = seconds_since(started);
   return result;
 }
 

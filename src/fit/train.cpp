@@ -1,10 +1,10 @@
 #include "fit/train.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <string>
 
+#include "core/clock.h"
 #include "core/error.h"
 #include "fit/input.h"
 #include "fit/settings.h"
@@ -293,7 +293,7 @@ ObjectiveProbe objective_probe(const TrainProblem& problem, const TrainSettings&
 
 Trained train(const TrainProblem& problem, const TrainSettings& settings, const TrainObserver& observer) {
   check_problem(problem);
-  const auto started = std::chrono::steady_clock::now();
+  const auto started = Clock::now();
   TrainSettings s = settings;
   s.network = network_of(problem, s.network);
   Trainer trainer(problem, s);
@@ -332,7 +332,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
         return false;
       }
     }
-    if (s.max_seconds > 0 && std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() > s.max_seconds) {
+    if (s.max_seconds > 0 && seconds_since(started) > s.max_seconds) {
       out.capped = stopped = true;
       return false;
     }

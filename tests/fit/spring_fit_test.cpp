@@ -155,6 +155,22 @@ TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
   EXPECT_LE(worst, 5e-4 * a.amplitude(T));
 }
 
+// Regression: a mass of 1e-300 kg (inside the documented range) squared to 0 in the loss weights, and
+// their normalisation divided 0 by 0: "training produced a non-finite loss" at the first evaluation. The
+// mass only scales the reported stiffness in exact mode, so every mass must give the same good curve.
+TEST(FitSpring, ExtremeMassesInRangeGiveTheSameCurve) {
+  const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
+  const double T = 1.5 * 2 * M_PI / a.w;
+  for (double mass : {1e-300, 1.0, 1e12}) {
+    FitSettings s;
+    s.mass = mass;
+    const Fit f = fit_spring(keys_on(a, 5, T), s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << "mass " << mass << ": " << f.report.message;
+    EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "mass " << mass;
+    EXPECT_NEAR(f.report.value("omega"), a.w, 0.01 * a.w) << "mass " << mass;
+  }
+}
+
 // The trainer's stop reasons reach the report: the bake calls a capped fit "capped".
 TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
   const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
