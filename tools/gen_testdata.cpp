@@ -4,6 +4,7 @@
 // version strings, nlohmann's shortest round-trip number formatting.
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <cstdio>
@@ -528,6 +529,23 @@ void torsion(const fs::path& dir) {
   emit(d, dir, "torsion", Form::separate_bin);
 }
 
+// A rotation track with a hold (torsion_hold_*), sign flips among its keys.
+void torsion_holds(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  const json rest = {torsion_rest[0], torsion_rest[1], torsion_rest[2], torsion_rest[3]};
+  const int node = d.add_node(json{{"name", "HeldTurn"}, {"mesh", mesh}, {"rotation", rest}});
+  std::vector<double> times, rot;
+  for (const double t : torsion_hold_times()) {
+    const int k = static_cast<int>(times.size());
+    const bool flip = std::find(torsion_hold_flipped.begin(), torsion_hold_flipped.end(), k) != torsion_hold_flipped.end();
+    times.push_back(t);
+    for (double x : torsion_hold_rotation(t)) rot.push_back(flip ? -x : x);
+  }
+  add_animation(d, "HeldTurn", {{node, "rotation", "LINEAR", d.add_floats(times, 1), d.add_floats(rot, 4)}});
+  emit(d, dir, "torsion_holds", Form::separate_bin);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -555,6 +573,7 @@ int main(int argc, char** argv) {
     passthrough(dir);
     demo(dir);
     torsion(dir);
+    torsion_holds(dir);
   } catch (const std::exception& e) {
     std::cerr << "pinnbake_gen_testdata: " << e.what() << "\n";
     return 3;

@@ -214,7 +214,7 @@ int main_impl(int argc, char** argv) {
       ->type_name("FILE")->group(diagnostics);
   bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
   bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics")->group(diagnostics);
-  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track")->type_name("DIR")->group(diagnostics);
+  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track (its path) and fitted rotation track (angle against time)")->type_name("DIR")->group(diagnostics);
   bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back, missed a key by more than --key-tolerance or did not meet --tolerance")
       ->group(diagnostics);
   bakec->add_flag("-q,--quiet", o.quiet, "print nothing on success; warnings become one line pointing at the report")

@@ -214,4 +214,27 @@ inline const Spring torsion_damped{{0.10, -0.05, 0.08}, {0.10, 0.20, -0.15}, 2.0
 inline const Keys torsion_damped_keys{0.0, 2.0 * 2.0 * pi / (2.0 * std::sqrt(1.0 - 0.1 * 0.1)), 13};
 inline Quat torsion_damped_rotation(double t) { return qexp(torsion_damped.position(t)); }
 
+// torsion_holds: the single-axis oscillator of "Single" with a hold (node "HeldTurn", LINEAR, rest
+// torsion_rest): angle A cos(w t) swings from +A to -A over half a period P = pi / w, stays at -A for
+// torsion_hold_seconds, then swings back the same way, each swing starting and ending at rest - a spring
+// motion on either side of the hold. A key every 45 degrees of phase, the hold keyed at its ends and
+// middle; keys torsion_hold_flipped are stored as -q (the same rotation), one of them inside the hold.
+inline constexpr double torsion_hold_seconds = 1.0;
+inline constexpr int torsion_hold_first = 4, torsion_hold_last = 6;  // the held keys
+inline constexpr std::array<int, 2> torsion_hold_flipped{5, 8};
+inline double torsion_hold_angle(double t) {
+  const double A = torsion_angle.x0[0], w = torsion_angle.omega, P = pi / w;
+  if (t <= P) return A * std::cos(w * t);
+  if (t <= P + torsion_hold_seconds) return -A;
+  return A * std::cos(w * (t - torsion_hold_seconds));
+}
+inline std::array<double, 11> torsion_hold_times() {
+  const double P = pi / torsion_angle.omega, H = torsion_hold_seconds;
+  return {0, P / 4, P / 2, 3 * P / 4, P, P + H / 2, P + H, P + H + P / 4, P + H + P / 2, P + H + 3 * P / 4, 2 * P + H};
+}
+inline Quat torsion_hold_rotation(double t) {
+  const double a = torsion_hold_angle(t);
+  return qmul(torsion_rest, qexp({torsion_axis[0] * a, torsion_axis[1] * a, torsion_axis[2] * a}));
+}
+
 }  // namespace pinnbake::testdata

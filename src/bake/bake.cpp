@@ -94,6 +94,7 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   }
   d.original = plot_points(orig, n);
   d.keys = plot_points(original.values, n);
+  d.key_times = original.times;
   std::string sub = n.fit.model();
   char buf[128];
   if (n.fit.fitted()) {
@@ -106,7 +107,8 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   }
   std::snprintf(buf, sizeof buf, "  max key miss %.3g", n.max_key_miss);
   d.subtitle = sub + buf;
-  write_file_atomic(path, diag::plot_svg(d));
+  // Rotations as angle against time per axis; translations as their path in space.
+  write_file_atomic(path, n.path == gltf::Path::rotation ? diag::time_plot_svg(d, "rotation vector (rad)") : diag::plot_svg(d));
 }
 
 // What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 
 #include "bake/problem.h"
 #include "bake/rope.h"
+#include "bake/sample.h"
 #include "core/error.h"
 #include "fit/rotation_fit.h"
 #include "fit/spring_fit.h"
@@ -213,12 +215,60 @@ void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
   into->converged = into->converged && r.converged;
 }
 
-UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
-  Diagnostics d;
-  const fit::Problem problem = make_problem(asset, track, out.settings, d);
-  out.warnings = std::move(d.warnings);
+// One moving stretch's fit: keys a..b of the track over [start, end], arriving at and leaving any hold
+// edge among them at rest. A null model is a failed fit.
+struct StretchFit {
+  fit::FitReport report;
+  std::shared_ptr<const TrackModel> model;
+};
+using FitStretch = std::function<StretchFit(int a, int b, double start, double end, const std::function<bool(int)>& hold_edge)>;
+
+// A model's rotation curve with the opposite sign: the same rotations, so a stitched rotation track can
+// keep one sign from piece to piece (three.js slerps the short way only between like-signed samples).
+class NegatedCurve final : public TrackModel {
+ public:
+  explicit NegatedCurve(std::shared_ptr<const TrackModel> m) : model_(std::move(m)) {}
+  int components() const override { return model_->components(); }
+  void evaluate(const std::vector<double>& times, std::vector<double>* values, std::vector<double>* rates) const override {
+    model_->evaluate(times, values, rates);
+    for (double& v : *values) v = -v;
+    if (rates)
+      for (double& r : *rates) r = -r;
+  }
+
+ private:
+  std::shared_ptr<const TrackModel> model_;
+};
+
+// Rotation pieces in time order made sign-continuous: each piece starts on the side of the previous one's
+// end (q . q_prev >= 0).
+void align_rotation_signs(std::vector<StitchedCurve::Piece>* pieces) {
+  std::vector<double> prev;
+  for (StitchedCurve::Piece& p : *pieces) {
+    std::vector<double> first, last;
+    if (p.model) {
+      p.model->evaluate({p.start}, &first, nullptr);
+      p.model->evaluate({p.end}, &last, nullptr);
+    } else {
+      first = last = p.value;
+    }
+    double dot = 0;
+    for (size_t j = 0; j < prev.size() && j < first.size(); ++j) dot += prev[j] * first[j];
+    if (dot < 0) {
+      for (double& v : last) v = -v;
+      if (p.model) p.model = std::make_shared<NegatedCurve>(std::move(p.model));
+      for (double& v : p.value) v = -v;
+    }
+    prev = std::move(last);
+  }
+}
+
+// The moving stretches between holds, each fitted on its own, stitched with the holds into one curve (the
+// translation and the rotational spring alike).
+UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out, const FitStretch& fit_stretch) {
   // The moving stretches: from the start (or a hold's last key) to the next hold's first key (or the end).
   const int K = track.key_count();
+  auto time = [&](int k) { return track.times[static_cast<size_t>(k)]; };
   std::vector<std::pair<int, int>> stretches;
   int from = 0;
   for (const Hold& h : holds) {
@@ -228,34 +278,26 @@ UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, cons
   if (from < K - 1) stretches.emplace_back(from, K - 1);
   size_t longest = 0;
   for (size_t i = 1; i < stretches.size(); ++i)
-    if (problem.keys[static_cast<size_t>(stretches[i].second)].time - problem.keys[static_cast<size_t>(stretches[i].first)].time >
-        problem.keys[static_cast<size_t>(stretches[longest].second)].time - problem.keys[static_cast<size_t>(stretches[longest].first)].time)
+    if (time(stretches[i].second) - time(stretches[i].first) > time(stretches[longest].second) - time(stretches[longest].first))
       longest = i;
 
   std::vector<StitchedCurve::Piece> pieces;
-  auto is_hold_edge = [&](int k) {
+  const std::function<bool(int)> is_hold_edge = [&](int k) {
     return std::any_of(holds.begin(), holds.end(), [&](const Hold& h) { return k == h.first || k == h.last; });
   };
   out.report.converged = true;
   for (size_t i = 0; i < stretches.size(); ++i) {
     const auto [a, b] = stretches[i];
-    fit::Problem sub;
-    sub.start = a == 0 ? problem.start : problem.keys[static_cast<size_t>(a)].time;
-    sub.end = b == K - 1 ? problem.end : problem.keys[static_cast<size_t>(b)].time;
-    for (int k = a; k <= b; ++k) {
-      fit::Key key = problem.keys[static_cast<size_t>(k)];
-      if (is_hold_edge(k)) key.velocity = Eigen::Vector3d::Zero();  // arrive and leave at rest
-      sub.keys.push_back(key);
-    }
-    fit::Fit f = fit::fit_spring(sub, out.settings.fit);
-    if (f.report.status == fit::FitStatus::diverged || !f.curve) {
+    const double start = a == 0 ? track.times.front() : time(a), end = b == K - 1 ? track.times.back() : time(b);
+    StretchFit f = fit_stretch(a, b, start, end, is_hold_edge);
+    if (f.report.status == fit::FitStatus::diverged || !f.model) {
       out.report = std::move(f.report);
       out.fell_back = true;
       out.message = "fit failed (" + out.report.message + "): original curve kept";
       return out;
     }
     merge_report(&out.report, f.report, i == longest);
-    pieces.push_back({sub.start, sub.end, std::make_shared<SpringCurve>(std::move(f.curve)), {}});
+    pieces.push_back({start, end, std::move(f.model), {}});
   }
   if (out.report.status == fit::FitStatus::dense_keys) out.message = out.report.message;
   if (stretches.empty()) {  // every key in one hold (CUBICSPLINE tangents aside): nothing moves
@@ -271,24 +313,33 @@ UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, cons
     const size_t c = static_cast<size_t>(track.components);
     std::vector<double> v(track.values.begin() + static_cast<long>(static_cast<size_t>(h.first) * c),
                           track.values.begin() + static_cast<long>(static_cast<size_t>(h.first + 1) * c));
-    pieces.push_back({track.times[static_cast<size_t>(h.first)], track.times[static_cast<size_t>(h.last)], nullptr, v});
+    pieces.push_back({time(h.first), time(h.last), nullptr, v});
   }
   std::sort(pieces.begin(), pieces.end(), [](const auto& x, const auto& y) { return x.start < y.start; });
+  if (track.path == gltf::Path::rotation) align_rotation_signs(&pieces);
   out.outputs[0].model = std::make_shared<StitchedCurve>(track.components, std::move(pieces));
   return out;
 }
 
-// A physics fit's report and curve (null: it failed) into the unit's result.
-UnitFit finish_fit(UnitFit out, fit::FitReport report, std::shared_ptr<const TrackModel> model) {
-  out.report = std::move(report);
-  if (out.report.status == fit::FitStatus::diverged || !model) {
-    out.fell_back = true;
-    out.message = "fit failed (" + out.report.message + "): original curve kept";
-    return out;
-  }
-  if (out.report.status == fit::FitStatus::dense_keys) out.message = out.report.message;
-  out.outputs[0].model = std::move(model);
-  return out;
+UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
+  Diagnostics d;
+  const fit::Problem problem = make_problem(asset, track, out.settings, d);
+  out.warnings = std::move(d.warnings);
+  const fit::FitSettings& settings = out.settings.fit;
+  return fit_stitched(track, holds, std::move(out), [&](int a, int b, double start, double end, const std::function<bool(int)>& hold_edge) {
+    fit::Problem sub;
+    sub.start = start;
+    sub.end = end;
+    for (int k = a; k <= b; ++k) {
+      fit::Key key = problem.keys[static_cast<size_t>(k)];
+      if (hold_edge(k)) key.velocity = Eigen::Vector3d::Zero();  // arrive and leave at rest
+      sub.keys.push_back(key);
+    }
+    fit::Fit f = fit::fit_spring(sub, settings);
+    StretchFit s{std::move(f.report), nullptr};
+    if (f.curve) s.model = std::make_shared<SpringCurve>(std::move(f.curve));
+    return s;
+  });
 }
 
 // The node's rest rotation: its TRS rotation, or the rotation part of its matrix.
@@ -321,24 +372,34 @@ fit::RotationProblem rotation_problem(const gltf::Asset& asset, const gltf::Trac
   return p;
 }
 
-UnitFit fit_rotation_unit(const gltf::Asset& asset, const gltf::Track& track, UnitFit out) {
-  fit::RotationFit f = fit::fit_rotation(rotation_problem(asset, track, out.settings), out.settings.fit);
-  std::shared_ptr<const TrackModel> model;
-  if (f.curve) model = std::make_shared<RotationTrack>(std::move(f.curve));
-  return finish_fit(std::move(out), std::move(f.report), std::move(model));
+UnitFit fit_rotation_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
+  const fit::RotationProblem problem = rotation_problem(asset, track, out.settings);
+  const fit::FitSettings& settings = out.settings.fit;
+  return fit_stitched(track, holds, std::move(out), [&](int a, int b, double start, double end, const std::function<bool(int)>& hold_edge) {
+    fit::RotationProblem sub;
+    sub.start = start;
+    sub.end = end;
+    sub.anchor = problem.anchor;
+    for (int k = a; k <= b; ++k) {
+      fit::RotationKey key = problem.keys[static_cast<size_t>(k)];
+      if (hold_edge(k)) key.rate = Eigen::Vector4d::Zero();  // arrive and leave at rest
+      sub.keys.push_back(key);
+    }
+    fit::RotationFit f = fit::fit_rotation(sub, settings);
+    StretchFit s{std::move(f.report), nullptr};
+    if (f.curve) s.model = std::make_shared<RotationTrack>(std::move(f.curve));
+    return s;
+  });
 }
 
 }  // namespace
 
 std::vector<Hold> find_holds(const gltf::Track& track, double tolerance) {
   const size_t c = static_cast<size_t>(track.components);
+  // Rotations by their angle: q and -q are the same rotation, a held one whatever the sign of its keys.
   auto distance = [&](int a, int b) {
-    double s = 0;
-    for (size_t j = 0; j < c; ++j) {
-      const double d = track.values[static_cast<size_t>(a) * c + j] - track.values[static_cast<size_t>(b) * c + j];
-      s += d * d;
-    }
-    return std::sqrt(s);
+    return value_distance(track.path, &track.values[static_cast<size_t>(a) * c], &track.values[static_cast<size_t>(b) * c],
+                          track.components);
   };
   std::vector<Hold> out;
   const int K = track.key_count();
@@ -403,7 +464,7 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   }
   if (torsion) {
     out.method = Method::spring;
-    return fit_rotation_unit(asset, track, std::move(out));
+    return fit_rotation_unit(asset, track, holds, std::move(out));
   }
   out.method = Method::resample;
   for (UnitOutput& o : out.outputs) o.model = original_curve(tracks[static_cast<size_t>(o.track)]);

@@ -51,11 +51,12 @@ struct FitUnit {
 // A hold: keys first..last (last > first) all within the key tolerance of key `first`, which every
 // animation tool plays as the curve standing still. The written curve equals key `first`'s value over
 // [times[first], times[last]]; the spring fits the moving stretches between holds, each on its own, arriving
-// at and leaving each hold with zero velocity.
+// at and leaving each hold with zero velocity (rotations: each piece on the previous one's quaternion sign).
 struct Hold {
   int first = 0, last = 0;
 };
-// The maximal holds of a track, in time order (distance: Euclidean over the components).
+// The maximal holds of a track, in time order (distance: bake/sample.h's value_distance, so rotation keys
+// q and -q are one hold).
 std::vector<Hold> find_holds(const gltf::Track& track, double tolerance);
 // True when the track never moves: one hold over every key (and, CUBICSPLINE, tangents that cannot move
 // the curve by more than the tolerance).

@@ -238,14 +238,17 @@ std::vector<SettingSpec> make_specs() {
       "rotation tracks: damping c (initial value when learned with --learn-damping)",
       [](NodeSettings& n, const json& v) { n.fit.torsion.damping = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.torsion.damping); });
-  add("rotation-anchor", "rest|X,Y,Z,W", model, Range{-1, 1},
-      "rotation tracks: the orientation the torsion spring pulls to: the node's rest rotation or a quaternion",
+  add("rotation-anchor", "rest|learned|X,Y,Z,W", model, Range{-1, 1},
+      "rotation tracks: the orientation the torsion spring pulls to: the node's rest rotation, one learned "
+      "(started at the rest rotation) or a quaternion",
       [](NodeSettings& n, const json& v) {
-        if (v.is_string() && v.get<std::string>() == "rest") {
+        n.fit.torsion.learn_anchor = false;
+        if (v.is_string() && (v.get<std::string>() == "rest" || v.get<std::string>() == "learned")) {
           n.fit.torsion.anchor.reset();
+          n.fit.torsion.learn_anchor = v.get<std::string>() == "learned";
           return;
         }
-        if (!v.is_array() || v.size() != 4) throw BadValue{"expected rest or X,Y,Z,W, got " + v.dump()};
+        if (!v.is_array() || v.size() != 4) throw BadValue{"expected rest, learned or X,Y,Z,W, got " + v.dump()};
         std::array<double, 4> q{};
         double len = 0;
         for (int i = 0; i < 4; ++i) {
@@ -257,6 +260,7 @@ std::vector<SettingSpec> make_specs() {
         n.fit.torsion.anchor = q;
       },
       [](const NodeSettings& n) {
+        if (n.fit.torsion.learn_anchor) return std::string("learned");
         if (!n.fit.torsion.anchor) return std::string("rest");
         const auto& q = *n.fit.torsion.anchor;
         return fmt(q[0]) + "," + fmt(q[1]) + "," + fmt(q[2]) + "," + fmt(q[3]);

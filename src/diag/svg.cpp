@@ -302,4 +302,111 @@ std::string plot_svg(const PlotData& data) {
   return o.str();
 }
 
+std::string time_plot_svg(const PlotData& data, const std::string& value_label) {
+  static const char* kAxis[3] = {"x", "y", "z"};
+  static const char* kColour[3] = {"#1f77b4", "#2ca02c", "#ff7f0e"};
+  // Extents of everything drawn: time over the samples and keys, value over every finite component.
+  double t0 = INFINITY, t1 = -INFINITY, v0 = INFINITY, v1 = -INFINITY;
+  for (const std::vector<double>* ts : {&data.times, &data.key_times})
+    for (double t : *ts)
+      if (std::isfinite(t)) t0 = std::min(t0, t), t1 = std::max(t1, t);
+  for (const auto* set : {&data.baked, &data.original, &data.keys})
+    for (const auto& q : *set)
+      for (double v : q)
+        if (std::isfinite(v)) v0 = std::min(v0, v), v1 = std::max(v1, v);
+  if (t0 > t1) t0 = t1 = 0;
+  if (v0 > v1) v0 = v1 = 0;
+  if (!(t1 - t0 > kRelDegenerate * std::max(1.0, std::abs(t0)))) t0 -= 0.5, t1 += 0.5;
+  if (!(v1 - v0 > kRelDegenerate * std::max(1.0, std::abs(v0)))) v0 -= 0.5 * kEmptySpan, v1 += 0.5 * kEmptySpan;
+  const double tpad = kPad * (t1 - t0), vpad = kPad * (v1 - v0);
+  t0 -= tpad, t1 += tpad, v0 -= vpad, v1 += vpad;
+  const double pw = kRight - kLeft, ph = kBottom - kTop;
+  const double sx = pw / (t1 - t0), sy = ph / (v1 - v0);
+  auto px = [&](double t) { return kLeft + (t - t0) * sx; };
+  auto py = [&](double v) { return kBottom - (v - v0) * sy; };
+  auto data_num = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.9g", v);
+    return std::string(buf);
+  };
+
+  std::ostringstream o;
+  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(kWidth, 0) << "\" height=\""
+    << num(kHeight, 0) << "\" viewBox=\"0 0 " << num(kWidth, 0) << " " << num(kHeight, 0) << "\">\n";
+  o << "<title>" << xml_escape(data.title) << "</title>\n";
+  o << "<rect x=\"0\" y=\"0\" width=\"" << num(kWidth, 0) << "\" height=\"" << num(kHeight, 0) << "\" fill=\"#ffffff\"/>\n";
+  o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n";
+  for (int axis = 0; axis < 2; ++axis) {
+    const double a0 = axis == 0 ? t0 : v0, a1 = axis == 0 ? t1 : v1;
+    const double step = nice_step((a1 - a0) / 6);
+    const int dec = tick_decimals(step);
+    const double k0 = std::ceil(a0 / step), k1 = std::floor(a1 / step);
+    for (double k = k0; k <= k1 && k - k0 < kMaxTicks; k += 1) {
+      const double val = k * step;
+      if (axis == 0)
+        o << "<line x1=\"" << num(px(val)) << "\" y1=\"" << num(kTop) << "\" x2=\"" << num(px(val)) << "\" y2=\"" << num(kBottom)
+          << "\" stroke=\"#e8e8e8\" stroke-width=\"1\"/><text x=\"" << num(px(val)) << "\" y=\"" << num(kBottom + 16)
+          << "\" text-anchor=\"middle\">" << num(val, dec) << "</text>\n";
+      else
+        o << "<line x1=\"" << num(kLeft) << "\" y1=\"" << num(py(val)) << "\" x2=\"" << num(kRight) << "\" y2=\"" << num(py(val))
+          << "\" stroke=\"#e8e8e8\" stroke-width=\"1\"/><text x=\"" << num(kLeft - 6) << "\" y=\"" << num(py(val) + 4)
+          << "\" text-anchor=\"end\">" << num(val, dec) << "</text>\n";
+    }
+  }
+  const double cy = 0.5 * (kTop + kBottom);
+  o << "<text x=\"" << num(0.5 * (kLeft + kRight)) << "\" y=\"" << num(kBottom + 36) << "\" text-anchor=\"middle\">time (s)</text>\n";
+  o << "<text x=\"" << num(kLeft - 56) << "\" y=\"" << num(cy) << "\" text-anchor=\"middle\" transform=\"rotate(-90 "
+    << num(kLeft - 56) << " " << num(cy) << ")\">" << xml_escape(value_label) << "</text>\n";
+  for (int j = 0; j < 3; ++j)
+    o << "<line x1=\"" << num(kRight + 14) << "\" y1=\"" << num(kTop + 10 + 18 * j) << "\" x2=\"" << num(kRight + 34) << "\" y2=\""
+      << num(kTop + 10 + 18 * j) << "\" stroke=\"" << kColour[j] << "\" stroke-width=\"2.5\"/><text x=\"" << num(kRight + 40)
+      << "\" y=\"" << num(kTop + 14 + 18 * j) << "\">" << kAxis[j] << "</text>\n";
+  o << "</g>\n";
+  o << "<rect x=\"" << num(kLeft) << "\" y=\"" << num(kTop) << "\" width=\"" << num(pw) << "\" height=\"" << num(ph)
+    << "\" fill=\"none\" stroke=\"#999999\" stroke-width=\"1\"/>\n";
+
+  // Curves in data units: pixel = (kLeft + (t - t0) sx, kBottom - (v - v0) sy). A non-finite point breaks a line.
+  o << "<g transform=\"matrix(" << data_num(sx) << " 0 0 " << data_num(-sy) << " " << data_num(kLeft - t0 * sx) << " "
+    << data_num(kBottom + v0 * sy) << ")\" fill=\"none\">\n";
+  for (const auto* set : {&data.original, &data.baked}) {
+    const bool baked = set == &data.baked;
+    for (int j = 0; j < 3; ++j) {
+      std::string pts;
+      auto flush = [&] {
+        if (!pts.empty())
+          o << "<polyline class=\"" << (baked ? "baked " : "original ") << kAxis[j] << "\" points=\"" << pts << "\" stroke=\""
+            << kColour[j] << "\" stroke-width=\"" << (baked ? "2.5" : "1.5") << "\""
+            << (baked ? "" : " stroke-dasharray=\"6 4\" stroke-opacity=\"0.6\"") << " vector-effect=\"non-scaling-stroke\"/>\n";
+        pts.clear();
+      };
+      for (std::size_t i = 0; i < set->size() && i < data.times.size(); ++i) {
+        const double t = data.times[i], v = (*set)[i][static_cast<std::size_t>(j)];
+        if (!std::isfinite(t) || !std::isfinite(v)) {
+          flush();
+          continue;
+        }
+        if (!pts.empty()) pts += ' ';
+        pts += data_num(t) + "," + data_num(v);
+      }
+      flush();
+    }
+  }
+  o << "</g>\n";
+  for (std::size_t k = 0; k < data.keys.size() && k < data.key_times.size(); ++k)
+    for (int j = 0; j < 3; ++j) {
+      const double t = data.key_times[k], v = data.keys[k][static_cast<std::size_t>(j)];
+      if (std::isfinite(t) && std::isfinite(v))
+        o << "<circle class=\"key " << kAxis[j] << "\" cx=\"" << num(px(t)) << "\" cy=\"" << num(py(v)) << "\" r=\"3.5\" fill=\""
+          << kColour[j] << "\" stroke=\"#222222\" stroke-width=\"1\"/>\n";
+    }
+  o << "<text x=\"" << num(kLeft) << "\" y=\"28\" font-family=\"sans-serif\" font-size=\"18\" font-weight=\"bold\" "
+       "fill=\"#222222\">"
+    << xml_escape(data.title) << "</text>\n";
+  o << "<text x=\"" << num(kLeft) << "\" y=\"50\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#555555\">"
+    << xml_escape(data.subtitle) << "</text>\n";
+  o << "</svg>\n";
+  return o.str();
+}
+
 }  // namespace pinnbake::diag

@@ -1,6 +1,7 @@
 // An SVG per baked node, like the thesis's figures: the baked path projected on the plane of largest
 // motion (PCA of the samples), colored by time, keys as red dots, the original curve dashed, axes
-// labeled in scene units. Plain text, no dependencies, deterministic bytes.
+// labeled in scene units (plot_svg); or, for rotation tracks, each axis's value against time
+// (time_plot_svg: the rotation vector's x, y, z in radians). Plain text, no dependencies, deterministic bytes.
 #pragma once
 
 #include <array>
@@ -15,9 +16,15 @@ struct PlotData {
   std::vector<std::array<double, 3>> baked;       // positions at `times`
   std::vector<std::array<double, 3>> original;    // original curve at `times`
   std::vector<std::array<double, 3>> keys;        // key positions
+  std::vector<double> key_times;                  // time_plot_svg: the keys' times
   std::string subtitle;                           // e.g. "spring exact  w=1.00 rad/s  max key miss 0"
 };
 
 std::string plot_svg(const PlotData& data);
+
+// x, y and z against time in one panel: baked solid, original dashed, keys as dots, each axis its colour.
+// The curves are written in data units (seconds, the value's unit) as `<polyline class="baked x" ...>`
+// under one transform to the plot area, so their points read back as (time, value) to 9 digits.
+std::string time_plot_svg(const PlotData& data, const std::string& value_label);
 
 }  // namespace pinnbake::diag

@@ -69,7 +69,7 @@ FitSettings theta_settings(const FitSettings& s) {
   t.stiffness = s.torsion.stiffness;
   t.damping = s.torsion.damping;
   t.gravity = {0, 0, 0};
-  t.anchor_mode = AnchorMode::point;
+  t.anchor_mode = s.torsion.learn_anchor ? AnchorMode::learned : AnchorMode::point;
   t.anchor = {0, 0, 0};
   t.rest_length = 0;
   return t;
@@ -77,8 +77,13 @@ FitSettings theta_settings(const FitSettings& s) {
 
 namespace {
 
-// The spring's parameters renamed into the rotational ones (the spring on theta has them in rad units).
+// The spring's parameters renamed into the rotational ones (the spring on theta has them in rad units);
+// a learned anchor point theta_a as the orientation anchor exp(theta_a / 2).
 std::vector<Parameter> rotational_parameters(const FitReport& spring, const Eigen::Quaterniond& anchor) {
+  const Parameter* a = spring.parameter("anchor");
+  const bool learned = a && a->learned && a->value.size() == 3;
+  const Eigen::Quaterniond q =
+      learned ? (anchor * physics::rotation_exp(Eigen::Vector3d(a->value[0], a->value[1], a->value[2]))).normalized() : anchor;
   auto take = [&](const char* name, const char* as, const char* symbol, const char* unit) {
     const Parameter* p = spring.parameter(name);
     return Parameter{as, symbol, unit, p ? p->value : std::vector<double>{NAN}, p && p->learned};
@@ -88,7 +93,7 @@ std::vector<Parameter> rotational_parameters(const FitReport& spring, const Eige
       take("stiffness", "torsion_stiffness", "kappa", "N m/rad"),
       take("mass", "inertia", "I", "kg m^2"),
       take("damping", "damping", "c", "N m s/rad"),
-      {"anchor", "q_anchor", "xyzw", {anchor.x(), anchor.y(), anchor.z(), anchor.w()}, false},
+      {"anchor", "q_anchor", "xyzw", {q.x(), q.y(), q.z(), q.w()}, learned},
   };
 }
 

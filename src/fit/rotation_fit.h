@@ -4,7 +4,8 @@
 // (fit/spring_fit.h) fits theta(t) with the linearised torsion physics - the zero-length spring on theta,
 // the same Model, Ansatz (exact keys: the rotation-vector Hermite through the log-mapped keys) and trainer -
 // and the curve maps back to unit quaternions q(t) = q_anchor exp(theta(t)/2) with the exact rate dq/dt.
-// The report names the rotational parameters (omega, torsion_stiffness, inertia, damping, anchor) and
+// The report names the rotational parameters (omega, torsion_stiffness, inertia, damping, anchor: the
+// orientation, learned or given) and
 // measures key misses as rotation angles (radians).
 #pragma once
 
@@ -59,7 +60,8 @@ struct RotationFit {
 };
 
 // The translation spring's settings that fit theta: inertia as the mass, the torsion stiffness and damping,
-// no gravity, a zero-length spring anchored at theta = 0.
+// no gravity, a zero-length spring anchored at theta = 0 (a learned anchor point started there when
+// settings.torsion.learn_anchor).
 FitSettings theta_settings(const FitSettings& settings);
 
 // Throws Error(bad_input) for an invalid problem, Error(usage) for settings out of range.

@@ -31,6 +31,9 @@ struct TorsionSettings {
   std::optional<double> stiffness;            // kappa, N m/rad; unset: estimated from the keys
   double damping = 0;                         // c, N m s/rad
   std::optional<std::array<double, 4>> anchor;  // anchor orientation x, y, z, w; unset: the node's rest rotation
+  // Learn the anchor orientation: a learnable anchor point theta_a of the spring on the rotation vector
+  // (AnchorMode::learned), started at theta_a = 0, i.e. at `anchor`; reported as anchor exp(theta_a / 2).
+  bool learn_anchor = false;
 };
 
 struct FitSettings {

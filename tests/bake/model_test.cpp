@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 
 #include "gltf/evaluate.h"
 #include "gltf/extract.h"
+#include "physics/torsion.h"
 #include "test_util.h"
 #include "testdata_motions.h"
 
@@ -130,6 +132,63 @@ TEST(Model, HoldsAreMaximalRunsOfKeysWithinTheTolerance) {
   EXPECT_EQ(holds({0, 1, 1 + 5e-5, 1 + 1e-4, 2}, 1e-4), (V{{1, 3}}));   // within the tolerance of the run's first key
   EXPECT_EQ(holds({0, 1, 1 + 6e-5, 1 + 1.2e-4, 2}, 1e-4), (V{{1, 2}}));  // the third drifted out
   EXPECT_EQ(holds({0, 1, 1, 2}, 0), (V{{1, 2}}));
+}
+
+// Rotation keys q and -q are the same rotation: holds are found by the rotation angle, sign-free.
+TEST(Model, RotationHoldsIgnoreTheQuaternionSign) {
+  gltf::Track t;
+  t.path = gltf::Path::rotation;
+  t.components = 4;
+  const double s = std::sin(0.25), c = std::cos(0.25);  // 0.5 rad about +Z
+  const std::vector<std::array<double, 4>> q{{0, 0, 0, 1}, {0, 0, s, c}, {0, 0, -s, -c}, {0, 0, s, c}, {0, 0, 0, 1}};
+  for (size_t i = 0; i < q.size(); ++i) {
+    t.times.push_back(static_cast<double>(i));
+    t.values.insert(t.values.end(), q[i].begin(), q[i].end());
+  }
+  const std::vector<Hold> h = find_holds(t, 1e-6);
+  ASSERT_EQ(h.size(), 1u);
+  EXPECT_EQ(h[0].first, 1);
+  EXPECT_EQ(h[0].last, 3);
+  t.values[2 * 4 + 2] = -std::sin(0.25 + 1e-4);  // the middle key turned by 2e-4 rad: no longer held
+  t.values[2 * 4 + 3] = -std::cos(0.25 + 1e-4);
+  EXPECT_TRUE(find_holds(t, 1e-4).empty());
+}
+
+// Regression (issue 12): holds on rotation tracks are respected as on translations. testdata/torsion_holds:
+// a torsion swing, a hold (one key of it stored as -q), the swing back. The hold plays key 4's rotation
+// exactly; the swings follow the analytic torsion.
+constexpr double kHeldTurnSwing = 1e-3;  // rad between keys (the issue's bound); observed 7.3e-5
+TEST(Model, RotationHoldsHoldAndTheSwingsFollowTheTorsion) {
+  namespace td = testdata;
+  const Loaded l("torsion_holds.gltf");
+  ASSERT_EQ(l.tracks.size(), 1u);
+  const gltf::Track& t = l.tracks[0];
+  const UnitFit f = fit_unit(l.asset, l.tracks, track_unit(t, 0, NodeSettings{}));
+  ASSERT_FALSE(f.fell_back) << f.message;
+  EXPECT_EQ(f.method, Method::spring);
+  EXPECT_EQ(f.model(), "torsion");
+  EXPECT_EQ(f.holds, 1);
+  ASSERT_NE(f.outputs[0].model, nullptr);
+  const auto times_of = td::torsion_hold_times();
+  const double from = times_of[td::torsion_hold_first], to = times_of[td::torsion_hold_last];
+  std::vector<double> times;
+  constexpr int kSamples = 600;
+  for (int i = 0; i <= kSamples; ++i) times.push_back(times_of.back() * i / kSamples);
+  std::vector<double> v;
+  f.outputs[0].model->evaluate(times, &v, nullptr);
+  const Eigen::Quaterniond held = physics::from_xyzw(&t.values[4 * td::torsion_hold_first]);
+  double worst_hold = 0, worst_swing = 0, worst_sign = 1;
+  for (size_t i = 0; i < times.size(); ++i) {
+    const Eigen::Quaterniond q = physics::from_xyzw(&v[4 * i]);
+    if (times[i] >= from && times[i] <= to) worst_hold = std::max(worst_hold, physics::rotation_angle(q, held));
+    else worst_swing = std::max(worst_swing, physics::rotation_angle(q, physics::from_xyzw(td::torsion_hold_rotation(times[i]).data())));
+    // One sign throughout: consecutive samples close as 4-vectors, not only as rotations.
+    if (i) worst_sign = std::min(worst_sign, q.coeffs().dot(physics::from_xyzw(&v[4 * (i - 1)]).coeffs()));
+  }
+  EXPECT_EQ(worst_hold, 0);
+  EXPECT_LE(worst_swing, kHeldTurnSwing);
+  EXPECT_GT(worst_sign, 0.99);
+  std::printf("  observed held turn: hold %.2e rad, swings %.2e rad from the analytic torsion\n", worst_hold, worst_swing);
 }
 
 TEST(Model, ConstantTracksNeverMove) {

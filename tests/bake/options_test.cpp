@@ -80,6 +80,18 @@ TEST(Options, AppliesEveryKindOfValue) {
   EXPECT_EQ(s.fit.anchor_mode, fit::AnchorMode::learned);
   apply_setting(s, "stiffness", "auto", "x");
   EXPECT_FALSE(s.fit.stiffness);
+  // --rotation-anchor: rest, learned (from the rest rotation) or a quaternion; each replaces the others.
+  apply_setting(s, "rotation-anchor", "learned", "x");
+  EXPECT_TRUE(s.fit.torsion.learn_anchor);
+  EXPECT_FALSE(s.fit.torsion.anchor);
+  EXPECT_EQ(settings_json(s)["rotation-anchor"], "learned");
+  apply_setting(s, "rotation-anchor", json({0.0, 0.0, 0.6, 0.8}), "x");
+  EXPECT_FALSE(s.fit.torsion.learn_anchor);
+  ASSERT_TRUE(s.fit.torsion.anchor);
+  EXPECT_EQ((*s.fit.torsion.anchor)[2], 0.6);
+  apply_setting(s, "rotation-anchor", "rest", "x");
+  EXPECT_FALSE(s.fit.torsion.learn_anchor);
+  EXPECT_FALSE(s.fit.torsion.anchor);
 }
 
 TEST(Options, ShownValuesParseBackToTheSameSettings) {
@@ -87,6 +99,7 @@ TEST(Options, ShownValuesParseBackToTheSameSettings) {
   apply_setting(s, "gravity", json({0.5, -9.81, 0.25}), "t");
   apply_setting(s, "anchor", json({1.0, 2.0, 3.0}), "t");
   apply_setting(s, "damping", 0.125, "t");
+  apply_setting(s, "rotation-anchor", "learned", "t");
   const json shown = settings_json(s);
   NodeSettings back;
   for (const auto& [key, text] : shown.items()) apply_setting(back, key, cli_value(text.get<std::string>()), "t");

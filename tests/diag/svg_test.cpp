@@ -8,6 +8,7 @@
 #include <fstream>
 #include <limits>
 #include <regex>
+#include <sstream>
 
 #include "test_util.h"
 
@@ -236,6 +237,77 @@ TEST(PlotSvg, EllipseInXzPlaneKeepsEqualAspect) {
   }
   const Extent t = extent(segments(plot_svg(d)));
   EXPECT_NEAR(t.w / t.h, 2.0, 0.01);
+}
+
+// The polylines of class `cls` ("baked x", ...) as (time, value) pairs, read back from their points.
+std::vector<std::vector<std::pair<double, double>>> series(const std::string& s, const std::string& cls) {
+  const std::regex re("<polyline class=\"" + cls + "\" points=\"([^\"]*)\"");
+  std::vector<std::vector<std::pair<double, double>>> out;
+  for (auto it = std::sregex_iterator(s.begin(), s.end(), re); it != std::sregex_iterator(); ++it) {
+    out.emplace_back();
+    std::istringstream in((*it)[1].str());
+    std::string pair;
+    while (in >> pair) {
+      const std::size_t comma = pair.find(',');
+      out.back().emplace_back(std::stod(pair.substr(0, comma)), std::stod(pair.substr(comma + 1)));
+    }
+  }
+  return out;
+}
+
+// Rotation plots: each axis against time, the curves' points the data to 9 digits, keys per axis, a
+// non-finite value breaking its line only.
+TEST(TimePlotSvg, EachAxisAgainstTimeInDataUnits) {
+  PlotData d;
+  d.title = "Arm";
+  constexpr int kN = 41;
+  for (int i = 0; i < kN; ++i) {
+    const double t = 0.05 * i;
+    d.times.push_back(t);
+    d.baked.push_back({std::sin(3 * t), 0.5 * std::cos(3 * t), -0.25 * t});
+    d.original.push_back({std::sin(3 * t) + 0.01, 0.5 * std::cos(3 * t), -0.25 * t});
+  }
+  for (int k = 0; k < kN; k += 10) {
+    d.key_times.push_back(d.times[static_cast<std::size_t>(k)]);
+    d.keys.push_back(d.baked[static_cast<std::size_t>(k)]);
+  }
+  d.baked[20][1] = NAN;
+  const std::string svg = time_plot_svg(d, "rotation vector (rad)");
+  EXPECT_TRUE(well_formed(svg));
+  expect_xmllint_ok(svg);
+  EXPECT_FALSE(has_nonfinite_text(svg));
+  EXPECT_NE(svg.find("rotation vector (rad)"), std::string::npos);
+  EXPECT_NE(svg.find("time (s)"), std::string::npos);
+  const char* names[3] = {"x", "y", "z"};
+  for (int j = 0; j < 3; ++j) {
+    SCOPED_TRACE(names[j]);
+    const auto baked = series(svg, std::string("baked ") + names[j]);
+    ASSERT_EQ(baked.size(), j == 1 ? 2u : 1u);  // y broken at the NaN
+    std::size_t i = 0;
+    for (const auto& line : baked)
+      for (const auto& [t, v] : line) {
+        if (j == 1 && i == 20) ++i;
+        ASSERT_LT(i, d.times.size());
+        EXPECT_NEAR(t, d.times[i], 1e-9);
+        EXPECT_NEAR(v, d.baked[i][static_cast<std::size_t>(j)], 1e-9);
+        ++i;
+      }
+    EXPECT_EQ(i, d.times.size());
+    ASSERT_EQ(series(svg, std::string("original ") + names[j]).size(), 1u);
+    EXPECT_EQ(count(svg, std::string("class=\"key ") + names[j] + "\""), 5);
+  }
+  EXPECT_EQ(time_plot_svg(d, "rotation vector (rad)"), svg);  // deterministic
+}
+
+TEST(TimePlotSvg, EmptyAndConstantDataStillDraw) {
+  PlotData d;
+  d.times = {0, 1};
+  d.baked = {{0.5, 0.5, 0.5}, {0.5, 0.5, 0.5}};
+  for (const PlotData& p : {PlotData{}, d}) {
+    const std::string svg = time_plot_svg(p, "rad");
+    EXPECT_TRUE(well_formed(svg));
+    EXPECT_FALSE(has_nonfinite_text(svg));
+  }
 }
 
 }  // namespace

@@ -161,6 +161,56 @@ TEST(RotationFit, ReportsRotationalParameters) {
   EXPECT_EQ(f.report.parameter("anchor")->value.size(), 4u);
 }
 
+// --rotation-anchor learned (issue 12): the single-axis oscillator about an anchor orientation 0.3 rad
+// about the oscillation axis away from the rest rotation, q(t) = rest exp((0.3 + a(t)) axis / 2), keyed
+// every 45 degrees of phase from the exact motion. In the rotation-vector model that is a spring about the
+// point 0.3 axis, which a learned anchor (started at the rest rotation) finds; the anchor kept at the rest
+// rotation forces a spring about the wrong orientation through the same exact keys, far off between them.
+// Observed (seed 1, defaults): learned anchor 2.0e-4 rad from the true one, curve within 5.7e-4 rad; the
+// anchor kept at rest: 1.1e-2 rad (20 times worse).
+constexpr double kAnchorOffset = 0.3;    // rad, true anchor from the rest rotation
+constexpr double kLearnedAnchor = 1e-3;  // rad, learned anchor from the true one
+constexpr double kLearnedCurve = 1.5e-3; // rad, as kSingleAxis
+constexpr double kRestAnchorWorse = 10;  // the rest-anchored curve's error over the learned one's, at least
+
+TEST(RotationFit, LearnedAnchorFindsAnOffsetAnchorOrientation) {
+  const Eigen::Vector3d axis(td::torsion_axis[0], td::torsion_axis[1], td::torsion_axis[2]);
+  const Quaterniond rest = quat(td::torsion_rest);
+  const Quaterniond truth_anchor = rest * physics::rotation_exp(kAnchorOffset * axis);
+  auto truth = [&](double t) { return rest * physics::rotation_exp((kAnchorOffset + td::torsion_angle.position(t)[0]) * axis); };
+  RotationProblem p;
+  p.start = td::torsion_keys.t0;
+  p.end = td::torsion_keys.t1;
+  p.anchor = rest;
+  constexpr int kKeys = 13;
+  for (int k = 0; k < kKeys; ++k) {
+    const double t = p.start + (p.end - p.start) * k / (kKeys - 1);
+    p.keys.push_back({t, truth(t), {}});
+  }
+  FitSettings learned;
+  learned.torsion.learn_anchor = true;
+  const RotationFit f = fit_rotation(p, learned);
+  ASSERT_TRUE(f.curve) << f.report.message;
+  const Parameter* a = f.report.parameter("anchor");
+  ASSERT_NE(a, nullptr);
+  ASSERT_EQ(a->value.size(), 4u);
+  EXPECT_TRUE(a->learned);
+  const double anchor_error = physics::rotation_angle(physics::from_xyzw(a->value.data()), truth_anchor);
+  EXPECT_LE(anchor_error, kLearnedAnchor);
+  const Errors e = errors(*f.curve, p, truth);
+  EXPECT_LE(e.keys, kKeyExact);
+  EXPECT_LE(e.between, kLearnedCurve);
+
+  const RotationFit at_rest = fit_rotation(p, FitSettings{});
+  ASSERT_TRUE(at_rest.curve) << at_rest.report.message;
+  EXPECT_FALSE(at_rest.report.parameter("anchor")->learned);
+  const Errors r = errors(*at_rest.curve, p, truth);
+  EXPECT_LE(r.keys, kKeyExact);
+  EXPECT_GE(r.between, kRestAnchorWorse * e.between);
+  std::printf("  observed learned anchor: %.2e rad from the true anchor, curve %.2e rad (%.2f s); anchor at rest: curve %.2e rad\n",
+              anchor_error, e.between, f.report.seconds, r.between);
+}
+
 TEST(RotationFit, BadKeysAndSettingsAreRefused) {
   RotationProblem p = single_axis(false, false);
   p.keys[2].rotation.coeffs().setZero();

@@ -4,8 +4,12 @@
 // original animation. Every written file also passes the Khronos validator.
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <regex>
+#include <sstream>
 
 #include "cli_util.h"
 
@@ -511,6 +515,64 @@ void expect_torsion_baked(const std::string& output_args) {
 // of its amplitude.
 TEST(RotationBake, TorsionLinearFollowsTheAnalyticRotation) { expect_torsion_baked(""); }
 TEST(RotationBake, TorsionCubicFollowsTheAnalyticRotation) { expect_torsion_baked("--output cubic --tolerance 1e-4"); }
+
+// Rotation plots (issue 12): --plots writes, per rotation track, the rotation vector about the reported
+// anchor against time per axis; its baked curves are the written samples, computed here independently
+// (log map of anchor^-1 q, by hand) from the baked file at a few samples.
+TEST(RotationBake, PlotsShowTheRotationVectorAgainstTime) {
+  TempDir tmp;
+  const fs::path out = tmp / "torsion.glb", plots = tmp / "plots";
+  const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) +
+                           " --nodes Single --paths rotation --plots " + quote(plots.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json rep = read_json(fs::path(out).replace_extension(".report.json"));
+  const nlohmann::json* node = nullptr;
+  for (const auto& n : rep["files"][0]["nodes"])
+    if (n["name"] == "Single") node = &n;
+  ASSERT_NE(node, nullptr) << rep.dump();
+  const std::string svg = slurp((*node)["plot"].get<std::string>());
+  ASSERT_EQ(svg.rfind("<?xml", 0), 0u);
+  EXPECT_NE(svg.find("</svg>"), std::string::npos);
+  if (run("command -v xmllint").exit_code == 0) {
+    const RunResult lint = run("xmllint --noout " + quote((*node)["plot"].get<std::string>()));
+    EXPECT_EQ(lint.exit_code, 0) << lint.err;
+  }
+  const std::vector<double> a = (*node)["parameters"]["anchor"]["value"].get<std::vector<double>>();
+  ASSERT_EQ(a.size(), 4u);
+  const gltf::Track* t = find_track(load(out), "Single", gltf::Path::rotation);
+  ASSERT_NE(t, nullptr);
+  // theta of sample k: r = conj(anchor) q as (x, y, z, w), on the w >= 0 side, theta = 2 atan2(|v|, w) v / |v|.
+  auto theta = [&](int k) {
+    const double* q = &t->values[static_cast<size_t>(4 * k)];
+    const double w0 = a[3], x0 = -a[0], y0 = -a[1], z0 = -a[2];
+    double v[3] = {w0 * q[0] + x0 * q[3] + y0 * q[2] - z0 * q[1], w0 * q[1] - x0 * q[2] + y0 * q[3] + z0 * q[0],
+                   w0 * q[2] + x0 * q[1] - y0 * q[0] + z0 * q[3]};
+    double w = w0 * q[3] - x0 * q[0] - y0 * q[1] - z0 * q[2];
+    if (w < 0) w = -w, v[0] = -v[0], v[1] = -v[1], v[2] = -v[2];
+    const double s = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    const double f = s > 0 ? 2 * std::atan2(s, w) / s : 2;
+    return std::array<double, 3>{f * v[0], f * v[1], f * v[2]};
+  };
+  const char* names[3] = {"x", "y", "z"};
+  for (int j = 0; j < 3; ++j) {
+    SCOPED_TRACE(names[j]);
+    const std::regex re(std::string("<polyline class=\"baked ") + names[j] + "\" points=\"([^\"]*)\"");
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(svg, m, re));
+    std::vector<std::pair<double, double>> pts;
+    std::istringstream in(m[1].str());
+    for (std::string p; in >> p;) pts.emplace_back(std::stod(p.substr(0, p.find(','))), std::stod(p.substr(p.find(',') + 1)));
+    ASSERT_EQ(pts.size(), static_cast<size_t>(t->key_count()));
+    for (int k : {0, t->key_count() / 3, t->key_count() / 2, t->key_count() - 1}) {
+      EXPECT_NEAR(pts[static_cast<size_t>(k)].first, t->times[static_cast<size_t>(k)], 1e-7) << k;
+      EXPECT_NEAR(pts[static_cast<size_t>(k)].second, theta(k)[static_cast<size_t>(j)], 1e-6) << k;
+    }
+  }
+  // A dot per key and axis.
+  int dots = 0;
+  for (size_t at = svg.find("class=\"key "); at != std::string::npos; at = svg.find("class=\"key ", at + 1)) ++dots;
+  EXPECT_EQ(dots, 3 * td::torsion_keys.count);
+}
 
 }  // namespace
 }  // namespace pinnbake::test::cli

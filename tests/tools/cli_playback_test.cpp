@@ -182,5 +182,45 @@ TEST_F(ThreePlayback, TorsionPlaysTheAnalyticRotation) {
   }
 }
 
+// Regression (issue 12): holds on rotation tracks play as holds, as HoldsPlayAsHolds does for
+// translations: testdata/torsion_holds.gltf (one held key stored as -q) baked LINEAR and CUBICSPLINE, three.js
+// plays the held rotation within float32 rounding (kHeldRotation rad) and the swings within 2e-3 rad of the
+// analytic torsion.
+constexpr double kHeldRotation = 1e-6;  // rad: a float32 quaternion's rounding is ~1e-7
+TEST_F(ThreePlayback, RotationHoldsPlayAsHolds) {
+  namespace td = pinnbake::testdata;
+  const auto key_times = td::torsion_hold_times();
+  const double from = key_times[td::torsion_hold_first], to = key_times[td::torsion_hold_last];
+  std::vector<double> times;
+  constexpr int kDense = 400;
+  for (int i = 0; i <= kDense; ++i) times.push_back(key_times.back() * i / kDense);
+  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(from + (to - from) * i / kSampleTimes);
+  const Loaded in = load(testdata("torsion_holds.gltf"));
+  const gltf::Track* track = find_track(in, 0, gltf::Path::rotation);
+  ASSERT_NE(track, nullptr);
+  const std::vector<double> held(track->values.begin() + 4 * td::torsion_hold_first,
+                                 track->values.begin() + 4 * (td::torsion_hold_first + 1));
+  for (const char* output : {"linear", "cubic"}) {
+    SCOPED_TRACE(output);
+    const fs::path out = tmp_ / (std::string("torsion_holds_") + output + ".glb");
+    const RunResult r = bake(quote(testdata("torsion_holds.gltf").string()) + " -o " + quote(out.string()) +
+                             " --paths rotation --strict --output " + output);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    expect_three_matches_spec(out);
+    const Playback p = play(out, times);
+    const nlohmann::json& got = p.nodes[std::to_string(node_index(load(out), "HeldTurn"))]["rotation"];
+    ASSERT_EQ(got.size(), times.size());
+    double worst_hold = 0, worst_swing = 0;
+    for (size_t i = 0; i < times.size(); ++i) {
+      const std::vector<double> q = got[i].get<std::vector<double>>();
+      if (times[i] >= from && times[i] <= to) worst_hold = std::max(worst_hold, rotation_angle(q, held));
+      else worst_swing = std::max(worst_swing, rotation_angle(q, vec(td::torsion_hold_rotation(times[i]))));
+    }
+    EXPECT_LE(worst_hold, kHeldRotation);
+    EXPECT_LE(worst_swing, 2e-3);
+    std::printf("  observed three.js held turn %-6s: hold %.2e rad, swings %.2e rad\n", output, worst_hold, worst_swing);
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::test::cli
