@@ -539,7 +539,8 @@ TEST(RotationBake, PlotsShowTheRotationVectorAgainstTime) {
   }
   const std::vector<double> a = (*node)["parameters"]["anchor"]["value"].get<std::vector<double>>();
   ASSERT_EQ(a.size(), 4u);
-  const gltf::Track* t = find_track(load(out), "Single", gltf::Path::rotation);
+  const Loaded baked = load(out);
+  const gltf::Track* t = find_track(baked, "Single", gltf::Path::rotation);
   ASSERT_NE(t, nullptr);
   // theta of sample k: r = conj(anchor) q as (x, y, z, w), on the w >= 0 side, theta = 2 atan2(|v|, w) v / |v|.
   auto theta = [&](int k) {

@@ -184,8 +184,9 @@ TEST_F(ThreePlayback, TorsionPlaysTheAnalyticRotation) {
 
 // Regression (issue 12): holds on rotation tracks play as holds, as HoldsPlayAsHolds does for
 // translations: testdata/torsion_holds.gltf (one held key stored as -q) baked LINEAR and CUBICSPLINE, three.js
-// plays the held rotation within float32 rounding (kHeldRotation rad) and the swings within 2e-3 rad of the
-// analytic torsion.
+// plays the held rotation within float32 rounding (kHeldRotation rad) and the swings within the issue's
+// 1e-3 rad of the analytic torsion. Observed (seed 1): hold 4.0e-9 rad LINEAR, 2.4e-14 cubic; swings 3.0e-4
+// rad LINEAR (slerp between 60 fps samples), 7.3e-5 cubic.
 constexpr double kHeldRotation = 1e-6;  // rad: a float32 quaternion's rounding is ~1e-7
 TEST_F(ThreePlayback, RotationHoldsPlayAsHolds) {
   namespace td = pinnbake::testdata;
@@ -196,7 +197,7 @@ TEST_F(ThreePlayback, RotationHoldsPlayAsHolds) {
   for (int i = 0; i <= kDense; ++i) times.push_back(key_times.back() * i / kDense);
   for (int i = 0; i <= kSampleTimes; ++i) times.push_back(from + (to - from) * i / kSampleTimes);
   const Loaded in = load(testdata("torsion_holds.gltf"));
-  const gltf::Track* track = find_track(in, 0, gltf::Path::rotation);
+  const gltf::Track* track = find_track(in, "HeldTurn", gltf::Path::rotation);
   ASSERT_NE(track, nullptr);
   const std::vector<double> held(track->values.begin() + 4 * td::torsion_hold_first,
                                  track->values.begin() + 4 * (td::torsion_hold_first + 1));
@@ -217,7 +218,11 @@ TEST_F(ThreePlayback, RotationHoldsPlayAsHolds) {
       else worst_swing = std::max(worst_swing, rotation_angle(q, vec(td::torsion_hold_rotation(times[i]))));
     }
     EXPECT_LE(worst_hold, kHeldRotation);
-    EXPECT_LE(worst_swing, 2e-3);
+    EXPECT_LE(worst_swing, 1e-3);
+    const nlohmann::json rep = read_json(fs::path(out).replace_extension(".report.json"));
+    ASSERT_EQ(rep["files"][0]["nodes"].size(), 1u);
+    EXPECT_EQ(rep["files"][0]["nodes"][0]["model"], "torsion");
+    EXPECT_EQ(rep["files"][0]["nodes"][0]["holds"], 1);
     std::printf("  observed three.js held turn %-6s: hold %.2e rad, swings %.2e rad\n", output, worst_hold, worst_swing);
   }
 }
