@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <functional>
 
 #include "bake/problem.h"
 #include "bake/rope.h"
@@ -215,13 +214,14 @@ void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
   into->converged = into->converged && r.converged;
 }
 
-// One moving stretch's fit: keys a..b of the track over [start, end], arriving at and leaving any hold
-// edge among them at rest. A null model is a failed fit.
+// One moving stretch's fit (a null model is a failed fit).
 struct StretchFit {
   fit::FitReport report;
   std::shared_ptr<const TrackModel> model;
 };
-using FitStretch = std::function<StretchFit(int a, int b, double start, double end, const std::function<bool(int)>& hold_edge)>;
+// A key at a hold's edge: the motion arrives and leaves at rest.
+void at_rest(fit::Key* k) { k->velocity = Eigen::Vector3d::Zero(); }
+void at_rest(fit::RotationKey* k) { k->rate = Eigen::Vector4d::Zero(); }
 
 // A model's rotation curve with the opposite sign: the same rotations, so a stitched rotation track can
 // keep one sign from piece to piece (three.js slerps the short way only between like-signed samples).
@@ -263,9 +263,12 @@ void align_rotation_signs(std::vector<StitchedCurve::Piece>* pieces) {
   }
 }
 
-// The moving stretches between holds, each fitted on its own, stitched with the holds into one curve (the
-// translation and the rotational spring alike).
-UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out, const FitStretch& fit_stretch) {
+// The moving stretches between holds, each fitted on its own (fit_stretch on the stretch's keys of
+// `problem`, a fit::Problem or fit::RotationProblem over the track's keys), stitched with the holds into one
+// curve: the translation and the rotational spring alike.
+template <class Problem, class FitStretch>
+UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, const Problem& problem, UnitFit out,
+                     const FitStretch& fit_stretch) {
   // The moving stretches: from the start (or a hold's last key) to the next hold's first key (or the end).
   const int K = track.key_count();
   auto time = [&](int k) { return track.times[static_cast<size_t>(k)]; };
@@ -282,14 +285,20 @@ UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, U
       longest = i;
 
   std::vector<StitchedCurve::Piece> pieces;
-  const std::function<bool(int)> is_hold_edge = [&](int k) {
+  auto is_hold_edge = [&](int k) {
     return std::any_of(holds.begin(), holds.end(), [&](const Hold& h) { return k == h.first || k == h.last; });
   };
   out.report.converged = true;
   for (size_t i = 0; i < stretches.size(); ++i) {
     const auto [a, b] = stretches[i];
-    const double start = a == 0 ? track.times.front() : time(a), end = b == K - 1 ? track.times.back() : time(b);
-    StretchFit f = fit_stretch(a, b, start, end, is_hold_edge);
+    Problem sub = problem;
+    sub.start = a == 0 ? problem.start : time(a);
+    sub.end = b == K - 1 ? problem.end : time(b);
+    sub.keys.assign(problem.keys.begin() + a, problem.keys.begin() + b + 1);
+    for (int k = a; k <= b; ++k)
+      if (is_hold_edge(k)) at_rest(&sub.keys[static_cast<size_t>(k - a)]);
+    const double start = sub.start, end = sub.end;
+    StretchFit f = fit_stretch(sub);
     if (f.report.status == fit::FitStatus::diverged || !f.model) {
       out.report = std::move(f.report);
       out.fell_back = true;
@@ -326,15 +335,7 @@ UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, cons
   const fit::Problem problem = make_problem(asset, track, out.settings, d);
   out.warnings = std::move(d.warnings);
   const fit::FitSettings& settings = out.settings.fit;
-  return fit_stitched(track, holds, std::move(out), [&](int a, int b, double start, double end, const std::function<bool(int)>& hold_edge) {
-    fit::Problem sub;
-    sub.start = start;
-    sub.end = end;
-    for (int k = a; k <= b; ++k) {
-      fit::Key key = problem.keys[static_cast<size_t>(k)];
-      if (hold_edge(k)) key.velocity = Eigen::Vector3d::Zero();  // arrive and leave at rest
-      sub.keys.push_back(key);
-    }
+  return fit_stitched(track, holds, problem, std::move(out), [&](const fit::Problem& sub) {
     fit::Fit f = fit::fit_spring(sub, settings);
     StretchFit s{std::move(f.report), nullptr};
     if (f.curve) s.model = std::make_shared<SpringCurve>(std::move(f.curve));
@@ -375,16 +376,7 @@ fit::RotationProblem rotation_problem(const gltf::Asset& asset, const gltf::Trac
 UnitFit fit_rotation_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
   const fit::RotationProblem problem = rotation_problem(asset, track, out.settings);
   const fit::FitSettings& settings = out.settings.fit;
-  return fit_stitched(track, holds, std::move(out), [&](int a, int b, double start, double end, const std::function<bool(int)>& hold_edge) {
-    fit::RotationProblem sub;
-    sub.start = start;
-    sub.end = end;
-    sub.anchor = problem.anchor;
-    for (int k = a; k <= b; ++k) {
-      fit::RotationKey key = problem.keys[static_cast<size_t>(k)];
-      if (hold_edge(k)) key.rate = Eigen::Vector4d::Zero();  // arrive and leave at rest
-      sub.keys.push_back(key);
-    }
+  return fit_stitched(track, holds, problem, std::move(out), [&](const fit::RotationProblem& sub) {
     fit::RotationFit f = fit::fit_rotation(sub, settings);
     StretchFit s{std::move(f.report), nullptr};
     if (f.curve) s.model = std::make_shared<RotationTrack>(std::move(f.curve));
