@@ -427,8 +427,11 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
 
 // The bound for the single-axis oscillator, as played (rad).
 constexpr double kTorsionSingle = 1e-3;
-// A written rotation key: float32 rounding of the stored and the written quaternion (rad).
+// A written rotation key against the analytic truth: float32 rounding of the stored and the written
+// quaternion (rad).
 constexpr double kRotationKeyHit = 1e-6;
+// A written rotation key against the input file's key (rad): the "keys exact".
+constexpr double kRotationKeyExact = 1e-9;
 // Validator-grade unit length of every written quaternion (float32 rounding only).
 constexpr double kUnitLength = 1e-6;
 
@@ -469,6 +472,14 @@ void expect_torsion_baked(const std::string& output_args) {
     double worst_key = 0, worst_between = 0;
     for (int k = 0; k < m.keys.count; ++k)
       worst_key = std::max(worst_key, rotation_angle(gltf::evaluate(*t, m.keys.time(k)), vec(m.rotation(m.keys.time(k)))));
+    // Against the file's own (float32) keys the written keys are exact: the 1e-9 rad. The analytic
+    // truth above is 2.9e-7 rad from them by the input's float32 storage alone.
+    const gltf::Track* keyed = find_track(in, m.node, gltf::Path::rotation);
+    ASSERT_NE(keyed, nullptr);
+    for (int k = 0; k < keyed->key_count(); ++k) {
+      const double tk = keyed->times[static_cast<std::size_t>(k)];
+      EXPECT_LE(rotation_angle(gltf::evaluate(*t, tk), gltf::evaluate(*keyed, tk)), kRotationKeyExact) << "key " << k;
+    }
     for (int i = 0; i <= kDenseSamples; ++i) {
       const double ti = m.keys.t0 + (m.keys.t1 - m.keys.t0) * i / kDenseSamples;
       worst_between = std::max(worst_between, rotation_angle(gltf::evaluate(*t, ti), vec(m.rotation(ti))));
