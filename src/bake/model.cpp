@@ -219,6 +219,13 @@ struct StretchFit {
   fit::FitReport report;
   std::shared_ptr<const TrackModel> model;
 };
+// A fit's result (fit::Fit, fit::RotationFit) as a stretch: its curve wrapped as the TrackModel `Wrap`.
+template <class Wrap, class Result>
+StretchFit stretch_fit(Result f) {
+  StretchFit s{std::move(f.report), nullptr};
+  if (f.curve) s.model = std::make_shared<Wrap>(std::move(f.curve));
+  return s;
+}
 // A key at a hold's edge: the motion arrives and leaves at rest.
 void at_rest(fit::Key* k) { k->velocity = Eigen::Vector3d::Zero(); }
 void at_rest(fit::RotationKey* k) { k->rate = Eigen::Vector4d::Zero(); }
@@ -297,7 +304,6 @@ UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, c
     sub.keys.assign(problem.keys.begin() + a, problem.keys.begin() + b + 1);
     for (int k = a; k <= b; ++k)
       if (is_hold_edge(k)) at_rest(&sub.keys[static_cast<size_t>(k - a)]);
-    const double start = sub.start, end = sub.end;
     StretchFit f = fit_stretch(sub);
     if (f.report.status == fit::FitStatus::diverged || !f.model) {
       out.report = std::move(f.report);
@@ -306,7 +312,7 @@ UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, c
       return out;
     }
     merge_report(&out.report, f.report, i == longest);
-    pieces.push_back({start, end, std::move(f.model), {}});
+    pieces.push_back({sub.start, sub.end, std::move(f.model), {}});
   }
   if (out.report.status == fit::FitStatus::dense_keys) out.message = out.report.message;
   if (stretches.empty()) {  // every key in one hold (CUBICSPLINE tangents aside): nothing moves
@@ -335,12 +341,8 @@ UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, cons
   const fit::Problem problem = make_problem(asset, track, out.settings, d);
   out.warnings = std::move(d.warnings);
   const fit::FitSettings& settings = out.settings.fit;
-  return fit_stitched(track, holds, problem, std::move(out), [&](const fit::Problem& sub) {
-    fit::Fit f = fit::fit_spring(sub, settings);
-    StretchFit s{std::move(f.report), nullptr};
-    if (f.curve) s.model = std::make_shared<SpringCurve>(std::move(f.curve));
-    return s;
-  });
+  return fit_stitched(track, holds, problem, std::move(out),
+                      [&](const fit::Problem& sub) { return stretch_fit<SpringCurve>(fit::fit_spring(sub, settings)); });
 }
 
 // The node's rest rotation: its TRS rotation, or the rotation part of its matrix.
@@ -377,10 +379,7 @@ UnitFit fit_rotation_unit(const gltf::Asset& asset, const gltf::Track& track, co
   const fit::RotationProblem problem = rotation_problem(asset, track, out.settings);
   const fit::FitSettings& settings = out.settings.fit;
   return fit_stitched(track, holds, problem, std::move(out), [&](const fit::RotationProblem& sub) {
-    fit::RotationFit f = fit::fit_rotation(sub, settings);
-    StretchFit s{std::move(f.report), nullptr};
-    if (f.curve) s.model = std::make_shared<RotationTrack>(std::move(f.curve));
-    return s;
+    return stretch_fit<RotationTrack>(fit::fit_rotation(sub, settings));
   });
 }
 
