@@ -12,8 +12,6 @@ namespace {
 // Below this nondimensional segment length the direction is undefined (two nodes on top of each other).
 constexpr double kMinSegment = 1e-12;
 
-double sigmoid(double x) { return 1 / (1 + std::exp(-x)); }
-
 }  // namespace
 
 Rope::Rope(const RopeConstants& c) : c_(c) {

@@ -27,12 +27,11 @@ SpringForce spring_force(const Eigen::Vector3d& d, double L0) {
   return s;
 }
 
-double sigmoid(double x) { return 1 / (1 + std::exp(-x)); }
-
 }  // namespace
 
 double softplus(double x) { return x > 30 ? x : std::log1p(std::exp(x)); }
 double softplus_inverse(double y) { return y > 30 ? y : std::log(std::expm1(y)); }
+double sigmoid(double x) { return 1 / (1 + std::exp(-x)); }
 
 Spring::Spring(const SpringConstants& c) : c_(c) {}
 

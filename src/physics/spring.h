@@ -54,5 +54,7 @@ class Spring final : public Model {
 
 double softplus(double x);
 double softplus_inverse(double y);
+// d softplus(x) / dx, for the gradient of a softplus-parametrised constant.
+double sigmoid(double x);
 
 }  // namespace pinnbake::physics
