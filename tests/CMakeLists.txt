@@ -51,3 +51,13 @@ set_tests_properties(slurm.shards PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 # (`ctest -L slow` runs it alone, `ctest -LE slow` skips it).
 gtest_discover_tests(tools_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY_TIMEOUT 60
                      TEST_FILTER "ReadmeSlow.*" PROPERTIES TIMEOUT 1800 LABELS slow)
+
+# The HTML page in a real browser (tests/js/page.test.mjs): Debian's chromium, headless, from cmake/setup.sh.
+# Skips (77) without chromium, fails there under CI=true. PINNBAKE_SCREENSHOT=FILE regenerates the README's
+# figure: `PINNBAKE_SCREENSHOT=$PWD/tests/js/demo_page.png ctest --test-dir build -R browser.page`.
+find_program(PINNBAKE_NODE node)
+if(PINNBAKE_NODE)
+  add_test(NAME browser.page COMMAND ${PINNBAKE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/js/page.test.mjs)
+  set_tests_properties(browser.page PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS tools
+    ENVIRONMENT "PINNBAKE_EXE=$<TARGET_FILE:pinnbake>;PINNBAKE_TESTDATA=${CMAKE_SOURCE_DIR}/testdata")
+endif()

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bake/bake.h"
+#include "bake/page.h"
 #include "bake/report.h"
 #include "core/error.h"
 #include "core/parallel.h"
@@ -126,12 +127,21 @@ int run_bake(const bake::BakeOptions& options) {
     if (!f.report.empty()) paths.push_back(f.report);
     for (const bake::NodeResult& n : f.nodes)
       if (!n.plot.empty()) paths.push_back(n.plot);
+    if (!f.page.empty()) paths.push_back(f.page);
     for (const std::string& p : paths) std::fprintf(stderr, "  wrote %s\n", p.c_str());
   }
   if (!summary.report.empty() && !options.quiet) std::fprintf(stderr, "  wrote %s\n", summary.report.c_str());
   if (summary.exit == Exit::strict)
     std::fprintf(stderr, "pinnbake: error: --strict: a track fell back or missed a key by more than --key-tolerance\n");
   return static_cast<int>(summary.exit);
+}
+
+int run_view(const std::string& baked, const std::string& original, const std::string& report, const std::string& page,
+             long long embed_bytes) {
+  bake::require_three();
+  const long long bytes = bake::write_page(bake::view_page_sources(baked, original, report), page, embed_bytes);
+  std::fprintf(stderr, "  wrote %s (%lld bytes)\n", page.c_str(), bytes);
+  return 0;
 }
 
 constexpr const char* kPerNode = " [per node]";
@@ -177,6 +187,15 @@ int main_impl(int argc, char** argv) {
   diagc->add_option("--png", png_dir, "folder for one PNG per node: each loss term's waterfall and the loss history")
       ->type_name("DIR");
 
+  std::string view_in, view_original, view_report, view_page, view_embed;
+  CLI::App* viewc = app.add_subcommand("view", "write the self-contained HTML page of an existing bake");
+  viewc->add_option("BAKED", view_in, "baked glTF (.glb or .gltf); its report and diagnostics are found beside it")
+      ->required()->type_name("FILE");
+  viewc->add_option("--original", view_original, "the input of the bake (default: the report's input, when it exists)")
+      ->type_name("IN");
+  viewc->add_option("--report", view_report, "the bake's JSON report (default BAKED.report.json, when it exists)")->type_name("FILE");
+  viewc->add_option("-o", view_page, "the page to write")->required()->type_name("PAGE.html");
+
   CLI::App* optionsc = app.add_subcommand("options", "print the table of per-node settings (Markdown)");
   app.set_help_flag();  // after the commands, which keep their own --help: the top-level help is usage()
 
@@ -214,6 +233,8 @@ int main_impl(int argc, char** argv) {
       ->type_name("FILE")->group(diagnostics);
   bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
   bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics")->group(diagnostics);
+  bakec->add_option("--html", o.html, "self-contained HTML page: both animations in 3D, the summary table, plots and waterfalls")
+      ->type_name("PAGE.html")->group(diagnostics);
   bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track (its path) and fitted rotation track (angle against time)")->type_name("DIR")->group(diagnostics);
   bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back, missed a key by more than --key-tolerance or did not meet --tolerance")
       ->group(diagnostics);
@@ -227,6 +248,12 @@ int main_impl(int argc, char** argv) {
   for (const bake::LimitSpec& l : bake::limit_specs())
     bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range.text() + ")")
         ->type_name(l.value)->group(batch);
+  const bake::LimitSpec* embed_spec = nullptr;
+  for (const bake::LimitSpec& l : bake::limit_specs())
+    if (l.name == "html-embed-bytes") embed_spec = &l;
+  viewc->add_option("--" + embed_spec->name, view_embed,
+                    embed_spec->help + " (default " + embed_spec->show(o.limits) + ", range " + embed_spec->range.text() + ")")
+      ->type_name(embed_spec->value);
   bool limits_table = false;
   optionsc->add_flag("--limits", limits_table, "print the table of input and cost limits instead");
 
@@ -241,6 +268,10 @@ int main_impl(int argc, char** argv) {
 
   if (inspect->parsed()) return run_inspect(input, json);
   if (diagc->parsed()) return run_diag(exr, json, png_dir);
+  if (viewc->parsed()) {
+    if (viewc->count("--" + embed_spec->name)) embed_spec->set(o.limits, view_embed);
+    return run_view(view_in, view_original, view_report, view_page, o.limits.html_embed_bytes);
+  }
   if (optionsc->parsed()) {
     std::cout << (limits_table ? bake::limits_markdown() : bake::settings_markdown());
     return 0;

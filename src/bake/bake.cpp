@@ -7,6 +7,7 @@
 #include <mutex>
 #include <set>
 
+#include "bake/page.h"
 #include "bake/report.h"
 #include "bake/sample.h"
 #include "bake/select.h"
@@ -82,7 +83,7 @@ std::vector<std::array<double, 3>> plot_points(const std::vector<double>& values
   return p;
 }
 
-void write_plot(const std::string& path, const NodeResult& n, const gltf::Track& original, const gltf::Track& written) {
+std::string make_plot(const NodeResult& n, const gltf::Track& original, const gltf::Track& written) {
   diag::PlotData d;
   d.title = n.name.empty() ? "nodes[" + std::to_string(n.node) + "]" : n.name;
   d.times = written.times;
@@ -108,7 +109,7 @@ void write_plot(const std::string& path, const NodeResult& n, const gltf::Track&
   std::snprintf(buf, sizeof buf, "  max key miss %.3g", n.max_key_miss);
   d.subtitle = sub + buf;
   // Rotations as angle against time per axis; translations as their path in space.
-  write_file_atomic(path, n.path == gltf::Path::rotation ? diag::time_plot_svg(d, "rotation vector (rad)") : diag::plot_svg(d));
+  return n.path == gltf::Path::rotation ? diag::time_plot_svg(d, "rotation vector (rad)") : diag::plot_svg(d);
 }
 
 // What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.
@@ -341,9 +342,9 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     }
   }
 
-  if (!options.plots.empty()) {
+  if (!options.plots.empty() || !options.html.empty()) {  // the page shows the plots too
     std::error_code ec;
-    fs::create_directories(options.plots, ec);
+    if (!options.plots.empty()) fs::create_directories(options.plots, ec);
     if (ec) fail(Exit::io, options.plots + ": cannot create the plot folder: " + ec.message());
     const std::string stem = fs::path(output).stem().string();
     std::vector<size_t> plotted;
@@ -359,9 +360,11 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     const std::vector<std::string> names = diag::layer_names(labels);  // the EXR's layer names, where both exist
     for (size_t k = 0; k < plotted.size(); ++k) {
       NodeResult& n = result.nodes[plotted[k]];
+      n.plot_svg = make_plot(n, tracks[static_cast<size_t>(n.fit.outputs.front().track)],
+                             replacements[static_cast<size_t>(written_index[plotted[k]])]);
+      if (options.plots.empty()) continue;
       n.plot = (fs::path(options.plots) / (stem + "." + names[k] + ".svg")).string();
-      write_plot(n.plot, n, tracks[static_cast<size_t>(n.fit.outputs.front().track)],
-                 replacements[static_cast<size_t>(written_index[plotted[k]])]);
+      write_file_atomic(n.plot, n.plot_svg);
     }
   }
 
@@ -402,12 +405,20 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
   if (to_folder) {
     if (!options.diagnostics.empty())
       fail(Exit::usage, "--diagnostics PATH names one file: with several inputs the EXRs go beside each output");
+    if (!options.html.empty())
+      fail(Exit::usage, "--html PATH names one page: with several inputs run `pinnbake view` on each output");
     // Outputs, and their .bin / .report.json / .loss.exr beside them, are named by the input's stem.
     std::set<std::string> stems;
     for (const std::string& in : options.inputs)
       if (!stems.insert(fs::path(in).stem().string()).second)
         fail(Exit::usage, in + ": another input has the stem '" + fs::path(in).stem().string() +
                               "': their outputs in " + options.output + " would overwrite each other");
+  }
+  if (!options.html.empty()) {
+    require_three();  // before any fit: the page could not be written
+    if (same_file(options.html, options.output) || same_file(options.html, options.inputs.front()))
+      fail(Exit::usage, options.html + ": --html would overwrite the " +
+                            (same_file(options.html, options.output) ? "output" : "input"));
   }
   const Config config = options.config.empty() ? Config{} : load_config(options.config);
 
@@ -441,6 +452,15 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
       r.report = options.report.empty() || to_folder ? with_suffix(out, ".report.json") : options.report;
       if (r.error == Exit::ok) write_report(r.report, {r});
       else r.report.clear();
+    }
+    if (!options.html.empty() && r.error == Exit::ok) {
+      try {
+        write_page(bake_page_sources(r), options.html, options.limits.html_embed_bytes);
+        r.page = options.html;
+      } catch (const Error& e) {
+        r.error = e.code();
+        r.error_message = e.what();
+      }
     }
     if (r.error != Exit::ok && summary.exit == Exit::ok) summary.exit = r.error;
     summary.files.push_back(std::move(r));

@@ -33,10 +33,12 @@ struct NodeResult {
   double max_deviation = 0;                   // cubic output: written curve vs the model
   std::string layer;                          // EXR layer, "" when none
   std::string plot;                           // SVG path, "" when none
+  std::string plot_svg;                       // the plot's text (with --plots or --html), "" when none
 };
 
 struct FileResult {
   std::string input, output;
+  std::string page;                             // --html page path, "" when none
   std::string input_sha256, output_sha256;
   long long input_bytes = 0, output_bytes = 0;  // output_bytes: every file written for the glTF (.bin too)
   std::vector<std::string> written;             // glTF files written

@@ -435,6 +435,7 @@ namespace {
 
 constexpr double kMaxSamples = 1e12;    // any sample budget: far above what memory could hold
 constexpr double kMaxFitSeconds = 1e6;  // s
+constexpr double kMaxPageBytes = 1e12;  // any embed limit
 
 std::vector<LimitSpec> make_limits() {
   std::vector<LimitSpec> l;
@@ -457,6 +458,10 @@ std::vector<LimitSpec> make_limits() {
   l.push_back({"max-iterations", "N", kIterations, true, "cap on --adam-iterations and --lbfgs-iterations from node extras and config",
                [](CostLimits& c, double x) { c.max_iterations = static_cast<int>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_iterations); }});
+  l.push_back({"html-embed-bytes", "N", Range{0, kMaxPageBytes}, true,
+               "--html and view: a glTF larger than this (as GLB) is linked from the page, not embedded",
+               [](CostLimits& c, double x) { c.html_embed_bytes = static_cast<long long>(x); },
+               [](const CostLimits& c) { return std::to_string(c.html_embed_bytes); }});
   return l;
 }
 

@@ -104,6 +104,9 @@ struct CostLimits {
   int max_width = 64;
   int max_layers = 8;
   int max_iterations = 10000;  // Adam and L-BFGS, each
+  // --html: a glTF whose GLB form is larger than this is linked from the page instead of embedded (base64
+  // grows it by a third; the page's own three.js is about 0.6 MB).
+  long long html_embed_bytes = 4 << 20;
 };
 
 // One per-run limit: CLI name (without "--"), value syntax, range (the check, the help text and the README
@@ -136,6 +139,7 @@ struct BakeOptions {
   std::string diagnostics;           // "" -> OUT.loss.exr
   bool no_diagnostics = false;
   std::string plots;                 // folder for SVG plots, "" none
+  std::string html;                  // self-contained HTML page of the bake (bake/page.h), "" none
   std::string config;                // JSON config file
   int jobs = 0;                      // 0: all hardware threads
   Shard shard;

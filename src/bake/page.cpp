@@ -1,0 +1,147 @@
+#include "bake/page.h"
+
+#include <filesystem>
+#include <map>
+
+#include "bake/report.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "diag/exr.h"
+#include "diag/png.h"
+#include "gltf/load.h"
+#include "gltf/write.h"
+
+namespace pinnbake::bake {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+bool exists(const std::string& p) {
+  std::error_code ec;
+  return !p.empty() && fs::is_regular_file(p, ec);
+}
+
+// A path a report names, as written (relative to where the bake ran), else the same file name beside the
+// report: a bake folder copied elsewhere (a CI artifact) still finds its files. "" when neither exists.
+std::string beside(const json& value, const std::string& report) {
+  if (!value.is_string()) return "";
+  const std::string p = value.get<std::string>();
+  if (exists(p)) return p;
+  const std::string near = (fs::path(report).parent_path() / fs::path(p).filename()).string();
+  return exists(near) ? near : "";
+}
+
+json read_json(const std::string& path) {
+  try {
+    return json::parse(read_file(path));
+  } catch (const json::exception& e) {
+    fail(Exit::bad_input, path + ": not a pinnbake report (" + e.what() + ")");
+  }
+}
+
+}  // namespace
+
+void require_three() {
+  if (diag::three_modules().empty())
+    fail(Exit::usage, "--html: this pinnbake was built without three.js: run cmake/setup.sh (npm package three into "
+                      "BUILD/js), re-run cmake and rebuild");
+}
+
+PageSources bake_page_sources(const FileResult& r) {
+  PageSources s;
+  s.baked = r.output;
+  s.original = r.input;
+  s.file = file_json(r);
+  s.diagnostics = r.diagnostics;
+  for (const NodeResult& n : r.nodes) s.svgs.push_back(n.plot_svg);
+  return s;
+}
+
+PageSources view_page_sources(const std::string& baked, const std::string& original, const std::string& report) {
+  if (!exists(baked)) fail(Exit::bad_input, baked + ": no such file");
+  if (!original.empty() && !exists(original)) fail(Exit::bad_input, original + ": no such file");
+  PageSources s;
+  s.baked = baked;
+  s.original = original;
+  std::string rpath = report;
+  if (rpath.empty()) {
+    const std::string guess = fs::path(baked).replace_extension("").string() + ".report.json";
+    if (exists(guess)) rpath = guess;
+  } else if (!exists(rpath)) {
+    fail(Exit::bad_input, rpath + ": no such file");
+  }
+  s.file = {{"nodes", json::array()}};
+  if (rpath.empty()) return s;
+  const json r = read_json(rpath);
+  if (!r.is_object() || !r.contains("files") || !r["files"].is_array())
+    fail(Exit::bad_input, rpath + ": not a pinnbake report (no \"files\" list)");
+  // The entry of this output; a combined report of a batch has one per input.
+  const json* entry = nullptr;
+  for (const json& f : r["files"]) {
+    const json* out = f.is_object() && f.contains("output") && f["output"].is_object() ? &f["output"] : nullptr;
+    if (out && out->contains("path") && (*out)["path"].is_string() &&
+        (same_file((*out)["path"].get<std::string>(), baked) || beside((*out)["path"], rpath) == baked))
+      entry = &f;
+  }
+  if (!entry && r["files"].size() == 1) entry = &r["files"][0];
+  if (!entry) fail(Exit::bad_input, rpath + ": no entry for " + baked);
+  s.file = *entry;
+  if (!s.file.contains("nodes") || !s.file["nodes"].is_array()) fail(Exit::bad_input, rpath + ": files[].nodes is not a list");
+  if (s.original.empty() && s.file.contains("input") && s.file["input"].is_object())
+    s.original = beside(s.file["input"].value("path", json()), rpath);
+  s.diagnostics = beside(s.file.value("diagnostics", json()), rpath);
+  for (const json& n : s.file["nodes"]) {
+    const std::string plot = n.is_object() ? beside(n.value("plot", json()), rpath) : "";
+    s.svgs.push_back(plot.empty() ? "" : read_file(plot));
+  }
+  return s;
+}
+
+diag::PageModel page_model(const std::string& gltf_path, const std::string& page_path, long long embed_bytes) {
+  diag::PageModel m;
+  m.label = fs::path(gltf_path).filename().string();
+  const gltf::Asset asset = gltf::load(gltf_path);
+  std::string glb = gltf::serialize(asset, {}, "page.glb").main;  // one file: a .gltf's .bin and data URIs inside
+  if (static_cast<long long>(glb.size()) <= embed_bytes) {
+    m.glb = std::move(glb);
+    return m;
+  }
+  std::error_code ec;
+  const fs::path page_dir = fs::absolute(page_path, ec).parent_path();
+  m.link = fs::absolute(gltf_path, ec).lexically_relative(page_dir).generic_string();
+  if (m.link.empty()) m.link = fs::absolute(gltf_path, ec).generic_string();
+  return m;
+}
+
+long long write_page(const PageSources& s, const std::string& page_path, long long embed_bytes) {
+  require_three();
+  diag::Page page;
+  page.title = fs::path(s.baked).filename().string();
+  page.baked = page_model(s.baked, page_path, embed_bytes);
+  if (!s.original.empty()) page.original = page_model(s.original, page_path, embed_bytes);
+  page.file = s.file;
+  std::map<std::string, std::string> pngs;  // EXR layer -> waterfall PNG
+  if (!s.diagnostics.empty())
+    for (const diag::LayerLosses& l : diag::read_loss_layers(s.diagnostics)) pngs[l.layer] = diag::waterfall_png(l);
+  const json& nodes = page.file["nodes"];
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    diag::PageNode n;
+    if (i < s.svgs.size()) n.svg = s.svgs[i];
+    const json layer = nodes[i].is_object() ? nodes[i].value("layer", json()) : json();
+    if (layer.is_string() && pngs.count(layer.get<std::string>())) n.png = pngs[layer.get<std::string>()];
+    page.nodes.push_back(std::move(n));
+  }
+  const std::string html = diag::html_page(page);
+  const fs::path parent = fs::path(page_path).parent_path();
+  if (!parent.empty()) {
+    std::error_code ec;
+    fs::create_directories(parent, ec);
+    if (ec) fail(Exit::io, page_path + ": cannot create its folder: " + ec.message());
+  }
+  write_file_atomic(page_path, html);
+  return static_cast<long long>(html.size());
+}
+
+}  // namespace pinnbake::bake
