@@ -23,6 +23,7 @@ std::size_t demo_glb_bytes() {
 // At the limit the glTF is embedded, one byte below it linked.
 TEST(PageModel, EmbedsUpToTheLimitAndLinksAbove) {
   test::TempDir dir;
+  fs::create_directories(dir / "sub");
   const std::string page = (dir / "sub/page.html").string();
   const long long n = static_cast<long long>(demo_glb_bytes());
   const diag::PageModel in = page_model(test::testdata("demo.gltf").string(), page, n);
