@@ -1,5 +1,6 @@
 // The bake, end to end: load -> validate -> extract -> select tracks -> per-node settings -> fit a model
-// per track (in parallel) -> sample -> write the glTF -> EXR diagnostics, SVG plots -> JSON report.
+// per track (in parallel) -> sample -> write the glTF -> EXR diagnostics, SVG plots -> JSON report -> HTML
+// page (--html, bake/page.h).
 //
 // Output bytes (glTF, EXR, SVG) depend only on the inputs and settings: fits are single-threaded and
 // written by index, so any --jobs gives the same files. The report adds wall-clock seconds.

@@ -45,8 +45,8 @@ json read_json(const std::string& path) {
 
 void require_three() {
   if (diag::three_modules().empty())
-    fail(Exit::usage, "--html: this pinnbake was built without three.js: run cmake/setup.sh (npm package three into "
-                      "BUILD/js), re-run cmake and rebuild");
+    fail(Exit::usage, "this pinnbake was built without three.js, which --html and view embed: run cmake/setup.sh (npm "
+                      "package three into BUILD/js), re-run cmake and rebuild");
 }
 
 PageSources bake_page_sources(const FileResult& r) {

@@ -7,6 +7,7 @@
 //   the table: the report's entry for the file (bake::file_json; `view` reads BAKED.report.json or --report);
 //   per node the SVG plot (a bake renders it in memory; `view` reads the file the report names, if any)
 //     and the waterfall PNG of its layer in the loss-diagnostics EXR (the one the report names).
+// Like the report, the page is reproducible but for the fits' wall-clock times in its table.
 #pragma once
 
 #include <string>

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include "diag/svg.h"
+
 namespace pinnbake::diag {
 
 using nlohmann::json;
@@ -21,7 +23,7 @@ std::string fmt(const char* f, double v) {
 // JSON inside <script>: "</" and "<!--" would end or confuse the script element; "<\/" and "<\u0021--" are
 // the same strings to JSON.parse.
 std::string script_json(const json& j) {
-  const std::string text = j.dump();
+  const std::string text = j.dump(-1, ' ', false, json::error_handler_t::replace);
   std::string out;
   out.reserve(text.size());
   for (std::size_t i = 0; i < text.size(); ++i) {
@@ -58,7 +60,7 @@ std::string text_at(const json& j, const char* key) {
 
 // One table cell: shown text, and the value the column sorts by (numbers numerically; missing ones last).
 std::string cell(const std::string& text, const std::string& sort, const std::string& cls = "") {
-  return "<td" + (cls.empty() ? "" : " class=\"" + cls + "\"") + " data-v=\"" + html_escape(sort) + "\">" + html_escape(text) +
+  return "<td" + (cls.empty() ? "" : " class=\"" + cls + "\"") + " data-v=\"" + xml_escape(sort) + "\">" + xml_escape(text) +
          "</td>";
 }
 std::string number_cell(double v, const char* f) {
@@ -94,8 +96,8 @@ std::string sections(const Page& page, const json& nodes) {
     const PageNode none;
     const PageNode& p = i < page.nodes.size() ? page.nodes[i] : none;
     const json& n = nodes[i];
-    out += "<article class=\"node\"><h3>" + html_escape(node_label(n)) + " <small>" + html_escape(text_at(n, "path")) + ", " +
-           html_escape(text_at(n, "model")) + ", " + html_escape(text_at(n, "status")) + "</small></h3><div class=\"figs\">";
+    out += "<article class=\"node\"><h3>" + xml_escape(node_label(n)) + " <small>" + xml_escape(text_at(n, "path")) + ", " +
+           xml_escape(text_at(n, "model")) + ", " + xml_escape(text_at(n, "status")) + "</small></h3><div class=\"figs\">";
     if (!p.svg.empty()) out += "<img class=\"plot\" alt=\"plot\" src=\"data:image/svg+xml;base64," + base64(p.svg) + "\">";
     if (!p.png.empty()) out += "<img class=\"waterfall\" alt=\"loss waterfall\" src=\"data:image/png;base64," + base64(p.png) + "\">";
     if (p.svg.empty() && p.png.empty()) out += "<p class=\"none\">no plot or loss diagnostics for this node</p>";
@@ -430,22 +432,6 @@ std::string base64(std::string_view bytes) {
   return out;
 }
 
-std::string html_escape(std::string_view text) {
-  std::string out;
-  out.reserve(text.size());
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 std::string html_page(const Page& page) {
   json modules = json::object();
   for (const EmbeddedModule& m : three_modules())
@@ -456,12 +442,14 @@ std::string html_page(const Page& page) {
                      {"background", kBackground}};
   const json empty = json::array();
   const json& nodes = page.file.contains("nodes") && page.file["nodes"].is_array() ? page.file["nodes"] : empty;
-  const std::string input = page.file.contains("input") ? text_at(page.file["input"], "path") : "";
-  std::string out = "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" + html_escape(page.title) +
+  // The input's file name: the bake's working folder (a CI runner's, say) means nothing to the reader.
+  const std::string input_path = page.file.contains("input") ? text_at(page.file["input"], "path") : "";
+  const std::string input = input_path.substr(input_path.find_last_of('/') + 1);
+  std::string out = "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" + xml_escape(page.title) +
                     "</title>\n<style>" + replace_all(kStyle, "BACKGROUND", kBackground) + "</style>\n</head>\n<body>\n";
-  out += "<h1>pinnbake: " + html_escape(page.title) + "</h1>\n<p class=\"meta\">input " + html_escape(input.empty() ? "-" : input) +
+  out += "<h1>pinnbake: " + xml_escape(page.title) + "</h1>\n<p class=\"meta\">input " + xml_escape(input.empty() ? "-" : input) +
          ", " + std::to_string(nodes.size()) + " baked track" + (nodes.size() == 1 ? "" : "s") + ", three.js " +
-         html_escape(kThreeVersion) + "</p>\n";
+         xml_escape(kThreeVersion) + "</p>\n";
   out += "<div class=\"controls\"><button id=\"play\">Pause</button><input id=\"time\" type=\"range\" min=\"0\" max=\"1\" step=\"any\" "
          "value=\"0\" aria-label=\"time\"><span id=\"clock\">0.000 s</span><label>speed <select id=\"speed\">";
   for (const char* s : {"0.1", "0.25", "0.5", "1", "2", "4"})
@@ -469,8 +457,8 @@ std::string html_page(const Page& page) {
   out += "</select></label><label><input id=\"loop\" type=\"checkbox\" checked> loop</label><label>clip <select id=\"clip\"></select>"
          "</label></div>\n<div class=\"views\">";
   for (const auto& [id, model] : {std::pair<const char*, const PageModel*>{"original", &page.original}, {"baked", &page.baked}}) {
-    out += std::string("<figure><figcaption>") + id + (model->label.empty() ? "" : ": " + html_escape(model->label)) +
-           (model->link.empty() ? "" : " (<a href=\"" + html_escape(model->link) + "\">linked</a>)") +
+    out += std::string("<figure><figcaption>") + id + (model->label.empty() ? "" : ": " + xml_escape(model->label)) +
+           (model->link.empty() ? "" : " (<a href=\"" + xml_escape(model->link) + "\">linked</a>)") +
            "</figcaption><div class=\"view\" id=\"view-" + id + "\"></div></figure>";
   }
   out += "</div>\n<p class=\"legend\">red dots: the original's translation keys; blue lines: the baked translation paths. "

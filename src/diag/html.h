@@ -65,7 +65,4 @@ struct Page {
 // The page's bytes. Requires three_modules() (callers check, to name the fix in their error).
 std::string html_page(const Page& page);
 
-// Text for HTML element content and attribute values: & < > " ' escaped.
-std::string html_escape(std::string_view text);
-
 }  // namespace pinnbake::diag

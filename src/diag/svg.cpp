@@ -56,7 +56,8 @@ std::string viridis_hex(double t) {
   return hex_color(static_cast<unsigned>(c[0]) << 16 | static_cast<unsigned>(c[1]) << 8 | c[2]);
 }
 
-// XML text/attribute escaping; drops characters XML 1.0 forbids and replaces invalid UTF-8 with U+FFFD.
+}  // namespace
+
 std::string xml_escape(const std::string& s) {
   std::string out;
   for (std::size_t i = 0; i < s.size();) {
@@ -87,6 +88,8 @@ std::string xml_escape(const std::string& s) {
   }
   return out;
 }
+
+namespace {
 
 struct Axes {
   Vec3 u = Vec3::UnitX(), v = Vec3::UnitY();

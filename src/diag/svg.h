@@ -22,6 +22,10 @@ struct PlotData {
 
 std::string plot_svg(const PlotData& data);
 
+// XML (and HTML) text and attribute escaping: & < > " ' as entities, characters XML 1.0 forbids dropped,
+// invalid UTF-8 replaced by U+FFFD.
+std::string xml_escape(const std::string& s);
+
 // x, y and z against time in one panel: baked solid, original dashed, keys as dots, each axis its colour.
 // The curves are written in data units (seconds, the value's unit) as `<polyline class="baked x" ...>`
 // under one transform to the plot area, so their points read back as (time, value) to 9 digits.

@@ -42,11 +42,6 @@ TEST(Base64, Rfc4648Vectors) {
   EXPECT_EQ(base64(std::string("\xff\xfe\x00\x01", 4)), "//4AAQ==");  // the top of the alphabet, and NUL
 }
 
-TEST(HtmlEscape, EveryMarkupCharacter) {
-  EXPECT_EQ(html_escape("a<b>&\"c'"), "a&lt;b&gt;&amp;&quot;c&#39;");
-  EXPECT_EQ(html_escape("plain"), "plain");
-}
-
 TEST(HtmlPage, OneRowPerNodeStatusesColouredOmegaAndIterations) {
   Page p;
   p.title = "demo.glb";

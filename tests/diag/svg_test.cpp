@@ -310,5 +310,12 @@ TEST(TimePlotSvg, EmptyAndConstantDataStillDraw) {
   }
 }
 
+// The page (diag/html.h) escapes with it too: every markup character, forbidden controls, bad UTF-8.
+TEST(XmlEscape, MarkupControlsAndInvalidUtf8) {
+  EXPECT_EQ(xml_escape("a<b>&\"c'"), "a&lt;b&gt;&amp;&quot;c&apos;");
+  EXPECT_EQ(xml_escape(std::string("x\x01y\tz", 5)), "xy\tz");
+  EXPECT_EQ(xml_escape("\xC3\xA9\xFF"), "\xC3\xA9\xEF\xBF\xBD");  // e-acute kept, 0xFF replaced
+}
+
 }  // namespace
 }  // namespace pinnbake::diag

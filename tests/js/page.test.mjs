@@ -6,6 +6,7 @@
 //   at each key time of the original the baked node stands at the key's position (the key values read
 //   from the glTF's own accessors here, not from the page or the baked sampler), within 1e-5;
 //   the summary table has one row per node of the report.
+// And `pinnbake view` of a rotation bake: the page finds the original through the report and loads clean.
 // Run by ctest: node page.test.mjs, with PINNBAKE_EXE and PINNBAKE_TESTDATA; CHROMIUM overrides the
 // browser; PINNBAKE_SCREENSHOT=FILE.png also saves the page's screenshot (the README's figure). Exit 77
 // (skip) without chromium, unless CI=true.
@@ -123,16 +124,9 @@ async function decodePng(buffer) {
   return { width, height, channels, pixels: out };
 }
 
-test('the demo page in headless chromium', { timeout: 300000 }, async () => {
-  const dir = mkdtempSync(path.join(tmpdir(), 'pinnbake-page-'));
-  const page = path.join(dir, 'demo.html');
-  const input = path.join(testdata, 'demo.gltf');
-  execFileSync(exe, ['bake', input, '-o', path.join(dir, 'demo.glb'), '--html', page, '-q']);
-  const bytes = statSync(page).size;
-  console.log(`page: ${bytes} bytes`);
-  assert.ok(bytes < kMaxPageBytes, `${bytes} bytes: the demo's page must stay under 2 MB`);
-  const report = JSON.parse(readFileSync(path.join(dir, 'demo.report.json'), 'utf8'));
-
+// Opens `page` from file:// in a fresh headless chromium and runs `check({evaluate, send})` on it once
+// window.pinnbake.ready has settled; then asserts the page logged no console error and no exception.
+async function withPage(page, check) {
   const browser = new Browser();
   try {
     const { targetId } = await browser.send('Target.createTarget', { url: 'about:blank' });
@@ -160,61 +154,106 @@ test('the demo page in headless chromium', { timeout: 300000 }, async () => {
       await new Promise((r) => setTimeout(r, 50));
     await evaluate('window.pinnbake.ready');
     assert.equal(await evaluate('window.pinnbake.error'), null, 'the page reports a load error');
-
-    // Keys: each node at each of its key times, in the baked view.
-    const keys = translationKeys(input);
-    assert.ok(keys.length > 0);
-    let checked = 0;
-    for (const k of keys)
-      for (let i = 0; i < k.times.length; ++i) {
-        await evaluate(`window.pinnbake.seek(${k.times[i]})`);
-        const p = await evaluate(`window.pinnbake.nodePosition('baked', ${JSON.stringify(k.name)})`);
-        assert.ok(p, `node ${k.name} not in the baked view`);
-        for (let c = 0; c < 3; ++c)
-          assert.ok(Math.abs(p[c] - k.values[3 * i + c]) <= kKeyTolerance,
-                    `${k.name} at t=${k.times[i]}: baked ${p} vs key ${k.values.slice(3 * i, 3 * i + 3)}`);
-        const o = await evaluate(`window.pinnbake.nodePosition('original', ${JSON.stringify(k.name)})`);
-        for (let c = 0; c < 3; ++c) assert.ok(Math.abs(o[c] - k.values[3 * i + c]) <= kKeyTolerance, 'original view');
-        ++checked;
-      }
-    assert.ok(checked >= 3);
-
-    // The table: one row per baked node, in the report's order.
-    const rows = await evaluate('window.pinnbake.rows()');
-    const nodes = report.files[0].nodes;
-    assert.equal(rows.length, nodes.length);
-    assert.deepEqual(rows.map((r) => r.node), nodes.map((n) => n.name));
-    assert.deepEqual(rows.map((r) => r.status), nodes.map((n) => n.status));
-
-    // Both views render: a frame mid-animation, then a screenshot; pixels off the background in each canvas.
-    await evaluate(`window.pinnbake.seek(${keys[0].times[1] ?? 0})`);
-    await new Promise((r) => setTimeout(r, 300));
-    const canvases = await evaluate('window.pinnbake.canvases()');
-    const shot = await send('Page.captureScreenshot', { format: 'png', captureBeyondViewport: true });
-    const png = Buffer.from(shot.data, 'base64');
-    if (process.env.PINNBAKE_SCREENSHOT) {
-      const clip = await send('Page.captureScreenshot', { format: 'png', clip: { x: 0, y: 0, width: 1280, height: 900, scale: 1 } });
-      writeFileSync(process.env.PINNBAKE_SCREENSHOT, Buffer.from(clip.data, 'base64'));
-    }
-    const image = await decodePng(png);
-    for (const name of ['original', 'baked']) {
-      const r = canvases[name];
-      assert.ok(r && r.width > 0 && r.height > 0, `${name} canvas`);
-      let drawn = 0, total = 0;
-      for (let y = Math.ceil(r.y); y < Math.floor(r.y + r.height) && y < image.height; ++y)
-        for (let x = Math.ceil(r.x); x < Math.floor(r.x + r.width) && x < image.width; ++x) {
-          const at = (y * image.width + x) * image.channels;
-          const d = Math.abs(image.pixels[at] - kBackground[0]) + Math.abs(image.pixels[at + 1] - kBackground[1]) +
-                    Math.abs(image.pixels[at + 2] - kBackground[2]);
-          drawn += d > 12;
-          ++total;
-        }
-      console.log(`${name} view: ${drawn} of ${total} pixels drawn`);
-      assert.ok(total > 0 && drawn > total / 200, `${name} view looks empty: ${drawn} of ${total} pixels drawn`);
-    }
+    await check({ evaluate, send });
     assert.deepEqual(errors, [], 'console errors');
   } finally {
     await browser.close();
+  }
+}
+
+// Pixels off the background in each view's canvas, from a screenshot of the whole page.
+async function drawnPixels({ evaluate, send }) {
+  const canvases = await evaluate('window.pinnbake.canvases()');
+  const shot = await send('Page.captureScreenshot', { format: 'png', captureBeyondViewport: true });
+  const image = await decodePng(Buffer.from(shot.data, 'base64'));
+  const out = {};
+  for (const name of ['original', 'baked']) {
+    const r = canvases[name];
+    assert.ok(r && r.width > 0 && r.height > 0, `${name} canvas`);
+    let drawn = 0, total = 0;
+    for (let y = Math.ceil(r.y); y < Math.floor(r.y + r.height) && y < image.height; ++y)
+      for (let x = Math.ceil(r.x); x < Math.floor(r.x + r.width) && x < image.width; ++x) {
+        const at = (y * image.width + x) * image.channels;
+        const d = Math.abs(image.pixels[at] - kBackground[0]) + Math.abs(image.pixels[at + 1] - kBackground[1]) +
+                  Math.abs(image.pixels[at + 2] - kBackground[2]);
+        drawn += d > 12;
+        ++total;
+      }
+    console.log(`${name} view: ${drawn} of ${total} pixels drawn`);
+    assert.ok(total > 0 && drawn > total / 200, `${name} view looks empty: ${drawn} of ${total} pixels drawn`);
+    out[name] = drawn;
+  }
+  return out;
+}
+
+test('the demo page in headless chromium', { timeout: 300000 }, async () => {
+  const dir = mkdtempSync(path.join(tmpdir(), 'pinnbake-page-'));
+  try {
+    const page = path.join(dir, 'demo.html');
+    const input = path.join(testdata, 'demo.gltf');
+    execFileSync(exe, ['bake', input, '-o', path.join(dir, 'demo.glb'), '--html', page, '-q']);
+    const bytes = statSync(page).size;
+    console.log(`page: ${bytes} bytes`);
+    assert.ok(bytes < kMaxPageBytes, `${bytes} bytes: the demo's page must stay under 2 MB`);
+    const report = JSON.parse(readFileSync(path.join(dir, 'demo.report.json'), 'utf8'));
+    await withPage(page, async ({ evaluate, send }) => {
+      // Keys: each node at each of its key times, in both views.
+      const keys = translationKeys(input);
+      assert.ok(keys.length > 0);
+      let checked = 0;
+      for (const k of keys)
+        for (let i = 0; i < k.times.length; ++i) {
+          await evaluate(`window.pinnbake.seek(${k.times[i]})`);
+          for (const view of ['baked', 'original']) {
+            const p = await evaluate(`window.pinnbake.nodePosition('${view}', ${JSON.stringify(k.name)})`);
+            assert.ok(p, `node ${k.name} not in the ${view} view`);
+            for (let c = 0; c < 3; ++c)
+              assert.ok(Math.abs(p[c] - k.values[3 * i + c]) <= kKeyTolerance,
+                        `${view} ${k.name} at t=${k.times[i]}: ${p} vs key ${k.values.slice(3 * i, 3 * i + 3)}`);
+          }
+          ++checked;
+        }
+      assert.ok(checked >= 3);
+
+      // The table: one row per baked node, in the report's order.
+      const rows = await evaluate('window.pinnbake.rows()');
+      const nodes = report.files[0].nodes;
+      assert.equal(rows.length, nodes.length);
+      assert.deepEqual(rows.map((r) => r.node), nodes.map((n) => n.name));
+      assert.deepEqual(rows.map((r) => r.status), nodes.map((n) => n.status));
+
+      // Both views render, mid-animation.
+      await evaluate(`window.pinnbake.seek(${keys[0].times[1] ?? 0})`);
+      await new Promise((r) => setTimeout(r, 300));
+      await drawnPixels({ evaluate, send });
+      if (process.env.PINNBAKE_SCREENSHOT) {
+        const clip = await send('Page.captureScreenshot', { format: 'png', clip: { x: 0, y: 0, width: 1280, height: 900, scale: 1 } });
+        writeFileSync(process.env.PINNBAKE_SCREENSHOT, Buffer.from(clip.data, 'base64'));
+      }
+    });
+  } finally {
+    rmSync(dir, { recursive: true, force: true });
+  }
+});
+
+// `pinnbake view` of an earlier bake with rotation tracks (torsion springs, a kept STEP track): the page
+// finds the original through the report, loads without error, renders both views, one row per node.
+test('the view page of a rotation bake', { timeout: 300000 }, async () => {
+  const dir = mkdtempSync(path.join(tmpdir(), 'pinnbake-view-'));
+  try {
+    const baked = path.join(dir, 'torsion.glb');
+    execFileSync(exe, ['bake', path.join(testdata, 'torsion.gltf'), '-o', baked, '--paths', 'all', '-q']);
+    const page = path.join(dir, 'view.html');
+    execFileSync(exe, ['view', baked, '-o', page]);
+    const report = JSON.parse(readFileSync(path.join(dir, 'torsion.report.json'), 'utf8'));
+    await withPage(page, async ({ evaluate, send }) => {
+      assert.equal((await evaluate('window.pinnbake.rows()')).length, report.files[0].nodes.length);
+      assert.ok((await evaluate('window.pinnbake.clips()')).length >= 1);
+      await evaluate('window.pinnbake.seek(0.5)');
+      assert.ok(await evaluate(`window.pinnbake.nodePosition('original', 'Single')`));
+      await drawnPixels({ evaluate, send });
+    });
+  } finally {
     rmSync(dir, { recursive: true, force: true });
   }
 });
