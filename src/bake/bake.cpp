@@ -406,7 +406,7 @@ RunSummary bake_all(const BakeOptions& options, const Progress& progress) {
     if (!options.diagnostics.empty())
       fail(Exit::usage, "--diagnostics PATH names one file: with several inputs the EXRs go beside each output");
     if (!options.html.empty())
-      fail(Exit::usage, "--html PATH names one page: with several inputs run `pinnbake view` on each output");
+      fail(Exit::usage, "--html PATH names one page: with several inputs or an output folder, run `pinnbake view` on each output");
     // Outputs, and their .bin / .report.json / .loss.exr beside them, are named by the input's stem.
     std::set<std::string> stems;
     for (const std::string& in : options.inputs)
