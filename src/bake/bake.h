@@ -1,5 +1,6 @@
 // The bake, end to end: load -> validate -> extract -> select tracks -> per-node settings -> fit a model
-// per track (in parallel) -> sample -> write the glTF -> EXR diagnostics, SVG plots -> JSON report.
+// per track (in parallel) -> sample -> write the glTF -> EXR diagnostics, SVG plots -> JSON report -> HTML
+// page (--html, bake/page.h).
 //
 // Output bytes (glTF, EXR, SVG) depend only on the inputs and settings: fits are single-threaded and
 // written by index, so any --jobs gives the same files. The report adds wall-clock seconds.
@@ -33,10 +34,12 @@ struct NodeResult {
   double max_deviation = 0;                   // cubic output: written curve vs the model
   std::string layer;                          // EXR layer, "" when none
   std::string plot;                           // SVG path, "" when none
+  std::string plot_svg;                       // the plot's text (with --plots or --html), "" when none
 };
 
 struct FileResult {
   std::string input, output;
+  std::string page;                             // --html page path, "" when none
   std::string input_sha256, output_sha256;
   long long input_bytes = 0, output_bytes = 0;  // output_bytes: every file written for the glTF (.bin too)
   std::vector<std::string> written;             // glTF files written
