@@ -54,7 +54,7 @@ gtest_discover_tests(tools_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY
 
 # The HTML page in a real browser (tests/js/page.test.mjs): Debian's chromium, headless, from cmake/setup.sh.
 # Skips (77) without chromium, fails there under CI=true. PINNBAKE_SCREENSHOT=FILE regenerates the README's
-# figure: `PINNBAKE_SCREENSHOT=$PWD/tests/js/demo_page.png ctest --test-dir build -R browser.page`.
+# figure: `PINNBAKE_SCREENSHOT=$PWD/tests/figures/demo_page.png ctest --test-dir build -R browser.page`.
 find_program(PINNBAKE_NODE node)
 if(PINNBAKE_NODE)
   add_test(NAME browser.page COMMAND ${PINNBAKE_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/js/page.test.mjs)
