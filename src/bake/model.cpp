@@ -41,8 +41,6 @@ namespace {
 // Step of the central difference that gives an original curve's rate (its glTF evaluation has no
 // derivative), relative to the clip length: well above double round-off, far below any key spacing.
 constexpr double kRateStep = 1e-7;
-// Times per network evaluation: large enough to amortise the call, small enough for a cache-sized workspace.
-constexpr size_t kEvaluationBlock = 1024;
 
 class OriginalCurve final : public TrackModel {
  public:
@@ -71,22 +69,14 @@ class SpringCurve final : public TrackModel {
  public:
   explicit SpringCurve(std::shared_ptr<const fit::Curve> c) : curve_(std::move(c)) {}
   int components() const override { return 3; }
-  // In blocks: the network's workspace grows with the times evaluated at once (a few KB per time), so a
-  // 600,000-sample track evaluated in one call needed 1.8 GB; per block it stays O(100 bytes) per sample.
   void evaluate(const std::vector<double>& times, std::vector<double>* values, std::vector<double>* rates) const override {
+    std::vector<Eigen::Vector3d> pos, vel;
+    curve_->evaluate(times, &pos, rates ? &vel : nullptr);
     values->resize(3 * times.size());
     if (rates) rates->resize(3 * times.size());
-    std::vector<double> block;
-    std::vector<Eigen::Vector3d> pos, vel;
-    for (size_t at = 0; at < times.size(); at += kEvaluationBlock) {
-      const size_t n = std::min(kEvaluationBlock, times.size() - at);
-      block.assign(times.begin() + static_cast<std::ptrdiff_t>(at), times.begin() + static_cast<std::ptrdiff_t>(at + n));
-      curve_->evaluate(block, &pos, rates ? &vel : nullptr);
-      for (size_t i = 0; i < n; ++i)
-        for (int j = 0; j < 3; ++j) {
-          (*values)[3 * (at + i) + static_cast<size_t>(j)] = pos[i][j];
-          if (rates) (*rates)[3 * (at + i) + static_cast<size_t>(j)] = vel[i][j];
-        }
+    for (size_t i = 0; i < times.size(); ++i) {
+      Eigen::Map<Eigen::Vector3d>(values->data() + 3 * i) = pos[i];
+      if (rates) Eigen::Map<Eigen::Vector3d>(rates->data() + 3 * i) = vel[i];
     }
   }
 

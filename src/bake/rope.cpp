@@ -223,6 +223,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   fit::RopeSettings rs = out.settings.rope;
   rs.seed = out.settings.fit.seed;
   rs.lbfgs_iterations = out.settings.fit.lbfgs_iterations;
+  rs.max_seconds = out.settings.fit.max_seconds;
   rs.diagnostics = out.settings.fit.diagnostics;
   fit::RopeFit f = fit::fit_rope(p, rs);
   out.report = std::move(f.report);

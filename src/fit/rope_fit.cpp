@@ -287,6 +287,7 @@ void check_rope_settings(const RopeSettings& s) {
   if (s.points < 4 || s.points > kMaxCollocation) bad("points must be in [4, " + std::to_string(kMaxCollocation) + "]");
   if (s.network.width < 1 || s.network.hidden_layers < 1) bad("the network needs at least one hidden layer");
   if (s.lbfgs_iterations < 1) bad("iterations must be >= 1");
+  if (!(s.max_seconds >= 0) || !std::isfinite(s.max_seconds)) bad("the time budget must be >= 0 s");
   if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
 }
 
@@ -410,8 +411,12 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const auto windows = windows_of(p, s);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
     const WindowSetup setup(p, s, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
-    Trained t = train(setup.problem, ts);
+    TrainSettings wts = ts;
+    if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
+      wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
+    Trained t = train(setup.problem, wts);
     failed = t.failed;
+    rep.capped = rep.capped || t.capped;
     rep.adam_iterations += t.adam_iterations;
     rep.lbfgs_iterations += t.lbfgs_iterations;
     rep.evaluations += t.evaluations;

@@ -375,6 +375,19 @@ Field::Field(nn::Mlp net, Eigen::VectorXd params, std::shared_ptr<const KeyConst
     : net_(std::move(net)), params_(std::move(params)), constraint_(std::move(constraint)), use_network_(use_network) {}
 
 physics::Streams Field::evaluate(const Eigen::MatrixXd& points, int order) const {
+  const int n = static_cast<int>(points.cols());
+  if (n <= kFieldBlock) return evaluate_block(points, order);
+  physics::Streams f;
+  for (int at = 0; at < n; at += kFieldBlock) {
+    const int m = std::min(kFieldBlock, n - at);
+    const physics::Streams part = evaluate_block(points.middleCols(at, m), order);
+    if (at == 0) f = physics::Streams(part.rows(), n, part.dims, part.order);
+    for (int s = 0; s < part.count(); ++s) f.block(s).middleCols(at, m) = part.block(s);
+  }
+  return f;
+}
+
+physics::Streams Field::evaluate_block(const Eigen::MatrixXd& points, int order) const {
   const int dims = constraint_->dims();
   const auto table = constraint_->table(points);
   const Eigen::MatrixXd net_points = constraint_->network_points(points);

@@ -93,6 +93,13 @@ TEST(Options, AppliesEveryKindOfValue) {
   apply_setting(s, "rotation-anchor", "rest", "x");
   EXPECT_FALSE(s.fit.torsion.learn_anchor);
   EXPECT_FALSE(s.fit.torsion.anchor);
+  // The rope's network is its own; the spring's shape does not change it.
+  apply_setting(s, "width", 40, "--width");
+  apply_setting(s, "rope-width", 9, "--rope-width");
+  apply_setting(s, "rope-hidden-layers", 2, "--rope-hidden-layers");
+  EXPECT_EQ(s.fit.network.width, 40);
+  EXPECT_EQ(s.rope.network.width, 9);
+  EXPECT_EQ(s.rope.network.hidden_layers, 2);
 }
 
 TEST(Options, ShownValuesParseBackToTheSameSettings) {

@@ -109,6 +109,38 @@ TEST(RopeFit, RejectsBadSettings) {
   s = RopeSettings{};
   s.damping = -1;
   EXPECT_THROW(check_rope_settings(s), Error);
+  s = RopeSettings{};
+  s.max_seconds = -1;
+  EXPECT_THROW(check_rope_settings(s), Error);
+}
+
+// Regression: the rope reported `ok` although every window ran to its iteration cap.
+TEST(RopeFit, ReportsCappedWhenAWindowRunsToItsIterationCap) {
+  RopeSettings s;
+  s.lbfgs_iterations = 5;
+  s.convergence = 0;
+  s.diagnostics = false;
+  const RopeFit fit = fit_rope(test_chain(), s);
+  ASSERT_TRUE(fit.curve);
+  EXPECT_TRUE(fit.report.capped);
+  EXPECT_EQ(fit.report.lbfgs_iterations, 8 * 5);  // 8 windows of 0.25 s
+}
+
+// The wall-clock budget is the whole chain's: spent, every later window still trains (one iteration), so
+// the curve covers the clip, and the chain is capped far below the iteration caps.
+TEST(RopeFit, TimeBudgetCoversTheWholeChain) {
+  RopeSettings s;
+  s.max_seconds = 1e-6;
+  s.diagnostics = false;
+  const RopeFit fit = fit_rope(test_chain(), s);
+  ASSERT_TRUE(fit.curve);
+  EXPECT_TRUE(fit.report.capped);
+  EXPECT_GE(fit.report.lbfgs_iterations, 8);
+  EXPECT_LT(fit.report.lbfgs_iterations, 8 * 10);
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  fit.curve->evaluate({0.0, 1.0, 2.0}, &pos);
+  for (const auto& frame : pos)
+    for (const Eigen::Vector3d& x : frame) EXPECT_TRUE(x.allFinite());
 }
 
 TEST(RopeFit, LagOfAShiftedCopy) {

@@ -5,9 +5,13 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+
 #include <cmath>
+#include <cstdio>
 
 #include "fit/ansatz.h"
+#include "fit/key_correction.h"
 #include "fit/probe_check.h"
 
 namespace pinnbake::fit {
@@ -157,6 +161,60 @@ TEST(Train, LearnsTheDecayRateOfAnotherModel) {
   for (int j = 0; j < 101; ++j) worst = std::max(worst, (f.value().col(j) - y0 * std::exp(-lambda * tau(0, j))).norm());
   EXPECT_LE(worst, 1e-4);
   EXPECT_EQ(t.final_loss.names, (std::vector<std::string>{"decay", "keys", "total"}));
+}
+
+// Regression: only the translation curve evaluated long tracks in blocks; a rotation or rope curve over a
+// 600,000-sample track put every sample in one network workspace (1.8 GB). Field::evaluate blocks now:
+// 2.5 blocks of points agree with each point evaluated on its own, for the Ansatz and for the key
+// correction (whose network also runs at the key times, once per block).
+TEST(Field, EvaluatesAnyNumberOfPointsBlockByBlock) {
+  const nn::MlpShape shape{1, 8, 2, 3};
+  const nn::Mlp net(shape);
+  Eigen::VectorXd params(net.num_params());
+  net.init_params(7, params);
+  const std::vector<UnitKey> keys = decay_keys(0.8);
+  const int n = 2 * kFieldBlock + kFieldBlock / 2 + 3;
+  const Eigen::MatrixXd tau = Eigen::VectorXd::LinSpaced(n, 0, 1).transpose();
+  const std::vector<std::shared_ptr<const KeyConstraint>> constraints{
+      std::make_shared<Ansatz>(keys, KeyMode::exact), std::make_shared<KeyCorrection>(keys)};
+  for (const auto& c : constraints) {
+    const Field field(nn::Mlp(shape), params, c, true);
+    const physics::Streams all = field.evaluate(tau, 2);
+    ASSERT_EQ(all.n, n);
+    ASSERT_EQ(all.data.cols(), 3 * n);
+    double worst = 0;
+    for (int j = 0; j < n; j += 97) {
+      const physics::Streams one = field.evaluate(tau.col(j), 2);
+      for (int s = 0; s < 3; ++s) worst = std::max(worst, (all.block(s).col(j) - one.block(s).col(0)).cwiseAbs().maxCoeff());
+    }
+    const physics::Streams last = field.evaluate(tau.col(n - 1), 2);
+    for (int s = 0; s < 3; ++s) worst = std::max(worst, (all.block(s).col(n - 1) - last.block(s).col(0)).cwiseAbs().maxCoeff());
+    EXPECT_LE(worst, 1e-12);
+  }
+}
+
+// The bug's own size: 600,000 times at order 2 in one call. Per block, the peak memory grows by the output
+// (43 MB) and one block's workspace; in one piece the workspace alone was ~1.8 GB. ctest runs each test in
+// its own process, so the peak before the call is this test's.
+long peak_rss_kb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_maxrss;
+}
+
+TEST(Field, LongTrackEvaluationStaysWithinMemory) {
+  const nn::MlpShape shape{1, 16, 5, 3};
+  const nn::Mlp net(shape);
+  Eigen::VectorXd params(net.num_params());
+  net.init_params(3, params);
+  const Field field(net, params, std::make_shared<KeyCorrection>(decay_keys(0.8)), true);
+  const Eigen::MatrixXd tau = Eigen::VectorXd::LinSpaced(600000, 0, 1).transpose();
+  const long before = peak_rss_kb();
+  const physics::Streams f = field.evaluate(tau, 2);
+  const double grew_mb = (peak_rss_kb() - before) / 1024.0;
+  std::printf("  peak memory grew by %.0f MB for 600,000 points\n", grew_mb);
+  EXPECT_TRUE(f.data.allFinite());
+  EXPECT_LT(grew_mb, 250);
 }
 
 TEST(Train, WaterfallNamesTheModelsTerms) {

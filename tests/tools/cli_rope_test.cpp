@@ -39,11 +39,11 @@ std::vector<std::vector<Eigen::Vector3d>> world_positions(const Playback& p, int
   return out;
 }
 
-TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
-  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
-  TempDir dir;
+// Bakes the test chain with the extra arguments and checks the playback against the integrator at wave
+// speed c (m/s).
+void expect_follows_integrator(const TempDir& dir, const std::string& args, double c) {
   const fs::path in = testdata("rope_chain.gltf");
-  const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.glb").string()) + " --nodes RopeTop --method rope");
+  const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.glb").string()) + " --nodes RopeTop --method rope" + args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   expect_validator_clean(dir / "out.glb", in);
 
@@ -65,6 +65,7 @@ TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
   };
   physics::ChainSpec spec;
   spec.rest.assign(N - 1, testdata::rope_segment);
+  spec.wave_speed = c;
   physics::ChainState start;
   const auto a0 = gltf::evaluate(*top, 0), a1 = gltf::evaluate(*top, kStartStep);
   const Eigen::Vector3d v0 = (Eigen::Vector3d(a1[0], a1[1], a1[2]) - Eigen::Vector3d(a0[0], a0[1], a0[2])) / kStartStep;
@@ -86,12 +87,19 @@ TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
       stretch = std::max(stretch, (got[j][static_cast<std::size_t>(s + 1)] - got[j][static_cast<std::size_t>(s)]).norm() / testdata::rope_segment - 1);
   }
   const double lag = fit::rope_lag(got, times), ref_lag = fit::rope_lag(ref, times);
-  std::printf("  observed rope_chain: top %.2g m, distance %.3f %% of length, stretch %.3f %%, lag %.4f s (integrator %.4f s)\n",
-              top_miss, 100 * distance / L, 100 * stretch, lag, ref_lag);
+  std::printf("  observed rope_chain%s: top %.2g m, distance %.3f %% of length, stretch %.3f %%, lag %.4f s (integrator %.4f s)\n",
+              args.c_str(), top_miss, 100 * distance / L, 100 * stretch, lag, ref_lag);
   EXPECT_LE(top_miss, kTopTolerance);
   EXPECT_LE(distance, kDistanceBound * L);
   EXPECT_LE(stretch, kStretchBound);
   EXPECT_NEAR(lag, ref_lag, kLagBound * ref_lag);
+}
+
+TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
+  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  TempDir dir;
+  expect_follows_integrator(dir, "", 50);
+  const fs::path in = testdata("rope_chain.gltf");
 
   // The report lists the chain; the bytes do not depend on --jobs.
   const nlohmann::json rep = read_json(dir / "out.report.json");
@@ -100,6 +108,19 @@ TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
                                    " --nodes RopeTop --method rope");
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_EQ(sha256sum(dir / "out.glb"), sha256sum(dir / "again.glb"));
+}
+
+// The stiffer ropes of the fit-level tests, as three.js plays them.
+TEST(CliRope, StiffChainFollowsTheIntegratorAsThreePlaysIt) {
+  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  TempDir dir;
+  expect_follows_integrator(dir, " --wave-speed 150", 150);
+}
+
+TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
+  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  TempDir dir;
+  expect_follows_integrator(dir, " --wave-speed inextensible", fit::kInextensibleWaveSpeed);
 }
 
 }  // namespace
