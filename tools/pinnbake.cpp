@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bake/bake.h"
+#include "bake/explore.h"
 #include "bake/report.h"
 #include "core/error.h"
 #include "core/parallel.h"
@@ -98,6 +99,17 @@ struct ProgressBar {
   }
 };
 
+int run_explore(const bake::ExploreOptions& o) {
+  ProgressBar bar;
+  bar.enabled = isatty(STDERR_FILENO);
+  const std::string label = o.scene.empty() ? "explore" : o.scene;
+  const bake::ExploreSummary s = bake::explore(o, [&](int d, int t) { bar(d, t, label); });
+  std::fprintf(stderr, "pinnbake explore: %d runs fitted, %d reused from %s/runs.csv\n", s.ran, s.reused, o.output.c_str());
+  if (!s.ranking.empty()) std::fputs(s.ranking.c_str(), stdout);
+  for (const std::string& p : s.written) std::fprintf(stderr, "  wrote %s\n", p.c_str());
+  return 0;
+}
+
 int run_bake(const bake::BakeOptions& options) {
   ProgressBar bar;
   bar.enabled = !options.quiet && isatty(STDERR_FILENO);
@@ -177,6 +189,23 @@ int main_impl(int argc, char** argv) {
   diagc->add_option("--png", png_dir, "folder for one PNG per node: each loss term's waterfall and the loss history")
       ->type_name("DIR");
 
+  bake::ExploreOptions eo;
+  std::string study = "all";
+  CLI::App* explorec = app.add_subcommand("explore", "the thesis's parameter study on pinnbake's fit, or settings ranked for a node");
+  explorec->add_option("SCENE", eo.scene, "glTF file: rank settings on its nodes' tracks instead (default: the thesis's studies)")
+      ->type_name("FILE");
+  explorec->add_option("-o", eo.output, "output folder: runs.csv, runs.json, FINDINGS.md, SVG figures (a rerun skips runs already in runs.csv)")
+      ->required()->type_name("DIR");
+  explorec->add_option("--study", study, "weights (loss weights), grid (points x keys x placement x realism x mode) or all (default all)")
+      ->type_name("weights|grid|all");
+  explorec->add_flag("--quick", eo.quick, "a subset of each study (a few dozen runs, for CI)");
+  explorec->add_option("--nodes", eo.nodes, "with SCENE: node name globs or indices (default every animated node)")
+      ->delimiter(',')->type_name("GLOB,...");
+  std::map<std::string, std::string> explore_texts;
+  for (const bake::ExploreSpec& e : bake::explore_specs())
+    explorec->add_option("--" + e.name, explore_texts[e.name], e.help + " (default " + e.show(eo) + ", range " + e.range.text() + ")")
+        ->type_name(e.value);
+
   CLI::App* optionsc = app.add_subcommand("options", "print the table of per-node settings (Markdown)");
   app.set_help_flag();  // after the commands, which keep their own --help: the top-level help is usage()
 
@@ -241,6 +270,14 @@ int main_impl(int argc, char** argv) {
 
   if (inspect->parsed()) return run_inspect(input, json);
   if (diagc->parsed()) return run_diag(exr, json, png_dir);
+  if (explorec->parsed()) {
+    for (const bake::ExploreSpec& e : bake::explore_specs())
+      if (explorec->count("--" + e.name)) e.set(eo, explore_texts[e.name]);
+    eo.study = bake::parse_study(study);
+    if (!eo.scene.empty() && (explorec->count("--study") || eo.quick))
+      fail(Exit::usage, "explore: --study and --quick are for the thesis's studies, not with a SCENE");
+    return run_explore(eo);
+  }
   if (optionsc->parsed()) {
     std::cout << (limits_table ? bake::limits_markdown() : bake::settings_markdown());
     return 0;

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 
 #include "diag/colour.h"
 
@@ -406,6 +407,81 @@ std::string time_plot_svg(const PlotData& data, const std::string& value_label) 
   o << "<text x=\"" << num(kLeft) << "\" y=\"50\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#555555\">"
     << xml_escape(data.subtitle) << "</text>\n";
   o << "</svg>\n";
+  return o.str();
+}
+
+std::string heatmap_svg(const HeatMap& m) {
+  const std::size_t R = m.rows.size(), C = m.columns.size();
+  if (m.values.size() != R * C) throw std::invalid_argument("heatmap_svg: values must be rows x columns");
+  // Layout, pixels: row labels on the left, column labels above, colour bar on the right.
+  constexpr double kCell = 56, kCellH = 26, kLabelW = 170, kTopH = 96, kBarGap = 24, kBarWidth = 14, kRightW = 120;
+  const double gx = kLabelW, gy = kTopH;
+  const double width = gx + kCell * static_cast<double>(C) + kBarGap + kBarWidth + kRightW;
+  const double height = std::max(gy + kCellH * static_cast<double>(R) + 40, gy + 160);
+  double lo = INFINITY, hi = -INFINITY;
+  for (double v : m.values)
+    if (std::isfinite(v)) lo = std::min(lo, v), hi = std::max(hi, v);
+  const bool any = lo <= hi;
+  auto unit = [&](double v) { return any && hi > lo ? (v - lo) / (hi - lo) : 0.5; };
+  auto value_text = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.9g", v);
+    return std::string(buf);
+  };
+
+  std::ostringstream o;
+  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(width, 0) << "\" height=\"" << num(height, 0)
+    << "\" viewBox=\"0 0 " << num(width, 0) << " " << num(height, 0) << "\">\n";
+  o << "<title>" << xml_escape(m.title) << "</title>\n";
+  o << "<rect x=\"0\" y=\"0\" width=\"" << num(width, 0) << "\" height=\"" << num(height, 0) << "\" fill=\"#ffffff\"/>\n";
+  o << "<text x=\"12\" y=\"24\" font-family=\"sans-serif\" font-size=\"16\" font-weight=\"bold\" fill=\"#222222\">"
+    << xml_escape(m.title) << "</text>\n";
+  o << "<text x=\"12\" y=\"44\" font-family=\"sans-serif\" font-size=\"11\" fill=\"#555555\">" << xml_escape(m.subtitle)
+    << "</text>\n";
+  o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n";
+  o << "<text x=\"" << num(gx + 0.5 * kCell * static_cast<double>(C)) << "\" y=\"" << num(gy - 30)
+    << "\" text-anchor=\"middle\" font-weight=\"bold\">" << xml_escape(m.column_title) << "</text>\n";
+  o << "<text x=\"" << num(gx - 8) << "\" y=\"" << num(gy - 8) << "\" text-anchor=\"end\" font-weight=\"bold\">"
+    << xml_escape(m.row_title) << "</text>\n";
+  for (std::size_t c = 0; c < C; ++c)
+    o << "<text x=\"" << num(gx + kCell * (static_cast<double>(c) + 0.5)) << "\" y=\"" << num(gy - 8)
+      << "\" text-anchor=\"middle\">" << xml_escape(m.columns[c]) << "</text>\n";
+  for (std::size_t r = 0; r < R; ++r)
+    o << "<text x=\"" << num(gx - 8) << "\" y=\"" << num(gy + kCellH * (static_cast<double>(r) + 0.5) + 4)
+      << "\" text-anchor=\"end\">" << xml_escape(m.rows[r]) << "</text>\n";
+  o << "</g>\n<g font-family=\"sans-serif\" font-size=\"10\" text-anchor=\"middle\">\n";
+  for (std::size_t r = 0; r < R; ++r)
+    for (std::size_t c = 0; c < C; ++c) {
+      const double v = m.values[r * C + c];
+      const bool ok = std::isfinite(v);
+      const double x = gx + kCell * static_cast<double>(c), y = gy + kCellH * static_cast<double>(r);
+      const double t = ok ? unit(v) : 0;
+      o << "<rect class=\"cell\" data-row=\"" << r << "\" data-col=\"" << c << "\" data-value=\"" << (ok ? value_text(v) : "nan")
+        << "\" x=\"" << num(x) << "\" y=\"" << num(y) << "\" width=\"" << num(kCell) << "\" height=\"" << num(kCellH)
+        << "\" fill=\"" << (ok ? viridis_hex(t) : "#d0d0d0") << "\" stroke=\"#ffffff\" stroke-width=\"1\"/>";
+      // Light text on the dark end of viridis, dark text on the light end.
+      o << "<text x=\"" << num(x + 0.5 * kCell) << "\" y=\"" << num(y + 0.5 * kCellH + 3.5) << "\" fill=\""
+        << (ok && t < 0.6 ? "#ffffff" : "#222222") << "\">" << (ok ? num(v, 2) : "n/a") << "</text>\n";
+    }
+  o << "</g>\n";
+  // Colour bar: 32 steps from the largest value (top) to the smallest.
+  const double bx = gx + kCell * static_cast<double>(C) + kBarGap, by0 = gy, by1 = gy + std::max(kCellH * static_cast<double>(R), 120.0);
+  constexpr int kSteps = 32;
+  for (int i = 0; i < kSteps; ++i) {
+    const double y = by0 + (by1 - by0) * i / kSteps;
+    o << "<rect x=\"" << num(bx) << "\" y=\"" << num(y) << "\" width=\"" << num(kBarWidth) << "\" height=\""
+      << num((by1 - by0) / kSteps + 0.5) << "\" fill=\"" << viridis_hex(1 - (i + 0.5) / kSteps) << "\"/>\n";
+  }
+  o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n";
+  if (any) {
+    o << "<text x=\"" << num(bx + kBarWidth + 6) << "\" y=\"" << num(by0 + 10) << "\">" << num(hi, 2) << "</text>\n";
+    o << "<text x=\"" << num(bx + kBarWidth + 6) << "\" y=\"" << num(by1) << "\">" << num(lo, 2) << "</text>\n";
+  }
+  const double cy = 0.5 * (by0 + by1), lx = bx + kBarWidth + 60;
+  o << "<text x=\"" << num(lx) << "\" y=\"" << num(cy) << "\" text-anchor=\"middle\" transform=\"rotate(-90 " << num(lx) << " "
+    << num(cy) << ")\">" << xml_escape(m.value_label) << "</text>\n";
+  o << "</g>\n</svg>\n";
   return o.str();
 }
 

@@ -1,7 +1,8 @@
 // An SVG per baked node, like the thesis's figures: the baked path projected on the plane of largest
 // motion (PCA of the samples), colored by time, keys as red dots, the original curve dashed, axes
 // labeled in scene units (plot_svg); or, for rotation tracks, each axis's value against time
-// (time_plot_svg: the rotation vector's x, y, z in radians). Plain text, no dependencies, deterministic bytes.
+// (time_plot_svg: the rotation vector's x, y, z in radians); or a heat map of one number over a table of
+// settings (heatmap_svg, `pinnbake explore`). Plain text, no dependencies, deterministic bytes.
 #pragma once
 
 #include <array>
@@ -26,5 +27,19 @@ std::string plot_svg(const PlotData& data);
 // The curves are written in data units (seconds, the value's unit) as `<polyline class="baked x" ...>`
 // under one transform to the plot area, so their points read back as (time, value) to 9 digits.
 std::string time_plot_svg(const PlotData& data, const std::string& value_label);
+
+// A table of values as coloured cells (viridis from the smallest finite value to the largest), each cell
+// labelled with its value; a non-finite value is a grey cell labelled "n/a" (e.g. a run that is not
+// defined). Each cell is `<rect class="cell" data-row="R" data-col="C" data-value="V" ...>` (V to 9
+// digits, "nan" for none), so tests and scripts read the numbers back.
+struct HeatMap {
+  std::string title, subtitle;
+  std::string row_title, column_title;    // axis captions
+  std::vector<std::string> rows, columns;  // labels, top to bottom / left to right
+  std::vector<double> values;              // rows x columns, row-major
+  std::string value_label;                 // colour bar caption, e.g. "log10 RMS error (m)"
+};
+// Throws std::invalid_argument when values.size() != rows x columns.
+std::string heatmap_svg(const HeatMap& map);
 
 }  // namespace pinnbake::diag

@@ -310,5 +310,48 @@ TEST(TimePlotSvg, EmptyAndConstantDataStillDraw) {
   }
 }
 
+// Each cell carries its own value; the colours span viridis from the smallest value (dark purple,
+// viridis(0) = #440154) to the largest (yellow, viridis(1) = #fde725); a NaN is a grey "n/a" cell.
+TEST(HeatmapSvg, CellsCarryValuesAndColourEnds) {
+  HeatMap m;
+  m.title = "weights <grid>";
+  m.rows = {"a", "b"};
+  m.columns = {"x", "y", "z"};
+  m.values = {-3, 0, 1.5, std::numeric_limits<double>::quiet_NaN(), 2, 5};
+  m.value_label = "log10 error";
+  const std::string svg = heatmap_svg(m);
+  EXPECT_TRUE(well_formed(svg));
+  EXPECT_NE(svg.find("weights &lt;grid&gt;"), std::string::npos);
+  const std::regex cell("<rect class=\"cell\" data-row=\"(\\d+)\" data-col=\"(\\d+)\" data-value=\"([^\"]+)\"[^>]*fill=\"(#[0-9a-f]{6})\"");
+  std::vector<std::string> values, fills;
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), cell); it != std::sregex_iterator(); ++it) {
+    const std::size_t r = std::stoul((*it)[1]), c = std::stoul((*it)[2]);
+    EXPECT_EQ(r * 3 + c, values.size());  // row-major order
+    values.push_back((*it)[3]);
+    fills.push_back((*it)[4]);
+  }
+  ASSERT_EQ(values.size(), 6u);
+  EXPECT_EQ(values[0], "-3");
+  EXPECT_EQ(values[2], "1.5");
+  EXPECT_EQ(values[3], "nan");
+  EXPECT_EQ(values[5], "5");
+  EXPECT_EQ(fills[0], "#440154");  // smallest
+  EXPECT_EQ(fills[5], "#fde725");  // largest
+  EXPECT_EQ(fills[3], "#d0d0d0");  // no value
+  EXPECT_NE(svg.find(">n/a</text>"), std::string::npos);
+  EXPECT_EQ(svg, heatmap_svg(m));  // deterministic
+}
+
+TEST(HeatmapSvg, ShapeMismatchThrowsAndEmptyDraws) {
+  HeatMap m;
+  m.rows = {"a"};
+  m.columns = {"x", "y"};
+  m.values = {1};
+  EXPECT_THROW(heatmap_svg(m), std::invalid_argument);
+  m.values = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
+  EXPECT_TRUE(well_formed(heatmap_svg(m)));
+  EXPECT_TRUE(well_formed(heatmap_svg(HeatMap{})));
+}
+
 }  // namespace
 }  // namespace pinnbake::diag

@@ -15,7 +15,7 @@ namespace pinnbake::test::cli {
 namespace {
 
 constexpr int kUsage = 1, kBadInput = 2;
-const std::vector<std::string> kCommands{"inspect", "bake", "diag", "options"};
+const std::vector<std::string> kCommands{"inspect", "bake", "diag", "explore", "options"};
 
 void expect_usage(const std::string& text) {
   EXPECT_NE(text.find("usage: pinnbake COMMAND"), std::string::npos) << text;

@@ -1,0 +1,202 @@
+#include "bake/explore.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "core/error.h"
+#include "fit/spring_fit.h"
+#include "testdata_motions.h"
+
+namespace pinnbake::bake {
+namespace {
+
+ExploreRun grid_run(fit::KeyMode mode, int points, const std::string& type, const std::string& place, const std::string& real) {
+  ExploreRun r;
+  r.study = "grid";
+  r.target = "appendix-a";
+  r.keys = mode;
+  r.collocation = points;
+  r.key_type = type, r.placement = place, r.realism = real;
+  r.learn_stiffness = true;
+  return r;
+}
+
+// The study's truth against the independent one the testdata generator uses (tools/testdata_motions.h).
+TEST(Explore, AppendixAIsTheAnalyticSpring) {
+  for (double t : {0.0, 0.7, 1.5, 3.0}) {
+    const testdata::Vec3 x = testdata::appendix_a.position(t);
+    const Eigen::Vector3d y = appendix_a(t);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(y[k], x[static_cast<std::size_t>(k)], 1e-14) << t;
+  }
+}
+
+// 125 weight runs and 3 x 3 x 7 x 3 x 2 = 378 grid runs, every id distinct; --quick is a subset of the
+// full plan (so a quick folder resumes into a full one).
+TEST(Explore, PlanHasTheThesisTableAndQuickIsASubset) {
+  const auto all = plan_runs(Study::all, false, 1, 1000);
+  EXPECT_EQ(all.size(), 503u);
+  EXPECT_EQ(plan_runs(Study::weights, false, 1, 1000).size(), 125u);
+  EXPECT_EQ(plan_runs(Study::grid, false, 1, 1000).size(), 378u);
+  std::set<std::string> ids;
+  for (const ExploreRun& r : all) ids.insert(r.id());
+  EXPECT_EQ(ids.size(), all.size());
+  const auto quick = plan_runs(Study::all, true, 1, 1000);
+  EXPECT_GE(quick.size(), 24u);
+  EXPECT_LE(quick.size(), 60u);
+  for (const ExploreRun& r : quick) EXPECT_TRUE(ids.count(r.id())) << r.id();
+}
+
+// The seed follows the settings (and the base seed), not the position in the plan.
+TEST(Explore, SeedComesFromTheSettings) {
+  ExploreRun a = grid_run(fit::KeyMode::exact, 10, "both", "3", "physical"), b = a;
+  EXPECT_EQ(a.seed(), b.seed());
+  b.collocation = 100;
+  EXPECT_NE(a.seed(), b.seed());
+  b = a;
+  b.base_seed = 2;
+  EXPECT_NE(a.seed(), b.seed());
+  EXPECT_LT(a.seed(), 1ull << 53);
+}
+
+TEST(Explore, KeysOfEachRealismClass) {
+  const fit::Problem phys = study_problem(grid_run(fit::KeyMode::soft, 10, "both", "7", "physical"));
+  ASSERT_EQ(phys.keys.size(), 7u);
+  EXPECT_DOUBLE_EQ(phys.keys.back().time, 3.0);
+  const double amplitude = std::sqrt(34.0);
+  for (const fit::Key& k : phys.keys) {
+    const testdata::Vec3 x = testdata::appendix_a.position(k.time), v = testdata::appendix_a.velocity(k.time);
+    ASSERT_TRUE(k.velocity.has_value());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(k.position[i], x[static_cast<std::size_t>(i)], 1e-12);
+      EXPECT_NEAR((*k.velocity)[i], v[static_cast<std::size_t>(i)], 1e-12);
+    }
+  }
+  const fit::Problem pert = study_problem(grid_run(fit::KeyMode::soft, 10, "position", "7", "perturbed"));
+  double moved = 0;
+  for (std::size_t i = 0; i < 7; ++i) {
+    EXPECT_FALSE(pert.keys[i].velocity.has_value());
+    const Eigen::Vector3d d = pert.keys[i].position - phys.keys[i].position;
+    EXPECT_LE(d.cwiseAbs().maxCoeff(), 0.05 * amplitude + 1e-12);
+    EXPECT_EQ(d[2], 0.0);
+    moved = std::max(moved, d.norm());
+  }
+  EXPECT_GT(moved, 0.01 * amplitude);
+  // The same keys whatever the mode and points: the runs compare like with like.
+  const fit::Problem pert2 = study_problem(grid_run(fit::KeyMode::exact, 100, "position", "7", "perturbed"));
+  for (std::size_t i = 0; i < 7; ++i) EXPECT_EQ(pert.keys[i].position, pert2.keys[i].position);
+  const fit::Problem non = study_problem(grid_run(fit::KeyMode::soft, 10, "position", "start", "nonsensical"));
+  ASSERT_EQ(non.keys.size(), 1u);
+  EXPECT_LE(non.keys[0].position.cwiseAbs().maxCoeff(), amplitude);
+  EXPECT_GT((non.keys[0].position - phys.keys[0].position).norm(), 0.0);
+}
+
+TEST(Explore, UndefinedAndNotApplicableRunsAreRecordedNotFitted) {
+  ExploreRun r;
+  r.study = "weights";
+  r.target = "appendix-a";
+  r.w_m = 0, r.w_e = 0, r.w_b = 1;
+  ExploreRow row = run_one(r);
+  EXPECT_EQ(row.status, "undefined");
+  EXPECT_EQ(row.iterations, 0);
+  r.w_m = 1, r.w_b = 0;
+  EXPECT_EQ(run_one(r).status, "undefined");
+  r.keys = fit::KeyMode::exact;  // exact keys need no key weight
+  r.iterations = 5;
+  EXPECT_NE(run_one(r).status, "undefined");
+  EXPECT_EQ(run_one(grid_run(fit::KeyMode::exact, 10, "velocity", "3", "physical")).status, "not-applicable");
+}
+
+// Exact keys hold whatever the keys say; the soft penalty misses keys no spring passes through.
+TEST(Explore, ExactHitsNonsensicalKeysSoftMissesThem) {
+  ExploreRun r = grid_run(fit::KeyMode::exact, 10, "position", "7", "nonsensical");
+  r.iterations = 60;
+  const ExploreRow exact = run_one(r);
+  ASSERT_TRUE(exact.status == "ok" || exact.status == "capped") << exact.message;
+  EXPECT_LE(exact.max_key_miss, 1e-9 * exact.scale);
+  EXPECT_EQ(exact.points, 8 * 6 + 1);  // raised to 8 per key interval
+  r.keys = fit::KeyMode::soft;
+  const ExploreRow soft = run_one(r);
+  ASSERT_TRUE(soft.status == "ok" || soft.status == "capped") << soft.message;
+  EXPECT_GT(soft.max_key_miss, 1e-2 * soft.scale);
+}
+
+// With the thesis's weights, appendix A (x0, v0, m = k = 100) is the analytic spring to a small error.
+TEST(Explore, ThesisWeightsReproduceAppendixA) {
+  ExploreRun r;
+  r.study = "weights";
+  r.target = "appendix-a";
+  const ExploreRow row = run_one(r);
+  ASSERT_TRUE(row.status == "ok" || row.status == "capped") << row.message;
+  EXPECT_LT(row.rms_error, 0.05 * std::sqrt(34.0)) << row.rms_error;
+  EXPECT_DOUBLE_EQ(row.omega, 1.0);  // fixed, as in appendix A
+  EXPECT_LE(row.rms_error, row.max_error);
+}
+
+TEST(Explore, CsvRoundTripsQuotesAndMissingNumbers) {
+  ExploreRow a;
+  a.run = grid_run(fit::KeyMode::soft, 10, "both", "3", "perturbed");
+  a.points = 17, a.key_count = 3, a.scale = 5.5;
+  a.max_error = 0.25, a.rms_error = 0.125, a.max_key_miss = 1e-3, a.max_velocity_miss = NAN;
+  a.rms_residual = 2e-5, a.omega = 1.0625, a.iterations = 77, a.seconds = 0.5;
+  a.status = "ok";
+  a.message = "a \"quoted\", comma\nand a line";
+  ExploreRow b;
+  b.run.study = "weights", b.run.target = "appendix-a";
+  b.max_error = b.rms_error = b.max_key_miss = b.max_velocity_miss = b.rms_residual = b.omega = NAN;
+  b.status = "undefined";
+  const std::string csv = rows_csv({a, b});
+  const auto back = parse_rows_csv(csv, "runs.csv");
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0].run.id(), a.run.id());
+  EXPECT_EQ(back[0].message, a.message);
+  EXPECT_EQ(back[0].max_error, 0.25);
+  EXPECT_TRUE(std::isnan(back[0].max_velocity_miss));
+  EXPECT_EQ(back[0].iterations, 77);
+  EXPECT_EQ(back[1].status, "undefined");
+  EXPECT_EQ(rows_csv(back), csv);
+  EXPECT_EQ(csv.find("nan"), std::string::npos);
+  EXPECT_EQ(rows_json({a, b}).find("nan"), std::string::npos);
+  try {
+    parse_rows_csv("a,b\n1,2\n", "old/runs.csv");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::bad_input);
+    EXPECT_NE(std::string(e.what()).find("old/runs.csv"), std::string::npos);
+  }
+}
+
+// FINDINGS' verdicts follow the numbers: made-up rows where the thesis's weights win and where they lose.
+TEST(Explore, FindingsVerdictsFollowTheNumbers) {
+  auto weights_row = [](double m, double e, double b, double rms) {
+    ExploreRow r;
+    r.run.study = "weights", r.run.target = "appendix-a";
+    r.run.w_m = m, r.run.w_e = e, r.run.w_b = b;
+    r.rms_error = rms, r.max_error = 2 * rms, r.max_key_miss = 0.1, r.scale = 5.8;
+    r.status = "ok";
+    return r;
+  };
+  const std::string win = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.01), weights_row(1, 0, 1, 0.5)});
+  EXPECT_NE(win.find("**Soft: holds** (2 defined runs; thesis weights rank 1"), std::string::npos) << win;
+  const std::string lose = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.5), weights_row(1, 0, 1, 0.01)});
+  EXPECT_NE(lose.find("**Soft: does not hold** (2 defined runs; thesis weights rank 2"), std::string::npos) << lose;
+  EXPECT_NE(lose.find("## 2."), std::string::npos);
+  EXPECT_NE(lose.find("not measured"), std::string::npos);  // no grid rows
+}
+
+TEST(Explore, OptionsAreRangeChecked) {
+  ExploreOptions o;
+  for (const ExploreSpec& s : explore_specs()) {
+    EXPECT_THROW(s.set(o, "-1"), Error) << s.name;
+    EXPECT_THROW(s.set(o, "x"), Error) << s.name;
+  }
+  const ExploreSpec& jobs = explore_specs()[0];
+  jobs.set(o, "2");
+  EXPECT_EQ(o.jobs, 2);
+  EXPECT_THROW(parse_study("both"), Error);
+  EXPECT_EQ(parse_study("grid"), Study::grid);
+}
+
+}  // namespace
+}  // namespace pinnbake::bake
