@@ -1,6 +1,7 @@
 #include "bake/explore.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -318,12 +319,13 @@ std::string ranking_text(const std::vector<ExploreRow>& rows) {
   for (const std::string& t : targets) {
     out += "## " + t + "\n\nRanked: runs that hit every key (within " + g3(kHitFraction) +
            " of the scene scale) first, by RMS momentum residual; then by worst key miss.\n\n"
-           "| rank | keys | w_b | points | learn damping | max key miss | RMS residual | omega (rad/s) | iterations | seconds | status |\n"
+           "| rank | keys | w_b | collocation (used) | learn damping | max key miss | RMS residual | omega (rad/s) | iterations | seconds | status |\n"
            "|---|---|---|---|---|---|---|---|---|---|---|\n";
     int rank = 0;
     for (const ExploreRow* r : ranked(rows, t)) {
-      std::snprintf(buf, sizeof buf, "| %d | %s | %s | %d | %s | %s | %s | %s | %d | %.2f | %s |\n", ++rank, fit::to_string(r->run.keys),
-                    r->run.keys == fit::KeyMode::soft ? g3(r->run.w_b).c_str() : "-", r->points, on_off(r->run.learn_damping).c_str(),
+      std::snprintf(buf, sizeof buf, "| %d | %s | %s | %d (%d) | %s | %s | %s | %s | %d | %.2f | %s |\n", ++rank, fit::to_string(r->run.keys),
+                    r->run.keys == fit::KeyMode::soft ? g3(r->run.w_b).c_str() : "-", r->run.collocation, r->points,
+                    on_off(r->run.learn_damping).c_str(),
                     g3(r->max_key_miss).c_str(), g3(r->rms_residual).c_str(), g3(r->omega).c_str(), r->iterations, r->seconds,
                     r->status.c_str());
       out += buf;
@@ -333,10 +335,14 @@ std::string ranking_text(const std::vector<ExploreRow>& rows) {
   return out;
 }
 
-std::string file_stem(std::string s) {
-  for (char& c : s)
-    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-  return s;
+// "nodes[1] 'Slow' animations[0].channels[0]" -> "nodes_1_Slow_animations_0_channels_0".
+std::string file_stem(const std::string& s) {
+  std::string out;
+  for (char c : s)
+    if (std::isalnum(static_cast<unsigned char>(c))) out += c;
+    else if (!out.empty() && out.back() != '_') out += '_';
+  while (!out.empty() && out.back() == '_') out.pop_back();
+  return out;
 }
 
 // --- trajectories ---------------------------------------------------------------------------------
@@ -434,6 +440,14 @@ const std::vector<ExploreSpec>& explore_specs() {
        [](const ExploreOptions& o) { return num(o.fit_seconds); }},
   };
   return specs;
+}
+
+std::string explore_markdown() {
+  const ExploreOptions defaults;
+  std::string out = "| option | value | default | range | meaning |\n|---|---|---|---|---|\n";
+  for (const ExploreSpec& e : explore_specs())
+    out += "| `--" + e.name + "` | `" + e.value + "` | `" + e.show(defaults) + "` | " + e.range.text() + " | " + e.help + " |\n";
+  return out;
 }
 
 Study parse_study(const std::string& t) {
@@ -598,6 +612,8 @@ std::string rows_json(const std::vector<ExploreRow>& rows) {
 }
 
 std::string findings_markdown(const std::vector<ExploreRow>& rows) {
+  if (!rows.empty() && std::all_of(rows.begin(), rows.end(), [](const ExploreRow& r) { return r.run.study == "node"; }))
+    return "# pinnbake explore: settings ranked per node\n\n" + ranking_text(rows);
   std::ostringstream o;
   o << "# pinnbake explore: the thesis's findings, measured\n\n"
        "Errors are against the analytic appendix-A trajectory x(t) = x0 cos t + v0 sin t over [0, 3] s "

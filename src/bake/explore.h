@@ -45,8 +45,8 @@ struct ExploreOptions {
   std::vector<std::string> nodes;    // node mode: name globs or indices (default every animated node)
   int jobs = 0;                      // 0: all hardware threads
   std::uint64_t seed = 1;            // base seed
-  int iterations = 1000;             // L-BFGS cap per run
-  double fit_seconds = 60;           // wall clock per run (a run that reaches it is no longer reproducible)
+  int iterations = fit::FitSettings{}.lbfgs_iterations;  // L-BFGS cap per run: a bake's default
+  double fit_seconds = fit::FitSettings{}.max_seconds;   // wall clock per run (reaching it: not reproducible)
 };
 
 // One option of `pinnbake explore` with its default (from ExploreOptions{}) and range.
@@ -60,6 +60,8 @@ struct ExploreSpec {
   void set(ExploreOptions& o, const std::string& text) const;
 };
 const std::vector<ExploreSpec>& explore_specs();
+// Markdown table of explore's numeric options with default and range (README, `explore --help` shows the same).
+std::string explore_markdown();
 Study parse_study(const std::string& text);  // weights|grid|all; Error(usage)
 
 // The settings of one run.
@@ -75,7 +77,7 @@ struct ExploreRun {
   bool learn_stiffness = false;
   bool learn_damping = false;
   std::uint64_t base_seed = 1;
-  int iterations = 1000;
+  int iterations = fit::FitSettings{}.lbfgs_iterations;
 
   std::string id() const;            // every field: the resume key
   std::uint64_t seed() const;        // the run's own seed, from id()
@@ -106,7 +108,8 @@ fit::Problem study_problem(const ExploreRun& run);
 Eigen::Vector3d appendix_a(double t);
 
 // Runs one fit (or records why it is not defined). problem: node mode's keys; null for the studies.
-ExploreRow run_one(const ExploreRun& run, const fit::Problem* problem = nullptr, double fit_seconds = 60);
+ExploreRow run_one(const ExploreRun& run, const fit::Problem* problem = nullptr,
+                   double fit_seconds = fit::FitSettings{}.max_seconds);
 
 // CSV (header + one row per run, RFC 4180 quoting) and back; parse throws Error(bad_input) naming `where`.
 std::string rows_csv(const std::vector<ExploreRow>& rows);

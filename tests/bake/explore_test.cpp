@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <set>
 
 #include "core/error.h"
@@ -157,7 +158,11 @@ TEST(Explore, CsvRoundTripsQuotesAndMissingNumbers) {
   EXPECT_EQ(back[1].status, "undefined");
   EXPECT_EQ(rows_csv(back), csv);
   EXPECT_EQ(csv.find("nan"), std::string::npos);
-  EXPECT_EQ(rows_json({a, b}).find("nan"), std::string::npos);
+  const nlohmann::json j = nlohmann::json::parse(rows_json({a, b}));
+  EXPECT_TRUE(j["runs"][0]["max_velocity_miss"].is_null());
+  EXPECT_EQ(j["runs"][0]["max_error"], 0.25);
+  EXPECT_EQ(j["runs"][0]["message"], a.message);
+  EXPECT_TRUE(j["runs"][1]["omega"].is_null());
   try {
     parse_rows_csv("a,b\n1,2\n", "old/runs.csv");
     FAIL();

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "bake/explore.h"
 #include "bake/options.h"
 #include "core/fs.h"
 #include "test_util.h"
@@ -17,24 +18,25 @@ namespace {
 
 std::string source(const std::string& name) { return read_file(std::string(PINNBAKE_SOURCE_DIR) + "/" + name); }
 
-TEST(Readme, SettingsTableIsTheOneTheCodePrints) {
+// The README's copy of a generated table, between <!-- NAME:begin --> and <!-- NAME:end -->.
+std::string readme_table(const std::string& name) {
   const std::string readme = source("README.md");
-  const std::string begin = "<!-- settings-table:begin -->\n", end = "<!-- settings-table:end -->";
+  const std::string begin = "<!-- " + name + ":begin -->\n", end = "<!-- " + name + ":end -->";
   const auto a = readme.find(begin), b = readme.find(end);
-  ASSERT_NE(a, std::string::npos);
-  ASSERT_NE(b, std::string::npos);
-  EXPECT_EQ(readme.substr(a + begin.size(), b - a - begin.size()), bake::settings_markdown())
-      << "update README.md from `pinnbake options`";
+  if (a == std::string::npos || b == std::string::npos) return "README.md has no " + name;
+  return readme.substr(a + begin.size(), b - a - begin.size());
+}
+
+TEST(Readme, SettingsTableIsTheOneTheCodePrints) {
+  EXPECT_EQ(readme_table("settings-table"), bake::settings_markdown()) << "update README.md from `pinnbake options`";
 }
 
 TEST(Readme, LimitsTableIsTheOneTheCodePrints) {
-  const std::string readme = source("README.md");
-  const std::string begin = "<!-- limits-table:begin -->\n", end = "<!-- limits-table:end -->";
-  const auto a = readme.find(begin), b = readme.find(end);
-  ASSERT_NE(a, std::string::npos);
-  ASSERT_NE(b, std::string::npos);
-  EXPECT_EQ(readme.substr(a + begin.size(), b - a - begin.size()), bake::limits_markdown())
-      << "update README.md from `pinnbake options --limits`";
+  EXPECT_EQ(readme_table("limits-table"), bake::limits_markdown()) << "update README.md from `pinnbake options --limits`";
+}
+
+TEST(Readme, ExploreOptionsTableIsTheOneTheCodeHas) {
+  EXPECT_EQ(readme_table("explore-table"), bake::explore_markdown()) << "update README.md from bake::explore_markdown()";
 }
 
 // The README's first two shell blocks: command 1 (the demo) and command 2 (the test suite).
