@@ -89,6 +89,21 @@ std::string xml_escape(const std::string& s) {
   return out;
 }
 
+// The XML prolog, the root element (w x h pixels) and the title every figure starts with.
+void svg_begin(std::ostream& o, double w, double h, const std::string& title) {
+  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(w, 0) << "\" height=\"" << num(h, 0)
+    << "\" viewBox=\"0 0 " << num(w, 0) << " " << num(h, 0) << "\">\n";
+  o << "<title>" << xml_escape(title) << "</title>\n";
+}
+
+// A number in data units, to 9 digits (what tests and scripts read back).
+std::string data_num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.9g", v);
+  return std::string(buf);
+}
+
 struct Axes {
   Vec3 u = Vec3::UnitX(), v = Vec3::UnitY();
 };
@@ -190,10 +205,7 @@ std::string plot_svg(const PlotData& data) {
   auto py = [&](double b) { return cy - (b - center[1]) * scale; };
 
   std::ostringstream o;
-  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(kWidth, 0) << "\" height=\""
-    << num(kHeight, 0) << "\" viewBox=\"0 0 " << num(kWidth, 0) << " " << num(kHeight, 0) << "\">\n";
-  o << "<title>" << xml_escape(data.title) << "</title>\n";
+  svg_begin(o, kWidth, kHeight, data.title);
   o << "<defs><linearGradient id=\"pinnbake-time\" x1=\"0\" y1=\"1\" x2=\"0\" y2=\"0\">";
   for (int i = 0; i < 9; ++i)
     o << "<stop offset=\"" << num(i / 8.0, 3) << "\" stop-color=\"" << viridis_hex(i / 8.0) << "\"/>";
@@ -325,17 +337,9 @@ std::string time_plot_svg(const PlotData& data, const std::string& value_label) 
   const double sx = pw / (t1 - t0), sy = ph / (v1 - v0);
   auto px = [&](double t) { return kLeft + (t - t0) * sx; };
   auto py = [&](double v) { return kBottom - (v - v0) * sy; };
-  auto data_num = [](double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.9g", v);
-    return std::string(buf);
-  };
 
   std::ostringstream o;
-  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(kWidth, 0) << "\" height=\""
-    << num(kHeight, 0) << "\" viewBox=\"0 0 " << num(kWidth, 0) << " " << num(kHeight, 0) << "\">\n";
-  o << "<title>" << xml_escape(data.title) << "</title>\n";
+  svg_begin(o, kWidth, kHeight, data.title);
   o << "<rect x=\"0\" y=\"0\" width=\"" << num(kWidth, 0) << "\" height=\"" << num(kHeight, 0) << "\" fill=\"#ffffff\"/>\n";
   o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n";
   for (int axis = 0; axis < 2; ++axis) {
@@ -423,17 +427,9 @@ std::string heatmap_svg(const HeatMap& m) {
     if (std::isfinite(v)) lo = std::min(lo, v), hi = std::max(hi, v);
   const bool any = lo <= hi;
   auto unit = [&](double v) { return any && hi > lo ? (v - lo) / (hi - lo) : 0.5; };
-  auto value_text = [](double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.9g", v);
-    return std::string(buf);
-  };
 
   std::ostringstream o;
-  o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-    << "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" << num(width, 0) << "\" height=\"" << num(height, 0)
-    << "\" viewBox=\"0 0 " << num(width, 0) << " " << num(height, 0) << "\">\n";
-  o << "<title>" << xml_escape(m.title) << "</title>\n";
+  svg_begin(o, width, height, m.title);
   o << "<rect x=\"0\" y=\"0\" width=\"" << num(width, 0) << "\" height=\"" << num(height, 0) << "\" fill=\"#ffffff\"/>\n";
   o << "<text x=\"12\" y=\"24\" font-family=\"sans-serif\" font-size=\"16\" font-weight=\"bold\" fill=\"#222222\">"
     << xml_escape(m.title) << "</text>\n";
@@ -457,7 +453,7 @@ std::string heatmap_svg(const HeatMap& m) {
       const bool ok = std::isfinite(v);
       const double x = gx + kCell * static_cast<double>(c), y = gy + kCellH * static_cast<double>(r);
       const double t = ok ? unit(v) : 0;
-      o << "<rect class=\"cell\" data-row=\"" << r << "\" data-col=\"" << c << "\" data-value=\"" << (ok ? value_text(v) : "nan")
+      o << "<rect class=\"cell\" data-row=\"" << r << "\" data-col=\"" << c << "\" data-value=\"" << (ok ? data_num(v) : "nan")
         << "\" x=\"" << num(x) << "\" y=\"" << num(y) << "\" width=\"" << num(kCell) << "\" height=\"" << num(kCellH)
         << "\" fill=\"" << (ok ? viridis_hex(t) : "#d0d0d0") << "\" stroke=\"#ffffff\" stroke-width=\"1\"/>";
       // Light text on the dark end of viridis, dark text on the light end.
