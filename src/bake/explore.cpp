@@ -152,7 +152,8 @@ Fitted fit_run(const ExploreRun& r, const fit::Problem* given, double fit_second
     row.status = "diverged";
     return out;
   }
-  row.status = rep.capped ? "capped" : "ok";
+  // Keys denser than the network's reach are their own interpolant: nothing was trained.
+  row.status = rep.status == fit::FitStatus::dense_keys ? "dense-keys" : rep.capped ? "capped" : "ok";
   row.max_key_miss = rep.max_key_miss;
   row.max_velocity_miss = rep.max_velocity_miss;
   row.rms_residual = rep.rms_residual;

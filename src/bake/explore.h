@@ -94,7 +94,7 @@ struct ExploreRow {
   double omega = 0;                                // rad/s, learned or fixed
   int iterations = 0;
   double seconds = 0;
-  std::string status;    // ok | capped | diverged | undefined | not-applicable
+  std::string status;    // ok | capped | dense-keys | diverged | undefined | not-applicable
   std::string message;
 };
 

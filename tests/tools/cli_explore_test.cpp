@@ -96,11 +96,14 @@ TEST_F(ExploreQuick, CsvHasEverySettingAndMetricPerRun) {
     studies.insert(r.at("study"));
     modes.insert(r.at("keys"));
     const std::string& s = r.at("status");
-    EXPECT_TRUE(s == "ok" || s == "capped" || s == "undefined" || s == "not-applicable" || s == "diverged") << s;
-    if (fitted(r))
+    EXPECT_TRUE(s == "ok" || s == "capped" || s == "undefined" || s == "not-applicable" || s == "diverged" || s == "dense-keys") << s;
+    if (fitted(r)) {
       for (const char* c : {"max_error", "rms_error", "max_key_miss", "omega", "scale"}) EXPECT_TRUE(std::isfinite(number(r, c))) << c << " " << r.at("id");
+    }
     // Weight 0 on the keys with soft keys, or on both physics terms, leaves the fit undefined: recorded, not run.
-    if (r.at("keys") == "soft" && r.at("w_b") == "0") EXPECT_EQ(s, "undefined");
+    if (r.at("keys") == "soft" && r.at("w_b") == "0") {
+      EXPECT_EQ(s, "undefined");
+    }
   }
   EXPECT_EQ(studies, (std::set<std::string>{"weights", "grid"}));
   EXPECT_EQ(modes, (std::set<std::string>{"exact", "soft"}));
@@ -176,8 +179,8 @@ TEST_F(ExploreQuick, SameRowsWhateverTheJobs) {
 
 TEST(CliExplore, BadOptionsAreUsageErrors) {
   TempDir dir;
-  for (const std::string& args : {"--jobs 999", "--study both", "--iterations 0", "--seed -1"}) {
-    const RunResult r = pinnbake("explore -o " + quote(dir.path.string()) + " " + args);
+  for (const char* args : {"--jobs 999", "--study both", "--iterations 0", "--seed -1"}) {
+    const RunResult r = pinnbake("explore -o " + quote(dir.path.string()) + " " + std::string(args));
     EXPECT_EQ(r.exit_code, 1) << args;
     EXPECT_TRUE(one_line(r.err)) << r.err;
   }
@@ -199,7 +202,9 @@ TEST(CliExplore, NodeModeRanksSettingsForTheNode) {
   for (const auto& row : t) {
     EXPECT_EQ(row.at("study"), "node");
     EXPECT_EQ(row.at("max_error"), "");  // no analytic truth for a user's node
-    if (row.at("keys") == "exact" && fitted(row)) EXPECT_LE(number(row, "max_key_miss"), 1e-9 * number(row, "scale"));
+    if (row.at("keys") == "exact" && fitted(row)) {
+      EXPECT_LE(number(row, "max_key_miss"), 1e-9 * number(row, "scale"));
+    }
   }
   const RunResult quick = pinnbake("explore " + quote(testdata("demo.gltf").string()) + " --quick -o " + quote(dir.path.string()));
   EXPECT_EQ(quick.exit_code, 1);
