@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -60,11 +61,13 @@ const std::vector<std::string> kColumns{
     "iterations_cap", "seed",    "points",   "key_count",   "scale",        "max_error",    "rms_error",
     "max_key_miss", "max_velocity_miss", "rms_residual", "omega", "iterations", "seconds", "status", "message"};
 
+// The shortest text that reads back as the same double: a resumed study computes its findings and
+// figures from the CSV, and they must be the bytes a fresh run writes.
 std::string num(double v) {
   if (!std::isfinite(v)) return "";
   char buf[40];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  return buf;
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
 }
 std::string on_off(bool b) { return b ? "on" : "off"; }
 
@@ -653,7 +656,9 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
     if (thesis)
       o << "| " << rank << " | thesis: " << weights_text(1e-3, 0, 1e-1) << " | " << g3(thesis->rms_error) << " | "
         << g3(thesis->max_error) << " | " << g3(thesis->max_key_miss) << " | " << thesis->iterations << " |\n";
-    o << "\n**Soft: " << verdict(thesis != nullptr, holds) << "** (" << w.size() << " defined runs; thesis weights rank " << rank
+    const auto capped = std::count_if(w.begin(), w.end(), [](const ExploreRow* r) { return r->status == "capped"; });
+    o << "\n**Soft: " << verdict(thesis != nullptr, holds) << "** (" << w.size() << " defined runs, " << capped
+      << " stopped by the iteration cap; thesis weights rank " << rank
       << ", RMS error " << g3(thesis ? thesis->rms_error : NAN) << " m vs best " << g3(best) << " m; holds = within 2x of the best). "
       << "**Exact: not applicable**: w_b weighs only the soft key penalty; exact keys hold whatever the weights, "
          "so only w_m : w_e matters there. w_e is the energy residual L_e (thesis eq. 12), a real term in pinnbake.\n\n";

@@ -157,6 +157,13 @@ TEST(Explore, CsvRoundTripsQuotesAndMissingNumbers) {
   EXPECT_EQ(back[0].iterations, 77);
   EXPECT_EQ(back[1].status, "undefined");
   EXPECT_EQ(rows_csv(back), csv);
+  // Every number reads back as the same double (a resumed study's figures are a fresh one's bytes).
+  ExploreRow c = a;
+  c.rms_error = 0.1 + 0.2, c.omega = std::nextafter(1.0, 2.0), c.scale = 1.0 / 3.0;
+  const ExploreRow cb = parse_rows_csv(rows_csv({c}), "runs.csv").at(0);
+  EXPECT_EQ(cb.rms_error, c.rms_error);
+  EXPECT_EQ(cb.omega, c.omega);
+  EXPECT_EQ(cb.scale, c.scale);
   EXPECT_EQ(csv.find("nan"), std::string::npos);
   const nlohmann::json j = nlohmann::json::parse(rows_json({a, b}));
   EXPECT_TRUE(j["runs"][0]["max_velocity_miss"].is_null());
@@ -183,9 +190,9 @@ TEST(Explore, FindingsVerdictsFollowTheNumbers) {
     return r;
   };
   const std::string win = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.01), weights_row(1, 0, 1, 0.5)});
-  EXPECT_NE(win.find("**Soft: holds** (2 defined runs; thesis weights rank 1"), std::string::npos) << win;
+  EXPECT_NE(win.find("**Soft: holds** (2 defined runs, 0 stopped by the iteration cap; thesis weights rank 1"), std::string::npos) << win;
   const std::string lose = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.5), weights_row(1, 0, 1, 0.01)});
-  EXPECT_NE(lose.find("**Soft: does not hold** (2 defined runs; thesis weights rank 2"), std::string::npos) << lose;
+  EXPECT_NE(lose.find("**Soft: does not hold** (2 defined runs, 0 stopped by the iteration cap; thesis weights rank 2"), std::string::npos) << lose;
   EXPECT_NE(lose.find("## 2."), std::string::npos);
   EXPECT_NE(lose.find("not measured"), std::string::npos);  // no grid rows
 }

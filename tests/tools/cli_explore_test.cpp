@@ -145,14 +145,16 @@ TEST_F(ExploreQuick, HundredPointsBeatTenOnAppendixA) {
   EXPECT_NE(findings.find("**Exact: keys are hit**: holds"), std::string::npos) << findings;
 }
 
-// A rerun finds every run in runs.csv and fits nothing; the files come out byte-identical.
+// A rerun finds every run in runs.csv and fits nothing; every file comes out byte-identical (the
+// findings and figures are made from the CSV's numbers then, which read back exactly).
 TEST_F(ExploreQuick, RerunReusesEveryRow) {
-  const std::string before = slurp(out("runs.csv")), svg = slurp(out("weights-rms-error.svg"));
+  std::map<std::string, std::string> before;
+  for (const auto& e : fs::directory_iterator(out(""))) before[e.path().filename().string()] = slurp(e.path());
   const RunResult again = pinnbake("explore --quick --jobs 2 -o " + quote(out("").string()));
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_NE(again.err.find(" 0 runs fitted, "), std::string::npos) << again.err;
-  EXPECT_EQ(slurp(out("runs.csv")), before);
-  EXPECT_EQ(slurp(out("weights-rms-error.svg")), svg);
+  EXPECT_GE(before.size(), 10u);
+  for (const auto& [name, bytes] : before) EXPECT_EQ(slurp(out(name)), bytes) << name;
 }
 
 // One job instead of two: the same rows (seconds aside) and the same figure bytes.
