@@ -276,6 +276,7 @@ int main_impl(int argc, char** argv) {
     eo.study = bake::parse_study(study);
     if (!eo.scene.empty() && (explorec->count("--study") || eo.quick))
       fail(Exit::usage, "explore: --study and --quick are for the thesis's studies, not with a SCENE");
+    if (eo.scene.empty() && !eo.nodes.empty()) fail(Exit::usage, "explore: --nodes needs a SCENE");
     return run_explore(eo);
   }
   if (optionsc->parsed()) {

@@ -181,7 +181,7 @@ TEST_F(ExploreQuick, SameRowsWhateverTheJobs) {
 
 TEST(CliExplore, BadOptionsAreUsageErrors) {
   TempDir dir;
-  for (const char* args : {"--jobs 999", "--study both", "--iterations 0", "--seed -1"}) {
+  for (const char* args : {"--jobs 999", "--study both", "--iterations 0", "--seed -1", "--nodes Slow"}) {
     const RunResult r = pinnbake("explore -o " + quote(dir.path.string()) + " " + std::string(args));
     EXPECT_EQ(r.exit_code, 1) << args;
     EXPECT_TRUE(one_line(r.err)) << r.err;
