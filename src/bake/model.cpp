@@ -409,7 +409,7 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   UnitFit out;
   out.unit = unit;
   out.settings = unit.settings;
-  for (int t : unit.tracks) out.outputs.push_back({t, nullptr});
+  for (int t : unit.tracks) out.outputs.push_back({t, nullptr, {}});
   const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
   if (unit.method == Method::rope) return fit_rope_unit(asset, tracks, std::move(out));
   const std::vector<Hold> holds = find_holds(track, unit.settings.key_tolerance);

@@ -221,7 +221,7 @@ TEST(LossExr, LayerNamesAvoidHistoryClashes) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   const fit::FitReport r = make_report(2, 3, 1.0, 0);
-  write_loss_exr(path, make_header(), {{"Arm", 0, &r}, {"Arm_history", 1, &r}, {"Arm", 2, &r}, {"", 3, &r}});
+  write_loss_exr(path, make_header(), {{"Arm", 0, &r, {}, {}}, {"Arm_history", 1, &r, {}, {}}, {"Arm", 2, &r, {}, {}}, {"", 3, &r, {}, {}}});
   const std::set<std::string> got = channel_names(path);
   EXPECT_EQ(got.size(), 4u * 8u);  // no channel shared between two nodes
   const ExrSummary s = read_loss_exr(path);
@@ -248,7 +248,7 @@ TEST(LossExr, NonFiniteValuesAreClampedAndCounted) {
   r.waterfall.planes[0][1] = std::numeric_limits<float>::infinity();
   r.waterfall.planes[1][2] = -std::numeric_limits<float>::infinity();
   r.waterfall.history[0][3] = 1e300;  // finite double, not a float
-  write_loss_exr(path, make_header(), {{"n", 0, &r}});
+  write_loss_exr(path, make_header(), {{"n", 0, &r, {}, {}}});
   const std::vector<float> m = read_exr_channel(path, "n.momentum", nullptr, nullptr);
   EXPECT_EQ(m[0], FLT_MAX);
   EXPECT_EQ(m[1], FLT_MAX);
@@ -264,7 +264,7 @@ TEST(LossExr, MissingFolderIsIoErrorAndLeavesNothing) {
   TempDir dir;
   const std::string path = (dir / "missing" / "loss.exr").string();
   const fit::FitReport r = make_report(2, 3, 1.0, 0);
-  EXPECT_NE(test::error_message([&] { write_loss_exr(path, make_header(), {{"n", 0, &r}}); }, Exit::io).find(path),
+  EXPECT_NE(test::error_message([&] { write_loss_exr(path, make_header(), {{"n", 0, &r, {}, {}}}); }, Exit::io).find(path),
             std::string::npos);
   EXPECT_FALSE(fs::exists(path));
   EXPECT_TRUE(fs::is_empty(dir.path));
@@ -275,11 +275,11 @@ TEST(LossExr, ReplacesAnExistingFileOnlyWithACompleteOne) {
   const std::string path = (dir / "loss.exr").string();
   { std::ofstream(path) << "old contents"; }
   const fit::FitReport a = make_report(2, 3, 1.0, 1);
-  write_loss_exr(path, make_header(), {{"first", 0, &a}});
+  write_loss_exr(path, make_header(), {{"first", 0, &a, {}, {}}});
   ASSERT_EQ(read_loss_exr(path).nodes.at(0).name, "first");
 
   const fit::FitReport b = make_report(4, 6, 2.0, 5);
-  write_loss_exr(path, make_header(), {{"second", 1, &b}});
+  write_loss_exr(path, make_header(), {{"second", 1, &b, {}, {}}});
   const ExrSummary s = read_loss_exr(path);
   ASSERT_EQ(s.nodes.size(), 1u);
   EXPECT_EQ(s.nodes[0].name, "second");
@@ -290,7 +290,7 @@ TEST(LossExr, ReplacesAnExistingFileOnlyWithACompleteOne) {
   // A write that fails (grids differ) keeps the previous file intact and leaves no temporary.
   const std::string before = read_file(path);
   const fit::FitReport c = make_report(2, 7, 1.0, 0);
-  EXPECT_THROW(write_loss_exr(path, make_header(), {{"x", 0, &a}, {"y", 1, &c}}), Error);
+  EXPECT_THROW(write_loss_exr(path, make_header(), {{"x", 0, &a, {}, {}}, {"y", 1, &c, {}, {}}}), Error);
   EXPECT_EQ(read_file(path), before);
   int entries = 0;
   for (const auto& e : fs::directory_iterator(dir.path)) {
@@ -304,7 +304,7 @@ TEST(LossExr, NoWaterfallsGivesAnEmptyNodeTable) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   const fit::FitReport empty;
-  write_loss_exr(path, make_header(), {{"a", 0, &empty}, {"b", 1, nullptr}});
+  write_loss_exr(path, make_header(), {{"a", 0, &empty, {}, {}}, {"b", 1, nullptr, {}, {}}});
   const ExrSummary s = read_loss_exr(path);
   EXPECT_TRUE(s.nodes.empty());
   EXPECT_EQ(s.header.seed, 18446744073709551557ULL);
@@ -343,7 +343,7 @@ TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
   // Truncated diagnostics files: every prefix is an error, never a crash or garbage.
   const std::string good = (dir / "good.exr").string();
   const fit::FitReport r = make_report(6, 16, 1.0, 3);
-  write_loss_exr(good, make_header(), {{"n", 0, &r}});
+  write_loss_exr(good, make_header(), {{"n", 0, &r, {}, {}}});
   const std::string bytes = read_file(good);
   const std::string cut = (dir / "cut.exr").string();
   for (std::size_t len : {std::size_t{0}, std::size_t{3}, std::size_t{40}, bytes.size() / 2, bytes.size() - 9}) {
@@ -360,7 +360,7 @@ TEST(LossExr, NonExrAndTruncatedFilesDoNotLeakTheStreamName) {
   EXPECT_EQ(expect_error(text, Exit::bad_input), text + ": not an OpenEXR file (no EXR magic number)");
   const std::string good = (dir / "good.exr").string(), cut = (dir / "cut.exr").string();
   const fit::FitReport r = make_report(6, 16, 1.0, 3);
-  write_loss_exr(good, make_header(), {{"n", 0, &r}});
+  write_loss_exr(good, make_header(), {{"n", 0, &r, {}, {}}});
   const std::string bytes = read_file(good);
   for (std::size_t len : {std::size_t{6}, std::size_t{40}, bytes.size() / 2, bytes.size() - 9}) {
     write_file_atomic(cut, std::string_view(bytes).substr(0, len));
@@ -375,7 +375,7 @@ TEST(LossExr, ReadLossLayersFindsEveryTermOfEveryLayerCroppedToItsRows) {
   const std::string path = (dir / "loss.exr").string();
   const fit::FitReport a = make_report(3, 5, 1.0, 2);
   const fit::FitReport b = make_report(5, 5, 7.0, 4);
-  write_loss_exr(path, make_header(), {{"A", 1, &a}, {"B", 2, &b}});
+  write_loss_exr(path, make_header(), {{"A", 1, &a, {}, {}}, {"B", 2, &b, {}, {}}});
   const std::vector<LayerLosses> layers = read_loss_layers(path);
   ASSERT_EQ(layers.size(), 2u);
   const fit::FitReport* reports[2] = {&a, &b};
@@ -409,7 +409,7 @@ TEST(LossExr, UnknownChannelIsAnError) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   const fit::FitReport r = make_report(2, 3, 1.0, 0);
-  write_loss_exr(path, make_header(), {{"n", 0, &r}});
+  write_loss_exr(path, make_header(), {{"n", 0, &r, {}, {}}});
   EXPECT_THROW(read_exr_channel(path, "n.nothing", nullptr, nullptr), Error);
 }
 

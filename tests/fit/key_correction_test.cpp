@@ -56,7 +56,9 @@ TEST(KeyCorrection, KeysAndKeyVelocitiesHoldWhateverTheNetwork) {
       for (int k = 0; k < K; ++k) {
         const UnitKey& key = keys[static_cast<std::size_t>(k)];
         EXPECT_LE((f.value().col(k) - key.y).norm(), 1e-12) << "K " << K << " key " << k;
-        if (key.has_velocity) EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
+        if (key.has_velocity) {
+          EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
+        }
       }
     }
 }
