@@ -194,8 +194,11 @@ TEST(Field, EvaluatesAnyNumberOfPointsBlockByBlock) {
 }
 
 // The bug's own size: 600,000 times at order 2 in one call. Per block, the peak memory grows by the output
-// (43 MB) and one block's workspace; in one piece the workspace alone was ~1.8 GB. ctest runs each test in
-// its own process, so the peak before the call is this test's.
+// (43 MB) and one block's workspace: 45 MB measured, 308 MB under AddressSanitizer, whose quarantine keeps
+// up to 256 MB of freed blocks; in one piece it grew by 2,509 MB. ctest runs each test in its own process,
+// so the peak before the call is this test's.
+constexpr double kLongTrackMemoryBoundMb = 600;  // MB: above ASan's 308, a quarter of the bug's 2,509
+
 long peak_rss_kb() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
@@ -214,7 +217,7 @@ TEST(Field, LongTrackEvaluationStaysWithinMemory) {
   const double grew_mb = (peak_rss_kb() - before) / 1024.0;
   std::printf("  peak memory grew by %.0f MB for 600,000 points\n", grew_mb);
   EXPECT_TRUE(f.data.allFinite());
-  EXPECT_LT(grew_mb, 250);
+  EXPECT_LT(grew_mb, kLongTrackMemoryBoundMb);
 }
 
 TEST(Train, WaterfallNamesTheModelsTerms) {
