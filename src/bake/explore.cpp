@@ -18,6 +18,7 @@
 #include "bake/select.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/text.h"
 #include "core/parallel.h"
 #include "diag/svg.h"
 #include "fit/spring_fit.h"
@@ -78,7 +79,7 @@ std::uint64_t fnv1a(const std::string& s) {
 }
 
 // Uniform in [-1, 1] from a 64-bit generator, the same on every platform (std distributions are not).
-double symmetric_unit(std::mt19937_64& g) { return static_cast<double>(g() >> 11) * 0x1.0p-52 - 1; }
+double symmetric_unit(std::mt19937_64& g) { return 2 * uniform01(g) - 1; }
 
 std::vector<double> placement_times(const std::string& p) {
   if (p == "start") return {0};
@@ -238,12 +239,7 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-std::string g3(double v) {
-  if (!std::isfinite(v)) return "n/a";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", v);
-  return buf;
-}
+std::string g3(double v) { return std::isfinite(v) ? format_number("%.3g", v) : "n/a"; }
 
 std::string weights_text(double m, double e, double b) { return "w_m " + g3(m) + ", w_e " + g3(e) + ", w_b " + g3(b); }
 
@@ -276,6 +272,9 @@ double max_of(const std::vector<double>& v) {
     if (std::isfinite(x)) m = std::isfinite(m) ? std::max(m, x) : x;
   return m;
 }
+
+// "Soft" | "Exact", as a FINDINGS verdict starts.
+std::string mode_title(fit::KeyMode m) { return m == fit::KeyMode::soft ? "Soft" : "Exact"; }
 
 const char* verdict(bool measured, bool holds) { return !measured ? "not measured" : holds ? "holds" : "does not hold"; }
 
@@ -687,7 +686,7 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
         << g3(median(column(g, [](const ExploreRow& r) { return r.seconds; }))) << " |\n";
     }
     const bool measured = std::isfinite(e10) && std::isfinite(e100);
-    verdicts += std::string("**") + (m == fit::KeyMode::soft ? "Soft" : "Exact") + ": " + verdict(measured, e100 < e10) +
+    verdicts += "**" + mode_title(m) + ": " + verdict(measured, e100 < e10) +
                 "** (100 points " + g3(e100) + " m vs 10 points " + g3(e10) + " m median RMS error). ";
   }
   o << "\n" << verdicts << "\n\n";
@@ -737,7 +736,7 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
     const bool measured = med.count("position") && med.count("both");
     const double ratio = measured ? std::max(med["position"], med["both"]) / std::min(med["position"], med["both"]) : NAN;
     // "Little effect": the medians within a factor 2 of each other.
-    verdicts += std::string("**") + (m == fit::KeyMode::soft ? "Soft" : "Exact") + ": " + verdict(measured, ratio <= 2) +
+    verdicts += "**" + mode_title(m) + ": " + verdict(measured, ratio <= 2) +
                 "** (position vs both: ratio of medians " + g3(ratio) + "; holds = within 2x). ";
   }
   o << "\n" << verdicts << "\n\n";
@@ -758,7 +757,7 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
       o << "| " << fit::to_string(m) << " | " << q << " | " << g.size() << " | "
         << g3(max_of(column(g, [](const ExploreRow& r) { return r.max_key_miss; }))) << " | " << g3(rel) << " |\n";
     }
-    verdicts += std::string("**") + (m == fit::KeyMode::soft ? "Soft" : "Exact") + ": " + verdict(std::isfinite(worst), worst <= kHitFraction) +
+    verdicts += "**" + mode_title(m) + ": " + verdict(std::isfinite(worst), worst <= kHitFraction) +
                 "** (worst miss " + g3(worst) + " of the scene scale over 1-3 physical or perturbed position keys; holds = within " +
                 g3(kHitFraction) + "; nonsensical keys are listed, the thesis's claim is about plausible ones). ";
   }
@@ -780,7 +779,7 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
       o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two position keys)") << " | " << g.size() << " | "
         << g3(dw) << " | " << g3(median(column(g, [](const ExploreRow& r) { return r.rms_error; }))) << " |\n";
     }
-    verdicts += std::string("**") + (m == fit::KeyMode::soft ? "Soft" : "Exact") + "**: omega off by " + g3(few) + " rad/s (median) with fewer than 3 key values per coordinate, " +
+    verdicts += "**" + mode_title(m) + "**: omega off by " + g3(few) + " rad/s (median) with fewer than 3 key values per coordinate, " +
                 g3(enough) + " rad/s with 3 or more. ";
   }
   o << "\n" << verdicts

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "core/fs.h"
+#include "core/text.h"
 
 namespace pinnbake::bake {
 
@@ -80,11 +81,6 @@ struct Counts {
   }
 };
 
-std::string fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
 
 }  // namespace
 
@@ -170,12 +166,12 @@ std::string summary_table(const FileResult& f) {
     std::string learned;
     if (fitted)
       for (const fit::Parameter& p : r.parameters)
-        if (p.learned && p.value.size() == 1) learned += (learned.empty() ? "" : " ") + p.symbol + "=" + fmt("%.5g", p.value[0]);
+        if (p.learned && p.value.size() == 1) learned += (learned.empty() ? "" : " ") + p.symbol + "=" + format_number("%.5g", p.value[0]);
     std::string status = to_string(n.status);
     if (n.fit.model() == "interpolant") status += " (dense keys)";
     std::snprintf(line, sizeof line, "  %-24.24s %-11s %-11s %5d %7d %10s %10s %6d %7.1f  %-11s %s\n",
                   table_name(n).c_str(), gltf::to_string(n.path), n.fit.model().c_str(), n.keys, n.samples,
-                  fmt("%.3g", n.max_key_miss).c_str(), fitted ? fmt("%.3g", r.rms_residual).c_str() : "-",
+                  format_number("%.3g", n.max_key_miss).c_str(), fitted ? format_number("%.3g", r.rms_residual).c_str() : "-",
                   r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds, status.c_str(),
                   learned.empty() ? "-" : learned.c_str());
     out += line;

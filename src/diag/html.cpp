@@ -1,8 +1,11 @@
 #include "diag/html.h"
 
+#include <openssl/evp.h>
+
 #include <cmath>
 #include <cstdio>
 
+#include "core/text.h"
 #include "diag/svg.h"
 
 namespace pinnbake::diag {
@@ -14,11 +17,6 @@ namespace {
 // The views' background; the browser test counts pixels that differ from it.
 constexpr const char* kBackground = "#1d2026";
 
-std::string fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
 
 // JSON inside <script>: "</" and "<!--" would end or confuse the script element; "<\/" and "<\u0021--" are
 // the same strings to JSON.parse.
@@ -64,7 +62,7 @@ std::string cell(const std::string& text, const std::string& sort, const std::st
          "</td>";
 }
 std::string number_cell(double v, const char* f) {
-  return std::isfinite(v) ? cell(fmt(f, v), fmt("%.17g", v), "num") : cell("-", "", "num");
+  return std::isfinite(v) ? cell(format_number(f, v), format_number("%.17g", v), "num") : cell("-", "", "num");
 }
 
 std::string node_label(const json& n) {
@@ -411,24 +409,12 @@ std::string replace_all(std::string text, const std::string& from, const std::st
 
 }  // namespace
 
+// OpenSSL's encoder (libcrypto is linked for the report's SHA-256 already).
 std::string base64(std::string_view bytes) {
-  static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((bytes.size() + 2) / 3 * 4);
-  std::size_t i = 0;
-  for (; i + 2 < bytes.size(); i += 3) {
-    const unsigned v = static_cast<unsigned char>(bytes[i]) << 16 | static_cast<unsigned char>(bytes[i + 1]) << 8 |
-                       static_cast<unsigned char>(bytes[i + 2]);
-    for (int s = 18; s >= 0; s -= 6) out += kAlphabet[(v >> s) & 63];
-  }
-  if (i < bytes.size()) {
-    const bool two = i + 1 < bytes.size();
-    const unsigned v = static_cast<unsigned char>(bytes[i]) << 16 | (two ? static_cast<unsigned char>(bytes[i + 1]) << 8 : 0u);
-    out += kAlphabet[(v >> 18) & 63];
-    out += kAlphabet[(v >> 12) & 63];
-    out += two ? kAlphabet[(v >> 6) & 63] : '=';
-    out += '=';
-  }
+  std::string out(4 * ((bytes.size() + 2) / 3) + 1, '\0');  // + the terminating NUL EVP_EncodeBlock writes
+  const int n = EVP_EncodeBlock(reinterpret_cast<unsigned char*>(out.data()), reinterpret_cast<const unsigned char*>(bytes.data()),
+                                static_cast<int>(bytes.size()));
+  out.resize(static_cast<std::size_t>(n));
   return out;
 }
 

@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/text.h"
 #include "diag/colour.h"
 
 namespace pinnbake::diag {
@@ -99,11 +100,7 @@ struct Canvas {
   static int text_width(const std::string& s) { return static_cast<int>(s.size()) * kAdvance - kFontScale; }
 };
 
-std::string number_label(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", v);
-  return buf;
-}
+std::string number_label(double v) { return format_number("%.3g", v); }
 std::string decade_label(int d) { return "1e" + std::to_string(d); }
 
 // A log10 scale over whole decades: [lo, hi] covers every finite positive value (at most kMaxDecades

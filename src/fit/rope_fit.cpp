@@ -7,6 +7,7 @@
 
 #include "core/clock.h"
 #include "core/error.h"
+#include "core/text.h"
 
 namespace pinnbake::fit {
 
@@ -16,8 +17,6 @@ namespace {
 constexpr int kWindowGrid = 16;
 // Keys this close to a window's start (in tau) belong to the previous window's end.
 constexpr double kKeyTauEpsilon = 1e-9;
-
-double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
 
 // The KeyConstraint of one window. Rows as physics/rope.h: node positions (top first), then tensions.
 class RopeWindow final : public KeyConstraint {

@@ -124,7 +124,6 @@ std::vector<Parameter> parameters(const physics::SpringConstants& k, const Scali
   };
 }
 
-
 }  // namespace
 
 void check_settings(const FitSettings& s) {
