@@ -13,6 +13,10 @@ option(PINNBAKE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 # The demo (README command 1) turns both off: it needs neither GoogleTest nor Google Benchmark.
 option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
+# Each layer compiles as jumbo translation units of up to 8 files: the headers every file includes
+# (Eigen, nlohmann/json, tinygltf) are parsed and their templates instantiated and optimised once per
+# batch instead of once per file, about a third less compiler time (README, "Build time").
+option(PINNBAKE_UNITY "Compile each layer in batches of 8 files (unity build)" ON)
 option(PINNBAKE_FUZZ "Build the libFuzzer target pinnbake_fuzz (clang: -DCMAKE_CXX_COMPILER=clang++)" OFF)
 
 # Rebuilds in several trees (worktrees, the sanitizer tree in CI) reuse objects through ccache when the
@@ -73,6 +77,7 @@ function(pinnbake_layer name)
   add_library(pinnbake_${name} STATIC ${srcs})
   target_include_directories(pinnbake_${name} PUBLIC ${CMAKE_SOURCE_DIR}/src)
   target_link_libraries(pinnbake_${name} PUBLIC ${ARGN})
+  set_target_properties(pinnbake_${name} PROPERTIES UNITY_BUILD ${PINNBAKE_UNITY} UNITY_BUILD_BATCH_SIZE 8)
 endfunction()
 pinnbake_layer(core OpenSSL::Crypto Threads::Threads)
 target_compile_definitions(pinnbake_core PUBLIC PINNBAKE_VERSION="${PROJECT_VERSION}")
@@ -116,12 +121,16 @@ const std::vector<EmbeddedModule>& three_modules() {
 ")
 endif()
 target_sources(pinnbake_diag PRIVATE "${three_cpp}")
+set_source_files_properties("${three_cpp}" PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)  # data, not code
 pinnbake_layer(bake pinnbake_gltf pinnbake_fit pinnbake_diag)
 add_library(pinnbake_lib INTERFACE)
 target_link_libraries(pinnbake_lib INTERFACE pinnbake_bake)
 
 add_executable(pinnbake tools/pinnbake.cpp)
 target_link_libraries(pinnbake PRIVATE pinnbake_lib CLI11::CLI11)
+# The CLI parses options and prints; the work is in the layers. -O1 compiles CLI11's templates in two
+# thirds of -O3's time.
+target_compile_options(pinnbake PRIVATE -O1)
 
 add_executable(pinnbake_gen_testdata tools/gen_testdata.cpp)
 target_link_libraries(pinnbake_gen_testdata PRIVATE pinnbake_lib)

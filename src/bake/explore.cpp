@@ -48,7 +48,6 @@ constexpr double kMissFloor = 1e-16;
 // A key counts as hit when it is missed by at most this fraction of the scene scale (FINDINGS, ranking):
 // under a pixel of a 1000-pixel view of the whole motion.
 constexpr double kHitFraction = 1e-3;
-constexpr double kMaxSeed = 9007199254740992.0;  // 2^53: every seed is exact in JSON
 constexpr double kCheckpointSeconds = 2;          // rewrite runs.csv at most this often while running
 
 const std::vector<double> kWeights{0, 1e-3, 1e-1, 1e1, 1e2};  // thesis section 2.3.1, ascending

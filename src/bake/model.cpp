@@ -124,7 +124,6 @@ namespace {
 
 // Seconds by which a hold reaches past its key times: a sample time stored as float32 may round just
 // outside the hold, and must still play the held value.
-double f32(double v) { return static_cast<double>(static_cast<float>(v)); }
 
 // Holds and moving stretches of one track stitched into one curve: a hold plays its value, a stretch its
 // own spring fit. Times before the first or after the last piece take the nearest piece's end.
@@ -168,8 +167,8 @@ class StitchedCurve final : public TrackModel {
   // Holds win at their edges (and over the float32 rounding of them); otherwise the stretch containing t.
   size_t piece(double t) const {
     for (size_t p = 0; p < pieces_.size(); ++p)
-      if (!pieces_[p].model && t >= std::min(pieces_[p].start, f32(pieces_[p].start)) &&
-          t <= std::max(pieces_[p].end, f32(pieces_[p].end)))
+      if (!pieces_[p].model && t >= std::min(pieces_[p].start, gltf::as_float32(pieces_[p].start)) &&
+          t <= std::max(pieces_[p].end, gltf::as_float32(pieces_[p].end)))
         return p;
     for (size_t p = 0; p < pieces_.size(); ++p)
       if (t <= pieces_[p].end) return p;

@@ -89,7 +89,6 @@ constexpr double kMaxWeight = 1e6;         // loss weights
 constexpr int kMaxWidth = 256;
 constexpr int kMaxHidden = 16;
 constexpr int kMaxIterations = 1000000;
-constexpr double kMaxSeed = 9007199254740992.0;  // 2^53: every seed is exact in JSON
 constexpr Range kPositive{0, kMaxPhysical, true};
 constexpr Range kNonNegative{0, kMaxPhysical};
 constexpr Range kCoordinate{-kMaxPhysical, kMaxPhysical};

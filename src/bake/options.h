@@ -62,6 +62,8 @@ struct Range {
   std::string text() const;  // "(0, 1e12]", "[0, 2^53]", "[1, 1024]"
 };
 
+constexpr double kMaxSeed = 9007199254740992.0;  // 2^53: every seed is exact in JSON
+
 // One settable key of NodeSettings.
 struct SettingSpec {
   std::string name;     // CLI long name without "--", config / extras key

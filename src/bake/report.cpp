@@ -12,7 +12,7 @@ using nlohmann::json;
 
 namespace {
 
-json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
 json node_json(const NodeResult& n) {
   const fit::FitReport& r = n.fit.report;
@@ -30,32 +30,32 @@ json node_json(const NodeResult& n) {
       {"samples", n.samples},
       {"holds", n.fit.holds},
       {"interpolation", n.interpolation},
-      {"max_key_miss", num(n.max_key_miss)},
-      {"rms_key_miss", num(n.rms_key_miss)},
-      {"max_cubic_deviation", num(n.max_deviation)},
+      {"max_key_miss", finite_or_null(n.max_key_miss)},
+      {"rms_key_miss", finite_or_null(n.rms_key_miss)},
+      {"max_cubic_deviation", finite_or_null(n.max_deviation)},
       {"layer", n.layer.empty() ? json(nullptr) : json(n.layer)},
       {"plot", n.plot.empty() ? json(nullptr) : json(n.plot)},
       {"warnings", n.fit.warnings},
       {"settings", settings_json(n.fit.settings)},
   };
   if (n.fit.fitted()) {
-    j["max_velocity_miss"] = num(r.max_velocity_miss);
-    j["rms_residual"] = num(r.rms_residual);
+    j["max_velocity_miss"] = finite_or_null(r.max_velocity_miss);
+    j["rms_residual"] = finite_or_null(r.rms_residual);
     json params = json::object();
     for (const fit::Parameter& p : r.parameters) {
       json v = json::array();
-      for (double x : p.value) v.push_back(num(x));
+      for (double x : p.value) v.push_back(finite_or_null(x));
       params[p.name] = {{"value", p.value.size() == 1 ? v[0] : v}, {"unit", p.unit}, {"learned", p.learned}};
     }
     j["parameters"] = params;
     json loss = json::object();
-    for (std::size_t i = 0; i < r.final_loss.names.size(); ++i) loss[r.final_loss.names[i]] = num(r.final_loss.values[i]);
+    for (std::size_t i = 0; i < r.final_loss.names.size(); ++i) loss[r.final_loss.names[i]] = finite_or_null(r.final_loss.values[i]);
     j["final_loss"] = loss;
   } else {
     for (const char* k : {"max_velocity_miss", "rms_residual", "parameters", "final_loss"}) j[k] = nullptr;
   }
   j["iterations"] = {{"adam", r.adam_iterations}, {"lbfgs", r.lbfgs_iterations}, {"evaluations", r.evaluations}};
-  j["seconds"] = num(r.seconds);
+  j["seconds"] = finite_or_null(r.seconds);
   return j;
 }
 
@@ -109,7 +109,7 @@ json file_json(const FileResult& f) {
       {"input", {{"path", f.input}, {"bytes", f.input_bytes}, {"sha256", f.input_sha256}}},
       {"status", f.error == Exit::ok ? "ok" : "error"},
       {"warnings", f.warnings},
-      {"seconds", num(f.seconds)},
+      {"seconds", finite_or_null(f.seconds)},
       {"totals", c.to_json()},
   };
   if (f.error != Exit::ok) {
@@ -144,7 +144,7 @@ json report_json(const std::vector<FileResult>& files) {
   totals["files"] = files.size();
   totals["failed_files"] = failed;
   totals["output_bytes"] = bytes;
-  totals["seconds"] = num(seconds);
+  totals["seconds"] = finite_or_null(seconds);
   return {{"pinnbake", PINNBAKE_VERSION}, {"schema", kReportSchema}, {"files", list}, {"totals", totals}};
 }
 

@@ -111,7 +111,8 @@ class ChainOutput {
           const Eigen::Vector3d u = M.topLeftCorner<3, 3>() * c;
           const Eigen::Vector3d d = pos[j][static_cast<std::size_t>(i + 1)] - here;
           if (u.norm() > 0 && d.norm() > 0) {
-            const Eigen::Quaterniond q = Eigen::Quaterniond::FromTwoVectors(u, d);
+            const Eigen::Vector4d a = gltf::shortest_arc(u, d);
+            const Eigen::Quaterniond q(a.w(), a.x(), a.y(), a.z());
             const Eigen::Quaterniond Rw = rotation_of(parent.topLeftCorner<3, 3>());
             p.r = (Rw.conjugate() * q * Rw * p.r).normalized();
           }

@@ -11,14 +11,13 @@ namespace pinnbake::bake {
 
 namespace {
 
-double f32(double v) { return static_cast<double>(static_cast<float>(v)); }
 
 // Keeps times whose float32 value increases strictly; a key time wins over a frame it collides with.
 std::vector<double> float_distinct(const std::vector<std::pair<double, bool>>& sorted) {
   std::vector<double> out;
   std::vector<bool> is_key;
   for (const auto& [t, key] : sorted) {
-    const double ft = f32(t);
+    const double ft = gltf::as_float32(t);
     if (!out.empty() && ft <= out.back()) {
       if (key && !is_key.back()) {
         out.back() = ft;
@@ -38,7 +37,7 @@ bool all_finite(const std::vector<double>& v) {
 }
 
 std::vector<double> rounded(std::vector<double> v) {
-  for (double& x : v) x = f32(x);
+  for (double& x : v) x = gltf::as_float32(x);
   return v;
 }
 
@@ -139,7 +138,7 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
         worst = std::max(worst, value_distance(t.path, got.data(), &want[s * static_cast<size_t>(c)], c));
       }
       next.push_back(knots[i]);
-      const double mid = f32(0.5 * (knots[i] + knots[i + 1]));
+      const double mid = gltf::as_float32(0.5 * (knots[i] + knots[i + 1]));
       const bool can_split = knots[i + 1] - knots[i] > kMinCubicInterval && mid > knots[i] && mid < knots[i + 1];
       if (worst > settings.tolerance && can_split && deeper && budget > 0) {
         next.push_back(mid);

@@ -73,4 +73,19 @@ std::vector<int> chain_from(const tinygltf::Model& model, int top, const std::st
   return chain;
 }
 
+// Eigen's formula for the general case (Quaternion::FromTwoVectors, same bits); Eigen's own finds the
+// half turn's axis with a 2x3 SVD, which cost bake/rope.cpp two thirds of its compile time.
+Eigen::Vector4d shortest_arc(const Eigen::Vector3d& u, const Eigen::Vector3d& d) {
+  const Eigen::Vector3d v0 = u.normalized(), v1 = d.normalized();
+  const double c = v1.dot(v0);
+  if (c < -1 + Eigen::NumTraits<double>::dummy_precision()) {
+    const Eigen::Vector3d other = std::abs(v0.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    const Eigen::Vector3d axis = v0.cross(other).normalized();
+    return Eigen::Vector4d(axis.x(), axis.y(), axis.z(), 0);
+  }
+  const double s = std::sqrt((1 + c) * 2), inv = 1 / s;
+  const Eigen::Vector3d v = v0.cross(v1) * inv;
+  return Eigen::Vector4d(v.x(), v.y(), v.z(), s * 0.5);
+}
+
 }  // namespace pinnbake::gltf

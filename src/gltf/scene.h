@@ -21,6 +21,10 @@ Eigen::Matrix4d local_matrix(const tinygltf::Node& node);
 Eigen::Matrix4d rest_world_matrix(const tinygltf::Model& model, int node);
 
 // The first node with this name, -1 when there is none.
+// The shortest rotation taking direction u onto direction d (neither zero), as a glTF rotation
+// (x, y, z, w). A half turn about an axis orthogonal to u when d = -u.
+Eigen::Vector4d shortest_arc(const Eigen::Vector3d& u, const Eigen::Vector3d& d);
+
 int find_node(const tinygltf::Model& model, const std::string& name);
 
 // The chain from `top` down single-child paths: top, its only child, that child's only child, ... It stops

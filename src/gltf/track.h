@@ -16,6 +16,9 @@ namespace pinnbake::gltf {
 enum class Path { translation, rotation, scale, weights };
 enum class Interpolation { step, linear, cubic };
 
+// glTF stores times and values as float32: the double a float accessor gives back for v.
+inline double as_float32(double v) { return static_cast<double>(static_cast<float>(v)); }
+
 const char* to_string(Path);           // "translation", ...
 const char* to_string(Interpolation);  // "STEP", "LINEAR", "CUBICSPLINE"
 // The inverse of to_string(Path): a glTF target.path, nullopt for any other string.

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <Eigen/Geometry>
 
 namespace pinnbake::gltf {
@@ -50,6 +52,32 @@ TEST(Scene, ChainWalkOfALoopIsBounded) {
   EXPECT_LE(chain_from(m, 4).size(), m.nodes.size() + 1);
   EXPECT_EQ(find_node(m, "n3"), 3);
   EXPECT_EQ(find_node(m, "missing"), -1);
+}
+
+// Eigen's FromTwoVectors is the reference: the same bits in the general case.
+TEST(Scene, ShortestArcMatchesEigenAndRotatesUOntoD) {
+  std::srand(7);
+  for (int k = 0; k < 200; ++k) {
+    const Eigen::Vector3d u = Eigen::Vector3d::Random() * 3, d = Eigen::Vector3d::Random() * 0.5;
+    const Eigen::Vector4d a = shortest_arc(u, d);
+    const Eigen::Quaterniond e = Eigen::Quaterniond::FromTwoVectors(u, d);
+    EXPECT_EQ(a, Eigen::Vector4d(e.x(), e.y(), e.z(), e.w())) << k;
+  }
+}
+
+TEST(Scene, ShortestArcOfOppositeDirectionsIsAHalfTurn) {
+  for (const Eigen::Vector3d& u : {Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(0, -2, 0), Eigen::Vector3d(0.3, 0.4, -5)}) {
+    const Eigen::Vector4d a = shortest_arc(u, -u);
+    const Eigen::Quaterniond q(a.w(), a.x(), a.y(), a.z());
+    EXPECT_NEAR(q.norm(), 1, 1e-15);
+    EXPECT_NEAR(a.w(), 0, 1e-15);
+    EXPECT_LT((q * u.normalized() + u.normalized()).norm(), 1e-15);
+  }
+}
+
+TEST(Scene, ShortestArcOfEqualDirectionsIsTheIdentity) {
+  const Eigen::Vector4d a = shortest_arc(Eigen::Vector3d(0, 2, 0), Eigen::Vector3d(0, 5, 0));
+  EXPECT_EQ(a, Eigen::Vector4d(0, 0, 0, 1));
 }
 
 }  // namespace
