@@ -59,7 +59,7 @@ const std::vector<std::string> kRealism{"physical", "perturbed", "nonsensical"};
 const std::vector<std::string> kColumns{
     "id",           "study",     "target",   "keys",        "w_m",          "w_e",          "w_b",
     "collocation",  "key_type",  "placement", "realism",    "learn_stiffness", "learn_damping", "base_seed",
-    "iterations_cap", "seed",    "points",   "key_count",   "scale",        "max_error",    "rms_error",
+    "iterations_cap", "seed",    "points",   "key_count",   "scale",        "velocity_scale", "max_error",    "rms_error",
     "max_key_miss", "max_velocity_miss", "rms_residual", "omega", "iterations", "seconds", "status", "message"};
 
 // The shortest text that reads back as the same double: a resumed study computes its findings and
@@ -130,15 +130,14 @@ Fitted fit_run(const ExploreRun& r, const fit::Problem* given, double fit_second
   ExploreRow& row = out.row;
   row.run = r;
   row.max_error = row.rms_error = row.max_key_miss = row.max_velocity_miss = row.rms_residual = row.omega = NAN;
-  if (r.key_type == "velocity") {
-    row.status = "not-applicable";
-    row.message = "pinnbake keys always have a position (glTF has no velocity-only keys)";
-    return out;
-  }
   out.problem = given ? *given : study_problem(r);
   const fit::Problem& p = out.problem;
   row.key_count = static_cast<int>(p.keys.size());
-  for (const fit::Key& k : p.keys) row.scale = std::max(row.scale, k.position.norm());
+  bool positions = false, velocities = false;
+  for (const fit::Key& k : p.keys) {
+    if (k.position) row.scale = std::max(row.scale, k.position->norm()), positions = true;
+    if (k.velocity) row.velocity_scale = std::max(row.velocity_scale, k.velocity->norm()), velocities = true;
+  }
   row.points = std::min(fit::kMaxCollocation, std::max(r.collocation, fit::kCollocationPerInterval * (row.key_count - 1) + 1));
   if (const std::string why = undefined_reason(r); !why.empty()) {
     row.status = "undefined";
@@ -158,8 +157,9 @@ Fitted fit_run(const ExploreRun& r, const fit::Problem* given, double fit_second
   }
   // Keys denser than the network's reach are their own interpolant: nothing was trained.
   row.status = rep.status == fit::FitStatus::dense_keys ? "dense-keys" : rep.capped ? "capped" : "ok";
-  row.max_key_miss = rep.max_key_miss;
-  row.max_velocity_miss = rep.max_velocity_miss;
+  // The report's misses are 0 over no keys; here that would read as a hit.
+  row.max_key_miss = positions ? rep.max_key_miss : NAN;
+  row.max_velocity_miss = velocities ? rep.max_velocity_miss : NAN;
   row.rms_residual = rep.rms_residual;
   row.omega = rep.value("omega");
   out.curve = f.curve;
@@ -266,6 +266,7 @@ bool identifiable(const ExploreRow& r) { return r.key_count * (r.run.key_type ==
 bool points_differ(const ExploreRow& r) { return fit::kCollocationPerInterval * (r.key_count - 1) + 1 < 100; }
 
 double rel_miss(const ExploreRow& r) { return r.max_key_miss / std::max(r.scale, 1e-300); }
+double rel_velocity_miss(const ExploreRow& r) { return r.max_velocity_miss / std::max(r.velocity_scale, 1e-300); }
 double max_of(const std::vector<double>& v) {
   double m = NAN;
   for (double x : v)
@@ -365,12 +366,16 @@ std::string trajectory_svg(const Fitted& f, const std::string& title) {
       d.original.push_back({x[0], x[1], x[2]});
     }
   }
-  for (const fit::Key& k : f.problem.keys) {
-    d.keys.push_back({k.position[0], k.position[1], k.position[2]});
-    d.key_times.push_back(k.time);
-  }
-  d.subtitle = std::string(fit::to_string(f.row.run.keys)) + "  " + std::to_string(f.row.points) + " pts  max key miss " +
-               g3(f.row.max_key_miss) + "  omega " + g3(f.row.omega) + " rad/s" +
+  // A velocity-only key has no position to draw.
+  for (const fit::Key& k : f.problem.keys)
+    if (k.position) {
+      d.keys.push_back({(*k.position)[0], (*k.position)[1], (*k.position)[2]});
+      d.key_times.push_back(k.time);
+    }
+  const std::string miss = std::isfinite(f.row.max_key_miss) ? "max key miss " + g3(f.row.max_key_miss)
+                                                              : "max velocity miss " + g3(f.row.max_velocity_miss) + " m/s";
+  d.subtitle = std::string(fit::to_string(f.row.run.keys)) + "  " + std::to_string(f.row.points) + " pts  " + miss + "  omega " +
+               g3(f.row.omega) + " rad/s" +
                (f.row.run.study != "node" ? "  RMS error " + g3(f.row.rms_error) + " (dashed: analytic)" : "");
   return diag::plot_svg(d);
 }
@@ -402,6 +407,8 @@ std::vector<Representative> representatives() {
                    grid(m, 100, "position", "7", "nonsensical")});
     out.push_back({"trajectory-" + k + "-points-10.svg", "Study 2, " + k + ": x0 and v0, 10 points (preview)",
                    grid(m, 10, "both", "start", "physical")});
+    out.push_back({"trajectory-" + k + "-velocity-7.svg", "Study 2, " + k + ": 7 velocity-only keys on the physical path",
+                   grid(m, 100, "velocity", "7", "physical")});
   }
   return out;
 }
@@ -518,7 +525,7 @@ fit::Problem study_problem(const ExploreRun& r) {
   p.start = 0, p.end = kClip;
   // The same keys for every mode and point count of a placement and realism: they are compared.
   std::mt19937_64 g(fnv1a(std::to_string(r.base_seed) + "|" + r.placement + "|" + r.realism));
-  const bool velocity = r.key_type == "both";
+  const bool position = r.key_type != "velocity", velocity = r.key_type != "position";
   for (double t : placement_times(r.placement)) {
     fit::Key k;
     k.time = t;
@@ -528,7 +535,7 @@ fit::Problem study_problem(const ExploreRun& r) {
       if (r.realism == "perturbed") x[i] += kPerturbation * kAmplitude * dx, v[i] += kPerturbation * kAmplitude * dv;
       if (r.realism == "nonsensical") x[i] = kAmplitude * dx, v[i] = kAmplitude * dv;
     }
-    k.position = x;
+    if (position) k.position = x;
     if (velocity) k.velocity = v;
     p.keys.push_back(k);
   }
@@ -548,7 +555,7 @@ std::string rows_csv(const std::vector<ExploreRow>& rows) {
     const std::vector<std::string> f{u.id(), u.study, u.target, fit::to_string(u.keys), num(u.w_m), num(u.w_e), num(u.w_b),
                                      std::to_string(u.collocation), u.key_type, u.placement, u.realism, on_off(u.learn_stiffness),
                                      on_off(u.learn_damping), std::to_string(u.base_seed), std::to_string(u.iterations),
-                                     std::to_string(u.seed()), std::to_string(r.points), std::to_string(r.key_count), num(r.scale),
+                                     std::to_string(u.seed()), std::to_string(r.points), std::to_string(r.key_count), num(r.scale), num(r.velocity_scale),
                                      num(r.max_error), num(r.rms_error), num(r.max_key_miss), num(r.max_velocity_miss),
                                      num(r.rms_residual), num(r.omega), std::to_string(r.iterations), num(r.seconds), r.status,
                                      r.message};
@@ -564,7 +571,7 @@ std::vector<ExploreRow> parse_rows_csv(const std::string& text, const std::strin
   std::map<std::string, std::size_t> col;
   for (std::size_t i = 0; i < recs[0].size(); ++i) col[recs[0][i]] = i;
   for (const std::string& c : kColumns)
-    if (!col.count(c)) fail(Exit::bad_input, where + ": no column '" + c + "' (not a runs.csv of pinnbake explore)");
+    if (!col.count(c)) fail(Exit::bad_input, where + ": no column '" + c + "' (not a runs.csv of this pinnbake explore: use a new folder)");
   std::vector<ExploreRow> out;
   for (std::size_t n = 1; n < recs.size(); ++n) {
     const auto& f = recs[n];
@@ -585,7 +592,7 @@ std::vector<ExploreRow> parse_rows_csv(const std::string& text, const std::strin
     if (u.id() != get("id")) fail(Exit::bad_input, at + ": id '" + get("id") + "' does not match its settings");
     r.points = static_cast<int>(number("points"));
     r.key_count = static_cast<int>(number("key_count"));
-    r.scale = number("scale");
+    r.scale = number("scale"), r.velocity_scale = number("velocity_scale");
     r.max_error = number("max_error"), r.rms_error = number("rms_error");
     r.max_key_miss = number("max_key_miss"), r.max_velocity_miss = number("max_velocity_miss");
     r.rms_residual = number("rms_residual"), r.omega = number("omega");
@@ -606,7 +613,7 @@ std::string rows_json(const std::vector<ExploreRow>& rows) {
                  {"w_m", u.w_m}, {"w_e", u.w_e}, {"w_b", u.w_b}, {"collocation", u.collocation}, {"key_type", u.key_type},
                  {"placement", u.placement}, {"realism", u.realism}, {"learn_stiffness", u.learn_stiffness},
                  {"learn_damping", u.learn_damping}, {"base_seed", u.base_seed}, {"iterations_cap", u.iterations},
-                 {"seed", u.seed()}, {"points", r.points}, {"key_count", r.key_count}, {"scale", n(r.scale)},
+                 {"seed", u.seed()}, {"points", r.points}, {"key_count", r.key_count}, {"scale", n(r.scale)}, {"velocity_scale", n(r.velocity_scale)},
                  {"max_error", n(r.max_error)}, {"rms_error", n(r.rms_error)}, {"max_key_miss", n(r.max_key_miss)},
                  {"max_velocity_miss", n(r.max_velocity_miss)}, {"rms_residual", n(r.rms_residual)}, {"omega", n(r.omega)},
                  {"iterations", r.iterations}, {"seconds", n(r.seconds)}, {"status", r.status}, {"message", r.message}});
@@ -693,38 +700,50 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
 
   // 3. Keys off physical paths.
   o << "## 3. Keys off a physical path are missed (soft) / hit (exact)\n\n"
-       "| keys | realism | runs | median max key miss (m) | worst key miss (m) | worst / scene scale |\n|---|---|---|---|---|---|\n";
+       "Position misses over the runs with position keys, velocity misses over the runs with velocity keys (speed "
+       "scale: the largest key speed).\n\n"
+       "| keys | realism | runs | median max key miss (m) | worst key miss (m) | worst / scene scale | median max velocity miss (m/s) | "
+       "worst / speed scale |\n|---|---|---|---|---|---|---|---|\n";
   verdicts.clear();
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
-    double off_median = NAN, worst_rel = NAN;
+    double off_median = NAN, off_velocity = NAN, worst_rel = NAN, worst_velocity = NAN;
     bool measured = false;
     for (const std::string& q : kRealism) {
       const auto g = select(rows, [&](const ExploreRow& r) { return r.run.study == "grid" && r.run.keys == m && r.run.realism == q; });
       if (g.empty()) continue;
       const double med = median(column(g, [](const ExploreRow& r) { return r.max_key_miss; }));
-      const double rel = max_of(column(g, rel_miss));
-      if (q == "nonsensical") off_median = median(column(g, rel_miss)), measured = true;
+      const double rel = max_of(column(g, rel_miss)), vrel = max_of(column(g, rel_velocity_miss));
+      if (q == "nonsensical") {
+        off_median = median(column(g, rel_miss)), off_velocity = median(column(g, rel_velocity_miss));
+        measured = true;
+      }
       worst_rel = std::isfinite(worst_rel) ? std::max(worst_rel, rel) : rel;
+      worst_velocity = std::isfinite(worst_velocity) ? std::max(worst_velocity, vrel) : vrel;
       o << "| " << fit::to_string(m) << " | " << q << " | " << g.size() << " | " << g3(med) << " | "
-        << g3(max_of(column(g, [](const ExploreRow& r) { return r.max_key_miss; }))) << " | " << g3(rel) << " |\n";
+        << g3(max_of(column(g, [](const ExploreRow& r) { return r.max_key_miss; }))) << " | " << g3(rel) << " | "
+        << g3(median(column(g, [](const ExploreRow& r) { return r.max_velocity_miss; }))) << " | " << g3(vrel) << " |\n";
     }
     if (m == fit::KeyMode::soft)
       verdicts += std::string("**Soft: ") + verdict(measured, off_median > kHitFraction) + "** (nonsensical keys: median miss " +
-                  g3(off_median) + " of the scene scale; holds = above " + g3(kHitFraction) + "). ";
+                  g3(off_median) + " of the scene scale, velocities " + g3(off_velocity) + " of the speed scale; holds = above " +
+                  g3(kHitFraction) + "). ";
     else
-      verdicts += std::string("**Exact: keys are hit**: ") + verdict(measured, worst_rel <= 1e-9) + " (worst miss " + g3(worst_rel) +
-                  " of the scene scale over every realism; the thesis's limitation is gone). ";
+      verdicts += std::string("**Exact: keys are hit**: ") + verdict(measured, worst_rel <= 1e-9 && !(worst_velocity > 1e-9)) +
+                  " (worst miss " + g3(worst_rel) + " of the scene scale, velocities " + g3(worst_velocity) +
+                  " of the speed scale, over every realism; the thesis's limitation is gone). ";
   }
   o << "\n" << verdicts << "\n\n";
 
   // 4. Key type.
   o << "## 4. Key type (position, velocity, both) has little effect (physical keys)\n\n"
-       "Over the physical runs with 3 or more keys (where both key types identify the stiffness).\n\n"
+       "Over the physical runs with 3 or more keys (where every key type identifies the stiffness). Velocity keys are "
+       "velocity-only: the analytic velocity at the placement's times, no position; the spring's anchor sets the "
+       "position level.\n\n"
        "| keys | key type | runs | median RMS error (m) |\n|---|---|---|---|\n";
   verdicts.clear();
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
     std::map<std::string, double> med;
-    for (const std::string& t : {std::string("position"), std::string("both")}) {
+    for (const std::string& t : kKeyTypes) {
       const auto g = select(rows, [&](const ExploreRow& r) {
         return r.run.study == "grid" && r.run.keys == m && r.run.key_type == t && r.run.realism == "physical" && r.key_count >= 3;
       });
@@ -732,12 +751,14 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
       med[t] = median(column(g, [](const ExploreRow& r) { return r.rms_error; }));
       o << "| " << fit::to_string(m) << " | " << t << " | " << g.size() << " | " << g3(med[t]) << " |\n";
     }
-    o << "| " << fit::to_string(m) << " | velocity | 0 | n/a: a pinnbake key always has a position |\n";
-    const bool measured = med.count("position") && med.count("both");
-    const double ratio = measured ? std::max(med["position"], med["both"]) / std::min(med["position"], med["both"]) : NAN;
+    const bool measured = med.size() == kKeyTypes.size();
+    double lo = INFINITY, hi = 0;
+    for (const auto& [t, e] : med) lo = std::min(lo, e), hi = std::max(hi, e);
+    const double ratio = measured ? hi / lo : NAN;
     // "Little effect": the medians within a factor 2 of each other.
-    verdicts += "**" + mode_title(m) + ": " + verdict(measured, ratio <= 2) +
-                "** (position vs both: ratio of medians " + g3(ratio) + "; holds = within 2x). ";
+    verdicts += "**" + mode_title(m) + ": " + verdict(measured, ratio <= 2) + "** (position " + g3(med["position"]) + " m, velocity " +
+                g3(med["velocity"]) + " m, both " + g3(med["both"]) + " m: largest / smallest median " + g3(ratio) +
+                "; holds = within 2x). ";
   }
   o << "\n" << verdicts << "\n\n";
 
@@ -817,15 +838,19 @@ std::vector<std::pair<std::string, std::string>> heatmaps(const std::vector<Expl
     if (finite_any(m.values)) out.emplace_back("weights-rms-error.svg", diag::heatmap_svg(m));
   }
   for (fit::KeyMode mode : {fit::KeyMode::soft, fit::KeyMode::exact})
-    for (const std::string& type : {std::string("position"), std::string("both")})
+    for (const std::string& type : kKeyTypes)
       for (bool miss : {false, true}) {
         diag::HeatMap m;
         const std::string k = fit::to_string(mode);
-        m.title = "Study 2, " + k + " keys, " + type + " keys: " + (miss ? "worst key miss" : "RMS error");
-        m.subtitle = miss ? "log10 (worst key miss / scene scale), floored at 1e-16" : "log10 RMS position error (m) vs the analytic trajectory";
+        // Velocity-only keys have no position to miss: their map shows the velocity miss.
+        const bool velocity = type == "velocity";
+        const std::string what = velocity ? "velocity miss" : "key miss";
+        m.title = "Study 2, " + k + " keys, " + type + " keys: " + (miss ? "worst " + what : std::string("RMS error"));
+        m.subtitle = miss ? "log10 (worst " + what + " / " + (velocity ? "speed" : "scene") + " scale), floored at 1e-16"
+                          : "log10 RMS position error (m) vs the analytic trajectory";
         m.row_title = "realism, points";
         m.column_title = "key placement";
-        m.value_label = miss ? "log10 key miss / scale" : "log10 RMS error (m)";
+        m.value_label = miss ? "log10 " + what + " / scale" : "log10 RMS error (m)";
         m.columns = kPlacements;
         for (const std::string& q : kRealism)
           for (int n : kPoints) {
@@ -835,7 +860,7 @@ std::vector<std::pair<std::string, std::string>> heatmaps(const std::vector<Expl
               for (const ExploreRow& r : rows)
                 if (r.run.study == "grid" && fitted(r) && r.run.keys == mode && r.run.key_type == type && r.run.realism == q &&
                     r.run.collocation == n && r.run.placement == p)
-                  v = miss ? std::log10(std::max(rel_miss(r), kMissFloor)) : std::log10(r.rms_error);
+                  v = miss ? std::log10(std::max(velocity ? rel_velocity_miss(r) : rel_miss(r), kMissFloor)) : std::log10(r.rms_error);
               m.values.push_back(v);
             }
           }

@@ -13,9 +13,9 @@
 //
 // Every run is one row (ExploreRow): its settings, its error against the analytic trajectory (studies 1
 // and 2), its worst key miss, the learned omega, iterations, seconds and a status. Runs whose problem is
-// not defined (w_m = w_e = 0; w_b = 0 with soft keys) are recorded as `undefined` without fitting; the
-// `velocity` key type is `not-applicable` (a pinnbake key always has a position: glTF has no
-// velocity-only keys), so the grid keeps every cell of the thesis's table.
+// not defined (w_m = w_e = 0; w_b = 0 with soft keys) are recorded as `undefined` without fitting. The
+// `velocity` key type gives velocity-only keys (fit/problem.h), which only explore makes: glTF keys
+// always have a position.
 //
 // Deterministic: each run's seed is derived from the base seed and the run's own settings, never from
 // the job order, and fits are single-threaded, so any --jobs gives the same rows (`seconds` aside).
@@ -87,21 +87,24 @@ struct ExploreRow {
   ExploreRun run;
   int points = 0;        // collocation points used (pinnbake raises them to 8 per key interval)
   int key_count = 0;
-  double scale = 0;      // scene scale: the largest key distance from the anchor, scene units
+  double scale = 0;      // scene scale: the largest key distance from the anchor, scene units (0: no position key)
+  double velocity_scale = 0;  // the largest key speed, scene units/s (0: no velocity key)
   double max_error = 0, rms_error = 0;  // vs the analytic trajectory over the clip, scene units (NaN: none)
-  double max_key_miss = 0, max_velocity_miss = 0;  // scene units, scene units/s
+  // Over the keys with a position / with a velocity; NaN without such keys. Scene units, scene units/s.
+  double max_key_miss = 0, max_velocity_miss = 0;
   double rms_residual = 0;                         // nondimensional momentum residual
   double omega = 0;                                // rad/s, learned or fixed
   int iterations = 0;
   double seconds = 0;
-  std::string status;    // ok | capped | dense-keys | diverged | undefined | not-applicable
+  std::string status;    // ok | capped | dense-keys | diverged | undefined
   std::string message;
 };
 
 // The runs of a study, in table order.
 std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, int iterations);
 
-// Appendix A's keys for a grid run (times, positions and, for key type both, velocities), with the
+// Appendix A's keys for a grid run (times; positions for key types position and both, velocities for
+// velocity and both), with the
 // deterministic perturbation or random values of the realism classes.
 fit::Problem study_problem(const ExploreRun& run);
 // The analytic appendix-A trajectory x(t) = x0 cos(wt) + (v0 / w) sin(wt), w = 1 rad/s.

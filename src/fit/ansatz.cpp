@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/error.h"
+
 namespace pinnbake::fit {
 
 namespace {
@@ -16,9 +18,11 @@ Ansatz::Ansatz(const std::vector<UnitKey>& keys, KeyMode mode) : mode_(mode), ke
   key_points_.resize(1, static_cast<Eigen::Index>(keys.size()));
   for (std::size_t i = 0; i < keys.size(); ++i) {
     key_points_(0, static_cast<Eigen::Index>(i)) = keys[i].tau;
+    position_keys_ += keys[i].has_position ? 1 : 0;
     velocity_keys_ += keys[i].has_velocity ? 1 : 0;
   }
   if (mode_ == KeyMode::soft) return;
+  if (position_keys_ < static_cast<int>(keys.size())) fail(Exit::internal, "fit: the Ansatz's exact keys need a position at every key");
   interpolant_ = KeyInterpolant(keys);
   for (const UnitKey& k : keys) {
     tau_.push_back(k.tau);
@@ -122,10 +126,13 @@ double Ansatz::key_loss(const physics::Streams& f, double weight, physics::Strea
   double Lp = 0, Lv = 0;
   for (int k = 0; k < K; ++k) {
     const UnitKey& key = keys_[static_cast<std::size_t>(k)];
-    const Eigen::Vector3d e = f.data.col(k) - key.y;
-    Lp += e.squaredNorm() / K;
-    double miss = e.squaredNorm();
-    if (df) df->data.col(k) += weight * 2 * e / K;
+    double miss = 0;
+    if (key.has_position) {
+      const Eigen::Vector3d e = f.data.col(k) - key.y;
+      Lp += e.squaredNorm() / position_keys_;
+      miss = e.squaredNorm();
+      if (df) df->data.col(k) += weight * 2 * e / position_keys_;
+    }
     if (key.has_velocity) {
       const Eigen::Vector3d ev = f.data.col(K + k) - key.v;
       Lv += ev.squaredNorm() / velocity_keys_;

@@ -8,6 +8,8 @@
 //   with sigma_i = (-1)^i, which makes D' continuous (|D'| = 1 at position-only keys, from both sides) and
 //   keeps |D| <= h/pi: no product over keys, so nothing under- or overflows for any key count or spacing.
 //   Before the first / after the last key D = (tau - tau_k)^m (m = 2 with a velocity), signed to match.
+//   Every key needs a position here (a velocity-only key would need D = D' = 0, which fixes f there
+//   too): Error(internal) otherwise; the springs' exact keys take velocity-only keys (fit/key_correction.h).
 // soft: g = 0, D = 1: f = N, and the keys are a penalty term (the thesis's form).
 //
 // The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out. The rope's free
@@ -49,7 +51,8 @@ class Ansatz final : public KeyConstraint {
 
   KeyMode mode() const { return mode_; }
 
-  // KeyConstraint. Key loss (thesis eq. 13): mean squared position miss + mean squared velocity miss.
+  // KeyConstraint. Key loss (thesis eq. 13): mean squared position miss over the keys with a position +
+  // mean squared velocity miss over the keys with a velocity.
   int dims() const override { return 1; }
   int outputs() const override { return 3; }
   bool soft() const override { return mode_ == KeyMode::soft; }
@@ -64,7 +67,7 @@ class Ansatz final : public KeyConstraint {
   KeyMode mode_ = KeyMode::soft;
   std::vector<UnitKey> keys_;
   Eigen::MatrixXd key_points_;          // 1 x K key taus
-  int velocity_keys_ = 0;
+  int position_keys_ = 0, velocity_keys_ = 0;
   Eigen::Vector3d D_at(double tau) const;  // D, D', D''
 
   KeyInterpolant interpolant_;          // exact mode: g

@@ -15,7 +15,7 @@ constexpr int kRefineRounds = 3;
 
 int equations(const std::vector<UnitKey>& keys) {
   int e = 0;
-  for (const UnitKey& k : keys) e += k.has_velocity ? 2 : 1;
+  for (const UnitKey& k : keys) e += (k.has_position ? 1 : 0) + (k.has_velocity ? 1 : 0);
   return e;
 }
 
@@ -44,11 +44,13 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
   int r = 0;
   for (const UnitKey& k : keys) {
     const double e = std::exp(-decay * k.tau), c = std::cos(wd * k.tau), s = std::sin(wd * k.tau);
-    A(r, 0) = e * c;
-    A(r, 1) = e * s;
-    if (o.anchor_free) A(r, 2) = 1;
-    b.row(r) = (o.anchor_free ? k.y : Eigen::Vector3d(k.y - offset)).transpose();
-    ++r;
+    if (k.has_position) {
+      A(r, 0) = e * c;
+      A(r, 1) = e * s;
+      if (o.anchor_free) A(r, 2) = 1;
+      b.row(r) = (o.anchor_free ? k.y : Eigen::Vector3d(k.y - offset)).transpose();
+      ++r;
+    }
     if (k.has_velocity) {
       A(r, 0) = e * (-decay * c - wd * s);
       A(r, 1) = e * (-decay * s + wd * c);
@@ -73,6 +75,7 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
   // Above the keys' Nyquist rate any frequency aliases onto a slower one that fits as well.
   double min_gap = 1;
   for (std::size_t i = 1; i < keys.size(); ++i) min_gap = std::min(min_gap, keys[i].tau - keys[i - 1].tau);
+  // Two values per key (position and velocity) sample the motion twice as densely.
   const bool velocities = rows > static_cast<int>(keys.size());
   const double max_omega = std::max(2 * kMinOmega, (velocities ? 2 : 1) * M_PI / min_gap);
 

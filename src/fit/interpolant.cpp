@@ -48,7 +48,8 @@ KeyInterpolant::KeyInterpolant(const std::vector<UnitKey>& keys) {
   for (int k = 0; k < K; ++k) {
     const UnitKey& key = keys[static_cast<std::size_t>(k)];
     tau_.push_back(key.tau);
-    Y_.col(k) = key.y;
+    if (key.has_position) Y_.col(k) = key.y;
+    else no_position_.push_back(k);
     if (key.has_velocity) {
       V_.col(k) = key.v;
       U_(k, k) = 1;
@@ -107,6 +108,8 @@ KeyInterpolant::Weights KeyInterpolant::weights(const Eigen::VectorXd& tau) cons
         w.B[j](p, k) += wm[j][e] * U_(k, k);
       }
   }
+  for (int k : no_position_)
+    for (int j = 0; j < 3; ++j) w.A[j].col(k).setZero();
   return w;
 }
 

@@ -1,7 +1,10 @@
 // The keys' interpolant as a linear map. Through unit keys (tau_k, y_k, and v_k = dy/dtau where a key
 // has a velocity) the curve g is the C1 piecewise-cubic Hermite interpolant with tangents v_k where
 // given and the natural cubic spline's elsewhere (C2 where no key has a velocity); before the first and
-// after the last key it is the end tangent's straight line. g is linear in the key data:
+// after the last key it is the end tangent's straight line. A key without a position (fit/problem.h)
+// is a node of value 0 with its velocity as tangent: its value weights A_j(.)_k are zero, so g(tau_k) = 0
+// and, interpolating a network's misses, the correction leaves the network's value there alone.
+// g is linear in the key data:
 //     g^(j)(tau) = sum_k A_j(tau)_k y_k + sum_k B_j(tau)_k v_k,   j = 0, 1, 2 (value, d/dtau, d2/dtau2)
 // so the same weights interpolate the keys (the Ansatz's g, fit/ansatz.h) and a network's misses at the
 // keys (fit/key_correction.h).
@@ -31,6 +34,7 @@ class KeyInterpolant {
 
  private:
   std::vector<double> tau_;
+  std::vector<int> no_position_;  // keys without a position: their columns of A are 0
   Eigen::MatrixXd Y_, V_;  // 3 x K key values and velocities (0 where a key has none)
   Eigen::MatrixXd T_, U_;  // K x K: the Hermite tangents m = T y + U v
 };

@@ -4,6 +4,8 @@
 // with N the network and G the keys' interpolant (fit/interpolant.h) applied to the network's misses at
 // the keys. Keys (and key velocities) hold to rounding whatever N does, and f is as smooth as N: the exact
 // solution is N itself with a zero correction, which the Ansatz's f = g + D N cannot offer (fit/ansatz.h).
+// A velocity-only key has a zero position miss in G (fit/interpolant.h): f(tau_k) = N(tau_k) stays free
+// while f'(tau_k) = v_k holds.
 // The network is therefore also evaluated at the key times: network_points() appends them to the fit's
 // points, and the wrap and its adjoint read and write N there.
 #pragma once

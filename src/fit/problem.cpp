@@ -16,7 +16,8 @@ void check_problem(const Problem& p) {
     const std::string at = "fit: key " + std::to_string(i);
     if (!std::isfinite(k.time) || k.time < p.start || k.time > p.end) fail(Exit::bad_input, at + ": time outside the clip");
     if (i > 0 && !(k.time > p.keys[i - 1].time)) fail(Exit::bad_input, at + ": times not strictly increasing");
-    if (!k.position.allFinite() || (k.velocity && !k.velocity->allFinite()))
+    if (!k.position && !k.velocity) fail(Exit::bad_input, at + ": neither a position nor a velocity");
+    if ((k.position && !k.position->allFinite()) || (k.velocity && !k.velocity->allFinite()))
       fail(Exit::bad_input, at + ": non-finite value");
   }
 }
@@ -25,15 +26,18 @@ Scaling make_scaling(const Problem& p, const Eigen::Vector3d& anchor) {
   Scaling s;
   s.t0 = p.start;
   s.T = p.end - p.start;
-  Eigen::Vector3d lo = p.keys[0].position, hi = lo;
+  Eigen::Vector3d lo = anchor, hi = anchor;
+  bool first = true;
   for (const Key& k : p.keys) {
-    lo = lo.cwiseMin(k.position);
-    hi = hi.cwiseMax(k.position);
+    if (!k.position) continue;
+    lo = first ? *k.position : Eigen::Vector3d(lo.cwiseMin(*k.position));
+    hi = first ? *k.position : Eigen::Vector3d(hi.cwiseMax(*k.position));
+    first = false;
   }
   s.center = 0.5 * (lo + hi);
   double S = 0.5 * (hi - lo).maxCoeff();
   for (const Key& k : p.keys) {
-    S = std::max(S, (k.position - anchor).norm());
+    if (k.position) S = std::max(S, (*k.position - anchor).norm());
     // A key velocity sweeps |v| T / (2 pi) per radian of a one-period clip: the motion's likely extent.
     if (k.velocity) S = std::max(S, k.velocity->norm() * s.T / (2 * M_PI));
   }
@@ -48,7 +52,8 @@ std::vector<UnitKey> unit_keys(const Problem& p, const Scaling& s) {
   for (const Key& k : p.keys) {
     UnitKey u;
     u.tau = s.tau(k.time);
-    u.y = s.y(k.position);
+    u.has_position = k.position.has_value();
+    if (k.position) u.y = s.y(*k.position);
     if (k.velocity) {
       u.has_velocity = true;
       u.v = *k.velocity * (s.T / s.S);

@@ -16,7 +16,7 @@ namespace pinnbake::fit {
 
 struct Key {
   double time = 0;  // s
-  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  std::optional<Eigen::Vector3d> position;  // scene units
   std::optional<Eigen::Vector3d> velocity;  // scene units / s
 };
 
@@ -38,13 +38,16 @@ struct Scaling {
 // A key in the unit problem.
 struct UnitKey {
   double tau = 0;
-  Eigen::Vector3d y = Eigen::Vector3d::Zero();
+  bool has_position = true;
+  Eigen::Vector3d y = Eigen::Vector3d::Zero();  // 0 without a position
   bool has_velocity = false;
   Eigen::Vector3d v = Eigen::Vector3d::Zero();  // dy/dtau
 };
 
-// Throws Error(bad_input) for an empty key list, an empty clip, keys outside it or non-increasing times.
+// Throws Error(bad_input) for an empty key list, an empty clip, keys outside it, non-increasing times or a
+// key with neither position nor velocity.
 void check_problem(const Problem& problem);
+// center: the middle of the position keys' bounding box (the anchor when no key has a position).
 Scaling make_scaling(const Problem& problem, const Eigen::Vector3d& anchor);
 std::vector<UnitKey> unit_keys(const Problem& problem, const Scaling& scaling);
 

@@ -58,9 +58,9 @@ struct FitReport {
   std::vector<Parameter> parameters;  // in report order
 
   // How well keys and physics were met.
-  double max_key_miss = 0;       // scene units
-  double rms_key_miss = 0;       // scene units
-  double max_velocity_miss = 0;  // scene units / s, over velocity keys
+  double max_key_miss = 0;       // scene units, over keys with a position (0 without one)
+  double rms_key_miss = 0;       // scene units, over keys with a position (0 without one)
+  double max_velocity_miss = 0;  // scene units / s, over keys with a velocity (0 without one)
   double rms_residual = 0;       // nondimensional main residual (term 0), RMS over the diagnostic grid
   Losses final_loss;
 

@@ -68,7 +68,7 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   }
   if (s.energy) c.energy = *s.energy / s.mass * T * T / (S * S);
   for (const UnitKey& k : pr.keys)
-    if (k.has_velocity) {
+    if (k.has_position && k.has_velocity) {
       c.energy_key_position = k.y;
       c.energy_key_velocity = k.v;
       break;
@@ -212,19 +212,25 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     std::vector<Eigen::Vector3d> pos, vel;
     curve.evaluate(times, &pos, &vel);
     double sum = 0;
+    int positions = 0;
     rep.max_key_miss = rep.max_velocity_miss = 0;
     for (int k = 0; k < K; ++k) {
       const Key& key = problem.keys[static_cast<std::size_t>(k)];
-      const double m = (pos[static_cast<std::size_t>(k)] - key.position).norm();
-      rep.max_key_miss = std::max(rep.max_key_miss, m);
-      sum += m * m;
+      if (key.position) {
+        const double m = (pos[static_cast<std::size_t>(k)] - *key.position).norm();
+        rep.max_key_miss = std::max(rep.max_key_miss, m);
+        sum += m * m;
+        ++positions;
+      }
       if (key.velocity) rep.max_velocity_miss = std::max(rep.max_velocity_miss, (vel[static_cast<std::size_t>(k)] - *key.velocity).norm());
     }
-    rep.rms_key_miss = std::sqrt(sum / K);
+    rep.rms_key_miss = positions ? std::sqrt(sum / positions) : 0;
   };
 
-  // Keys this dense already are the curve: the network would only add noise between them.
-  if (K - 1 > kDenseKeyIntervals) {
+  // Keys this dense already are the curve: the network would only add noise between them. Not so
+  // without a position at every key: there only the physics sets the positions.
+  const bool all_positions = std::all_of(problem.keys.begin(), problem.keys.end(), [](const Key& k) { return k.position.has_value(); });
+  if (K - 1 > kDenseKeyIntervals && all_positions) {
     rep.status = FitStatus::dense_keys;
     rep.message = std::to_string(K) + " keys: denser than " + std::to_string(kDenseKeyIntervals) +
                   " intervals per clip, the key interpolant is used as is";
@@ -259,7 +265,8 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   std::string why;
   if (t.failed) why = "training produced a non-finite loss";
   else if (!(std::sqrt(learned.omega2) <= kMaxOmegaT)) why = "stiffness ran away (omega T = " + std::to_string(std::sqrt(learned.omega2)) + ")";
-  else if (!std::isfinite(rep.final_loss.get("total")) || !std::isfinite(rep.rms_residual) || !std::isfinite(rep.max_key_miss))
+  else if (!std::isfinite(rep.final_loss.get("total")) || !std::isfinite(rep.rms_residual) || !std::isfinite(rep.max_key_miss) ||
+           !std::isfinite(rep.max_velocity_miss))
     why = "the fitted curve is not finite";
   if (!why.empty()) {
     rep.status = FitStatus::diverged;

@@ -70,7 +70,7 @@ TEST(Explore, KeysOfEachRealismClass) {
     const testdata::Vec3 x = testdata::appendix_a.position(k.time), v = testdata::appendix_a.velocity(k.time);
     ASSERT_TRUE(k.velocity.has_value());
     for (int i = 0; i < 3; ++i) {
-      EXPECT_NEAR(k.position[i], x[static_cast<std::size_t>(i)], 1e-12);
+      EXPECT_NEAR((*k.position)[i], x[static_cast<std::size_t>(i)], 1e-12);
       EXPECT_NEAR((*k.velocity)[i], v[static_cast<std::size_t>(i)], 1e-12);
     }
   }
@@ -78,7 +78,7 @@ TEST(Explore, KeysOfEachRealismClass) {
   double moved = 0;
   for (std::size_t i = 0; i < 7; ++i) {
     EXPECT_FALSE(pert.keys[i].velocity.has_value());
-    const Eigen::Vector3d d = pert.keys[i].position - phys.keys[i].position;
+    const Eigen::Vector3d d = *pert.keys[i].position - *phys.keys[i].position;
     EXPECT_LE(d.cwiseAbs().maxCoeff(), 0.05 * amplitude + 1e-12);
     EXPECT_EQ(d[2], 0.0);
     moved = std::max(moved, d.norm());
@@ -89,11 +89,21 @@ TEST(Explore, KeysOfEachRealismClass) {
   for (std::size_t i = 0; i < 7; ++i) EXPECT_EQ(pert.keys[i].position, pert2.keys[i].position);
   const fit::Problem non = study_problem(grid_run(fit::KeyMode::soft, 10, "position", "start", "nonsensical"));
   ASSERT_EQ(non.keys.size(), 1u);
-  EXPECT_LE(non.keys[0].position.cwiseAbs().maxCoeff(), amplitude);
-  EXPECT_GT((non.keys[0].position - phys.keys[0].position).norm(), 0.0);
+  EXPECT_LE(non.keys[0].position->cwiseAbs().maxCoeff(), amplitude);
+  EXPECT_GT((*non.keys[0].position - *phys.keys[0].position).norm(), 0.0);
+  // Velocity keys: velocity only, the same velocities as key type both (the runs compare like with like).
+  const fit::Problem vel = study_problem(grid_run(fit::KeyMode::soft, 10, "velocity", "7", "perturbed"));
+  const fit::Problem both = study_problem(grid_run(fit::KeyMode::soft, 10, "both", "7", "perturbed"));
+  ASSERT_EQ(vel.keys.size(), 7u);
+  for (std::size_t i = 0; i < 7; ++i) {
+    EXPECT_FALSE(vel.keys[i].position.has_value());
+    ASSERT_TRUE(vel.keys[i].velocity.has_value());
+    EXPECT_EQ(*vel.keys[i].velocity, *both.keys[i].velocity);
+    EXPECT_EQ(*both.keys[i].position, *pert.keys[i].position);
+  }
 }
 
-TEST(Explore, UndefinedAndNotApplicableRunsAreRecordedNotFitted) {
+TEST(Explore, UndefinedRunsAreRecordedNotFitted) {
   ExploreRun r;
   r.study = "weights";
   r.target = "appendix-a";
@@ -106,7 +116,25 @@ TEST(Explore, UndefinedAndNotApplicableRunsAreRecordedNotFitted) {
   r.keys = fit::KeyMode::exact;  // exact keys need no key weight
   r.iterations = 5;
   EXPECT_NE(run_one(r).status, "undefined");
-  EXPECT_EQ(run_one(grid_run(fit::KeyMode::exact, 10, "velocity", "3", "physical")).status, "not-applicable");
+}
+
+// Velocity-only keys run in both key modes; exact mode hits every key velocity to rounding, even off any
+// physical path; there is no position miss (NaN, an empty CSV field) and no position scale.
+TEST(Explore, VelocityKeysAreFittedInBothModes) {
+  for (fit::KeyMode mode : {fit::KeyMode::exact, fit::KeyMode::soft}) {
+    ExploreRun r = grid_run(mode, 10, "velocity", "7", "nonsensical");
+    r.iterations = 60;
+    const ExploreRow row = run_one(r);
+    ASSERT_TRUE(row.status == "ok" || row.status == "capped") << row.message;
+    EXPECT_TRUE(std::isnan(row.max_key_miss));
+    EXPECT_EQ(row.scale, 0.0);
+    EXPECT_GT(row.velocity_scale, 0.0);
+    ASSERT_TRUE(std::isfinite(row.max_velocity_miss));
+    if (mode == fit::KeyMode::exact) {
+      EXPECT_LE(row.max_velocity_miss, 1e-9 * row.velocity_scale);
+    }
+    EXPECT_TRUE(std::isfinite(row.rms_error));
+  }
 }
 
 // Exact keys hold whatever the keys say; the soft penalty misses keys no spring passes through.
@@ -159,8 +187,9 @@ TEST(Explore, CsvRoundTripsQuotesAndMissingNumbers) {
   EXPECT_EQ(rows_csv(back), csv);
   // Every number reads back as the same double (a resumed study's figures are a fresh one's bytes).
   ExploreRow c = a;
-  c.rms_error = 0.1 + 0.2, c.omega = std::nextafter(1.0, 2.0), c.scale = 1.0 / 3.0;
+  c.rms_error = 0.1 + 0.2, c.omega = std::nextafter(1.0, 2.0), c.scale = 1.0 / 3.0, c.velocity_scale = 2.0 / 3.0;
   const ExploreRow cb = parse_rows_csv(rows_csv({c}), "runs.csv").at(0);
+  EXPECT_EQ(cb.velocity_scale, c.velocity_scale);
   EXPECT_EQ(cb.rms_error, c.rms_error);
   EXPECT_EQ(cb.omega, c.omega);
   EXPECT_EQ(cb.scale, c.scale);

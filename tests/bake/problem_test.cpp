@@ -45,7 +45,7 @@ TEST(Problem, CubicTangentsBecomeVelocityKeys) {
   EXPECT_EQ(*p.keys[1].velocity, Eigen::Vector3d(1, 0, 0));  // inner: in == out
   EXPECT_EQ(*p.keys[2].velocity, Eigen::Vector3d(0, 0, 3));  // last key: in-tangent
   EXPECT_TRUE(d.warnings.empty());
-  EXPECT_EQ(p.keys[1].position, Eigen::Vector3d(1, 1, 1));
+  EXPECT_EQ(*p.keys[1].position, Eigen::Vector3d(1, 1, 1));
 }
 
 TEST(Problem, DifferingTangentsAreAveragedWithAWarning) {

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <random>
 
+#include "core/error.h"
+
 namespace pinnbake::fit {
 namespace {
 
@@ -143,6 +145,47 @@ TEST(Ansatz, SingleKeyWithVelocityIsTheAppendixAForm) {
   EXPECT_NEAR(D[0], 0.16, 1e-15);
   EXPECT_NEAR(D[1], 0.8, 1e-15);
   EXPECT_NEAR(D[2], 2, 1e-15);
+}
+
+// Soft keys (thesis eq. 13): mean squared position miss over the keys with a position plus mean squared
+// velocity miss over the keys with a velocity; a velocity-only key adds no position term.
+TEST(Ansatz, SoftKeyLossOfVelocityOnlyKeys) {
+  std::vector<UnitKey> keys = random_keys(4, true, true, 13);  // velocities at keys 0 and 2
+  keys[2].has_position = false;                                 // key 2: velocity only
+  keys[2].y = Eigen::Vector3d(1e3, 1e3, 1e3);                   // ignored
+  const Ansatz a(keys, KeyMode::soft);
+  std::mt19937 rng(2);
+  std::normal_distribution<double> N01;
+  physics::Streams f(3, 4, 1, 1);
+  for (Eigen::Index i = 0; i < f.data.size(); ++i) f.data.data()[i] = N01(rng);
+  double want = 0;
+  for (int k : {0, 1, 3}) want += (f.data.col(k) - keys[static_cast<std::size_t>(k)].y).squaredNorm() / 3;
+  for (int k : {0, 2}) want += (f.data.col(4 + k) - keys[static_cast<std::size_t>(k)].v).squaredNorm() / 2;
+  std::vector<double> per_key;
+  physics::Streams df(3, 4, 1, 1);
+  df.data.setZero();
+  const double weight = 0.7;
+  EXPECT_NEAR(a.key_loss(f, weight, &df, &per_key), want, 1e-13 * want);
+  EXPECT_NEAR(per_key[2], (f.data.col(6) - keys[2].v).squaredNorm(), 1e-14);
+  EXPECT_EQ(df.data.col(2), Eigen::Vector3d::Zero());  // no position term for key 2
+  // The gradient against central differences, every entry of f.
+  const double h = 1e-6;
+  for (Eigen::Index i = 0; i < f.data.size(); ++i) {
+    physics::Streams up = f, down = f;
+    up.data.data()[i] += h;
+    down.data.data()[i] -= h;
+    const double fd = weight * (a.key_loss(up, 0, nullptr, nullptr) - a.key_loss(down, 0, nullptr, nullptr)) / (2 * h);
+    EXPECT_NEAR(df.data.data()[i], fd, 1e-8) << i;
+  }
+}
+
+// f = g + D N cannot leave the value free at a key that fixes the slope (D = D' = 0 fixes both).
+TEST(Ansatz, ExactFormNeedsAPositionAtEveryKey) {
+  std::vector<UnitKey> keys = random_keys(3, true, false, 1);
+  keys[1].has_position = false;
+  keys[1].has_velocity = true;
+  EXPECT_THROW(Ansatz(keys, KeyMode::exact), Error);
+  EXPECT_NO_THROW(Ansatz(keys, KeyMode::soft));
 }
 
 }  // namespace

@@ -49,6 +49,24 @@ TEST(Estimate, OneKeyIsNotIdentifiable) {
   EXPECT_EQ(e.omega2, 42);
 }
 
+// Velocity-only keys (explore's study 2 key type): one equation per key, the anchor fixes the level, so
+// three keys pin omega and two do not.
+TEST(Estimate, VelocityOnlyKeysOnASpringPath) {
+  for (double omega : {1.5, 6.0, 9.4}) {
+    auto keys = spring_keys(omega, 0, 7, true);
+    for (UnitKey& k : keys) k.has_position = false;
+    const SpringEstimate e = estimate_spring(keys, {});
+    ASSERT_TRUE(e.identifiable);
+    EXPECT_NEAR(std::sqrt(e.omega2), omega, 1e-6 * omega) << omega;
+    EXPECT_LT(e.rms, 1e-8);
+    EXPECT_LT(spring_fit_residual(keys, {}, omega, 0), 1e-20);
+    EXPECT_GT(spring_fit_residual(keys, {}, 0.5 * omega, 0), 1e-3);
+  }
+  auto two = spring_keys(3, 0, 2, true);
+  for (UnitKey& k : two) k.has_position = false;
+  EXPECT_FALSE(estimate_spring(two, {}).identifiable);
+}
+
 TEST(Estimate, ResidualIsZeroOnlyAtTheTrueFrequency) {
   const auto keys = spring_keys(5.0, 0, 6, false);
   EXPECT_LT(spring_fit_residual(keys, {}, 5.0, 0), 1e-20);

@@ -88,5 +88,51 @@ TEST(KeyInterpolant, PositionKeysGiveContinuousCurvature) {
   }
 }
 
+// A velocity-only key is a node of value 0 with its velocity as tangent: with the cubic
+// p(t) = (t - 0.3)(t - 0.6)(a t + b), which vanishes at the velocity-only keys' times, and exact tangents
+// everywhere, the Hermite interpolant is p itself inside the keys, whatever y the velocity-only keys carry.
+TEST(KeyInterpolant, VelocityOnlyKeysAreZeroValueNodes) {
+  auto p = [](double t, int d) -> Eigen::Vector3d {
+    const Eigen::Vector3d a(1, -2, 0.5), b(0.3, 1, -1);
+    const Eigen::Vector3d q = a * t + b;  // p = r q with r = (t - 0.3)(t - 0.6)
+    const double r = (t - 0.3) * (t - 0.6), r1 = 2 * t - 0.9, r2 = 2;
+    if (d == 0) return r * q;
+    if (d == 1) return r1 * q + r * a;
+    return r2 * q + 2 * r1 * a;
+  };
+  std::vector<UnitKey> keys;
+  for (double t : {0.0, 0.3, 0.6, 1.0}) {
+    UnitKey k;
+    k.tau = t;
+    k.has_position = t == 0.0 || t == 1.0;
+    k.y = k.has_position ? p(t, 0) : Eigen::Vector3d(7, 8, 9);  // ignored without a position
+    k.has_velocity = true;
+    k.v = p(t, 1);
+    keys.push_back(k);
+  }
+  const KeyInterpolant g(keys);
+  const Eigen::VectorXd tau = Eigen::VectorXd::LinSpaced(21, 0, 1);
+  const KeyInterpolant::Weights w = g.weights(tau);
+  for (int j = 0; j < 3; ++j) EXPECT_EQ(w.A[j].col(1).cwiseAbs().maxCoeff() + w.A[j].col(2).cwiseAbs().maxCoeff(), 0.0);
+  const Eigen::MatrixXd v = g.values(w);
+  for (int i = 0; i < 21; ++i)
+    for (int d = 0; d < 3; ++d) EXPECT_LE((v.col(d * 21 + i) - p(tau[i], d)).norm(), 1e-12) << tau[i] << " d" << d;
+  // Next to position-only keys (natural-spline tangents, which read every key value): still value 0 and
+  // slope v_k at the velocity-only key, and its y never enters.
+  keys[3].has_velocity = false;
+  keys.insert(keys.begin() + 3, keys[3]);
+  keys[3].tau = 0.8;
+  const KeyInterpolant h(keys);
+  Eigen::VectorXd at(2);
+  at << 0.3, 0.6;
+  const KeyInterpolant::Weights wh = h.weights(at);
+  const Eigen::MatrixXd vh = h.values(wh);
+  for (int j = 0; j < 3; ++j) EXPECT_EQ(wh.A[j].col(1).cwiseAbs().maxCoeff() + wh.A[j].col(2).cwiseAbs().maxCoeff(), 0.0);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LE(vh.col(i).norm(), 1e-15) << at[i];
+    EXPECT_LE((vh.col(2 + i) - p(at[i], 1)).norm(), 1e-12) << at[i];
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::fit

@@ -8,7 +8,8 @@
 namespace pinnbake::fit {
 namespace {
 
-std::vector<UnitKey> some_keys(int K, bool velocities, unsigned seed) {
+// velocity_only: every third key (k % 3 == 1) has a velocity and no position.
+std::vector<UnitKey> some_keys(int K, bool velocities, unsigned seed, bool velocity_only = false) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> U(-1, 1);
   std::vector<UnitKey> keys(static_cast<std::size_t>(K));
@@ -18,6 +19,7 @@ std::vector<UnitKey> some_keys(int K, bool velocities, unsigned seed) {
     key.y = Eigen::Vector3d(U(rng), U(rng), U(rng));
     key.has_velocity = velocities && k % 2 == 0;
     key.v = Eigen::Vector3d(U(rng), U(rng), U(rng));
+    if (velocity_only && k % 3 == 1) key.has_position = false, key.has_velocity = true;
   }
   return keys;
 }
@@ -82,40 +84,65 @@ TEST(KeyCorrection, ANetworkThroughTheKeysIsLeftUnchanged) {
     for (int d = 0; d < 3; ++d) EXPECT_LE((f.block(d).col(p) - net(tau[p], d)).norm(), 1e-12) << tau[p];
 }
 
+// A velocity-only key: f(tau_k) = N(tau_k) stays free (a zero position miss in the correction) and
+// f'(tau_k) = v_k holds; the other keys hold as before.
+TEST(KeyCorrection, VelocityOnlyKeysFixTheSlopeAndLeaveTheValue) {
+  for (int K : {2, 5, 40})
+    for (bool vel : {false, true}) {
+      const auto keys = some_keys(K, vel, 17u + static_cast<unsigned>(K), true);
+      const KeyCorrection c(keys);
+      Eigen::VectorXd tau(K);
+      for (int k = 0; k < K; ++k) tau[k] = keys[static_cast<std::size_t>(k)].tau;
+      const physics::Streams f = wrapped(c, tau);
+      for (int k = 0; k < K; ++k) {
+        const UnitKey& key = keys[static_cast<std::size_t>(k)];
+        const Eigen::Vector3d want = key.has_position ? key.y : net(key.tau, 0);
+        EXPECT_LE((f.value().col(k) - want).norm(), 1e-12) << "K " << K << " key " << k;
+        if (key.has_velocity) {
+          EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
+        }
+      }
+    }
+}
+
 TEST(KeyCorrection, DerivativesMatchFiniteDifferences) {
-  const KeyCorrection c(some_keys(6, true, 9));
-  const double h = 1e-5;
-  for (double t : {-0.1, 0.03, 0.21, 0.5, 0.77, 0.98, 1.05}) {
-    Eigen::VectorXd tau(3);
-    tau << t - h, t, t + h;
-    const physics::Streams f = wrapped(c, tau);
-    const Eigen::Vector3d d1 = (f.value().col(2) - f.value().col(0)) / (2 * h);
-    const Eigen::Vector3d d2 = (f.d(0).col(2) - f.d(0).col(0)) / (2 * h);
-    EXPECT_LE((f.d(0).col(1) - d1).norm(), 1e-6 * (1 + d1.norm())) << "t " << t;
-    EXPECT_LE((f.dd(0).col(1) - d2).norm(), 1e-5 * (1 + d2.norm())) << "t " << t;
+  for (bool velocity_only : {false, true}) {
+    const KeyCorrection c(some_keys(6, true, 9, velocity_only));
+    const double h = 1e-5;
+    for (double t : {-0.1, 0.03, 0.21, 0.5, 0.77, 0.98, 1.05}) {
+      Eigen::VectorXd tau(3);
+      tau << t - h, t, t + h;
+      const physics::Streams f = wrapped(c, tau);
+      const Eigen::Vector3d d1 = (f.value().col(2) - f.value().col(0)) / (2 * h);
+      const Eigen::Vector3d d2 = (f.d(0).col(2) - f.d(0).col(0)) / (2 * h);
+      EXPECT_LE((f.d(0).col(1) - d1).norm(), 1e-6 * (1 + d1.norm())) << "t " << t;
+      EXPECT_LE((f.dd(0).col(1) - d2).norm(), 1e-5 * (1 + d2.norm())) << "t " << t;
+    }
   }
 }
 
 TEST(KeyCorrection, AdjointIsTheTransposeOfTheWrap) {
-  const KeyCorrection c(some_keys(4, true, 5));
-  const Eigen::MatrixXd points = Eigen::VectorXd::LinSpaced(9, 0, 1).transpose();
-  const auto table = c.table(points);
-  const int m = static_cast<int>(c.network_points(points).cols());
-  ASSERT_EQ(m, 9 + 4);
-  std::mt19937 rng(1);
-  std::normal_distribution<double> N01;
-  for (int order : {1, 2}) {
-    Eigen::MatrixXd dN(3, (1 + order) * m);
-    physics::Streams df(3, 9, 1, order), f1, f0;
-    for (Eigen::Index i = 0; i < dN.size(); ++i) dN.data()[i] = N01(rng);
-    for (Eigen::Index i = 0; i < df.data.size(); ++i) df.data.data()[i] = N01(rng);
-    // The wrap is affine in N: its linear part is wrap(N) - wrap(0).
-    c.wrap(*table, dN, order, &f1);
-    c.wrap(*table, Eigen::MatrixXd::Zero(3, (1 + order) * m), order, &f0);
-    Eigen::MatrixXd adj;
-    c.adjoint(*table, df, &adj);
-    ASSERT_EQ(adj.cols(), dN.cols());
-    EXPECT_NEAR((df.data.array() * (f1.data - f0.data).array()).sum(), (adj.array() * dN.array()).sum(), 1e-10) << order;
+  for (bool velocity_only : {false, true}) {
+    const KeyCorrection c(some_keys(4, true, 5, velocity_only));
+    const Eigen::MatrixXd points = Eigen::VectorXd::LinSpaced(9, 0, 1).transpose();
+    const auto table = c.table(points);
+    const int m = static_cast<int>(c.network_points(points).cols());
+    ASSERT_EQ(m, 9 + 4);
+    std::mt19937 rng(1);
+    std::normal_distribution<double> N01;
+    for (int order : {1, 2}) {
+      Eigen::MatrixXd dN(3, (1 + order) * m);
+      physics::Streams df(3, 9, 1, order), f1, f0;
+      for (Eigen::Index i = 0; i < dN.size(); ++i) dN.data()[i] = N01(rng);
+      for (Eigen::Index i = 0; i < df.data.size(); ++i) df.data.data()[i] = N01(rng);
+      // The wrap is affine in N: its linear part is wrap(N) - wrap(0).
+      c.wrap(*table, dN, order, &f1);
+      c.wrap(*table, Eigen::MatrixXd::Zero(3, (1 + order) * m), order, &f0);
+      Eigen::MatrixXd adj;
+      c.adjoint(*table, df, &adj);
+      ASSERT_EQ(adj.cols(), dN.cols());
+      EXPECT_NEAR((df.data.array() * (f1.data - f0.data).array()).sum(), (adj.array() * dN.array()).sum(), 1e-10) << order;
+    }
   }
 }
 

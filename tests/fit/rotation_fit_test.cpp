@@ -69,7 +69,7 @@ TEST(RotationFit, KeysBecomeRotationVectorsAboutTheAnchor) {
   const Problem theta = rotation_vector_problem(single_axis(true, true));
   const Eigen::Vector3d axis(td::torsion_axis[0], td::torsion_axis[1], td::torsion_axis[2]);
   for (const Key& k : theta.keys) {
-    EXPECT_LT((k.position - td::torsion_angle.position(k.time)[0] * axis).norm(), 1e-12) << k.time;
+    EXPECT_LT((*k.position - td::torsion_angle.position(k.time)[0] * axis).norm(), 1e-12) << k.time;
     ASSERT_TRUE(k.velocity.has_value());
     EXPECT_LT((*k.velocity - td::torsion_angle.velocity(k.time)[0] * axis).norm(), 1e-12) << k.time;
   }

@@ -188,6 +188,74 @@ TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
   EXPECT_TRUE(converged.report.converged);
 }
 
+// Velocity-only keys (explore's study 2 key type) on x(t) = x0 cos(wt) + v0/w sin(wt) about the anchor at
+// the origin, omega known: the velocities pin A = x0 and B = v0/w (two keys, independent times), so the
+// spring's anchor fixes the position level and the fit must follow the analytic path.
+struct VelocityOnly {
+  Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
+  double T = 1.5 * 2 * M_PI / 2.0;
+  Eigen::Vector3d v(double t) const { return -a.w * a.x0 * std::sin(a.w * t) + a.v0 * std::cos(a.w * t); }
+  double speed() const {  // the keys' speed scale
+    double s = 0;
+    for (const Key& k : problem().keys) s = std::max(s, k.velocity->norm());
+    return s;
+  }
+  Problem problem() const {
+    Problem p;
+    p.start = 0;
+    p.end = T;
+    for (int k = 0; k < 5; ++k) {
+      const double t = T * k / 4;
+      p.keys.push_back(Key{t, std::nullopt, v(t)});
+    }
+    return p;
+  }
+  FitSettings settings(KeyMode mode) const {
+    FitSettings s;
+    s.keys = mode;
+    s.stiffness = a.w * a.w;  // mass 1
+    s.learn_stiffness = false;
+    s.learn_damping = false;
+    return s;
+  }
+};
+
+// Exact: every key velocity to rounding (against the analytic velocity, not the key data the fit saw);
+// the trajectory within 1 % of the amplitude, the bound the position-key fits above meet with the same
+// network and physics: the error e = f - x solves e'' + w^2 e = r (r the momentum residual) with e' = 0
+// at the keys, so like a position-key fit's it is set by the residual alone (measured, seed 1: 0.18 %).
+TEST(FitSpring, VelocityOnlyKeysExactModeHitEveryKeyVelocityAndFollowTheSpring) {
+  const VelocityOnly c;
+  const Problem p = c.problem();
+  const Fit f = fit_spring(p, c.settings(KeyMode::exact));
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  std::vector<double> times;
+  for (const Key& k : p.keys) times.push_back(k.time);
+  std::vector<Eigen::Vector3d> pos, vel;
+  f.curve->evaluate(times, &pos, &vel);
+  for (std::size_t k = 0; k < times.size(); ++k) EXPECT_LE((vel[k] - c.v(times[k])).norm(), 1e-9 * c.speed()) << "key " << k;
+  EXPECT_LE(f.report.max_velocity_miss, 1e-9 * c.speed());
+  EXPECT_EQ(f.report.max_key_miss, 0.0);  // no position key to miss
+  const double e = max_error(*f.curve, c.a, c.T);
+  std::printf("  exact, 5 velocity-only keys: max error %.2e m (%.2e of the amplitude), %d iterations\n", e, e / c.a.amplitude(c.T),
+              f.report.lbfgs_iterations);
+  EXPECT_LE(e, 0.01 * c.a.amplitude(c.T));
+}
+
+// Soft: the penalty meets keys on a physical path closely (the thesis's case), velocities included.
+// Measured (seed 1): velocity misses 5.5e-5 of the speed scale, trajectory within 1.7 % of the amplitude
+// (the penalty trades the keys against the residual, so the position level is looser than in exact mode).
+TEST(FitSpring, VelocityOnlyKeysSoftModeMissLittle) {
+  const VelocityOnly c;
+  const Fit f = fit_spring(c.problem(), c.settings(KeyMode::soft));
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  const double e = max_error(*f.curve, c.a, c.T);
+  std::printf("  soft, 5 velocity-only keys: max velocity miss %.2e m/s (%.2e of the speed scale), max error %.2e m\n",
+              f.report.max_velocity_miss, f.report.max_velocity_miss / c.speed(), e);
+  EXPECT_LE(f.report.max_velocity_miss, 1e-3 * c.speed());
+  EXPECT_LE(e, 0.05 * c.a.amplitude(c.T));
+}
+
 Problem impossible_keys(unsigned seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> U(-10, 10);
@@ -207,7 +275,7 @@ TEST(FitSpring, ExactModeHitsPhysicallyImpossibleKeys) {
   std::vector<Eigen::Vector3d> pos;
   f.curve->evaluate(times, &pos);
   for (std::size_t k = 0; k < p.keys.size(); ++k)
-    EXPECT_LE((pos[k] - p.keys[k].position).norm(), 1e-9 * p.keys[k].position.norm()) << "key " << k;
+    EXPECT_LE((pos[k] - *p.keys[k].position).norm(), 1e-9 * p.keys[k].position->norm()) << "key " << k;
   std::vector<double> dense;
   for (int i = 0; i <= 500; ++i) dense.push_back(2.0 * i / 500);
   f.curve->evaluate(dense, &pos);
@@ -276,8 +344,12 @@ TEST(FitSpring, ThesisKeyCountsHitEveryKey) {
 
 TEST(FitSpring, RejectsNonsense) {
   Problem p = appendix_a_problem();
-  p.keys[0].position[1] = NAN;
+  (*p.keys[0].position)[1] = NAN;
   EXPECT_THROW(fit_spring(p, FitSettings{}), Error);
+  p = appendix_a_problem();
+  p.keys[0].position.reset();
+  p.keys[0].velocity.reset();
+  EXPECT_THROW(fit_spring(p, FitSettings{}), Error);  // a key with neither
   FitSettings s;
   s.mass = -1;
   EXPECT_THROW(fit_spring(appendix_a_problem(), s), Error);
@@ -320,6 +392,22 @@ TEST(FitObjective, GradientMatchesFiniteDifferencesSoftModeWithRestLengthAndGrav
   s.stiffness = 80;
   s.collocation = 20;
   expect_gradient_matches_finite_differences(keys_on(kAppendixA, 5, 3), s);
+}
+
+// The new paths for velocity-only keys (the correction's zero position miss, the soft loss without a
+// position term), mixed with keys that have a position, a velocity or both.
+TEST(FitObjective, GradientMatchesFiniteDifferencesWithVelocityOnlyKeys) {
+  Problem p = appendix_a_problem();
+  p.keys.push_back(Key{1.0, std::nullopt, kAppendixA.v(1.0)});
+  p.keys.push_back(Key{2.0, kAppendixA.x(2.0), std::nullopt});
+  p.keys.push_back(Key{3.0, std::nullopt, kAppendixA.v(3.0)});
+  for (KeyMode mode : {KeyMode::exact, KeyMode::soft}) {
+    FitSettings s;
+    s.keys = mode;
+    s.w_energy = 1e-3;
+    s.collocation = 20;
+    expect_gradient_matches_finite_differences(p, s);
+  }
 }
 
 TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
