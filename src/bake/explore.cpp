@@ -498,7 +498,7 @@ std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, i
   }
   if (study != Study::weights) {
     const std::vector<int> pts = quick ? std::vector<int>{10, 100} : kPoints;
-    const std::vector<std::string> types = quick ? std::vector<std::string>{"position", "both"} : kKeyTypes;
+    const std::vector<std::string> types = kKeyTypes;
     const std::vector<std::string> places = quick ? std::vector<std::string>{"start", "3"} : kPlacements;
     const std::vector<std::string> real = quick ? std::vector<std::string>{"physical", "nonsensical"} : kRealism;
     for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact})

@@ -1,7 +1,8 @@
 // `pinnbake explore` (issue 11): the --quick study as CI runs it. The CSV the CLI wrote is read back
-// with this file's own CSV reader and checked for its structure and for two facts that must hold:
-// exact keys miss no key by more than 1e-9 of the scene scale in any run, and 100 collocation points
-// beat 10 on appendix A's physical keys in both key modes. Then: a rerun reuses every row (resume),
+// with this file's own CSV reader and checked for its structure and for the facts that must hold:
+// exact keys miss no key by more than 1e-9 of the scene scale in any run (key velocities: of the speed
+// scale, velocity-only keys included), and 100 collocation points beat 10 on appendix A's physical keys
+// in both key modes. Then: a rerun reuses every row (resume),
 // another --jobs gives the same rows and figures, bad options are exit 1, and node mode ranks settings.
 #include <gtest/gtest.h>
 
@@ -90,15 +91,22 @@ TEST_F(ExploreQuick, CsvHasEverySettingAndMetricPerRun) {
     EXPECT_NE(std::find(header.begin(), header.end(), c), header.end()) << c;
   ASSERT_GE(t.size(), 24u);
   EXPECT_LE(t.size(), 60u);
+  EXPECT_NE(std::find(header.begin(), header.end(), "max_velocity_miss"), header.end());
   std::set<std::string> ids, studies, modes;
   for (const auto& r : t) {
     EXPECT_TRUE(ids.insert(r.at("id")).second) << r.at("id");
     studies.insert(r.at("study"));
     modes.insert(r.at("keys"));
     const std::string& s = r.at("status");
-    EXPECT_TRUE(s == "ok" || s == "capped" || s == "undefined" || s == "not-applicable" || s == "diverged" || s == "dense-keys") << s;
+    EXPECT_TRUE(s == "ok" || s == "capped" || s == "undefined" || s == "diverged" || s == "dense-keys") << s;
     if (fitted(r)) {
-      for (const char* c : {"max_error", "rms_error", "max_key_miss", "omega", "scale"}) EXPECT_TRUE(std::isfinite(number(r, c))) << c << " " << r.at("id");
+      for (const char* c : {"max_error", "rms_error", "omega", "scale", "velocity_scale"}) EXPECT_TRUE(std::isfinite(number(r, c))) << c << " " << r.at("id");
+      // A miss over no keys is empty, not 0: velocity-only keys have no position miss, position keys no velocity miss.
+      const std::string& type = r.at("key_type");
+      if (r.at("study") == "grid") {
+        EXPECT_EQ(std::isfinite(number(r, "max_key_miss")), type != "velocity") << r.at("id");
+        EXPECT_EQ(std::isfinite(number(r, "max_velocity_miss")), type != "position") << r.at("id");
+      }
     }
     // Weight 0 on the keys with soft keys, or on both physics terms, leaves the fit undefined: recorded, not run.
     if (r.at("keys") == "soft" && r.at("w_b") == "0") {
@@ -117,11 +125,38 @@ TEST_F(ExploreQuick, ExactKeysAreNeverMissed) {
   std::vector<std::string> header;
   int exact = 0;
   for (const auto& r : read_csv(slurp(out("runs.csv")), &header))
-    if (r.at("keys") == "exact" && fitted(r)) {
+    if (r.at("keys") == "exact" && fitted(r) && r.at("key_type") != "velocity") {  // velocity-only: no position to miss
       ++exact;
       EXPECT_LE(number(r, "max_key_miss"), 1e-9 * number(r, "scale")) << r.at("id");
     }
   EXPECT_GE(exact, 8);
+}
+
+// Study 2's velocity key type (velocity-only keys) runs for real in both key modes, and exact mode hits
+// every key velocity: the correction sets f'(t_k) = N'(t_k) + (v_k - N'(t_k)), so the miss is rounding
+// of the network's and the key's slopes (unit problem, then times S / T), a few 1e-16 of the speed scale;
+// 1e-9 leaves the same seven decades of headroom as the position check.
+TEST_F(ExploreQuick, VelocityKeysRunAndExactHitsEveryKeyVelocity) {
+  std::vector<std::string> header;
+  std::map<std::string, int> fitted_velocity;  // key mode -> fitted velocity-only runs
+  int exact_velocity_keys = 0;
+  for (const auto& r : read_csv(slurp(out("runs.csv")), &header)) {
+    if (r.at("study") != "grid") continue;
+    if (r.at("key_type") == "velocity") {
+      EXPECT_TRUE(fitted(r) || r.at("status") == "diverged") << r.at("id") << " " << r.at("status");
+      if (fitted(r)) ++fitted_velocity[r.at("keys")];
+    }
+    if (r.at("keys") == "exact" && r.at("key_type") != "position" && fitted(r)) {
+      ++exact_velocity_keys;
+      EXPECT_LE(number(r, "max_velocity_miss"), 1e-9 * number(r, "velocity_scale")) << r.at("id");
+    }
+  }
+  EXPECT_GE(fitted_velocity["soft"], 4);
+  EXPECT_GE(fitted_velocity["exact"], 4);
+  EXPECT_GE(exact_velocity_keys, 12);
+  const std::string findings = slurp(out("FINDINGS.md"));
+  EXPECT_EQ(findings.find("n/a: a pinnbake key"), std::string::npos);
+  EXPECT_NE(findings.find("| exact | velocity |"), std::string::npos) << findings;
 }
 
 // Appendix A's physical keys with enough key values to pin omega (3 per coordinate) and where the point
