@@ -797,7 +797,7 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
       if (g.empty()) continue;
       const double dw = median(column(g, [](const ExploreRow& r) { return std::abs(r.omega - kOmega); }));
       (id ? enough : few) = dw;
-      o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two position keys)") << " | " << g.size() << " | "
+      o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two keys without both position and velocity)") << " | " << g.size() << " | "
         << g3(dw) << " | " << g3(median(column(g, [](const ExploreRow& r) { return r.rms_error; }))) << " |\n";
     }
     verdicts += "**" + mode_title(m) + "**: omega off by " + g3(few) + " rad/s (median) with fewer than 3 key values per coordinate, " +
