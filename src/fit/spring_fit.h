@@ -5,7 +5,9 @@
 // physical units with its FitReport (parameters omega, stiffness, mass, damping, anchor, rest_length).
 //
 // A diverged fit (non-finite loss, runaway stiffness, non-finite curve) is returned with
-// status == diverged and no curve; the caller keeps the original curve.
+// status == diverged and no curve; the caller keeps the original curve. Keys denser than
+// kDenseKeyIntervals are their own interpolant (status dense_keys) only when every key has a position.
+// The report's key misses cover the keys with a position and, for velocities, those with a velocity.
 #pragma once
 
 #include <Eigen/Core>

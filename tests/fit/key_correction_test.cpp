@@ -47,22 +47,26 @@ physics::Streams wrapped(const KeyCorrection& c, const Eigen::VectorXd& tau, Eig
   return f;
 }
 
+// With velocity-only keys among them: there f(tau_k) = N(tau_k) stays free (a zero position miss in the
+// correction) and f'(tau_k) = v_k holds.
 TEST(KeyCorrection, KeysAndKeyVelocitiesHoldWhateverTheNetwork) {
-  for (int K : {1, 2, 5, 40})
-    for (bool vel : {false, true}) {
-      const auto keys = some_keys(K, vel, 3u + static_cast<unsigned>(K));
-      const KeyCorrection c(keys);
-      Eigen::VectorXd tau(K);
-      for (int k = 0; k < K; ++k) tau[k] = keys[static_cast<std::size_t>(k)].tau;
-      const physics::Streams f = wrapped(c, tau);
-      for (int k = 0; k < K; ++k) {
-        const UnitKey& key = keys[static_cast<std::size_t>(k)];
-        EXPECT_LE((f.value().col(k) - key.y).norm(), 1e-12) << "K " << K << " key " << k;
-        if (key.has_velocity) {
-          EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
+  for (bool velocity_only : {false, true})
+    for (int K : {1, 2, 5, 40})
+      for (bool vel : {false, true}) {
+        const auto keys = some_keys(K, vel, 3u + static_cast<unsigned>(K), velocity_only);
+        const KeyCorrection c(keys);
+        Eigen::VectorXd tau(K);
+        for (int k = 0; k < K; ++k) tau[k] = keys[static_cast<std::size_t>(k)].tau;
+        const physics::Streams f = wrapped(c, tau);
+        for (int k = 0; k < K; ++k) {
+          const UnitKey& key = keys[static_cast<std::size_t>(k)];
+          const Eigen::Vector3d want = key.has_position ? key.y : net(key.tau, 0);
+          EXPECT_LE((f.value().col(k) - want).norm(), 1e-12) << "K " << K << " key " << k << " velocity-only " << velocity_only;
+          if (key.has_velocity) {
+            EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
+          }
         }
       }
-    }
 }
 
 // The point of the form: a network that already is a curve through the keys comes out unchanged, so the
@@ -82,27 +86,6 @@ TEST(KeyCorrection, ANetworkThroughTheKeysIsLeftUnchanged) {
   const physics::Streams f = wrapped(c, tau);
   for (int p = 0; p < 37; ++p)
     for (int d = 0; d < 3; ++d) EXPECT_LE((f.block(d).col(p) - net(tau[p], d)).norm(), 1e-12) << tau[p];
-}
-
-// A velocity-only key: f(tau_k) = N(tau_k) stays free (a zero position miss in the correction) and
-// f'(tau_k) = v_k holds; the other keys hold as before.
-TEST(KeyCorrection, VelocityOnlyKeysFixTheSlopeAndLeaveTheValue) {
-  for (int K : {2, 5, 40})
-    for (bool vel : {false, true}) {
-      const auto keys = some_keys(K, vel, 17u + static_cast<unsigned>(K), true);
-      const KeyCorrection c(keys);
-      Eigen::VectorXd tau(K);
-      for (int k = 0; k < K; ++k) tau[k] = keys[static_cast<std::size_t>(k)].tau;
-      const physics::Streams f = wrapped(c, tau);
-      for (int k = 0; k < K; ++k) {
-        const UnitKey& key = keys[static_cast<std::size_t>(k)];
-        const Eigen::Vector3d want = key.has_position ? key.y : net(key.tau, 0);
-        EXPECT_LE((f.value().col(k) - want).norm(), 1e-12) << "K " << K << " key " << k;
-        if (key.has_velocity) {
-          EXPECT_LE((f.d(0).col(k) - key.v).norm(), 1e-11) << "K " << K << " key " << k;
-        }
-      }
-    }
 }
 
 TEST(KeyCorrection, DerivativesMatchFiniteDifferences) {
