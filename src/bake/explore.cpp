@@ -259,7 +259,8 @@ std::vector<double> column(const std::vector<const ExploreRow*>& rows, F f) {
 }
 
 // Enough key values to pin omega: per coordinate x(t) = A cos(wt) + B sin(wt) has 2 unknowns and the
-// shared omega one more, so at least 3 values per coordinate (3 position keys, or 2 keys with velocities).
+// shared omega one more, so at least 3 values per coordinate (3 position or 3 velocity-only keys, or 2
+// keys with both).
 // With fewer, a learned stiffness is not identifiable and its error says nothing about the settings.
 bool identifiable(const ExploreRow& r) { return r.key_count * (r.run.key_type == "both" ? 2 : 1) >= 3; }
 // Where 10 and 100 collocation points differ: pinnbake raises them to 8 per key interval.
@@ -797,8 +798,8 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
       if (g.empty()) continue;
       const double dw = median(column(g, [](const ExploreRow& r) { return std::abs(r.omega - kOmega); }));
       (id ? enough : few) = dw;
-      o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two keys without both position and velocity)") << " | " << g.size() << " | "
-        << g3(dw) << " | " << g3(median(column(g, [](const ExploreRow& r) { return r.rms_error; }))) << " |\n";
+      o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two keys without both position and velocity)")
+        << " | " << g.size() << " | " << g3(dw) << " | " << g3(median(column(g, [](const ExploreRow& r) { return r.rms_error; }))) << " |\n";
     }
     verdicts += "**" + mode_title(m) + "**: omega off by " + g3(few) + " rad/s (median) with fewer than 3 key values per coordinate, " +
                 g3(enough) + " rad/s with 3 or more. ";

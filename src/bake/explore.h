@@ -104,8 +104,7 @@ struct ExploreRow {
 std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, int iterations);
 
 // Appendix A's keys for a grid run (times; positions for key types position and both, velocities for
-// velocity and both), with the
-// deterministic perturbation or random values of the realism classes.
+// velocity and both), with the deterministic perturbation or random values of the realism classes.
 fit::Problem study_problem(const ExploreRun& run);
 // The analytic appendix-A trajectory x(t) = x0 cos(wt) + (v0 / w) sin(wt), w = 1 rad/s.
 Eigen::Vector3d appendix_a(double t);
