@@ -385,6 +385,55 @@ void rope_chain(const fs::path& dir) {
   emit(d, dir, "rope_chain", Form::separate_bin);
 }
 
+// The VRM 1.0 spring file (testdata_motions.h, vrm_springs): "Hair" keyed like the rope chain's top.
+void vrm_springs(const fs::path& dir) {
+  Doc d;
+  std::vector<double> times, values;
+  for (int k = 0; k <= rope_top_frames; ++k) {
+    const double t = rope_clip * k / rope_top_frames;
+    times.push_back(t);
+    const Vec3 x = rope_top(t);
+    values.insert(values.end(), {x[0], x[1], x[2]});
+  }
+  json hair_joints = json::array();
+  int parent = d.add_node(json{{"name", "Hair"}, {"translation", {0, 2, 0}}});
+  const int top = parent;
+  hair_joints.push_back(json{{"node", top},
+                             {"hitRadius", vrm_hit_radius},
+                             {"stiffness", vrm_stiffness},
+                             {"gravityPower", vrm_gravity_power},
+                             {"gravityDir", {0, -1, 0}},
+                             {"dragForce", vrm_drag_force}});
+  for (int i = 1; i < vrm_hair_nodes; ++i) {
+    parent = d.add_node(json{{"name", "HairLink" + std::to_string(i)}, {"translation", {0, -rope_segment, 0}}}, parent);
+    json j{{"node", parent}};
+    if (i + 1 < vrm_hair_nodes)
+      j.update(json{{"hitRadius", vrm_hit_radius},
+                    {"stiffness", vrm_stiffness},
+                    {"gravityPower", vrm_gravity_power},
+                    {"gravityDir", {0, -1, 0}},
+                    {"dragForce", vrm_drag_force}});
+    hair_joints.push_back(std::move(j));
+  }
+  json tail_joints = json::array();
+  parent = d.add_node(json{{"name", "Tail"}, {"translation", {0, 1, -0.2}}});
+  tail_joints.push_back(json{{"node", parent}});
+  for (int i = 1; i < vrm_tail_nodes; ++i) {
+    parent = d.add_node(json{{"name", "TailLink" + std::to_string(i)}, {"translation", {0, 0, -rope_segment}}}, parent);
+    tail_joints.push_back(json{{"node", parent}});
+  }
+  add_animation(d, "Swing", {{top, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)}});
+  auto& j = d.root();
+  j["extensionsUsed"] = json::array({"VRMC_springBone"});
+  j["extensions"]["VRMC_springBone"] = {
+      {"specVersion", "1.0"},
+      {"colliders", json::array({json{{"node", 0}, {"shape", {{"sphere", {{"offset", {0, 1.5, 0.3}}, {"radius", 0.1}}}}}}})},
+      {"colliderGroups", json::array({json{{"name", "Body"}, {"colliders", {0}}}})},
+      {"springs", json::array({json{{"name", "Hair"}, {"joints", hair_joints}, {"colliderGroups", {0}}},
+                               json{{"name", "Tail"}, {"joints", tail_joints}, {"colliderGroups", {0}}}})}};
+  emit(d, dir, "vrm_springs", Form::separate_bin);
+}
+
 void passthrough(const fs::path& dir) {
   Doc d;
   auto& j = d.root();
@@ -570,6 +619,7 @@ int main(int argc, char** argv) {
     multi_anim(dir);
     chain(dir);
     rope_chain(dir);
+    vrm_springs(dir);
     passthrough(dir);
     demo(dir);
     torsion(dir);

@@ -53,6 +53,10 @@ nlohmann::json diag_json(const diag::ExrSummary& s) {
                      {"counts", n.counts},
                      {"model", n.model},
                      {"status", n.status}});
+    if (n.u.empty()) continue;
+    nlohmann::json chain = nlohmann::json::object();
+    for (const diag::NodeSummary::ChainWorst& c : n.chain) chain[c.term] = {{"max", c.value}, {"time", c.time}, {"u", c.u}};
+    nodes.back()["chain"] = {{"rows", n.u.size()}, {"worst", chain}};
   }
   return {{"version", s.header.version}, {"model", s.header.model}, {"mode", s.header.mode},
           {"seed", s.header.seed},       {"input", s.header.input},  {"width", s.width},
@@ -81,6 +85,16 @@ int run_diag(const std::string& file, bool json, const std::string& png_dir) {
       }
     std::printf("  %-20.20s %5d %-20.20s %11.4g %9.4g  %s\n", n.layer.c_str(), n.node, n.name.c_str(),
                 n.final_loss.get("total"), n.worst_time, terms.c_str());
+  }
+  for (const diag::NodeSummary& n : s.nodes) {
+    if (n.u.empty()) continue;
+    std::string worst;
+    char buf[128];
+    for (const diag::NodeSummary::ChainWorst& c : n.chain) {
+      std::snprintf(buf, sizeof buf, "%s%s max %.4g at t=%.4g s u=%.3g", worst.empty() ? "" : "; ", c.term.c_str(), c.value, c.time, c.u);
+      worst += buf;
+    }
+    std::printf("  %s_tu (time x %d chain nodes): %s\n", n.layer.c_str(), static_cast<int>(n.u.size()), worst.c_str());
   }
   if (s.clamped) std::printf("  %d values were non-finite or out of float range and were clamped\n", s.clamped);
   return 0;

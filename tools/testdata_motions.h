@@ -127,6 +127,13 @@ inline constexpr int rope_top_frames = 60;
 inline constexpr double rope_amplitude = 0.25;
 inline Vec3 rope_top(double t) { return {rope_amplitude * (1 - std::cos(pi * t)), 2.0, 0.0}; }
 
+// vrm_springs: the rope_chain top motion on "Hair" with vrm_hair_nodes - 1 links rope_segment apart, spring
+// 0 of VRMC_springBone with these joint settings (the last joint is a tail only); spring 1 "Tail", an
+// unanimated chain of vrm_tail_nodes with the schema's defaults; one sphere collider in group 0, used by both.
+inline constexpr int vrm_hair_nodes = 4;
+inline constexpr int vrm_tail_nodes = 3;
+inline constexpr double vrm_stiffness = 0.5, vrm_gravity_power = 1.0, vrm_drag_force = 0.4, vrm_hit_radius = 0.02;
+
 // passthrough: every channel kind the writer must carry over.
 //   Mass: translation appendix_a at passthrough_keys (LINEAR), scale 1 + passthrough_scale (LINEAR)
 //   Spinner: rotation about +Y by angle(t) (LINEAR), Spinner2: the same angle (CUBICSPLINE, exact tangents)

@@ -9,6 +9,7 @@
 
 #include "bake/page.h"
 #include "bake/report.h"
+#include "bake/rope.h"
 #include "bake/sample.h"
 #include "bake/select.h"
 #include "core/clock.h"
@@ -19,6 +20,7 @@
 #include "gltf/evaluate.h"
 #include "gltf/extract.h"
 #include "gltf/validate.h"
+#include "gltf/vrm.h"
 #include "gltf/write.h"
 #include "physics/torsion.h"
 
@@ -112,6 +114,45 @@ std::string make_plot(const NodeResult& n, const gltf::Track& original, const gl
   return n.path == gltf::Path::rotation ? diag::time_plot_svg(d, "rotation vector (rad)") : diag::plot_svg(d);
 }
 
+// Frames of a rope's strobe plot, evenly spaced over the clip (both ends included).
+constexpr int kStrobeFrames = 12;
+
+// A rope's strobe plot: the chain as the written tracks play it at kStrobeFrames frames, and every key of
+// a chain node (as the input plays it) as a dot.
+std::string make_strobe(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, const NodeResult& n,
+                        const std::vector<gltf::Track>& written) {
+  const UnitFit& f = n.fit;
+  const gltf::Track& top = tracks[static_cast<size_t>(f.unit.tracks.front())];
+  std::vector<gltf::Track> played = tracks;
+  for (const gltf::Track& w : written) {
+    if (w.channel < 0) {
+      played.push_back(w);
+      continue;
+    }
+    for (gltf::Track& t : played)
+      if (t.animation == w.animation && t.channel == w.channel) t = w;
+  }
+  diag::StrobeData d;
+  d.title = n.name.empty() ? "nodes[" + std::to_string(n.node) + "]" : n.name;
+  const double t0 = top.times.front(), t1 = top.times.back();
+  for (int k = 0; k < kStrobeFrames; ++k) d.times.push_back(t0 + (t1 - t0) * k / (kStrobeFrames - 1.0));
+  for (const auto& frame : chain_world_positions(asset, played, top.animation, f.unit.nodes, d.times)) {
+    d.frames.emplace_back();
+    for (const Eigen::Vector3d& x : frame) d.frames.back().push_back({x[0], x[1], x[2]});
+  }
+  for (const gltf::Track& t : tracks) {
+    if (t.animation != top.animation || t.path != gltf::Path::translation ||
+        std::find(f.unit.nodes.begin(), f.unit.nodes.end(), t.node) == f.unit.nodes.end())
+      continue;
+    for (const auto& at : chain_world_positions(asset, tracks, top.animation, {t.node}, t.times)) d.keys.push_back({at[0][0], at[0][1], at[0][2]});
+  }
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "rope, %d nodes, %d frames over %.4g s (light to dark)", static_cast<int>(f.unit.nodes.size()),
+                kStrobeFrames, t1 - t0);
+  d.subtitle = buf;
+  return diag::strobe_svg(d);
+}
+
 // What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.
 double linear_samples(const gltf::Track& t, double fps) {
   return static_cast<double>(t.key_count()) + (t.times.back() - t.times.front()) * fps + 1;
@@ -129,7 +170,15 @@ struct Baked {
   std::vector<int> written_index;  // per node result: into replacements, -1 when nothing is written
   std::map<int, int> tracks_per_node;
   Diagnostics diagnostics;
+  std::set<int> baked_springs;  // VRMC_springBone springs a rope replaced: they leave the output's extension
 };
+
+// What the writer changes in the root extensions: the baked springs go (bake/vrm.h).
+gltf::WriteOptions write_options(const gltf::Asset& asset, const Baked& b) {
+  gltf::WriteOptions wo;
+  if (!b.baked_springs.empty()) wo.root_extensions[gltf::kSpringBone] = gltf::springs_removed(asset, b.baked_springs);
+  return wo;
+}
 
 Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress) {
   Baked b;
@@ -175,7 +224,11 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       fail(Exit::bad_input, asset.path + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
                                 std::to_string(limits.max_file_samples));
   }
-  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node);
+  // The VRM springs matter only to a rope: read (and checked) when some selected node asks for one.
+  std::vector<gltf::VrmSpring> springs;
+  if (std::any_of(per_node.begin(), per_node.end(), [](const auto& p) { return p.second.method == Method::rope; }))
+    springs = gltf::read_springs(asset, diagnostics);
+  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs);
 
   std::vector<UnitFit> fits(units.size());
   std::mutex progress_mutex;
@@ -264,6 +317,14 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     } else if (f.fitted() && f.report.capped) {
       n.status = NodeStatus::capped;
     }
+    if (f.unit.vrm_spring >= 0 && !f.fell_back && f.fitted()) {
+      const gltf::VrmSpring& spring = springs[static_cast<size_t>(f.unit.vrm_spring)];
+      b.baked_springs.insert(spring.index);
+      if (spring.has_colliders)
+        diagnostics.warn(asset.path + ": " + spring.where() + ": baked without its colliderGroups (a rope has no collisions)");
+      if (spring.has_center)
+        diagnostics.warn(asset.path + ": " + spring.where() + ": baked in world space (`center` is not modelled)");
+    }
     n.fit = std::move(f);
     b.nodes.push_back(std::move(n));
   }
@@ -309,7 +370,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     fs::create_directories(parent, ec);
     if (ec) fail(Exit::io, output + ": cannot create its folder: " + ec.message());
   }
-  gltf::WriteOptions wo;
+  gltf::WriteOptions wo = write_options(asset, b);
   wo.embed = options.embed;
   wo.keep_original = options.keep_original;
   wo.claims = claims;
@@ -350,18 +411,24 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     std::vector<size_t> plotted;
     std::vector<std::string> labels;
     for (size_t i = 0; i < result.nodes.size(); ++i)
-      // A rope's outputs are its chain's channels, not the top's keyed curve: no per-node plot.
-      if (written_index[i] >= 0 && result.nodes[i].fit.method != Method::rope &&
-          (result.nodes[i].path == gltf::Path::translation ||
-           (result.nodes[i].path == gltf::Path::rotation && result.nodes[i].fit.fitted()))) {
+      // A rope's outputs are its chain's channels: its plot is the chain's strobe.
+      if (written_index[i] >= 0 &&
+          (result.nodes[i].fit.method == Method::rope ? result.nodes[i].fit.fitted()
+                                                      : result.nodes[i].path == gltf::Path::translation ||
+                                                            (result.nodes[i].path == gltf::Path::rotation && result.nodes[i].fit.fitted()))) {
         plotted.push_back(i);
         labels.push_back(label(result.nodes[i]));
       }
     const std::vector<std::string> names = diag::layer_names(labels);  // the EXR's layer names, where both exist
     for (size_t k = 0; k < plotted.size(); ++k) {
       NodeResult& n = result.nodes[plotted[k]];
-      n.plot_svg = make_plot(n, tracks[static_cast<size_t>(n.fit.outputs.front().track)],
-                             replacements[static_cast<size_t>(written_index[plotted[k]])]);
+      const size_t first = static_cast<size_t>(written_index[plotted[k]]);
+      if (n.fit.method == Method::rope)
+        n.plot_svg = make_strobe(asset, tracks, n,
+                                 std::vector<gltf::Track>(replacements.begin() + static_cast<std::ptrdiff_t>(first),
+                                                          replacements.begin() + static_cast<std::ptrdiff_t>(first + n.fit.outputs.size())));
+      else
+        n.plot_svg = make_plot(n, tracks[static_cast<size_t>(n.fit.outputs.front().track)], replacements[first]);
       if (options.plots.empty()) continue;
       n.plot = (fs::path(options.plots) / (stem + "." + names[k] + ".svg")).string();
       write_file_atomic(n.plot, n.plot_svg);
@@ -379,7 +446,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
 std::string bake_memory(const std::string& bytes, const std::string& name, const BakeOptions& options) {
   const gltf::Asset asset = gltf::load_memory(bytes, name);
   const Baked b = bake_asset(asset, options, Config{}, {});
-  return gltf::serialize(asset, b.replacements, "memory.glb").main;
+  return gltf::serialize(asset, b.replacements, "memory.glb", write_options(asset, b)).main;
 }
 
 std::vector<std::string> shard_inputs(std::vector<std::string> inputs, const Shard& shard) {

@@ -46,6 +46,7 @@ struct FitUnit {
   std::vector<int> tracks;           // indices into the asset's tracks: the unit's keyed input
   std::vector<int> nodes;            // the nodes it drives, top first
   NodeSettings settings;             // the (top) node's settings
+  int vrm_spring = -1;               // a rope that is VRMC_springBone.springs[vrm_spring] (bake/vrm.h)
 };
 
 // A hold: keys first..last (last > first) all within the key tolerance of key `first`, which every

@@ -7,6 +7,7 @@
 #include "core/error.h"
 #include "gltf/evaluate.h"
 #include "gltf/scene.h"
+#include "gltf/vrm.h"
 
 namespace pinnbake::bake {
 
@@ -174,6 +175,16 @@ class RopeChannel final : public TrackModel {
 
 }  // namespace
 
+std::vector<std::vector<Eigen::Vector3d>> chain_world_positions(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
+                                                                int animation, const std::vector<int>& chain,
+                                                                const std::vector<double>& times) {
+  const Scene scene(asset, tracks, animation);
+  std::vector<std::vector<Eigen::Vector3d>> out(times.size());
+  for (std::size_t j = 0; j < times.size(); ++j)
+    for (int node : chain) out[j].push_back(scene.position(node, times[j]));
+  return out;
+}
+
 std::vector<int> rope_chain(const gltf::Asset& asset, int top, const NodeSettings& settings) {
   return gltf::chain_from(asset.model, top, settings.rope_end);
 }
@@ -236,6 +247,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   std::string names;
   for (int n : chain) names += (names.empty() ? "" : ", ") + asset.model.nodes[static_cast<std::size_t>(n)].name;
   out.message = "chain: " + names;
+  if (unit.vrm_spring >= 0) out.message += " (extensions." + std::string(gltf::kSpringBone) + ".springs[" + std::to_string(unit.vrm_spring) + "])";
 
   const RopeOutput mode = out.settings.rope_output;
   const gltf::Path path = mode == RopeOutput::rotation ? gltf::Path::rotation : gltf::Path::translation;

@@ -10,6 +10,7 @@
 // Parent transforms are taken as rotation times scale without shear (what a rig's bones are).
 #pragma once
 
+#include <Eigen/Core>
 #include <vector>
 
 #include "bake/model.h"
@@ -18,6 +19,12 @@ namespace pinnbake::bake {
 
 // The chain of a rope unit's top node (top first): chain_from(top, rope-end).
 std::vector<int> rope_chain(const gltf::Asset& asset, int top, const NodeSettings& settings);
+
+// World positions of `chain` (out[time][chain index]) at `times` as glTF plays `tracks`' animation
+// `animation` over the asset's rest pose: with the baked tracks, what a viewer shows.
+std::vector<std::vector<Eigen::Vector3d>> chain_world_positions(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
+                                                                int animation, const std::vector<int>& chain,
+                                                                const std::vector<double>& times);
 
 // fit_unit()'s rope case. Falls back (the chain keeps its curves) when the fit diverges.
 UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, UnitFit out);

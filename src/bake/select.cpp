@@ -7,6 +7,8 @@
 
 #include "bake/config.h"
 #include "bake/rope.h"
+#include "bake/vrm.h"
+#include "gltf/scene.h"
 
 namespace pinnbake::bake {
 
@@ -62,7 +64,8 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
 }
 
 std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
-                                const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node) {
+                                const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node,
+                                const std::vector<gltf::VrmSpring>& springs) {
   std::vector<FitUnit> units;
   // Rope tops first: each takes its chain, whose nodes' selected tracks are then part of it.
   std::set<int> in_chain;
@@ -78,7 +81,15 @@ std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf
         better = track.path != gltf::Path::translation;
     if (better) continue;
     FitUnit u = track_unit(track, t, s);
-    u.nodes = rope_chain(asset, track.node, s);
+    if (const gltf::VrmSpring* spring = spring_from(springs, track.node)) {
+      u.nodes = spring->nodes();
+      const Eigen::Vector3d d = gltf::rest_world_matrix(asset.model, u.nodes.back()).topRightCorner<3, 1>() -
+                                gltf::rest_world_matrix(asset.model, u.nodes.front()).topRightCorner<3, 1>();
+      u.settings.rope = vrm_rope_settings(*spring, d.normalized(), u.settings.rope);
+      u.vrm_spring = spring->index;
+    } else {
+      u.nodes = rope_chain(asset, track.node, s);
+    }
     for (int n : u.nodes) in_chain.insert(n);
     units.push_back(std::move(u));
   }

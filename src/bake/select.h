@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "gltf/load.h"
 #include "gltf/track.h"
+#include "gltf/vrm.h"
 
 namespace pinnbake::bake {
 
@@ -25,9 +26,11 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
                                Diagnostics& diagnostics);
 
 // Groups the selected tracks into fit units (bake/model.h), in track order: each spring or resampled track
-// is its own unit; a rope top (--method rope) takes its chain (bake/rope.h), whose tracks join it.
+// is its own unit; a rope top (--method rope) takes its chain (bake/rope.h), whose tracks join it. A rope
+// top that is the first joint of one of `springs` takes that spring's joints and physics (bake/vrm.h).
 std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
-                                const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node);
+                                const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node,
+                                const std::vector<gltf::VrmSpring>& springs = {});
 
 // "nodes[3] 'Arm.L'": how reports and messages name a node.
 std::string node_label(const gltf::Asset& asset, int node);

@@ -4,8 +4,9 @@
 //                 largest waterfall's row count; a node with fewer rows repeats its last row.
 //   channels      <L>.momentum <L>.energy <L>.keys <L>.total                 waterfall pixels
 //                 <L>_history.momentum|energy|keys|total                     row r = history[r], along x
-//                 L = sanitize_layer_name(node name), made unique with _2, _3, ... so that neither L
-//                 nor L_history equals another node's L or L_history. L is [A-Za-z0-9_] only, so the
+//                 <L>_tu.momentum|constitutive|keys                          chains: time x u (exr.h)
+//                 L = sanitize_layer_name(node name), made unique with _2, _3, ... so that none of L,
+//                 L_history, L_tu equals another node's. L is [A-Za-z0-9_] only, so the
 //                 '.' is the one layer separator and EXR's name sort keeps each layer's channels together.
 //   attributes    pinnbakeVersion  string      pinnbake version that wrote the file
 //                 pinnbakeModel    string      "spring"
@@ -21,6 +22,7 @@
 //                 pinnbake.L.counts     string "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
 //                 pinnbake.L.model      string the model as the report names it ("spring", ...)
 //                 pinnbake.L.status     string the node's status as the report names it ("ok", "capped", ...)
+//                 pinnbake.L.u          floatvector  chain layers only: u of each row of <L>_tu.<term>
 //   A bake without any waterfall gets a 1x1 file with the one channel "empty" and an empty table.
 //   Layer names are capped at kMaxLayerChars so every attribute name stays far below the 255-character
 //   limit of Imf::Name (which truncates silently).
@@ -66,6 +68,7 @@ constexpr long long kMaxPixels = 1LL << 26;
 constexpr const char* kAttrNodes = "pinnbakeNodes";
 constexpr const char* kEmptyChannel = "empty";  // the one channel of a file without nodes
 const std::string kHistorySuffix = "_history";
+const std::string kChainSuffix = "_tu";
 
 // float32 conversion that never produces inf/NaN (and never converts an out-of-range double, which
 // is undefined behaviour): such values become +-FLT_MAX and are counted.
@@ -150,9 +153,11 @@ std::vector<std::string> layer_names(const std::vector<std::string>& names) {
   for (const std::string& name : names) {
     const std::string base = sanitize_layer_name(name);
     std::string layer = base;
-    for (int k = 2; used.count(layer) || used.count(layer + kHistorySuffix); ++k) layer = base + "_" + std::to_string(k);
+    for (int k = 2; used.count(layer) || used.count(layer + kHistorySuffix) || used.count(layer + kChainSuffix); ++k)
+      layer = base + "_" + std::to_string(k);
     used.insert(layer);
     used.insert(layer + kHistorySuffix);
+    used.insert(layer + kChainSuffix);
     out.push_back(layer);
   }
   return out;
@@ -187,6 +192,15 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
                                std::to_string(columns) + ": the diagnostic grid must be shared");
     columns = w.columns();
     height = std::max(height, w.rows());
+    const fit::ChainMap& cm = nd.report->chain;
+    if (cm.rows() > 0) {
+      if (cm.columns() != w.columns() || cm.planes.size() != cm.terms.size())
+        fail(Exit::internal, who + "its chain map does not match the waterfall's columns");
+      for (const std::vector<double>& p : cm.planes)
+        if (p.size() != static_cast<std::size_t>(cm.rows()) * static_cast<std::size_t>(cm.columns()))
+          fail(Exit::internal, who + "a chain map plane is not rows x columns");
+      height = std::max(height, cm.rows());
+    }
 
     layers.push_back({&nd, ""});
   }
@@ -203,12 +217,17 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
 
   Clamper clamp;
   const std::size_t npix = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
-  // Per layer: its terms' waterfall planes, then their history planes.
+  // Per layer: its terms' waterfall planes, then their history planes, then its chain map's.
   std::vector<std::vector<std::vector<float>>> planes(layers.size());
   for (std::size_t li = 0; li < layers.size(); ++li) {
     const fit::Waterfall& w = layers[li].node->report->waterfall;
+    const fit::ChainMap& cm = layers[li].node->report->chain;
     const std::size_t terms = w.terms.size();
-    planes[li].assign(2 * terms, std::vector<float>(npix));
+    planes[li].assign(2 * terms + cm.planes.size(), std::vector<float>(npix));
+    for (std::size_t t = 0; t < cm.planes.size(); ++t)
+      for (int y = 0; y < cm.rows(); ++y)
+        for (int x = 0; x < width; ++x)
+          planes[li][2 * terms + t][static_cast<std::size_t>(y) * width + x] = clamp(cm.planes[t][static_cast<std::size_t>(y) * width + x]);
     for (int y = 0; y < height; ++y) {
       const int src = std::min(y, w.rows() - 1);
       for (std::size_t t = 0; t < terms; ++t) {
@@ -252,8 +271,16 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       hdr.insert(attr_name(l.name, "model"), Imf::StringAttribute(l.node->model));
       hdr.insert(attr_name(l.name, "status"), Imf::StringAttribute(l.node->status));
       const std::vector<std::string>& terms = r.waterfall.terms;
-      for (std::size_t t = 0; t < 2 * terms.size(); ++t) {
-        const std::string ch = (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()];
+      const fit::ChainMap& cm = r.chain;
+      if (cm.rows() > 0) {
+        Imf::FloatVector u;
+        for (double v : cm.u) u.push_back(clamp(v));
+        hdr.insert(attr_name(l.name, "u"), Imf::FloatVectorAttribute(u));
+      }
+      for (std::size_t t = 0; t < 2 * terms.size() + cm.terms.size(); ++t) {
+        const std::string ch = t < 2 * terms.size()
+                                   ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
+                                   : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()];
         hdr.channels().insert(ch, Imf::Channel(Imf::FLOAT));
         fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(planes[li][t].data()), sizeof(float),
                                  sizeof(float) * static_cast<std::size_t>(width)));
@@ -300,17 +327,18 @@ std::string string_attr(const Imf::Header& h, const std::string& name) {
   return a ? a->value() : std::string();
 }
 
-// What `diag` reads of a layer: its waterfall total, then its history terms.
+// What `diag` reads of a layer: its waterfall total, then its history terms, then its chain terms.
 std::vector<std::string> summary_channels(const NodeSummary& n) {
   std::vector<std::string> names{n.layer + ".total"};
   for (const std::string& t : n.final_loss.names) names.push_back(n.layer + kHistorySuffix + "." + t);
+  for (const NodeSummary::ChainWorst& c : n.chain) names.push_back(n.layer + kChainSuffix + "." + c.term);
   return names;
 }
 
-// A layer's term names, in the EXR's (sorted) channel order: the channels "<layer>_history.<term>".
-std::vector<std::string> layer_terms(const Imf::Header& h, const std::string& layer) {
+// A layer's term names, in the EXR's (sorted) channel order: the channels "<layer><suffix>.<term>".
+std::vector<std::string> layer_terms(const Imf::Header& h, const std::string& layer, const std::string& suffix = kHistorySuffix) {
   std::vector<std::string> terms;
-  const std::string prefix = layer + kHistorySuffix + ".";
+  const std::string prefix = layer + suffix + ".";
   for (auto it = h.channels().begin(); it != h.channels().end(); ++it) {
     const std::string name = it.name();
     if (name.compare(0, prefix.size(), prefix) == 0) terms.push_back(name.substr(prefix.size()));
@@ -428,6 +456,12 @@ ExrSummary read_loss_exr(const std::string& path) {
         bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
 
       n.final_loss.names = layer_terms(h, n.layer);
+      if (h.findTypedAttribute<Imf::FloatVectorAttribute>(attr_name(n.layer, "u"))) {
+        for (float u : float_vector(h, path, attr_name(n.layer, "u"))) n.u.push_back(u);
+        if (n.u.empty() || static_cast<int>(n.u.size()) > height)
+          bad(path, "layer " + n.layer + ": " + std::to_string(n.u.size()) + " chain rows for " + std::to_string(height) + " rows");
+        for (const std::string& t : layer_terms(h, n.layer, kChainSuffix)) n.chain.push_back({t, 0, 0, 0});
+      }
       for (const std::string& c : summary_channels(n))
         if (!h.channels().findChannel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
       s.nodes.push_back(std::move(n));
@@ -453,6 +487,15 @@ ExrSummary read_loss_exr(const std::string& path) {
         if (total[last + x] > total[last + worst]) worst = x;
       n.worst_time = n.times[static_cast<std::size_t>(worst)];
       n.worst_total = total[last + worst];
+      for (std::size_t c = 0; c < n.chain.size(); ++c) {
+        const std::vector<float>& plane = data[first[i] + 1 + n.final_loss.names.size() + c];
+        std::size_t at = 0;
+        for (std::size_t k = 0; k < n.u.size() * static_cast<std::size_t>(width); ++k)
+          if (plane[k] > plane[at]) at = k;
+        n.chain[c].value = plane[at];
+        n.chain[c].time = n.times[at % static_cast<std::size_t>(width)];
+        n.chain[c].u = n.u[at / static_cast<std::size_t>(width)];
+      }
     }
     return s;
   });
@@ -479,6 +522,12 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
         const std::string channel = c.name();
         if (channel.rfind(plane_prefix, 0) == 0) l.terms.push_back({channel.substr(plane_prefix.size()), {}, {}});
       }
+      l.u = n.u;
+      for (const NodeSummary::ChainWorst& c : n.chain) l.chain_terms.push_back({c.term, {}, {}});
+      for (LayerLosses::Term& t : l.chain_terms) {
+        names.push_back(n.layer + kChainSuffix + "." + t.name);
+        targets.push_back(&t.waterfall);
+      }
       for (LayerLosses::Term& t : l.terms) {
         names.push_back(plane_prefix + t.name);
         targets.push_back(&t.waterfall);
@@ -491,7 +540,8 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
     if (names.empty()) return out;
     std::vector<std::vector<float>> data = read_channels(file, names);
     for (std::size_t i = 0; i < names.size(); ++i) *targets[i] = std::move(data[i]);
-    for (LayerLosses& l : out)
+    for (LayerLosses& l : out) {
+      for (LayerLosses::Term& t : l.chain_terms) t.waterfall.resize(l.u.size() * static_cast<std::size_t>(width));
       for (LayerLosses::Term& t : l.terms) {
         t.waterfall.resize(static_cast<std::size_t>(l.rows) * static_cast<std::size_t>(width));
         if (t.history.empty()) continue;
@@ -499,6 +549,7 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
         for (int r = 0; r < l.rows; ++r) rows[static_cast<std::size_t>(r)] = t.history[static_cast<std::size_t>(r) * width];
         t.history = std::move(rows);
       }
+    }
     return out;
   });
 }

@@ -6,8 +6,11 @@
 //   <node>.<term>          the training waterfall (fit/result.h), columns x rows, one channel per loss
 //                          term of the node's model (spring: momentum, energy, keys, total)
 //   <node>_history.<term>  row r = the mean loss term at the row's iteration, repeated along x
-// The data window is columns x rows of the largest waterfall; a node with fewer rows repeats its last
-// row. Header attributes (all prefixed "pinnbake"): version, model, mode, seed, node table, and per layer
+//   <node>_tu.<term>       chain models only (fit/result.h ChainMap): the final field's residual per
+//                          term with time across (the waterfall's columns) and u down (row i = chain
+//                          node i, top first; rows below the chain are 0)
+// The data window is columns x rows of the largest waterfall (or chain); a node with fewer rows repeats its
+// last row. Header attributes (all prefixed "pinnbake"): version, model, mode, seed, node table, and per layer
 // the row iterations, learned parameters, iteration counts, model and status.
 #pragma once
 
@@ -54,6 +57,13 @@ struct NodeSummary {
   std::string params;         // the model's parameters "symbol=value ..." as written (spring: "omega=.. k=.. ...")
   std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
   std::string model, status;  // as the report names them
+  // Chain layers (<layer>_tu): per term its largest value over (t, u) and where.
+  struct ChainWorst {
+    std::string term;
+    double value = 0, time = 0, u = 0;
+  };
+  std::vector<double> u;  // the chain's rows; empty for a node without a chain map
+  std::vector<ChainWorst> chain;
 };
 struct ExrSummary {
   ExrHeader header;
@@ -80,6 +90,8 @@ struct LayerLosses {
     std::vector<float> history;    // rows; empty when the file has no history channel for the term
   };
   std::vector<Term> terms;
+  std::vector<double> u;         // chain rows (u along the chain); empty without a chain map
+  std::vector<Term> chain_terms; // the <layer>_tu planes, u.size() x columns (no history)
 };
 std::vector<LayerLosses> read_loss_layers(const std::string& path);
 

@@ -133,14 +133,16 @@ struct LogScale {
   int step() const { return (hi - lo + 5) / 6; }  // at most about 6 labelled decades
 };
 
-void waterfall_panel(Canvas& c, int top, const LayerLosses& l, const LayerLosses::Term& t) {
+// A waterfall (rows: training) or, with `chain`, a (t, u) map (rows: the chain's nodes).
+void waterfall_panel(Canvas& c, int top, const LayerLosses& l, const LayerLosses::Term& t, bool chain = false) {
   const int y0 = top + kPlotTop;
+  const std::size_t rows = chain ? l.u.size() : static_cast<std::size_t>(l.rows);
   LogScale scale;
   for (float v : t.waterfall) scale.include(v);
   scale.finish();
-  c.text(kPlotLeft, top + 6, t.name + " (log10: time across, training down)", kInk);
+  c.text(kPlotLeft, top + 6, t.name + (chain ? " (log10: time across, u along the chain down)" : " (log10: time across, training down)"), kInk);
   for (int py = 0; py < kPlotHeight; ++py) {
-    const std::size_t row = static_cast<std::size_t>(py) * static_cast<std::size_t>(l.rows) / kPlotHeight;
+    const std::size_t row = static_cast<std::size_t>(py) * rows / kPlotHeight;
     for (int px = 0; px < kPlotWidth; ++px) {
       const std::size_t col = static_cast<std::size_t>(px) * static_cast<std::size_t>(l.columns) / kPlotWidth;
       c.pixel(kPlotLeft + px, y0 + py, viridis(scale.unit(t.waterfall[row * l.columns + col])));
@@ -159,12 +161,12 @@ void waterfall_panel(Canvas& c, int top, const LayerLosses& l, const LayerLosses
   c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 22, "time (s)", kInk);
   for (int k = 0; k <= 2; ++k) {
     const int py = k * (kPlotHeight - 1) / 2;
-    const std::size_t row = static_cast<std::size_t>(py) * static_cast<std::size_t>(l.rows) / kPlotHeight;
+    const std::size_t row = static_cast<std::size_t>(py) * rows / kPlotHeight;
     c.rect(kPlotLeft - 5, y0 + py, 4, 1, kInk);
     c.text_right(kPlotLeft - 8, y0 + py - (k == 0 ? 0 : k == 2 ? kGlyphHeight : kGlyphHeight / 2),
-                 std::to_string(l.iterations[row]), kInk);
+                 chain ? number_label(l.u[row]) : std::to_string(l.iterations[row]), kInk);
   }
-  c.text_right(kPlotLeft - 8, y0 + kPlotHeight / 2 + kGlyphHeight, "iter.", kInk);
+  c.text_right(kPlotLeft - 8, y0 + kPlotHeight / 2 + kGlyphHeight, chain ? "u" : "iter.", kInk);
 
   // Colour bar: the top decade at the top.
   const int bx = kPlotLeft + kPlotWidth + kColourBarGap;
@@ -232,12 +234,17 @@ std::string waterfall_png(const LayerLosses& l) {
   for (const LayerLosses::Term& t : l.terms)
     if (t.waterfall.size() != cells || (!t.history.empty() && t.history.size() != static_cast<std::size_t>(l.rows)))
       fail(Exit::internal, who + "term " + t.name + " does not match the grid");
+  for (const LayerLosses::Term& t : l.chain_terms)
+    if (l.u.empty() || t.waterfall.size() != l.u.size() * static_cast<std::size_t>(l.columns))
+      fail(Exit::internal, who + "chain term " + t.name + " does not match the grid");
 
-  const int terms = static_cast<int>(l.terms.size());
-  Canvas c(kPngWidth, png_height(terms));
+  const int terms = static_cast<int>(l.terms.size()), chain = static_cast<int>(l.chain_terms.size());
+  Canvas c(kPngWidth, png_height(terms, chain));
   c.text(8, 6, l.name + "  (layer " + l.layer + ", node " + std::to_string(l.node) + ")", kInk);
   for (int i = 0; i < terms; ++i) waterfall_panel(c, kTitleHeight + i * kPanelHeight, l, l.terms[static_cast<std::size_t>(i)]);
   history_panel(c, kTitleHeight + terms * kPanelHeight, l);
+  for (int i = 0; i < chain; ++i)
+    waterfall_panel(c, kTitleHeight + (terms + 1 + i) * kPanelHeight, l, l.chain_terms[static_cast<std::size_t>(i)], true);
 
   png_image image{};
   image.version = PNG_IMAGE_VERSION;

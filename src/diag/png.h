@@ -4,7 +4,8 @@
 //   per loss term the file has (discovered from its channels, not a fixed list): the waterfall as a
 //   heat map - time across, training progress (the rows' iterations) down, log10 of the value through
 //   viridis - with tick labels, axis names and a colour bar in decades;
-//   the loss history: every term's mean loss per row as a line, log10 scale, with a legend.
+//   the loss history: every term's mean loss per row as a line, log10 scale, with a legend;
+//   chain layers: per chain term its (t, u) map, time across and u (the chain's nodes) down.
 // 8-bit RGB through libpng, deterministic bytes; labels in a built-in 3x5 bitmap font.
 #pragma once
 
@@ -25,7 +26,9 @@ constexpr int kPanelHeight = kPlotTop + kPlotHeight + 40;
 constexpr int kTitleHeight = 24;                  // above the first panel
 constexpr int kPngWidth = kPlotLeft + kPlotWidth + 104;
 }  // namespace png_layout
-constexpr int png_height(int terms) { return png_layout::kTitleHeight + (terms + 1) * png_layout::kPanelHeight; }
+constexpr int png_height(int terms, int chain_terms = 0) {
+  return png_layout::kTitleHeight + (terms + 1 + chain_terms) * png_layout::kPanelHeight;
+}
 
 // The PNG bytes of one layer (the HTML report embeds the same images).
 std::string waterfall_png(const LayerLosses& layer);

@@ -29,6 +29,8 @@ constexpr double kEmptySpan = 1.0;
 // axis is chosen from the world axes rather than from numerical noise.
 constexpr double kRelLine = 1e-12;
 constexpr int kMaxTicks = 40;  // per axis, a guard for pathological ranges
+// Strobe plots: the first frame's grey level and the last's (0-255).
+constexpr double kStrobeLight = 210, kStrobeDark = 20;
 
 
 using Vec3 = Eigen::Vector3d;
@@ -167,32 +169,44 @@ int tick_decimals(double step) { return std::clamp(static_cast<int>(-std::floor(
 
 }  // namespace
 
-std::string plot_svg(const PlotData& data) {
-  const Axes ax = plane_of_motion(data.baked);
-  auto project = [&](const std::array<double, 3>& q) -> std::optional<std::array<double, 2>> {
+namespace {
+
+// Scene-space figures (plot_svg, strobe_svg): positions projected on the plane of largest motion of
+// `pca`, one scale for both axes fitted to everything in `sets`.
+struct SpaceView {
+  Axes ax;
+  double center[2] = {0, 0}, scale = 1;
+  std::optional<std::array<double, 2>> project(const std::array<double, 3>& q) const {
     if (!finite3(q)) return std::nullopt;
     const Vec3 p(q[0], q[1], q[2]);
     const double a = p.dot(ax.u), b = p.dot(ax.v);
     if (!std::isfinite(a) || !std::isfinite(b)) return std::nullopt;
     return std::array<double, 2>{a, b};
-  };
+  }
+  double px(double a) const { return 0.5 * (kLeft + kRight) + (a - center[0]) * scale; }
+  double py(double b) const { return 0.5 * (kTop + kBottom) - (b - center[1]) * scale; }
+};
 
+SpaceView space_view(const std::vector<std::array<double, 3>>& pca,
+                     const std::vector<const std::vector<std::array<double, 3>>*>& sets) {
+  SpaceView view;
+  view.ax = plane_of_motion(pca);
   // Extent of everything drawn, in projected scene units.
   double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
-  for (const auto* set : {&data.baked, &data.original, &data.keys})
+  for (const auto* set : sets)
     for (const auto& q : *set)
-      if (const auto p = project(q))
+      if (const auto p = view.project(q))
         for (int k = 0; k < 2; ++k) {
           lo[k] = std::min(lo[k], (*p)[k]);
           hi[k] = std::max(hi[k], (*p)[k]);
         }
-  double center[2], span = 0;  // largest extent, scene units
+  double span = 0;  // largest extent, scene units
   for (int k = 0; k < 2; ++k) {
     if (lo[k] > hi[k]) lo[k] = hi[k] = 0;  // nothing finite
-    center[k] = 0.5 * (lo[k] + hi[k]);
+    view.center[k] = 0.5 * (lo[k] + hi[k]);
     span = std::max(span, hi[k] - lo[k]);
   }
-  const double magnitude = std::max({1.0, std::abs(center[0]), std::abs(center[1])});
+  const double magnitude = std::max({1.0, std::abs(view.center[0]), std::abs(view.center[1])});
   double du = kEmptySpan, dv = kEmptySpan;
   if (span > kRelDegenerate * magnitude) {
     // A straight-line motion has no extent across: only the along-track extent sets the scale.
@@ -201,38 +215,34 @@ std::string plot_svg(const PlotData& data) {
   }
   // Equal aspect: one scale for both axes, fitted to the tighter direction of the plot area.
   const double pw = kRight - kLeft, ph = kBottom - kTop;
-  const double scale = std::min(pw / (du * (1 + 2 * kPad)), ph / (dv * (1 + 2 * kPad)));
-  const double cx = 0.5 * (kLeft + kRight), cy = 0.5 * (kTop + kBottom);
-  auto px = [&](double a) { return cx + (a - center[0]) * scale; };
-  auto py = [&](double b) { return cy - (b - center[1]) * scale; };
+  view.scale = std::min(pw / (du * (1 + 2 * kPad)), ph / (dv * (1 + 2 * kPad)));
+  return view;
+}
 
-  std::ostringstream o;
-  svg_begin(o, kWidth, kHeight, data.title);
-  o << "<defs><linearGradient id=\"pinnbake-time\" x1=\"0\" y1=\"1\" x2=\"0\" y2=\"0\">";
-  for (int i = 0; i < 9; ++i)
-    o << "<stop offset=\"" << num(i / 8.0, 3) << "\" stop-color=\"" << viridis_hex(i / 8.0) << "\"/>";
-  o << "</linearGradient></defs>\n";
+// Background, grid, ticks, axis captions and the plot frame of a scene-space figure.
+void space_axes(std::ostream& o, const SpaceView& view) {
+  const double pw = kRight - kLeft, ph = kBottom - kTop;
+  const double cx = 0.5 * (kLeft + kRight), cy = 0.5 * (kTop + kBottom);
   o << "<rect x=\"0\" y=\"0\" width=\"" << num(kWidth, 0) << "\" height=\"" << num(kHeight, 0)
     << "\" fill=\"#ffffff\"/>\n";
-
   // Grid and ticks: the same step on both axes, as the aspect is equal.
-  const double half_u = 0.5 * pw / scale, half_v = 0.5 * ph / scale;
+  const double half_u = 0.5 * pw / view.scale, half_v = 0.5 * ph / view.scale;
   const double step = nice_step(std::max(half_u, half_v) / 4);
   const int dec = tick_decimals(step);
   o << "<g font-family=\"sans-serif\" font-size=\"11\" fill=\"#444444\">\n";
   for (int axis = 0; axis < 2; ++axis) {
-    const double a0 = center[axis] - (axis == 0 ? half_u : half_v), a1 = center[axis] + (axis == 0 ? half_u : half_v);
+    const double a0 = view.center[axis] - (axis == 0 ? half_u : half_v), a1 = view.center[axis] + (axis == 0 ? half_u : half_v);
     const double k0 = std::ceil(a0 / step), k1 = std::floor(a1 / step);
     for (double k = k0; k <= k1 && k - k0 < kMaxTicks; k += 1) {
       const double val = k * step;
       if (axis == 0) {
-        const double x = px(val);
+        const double x = view.px(val);
         o << "<line x1=\"" << num(x) << "\" y1=\"" << num(kTop) << "\" x2=\"" << num(x) << "\" y2=\"" << num(kBottom)
           << "\" stroke=\"#e8e8e8\" stroke-width=\"1\"/>"
           << "<text x=\"" << num(x) << "\" y=\"" << num(kBottom + 16) << "\" text-anchor=\"middle\">" << num(val, dec)
           << "</text>\n";
       } else {
-        const double y = py(val);
+        const double y = view.py(val);
         o << "<line x1=\"" << num(kLeft) << "\" y1=\"" << num(y) << "\" x2=\"" << num(kRight) << "\" y2=\"" << num(y)
           << "\" stroke=\"#e8e8e8\" stroke-width=\"1\"/>"
           << "<text x=\"" << num(kLeft - 6) << "\" y=\"" << num(y + 4) << "\" text-anchor=\"end\">" << num(val, dec)
@@ -241,12 +251,38 @@ std::string plot_svg(const PlotData& data) {
     }
   }
   o << "<text x=\"" << num(cx) << "\" y=\"" << num(kBottom + 36) << "\" text-anchor=\"middle\">"
-    << xml_escape(axis_label(ax.u)) << "</text>\n";
+    << xml_escape(axis_label(view.ax.u)) << "</text>\n";
   o << "<text x=\"" << num(kLeft - 56) << "\" y=\"" << num(cy) << "\" text-anchor=\"middle\" transform=\"rotate(-90 "
-    << num(kLeft - 56) << " " << num(cy) << ")\">" << xml_escape(axis_label(ax.v)) << "</text>\n";
+    << num(kLeft - 56) << " " << num(cy) << ")\">" << xml_escape(axis_label(view.ax.v)) << "</text>\n";
   o << "</g>\n";
   o << "<rect x=\"" << num(kLeft) << "\" y=\"" << num(kTop) << "\" width=\"" << num(pw) << "\" height=\"" << num(ph)
     << "\" fill=\"none\" stroke=\"#999999\" stroke-width=\"1\"/>\n";
+}
+
+// Title and subtitle above the plot area.
+void space_titles(std::ostream& o, const std::string& title, const std::string& subtitle) {
+  o << "<text x=\"" << num(kLeft) << "\" y=\"28\" font-family=\"sans-serif\" font-size=\"18\" font-weight=\"bold\" "
+       "fill=\"#222222\">"
+    << xml_escape(title) << "</text>\n";
+  o << "<text x=\"" << num(kLeft) << "\" y=\"50\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#555555\">"
+    << xml_escape(subtitle) << "</text>\n";
+}
+
+}  // namespace
+
+std::string plot_svg(const PlotData& data) {
+  const SpaceView view = space_view(data.baked, {&data.baked, &data.original, &data.keys});
+  auto project = [&](const std::array<double, 3>& q) { return view.project(q); };
+  auto px = [&](double a) { return view.px(a); };
+  auto py = [&](double b) { return view.py(b); };
+
+  std::ostringstream o;
+  svg_begin(o, kWidth, kHeight, data.title);
+  o << "<defs><linearGradient id=\"pinnbake-time\" x1=\"0\" y1=\"1\" x2=\"0\" y2=\"0\">";
+  for (int i = 0; i < 9; ++i)
+    o << "<stop offset=\"" << num(i / 8.0, 3) << "\" stop-color=\"" << viridis_hex(i / 8.0) << "\"/>";
+  o << "</linearGradient></defs>\n";
+  space_axes(o, view);
 
   // Original curve, dashed; a non-finite sample breaks the polyline.
   std::string pts;
@@ -295,11 +331,7 @@ std::string plot_svg(const PlotData& data) {
       o << "<circle class=\"key\" cx=\"" << num(px((*p)[0])) << "\" cy=\"" << num(py((*p)[1]))
         << "\" r=\"4\" fill=\"#d62728\" stroke=\"#ffffff\" stroke-width=\"1\"/>\n";
 
-  o << "<text x=\"" << num(kLeft) << "\" y=\"28\" font-family=\"sans-serif\" font-size=\"18\" font-weight=\"bold\" "
-       "fill=\"#222222\">"
-    << xml_escape(data.title) << "</text>\n";
-  o << "<text x=\"" << num(kLeft) << "\" y=\"50\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#555555\">"
-    << xml_escape(data.subtitle) << "</text>\n";
+  space_titles(o, data.title, data.subtitle);
 
   // Time colorbar.
   const double bt0 = std::isfinite(t0) ? t0 : 0, bt1 = std::isfinite(t1) ? t1 : 0;
@@ -313,6 +345,39 @@ std::string plot_svg(const PlotData& data) {
     << "<text x=\"" << num(kBarX + kBarW / 2) << "\" y=\"" << num(kBarBottom + 32)
     << "\" text-anchor=\"middle\">time</text>\n"
     << "</g>\n";
+  o << "</svg>\n";
+  return o.str();
+}
+
+std::string strobe_svg(const StrobeData& data) {
+  std::vector<std::array<double, 3>> all;
+  for (const auto& f : data.frames) all.insert(all.end(), f.begin(), f.end());
+  const SpaceView view = space_view(all, {&all, &data.keys});
+  std::ostringstream o;
+  svg_begin(o, kWidth, kHeight, data.title);
+  space_axes(o, view);
+  const std::size_t n = data.frames.size();
+  o << "<g fill=\"none\" stroke-width=\"2\" stroke-linejoin=\"round\">\n";
+  for (std::size_t k = 0; k < n; ++k) {
+    // Light (early) to dark (late).
+    const double a = n > 1 ? static_cast<double>(k) / static_cast<double>(n - 1) : 1.0;
+    const int grey = static_cast<int>(std::lround(kStrobeLight + (kStrobeDark - kStrobeLight) * a));
+    std::string pts, world;
+    for (const auto& q : data.frames[k]) {
+      const auto p = view.project(q);
+      if (!p) continue;
+      pts += (pts.empty() ? "" : " ") + num(view.px((*p)[0])) + "," + num(view.py((*p)[1]));
+      world += (world.empty() ? "" : " ") + data_num(q[0]) + "," + data_num(q[1]) + "," + data_num(q[2]);
+    }
+    o << "<polyline class=\"frame\" data-time=\"" << data_num(k < data.times.size() ? data.times[k] : 0) << "\" data-world=\""
+      << world << "\" points=\"" << pts << "\" stroke=\"" << hex_color(static_cast<unsigned>(grey * 0x010101)) << "\"/>\n";
+  }
+  o << "</g>\n";
+  for (const auto& q : data.keys)
+    if (const auto p = view.project(q))
+      o << "<circle class=\"key\" cx=\"" << num(view.px((*p)[0])) << "\" cy=\"" << num(view.py((*p)[1]))
+        << "\" r=\"4\" fill=\"#d62728\" stroke=\"#ffffff\" stroke-width=\"1\"/>\n";
+  space_titles(o, data.title, data.subtitle);
   o << "</svg>\n";
   return o.str();
 }

@@ -1,6 +1,6 @@
 // An SVG per baked node, like the thesis's figures: the baked path projected on the plane of largest
 // motion (PCA of the samples), colored by time, keys as red dots, the original curve dashed, axes
-// labeled in scene units (plot_svg); or, for rotation tracks, each axis's value against time
+// labeled in scene units (plot_svg); a chain's strobe plot (strobe_svg); or, for rotation tracks, each axis's value against time
 // (time_plot_svg: the rotation vector's x, y, z in radians); or a heat map of one number over a table of
 // settings (heatmap_svg, `pinnbake explore`). Plain text, no dependencies, deterministic bytes.
 #pragma once
@@ -22,6 +22,18 @@ struct PlotData {
 };
 
 std::string plot_svg(const PlotData& data);
+
+// A chain at evenly spaced frames (the rope's strobe plot): per frame the chain's node positions (top first)
+// as one polyline, light (first frame) to dark (last), projected on the plane of largest motion like
+// plot_svg; keys as red dots. Each frame is `<polyline class="frame" data-time="T" data-world="x,y,z ...">`
+// with the world positions to 9 digits, so tests and scripts read them back.
+struct StrobeData {
+  std::string title, subtitle;
+  std::vector<double> times;                                 // per frame
+  std::vector<std::vector<std::array<double, 3>>> frames;    // per frame, per chain node
+  std::vector<std::array<double, 3>> keys;                   // key positions of chain nodes
+};
+std::string strobe_svg(const StrobeData& data);
 
 // XML (and HTML) text and attribute escaping: & < > " ' as entities, characters XML 1.0 forbids dropped,
 // invalid UTF-8 replaced by U+FFFD.

@@ -47,6 +47,20 @@ struct Waterfall {
   int columns() const { return static_cast<int>(times.size()); }
 };
 
+// A chain model's final residuals over time and the position along the chain (the rope: u in [0, 1] from
+// cumulative rest lengths, one row per node, top first): per term a rows (u) x columns (times) plane,
+// row-major, for the returned field. Terms as the model names them per node (rope: momentum, constitutive
+// of the segment above the node, keys: the squared miss of the node's keys in the column of their time).
+struct ChainMap {
+  std::vector<std::string> terms;
+  std::vector<double> times;  // columns, seconds
+  std::vector<double> u;      // rows
+  std::vector<std::vector<double>> planes;
+
+  int rows() const { return static_cast<int>(u.size()); }
+  int columns() const { return static_cast<int>(times.size()); }
+};
+
 enum class FitStatus { ok, diverged, dense_keys };
 const char* to_string(FitStatus);
 
@@ -72,6 +86,7 @@ struct FitReport {
   double seconds = 0;
 
   Waterfall waterfall;  // empty when diagnostics were not requested
+  ChainMap chain;       // empty but for chain models with diagnostics
 
   const Parameter* parameter(std::string_view name) const {
     for (const Parameter& p : parameters)

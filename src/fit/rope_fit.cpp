@@ -274,6 +274,45 @@ TrainSettings window_train_settings(const RopeSettings& s) {
 }
 
 
+// The window's columns of the (t, u) map: the final field's per-node residuals at the window's grid (the
+// waterfall's columns), and each node key's squared miss (nondimensional, as the key term) in its column.
+void add_chain_columns(const RopeProblem& p, const WindowSetup& w, const Field& field, const double* theta, ChainMap* map) {
+  const int N = static_cast<int>(p.rest.size()) + 1;
+  if (map->terms.empty()) {
+    map->terms = {"momentum", "constitutive", "keys"};
+    double along = 0;
+    const double L = WindowSetup::chain_length(p);
+    map->u.push_back(0);
+    for (double l : p.rest) map->u.push_back((along += l) / L);
+  }
+  const Eigen::MatrixXd grid = Eigen::VectorXd::LinSpaced(kWindowGrid, 0.0, 1.0).transpose();
+  const physics::Streams f = field.evaluate(grid, 2);
+  const Eigen::MatrixXd r = w.model.node_residuals(f, theta);
+  Eigen::MatrixXd keys = Eigen::MatrixXd::Zero(N, kWindowGrid);
+  for (const NodeKey& k : p.keys) {
+    const double at = (k.time - w.t0) / w.T * (kWindowGrid - 1);
+    const long col = std::lround(at);
+    if (k.time <= w.t0 || col < 0 || col >= kWindowGrid || std::abs(at - static_cast<double>(col)) > kKeyTauEpsilon * kWindowGrid) continue;
+    keys(k.node, col) += (f.value().block<3, 1>(3 * k.node, col) - (k.position - w.center) / w.S).squaredNorm();
+  }
+  const int old_cols = map->columns();
+  for (int j = 0; j < kWindowGrid; ++j) map->times.push_back(w.t0 + w.T * j / (kWindowGrid - 1.0));
+  const int cols = map->columns();
+  std::vector<std::vector<double>> planes(3, std::vector<double>(static_cast<std::size_t>(N * cols)));
+  for (int i = 0; i < N; ++i) {
+    for (int pl = 0; pl < 3 && old_cols > 0; ++pl)
+      for (int c = 0; c < old_cols; ++c)
+        planes[pl][static_cast<std::size_t>(i * cols + c)] = map->planes[pl][static_cast<std::size_t>(i * old_cols + c)];
+    for (int j = 0; j < kWindowGrid; ++j) {
+      const std::size_t at = static_cast<std::size_t>(i * cols + old_cols + j);
+      planes[0][at] = r(i, j);
+      planes[1][at] = r(N + i, j);
+      planes[2][at] = keys(i, j);
+    }
+  }
+  map->planes = std::move(planes);
+}
+
 }  // namespace
 
 void check_rope_settings(const RopeSettings& s) {
@@ -293,10 +332,11 @@ void check_rope_settings(const RopeSettings& s) {
 RopeCurve::RopeCurve(std::vector<RopeWindowFit> windows, int nodes) : windows_(std::move(windows)), nodes_(nodes) {}
 
 void RopeCurve::evaluate(const std::vector<double>& times, std::vector<std::vector<Eigen::Vector3d>>* pos,
-                         std::vector<std::vector<Eigen::Vector3d>>* vel) const {
+                         std::vector<std::vector<Eigen::Vector3d>>* vel, std::vector<std::vector<double>>* tension) const {
   const std::size_t n = times.size();
   if (pos) pos->assign(n, {});
   if (vel) vel->assign(n, {});
+  if (tension) tension->assign(n, {});
   // Group the times by window (each at its tau) and evaluate each window once.
   std::vector<std::vector<std::size_t>> of(windows_.size());
   for (std::size_t j = 0; j < n; ++j) {
@@ -316,6 +356,9 @@ void RopeCurve::evaluate(const std::vector<double>& times, std::vector<std::vect
         if (pos) (*pos)[of[w][k]].push_back(win.center + win.S * f.value().block<3, 1>(3 * i, c));
         if (vel) (*vel)[of[w][k]].push_back(f.d(0).block<3, 1>(3 * i, c) * (win.S / win.T));
       }
+      // P_s = T_s T_w^2 / (rho S^2), physics/rope.h.
+      if (tension)
+        for (int s = 0; s + 1 < nodes_; ++s) (*tension)[of[w][k]].push_back(f.value()(3 * nodes_ + s, c) * win.S * win.S / (win.T * win.T));
     }
   }
 }
@@ -438,6 +481,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
       state.x[static_cast<std::size_t>(i)] = setup.center + setup.S * end.value().block<3, 1>(3 * i, 0);
       state.v[static_cast<std::size_t>(i)] = end.d(0).block<3, 1>(3 * i, 0) * (setup.S / setup.T);
     }
+    if (s.diagnostics) add_chain_columns(p, setup, fit.field, t.x.data() + t.network_params, &rep.chain);
     if (s.diagnostics && !t.waterfall.planes.empty()) {
       // Windows side by side: each window's own columns, its rows resampled alike (kDiagnosticRows).
       Waterfall& wf = rep.waterfall;

@@ -74,9 +74,10 @@ class RopeCurve {
  public:
   RopeCurve(std::vector<RopeWindowFit> windows, int nodes);
   int nodes() const { return nodes_; }
-  // World positions (and velocities, per second) of every node at `times`: out[time][node].
+  // World positions (and velocities, per second) of every node at `times`: out[time][node]; tensions per
+  // line density (tension / rho, m^2/s^2) of every segment: tension[time][segment].
   void evaluate(const std::vector<double>& times, std::vector<std::vector<Eigen::Vector3d>>* pos,
-                std::vector<std::vector<Eigen::Vector3d>>* vel = nullptr) const;
+                std::vector<std::vector<Eigen::Vector3d>>* vel = nullptr, std::vector<std::vector<double>>* tension = nullptr) const;
 
  private:
   std::vector<RopeWindowFit> windows_;

@@ -524,6 +524,27 @@ void restore_verbatim(const Asset& in, const std::vector<int>& source_animation,
   if (!in.extensions_required.is_null()) j["extensionsRequired"] = in.extensions_required;
 }
 
+void replace_root_extensions(const std::map<std::string, json>& replaced, json& j) {
+  for (const auto& [name, value] : replaced) {
+    if (!value.is_null()) {
+      j["extensions"][name] = value;
+      continue;
+    }
+    if (j.contains("extensions")) {
+      j["extensions"].erase(name);
+      if (j["extensions"].empty()) j.erase("extensions");
+    }
+    for (const char* list : {"extensionsUsed", "extensionsRequired"}) {
+      if (!j.contains(list) || !j[list].is_array()) continue;
+      json kept = json::array();
+      for (const json& e : j[list])
+        if (e != name) kept.push_back(e);
+      if (kept.empty()) j.erase(list);
+      else j[list] = std::move(kept);
+    }
+  }
+}
+
 void put_u32(std::string& out, std::uint32_t v) {
   for (int i = 0; i < 4; ++i) out += static_cast<char>(v >> (8 * i) & 0xff);
 }
@@ -712,6 +733,7 @@ Serialized serialize(const Asset& in, const std::vector<Track>& replacements, co
   nulls_to_empty_objects(j);
   restore_lost_properties(m, j);
   restore_verbatim(in, source_animation, j);
+  replace_root_extensions(options.root_extensions, j);
   if (!m.buffers.empty()) {
     auto& b = j["buffers"][0];
     b["byteLength"] = buffer_bytes.size();

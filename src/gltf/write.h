@@ -40,6 +40,9 @@ struct WriteOptions {
   // Batch writes: a file already written by another input is only written again when it is a copy of the
   // same source image; anything else is Error(io) naming both inputs, before anything is written.
   OutputClaims* claims = nullptr;
+  // Root extensions written as given instead of as the input has them; a null value removes the extension,
+  // from extensionsUsed and extensionsRequired too (a baked VRMC_springBone spring, gltf/vrm.h).
+  std::map<std::string, nlohmann::json> root_extensions;
 };
 
 // ".glb" or ".gltf" from the output path's extension in any case (X.GLB is a GLB), "" for anything else.

@@ -39,6 +39,17 @@ RopeConstants Rope::resolve(const double* theta) const {
 
 Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
                           double* dtheta) const {
+  return residuals(fs, theta, weights, dfs, dtheta, nullptr);
+}
+
+Eigen::MatrixXd Rope::node_residuals(const Streams& f, const double* theta) const {
+  Eigen::MatrixXd out;
+  residuals(f, theta, {1, 1}, nullptr, nullptr, &out);
+  return out;
+}
+
+Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
+                           double* dtheta, Eigen::MatrixXd* per_node) const {
   const int n = fs.n, N = c_.nodes(), S = N - 1;
   const Eigen::MatrixXd& f = fs.data;
   Eigen::MatrixXd* df = dfs ? &dfs->data : nullptr;
@@ -51,6 +62,7 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
 
   Evaluation ev;
   ev.pointwise.setZero(2, n);
+  if (per_node) per_node->setZero(2 * N, n);
   double mom = 0, con = 0, g_omega2 = 0, g_gamma = 0;
   std::vector<Eigen::Vector3d> e(static_cast<std::size_t>(S)), r(static_cast<std::size_t>(N));
   std::vector<double> len(static_cast<std::size_t>(S)), q(static_cast<std::size_t>(S));
@@ -77,6 +89,11 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
           kc * (len[static_cast<std::size_t>(s)] / k.rest[static_cast<std::size_t>(s)] - 1 - P(s) * inv_omega2);
       pc += q[static_cast<std::size_t>(s)] * q[static_cast<std::size_t>(s)];
     }
+    if (per_node)
+      for (int i = 1; i < N; ++i) {
+        (*per_node)(i, j) = r[static_cast<std::size_t>(i)].squaredNorm() * inv2;
+        (*per_node)(N + i, j) = q[static_cast<std::size_t>(i - 1)] * q[static_cast<std::size_t>(i - 1)];
+      }
     ev.pointwise(0, j) = pm * inv2 / S;
     ev.pointwise(1, j) = pc / S;
     mom += pm;

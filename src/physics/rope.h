@@ -53,10 +53,17 @@ class Rope final : public Model {
   Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
                       double* dtheta) const override;
 
+  // Per point, each node's squared residuals as the terms weigh them: rows 0 .. N-1 the momentum of node i
+  // (divided by residual_scale^2; 0 for the top), rows N .. 2N-1 the constitutive miss of the segment above
+  // node i (0 for the top). Columns: the points. The terms are these rows' means over nodes and points.
+  Eigen::MatrixXd node_residuals(const Streams& f, const double* theta) const;
+
   RopeConstants resolve(const double* theta) const;
   const RopeConstants& constants() const { return c_; }
 
  private:
+  Evaluation residuals(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
+                       double* dtheta, Eigen::MatrixXd* per_node) const;
   RopeConstants c_;
 };
 

@@ -20,6 +20,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "fit/rope_fit.h"
 #include "test_util.h"
 
 namespace pinnbake::diag {
@@ -403,6 +404,85 @@ TEST(LossExr, ReadLossLayersFindsEveryTermOfEveryLayerCroppedToItsRows) {
       }
     }
   }
+}
+
+// The rope's (t, u) layer, read back through OpenEXR, against the momentum and constitutive residuals
+// recomputed here from the fitted chain's positions, velocities and tensions (accelerations by central
+// differences) in physical units: momentum |a + gamma v - (T_i e_i - T_{i-1} e_{i-1}) / m_i - g|^2 / |g|^2
+// (physics/rope.h's nondimensional form divided by its residual scale |g| T^2 / S), constitutive
+// kc^2 (|d_s| / l_s - 1 - T_s / c^2)^2 of the segment above the node.
+TEST(LossExr, RopeChainLayerIsTheFieldsResidualOverTimeAndU) {
+  constexpr int N = 5;
+  constexpr double kSegment = 0.25, kStep = 1e-5;  // m; s, the acceleration's difference step
+  constexpr double kRelative = 2e-3, kAbsolute = 1e-9;  // float32 storage and the difference's error
+  fit::RopeProblem p;
+  p.rest.assign(N - 1, kSegment);
+  for (int i = 0; i < N; ++i) {
+    p.start.x.push_back(Eigen::Vector3d(0, 2 - kSegment * i, 0));
+    p.start.v.push_back(Eigen::Vector3d::Zero());
+  }
+  p.top = [](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = Eigen::Vector3d(0.25 * (1 - std::cos(M_PI * t)), 2, 0);
+    *v = Eigen::Vector3d(0.25 * M_PI * std::sin(M_PI * t), 0, 0);
+  };
+  p.end_time = 0.5;
+  fit::RopeSettings s;
+  s.lbfgs_iterations = 60;  // a rough field has residuals worth comparing
+  s.wave_speed = 20;
+  const fit::RopeFit f = fit::fit_rope(p, s);
+  ASSERT_TRUE(f.curve) << f.report.message;
+  const fit::ChainMap& map = f.report.chain;
+  ASSERT_EQ(map.rows(), N);
+  EXPECT_EQ(map.u, (std::vector<double>{0, 0.25, 0.5, 0.75, 1}));
+  EXPECT_EQ(map.terms, (std::vector<std::string>{"momentum", "constitutive", "keys"}));
+
+  TempDir dir;
+  const std::string path = (dir / "rope.loss.exr").string();
+  write_loss_exr(path, {"test", "rope", "exact", 1, "in.gltf"}, {{"Rope", 0, &f.report, "rope", "ok"}});
+  int w = 0, h = 0;
+  const std::vector<float> mom = read_exr_channel(path, "Rope_tu.momentum", &w, &h);
+  const std::vector<float> con = read_exr_channel(path, "Rope_tu.constitutive", &w, &h);
+  ASSERT_EQ(w, map.columns());
+  ASSERT_GE(h, N);
+  const double g = 9.81, gamma = s.damping, kc = s.constitutive_scale;
+  for (int c : {3, 7, 19, 27}) {  // inside windows (16 columns each), where the difference stays in one
+    ASSERT_LT(c, w);
+    const double t = map.times[static_cast<std::size_t>(c)];
+    std::vector<std::vector<Eigen::Vector3d>> x, v, vp, vm;
+    std::vector<std::vector<double>> T, unused;
+    f.curve->evaluate({t}, &x, &v, &T);
+    f.curve->evaluate({t + kStep}, nullptr, &vp);
+    f.curve->evaluate({t - kStep}, nullptr, &vm);
+    EXPECT_EQ(mom[static_cast<std::size_t>(c)], 0.0f);  // the top is prescribed
+    for (int i = 1; i < N; ++i) {
+      SCOPED_TRACE("t " + std::to_string(t) + " node " + std::to_string(i));
+      auto e = [&](int seg) { return Eigen::Vector3d((x[0][static_cast<std::size_t>(seg + 1)] - x[0][static_cast<std::size_t>(seg)]).normalized()); };
+      const Eigen::Vector3d a = (vp[0][static_cast<std::size_t>(i)] - vm[0][static_cast<std::size_t>(i)]) / (2 * kStep);
+      const double lumped = i + 1 < N ? kSegment : kSegment / 2;  // per unit line density
+      Eigen::Vector3d force = -T[0][static_cast<std::size_t>(i - 1)] * e(i - 1);
+      if (i + 1 < N) force += T[0][static_cast<std::size_t>(i)] * e(i);
+      const Eigen::Vector3d r = a + gamma * v[0][static_cast<std::size_t>(i)] - force / lumped - Eigen::Vector3d(0, -g, 0);
+      const double want_m = r.squaredNorm() / (g * g);
+      const double len = (x[0][static_cast<std::size_t>(i)] - x[0][static_cast<std::size_t>(i - 1)]).norm();
+      const double q = kc * (len / kSegment - 1 - T[0][static_cast<std::size_t>(i - 1)] / (s.wave_speed * s.wave_speed));
+      const std::size_t at = static_cast<std::size_t>(i * w + c);
+      EXPECT_NEAR(mom[at], want_m, kRelative * want_m + kAbsolute);
+      EXPECT_NEAR(con[at], q * q, kRelative * q * q + kAbsolute);
+    }
+  }
+  // diag's summary names the chain layer's largest values where they are.
+  const ExrSummary sum = read_loss_exr(path);
+  ASSERT_EQ(sum.nodes.size(), 1u);
+  ASSERT_EQ(sum.nodes[0].chain.size(), 3u);
+  float worst = 0;
+  for (int y = 0; y < N; ++y)
+    for (int x = 0; x < w; ++x) worst = std::max(worst, mom[static_cast<std::size_t>(y * w + x)]);
+  EXPECT_EQ(sum.nodes[0].chain[1].term, "keys");  // sorted channel order
+  EXPECT_EQ(sum.nodes[0].chain[0].term, "constitutive");
+  EXPECT_EQ(static_cast<float>(sum.nodes[0].chain[2].value), worst);
+  const std::vector<LayerLosses> layers = read_loss_layers(path);
+  ASSERT_EQ(layers[0].chain_terms.size(), 3u);
+  EXPECT_EQ(layers[0].u.size(), static_cast<std::size_t>(N));
 }
 
 TEST(LossExr, UnknownChannelIsAnError) {

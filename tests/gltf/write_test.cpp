@@ -261,7 +261,7 @@ void round_trip(const fs::path& input, Which which) {
     const char* name;
     WriteOptions options;
   };
-  for (const Form& form : {Form{"out.glb", {}}, Form{"out.gltf", {}}, Form{"embedded.gltf", {true, false}}}) {
+  for (const Form& form : {Form{"out.glb", {}}, Form{"out.gltf", {}}, Form{"embedded.gltf", {true, false, nullptr, {}}}}) {
     SCOPED_TRACE(form.name);
     test::TempDir dir;
     const fs::path out = dir / form.name;
@@ -936,6 +936,42 @@ TEST(Write, ChannelsWithoutANodeAndExtensionsUsedPassThroughVerbatim) {
       EXPECT_EQ(rout.warning_codes, rin.warning_codes) << rout.raw;
     }
   }
+}
+
+// tinygltf 2.7 keeps root extensions as tinygltf::Value; numbers, strings and nesting come back as the input
+// had them (compared as JSON values). root_extensions replaces one, or removes it from extensionsUsed too.
+TEST(Write, RootExtensionsSurviveAndCanBeReplacedOrRemoved) {
+  test::Gltf g = one_channel();
+  const json spring = {{"specVersion", "1.0"},
+                       {"colliders", json::array({{{"node", 0}, {"shape", {{"sphere", {{"offset", {0, 1.5, 0.25}}, {"radius", 0.1}}}}}}})},
+                       {"springs", json::array({{{"name", "a"}, {"joints", json::array({{{"node", 0}, {"dragForce", 0.4}}})}},
+                                                {{"name", "b"}, {"joints", json::array()}}})}};
+  const json other = {{"k", 1}, {"s", "x"}, {"f", 0.1}};
+  g.doc["extensions"] = {{"VRMC_springBone", spring}, {"EXT_pinnbake_root", other}};
+  g.doc["extensionsUsed"] = {"VRMC_springBone", "EXT_pinnbake_root"};
+  test::TempDir dir;
+  g.write_external(dir / "in.gltf");
+  const Asset in = load((dir / "in.gltf").string());
+  write(in, {}, (dir / "same.gltf").string());
+  json j = json_of(dir / "same.gltf");
+  EXPECT_EQ(j["extensions"]["VRMC_springBone"], spring);
+  EXPECT_EQ(j["extensions"]["EXT_pinnbake_root"], other);
+
+  WriteOptions o;
+  json fewer = spring;
+  fewer["springs"].erase(0);
+  o.root_extensions["VRMC_springBone"] = fewer;
+  write(in, {}, (dir / "fewer.gltf").string(), o);
+  j = json_of(dir / "fewer.gltf");
+  EXPECT_EQ(j["extensions"]["VRMC_springBone"], fewer);
+  EXPECT_EQ(j["extensionsUsed"], g.doc["extensionsUsed"]);
+
+  o.root_extensions["VRMC_springBone"] = nullptr;
+  write(in, {}, (dir / "none.gltf").string(), o);
+  j = json_of(dir / "none.gltf");
+  EXPECT_FALSE(j["extensions"].contains("VRMC_springBone"));
+  EXPECT_EQ(j["extensions"]["EXT_pinnbake_root"], other);
+  EXPECT_EQ(j["extensionsUsed"], json({"EXT_pinnbake_root"}));
 }
 
 TEST(Write, SerializeIsWhatWriteWrites) {

@@ -4,8 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <png.h>
+
+#include <regex>
+#include <sstream>
 
 #include "cli_util.h"
+#include "diag/png.h"
 #include "fit/rope_fit.h"
 #include "gltf/evaluate.h"
 #include "physics/chain.h"
@@ -121,6 +126,76 @@ TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
   if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
   TempDir dir;
   expect_follows_integrator(dir, " --wave-speed inextensible", fit::kInextensibleWaveSpeed);
+}
+
+// World positions of the file's nodes 1 .. nodes at `t` from its own tracks (the gltf layer's spec
+// evaluation), composed down from the root: what the strobe plot must show.
+std::vector<Eigen::Vector3d> composed_positions(const Loaded& l, int nodes, double t) {
+  std::vector<Eigen::Vector3d> out;
+  Eigen::Affine3d m = Eigen::Affine3d::Identity();
+  for (int i = 1; i <= nodes; ++i) {
+    const tinygltf::Node& n = l.asset.model.nodes[static_cast<std::size_t>(i)];
+    std::vector<double> tr = n.translation.empty() ? std::vector<double>{0, 0, 0} : n.translation;
+    std::vector<double> r = n.rotation.empty() ? std::vector<double>{0, 0, 0, 1} : n.rotation;
+    if (const gltf::Track* k = find_track(l, i, gltf::Path::translation)) tr = gltf::evaluate(*k, t);
+    if (const gltf::Track* k = find_track(l, i, gltf::Path::rotation)) r = gltf::evaluate(*k, t);
+    m = m * Eigen::Translation3d(tr[0], tr[1], tr[2]) * Eigen::Quaterniond(r[3], r[0], r[1], r[2]).normalized();
+    out.push_back(m.translation());
+  }
+  return out;
+}
+
+TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
+  TempDir dir;
+  const fs::path in = testdata("rope_chain.gltf");
+  const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.glb").string()) + " --nodes RopeTop --method rope" +
+                           " --lbfgs-iterations 150 --plots " + quote((dir / "plots").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json rep = read_json(dir / "out.report.json");
+  const std::string plot = rep["files"][0]["nodes"][0]["plot"].get<std::string>();
+  EXPECT_EQ(fs::path(plot).filename(), "out.RopeTop.svg");
+  const std::string svg = slurp(plot);
+  // Every frame's polyline: its time and world positions, read back and checked against the output.
+  const Loaded out = load(dir / "out.glb");
+  const int N = testdata::rope_nodes;
+  const std::regex frame("<polyline class=\"frame\" data-time=\"([^\"]+)\" data-world=\"([^\"]+)\"");
+  int frames = 0;
+  std::vector<double> times;
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), frame); it != std::sregex_iterator(); ++it, ++frames) {
+    const double t = std::stod((*it)[1]);
+    times.push_back(t);
+    std::vector<double> world;
+    std::string list = (*it)[2];
+    for (char& ch : list)
+      if (ch == ',') ch = ' ';
+    std::istringstream ss(list);
+    for (double v; ss >> v;) world.push_back(v);
+    ASSERT_EQ(world.size(), static_cast<std::size_t>(3 * N));
+    const auto want = composed_positions(out, N, t);
+    for (int i = 0; i < N; ++i)
+      for (int k = 0; k < 3; ++k)
+        EXPECT_NEAR(world[static_cast<std::size_t>(3 * i + k)], want[static_cast<std::size_t>(i)][k], 1e-6) << "t " << t << " node " << i;
+  }
+  EXPECT_EQ(frames, 12);
+  ASSERT_FALSE(times.empty());
+  EXPECT_EQ(times.front(), 0);
+  EXPECT_NEAR(times.back(), testdata::rope_clip, 1e-9);
+  // The top's keys as red dots.
+  const std::regex key("class=\"key\"");
+  EXPECT_EQ(std::distance(std::sregex_iterator(svg.begin(), svg.end(), key), std::sregex_iterator()), testdata::rope_top_frames + 1);
+
+  // diag names the chain layer; --png draws its three (t, u) maps below the history.
+  const RunResult d = pinnbake("diag " + quote((dir / "out.loss.exr").string()) + " --png " + quote((dir / "png").string()));
+  ASSERT_EQ(d.exit_code, 0) << d.err;
+  EXPECT_NE(d.out.find("RopeTop_tu (time x 8 chain nodes): constitutive max"), std::string::npos) << d.out;
+  const std::string png = slurp(dir / "png" / "out.loss.RopeTop.png");
+  png_image image{};
+  image.version = PNG_IMAGE_VERSION;
+  ASSERT_TRUE(png_image_begin_read_from_memory(&image, png.data(), png.size())) << image.message;
+  const auto layers = diag::read_loss_layers((dir / "out.loss.exr").string());
+  ASSERT_EQ(layers.size(), 1u);
+  EXPECT_EQ(static_cast<int>(image.height), diag::png_height(static_cast<int>(layers[0].terms.size()), 3));
+  png_image_free(&image);
 }
 
 }  // namespace
