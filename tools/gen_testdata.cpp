@@ -366,10 +366,8 @@ void chain(const fs::path& dir) {
   emit(d, dir, "chain", Form::separate_bin);
 }
 
-// The rope acceptance chain: RopeTop under Anchor at (0, 2, 0) with seven links 0.25 m apart hanging along
-// -y, none animated; the top keyed (LINEAR, 30 fps) swinging sideways x = A (1 - cos(pi t)) over 2 s.
-void rope_chain(const fs::path& dir) {
-  Doc d;
+// The rope test chains' top: keyed (LINEAR, rope_top_frames + 1 keys) on rope_top(t) over the clip.
+Channel rope_swing(Doc& d, int node) {
   std::vector<double> times, values;
   for (int k = 0; k <= rope_top_frames; ++k) {
     const double t = rope_clip * k / rope_top_frames;
@@ -377,24 +375,25 @@ void rope_chain(const fs::path& dir) {
     const Vec3 x = rope_top(t);
     values.insert(values.end(), {x[0], x[1], x[2]});
   }
+  const int input = d.add_floats(times, 1);
+  return {node, "translation", "LINEAR", input, d.add_floats(values, 3)};
+}
+
+// The rope acceptance chain: RopeTop under Anchor at (0, 2, 0) with seven links 0.25 m apart hanging along
+// -y, none animated; the top keyed (LINEAR, 30 fps) swinging sideways x = A (1 - cos(pi t)) over 2 s.
+void rope_chain(const fs::path& dir) {
+  Doc d;
   int parent = d.add_node(json{{"name", "RopeTop"}, {"translation", {0, 2, 0}}});
   const int top = parent;
   for (int i = 1; i < rope_nodes; ++i)
     parent = d.add_node(json{{"name", "RopeLink" + std::to_string(i)}, {"translation", {0, -rope_segment, 0}}}, parent);
-  add_animation(d, "Swing", {{top, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)}});
+  add_animation(d, "Swing", {rope_swing(d, top)});
   emit(d, dir, "rope_chain", Form::separate_bin);
 }
 
 // The VRM 1.0 spring file (testdata_motions.h, vrm_springs): "Hair" keyed like the rope chain's top.
 void vrm_springs(const fs::path& dir) {
   Doc d;
-  std::vector<double> times, values;
-  for (int k = 0; k <= rope_top_frames; ++k) {
-    const double t = rope_clip * k / rope_top_frames;
-    times.push_back(t);
-    const Vec3 x = rope_top(t);
-    values.insert(values.end(), {x[0], x[1], x[2]});
-  }
   json hair_joints = json::array();
   int parent = d.add_node(json{{"name", "Hair"}, {"translation", {0, 2, 0}}});
   const int top = parent;
@@ -422,7 +421,7 @@ void vrm_springs(const fs::path& dir) {
     parent = d.add_node(json{{"name", "TailLink" + std::to_string(i)}, {"translation", {0, 0, -rope_segment}}}, parent);
     tail_joints.push_back(json{{"node", parent}});
   }
-  add_animation(d, "Swing", {{top, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)}});
+  add_animation(d, "Swing", {rope_swing(d, top)});
   auto& j = d.root();
   j["extensionsUsed"] = json::array({"VRMC_springBone"});
   j["extensions"]["VRMC_springBone"] = {

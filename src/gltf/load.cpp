@@ -638,6 +638,7 @@ Asset load_source(const std::string& path, Source src, const LoadLimits& limits,
     for (const json& anim : *animations) asset.channels_json.emplace_back(anim["channels"].begin(), anim["channels"].end());
   if (const json* used = member(src.doc, "extensionsUsed")) asset.extensions_used = *used;
   if (const json* required = member(src.doc, "extensionsRequired")) asset.extensions_required = *required;
+  if (const json* extensions = member(src.doc, "extensions")) asset.extensions = *extensions;
   return asset;
 }
 

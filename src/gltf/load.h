@@ -33,9 +33,10 @@ struct Asset {
   std::vector<std::string> buffer_files;
   // What tinygltf 2.7 loses or rewrites, as the JSON has it, so the writer passes it on verbatim: each
   // animation channel (a target without a node, e.g. KHR_animation_pointer's, and target extensions),
-  // and the top-level extensionsUsed / extensionsRequired (null when absent).
+  // the top-level extensionsUsed / extensionsRequired, and the root `extensions` object (tinygltf 2.7 drops
+  // empty arrays inside extension values), each null when absent.
   std::vector<std::vector<nlohmann::json>> channels_json;
-  nlohmann::json extensions_used, extensions_required;
+  nlohmann::json extensions_used, extensions_required, extensions;
   tinygltf::Model model;
 };
 

@@ -40,9 +40,8 @@ std::vector<int> VrmSpring::nodes() const {
 std::string VrmSpring::where() const { return springs_where(index); }
 
 std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics) {
-  auto ext = asset.model.extensions.find(kSpringBone);
-  if (ext == asset.model.extensions.end()) return {};
-  const json root = to_json(ext->second);
+  if (!asset.extensions.is_object() || !asset.extensions.contains(kSpringBone)) return {};
+  const json& root = asset.extensions[kSpringBone];
   const std::string prefix = asset.path + ": ";
   if (!root.is_object()) fail(Exit::bad_input, prefix + "extensions." + kSpringBone + ": not an object");
   auto springs = root.find("springs");
@@ -107,7 +106,7 @@ std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics
 }
 
 json springs_removed(const Asset& asset, const std::set<int>& baked) {
-  json root = to_json(asset.model.extensions.at(kSpringBone));
+  json root = asset.extensions.at(kSpringBone);
   json kept = json::array();
   const json& springs = root["springs"];
   for (std::size_t i = 0; i < springs.size(); ++i)

@@ -48,7 +48,7 @@ struct VrmSpring {
 // The asset's springs, in springs[] order; empty when the extension is absent. Warnings go to `diagnostics`.
 std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics);
 
-// The extension's JSON as the input has it with the springs whose index is in `baked` removed, or null
+// The extension's JSON as the input has it (Asset::extensions) with the springs whose index is in `baked` removed, or null
 // when no spring remains (the extension then goes, from extensionsUsed too). The asset must have it.
 nlohmann::json springs_removed(const Asset& asset, const std::set<int>& baked);
 

@@ -507,7 +507,8 @@ void restore_lost_properties(const tinygltf::Model& m, json& j) {
 }
 
 // Channels are written as the input has them, only their sampler renumbered: tinygltf 2.7 writes a
-// target without a node as "node": -1 and drops what it does not know. extensionsUsed/Required likewise.
+// target without a node as "node": -1 and drops what it does not know. extensionsUsed/Required and the root
+// extensions likewise.
 void restore_verbatim(const Asset& in, const std::vector<int>& source_animation, json& j) {
   if (json* anims = j.contains("animations") ? &j["animations"] : nullptr; anims && anims->size() == source_animation.size())
     for (std::size_t a = 0; a < anims->size(); ++a) {
@@ -522,6 +523,7 @@ void restore_verbatim(const Asset& in, const std::vector<int>& source_animation,
     }
   if (!in.extensions_used.is_null()) j["extensionsUsed"] = in.extensions_used;
   if (!in.extensions_required.is_null()) j["extensionsRequired"] = in.extensions_required;
+  if (!in.extensions.is_null()) j["extensions"] = in.extensions;
 }
 
 void replace_root_extensions(const std::map<std::string, json>& replaced, json& j) {

@@ -938,8 +938,9 @@ TEST(Write, ChannelsWithoutANodeAndExtensionsUsedPassThroughVerbatim) {
   }
 }
 
-// tinygltf 2.7 keeps root extensions as tinygltf::Value; numbers, strings and nesting come back as the input
-// had them (compared as JSON values). root_extensions replaces one, or removes it from extensionsUsed too.
+// tinygltf 2.7 keeps root extensions as tinygltf::Value but writes an empty array inside one as nothing
+// ("joints": [] disappeared): the root extensions are written as the input's JSON has them (compared as JSON
+// values). root_extensions replaces one, or removes it from extensionsUsed too.
 TEST(Write, RootExtensionsSurviveAndCanBeReplacedOrRemoved) {
   test::Gltf g = one_channel();
   const json spring = {{"specVersion", "1.0"},

@@ -2,6 +2,8 @@
 // rope on the keyed spring's first joint; the output's extension loses that spring and keeps the rest.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "cli_util.h"
 
 namespace pinnbake::test::cli {
@@ -17,8 +19,10 @@ TEST(CliVrm, BakedSpringLeavesTheExtensionTheRestStays) {
   const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.gltf").string()) + " --nodes Hair --method rope");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   expect_validator_clean(dir / "out.gltf", in);
-  // The spring carried a collider group a rope does not model: said once, naming the spring.
-  EXPECT_NE(r.err.find("extensions.VRMC_springBone.springs[0]: baked without its colliderGroups"), std::string::npos) << r.err;
+  // The spring carried a collider group a rope does not model: said once (in the report, as -q), naming it.
+  const json rep = read_json(dir / "out.report.json");
+  const std::string warnings = rep["files"][0]["warnings"].dump();
+  EXPECT_NE(warnings.find("extensions.VRMC_springBone.springs[0]: baked without its colliderGroups"), std::string::npos) << warnings;
 
   const json before = read_json(in), after = read_json(dir / "out.gltf");
   const json b = spring_bone(before), a = spring_bone(after);
@@ -34,8 +38,17 @@ TEST(CliVrm, BakedSpringLeavesTheExtensionTheRestStays) {
   for (const char* name : {"Hair", "HairLink1", "HairLink2"}) EXPECT_NE(find_track(out, name, gltf::Path::rotation), nullptr) << name;
   EXPECT_EQ(find_track(out, "HairLink3", gltf::Path::rotation), nullptr);
   EXPECT_EQ(find_track(out, "Tail", gltf::Path::rotation), nullptr);
-  const json rep = read_json(dir / "out.report.json");
   EXPECT_NE(rep.dump().find("chain: Hair, HairLink1, HairLink2, HairLink3 (extensions.VRMC_springBone.springs[0])"), std::string::npos);
+  // The joints' settings as the rope's physics (bake/vrm.h): drag 0.4 per frame at 60 fps is
+  // gamma = -60 ln 0.6; stiffness 0.5 along the rest direction -y plus gravity 1 along -y, times gamma / 0.4.
+  const json& p = rep["files"][0]["nodes"][0]["parameters"];
+  const double gamma = -60 * std::log(1 - testdata::vrm_drag_force);
+  EXPECT_NEAR(p["damping"]["value"].get<double>(), gamma, 1e-12 * gamma);
+  const double g = (testdata::vrm_stiffness + testdata::vrm_gravity_power) * gamma / testdata::vrm_drag_force;
+  EXPECT_NEAR(p["gravity"]["value"][1].get<double>(), -g, 1e-12 * g);
+  EXPECT_FALSE(p.contains("wave_speed"));  // inextensible
+  // and the chain follows the reference integrator with that physics (% of the chain length).
+  EXPECT_LE(p["integrator_distance"]["value"].get<double>(), 1.5);
 }
 
 TEST(CliVrm, TheLastBakedSpringTakesTheExtensionWithIt) {
