@@ -12,7 +12,7 @@ namespace {
 
 std::string springs_where(int i) { return std::string("extensions.") + kSpringBone + ".springs[" + std::to_string(i) + "]"; }
 
-double number(const json& joint, const char* key, double fallback, const std::string& where) {
+double joint_number(const json& joint, const char* key, double fallback, const std::string& where) {
   auto it = joint.find(key);
   if (it == joint.end()) return fallback;
   if (!it->is_number() || !std::isfinite(it->get<double>())) fail(Exit::bad_input, where + "." + key + ": not a finite number");
@@ -71,10 +71,10 @@ std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics
         fail(Exit::bad_input, at + ".node: not a node index (the file has " + std::to_string(node_count) + " nodes)");
       VrmJoint joint;
       joint.node = node->get<int>();
-      joint.hit_radius = number(jj, "hitRadius", joint.hit_radius, at);
-      joint.stiffness = number(jj, "stiffness", joint.stiffness, at);
-      joint.gravity_power = number(jj, "gravityPower", joint.gravity_power, at);
-      joint.drag_force = number(jj, "dragForce", joint.drag_force, at);
+      joint.hit_radius = joint_number(jj, "hitRadius", joint.hit_radius, at);
+      joint.stiffness = joint_number(jj, "stiffness", joint.stiffness, at);
+      joint.gravity_power = joint_number(jj, "gravityPower", joint.gravity_power, at);
+      joint.drag_force = joint_number(jj, "dragForce", joint.drag_force, at);
       if (!(joint.drag_force >= 0 && joint.drag_force <= 1)) fail(Exit::bad_input, at + ".dragForce: outside [0, 1]");
       if (auto g = jj.find("gravityDir"); g != jj.end()) {
         if (!g->is_array() || g->size() != 3) fail(Exit::bad_input, at + ".gravityDir: not three numbers");

@@ -64,9 +64,9 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
 
   // The reference: the input's top as glTF plays it, the chain straight and moving with it at t = 0.
   const physics::TopMotion motion = [top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
-    const auto a = gltf::evaluate(*top, t), b = gltf::evaluate(*top, t + kStartStep), m = gltf::evaluate(*top, t - kStartStep);
+    const auto a = gltf::evaluate(*top, t), b = gltf::evaluate(*top, t + kStartStep), c = gltf::evaluate(*top, t - kStartStep);
     *x = Eigen::Vector3d(a[0], a[1], a[2]);
-    *v = (Eigen::Vector3d(b[0], b[1], b[2]) - Eigen::Vector3d(m[0], m[1], m[2])) / (2 * kStartStep);
+    *v = (Eigen::Vector3d(b[0], b[1], b[2]) - Eigen::Vector3d(c[0], c[1], c[2])) / (2 * kStartStep);
   };
   physics::ChainSpec spec;
   spec.rest.assign(N - 1, testdata::rope_segment);
