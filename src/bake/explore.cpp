@@ -55,12 +55,6 @@ const std::vector<int> kPoints{1, 10, 100};
 const std::vector<std::string> kKeyTypes{"position", "velocity", "both"};
 const std::vector<std::string> kPlacements{"start", "end", "2", "3", "7", "15", "31"};
 const std::vector<std::string> kRealism{"physical", "perturbed", "nonsensical"};
-const std::vector<std::string> kColumns{
-    "id",           "study",     "target",   "keys",        "w_m",          "w_e",          "w_b",
-    "collocation",  "key_type",  "placement", "realism",    "learn_stiffness", "learn_damping", "base_seed",
-    "iterations_cap", "seed",    "points",   "key_count",   "scale",        "velocity_scale", "max_error",    "rms_error",
-    "max_key_miss", "max_velocity_miss", "rms_residual", "omega", "iterations", "seconds", "status", "message"};
-
 // The shortest text that reads back as the same double: a resumed study computes its findings and
 // figures from the CSV, and they must be the bytes a fresh run writes.
 std::string num(double v) {
@@ -224,6 +218,92 @@ double parse_num(const std::string& s, const std::string& where) {
   }
   if (used != s.size()) fail(Exit::bad_input, where + ": '" + s + "' is not a number");
   return v;
+}
+
+// --- the columns of runs.csv and runs.json ---------------------------------------------------------
+
+// Per field type: its CSV text (num: the shortest that reads back as the same double), its JSON value
+// (non-finite: null) and its read-back from the CSV text (`where` names the field in messages).
+std::string cell_text(const std::string& s) { return s; }
+std::string cell_text(double v) { return num(v); }
+std::string cell_text(int v) { return std::to_string(v); }
+std::string cell_text(std::uint64_t v) { return std::to_string(v); }
+std::string cell_text(bool b) { return on_off(b); }
+std::string cell_text(fit::KeyMode m) { return fit::to_string(m); }
+
+nlohmann::json cell_json(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+nlohmann::json cell_json(fit::KeyMode m) { return fit::to_string(m); }
+template <class T>
+nlohmann::json cell_json(const T& v) {
+  return v;
+}
+
+void cell_read(std::string& v, const std::string& s, const std::string&) { v = s; }
+void cell_read(double& v, const std::string& s, const std::string& where) { v = parse_num(s, where); }
+void cell_read(int& v, const std::string& s, const std::string& where) { v = static_cast<int>(parse_num(s, where)); }
+void cell_read(std::uint64_t& v, const std::string& s, const std::string& where) {
+  v = static_cast<std::uint64_t>(parse_num(s, where));
+}
+void cell_read(bool& v, const std::string& s, const std::string&) { v = s == "on"; }
+void cell_read(fit::KeyMode& v, const std::string& s, const std::string&) { v = s == "exact" ? fit::KeyMode::exact : fit::KeyMode::soft; }
+
+// One column of a run's row. `read` is null for a column computed from the others (id, seed): written,
+// not read back (a resumed row's id is checked against its settings instead).
+struct RunColumn {
+  std::string name;
+  std::function<std::string(const ExploreRow&)> text;
+  std::function<nlohmann::json(const ExploreRow&)> json;
+  std::function<void(ExploreRow&, const std::string& text, const std::string& where)> read;
+};
+
+// A column holding one field: `field(row)` is a reference to it (const for a const row).
+template <class F>
+RunColumn stored(std::string name, F field) {
+  return {std::move(name), [field](const ExploreRow& r) { return cell_text(field(r)); },
+          [field](const ExploreRow& r) { return cell_json(field(r)); },
+          [field](ExploreRow& r, const std::string& s, const std::string& where) { cell_read(field(r), s, where); }};
+}
+template <class F>
+RunColumn derived(std::string name, F value) {
+  return {std::move(name), [value](const ExploreRow& r) { return cell_text(value(r)); },
+          [value](const ExploreRow& r) { return cell_json(value(r)); }, nullptr};
+}
+
+// The columns in CSV order (runs.json's objects sort their keys): a new column is one line here.
+const std::vector<RunColumn>& run_columns() {
+  static const std::vector<RunColumn> columns{
+      derived("id", [](const ExploreRow& r) { return r.run.id(); }),
+      stored("study", [](auto& r) -> auto& { return r.run.study; }),
+      stored("target", [](auto& r) -> auto& { return r.run.target; }),
+      stored("keys", [](auto& r) -> auto& { return r.run.keys; }),
+      stored("w_m", [](auto& r) -> auto& { return r.run.w_m; }),
+      stored("w_e", [](auto& r) -> auto& { return r.run.w_e; }),
+      stored("w_b", [](auto& r) -> auto& { return r.run.w_b; }),
+      stored("collocation", [](auto& r) -> auto& { return r.run.collocation; }),
+      stored("key_type", [](auto& r) -> auto& { return r.run.key_type; }),
+      stored("placement", [](auto& r) -> auto& { return r.run.placement; }),
+      stored("realism", [](auto& r) -> auto& { return r.run.realism; }),
+      stored("learn_stiffness", [](auto& r) -> auto& { return r.run.learn_stiffness; }),
+      stored("learn_damping", [](auto& r) -> auto& { return r.run.learn_damping; }),
+      stored("base_seed", [](auto& r) -> auto& { return r.run.base_seed; }),
+      stored("iterations_cap", [](auto& r) -> auto& { return r.run.iterations; }),
+      derived("seed", [](const ExploreRow& r) { return r.run.seed(); }),
+      stored("points", [](auto& r) -> auto& { return r.points; }),
+      stored("key_count", [](auto& r) -> auto& { return r.key_count; }),
+      stored("scale", [](auto& r) -> auto& { return r.scale; }),
+      stored("velocity_scale", [](auto& r) -> auto& { return r.velocity_scale; }),
+      stored("max_error", [](auto& r) -> auto& { return r.max_error; }),
+      stored("rms_error", [](auto& r) -> auto& { return r.rms_error; }),
+      stored("max_key_miss", [](auto& r) -> auto& { return r.max_key_miss; }),
+      stored("max_velocity_miss", [](auto& r) -> auto& { return r.max_velocity_miss; }),
+      stored("rms_residual", [](auto& r) -> auto& { return r.rms_residual; }),
+      stored("omega", [](auto& r) -> auto& { return r.omega; }),
+      stored("iterations", [](auto& r) -> auto& { return r.iterations; }),
+      stored("seconds", [](auto& r) -> auto& { return r.seconds; }),
+      stored("status", [](auto& r) -> auto& { return r.status; }),
+      stored("message", [](auto& r) -> auto& { return r.message; }),
+  };
+  return columns;
 }
 
 // --- findings -------------------------------------------------------------------------------------
@@ -548,18 +628,11 @@ ExploreRow run_one(const ExploreRun& run, const fit::Problem* problem, double fi
 
 std::string rows_csv(const std::vector<ExploreRow>& rows) {
   std::string out;
-  for (std::size_t i = 0; i < kColumns.size(); ++i) out += (i ? "," : "") + kColumns[i];
+  for (const RunColumn& c : run_columns()) out += (out.empty() ? "" : ",") + c.name;
   out += "\n";
   for (const ExploreRow& r : rows) {
-    const ExploreRun& u = r.run;
-    const std::vector<std::string> f{u.id(), u.study, u.target, fit::to_string(u.keys), num(u.w_m), num(u.w_e), num(u.w_b),
-                                     std::to_string(u.collocation), u.key_type, u.placement, u.realism, on_off(u.learn_stiffness),
-                                     on_off(u.learn_damping), std::to_string(u.base_seed), std::to_string(u.iterations),
-                                     std::to_string(u.seed()), std::to_string(r.points), std::to_string(r.key_count), num(r.scale), num(r.velocity_scale),
-                                     num(r.max_error), num(r.rms_error), num(r.max_key_miss), num(r.max_velocity_miss),
-                                     num(r.rms_residual), num(r.omega), std::to_string(r.iterations), num(r.seconds), r.status,
-                                     r.message};
-    for (std::size_t i = 0; i < f.size(); ++i) out += (i ? "," : "") + csv_field(f[i]);
+    bool first = true;
+    for (const RunColumn& c : run_columns()) out += (first ? "" : ",") + csv_field(c.text(r)), first = false;
     out += "\n";
   }
   return out;
@@ -570,53 +643,29 @@ std::vector<ExploreRow> parse_rows_csv(const std::string& text, const std::strin
   if (recs.empty()) return {};
   std::map<std::string, std::size_t> col;
   for (std::size_t i = 0; i < recs[0].size(); ++i) col[recs[0][i]] = i;
-  for (const std::string& c : kColumns)
-    if (!col.count(c)) fail(Exit::bad_input, where + ": no column '" + c + "' (not a runs.csv of this pinnbake explore: use a new folder)");
+  for (const RunColumn& c : run_columns())
+    if (!col.count(c.name)) fail(Exit::bad_input, where + ": no column '" + c.name + "' (not a runs.csv of this pinnbake explore: use a new folder)");
   std::vector<ExploreRow> out;
   for (std::size_t n = 1; n < recs.size(); ++n) {
     const auto& f = recs[n];
     const std::string at = where + ": row " + std::to_string(n);
     if (f.size() != recs[0].size()) fail(Exit::bad_input, at + ": " + std::to_string(f.size()) + " fields, the header has " + std::to_string(recs[0].size()));
-    auto get = [&](const char* c) { return f[col.at(c)]; };
-    auto number = [&](const char* c) { return parse_num(get(c), at + ": " + c); };
     ExploreRow r;
-    ExploreRun& u = r.run;
-    u.study = get("study"), u.target = get("target");
-    u.keys = get("keys") == "exact" ? fit::KeyMode::exact : fit::KeyMode::soft;
-    u.w_m = number("w_m"), u.w_e = number("w_e"), u.w_b = number("w_b");
-    u.collocation = static_cast<int>(number("collocation"));
-    u.key_type = get("key_type"), u.placement = get("placement"), u.realism = get("realism");
-    u.learn_stiffness = get("learn_stiffness") == "on", u.learn_damping = get("learn_damping") == "on";
-    u.base_seed = static_cast<std::uint64_t>(number("base_seed"));
-    u.iterations = static_cast<int>(number("iterations_cap"));
-    if (u.id() != get("id")) fail(Exit::bad_input, at + ": id '" + get("id") + "' does not match its settings");
-    r.points = static_cast<int>(number("points"));
-    r.key_count = static_cast<int>(number("key_count"));
-    r.scale = number("scale"), r.velocity_scale = number("velocity_scale");
-    r.max_error = number("max_error"), r.rms_error = number("rms_error");
-    r.max_key_miss = number("max_key_miss"), r.max_velocity_miss = number("max_velocity_miss");
-    r.rms_residual = number("rms_residual"), r.omega = number("omega");
-    r.iterations = static_cast<int>(number("iterations"));
-    r.seconds = number("seconds");
-    r.status = get("status"), r.message = get("message");
+    for (const RunColumn& c : run_columns())
+      if (c.read) c.read(r, f[col.at(c.name)], at + ": " + c.name);
+    const std::string& id = f[col.at("id")];
+    if (r.run.id() != id) fail(Exit::bad_input, at + ": id '" + id + "' does not match its settings");
     out.push_back(r);
   }
   return out;
 }
 
 std::string rows_json(const std::vector<ExploreRow>& rows) {
-  auto n = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   nlohmann::json a = nlohmann::json::array();
   for (const ExploreRow& r : rows) {
-    const ExploreRun& u = r.run;
-    a.push_back({{"id", u.id()}, {"study", u.study}, {"target", u.target}, {"keys", fit::to_string(u.keys)},
-                 {"w_m", u.w_m}, {"w_e", u.w_e}, {"w_b", u.w_b}, {"collocation", u.collocation}, {"key_type", u.key_type},
-                 {"placement", u.placement}, {"realism", u.realism}, {"learn_stiffness", u.learn_stiffness},
-                 {"learn_damping", u.learn_damping}, {"base_seed", u.base_seed}, {"iterations_cap", u.iterations},
-                 {"seed", u.seed()}, {"points", r.points}, {"key_count", r.key_count}, {"scale", n(r.scale)}, {"velocity_scale", n(r.velocity_scale)},
-                 {"max_error", n(r.max_error)}, {"rms_error", n(r.rms_error)}, {"max_key_miss", n(r.max_key_miss)},
-                 {"max_velocity_miss", n(r.max_velocity_miss)}, {"rms_residual", n(r.rms_residual)}, {"omega", n(r.omega)},
-                 {"iterations", r.iterations}, {"seconds", n(r.seconds)}, {"status", r.status}, {"message", r.message}});
+    nlohmann::json o = nlohmann::json::object();
+    for (const RunColumn& c : run_columns()) o[c.name] = c.json(r);
+    a.push_back(std::move(o));
   }
   return nlohmann::json{{"runs", a}}.dump(1) + "\n";
 }
