@@ -313,9 +313,15 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   wo.embed = options.embed;
   wo.keep_original = options.keep_original;
   wo.claims = claims;
-  result.written = gltf::write(asset, replacements, output, wo);
+  std::string main;  // the output file's bytes
+  result.written = gltf::write(asset, replacements, output, wo, &main);
   for (const std::string& p : result.written) result.output_bytes += file_bytes(p);
-  result.output_sha256 = sha256_hex(read_file(output));
+  result.output_sha256 = sha256_hex(main);
+  if (!options.html.empty()) {
+    // A .glb output is its own GLB form.
+    result.output_glb = gltf::output_format(output) == ".glb" ? std::move(main) : page_glb(asset, replacements, wo);
+    result.input_glb = page_glb(asset);
+  }
 
   if (!options.no_diagnostics) {
     std::vector<diag::NodeDiagnostics> nd;
@@ -337,7 +343,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     if (!nd.empty()) {
       result.diagnostics = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
       diag::ExrHeader h{PINNBAKE_VERSION, models, mode, seed, fs::path(input).filename().string()};
-      const std::vector<std::string> layers = diag::write_loss_exr(result.diagnostics, h, nd);
+      const std::vector<std::string> layers =
+          diag::write_loss_exr(result.diagnostics, h, nd, options.html.empty() ? nullptr : &result.losses);
       for (size_t k = 0; k < owner.size(); ++k) result.nodes[owner[k]].layer = layers[k];
     }
   }

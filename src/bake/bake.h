@@ -16,6 +16,7 @@
 #include "bake/model.h"
 #include "bake/options.h"
 #include "core/error.h"
+#include "diag/exr.h"
 #include "gltf/write.h"
 
 namespace pinnbake::bake {
@@ -50,6 +51,11 @@ struct FileResult {
   double seconds = 0;
   Exit error = Exit::ok;  // non-ok: this input failed (message in error_message), nothing written
   std::string error_message;
+  // With --html, what the page shows that the fields above do not hold, so it is built without reading
+  // anything back: the GLB forms of the output and the input (bake::page_glb) and the EXR's layers as
+  // written. bake_page_sources() moves them out.
+  std::string output_glb, input_glb;
+  std::vector<diag::LayerLosses> losses;
 };
 
 // Progress: (fits done, fits in this file, file label). Called from worker threads, serialised.

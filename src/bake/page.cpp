@@ -41,6 +41,32 @@ json read_json(const std::string& path) {
   }
 }
 
+// The report's entry for `s.baked` and what it names: the original (unless given), the EXR, the plots.
+void read_report(const std::string& rpath, PageSources& s) {
+  const json r = read_json(rpath);
+  if (!r.is_object() || !r.contains("files") || !r["files"].is_array())
+    fail(Exit::bad_input, rpath + ": not a pinnbake report (no \"files\" list)");
+  // The entry of this output; a combined report of a batch has one per input.
+  const json* entry = nullptr;
+  for (const json& f : r["files"]) {
+    const json* out = f.is_object() && f.contains("output") && f["output"].is_object() ? &f["output"] : nullptr;
+    if (out && out->contains("path") && (*out)["path"].is_string() &&
+        (same_file((*out)["path"].get<std::string>(), s.baked) || beside((*out)["path"], rpath) == s.baked))
+      entry = &f;
+  }
+  if (!entry && r["files"].size() == 1) entry = &r["files"][0];
+  if (!entry) fail(Exit::bad_input, rpath + ": no entry for " + s.baked);
+  s.file = *entry;
+  if (!s.file.contains("nodes") || !s.file["nodes"].is_array()) fail(Exit::bad_input, rpath + ": files[].nodes is not a list");
+  if (s.original.empty() && s.file.contains("input") && s.file["input"].is_object())
+    s.original = beside(s.file["input"].value("path", json()), rpath);
+  s.diagnostics = beside(s.file.value("diagnostics", json()), rpath);
+  for (const json& n : s.file["nodes"]) {
+    const std::string plot = n.is_object() ? beside(n.value("plot", json()), rpath) : "";
+    s.svgs.push_back(plot.empty() ? "" : read_file(plot));
+  }
+}
+
 }  // namespace
 
 void require_three() {
@@ -49,12 +75,15 @@ void require_three() {
                       "package three into BUILD/js), re-run cmake and rebuild");
 }
 
-PageSources bake_page_sources(const FileResult& r) {
+PageSources bake_page_sources(FileResult& r) {
   PageSources s;
   s.baked = r.output;
   s.original = r.input;
+  s.baked_glb = std::move(r.output_glb);
+  s.original_glb = std::move(r.input_glb);
   s.file = file_json(r);
   s.diagnostics = r.diagnostics;
+  s.losses = std::move(r.losses);
   for (const NodeResult& n : r.nodes) s.svgs.push_back(n.plot_svg);
   return s;
 }
@@ -73,39 +102,23 @@ PageSources view_page_sources(const std::string& baked, const std::string& origi
     fail(Exit::bad_input, rpath + ": no such file");
   }
   s.file = {{"nodes", json::array()}};
-  if (rpath.empty()) return s;
-  const json r = read_json(rpath);
-  if (!r.is_object() || !r.contains("files") || !r["files"].is_array())
-    fail(Exit::bad_input, rpath + ": not a pinnbake report (no \"files\" list)");
-  // The entry of this output; a combined report of a batch has one per input.
-  const json* entry = nullptr;
-  for (const json& f : r["files"]) {
-    const json* out = f.is_object() && f.contains("output") && f["output"].is_object() ? &f["output"] : nullptr;
-    if (out && out->contains("path") && (*out)["path"].is_string() &&
-        (same_file((*out)["path"].get<std::string>(), baked) || beside((*out)["path"], rpath) == baked))
-      entry = &f;
-  }
-  if (!entry && r["files"].size() == 1) entry = &r["files"][0];
-  if (!entry) fail(Exit::bad_input, rpath + ": no entry for " + baked);
-  s.file = *entry;
-  if (!s.file.contains("nodes") || !s.file["nodes"].is_array()) fail(Exit::bad_input, rpath + ": files[].nodes is not a list");
-  if (s.original.empty() && s.file.contains("input") && s.file["input"].is_object())
-    s.original = beside(s.file["input"].value("path", json()), rpath);
-  s.diagnostics = beside(s.file.value("diagnostics", json()), rpath);
-  for (const json& n : s.file["nodes"]) {
-    const std::string plot = n.is_object() ? beside(n.value("plot", json()), rpath) : "";
-    s.svgs.push_back(plot.empty() ? "" : read_file(plot));
-  }
+  if (!rpath.empty()) read_report(rpath, s);
+  s.baked_glb = page_glb(gltf::load(s.baked));
+  if (!s.original.empty()) s.original_glb = page_glb(gltf::load(s.original));
+  if (!s.diagnostics.empty()) s.losses = diag::read_loss_layers(s.diagnostics);
   return s;
 }
 
-diag::PageModel page_model(const std::string& gltf_path, const std::string& page_path, long long embed_bytes) {
+std::string page_glb(const gltf::Asset& asset, const std::vector<gltf::Track>& replacements, const gltf::WriteOptions& options) {
+  return gltf::serialize(asset, replacements, "page.glb", options).main;
+}
+
+diag::PageModel page_model(const std::string& gltf_path, const std::string& glb, const std::string& page_path,
+                           long long embed_bytes) {
   diag::PageModel m;
   m.label = fs::path(gltf_path).filename().string();
-  const gltf::Asset asset = gltf::load(gltf_path);
-  std::string glb = gltf::serialize(asset, {}, "page.glb").main;  // one file: a .gltf's .bin and data URIs inside
   if (static_cast<long long>(glb.size()) <= embed_bytes) {
-    m.glb = std::move(glb);
+    m.glb = glb;
     return m;
   }
   std::error_code ec;
@@ -119,12 +132,11 @@ long long write_page(const PageSources& s, const std::string& page_path, long lo
   require_three();
   diag::Page page;
   page.title = fs::path(s.baked).filename().string();
-  page.baked = page_model(s.baked, page_path, embed_bytes);
-  if (!s.original.empty()) page.original = page_model(s.original, page_path, embed_bytes);
+  page.baked = page_model(s.baked, s.baked_glb, page_path, embed_bytes);
+  if (!s.original.empty()) page.original = page_model(s.original, s.original_glb, page_path, embed_bytes);
   page.file = s.file;
   std::map<std::string, std::string> pngs;  // EXR layer -> waterfall PNG
-  if (!s.diagnostics.empty())
-    for (const diag::LayerLosses& l : diag::read_loss_layers(s.diagnostics)) pngs[l.layer] = diag::waterfall_png(l);
+  for (const diag::LayerLosses& l : s.losses) pngs[l.layer] = diag::waterfall_png(l);
   const json& nodes = page.file["nodes"];
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     diag::PageNode n;

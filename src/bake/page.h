@@ -1,12 +1,14 @@
-// The HTML page of a bake (diag/html.h): gathered from a bake just done (`bake --html`) or from the files
-// an earlier bake left (`pinnbake view`), written atomically.
+// The HTML page of a bake (diag/html.h): gathered from a bake just done (`bake --html`, from what the bake
+// holds in memory: it reads no file back) or from the files an earlier bake left (`pinnbake view`), then
+// built by the one write_page() and written atomically.
 //
 // What a page shows and where it comes from:
 //   the baked glTF, the original glTF: embedded as GLB when that is at most --html-embed-bytes, else
 //     linked by their path relative to the page (the page then needs an HTTP server to load them);
 //   the table: the report's entry for the file (bake::file_json; `view` reads BAKED.report.json or --report);
 //   per node the SVG plot (a bake renders it in memory; `view` reads the file the report names, if any)
-//     and the waterfall PNG of its layer in the loss-diagnostics EXR (the one the report names).
+//     and the waterfall PNG of its layer in the loss-diagnostics EXR (a bake has the layers it wrote;
+//     `view` reads the EXR the report names).
 // Like the report, the page is reproducible but for the fits' wall-clock times in its table.
 #pragma once
 
@@ -16,28 +18,39 @@
 #include <nlohmann/json.hpp>
 
 #include "bake/bake.h"
+#include "diag/exr.h"
 #include "diag/html.h"
+#include "gltf/write.h"
 
 namespace pinnbake::bake {
 
 struct PageSources {
-  std::string baked, original;   // glTF paths; original may be "" (the page says so)
-  nlohmann::json file;           // the report's entry for the baked file
-  std::string diagnostics;       // EXR path, "" none
-  std::vector<std::string> svgs; // per entry of file["nodes"], "" none
+  std::string baked, original;           // glTF paths (labels; links over the embed limit); original "" none
+  std::string baked_glb, original_glb;   // their GLB forms (page_glb)
+  nlohmann::json file;                   // the report's entry for the baked file
+  std::string diagnostics;               // EXR path, "" none
+  std::vector<diag::LayerLosses> losses; // its layers (diag::read_loss_layers)
+  std::vector<std::string> svgs;         // per entry of file["nodes"], "" none
 };
 
-// `bake --html`: from a bake's result (FileResult::nodes' plot_svg).
-PageSources bake_page_sources(const FileResult& result);
+// `bake --html`: from a bake's result (FileResult::nodes' plot_svg and the page fields, which it moves
+// out of `result`). Reads nothing.
+PageSources bake_page_sources(FileResult& result);
 
 // `pinnbake view BAKED [--original IN] [--report R]`: the report defaults to BAKED.report.json when it
 // exists, the original to the report's input path when that exists. Error(bad_input) naming the file for
-// a missing or unreadable glTF or report.
+// a missing or unreadable glTF, report or EXR.
 PageSources view_page_sources(const std::string& baked, const std::string& original, const std::string& report);
 
-// A glTF for the page: embedded (GLB bytes) when its GLB form has at most `embed_bytes` bytes, else
-// linked by its path relative to the page's folder. Error(bad_input) for a file that is not glTF.
-diag::PageModel page_model(const std::string& gltf_path, const std::string& page_path, long long embed_bytes);
+// The GLB form of a glTF as the page embeds it: one file, a .gltf's .bin and data URIs inside. Of an asset
+// with a bake's replacements it is the baked glTF (gltf::serialize to .glb: what a .glb output holds).
+std::string page_glb(const gltf::Asset& asset, const std::vector<gltf::Track>& replacements = {},
+                     const gltf::WriteOptions& options = {});
+
+// A glTF for the page: embedded (its GLB form `glb`) when that has at most `embed_bytes` bytes, else
+// linked by its path relative to the page's folder.
+diag::PageModel page_model(const std::string& gltf_path, const std::string& glb, const std::string& page_path,
+                           long long embed_bytes);
 
 // Error(usage) naming the fix when this pinnbake was built without three.js.
 void require_three();

@@ -159,7 +159,7 @@ std::vector<std::string> layer_names(const std::vector<std::string>& names) {
 }
 
 std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
-                                        const std::vector<NodeDiagnostics>& nodes) {
+                                        const std::vector<NodeDiagnostics>& nodes, std::vector<LayerLosses>* read_back) {
   std::vector<Layer> layers;
   int columns = -1, height = 0;
   for (const NodeDiagnostics& nd : nodes) {
@@ -222,6 +222,37 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       }
     }
   }
+  std::vector<Imf::FloatVector> times(layers.size());  // per layer: its column times as written
+  for (std::size_t li = 0; li < layers.size(); ++li)
+    for (double t : layers[li].node->report->waterfall.times) times[li].push_back(clamp(t));
+
+  if (read_back) {
+    // What read_loss_layers finds in the file: each layer's own rows of its planes, its terms in the
+    // file's channel order (EXR sorts channel names).
+    read_back->clear();
+    for (std::size_t li = 0; li < layers.size(); ++li) {
+      const Layer& l = layers[li];
+      const fit::Waterfall& w = l.node->report->waterfall;
+      LayerLosses& out = read_back->emplace_back();
+      out.layer = l.name;
+      out.name = l.node->name;
+      out.node = l.node->node;
+      out.rows = w.rows();
+      out.columns = width;
+      out.iterations = w.iterations;  // checked above: exact as float
+      out.times.assign(times[li].begin(), times[li].end());
+      const std::size_t terms = w.terms.size();
+      std::vector<std::size_t> order(terms);
+      for (std::size_t t = 0; t < terms; ++t) order[t] = t;
+      std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return w.terms[a] < w.terms[b]; });
+      const std::size_t own = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(width);
+      for (std::size_t t : order) {
+        LayerLosses::Term term{w.terms[t], {planes[li][t].begin(), planes[li][t].begin() + static_cast<std::ptrdiff_t>(own)}, {}};
+        for (int y = 0; y < w.rows(); ++y) term.history.push_back(planes[li][terms + t][static_cast<std::size_t>(y) * width]);
+        out.terms.push_back(std::move(term));
+      }
+    }
+  }
 
   std::string bytes;
   try {
@@ -243,10 +274,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       const Layer& l = layers[li];
       const fit::FitReport& r = *l.node->report;
       Imf::FloatVector its(r.waterfall.iterations.begin(), r.waterfall.iterations.end());
-      Imf::FloatVector times;
-      for (double t : r.waterfall.times) times.push_back(clamp(t));
       hdr.insert(attr_name(l.name, "iterations"), Imf::FloatVectorAttribute(its));
-      hdr.insert(attr_name(l.name, "times"), Imf::FloatVectorAttribute(times));
+      hdr.insert(attr_name(l.name, "times"), Imf::FloatVectorAttribute(times[li]));
       hdr.insert(attr_name(l.name, "params"), Imf::StringAttribute(params_string(r)));
       hdr.insert(attr_name(l.name, "counts"), Imf::StringAttribute(counts_string(r)));
       hdr.insert(attr_name(l.name, "model"), Imf::StringAttribute(l.node->model));

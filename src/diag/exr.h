@@ -34,10 +34,15 @@ struct ExrHeader {
   std::string input;  // input file name, informative
 };
 
+struct LayerLosses;
+
 // Throws Error(io) on failure; writes atomically (temp + rename). Nodes without a waterfall are skipped.
-// Returns the layer name of each node ("" for a skipped one), for the report.
+// Returns the layer name of each node ("" for a skipped one), for the report. `layers`, when given,
+// receives what read_loss_layers(path) reads back (float32 values, clamped as written), so a caller that
+// renders the file it has just written (bake --html) need not read it.
 std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
-                                        const std::vector<NodeDiagnostics>& nodes);
+                                        const std::vector<NodeDiagnostics>& nodes,
+                                        std::vector<LayerLosses>* layers = nullptr);
 
 // What `pinnbake diag` prints, read back through OpenEXR.
 struct NodeSummary {

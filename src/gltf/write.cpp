@@ -727,7 +727,7 @@ Serialized serialize(const Asset& in, const std::vector<Track>& replacements, co
 }
 
 std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
-                               const WriteOptions& options) {
+                               const WriteOptions& options, std::string* main) {
   const fs::path out(out_path);
   const std::string ext = output_format(out_path);
   if (ext.empty())
@@ -767,7 +767,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
     if (same_file(to.string(), out.string()) || (separate_bin && same_file(to.string(), bin_path.string())))
       fail(Exit::bad_input, to.string() + ": an image of the input would overwrite the output");
 
-  const Serialized bytes = serialize(in, replacements, out_path, options);
+  Serialized bytes = serialize(in, replacements, out_path, options);
 
   // ---- claims: nothing another input's write produced is replaced by something else.
   std::vector<std::pair<std::string, OutputClaims::Claim>> claims;
@@ -809,6 +809,7 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   write_file_atomic(out_path, bytes.main);
   if (options.claims)
     for (auto& [target, claim] : claims) options.claims->files.emplace(target, std::move(claim));
+  if (main) *main = std::move(bytes.main);
   return written;
 }
 

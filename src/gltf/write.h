@@ -54,9 +54,10 @@ struct Serialized {
 Serialized serialize(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
                      const WriteOptions& options = {});
 
-// Returns the paths written (the output first). Throws Error(io) on write failure, Error(bad_input)
-// for a replacement that names no channel or carries non-finite numbers (nothing is written then).
+// Returns the paths written (the output first); `main`, when given, receives the bytes written to
+// `out_path` (serialize()'s main). Throws Error(io) on write failure, Error(bad_input) for a replacement
+// that names no channel or carries non-finite numbers (nothing is written then).
 std::vector<std::string> write(const Asset& in, const std::vector<Track>& replacements, const std::string& out_path,
-                               const WriteOptions& options = {});
+                               const WriteOptions& options = {}, std::string* main = nullptr);
 
 }  // namespace pinnbake::gltf

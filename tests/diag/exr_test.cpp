@@ -405,6 +405,40 @@ TEST(LossExr, ReadLossLayersFindsEveryTermOfEveryLayerCroppedToItsRows) {
   }
 }
 
+// What the writer hands back is what the reader finds (OpenEXR reads the file): names, rows cropped,
+// terms in channel order, float32 values clamped as written, the column times as stored.
+TEST(LossExr, WrittenLayersAreWhatReadLossLayersReadsBack) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport a = make_report(3, 5, 1.0, 2);
+  fit::FitReport b = make_report(5, 5, 7.0, 4);
+  b.waterfall.planes[1][3] = std::numeric_limits<float>::infinity();
+  b.waterfall.history[2][0] = 1e300;
+  b.waterfall.times[1] = 0.1 + 1e-12;  // not a float
+  std::vector<LayerLosses> written{LayerLosses{}};  // replaced, not appended to
+  write_loss_exr(path, make_header(), {{"A b", 1, &a, {}, {}}, {"none", 3, nullptr, {}, {}}, {"A.b", 2, &b, {}, {}}}, &written);
+  const std::vector<LayerLosses> read = read_loss_layers(path);
+  ASSERT_EQ(written.size(), 2u);
+  ASSERT_EQ(read.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    SCOPED_TRACE(read[i].layer);
+    EXPECT_EQ(written[i].layer, read[i].layer);
+    EXPECT_EQ(written[i].name, read[i].name);
+    EXPECT_EQ(written[i].node, read[i].node);
+    EXPECT_EQ(written[i].rows, read[i].rows);
+    EXPECT_EQ(written[i].columns, read[i].columns);
+    EXPECT_EQ(written[i].iterations, read[i].iterations);
+    EXPECT_EQ(written[i].times, read[i].times);
+    ASSERT_EQ(written[i].terms.size(), read[i].terms.size());
+    for (std::size_t t = 0; t < read[i].terms.size(); ++t) {
+      EXPECT_EQ(written[i].terms[t].name, read[i].terms[t].name);
+      EXPECT_EQ(written[i].terms[t].waterfall, read[i].terms[t].waterfall);
+      EXPECT_EQ(written[i].terms[t].history, read[i].terms[t].history);
+    }
+  }
+  EXPECT_EQ(read[1].terms[0].waterfall[3], FLT_MAX);  // energy, the clamped infinity
+}
+
 TEST(LossExr, UnknownChannelIsAnError) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
