@@ -438,7 +438,8 @@ TEST(LossExr, RopeChainLayerIsTheFieldsResidualOverTimeAndU) {
 
   TempDir dir;
   const std::string path = (dir / "rope.loss.exr").string();
-  write_loss_exr(path, {"test", "rope", "exact", 1, "in.gltf"}, {{"Rope", 0, &f.report, "rope", "ok"}});
+  std::vector<LayerLosses> written;
+  write_loss_exr(path, {"test", "rope", "exact", 1, "in.gltf"}, {{"Rope", 0, &f.report, "rope", "ok"}}, &written);
   int w = 0, h = 0;
   const std::vector<float> mom = read_exr_channel(path, "Rope_tu.momentum", &w, &h);
   const std::vector<float> con = read_exr_channel(path, "Rope_tu.constitutive", &w, &h);
@@ -483,6 +484,48 @@ TEST(LossExr, RopeChainLayerIsTheFieldsResidualOverTimeAndU) {
   const std::vector<LayerLosses> layers = read_loss_layers(path);
   ASSERT_EQ(layers[0].chain_terms.size(), 3u);
   EXPECT_EQ(layers[0].u.size(), static_cast<std::size_t>(N));
+  // What the writer hands back (bake --html) is what the reader finds, chain planes included.
+  ASSERT_EQ(written.size(), 1u);
+  EXPECT_EQ(written[0].u, layers[0].u);
+  ASSERT_EQ(written[0].chain_terms.size(), 3u);
+  for (std::size_t t = 0; t < 3; ++t) {
+    EXPECT_EQ(written[0].chain_terms[t].name, layers[0].chain_terms[t].name);
+    EXPECT_EQ(written[0].chain_terms[t].waterfall, layers[0].chain_terms[t].waterfall);
+  }
+}
+
+// What the writer hands back is what the reader finds (OpenEXR reads the file): names, rows cropped,
+// terms in channel order, float32 values clamped as written, the column times as stored.
+TEST(LossExr, WrittenLayersAreWhatReadLossLayersReadsBack) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport a = make_report(3, 5, 1.0, 2);
+  fit::FitReport b = make_report(5, 5, 7.0, 4);
+  b.waterfall.planes[1][3] = std::numeric_limits<float>::infinity();
+  b.waterfall.history[2][0] = 1e300;
+  b.waterfall.times[1] = 0.1 + 1e-12;  // not a float
+  std::vector<LayerLosses> written{LayerLosses{}};  // replaced, not appended to
+  write_loss_exr(path, make_header(), {{"A b", 1, &a, {}, {}}, {"none", 3, nullptr, {}, {}}, {"A.b", 2, &b, {}, {}}}, &written);
+  const std::vector<LayerLosses> read = read_loss_layers(path);
+  ASSERT_EQ(written.size(), 2u);
+  ASSERT_EQ(read.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    SCOPED_TRACE(read[i].layer);
+    EXPECT_EQ(written[i].layer, read[i].layer);
+    EXPECT_EQ(written[i].name, read[i].name);
+    EXPECT_EQ(written[i].node, read[i].node);
+    EXPECT_EQ(written[i].rows, read[i].rows);
+    EXPECT_EQ(written[i].columns, read[i].columns);
+    EXPECT_EQ(written[i].iterations, read[i].iterations);
+    EXPECT_EQ(written[i].times, read[i].times);
+    ASSERT_EQ(written[i].terms.size(), read[i].terms.size());
+    for (std::size_t t = 0; t < read[i].terms.size(); ++t) {
+      EXPECT_EQ(written[i].terms[t].name, read[i].terms[t].name);
+      EXPECT_EQ(written[i].terms[t].waterfall, read[i].terms[t].waterfall);
+      EXPECT_EQ(written[i].terms[t].history, read[i].terms[t].history);
+    }
+  }
+  EXPECT_EQ(read[1].terms[0].waterfall[3], FLT_MAX);  // energy, the clamped infinity
 }
 
 TEST(LossExr, UnknownChannelIsAnError) {
