@@ -15,7 +15,7 @@ option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
 # Each layer compiles as jumbo translation units of up to 8 files: the headers every file includes
 # (Eigen, nlohmann/json, tinygltf) are parsed and their templates instantiated and optimised once per
-# batch instead of once per file, about a third less compiler time (README, "Build time").
+# batch instead of once per file, about a third less compiler time (README, below the two commands).
 option(PINNBAKE_UNITY "Compile each layer in batches of 8 files (unity build)" ON)
 option(PINNBAKE_FUZZ "Build the libFuzzer target pinnbake_fuzz (clang: -DCMAKE_CXX_COMPILER=clang++)" OFF)
 
