@@ -163,6 +163,16 @@ std::vector<std::string> layer_names(const std::vector<std::string>& names) {
   return out;
 }
 
+namespace {
+// Indices of `names` in the order EXR stores channels (sorted by name), as the reader finds them.
+std::vector<std::size_t> channel_order(const std::vector<std::string>& names) {
+  std::vector<std::size_t> order(names.size());
+  for (std::size_t t = 0; t < order.size(); ++t) order[t] = t;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return names[a] < names[b]; });
+  return order;
+}
+}  // namespace
+
 std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
                                         const std::vector<NodeDiagnostics>& nodes, std::vector<LayerLosses>* read_back) {
   std::vector<Layer> layers;
@@ -264,11 +274,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       out.iterations = w.iterations;  // checked above: exact as float
       out.times.assign(times[li].begin(), times[li].end());
       const std::size_t terms = w.terms.size();
-      std::vector<std::size_t> order(terms);
-      for (std::size_t t = 0; t < terms; ++t) order[t] = t;
-      std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return w.terms[a] < w.terms[b]; });
       const std::size_t own = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(width);
-      for (std::size_t t : order) {
+      for (std::size_t t : channel_order(w.terms)) {
         LayerLosses::Term term{w.terms[t], {planes[li][t].begin(), planes[li][t].begin() + static_cast<std::ptrdiff_t>(own)}, {}};
         for (int y = 0; y < w.rows(); ++y) term.history.push_back(planes[li][terms + t][static_cast<std::size_t>(y) * width]);
         out.terms.push_back(std::move(term));
@@ -276,11 +283,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       const fit::ChainMap& cm = l.node->report->chain;
       if (cm.rows() > 0) {
         out.u.assign(us[li].begin(), us[li].end());
-        std::vector<std::size_t> corder(cm.terms.size());
-        for (std::size_t t = 0; t < corder.size(); ++t) corder[t] = t;
-        std::sort(corder.begin(), corder.end(), [&](std::size_t a, std::size_t b) { return cm.terms[a] < cm.terms[b]; });
         const std::size_t chain_own = static_cast<std::size_t>(cm.rows()) * static_cast<std::size_t>(width);
-        for (std::size_t t : corder) {
+        for (std::size_t t : channel_order(cm.terms)) {
           const std::vector<float>& p = planes[li][2 * terms + t];
           out.chain_terms.push_back({cm.terms[t], {p.begin(), p.begin() + static_cast<std::ptrdiff_t>(chain_own)}, {}});
         }
