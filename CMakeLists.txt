@@ -71,21 +71,31 @@ if(PINNBAKE_SANITIZE)
 endif()
 
 # One static library per layer (src/<layer>), linked in the data-flow order; a layer sees only the
-# layers below it.
+# layers below it. A static library links nothing, so OPTIMIZE_DEPENDENCIES lets every layer compile at
+# once instead of waiting for the layers below it to be archived (the chain core -> nn -> physics -> fit
+# -> diag -> bake left one of two cores idle for most of a cold build).
+# The layers that move bytes and text rather than FLOPs (IO: core, gltf, diag, bake) compile at -O2: a
+# fifth less compiler time than -O3 for them; nn, physics and fit, where the fits spend their time, keep
+# the build type's flags (-O3 in Release: -O2 there costs the spring fit ~10 %).
 function(pinnbake_layer name)
+  cmake_parse_arguments(PARSE_ARGV 1 arg "IO" "" "")
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${name}/*.cpp)
   add_library(pinnbake_${name} STATIC ${srcs})
   target_include_directories(pinnbake_${name} PUBLIC ${CMAKE_SOURCE_DIR}/src)
-  target_link_libraries(pinnbake_${name} PUBLIC ${ARGN})
-  set_target_properties(pinnbake_${name} PROPERTIES UNITY_BUILD ${PINNBAKE_UNITY} UNITY_BUILD_BATCH_SIZE 8)
+  target_link_libraries(pinnbake_${name} PUBLIC ${arg_UNPARSED_ARGUMENTS})
+  set_target_properties(pinnbake_${name} PROPERTIES UNITY_BUILD ${PINNBAKE_UNITY} UNITY_BUILD_BATCH_SIZE 8
+                                                    OPTIMIZE_DEPENDENCIES ON)
+  if(arg_IO AND CMAKE_BUILD_TYPE STREQUAL "Release")
+    target_compile_options(pinnbake_${name} PRIVATE -O2)
+  endif()
 endfunction()
-pinnbake_layer(core OpenSSL::Crypto Threads::Threads)
+pinnbake_layer(core IO OpenSSL::Crypto Threads::Threads)
 target_compile_definitions(pinnbake_core PUBLIC PINNBAKE_VERSION="${PROJECT_VERSION}")
-pinnbake_layer(gltf pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json Eigen3::Eigen)
+pinnbake_layer(gltf IO pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json Eigen3::Eigen)
 pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
-pinnbake_layer(diag pinnbake_fit OpenEXR::OpenEXR PNG::PNG)
+pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXR PNG::PNG)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.
@@ -122,15 +132,19 @@ const std::vector<EmbeddedModule>& three_modules() {
 endif()
 target_sources(pinnbake_diag PRIVATE "${three_cpp}")
 set_source_files_properties("${three_cpp}" PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)  # data, not code
-pinnbake_layer(bake pinnbake_gltf pinnbake_fit pinnbake_diag)
+pinnbake_layer(bake IO pinnbake_gltf pinnbake_fit pinnbake_diag)
 add_library(pinnbake_lib INTERFACE)
 target_link_libraries(pinnbake_lib INTERFACE pinnbake_bake)
 
-add_executable(pinnbake tools/pinnbake.cpp)
-target_link_libraries(pinnbake PRIVATE pinnbake_lib CLI11::CLI11)
 # The CLI parses options and prints; the work is in the layers. -O1 compiles CLI11's templates in two
-# thirds of -O3's time.
-target_compile_options(pinnbake PRIVATE -O1)
+# thirds of -O3's time. An object library, so that its 20-30 s compile runs beside the layers' instead of
+# alone at the end of a cold build (an executable's sources wait for the libraries it links).
+add_library(pinnbake_cli OBJECT tools/pinnbake.cpp)
+target_link_libraries(pinnbake_cli PRIVATE pinnbake_lib CLI11::CLI11)
+set_target_properties(pinnbake_cli PROPERTIES OPTIMIZE_DEPENDENCIES ON)
+target_compile_options(pinnbake_cli PRIVATE -O1)
+add_executable(pinnbake $<TARGET_OBJECTS:pinnbake_cli>)
+target_link_libraries(pinnbake PRIVATE pinnbake_lib)
 
 add_executable(pinnbake_gen_testdata tools/gen_testdata.cpp)
 target_link_libraries(pinnbake_gen_testdata PRIVATE pinnbake_lib)
