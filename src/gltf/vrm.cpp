@@ -1,5 +1,6 @@
 #include "gltf/vrm.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "gltf/scene.h"
@@ -77,12 +78,10 @@ std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics
       joint.drag_force = joint_number(jj, "dragForce", joint.drag_force, at);
       if (!(joint.drag_force >= 0 && joint.drag_force <= 1)) fail(Exit::bad_input, at + ".dragForce: outside [0, 1]");
       if (auto g = jj.find("gravityDir"); g != jj.end()) {
-        if (!g->is_array() || g->size() != 3) fail(Exit::bad_input, at + ".gravityDir: not three numbers");
-        for (int k = 0; k < 3; ++k) {
-          if (!(*g)[static_cast<std::size_t>(k)].is_number()) fail(Exit::bad_input, at + ".gravityDir: not three numbers");
-          joint.gravity_dir[k] = (*g)[static_cast<std::size_t>(k)].get<double>();
-          if (!std::isfinite(joint.gravity_dir[k])) fail(Exit::bad_input, at + ".gravityDir: not three numbers");
-        }
+        const auto finite_number = [](const json& v) { return v.is_number() && std::isfinite(v.get<double>()); };
+        if (!g->is_array() || g->size() != 3 || !std::all_of(g->begin(), g->end(), finite_number))
+          fail(Exit::bad_input, at + ".gravityDir: not three numbers");
+        for (int k = 0; k < 3; ++k) joint.gravity_dir[k] = (*g)[static_cast<std::size_t>(k)].get<double>();
       }
       if (j > 0) {
         const int between = nodes_between(parents, spring.joints.back().node, joint.node);

@@ -89,6 +89,8 @@ TEST(Vrm, BadSpringsAreOneLineErrorsNamingTheJoint) {
       {"boolean drag", [](json& j) { joints(j, 0)[1]["dragForce"] = true; }, "springs[0].joints[1].dragForce"},
       {"drag above 1", [](json& j) { joints(j, 0)[0]["dragForce"] = 1.5; }, "springs[0].joints[0].dragForce: outside [0, 1]"},
       {"gravityDir of two", [](json& j) { joints(j, 0)[0]["gravityDir"] = {0, 1}; }, "springs[0].joints[0].gravityDir"},
+      {"gravityDir with a string", [](json& j) { joints(j, 0)[1]["gravityDir"] = {0, "down", 0}; },
+       "springs[0].joints[1].gravityDir: not three numbers"},
       {"not a path: a sibling chain's node", [](json& j) { joints(j, 0)[2]["node"] = 6; },
        "extensions.VRMC_springBone.springs[0].joints[2]: nodes[6] is not a descendant"},
       {"not a path: upwards", [](json& j) { joints(j, 0)[1]["node"] = 0; }, "springs[0].joints[1]: nodes[0] is not a descendant"},
