@@ -347,11 +347,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   result.output = output;
   const gltf::Asset asset = gltf::load(input);
   Baked b = bake_asset(asset, options, config, progress);
-  {
-    const std::string bytes = read_file(input);
-    result.input_bytes = static_cast<long long>(bytes.size());
-    result.input_sha256 = sha256_hex(bytes);
-  }
+  result.input_bytes = static_cast<long long>(asset.file_bytes);
+  result.input_sha256 = asset.file_sha256;
   result.nodes = std::move(b.nodes);
   const std::vector<gltf::Track>& tracks = b.tracks;
   const std::vector<gltf::Track>& replacements = b.replacements;

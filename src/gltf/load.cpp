@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/fs.h"
 
 namespace pinnbake::gltf {
 
@@ -179,6 +180,8 @@ std::string lower_extension(const std::string& path) {
 
 struct Source {
   std::string bytes;  // the whole file
+  std::uintmax_t file_bytes = 0;
+  std::string file_sha256;
   bool binary = false;
   json doc;  // the glTF JSON (GLB: its JSON chunk)
 };
@@ -244,6 +247,8 @@ Source parse_source(const std::string& path, std::string bytes, const LoadLimits
     fail(Exit::bad_input, path + ": " + std::to_string(bytes.size()) + " bytes exceeds the limit of " +
                               std::to_string(limits.max_file_bytes));
   Source s;
+  s.file_bytes = bytes.size();
+  s.file_sha256 = sha256_hex(bytes);
   s.bytes = std::move(bytes);
   // The magic decides, not the extension: a .glb renamed to .gltf still loads.
   s.binary = s.bytes.size() >= 4 && read_u32le(s.bytes, 0) == glb_magic;
@@ -573,6 +578,8 @@ Asset load_source(const std::string& path, Source src, const LoadLimits& limits,
   Asset asset;
   asset.path = path;
   asset.binary = src.binary;
+  asset.file_bytes = src.file_bytes;
+  asset.file_sha256 = src.file_sha256;
   std::error_code ec;
   const fs::path parent = fs::absolute(fs::path(path), ec).parent_path();
   asset.dir = fs::path(path).parent_path().string();

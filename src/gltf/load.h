@@ -28,6 +28,10 @@ struct Asset {
   std::string path;     // as given
   std::string dir;      // folder of `path`; every external URI resolves inside it
   bool binary = false;  // read from .glb
+  // The main file as it was read (before anything was parsed or trimmed), so that the report identifies
+  // the bytes that were baked and the file is read once.
+  std::uintmax_t file_bytes = 0;
+  std::string file_sha256;
   // Per entry of model.buffers: the canonical path of the external file it was read from, empty for a
   // data: URI or the GLB chunk. Resolved once here so that nothing decodes a uri a second, different way.
   std::vector<std::string> buffer_files;

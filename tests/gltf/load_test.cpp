@@ -46,6 +46,24 @@ TEST(Load, EmbeddedExternalAndGlbCarryTheSameBytes) {
   }
 }
 
+// The report's input hash: of the whole file as read, trailing bytes after a GLB's declared length
+// included (the loader trims those off before parsing). Checked against sha256sum(1).
+TEST(Load, FileBytesAndSha256AreTheWholeFileAsRead) {
+  test::TempDir dir;
+  simple().write_glb(dir / "binary.glb");
+  { std::ofstream(dir / "binary.glb", std::ios::binary | std::ios::app) << "trailing"; }
+  simple().write_embedded(dir / "embedded.gltf");
+  for (const char* name : {"binary.glb", "embedded.gltf"}) {
+    SCOPED_TRACE(name);
+    const fs::path p = dir / name;
+    const Asset a = load(p.string());
+    EXPECT_EQ(a.file_bytes, fs::file_size(p));
+    const test::RunResult r = test::run("sha256sum " + test::quote(p.string()));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(a.file_sha256, r.out.substr(0, 64));
+  }
+}
+
 TEST(Load, GlbIsRecognisedByItsMagicWhateverTheExtension) {
   test::TempDir dir;
   simple().write_glb(dir / "actually_binary.gltf");
