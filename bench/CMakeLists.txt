@@ -7,3 +7,8 @@ foreach(src ${PINNBAKE_BENCH_SOURCES})
   # tests/gltf/synthetic.h builds the benchmark's input files, as it does the tests'.
   target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 endforeach()
+
+# The scale bench's input generator (bench/scale.sh): not a benchmark, the same synthetic springs.
+add_executable(springs_gen springs_gen.cpp)
+target_link_libraries(springs_gen PRIVATE pinnbake_lib)
+target_include_directories(springs_gen PRIVATE ${CMAKE_SOURCE_DIR}/tests)

@@ -6,11 +6,9 @@
 #include <benchmark/benchmark.h>
 
 #include <chrono>
-#include <cmath>
 #include <filesystem>
 
 #include "bake/bake.h"
-#include "gltf/synthetic.h"
 #include "springs256.h"
 
 namespace {
@@ -19,32 +17,12 @@ using namespace pinnbake;
 namespace fs = std::filesystem;
 
 constexpr int kNodes = bench::kSprings;
-constexpr int kKeys = bench::kSpringKeys;
 
 fs::path make_asset() {
   const fs::path dir = fs::temp_directory_path() / "pinnbake_bake_bench";
   fs::create_directories(dir);
   const fs::path file = dir / "springs256.gltf";
-  test::Gltf g;
-  nlohmann::json root = {{"name", "Anchor"}, {"children", nlohmann::json::array()}};
-  const int root_index = g.node(root);
-  for (int n = 0; n < kNodes; ++n) {
-    const bench::SpringSpec spec = bench::spring_spec(n);
-    std::vector<float> times, values;
-    for (int k = 0; k < kKeys; ++k) {
-      const double t = spec.key_time(k);
-      times.push_back(static_cast<float>(t));
-      for (int j = 0; j < 3; ++j) values.push_back(static_cast<float>(spec.x(t)[j]));
-    }
-    const int in = g.times(times);
-    const int out = g.accessor(g.view_of(values), test::FLOAT, "VEC3", kKeys);
-    const int node = g.node({{"name", "Mass" + std::to_string(n)}});
-    g.doc["nodes"][root_index]["children"].push_back(node);
-    g.animate(node, "translation", in, out);
-  }
-  g.doc["scenes"] = {{{"nodes", {root_index}}}};
-  g.doc["scene"] = 0;
-  g.write_external(file, "springs256.bin");
+  bench::write_springs(file, kNodes, "springs256.bin");
   return file;
 }
 

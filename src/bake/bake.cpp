@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 
 #include "bake/page.h"
@@ -153,6 +154,15 @@ std::string make_strobe(const gltf::Asset& asset, const std::vector<gltf::Track>
   return diag::strobe_svg(d);
 }
 
+// The spill file's folder: the diagnostics file's, or (before the bake creates it) its nearest existing
+// ancestor, so that no folder is created for a bake that fails.
+std::string existing_folder(const std::string& file) {
+  fs::path dir = fs::absolute(fs::path(file)).parent_path();
+  std::error_code ec;
+  while (!dir.empty() && !fs::is_directory(dir, ec) && dir.has_parent_path() && dir.parent_path() != dir) dir = dir.parent_path();
+  return dir.string();
+}
+
 // What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.
 double linear_samples(const gltf::Track& t, double fps) {
   return static_cast<double>(t.key_count()) + (t.times.back() - t.times.front()) * fps + 1;
@@ -180,7 +190,9 @@ gltf::WriteOptions write_options(const gltf::Asset& asset, const Baked& b) {
   return wo;
 }
 
-Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress) {
+// `spill`, when given, takes every fit's waterfall as the fit finishes (NodeResult::spilled).
+Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress,
+                 diag::PlaneSpill* spill = nullptr) {
   Baked b;
   const std::vector<std::pair<int, int>> none;
   gltf::require_valid(asset, &none);  // structure now; key data once the baked channels are known
@@ -231,10 +243,13 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs);
 
   std::vector<UnitFit> fits(units.size());
+  std::vector<diag::SpilledPlanes> spilled(units.size());
   std::mutex progress_mutex;
   int done = 0;
   parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(units.size()), [&](int i) {
-    fits[static_cast<size_t>(i)] = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
+    UnitFit& f = fits[static_cast<size_t>(i)];
+    f = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
+    if (spill && f.report.waterfall.rows() > 0) spilled[static_cast<size_t>(i)] = spill->add(f.report);
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
       progress(++done, static_cast<int>(units.size()), asset.path);
@@ -251,6 +266,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     UnitFit& f = fits[i];
     const gltf::Track& first = tracks[static_cast<size_t>(f.unit.tracks.front())];
     NodeResult n;
+    n.spilled = std::move(spilled[i]);
     n.name = asset.model.nodes[static_cast<size_t>(first.node)].name;
     n.node = first.node;
     n.animation = first.animation;
@@ -346,7 +362,10 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   result.input = input;
   result.output = output;
   const gltf::Asset asset = gltf::load(input);
-  Baked b = bake_asset(asset, options, config, progress);
+  const std::string diagnostics_path = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
+  std::optional<diag::PlaneSpill> spill;
+  if (!options.no_diagnostics) spill.emplace(existing_folder(diagnostics_path));
+  Baked b = bake_asset(asset, options, config, progress, spill ? &*spill : nullptr);
   {
     const std::string bytes = read_file(input);
     result.input_bytes = static_cast<long long>(bytes.size());
@@ -392,7 +411,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     for (size_t i = 0; i < result.nodes.size(); ++i) {
       const NodeResult& n = result.nodes[i];
       if (!is_physics(n.fit.method) || n.fit.report.waterfall.rows() == 0) continue;
-      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status)});
+      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status), n.spilled.spill ? &n.spilled : nullptr});
       owner.push_back(i);
       if (mode.empty()) {
         mode = fit::to_string(n.fit.settings.fit.keys);
@@ -402,13 +421,15 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       if (("," + models + ",").find("," + model + ",") == std::string::npos) models += (models.empty() ? "" : ",") + model;
     }
     if (!nd.empty()) {
-      result.diagnostics = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
+      result.diagnostics = diagnostics_path;
       diag::ExrHeader h{PINNBAKE_VERSION, models, mode, seed, fs::path(input).filename().string()};
       const std::vector<std::string> layers =
           diag::write_loss_exr(result.diagnostics, h, nd, options.html.empty() ? nullptr : &result.losses);
       for (size_t k = 0; k < owner.size(); ++k) result.nodes[owner[k]].layer = layers[k];
     }
   }
+  for (NodeResult& n : result.nodes) n.spilled = {};
+  spill.reset();  // the spill's space goes back before the next input of a batch
 
   if (!options.plots.empty() || !options.html.empty()) {  // the page shows the plots too
     std::error_code ec;

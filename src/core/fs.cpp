@@ -15,6 +15,7 @@
 #include <fstream>
 #include <sstream>
 #include <unistd.h>
+#include <utility>
 
 #include "core/error.h"
 
@@ -22,38 +23,54 @@ namespace pinnbake {
 
 namespace fs = std::filesystem;
 
-void write_file_atomic(const std::string& path, std::string_view bytes) {
-  const fs::path target(path);
+AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
+  const fs::path target(path_);
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  std::string tmpl = (dir / ("." + target.filename().string() + ".tmp-XXXXXX")).string();
-  const int fd = ::mkstemp(tmpl.data());
-  if (fd < 0) fail(Exit::io, path + ": cannot create a temporary file: " + std::strerror(errno));
-  const char* p = bytes.data();
-  std::size_t left = bytes.size();
-  bool ok = true;
+  tmp_ = (dir / ("." + target.filename().string() + ".tmp-XXXXXX")).string();
+  fd_ = ::mkstemp(tmp_.data());
+  if (fd_ < 0) fail(Exit::io, path_ + ": cannot create a temporary file: " + std::strerror(errno));
+}
+
+AtomicFile::~AtomicFile() {
+  if (fd_ < 0) return;
+  ::close(fd_);
+  ::unlink(tmp_.c_str());
+}
+
+void AtomicFile::write_at(std::uint64_t offset, const char* p, std::size_t left) {
   while (left > 0) {
-    const ssize_t n = ::write(fd, p, left);
+    const ssize_t n = ::pwrite(fd_, p, left, static_cast<off_t>(offset));
     if (n < 0) {
       if (errno == EINTR) continue;
-      ok = false;
-      break;
+      fail(Exit::io, path_ + ": cannot write: " + std::strerror(errno));
     }
     p += n;
+    offset += static_cast<std::uint64_t>(n);
     left -= static_cast<std::size_t>(n);
   }
-  const int saved = errno;
+}
+
+void AtomicFile::commit() {
   // The data must be on disk before the rename is: otherwise a power loss can leave the new name
   // pointing at a file whose blocks never arrived, and an existing output replaced by an empty one. It
   // costs 1-6 ms per file here; durability of outputs is worth it.
-  ok = ok && ::fsync(fd) == 0;
+  bool ok = ::fsync(fd_) == 0;
   // mkstemp creates 0600; outputs are ordinary files.
-  ok = ok && ::fchmod(fd, 0644) == 0;
-  ok = (::close(fd) == 0) && ok;
-  if (!ok || std::rename(tmpl.c_str(), path.c_str()) != 0) {
+  ok = ok && ::fchmod(fd_, 0644) == 0;
+  const int saved = errno;
+  ok = (::close(fd_) == 0) && ok;
+  fd_ = -1;
+  if (!ok || std::rename(tmp_.c_str(), path_.c_str()) != 0) {
     const int err = errno ? errno : saved;
-    ::unlink(tmpl.c_str());
-    fail(Exit::io, path + ": cannot write: " + std::strerror(err));
+    ::unlink(tmp_.c_str());
+    fail(Exit::io, path_ + ": cannot write: " + std::strerror(err));
   }
+}
+
+void write_file_atomic(const std::string& path, std::string_view bytes) {
+  AtomicFile file(path);
+  file.write_at(0, bytes.data(), bytes.size());
+  file.commit();
 }
 
 std::string read_file(const std::string& path) {

@@ -1,6 +1,8 @@
 // File helpers shared by every writer: atomic replace and whole-file reads.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
 #include <string>
 #include <string_view>
 
@@ -10,6 +12,24 @@ namespace pinnbake {
 // pinnbake that fails half-way) see either the old file or the complete new one; the temporary is
 // fsynced before the rename, so that holds after a power loss too. Throws Error(io) naming path.
 void write_file_atomic(const std::string& path, std::string_view bytes);
+
+// The same for an output too large to hold in memory (a 10,000-node EXR): written piecewise at offsets
+// into the temporary, which commit() fsyncs and renames over path; destroyed uncommitted (an error on the
+// way), the temporary is removed. Throws Error(io) naming path.
+class AtomicFile {
+ public:
+  explicit AtomicFile(std::string path);
+  ~AtomicFile();
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+  void write_at(std::uint64_t offset, const char* data, std::size_t n);
+  void commit();
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_, tmp_;
+  int fd_ = -1;
+};
 
 // Throws Error(io) naming path.
 std::string read_file(const std::string& path);

@@ -27,8 +27,9 @@
 //   Layer names are capped at kMaxLayerChars so every attribute name stays far below the 255-character
 //   limit of Imf::Name (which truncates silently).
 //
-// The file is encoded in memory and handed to write_file_atomic, so the temporary-then-rename and
-// the cleanup of the temporary on failure are the same code every other writer uses; reading goes
+// The file is streamed a row at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
+// the cleanup of the temporary on failure are the same code every other writer uses, and a 10,000-node
+// file is never whole in memory (bake spills the waterfalls: PlaneSpill, exr.h); reading goes
 // through read_file too, which separates "cannot read the bytes" (io) from "the bytes are not a
 // pinnbake diagnostics EXR" (bad_input).
 #include "diag/exr.h"
@@ -44,10 +45,16 @@
 #include <ImfStringAttribute.h>
 #include <ImfStringVectorAttribute.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cfloat>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <set>
 
 #include "core/error.h"
@@ -124,7 +131,139 @@ struct Layer {
   std::string name;
 };
 
+// OpenEXR's output stream onto an AtomicFile: buffered (the header alone is thousands of small writes),
+// positioned (OpenEXR seeks back to fill in the line offset table). Errors are Error(io) from the file;
+// one raised inside OutputFile's destructor (which swallows exceptions) is raised again by flush().
+class FileStream : public Imf::OStream {
+ public:
+  explicit FileStream(AtomicFile& file) : Imf::OStream(file.path().c_str()), file_(file) {}
+  void write(const char c[], int n) override {
+    if (buffer_.size() + static_cast<std::size_t>(n) > kBuffer) flush_buffer();
+    buffer_.append(c, static_cast<std::size_t>(n));
+    pos_ += static_cast<std::uint64_t>(n);
+  }
+  std::uint64_t tellp() override { return pos_; }
+  void seekp(std::uint64_t pos) override {
+    flush_buffer();
+    pos_ = start_ = pos;
+  }
+  void flush() {
+    if (!error_.empty()) fail(Exit::io, error_);
+    flush_buffer();
+  }
+
+ private:
+  static constexpr std::size_t kBuffer = 1 << 20;
+  void flush_buffer() {
+    try {
+      file_.write_at(start_, buffer_.data(), buffer_.size());
+    } catch (const Error& e) {
+      error_ = e.what();
+      throw;
+    }
+    start_ += buffer_.size();
+    buffer_.clear();
+  }
+  AtomicFile& file_;
+  std::string buffer_;
+  std::uint64_t start_ = 0, pos_ = 0;  // file offset of buffer_[0]; the stream's position
+  std::string error_;
+};
+
 }  // namespace
+
+std::size_t SpilledPlanes::bytes() const {
+  return (static_cast<std::size_t>(rows) * terms + static_cast<std::size_t>(chain_rows) * chain_terms) *
+         static_cast<std::size_t>(columns) * sizeof(float);
+}
+
+void SpilledPlanes::read_row(int row, float* out) const {
+  const std::size_t n = static_cast<std::size_t>(terms) * static_cast<std::size_t>(columns) * sizeof(float);
+  spill->read(offset + static_cast<std::uint64_t>(row) * n, reinterpret_cast<char*>(out), n);
+}
+
+void SpilledPlanes::read_chain_row(int row, float* out) const {
+  const std::size_t n = static_cast<std::size_t>(chain_terms) * static_cast<std::size_t>(columns) * sizeof(float);
+  const std::uint64_t chain = offset + static_cast<std::uint64_t>(rows) * terms * columns * sizeof(float);
+  spill->read(chain + static_cast<std::uint64_t>(row) * n, reinterpret_cast<char*>(out), n);
+}
+
+PlaneSpill::PlaneSpill(const std::string& folder) : folder_(folder.empty() ? "." : folder) {
+  std::string tmpl = (std::filesystem::path(folder_) / ".pinnbake-spill-XXXXXX").string();
+  fd_ = ::mkstemp(tmpl.data());
+  if (fd_ < 0) fail(Exit::io, folder_ + ": cannot create the diagnostics spill file: " + std::strerror(errno));
+  ::unlink(tmpl.c_str());  // the open descriptor keeps it; no name is left to clean up
+}
+
+PlaneSpill::~PlaneSpill() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+std::uint64_t PlaneSpill::size() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return end_;
+}
+
+SpilledPlanes PlaneSpill::add(fit::FitReport& report) {
+  fit::Waterfall& w = report.waterfall;
+  fit::ChainMap& cm = report.chain;
+  SpilledPlanes sp;
+  sp.spill = this;
+  sp.rows = w.rows();
+  sp.terms = static_cast<int>(w.planes.size());
+  sp.columns = w.columns();
+  sp.chain_rows = cm.planes.empty() ? 0 : cm.rows();
+  sp.chain_terms = static_cast<int>(cm.planes.size());
+  const std::size_t cols = static_cast<std::size_t>(sp.columns);
+  for (const std::vector<float>& p : w.planes)
+    if (p.size() != static_cast<std::size_t>(sp.rows) * cols) fail(Exit::internal, "spill: a waterfall plane is not rows x columns");
+  for (const std::vector<double>& p : cm.planes)
+    if (p.size() != static_cast<std::size_t>(sp.chain_rows) * cols) fail(Exit::internal, "spill: a chain plane is not rows x columns");
+  std::vector<float> bytes;
+  bytes.reserve(sp.bytes() / sizeof(float));
+  Clamper clamp;
+  for (int y = 0; y < sp.rows; ++y) {
+    const int before = clamp.count;
+    for (const std::vector<float>& p : w.planes)
+      for (std::size_t x = 0; x < cols; ++x) bytes.push_back(clamp(p[static_cast<std::size_t>(y) * cols + x]));
+    sp.row_clamps.push_back(clamp.count - before);
+  }
+  const int before = clamp.count;
+  for (int y = 0; y < sp.chain_rows; ++y)
+    for (const std::vector<double>& p : cm.planes)
+      for (std::size_t x = 0; x < cols; ++x) bytes.push_back(clamp(p[static_cast<std::size_t>(y) * cols + x]));
+  sp.chain_clamps = clamp.count - before;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    sp.offset = end_;
+    end_ += bytes.size() * sizeof(float);
+  }
+  const char* p = reinterpret_cast<const char*>(bytes.data());
+  std::size_t left = bytes.size() * sizeof(float);
+  std::uint64_t at = sp.offset;
+  while (left > 0) {
+    const ssize_t n = ::pwrite(fd_, p, left, static_cast<off_t>(at));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) fail(Exit::io, folder_ + ": cannot write the diagnostics spill file: " + std::strerror(errno));
+    p += n;
+    at += static_cast<std::uint64_t>(n);
+    left -= static_cast<std::size_t>(n);
+  }
+  std::vector<std::vector<float>>().swap(w.planes);
+  std::vector<std::vector<double>>().swap(cm.planes);
+  return sp;
+}
+
+void PlaneSpill::read(std::uint64_t offset, char* out, std::size_t left) const {
+  while (left > 0) {
+    const ssize_t n = ::pread(fd_, out, left, static_cast<off_t>(offset));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) fail(Exit::io, folder_ + ": cannot read the diagnostics spill file: " + (n < 0 ? std::strerror(errno) : "truncated"));
+    out += n;
+    offset += static_cast<std::uint64_t>(n);
+    left -= static_cast<std::size_t>(n);
+  }
+}
 
 std::string sanitize_layer_name(const std::string& name) {
   std::string out;
@@ -183,12 +322,20 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     if (w.rows() == 0 || w.columns() == 0) continue;
     const std::string who = path + ": node " + std::to_string(nd.node) + " \"" + nd.name + "\": waterfall ";
     const std::size_t n = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(w.columns());
-    if (w.planes.size() != w.terms.size() || w.terms.empty())
-      fail(Exit::internal, who + "has " + std::to_string(w.planes.size()) + " planes for " + std::to_string(w.terms.size()) + " terms");
-    for (std::size_t t = 0; t < w.terms.size(); ++t)
-      if (w.planes[t].size() != n)
-        fail(Exit::internal, who + w.terms[t] + " has " + std::to_string(w.planes[t].size()) +
-                                 " values, expected rows x columns = " + std::to_string(n));
+    const SpilledPlanes* sp = nd.spilled;
+    if (w.terms.empty()) fail(Exit::internal, who + "has no terms");
+    if (sp) {
+      if (sp->terms != static_cast<int>(w.terms.size()) || sp->rows != w.rows() || sp->columns != w.columns() ||
+          sp->row_clamps.size() != static_cast<std::size_t>(w.rows()) || !w.planes.empty())
+        fail(Exit::internal, who + "its spilled planes do not match the report's waterfall");
+    } else {
+      if (w.planes.size() != w.terms.size())
+        fail(Exit::internal, who + "has " + std::to_string(w.planes.size()) + " planes for " + std::to_string(w.terms.size()) + " terms");
+      for (std::size_t t = 0; t < w.terms.size(); ++t)
+        if (w.planes[t].size() != n)
+          fail(Exit::internal, who + w.terms[t] + " has " + std::to_string(w.planes[t].size()) +
+                                   " values, expected rows x columns = " + std::to_string(n));
+    }
     if (w.history.size() != static_cast<std::size_t>(w.rows()))
       fail(Exit::internal, who + "history has " + std::to_string(w.history.size()) + " rows, expected " +
                                std::to_string(w.rows()));
@@ -204,7 +351,9 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     height = std::max(height, w.rows());
     const fit::ChainMap& cm = nd.report->chain;
     if (cm.rows() > 0) {
-      if (cm.columns() != w.columns() || cm.planes.size() != cm.terms.size())
+      if (cm.columns() != w.columns() ||
+          (sp ? sp->chain_rows != cm.rows() || sp->chain_terms != static_cast<int>(cm.terms.size()) || !cm.planes.empty()
+              : cm.planes.size() != cm.terms.size()))
         fail(Exit::internal, who + "its chain map does not match the waterfall's columns");
       for (const std::vector<double>& p : cm.planes)
         if (p.size() != static_cast<std::size_t>(cm.rows()) * static_cast<std::size_t>(cm.columns()))
@@ -225,31 +374,35 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
   const int width = layers.empty() ? 1 : columns;
   if (layers.empty()) height = 1;
 
+  // The header counts the clamped values before any pixel is written: per layer its chain's, and for
+  // every file row the clamps of the waterfall row it repeats (its own or its last) and of that row's history.
   Clamper clamp;
-  const std::size_t npix = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
-  // Per layer: its terms' waterfall planes, then their history planes, then its chain map's.
-  std::vector<std::vector<std::vector<float>>> planes(layers.size());
+  std::vector<std::vector<int>> row_clamps(layers.size());  // per layer, per own waterfall row
   for (std::size_t li = 0; li < layers.size(); ++li) {
-    const fit::Waterfall& w = layers[li].node->report->waterfall;
-    const fit::ChainMap& cm = layers[li].node->report->chain;
-    const std::size_t terms = w.terms.size();
-    planes[li].assign(2 * terms + cm.planes.size(), std::vector<float>(npix));
-    for (std::size_t t = 0; t < cm.planes.size(); ++t)
-      for (int y = 0; y < cm.rows(); ++y)
-        for (int x = 0; x < width; ++x)
-          planes[li][2 * terms + t][static_cast<std::size_t>(y) * width + x] = clamp(cm.planes[t][static_cast<std::size_t>(y) * width + x]);
-    for (int y = 0; y < height; ++y) {
-      const int src = std::min(y, w.rows() - 1);
-      for (std::size_t t = 0; t < terms; ++t) {
-        const std::vector<float>& p = w.planes[t];
-        const float h = clamp(w.history[static_cast<std::size_t>(src)][t]);
-        for (int x = 0; x < width; ++x) {
-          const std::size_t dst = static_cast<std::size_t>(y) * width + x;
-          planes[li][t][dst] = clamp(p[static_cast<std::size_t>(src) * width + x]);
-          planes[li][terms + t][dst] = h;
-        }
+    const NodeDiagnostics& nd = *layers[li].node;
+    const fit::Waterfall& w = nd.report->waterfall;
+    const fit::ChainMap& cm = nd.report->chain;
+    row_clamps[li].assign(static_cast<std::size_t>(w.rows()), 0);
+    if (nd.spilled) {
+      row_clamps[li] = nd.spilled->row_clamps;
+      clamp.count += nd.spilled->chain_clamps;
+    } else {
+      Clamper rows;
+      for (int y = 0; y < w.rows(); ++y) {
+        const int before = rows.count;
+        for (const std::vector<float>& p : w.planes)
+          for (int x = 0; x < width; ++x) rows(p[static_cast<std::size_t>(y) * width + x]);
+        row_clamps[li][static_cast<std::size_t>(y)] = rows.count - before;
       }
+      for (const std::vector<double>& p : cm.planes)
+        for (double v : p) clamp(v);
     }
+    for (int y = 0; y < w.rows(); ++y) {
+      Clamper history;
+      for (double v : w.history[static_cast<std::size_t>(y)]) history(v);
+      row_clamps[li][static_cast<std::size_t>(y)] += history.count;
+    }
+    for (int y = 0; y < height; ++y) clamp.count += row_clamps[li][static_cast<std::size_t>(std::min(y, w.rows() - 1))];
   }
   std::vector<Imf::FloatVector> times(layers.size());  // per layer: its column times as written
   std::vector<Imf::FloatVector> us(layers.size());     // per layer: u of its chain rows, if any
@@ -258,13 +411,15 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     for (double v : layers[li].node->report->chain.u) us[li].push_back(clamp(v));
   }
 
+  // What read_loss_layers finds in the file, filled row by row as the rows are written: each layer's own
+  // rows of its planes, its terms in the file's channel order (EXR sorts channel names).
+  std::vector<std::vector<std::size_t>> term_at(layers.size()), chain_at(layers.size());  // term -> read_back index
   if (read_back) {
-    // What read_loss_layers finds in the file: each layer's own rows of its planes, its terms in the
-    // file's channel order (EXR sorts channel names).
     read_back->clear();
     for (std::size_t li = 0; li < layers.size(); ++li) {
       const Layer& l = layers[li];
       const fit::Waterfall& w = l.node->report->waterfall;
+      const fit::ChainMap& cm = l.node->report->chain;
       LayerLosses& out = read_back->emplace_back();
       out.layer = l.name;
       out.name = l.node->name;
@@ -273,26 +428,22 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       out.columns = width;
       out.iterations = w.iterations;  // checked above: exact as float
       out.times.assign(times[li].begin(), times[li].end());
-      const std::size_t terms = w.terms.size();
-      const std::size_t own = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(width);
+      term_at[li].resize(w.terms.size());
       for (std::size_t t : channel_order(w.terms)) {
-        LayerLosses::Term term{w.terms[t], {planes[li][t].begin(), planes[li][t].begin() + static_cast<std::ptrdiff_t>(own)}, {}};
-        for (int y = 0; y < w.rows(); ++y) term.history.push_back(planes[li][terms + t][static_cast<std::size_t>(y) * width]);
-        out.terms.push_back(std::move(term));
+        term_at[li][t] = out.terms.size();
+        out.terms.push_back({w.terms[t], {}, {}});
       }
-      const fit::ChainMap& cm = l.node->report->chain;
       if (cm.rows() > 0) {
         out.u.assign(us[li].begin(), us[li].end());
-        const std::size_t chain_own = static_cast<std::size_t>(cm.rows()) * static_cast<std::size_t>(width);
+        chain_at[li].resize(cm.terms.size());
         for (std::size_t t : channel_order(cm.terms)) {
-          const std::vector<float>& p = planes[li][2 * terms + t];
-          out.chain_terms.push_back({cm.terms[t], {p.begin(), p.begin() + static_cast<std::ptrdiff_t>(chain_own)}, {}});
+          chain_at[li][t] = out.chain_terms.size();
+          out.chain_terms.push_back({cm.terms[t], {}, {}});
         }
       }
     }
   }
 
-  std::string bytes;
   try {
     Imf::Header hdr(width, height, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y, Imf::ZIP_COMPRESSION);
     // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one
@@ -307,6 +458,15 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
     hdr.insert(kAttrNodes, Imf::StringVectorAttribute(table));
 
+    // One file row of every channel: per layer its terms' waterfall row, their history values along x,
+    // then its chain map's row. A y stride of 0 makes each writePixels(1) read the row from the same place.
+    std::vector<std::size_t> first(layers.size());  // per layer: its first channel in `line`
+    std::size_t channels = 0;
+    for (std::size_t li = 0; li < layers.size(); ++li) {
+      first[li] = channels;
+      channels += 2 * layers[li].node->report->waterfall.terms.size() + layers[li].node->report->chain.terms.size();
+    }
+    std::vector<float> line(std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width), 0.0f);
     Imf::FrameBuffer fb;
     for (std::size_t li = 0; li < layers.size(); ++li) {
       const Layer& l = layers[li];
@@ -326,31 +486,71 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
                                    ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
                                    : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()];
         hdr.channels().insert(ch, Imf::Channel(Imf::FLOAT));
-        fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(planes[li][t].data()), sizeof(float),
-                                 sizeof(float) * static_cast<std::size_t>(width)));
+        fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(line.data() + (first[li] + t) * width), sizeof(float), 0));
       }
     }
     hdr.insert("pinnbakeClamped", Imf::IntAttribute(clamp.count));
-    std::vector<float> empty_pixel(1, 0.0f);
     if (layers.empty()) {
       hdr.channels().insert(kEmptyChannel, Imf::Channel(Imf::FLOAT));
-      fb.insert(kEmptyChannel, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(empty_pixel.data()), sizeof(float),
-                                          sizeof(float)));
+      fb.insert(kEmptyChannel, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(line.data()), sizeof(float), 0));
     }
 
-    Imf::StdOSStream os;
+    AtomicFile out(path);
+    FileStream os(out);
     {
       Imf::OutputFile file(os, hdr);
       file.setFrameBuffer(fb);
-      file.writePixels(height);
+      std::vector<float> row;
+      Clamper quiet;  // counted above
+      for (int y = 0; y < height; ++y) {
+        for (std::size_t li = 0; li < layers.size(); ++li) {
+          const NodeDiagnostics& nd = *layers[li].node;
+          const fit::Waterfall& w = nd.report->waterfall;
+          const fit::ChainMap& cm = nd.report->chain;
+          const std::size_t terms = w.terms.size(), cols = static_cast<std::size_t>(width);
+          const int src = std::min(y, w.rows() - 1);
+          float* dst = line.data() + first[li] * cols;
+          if (nd.spilled) {
+            nd.spilled->read_row(src, dst);
+          } else {
+            for (std::size_t t = 0; t < terms; ++t)
+              for (std::size_t x = 0; x < cols; ++x) dst[t * cols + x] = quiet(w.planes[t][static_cast<std::size_t>(src) * cols + x]);
+          }
+          for (std::size_t t = 0; t < terms; ++t)
+            std::fill_n(dst + (terms + t) * cols, cols, quiet(w.history[static_cast<std::size_t>(src)][t]));
+          float* chain = dst + 2 * terms * cols;
+          if (y >= cm.rows()) {
+            std::fill_n(chain, cm.terms.size() * cols, 0.0f);
+          } else if (nd.spilled) {
+            nd.spilled->read_chain_row(y, chain);
+          } else {
+            for (std::size_t t = 0; t < cm.terms.size(); ++t)
+              for (std::size_t x = 0; x < cols; ++x) chain[t * cols + x] = quiet(cm.planes[t][static_cast<std::size_t>(y) * cols + x]);
+          }
+          if (!read_back) continue;
+          LayerLosses& rb = (*read_back)[li];
+          if (y < w.rows())
+            for (std::size_t t = 0; t < terms; ++t) {
+              LayerLosses::Term& term = rb.terms[term_at[li][t]];
+              term.waterfall.insert(term.waterfall.end(), dst + t * cols, dst + (t + 1) * cols);
+              term.history.push_back(dst[(terms + t) * cols]);
+            }
+          if (y < cm.rows())
+            for (std::size_t t = 0; t < cm.terms.size(); ++t) {
+              LayerLosses::Term& term = rb.chain_terms[chain_at[li][t]];
+              term.waterfall.insert(term.waterfall.end(), chain + t * cols, chain + (t + 1) * cols);
+            }
+        }
+        file.writePixels(1);
+      }
     }  // the destructor writes the line offset table: the bytes are complete only after it
-    bytes = os.str();
+    os.flush();
+    out.commit();
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
     fail(Exit::io, path + ": cannot encode OpenEXR: " + one_line(e.what()));
   }
-  write_file_atomic(path, bytes);
   std::vector<std::string> names(nodes.size());
   for (const Layer& l : layers) names[static_cast<std::size_t>(l.node - nodes.data())] = l.name;
   return names;

@@ -14,6 +14,8 @@
 // the row iterations, learned parameters, iteration counts, model and status.
 #pragma once
 
+#include <cstdint>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -21,12 +23,51 @@
 
 namespace pinnbake::diag {
 
+class PlaneSpill;
+
+// A fit report's waterfall and chain planes as PlaneSpill::add moved them into its file: float32, clamped
+// as the EXR stores them, waterfall rows (row, term, column) then chain rows (row, term, column).
+struct SpilledPlanes {
+  const PlaneSpill* spill = nullptr;
+  std::uint64_t offset = 0;  // of the first waterfall row in the file
+  int rows = 0, terms = 0, columns = 0;
+  int chain_rows = 0, chain_terms = 0;
+  std::vector<int> row_clamps;  // per waterfall row: its values clamped to +-FLT_MAX
+  int chain_clamps = 0;
+  std::size_t bytes() const;
+  void read_row(int row, float* out) const;        // waterfall row: terms x columns
+  void read_chain_row(int row, float* out) const;  // chain row: chain_terms x columns
+};
+
+// The big part of a bake's fit reports, out of memory until the EXR is written: an unnamed temporary
+// file in `folder` (unlinked as soon as it is created, so it never outlives the process, whatever
+// happens), appended to as fits finish, read back row by row (pread). Thread-safe. Throws Error(io).
+class PlaneSpill {
+ public:
+  explicit PlaneSpill(const std::string& folder);
+  ~PlaneSpill();
+  PlaneSpill(const PlaneSpill&) = delete;
+  PlaneSpill& operator=(const PlaneSpill&) = delete;
+  // Moves the report's waterfall planes and chain planes into the file (they are cleared); the rest
+  // of the report (terms, times, iterations, history, u) stays.
+  SpilledPlanes add(fit::FitReport& report);
+  void read(std::uint64_t offset, char* out, std::size_t n) const;
+  std::uint64_t size() const;
+
+ private:
+  std::string folder_;
+  int fd_ = -1;
+  mutable std::mutex mutex_;
+  std::uint64_t end_ = 0;
+};
+
 struct NodeDiagnostics {
   std::string name;  // glTF node name (may be empty or clash: sanitised for the layer name)
   int node = -1;
   const fit::FitReport* report = nullptr;
   std::string model;   // as the report names it: "spring", ...
   std::string status;  // as the report names it: "ok", "capped", ...
+  const SpilledPlanes* spilled = nullptr;  // the report's planes when PlaneSpill::add moved them out
 };
 
 struct ExrHeader {
@@ -40,6 +81,8 @@ struct ExrHeader {
 struct LayerLosses;
 
 // Throws Error(io) on failure; writes atomically (temp + rename). Nodes without a waterfall are skipped.
+// The file is streamed out a scanline at a time (from the reports or their spills): what it holds in
+// memory besides OpenEXR's own line block (16 rows of every channel) is one row of every channel.
 // Returns the layer name of each node ("" for a skipped one), for the report. `layers`, when given,
 // receives what read_loss_layers(path) reads back (float32 values, clamped as written), so a caller that
 // renders the file it has just written (bake --html) need not read it.

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/fs.h"
+#include "diag/exr.h"
 #include "gltf/extract.h"
 #include "gltf/synthetic.h"
 #include "test_util.h"
@@ -228,6 +229,61 @@ TEST(Bake, BatchInputsNeverOverwriteEachOthersResources) {
 }
 
 // The fuzzer's entry bakes exactly what a file bake writes.
+std::vector<std::string> hidden_entries(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.path().filename().string().front() == '.') names.push_back(e.path().string());
+  return names;
+}
+
+// Issue 10 (scale): a bake holds no waterfall planes once a fit is done (they wait in the spill file,
+// which has no name in any folder, so nothing can outlive the bake), and the reports keep the rest.
+TEST(Bake, FitsHandTheirWaterfallsToASpillThatNeverShowsInAFolder) {
+  test::TempDir dir;
+  fs::create_directories(dir / "out");
+  BakeOptions o = quick(test::testdata("chain.gltf").string(), (dir / "out" / "x.glb").string());
+  o.cli_settings = {{"lbfgs-iterations", 20}};
+  std::vector<std::string> seen;  // hidden files in the output folder while fits finish
+  const RunSummary s = bake_all(o, [&](int, int, const std::string&) {
+    for (const std::string& h : hidden_entries(dir.path)) seen.push_back(h);
+  });
+  ASSERT_EQ(s.exit, Exit::ok);
+  EXPECT_EQ(seen, std::vector<std::string>{});
+  EXPECT_EQ(hidden_entries(dir.path), std::vector<std::string>{});
+  const FileResult& f = s.files.at(0);
+  int fitted = 0;
+  for (const NodeResult& n : f.nodes) {
+    if (!n.fit.fitted()) continue;
+    ++fitted;
+    EXPECT_GT(n.fit.report.waterfall.rows(), 0);
+    EXPECT_TRUE(n.fit.report.waterfall.planes.empty()) << n.name;  // spilled, not held per node
+    EXPECT_EQ(n.spilled.spill, nullptr);  // the spill is gone with its file
+    EXPECT_FALSE(n.layer.empty());
+  }
+  EXPECT_GT(fitted, 1);
+  // The EXR has every fitted node's layer with its own rows (read through OpenEXR).
+  const std::vector<diag::LayerLosses> layers = diag::read_loss_layers(f.diagnostics);
+  ASSERT_EQ(layers.size(), static_cast<size_t>(fitted));
+  for (const diag::LayerLosses& l : layers) {
+    ASSERT_FALSE(l.terms.empty());
+    EXPECT_EQ(l.terms[0].waterfall.size(), static_cast<size_t>(l.rows) * static_cast<size_t>(l.columns));
+  }
+}
+
+// The EXR cannot be renamed into place (its path is a folder): an I/O error, and neither the spill nor
+// the EXR's temporary is left behind.
+TEST(Bake, AFailedDiagnosticsWriteLeavesNoSpillOrTemporary) {
+  test::TempDir dir;
+  fs::create_directories(dir / "out" / "taken.exr");
+  BakeOptions o = quick(test::testdata("chain.gltf").string(), (dir / "out" / "x.glb").string());
+  o.cli_settings = {{"lbfgs-iterations", 20}};
+  o.diagnostics = (dir / "out" / "taken.exr").string();
+  const RunSummary s = bake_all(o);
+  EXPECT_EQ(s.exit, Exit::io);
+  EXPECT_NE(s.files.at(0).error_message.find("taken.exr"), std::string::npos) << s.files.at(0).error_message;
+  EXPECT_EQ(hidden_entries(dir.path), std::vector<std::string>{});
+}
+
 TEST(Bake, InMemoryBakeIsTheFileBake) {
   test::TempDir dir;
   const std::string in = test::testdata("spring_cubic.glb").string();

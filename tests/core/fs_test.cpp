@@ -32,6 +32,38 @@ TEST(WriteFileAtomic, MissingFolderIsAnIoError) {
             std::string::npos);
 }
 
+TEST(AtomicFile, PiecesAtOffsetsAppearOnlyOnCommit) {
+  test::TempDir dir;
+  const auto p = (dir / "a.txt").string();
+  write_file_atomic(p, "old");
+  {
+    AtomicFile f(p);
+    f.write_at(3, "def", 3);
+    f.write_at(0, "abc", 3);
+    EXPECT_EQ(read_file(p), "old");  // readers see the old file until the commit
+    f.commit();
+  }
+  EXPECT_EQ(read_file(p), "abcdef");
+  int files = 0;
+  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
+  EXPECT_EQ(files, 1);
+}
+
+// An error half-way (the writer throws before commit): the old file stays and no temporary is left.
+TEST(AtomicFile, DestroyedUncommittedLeavesTheOldFileAndNoTemporary) {
+  test::TempDir dir;
+  const auto p = (dir / "a.txt").string();
+  write_file_atomic(p, "old");
+  {
+    AtomicFile f(p);
+    f.write_at(0, "partial", 7);
+  }
+  EXPECT_EQ(read_file(p), "old");
+  int files = 0;
+  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
+  EXPECT_EQ(files, 1);
+}
+
 TEST(SameFile, SpellingsOfOneFileExistingOrNot) {
   test::TempDir dir;
   const std::string a = (dir / "a.txt").string();

@@ -536,5 +536,87 @@ TEST(LossExr, UnknownChannelIsAnError) {
   EXPECT_THROW(read_exr_channel(path, "n.nothing", nullptr, nullptr), Error);
 }
 
+// A chain map by hand: values distinct per (term, row, column), one beyond float range.
+fit::ChainMap make_chain(int rows, int cols) {
+  fit::ChainMap m;
+  m.terms = {"momentum", "constitutive", "keys"};
+  for (int x = 0; x < cols; ++x) m.times.push_back(0.1 * x);
+  for (int y = 0; y < rows; ++y) m.u.push_back(y / (rows - 1.0));
+  m.planes.assign(3, {});
+  for (int t = 0; t < 3; ++t)
+    for (int y = 0; y < rows; ++y)
+      for (int x = 0; x < cols; ++x) m.planes[static_cast<std::size_t>(t)].push_back(t + 0.5 * y + 0.001 * x);
+  m.planes[1][3] = 1e300;
+  return m;
+}
+
+std::vector<std::string> folder_entries(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  return names;
+}
+
+// The refactoring guard of the spill (issue 10, scale): the file written from spilled planes is the
+// file written from the reports' own planes, byte for byte, clamps counted alike, the same read-back;
+// the spill takes the planes out of the reports and leaves no file in its folder.
+TEST(PlaneSpill, SpilledWaterfallsWriteTheInMemoryFilesBytes) {
+  TempDir dir;
+  std::vector<fit::FitReport> reports{make_report(3, 5, 1.0, 2), make_report(5, 5, 7.0, 4), make_report(2, 5, 3.0, 1)};
+  reports[1].waterfall.planes[1][3] = std::numeric_limits<float>::infinity();
+  reports[1].waterfall.planes[2][0] = std::numeric_limits<float>::quiet_NaN();
+  reports[1].waterfall.history[2][0] = 1e300;
+  reports[1].waterfall.planes[0][4 * 5 + 1] = -std::numeric_limits<float>::infinity();  // last row: repeated
+  reports[2].chain = make_chain(7, 5);  // taller than every waterfall: it sets the file's height
+  const std::vector<fit::FitReport> kept = reports;
+  auto nodes = [](const std::vector<fit::FitReport>& r, const std::vector<SpilledPlanes>* sp) {
+    std::vector<NodeDiagnostics> nd;
+    const char* names[] = {"A", "B", "Rope"};
+    for (std::size_t i = 0; i < r.size(); ++i)
+      nd.push_back({names[i], static_cast<int>(i), &r[i], i == 2 ? "rope" : "spring", "ok", sp ? &(*sp)[i] : nullptr});
+    return nd;
+  };
+  std::vector<LayerLosses> memory_layers, spill_layers;
+  const std::string memory = (dir / "memory.exr").string(), spilled = (dir / "out" / "spilled.exr").string();
+  write_loss_exr(memory, make_header(), nodes(kept, nullptr), &memory_layers);
+
+  fs::create_directories(dir / "out");
+  {
+    PlaneSpill spill((dir / "out").string());
+    std::vector<SpilledPlanes> sp;
+    for (fit::FitReport& r : reports) sp.push_back(spill.add(r));
+    for (const fit::FitReport& r : reports) {
+      EXPECT_TRUE(r.waterfall.planes.empty());
+      EXPECT_TRUE(r.chain.planes.empty());
+      EXPECT_EQ(r.waterfall.history, kept[&r - reports.data()].waterfall.history);  // the rest stays
+    }
+    // float32 per waterfall value and chain value: (3 + 5 + 2) rows x 4 terms x 5 + 7 x 3 x 5.
+    EXPECT_EQ(spill.size(), sizeof(float) * (10 * 4 * 5 + 7 * 3 * 5));
+    EXPECT_EQ(sp[1].row_clamps, (std::vector<int>{2, 0, 0, 0, 1}));  // [1][3] and [2][0] are in row 0
+    EXPECT_EQ(sp[2].chain_clamps, 1);
+    EXPECT_TRUE(folder_entries(dir / "out").empty());  // unlinked at once: nothing to leave behind
+    write_loss_exr(spilled, make_header(), nodes(reports, &sp), &spill_layers);
+  }
+  EXPECT_EQ(folder_entries(dir / "out"), std::vector<std::string>{"spilled.exr"});
+  EXPECT_EQ(read_file(spilled), read_file(memory));
+  // B: row 0's two, row 2's history value, row 4's one written for file rows 4, 5, 6; the chain's one.
+  EXPECT_EQ(read_loss_exr(spilled).clamped, 2 + 1 + 3 + 1);
+  ASSERT_EQ(spill_layers.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    ASSERT_EQ(spill_layers[i].terms.size(), memory_layers[i].terms.size());
+    for (std::size_t t = 0; t < spill_layers[i].terms.size(); ++t) {
+      EXPECT_EQ(spill_layers[i].terms[t].waterfall, memory_layers[i].terms[t].waterfall);
+      EXPECT_EQ(spill_layers[i].terms[t].history, memory_layers[i].terms[t].history);
+    }
+    ASSERT_EQ(spill_layers[i].chain_terms.size(), memory_layers[i].chain_terms.size());
+    for (std::size_t t = 0; t < spill_layers[i].chain_terms.size(); ++t)
+      EXPECT_EQ(spill_layers[i].chain_terms[t].waterfall, memory_layers[i].chain_terms[t].waterfall);
+  }
+}
+
+TEST(PlaneSpill, UnwritableFolderIsAnIoErrorNamingIt) {
+  EXPECT_NE(test::error_message([] { PlaneSpill spill("/nonexistent-folder/x"); }, Exit::io).find("/nonexistent-folder/x"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace pinnbake::diag
