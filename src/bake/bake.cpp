@@ -190,7 +190,8 @@ gltf::WriteOptions write_options(const gltf::Asset& asset, const Baked& b) {
   return wo;
 }
 
-// `spill`, when given, takes every fit's waterfall as the fit finishes (NodeResult::spilled).
+// `spill`, when given, takes every fit's waterfall as the fit finishes (NodeResult::spilled); without
+// one the planes are dropped (no EXR is written).
 Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress,
                  diag::PlaneSpill* spill = nullptr) {
   Baked b;
@@ -244,12 +245,36 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
 
   std::vector<UnitFit> fits(units.size());
   std::vector<diag::SpilledPlanes> spilled(units.size());
+  std::vector<std::vector<Sampled>> samples(units.size());
   std::mutex progress_mutex;
   int done = 0;
   parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(units.size()), [&](int i) {
     UnitFit& f = fits[static_cast<size_t>(i)];
     f = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
-    if (spill && f.report.waterfall.rows() > 0) spilled[static_cast<size_t>(i)] = spill->add(f.report);
+    if (spill && f.report.waterfall.rows() > 0) {
+      spilled[static_cast<size_t>(i)] = spill->add(f.report);
+    } else if (!spill) {  // no EXR is written (--no-diagnostics, bake_memory): nothing reads the planes
+      std::vector<std::vector<float>>().swap(f.report.waterfall.planes);
+      std::vector<std::vector<double>>().swap(f.report.chain.planes);
+    }
+    // Sampled here, as each fit finishes, so that a bake holds the fitted models of the fits in flight
+    // only (the samples wait for the glTF write). Every output is sampled before any is kept: a unit
+    // falls back as a whole.
+    if (!f.kept) {
+      std::vector<Sampled>& sampled = samples[static_cast<size_t>(i)];
+      for (const UnitOutput& o : f.outputs) {
+        if (!o.model) break;
+        sampled.push_back(sample_track(o.original(tracks), *o.model, f.settings, f.method == Method::resample,
+                                       limits.max_samples));
+        if (!sampled.back().finite) {
+          f.fell_back = true;
+          f.message = "the fitted curve is not finite in float32: original curve kept";
+          break;
+        }
+      }
+      if (sampled.size() != f.outputs.size()) f.fell_back = true;
+      for (UnitOutput& o : f.outputs) o.model.reset();  // sampled (or fallen back): not needed again
+    }
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
       progress(++done, static_cast<int>(units.size()), asset.path);
@@ -284,22 +309,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       b.nodes.push_back(std::move(n));
       continue;
     }
-    // Every output is sampled before any is kept: a unit falls back as a whole.
-    std::vector<Sampled> sampled;
-    for (const UnitOutput& o : f.outputs) {
-      if (!o.model) break;
-      sampled.push_back(sample_track(o.original(tracks), *o.model, f.settings, f.method == Method::resample,
-                                  limits.max_samples));
-      if (!sampled.back().finite) {
-        f.fell_back = true;
-        f.message = "the fitted curve is not finite in float32: original curve kept";
-        break;
-      }
-    }
-    if (f.fell_back || sampled.size() != f.outputs.size()) {
-      f.fell_back = true;
-      for (UnitOutput& o : f.outputs) o.model.reset();
-    }
+    std::vector<Sampled>& sampled = samples[i];
     for (size_t k = 0; k < f.outputs.size(); ++k) {
       const gltf::Track& original = f.outputs[k].original(tracks);
       const bool added = f.outputs[k].track < 0;  // a new channel has no keys to meet

@@ -9,6 +9,14 @@
 
 namespace pinnbake {
 
+namespace {
+int count_files(const test::TempDir& dir) {
+  int files = 0;
+  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
+  return files;
+}
+}  // namespace
+
 TEST(Sha256, KnownVectors) {
   // FIPS 180-2 test vectors.
   EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
@@ -21,9 +29,7 @@ TEST(WriteFileAtomic, ReplacesAndLeavesNoTemporaries) {
   write_file_atomic(p, "one");
   write_file_atomic(p, "two");
   EXPECT_EQ(read_file(p), "two");
-  int files = 0;
-  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
-  EXPECT_EQ(files, 1);
+  EXPECT_EQ(count_files(dir), 1);
 }
 
 TEST(WriteFileAtomic, MissingFolderIsAnIoError) {
@@ -44,9 +50,7 @@ TEST(AtomicFile, PiecesAtOffsetsAppearOnlyOnCommit) {
     f.commit();
   }
   EXPECT_EQ(read_file(p), "abcdef");
-  int files = 0;
-  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
-  EXPECT_EQ(files, 1);
+  EXPECT_EQ(count_files(dir), 1);
 }
 
 // An error half-way (the writer throws before commit): the old file stays and no temporary is left.
@@ -59,9 +63,7 @@ TEST(AtomicFile, DestroyedUncommittedLeavesTheOldFileAndNoTemporary) {
     f.write_at(0, "partial", 7);
   }
   EXPECT_EQ(read_file(p), "old");
-  int files = 0;
-  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
-  EXPECT_EQ(files, 1);
+  EXPECT_EQ(count_files(dir), 1);
 }
 
 TEST(SameFile, SpellingsOfOneFileExistingOrNot) {
