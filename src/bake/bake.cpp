@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 
 #include "bake/page.h"
@@ -153,6 +154,15 @@ std::string make_strobe(const gltf::Asset& asset, const std::vector<gltf::Track>
   return diag::strobe_svg(d);
 }
 
+// The spill file's folder: the diagnostics file's, or (before the bake creates it) its nearest existing
+// ancestor, so that no folder is created for a bake that fails.
+std::string existing_folder(const std::string& file) {
+  fs::path dir = fs::absolute(fs::path(file)).parent_path();
+  std::error_code ec;
+  while (!dir.empty() && !fs::is_directory(dir, ec) && dir.has_parent_path() && dir.parent_path() != dir) dir = dir.parent_path();
+  return dir.string();
+}
+
 // What sample_track() will write for a LINEAR/STEP track at most: every key plus the frame grid.
 double linear_samples(const gltf::Track& t, double fps) {
   return static_cast<double>(t.key_count()) + (t.times.back() - t.times.front()) * fps + 1;
@@ -180,7 +190,10 @@ gltf::WriteOptions write_options(const gltf::Asset& asset, const Baked& b) {
   return wo;
 }
 
-Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress) {
+// `spill`, when given, takes every fit's waterfall as the fit finishes (NodeResult::spilled); without
+// one the planes are dropped (no EXR is written).
+Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress,
+                 diag::PlaneSpill* spill = nullptr) {
   Baked b;
   const std::vector<std::pair<int, int>> none;
   gltf::require_valid(asset, &none);  // structure now; key data once the baked channels are known
@@ -231,10 +244,37 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs);
 
   std::vector<UnitFit> fits(units.size());
+  std::vector<diag::SpilledPlanes> spilled(units.size());
+  std::vector<std::vector<Sampled>> samples(units.size());
   std::mutex progress_mutex;
   int done = 0;
   parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(units.size()), [&](int i) {
-    fits[static_cast<size_t>(i)] = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
+    UnitFit& f = fits[static_cast<size_t>(i)];
+    f = fit_unit(asset, tracks, units[static_cast<size_t>(i)]);
+    if (spill && f.report.waterfall.rows() > 0) {
+      spilled[static_cast<size_t>(i)] = spill->add(f.report);
+    } else if (!spill) {  // no EXR is written (--no-diagnostics, bake_memory): nothing reads the planes
+      std::vector<std::vector<float>>().swap(f.report.waterfall.planes);
+      std::vector<std::vector<double>>().swap(f.report.chain.planes);
+    }
+    // Sampled here, as each fit finishes, so that a bake holds the fitted models of the fits in flight
+    // only (the samples wait for the glTF write). Every output is sampled before any is kept: a unit
+    // falls back as a whole.
+    if (!f.kept) {
+      std::vector<Sampled>& sampled = samples[static_cast<size_t>(i)];
+      for (const UnitOutput& o : f.outputs) {
+        if (!o.model) break;
+        sampled.push_back(sample_track(o.original(tracks), *o.model, f.settings, f.method == Method::resample,
+                                       limits.max_samples));
+        if (!sampled.back().finite) {
+          f.fell_back = true;
+          f.message = "the fitted curve is not finite in float32: original curve kept";
+          break;
+        }
+      }
+      if (sampled.size() != f.outputs.size()) f.fell_back = true;
+      for (UnitOutput& o : f.outputs) o.model.reset();  // sampled (or fallen back): not needed again
+    }
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
       progress(++done, static_cast<int>(units.size()), asset.path);
@@ -251,6 +291,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     UnitFit& f = fits[i];
     const gltf::Track& first = tracks[static_cast<size_t>(f.unit.tracks.front())];
     NodeResult n;
+    n.spilled = std::move(spilled[i]);
     n.name = asset.model.nodes[static_cast<size_t>(first.node)].name;
     n.node = first.node;
     n.animation = first.animation;
@@ -268,22 +309,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       b.nodes.push_back(std::move(n));
       continue;
     }
-    // Every output is sampled before any is kept: a unit falls back as a whole.
-    std::vector<Sampled> sampled;
-    for (const UnitOutput& o : f.outputs) {
-      if (!o.model) break;
-      sampled.push_back(sample_track(o.original(tracks), *o.model, f.settings, f.method == Method::resample,
-                                  limits.max_samples));
-      if (!sampled.back().finite) {
-        f.fell_back = true;
-        f.message = "the fitted curve is not finite in float32: original curve kept";
-        break;
-      }
-    }
-    if (f.fell_back || sampled.size() != f.outputs.size()) {
-      f.fell_back = true;
-      for (UnitOutput& o : f.outputs) o.model.reset();
-    }
+    std::vector<Sampled>& sampled = samples[i];
     for (size_t k = 0; k < f.outputs.size(); ++k) {
       const gltf::Track& original = f.outputs[k].original(tracks);
       const bool added = f.outputs[k].track < 0;  // a new channel has no keys to meet
@@ -346,7 +372,10 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   result.input = input;
   result.output = output;
   const gltf::Asset asset = gltf::load(input);
-  Baked b = bake_asset(asset, options, config, progress);
+  const std::string diagnostics_path = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
+  std::optional<diag::PlaneSpill> spill;
+  if (!options.no_diagnostics) spill.emplace(existing_folder(diagnostics_path));
+  Baked b = bake_asset(asset, options, config, progress, spill ? &*spill : nullptr);
   result.input_bytes = static_cast<long long>(asset.file_bytes);
   result.input_sha256 = asset.file_sha256;
   result.nodes = std::move(b.nodes);
@@ -389,7 +418,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     for (size_t i = 0; i < result.nodes.size(); ++i) {
       const NodeResult& n = result.nodes[i];
       if (!is_physics(n.fit.method) || n.fit.report.waterfall.rows() == 0) continue;
-      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status)});
+      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status), n.spilled.spill ? &n.spilled : nullptr});
       owner.push_back(i);
       if (mode.empty()) {
         mode = fit::to_string(n.fit.settings.fit.keys);
@@ -399,13 +428,15 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
       if (("," + models + ",").find("," + model + ",") == std::string::npos) models += (models.empty() ? "" : ",") + model;
     }
     if (!nd.empty()) {
-      result.diagnostics = options.diagnostics.empty() ? with_suffix(output, ".loss.exr") : options.diagnostics;
+      result.diagnostics = diagnostics_path;
       diag::ExrHeader h{PINNBAKE_VERSION, models, mode, seed, fs::path(input).filename().string()};
       const std::vector<std::string> layers =
           diag::write_loss_exr(result.diagnostics, h, nd, options.html.empty() ? nullptr : &result.losses);
       for (size_t k = 0; k < owner.size(); ++k) result.nodes[owner[k]].layer = layers[k];
     }
   }
+  for (NodeResult& n : result.nodes) n.spilled = {};
+  spill.reset();  // the spill's space goes back before the next input of a batch
 
   if (!options.plots.empty() || !options.html.empty()) {  // the page shows the plots too
     std::error_code ec;
