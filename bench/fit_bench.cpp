@@ -7,7 +7,9 @@
 //   DefaultFit/mode/N  a full default fit (no observer): CPU time, iterations, final error
 //   Springs256         bake_bench's 256 springs (5 keys over 1.5 periods), each fitted with the defaults from
 //                      float32 keys as a file stores them: total CPU time, iterations, fits stopped at the cap,
-//                      and the worst and mean max error against the analytic spring, relative to amplitude
+//                      and the worst and mean max error against the analytic spring, relative to amplitude;
+//                      stop:0 the stop before issue 10 (the unit field moving < 3e-5 per window), stop:1 the
+//                      default, stop:N > 1 convergence N x 1e-4 (60: the issue's time target, bench/README.md)
 // mode: 0 = exact keys, 1 = soft (penalty) keys; N = collocation points. Default settings otherwise
 // (diagnostics on, as the CLI runs them). Times are thread CPU time: the machine is shared.
 #include <benchmark/benchmark.h>
@@ -29,6 +31,7 @@ using namespace pinnbake;
 constexpr double kTargetError = 1e-3;  // m
 constexpr double kClip = 3.0;          // s
 constexpr int kErrorSamples = 300;
+constexpr double kOldConvergence = 3e-5;  // the unit field's move per window that stopped fits before issue 10
 
 double cpu_seconds() {
   timespec ts{};
@@ -115,7 +118,8 @@ void ToAccuracy(benchmark::State& state) {
 void DefaultFit(benchmark::State& state) {
   const Reference ref;
   const fit::Problem p = problem();
-  const fit::FitSettings s = settings(state);
+  fit::FitSettings s = settings(state);
+  if (state.range(2) == 0) s.convergence = kOldConvergence * fit::kRemainingPerMovement;
   double fit_s = 0, err = 0;
   int runs = 0;
   fit::FitReport rep;
@@ -137,6 +141,14 @@ void Args(benchmark::internal::Benchmark* b) {
   for (int mode : {0, 1})
     for (int n : {10, 100}) b->Args({mode, n});
   b->ArgNames({"soft", "N"})->Unit(benchmark::kMillisecond)->Iterations(3);
+}
+
+// As Args, then stop:0 the stop before issue 10, stop:1 the default.
+void StopArgs(benchmark::internal::Benchmark* b) {
+  for (int mode : {0, 1})
+    for (int n : {10, 100})
+      for (int stop : {0, 1}) b->Args({mode, n, stop});
+  b->ArgNames({"soft", "N", "stop"})->Unit(benchmark::kMillisecond)->Iterations(3);
 }
 
 // The rope acceptance chain (issue 7): 8 nodes 0.25 m apart hanging along -y, the top on
@@ -171,7 +183,7 @@ void RopeFit(benchmark::State& state) {
 }
 
 BENCHMARK(ToAccuracy)->Apply(Args);
-BENCHMARK(DefaultFit)->Apply(Args);
+BENCHMARK(DefaultFit)->Apply(StopArgs);
 BENCHMARK(RopeFit)->Arg(50)->ArgName("c")->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
@@ -192,7 +204,10 @@ void Springs256(benchmark::State& state) {
         p.keys.push_back(fit::Key{t, spec.x(t).cast<float>().cast<double>(), std::nullopt});
       }
       p.end = p.keys.back().time;
-      const fit::FitSettings s;
+      fit::FitSettings s;
+      // The old test as the new one states it: a move of convergence / kRemainingPerMovement per window.
+      if (state.range(0) == 0) s.convergence = kOldConvergence * fit::kRemainingPerMovement;
+      if (state.range(0) > 1) s.convergence = 1e-4 * static_cast<double>(state.range(0));  // a looser stop
       const double t0 = cpu_seconds();
       const fit::Fit f = fit::fit_spring(p, s);
       cpu += cpu_seconds() - t0;
@@ -222,7 +237,7 @@ void Springs256(benchmark::State& state) {
     state.counters["mean_rel_err"] = mean;
   }
 }
-BENCHMARK(Springs256)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
+BENCHMARK(Springs256)->ArgName("stop")->Arg(0)->Arg(1)->Arg(60)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 
 }  // namespace
 

@@ -325,11 +325,19 @@ UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, c
   return out;
 }
 
+// The fit's settings with the stop's floor at --key-tolerance: a curve estimated within it of where
+// training is heading is as close as the bake judges the keys (both in the track's units).
+fit::FitSettings stop_settings(const NodeSettings& s) {
+  fit::FitSettings f = s.fit;
+  f.stop_floor = s.key_tolerance;
+  return f;
+}
+
 UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
   Diagnostics d;
   const fit::Problem problem = make_problem(asset, track, out.settings, d);
   out.warnings = std::move(d.warnings);
-  const fit::FitSettings& settings = out.settings.fit;
+  const fit::FitSettings settings = stop_settings(out.settings);
   return fit_stitched(track, holds, problem, std::move(out),
                       [&](const fit::Problem& sub) { return stretch_fit<SpringCurve>(fit::fit_spring(sub, settings)); });
 }
@@ -366,7 +374,7 @@ fit::RotationProblem rotation_problem(const gltf::Asset& asset, const gltf::Trac
 
 UnitFit fit_rotation_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
   const fit::RotationProblem problem = rotation_problem(asset, track, out.settings);
-  const fit::FitSettings& settings = out.settings.fit;
+  const fit::FitSettings settings = stop_settings(out.settings);
   return fit_stitched(track, holds, problem, std::move(out), [&](const fit::RotationProblem& sub) {
     return stretch_fit<RotationTrack>(fit::fit_rotation(sub, settings));
   });

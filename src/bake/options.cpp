@@ -293,7 +293,9 @@ std::vector<SettingSpec> make_specs() {
       [](NodeSettings& n, const json& v) { n.fit.lbfgs_history = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.lbfgs_history); });
   add("convergence", "X", training, kFraction,
-      "stop training when the curve moves less than this fraction of its extent per 20 iterations (0: never)",
+      "stop training when the curve's estimated error (" + fmt(fit::kRemainingPerMovement) + "x its move per " +
+          std::to_string(fit::kConvergenceWindow) +
+          " iterations) is below this fraction of its extent or --key-tolerance, whichever is larger (0: never)",
       [](NodeSettings& n, const json& v) { n.fit.convergence = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.convergence); });
   add("rope-end", "NAME", model, std::nullopt, "rope: the chain's last node, followed where a node has several children (\"\": stop there)",

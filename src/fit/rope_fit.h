@@ -53,7 +53,9 @@ struct RopeSettings {
   std::uint64_t seed = 1;
   int lbfgs_iterations = 1000;  // per window
   double max_seconds = 60;      // s, wall clock for the whole chain (0: none); each window gets an equal share of what is left
-  double convergence = 1e-5;    // per window: stop when the unit field moves less than this
+  // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop (issue
+  // 10): the field's rows mix positions and tensions, and no window reaches even this move (bench/README.md).
+  double convergence = 1e-5;
   double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (measured: 10 beats 30 and 300)
   bool diagnostics = true;
 };

@@ -65,11 +65,15 @@ struct FitSettings {
   int lbfgs_iterations = 1000;
   double lbfgs_tolerance = 1e-12;  // relative loss change
   int lbfgs_history = 20;
-  // Stop when the curve moves less than this fraction of the keys' extent per 20 iterations (twice in a
-  // row); 0: run to the iteration caps / loss tolerance. Measured on testdata/torsion.gltf, seeds 1-8:
-  // 1e-4 stops while the error still falls (worst 8.7e-4 rad); 3e-5 gives 3.4e-4 .. 5.5e-4 rad at
-  // about 1.4x the iterations.
-  double convergence = 3e-5;
+  // The stop, in scene units (radians on rotation tracks): training ends when the curve's estimated
+  // error, kRemainingPerMovement x its largest move over the last kConvergenceWindow iterations
+  // (fit/train.h), is below max(stop_floor, convergence x S) twice in a row, S the keys' extent
+  // (fit/problem.h); 0: run to the iteration caps / loss tolerance. 6e-4 is the loosest the tests'
+  // accuracy bounds allow (a move of 1e-4 S per window; before issue 10: 3e-5 S): the 5e-4-of-amplitude
+  // quarter-period spring and the 1.5e-3 rad torsion oscillator. The 256 bench springs keep improving to
+  // the cap (no plateau), so a looser stop trades accuracy for time: bench/README.md has the table.
+  double convergence = 6e-4;
+  double stop_floor = 0;  // scene units; the bake sets it to --key-tolerance: no stop asks for more than that
 
   double max_seconds = 60;  // s, wall clock per fit: then the best curve so far is used (status capped)
   bool diagnostics = true;  // record the training waterfall

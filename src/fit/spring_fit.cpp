@@ -140,9 +140,10 @@ void check_settings(const FitSettings& s) {
     bad("the spring network maps t to a 3D position with at least one hidden layer");
   if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
   if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
+  if (!(s.stop_floor >= 0) || !std::isfinite(s.stop_floor)) bad("stop floor must be >= 0");
 }
 
-TrainSettings train_settings(const FitSettings& s) {
+TrainSettings train_settings(const FitSettings& s, double extent) {
   TrainSettings t;
   t.network = s.network;
   t.seed = s.seed;
@@ -151,7 +152,8 @@ TrainSettings train_settings(const FitSettings& s) {
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.lbfgs_tolerance = s.lbfgs_tolerance;
   t.lbfgs_history = s.lbfgs_history;
-  t.convergence = s.convergence;
+  // The scene-unit tolerance as a move of the unit field (y = (x - center) / S) per window.
+  t.convergence = s.convergence > 0 ? std::max(s.stop_floor / extent, s.convergence) / kRemainingPerMovement : 0;
   t.max_seconds = s.max_seconds;
   t.diagnostics = s.diagnostics;
   return t;
@@ -175,7 +177,7 @@ void Curve::evaluate(const std::vector<double>& times, std::vector<Eigen::Vector
 
 ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& settings) {
   auto setup = std::make_shared<SpringSetup>(problem, settings);
-  ObjectiveProbe probe = objective_probe(setup->problem, train_settings(settings));
+  ObjectiveProbe probe = objective_probe(setup->problem, train_settings(settings, setup->pr.scaling.S));
   auto f = std::move(probe.f);
   probe.f = [setup, f](const Eigen::VectorXd& x, Eigen::VectorXd* grad) { return f(x, grad); };
   return probe;
@@ -188,7 +190,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   const Scaling& scaling = pr.scaling;
   const physics::SpringConstants& c = pr.constants;
   const int K = static_cast<int>(pr.keys.size());
-  const TrainSettings ts = train_settings(s);
+  const TrainSettings ts = train_settings(s, scaling.S);
   nn::MlpShape shape = ts.network;
 
   Fit result;

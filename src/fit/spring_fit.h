@@ -52,8 +52,9 @@ ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& setti
 // Throws Error(usage) "fit settings: ..." for settings out of range or contradicting each other.
 void check_settings(const FitSettings& settings);
 
-// The trainer's settings from a fit's settings (network, optimisers, stops).
-TrainSettings train_settings(const FitSettings& settings);
+// The trainer's settings from a fit's settings (network, optimisers, stops) for keys of extent S
+// (Scaling::S, scene units): the stop's scene-unit tolerance becomes a move of the unit field.
+TrainSettings train_settings(const FitSettings& settings, double extent);
 
 // Throws Error(bad_input) for an invalid problem (check_problem) or settings out of range.
 Fit fit_spring(const Problem& problem, const FitSettings& settings, const FitObserver& observer = {});

@@ -39,10 +39,6 @@ namespace {
 // Snapshots for the waterfall: every iteration up to here, then geometrically spaced.
 constexpr int kDenseSnapshotIterations = 16;
 constexpr double kSnapshotGrowth = 1.05;
-// Convergence: the unit field moved less than TrainSettings::convergence over kConvergenceWindows
-// consecutive windows of kConvergenceWindow iterations.
-constexpr int kConvergenceWindow = 20;
-constexpr int kConvergenceWindows = 2;
 
 // The network and its constraint at one fixed point set.
 struct PointSet {

@@ -35,10 +35,23 @@ struct TrainSettings {
   int lbfgs_iterations = 1000;
   double lbfgs_tolerance = 1e-12;
   int lbfgs_history = 20;
-  double convergence = 1e-4;  // stop when the unit field moves less than this per window (0: never)
+  double convergence = 1e-4;  // stop when the unit field moves less than this per window, twice (0: never)
   double max_seconds = 0;     // wall-clock budget per fit; 0: none
   bool diagnostics = true;    // record the waterfall
 };
+
+// The convergence test: the field's largest move on the diagnostic grid over kConvergenceWindow
+// iterations, below TrainSettings::convergence in kConvergenceWindows consecutive windows.
+constexpr int kConvergenceWindow = 20;
+constexpr int kConvergenceWindows = 2;
+// The error of a field that moved m in its last window, estimated as kRemainingPerMovement m, for a
+// model fit that states its stop as an error tolerance (fit/settings.h). Measured (bench/README.md): L-BFGS
+// shrinks the move by r ~ 0.7 per window at first (r / (1 - r) ~ 2.3 moves still to come), then the field
+// jitters about its limit by about its own error; over 22 of bench/springs256.h's tracks, windows from
+// iteration 100 to 1000, the true error against the analytic spring was 1.3 m (median), 2.4 m (95th
+// percentile), 3.1 m (99th). The stop fires in the jitter's dips, so at the stop the error is larger
+// than 3 m: up to 2x (springs256 and the tests' spring and torsion fits). Hence 6.
+constexpr double kRemainingPerMovement = 6;
 
 struct TrainProblem {
   const physics::Model* model = nullptr;

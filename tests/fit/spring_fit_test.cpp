@@ -188,6 +188,46 @@ TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
   EXPECT_TRUE(converged.report.converged);
 }
 
+// Issue 10's stop: a well-posed track (7 keys over 1.5 periods) stops before the cap, and the curve is
+// then within the stop's tolerance, convergence x S, of the analytic spring; a looser tolerance stops no
+// later. Observed (seed 1): 6e-4 -> ~480 iterations, 6.7e-4 m of the 1.26e-3 m tolerance.
+TEST(FitSpring, StopFiresBeforeTheCapWithTheCurveWithinItsTolerance) {
+  const Analytic a{Eigen::Vector3d(2 * M_PI / 3, 0, 0), Eigen::Vector3d::Zero(), 2.0, 0.0};
+  const double T = 1.5 * M_PI;
+  const Problem p = keys_on(a, 7, T);
+  const double S = make_scaling(p, Eigen::Vector3d::Zero()).S;
+  int last_iterations = 1 << 30;
+  for (double convergence : {FitSettings{}.convergence, 2e-3, 6e-3}) {
+    FitSettings s;
+    s.convergence = convergence;
+    const Fit f = fit_spring(p, s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+    const double e = max_error(*f.curve, a, T, 1000);
+    std::printf("  convergence %.0e: %d iterations, error %.2e m, tolerance %.2e m\n", convergence,
+                f.report.lbfgs_iterations, e, convergence * S);
+    EXPECT_TRUE(f.report.converged) << convergence;
+    EXPECT_LT(f.report.lbfgs_iterations, s.lbfgs_iterations) << convergence;
+    EXPECT_LE(f.report.lbfgs_iterations, last_iterations) << convergence;
+    EXPECT_LE(e, convergence * S) << convergence;
+    last_iterations = f.report.lbfgs_iterations;
+  }
+}
+
+// The stop's tolerance in scene units becomes the unit field's move per window: the larger of the floor
+// and the fraction of the extent, over kRemainingPerMovement; 0 keeps the stop off whatever the floor.
+TEST(FitSpring, TrainSettingsStateTheStopAsAMoveOfTheUnitField) {
+  FitSettings s;
+  s.convergence = 1e-3;
+  s.stop_floor = 0.5;
+  EXPECT_DOUBLE_EQ(train_settings(s, 100).convergence, 5e-3 / kRemainingPerMovement);   // floor 0.5 / 100
+  EXPECT_DOUBLE_EQ(train_settings(s, 1000).convergence, 1e-3 / kRemainingPerMovement);  // 5e-4 < 1e-3
+  s.convergence = 0;
+  EXPECT_EQ(train_settings(s, 100).convergence, 0);
+  s.convergence = 1e-3;
+  s.stop_floor = -1;
+  EXPECT_THROW(check_settings(s), Error);
+}
+
 // Velocity-only keys (explore's study 2 key type) on x(t) = x0 cos(wt) + v0/w sin(wt) about the anchor at
 // the origin, omega known: the velocities pin A = x0 and B = v0/w (two keys, independent times), so the
 // spring's anchor fixes the position level and the fit must follow the analytic path.
