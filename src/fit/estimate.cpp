@@ -63,14 +63,15 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
   return (A * x - b).squaredNorm();
 }
 
+bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free) { return equations(keys) > (anchor_free ? 3 : 2); }
+
 SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& o) {
   SpringEstimate est;
   est.omega2 = o.fallback_omega2;
   est.gamma = o.gamma;
-  const int unknowns = o.anchor_free ? 3 : 2;
-  const int rows = equations(keys);
-  if (rows <= unknowns) return est;
+  if (!overdetermined(keys, o.anchor_free)) return est;
   est.identifiable = true;
+  const int rows = equations(keys);
 
   // Above the keys' Nyquist rate any frequency aliases onto a slower one that fits as well.
   double min_gap = 1;

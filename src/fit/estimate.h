@@ -32,6 +32,11 @@ struct EstimateOptions {
 
 SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& options);
 
+// Whether the keys hold more values than a free oscillation's own unknowns per axis (start position and
+// velocity, and the anchor's offset when it is learned). With no more than those, every frequency and
+// every damping meet the keys exactly: neither can be learned from them.
+bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free);
+
 // Residual sum of squares of the least-squares fit at one trial, for tests and the scan.
 double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 

@@ -6,6 +6,7 @@
 
 #include "core/clock.h"
 #include "core/error.h"
+#include "core/text.h"
 #include "fit/estimate.h"
 #include "fit/key_correction.h"
 #include "physics/spring.h"
@@ -47,8 +48,12 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
   c.rest_length = s.rest_length / S;
   c.gamma = s.damping / s.mass * T;
-  c.learn_gamma = s.learn_damping;
   c.learn_anchor = s.anchor_mode == AnchorMode::learned;
+  // A damping the keys cannot identify would only let the fit drift off the given one (fit_bench's
+  // appendix A, one key with position and velocity: 3 m off the undamped truth with it learned).
+  c.learn_gamma = s.learn_damping && overdetermined(pr.keys, c.learn_anchor);
+  if (s.learn_damping && !c.learn_gamma)
+    pr.message = "damping not identifiable from " + std::to_string(K) + " key(s): held at the given " + format_number("%g", s.damping) + " N s/m";
   c.learn_omega = s.learn_stiffness;
   if (s.stiffness) {
     c.omega2 = *s.stiffness / s.mass * T * T;
@@ -57,14 +62,15 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
     eo.anchor = c.anchor;
     eo.anchor_free = c.learn_anchor;
     eo.gravity = c.gravity;
-    eo.scan_damping = s.learn_damping;
+    eo.scan_damping = c.learn_gamma;
     eo.gamma = c.gamma;
     eo.fallback_omega2 = 4 * M_PI * M_PI;  // one period per clip
     const SpringEstimate est = estimate_spring(pr.keys, eo);
     c.omega2 = est.omega2;
-    if (s.learn_damping) c.gamma = est.gamma;
+    if (c.learn_gamma) c.gamma = est.gamma;
     if (!est.identifiable)
-      pr.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip";
+      pr.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip" +
+                   (pr.message.empty() ? "" : "; " + pr.message);
   }
   if (s.energy) c.energy = *s.energy / s.mass * T * T / (S * S);
   for (const UnitKey& k : pr.keys)
@@ -118,7 +124,7 @@ std::vector<Parameter> parameters(const physics::SpringConstants& k, const Scali
       {"omega", "omega", "rad/s", {omega}, s.learn_stiffness},
       {"stiffness", "k", "N/m", {s.mass * omega * omega}, s.learn_stiffness},
       {"mass", "m", "kg", {s.mass}, false},
-      {"damping", "c", "N s/m", {k.gamma / scaling.T * s.mass}, s.learn_damping},
+      {"damping", "c", "N s/m", {k.gamma / scaling.T * s.mass}, k.learn_gamma},
       {"anchor", "anchor", "m", {a[0], a[1], a[2]}, s.anchor_mode == AnchorMode::learned},
       {"rest_length", "L0", "m", {s.rest_length}, false},
   };

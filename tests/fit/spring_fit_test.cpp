@@ -76,6 +76,24 @@ TEST(FitSpring, AppendixAExactModeMatchesTheAnalyticSolutionAndHitsTheKey) {
   EXPECT_LE(f.report.max_velocity_miss, 1e-9 * 5);
 }
 
+// Regression (fit_bench's appendix A, 2.8 mm off after damping became learned by default): one key with
+// position and velocity fixes the start state and nothing else, so every damping meets it; learning one let
+// the fit drift to c = 0.033 N s/m (zeta 1.7e-4, 3 mm over the clip). It is held at the given value and the
+// report says why.
+TEST(FitSpring, RegressionDampingIsNotLearnedFromOneKeyWithPositionAndVelocity) {
+  FitSettings s = appendix_a_settings(KeyMode::exact);
+  ASSERT_TRUE(s.learn_damping);  // the default
+  const Fit f = fit_spring(appendix_a_problem(), s);
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  EXPECT_EQ(f.report.value("damping"), 0.0);
+  for (const Parameter& p : f.report.parameters)
+    if (p.name == "damping") {
+      EXPECT_FALSE(p.learned);
+    }
+  EXPECT_NE(f.report.message.find("damping not identifiable from 1 key(s)"), std::string::npos) << f.report.message;
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3);  // m; 2.8e-3 with the damping learned
+}
+
 Problem keys_on(const Analytic& a, int K, double T) {
   Problem p;
   p.start = 0;
