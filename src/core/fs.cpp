@@ -37,17 +37,33 @@ AtomicFile::~AtomicFile() {
   ::unlink(tmp_.c_str());
 }
 
-void AtomicFile::write_at(std::uint64_t offset, const char* p, std::size_t left) {
+bool write_all_at(int fd, const char* p, std::size_t left, std::uint64_t offset) {
   while (left > 0) {
-    const ssize_t n = ::pwrite(fd_, p, left, static_cast<off_t>(offset));
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      fail(Exit::io, path_ + ": cannot write: " + std::strerror(errno));
-    }
+    const ssize_t n = ::pwrite(fd, p, left, static_cast<off_t>(offset));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
     p += n;
     offset += static_cast<std::uint64_t>(n);
     left -= static_cast<std::size_t>(n);
   }
+  return true;
+}
+
+bool read_all_at(int fd, char* out, std::size_t left, std::uint64_t offset) {
+  while (left > 0) {
+    const ssize_t n = ::pread(fd, out, left, static_cast<off_t>(offset));
+    if (n < 0 && errno == EINTR) continue;
+    if (n == 0) errno = 0;
+    if (n <= 0) return false;
+    out += n;
+    offset += static_cast<std::uint64_t>(n);
+    left -= static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+void AtomicFile::write_at(std::uint64_t offset, const char* p, std::size_t n) {
+  if (!write_all_at(fd_, p, n, offset)) fail(Exit::io, path_ + ": cannot write: " + std::strerror(errno));
 }
 
 void AtomicFile::commit() {

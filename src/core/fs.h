@@ -31,6 +31,11 @@ class AtomicFile {
   int fd_ = -1;
 };
 
+// All n bytes at offset through pwrite / pread, resuming short transfers and EINTR. False on failure,
+// errno set (0 for a read that reached the end of the file first).
+bool write_all_at(int fd, const char* data, std::size_t n, std::uint64_t offset);
+bool read_all_at(int fd, char* out, std::size_t n, std::uint64_t offset);
+
 // Throws Error(io) naming path.
 std::string read_file(const std::string& path);
 

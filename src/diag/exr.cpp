@@ -238,31 +238,16 @@ SpilledPlanes PlaneSpill::add(fit::FitReport& report) {
     sp.offset = end_;
     end_ += bytes.size() * sizeof(float);
   }
-  const char* p = reinterpret_cast<const char*>(bytes.data());
-  std::size_t left = bytes.size() * sizeof(float);
-  std::uint64_t at = sp.offset;
-  while (left > 0) {
-    const ssize_t n = ::pwrite(fd_, p, left, static_cast<off_t>(at));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) fail(Exit::io, folder_ + ": cannot write the diagnostics spill file: " + std::strerror(errno));
-    p += n;
-    at += static_cast<std::uint64_t>(n);
-    left -= static_cast<std::size_t>(n);
-  }
+  if (!write_all_at(fd_, reinterpret_cast<const char*>(bytes.data()), bytes.size() * sizeof(float), sp.offset))
+    fail(Exit::io, folder_ + ": cannot write the diagnostics spill file: " + std::strerror(errno));
   std::vector<std::vector<float>>().swap(w.planes);
   std::vector<std::vector<double>>().swap(cm.planes);
   return sp;
 }
 
-void PlaneSpill::read(std::uint64_t offset, char* out, std::size_t left) const {
-  while (left > 0) {
-    const ssize_t n = ::pread(fd_, out, left, static_cast<off_t>(offset));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) fail(Exit::io, folder_ + ": cannot read the diagnostics spill file: " + (n < 0 ? std::strerror(errno) : "truncated"));
-    out += n;
-    offset += static_cast<std::uint64_t>(n);
-    left -= static_cast<std::size_t>(n);
-  }
+void PlaneSpill::read(std::uint64_t offset, char* out, std::size_t n) const {
+  if (!read_all_at(fd_, out, n, offset))
+    fail(Exit::io, folder_ + ": cannot read the diagnostics spill file: " + (errno ? std::strerror(errno) : "truncated"));
 }
 
 std::string sanitize_layer_name(const std::string& name) {

@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <filesystem>
 
 #include "core/error.h"
@@ -21,6 +25,26 @@ TEST(Sha256, KnownVectors) {
   // FIPS 180-2 test vectors.
   EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
   EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+}
+
+// Positioned whole transfers (the spill file and AtomicFile): a write at an offset past the end leaves a
+// zero gap, as the file read back through std::ifstream (read_file) shows; a read past the end is false
+// with errno 0, so callers can say "truncated".
+TEST(WriteAllAt, WritesAtOffsetsAndReadsBackOrReportsTheEnd) {
+  test::TempDir dir;
+  const auto p = (dir / "f.bin").string();
+  const int fd = ::open(p.c_str(), O_RDWR | O_CREAT | O_TRUNC, 0644);
+  ASSERT_GE(fd, 0);
+  EXPECT_TRUE(write_all_at(fd, "abc", 3, 0));
+  EXPECT_TRUE(write_all_at(fd, "xyz", 3, 5));
+  char got[3] = {};
+  EXPECT_TRUE(read_all_at(fd, got, 3, 5));
+  EXPECT_EQ(std::string(got, 3), "xyz");
+  errno = EINVAL;
+  EXPECT_FALSE(read_all_at(fd, got, 3, 7));  // only one byte left
+  EXPECT_EQ(errno, 0);
+  ::close(fd);
+  EXPECT_EQ(read_file(p), std::string("abc\0\0xyz", 8));
 }
 
 TEST(WriteFileAtomic, ReplacesAndLeavesNoTemporaries) {
