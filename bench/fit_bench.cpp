@@ -208,6 +208,7 @@ void Springs256(benchmark::State& state) {
       // The old test as the new one states it: a move of convergence / kRemainingPerMovement per window.
       if (state.range(0) == 0) s.convergence = kOldConvergence * fit::kRemainingPerMovement;
       if (state.range(0) > 1) s.convergence = 1e-4 * static_cast<double>(state.range(0));  // a looser stop
+      s.baseline = state.range(1) != 0;
       const double t0 = cpu_seconds();
       const fit::Fit f = fit::fit_spring(p, s);
       cpu += cpu_seconds() - t0;
@@ -237,7 +238,8 @@ void Springs256(benchmark::State& state) {
     state.counters["mean_rel_err"] = mean;
   }
 }
-BENCHMARK(Springs256)->ArgName("stop")->Arg(0)->Arg(1)->Arg(60)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
+// baseline:0 the fit before the free-oscillation baseline (fit/key_correction.h), baseline:1 the default.
+BENCHMARK(Springs256)->ArgNames({"stop", "baseline"})->Args({0, 0})->Args({1, 0})->Args({1, 1})->Args({60, 0})->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 
 }  // namespace
 

@@ -102,6 +102,9 @@ fit::FitSettings fit_settings(const ExploreRun& r) {
   s.seed = r.seed();
   s.lbfgs_iterations = r.iterations;
   s.diagnostics = false;
+  // The study measures the network as the thesis trains it: the free-oscillation baseline alone already
+  // solves its one-key problems exactly, whatever the setting under study.
+  s.baseline = false;
   return s;
 }
 

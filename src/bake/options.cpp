@@ -289,6 +289,11 @@ std::vector<SettingSpec> make_specs() {
   add("lbfgs-tolerance", "X", training, kFraction, "L-BFGS stops when the relative loss change stays below this",
       [](NodeSettings& n, const json& v) { n.fit.lbfgs_tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.lbfgs_tolerance); });
+  add("baseline", "on|off", training, std::nullopt,
+      "exact keys: start from the keys' least-squares free oscillation when it meets them within " +
+          fmt(100 * fit::kMaxBaselineMiss) + " % of their extent (the network then fits only its correction); off: the network alone, as the thesis trains it",
+      [](NodeSettings& n, const json& v) { n.fit.baseline = boolean(v); },
+      [](const NodeSettings& n) { return std::string(n.fit.baseline ? "on" : "off"); });
   add("lbfgs-history", "N", training, Range{1, 100}, "L-BFGS memory (correction pairs)",
       [](NodeSettings& n, const json& v) { n.fit.lbfgs_history = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.lbfgs_history); });

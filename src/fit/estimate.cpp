@@ -10,7 +10,7 @@ namespace {
 
 constexpr double kMinOmega = 0.1;   // rad per clip: slower motion is a straight line over the clip
 constexpr int kOmegaSamples = 600;  // log scan
-constexpr double kZetaGrid[] = {0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9};
+constexpr double kZetaGrid[] = {0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9};  // <= kMaxZeta
 constexpr int kRefineRounds = 3;
 
 int equations(const std::vector<UnitKey>& keys) {
@@ -34,10 +34,13 @@ double golden(const std::function<double(double)>& f, double a, double b, int it
 
 }  // namespace
 
-double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
   const int unknowns = o.anchor_free ? 3 : 2;
   const int rows = equations(keys);
-  const double decay = zeta * omega, wd = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
+  FreeOscillation fo;
+  fo.decay = zeta * omega;
+  fo.omega_d = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
+  const double decay = fo.decay, wd = fo.omega_d;
   Eigen::MatrixXd A(rows, unknowns);
   Eigen::MatrixXd b(rows, 3);
   const Eigen::Vector3d offset = o.anchor + o.gravity / (omega * omega);
@@ -60,10 +63,30 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
     }
   }
   const Eigen::MatrixXd x = A.colPivHouseholderQr().solve(b);
-  return (A * x - b).squaredNorm();
+  fo.residual = (A * x - b).squaredNorm();
+  fo.A = x.row(0).transpose();
+  fo.B = x.row(1).transpose();
+  fo.c = o.anchor_free ? Eigen::Vector3d(x.row(2).transpose()) : offset;
+  return fo;
 }
 
-bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free) { return equations(keys) > (anchor_free ? 3 : 2); }
+Eigen::Matrix3d FreeOscillation::at(double tau) const {
+  const double e = std::exp(-decay * tau), cs = std::cos(omega_d * tau), sn = std::sin(omega_d * tau);
+  const double d = decay, w = omega_d, q = d * d - w * w;
+  Eigen::Matrix3d y;
+  y.col(0) = c + e * (A * cs + B * sn);
+  y.col(1) = e * ((w * B - d * A) * cs - (d * B + w * A) * sn);
+  y.col(2) = e * ((q * A - 2 * d * w * B) * cs + (q * B + 2 * d * w * A) * sn);
+  return y;
+}
+
+double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+  return free_oscillation(keys, o, omega, zeta).residual;
+}
+
+bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free, bool omega_learned) {
+  return equations(keys) > 2 + (anchor_free ? 1 : 0) + (omega_learned ? 1 : 0);
+}
 
 SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& o) {
   SpringEstimate est;
@@ -81,7 +104,7 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
   const double max_omega = std::max(2 * kMinOmega, (velocities ? 2 : 1) * M_PI / min_gap);
 
   const double fixed_zeta = o.gamma > 0 ? -1 : 0;  // -1: derive from gamma per omega
-  auto zeta_of = [&](double omega) { return fixed_zeta < 0 ? std::min(0.99, o.gamma / (2 * omega)) : 0.0; };
+  auto zeta_of = [&](double omega) { return fixed_zeta < 0 ? std::min(kMaxZeta, o.gamma / (2 * omega)) : 0.0; };
   double best = INFINITY, best_omega = kMinOmega, best_zeta = 0;
   const double step = std::log(max_omega / kMinOmega) / (kOmegaSamples - 1);
   for (int i = 0; i < kOmegaSamples; ++i) {
@@ -108,7 +131,7 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
           return spring_fit_residual(keys, o, w, o.scan_damping ? zeta_now : zeta_of(w));
         },
         lo, hi));
-    if (o.scan_damping) best_zeta = golden([&](double z) { return spring_fit_residual(keys, o, best_omega, z); }, 0, 0.99);
+    if (o.scan_damping) best_zeta = golden([&](double z) { return spring_fit_residual(keys, o, best_omega, z); }, 0, kMaxZeta);
     else best_zeta = zeta_of(best_omega);
     if (!o.scan_damping) break;
   }

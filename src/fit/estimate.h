@@ -14,6 +14,9 @@
 
 namespace pinnbake::fit {
 
+// The largest damping ratio the estimate tries: its free oscillation is an underdamped one.
+constexpr double kMaxZeta = 0.99;
+
 struct SpringEstimate {
   bool identifiable = false;  // false: fewer equations than unknowns, omega2/gamma are the fallbacks given
   double omega2 = 0;          // (omega T)^2
@@ -32,10 +35,25 @@ struct EstimateOptions {
 
 SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& options);
 
-// Whether the keys hold more values than a free oscillation's own unknowns per axis (start position and
-// velocity, and the anchor's offset when it is learned). With no more than those, every frequency and
-// every damping meet the keys exactly: neither can be learned from them.
-bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free);
+// Whether the keys hold more values per axis than a free oscillation's own unknowns (start position and
+// velocity, the anchor's offset when it is learned, and the frequency when it is learned too). With no
+// more than those, every frequency (or, with the frequency learned, every damping: a 1-D family of
+// exact fits) meets the keys exactly: it cannot be learned from them. testdata/holds.gltf's stretch
+// arriving at its hold (3 values) had stiffness and damping picked by the scan's rounding.
+bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free, bool omega_learned = false);
+
+// The least-squares free oscillation at one trial (omega, zeta < 1, unit problem):
+//     y(tau) = c + e^{-zeta omega tau} (A cos(omega_d tau) + B sin(omega_d tau))  per axis,
+// c the anchor's offset (or free per axis). It solves the spring's equation exactly for that omega and
+// damping whatever the coefficients, so it is also the spring fit's baseline (fit/key_correction.h).
+struct FreeOscillation {
+  double decay = 0, omega_d = 0;
+  Eigen::Vector3d c = Eigen::Vector3d::Zero(), A = Eigen::Vector3d::Zero(), B = Eigen::Vector3d::Zero();
+  double residual = 0;  // sum of squares of the key misses (positions and velocities)
+  // Columns y, y', y'' at tau.
+  Eigen::Matrix3d at(double tau) const;
+};
+FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 
 // Residual sum of squares of the least-squares fit at one trial, for tests and the scan.
 double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);

@@ -2,7 +2,22 @@
 
 namespace pinnbake::fit {
 
-KeyCorrection::KeyCorrection(const std::vector<UnitKey>& keys) : interpolant_(keys), measure_(keys, KeyMode::soft) {}
+namespace {
+
+std::vector<UnitKey> baseline_misses(std::vector<UnitKey> keys, const KeyCorrection::Baseline& baseline) {
+  if (baseline)
+    for (UnitKey& k : keys) {
+      const Eigen::Matrix3d b = baseline(k.tau);
+      if (k.has_position) k.y -= b.col(0);
+      if (k.has_velocity) k.v -= b.col(1);
+    }
+  return keys;
+}
+
+}  // namespace
+
+KeyCorrection::KeyCorrection(const std::vector<UnitKey>& keys, Baseline baseline)
+    : baseline_(std::move(baseline)), interpolant_(baseline_misses(keys, baseline_)), measure_(keys, KeyMode::soft) {}
 
 Eigen::MatrixXd KeyCorrection::network_points(const Eigen::MatrixXd& points) const {
   const int n = static_cast<int>(points.cols()), K = interpolant_.keys();
@@ -17,6 +32,11 @@ std::unique_ptr<KeyConstraint::Table> KeyCorrection::table(const Eigen::MatrixXd
   t->n = static_cast<int>(points.cols());
   t->w = interpolant_.weights(points.row(0).transpose());
   t->g = interpolant_.values(t->w);
+  if (baseline_)
+    for (int j = 0; j < t->n; ++j) {
+      const Eigen::Matrix3d b = baseline_(points(0, j));
+      for (int d = 0; d < 3; ++d) t->g.col(d * t->n + j) += b.col(d);
+    }
   return t;
 }
 

@@ -8,9 +8,14 @@
 // while f'(tau_k) = v_k holds.
 // The network is therefore also evaluated at the key times: network_points() appends them to the fit's
 // points, and the wrap and its adjoint read and write N there.
+// With a baseline b (a curve with its first two derivatives, e.g. the spring's least-squares free
+// oscillation, fit/estimate.h) the form is f = b + N + G[y_k - b(tau_k) - N(tau_k), ...]: the keys still
+// hold to rounding, and N only carries what b misses, so a fit whose b already solves the physics starts
+// next to its answer.
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <vector>
 
 #include "fit/ansatz.h"
@@ -21,11 +26,13 @@ namespace pinnbake::fit {
 
 class KeyCorrection final : public KeyConstraint {
  public:
-  explicit KeyCorrection(const std::vector<UnitKey>& keys);
+  // Columns b, b', b'' at tau.
+  using Baseline = std::function<Eigen::Matrix3d(double tau)>;
+  explicit KeyCorrection(const std::vector<UnitKey>& keys, Baseline baseline = {});
 
   struct Table : KeyConstraint::Table {
     KeyInterpolant::Weights w;
-    Eigen::MatrixXd g;  // 3 x 3n: the keys' interpolant g | g' | g''
+    Eigen::MatrixXd g;  // 3 x 3n: the baseline plus the interpolant of its misses at the keys, | ' | ''
   };
 
   int dims() const override { return 1; }
@@ -42,7 +49,8 @@ class KeyCorrection final : public KeyConstraint {
   }
 
  private:
-  KeyInterpolant interpolant_;
+  Baseline baseline_;
+  KeyInterpolant interpolant_;  // of the keys' misses of the baseline (of the keys without one)
   Ansatz measure_;  // the soft form: its key loss measures the (rounding-level) misses
 };
 

@@ -77,6 +77,9 @@ struct FitSettings {
 
   double max_seconds = 60;  // s, wall clock per fit: then the best curve so far is used (status capped)
   bool diagnostics = true;  // record the training waterfall
+  // Exact keys, zero rest length: start from the keys' least-squares free oscillation (fit/estimate.h) as
+  // the baseline under the network (fit/key_correction.h). Off only to measure what it brings.
+  bool baseline = true;
 
   TorsionSettings torsion;  // rotation tracks
 };

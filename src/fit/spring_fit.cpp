@@ -28,8 +28,32 @@ struct Prepared {
   std::vector<UnitKey> keys;
   physics::SpringConstants constants;
   int collocation = 0;
+  KeyCorrection::Baseline baseline;  // empty: none
   std::string message;  // a note for the report, e.g. an unidentifiable stiffness
 };
+
+// The keys' least-squares free oscillation at the starting frequency and damping: it solves the spring's
+// equation (zero rest length) for those, so with learned ones the network carries only their correction,
+// and with keys on a free oscillation the fit starts on the answer. None where it would be no guide: keys
+// it misses by more than kMaxBaselineMiss (keys off a physical path, or a given start frequency far from
+// theirs: a start on that wrong oscillation, with N = 0, trained into a wrong minimum, 3.3 rad/s for 2 in
+// FitSpring.LearnsTheFrequencyFromPositionKeys), or a curve that is not finite on the clip.
+KeyCorrection::Baseline spring_baseline(const std::vector<UnitKey>& keys, const physics::SpringConstants& c) {
+  constexpr int kChecks = 64;
+  const double omega = std::sqrt(c.omega2);
+  if (!(omega > 0)) return {};
+  EstimateOptions eo;
+  eo.anchor = c.anchor;
+  eo.anchor_free = c.learn_anchor;
+  eo.gravity = c.gravity;
+  const FreeOscillation fo = free_oscillation(keys, eo, omega, std::min(kMaxZeta, c.gamma / (2 * omega)));
+  int values = 0;
+  for (const UnitKey& k : keys) values += 3 * ((k.has_position ? 1 : 0) + (k.has_velocity ? 1 : 0));
+  if (!(std::sqrt(fo.residual / values) <= kMaxBaselineMiss)) return {};
+  for (int i = 0; i <= kChecks; ++i)
+    if (!fo.at(static_cast<double>(i) / kChecks).allFinite()) return {};
+  return [fo](double tau) { return fo.at(tau); };
+}
 
 Prepared prepare(const Problem& problem, const FitSettings& s) {
   check_problem(problem);
@@ -51,7 +75,7 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   c.learn_anchor = s.anchor_mode == AnchorMode::learned;
   // A damping the keys cannot identify would only let the fit drift off the given one (fit_bench's
   // appendix A, one key with position and velocity: 3 m off the undamped truth with it learned).
-  c.learn_gamma = s.learn_damping && overdetermined(pr.keys, c.learn_anchor);
+  c.learn_gamma = s.learn_damping && overdetermined(pr.keys, c.learn_anchor, s.learn_stiffness);
   if (s.learn_damping && !c.learn_gamma)
     pr.message = "damping not identifiable from " + std::to_string(K) + " key(s): held at the given " + format_number("%g", s.damping) + " N s/m";
   c.learn_omega = s.learn_stiffness;
@@ -80,6 +104,7 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
       break;
     }
   c.residual_scale = std::max(1.0, c.omega2);
+  if (s.baseline && s.keys == KeyMode::exact && c.rest_length == 0) pr.baseline = spring_baseline(pr.keys, c);
   pr.collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
   return pr;
 }
@@ -92,7 +117,7 @@ struct SpringSetup {
   TrainProblem problem;
 
   SpringSetup(const Problem& p, const FitSettings& s)
-      : pr(prepare(p, s)), model(pr.constants), constraint(s.keys == KeyMode::exact ? std::shared_ptr<KeyConstraint>(std::make_shared<KeyCorrection>(pr.keys))
+      : pr(prepare(p, s)), model(pr.constants), constraint(s.keys == KeyMode::exact ? std::shared_ptr<KeyConstraint>(std::make_shared<KeyCorrection>(pr.keys, pr.baseline))
                                          : std::make_shared<Ansatz>(pr.keys, s.keys)) {
     problem.model = &model;
     problem.constraint = constraint.get();
@@ -196,7 +221,8 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   const Scaling& scaling = pr.scaling;
   const physics::SpringConstants& c = pr.constants;
   const int K = static_cast<int>(pr.keys.size());
-  const TrainSettings ts = train_settings(s, scaling.S);
+  TrainSettings ts = train_settings(s, scaling.S);
+  ts.zero_output = pr.baseline != nullptr;
   nn::MlpShape shape = ts.network;
 
   Fit result;

@@ -56,6 +56,10 @@ void check_settings(const FitSettings& settings);
 // (Scaling::S, scene units): the stop's scene-unit tolerance becomes a move of the unit field.
 TrainSettings train_settings(const FitSettings& settings, double extent);
 
+// The free-oscillation baseline (FitSettings::baseline) is used when it misses the keys by at most this:
+// RMS over the key values (positions, and velocities per clip), in units of the keys' extent.
+constexpr double kMaxBaselineMiss = 1e-2;
+
 // Throws Error(bad_input) for an invalid problem (check_problem) or settings out of range.
 Fit fit_spring(const Problem& problem, const FitSettings& settings, const FitObserver& observer = {});
 

@@ -67,10 +67,60 @@ TEST(Estimate, VelocityOnlyKeysOnASpringPath) {
   EXPECT_FALSE(estimate_spring(two, {}).identifiable);
 }
 
+// Values per axis against the free oscillation's unknowns: start position and velocity, a learned
+// anchor's offset, a learned frequency.
+TEST(Estimate, OverdeterminedCountsTheUnknownsThatAreLearned) {
+  const auto three = spring_keys(3, 0, 3, false), pair = spring_keys(3, 0, 2, true);
+  EXPECT_TRUE(overdetermined(three, false));
+  EXPECT_FALSE(overdetermined(three, true));
+  EXPECT_FALSE(overdetermined(three, false, true));
+  EXPECT_TRUE(overdetermined(pair, false, true));   // 4 values
+  EXPECT_FALSE(overdetermined(pair, true, true));
+  EXPECT_FALSE(overdetermined({pair[0]}, false));  // one key with position and velocity
+}
+
 TEST(Estimate, ResidualIsZeroOnlyAtTheTrueFrequency) {
   const auto keys = spring_keys(5.0, 0, 6, false);
   EXPECT_LT(spring_fit_residual(keys, {}, 5.0, 0), 1e-20);
   EXPECT_GT(spring_fit_residual(keys, {}, 2.5, 0), 1e-3);
+}
+
+// The least-squares free oscillation through keys on one: the generating coefficients, a zero residual,
+// and derivatives that match central differences of its own value.
+TEST(FreeOscillation, RecoversTheOscillationThroughItsKeysWithExactDerivatives) {
+  const double omega = 6.0, zeta = 0.1;
+  const FreeOscillation fo = free_oscillation(spring_keys(omega, zeta, 5, false), {}, omega, zeta);
+  EXPECT_LT(fo.residual, 1e-24);
+  EXPECT_NEAR((fo.A - Eigen::Vector3d(0.6, -0.3, 0.2)).norm(), 0, 1e-12);
+  EXPECT_NEAR((fo.B - Eigen::Vector3d(0.1, 0.5, -0.4)).norm(), 0, 1e-12);
+  EXPECT_EQ(fo.c, Eigen::Vector3d::Zero());
+  const double h = 1e-5;
+  for (double tau : {0.0, 0.37, 1.0}) {
+    const Eigen::Matrix3d y = fo.at(tau), lo = fo.at(tau - h), hi = fo.at(tau + h);
+    EXPECT_NEAR((y.col(1) - (hi.col(0) - lo.col(0)) / (2 * h)).norm(), 0, 1e-8) << tau;
+    EXPECT_NEAR((y.col(2) - (hi.col(1) - lo.col(1)) / (2 * h)).norm(), 0, 1e-7) << tau;
+    // The spring's equation about the anchor: y'' + 2 zeta omega y' + omega^2 y = 0.
+    EXPECT_NEAR((y.col(2) + 2 * zeta * omega * y.col(1) + omega * omega * y.col(0)).norm(), 0, 1e-12) << tau;
+  }
+}
+
+// Gravity and a fixed anchor shift the level to anchor + g / omega^2; a learned anchor is one more unknown.
+TEST(FreeOscillation, LevelIsTheAnchorPlusTheSagOrAFreeOffset) {
+  const double omega = 4.0;
+  auto keys = spring_keys(omega, 0, 6, false);
+  const Eigen::Vector3d level(0.5, -1.0, 2.0);
+  for (UnitKey& k : keys) k.y += level;
+  EstimateOptions fixed;
+  fixed.anchor = Eigen::Vector3d(0.5, 0, 2.0);
+  fixed.gravity = Eigen::Vector3d(0, -omega * omega, 0);
+  const FreeOscillation a = free_oscillation(keys, fixed, omega, 0);
+  EXPECT_LT(a.residual, 1e-24);
+  EXPECT_NEAR((a.c - level).norm(), 0, 1e-14);
+  EstimateOptions free;
+  free.anchor_free = true;
+  const FreeOscillation b = free_oscillation(keys, free, omega, 0);
+  EXPECT_LT(b.residual, 1e-24);
+  EXPECT_NEAR((b.c - level).norm(), 0, 1e-12);
 }
 
 }  // namespace

@@ -129,5 +129,40 @@ TEST(KeyCorrection, AdjointIsTheTransposeOfTheWrap) {
   }
 }
 
+// With a baseline the keys hold whatever the network, and keys lying on the baseline with N = 0 give the
+// baseline itself, with its derivatives: the correction adds nothing.
+TEST(KeyCorrection, BaselineKeepsTheKeysAndIsTheFieldWhenTheKeysLieOnIt) {
+  auto b = [](double t) {
+    Eigen::Matrix3d m;
+    for (int d = 0; d < 3; ++d)
+      m.col(d) = Eigen::Vector3d(d == 0 ? std::cos(3 * t) : d == 1 ? -3 * std::sin(3 * t) : -9 * std::cos(3 * t),
+                                 d == 0 ? 0.5 + t * t : d == 1 ? 2 * t : 2.0, 0);
+    return m;
+  };
+  for (bool vel : {false, true}) {
+    auto keys = some_keys(5, vel, 11u);
+    const KeyCorrection random(keys, b);
+    Eigen::VectorXd tau(5);
+    for (int k = 0; k < 5; ++k) tau[k] = keys[static_cast<std::size_t>(k)].tau;
+    const physics::Streams f = wrapped(random, tau);
+    for (int k = 0; k < 5; ++k) {
+      EXPECT_NEAR((f.value().col(k) - keys[static_cast<std::size_t>(k)].y).norm(), 0, 1e-13) << k;
+      if (vel && keys[static_cast<std::size_t>(k)].has_velocity) {
+        EXPECT_NEAR((f.d(0).col(k) - keys[static_cast<std::size_t>(k)].v).norm(), 0, 1e-12) << k;
+      }
+    }
+    for (UnitKey& k : keys) k.y = b(k.tau).col(0), k.v = b(k.tau).col(1);
+    const KeyCorrection on(keys, b);
+    const Eigen::VectorXd at = Eigen::VectorXd::LinSpaced(17, -0.1, 1.1);
+    const physics::Streams g = wrapped(on, at, [](double, int) { return Eigen::Vector3d::Zero().eval(); });
+    for (int j = 0; j < 17; ++j) {
+      const Eigen::Matrix3d want = b(at[j]);
+      EXPECT_NEAR((g.value().col(j) - want.col(0)).norm(), 0, 1e-13) << j;
+      EXPECT_NEAR((g.d(0).col(j) - want.col(1)).norm(), 0, 1e-12) << j;
+      EXPECT_NEAR((g.dd(0).col(j) - want.col(2)).norm(), 0, 1e-11) << j;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::fit

@@ -94,6 +94,33 @@ TEST(FitSpring, RegressionDampingIsNotLearnedFromOneKeyWithPositionAndVelocity) 
   EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3);  // m; 2.8e-3 with the damping learned
 }
 
+// Regression: a stretch from the anchor arriving at rest one second later (testdata/holds.gltf's first
+// stretch) holds 3 values per axis: with the frequency learned, every damping had an exact fit, and the
+// estimate's scan picked omega 4.6 rad/s, zeta 0.1 by rounding (a hard stop at the hold). Undamped, the
+// only spring is y = sin(pi t / 2).
+TEST(FitSpring, RegressionDampingIsNotLearnedWithTheFrequencyFromThreeValues) {
+  Problem p;
+  p.start = 0;
+  p.end = 1;
+  p.keys.push_back(Key{0, Eigen::Vector3d::Zero(), std::nullopt});
+  p.keys.push_back(Key{1, Eigen::Vector3d(0, 1, 0), Eigen::Vector3d::Zero()});
+  for (bool baseline : {true, false}) {
+    FitSettings s;
+    s.baseline = baseline;
+    const Fit f = fit_spring(p, s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+    EXPECT_EQ(f.report.value("damping"), 0.0) << baseline;
+    EXPECT_NEAR(f.report.value("omega"), M_PI / 2, 1e-4) << baseline;
+    std::vector<double> times;
+    for (int i = 0; i <= 100; ++i) times.push_back(i / 100.0);
+    std::vector<Eigen::Vector3d> pos;
+    f.curve->evaluate(times, &pos);
+    double e = 0;
+    for (std::size_t i = 0; i < times.size(); ++i) e = std::max(e, (pos[i] - Eigen::Vector3d(0, std::sin(M_PI / 2 * times[i]), 0)).norm());
+    EXPECT_LE(e, 1e-4) << baseline;
+  }
+}
+
 Problem keys_on(const Analytic& a, int K, double T) {
   Problem p;
   p.start = 0;
@@ -156,6 +183,7 @@ TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
 // stalled at 6e-4 .. 8e-3 rad over seeds on testdata/torsion.gltf's oscillator (keys every quarter period).
 // The same motion in metres, seeds 1-4 at the default settings: g + D N 2.6e-3 .. 7.1e-3 m, the key
 // correction form (fit/key_correction.h) 1.7e-4 .. 4.7e-4 m (amplitude 2.09 m).
+// The network's own floor, so without the free-oscillation baseline (which alone is exact here).
 TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
   const Analytic a{Eigen::Vector3d(2 * M_PI / 3, 0, 0), Eigen::Vector3d::Zero(), 2.0, 0.0};
   const double T = 1.5 * M_PI;
@@ -163,6 +191,7 @@ TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
   for (std::uint64_t seed : {1, 2, 3, 4}) {
     FitSettings s;
     s.seed = seed;
+    s.baseline = false;
     const Fit f = fit_spring(keys_on(a, 7, T), s);
     ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
     const double e = max_error(*f.curve, a, T, 1000);
@@ -171,6 +200,35 @@ TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
   }
   std::printf("  observed worst error over seeds 1-4: %.2e m (%.2e of the amplitude)\n", worst, worst / a.amplitude(T));
   EXPECT_LE(worst, 5e-4 * a.amplitude(T));
+}
+
+// Keys on a damped free oscillation: the fit starts on the keys' least-squares free oscillation
+// (fit/key_correction.h), so it stops at once (or at the stop's first check), nearer the truth than the network alone
+// gets after many more iterations.
+TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndStopAtTheFirstCheck) {
+  const Analytic a{Eigen::Vector3d(1, -0.5, 0.4), Eigen::Vector3d(0.5, 1.0, -0.2), 3.0, 0.05};
+  const double T = 1.5 * 2 * M_PI / a.w;
+  int without = 0;
+  double without_error = 0;
+  for (bool baseline : {true, false}) {
+    FitSettings s;
+    s.baseline = baseline;
+    const Fit f = fit_spring(keys_on(a, 6, T), s);
+    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+    const double e = max_error(*f.curve, a, T, 1000) / a.amplitude(T);
+    std::printf("  baseline %d: %d iterations, error %.2e of the amplitude, omega %.6f\n", baseline, f.report.lbfgs_iterations, e,
+                f.report.value("omega"));
+    if (baseline) {
+      EXPECT_LE(f.report.lbfgs_iterations, kConvergenceWindow * kConvergenceWindows);
+      EXPECT_LE(e, 1e-5);
+      EXPECT_NEAR(f.report.value("omega"), a.w, 1e-5 * a.w);
+    } else {
+      without = f.report.lbfgs_iterations;
+      without_error = e;
+    }
+  }
+  EXPECT_GT(without, 4 * kConvergenceWindow * kConvergenceWindows);
+  EXPECT_GT(without_error, 1e-5);
 }
 
 // Regression: a mass of 1e-300 kg (inside the documented range) squared to 0 in the loss weights, and

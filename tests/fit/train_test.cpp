@@ -120,7 +120,7 @@ class SoftField final : public KeyConstraint {
   Eigen::RowVectorXd values_;
 };
 
-TrainProblem decay_problem(const Decay& model, const Ansatz& ansatz) {
+TrainProblem decay_problem(const Decay& model, const KeyConstraint& ansatz) {
   TrainProblem p;
   p.model = &model;
   p.constraint = &ansatz;
@@ -248,6 +248,31 @@ TEST(Train, IterationCapIsReported) {
   EXPECT_EQ(t.lbfgs_iterations, 7);
   EXPECT_TRUE(t.capped);
   EXPECT_FALSE(t.converged);
+}
+
+// zero_output: the network starts at N = 0 (only its last layer's weights are zero, so it still
+// trains): the field at the starting point is the constraint's own curve, here the decay keys'
+// interpolant of the key correction.
+TEST(Train, ZeroOutputStartsTheFieldOnTheConstraintAndStillTrains) {
+  const Decay model(1.0);
+  const auto keys = decay_keys(2.0);
+  const auto constraint = std::make_shared<KeyCorrection>(keys);
+  const TrainProblem problem = decay_problem(model, *constraint);
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 8, 2, 3};
+  s.zero_output = true;
+  const Eigen::VectorXd x0 = initial_point(problem, s);
+  const nn::Mlp net(s.network);
+  const Eigen::VectorXd at = Eigen::VectorXd::LinSpaced(9, 0, 1);
+  const physics::Streams start = Field(net, x0.head(net.num_params()), constraint, true).evaluate(at.transpose(), 2);
+  const physics::Streams alone = Field(net, x0.head(net.num_params()), constraint, false).evaluate(at.transpose(), 2);
+  EXPECT_EQ(start.data, alone.data);
+  s.zero_output = false;
+  EXPECT_NE(Field(net, initial_point(problem, s).head(net.num_params()), constraint, true).evaluate(at.transpose(), 2).data, alone.data);
+  s.zero_output = true;
+  const Trained t = train(problem, s);
+  EXPECT_GT(t.lbfgs_iterations, 0);
+  EXPECT_LT(t.final_loss.get("decay"), 1e-3 * model.evaluate(start, model.initial_params().data(), {1.0}, nullptr, nullptr).terms[0]);
 }
 
 TEST(Train, GradientOfAOneInputModelMatchesFiniteDifferences) {
