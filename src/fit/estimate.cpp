@@ -32,17 +32,25 @@ double golden(const std::function<double(double)>& f, double a, double b, int it
   return fc < fd ? c : d;
 }
 
-}  // namespace
+// A column this much shorter than itself after removing the earlier ones is dependent on them.
+constexpr double kDependent = 1e-10;
 
-FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+// The least-squares trial with matrices of at most MaxRows rows: on the stack for the usual key counts,
+// and by Gram-Schmidt on its <= 3 columns, since the scan solves thousands of trials per fit (with heap
+// matrices and Eigen's pivoting QR, a quarter of a 256-spring bake's CPU).
+template <int MaxRows>
+FreeOscillation solve_trial(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+  using Design = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, MaxRows, 3>;
+  using Targets = Eigen::Matrix<double, Eigen::Dynamic, 3, 0, MaxRows, 3>;
+  using Coefficients = Eigen::Matrix<double, Eigen::Dynamic, 3, 0, 3, 3>;
   const int unknowns = o.anchor_free ? 3 : 2;
   const int rows = equations(keys);
   FreeOscillation fo;
   fo.decay = zeta * omega;
   fo.omega_d = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
   const double decay = fo.decay, wd = fo.omega_d;
-  Eigen::MatrixXd A(rows, unknowns);
-  Eigen::MatrixXd b(rows, 3);
+  Design A(rows, unknowns);
+  Targets b(rows, 3);
   const Eigen::Vector3d offset = o.anchor + o.gravity / (omega * omega);
   int r = 0;
   for (const UnitKey& k : keys) {
@@ -62,12 +70,47 @@ FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const Estimat
       ++r;
     }
   }
-  const Eigen::MatrixXd x = A.colPivHouseholderQr().solve(b);
+  // Q R = A by modified Gram-Schmidt, each column orthogonalised twice ("twice is enough"); a column
+  // dependent on the ones before it (e.g. sin at a single key at tau = 0) gets a zero coefficient.
+  Design Q = A;
+  Eigen::Matrix3d R = Eigen::Matrix3d::Zero();
+  bool dependent[3] = {false, false, false};
+  for (int j = 0; j < unknowns; ++j) {
+    for (int pass = 0; pass < 2; ++pass)
+      for (int i = 0; i < j; ++i) {
+        if (dependent[i]) continue;
+        const double rij = Q.col(i).dot(Q.col(j));
+        R(i, j) += rij;
+        Q.col(j) -= rij * Q.col(i);
+      }
+    const double norm = Q.col(j).norm();
+    if (!(norm > kDependent * A.col(j).norm())) {
+      dependent[j] = true;
+      continue;
+    }
+    R(j, j) = norm;
+    Q.col(j) /= norm;
+  }
+  Coefficients x = Coefficients::Zero(unknowns, 3);
+  for (int j = unknowns - 1; j >= 0; --j) {
+    if (dependent[j]) continue;
+    Eigen::RowVector3d v = Q.col(j).transpose() * b;
+    for (int i = j + 1; i < unknowns; ++i) v -= R(j, i) * x.row(i);
+    x.row(j) = v / R(j, j);
+  }
   fo.residual = (A * x - b).squaredNorm();
   fo.A = x.row(0).transpose();
   fo.B = x.row(1).transpose();
   fo.c = o.anchor_free ? Eigen::Vector3d(x.row(2).transpose()) : offset;
   return fo;
+}
+
+constexpr int kStackRows = 64;
+
+}  // namespace
+
+FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+  return equations(keys) <= kStackRows ? solve_trial<kStackRows>(keys, o, omega, zeta) : solve_trial<Eigen::Dynamic>(keys, o, omega, zeta);
 }
 
 Eigen::Matrix3d FreeOscillation::at(double tau) const {
