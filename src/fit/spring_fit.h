@@ -1,7 +1,8 @@
 // Stage 4 for the translation spring: fit one node's keys. fit_spring() builds the unit problem
 // (fit/problem.h), the exact keys (fit/key_correction.h; the soft form: fit/ansatz.h) and the spring physics
 // (physics/spring.h, the Model), starts a learnable stiffness from the classical estimate
-// (fit/estimate.h), trains with the generic trainer (fit/train.h) and returns the fitted curve in
+// (fit/estimate.h), puts the keys' least-squares free oscillation under the network as its baseline where
+// it meets them (FitSettings::baseline, kMaxBaselineMiss), trains with the generic trainer (fit/train.h) and returns the fitted curve in
 // physical units with its FitReport (parameters omega, stiffness, mass, damping, anchor, rest_length).
 //
 // A diverged fit (non-finite loss, runaway stiffness, non-finite curve) is returned with
