@@ -152,7 +152,9 @@ void StopArgs(benchmark::internal::Benchmark* b) {
 }
 
 // The rope acceptance chain (issue 7): 8 nodes 0.25 m apart hanging along -y, the top on
-// x = 0.25 (1 - cos(pi t)) over 2 s, default rope settings; one default fit per iteration.
+// x = 0.25 (1 - cos(pi t)) over 2 s, default rope settings; one default fit per iteration. Args: c (m/s, 0 the
+// inextensible limit), base (1: the integrator baseline, the default; 0: without it, as before issue 7's
+// speed work), its (L-BFGS cap per window; 0: the default).
 void RopeFit(benchmark::State& state) {
   fit::RopeProblem p;
   p.rest.assign(7, 0.25);
@@ -166,7 +168,10 @@ void RopeFit(benchmark::State& state) {
   };
   p.end_time = 2;
   fit::RopeSettings s;
-  s.wave_speed = static_cast<double>(state.range(0));
+  if (state.range(0) > 0) s.wave_speed = static_cast<double>(state.range(0));
+  else s.inextensible = true;
+  s.baseline = state.range(1) != 0;
+  if (state.range(2) > 0) s.lbfgs_iterations = static_cast<int>(state.range(2));
   double fit_s = 0;
   int runs = 0;
   fit::RopeFit f;
@@ -180,11 +185,24 @@ void RopeFit(benchmark::State& state) {
   state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
   state.counters["evals"] = f.report.evaluations;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
+  // The physics residual itself (the window mean of each term, physics/rope.h), which copying the
+  // integrator cannot fake: its accelerations between the collocation points must still balance.
+  for (const char* term : {"momentum", "constitutive"}) state.counters[term] = f.report.final_loss.get(term);
+  state.counters["stretch_pct"] = 100 * f.max_stretch;
 }
 
 BENCHMARK(ToAccuracy)->Apply(Args);
 BENCHMARK(DefaultFit)->Apply(StopArgs);
-BENCHMARK(RopeFit)->Arg(50)->ArgName("c")->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(RopeFit)
+    ->ArgNames({"c", "base", "its"})
+    ->Args({50, 0, 0})
+    ->Args({50, 1, 0})
+    ->Args({150, 0, 0})
+    ->Args({150, 1, 0})
+    ->Args({0, 0, 0})
+    ->Args({0, 1, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 

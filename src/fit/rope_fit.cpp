@@ -18,17 +18,53 @@ constexpr int kWindowGrid = 16;
 // Keys this close to a window's start (in tau) belong to the previous window's end.
 constexpr double kKeyTauEpsilon = 1e-9;
 
+// The physical chain of the problem and settings, as the integrator takes it (the inextensible limit
+// through its stand-in wave speed).
+physics::ChainSpec chain_spec(const RopeProblem& p, const RopeSettings& s) {
+  physics::ChainSpec spec;
+  spec.rest = p.rest;
+  spec.wave_speed = s.inextensible ? kInextensibleWaveSpeed : s.wave_speed;
+  spec.damping = s.damping;
+  spec.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]);
+  return spec;
+}
+
+// The curve under one window's network, in the window's units (physics/rope.h): with a trajectory, the
+// integrator's chain from the window's start state (positions y, y', y'') and the tensions of its strains;
+// without, positions 0 and the static tensions (the weight below each segment).
+struct WindowBaseline {
+  std::shared_ptr<const physics::ChainTrajectory> path;
+  double t0 = 0, T = 1, S = 1;
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  double omega2 = 1;               // the integrator's (c T / S)^2: its tension per unit strain
+  std::vector<double> rest;        // segment rest lengths / S
+  Eigen::VectorXd static_tension;  // without a trajectory
+
+  // Free node i's y, y', y'' at tau (columns).
+  Eigen::Matrix3d at(double tau, int node) const {
+    if (!path) return Eigen::Matrix3d::Zero();
+    Eigen::Matrix3d m = path->at(t0 + tau * T, node);
+    m.col(0) = (m.col(0) - center) / S;
+    m.col(1) *= T / S;
+    m.col(2) *= T * T / S;
+    return m;
+  }
+};
+
 // The KeyConstraint of one window. Rows as physics/rope.h: node positions (top first), then tensions.
+// Free node i is f_i = b_i + g_i + D_i N_i: b the baseline, g + D N the spring's Ansatz (fit/ansatz.h)
+// on the keys' misses of b (the start state's miss is zero when b starts from it), so every key holds to
+// rounding whatever N does; the tensions are the baseline's plus the network's.
 class RopeWindow final : public KeyConstraint {
  public:
   struct Tab : Table {
     std::vector<Ansatz::Tabulated> node;  // free nodes 1 .. N-1
-    Eigen::MatrixXd top;                  // 3 x 3n: y | y' | y'' of the top
+    Eigen::MatrixXd base;                 // outputs x 3n: the top's motion, the baseline's positions and tensions
   };
 
   RopeWindow(int nodes, std::vector<Ansatz> ansatz, std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> top,
-             Eigen::VectorXd static_tension, Eigen::MatrixXd key_points, std::vector<std::vector<UnitKey>> keys)
-      : N_(nodes), ansatz_(std::move(ansatz)), top_(std::move(top)), P_(std::move(static_tension)),
+             WindowBaseline baseline, Eigen::MatrixXd key_points, std::vector<std::vector<UnitKey>> keys)
+      : N_(nodes), ansatz_(std::move(ansatz)), top_(std::move(top)), base_(std::move(baseline)),
         key_points_(std::move(key_points)), keys_(std::move(keys)) {}
 
   int dims() const override { return 1; }
@@ -37,15 +73,38 @@ class RopeWindow final : public KeyConstraint {
 
   std::unique_ptr<Table> table(const Eigen::MatrixXd& points) const override {
     auto t = std::make_unique<Tab>();
-    t->n = static_cast<int>(points.cols());
+    const int n = static_cast<int>(points.cols());
+    t->n = n;
     for (const Ansatz& a : ansatz_) t->node.push_back(a.tabulate(points.row(0).transpose()));
-    t->top.setZero(3, 3 * t->n);
-    for (int j = 0; j < t->n; ++j) {
+    Eigen::MatrixXd& b = t->base;
+    b.setZero(outputs(), 3 * n);
+    for (int j = 0; j < n; ++j) {
       Eigen::Vector3d x, v;
       top_(points(0, j), &x, &v);
-      t->top.col(j) = x;
-      t->top.col(t->n + j) = v;
+      b.block<3, 1>(0, j) = x;
+      b.block<3, 1>(0, n + j) = v;
+      for (int i = 1; i < N_; ++i) {
+        const Eigen::Matrix3d m = base_.at(points(0, j), i);
+        for (int d = 0; d < 3; ++d) b.block<3, 1>(3 * i, d * n + j) = m.col(d);
+      }
     }
+    const int P0 = 3 * N_;
+    if (!base_.path) {
+      b.block(P0, 0, N_ - 1, n).colwise() = base_.static_tension;
+      return t;
+    }
+    // P = omega2 (|d| / l - 1) with |d|' = e.d' and |d|'' = (d'.d' - (e.d')^2) / |d| + e.d''.
+    for (int j = 0; j < n; ++j)
+      for (int sg = 0; sg + 1 < N_; ++sg) {
+        Eigen::Vector3d d[3];
+        for (int k = 0; k < 3; ++k) d[k] = b.block<3, 1>(3 * (sg + 1), k * n + j) - b.block<3, 1>(3 * sg, k * n + j);
+        const double len = d[0].norm(), l = base_.rest[static_cast<std::size_t>(sg)];
+        const Eigen::Vector3d e = d[0] / len;
+        const double d1 = e.dot(d[1]);
+        b(P0 + sg, j) = base_.omega2 * (len / l - 1);
+        b(P0 + sg, n + j) = base_.omega2 * d1 / l;
+        b(P0 + sg, 2 * n + j) = base_.omega2 * ((d[1].squaredNorm() - d1 * d1) / len + e.dot(d[2])) / l;
+      }
     return t;
   }
 
@@ -55,18 +114,15 @@ class RopeWindow final : public KeyConstraint {
     f->n = n;
     f->dims = 1;
     f->order = order;
-    f->data.setZero(outputs(), cols);
-    f->data.topRows(3) = t.top.leftCols(cols);
+    f->data = t.base.leftCols(cols);
     Eigen::MatrixXd Ni, fi;
     for (int i = 1; i < N_; ++i) {
       Ni.resize(3, cols);
       for (int b = 0; b <= order; ++b) Ni.middleCols(b * n, n) = N.block(3 * i, b * n, 3, n);
       Ansatz::wrap(t.node[static_cast<std::size_t>(i - 1)], Ni, order, &fi);
-      f->data.middleRows(3 * i, 3) = fi;
+      f->data.middleRows(3 * i, 3) += fi;
     }
-    // Tensions: the static tension plus the network (derivatives of the offset are zero).
-    for (int b = 0; b <= order; ++b) f->data.block(3 * N_, b * n, N_ - 1, n) = N.block(3 * N_, b * n, N_ - 1, n);
-    f->data.block(3 * N_, 0, N_ - 1, n).colwise() += P_;
+    for (int b = 0; b <= order; ++b) f->data.block(3 * N_, b * n, N_ - 1, n) += N.block(3 * N_, b * n, N_ - 1, n);
   }
 
   void adjoint(const Table& tt, const physics::Streams& df, Eigen::MatrixXd* dN) const override {
@@ -115,7 +171,7 @@ class RopeWindow final : public KeyConstraint {
   int N_;
   std::vector<Ansatz> ansatz_;
   std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> top_;
-  Eigen::VectorXd P_;
+  WindowBaseline base_;
   Eigen::MatrixXd key_points_;
   std::vector<std::vector<UnitKey>> keys_;
 };
@@ -124,6 +180,7 @@ class RopeWindow final : public KeyConstraint {
 struct WindowSetup {
   double t0 = 0, T = 1, S = 1;
   Eigen::Vector3d center;
+  bool baseline = false;  // the integrator under the network (RopeSettings::baseline)
   physics::Rope model;
   std::shared_ptr<RopeWindow> constraint;
   TrainProblem problem;
@@ -133,6 +190,25 @@ struct WindowSetup {
       : t0(start), T(length), S(chain_length(p)), center(state.x[0]), model(constants(p, s, length, chain_length(p))) {
     const int N = static_cast<int>(p.rest.size()) + 1;
     const physics::RopeConstants& c = model.constants();
+    WindowBaseline base;
+    base.t0 = t0;
+    base.T = T;
+    base.S = S;
+    base.center = center;
+    base.rest = c.rest;
+    baseline = s.baseline && p.keys.empty();
+    if (baseline) {
+      physics::ChainSpec spec = chain_spec(p, s);
+      if (s.inextensible) spec.wave_speed = kInextensibleBaselineSpeed;
+      base.path = std::make_shared<physics::ChainTrajectory>(spec, state, p.top, t0, t0 + T);
+      base.omega2 = std::pow(spec.wave_speed * T / S, 2);
+    } else {
+      // The static tension below each segment: the weight of the nodes under it.
+      base.static_tension = Eigen::VectorXd::Zero(N - 1);
+      const double g = c.gravity.norm();
+      for (int seg = 0; seg + 1 < N; ++seg)
+        for (int j = seg + 1; j < N; ++j) base.static_tension[seg] += c.mu[static_cast<std::size_t>(j)] * g;
+    }
     // Per free node: the start key, then the keys in (t0, t0 + T].
     std::vector<std::vector<UnitKey>> node_keys(static_cast<std::size_t>(N));
     std::vector<std::pair<double, std::pair<int, Eigen::Vector3d>>> later;
@@ -157,7 +233,13 @@ struct WindowSetup {
     for (int i = 1; i < N; ++i) {
       auto& ks = node_keys[static_cast<std::size_t>(i)];
       std::sort(ks.begin(), ks.end(), [](const UnitKey& a, const UnitKey& b) { return a.tau < b.tau; });
-      ansatz.emplace_back(ks, KeyMode::exact);
+      std::vector<UnitKey> misses = ks;  // of the baseline: what the Ansatz interpolates
+      for (UnitKey& k : misses) {
+        const Eigen::Matrix3d b = base.at(k.tau, i);
+        k.y -= b.col(0);
+        if (k.has_velocity) k.v -= b.col(1);
+      }
+      ansatz.emplace_back(misses, KeyMode::exact);
     }
     // Key points: tau = 0 (every node's start state), then each node key.
     Eigen::MatrixXd kp(1, 1 + static_cast<Eigen::Index>(later.size()));
@@ -176,11 +258,6 @@ struct WindowSetup {
       keys[k + 1].push_back(u);
       key_node[k + 1].push_back(later[k].second.first);
     }
-    // The static tension below each segment: the weight of the nodes under it.
-    Eigen::VectorXd P = Eigen::VectorXd::Zero(N - 1);
-    const double g = c.gravity.norm();
-    for (int seg = 0; seg + 1 < N; ++seg)
-      for (int j = seg + 1; j < N; ++j) P[seg] += c.mu[static_cast<std::size_t>(j)] * g;
     const TopMotion_t top = [motion = p.top, t0 = t0, T = T, S = S, center = center](double tau, Eigen::Vector3d* y,
                                                                                          Eigen::Vector3d* v) {
       Eigen::Vector3d x, xv;
@@ -188,7 +265,7 @@ struct WindowSetup {
       *y = (x - center) / S;
       *v = xv * (T / S);
     };
-    constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, P, kp, keys);
+    constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, std::move(base), kp, keys);
     constraint->key_node_ = key_node;
 
     problem.model = &model;
@@ -270,6 +347,7 @@ TrainSettings window_train_settings(const RopeSettings& s) {
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
+  t.zero_output_layer = s.baseline;
   return t;
 }
 
@@ -365,13 +443,8 @@ void RopeCurve::evaluate(const std::vector<double>& times, std::vector<std::vect
 
 std::vector<std::vector<Eigen::Vector3d>> integrate_rope(const RopeProblem& p, const RopeSettings& s,
                                                          const std::vector<double>& times) {
-  physics::ChainSpec spec;
-  spec.rest = p.rest;
-  spec.wave_speed = s.inextensible ? kInextensibleWaveSpeed : s.wave_speed;
-  spec.damping = s.damping;
-  spec.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]);
   std::vector<std::vector<Eigen::Vector3d>> out;
-  for (const physics::ChainState& st : physics::simulate_chain(spec, p.start, p.top, p.start_time, times)) out.push_back(st.x);
+  for (const physics::ChainState& st : physics::simulate_chain(chain_spec(p, s), p.start, p.top, p.start_time, times)) out.push_back(st.x);
   return out;
 }
 
@@ -454,6 +527,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
     const WindowSetup setup(p, s, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
     TrainSettings wts = ts;
+    wts.zero_output_layer = setup.baseline;
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);

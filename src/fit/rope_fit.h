@@ -56,6 +56,12 @@ struct RopeSettings {
   // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop (issue
   // 10): the field's rows mix positions and tensions, and no window reaches even this move (bench/README.md).
   double convergence = 1e-5;
+  // The integrator's chain from each window's start state under the network (its output layer starting
+  // at zero), so the network learns only the PINN's difference from it. false: the static tensions alone.
+  // Chains with keys below the top train without it: the integrator, unaware of the keys, rings the
+  // stretch modes the keyed windows' pull leaves (measured on the keyed-bottom test: 4.4-5.0 % stretch,
+  // 3.3 % without; the baseline only in the windows before the first key: 4.4 %).
+  bool baseline = true;
   double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (measured: 10 beats 30 and 300)
   bool diagnostics = true;
 };
@@ -112,5 +118,10 @@ RopeFit fit_rope(const RopeProblem& problem, const RopeSettings& settings);
 constexpr double kRopeCheckRate = 120;
 // The inextensible limit's stand-in wave speed in the integrator, m/s (a 2 m chain stretches ~2e-5).
 constexpr double kInextensibleWaveSpeed = 1000;
+// ... and in the windows' baseline (stretch ~7e-5, which the network's constitutive term takes out): its
+// RK4 table (physics/chain.h, steps ~ c) is half the one at 1000 m/s (23 against 46 MB per 2 s chain of 8
+// nodes; 4.6 MB at c = 50 m/s) and the fit as close to the integrator (measured 0.012 % of the length at
+// 500 m/s, 0.003 % at 1000, 0.05 % at 250).
+constexpr double kInextensibleBaselineSpeed = 500;
 
 }  // namespace pinnbake::fit

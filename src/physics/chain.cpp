@@ -91,6 +91,85 @@ std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& 
   return out;
 }
 
+ChainTrajectory::ChainTrajectory(const ChainSpec& spec, const ChainState& start, const TopMotion& top, double t0,
+                                 double t1, double max_step)
+    : nodes_(spec.nodes()), t0_(t0) {
+  check(spec, start);
+  if (!(t1 > t0)) fail(Exit::internal, "chain: a trajectory needs t1 > t0");
+  const double lmin = *std::min_element(spec.rest.begin(), spec.rest.end());
+  const double hmax = std::min(max_step, kTrajectoryStepFraction * lmin / spec.wave_speed);
+  steps_ = static_cast<int>(std::max(1.0, std::ceil((t1 - t0) / hmax - 1e-9)));
+  h_ = (t1 - t0) / steps_;
+  table_.resize(static_cast<std::size_t>(steps_ + 1) * static_cast<std::size_t>(nodes_) * 9);
+  const auto N = static_cast<std::size_t>(nodes_);
+  ChainState s = start, stage = start;
+  std::vector<Eigen::Vector3d> a[4], v[4];
+  const auto accelerations = [&](double t, ChainState& st, std::vector<Eigen::Vector3d>* acc) {
+    top(t, &st.x[0], &st.v[0]);
+    chain_accelerations(spec, st, acc);
+  };
+  // Stage j >= 1 of RK4: the state at s + c h (v, a) of the previous stage.
+  const auto at_stage = [&](int j, double c) {
+    for (std::size_t i = 1; i < N; ++i) {
+      stage.x[i] = s.x[i] + c * h_ * v[j - 1][i];
+      stage.v[i] = s.v[i] + c * h_ * a[j - 1][i];
+    }
+    v[j] = stage.v;
+  };
+  for (int k = 0;; ++k) {
+    const double t = t0 + k * h_;
+    accelerations(t, s, &a[0]);  // the first stage is the acceleration at the state itself
+    v[0] = s.v;
+    for (std::size_t i = 0; i < N; ++i) {
+      double* row = table_.data() + (static_cast<std::size_t>(k) * N + i) * 9;
+      Eigen::Map<Eigen::Vector3d> x(row), vel(row + 3), acc(row + 6);
+      x = s.x[i];
+      vel = s.v[i];
+      acc = a[0][i];
+    }
+    if (k == steps_) break;
+    at_stage(1, 0.5);
+    accelerations(t + 0.5 * h_, stage, &a[1]);
+    v[1][0] = stage.v[0];
+    at_stage(2, 0.5);
+    accelerations(t + 0.5 * h_, stage, &a[2]);
+    v[2][0] = stage.v[0];
+    at_stage(3, 1);
+    accelerations(t + h_, stage, &a[3]);
+    for (std::size_t i = 1; i < N; ++i) {
+      s.x[i] += h_ / 6 * (v[0][i] + 2 * v[1][i] + 2 * v[2][i] + v[3][i]);
+      s.v[i] += h_ / 6 * (a[0][i] + 2 * a[1][i] + 2 * a[2][i] + a[3][i]);
+    }
+  }
+}
+
+Eigen::Matrix3d ChainTrajectory::at(double t, int node) const {
+  const double u = (t - t0_) / h_;
+  const int k = std::clamp(static_cast<int>(std::floor(u)), 0, steps_ - 1);
+  const double s = u - k, s2 = s * s, s3 = s2 * s, s4 = s3 * s, s5 = s4 * s;
+  // Quintic Hermite basis on [0, 1] (value, first and second derivative in s) for p0, v0, a0, p1, v1, a1.
+  const double H[3][6] = {
+      {1 - 10 * s3 + 15 * s4 - 6 * s5, s - 6 * s3 + 8 * s4 - 3 * s5, (s2 - 3 * s3 + 3 * s4 - s5) / 2,
+       10 * s3 - 15 * s4 + 6 * s5, -4 * s3 + 7 * s4 - 3 * s5, (s3 - 2 * s4 + s5) / 2},
+      {-30 * s2 + 60 * s3 - 30 * s4, 1 - 18 * s2 + 32 * s3 - 15 * s4, (2 * s - 9 * s2 + 12 * s3 - 5 * s4) / 2,
+       30 * s2 - 60 * s3 + 30 * s4, -12 * s2 + 28 * s3 - 15 * s4, (3 * s2 - 8 * s3 + 5 * s4) / 2},
+      {-60 * s + 180 * s2 - 120 * s3, -36 * s + 96 * s2 - 60 * s3, (2 - 18 * s + 36 * s2 - 20 * s3) / 2,
+       60 * s - 180 * s2 + 120 * s3, -24 * s + 84 * s2 - 60 * s3, (6 * s - 24 * s2 + 20 * s3) / 2}};
+  const auto row = [&](int step) {
+    return table_.data() + (static_cast<std::size_t>(step) * static_cast<std::size_t>(nodes_) + static_cast<std::size_t>(node)) * 9;
+  };
+  const double* a = row(k);
+  const double* b = row(k + 1);
+  // Entry j (its derivative order j % 3) enters derivative d scaled by h^(j % 3 - d); the power 0 is
+  // exactly 1, so the start state comes out exactly.
+  const double power[5] = {1 / (h_ * h_), 1 / h_, 1, h_, h_ * h_};
+  const double* src[6] = {a, a + 3, a + 6, b, b + 3, b + 6};
+  Eigen::Matrix3d out = Eigen::Matrix3d::Zero();
+  for (int d = 0; d < 3; ++d)
+    for (int j = 0; j < 6; ++j) out.col(d) += (H[d][j] * power[j % 3 - d + 2]) * Eigen::Map<const Eigen::Vector3d>(src[j]);
+  return out;
+}
+
 ChainState hanging_rest(const ChainSpec& spec, const Eigen::Vector3d& top) {
   ChainSpec relax = spec;
   const double L = [&] {

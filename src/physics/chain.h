@@ -49,6 +49,33 @@ void chain_accelerations(const ChainSpec& spec, const ChainState& s, std::vector
 std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& start, const TopMotion& top, double t0,
                                        const std::vector<double>& times, double max_step = kMaxChainStep);
 
+// The chain's trajectory over [t0, t1] as a dense table: classical Runge-Kutta (RK4) states at equal steps
+// no longer than kTrajectoryStepFraction l / c (and max_step), with the equation of motion's acceleration
+// at each, interpolated per node by quintic Hermite, so position, velocity and acceleration are
+// continuous and match the table at every step: the curve starts on `start` exactly. The rope fit's
+// baseline under its network (fit/rope_fit.h), whose residual is evaluated between the steps: there a
+// quintic through Verlet's states misses the equation of motion by ~h omega / 12 of the acceleration
+// (Verlet's velocities are off by O(h^2 omega^3): 3 % for the fastest stretch mode at simulate_chain's
+// step), RK4's data by ~(h omega)^4 / 120. Memory: 9 doubles per node and step.
+// RK4's step as a fraction of l / c: h omega <= 0.2 for the fastest stretch mode (omega ~ 2 c / l). Measured
+// on the rope's test chain: window momentum loss 1e-10 at 0.1, 5e-9 at 0.2 (c = 50 m/s), but at 0.2 the
+// inextensible fit needed 2.5x the iterations.
+constexpr double kTrajectoryStepFraction = 0.1;
+class ChainTrajectory {
+ public:
+  ChainTrajectory(const ChainSpec& spec, const ChainState& start, const TopMotion& top, double t0, double t1,
+                  double max_step = kMaxChainStep);
+  int steps() const { return steps_; }
+  // Node i's position, velocity and acceleration at t (columns). Outside [t0, t1] the end interval's
+  // polynomial continues.
+  Eigen::Matrix3d at(double t, int node) const;
+
+ private:
+  int nodes_ = 0, steps_ = 0;
+  double t0_ = 0, h_ = 1;
+  std::vector<double> table_;  // per step k, per node: x, v, a
+};
+
 // The chain hanging at rest under gravity below a fixed top at `top` (the static solution, by damped
 // relaxation until the largest speed is below kRestSpeed), from the straight pose along gravity.
 constexpr double kRestSpeed = 1e-10;  // m/s

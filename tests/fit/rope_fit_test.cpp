@@ -34,17 +34,26 @@ TEST(RopeFit, ObjectiveGradientMatchesFiniteDifferences) {
   RopeSettings s;
   s.points = 8;
   const ObjectiveProbe probe = rope_objective(test_chain(), s);
+  // Away from the start point, whose zero output layer (the baseline) zeroes the hidden layers' gradients.
+  Eigen::VectorXd x0 = probe.x0;
+  for (int k = 0; k < x0.size(); ++k) x0[k] += 0.05 * std::sin(1.7 * k + 0.3);
   Eigen::VectorXd g;
-  probe.f(probe.x0, &g);
+  probe.f(x0, &g);
   const double h = 1e-6;
-  for (int k = 0; k < probe.x0.size(); k += 7) {
-    Eigen::VectorXd xp = probe.x0, xm = probe.x0;
+  for (int k = 0; k < x0.size(); k += 7) {
+    Eigen::VectorXd xp = x0, xm = x0;
     xp[k] += h;
     xm[k] -= h;
     const double fd = (probe.f(xp, nullptr) - probe.f(xm, nullptr)) / (2 * h);
     EXPECT_LT(std::abs(g[k] - fd), 1e-6 * std::max({std::abs(fd), std::abs(g[k]), 1e-3 * g.cwiseAbs().maxCoeff()})) << "x[" << k << "]";
   }
 }
+
+// The fit's own physics, which following the integrator (the fit's baseline and the distance's oracle)
+// does not give by itself: the window-mean momentum loss is the mean squared residual in units of g, so
+// 1e-4 is an RMS residual of 1 % of g at the collocation points; the constitutive loss is kc^2 times the
+// mean squared strain miss. The windows without the baseline reach 2.3e-4 and 1.0e-3 (bench/README.md).
+constexpr double kMaxMomentumLoss = 1e-4, kMaxConstitutiveLoss = 1e-4;
 
 void expect_acceptance(const RopeProblem& p, const RopeSettings& s) {
   const RopeFit fit = fit_rope(p, s);
@@ -60,17 +69,23 @@ void expect_acceptance(const RopeProblem& p, const RopeSettings& s) {
     p.top(times[j], &x, &v);
     top_miss = std::max(top_miss, (pos[j][0] - x).norm());
   }
-  std::printf("rope c=%g inext=%d: %.3f s, %d its, distance %.3f %% of length, stretch %.2f %%, lag %.4f s vs %.4f s, top %.2g m, key %.2g m\n",
+  std::printf("rope c=%g inext=%d: %.3f s, %d its, distance %.3f %% of length, stretch %.2f %%, lag %.4f s vs %.4f s, top %.2g m, key %.2g m, "
+              "momentum %.2g, constitutive %.2g\n",
               s.wave_speed, s.inextensible, fit.report.seconds, fit.report.lbfgs_iterations, 100 * fit.integrator_distance / kLength,
-              100 * fit.max_stretch, fit.lag, fit.integrator_lag, top_miss, fit.report.max_key_miss);
+              100 * fit.max_stretch, fit.lag, fit.integrator_lag, top_miss, fit.report.max_key_miss, fit.report.final_loss.get("momentum"),
+              fit.report.final_loss.get("constitutive"));
   EXPECT_LT(top_miss, 1e-6);
   EXPECT_LT(fit.integrator_distance, 0.015 * kLength);
   EXPECT_LT(fit.max_stretch, 0.035);
   EXPECT_NEAR(fit.lag, fit.integrator_lag, 0.1 * fit.integrator_lag);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
+  EXPECT_LT(fit.report.final_loss.get("constitutive"), kMaxConstitutiveLoss);
+  EXPECT_FALSE(fit.report.capped);
 }
 
-// Figures measured at the defaults (1 core): c = 50 m/s 0.65 % of the length, c = 150 m/s 0.33 %,
-// inextensible 0.41 %; the acceptance bound is 1.5 %.
+// Figures measured at the defaults (1 core): c = 50 m/s 0.030 % of the length, c = 150 m/s 0.011 %,
+// inextensible 0.012 % (0.65, 0.33 and 0.41 % without the baseline); the acceptance bound is 1.5 %. With
+// the baseline every window stops on its own before the iteration cap.
 TEST(RopeFit, SwingingChainFollowsTheIntegrator) { expect_acceptance(test_chain(), RopeSettings{}); }
 
 TEST(RopeFit, StiffChainFollowsTheIntegrator) {

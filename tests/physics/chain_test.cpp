@@ -110,5 +110,60 @@ TEST(Chain, DrivenTopCarriesARigidChain) {
   }
 }
 
+// A two-node chain without gravity or damping is a harmonic oscillator along its segment:
+// r'' = -(2 c^2 / l^2) (r - l). Between the steps the trajectory's position, velocity and acceleration
+// follow the analytic solution to RK4's error ((h omega)^4 / 120 per radian, ~1e-14 here); Verlet's
+// states at this step would miss the acceleration by ~4e-4 of it between steps (measured).
+TEST(Chain, TrajectoryFollowsTheHarmonicOscillatorBetweenSteps) {
+  ChainSpec s = chain(2, 1.0, 1.0, 0);
+  s.gravity.setZero();
+  const double A = 0.1, omega = std::sqrt(2.0);
+  ChainState st;
+  st.x = {Eigen::Vector3d::Zero(), Eigen::Vector3d(0, -(1 + A), 0)};
+  st.v.assign(2, Eigen::Vector3d::Zero());
+  const ChainTrajectory traj(s, st, kFixedAtOrigin, 0, 2);
+  EXPECT_EQ(traj.steps(), 2000);
+  for (double t : {0.0, 0.7345, 1.23456, 2.0}) {
+    const Eigen::Matrix3d m = traj.at(t, 1);
+    const double c = std::cos(omega * t), sn = std::sin(omega * t);
+    EXPECT_NEAR(m(1, 0), -(1 + A * c), 1e-10 * A) << t;
+    EXPECT_NEAR(m(1, 1), A * omega * sn, 1e-10 * A * omega) << t;
+    // The acceleration comes from position differences over h^2: rounding (1e-16 / h^2) dominates.
+    EXPECT_NEAR(m(1, 2), A * omega * omega * c, 1e-8 * A * omega * omega) << t;
+    EXPECT_EQ(m(0, 0), 0);
+  }
+}
+
+// The trajectory starts on the start state exactly and ends where simulate_chain ends at a small step, to
+// Verlet's own error there ((h omega)^2 / 24 per radian: ~3e-6 of the fastest mode's ~1 m/s) at a small
+// step, and at the default step to RK4's phase error in the fastest stretch mode (~(h omega)^5 / 120 per
+// step: ~1e-3 of its velocity after 0.25 s). Undamped: Verlet's damping (the half-step velocity's) is
+// first order in h gamma.
+TEST(Chain, TrajectoryStartsOnItsStateAndMatchesTheSimulation) {
+  const ChainSpec s = chain(5, 0.25, 50, 0);
+  ChainState st;
+  for (int i = 0; i < 5; ++i) {
+    st.x.push_back(Eigen::Vector3d(0.01 * i, -0.25 * i, 0));
+    st.v.push_back(Eigen::Vector3d(0.1 * i, 0, -0.05 * i));
+  }
+  const TopMotion swing = [](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = Eigen::Vector3d(0.2 * std::sin(3 * t), 0, 0);
+    *v = Eigen::Vector3d(0.6 * std::cos(3 * t), 0, 0);
+  };
+  const double t0 = 0.3, t1 = 0.55;
+  const ChainTrajectory traj(s, st, swing, t0, t1), fine(s, st, swing, t0, t1, 2e-5);
+  const ChainState end = simulate_chain(s, st, swing, t0, {t1}, 2e-6)[0];
+  for (int i = 1; i < 5; ++i) {
+    const auto n = static_cast<std::size_t>(i);
+    const Eigen::Matrix3d a = traj.at(t0, i), b = traj.at(t1, i), c = fine.at(t1, i);
+    EXPECT_EQ(a.col(0), st.x[n]);
+    EXPECT_EQ(a.col(1), st.v[n]);
+    EXPECT_LT((c.col(0) - end.x[n]).norm(), 5e-8);
+    EXPECT_LT((c.col(1) - end.v[n]).norm(), 1e-5);
+    EXPECT_LT((b.col(0) - end.x[n]).norm(), 2e-5);
+    EXPECT_LT((b.col(1) - end.v[n]).norm(), 3e-3);
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::physics
