@@ -3,10 +3,18 @@
 // rope residual (physics/rope.h, the Model) behind RopeWindow (the KeyConstraint):
 //   - the top node follows its world motion exactly (its rows are the prescribed motion, N is ignored);
 //   - every other node starts from the state the previous window ended in (the input's pose and velocity
-//     for the first window) exactly: per node the spring's Ansatz (fit/ansatz.h) with a position-and-
-//     velocity key at tau = 0;
+//     for the first window) exactly: per node f = b + g + D N, b the baseline below, g + D N the spring's
+//     Ansatz (fit/ansatz.h) on the keys' misses of b, with a position-and-velocity key at tau = 0 (a zero
+//     miss: b starts from that state);
 //   - keys on nodes below the top that fall in the window are keys of that node's Ansatz: met to rounding;
 //   - the free end carries no tension by construction (no segment below it).
+// The baseline b (RopeSettings::baseline) is the integrator's chain (physics/chain.h ChainTrajectory,
+// RK4 with a dense table) from the window's start state under the same top motion, and the tension rows'
+// baseline its segments' tensions; the network's output layer starts at zero, so each window starts on the
+// integrator and the network learns only the PINN's difference from it (measured: the windows stop on their
+// own after 40 iterations, against 1000 at the cap without it; bench/README.md). Without it (and for chains
+// with keys below the top, see RopeSettings::baseline) the positions' baseline is zero and the tensions'
+// the static weight below each segment.
 // notes/rope-facts.md has the measurements behind this design (one network over the clip and the
 // displacement form do not train; windows carried over exactly and the mixed form do).
 //
@@ -54,7 +62,9 @@ struct RopeSettings {
   int lbfgs_iterations = 1000;  // per window
   double max_seconds = 60;      // s, wall clock for the whole chain (0: none); each window gets an equal share of what is left
   // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop (issue
-  // 10): the field's rows mix positions and tensions, and no window reaches even this move (bench/README.md).
+  // 10): the field's rows mix positions and tensions. With the baseline every window of the test chains
+  // stops at the earliest test (40 iterations; 1,800 in all for the inextensible limit), within 0.03 % of
+  // the chain length of the integrator; without it no window reaches even this move (bench/README.md).
   double convergence = 1e-5;
   // The integrator's chain from each window's start state under the network (its output layer starting
   // at zero), so the network learns only the PINN's difference from it. false: the static tensions alone.
@@ -120,7 +130,7 @@ constexpr double kRopeCheckRate = 120;
 constexpr double kInextensibleWaveSpeed = 1000;
 // ... and in the windows' baseline (stretch ~7e-5, which the network's constitutive term takes out): its
 // RK4 table (physics/chain.h, steps ~ c) is half the one at 1000 m/s (23 against 46 MB per 2 s chain of 8
-// nodes; 4.6 MB at c = 50 m/s) and the fit as close to the integrator (measured 0.012 % of the length at
+// nodes; 2.3 MB at c = 50 m/s) and the fit as close to the integrator (measured 0.012 % of the length at
 // 500 m/s, 0.003 % at 1000, 0.05 % at 250).
 constexpr double kInextensibleBaselineSpeed = 500;
 

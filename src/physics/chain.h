@@ -1,6 +1,7 @@
 // The reference integrator of the rope: a discrete chain of point masses joined by springs, the top node
 // driven along a given motion, under gravity and velocity damping. It is the rope bake's oracle (the tests
-// and the report's "distance to the integrator") and the start state's source.
+// and the report's "distance to the integrator"), the start state's source and (ChainTrajectory, RK4) the
+// baseline under the rope fit's networks.
 //
 // Discretisation (the same one physics/rope.h's residual uses): node i carries the lumped mass
 // rho (l_{i-1} + l_i) / 2 of the rope around it (the bottom node half its segment), segment s the tension
