@@ -347,7 +347,7 @@ TrainSettings window_train_settings(const RopeSettings& s) {
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
-  t.zero_output_layer = s.baseline;
+  t.zero_output = s.baseline;
   return t;
 }
 
@@ -527,7 +527,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
     const WindowSetup setup(p, s, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
     TrainSettings wts = ts;
-    wts.zero_output_layer = setup.baseline;
+    wts.zero_output = setup.baseline;
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);

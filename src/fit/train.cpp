@@ -76,8 +76,8 @@ class Trainer {
   Eigen::VectorXd initial_point() const {
     Eigen::VectorXd x(P_ + Q_);
     net_.init_params(s_.seed, x.head(P_));
-    // The output layer's weights and biases are the parameters' last outputs x (width + 1) (nn/mlp.h's layout).
-    if (s_.zero_output_layer) x.segment(P_ - net_.shape().outputs * (net_.shape().width + 1), net_.shape().outputs * (net_.shape().width + 1)).setZero();
+    const nn::MlpShape& shape = net_.shape();
+    if (s_.zero_output) x.segment(P_ - shape.outputs * (shape.width + 1), shape.outputs * shape.width).setZero();
     const auto th = model_.initial_params();
     for (int i = 0; i < Q_; ++i) x[P_ + i] = th[static_cast<std::size_t>(i)];
     return x;

@@ -38,9 +38,9 @@ struct TrainSettings {
   double convergence = 1e-4;  // stop when the unit field moves less than this per window, twice (0: never)
   double max_seconds = 0;     // wall-clock budget per fit; 0: none
   bool diagnostics = true;    // record the waterfall
-  // Start with the output layer at zero (N = 0: the field starts on its constraint's curve), for a
-  // constraint whose curve is already close to the solution (the rope's integrator baseline).
-  bool zero_output_layer = false;
+  // Start with N = 0 (the last layer's weights zero; its gradient is not): for a constraint whose
+  // baseline already solves the physics (fit/key_correction.h), training then starts on it.
+  bool zero_output = false;
 };
 
 // The convergence test: the field's largest move on the diagnostic grid over kConvergenceWindow

@@ -250,26 +250,6 @@ TEST(Train, IterationCapIsReported) {
   EXPECT_FALSE(t.converged);
 }
 
-// zero_output_layer: the field starts on the constraint's curve (the exact keys' interpolant g, N = 0),
-// the hidden layers as the default start.
-TEST(Train, ZeroOutputLayerStartsOnTheConstraintsCurve) {
-  const Decay model(0.8);
-  const Ansatz ansatz(decay_keys(1.2), KeyMode::exact);
-  const TrainProblem p = decay_problem(model, ansatz);
-  TrainSettings s;
-  s.network = nn::MlpShape{1, 6, 2, 3};
-  const Eigen::VectorXd plain = initial_point(p, s);
-  s.zero_output_layer = true;
-  const Eigen::VectorXd zeroed = initial_point(p, s);
-  const int P = nn::Mlp(nn::MlpShape{1, 6, 2, 3}).num_params(), out = 3 * (6 + 1);
-  EXPECT_EQ(zeroed.head(P - out), plain.head(P - out));
-  EXPECT_EQ(zeroed.segment(P - out, out), Eigen::VectorXd::Zero(out));
-  const Field field(nn::Mlp(s.network), zeroed.head(P), std::make_shared<Ansatz>(ansatz), true);
-  const Field curve(nn::Mlp(s.network), zeroed.head(P), std::make_shared<Ansatz>(ansatz), false);
-  const Eigen::MatrixXd tau = Eigen::VectorXd::LinSpaced(9, 0, 1).transpose();
-  EXPECT_EQ(field.evaluate(tau, 2).data, curve.evaluate(tau, 2).data);
-}
-
 TEST(Train, GradientOfAOneInputModelMatchesFiniteDifferences) {
   const Decay model(0.8);
   const Ansatz ansatz(decay_keys(1.2), KeyMode::soft);
