@@ -290,8 +290,9 @@ std::vector<SettingSpec> make_specs() {
       [](NodeSettings& n, const json& v) { n.fit.lbfgs_tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.fit.lbfgs_tolerance); });
   add("baseline", "on|off", training, std::nullopt,
-      "exact keys: start from the keys' least-squares free oscillation when it meets them within " +
-          fmt(100 * fit::kMaxBaselineMiss) + " % of their extent (the network then fits only its correction); off: the network alone, as the thesis trains it",
+      "start from a solution of the physics, the network fitting only its correction: springs with exact keys the keys' "
+      "least-squares free oscillation when it meets them within " +
+          fmt(100 * fit::kMaxBaselineMiss) + " % of their extent; ropes without keys below the top the integrated chain; off: the network alone, as the thesis trains it",
       [](NodeSettings& n, const json& v) { n.fit.baseline = boolean(v); },
       [](const NodeSettings& n) { return std::string(n.fit.baseline ? "on" : "off"); });
   add("lbfgs-history", "N", training, Range{1, 100}, "L-BFGS memory (correction pairs)",

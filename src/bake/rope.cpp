@@ -237,6 +237,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   rs.lbfgs_iterations = out.settings.fit.lbfgs_iterations;
   rs.max_seconds = out.settings.fit.max_seconds;
   rs.diagnostics = out.settings.fit.diagnostics;
+  rs.baseline = out.settings.fit.baseline;
   fit::RopeFit f = fit::fit_rope(p, rs);
   out.report = std::move(f.report);
   if (!f.curve) {
