@@ -126,6 +126,17 @@ std::string counts_string(const fit::FitReport& r) {
 
 std::string attr_name(const std::string& layer, const char* what) { return "pinnbake." + layer + "." + what; }
 
+// Row y of planes (each rows x cols, row-major) as the file stores it: float32 clamped by Clamper, term
+// after term, into out (planes.size() x cols). Returns how many values were clamped. The spill, the
+// header's count and the in-memory write all go through it, so they agree.
+template <class T>
+int clamped_row(const std::vector<std::vector<T>>& planes, int y, std::size_t cols, float* out) {
+  Clamper clamp;
+  for (const std::vector<T>& p : planes)
+    for (std::size_t x = 0; x < cols; ++x) *out++ = clamp(p[static_cast<std::size_t>(y) * cols + x]);
+  return clamp.count;
+}
+
 struct Layer {
   const NodeDiagnostics* node;
   std::string name;
@@ -219,20 +230,10 @@ SpilledPlanes PlaneSpill::add(fit::FitReport& report) {
     if (p.size() != static_cast<std::size_t>(sp.rows) * cols) fail(Exit::internal, "spill: a waterfall plane is not rows x columns");
   for (const std::vector<double>& p : cm.planes)
     if (p.size() != static_cast<std::size_t>(sp.chain_rows) * cols) fail(Exit::internal, "spill: a chain plane is not rows x columns");
-  std::vector<float> bytes;
-  bytes.reserve(sp.bytes() / sizeof(float));
-  Clamper clamp;
-  for (int y = 0; y < sp.rows; ++y) {
-    const int before = clamp.count;
-    for (const std::vector<float>& p : w.planes)
-      for (std::size_t x = 0; x < cols; ++x) bytes.push_back(clamp(p[static_cast<std::size_t>(y) * cols + x]));
-    sp.row_clamps.push_back(clamp.count - before);
-  }
-  const int before = clamp.count;
-  for (int y = 0; y < sp.chain_rows; ++y)
-    for (const std::vector<double>& p : cm.planes)
-      for (std::size_t x = 0; x < cols; ++x) bytes.push_back(clamp(p[static_cast<std::size_t>(y) * cols + x]));
-  sp.chain_clamps = clamp.count - before;
+  std::vector<float> bytes(sp.bytes() / sizeof(float));
+  float* out = bytes.data();
+  for (int y = 0; y < sp.rows; ++y, out += w.planes.size() * cols) sp.row_clamps.push_back(clamped_row(w.planes, y, cols, out));
+  for (int y = 0; y < sp.chain_rows; ++y, out += cm.planes.size() * cols) sp.chain_clamps += clamped_row(cm.planes, y, cols, out);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     sp.offset = end_;
@@ -372,15 +373,10 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       row_clamps[li] = nd.spilled->row_clamps;
       clamp.count += nd.spilled->chain_clamps;
     } else {
-      Clamper rows;
-      for (int y = 0; y < w.rows(); ++y) {
-        const int before = rows.count;
-        for (const std::vector<float>& p : w.planes)
-          for (int x = 0; x < width; ++x) rows(p[static_cast<std::size_t>(y) * width + x]);
-        row_clamps[li][static_cast<std::size_t>(y)] = rows.count - before;
-      }
-      for (const std::vector<double>& p : cm.planes)
-        for (double v : p) clamp(v);
+      const std::size_t cols = static_cast<std::size_t>(width);
+      std::vector<float> scratch(std::max(w.planes.size(), cm.planes.size()) * cols);
+      for (int y = 0; y < w.rows(); ++y) row_clamps[li][static_cast<std::size_t>(y)] = clamped_row(w.planes, y, cols, scratch.data());
+      for (int y = 0; y < cm.rows(); ++y) clamp.count += clamped_row(cm.planes, y, cols, scratch.data());
     }
     for (int y = 0; y < w.rows(); ++y) {
       Clamper history;
@@ -495,12 +491,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
           const std::size_t terms = w.terms.size(), cols = static_cast<std::size_t>(width);
           const int src = std::min(y, w.rows() - 1);
           float* dst = line.data() + first[li] * cols;
-          if (nd.spilled) {
-            nd.spilled->read_row(src, dst);
-          } else {
-            for (std::size_t t = 0; t < terms; ++t)
-              for (std::size_t x = 0; x < cols; ++x) dst[t * cols + x] = quiet(w.planes[t][static_cast<std::size_t>(src) * cols + x]);
-          }
+          if (nd.spilled) nd.spilled->read_row(src, dst);
+          else clamped_row(w.planes, src, cols, dst);
           for (std::size_t t = 0; t < terms; ++t)
             std::fill_n(dst + (terms + t) * cols, cols, quiet(w.history[static_cast<std::size_t>(src)][t]));
           float* chain = dst + 2 * terms * cols;
@@ -509,8 +501,7 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
           } else if (nd.spilled) {
             nd.spilled->read_chain_row(y, chain);
           } else {
-            for (std::size_t t = 0; t < cm.terms.size(); ++t)
-              for (std::size_t x = 0; x < cols; ++x) chain[t * cols + x] = quiet(cm.planes[t][static_cast<std::size_t>(y) * cols + x]);
+            clamped_row(cm.planes, y, cols, chain);
           }
           if (!read_back) continue;
           LayerLosses& rb = (*read_back)[li];

@@ -46,6 +46,7 @@ FreeOscillation solve_trial(const std::vector<UnitKey>& keys, const EstimateOpti
   const int unknowns = o.anchor_free ? 3 : 2;
   const int rows = equations(keys);
   FreeOscillation fo;
+  fo.equations = rows;
   fo.decay = zeta * omega;
   fo.omega_d = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
   const double decay = fo.decay, wd = fo.omega_d;

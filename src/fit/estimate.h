@@ -50,6 +50,7 @@ struct FreeOscillation {
   double decay = 0, omega_d = 0;
   Eigen::Vector3d c = Eigen::Vector3d::Zero(), A = Eigen::Vector3d::Zero(), B = Eigen::Vector3d::Zero();
   double residual = 0;  // sum of squares of the key misses (positions and velocities)
+  int equations = 0;    // key values per axis behind it
   // Columns y, y', y'' at tau.
   Eigen::Matrix3d at(double tau) const;
 };

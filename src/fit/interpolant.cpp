@@ -120,4 +120,13 @@ Eigen::MatrixXd KeyInterpolant::values(const Weights& w) const {
   return g;
 }
 
+std::vector<UnitKey> misses_of(std::vector<UnitKey> keys, const Baseline& b) {
+  for (UnitKey& k : keys) {
+    const Eigen::Matrix3d at = b(k.tau);
+    if (k.has_position) k.y -= at.col(0);
+    if (k.has_velocity) k.v -= at.col(1);
+  }
+  return keys;
+}
+
 }  // namespace pinnbake::fit

@@ -11,11 +11,19 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <vector>
 
 #include "fit/problem.h"
 
 namespace pinnbake::fit {
+
+// A curve put under a fit's network, b | b' | b'' as columns at tau: the spring's free oscillation
+// (fit/key_correction.h), the rope's integrated chain (fit/rope_fit.h). The keys' interpolant then carries
+// the keys' misses of b.
+using Baseline = std::function<Eigen::Matrix3d(double tau)>;
+// The keys with b taken off: positions where a key has one, velocities where it has one.
+std::vector<UnitKey> misses_of(std::vector<UnitKey> keys, const Baseline& b);
 
 class KeyInterpolant {
  public:

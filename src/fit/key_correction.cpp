@@ -2,22 +2,8 @@
 
 namespace pinnbake::fit {
 
-namespace {
-
-std::vector<UnitKey> baseline_misses(std::vector<UnitKey> keys, const KeyCorrection::Baseline& baseline) {
-  if (baseline)
-    for (UnitKey& k : keys) {
-      const Eigen::Matrix3d b = baseline(k.tau);
-      if (k.has_position) k.y -= b.col(0);
-      if (k.has_velocity) k.v -= b.col(1);
-    }
-  return keys;
-}
-
-}  // namespace
-
 KeyCorrection::KeyCorrection(const std::vector<UnitKey>& keys, Baseline baseline)
-    : baseline_(std::move(baseline)), interpolant_(baseline_misses(keys, baseline_)), measure_(keys, KeyMode::soft) {}
+    : baseline_(std::move(baseline)), interpolant_(baseline_ ? misses_of(keys, baseline_) : keys), measure_(keys, KeyMode::soft) {}
 
 Eigen::MatrixXd KeyCorrection::network_points(const Eigen::MatrixXd& points) const {
   const int n = static_cast<int>(points.cols()), K = interpolant_.keys();

@@ -15,7 +15,6 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <functional>
 #include <vector>
 
 #include "fit/ansatz.h"
@@ -26,8 +25,6 @@ namespace pinnbake::fit {
 
 class KeyCorrection final : public KeyConstraint {
  public:
-  // Columns b, b', b'' at tau.
-  using Baseline = std::function<Eigen::Matrix3d(double tau)>;
   explicit KeyCorrection(const std::vector<UnitKey>& keys, Baseline baseline = {});
 
   struct Table : KeyConstraint::Table {

@@ -233,13 +233,7 @@ struct WindowSetup {
     for (int i = 1; i < N; ++i) {
       auto& ks = node_keys[static_cast<std::size_t>(i)];
       std::sort(ks.begin(), ks.end(), [](const UnitKey& a, const UnitKey& b) { return a.tau < b.tau; });
-      std::vector<UnitKey> misses = ks;  // of the baseline: what the Ansatz interpolates
-      for (UnitKey& k : misses) {
-        const Eigen::Matrix3d b = base.at(k.tau, i);
-        k.y -= b.col(0);
-        if (k.has_velocity) k.v -= b.col(1);
-      }
-      ansatz.emplace_back(misses, KeyMode::exact);
+      ansatz.emplace_back(misses_of(ks, [&](double tau) { return base.at(tau, i); }), KeyMode::exact);  // what the Ansatz interpolates
     }
     // Key points: tau = 0 (every node's start state), then each node key.
     Eigen::MatrixXd kp(1, 1 + static_cast<Eigen::Index>(later.size()));
@@ -340,17 +334,16 @@ void check_problem(const RopeProblem& p) {
       fail(Exit::bad_input, "rope: a key on chain node " + std::to_string(k.node) + " is outside the chain or the clip");
 }
 
-TrainSettings window_train_settings(const RopeSettings& s) {
+TrainSettings window_train_settings(const RopeSettings& s, const WindowSetup& window) {
   TrainSettings t;
   t.network = s.network;
   t.seed = s.seed;
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
-  t.zero_output = s.baseline;
+  t.zero_output = window.baseline;  // the network starts on the window's baseline, where it has one
   return t;
 }
-
 
 // The window's columns of the (t, u) map: the final field's per-node residuals at the window's grid (the
 // waterfall's columns), and each node key's squared miss (nondimensional, as the key term) in its column.
@@ -501,7 +494,7 @@ ObjectiveProbe rope_objective(const RopeProblem& p, const RopeSettings& s) {
   std::vector<double> columns;
   const auto w = windows_of(p, s);
   auto setup = std::make_shared<WindowSetup>(p, s, p.start, w[0].first, w[0].second, 0, &columns);
-  ObjectiveProbe probe = objective_probe(setup->problem, window_train_settings(s));
+  ObjectiveProbe probe = objective_probe(setup->problem, window_train_settings(s, *setup));
   auto f = std::move(probe.f);
   probe.f = [setup, f](const Eigen::VectorXd& x, Eigen::VectorXd* grad) { return f(x, grad); };
   return probe;
@@ -515,7 +508,6 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   RopeFit result;
   FitReport& rep = result.report;
   rep.model = "rope";
-  const TrainSettings ts = window_train_settings(s);
 
   std::vector<RopeWindowFit> fits;
   std::vector<double> columns;
@@ -526,8 +518,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const auto windows = windows_of(p, s);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
     const WindowSetup setup(p, s, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
-    TrainSettings wts = ts;
-    wts.zero_output = setup.baseline;
+    TrainSettings wts = window_train_settings(s, setup);
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);
@@ -544,7 +535,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     } else {
       loss_sum += l;
     }
-    nn::MlpShape shape = ts.network;
+    nn::MlpShape shape = wts.network;
     shape.inputs = 1;
     shape.outputs = setup.model.outputs();
     RopeWindowFit fit{setup.t0, setup.T, setup.center, setup.S,

@@ -28,9 +28,18 @@ struct Prepared {
   std::vector<UnitKey> keys;
   physics::SpringConstants constants;
   int collocation = 0;
-  KeyCorrection::Baseline baseline;  // empty: none
+  Baseline baseline;  // empty: none
   std::string message;  // a note for the report, e.g. an unidentifiable stiffness
 };
+
+// The spring as the estimate's free oscillations see it: the anchor (or a free offset) and gravity.
+EstimateOptions oscillation_options(const physics::SpringConstants& c) {
+  EstimateOptions eo;
+  eo.anchor = c.anchor;
+  eo.anchor_free = c.learn_anchor;
+  eo.gravity = c.gravity;
+  return eo;
+}
 
 // The keys' least-squares free oscillation at the starting frequency and damping: it solves the spring's
 // equation (zero rest length) for those, so with learned ones the network carries only their correction,
@@ -38,18 +47,12 @@ struct Prepared {
 // it misses by more than kMaxBaselineMiss (keys off a physical path, or a given start frequency far from
 // theirs: a start on that wrong oscillation, with N = 0, trained into a wrong minimum, 3.3 rad/s for 2 in
 // FitSpring.LearnsTheFrequencyFromPositionKeys), or a curve that is not finite on the clip.
-KeyCorrection::Baseline spring_baseline(const std::vector<UnitKey>& keys, const physics::SpringConstants& c) {
+Baseline spring_baseline(const std::vector<UnitKey>& keys, const physics::SpringConstants& c) {
   constexpr int kChecks = 64;
   const double omega = std::sqrt(c.omega2);
   if (!(omega > 0)) return {};
-  EstimateOptions eo;
-  eo.anchor = c.anchor;
-  eo.anchor_free = c.learn_anchor;
-  eo.gravity = c.gravity;
-  const FreeOscillation fo = free_oscillation(keys, eo, omega, std::min(kMaxZeta, c.gamma / (2 * omega)));
-  int values = 0;
-  for (const UnitKey& k : keys) values += 3 * ((k.has_position ? 1 : 0) + (k.has_velocity ? 1 : 0));
-  if (!(std::sqrt(fo.residual / values) <= kMaxBaselineMiss)) return {};
+  const FreeOscillation fo = free_oscillation(keys, oscillation_options(c), omega, std::min(kMaxZeta, c.gamma / (2 * omega)));
+  if (!(std::sqrt(fo.residual / (3.0 * fo.equations)) <= kMaxBaselineMiss)) return {};
   for (int i = 0; i <= kChecks; ++i)
     if (!fo.at(static_cast<double>(i) / kChecks).allFinite()) return {};
   return [fo](double tau) { return fo.at(tau); };
@@ -82,10 +85,7 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   if (s.stiffness) {
     c.omega2 = *s.stiffness / s.mass * T * T;
   } else {
-    EstimateOptions eo;
-    eo.anchor = c.anchor;
-    eo.anchor_free = c.learn_anchor;
-    eo.gravity = c.gravity;
+    EstimateOptions eo = oscillation_options(c);
     eo.scan_damping = c.learn_gamma;
     eo.gamma = c.gamma;
     eo.fallback_omega2 = 4 * M_PI * M_PI;  // one period per clip

@@ -228,7 +228,7 @@ TEST(Bake, BatchInputsNeverOverwriteEachOthersResources) {
   EXPECT_EQ(read_file((dir / "out" / "checker.png").string()), "image of a");
 }
 
-// The fuzzer's entry bakes exactly what a file bake writes.
+// Hidden files (a leaked temporary or spill) anywhere below dir.
 std::vector<std::string> hidden_entries(const fs::path& dir) {
   std::vector<std::string> names;
   for (const auto& e : fs::recursive_directory_iterator(dir))
@@ -284,6 +284,7 @@ TEST(Bake, AFailedDiagnosticsWriteLeavesNoSpillOrTemporary) {
   EXPECT_EQ(hidden_entries(dir.path), std::vector<std::string>{});
 }
 
+// The fuzzer's entry bakes exactly what a file bake writes.
 TEST(Bake, InMemoryBakeIsTheFileBake) {
   test::TempDir dir;
   const std::string in = test::testdata("spring_cubic.glb").string();
