@@ -16,6 +16,9 @@ for dir in "$here/testdata" "$assets"; do
   find "$dir" -type f \( -name '*.gltf' -o -name '*.glb' \) -size -1024k -print0 |
     while IFS= read -r -d '' f; do cp "$f" "$corpus/seed-$(sha256sum "$f" | cut -c1-16)"; done
 done
+# -timeout: a hang, not a slow input. Under the sanitizers and coverage one input of long rotation tracks
+# (100,000 samples, the harness's file cap) takes 20 s on a quiet 2-core machine and took 42 s in a loaded
+# CI run (2026-12-17), which the earlier 20 s reported as a crash.
 ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  "$build/pinnbake_fuzz" -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2560 -max_len=1048576 \
+  "$build/pinnbake_fuzz" -max_total_time="$seconds" -timeout=90 -rss_limit_mb=2560 -max_len=1048576 \
   -print_final_stats=1 -artifact_prefix="$build/fuzz-crash-" "$corpus"
