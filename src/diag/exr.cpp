@@ -1,4 +1,4 @@
-// OpenEXR loss diagnostics. File layout (one single-part scanline file, ZIP, FLOAT channels):
+// OpenEXR loss diagnostics. File layout (one single-part scanline file, ZIP or ZIPS, FLOAT channels):
 //
 //   data window   (0,0)-(columns-1, rows-1): columns = the shared waterfall time grid, rows = the
 //                 largest waterfall's row count; a node with fewer rows repeats its last row.
@@ -69,6 +69,12 @@ namespace {
 constexpr std::size_t kMaxLayerChars = 48;
 // Floats represent every integer up to 2^24 exactly; iteration counts are stored as floats.
 constexpr int kMaxExactIteration = 1 << 24;
+// Bytes of one 16-row ZIP block (16 rows of every channel of every node) above which the file is ZIPS
+// (1-row blocks). OpenEXR holds a block and two compressor buffers of its size while writing, about
+// 140 KB per node with ZIP: 2 GB for a 10,000-node bake. 16-row blocks compress a small file twice as
+// well (a 1-node waterfall: 21 KB against 41 KB); from ~100 nodes the two are the same size (1,000 nodes:
+// 37.8 MB ZIP, 37.7 MB ZIPS). So small files keep ZIP and the write's memory stays under ~3 x this.
+constexpr std::size_t kMaxZipBlockBytes = std::size_t{4} << 20;
 // Reader guard against corrupt headers announcing absurd data windows (pixels per channel).
 constexpr long long kMaxPixels = 1LL << 26;
 
@@ -426,7 +432,17 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
   }
 
   try {
-    Imf::Header hdr(width, height, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y, Imf::ZIP_COMPRESSION);
+    // One file row of every channel: per layer its terms' waterfall row, their history values along x,
+    // then its chain map's row. A y stride of 0 makes each writePixels(1) read the row from the same place.
+    std::vector<std::size_t> first(layers.size());  // per layer: its first channel in `line`
+    std::size_t channels = 0;
+    for (std::size_t li = 0; li < layers.size(); ++li) {
+      first[li] = channels;
+      channels += 2 * layers[li].node->report->waterfall.terms.size() + layers[li].node->report->chain.terms.size();
+    }
+    const std::size_t zip_block = 16 * channels * static_cast<std::size_t>(width) * sizeof(float);
+    Imf::Header hdr(width, height, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y,
+                    zip_block > kMaxZipBlockBytes ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION);
     // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one
     // 128 x 64 waterfall, for a file only ~10 % smaller.
     hdr.zipCompressionLevel() = 1;
@@ -439,14 +455,6 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
     hdr.insert(kAttrNodes, Imf::StringVectorAttribute(table));
 
-    // One file row of every channel: per layer its terms' waterfall row, their history values along x,
-    // then its chain map's row. A y stride of 0 makes each writePixels(1) read the row from the same place.
-    std::vector<std::size_t> first(layers.size());  // per layer: its first channel in `line`
-    std::size_t channels = 0;
-    for (std::size_t li = 0; li < layers.size(); ++li) {
-      first[li] = channels;
-      channels += 2 * layers[li].node->report->waterfall.terms.size() + layers[li].node->report->chain.terms.size();
-    }
     std::vector<float> line(std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width), 0.0f);
     Imf::FrameBuffer fb;
     for (std::size_t li = 0; li < layers.size(); ++li) {

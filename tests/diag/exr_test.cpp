@@ -406,6 +406,36 @@ TEST(LossExr, ReadLossLayersFindsEveryTermOfEveryLayerCroppedToItsRows) {
   }
 }
 
+// A 16-row ZIP block holds 16 rows of every channel of every node, and OpenEXR keeps it and two compressor
+// buffers while writing (2 GB for 10,000 nodes): past kMaxZipBlockBytes (4 MiB) the file is written in
+// 1-row ZIPS blocks, a small one stays ZIP. Both read back to the exact floats.
+TEST(LossExr, ManyNodesAreWrittenInOneRowBlocksAndReadBackExactly) {
+  TempDir dir;
+  const int cols = 128;  // 16 rows x 8 channels x 128 columns x 4 B = 64 KB per node: 64 nodes fill 4 MiB
+  for (const int nodes : {2, 64, 65}) {
+    SCOPED_TRACE(nodes);
+    std::vector<fit::FitReport> reports;
+    for (int i = 0; i < nodes; ++i) reports.push_back(make_report(12, cols, 1.0 + i, i % cols));
+    std::vector<NodeDiagnostics> in;
+    for (int i = 0; i < nodes; ++i) in.push_back({"N" + std::to_string(i), i, &reports[static_cast<std::size_t>(i)], {}, {}});
+    const std::string path = (dir / ("n" + std::to_string(nodes) + ".exr")).string();
+    write_loss_exr(path, make_header(), in);
+    EXPECT_EQ(Imf::InputFile(path.c_str()).header().compression(), nodes > 64 ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION);
+    const std::vector<LayerLosses> layers = read_loss_layers(path);
+    ASSERT_EQ(layers.size(), static_cast<std::size_t>(nodes));
+    const int term_of[4] = {1, 2, 0, 3};  // EXR's channel order into kTerms
+    for (int li = 0; li < nodes; li += 21) {
+      const LayerLosses& l = layers[static_cast<std::size_t>(li)];
+      const fit::FitReport& r = reports[static_cast<std::size_t>(li)];
+      ASSERT_EQ(l.rows, 12);
+      for (std::size_t t = 0; t < l.terms.size(); ++t)
+        for (int y = 0; y < l.rows; ++y)
+          for (int x = 0; x < cols; x += 9)
+            ASSERT_EQ(l.terms[t].waterfall[static_cast<std::size_t>(y * cols + x)], expected_term(r, term_of[t], y, x));
+    }
+  }
+}
+
 // The rope's (t, u) layer, read back through OpenEXR, against the momentum and constitutive residuals
 // recomputed here from the fitted chain's positions, velocities and tensions (accelerations by central
 // differences) in physical units: momentum |a + gamma v - (T_i e_i - T_{i-1} e_{i-1}) / m_i - g|^2 / |g|^2
