@@ -26,6 +26,11 @@ std::unique_ptr<KeyConstraint::Table> KeyCorrection::table(const Eigen::MatrixXd
   return t;
 }
 
+double KeyCorrection::baseline_correction(const Eigen::MatrixXd& points) const {
+  const Eigen::MatrixXd g = interpolant_.values(interpolant_.weights(points.row(0).transpose()));
+  return g.leftCols(points.cols()).colwise().norm().maxCoeff();
+}
+
 // N holds (1 + order) blocks of n + K columns: the points, then the keys.
 void KeyCorrection::wrap(const KeyConstraint::Table& table, const Eigen::MatrixXd& N, int order, physics::Streams* f) const {
   const Table& t = static_cast<const Table&>(table);

@@ -40,6 +40,10 @@ class KeyCorrection final : public KeyConstraint {
   void wrap(const KeyConstraint::Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override;
   void adjoint(const KeyConstraint::Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const override;
   const Eigen::MatrixXd& key_points() const override { return measure_.key_points(); }
+  // With N = 0 the field is b + G[misses of b]: its largest distance from the baseline over the points
+  // (unit field, the position rows), i.e. how far the untrained field is from an exact solution when b is
+  // one. 0 without a baseline is not meaningful: callers ask only with one.
+  double baseline_correction(const Eigen::MatrixXd& points) const;
   double key_loss(const physics::Streams& f, double weight, physics::Streams* df,
                   std::vector<double>* per_key) const override {
     return measure_.key_loss(f, weight, df, per_key);

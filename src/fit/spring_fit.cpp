@@ -47,7 +47,8 @@ EstimateOptions oscillation_options(const physics::SpringConstants& c) {
 // it misses by more than kMaxBaselineMiss (keys off a physical path, or a given start frequency far from
 // theirs: a start on that wrong oscillation, with N = 0, trained into a wrong minimum, 3.3 rad/s for 2 in
 // FitSpring.LearnsTheFrequencyFromPositionKeys), or a curve that is not finite on the clip.
-Baseline spring_baseline(const std::vector<UnitKey>& keys, const physics::SpringConstants& c) {
+// A learned anchor starts where b's offset puts it, so that b solves the model at its starting constants.
+Baseline spring_baseline(const std::vector<UnitKey>& keys, physics::SpringConstants& c) {
   constexpr int kChecks = 64;
   const double omega = std::sqrt(c.omega2);
   if (!(omega > 0)) return {};
@@ -55,6 +56,7 @@ Baseline spring_baseline(const std::vector<UnitKey>& keys, const physics::Spring
   if (!(std::sqrt(fo.residual / (3.0 * fo.equations)) <= kMaxBaselineMiss)) return {};
   for (int i = 0; i <= kChecks; ++i)
     if (!fo.at(static_cast<double>(i) / kChecks).allFinite()) return {};
+  if (c.learn_anchor) c.anchor = fo.c - c.gravity / c.omega2;
   return [fo](double tau) { return fo.at(tau); };
 }
 
@@ -113,12 +115,15 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
 struct SpringSetup {
   Prepared pr;
   physics::Spring model;
-  std::shared_ptr<KeyConstraint> constraint;  // exact: KeyCorrection; soft: the Ansatz's penalty form
+  std::shared_ptr<KeyCorrection> correction;  // exact keys; null for soft ones
+  std::shared_ptr<KeyConstraint> constraint;  // exact: the correction; soft: the Ansatz's penalty form
   TrainProblem problem;
 
   SpringSetup(const Problem& p, const FitSettings& s)
-      : pr(prepare(p, s)), model(pr.constants), constraint(s.keys == KeyMode::exact ? std::shared_ptr<KeyConstraint>(std::make_shared<KeyCorrection>(pr.keys, pr.baseline))
-                                         : std::make_shared<Ansatz>(pr.keys, s.keys)) {
+      : pr(prepare(p, s)),
+        model(pr.constants),
+        correction(s.keys == KeyMode::exact ? std::make_shared<KeyCorrection>(pr.keys, pr.baseline) : nullptr),
+        constraint(correction ? std::shared_ptr<KeyConstraint>(correction) : std::make_shared<Ansatz>(pr.keys, s.keys)) {
     problem.model = &model;
     problem.constraint = constraint.get();
     problem.collocation = linspace_row(pr.collocation);
@@ -275,6 +280,17 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     return result;
   }
 
+  // Keys on a free oscillation (float32 keys of a spring, or within the stop's tolerance of one) need no
+  // training: with N = 0 the field meets the keys exactly and lies within the baseline correction of b,
+  // an exact solution of the spring at the starting constants, so no training could bring it closer to
+  // the physics than the stop asks (measured: the 256 bench springs then stop at iteration 0 within
+  // 0.01 % of their amplitude of the analytic truth, as after 40 iterations; bench/README.md).
+  if (pr.baseline && ts.convergence > 0 &&
+      setup.correction->baseline_correction(setup.problem.grid) <= ts.convergence * kRemainingPerMovement) {
+    ts.adam_iterations = ts.lbfgs_iterations = 0;
+    rep.converged = true;
+  }
+
   const nn::Mlp net(shape);
   TrainObserver watch;
   if (observer)
@@ -291,7 +307,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   rep.lbfgs_iterations = t.lbfgs_iterations;
   rep.evaluations = t.evaluations;
   rep.capped = t.capped;
-  rep.converged = t.converged;
+  rep.converged = rep.converged || t.converged;
   rep.waterfall = std::move(t.waterfall);
   result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup.constraint, true), scaling);
   finish_keys(*result.curve);

@@ -43,8 +43,9 @@ struct Fit {
   FitReport report;
 };
 
-// Optional observer of training, e.g. the benchmark's time-to-accuracy: called after every iteration with
-// the iteration count and the curve as it is then; return false to stop early.
+// Optional observer of training, e.g. the benchmark's time-to-accuracy: called with the starting curve
+// (iteration 0) and after every iteration with the iteration count and the curve as it is then; return
+// false to stop early.
 using FitObserver = std::function<bool(int iteration, const Curve& curve)>;
 
 // The spring fit's objective (network weights, then the learnable physical parameters), for gradient checks.

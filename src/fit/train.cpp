@@ -341,7 +341,8 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     return true;
   };
 
-  if (s.adam_iterations > 0) {
+  if (observer && !observer(0, x)) stopped = true;
+  if (!stopped && s.adam_iterations > 0) {
     nn::AdamOptions ao;
     ao.iterations = s.adam_iterations;
     ao.learning_rate = s.adam_learning_rate;

@@ -80,7 +80,8 @@ struct Trained {
   Waterfall waterfall;  // empty without diagnostics
 };
 
-// Called after every iteration with the iteration count and the state; return false to stop.
+// Called with the starting state (iteration 0), then after every iteration with the iteration count and the
+// state; return false to stop (at 0: no optimiser runs).
 using TrainObserver = std::function<bool(int iteration, const Eigen::VectorXd& x)>;
 
 // The objective the optimisers minimise, for gradient checks: f returns the loss at x and, if grad is

@@ -164,5 +164,32 @@ TEST(KeyCorrection, BaselineKeepsTheKeysAndIsTheFieldWhenTheKeysLieOnIt) {
   }
 }
 
+
+// baseline_correction is how far the untrained field (N = 0) is from b: measured here independently as
+// |f - b| through the wrap. Keys on b give 0; keys off b by delta_k give |delta_k| at their own times.
+TEST(KeyCorrection, BaselineCorrectionIsTheUntrainedFieldsDistanceFromTheBaseline) {
+  auto b = [](double t) {
+    Eigen::Matrix3d m;
+    for (int d = 0; d < 3; ++d) m.col(d) = Eigen::Vector3d(d == 0 ? std::sin(2 * t) : d == 1 ? 2 * std::cos(2 * t) : -4 * std::sin(2 * t), 0, 0);
+    return m;
+  };
+  auto zero = [](double, int) { return Eigen::Vector3d::Zero().eval(); };
+  for (bool vel : {false, true}) {
+    std::vector<UnitKey> keys = some_keys(5, vel, 3u);
+    for (UnitKey& k : keys) k.y = b(k.tau).col(0), k.v = b(k.tau).col(1);
+    const Eigen::VectorXd at = Eigen::VectorXd::LinSpaced(33, 0, 1);
+    EXPECT_NEAR(KeyCorrection(keys, b).baseline_correction(at.transpose()), 0, 1e-15) << vel;
+    keys[2].y += Eigen::Vector3d(0, 3e-4, -4e-4);  // |delta| = 5e-4
+    const KeyCorrection off(keys, b);
+    const physics::Streams f = wrapped(off, at, zero);
+    double distance = 0;
+    for (int j = 0; j < 33; ++j) distance = std::max(distance, (f.value().col(j) - b(at[j]).col(0)).norm());
+    EXPECT_NEAR(off.baseline_correction(at.transpose()), distance, 1e-15) << vel;
+    Eigen::MatrixXd key_time(1, 1);
+    key_time(0, 0) = keys[2].tau;
+    EXPECT_NEAR(off.baseline_correction(key_time), 5e-4, 1e-15) << vel;
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::fit

@@ -203,9 +203,9 @@ TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
 }
 
 // Keys on a damped free oscillation: the fit starts on the keys' least-squares free oscillation
-// (fit/key_correction.h), so it stops at once (or at the stop's first check), nearer the truth than the network alone
-// gets after many more iterations.
-TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndStopAtTheFirstCheck) {
+// (fit/key_correction.h), which meets them to rounding, so it needs no training at all and is nearer the
+// truth than the network alone gets after many iterations. Its waterfall is the one starting row.
+TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndNeedNoTraining) {
   const Analytic a{Eigen::Vector3d(1, -0.5, 0.4), Eigen::Vector3d(0.5, 1.0, -0.2), 3.0, 0.05};
   const double T = 1.5 * 2 * M_PI / a.w;
   int without = 0;
@@ -219,7 +219,12 @@ TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndStopAtTheFirstCheck) {
     std::printf("  baseline %d: %d iterations, error %.2e of the amplitude, omega %.6f\n", baseline, f.report.lbfgs_iterations, e,
                 f.report.value("omega"));
     if (baseline) {
-      EXPECT_LE(f.report.lbfgs_iterations, kConvergenceWindow * kConvergenceWindows);
+      EXPECT_EQ(f.report.lbfgs_iterations, 0);
+      EXPECT_EQ(f.report.evaluations, 0);
+      EXPECT_TRUE(f.report.converged);
+      EXPECT_FALSE(f.report.capped);
+      ASSERT_EQ(f.report.waterfall.rows(), kDiagnosticRows);
+      EXPECT_EQ(f.report.waterfall.iterations.back(), 0);
       EXPECT_LE(e, 1e-5);
       EXPECT_NEAR(f.report.value("omega"), a.w, 1e-5 * a.w);
     } else {
@@ -267,6 +272,7 @@ TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
 // Issue 10's stop: a well-posed track (7 keys over 1.5 periods) stops before the cap, and the curve is
 // then within the stop's tolerance, convergence x S, of the analytic spring; a looser tolerance stops no
 // later. Observed (seed 1): 6e-4 -> ~480 iterations, 6.7e-4 m of the 1.26e-3 m tolerance.
+// The network alone (--baseline off): with the free oscillation under it these keys need no training.
 TEST(FitSpring, StopFiresBeforeTheCapWithTheCurveWithinItsTolerance) {
   const Analytic a{Eigen::Vector3d(2 * M_PI / 3, 0, 0), Eigen::Vector3d::Zero(), 2.0, 0.0};
   const double T = 1.5 * M_PI;
@@ -276,6 +282,7 @@ TEST(FitSpring, StopFiresBeforeTheCapWithTheCurveWithinItsTolerance) {
   for (double convergence : {FitSettings{}.convergence, 2e-3, 6e-3}) {
     FitSettings s;
     s.convergence = convergence;
+    s.baseline = false;
     const Fit f = fit_spring(p, s);
     ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
     const double e = max_error(*f.curve, a, T, 1000);
@@ -423,8 +430,11 @@ TEST(FitSpring, SameSeedIsBitIdentical) {
   EXPECT_EQ(a.report.lbfgs_iterations, b.report.lbfgs_iterations);
 }
 
+// The network alone, so that training runs (keys on a spring need none on the free oscillation).
 TEST(FitSpring, WaterfallHasTheDiagnosticShape) {
-  const Fit f = fit_spring(keys_on(kAppendixA, 7, 3), FitSettings{});
+  FitSettings s;
+  s.baseline = false;
+  const Fit f = fit_spring(keys_on(kAppendixA, 7, 3), s);
   const Waterfall& w = f.report.waterfall;
   ASSERT_EQ(w.rows(), kDiagnosticRows);
   ASSERT_EQ(w.columns(), kDiagnosticColumns);

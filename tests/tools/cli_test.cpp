@@ -82,7 +82,10 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     // Damping is learned by default; undamped motion stays undamped (ratio c / (2 m omega)).
     EXPECT_LE(param("damping") / (2 * param("mass") * param("omega")), 1e-3);
     EXPECT_TRUE(n["parameters"]["damping"]["learned"].get<bool>());
-    EXPECT_GT(n["iterations"]["lbfgs"].get<int>(), 0);
+    // The demo's keys lie on springs: their least-squares free oscillation meets them to float32 rounding,
+    // so no training runs (fit/spring_fit.cpp); the omega above is the estimate's.
+    EXPECT_EQ(n["iterations"]["lbfgs"].get<int>(), 0);
+    EXPECT_EQ(n["status"], "ok");
     EXPECT_TRUE(n["seconds"].is_number());
     EXPECT_GE(n["seconds"].get<double>(), 0.0);
     ASSERT_TRUE(n["settings"].is_object());

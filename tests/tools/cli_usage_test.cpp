@@ -115,19 +115,30 @@ class DemoOutputs : public ::testing::Test {
     bake_ = new RunResult(pinnbake("bake --jobs 2 " + quote(testdata("demo.gltf").string()) + " -o " +
                                    quote((*dir_ / "demo.glb").string()) + " --plots " + quote((*dir_ / "plots").string())));
     png_ = new RunResult(pinnbake("diag " + quote(exr().string()) + " --png " + quote(png_dir().string())));
+    // The demo's keys lie on springs, so by default no training runs and its waterfalls are one row; the
+    // network alone (the thesis's way) trains, for the figure's orientation check.
+    net_dir_ = new TempDir;
+    trained_ = new RunResult(pinnbake("bake --jobs 2 --baseline off " + quote(testdata("demo.gltf").string()) + " -o " +
+                                      quote((*net_dir_ / "demo.glb").string())));
+    if (trained_->exit_code == 0)
+      *trained_ = pinnbake("diag " + quote((*net_dir_ / "demo.loss.exr").string()) + " --png " + quote((*net_dir_ / "png").string()));
   }
   static void TearDownTestSuite() {
     delete bake_;
     delete png_;
+    delete trained_;
     delete dir_;
+    delete net_dir_;
   }
   void SetUp() override { ASSERT_EQ(bake_->exit_code, 0) << bake_->err; }
   static fs::path exr() { return *dir_ / "demo.loss.exr"; }
   static fs::path png_dir() { return *dir_ / "png"; }
-  static TempDir* dir_;
-  static RunResult *bake_, *png_;
+  static TempDir *dir_, *net_dir_;
+  static RunResult *bake_, *png_, *trained_;
 };
 TempDir* DemoOutputs::dir_ = nullptr;
+TempDir* DemoOutputs::net_dir_ = nullptr;
+RunResult* DemoOutputs::trained_ = nullptr;
 RunResult* DemoOutputs::bake_ = nullptr;
 RunResult* DemoOutputs::png_ = nullptr;
 
@@ -163,30 +174,42 @@ std::vector<std::string> terms_of(const fs::path& exr, const std::string& layer)
   return terms;
 }
 
-TEST_F(DemoOutputs, DiagPngWritesADecodableWaterfallPerLayer) {
-  ASSERT_EQ(png_->exit_code, 0) << png_->err;
-  const nlohmann::json diag = nlohmann::json::parse(pinnbake("diag --json " + quote(exr().string())).out);
-  ASSERT_EQ(diag["nodes"].size(), 3u);
+// Per layer of a bake's EXR, its PNG decoded: the size the layout gives, not one colour, and the mean
+// luminance of the total panel's first (start of training) and last waterfall rows.
+struct PanelRows {
+  double first = 0, last = 0;
+};
+std::vector<PanelRows> check_pngs(const fs::path& exr, const fs::path& png_dir) {
+  std::vector<PanelRows> out;
+  const nlohmann::json diag = nlohmann::json::parse(pinnbake("diag --json " + quote(exr.string())).out);
+  EXPECT_EQ(diag["nodes"].size(), 3u);
   for (const auto& node : diag["nodes"]) {
     const std::string layer = node["layer"];
     SCOPED_TRACE(layer);
-    const std::string bytes = slurp(png_dir() / ("demo.loss." + layer + ".png"));
+    const std::string bytes = slurp(png_dir / ("demo.loss." + layer + ".png"));
     png_image image{};
     image.version = PNG_IMAGE_VERSION;
-    ASSERT_TRUE(png_image_begin_read_from_memory(&image, bytes.data(), bytes.size())) << image.message;
+    if (!png_image_begin_read_from_memory(&image, bytes.data(), bytes.size())) {
+      ADD_FAILURE() << image.message;
+      continue;
+    }
     image.format = PNG_FORMAT_RGB;
     std::vector<unsigned char> rgb(PNG_IMAGE_SIZE(image));
-    ASSERT_TRUE(png_image_finish_read(&image, nullptr, rgb.data(), 0, nullptr)) << image.message;
-    const std::vector<std::string> terms = terms_of(exr(), layer);
+    if (!png_image_finish_read(&image, nullptr, rgb.data(), 0, nullptr)) {
+      ADD_FAILURE() << image.message;
+      continue;
+    }
+    const std::vector<std::string> terms = terms_of(exr, layer);
     EXPECT_EQ(static_cast<int>(image.width), diag::png_layout::kPngWidth);
     EXPECT_EQ(static_cast<int>(image.height), diag::png_height(static_cast<int>(terms.size())));
     std::set<std::array<unsigned char, 3>> colours;
     for (std::size_t i = 0; i + 2 < rgb.size(); i += 3) colours.insert({rgb[i], rgb[i + 1], rgb[i + 2]});
     EXPECT_GE(colours.size(), 50u);
-    // Training lowers the total loss: the panel's first row (start of training) is brighter in viridis
-    // (luminance rises with the value) than its last row.
     const auto total = std::find(terms.begin(), terms.end(), "total");
-    ASSERT_NE(total, terms.end());
+    if (total == terms.end()) {
+      ADD_FAILURE() << "no total term";
+      continue;
+    }
     using namespace diag::png_layout;
     const int top = kTitleHeight + static_cast<int>(total - terms.begin()) * kPanelHeight + kPlotTop;
     auto row_luma = [&](int y) {
@@ -197,8 +220,21 @@ TEST_F(DemoOutputs, DiagPngWritesADecodableWaterfallPerLayer) {
       }
       return sum / kPlotWidth;
     };
-    EXPECT_GT(row_luma(top), row_luma(top + kPlotHeight - 1) + 20);
+    out.push_back({row_luma(top), row_luma(top + kPlotHeight - 1)});
   }
+  return out;
+}
+
+TEST_F(DemoOutputs, DiagPngWritesADecodableWaterfallPerLayer) {
+  ASSERT_EQ(png_->exit_code, 0) << png_->err;
+  ASSERT_EQ(trained_->exit_code, 0) << trained_->err;
+  // By default the demo needs no training: every waterfall row is the starting one.
+  for (const PanelRows& r : check_pngs(exr(), png_dir())) EXPECT_NEAR(r.first, r.last, 1e-9);
+  // Trained (--baseline off), the total loss falls: the panel's first row is brighter in viridis
+  // (luminance rises with the value) than its last.
+  const std::vector<PanelRows> trained = check_pngs(*net_dir_ / "demo.loss.exr", *net_dir_ / "png");
+  EXPECT_EQ(trained.size(), 3u);
+  for (const PanelRows& r : trained) EXPECT_GT(r.first, r.last + 20);
 }
 
 TEST_F(DemoOutputs, DiagOnNonExrOrTruncatedExrIsExitTwoNamingTheFile) {
