@@ -391,36 +391,46 @@ void rope_chain(const fs::path& dir) {
   emit(d, dir, "rope_chain", Form::separate_bin);
 }
 
+// The joints of a spring from `first` down `links` new links, each at `step` from the previous, the hair's
+// settings on every joint that heads a bone (hitRadius as given).
+json hair_joints(Doc& d, int first, int links, const json& step, const std::string& name, double hit_radius) {
+  json joints = json::array();
+  const json settings{{"hitRadius", hit_radius},
+                      {"stiffness", vrm_stiffness},
+                      {"gravityPower", vrm_gravity_power},
+                      {"gravityDir", {0, -1, 0}},
+                      {"dragForce", vrm_drag_force}};
+  json j{{"node", first}};
+  j.update(settings);
+  joints.push_back(std::move(j));
+  int parent = first;
+  for (int i = 1; i <= links; ++i) {
+    parent = d.add_node(json{{"name", name + "Link" + std::to_string(i)}, {"translation", step}}, parent);
+    json k{{"node", parent}};
+    if (i < links) k.update(settings);
+    joints.push_back(std::move(k));
+  }
+  return joints;
+}
+
+// The unanimated "Tail" spring of both VRM files: Tail at (0, 1, -0.2), links along -z, schema defaults.
+json tail_joints(Doc& d) {
+  json joints = json::array();
+  int parent = d.add_node(json{{"name", "Tail"}, {"translation", {0, 1, -0.2}}});
+  joints.push_back(json{{"node", parent}});
+  for (int i = 1; i < vrm_tail_nodes; ++i) {
+    parent = d.add_node(json{{"name", "TailLink" + std::to_string(i)}, {"translation", {0, 0, -rope_segment}}}, parent);
+    joints.push_back(json{{"node", parent}});
+  }
+  return joints;
+}
+
 // The VRM 1.0 spring file (testdata_motions.h, vrm_springs): "Hair" keyed like the rope chain's top.
 void vrm_springs(const fs::path& dir) {
   Doc d;
-  json hair_joints = json::array();
-  int parent = d.add_node(json{{"name", "Hair"}, {"translation", {0, 2, 0}}});
-  const int top = parent;
-  hair_joints.push_back(json{{"node", top},
-                             {"hitRadius", vrm_hit_radius},
-                             {"stiffness", vrm_stiffness},
-                             {"gravityPower", vrm_gravity_power},
-                             {"gravityDir", {0, -1, 0}},
-                             {"dragForce", vrm_drag_force}});
-  for (int i = 1; i < vrm_hair_nodes; ++i) {
-    parent = d.add_node(json{{"name", "HairLink" + std::to_string(i)}, {"translation", {0, -rope_segment, 0}}}, parent);
-    json j{{"node", parent}};
-    if (i + 1 < vrm_hair_nodes)
-      j.update(json{{"hitRadius", vrm_hit_radius},
-                    {"stiffness", vrm_stiffness},
-                    {"gravityPower", vrm_gravity_power},
-                    {"gravityDir", {0, -1, 0}},
-                    {"dragForce", vrm_drag_force}});
-    hair_joints.push_back(std::move(j));
-  }
-  json tail_joints = json::array();
-  parent = d.add_node(json{{"name", "Tail"}, {"translation", {0, 1, -0.2}}});
-  tail_joints.push_back(json{{"node", parent}});
-  for (int i = 1; i < vrm_tail_nodes; ++i) {
-    parent = d.add_node(json{{"name", "TailLink" + std::to_string(i)}, {"translation", {0, 0, -rope_segment}}}, parent);
-    tail_joints.push_back(json{{"node", parent}});
-  }
+  const int top = d.add_node(json{{"name", "Hair"}, {"translation", {0, 2, 0}}});
+  const json hair = hair_joints(d, top, vrm_hair_nodes - 1, {0, -rope_segment, 0}, "Hair", vrm_hit_radius);
+  const json tail = tail_joints(d);
   add_animation(d, "Swing", {rope_swing(d, top)});
   auto& j = d.root();
   j["extensionsUsed"] = json::array({"VRMC_springBone"});
@@ -428,9 +438,33 @@ void vrm_springs(const fs::path& dir) {
       {"specVersion", "1.0"},
       {"colliders", json::array({json{{"node", 0}, {"shape", {{"sphere", {{"offset", {0, 1.5, 0.3}}, {"radius", 0.1}}}}}}})},
       {"colliderGroups", json::array({json{{"name", "Body"}, {"colliders", {0}}}})},
-      {"springs", json::array({json{{"name", "Hair"}, {"joints", hair_joints}, {"colliderGroups", {0}}},
-                               json{{"name", "Tail"}, {"joints", tail_joints}, {"colliderGroups", {0}}}})}};
+      {"springs", json::array({json{{"name", "Hair"}, {"joints", hair}, {"colliderGroups", {0}}},
+                               json{{"name", "Tail"}, {"joints", tail}, {"colliderGroups", {0}}}})}};
   emit(d, dir, "vrm_springs", Form::separate_bin);
+}
+
+// A VRM 1.0 avatar's hair moved only by its head (testdata_motions.h, vrm_head): the spring's first joint
+// carries no keys.
+void vrm_head(const fs::path& dir) {
+  Doc d;
+  const int head = d.add_node(json{{"name", "Head"}, {"translation", {0, 2, 0}}});
+  const int hair = d.add_node(
+      json{{"name", "HeadHair"}, {"translation", {vrm_hair_offset[0], vrm_hair_offset[1], vrm_hair_offset[2]}}}, head);
+  const json hair_spring = hair_joints(d, hair, vrm_hair_nodes - 1, {0, -rope_segment, 0}, "HeadHair", 0);
+  const json tail = tail_joints(d);
+  const Channel swing = rope_swing(d, head);
+  std::vector<double> turn;
+  for (int k = 0; k <= rope_top_frames; ++k) {
+    const double a = vrm_head_yaw(rope_clip * k / rope_top_frames);
+    turn.insert(turn.end(), {0.0, std::sin(a / 2), 0.0, std::cos(a / 2)});
+  }
+  add_animation(d, "Swing", {swing, {head, "rotation", "LINEAR", swing.input, d.add_floats(turn, 4)}});
+  auto& j = d.root();
+  j["extensionsUsed"] = json::array({"VRMC_springBone"});
+  j["extensions"]["VRMC_springBone"] = {
+      {"specVersion", "1.0"},
+      {"springs", json::array({json{{"name", "HeadHair"}, {"joints", hair_spring}}, json{{"name", "Tail"}, {"joints", tail}}})}};
+  emit(d, dir, "vrm_head", Form::separate_bin);
 }
 
 void passthrough(const fs::path& dir) {
@@ -619,6 +653,7 @@ int main(int argc, char** argv) {
     chain(dir);
     rope_chain(dir);
     vrm_springs(dir);
+    vrm_head(dir);
     passthrough(dir);
     demo(dir);
     torsion(dir);

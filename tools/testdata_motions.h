@@ -134,6 +134,14 @@ inline constexpr int vrm_hair_nodes = 4;
 inline constexpr int vrm_tail_nodes = 3;
 inline constexpr double vrm_stiffness = 0.5, vrm_gravity_power = 1.0, vrm_drag_force = 0.4, vrm_hit_radius = 0.02;
 
+// vrm_head: "Head" at (0, 2, 0) keyed on the rope_chain top motion and turning about +y by
+// vrm_head_yaw(t); its child "HeadHair" (no keys of its own) at vrm_hair_offset heads spring 0 (the hair
+// settings above, no colliders) with vrm_hair_nodes - 1 links rope_segment apart along -y; spring 1 "Tail"
+// as in vrm_springs (nothing moves it).
+inline constexpr double vrm_head_turn = 0.5;  // rad
+inline double vrm_head_yaw(double t) { return vrm_head_turn * (1 - std::cos(pi * t)) / 2; }
+inline const Vec3 vrm_hair_offset{0.0, -0.1, -0.1};
+
 // passthrough: every channel kind the writer must carry over.
 //   Mass: translation appendix_a at passthrough_keys (LINEAR), scale 1 + passthrough_scale (LINEAR)
 //   Spinner: rotation about +Y by angle(t) (LINEAR), Spinner2: the same angle (CUBICSPLINE, exact tangents)

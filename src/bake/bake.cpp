@@ -123,7 +123,6 @@ constexpr int kStrobeFrames = 12;
 std::string make_strobe(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, const NodeResult& n,
                         const std::vector<gltf::Track>& written) {
   const UnitFit& f = n.fit;
-  const gltf::Track& top = tracks[static_cast<size_t>(f.unit.tracks.front())];
   std::vector<gltf::Track> played = tracks;
   for (const gltf::Track& w : written) {
     if (w.channel < 0) {
@@ -135,17 +134,17 @@ std::string make_strobe(const gltf::Asset& asset, const std::vector<gltf::Track>
   }
   diag::StrobeData d;
   d.title = n.name.empty() ? "nodes[" + std::to_string(n.node) + "]" : n.name;
-  const double t0 = top.times.front(), t1 = top.times.back();
+  const double t0 = f.unit.start, t1 = f.unit.end;
   for (int k = 0; k < kStrobeFrames; ++k) d.times.push_back(t0 + (t1 - t0) * k / (kStrobeFrames - 1.0));
-  for (const auto& frame : chain_world_positions(asset, played, top.animation, f.unit.nodes, d.times)) {
+  for (const auto& frame : chain_world_positions(asset, played, f.unit.animation, f.unit.nodes, d.times)) {
     d.frames.emplace_back();
     for (const Eigen::Vector3d& x : frame) d.frames.back().push_back({x[0], x[1], x[2]});
   }
   for (const gltf::Track& t : tracks) {
-    if (t.animation != top.animation || t.path != gltf::Path::translation ||
+    if (t.animation != f.unit.animation || t.path != gltf::Path::translation ||
         std::find(f.unit.nodes.begin(), f.unit.nodes.end(), t.node) == f.unit.nodes.end())
       continue;
-    for (const auto& at : chain_world_positions(asset, tracks, top.animation, {t.node}, t.times)) d.keys.push_back({at[0][0], at[0][1], at[0][2]});
+    for (const auto& at : chain_world_positions(asset, tracks, f.unit.animation, {t.node}, t.times)) d.keys.push_back({at[0][0], at[0][1], at[0][2]});
   }
   char buf[96];
   std::snprintf(buf, sizeof buf, "rope, %d nodes, %d frames over %.4g s (light to dark)", static_cast<int>(f.unit.nodes.size()),
@@ -201,7 +200,17 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   const std::vector<gltf::Track>& tracks = b.tracks;
 
   Diagnostics& diagnostics = b.diagnostics;
-  const std::vector<int> selected = select_tracks(asset, tracks, options.nodes, parse_paths(options.paths), diagnostics);
+  const auto settings_of = [&](int node) {
+    return resolve_settings(config, asset, node, options.cli_settings, options.limits, &diagnostics.warnings);
+  };
+  // A node without keys is a rope top (moved by its ancestors) when its settings say so; without --nodes
+  // only when its own extras or config entry names the method, not every node by a blanket --method rope.
+  const RopeTopTest rope_top = [&](int node) {
+    return (!options.nodes.empty() || node_sets(config, asset, node, "method")) && settings_of(node).method == Method::rope;
+  };
+  std::vector<int> unkeyed_tops;
+  const std::vector<int> selected =
+      select_tracks(asset, tracks, options.nodes, parse_paths(options.paths), diagnostics, rope_top, &unkeyed_tops);
   {
     std::vector<std::pair<int, int>> baked;
     for (int i : selected) baked.emplace_back(tracks[static_cast<size_t>(i)].animation, tracks[static_cast<size_t>(i)].channel);
@@ -212,10 +221,9 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   std::map<int, NodeSettings> per_node;
   for (int i : selected) {
     const int node = tracks[static_cast<size_t>(i)].node;
-    if (!per_node.count(node))
-      per_node.emplace(node, resolve_settings(config, asset, node, options.cli_settings, options.limits,
-                                              &diagnostics.warnings));
+    if (!per_node.count(node)) per_node.emplace(node, settings_of(node));
   }
+  for (int node : unkeyed_tops) per_node.emplace(node, settings_of(node));
 
   // Sample budgets, checked before any fit for what is known up front (LINEAR/STEP output); cubic
   // refinement stops at the per-track budget by itself and is counted after sampling.
@@ -241,7 +249,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   std::vector<gltf::VrmSpring> springs;
   if (std::any_of(per_node.begin(), per_node.end(), [](const auto& p) { return p.second.method == Method::rope; }))
     springs = gltf::read_springs(asset, diagnostics);
-  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs);
+  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs, unkeyed_tops, &diagnostics);
 
   std::vector<UnitFit> fits(units.size());
   std::vector<diag::SpilledPlanes> spilled(units.size());
@@ -282,22 +290,33 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   });
 
   for (int t : selected) ++b.tracks_per_node[tracks[static_cast<size_t>(t)].node];
+  for (const FitUnit& u : units)
+    if (u.tracks.empty()) ++b.tracks_per_node[u.nodes.front()];
 
   std::vector<gltf::Track>& replacements = b.replacements;
   std::vector<int>& written_index = b.written_index;
   written_index.assign(fits.size(), -1);  // first output's index into replacements
   long long total_samples = 0;
+  std::set<int> unbaked_springs;  // springs with a unit that did not fit
   for (size_t i = 0; i < fits.size(); ++i) {
     UnitFit& f = fits[i];
-    const gltf::Track& first = tracks[static_cast<size_t>(f.unit.tracks.front())];
     NodeResult n;
     n.spilled = std::move(spilled[i]);
-    n.name = asset.model.nodes[static_cast<size_t>(first.node)].name;
-    n.node = first.node;
-    n.animation = first.animation;
-    n.channel = first.channel;
-    n.path = first.path;
-    n.interpolation = gltf::to_string(first.interpolation);
+    n.node = f.unit.nodes.front();
+    n.name = asset.model.nodes[static_cast<size_t>(n.node)].name;
+    n.animation = f.unit.animation;
+    // A rope top without keys: its chain's channels, new in the animation; reported as the top's output path.
+    std::string where = asset.path + ": animations[" + std::to_string(n.animation) + "]";
+    if (f.unit.tracks.empty()) {
+      n.path = f.settings.rope_output == RopeOutput::rotation ? gltf::Path::rotation : gltf::Path::translation;
+      n.interpolation = gltf::to_string(gltf::Interpolation::linear);
+    } else {
+      const gltf::Track& first = tracks[static_cast<size_t>(f.unit.tracks.front())];
+      n.channel = first.channel;
+      n.path = first.path;
+      n.interpolation = gltf::to_string(first.interpolation);
+      where = asset.path + ": " + first.where();
+    }
     for (const std::string& w : f.warnings) diagnostics.warn(w);
     if (f.kept) {  // the writer keeps the input's channel, accessors and all
       for (const UnitOutput& o : f.outputs) {
@@ -335,7 +354,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     }
     if (f.fell_back) {
       n.status = NodeStatus::fell_back;
-      diagnostics.warn(asset.path + ": " + first.where() + ": " + node_label(asset, first.node) + ": " + f.message);
+      diagnostics.warn(where + ": " + node_label(asset, n.node) + ": " + f.message);
     } else if (n.max_key_miss > f.settings.key_tolerance) {
       n.status = NodeStatus::missed_keys;
     } else if (n.interpolation == "CUBICSPLINE" && n.max_deviation > f.settings.tolerance) {
@@ -343,6 +362,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     } else if (f.fitted() && f.report.capped) {
       n.status = NodeStatus::capped;
     }
+    if (f.unit.vrm_spring >= 0 && !(!f.fell_back && f.fitted())) unbaked_springs.insert(f.unit.vrm_spring);
     if (f.unit.vrm_spring >= 0 && !f.fell_back && f.fitted()) {
       const gltf::VrmSpring& spring = springs[static_cast<size_t>(f.unit.vrm_spring)];
       b.baked_springs.insert(spring.index);
@@ -355,6 +375,12 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     b.nodes.push_back(std::move(n));
   }
 
+  // A spring baked in one animation but not in another stays for the viewer: without it the other clip
+  // would play the chain rigid.
+  for (int s : unbaked_springs)
+    if (b.baked_springs.erase(s))
+      diagnostics.warn(asset.path + ": " + springs[static_cast<size_t>(s)].where() +
+                       ": kept in the extension: its bake failed in one of the animations that move it");
   if (total_samples > limits.max_file_samples)
     fail(Exit::bad_input, asset.path + ": " + std::to_string(total_samples) + " output samples exceed --max-file-samples " +
                               std::to_string(limits.max_file_samples));
@@ -387,7 +413,7 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   // per animation; a rotation's are <node>_rotation.<term>.
   auto label = [&](const NodeResult& n) {
     const std::string base = b.tracks_per_node[n.node] > 1 ? n.name + "_anim" + std::to_string(n.animation) : n.name;
-    return n.path == gltf::Path::rotation ? base + "_rotation" : base;
+    return n.path == gltf::Path::rotation && !n.fit.unit.tracks.empty() ? base + "_rotation" : base;
   };
 
   const fs::path parent = fs::path(output).parent_path();

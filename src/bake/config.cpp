@@ -2,6 +2,8 @@
 
 #include <fnmatch.h>
 
+#include <algorithm>
+
 #include "bake/select.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -73,6 +75,16 @@ json node_extras(const gltf::Asset& asset, int node) {
   json e = gltf::to_json(n.extras.Get("pinnbake"));
   if (!e.is_object()) fail(Exit::bad_input, extras_where(asset, node) + ": expected an object");
   return e;
+}
+
+bool node_sets(const Config& config, const gltf::Asset& asset, int node, const std::string& key) {
+  // Read without node_extras' check: a node that is not baked may carry what it likes.
+  const tinygltf::Node& n = asset.model.nodes.at(static_cast<size_t>(node));
+  if (n.extras.IsObject() && n.extras.Has("pinnbake") && n.extras.Get("pinnbake").IsObject() && n.extras.Get("pinnbake").Has(key))
+    return true;
+  const std::string& name = n.name;
+  return std::any_of(config.nodes.begin(), config.nodes.end(),
+                     [&](const auto& entry) { return glob_match(entry.first, name) && entry.second.contains(key); });
 }
 
 NodeSettings resolve_settings(const Config& config, const gltf::Asset& asset, int node,

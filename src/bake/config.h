@@ -32,6 +32,10 @@ bool glob_match(const std::string& pattern, const std::string& name);
 // The node's extras.pinnbake as JSON (null when absent). Throws Error(bad_input) when it is not an object.
 nlohmann::json node_extras(const gltf::Asset& asset, int node);
 
+// Whether the node's own sources set `key`: its extras.pinnbake, or a config "nodes" glob matching its name
+// (not the config's defaults, not the command line).
+bool node_sets(const Config& config, const gltf::Asset& asset, int node, const std::string& key);
+
 // Merges every source for one node and checks the result. What the asset's extras get wrong is the input's
 // fault: Error(bad_input). The file-borne layers (config, extras) are capped by `limits` before the command
 // line applies (cap_settings; a warning per lowered value goes to `warnings`).

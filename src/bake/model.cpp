@@ -117,6 +117,9 @@ FitUnit track_unit(const gltf::Track& track, int track_index, NodeSettings setti
   u.tracks = {track_index};
   u.nodes = {track.node};
   u.settings = std::move(settings);
+  u.animation = track.animation;
+  u.start = track.times.front();
+  u.end = track.times.back();
   return u;
 }
 
@@ -417,8 +420,8 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   out.unit = unit;
   out.settings = unit.settings;
   for (int t : unit.tracks) out.outputs.push_back({t, nullptr, {}});
-  const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
   if (unit.method == Method::rope) return fit_rope_unit(asset, tracks, std::move(out));
+  const gltf::Track& track = tracks[static_cast<size_t>(unit.tracks.front())];
   const std::vector<Hold> holds = find_holds(track, unit.settings.key_tolerance);
   out.holds = static_cast<int>(holds.size());
   const auto all = [&](auto pred) {

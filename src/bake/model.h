@@ -43,10 +43,14 @@ bool strict_failure(NodeStatus);
 // Selection (bake/select.h) groups the selected tracks into units.
 struct FitUnit {
   Method method = Method::resample;  // as the settings ask; the fit may fall back to resample
-  std::vector<int> tracks;           // indices into the asset's tracks: the unit's keyed input
+  std::vector<int> tracks;           // indices into the asset's tracks: the unit's keyed input; empty for a
+                                     // rope top without keys of its own (moved by its ancestors)
   std::vector<int> nodes;            // the nodes it drives, top first
   NodeSettings settings;             // the (top) node's settings
   int vrm_spring = -1;               // a rope that is VRMC_springBone.springs[vrm_spring] (bake/vrm.h)
+  int animation = -1;                // the animation the unit plays in and writes to
+  double start = 0, end = 0;         // its clip, s: the (first) track's key range, or for a top without keys
+                                     // its animation's whole range
 };
 
 // A hold: keys first..last (last > first) all within the key tolerance of key `first`, which every

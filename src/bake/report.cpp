@@ -20,7 +20,7 @@ json node_json(const NodeResult& n) {
       {"name", n.name},
       {"node", n.node},
       {"animation", n.animation},
-      {"channel", n.channel},
+      {"channel", n.channel >= 0 ? json(n.channel) : json(nullptr)},
       {"path", gltf::to_string(n.path)},
       {"model", n.fit.model()},
       {"mode", is_physics(n.fit.method) ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},

@@ -192,20 +192,20 @@ std::vector<int> rope_chain(const gltf::Asset& asset, int top, const NodeSetting
 
 UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, UnitFit out) {
   const FitUnit& unit = out.unit;
-  const gltf::Track& top_track = tracks[static_cast<std::size_t>(unit.tracks.front())];
   const std::vector<int>& chain = unit.nodes;
   const int N = static_cast<int>(chain.size());
   out.method = Method::rope;
   out.outputs.clear();
   const std::string where = asset.path + ": " + node_label(asset, chain[0]);
-  if (N < 2) {
+  if (N < 2) {  // make_units leaves out a top without keys of its own and without children
+    const int t = unit.tracks.front();
     out.method = Method::resample;
-    out.outputs.push_back({unit.tracks.front(), original_curve(top_track), {}});
+    out.outputs.push_back({t, original_curve(tracks[static_cast<std::size_t>(t)]), {}});
     out.warnings.push_back(where + ": --method rope on a node without children: resampled");
     return out;
   }
-  auto scene = std::make_shared<Scene>(asset, tracks, top_track.animation);
-  const double t0 = top_track.times.front(), t1 = top_track.times.back();
+  auto scene = std::make_shared<Scene>(asset, tracks, unit.animation);
+  const double t0 = unit.start, t1 = unit.end;
 
   fit::RopeProblem p;
   p.start_time = t0;
@@ -225,7 +225,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
     *v = (scene->position(top, t + kVelocityStep) - scene->position(top, t - kVelocityStep)) / (2 * kVelocityStep);
   };
   for (const gltf::Track& t : tracks) {
-    if (t.animation != top_track.animation || t.path != gltf::Path::translation) continue;
+    if (t.animation != unit.animation || t.path != gltf::Path::translation) continue;
     for (int i = 1; i < N; ++i)
       if (t.node == chain[static_cast<std::size_t>(i)])
         for (double k : t.times)
@@ -243,7 +243,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   if (!f.curve) {
     out.fell_back = true;
     out.message = "rope fit failed (" + out.report.message + "): original curves kept";
-    out.outputs.push_back({unit.tracks.front(), nullptr, {}});
+    if (!unit.tracks.empty()) out.outputs.push_back({unit.tracks.front(), nullptr, {}});
     return out;
   }
   std::string names;
@@ -261,15 +261,16 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
     UnitOutput o;
     o.model = std::make_shared<RopeChannel>(output, i, mode);
     for (std::size_t k = 0; k < tracks.size(); ++k)
-      if (tracks[k].animation == top_track.animation && tracks[k].node == node && tracks[k].path == path) o.track = static_cast<int>(k);
+      if (tracks[k].animation == unit.animation && tracks[k].node == node && tracks[k].path == path) o.track = static_cast<int>(k);
     if (o.track < 0) {
-      o.added.animation = top_track.animation;
+      o.added.animation = unit.animation;
       o.added.channel = -1;
       o.added.node = node;
       o.added.path = path;
       o.added.interpolation = gltf::Interpolation::linear;
       o.added.components = mode == RopeOutput::rotation ? 4 : 3;
-      o.added.times = top_track.times;
+      // The top's keys where it has them (so cubic refinement starts from them), else the clip's ends.
+      o.added.times = unit.tracks.empty() ? std::vector<double>{t0, t1} : tracks[static_cast<std::size_t>(unit.tracks.front())].times;
     }
     out.outputs.push_back(std::move(o));
   }

@@ -3,7 +3,8 @@
 // swings to point along the rope, its length kept, so skinned chains bend) or local translations.
 //
 //   - the top's world motion is composed from its animated ancestors and its own tracks (the unit's
-//     animation), evaluated as glTF plays them; the clip is the top track's key range;
+//     animation), evaluated as glTF plays them; the clip is the unit's (FitUnit::start, end): the top
+//     track's key range, or for a top without keys the animation's (bake/select.h);
 //   - the start state is the chain's world pose at the clip start and its velocity (nodes without their
 //     own animation move with their parents);
 //   - translation keys on chain nodes below the top (same animation) are the fit's node keys, in world space.

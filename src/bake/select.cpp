@@ -42,7 +42,7 @@ bool matches(const std::string& selector, const gltf::Asset& asset, int node) {
 
 std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
                                const std::vector<std::string>& selectors, const std::vector<gltf::Path>& paths,
-                               Diagnostics& diagnostics) {
+                               Diagnostics& diagnostics, const RopeTopTest& rope_top, std::vector<int>* unkeyed_tops) {
   std::vector<int> out;
   std::vector<bool> used(selectors.size(), false);
   for (size_t i = 0; i < tracks.size(); ++i) {
@@ -58,14 +58,70 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
     }
     out.push_back(static_cast<int>(i));
   }
+  if (rope_top && unkeyed_tops) {
+    std::vector<bool> keyed(asset.model.nodes.size(), false);
+    for (const gltf::Track& t : tracks) keyed[static_cast<size_t>(t.node)] = true;
+    for (int node = 0; node < static_cast<int>(keyed.size()); ++node) {
+      if (keyed[static_cast<size_t>(node)]) continue;
+      bool named = selectors.empty();
+      for (const std::string& s : selectors) named = named || matches(s, asset, node);
+      if (!named || !rope_top(node)) continue;
+      unkeyed_tops->push_back(node);
+      for (size_t s = 0; s < selectors.size(); ++s)
+        if (matches(selectors[s], asset, node)) used[s] = true;
+    }
+  }
   for (size_t s = 0; s < selectors.size(); ++s)
     if (!used[s]) fail(Exit::usage, asset.path + ": --nodes " + selectors[s] + ": matches no animated node");
   return out;
 }
 
+namespace {
+
+// The chain of a rope top and its physics: a VRM spring's joints when the top heads one, else rope_chain.
+void set_chain(const gltf::Asset& asset, const std::vector<gltf::VrmSpring>& springs, FitUnit& u) {
+  const int top = u.nodes.front();
+  if (const gltf::VrmSpring* spring = spring_from(springs, top)) {
+    u.nodes = spring->nodes();
+    const Eigen::Vector3d d = gltf::rest_world_matrix(asset.model, u.nodes.back()).topRightCorner<3, 1>() -
+                              gltf::rest_world_matrix(asset.model, u.nodes.front()).topRightCorner<3, 1>();
+    u.settings.rope = vrm_rope_settings(*spring, d.normalized(), u.settings.rope);
+    u.vrm_spring = spring->index;
+  } else {
+    u.nodes = rope_chain(asset, top, u.settings);
+  }
+}
+
+// Per animation, whether it animates a node that moves `top` (an ancestor; weights move nothing), and its
+// time range over all its tracks.
+struct AnimationSpan {
+  bool any = false;    // it has a track
+  bool moves = false;  // one of them moves an ancestor
+  double start = 0, end = 0;
+};
+
+std::vector<AnimationSpan> spans_moving(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, int top) {
+  const std::vector<int> parent = gltf::parents(asset.model);
+  std::set<int> ancestors;
+  for (int n = parent[static_cast<size_t>(top)]; n >= 0 && ancestors.size() < parent.size(); n = parent[static_cast<size_t>(n)])
+    ancestors.insert(n);
+  std::vector<AnimationSpan> out(asset.model.animations.size());
+  for (const gltf::Track& t : tracks) {
+    AnimationSpan& a = out[static_cast<size_t>(t.animation)];
+    a.start = a.any ? std::min(a.start, t.times.front()) : t.times.front();
+    a.end = a.any ? std::max(a.end, t.times.back()) : t.times.back();
+    a.any = true;
+    if (t.path != gltf::Path::weights && t.times.back() > t.times.front() && ancestors.count(t.node)) a.moves = true;
+  }
+  return out;
+}
+
+}  // namespace
+
 std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks,
                                 const std::vector<int>& selected, const std::map<int, NodeSettings>& per_node,
-                                const std::vector<gltf::VrmSpring>& springs) {
+                                const std::vector<gltf::VrmSpring>& springs, const std::vector<int>& unkeyed_tops,
+                                Diagnostics* diagnostics) {
   std::vector<FitUnit> units;
   // Rope tops first: each takes its chain, whose nodes' selected tracks are then part of it.
   std::set<int> in_chain;
@@ -81,17 +137,52 @@ std::vector<FitUnit> make_units(const gltf::Asset& asset, const std::vector<gltf
         better = track.path != gltf::Path::translation;
     if (better) continue;
     FitUnit u = track_unit(track, t, s);
-    if (const gltf::VrmSpring* spring = spring_from(springs, track.node)) {
-      u.nodes = spring->nodes();
-      const Eigen::Vector3d d = gltf::rest_world_matrix(asset.model, u.nodes.back()).topRightCorner<3, 1>() -
-                                gltf::rest_world_matrix(asset.model, u.nodes.front()).topRightCorner<3, 1>();
-      u.settings.rope = vrm_rope_settings(*spring, d.normalized(), u.settings.rope);
-      u.vrm_spring = spring->index;
-    } else {
-      u.nodes = rope_chain(asset, track.node, s);
-    }
+    set_chain(asset, springs, u);
     for (int n : u.nodes) in_chain.insert(n);
     units.push_back(std::move(u));
+  }
+  // Tops without keys, ancestors first, so that a selected descendant is part of its ancestor's chain.
+  std::vector<int> tops = unkeyed_tops;
+  const auto depth = [parent = gltf::parents(asset.model)](int n) {
+    int d = 0;
+    for (; n >= 0 && d <= static_cast<int>(parent.size()); n = parent[static_cast<size_t>(n)]) ++d;
+    return d;
+  };
+  std::stable_sort(tops.begin(), tops.end(), [&](int a, int b) { return depth(a) < depth(b); });
+  const auto warn = [&](int top, const std::string& why) {
+    if (diagnostics) diagnostics->warn(asset.path + ": " + node_label(asset, top) + ": --method rope: " + why + ": nothing baked");
+  };
+  for (int top : tops) {
+    if (in_chain.count(top)) continue;
+    FitUnit u;
+    u.method = Method::rope;
+    u.nodes = {top};
+    u.settings = per_node.at(top);
+    set_chain(asset, springs, u);
+    if (u.nodes.size() < 2) {
+      warn(top, "the node has no children");
+      continue;
+    }
+    if (std::any_of(u.nodes.begin(), u.nodes.end(), [&](int n) { return in_chain.count(n) > 0; })) {
+      warn(top, "its chain overlaps another rope's");
+      continue;
+    }
+    const std::vector<AnimationSpan> spans = spans_moving(asset, tracks, top);
+    bool moved = false;
+    for (size_t a = 0; a < spans.size(); ++a) {
+      if (!spans[a].moves) continue;
+      moved = true;
+      FitUnit v = u;
+      v.animation = static_cast<int>(a);
+      v.start = spans[a].start;
+      v.end = spans[a].end;
+      units.push_back(std::move(v));
+    }
+    if (!moved) {
+      warn(top, "neither the node nor any of its ancestors is animated");
+      continue;
+    }
+    for (int n : u.nodes) in_chain.insert(n);
   }
   for (int t : selected) {
     const gltf::Track& track = tracks[static_cast<size_t>(t)];

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include "gltf/extract.h"
+#include "gltf/scene.h"
 #include "test_util.h"
+#include "../../tools/testdata_motions.h"
 
 namespace pinnbake::bake {
 namespace {
@@ -83,6 +85,92 @@ TEST(Select, RopeTopGroupsItsChain) {
   // rope-end stops the chain at the named node.
   per_node.begin()->second.rope_end = "RopeLink3";
   EXPECT_EQ(make_units(asset, tracks, selected, per_node)[0].nodes.size(), 4u);
+}
+
+}  // namespace
+}  // namespace pinnbake::bake
+
+namespace pinnbake::bake {
+namespace {
+
+// vrm_head.gltf: Head keyed (translation, rotation in "Swing"); HeadHair, its child, heads spring 0 and has
+// no keys; Tail heads spring 1 and nothing moves it.
+struct VrmHead {
+  gltf::Asset asset = gltf::load(test::testdata("vrm_head.gltf").string());
+  std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
+  int node(const std::string& name) const { return gltf::find_node(asset.model, name); }
+  std::vector<FitUnit> units(const std::vector<int>& tops, Diagnostics& d) const {
+    std::map<int, NodeSettings> per_node;
+    for (int n : tops) per_node[n].method = Method::rope;
+    return make_units(asset, tracks, {}, per_node, gltf::read_springs(asset, d), tops, &d);
+  }
+};
+
+// Issue 7: a rope top without keys of its own is named by --nodes when its settings say rope (the test);
+// otherwise naming it is the usage error it always was.
+TEST(Select, ANodeWithoutKeysIsARopeTopWhenTheTestSaysSo) {
+  VrmHead v;
+  Diagnostics d;
+  std::vector<int> tops;
+  const RopeTopTest rope = [&](int n) { return n == v.node("HeadHair"); };
+  EXPECT_TRUE(select_tracks(v.asset, v.tracks, {"HeadHair"}, {gltf::Path::translation}, d, rope, &tops).empty());
+  EXPECT_EQ(tops, std::vector<int>{v.node("HeadHair")});
+  tops.clear();
+  EXPECT_EQ(test::error_message([&] { select_tracks(v.asset, v.tracks, {"Tail"}, {gltf::Path::translation}, d, rope, &tops); },
+                                Exit::usage),
+            v.asset.path + ": --nodes Tail: matches no animated node");
+  // No selectors: every node without keys the test accepts.
+  tops.clear();
+  select_tracks(v.asset, v.tracks, {}, {gltf::Path::translation}, d, [](int) { return true; }, &tops);
+  EXPECT_EQ(tops.size(), v.asset.model.nodes.size() - 1);  // all but Head
+}
+
+TEST(Select, ATopWithoutKeysBakesInTheAnimationOfItsAncestorOverItsWholeRange) {
+  VrmHead v;
+  Diagnostics d;
+  const std::vector<FitUnit> units = v.units({v.node("HeadHair")}, d);
+  ASSERT_EQ(units.size(), 1u);
+  const FitUnit& u = units[0];
+  EXPECT_TRUE(u.tracks.empty());
+  EXPECT_EQ(u.method, Method::rope);
+  EXPECT_EQ(u.animation, 0);
+  EXPECT_EQ(u.start, 0);
+  EXPECT_EQ(u.end, static_cast<double>(static_cast<float>(testdata::rope_clip)));
+  EXPECT_EQ(u.vrm_spring, 0);
+  ASSERT_EQ(u.nodes.size(), static_cast<size_t>(testdata::vrm_hair_nodes));
+  EXPECT_EQ(u.nodes.front(), v.node("HeadHair"));
+  EXPECT_TRUE(u.settings.rope.inextensible);  // the spring's physics
+  EXPECT_TRUE(d.warnings.empty());
+}
+
+TEST(Select, EveryAnimationMovingTheTopGetsAUnitAndOneMovingNothingNone) {
+  VrmHead v;
+  // A second clip moving the head, and a third moving only the tail's chain below its top.
+  v.asset.model.animations.push_back(v.asset.model.animations[0]);
+  tinygltf::Animation tail = v.asset.model.animations[0];
+  tail.channels.resize(1);
+  tail.channels[0].target_node = v.node("TailLink1");
+  v.asset.model.animations.push_back(tail);
+  v.tracks = gltf::extract_tracks(v.asset);
+  Diagnostics d;
+  const std::vector<FitUnit> units = v.units({v.node("HeadHair"), v.node("Tail")}, d);
+  ASSERT_EQ(units.size(), 2u);
+  EXPECT_EQ(units[0].animation, 0);
+  EXPECT_EQ(units[1].animation, 1);
+  EXPECT_EQ(units[1].nodes, units[0].nodes);
+  ASSERT_EQ(d.warnings.size(), 1u);
+  EXPECT_EQ(d.warnings[0], v.asset.path + ": nodes[" + std::to_string(v.node("Tail")) +
+                               "] 'Tail': --method rope: neither the node nor any of its ancestors is animated: nothing baked");
+}
+
+// Tops are taken ancestors first: a selected joint inside another top's chain is part of it, not a top.
+TEST(Select, AJointInsideAnotherTopsChainIsNotATop) {
+  VrmHead v;
+  Diagnostics d;
+  const std::vector<FitUnit> units = v.units({v.node("HeadHairLink2"), v.node("HeadHair")}, d);
+  ASSERT_EQ(units.size(), 1u);
+  EXPECT_EQ(units[0].nodes.front(), v.node("HeadHair"));
+  EXPECT_TRUE(d.warnings.empty());
 }
 
 }  // namespace

@@ -26,24 +26,6 @@ constexpr double kLagBound = 0.1;  // relative
 // Step of the one-sided difference that gives the start velocity, as the bake takes it.
 constexpr double kStartStep = 1e-6;
 
-// World positions per frame and chain node (nodes 1 .. 8 of the file, Anchor 0 at the origin).
-std::vector<std::vector<Eigen::Vector3d>> world_positions(const Playback& p, int nodes) {
-  std::vector<std::vector<Eigen::Vector3d>> out(p.times.size());
-  for (std::size_t j = 0; j < p.times.size(); ++j) {
-    Eigen::Affine3d m = Eigen::Affine3d::Identity();
-    for (int i = 1; i <= nodes; ++i) {
-      const nlohmann::json& n = p.nodes[std::to_string(i)];
-      const auto t = n["translation"][j].get<std::vector<double>>();
-      const auto r = n["rotation"][j].get<std::vector<double>>();
-      const auto s = n["scale"][j].get<std::vector<double>>();
-      m = m * Eigen::Translation3d(t[0], t[1], t[2]) * Eigen::Quaterniond(r[3], r[0], r[1], r[2]) *
-          Eigen::Scaling(s[0], s[1], s[2]);
-      out[j].push_back(m.translation());
-    }
-  }
-  return out;
-}
-
 // Bakes the test chain with the extra arguments and checks the playback against the integrator at wave
 // speed c (m/s).
 void expect_follows_integrator(const TempDir& dir, const std::string& args, double c) {
@@ -60,7 +42,9 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
   for (int k = 0; k <= static_cast<int>(testdata::rope_clip * kFrameRate); ++k) times.push_back(k / kFrameRate);
   const Playback p = play(dir / "out.glb", times);
   ASSERT_EQ(p.times.size(), times.size());
-  const auto got = world_positions(p, N);
+  std::vector<int> chain;  // nodes 1 .. N of the file, below Anchor
+  for (int i = 1; i <= N; ++i) chain.push_back(i);
+  const auto got = world_positions(p, chain);
 
   // The reference: the input's top as glTF plays it, the chain straight and moving with it at t = 0.
   const physics::TopMotion motion = [top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
@@ -129,23 +113,6 @@ TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
   expect_follows_integrator(dir, " --wave-speed inextensible", fit::kInextensibleWaveSpeed);
 }
 
-// World positions of the file's nodes 1 .. nodes at `t` from its own tracks (the gltf layer's spec
-// evaluation), composed down from the root: what the strobe plot must show.
-std::vector<Eigen::Vector3d> composed_positions(const Loaded& l, int nodes, double t) {
-  std::vector<Eigen::Vector3d> out;
-  Eigen::Affine3d m = Eigen::Affine3d::Identity();
-  for (int i = 1; i <= nodes; ++i) {
-    const tinygltf::Node& n = l.asset.model.nodes[static_cast<std::size_t>(i)];
-    std::vector<double> tr = n.translation.empty() ? std::vector<double>{0, 0, 0} : n.translation;
-    std::vector<double> r = n.rotation.empty() ? std::vector<double>{0, 0, 0, 1} : n.rotation;
-    if (const gltf::Track* k = find_track(l, i, gltf::Path::translation)) tr = gltf::evaluate(*k, t);
-    if (const gltf::Track* k = find_track(l, i, gltf::Path::rotation)) r = gltf::evaluate(*k, t);
-    m = m * Eigen::Translation3d(tr[0], tr[1], tr[2]) * Eigen::Quaterniond(r[3], r[0], r[1], r[2]).normalized();
-    out.push_back(m.translation());
-  }
-  return out;
-}
-
 TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
   TempDir dir;
   const fs::path in = testdata("rope_chain.gltf");
@@ -159,6 +126,8 @@ TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
   // Every frame's polyline: its time and world positions, read back and checked against the output.
   const Loaded out = load(dir / "out.glb");
   const int N = testdata::rope_nodes;
+  std::vector<int> chain;
+  for (int i = 1; i <= N; ++i) chain.push_back(i);
   const std::regex frame("<polyline class=\"frame\" data-time=\"([^\"]+)\" data-world=\"([^\"]+)\"");
   int frames = 0;
   std::vector<double> times;
@@ -172,7 +141,7 @@ TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
     std::istringstream ss(list);
     for (double v; ss >> v;) world.push_back(v);
     ASSERT_EQ(world.size(), static_cast<std::size_t>(3 * N));
-    const auto want = composed_positions(out, N, t);
+    const auto want = composed_positions(out, chain, t);
     for (int i = 0; i < N; ++i)
       for (int k = 0; k < 3; ++k)
         EXPECT_NEAR(world[static_cast<std::size_t>(3 * i + k)], want[static_cast<std::size_t>(i)][k], 1e-6) << "t " << t << " node " << i;

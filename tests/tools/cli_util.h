@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include "gltf/evaluate.h"
@@ -174,6 +175,46 @@ inline Playback play(const fs::path& file, const std::vector<double>& times) {
   p.times = j["times"].get<std::vector<double>>();
   p.nodes = j["nodes"];
   return p;
+}
+
+// World positions per played time of the nodes of `path` (a root's child first, each the child of the previous),
+// composed through the hierarchy from three.js's local transforms as a viewer does (the root, Anchor, has no
+// transform).
+inline std::vector<std::vector<Eigen::Vector3d>> world_positions(const Playback& p, const std::vector<int>& path) {
+  std::vector<std::vector<Eigen::Vector3d>> out(p.times.size());
+  for (std::size_t j = 0; j < p.times.size(); ++j) {
+    Eigen::Affine3d m = Eigen::Affine3d::Identity();
+    for (int i : path) {
+      const nlohmann::json& n = p.nodes[std::to_string(i)];
+      const auto t = n["translation"][j].get<std::vector<double>>();
+      const auto r = n["rotation"][j].get<std::vector<double>>();
+      const auto s = n["scale"][j].get<std::vector<double>>();
+      m = m * Eigen::Translation3d(t[0], t[1], t[2]) * Eigen::Quaterniond(r[3], r[0], r[1], r[2]) *
+          Eigen::Scaling(s[0], s[1], s[2]);
+      out[j].push_back(m.translation());
+    }
+  }
+  return out;
+}
+
+// World positions at `t` of the nodes of `path` (as world_positions) from the file's own tracks (the gltf
+// layer's spec evaluation; a node without a track at its rest TRS), composed down from the root.
+inline std::vector<Eigen::Vector3d> composed_positions(const Loaded& l, const std::vector<int>& path, double t) {
+  std::vector<Eigen::Vector3d> out;
+  Eigen::Affine3d m = Eigen::Affine3d::Identity();
+  for (int i : path) {
+    const tinygltf::Node& n = l.asset.model.nodes[static_cast<std::size_t>(i)];
+    std::vector<double> tr = n.translation.empty() ? std::vector<double>{0, 0, 0} : n.translation;
+    std::vector<double> r = n.rotation.empty() ? std::vector<double>{0, 0, 0, 1} : n.rotation;
+    std::vector<double> s = n.scale.empty() ? std::vector<double>{1, 1, 1} : n.scale;
+    if (const gltf::Track* k = find_track(l, i, gltf::Path::translation)) tr = gltf::evaluate(*k, t);
+    if (const gltf::Track* k = find_track(l, i, gltf::Path::rotation)) r = gltf::evaluate(*k, t);
+    if (const gltf::Track* k = find_track(l, i, gltf::Path::scale)) s = gltf::evaluate(*k, t);
+    m = m * Eigen::Translation3d(tr[0], tr[1], tr[2]) * Eigen::Quaterniond(r[3], r[0], r[1], r[2]).normalized() *
+        Eigen::Scaling(s[0], s[1], s[2]);
+    out.push_back(m.translation());
+  }
+  return out;
 }
 
 }  // namespace pinnbake::test::cli

@@ -1,10 +1,13 @@
 // VRMC_springBone through the CLI: testdata/vrm_springs.gltf (two springs, a collider) baked with --method
 // rope on the keyed spring's first joint; the output's extension loses that spring and keeps the rest.
+// testdata/vrm_head.gltf: a spring whose first joint has no keys, moved by its animated head.
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "cli_util.h"
+#include "fit/rope_fit.h"
+#include "physics/chain.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -84,6 +87,147 @@ TEST(CliVrm, BadSpringIsOneLineExitTwoNamingTheJoint) {
   EXPECT_TRUE(one_line(r.err)) << r.err;
   EXPECT_NE(r.err.find("extensions.VRMC_springBone.springs[1].joints[1].node"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir / "out.glb"));
+}
+
+constexpr double kFrameRate = 30;         // compared frames per second
+constexpr double kTopTolerance = 1e-6;    // m
+constexpr double kDistanceBound = 0.015;  // of the chain length
+// Step of the differences that give velocities, as the bake takes them.
+constexpr double kVelocityStep = 1e-6;
+
+// vrm_head.gltf's nodes: Anchor 0, Head 1, HeadHair 2 and its links 3 .. vrm_hair_nodes + 1, then the tail.
+std::vector<int> head_and_hair() {
+  std::vector<int> path;
+  for (int i = 1; i <= testdata::vrm_hair_nodes + 1; ++i) path.push_back(i);
+  return path;
+}
+
+// Issue 7: the hair's first joint carries no keys; its head's keys move it. As three.js plays the output the
+// top is on its world motion composed from the head's keys, and every joint on the reference integrator
+// driven by that motion with the spring's physics; the spring leaves the extension. "Tail" (nothing moves
+// it) is named in a warning and left to the viewer.
+TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
+  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  TempDir dir;
+  const fs::path in = testdata("vrm_head.gltf"), out_path = dir / "out.gltf";
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out_path.string()) + " --nodes HeadHair,Tail --method rope");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_validator_clean(out_path, in);
+
+  const Loaded input = load(in), out = load(out_path);
+  const json rep = read_json(dir / "out.report.json");
+  const std::string warnings = rep["files"][0]["warnings"].dump();
+  EXPECT_NE(warnings.find("nodes[" + std::to_string(node_index(input, "Tail")) +
+                          "] 'Tail': --method rope: neither the node nor any of its ancestors is animated: nothing baked"),
+            std::string::npos)
+      << warnings;
+  ASSERT_EQ(rep["files"][0]["nodes"].size(), 1u);
+  EXPECT_NE(rep.dump().find("chain: HeadHair, HeadHairLink1, HeadHairLink2, HeadHairLink3 (extensions.VRMC_springBone.springs[0])"),
+            std::string::npos);
+  const json b = spring_bone(read_json(in)), a = spring_bone(read_json(out_path));
+  EXPECT_EQ(a["springs"], json::array({b["springs"][1]}));
+
+  // The chain's rotations are new channels of the head's animation; the top's translation is not invented.
+  for (const char* name : {"HeadHair", "HeadHairLink1", "HeadHairLink2"})
+    EXPECT_NE(find_track(out, name, gltf::Path::rotation, 0), nullptr) << name;
+  EXPECT_EQ(find_track(out, "HeadHair", gltf::Path::translation), nullptr);
+  EXPECT_EQ(find_track(out, "HeadHairLink3", gltf::Path::rotation), nullptr);
+
+  std::vector<double> times;
+  for (int k = 0; k <= static_cast<int>(testdata::rope_clip * kFrameRate); ++k) times.push_back(k / kFrameRate);
+  const Playback p = play(out_path, times);
+  ASSERT_EQ(p.times.size(), times.size());
+  const std::vector<int> path = head_and_hair();
+  const auto got = world_positions(p, path);
+
+  // The reference: the hair's top where the input's head puts it, the chain at its rest pose under the head at
+  // t = 0 moving with it; the spring's joint settings as the continuous rope's (README's table).
+  const physics::TopMotion motion = [&input, &path](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = composed_positions(input, path, t)[1];
+    *v = (composed_positions(input, path, t + kVelocityStep)[1] - composed_positions(input, path, t - kVelocityStep)[1]) /
+         (2 * kVelocityStep);
+  };
+  const int N = testdata::vrm_hair_nodes;
+  physics::ChainSpec spec;
+  spec.rest.assign(N - 1, testdata::rope_segment);
+  spec.wave_speed = fit::kInextensibleWaveSpeed;
+  spec.damping = -60 * std::log(1 - testdata::vrm_drag_force);
+  spec.gravity = {0, -(testdata::vrm_stiffness + testdata::vrm_gravity_power) * spec.damping / testdata::vrm_drag_force, 0};
+  physics::ChainState start;
+  const auto x0 = composed_positions(input, path, 0), x1 = composed_positions(input, path, kVelocityStep);
+  for (int i = 1; i <= N; ++i) {
+    start.x.push_back(x0[static_cast<std::size_t>(i)]);
+    start.v.push_back((x1[static_cast<std::size_t>(i)] - x0[static_cast<std::size_t>(i)]) / kVelocityStep);
+  }
+  std::vector<std::vector<Eigen::Vector3d>> ref;
+  for (const auto& s : physics::simulate_chain(spec, start, motion, 0, times)) ref.push_back(s.x);
+
+  const double L = testdata::rope_segment * (N - 1);
+  double top_miss = 0, distance = 0, swing = 0;
+  for (std::size_t j = 0; j < times.size(); ++j) {
+    Eigen::Vector3d x, v;
+    motion(times[j], &x, &v);
+    top_miss = std::max(top_miss, (got[j][1] - x).norm());
+    for (int i = 0; i < N; ++i)
+      distance = std::max(distance, (got[j][static_cast<std::size_t>(i + 1)] - ref[j][static_cast<std::size_t>(i)]).norm());
+    // How far the bottom leaves the rigid pose under the head: the chain really swings.
+    swing = std::max(swing, (got[j][static_cast<std::size_t>(N)] - composed_positions(input, path, times[j])[static_cast<std::size_t>(N)]).norm());
+  }
+  std::printf("  observed vrm_head: top %.2g m, distance %.3f %% of length, bottom off the rigid pose by up to %.3f m\n", top_miss,
+              100 * distance / L, swing);
+  EXPECT_LE(top_miss, kTopTolerance);
+  EXPECT_LE(distance, kDistanceBound * L);
+  EXPECT_GT(swing, kDistanceBound * L);  // a rigid chain would fail here, not pass the distance check by luck
+}
+
+// Every animation that moves the top bakes its own chain (a clip without one would play the hair rigid once
+// the spring leaves the extension): two identical clips, two identical bakes, one spring removed.
+TEST(CliVrm, EachAnimationMovingTheHeadGetsItsOwnBake) {
+  TempDir dir;
+  const fs::path src = copy_testdata("vrm_head.gltf", dir.path);
+  json j = read_json(src);
+  json second = j["animations"][0];
+  second["name"] = "Swing2";
+  j["animations"].push_back(second);
+  spit(src, j.dump());
+  const RunResult r = bake(quote(src.string()) + " -o " + quote((dir / "out.gltf").string()) + " --nodes HeadHair --method rope");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json rep = read_json(dir / "out.report.json");
+  const json& nodes = rep["files"][0]["nodes"];
+  ASSERT_EQ(nodes.size(), 2u) << nodes.dump();
+  EXPECT_EQ(nodes[0]["animation"], 0);
+  EXPECT_EQ(nodes[1]["animation"], 1);
+  EXPECT_NE(nodes[0]["layer"], nodes[1]["layer"]);
+  const Loaded out = load(dir / "out.gltf");
+  for (const char* name : {"HeadHair", "HeadHairLink1", "HeadHairLink2"}) {
+    const gltf::Track* first = find_track(out, name, gltf::Path::rotation, 0);
+    const gltf::Track* other = find_track(out, name, gltf::Path::rotation, 1);
+    ASSERT_NE(first, nullptr) << name;
+    ASSERT_NE(other, nullptr) << name;
+    EXPECT_EQ(first->values, other->values) << name;
+  }
+  EXPECT_EQ(spring_bone(read_json(dir / "out.gltf"))["springs"].size(), 1u);
+}
+
+// Without --nodes a joint without keys is a rope top only when its own extras (or a config entry for it) say
+// so: here the head is a spring fit of its own and the hair a rope.
+TEST(CliVrm, ExtrasMakeAJointWithoutKeysARopeTop) {
+  TempDir dir;
+  const fs::path src = copy_testdata("vrm_head.gltf", dir.path);
+  json j = read_json(src);
+  j["nodes"][2]["extras"]["pinnbake"]["method"] = "rope";
+  spit(src, j.dump());
+  const RunResult r = bake(quote(src.string()) + " -o " + quote((dir / "out.gltf").string()) + " --lbfgs-iterations 50");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json nodes = read_json(dir / "out.report.json")["files"][0]["nodes"];
+  ASSERT_EQ(nodes.size(), 2u) << nodes.dump();
+  // Ropes come first (bake/select.h make_units).
+  EXPECT_EQ(nodes[0]["name"], "HeadHair");
+  EXPECT_EQ(nodes[0]["model"], "rope");
+  EXPECT_EQ(nodes[0]["channel"], nullptr);
+  EXPECT_EQ(nodes[1]["name"], "Head");
+  EXPECT_EQ(nodes[1]["model"], "spring");
+  EXPECT_EQ(spring_bone(read_json(dir / "out.gltf"))["springs"].size(), 1u);
 }
 
 }  // namespace
