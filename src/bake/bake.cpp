@@ -362,8 +362,9 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     } else if (f.fitted() && f.report.capped) {
       n.status = NodeStatus::capped;
     }
-    if (f.unit.vrm_spring >= 0 && !(!f.fell_back && f.fitted())) unbaked_springs.insert(f.unit.vrm_spring);
-    if (f.unit.vrm_spring >= 0 && !f.fell_back && f.fitted()) {
+    const bool baked = !f.fell_back && f.fitted();
+    if (f.unit.vrm_spring >= 0 && !baked) unbaked_springs.insert(f.unit.vrm_spring);
+    if (f.unit.vrm_spring >= 0 && baked) {
       const gltf::VrmSpring& spring = springs[static_cast<size_t>(f.unit.vrm_spring)];
       b.baked_springs.insert(spring.index);
       if (spring.has_colliders)

@@ -63,19 +63,13 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
     start.x.push_back(Eigen::Vector3d(a0[0], a0[1] - testdata::rope_segment * i, a0[2]));
     start.v.push_back(v0);
   }
-  std::vector<std::vector<Eigen::Vector3d>> ref;
-  for (const auto& s : physics::simulate_chain(spec, start, motion, 0, times)) ref.push_back(s.x);
-
-  const double L = testdata::rope_segment * (N - 1);
-  double top_miss = 0, distance = 0, stretch = 0;
-  for (std::size_t j = 0; j < times.size(); ++j) {
-    Eigen::Vector3d x, v;
-    motion(times[j], &x, &v);
-    top_miss = std::max(top_miss, (got[j][0] - x).norm());
-    for (int i = 0; i < N; ++i) distance = std::max(distance, (got[j][static_cast<std::size_t>(i)] - ref[j][static_cast<std::size_t>(i)]).norm());
+  const ChainMiss miss = chain_miss(got, 0, spec, start, motion, times);
+  const auto& ref = miss.reference;
+  const double L = testdata::rope_segment * (N - 1), top_miss = miss.top, distance = miss.distance;
+  double stretch = 0;
+  for (std::size_t j = 0; j < times.size(); ++j)
     for (int s = 0; s + 1 < N; ++s)
       stretch = std::max(stretch, (got[j][static_cast<std::size_t>(s + 1)] - got[j][static_cast<std::size_t>(s)]).norm() / testdata::rope_segment - 1);
-  }
   const double lag = fit::rope_lag(got, times), ref_lag = fit::rope_lag(ref, times);
   std::printf("  observed rope_chain%s: top %.2g m, distance %.3f %% of length, stretch %.3f %%, lag %.4f s (integrator %.4f s)\n",
               args.c_str(), top_miss, 100 * distance / L, 100 * stretch, lag, ref_lag);

@@ -21,6 +21,7 @@
 #include "gltf/evaluate.h"
 #include "gltf/extract.h"
 #include "gltf/load.h"
+#include "physics/chain.h"
 #include "test_util.h"
 #include "../../tools/testdata_motions.h"
 
@@ -215,6 +216,26 @@ inline std::vector<Eigen::Vector3d> composed_positions(const Loaded& l, const st
     out.push_back(m.translation());
   }
   return out;
+}
+
+// A played chain against the reference integrator (physics/chain.h) from `start` at times.front(), its top
+// driven by `top`: `got` holds world positions per time, the chain's nodes from index `first` on.
+struct ChainMiss {
+  double top = 0;       // the played top's largest distance from `top`'s motion, m
+  double distance = 0;  // any node's largest distance from the integrator's, m
+  std::vector<std::vector<Eigen::Vector3d>> reference;  // the integrator's positions per time and node
+};
+inline ChainMiss chain_miss(const std::vector<std::vector<Eigen::Vector3d>>& got, std::size_t first, const physics::ChainSpec& spec,
+                            const physics::ChainState& start, const physics::TopMotion& top, const std::vector<double>& times) {
+  ChainMiss m;
+  for (const auto& s : physics::simulate_chain(spec, start, top, times.front(), times)) m.reference.push_back(s.x);
+  for (std::size_t j = 0; j < times.size(); ++j) {
+    Eigen::Vector3d x, v;
+    top(times[j], &x, &v);
+    m.top = std::max(m.top, (got[j][first] - x).norm());
+    for (std::size_t i = 0; i < m.reference[j].size(); ++i) m.distance = std::max(m.distance, (got[j][first + i] - m.reference[j][i]).norm());
+  }
+  return m;
 }
 
 }  // namespace pinnbake::test::cli

@@ -7,7 +7,6 @@
 
 #include "cli_util.h"
 #include "fit/rope_fit.h"
-#include "physics/chain.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -159,20 +158,11 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
     start.x.push_back(x0[static_cast<std::size_t>(i)]);
     start.v.push_back((x1[static_cast<std::size_t>(i)] - x0[static_cast<std::size_t>(i)]) / kVelocityStep);
   }
-  std::vector<std::vector<Eigen::Vector3d>> ref;
-  for (const auto& s : physics::simulate_chain(spec, start, motion, 0, times)) ref.push_back(s.x);
-
-  const double L = testdata::rope_segment * (N - 1);
-  double top_miss = 0, distance = 0, swing = 0;
-  for (std::size_t j = 0; j < times.size(); ++j) {
-    Eigen::Vector3d x, v;
-    motion(times[j], &x, &v);
-    top_miss = std::max(top_miss, (got[j][1] - x).norm());
-    for (int i = 0; i < N; ++i)
-      distance = std::max(distance, (got[j][static_cast<std::size_t>(i + 1)] - ref[j][static_cast<std::size_t>(i)]).norm());
-    // How far the bottom leaves the rigid pose under the head: the chain really swings.
+  const ChainMiss miss = chain_miss(got, 1, spec, start, motion, times);
+  const double L = testdata::rope_segment * (N - 1), top_miss = miss.top, distance = miss.distance;
+  double swing = 0;  // how far the bottom leaves the rigid pose under the head: the chain really swings
+  for (std::size_t j = 0; j < times.size(); ++j)
     swing = std::max(swing, (got[j][static_cast<std::size_t>(N)] - composed_positions(input, path, times[j])[static_cast<std::size_t>(N)]).norm());
-  }
   std::printf("  observed vrm_head: top %.2g m, distance %.3f %% of length, bottom off the rigid pose by up to %.3f m\n", top_miss,
               100 * distance / L, swing);
   EXPECT_LE(top_miss, kTopTolerance);
