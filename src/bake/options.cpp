@@ -330,6 +330,14 @@ std::vector<SettingSpec> make_specs() {
   add("rope-damping", "PER_S", model, kNonNegative, "rope: damping gamma (1/s); below ~0.5/s a rope is chaotic (README, limits)",
       [](NodeSettings& n, const json& v) { n.rope.damping = number(v); },
       [](const NodeSettings& n) { return fmt(n.rope.damping); });
+  add("rope-learn-wave-speed", "on|off", model, std::nullopt,
+      "rope: train the wave speed (from --wave-speed, not inextensible) on the keys of chain nodes below the top; without such keys it stays fixed",
+      [](NodeSettings& n, const json& v) { n.rope.learn_wave_speed = boolean(v); },
+      [](const NodeSettings& n) { return std::string(n.rope.learn_wave_speed ? "on" : "off"); });
+  add("rope-learn-damping", "on|off", model, std::nullopt,
+      "rope: train the damping (from --rope-damping) on the keys of chain nodes below the top; without such keys it stays fixed",
+      [](NodeSettings& n, const json& v) { n.rope.learn_damping = boolean(v); },
+      [](const NodeSettings& n) { return std::string(n.rope.learn_damping ? "on" : "off"); });
   add("rope-gravity", "X,Y,Z", model, kCoordinate, "rope: gravity in world space, scene units/s^2",
       [](NodeSettings& n, const json& v) { n.rope.gravity = vec3(v); },
       [](const NodeSettings& n) { return show_vec3(n.rope.gravity); });

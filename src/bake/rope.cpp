@@ -2,9 +2,11 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <tuple>
 
 #include "bake/select.h"
 #include "core/error.h"
+#include "core/text.h"
 #include "gltf/evaluate.h"
 #include "gltf/scene.h"
 #include "gltf/vrm.h"
@@ -238,6 +240,19 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   rs.max_seconds = out.settings.fit.max_seconds;
   rs.diagnostics = out.settings.fit.diagnostics;
   rs.baseline = out.settings.fit.baseline;
+  rs.keys = out.settings.fit.keys;
+  rs.w_keys = out.settings.fit.w_keys;
+  rs.w_momentum = out.settings.fit.w_momentum;
+  if (p.keys.empty()) {
+    // Only keys below the top tell a wave speed or damping from the given one.
+    for (auto [learn, name, value] : {std::tuple{&rs.learn_wave_speed, "rope-learn-wave-speed", &rs.wave_speed},
+                                      std::tuple{&rs.learn_damping, "rope-learn-damping", &rs.damping}})
+      if (*learn) {
+        out.warnings.push_back(where + ": " + name + " without translation keys on the chain's nodes below the top: held at the given " +
+                               format_number("%g", *value));
+        *learn = false;
+      }
+  }
   fit::RopeFit f = fit::fit_rope(p, rs);
   out.report = std::move(f.report);
   if (!f.curve) {

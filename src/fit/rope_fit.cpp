@@ -54,7 +54,8 @@ struct WindowBaseline {
 // The KeyConstraint of one window. Rows as physics/rope.h: node positions (top first), then tensions.
 // Free node i is f_i = b_i + g_i + D_i N_i: b the baseline, g + D N the spring's Ansatz (fit/ansatz.h)
 // on the keys' misses of b (the start state's miss is zero when b starts from it), so every key holds to
-// rounding whatever N does; the tensions are the baseline's plus the network's.
+// rounding whatever N does; the tensions are the baseline's plus the network's. Soft: the node keys are
+// not in the Ansatz (only the start state is) and key_loss is their penalty.
 class RopeWindow final : public KeyConstraint {
  public:
   struct Tab : Table {
@@ -63,13 +64,13 @@ class RopeWindow final : public KeyConstraint {
   };
 
   RopeWindow(int nodes, std::vector<Ansatz> ansatz, std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> top,
-             WindowBaseline baseline, Eigen::MatrixXd key_points, std::vector<std::vector<UnitKey>> keys)
+             WindowBaseline baseline, Eigen::MatrixXd key_points, std::vector<std::vector<UnitKey>> keys, bool soft)
       : N_(nodes), ansatz_(std::move(ansatz)), top_(std::move(top)), base_(std::move(baseline)),
-        key_points_(std::move(key_points)), keys_(std::move(keys)) {}
+        key_points_(std::move(key_points)), keys_(std::move(keys)), soft_(soft) {}
 
   int dims() const override { return 1; }
   int outputs() const override { return 4 * N_ - 1; }
-  bool soft() const override { return false; }
+  bool soft() const override { return soft_; }
 
   std::unique_ptr<Table> table(const Eigen::MatrixXd& points) const override {
     auto t = std::make_unique<Tab>();
@@ -141,25 +142,29 @@ class RopeWindow final : public KeyConstraint {
   const Eigen::MatrixXd& key_points() const override { return key_points_; }
 
   // Squared misses of the start state (key 0: every free node's position and velocity) and of the node keys.
+  // Soft: the mean over the node keys alone (the start state is exact), the penalty's gradient theirs.
   double key_loss(const physics::Streams& f, double weight, physics::Streams* df, std::vector<double>* per_key) const override {
-    const int K = static_cast<int>(key_points_.cols());
+    const int K = static_cast<int>(key_points_.cols()), first = soft_ ? 1 : 0;
     if (per_key) per_key->assign(static_cast<std::size_t>(K), 0.0);
+    if (K == first) return 0;
+    const int counted_keys = K - first;
     double L = 0;
     for (int k = 0; k < K; ++k) {
+      const bool counted = k >= first;
       double miss = 0;
       for (std::size_t m = 0; m < keys_[static_cast<std::size_t>(k)].size(); ++m) {
         const UnitKey& key = keys_[static_cast<std::size_t>(k)][m];
         const int i = key_node_[static_cast<std::size_t>(k)][m];
         const Eigen::Vector3d e = f.data.block<3, 1>(3 * i, k) - key.y;
         miss += e.squaredNorm();
-        if (df) df->data.block<3, 1>(3 * i, k) += weight * 2 * e / K;
+        if (df && counted) df->data.block<3, 1>(3 * i, k) += weight * 2 * e / counted_keys;
         if (key.has_velocity) {
           const Eigen::Vector3d ev = f.data.block<3, 1>(3 * i, K + k) - key.v;
           miss += ev.squaredNorm();
-          if (df) df->data.block<3, 1>(3 * i, K + k) += weight * 2 * ev / K;
+          if (df && counted) df->data.block<3, 1>(3 * i, K + k) += weight * 2 * ev / counted_keys;
         }
       }
-      L += miss / K;
+      if (counted) L += miss / counted_keys;
       if (per_key) (*per_key)[static_cast<std::size_t>(k)] = miss;
     }
     return L;
@@ -174,6 +179,7 @@ class RopeWindow final : public KeyConstraint {
   WindowBaseline base_;
   Eigen::MatrixXd key_points_;
   std::vector<std::vector<UnitKey>> keys_;
+  bool soft_;
 };
 
 // Everything one window's training needs, owned together so the TrainProblem's pointers stay valid.
@@ -196,7 +202,7 @@ struct WindowSetup {
     base.S = S;
     base.center = center;
     base.rest = c.rest;
-    baseline = s.baseline && p.keys.empty();
+    baseline = s.baseline && (p.keys.empty() || s.learn_wave_speed || s.learn_damping);
     if (baseline) {
       physics::ChainSpec spec = chain_spec(p, s);
       if (s.inextensible) spec.wave_speed = kInextensibleBaselineSpeed;
@@ -226,7 +232,7 @@ struct WindowSetup {
       UnitKey k;
       k.tau = std::min(tau, 1.0);
       k.y = (nk.position - center) / S;
-      node_keys[static_cast<std::size_t>(nk.node)].push_back(k);
+      if (s.keys == KeyMode::exact) node_keys[static_cast<std::size_t>(nk.node)].push_back(k);
       later.push_back({k.tau, {nk.node, k.y}});
     }
     std::vector<Ansatz> ansatz;
@@ -259,7 +265,7 @@ struct WindowSetup {
       *y = (x - center) / S;
       *v = xv * (T / S);
     };
-    constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, std::move(base), kp, keys);
+    constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, std::move(base), kp, keys, s.keys == KeyMode::soft);
     constraint->key_node_ = key_node;
 
     problem.model = &model;
@@ -273,7 +279,11 @@ struct WindowSetup {
     problem.grid_column.clear();
     for (int j = 0; j < kWindowGrid; ++j) problem.grid_column.push_back(first_column + j);
     problem.weights = {1, 1};
-    problem.key_weight = 0;
+    // Soft: the thesis's weights on physical terms, as the spring's (fit/spring_fit.cpp) at unit mass: the
+    // momentum term is |a|^2 / (residual_scale S / T^2)^2 with a the acceleration miss, the key term the
+    // squared miss / S^2, so w_m |a|^2 + w_b |miss|^2 is the unit terms' sum with the key one weighted by
+    // w_b T^4 / (w_m residual_scale^2).
+    problem.key_weight = s.keys == KeyMode::soft ? s.w_keys / s.w_momentum * std::pow(T * T / c.residual_scale, 2) : 0;
   }
   WindowSetup(const WindowSetup&) = delete;
   WindowSetup& operator=(const WindowSetup&) = delete;
@@ -298,6 +308,8 @@ struct WindowSetup {
     c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
     c.constitutive_scale = s.constitutive_scale;
     c.residual_scale = std::max(c.gravity.norm(), 1e-3);
+    c.learn_omega = s.learn_wave_speed;
+    c.learn_gamma = s.learn_damping;
     return c;
   }
 };
@@ -398,6 +410,9 @@ void check_rope_settings(const RopeSettings& s) {
   if (s.lbfgs_iterations < 1) bad("iterations must be >= 1");
   if (!(s.max_seconds >= 0) || !std::isfinite(s.max_seconds)) bad("the time budget must be >= 0 s");
   if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
+  if (s.learn_wave_speed && s.inextensible) bad("the inextensible limit has no wave speed to learn");
+  if (s.keys == KeyMode::soft && (!(s.w_keys > 0) || !std::isfinite(s.w_keys) || !(s.w_momentum > 0) || !std::isfinite(s.w_momentum)))
+    bad("soft keys need w_keys > 0 and w_momentum > 0");
 }
 
 RopeCurve::RopeCurve(std::vector<RopeWindowFit> windows, int nodes) : windows_(std::move(windows)), nodes_(nodes) {}
@@ -512,13 +527,15 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   std::vector<RopeWindowFit> fits;
   std::vector<double> columns;
   physics::ChainState state = p.start;
+  RopeSettings now = s;  // with the values learned so far, which start the next window
   Eigen::VectorXd loss_sum;
   double residual2 = 0;
   bool failed = false;
+  std::string why;  // of a failure, when not the loss
   const auto windows = windows_of(p, s);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
-    const WindowSetup setup(p, s, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
-    TrainSettings wts = window_train_settings(s, setup);
+    const WindowSetup setup(p, now, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
+    TrainSettings wts = window_train_settings(now, setup);
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);
@@ -547,6 +564,15 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
       state.v[static_cast<std::size_t>(i)] = end.d(0).block<3, 1>(3 * i, 0) * (setup.S / setup.T);
     }
     if (s.diagnostics) add_chain_columns(p, setup, fit.field, t.x.data() + t.network_params, &rep.chain);
+    const physics::RopeConstants learned = setup.model.resolve(t.x.data() + t.network_params);
+    if (s.learn_wave_speed) now.wave_speed = std::sqrt(learned.omega2) * setup.S / setup.T;
+    if (s.learn_damping) now.damping = learned.gamma / setup.T;
+    if (!failed && (!(now.wave_speed > 0 && now.wave_speed <= kMaxLearnedWaveSpeed) || !(now.damping >= 0 && std::isfinite(now.damping)))) {
+      failed = true;
+      why = "the learned wave speed or damping ran away (c = " + format_number("%g", now.wave_speed) + " m/s, gamma = " +
+            format_number("%g", now.damping) + "/s)";
+      now = s;  // the integrator's reference below needs a chain it can step
+    }
     if (s.diagnostics && !t.waterfall.planes.empty()) {
       // Windows side by side: each window's own columns, its rows resampled alike (kDiagnosticRows).
       Waterfall& wf = rep.waterfall;
@@ -585,7 +611,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   for (int j = 0; j < frames; ++j) times.push_back(p.start_time + (p.end_time - p.start_time) * j / (frames - 1.0));
   std::vector<std::vector<Eigen::Vector3d>> pos;
   result.curve->evaluate(times, &pos);
-  const auto ref = integrate_rope(p, s, times);
+  const auto ref = integrate_rope(p, now, times);  // the physics learned, if any
   for (std::size_t j = 0; j < times.size(); ++j) {
     for (int seg = 0; seg + 1 < N; ++seg)
       result.max_stretch = std::max(result.max_stretch, (pos[j][static_cast<std::size_t>(seg + 1)] - pos[j][static_cast<std::size_t>(seg)]).norm() /
@@ -611,9 +637,9 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const double L = WindowSetup::chain_length(p);
   rep.parameters.clear();
   // The inextensible limit has no finite wave speed to report (and the report never holds a non-finite number).
-  if (!s.inextensible) rep.parameters.push_back({"wave_speed", "c", "m/s", {s.wave_speed}, false});
+  if (!s.inextensible) rep.parameters.push_back({"wave_speed", "c", "m/s", {now.wave_speed}, s.learn_wave_speed});
   const std::vector<Parameter> rest_of = {
-      {"damping", "gamma", "1/s", {s.damping}, false},
+      {"damping", "gamma", "1/s", {now.damping}, s.learn_damping},
       {"gravity", "g", "m/s^2", {s.gravity[0], s.gravity[1], s.gravity[2]}, false},
       {"window", "T_w", "s", {s.window}, false},
       {"max_stretch", "stretch", "%", {100 * result.max_stretch}, false},
@@ -624,7 +650,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   rep.parameters.insert(rep.parameters.end(), rest_of.begin(), rest_of.end());
   if (failed || !std::isfinite(rep.rms_residual) || !std::isfinite(result.integrator_distance)) {
     rep.status = FitStatus::diverged;
-    rep.message = failed ? "training produced a non-finite loss" : "the fitted chain is not finite";
+    rep.message = !why.empty() ? why : failed ? "training produced a non-finite loss" : "the fitted chain is not finite";
     result.curve.reset();
   }
   rep.seconds = seconds_since(started);

@@ -29,6 +29,7 @@
 
 #include "fit/ansatz.h"
 #include "fit/result.h"
+#include "fit/settings.h"
 #include "fit/train.h"
 #include "physics/chain.h"
 #include "physics/rope.h"
@@ -70,10 +71,27 @@ struct RopeSettings {
   // at zero), so the network learns only the PINN's difference from it. false: the static tensions alone.
   // Chains with keys below the top train without it: the integrator, unaware of the keys, rings the
   // stretch modes the keyed windows' pull leaves (measured on the keyed-bottom test: 4.4-5.0 % stretch,
-  // 3.3 % without; the baseline only in the windows before the first key: 4.4 %).
+  // 3.3 % without; the baseline only in the windows before the first key: 4.4 %). Learning chains (below)
+  // keep it with their keys: the integrator at the values learned so far, which the keys' misses correct
+  // (measured, keys from the integrator at c = 30 m/s, gamma = 2/s on every node below the top every
+  // 0.125 s, started at 50 m/s and 1/s: 30.005 m/s and 2.005/s with it, 30.19 and 2.20 without).
   bool baseline = true;
   double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (measured: 10 beats 30 and 300)
   bool diagnostics = true;
+  // Train the wave speed / damping with the networks, started from wave_speed / damping; each window starts
+  // from the values the previous one learned, and the report gives the last window's (learned = true). Only
+  // the keys below the top can tell them apart from the given ones: without such keys the caller holds them
+  // fixed (bake/rope.cpp warns). The inextensible limit has no wave speed to learn (check_rope_settings:
+  // usage error). How well keys identify them: bench/README.md (keys on every node below the top do; the
+  // bottom node alone gives the wave speed to ~6 % and the damping not at all).
+  bool learn_wave_speed = false;
+  bool learn_damping = false;
+  // soft: the keys below the top are penalties of weight w_keys against the momentum's w_momentum, as the
+  // spring's soft keys (fit/settings.h) at unit mass (the rope's momentum is per unit mass); the top and each
+  // window's start state stay exact.
+  KeyMode keys = KeyMode::exact;
+  double w_keys = FitSettings{}.w_keys;
+  double w_momentum = FitSettings{}.w_momentum;
 };
 
 // Throws Error(usage) "rope settings: ..." for settings out of range.
@@ -133,5 +151,8 @@ constexpr double kInextensibleWaveSpeed = 1000;
 // nodes; 2.3 MB at c = 50 m/s) and the fit as close to the integrator (measured 0.012 % of the length at
 // 500 m/s, 0.003 % at 1000, 0.05 % at 250).
 constexpr double kInextensibleBaselineSpeed = 500;
+// A learned wave speed above this, m/s, ran away (the fit fails, the chain keeps its curves): the keys ask
+// for a chain stiffer than the inextensible limit's stand-in, and the integrator's step shrinks as 1 / c.
+constexpr double kMaxLearnedWaveSpeed = kInextensibleWaveSpeed;
 
 }  // namespace pinnbake::fit

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "fit/probe_check.h"
 
 namespace pinnbake::fit {
 namespace {
@@ -46,6 +47,22 @@ TEST(RopeFit, ObjectiveGradientMatchesFiniteDifferences) {
     xm[k] -= h;
     const double fd = (probe.f(xp, nullptr) - probe.f(xm, nullptr)) / (2 * h);
     EXPECT_LT(std::abs(g[k] - fd), 1e-6 * std::max({std::abs(fd), std::abs(g[k]), 1e-3 * g.cwiseAbs().maxCoeff()})) << "x[" << k << "]";
+  }
+}
+
+// With the wave speed and damping learned and keys below the top (exact and soft): every coordinate, the
+// two physical parameters last.
+TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
+  RopeProblem p = test_chain();
+  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
+  RopeSettings s;
+  s.points = 8;
+  s.learn_wave_speed = s.learn_damping = true;
+  for (KeyMode mode : {KeyMode::exact, KeyMode::soft}) {
+    s.keys = mode;
+    const ObjectiveProbe probe = rope_objective(p, s);
+    ASSERT_EQ(probe.x0.size(), probe.network_params + 2);
+    EXPECT_LT(test::worst_gradient_error(probe), 1e-6) << to_string(mode);
   }
 }
 
@@ -117,6 +134,73 @@ TEST(RopeFit, KeyedBottomMeetsItsKeys) {
   EXPECT_LT(fit.max_stretch, 0.035);
 }
 
+// Keys on `nodes` every `dt` from the integrator's chain at `truth` (wave speed, damping).
+RopeProblem keyed_by_integrator(const RopeSettings& truth, const std::vector<int>& nodes, double dt) {
+  RopeProblem p = test_chain();
+  std::vector<double> kt;
+  for (double t = dt; t <= p.end_time + 1e-9; t += dt) kt.push_back(t);
+  const auto ref = integrate_rope(p, truth, kt);
+  for (std::size_t j = 0; j < kt.size(); ++j)
+    for (int i : nodes) p.keys.push_back({i, kt[j], ref[j][static_cast<std::size_t>(i)]});
+  return p;
+}
+
+// Keys on every node below the top every 0.125 s, from the integrator at c = 30 m/s and gamma = 2/s, the fit
+// started at 50 m/s and 1/s: measured 30.005 m/s and 2.005/s (the windows' values settle within 0.1 m/s
+// and 0.1/s of the truth after the first second). Fewer keyed nodes do not identify the damping (bench/README.md).
+constexpr double kLearnedWaveSpeedTolerance = 0.3;  // m/s, 1 %
+constexpr double kLearnedDampingTolerance = 0.1;    // 1/s, 5 %
+
+TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
+  RopeSettings truth;
+  truth.wave_speed = 30;
+  truth.damping = 2;
+  const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
+  RopeSettings s;
+  s.wave_speed = 50;
+  s.damping = 1;
+  s.learn_wave_speed = s.learn_damping = true;
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  const Parameter* c = fit.report.parameter("wave_speed");
+  const Parameter* g = fit.report.parameter("damping");
+  ASSERT_TRUE(c && g);
+  std::printf("learned c = %.3f m/s (truth 30, start 50), gamma = %.3f /s (truth 2, start 1): %.2f s, %d its, key miss %.2g m, stretch %.2f %%\n",
+              c->value[0], g->value[0], fit.report.seconds, fit.report.lbfgs_iterations, fit.report.max_key_miss, 100 * fit.max_stretch);
+  EXPECT_TRUE(c->learned);
+  EXPECT_TRUE(g->learned);
+  EXPECT_NEAR(c->value[0], truth.wave_speed, kLearnedWaveSpeedTolerance);
+  EXPECT_NEAR(g->value[0], truth.damping, kLearnedDampingTolerance);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+}
+
+// The keyed-bottom chain with one key 5 cm off the free chain's path: exact mode meets it to rounding,
+// soft mode (a penalty weighted as the spring's soft keys) misses it by a measured amount (3.4 cm, stretch 2.6 %
+// against 5.0 % exact) and keeps the top exact.
+TEST(RopeFit, SoftKeysArePenalties) {
+  RopeProblem p = test_chain();
+  const double t1 = 0.9, t2 = 1.6, d = 0.05;
+  const auto ref = integrate_rope(p, RopeSettings{}, {t1, t2});
+  p.keys = {{kNodes - 1, t1, ref[0].back()}, {kNodes - 1, t2, ref[1].back() + Eigen::Vector3d(d, 0, 0)}};
+  RopeSettings s;
+  s.diagnostics = false;
+  const RopeFit exact = fit_rope(p, s);
+  s.keys = KeyMode::soft;
+  const RopeFit soft = fit_rope(p, s);
+  ASSERT_TRUE(exact.curve && soft.curve);
+  std::printf("off-path key: exact miss %.2g m stretch %.2f %%; soft miss %.4f m stretch %.2f %%, distance %.2f %%\n", exact.report.max_key_miss,
+              100 * exact.max_stretch, soft.report.max_key_miss, 100 * soft.max_stretch, 100 * soft.integrator_distance / kLength);
+  EXPECT_LT(exact.report.max_key_miss, 1e-6);
+  EXPECT_GT(soft.report.max_key_miss, 1e-3);
+  EXPECT_LT(soft.max_stretch, 0.035);
+  // The top stays exact in soft mode.
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  soft.curve->evaluate({0.5, 1.6}, &pos);
+  Eigen::Vector3d x, v;
+  p.top(1.6, &x, &v);
+  EXPECT_LT((pos[1][0] - x).norm(), 1e-6);
+}
+
 TEST(RopeFit, RejectsBadSettings) {
   RopeSettings s;
   s.window = 0;
@@ -127,6 +211,13 @@ TEST(RopeFit, RejectsBadSettings) {
   s = RopeSettings{};
   s.max_seconds = -1;
   EXPECT_THROW(check_rope_settings(s), Error);
+  s = RopeSettings{};
+  s.inextensible = true;
+  s.learn_wave_speed = true;
+  EXPECT_THROW(check_rope_settings(s), Error);
+  s.learn_wave_speed = false;
+  s.learn_damping = true;
+  EXPECT_NO_THROW(check_rope_settings(s));
 }
 
 // Regression: the rope reported `ok` although every window ran to its iteration cap.
