@@ -155,7 +155,7 @@ void StopArgs(benchmark::internal::Benchmark* b) {
 // x = 0.25 (1 - cos(pi t)) over 2 s, default rope settings; one default fit per iteration. Args: c (m/s, 0 the
 // inextensible limit), base (1: the integrator baseline, the default; 0: without it, as before issue 7's
 // speed work), its (L-BFGS cap per window; 0: the default).
-void RopeFit(benchmark::State& state) {
+fit::RopeProblem rope_chain() {
   fit::RopeProblem p;
   p.rest.assign(7, 0.25);
   for (int i = 0; i < 8; ++i) {
@@ -167,6 +167,11 @@ void RopeFit(benchmark::State& state) {
     *v = Eigen::Vector3d(0.25 * M_PI * std::sin(M_PI * t), 0, 0);
   };
   p.end_time = 2;
+  return p;
+}
+
+void RopeFit(benchmark::State& state) {
+  const fit::RopeProblem p = rope_chain();
   fit::RopeSettings s;
   if (state.range(0) > 0) s.wave_speed = static_cast<double>(state.range(0));
   else s.inextensible = true;
@@ -191,6 +196,42 @@ void RopeFit(benchmark::State& state) {
   state.counters["stretch_pct"] = 100 * f.max_stretch;
 }
 
+// Learning the wave speed and damping (fit/rope_fit.h RopeSettings::learn_*) on the same chain: keys every
+// 0.125 s from the integrator at c = 30 m/s, gamma = 2/s, the fit started at 50 m/s and 1/s. Arg: keyed, the
+// nodes below the top that carry keys (1: the bottom; 2: the middle and the bottom; 7: every one).
+void RopeLearn(benchmark::State& state) {
+  fit::RopeProblem p = rope_chain();
+  fit::RopeSettings truth;
+  truth.wave_speed = 30;
+  truth.damping = 2;
+  std::vector<int> nodes;
+  if (state.range(0) == 1) nodes = {7};
+  else if (state.range(0) == 2) nodes = {4, 7};
+  else nodes = {1, 2, 3, 4, 5, 6, 7};
+  std::vector<double> times;
+  for (int j = 1; j <= 16; ++j) times.push_back(0.125 * j);
+  const auto ref = fit::integrate_rope(p, truth, times);
+  for (std::size_t j = 0; j < times.size(); ++j)
+    for (int i : nodes) p.keys.push_back({i, times[j], ref[j][static_cast<std::size_t>(i)]});
+  fit::RopeSettings s;
+  s.learn_wave_speed = s.learn_damping = true;
+  double fit_s = 0;
+  int runs = 0;
+  fit::RopeFit f;
+  for (auto _ : state) {
+    const double t0 = cpu_seconds();
+    f = fit::fit_rope(p, s);
+    fit_s += cpu_seconds() - t0;
+    ++runs;
+  }
+  state.counters["fit_ms"] = 1e3 * fit_s / runs;
+  state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
+  state.counters["c"] = f.report.value("wave_speed");
+  state.counters["gamma"] = f.report.value("damping");
+  state.counters["key_miss"] = f.report.max_key_miss;
+  state.counters["stretch_pct"] = 100 * f.max_stretch;
+}
+
 BENCHMARK(ToAccuracy)->Apply(Args);
 BENCHMARK(DefaultFit)->Apply(StopArgs);
 BENCHMARK(RopeFit)
@@ -203,6 +244,7 @@ BENCHMARK(RopeFit)
     ->Args({0, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
+BENCHMARK(RopeLearn)->ArgNames({"keyed"})->Args({1})->Args({2})->Args({7})->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 

@@ -7,6 +7,7 @@
 //     Ansatz (fit/ansatz.h) on the keys' misses of b, with a position-and-velocity key at tau = 0 (a zero
 //     miss: b starts from that state);
 //   - keys on nodes below the top that fall in the window are keys of that node's Ansatz: met to rounding;
+//     in soft mode (RopeSettings::keys) they are penalties instead, and only the start state is exact;
 //   - the free end carries no tension by construction (no segment below it).
 // The baseline b (RopeSettings::baseline) is the integrator's chain (physics/chain.h ChainTrajectory,
 // RK4 with a dense table) from the window's start state under the same top motion, and the tension rows'
@@ -18,8 +19,9 @@
 // notes/rope-facts.md has the measurements behind this design (one network over the clip and the
 // displacement form do not train; windows carried over exactly and the mixed form do).
 //
-// The report's parameters are the physics used (wave speed, damping, gravity, window), the max stretch
-// and the distance to the reference integrator (physics/chain.h) driven by the same top motion.
+// The report's parameters are the physics used (wave speed, damping: the last window's when learned,
+// RopeSettings::learn_*; gravity, window), the max stretch and the distance to the reference integrator
+// (physics/chain.h, at that physics) driven by the same top motion.
 #pragma once
 
 #include <Eigen/Core>

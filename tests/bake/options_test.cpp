@@ -181,6 +181,16 @@ TEST(Options, CombinationsAreChecked) {
   soft.fit.keys = fit::KeyMode::soft;
   soft.fit.w_keys = 0;
   EXPECT_NE(error_of([&] { check_settings(soft, "n"); }).find("w-keys"), std::string::npos);
+  // The inextensible limit has no wave speed to learn: a usage error on a rope node, its name in the message.
+  NodeSettings rope;
+  rope.method = Method::rope;
+  apply_setting(rope, "wave-speed", "inextensible", "--wave-speed");
+  apply_setting(rope, "rope-learn-wave-speed", true, "--rope-learn-wave-speed");
+  const std::string e = error_of([&] { check_settings(rope, "RopeTop"); });
+  EXPECT_NE(e.find("RopeTop: rope settings: the inextensible limit has no wave speed to learn"), std::string::npos) << e;
+  apply_setting(rope, "rope-learn-wave-speed", false, "--rope-learn-wave-speed");
+  apply_setting(rope, "rope-learn-damping", true, "--rope-learn-damping");
+  check_settings(rope, "RopeTop");
   check_settings(NodeSettings{}, "n");
 }
 

@@ -16,8 +16,7 @@ struct Chain {
 };
 
 // A short fit (the physics is tested in fit/rope_fit_test.cpp): what the bake makes of it.
-UnitFit quick_fit(const Chain& c, RopeOutput mode) {
-  NodeSettings s;
+UnitFit quick_fit(const Chain& c, RopeOutput mode, NodeSettings s = {}) {
   s.method = Method::rope;
   s.rope_output = mode;
   s.fit.lbfgs_iterations = 20;
@@ -72,6 +71,26 @@ TEST(Rope, TranslationOutputPutsNodesOnTheRope) {
   EXPECT_NEAR(v[0], 0, 1e-9);
   EXPECT_NEAR(v[1], -0.25, 1e-9);
   EXPECT_NEAR(v[2], 0, 1e-9);
+}
+
+// rope_chain.gltf keys only its top: learning is asked for, a warning names the node and each parameter,
+// and the report gives the given values, not learned.
+TEST(Rope, LearningWithoutKeysBelowTheTopWarnsAndHoldsTheValues) {
+  const Chain c;
+  NodeSettings s;
+  s.rope.learn_wave_speed = s.rope.learn_damping = true;
+  s.rope.wave_speed = 40;
+  const UnitFit f = quick_fit(c, RopeOutput::rotation, s);
+  ASSERT_FALSE(f.fell_back) << f.message;
+  ASSERT_EQ(f.warnings.size(), 2u);
+  EXPECT_NE(f.warnings[0].find("RopeTop"), std::string::npos) << f.warnings[0];
+  EXPECT_NE(f.warnings[0].find("rope-learn-wave-speed"), std::string::npos) << f.warnings[0];
+  EXPECT_NE(f.warnings[1].find("rope-learn-damping"), std::string::npos) << f.warnings[1];
+  const fit::Parameter* wave = f.report.parameter("wave_speed");
+  ASSERT_TRUE(wave);
+  EXPECT_FALSE(wave->learned);
+  EXPECT_EQ(wave->value[0], 40);
+  EXPECT_FALSE(f.report.parameter("damping")->learned);
 }
 
 }  // namespace
