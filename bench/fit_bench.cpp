@@ -170,13 +170,8 @@ fit::RopeProblem rope_chain() {
   return p;
 }
 
-void RopeFit(benchmark::State& state) {
-  const fit::RopeProblem p = rope_chain();
-  fit::RopeSettings s;
-  if (state.range(0) > 0) s.wave_speed = static_cast<double>(state.range(0));
-  else s.inextensible = true;
-  s.baseline = state.range(1) != 0;
-  if (state.range(2) > 0) s.lbfgs_iterations = static_cast<int>(state.range(2));
+// One fit_rope per benchmark iteration; counters fit_ms (thread CPU per fit) and lbfgs_iters.
+fit::RopeFit timed_rope_fit(benchmark::State& state, const fit::RopeProblem& p, const fit::RopeSettings& s) {
   double fit_s = 0;
   int runs = 0;
   fit::RopeFit f;
@@ -188,6 +183,17 @@ void RopeFit(benchmark::State& state) {
   }
   state.counters["fit_ms"] = 1e3 * fit_s / runs;
   state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
+  return f;
+}
+
+void RopeFit(benchmark::State& state) {
+  const fit::RopeProblem p = rope_chain();
+  fit::RopeSettings s;
+  if (state.range(0) > 0) s.wave_speed = static_cast<double>(state.range(0));
+  else s.inextensible = true;
+  s.baseline = state.range(1) != 0;
+  if (state.range(2) > 0) s.lbfgs_iterations = static_cast<int>(state.range(2));
+  const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["evals"] = f.report.evaluations;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
   // The physics residual itself (the window mean of each term, physics/rope.h), which copying the
@@ -215,17 +221,7 @@ void RopeLearn(benchmark::State& state) {
     for (int i : nodes) p.keys.push_back({i, times[j], ref[j][static_cast<std::size_t>(i)]});
   fit::RopeSettings s;
   s.learn_wave_speed = s.learn_damping = true;
-  double fit_s = 0;
-  int runs = 0;
-  fit::RopeFit f;
-  for (auto _ : state) {
-    const double t0 = cpu_seconds();
-    f = fit::fit_rope(p, s);
-    fit_s += cpu_seconds() - t0;
-    ++runs;
-  }
-  state.counters["fit_ms"] = 1e3 * fit_s / runs;
-  state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
+  const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["c"] = f.report.value("wave_speed");
   state.counters["gamma"] = f.report.value("damping");
   state.counters["key_miss"] = f.report.max_key_miss;

@@ -567,7 +567,9 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     const physics::RopeConstants learned = setup.model.resolve(t.x.data() + t.network_params);
     if (s.learn_wave_speed) now.wave_speed = std::sqrt(learned.omega2) * setup.S / setup.T;
     if (s.learn_damping) now.damping = learned.gamma / setup.T;
-    if (!failed && (!(now.wave_speed > 0 && now.wave_speed <= kMaxLearnedWaveSpeed) || !(now.damping >= 0 && std::isfinite(now.damping)))) {
+    const bool ran_away = (s.learn_wave_speed && !(now.wave_speed > 0 && now.wave_speed <= kMaxLearnedWaveSpeed)) ||
+                          (s.learn_damping && !(now.damping >= 0 && std::isfinite(now.damping)));
+    if (!failed && ran_away) {
       failed = true;
       why = "the learned wave speed or damping ran away (c = " + format_number("%g", now.wave_speed) + " m/s, gamma = " +
             format_number("%g", now.damping) + "/s)";
