@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 
 #include "gltf/extract.h"
+#include "physics/chain.h"
 #include "test_util.h"
 
 namespace pinnbake::bake {
@@ -91,6 +92,86 @@ TEST(Rope, LearningWithoutKeysBelowTheTopWarnsAndHoldsTheValues) {
   EXPECT_FALSE(wave->learned);
   EXPECT_EQ(wave->value[0], 40);
   EXPECT_FALSE(f.report.parameter("damping")->learned);
+}
+
+// End to end through the bake: translation keys on every link of rope_chain.gltf (STEP tracks in the top's
+// animation, each key the link's place in the integrator's chain at c = 30 m/s, gamma = 2/s, driven by the
+// top as glTF plays it) reach the fit as world-space node keys; learning from 50 m/s and 1/s finds the
+// truth (fit/rope_fit_test.cpp measures 30.005 and 2.005 for the same keys) and the written translations
+// put every link on its keys.
+TEST(Rope, LearnsWaveSpeedAndDampingFromTranslationKeysOnTheChain) {
+  Chain c;
+  NodeSettings s;
+  const std::vector<int> chain = rope_chain(c.asset, c.tracks[0].node, s);
+  ASSERT_EQ(chain.size(), 8u);
+  physics::ChainSpec truth;
+  truth.wave_speed = 30;
+  truth.damping = 2;
+  const std::vector<std::vector<Eigen::Vector3d>> rest = chain_world_positions(c.asset, c.tracks, 0, chain, {0.0});
+  const std::vector<int> top{chain[0]};
+  constexpr double h = 1e-6;  // bake/rope.cpp's velocity step
+  // The start state as the bake reads it: the rest pose, every link moving with the top (the links' STEP
+  // tracks hold their first key until the next).
+  const auto top_start = chain_world_positions(c.asset, c.tracks, 0, top, {0.0, h});
+  physics::ChainState start;
+  start.x = rest[0];
+  start.v.assign(chain.size(), (top_start[1][0] - top_start[0][0]) / h);
+  for (std::size_t i = 1; i < chain.size(); ++i) truth.rest.push_back((start.x[i] - start.x[i - 1]).norm());
+  const physics::TopMotion motion = [&](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    const auto w = chain_world_positions(c.asset, c.tracks, 0, top, {t - h, t, t + h});
+    *x = w[1][0];
+    *v = (w[2][0] - w[0][0]) / (2 * h);
+  };
+  std::vector<double> times;
+  for (int k = 0; k <= 16; ++k) times.push_back(0.125 * k);
+  const std::vector<physics::ChainState> ref = physics::simulate_chain(truth, start, motion, 0, times);
+  for (std::size_t i = 1; i < chain.size(); ++i) {
+    gltf::Track t = c.tracks[0];
+    t.node = chain[i];
+    t.path = gltf::Path::translation;
+    t.interpolation = gltf::Interpolation::step;
+    t.channel = -1;
+    t.times = times;
+    t.values.clear();
+    for (std::size_t k = 0; k < times.size(); ++k) {
+      const Eigen::Vector3d local = k == 0 ? Eigen::Vector3d(start.x[i] - start.x[i - 1]) : Eigen::Vector3d(ref[k].x[i] - ref[k].x[i - 1]);
+      t.values.insert(t.values.end(), local.data(), local.data() + 3);
+    }
+    c.tracks.push_back(t);
+  }
+  s.method = Method::rope;
+  s.rope_output = RopeOutput::translation;
+  s.rope.wave_speed = 50;
+  s.rope.damping = 1;
+  s.rope.learn_wave_speed = s.rope.learn_damping = true;
+  s.fit.diagnostics = false;
+  FitUnit u = track_unit(c.tracks[0], 0, s);
+  u.nodes = chain;
+  const UnitFit f = fit_unit(c.asset, c.tracks, u);
+  ASSERT_FALSE(f.fell_back) << f.message;
+  const fit::Parameter* wave = f.report.parameter("wave_speed");
+  const fit::Parameter* damping = f.report.parameter("damping");
+  ASSERT_TRUE(wave && damping);
+  std::printf("learned through the bake: c = %.3f m/s (truth 30), gamma = %.3f /s (truth 2)\n", wave->value[0], damping->value[0]);
+  EXPECT_TRUE(wave->learned);
+  EXPECT_TRUE(damping->learned);
+  EXPECT_NEAR(wave->value[0], 30, 0.3);
+  EXPECT_NEAR(damping->value[0], 2, 0.1);
+  // The written translations (links 1..7, each in its parent's space) put every link on its keys.
+  ASSERT_EQ(f.outputs.size(), 7u);
+  const std::vector<double> key_times(times.begin() + 1, times.end());
+  std::vector<std::vector<double>> local(7);
+  for (std::size_t i = 0; i < 7; ++i) f.outputs[i].model->evaluate(key_times, &local[i], nullptr);
+  double worst = 0;
+  for (std::size_t k = 0; k < key_times.size(); ++k) {
+    Eigen::Vector3d x, v;
+    motion(key_times[k], &x, &v);
+    for (std::size_t i = 0; i < 7; ++i) {
+      x += Eigen::Vector3d(local[i][3 * k], local[i][3 * k + 1], local[i][3 * k + 2]);
+      worst = std::max(worst, (x - ref[k + 1].x[i + 1]).norm());
+    }
+  }
+  EXPECT_LT(worst, 1e-6);
 }
 
 }  // namespace

@@ -107,6 +107,22 @@ TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
   expect_follows_integrator(dir, " --wave-speed inextensible", fit::kInextensibleWaveSpeed);
 }
 
+// CUBICSPLINE output (issue 7: "LINEAR at --fps or CUBICSPLINE within --tolerance"): the refined samplers,
+// as three.js plays them, hold the same bounds; every written sampler of the chain's bones is cubic.
+TEST(CliRope, CubicOutputFollowsTheIntegratorAsThreePlaysIt) {
+  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  TempDir dir;
+  expect_follows_integrator(dir, " --output cubic", 50);
+  const Loaded out = load(dir / "out.glb");
+  int cubic = 0;
+  for (const gltf::Track& t : out.tracks)
+    if (t.path == gltf::Path::rotation) {
+      EXPECT_EQ(t.interpolation, gltf::Interpolation::cubic) << t.where();
+      ++cubic;
+    }
+  EXPECT_EQ(cubic, testdata::rope_nodes - 1);  // every bone but the last swings
+}
+
 TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
   TempDir dir;
   const fs::path in = testdata("rope_chain.gltf");
