@@ -160,6 +160,10 @@ std::vector<Parameter> parameters(const physics::SpringConstants& k, const Scali
   };
 }
 
+// The stop's scene-unit tolerance on the unit field (y = (x - center) / S): the larger of the floor and
+// the fraction of the extent. The error the stop accepts, and the untrained field's too (fit_spring).
+double unit_tolerance(const FitSettings& s, double extent) { return std::max(s.stop_floor / extent, s.convergence); }
+
 }  // namespace
 
 void check_settings(const FitSettings& s) {
@@ -188,8 +192,8 @@ TrainSettings train_settings(const FitSettings& s, double extent) {
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.lbfgs_tolerance = s.lbfgs_tolerance;
   t.lbfgs_history = s.lbfgs_history;
-  // The scene-unit tolerance as a move of the unit field (y = (x - center) / S) per window.
-  t.convergence = s.convergence > 0 ? std::max(s.stop_floor / extent, s.convergence) / kRemainingPerMovement : 0;
+  // The tolerance as a move of the unit field per window.
+  t.convergence = s.convergence > 0 ? unit_tolerance(s, extent) / kRemainingPerMovement : 0;
   t.max_seconds = s.max_seconds;
   t.diagnostics = s.diagnostics;
   return t;
@@ -283,10 +287,10 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   // Keys on a free oscillation (float32 keys of a spring, or within the stop's tolerance of one) need no
   // training: with N = 0 the field meets the keys exactly and lies within the baseline correction of b,
   // an exact solution of the spring at the starting constants, so no training could bring it closer to
-  // the physics than the stop asks (measured: the 256 bench springs then stop at iteration 0 within
-  // 0.01 % of their amplitude of the analytic truth, as after 40 iterations; bench/README.md).
-  if (pr.baseline && ts.convergence > 0 &&
-      setup.correction->baseline_correction(setup.problem.grid) <= ts.convergence * kRemainingPerMovement) {
+  // the physics than the stop asks (measured: the 256 bench springs then all stop at iteration 0, within
+  // 8.7e-8 of their amplitude of the analytic truth, against 1.0e-4 after the 40 iterations they ran
+  // before; bench/README.md).
+  if (pr.baseline && s.convergence > 0 && setup.correction->baseline_correction(setup.problem.grid) <= unit_tolerance(s, scaling.S)) {
     ts.adam_iterations = ts.lbfgs_iterations = 0;
     rep.converged = true;
   }

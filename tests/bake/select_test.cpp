@@ -59,12 +59,6 @@ TEST(Select, UnknownPathIsAUsageError) {
             std::string::npos);
 }
 
-}  // namespace
-}  // namespace pinnbake::bake
-
-namespace pinnbake::bake {
-namespace {
-
 // A rope top takes its chain as one unit; the chain's own selected tracks join it rather than fitting alone.
 TEST(Select, RopeTopGroupsItsChain) {
   const gltf::Asset asset = gltf::load(test::testdata("rope_chain.gltf").string());
@@ -86,12 +80,6 @@ TEST(Select, RopeTopGroupsItsChain) {
   per_node.begin()->second.rope_end = "RopeLink3";
   EXPECT_EQ(make_units(asset, tracks, selected, per_node)[0].nodes.size(), 4u);
 }
-
-}  // namespace
-}  // namespace pinnbake::bake
-
-namespace pinnbake::bake {
-namespace {
 
 // vrm_head.gltf: Head keyed (translation, rotation in "Swing"); HeadHair, its child, heads spring 0 and has
 // no keys; Tail heads spring 1 and nothing moves it.

@@ -18,13 +18,8 @@
 namespace pinnbake::test::cli {
 namespace {
 
-constexpr double kFrameRate = 30;   // compared frames per second
-constexpr double kTopTolerance = 1e-6;  // m
-constexpr double kDistanceBound = 0.015;  // of the chain length
 constexpr double kStretchBound = 0.035;
 constexpr double kLagBound = 0.1;  // relative
-// Step of the one-sided difference that gives the start velocity, as the bake takes it.
-constexpr double kStartStep = 1e-6;
 
 // Bakes the test chain with the extra arguments and checks the playback against the integrator at wave
 // speed c (m/s).
@@ -38,8 +33,7 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
   const gltf::Track* top = find_track(input, "RopeTop", gltf::Path::translation);
   ASSERT_NE(top, nullptr);
   const int N = testdata::rope_nodes;
-  std::vector<double> times;
-  for (int k = 0; k <= static_cast<int>(testdata::rope_clip * kFrameRate); ++k) times.push_back(k / kFrameRate);
+  const std::vector<double> times = chain_frames(testdata::rope_clip);
   const Playback p = play(dir / "out.glb", times);
   ASSERT_EQ(p.times.size(), times.size());
   std::vector<int> chain;  // nodes 1 .. N of the file, below Anchor
@@ -48,17 +42,17 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
 
   // The reference: the input's top as glTF plays it, the chain straight and moving with it at t = 0.
   const physics::TopMotion motion = [top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
-    const auto a = gltf::evaluate(*top, t), ahead = gltf::evaluate(*top, t + kStartStep),
-               behind = gltf::evaluate(*top, t - kStartStep);
+    const auto a = gltf::evaluate(*top, t), ahead = gltf::evaluate(*top, t + kChainVelocityStep),
+               behind = gltf::evaluate(*top, t - kChainVelocityStep);
     *x = Eigen::Vector3d(a[0], a[1], a[2]);
-    *v = (Eigen::Vector3d(ahead[0], ahead[1], ahead[2]) - Eigen::Vector3d(behind[0], behind[1], behind[2])) / (2 * kStartStep);
+    *v = (Eigen::Vector3d(ahead[0], ahead[1], ahead[2]) - Eigen::Vector3d(behind[0], behind[1], behind[2])) / (2 * kChainVelocityStep);
   };
   physics::ChainSpec spec;
   spec.rest.assign(N - 1, testdata::rope_segment);
   spec.wave_speed = c;
   physics::ChainState start;
-  const auto a0 = gltf::evaluate(*top, 0), a1 = gltf::evaluate(*top, kStartStep);
-  const Eigen::Vector3d v0 = (Eigen::Vector3d(a1[0], a1[1], a1[2]) - Eigen::Vector3d(a0[0], a0[1], a0[2])) / kStartStep;
+  const auto a0 = gltf::evaluate(*top, 0), a1 = gltf::evaluate(*top, kChainVelocityStep);
+  const Eigen::Vector3d v0 = (Eigen::Vector3d(a1[0], a1[1], a1[2]) - Eigen::Vector3d(a0[0], a0[1], a0[2])) / kChainVelocityStep;
   for (int i = 0; i < N; ++i) {
     start.x.push_back(Eigen::Vector3d(a0[0], a0[1] - testdata::rope_segment * i, a0[2]));
     start.v.push_back(v0);
@@ -73,8 +67,8 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
   const double lag = fit::rope_lag(got, times), ref_lag = fit::rope_lag(ref, times);
   std::printf("  observed rope_chain%s: top %.2g m, distance %.3f %% of length, stretch %.3f %%, lag %.4f s (integrator %.4f s)\n",
               args.c_str(), top_miss, 100 * distance / L, 100 * stretch, lag, ref_lag);
-  EXPECT_LE(top_miss, kTopTolerance);
-  EXPECT_LE(distance, kDistanceBound * L);
+  EXPECT_LE(top_miss, kChainTopTolerance);
+  EXPECT_LE(distance, kChainDistanceBound * L);
   EXPECT_LE(stretch, kStretchBound);
   EXPECT_NEAR(lag, ref_lag, kLagBound * ref_lag);
 }

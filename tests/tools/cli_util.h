@@ -218,6 +218,19 @@ inline std::vector<Eigen::Vector3d> composed_positions(const Loaded& l, const st
   return out;
 }
 
+// Issue 7's acceptance for a chain as three.js plays it, compared at kChainFrameRate frames per second over
+// the clip: the top on its motion, every node near the reference integrator. Velocities from differences of
+// kChainVelocityStep, as the bake takes them (bake/rope.cpp).
+constexpr double kChainFrameRate = 30;
+constexpr double kChainTopTolerance = 1e-6;    // m
+constexpr double kChainDistanceBound = 0.015;  // of the chain length
+constexpr double kChainVelocityStep = 1e-6;    // s
+inline std::vector<double> chain_frames(double clip) {
+  std::vector<double> times;
+  for (int k = 0; k <= static_cast<int>(clip * kChainFrameRate); ++k) times.push_back(k / kChainFrameRate);
+  return times;
+}
+
 // A played chain against the reference integrator (physics/chain.h) from `start` at times.front(), its top
 // driven by `top`: `got` holds world positions per time, the chain's nodes from index `first` on.
 struct ChainMiss {

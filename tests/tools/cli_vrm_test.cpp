@@ -88,12 +88,6 @@ TEST(CliVrm, BadSpringIsOneLineExitTwoNamingTheJoint) {
   EXPECT_FALSE(fs::exists(dir / "out.glb"));
 }
 
-constexpr double kFrameRate = 30;         // compared frames per second
-constexpr double kTopTolerance = 1e-6;    // m
-constexpr double kDistanceBound = 0.015;  // of the chain length
-// Step of the differences that give velocities, as the bake takes them.
-constexpr double kVelocityStep = 1e-6;
-
 // vrm_head.gltf's nodes: Anchor 0, Head 1, HeadHair 2 and its links 3 .. vrm_hair_nodes + 1, then the tail.
 std::vector<int> head_and_hair() {
   std::vector<int> path;
@@ -132,8 +126,7 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   EXPECT_EQ(find_track(out, "HeadHair", gltf::Path::translation), nullptr);
   EXPECT_EQ(find_track(out, "HeadHairLink3", gltf::Path::rotation), nullptr);
 
-  std::vector<double> times;
-  for (int k = 0; k <= static_cast<int>(testdata::rope_clip * kFrameRate); ++k) times.push_back(k / kFrameRate);
+  const std::vector<double> times = chain_frames(testdata::rope_clip);
   const Playback p = play(out_path, times);
   ASSERT_EQ(p.times.size(), times.size());
   const std::vector<int> path = head_and_hair();
@@ -143,8 +136,8 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   // t = 0 moving with it; the spring's joint settings as the continuous rope's (README's table).
   const physics::TopMotion motion = [&input, &path](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
     *x = composed_positions(input, path, t)[1];
-    *v = (composed_positions(input, path, t + kVelocityStep)[1] - composed_positions(input, path, t - kVelocityStep)[1]) /
-         (2 * kVelocityStep);
+    *v = (composed_positions(input, path, t + kChainVelocityStep)[1] - composed_positions(input, path, t - kChainVelocityStep)[1]) /
+         (2 * kChainVelocityStep);
   };
   const int N = testdata::vrm_hair_nodes;
   physics::ChainSpec spec;
@@ -153,10 +146,10 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   spec.damping = -60 * std::log(1 - testdata::vrm_drag_force);
   spec.gravity = {0, -(testdata::vrm_stiffness + testdata::vrm_gravity_power) * spec.damping / testdata::vrm_drag_force, 0};
   physics::ChainState start;
-  const auto x0 = composed_positions(input, path, 0), x1 = composed_positions(input, path, kVelocityStep);
+  const auto x0 = composed_positions(input, path, 0), x1 = composed_positions(input, path, kChainVelocityStep);
   for (int i = 1; i <= N; ++i) {
     start.x.push_back(x0[static_cast<std::size_t>(i)]);
-    start.v.push_back((x1[static_cast<std::size_t>(i)] - x0[static_cast<std::size_t>(i)]) / kVelocityStep);
+    start.v.push_back((x1[static_cast<std::size_t>(i)] - x0[static_cast<std::size_t>(i)]) / kChainVelocityStep);
   }
   const ChainMiss miss = chain_miss(got, 1, spec, start, motion, times);
   const double L = testdata::rope_segment * (N - 1), top_miss = miss.top, distance = miss.distance;
@@ -165,9 +158,9 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
     swing = std::max(swing, (got[j][static_cast<std::size_t>(N)] - composed_positions(input, path, times[j])[static_cast<std::size_t>(N)]).norm());
   std::printf("  observed vrm_head: top %.2g m, distance %.3f %% of length, bottom off the rigid pose by up to %.3f m\n", top_miss,
               100 * distance / L, swing);
-  EXPECT_LE(top_miss, kTopTolerance);
-  EXPECT_LE(distance, kDistanceBound * L);
-  EXPECT_GT(swing, kDistanceBound * L);  // a rigid chain would fail here, not pass the distance check by luck
+  EXPECT_LE(top_miss, kChainTopTolerance);
+  EXPECT_LE(distance, kChainDistanceBound * L);
+  EXPECT_GT(swing, kChainDistanceBound * L);  // a rigid chain would fail here, not pass the distance check by luck
 }
 
 // Every animation that moves the top bakes its own chain (a clip without one would play the hair rigid once
