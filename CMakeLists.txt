@@ -41,8 +41,10 @@ if(OPENSSL_CRYPTO_LIBRARY AND NOT OPENSSL_CRYPTO_LIBRARY MATCHES "\\.a$")  # a t
   unset(OPENSSL_SSL_LIBRARY CACHE)
 endif()
 find_package(OpenSSL REQUIRED)
-# PNG waterfalls (diag/png.h); libpng ships a CMake module, not a config file.
-find_package(PNG REQUIRED)
+# PNG waterfalls (diag/png.h) with stb_image_write: Debian's libstb, which libtinygltf already loads, ships
+# a pkg-config file, not a CMake config.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 
 add_compile_options(-Wall -Wextra -Wshadow)
 # GCC 12's middle-end warnings fire falsely inside Eigen's fixed-size AVX-512 reductions and
@@ -95,7 +97,9 @@ pinnbake_layer(gltf IO pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_
 pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
-pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXR PNG::PNG)
+# OpenEXRCore, OpenEXR's C library: the C++ one (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) costs
+# every process 2.5 ms to load (src/diag/exr.cpp); the tests read the files back with it, independently.
+pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore PkgConfig::STB)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.

@@ -15,10 +15,11 @@ esac
 build=${1:-$here/build}
 
 packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohmann-json3-dev libopenexr-dev
-          libcli11-dev libssl-dev libpng-dev)
+          libcli11-dev libssl-dev libstb-dev)
 # slurm-wlm and munge: the tests' own Slurm cluster (tests/slurm/run_shards.sh); clang and libFuzzer: the
 # fuzz target (tools/fuzz.sh); chromium: the HTML page's browser test (tests/js/page.test.mjs, headless).
-[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
+# libpng-dev: the tests decode the PNGs with libpng, independently of pinnbake's encoder.
+[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
 missing=()
 for p in "${packages[@]}"; do
   # nodejs may come from another repository with npm inside it: accept any installed node + npm.

@@ -12,7 +12,10 @@ set(PINNBAKE_ASSETS_DIR "${default_assets}" CACHE PATH "Khronos sample assets fo
 add_library(pinnbake_test_util STATIC test_util.cpp)
 # tools/ for testdata_motions.h: the analytic truth behind testdata/.
 target_include_directories(pinnbake_test_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/tools)
-target_link_libraries(pinnbake_test_util PUBLIC pinnbake_core nlohmann_json::nlohmann_json GTest::gtest)
+# Independent readers of what pinnbake writes: OpenEXR's C++ library for the diagnostics (pinnbake writes
+# them with the C one) and libpng for the PNGs (pinnbake encodes them with stb_image_write).
+find_package(PNG REQUIRED)
+target_link_libraries(pinnbake_test_util PUBLIC pinnbake_core nlohmann_json::nlohmann_json GTest::gtest OpenEXR::OpenEXR PNG::PNG)
 target_compile_definitions(pinnbake_test_util PUBLIC
   PINNBAKE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   PINNBAKE_TESTDATA_DIR="${CMAKE_SOURCE_DIR}/testdata"

@@ -191,6 +191,66 @@ std::string usage(const CLI::App& app) {
                "Exit codes: 0 ok, 1 usage, 2 bad input, 3 I/O, 4 --strict failure, 5 internal error.\n";
 }
 
+// explore's options; explore_texts receives each parameter's text as given.
+void add_explore_options(CLI::App* explorec, bake::ExploreOptions& eo, std::string& study,
+                         std::map<std::string, std::string>& explore_texts) {
+  explorec->add_option("SCENE", eo.scene, "glTF file: rank settings on its nodes' tracks instead (default: the thesis's studies)")
+      ->type_name("FILE");
+  explorec->add_option("-o", eo.output, "output folder: runs.csv, runs.json, FINDINGS.md, SVG figures (a rerun skips runs already in runs.csv)")
+      ->required()->type_name("DIR");
+  explorec->add_option("--study", study, "weights (loss weights), grid (points x keys x placement x realism x mode) or all (default all)")
+      ->type_name("weights|grid|all");
+  explorec->add_flag("--quick", eo.quick, "a subset of each study (a few dozen runs, for CI)");
+  explorec->add_option("--nodes", eo.nodes, "with SCENE: node name globs or indices (default every animated node)")
+      ->delimiter(',')->type_name("GLOB,...");
+  for (const bake::ExploreSpec& e : bake::explore_specs())
+    explorec->add_option("--" + e.name, explore_texts[e.name], e.help + " (default " + e.show(eo) + ", range " + e.range.text() + ")")
+        ->type_name(e.value);
+}
+
+// bake's options, per-run options and settings in the groups of `bake --help`; texts and limit_texts
+// receive each setting's and limit's text as given.
+void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard, std::map<std::string, std::string>& texts,
+                      std::map<std::string, std::string>& limit_texts) {
+  // bake --help: per-run options and settings in the groups below, in this order; settings marked.
+  const std::string io = "Input/output", selection = "Selection", diagnostics = "Diagnostics", batch = "Batch";
+  bakec->footer(std::string("Options marked") + kPerNode +
+                " are settings: they may also come from --config FILE.json and from a node's extras.pinnbake\n"
+                "(command line > node extras > config nodes globs > config defaults > built-in); "
+                "`pinnbake options` prints them as a table.");
+  bakec->add_option("IN", o.inputs, "input glTF files (.gltf or .glb)")->required()->type_name("FILE...")->group(io);
+  bakec->add_option("-o", o.output, "output file (one input) or folder (several inputs); the format follows the extension")
+      ->required()->type_name("OUT")->group(io);
+  bakec->add_option("--config", o.config, "JSON config: {\"defaults\": {...}, \"nodes\": {\"GLOB\": {...}}}")->type_name("FILE")->group(io);
+  bakec->add_flag("--keep-original", o.keep_original, "add the baked animation beside the original one")->group(io);
+  bakec->add_flag("--embed", o.embed, ".gltf output: buffers as data URIs instead of a sibling .bin")->group(io);
+  bakec->add_option("--nodes", o.nodes, "node name globs or indices, comma-separated (default: every animated node)")
+      ->delimiter(',')->type_name("GLOB,...")->group(selection);
+  bakec->add_option("--paths", o.paths, "channel paths to bake: translation,rotation,scale,weights or all (default translation)")
+      ->delimiter(',')->type_name("PATH,...")->group(selection);
+  for (const std::string& group : bake::kSettingGroups)
+    for (const bake::SettingSpec& s : bake::setting_specs())
+      if (s.group == group) bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value)->group(group);
+  bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)")
+      ->type_name("FILE")->group(diagnostics);
+  bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
+  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics")->group(diagnostics);
+  bakec->add_option("--html", o.html, "self-contained HTML page: both animations in 3D, the summary table, plots and waterfalls")
+      ->type_name("PAGE.html")->group(diagnostics);
+  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track (its path) and fitted rotation track (angle against time)")->type_name("DIR")->group(diagnostics);
+  bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back, missed a key by more than --key-tolerance or did not meet --tolerance")
+      ->group(diagnostics);
+  bakec->add_flag("-q,--quiet", o.quiet, "print nothing on success; warnings become one line pointing at the report")
+      ->group(diagnostics);
+  bakec->add_option("--jobs", o.jobs, "parallel fits, 0: all hardware threads (default 0, range " + bake::kJobsRange.text() + ")")
+      ->type_name("N")->group(batch);
+  bakec->add_option("--shard", shard, "bake the I-th of N shares of the sorted inputs, 0 <= I < N (default 0/1)")
+      ->type_name("I/N")->group(batch);
+  for (const bake::LimitSpec& l : bake::limit_specs())
+    bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range.text() + ")")
+        ->type_name(l.value)->group(batch);
+}
+
 int main_impl(int argc, char** argv) {
   CLI::App app{"pinnbake " PINNBAKE_VERSION ": bake physics (spring PINNs) into glTF 2.0 animation."};
   app.set_version_flag("--version", "pinnbake " PINNBAKE_VERSION);
@@ -225,19 +285,6 @@ int main_impl(int argc, char** argv) {
   bake::ExploreOptions eo;
   std::string study = "all";
   CLI::App* explorec = app.add_subcommand("explore", "the thesis's parameter study on pinnbake's fit, or settings ranked for a node");
-  explorec->add_option("SCENE", eo.scene, "glTF file: rank settings on its nodes' tracks instead (default: the thesis's studies)")
-      ->type_name("FILE");
-  explorec->add_option("-o", eo.output, "output folder: runs.csv, runs.json, FINDINGS.md, SVG figures (a rerun skips runs already in runs.csv)")
-      ->required()->type_name("DIR");
-  explorec->add_option("--study", study, "weights (loss weights), grid (points x keys x placement x realism x mode) or all (default all)")
-      ->type_name("weights|grid|all");
-  explorec->add_flag("--quick", eo.quick, "a subset of each study (a few dozen runs, for CI)");
-  explorec->add_option("--nodes", eo.nodes, "with SCENE: node name globs or indices (default every animated node)")
-      ->delimiter(',')->type_name("GLOB,...");
-  std::map<std::string, std::string> explore_texts;
-  for (const bake::ExploreSpec& e : bake::explore_specs())
-    explorec->add_option("--" + e.name, explore_texts[e.name], e.help + " (default " + e.show(eo) + ", range " + e.range.text() + ")")
-        ->type_name(e.value);
 
   CLI::App* optionsc = app.add_subcommand("options", "print the table of per-node settings (Markdown)");
   app.set_help_flag();  // after the commands, which keep their own --help: the top-level help is usage()
@@ -246,57 +293,26 @@ int main_impl(int argc, char** argv) {
     std::fputs(usage(app).c_str(), argc < 2 ? stderr : stdout);
     return argc < 2 ? static_cast<int>(Exit::usage) : 0;
   }
-  const auto verbs = app.get_subcommands([&](const CLI::App* c) { return c->get_name() == argv[1]; });
-  if (argv[1][0] != '-' && verbs.empty()) {
+  const std::string verb = argv[1];
+  const auto verbs = app.get_subcommands([&](const CLI::App* c) { return c->get_name() == verb; });
+  if (verb[0] != '-' && verbs.empty()) {
     std::fprintf(stderr, "pinnbake: error: unknown command '%s'\n%s", argv[1], usage(app).c_str());
     return static_cast<int>(Exit::usage);
   }
 
-  // bake --help: per-run options and settings in the groups below, in this order; settings marked.
-  const std::string io = "Input/output", selection = "Selection", diagnostics = "Diagnostics", batch = "Batch";
-  bakec->footer(std::string("Options marked") + kPerNode +
-                " are settings: they may also come from --config FILE.json and from a node's extras.pinnbake\n"
-                "(command line > node extras > config nodes globs > config defaults > built-in); "
-                "`pinnbake options` prints them as a table.");
-  bakec->add_option("IN", o.inputs, "input glTF files (.gltf or .glb)")->required()->type_name("FILE...")->group(io);
-  bakec->add_option("-o", o.output, "output file (one input) or folder (several inputs); the format follows the extension")
-      ->required()->type_name("OUT")->group(io);
-  bakec->add_option("--config", o.config, "JSON config: {\"defaults\": {...}, \"nodes\": {\"GLOB\": {...}}}")->type_name("FILE")->group(io);
-  bakec->add_flag("--keep-original", o.keep_original, "add the baked animation beside the original one")->group(io);
-  bakec->add_flag("--embed", o.embed, ".gltf output: buffers as data URIs instead of a sibling .bin")->group(io);
-  bakec->add_option("--nodes", o.nodes, "node name globs or indices, comma-separated (default: every animated node)")
-      ->delimiter(',')->type_name("GLOB,...")->group(selection);
-  bakec->add_option("--paths", o.paths, "channel paths to bake: translation,rotation,scale,weights or all (default translation)")
-      ->delimiter(',')->type_name("PATH,...")->group(selection);
-  std::map<std::string, std::string> texts;
-  for (const std::string& group : bake::kSettingGroups)
-    for (const bake::SettingSpec& s : bake::setting_specs())
-      if (s.group == group) bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value)->group(group);
-  bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)")
-      ->type_name("FILE")->group(diagnostics);
-  bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
-  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics")->group(diagnostics);
-  bakec->add_option("--html", o.html, "self-contained HTML page: both animations in 3D, the summary table, plots and waterfalls")
-      ->type_name("PAGE.html")->group(diagnostics);
-  bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track (its path) and fitted rotation track (angle against time)")->type_name("DIR")->group(diagnostics);
-  bakec->add_flag("--strict", o.strict, "exit 4 when a track fell back, missed a key by more than --key-tolerance or did not meet --tolerance")
-      ->group(diagnostics);
-  bakec->add_flag("-q,--quiet", o.quiet, "print nothing on success; warnings become one line pointing at the report")
-      ->group(diagnostics);
-  bakec->add_option("--jobs", o.jobs, "parallel fits, 0: all hardware threads (default 0, range " + bake::kJobsRange.text() + ")")
-      ->type_name("N")->group(batch);
-  bakec->add_option("--shard", shard, "bake the I-th of N shares of the sorted inputs, 0 <= I < N (default 0/1)")
-      ->type_name("I/N")->group(batch);
-  std::map<std::string, std::string> limit_texts;
-  for (const bake::LimitSpec& l : bake::limit_specs())
-    bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range.text() + ")")
-        ->type_name(l.value)->group(batch);
+  // The options of explore, bake and view are made only for the command that runs: bake's hundred
+  // options and their help texts were half of the heap a start touches, 0.6 ms of `pinnbake --version`
+  // (bench/README.md, "Process start"). The usage above needs only the commands' names.
+  std::map<std::string, std::string> explore_texts, texts, limit_texts;  // option -> its text as given
+  if (verb == "explore") add_explore_options(explorec, eo, study, explore_texts);
+  if (verb == "bake") add_bake_options(bakec, o, shard, texts, limit_texts);
   const bake::LimitSpec* embed_spec = nullptr;
   for (const bake::LimitSpec& l : bake::limit_specs())
     if (l.name == "html-embed-bytes") embed_spec = &l;
-  viewc->add_option("--" + embed_spec->name, view_embed,
-                    embed_spec->help + " (default " + embed_spec->show(o.limits) + ", range " + embed_spec->range.text() + ")")
-      ->type_name(embed_spec->value);
+  if (verb == "view")
+    viewc->add_option("--" + embed_spec->name, view_embed,
+                      embed_spec->help + " (default " + embed_spec->show(o.limits) + ", range " + embed_spec->range.text() + ")")
+        ->type_name(embed_spec->value);
   bool limits_table = false;
   optionsc->add_flag("--limits", limits_table, "print the table of input and cost limits instead");
 

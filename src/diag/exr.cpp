@@ -24,8 +24,12 @@
 //                 pinnbake.L.status     string the node's status as the report names it ("ok", "capped", ...)
 //                 pinnbake.L.u          floatvector  chain layers only: u of each row of <L>_tu.<term>
 //   A bake without any waterfall gets a 1x1 file with the one channel "empty" and an empty table.
-//   Layer names are capped at kMaxLayerChars so every attribute name stays far below the 255-character
-//   limit of Imf::Name (which truncates silently).
+//   Layer names are capped at kMaxLayerChars so every attribute name stays far below EXR's 255-character
+//   limit for names.
+//
+// Written and read with OpenEXRCore, OpenEXR's C library, not its C++ classes (Imf): the same codec and
+// file format, and the one of the two a process can load cheaply. The C++ library with Iex, IlmThread and
+// Imath cost every pinnbake start 2.5 ms, a third of `pinnbake --version` (bench/README.md, "Process start").
 //
 // The file is streamed a row at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
 // the cleanup of the temporary on failure are the same code every other writer uses, and a 10,000-node
@@ -34,16 +38,7 @@
 // pinnbake diagnostics EXR" (bad_input).
 #include "diag/exr.h"
 
-#include <ImfChannelList.h>
-#include <ImfFloatVectorAttribute.h>
-#include <ImfFrameBuffer.h>
-#include <ImfHeader.h>
-#include <ImfInputFile.h>
-#include <ImfIntAttribute.h>
-#include <ImfOutputFile.h>
-#include <ImfStdIO.h>
-#include <ImfStringAttribute.h>
-#include <ImfStringVectorAttribute.h>
+#include <openexr.h>
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -55,6 +50,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <set>
 
 #include "core/error.h"
@@ -65,7 +61,7 @@ namespace pinnbake::diag {
 namespace {
 
 // Long enough for any sensible node name, short enough that "pinnbake.<L>_history..." and the
-// attribute names stay well inside Imf::Name's 255 characters.
+// attribute names stay well inside EXR's 255 characters per name.
 constexpr std::size_t kMaxLayerChars = 48;
 // Floats represent every integer up to 2^24 exactly; iteration counts are stored as floats.
 constexpr int kMaxExactIteration = 1 << 24;
@@ -148,44 +144,126 @@ struct Layer {
   std::string name;
 };
 
-// OpenEXR's output stream onto an AtomicFile: buffered (the header alone is thousands of small writes),
-// positioned (OpenEXR seeks back to fill in the line offset table). Errors are Error(io) from the file;
-// one raised inside OutputFile's destructor (which swallows exceptions) is raised again by flush().
-class FileStream : public Imf::OStream {
+// What OpenEXRCore's callbacks share with the code that called into the library: the library's last
+// error message (it reports through return codes and this callback). While it lives, it is this thread's
+// stream: the error callback cannot ask the context for its user data, whose lock the library holds
+// while it reports (exr_get_user_data there deadlocks).
+struct CoreStream {
+  CoreStream() : outer_(current) { current = this; }
+  CoreStream(const CoreStream&) = delete;
+  CoreStream& operator=(const CoreStream&) = delete;
+  ~CoreStream() { current = outer_; }
+  // The message for a failed call.
+  std::string failure(exr_result_t rv) const {
+    return one_line(message.empty() ? exr_get_error_code_as_string(rv) : message);
+  }
+  std::string message;
+  static thread_local CoreStream* current;
+
+ private:
+  CoreStream* outer_;
+};
+thread_local CoreStream* CoreStream::current = nullptr;
+
+void on_core_error(exr_const_context_t, exr_result_t code, const char* msg) {
+  if (CoreStream::current) CoreStream::current->message = msg ? msg : exr_get_error_code_as_string(code);
+}
+
+// A failed OpenEXRCore call: the writer reports it as io, the reader as bad_input.
+struct CoreFailure : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+void check(const CoreStream& stream, exr_result_t rv) {
+  if (rv != EXR_ERR_SUCCESS) throw CoreFailure(stream.failure(rv));
+}
+
+// An OpenEXRCore context, finished on every path. finish() is the successful end of a write: it writes
+// the chunk offset table, so the bytes are complete only after it.
+class CoreContext {
  public:
-  explicit FileStream(AtomicFile& file) : Imf::OStream(file.path().c_str()), file_(file) {}
-  void write(const char c[], int n) override {
-    if (buffer_.size() + static_cast<std::size_t>(n) > kBuffer) flush_buffer();
-    buffer_.append(c, static_cast<std::size_t>(n));
-    pos_ += static_cast<std::uint64_t>(n);
+  CoreContext() = default;
+  CoreContext(const CoreContext&) = delete;
+  CoreContext& operator=(const CoreContext&) = delete;
+  ~CoreContext() {
+    if (ctx) exr_finish(&ctx);
   }
-  std::uint64_t tellp() override { return pos_; }
-  void seekp(std::uint64_t pos) override {
-    flush_buffer();
-    pos_ = start_ = pos;
+  exr_result_t finish() { return exr_finish(&ctx); }
+  exr_context_t ctx = nullptr;
+};
+
+// OpenEXRCore's output onto an AtomicFile: buffered (the header is many small writes), positioned (the
+// offset table is written last, at its place after the header). An error of the file is kept and raised
+// again by the writer: an exception must not cross the C library.
+class FileStream : public CoreStream {
+ public:
+  explicit FileStream(AtomicFile& file) : file_(file) {}
+  static int64_t write(exr_const_context_t, void* user, const void* data, uint64_t n, uint64_t offset,
+                       exr_stream_error_func_ptr_t) {
+    auto& s = *static_cast<FileStream*>(user);
+    try {
+      if (offset != s.start_ + s.buffer_.size() || s.buffer_.size() + n > kBuffer) {
+        s.flush_buffer();
+        s.start_ = offset;
+      }
+      s.buffer_.append(static_cast<const char*>(data), n);
+      return static_cast<int64_t>(n);
+    } catch (const Error& e) {
+      if (s.error_.empty()) s.error_ = e.what();
+      return -1;
+    }
   }
+  // Writes what is buffered; raises the file's first error, if any.
   void flush() {
+    if (error_.empty()) {
+      try {
+        flush_buffer();
+      } catch (const Error& e) {
+        error_ = e.what();
+      }
+    }
     if (!error_.empty()) fail(Exit::io, error_);
-    flush_buffer();
   }
 
  private:
   static constexpr std::size_t kBuffer = 1 << 20;
   void flush_buffer() {
-    try {
-      file_.write_at(start_, buffer_.data(), buffer_.size());
-    } catch (const Error& e) {
-      error_ = e.what();
-      throw;
-    }
+    file_.write_at(start_, buffer_.data(), buffer_.size());
     start_ += buffer_.size();
     buffer_.clear();
   }
   AtomicFile& file_;
   std::string buffer_;
-  std::uint64_t start_ = 0, pos_ = 0;  // file offset of buffer_[0]; the stream's position
+  std::uint64_t start_ = 0;  // file offset of buffer_[0]
   std::string error_;
 };
+
+// An OpenEXRCore encode or decode pipeline, destroyed on every path; end() is the checked destroy.
+template <class Pipeline, exr_result_t (*Destroy)(exr_const_context_t, Pipeline*)>
+struct CorePipeline {
+  explicit CorePipeline(Pipeline initial) : p(initial) {}
+  CorePipeline(const CorePipeline&) = delete;
+  CorePipeline& operator=(const CorePipeline&) = delete;
+  ~CorePipeline() { end(); }
+  exr_result_t end() {
+    if (!ctx) return EXR_ERR_SUCCESS;
+    const exr_result_t rv = Destroy(ctx, &p);
+    ctx = nullptr;
+    return rv;
+  }
+  Pipeline p;
+  exr_const_context_t ctx = nullptr;  // set once initialised
+};
+using Encoder = CorePipeline<exr_encode_pipeline_t, exr_encoding_destroy>;
+using Decoder = CorePipeline<exr_decode_pipeline_t, exr_decoding_destroy>;
+
+// The caller's side of one channel of an OpenEXRCore codec: float32 pixels, rows `line` floats apart.
+void float_strides(exr_coding_channel_info_t& c, std::size_t line) {
+  c.user_pixel_stride = sizeof(float);
+  c.user_line_stride = static_cast<int32_t>(line * sizeof(float));
+  c.user_data_type = EXR_PIXEL_FLOAT;
+  c.user_bytes_per_element = sizeof(float);
+}
 
 }  // namespace
 
@@ -391,8 +469,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     }
     for (int y = 0; y < height; ++y) clamp.count += row_clamps[li][static_cast<std::size_t>(std::min(y, w.rows() - 1))];
   }
-  std::vector<Imf::FloatVector> times(layers.size());  // per layer: its column times as written
-  std::vector<Imf::FloatVector> us(layers.size());     // per layer: u of its chain rows, if any
+  std::vector<std::vector<float>> times(layers.size());  // per layer: its column times as written
+  std::vector<std::vector<float>> us(layers.size());     // per layer: u of its chain rows, if any
   for (std::size_t li = 0; li < layers.size(); ++li) {
     for (double t : layers[li].node->report->waterfall.times) times[li].push_back(clamp(t));
     for (double v : layers[li].node->report->chain.u) us[li].push_back(clamp(v));
@@ -433,101 +511,143 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
 
   try {
     // One file row of every channel: per layer its terms' waterfall row, their history values along x,
-    // then its chain map's row. A y stride of 0 makes each writePixels(1) read the row from the same place.
-    std::vector<std::size_t> first(layers.size());  // per layer: its first channel in `line`
+    // then its chain map's row. Rows are gathered a chunk at a time (16 rows for ZIP, 1 for ZIPS) and
+    // each chunk is encoded from there.
+    std::vector<std::size_t> first(layers.size());  // per layer: its first channel in a row
     std::size_t channels = 0;
     for (std::size_t li = 0; li < layers.size(); ++li) {
       first[li] = channels;
       channels += 2 * layers[li].node->report->waterfall.terms.size() + layers[li].node->report->chain.terms.size();
     }
     const std::size_t zip_block = 16 * channels * static_cast<std::size_t>(width) * sizeof(float);
-    Imf::Header hdr(width, height, 1.0f, Imath::V2f(0, 0), 1.0f, Imf::INCREASING_Y,
-                    zip_block > kMaxZipBlockBytes ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION);
-    // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one
-    // 128 x 64 waterfall, for a file only ~10 % smaller.
-    hdr.zipCompressionLevel() = 1;
-    hdr.insert("pinnbakeVersion", Imf::StringAttribute(header.version));
-    hdr.insert("pinnbakeModel", Imf::StringAttribute(header.model));
-    hdr.insert("pinnbakeMode", Imf::StringAttribute(header.mode));
-    hdr.insert("pinnbakeSeed", Imf::StringAttribute(std::to_string(header.seed)));
-    hdr.insert("pinnbakeInput", Imf::StringAttribute(header.input));
-    Imf::StringVector table;
-    for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
-    hdr.insert(kAttrNodes, Imf::StringVectorAttribute(table));
-
-    std::vector<float> line(std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width), 0.0f);
-    Imf::FrameBuffer fb;
-    for (std::size_t li = 0; li < layers.size(); ++li) {
-      const Layer& l = layers[li];
-      const fit::FitReport& r = *l.node->report;
-      Imf::FloatVector its(r.waterfall.iterations.begin(), r.waterfall.iterations.end());
-      hdr.insert(attr_name(l.name, "iterations"), Imf::FloatVectorAttribute(its));
-      hdr.insert(attr_name(l.name, "times"), Imf::FloatVectorAttribute(times[li]));
-      hdr.insert(attr_name(l.name, "params"), Imf::StringAttribute(params_string(r)));
-      hdr.insert(attr_name(l.name, "counts"), Imf::StringAttribute(counts_string(r)));
-      hdr.insert(attr_name(l.name, "model"), Imf::StringAttribute(l.node->model));
-      hdr.insert(attr_name(l.name, "status"), Imf::StringAttribute(l.node->status));
-      const std::vector<std::string>& terms = r.waterfall.terms;
-      const fit::ChainMap& cm = r.chain;
-      if (cm.rows() > 0) hdr.insert(attr_name(l.name, "u"), Imf::FloatVectorAttribute(us[li]));
-      for (std::size_t t = 0; t < 2 * terms.size() + cm.terms.size(); ++t) {
-        const std::string ch = t < 2 * terms.size()
-                                   ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
-                                   : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()];
-        hdr.channels().insert(ch, Imf::Channel(Imf::FLOAT));
-        fb.insert(ch, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(line.data() + (first[li] + t) * width), sizeof(float), 0));
-      }
-    }
-    hdr.insert("pinnbakeClamped", Imf::IntAttribute(clamp.count));
-    if (layers.empty()) {
-      hdr.channels().insert(kEmptyChannel, Imf::Channel(Imf::FLOAT));
-      fb.insert(kEmptyChannel, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(line.data()), sizeof(float), 0));
-    }
 
     AtomicFile out(path);
     FileStream os(out);
-    {
-      Imf::OutputFile file(os, hdr);
-      file.setFrameBuffer(fb);
-      std::vector<float> row;
-      Clamper quiet;  // counted above
-      for (int y = 0; y < height; ++y) {
-        for (std::size_t li = 0; li < layers.size(); ++li) {
-          const NodeDiagnostics& nd = *layers[li].node;
-          const fit::Waterfall& w = nd.report->waterfall;
-          const fit::ChainMap& cm = nd.report->chain;
-          const std::size_t terms = w.terms.size(), cols = static_cast<std::size_t>(width);
-          const int src = std::min(y, w.rows() - 1);
-          float* dst = line.data() + first[li] * cols;
-          if (nd.spilled) nd.spilled->read_row(src, dst);
-          else clamped_row(w.planes, src, cols, dst);
-          for (std::size_t t = 0; t < terms; ++t)
-            std::fill_n(dst + (terms + t) * cols, cols, quiet(w.history[static_cast<std::size_t>(src)][t]));
-          float* chain = dst + 2 * terms * cols;
-          if (y >= cm.rows()) {
-            std::fill_n(chain, cm.terms.size() * cols, 0.0f);
-          } else if (nd.spilled) {
-            nd.spilled->read_chain_row(y, chain);
-          } else {
-            clamped_row(cm.planes, y, cols, chain);
-          }
-          if (!read_back) continue;
-          LayerLosses& rb = (*read_back)[li];
-          if (y < w.rows())
-            for (std::size_t t = 0; t < terms; ++t) {
-              LayerLosses::Term& term = rb.terms[term_at[li][t]];
-              term.waterfall.insert(term.waterfall.end(), dst + t * cols, dst + (t + 1) * cols);
-              term.history.push_back(dst[(terms + t) * cols]);
-            }
-          if (y < cm.rows())
-            for (std::size_t t = 0; t < cm.terms.size(); ++t) {
-              LayerLosses::Term& term = rb.chain_terms[chain_at[li][t]];
-              term.waterfall.insert(term.waterfall.end(), chain + t * cols, chain + (t + 1) * cols);
-            }
-        }
-        file.writePixels(1);
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.user_data = &os;
+    init.write_fn = &FileStream::write;
+    init.error_handler_fn = &on_core_error;
+    CoreContext exr;
+    check(os, exr_start_write(&exr.ctx, path.c_str(), EXR_WRITE_FILE_DIRECTLY, &init));
+    exr_context_t ctx = exr.ctx;
+    // Names past 31 characters ("pinnbake.<layer>.iterations" for a layer of 48) need the long-names flag.
+    check(os, exr_set_longname_support(ctx, 1));
+    int part = 0;
+    check(os, exr_add_part(ctx, "", EXR_STORAGE_SCANLINE, &part));
+    check(os, exr_initialize_required_attr_simple(
+                  ctx, part, width, height, zip_block > kMaxZipBlockBytes ? EXR_COMPRESSION_ZIPS : EXR_COMPRESSION_ZIP));
+    // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one
+    // 128 x 64 waterfall, for a file only ~10 % smaller.
+    check(os, exr_set_zip_compression_level(ctx, part, 1));
+    const auto set_string = [&](const std::string& name, const std::string& value) {
+      check(os, exr_attr_set_string(ctx, part, name.c_str(), value.c_str()));
+    };
+    // OpenEXRCore refuses a null array even for no values.
+    static const float no_float = 0.0f;
+    static const char* const no_string = "";
+    const auto set_floats = [&](const std::string& name, const std::vector<float>& v) {
+      check(os, exr_attr_set_float_vector(ctx, part, name.c_str(), static_cast<int32_t>(v.size()), v.empty() ? &no_float : v.data()));
+    };
+    set_string("pinnbakeVersion", header.version);
+    set_string("pinnbakeModel", header.model);
+    set_string("pinnbakeMode", header.mode);
+    set_string("pinnbakeSeed", std::to_string(header.seed));
+    set_string("pinnbakeInput", header.input);
+    std::vector<std::string> table;
+    for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
+    std::vector<const char*> table_c;
+    for (const std::string& e : table) table_c.push_back(e.c_str());
+    if (table_c.empty()) table_c.push_back(no_string);
+    check(os, exr_attr_set_string_vector(ctx, part, kAttrNodes, static_cast<int32_t>(table.size()), table_c.data()));
+
+    std::map<std::string, std::size_t> slot;  // channel -> its place in a row
+    const auto add_channel = [&](const std::string& name, std::size_t at) {
+      check(os, exr_add_channel(ctx, part, name.c_str(), EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1));
+      slot[name] = at;
+    };
+    for (std::size_t li = 0; li < layers.size(); ++li) {
+      const Layer& l = layers[li];
+      const fit::FitReport& r = *l.node->report;
+      set_floats(attr_name(l.name, "iterations"), std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
+      set_floats(attr_name(l.name, "times"), times[li]);
+      set_string(attr_name(l.name, "params"), params_string(r));
+      set_string(attr_name(l.name, "counts"), counts_string(r));
+      set_string(attr_name(l.name, "model"), l.node->model);
+      set_string(attr_name(l.name, "status"), l.node->status);
+      const std::vector<std::string>& terms = r.waterfall.terms;
+      const fit::ChainMap& cm = r.chain;
+      if (cm.rows() > 0) set_floats(attr_name(l.name, "u"), us[li]);
+      for (std::size_t t = 0; t < 2 * terms.size() + cm.terms.size(); ++t)
+        add_channel(t < 2 * terms.size()
+                        ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
+                        : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()],
+                    first[li] + t);
+    }
+    check(os, exr_attr_set_int(ctx, part, "pinnbakeClamped", clamp.count));
+    if (layers.empty()) add_channel(kEmptyChannel, 0);
+    check(os, exr_write_header(ctx));
+
+    int32_t chunk_rows = 1;
+    check(os, exr_get_scanlines_per_chunk(ctx, part, &chunk_rows));
+    const std::size_t row_floats = std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width);
+    std::vector<float> chunk(static_cast<std::size_t>(chunk_rows) * row_floats, 0.0f);
+    Encoder encoder(exr_encode_pipeline_t{});  // all zero, as EXR_ENCODE_PIPELINE_INITIALIZER
+    const auto encode = [&](int y0) {
+      exr_chunk_info_t info;
+      check(os, exr_write_scanline_chunk_info(ctx, part, y0, &info));
+      const bool first_chunk = !encoder.ctx;
+      check(os, first_chunk ? exr_encoding_initialize(ctx, part, &info, &encoder.p) : exr_encoding_update(ctx, part, &info, &encoder.p));
+      encoder.ctx = ctx;
+      for (int16_t c = 0; c < encoder.p.channel_count; ++c) {
+        exr_coding_channel_info_t& ch = encoder.p.channels[c];
+        ch.encode_from_ptr = reinterpret_cast<const uint8_t*>(chunk.data() + slot.at(ch.channel_name) * width);
+        float_strides(ch, row_floats);
       }
-    }  // the destructor writes the line offset table: the bytes are complete only after it
+      if (first_chunk) check(os, exr_encoding_choose_default_routines(ctx, part, &encoder.p));
+      check(os, exr_encoding_run(ctx, part, &encoder.p));
+    };
+
+    Clamper quiet;  // counted above
+    for (int y = 0; y < height; ++y) {
+      const int y0 = y - y % chunk_rows;
+      float* line = chunk.data() + static_cast<std::size_t>(y - y0) * row_floats;
+      for (std::size_t li = 0; li < layers.size(); ++li) {
+        const NodeDiagnostics& nd = *layers[li].node;
+        const fit::Waterfall& w = nd.report->waterfall;
+        const fit::ChainMap& cm = nd.report->chain;
+        const std::size_t terms = w.terms.size(), cols = static_cast<std::size_t>(width);
+        const int src = std::min(y, w.rows() - 1);
+        float* dst = line + first[li] * cols;
+        if (nd.spilled) nd.spilled->read_row(src, dst);
+        else clamped_row(w.planes, src, cols, dst);
+        for (std::size_t t = 0; t < terms; ++t)
+          std::fill_n(dst + (terms + t) * cols, cols, quiet(w.history[static_cast<std::size_t>(src)][t]));
+        float* chain = dst + 2 * terms * cols;
+        if (y >= cm.rows()) {
+          std::fill_n(chain, cm.terms.size() * cols, 0.0f);
+        } else if (nd.spilled) {
+          nd.spilled->read_chain_row(y, chain);
+        } else {
+          clamped_row(cm.planes, y, cols, chain);
+        }
+        if (!read_back) continue;
+        LayerLosses& rb = (*read_back)[li];
+        if (y < w.rows())
+          for (std::size_t t = 0; t < terms; ++t) {
+            LayerLosses::Term& term = rb.terms[term_at[li][t]];
+            term.waterfall.insert(term.waterfall.end(), dst + t * cols, dst + (t + 1) * cols);
+            term.history.push_back(dst[(terms + t) * cols]);
+          }
+        if (y < cm.rows())
+          for (std::size_t t = 0; t < cm.terms.size(); ++t) {
+            LayerLosses::Term& term = rb.chain_terms[chain_at[li][t]];
+            term.waterfall.insert(term.waterfall.end(), chain + t * cols, chain + (t + 1) * cols);
+          }
+      }
+      if (y + 1 == height || y + 1 - y0 == chunk_rows) encode(y0);
+    }
+    check(os, encoder.end());
+    check(os, exr.finish());  // writes the chunk offset table: the bytes are complete only after it
     os.flush();
     out.commit();
   } catch (const Error&) {
@@ -544,15 +664,116 @@ namespace {
 
 [[noreturn]] void bad(const std::string& path, const std::string& why) { fail(Exit::bad_input, path + ": " + why); }
 
-const Imf::FloatVector& float_vector(const Imf::Header& h, const std::string& path, const std::string& name) {
-  const auto* a = h.findTypedAttribute<Imf::FloatVectorAttribute>(name);
+// OpenEXRCore's input from the bytes of a file already in memory (read_file: io errors are the file's).
+struct MemoryStream : CoreStream {
+  const std::string* bytes = nullptr;
+  static int64_t read(exr_const_context_t, void* user, void* out, uint64_t n, uint64_t offset, exr_stream_error_func_ptr_t) {
+    const std::string& b = *static_cast<MemoryStream*>(user)->bytes;
+    if (offset >= b.size()) return 0;
+    const std::size_t got = static_cast<std::size_t>(std::min<uint64_t>(n, b.size() - offset));
+    std::memcpy(out, b.data() + offset, got);
+    return static_cast<int64_t>(got);
+  }
+  static int64_t size(exr_const_context_t, void* user) {
+    return static_cast<int64_t>(static_cast<MemoryStream*>(user)->bytes->size());
+  }
+};
+
+// A scanline EXR's first part, opened from its bytes: its attributes, its channels, whole channels on
+// request. Every failure of the library is a CoreFailure.
+class ExrFile {
+ public:
+  ExrFile(const std::string& path, const std::string& bytes) {
+    stream_.bytes = &bytes;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.user_data = &stream_;
+    init.read_fn = &MemoryStream::read;
+    init.size_fn = &MemoryStream::size;
+    init.error_handler_fn = &on_core_error;
+    check(stream_, exr_start_read(&exr_.ctx, path.c_str(), &init));
+    exr_storage_t storage = EXR_STORAGE_LAST_TYPE;
+    check(stream_, exr_get_storage(exr_.ctx, 0, &storage));
+    if (storage != EXR_STORAGE_SCANLINE) throw CoreFailure("not a scanline image");
+    check(stream_, exr_get_data_window(exr_.ctx, 0, &window_));
+    check(stream_, exr_get_channels(exr_.ctx, 0, &channels_));
+  }
+  long long width() const { return static_cast<long long>(window_.max.x) - window_.min.x + 1; }
+  long long height() const { return static_cast<long long>(window_.max.y) - window_.min.y + 1; }
+
+  // The attribute, or nullptr when the file has none of that name and type.
+  const exr_attribute_t* attribute(const std::string& name, exr_attribute_type_t type) const {
+    const exr_attribute_t* a = nullptr;
+    if (exr_get_attribute_by_name(exr_.ctx, 0, name.c_str(), &a) != EXR_ERR_SUCCESS || !a || a->type != type) return nullptr;
+    return a;
+  }
+  // Channel names in the file's (sorted) order.
+  std::vector<std::string> channels() const {
+    std::vector<std::string> names;
+    for (int c = 0; c < channels_->num_channels; ++c)
+      names.emplace_back(channels_->entries[c].name.str, static_cast<std::size_t>(channels_->entries[c].name.length));
+    return names;
+  }
+  bool has_channel(const std::string& name) const {
+    const std::vector<std::string> names = channels();
+    return std::find(names.begin(), names.end(), name) != names.end();
+  }
+
+  // Whole channels (every row) as float32; the caller checked that they exist. One pass over the
+  // chunks decodes all of them: a ZIP block holds every channel of its rows.
+  std::vector<std::vector<float>> read(const std::vector<std::string>& names) {
+    const std::size_t w = static_cast<std::size_t>(width()), h = static_cast<std::size_t>(height());
+    std::vector<std::vector<float>> out(names.size(), std::vector<float>(w * h));
+    std::map<std::string, std::size_t> wanted;
+    for (std::size_t i = 0; i < names.size(); ++i) wanted[names[i]] = i;
+    for (int c = 0; c < channels_->num_channels; ++c) {
+      const exr_attr_chlist_entry_t& e = channels_->entries[c];
+      if (wanted.count(e.name.str) && (e.x_sampling != 1 || e.y_sampling != 1))
+        throw CoreFailure(std::string("channel ") + e.name.str + " is subsampled");
+    }
+    int32_t chunk_rows = 1;
+    check(stream_, exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
+    Decoder decoder(exr_decode_pipeline_t{});  // all zero, as EXR_DECODE_PIPELINE_INITIALIZER
+    for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
+      exr_chunk_info_t info;
+      check(stream_, exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
+      check(stream_, decoder.ctx ? exr_decoding_update(exr_.ctx, 0, &info, &decoder.p)
+                                 : exr_decoding_initialize(exr_.ctx, 0, &info, &decoder.p));
+      decoder.ctx = exr_.ctx;
+      for (int16_t c = 0; c < decoder.p.channel_count; ++c) {
+        exr_coding_channel_info_t& ch = decoder.p.channels[c];
+        const auto it = wanted.find(ch.channel_name);
+        const long long row = static_cast<long long>(info.start_y) - window_.min.y;
+        if (it == wanted.end() || row < 0 || row + info.height > static_cast<long long>(h)) {
+          ch.decode_to_ptr = nullptr;  // not asked for: skipped
+          continue;
+        }
+        ch.decode_to_ptr = reinterpret_cast<uint8_t*>(out[it->second].data() + static_cast<std::size_t>(row) * w);
+        float_strides(ch, w);
+      }
+      // The routines depend on which channels are read and how: chosen again for every chunk.
+      check(stream_, exr_decoding_choose_default_routines(exr_.ctx, 0, &decoder.p));
+      check(stream_, exr_decoding_run(exr_.ctx, 0, &decoder.p));
+    }
+    check(stream_, decoder.end());
+    return out;
+  }
+
+ private:
+  MemoryStream stream_;
+  CoreContext exr_;
+  exr_attr_box2i_t window_{};
+  const exr_attr_chlist_t* channels_ = nullptr;
+};
+
+std::vector<float> float_vector(const ExrFile& f, const std::string& path, const std::string& name) {
+  const exr_attribute_t* a = f.attribute(name, EXR_ATTR_FLOAT_VECTOR);
   if (!a) bad(path, "missing float vector attribute " + name);
-  return a->value();
+  return std::vector<float>(a->floatvector->arr, a->floatvector->arr + a->floatvector->length);
 }
 
-std::string string_attr(const Imf::Header& h, const std::string& name) {
-  const auto* a = h.findTypedAttribute<Imf::StringAttribute>(name);
-  return a ? a->value() : std::string();
+std::string string_attr(const ExrFile& f, const std::string& name) {
+  const exr_attribute_t* a = f.attribute(name, EXR_ATTR_STRING);
+  return a && a->string->str ? std::string(a->string->str, static_cast<std::size_t>(a->string->length)) : std::string();
 }
 
 // What `diag` reads of a layer: its waterfall total, then its history terms, then its chain terms.
@@ -564,47 +785,15 @@ std::vector<std::string> summary_channels(const NodeSummary& n) {
 }
 
 // A layer's term names, in the EXR's (sorted) channel order: the channels "<layer><suffix>.<term>".
-std::vector<std::string> layer_terms(const Imf::Header& h, const std::string& layer, const std::string& suffix = kHistorySuffix) {
+std::vector<std::string> layer_terms(const ExrFile& f, const std::string& layer, const std::string& suffix = kHistorySuffix) {
   std::vector<std::string> terms;
   const std::string prefix = layer + suffix + ".";
-  for (auto it = h.channels().begin(); it != h.channels().end(); ++it) {
-    const std::string name = it.name();
+  for (const std::string& name : f.channels())
     if (name.compare(0, prefix.size(), prefix) == 0) terms.push_back(name.substr(prefix.size()));
-  }
   return terms;
 }
 
-// Reads whole channels (all rows); the caller checked that they exist.
-
-std::vector<std::vector<float>> read_channels(Imf::InputFile& file, const std::vector<std::string>& names) {
-  const Imath::Box2i dw = file.header().dataWindow();
-  const std::size_t w = static_cast<std::size_t>(dw.max.x - dw.min.x + 1);
-  const std::size_t h = static_cast<std::size_t>(dw.max.y - dw.min.y + 1);
-  std::vector<std::vector<float>> out(names.size(), std::vector<float>(w * h));
-  Imf::FrameBuffer fb;
-  for (std::size_t i = 0; i < names.size(); ++i)
-    fb.insert(names[i], Imf::Slice::Make(Imf::FLOAT, out[i].data(), dw, sizeof(float), sizeof(float) * w));
-  file.setFrameBuffer(fb);
-  file.readPixels(dw.min.y, dw.max.y);
-  return out;
-}
-
-// OpenEXR's message without the sentence naming the in-memory stream ("... file "(string)". "): the
-// caller names the file.
-std::string openexr_reason(const std::string& what) {
-  std::string reason = one_line(what);
-  const std::string stream = "\"(string)\".";
-  for (auto at = reason.find(stream); at != std::string::npos; at = reason.find(stream)) {
-    const auto sentence = reason.rfind(". ", at);
-    const auto begin = sentence == std::string::npos ? 0 : sentence + 2;
-    auto end = at + stream.size();
-    while (end < reason.size() && reason[end] == ' ') ++end;
-    reason.erase(begin, end - begin);
-  }
-  return reason.empty() ? "unreadable" : reason;
-}
-
-// Opens the bytes of path and runs f(InputFile&), mapping every OpenEXR failure to bad_input.
+// Opens the bytes of path and runs f(ExrFile&, width, height), mapping every OpenEXR failure to bad_input.
 template <class F>
 auto with_exr(const std::string& path, F f) {
   const std::string bytes = read_file(path);
@@ -612,28 +801,21 @@ auto with_exr(const std::string& path, F f) {
   if (bytes.size() < sizeof kMagic || bytes.compare(0, sizeof kMagic, kMagic, sizeof kMagic) != 0)
     bad(path, "not an OpenEXR file (no EXR magic number)");
   try {
-    Imf::StdISStream is;
-    is.str(bytes);
-    Imf::InputFile file(is);
-    const Imath::Box2i dw = file.header().dataWindow();
-    const long long w = static_cast<long long>(dw.max.x) - dw.min.x + 1;
-    const long long h = static_cast<long long>(dw.max.y) - dw.min.y + 1;
+    ExrFile file(path, bytes);
+    const long long w = file.width(), h = file.height();
     if (w <= 0 || h <= 0 || w * h > kMaxPixels)
       bad(path, "implausible data window " + std::to_string(w) + "x" + std::to_string(h));
     return f(file, static_cast<int>(w), static_cast<int>(h));
-  } catch (const Error&) {
-    throw;
-  } catch (const std::exception& e) {
-    bad(path, "truncated or corrupt OpenEXR file: " + openexr_reason(e.what()));
+  } catch (const CoreFailure& e) {
+    bad(path, std::string("truncated or corrupt OpenEXR file: ") + (*e.what() ? e.what() : "unreadable"));
   }
 }
 
 }  // namespace
 
 ExrSummary read_loss_exr(const std::string& path) {
-  return with_exr(path, [&](Imf::InputFile& file, int width, int height) {
-    const Imf::Header& h = file.header();
-    const auto* table = h.findTypedAttribute<Imf::StringVectorAttribute>(kAttrNodes);
+  return with_exr(path, [&](ExrFile& h, int width, int height) {
+    const exr_attribute_t* table = h.attribute(kAttrNodes, EXR_ATTR_STRING_VECTOR);
     if (!table) bad(path, "not a pinnbake loss diagnostics file");
     ExrSummary s;
     s.width = width;
@@ -652,9 +834,11 @@ ExrSummary read_loss_exr(const std::string& path) {
       }
       if (used != seed.size() || seed[0] == '-') bad(path, "pinnbakeSeed \"" + seed + "\" is not a 64-bit number");
     }
-    if (const auto* c = h.findTypedAttribute<Imf::IntAttribute>("pinnbakeClamped")) s.clamped = c->value();
+    if (const exr_attribute_t* c = h.attribute("pinnbakeClamped", EXR_ATTR_INT)) s.clamped = c->i;
 
-    for (const std::string& entry : table->value()) {
+    for (int32_t e = 0; e < table->stringvector->n_strings; ++e) {
+      const exr_attr_string_t& cell = table->stringvector->strings[e];
+      const std::string entry = cell.str ? std::string(cell.str, static_cast<std::size_t>(cell.length)) : std::string();
       const std::size_t eq = entry.find('=');
       const std::size_t colon = eq == std::string::npos ? eq : entry.find(':', eq);
       if (colon == std::string::npos || eq == 0) bad(path, "pinnbakeNodes entry \"" + entry + "\" is not layer=index:name");
@@ -684,14 +868,14 @@ ExrSummary read_loss_exr(const std::string& path) {
         bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
 
       n.final_loss.names = layer_terms(h, n.layer);
-      if (h.findTypedAttribute<Imf::FloatVectorAttribute>(attr_name(n.layer, "u"))) {
+      if (h.attribute(attr_name(n.layer, "u"), EXR_ATTR_FLOAT_VECTOR)) {
         for (float u : float_vector(h, path, attr_name(n.layer, "u"))) n.u.push_back(u);
         if (n.u.empty() || static_cast<int>(n.u.size()) > height)
           bad(path, "layer " + n.layer + ": " + std::to_string(n.u.size()) + " chain rows for " + std::to_string(height) + " rows");
         for (const std::string& t : layer_terms(h, n.layer, kChainSuffix)) n.chain.push_back({t, 0, 0, 0});
       }
       for (const std::string& c : summary_channels(n))
-        if (!h.channels().findChannel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
+        if (!h.has_channel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
       s.nodes.push_back(std::move(n));
     }
 
@@ -704,7 +888,7 @@ ExrSummary read_loss_exr(const std::string& path) {
       first.push_back(names.size());
       for (const std::string& c : summary_channels(n)) names.push_back(c);
     }
-    const auto data = read_channels(file, names);
+    const auto data = h.read(names);
     for (std::size_t i = 0; i < s.nodes.size(); ++i) {
       NodeSummary& n = s.nodes[i];
       const std::vector<float>& total = data[first[i]];
@@ -731,7 +915,7 @@ ExrSummary read_loss_exr(const std::string& path) {
 
 std::vector<LayerLosses> read_loss_layers(const std::string& path) {
   const ExrSummary summary = read_loss_exr(path);
-  return with_exr(path, [&](Imf::InputFile& file, int width, int) {
+  return with_exr(path, [&](ExrFile& file, int width, int) {
     std::vector<LayerLosses> out;
     out.reserve(summary.nodes.size());  // targets point into it
     std::vector<std::string> names;
@@ -746,10 +930,8 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
       l.iterations = n.iterations;
       l.times.assign(n.times.begin(), n.times.end());
       const std::string plane_prefix = n.layer + ".", history_prefix = n.layer + kHistorySuffix + ".";
-      for (auto c = file.header().channels().begin(); c != file.header().channels().end(); ++c) {
-        const std::string channel = c.name();
+      for (const std::string& channel : file.channels())
         if (channel.rfind(plane_prefix, 0) == 0) l.terms.push_back({channel.substr(plane_prefix.size()), {}, {}});
-      }
       l.u = n.u;
       for (const NodeSummary::ChainWorst& c : n.chain) l.chain_terms.push_back({c.term, {}, {}});
       for (LayerLosses::Term& t : l.chain_terms) {
@@ -759,14 +941,14 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
       for (LayerLosses::Term& t : l.terms) {
         names.push_back(plane_prefix + t.name);
         targets.push_back(&t.waterfall);
-        if (file.header().channels().findChannel(history_prefix + t.name)) {
+        if (file.has_channel(history_prefix + t.name)) {
           names.push_back(history_prefix + t.name);
           targets.push_back(&t.history);
         }
       }
     }
     if (names.empty()) return out;
-    std::vector<std::vector<float>> data = read_channels(file, names);
+    std::vector<std::vector<float>> data = file.read(names);
     for (std::size_t i = 0; i < names.size(); ++i) *targets[i] = std::move(data[i]);
     for (LayerLosses& l : out) {
       for (LayerLosses::Term& t : l.chain_terms) t.waterfall.resize(l.u.size() * static_cast<std::size_t>(width));
@@ -783,11 +965,11 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
 }
 
 std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height) {
-  return with_exr(path, [&](Imf::InputFile& file, int w, int h) {
-    if (!file.header().channels().findChannel(channel)) bad(path, "no channel " + channel);
+  return with_exr(path, [&](ExrFile& file, int w, int h) {
+    if (!file.has_channel(channel)) bad(path, "no channel " + channel);
     if (width) *width = w;
     if (height) *height = h;
-    return std::move(read_channels(file, {channel})[0]);
+    return std::move(file.read({channel})[0]);
   });
 }
 

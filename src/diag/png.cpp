@@ -1,6 +1,8 @@
 #include "diag/png.h"
 
-#include <png.h>
+// stb_image_write from Debian's libstb, which libtinygltf loads anyway: libpng was one more library for
+// every process to load (0.4 ms of each start, bench/README.md "Process start") for this one encoder.
+#include <stb_image_write.h>
 
 #include <algorithm>
 #include <cfloat>
@@ -246,20 +248,10 @@ std::string waterfall_png(const LayerLosses& l) {
   for (int i = 0; i < chain; ++i)
     waterfall_panel(c, kTitleHeight + (terms + 1 + i) * kPanelHeight, l, l.chain_terms[static_cast<std::size_t>(i)], true);
 
-  png_image image{};
-  image.version = PNG_IMAGE_VERSION;
-  image.width = static_cast<png_uint_32>(c.width);
-  image.height = static_cast<png_uint_32>(c.height);
-  image.format = PNG_FORMAT_RGB;
-  png_alloc_size_t size = 0;
   std::string bytes;
-  if (png_image_write_get_memory_size(image, size, 0, c.rgb.data(), 0, nullptr)) {
-    bytes.resize(size);
-    if (!png_image_write_to_memory(&image, bytes.data(), &size, 0, c.rgb.data(), 0, nullptr)) bytes.clear();
-    bytes.resize(size);
-  }
-  if (bytes.empty()) fail(Exit::internal, who + "libpng: " + image.message);
-  png_image_free(&image);
+  const auto append = [](void* out, void* data, int n) { static_cast<std::string*>(out)->append(static_cast<const char*>(data), static_cast<std::size_t>(n)); };
+  if (!stbi_write_png_to_func(append, &bytes, c.width, c.height, 3, c.rgb.data(), 3 * c.width) || bytes.empty())
+    fail(Exit::internal, who + "stb_image_write could not encode the PNG");
   return bytes;
 }
 
