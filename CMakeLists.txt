@@ -13,10 +13,13 @@ option(PINNBAKE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 # The demo (README command 1) turns both off: it needs neither GoogleTest nor Google Benchmark.
 option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
-# Each layer compiles as jumbo translation units of up to 8 files: the headers every file includes
+# Each layer compiles as jumbo translation units of up to 4 files: the headers every file includes
 # (Eigen, nlohmann/json, tinygltf) are parsed and their templates instantiated and optimised once per
 # batch instead of once per file, about a third less compiler time (README, below the two commands).
-option(PINNBAKE_UNITY "Compile each layer in batches of 8 files (unity build)" ON)
+# 4, not 8: the same compiler time (139 s against 140 s of CPU for the CLI), but the longest batch is
+# bake's first at 22 s instead of 30 s. make starts the layers in an order that changes from one
+# configure to the next, and a 30 s batch started last ran alone on one core for most of its time.
+option(PINNBAKE_UNITY "Compile each layer in batches of 4 files (unity build)" ON)
 option(PINNBAKE_FUZZ "Build the libFuzzer target pinnbake_fuzz (clang: -DCMAKE_CXX_COMPILER=clang++)" OFF)
 
 # Rebuilds in several trees (worktrees, the sanitizer tree in CI) reuse objects through ccache when the
@@ -85,7 +88,7 @@ function(pinnbake_layer name)
   add_library(pinnbake_${name} STATIC ${srcs})
   target_include_directories(pinnbake_${name} PUBLIC ${CMAKE_SOURCE_DIR}/src)
   target_link_libraries(pinnbake_${name} PUBLIC ${arg_UNPARSED_ARGUMENTS})
-  set_target_properties(pinnbake_${name} PROPERTIES UNITY_BUILD ${PINNBAKE_UNITY} UNITY_BUILD_BATCH_SIZE 8
+  set_target_properties(pinnbake_${name} PROPERTIES UNITY_BUILD ${PINNBAKE_UNITY} UNITY_BUILD_BATCH_SIZE 4
                                                     OPTIMIZE_DEPENDENCIES ON)
   if(arg_IO AND CMAKE_BUILD_TYPE STREQUAL "Release")
     target_compile_options(pinnbake_${name} PRIVATE -O2)
@@ -98,7 +101,7 @@ pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
 # OpenEXRCore, OpenEXR's C library: the C++ one (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) costs
-# every process 2.5 ms to load (src/diag/exr.cpp); the tests read the files back with it, independently.
+# every process 2.7 ms to load (src/diag/exr.cpp); the tests read the files back with it, independently.
 pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore PkgConfig::STB)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the

@@ -300,9 +300,9 @@ int main_impl(int argc, char** argv) {
     return static_cast<int>(Exit::usage);
   }
 
-  // The options of explore, bake and view are made only for the command that runs: bake's hundred
-  // options and their help texts were half of the heap a start touches, 0.6 ms of `pinnbake --version`
-  // (bench/README.md, "Process start"). The usage above needs only the commands' names.
+  // The options of explore, bake and view are made only for the command that runs: bake's ~100 options
+  // and their help texts were 20 of the 29 heap pages `pinnbake --version` faulted in, at ~30 us a fault
+  // here (bench/README.md, "Process start"). The usage above needs only the commands' names.
   std::map<std::string, std::string> explore_texts, texts, limit_texts;  // option -> its text as given
   if (verb == "explore") add_explore_options(explorec, eo, study, explore_texts);
   if (verb == "bake") add_bake_options(bakec, o, shard, texts, limit_texts);

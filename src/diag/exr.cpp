@@ -29,7 +29,7 @@
 //
 // Written and read with OpenEXRCore, OpenEXR's C library, not its C++ classes (Imf): the same codec and
 // file format, and the one of the two a process can load cheaply. The C++ library with Iex, IlmThread and
-// Imath cost every pinnbake start 2.5 ms, a third of `pinnbake --version` (bench/README.md, "Process start").
+// Imath cost every pinnbake start 2.7 ms, a third of `pinnbake --version` (bench/README.md, "Process start").
 //
 // The file is streamed a row at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
 // the cleanup of the temporary on failure are the same code every other writer uses, and a 10,000-node
@@ -152,11 +152,13 @@ struct CoreStream {
   CoreStream() : outer_(current) { current = this; }
   CoreStream(const CoreStream&) = delete;
   CoreStream& operator=(const CoreStream&) = delete;
-  ~CoreStream() { current = outer_; }
+  virtual ~CoreStream() { current = outer_; }
   // The message for a failed call.
   std::string failure(exr_result_t rv) const {
     return one_line(message.empty() ? exr_get_error_code_as_string(rv) : message);
   }
+  // Raises the stream's own error behind a failed call, if it had one (a write the file refused).
+  virtual void raise_own_error() const {}
   std::string message;
   static thread_local CoreStream* current;
 
@@ -175,7 +177,9 @@ struct CoreFailure : std::runtime_error {
 };
 
 void check(const CoreStream& stream, exr_result_t rv) {
-  if (rv != EXR_ERR_SUCCESS) throw CoreFailure(stream.failure(rv));
+  if (rv == EXR_ERR_SUCCESS) return;
+  stream.raise_own_error();
+  throw CoreFailure(stream.failure(rv));
 }
 
 // An OpenEXRCore context, finished on every path. finish() is the successful end of a write: it writes
@@ -215,13 +219,10 @@ class FileStream : public CoreStream {
   }
   // Writes what is buffered; raises the file's first error, if any.
   void flush() {
-    if (error_.empty()) {
-      try {
-        flush_buffer();
-      } catch (const Error& e) {
-        error_ = e.what();
-      }
-    }
+    if (error_.empty()) flush_buffer();
+    raise_own_error();
+  }
+  void raise_own_error() const override {
     if (!error_.empty()) fail(Exit::io, error_);
   }
 

@@ -10,6 +10,9 @@
 #include <ImfStringAttribute.h>
 #include <ImfStringVectorAttribute.h>
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+
+#include <csignal>
 
 #include <cfloat>
 #include <cmath>
@@ -351,6 +354,27 @@ TEST(LossExr, RejectsFilesThatAreNotPinnbakeDiagnostics) {
     write_file_atomic(cut, std::string_view(bytes).substr(0, len));
     expect_error(cut, Exit::bad_input);
   }
+}
+
+// The writer's file refusing a write (here: past RLIMIT_FSIZE) is the file's own io error, naming it, not
+// the C library's "write failed"; and no temporary is left.
+TEST(LossExr, AWriteTheFileRefusesIsTheFilesIoError) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  const fit::FitReport r = make_report(6, 16, 1.0, 3);
+  rlimit old{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &old), 0);
+  rlimit small = old;
+  small.rlim_cur = 256;  // less than the header
+  const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);  // a write past the limit fails with EFBIG instead
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  const std::string message = test::error_message([&] { write_loss_exr(path, make_header(), {{"n", 0, &r, {}, {}}}); }, Exit::io);
+  setrlimit(RLIMIT_FSIZE, &old);
+  std::signal(SIGXFSZ, old_handler);
+  EXPECT_NE(message.find(": cannot write: "), std::string::npos) << message;
+  EXPECT_EQ(message.find("OpenEXR"), std::string::npos) << message;
+  EXPECT_FALSE(std::filesystem::exists(path));
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), std::filesystem::directory_iterator()), 0);
 }
 
 // Issue 14: `diag` on a non-EXR or truncated file printed OpenEXR's name for its in-memory stream.

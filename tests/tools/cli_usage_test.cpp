@@ -5,6 +5,7 @@
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
 #include <gtest/gtest.h>
+#include <map>
 #include <png.h>
 
 #include "bake/options.h"
@@ -41,6 +42,30 @@ TEST(CliUsage, HelpIsTheUsageOnStdoutExitZero) {
   const RunResult r = pinnbake("--help");
   EXPECT_EQ(r.exit_code, 0);
   expect_usage(r.out);
+}
+
+// Each command's options are made only when that command runs (process start, issue 10): every command
+// must still show and accept its own, and none of another command's.
+TEST(CliUsage, EachCommandHasItsOwnOptionsAndNoneOfAnothers) {
+  const std::map<std::string, std::vector<std::string>> own{
+      {"view", {"--original", "--html-embed-bytes"}},
+      {"explore", {"--study", "--quick"}},
+      {"bake", {"--shard", "--max-samples", "--" + bake::setting_specs().front().name}},
+      {"diag", {"--png"}},
+      {"options", {"--limits"}}};
+  for (const auto& [command, options] : own) {
+    const RunResult r = pinnbake(command + " --help");
+    ASSERT_EQ(r.exit_code, 0) << command << ": " << r.err;
+    for (const std::string& o : options) EXPECT_NE(r.out.find(o), std::string::npos) << command << " " << o << "\n" << r.out;
+    for (const auto& [other, others] : own)
+      if (other != command)
+        for (const std::string& o : others)
+          if (o != "--html-embed-bytes" || command != "bake")  // a limit of both bake and view
+            EXPECT_EQ(r.out.find(o + " "), std::string::npos) << command << " shows " << other << "'s " << o;
+  }
+  const RunResult bad = pinnbake("diag --study grid x.exr");
+  EXPECT_EQ(bad.exit_code, kUsage) << bad.err;
+  EXPECT_NE(bad.err.find("--study"), std::string::npos) << bad.err;
 }
 
 // The help text from the heading `group:` up to the next blank line.
