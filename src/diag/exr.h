@@ -81,8 +81,8 @@ struct ExrHeader {
 struct LayerLosses;
 
 // Throws Error(io) on failure; writes atomically (temp + rename). Nodes without a waterfall are skipped.
-// The file is streamed out a scanline at a time (from the reports or their spills): what it holds in
-// memory besides OpenEXR's own line block (16 rows of every channel) is one row of every channel.
+// The file is streamed out a chunk at a time (from the reports or their spills): what it holds in memory
+// is one chunk (16 rows of every channel for ZIP, 1 for ZIPS) and the codec's buffers of its size.
 // Returns the layer name of each node ("" for a skipped one), for the report. `layers`, when given,
 // receives what read_loss_layers(path) reads back (float32 values, clamped as written), so a caller that
 // renders the file it has just written (bake --html) need not read it.

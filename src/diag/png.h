@@ -6,7 +6,7 @@
 //   viridis - with tick labels, axis names and a colour bar in decades;
 //   the loss history: every term's mean loss per row as a line, log10 scale, with a legend;
 //   chain layers: per chain term its (t, u) map, time across and u (the chain's nodes) down.
-// 8-bit RGB through libpng, deterministic bytes; labels in a built-in 3x5 bitmap font.
+// 8-bit RGB through stb_image_write, deterministic bytes; labels in a built-in 3x5 bitmap font.
 #pragma once
 
 #include <array>
