@@ -57,11 +57,13 @@ TEST(CliUsage, EachCommandHasItsOwnOptionsAndNoneOfAnothers) {
     const RunResult r = pinnbake(command + " --help");
     ASSERT_EQ(r.exit_code, 0) << command << ": " << r.err;
     for (const std::string& o : options) EXPECT_NE(r.out.find(o), std::string::npos) << command << " " << o << "\n" << r.out;
-    for (const auto& [other, others] : own)
-      if (other != command)
-        for (const std::string& o : others)
-          if (o != "--html-embed-bytes" || command != "bake")  // a limit of both bake and view
-            EXPECT_EQ(r.out.find(o + " "), std::string::npos) << command << " shows " << other << "'s " << o;
+    for (const auto& [other, others] : own) {
+      if (other == command) continue;
+      for (const std::string& o : others) {
+        if (o == "--html-embed-bytes" && command == "bake") continue;  // a limit of both bake and view
+        EXPECT_EQ(r.out.find(o + " "), std::string::npos) << command << " shows " << other << "'s " << o;
+      }
+    }
   }
   const RunResult bad = pinnbake("diag --study grid x.exr");
   EXPECT_EQ(bad.exit_code, kUsage) << bad.err;
