@@ -593,15 +593,18 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     const std::size_t row_floats = std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width);
     std::vector<float> chunk(static_cast<std::size_t>(chunk_rows) * row_floats, 0.0f);
     Encoder encoder(exr_encode_pipeline_t{});  // all zero, as EXR_ENCODE_PIPELINE_INITIALIZER
+    std::vector<std::size_t> slot_of;  // the encoder's channel c (sorted by name) -> its place in a row
     const auto encode = [&](int y0) {
       exr_chunk_info_t info;
       check(os, exr_write_scanline_chunk_info(ctx, part, y0, &info));
       const bool first_chunk = !encoder.ctx;
       check(os, first_chunk ? exr_encoding_initialize(ctx, part, &info, &encoder.p) : exr_encoding_update(ctx, part, &info, &encoder.p));
       encoder.ctx = ctx;
+      if (first_chunk)
+        for (int16_t c = 0; c < encoder.p.channel_count; ++c) slot_of.push_back(slot.at(encoder.p.channels[c].channel_name));
       for (int16_t c = 0; c < encoder.p.channel_count; ++c) {
         exr_coding_channel_info_t& ch = encoder.p.channels[c];
-        ch.encode_from_ptr = reinterpret_cast<const uint8_t*>(chunk.data() + slot.at(ch.channel_name) * width);
+        ch.encode_from_ptr = reinterpret_cast<const uint8_t*>(chunk.data() + slot_of[static_cast<std::size_t>(c)] * width);
         float_strides(ch, row_floats);
       }
       if (first_chunk) check(os, exr_encoding_choose_default_routines(ctx, part, &encoder.p));
@@ -734,21 +737,29 @@ class ExrFile {
     int32_t chunk_rows = 1;
     check(stream_, exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
     Decoder decoder(exr_decode_pipeline_t{});  // all zero, as EXR_DECODE_PIPELINE_INITIALIZER
+    constexpr std::size_t kSkip = static_cast<std::size_t>(-1);
+    std::vector<std::size_t> out_of;  // the decoder's channel c -> its index in names, or kSkip
     for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
       exr_chunk_info_t info;
       check(stream_, exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
-      check(stream_, decoder.ctx ? exr_decoding_update(exr_.ctx, 0, &info, &decoder.p)
-                                 : exr_decoding_initialize(exr_.ctx, 0, &info, &decoder.p));
+      const bool first_chunk = !decoder.ctx;
+      check(stream_, first_chunk ? exr_decoding_initialize(exr_.ctx, 0, &info, &decoder.p)
+                                 : exr_decoding_update(exr_.ctx, 0, &info, &decoder.p));
       decoder.ctx = exr_.ctx;
+      if (first_chunk)
+        for (int16_t c = 0; c < decoder.p.channel_count; ++c) {
+          const auto it = wanted.find(decoder.p.channels[c].channel_name);
+          out_of.push_back(it == wanted.end() ? kSkip : it->second);
+        }
+      const long long row = static_cast<long long>(info.start_y) - window_.min.y;
       for (int16_t c = 0; c < decoder.p.channel_count; ++c) {
         exr_coding_channel_info_t& ch = decoder.p.channels[c];
-        const auto it = wanted.find(ch.channel_name);
-        const long long row = static_cast<long long>(info.start_y) - window_.min.y;
-        if (it == wanted.end() || row < 0 || row + info.height > static_cast<long long>(h)) {
+        const std::size_t i = out_of[static_cast<std::size_t>(c)];
+        if (i == kSkip || row < 0 || row + info.height > static_cast<long long>(h)) {
           ch.decode_to_ptr = nullptr;  // not asked for: skipped
           continue;
         }
-        ch.decode_to_ptr = reinterpret_cast<uint8_t*>(out[it->second].data() + static_cast<std::size_t>(row) * w);
+        ch.decode_to_ptr = reinterpret_cast<uint8_t*>(out[i].data() + static_cast<std::size_t>(row) * w);
         float_strides(ch, w);
       }
       // The routines depend on which channels are read and how: chosen again for every chunk.
