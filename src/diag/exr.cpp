@@ -700,6 +700,9 @@ class ExrFile {
     if (storage != EXR_STORAGE_SCANLINE) throw CoreFailure("not a scanline image");
     check(stream_, exr_get_data_window(exr_.ctx, 0, &window_));
     check(stream_, exr_get_channels(exr_.ctx, 0, &channels_));
+    for (int c = 0; c < channels_->num_channels; ++c)
+      names_.emplace_back(channels_->entries[c].name.str, static_cast<std::size_t>(channels_->entries[c].name.length));
+    std::sort(names_.begin(), names_.end());  // EXR's order; sorted here too, so that lookups may rely on it
   }
   long long width() const { return static_cast<long long>(window_.max.x) - window_.min.x + 1; }
   long long height() const { return static_cast<long long>(window_.max.y) - window_.min.y + 1; }
@@ -710,16 +713,15 @@ class ExrFile {
     if (exr_get_attribute_by_name(exr_.ctx, 0, name.c_str(), &a) != EXR_ERR_SUCCESS || !a || a->type != type) return nullptr;
     return a;
   }
-  // Channel names in the file's (sorted) order.
-  std::vector<std::string> channels() const {
-    std::vector<std::string> names;
-    for (int c = 0; c < channels_->num_channels; ++c)
-      names.emplace_back(channels_->entries[c].name.str, static_cast<std::size_t>(channels_->entries[c].name.length));
-    return names;
-  }
-  bool has_channel(const std::string& name) const {
-    const std::vector<std::string> names = channels();
-    return std::find(names.begin(), names.end(), name) != names.end();
+  bool has_channel(const std::string& name) const { return std::binary_search(names_.begin(), names_.end(), name); }
+  // The channels "<prefix><rest>", as their rests, in the file's (sorted) order. A lookup, not a scan:
+  // `diag` asks this per layer, and a 10,000-node file has 80,000 channels.
+  std::vector<std::string> channels_after(const std::string& prefix) const {
+    std::vector<std::string> rests;
+    for (auto it = std::lower_bound(names_.begin(), names_.end(), prefix);
+         it != names_.end() && it->compare(0, prefix.size(), prefix) == 0; ++it)
+      rests.push_back(it->substr(prefix.size()));
+    return rests;
   }
 
   // Whole channels (every row) as float32; the caller checked that they exist. One pass over the
@@ -775,6 +777,7 @@ class ExrFile {
   CoreContext exr_;
   exr_attr_box2i_t window_{};
   const exr_attr_chlist_t* channels_ = nullptr;
+  std::vector<std::string> names_;  // the channels' names, sorted
 };
 
 std::vector<float> float_vector(const ExrFile& f, const std::string& path, const std::string& name) {
@@ -798,11 +801,7 @@ std::vector<std::string> summary_channels(const NodeSummary& n) {
 
 // A layer's term names, in the EXR's (sorted) channel order: the channels "<layer><suffix>.<term>".
 std::vector<std::string> layer_terms(const ExrFile& f, const std::string& layer, const std::string& suffix = kHistorySuffix) {
-  std::vector<std::string> terms;
-  const std::string prefix = layer + suffix + ".";
-  for (const std::string& name : f.channels())
-    if (name.compare(0, prefix.size(), prefix) == 0) terms.push_back(name.substr(prefix.size()));
-  return terms;
+  return f.channels_after(layer + suffix + ".");
 }
 
 // Opens the bytes of path and runs f(ExrFile&, width, height), mapping every OpenEXR failure to bad_input.
@@ -942,8 +941,7 @@ std::vector<LayerLosses> read_loss_layers(const std::string& path) {
       l.iterations = n.iterations;
       l.times.assign(n.times.begin(), n.times.end());
       const std::string plane_prefix = n.layer + ".", history_prefix = n.layer + kHistorySuffix + ".";
-      for (const std::string& channel : file.channels())
-        if (channel.rfind(plane_prefix, 0) == 0) l.terms.push_back({channel.substr(plane_prefix.size()), {}, {}});
+      for (const std::string& term : layer_terms(file, n.layer, "")) l.terms.push_back({term, {}, {}});
       l.u = n.u;
       for (const NodeSummary::ChainWorst& c : n.chain) l.chain_terms.push_back({c.term, {}, {}});
       for (LayerLosses::Term& t : l.chain_terms) {
