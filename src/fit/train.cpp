@@ -44,7 +44,8 @@ constexpr double kSnapshotGrowth = 1.05;
 struct PointSet {
   Eigen::MatrixXd input;  // network input
   std::unique_ptr<KeyConstraint::Table> table;
-  nn::Workspace ws;
+  nn::Workspace ws;           // a training forward's, kept for backward
+  Eigen::MatrixXd evaluated;  // the network's outputs when only evaluated
   physics::Streams f, df;
   int n = 0;      // points
   int net_n = 0;  // points the network sees (KeyConstraint::network_points)
@@ -111,7 +112,7 @@ class Trainer {
     if (pr_.weights[0] > 0 && last_x_.size() == x.size() && last_x_ == x) {
       terms = last_terms_;
     } else {
-      forward(p, c_, 2);
+      evaluate(p, c_, 2);
       terms = model_.evaluate(c_.f, x.data() + P_, value_weights_, nullptr, nullptr).terms;
     }
     const physics::Evaluation t{terms, {}};
@@ -132,7 +133,7 @@ class Trainer {
   // One waterfall row at x.
   void snapshot(const Eigen::VectorXd& x, int iteration, Waterfall& wf) {
     const auto p = x.head(P_);
-    forward(p, g_, 2);
+    evaluate(p, g_, 2);
     const physics::Evaluation t = model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr);
     const int terms = static_cast<int>(t.terms.size());
     if (wf.planes.empty()) {
@@ -164,12 +165,12 @@ class Trainer {
 
   // The unit field on the diagnostic grid, for the convergence test.
   Eigen::MatrixXd grid_values(const Eigen::VectorXd& x) {
-    forward(x.head(P_), g_, 2);
+    evaluate(x.head(P_), g_, 2);
     return g_.f.value();
   }
 
   double grid_rms_residual(const Eigen::VectorXd& x) {
-    forward(x.head(P_), g_, 2);
+    evaluate(x.head(P_), g_, 2);
     const physics::Evaluation t = model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr);
     return std::sqrt(t.pointwise.row(0).sum() / g_.n);
   }
@@ -183,10 +184,19 @@ class Trainer {
     ps.table = con_.table(points);
   }
 
+  // The field at ps into ps.f: forward keeps what backward needs (a training step), evaluate does not
+  // (losses and waterfall rows: a few small blocks instead of ~6 KB of fresh memory per point).
   void forward(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) const {
     net_.forward(p, ps.input, order, ps.ws);
-    to_unit_derivatives(ps.ws.out, ps.net_n, model_.inputs(), order);
-    con_.wrap(*ps.table, ps.ws.out, order, &ps.f);
+    wrap(ps, ps.ws.out, order);
+  }
+  void evaluate(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
+    net_.evaluate(p, ps.input, order, eval_ws_, ps.evaluated);
+    wrap(ps, ps.evaluated, order);
+  }
+  void wrap(PointSet& ps, Eigen::MatrixXd& net_out, int order) const {
+    to_unit_derivatives(net_out, ps.net_n, model_.inputs(), order);
+    con_.wrap(*ps.table, net_out, order, &ps.f);
   }
 
   void backward(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, Eigen::Ref<Eigen::VectorXd> grad) const {
@@ -197,7 +207,10 @@ class Trainer {
 
   // L_b at the key points; adds key_weight dL_b/dp to grad when non-null.
   double key_loss(const Eigen::Ref<const Eigen::VectorXd>& p, Eigen::VectorXd* grad, std::vector<double>* misses = nullptr) {
-    forward(p, k_, 1);
+    if (grad)
+      forward(p, k_, 1);
+    else
+      evaluate(p, k_, 1);
     if (grad) k_.df.zero_like(k_.f);
     const double L = con_.key_loss(k_.f, pr_.key_weight, grad ? &k_.df : nullptr, misses);
     if (grad) backward(p, k_, grad->head(P_));
@@ -211,6 +224,7 @@ class Trainer {
   nn::Mlp net_;
   int P_, Q_;
   PointSet c_, g_, k_;
+  nn::Workspace eval_ws_;  // evaluate's, shared by the point sets
   int columns_ = 0;
   std::vector<int> column_of_;
   std::vector<double> value_weights_;
@@ -393,12 +407,13 @@ physics::Streams Field::evaluate_block(const Eigen::MatrixXd& points, int order)
   const int net_n = static_cast<int>(net_points.cols());
   physics::Streams f;
   if (use_network_) {
-    // Reused per thread: a fresh workspace of a few hundred KB is mmap'ed and page-faulted in on every
-    // call (3.3 ms per 300 times, measured; 0.17 ms reused), and the bake evaluates curves many times.
+    // Reused per thread: the bake evaluates curves many times, and fresh buffers are fresh pages to fault in
+    // (a forward's workspace of a few hundred KB per call once cost 3.3 ms per 300 times; 0.17 ms reused).
     thread_local nn::Workspace ws;
-    net_.forward(params_, net_input(net_points), order, ws);
-    to_unit_derivatives(ws.out, net_n, dims, order);
-    constraint_->wrap(*table, ws.out, order, &f);
+    thread_local Eigen::MatrixXd out;
+    net_.evaluate(params_, net_input(net_points), order, ws, out);
+    to_unit_derivatives(out, net_n, dims, order);
+    constraint_->wrap(*table, out, order, &f);
   } else {
     const Eigen::MatrixXd N = Eigen::MatrixXd::Zero(constraint_->outputs(), physics::Streams::count(dims, order) * net_n);
     constraint_->wrap(*table, N, order, &f);

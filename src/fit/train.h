@@ -98,8 +98,8 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
 // The problem is copied; the model and constraint it points to must outlive the probe.
 ObjectiveProbe objective_probe(const TrainProblem& problem, const TrainSettings& settings);
 
-// Points per network evaluation in Field::evaluate: large enough to amortise the call, small enough for a
-// cache-sized workspace.
+// Points per block of Field::evaluate: large enough to amortise the constraint's table, small enough to keep
+// its table and streams cache-sized (the network itself evaluates nn::kEvalBlock points at a time).
 constexpr int kFieldBlock = 1024;
 
 // A trained network behind its constraint: the fitted field at any unit points.
@@ -108,8 +108,8 @@ class Field {
   // use_network false: the constraint's interpolant alone (N = 0), e.g. for keys too dense to fit.
   Field(nn::Mlp net, Eigen::VectorXd params, std::shared_ptr<const KeyConstraint> constraint, bool use_network);
   // The field's streams up to `order` (1 or 2) at the points (dims x n). Any n: the points are evaluated
-  // kFieldBlock at a time, so the network's workspace (a few KB per point) stays cache-sized; one call
-  // over a 600,000-sample track used to take 1.8 GB.
+  // kFieldBlock at a time, so the memory stays cache-sized; one call over a 600,000-sample track used to
+  // take 1.8 GB.
   physics::Streams evaluate(const Eigen::MatrixXd& points, int order) const;
 
  private:

@@ -583,20 +583,49 @@ void Mlp::init_params(std::uint64_t seed, Eigen::Ref<Eigen::VectorXd> params) co
   }
 }
 
-void Mlp::forward(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
-                  int order, Workspace& ws) const {
+void Mlp::check(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+                const char* what) const {
+  // The message is built only on failure: a warm forward does not allocate.
+  const auto where = [what] { return std::string("nn: Mlp::") + what + ": "; };
   if (params.size() != num_params_)
-    fail(Exit::internal, "nn: Mlp::forward: params has " + std::to_string(params.size()) + " entries, the network " +
+    fail(Exit::internal, where() + "params has " + std::to_string(params.size()) + " entries, the network " +
                              std::to_string(num_params_));
   if (x.rows() != shape_.inputs)
-    fail(Exit::internal, "nn: Mlp::forward: x has " + std::to_string(x.rows()) + " rows, the network " +
+    fail(Exit::internal, where() + "x has " + std::to_string(x.rows()) + " rows, the network " +
                              std::to_string(shape_.inputs) + " inputs");
-  if (order < 0 || order > 2)
-    fail(Exit::internal, "nn: Mlp::forward: order " + std::to_string(order) + " is not 0, 1 or 2");
+  if (order < 0 || order > 2) fail(Exit::internal, where() + "order " + std::to_string(order) + " is not 0, 1 or 2");
+}
+
+void Mlp::run_forward(const double* params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+                      Workspace& ws) const {
   if (fast::applies(shape_))
-    fast::forward(shape_, params.data(), x, order, ws);
+    fast::forward(shape_, params, x, order, ws);
   else
-    generic::forward(shape_, params.data(), x, order, ws);
+    generic::forward(shape_, params, x, order, ws);
+}
+
+void Mlp::forward(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
+                  int order, Workspace& ws) const {
+  check(params, x, order, "forward");
+  run_forward(params.data(), x, order, ws);
+}
+
+void Mlp::evaluate(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
+                   int order, Workspace& ws, Eigen::MatrixXd& out) const {
+  check(params, x, order, "evaluate");
+  const Eigen::Index N = x.cols(), S = 1 + static_cast<Eigen::Index>(shape_.inputs) * order;
+  out.resize(shape_.outputs, S * N);
+  // Every block is a whole kEvalBlock points (the last padded with copies of its last point), so the
+  // workspace keeps one size and is never reallocated between blocks or calls.
+  ensure(ws.block, shape_.inputs, kEvalBlock);
+  for (Eigen::Index j0 = 0; j0 < N; j0 += kEvalBlock) {
+    const Eigen::Index cnt = std::min<Eigen::Index>(kEvalBlock, N - j0);
+    ws.block.leftCols(cnt) = x.middleCols(j0, cnt);
+    for (Eigen::Index j = cnt; j < kEvalBlock; ++j) ws.block.col(j) = x.col(j0 + cnt - 1);
+    run_forward(params.data(), ws.block, order, ws);
+    for (Eigen::Index s = 0; s < S; ++s) out.middleCols(s * N + j0, cnt) = ws.out.middleCols(s * kEvalBlock, cnt);
+  }
+  ws.n = ws.order = ws.streams = 0;
 }
 
 void Mlp::backward(const Eigen::Ref<const Eigen::VectorXd>& params, Workspace& ws,

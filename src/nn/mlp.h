@@ -50,14 +50,29 @@ class Mlp {
   void backward(const Eigen::Ref<const Eigen::VectorXd>& params, Workspace& ws,
                 Eigen::Ref<Eigen::VectorXd> grad) const;
 
+  // forward's outputs into out (outputs x S*N, the layout of ws.out) without keeping what backward needs:
+  // kEvalBlock points at a time, so ws stays ~70 KB at the thesis size whatever N, where a forward keeps
+  // ~6 KB per point (and each fresh page of it costs a page fault). Bit-identical to forward on the
+  // width-16 fast path; on the generic path Eigen may order a product's sums differently (last bits).
+  // Leaves ws unusable by backward until the next forward.
+  void evaluate(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
+                int order, Workspace& ws, Eigen::MatrixXd& out) const;
+
   // Multiply-add count of one forward (+ backward) pass over n points at the given order, for the
   // benchmark's GFLOP/s (2 FLOP per multiply-add).
   double flops(int n, int order, bool with_backward) const;
 
  private:
+  void check(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+             const char* what) const;
+  void run_forward(const double* params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order, Workspace& ws) const;
+
   MlpShape shape_;
   int num_params_ = 0;
 };
+
+// Points per block of Mlp::evaluate: the fast path's chunk, so a block's arrays stay in L1.
+constexpr int kEvalBlock = 16;
 
 // Scratch memory of forward/backward; one per thread. Sized on first use, reused after.
 struct Workspace {
@@ -69,6 +84,7 @@ struct Workspace {
   // Implementation caches (per layer pre-activations and stacked streams); opaque to callers.
   std::vector<Eigen::MatrixXd> cache;
   std::vector<Eigen::MatrixXd> scratch;
+  Eigen::MatrixXd block;  // evaluate: one block of input points, the last one padded
 
   auto stream(int s) { return out.middleCols(static_cast<Eigen::Index>(s) * n, n); }
   auto d_stream(int s) { return d_out.middleCols(static_cast<Eigen::Index>(s) * n, n); }

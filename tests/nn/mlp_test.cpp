@@ -378,5 +378,59 @@ TEST(Mlp, ColumnsDoNotDependOnBatchSize) {
   }
 }
 
+TEST(Mlp, EvaluateGivesForwardsOutputsInBlocks) {
+  // Batch sizes below, at and across block boundaries (the last block padded), every order and shape.
+  for (const Case& c : kCases)
+    for (int order = 0; order <= 2; ++order)
+      for (int N : {1, kEvalBlock - 1, kEvalBlock, kEvalBlock + 1, 3 * kEvalBlock + 5}) {
+        const Mlp net({c.inputs, c.width, c.hidden, 3});
+        const Eigen::VectorXd p = test_params(net, 21, true);
+        const Eigen::MatrixXd x = random_x(c.inputs, N, 21 + N);
+        const Eigen::MatrixXd want = run(net, p, x, order);
+        Workspace ws;
+        Eigen::MatrixXd got;
+        net.evaluate(p, x, order, ws, got);
+        ASSERT_EQ(got.rows(), want.rows());
+        ASSERT_EQ(got.cols(), want.cols());
+        const std::string what = "width " + std::to_string(c.width) + " depth " + std::to_string(c.hidden) + " D " +
+                                 std::to_string(c.inputs) + " order " + std::to_string(order) + " N " + std::to_string(N);
+        if (c.width == 16)
+          EXPECT_EQ(got, want) << what;  // the fast path: the same bits
+        else
+          EXPECT_LE((got - want).cwiseAbs().maxCoeff(), kRefTol * std::max(1.0, want.cwiseAbs().maxCoeff())) << what;
+      }
+}
+
+TEST(Mlp, EvaluateKeepsItsWorkspaceSmallAndLeavesNoBackward) {
+  const Mlp net({1, 16, 5, 3});
+  const Eigen::VectorXd p = test_params(net, 4, true);
+  Workspace ws;
+  Eigen::MatrixXd out;
+  net.evaluate(p, random_x(1, 1000, 4), 2, ws, out);
+  // What a forward keeps grows with the points; evaluate's stays one block's.
+  Eigen::Index doubles = ws.out.size() + ws.block.size();
+  for (const auto& m : ws.cache) doubles += m.size();
+  for (const auto& m : ws.scratch) doubles += m.size();
+  EXPECT_LE(doubles * static_cast<Eigen::Index>(sizeof(double)), 96 * 1024);
+  // A warm workspace and output do not allocate, whatever the batch's remainder. (operator new counts the
+  // standard containers; Eigen's buffers are malloc'ed, so their addresses are compared instead.)
+  const Eigen::MatrixXd x = random_x(1, 1000, 5);
+  std::vector<const double*> buffers{out.data(), ws.out.data(), ws.block.data()};
+  for (const auto& m : ws.cache) buffers.push_back(m.data());
+  g_allocs = 0;
+  g_count_allocs = true;
+  net.evaluate(p, x, 2, ws, out);
+  g_count_allocs = false;
+  EXPECT_EQ(g_allocs.load(), 0);
+  std::vector<const double*> after{out.data(), ws.out.data(), ws.block.data()};
+  for (const auto& m : ws.cache) after.push_back(m.data());
+  EXPECT_EQ(after, buffers);
+  ws.d_out = Eigen::MatrixXd::Zero(3, 3 * 1000);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(net.num_params());
+  EXPECT_THROW(net.backward(p, ws, g), Error);
+  EXPECT_THROW(net.evaluate(p, Eigen::MatrixXd::Zero(2, 4), 2, ws, out), Error);
+  EXPECT_THROW(net.evaluate(p, Eigen::MatrixXd::Zero(1, 4), 3, ws, out), Error);
+}
+
 }  // namespace
 }  // namespace pinnbake::nn
