@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <string_view>
 #include <nlohmann/json.hpp>
 
 #include "bake/bake.h"
@@ -252,6 +253,12 @@ void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard,
 }
 
 int main_impl(int argc, char** argv) {
+  // `pinnbake --version` needs no parser: CLI11's App and subcommands and the exception it reports the
+  // version by were ~20 of the page faults of a start that is mostly page faults (bench/README.md).
+  if (argc == 2 && std::string_view(argv[1]) == "--version") {
+    std::fputs("pinnbake " PINNBAKE_VERSION "\n", stdout);
+    return 0;
+  }
   CLI::App app{"pinnbake " PINNBAKE_VERSION ": bake physics (spring PINNs) into glTF 2.0 animation."};
   app.set_version_flag("--version", "pinnbake " PINNBAKE_VERSION);
   app.require_subcommand(1);
@@ -356,6 +363,8 @@ int main_impl(int argc, char** argv) {
 
 int main(int argc, char** argv) {
   pinnbake::keep_heap();
+  // A bake's heap (its options too) on one huge page; not for the short commands (~0.2 ms to zero it).
+  if (argc > 1 && std::string_view(argv[1]) == "bake") pinnbake::heap_on_huge_page();
   try {
     return main_impl(argc, argv);
   } catch (const pinnbake::Error& e) {

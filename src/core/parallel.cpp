@@ -1,9 +1,12 @@
 #include "core/parallel.h"
 
 #include <malloc.h>
+#include <sys/mman.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cstdint>
+#include <cstdlib>
 #include <exception>
 #include <thread>
 #include <vector>
@@ -37,6 +40,23 @@ void parallel_for(int jobs, int count, const std::function<void(int)>& fn) {
   }
   for (const std::exception_ptr& e : errors)
     if (e) std::rethrow_exception(e);
+}
+
+void heap_on_huge_page() {
+#if !defined(__SANITIZE_ADDRESS__) && defined(__GLIBC__) && defined(MADV_HUGEPAGE)
+  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;  // x86-64's transparent huge page
+  // With keep_heap()'s thresholds a block this size comes from the main arena's top, and goes back to it.
+  char* block = static_cast<char*>(std::malloc(2 * kHuge));
+  if (!block) return;
+  const std::uintptr_t start = reinterpret_cast<std::uintptr_t>(block);
+  char* huge = reinterpret_cast<char*>((start + kHuge - 1) & ~(kHuge - 1));
+  if (::madvise(huge, kHuge, MADV_HUGEPAGE) != 0) return std::free(block);
+  huge[0] = 0;  // one fault maps the whole page (a small page when none is free: no harm)
+  // Keep the part below the page allocated (untouched, it costs no memory) and give the rest back: the
+  // top of the arena, where the next allocations are carved, then starts at the huge page.
+  const std::size_t head = static_cast<std::size_t>(huge - block);
+  if (head < 4096 || !std::realloc(block, head - 64)) std::free(block);
+#endif
 }
 
 void keep_heap() {

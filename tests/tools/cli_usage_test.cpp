@@ -30,6 +30,17 @@ TEST(CliUsage, NoArgumentsPrintsTheCommandsAndExitsOne) {
   expect_usage(r.err);
 }
 
+TEST(CliUsage, VersionPrintsTheProjectVersion) {
+  const RunResult r = pinnbake("--version");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.out, "pinnbake " PINNBAKE_VERSION "\n");
+  EXPECT_EQ(r.err, "");
+  // With more arguments the parser reads it, as before: the version still, whatever follows.
+  const RunResult more = pinnbake("--version --fps 3");
+  EXPECT_EQ(more.exit_code, 0);
+  EXPECT_EQ(more.out, r.out);
+}
+
 TEST(CliUsage, UnknownCommandIsNamedThenTheUsageExitOne) {
   const RunResult r = pinnbake("frobnicate --fps 3");
   EXPECT_EQ(r.exit_code, kUsage);
