@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstdio>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <string_view>
@@ -210,9 +211,11 @@ void add_explore_options(CLI::App* explorec, bake::ExploreOptions& eo, std::stri
 }
 
 // bake's options, per-run options and settings in the groups of `bake --help`; texts and limit_texts
-// receive each setting's and limit's text as given.
+// receive each setting's and limit's text as given. Settings and limits are made only where made("--name"):
+// the ~90 of them (CLI11 options with their help texts) were ~0.4 ms of every bake's start, and one not
+// on the command line changes nothing in its parse.
 void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard, std::map<std::string, std::string>& texts,
-                      std::map<std::string, std::string>& limit_texts) {
+                      std::map<std::string, std::string>& limit_texts, const std::function<bool(const std::string&)>& made) {
   // bake --help: per-run options and settings in the groups below, in this order; settings marked.
   const std::string io = "Input/output", selection = "Selection", diagnostics = "Diagnostics", batch = "Batch";
   bakec->footer(std::string("Options marked") + kPerNode +
@@ -231,7 +234,8 @@ void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard,
       ->delimiter(',')->type_name("PATH,...")->group(selection);
   for (const std::string& group : bake::kSettingGroups)
     for (const bake::SettingSpec& s : bake::setting_specs())
-      if (s.group == group) bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value)->group(group);
+      if (s.group == group && made("--" + s.name))
+        bakec->add_option("--" + s.name, texts[s.name], setting_help(s))->type_name(s.value)->group(group);
   bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)")
       ->type_name("FILE")->group(diagnostics);
   bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
@@ -248,8 +252,9 @@ void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard,
   bakec->add_option("--shard", shard, "bake the I-th of N shares of the sorted inputs, 0 <= I < N (default 0/1)")
       ->type_name("I/N")->group(batch);
   for (const bake::LimitSpec& l : bake::limit_specs())
-    bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range.text() + ")")
-        ->type_name(l.value)->group(batch);
+    if (made("--" + l.name))
+      bakec->add_option("--" + l.name, limit_texts[l.name], l.help + " (default " + l.show(o.limits) + ", range " + l.range.text() + ")")
+          ->type_name(l.value)->group(batch);
 }
 
 int main_impl(int argc, char** argv) {
@@ -312,7 +317,16 @@ int main_impl(int argc, char** argv) {
   // here (bench/README.md, "Process start"). The usage above needs only the commands' names.
   std::map<std::string, std::string> explore_texts, texts, limit_texts;  // option -> its text as given
   if (verb == "explore") add_explore_options(explorec, eo, study, explore_texts);
-  if (verb == "bake") add_bake_options(bakec, o, shard, texts, limit_texts);
+  // An option is on the command line as "--name" or "--name=VALUE"; a help request makes them all.
+  const auto named = [&](const std::string& flag) {
+    for (int i = 2; i < argc; ++i) {
+      const std::string_view a = argv[i];
+      if (a == "-h" || a == "--help" || a == flag || (a.size() > flag.size() && a.substr(0, flag.size()) == flag && a[flag.size()] == '='))
+        return true;
+    }
+    return false;
+  };
+  if (verb == "bake") add_bake_options(bakec, o, shard, texts, limit_texts, named);
   const bake::LimitSpec* embed_spec = nullptr;
   for (const bake::LimitSpec& l : bake::limit_specs())
     if (l.name == "html-embed-bytes") embed_spec = &l;
@@ -351,10 +365,14 @@ int main_impl(int argc, char** argv) {
     std::cout << (limits_table ? bake::limits_markdown() : bake::settings_markdown());
     return 0;
   }
+  const auto given = [&](const std::string& name) {
+    const CLI::Option* opt = bakec->get_option_no_throw("--" + name);
+    return opt && opt->count() > 0;
+  };
   for (const bake::LimitSpec& l : bake::limit_specs())
-    if (bakec->count("--" + l.name)) l.set(o.limits, limit_texts[l.name]);
+    if (given(l.name)) l.set(o.limits, limit_texts[l.name]);
   for (const bake::SettingSpec& s : bake::setting_specs())
-    if (bakec->count("--" + s.name)) o.cli_settings[s.name] = bake::cli_value(texts[s.name]);
+    if (given(s.name)) o.cli_settings[s.name] = bake::cli_value(texts[s.name]);
   o.shard = bake::parse_shard(shard);
   return run_bake(o);
 }
