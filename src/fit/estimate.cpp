@@ -128,6 +128,47 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
   return free_oscillation(keys, o, omega, zeta).residual;
 }
 
+double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+  const int n = o.anchor_free ? 3 : 2;
+  const double decay = zeta * omega, wd = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
+  const Eigen::Vector3d offset = o.anchor + o.gravity / (omega * omega);
+  double G[3][3] = {};
+  Eigen::Vector3d H[3] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  double bb = 0;
+  const auto row = [&](const double (&a)[3], const Eigen::Vector3d& b) {
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j <= i; ++j) G[i][j] += a[i] * a[j];
+      H[i] += a[i] * b;
+    }
+    bb += b.squaredNorm();
+  };
+  for (const UnitKey& k : keys) {
+    const double e = std::exp(-decay * k.tau), c = std::cos(wd * k.tau), s = std::sin(wd * k.tau);
+    if (k.has_position) row({e * c, e * s, 1}, o.anchor_free ? k.y : Eigen::Vector3d(k.y - offset));
+    if (k.has_velocity) row({e * (-decay * c - wd * s), e * (-decay * s + wd * c), 0}, k.v);
+  }
+  double L[3][3] = {};
+  Eigen::Vector3d z[3];
+  double projected = 0;
+  for (int j = 0; j < n; ++j) {
+    double d = G[j][j];
+    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
+    if (!(d > kDependent * kDependent * G[j][j])) return NAN;
+    L[j][j] = std::sqrt(d);
+    for (int i = j + 1; i < n; ++i) {
+      double v = G[i][j];
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
+      L[i][j] = v / L[j][j];
+    }
+    z[j] = H[j];
+    for (int k = 0; k < j; ++k) z[j] -= L[j][k] * z[k];
+    z[j] /= L[j][j];
+    projected += z[j].squaredNorm();
+  }
+  return std::max(0.0, bb - projected);
+}
+
+
 bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free, bool omega_learned) {
   return equations(keys) > 2 + (anchor_free ? 1 : 0) + (omega_learned ? 1 : 0);
 }
@@ -150,17 +191,21 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
   const double fixed_zeta = o.gamma > 0 ? -1 : 0;  // -1: derive from gamma per omega
   auto zeta_of = [&](double omega) { return fixed_zeta < 0 ? std::min(kMaxZeta, o.gamma / (2 * omega)) : 0.0; };
   double best = INFINITY, best_omega = kMinOmega, best_zeta = 0;
+  const auto trial = [&](double omega, double zeta) {
+    const double r = spring_scan_residual(keys, o, omega, zeta);
+    return std::isnan(r) ? spring_fit_residual(keys, o, omega, zeta) : r;
+  };
   const double step = std::log(max_omega / kMinOmega) / (kOmegaSamples - 1);
   for (int i = 0; i < kOmegaSamples; ++i) {
     const double omega = kMinOmega * std::exp(step * i);
     if (o.scan_damping) {
       for (double zeta : kZetaGrid) {
-        const double r = spring_fit_residual(keys, o, omega, zeta);
+        const double r = trial(omega, zeta);
         if (r < best) best = r, best_omega = omega, best_zeta = zeta;
       }
     } else {
       const double zeta = zeta_of(omega);
-      const double r = spring_fit_residual(keys, o, omega, zeta);
+      const double r = trial(omega, zeta);
       if (r < best) best = r, best_omega = omega, best_zeta = zeta;
     }
   }

@@ -56,7 +56,14 @@ struct FreeOscillation {
 };
 FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 
-// Residual sum of squares of the least-squares fit at one trial, for tests and the scan.
+// Residual sum of squares of the least-squares fit at one trial, for tests and the refinement.
 double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
+
+// The same residual by the normal equations of the trial's <= 3 columns (Cholesky), for the scan's thousands
+// of trials: no design matrix or orthogonalisation, ~2x cheaper. Squaring the condition number costs digits
+// only near an exact fit, where the scan's neighbouring samples differ by far more; the refinement after the
+// scan uses spring_fit_residual. NaN when a column depends on the ones before it by free_oscillation's test
+// (the scan then asks spring_fit_residual).
+double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 
 }  // namespace pinnbake::fit

@@ -123,5 +123,35 @@ TEST(FreeOscillation, LevelIsTheAnchorPlusTheSagOrAFreeOffset) {
   EXPECT_NEAR((b.c - level).norm(), 0, 1e-12);
 }
 
+// The scan's normal-equation residual against the orthogonalised solve, on keys off any spring path (so the
+// residuals are far from zero) with positions, velocities, a fixed or free anchor, gravity and damping.
+TEST(Estimate, ScanResidualMatchesTheOrthogonalisedSolve) {
+  std::vector<UnitKey> keys = spring_keys(5.0, 0.05, 6, true);
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    keys[k].y += Eigen::Vector3d(0.05 * std::sin(7.0 * k), 0.03 * k, -0.02);  // off the path
+    keys[k].has_velocity = k % 2 == 0;
+    keys[k].has_position = k != 3;
+  }
+  for (bool anchor_free : {false, true})
+    for (double omega : {0.3, 2.0, 5.5, 20.0})
+      for (double zeta : {0.0, 0.1, 0.7}) {
+        EstimateOptions o;
+        o.anchor_free = anchor_free;
+        o.anchor = Eigen::Vector3d(0.1, -0.2, 0.05);
+        o.gravity = Eigen::Vector3d(0, -0.5, 0);
+        const double exact = spring_fit_residual(keys, o, omega, zeta);
+        const double scan = spring_scan_residual(keys, o, omega, zeta);
+        ASSERT_GT(exact, 1e-6);
+        EXPECT_NEAR(scan, exact, 1e-10 * exact) << "anchor free " << anchor_free << " omega " << omega << " zeta " << zeta;
+      }
+}
+
+// A column the others span (one key at tau = 0: its sine column is zero) is solve_trial's to handle.
+TEST(Estimate, ScanResidualLeavesDependentColumnsToTheSolve) {
+  std::vector<UnitKey> keys(1);
+  keys[0].y = Eigen::Vector3d(1, 2, 3);
+  EXPECT_TRUE(std::isnan(spring_scan_residual(keys, {}, 2.0, 0.0)));
+}
+
 }  // namespace
 }  // namespace pinnbake::fit
