@@ -259,7 +259,7 @@ void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard,
 
 int main_impl(int argc, char** argv) {
   // `pinnbake --version` needs no parser: CLI11's App and subcommands and the exception it reports the
-  // version by were ~20 of the page faults of a start that is mostly page faults (bench/README.md).
+  // version by were 14 of the page faults of a start that is mostly page faults (bench/README.md).
   if (argc == 2 && std::string_view(argv[1]) == "--version") {
     std::fputs("pinnbake " PINNBAKE_VERSION "\n", stdout);
     return 0;
@@ -318,13 +318,14 @@ int main_impl(int argc, char** argv) {
   std::map<std::string, std::string> explore_texts, texts, limit_texts;  // option -> its text as given
   if (verb == "explore") add_explore_options(explorec, eo, study, explore_texts);
   // An option is on the command line as "--name" or "--name=VALUE"; a help request makes them all.
+  const bool help = std::any_of(argv + 2, argv + argc, [](const char* a) {
+    return std::string_view(a) == "-h" || std::string_view(a) == "--help";
+  });
   const auto named = [&](const std::string& flag) {
-    for (int i = 2; i < argc; ++i) {
-      const std::string_view a = argv[i];
-      if (a == "-h" || a == "--help" || a == flag || (a.size() > flag.size() && a.substr(0, flag.size()) == flag && a[flag.size()] == '='))
-        return true;
-    }
-    return false;
+    return help || std::any_of(argv + 2, argv + argc, [&](const char* arg) {
+             const std::string_view a = arg;
+             return a.substr(0, flag.size()) == flag && (a.size() == flag.size() || a[flag.size()] == '=');
+           });
   };
   if (verb == "bake") add_bake_options(bakec, o, shard, texts, limit_texts, named);
   const bake::LimitSpec* embed_spec = nullptr;

@@ -168,7 +168,6 @@ double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOpti
   return std::max(0.0, bb - projected);
 }
 
-
 bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free, bool omega_learned) {
   return equations(keys) > 2 + (anchor_free ? 1 : 0) + (omega_learned ? 1 : 0);
 }

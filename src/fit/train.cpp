@@ -207,11 +207,12 @@ class Trainer {
 
   // L_b at the key points; adds key_weight dL_b/dp to grad when non-null.
   double key_loss(const Eigen::Ref<const Eigen::VectorXd>& p, Eigen::VectorXd* grad, std::vector<double>* misses = nullptr) {
-    if (grad)
+    if (grad) {
       forward(p, k_, 1);
-    else
+      k_.df.zero_like(k_.f);
+    } else {
       evaluate(p, k_, 1);
-    if (grad) k_.df.zero_like(k_.f);
+    }
     const double L = con_.key_loss(k_.f, pr_.key_weight, grad ? &k_.df : nullptr, misses);
     if (grad) backward(p, k_, grad->head(P_));
     return L;
