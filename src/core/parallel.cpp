@@ -42,21 +42,37 @@ void parallel_for(int jobs, int count, const std::function<void(int)>& fn) {
     if (e) std::rethrow_exception(e);
 }
 
-void heap_on_huge_page() {
-#if !defined(__SANITIZE_ADDRESS__) && defined(__GLIBC__) && defined(MADV_HUGEPAGE)
+// GCC names AddressSanitizer by a macro, clang by a feature.
+#if defined(__SANITIZE_ADDRESS__)
+#define PINNBAKE_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define PINNBAKE_ASAN 1
+#endif
+#endif
+
+bool heap_on_huge_page() {
+#if !defined(PINNBAKE_ASAN) && defined(__GLIBC__) && defined(MADV_HUGEPAGE)
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;  // x86-64's transparent huge page
   // With keep_heap()'s thresholds a block this size comes from the main arena's top, and goes back to it.
   char* block = static_cast<char*>(std::malloc(2 * kHuge));
-  if (!block) return;
+  if (!block) return false;
   const std::uintptr_t start = reinterpret_cast<std::uintptr_t>(block);
   char* huge = reinterpret_cast<char*>((start + kHuge - 1) & ~(kHuge - 1));
-  if (::madvise(huge, kHuge, MADV_HUGEPAGE) != 0) return std::free(block);
+  const std::size_t head = static_cast<std::size_t>(huge - block);
+  if (head < 4096 || ::madvise(huge, kHuge, MADV_HUGEPAGE) != 0) {
+    std::free(block);
+    return false;
+  }
   huge[0] = 0;  // one fault maps the whole page (a small page when none is free: no harm)
   // Keep the part below the page allocated (untouched, it costs no memory) and give the rest back: the
-  // top of the arena, where the next allocations are carved, then starts at the huge page.
-  const std::size_t head = static_cast<std::size_t>(huge - block);
-  if (head < 4096 || !std::realloc(block, head - 64)) std::free(block);
+  // top of the arena, where the next allocations are carved, then starts at the huge page. glibc shrinks
+  // in place; anything else is freed.
+  void* kept = std::realloc(block, head - 64);
+  if (kept == block) return true;
+  std::free(kept);
 #endif
+  return false;
 }
 
 void keep_heap() {

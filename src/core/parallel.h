@@ -8,7 +8,8 @@
 // every page given back faults in again (~30 us each on small VMs). heap_on_huge_page() then puts the top
 // of the main arena, where the next allocations are carved, on a 2 MiB transparent huge page: one fault
 // for the first 2 MiB of a bake's heap instead of one per 4 KiB page (appendix A: 424 -> 208 faults).
-// Best effort: with no huge page to have, the heap is as before; glibc's malloc only (not under ASan).
+// Best effort: with no huge page to have, the heap is as before; glibc's malloc only (not under ASan), and
+// false when it did nothing.
 #pragma once
 
 #include <functional>
@@ -18,6 +19,6 @@ namespace pinnbake {
 int hardware_jobs();  // std::thread::hardware_concurrency(), at least 1
 void parallel_for(int jobs, int count, const std::function<void(int)>& fn);
 void keep_heap();
-void heap_on_huge_page();
+bool heap_on_huge_page();  // false: nothing done
 
 }  // namespace pinnbake

@@ -43,6 +43,7 @@ TEST(ParallelFor, RethrowsTheLowestFailingIndexAfterAllFinished) {
 struct HeapRun {
   long faults = -1;      // of 1 MiB of fresh heap, written
   long huge_kb = -1;     // the process's anonymous huge pages then (AnonHugePages, smaps_rollup)
+  bool arranged = false;  // heap_on_huge_page() said it put the heap's top on the page
 };
 
 long anon_huge_kb() {
@@ -62,7 +63,7 @@ HeapRun heap_run(bool huge_page) {
   const pid_t pid = ::fork();
   if (pid == 0) {
     keep_heap();
-    if (huge_page) heap_on_huge_page();
+    const bool arranged = huge_page && heap_on_huge_page();
     rusage before{}, after{};
     ::getrusage(RUSAGE_SELF, &before);
     std::vector<char*> blocks;
@@ -71,7 +72,7 @@ HeapRun heap_run(bool huge_page) {
       std::memset(blocks.back(), 1, 64 << 10);
     }
     ::getrusage(RUSAGE_SELF, &after);
-    const HeapRun r{after.ru_minflt - before.ru_minflt, anon_huge_kb()};
+    const HeapRun r{after.ru_minflt - before.ru_minflt, anon_huge_kb(), arranged};
     for (char* b : blocks) std::free(b);
     const ssize_t n = ::write(fds[1], &r, sizeof r);
     ::_exit(n == sizeof r ? 0 : 1);
@@ -88,14 +89,12 @@ HeapRun heap_run(bool huge_page) {
 // The bake's heap starts on one transparent huge page: the process's allocations fault it in once instead
 // of a page (~10 us on these VMs) at a time; appendix A's bake went from 424 to 208 faults.
 TEST(HeapOnHugePage, TheNextMebibyteOfHeapFaultsInOnce) {
-#ifdef __SANITIZE_ADDRESS__
-  GTEST_SKIP() << "ASan's allocator is not glibc's: heap_on_huge_page() does nothing there";
-#endif
   std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
   std::string modes((std::istreambuf_iterator<char>(thp)), std::istreambuf_iterator<char>());
   if (modes.find("[never]") != std::string::npos || modes.empty())
     GTEST_SKIP() << "transparent huge pages are off on this machine";
   const HeapRun small = heap_run(false), huge = heap_run(true);
+  if (!huge.arranged) GTEST_SKIP() << "heap_on_huge_page() does nothing here (not glibc's malloc, or no THP)";
   ASSERT_GE(small.faults, 200) << "the control should fault in each of the 256 pages";
   // The kernel may have no free huge page to give (then the heap faults in small pages, as without).
   if (huge.huge_kb < 2048) GTEST_SKIP() << "the kernel gave no huge page (AnonHugePages " << huge.huge_kb << " kB)";
