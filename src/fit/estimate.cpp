@@ -1,6 +1,7 @@
 #include "fit/estimate.h"
 
 #include <Eigen/Dense>
+#include <array>
 #include <cmath>
 #include <functional>
 
@@ -35,6 +36,25 @@ double golden(const std::function<double(double)>& f, double a, double b, int it
 // A column this much shorter than itself after removing the earlier ones is dependent on them.
 constexpr double kDependent = 1e-10;
 
+// One trial (omega, zeta < 1) of the free oscillation: its decay, damped frequency and level, and the
+// least-squares rows each key gives (its position's, then its velocity's: the columns e cos, e sin and the
+// free level's 1 or 0, and the target). Both solves below build their problem from it.
+struct Trial {
+  using Row = std::array<double, 3>;
+  Trial(const EstimateOptions& o, double omega, double zeta)
+      : decay(zeta * omega), omega_d(omega * std::sqrt(std::max(0.0, 1 - zeta * zeta))),
+        offset(o.anchor + o.gravity / (omega * omega)), anchor_free(o.anchor_free) {}
+  template <class F>
+  void rows(const UnitKey& k, F&& row) const {
+    const double e = std::exp(-decay * k.tau), c = std::cos(omega_d * k.tau), s = std::sin(omega_d * k.tau);
+    if (k.has_position) row(Row{e * c, e * s, 1}, anchor_free ? k.y : Eigen::Vector3d(k.y - offset));
+    if (k.has_velocity) row(Row{e * (-decay * c - omega_d * s), e * (-decay * s + omega_d * c), 0}, k.v);
+  }
+  double decay, omega_d;
+  Eigen::Vector3d offset;
+  bool anchor_free;
+};
+
 // The least-squares trial with matrices of at most MaxRows rows: on the stack for the usual key counts,
 // and by Gram-Schmidt on its <= 3 columns, since the scan solves thousands of trials per fit (with heap
 // matrices and Eigen's pivoting QR, a quarter of a 256-spring bake's CPU).
@@ -45,32 +65,20 @@ FreeOscillation solve_trial(const std::vector<UnitKey>& keys, const EstimateOpti
   using Coefficients = Eigen::Matrix<double, Eigen::Dynamic, 3, 0, 3, 3>;
   const int unknowns = o.anchor_free ? 3 : 2;
   const int rows = equations(keys);
+  const Trial trial(o, omega, zeta);
   FreeOscillation fo;
   fo.equations = rows;
-  fo.decay = zeta * omega;
-  fo.omega_d = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
-  const double decay = fo.decay, wd = fo.omega_d;
+  fo.decay = trial.decay;
+  fo.omega_d = trial.omega_d;
   Design A(rows, unknowns);
   Targets b(rows, 3);
-  const Eigen::Vector3d offset = o.anchor + o.gravity / (omega * omega);
   int r = 0;
-  for (const UnitKey& k : keys) {
-    const double e = std::exp(-decay * k.tau), c = std::cos(wd * k.tau), s = std::sin(wd * k.tau);
-    if (k.has_position) {
-      A(r, 0) = e * c;
-      A(r, 1) = e * s;
-      if (o.anchor_free) A(r, 2) = 1;
-      b.row(r) = (o.anchor_free ? k.y : Eigen::Vector3d(k.y - offset)).transpose();
+  for (const UnitKey& k : keys)
+    trial.rows(k, [&](const Trial::Row& a, const Eigen::Vector3d& target) {
+      for (int j = 0; j < unknowns; ++j) A(r, j) = a[static_cast<std::size_t>(j)];
+      b.row(r) = target.transpose();
       ++r;
-    }
-    if (k.has_velocity) {
-      A(r, 0) = e * (-decay * c - wd * s);
-      A(r, 1) = e * (-decay * s + wd * c);
-      if (o.anchor_free) A(r, 2) = 0;
-      b.row(r) = k.v.transpose();
-      ++r;
-    }
-  }
+    });
   // Q R = A by modified Gram-Schmidt, each column orthogonalised twice ("twice is enough"); a column
   // dependent on the ones before it (e.g. sin at a single key at tau = 0) gets a zero coefficient.
   Design Q = A;
@@ -102,7 +110,7 @@ FreeOscillation solve_trial(const std::vector<UnitKey>& keys, const EstimateOpti
   fo.residual = (A * x - b).squaredNorm();
   fo.A = x.row(0).transpose();
   fo.B = x.row(1).transpose();
-  fo.c = o.anchor_free ? Eigen::Vector3d(x.row(2).transpose()) : offset;
+  fo.c = o.anchor_free ? Eigen::Vector3d(x.row(2).transpose()) : trial.offset;
   return fo;
 }
 
@@ -130,23 +138,18 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
 
 double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
   const int n = o.anchor_free ? 3 : 2;
-  const double decay = zeta * omega, wd = omega * std::sqrt(std::max(0.0, 1 - zeta * zeta));
-  const Eigen::Vector3d offset = o.anchor + o.gravity / (omega * omega);
+  const Trial trial(o, omega, zeta);
   double G[3][3] = {};
   Eigen::Vector3d H[3] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   double bb = 0;
-  const auto row = [&](const double (&a)[3], const Eigen::Vector3d& b) {
-    for (int i = 0; i < n; ++i) {
-      for (int j = 0; j <= i; ++j) G[i][j] += a[i] * a[j];
-      H[i] += a[i] * b;
-    }
-    bb += b.squaredNorm();
-  };
-  for (const UnitKey& k : keys) {
-    const double e = std::exp(-decay * k.tau), c = std::cos(wd * k.tau), s = std::sin(wd * k.tau);
-    if (k.has_position) row({e * c, e * s, 1}, o.anchor_free ? k.y : Eigen::Vector3d(k.y - offset));
-    if (k.has_velocity) row({e * (-decay * c - wd * s), e * (-decay * s + wd * c), 0}, k.v);
-  }
+  for (const UnitKey& k : keys)
+    trial.rows(k, [&](const Trial::Row& a, const Eigen::Vector3d& b) {
+      for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
+        for (std::size_t j = 0; j <= i; ++j) G[i][j] += a[i] * a[j];
+        H[i] += a[i] * b;
+      }
+      bb += b.squaredNorm();
+    });
   double L[3][3] = {};
   Eigen::Vector3d z[3];
   double projected = 0;

@@ -150,7 +150,11 @@ INSTANTIATE_TEST_SUITE_P(Cli, BadOptionTest,
                                            BadOption{"ShardIndexNotBelowCount", "--shard 3/2", "--shard"},
                                            BadOption{"KeysMaybe", "--keys maybe", "--keys"},
                                            BadOption{"UnknownPath", "--paths position", "--paths"},
-                                           BadOption{"UnknownOption", "--frobnicate 3", "--frobnicate"}),
+                                           BadOption{"UnknownOption", "--frobnicate 3", "--frobnicate"},
+                                           // Settings are CLI11 options only when named (tools/pinnbake.cpp):
+                                           // "--name=VALUE" names one, a longer name that starts like one does not.
+                                           BadOption{"FpsZeroAfterEquals", "--fps=0", "--fps: 0 is out of range"},
+                                           BadOption{"LongerThanASetting", "--fpsx 3", "not expected: --fpsx"}),
                          [](const ::testing::TestParamInfo<BadOption>& i) { return i.param.name; });
 
 TEST(CliOutput, OutputEqualToInputIsRefusedAndTheInputStaysIntact) {
