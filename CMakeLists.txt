@@ -44,6 +44,9 @@ if(OPENSSL_CRYPTO_LIBRARY AND NOT OPENSSL_CRYPTO_LIBRARY MATCHES "\\.a$")  # a t
   unset(OPENSSL_SSL_LIBRARY CACHE)
 endif()
 find_package(OpenSSL REQUIRED)
+# zlib for the diagnostics' ZIP chunks (diag/exr_zip.h), which pinnbake deflates itself; OpenEXRCore loads
+# the same shared library. CMake's module: zlib ships no config file.
+find_package(ZLIB REQUIRED)
 # PNG waterfalls (diag/png.h) with stb_image_write: Debian's libstb, which libtinygltf already loads, ships
 # a pkg-config file, not a CMake config.
 find_package(PkgConfig REQUIRED)
@@ -102,7 +105,7 @@ pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
 # OpenEXRCore, OpenEXR's C library: the C++ one (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) costs
 # every process 2.7 ms to load (src/diag/exr.cpp); the tests read the files back with it, independently.
-pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore PkgConfig::STB)
+pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore ZLIB::ZLIB PkgConfig::STB)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.

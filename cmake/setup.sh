@@ -15,7 +15,7 @@ esac
 build=${1:-$here/build}
 
 packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohmann-json3-dev libopenexr-dev
-          libcli11-dev libssl-dev libstb-dev)
+          libcli11-dev libssl-dev libstb-dev zlib1g-dev)
 # slurm-wlm and munge: the tests' own Slurm cluster (tests/slurm/run_shards.sh); clang and libFuzzer: the
 # fuzz target (tools/fuzz.sh); chromium: the HTML page's browser test (tests/js/page.test.mjs, headless).
 # libpng-dev: the tests decode the PNGs with libpng, independently of pinnbake's encoder.

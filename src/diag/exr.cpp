@@ -44,6 +44,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <bit>
 #include <cerrno>
 #include <cfloat>
 #include <cmath>
@@ -55,6 +56,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "diag/exr_zip.h"
 
 namespace pinnbake::diag {
 
@@ -71,6 +73,9 @@ constexpr int kMaxExactIteration = 1 << 24;
 // well (a 1-node waterfall: 21 KB against 41 KB); from ~100 nodes the two are the same size (1,000 nodes:
 // 37.8 MB ZIP, 37.7 MB ZIPS). So small files keep ZIP and the write's memory stays under ~3 x this.
 constexpr std::size_t kMaxZipBlockBytes = std::size_t{4} << 20;
+// zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one 128 x 64
+// waterfall, for a file only ~10 % smaller.
+constexpr int kZipLevel = 1;
 // Reader guard against corrupt headers announcing absurd data windows (pixels per channel).
 constexpr long long kMaxPixels = 1LL << 26;
 
@@ -239,24 +244,21 @@ class FileStream : public CoreStream {
   std::string error_;
 };
 
-// An OpenEXRCore encode or decode pipeline, destroyed on every path; end() is the checked destroy.
-template <class Pipeline, exr_result_t (*Destroy)(exr_const_context_t, Pipeline*)>
-struct CorePipeline {
-  explicit CorePipeline(Pipeline initial) : p(initial) {}
-  CorePipeline(const CorePipeline&) = delete;
-  CorePipeline& operator=(const CorePipeline&) = delete;
-  ~CorePipeline() { end(); }
+// An OpenEXRCore decode pipeline, destroyed on every path; end() is the checked destroy.
+struct Decoder {
+  explicit Decoder(exr_decode_pipeline_t initial) : p(initial) {}
+  Decoder(const Decoder&) = delete;
+  Decoder& operator=(const Decoder&) = delete;
+  ~Decoder() { end(); }
   exr_result_t end() {
     if (!ctx) return EXR_ERR_SUCCESS;
-    const exr_result_t rv = Destroy(ctx, &p);
+    const exr_result_t rv = exr_decoding_destroy(ctx, &p);
     ctx = nullptr;
     return rv;
   }
-  Pipeline p;
+  exr_decode_pipeline_t p;
   exr_const_context_t ctx = nullptr;  // set once initialised
 };
-using Encoder = CorePipeline<exr_encode_pipeline_t, exr_encoding_destroy>;
-using Decoder = CorePipeline<exr_decode_pipeline_t, exr_decoding_destroy>;
 
 // The caller's side of one channel of an OpenEXRCore codec: float32 pixels, rows `line` floats apart.
 void float_strides(exr_coding_channel_info_t& c, std::size_t line) {
@@ -284,12 +286,8 @@ void SpilledPlanes::read_chain_row(int row, float* out) const {
   spill->read(chain + static_cast<std::uint64_t>(row) * n, reinterpret_cast<char*>(out), n);
 }
 
-PlaneSpill::PlaneSpill(const std::string& folder) : folder_(folder.empty() ? "." : folder) {
-  std::string tmpl = (std::filesystem::path(folder_) / ".pinnbake-spill-XXXXXX").string();
-  fd_ = ::mkstemp(tmpl.data());
-  if (fd_ < 0) fail(Exit::io, folder_ + ": cannot create the diagnostics spill file: " + std::strerror(errno));
-  ::unlink(tmpl.c_str());  // the open descriptor keeps it; no name is left to clean up
-}
+PlaneSpill::PlaneSpill(const std::string& folder, std::size_t memory_bytes)
+    : folder_(folder.empty() ? "." : folder), memory_bytes_(memory_bytes) {}
 
 PlaneSpill::~PlaneSpill() {
   if (fd_ >= 0) ::close(fd_);
@@ -298,6 +296,11 @@ PlaneSpill::~PlaneSpill() {
 std::uint64_t PlaneSpill::size() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return end_;
+}
+
+bool PlaneSpill::has_file() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return fd_ >= 0;
 }
 
 SpilledPlanes PlaneSpill::add(fit::FitReport& report) {
@@ -319,12 +322,29 @@ SpilledPlanes PlaneSpill::add(fit::FitReport& report) {
   float* out = bytes.data();
   for (int y = 0; y < sp.rows; ++y, out += w.planes.size() * cols) sp.row_clamps.push_back(clamped_row(w.planes, y, cols, out));
   for (int y = 0; y < sp.chain_rows; ++y, out += cm.planes.size() * cols) sp.chain_clamps += clamped_row(cm.planes, y, cols, out);
+  const std::size_t n = bytes.size() * sizeof(float);
+  std::uint64_t file_offset = 0;
+  bool to_file = true;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     sp.offset = end_;
-    end_ += bytes.size() * sizeof(float);
+    end_ += n;
+    // Memory until a report does not fit; from then on every report goes to the file.
+    if (fd_ < 0 && memory_used_ + n <= memory_bytes_) {
+      memory_used_ += n;
+      memory_.push_back({sp.offset, std::move(bytes)});
+      to_file = false;
+    } else {
+      if (fd_ < 0) {
+        std::string tmpl = (std::filesystem::path(folder_) / ".pinnbake-spill-XXXXXX").string();
+        fd_ = ::mkstemp(tmpl.data());
+        if (fd_ < 0) fail(Exit::io, folder_ + ": cannot create the diagnostics spill file: " + std::strerror(errno));
+        ::unlink(tmpl.c_str());  // the open descriptor keeps it; no name is left to clean up
+      }
+      file_offset = sp.offset - memory_used_;
+    }
   }
-  if (!write_all_at(fd_, reinterpret_cast<const char*>(bytes.data()), bytes.size() * sizeof(float), sp.offset))
+  if (to_file && !write_all_at(fd_, reinterpret_cast<const char*>(bytes.data()), n, file_offset))
     fail(Exit::io, folder_ + ": cannot write the diagnostics spill file: " + std::strerror(errno));
   std::vector<std::vector<float>>().swap(w.planes);
   std::vector<std::vector<double>>().swap(cm.planes);
@@ -332,7 +352,16 @@ SpilledPlanes PlaneSpill::add(fit::FitReport& report) {
 }
 
 void PlaneSpill::read(std::uint64_t offset, char* out, std::size_t n) const {
-  if (!read_all_at(fd_, out, n, offset))
+  // Reads come after the adds (the EXR is written once every fit is done), so nothing here moves.
+  if (offset < memory_used_) {
+    const auto held = std::upper_bound(memory_.begin(), memory_.end(), offset,
+                                       [](std::uint64_t o, const Held& h) { return o < h.offset; }) - 1;
+    const std::uint64_t at = offset - held->offset;
+    if (at + n > held->floats.size() * sizeof(float)) fail(Exit::internal, "spill: a read past its report's planes");
+    std::memcpy(out, reinterpret_cast<const char*>(held->floats.data()) + at, n);
+    return;
+  }
+  if (!read_all_at(fd_, out, n, offset - memory_used_))
     fail(Exit::io, folder_ + ": cannot read the diagnostics spill file: " + (errno ? std::strerror(errno) : "truncated"));
 }
 
@@ -537,9 +566,6 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     check(os, exr_add_part(ctx, "", EXR_STORAGE_SCANLINE, &part));
     check(os, exr_initialize_required_attr_simple(
                   ctx, part, width, height, zip_block > kMaxZipBlockBytes ? EXR_COMPRESSION_ZIPS : EXR_COMPRESSION_ZIP));
-    // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one
-    // 128 x 64 waterfall, for a file only ~10 % smaller.
-    check(os, exr_set_zip_compression_level(ctx, part, 1));
     const auto set_string = [&](const std::string& name, const std::string& value) {
       check(os, exr_attr_set_string(ctx, part, name.c_str(), value.c_str()));
     };
@@ -592,23 +618,24 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     check(os, exr_get_scanlines_per_chunk(ctx, part, &chunk_rows));
     const std::size_t row_floats = std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width);
     std::vector<float> chunk(static_cast<std::size_t>(chunk_rows) * row_floats, 0.0f);
-    Encoder encoder(exr_encode_pipeline_t{});  // all zero, as EXR_ENCODE_PIPELINE_INITIALIZER
-    std::vector<std::size_t> slot_of;  // the encoder's channel c (sorted by name) -> its place in a row
-    const auto encode = [&](int y0) {
-      exr_chunk_info_t info;
-      check(os, exr_write_scanline_chunk_info(ctx, part, y0, &info));
-      const bool first_chunk = !encoder.ctx;
-      check(os, first_chunk ? exr_encoding_initialize(ctx, part, &info, &encoder.p) : exr_encoding_update(ctx, part, &info, &encoder.p));
-      encoder.ctx = ctx;
-      if (first_chunk)
-        for (int16_t c = 0; c < encoder.p.channel_count; ++c) slot_of.push_back(slot.at(encoder.p.channels[c].channel_name));
-      for (int16_t c = 0; c < encoder.p.channel_count; ++c) {
-        exr_coding_channel_info_t& ch = encoder.p.channels[c];
-        ch.encode_from_ptr = reinterpret_cast<const uint8_t*>(chunk.data() + slot_of[static_cast<std::size_t>(c)] * width);
-        float_strides(ch, row_floats);
-      }
-      if (first_chunk) check(os, exr_encoding_choose_default_routines(ctx, part, &encoder.p));
-      check(os, exr_encoding_run(ctx, part, &encoder.p));
+    // The file's channel order (EXR sorts them by name): each one's place in a row.
+    const exr_attr_chlist_t* chlist = nullptr;
+    check(os, exr_get_channels(ctx, part, &chlist));
+    std::vector<std::size_t> slot_of;
+    for (int c = 0; c < chlist->num_channels; ++c) slot_of.push_back(slot.at(chlist->entries[c].name.str));
+    // The chunk's scanlines as the file stores them: each its channels in the file's order. EXR is
+    // little-endian, as the floats are here.
+    static_assert(std::endian::native == std::endian::little, "EXR pixels are little-endian");
+    std::vector<float> raw(chunk.size());
+    ZipChunkPacker packer(kZipLevel);
+    const auto encode = [&](int y0, int lines) {
+      float* o = raw.data();
+      for (int line = 0; line < lines; ++line)
+        for (std::size_t at : slot_of)
+          o = std::copy_n(chunk.data() + static_cast<std::size_t>(line) * row_floats + at * static_cast<std::size_t>(width), width, o);
+      const std::string_view bytes =
+          packer.pack(reinterpret_cast<const std::uint8_t*>(raw.data()), static_cast<std::size_t>(o - raw.data()) * sizeof(float));
+      check(os, exr_write_scanline_chunk(ctx, part, y0, bytes.data(), bytes.size()));
     };
 
     Clamper quiet;  // counted above
@@ -648,9 +675,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
             term.waterfall.insert(term.waterfall.end(), chain + t * cols, chain + (t + 1) * cols);
           }
       }
-      if (y + 1 == height || y + 1 - y0 == chunk_rows) encode(y0);
+      if (y + 1 == height || y + 1 - y0 == chunk_rows) encode(y0, y + 1 - y0);
     }
-    check(os, encoder.end());
     check(os, exr.finish());  // writes the chunk offset table: the bytes are complete only after it
     os.flush();
     out.commit();

@@ -14,6 +14,7 @@
 // the row iterations, learned parameters, iteration counts, model and status.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <mutex>
 #include <string>
@@ -39,25 +40,40 @@ struct SpilledPlanes {
   void read_chain_row(int row, float* out) const;  // chain row: chain_terms x columns
 };
 
-// The big part of a bake's fit reports, out of memory until the EXR is written: an unnamed temporary
-// file in `folder` (unlinked as soon as it is created, so it never outlives the process, whatever
+// Bytes of waterfall and chain planes a PlaneSpill holds in memory before it spills the rest to its
+// file: a 1-node bake (128 KB of planes) never creates the file, whose write, 64 row reads and
+// create/unlink were ~0.3 ms of a 9 ms bake; a 10,000-node bake (~1.3 GB of planes) holds only this much.
+inline constexpr std::size_t kSpillMemoryBytes = std::size_t{8} << 20;
+
+// The big part of a bake's fit reports, out of the reports until the EXR is written: the first
+// memory_bytes of them in memory, the rest in an unnamed temporary file in `folder`, created when
+// first needed (and unlinked as soon as it is created, so it never outlives the process, whatever
 // happens), appended to as fits finish, read back row by row (pread). Thread-safe. Throws Error(io).
 class PlaneSpill {
  public:
-  explicit PlaneSpill(const std::string& folder);
+  explicit PlaneSpill(const std::string& folder, std::size_t memory_bytes = kSpillMemoryBytes);
   ~PlaneSpill();
   PlaneSpill(const PlaneSpill&) = delete;
   PlaneSpill& operator=(const PlaneSpill&) = delete;
-  // Moves the report's waterfall planes and chain planes into the file (they are cleared); the rest
+  // Moves the report's waterfall planes and chain planes into the spill (they are cleared); the rest
   // of the report (terms, times, iterations, history, u) stays.
   SpilledPlanes add(fit::FitReport& report);
   void read(std::uint64_t offset, char* out, std::size_t n) const;
   std::uint64_t size() const;
+  bool has_file() const;  // whether anything went past memory_bytes into the file
 
  private:
   std::string folder_;
+  std::size_t memory_bytes_;
   int fd_ = -1;
   mutable std::mutex mutex_;
+  // The reports held in memory, by offset: offsets [0, memory_used_); the file holds the ones after, from 0.
+  struct Held {
+    std::uint64_t offset;
+    std::vector<float> floats;
+  };
+  std::vector<Held> memory_;
+  std::uint64_t memory_used_ = 0;
   std::uint64_t end_ = 0;
 };
 

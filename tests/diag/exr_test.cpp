@@ -612,8 +612,10 @@ std::vector<std::string> folder_entries(const fs::path& dir) {
 
 // The refactoring guard of the spill (issue 10, scale): the file written from spilled planes is the
 // file written from the reports' own planes, byte for byte, clamps counted alike, the same read-back;
-// the spill takes the planes out of the reports and leaves no file in its folder.
-TEST(PlaneSpill, SpilledWaterfallsWriteTheInMemoryFilesBytes) {
+// the spill takes the planes out of the reports and leaves no file in its folder. All three ways it holds
+// them: every report in its file, the first in memory and the rest in the file, every one in memory.
+void spill_writes_the_in_memory_files_bytes(std::size_t memory_bytes) {
+  SCOPED_TRACE("memory_bytes = " + std::to_string(memory_bytes));
   TempDir dir;
   std::vector<fit::FitReport> reports{make_report(3, 5, 1.0, 2), make_report(5, 5, 7.0, 4), make_report(2, 5, 3.0, 1)};
   reports[1].waterfall.planes[1][3] = std::numeric_limits<float>::infinity();
@@ -635,7 +637,7 @@ TEST(PlaneSpill, SpilledWaterfallsWriteTheInMemoryFilesBytes) {
 
   fs::create_directories(dir / "out");
   {
-    PlaneSpill spill((dir / "out").string());
+    PlaneSpill spill((dir / "out").string(), memory_bytes);
     std::vector<SpilledPlanes> sp;
     for (fit::FitReport& r : reports) sp.push_back(spill.add(r));
     for (const fit::FitReport& r : reports) {
@@ -647,6 +649,7 @@ TEST(PlaneSpill, SpilledWaterfallsWriteTheInMemoryFilesBytes) {
     EXPECT_EQ(spill.size(), sizeof(float) * (10 * 4 * 5 + 7 * 3 * 5));
     EXPECT_EQ(sp[1].row_clamps, (std::vector<int>{2, 0, 0, 0, 1}));  // [1][3] and [2][0] are in row 0
     EXPECT_EQ(sp[2].chain_clamps, 1);
+    EXPECT_EQ(spill.has_file(), memory_bytes < kSpillMemoryBytes);
     EXPECT_TRUE(folder_entries(dir / "out").empty());  // unlinked at once: nothing to leave behind
     write_loss_exr(spilled, make_header(), nodes(reports, &sp), &spill_layers);
   }
@@ -667,8 +670,20 @@ TEST(PlaneSpill, SpilledWaterfallsWriteTheInMemoryFilesBytes) {
   }
 }
 
+TEST(PlaneSpill, SpilledWaterfallsWriteTheInMemoryFilesBytes) {
+  const std::size_t first_report = sizeof(float) * 3 * 4 * 5;  // 3 rows x 4 terms x 5 columns
+  for (const std::size_t memory_bytes : {std::size_t{0}, first_report, kSpillMemoryBytes})
+    spill_writes_the_in_memory_files_bytes(memory_bytes);
+}
+
+// Past its memory the spill needs its file: a folder it cannot create it in is the folder's I/O error.
 TEST(PlaneSpill, UnwritableFolderIsAnIoErrorNamingIt) {
-  EXPECT_NE(test::error_message([] { PlaneSpill spill("/nonexistent-folder/x"); }, Exit::io).find("/nonexistent-folder/x"),
+  fit::FitReport r = make_report(2, 3, 1.0, 1);
+  PlaneSpill in_memory("/nonexistent-folder/x");
+  EXPECT_EQ(in_memory.add(r).offset, 0u);  // 96 bytes: held in memory, no file needed
+  EXPECT_FALSE(in_memory.has_file());
+  r = make_report(2, 3, 1.0, 1);
+  EXPECT_NE(test::error_message([&] { PlaneSpill("/nonexistent-folder/x", 0).add(r); }, Exit::io).find("/nonexistent-folder/x"),
             std::string::npos);
 }
 

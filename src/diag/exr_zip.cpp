@@ -1,0 +1,73 @@
+#include "diag/exr_zip.h"
+
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+namespace pinnbake::diag {
+
+void zip_predict(const std::uint8_t* src, std::size_t n, std::uint8_t* out) {
+  if (n == 0) return;
+  // out[k] = src[2k] for the first half, out[half + k] = src[2k + 1] for the second, each then minus its
+  // predecessor in out (+128): for k >= 1 that predecessor is src[2k - 2], resp. src[2k - 1], so one pass
+  // over src, two bytes at a time, reads nothing it has written.
+  const std::size_t half = (n + 1) / 2;
+  std::uint8_t* even = out;
+  std::uint8_t* odd = out + half;
+  even[0] = src[0];
+  std::size_t k = 1;
+#if defined(__SSE2__)
+  // 16 pairs at a time: the pairs' bytes minus the pairs' one before (a 16-bit lane's low byte is the even
+  // one), split into evens and odds by packing; + 128 is a flip of the top bit.
+  const __m128i low = _mm_set1_epi16(0x00FF), flip = _mm_set1_epi8(static_cast<char>(0x80));
+  for (; k + 16 <= n / 2; k += 16) {
+    const std::uint8_t* p = src + 2 * k;
+    const __m128i d0 = _mm_sub_epi8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)),
+                                    _mm_loadu_si128(reinterpret_cast<const __m128i*>(p - 2)));
+    const __m128i d1 = _mm_sub_epi8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 16)),
+                                    _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 14)));
+    const __m128i e = _mm_packus_epi16(_mm_and_si128(d0, low), _mm_and_si128(d1, low));
+    const __m128i o = _mm_packus_epi16(_mm_srli_epi16(d0, 8), _mm_srli_epi16(d1, 8));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(even + k), _mm_xor_si128(e, flip));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(odd + k), _mm_xor_si128(o, flip));
+  }
+#endif
+  for (; k < n / 2; ++k) {
+    even[k] = static_cast<std::uint8_t>(src[2 * k] - src[2 * k - 2] + 128);
+    odd[k] = static_cast<std::uint8_t>(src[2 * k + 1] - src[2 * k - 1] + 128);
+  }
+  // An odd n has one even byte more than odd ones, the last byte.
+  if (n % 2 && n > 1) even[half - 1] = static_cast<std::uint8_t>(src[n - 1] - src[n - 3] + 128);
+  // The first odd byte follows the last even one.
+  if (n > 1) odd[0] = static_cast<std::uint8_t>(src[1] - src[2 * (half - 1)] + 128);
+}
+
+ZipChunkPacker::ZipChunkPacker(int level) {
+  // compress2's parameters: a 32 KB window (15 bits), memory level 8, the default strategy.
+  if (deflateInit2(&z_, level, Z_DEFLATED, 15, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+    throw std::runtime_error("zlib: cannot set up deflate" + std::string(z_.msg ? std::string(": ") + z_.msg : ""));
+}
+
+ZipChunkPacker::~ZipChunkPacker() { deflateEnd(&z_); }
+
+std::string_view ZipChunkPacker::pack(const std::uint8_t* raw, std::size_t n) {
+  if (n > std::numeric_limits<uInt>::max() / 2) throw std::runtime_error("zlib: chunk of " + std::to_string(n) + " bytes");
+  predicted_.resize(n);
+  zip_predict(raw, n, predicted_.data());
+  out_.resize(deflateBound(&z_, static_cast<uLong>(n)));
+  if (deflateReset(&z_) != Z_OK) throw std::runtime_error("zlib: cannot reset deflate");
+  z_.next_in = predicted_.data();
+  z_.avail_in = static_cast<uInt>(n);
+  z_.next_out = out_.data();
+  z_.avail_out = static_cast<uInt>(out_.size());
+  if (deflate(&z_, Z_FINISH) != Z_STREAM_END)
+    throw std::runtime_error("zlib: deflate failed" + std::string(z_.msg ? std::string(": ") + z_.msg : ""));
+  if (z_.total_out >= n) return {reinterpret_cast<const char*>(raw), n};
+  return {reinterpret_cast<const char*>(out_.data()), static_cast<std::size_t>(z_.total_out)};
+}
+
+}  // namespace pinnbake::diag

@@ -1,0 +1,90 @@
+#include "diag/exr_zip.h"
+
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include <cstdint>
+#include <random>
+#include <vector>
+
+namespace pinnbake::diag {
+namespace {
+
+// The format's two steps as OpenEXR's ImfZipCompressor writes them: split into even and odd offsets, then
+// each byte but the first minus its predecessor, + 128.
+std::vector<std::uint8_t> two_pass_reference(const std::vector<std::uint8_t>& src) {
+  std::vector<std::uint8_t> t;
+  for (std::size_t i = 0; i < src.size(); i += 2) t.push_back(src[i]);
+  for (std::size_t i = 1; i < src.size(); i += 2) t.push_back(src[i]);
+  for (std::size_t i = t.size(); i-- > 1;) t[i] = static_cast<std::uint8_t>(t[i] - t[i - 1] + 128);
+  return t;
+}
+
+// A reader's side: inflate, undo the differences, merge the halves.
+std::vector<std::uint8_t> unpack(std::string_view packed, std::size_t n) {
+  if (packed.size() == n) return {packed.begin(), packed.end()};  // stored as it is
+  std::vector<std::uint8_t> t(n);
+  uLongf got = static_cast<uLongf>(n);
+  EXPECT_EQ(uncompress(t.data(), &got, reinterpret_cast<const Bytef*>(packed.data()), static_cast<uLong>(packed.size())), Z_OK);
+  EXPECT_EQ(got, n);
+  for (std::size_t i = 1; i < n; ++i) t[i] = static_cast<std::uint8_t>(t[i] + t[i - 1] - 128);
+  std::vector<std::uint8_t> out(n);
+  const std::size_t half = (n + 1) / 2;
+  for (std::size_t i = 0; i < n; ++i) out[i] = i % 2 ? t[half + i / 2] : t[i / 2];
+  return out;
+}
+
+std::vector<std::uint8_t> random_bytes(std::size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::vector<std::uint8_t> v(n);
+  for (std::uint8_t& b : v) b = static_cast<std::uint8_t>(rng());
+  return v;
+}
+
+// Floats of a smooth curve: what a waterfall row looks like, and compressible.
+std::vector<std::uint8_t> smooth_floats(std::size_t count) {
+  std::vector<float> f(count);
+  for (std::size_t i = 0; i < count; ++i) f[i] = 1.0f + 0.001f * static_cast<float>(i % 128);
+  const auto* p = reinterpret_cast<const std::uint8_t*>(f.data());
+  return {p, p + count * sizeof(float)};
+}
+
+// Lengths across the 32-byte steps of the vector loop and its scalar tail, odd and even.
+TEST(ZipPredict, MatchesTheTwoPassFormatForEveryLength) {
+  for (std::size_t n = 0; n <= 200; ++n) {
+    const std::vector<std::uint8_t> src = random_bytes(n, static_cast<unsigned>(n));
+    std::vector<std::uint8_t> out(n, 0xAB);
+    zip_predict(src.data(), n, out.data());
+    EXPECT_EQ(out, two_pass_reference(src)) << "n = " << n;
+  }
+}
+
+TEST(ZipChunkPacker, PacksWhatCompress2PacksAndAReaderUnpacksTheChunk) {
+  ZipChunkPacker packer(1);
+  // Chunk after chunk through one deflate state: each must come out as a fresh compress2 gives it.
+  for (std::size_t floats : {1u, 7u, 128u * 8u, 16u * 128u * 8u, 3u}) {
+    const std::vector<std::uint8_t> raw = smooth_floats(floats);
+    const std::string_view packed = packer.pack(raw.data(), raw.size());
+    const std::vector<std::uint8_t> predicted = two_pass_reference(raw);
+    std::vector<std::uint8_t> expected(compressBound(static_cast<uLong>(raw.size())));
+    uLongf size = static_cast<uLongf>(expected.size());
+    ASSERT_EQ(compress2(expected.data(), &size, predicted.data(), static_cast<uLong>(predicted.size()), 1), Z_OK);
+    expected.resize(size < raw.size() ? size : 0);
+    if (size < raw.size())
+      EXPECT_EQ(std::vector<std::uint8_t>(packed.begin(), packed.end()), expected) << floats << " floats";
+    else
+      EXPECT_EQ(packed.size(), raw.size()) << floats << " floats: stored, not grown";
+    EXPECT_EQ(unpack(packed, raw.size()), raw) << floats << " floats";
+  }
+}
+
+TEST(ZipChunkPacker, StoresAChunkThatWouldNotShrinkAsItIs) {
+  ZipChunkPacker packer(1);
+  const std::vector<std::uint8_t> noise = random_bytes(4096, 7);
+  const std::string_view packed = packer.pack(noise.data(), noise.size());
+  ASSERT_EQ(packed.size(), noise.size());
+  EXPECT_EQ(std::vector<std::uint8_t>(packed.begin(), packed.end()), noise);
+}
+
+}  // namespace
+}  // namespace pinnbake::diag
