@@ -7,7 +7,9 @@
 #             training seconds until the max position error over 300 times in [0, 3] s first is <= 1e-3 m
 #   pinnbake: the whole process `pinnbake bake testdata/spring_appendix_a.glb -o a.glb --jobs 1` as a user
 #             runs it (start, load, fit, sample, write, EXR, report), wall time; its written curve is
-#             checked against the same 300 times and must be within 1e-3 m
+#             checked against the same 300 times and must be within 1e-3 m. Twice per run: again over the
+#             outputs of the run before (a re-bake: the unchanged glTF and EXR are kept, core/fs.h), and
+#             to a new output path (the first bake of an input)
 #
 # Also: `pinnbake --version` (process start), the fit's own seconds (report) and the rest, page faults and
 # CPU time per process (getrusage of the children). With --before OLD_PINNBAKE a second binary runs
@@ -103,7 +105,7 @@ def peer_run():
     return hit["train_s"]
 
 binaries = [("after", pinnbake)] + ([("before", before)] if before else [])
-samples = {name: {"bake": [], "version": []} for name, _ in binaries}
+samples = {name: {"bake": [], "version": [], "fresh": []} for name, _ in binaries}
 peer_s = []
 with tempfile.TemporaryDirectory() as tmp:
     for name, b in binaries:  # warm the page cache
@@ -113,6 +115,11 @@ with tempfile.TemporaryDirectory() as tmp:
         for name, b in (binaries if i % 2 == 0 else binaries[::-1]):
             samples[name]["version"].append(version(b))
             samples[name]["bake"].append(bake(b, os.path.join(tmp, name + ".glb")))
+            # The first bake of an input: no earlier output to replace (or to keep, unchanged).
+            fresh = os.path.join(tmp, f"{name}-{i}.glb")
+            samples[name]["fresh"].append(bake(b, fresh))
+            for suffix in (".glb", ".loss.exr", ".report.json"):
+                os.remove(fresh[:-4] + suffix)
         if len(peer_s) < peer_runs and i % peer_every == 0:
             peer_s.append(peer_run())
 while len(peer_s) < peer_runs:
@@ -126,12 +133,16 @@ print("| figure | " + " | ".join(cols) + " |")
 print("|---|" + "---|" * len(cols))
 def row(label, fn):
     print(f"| {label} | " + " | ".join(fn(samples[c]) for c in cols) + " |")
-row("whole `pinnbake bake` (wall)", lambda s: f"{1e3 * med(s['bake'], 'wall'):.1f} ms")
-row("peer L-BFGS to 1e-3 m / whole bake", lambda s: f"{peer_med / med(s['bake'], 'wall'):.0f}x")
+row("whole `pinnbake bake` (wall), again over its outputs", lambda s: f"{1e3 * med(s['bake'], 'wall'):.1f} ms")
+row("whole `pinnbake bake` (wall), to a new output", lambda s: f"{1e3 * med(s['fresh'], 'wall'):.1f} ms")
+row("peer L-BFGS to 1e-3 m / whole bake, again / new output", lambda s: f"{peer_med / med(s['bake'], 'wall'):.0f}x / {peer_med / med(s['fresh'], 'wall'):.0f}x")
 row("`pinnbake --version` (wall)", lambda s: f"{1e3 * med(s['version'], 'wall'):.1f} ms")
 row("`pinnbake --version` page faults", lambda s: f"{med(s['version'], 'faults'):.0f}")
 row("fit (report seconds)", lambda s: f"{1e3 * med(s['bake'], 'fit'):.1f} ms, {med(s['bake'], 'iters'):.0f} iterations")
 row("everything else (whole - fit)", lambda s: f"{1e3 * med(s['bake'], 'rest'):.1f} ms")
+row("everything else beyond the start (whole - fit - `--version`), again / new output",
+    lambda s: f"{1e3 * (med(s['bake'], 'rest') - med(s['version'], 'wall')):.1f} / "
+              f"{1e3 * (med(s['fresh'], 'rest') - med(s['version'], 'wall')):.1f} ms")
 row("page faults per bake", lambda s: f"{med(s['bake'], 'faults'):.0f}")
 row("CPU per bake (user + sys)", lambda s: f"{1e3 * med(s['bake'], 'cpu'):.1f} ms")
 row("max error of the written curve", lambda s: f"{max(r['err'] for r in s['bake']):.2e} m")

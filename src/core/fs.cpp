@@ -6,6 +6,7 @@
 #define OPENSSL_SUPPRESS_DEPRECATED
 #include <openssl/sha.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -66,7 +67,46 @@ void AtomicFile::write_at(std::uint64_t offset, const char* p, std::size_t n) {
   if (!write_all_at(fd_, p, n, offset)) fail(Exit::io, path_ + ": cannot write: " + std::strerror(errno));
 }
 
+namespace {
+
+// An existing output that already holds the new bytes stays: no temporary renamed over it, no fsync of
+// one, no freeing of its blocks (on this project's ext4 without journal that is a synchronous discard:
+// 0.2-0.4 ms per file, besides the fsync's 0.3-1 ms). A re-bake of an unchanged input writes identical
+// glTF and EXR bytes (bakes are deterministic), so only its report, whose timings change, is replaced.
+// Only a file a replacement would make again is kept: a regular file (not a symlink), one link, mode
+// 0644, ours; its times are set to now, as a replacement's would be, so make-style tools see it as
+// new. read(offset, out, n) reads the new bytes; false for "write them": any difference or doubt.
+template <class Read>
+bool keep_identical(const std::string& path, std::uint64_t size, const Read& read) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+  if (fd < 0) return false;
+  struct stat st{};
+  bool same = ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_nlink == 1 && (st.st_mode & 07777) == 0644 &&
+              st.st_uid == ::geteuid() && static_cast<std::uint64_t>(st.st_size) == size;
+  constexpr std::size_t kBlock = std::size_t{1} << 16;
+  std::string old(same ? static_cast<std::size_t>(std::min<std::uint64_t>(size, kBlock)) : 0, '\0'), now(old.size(), '\0');
+  for (std::uint64_t at = 0; same && at < size; at += kBlock) {
+    const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(kBlock, size - at));
+    same = read_all_at(fd, old.data(), n, at) && read(at, now.data(), n) && std::memcmp(old.data(), now.data(), n) == 0;
+  }
+  same = same && ::futimens(fd, nullptr) == 0;
+  ::close(fd);
+  return same;
+}
+
+}  // namespace
+
 void AtomicFile::commit() {
+  struct stat st{};
+  const bool kept = ::fstat(fd_, &st) == 0 && keep_identical(path_, static_cast<std::uint64_t>(st.st_size), [&](std::uint64_t at, char* out, std::size_t n) {
+                      return read_all_at(fd_, out, n, at);
+                    });
+  if (kept) {
+    ::close(fd_);
+    fd_ = -1;
+    ::unlink(tmp_.c_str());
+    return;
+  }
   // The data must be on disk before the rename is: otherwise a power loss can leave the new name
   // pointing at a file whose blocks never arrived, and an existing output replaced by an empty one. It
   // costs 1-6 ms per file here; durability of outputs is worth it.
@@ -84,6 +124,11 @@ void AtomicFile::commit() {
 }
 
 void write_file_atomic(const std::string& path, std::string_view bytes) {
+  if (keep_identical(path, bytes.size(), [&](std::uint64_t at, char* out, std::size_t n) {
+        std::memcpy(out, bytes.data() + at, n);
+        return true;
+      }))
+    return;
   AtomicFile file(path);
   file.write_at(0, bytes.data(), bytes.size());
   file.commit();

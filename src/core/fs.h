@@ -10,12 +10,16 @@ namespace pinnbake {
 
 // Writes bytes to a temporary file in path's folder and renames it over path, so readers (and a
 // pinnbake that fails half-way) see either the old file or the complete new one; the temporary is
-// fsynced before the rename, so that holds after a power loss too. Throws Error(io) naming path.
+// fsynced before the rename, so that holds after a power loss too. An existing path that already holds
+// exactly these bytes (and is what the rename would make: a regular 0644 file of ours with one link) is
+// kept and only gets its times set to now: a re-bake of an unchanged input rewrites nothing but its
+// report. Throws Error(io) naming path.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
 // The same for an output too large to hold in memory (a 10,000-node EXR): written piecewise at offsets
-// into the temporary, which commit() fsyncs and renames over path; destroyed uncommitted (an error on the
-// way), the temporary is removed. Throws Error(io) naming path.
+// into the temporary, which commit() fsyncs and renames over path (or drops, when path already holds its
+// bytes, as above); destroyed uncommitted (an error on the way), the temporary is removed. Throws
+// Error(io) naming path.
 class AtomicFile {
  public:
   explicit AtomicFile(std::string path);

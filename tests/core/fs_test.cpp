@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
+#include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -88,6 +90,81 @@ TEST(AtomicFile, DestroyedUncommittedLeavesTheOldFileAndNoTemporary) {
   }
   EXPECT_EQ(read_file(p), "old");
   EXPECT_EQ(count_files(dir), 1);
+}
+
+namespace {
+struct stat stat_of(const std::string& p) {
+  struct stat st{};
+  EXPECT_EQ(::lstat(p.c_str(), &st), 0) << p;
+  return st;
+}
+// Sets p's times an hour back, so that a write that touches it shows.
+void age(const std::string& p) {
+  struct timespec t[2];
+  ::clock_gettime(CLOCK_REALTIME, &t[0]);
+  t[0].tv_sec -= 3600;
+  t[1] = t[0];
+  ASSERT_EQ(::utimensat(AT_FDCWD, p.c_str(), t, 0), 0);
+}
+}  // namespace
+
+// A re-bake of an unchanged input: the output that already holds the bytes is kept (the same inode, so
+// nothing was renamed over it), with its times set to now as a replacement's would be; no temporary is left.
+TEST(WriteFileAtomic, KeepsAnOutputThatHoldsTheBytesAndTouchesIt) {
+  test::TempDir dir;
+  const auto p = (dir / "a.glb").string();
+  write_file_atomic(p, "same bytes");
+  age(p);
+  const struct stat before = stat_of(p);
+  write_file_atomic(p, "same bytes");
+  const struct stat after = stat_of(p);
+  EXPECT_EQ(after.st_ino, before.st_ino);
+  EXPECT_GT(after.st_mtime, before.st_mtime + 3000);
+  EXPECT_EQ(read_file(p), "same bytes");
+  EXPECT_EQ(count_files(dir), 1);
+
+  // The streamed writer (the EXR's) alike.
+  age(p);
+  {
+    AtomicFile f(p);
+    f.write_at(5, "bytes", 5);
+    f.write_at(0, "same ", 5);
+    f.commit();
+  }
+  EXPECT_EQ(stat_of(p).st_ino, before.st_ino);
+  EXPECT_GT(stat_of(p).st_mtime, before.st_mtime + 3000);
+  EXPECT_EQ(count_files(dir), 1);
+}
+
+// Anything else is replaced as before: other bytes of the same length, a longer or shorter file, and a
+// file with the same bytes that the rename would not make again (another mode, a second link, a symlink).
+TEST(WriteFileAtomic, ReplacesWhatIsNotTheSameFileWithTheSameBytes) {
+  test::TempDir dir;
+  const auto p = (dir / "a.txt").string();
+  const auto replaced = [&](const std::string& bytes) {
+    const ino_t old = stat_of(p).st_ino;
+    write_file_atomic(p, bytes);
+    EXPECT_EQ(read_file(p), bytes);
+    EXPECT_TRUE(S_ISREG(stat_of(p).st_mode));
+    EXPECT_EQ(stat_of(p).st_mode & 07777, 0644u);
+    return stat_of(p).st_ino != old;
+  };
+  write_file_atomic(p, "abcdef");
+  EXPECT_TRUE(replaced("abcdeg"));
+  EXPECT_TRUE(replaced("abcdegh"));
+  EXPECT_TRUE(replaced("abc"));
+  ASSERT_EQ(::chmod(p.c_str(), 0600), 0);
+  EXPECT_TRUE(replaced("abc"));
+  const auto link = (dir / "link.txt").string();
+  ASSERT_EQ(::link(p.c_str(), link.c_str()), 0);
+  EXPECT_TRUE(replaced("abc"));
+  EXPECT_EQ(read_file(link), "abc");  // the other name keeps the old file
+  const auto target = (dir / "target.txt").string();
+  write_file_atomic(target, "abc");
+  ASSERT_EQ(::unlink(p.c_str()), 0);
+  ASSERT_EQ(::symlink(target.c_str(), p.c_str()), 0);
+  EXPECT_TRUE(replaced("abc"));  // the name is a file of its own now, the symlink's target untouched
+  EXPECT_EQ(count_files(dir), 3);
 }
 
 TEST(SameFile, SpellingsOfOneFileExistingOrNot) {
