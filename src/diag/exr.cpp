@@ -47,6 +47,7 @@
 #include <bit>
 #include <cerrno>
 #include <cfloat>
+#include <cstdint>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -764,6 +765,22 @@ class ExrFile {
     }
     int32_t chunk_rows = 1;
     check(stream_, exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
+    exr_compression_t compression = EXR_COMPRESSION_LAST_TYPE;
+    check(stream_, exr_get_compression(exr_.ctx, 0, &compression));
+    bool plain = compression == EXR_COMPRESSION_NONE || compression == EXR_COMPRESSION_ZIP || compression == EXR_COMPRESSION_ZIPS;
+    for (int c = 0; c < channels_->num_channels; ++c) {
+      const exr_attr_chlist_entry_t& e = channels_->entries[c];
+      plain = plain && e.x_sampling == 1 && e.y_sampling == 1 && (e.pixel_type == EXR_PIXEL_FLOAT || !wanted.count(e.name.str));
+    }
+    if (plain) {
+      read_zip_chunks(chunk_rows, wanted, out);
+      return out;
+    }
+    // Any other compression (a file re-saved by another tool) through OpenEXRCore's decoder, which counts
+    // the channels in an int16_t.
+    if (channels_->num_channels > INT16_MAX)
+      throw CoreFailure(std::to_string(channels_->num_channels) + " channels in a file not compressed with ZIP, ZIPS or none: " +
+                        "more than OpenEXRCore's decoder takes");
     Decoder decoder(exr_decode_pipeline_t{});  // all zero, as EXR_DECODE_PIPELINE_INITIALIZER
     constexpr std::size_t kSkip = static_cast<std::size_t>(-1);
     std::vector<std::size_t> out_of;  // the decoder's channel c -> its index in names, or kSkip
@@ -799,6 +816,48 @@ class ExrFile {
   }
 
  private:
+  // What pinnbake writes (ZIP, ZIPS, or none; no subsampling; the wanted channels FLOAT): each chunk's
+  // stored bytes through zip_unpack, then the wanted channels' lines copied out. A line holds every
+  // channel's pixels, channel after channel in the file's order.
+  void read_zip_chunks(int chunk_rows, const std::map<std::string, std::size_t>& wanted, std::vector<std::vector<float>>& out) {
+    const std::size_t w = static_cast<std::size_t>(width()), h = static_cast<std::size_t>(height());
+    std::vector<std::size_t> at, index;  // per wanted channel: its bytes' start in a line, its index in out
+    std::size_t line = 0;
+    for (int c = 0; c < channels_->num_channels; ++c) {
+      const exr_attr_chlist_entry_t& e = channels_->entries[c];
+      const auto it = wanted.find(e.name.str);
+      if (it != wanted.end()) {
+        at.push_back(line);
+        index.push_back(it->second);
+      }
+      line += w * (e.pixel_type == EXR_PIXEL_HALF ? 2 : 4);
+    }
+    std::vector<std::uint8_t> packed, raw, scratch;
+    for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
+      exr_chunk_info_t info;
+      check(stream_, exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
+      const long long row = static_cast<long long>(info.start_y) - window_.min.y;
+      const std::string where = "chunk at y=" + std::to_string(info.start_y);
+      if (info.height <= 0 || row < 0 || row + info.height > static_cast<long long>(h) ||
+          info.unpacked_size != static_cast<std::uint64_t>(info.height) * line)
+        throw CoreFailure(where + ": not the data window's rows");
+      // Deflate shrinks at most ~1032:1, and a chunk lies inside the file: anything else is corrupt,
+      // before it costs an allocation.
+      if (info.packed_size > stream_.bytes->size() || info.unpacked_size > 1032 * info.packed_size + 1024)
+        throw CoreFailure(where + ": implausible sizes");
+      packed.resize(static_cast<std::size_t>(info.packed_size));
+      raw.resize(static_cast<std::size_t>(info.unpacked_size));
+      check(stream_, exr_read_chunk(exr_.ctx, 0, &info, packed.data()));
+      if (!zip_unpack({reinterpret_cast<const char*>(packed.data()), packed.size()}, raw.size(), scratch, raw.data()))
+        throw CoreFailure(where + ": corrupt ZIP data");
+      for (int l = 0; l < info.height; ++l)
+        for (std::size_t k = 0; k < at.size(); ++k)
+          std::memcpy(out[index[k]].data() + (static_cast<std::size_t>(row) + static_cast<std::size_t>(l)) * w,
+                      raw.data() + static_cast<std::size_t>(l) * line + at[k], w * sizeof(float));
+    }
+  }
+
+
   MemoryStream stream_;
   CoreContext exr_;
   exr_attr_box2i_t window_{};

@@ -1,5 +1,6 @@
 #include "diag/exr_zip.h"
 
+#include <algorithm>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -44,6 +45,29 @@ void zip_predict(const std::uint8_t* src, std::size_t n, std::uint8_t* out) {
   if (n % 2 && n > 1) even[half - 1] = static_cast<std::uint8_t>(src[n - 1] - src[n - 3] + 128);
   // The first odd byte follows the last even one.
   if (n > 1) odd[0] = static_cast<std::uint8_t>(src[1] - src[2 * (half - 1)] + 128);
+}
+
+bool zip_unpack(std::string_view packed, std::size_t n, std::vector<std::uint8_t>& scratch, std::uint8_t* out) {
+  if (packed.size() == n) {
+    std::copy(packed.begin(), packed.end(), out);
+    return true;
+  }
+  if (n > std::numeric_limits<uLong>::max() || packed.size() > std::numeric_limits<uLong>::max()) return false;
+  scratch.resize(n);
+  uLongf got = static_cast<uLongf>(n);
+  if (uncompress(scratch.data(), &got, reinterpret_cast<const Bytef*>(packed.data()), static_cast<uLong>(packed.size())) != Z_OK ||
+      got != n)
+    return false;
+  // Undo the differences (a running sum), then merge the halves: out[2k] = t[k], out[2k + 1] = t[half + k].
+  std::uint8_t* t = scratch.data();
+  for (std::size_t i = 1; i < n; ++i) t[i] = static_cast<std::uint8_t>(t[i] + t[i - 1] - 128);
+  const std::size_t half = (n + 1) / 2;
+  for (std::size_t k = 0; k < n / 2; ++k) {
+    out[2 * k] = t[k];
+    out[2 * k + 1] = t[half + k];
+  }
+  if (n % 2) out[n - 1] = t[half - 1];
+  return true;
 }
 
 ZipChunkPacker::ZipChunkPacker(int level) {

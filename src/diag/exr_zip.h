@@ -1,6 +1,8 @@
 // EXR's ZIP compression of one chunk (the file format's ZIP and ZIPS: 16-row and 1-row chunks), for the
-// diagnostics writer (diag/exr.cpp), which hands the packed chunks to OpenEXRCore's
-// exr_write_scanline_chunk.
+// diagnostics writer and reader (diag/exr.cpp), which hand the packed chunks to and take them from
+// OpenEXRCore's exr_write_scanline_chunk and exr_read_chunk. OpenEXRCore's own coding pipelines count a
+// chunk's channels in an int16_t: a 10,000-node file (80,000 channels) failed to write and to read with
+// "Mismatch in channel counts: stored 14464, incoming 80000".
 //
 // The format (OpenEXR's ImfZipCompressor, OpenEXRCore's internal_zip.c): the chunk's uncompressed bytes
 // (its scanlines, each its channels in name order, little-endian) are split into the bytes at even and at
@@ -8,10 +10,10 @@
 // before plus 128 (mod 256); the result is deflated into a zlib stream. A chunk that would not shrink
 // is stored as it is: a reader takes a chunk as large as its raw data for uncompressed.
 //
-// OpenEXRCore 3.1 does the split and the differences a byte and a branch at a time, in two passes, and
-// sets up and tears down a deflate state (~270 KB, its hash table cleared) for every chunk: 0.8 ms of a
-// 10 ms single-node bake. This does both in one pass and resets one deflate state; the bytes are the
-// same (zlib's compress2 is deflate with these parameters), which the tests check against OpenEXRCore.
+// OpenEXRCore 3.1 also does the split and the differences a byte and a branch at a time, in two passes,
+// and sets up and tears down a deflate state (~270 KB, its hash table cleared) for every chunk. This does
+// both in one pass and resets one deflate state; the bytes are the same as OpenEXRCore's (zlib's
+// compress2 is deflate with these parameters).
 #pragma once
 
 #include <cstddef>
@@ -25,6 +27,11 @@ namespace pinnbake::diag {
 
 // Split and difference n bytes of src into out (n bytes), as above.
 void zip_predict(const std::uint8_t* src, std::size_t n, std::uint8_t* out);
+
+// A reader's side: a chunk's bytes as stored (packed) into its n raw bytes, out. A chunk of n bytes is
+// stored as it is; otherwise packed must inflate to exactly n bytes. scratch is reused between calls.
+// False for a chunk that is not that (corrupt or truncated).
+bool zip_unpack(std::string_view packed, std::size_t n, std::vector<std::uint8_t>& scratch, std::uint8_t* out);
 
 class ZipChunkPacker {
  public:

@@ -460,6 +460,41 @@ TEST(LossExr, ManyNodesAreWrittenInOneRowBlocksAndReadBackExactly) {
   }
 }
 
+// Regression, issue 10's 10,000-node bake: OpenEXRCore's coding pipelines count a chunk's channels in an
+// int16_t, so a file of more than 32,767 channels (4,096 nodes and up) failed to write, and to read, with
+// "Mismatch in channel counts: stored 14464, incoming 80000". 4,097 one-pixel-row nodes: 32,776 channels,
+// read back by OpenEXR's C++ library and by read_loss_layers.
+TEST(LossExr, MoreThan32767ChannelsAreWrittenAndReadBack) {
+  TempDir dir;
+  const int nodes = 4097, cols = 2;
+  std::vector<fit::FitReport> reports;
+  for (int i = 0; i < nodes; ++i) reports.push_back(make_report(1, cols, 1.0 + i, i % cols));
+  std::vector<NodeDiagnostics> in;
+  for (int i = 0; i < nodes; ++i) in.push_back({"N" + std::to_string(i), i, &reports[static_cast<std::size_t>(i)], {}, {}});
+  const std::string path = (dir / "many.exr").string();
+  write_loss_exr(path, make_header(), in);
+  EXPECT_EQ(channel_names(path).size(), static_cast<std::size_t>(8 * nodes));
+  const std::vector<LayerLosses> layers = read_loss_layers(path);
+  ASSERT_EQ(layers.size(), static_cast<std::size_t>(nodes));
+  const int term_of[4] = {1, 2, 0, 3};  // EXR's channel order into kTerms
+  for (const int i : {0, 1, 2048, 4095, 4096}) {
+    const fit::FitReport& r = reports[static_cast<std::size_t>(i)];
+    const std::string layer = "N" + std::to_string(i);
+    Imf::InputFile f(path.c_str());
+    std::vector<float> px(cols);
+    Imf::FrameBuffer fb;
+    fb.insert(layer + ".total", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(px.data()), sizeof(float), cols * sizeof(float)));
+    f.setFrameBuffer(fb);
+    f.readPixels(0, 0);
+    for (int x = 0; x < cols; ++x) EXPECT_EQ(px[static_cast<std::size_t>(x)], expected_term(r, 3, 0, x)) << layer;
+    const LayerLosses& l = layers[static_cast<std::size_t>(i)];
+    ASSERT_EQ(l.layer, layer);
+    for (std::size_t t = 0; t < l.terms.size(); ++t)
+      for (int x = 0; x < cols; ++x)
+        EXPECT_EQ(l.terms[t].waterfall[static_cast<std::size_t>(x)], expected_term(r, term_of[t], 0, x)) << layer << " " << t;
+  }
+}
+
 // The rope's (t, u) layer, read back through OpenEXR, against the momentum and constitutive residuals
 // recomputed here from the fitted chain's positions, velocities and tensions (accelerations by central
 // differences) in physical units: momentum |a + gamma v - (T_i e_i - T_{i-1} e_{i-1}) / m_i - g|^2 / |g|^2
@@ -685,6 +720,53 @@ TEST(PlaneSpill, UnwritableFolderIsAnIoErrorNamingIt) {
   r = make_report(2, 3, 1.0, 1);
   EXPECT_NE(test::error_message([&] { PlaneSpill("/nonexistent-folder/x", 0).add(r); }, Exit::io).find("/nonexistent-folder/x"),
             std::string::npos);
+}
+
+// pinnbake reads its ZIP, ZIPS and uncompressed chunks itself and any other compression through
+// OpenEXRCore's decoder: a diagnostics file re-saved by OpenEXR's C++ library (another writer) with each
+// of them reads back as the original does.
+TEST(LossExr, ReSavedWithAnotherCompressionReadsTheSame) {
+  TempDir dir;
+  std::vector<fit::FitReport> reports{make_report(12, 7, 1.0, 2), make_report(3, 7, 5.0, 4)};
+  reports[1].chain = make_chain(18, 7);  // 18 rows: a ZIP file's two chunks, the second of 2 rows
+  const std::string path = (dir / "loss.exr").string();
+  write_loss_exr(path, make_header(), {{"A", 0, &reports[0], "spring", "ok"}, {"Rope", 1, &reports[1], "rope", "ok"}});
+  const std::vector<LayerLosses> original = read_loss_layers(path);
+  for (const Imf::Compression c : {Imf::NO_COMPRESSION, Imf::ZIPS_COMPRESSION, Imf::ZIP_COMPRESSION, Imf::PIZ_COMPRESSION,
+                                   Imf::RLE_COMPRESSION}) {
+    SCOPED_TRACE(static_cast<int>(c));
+    const std::string copy = (dir / ("copy" + std::to_string(static_cast<int>(c)) + ".exr")).string();
+    {
+      Imf::InputFile src(path.c_str());
+      Imf::Header h = src.header();
+      h.compression() = c;
+      const Imath::Box2i dw = h.dataWindow();
+      const std::size_t w = static_cast<std::size_t>(dw.max.x - dw.min.x + 1), rows = static_cast<std::size_t>(dw.max.y - dw.min.y + 1);
+      std::vector<std::vector<float>> pixels;
+      Imf::FrameBuffer fb;
+      for (auto it = h.channels().begin(); it != h.channels().end(); ++it) {
+        pixels.emplace_back(w * rows);
+        fb.insert(it.name(), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(pixels.back().data()), sizeof(float), w * sizeof(float)));
+      }
+      src.setFrameBuffer(fb);
+      src.readPixels(dw.min.y, dw.max.y);
+      Imf::OutputFile dst(copy.c_str(), h);
+      dst.setFrameBuffer(fb);
+      dst.writePixels(static_cast<int>(rows));
+    }
+    const std::vector<LayerLosses> again = read_loss_layers(copy);
+    ASSERT_EQ(again.size(), original.size());
+    for (std::size_t i = 0; i < again.size(); ++i) {
+      ASSERT_EQ(again[i].terms.size(), original[i].terms.size());
+      for (std::size_t t = 0; t < again[i].terms.size(); ++t) {
+        EXPECT_EQ(again[i].terms[t].waterfall, original[i].terms[t].waterfall) << i << " " << t;
+        EXPECT_EQ(again[i].terms[t].history, original[i].terms[t].history) << i << " " << t;
+      }
+      ASSERT_EQ(again[i].chain_terms.size(), original[i].chain_terms.size());
+      for (std::size_t t = 0; t < again[i].chain_terms.size(); ++t)
+        EXPECT_EQ(again[i].chain_terms[t].waterfall, original[i].chain_terms[t].waterfall) << i << " " << t;
+    }
+  }
 }
 
 }  // namespace

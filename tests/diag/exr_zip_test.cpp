@@ -86,5 +86,29 @@ TEST(ZipChunkPacker, StoresAChunkThatWouldNotShrinkAsItIs) {
   EXPECT_EQ(std::vector<std::uint8_t>(packed.begin(), packed.end()), noise);
 }
 
+// The reader's side against compress2 of the format's two passes (an independent packer): every length,
+// incompressible chunks stored as they are; corrupt, truncated or wrong-sized data refused.
+TEST(ZipUnpack, ReadsWhatTheFormatStoresAndRefusesTheRest) {
+  std::vector<std::uint8_t> scratch;
+  for (std::size_t n = 1; n <= 200; n += 7) {
+    const std::vector<std::uint8_t> raw = n % 2 ? random_bytes(n, static_cast<unsigned>(n)) : smooth_floats(n);
+    const std::vector<std::uint8_t> predicted = two_pass_reference(raw);
+    std::vector<std::uint8_t> z(compressBound(static_cast<uLong>(raw.size())));
+    uLongf size = static_cast<uLongf>(z.size());
+    ASSERT_EQ(compress2(z.data(), &size, predicted.data(), static_cast<uLong>(predicted.size()), 6), Z_OK);
+    const std::string_view packed = size < raw.size() ? std::string_view(reinterpret_cast<const char*>(z.data()), size)
+                                                      : std::string_view(reinterpret_cast<const char*>(raw.data()), raw.size());
+    std::vector<std::uint8_t> out(raw.size());
+    ASSERT_TRUE(zip_unpack(packed, raw.size(), scratch, out.data())) << n;
+    EXPECT_EQ(out, raw) << n;
+    if (packed.size() == raw.size()) continue;
+    EXPECT_FALSE(zip_unpack(packed.substr(0, packed.size() / 2), raw.size(), scratch, out.data())) << n;  // truncated
+    EXPECT_FALSE(zip_unpack(packed, raw.size() + 1, scratch, out.data())) << n;                          // not its size
+    std::string bad(packed);
+    bad[0] = static_cast<char>(bad[0] ^ 0x40);  // the zlib header's check fails
+    EXPECT_FALSE(zip_unpack(bad, raw.size(), scratch, out.data())) << n;
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::diag
