@@ -44,7 +44,7 @@ if(OPENSSL_CRYPTO_LIBRARY AND NOT OPENSSL_CRYPTO_LIBRARY MATCHES "\\.a$")  # a t
   unset(OPENSSL_SSL_LIBRARY CACHE)
 endif()
 find_package(OpenSSL REQUIRED)
-# zlib for the diagnostics' ZIP chunks (diag/exr_zip.h), which pinnbake deflates itself; OpenEXRCore loads
+# zlib for the diagnostics' ZIP chunks (diag/exr_format.h), which pinnbake deflates itself; OpenEXRCore loads
 # the same shared library. CMake's module: zlib ships no config file.
 find_package(ZLIB REQUIRED)
 # PNG waterfalls (diag/png.h) with stb_image_write: Debian's libstb, which libtinygltf already loads, ships

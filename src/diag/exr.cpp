@@ -27,9 +27,11 @@
 //   Layer names are capped at kMaxLayerChars so every attribute name stays far below EXR's 255-character
 //   limit for names.
 //
-// Written and read with OpenEXRCore, OpenEXR's C library, not its C++ classes (Imf): the same codec and
-// file format, and the one of the two a process can load cheaply. The C++ library with Iex, IlmThread and
-// Imath cost every pinnbake start 2.7 ms, a third of `pinnbake --version` (bench/README.md, "Process start").
+// Written by pinnbake itself (diag/exr_format.h: the header and ZIP chunks; the bytes OpenEXRCore wrote for
+// the same file, without its int16_t channel count and its quadratic attribute lists), read with
+// OpenEXRCore, OpenEXR's C library, not its C++ classes (Imf), which cost every pinnbake start 2.7 ms, a
+// third of `pinnbake --version` (bench/README.md, "Process start"); its ZIP chunks are taken apart here
+// too (exr_format.h), other compressions by OpenEXRCore's decoder.
 //
 // The file is streamed a row at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
 // the cleanup of the temporary on failure are the same code every other writer uses, and a 10,000-node
@@ -57,7 +59,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
-#include "diag/exr_zip.h"
+#include "diag/exr_format.h"
 
 namespace pinnbake::diag {
 
@@ -77,6 +79,8 @@ constexpr std::size_t kMaxZipBlockBytes = std::size_t{4} << 20;
 // zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one 128 x 64
 // waterfall, for a file only ~10 % smaller.
 constexpr int kZipLevel = 1;
+// Bytes of chunks gathered before each write of the file.
+constexpr std::size_t kWriteBuffer = std::size_t{1} << 20;
 // Reader guard against corrupt headers announcing absurd data windows (pixels per channel).
 constexpr long long kMaxPixels = 1LL << 26;
 
@@ -188,8 +192,7 @@ void check(const CoreStream& stream, exr_result_t rv) {
   throw CoreFailure(stream.failure(rv));
 }
 
-// An OpenEXRCore context, finished on every path. finish() is the successful end of a write: it writes
-// the chunk offset table, so the bytes are complete only after it.
+// An OpenEXRCore (read) context, finished on every path.
 class CoreContext {
  public:
   CoreContext() = default;
@@ -198,51 +201,7 @@ class CoreContext {
   ~CoreContext() {
     if (ctx) exr_finish(&ctx);
   }
-  exr_result_t finish() { return exr_finish(&ctx); }
   exr_context_t ctx = nullptr;
-};
-
-// OpenEXRCore's output onto an AtomicFile: buffered (the header is many small writes), positioned (the
-// offset table is written last, at its place after the header). An error of the file is kept and raised
-// again by the writer: an exception must not cross the C library.
-class FileStream : public CoreStream {
- public:
-  explicit FileStream(AtomicFile& file) : file_(file) {}
-  static int64_t write(exr_const_context_t, void* user, const void* data, uint64_t n, uint64_t offset,
-                       exr_stream_error_func_ptr_t) {
-    auto& s = *static_cast<FileStream*>(user);
-    try {
-      if (offset != s.start_ + s.buffer_.size() || s.buffer_.size() + n > kBuffer) {
-        s.flush_buffer();
-        s.start_ = offset;
-      }
-      s.buffer_.append(static_cast<const char*>(data), n);
-      return static_cast<int64_t>(n);
-    } catch (const Error& e) {
-      if (s.error_.empty()) s.error_ = e.what();
-      return -1;
-    }
-  }
-  // Writes what is buffered; raises the file's first error, if any.
-  void flush() {
-    if (error_.empty()) flush_buffer();
-    raise_own_error();
-  }
-  void raise_own_error() const override {
-    if (!error_.empty()) fail(Exit::io, error_);
-  }
-
- private:
-  static constexpr std::size_t kBuffer = 1 << 20;
-  void flush_buffer() {
-    file_.write_at(start_, buffer_.data(), buffer_.size());
-    start_ += buffer_.size();
-    buffer_.clear();
-  }
-  AtomicFile& file_;
-  std::string buffer_;
-  std::uint64_t start_ = 0;  // file offset of buffer_[0]
-  std::string error_;
 };
 
 // An OpenEXRCore decode pipeline, destroyed on every path; end() is the checked destroy.
@@ -552,81 +511,80 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     }
     const std::size_t zip_block = 16 * channels * static_cast<std::size_t>(width) * sizeof(float);
 
-    AtomicFile out(path);
-    FileStream os(out);
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.user_data = &os;
-    init.write_fn = &FileStream::write;
-    init.error_handler_fn = &on_core_error;
-    CoreContext exr;
-    check(os, exr_start_write(&exr.ctx, path.c_str(), EXR_WRITE_FILE_DIRECTLY, &init));
-    exr_context_t ctx = exr.ctx;
-    // Names past 31 characters ("pinnbake.<layer>.iterations" for a layer of 48) need the long-names flag.
-    check(os, exr_set_longname_support(ctx, 1));
-    int part = 0;
-    check(os, exr_add_part(ctx, "", EXR_STORAGE_SCANLINE, &part));
-    check(os, exr_initialize_required_attr_simple(
-                  ctx, part, width, height, zip_block > kMaxZipBlockBytes ? EXR_COMPRESSION_ZIPS : EXR_COMPRESSION_ZIP));
-    const auto set_string = [&](const std::string& name, const std::string& value) {
-      check(os, exr_attr_set_string(ctx, part, name.c_str(), value.c_str()));
-    };
-    // OpenEXRCore refuses a null array even for no values.
-    static const float no_float = 0.0f;
-    static const char* const no_string = "";
-    const auto set_floats = [&](const std::string& name, const std::vector<float>& v) {
-      check(os, exr_attr_set_float_vector(ctx, part, name.c_str(), static_cast<int32_t>(v.size()), v.empty() ? &no_float : v.data()));
-    };
-    set_string("pinnbakeVersion", header.version);
-    set_string("pinnbakeModel", header.model);
-    set_string("pinnbakeMode", header.mode);
-    set_string("pinnbakeSeed", std::to_string(header.seed));
-    set_string("pinnbakeInput", header.input);
+    // Every channel's name and its place in a row; the file lists them sorted.
+    std::vector<std::pair<std::string, std::size_t>> named;
+    for (std::size_t li = 0; li < layers.size(); ++li) {
+      const Layer& l = layers[li];
+      const std::vector<std::string>& terms = l.node->report->waterfall.terms;
+      const fit::ChainMap& cm = l.node->report->chain;
+      for (std::size_t t = 0; t < 2 * terms.size() + cm.terms.size(); ++t)
+        named.emplace_back(t < 2 * terms.size() ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
+                                                : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()],
+                           first[li] + t);
+    }
+    if (layers.empty()) named.emplace_back(kEmptyChannel, 0);
+    std::sort(named.begin(), named.end());
+    std::vector<std::string> channel_names;
+    std::vector<std::size_t> slot_of;  // the file's channel c -> its place in a row
+    for (auto& [name, at] : named) {
+      channel_names.push_back(std::move(name));
+      slot_of.push_back(at);
+    }
+
+    // The header, in the order OpenEXRCore wrote it when it wrote these files: its required attributes,
+    // pinnbake's, each layer's, the channel list after the first layer's (where the first channel was
+    // added), the clamp count.
+    const bool zips = zip_block > kMaxZipBlockBytes;
+    ExrHeaderWriter h;
+    h.string("type", "scanlineimage");
+    h.compression(zips ? kExrZips : kExrZip);
+    h.box2i("dataWindow", 0, 0, width - 1, height - 1);
+    h.box2i("displayWindow", 0, 0, width - 1, height - 1);
+    h.increasing_y();
+    h.real("pixelAspectRatio", 1.0f);
+    h.v2f("screenWindowCenter", 0.0f, 0.0f);
+    h.real("screenWindowWidth", 1.0f);
+    h.string("pinnbakeVersion", header.version);
+    h.string("pinnbakeModel", header.model);
+    h.string("pinnbakeMode", header.mode);
+    h.string("pinnbakeSeed", std::to_string(header.seed));
+    h.string("pinnbakeInput", header.input);
     std::vector<std::string> table;
     for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
-    std::vector<const char*> table_c;
-    for (const std::string& e : table) table_c.push_back(e.c_str());
-    if (table_c.empty()) table_c.push_back(no_string);
-    check(os, exr_attr_set_string_vector(ctx, part, kAttrNodes, static_cast<int32_t>(table.size()), table_c.data()));
-
-    std::map<std::string, std::size_t> slot;  // channel -> its place in a row
-    const auto add_channel = [&](const std::string& name, std::size_t at) {
-      check(os, exr_add_channel(ctx, part, name.c_str(), EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1));
-      slot[name] = at;
-    };
+    h.string_vector(kAttrNodes, table);
     for (std::size_t li = 0; li < layers.size(); ++li) {
       const Layer& l = layers[li];
       const fit::FitReport& r = *l.node->report;
-      set_floats(attr_name(l.name, "iterations"), std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
-      set_floats(attr_name(l.name, "times"), times[li]);
-      set_string(attr_name(l.name, "params"), params_string(r));
-      set_string(attr_name(l.name, "counts"), counts_string(r));
-      set_string(attr_name(l.name, "model"), l.node->model);
-      set_string(attr_name(l.name, "status"), l.node->status);
-      const std::vector<std::string>& terms = r.waterfall.terms;
-      const fit::ChainMap& cm = r.chain;
-      if (cm.rows() > 0) set_floats(attr_name(l.name, "u"), us[li]);
-      for (std::size_t t = 0; t < 2 * terms.size() + cm.terms.size(); ++t)
-        add_channel(t < 2 * terms.size()
-                        ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
-                        : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()],
-                    first[li] + t);
+      h.float_vector(attr_name(l.name, "iterations"), std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
+      h.float_vector(attr_name(l.name, "times"), times[li]);
+      h.string(attr_name(l.name, "params"), params_string(r));
+      h.string(attr_name(l.name, "counts"), counts_string(r));
+      h.string(attr_name(l.name, "model"), l.node->model);
+      h.string(attr_name(l.name, "status"), l.node->status);
+      if (r.chain.rows() > 0) h.float_vector(attr_name(l.name, "u"), us[li]);
+      if (li == 0) h.float_channels(channel_names);
     }
-    check(os, exr_attr_set_int(ctx, part, "pinnbakeClamped", clamp.count));
-    if (layers.empty()) add_channel(kEmptyChannel, 0);
-    check(os, exr_write_header(ctx));
+    h.integer("pinnbakeClamped", clamp.count);
+    if (layers.empty()) h.float_channels(channel_names);
 
-    int32_t chunk_rows = 1;
-    check(os, exr_get_scanlines_per_chunk(ctx, part, &chunk_rows));
+    // Then the chunks' offsets, written last, and the chunks, each its first y, its size and its bytes,
+    // appended through a buffer (a ZIPS chunk is one row).
+    AtomicFile out(path);
+    const std::string head = h.finish();
+    out.write_at(0, head.data(), head.size());
+    const int chunk_rows = zips ? 1 : 16;
+    const std::size_t chunks = static_cast<std::size_t>((height + chunk_rows - 1) / chunk_rows);
+    std::vector<std::uint64_t> offsets;  // of each chunk in the file
+    std::uint64_t end = head.size() + sizeof(std::uint64_t) * chunks;
+    std::string pending;
+    const auto flush = [&] {
+      out.write_at(end - pending.size(), pending.data(), pending.size());
+      pending.clear();
+    };
+
     const std::size_t row_floats = std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width);
     std::vector<float> chunk(static_cast<std::size_t>(chunk_rows) * row_floats, 0.0f);
-    // The file's channel order (EXR sorts them by name): each one's place in a row.
-    const exr_attr_chlist_t* chlist = nullptr;
-    check(os, exr_get_channels(ctx, part, &chlist));
-    std::vector<std::size_t> slot_of;
-    for (int c = 0; c < chlist->num_channels; ++c) slot_of.push_back(slot.at(chlist->entries[c].name.str));
-    // The chunk's scanlines as the file stores them: each its channels in the file's order. EXR is
-    // little-endian, as the floats are here.
-    static_assert(std::endian::native == std::endian::little, "EXR pixels are little-endian");
+    // The chunk's scanlines as the file stores them: each its channels in the file's order.
     std::vector<float> raw(chunk.size());
     ZipChunkPacker packer(kZipLevel);
     const auto encode = [&](int y0, int lines) {
@@ -636,7 +594,11 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
           o = std::copy_n(chunk.data() + static_cast<std::size_t>(line) * row_floats + at * static_cast<std::size_t>(width), width, o);
       const std::string_view bytes =
           packer.pack(reinterpret_cast<const std::uint8_t*>(raw.data()), static_cast<std::size_t>(o - raw.data()) * sizeof(float));
-      check(os, exr_write_scanline_chunk(ctx, part, y0, bytes.data(), bytes.size()));
+      offsets.push_back(end);
+      const std::int32_t y_size[2] = {y0, static_cast<std::int32_t>(bytes.size())};
+      pending.append(reinterpret_cast<const char*>(y_size), sizeof y_size).append(bytes);
+      end += sizeof y_size + bytes.size();
+      if (pending.size() >= kWriteBuffer) flush();
     };
 
     Clamper quiet;  // counted above
@@ -678,8 +640,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       }
       if (y + 1 == height || y + 1 - y0 == chunk_rows) encode(y0, y + 1 - y0);
     }
-    check(os, exr.finish());  // writes the chunk offset table: the bytes are complete only after it
-    os.flush();
+    flush();
+    out.write_at(head.size(), reinterpret_cast<const char*>(offsets.data()), offsets.size() * sizeof(std::uint64_t));
     out.commit();
   } catch (const Error&) {
     throw;

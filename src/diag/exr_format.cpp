@@ -1,6 +1,8 @@
-#include "diag/exr_zip.h"
+#include "diag/exr_format.h"
 
 #include <algorithm>
+#include <bit>
+#include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -10,6 +12,103 @@
 #endif
 
 namespace pinnbake::diag {
+
+namespace {
+
+template <class T>
+void put(std::string& out, T v) {
+  static_assert(std::endian::native == std::endian::little, "EXR is little-endian");
+  out.append(reinterpret_cast<const char*>(&v), sizeof v);
+}
+
+void put_name(std::string& out, const std::string& name) {
+  if (name.empty() || name.size() > 255 || name.find('\0') != std::string::npos)
+    throw std::runtime_error("EXR: cannot name an attribute or channel \"" + name + "\"");
+  out += name;
+  out += '\0';
+}
+
+}  // namespace
+
+ExrHeaderWriter::ExrHeaderWriter() {
+  put<std::uint32_t>(bytes_, 20000630);  // the magic number: 76 2f 31 01
+  // Version 2, single-part scanline; bit 10: names may be up to 255 bytes ("pinnbake.<layer>.iterations"
+  // passes 31 for a layer of 48).
+  put<std::uint32_t>(bytes_, 2 | (1u << 10));
+}
+
+void ExrHeaderWriter::attribute(const std::string& name, const char* type, std::string_view value) {
+  put_name(bytes_, name);
+  bytes_ += type;
+  bytes_ += '\0';
+  if (value.size() > static_cast<std::size_t>(INT32_MAX)) throw std::runtime_error("EXR: attribute " + name + " is too large");
+  put<std::int32_t>(bytes_, static_cast<std::int32_t>(value.size()));
+  bytes_.append(value);
+}
+
+void ExrHeaderWriter::string(const std::string& name, std::string_view value) { attribute(name, "string", value); }
+
+void ExrHeaderWriter::string_vector(const std::string& name, const std::vector<std::string>& values) {
+  std::string v;
+  for (const std::string& s : values) {
+    put<std::int32_t>(v, static_cast<std::int32_t>(s.size()));
+    v += s;
+  }
+  attribute(name, "stringvector", v);
+}
+
+void ExrHeaderWriter::float_vector(const std::string& name, const std::vector<float>& values) {
+  attribute(name, "floatvector", {reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float)});
+}
+
+void ExrHeaderWriter::integer(const std::string& name, std::int32_t value) {
+  std::string v;
+  put(v, value);
+  attribute(name, "int", v);
+}
+
+void ExrHeaderWriter::real(const std::string& name, float value) {
+  std::string v;
+  put(v, value);
+  attribute(name, "float", v);
+}
+
+void ExrHeaderWriter::v2f(const std::string& name, float x, float y) {
+  std::string v;
+  put(v, x);
+  put(v, y);
+  attribute(name, "v2f", v);
+}
+
+void ExrHeaderWriter::box2i(const std::string& name, std::int32_t x_min, std::int32_t y_min, std::int32_t x_max, std::int32_t y_max) {
+  std::string v;
+  for (const std::int32_t c : {x_min, y_min, x_max, y_max}) put(v, c);
+  attribute(name, "box2i", v);
+}
+
+void ExrHeaderWriter::compression(std::uint8_t code) { attribute("compression", "compression", {reinterpret_cast<const char*>(&code), 1}); }
+
+void ExrHeaderWriter::increasing_y() { attribute("lineOrder", "lineOrder", std::string_view("\0", 1)); }
+
+void ExrHeaderWriter::float_channels(const std::vector<std::string>& sorted_names) {
+  std::string v;
+  for (std::size_t i = 0; i < sorted_names.size(); ++i) {
+    if (i > 0 && !(sorted_names[i - 1] < sorted_names[i])) throw std::runtime_error("EXR: channels not sorted: " + sorted_names[i]);
+    put_name(v, sorted_names[i]);
+    put<std::int32_t>(v, 2);     // FLOAT
+    put<std::uint8_t>(v, 0);     // pLinear: 0, losses are not perceptual quantities
+    v.append(3, '\0');           // reserved
+    put<std::int32_t>(v, 1);     // x sampling
+    put<std::int32_t>(v, 1);     // y sampling
+  }
+  v += '\0';
+  attribute("channels", "chlist", v);
+}
+
+std::string ExrHeaderWriter::finish() {
+  bytes_ += '\0';
+  return std::move(bytes_);
+}
 
 void zip_predict(const std::uint8_t* src, std::size_t n, std::uint8_t* out) {
   if (n == 0) return;

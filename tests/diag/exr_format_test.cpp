@@ -1,7 +1,20 @@
-#include "diag/exr_zip.h"
+#include "diag/exr_format.h"
 
+#include <ImfFloatAttribute.h>
+#include <ImfFloatVectorAttribute.h>
+#include <ImfHeader.h>
+#include <ImfInputFile.h>
+#include <ImfIntAttribute.h>
+#include <ImfStringAttribute.h>
+#include <ImfStringVectorAttribute.h>
+#include <ImfVecAttribute.h>
+#include <ImfFrameBuffer.h>
+#include <ImfChannelList.h>
 #include <gtest/gtest.h>
 #include <zlib.h>
+
+#include "core/fs.h"
+#include "test_util.h"
 
 #include <cstdint>
 #include <random>
@@ -108,6 +121,68 @@ TEST(ZipUnpack, ReadsWhatTheFormatStoresAndRefusesTheRest) {
     bad[0] = static_cast<char>(bad[0] ^ 0x40);  // the zlib header's check fails
     EXPECT_FALSE(zip_unpack(bad, raw.size(), scratch, out.data())) << n;
   }
+}
+
+// Every attribute type the writer has, in a whole file (one uncompressed 2 x 1 pixel chunk after the
+// header and the offset table), read back by OpenEXR's C++ library.
+TEST(ExrHeaderWriter, OpenExrReadsEveryAttributeItWrites) {
+  ExrHeaderWriter h;
+  h.compression(0);  // none: the chunk below is its raw pixels
+  h.box2i("dataWindow", 0, 0, 1, 0);
+  h.box2i("displayWindow", 0, 0, 1, 0);
+  h.increasing_y();
+  h.real("pixelAspectRatio", 1.0f);
+  h.v2f("screenWindowCenter", 0.5f, -2.0f);
+  h.real("screenWindowWidth", 1.0f);
+  h.string("note", "a string");
+  h.string_vector("table", {"one", "", "three"});
+  h.float_vector("values", {1.5f, -0.25f});
+  h.float_vector("none", {});
+  h.integer("count", -7);
+  h.string(std::string(40, 'n'), "a name past 31 bytes");
+  h.float_channels({"a.x", "b"});
+  std::string file = h.finish();
+  const std::uint64_t chunk = file.size() + 8;
+  file.append(reinterpret_cast<const char*>(&chunk), 8);
+  const std::int32_t y_size[2] = {0, 16};
+  file.append(reinterpret_cast<const char*>(y_size), 8);
+  const float pixels[4] = {1, 2, 3, 4};  // a.x then b, two pixels each
+  file.append(reinterpret_cast<const char*>(pixels), 16);
+  test::TempDir dir;
+  const std::string path = (dir / "h.exr").string();
+  write_file_atomic(path, file);
+
+  Imf::InputFile in(path.c_str());
+  const Imf::Header& got = in.header();
+  EXPECT_EQ(got.compression(), Imf::NO_COMPRESSION);
+  EXPECT_EQ(got.dataWindow().max.x, 1);
+  EXPECT_EQ(got.screenWindowCenter(), Imath::V2f(0.5f, -2.0f));
+  EXPECT_EQ(got.typedAttribute<Imf::StringAttribute>("note").value(), "a string");
+  EXPECT_EQ(got.typedAttribute<Imf::StringVectorAttribute>("table").value(), (std::vector<std::string>{"one", "", "three"}));
+  EXPECT_EQ(got.typedAttribute<Imf::FloatVectorAttribute>("values").value(), (std::vector<float>{1.5f, -0.25f}));
+  EXPECT_TRUE(got.typedAttribute<Imf::FloatVectorAttribute>("none").value().empty());
+  EXPECT_EQ(got.typedAttribute<Imf::IntAttribute>("count").value(), -7);
+  EXPECT_EQ(got.typedAttribute<Imf::StringAttribute>(std::string(40, 'n')).value(), "a name past 31 bytes");
+  float a[2] = {}, b[2] = {};
+  Imf::FrameBuffer fb;
+  fb.insert("a.x", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(a), sizeof(float), 2 * sizeof(float)));
+  fb.insert("b", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(b), sizeof(float), 2 * sizeof(float)));
+  in.setFrameBuffer(fb);
+  in.readPixels(0, 0);
+  EXPECT_EQ(a[0], 1.0f);
+  EXPECT_EQ(a[1], 2.0f);
+  EXPECT_EQ(b[0], 3.0f);
+  EXPECT_EQ(b[1], 4.0f);
+}
+
+TEST(ExrHeaderWriter, RefusesNamesTheFormatCannotHoldAndUnsortedChannels) {
+  ExrHeaderWriter h;
+  EXPECT_THROW(h.string("", "x"), std::runtime_error);
+  EXPECT_THROW(h.string(std::string("a\0b", 3), "x"), std::runtime_error);
+  EXPECT_THROW(h.string(std::string(256, 'n'), "x"), std::runtime_error);
+  EXPECT_NO_THROW(h.string(std::string(255, 'n'), "x"));
+  EXPECT_THROW(h.float_channels({"b", "a"}), std::runtime_error);
+  EXPECT_THROW(h.float_channels({"a", "a"}), std::runtime_error);
 }
 
 }  // namespace
