@@ -70,8 +70,8 @@ void AtomicFile::write_at(std::uint64_t offset, const char* p, std::size_t n) {
 namespace {
 
 // An existing output that already holds the new bytes stays: no temporary renamed over it, no fsync of
-// one, no freeing of its blocks (on this project's ext4 without journal that is a synchronous discard:
-// 0.2-0.4 ms per file, besides the fsync's 0.3-1 ms). A re-bake of an unchanged input writes identical
+// one, no freeing of its blocks (on the test machines' ext4, without a journal and mounted with discard,
+// that is a synchronous discard: 0.2-0.4 ms per file, besides the fsync's 0.3-1 ms). A re-bake of an unchanged input writes identical
 // glTF and EXR bytes (bakes are deterministic), so only its report, whose timings change, is replaced.
 // Only a file a replacement would make again is kept: a regular file (not a symlink), one link, mode
 // 0644, ours; its times are set to now, as a replacement's would be, so make-style tools see it as
@@ -109,7 +109,7 @@ void AtomicFile::commit() {
   }
   // The data must be on disk before the rename is: otherwise a power loss can leave the new name
   // pointing at a file whose blocks never arrived, and an existing output replaced by an empty one. It
-  // costs 1-6 ms per file here; durability of outputs is worth it.
+  // costs 0.3-1 ms per small file here (bench/README.md); durability of outputs is worth it.
   bool ok = ::fsync(fd_) == 0;
   // mkstemp creates 0600; outputs are ordinary files.
   ok = ok && ::fchmod(fd_, 0644) == 0;

@@ -56,6 +56,7 @@
 #include <filesystem>
 #include <map>
 #include <set>
+#include <stdexcept>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -584,7 +585,9 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
 
     const std::size_t row_floats = std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width);
     std::vector<float> chunk(static_cast<std::size_t>(chunk_rows) * row_floats, 0.0f);
-    // The chunk's scanlines as the file stores them: each its channels in the file's order.
+    // The chunk's scanlines as the file stores them: each its channels in the file's order. EXR is
+    // little-endian, as the floats are here (the reader copies them back alike).
+    static_assert(std::endian::native == std::endian::little, "EXR pixels are little-endian");
     std::vector<float> raw(chunk.size());
     ZipChunkPacker packer(kZipLevel);
     const auto encode = [&](int y0, int lines) {
@@ -594,6 +597,8 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
           o = std::copy_n(chunk.data() + static_cast<std::size_t>(line) * row_floats + at * static_cast<std::size_t>(width), width, o);
       const std::string_view bytes =
           packer.pack(reinterpret_cast<const std::uint8_t*>(raw.data()), static_cast<std::size_t>(o - raw.data()) * sizeof(float));
+      if (bytes.size() > static_cast<std::size_t>(INT32_MAX))  // the format's chunk size is an int32
+        throw std::runtime_error("a chunk of " + std::to_string(bytes.size()) + " bytes at y=" + std::to_string(y0));
       offsets.push_back(end);
       const std::int32_t y_size[2] = {y0, static_cast<std::int32_t>(bytes.size())};
       pending.append(reinterpret_cast<const char*>(y_size), sizeof y_size).append(bytes);
