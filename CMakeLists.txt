@@ -32,6 +32,16 @@ endif()
 find_package(TinyGLTF CONFIG REQUIRED)
 find_package(Eigen3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
+# zlib for the diagnostics' ZIP chunks (diag/exr_format.h), which pinnbake deflates itself. Linked
+# statically, like libcrypto below: the shared one costs every start ~0.15 ms (bench/README.md, "Issue 10
+# on this machine (5)"). Before OpenEXR, whose config finds ZLIB for its own targets (the tests' Imf).
+# CMake's module: zlib ships no config file.
+set(ZLIB_USE_STATIC_LIBS ON)
+if(ZLIB_LIBRARY_RELEASE AND NOT ZLIB_LIBRARY_RELEASE MATCHES "\\.a$")  # a tree configured before
+  unset(ZLIB_LIBRARY_RELEASE CACHE)
+  unset(ZLIB_LIBRARY_DEBUG CACHE)
+endif()
+find_package(ZLIB REQUIRED)
 find_package(OpenEXR CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
@@ -44,9 +54,6 @@ if(OPENSSL_CRYPTO_LIBRARY AND NOT OPENSSL_CRYPTO_LIBRARY MATCHES "\\.a$")  # a t
   unset(OPENSSL_SSL_LIBRARY CACHE)
 endif()
 find_package(OpenSSL REQUIRED)
-# zlib for the diagnostics' ZIP chunks (diag/exr_format.h), which pinnbake deflates itself; OpenEXRCore loads
-# the same shared library. CMake's module: zlib ships no config file.
-find_package(ZLIB REQUIRED)
 # PNG waterfalls (diag/png.h) with stb_image_write: Debian's libstb, which libtinygltf already loads, ships
 # a pkg-config file, not a CMake config.
 find_package(PkgConfig REQUIRED)
@@ -103,9 +110,13 @@ pinnbake_layer(gltf IO pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_
 pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
-# OpenEXRCore, OpenEXR's C library: the C++ one (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) costs
-# every process 2.7 ms to load (src/diag/exr.cpp); the tests read the files back with it, independently.
-pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore ZLIB::ZLIB PkgConfig::STB)
+# The diagnostics read EXR files with OpenEXRCore, OpenEXR's C library, which diag/exr.cpp loads by its
+# soname on the first read, not linked (only its headers here): bake writes EXR files itself. The C++
+# library (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) cost every process 2.7 ms to load; the tests
+# read the files back with it, independently.
+pinnbake_layer(diag IO pinnbake_fit ZLIB::ZLIB PkgConfig::STB ${CMAKE_DL_LIBS})
+target_include_directories(pinnbake_diag PRIVATE $<TARGET_PROPERTY:OpenEXR::OpenEXRCore,INTERFACE_INCLUDE_DIRECTORIES>)
+target_compile_definitions(pinnbake_diag PRIVATE PINNBAKE_OPENEXRCORE="$<TARGET_SONAME_FILE_NAME:OpenEXR::OpenEXRCore>")
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.

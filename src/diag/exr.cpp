@@ -42,6 +42,7 @@
 
 #include <openexr.h>
 
+#include <dlfcn.h>
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -155,6 +156,38 @@ struct Layer {
   std::string name;
 };
 
+// OpenEXRCore reads the files (pinnbake writes them itself, diag/exr_format.h), and is loaded by its
+// soname on the first read, not linked: a library the process maps costs every start, `pinnbake
+// --version` and every bake, which never read an EXR (bench/README.md, "Issue 10 on this machine (5)":
+// ~0.25 ms with the zlib it needs, which pinnbake links statically for its own deflate).
+#define PINNBAKE_CORE_FUNCTIONS(X)                                                                        \
+  X(exr_start_read) X(exr_finish) X(exr_get_error_code_as_string) X(exr_get_storage) X(exr_get_data_window) \
+  X(exr_get_channels) X(exr_get_attribute_by_name) X(exr_get_scanlines_per_chunk) X(exr_get_compression)    \
+  X(exr_read_scanline_chunk_info) X(exr_read_chunk) X(exr_decoding_initialize) X(exr_decoding_update)        \
+  X(exr_decoding_choose_default_routines) X(exr_decoding_run) X(exr_decoding_destroy)
+
+struct Core {
+#define PINNBAKE_CORE_POINTER(f) decltype(&::f) f = nullptr;
+  PINNBAKE_CORE_FUNCTIONS(PINNBAKE_CORE_POINTER)
+#undef PINNBAKE_CORE_POINTER
+};
+
+// Throws Error(io) when the library or one of its functions is missing (then the next call tries again).
+const Core& core() {
+  static const Core loaded = [] {
+    void* lib = ::dlopen(PINNBAKE_OPENEXRCORE, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) fail(Exit::io, std::string("cannot load OpenEXR's C library, which reads EXR files: ") + ::dlerror());
+    Core c;
+#define PINNBAKE_CORE_LOAD(f)                                                                  \
+  c.f = reinterpret_cast<decltype(&::f)>(::dlsym(lib, #f));                                     \
+  if (!c.f) fail(Exit::io, std::string(PINNBAKE_OPENEXRCORE ": no function " #f));
+    PINNBAKE_CORE_FUNCTIONS(PINNBAKE_CORE_LOAD)
+#undef PINNBAKE_CORE_LOAD
+    return c;
+  }();
+  return loaded;
+}
+
 // What OpenEXRCore's callbacks share with the code that called into the library: the library's last
 // error message (it reports through return codes and this callback). While it lives, it is this thread's
 // stream: the error callback cannot ask the context for its user data, whose lock the library holds
@@ -166,7 +199,7 @@ struct CoreStream {
   virtual ~CoreStream() { current = outer_; }
   // The message for a failed call.
   std::string failure(exr_result_t rv) const {
-    return one_line(message.empty() ? exr_get_error_code_as_string(rv) : message);
+    return one_line(message.empty() ? core().exr_get_error_code_as_string(rv) : message);
   }
   // Raises the stream's own error behind a failed call, if it had one (a write the file refused).
   virtual void raise_own_error() const {}
@@ -179,7 +212,7 @@ struct CoreStream {
 thread_local CoreStream* CoreStream::current = nullptr;
 
 void on_core_error(exr_const_context_t, exr_result_t code, const char* msg) {
-  if (CoreStream::current) CoreStream::current->message = msg ? msg : exr_get_error_code_as_string(code);
+  if (CoreStream::current) CoreStream::current->message = msg ? msg : core().exr_get_error_code_as_string(code);
 }
 
 // A failed OpenEXRCore call: the writer reports it as io, the reader as bad_input.
@@ -200,7 +233,7 @@ class CoreContext {
   CoreContext(const CoreContext&) = delete;
   CoreContext& operator=(const CoreContext&) = delete;
   ~CoreContext() {
-    if (ctx) exr_finish(&ctx);
+    if (ctx) core().exr_finish(&ctx);
   }
   exr_context_t ctx = nullptr;
 };
@@ -213,7 +246,7 @@ struct Decoder {
   ~Decoder() { end(); }
   exr_result_t end() {
     if (!ctx) return EXR_ERR_SUCCESS;
-    const exr_result_t rv = exr_decoding_destroy(ctx, &p);
+    const exr_result_t rv = core().exr_decoding_destroy(ctx, &p);
     ctx = nullptr;
     return rv;
   }
@@ -688,12 +721,12 @@ class ExrFile {
     init.read_fn = &MemoryStream::read;
     init.size_fn = &MemoryStream::size;
     init.error_handler_fn = &on_core_error;
-    check(stream_, exr_start_read(&exr_.ctx, path.c_str(), &init));
+    check(stream_, core().exr_start_read(&exr_.ctx, path.c_str(), &init));
     exr_storage_t storage = EXR_STORAGE_LAST_TYPE;
-    check(stream_, exr_get_storage(exr_.ctx, 0, &storage));
+    check(stream_, core().exr_get_storage(exr_.ctx, 0, &storage));
     if (storage != EXR_STORAGE_SCANLINE) throw CoreFailure("not a scanline image");
-    check(stream_, exr_get_data_window(exr_.ctx, 0, &window_));
-    check(stream_, exr_get_channels(exr_.ctx, 0, &channels_));
+    check(stream_, core().exr_get_data_window(exr_.ctx, 0, &window_));
+    check(stream_, core().exr_get_channels(exr_.ctx, 0, &channels_));
     for (int c = 0; c < channels_->num_channels; ++c)
       names_.emplace_back(channels_->entries[c].name.str, static_cast<std::size_t>(channels_->entries[c].name.length));
     std::sort(names_.begin(), names_.end());  // EXR's order; sorted here too, so that lookups may rely on it
@@ -704,7 +737,7 @@ class ExrFile {
   // The attribute, or nullptr when the file has none of that name and type.
   const exr_attribute_t* attribute(const std::string& name, exr_attribute_type_t type) const {
     const exr_attribute_t* a = nullptr;
-    if (exr_get_attribute_by_name(exr_.ctx, 0, name.c_str(), &a) != EXR_ERR_SUCCESS || !a || a->type != type) return nullptr;
+    if (core().exr_get_attribute_by_name(exr_.ctx, 0, name.c_str(), &a) != EXR_ERR_SUCCESS || !a || a->type != type) return nullptr;
     return a;
   }
   bool has_channel(const std::string& name) const { return std::binary_search(names_.begin(), names_.end(), name); }
@@ -731,9 +764,9 @@ class ExrFile {
         throw CoreFailure(std::string("channel ") + e.name.str + " is subsampled");
     }
     int32_t chunk_rows = 1;
-    check(stream_, exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
+    check(stream_, core().exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
     exr_compression_t compression = EXR_COMPRESSION_LAST_TYPE;
-    check(stream_, exr_get_compression(exr_.ctx, 0, &compression));
+    check(stream_, core().exr_get_compression(exr_.ctx, 0, &compression));
     bool plain = compression == EXR_COMPRESSION_NONE || compression == EXR_COMPRESSION_ZIP || compression == EXR_COMPRESSION_ZIPS;
     for (int c = 0; c < channels_->num_channels; ++c) {
       const exr_attr_chlist_entry_t& e = channels_->entries[c];
@@ -753,10 +786,10 @@ class ExrFile {
     std::vector<std::size_t> out_of;  // the decoder's channel c -> its index in names, or kSkip
     for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
       exr_chunk_info_t info;
-      check(stream_, exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
+      check(stream_, core().exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
       const bool first_chunk = !decoder.ctx;
-      check(stream_, first_chunk ? exr_decoding_initialize(exr_.ctx, 0, &info, &decoder.p)
-                                 : exr_decoding_update(exr_.ctx, 0, &info, &decoder.p));
+      check(stream_, first_chunk ? core().exr_decoding_initialize(exr_.ctx, 0, &info, &decoder.p)
+                                 : core().exr_decoding_update(exr_.ctx, 0, &info, &decoder.p));
       decoder.ctx = exr_.ctx;
       if (first_chunk)
         for (int16_t c = 0; c < decoder.p.channel_count; ++c) {
@@ -775,8 +808,8 @@ class ExrFile {
         float_strides(ch, w);
       }
       // The routines depend on which channels are read and how: chosen again for every chunk.
-      check(stream_, exr_decoding_choose_default_routines(exr_.ctx, 0, &decoder.p));
-      check(stream_, exr_decoding_run(exr_.ctx, 0, &decoder.p));
+      check(stream_, core().exr_decoding_choose_default_routines(exr_.ctx, 0, &decoder.p));
+      check(stream_, core().exr_decoding_run(exr_.ctx, 0, &decoder.p));
     }
     check(stream_, decoder.end());
     return out;
@@ -802,7 +835,7 @@ class ExrFile {
     std::vector<std::uint8_t> packed, raw, scratch;
     for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
       exr_chunk_info_t info;
-      check(stream_, exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
+      check(stream_, core().exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
       const long long row = static_cast<long long>(info.start_y) - window_.min.y;
       const std::string where = "chunk at y=" + std::to_string(info.start_y);
       if (info.height <= 0 || row < 0 || row + info.height > static_cast<long long>(h) ||
@@ -814,7 +847,7 @@ class ExrFile {
         throw CoreFailure(where + ": implausible sizes");
       packed.resize(static_cast<std::size_t>(info.packed_size));
       raw.resize(static_cast<std::size_t>(info.unpacked_size));
-      check(stream_, exr_read_chunk(exr_.ctx, 0, &info, packed.data()));
+      check(stream_, core().exr_read_chunk(exr_.ctx, 0, &info, packed.data()));
       if (!zip_unpack({reinterpret_cast<const char*>(packed.data()), packed.size()}, raw.size(), scratch, raw.data()))
         throw CoreFailure(where + ": corrupt ZIP data");
       for (int l = 0; l < info.height; ++l)
