@@ -196,13 +196,11 @@ struct CoreStream {
   CoreStream() : outer_(current) { current = this; }
   CoreStream(const CoreStream&) = delete;
   CoreStream& operator=(const CoreStream&) = delete;
-  virtual ~CoreStream() { current = outer_; }
+  ~CoreStream() { current = outer_; }
   // The message for a failed call.
   std::string failure(exr_result_t rv) const {
     return one_line(message.empty() ? core().exr_get_error_code_as_string(rv) : message);
   }
-  // Raises the stream's own error behind a failed call, if it had one (a write the file refused).
-  virtual void raise_own_error() const {}
   std::string message;
   static thread_local CoreStream* current;
 
@@ -215,14 +213,13 @@ void on_core_error(exr_const_context_t, exr_result_t code, const char* msg) {
   if (CoreStream::current) CoreStream::current->message = msg ? msg : core().exr_get_error_code_as_string(code);
 }
 
-// A failed OpenEXRCore call: the writer reports it as io, the reader as bad_input.
+// A failed OpenEXRCore call, or a file the reader cannot take: reported as bad_input.
 struct CoreFailure : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
 void check(const CoreStream& stream, exr_result_t rv) {
   if (rv == EXR_ERR_SUCCESS) return;
-  stream.raise_own_error();
   throw CoreFailure(stream.failure(rv));
 }
 
