@@ -29,6 +29,16 @@ if(PINNBAKE_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${PINNBAKE_CCACHE})
 endif()
 
+# zlib and libcrypto are linked statically (below). A tree configured before that cached the shared
+# library's path: forget it (and the other cache entries named), so that find_package looks again.
+function(pinnbake_forget_shared library)
+  if(${library} AND NOT ${library} MATCHES "\\.a$")
+    foreach(entry IN ITEMS ${library} ${ARGN})
+      unset(${entry} CACHE)
+    endforeach()
+  endif()
+endfunction()
+
 find_package(TinyGLTF CONFIG REQUIRED)
 find_package(Eigen3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
@@ -37,10 +47,7 @@ find_package(nlohmann_json CONFIG REQUIRED)
 # on this machine (5)"). Before OpenEXR, whose config finds ZLIB for its own targets (the tests' Imf).
 # CMake's module: zlib ships no config file.
 set(ZLIB_USE_STATIC_LIBS ON)
-if(ZLIB_LIBRARY_RELEASE AND NOT ZLIB_LIBRARY_RELEASE MATCHES "\\.a$")  # a tree configured before
-  unset(ZLIB_LIBRARY_RELEASE CACHE)
-  unset(ZLIB_LIBRARY_DEBUG CACHE)
-endif()
+pinnbake_forget_shared(ZLIB_LIBRARY_RELEASE ZLIB_LIBRARY_DEBUG)
 find_package(ZLIB REQUIRED)
 find_package(OpenEXR CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
@@ -49,10 +56,7 @@ find_package(Threads REQUIRED)
 # shared libcrypto costs every start ~120 page faults and 21,000 relocations for one hash function
 # (bench/README.md, "Process start"), the static archive adds only the SHA-256 code.
 set(OPENSSL_USE_STATIC_LIBS TRUE)
-if(OPENSSL_CRYPTO_LIBRARY AND NOT OPENSSL_CRYPTO_LIBRARY MATCHES "\\.a$")  # a tree configured before
-  unset(OPENSSL_CRYPTO_LIBRARY CACHE)
-  unset(OPENSSL_SSL_LIBRARY CACHE)
-endif()
+pinnbake_forget_shared(OPENSSL_CRYPTO_LIBRARY OPENSSL_SSL_LIBRARY)
 find_package(OpenSSL REQUIRED)
 # PNG waterfalls (diag/png.h) with stb_image_write: Debian's libstb, which libtinygltf already loads, ships
 # a pkg-config file, not a CMake config.

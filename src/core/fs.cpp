@@ -71,23 +71,24 @@ namespace {
 
 // An existing output that already holds the new bytes stays: no temporary renamed over it, no fsync of
 // one, no freeing of its blocks (on the test machines' ext4, without a journal and mounted with discard,
-// that is a synchronous discard: 0.2-0.4 ms per file, besides the fsync's 0.3-1 ms). A re-bake of an unchanged input writes identical
-// glTF and EXR bytes (bakes are deterministic), so only its report, whose timings change, is replaced.
-// Only a file a replacement would make again is kept: a regular file (not a symlink), one link, mode
-// 0644, ours; its times are set to now, as a replacement's would be, so make-style tools see it as
-// new. read(offset, out, n) reads the new bytes; false for "write them": any difference or doubt.
-template <class Read>
-bool keep_identical(const std::string& path, std::uint64_t size, const Read& read) {
+// that is a synchronous discard: 0.2-0.4 ms per file, besides the fsync's 0.3-1 ms). A re-bake of an
+// unchanged input writes identical glTF and EXR bytes (bakes are deterministic), so only its report,
+// whose timings change, is replaced. Only a file a replacement would make again is kept: a regular file
+// (not a symlink), one link, mode 0644, ours; its times are set to now, as a replacement's would be, so
+// make-style tools see it as new. matches(offset, old, n) says whether the new bytes at offset are the n
+// old ones; false for "write them": any difference or doubt.
+template <class Matches>
+bool keep_identical(const std::string& path, std::uint64_t size, const Matches& matches) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
   if (fd < 0) return false;
   struct stat st{};
   bool same = ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_nlink == 1 && (st.st_mode & 07777) == 0644 &&
               st.st_uid == ::geteuid() && static_cast<std::uint64_t>(st.st_size) == size;
   constexpr std::size_t kBlock = std::size_t{1} << 16;
-  std::string old(same ? static_cast<std::size_t>(std::min<std::uint64_t>(size, kBlock)) : 0, '\0'), now(old.size(), '\0');
+  std::string old(same ? static_cast<std::size_t>(std::min<std::uint64_t>(size, kBlock)) : 0, '\0');
   for (std::uint64_t at = 0; same && at < size; at += kBlock) {
     const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(kBlock, size - at));
-    same = read_all_at(fd, old.data(), n, at) && read(at, now.data(), n) && std::memcmp(old.data(), now.data(), n) == 0;
+    same = read_all_at(fd, old.data(), n, at) && matches(at, old.data(), n);
   }
   same = same && ::futimens(fd, nullptr) == 0;
   ::close(fd);
@@ -98,8 +99,11 @@ bool keep_identical(const std::string& path, std::uint64_t size, const Read& rea
 
 void AtomicFile::commit() {
   struct stat st{};
-  const bool kept = ::fstat(fd_, &st) == 0 && keep_identical(path_, static_cast<std::uint64_t>(st.st_size), [&](std::uint64_t at, char* out, std::size_t n) {
-                      return read_all_at(fd_, out, n, at);
+  std::string now;
+  const bool kept = ::fstat(fd_, &st) == 0 &&
+                    keep_identical(path_, static_cast<std::uint64_t>(st.st_size), [&](std::uint64_t at, const char* old, std::size_t n) {
+                      now.resize(n);
+                      return read_all_at(fd_, now.data(), n, at) && std::memcmp(now.data(), old, n) == 0;
                     });
   if (kept) {
     ::close(fd_);
@@ -124,10 +128,8 @@ void AtomicFile::commit() {
 }
 
 void write_file_atomic(const std::string& path, std::string_view bytes) {
-  if (keep_identical(path, bytes.size(), [&](std::uint64_t at, char* out, std::size_t n) {
-        std::memcpy(out, bytes.data() + at, n);
-        return true;
-      }))
+  if (keep_identical(path, bytes.size(),
+                     [&](std::uint64_t at, const char* old, std::size_t n) { return std::memcmp(bytes.data() + at, old, n) == 0; }))
     return;
   AtomicFile file(path);
   file.write_at(0, bytes.data(), bytes.size());

@@ -163,7 +163,7 @@ struct Layer {
 #define PINNBAKE_CORE_FUNCTIONS(X)                                                                        \
   X(exr_start_read) X(exr_finish) X(exr_get_error_code_as_string) X(exr_get_storage) X(exr_get_data_window) \
   X(exr_get_channels) X(exr_get_attribute_by_name) X(exr_get_scanlines_per_chunk) X(exr_get_compression)    \
-  X(exr_read_scanline_chunk_info) X(exr_read_chunk) X(exr_decoding_initialize) X(exr_decoding_update)        \
+  X(exr_read_scanline_chunk_info) X(exr_decoding_initialize) X(exr_decoding_update)        \
   X(exr_decoding_choose_default_routines) X(exr_decoding_run) X(exr_decoding_destroy)
 
 struct Core {
@@ -755,11 +755,6 @@ class ExrFile {
     std::vector<std::vector<float>> out(names.size(), std::vector<float>(w * h));
     std::map<std::string, std::size_t> wanted;
     for (std::size_t i = 0; i < names.size(); ++i) wanted[names[i]] = i;
-    for (int c = 0; c < channels_->num_channels; ++c) {
-      const exr_attr_chlist_entry_t& e = channels_->entries[c];
-      if (wanted.count(e.name.str) && (e.x_sampling != 1 || e.y_sampling != 1))
-        throw CoreFailure(std::string("channel ") + e.name.str + " is subsampled");
-    }
     int32_t chunk_rows = 1;
     check(stream_, core().exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
     exr_compression_t compression = EXR_COMPRESSION_LAST_TYPE;
@@ -767,7 +762,9 @@ class ExrFile {
     bool plain = compression == EXR_COMPRESSION_NONE || compression == EXR_COMPRESSION_ZIP || compression == EXR_COMPRESSION_ZIPS;
     for (int c = 0; c < channels_->num_channels; ++c) {
       const exr_attr_chlist_entry_t& e = channels_->entries[c];
-      plain = plain && e.x_sampling == 1 && e.y_sampling == 1 && (e.pixel_type == EXR_PIXEL_FLOAT || !wanted.count(e.name.str));
+      const bool subsampled = e.x_sampling != 1 || e.y_sampling != 1, asked = wanted.count(e.name.str) > 0;
+      if (asked && subsampled) throw CoreFailure(std::string("channel ") + e.name.str + " is subsampled");
+      plain = plain && !subsampled && (e.pixel_type == EXR_PIXEL_FLOAT || !asked);
     }
     if (plain) {
       read_zip_chunks(chunk_rows, wanted, out);
@@ -829,7 +826,7 @@ class ExrFile {
       }
       line += w * (e.pixel_type == EXR_PIXEL_HALF ? 2 : 4);
     }
-    std::vector<std::uint8_t> packed, raw, scratch;
+    std::vector<std::uint8_t> raw, scratch;
     for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
       exr_chunk_info_t info;
       check(stream_, core().exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
@@ -838,22 +835,21 @@ class ExrFile {
       if (info.height <= 0 || row < 0 || row + info.height > static_cast<long long>(h) ||
           info.unpacked_size != static_cast<std::uint64_t>(info.height) * line)
         throw CoreFailure(where + ": not the data window's rows");
-      // Deflate shrinks at most ~1032:1, and a chunk lies inside the file: anything else is corrupt,
-      // before it costs an allocation.
-      if (info.packed_size > stream_.bytes->size() || info.unpacked_size > 1032 * info.packed_size + 1024)
+      // A chunk lies inside the file, and deflate shrinks at most ~1032:1: anything else is corrupt,
+      // before it costs an allocation. The file's bytes are in memory: the chunk is read in place.
+      const std::string& file = *stream_.bytes;
+      if (info.data_offset > file.size() || info.packed_size > file.size() - info.data_offset ||
+          info.unpacked_size > 1032 * info.packed_size + 1024)
         throw CoreFailure(where + ": implausible sizes");
-      packed.resize(static_cast<std::size_t>(info.packed_size));
       raw.resize(static_cast<std::size_t>(info.unpacked_size));
-      check(stream_, core().exr_read_chunk(exr_.ctx, 0, &info, packed.data()));
-      if (!zip_unpack({reinterpret_cast<const char*>(packed.data()), packed.size()}, raw.size(), scratch, raw.data()))
-        throw CoreFailure(where + ": corrupt ZIP data");
+      const std::string_view packed(file.data() + info.data_offset, static_cast<std::size_t>(info.packed_size));
+      if (!zip_unpack(packed, raw.size(), scratch, raw.data())) throw CoreFailure(where + ": corrupt ZIP data");
       for (int l = 0; l < info.height; ++l)
         for (std::size_t k = 0; k < at.size(); ++k)
           std::memcpy(out[index[k]].data() + (static_cast<std::size_t>(row) + static_cast<std::size_t>(l)) * w,
                       raw.data() + static_cast<std::size_t>(l) * line + at[k], w * sizeof(float));
     }
   }
-
 
   MemoryStream stream_;
   CoreContext exr_;

@@ -21,6 +21,14 @@ void put(std::string& out, T v) {
   out.append(reinterpret_cast<const char*>(&v), sizeof v);
 }
 
+// The values' bytes, one after the other.
+template <class... T>
+std::string packed(T... values) {
+  std::string out;
+  (put(out, values), ...);
+  return out;
+}
+
 void put_name(std::string& out, const std::string& name) {
   if (name.empty() || name.size() > 255 || name.find('\0') != std::string::npos)
     throw std::runtime_error("EXR: cannot name an attribute or channel \"" + name + "\"");
@@ -61,34 +69,19 @@ void ExrHeaderWriter::float_vector(const std::string& name, const std::vector<fl
   attribute(name, "floatvector", {reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float)});
 }
 
-void ExrHeaderWriter::integer(const std::string& name, std::int32_t value) {
-  std::string v;
-  put(v, value);
-  attribute(name, "int", v);
-}
+void ExrHeaderWriter::integer(const std::string& name, std::int32_t value) { attribute(name, "int", packed(value)); }
 
-void ExrHeaderWriter::real(const std::string& name, float value) {
-  std::string v;
-  put(v, value);
-  attribute(name, "float", v);
-}
+void ExrHeaderWriter::real(const std::string& name, float value) { attribute(name, "float", packed(value)); }
 
-void ExrHeaderWriter::v2f(const std::string& name, float x, float y) {
-  std::string v;
-  put(v, x);
-  put(v, y);
-  attribute(name, "v2f", v);
-}
+void ExrHeaderWriter::v2f(const std::string& name, float x, float y) { attribute(name, "v2f", packed(x, y)); }
 
 void ExrHeaderWriter::box2i(const std::string& name, std::int32_t x_min, std::int32_t y_min, std::int32_t x_max, std::int32_t y_max) {
-  std::string v;
-  for (const std::int32_t c : {x_min, y_min, x_max, y_max}) put(v, c);
-  attribute(name, "box2i", v);
+  attribute(name, "box2i", packed(x_min, y_min, x_max, y_max));
 }
 
-void ExrHeaderWriter::compression(std::uint8_t code) { attribute("compression", "compression", {reinterpret_cast<const char*>(&code), 1}); }
+void ExrHeaderWriter::compression(std::uint8_t code) { attribute("compression", "compression", packed(code)); }
 
-void ExrHeaderWriter::increasing_y() { attribute("lineOrder", "lineOrder", std::string_view("\0", 1)); }
+void ExrHeaderWriter::increasing_y() { attribute("lineOrder", "lineOrder", packed(std::uint8_t{0})); }
 
 void ExrHeaderWriter::float_channels(const std::vector<std::string>& sorted_names) {
   std::string v;
