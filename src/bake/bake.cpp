@@ -16,6 +16,7 @@
 #include "core/clock.h"
 #include "core/fs.h"
 #include "core/parallel.h"
+#include "core/text.h"
 #include "diag/exr.h"
 #include "diag/svg.h"
 #include "gltf/evaluate.h"
@@ -254,6 +255,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   std::vector<UnitFit> fits(units.size());
   std::vector<diag::SpilledPlanes> spilled(units.size());
   std::vector<std::vector<Sampled>> samples(units.size());
+  std::vector<std::optional<Deviation>> deviations(units.size());  // worst output's, where measured
   std::mutex progress_mutex;
   int done = 0;
   parallel_for(options.jobs > 0 ? options.jobs : hardware_jobs(), static_cast<int>(units.size()), [&](int i) {
@@ -282,6 +284,17 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       }
       if (sampled.size() != f.outputs.size()) f.fell_back = true;
       for (UnitOutput& o : f.outputs) o.model.reset();  // sampled (or fallen back): not needed again
+      // How far the written curves moved from the originals: the keyed tracks of a physics fit (a rope's
+      // new channels have no original curve to be compared with).
+      if (!f.fell_back && f.fitted() && f.method != Method::rope) {
+        Deviation worst;
+        for (size_t k = 0; k < f.outputs.size(); ++k) {
+          if (f.outputs[k].track < 0) continue;
+          const Deviation d = measure_deviation(f.outputs[k].original(tracks), sampled[k].track);
+          if (d.fraction() >= worst.fraction()) worst = d;
+        }
+        deviations[static_cast<size_t>(i)] = worst;
+      }
     }
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
@@ -328,6 +341,31 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       b.nodes.push_back(std::move(n));
       continue;
     }
+    if (deviations[i]) {
+      n.deviation = *deviations[i];
+      n.deviation_measured = true;
+    }
+    // A curve that meets the keys but strays this far between them is no in-between an animator would
+    // accept: the input's channel passes through, and the report says why.
+    const bool implausible = n.deviation_measured && n.deviation.fraction() > f.settings.max_deviation &&
+                             n.deviation.max > f.settings.key_tolerance;
+    if (implausible) {
+      for (const UnitOutput& o : f.outputs) {
+        n.keys += tracks[static_cast<size_t>(o.track)].key_count();
+        n.samples += tracks[static_cast<size_t>(o.track)].key_count();
+      }
+      n.status = NodeStatus::implausible;
+      const bool rotation = n.path == gltf::Path::rotation;
+      f.message = "the fitted curve moved " + format_number("%.3g", n.deviation.max * (rotation ? 180 / M_PI : 1)) +
+                  (rotation ? " degrees" : " scene units") + " (" + format_number("%.3g", 100 * n.deviation.fraction()) +
+                  " % of the track's extent) from the original between the keys, beyond --max-deviation " +
+                  format_number("%g", f.settings.max_deviation) + ": original curve kept" +
+                  (f.message.empty() ? "" : "; " + f.message);
+      diagnostics.warn(where + ": " + node_label(asset, n.node) + ": " + f.message);
+      n.fit = std::move(f);
+      b.nodes.push_back(std::move(n));
+      continue;
+    }
     std::vector<Sampled>& sampled = samples[i];
     for (size_t k = 0; k < f.outputs.size(); ++k) {
       const gltf::Track& original = f.outputs[k].original(tracks);
@@ -345,7 +383,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
         n.rms_key_miss = std::max(n.rms_key_miss, m.rms_key_miss);
       }
       n.samples += sampled[k].track.key_count();
-      n.max_deviation = std::max(n.max_deviation, sampled[k].max_deviation);
+      n.max_cubic_deviation = std::max(n.max_cubic_deviation, sampled[k].max_deviation);
       if (k == 0) {
         n.interpolation = gltf::to_string(sampled[k].track.interpolation);
         written_index[i] = static_cast<int>(replacements.size());
@@ -357,7 +395,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       diagnostics.warn(where + ": " + node_label(asset, n.node) + ": " + f.message);
     } else if (n.max_key_miss > f.settings.key_tolerance) {
       n.status = NodeStatus::missed_keys;
-    } else if (n.interpolation == "CUBICSPLINE" && n.max_deviation > f.settings.tolerance) {
+    } else if (n.interpolation == "CUBICSPLINE" && n.max_cubic_deviation > f.settings.tolerance) {
       n.status = NodeStatus::tolerance_not_met;
     } else if (f.fitted() && f.report.capped) {
       n.status = NodeStatus::capped;

@@ -15,6 +15,7 @@
 #include "bake/config.h"
 #include "bake/model.h"
 #include "bake/options.h"
+#include "bake/sample.h"
 #include "core/error.h"
 #include "diag/exr.h"
 #include "gltf/write.h"
@@ -32,7 +33,11 @@ struct NodeResult {
   int keys = 0;     // over the unit's tracks
   int samples = 0;  // written, over the unit's tracks
   double max_key_miss = 0, rms_key_miss = 0;  // scene units, on the written (float32) curves; worst track
-  double max_deviation = 0;                   // cubic output: written curve vs the model
+  double max_cubic_deviation = 0;             // cubic output: written curve vs the model
+  // The written curve against the original as glTF plays both (bake/sample.h), worst track; measured for
+  // tracks a physics fit wrote or rejected as implausible (`measured`), not for ropes' new channels.
+  Deviation deviation;
+  bool deviation_measured = false;
   std::string layer;                          // EXR layer, "" when none
   std::string plot;                           // SVG path, "" when none
   std::string plot_svg;                       // the plot's text (with --plots or --html), "" when none

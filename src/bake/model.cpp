@@ -23,16 +23,17 @@ const char* to_string(NodeStatus s) {
     case NodeStatus::missed_keys: return "missed-keys";
     case NodeStatus::fell_back: return "fell-back";
     case NodeStatus::tolerance_not_met: return "tolerance-not-met";
+    case NodeStatus::implausible: return "implausible";
   }
   return "?";
 }
 
 bool strict_failure(NodeStatus s) {
-  return s == NodeStatus::missed_keys || s == NodeStatus::fell_back || s == NodeStatus::tolerance_not_met;
+  return s == NodeStatus::missed_keys || s == NodeStatus::fell_back || s == NodeStatus::tolerance_not_met ||
+         s == NodeStatus::implausible;
 }
 
 std::string UnitFit::model() const {
-  if (is_physics(method) && !fell_back && !kept && report.status == fit::FitStatus::dense_keys) return "interpolant";
   return is_physics(method) && !report.model.empty() ? report.model : to_string(method);
 }
 
@@ -185,9 +186,13 @@ class StitchedCurve final : public TrackModel {
 // The report of a stitched fit: the longest stretch's parameters, losses and waterfall; misses, iterations
 // and time over every stretch; capped or dense when any stretch was.
 void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
+  // Every stretch's own note (a held parameter, say) once, the longest's first.
+  if (!r.message.empty() && into->message.find(r.message) == std::string::npos)
+    into->message = longest ? r.message + (into->message.empty() ? "" : "; " + into->message)
+                            : into->message + (into->message.empty() ? "" : "; ") + r.message;
+  if (r.solver == "trained" || (longest && into->solver != "trained")) into->solver = r.solver;
   if (longest) {
     into->status = r.status;
-    into->message = r.message;
     into->model = r.model;
     into->parameters = r.parameters;
     into->final_loss = r.final_loss;
@@ -306,12 +311,14 @@ UnitFit fit_stitched(const gltf::Track& track, const std::vector<Hold>& holds, c
     merge_report(&out.report, f.report, i == longest);
     pieces.push_back({sub.start, sub.end, std::move(f.model), {}});
   }
-  if (out.report.status == fit::FitStatus::dense_keys) out.message = out.report.message;
+  out.message = out.report.message;
   if (stretches.empty()) {  // every key in one hold (CUBICSPLINE tangents aside): nothing moves
     out.method = Method::resample;
     out.message = "every key is in one hold: written as held";
-  } else if (stretches.size() > 1 && out.message.empty())
-    out.message = std::to_string(stretches.size()) + " stretches between holds fitted separately; the longest's parameters are reported";
+  } else if (stretches.size() > 1) {
+    out.message = std::to_string(stretches.size()) + " stretches between holds fitted separately; the longest's parameters are reported" +
+                  (out.message.empty() ? "" : "; " + out.message);
+  }
   if (holds.empty()) {
     out.outputs[0].model = std::move(pieces.front().model);
     return out;
@@ -447,15 +454,21 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
   if (unit.method == Method::spring && !spring && !torsion)
     out.warnings.push_back(asset.path + ": " + track.where() + ": the spring models translation and non-STEP rotation only; " +
                            gltf::to_string(track.path) + " " + gltf::to_string(track.interpolation) + " is resampled");
-  if (spring) {
+  if (spring || torsion) {
     out.method = Method::spring;
     // A STEP track baked as a spring is not held between its keys: its holds are steps, not rests.
-    return fit_spring_unit(asset, track, track.interpolation == gltf::Interpolation::step ? std::vector<Hold>{} : holds,
-                           std::move(out));
-  }
-  if (torsion) {
-    out.method = Method::spring;
-    return fit_rotation_unit(asset, track, holds, std::move(out));
+    UnitFit f = spring ? fit_spring_unit(asset, track, track.interpolation == gltf::Interpolation::step ? std::vector<Hold>{} : holds,
+                                         std::move(out))
+                       : fit_rotation_unit(asset, track, holds, std::move(out));
+    // Keys too dense for physics to add anything between them already are the curve: the input's sampler
+    // passes through bit-identical rather than resampled into more samples of the same curve.
+    if (!f.fell_back && f.report.status == fit::FitStatus::dense_keys) {
+      f.kept = true;
+      f.method = Method::resample;
+      f.message = f.report.message + "; the input sampler is kept as it is";
+      for (UnitOutput& o : f.outputs) o.model.reset();
+    }
+    return f;
   }
   out.method = Method::resample;
   for (UnitOutput& o : out.outputs) o.model = original_curve(tracks[static_cast<size_t>(o.track)]);

@@ -33,10 +33,13 @@ std::shared_ptr<const TrackModel> original_curve(const gltf::Track& track);
 // kept: the input channel passes through bit-identical (STEP kept, a constant track); missed-keys: a
 // written key is further than key-tolerance from its input key; fell-back: the fit failed, the original
 // curve is written; tolerance-not-met: cubic output whose refinement hit a cap (depth, --max-samples) before
-// --tolerance (the report's max_cubic_deviation says how far it got). --strict fails on missed-keys,
-// fell-back and tolerance-not-met.
-enum class NodeStatus { ok, capped, kept, missed_keys, fell_back, tolerance_not_met };
-const char* to_string(NodeStatus);  // "ok", "capped", "kept", "missed-keys", "fell-back", "tolerance-not-met"
+// --tolerance (the report's max_cubic_deviation says how far it got); implausible: the fitted curve strays
+// further from the original between the keys than --max-deviation of the track's extent, and the input
+// channel passes through bit-identical instead. --strict fails on missed-keys, fell-back,
+// tolerance-not-met and implausible.
+enum class NodeStatus { ok, capped, kept, missed_keys, fell_back, tolerance_not_met, implausible };
+// "ok", "capped", "kept", "missed-keys", "fell-back", "tolerance-not-met", "implausible"
+const char* to_string(NodeStatus);
 bool strict_failure(NodeStatus);
 
 // What one fit covers: the spring and the resampler take one node's track; the rope takes a chain of nodes.
@@ -93,8 +96,7 @@ struct UnitFit {
 
   // A physics model that produced a curve: the report's physics fields apply.
   bool fitted() const { return is_physics(method) && !fell_back && !kept; }
-  // The model as reported: the physics fit's own ("spring", "torsion") when one ran, "interpolant" where
-  // keys too dense for the network made it use the key interpolant as is, else the method.
+  // The model as reported: the physics fit's own ("spring", "torsion", "rope") when one ran, else the method.
   std::string model() const;
 };
 

@@ -137,6 +137,10 @@ std::vector<SettingSpec> make_specs() {
   add("key-tolerance", "X", keys, kNonNegative, "scene units (radians on rotation tracks): a written key further off counts as missed (--strict fails)",
       [](NodeSettings& n, const json& v) { n.key_tolerance = number(v); },
       [](const NodeSettings& n) { return fmt(n.key_tolerance); });
+  add("max-deviation", "X", keys, kPositive,
+      "fraction of a track's extent: a fitted curve further from the original between the keys is implausible, the original is kept (--strict fails)",
+      [](NodeSettings& n, const json& v) { n.max_deviation = number(v); },
+      [](const NodeSettings& n) { return fmt(n.max_deviation); });
   add("velocity-keys", "auto|on|off", keys, std::nullopt, "CUBICSPLINE tangents as velocity keys (auto: when the track is CUBICSPLINE)",
       [](NodeSettings& n, const json& v) {
         n.velocity_keys = choice<VelocityKeys>(v, {{"auto", VelocityKeys::auto_}, {"on", VelocityKeys::on}, {"off", VelocityKeys::off}});

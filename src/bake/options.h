@@ -37,12 +37,20 @@ const char* to_string(VelocityKeys);
 const char* to_string(StepMode);
 const char* to_string(RopeOutput);
 
+// --max-deviation's default: above what the physical motions of the tests move from their original curve
+// (a spring keyed 5 times over 4 s, whose linear interpolation misses it by 77 % of its amplitude), below
+// what a spin between two keys does (a lid keyed 180 degrees apart spun by a whole turn: 99 % of its extent).
+constexpr double kDefaultMaxDeviation = 0.9;
+
 struct NodeSettings {
   Method method = Method::spring;
   OutputMode output = OutputMode::linear;
   double fps = 60;                 // samples per second of LINEAR output (key times always included)
   double tolerance = 1e-4;         // scene units: max distance of CUBICSPLINE output from the network
   double key_tolerance = 1e-4;     // scene units: a written key further off is "missed-keys"
+  // Fraction of a track's extent (bake/sample.h Deviation): a fitted curve further from the original
+  // anywhere between the keys is "implausible" and the original is kept.
+  double max_deviation = kDefaultMaxDeviation;
   VelocityKeys velocity_keys = VelocityKeys::auto_;
   StepMode step = StepMode::keep;
   std::string anchor_node;         // non-empty: anchor at this node's rest position (fit.anchor_mode = point)

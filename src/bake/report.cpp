@@ -1,5 +1,6 @@
 #include "bake/report.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -13,6 +14,18 @@ using nlohmann::json;
 namespace {
 
 json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+// The written curve's distance from the original (rotations in degrees) and as a fraction of its extent.
+json deviation_json(const NodeResult& n) {
+  if (!n.deviation_measured) return nullptr;
+  const bool rotation = n.path == gltf::Path::rotation;
+  const double scale = rotation ? 180 / M_PI : 1;
+  const double f = n.deviation.fraction();
+  return {{"value", finite_or_null(n.deviation.max * scale)},
+          {"unit", rotation ? "deg" : "scene units"},
+          {"extent", finite_or_null(n.deviation.extent * scale)},
+          {"fraction", finite_or_null(f)}};
+}
 
 json node_json(const NodeResult& n) {
   const fit::FitReport& r = n.fit.report;
@@ -32,7 +45,8 @@ json node_json(const NodeResult& n) {
       {"interpolation", n.interpolation},
       {"max_key_miss", finite_or_null(n.max_key_miss)},
       {"rms_key_miss", finite_or_null(n.rms_key_miss)},
-      {"max_cubic_deviation", finite_or_null(n.max_deviation)},
+      {"max_cubic_deviation", finite_or_null(n.max_cubic_deviation)},
+      {"max_deviation", deviation_json(n)},
       {"layer", n.layer.empty() ? json(nullptr) : json(n.layer)},
       {"plot", n.plot.empty() ? json(nullptr) : json(n.plot)},
       {"warnings", n.fit.warnings},
@@ -45,13 +59,16 @@ json node_json(const NodeResult& n) {
     for (const fit::Parameter& p : r.parameters) {
       json v = json::array();
       for (double x : p.value) v.push_back(finite_or_null(x));
-      params[p.name] = {{"value", p.value.size() == 1 ? v[0] : v}, {"unit", p.unit}, {"learned", p.learned}};
+      params[p.name] = {{"value", p.value.size() == 1 ? v[0] : v}, {"unit", p.unit}, {"learned", p.learned}, {"source", p.source}};
+      if (!p.why.empty()) params[p.name]["why"] = p.why;
     }
     j["parameters"] = params;
     json loss = json::object();
     for (std::size_t i = 0; i < r.final_loss.names.size(); ++i) loss[r.final_loss.names[i]] = finite_or_null(r.final_loss.values[i]);
     j["final_loss"] = loss;
+    j["solver"] = r.solver.empty() ? json(nullptr) : json(r.solver);
   } else {
+    j["solver"] = nullptr;
     for (const char* k : {"max_velocity_miss", "rms_residual", "parameters", "final_loss"}) j[k] = nullptr;
   }
   j["iterations"] = {{"adam", r.adam_iterations}, {"lbfgs", r.lbfgs_iterations}, {"evaluations", r.evaluations}};
@@ -60,7 +77,7 @@ json node_json(const NodeResult& n) {
 }
 
 struct Counts {
-  int nodes = 0, ok = 0, capped = 0, kept = 0, missed = 0, fell_back = 0, tolerance_not_met = 0;
+  int nodes = 0, ok = 0, capped = 0, kept = 0, missed = 0, fell_back = 0, tolerance_not_met = 0, implausible = 0;
   void add(const FileResult& f) {
     for (const NodeResult& n : f.nodes) {
       ++nodes;
@@ -71,13 +88,14 @@ struct Counts {
         case NodeStatus::missed_keys: ++missed; break;
         case NodeStatus::fell_back: ++fell_back; break;
         case NodeStatus::tolerance_not_met: ++tolerance_not_met; break;
+        case NodeStatus::implausible: ++implausible; break;
       }
     }
   }
   json to_json() const {
     return {{"nodes", nodes},         {"ok", ok},         {"capped", capped},
             {"kept", kept},           {"missed_keys", missed}, {"fell_back", fell_back},
-            {"tolerance_not_met", tolerance_not_met}};
+            {"tolerance_not_met", tolerance_not_met}, {"implausible", implausible}};
   }
 };
 
@@ -154,31 +172,35 @@ void write_report(const std::string& path, const std::vector<FileResult>& files)
 
 std::string summary_table(const FileResult& f) {
   std::string out = f.input + " -> " + f.output + "\n";
-  char line[512];
-  std::snprintf(line, sizeof line, "  %-24s %-11s %-11s %5s %7s %10s %10s %6s %7s  %-11s %s\n", "node", "path", "model",
-                "keys", "samples", "key miss", "residual", "iters", "ms", "status", "learned");
+  char line[768];
+  std::snprintf(line, sizeof line, "  %-24s %-11s %-11s %-11s %5s %7s %10s %8s %6s %7s  %-11s %s\n", "node", "path", "model",
+                "solver", "keys", "samples", "key miss", "moved", "iters", "ms", "status", "parameters");
   out += line;
   Counts c;
   c.add(f);
   for (const NodeResult& n : f.nodes) {
     const fit::FitReport& r = n.fit.report;
     const bool fitted = n.fit.fitted();
-    std::string learned;
+    // The physics that is not simply given: learned, estimated from the keys, or held for want of keys.
+    std::string params;
     if (fitted)
       for (const fit::Parameter& p : r.parameters)
-        if (p.learned && p.value.size() == 1) learned += (learned.empty() ? "" : " ") + p.symbol + "=" + format_number("%.5g", p.value[0]);
-    std::string status = to_string(n.status);
-    if (n.fit.model() == "interpolant") status += " (dense keys)";
-    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-11s %5d %7d %10s %10s %6d %7.1f  %-11s %s\n",
-                  table_name(n).c_str(), gltf::to_string(n.path), n.fit.model().c_str(), n.keys, n.samples,
-                  format_number("%.3g", n.max_key_miss).c_str(), fitted ? format_number("%.3g", r.rms_residual).c_str() : "-",
-                  r.adam_iterations + r.lbfgs_iterations, 1e3 * r.seconds, status.c_str(),
-                  learned.empty() ? "-" : learned.c_str());
+        if (p.source != "given" && p.source != "measured" && p.value.size() == 1 && p.name != "stiffness" && p.name != "torsion_stiffness")
+          params += (params.empty() ? "" : ", ") + p.symbol + "=" + format_number("%.5g", p.value[0]) + " " + p.source;
+    const std::string moved =
+        n.deviation_measured ? format_number("%.3g", 100 * std::min(n.deviation.fraction(), 1e6)) + "%" : "-";
+    std::snprintf(line, sizeof line, "  %-24.24s %-11s %-11s %-11s %5d %7d %10s %8s %6d %7.1f  %-11s %s\n",
+                  table_name(n).c_str(), gltf::to_string(n.path), n.fit.model().c_str(),
+                  fitted && !r.solver.empty() ? r.solver.c_str() : "-", n.keys, n.samples,
+                  format_number("%.3g", n.max_key_miss).c_str(), moved.c_str(), r.adam_iterations + r.lbfgs_iterations,
+                  1e3 * r.seconds, to_string(n.status), params.empty() ? "-" : params.c_str());
     out += line;
   }
   std::snprintf(line, sizeof line,
-                "  %d tracks: %d ok, %d capped, %d kept, %d missed keys, %d fell back, %d tolerance not met; %lld bytes written in %.2f s\n",
-                c.nodes, c.ok, c.capped, c.kept, c.missed, c.fell_back, c.tolerance_not_met, f.output_bytes, f.seconds);
+                "  %d tracks: %d ok, %d capped, %d kept, %d missed keys, %d fell back, %d tolerance not met, %d implausible; "
+                "%lld bytes written in %.2f s\n",
+                c.nodes, c.ok, c.capped, c.kept, c.missed, c.fell_back, c.tolerance_not_met, c.implausible, f.output_bytes,
+                f.seconds);
   out += line;
   return out;
 }

@@ -11,8 +11,9 @@
 
 namespace pinnbake::bake {
 
-// 3: statuses capped and kept, model interpolant, totals count every status, holds per node.
-constexpr int kReportSchema = 3;
+// 4: per node max_deviation (the written curve against the original), status implausible, parameters'
+// source (given, estimated, learned, held) and why, the fit's solver.
+constexpr int kReportSchema = 4;
 
 nlohmann::json file_json(const FileResult& file);
 // {"pinnbake": version, "schema": kReportSchema, "files": [...], "totals": {...}}

@@ -243,18 +243,25 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   rs.keys = out.settings.fit.keys;
   rs.w_keys = out.settings.fit.w_keys;
   rs.w_momentum = out.settings.fit.w_momentum;
+  std::vector<std::pair<std::string, std::string>> held;  // report parameter -> why
   if (p.keys.empty()) {
     // Only keys below the top tell a wave speed or damping from the given one.
-    for (auto [learn, name, value] : {std::tuple{&rs.learn_wave_speed, "rope-learn-wave-speed", &rs.wave_speed},
-                                      std::tuple{&rs.learn_damping, "rope-learn-damping", &rs.damping}})
+    for (auto [learn, name, param, value] :
+         {std::tuple{&rs.learn_wave_speed, "rope-learn-wave-speed", "wave_speed", &rs.wave_speed},
+          std::tuple{&rs.learn_damping, "rope-learn-damping", "damping", &rs.damping}})
       if (*learn) {
+        const std::string why = "no translation keys on the chain's nodes below the top: held at the given " + format_number("%g", *value);
         out.warnings.push_back(where + ": " + name + " without translation keys on the chain's nodes below the top: held at the given " +
                                format_number("%g", *value));
+        held.emplace_back(param, why);
         *learn = false;
       }
   }
   fit::RopeFit f = fit::fit_rope(p, rs);
   out.report = std::move(f.report);
+  for (const auto& [name, why] : held)
+    for (fit::Parameter& param : out.report.parameters)
+      if (param.name == name) param.source = "held", param.why = why;
   if (!f.curve) {
     out.fell_back = true;
     out.message = "rope fit failed (" + out.report.message + "): original curves kept";

@@ -54,9 +54,25 @@ double value_distance(gltf::Path path, const double* a, const double* b, int n) 
   return distance(a, b, n);
 }
 
-namespace {
-
-}  // namespace
+Deviation measure_deviation(const gltf::Track& original, const gltf::Track& written) {
+  const size_t c = static_cast<size_t>(original.components);
+  const std::vector<double> times = sample_times(original.times, kDeviationFps);
+  std::vector<double> a(times.size() * c), b(c);
+  Deviation d;
+  for (size_t i = 0; i < times.size(); ++i) {
+    gltf::evaluate(original, times[i], &a[i * c]);
+    gltf::evaluate(written, times[i], b.data());
+    d.max = std::max(d.max, value_distance(original.path, &a[i * c], b.data(), original.components));
+  }
+  const size_t n = times.size(), stride = std::max<size_t>(1, (n + kExtentSamples - 1) / kExtentSamples);
+  for (size_t i = 0; i < n; i += stride)
+    for (size_t j = i + stride; j < n; j += stride)
+      d.extent = std::max(d.extent, value_distance(original.path, &a[i * c], &a[j * c], original.components));
+  // The last sample (a key) is always one of them.
+  for (size_t i = 0; i + 1 < n; i += stride)
+    d.extent = std::max(d.extent, value_distance(original.path, &a[i * c], &a[(n - 1) * c], original.components));
+  return d;
+}
 
 std::vector<double> sample_times(const std::vector<double>& key_times, double fps) {
   const double t0 = key_times.front(), t1 = key_times.back();

@@ -7,6 +7,7 @@
 // Times are float32-distinct and strictly increasing, as the file will store them.
 #pragma once
 
+#include <cmath>
 #include <vector>
 
 #include "bake/model.h"
@@ -30,6 +31,20 @@ struct Sampled {
 // How far apart two values of a track are: Euclidean, but the rotation angle in radians for rotations
 // (q and -q are the same rotation).
 double value_distance(gltf::Path path, const double* a, const double* b, int components);
+
+// How far a written track strays from the original curve it replaces, both as glTF plays them (spec
+// evaluation) at kDeviationFps frames over the original's key range and at every key time: `max` is the
+// largest value_distance (scene units; radians on rotations), `extent` the original curve's own size, the
+// largest distance between two of those samples (of at most kExtentSamples, evenly taken). A fit that
+// meets the keys and swings wildly between them has a large max against its extent.
+struct Deviation {
+  double max = 0, extent = 0;
+  // max / extent; 0 for a curve that does not move (extent 0) and is not moved.
+  double fraction() const { return extent > 0 ? max / extent : max > 0 ? HUGE_VAL : 0; }
+};
+Deviation measure_deviation(const gltf::Track& original, const gltf::Track& written);
+constexpr double kDeviationFps = 60;   // playback rate of the viewers the check stands for
+constexpr int kExtentSamples = 256;    // samples of the original whose pairwise distances give its extent
 
 // `max_samples` bounds the cubic knots: refinement stops there (and at kMaxCubicDepth halvings of a key
 // interval, and at kMinCubicInterval), leaving max_deviation above the tolerance; the caller reports that.

@@ -9,7 +9,7 @@ namespace pinnbake::fit {
 
 namespace {
 
-constexpr double kMinOmega = 0.1;   // rad per clip: slower motion is a straight line over the clip
+constexpr double kMinOmega = 0.1;  // rad per clip: slower motion is a straight line over the clip
 constexpr int kOmegaSamples = 600;  // log scan
 constexpr double kZetaGrid[] = {0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9};  // <= kMaxZeta
 constexpr int kRefineRounds = 3;
@@ -171,6 +171,14 @@ double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOpti
   return std::max(0.0, bb - projected);
 }
 
+int key_equations(const std::vector<UnitKey>& keys) { return equations(keys); }
+
+double shown_omega(const std::vector<UnitKey>& keys) {
+  double longest = 0;
+  for (std::size_t i = 1; i < keys.size(); ++i) longest = std::max(longest, keys[i].tau - keys[i - 1].tau);
+  return longest > 0 ? M_PI / longest : HUGE_VAL;
+}
+
 bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free, bool omega_learned) {
   return equations(keys) > 2 + (anchor_free ? 1 : 0) + (omega_learned ? 1 : 0);
 }
@@ -192,7 +200,14 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
 
   const double fixed_zeta = o.gamma > 0 ? -1 : 0;  // -1: derive from gamma per omega
   auto zeta_of = [&](double omega) { return fixed_zeta < 0 ? std::min(kMaxZeta, o.gamma / (2 * omega)) : 0.0; };
-  double best = INFINITY, best_omega = kMinOmega, best_zeta = 0;
+  // The scan's best overall and its best at or below the fastest frequency the keys show.
+  struct Best {
+    double r = INFINITY, omega = kMinOmega, zeta = 0;
+    void take(double r2, double w, double z) {
+      if (r2 < r) r = r2, omega = w, zeta = z;
+    }
+  } any, shown;
+  const double shown_limit = shown_omega(keys);
   const auto trial = [&](double omega, double zeta) {
     const double r = spring_scan_residual(keys, o, omega, zeta);
     return std::isnan(r) ? spring_fit_residual(keys, o, omega, zeta) : r;
@@ -200,21 +215,32 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
   const double step = std::log(max_omega / kMinOmega) / (kOmegaSamples - 1);
   for (int i = 0; i < kOmegaSamples; ++i) {
     const double omega = kMinOmega * std::exp(step * i);
-    if (o.scan_damping) {
-      for (double zeta : kZetaGrid) {
-        const double r = trial(omega, zeta);
-        if (r < best) best = r, best_omega = omega, best_zeta = zeta;
-      }
-    } else {
-      const double zeta = zeta_of(omega);
+    const auto take = [&](double zeta) {
       const double r = trial(omega, zeta);
-      if (r < best) best = r, best_omega = omega, best_zeta = zeta;
+      any.take(r, omega, zeta);
+      if (omega <= shown_limit) shown.take(r, omega, zeta);
+    };
+    if (o.scan_damping) {
+      for (double zeta : kZetaGrid) take(zeta);
+    } else {
+      take(zeta_of(omega));
     }
   }
+  Best chosen = any;
+  if (o.prefer_shown && any.omega > shown_limit && std::isfinite(shown.r)) {
+    const double rms_any = std::sqrt(any.r / rows), rms_shown = std::sqrt(shown.r / rows);
+    if (!(rms_shown > kFastEvidence * rms_any && rms_shown > kFastMiss)) {
+      chosen = shown;
+      est.fast_rejected = true;
+    }
+  }
+  double best_omega = chosen.omega, best_zeta = chosen.zeta;
+  // The refinement stays on the side of shown_omega the choice was made on.
+  const double refine_cap = est.fast_rejected ? std::log(shown_limit) : HUGE_VAL;
   // Refine on the log scale around the best sample, then zeta, alternately.
   for (int round = 0; round < kRefineRounds; ++round) {
     const double lw = std::log(best_omega);
-    const double lo = lw - step, hi = lw + step;
+    const double lo = lw - step, hi = std::min(lw + step, refine_cap);
     const double zeta_now = best_zeta;
     best_omega = std::exp(golden(
         [&](double l) {
@@ -226,7 +252,7 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
     else best_zeta = zeta_of(best_omega);
     if (!o.scan_damping) break;
   }
-  best = spring_fit_residual(keys, o, best_omega, best_zeta);
+  const double best = spring_fit_residual(keys, o, best_omega, best_zeta);
   est.omega2 = best_omega * best_omega;
   est.gamma = 2 * best_zeta * best_omega;
   est.rms = std::sqrt(best / rows);

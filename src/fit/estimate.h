@@ -18,11 +18,26 @@ namespace pinnbake::fit {
 constexpr double kMaxZeta = 0.99;
 
 struct SpringEstimate {
-  bool identifiable = false;  // false: fewer equations than unknowns, omega2/gamma are the fallbacks given
+  bool identifiable = false;  // false: no more equations than unknowns, omega2/gamma are the fallbacks given
   double omega2 = 0;          // (omega T)^2
   double gamma = 0;           // 2 zeta omega T
   double rms = 0;             // RMS residual of the best trial (unit positions)
+  // The scan's best frequency was faster than the keys show (shown_omega) without the evidence
+  // kFastEvidence asks for: the estimate is the best frequency the keys do show.
+  bool fast_rejected = false;
 };
+
+// The fastest oscillation a set of keys can show without sampling it: a half period as long as the longest
+// key interval (unit time). Faster frequencies meet a few keys as well as slow ones by turning between
+// them (two keys of a lid 180 degrees apart are met by one whole extra turn); the estimate takes one only
+// when the keys demand it (kFastEvidence).
+double shown_omega(const std::vector<UnitKey>& keys);
+
+// A frequency faster than shown_omega is taken only when the best one at or below it misses the keys by
+// more than kFastEvidence times as much (RMS) and by more than kFastMiss of the keys' extent: keys that
+// sample the oscillation (short intervals somewhere) identify it, keys that merely allow it do not.
+constexpr double kFastEvidence = 10;
+constexpr double kFastMiss = 1e-3;
 
 struct EstimateOptions {
   Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
@@ -31,6 +46,7 @@ struct EstimateOptions {
   bool scan_damping = false;
   double gamma = 0;            // used when not scanning
   double fallback_omega2 = 0;  // returned when not identifiable
+  bool prefer_shown = true;    // shown_omega's rule; off: the scan's best up to the keys' Nyquist rate
 };
 
 SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateOptions& options);
@@ -41,6 +57,16 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
 // exact fits) meets the keys exactly: it cannot be learned from them. testdata/holds.gltf's stretch
 // arriving at its hold (3 values) had stiffness and damping picked by the scan's rounding.
 bool overdetermined(const std::vector<UnitKey>& keys, bool anchor_free, bool omega_learned = false);
+
+// Key values per axis: one per position, one per velocity.
+int key_equations(const std::vector<UnitKey>& keys);
+
+// The stiffness held where the keys cannot determine it (rad per unit clip): among the free oscillations
+// through the keys the slowest is the one with the least motion between them (in the limit, the keys
+// joined by free motion: a straight line, or a parabola under gravity), so a two-key track moves from one
+// key to the next without turns the keys do not show.
+// 0.01 rad per clip bows the path towards the anchor by omega^2 / 8 = 1.25e-5 of the keys' distance from it.
+constexpr double kLeastMotionOmega = 1e-2;
 
 // The least-squares free oscillation at one trial (omega, zeta < 1, unit problem):
 //     y(tau) = c + e^{-zeta omega tau} (A cos(omega_d tau) + B sin(omega_d tau))  per axis,

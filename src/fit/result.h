@@ -8,17 +8,29 @@
 #include <cmath>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace pinnbake::fit {
 
 // One physical parameter of a fitted model, as reported.
 struct Parameter {
+  Parameter() = default;
+  Parameter(std::string name_, std::string symbol_, std::string unit_, std::vector<double> value_, bool learned_ = false,
+            std::string source_ = "given", std::string why_ = {})
+      : name(std::move(name_)), symbol(std::move(symbol_)), unit(std::move(unit_)), value(std::move(value_)),
+        learned(learned_), source(std::move(source_)), why(std::move(why_)) {}
+
   std::string name;           // report key, e.g. "stiffness"
   std::string symbol;         // short form for one-line summaries, e.g. "k"
   std::string unit;           // e.g. "N/m"
   std::vector<double> value;  // one number, or a vector (an anchor point)
   bool learned = false;       // trained with the network (else fixed or derived from the settings)
+  // How the value was made: "given" (the settings), "estimated" (the keys' closed form, no training moved
+  // it), "learned" (trained with the network) or "held" (the keys cannot determine it: kept at the
+  // settings' value or the prior, `why` says which and why).
+  std::string source = "given";
+  std::string why;
 };
 
 // Mean loss terms, nondimensional: the model's terms, then "keys" (L_b), then "total" (the weighted sum).
@@ -77,6 +89,10 @@ struct FitReport {
   double max_velocity_miss = 0;  // scene units / s, over keys with a velocity (0 without one)
   double rms_residual = 0;       // nondimensional main residual (term 0), RMS over the diagnostic grid
   Losses final_loss;
+
+  // "closed-form": the keys' free oscillation met them and the physics without training (0 iterations);
+  // "trained": the network was trained; "interpolant": keys too dense for physics, not fitted.
+  std::string solver;
 
   int adam_iterations = 0;
   int lbfgs_iterations = 0;

@@ -523,6 +523,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   RopeFit result;
   FitReport& rep = result.report;
   rep.model = "rope";
+  rep.solver = "trained";  // every window trains (from the integrator's chain where it has it)
 
   std::vector<RopeWindowFit> fits;
   std::vector<double> columns;
@@ -639,15 +640,18 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const double L = WindowSetup::chain_length(p);
   rep.parameters.clear();
   // The inextensible limit has no finite wave speed to report (and the report never holds a non-finite number).
-  if (!s.inextensible) rep.parameters.push_back({"wave_speed", "c", "m/s", {now.wave_speed}, s.learn_wave_speed});
+  const auto source = [](bool learned) { return learned ? "learned" : "given"; };
+  if (!s.inextensible)
+    rep.parameters.push_back({"wave_speed", "c", "m/s", {now.wave_speed}, s.learn_wave_speed, source(s.learn_wave_speed)});
+  // The last four are measured on the fitted chain, not physics the fit used.
   const std::vector<Parameter> rest_of = {
-      {"damping", "gamma", "1/s", {now.damping}, s.learn_damping},
+      {"damping", "gamma", "1/s", {now.damping}, s.learn_damping, source(s.learn_damping)},
       {"gravity", "g", "m/s^2", {s.gravity[0], s.gravity[1], s.gravity[2]}, false},
       {"window", "T_w", "s", {s.window}, false},
-      {"max_stretch", "stretch", "%", {100 * result.max_stretch}, false},
-      {"integrator_distance", "d_ref", "% of length", {100 * result.integrator_distance / L}, false},
-      {"lag", "lag", "s", {result.lag}, false},
-      {"integrator_lag", "lag_ref", "s", {result.integrator_lag}, false},
+      {"max_stretch", "stretch", "%", {100 * result.max_stretch}, false, "measured"},
+      {"integrator_distance", "d_ref", "% of length", {100 * result.integrator_distance / L}, false, "measured"},
+      {"lag", "lag", "s", {result.lag}, false, "measured"},
+      {"integrator_lag", "lag_ref", "s", {result.integrator_lag}, false, "measured"},
   };
   rep.parameters.insert(rep.parameters.end(), rest_of.begin(), rest_of.end());
   if (failed || !std::isfinite(rep.rms_residual) || !std::isfinite(result.integrator_distance)) {

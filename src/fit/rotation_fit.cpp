@@ -86,14 +86,14 @@ std::vector<Parameter> rotational_parameters(const FitReport& spring, const Eige
       learned ? (anchor * physics::rotation_exp(Eigen::Vector3d(a->value[0], a->value[1], a->value[2]))).normalized() : anchor;
   auto take = [&](const char* name, const char* as, const char* symbol, const char* unit) {
     const Parameter* p = spring.parameter(name);
-    return Parameter{as, symbol, unit, p ? p->value : std::vector<double>{NAN}, p && p->learned};
+    return Parameter{as, symbol, unit, p ? p->value : std::vector<double>{NAN}, p && p->learned, p ? p->source : "given", p ? p->why : ""};
   };
   return {
       take("omega", "omega", "omega", "rad/s"),
       take("stiffness", "torsion_stiffness", "kappa", "N m/rad"),
       take("mass", "inertia", "I", "kg m^2"),
       take("damping", "damping", "c", "N m s/rad"),
-      {"anchor", "q_anchor", "xyzw", {q.x(), q.y(), q.z(), q.w()}, learned},
+      {"anchor", "q_anchor", "xyzw", {q.x(), q.y(), q.z(), q.w()}, learned, a ? a->source : "given", a ? a->why : ""},
   };
 }
 

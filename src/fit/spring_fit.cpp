@@ -29,7 +29,8 @@ struct Prepared {
   physics::SpringConstants constants;
   int collocation = 0;
   Baseline baseline;  // empty: none
-  std::string message;  // a note for the report, e.g. an unidentifiable stiffness
+  std::vector<std::pair<std::string, std::string>> held;  // parameter (report name) -> why it is held
+  std::vector<std::string> notes;                          // further notes for the report's message
 };
 
 // The spring as the estimate's free oscillations see it: the anchor (or a free offset) and gravity.
@@ -77,26 +78,46 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
   c.rest_length = s.rest_length / S;
   c.gamma = s.damping / s.mass * T;
-  c.learn_anchor = s.anchor_mode == AnchorMode::learned;
+
+  // Identifiability: per axis the keys hold key_equations() values; the free motion's start position and
+  // velocity take two, and each parameter the fit is to determine takes one more, in this order: the
+  // frequency (unless given and held), a learned anchor, a learned damping. A parameter left without a
+  // value of its own is held (at the settings' value, or the frequency at the least-motion prior), never
+  // picked by the scan's rounding or left to training: every value of it meets the keys exactly.
+  const int values = key_equations(pr.keys);
+  int extra = values - 2;
+  const std::string counted = "not identifiable from " + std::to_string(K) + " key(s) (" + std::to_string(values) +
+                              " value(s) per axis: two for the start state, one for each parameter before this one)";
+  const bool omega_needed = !s.stiffness || s.learn_stiffness;
+  const bool omega_identified = omega_needed && extra >= 1;
+  if (omega_identified) --extra;
+  c.learn_anchor = s.anchor_mode == AnchorMode::learned && extra >= 1;
+  if (c.learn_anchor) --extra;
+  if (s.anchor_mode == AnchorMode::learned && !c.learn_anchor)
+    pr.held.push_back({"anchor", counted + ": held at the given point"});
   // A damping the keys cannot identify would only let the fit drift off the given one (fit_bench's
   // appendix A, one key with position and velocity: 3 m off the undamped truth with it learned).
-  c.learn_gamma = s.learn_damping && overdetermined(pr.keys, c.learn_anchor, s.learn_stiffness);
+  c.learn_gamma = s.learn_damping && extra >= 1;
   if (s.learn_damping && !c.learn_gamma)
-    pr.message = "damping not identifiable from " + std::to_string(K) + " key(s): held at the given " + format_number("%g", s.damping) + " N s/m";
-  c.learn_omega = s.learn_stiffness;
+    pr.held.push_back({"damping", counted + ": held at the given " + format_number("%g", s.damping) + " N s/m"});
+  c.learn_omega = s.learn_stiffness && omega_identified;
   if (s.stiffness) {
     c.omega2 = *s.stiffness / s.mass * T * T;
+    if (omega_needed && !omega_identified)
+      pr.held.push_back({"stiffness", counted + ": held at the given " + format_number("%g", *s.stiffness) + " N/m"});
+  } else if (!omega_identified) {
+    c.omega2 = kLeastMotionOmega * kLeastMotionOmega;
+    pr.held.push_back({"stiffness", counted + ": every frequency meets the keys; held at the least-motion prior (omega = " +
+                                       format_number("%.3g", kLeastMotionOmega / T) + " rad/s, the keys joined by free motion)"});
   } else {
     EstimateOptions eo = oscillation_options(c);
     eo.scan_damping = c.learn_gamma;
     eo.gamma = c.gamma;
-    eo.fallback_omega2 = 4 * M_PI * M_PI;  // one period per clip
     const SpringEstimate est = estimate_spring(pr.keys, eo);
     c.omega2 = est.omega2;
     if (c.learn_gamma) c.gamma = est.gamma;
-    if (!est.identifiable)
-      pr.message = "stiffness not identifiable from " + std::to_string(K) + " key(s): started at one period per clip" +
-                   (pr.message.empty() ? "" : "; " + pr.message);
+    if (est.fast_rejected)
+      pr.notes.push_back("stiffness: a faster spring meets the keys about as well; started from the fastest the keys show (half period >= the longest key interval)");
   }
   if (s.energy) c.energy = *s.energy / s.mass * T * T / (S * S);
   for (const UnitKey& k : pr.keys)
@@ -146,18 +167,35 @@ struct SpringSetup {
   SpringSetup& operator=(const SpringSetup&) = delete;
 };
 
-// The report's parameters, in the order the EXR header and the table show them.
-std::vector<Parameter> parameters(const physics::SpringConstants& k, const Scaling& scaling, const FitSettings& s) {
+// The report's parameters, in the order the EXR header and the table show them, with how each was made:
+// a learnable one is "learned" when training ran, "estimated" when the closed form answered (no iteration).
+std::vector<Parameter> parameters(const physics::SpringConstants& k, const Prepared& pr, const FitSettings& s, bool trained) {
+  const Scaling& scaling = pr.scaling;
   const double omega = std::sqrt(k.omega2) / scaling.T;
   const Eigen::Vector3d a = scaling.x(k.anchor);
-  return {
-      {"omega", "omega", "rad/s", {omega}, s.learn_stiffness},
-      {"stiffness", "k", "N/m", {s.mass * omega * omega}, s.learn_stiffness},
-      {"mass", "m", "kg", {s.mass}, false},
-      {"damping", "c", "N s/m", {k.gamma / scaling.T * s.mass}, k.learn_gamma},
-      {"anchor", "anchor", "m", {a[0], a[1], a[2]}, s.anchor_mode == AnchorMode::learned},
-      {"rest_length", "L0", "m", {s.rest_length}, false},
+  const char* fitted = trained ? "learned" : "estimated";
+  const char* omega_source = k.learn_omega && trained ? "learned" : s.stiffness ? "given" : "estimated";
+  std::vector<Parameter> out = {
+      {"omega", "omega", "rad/s", {omega}, k.learn_omega, omega_source},
+      {"stiffness", "k", "N/m", {s.mass * omega * omega}, k.learn_omega, ""},
+      {"mass", "m", "kg", {s.mass}, false, "given"},
+      {"damping", "c", "N s/m", {k.gamma / scaling.T * s.mass}, k.learn_gamma, k.learn_gamma ? fitted : "given"},
+      {"anchor", "anchor", "m", {a[0], a[1], a[2]}, k.learn_anchor, k.learn_anchor ? fitted : "given"},
+      {"rest_length", "L0", "m", {s.rest_length}, false, "given"},
   };
+  out[1].source = out[0].source;
+  for (const auto& [name, why] : pr.held)
+    for (Parameter& p : out)
+      if (p.name == name || (name == "stiffness" && p.name == "omega")) p.source = "held", p.why = why;
+  return out;
+}
+
+// The report's message: the held parameters' reasons and the notes, in that order.
+std::string prepared_message(const Prepared& pr) {
+  std::string m;
+  for (const auto& h : pr.held) m += (m.empty() ? "" : "; ") + h.first + " " + h.second;
+  for (const std::string& n : pr.notes) m += (m.empty() ? "" : "; ") + n;
+  return m;
 }
 
 // The stop's scene-unit tolerance on the unit field (y = (x - center) / S): the larger of the floor and
@@ -237,8 +275,8 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   Fit result;
   FitReport& rep = result.report;
   rep.model = "spring";
-  rep.message = pr.message;
-  rep.parameters = parameters(c, scaling, s);
+  rep.message = prepared_message(pr);
+  rep.parameters = parameters(c, pr, s, false);
 
   // A stiffness no clip can show (omega T beyond kMaxOmegaT) would only be found out after training.
   if (!(std::sqrt(c.omega2) <= kMaxOmegaT)) {
@@ -275,6 +313,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   const bool all_positions = std::all_of(problem.keys.begin(), problem.keys.end(), [](const Key& k) { return k.position.has_value(); });
   if (K - 1 > kDenseKeyIntervals && all_positions) {
     rep.status = FitStatus::dense_keys;
+    rep.solver = "interpolant";
     rep.message = std::to_string(K) + " keys: denser than " + std::to_string(kDenseKeyIntervals) +
                   " intervals per clip, the key interpolant is used as is";
     const nn::Mlp net(shape);
@@ -304,7 +343,9 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   Trained t = train(setup.problem, ts, watch);
 
   const physics::SpringConstants learned = setup.model.resolve(t.x.data() + t.network_params);
-  rep.parameters = parameters(learned, scaling, s);
+  const bool trained = t.adam_iterations + t.lbfgs_iterations > 0;
+  rep.solver = trained ? "trained" : "closed-form";
+  rep.parameters = parameters(learned, pr, s, trained);
   rep.final_loss = std::move(t.final_loss);
   rep.rms_residual = t.rms_residual;
   rep.adam_iterations = t.adam_iterations;

@@ -60,20 +60,38 @@ std::vector<Eigen::Vector3d> rotation_vectors(const Eigen::Quaterniond& anchor,
   std::vector<Eigen::Vector3d> out;
   if (signs) signs->clear();
   const Eigen::Quaterniond inv = anchor.conjugate();
-  for (const Eigen::Quaterniond& q : rotations) {
+  // The equivalent of q's principal rotation vector closest to `near`.
+  const auto closest = [&](const Eigen::Quaterniond& q, const Eigen::Vector3d& prev, const Eigen::Vector3d& near) {
     const Eigen::Vector3d principal = rotation_log(inv * q.normalized());
+    const double angle = principal.norm();
+    // Without an axis of its own (identity relative to the anchor) whole turns go along the previous axis.
+    const Eigen::Vector3d axis = angle > kMinAxis ? Eigen::Vector3d(principal / angle)
+                                 : prev.norm() > kMinAxis ? Eigen::Vector3d(prev.normalized())
+                                                          : Eigen::Vector3d::UnitX();
+    const double m0 = std::round((axis.dot(near) - angle) / (2 * M_PI));
     Eigen::Vector3d best = principal;
+    for (double m = m0 - 1; m <= m0 + 1; ++m) {
+      const Eigen::Vector3d c = principal + 2 * M_PI * m * axis;
+      if ((c - near).norm() < (best - near).norm()) best = c;
+    }
+    return best;
+  };
+  for (std::size_t k = 0; k < rotations.size(); ++k) {
+    const Eigen::Quaterniond& q = rotations[k];
+    Eigen::Vector3d best = rotation_log(inv * q.normalized());
     if (!out.empty()) {
+      // The way playback turns: the slerp between the keys, on the short side (q_k negated when the
+      // keys' dot product is negative; at exactly 180 degrees, as the keys' signs have it). Its midpoint
+      // picks, of the equivalents, the one the played turn reaches, which at 180 degrees is not decided
+      // by the distance to the previous key alone.
       const Eigen::Vector3d& prev = out.back();
-      const double angle = principal.norm();
-      // Without an axis of its own (identity relative to the anchor) whole turns go along the previous axis.
-      const Eigen::Vector3d axis = angle > kMinAxis ? Eigen::Vector3d(principal / angle)
-                                   : prev.norm() > kMinAxis ? Eigen::Vector3d(prev.normalized())
-                                                            : Eigen::Vector3d::UnitX();
-      const double m0 = std::round((axis.dot(prev) - angle) / (2 * M_PI));
-      for (double m = m0 - 1; m <= m0 + 1; ++m) {
-        const Eigen::Vector3d c = principal + 2 * M_PI * m * axis;
-        if ((c - prev).norm() < (best - prev).norm()) best = c;
+      const Eigen::Vector4d a = rotations[k - 1].normalized().coeffs(), b = q.normalized().coeffs();
+      const Eigen::Vector4d mid = a + (a.dot(b) < 0 ? -b : b);
+      if (mid.norm() > kMinAxis) {
+        const Eigen::Vector3d half = closest(Eigen::Quaterniond(mid.normalized()), prev, prev);
+        best = closest(q, prev, 2 * half - prev);
+      } else {
+        best = closest(q, prev, prev);
       }
     }
     out.push_back(best);

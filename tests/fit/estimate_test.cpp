@@ -155,3 +155,48 @@ TEST(Estimate, ScanResidualLeavesDependentColumnsToTheSolve) {
 
 }  // namespace
 }  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+
+// Three keys at uneven times (the short first interval lets the scan try frequencies up to its Nyquist
+// rate) that lie exactly on a fast spring of small amplitude, 8 rad per clip against the 3.5 the longest
+// interval can show: slower springs miss them by less than kFastMiss, so the fast one is no reason to
+// turn between the keys and the estimate stays at or below shown_omega. Fails without the preference
+// (prefer_shown off takes the exact fast fit, which the test asserts is there).
+TEST(Estimate, RegressionAFasterFrequencyTheKeysDoNotSampleIsNotTaken) {
+  std::vector<UnitKey> keys;
+  for (double tau : {0.0, 0.1, 1.0}) {
+    UnitKey u;
+    u.tau = tau;
+    u.y = 1e-4 * Eigen::Vector3d(std::cos(8 * tau), 0.3 * std::sin(8 * tau), 0);
+    keys.push_back(u);
+  }
+  EXPECT_NEAR(shown_omega(keys), M_PI / 0.9, 1e-12);
+  EstimateOptions off;
+  off.prefer_shown = false;
+  EXPECT_NEAR(std::sqrt(estimate_spring(keys, off).omega2), 8, 1e-3);
+  const SpringEstimate e = estimate_spring(keys, {});
+  EXPECT_TRUE(e.fast_rejected);
+  EXPECT_LE(std::sqrt(e.omega2), shown_omega(keys) * (1 + 1e-12));
+  EXPECT_LT(e.rms, kFastMiss);
+}
+
+// Keys that do sample a fast oscillation (7 in its first 0.3 of the clip, then one at the end): the
+// slow frequencies miss them by far more than kFastEvidence times, so the fast one is taken.
+TEST(Estimate, KeysThatSampleAFastOscillationIdentifyIt) {
+  std::vector<UnitKey> keys;
+  for (double tau : {0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 1.0}) {
+    UnitKey u;
+    u.tau = tau;
+    u.y = Eigen::Vector3d(std::cos(20 * tau), 0.5 * std::sin(20 * tau), 0);
+    keys.push_back(u);
+  }
+  ASSERT_LT(shown_omega(keys), 20);
+  const SpringEstimate e = estimate_spring(keys, {});
+  EXPECT_FALSE(e.fast_rejected);
+  EXPECT_NEAR(std::sqrt(e.omega2), 20, 1e-6);
+}
+
+}  // namespace
+}  // namespace pinnbake::fit

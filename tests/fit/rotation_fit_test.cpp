@@ -232,3 +232,43 @@ TEST(RotationFit, BadKeysAndSettingsAreRefused) {
 
 }  // namespace
 }  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+
+// The slerp three.js plays between two keys: the short way (b negated when a . b < 0).
+Quaterniond played_slerp(const Quaterniond& a, const Quaterniond& b, double u) { return a.slerp(u, b); }
+
+// Closed-form path. BoxAnimated's lid: two keys 180 degrees apart, (0, 0, 0, -1) then (1, 0, 0, ~0).
+// Two keys hold no more values than the start state, so the torsion constant is held (least motion), and
+// the turn goes the way playback slerps the keys as stored, for either sign of the second key. Before the
+// hold the estimate took omega = 2 pi / 1.25 s and the lid spun up to 179 degrees away from its slerp.
+TEST(RotationFit, RegressionTwoKeys180DegreesApartTurnAsPlaybackSlerpsThem) {
+  for (double sign : {1.0, -1.0}) {
+    RotationProblem p;
+    p.start = 1.25;
+    p.end = 2.5;
+    RotationKey a, b;
+    a.time = 1.25;
+    a.rotation = Quaterniond(-1, 0, 0, 0);
+    b.time = 2.5;
+    b.rotation = Quaterniond(sign * 4.4896593387466766e-11, sign, 0, 0);
+    p.keys = {a, b};
+    const RotationFit f = fit_rotation(p, FitSettings{});
+    ASSERT_TRUE(f.curve);
+    EXPECT_EQ(f.report.solver, "closed-form");
+    EXPECT_EQ(f.report.parameter("torsion_stiffness")->source, "held");
+    double worst = 0;
+    for (int i = 0; i <= 100; ++i) {
+      const double u = i / 100.0;
+      std::vector<Quaterniond> q;
+      f.curve->evaluate({p.start + u * (p.end - p.start)}, &q);
+      worst = std::max(worst, physics::rotation_angle(q[0], played_slerp(a.rotation, b.rotation, u)));
+    }
+    // The linear rotation vector through the keys is the slerp up to the held spring's bow (1e-5 rad).
+    EXPECT_LT(worst, 1e-4) << sign;
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::fit

@@ -546,3 +546,106 @@ TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
 
 }  // namespace
 }  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+
+// The source and reason of a reported parameter.
+const Parameter& param(const FitReport& r, const char* name) {
+  const Parameter* p = r.parameter(name);
+  EXPECT_NE(p, nullptr) << name;
+  static const Parameter none;
+  return p ? *p : none;
+}
+
+// Largest distance of the fitted curve from the straight line through two keys, over the clip.
+double off_the_chord(const Curve& c, const Key& a, const Key& b) {
+  double worst = 0;
+  for (int i = 0; i <= 200; ++i) {
+    const double t = a.time + (b.time - a.time) * i / 200.0;
+    std::vector<Eigen::Vector3d> pos;
+    c.evaluate({t}, &pos);
+    const double u = (t - a.time) / (b.time - a.time);
+    worst = std::max(worst, (pos[0] - ((1 - u) * *a.position + u * *b.position)).norm());
+  }
+  return worst;
+}
+
+// Closed-form path (two keys: the free oscillation at the held frequency meets them, no training). Two
+// keys per axis hold no more values than the start state: every frequency meets them, and the estimate
+// once took one whole oscillation between them (a lid spun by a full turn). The stiffness is held at the
+// least-motion prior: the keys are joined by free motion, a straight line without gravity, bowed towards
+// the anchor by omega^2 / 8 of the distance from it (1.25e-5 of 100 m here: 1.3e-3 m).
+// Fails when the prior is a frequency the keys do not show (kLeastMotionOmega = 2 pi: 12.3 m off).
+TEST(FitSpring, RegressionTwoKeysHoldTheStiffnessAndJoinTheKeysWithoutATurn) {
+  for (double span : {0.1, 1.25, 10.0}) {
+    Problem p;
+    p.start = 0;
+    p.end = span;
+    p.keys = {Key{0, Eigen::Vector3d(100, 2, -1), std::nullopt}, Key{span, Eigen::Vector3d(101, -3, 0.5), std::nullopt}};
+    const Fit f = fit_spring(p, FitSettings{});
+    ASSERT_TRUE(f.curve);
+    EXPECT_EQ(f.report.solver, "closed-form");
+    EXPECT_EQ(param(f.report, "omega").source, "held");
+    EXPECT_EQ(param(f.report, "stiffness").source, "held");
+    EXPECT_EQ(param(f.report, "damping").source, "held");
+    EXPECT_NE(param(f.report, "omega").why.find("not identifiable from 2 key(s)"), std::string::npos) << param(f.report, "omega").why;
+    EXPECT_NE(f.report.message.find("stiffness not identifiable"), std::string::npos) << f.report.message;
+    EXPECT_LT(f.report.max_key_miss, 1e-12);
+    const double bow = off_the_chord(*f.curve, p.keys[0], p.keys[1]);
+    EXPECT_LT(bow, 2e-3) << span;
+    EXPECT_GT(bow, 5e-4) << span;  // the spring's pull towards the parent origin, as computed above
+  }
+}
+
+// Closed-form path. A spring keyed 5 times over 4 s at 2.9 rad/s (a half period of 1.08 s, just longer
+// than the 1 s key interval): the keys sample the oscillation, so its frequency is estimated, not held,
+// and the curve between the keys is the spring's, where linear interpolation misses it by 77 % of the
+// amplitude. Fails when the estimate holds every frequency faster than a whole key interval can show.
+TEST(FitSpring, StiffSpringKeyedFiveTimesOverFourSecondsFollowsTheAnalyticTruth) {
+  const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.9, 0.0};
+  Problem p;
+  p.start = 0;
+  p.end = 4;
+  for (int k = 0; k <= 4; ++k) p.keys.push_back(Key{1.0 * k, truth.x(k), std::nullopt});
+  // How far the keys' linear interpolation is from the truth, in amplitudes.
+  double linear = 0;
+  for (int i = 0; i <= 4000; ++i) {
+    const double t = 4.0 * i / 4000, u = t - std::floor(std::min(t, 3.999));
+    const int k = static_cast<int>(std::min(t, 3.999));
+    linear = std::max(linear, ((1 - u) * truth.x(k) + u * truth.x(k + 1) - truth.x(t)).norm());
+  }
+  const double A = truth.amplitude(4);
+  EXPECT_GT(linear / A, 0.7);
+  const Fit f = fit_spring(p, FitSettings{});
+  ASSERT_TRUE(f.curve);
+  EXPECT_EQ(f.report.solver, "closed-form");
+  EXPECT_EQ(param(f.report, "omega").source, "estimated");
+  EXPECT_NEAR(f.report.value("omega"), 2.9, 1e-5);
+  EXPECT_LT(max_error(*f.curve, truth, 4) / A, 1e-5);
+  std::printf("  observed linear interpolation %.0f %% of the amplitude off, the fit %.1e\n", 100 * linear / A,
+              max_error(*f.curve, truth, 4) / A);
+}
+
+// The anchor is the third unknown per axis after the start state and the frequency: three keys leave
+// nothing for it, and it is held at the given point (the spring starts from the estimate with it fixed).
+TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
+  const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.0, 0.0};
+  Problem p;
+  p.start = 0;
+  p.end = 2;
+  for (int k = 0; k <= 2; ++k) p.keys.push_back(Key{1.0 * k, truth.x(k), std::nullopt});
+  FitSettings s;
+  s.anchor_mode = AnchorMode::learned;
+  const Fit f = fit_spring(p, s);
+  ASSERT_TRUE(f.curve);
+  EXPECT_EQ(param(f.report, "anchor").source, "held");
+  EXPECT_FALSE(param(f.report, "anchor").learned);
+  EXPECT_EQ(param(f.report, "omega").source, "estimated");
+  EXPECT_NEAR(f.report.value("omega"), 2.0, 1e-4);
+  p.keys.insert(p.keys.begin() + 2, Key{1.5, truth.x(1.5), std::nullopt});  // a fourth value per axis: now the anchor is learned
+  EXPECT_NE(param(fit_spring(p, s).report, "anchor").source, "held");
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
