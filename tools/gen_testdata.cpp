@@ -628,6 +628,46 @@ void torsion_holds(const fs::path& dir) {
   emit(d, dir, "torsion_holds", Form::separate_bin);
 }
 
+// Tracks with few keys (testdata_motions.h, few_keys): translations and rotations, LINEAR and CUBICSPLINE.
+void few_keys(const fs::path& dir) {
+  Doc d;
+  const int mesh = add_tetra_mesh(d);
+  std::vector<Channel> ch;
+  auto track = [&](const char* name, const char* path, const char* interpolation, const std::vector<double>& times,
+                   const std::vector<double>& values, int components) {
+    const int node = d.add_node(json{{"name", name}, {"mesh", mesh}});
+    ch.push_back({node, path, interpolation, d.add_floats(times, 1), d.add_floats(values, components)});
+  };
+  track("FewLift2", "translation", "LINEAR", {0, 1.25}, {0, 0, 0, 0, 1, 0.2}, 3);
+  track("FewDrift2", "translation", "LINEAR", {0, 10}, {100, 2, -1, 101, -3, 0.5}, 3);
+  track("FewHop3", "translation", "LINEAR", {0, 0.8, 2}, {0, 0, 0, 0.5, 1, 0, 1, 0, 0}, 3);
+  track("FewEase2", "translation", "CUBICSPLINE", {0, 1}, {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 0, 0}, 3);
+  add_spring_node(d, mesh, "FewStiff5", few_stiff, few_stiff_keys, "LINEAR", ch);
+  auto about = [](double degrees) {
+    const double a = degrees * pi / 180;
+    return qexp({few_axis[0] * a, few_axis[1] * a, few_axis[2] * a});
+  };
+  auto rotations = [&](std::initializer_list<double> degrees) {
+    std::vector<double> v;
+    for (double a : degrees)
+      for (double x : about(a)) v.push_back(x);
+    return v;
+  };
+  track("FewLid2", "rotation", "LINEAR", {1.25, 2.5}, {0, 0, 0, -1, 1, 0, 0, 0}, 4);
+  track("FewNod2", "rotation", "LINEAR", {0, 0.5}, rotations({0, 4}), 4);
+  track("FewTurn3", "rotation", "LINEAR", {0, 0.6, 2}, rotations({0, 60, 100}), 4);
+  std::vector<double> swing(4, 0.0);  // in-tangent, value, out-tangent per key
+  for (double a : {0.0, 90.0}) {
+    for (double x : about(a)) swing.push_back(x);
+    swing.insert(swing.end(), 8, 0.0);
+  }
+  swing.resize(24);
+  track("FewSwing2", "rotation", "CUBICSPLINE", {0, 0.8}, swing, 4);
+  add_spring_node(d, mesh, "FewDense", few_stiff, few_dense_keys, "LINEAR", ch);
+  add_animation(d, "FewKeys", ch);
+  emit(d, dir, "few_keys", Form::separate_bin);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -658,6 +698,7 @@ int main(int argc, char** argv) {
     demo(dir);
     torsion(dir);
     torsion_holds(dir);
+    few_keys(dir);
   } catch (const std::exception& e) {
     std::cerr << "pinnbake_gen_testdata: " << e.what() << "\n";
     return 3;

@@ -252,4 +252,23 @@ inline Quat torsion_hold_rotation(double t) {
   return qmul(torsion_rest, qexp({torsion_axis[0] * a, torsion_axis[1] * a, torsion_axis[2] * a}));
 }
 
+// few_keys: what animators key with few keys (node "Few*", animation "FewKeys"), each track's keys too few
+// to determine a spring's stiffness or damping, or (Stiff5) just enough to show its oscillation:
+//   translation (values in m, times in s):
+//     Lift2   LINEAR, 2 keys: (0, 0, 0) at 0 -> (0, 1, 0.2) at 1.25
+//     Drift2  LINEAR, 2 keys over 10 s, far from the parent origin: (100, 2, -1) -> (101, -3, 0.5)
+//     Hop3    LINEAR, 3 keys at uneven times: (0, 0, 0) at 0, (0.5, 1, 0) at 0.8, (1, 0, 0) at 2
+//     Ease2   CUBICSPLINE, 2 keys with zero tangents (ease in and out): (0, 0, 0) at 0 -> (2, 0, 0) at 1
+//     Stiff5  LINEAR, 5 keys at 0, 1, 2, 3, 4 on few_stiff (2.9 rad/s: a half period of 1.08 s)
+//   rotation (about few_axis from the identity, angles in degrees):
+//     Lid2    LINEAR, 2 keys 180 apart over 1.25 s, stored as BoxAnimated's lid: (0, 0, 0, -1) -> (1, 0, 0, 0)
+//     Nod2    LINEAR, 2 keys, 0 -> 4 over 0.5 s
+//     Turn3   LINEAR, 3 keys: 0 at 0, 60 at 0.6, 100 at 2
+//     Swing2  CUBICSPLINE, 2 keys with zero tangents: 0 -> 90 over 0.8 s
+//   Dense   LINEAR translation, 400 keys over 4 s on few_stiff: denser than physics adds to (kept as it is)
+inline const Spring few_stiff{{1.0, 0.4, -0.3}, {-0.5, 2.0, 1.0}, 2.9, 0.0};
+inline const Keys few_stiff_keys{0.0, 4.0, 5};
+inline const Keys few_dense_keys{0.0, 4.0, 400};
+inline const Vec3 few_axis{0.0, 0.6, 0.8};
+
 }  // namespace pinnbake::testdata

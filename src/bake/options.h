@@ -37,10 +37,11 @@ const char* to_string(VelocityKeys);
 const char* to_string(StepMode);
 const char* to_string(RopeOutput);
 
-// --max-deviation's default: above what the physical motions of the tests move from their original curve
-// (a spring keyed 5 times over 4 s, whose linear interpolation misses it by 77 % of its amplitude), below
-// what a spin between two keys does (a lid keyed 180 degrees apart spun by a whole turn: 99 % of its extent).
-constexpr double kDefaultMaxDeviation = 0.9;
+// --max-deviation's default: between what the physical motions of the tests move from their original
+// (LINEAR) curves - the most, a spring keyed 5 times over 4 s whose keys' straight lines miss it by 77 % of
+// its amplitude - and what a spin between two keys does (a lid keyed 180 degrees apart spun by a whole
+// turn: 99 % of its extent). tests/tools/cli_bake_test.cpp (MaxDeviation...) measures both ends.
+constexpr double kDefaultMaxDeviation = 0.75;
 
 struct NodeSettings {
   Method method = Method::spring;

@@ -1,6 +1,7 @@
 #include "fit/estimate.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <functional>
@@ -257,6 +258,96 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
   est.gamma = 2 * best_zeta * best_omega;
   est.rms = std::sqrt(best / rows);
   return est;
+}
+
+LeastBending least_bending(const std::vector<UnitKey>& keys, const Eigen::Vector3d& g) {
+  LeastBending lb;
+  lb.gravity = g;
+  if (std::none_of(keys.begin(), keys.end(), [](const UnitKey& k) { return k.has_position; })) return lb;
+  // Knots: the clip's ends and the key times; key k sits on knot key_knot[k].
+  std::vector<double>& x = lb.knots;
+  x.push_back(std::min(0.0, keys.front().tau));
+  std::vector<int> key_knot;
+  for (const UnitKey& k : keys) {
+    if (k.tau > x.back()) x.push_back(k.tau);
+    key_knot.push_back(static_cast<int>(x.size()) - 1);
+  }
+  if (x.back() < 1) x.push_back(1);
+  const int n = static_cast<int>(x.size()) - 1;  // pieces
+  if (n < 1) {  // a single key at a single time: the straight line through it
+    lb.knots = {keys.front().tau, keys.front().tau};
+    Eigen::Matrix<double, 4, 3> c = Eigen::Matrix<double, 4, 3>::Zero();
+    c.row(0) = keys.front().y.transpose();
+    if (keys.front().has_velocity) c.row(1) = keys.front().v.transpose();
+    lb.pieces = {c};
+    lb.valid = true;
+    return lb;
+  }
+  // Unknowns: a, b, c, d of each piece. Rows of A x = r (targets per axis, with gravity's g tau^2 / 2 taken out).
+  std::vector<Eigen::RowVectorXd> rows;
+  std::vector<Eigen::RowVector3d> targets;
+  const auto value_row = [&](int piece, double s, int derivative) {
+    Eigen::RowVectorXd r = Eigen::RowVectorXd::Zero(4 * n);
+    const double p[4][4] = {{1, s, s * s, s * s * s}, {0, 1, 2 * s, 3 * s * s}, {0, 0, 2, 6 * s}, {0, 0, 0, 6}};
+    for (int j = 0; j < 4; ++j) r(4 * piece + j) = p[derivative][j];
+    return r;
+  };
+  const auto h = [&](int i) { return x[static_cast<std::size_t>(i) + 1] - x[static_cast<std::size_t>(i)]; };
+  std::vector<const UnitKey*> position_at(static_cast<std::size_t>(n) + 1, nullptr), velocity_at(position_at);
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    if (keys[k].has_position) position_at[static_cast<std::size_t>(key_knot[k])] = &keys[k];
+    if (keys[k].has_velocity) velocity_at[static_cast<std::size_t>(key_knot[k])] = &keys[k];
+  }
+  for (int j = 0; j <= n; ++j) {
+    const double t = x[static_cast<std::size_t>(j)];
+    const int left = j - 1, right = j < n ? j : -1;  // the pieces that meet at knot j
+    if (const UnitKey* k = position_at[static_cast<std::size_t>(j)]) {
+      const Eigen::RowVector3d y = (k->y - 0.5 * g * t * t).transpose();
+      if (right >= 0) rows.push_back(value_row(right, 0, 0)), targets.push_back(y);
+      if (left >= 0) rows.push_back(value_row(left, h(left), 0)), targets.push_back(y);
+    } else if (left >= 0 && right >= 0) {
+      rows.push_back(value_row(left, h(left), 0) - value_row(right, 0, 0)), targets.push_back(Eigen::RowVector3d::Zero());
+    }
+    if (left >= 0 && right >= 0)
+      rows.push_back(value_row(left, h(left), 1) - value_row(right, 0, 1)), targets.push_back(Eigen::RowVector3d::Zero());
+    if (const UnitKey* k = velocity_at[static_cast<std::size_t>(j)]) {
+      const Eigen::RowVector3d v = (k->v - g * t).transpose();
+      rows.push_back(right >= 0 ? value_row(right, 0, 1) : value_row(left, h(left), 1)), targets.push_back(v);
+    }
+  }
+  const int m = static_cast<int>(rows.size()), N = 4 * n;
+  // KKT of min x' Q x subject to A x = r, Q the pieces' integrals of f''^2.
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(N + m, N + m);
+  for (int i = 0; i < n; ++i) {
+    const double w = h(i);
+    K(4 * i + 2, 4 * i + 2) = 2 * 4 * w;
+    K(4 * i + 2, 4 * i + 3) = K(4 * i + 3, 4 * i + 2) = 2 * 6 * w * w;
+    K(4 * i + 3, 4 * i + 3) = 2 * 12 * w * w * w;
+  }
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(N + m, 3);
+  for (int r = 0; r < m; ++r) {
+    K.block(N + r, 0, 1, N) = rows[static_cast<std::size_t>(r)];
+    K.block(0, N + r, N, 1) = rows[static_cast<std::size_t>(r)].transpose();
+    rhs.row(N + r) = targets[static_cast<std::size_t>(r)];
+  }
+  const Eigen::FullPivLU<Eigen::MatrixXd> lu(K);
+  if (lu.rank() < N + m) return lb;  // e.g. a velocity key contradicting a position key at the same time
+  const Eigen::MatrixXd sol = lu.solve(rhs);
+  for (int i = 0; i < n; ++i) lb.pieces.push_back(sol.block<4, 3>(4 * i, 0));
+  lb.valid = sol.allFinite();
+  return lb;
+}
+
+Eigen::Matrix3d LeastBending::at(double tau) const {
+  std::size_t i = 0;
+  while (i + 1 < pieces.size() && tau > knots[i + 1]) ++i;
+  const double s = tau - knots[i];
+  const Eigen::Matrix<double, 4, 3>& c = pieces[i];
+  Eigen::Matrix3d y;
+  y.col(0) = (c.row(0) + s * c.row(1) + s * s * c.row(2) + s * s * s * c.row(3)).transpose() + 0.5 * gravity * tau * tau;
+  y.col(1) = (c.row(1) + 2 * s * c.row(2) + 3 * s * s * c.row(3)).transpose() + gravity * tau;
+  y.col(2) = (2 * c.row(2) + 6 * s * c.row(3)).transpose() + gravity;
+  return y;
 }
 
 }  // namespace pinnbake::fit

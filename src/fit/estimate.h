@@ -10,6 +10,8 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include <Eigen/StdVector>
+
 #include "fit/problem.h"
 
 namespace pinnbake::fit {
@@ -91,5 +93,22 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
 // scan uses spring_fit_residual. NaN when a column depends on the ones before it by free_oscillation's test
 // (the scan then asks spring_fit_residual).
 double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
+
+// The least-bending curve through the keys over the unit clip [0, 1]: per axis the minimiser of the
+// integral of (f'' - g)^2 subject to the keys' positions and velocities, which is the spring objective's
+// optimum as the stiffness goes to 0 without damping (the least-motion prior, kLeastMotionOmega). Its
+// Euler-Lagrange equation f'''' = 0 makes it a cubic between keys (plus g tau^2 / 2), C2 where no velocity
+// is keyed, with free ends (f'' = g) and straight past the first and last key. Solved exactly: one small
+// KKT system of the pieces' coefficients and the constraints. `valid` is false without a position key
+// (the level is then undetermined).
+struct LeastBending {
+  bool valid = false;
+  std::vector<double> knots;                 // 0, the key times, 1 (duplicates dropped)
+  std::vector<Eigen::Matrix<double, 4, 3>> pieces;  // per knot interval: a, b, c, d per axis in s = tau - knot
+  Eigen::Vector3d gravity = Eigen::Vector3d::Zero();
+  // Columns y, y', y'' at tau.
+  Eigen::Matrix3d at(double tau) const;
+};
+LeastBending least_bending(const std::vector<UnitKey>& keys, const Eigen::Vector3d& gravity);
 
 }  // namespace pinnbake::fit

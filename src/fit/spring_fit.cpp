@@ -29,6 +29,9 @@ struct Prepared {
   physics::SpringConstants constants;
   int collocation = 0;
   Baseline baseline;  // empty: none
+  // The baseline is an exact solution of the model (a free oscillation) or the objective's optimum (the
+  // least-bending curve at the held prior): where it meets the keys no training could improve on it.
+  bool baseline_optimal = false;
   std::vector<std::pair<std::string, std::string>> held;  // parameter (report name) -> why it is held
   std::vector<std::string> notes;                          // further notes for the report's message
 };
@@ -85,7 +88,7 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   // value of its own is held (at the settings' value, or the frequency at the least-motion prior), never
   // picked by the scan's rounding or left to training: every value of it meets the keys exactly.
   const int values = key_equations(pr.keys);
-  int extra = values - 2;
+  int extra = values - 3;
   const std::string counted = "not identifiable from " + std::to_string(K) + " key(s) (" + std::to_string(values) +
                               " value(s) per axis: two for the start state, one for each parameter before this one)";
   const bool omega_needed = !s.stiffness || s.learn_stiffness;
@@ -127,7 +130,20 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
       break;
     }
   c.residual_scale = std::max(1.0, c.omega2);
-  if (s.baseline && s.keys == KeyMode::exact && c.rest_length == 0) pr.baseline = spring_baseline(pr.keys, c);
+  if (s.baseline && s.keys == KeyMode::exact && c.rest_length == 0) {
+    if (!s.stiffness && !omega_identified) {
+      // The stiffness held at the least-motion prior: the least-bending curve through the keys is the
+      // objective's optimum there (undamped, no energy term), so with keys it meets no training is needed.
+      const LeastBending lb = least_bending(pr.keys, c.gravity);
+      if (lb.valid) {
+        pr.baseline = [lb](double tau) { return lb.at(tau); };
+        pr.baseline_optimal = c.gamma == 0 && s.w_energy == 0;
+      }
+    } else {
+      pr.baseline = spring_baseline(pr.keys, c);
+      pr.baseline_optimal = pr.baseline != nullptr;
+    }
+  }
   pr.collocation = std::min(kMaxCollocation, std::max(s.collocation, kCollocationPerInterval * (K - 1) + 1));
   return pr;
 }
@@ -323,13 +339,13 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     return result;
   }
 
-  // Keys on a free oscillation (float32 keys of a spring, or within the stop's tolerance of one) need no
-  // training: with N = 0 the field meets the keys exactly and lies within the baseline correction of b,
-  // an exact solution of the spring at the starting constants, so no training could bring it closer to
-  // the physics than the stop asks (measured: the 256 bench springs then all stop at iteration 0, within
-  // 8.7e-8 of their amplitude of the analytic truth, against 1.0e-4 after the 40 iterations they ran
-  // before; bench/README.md).
-  if (pr.baseline && s.convergence > 0 && setup.correction->baseline_correction(setup.problem.grid) <= unit_tolerance(s, scaling.S)) {
+  // Keys on a free oscillation (float32 keys of a spring, or within the stop's tolerance of one), or keys
+  // whose stiffness is held (the least-bending baseline through them), need no training: with N = 0 the
+  // field meets the keys exactly and lies within the baseline correction of b, an exact solution of the
+  // spring at the starting constants or the objective's optimum, so no training could bring it closer to
+  // the physics than the stop asks (tests/fit/spring_fit_test.cpp KeysOnAFreeOscillation...).
+  if (pr.baseline && pr.baseline_optimal && s.convergence > 0 &&
+      setup.correction->baseline_correction(setup.problem.grid) <= unit_tolerance(s, scaling.S)) {
     ts.adam_iterations = ts.lbfgs_iterations = 0;
     rep.converged = true;
   }

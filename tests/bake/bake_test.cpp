@@ -170,7 +170,7 @@ TEST(Bake, UnreachableCubicToleranceIsToleranceNotMetWithItsDeviation) {
   EXPECT_EQ(r.nodes[0].status, NodeStatus::tolerance_not_met);
   EXPECT_STREQ(to_string(r.nodes[0].status), "tolerance-not-met");
   EXPECT_LE(r.nodes[0].samples, 64);
-  EXPECT_GT(r.nodes[0].max_deviation, 1e-12);
+  EXPECT_GT(r.nodes[0].max_cubic_deviation, 1e-12);
   o.strict = true;
   EXPECT_EQ(bake_all(o).exit, Exit::strict);
 }

@@ -55,14 +55,38 @@ TEST(Report, TotalsCountEveryStatusOnceAndTheTableAgrees) {
   EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 9) << table;
 }
 
-TEST(Report, DenseKeysAreReportedAsTheInterpolantWithTheReason) {
+// What the report says of how a curve was made and how far it moved: the solver, each parameter's source
+// (and why a held one is held), the deviation from the original in degrees for a rotation.
+TEST(Report, ParametersSayHowTheyWereMadeAndTheDeviationIsInDegreesForRotations) {
   FileResult f;
-  f.nodes = {node("dense", 0, NodeStatus::ok)};
-  f.nodes[0].fit.report.status = fit::FitStatus::dense_keys;
-  EXPECT_EQ(report_json({f})["files"][0]["nodes"][0]["model"], "interpolant");
+  f.nodes = {node("lid", 0, NodeStatus::ok), node("far", 1, NodeStatus::implausible)};
+  NodeResult& lid = f.nodes[0];
+  lid.path = gltf::Path::rotation;
+  lid.fit.report.solver = "closed-form";
+  lid.fit.report.parameters = {{"omega", "omega", "rad/s", {0.008}, false, "held", "not identifiable from 2 key(s)"},
+                               {"inertia", "I", "kg m^2", {1}, false, "given"},
+                               {"damping", "c", "N m s/rad", {0.5}, true, "learned"}};
+  lid.deviation = {M_PI / 36, M_PI};  // 5 degrees of 180
+  lid.deviation_measured = true;
+  const nlohmann::json j = report_json({f});
+  const nlohmann::json& n = j["files"][0]["nodes"][0];
+  EXPECT_EQ(n["solver"], "closed-form");
+  EXPECT_EQ(n["parameters"]["omega"]["source"], "held");
+  EXPECT_EQ(n["parameters"]["omega"]["why"], "not identifiable from 2 key(s)");
+  EXPECT_FALSE(n["parameters"]["inertia"].contains("why"));
+  EXPECT_EQ(n["parameters"]["damping"]["source"], "learned");
+  EXPECT_NEAR(n["max_deviation"]["value"].get<double>(), 5, 1e-12);
+  EXPECT_EQ(n["max_deviation"]["unit"], "deg");
+  EXPECT_NEAR(n["max_deviation"]["extent"].get<double>(), 180, 1e-12);
+  EXPECT_NEAR(n["max_deviation"]["fraction"].get<double>(), 1.0 / 36, 1e-15);
+  EXPECT_TRUE(j["files"][0]["nodes"][1]["max_deviation"].is_null());  // not measured
+  EXPECT_EQ(j["files"][0]["nodes"][1]["status"], "implausible");
+  EXPECT_EQ(j["totals"]["implausible"], 1);
   const std::string table = summary_table(f);
-  EXPECT_NE(table.find("interpolant"), std::string::npos) << table;
-  EXPECT_NE(table.find("ok (dense keys)"), std::string::npos) << table;
+  EXPECT_NE(table.find("closed-form"), std::string::npos) << table;
+  EXPECT_NE(table.find("2.78%"), std::string::npos) << table;  // moved: 5 / 180
+  EXPECT_NE(table.find("omega=0.008 held, c=0.5 learned"), std::string::npos) << table;  // given ones are not listed
+  EXPECT_NE(table.find("1 implausible"), std::string::npos) << table;
 }
 
 }  // namespace

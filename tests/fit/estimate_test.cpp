@@ -200,3 +200,43 @@ TEST(Estimate, KeysThatSampleAFastOscillationIdentifyIt) {
 
 }  // namespace
 }  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+
+// The least-bending curve against hand-solved Euler-Lagrange solutions: two keys give the straight line
+// (straight past them to the clip's ends too); position keys at 0 and 1 with a velocity key at 1 the cubic
+// 1.5 t - 0.5 t^3; three evenly spaced keys 0, 1, 0 the natural spline 1.5 s - 0.5 s^3 on each half, in
+// s = 2 tau (and 2 - 2 tau); gravity adds g tau^2 / 2 to the curve through the shifted keys.
+TEST(LeastBending, MatchesTheHandSolvedSplines) {
+  auto key = [](double tau, Eigen::Vector3d y) {
+    UnitKey k;
+    k.tau = tau;
+    k.y = y;
+    return k;
+  };
+  const LeastBending line = least_bending({key(0.2, Eigen::Vector3d(1, 2, 3)), key(0.6, Eigen::Vector3d(2, 0, 3))}, Eigen::Vector3d::Zero());
+  ASSERT_TRUE(line.valid);
+  for (double tau : {0.0, 0.2, 0.45, 0.6, 1.0}) {
+    const Eigen::Vector3d want = Eigen::Vector3d(1, 2, 3) + (tau - 0.2) / 0.4 * Eigen::Vector3d(1, -2, 0);
+    EXPECT_LT((line.at(tau).col(0) - want).norm(), 1e-13) << tau;
+    EXPECT_LT(line.at(tau).col(2).norm(), 1e-12) << tau;
+  }
+  UnitKey rest = key(1, Eigen::Vector3d(0, 1, 0));
+  rest.has_velocity = true;
+  const LeastBending ease = least_bending({key(0, Eigen::Vector3d::Zero()), rest}, Eigen::Vector3d::Zero());
+  for (double t : {0.0, 0.3, 0.7, 1.0}) EXPECT_NEAR(ease.at(t)(1, 0), 1.5 * t - 0.5 * t * t * t, 1e-14) << t;
+  const LeastBending hop =
+      least_bending({key(0, Eigen::Vector3d::Zero()), key(0.5, Eigen::Vector3d(0, 1, 0)), key(1, Eigen::Vector3d::Zero())}, Eigen::Vector3d::Zero());
+  for (double t : {0.1, 0.25, 0.5, 0.8}) {
+    const double s = t <= 0.5 ? 2 * t : 2 - 2 * t;
+    EXPECT_NEAR(hop.at(t)(1, 0), 1.5 * s - 0.5 * s * s * s, 1e-13) << t;
+  }
+  const Eigen::Vector3d g(0, -9.81, 0);
+  const LeastBending fall = least_bending({key(0, Eigen::Vector3d::Zero()), key(1, Eigen::Vector3d(1, 0, 0))}, g);
+  for (double t : {0.25, 0.5}) EXPECT_LT((fall.at(t).col(0) - (Eigen::Vector3d(t, 0, 0) + 0.5 * g * t * (t - 1))).norm(), 1e-13) << t;
+  EXPECT_FALSE(least_bending({[] { UnitKey k; k.has_position = false; k.has_velocity = true; return k; }()}, g).valid);
+}
+
+}  // namespace
+}  // namespace pinnbake::fit

@@ -94,31 +94,37 @@ TEST(FitSpring, RegressionDampingIsNotLearnedFromOneKeyWithPositionAndVelocity) 
   EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3);  // m; 2.8e-3 with the damping learned
 }
 
-// Regression: a stretch from the anchor arriving at rest one second later (testdata/holds.gltf's first
-// stretch) holds 3 values per axis: with the frequency learned, every damping had an exact fit, and the
-// estimate's scan picked omega 4.6 rad/s, zeta 0.1 by rounding (a hard stop at the hold). Undamped, the
-// only spring is y = sin(pi t / 2).
-TEST(FitSpring, RegressionDampingIsNotLearnedWithTheFrequencyFromThreeValues) {
+// Regression, closed-form path: a stretch from the anchor arriving at rest one second later
+// (testdata/holds.gltf's first stretch) holds 3 values per axis, exactly as many as a start state and a
+// frequency: every such set of keys lies on some spring, so the keys are no evidence of one. With the
+// frequency learned, every damping had an exact fit and the scan picked omega 4.6 rad/s, zeta 0.1 by
+// rounding (a hard stop at the hold); then the frequency was taken from them (pi / 2 rad/s). Now both are
+// held, and the curve is the least-bending one through the keys, the objective's optimum at the held
+// prior: the minimiser of the integral of f''^2 with f(0) = 0, f(1) = 1, f'(1) = 0, whose Euler-Lagrange
+// solution is the cubic f = 1.5 t - 0.5 t^3 (free end: f''(0) = 0), an ease into the hold, computed here by
+// hand. Fails when three values count as determining the frequency (the quarter sine is 0.07 away).
+TEST(FitSpring, RegressionThreeValuesHoldTheFrequencyAndEaseIntoTheHoldOnTheLeastBendingCurve) {
   Problem p;
   p.start = 0;
   p.end = 1;
   p.keys.push_back(Key{0, Eigen::Vector3d::Zero(), std::nullopt});
   p.keys.push_back(Key{1, Eigen::Vector3d(0, 1, 0), Eigen::Vector3d::Zero()});
-  for (bool baseline : {true, false}) {
-    FitSettings s;
-    s.baseline = baseline;
-    const Fit f = fit_spring(p, s);
-    ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-    EXPECT_EQ(f.report.value("damping"), 0.0) << baseline;
-    EXPECT_NEAR(f.report.value("omega"), M_PI / 2, 1e-4) << baseline;
-    std::vector<double> times;
-    for (int i = 0; i <= 100; ++i) times.push_back(i / 100.0);
-    std::vector<Eigen::Vector3d> pos;
-    f.curve->evaluate(times, &pos);
-    double e = 0;
-    for (std::size_t i = 0; i < times.size(); ++i) e = std::max(e, (pos[i] - Eigen::Vector3d(0, std::sin(M_PI / 2 * times[i]), 0)).norm());
-    EXPECT_LE(e, 1e-4) << baseline;
+  const Fit f = fit_spring(p, FitSettings{});
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  EXPECT_EQ(f.report.solver, "closed-form");
+  EXPECT_EQ(f.report.value("damping"), 0.0);
+  EXPECT_EQ(f.report.parameter("omega")->source, "held");
+  EXPECT_EQ(f.report.parameter("damping")->source, "held");
+  std::vector<double> times;
+  for (int i = 0; i <= 100; ++i) times.push_back(i / 100.0);
+  std::vector<Eigen::Vector3d> pos;
+  f.curve->evaluate(times, &pos);
+  double e = 0;
+  for (std::size_t i = 0; i < times.size(); ++i) {
+    const double t = times[i];
+    e = std::max(e, (pos[i] - Eigen::Vector3d(0, 1.5 * t - 0.5 * t * t * t, 0)).norm());
   }
+  EXPECT_LE(e, 1e-14);
 }
 
 Problem keys_on(const Analytic& a, int K, double T) {
@@ -506,7 +512,8 @@ TEST(FitObjective, GradientMatchesFiniteDifferencesExactMode) {
   s.w_energy = 1e-3;
   s.collocation = 20;
   Problem p = appendix_a_problem();
-  p.keys.push_back(Key{1.5, kAppendixA.x(1.5), std::nullopt});
+  // 6 values per axis: the start state, the frequency, the anchor, the damping and one more (all learned).
+  for (double t : {0.8, 1.5, 2.2, 3.0}) p.keys.push_back(Key{t, kAppendixA.x(t), std::nullopt});
   expect_gradient_matches_finite_differences(p, s);
 }
 
@@ -571,12 +578,11 @@ double off_the_chord(const Curve& c, const Key& a, const Key& b) {
   return worst;
 }
 
-// Closed-form path (two keys: the free oscillation at the held frequency meets them, no training). Two
-// keys per axis hold no more values than the start state: every frequency meets them, and the estimate
-// once took one whole oscillation between them (a lid spun by a full turn). The stiffness is held at the
-// least-motion prior: the keys are joined by free motion, a straight line without gravity, bowed towards
-// the anchor by omega^2 / 8 of the distance from it (1.25e-5 of 100 m here: 1.3e-3 m).
-// Fails when the prior is a frequency the keys do not show (kLeastMotionOmega = 2 pi: 12.3 m off).
+// Closed-form path (two keys: the least-bending curve through them, no training). Two keys per axis hold
+// no more values than the start state: every frequency meets them, and the estimate once took one whole
+// oscillation between them (a lid spun by a full turn). The stiffness is held at the least-motion prior,
+// whose optimum joins the keys by a straight line (no gravity), far from the parent origin too.
+// Fails when the prior is a frequency the keys do not show (the free oscillation at one period per clip).
 TEST(FitSpring, RegressionTwoKeysHoldTheStiffnessAndJoinTheKeysWithoutATurn) {
   for (double span : {0.1, 1.25, 10.0}) {
     Problem p;
@@ -593,8 +599,7 @@ TEST(FitSpring, RegressionTwoKeysHoldTheStiffnessAndJoinTheKeysWithoutATurn) {
     EXPECT_NE(f.report.message.find("stiffness not identifiable"), std::string::npos) << f.report.message;
     EXPECT_LT(f.report.max_key_miss, 1e-12);
     const double bow = off_the_chord(*f.curve, p.keys[0], p.keys[1]);
-    EXPECT_LT(bow, 2e-3) << span;
-    EXPECT_GT(bow, 5e-4) << span;  // the spring's pull towards the parent origin, as computed above
+    EXPECT_LT(bow, 1e-12) << span;
   }
 }
 
@@ -627,14 +632,15 @@ TEST(FitSpring, StiffSpringKeyedFiveTimesOverFourSecondsFollowsTheAnalyticTruth)
               max_error(*f.curve, truth, 4) / A);
 }
 
-// The anchor is the third unknown per axis after the start state and the frequency: three keys leave
-// nothing for it, and it is held at the given point (the spring starts from the estimate with it fixed).
+// Each parameter needs a value of its own beyond the start state, and the keys one more to show that they
+// lie on a spring at all: four keys per axis give the frequency (estimated), but leave nothing for a learned
+// anchor, which is held at the given point; a fifth key lets it be learned.
 TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
   const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.0, 0.0};
   Problem p;
   p.start = 0;
-  p.end = 2;
-  for (int k = 0; k <= 2; ++k) p.keys.push_back(Key{1.0 * k, truth.x(k), std::nullopt});
+  p.end = 3;
+  for (int k = 0; k <= 3; ++k) p.keys.push_back(Key{1.0 * k, truth.x(k), std::nullopt});
   FitSettings s;
   s.anchor_mode = AnchorMode::learned;
   const Fit f = fit_spring(p, s);
@@ -643,7 +649,7 @@ TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
   EXPECT_FALSE(param(f.report, "anchor").learned);
   EXPECT_EQ(param(f.report, "omega").source, "estimated");
   EXPECT_NEAR(f.report.value("omega"), 2.0, 1e-4);
-  p.keys.insert(p.keys.begin() + 2, Key{1.5, truth.x(1.5), std::nullopt});  // a fourth value per axis: now the anchor is learned
+  p.keys.insert(p.keys.begin() + 2, Key{1.5, truth.x(1.5), std::nullopt});  // a fifth value per axis: now the anchor is learned
   EXPECT_NE(param(fit_spring(p, s).report, "anchor").source, "held");
 }
 

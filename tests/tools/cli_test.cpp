@@ -118,10 +118,11 @@ TEST_F(DemoBake, TableShowsCappedWhereTheReportDoes) {
     for (std::string line; std::getline(lines, line);) {
       std::istringstream words(line);
       std::vector<std::string> w{std::istream_iterator<std::string>(words), {}};
-      if (w.size() < 11 || w[0] != name) continue;
+      if (w.size() < 12 || w[0] != name) continue;
       found = true;
       EXPECT_EQ(w[2], n["model"]) << line;
-      EXPECT_EQ(w[9], status) << line;
+      EXPECT_EQ(w[3], n["solver"]) << line;
+      EXPECT_EQ(w[10], status) << line;
     }
     EXPECT_TRUE(found) << name << " not in\n" << result_->err;
   }
