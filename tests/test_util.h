@@ -49,13 +49,27 @@ struct ValidatorReport {
 ValidatorReport validate_with_khronos(const std::filesystem::path& file);
 bool have_node_tools();  // node and the npm packages in PINNBAKE_JS_DIR
 
+// Under CI=true (.ci/run), where cmake/setup.sh installed every tool and ../shared/assets is beside the
+// checkout, a test never skips for want of them: it fails, naming what is missing.
+inline bool in_ci() {
+  const char* ci = std::getenv("CI");
+  return ci && std::string(ci) == "true";
+}
+#define PINNBAKE_SKIP_UNLESS(condition, message)                                   \
+  if (!(condition)) {                                                              \
+    if (::pinnbake::test::in_ci()) {                                               \
+      GTEST_FAIL() << message << " (required under CI=true: run cmake/setup.sh)"; \
+    } else {                                                                       \
+      GTEST_SKIP() << message;                                                     \
+    }                                                                              \
+  }
+
 // Guards a check that needs node and the npm packages: true when they are there. Otherwise the check can
 // never pass silently: in CI (CI=true, which has them) the test fails, locally it is marked skipped
 // (GTEST_SKIP) and the caller leaves only that check out.
 inline bool node_tools(const std::string& check) {
   if (have_node_tools()) return true;
-  const char* ci = std::getenv("CI");
-  if (ci && std::string(ci) == "true") {
+  if (in_ci()) {
     ADD_FAILURE() << "node or its modules missing in CI (run cmake/setup.sh): cannot run " << check;
   } else {
     [&] { GTEST_SKIP() << "node or its modules missing: " << check << " skipped (run cmake/setup.sh)"; }();

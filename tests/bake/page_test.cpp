@@ -144,7 +144,7 @@ TEST(BakeSources, AreWhatViewReadsBack) {
 
 // The linked branch end to end: the page names the file beside it and holds no copy of it.
 TEST(WritePage, OverTheLimitThePageLinksTheGltf) {
-  if (diag::three_modules().empty()) GTEST_SKIP() << "built without three.js";
+  PINNBAKE_SKIP_UNLESS(!diag::three_modules().empty(), "built without three.js");
   test::TempDir dir;
   PageSources s;
   s.baked = test::testdata("demo.gltf").string();

@@ -96,7 +96,7 @@ TEST(HtmlPage, EmbeddedOrLinkedModel) {
 
 // The embedded modules are the npm package's files: gunzip (an independent inflater) gives them back.
 TEST(ThreeModules, AreTheNpmPackagesFilesGzipped) {
-  if (three_modules().empty()) GTEST_SKIP() << "built without the npm package three (cmake/setup.sh, re-run cmake)";
+  PINNBAKE_SKIP_UNLESS(!three_modules().empty(), "built without the npm package three (cmake/setup.sh, re-run cmake)");
   const std::map<std::string, std::string> files{{"three.core.js", "build/three.core.js"},
                                                  {"three.module.js", "build/three.module.js"},
                                                  {"GLTFLoader.js", "examples/jsm/loaders/GLTFLoader.js"},

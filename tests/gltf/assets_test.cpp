@@ -35,7 +35,7 @@ std::vector<fs::path> asset_files(bool validator_tests) {
 }
 
 TEST(Assets, EverySampleLoadsValidatesExtractsAndEvaluatesToItsKeys) {
-  if (!test::have_assets()) GTEST_SKIP() << "no real assets at " << test::assets_dir();
+  PINNBAKE_SKIP_UNLESS(test::have_assets(), "no real assets at " << test::assets_dir());
   const auto files = asset_files(false);
   EXPECT_GE(files.size(), 16u);
   for (const auto& f : files) {
@@ -130,7 +130,7 @@ const std::map<std::string, Expected>& expected_validator_results() {
 }
 
 TEST(Assets, KhronosValidatorAnimationInputsGiveTheExpectedFindings) {
-  if (!test::have_assets()) GTEST_SKIP() << "no real assets at " << test::assets_dir();
+  PINNBAKE_SKIP_UNLESS(test::have_assets(), "no real assets at " << test::assets_dir());
   const auto files = asset_files(true);
   EXPECT_EQ(files.size(), expected_validator_results().size());
   for (const auto& f : files) {

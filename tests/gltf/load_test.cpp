@@ -387,7 +387,7 @@ TEST(Load, FromMemoryMatchesTheFileAndRefusesExternalUris) {
 }
 
 TEST(Load, EveryRealAssetLoads) {
-  if (!test::have_assets()) GTEST_SKIP() << "no assets at " << test::assets_dir();
+  PINNBAKE_SKIP_UNLESS(test::have_assets(), "no assets at " << test::assets_dir());
   int files = 0;
   for (const auto& e : fs::recursive_directory_iterator(test::assets_dir())) {
     const std::string ext = e.path().extension().string();

@@ -416,7 +416,7 @@ TEST(WriteRoundTrip, TranslationTracksOfEveryFile) {
       ADD_FAILURE() << f << ": " << e.what();
     }
   }
-  if (!test::have_assets()) GTEST_SKIP() << "testdata checked; " << test::assets_dir() << " absent, real assets skipped";
+  PINNBAKE_SKIP_UNLESS(test::have_assets(), "testdata checked; " << test::assets_dir() << " absent, real assets skipped");
 }
 
 TEST(WriteRoundTrip, AllTracksOfEveryFile) {
@@ -428,7 +428,7 @@ TEST(WriteRoundTrip, AllTracksOfEveryFile) {
       ADD_FAILURE() << f << ": " << e.what();
     }
   }
-  if (!test::have_assets()) GTEST_SKIP() << "testdata checked; " << test::assets_dir() << " absent, real assets skipped";
+  PINNBAKE_SKIP_UNLESS(test::have_assets(), "testdata checked; " << test::assets_dir() << " absent, real assets skipped");
 }
 
 // ---- hand-computed bytes
@@ -561,11 +561,11 @@ TEST(Write, DeadBytesInAViewSharedWithAnUnchangedChannelAreDropped) {
 // Regression (issue 9): as above on a real asset. BoxAnimated's view 2 holds both samplers' times; RiggedSimple's
 // view 5 the translation and the scale values. Baking the translation leaves the other channel's bytes alone.
 TEST(Write, DeadBytesOfRealAssetsSharedViewsAreDropped) {
-  if (!test::have_assets()) GTEST_SKIP() << test::assets_dir() << " absent";
+  PINNBAKE_SKIP_UNLESS(test::have_assets(), test::assets_dir() << " absent");
   for (const char* name : {"BoxAnimated/BoxAnimated.glb", "RiggedSimple/RiggedSimple.gltf"}) {
     const fs::path input = test::assets_dir() / name;
     SCOPED_TRACE(input.string());
-    if (!fs::exists(input)) GTEST_SKIP() << input << " absent";
+    PINNBAKE_SKIP_UNLESS(fs::exists(input), input << " absent");
     const Asset in = load(input.string());
     std::vector<Track> reps;
     for (const Track& t : extract_tracks(in))

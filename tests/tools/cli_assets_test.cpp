@@ -29,7 +29,7 @@ std::vector<fs::path> sample_models() {
 // The validator checks need node (expect_validator_clean fails in CI or marks the test skipped without
 // it); the exit code, the report and the unchanged structure are checked whatever is installed.
 TEST(Assets, EverySampleModelBakesValidatorClean) {
-  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)");
   const std::vector<fs::path> files = sample_models();
   ASSERT_FALSE(files.empty());
   TempDir tmp;
@@ -71,7 +71,7 @@ int expected_errors(const fs::path& gltf) {
 }
 
 TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
-  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)");
   const fs::path dir = assets_dir() / kValidatorTests;
   ASSERT_TRUE(fs::is_directory(dir));
   TempDir tmp;
@@ -112,7 +112,7 @@ TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
 // Regression (issue 9): valid.gltf was refused by the default bake (translations) for its scale channel's
 // all-zero times, a channel that bake does not select: an unbaked channel never makes pinnbake refuse.
 TEST(Assets, UnselectedBrokenChannelDoesNotRefuseTheFile) {
-  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)");
   const fs::path in = assets_dir() / kValidatorTests / "valid.gltf";
   ASSERT_TRUE(fs::exists(in));
   TempDir tmp;
@@ -127,7 +127,7 @@ TEST(Assets, UnselectedBrokenChannelDoesNotRefuseTheFile) {
 // every rotation track within 1e-6 rad as written (float32), STEP rotations kept as STEP, dense tracks
 // kept as their key interpolant (which passes through every key). Prints each file's bake time.
 TEST(Assets, EverySampleModelBakesRotationsWithTheRotationalSpring) {
-  if (!have_assets()) GTEST_SKIP() << "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)";
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)");
   const std::vector<fs::path> files = sample_models();
   ASSERT_FALSE(files.empty());
   TempDir tmp;

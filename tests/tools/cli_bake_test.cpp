@@ -11,6 +11,7 @@
 #include <regex>
 #include <sstream>
 
+#include "bake/options.h"
 #include "cli_util.h"
 
 namespace pinnbake::test::cli {
@@ -180,7 +181,10 @@ TEST(HoldBake, HoldsHoldStepAndConstantTracksPassThroughBitIdentical) {
     const Loaded in = load(testdata("holds.gltf")), baked = load(out);
     const gltf::Track* hold = find_track(baked, "Hold", gltf::Path::translation);
     ASSERT_NE(hold, nullptr);
-    EXPECT_GT(hold->key_count(), static_cast<int>(td::hold_y.size()));  // baked, not kept
+    // Baked, not kept: LINEAR input written as dense LINEAR samples or as CUBICSPLINE (whose knots may be
+    // the keys alone: the stretches into and out of the hold are cubics, the least-bending curves there).
+    if (std::string(output) == "linear") EXPECT_GT(hold->key_count(), static_cast<int>(td::hold_y.size()));
+    else EXPECT_EQ(hold->interpolation, gltf::Interpolation::cubic);
     expect_held(*hold, td::hold_first, td::hold_last, {0, td::hold_y[td::hold_first], 0}, 1.0);
     // The motion arrives at and leaves the hold at rest: the slope over the frame beside each edge is a
     // small fraction of the stretch's mean speed (1 m/s), where a curve through the keys alone has it all.
@@ -223,9 +227,9 @@ TEST(HoldBake, StepBakeBakesTheStepTrack) {
 
 // Regression (issue 8): BoxAnimated's box held at y = 2.52 between its two equal keys swung up to 2.92.
 TEST(HoldBake, BoxAnimatedHoldsBetweenItsEqualKeys) {
-  if (!have_assets()) GTEST_SKIP() << "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not checked";
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not checked");
   const fs::path in = assets_dir() / "BoxAnimated" / "BoxAnimated.gltf";
-  if (!fs::exists(in)) GTEST_SKIP() << in << " missing";
+  PINNBAKE_SKIP_UNLESS(fs::exists(in), in << " missing");
   for (const char* output : {"linear", "cubic"}) {
     SCOPED_TRACE(output);
     TempDir tmp;
@@ -584,6 +588,164 @@ TEST(RotationBake, PlotsShowTheRotationVectorAgainstTime) {
   int dots = 0;
   for (size_t at = svg.find("class=\"key "); at != std::string::npos; at = svg.find("class=\"key ", at + 1)) ++dots;
   EXPECT_EQ(dots, 3 * td::torsion_keys.count);
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli
+
+namespace pinnbake::test::cli {
+namespace {
+
+namespace td = pinnbake::testdata;
+
+// The report entry of the node named `name`.
+nlohmann::json report_node(const nlohmann::json& rep, const std::string& name) {
+  for (const auto& n : rep["files"][0]["nodes"])
+    if (n["name"] == name) return n;
+  ADD_FAILURE() << name << " not in the report";
+  return nlohmann::json::object();
+}
+
+// Per component, how often the curve turns back (its derivative changes sign), at kDeviationFps frames
+// over [t0, t1]; a component that moves less than `still` over the clip does not count. For rotation tracks
+// the component is the signed angle about `axis` from the first sample.
+int reversals(const gltf::Track& t, double t0, double t1, const Eigen::Vector3d& axis, double still) {
+  std::vector<std::vector<double>> series(t.path == gltf::Path::rotation ? 1 : 3);
+  std::vector<double> first;
+  for (double time = t0; time <= t1 + 1e-9; time += 1.0 / 60) {
+    const std::vector<double> v = gltf::evaluate(t, std::min(time, t1));
+    if (t.path == gltf::Path::rotation) {
+      if (first.empty()) first = v;
+      // relative rotation first^-1 v, its signed angle about the axis
+      const Eigen::Quaterniond a(first[3], first[0], first[1], first[2]), b(v[3], v[0], v[1], v[2]);
+      Eigen::Quaterniond r = a.conjugate() * b;
+      if (r.w() < 0) r.coeffs() *= -1;
+      series[0].push_back(2 * std::atan2(r.vec().dot(axis), r.w()));
+    } else {
+      for (int c = 0; c < 3; ++c) series[static_cast<size_t>(c)].push_back(v[static_cast<size_t>(c)]);
+    }
+  }
+  // A turn counts once the curve has come back from its last extreme by more than `still`: float32
+  // samples and a trained curve's last digits do not turn anything.
+  int turns = 0;
+  for (const std::vector<double>& s : series) {
+    const auto [lo, hi] = std::minmax_element(s.begin(), s.end());
+    if (*hi - *lo < still) continue;
+    int sign = 0;
+    double extreme = s.front();
+    for (double v : s) {
+      if (sign >= 0 && v >= extreme) extreme = v;
+      else if (sign <= 0 && v <= extreme) extreme = v;
+      if (std::abs(v - extreme) <= still) continue;
+      const int now = v < extreme ? 1 : -1;  // back from a maximum: now going down
+      if (sign != 0 && now != -sign) ++turns;
+      sign = v > extreme ? 1 : -1;
+      extreme = v;
+    }
+  }
+  return turns;
+}
+
+// testdata/few_keys.gltf baked with translations and rotations through the springs: every track whose keys
+// cannot determine a stiffness has it held (the report says so) and turns back exactly as often as its
+// original curve, no more (a lid keyed 180 degrees apart turns once, the way playback slerps it, and does not
+// spin); the stiff spring keyed 5 times over 4 s keeps its oscillation, within 1e-5 of its amplitude of the
+// analytic truth where the keys' straight lines miss it by 77 %; the 400-key track is kept bit-identical.
+// Closed-form paths but FewEase2 and FewSwing2 (CUBICSPLINE, trained). Fails with the held parameters
+// learned (the lid then spins by up to 179 degrees, FewTurn3 turns back by 64 degrees).
+TEST(FewKeysBake, NoTurnTheKeysDoNotShowAndTheHeldParametersReported) {
+  TempDir tmp;
+  const fs::path in = testdata("few_keys.gltf"), out = tmp / "few.glb";
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --paths translation,rotation");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_validator_clean(out, in);
+  const nlohmann::json rep = read_json(tmp / "few.report.json");
+  const Loaded a = load(in), b = load(out);
+  const Eigen::Vector3d axis(td::few_axis[0], td::few_axis[1], td::few_axis[2]);
+  for (const char* name : {"FewLift2", "FewDrift2", "FewHop3", "FewEase2", "FewLid2", "FewNod2", "FewTurn3", "FewSwing2"}) {
+    SCOPED_TRACE(name);
+    const nlohmann::json n = report_node(rep, name);
+    const gltf::Path path = n["path"] == "rotation" ? gltf::Path::rotation : gltf::Path::translation;
+    const gltf::Track* orig = find_track(a, name, path);
+    const gltf::Track* baked = find_track(b, name, path);
+    ASSERT_NE(orig, nullptr);
+    ASSERT_NE(baked, nullptr);
+    const bool cubic = orig->interpolation == gltf::Interpolation::cubic;
+    // The trained CUBICSPLINE pair may stop at the iteration cap (training's own limits), never implausible.
+    EXPECT_TRUE(n["status"] == "ok" || (cubic && n["status"] == "capped")) << n.dump();
+    const std::string stiffness = n["path"] == "rotation" ? "torsion_stiffness" : "stiffness";
+    // Two CUBICSPLINE keys hold 4 values per axis: the frequency is estimated and learned from them.
+    EXPECT_EQ(n["parameters"][stiffness]["source"], cubic ? "learned" : "held") << n.dump();
+    EXPECT_EQ(n["parameters"]["damping"]["source"], "held") << n.dump();
+    EXPECT_EQ(n["solver"], cubic ? "trained" : "closed-form");
+    const double t0 = orig->times.front(), t1 = orig->times.back();
+    constexpr double still = 1e-3;  // m or rad
+    EXPECT_EQ(reversals(*baked, t0, t1, axis, still), reversals(*orig, t0, t1, axis, still));
+    // How far each moved from its keyed path: the in-betweens of a spring through few keys, never a spin.
+    EXPECT_LT(n["max_deviation"]["fraction"].get<double>(), 0.3) << n.dump();
+  }
+  // The lid: within float32 rounding of the slerp between its keys as stored.
+  EXPECT_LT(report_node(rep, "FewLid2")["max_deviation"]["value"].get<double>(), 1e-3);
+  // Stiff5: the keys sample the oscillation, which is estimated and followed.
+  const nlohmann::json stiff = report_node(rep, "FewStiff5");
+  EXPECT_EQ(stiff["parameters"]["omega"]["source"], "estimated");
+  EXPECT_NEAR(stiff["parameters"]["omega"]["value"].get<double>(), td::few_stiff.omega, 1e-4);
+  const gltf::Track* s5 = find_track(b, "FewStiff5", gltf::Path::translation);
+  ASSERT_NE(s5, nullptr);
+  double worst = 0, amplitude = 0;
+  for (double t = 0; t <= 4; t += 1.0 / 240) {
+    const std::vector<double> want = vec(td::few_stiff.position(t));
+    worst = std::max(worst, distance(gltf::evaluate(*s5, t), want));
+    amplitude = std::max(amplitude, distance(want, {0, 0, 0}));
+  }
+  // LINEAR output at 60 fps: the chords between frames bound the error (omega^2 A h^2 / 8 = 2.9e-4 A).
+  EXPECT_LT(worst / amplitude, 4e-4);
+  // Dense: the input sampler passes through bit-identical.
+  const nlohmann::json dense = report_node(rep, "FewDense");
+  EXPECT_EQ(dense["status"], "kept");
+  const gltf::Track* d0 = find_track(a, "FewDense", gltf::Path::translation);
+  const gltf::Track* d1 = find_track(b, "FewDense", gltf::Path::translation);
+  ASSERT_NE(d1, nullptr);
+  EXPECT_EQ(d0->times, d1->times);
+  EXPECT_EQ(d0->values, d1->values);
+  std::printf("  observed moved (fraction of extent):");
+  for (const auto& n : rep["files"][0]["nodes"])
+    if (!n["max_deviation"].is_null()) std::printf(" %s %.3g", n["name"].get<std::string>().c_str(), n["max_deviation"]["fraction"].get<double>());
+  std::printf("\n");
+}
+
+// --max-deviation at both ends of its default: the most a physical motion of the tests moves from its
+// LINEAR original (FewStiff5, the spring keyed 5 times over 4 s) stays below it, a spin between two keys (the
+// lid with a torsion constant given that turns it a whole extra turn: the old estimate's choice) goes beyond
+// it and is kept as it was, status implausible, a warning naming the node; --strict fails on it (exit 4).
+TEST(FewKeysBake, MaxDeviationKeepsAnImplausibleFitAndStrictFailsOnIt) {
+  TempDir tmp;
+  const fs::path in = testdata("few_keys.gltf"), out = tmp / "few.glb";
+  ASSERT_EQ(bake(quote(in.string()) + " -o " + quote(out.string()) + " --nodes FewStiff5").exit_code, 0);
+  const double stiff = report_node(read_json(tmp / "few.report.json"), "FewStiff5")["max_deviation"]["fraction"];
+  EXPECT_LT(stiff, pinnbake::bake::kDefaultMaxDeviation);
+  // kappa = (2 pi / 1.25 s)^2 for the unit inertia: one whole oscillation between the keys.
+  const std::string spin = " --paths rotation --nodes FewLid2 --learn-stiffness off --torsion-stiffness 25.266";
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + spin);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json spun = read_json(tmp / "few.report.json");
+  EXPECT_NE(spun["files"][0]["warnings"].dump().find("'FewLid2': the fitted curve moved"), std::string::npos) << spun.dump();
+  const nlohmann::json lid = report_node(spun, "FewLid2");
+  EXPECT_EQ(lid["status"], "implausible");
+  EXPECT_GT(lid["max_deviation"]["fraction"].get<double>(), pinnbake::bake::kDefaultMaxDeviation);
+  EXPECT_EQ(lid["parameters"]["torsion_stiffness"]["source"], "given");
+  const Loaded input = load(in), output = load(out);
+  const gltf::Track* a = find_track(input, "FewLid2", gltf::Path::rotation);
+  const gltf::Track* b = find_track(output, "FewLid2", gltf::Path::rotation);
+  ASSERT_NE(b, nullptr);
+  EXPECT_EQ(a->times, b->times);
+  EXPECT_EQ(a->values, b->values);
+  EXPECT_EQ(bake(quote(in.string()) + " -o " + quote(out.string()) + spin + " --strict").exit_code, 4);
+  // Tightened below what the stiff spring moves, the setting flags it too.
+  const RunResult tight = bake(quote(in.string()) + " -o " + quote(out.string()) + " --nodes FewStiff5 --max-deviation 0.1");
+  EXPECT_EQ(report_node(read_json(tmp / "few.report.json"), "FewStiff5")["status"], "implausible") << tight.err;
+  std::printf("  observed FewStiff5 moved %.3g of its extent, the spun lid %.3g (default --max-deviation %g)\n", stiff,
+              lid["max_deviation"]["fraction"].get<double>(), pinnbake::bake::kDefaultMaxDeviation);
 }
 
 }  // namespace

@@ -67,7 +67,7 @@ void expect_three_matches_spec(const fs::path& file) {
 class ThreePlayback : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+    PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
   }
   TempDir tmp_;
 };
@@ -189,9 +189,9 @@ TEST_F(ThreePlayback, HoldsPlayAsHolds) {
                        {0, testdata::hold_y[testdata::hold_first], 0}, 1.0);
     expect_three_matches_spec(out);
   }
-  if (!have_assets()) GTEST_SKIP() << "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not played";
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not played");
   const fs::path in = assets_dir() / "BoxAnimated" / "BoxAnimated.gltf";
-  if (!fs::exists(in)) GTEST_SKIP() << in << " missing";
+  PINNBAKE_SKIP_UNLESS(fs::exists(in), in << " missing");
   const fs::path out = tmp_ / "box.glb";
   const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()));
   ASSERT_EQ(r.exit_code, 0) << r.err;

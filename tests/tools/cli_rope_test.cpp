@@ -74,7 +74,7 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
 }
 
 TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
-  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
   TempDir dir;
   expect_follows_integrator(dir, "", 50);
   const fs::path in = testdata("rope_chain.gltf");
@@ -90,13 +90,13 @@ TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
 
 // The stiffer ropes of the fit-level tests, as three.js plays them.
 TEST(CliRope, StiffChainFollowsTheIntegratorAsThreePlaysIt) {
-  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
   TempDir dir;
   expect_follows_integrator(dir, " --wave-speed 150", 150);
 }
 
 TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
-  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
   TempDir dir;
   expect_follows_integrator(dir, " --wave-speed inextensible", fit::kInextensibleWaveSpeed);
 }
@@ -104,7 +104,7 @@ TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
 // CUBICSPLINE output (issue 7: "LINEAR at --fps or CUBICSPLINE within --tolerance"): the refined samplers,
 // as three.js plays them, hold the same bounds; every written sampler of the chain's bones is cubic.
 TEST(CliRope, CubicOutputFollowsTheIntegratorAsThreePlaysIt) {
-  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
   TempDir dir;
   expect_follows_integrator(dir, " --output cubic", 50);
   const Loaded out = load(dir / "out.glb");

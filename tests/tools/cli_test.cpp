@@ -81,7 +81,11 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
     EXPECT_NEAR(param("stiffness"), param("mass") * std::pow(param("omega"), 2), 1e-9 * param("stiffness"));
     // Damping is learned by default; undamped motion stays undamped (ratio c / (2 m omega)).
     EXPECT_LE(param("damping") / (2 * param("mass") * param("omega")), 1e-3);
-    EXPECT_TRUE(n["parameters"]["damping"]["learned"].get<bool>());
+    // The damping needs a fifth value per axis (the start state, the frequency, the damping and one to show
+    // the keys lie on a spring at all): Slow's 4 keys hold it at the given 0.
+    EXPECT_EQ(n["parameters"]["damping"]["source"], m.keys.count >= 5 ? "estimated" : "held");
+    EXPECT_EQ(n["parameters"]["omega"]["source"], "estimated");
+    EXPECT_EQ(n["solver"], "closed-form");
     // The demo's keys lie on springs: their least-squares free oscillation meets them to float32 rounding,
     // so no training runs (fit/spring_fit.cpp); the omega above is the estimate's.
     EXPECT_EQ(n["iterations"]["lbfgs"].get<int>(), 0);

@@ -25,7 +25,7 @@ std::size_t table_rows(const std::string& page) {
 class ViewTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (diag::three_modules().empty()) GTEST_SKIP() << "built without three.js (cmake/setup.sh, re-run cmake)";
+    PINNBAKE_SKIP_UNLESS(!diag::three_modules().empty(), "built without three.js (cmake/setup.sh, re-run cmake)");
   }
   TempDir dir;
 };

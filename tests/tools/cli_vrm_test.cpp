@@ -100,7 +100,7 @@ std::vector<int> head_and_hair() {
 // driven by that motion with the spring's physics; the spring leaves the extension. "Tail" (nothing moves
 // it) is named in a warning and left to the viewer.
 TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
-  if (!have_node_tools()) GTEST_SKIP() << "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check";
+  PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
   TempDir dir;
   const fs::path in = testdata("vrm_head.gltf"), out_path = dir / "out.gltf";
   const RunResult r = bake(quote(in.string()) + " -o " + quote(out_path.string()) + " --nodes HeadHair,Tail --method rope");
