@@ -173,6 +173,9 @@ target_link_libraries(pinnbake PRIVATE pinnbake_lib)
 
 add_executable(pinnbake_gen_testdata tools/gen_testdata.cpp)
 target_link_libraries(pinnbake_gen_testdata PRIVATE pinnbake_lib)
+# One-property mutations of glTF files (tools/mutations.h): the fuzzer's extra seeds (tools/fuzz.sh).
+add_executable(pinnbake_mutations tools/gen_mutations.cpp)
+target_link_libraries(pinnbake_mutations PRIVATE pinnbake_lib)
 
 if(PINNBAKE_FUZZ)
   add_executable(pinnbake_fuzz tools/fuzz_bake.cpp)

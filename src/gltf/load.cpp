@@ -14,6 +14,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "gltf/schema.h"
 
 namespace pinnbake::gltf {
 
@@ -24,6 +25,7 @@ using nlohmann::json;
 
 constexpr std::uint32_t glb_magic = 0x46546C67;       // "glTF"
 constexpr std::uint32_t glb_chunk_json = 0x4E4F534A;  // "JSON"
+constexpr std::uint32_t glb_chunk_bin = 0x004E4942;   // "BIN\0"
 constexpr std::size_t glb_header_bytes = 12;
 constexpr std::size_t glb_chunk_header_bytes = 8;
 
@@ -184,6 +186,7 @@ struct Source {
   std::string file_sha256;
   bool binary = false;
   json doc;  // the glTF JSON (GLB: its JSON chunk)
+  std::optional<std::uint32_t> bin_bytes;  // GLB: the BIN chunk's length, when it has one
 };
 
 // Linear pre-scan of the raw JSON text before any parser sees it: tinygltf 2.7 walks the document
@@ -269,10 +272,18 @@ Source parse_source(const std::string& path, std::string bytes, const LoadLimits
     if (chunk_length > length - glb_header_bytes - glb_chunk_header_bytes)
       fail(Exit::bad_input, path + ": truncated GLB: JSON chunk runs past the end of the file");
     const std::size_t after_json = glb_header_bytes + glb_chunk_header_bytes + chunk_length;
+    // What tinygltf's GLB reader refuses, with the file named: 4-byte chunk alignment, a BIN chunk of 4 or more bytes.
+    if (chunk_length == 0 || after_json % 4 != 0)
+      fail(Exit::bad_input, path + ": GLB: JSON chunk length " + std::to_string(chunk_length) + " is not a positive multiple of 4");
     if (after_json < length) {
       if (length - after_json < glb_chunk_header_bytes ||
           read_u32le(s.bytes, after_json) > length - after_json - glb_chunk_header_bytes)
         fail(Exit::bad_input, path + ": truncated GLB: BIN chunk runs past the end of the file");
+      const std::uint32_t bin = read_u32le(s.bytes, after_json);
+      if (bin < 4 || bin % 4 != 0)
+        fail(Exit::bad_input, path + ": GLB: BIN chunk length " + std::to_string(bin) + " is not a multiple of 4 of at least 4");
+      if (read_u32le(s.bytes, after_json + 4) != glb_chunk_bin) fail(Exit::bad_input, path + ": GLB: second chunk is not BIN");
+      s.bin_bytes = bin;
     }
     json_text = std::string_view(s.bytes).substr(glb_header_bytes + glb_chunk_header_bytes, chunk_length);
   }
@@ -542,13 +553,6 @@ void restore_images(const std::string& path, const json& doc, tinygltf::Model& m
   }
 }
 
-std::string first_line(const std::string& s) {
-  std::size_t b = s.find_first_not_of(" \n\r\t");
-  if (b == std::string::npos) return "could not be parsed";
-  std::size_t e = s.find('\n', b);
-  return s.substr(b, e == std::string::npos ? std::string::npos : e - b);
-}
-
 }  // namespace
 
 // The same decoding tinygltf applies (dlib::urldecode) before it opens a file, so the path judged here
@@ -586,6 +590,15 @@ Asset load_source(const std::string& path, Source src, const LoadLimits& limits,
   if (asset.dir.empty()) asset.dir = ".";
 
   check_json(path, src.doc, src.binary, limits);
+  require_none(path, check_schema(src.doc));
+  if (const json* buffers = member(src.doc, "buffers"); src.binary && buffers && !member((*buffers)[0], "uri")) {
+    // tinygltf copies the BIN chunk's first byteLength bytes (the chunk may be padded by up to 3 more)
+    const json& length = (*buffers)[0]["byteLength"];
+    if (!src.bin_bytes) fail(Exit::bad_input, path + ": buffers[0]: no uri, and the GLB has no BIN chunk");
+    if (length.get<std::uint64_t>() > *src.bin_bytes)
+      fail(Exit::bad_input, path + ": buffers[0].byteLength: " + length.dump() + " exceeds the " +
+                                std::to_string(*src.bin_bytes) + " bytes of the GLB's BIN chunk");
+  }
 
   FsGate gate;
   gate.root = fs::weakly_canonical(parent, ec);
@@ -610,6 +623,11 @@ Asset load_source(const std::string& path, Source src, const LoadLimits& limits,
         // A missing .bin is an I/O problem, not a malformed asset (tinygltf only says "File not found").
         if (!gate_file_exists(c, &gate))
           fail(Exit::io, path + ": " + item("buffers", i) + ".uri: cannot open " + uri->get<std::string>());
+        // tinygltf reads exactly byteLength bytes from the file, or fails without naming the buffer.
+        const json* length = member((*buffers)[i], "byteLength");
+        if (std::error_code size_ec; !from_memory && length->get<std::uint64_t>() != fs::file_size(c, size_ec) && !size_ec)
+          fail(Exit::bad_input, path + ": " + item("buffers", i) + ".byteLength: " + length->dump() + " is not the size of " +
+                                    uri->get<std::string>() + " (" + std::to_string(fs::file_size(c, size_ec)) + " bytes)");
         buffer_files.insert(c);
         asset.buffer_files[i] = c;
       }
@@ -637,7 +655,9 @@ Asset load_source(const std::string& path, Source src, const LoadLimits& limits,
                                     static_cast<unsigned int>(src.bytes.size()), base_dir);
   }
   if (!gate.refusal.empty()) fail(Exit::bad_input, path + ": " + gate.refusal);
-  if (!ok) fail(Exit::bad_input, path + ": " + first_line(err));
+  // The checks above are meant to leave tinygltf nothing to refuse; its own message names no object, so it
+  // is not shown.
+  if (!ok) fail(Exit::bad_input, path + ": not readable as glTF 2.0 (no input check names the cause: please report it)");
 
   restore_channels(path, src.doc, asset.model);
   restore_images(path, src.doc, asset.model);

@@ -486,6 +486,7 @@ std::vector<Finding> validate(const Asset& asset) {
 
 std::string format(const Asset& asset, const Finding& f) { return asset.path + ": " + f.object + ": " + f.reason; }
 
+
 void require_valid(const Asset& asset, const std::vector<std::pair<int, int>>* baked) {
   std::vector<Finding> findings = validate(asset);
   if (baked) {
@@ -498,8 +499,12 @@ void require_valid(const Asset& asset, const std::vector<std::pair<int, int>>* b
       return f.sampler >= 0 && !baked_samplers.count({f.animation, f.sampler});
     });
   }
+  require_none(asset.path, findings);
+}
+
+void require_none(const std::string& path, const std::vector<Finding>& findings) {
   if (findings.empty()) return;
-  std::string msg = format(asset, findings.front());
+  std::string msg = path + ": " + findings.front().object + ": " + findings.front().reason;
   if (findings.size() > 1) msg += " (and " + std::to_string(findings.size() - 1) + " more)";
   fail(Exit::bad_input, msg);
 }

@@ -35,4 +35,7 @@ std::string format(const Asset& asset, const Finding& finding);
 // channel uses are then ignored (unbaked channels are written verbatim). Null: every finding counts.
 void require_valid(const Asset& asset, const std::vector<std::pair<int, int>>* baked = nullptr);
 
+// Throws Error(bad_input) "PATH: object: reason (and N more)" with the first of `findings`, if there are any.
+void require_none(const std::string& path, const std::vector<Finding>& findings);
+
 }  // namespace pinnbake::gltf

@@ -300,10 +300,17 @@ TEST(Validate, TimesNotNegative) {
               "time at key 0 is negative (-0.5)");
 }
 
+// The times' min/max are left out: JSON holds a non-finite bound as null, which the load refuses before
+// the data is looked at (gltf/schema.h).
+Gltf without_bounds(Gltf g) {
+  for (auto& a : g.doc["accessors"]) a.erase("min"), a.erase("max");
+  return g;
+}
+
 TEST(Validate, TimesFinite) {
-  expect_only(findings_of(translation({0.f, nan_f, 2.f}, std::vector<float>(9, 0.f))),
+  expect_only(findings_of(without_bounds(translation({0.f, nan_f, 2.f}, std::vector<float>(9, 0.f)))),
               "animations[0].samplers[0].input", "time at key 1 is not finite (nan)");
-  expect_only(findings_of(translation({0.f, 1.f, inf_f}, std::vector<float>(9, 0.f))),
+  expect_only(findings_of(without_bounds(translation({0.f, 1.f, inf_f}, std::vector<float>(9, 0.f)))),
               "animations[0].samplers[0].input", "time at key 2 is not finite (inf)");
 }
 
