@@ -2,8 +2,8 @@
 // one rule of the glTF 2.0 schema in one property of the first object of its kind (a wrong type, a
 // fraction, a value below the minimum, a value outside the enum, a wrong array length, a required
 // property removed), so that pinnbake must refuse it with exit 2 and a message naming the object and the
-// property - or, for objects pinnbake passes through unread (materials, cameras, texture samplers),
-// either refuse it so or write an output with no validator error the mutated input did not have.
+// property - or, for objects pinnbake passes through unread (materials, texture samplers), either refuse
+// it so or write an output with no validator error the mutated input did not have.
 // Used by tools/gen_mutations.cpp (the fuzzer's seeds) and tests/tools/cli_mutations_test.cpp.
 // Self-contained files: a .gltf's external buffers become data: URIs (images stay beside it), a .glb
 // keeps its BIN chunk.
@@ -43,7 +43,8 @@ enum class Kind {
   vec,            // `size` numbers: one fewer, a string entry, not an array
   numbers,        // at least one number: empty, a string entry
   index_list,     // at least one index: empty, a negative entry, not an array
-  number,         // "0.5", -1 (pass-through numbers: the value tinygltf keeps or drops)
+  number,         // "0.5", -1
+  positive_number,  // "0.5", 0 (exclusive minimum 0)
   object,         // 5
 };
 
@@ -134,11 +135,15 @@ inline const std::vector<ObjectKind>& kinds() {
         {"pbrMetallicRoughness.baseColorFactor", K::vec, false, nullptr, 4},
         {"pbrMetallicRoughness.metallicFactor", K::number},
         {"name", K::string}}},
-      {"cameras", true,
+      {"cameras", false,
        {{"type", K::string_enum, true, "fisheye"},
-        {"perspective.yfov", K::number, true},
-        {"perspective.aspectRatio", K::number},
-        {"perspective.zfar", K::number},
+        {"perspective", K::object},
+        {"perspective.yfov", K::positive_number, true},
+        {"perspective.znear", K::positive_number, true},
+        {"perspective.aspectRatio", K::positive_number},
+        {"perspective.zfar", K::positive_number},
+        {"orthographic.xmag", K::number, true},
+        {"orthographic.zfar", K::positive_number, true},
         {"name", K::string}}},
       {"samplers", true, {{"magFilter", K::enum_int, false, 9999}, {"wrapS", K::enum_int, false, 1}, {"name", K::string}}},
   };
@@ -188,6 +193,7 @@ inline std::vector<std::pair<std::string, nlohmann::json>> bad_values(const Prop
       return {{"empty", json::array()}, {"entry", negative}, {"type", 5}};
     }
     case Kind::number: return {{"type", "0.5"}, {"negative", -1.0}};
+    case Kind::positive_number: return {{"type", "0.5"}, {"minimum", 0.0}};
     case Kind::object: return {{"type", 5}};
   }
   return {};

@@ -122,7 +122,8 @@ struct Schema {
     if (!is_integer(v, w)) return;
     if (v.is_number_unsigned() ? v.get<std::uint64_t>() > static_cast<std::uint64_t>(max) : v.get<std::int64_t>() > max) {
       add(w, v.dump() + " exceeds " + std::to_string(max));
-    } else if (!v.is_number_unsigned() && v.get<std::int64_t>() < min) {
+    } else if (v.is_number_unsigned() ? v.get<std::uint64_t>() < static_cast<std::uint64_t>(std::max<std::int64_t>(min, 0))
+                                      : v.get<std::int64_t>() < min) {
       add(w, v.dump() + (min == 0 ? " is negative" : " is less than " + std::to_string(min)));
     }
   }
@@ -159,6 +160,17 @@ struct Schema {
     for (const char* e : values)
       if (v->get_ref<const std::string&>() == e) return;
     add(at(where, key), describe(*v) + " is not one of " + list_of(values));
+  }
+  // A number, at least `min`.
+  void number(const json& o, const std::string& where, const char* key, bool required = false, double min = -INFINITY) {
+    const json* v = get(o, where, key, required);
+    if (v && is_number(*v, at(where, key)) && v->get<double>() < min)
+      add(at(where, key), v->dump() + (min == 0 ? " is negative" : " is less than " + shortest(min)));
+  }
+  // A number above 0 (exclusiveMinimum 0).
+  void positive(const json& o, const std::string& where, const char* key, bool required = false) {
+    const json* v = get(o, where, key, required);
+    if (v && is_number(*v, at(where, key)) && v->get<double>() <= 0) add(at(where, key), v->dump() + " is not greater than 0");
   }
   void boolean(const json& o, const std::string& where, const char* key) {
     if (const json* v = get(o, where, key); v && !v->is_boolean()) add(at(where, key), describe(*v) + " is not a boolean");
@@ -282,7 +294,7 @@ struct Schema {
     std::size_t bytes = 0;
     if (!data_uri_bytes(u, {"application/octet-stream", "application/gltf-buffer"}, &bytes)) {
       add(at(w, "uri"), "not a base64 data: URI of type application/octet-stream or application/gltf-buffer");
-    } else if (std::uint64_t n = 0; length && non_negative(*length, &n) && n != bytes) {
+    } else if (std::uint64_t n = 0; length && non_negative(*length, &n) && n > 0 && n != bytes) {
       add(at(w, "byteLength"), length->dump() + " is not the " + std::to_string(bytes) + " bytes of its data: URI");
     }
   }
@@ -409,26 +421,30 @@ struct Schema {
     if (const json* pbr = get(m, w, "pbrMetallicRoughness"); pbr && pbr->is_object())
       length(*pbr, at(w, "pbrMetallicRoughness"), "baseColorFactor", 4);
   }
+  // tinygltf writes a camera back from its own fields (an invalid value as its default), so it is judged.
   void camera(const json& c, const std::string& w) {
-    const json* type = get(c, w, "type", true);
-    if (!type || !is_string(*type, at(w, "type"))) return;
-    const std::string& t = type->get_ref<const std::string&>();
-    if (t != "perspective" && t != "orthographic") {
-      add(at(w, "type"), describe(*type) + " is not one of \"perspective\", \"orthographic\"");
-      return;
+    string_enum(c, w, "type", {"perspective", "orthographic"}, true);
+    if (c.contains("perspective") && c.contains("orthographic")) add(w, "both perspective and orthographic defined");
+    const json* type = get(c, w, "type");
+    for (const char* t : {"perspective", "orthographic"}) {
+      const bool required = type && type->is_string() && type->get_ref<const std::string&>() == t;
+      const json* p = get(c, w, t, required);
+      if (!p || !is_object(*p, at(w, t))) continue;
+      const std::string wp = at(w, t);
+      if (t == std::string("perspective")) {
+        positive(*p, wp, "aspectRatio");
+        positive(*p, wp, "yfov", true);
+        positive(*p, wp, "zfar");
+        positive(*p, wp, "znear", true);
+      } else {
+        number(*p, wp, "xmag", true);
+        number(*p, wp, "ymag", true);
+        positive(*p, wp, "zfar", true);
+        number(*p, wp, "znear", true, 0);
+      }
+      extensions(*p, wp);
     }
-    const json* p = get(c, w, t.c_str(), true);
-    if (!p || !is_object(*p, at(w, t.c_str()))) return;
-    const std::string wp = at(w, t.c_str());
-    const auto required_numbers = [&](std::initializer_list<const char*> keys) {
-      for (const char* k : keys)
-        if (const json* v = get(*p, wp, k, true)) is_number(*v, at(wp, k));
-    };
-    if (t == "perspective") {
-      required_numbers({"yfov", "znear"});
-    } else {
-      required_numbers({"xmag", "ymag", "zfar", "znear"});
-    }
+    common(c, w);
   }
   void lights(const json& doc) {
     const json* ext = get(doc, "", "extensions");
@@ -463,7 +479,7 @@ struct Schema {
     each(doc, "images", true, [&](const json& o, const std::string& w) { image(o, w); });
     each(doc, "textures", true, [&](const json& o, const std::string& w) { texture(o, w); });
     each(doc, "materials", false, [&](const json& o, const std::string& w) { material(o, w); });
-    each(doc, "cameras", false, [&](const json& o, const std::string& w) { camera(o, w); });
+    each(doc, "cameras", true, [&](const json& o, const std::string& w) { camera(o, w); });
     each(doc, "samplers", false, [](const json&, const std::string&) {});
     lights(doc);
   }

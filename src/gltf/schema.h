@@ -6,12 +6,11 @@
 //   accessors[1].byteOffset: -4 is negative
 // What is judged: every object pinnbake reads or writes back - accessors (sparse included), bufferViews,
 // buffers, animations (channels, targets, samplers), nodes, skins, meshes (primitives), scenes, images,
-// textures, the root's scene and extensionsUsed / extensionsRequired, and every object's `extensions`
+// textures, cameras (tinygltf writes them back from its own fields), the root's scene and extensionsUsed / extensionsRequired, and every object's `extensions`
 // (an object of objects). Checked: JSON type, minimum / exclusive minimum, enum, array length and
-// required properties. Objects pinnbake only passes through (materials, cameras, texture samplers,
-// lights, extension contents) are not judged, except for what tinygltf 2.7 cannot read at all (an entry
-// that is not an object, a camera without its type's required numbers, a baseColorFactor that is not 4
-// numbers, ...): those are findings too, so that no tinygltf message ever reaches the user. Linear in
+// required properties. Objects pinnbake only passes through (materials, texture samplers, lights,
+// extension contents) are not judged, except for what tinygltf 2.7 cannot read at all (an entry that is
+// not an object, a baseColorFactor of numbers that are not 4, a light without its type, ...): those are findings too, so that no tinygltf message ever reaches the user. Linear in
 // the size of the document; reads the JSON the loader has parsed already. The reference list is
 // docs/input-checks.md.
 #pragma once

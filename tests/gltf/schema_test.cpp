@@ -59,6 +59,8 @@ TEST(Schema, EachRuleNamesTheObjectAndProperty) {
       {[](json& d) { d["bufferViews"][1]["byteOffset"] = "12"; }, "bufferViews[1].byteOffset: \"12\" is not an integer"},
       {[](json& d) { d["accessors"][1]["normalized"] = "yes"; }, "accessors[1].normalized: \"yes\" is not a boolean"},
       {[](json& d) { d["accessors"][1]["count"] = -1; }, "accessors[1].count: -1 is less than 1"},
+      // parsed JSON holds 0 as unsigned: regression, the minimum was not applied to it
+      {[](json& d) { d["buffers"][0]["byteLength"] = json::parse("0"); }, "buffers[0].byteLength: 0 is less than 1"},
       {[](json& d) { d["bufferViews"][1]["byteLength"] = -8; }, "bufferViews[1].byteLength: -8 is less than 1"},
       {[](json& d) { d["accessors"][1]["componentType"] = 5126.5; }, "accessors[1].componentType: 5126.5 is not an integer"},
       // accessor
@@ -128,11 +130,17 @@ TEST(Schema, EachRuleNamesTheObjectAndProperty) {
       {[](json& d) { d["images"][0] = {{"uri", "data:image/webp;base64,AAAA"}}; },
        "images[0].uri: not a base64 data: URI of type image/png, image/jpeg, image/bmp, image/gif or application/octet-stream"},
       {[](json& d) { d["textures"][0]["source"] = 0.5; }, "textures[0].source: 0.5 is not an index (a non-negative integer)"},
-      // passed through: only what tinygltf cannot read
+      // passed through: only what tinygltf cannot read (cameras are written back from tinygltf's fields: judged)
       {[](json& d) { d["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = {1, 1, 1}; },
        "materials[0].pbrMetallicRoughness.baseColorFactor: 3 entries, not 4"},
       {[](json& d) { d["materials"][0]["emissiveFactor"] = {1, 1}; }, "materials[0].emissiveFactor: 2 entries, not 3"},
       {[](json& d) { d["materials"][0] = 5; }, "materials[0]: 5 is not an object"},
+      {[](json& d) { d["cameras"][0]["perspective"]["yfov"] = json::parse("0"); },
+       "cameras[0].perspective.yfov: 0 is not greater than 0"},
+      {[](json& d) { d["cameras"][0]["perspective"]["aspectRatio"] = "wide"; },
+       "cameras[0].perspective.aspectRatio: \"wide\" is not a number"},
+      {[](json& d) { d["cameras"][0] = {{"type", "orthographic"}, {"orthographic", {{"xmag", 1}, {"ymag", 1}, {"zfar", 10}, {"znear", -1}}}}; },
+       "cameras[0].orthographic.znear: -1 is negative"},
       {[](json& d) { d["cameras"][0]["type"] = "fisheye"; },
        "cameras[0].type: \"fisheye\" is not one of \"perspective\", \"orthographic\""},
       {[](json& d) { d["cameras"][0]["perspective"].erase("znear"); }, "cameras[0].perspective: property 'znear' must be defined"},
@@ -154,7 +162,6 @@ TEST(Schema, PassedThroughPropertiesAreNotJudged) {
   d["materials"][0]["alphaMode"] = 5;
   d["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = {"red", 1, 1};  // tinygltf ignores it
   d["materials"][0]["doubleSided"] = "yes";
-  d["cameras"][0]["perspective"]["aspectRatio"] = "wide";
   d["samplers"][0]["wrapS"] = 1.5;
   d["extensions"] = {{"X_a", {{"anything", "at all"}}}};
   d["accessors"][0]["extras"] = {{"count", "not glTF's"}};

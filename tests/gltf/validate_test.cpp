@@ -273,10 +273,14 @@ TEST(Validate, UnknownInterpolation) {
 TEST(Validate, AtLeastOneKey) {
   Gltf g;
   const int n = g.node();
-  const int in = g.accessor(-1, test::FLOAT, "SCALAR", 0);
-  const int out = g.accessor(-1, test::FLOAT, "VEC3", 0);
+  const int in = g.accessor(-1, test::FLOAT, "SCALAR", 1);
+  const int out = g.accessor(-1, test::FLOAT, "VEC3", 1);
   g.animate(n, "translation", in, out);
-  expect_only(findings_of(g), "animations[0].samplers[0].input", "no keys (accessor 0 has count 0)");
+  // The load refuses count 0 in the JSON (gltf/schema.h); the model is emptied after it.
+  const auto empty = [](tinygltf::Model& m) {
+    for (auto& a : m.accessors) a.count = 0;
+  };
+  expect_only(findings_of(g, empty), "animations[0].samplers[0].input", "no keys (accessor 0 has count 0)");
 }
 
 TEST(Validate, OneKeyIsEnoughForLinearAndStepButNotCubic) {
