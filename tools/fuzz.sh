@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs the libFuzzer target for a bounded time, seeded from testdata/ and ../shared/assets (glTF and GLB
-# files up to 1 MiB). Usage: tools/fuzz.sh BUILD_DIR [SECONDS]   (default 120; CI runs the default)
+# files up to 1 MiB) and their one-property mutations (tools/mutations.h, written by pinnbake_mutations).
+# Usage: tools/fuzz.sh BUILD_DIR [SECONDS]   (default 120; CI runs the default)
 # Build first: cmake -S . -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DPINNBAKE_FUZZ=ON \
-#   -DPINNBAKE_TESTS=OFF -DPINNBAKE_BENCH=OFF && cmake --build build-fuzz -j2 --target pinnbake_fuzz
+#   -DPINNBAKE_TESTS=OFF -DPINNBAKE_BENCH=OFF && cmake --build build-fuzz -j2 --target pinnbake_fuzz pinnbake_mutations
 # The corpus grows in BUILD_DIR/fuzz-corpus between runs; a crash leaves BUILD_DIR/fuzz-crash-* and fails.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
@@ -11,11 +12,14 @@ seconds=${2:-120}
 corpus=$build/fuzz-corpus
 mkdir -p "$corpus"
 assets=${PINNBAKE_ASSETS_DIR:-$here/../shared/assets}
+seeds=()
 for dir in "$here/testdata" "$assets"; do
   [ -d "$dir" ] || continue
-  find "$dir" -type f \( -name '*.gltf' -o -name '*.glb' \) -size -1024k -print0 |
-    while IFS= read -r -d '' f; do cp "$f" "$corpus/seed-$(sha256sum "$f" | cut -c1-16)"; done
+  while IFS= read -r -d '' f; do seeds+=("$f"); done < <(find "$dir" -type f \( -name '*.gltf' -o -name '*.glb' \) -size -1024k -print0)
 done
+for f in "${seeds[@]}"; do cp "$f" "$corpus/seed-$(sha256sum "$f" | cut -c1-16)"; done
+# Self-contained (buffers inlined), named <stem>.m<N>: a later run writes the same names again.
+"$build/pinnbake_mutations" "$corpus" "${seeds[@]}" 2>/dev/null
 # -timeout: a hang, not a slow input. Under the sanitizers and coverage one input of long rotation tracks
 # (100,000 samples, the harness's file cap) takes 20 s on a quiet 2-core machine and took 42 s in a loaded
 # CI run (2026-12-17), which the earlier 20 s reported as a crash.

@@ -8,6 +8,7 @@
 #include <initializer_list>
 #include <limits>
 #include <string>
+#include <string_view>
 
 #include "gltf/load.h"
 
@@ -67,13 +68,30 @@ bool non_negative(const json& v, std::uint64_t* out) {
   return false;
 }
 
+// Where a value is, as a finding names it: `base`, `base.key` or `base.key[index]`, built only when a
+// finding needs it (most values pass, and the checks must cost little beside the JSON parse).
+struct Where {
+  Where(const std::string& b) : base(b) {}  // NOLINT: any built path is a Where
+  Where(const std::string& b, std::string_view k, std::size_t i = npos) : base(b), key(k), index(i) {}
+  std::string str() const {
+    std::string s = key.empty() ? base : base.empty() ? std::string(key) : base + "." + std::string(key);
+    return index == npos ? s : s + "[" + std::to_string(index) + "]";
+  }
+  static constexpr std::size_t npos = static_cast<std::size_t>(-1);
+  const std::string& base;
+  std::string_view key;
+  std::size_t index = npos;
+};
+
+const std::string kRoot;  // the document's own properties: "scene", not ".scene"
+
 constexpr std::int64_t kNoMax = std::numeric_limits<std::int64_t>::max();
 constexpr std::int64_t kIntMax = static_cast<std::int64_t>(kMaxIndex);
 
 struct Schema {
   std::vector<Finding> out;
 
-  void add(const std::string& where, std::string reason) { out.push_back({where, std::move(reason)}); }
+  void add(const Where& where, std::string reason) { out.push_back({where.str(), std::move(reason)}); }
 
   // The member `key` of object `o` (at `where`), or null; a missing required one is a finding.
   const json* get(const json& o, const std::string& where, const char* key, bool required = false) {
@@ -84,33 +102,33 @@ struct Schema {
   }
 
   // Type checks of a value at `w`: true when it has the type, else a finding.
-  bool is_integer(const json& v, const std::string& w) {
+  bool is_integer(const json& v, const Where& w) {
     if (v.is_number_integer()) return true;
     add(w, describe(v) + " is not an integer");
     return false;
   }
-  bool is_number(const json& v, const std::string& w) {
+  bool is_number(const json& v, const Where& w) {
     if (v.is_number() && std::isfinite(v.get<double>())) return true;
     add(w, describe(v) + " is not a number");
     return false;
   }
-  bool is_string(const json& v, const std::string& w) {
+  bool is_string(const json& v, const Where& w) {
     if (v.is_string()) return true;
     add(w, describe(v) + " is not a string");
     return false;
   }
-  bool is_object(const json& v, const std::string& w) {
+  bool is_object(const json& v, const Where& w) {
     if (v.is_object()) return true;
     add(w, describe(v) + " is not an object");
     return false;
   }
-  bool is_array(const json& v, const std::string& w) {
+  bool is_array(const json& v, const Where& w) {
     if (v.is_array()) return true;
     add(w, describe(v) + " is not an array");
     return false;
   }
   // An array of at least one entry.
-  bool is_list(const json& v, const std::string& w) {
+  bool is_list(const json& v, const Where& w) {
     if (!is_array(v, w)) return false;
     if (!v.empty()) return true;
     add(w, "empty array");
@@ -118,7 +136,7 @@ struct Schema {
   }
 
   // An integer in [min, max]: "is negative" below 0, "is less than 1" for a minimum of 1.
-  void integer(const json& v, const std::string& w, std::int64_t min, std::int64_t max = kNoMax) {
+  void integer(const json& v, const Where& w, std::int64_t min, std::int64_t max = kNoMax) {
     if (!is_integer(v, w)) return;
     if (v.is_number_unsigned() ? v.get<std::uint64_t>() > static_cast<std::uint64_t>(max) : v.get<std::int64_t>() > max) {
       add(w, v.dump() + " exceeds " + std::to_string(max));
@@ -129,9 +147,9 @@ struct Schema {
   }
   void integer(const json& o, const std::string& where, const char* key, std::int64_t min, bool required = false,
                std::int64_t max = kNoMax) {
-    if (const json* v = get(o, where, key, required)) integer(*v, at(where, key), min, max);
+    if (const json* v = get(o, where, key, required)) integer(*v, Where{where, key}, min, max);
   }
-  void index(const json& v, const std::string& w) {
+  void index(const json& v, const Where& w) {
     if (!v.is_number_integer()) {
       add(w, describe(v) + " is not an index (a non-negative integer)");
     } else if (std::uint64_t u = 0; !non_negative(v, &u) || u > kMaxIndex) {
@@ -139,76 +157,73 @@ struct Schema {
     }
   }
   void index(const json& o, const std::string& where, const char* key, bool required = false) {
-    if (const json* v = get(o, where, key, required)) index(*v, at(where, key));
+    if (const json* v = get(o, where, key, required)) index(*v, Where{where, key});
   }
   void int_enum(const json& o, const std::string& where, const char* key, std::initializer_list<std::int64_t> values,
                 bool required = false) {
     const json* v = get(o, where, key, required);
-    if (!v || !is_integer(*v, at(where, key))) return;
+    if (!v || !is_integer(*v, Where{where, key})) return;
     std::uint64_t u = 0;
     for (std::int64_t e : values)
       if (non_negative(*v, &u) && u == static_cast<std::uint64_t>(e)) return;
-    add(at(where, key), v->dump() + " is not one of " + list_of(values));
+    add(Where{where, key}, v->dump() + " is not one of " + list_of(values));
   }
   void string(const json& o, const std::string& where, const char* key, bool required = false) {
-    if (const json* v = get(o, where, key, required)) is_string(*v, at(where, key));
+    if (const json* v = get(o, where, key, required)) is_string(*v, Where{where, key});
   }
   void string_enum(const json& o, const std::string& where, const char* key, std::initializer_list<const char*> values,
                    bool required = false) {
     const json* v = get(o, where, key, required);
-    if (!v || !is_string(*v, at(where, key))) return;
+    if (!v || !is_string(*v, Where{where, key})) return;
     for (const char* e : values)
       if (v->get_ref<const std::string&>() == e) return;
-    add(at(where, key), describe(*v) + " is not one of " + list_of(values));
+    add(Where{where, key}, describe(*v) + " is not one of " + list_of(values));
   }
   // A number, at least `min`.
   void number(const json& o, const std::string& where, const char* key, bool required = false, double min = -INFINITY) {
     const json* v = get(o, where, key, required);
-    if (v && is_number(*v, at(where, key)) && v->get<double>() < min)
-      add(at(where, key), v->dump() + (min == 0 ? " is negative" : " is less than " + shortest(min)));
+    if (v && is_number(*v, Where{where, key}) && v->get<double>() < min)
+      add(Where{where, key}, v->dump() + (min == 0 ? " is negative" : " is less than " + shortest(min)));
   }
   // A number above 0 (exclusiveMinimum 0).
   void positive(const json& o, const std::string& where, const char* key, bool required = false) {
     const json* v = get(o, where, key, required);
-    if (v && is_number(*v, at(where, key)) && v->get<double>() <= 0) add(at(where, key), v->dump() + " is not greater than 0");
+    if (v && is_number(*v, Where{where, key}) && v->get<double>() <= 0) add(Where{where, key}, v->dump() + " is not greater than 0");
   }
   void boolean(const json& o, const std::string& where, const char* key) {
-    if (const json* v = get(o, where, key); v && !v->is_boolean()) add(at(where, key), describe(*v) + " is not a boolean");
+    if (const json* v = get(o, where, key); v && !v->is_boolean()) add(Where{where, key}, describe(*v) + " is not a boolean");
   }
   // An array of numbers, `size` of them (0: at least one), each in [lo, hi].
   void numbers(const json& o, const std::string& where, const char* key, std::size_t size, double lo = -INFINITY,
                double hi = INFINITY) {
     const json* v = get(o, where, key);
-    const std::string w = at(where, key);
-    if (!v || !is_list(*v, w)) return;
+    if (!v || !is_list(*v, Where{where, key})) return;
     if (size != 0 && v->size() != size) {
-      add(w, std::to_string(v->size()) + " entries, not " + std::to_string(size));
+      add(Where{where, key}, std::to_string(v->size()) + " entries, not " + std::to_string(size));
       return;
     }
     for (std::size_t i = 0; i < v->size(); ++i)
-      if (is_number((*v)[i], item(w, i)) && ((*v)[i].get<double>() < lo || (*v)[i].get<double>() > hi))
-        add(item(w, i), (*v)[i].dump() + " is outside [" + shortest(lo) + ", " + shortest(hi) + "]");
+      if (is_number((*v)[i], Where{where, key, i}) && ((*v)[i].get<double>() < lo || (*v)[i].get<double>() > hi))
+        add(Where{where, key, i}, (*v)[i].dump() + " is outside [" + shortest(lo) + ", " + shortest(hi) + "]");
   }
   // 1 to `max` numbers.
   void bounds(const json& o, const std::string& where, const char* key, std::size_t max) {
     const json* v = get(o, where, key);
-    const std::string w = at(where, key);
-    if (!v || !is_list(*v, w)) return;
-    if (v->size() > max) add(w, std::to_string(v->size()) + " entries, more than " + std::to_string(max));
-    for (std::size_t i = 0; i < v->size(); ++i) is_number((*v)[i], item(w, i));
+    if (!v || !is_list(*v, Where{where, key})) return;
+    if (v->size() > max) add(Where{where, key}, std::to_string(v->size()) + " entries, more than " + std::to_string(max));
+    for (std::size_t i = 0; i < v->size(); ++i) is_number((*v)[i], Where{where, key, i});
   }
   void indices(const json& o, const std::string& where, const char* key, bool required = false) {
     const json* v = get(o, where, key, required);
-    const std::string w = at(where, key);
-    if (!v || !is_list(*v, w)) return;
-    for (std::size_t i = 0; i < v->size(); ++i) index((*v)[i], item(w, i));
+    if (!v || !is_list(*v, Where{where, key})) return;
+    for (std::size_t i = 0; i < v->size(); ++i) index((*v)[i], Where{where, key, i});
   }
   // `extensions`: an object whose every value is an object (an extension's own contents are not judged).
   void extensions(const json& o, const std::string& where) {
     const json* v = get(o, where, "extensions");
+    if (!v || !is_object(*v, Where{where, "extensions"})) return;
     const std::string w = at(where, "extensions");
-    if (!v || !is_object(*v, w)) return;
-    for (const auto& [name, e] : v->items()) is_object(e, w + "." + name);
+    for (const auto& [name, e] : v->items()) is_object(e, Where{w, name});
   }
   // name and extensions, which every glTF object may have.
   void common(const json& o, const std::string& where) {
@@ -224,44 +239,44 @@ struct Schema {
     if (!arr) return;
     if (!judged) {
       if (!arr->is_array()) return;  // tinygltf skips it and the writer leaves it out
-    } else if (!is_list(*arr, key)) {
+    } else if (!is_list(*arr, Where{kRoot, key})) {
       return;
     }
     for (std::size_t i = 0; i < arr->size(); ++i)
-      if (is_object((*arr)[i], item(key, i))) check((*arr)[i], item(key, i));
+      if (const std::string wi = item(key, i); is_object((*arr)[i], wi)) check((*arr)[i], wi);
   }
   template <typename F>
   void each_in(const json& o, const std::string& where, const char* key, bool required, F&& check) {
     const json* arr = get(o, where, key, required);
+    if (!arr || !is_list(*arr, Where{where, key})) return;
     const std::string w = at(where, key);
-    if (!arr || !is_list(*arr, w)) return;
     for (std::size_t i = 0; i < arr->size(); ++i)
-      if (is_object((*arr)[i], item(w, i))) check((*arr)[i], item(w, i));
+      if (const std::string wi = item(w, i); is_object((*arr)[i], wi)) check((*arr)[i], wi);
   }
 
   void accessor(const json& a, const std::string& w) {
     index(a, w, "bufferView");
     integer(a, w, "byteOffset", 0);
-    if (a.contains("byteOffset") && !a.contains("bufferView")) add(at(w, "byteOffset"), "defined without bufferView");
+    if (a.contains("byteOffset") && !a.contains("bufferView")) add(Where{w, "byteOffset"}, "defined without bufferView");
     int_enum(a, w, "componentType", {5120, 5121, 5122, 5123, 5125, 5126}, true);
     boolean(a, w, "normalized");
     integer(a, w, "count", 1, true);
     string_enum(a, w, "type", {"SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"}, true);
     bounds(a, w, "max", 16);
     bounds(a, w, "min", 16);
-    if (const json* s = get(a, w, "sparse"); s && is_object(*s, at(w, "sparse"))) sparse(*s, at(w, "sparse"));
+    if (const json* s = get(a, w, "sparse"); s && is_object(*s, Where{w, "sparse"})) sparse(*s, at(w, "sparse"));
     common(a, w);
   }
   void sparse(const json& s, const std::string& w) {
     integer(s, w, "count", 1, true, kIntMax);
-    if (const json* i = get(s, w, "indices", true); i && is_object(*i, at(w, "indices"))) {
+    if (const json* i = get(s, w, "indices", true); i && is_object(*i, Where{w, "indices"})) {
       const std::string wi = at(w, "indices");
       index(*i, wi, "bufferView", true);
       integer(*i, wi, "byteOffset", 0, false, kIntMax);
       int_enum(*i, wi, "componentType", {5121, 5123, 5125}, true);
       extensions(*i, wi);
     }
-    if (const json* v = get(s, w, "values", true); v && is_object(*v, at(w, "values"))) {
+    if (const json* v = get(s, w, "values", true); v && is_object(*v, Where{w, "values"})) {
       const std::string wv = at(w, "values");
       index(*v, wv, "bufferView", true);
       integer(*v, wv, "byteOffset", 0, false, kIntMax);
@@ -273,11 +288,11 @@ struct Schema {
     index(v, w, "buffer", true);
     integer(v, w, "byteOffset", 0);
     integer(v, w, "byteLength", 1, true);
-    if (const json* s = get(v, w, "byteStride"); s && is_integer(*s, at(w, "byteStride"))) {
+    if (const json* s = get(v, w, "byteStride"); s && is_integer(*s, Where{w, "byteStride"})) {
       if (std::uint64_t u = 0; non_negative(*s, &u) && u >= 4 && u <= 252) {
-        if (u % 4 != 0) add(at(w, "byteStride"), s->dump() + " is not a multiple of 4");
+        if (u % 4 != 0) add(Where{w, "byteStride"}, s->dump() + " is not a multiple of 4");
       } else {
-        add(at(w, "byteStride"), s->dump() + " is outside [4, 252]");
+        add(Where{w, "byteStride"}, s->dump() + " is outside [4, 252]");
       }
     }
     int_enum(v, w, "target", {34962, 34963});
@@ -293,9 +308,9 @@ struct Schema {
     const std::string& u = uri->get_ref<const std::string&>();
     std::size_t bytes = 0;
     if (!data_uri_bytes(u, {"application/octet-stream", "application/gltf-buffer"}, &bytes)) {
-      add(at(w, "uri"), "not a base64 data: URI of type application/octet-stream or application/gltf-buffer");
+      add(Where{w, "uri"}, "not a base64 data: URI of type application/octet-stream or application/gltf-buffer");
     } else if (std::uint64_t n = 0; length && non_negative(*length, &n) && n > 0 && n != bytes) {
-      add(at(w, "byteLength"), length->dump() + " is not the " + std::to_string(bytes) + " bytes of its data: URI");
+      add(Where{w, "byteLength"}, length->dump() + " is not the " + std::to_string(bytes) + " bytes of its data: URI");
     }
   }
   // The bytes a base64 data: URI of one of `types` decodes to (tinygltf's decoder: it reads up to the first
@@ -318,10 +333,11 @@ struct Schema {
   void animation(const json& a, const std::string& w) {
     each_in(a, w, "channels", true, [&](const json& c, const std::string& wc) {
       index(c, wc, "sampler", true);
-      if (const json* t = get(c, wc, "target", true); t && is_object(*t, at(wc, "target"))) {
-        index(*t, at(wc, "target"), "node");
-        string(*t, at(wc, "target"), "path", true);
-        extensions(*t, at(wc, "target"));
+      if (const json* t = get(c, wc, "target", true); t && is_object(*t, Where{wc, "target"})) {
+        const std::string wt = at(wc, "target");
+        index(*t, wt, "node");
+        string(*t, wt, "path", true);
+        extensions(*t, wt);
       }
       extensions(c, wc);
     });
@@ -345,8 +361,8 @@ struct Schema {
     numbers(n, w, "weights", 0);
     if (n.contains("matrix"))
       for (const char* trs : {"translation", "rotation", "scale"})
-        if (n.contains(trs)) add(at(w, "matrix"), std::string("defined together with ") + trs);
-    if (n.contains("weights") && !n.contains("mesh")) add(at(w, "weights"), "defined without mesh");
+        if (n.contains(trs)) add(Where{w, "matrix"}, std::string("defined together with ") + trs);
+    if (n.contains("weights") && !n.contains("mesh")) add(Where{w, "weights"}, "defined without mesh");
     common(n, w);
   }
   void skin(const json& s, const std::string& w) {
@@ -357,15 +373,16 @@ struct Schema {
   }
   void mesh(const json& m, const std::string& w, const json* accessors) {
     each_in(m, w, "primitives", true, [&](const json& p, const std::string& wp) {
-      if (const json* attrs = get(p, wp, "attributes", true); attrs && is_object(*attrs, at(wp, "attributes"))) {
-        if (attrs->empty()) add(at(wp, "attributes"), "empty object");
-        for (const auto& [name, a] : attrs->items()) index(a, at(wp, "attributes") + "." + name);
+      if (const json* attrs = get(p, wp, "attributes", true); attrs && is_object(*attrs, Where{wp, "attributes"})) {
+        if (attrs->empty()) add(Where{wp, "attributes"}, "empty object");
+        const std::string wa = at(wp, "attributes");
+        for (const auto& [name, a] : attrs->items()) index(a, Where{wa, name});
       }
       index(p, wp, "indices");
       index(p, wp, "material");
       int_enum(p, wp, "mode", {0, 1, 2, 3, 4, 5, 6});
       each_in(p, wp, "targets", false, [&](const json& t, const std::string& wt) {
-        for (const auto& [name, a] : t.items()) index(a, wt + "." + name);
+        for (const auto& [name, a] : t.items()) index(a, Where{wt, name});
       });
       extensions(p, wp);
       // tinygltf follows indices while it parses, and fails without a name on what it cannot follow.
@@ -374,9 +391,9 @@ struct Schema {
       if (!ix || !non_negative(*ix, &a)) return;
       const std::size_t n = accessors && accessors->is_array() ? accessors->size() : 0;
       if (a >= n) {
-        add(at(wp, "indices"), "unresolved reference " + ix->dump() + " (" + std::to_string(n) + " accessors)");
+        add(Where{wp, "indices"}, "unresolved reference " + ix->dump() + " (" + std::to_string(n) + " accessors)");
       } else if (!(*accessors)[a].contains("bufferView")) {
-        add(at(wp, "indices"), "accessors[" + ix->dump() + "] has no bufferView");
+        add(Where{wp, "indices"}, "accessors[" + ix->dump() + "] has no bufferView");
       }
     });
     numbers(m, w, "weights", 0);
@@ -399,7 +416,7 @@ struct Schema {
     if (u && u->is_string() && u->get_ref<const std::string&>().rfind("data:", 0) == 0 &&
         !data_uri_bytes(u->get_ref<const std::string&>(),
                         {"image/png", "image/jpeg", "image/bmp", "image/gif", "application/octet-stream"}, &bytes))
-      add(at(w, "uri"), "not a base64 data: URI of type image/png, image/jpeg, image/bmp, image/gif or "
+      add(Where{w, "uri"}, "not a base64 data: URI of type image/png, image/jpeg, image/bmp, image/gif or "
                         "application/octet-stream");
     common(i, w);
   }
@@ -415,7 +432,7 @@ struct Schema {
       const json* v = get(o, wo, key);
       if (v && v->is_array() && v->size() != size &&
           std::all_of(v->begin(), v->end(), [](const json& x) { return x.is_number(); }))
-        add(at(wo, key), std::to_string(v->size()) + " entries, not " + std::to_string(size));
+        add(Where{wo, key}, std::to_string(v->size()) + " entries, not " + std::to_string(size));
     };
     length(m, w, "emissiveFactor", 3);
     if (const json* pbr = get(m, w, "pbrMetallicRoughness"); pbr && pbr->is_object())
@@ -429,7 +446,7 @@ struct Schema {
     for (const char* t : {"perspective", "orthographic"}) {
       const bool required = type && type->is_string() && type->get_ref<const std::string&>() == t;
       const json* p = get(c, w, t, required);
-      if (!p || !is_object(*p, at(w, t))) continue;
+      if (!p || !is_object(*p, Where{w, t})) continue;
       const std::string wp = at(w, t);
       if (t == std::string("perspective")) {
         positive(*p, wp, "aspectRatio");
@@ -456,15 +473,15 @@ struct Schema {
       const json& l = (*lights)[i];
       if (!is_object(l, w)) continue;
       const json* type = get(l, w, "type", true);
-      if (type && is_string(*type, at(w, "type")) && type->get_ref<const std::string&>() == "spot")
-        if (const json* spot = get(l, w, "spot", true)) is_object(*spot, at(w, "spot"));
+      if (type && is_string(*type, Where{w, "type"}) && type->get_ref<const std::string&>() == "spot")
+        if (const json* spot = get(l, w, "spot", true)) is_object(*spot, Where{w, "spot"});
     }
   }
 
   void document(const json& doc) {
     for (const char* list : {"extensionsUsed", "extensionsRequired"})
-      if (const json* v = get(doc, "", list); v && is_list(*v, list))
-        for (std::size_t i = 0; i < v->size(); ++i) is_string((*v)[i], item(list, i));
+      if (const json* v = get(doc, kRoot, list); v && is_list(*v, Where{kRoot, list}))
+        for (std::size_t i = 0; i < v->size(); ++i) is_string((*v)[i], Where{kRoot, list, i});
     index(doc, "", "scene");
     extensions(doc, "");
     const json* accessors = get(doc, "", "accessors");

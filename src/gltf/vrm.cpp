@@ -75,6 +75,10 @@ std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics
       joint.hit_radius = joint_number(jj, "hitRadius", joint.hit_radius, at);
       joint.stiffness = joint_number(jj, "stiffness", joint.stiffness, at);
       joint.gravity_power = joint_number(jj, "gravityPower", joint.gravity_power, at);
+      // The extension's schema: minimum 0 for all three.
+      if (joint.hit_radius < 0) fail(Exit::bad_input, at + ".hitRadius: negative");
+      if (joint.stiffness < 0) fail(Exit::bad_input, at + ".stiffness: negative");
+      if (joint.gravity_power < 0) fail(Exit::bad_input, at + ".gravityPower: negative");
       joint.drag_force = joint_number(jj, "dragForce", joint.drag_force, at);
       if (!(joint.drag_force >= 0 && joint.drag_force <= 1)) fail(Exit::bad_input, at + ".dragForce: outside [0, 1]");
       if (auto g = jj.find("gravityDir"); g != jj.end()) {

@@ -4,7 +4,8 @@
 // README says. Missing settings take the extension schema's defaults.
 //
 // What this reads is checked: a joint naming no node, a setting that is not a number (gravityDir: not
-// three numbers), or joints[j + 1] that is not a descendant of joints[j] is Error(bad_input) naming
+// three numbers) or out of the schema's range (hitRadius, stiffness, gravityPower >= 0, dragForce in
+// [0, 1]), or joints[j + 1] that is not a descendant of joints[j] is Error(bad_input) naming
 // "IN: extensions.VRMC_springBone.springs[i].joints[j]...". Valid VRM that a chain cannot bake is a
 // warning with the same name and the spring is not offered (bakeable = false): fewer than two joints, or
 // joints[j + 1] below joints[j] but not its child (the spec skips the nodes in between; a rope writes
