@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <fstream>
@@ -409,6 +410,61 @@ TEST(Load, EveryRealAssetLoads) {
     }
   }
   EXPECT_EQ(files, 16) << "MANIFEST.md lists 16 sample-model files";
+}
+
+}  // namespace
+}  // namespace pinnbake::gltf
+
+namespace pinnbake::gltf {
+namespace {
+
+// Regression: tinygltf 2.7 read accessors[1].byteOffset -4 as 0 and the bake went on from the wrong
+// bytes; "count": -1 reached the user as tinygltf's "'count' property is not a positive integer." The
+// schema checks (gltf/schema.h) run in load() and name the object and property.
+TEST(Load, InvalidPropertiesAreRefusedNotReadAsDefaults) {
+  test::TempDir dir;
+  const std::string path = (dir / "a.gltf").string();
+  const auto message = [&](const std::function<void(nlohmann::json&)>& edit) {
+    nlohmann::json d = simple().with_buffer("data:application/octet-stream;base64," + test::base64(simple().bin));
+    edit(d);
+    test::write_bytes(path, d.dump());
+    return test::error_message([&] { load(path); }, Exit::bad_input);
+  };
+  EXPECT_EQ(message([](auto& d) { d["accessors"][1]["byteOffset"] = -4; }), path + ": accessors[1].byteOffset: -4 is negative");
+  EXPECT_EQ(message([](auto& d) { d["accessors"][1]["count"] = -1; }), path + ": accessors[1].count: -1 is less than 1");
+  EXPECT_EQ(message([](auto& d) {
+              d["accessors"][1]["normalized"] = "yes";
+              d["bufferViews"][1]["byteOffset"] = "12";
+            }),
+            path + ": accessors[1].normalized: \"yes\" is not a boolean (and 1 more)");
+}
+
+// tinygltf reads exactly byteLength bytes of an external buffer and at most the BIN chunk of a GLB, and
+// refuses misaligned GLB chunks, each with a message that names no buffer.
+TEST(Load, BufferSizesAndGlbChunksAreCheckedBeforeTinygltf) {
+  test::TempDir dir;
+  const Gltf g = simple();
+  ASSERT_EQ(g.bin.size(), 48u);  // 3 times, 3 VEC3 values: the patches below rely on it
+  g.write_external(dir / "ext.gltf");
+  test::write_bytes(dir / "data.bin", g.bin.substr(0, 44));
+  EXPECT_EQ(test::error_message([&] { load((dir / "ext.gltf").string()); }, Exit::bad_input),
+            (dir / "ext.gltf").string() + ": buffers[0].byteLength: 48 is not the size of data.bin (44 bytes)");
+
+  std::string glb = g.glb();
+  const std::size_t at = glb.find("\"byteLength\":48}");
+  ASSERT_NE(at, std::string::npos);
+  test::write_bytes(dir / "long.glb", glb.substr(0, at) + "\"byteLength\":52}" + glb.substr(at + 16));
+  EXPECT_EQ(test::error_message([&] { load((dir / "long.glb").string()); }, Exit::bad_input),
+            (dir / "long.glb").string() + ": buffers[0].byteLength: 52 exceeds the 48 bytes of the GLB's BIN chunk");
+
+  std::uint32_t json_length = 0;
+  std::memcpy(&json_length, glb.data() + 12, 4);
+  --json_length;
+  std::memcpy(glb.data() + 12, &json_length, 4);
+  test::write_bytes(dir / "odd.glb", glb);
+  EXPECT_EQ(test::error_message([&] { load((dir / "odd.glb").string()); }, Exit::bad_input),
+            (dir / "odd.glb").string() + ": GLB: JSON chunk length " + std::to_string(json_length) +
+                " is not a positive multiple of 4");
 }
 
 }  // namespace
