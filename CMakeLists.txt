@@ -29,7 +29,7 @@ if(PINNBAKE_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${PINNBAKE_CCACHE})
 endif()
 
-# zlib and libcrypto are linked statically (below). A tree configured before that cached the shared
+# libcrypto is linked statically (below). A tree configured before that cached the shared
 # library's path: forget it (and the other cache entries named), so that find_package looks again.
 function(pinnbake_forget_shared library)
   if(${library} AND NOT ${library} MATCHES "\\.a$")
@@ -42,13 +42,6 @@ endfunction()
 find_package(TinyGLTF CONFIG REQUIRED)
 find_package(Eigen3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
-# zlib for the diagnostics' ZIP chunks (diag/exr_format.h), which pinnbake deflates itself. Linked
-# statically, like libcrypto below: the shared one costs every start ~0.15 ms (bench/README.md, "Issue 10
-# on this machine (5)"). Before OpenEXR, whose config finds ZLIB for its own targets (the tests' Imf).
-# CMake's module: zlib ships no config file.
-set(ZLIB_USE_STATIC_LIBS ON)
-pinnbake_forget_shared(ZLIB_LIBRARY_RELEASE ZLIB_LIBRARY_DEBUG)
-find_package(ZLIB REQUIRED)
 find_package(OpenEXR CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
@@ -114,13 +107,10 @@ pinnbake_layer(gltf IO pinnbake_core TinyGLTF::TinyGLTF nlohmann_json::nlohmann_
 pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
-# The diagnostics read EXR files with OpenEXRCore, OpenEXR's C library, which diag/exr.cpp loads by its
-# soname on the first read, not linked (only its headers here): bake writes EXR files itself. The C++
+# The diagnostics write and read EXR files with OpenEXRCore, OpenEXR's C library (diag/exr.h). The C++
 # library (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) cost every process 2.7 ms to load; the tests
 # read the files back with it, independently.
-pinnbake_layer(diag IO pinnbake_fit ZLIB::ZLIB PkgConfig::STB ${CMAKE_DL_LIBS})
-target_include_directories(pinnbake_diag PRIVATE $<TARGET_PROPERTY:OpenEXR::OpenEXRCore,INTERFACE_INCLUDE_DIRECTORIES>)
-target_compile_definitions(pinnbake_diag PRIVATE PINNBAKE_OPENEXRCORE="$<TARGET_SONAME_FILE_NAME:OpenEXR::OpenEXRCore>")
+pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore PkgConfig::STB)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.

@@ -18,8 +18,9 @@ packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohman
           libcli11-dev libssl-dev libstb-dev zlib1g-dev)
 # slurm-wlm and munge: the tests' own Slurm cluster (tests/slurm/run_shards.sh); clang and libFuzzer: the
 # fuzz target (tools/fuzz.sh); chromium: the HTML page's browser test (tests/js/page.test.mjs, headless).
-# libpng-dev: the tests decode the PNGs with libpng, independently of pinnbake's encoder.
-[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
+# libpng-dev: the tests decode the PNGs with libpng, independently of pinnbake's encoder; openexr: its
+# exrheader and exrinfo read the diagnostics EXRs in the tests, independently of pinnbake's OpenEXRCore.
+[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev openexr nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
 missing=()
 for p in "${packages[@]}"; do
   # nodejs may come from another repository with npm inside it: accept any installed node + npm.

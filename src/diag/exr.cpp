@@ -1,59 +1,59 @@
-// OpenEXR loss diagnostics. File layout (one single-part scanline file, ZIP or ZIPS, FLOAT channels):
+// OpenEXR loss diagnostics, written and read through OpenEXRCore (OpenEXR's C library). File layout (the
+// reference is docs/exr.md): a multi-part scanline file, one part per fit unit, ZIP, FLOAT channels.
 //
-//   data window   (0,0)-(columns-1, rows-1): columns = the shared waterfall time grid, rows = the
-//                 largest waterfall's row count; a node with fewer rows repeats its last row.
-//   channels      <L>.momentum <L>.energy <L>.keys <L>.total                 waterfall pixels
-//                 <L>_history.momentum|energy|keys|total                     row r = history[r], along x
-//                 <L>_tu.momentum|constitutive|keys                          chains: time x u (exr.h)
-//                 L = sanitize_layer_name(node name), made unique with _2, _3, ... so that none of L,
-//                 L_history, L_tu equals another node's. L is [A-Za-z0-9_] only, so the
-//                 '.' is the one layer separator and EXR's name sort keeps each layer's channels together.
-//   attributes    pinnbakeVersion  string      pinnbake version that wrote the file
-//                 pinnbakeModel    string      "spring"
-//                 pinnbakeMode     string      "exact" | "soft"
-//                 pinnbakeSeed     string      decimal uint64 (no 64-bit integer attribute in EXR)
-//                 pinnbakeInput    string      input file name
-//                 pinnbakeNodes    stringvector "L=index:name", one per layer, in write order; the marker
-//                                              that makes a file a pinnbake diagnostics file
-//                 pinnbakeClamped  int         values clamped to +-FLT_MAX (non-finite in the report)
-//                 pinnbake.L.iterations floatvector  row iterations (exact: checked <= 2^24)
-//                 pinnbake.L.times      floatvector  column times, seconds
-//                 pinnbake.L.params     string "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
-//                 pinnbake.L.counts     string "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
-//                 pinnbake.L.model      string the model as the report names it ("spring", ...)
-//                 pinnbake.L.status     string the node's status as the report names it ("ok", "capped", ...)
-//                 pinnbake.L.u          floatvector  chain layers only: u of each row of <L>_tu.<term>
-//   A bake without any waterfall gets a 1x1 file with the one channel "empty" and an empty table.
-//   Layer names are capped at kMaxLayerChars so every attribute name stays far below EXR's 255-character
-//   limit for names.
+//   part name     L = sanitize_layer_name(unit label), made unique with _2, _3, ...; the report's "layer"
+//   data window   (0,0)-(columns-1, rows-1): columns = the shared waterfall time grid, rows = the larger
+//                 of the unit's waterfall rows and chain rows; below its own rows the waterfall repeats its
+//                 last row, a chain map is 0.
+//   channels      <term>            waterfall pixels (spring: energy keys momentum total)
+//                 history.<term>    row r = history[r], along x
+//                 tu.<term>         chains: time x u (rope: constitutive keys momentum)
+//   attributes    pinnbakeNode         int          glTF node index
+//   (every part)  pinnbakeNodeName     string       glTF node name
+//                 pinnbakeModel        string       the unit's model as the report names it ("spring", ...)
+//                 pinnbakeStatus       string       the unit's status as the report names it ("ok", ...)
+//                 pinnbakeSolver       string       "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
+//                 pinnbakeParams       string       "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
+//                 pinnbakeIterations   floatvector  the waterfall rows' iterations (exact: checked <= 2^24)
+//                 pinnbakeTimes        floatvector  column times, seconds
+//                 pinnbakeU            floatvector  chains only: u of each tu row
+//                 pinnbakeClamped      int          the part's values clamped to +-FLT_MAX (non-finite)
+//   (first part)  pinnbakeVersion      string       pinnbake version that wrote the file
+//                 pinnbakeModels       string       the units' models, comma-separated
+//                 pinnbakeMode         string       "exact" | "soft"
+//                 pinnbakeSeed         string       decimal uint64 (no 64-bit integer attribute in EXR)
+//                 pinnbakeInput        string       input file name
+//                 pinnbakeUnits        int          the number of unit parts: the marker of this layout
+//   A bake without any waterfall gets one 1x1 part "empty" with the one channel "empty" and 0 units.
 //
-// Written by pinnbake itself (diag/exr_format.h: the header and ZIP chunks; the bytes OpenEXRCore wrote for
-// the same file, without its int16_t channel count and its quadratic attribute lists), read with
-// OpenEXRCore, OpenEXR's C library, not its C++ classes (Imf), which cost every pinnbake start 2.7 ms, a
-// third of `pinnbake --version` (bench/README.md, "Process start"); its ZIP chunks are taken apart here
-// too (exr_format.h), other compressions by OpenEXRCore's decoder.
+// Why parts: one part of every unit's channels (the layout before, still read: read_old_layout below)
+// reached 80,000 channels for 10,000 nodes, past OpenEXRCore's int16_t channel count, and its attribute
+// and channel lists are linear scans. A part per unit keeps every list a few entries long.
 //
-// The file is streamed a row at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
+// OpenEXRCore, not the C++ classes (Imf): libOpenEXR with Iex, IlmThread and Imath cost every pinnbake
+// start 2.7 ms, a third of `pinnbake --version` (bench/README.md); the tests read the files back with the
+// C++ library and exrheader, independently.
+//
+// The file is streamed a chunk at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
 // the cleanup of the temporary on failure are the same code every other writer uses, and a 10,000-node
-// file is never whole in memory (bake spills the waterfalls: PlaneSpill, exr.h); reading goes
-// through read_file too, which separates "cannot read the bytes" (io) from "the bytes are not a
-// pinnbake diagnostics EXR" (bad_input).
+// file is never whole in memory (bake spills the waterfalls: PlaneSpill, exr.h). Reading separates
+// "cannot read the bytes" (io) from "the bytes are not a pinnbake diagnostics EXR" (bad_input).
 #include "diag/exr.h"
 
 #include <openexr.h>
 
-#include <dlfcn.h>
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <bit>
 #include <cerrno>
 #include <cfloat>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -61,35 +61,30 @@
 
 #include "core/error.h"
 #include "core/fs.h"
-#include "diag/exr_format.h"
 
 namespace pinnbake::diag {
 
 namespace {
 
-// Long enough for any sensible node name, short enough that "pinnbake.<L>_history..." and the
-// attribute names stay well inside EXR's 255 characters per name.
+// Long enough for any sensible node name, far inside EXR's 255 characters per name.
 constexpr std::size_t kMaxLayerChars = 48;
 // Floats represent every integer up to 2^24 exactly; iteration counts are stored as floats.
 constexpr int kMaxExactIteration = 1 << 24;
-// Bytes of one 16-row ZIP block (16 rows of every channel of every node) above which the file is ZIPS
-// (1-row blocks). OpenEXR holds a block and two compressor buffers of its size while writing, about
-// 140 KB per node with ZIP: 2 GB for a 10,000-node bake. 16-row blocks compress a small file twice as
-// well (a 1-node waterfall: 21 KB against 41 KB); from ~100 nodes the two are the same size (1,000 nodes:
-// 37.8 MB ZIP, 37.7 MB ZIPS). So small files keep ZIP and the write's memory stays under ~3 x this.
-constexpr std::size_t kMaxZipBlockBytes = std::size_t{4} << 20;
-// zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake deflating one 128 x 64
+// ZIP at zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake compressing one 128 x 64
 // waterfall, for a file only ~10 % smaller.
 constexpr int kZipLevel = 1;
-// Bytes of chunks gathered before each write of the file.
+// Bytes gathered before each write of the file: OpenEXRCore writes a header attribute by attribute.
 constexpr std::size_t kWriteBuffer = std::size_t{1} << 20;
 // Reader guard against corrupt headers announcing absurd data windows (pixels per channel).
 constexpr long long kMaxPixels = 1LL << 26;
+// A ZIP chunk's rows, as OpenEXRCore sets them.
+constexpr int kZipRows = 16;
 
-constexpr const char* kAttrNodes = "pinnbakeNodes";
-constexpr const char* kEmptyChannel = "empty";  // the one channel of a file without nodes
-const std::string kHistorySuffix = "_history";
-const std::string kChainSuffix = "_tu";
+constexpr const char* kEmpty = "empty";  // the one part and channel of a file without units
+const std::string kHistory = "history.", kChain = "tu.";
+// The layout before parts (read only).
+constexpr const char* kOldNodes = "pinnbakeNodes";
+const std::string kOldHistorySuffix = "_history", kOldChainSuffix = "_tu";
 
 // float32 conversion that never produces inf/NaN (and never converts an out-of-range double, which
 // is undefined behaviour): such values become +-FLT_MAX and are counted.
@@ -151,57 +146,17 @@ int clamped_row(const std::vector<std::vector<T>>& planes, int y, std::size_t co
   return clamp.count;
 }
 
-struct Layer {
-  const NodeDiagnostics* node;
-  std::string name;
-};
-
-// OpenEXRCore reads the files (pinnbake writes them itself, diag/exr_format.h), and is loaded by its
-// soname on the first read, not linked: a library the process maps costs every start, `pinnbake
-// --version` and every bake, which never read an EXR (bench/README.md, "Issue 10 on this machine (5)":
-// ~0.25 ms with the zlib it needs, which pinnbake links statically for its own deflate).
-#define PINNBAKE_CORE_FUNCTIONS(X)                                                                        \
-  X(exr_start_read) X(exr_finish) X(exr_get_error_code_as_string) X(exr_get_storage) X(exr_get_data_window) \
-  X(exr_get_channels) X(exr_get_attribute_by_name) X(exr_get_scanlines_per_chunk) X(exr_get_compression)    \
-  X(exr_read_scanline_chunk_info) X(exr_decoding_initialize) X(exr_decoding_update)        \
-  X(exr_decoding_choose_default_routines) X(exr_decoding_run) X(exr_decoding_destroy)
-
-struct Core {
-#define PINNBAKE_CORE_POINTER(f) decltype(&::f) f = nullptr;
-  PINNBAKE_CORE_FUNCTIONS(PINNBAKE_CORE_POINTER)
-#undef PINNBAKE_CORE_POINTER
-};
-
-// Throws Error(io) when the library or one of its functions is missing (then the next call tries again).
-const Core& core() {
-  static const Core loaded = [] {
-    void* lib = ::dlopen(PINNBAKE_OPENEXRCORE, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) fail(Exit::io, std::string("cannot load OpenEXR's C library, which reads EXR files: ") + ::dlerror());
-    Core c;
-#define PINNBAKE_CORE_LOAD(f)                                                                  \
-  c.f = reinterpret_cast<decltype(&::f)>(::dlsym(lib, #f));                                     \
-  if (!c.f) fail(Exit::io, std::string(PINNBAKE_OPENEXRCORE ": no function " #f));
-    PINNBAKE_CORE_FUNCTIONS(PINNBAKE_CORE_LOAD)
-#undef PINNBAKE_CORE_LOAD
-    return c;
-  }();
-  return loaded;
-}
-
 // What OpenEXRCore's callbacks share with the code that called into the library: the library's last
-// error message (it reports through return codes and this callback). While it lives, it is this thread's
-// stream: the error callback cannot ask the context for its user data, whose lock the library holds
-// while it reports (exr_get_user_data there deadlocks).
+// error message, and an exception of pinnbake's own file (an Error(io) of the AtomicFile) that a callback
+// cannot throw through C. While it lives, it is this thread's stream: the error callback cannot ask the
+// context for its user data, whose lock the library holds while it reports (exr_get_user_data deadlocks).
 struct CoreStream {
   CoreStream() : outer_(current) { current = this; }
   CoreStream(const CoreStream&) = delete;
   CoreStream& operator=(const CoreStream&) = delete;
   ~CoreStream() { current = outer_; }
-  // The message for a failed call.
-  std::string failure(exr_result_t rv) const {
-    return one_line(message.empty() ? core().exr_get_error_code_as_string(rv) : message);
-  }
   std::string message;
+  std::exception_ptr io;  // rethrown in place of the library's failure
   static thread_local CoreStream* current;
 
  private:
@@ -210,46 +165,38 @@ struct CoreStream {
 thread_local CoreStream* CoreStream::current = nullptr;
 
 void on_core_error(exr_const_context_t, exr_result_t code, const char* msg) {
-  if (CoreStream::current) CoreStream::current->message = msg ? msg : core().exr_get_error_code_as_string(code);
+  if (CoreStream::current) CoreStream::current->message = msg ? msg : exr_get_error_code_as_string(code);
 }
 
-// A failed OpenEXRCore call, or a file the reader cannot take: reported as bad_input.
+// A failed OpenEXRCore call: the reader reports it as bad_input, the writer as an io error.
 struct CoreFailure : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
 void check(const CoreStream& stream, exr_result_t rv) {
   if (rv == EXR_ERR_SUCCESS) return;
-  throw CoreFailure(stream.failure(rv));
+  if (stream.io) std::rethrow_exception(stream.io);
+  throw CoreFailure(one_line(stream.message.empty() ? exr_get_error_code_as_string(rv) : stream.message));
 }
 
-// An OpenEXRCore (read) context, finished on every path.
-class CoreContext {
- public:
+// An OpenEXRCore context, finished on every path (a write finished early is the library's failed write;
+// the AtomicFile drops its temporary).
+struct CoreContext {
   CoreContext() = default;
   CoreContext(const CoreContext&) = delete;
   CoreContext& operator=(const CoreContext&) = delete;
   ~CoreContext() {
-    if (ctx) core().exr_finish(&ctx);
+    if (ctx) exr_finish(&ctx);
   }
   exr_context_t ctx = nullptr;
 };
 
-// An OpenEXRCore decode pipeline, destroyed on every path; end() is the checked destroy.
-struct Decoder {
-  explicit Decoder(exr_decode_pipeline_t initial) : p(initial) {}
-  Decoder(const Decoder&) = delete;
-  Decoder& operator=(const Decoder&) = delete;
-  ~Decoder() { end(); }
-  exr_result_t end() {
-    if (!ctx) return EXR_ERR_SUCCESS;
-    const exr_result_t rv = core().exr_decoding_destroy(ctx, &p);
-    ctx = nullptr;
-    return rv;
-  }
-  exr_decode_pipeline_t p;
-  exr_const_context_t ctx = nullptr;  // set once initialised
-};
+exr_context_initializer_t initializer(CoreStream& stream) {
+  exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+  init.user_data = &stream;
+  init.error_handler_fn = &on_core_error;
+  return init;
+}
 
 // The caller's side of one channel of an OpenEXRCore codec: float32 pixels, rows `line` floats apart.
 void float_strides(exr_coding_channel_info_t& c, std::size_t line) {
@@ -258,6 +205,61 @@ void float_strides(exr_coding_channel_info_t& c, std::size_t line) {
   c.user_data_type = EXR_PIXEL_FLOAT;
   c.user_bytes_per_element = sizeof(float);
 }
+
+// OpenEXRCore's output: the AtomicFile, through a buffer of contiguous bytes (the library writes a header
+// a field at a time, and each part's chunk table back at its place when the part is done).
+struct WriteStream : CoreStream {
+  AtomicFile* file = nullptr;
+  std::string pending;
+  std::uint64_t pending_at = 0;
+  void flush() {
+    if (!pending.empty()) file->write_at(pending_at, pending.data(), pending.size());
+    pending_at += pending.size();
+    pending.clear();
+  }
+  static int64_t write(exr_const_context_t, void* user, const void* data, uint64_t n, uint64_t offset,
+                       exr_stream_error_func_ptr_t) {
+    WriteStream& s = *static_cast<WriteStream*>(user);
+    try {
+      if (offset != s.pending_at + s.pending.size()) {
+        s.flush();
+        s.pending_at = offset;
+      }
+      s.pending.append(static_cast<const char*>(data), static_cast<std::size_t>(n));
+      if (s.pending.size() >= kWriteBuffer) s.flush();
+      return static_cast<int64_t>(n);
+    } catch (...) {
+      s.io = std::current_exception();
+      return -1;
+    }
+  }
+};
+
+// OpenEXRCore's input: the file, read where the library asks (pread). A failed read is the file's io
+// error, not a corrupt file.
+struct ReadStream : CoreStream {
+  int fd = -1;
+  std::string path;
+  static int64_t read(exr_const_context_t, void* user, void* out, uint64_t n, uint64_t offset, exr_stream_error_func_ptr_t) {
+    ReadStream& s = *static_cast<ReadStream*>(user);
+    uint64_t got = 0;
+    while (got < n) {
+      const ssize_t r = ::pread(s.fd, static_cast<char*>(out) + got, static_cast<std::size_t>(n - got), static_cast<off_t>(offset + got));
+      if (r == 0) break;
+      if (r < 0) {
+        if (errno == EINTR) continue;
+        if (!s.io) s.io = std::make_exception_ptr(Error(Exit::io, s.path + ": cannot read: " + std::strerror(errno)));
+        return -1;
+      }
+      got += static_cast<uint64_t>(r);
+    }
+    return static_cast<int64_t>(got);
+  }
+  static int64_t size(exr_const_context_t, void* user) {
+    struct stat st {};
+    return ::fstat(static_cast<ReadStream*>(user)->fd, &st) == 0 ? static_cast<int64_t>(st.st_size) : -1;
+  }
+};
 
 }  // namespace
 
@@ -383,17 +385,15 @@ std::vector<std::string> layer_names(const std::vector<std::string>& names) {
   for (const std::string& name : names) {
     const std::string base = sanitize_layer_name(name);
     std::string layer = base;
-    for (int k = 2; used.count(layer) || used.count(layer + kHistorySuffix) || used.count(layer + kChainSuffix); ++k)
-      layer = base + "_" + std::to_string(k);
+    for (int k = 2; used.count(layer); ++k) layer = base + "_" + std::to_string(k);
     used.insert(layer);
-    used.insert(layer + kHistorySuffix);
-    used.insert(layer + kChainSuffix);
     out.push_back(layer);
   }
   return out;
 }
 
 namespace {
+
 // Indices of `names` in the order EXR stores channels (sorted by name), as the reader finds them.
 std::vector<std::size_t> channel_order(const std::vector<std::string>& names) {
   std::vector<std::size_t> order(names.size());
@@ -401,282 +401,306 @@ std::vector<std::size_t> channel_order(const std::vector<std::string>& names) {
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return names[a] < names[b]; });
   return order;
 }
+
+// Checks that the node's report is what the writer takes; false for a node without a waterfall.
+bool check_unit(const std::string& path, const NodeDiagnostics& nd, int* columns) {
+  if (!nd.report) return false;
+  const fit::Waterfall& w = nd.report->waterfall;
+  if (w.rows() == 0 || w.columns() == 0) return false;
+  const std::string who = path + ": node " + std::to_string(nd.node) + " \"" + nd.name + "\": waterfall ";
+  const std::size_t n = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(w.columns());
+  const SpilledPlanes* sp = nd.spilled;
+  if (w.terms.empty()) fail(Exit::internal, who + "has no terms");
+  if (sp) {
+    if (sp->terms != static_cast<int>(w.terms.size()) || sp->rows != w.rows() || sp->columns != w.columns() ||
+        sp->row_clamps.size() != static_cast<std::size_t>(w.rows()) || !w.planes.empty())
+      fail(Exit::internal, who + "its spilled planes do not match the report's waterfall");
+  } else {
+    if (w.planes.size() != w.terms.size())
+      fail(Exit::internal, who + "has " + std::to_string(w.planes.size()) + " planes for " + std::to_string(w.terms.size()) + " terms");
+    for (std::size_t t = 0; t < w.terms.size(); ++t)
+      if (w.planes[t].size() != n)
+        fail(Exit::internal, who + w.terms[t] + " has " + std::to_string(w.planes[t].size()) +
+                                 " values, expected rows x columns = " + std::to_string(n));
+  }
+  for (const std::string& t : w.terms)
+    if (t.empty() || t.find('.') != std::string::npos) fail(Exit::internal, who + "term \"" + t + "\" is not a channel name");
+  if (w.history.size() != static_cast<std::size_t>(w.rows()))
+    fail(Exit::internal, who + "history has " + std::to_string(w.history.size()) + " rows, expected " +
+                             std::to_string(w.rows()));
+  for (const std::vector<double>& h : w.history)
+    if (h.size() != w.terms.size()) fail(Exit::internal, who + "a history row does not have one value per term");
+  for (int it : w.iterations)
+    if (it < 0 || it > kMaxExactIteration)
+      fail(Exit::internal, who + "iteration " + std::to_string(it) + " is not storable exactly as float");
+  if (*columns >= 0 && w.columns() != *columns)
+    fail(Exit::internal, who + "has " + std::to_string(w.columns()) + " columns, other nodes " +
+                             std::to_string(*columns) + ": the diagnostic grid must be shared");
+  *columns = w.columns();
+  const fit::ChainMap& cm = nd.report->chain;
+  if (cm.rows() > 0) {
+    if (cm.columns() != w.columns() ||
+        (sp ? sp->chain_rows != cm.rows() || sp->chain_terms != static_cast<int>(cm.terms.size()) || !cm.planes.empty()
+            : cm.planes.size() != cm.terms.size()))
+      fail(Exit::internal, who + "its chain map does not match the waterfall's columns");
+    for (const std::vector<double>& p : cm.planes)
+      if (p.size() != static_cast<std::size_t>(cm.rows()) * static_cast<std::size_t>(cm.columns()))
+        fail(Exit::internal, who + "a chain map plane is not rows x columns");
+  }
+  return true;
+}
+
+// One unit's part: its name, rows, what it stores as written (times, u: float32 clamped) and how many of
+// its values are clamped, known before its header is written.
+struct Unit {
+  const NodeDiagnostics* node = nullptr;
+  std::string name;
+  int rows = 0;  // the part's: max(waterfall rows, chain rows)
+  std::vector<float> times, u;
+  int clamped = 0;
+};
+
+Unit make_unit(const NodeDiagnostics& nd, std::string name) {
+  const fit::Waterfall& w = nd.report->waterfall;
+  const fit::ChainMap& cm = nd.report->chain;
+  Unit u;
+  u.node = &nd;
+  u.name = std::move(name);
+  u.rows = std::max(w.rows(), cm.rows());
+  Clamper clamp;
+  for (double t : w.times) u.times.push_back(clamp(t));
+  for (double v : cm.u) u.u.push_back(clamp(v));
+  // Per own waterfall row its clamps (planes and history); the part repeats the last row below them.
+  std::vector<int> row_clamps(static_cast<std::size_t>(w.rows()), 0);
+  if (nd.spilled) {
+    row_clamps = nd.spilled->row_clamps;
+    clamp.count += nd.spilled->chain_clamps;
+  } else {
+    const std::size_t cols = static_cast<std::size_t>(w.columns());
+    std::vector<float> scratch(std::max(w.planes.size(), cm.planes.size()) * cols);
+    for (int y = 0; y < w.rows(); ++y) row_clamps[static_cast<std::size_t>(y)] = clamped_row(w.planes, y, cols, scratch.data());
+    for (int y = 0; y < cm.rows(); ++y) clamp.count += clamped_row(cm.planes, y, cols, scratch.data());
+  }
+  for (int y = 0; y < w.rows(); ++y) {
+    Clamper history;
+    for (double v : w.history[static_cast<std::size_t>(y)]) history(v);
+    row_clamps[static_cast<std::size_t>(y)] += history.count;
+  }
+  for (int y = 0; y < u.rows; ++y) clamp.count += row_clamps[static_cast<std::size_t>(std::min(y, w.rows() - 1))];
+  u.clamped = clamp.count;
+  return u;
+}
+
+// A unit's channels in the order write_part fills a row: its waterfall terms, their history, its chain terms.
+std::vector<std::string> unit_channels(const fit::FitReport& r) {
+  std::vector<std::string> names = r.waterfall.terms;
+  for (const std::string& t : r.waterfall.terms) names.push_back(kHistory + t);
+  for (const std::string& t : r.chain.terms) names.push_back(kChain + t);
+  return names;
+}
+
+void set_string(const CoreStream& s, exr_context_t ctx, int part, const char* name, const std::string& value) {
+  check(s, exr_attr_set_string(ctx, part, name, value.c_str()));
+}
+void set_floats(const CoreStream& s, exr_context_t ctx, int part, const char* name, const std::vector<float>& v) {
+  check(s, exr_attr_set_float_vector(ctx, part, name, static_cast<int32_t>(v.size()), v.data()));
+}
+
+// Declares the unit's part: its windows, compression, channels and attributes. OpenEXR requires every
+// part of a file to share its display window: all have the file's, columns x the tallest part's rows.
+void add_part(const WriteStream& s, exr_context_t ctx, const Unit& u, int columns, int height) {
+  const fit::FitReport& r = *u.node->report;
+  int part = -1;
+  check(s, exr_add_part(ctx, u.name.c_str(), EXR_STORAGE_SCANLINE, &part));
+  check(s, exr_initialize_required_attr_simple(ctx, part, columns, u.rows, EXR_COMPRESSION_ZIP));
+  const exr_attr_box2i_t display{{0, 0}, {columns - 1, height - 1}};
+  check(s, exr_set_display_window(ctx, part, &display));
+  check(s, exr_set_zip_compression_level(ctx, part, kZipLevel));
+  for (const std::string& c : unit_channels(r))
+    check(s, exr_add_channel(ctx, part, c.c_str(), EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1));
+  check(s, exr_attr_set_int(ctx, part, "pinnbakeNode", u.node->node));
+  set_string(s, ctx, part, "pinnbakeNodeName", u.node->name);
+  set_string(s, ctx, part, "pinnbakeModel", u.node->model);
+  set_string(s, ctx, part, "pinnbakeStatus", u.node->status);
+  set_string(s, ctx, part, "pinnbakeSolver", counts_string(r));
+  set_string(s, ctx, part, "pinnbakeParams", params_string(r));
+  set_floats(s, ctx, part, "pinnbakeIterations", std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
+  set_floats(s, ctx, part, "pinnbakeTimes", u.times);
+  if (r.chain.rows() > 0) set_floats(s, ctx, part, "pinnbakeU", u.u);
+  check(s, exr_attr_set_int(ctx, part, "pinnbakeClamped", u.clamped));
+}
+
+// An OpenEXRCore encode pipeline for one part, destroyed on every path.
+class Encoder {
+ public:
+  Encoder(const CoreStream& s, exr_context_t ctx, int part) : s_(s), ctx_(ctx), part_(part) {}
+  Encoder(const Encoder&) = delete;
+  Encoder& operator=(const Encoder&) = delete;
+  ~Encoder() {
+    if (started_) exr_encoding_destroy(ctx_, &p_);
+  }
+  // Encodes and writes the chunk starting at row y0: each channel's float32 pixels from from(name), rows
+  // `line` floats apart.
+  template <class F>
+  void run(int y0, std::size_t line, F from) {
+    exr_chunk_info_t info{};
+    check(s_, exr_write_scanline_chunk_info(ctx_, part_, y0, &info));
+    check(s_, started_ ? exr_encoding_update(ctx_, part_, &info, &p_) : exr_encoding_initialize(ctx_, part_, &info, &p_));
+    started_ = true;
+    for (int16_t c = 0; c < p_.channel_count; ++c) {
+      p_.channels[c].encode_from_ptr = reinterpret_cast<const uint8_t*>(from(p_.channels[c].channel_name));
+      float_strides(p_.channels[c], line);
+    }
+    // The routines depend on the channels' layout: chosen again for every chunk.
+    check(s_, exr_encoding_choose_default_routines(ctx_, part_, &p_));
+    check(s_, exr_encoding_run(ctx_, part_, &p_));
+  }
+  void end() {
+    started_ = false;
+    check(s_, exr_encoding_destroy(ctx_, &p_));
+  }
+
+ private:
+  const CoreStream& s_;
+  exr_context_t ctx_;
+  int part_;
+  exr_encode_pipeline_t p_{};  // all zero, as EXR_ENCODE_PIPELINE_INITIALIZER
+  bool started_ = false;
+};
+
+// The part's pixels, a ZIP chunk (16 rows) at a time, each row as the header's comment says; what
+// read_loss_layers reads back of it into `back` when given.
+void write_part(const WriteStream& s, exr_context_t ctx, int part, const Unit& u, int columns, LayerLosses* back) {
+  const NodeDiagnostics& nd = *u.node;
+  const fit::Waterfall& w = nd.report->waterfall;
+  const fit::ChainMap& cm = nd.report->chain;
+  const std::size_t terms = w.terms.size(), chain_terms = cm.terms.size(), cols = static_cast<std::size_t>(columns);
+  const std::vector<std::string> names = unit_channels(*nd.report);
+  const std::size_t block = static_cast<std::size_t>(kZipRows) * cols;  // one channel's floats in a chunk
+  std::vector<float> chunk(names.size() * block), row((terms + chain_terms) * cols);
+  std::vector<std::size_t> term_at, chain_at;  // term -> its index in back's terms, in channel order
+  if (back) {
+    back->terms.clear();
+    back->chain_terms.clear();
+    term_at.resize(terms);
+    for (std::size_t t : channel_order(w.terms)) {
+      term_at[t] = back->terms.size();
+      back->terms.push_back({w.terms[t], {}, {}});
+    }
+    chain_at.resize(chain_terms);
+    for (std::size_t t : channel_order(cm.terms)) {
+      chain_at[t] = back->chain_terms.size();
+      back->chain_terms.push_back({cm.terms[t], {}, {}});
+    }
+  }
+  Clamper quiet;  // counted by make_unit
+  Encoder encoder(s, ctx, part);
+  for (int y0 = 0; y0 < u.rows; y0 += kZipRows) {
+    const int lines = std::min(kZipRows, u.rows - y0);
+    for (int l = 0; l < lines; ++l) {
+      const int y = y0 + l, src = std::min(y, w.rows() - 1);
+      const auto at = [&](std::size_t channel) { return chunk.data() + channel * block + static_cast<std::size_t>(l) * cols; };
+      if (nd.spilled) nd.spilled->read_row(src, row.data());
+      else clamped_row(w.planes, src, cols, row.data());
+      float* chain = row.data() + terms * cols;
+      if (y >= cm.rows()) std::fill_n(chain, chain_terms * cols, 0.0f);
+      else if (nd.spilled) nd.spilled->read_chain_row(y, chain);
+      else clamped_row(cm.planes, y, cols, chain);
+      for (std::size_t t = 0; t < terms; ++t) {
+        std::copy_n(row.data() + t * cols, cols, at(t));
+        std::fill_n(at(terms + t), cols, quiet(w.history[static_cast<std::size_t>(src)][t]));
+      }
+      for (std::size_t t = 0; t < chain_terms; ++t) std::copy_n(chain + t * cols, cols, at(2 * terms + t));
+      if (!back) continue;
+      if (y < w.rows())
+        for (std::size_t t = 0; t < terms; ++t) {
+          LayerLosses::Term& term = back->terms[term_at[t]];
+          term.waterfall.insert(term.waterfall.end(), at(t), at(t) + cols);
+          term.history.push_back(*at(terms + t));
+        }
+      if (y < cm.rows())
+        for (std::size_t t = 0; t < chain_terms; ++t) {
+          LayerLosses::Term& term = back->chain_terms[chain_at[t]];
+          term.waterfall.insert(term.waterfall.end(), at(2 * terms + t), at(2 * terms + t) + cols);
+        }
+    }
+    encoder.run(y0, cols, [&](const char* name) {
+      return chunk.data() + static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin()) * block;
+    });
+  }
+  encoder.end();
+}
+
 }  // namespace
 
 std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader& header,
                                         const std::vector<NodeDiagnostics>& nodes, std::vector<LayerLosses>* read_back) {
-  std::vector<Layer> layers;
-  int columns = -1, height = 0;
-  for (const NodeDiagnostics& nd : nodes) {
-    if (!nd.report) continue;
-    const fit::Waterfall& w = nd.report->waterfall;
-    if (w.rows() == 0 || w.columns() == 0) continue;
-    const std::string who = path + ": node " + std::to_string(nd.node) + " \"" + nd.name + "\": waterfall ";
-    const std::size_t n = static_cast<std::size_t>(w.rows()) * static_cast<std::size_t>(w.columns());
-    const SpilledPlanes* sp = nd.spilled;
-    if (w.terms.empty()) fail(Exit::internal, who + "has no terms");
-    if (sp) {
-      if (sp->terms != static_cast<int>(w.terms.size()) || sp->rows != w.rows() || sp->columns != w.columns() ||
-          sp->row_clamps.size() != static_cast<std::size_t>(w.rows()) || !w.planes.empty())
-        fail(Exit::internal, who + "its spilled planes do not match the report's waterfall");
-    } else {
-      if (w.planes.size() != w.terms.size())
-        fail(Exit::internal, who + "has " + std::to_string(w.planes.size()) + " planes for " + std::to_string(w.terms.size()) + " terms");
-      for (std::size_t t = 0; t < w.terms.size(); ++t)
-        if (w.planes[t].size() != n)
-          fail(Exit::internal, who + w.terms[t] + " has " + std::to_string(w.planes[t].size()) +
-                                   " values, expected rows x columns = " + std::to_string(n));
-    }
-    if (w.history.size() != static_cast<std::size_t>(w.rows()))
-      fail(Exit::internal, who + "history has " + std::to_string(w.history.size()) + " rows, expected " +
-                               std::to_string(w.rows()));
-    for (const std::vector<double>& h : w.history)
-      if (h.size() != w.terms.size()) fail(Exit::internal, who + "a history row does not have one value per term");
-    for (int it : w.iterations)
-      if (it < 0 || it > kMaxExactIteration)
-        fail(Exit::internal, who + "iteration " + std::to_string(it) + " is not storable exactly as float");
-    if (columns >= 0 && w.columns() != columns)
-      fail(Exit::internal, who + "has " + std::to_string(w.columns()) + " columns, other nodes " +
-                               std::to_string(columns) + ": the diagnostic grid must be shared");
-    columns = w.columns();
-    height = std::max(height, w.rows());
-    const fit::ChainMap& cm = nd.report->chain;
-    if (cm.rows() > 0) {
-      if (cm.columns() != w.columns() ||
-          (sp ? sp->chain_rows != cm.rows() || sp->chain_terms != static_cast<int>(cm.terms.size()) || !cm.planes.empty()
-              : cm.planes.size() != cm.terms.size()))
-        fail(Exit::internal, who + "its chain map does not match the waterfall's columns");
-      for (const std::vector<double>& p : cm.planes)
-        if (p.size() != static_cast<std::size_t>(cm.rows()) * static_cast<std::size_t>(cm.columns()))
-          fail(Exit::internal, who + "a chain map plane is not rows x columns");
-      height = std::max(height, cm.rows());
-    }
-
-    layers.push_back({&nd, ""});
-  }
+  std::vector<Unit> units;
+  int columns = -1;
   {
-    std::vector<std::string> names;
-    for (const Layer& l : layers) names.push_back(l.node->name);
-    names = layer_names(names);
-    for (std::size_t i = 0; i < layers.size(); ++i) layers[i].name = names[i];
+    std::vector<const NodeDiagnostics*> kept;
+    std::vector<std::string> labels;
+    for (const NodeDiagnostics& nd : nodes)
+      if (check_unit(path, nd, &columns)) {
+        kept.push_back(&nd);
+        labels.push_back(nd.name);
+      }
+    const std::vector<std::string> names = layer_names(labels);
+    for (std::size_t i = 0; i < kept.size(); ++i) units.push_back(make_unit(*kept[i], names[i]));
   }
-  // A bake where every node fell back still gets a file (1x1, an empty node table), so `pinnbake
-  // diag` can say so instead of failing on a missing file; EXR needs a channel, hence kEmptyChannel.
-  const int width = layers.empty() ? 1 : columns;
-  if (layers.empty()) height = 1;
-
-  // The header counts the clamped values before any pixel is written: per layer its chain's, and for
-  // every file row the clamps of the waterfall row it repeats (its own or its last) and of that row's history.
-  Clamper clamp;
-  std::vector<std::vector<int>> row_clamps(layers.size());  // per layer, per own waterfall row
-  for (std::size_t li = 0; li < layers.size(); ++li) {
-    const NodeDiagnostics& nd = *layers[li].node;
-    const fit::Waterfall& w = nd.report->waterfall;
-    const fit::ChainMap& cm = nd.report->chain;
-    row_clamps[li].assign(static_cast<std::size_t>(w.rows()), 0);
-    if (nd.spilled) {
-      row_clamps[li] = nd.spilled->row_clamps;
-      clamp.count += nd.spilled->chain_clamps;
-    } else {
-      const std::size_t cols = static_cast<std::size_t>(width);
-      std::vector<float> scratch(std::max(w.planes.size(), cm.planes.size()) * cols);
-      for (int y = 0; y < w.rows(); ++y) row_clamps[li][static_cast<std::size_t>(y)] = clamped_row(w.planes, y, cols, scratch.data());
-      for (int y = 0; y < cm.rows(); ++y) clamp.count += clamped_row(cm.planes, y, cols, scratch.data());
-    }
-    for (int y = 0; y < w.rows(); ++y) {
-      Clamper history;
-      for (double v : w.history[static_cast<std::size_t>(y)]) history(v);
-      row_clamps[li][static_cast<std::size_t>(y)] += history.count;
-    }
-    for (int y = 0; y < height; ++y) clamp.count += row_clamps[li][static_cast<std::size_t>(std::min(y, w.rows() - 1))];
-  }
-  std::vector<std::vector<float>> times(layers.size());  // per layer: its column times as written
-  std::vector<std::vector<float>> us(layers.size());     // per layer: u of its chain rows, if any
-  for (std::size_t li = 0; li < layers.size(); ++li) {
-    for (double t : layers[li].node->report->waterfall.times) times[li].push_back(clamp(t));
-    for (double v : layers[li].node->report->chain.u) us[li].push_back(clamp(v));
-  }
-
-  // What read_loss_layers finds in the file, filled row by row as the rows are written: each layer's own
-  // rows of its planes, its terms in the file's channel order (EXR sorts channel names).
-  std::vector<std::vector<std::size_t>> term_at(layers.size()), chain_at(layers.size());  // term -> read_back index
   if (read_back) {
     read_back->clear();
-    for (std::size_t li = 0; li < layers.size(); ++li) {
-      const Layer& l = layers[li];
-      const fit::Waterfall& w = l.node->report->waterfall;
-      const fit::ChainMap& cm = l.node->report->chain;
-      LayerLosses& out = read_back->emplace_back();
-      out.layer = l.name;
-      out.name = l.node->name;
-      out.node = l.node->node;
-      out.rows = w.rows();
-      out.columns = width;
-      out.iterations = w.iterations;  // checked above: exact as float
-      out.times.assign(times[li].begin(), times[li].end());
-      term_at[li].resize(w.terms.size());
-      for (std::size_t t : channel_order(w.terms)) {
-        term_at[li][t] = out.terms.size();
-        out.terms.push_back({w.terms[t], {}, {}});
-      }
-      if (cm.rows() > 0) {
-        out.u.assign(us[li].begin(), us[li].end());
-        chain_at[li].resize(cm.terms.size());
-        for (std::size_t t : channel_order(cm.terms)) {
-          chain_at[li][t] = out.chain_terms.size();
-          out.chain_terms.push_back({cm.terms[t], {}, {}});
-        }
-      }
+    for (const Unit& u : units) {
+      LayerLosses& l = read_back->emplace_back();
+      const fit::Waterfall& w = u.node->report->waterfall;
+      l.layer = u.name;
+      l.name = u.node->name;
+      l.node = u.node->node;
+      l.rows = w.rows();
+      l.columns = columns;
+      l.iterations = w.iterations;  // checked: exact as float
+      l.times.assign(u.times.begin(), u.times.end());
+      if (u.node->report->chain.rows() > 0) l.u.assign(u.u.begin(), u.u.end());
     }
   }
 
   try {
-    // One file row of every channel: per layer its terms' waterfall row, their history values along x,
-    // then its chain map's row. Rows are gathered a chunk at a time (16 rows for ZIP, 1 for ZIPS) and
-    // each chunk is encoded from there.
-    std::vector<std::size_t> first(layers.size());  // per layer: its first channel in a row
-    std::size_t channels = 0;
-    for (std::size_t li = 0; li < layers.size(); ++li) {
-      first[li] = channels;
-      channels += 2 * layers[li].node->report->waterfall.terms.size() + layers[li].node->report->chain.terms.size();
-    }
-    const std::size_t zip_block = 16 * channels * static_cast<std::size_t>(width) * sizeof(float);
-
-    // Every channel's name and its place in a row; the file lists them sorted.
-    std::vector<std::pair<std::string, std::size_t>> named;
-    for (std::size_t li = 0; li < layers.size(); ++li) {
-      const Layer& l = layers[li];
-      const std::vector<std::string>& terms = l.node->report->waterfall.terms;
-      const fit::ChainMap& cm = l.node->report->chain;
-      for (std::size_t t = 0; t < 2 * terms.size() + cm.terms.size(); ++t)
-        named.emplace_back(t < 2 * terms.size() ? (t < terms.size() ? l.name : l.name + kHistorySuffix) + "." + terms[t % terms.size()]
-                                                : l.name + kChainSuffix + "." + cm.terms[t - 2 * terms.size()],
-                           first[li] + t);
-    }
-    if (layers.empty()) named.emplace_back(kEmptyChannel, 0);
-    std::sort(named.begin(), named.end());
-    std::vector<std::string> channel_names;
-    std::vector<std::size_t> slot_of;  // the file's channel c -> its place in a row
-    for (auto& [name, at] : named) {
-      channel_names.push_back(std::move(name));
-      slot_of.push_back(at);
-    }
-
-    // The header, in the order OpenEXRCore wrote it when it wrote these files: its required attributes,
-    // pinnbake's, each layer's, the channel list after the first layer's (where the first channel was
-    // added), the clamp count.
-    const bool zips = zip_block > kMaxZipBlockBytes;
-    ExrHeaderWriter h;
-    h.string("type", "scanlineimage");
-    h.compression(zips ? kExrZips : kExrZip);
-    h.box2i("dataWindow", 0, 0, width - 1, height - 1);
-    h.box2i("displayWindow", 0, 0, width - 1, height - 1);
-    h.increasing_y();
-    h.real("pixelAspectRatio", 1.0f);
-    h.v2f("screenWindowCenter", 0.0f, 0.0f);
-    h.real("screenWindowWidth", 1.0f);
-    h.string("pinnbakeVersion", header.version);
-    h.string("pinnbakeModel", header.model);
-    h.string("pinnbakeMode", header.mode);
-    h.string("pinnbakeSeed", std::to_string(header.seed));
-    h.string("pinnbakeInput", header.input);
-    std::vector<std::string> table;
-    for (const Layer& l : layers) table.push_back(l.name + "=" + std::to_string(l.node->node) + ":" + l.node->name);
-    h.string_vector(kAttrNodes, table);
-    for (std::size_t li = 0; li < layers.size(); ++li) {
-      const Layer& l = layers[li];
-      const fit::FitReport& r = *l.node->report;
-      h.float_vector(attr_name(l.name, "iterations"), std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
-      h.float_vector(attr_name(l.name, "times"), times[li]);
-      h.string(attr_name(l.name, "params"), params_string(r));
-      h.string(attr_name(l.name, "counts"), counts_string(r));
-      h.string(attr_name(l.name, "model"), l.node->model);
-      h.string(attr_name(l.name, "status"), l.node->status);
-      if (r.chain.rows() > 0) h.float_vector(attr_name(l.name, "u"), us[li]);
-      if (li == 0) h.float_channels(channel_names);
-    }
-    h.integer("pinnbakeClamped", clamp.count);
-    if (layers.empty()) h.float_channels(channel_names);
-
-    // Then the chunks' offsets, written last, and the chunks, each its first y, its size and its bytes,
-    // appended through a buffer (a ZIPS chunk is one row).
     AtomicFile out(path);
-    const std::string head = h.finish();
-    out.write_at(0, head.data(), head.size());
-    const int chunk_rows = zips ? 1 : 16;
-    const std::size_t chunks = static_cast<std::size_t>((height + chunk_rows - 1) / chunk_rows);
-    std::vector<std::uint64_t> offsets;  // of each chunk in the file
-    std::uint64_t end = head.size() + sizeof(std::uint64_t) * chunks;
-    std::string pending;
-    const auto flush = [&] {
-      out.write_at(end - pending.size(), pending.data(), pending.size());
-      pending.clear();
-    };
-
-    const std::size_t row_floats = std::max<std::size_t>(channels, 1) * static_cast<std::size_t>(width);
-    std::vector<float> chunk(static_cast<std::size_t>(chunk_rows) * row_floats, 0.0f);
-    // The chunk's scanlines as the file stores them: each its channels in the file's order. EXR is
-    // little-endian, as the floats are here (the reader copies them back alike).
-    static_assert(std::endian::native == std::endian::little, "EXR pixels are little-endian");
-    std::vector<float> raw(chunk.size());
-    ZipChunkPacker packer(kZipLevel);
-    const auto encode = [&](int y0, int lines) {
-      float* o = raw.data();
-      for (int line = 0; line < lines; ++line)
-        for (std::size_t at : slot_of)
-          o = std::copy_n(chunk.data() + static_cast<std::size_t>(line) * row_floats + at * static_cast<std::size_t>(width), width, o);
-      const std::string_view bytes =
-          packer.pack(reinterpret_cast<const std::uint8_t*>(raw.data()), static_cast<std::size_t>(o - raw.data()) * sizeof(float));
-      if (bytes.size() > static_cast<std::size_t>(INT32_MAX))  // the format's chunk size is an int32
-        throw std::runtime_error("a chunk of " + std::to_string(bytes.size()) + " bytes at y=" + std::to_string(y0));
-      offsets.push_back(end);
-      const std::int32_t y_size[2] = {y0, static_cast<std::int32_t>(bytes.size())};
-      pending.append(reinterpret_cast<const char*>(y_size), sizeof y_size).append(bytes);
-      end += sizeof y_size + bytes.size();
-      if (pending.size() >= kWriteBuffer) flush();
-    };
-
-    Clamper quiet;  // counted above
-    for (int y = 0; y < height; ++y) {
-      const int y0 = y - y % chunk_rows;
-      float* line = chunk.data() + static_cast<std::size_t>(y - y0) * row_floats;
-      for (std::size_t li = 0; li < layers.size(); ++li) {
-        const NodeDiagnostics& nd = *layers[li].node;
-        const fit::Waterfall& w = nd.report->waterfall;
-        const fit::ChainMap& cm = nd.report->chain;
-        const std::size_t terms = w.terms.size(), cols = static_cast<std::size_t>(width);
-        const int src = std::min(y, w.rows() - 1);
-        float* dst = line + first[li] * cols;
-        if (nd.spilled) nd.spilled->read_row(src, dst);
-        else clamped_row(w.planes, src, cols, dst);
-        for (std::size_t t = 0; t < terms; ++t)
-          std::fill_n(dst + (terms + t) * cols, cols, quiet(w.history[static_cast<std::size_t>(src)][t]));
-        float* chain = dst + 2 * terms * cols;
-        if (y >= cm.rows()) {
-          std::fill_n(chain, cm.terms.size() * cols, 0.0f);
-        } else if (nd.spilled) {
-          nd.spilled->read_chain_row(y, chain);
-        } else {
-          clamped_row(cm.planes, y, cols, chain);
-        }
-        if (!read_back) continue;
-        LayerLosses& rb = (*read_back)[li];
-        if (y < w.rows())
-          for (std::size_t t = 0; t < terms; ++t) {
-            LayerLosses::Term& term = rb.terms[term_at[li][t]];
-            term.waterfall.insert(term.waterfall.end(), dst + t * cols, dst + (t + 1) * cols);
-            term.history.push_back(dst[(terms + t) * cols]);
-          }
-        if (y < cm.rows())
-          for (std::size_t t = 0; t < cm.terms.size(); ++t) {
-            LayerLosses::Term& term = rb.chain_terms[chain_at[li][t]];
-            term.waterfall.insert(term.waterfall.end(), chain + t * cols, chain + (t + 1) * cols);
-          }
-      }
-      if (y + 1 == height || y + 1 - y0 == chunk_rows) encode(y0, y + 1 - y0);
+    WriteStream stream;
+    stream.file = &out;
+    exr_context_initializer_t init = initializer(stream);
+    init.write_fn = &WriteStream::write;
+    CoreContext exr;
+    check(stream, exr_start_write(&exr.ctx, path.c_str(), EXR_WRITE_FILE_DIRECTLY, &init));
+    int height = 0;
+    for (const Unit& u : units) height = std::max(height, u.rows);
+    for (const Unit& u : units) add_part(stream, exr.ctx, u, columns, height);
+    // A bake where every node fell back still gets a file, so `pinnbake diag` can say so instead of
+    // failing on a missing file; EXR needs a part and a channel.
+    if (units.empty()) {
+      int part = -1;
+      check(stream, exr_add_part(exr.ctx, kEmpty, EXR_STORAGE_SCANLINE, &part));
+      check(stream, exr_initialize_required_attr_simple(exr.ctx, part, 1, 1, EXR_COMPRESSION_ZIP));
+      check(stream, exr_add_channel(exr.ctx, part, kEmpty, EXR_PIXEL_FLOAT, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1));
     }
-    flush();
-    out.write_at(head.size(), reinterpret_cast<const char*>(offsets.data()), offsets.size() * sizeof(std::uint64_t));
+    set_string(stream, exr.ctx, 0, "pinnbakeVersion", header.version);
+    set_string(stream, exr.ctx, 0, "pinnbakeModels", header.model);
+    set_string(stream, exr.ctx, 0, "pinnbakeMode", header.mode);
+    set_string(stream, exr.ctx, 0, "pinnbakeSeed", std::to_string(header.seed));
+    set_string(stream, exr.ctx, 0, "pinnbakeInput", header.input);
+    check(stream, exr_attr_set_int(exr.ctx, 0, "pinnbakeUnits", static_cast<int32_t>(units.size())));
+    check(stream, exr_write_header(exr.ctx));
+    for (std::size_t i = 0; i < units.size(); ++i)
+      write_part(stream, exr.ctx, static_cast<int>(i), units[i], columns, read_back ? &(*read_back)[i] : nullptr);
+    if (units.empty()) {
+      const float zero = 0;
+      Encoder encoder(stream, exr.ctx, 0);
+      encoder.run(0, 1, [&](const char*) { return &zero; });
+      encoder.end();
+    }
+    const exr_result_t finished = exr_finish(&exr.ctx);
+    check(stream, finished);
+    stream.flush();
     out.commit();
   } catch (const Error&) {
     throw;
@@ -684,7 +708,7 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
     fail(Exit::io, path + ": cannot encode OpenEXR: " + one_line(e.what()));
   }
   std::vector<std::string> names(nodes.size());
-  for (const Layer& l : layers) names[static_cast<std::size_t>(l.node - nodes.data())] = l.name;
+  for (const Unit& u : units) names[static_cast<std::size_t>(u.node - nodes.data())] = u.name;
   return names;
 }
 
@@ -692,209 +716,369 @@ namespace {
 
 [[noreturn]] void bad(const std::string& path, const std::string& why) { fail(Exit::bad_input, path + ": " + why); }
 
-// OpenEXRCore's input from the bytes of a file already in memory (read_file: io errors are the file's).
-struct MemoryStream : CoreStream {
-  const std::string* bytes = nullptr;
-  static int64_t read(exr_const_context_t, void* user, void* out, uint64_t n, uint64_t offset, exr_stream_error_func_ptr_t) {
-    const std::string& b = *static_cast<MemoryStream*>(user)->bytes;
-    if (offset >= b.size()) return 0;
-    const std::size_t got = static_cast<std::size_t>(std::min<uint64_t>(n, b.size() - offset));
-    std::memcpy(out, b.data() + offset, got);
-    return static_cast<int64_t>(got);
+// An OpenEXRCore decode pipeline for one part, destroyed on every path; end() is the checked destroy.
+class Decoder {
+ public:
+  Decoder(const CoreStream& s, exr_const_context_t ctx, int part) : s_(s), ctx_(ctx), part_(part) {}
+  Decoder(const Decoder&) = delete;
+  Decoder& operator=(const Decoder&) = delete;
+  ~Decoder() {
+    if (started_) exr_decoding_destroy(ctx_, &p_);
   }
-  static int64_t size(exr_const_context_t, void* user) {
-    return static_cast<int64_t>(static_cast<MemoryStream*>(user)->bytes->size());
+  // Decodes the chunk holding row y (of the data window, from its top) into to(name, chunk's first row),
+  // rows `line` floats apart, for the channels to gives a place (nullptr: skipped).
+  template <class F>
+  void run(int y, std::size_t line, F to) {
+    exr_chunk_info_t info{};
+    check(s_, exr_read_scanline_chunk_info(ctx_, part_, y, &info));
+    check(s_, started_ ? exr_decoding_update(ctx_, part_, &info, &p_) : exr_decoding_initialize(ctx_, part_, &info, &p_));
+    started_ = true;
+    for (int16_t c = 0; c < p_.channel_count; ++c) {
+      exr_coding_channel_info_t& ch = p_.channels[c];
+      ch.decode_to_ptr = reinterpret_cast<uint8_t*>(to(ch.channel_name, info.start_y, info.height));
+      if (ch.decode_to_ptr) float_strides(ch, line);
+    }
+    // The routines depend on which channels are read and how: chosen again for every chunk.
+    check(s_, exr_decoding_choose_default_routines(ctx_, part_, &p_));
+    check(s_, exr_decoding_run(ctx_, part_, &p_));
   }
+  void end() {
+    started_ = false;
+    check(s_, exr_decoding_destroy(ctx_, &p_));
+  }
+
+ private:
+  const CoreStream& s_;
+  exr_const_context_t ctx_;
+  int part_;
+  exr_decode_pipeline_t p_{};  // all zero, as EXR_DECODE_PIPELINE_INITIALIZER
+  bool started_ = false;
 };
 
-// A scanline EXR's first part, opened from its bytes: its attributes, its channels, whole channels on
-// request. Every failure of the library is a CoreFailure.
+// A scanline EXR opened through OpenEXRCore: its parts, their attributes and channels, whole channels on
+// request. Every failure of the library is a CoreFailure, of the file's reads an Error(io).
 class ExrFile {
  public:
-  ExrFile(const std::string& path, const std::string& bytes) {
-    stream_.bytes = &bytes;
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.user_data = &stream_;
-    init.read_fn = &MemoryStream::read;
-    init.size_fn = &MemoryStream::size;
-    init.error_handler_fn = &on_core_error;
-    check(stream_, core().exr_start_read(&exr_.ctx, path.c_str(), &init));
-    exr_storage_t storage = EXR_STORAGE_LAST_TYPE;
-    check(stream_, core().exr_get_storage(exr_.ctx, 0, &storage));
-    if (storage != EXR_STORAGE_SCANLINE) throw CoreFailure("not a scanline image");
-    check(stream_, core().exr_get_data_window(exr_.ctx, 0, &window_));
-    check(stream_, core().exr_get_channels(exr_.ctx, 0, &channels_));
-    for (int c = 0; c < channels_->num_channels; ++c)
-      names_.emplace_back(channels_->entries[c].name.str, static_cast<std::size_t>(channels_->entries[c].name.length));
-    std::sort(names_.begin(), names_.end());  // EXR's order; sorted here too, so that lookups may rely on it
+  explicit ExrFile(const std::string& path) {
+    stream_.path = path;
+    stream_.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (stream_.fd < 0) fail(Exit::io, path + ": cannot open: " + std::strerror(errno));
+    static constexpr char kMagic[] = {0x76, 0x2f, 0x31, 0x01};  // every OpenEXR file starts with it
+    char magic[sizeof kMagic] = {};
+    if (ReadStream::read(nullptr, &stream_, magic, sizeof magic, 0, nullptr) != static_cast<int64_t>(sizeof magic) ||
+        std::memcmp(magic, kMagic, sizeof magic) != 0) {
+      if (stream_.io) std::rethrow_exception(stream_.io);
+      bad(path, "not an OpenEXR file (no EXR magic number)");
+    }
+    exr_context_initializer_t init = initializer(stream_);
+    init.read_fn = &ReadStream::read;
+    init.size_fn = &ReadStream::size;
+    check(stream_, exr_start_read(&exr_.ctx, path.c_str(), &init));
+    check(stream_, exr_get_count(exr_.ctx, &parts_));
   }
-  long long width() const { return static_cast<long long>(window_.max.x) - window_.min.x + 1; }
-  long long height() const { return static_cast<long long>(window_.max.y) - window_.min.y + 1; }
+  ~ExrFile() {
+    exr_finish(&exr_.ctx);
+    ::close(stream_.fd);
+  }
+  ExrFile(const ExrFile&) = delete;
+  ExrFile& operator=(const ExrFile&) = delete;
 
-  // The attribute, or nullptr when the file has none of that name and type.
-  const exr_attribute_t* attribute(const std::string& name, exr_attribute_type_t type) const {
+  int parts() const { return parts_; }
+  std::string name(int part) const {
+    const char* n = nullptr;
+    return exr_get_name(exr_.ctx, part, &n) == EXR_ERR_SUCCESS && n ? n : "";
+  }
+  exr_attr_box2i_t window(int part) const {
+    exr_attr_box2i_t w{};
+    check(stream_, exr_get_data_window(exr_.ctx, part, &w));
+    return w;
+  }
+  // The attribute, or nullptr when the part has none of that name and type.
+  const exr_attribute_t* attribute(int part, const std::string& name, exr_attribute_type_t type) const {
     const exr_attribute_t* a = nullptr;
-    if (core().exr_get_attribute_by_name(exr_.ctx, 0, name.c_str(), &a) != EXR_ERR_SUCCESS || !a || a->type != type) return nullptr;
+    if (exr_get_attribute_by_name(exr_.ctx, part, name.c_str(), &a) != EXR_ERR_SUCCESS || !a || a->type != type) return nullptr;
     return a;
   }
-  bool has_channel(const std::string& name) const { return std::binary_search(names_.begin(), names_.end(), name); }
-  // The channels "<prefix><rest>", as their rests, in the file's (sorted) order. A lookup, not a scan:
-  // `diag` asks this per layer, and a 10,000-node file has 80,000 channels.
-  std::vector<std::string> channels_after(const std::string& prefix) const {
-    std::vector<std::string> rests;
-    for (auto it = std::lower_bound(names_.begin(), names_.end(), prefix);
-         it != names_.end() && it->compare(0, prefix.size(), prefix) == 0; ++it)
-      rests.push_back(it->substr(prefix.size()));
-    return rests;
+  // The part's channels' names, in the file's (sorted) order.
+  std::vector<std::string> channels(int part) const {
+    const exr_attr_chlist_t* list = nullptr;
+    check(stream_, exr_get_channels(exr_.ctx, part, &list));
+    std::vector<std::string> names;
+    for (int c = 0; c < list->num_channels; ++c)
+      names.emplace_back(list->entries[c].name.str, static_cast<std::size_t>(list->entries[c].name.length));
+    return names;
   }
 
-  // Whole channels (every row) as float32; the caller checked that they exist. One pass over the
-  // chunks decodes all of them: a ZIP block holds every channel of its rows.
-  std::vector<std::vector<float>> read(const std::vector<std::string>& names) {
-    const std::size_t w = static_cast<std::size_t>(width()), h = static_cast<std::size_t>(height());
+  // Whole channels of the part (every row of its window) as float32; the caller checked that they exist.
+  std::vector<std::vector<float>> read(int part, const std::vector<std::string>& names) {
+    const exr_attr_box2i_t win = window(part);
+    const std::size_t w = static_cast<std::size_t>(win.max.x - win.min.x + 1), h = static_cast<std::size_t>(win.max.y - win.min.y + 1);
     std::vector<std::vector<float>> out(names.size(), std::vector<float>(w * h));
-    std::map<std::string, std::size_t> wanted;
+    std::map<std::string, std::size_t, std::less<>> wanted;
     for (std::size_t i = 0; i < names.size(); ++i) wanted[names[i]] = i;
+    const exr_attr_chlist_t* list = nullptr;
+    check(stream_, exr_get_channels(exr_.ctx, part, &list));
+    for (int c = 0; c < list->num_channels; ++c) {
+      const exr_attr_chlist_entry_t& e = list->entries[c];
+      if (wanted.count(e.name.str) && (e.x_sampling != 1 || e.y_sampling != 1))
+        throw CoreFailure(std::string("channel ") + e.name.str + " is subsampled");
+    }
     int32_t chunk_rows = 1;
-    check(stream_, core().exr_get_scanlines_per_chunk(exr_.ctx, 0, &chunk_rows));
-    exr_compression_t compression = EXR_COMPRESSION_LAST_TYPE;
-    check(stream_, core().exr_get_compression(exr_.ctx, 0, &compression));
-    bool plain = compression == EXR_COMPRESSION_NONE || compression == EXR_COMPRESSION_ZIP || compression == EXR_COMPRESSION_ZIPS;
-    for (int c = 0; c < channels_->num_channels; ++c) {
-      const exr_attr_chlist_entry_t& e = channels_->entries[c];
-      const bool subsampled = e.x_sampling != 1 || e.y_sampling != 1, asked = wanted.count(e.name.str) > 0;
-      if (asked && subsampled) throw CoreFailure(std::string("channel ") + e.name.str + " is subsampled");
-      plain = plain && !subsampled && (e.pixel_type == EXR_PIXEL_FLOAT || !asked);
-    }
-    if (plain) {
-      read_zip_chunks(chunk_rows, wanted, out);
-      return out;
-    }
-    // Any other compression (a file re-saved by another tool) through OpenEXRCore's decoder, which counts
-    // the channels in an int16_t.
-    if (channels_->num_channels > INT16_MAX)
-      throw CoreFailure(std::to_string(channels_->num_channels) + " channels in a file not compressed with ZIP, ZIPS or none: " +
-                        "more than OpenEXRCore's decoder takes");
-    Decoder decoder(exr_decode_pipeline_t{});  // all zero, as EXR_DECODE_PIPELINE_INITIALIZER
-    constexpr std::size_t kSkip = static_cast<std::size_t>(-1);
-    std::vector<std::size_t> out_of;  // the decoder's channel c -> its index in names, or kSkip
-    for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
-      exr_chunk_info_t info;
-      check(stream_, core().exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
-      const bool first_chunk = !decoder.ctx;
-      check(stream_, first_chunk ? core().exr_decoding_initialize(exr_.ctx, 0, &info, &decoder.p)
-                                 : core().exr_decoding_update(exr_.ctx, 0, &info, &decoder.p));
-      decoder.ctx = exr_.ctx;
-      if (first_chunk)
-        for (int16_t c = 0; c < decoder.p.channel_count; ++c) {
-          const auto it = wanted.find(decoder.p.channels[c].channel_name);
-          out_of.push_back(it == wanted.end() ? kSkip : it->second);
-        }
-      const long long row = static_cast<long long>(info.start_y) - window_.min.y;
-      for (int16_t c = 0; c < decoder.p.channel_count; ++c) {
-        exr_coding_channel_info_t& ch = decoder.p.channels[c];
-        const std::size_t i = out_of[static_cast<std::size_t>(c)];
-        if (i == kSkip || row < 0 || row + info.height > static_cast<long long>(h)) {
-          ch.decode_to_ptr = nullptr;  // not asked for: skipped
-          continue;
-        }
-        ch.decode_to_ptr = reinterpret_cast<uint8_t*>(out[i].data() + static_cast<std::size_t>(row) * w);
-        float_strides(ch, w);
-      }
-      // The routines depend on which channels are read and how: chosen again for every chunk.
-      check(stream_, core().exr_decoding_choose_default_routines(exr_.ctx, 0, &decoder.p));
-      check(stream_, core().exr_decoding_run(exr_.ctx, 0, &decoder.p));
-    }
-    check(stream_, decoder.end());
+    check(stream_, exr_get_scanlines_per_chunk(exr_.ctx, part, &chunk_rows));
+    Decoder decoder(stream_, exr_.ctx, part);
+    for (long long y = win.min.y; y <= win.max.y; y += chunk_rows)
+      decoder.run(static_cast<int>(y), w, [&](const char* name, int start_y, int rows) -> float* {
+        const auto it = wanted.find(std::string_view(name));
+        const long long row = static_cast<long long>(start_y) - win.min.y;
+        if (it == wanted.end() || row < 0 || row + rows > static_cast<long long>(h)) return nullptr;
+        return out[it->second].data() + static_cast<std::size_t>(row) * w;
+      });
+    decoder.end();
     return out;
   }
 
  private:
-  // What pinnbake writes (ZIP, ZIPS, or none; no subsampling; the wanted channels FLOAT): each chunk's
-  // stored bytes through zip_unpack, then the wanted channels' lines copied out. A line holds every
-  // channel's pixels, channel after channel in the file's order.
-  void read_zip_chunks(int chunk_rows, const std::map<std::string, std::size_t>& wanted, std::vector<std::vector<float>>& out) {
-    const std::size_t w = static_cast<std::size_t>(width()), h = static_cast<std::size_t>(height());
-    std::vector<std::size_t> at, index;  // per wanted channel: its bytes' start in a line, its index in out
-    std::size_t line = 0;
-    for (int c = 0; c < channels_->num_channels; ++c) {
-      const exr_attr_chlist_entry_t& e = channels_->entries[c];
-      const auto it = wanted.find(e.name.str);
-      if (it != wanted.end()) {
-        at.push_back(line);
-        index.push_back(it->second);
-      }
-      line += w * (e.pixel_type == EXR_PIXEL_HALF ? 2 : 4);
-    }
-    std::vector<std::uint8_t> raw, scratch;
-    for (long long y = window_.min.y; y <= window_.max.y; y += chunk_rows) {
-      exr_chunk_info_t info;
-      check(stream_, core().exr_read_scanline_chunk_info(exr_.ctx, 0, static_cast<int>(y), &info));
-      const long long row = static_cast<long long>(info.start_y) - window_.min.y;
-      const std::string where = "chunk at y=" + std::to_string(info.start_y);
-      if (info.height <= 0 || row < 0 || row + info.height > static_cast<long long>(h) ||
-          info.unpacked_size != static_cast<std::uint64_t>(info.height) * line)
-        throw CoreFailure(where + ": not the data window's rows");
-      // A chunk lies inside the file, and deflate shrinks at most ~1032:1: anything else is corrupt,
-      // before it costs an allocation. The file's bytes are in memory: the chunk is read in place.
-      const std::string& file = *stream_.bytes;
-      if (info.data_offset > file.size() || info.packed_size > file.size() - info.data_offset ||
-          info.unpacked_size > 1032 * info.packed_size + 1024)
-        throw CoreFailure(where + ": implausible sizes");
-      raw.resize(static_cast<std::size_t>(info.unpacked_size));
-      const std::string_view packed(file.data() + info.data_offset, static_cast<std::size_t>(info.packed_size));
-      if (!zip_unpack(packed, raw.size(), scratch, raw.data())) throw CoreFailure(where + ": corrupt ZIP data");
-      for (int l = 0; l < info.height; ++l)
-        for (std::size_t k = 0; k < at.size(); ++k)
-          std::memcpy(out[index[k]].data() + (static_cast<std::size_t>(row) + static_cast<std::size_t>(l)) * w,
-                      raw.data() + static_cast<std::size_t>(l) * line + at[k], w * sizeof(float));
-    }
-  }
-
-  MemoryStream stream_;
+  ReadStream stream_;
   CoreContext exr_;
-  exr_attr_box2i_t window_{};
-  const exr_attr_chlist_t* channels_ = nullptr;
-  std::vector<std::string> names_;  // the channels' names, sorted
+  int parts_ = 0;
 };
 
-std::vector<float> float_vector(const ExrFile& f, const std::string& path, const std::string& name) {
-  const exr_attribute_t* a = f.attribute(name, EXR_ATTR_FLOAT_VECTOR);
-  if (!a) bad(path, "missing float vector attribute " + name);
+std::vector<float> float_vector(const ExrFile& f, int part, const std::string& path, const std::string& name) {
+  const exr_attribute_t* a = f.attribute(part, name, EXR_ATTR_FLOAT_VECTOR);
+  if (!a) bad(path, "missing float vector attribute " + name + (part ? " in part " + f.name(part) : ""));
   return std::vector<float>(a->floatvector->arr, a->floatvector->arr + a->floatvector->length);
 }
 
-std::string string_attr(const ExrFile& f, const std::string& name) {
-  const exr_attribute_t* a = f.attribute(name, EXR_ATTR_STRING);
+std::string string_attr(const ExrFile& f, int part, const std::string& name) {
+  const exr_attribute_t* a = f.attribute(part, name, EXR_ATTR_STRING);
   return a && a->string->str ? std::string(a->string->str, static_cast<std::size_t>(a->string->length)) : std::string();
 }
 
-// What `diag` reads of a layer: its waterfall total, then its history terms, then its chain terms.
-std::vector<std::string> summary_channels(const NodeSummary& n) {
-  std::vector<std::string> names{n.layer + ".total"};
-  for (const std::string& t : n.final_loss.names) names.push_back(n.layer + kHistorySuffix + "." + t);
-  for (const NodeSummary::ChainWorst& c : n.chain) names.push_back(n.layer + kChainSuffix + "." + c.term);
-  return names;
+long long width_of(const exr_attr_box2i_t& w) { return static_cast<long long>(w.max.x) - w.min.x + 1; }
+long long height_of(const exr_attr_box2i_t& w) { return static_cast<long long>(w.max.y) - w.min.y + 1; }
+
+// The part's window, checked to be one a reader can hold.
+exr_attr_box2i_t checked_window(const ExrFile& f, int part, const std::string& path) {
+  const exr_attr_box2i_t win = f.window(part);
+  const long long w = width_of(win), h = height_of(win);
+  if (w <= 0 || h <= 0 || w * h > kMaxPixels) bad(path, "implausible data window " + std::to_string(w) + "x" + std::to_string(h));
+  return win;
 }
 
-// A layer's term names, in the EXR's (sorted) channel order: the channels "<layer><suffix>.<term>".
-std::vector<std::string> layer_terms(const ExrFile& f, const std::string& layer, const std::string& suffix = kHistorySuffix) {
-  return f.channels_after(layer + suffix + ".");
-}
-
-// Opens the bytes of path and runs f(ExrFile&, width, height), mapping every OpenEXR failure to bad_input.
-template <class F>
-auto with_exr(const std::string& path, F f) {
-  const std::string bytes = read_file(path);
-  static constexpr char kMagic[] = {0x76, 0x2f, 0x31, 0x01};  // every OpenEXR file starts with it
-  if (bytes.size() < sizeof kMagic || bytes.compare(0, sizeof kMagic, kMagic, sizeof kMagic) != 0)
-    bad(path, "not an OpenEXR file (no EXR magic number)");
+// The file-level attributes both layouts share (seed as decimal text).
+void read_file_header(const ExrFile& f, const std::string& path, const char* models, ExrSummary& s) {
+  s.header.version = string_attr(f, 0, "pinnbakeVersion");
+  s.header.model = string_attr(f, 0, models);
+  s.header.mode = string_attr(f, 0, "pinnbakeMode");
+  s.header.input = string_attr(f, 0, "pinnbakeInput");
+  const std::string seed = string_attr(f, 0, "pinnbakeSeed");
+  if (seed.empty()) return;
+  std::size_t used = 0;
   try {
-    ExrFile file(path, bytes);
-    const long long w = file.width(), h = file.height();
-    if (w <= 0 || h <= 0 || w * h > kMaxPixels)
-      bad(path, "implausible data window " + std::to_string(w) + "x" + std::to_string(h));
-    return f(file, static_cast<int>(w), static_cast<int>(h));
+    s.header.seed = std::stoull(seed, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != seed.size() || seed[0] == '-') bad(path, "pinnbakeSeed \"" + seed + "\" is not a 64-bit number");
+}
+
+// Checks a unit's rows, columns and chain rows against its window.
+void check_unit_rows(const std::string& path, const NodeSummary& n, long long width, long long height) {
+  if (n.rows < 1 || n.rows > height)
+    bad(path, "layer " + n.layer + ": " + std::to_string(n.rows) + " iterations for " + std::to_string(height) + " rows");
+  if (static_cast<long long>(n.times.size()) != width)
+    bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
+  if (!n.u.empty() && static_cast<long long>(n.u.size()) > height)
+    bad(path, "layer " + n.layer + ": " + std::to_string(n.u.size()) + " chain rows for " + std::to_string(height) + " rows");
+}
+
+// What a unit's channels hold, as read_loss_layers hands them on: each plane cropped to its own rows, each
+// history channel's rows (its first column). Channels: planes[i] for names[i], names as channel_plan gives.
+struct ChannelPlan {
+  std::vector<std::string> names;  // the channels to read
+  std::vector<std::string> terms, chain;  // the unit's waterfall and chain terms, in channel order
+  std::vector<bool> history;  // per term: its history channel is read (after the terms)
+};
+
+// The losses of one unit from its read planes: terms then histories then chain terms, as plan lists them.
+LayerLosses unit_losses(const NodeSummary& n, const ChannelPlan& plan, std::vector<std::vector<float>>& planes, std::size_t first) {
+  LayerLosses l;
+  l.layer = n.layer;
+  l.name = n.name;
+  l.node = n.node;
+  l.rows = n.rows;
+  l.columns = n.columns;
+  l.iterations = n.iterations;
+  l.times = n.times;
+  l.u = n.u;
+  const std::size_t w = static_cast<std::size_t>(n.columns);
+  std::size_t at = first;
+  for (const std::string& t : plan.terms) {
+    std::vector<float>& p = planes[at++];
+    p.resize(static_cast<std::size_t>(n.rows) * w);
+    l.terms.push_back({t, std::move(p), {}});
+  }
+  for (std::size_t t = 0; t < plan.terms.size(); ++t) {
+    if (!plan.history[t]) continue;
+    const std::vector<float>& p = planes[at++];
+    std::vector<float>& rows = l.terms[t].history;
+    for (int r = 0; r < n.rows; ++r) rows.push_back(p[static_cast<std::size_t>(r) * w]);
+  }
+  for (const std::string& t : plan.chain) {
+    std::vector<float>& p = planes[at++];
+    p.resize(n.u.size() * w);
+    l.chain_terms.push_back({t, std::move(p), {}});
+  }
+  return l;
+}
+
+// The plan of a unit whose channels are prefix + term, prefix + history + term, prefix + chain + term
+// among `channels` (sorted), a waterfall term being a rest without a '.' (the old layout's layers are
+// [A-Za-z0-9_], so there too).
+ChannelPlan channel_plan(const std::vector<std::string>& channels, const std::string& waterfall, const std::string& history,
+                         const std::string& chain, bool has_chain) {
+  ChannelPlan plan;
+  const auto rests = [&](const std::string& prefix) {
+    std::vector<std::string> out;
+    for (auto it = std::lower_bound(channels.begin(), channels.end(), prefix);
+         it != channels.end() && it->compare(0, prefix.size(), prefix) == 0; ++it)
+      if (it->find('.', prefix.size()) == std::string::npos) out.push_back(it->substr(prefix.size()));
+    return out;
+  };
+  plan.terms = rests(waterfall);
+  const std::vector<std::string> histories = rests(history);
+  for (const std::string& t : plan.terms) plan.names.push_back(waterfall + t);
+  for (const std::string& t : plan.terms) {
+    plan.history.push_back(std::binary_search(histories.begin(), histories.end(), t));
+    if (plan.history.back()) plan.names.push_back(history + t);
+  }
+  if (has_chain) plan.chain = rests(chain);
+  for (const std::string& t : plan.chain) plan.names.push_back(chain + t);
+  return plan;
+}
+
+void require_total(const std::string& path, const NodeSummary& n, const ChannelPlan& plan) {
+  if (std::find(plan.terms.begin(), plan.terms.end(), "total") == plan.terms.end()) bad(path, "layer " + n.layer + ": missing channel total");
+}
+
+// The layout of one part per unit: each part's attributes, then its channels.
+template <class F>
+void read_parts(ExrFile& f, const std::string& path, ExrSummary& s, F& on_unit) {
+  read_file_header(f, path, "pinnbakeModels", s);
+  const exr_attribute_t* count = f.attribute(0, "pinnbakeUnits", EXR_ATTR_INT);
+  if (count->i < 0 || (count->i == 0 ? f.parts() != 1 : count->i != f.parts()))
+    bad(path, std::to_string(count->i) + " units in pinnbakeUnits for " + std::to_string(f.parts()) + " parts");
+  const exr_attr_box2i_t first = checked_window(f, 0, path);
+  s.width = static_cast<int>(width_of(first));
+  s.height = static_cast<int>(height_of(first));
+  for (int p = 0; p < count->i; ++p) {
+    const exr_attr_box2i_t win = checked_window(f, p, path);
+    NodeSummary n;
+    n.layer = f.name(p);
+    const exr_attribute_t* node = f.attribute(p, "pinnbakeNode", EXR_ATTR_INT);
+    if (!node) bad(path, "part " + n.layer + ": no pinnbakeNode");
+    n.node = node->i;
+    n.name = string_attr(f, p, "pinnbakeNodeName");
+    for (float it : float_vector(f, p, path, "pinnbakeIterations")) n.iterations.push_back(static_cast<int>(it));
+    for (float t : float_vector(f, p, path, "pinnbakeTimes")) n.times.push_back(t);
+    n.params = string_attr(f, p, "pinnbakeParams");
+    n.counts = string_attr(f, p, "pinnbakeSolver");
+    n.model = string_attr(f, p, "pinnbakeModel");
+    n.status = string_attr(f, p, "pinnbakeStatus");
+    const bool chain = f.attribute(p, "pinnbakeU", EXR_ATTR_FLOAT_VECTOR) != nullptr;
+    if (chain) {
+      for (float u : float_vector(f, p, path, "pinnbakeU")) n.u.push_back(u);
+      if (n.u.empty()) bad(path, "layer " + n.layer + ": no chain rows");
+    }
+    n.rows = static_cast<int>(n.iterations.size());
+    n.columns = static_cast<int>(width_of(win));
+    check_unit_rows(path, n, width_of(win), height_of(win));
+    if (const exr_attribute_t* c = f.attribute(p, "pinnbakeClamped", EXR_ATTR_INT)) s.clamped += c->i;
+    s.height = std::max(s.height, static_cast<int>(height_of(win)));
+    const ChannelPlan plan = channel_plan(f.channels(p), "", kHistory, kChain, chain);
+    require_total(path, n, plan);
+    std::vector<std::vector<float>> planes = f.read(p, plan.names);
+    LayerLosses l = unit_losses(n, plan, planes, 0);
+    on_unit(std::move(n), std::move(l));
+  }
+}
+
+// The layout before parts (older bakes): one part of every unit's channels "<L>.<term>",
+// "<L>_history.<term>", "<L>_tu.<term>", the units in the table pinnbakeNodes ("L=index:name"), their
+// attributes "pinnbake.<L>.<what>". One read of every unit's channels: a chunk holds all of them.
+template <class F>
+void read_old_layout(ExrFile& f, const std::string& path, const exr_attribute_t* table, ExrSummary& s, F& on_unit) {
+  read_file_header(f, path, "pinnbakeModel", s);
+  if (const exr_attribute_t* c = f.attribute(0, "pinnbakeClamped", EXR_ATTR_INT)) s.clamped = c->i;
+  const exr_attr_box2i_t win = checked_window(f, 0, path);
+  s.width = static_cast<int>(width_of(win));
+  s.height = static_cast<int>(height_of(win));
+  const std::vector<std::string> channels = f.channels(0);
+  if (channels.size() > static_cast<std::size_t>(INT16_MAX))
+    bad(path, "an older single-part diagnostics file of " + std::to_string(channels.size()) +
+                  " channels, more than OpenEXRCore reads in one part (32,767): bake it again for one part per unit");
+  std::vector<NodeSummary> nodes;
+  std::vector<ChannelPlan> plans;
+  std::vector<std::string> names;
+  std::vector<std::size_t> first;
+  for (int32_t e = 0; e < table->stringvector->n_strings; ++e) {
+    const exr_attr_string_t& cell = table->stringvector->strings[e];
+    const std::string entry = cell.str ? std::string(cell.str, static_cast<std::size_t>(cell.length)) : std::string();
+    const std::size_t eq = entry.find('=');
+    const std::size_t colon = eq == std::string::npos ? eq : entry.find(':', eq);
+    if (colon == std::string::npos || eq == 0) bad(path, "pinnbakeNodes entry \"" + entry + "\" is not layer=index:name");
+    NodeSummary& n = nodes.emplace_back();
+    n.layer = entry.substr(0, eq);
+    n.name = entry.substr(colon + 1);
+    const std::string index = entry.substr(eq + 1, colon - eq - 1);
+    try {
+      std::size_t used = 0;
+      n.node = std::stoi(index, &used);
+      if (used != index.size()) throw std::invalid_argument(index);
+    } catch (const std::exception&) {
+      bad(path, "pinnbakeNodes entry \"" + entry + "\" has no node index");
+    }
+    for (float it : float_vector(f, 0, path, attr_name(n.layer, "iterations"))) n.iterations.push_back(static_cast<int>(it));
+    for (float t : float_vector(f, 0, path, attr_name(n.layer, "times"))) n.times.push_back(t);
+    n.params = string_attr(f, 0, attr_name(n.layer, "params"));
+    n.counts = string_attr(f, 0, attr_name(n.layer, "counts"));
+    n.model = string_attr(f, 0, attr_name(n.layer, "model"));
+    n.status = string_attr(f, 0, attr_name(n.layer, "status"));
+    const bool chain = f.attribute(0, attr_name(n.layer, "u"), EXR_ATTR_FLOAT_VECTOR) != nullptr;
+    if (chain) {
+      for (float u : float_vector(f, 0, path, attr_name(n.layer, "u"))) n.u.push_back(u);
+      if (n.u.empty()) bad(path, "layer " + n.layer + ": no chain rows");
+    }
+    n.rows = static_cast<int>(n.iterations.size());
+    n.columns = s.width;
+    check_unit_rows(path, n, s.width, s.height);
+    plans.push_back(channel_plan(channels, n.layer + ".", n.layer + kOldHistorySuffix + ".", n.layer + kOldChainSuffix + ".", chain));
+    require_total(path, n, plans.back());
+    first.push_back(names.size());
+    names.insert(names.end(), plans.back().names.begin(), plans.back().names.end());
+  }
+  std::vector<std::vector<float>> planes = names.empty() ? std::vector<std::vector<float>>{} : f.read(0, names);
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    LayerLosses l = unit_losses(nodes[i], plans[i], planes, first[i]);
+    on_unit(std::move(nodes[i]), std::move(l));
+  }
+}
+
+// Opens path and hands each unit, in file order, to on_unit(NodeSummary&&, LayerLosses&&), the summary
+// with the unit's metadata only; maps every OpenEXR failure to bad_input.
+template <class F>
+ExrSummary read_units(const std::string& path, F on_unit) {
+  try {
+    ExrFile f(path);
+    ExrSummary s;
+    if (const exr_attribute_t* table = f.attribute(0, kOldNodes, EXR_ATTR_STRING_VECTOR)) {
+      read_old_layout(f, path, table, s, on_unit);
+    } else if (f.attribute(0, "pinnbakeUnits", EXR_ATTR_INT)) {
+      read_parts(f, path, s, on_unit);
+    } else {
+      bad(path, "not a pinnbake loss diagnostics file");
+    }
+    return s;
   } catch (const CoreFailure& e) {
     bad(path, std::string("truncated or corrupt OpenEXR file: ") + (*e.what() ? e.what() : "unreadable"));
   }
@@ -903,162 +1087,33 @@ auto with_exr(const std::string& path, F f) {
 }  // namespace
 
 ExrSummary read_loss_exr(const std::string& path) {
-  return with_exr(path, [&](ExrFile& h, int width, int height) {
-    const exr_attribute_t* table = h.attribute(kAttrNodes, EXR_ATTR_STRING_VECTOR);
-    if (!table) bad(path, "not a pinnbake loss diagnostics file");
-    ExrSummary s;
-    s.width = width;
-    s.height = height;
-    s.header.version = string_attr(h, "pinnbakeVersion");
-    s.header.model = string_attr(h, "pinnbakeModel");
-    s.header.mode = string_attr(h, "pinnbakeMode");
-    s.header.input = string_attr(h, "pinnbakeInput");
-    const std::string seed = string_attr(h, "pinnbakeSeed");
-    if (!seed.empty()) {
-      std::size_t used = 0;
-      try {
-        s.header.seed = std::stoull(seed, &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      if (used != seed.size() || seed[0] == '-') bad(path, "pinnbakeSeed \"" + seed + "\" is not a 64-bit number");
+  std::vector<NodeSummary> nodes;
+  ExrSummary s = read_units(path, [&](NodeSummary&& n, LayerLosses&& l) {
+    const std::size_t w = static_cast<std::size_t>(n.columns), last = static_cast<std::size_t>(n.rows - 1) * w;
+    for (const LayerLosses::Term& t : l.terms) {
+      if (t.history.empty()) continue;
+      n.final_loss.names.push_back(t.name);
+      n.final_loss.values.push_back(t.history.back());
     }
-    if (const exr_attribute_t* c = h.attribute("pinnbakeClamped", EXR_ATTR_INT)) s.clamped = c->i;
-
-    for (int32_t e = 0; e < table->stringvector->n_strings; ++e) {
-      const exr_attr_string_t& cell = table->stringvector->strings[e];
-      const std::string entry = cell.str ? std::string(cell.str, static_cast<std::size_t>(cell.length)) : std::string();
-      const std::size_t eq = entry.find('=');
-      const std::size_t colon = eq == std::string::npos ? eq : entry.find(':', eq);
-      if (colon == std::string::npos || eq == 0) bad(path, "pinnbakeNodes entry \"" + entry + "\" is not layer=index:name");
-      NodeSummary n;
-      n.layer = entry.substr(0, eq);
-      n.name = entry.substr(colon + 1);
-      const std::string index = entry.substr(eq + 1, colon - eq - 1);
-      try {
-        std::size_t used = 0;
-        n.node = std::stoi(index, &used);
-        if (used != index.size()) throw std::invalid_argument(index);
-      } catch (const std::exception&) {
-        bad(path, "pinnbakeNodes entry \"" + entry + "\" has no node index");
-      }
-
-      for (float it : float_vector(h, path, attr_name(n.layer, "iterations"))) n.iterations.push_back(static_cast<int>(it));
-      for (float t : float_vector(h, path, attr_name(n.layer, "times"))) n.times.push_back(t);
-      n.params = string_attr(h, attr_name(n.layer, "params"));
-      n.counts = string_attr(h, attr_name(n.layer, "counts"));
-      n.model = string_attr(h, attr_name(n.layer, "model"));
-      n.status = string_attr(h, attr_name(n.layer, "status"));
-      n.rows = static_cast<int>(n.iterations.size());
-      n.columns = width;
-      if (n.rows < 1 || n.rows > height)
-        bad(path, "layer " + n.layer + ": " + std::to_string(n.rows) + " iterations for " + std::to_string(height) + " rows");
-      if (static_cast<int>(n.times.size()) != width)
-        bad(path, "layer " + n.layer + ": " + std::to_string(n.times.size()) + " times for " + std::to_string(width) + " columns");
-
-      n.final_loss.names = layer_terms(h, n.layer);
-      if (h.attribute(attr_name(n.layer, "u"), EXR_ATTR_FLOAT_VECTOR)) {
-        for (float u : float_vector(h, path, attr_name(n.layer, "u"))) n.u.push_back(u);
-        if (n.u.empty() || static_cast<int>(n.u.size()) > height)
-          bad(path, "layer " + n.layer + ": " + std::to_string(n.u.size()) + " chain rows for " + std::to_string(height) + " rows");
-        for (const std::string& t : layer_terms(h, n.layer, kChainSuffix)) n.chain.push_back({t, 0, 0, 0});
-      }
-      for (const std::string& c : summary_channels(n))
-        if (!h.has_channel(c)) bad(path, "layer " + n.layer + ": missing channel " + c);
-      s.nodes.push_back(std::move(n));
+    const std::vector<float>& total =
+        std::find_if(l.terms.begin(), l.terms.end(), [](const LayerLosses::Term& t) { return t.name == "total"; })->waterfall;
+    const std::size_t worst = static_cast<std::size_t>(std::max_element(total.begin() + static_cast<std::ptrdiff_t>(last), total.end()) - total.begin());
+    n.worst_time = n.times[worst - last];
+    n.worst_total = total[worst];
+    for (const LayerLosses::Term& t : l.chain_terms) {
+      const std::size_t at = static_cast<std::size_t>(std::max_element(t.waterfall.begin(), t.waterfall.end()) - t.waterfall.begin());
+      n.chain.push_back({t.name, t.waterfall[at], n.times[at % w], n.u[at / w]});
     }
-
-    // One read of every layer's channels: a ZIP block decodes all its channels at once, so a read per
-    // layer would decompress the whole file once per layer (measured: 41 s for 256 nodes).
-    if (s.nodes.empty()) return s;  // OpenEXR refuses a read into an empty frame buffer
-    std::vector<std::string> names;
-    std::vector<std::size_t> first;  // per node, its first channel in names
-    for (const NodeSummary& n : s.nodes) {
-      first.push_back(names.size());
-      for (const std::string& c : summary_channels(n)) names.push_back(c);
-    }
-    const auto data = h.read(names);
-    for (std::size_t i = 0; i < s.nodes.size(); ++i) {
-      NodeSummary& n = s.nodes[i];
-      const std::vector<float>& total = data[first[i]];
-      const std::size_t last = static_cast<std::size_t>(n.rows - 1) * static_cast<std::size_t>(width);
-      for (std::size_t t = 0; t < n.final_loss.names.size(); ++t) n.final_loss.values.push_back(data[first[i] + 1 + t][last]);
-      int worst = 0;
-      for (int x = 1; x < width; ++x)
-        if (total[last + x] > total[last + worst]) worst = x;
-      n.worst_time = n.times[static_cast<std::size_t>(worst)];
-      n.worst_total = total[last + worst];
-      for (std::size_t c = 0; c < n.chain.size(); ++c) {
-        const std::vector<float>& plane = data[first[i] + 1 + n.final_loss.names.size() + c];
-        std::size_t at = 0;
-        for (std::size_t k = 0; k < n.u.size() * static_cast<std::size_t>(width); ++k)
-          if (plane[k] > plane[at]) at = k;
-        n.chain[c].value = plane[at];
-        n.chain[c].time = n.times[at % static_cast<std::size_t>(width)];
-        n.chain[c].u = n.u[at / static_cast<std::size_t>(width)];
-      }
-    }
-    return s;
+    nodes.push_back(std::move(n));
   });
+  s.nodes = std::move(nodes);
+  return s;
 }
 
 std::vector<LayerLosses> read_loss_layers(const std::string& path) {
-  const ExrSummary summary = read_loss_exr(path);
-  return with_exr(path, [&](ExrFile& file, int width, int) {
-    std::vector<LayerLosses> out;
-    out.reserve(summary.nodes.size());  // targets point into it
-    std::vector<std::string> names;
-    std::vector<std::vector<float>*> targets;
-    for (const NodeSummary& n : summary.nodes) {
-      LayerLosses& l = out.emplace_back();
-      l.layer = n.layer;
-      l.name = n.name;
-      l.node = n.node;
-      l.rows = n.rows;
-      l.columns = n.columns;
-      l.iterations = n.iterations;
-      l.times.assign(n.times.begin(), n.times.end());
-      const std::string plane_prefix = n.layer + ".", history_prefix = n.layer + kHistorySuffix + ".";
-      for (const std::string& term : layer_terms(file, n.layer, "")) l.terms.push_back({term, {}, {}});
-      l.u = n.u;
-      for (const NodeSummary::ChainWorst& c : n.chain) l.chain_terms.push_back({c.term, {}, {}});
-      for (LayerLosses::Term& t : l.chain_terms) {
-        names.push_back(n.layer + kChainSuffix + "." + t.name);
-        targets.push_back(&t.waterfall);
-      }
-      for (LayerLosses::Term& t : l.terms) {
-        names.push_back(plane_prefix + t.name);
-        targets.push_back(&t.waterfall);
-        if (file.has_channel(history_prefix + t.name)) {
-          names.push_back(history_prefix + t.name);
-          targets.push_back(&t.history);
-        }
-      }
-    }
-    if (names.empty()) return out;
-    std::vector<std::vector<float>> data = file.read(names);
-    for (std::size_t i = 0; i < names.size(); ++i) *targets[i] = std::move(data[i]);
-    for (LayerLosses& l : out) {
-      for (LayerLosses::Term& t : l.chain_terms) t.waterfall.resize(l.u.size() * static_cast<std::size_t>(width));
-      for (LayerLosses::Term& t : l.terms) {
-        t.waterfall.resize(static_cast<std::size_t>(l.rows) * static_cast<std::size_t>(width));
-        if (t.history.empty()) continue;
-        std::vector<float> rows(static_cast<std::size_t>(l.rows));
-        for (int r = 0; r < l.rows; ++r) rows[static_cast<std::size_t>(r)] = t.history[static_cast<std::size_t>(r) * width];
-        t.history = std::move(rows);
-      }
-    }
-    return out;
-  });
-}
-
-std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height) {
-  return with_exr(path, [&](ExrFile& file, int w, int h) {
-    if (!file.has_channel(channel)) bad(path, "no channel " + channel);
-    if (width) *width = w;
-    if (height) *height = h;
-    return std::move(file.read({channel})[0]);
-  });
+  std::vector<LayerLosses> layers;
+  read_units(path, [&](NodeSummary&&, LayerLosses&& l) { layers.push_back(std::move(l)); });
+  return layers;
 }
 
 }  // namespace pinnbake::diag

@@ -1,17 +1,17 @@
-// OpenEXR loss diagnostics: one single-part scanline file per baked asset, float32 channels named
-// "layer.channel", and a reader for `pinnbake diag`.
-//
-// Layers, per baked node (layer names sanitised to [A-Za-z0-9_] and made unique; the header maps them
-// back to node names and indices):
-//   <node>.<term>          the training waterfall (fit/result.h), columns x rows, one channel per loss
-//                          term of the node's model (spring: momentum, energy, keys, total)
-//   <node>_history.<term>  row r = the mean loss term at the row's iteration, repeated along x
-//   <node>_tu.<term>       chain models only (fit/result.h ChainMap): the final field's residual per
-//                          term with time across (the waterfall's columns) and u down (row i = chain
-//                          node i, top first; rows below the chain are 0)
-// The data window is columns x rows of the largest waterfall (or chain); a node with fewer rows repeats its
-// last row. Header attributes (all prefixed "pinnbake"): version, model, mode, seed, node table, and per layer
-// the row iterations, learned parameters, iteration counts, model and status.
+// OpenEXR loss diagnostics: one multi-part scanline file per baked asset, one part per fit unit (a baked
+// node's spring, rotation or rope fit), float32 channels, ZIP, written and read through OpenEXRCore
+// (OpenEXR's C library); a reader for `pinnbake diag`, `--png` and the HTML page, which also reads the
+// single-part layout of older bakes. docs/exr.md is the reference; in short, per unit part, named after the
+// unit (the node name sanitised to [A-Za-z0-9_] and made unique):
+//   <term>          the training waterfall (fit/result.h), columns x rows, one channel per loss term of the
+//                   unit's model (spring: momentum, energy, keys, total)
+//   history.<term>  row r = the mean loss term at the row's iteration, repeated along x
+//   tu.<term>       chain models only (fit/result.h ChainMap): the final field's residual per term with
+//                   time across (the waterfall's columns) and u down (row i = chain node i, top first)
+// A part's data window is columns x max(waterfall rows, chain rows); below its own rows a waterfall repeats
+// its last row and a chain map is 0. Each part carries the unit's metadata (node, model, status, solver
+// counts, parameters, row iterations, column times, chain u, clamped values) as attributes, the first part
+// the file's too (version, models, mode, seed, input, unit count).
 #pragma once
 
 #include <cstddef>
@@ -97,8 +97,8 @@ struct ExrHeader {
 struct LayerLosses;
 
 // Throws Error(io) on failure; writes atomically (temp + rename). Nodes without a waterfall are skipped.
-// The file is streamed out a chunk at a time (from the reports or their spills): what it holds in memory
-// is one chunk (16 rows of every channel for ZIP, 1 for ZIPS) and the codec's buffers of its size.
+// The pixels are streamed out a chunk (16 rows of one part) at a time, from the reports or their spills;
+// OpenEXRCore holds the parts' headers.
 // Returns the layer name of each node ("" for a skipped one), for the report. `layers`, when given,
 // receives what read_loss_layers(path) reads back (float32 values, clamped as written), so a caller that
 // renders the file it has just written (bake --html) need not read it.
@@ -106,14 +106,14 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
                                         const std::vector<NodeDiagnostics>& nodes,
                                         std::vector<LayerLosses>* layers = nullptr);
 
-// What `pinnbake diag` prints, read back through OpenEXR.
+// What `pinnbake diag` prints, read back through OpenEXRCore.
 struct NodeSummary {
   std::string layer;
   std::string name;
   int node = -1;
   int rows = 0;
   int columns = 0;
-  fit::Losses final_loss;     // last history row, per term (the layer's channels, sorted by name)
+  fit::Losses final_loss;     // last own history row, per term (the history channels, sorted by name)
   double worst_time = 0;      // seconds: column of the largest final-row total
   double worst_total = 0;
   std::vector<int> iterations;
@@ -121,7 +121,7 @@ struct NodeSummary {
   std::string params;         // the model's parameters "symbol=value ..." as written (spring: "omega=.. k=.. ...")
   std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
   std::string model, status;  // as the report names them
-  // Chain layers (<layer>_tu): per term its largest value over (t, u) and where.
+  // Chain units (tu.<term>): per term its largest value over (t, u) and where.
   struct ChainWorst {
     std::string term;
     double value = 0, time = 0, u = 0;
@@ -131,17 +131,18 @@ struct NodeSummary {
 };
 struct ExrSummary {
   ExrHeader header;
-  int width = 0, height = 0;
+  int width = 0, height = 0;  // the units' shared columns; the tallest part's rows
   int clamped = 0;  // non-finite or out-of-float-range values the writer clamped to +-FLT_MAX
   std::vector<NodeSummary> nodes;
 };
 
-// Throws Error(bad_input) for a file that is not a pinnbake diagnostics EXR, Error(io) when unreadable.
+// Throws Error(bad_input) for a file that is not a pinnbake diagnostics EXR (either layout), Error(io)
+// when unreadable.
 ExrSummary read_loss_exr(const std::string& path);
 
-// Every loss term of every layer, for renderers (diag/png.h). The terms are whatever <layer>.<term>
-// channels the file has, in its channel order, each with its <layer>_history.<term> rows when present;
-// planes are cropped to the layer's own rows. Errors as read_loss_exr.
+// Every loss term of every unit, for renderers (diag/png.h). The terms are whatever waterfall channels the
+// unit's part has, in the file's (sorted) channel order, each with its history rows when present; planes
+// are cropped to the unit's own rows. Errors as read_loss_exr.
 struct LayerLosses {
   std::string layer, name;
   int node = -1;
@@ -155,15 +156,12 @@ struct LayerLosses {
   };
   std::vector<Term> terms;
   std::vector<double> u;         // chain rows (u along the chain); empty without a chain map
-  std::vector<Term> chain_terms; // the <layer>_tu planes, u.size() x columns (no history)
+  std::vector<Term> chain_terms; // the tu.<term> planes, u.size() x columns (no history)
 };
 std::vector<LayerLosses> read_loss_layers(const std::string& path);
 
-// Raw channel read-back (tests): width*height floats, row-major, of "layer.channel".
-std::vector<float> read_exr_channel(const std::string& path, const std::string& channel, int* width, int* height);
-
 std::string sanitize_layer_name(const std::string& name);  // "Arm.L 01" -> "Arm_L_01"; empty -> "node"
-// Sanitised, unique layer names for the given node names, in order (neither L nor L_history repeats).
+// Sanitised, unique layer (part) names for the given node names, in order.
 std::vector<std::string> layer_names(const std::vector<std::string>& names);
 
 }  // namespace pinnbake::diag

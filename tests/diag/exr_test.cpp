@@ -5,20 +5,26 @@
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
+#include <ImfInputPart.h>
 #include <ImfIntAttribute.h>
+#include <ImfMultiPartInputFile.h>
+#include <ImfMultiPartOutputFile.h>
 #include <ImfOutputFile.h>
+#include <ImfOutputPart.h>
 #include <ImfStringAttribute.h>
 #include <ImfStringVectorAttribute.h>
 #include <gtest/gtest.h>
 #include <sys/resource.h>
 
 #include <csignal>
+#include <cstdlib>
 
 #include <cfloat>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <set>
 
 #include "core/error.h"
@@ -85,21 +91,52 @@ float expected_history(const fit::FitReport& r, int term, int y) {
 
 const char* kTerms[4] = {"momentum", "energy", "keys", "total"};
 
-std::set<std::string> channel_names(const std::string& path) {
-  Imf::InputFile f(path.c_str());
-  std::set<std::string> out;
-  for (auto it = f.header().channels().begin(); it != f.header().channels().end(); ++it) {
-    EXPECT_EQ(it.channel().type, Imf::FLOAT) << it.name();
-    out.insert(it.name());
+// The reader here is OpenEXR's C++ library, independent of the writer (OpenEXRCore).
+
+// Every part's channels, by part name; every channel FLOAT.
+std::map<std::string, std::set<std::string>> part_channels(const std::string& path) {
+  Imf::MultiPartInputFile f(path.c_str());
+  std::map<std::string, std::set<std::string>> out;
+  for (int p = 0; p < f.parts(); ++p) {
+    std::set<std::string>& names = out[f.header(p).name()];
+    for (auto it = f.header(p).channels().begin(); it != f.header(p).channels().end(); ++it) {
+      EXPECT_EQ(it.channel().type, Imf::FLOAT) << it.name();
+      names.insert(it.name());
+    }
   }
   return out;
 }
 
-std::set<std::string> layer_channels(const std::string& layer) {
+int part_index(const Imf::MultiPartInputFile& f, const std::string& part) {
+  for (int p = 0; p < f.parts(); ++p)
+    if (f.header(p).name() == part) return p;
+  ADD_FAILURE() << "no part " << part;
+  return 0;
+}
+
+// One channel of one part: width x height floats, row-major.
+std::vector<float> imf_channel(const std::string& path, const std::string& part, const std::string& channel, int* width = nullptr,
+                               int* height = nullptr) {
+  Imf::MultiPartInputFile f(path.c_str());
+  Imf::InputPart in(f, part_index(f, part));
+  const Imath::Box2i dw = in.header().dataWindow();
+  const int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
+  EXPECT_NE(in.header().channels().findChannel(channel), nullptr) << part << " " << channel;
+  std::vector<float> px(static_cast<std::size_t>(w) * h, -1.0f);
+  Imf::FrameBuffer fb;
+  fb.insert(channel, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(px.data()), sizeof(float), w * sizeof(float)));
+  in.setFrameBuffer(fb);
+  in.readPixels(dw.min.y, dw.max.y);
+  if (width) *width = w;
+  if (height) *height = h;
+  return px;
+}
+
+std::set<std::string> unit_channels() {
   std::set<std::string> s;
   for (const char* t : kTerms) {
-    s.insert(layer + "." + t);
-    s.insert(layer + "_history." + t);
+    s.insert(t);
+    s.insert(std::string("history.") + t);
   }
   return s;
 }
@@ -130,55 +167,59 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   write_loss_exr(path, make_header(),
                  {{"Arm.L", 3, &a, "spring", "ok"}, {"NoDiag", 4, &empty, "spring", "ok"}, {"Arm L", 7, &b, "spring", "capped"}});
 
-  // Channels: the exact set, all FLOAT.
-  std::set<std::string> want = layer_channels("Arm_L");
-  for (const auto& c : layer_channels("Arm_L_2")) want.insert(c);
-  EXPECT_EQ(channel_names(path), want);
+  // One part per unit, in order, each with the unit's channels, all FLOAT.
+  EXPECT_EQ(part_channels(path), (std::map<std::string, std::set<std::string>>{{"Arm_L", unit_channels()}, {"Arm_L_2", unit_channels()}}));
 
-  // Every pixel, through the raw reader.
+  // Every pixel, each part its own rows.
   for (const auto& [layer, rep] : {std::pair{std::string("Arm_L"), &a}, std::pair{std::string("Arm_L_2"), &b}}) {
     for (int t = 0; t < 4; ++t) {
       int w = 0, h = 0;
-      const std::vector<float> px = read_exr_channel(path, layer + "." + kTerms[t], &w, &h);
+      const std::vector<float> px = imf_channel(path, layer, kTerms[t], &w, &h);
       ASSERT_EQ(w, 5);
-      ASSERT_EQ(h, 5);
-      ASSERT_EQ(px.size(), 25u);
+      ASSERT_EQ(h, rep->waterfall.rows());
       for (int y = 0; y < h; ++y)
         for (int x = 0; x < w; ++x)
           ASSERT_EQ(px[y * w + x], expected_term(*rep, t, y, x)) << layer << " " << kTerms[t] << " " << x << "," << y;
-      const std::vector<float> hist = read_exr_channel(path, layer + "_history." + kTerms[t], &w, &h);
+      const std::vector<float> hist = imf_channel(path, layer, std::string("history.") + kTerms[t], &w, &h);
       for (int y = 0; y < h; ++y)
         for (int x = 0; x < w; ++x)
           ASSERT_EQ(hist[y * w + x], expected_history(*rep, t, y)) << layer << " history " << kTerms[t] << " " << y;
     }
   }
 
-  // Header attributes, read with OpenEXR directly.
+  // Attributes: the file's in the first part, each unit's in its own.
   {
-    Imf::InputFile f(path.c_str());
-    const Imf::Header& h = f.header();
-    EXPECT_EQ(h.compression(), Imf::ZIP_COMPRESSION);
-    EXPECT_EQ(h.dataWindow().min, Imath::V2i(0, 0));
-    EXPECT_EQ(h.dataWindow().max, Imath::V2i(4, 4));
-    EXPECT_EQ(h.typedAttribute<Imf::StringVectorAttribute>("pinnbakeNodes").value(),
-              (std::vector<std::string>{"Arm_L=3:Arm.L", "Arm_L_2=7:Arm L"}));
+    Imf::MultiPartInputFile f(path.c_str());
+    ASSERT_EQ(f.parts(), 2);
+    EXPECT_EQ(f.header(0).name(), "Arm_L");
+    EXPECT_EQ(f.header(1).name(), "Arm_L_2");
+    const Imf::Header& h = f.header(0);
     EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeSeed").value(), "18446744073709551557");
-    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeModel").value(), "spring");
-    EXPECT_EQ(h.typedAttribute<Imf::IntAttribute>("pinnbakeClamped").value(), 0);
-    EXPECT_EQ(h.typedAttribute<Imf::FloatVectorAttribute>("pinnbake.Arm_L.iterations").value(),
-              (std::vector<float>{0, 4, 16}));
-    EXPECT_EQ(h.typedAttribute<Imf::FloatVectorAttribute>("pinnbake.Arm_L_2.iterations").value(),
-              (std::vector<float>{0, 4, 16, 64, 256}));
-    EXPECT_EQ(h.typedAttribute<Imf::FloatVectorAttribute>("pinnbake.Arm_L.times").value(),
-              (std::vector<float>{0.0f, 0.1f, 0.2f, 0.3f, 0.4f}));
-    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L.params").value(),
-              "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
-    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.counts").value(),
-              "adam=300 lbfgs=40 evals=412");
-    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L.status").value(), "ok");
-    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.status").value(), "capped");
-    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbake.Arm_L_2.model").value(), "spring");
-    for (auto it = h.begin(); it != h.end(); ++it) EXPECT_LT(std::string(it.name()).size(), 64u) << it.name();
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeModels").value(), "spring");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeVersion").value(), "0.1.0");
+    EXPECT_EQ(h.typedAttribute<Imf::StringAttribute>("pinnbakeInput").value(), "scene.gltf");
+    EXPECT_EQ(h.typedAttribute<Imf::IntAttribute>("pinnbakeUnits").value(), 2);
+    EXPECT_EQ(f.header(1).find("pinnbakeUnits"), f.header(1).end());
+    for (int p = 0; p < 2; ++p) {
+      const Imf::Header& u = f.header(p);
+      EXPECT_EQ(u.compression(), Imf::ZIP_COMPRESSION);
+      EXPECT_EQ(u.dataWindow().min, Imath::V2i(0, 0));
+      EXPECT_EQ(u.dataWindow().max, Imath::V2i(4, p == 0 ? 2 : 4));
+      EXPECT_EQ(u.typedAttribute<Imf::IntAttribute>("pinnbakeClamped").value(), 0);
+      EXPECT_EQ(u.typedAttribute<Imf::FloatVectorAttribute>("pinnbakeTimes").value(), (std::vector<float>{0.0f, 0.1f, 0.2f, 0.3f, 0.4f}));
+      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeParams").value(), "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
+      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeSolver").value(), "adam=300 lbfgs=40 evals=412");
+      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeModel").value(), "spring");
+      EXPECT_EQ(u.find("pinnbakeU"), u.end());  // not a chain
+    }
+    EXPECT_EQ(f.header(0).typedAttribute<Imf::FloatVectorAttribute>("pinnbakeIterations").value(), (std::vector<float>{0, 4, 16}));
+    EXPECT_EQ(f.header(1).typedAttribute<Imf::FloatVectorAttribute>("pinnbakeIterations").value(), (std::vector<float>{0, 4, 16, 64, 256}));
+    EXPECT_EQ(f.header(0).typedAttribute<Imf::IntAttribute>("pinnbakeNode").value(), 3);
+    EXPECT_EQ(f.header(1).typedAttribute<Imf::IntAttribute>("pinnbakeNode").value(), 7);
+    EXPECT_EQ(f.header(0).typedAttribute<Imf::StringAttribute>("pinnbakeNodeName").value(), "Arm.L");
+    EXPECT_EQ(f.header(1).typedAttribute<Imf::StringAttribute>("pinnbakeNodeName").value(), "Arm L");
+    EXPECT_EQ(f.header(0).typedAttribute<Imf::StringAttribute>("pinnbakeStatus").value(), "ok");
+    EXPECT_EQ(f.header(1).typedAttribute<Imf::StringAttribute>("pinnbakeStatus").value(), "capped");
   }
 
   // The summary reader.
@@ -221,25 +262,21 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   EXPECT_EQ(na.params, "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
 }
 
-TEST(LossExr, LayerNamesAvoidHistoryClashes) {
+// Part names are unique (OpenEXR requires it of a multi-part file): clashing node names get _2, _3, ...
+TEST(LossExr, PartNamesAreUnique) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   const fit::FitReport r = make_report(2, 3, 1.0, 0);
-  write_loss_exr(path, make_header(), {{"Arm", 0, &r, {}, {}}, {"Arm_history", 1, &r, {}, {}}, {"Arm", 2, &r, {}, {}}, {"", 3, &r, {}, {}}});
-  const std::set<std::string> got = channel_names(path);
-  EXPECT_EQ(got.size(), 4u * 8u);  // no channel shared between two nodes
+  write_loss_exr(path, make_header(),
+                 {{"Arm", 0, &r, {}, {}}, {"Arm_2", 1, &r, {}, {}}, {"Arm", 2, &r, {}, {}}, {"", 3, &r, {}, {}}, {"Arm_history", 4, &r, {}, {}}});
+  const std::map<std::string, std::set<std::string>> parts = part_channels(path);
+  EXPECT_EQ(parts.size(), 5u);
+  for (const auto& [part, channels] : parts) EXPECT_EQ(channels, unit_channels()) << part;
   const ExrSummary s = read_loss_exr(path);
-  ASSERT_EQ(s.nodes.size(), 4u);
-  std::set<std::string> layers;
-  for (const NodeSummary& n : s.nodes) {
-    layers.insert(n.layer);
-    for (const auto& c : layer_channels(n.layer)) EXPECT_TRUE(got.count(c)) << c;
-  }
-  EXPECT_EQ(layers.size(), 4u);
-  for (const NodeSummary& a : s.nodes)
-    for (const NodeSummary& b : s.nodes) EXPECT_NE(a.layer, b.layer + "_history");
-  EXPECT_EQ(s.nodes[0].layer, "Arm");
-  EXPECT_EQ(s.nodes[3].layer, "node");
+  ASSERT_EQ(s.nodes.size(), 5u);
+  std::vector<std::string> layers;
+  for (const NodeSummary& n : s.nodes) layers.push_back(n.layer);
+  EXPECT_EQ(layers, (std::vector<std::string>{"Arm", "Arm_2", "Arm_3", "node", "Arm_history"}));
   EXPECT_EQ(s.nodes[3].name, "");
   EXPECT_EQ(s.nodes[2].node, 2);
 }
@@ -253,12 +290,12 @@ TEST(LossExr, NonFiniteValuesAreClampedAndCounted) {
   r.waterfall.planes[1][2] = -std::numeric_limits<float>::infinity();
   r.waterfall.history[0][3] = 1e300;  // finite double, not a float
   write_loss_exr(path, make_header(), {{"n", 0, &r, {}, {}}});
-  const std::vector<float> m = read_exr_channel(path, "n.momentum", nullptr, nullptr);
+  const std::vector<float> m = imf_channel(path, "n", "momentum");
   EXPECT_EQ(m[0], FLT_MAX);
   EXPECT_EQ(m[1], FLT_MAX);
   EXPECT_EQ(m[2], r.waterfall.planes[0][2]);
-  EXPECT_EQ(read_exr_channel(path, "n.energy", nullptr, nullptr)[2], -FLT_MAX);
-  for (float v : read_exr_channel(path, "n_history.total", nullptr, nullptr)) EXPECT_EQ(v, FLT_MAX);
+  EXPECT_EQ(imf_channel(path, "n", "energy")[2], -FLT_MAX);
+  for (float v : imf_channel(path, "n", "history.total")) EXPECT_EQ(v, FLT_MAX);
   const ExrSummary s = read_loss_exr(path);
   EXPECT_EQ(s.clamped, 4);  // three pixels and one history value (one row: each written once)
   EXPECT_EQ(s.nodes.at(0).final_loss.get("total"), FLT_MAX);
@@ -304,7 +341,7 @@ TEST(LossExr, ReplacesAnExistingFileOnlyWithACompleteOne) {
   EXPECT_EQ(entries, 1);
 }
 
-TEST(LossExr, NoWaterfallsGivesAnEmptyNodeTable) {
+TEST(LossExr, NoWaterfallsGivesAFileOfNoUnits) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   const fit::FitReport empty;
@@ -312,7 +349,8 @@ TEST(LossExr, NoWaterfallsGivesAnEmptyNodeTable) {
   const ExrSummary s = read_loss_exr(path);
   EXPECT_TRUE(s.nodes.empty());
   EXPECT_EQ(s.header.seed, 18446744073709551557ULL);
-  EXPECT_EQ(channel_names(path), (std::set<std::string>{"empty"}));
+  EXPECT_EQ(part_channels(path), (std::map<std::string, std::set<std::string>>{{"empty", {"empty"}}}));
+  EXPECT_EQ(Imf::MultiPartInputFile(path.c_str()).header(0).typedAttribute<Imf::IntAttribute>("pinnbakeUnits").value(), 0);
 }
 
 std::string expect_error(const std::string& path, Exit code) {
@@ -430,40 +468,11 @@ TEST(LossExr, ReadLossLayersFindsEveryTermOfEveryLayerCroppedToItsRows) {
   }
 }
 
-// A 16-row ZIP block holds 16 rows of every channel of every node, and OpenEXR keeps it and two compressor
-// buffers while writing (2 GB for 10,000 nodes): past kMaxZipBlockBytes (4 MiB) the file is written in
-// 1-row ZIPS blocks, a small one stays ZIP. Both read back to the exact floats.
-TEST(LossExr, ManyNodesAreWrittenInOneRowBlocksAndReadBackExactly) {
-  TempDir dir;
-  const int cols = 128;  // 16 rows x 8 channels x 128 columns x 4 B = 64 KB per node: 64 nodes fill 4 MiB
-  for (const int nodes : {2, 64, 65}) {
-    SCOPED_TRACE(nodes);
-    std::vector<fit::FitReport> reports;
-    for (int i = 0; i < nodes; ++i) reports.push_back(make_report(12, cols, 1.0 + i, i % cols));
-    std::vector<NodeDiagnostics> in;
-    for (int i = 0; i < nodes; ++i) in.push_back({"N" + std::to_string(i), i, &reports[static_cast<std::size_t>(i)], {}, {}});
-    const std::string path = (dir / ("n" + std::to_string(nodes) + ".exr")).string();
-    write_loss_exr(path, make_header(), in);
-    EXPECT_EQ(Imf::InputFile(path.c_str()).header().compression(), nodes > 64 ? Imf::ZIPS_COMPRESSION : Imf::ZIP_COMPRESSION);
-    const std::vector<LayerLosses> layers = read_loss_layers(path);
-    ASSERT_EQ(layers.size(), static_cast<std::size_t>(nodes));
-    const int term_of[4] = {1, 2, 0, 3};  // EXR's channel order into kTerms
-    for (int li = 0; li < nodes; li += 21) {
-      const LayerLosses& l = layers[static_cast<std::size_t>(li)];
-      const fit::FitReport& r = reports[static_cast<std::size_t>(li)];
-      ASSERT_EQ(l.rows, 12);
-      for (std::size_t t = 0; t < l.terms.size(); ++t)
-        for (int y = 0; y < l.rows; ++y)
-          for (int x = 0; x < cols; x += 9)
-            ASSERT_EQ(l.terms[t].waterfall[static_cast<std::size_t>(y * cols + x)], expected_term(r, term_of[t], y, x));
-    }
-  }
-}
-
-// Regression, issue 10's 10,000-node bake: OpenEXRCore's coding pipelines count a chunk's channels in an
-// int16_t, so a file of more than 32,767 channels (4,096 nodes and up) failed to write, and to read, with
-// "Mismatch in channel counts: stored 14464, incoming 80000". 4,097 one-pixel-row nodes: 32,776 channels,
-// read back by OpenEXR's C++ library and by read_loss_layers.
+// Regression, the 10,000-node bake: with every node's channels in one part, OpenEXRCore's coding pipelines
+// counted the part's channels in an int16_t, so a file of more than 32,767 channels (4,096 nodes and up)
+// failed to write, and to read, with "Mismatch in channel counts: stored 14464, incoming 80000". A part
+// per unit: 4,097 one-row units (32,776 channels), read back by OpenEXR's C++ library and by
+// read_loss_layers.
 TEST(LossExr, MoreThan32767ChannelsAreWrittenAndReadBack) {
   TempDir dir;
   const int nodes = 4097, cols = 2;
@@ -473,19 +482,22 @@ TEST(LossExr, MoreThan32767ChannelsAreWrittenAndReadBack) {
   for (int i = 0; i < nodes; ++i) in.push_back({"N" + std::to_string(i), i, &reports[static_cast<std::size_t>(i)], {}, {}});
   const std::string path = (dir / "many.exr").string();
   write_loss_exr(path, make_header(), in);
-  EXPECT_EQ(channel_names(path).size(), static_cast<std::size_t>(8 * nodes));
   const std::vector<LayerLosses> layers = read_loss_layers(path);
   ASSERT_EQ(layers.size(), static_cast<std::size_t>(nodes));
+  Imf::MultiPartInputFile f(path.c_str());
+  ASSERT_EQ(f.parts(), nodes);
   const int term_of[4] = {1, 2, 0, 3};  // EXR's channel order into kTerms
   for (const int i : {0, 1, 2048, 4095, 4096}) {
     const fit::FitReport& r = reports[static_cast<std::size_t>(i)];
     const std::string layer = "N" + std::to_string(i);
-    Imf::InputFile f(path.c_str());
+    ASSERT_EQ(f.header(i).name(), layer);
+    EXPECT_EQ(f.header(i).compression(), Imf::ZIP_COMPRESSION);
+    Imf::InputPart part(f, i);
     std::vector<float> px(cols);
     Imf::FrameBuffer fb;
-    fb.insert(layer + ".total", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(px.data()), sizeof(float), cols * sizeof(float)));
-    f.setFrameBuffer(fb);
-    f.readPixels(0, 0);
+    fb.insert("total", Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(px.data()), sizeof(float), cols * sizeof(float)));
+    part.setFrameBuffer(fb);
+    part.readPixels(0, 0);
     for (int x = 0; x < cols; ++x) EXPECT_EQ(px[static_cast<std::size_t>(x)], expected_term(r, 3, 0, x)) << layer;
     const LayerLosses& l = layers[static_cast<std::size_t>(i)];
     ASSERT_EQ(l.layer, layer);
@@ -530,8 +542,8 @@ TEST(LossExr, RopeChainLayerIsTheFieldsResidualOverTimeAndU) {
   std::vector<LayerLosses> written;
   write_loss_exr(path, {"test", "rope", "exact", 1, "in.gltf"}, {{"Rope", 0, &f.report, "rope", "ok"}}, &written);
   int w = 0, h = 0;
-  const std::vector<float> mom = read_exr_channel(path, "Rope_tu.momentum", &w, &h);
-  const std::vector<float> con = read_exr_channel(path, "Rope_tu.constitutive", &w, &h);
+  const std::vector<float> mom = imf_channel(path, "Rope", "tu.momentum", &w, &h);
+  const std::vector<float> con = imf_channel(path, "Rope", "tu.constitutive", &w, &h);
   ASSERT_EQ(w, map.columns());
   ASSERT_GE(h, N);
   const double g = 9.81, gamma = s.damping, kc = s.constitutive_scale;
@@ -617,14 +629,6 @@ TEST(LossExr, WrittenLayersAreWhatReadLossLayersReadsBack) {
   EXPECT_EQ(read[1].terms[0].waterfall[3], FLT_MAX);  // energy, the clamped infinity
 }
 
-TEST(LossExr, UnknownChannelIsAnError) {
-  TempDir dir;
-  const std::string path = (dir / "loss.exr").string();
-  const fit::FitReport r = make_report(2, 3, 1.0, 0);
-  write_loss_exr(path, make_header(), {{"n", 0, &r, {}, {}}});
-  EXPECT_THROW(read_exr_channel(path, "n.nothing", nullptr, nullptr), Error);
-}
-
 // A chain map by hand: values distinct per (term, row, column), one beyond float range.
 fit::ChainMap make_chain(int rows, int cols) {
   fit::ChainMap m;
@@ -690,8 +694,8 @@ void spill_writes_the_in_memory_files_bytes(std::size_t memory_bytes) {
   }
   EXPECT_EQ(folder_entries(dir / "out"), std::vector<std::string>{"spilled.exr"});
   EXPECT_EQ(read_file(spilled), read_file(memory));
-  // B: row 0's two, row 2's history value, row 4's one written for file rows 4, 5, 6; the chain's one.
-  EXPECT_EQ(read_loss_exr(spilled).clamped, 2 + 1 + 3 + 1);
+  // B: row 0's two, row 2's history value, row 4's one (its part's last row); Rope's chain's one.
+  EXPECT_EQ(read_loss_exr(spilled).clamped, 2 + 1 + 1 + 1);
   ASSERT_EQ(spill_layers.size(), 3u);
   for (std::size_t i = 0; i < 3; ++i) {
     ASSERT_EQ(spill_layers[i].terms.size(), memory_layers[i].terms.size());
@@ -722,37 +726,42 @@ TEST(PlaneSpill, UnwritableFolderIsAnIoErrorNamingIt) {
             std::string::npos);
 }
 
-// pinnbake reads its ZIP, ZIPS and uncompressed chunks itself and any other compression through
-// OpenEXRCore's decoder: a diagnostics file re-saved by OpenEXR's C++ library (another writer) with each
-// of them reads back as the original does.
+// A diagnostics file re-saved by OpenEXR's C++ library (another writer) with another compression reads
+// back as the original does: the reader takes whatever OpenEXR decodes.
 TEST(LossExr, ReSavedWithAnotherCompressionReadsTheSame) {
   TempDir dir;
   std::vector<fit::FitReport> reports{make_report(12, 7, 1.0, 2), make_report(3, 7, 5.0, 4)};
-  reports[1].chain = make_chain(18, 7);  // 18 rows: a ZIP file's two chunks, the second of 2 rows
+  reports[1].chain = make_chain(18, 7);  // 18 rows: a ZIP part's two chunks, the second of 2 rows
   const std::string path = (dir / "loss.exr").string();
   write_loss_exr(path, make_header(), {{"A", 0, &reports[0], "spring", "ok"}, {"Rope", 1, &reports[1], "rope", "ok"}});
   const std::vector<LayerLosses> original = read_loss_layers(path);
-  for (const Imf::Compression c : {Imf::NO_COMPRESSION, Imf::ZIPS_COMPRESSION, Imf::ZIP_COMPRESSION, Imf::PIZ_COMPRESSION,
-                                   Imf::RLE_COMPRESSION}) {
+  for (const Imf::Compression c : {Imf::NO_COMPRESSION, Imf::ZIPS_COMPRESSION, Imf::PIZ_COMPRESSION, Imf::RLE_COMPRESSION}) {
     SCOPED_TRACE(static_cast<int>(c));
     const std::string copy = (dir / ("copy" + std::to_string(static_cast<int>(c)) + ".exr")).string();
     {
-      Imf::InputFile src(path.c_str());
-      Imf::Header h = src.header();
-      h.compression() = c;
-      const Imath::Box2i dw = h.dataWindow();
-      const std::size_t w = static_cast<std::size_t>(dw.max.x - dw.min.x + 1), rows = static_cast<std::size_t>(dw.max.y - dw.min.y + 1);
-      std::vector<std::vector<float>> pixels;
-      Imf::FrameBuffer fb;
-      for (auto it = h.channels().begin(); it != h.channels().end(); ++it) {
-        pixels.emplace_back(w * rows);
-        fb.insert(it.name(), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(pixels.back().data()), sizeof(float), w * sizeof(float)));
+      Imf::MultiPartInputFile src(path.c_str());
+      std::vector<Imf::Header> headers;
+      for (int p = 0; p < src.parts(); ++p) {
+        headers.push_back(src.header(p));
+        headers.back().compression() = c;
       }
-      src.setFrameBuffer(fb);
-      src.readPixels(dw.min.y, dw.max.y);
-      Imf::OutputFile dst(copy.c_str(), h);
-      dst.setFrameBuffer(fb);
-      dst.writePixels(static_cast<int>(rows));
+      Imf::MultiPartOutputFile dst(copy.c_str(), headers.data(), static_cast<int>(headers.size()));
+      for (int p = 0; p < src.parts(); ++p) {
+        const Imath::Box2i dw = headers[static_cast<std::size_t>(p)].dataWindow();
+        const std::size_t w = static_cast<std::size_t>(dw.max.x - dw.min.x + 1), rows = static_cast<std::size_t>(dw.max.y - dw.min.y + 1);
+        std::vector<std::vector<float>> pixels;
+        Imf::FrameBuffer fb;
+        for (auto it = headers[static_cast<std::size_t>(p)].channels().begin(); it != headers[static_cast<std::size_t>(p)].channels().end(); ++it) {
+          pixels.emplace_back(w * rows);
+          fb.insert(it.name(), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(pixels.back().data()), sizeof(float), w * sizeof(float)));
+        }
+        Imf::InputPart in(src, p);
+        in.setFrameBuffer(fb);
+        in.readPixels(dw.min.y, dw.max.y);
+        Imf::OutputPart out(dst, p);
+        out.setFrameBuffer(fb);
+        out.writePixels(static_cast<int>(rows));
+      }
     }
     const std::vector<LayerLosses> again = read_loss_layers(copy);
     ASSERT_EQ(again.size(), original.size());
@@ -767,6 +776,130 @@ TEST(LossExr, ReSavedWithAnotherCompressionReadsTheSame) {
         EXPECT_EQ(again[i].chain_terms[t].waterfall, original[i].chain_terms[t].waterfall) << i << " " << t;
     }
   }
+}
+
+// The layout of older bakes, one part of every unit's channels "<L>.<term>", "<L>_history.<term>",
+// "<L>_tu.<term>" and header attributes "pinnbake.<L>.<what>", written here with OpenEXR's C++ library
+// as pinnbake wrote it (16-row ZIP chunks; a spring layer of 3 rows and a rope layer of 2 waterfall rows
+// and 4 chain rows in a 4-row window): diag, --png and the page still read it.
+TEST(LossExr, OlderSinglePartLayoutIsStillRead) {
+  TempDir dir;
+  const std::string path = (dir / "old.loss.exr").string();
+  const int w = 3, h = 4;
+  const fit::FitReport a = make_report(3, w, 1.0, 1), b = make_report(2, w, 5.0, 2);
+  const fit::ChainMap chain = make_chain(4, w);
+  std::map<std::string, std::vector<float>> planes;  // channel -> h x w
+  for (const auto& [layer, r] : {std::pair{std::string("Arm"), &a}, std::pair{std::string("Rope"), &b}})
+    for (int t = 0; t < 4; ++t) {
+      std::vector<float>& p = planes[layer + "." + kTerms[t]];
+      std::vector<float>& q = planes[layer + "_history." + kTerms[t]];
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          p.push_back(expected_term(*r, t, y, x));
+          q.push_back(expected_history(*r, t, y));
+        }
+    }
+  for (int t = 0; t < 3; ++t)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        planes["Rope_tu." + chain.terms[static_cast<std::size_t>(t)]].push_back(
+            std::min(static_cast<float>(chain.planes[static_cast<std::size_t>(t)][static_cast<std::size_t>(y * w + x)]), FLT_MAX));
+  {
+    Imf::Header hd(w, h);
+    hd.compression() = Imf::ZIP_COMPRESSION;
+    hd.insert("pinnbakeVersion", Imf::StringAttribute("0.0.9"));
+    hd.insert("pinnbakeModel", Imf::StringAttribute("spring,rope"));
+    hd.insert("pinnbakeMode", Imf::StringAttribute("soft"));
+    hd.insert("pinnbakeSeed", Imf::StringAttribute("42"));
+    hd.insert("pinnbakeInput", Imf::StringAttribute("old.gltf"));
+    hd.insert("pinnbakeNodes", Imf::StringVectorAttribute({"Arm=2:Arm.L", "Rope=5:Rope top"}));
+    hd.insert("pinnbakeClamped", Imf::IntAttribute(1));
+    for (const auto& [layer, r] : {std::pair{std::string("Arm"), &a}, std::pair{std::string("Rope"), &b}}) {
+      hd.insert("pinnbake." + layer + ".iterations",
+                Imf::FloatVectorAttribute(std::vector<float>(r->waterfall.iterations.begin(), r->waterfall.iterations.end())));
+      hd.insert("pinnbake." + layer + ".times", Imf::FloatVectorAttribute({0.0f, 0.1f, 0.2f}));
+      hd.insert("pinnbake." + layer + ".params", Imf::StringAttribute("k=4"));
+      hd.insert("pinnbake." + layer + ".counts", Imf::StringAttribute("adam=1 lbfgs=2 evals=3"));
+      hd.insert("pinnbake." + layer + ".model", Imf::StringAttribute(layer == "Arm" ? "spring" : "rope"));
+      hd.insert("pinnbake." + layer + ".status", Imf::StringAttribute("ok"));
+    }
+    hd.insert("pinnbake.Rope.u", Imf::FloatVectorAttribute({0.0f, 0.25f, 0.5f, 1.0f}));
+    Imf::FrameBuffer fb;
+    for (auto& [name, p] : planes) {
+      hd.channels().insert(name, Imf::Channel(Imf::FLOAT));
+      fb.insert(name, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(p.data()), sizeof(float), w * sizeof(float)));
+    }
+    Imf::OutputFile f(path.c_str(), hd);
+    f.setFrameBuffer(fb);
+    f.writePixels(h);
+  }
+  const ExrSummary s = read_loss_exr(path);
+  EXPECT_EQ(s.header.version, "0.0.9");
+  EXPECT_EQ(s.header.model, "spring,rope");
+  EXPECT_EQ(s.header.mode, "soft");
+  EXPECT_EQ(s.header.seed, 42u);
+  EXPECT_EQ(s.header.input, "old.gltf");
+  EXPECT_EQ(s.clamped, 1);
+  EXPECT_EQ(s.width, w);
+  EXPECT_EQ(s.height, h);
+  ASSERT_EQ(s.nodes.size(), 2u);
+  EXPECT_EQ(s.nodes[0].layer, "Arm");
+  EXPECT_EQ(s.nodes[0].name, "Arm.L");
+  EXPECT_EQ(s.nodes[0].node, 2);
+  EXPECT_EQ(s.nodes[0].rows, 3);
+  EXPECT_EQ(s.nodes[0].counts, "adam=1 lbfgs=2 evals=3");
+  EXPECT_EQ(s.nodes[1].model, "rope");
+  EXPECT_EQ(s.nodes[0].final_loss.get("momentum"), static_cast<float>(1.0 + 2));  // its own last row, 2
+  EXPECT_NEAR(s.nodes[0].worst_total, 101.0, 1e-5);
+  EXPECT_NEAR(s.nodes[0].worst_time, 0.1, 1e-6);
+  EXPECT_TRUE(s.nodes[0].chain.empty());
+  ASSERT_EQ(s.nodes[1].chain.size(), 3u);
+  EXPECT_EQ(s.nodes[1].chain[0].term, "constitutive");
+  EXPECT_EQ(s.nodes[1].chain[0].value, FLT_MAX);  // the 1e300 of make_chain, clamped
+  EXPECT_EQ(s.nodes[1].u, (std::vector<double>{0, 0.25, 0.5, 1}));
+  const std::vector<LayerLosses> layers = read_loss_layers(path);
+  ASSERT_EQ(layers.size(), 2u);
+  const int term_of[4] = {1, 2, 0, 3};  // sorted order into kTerms
+  for (std::size_t li = 0; li < 2; ++li) {
+    const fit::FitReport& r = li == 0 ? a : b;
+    const LayerLosses& l = layers[li];
+    ASSERT_EQ(l.terms.size(), 4u);
+    for (std::size_t t = 0; t < 4; ++t) {
+      ASSERT_EQ(l.terms[t].waterfall.size(), static_cast<std::size_t>(r.waterfall.rows() * w));
+      for (int y = 0; y < r.waterfall.rows(); ++y) {
+        EXPECT_EQ(l.terms[t].history[static_cast<std::size_t>(y)], expected_history(r, term_of[t], y));
+        for (int x = 0; x < w; ++x) EXPECT_EQ(l.terms[t].waterfall[static_cast<std::size_t>(y * w + x)], expected_term(r, term_of[t], y, x));
+      }
+    }
+  }
+  ASSERT_EQ(layers[1].chain_terms.size(), 3u);
+  EXPECT_EQ(layers[1].chain_terms[2].name, "momentum");
+  EXPECT_EQ(layers[1].chain_terms[2].waterfall, planes["Rope_tu.momentum"]);
+}
+
+// exrheader, Debian's openexr tool (OpenEXR's C++ library), lists every unit's part with its name and
+// channels.
+TEST(LossExr, ExrheaderListsEveryPartAndItsChannels) {
+  if (test::run("command -v exrheader").exit_code != 0) {
+    const char* ci = std::getenv("CI");
+    if (ci && std::string(ci) == "true") FAIL() << "exrheader missing in CI (cmake/setup.sh installs openexr)";
+    GTEST_SKIP() << "exrheader missing: install Debian's openexr (cmake/setup.sh)";
+  }
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  fit::FitReport a = make_report(3, 5, 1.0, 2), b = make_report(2, 5, 2.0, 1);
+  b.chain = make_chain(4, 5);
+  write_loss_exr(path, make_header(), {{"Arm.L", 3, &a, "spring", "ok"}, {"Rope", 7, &b, "rope", "ok"}});
+  const test::RunResult r = test::run("exrheader " + test::quote(path));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("part 0:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("part 1:"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("part 2:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("name (type string): \"Arm_L\""), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("name (type string): \"Rope\""), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tu.constitutive, 32-bit floating-point"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("history.total, 32-bit floating-point"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("pinnbakeUnits (type int): 2"), std::string::npos) << r.out;
 }
 
 }  // namespace
