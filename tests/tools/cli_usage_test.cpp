@@ -3,7 +3,7 @@
 // that are not diagnostics, and `diag --png` images decoded with libpng.
 #include <ImfChannelList.h>
 #include <ImfHeader.h>
-#include <ImfInputFile.h>
+#include <ImfMultiPartInputFile.h>
 #include <gtest/gtest.h>
 #include <map>
 #include <png.h>
@@ -203,12 +203,15 @@ TEST_F(DemoOutputs, BakeAndDiagPrintEveryPathTheyWrote) {
   EXPECT_EQ(printed, files_under(dir_->path));
 }
 
-// Every channel `<layer>.<term>` of the file, counted through OpenEXR itself.
+// The waterfall channels (the names without a '.') of the layer's part, read through OpenEXR itself.
 std::vector<std::string> terms_of(const fs::path& exr, const std::string& layer) {
-  Imf::InputFile f(exr.string().c_str());
+  Imf::MultiPartInputFile f(exr.string().c_str());
   std::vector<std::string> terms;
-  for (auto c = f.header().channels().begin(); c != f.header().channels().end(); ++c)
-    if (std::string(c.name()).rfind(layer + ".", 0) == 0) terms.push_back(std::string(c.name()).substr(layer.size() + 1));
+  for (int p = 0; p < f.parts(); ++p) {
+    if (f.header(p).name() != layer) continue;
+    for (auto c = f.header(p).channels().begin(); c != f.header(p).channels().end(); ++c)
+      if (std::string(c.name()).find('.') == std::string::npos) terms.push_back(c.name());
+  }
   return terms;
 }
 
