@@ -96,7 +96,7 @@ int run_diag(const std::string& file, bool json, const std::string& png_dir) {
       std::snprintf(buf, sizeof buf, "%s%s max %.4g at t=%.4g s u=%.3g", worst.empty() ? "" : "; ", c.term.c_str(), c.value, c.time, c.u);
       worst += buf;
     }
-    std::printf("  %s_tu (time x %d chain nodes): %s\n", n.layer.c_str(), static_cast<int>(n.u.size()), worst.c_str());
+    std::printf("  %s.tu (time x %d chain nodes): %s\n", n.layer.c_str(), static_cast<int>(n.u.size()), worst.c_str());
   }
   if (s.clamped) std::printf("  %d values were non-finite or out of float range and were clamped\n", s.clamped);
   return 0;

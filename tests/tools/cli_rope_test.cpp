@@ -161,7 +161,7 @@ TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
   // diag names the chain layer; --png draws its three (t, u) maps below the history.
   const RunResult d = pinnbake("diag " + quote((dir / "out.loss.exr").string()) + " --png " + quote((dir / "png").string()));
   ASSERT_EQ(d.exit_code, 0) << d.err;
-  EXPECT_NE(d.out.find("RopeTop_tu (time x 8 chain nodes): constitutive max"), std::string::npos) << d.out;
+  EXPECT_NE(d.out.find("RopeTop.tu (time x 8 chain nodes): constitutive max"), std::string::npos) << d.out;
   const std::string png = slurp(dir / "png" / "out.loss.RopeTop.png");
   png_image image{};
   image.version = PNG_IMAGE_VERSION;
