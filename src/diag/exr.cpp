@@ -238,6 +238,12 @@ struct WriteStream : CoreStream {
 // OpenEXRCore's input: the file, read where the library asks (pread). A failed read is the file's io
 // error, not a corrupt file.
 struct ReadStream : CoreStream {
+  ReadStream() = default;
+  ReadStream(const ReadStream&) = delete;
+  ReadStream& operator=(const ReadStream&) = delete;
+  ~ReadStream() {
+    if (fd >= 0) ::close(fd);
+  }
   int fd = -1;
   std::string path;
   static int64_t read(exr_const_context_t, void* user, void* out, uint64_t n, uint64_t offset, exr_stream_error_func_ptr_t) {
@@ -763,22 +769,15 @@ class ExrFile {
     stream_.path = path;
     stream_.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
     if (stream_.fd < 0) fail(Exit::io, path + ": cannot open: " + std::strerror(errno));
-    static constexpr char kMagic[] = {0x76, 0x2f, 0x31, 0x01};  // every OpenEXR file starts with it
-    char magic[sizeof kMagic] = {};
-    if (ReadStream::read(nullptr, &stream_, magic, sizeof magic, 0, nullptr) != static_cast<int64_t>(sizeof magic) ||
-        std::memcmp(magic, kMagic, sizeof magic) != 0) {
-      if (stream_.io) std::rethrow_exception(stream_.io);
-      bad(path, "not an OpenEXR file (no EXR magic number)");
-    }
     exr_context_initializer_t init = initializer(stream_);
     init.read_fn = &ReadStream::read;
     init.size_fn = &ReadStream::size;
-    check(stream_, exr_start_read(&exr_.ctx, path.c_str(), &init));
+    const exr_result_t rv = exr_start_read(&exr_.ctx, path.c_str(), &init);
+    // The library's word for a file without the magic number (a shorter one is a truncated file).
+    if (rv != EXR_ERR_SUCCESS && !stream_.io && stream_.message.rfind("File is not an OpenEXR file", 0) == 0)
+      bad(path, "not an OpenEXR file (no EXR magic number)");
+    check(stream_, rv);
     check(stream_, exr_get_count(exr_.ctx, &parts_));
-  }
-  ~ExrFile() {
-    exr_finish(&exr_.ctx);
-    ::close(stream_.fd);
   }
   ExrFile(const ExrFile&) = delete;
   ExrFile& operator=(const ExrFile&) = delete;
