@@ -53,6 +53,8 @@ nlohmann::json diag_json(const diag::ExrSummary& s) {
                      {"iterations", n.iterations.empty() ? 0 : n.iterations.back()},
                      {"params", n.params},
                      {"counts", n.counts},
+                     {"solver", n.solver},
+                     {"max_deviation", n.deviation},
                      {"model", n.model},
                      {"status", n.status}});
     if (n.u.empty()) continue;

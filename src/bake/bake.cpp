@@ -483,7 +483,8 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     for (size_t i = 0; i < result.nodes.size(); ++i) {
       const NodeResult& n = result.nodes[i];
       if (!is_physics(n.fit.method) || n.fit.report.waterfall.rows() == 0) continue;
-      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status), n.spilled.spill ? &n.spilled : nullptr});
+      nd.push_back({label(n), n.node, &n.fit.report, n.fit.model(), to_string(n.status), n.spilled.spill ? &n.spilled : nullptr,
+                    deviation_text(n)});
       owner.push_back(i);
       if (mode.empty()) {
         mode = fit::to_string(n.fit.settings.fit.keys);

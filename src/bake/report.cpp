@@ -102,6 +102,13 @@ struct Counts {
 
 }  // namespace
 
+std::string deviation_text(const NodeResult& n) {
+  if (!n.deviation_measured) return "";
+  const bool rotation = n.path == gltf::Path::rotation;
+  return format_number("%.3g", n.deviation.max * (rotation ? 180 / M_PI : 1)) + (rotation ? " deg (" : " scene units (") +
+         format_number("%.3g", 100 * std::min(n.deviation.fraction(), 1e6)) + " % of the extent)";
+}
+
 std::string table_name(const NodeResult& n) {
   if (n.name.empty()) return "#" + std::to_string(n.node);
   std::string out;

@@ -23,6 +23,10 @@ void write_report(const std::string& path, const std::vector<FileResult>& files)
 // A node's name for the table: "#<index>" when unnamed, control characters (and backslashes) escaped C-style.
 std::string table_name(const NodeResult& n);
 
+// The written curve's distance from the original as one line for the EXR and the page: "0.116 deg (0.0643 %
+// of the extent)"; "" where it was not measured.
+std::string deviation_text(const NodeResult& n);
+
 // A fixed-width table, one row per baked track, and a totals line.
 std::string summary_table(const FileResult& file);
 

@@ -12,7 +12,10 @@
 //   (every part)  pinnbakeNodeName     string       glTF node name
 //                 pinnbakeModel        string       the unit's model as the report names it ("spring", ...)
 //                 pinnbakeStatus       string       the unit's status as the report names it ("ok", ...)
-//                 pinnbakeSolver       string       "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
+//                 pinnbakeSolver       string       how the curve was made: "closed-form", "trained", "interpolant"
+//                 pinnbakeCounts       string       "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
+//                 pinnbakeDeviation    string       the written curve against the original: "0.116 deg (0.0643 %
+//                                                   of the extent)"; "" where not measured
 //                 pinnbakeParams       string       "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
 //                 pinnbakeIterations   floatvector  the waterfall rows' iterations (exact: checked <= 2^24)
 //                 pinnbakeTimes        floatvector  column times, seconds
@@ -528,7 +531,9 @@ void add_part(const WriteStream& s, exr_context_t ctx, const Unit& u, int column
   set_string(s, ctx, part, "pinnbakeNodeName", u.node->name);
   set_string(s, ctx, part, "pinnbakeModel", u.node->model);
   set_string(s, ctx, part, "pinnbakeStatus", u.node->status);
-  set_string(s, ctx, part, "pinnbakeSolver", counts_string(r));
+  set_string(s, ctx, part, "pinnbakeSolver", r.solver);
+  set_string(s, ctx, part, "pinnbakeCounts", counts_string(r));
+  set_string(s, ctx, part, "pinnbakeDeviation", u.node->deviation);
   set_string(s, ctx, part, "pinnbakeParams", params_string(r));
   set_floats(s, ctx, part, "pinnbakeIterations", std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
   set_floats(s, ctx, part, "pinnbakeTimes", u.times);
@@ -981,7 +986,9 @@ void read_parts(ExrFile& f, const std::string& path, ExrSummary& s, F& on_unit) 
     for (float it : float_vector(f, p, path, "pinnbakeIterations")) n.iterations.push_back(static_cast<int>(it));
     for (float t : float_vector(f, p, path, "pinnbakeTimes")) n.times.push_back(t);
     n.params = string_attr(f, p, "pinnbakeParams");
-    n.counts = string_attr(f, p, "pinnbakeSolver");
+    n.counts = string_attr(f, p, "pinnbakeCounts");
+    n.solver = string_attr(f, p, "pinnbakeSolver");
+    n.deviation = string_attr(f, p, "pinnbakeDeviation");
     n.model = string_attr(f, p, "pinnbakeModel");
     n.status = string_attr(f, p, "pinnbakeStatus");
     const bool chain = f.attribute(p, "pinnbakeU", EXR_ATTR_FLOAT_VECTOR) != nullptr;

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "fit/result.h"
@@ -78,12 +79,19 @@ class PlaneSpill {
 };
 
 struct NodeDiagnostics {
+  NodeDiagnostics() = default;
+  NodeDiagnostics(std::string name_, int node_, const fit::FitReport* report_, std::string model_, std::string status_,
+                  const SpilledPlanes* spilled_ = nullptr, std::string deviation_ = {})
+      : name(std::move(name_)), node(node_), report(report_), model(std::move(model_)), status(std::move(status_)),
+        spilled(spilled_), deviation(std::move(deviation_)) {}
+
   std::string name;  // glTF node name (may be empty or clash: sanitised for the layer name)
   int node = -1;
   const fit::FitReport* report = nullptr;
   std::string model;   // as the report names it: "spring", ...
   std::string status;  // as the report names it: "ok", "capped", ...
   const SpilledPlanes* spilled = nullptr;  // the report's planes when PlaneSpill::add moved them out
+  std::string deviation;  // the written curve against the original, as text; "" where not measured
 };
 
 struct ExrHeader {
@@ -121,6 +129,8 @@ struct NodeSummary {
   std::string params;         // the model's parameters "symbol=value ..." as written (spring: "omega=.. k=.. ...")
   std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
   std::string model, status;  // as the report names them
+  std::string solver;          // "closed-form", "trained", "interpolant" ("" in files of the single-part layout)
+  std::string deviation;       // the written curve against the original, as written ("" where not measured)
   // Chain units (tu.<term>): per term its largest value over (t, u) and where.
   struct ChainWorst {
     std::string term;

@@ -208,7 +208,7 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
       EXPECT_EQ(u.typedAttribute<Imf::IntAttribute>("pinnbakeClamped").value(), 0);
       EXPECT_EQ(u.typedAttribute<Imf::FloatVectorAttribute>("pinnbakeTimes").value(), (std::vector<float>{0.0f, 0.1f, 0.2f, 0.3f, 0.4f}));
       EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeParams").value(), "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
-      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeSolver").value(), "adam=300 lbfgs=40 evals=412");
+      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeCounts").value(), "adam=300 lbfgs=40 evals=412");
       EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeModel").value(), "spring");
       EXPECT_EQ(u.find("pinnbakeU"), u.end());  // not a chain
     }
