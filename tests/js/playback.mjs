@@ -35,15 +35,36 @@ function splitGlb(bytes) {
   return { json, bin };
 }
 
-// The BIN of the GLB handed to three: buffer 0 from the GLB chunk, a data URI or a file beside the glTF.
 // three would fetch URIs through FileLoader, which needs browser globals (ProgressEvent) Node lacks, so
-// the file is re-packed as one GLB and parsed from an ArrayBuffer.
-async function bufferZero(json, glbBin, dir) {
-  const b = json.buffers?.[0];
-  if (!b) return null;
-  if (b.uri === undefined) return glbBin;
-  if (b.uri.startsWith('data:')) return Buffer.from(b.uri.slice(b.uri.indexOf(',') + 1), 'base64');
-  return readFile(path.resolve(dir, decodeURIComponent(b.uri)));
+// the file is re-packed as one GLB (one BIN from every buffer: a GLB chunk, data URIs or files beside the
+// glTF) and parsed from an ArrayBuffer.
+// Every buffer of the file as one BIN (buffers after the first appended at 4-byte alignment, their
+// bufferViews moved along), so that files with several .bin files play too.
+async function oneBuffer(json, glbBin, dir) {
+  const buffers = json.buffers ?? [];
+  if (buffers.length === 0) return null;
+  const parts = [];
+  const offsets = [];
+  let size = 0;
+  for (let i = 0; i < buffers.length; ++i) {
+    const b = buffers[i];
+    const bytes =
+      i === 0 && b.uri === undefined ? glbBin
+      : b.uri.startsWith('data:') ? Buffer.from(b.uri.slice(b.uri.indexOf(',') + 1), 'base64')
+      : await readFile(path.resolve(dir, decodeURIComponent(b.uri)));
+    size += (4 - (size % 4)) % 4;
+    offsets.push(size);
+    parts.push(bytes.subarray(0, b.byteLength));
+    size += b.byteLength;
+  }
+  const bin = new Uint8Array(size);
+  parts.forEach((p, i) => bin.set(p, offsets[i]));
+  for (const v of json.bufferViews ?? []) {
+    v.byteOffset = (v.byteOffset ?? 0) + offsets[v.buffer];
+    v.buffer = 0;
+  }
+  json.buffers = [{ byteLength: size }];
+  return bin;
 }
 
 function packGlb(json, bin) {
@@ -91,9 +112,7 @@ try {
   const bytes = new Uint8Array(await readFile(file));
   const glb = splitGlb(bytes);
   const json = glb ? glb.json : JSON.parse(new TextDecoder().decode(bytes));
-  if ((json.buffers?.length ?? 0) > 1) throw new Error(file + ': more than one buffer is not supported here');
-  const bin = await bufferZero(json, glb?.bin ?? null, path.dirname(file));
-  if (bin) json.buffers[0] = { byteLength: json.buffers[0].byteLength };
+  const bin = await oneBuffer(json, glb?.bin ?? null, path.dirname(file));
   dropImages(json);
 
   const gltf = await new Promise((resolve, reject) => new GLTFLoader().parse(packGlb(json, bin), '', resolve, reject));

@@ -173,3 +173,75 @@ TEST(Assets, EverySampleModelBakesRotationsWithTheRotationalSpring) {
 
 }  // namespace
 }  // namespace pinnbake::test::cli
+
+namespace pinnbake::test::cli {
+namespace {
+
+// Every translation and rotation track of every sample model baked with the springs, as three.js plays the
+// original and the bake at 60 fps: each stays within half its extent of its original curve (rotations:
+// max(20 degrees, half the extent)), BoxAnimated's lid within 10 degrees of its keyed slerp, and the
+// report's max_deviation is what the runtime shows. Before the stiffness was held where two or three keys
+// cannot decide it, the lid spun up to 179 degrees away and SimpleSkin's bone 140 degrees, all reported ok.
+// Both paths run here: closed form (the lid, AnimatedCube) and trained (InterpolationTest, SimpleSkin).
+TEST(Assets, EveryTrackStaysNearItsOriginalAsThreeJsPlaysIt) {
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)");
+  if (!node_tools("three.js playback of the sample models")) return;
+  TempDir tmp;
+  int checked = 0;
+  for (const fs::path& in : sample_models()) {
+    const std::string label = in.parent_path().filename().string() + "/" + in.filename().string();
+    SCOPED_TRACE(label);
+    const Loaded a = load(in);
+    std::map<std::pair<int, gltf::Path>, int> per_target;
+    for (const gltf::Track& t : a.tracks) ++per_target[{t.node, t.path}];
+    if (std::none_of(a.tracks.begin(), a.tracks.end(), [](const gltf::Track& t) {
+          return t.path == gltf::Path::translation || t.path == gltf::Path::rotation;
+        }))
+      continue;
+    const fs::path dir = tmp / (in.parent_path().filename().string() + in.extension().string());
+    fs::create_directories(dir);
+    const fs::path out = dir / (in.stem().string() + ".glb");
+    const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --paths translation,rotation --method spring");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    double end = 0;
+    for (const gltf::Track& t : a.tracks) end = std::max(end, t.times.back());
+    std::vector<double> times;
+    for (int i = 0; i <= static_cast<int>(std::ceil(end * 60)); ++i) times.push_back(std::min(end, i / 60.0));
+    const Playback po = play(in, times), pb = play(out, times);
+    const nlohmann::json rep = read_json(dir / (in.stem().string() + ".report.json"));
+    for (const gltf::Track& t : a.tracks) {
+      if (t.path != gltf::Path::translation && t.path != gltf::Path::rotation) continue;
+      const bool rotation = t.path == gltf::Path::rotation;
+      const char* prop = rotation ? "rotation" : "translation";
+      const std::string key = std::to_string(t.node);
+      ASSERT_TRUE(po.nodes.contains(key) && pb.nodes.contains(key)) << key;
+      const nlohmann::json &o = po.nodes[key][prop], &b = pb.nodes[key][prop];
+      auto dist = [&](const nlohmann::json& x, const nlohmann::json& y) {
+        const std::vector<double> u = x.get<std::vector<double>>(), v = y.get<std::vector<double>>();
+        return rotation ? rotation_angle(u, v) : distance(u, v);
+      };
+      double worst = 0, extent = 0;
+      for (size_t i = 0; i < times.size(); ++i) {
+        worst = std::max(worst, dist(o[i], b[i]));
+        for (size_t j = i + 1; j < times.size(); j += 3) extent = std::max(extent, dist(o[i], o[j]));
+      }
+      const double bound = rotation ? std::max(20 * M_PI / 180, 0.5 * extent) : 0.5 * extent;
+      EXPECT_LE(worst, bound) << t.where() << " node " << t.node << " " << prop << ": extent " << extent;
+      if (label.rfind("BoxAnimated/", 0) == 0 && rotation) EXPECT_LE(worst, 10 * M_PI / 180) << "the lid";
+      // The report's figure is the runtime's (one clip per node and path: three blends several).
+      if (per_target[{t.node, t.path}] == 1)
+        for (const auto& n : rep["files"][0]["nodes"])
+          if (n["node"] == t.node && n["path"] == prop && !n["max_deviation"].is_null()) {
+            const double reported = n["max_deviation"]["value"].get<double>() * (rotation ? M_PI / 180 : 1);
+            EXPECT_NEAR(reported, worst, 1e-3 * std::max(extent, 1e-3)) << t.where();
+          }
+      std::printf("  observed %-40s node %2d %-11s %.3g of extent %.3g (%s)\n", label.c_str(), t.node, prop,
+                  extent > 0 ? worst / extent : 0.0, rotation ? extent * 180 / M_PI : extent, rotation ? "deg" : "units");
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 5);
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli
