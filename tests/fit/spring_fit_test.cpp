@@ -609,10 +609,7 @@ TEST(FitSpring, RegressionTwoKeysHoldTheStiffnessAndJoinTheKeysWithoutATurn) {
 // amplitude. Fails when the estimate holds every frequency faster than a whole key interval can show.
 TEST(FitSpring, StiffSpringKeyedFiveTimesOverFourSecondsFollowsTheAnalyticTruth) {
   const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.9, 0.0};
-  Problem p;
-  p.start = 0;
-  p.end = 4;
-  for (int k = 0; k <= 4; ++k) p.keys.push_back(Key{1.0 * k, truth.x(k), std::nullopt});
+  const Problem p = keys_on(truth, 5, 4);
   // How far the keys' linear interpolation is from the truth, in amplitudes.
   double linear = 0;
   for (int i = 0; i <= 4000; ++i) {
@@ -637,10 +634,7 @@ TEST(FitSpring, StiffSpringKeyedFiveTimesOverFourSecondsFollowsTheAnalyticTruth)
 // anchor, which is held at the given point; a fifth key lets it be learned.
 TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
   const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.0, 0.0};
-  Problem p;
-  p.start = 0;
-  p.end = 3;
-  for (int k = 0; k <= 3; ++k) p.keys.push_back(Key{1.0 * k, truth.x(k), std::nullopt});
+  Problem p = keys_on(truth, 4, 3);
   FitSettings s;
   s.anchor_mode = AnchorMode::learned;
   const Fit f = fit_spring(p, s);
