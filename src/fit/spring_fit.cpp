@@ -82,15 +82,17 @@ Prepared prepare(const Problem& problem, const FitSettings& s) {
   c.rest_length = s.rest_length / S;
   c.gamma = s.damping / s.mass * T;
 
-  // Identifiability: per axis the keys hold key_equations() values; the free motion's start position and
-  // velocity take two, and each parameter the fit is to determine takes one more, in this order: the
-  // frequency (unless given and held), a learned anchor, a learned damping. A parameter left without a
-  // value of its own is held (at the settings' value, or the frequency at the least-motion prior), never
-  // picked by the scan's rounding or left to training: every value of it meets the keys exactly.
+  // Identifiability (docs/in-betweens.md): per axis the keys hold key_equations() values. The free motion's
+  // start position and velocity take two, the keys need one more to show that they lie on a spring at all
+  // (with exactly as many values as unknowns any keys do), and each parameter the fit is to determine one
+  // of its own, in this order: the frequency (unless given and held), a learned anchor, a learned damping.
+  // A parameter left without its value is held (at the settings' value, the frequency at the least-motion
+  // prior), never picked by the scan's rounding or left to training: every value of it meets the keys.
   const int values = key_equations(pr.keys);
   int extra = values - 3;
   const std::string counted = "not identifiable from " + std::to_string(K) + " key(s) (" + std::to_string(values) +
-                              " value(s) per axis: two for the start state, one for each parameter before this one)";
+                              " value(s) per axis: the start state takes two, evidence of a spring one, each parameter "
+                              "before this one one)";
   const bool omega_needed = !s.stiffness || s.learn_stiffness;
   const bool omega_identified = omega_needed && extra >= 1;
   if (omega_identified) --extra;
