@@ -5,7 +5,7 @@ foreach(src ${PINNBAKE_BENCH_SOURCES})
   target_link_libraries(${name} PRIVATE pinnbake_lib benchmark::benchmark)
   target_compile_definitions(${name} PRIVATE PINNBAKE_TESTDATA_DIR="${CMAKE_SOURCE_DIR}/testdata")
   # tests/gltf/synthetic.h builds the benchmark's input files, as it does the tests'.
-  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/tests ${CMAKE_SOURCE_DIR}/tools)
 endforeach()
 
 # The scale bench's input generator (bench/scale.sh): not a benchmark, the same synthetic springs.

@@ -205,6 +205,8 @@ void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
   into->max_velocity_miss = std::max(into->max_velocity_miss, r.max_velocity_miss);
   into->adam_iterations += r.adam_iterations;
   into->lbfgs_iterations += r.lbfgs_iterations;
+  into->lm_iterations += r.lm_iterations;
+  if (into->optimizer.empty()) into->optimizer = r.optimizer;
   into->evaluations += r.evaluations;
   into->seconds += r.seconds;
   into->capped = into->capped || r.capped;

@@ -35,6 +35,10 @@ class KeyConstraint {
   virtual void wrap(const Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const = 0;
   // dL/dN (into *dN, same layout as N) from dL/df.
   virtual void adjoint(const Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const = 0;
+  // The linear part of wrap (f minus its value at N = 0) for any number of rows of N (e.g. one per
+  // network parameter and output: the Jacobian, fit/train.h's Gauss-Newton), into *f (rows x (1 + order) n
+  // for one input dimension). False: the constraint does not offer it (then no Gauss-Newton).
+  virtual bool linear_wrap(const Table&, const Eigen::MatrixXd&, int, Eigen::MatrixXd*) const { return false; }
 
   // The keys: their points (dims x K) and the loss of the fitted streams f (order 1) at those points.
   virtual const Eigen::MatrixXd& key_points() const = 0;

@@ -48,6 +48,20 @@ void KeyCorrection::wrap(const KeyConstraint::Table& table, const Eigen::MatrixX
   }
 }
 
+bool KeyCorrection::linear_wrap(const KeyConstraint::Table& table, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f) const {
+  const Table& t = static_cast<const Table&>(table);
+  const int n = t.n, K = interpolant_.keys(), m = n + K;
+  f->resize(N.rows(), (1 + order) * n);
+  const auto key_values = N.middleCols(n, K), key_rates = N.middleCols(m + n, K);
+  for (int j = 0; j <= order; ++j) {
+    auto fj = f->middleCols(j * n, n);
+    fj = N.middleCols(j * m, n);
+    fj.noalias() -= key_values * t.w.A[j].transpose();
+    fj.noalias() -= key_rates * t.w.B[j].transpose();
+  }
+  return true;
+}
+
 void KeyCorrection::adjoint(const KeyConstraint::Table& table, const physics::Streams& df, Eigen::MatrixXd* dN) const {
   const Table& t = static_cast<const Table&>(table);
   const int n = t.n, K = interpolant_.keys(), m = n + K;

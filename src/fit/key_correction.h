@@ -39,6 +39,7 @@ class KeyCorrection final : public KeyConstraint {
   std::unique_ptr<KeyConstraint::Table> table(const Eigen::MatrixXd& points) const override;
   void wrap(const KeyConstraint::Table& t, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override;
   void adjoint(const KeyConstraint::Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const override;
+  bool linear_wrap(const KeyConstraint::Table& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f) const override;
   const Eigen::MatrixXd& key_points() const override { return measure_.key_points(); }
   // With N = 0 the field is b + G[misses of b]: its largest distance from the baseline over the points
   // (unit field, the position rows), i.e. how far the untrained field is from an exact solution when b is

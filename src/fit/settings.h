@@ -17,6 +17,12 @@ enum class KeyMode {
 };
 const char* to_string(KeyMode);
 
+// The optimiser of the network's training (fit/train.h). lm: Levenberg-Marquardt on the residuals at
+// Gauss-Legendre collocation (kGaussPerInterval nodes or more per key interval, weighted by the rule), where
+// the loss is a plain sum of squares (exact keys, zero rest length, no energy term); elsewhere L-BFGS.
+enum class Optimizer { lbfgs, lm };
+const char* to_string(Optimizer);
+
 enum class AnchorMode {
   parent_origin,  // the thesis's spring anchor: the origin of the node's parent space
   point,          // a fixed point in the parent space
@@ -65,6 +71,8 @@ struct FitSettings {
   int lbfgs_iterations = 1000;
   double lbfgs_tolerance = 1e-12;  // relative loss change
   int lbfgs_history = 20;
+  Optimizer optimizer = Optimizer::lbfgs;
+  int lm_iterations = 300;  // Levenberg-Marquardt's cap; it stops at its own convergence test first
   // The stop, in scene units (radians on rotation tracks): training ends when the curve's estimated
   // error, kRemainingPerMovement x its largest move over the last kConvergenceWindow iterations
   // (fit/train.h), is below max(stop_floor, convergence x S) twice in a row, S the keys' extent
@@ -86,7 +94,8 @@ struct FitSettings {
 
 // Named constants of the fitting method.
 constexpr int kCollocationPerInterval = 8;   // fewer and the net satisfies physics only at the points
-constexpr int kMaxCollocation = 1024;        // beyond this the keys alone define the curve
+constexpr int kMaxCollocation = 1024;
+constexpr int kGaussPerInterval = 8;         // Optimizer::lm: Gauss-Legendre nodes per key interval, at least        // beyond this the keys alone define the curve
 constexpr int kDenseKeyIntervals = kMaxCollocation / kCollocationPerInterval;
 constexpr int kDiagnosticColumns = 128;      // waterfall time grid
 constexpr int kDiagnosticRows = 64;          // waterfall rows (log-spaced iterations)

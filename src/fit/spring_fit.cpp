@@ -22,6 +22,52 @@ Eigen::MatrixXd linspace_row(int n) {
   return Eigen::VectorXd::LinSpaced(n, 0.0, 1.0).transpose();
 }
 
+// Gauss-Legendre nodes and weights on [-1, 1] (Newton on the Legendre polynomial from Tricomi's guess).
+void gauss_legendre(int q, std::vector<double>& x, std::vector<double>& w) {
+  x.assign(static_cast<std::size_t>(q), 0);
+  w.assign(static_cast<std::size_t>(q), 0);
+  for (int i = 0; i < q; ++i) {
+    double z = std::cos(M_PI * (i + 0.75) / (q + 0.5)), dp = 1;
+    for (int it = 0; it < 100; ++it) {
+      double p0 = 1, p1 = z;
+      for (int k = 2; k <= q; ++k) {
+        const double p2 = ((2 * k - 1) * z * p1 - (k - 1) * p0) / k;
+        p0 = p1, p1 = p2;
+      }
+      if (q == 1) p1 = z, p0 = 1;
+      dp = q * (z * p1 - p0) / (z * z - 1);
+      const double dz = p1 / dp;
+      z -= dz;
+      if (std::abs(dz) < 1e-16) break;
+    }
+    x[static_cast<std::size_t>(q - 1 - i)] = z;
+    w[static_cast<std::size_t>(q - 1 - i)] = 2 / ((1 - z * z) * dp * dp);
+  }
+}
+
+// Optimizer::lm's collocation: Gauss-Legendre nodes in each stretch between 0, the key times and 1, about
+// `total` over the clip shared out by length and at least kGaussPerInterval per stretch; weights the rule's
+// (they sum to 1, the clip's length). The optimum of the spring objective is smooth inside a stretch and
+// kinks (f''' jumps) at keys: a rule per stretch integrates it to high order, where equal spacing across a
+// kink converges at first order.
+void gauss_collocation(const std::vector<UnitKey>& keys, int total, Eigen::MatrixXd& points, std::vector<double>& weights) {
+  std::vector<double> bp{0.0, 1.0};
+  for (const UnitKey& k : keys) bp.push_back(std::clamp(k.tau, 0.0, 1.0));
+  std::sort(bp.begin(), bp.end());
+  bp.erase(std::unique(bp.begin(), bp.end(), [](double a, double b) { return b - a < 1e-12; }), bp.end());
+  std::vector<double> tau, x, w;
+  weights.clear();
+  for (std::size_t s = 0; s + 1 < bp.size(); ++s) {
+    const double L = bp[s + 1] - bp[s];
+    gauss_legendre(std::max(kGaussPerInterval, static_cast<int>(std::ceil(L * total))), x, w);
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      tau.push_back(bp[s] + L * (x[i] + 1) / 2);
+      weights.push_back(L * w[i] / 2);
+    }
+  }
+  points = Eigen::Map<const Eigen::MatrixXd>(tau.data(), 1, static_cast<Eigen::Index>(tau.size()));
+}
+
 // Everything a spring fit needs before training: the unit problem and the spring's constants in unit terms.
 struct Prepared {
   Scaling scaling;
@@ -163,7 +209,8 @@ struct SpringSetup {
         constraint(correction ? std::shared_ptr<KeyConstraint>(correction) : std::make_shared<Ansatz>(pr.keys, s.keys)) {
     problem.model = &model;
     problem.constraint = constraint.get();
-    problem.collocation = linspace_row(pr.collocation);
+    if (s.optimizer == Optimizer::lm) gauss_collocation(pr.keys, pr.collocation, problem.collocation, problem.collocation_weights);
+    else problem.collocation = linspace_row(pr.collocation);
     problem.grid = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0).transpose();
     for (int c = 0; c < kDiagnosticColumns; ++c)
       problem.column_times.push_back(pr.scaling.t0 + pr.scaling.T * c / (kDiagnosticColumns - 1.0));
@@ -232,7 +279,7 @@ void check_settings(const FitSettings& s) {
   if (s.w_momentum == 0 && s.w_energy == 0) bad("w_momentum and w_energy cannot both be 0");
   if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
     bad("the spring network maps t to a 3D position with at least one hidden layer");
-  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0) bad("iteration counts must be >= 0");
+  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0 || s.lm_iterations < 0) bad("iteration counts must be >= 0");
   if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
   if (!(s.stop_floor >= 0) || !std::isfinite(s.stop_floor)) bad("stop floor must be >= 0");
 }
@@ -246,6 +293,8 @@ TrainSettings train_settings(const FitSettings& s, double extent) {
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.lbfgs_tolerance = s.lbfgs_tolerance;
   t.lbfgs_history = s.lbfgs_history;
+  t.optimizer = s.optimizer;
+  t.lm_iterations = s.lm_iterations;
   // The tolerance as a move of the unit field per window.
   t.convergence = s.convergence > 0 ? unit_tolerance(s, extent) / kRemainingPerMovement : 0;
   t.max_seconds = s.max_seconds;
@@ -346,7 +395,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   // the physics than the stop asks (tests/fit/spring_fit_test.cpp KeysOnAFreeOscillation...).
   if (pr.baseline && pr.baseline_optimal && s.convergence > 0 &&
       setup.correction->baseline_correction(setup.problem.grid) <= unit_tolerance(s, scaling.S)) {
-    ts.adam_iterations = ts.lbfgs_iterations = 0;
+    ts.adam_iterations = ts.lbfgs_iterations = ts.lm_iterations = 0;
     rep.converged = true;
   }
 
@@ -359,13 +408,15 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   Trained t = train(setup.problem, ts, watch);
 
   const physics::SpringConstants learned = setup.model.resolve(t.x.data() + t.network_params);
-  const bool trained = t.adam_iterations + t.lbfgs_iterations > 0;
+  const bool trained = t.adam_iterations + t.lbfgs_iterations + t.lm_iterations > 0;
   rep.solver = trained ? "trained" : "closed-form";
   rep.parameters = parameters(learned, pr, s, trained);
   rep.final_loss = std::move(t.final_loss);
   rep.rms_residual = t.rms_residual;
   rep.adam_iterations = t.adam_iterations;
   rep.lbfgs_iterations = t.lbfgs_iterations;
+  rep.lm_iterations = t.lm_iterations;
+  if (trained) rep.optimizer = to_string(t.optimizer);
   rep.evaluations = t.evaluations;
   rep.capped = t.capped;
   rep.converged = rep.converged || t.converged;

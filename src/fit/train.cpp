@@ -25,6 +25,8 @@ void to_unit_derivatives(Eigen::MatrixXd& streams, int n, int dims, int order) {
   }
 }
 
+const char* to_string(Optimizer o) { return o == Optimizer::lm ? "levenberg-marquardt" : "lbfgs"; }
+
 const char* to_string(FitStatus s) {
   switch (s) {
     case FitStatus::ok: return "ok";
@@ -101,6 +103,54 @@ class Trainer {
     double loss = 0;
     for (std::size_t i = 0; i < t.terms.size(); ++i) loss += pr_.weights[i] * t.terms[i];
     return loss + pr_.key_weight * Lb;
+  }
+
+  // Whether the least-squares form exists here (exact keys with a linear map, a linear residual).
+  bool least_squares() {
+    if (pr_.key_weight > 0 || model_.inputs() != 1) return false;
+    const Eigen::VectorXd x = initial_point();
+    evaluate(x.head(P_), c_, 2);
+    physics::LinearResidual lr;
+    Eigen::MatrixXd probe;
+    return model_.linear_residual(c_.f, x.data() + P_, pr_.weights, &lr) &&
+           con_.linear_wrap(*c_.table, Eigen::MatrixXd::Zero(1, 3 * c_.net_n), 2, &probe);
+  }
+
+  // The weighted residuals sqrt(w_j) r(:, j) at x (o + outputs j), and with Jt their transposed Jacobian.
+  bool residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
+    const auto p = x.head(P_);
+    const double* theta = x.data() + P_;
+    evaluate(p, c_, 2);
+    physics::LinearResidual lr;
+    if (!model_.linear_residual(c_.f, theta, pr_.weights, &lr)) return false;
+    const int n = c_.n, O = model_.outputs(), S = 3;
+    std::vector<double> sw(static_cast<std::size_t>(n));
+    for (int j = 0; j < n; ++j)
+      sw[static_cast<std::size_t>(j)] = std::sqrt(pr_.collocation_weights.empty() ? 1.0 / n : pr_.collocation_weights[static_cast<std::size_t>(j)]);
+    R.resize(static_cast<Eigen::Index>(O) * n);
+    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(O) * j, O) = sw[static_cast<std::size_t>(j)] * lr.r.col(j);
+    if (!Jt) return R.allFinite();
+    net_.jacobian(p, c_.input, 2, jn_);
+    const int m = c_.net_n;
+    // Viewed as (O P) x (S m): row p + P o is parameter p's derivative of output o's streams (nn/mlp.h).
+    Eigen::Map<Eigen::MatrixXd> JN(jn_.data(), static_cast<Eigen::Index>(O) * P_, static_cast<Eigen::Index>(S) * m);
+    JN.middleCols(m, m) *= kInputScale;
+    JN.middleCols(2 * m, m) *= kInputScale * kInputScale;
+    if (!con_.linear_wrap(*c_.table, JN, 2, &jf_)) return false;
+    Jt->resize(P_ + Q_, static_cast<Eigen::Index>(O) * n);
+    for (int o = 0; o < O; ++o) {
+      const auto rows = jf_.middleRows(static_cast<Eigen::Index>(o) * P_, P_);
+      for (int j = 0; j < n; ++j) {
+        auto col = Jt->col(o + static_cast<Eigen::Index>(O) * j).head(P_);
+        col = lr.coef[0] * rows.col(j);
+        for (int s = 1; s < S; ++s) col += lr.coef[static_cast<std::size_t>(s)] * rows.col(static_cast<Eigen::Index>(s) * n + j);
+        col *= sw[static_cast<std::size_t>(j)];
+      }
+    }
+    for (int j = 0; j < n; ++j)
+      for (int o = 0; o < O; ++o)
+        Jt->col(o + O * j).tail(Q_) = sw[static_cast<std::size_t>(j)] * lr.dtheta.row(o + O * j).transpose();
+    return R.allFinite() && Jt->allFinite();
   }
 
   // The mean loss terms at x, named: model terms, keys, total.
@@ -230,6 +280,7 @@ class Trainer {
   std::vector<int> column_of_;
   std::vector<double> value_weights_;
   std::vector<std::string> names_;
+  Eigen::MatrixXd jn_, jf_;  // the network's Jacobian and its image under the constraint (residuals)
   Eigen::VectorXd last_x_;  // the point of the last objective call and its model terms
   std::vector<double> last_terms_;
 };
@@ -366,7 +417,23 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.evaluations += r.evaluations;
     out.failed = r.failed();
   }
-  if (!out.failed && !stopped && s.lbfgs_iterations > 0) {
+  const bool lm = s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.least_squares();
+  if (!out.failed && !stopped && lm) {
+    out.optimizer = Optimizer::lm;
+    nn::LmOptions lo;
+    lo.max_iterations = s.lm_iterations;
+    lo.tolerance = s.lm_tolerance;
+    const nn::Residuals residuals = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+      return trainer.residuals(xx, r, Jt);
+    };
+    const nn::OptimResult r = nn::levenberg_marquardt(residuals, x, lo, callback);
+    out.lm_iterations = r.iterations;
+    out.evaluations += r.evaluations;
+    out.failed = r.failed();
+    if (r.reason == nn::StopReason::iterations) out.capped = true;
+    if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
+  }
+  if (!out.failed && !stopped && !lm && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;
     lo.max_iterations = s.lbfgs_iterations;
     lo.history = s.lbfgs_history;

@@ -3,10 +3,15 @@
 //   TrainProblem = physics::Model (residual on typed derivative streams, named terms and parameters)
 //                + KeyConstraint (how keys enter: exact by construction, or a soft penalty)
 //                + points (collocation, diagnostic grid), all in unit coordinates
-//   train()      = Adam, then L-BFGS with a strong-Wolfe line search, over the network weights and the
-//                  model's parameters together; stops when the fitted field stops moving on the
-//                  diagnostic grid, at the iteration caps or at the wall-clock budget; records the
-//                  waterfall snapshots.
+//   train()      = Adam, then L-BFGS with a strong-Wolfe line search (or, TrainSettings::optimizer lm,
+//                  Levenberg-Marquardt on the residuals), over the network weights and the model's
+//                  parameters together; stops when the fitted field stops moving on the diagnostic grid,
+//                  at the optimiser's own convergence test, at the iteration caps or at the wall-clock
+//                  budget; records the waterfall snapshots.
+// Levenberg-Marquardt needs the least-squares form: the model's LinearResidual (physics/model.h) and the
+// constraint's linear_wrap (fit/constraint.h); the residual Jacobian is the network's (nn::Mlp::jacobian)
+// through the constraint's linear map, and the model's in its parameters. Without that form (soft keys,
+// a rest length, an energy term) train() uses L-BFGS. Only it weighs the points by collocation_weights.
 // The network sees xi = 2 c - 1 for every unit coordinate c (fit/input.h). A model-specific fit (the
 // spring: fit/spring_fit.h) builds the problem, calls train() and turns the result into physical units.
 //
@@ -22,6 +27,7 @@
 
 #include "fit/constraint.h"
 #include "fit/result.h"
+#include "fit/settings.h"
 #include "nn/mlp.h"
 #include "physics/model.h"
 
@@ -29,6 +35,9 @@ namespace pinnbake::fit {
 
 struct TrainSettings {
   nn::MlpShape network;
+  Optimizer optimizer = Optimizer::lbfgs;
+  int lm_iterations = 300;
+  double lm_tolerance = 1e-12;  // nn::LmOptions::tolerance
   std::uint64_t seed = 1;
   int adam_iterations = 0;
   double adam_learning_rate = 1e-3;
@@ -63,6 +72,9 @@ struct TrainProblem {
   Eigen::MatrixXd grid;              // dims x G: the diagnostic grid (waterfall, convergence, rms residual)
   std::vector<int> grid_column;      // per grid point its waterfall column; empty: point j is column j
   std::vector<double> column_times;  // seconds per waterfall column
+  // Quadrature weights of the collocation points (summing to 1), for the least-squares optimiser; empty:
+  // 1/n each (the mean every optimiser minimises).
+  std::vector<double> collocation_weights;
   std::vector<double> weights;       // per model term
   double key_weight = 0;             // soft keys (L_b); 0 for exact constraints
 };
@@ -71,7 +83,8 @@ struct TrainProblem {
 struct Trained {
   Eigen::VectorXd x;
   int network_params = 0;
-  int adam_iterations = 0, lbfgs_iterations = 0, evaluations = 0;
+  int adam_iterations = 0, lbfgs_iterations = 0, lm_iterations = 0, evaluations = 0;
+  Optimizer optimizer = Optimizer::lbfgs;  // the one that ran (lm falls back to lbfgs without the form)
   bool failed = false;     // a non-finite loss the optimiser could not leave
   bool converged = false;  // stopped because the field stopped moving
   bool capped = false;     // stopped by an iteration cap or the wall-clock budget

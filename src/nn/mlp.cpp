@@ -660,4 +660,88 @@ double Mlp::flops(int n, int order, bool with_backward) const {
   return 2.0 * (fwd + (with_backward ? bwd : 0.0));
 }
 
+void Mlp::jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+                   Eigen::MatrixXd& J) const {
+  check(params, x, order, "jacobian");
+  const int D = shape_.inputs, O = shape_.outputs, H = shape_.hidden_layers, S = 1 + D * order, C = O * S;
+  const Eigen::Index N = x.cols();
+  J.setZero(num_params_, static_cast<Eigen::Index>(C) * N);
+  // Per layer: the offset of W in params, its fan-in and fan-out.
+  std::vector<int> off, fin, fout;
+  int at = 0, fan_in = D;
+  for (int l = 0; l <= H; ++l) {
+    const int fo = l == H ? O : shape_.width;
+    off.push_back(at), fin.push_back(fan_in), fout.push_back(fo);
+    at += fo * fan_in + fo;
+    fan_in = fo;
+  }
+  const auto u = [](int i) { return static_cast<std::size_t>(i); };
+  auto W = [&](int l) { return Eigen::Map<const Eigen::MatrixXd>(params.data() + off[u(l)], fout[u(l)], fin[u(l)]); };
+  auto b = [&](int l) { return Eigen::Map<const Eigen::VectorXd>(params.data() + off[u(l)] + fout[u(l)] * fin[u(l)], fout[u(l)]); };
+  // Per point: A[l] the streams into layer l (fan-in x S), Z[l] its pre-activations, T[l] tanh and its
+  // first three derivatives at Z[l]'s value column.
+  std::vector<Eigen::MatrixXd> A(u(H + 1)), Z(u(H)), T(u(H));
+  std::vector<Eigen::MatrixXd> abar(u(S)), zbar(u(S));
+  Eigen::MatrixXd Jp(num_params_, C);
+  for (Eigen::Index j = 0; j < N; ++j) {
+    A[0].setZero(D, S);
+    A[0].col(0) = x.col(j);
+    for (int i = 0; i < D && order >= 1; ++i) A[0](i, 1 + i) = 1;
+    for (int l = 0; l < H; ++l) {
+      Z[u(l)] = W(l) * A[u(l)];
+      Z[u(l)].col(0) += b(l);
+      T[u(l)].resize(fout[u(l)], 4);
+      for (int i = 0; i < fout[u(l)]; ++i) {
+        const double t = std::tanh(Z[u(l)](i, 0)), s1 = 1 - t * t, s2 = -2 * t * s1;
+        T[u(l)](i, 0) = t, T[u(l)](i, 1) = s1, T[u(l)](i, 2) = s2, T[u(l)](i, 3) = -2 * (s1 * s1 + t * s2);
+      }
+      Eigen::MatrixXd& a = A[u(l + 1)];
+      a.resize(fout[u(l)], S);
+      a.col(0) = T[u(l)].col(0);
+      for (int i = 0; i < D && order >= 1; ++i) {
+        a.col(1 + i) = T[u(l)].col(1).cwiseProduct(Z[u(l)].col(1 + i));
+        if (order >= 2)
+          a.col(1 + D + i) = T[u(l)].col(2).cwiseProduct(Z[u(l)].col(1 + i).cwiseAbs2()) + T[u(l)].col(1).cwiseProduct(Z[u(l)].col(1 + D + i));
+      }
+    }
+    // Reverse with the seeds c = o + O s; the last layer is linear.
+    Jp.setZero();
+    for (int st = 0; st < S; ++st) abar[u(st)].setZero(fin[u(H)], C);
+    for (int s = 0; s < S; ++s)
+      for (int o = 0; o < O; ++o) {
+        const int c = o + O * s;
+        for (int k = 0; k < fin[u(H)]; ++k) Jp(off[u(H)] + k * O + o, c) = A[u(H)](k, s);
+        if (s == 0) Jp(off[u(H)] + O * fin[u(H)] + o, c) = 1;
+        abar[u(s)].col(c) = W(H).row(o).transpose();
+      }
+    for (int l = H - 1; l >= 0; --l) {
+      const auto s1 = T[u(l)].col(1).array(), s2 = T[u(l)].col(2).array(), s3 = T[u(l)].col(3).array();
+      zbar[0] = abar[0].array().colwise() * s1;
+      for (int i = 0; i < D && order >= 1; ++i) {
+        const auto z1 = Z[u(l)].col(1 + i).array();
+        zbar[u(1 + i)] = abar[u(1 + i)].array().colwise() * s1;
+        zbar[0].array() += abar[u(1 + i)].array().colwise() * (s2 * z1);
+        if (order >= 2) {
+          const auto z2 = Z[u(l)].col(1 + D + i).array();
+          const Eigen::MatrixXd& a2 = abar[u(1 + D + i)];
+          zbar[u(1 + D + i)] = a2.array().colwise() * s1;
+          zbar[u(1 + i)].array() += a2.array().colwise() * (2 * s2 * z1);
+          zbar[0].array() += a2.array().colwise() * (s3 * z1 * z1 + s2 * z2);
+        }
+      }
+      const int fo = fout[u(l)];
+      for (int k = 0; k < fin[u(l)]; ++k) {
+        auto block = Jp.middleRows(off[u(l)] + k * fo, fo);
+        for (int st = 0; st < S; ++st)
+          if (A[u(l)](k, st) != 0) block += A[u(l)](k, st) * zbar[u(st)];
+      }
+      Jp.middleRows(off[u(l)] + fo * fin[u(l)], fo) = zbar[0];
+      if (l > 0)
+        for (int st = 0; st < S; ++st) abar[u(st)].noalias() = W(l).transpose() * zbar[u(st)];
+    }
+    for (int s = 0; s < S; ++s)
+      for (int o = 0; o < O; ++o) J.col((s * N + j) * O + o) = Jp.col(o + O * s);
+  }
+}
+
 }  // namespace pinnbake::nn

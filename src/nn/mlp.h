@@ -58,6 +58,13 @@ class Mlp {
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
                 int order, Workspace& ws, Eigen::MatrixXd& out) const;
 
+  // The Jacobian of every output stream with respect to the parameters, by reverse mode per point with one
+  // seed per (output, stream): J is num_params x (outputs * S * N), its column (s N + j) outputs + o the
+  // flat column-major index of forward's out(o, s N + j) (so J viewed as (outputs num_params) x (S N) has
+  // row p + num_params o). For Gauss-Newton training (fit/train.h); the generic path, any shape.
+  void jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
+                Eigen::MatrixXd& J) const;
+
   // Multiply-add count of one forward (+ backward) pass over n points at the given order, for the
   // benchmark's GFLOP/s (2 FLOP per multiply-add).
   double flops(int n, int order, bool with_backward) const;

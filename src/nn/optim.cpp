@@ -8,6 +8,8 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Cholesky>
+
 namespace pinnbake::nn {
 
 namespace {
@@ -334,6 +336,88 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
   if (blocked && r.reason != StopReason::callback && r.reason != StopReason::converged_gradient)
     r.reason = StopReason::non_finite;
   return r;
+}
+
+OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const LmOptions& o,
+                                const IterationCallback& callback) {
+  OptimResult res;
+  Eigen::VectorXd r, r_trial;
+  Eigen::MatrixXd Jt;
+  ++res.evaluations;
+  if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
+    res.reason = StopReason::non_finite;
+    return res;
+  }
+  double L = r.squaredNorm();
+  double lambda = o.initial_damping, nu = 2;
+  int quiet = 0;
+  const Eigen::Index P = Jt.rows(), M = Jt.cols();
+  Eigen::MatrixXd Js, G;
+  Eigen::VectorXd d, rhs;
+  while (res.iterations < o.max_iterations) {
+    // Marquardt scaling: unit columns of J (parameters no residual sees keep a unit scale).
+    d = Jt.rowwise().squaredNorm();
+    const double floor = std::max(d.maxCoeff(), 1e-300) * 1e-14;
+    d = d.cwiseMax(floor).cwiseSqrt().cwiseInverse();
+    Js = d.asDiagonal() * Jt;
+    const bool dual = M <= P;
+    if (dual) G.noalias() = Js.transpose() * Js;
+    else G.noalias() = Js * Js.transpose();
+    if (!dual) rhs.noalias() = -(Js * r);
+    bool accepted = false;
+    double pred = 0;
+    while (!accepted) {
+      Eigen::MatrixXd A = G;
+      A.diagonal().array() += lambda;
+      const Eigen::LLT<Eigen::MatrixXd> llt(A);
+      Eigen::VectorXd step;  // in the scaled variables
+      if (dual) step = -(Js * llt.solve(r));
+      else step = llt.solve(rhs);
+      const Eigen::VectorXd Jstep = Js.transpose() * step;
+      pred = L - (r + Jstep).squaredNorm();
+      const Eigen::VectorXd trial = x + d.cwiseProduct(step);
+      ++res.evaluations;
+      const bool ok = llt.info() == Eigen::Success && step.allFinite() && f(trial, r_trial, nullptr) && r_trial.allFinite();
+      const double L_trial = ok ? r_trial.squaredNorm() : HUGE_VAL;
+      const double rho = pred > 0 ? (L - L_trial) / pred : -1;
+      if (ok && rho > 1e-4) {
+        x = trial;
+        const double drop = L - L_trial;
+        L = L_trial;
+        lambda *= std::max(1.0 / 3, 1 - std::pow(2 * rho - 1, 3));
+        nu = 2;
+        accepted = true;
+        quiet = drop <= o.tolerance * L ? quiet + 1 : 0;
+        if (pred <= o.tolerance * L && rho > 0.25) quiet = o.patience;
+      } else {
+        lambda *= nu;
+        nu *= 2;
+        if (lambda > o.max_damping || !(pred > 0)) {
+          res.loss = L;
+          res.reason = !(pred > 0) ? StopReason::converged_gradient : StopReason::line_search;
+          return res;
+        }
+      }
+    }
+    ++res.iterations;
+    res.loss = L;
+    ++res.evaluations;
+    if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
+      res.reason = StopReason::non_finite;
+      return res;
+    }
+    if (callback && !callback(res.iterations - 1, L)) {
+      res.reason = StopReason::callback;
+      return res;
+    }
+    if (quiet >= o.patience) {
+      res.reason = StopReason::converged_loss;
+      return res;
+    }
+  }
+  res.reason = StopReason::iterations;
+  res.loss = L;
+  return res;
 }
 
 }  // namespace pinnbake::nn

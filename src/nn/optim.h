@@ -1,5 +1,5 @@
 // First- and quasi-second-order minimisers over a flat parameter vector: Adam and L-BFGS with a
-// strong-Wolfe line search. Both are deterministic (no threads, no randomness) and treat a non-finite
+// strong-Wolfe line search, and Levenberg-Marquardt for sums of squares. All are deterministic (no threads, no randomness) and treat a non-finite
 // loss or gradient as a failure: they stop, restore the best finite point seen, and say so.
 #pragma once
 
@@ -43,6 +43,26 @@ struct OptimResult {
   StopReason reason = StopReason::iterations;
   bool failed() const { return reason == StopReason::non_finite; }
 };
+
+// A sum of squares: fills r (the residuals) at x and, when Jt is non-null, Jt = (d r / d x)^T (params x
+// residuals). Returns false where it cannot evaluate (a non-finite value counts as that too).
+using Residuals = std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt)>;
+
+// Levenberg-Marquardt with Marquardt's scaling (the damping scaled by diag(J^T J)) and Nielsen's damping
+// schedule; each step solves the damped normal equations in whichever is smaller, the parameters or the
+// residuals (then as J^T (J J^T + lambda)^-1 r). Stops when converged: an accepted step whose predicted
+// reduction of |r|^2 is at most `tolerance` of |r|^2 (and which the model predicted well), or
+// `patience` accepted steps in a row that each lowered |r|^2 by at most that; else at the cap.
+struct LmOptions {
+  int max_iterations = 300;
+  double tolerance = 1e-12;
+  int patience = 3;
+  double initial_damping = 1e-3;  // relative to diag(J^T J)
+  double max_damping = 1e16;      // beyond it no step can be found (StopReason::line_search)
+};
+
+OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const LmOptions& options,
+                                const IterationCallback& callback = {});
 
 OptimResult adam(const Objective& f, Eigen::VectorXd& x, const AdamOptions& options,
                  const IterationCallback& callback = {});

@@ -56,6 +56,15 @@ struct Evaluation {
   Eigen::MatrixXd pointwise;  // terms x n: each point's squared residual (the waterfall's pixels)
 };
 
+// The least-squares form of a model's term 0, for Gauss-Newton training (fit/train.h): per point
+//     r(:, j) = sum_s coef[s] f_s(:, j) - c(theta)      (the same coefficients at every point and output)
+// with term 0 = mean_j |r(:, j)|^2 (times its weight).
+struct LinearResidual {
+  std::vector<double> coef;  // per stream
+  Eigen::MatrixXd r;         // outputs x n
+  Eigen::MatrixXd dtheta;    // (outputs n) x num_params: d r(o, j) / d theta in row o + outputs j
+};
+
 class Model {
  public:
   virtual ~Model() = default;
@@ -71,6 +80,11 @@ class Model {
   // and the same weighted derivative with respect to theta to dtheta[0 .. num_params).
   virtual Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
                               double* dtheta) const = 0;
+  // The LinearResidual of term 0 at f, when the loss is that term alone (the other weights 0) and the
+  // residual is linear in the streams; false otherwise (the default).
+  virtual bool linear_residual(const Streams&, const double*, const std::vector<double>&, LinearResidual*) const {
+    return false;
+  }
 };
 
 }  // namespace pinnbake::physics

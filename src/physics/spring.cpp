@@ -139,4 +139,27 @@ Evaluation Spring::evaluate(const Streams& fs, const double* theta, const std::v
   return t;
 }
 
+bool Spring::linear_residual(const Streams& fs, const double* theta, const std::vector<double>& weights,
+                             LinearResidual* out) const {
+  const bool energy_on = weights[1] != 0 && (c_.energy || (c_.energy_key_position && c_.energy_key_velocity));
+  if (c_.rest_length != 0 || energy_on) return false;
+  const SpringConstants k = resolve(theta);
+  const double s = 1 / c_.residual_scale;
+  const double w = std::sqrt(weights[0]);
+  const int n = fs.n;
+  out->coef = {w * s * k.omega2, w * s * k.gamma, w * s};
+  const auto y = fs.value(), y1 = fs.d(0), y2 = fs.dd(0);
+  Eigen::MatrixXd r = y2 + k.gamma * y1 + k.omega2 * (y.colwise() - k.anchor);
+  r.colwise() -= k.gravity;
+  out->r = (w * s) * r;
+  out->dtheta.setZero(3 * n, num_params());
+  int i = 0;
+  if (c_.learn_omega) out->dtheta.col(i++) = Eigen::Map<const Eigen::VectorXd>(Eigen::MatrixXd((w * s * k.omega2) * (y.colwise() - k.anchor)).data(), 3 * n);
+  if (c_.learn_gamma) out->dtheta.col(i++) = Eigen::Map<const Eigen::VectorXd>(Eigen::MatrixXd((w * s * sigmoid(theta[c_.learn_omega ? 1 : 0])) * y1).data(), 3 * n);
+  if (c_.learn_anchor)
+    for (int a = 0; a < 3; ++a, ++i)
+      for (int j = 0; j < n; ++j) out->dtheta(a + 3 * j, i) = -w * s * k.omega2;
+  return true;
+}
+
 }  // namespace pinnbake::physics

@@ -44,6 +44,10 @@ class Spring final : public Model {
   Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
                       double* dtheta) const override;
 
+  // Linear without a rest length; the energy term must be off.
+  bool linear_residual(const Streams& f, const double* theta, const std::vector<double>& weights,
+                       LinearResidual* out) const override;
+
   // The physical constants that theta stands for.
   SpringConstants resolve(const double* theta) const;
   const SpringConstants& constants() const { return c_; }

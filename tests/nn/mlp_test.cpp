@@ -434,3 +434,31 @@ TEST(Mlp, EvaluateKeepsItsWorkspaceSmallAndLeavesNoBackward) {
 
 }  // namespace
 }  // namespace pinnbake::nn
+
+namespace pinnbake::nn {
+namespace {
+
+// The Jacobian contracted with any output adjoint is the gradient backward gives: J vec(d_out) (columns are
+// out's flat index), for every shape, input count and order.
+TEST(Mlp, JacobianContractsToTheBackwardGradient) {
+  for (const Case& c : kCases) {
+    const Mlp net({c.inputs, c.width, c.hidden, 3});
+    for (int order = 0; order <= 2; ++order) {
+      const Eigen::VectorXd p = test_params(net, 71 + order, true);
+      const Eigen::MatrixXd x = random_x(c.inputs, 5, 72 + order);
+      Workspace ws;
+      net.forward(p, x, order, ws);
+      ws.d_out = random_x(3, static_cast<int>(ws.out.cols()), 73 + order);
+      Eigen::VectorXd g = Eigen::VectorXd::Zero(net.num_params());
+      net.backward(p, ws, g);
+      Eigen::MatrixXd J;
+      net.jacobian(p, x, order, J);
+      const Eigen::VectorXd via_j = J * Eigen::Map<const Eigen::VectorXd>(ws.d_out.data(), ws.d_out.size());
+      EXPECT_LE((via_j - g).cwiseAbs().maxCoeff(), 1e-11 * (1 + g.cwiseAbs().maxCoeff()))
+          << "width " << c.width << " depth " << c.hidden << " D " << c.inputs << " order " << order;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::nn

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/QR>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -343,6 +344,55 @@ TEST(Optim, RerunsAreBitIdentical) {
     EXPECT_EQ(ra.iterations, rb.iterations);
     EXPECT_EQ(ra.evaluations, rb.evaluations);
     EXPECT_EQ(ra.reason, rb.reason);
+  }
+}
+
+}  // namespace
+}  // namespace pinnbake::nn
+
+namespace pinnbake::nn {
+namespace {
+
+// Rosenbrock as residuals r = (10 (x1 - x0^2), 1 - x0): a zero-residual problem Gauss-Newton solves to the
+// rounding; LM must reach (1, 1) and stop by its own test, far below its cap.
+TEST(LevenbergMarquardt, RosenbrockResidualsReachOneOneAndConverge) {
+  const Residuals f = [](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+    r.resize(2);
+    r << 10 * (x[1] - x[0] * x[0]), 1 - x[0];
+    if (Jt) {
+      Jt->resize(2, 2);
+      *Jt << -20 * x[0], -1, 10, 0;  // rows: parameters; columns: residuals
+    }
+    return true;
+  };
+  Eigen::VectorXd x(2);
+  x << -1.2, 1;
+  const OptimResult r = levenberg_marquardt(f, x, LmOptions{});
+  EXPECT_NEAR(x[0], 1, 1e-10);
+  EXPECT_NEAR(x[1], 1, 1e-10);
+  EXPECT_NE(r.reason, StopReason::iterations);
+  EXPECT_LT(r.iterations, 100);
+}
+
+// An over-determined linear least-squares problem (more residuals than parameters, and the reverse through
+// a wide one): the minimiser is the normal equations' solution, in a few steps.
+TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
+  for (int rows : {12, 3}) {
+    Eigen::MatrixXd A(rows, 5);
+    for (int i = 0; i < A.size(); ++i) A.data()[i] = std::sin(1.7 * i * i + 0.3);  // i^2: an arithmetic progression would give rank 2
+    Eigen::VectorXd b(rows);
+    for (int i = 0; i < rows; ++i) b[i] = std::cos(0.9 * i);
+    const Residuals f = [&](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+      r = A * x - b;
+      if (Jt) *Jt = A.transpose();
+      return true;
+    };
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(5);
+    const OptimResult r = levenberg_marquardt(f, x, LmOptions{});
+    // The minimum-residual value (for the wide case: any exact solution has residual 0).
+    const Eigen::VectorXd best = A.completeOrthogonalDecomposition().solve(b);
+    EXPECT_NEAR((A * x - b).squaredNorm(), (A * best - b).squaredNorm(), 1e-12) << rows;
+    EXPECT_NE(r.reason, StopReason::iterations) << rows;
   }
 }
 
