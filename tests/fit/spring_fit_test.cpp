@@ -655,3 +655,44 @@ TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
 
 }  // namespace
 }  // namespace pinnbake::fit
+
+#include "fit/oracle.h"
+
+namespace pinnbake::fit {
+namespace {
+
+// Regression: keys 0 at t = 0 and 1 at t = 1 with velocity 0 there, without the baseline, trained by L-BFGS
+// to 0.19 of the extent away from the objective's optimum (about 1.5 t - 0.5 t^3, the held least-motion
+// stiffness) in 1000 iterations. Levenberg-Marquardt on Gauss-Legendre points meets the oracle's curve
+// and stops by its own convergence test.
+TEST(FitSpring, RegressionLevenbergMarquardtReachesTheOptimumWhereLbfgsStalled) {
+  Problem p;
+  p.start = 0;
+  p.end = 1;
+  p.keys.push_back(Key{0, Eigen::Vector3d::Zero(), std::nullopt});
+  p.keys.push_back(Key{1, Eigen::Vector3d(1, 0, 0), Eigen::Vector3d::Zero()});
+  FitSettings s;
+  s.baseline = false;
+  s.optimizer = Optimizer::lm;
+  const Fit f = fit_spring(p, s);
+  ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
+  EXPECT_EQ(f.report.optimizer, "levenberg-marquardt");
+  EXPECT_FALSE(f.report.capped);
+  EXPECT_GT(f.report.lm_iterations, 0);
+  const Scaling& sc = f.curve->scaling();
+  OracleSpring os;
+  const double omega = f.report.value("omega");
+  os.omega2 = omega * omega * sc.T * sc.T;
+  const Optimum o = spring_curve(unit_keys(p, sc), os);
+  ASSERT_TRUE(o.valid);
+  std::vector<double> times;
+  for (int i = 0; i <= 200; ++i) times.push_back(i / 200.0);
+  std::vector<Eigen::Vector3d> pos;
+  f.curve->evaluate(times, &pos);
+  double d = 0;
+  for (int i = 0; i <= 200; ++i) d = std::max(d, (sc.y(pos[static_cast<std::size_t>(i)]) - o.at(sc.tau(times[static_cast<std::size_t>(i)]))).norm());
+  EXPECT_LT(d, 1e-4);
+}
+
+}  // namespace
+}  // namespace pinnbake::fit
