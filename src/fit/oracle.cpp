@@ -156,7 +156,7 @@ bool solve_fixed(const std::vector<UnitKey>& keys, const OracleSpring& sp, const
   // r = f'' + gamma f' + omega2 (f - a) - g: the given anchor's term moves to the right-hand side.
   const Eigen::Vector3d c = sp.gravity + (sp.learn_anchor ? Eigen::Vector3d::Zero() : Eigen::Vector3d(sp.omega2 * sp.anchor));
   for (int r = 0; r < rows; ++r) rhs.row(r) = row_weight[static_cast<std::size_t>(r)] * c.transpose();
-  for (int c = 0; c < m; ++c) rhs.row(rows + unknowns + c) = d[static_cast<std::size_t>(c)].transpose();
+  for (int k = 0; k < m; ++k) rhs.row(rows + unknowns + k) = d[static_cast<std::size_t>(k)].transpose();
   const Eigen::MatrixXd sol = lu.solve(rhs);
   if (lu.info() != Eigen::Success || !sol.allFinite()) return false;
   out.tau = g.tau;
