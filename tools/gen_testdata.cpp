@@ -564,11 +564,24 @@ void holds(const fs::path& dir) {
   emit(d, dir, "holds", Form::separate_bin);
 }
 
+// The README demo (testdata_motions.h, demo_*): Spring on a spring, Bounce and Sway on none.
 void demo(const fs::path& dir) {
   Doc d;
   const int mesh = add_tetra_mesh(d);
   std::vector<Channel> ch;
-  for (const auto& m : demo_masses) add_spring_node(d, mesh, m.name, m.spring, m.keys, "LINEAR", ch);
+  add_spring_node(d, mesh, demo_spring.name, demo_spring.spring, demo_spring.keys, "LINEAR", ch);
+  auto track = [&](const char* name, const std::vector<double>& times, const std::vector<double>& values) {
+    const int node = d.add_node(json{{"name", name}, {"mesh", mesh}});
+    ch.push_back({node, "translation", "LINEAR", d.add_floats(times, 1), d.add_floats(values, 3)});
+  };
+  std::vector<double> times = key_times(demo_bounce_keys), values;
+  for (int i = 0; i < demo_bounce_keys.count; ++i)
+    for (double x : demo_bounce_key(i)) values.push_back(x);
+  track("Bounce", times, values);
+  times = key_times(demo_sway_keys), values.clear();
+  for (double t : times)
+    for (double x : demo_sway_position(t)) values.push_back(x);
+  track("Sway", times, values);
   add_animation(d, "Demo", ch);
   emit(d, dir, "demo", Form::separate_bin);
 }

@@ -178,17 +178,37 @@ inline const Keys step_keys{0.0, 3.0, 7};
 inline const Vec3 still_position{0.5, 1.0, -0.25};
 inline const Keys still_keys{0.0, 2.0, 5};
 
-// demo: the README demo - three masses, few keys each, different w.
+// demo: the README demo - one node whose keys lie on a spring and two whose keys lie on none, so the bake
+// shows both solvers: Spring is answered in closed form (no training), Bounce and Sway train the network and
+// learn their stiffness (each has more keys per axis than a start state, a frequency and a damping need).
 struct DemoMass {
   const char* name;
   Spring spring;
   Keys keys;
 };
-inline const std::array<DemoMass, 3> demo_masses{{
-    {"Slow", {{2.0, 0.0, 0.0}, {0.0, 2.0, 0.0}, 1.0, 0.0}, {0.0, 4.0, 4}},
-    {"Medium", {{0.0, 1.5, 0.0}, {0.0, 0.0, 3.0}, 2.0, 0.0}, {0.0, 3.0, 5}},
-    {"Fast", {{1.0, 0.0, 1.0}, {0.0, 3.0, 0.0}, 3.0, 0.0}, {0.0, 2.5, 6}},
-}};
+inline const DemoMass demo_spring{"Spring", {{0.0, 1.5, 0.0}, {0.0, 0.0, 3.0}, 2.0, 0.0}, {0.0, 3.0, 5}};
+
+// Bounce: a settling bounce keyed by eye - the keys of a damped spring (zeta 0.15), each then moved by hand
+// by demo_bounce_nudge[i] (x, and half of it the other way in y): every key is off that spring by up to
+// 8 cm, so no free oscillation meets them and the network trains, ending near the spring it was drawn from.
+inline const Spring demo_bounce_spring{{1.0, 0.0, 0.0}, {0.0, 1.5, 0.0}, 2.0, 0.15};
+inline const Keys demo_bounce_keys{0.0, 5.0, 9};
+inline constexpr std::array<double, 9> demo_bounce_nudge{0.0, 0.08, -0.06, 0.05, -0.07, 0.04, 0.06, -0.05, 0.03};
+inline Vec3 demo_bounce_key(int i) {
+  const Vec3 x = demo_bounce_spring.position(demo_bounce_keys.time(i));
+  return {x[0] + demo_bounce_nudge[i], x[1] - 0.5 * demo_bounce_nudge[i], x[2]};
+}
+
+// Sway: a branch swaying at two frequencies at once, the sum of two springs (1.5 and 3 rad/s), keyed every
+// 1/3 s over 4 s: a single spring has one frequency, so none passes through these keys; the learned one lies
+// between the two.
+inline const std::array<Spring, 2> demo_sway{{{{0.6, 0.0, 0.0}, {0.0, 0.0, 0.45}, 1.5, 0.0},
+                                              {{0.0, 0.0, 0.0}, {0.6, 0.3, 0.0}, 3.0, 0.0}}};
+inline const Keys demo_sway_keys{0.0, 4.0, 13};
+inline Vec3 demo_sway_position(double t) {
+  const Vec3 a = demo_sway[0].position(t), b = demo_sway[1].position(t);
+  return {a[0] + b[0], a[1] + b[1], a[2] + b[2]};
+}
 
 // torsion: rotational springs (issue 12). Quaternions x, y, z, w; qmul is the Hamilton product and
 // qexp(r) = exp(r/2) = (sin(|r|/2) r/|r|, cos(|r|/2)), the rotation by |r| about r.

@@ -198,16 +198,22 @@ void expect_float_of(double stored, double analytic, const std::string& what) {
   EXPECT_EQ(stored, static_cast<double>(static_cast<float>(analytic))) << what;
 }
 
-void expect_spring_track(const Track& t, const testdata::Spring& s, const testdata::Keys& k) {
+// A LINEAR-or-STEP track holding key i's value key(i) at k.time(i).
+template <class KeyValue>
+void expect_keyed_track(const Track& t, const testdata::Keys& k, KeyValue key) {
   ASSERT_EQ(t.key_count(), k.count);
   ASSERT_EQ(t.components, 3);
   for (int i = 0; i < k.count; ++i) {
     expect_float_of(t.times[static_cast<std::size_t>(i)], k.time(i), "time " + std::to_string(i));
-    const auto x = s.position(k.time(i));
+    const testdata::Vec3 x = key(i);
     for (int c = 0; c < 3; ++c)
       expect_float_of(t.values[static_cast<std::size_t>(3 * i + c)], x[static_cast<std::size_t>(c)],
                       "key " + std::to_string(i) + " component " + std::to_string(c));
   }
+}
+
+void expect_spring_track(const Track& t, const testdata::Spring& s, const testdata::Keys& k) {
+  expect_keyed_track(t, k, [&](int i) { return s.position(k.time(i)); });
 }
 
 TEST(ExtractTestdata, SpringFilesHoldTheAnalyticKeys) {
@@ -264,8 +270,9 @@ TEST(ExtractTestdata, MultiAnimAndChainAndDemo) {
 
   const auto dm = extract_tracks(load(test::testdata("demo.gltf").string()));
   ASSERT_EQ(dm.size(), 3u);
-  for (std::size_t i = 0; i < 3; ++i)
-    expect_spring_track(dm[i], testdata::demo_masses[i].spring, testdata::demo_masses[i].keys);
+  expect_spring_track(dm[0], testdata::demo_spring.spring, testdata::demo_spring.keys);
+  expect_keyed_track(dm[1], testdata::demo_bounce_keys, testdata::demo_bounce_key);
+  expect_keyed_track(dm[2], testdata::demo_sway_keys, [](int i) { return testdata::demo_sway_position(testdata::demo_sway_keys.time(i)); });
 }
 
 TEST(ExtractTestdata, PassthroughEveryPath) {

@@ -61,7 +61,7 @@ std::vector<SpringCase> spring_cases() {
       {"chain.gltf", "out.gltf", "", {}},
       {"spring_appendix_a.glb", "out.glb", "", {{"Mass", td::appendix_a, td::appendix_keys}}},
   };
-  for (const td::DemoMass& m : td::demo_masses) c[9].motions.push_back({m.name, m.spring, m.keys});
+  c[9].motions.push_back({td::demo_spring.name, td::demo_spring.spring, td::demo_spring.keys});  // the demo's spring
   for (int i = 0; i < td::chain_links; ++i) c[10].motions.push_back({"Link" + std::to_string(i), td::chain_spring(i), td::chain_keys});
   return c;
 }
@@ -390,7 +390,7 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
   copy_testdata("spring_keys5.gltf", lib);
   nlohmann::json j = read_json(demo);
   for (auto& n : j["nodes"])
-    if (n.value("name", "") == "Fast") n["extras"]["pinnbake"]["method"] = "spring";
+    if (n.value("name", "") == "Sway") n["extras"]["pinnbake"]["method"] = "spring";
   spit(demo, j.dump(2));
   spit(tmp / "bake.json", R"({ "defaults": { "method": "resample" } })");
   const RunResult r = bake(quote((lib / "demo.gltf").string()) + " " + quote((lib / "spring_keys5.gltf").string()) +
@@ -401,25 +401,25 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
   for (const char* stem : {"demo", "spring_keys5"}) {
     const nlohmann::json rep = read_json(tmp / "baked" / (std::string(stem) + ".report.json"));
     for (const nlohmann::json& n : rep["files"][0]["nodes"]) {
-      const bool marked = n["name"] == "Fast";
+      const bool marked = n["name"] == "Sway";
       EXPECT_EQ(n["model"], marked ? "spring" : "resample") << n["name"];
       EXPECT_EQ(n["settings"]["method"], marked ? "spring" : "resample") << n["name"];
       (marked ? springs : resampled)++;
     }
   }
   EXPECT_EQ(springs, 1);
-  EXPECT_EQ(resampled, 3);  // Slow, Medium and spring_keys5's Mass
+  EXPECT_EQ(resampled, 3);  // Spring, Bounce and spring_keys5's Mass
   // The resampled nodes reproduce their input curves; the marked one was fitted (dense samples off the keys'
   // straight lines).
   const Loaded in = load(lib / "demo.gltf"), baked = load(tmp / "baked" / "demo.gltf");
-  for (const char* name : {"Slow", "Medium"}) {
+  for (const char* name : {"Spring", "Bounce"}) {
     const gltf::Track* a = find_track(in, name, gltf::Path::translation);
     const gltf::Track* b = find_track(baked, name, gltf::Path::translation);
     ASSERT_TRUE(a && b) << name;
     for (double t : b->times) EXPECT_LE(distance(gltf::evaluate(*a, t), gltf::evaluate(*b, t)), kResample) << name;
   }
-  const gltf::Track* a = find_track(in, "Fast", gltf::Path::translation);
-  const gltf::Track* b = find_track(baked, "Fast", gltf::Path::translation);
+  const gltf::Track* a = find_track(in, "Sway", gltf::Path::translation);
+  const gltf::Track* b = find_track(baked, "Sway", gltf::Path::translation);
   ASSERT_TRUE(a && b);
   double off = 0;
   for (double t : b->times) off = std::max(off, distance(gltf::evaluate(*a, t), gltf::evaluate(*b, t)));

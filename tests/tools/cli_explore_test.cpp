@@ -225,14 +225,14 @@ TEST(CliExplore, BadOptionsAreUsageErrors) {
   EXPECT_EQ(none.exit_code, 1);
 }
 
-// Node mode on the demo's Slow node (4 keys): every setting ranked, exact runs on the keys.
+// Node mode on the demo's Spring node (5 keys): every setting ranked, exact runs on the keys.
 TEST(CliExplore, NodeModeRanksSettingsForTheNode) {
   TempDir dir;
-  const RunResult r = pinnbake("explore " + quote(testdata("demo.gltf").string()) + " --nodes Slow --jobs 2 --iterations 200 -o " +
+  const RunResult r = pinnbake("explore " + quote(testdata("demo.gltf").string()) + " --nodes Spring --jobs 2 --iterations 200 -o " +
                                quote(dir.path.string()));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("| rank | keys |"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("Slow"), std::string::npos);
+  EXPECT_NE(r.out.find("Spring"), std::string::npos);
   std::vector<std::string> header;
   const Table t = read_csv(slurp(dir / "runs.csv"), &header);
   EXPECT_EQ(t.size(), 18u);  // exact: 3 point counts x damping on/off; soft: also 2 key weights

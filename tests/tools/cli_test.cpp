@@ -16,12 +16,31 @@ namespace {
 namespace td = pinnbake::testdata;
 
 constexpr int kUsage = 1, kBadInput = 2;
-// The fit identifies omega from 4-6 keys; observed within 1.2e-4 relative of the true omega on demo.
-constexpr double kOmegaRel = 1e-2;
 constexpr int kMinExrSide = 64;  // rows (iterations) and columns (collocation times) of a node's waterfall
 
+// What the demo's nodes must show, from testdata_motions.h alone. Spring's keys lie on a free spring, so
+// the closed form answers it with its own frequency (to rounding: 1e-6 relative is far above float32 keys'
+// effect and fails on any other omega). Bounce's keys are a damped spring's, each moved by hand by up to
+// 8 cm: the network trains and the frequency and damping it learns stay near that spring's (within 10 % and
+// a factor 2: a fit that ignored the physics, or learned nothing, lands outside). Sway's keys are the sum
+// of two springs: the one frequency learned lies between theirs.
+struct DemoNode {
+  const char* name;
+  int keys;
+  const char* solver;
+  double omega_lo, omega_hi;  // rad/s
+  double zeta_lo, zeta_hi;    // damping ratio c / (2 m omega)
+};
+const DemoNode kDemo[] = {
+    {td::demo_spring.name, td::demo_spring.keys.count, "closed-form", td::demo_spring.spring.omega * (1 - 1e-6),
+     td::demo_spring.spring.omega * (1 + 1e-6), 0.0, 1e-3},
+    {"Bounce", td::demo_bounce_keys.count, "trained", 0.9 * td::demo_bounce_spring.omega, 1.1 * td::demo_bounce_spring.omega,
+     td::demo_bounce_spring.zeta / 2, td::demo_bounce_spring.zeta * 2},
+    {"Sway", td::demo_sway_keys.count, "trained", td::demo_sway[0].omega, td::demo_sway[1].omega, 0.0, 0.2},
+};
+
 // demo.gltf baked once with default spring settings and --jobs 2, shared by the report, EXR and
-// determinism tests (each bake costs about a second per node).
+// determinism tests.
 class DemoBake : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -46,50 +65,48 @@ class DemoBake : public ::testing::Test {
 TempDir* DemoBake::dir_ = nullptr;
 RunResult* DemoBake::result_ = nullptr;
 
-TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
+TEST_F(DemoBake, ReportSaysHowEachCurveWasMade) {
   const nlohmann::json rep = read_json(report());
   ASSERT_EQ(rep["files"].size(), 1u);
   const nlohmann::json& nodes = rep["files"][0]["nodes"];
-  ASSERT_EQ(nodes.size(), td::demo_masses.size());
+  ASSERT_EQ(nodes.size(), std::size(kDemo));
   const Loaded in = load(testdata("demo.gltf"));
-  std::map<std::string, int> statuses;
-  for (size_t i = 0; i < td::demo_masses.size(); ++i) {
-    const td::DemoMass& m = td::demo_masses[i];
+  for (size_t i = 0; i < std::size(kDemo); ++i) {
+    const DemoNode& m = kDemo[i];
     const nlohmann::json& n = nodes[i];
     SCOPED_TRACE(m.name);
-    for (const char* field : {"name", "node", "animation", "model", "mode", "keys", "holds", "max_key_miss", "rms_key_miss",
-                              "parameters", "iterations", "seconds", "status", "settings"})
+    for (const char* field : {"name", "node", "animation", "model", "solver", "mode", "keys", "holds", "max_key_miss",
+                              "rms_key_miss", "max_deviation", "parameters", "iterations", "seconds", "status", "settings"})
       EXPECT_TRUE(n.contains(field)) << field;
-    // The report's parameters, by name (schema 2 on): {value, unit, learned}.
     auto param = [&](const char* name) { return n["parameters"][name]["value"].get<double>(); };
     EXPECT_EQ(n["name"], m.name);
     EXPECT_EQ(n["node"].get<int>(), node_index(in, m.name));
     EXPECT_EQ(n["animation"], 0);
     EXPECT_EQ(n["model"], "spring");
     EXPECT_EQ(n["mode"], "exact");
-    // Training that stopped at the L-BFGS cap (the built-in 1000) is still written, and says so.
-    const bool at_cap = n["iterations"]["lbfgs"].get<int>() >= 1000;
-    EXPECT_EQ(n["status"], at_cap ? "capped" : "ok");
-    statuses[n["status"].get<std::string>()]++;
-    EXPECT_EQ(n["keys"].get<int>(), m.keys.count);
+    EXPECT_EQ(n["status"], "ok");  // every fit stops on its own, before the L-BFGS cap
+    EXPECT_EQ(n["keys"].get<int>(), m.keys);
     EXPECT_EQ(n["holds"], 0);
     EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
     EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
-    EXPECT_NEAR(param("omega"), m.spring.omega, kOmegaRel * m.spring.omega);
+    EXPECT_EQ(n["solver"], m.solver);
+    const bool trained = std::string(m.solver) == "trained";
+    // The closed form runs no iteration; training does (and stops before the built-in cap of 1000).
+    EXPECT_EQ(n["iterations"]["lbfgs"].get<int>() > 0, trained);
+    EXPECT_LT(n["iterations"]["lbfgs"].get<int>(), 1000);
+    // Every node has keys enough for the frequency and the damping (>= 5 per axis): the closed form
+    // estimates them, training learns them.
+    for (const char* p : {"omega", "stiffness", "damping"}) EXPECT_EQ(n["parameters"][p]["source"], trained ? "learned" : "estimated") << p;
+    EXPECT_GE(param("omega"), m.omega_lo);
+    EXPECT_LE(param("omega"), m.omega_hi);
     EXPECT_EQ(param("mass"), 1.0);  // built-in --mass
     // k = m omega^2 for the reported numbers themselves.
     EXPECT_NEAR(param("stiffness"), param("mass") * std::pow(param("omega"), 2), 1e-9 * param("stiffness"));
-    // Damping is learned by default; undamped motion stays undamped (ratio c / (2 m omega)).
-    EXPECT_LE(param("damping") / (2 * param("mass") * param("omega")), 1e-3);
-    // The damping needs a fifth value per axis (the start state, the frequency, the damping and one to show
-    // the keys lie on a spring at all): Slow's 4 keys hold it at the given 0.
-    EXPECT_EQ(n["parameters"]["damping"]["source"], m.keys.count >= 5 ? "estimated" : "held");
-    EXPECT_EQ(n["parameters"]["omega"]["source"], "estimated");
-    EXPECT_EQ(n["solver"], "closed-form");
-    // The demo's keys lie on springs: their least-squares free oscillation meets them to float32 rounding,
-    // so no training runs (fit/spring_fit.cpp); the omega above is the estimate's.
-    EXPECT_EQ(n["iterations"]["lbfgs"].get<int>(), 0);
-    EXPECT_EQ(n["status"], "ok");
+    const double zeta = param("damping") / (2 * param("mass") * param("omega"));
+    EXPECT_GE(zeta, m.zeta_lo);
+    EXPECT_LE(zeta, m.zeta_hi);
+    // The baked curve stays near the keyed one (well inside --max-deviation's 0.75 of the extent).
+    EXPECT_LT(n["max_deviation"]["fraction"].get<double>(), 0.75);
     EXPECT_TRUE(n["seconds"].is_number());
     EXPECT_GE(n["seconds"].get<double>(), 0.0);
     ASSERT_TRUE(n["settings"].is_object());
@@ -99,15 +116,25 @@ TEST_F(DemoBake, ReportHasEveryNodeFieldWithTheAnalyticPhysics) {
   // The totals count each status and add up to the nodes, in the file's totals and the run's.
   for (const nlohmann::json& totals : {rep["totals"], rep["files"][0]["totals"]}) {
     EXPECT_EQ(totals["nodes"], 3);
-    EXPECT_EQ(totals["ok"], statuses["ok"]);
-    EXPECT_EQ(totals["capped"], statuses["capped"]);
-    EXPECT_EQ(totals["kept"], 0);
-    EXPECT_EQ(totals["fell_back"], 0);
-    EXPECT_EQ(totals["missed_keys"], 0);
-    EXPECT_EQ(totals["ok"].get<int>() + totals["capped"].get<int>() + totals["kept"].get<int>() +
-                  totals["missed_keys"].get<int>() + totals["fell_back"].get<int>(),
-              totals["nodes"].get<int>());
+    EXPECT_EQ(totals["ok"], 3);
+    for (const char* k : {"capped", "kept", "fell_back", "missed_keys"}) EXPECT_EQ(totals[k], 0) << k;
   }
+}
+
+// The baked keys are the input's own key values (exact keys), for the trained nodes too.
+TEST_F(DemoBake, TrainedNodesMeetTheirKeys) {
+  const Loaded baked = load(out());
+  auto expect_keys = [&](const char* node, const td::Keys& keys, auto key) {
+    SCOPED_TRACE(node);
+    const gltf::Track* t = find_track(baked, node, gltf::Path::translation);
+    ASSERT_NE(t, nullptr);
+    for (int i = 0; i < keys.count; ++i) {
+      const td::Vec3 want = key(i);
+      EXPECT_LE(distance(gltf::evaluate(*t, keys.time(i)), vec(want)), 1e-6) << "key " << i;
+    }
+  };
+  expect_keys("Bounce", td::demo_bounce_keys, [](int i) { return td::demo_bounce_key(i); });
+  expect_keys("Sway", td::demo_sway_keys, [](int i) { return td::demo_sway_position(td::demo_sway_keys.time(i)); });
 }
 
 // The summary table on stderr gives each node's status as the report does, and the totals line counts them.
@@ -154,15 +181,16 @@ TEST_F(DemoBake, DiagJsonListsEveryBakedNodeWithAWaterfall) {
   const nlohmann::json d = nlohmann::json::parse(r.out);
   EXPECT_EQ(d["model"], "spring");
   EXPECT_EQ(d["input"], "demo.gltf");
-  ASSERT_EQ(d["nodes"].size(), td::demo_masses.size());
+  ASSERT_EQ(d["nodes"].size(), std::size(kDemo));
   const nlohmann::json rep = read_json(report())["files"][0]["nodes"];
-  for (size_t i = 0; i < td::demo_masses.size(); ++i) {
+  for (size_t i = 0; i < std::size(kDemo); ++i) {
     const nlohmann::json& n = d["nodes"][i];
-    EXPECT_EQ(n["name"], td::demo_masses[i].name);
+    EXPECT_EQ(n["name"], kDemo[i].name);
     EXPECT_EQ(n["node"], rep[i]["node"]);
     EXPECT_EQ(n["layer"], rep[i]["layer"]);
     EXPECT_EQ(n["status"], rep[i]["status"]);  // the EXR header tells what the report does
     EXPECT_EQ(n["model"], rep[i]["model"]);
+    EXPECT_EQ(n["solver"], rep[i]["solver"]);
     EXPECT_GE(n["rows"].get<int>(), kMinExrSide);
     EXPECT_GE(n["columns"].get<int>(), kMinExrSide);
   }
@@ -183,7 +211,13 @@ nlohmann::json reproducible(nlohmann::json j) {
   return j;
 }
 
+// Two of the demo's nodes train (ReportSaysHowEachCurveWasMade), so this covers the trainer's determinism,
+// not only the closed form's; a fit that read a thread-dependent value would differ between --jobs 1 and 2.
 TEST_F(DemoBake, JobsAndRepeatedRunsGiveIdenticalBytes) {
+  int trained = 0;
+  const nlohmann::json rep = read_json(report());
+  for (const nlohmann::json& n : rep["files"][0]["nodes"]) trained += n["iterations"]["lbfgs"].get<int>() > 0;
+  ASSERT_GE(trained, 2);
   TempDir tmp;
   for (const char* jobs : {"1", "2"}) {
     SCOPED_TRACE(std::string("--jobs ") + jobs);
@@ -239,15 +273,15 @@ double setting(const nlohmann::json& node, const char* key) { return std::stod(n
 
 TEST(Config, PrecedenceCliOverExtrasOverGlobsOverDefaultsOverBuiltIn) {
   TempDir tmp;
-  const fs::path in = demo_with_extras(tmp.path, 1, {{"fps", 30}, {"tolerance", 0.001}});  // node 1 = Slow
-  // Globs apply in file order, later wins: "*" after "F*" gives Fast seed 8, "M*" after "*" Medium seed 10.
+  const fs::path in = demo_with_extras(tmp.path, 1, {{"fps", 30}, {"tolerance", 0.001}});  // node 1 = Spring
+  // Globs apply in file order, later wins: "*" after "B*" gives Bounce seed 8, "Sw*" after "*" Sway seed 10.
   spit(tmp / "config.json", R"({
     "defaults": {"fps": 24, "key-tolerance": 0.006, "tolerance": 0.003, "w-keys": 0.2},
     "nodes": {
       "S*": {"fps": 25, "key-tolerance": 0.005},
-      "F*": {"seed": 9},
+      "B*": {"seed": 9},
       "*":  {"seed": 8},
-      "M*": {"fps": 26, "seed": 10}
+      "Sw*": {"fps": 26, "seed": 10}
     }
   })");
   const fs::path out = tmp / "out.glb";
@@ -262,16 +296,16 @@ TEST(Config, PrecedenceCliOverExtrasOverGlobsOverDefaultsOverBuiltIn) {
     int samples;  // frames k/fps over the key range plus the key times that are not frames (hand-counted)
   };
   const Want want[] = {
-      {"Slow", 30, 0.002, 0.005, 8, 121},    // extras fps; glob key-tolerance; keys 0,4/3,8/3,4 are all frames
-      {"Medium", 26, 0.002, 0.006, 10, 81},  // 79 frames over [0, 3] + keys 0.75 and 2.25
-      {"Fast", 24, 0.002, 0.006, 8, 61},     // defaults fps; 61 frames over [0, 2.5], every key a frame
+      {"Spring", 30, 0.002, 0.005, 8, 93},   // extras fps; glob key-tolerance; 91 frames over [0, 3] + keys 0.75, 2.25
+      {"Bounce", 24, 0.002, 0.006, 8, 121},  // defaults fps; 121 frames over [0, 5], every key (k 5/8 s) a frame
+      {"Sway", 26, 0.002, 0.005, 10, 113},   // 105 frames over [0, 4] + the 8 keys i/3 s, i not a multiple of 3
   };
   const Loaded baked = load(out);
   for (size_t i = 0; i < 3; ++i) {
     SCOPED_TRACE(want[i].name);
     EXPECT_EQ(nodes[i]["name"], want[i].name);
     EXPECT_EQ(setting(nodes[i], "fps"), want[i].fps);
-    EXPECT_EQ(setting(nodes[i], "tolerance"), want[i].tolerance);  // CLI beats Slow's extras and the defaults
+    EXPECT_EQ(setting(nodes[i], "tolerance"), want[i].tolerance);  // CLI beats Spring's extras and the defaults
     EXPECT_EQ(setting(nodes[i], "key-tolerance"), want[i].key_tolerance);
     EXPECT_EQ(setting(nodes[i], "seed"), want[i].seed);
     EXPECT_EQ(setting(nodes[i], "w-keys"), 0.2);          // config defaults
@@ -287,7 +321,7 @@ TEST(Config, PrecedenceCliOverExtrasOverGlobsOverDefaultsOverBuiltIn) {
 struct BadConfig {
   std::string name;
   std::string config;      // config.json text ("" none)
-  nlohmann::json extras;   // Slow's extras.pinnbake (null none)
+  nlohmann::json extras;   // Spring's extras.pinnbake (null none)
   std::vector<std::string> mentions;
 };
 // ctest shows the parameter: its name, not a byte dump.

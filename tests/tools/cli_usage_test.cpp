@@ -1,16 +1,12 @@
 // The CLI explaining itself (issue 14): usage for no or an unknown command, the grouped `bake --help`
 // with defaults and ranges from the settings table, every written path printed, `diag` errors on files
 // that are not diagnostics, and `diag --png` images decoded with libpng.
-#include <ImfChannelList.h>
-#include <ImfHeader.h>
-#include <ImfMultiPartInputFile.h>
 #include <gtest/gtest.h>
 #include <map>
-#include <png.h>
 
 #include "bake/options.h"
 #include "cli_util.h"
-#include "diag/png.h"
+#include "waterfall_png.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -153,30 +149,19 @@ class DemoOutputs : public ::testing::Test {
     bake_ = new RunResult(pinnbake("bake --jobs 2 " + quote(testdata("demo.gltf").string()) + " -o " +
                                    quote((*dir_ / "demo.glb").string()) + " --plots " + quote((*dir_ / "plots").string())));
     png_ = new RunResult(pinnbake("diag " + quote(exr().string()) + " --png " + quote(png_dir().string())));
-    // The demo's keys lie on springs, so by default no training runs and its waterfalls are one row; the
-    // network alone (the thesis's way) trains, for the figure's orientation check.
-    net_dir_ = new TempDir;
-    trained_ = new RunResult(pinnbake("bake --jobs 2 --baseline off " + quote(testdata("demo.gltf").string()) + " -o " +
-                                      quote((*net_dir_ / "demo.glb").string())));
-    if (trained_->exit_code == 0)
-      *trained_ = pinnbake("diag " + quote((*net_dir_ / "demo.loss.exr").string()) + " --png " + quote((*net_dir_ / "png").string()));
   }
   static void TearDownTestSuite() {
     delete bake_;
     delete png_;
-    delete trained_;
     delete dir_;
-    delete net_dir_;
   }
   void SetUp() override { ASSERT_EQ(bake_->exit_code, 0) << bake_->err; }
   static fs::path exr() { return *dir_ / "demo.loss.exr"; }
   static fs::path png_dir() { return *dir_ / "png"; }
-  static TempDir *dir_, *net_dir_;
-  static RunResult *bake_, *png_, *trained_;
+  static TempDir* dir_;
+  static RunResult *bake_, *png_;
 };
 TempDir* DemoOutputs::dir_ = nullptr;
-TempDir* DemoOutputs::net_dir_ = nullptr;
-RunResult* DemoOutputs::trained_ = nullptr;
 RunResult* DemoOutputs::bake_ = nullptr;
 RunResult* DemoOutputs::png_ = nullptr;
 
@@ -203,79 +188,19 @@ TEST_F(DemoOutputs, BakeAndDiagPrintEveryPathTheyWrote) {
   EXPECT_EQ(printed, files_under(dir_->path));
 }
 
-// The waterfall channels (the names without a '.') of the layer's part, read through OpenEXR itself.
-std::vector<std::string> terms_of(const fs::path& exr, const std::string& layer) {
-  Imf::MultiPartInputFile f(exr.string().c_str());
-  std::vector<std::string> terms;
-  for (int p = 0; p < f.parts(); ++p) {
-    if (f.header(p).name() != layer) continue;
-    for (auto c = f.header(p).channels().begin(); c != f.header(p).channels().end(); ++c)
-      if (std::string(c.name()).find('.') == std::string::npos) terms.push_back(c.name());
-  }
-  return terms;
-}
-
-// Per layer of a bake's EXR, its PNG decoded: the size the layout gives, not one colour, and the mean
-// luminance of the total panel's first (start of training) and last waterfall rows.
-struct PanelRows {
-  double first = 0, last = 0;
-};
-std::vector<PanelRows> check_pngs(const fs::path& exr, const fs::path& png_dir) {
-  std::vector<PanelRows> out;
-  const nlohmann::json diag = nlohmann::json::parse(pinnbake("diag --json " + quote(exr.string())).out);
-  EXPECT_EQ(diag["nodes"].size(), 3u);
-  for (const auto& node : diag["nodes"]) {
-    const std::string layer = node["layer"];
-    SCOPED_TRACE(layer);
-    const std::string bytes = slurp(png_dir / ("demo.loss." + layer + ".png"));
-    png_image image{};
-    image.version = PNG_IMAGE_VERSION;
-    if (!png_image_begin_read_from_memory(&image, bytes.data(), bytes.size())) {
-      ADD_FAILURE() << image.message;
-      continue;
-    }
-    image.format = PNG_FORMAT_RGB;
-    std::vector<unsigned char> rgb(PNG_IMAGE_SIZE(image));
-    if (!png_image_finish_read(&image, nullptr, rgb.data(), 0, nullptr)) {
-      ADD_FAILURE() << image.message;
-      continue;
-    }
-    const std::vector<std::string> terms = terms_of(exr, layer);
-    EXPECT_EQ(static_cast<int>(image.width), diag::png_layout::kPngWidth);
-    EXPECT_EQ(static_cast<int>(image.height), diag::png_height(static_cast<int>(terms.size())));
-    std::set<std::array<unsigned char, 3>> colours;
-    for (std::size_t i = 0; i + 2 < rgb.size(); i += 3) colours.insert({rgb[i], rgb[i + 1], rgb[i + 2]});
-    EXPECT_GE(colours.size(), 50u);
-    const auto total = std::find(terms.begin(), terms.end(), "total");
-    if (total == terms.end()) {
-      ADD_FAILURE() << "no total term";
-      continue;
-    }
-    using namespace diag::png_layout;
-    const int top = kTitleHeight + static_cast<int>(total - terms.begin()) * kPanelHeight + kPlotTop;
-    auto row_luma = [&](int y) {
-      double sum = 0;
-      for (int x = kPlotLeft; x < kPlotLeft + kPlotWidth; ++x) {
-        const std::size_t i = (static_cast<std::size_t>(y) * image.width + x) * 3;
-        sum += 0.2126 * rgb[i] + 0.7152 * rgb[i + 1] + 0.0722 * rgb[i + 2];
-      }
-      return sum / kPlotWidth;
-    };
-    out.push_back({row_luma(top), row_luma(top + kPlotHeight - 1)});
-  }
-  return out;
-}
-
 TEST_F(DemoOutputs, DiagPngWritesADecodableWaterfallPerLayer) {
   ASSERT_EQ(png_->exit_code, 0) << png_->err;
-  ASSERT_EQ(trained_->exit_code, 0) << trained_->err;
-  // By default the demo needs no training: every waterfall row is the starting one.
-  for (const PanelRows& r : check_pngs(exr(), png_dir())) EXPECT_NEAR(r.first, r.last, 1e-9);
-  // Trained (--baseline off), the total loss falls: the panel's first row is brighter in viridis
-  // (luminance rises with the value) than its last.
-  const std::vector<PanelRows> trained = check_pngs(*net_dir_ / "demo.loss.exr", *net_dir_ / "png");
-  EXPECT_EQ(trained.size(), 3u);
-  for (const PanelRows& r : trained) EXPECT_GT(r.first, r.last + 20);
+  const std::vector<PanelRows> rows = check_pngs(exr(), png_dir(), "demo");
+  ASSERT_EQ(rows.size(), 3u);
+  // Spring's keys lie on a spring: the closed form answers it untrained, so every waterfall row is the
+  // starting one. Bounce and Sway train: the loss over time changes from the first row to the last, a
+  // waterfall of more than one row.
+  EXPECT_EQ(rows[0].layer, "Spring");
+  EXPECT_EQ(rows[0].change, 0.0);
+  for (int i : {1, 2}) {
+    EXPECT_GT(rows[i].change, 10.0) << rows[i].layer;
+    std::printf("  observed %s: first and last waterfall rows differ by %.1f of 255 on average\n", rows[i].layer.c_str(), rows[i].change);
+  }
 }
 
 TEST_F(DemoOutputs, DiagOnNonExrOrTruncatedExrIsExitTwoNamingTheFile) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <iterator>
 #include <set>
 #include <sstream>
 #include <string>
@@ -12,6 +13,7 @@
 #include "bake/options.h"
 #include "core/fs.h"
 #include "test_util.h"
+#include "waterfall_png.h"
 
 namespace pinnbake {
 namespace {
@@ -94,9 +96,27 @@ TEST(ReadmeSlow, CommandOneInAFreshCloneBuildsOnlyTheCliAndPrintsEveryWrittenPat
   for (const auto& e : fs::recursive_directory_iterator(clone / "out"))
     if (e.is_regular_file()) written.insert(fs::relative(e.path(), clone).string());
   EXPECT_EQ(printed, written) << r.err;
-  for (const char* f : {"out/demo.glb", "out/demo.loss.exr", "out/demo.report.json", "out/plots/demo.Slow.svg",
-                        "out/png/demo.loss.Slow.png"})
+  for (const char* f : {"out/demo.glb", "out/demo.loss.exr", "out/demo.report.json", "out/plots/demo.Spring.svg",
+                        "out/png/demo.loss.Bounce.png"})
     EXPECT_TRUE(written.count(f)) << f;
+
+  // What command 1 is there to show: the summary names both solvers, at least two nodes trained, and
+  // their waterfalls have more than one row (the first and last differ), the closed form's one.
+  int trained = 0, closed = 0;
+  std::istringstream summary(r.err);
+  for (std::string line; std::getline(summary, line);) {
+    std::istringstream words(line);
+    std::vector<std::string> w{std::istream_iterator<std::string>(words), {}};
+    if (w.size() < 4 || w[2] != "spring") continue;
+    trained += w[3] == "trained";
+    closed += w[3] == "closed-form";
+  }
+  EXPECT_GE(trained, 2) << r.err;
+  EXPECT_GE(closed, 1) << r.err;
+  int moving = 0;
+  for (const test::cli::PanelRows& p : test::cli::check_pngs(clone / "out/demo.loss.exr", clone / "out/png", "demo"))
+    moving += p.change > 10.0;
+  EXPECT_EQ(moving, trained);
 }
 
 }  // namespace
