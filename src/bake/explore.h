@@ -60,7 +60,7 @@ struct ExploreSpec {
   void set(ExploreOptions& o, const std::string& text) const;
 };
 const std::vector<ExploreSpec>& explore_specs();
-// Markdown table of explore's numeric options with default and range (README, `explore --help` shows the same).
+// Markdown table of explore's numeric options with default and range (docs/explore.md, `explore --help` shows the same).
 std::string explore_markdown();
 Study parse_study(const std::string& text);  // weights|grid|all; Error(usage)
 

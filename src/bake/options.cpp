@@ -331,7 +331,7 @@ std::vector<SettingSpec> make_specs() {
         }
       },
       [](const NodeSettings& n) { return n.rope.inextensible ? std::string("inextensible") : fmt(n.rope.wave_speed); });
-  add("rope-damping", "PER_S", model, kNonNegative, "rope: damping gamma (1/s); below ~0.5/s a rope is chaotic (README, limits)",
+  add("rope-damping", "PER_S", model, kNonNegative, "rope: damping gamma (1/s); below ~0.5/s a rope is chaotic (docs/rope.md, limits)",
       [](NodeSettings& n, const json& v) { n.rope.damping = number(v); },
       [](const NodeSettings& n) { return fmt(n.rope.damping); });
   add("rope-learn-wave-speed", "on|off", model, std::nullopt,

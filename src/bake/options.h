@@ -170,9 +170,9 @@ constexpr int kMaxShards = 1 << 20;
 // "I/N" -> Shard; throws Error(usage).
 Shard parse_shard(const std::string& text);
 
-// Markdown table of every setting with default and range (README, `pinnbake options`).
+// Markdown table of every setting with default and range (docs/cli.md, `pinnbake options`).
 std::string settings_markdown();
-// Markdown table of the input and cost limits with their defaults (README "Limits", `pinnbake options --limits`).
+// Markdown table of the input and cost limits with their defaults (docs/cli.md "Limits", `pinnbake options --limits`).
 std::string limits_markdown();
 
 }  // namespace pinnbake::bake

@@ -1,4 +1,4 @@
-// Stage 7 of a bake: the JSON report (schema in README "Report") and the terminal summary.
+// Stage 7 of a bake: the JSON report (schema in docs/report.md) and the terminal summary.
 // Everything in the report but "seconds" is reproducible; non-finite numbers are written as null.
 #pragma once
 

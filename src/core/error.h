@@ -9,7 +9,7 @@
 
 namespace pinnbake {
 
-// Documented process exit codes (README "Exit codes"). Keep the numbers stable: scripts test them.
+// Documented process exit codes (docs/cli.md "Exit codes"). Keep the numbers stable: scripts test them.
 enum class Exit : int {
   ok = 0,
   usage = 1,      // bad command line, option value or config key

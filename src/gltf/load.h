@@ -15,7 +15,7 @@
 namespace pinnbake::gltf {
 
 // Every limit is checked before the data it bounds is parsed, so what is accepted costs time and memory
-// linear in the file size; exceeding one is Error(bad_input) naming the limit (README "Limits").
+// linear in the file size; exceeding one is Error(bad_input) naming the limit (docs/cli.md "Limits").
 struct LoadLimits {
   std::uintmax_t max_file_bytes = std::uintmax_t{1} << 31;  // 2 GiB, any single file read
   std::size_t max_elements = std::size_t{1} << 24;           // any accessor count, any JSON array length

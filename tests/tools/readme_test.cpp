@@ -1,7 +1,9 @@
-// The README is documentation users copy from: its settings table must be the one the code prints, and
-// CI must run its test command verbatim.
+// The README and the reference in docs/ are documentation users copy from: the settings, limits and
+// explore tables must be the ones the code prints, CI must run README command 2 verbatim, and every line
+// of the README's tour must run as printed.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <iterator>
 #include <set>
@@ -20,25 +22,59 @@ namespace {
 
 std::string source(const std::string& name) { return read_file(std::string(PINNBAKE_SOURCE_DIR) + "/" + name); }
 
-// The README's copy of a generated table, between <!-- NAME:begin --> and <!-- NAME:end -->.
-std::string readme_table(const std::string& name) {
-  const std::string readme = source("README.md");
+// A document's text between <!-- NAME:begin --> and <!-- NAME:end -->.
+std::string marked(const std::string& file, const std::string& name) {
+  const std::string text = source(file);
   const std::string begin = "<!-- " + name + ":begin -->\n", end = "<!-- " + name + ":end -->";
-  const auto a = readme.find(begin), b = readme.find(end);
-  if (a == std::string::npos || b == std::string::npos) return "README.md has no " + name;
-  return readme.substr(a + begin.size(), b - a - begin.size());
+  const auto a = text.find(begin), b = text.find(end);
+  if (a == std::string::npos || b == std::string::npos) return file + " has no " + name;
+  return text.substr(a + begin.size(), b - a - begin.size());
 }
 
 TEST(Readme, SettingsTableIsTheOneTheCodePrints) {
-  EXPECT_EQ(readme_table("settings-table"), bake::settings_markdown()) << "update README.md from `pinnbake options`";
+  EXPECT_EQ(marked("docs/cli.md", "settings-table"), bake::settings_markdown()) << "update docs/cli.md from `pinnbake options`";
 }
 
 TEST(Readme, LimitsTableIsTheOneTheCodePrints) {
-  EXPECT_EQ(readme_table("limits-table"), bake::limits_markdown()) << "update README.md from `pinnbake options --limits`";
+  EXPECT_EQ(marked("docs/cli.md", "limits-table"), bake::limits_markdown()) << "update docs/cli.md from `pinnbake options --limits`";
 }
 
 TEST(Readme, ExploreOptionsTableIsTheOneTheCodeHas) {
-  EXPECT_EQ(readme_table("explore-table"), bake::explore_markdown()) << "update README.md from bake::explore_markdown()";
+  EXPECT_EQ(marked("docs/explore.md", "explore-table"), bake::explore_markdown()) << "update docs/explore.md from bake::explore_markdown()";
+}
+
+// The front door stays short.
+TEST(Readme, IsAtMostThreeHundredLines) {
+  const std::string readme = source("README.md");
+  EXPECT_LE(std::count(readme.begin(), readme.end(), '\n'), 300);
+}
+
+// The tour runs as printed: the block between the tour markers as one shell script (set -e), in a scratch
+// folder holding testdata/, with the tested build's pinnbake first on PATH after the block's own `export`
+// (which names build-demo/, absent there). Fails on any line that exits non-zero, names an option that no
+// longer exists or a file the tour did not write before.
+TEST(Readme, TourRunsAsPrinted) {
+  namespace fs = std::filesystem;
+  std::string block = marked("README.md", "tour");
+  const auto a = block.find("```sh\n"), b = block.rfind("```");
+  ASSERT_NE(a, std::string::npos);
+  ASSERT_NE(b, std::string::npos);
+  block = block.substr(a + 6, b - a - 6);
+  int commands = 0;
+  std::istringstream lines(block);
+  for (std::string line; std::getline(lines, line);) commands += line.rfind("pinnbake ", 0) == 0;
+  EXPECT_GE(commands, 5) << block;  // inspect, bake, diag, view at least
+  for (const char* c : {"pinnbake inspect ", "pinnbake bake ", "pinnbake diag ", "pinnbake view "})
+    EXPECT_NE(block.find(c), std::string::npos) << c;
+  test::TempDir dir;
+  fs::create_directory_symlink(PINNBAKE_TESTDATA_DIR, dir / "testdata");
+  write_file_atomic((dir / "tour.sh").string(), "set -e\n" + block);
+  const std::string bin = fs::path(PINNBAKE_EXE).parent_path().string();
+  const test::RunResult r = test::run("cd " + test::quote(dir.path.string()) + " && PATH=" + test::quote(bin) + ":$PATH sh tour.sh");
+  ASSERT_EQ(r.exit_code, 0) << block << "\n" << r.out << r.err;
+  for (const char* f : {"out/demo.glb", "out/demo.report.json", "out/png/demo.loss.Bounce.png", "out/soft.glb", "out/torsion.glb",
+                        "out/rope.glb", "out/demo.html"})
+    EXPECT_TRUE(fs::is_regular_file(dir / f)) << f;
 }
 
 // The README's first two shell blocks: command 1 (the demo) and command 2 (the test suite).
