@@ -8,8 +8,8 @@
 //   Springs256         bake_bench's 256 springs (5 keys over 1.5 periods), each fitted with the defaults from
 //                      float32 keys as a file stores them: total CPU time, iterations, fits stopped at the cap,
 //                      and the worst and mean max error against the analytic spring, relative to amplitude;
-//                      stop:0 the stop before issue 10 (the unit field moving < 3e-5 per window), stop:1 the
-//                      default, stop:N > 1 convergence N x 1e-4 (60: the issue's time target, bench/README.md)
+//                      stop:0 the earlier stop (the unit field moving < 3e-5 per window), stop:1 the
+//                      default, stop:N > 1 convergence N x 1e-4 (60: the time target, bench/README.md)
 // mode: 0 = exact keys, 1 = soft (penalty) keys; N = collocation points. Default settings otherwise
 // (diagnostics on, as the CLI runs them). Times are thread CPU time: the machine is shared.
 #include <benchmark/benchmark.h>
@@ -31,7 +31,7 @@ using namespace pinnbake;
 constexpr double kTargetError = 1e-3;  // m
 constexpr double kClip = 3.0;          // s
 constexpr int kErrorSamples = 300;
-constexpr double kOldConvergence = 3e-5;  // the unit field's move per window that stopped fits before issue 10
+constexpr double kOldConvergence = 3e-5;  // the unit field's move per window that stopped fits before the error-tolerance stop
 
 double cpu_seconds() {
   timespec ts{};
@@ -143,7 +143,7 @@ void Args(benchmark::internal::Benchmark* b) {
   b->ArgNames({"soft", "N"})->Unit(benchmark::kMillisecond)->Iterations(3);
 }
 
-// As Args, then stop:0 the stop before issue 10, stop:1 the default.
+// As Args, then stop:0 the earlier stop, stop:1 the default.
 void StopArgs(benchmark::internal::Benchmark* b) {
   for (int mode : {0, 1})
     for (int n : {10, 100})
@@ -151,9 +151,9 @@ void StopArgs(benchmark::internal::Benchmark* b) {
   b->ArgNames({"soft", "N", "stop"})->Unit(benchmark::kMillisecond)->Iterations(3);
 }
 
-// The rope acceptance chain (issue 7): 8 nodes 0.25 m apart hanging along -y, the top on
+// The rope acceptance chain: 8 nodes 0.25 m apart hanging along -y, the top on
 // x = 0.25 (1 - cos(pi t)) over 2 s, default rope settings; one default fit per iteration. Args: c (m/s, 0 the
-// inextensible limit), base (1: the integrator baseline, the default; 0: without it, as before issue 7's
+// inextensible limit), base (1: the integrator baseline, the default; 0: without it, as before the
 // speed work), its (L-BFGS cap per window; 0: the default).
 fit::RopeProblem rope_chain() {
   fit::RopeProblem p;

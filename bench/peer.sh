@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Side-by-side benchmark against the PyTorch peer (../shared/peers/thesis_pinn.py, the thesis's PINN) on
+# Side-by-side benchmark against a PyTorch peer (the thesis's PINN as a script, given by --peer PATH or
+# PINNBAKE_PEER) on
 # the thesis's appendix A: x0 = (3, 5, 0) m, v0 = (5, 3, 0) m/s, omega = 1 rad/s, T = 3 s. Both sides run in
 # this one invocation, alternating, so they share the machine's load.
 #
@@ -25,8 +26,7 @@ pinnbake=$here/build/pinnbake
 before=""
 runs=21
 peer_runs=3
-peer=$here/../shared/peers/thesis_pinn.py
-[ -f "$peer" ] || peer=/work/shared/peers/thesis_pinn.py
+peer=${PINNBAKE_PEER:-}
 while [ $# -gt 0 ]; do
   case "$1" in
     --pinnbake) pinnbake=$2; shift 2 ;;

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Issue 10 item 4: peak RSS and nodes/s of a 1k- and a 10k-node file and of a 1,000-file batch, each
+# peak RSS and nodes/s of a 1k- and a 10k-node file and of a 1,000-file batch, each
 # fit short (--lbfgs-iterations, default 20) so that the bake's own memory, not the fits, is measured.
 # Inputs are generated into a scratch folder (never committed) by build/bench/springs_gen.
 #   bench/scale.sh [--pinnbake BIN] [--iterations N] [--jobs J] [--only 1k|10k|batch]

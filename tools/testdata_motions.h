@@ -75,7 +75,7 @@ inline const Keys appendix_keys{0.0, 3.0, 2};
 inline const Spring keys5_spring{{3.0, 5.0, 0.0}, {5.0, 3.0, 0.0}, 2.0, 0.0};
 inline const Keys keys5_keys{0.0, 1.5 * 2.0 * pi / 2.0, 5};
 
-// spring_long (issue 9's cost case): a slow spring whose last key is at 10,000 s; 60 fps gives 600,001
+// spring_long (the cost case of a very long clip): a slow spring whose last key is at 10,000 s; 60 fps gives 600,001
 // samples, the bench figure of bench/README.md "Long clip".
 inline const Spring long_spring{{1.0, 0.5, 0.0}, {0.0, 0.0, 0.0}, 0.0005, 0.0};
 inline const Keys long_keys{0.0, 10000.0, 5};
@@ -210,7 +210,7 @@ inline Vec3 demo_sway_position(double t) {
   return {a[0] + b[0], a[1] + b[1], a[2] + b[2]};
 }
 
-// torsion: rotational springs (issue 12). Quaternions x, y, z, w; qmul is the Hamilton product and
+// torsion: rotational springs. Quaternions x, y, z, w; qmul is the Hamilton product and
 // qexp(r) = exp(r/2) = (sin(|r|/2) r/|r|, cos(|r|/2)), the rotation by |r| about r.
 using Quat = std::array<double, 4>;
 inline Quat qmul(const Quat& a, const Quat& b) {

@@ -351,8 +351,8 @@ std::vector<SettingSpec> make_specs() {
   add("rope-points", "N", training, Range{4, fit::kMaxCollocation}, "rope: collocation points per window",
       [](NodeSettings& n, const json& v) { n.rope.points = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.rope.points); });
-  // The rope's own network: one per window, smaller than the spring's (measured: 16 x 3 trains in 1000
-  // iterations per window, notes/rope-facts.md); --width and --hidden-layers are the spring's.
+  // The rope's own network: one per window, smaller than the spring's (a window's motion is short and
+  // smooth; tests/fit/rope_fit_test.cpp holds its accuracy); --width and --hidden-layers are the spring's.
   add("rope-width", "N", model, Range{1, kMaxWidth}, "rope: neurons per hidden layer of each window's network",
       [](NodeSettings& n, const json& v) { n.rope.network.width = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.rope.network.width); });

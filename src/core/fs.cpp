@@ -113,7 +113,7 @@ void AtomicFile::commit() {
   }
   // The data must be on disk before the rename is: otherwise a power loss can leave the new name
   // pointing at a file whose blocks never arrived, and an existing output replaced by an empty one. It
-  // costs 0.3-1 ms per small file here (bench/README.md); durability of outputs is worth it.
+  // costs time per file (bench/README.md); durability of outputs is worth it.
   bool ok = ::fsync(fd_) == 0;
   // mkstemp creates 0600; outputs are ordinary files.
   ok = ok && ::fchmod(fd_, 0644) == 0;

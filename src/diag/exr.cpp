@@ -33,9 +33,9 @@
 // reached 80,000 channels for 10,000 nodes, past OpenEXRCore's int16_t channel count, and its attribute
 // and channel lists are linear scans. A part per unit keeps every list a few entries long.
 //
-// OpenEXRCore, not the C++ classes (Imf): libOpenEXR with Iex, IlmThread and Imath cost every pinnbake
-// start 2.7 ms, a third of `pinnbake --version` (bench/README.md); the tests read the files back with the
-// C++ library and exrheader, independently.
+// OpenEXRCore, not the C++ classes (Imf): loading libOpenEXR with Iex, IlmThread and Imath is a large part
+// of every pinnbake start (bench/README.md "Process start" measures it); the tests read the files back with
+// the C++ library and exrheader, independently.
 //
 // The file is streamed a chunk at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and
 // the cleanup of the temporary on failure are the same code every other writer uses, and a 10,000-node
@@ -73,8 +73,8 @@ namespace {
 constexpr std::size_t kMaxLayerChars = 48;
 // Floats represent every integer up to 2^24 exactly; iteration counts are stored as floats.
 constexpr int kMaxExactIteration = 1 << 24;
-// ZIP at zlib's fastest level: the default (6) spent ~3 ms of a 40 ms single-node bake compressing one 128 x 64
-// waterfall, for a file only ~10 % smaller.
+// ZIP at zlib's fastest level: the default level costs a sizeable part of a small bake for a file only a
+// little smaller.
 constexpr int kZipLevel = 1;
 // Bytes gathered before each write of the file: OpenEXRCore writes a header attribute by attribute.
 constexpr std::size_t kWriteBuffer = std::size_t{1} << 20;

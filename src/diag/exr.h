@@ -42,8 +42,8 @@ struct SpilledPlanes {
 };
 
 // Bytes of waterfall and chain planes a PlaneSpill holds in memory before it spills the rest to its
-// file: a 1-node bake (128 KB of planes) never creates the file, whose write, 64 row reads and
-// create/unlink were ~0.3 ms of a 9 ms bake; a 10,000-node bake (~1.3 GB of planes) holds only this much.
+// file: a small bake never creates the file (its write, row reads and create/unlink would be a noticeable
+// part of a bake that takes milliseconds); a 10,000-node bake (~1.3 GB of planes) holds only this much.
 inline constexpr std::size_t kSpillMemoryBytes = std::size_t{8} << 20;
 
 // The big part of a bake's fit reports, out of the reports until the EXR is written: the first

@@ -15,8 +15,8 @@
 // The wrap and its adjoint act on derivative streams laid out like nn::Workspace::out. The rope's free
 // nodes use this form per node (fit/rope_fit.h). The springs' exact keys use fit/key_correction.h
 // instead: with f = g + D N the exact solution needs N = (f - g) / D, which is not smooth at the keys
-// (g''' jumps there), and training stalls on that kink (measured: a 6e-4 .. 8e-3 rad floor over seeds on
-// testdata/torsion.gltf against 7e-5 with the correction form).
+// (g''' jumps there), and training stalls on that kink well short of the accuracy the correction form
+// reaches (tests/fit/rotation_fit_test.cpp's bounds hold only with the correction form).
 #pragma once
 
 #include <Eigen/Core>

@@ -315,8 +315,8 @@ struct WindowSetup {
 };
 
 // Equal windows no longer than s.window between consecutive breaks, the breaks being the clip's ends and
-// every key time: a key then ends its window, which gives the chain the whole window to reach it
-// (measured: a 5 cm key in mid-window stretched the chain 6.6 %, at a window's end 2.3 %).
+// every key time: a key then ends its window, which gives the chain the whole window to reach it (a key in
+// mid-window pulls the chain within a fraction of a window and stretches it far more).
 std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const RopeSettings& s) {
   std::vector<double> breaks = {p.start_time, p.end_time};
   for (const NodeKey& k : p.keys) breaks.push_back(k.time);

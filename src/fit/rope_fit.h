@@ -12,12 +12,12 @@
 // The baseline b (RopeSettings::baseline) is the integrator's chain (physics/chain.h ChainTrajectory,
 // RK4 with a dense table) from the window's start state under the same top motion, and the tension rows'
 // baseline its segments' tensions; the network's output layer starts at zero, so each window starts on the
-// integrator and the network learns only the PINN's difference from it (measured: the windows stop on their
-// own after 40 iterations, against 1000 at the cap without it; bench/README.md). Without it (and for chains
+// integrator and the network learns only the PINN's difference from it, so the windows stop on their own
+// long before the cap (bench/README.md measures how soon). Without it (and for chains
 // with keys below the top, see RopeSettings::baseline) the positions' baseline is zero and the tensions'
 // the static weight below each segment.
-// notes/rope-facts.md has the measurements behind this design (one network over the clip and the
-// displacement form do not train; windows carried over exactly and the mixed form do).
+// Why this design: one network over the whole clip and the displacement form do not train; windows carried
+// over exactly and the mixed form do (physics/rope.h).
 //
 // The report's parameters are the physics used (wave speed, damping: the last window's when learned,
 // RopeSettings::learn_*; gravity, window), the max stretch and the distance to the reference integrator
@@ -64,28 +64,27 @@ struct RopeSettings {
   std::uint64_t seed = 1;
   int lbfgs_iterations = 1000;  // per window
   double max_seconds = 60;      // s, wall clock for the whole chain (0: none); each window gets an equal share of what is left
-  // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop (issue
-  // 10): the field's rows mix positions and tensions. With the baseline every window of the test chains
-  // stops at the earliest test (40 iterations; 1,800 in all for the inextensible limit), within 0.03 % of
-  // the chain length of the integrator; without it no window reaches even this move (bench/README.md).
+  // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop: the
+  // field's rows mix positions and tensions. With the baseline the windows of the test chains stop early,
+  // close to the integrator (tests/fit/rope_fit_test.cpp bounds the distance); without it they run to the
+  // cap (bench/README.md).
   double convergence = 1e-5;
   // The integrator's chain from each window's start state under the network (its output layer starting
   // at zero), so the network learns only the PINN's difference from it. false: the static tensions alone.
   // Chains with keys below the top train without it: the integrator, unaware of the keys, rings the
-  // stretch modes the keyed windows' pull leaves (measured on the keyed-bottom test: 4.4-5.0 % stretch,
-  // 3.3 % without; the baseline only in the windows before the first key: 4.4 %). Learning chains (below)
-  // keep it with their keys: the integrator at the values learned so far, which the keys' misses correct
-  // (measured, keys from the integrator at c = 30 m/s, gamma = 2/s on every node below the top every
-  // 0.125 s, started at 50 m/s and 1/s: 30.005 m/s and 2.005/s with it, 30.19 and 2.20 without).
+  // stretch modes the keyed windows' pull leaves, and the chain stretches more with it than without.
+  // Learning chains (below) keep it with their keys: the integrator at the values learned so far, which the
+  // keys' misses correct; it brings the learned values closer to the keys' (tests/fit/rope_fit_test.cpp
+  // checks the learned wave speed and damping).
   bool baseline = true;
-  double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (measured: 10 beats 30 and 300)
+  double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (larger weights trained worse)
   bool diagnostics = true;
   // Train the wave speed / damping with the networks, started from wave_speed / damping; each window starts
   // from the values the previous one learned, and the report gives the last window's (learned = true). Only
   // the keys below the top can tell them apart from the given ones: without such keys the caller holds them
   // fixed (bake/rope.cpp warns). The inextensible limit has no wave speed to learn (check_rope_settings:
-  // usage error). How well keys identify them: bench/README.md (keys on every node below the top do; the
-  // bottom node alone gives the wave speed to ~6 % and the damping not at all).
+  // usage error). How well keys identify them: docs/rope.md (keys on every node below the top do; the
+  // bottom node alone gives the wave speed roughly and the damping not at all).
   bool learn_wave_speed = false;
   bool learn_damping = false;
   // soft: the keys below the top are penalties of weight w_keys against the momentum's w_momentum, as the
@@ -149,9 +148,8 @@ constexpr double kRopeCheckRate = 120;
 // The inextensible limit's stand-in wave speed in the integrator, m/s (a 2 m chain stretches ~2e-5).
 constexpr double kInextensibleWaveSpeed = 1000;
 // ... and in the windows' baseline (stretch ~7e-5, which the network's constitutive term takes out): its
-// RK4 table (physics/chain.h, steps ~ c) is half the one at 1000 m/s (23 against 46 MB per 2 s chain of 8
-// nodes; 2.3 MB at c = 50 m/s) and the fit as close to the integrator (measured 0.012 % of the length at
-// 500 m/s, 0.003 % at 1000, 0.05 % at 250).
+// RK4 table (physics/chain.h, steps ~ c) is half the one at 1000 m/s, and the fit stays as close to the
+// integrator as at 1000 m/s (tests/fit/rope_fit_test.cpp bounds the inextensible fit's distance).
 constexpr double kInextensibleBaselineSpeed = 500;
 // A learned wave speed above this, m/s, ran away (the fit fails, the chain keeps its curves): the keys ask
 // for a chain stiffer than the inextensible limit's stand-in, and the integrator's step shrinks as 1 / c.

@@ -12,7 +12,8 @@
 namespace pinnbake::fit {
 
 enum class KeyMode {
-  exact,  // keys hold by construction: f = g + D N (hard constraints / theory of functional connections)
+  exact,  // keys hold by construction: f = N + G[y_k - N(t_k)], the keys' interpolant of the network's own
+          // misses (fit/key_correction.h; the theory of functional connections)
   soft,   // the thesis's penalty form: keys are a loss term and can be missed (noisy, measured data)
 };
 const char* to_string(KeyMode);
@@ -60,7 +61,7 @@ struct FitSettings {
   // Network and training.
   nn::MlpShape network{1, 16, 5, 3};
   std::uint64_t seed = 1;
-  int adam_iterations = 0;  // measured: an Adam warm-up before L-BFGS never helped (notes/fitting-facts.md)
+  int adam_iterations = 0;  // none: L-BFGS alone converges; an Adam warm-up did not make it converge sooner
   double adam_learning_rate = 1e-3;
   int lbfgs_iterations = 1000;
   double lbfgs_tolerance = 1e-12;  // relative loss change
@@ -69,9 +70,8 @@ struct FitSettings {
   // error, kRemainingPerMovement x its largest move over the last kConvergenceWindow iterations
   // (fit/train.h), is below max(stop_floor, convergence x S) twice in a row, S the keys' extent
   // (fit/problem.h); 0: run to the iteration caps / loss tolerance. 6e-4 is the loosest the tests'
-  // accuracy bounds allow (a move of 1e-4 S per window; before issue 10: 3e-5 S): the 5e-4-of-amplitude
-  // quarter-period spring and the 1.5e-3 rad torsion oscillator. The 256 bench springs keep improving to
-  // the cap (no plateau), so a looser stop trades accuracy for time: bench/README.md has the table.
+  // accuracy bounds allow (tests/fit/spring_fit_test.cpp, rotation_fit_test.cpp fail with a looser stop);
+  // a looser stop trades accuracy for time: bench/fit_bench.cpp measures the trade.
   double convergence = 6e-4;
   double stop_floor = 0;  // scene units; the bake sets it to --key-tolerance: no stop asks for more than that
 

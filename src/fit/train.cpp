@@ -408,8 +408,8 @@ physics::Streams Field::evaluate_block(const Eigen::MatrixXd& points, int order)
   const int net_n = static_cast<int>(net_points.cols());
   physics::Streams f;
   if (use_network_) {
-    // Reused per thread: the bake evaluates curves many times, and fresh buffers are fresh pages to fault in
-    // (a forward's workspace of a few hundred KB per call once cost 3.3 ms per 300 times; 0.17 ms reused).
+    // Reused per thread: the bake evaluates curves many times, and fresh buffers (a forward's workspace is a
+    // few hundred KB) are fresh pages to fault in on every call.
     thread_local nn::Workspace ws;
     thread_local Eigen::MatrixXd out;
     net_.evaluate(params_, net_input(net_points), order, ws, out);

@@ -48,12 +48,11 @@ struct TrainSettings {
 constexpr int kConvergenceWindow = 20;
 constexpr int kConvergenceWindows = 2;
 // The error of a field that moved m in its last window, estimated as kRemainingPerMovement m, for a
-// model fit that states its stop as an error tolerance (fit/settings.h). Measured (bench/README.md): L-BFGS
-// shrinks the move by r ~ 0.7 per window at first (r / (1 - r) ~ 2.3 moves still to come), then the field
-// jitters about its limit by about its own error; over 22 of bench/springs256.h's tracks, windows from
-// iteration 100 to 1000, the true error against the analytic spring was 1.3 m (median), 2.4 m (95th
-// percentile), 3.1 m (99th). The stop fires in the jitter's dips, so at the stop the error is larger
-// than 3 m: up to 2x (springs256 and the tests' spring and torsion fits). Hence 6.
+// model fit that states its stop as an error tolerance (fit/settings.h). L-BFGS shrinks the move by a
+// roughly constant ratio per window at first (a few moves still to come), then the field jitters about its
+// limit by about its own error; the stop fires in the jitter's dips, where the error is larger than the
+// move suggests. 6 keeps the true error within the stop's tolerance on the tests' spring and torsion fits
+// (tests/fit/spring_fit_test.cpp, rotation_fit_test.cpp) and on bench/springs256.h (bench/fit_bench.cpp).
 constexpr double kRemainingPerMovement = 6;
 
 struct TrainProblem {

@@ -1,4 +1,4 @@
-// A small tanh MLP y = N(x), x in R^D (D = 1 for the spring f(t), 2 for the rope f(t, u)), with its
+// A small tanh MLP y = N(x), x in R^D (the fits use D = 1, time; the streams below are general), with its
 // input derivatives propagated forward analytically and the exact parameter gradient of any loss
 // of those outputs computed by hand-written reverse mode. Double precision, no allocation per call
 // once a Workspace has seen a batch size.

@@ -58,9 +58,9 @@ std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& 
 // quintic through Verlet's states misses the equation of motion by ~h omega / 12 of the acceleration
 // (Verlet's velocities are off by O(h^2 omega^3): 3 % for the fastest stretch mode at simulate_chain's
 // step), RK4's data by ~(h omega)^4 / 120. Memory: 9 doubles per node and step.
-// RK4's step as a fraction of l / c: h omega <= 0.2 for the fastest stretch mode (omega ~ 2 c / l). Measured
-// on the rope's test chain: window momentum loss 1e-10 at 0.1, 5e-9 at 0.2 (c = 50 m/s), but at 0.2 the
-// inextensible fit needed 2.5x the iterations.
+// RK4's step as a fraction of l / c: h omega <= 0.2 for the fastest stretch mode (omega ~ 2 c / l). A
+// coarser step leaves the baseline's error to the network, and the inextensible fit then needs several
+// times the iterations.
 constexpr double kTrajectoryStepFraction = 0.1;
 class ChainTrajectory {
  public:

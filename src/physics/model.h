@@ -1,5 +1,6 @@
-// The physics a fit enforces, behind one interface so the spring f(t), the rope f(t, u) and the rotational
-// spring share the trainer (fit/train.h). A model sees the network output after the key constraint as
+// The physics a fit enforces, behind one interface so the spring f(t), the rope (one network per time
+// window, f(tau) -> every node's position and every segment's tension) and the rotational spring share the
+// trainer (fit/train.h). A model sees the network output after the key constraint as
 // typed derivative Streams at the collocation points and returns its named loss terms with per-point
 // squared residuals and, when asked, the adjoints of the weighted terms with respect to the streams and to
 // its learnable parameters. Everything is nondimensional (fit/problem.h gives the scaling).

@@ -1,10 +1,9 @@
 // The rope's physics on one time window, as a physics::Model: the chain of physics/chain.h (same lumped
-// masses, same springs) in the mixed form, which is what trains at realistic stiffness
-// (notes/rope-facts.md: the displacement form, tension from the strain, fails at c = 50 m/s because the
-// stretch modes dominate its residual). Semi-discrete: the network maps the window's time tau to every
-// node's position and every segment's tension (one small network per window, the previous window's end
-// state carried over exactly: rope-facts.md measured that one network over the whole clip, f(t) or f(t, u),
-// does not train).
+// masses, same springs) in the mixed form, which is what trains at realistic stiffness (the displacement
+// form, tension from the strain, does not: the stiff stretch modes dominate its residual). Semi-discrete:
+// the network maps the window's time tau to every node's position and every segment's tension (one small
+// network per window, the previous window's end state carried over exactly: one network over the whole
+// clip, f(t) or f(t, u), does not train).
 //
 // Nondimensional: tau = (t - t_w) / T_w on the window, y = (x - center) / S (S the chain's rest length).
 // Rows of the streams: node i's position in rows 3i .. 3i+2 (N nodes, top first; the top's rows are the

@@ -135,7 +135,7 @@ fs::path one_track(const fs::path& file, const std::vector<float>& times, const 
   return file;
 }
 
-// Regression (issue 9): a clip whose last key is at 10,000 s took 1.77 GB; a pipeline must be able to bound
+// Regression: a clip whose last key is at 10,000 s took 1.77 GB; a pipeline must be able to bound
 // each file's samples. Linear output is counted before any fit.
 TEST(Bake, SampleBudgetsAreCheckedBeforeFitting) {
   test::TempDir dir;
@@ -157,7 +157,7 @@ TEST(Bake, SampleBudgetsAreCheckedBeforeFitting) {
   EXPECT_EQ(r.nodes[0].samples, 600001);
 }
 
-// Regression (issue 9): 1e-12 from node extras wrote 49,153 keys for a 4-key track and said ok.
+// Regression: 1e-12 from node extras wrote 49,153 keys for a 4-key track and said ok.
 TEST(Bake, UnreachableCubicToleranceIsToleranceNotMetWithItsDeviation) {
   test::TempDir dir;
   const std::string in = one_track(dir / "t.gltf", {0, 1, 2, 3}, {0, 0, 0, 1, 2, 0, 0, 1, 0, 2, 0, 1},
@@ -175,7 +175,7 @@ TEST(Bake, UnreachableCubicToleranceIsToleranceNotMetWithItsDeviation) {
   EXPECT_EQ(bake_all(o).exit, Exit::strict);
 }
 
-// Regression (issue 9, item 6): finite keys near FLT_MAX exited 2 "not a finite float32 number" because
+// Regression: finite keys near FLT_MAX exited 2 "not a finite float32 number" because
 // the fitted curve overshot float32; the file is fine, the track falls back.
 TEST(Bake, ACurveBeyondFloat32FallsBackAndTheFileIsWritten) {
   test::TempDir dir;
@@ -193,7 +193,7 @@ TEST(Bake, ACurveBeyondFloat32FallsBackAndTheFileIsWritten) {
   EXPECT_EQ(after[0].values, before[0].values);
 }
 
-// Regression (issue 9): `-o X.GLB` was refused; the extension's case does not matter.
+// Regression: `-o X.GLB` was refused; the extension's case does not matter.
 TEST(Bake, UpperCaseOutputExtensionIsAGlb) {
   test::TempDir dir;
   BakeOptions o = quick(test::testdata("spring_cubic.glb").string(), (dir / "X.GLB").string());
@@ -203,7 +203,7 @@ TEST(Bake, UpperCaseOutputExtensionIsAGlb) {
   EXPECT_TRUE(fs::exists(dir / "X.report.json"));
 }
 
-// Regression (issue 9): two inputs in one folder that both reference checker.png (different images)
+// Regression: two inputs in one folder that both reference checker.png (different images)
 // ended up sharing the second input's image. The second is refused (exit 3) naming both.
 TEST(Bake, BatchInputsNeverOverwriteEachOthersResources) {
   test::TempDir dir;
@@ -236,7 +236,7 @@ std::vector<std::string> hidden_entries(const fs::path& dir) {
   return names;
 }
 
-// Issue 10 (scale): a bake holds no waterfall planes once a fit is done (they wait in the spill file,
+// Scale: a bake holds no waterfall planes once a fit is done (they wait in the spill file,
 // which has no name in any folder, so nothing can outlive the bake), and the reports keep the rest.
 TEST(Bake, FitsHandTheirWaterfallsToASpillThatNeverShowsInAFolder) {
   test::TempDir dir;

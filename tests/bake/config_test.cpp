@@ -81,7 +81,7 @@ TEST(Config, ErrorsNameTheKeyAndWhereItCameFrom) {
   EXPECT_NE(error_of([&] { load_config((dir / "missing.json").string()); }, Exit::io).find("missing.json"), std::string::npos);
 
   const gltf::Asset a = two_nodes(dir, {{"keys", "hard"}});
-  // The asset's extras are input: a bad value there is a bad input, not a usage error (issue 9).
+  // The asset's extras are input: a bad value there is a bad input, not a usage error.
   EXPECT_EQ(error_of([&] { resolve_settings(Config{}, a, 0, {}); }, Exit::bad_input),
             a.path + ": nodes[0].extras.pinnbake: keys: expected exact|soft, got \"hard\"");
   TempDir dir2;
@@ -89,7 +89,7 @@ TEST(Config, ErrorsNameTheKeyAndWhereItCameFrom) {
   EXPECT_EQ(error_of([&] { node_extras(b, 0); }, Exit::bad_input), b.path + ": nodes[0].extras.pinnbake: expected an object");
 }
 
-// Regression (issue 9): node extras asking for width 256 and 16 layers made one track cost 91 s; a file
+// Regression: node extras asking for width 256 and 16 layers made one track cost 91 s; a file
 // cannot raise network size or iteration caps above the run's --max-width/--max-layers/--max-iterations.
 TEST(Config, FileBorneSettingsAreCappedAndTheCommandLineIsChecked) {
   TempDir dir;

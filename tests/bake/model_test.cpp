@@ -77,7 +77,7 @@ TEST(Model, SpringOnAScaleTrackIsResampledWithAWarning) {
   FAIL() << "no scale track in passthrough.gltf";
 }
 
-// The rotational spring on rotation tracks (issue 12); STEP rotations stay STEP (resampled, kept).
+// The rotational spring on rotation tracks; STEP rotations stay STEP (resampled, kept).
 TEST(Model, SpringOnARotationTrackFitsTheRotationalSpring) {
   const Loaded l("torsion.gltf");
   int fitted = 0, stepped = 0;
@@ -154,10 +154,10 @@ TEST(Model, RotationHoldsIgnoreTheQuaternionSign) {
   EXPECT_TRUE(find_holds(t, 1e-4).empty());
 }
 
-// Regression (issue 12): holds on rotation tracks are respected as on translations. testdata/torsion_holds:
+// Regression: holds on rotation tracks are respected as on translations. testdata/torsion_holds:
 // a torsion swing, a hold (one key of it stored as -q), the swing back. The hold plays key 4's rotation
 // exactly; the swings follow the analytic torsion.
-constexpr double kHeldTurnSwing = 1e-3;  // rad between keys (the issue's bound); observed 7.3e-5
+constexpr double kHeldTurnSwing = 1e-3;  // rad between keys (the acceptance bound); observed 7.3e-5
 TEST(Model, RotationHoldsHoldAndTheSwingsFollowTheTorsion) {
   namespace td = testdata;
   const Loaded l("torsion_holds.gltf");

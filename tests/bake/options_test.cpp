@@ -26,7 +26,7 @@ TEST(Options, NamesAreUniqueAndFindable) {
     EXPECT_FALSE(s.help.empty()) << s.name;
   }
   EXPECT_EQ(find_setting("no-such"), nullptr);
-  // The names scripts outside the project call (issue 4) must exist.
+  // The names scripts outside the project call must exist.
   for (const char* fixed : {"method", "keys", "fps", "output", "tolerance", "seed", "key-tolerance"})
     EXPECT_TRUE(names.count(fixed)) << fixed;
 }
@@ -152,7 +152,7 @@ TEST(Range, ContainsHonoursOpenAndClosedBounds) {
   EXPECT_FALSE(closed.contains(-INFINITY));
 }
 
-// Issue 14: the table said (0, 1e12] and the error (0, 1000000000000]. Both now print the spec's Range.
+// The table said (0, 1e12] and the error (0, 1000000000000]. Both now print the spec's Range.
 TEST(Options, ErrorAndTableShowTheSameRange) {
   const std::string md = settings_markdown();
   for (const SettingSpec& spec : setting_specs()) {

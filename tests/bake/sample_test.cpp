@@ -131,7 +131,7 @@ TEST(SampleTrack, NonFiniteModelIsReported) {
   EXPECT_FALSE(sample_track(keys_at({0, 1}), Bad(), s, false).finite);
 }
 
-// Regression (issue 9, item 6): keys near FLT_MAX are valid, but a fitted curve beyond them overflowed
+// Regression: keys near FLT_MAX are valid, but a fitted curve beyond them overflowed
 // float32 and the writer blamed the file (exit 2). A curve float32 cannot hold is reported like a
 // non-finite one, so the track falls back.
 TEST(SampleTrack, CurveBeyondFloat32IsReportedNotWritten) {
@@ -149,7 +149,7 @@ TEST(SampleTrack, CurveBeyondFloat32IsReportedNotWritten) {
   EXPECT_FALSE(sample_track(keys_at({0, 1}), Huge(), s, false).finite);
 }
 
-// Regression (issue 9): an unreachable tolerance (1e-12 from node extras) wrote 49,153 keys for a 4-key
+// Regression: an unreachable tolerance (1e-12 from node extras) wrote 49,153 keys for a 4-key
 // track (1.09 GB), reported ok with a deviation above the tolerance. Refinement stops at --max-samples and
 // at kMaxCubicDepth halvings, and says how far it got.
 TEST(SampleTrack, UnreachableCubicToleranceStopsAtTheCaps) {

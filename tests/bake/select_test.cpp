@@ -37,7 +37,7 @@ TEST(Select, AllPathsAndGlobs) {
   EXPECT_EQ(all, (std::vector<std::string>{"Spinner/rotation", "Spinner2/rotation", "Morph/weights"}));
 }
 
-// Regression (issue 9): a --nodes pattern matching nothing was a warning and an exit-0 bake of nothing.
+// Regression: a --nodes pattern matching nothing was a warning and an exit-0 bake of nothing.
 TEST(Select, ByIndexAndASelectorMatchingNothingIsAUsageError) {
   Passthrough p;
   Diagnostics d;
@@ -94,7 +94,7 @@ struct VrmHead {
   }
 };
 
-// Issue 7: a rope top without keys of its own is named by --nodes when its settings say rope (the test);
+// A rope top without keys of its own is named by --nodes when its settings say rope (the test);
 // otherwise naming it is the usage error it always was.
 TEST(Select, ANodeWithoutKeysIsARopeTopWhenTheTestSaysSo) {
   VrmHead v;

@@ -415,7 +415,7 @@ TEST(LossExr, AWriteTheFileRefusesIsTheFilesIoError) {
   EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), std::filesystem::directory_iterator()), 0);
 }
 
-// Issue 14: `diag` on a non-EXR or truncated file printed OpenEXR's name for its in-memory stream.
+// `diag` on a non-EXR or truncated file printed OpenEXR's name for its in-memory stream.
 TEST(LossExr, NonExrAndTruncatedFilesDoNotLeakTheStreamName) {
   TempDir dir;
   const std::string text = (dir / "notes.exr").string();
@@ -649,7 +649,7 @@ std::vector<std::string> folder_entries(const fs::path& dir) {
   return names;
 }
 
-// The refactoring guard of the spill (issue 10, scale): the file written from spilled planes is the
+// The refactoring guard of the spill: the file written from spilled planes is the
 // file written from the reports' own planes, byte for byte, clamps counted alike, the same read-back;
 // the spill takes the planes out of the reports and leaves no file in its folder. All three ways it holds
 // them: every report in its file, the first in memory and the rest in the file, every one in memory.

@@ -21,7 +21,7 @@ Quaterniond quat(const td::Quat& q) { return physics::from_xyzw(q.data()); }
 
 // Exact keys: misses are round-off of theta -> q (rad).
 constexpr double kKeyExact = 1e-9;
-// Between keys (rad). The issue's bound, 1e-3 rad as played, is checked on the baked file
+// Between keys (rad). The acceptance bound, 1e-3 rad as played, is checked on the baked file
 // (tests/tools/cli_bake_test.cpp, cli_playback_test.cpp: observed 8.4e-4 and 8.6e-4). The fit itself lands
 // within about +-25 % of that from one key rounding to another (observed here with double keys: 1.05e-3
 // rad, 4.3e-4 rad with tangents), so this unit test allows 1.5e-3.
@@ -161,7 +161,7 @@ TEST(RotationFit, ReportsRotationalParameters) {
   EXPECT_EQ(f.report.parameter("anchor")->value.size(), 4u);
 }
 
-// --rotation-anchor learned (issue 12): the single-axis oscillator about an anchor orientation 0.3 rad
+// --rotation-anchor learned: the single-axis oscillator about an anchor orientation 0.3 rad
 // about the oscillation axis away from the rest rotation, q(t) = rest exp((0.3 + a(t)) axis / 2), keyed
 // every 45 degrees of phase from the exact motion. In the rotation-vector model that is a spring about the
 // point 0.3 axis, which a learned anchor (started at the rest rotation) finds; the anchor kept at the rest

@@ -165,7 +165,7 @@ TEST(FitSpring, LearnsDampedMotion) {
   EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T));
 }
 
-// Issue 8: damping is learned by default; undamped motion must come out undamped (ratio c / (2 m omega)).
+// Damping is learned by default; undamped motion must come out undamped (ratio c / (2 m omega)).
 TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
   const FitSettings s;
   ASSERT_TRUE(s.learn_damping);
@@ -275,7 +275,7 @@ TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
   EXPECT_TRUE(converged.report.converged);
 }
 
-// Issue 10's stop: a well-posed track (7 keys over 1.5 periods) stops before the cap, and the curve is
+// The convergence stop: a well-posed track (7 keys over 1.5 periods) stops before the cap, and the curve is
 // then within the stop's tolerance, convergence x S, of the analytic spring; a looser tolerance stops no
 // later. Observed (seed 1): 6e-4 -> ~480 iterations, 6.7e-4 m of the 1.26e-3 m tolerance.
 // The network alone (--baseline off): with the free oscillation under it these keys need no training.

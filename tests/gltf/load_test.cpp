@@ -267,7 +267,7 @@ TEST(Load, StructuralAnimationErrorsNameTheObject) {
   }
 }
 
-// Regression (issue 9): 50,000 nested arrays in extras overflowed the stack inside tinygltf (bake and
+// Regression: 50,000 nested arrays in extras overflowed the stack inside tinygltf (bake and
 // inspect segfaulted); 4,000 levels cost 7.6 s and 1.76 GB. The raw text is scanned first.
 TEST(Load, DeepNestingIsABadInputNotACrash) {
   test::TempDir dir;
@@ -307,7 +307,7 @@ TEST(Load, KeyStringAndArrayLengthsAreLimited) {
   EXPECT_NO_THROW(load(path, limits));
 }
 
-// Regression (issue 9): node 4294967297 animated node 1, sampler 2^32 became sampler 0, node 2^31 was
+// Regression: node 4294967297 animated node 1, sampler 2^32 became sampler 0, node 2^31 was
 // written as -2147483648: tinygltf narrows to int. Every index is checked in 64 bits first.
 TEST(Load, IndicesAreCheckedIn64BitsBeforeNarrowing) {
   test::TempDir dir;
@@ -345,7 +345,7 @@ TEST(Load, IndicesAreCheckedIn64BitsBeforeNarrowing) {
   EXPECT_NO_THROW(load((dir / "a.gltf").string()));
 }
 
-// Regression (issue 9): asset.version "1.0", "3.0", "AAAA" and minVersion "2.1" baked with exit 0.
+// Regression: asset.version "1.0", "3.0", "AAAA" and minVersion "2.1" baked with exit 0.
 TEST(Load, AssetVersionMustBe2xAndMinVersionAtMost20) {
   test::TempDir dir;
   const auto with = [&](nlohmann::json asset) {

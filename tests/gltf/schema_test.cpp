@@ -54,7 +54,7 @@ TEST(Schema, EachRuleNamesTheObjectAndProperty) {
     std::string expected;
   };
   const std::vector<Case> cases = {
-      // the examples: tinygltf read these as absent
+      // the examples: tinygltf read these as absent
       {[](json& d) { d["accessors"][1]["byteOffset"] = -4; }, "accessors[1].byteOffset: -4 is negative"},
       {[](json& d) { d["bufferViews"][1]["byteOffset"] = "12"; }, "bufferViews[1].byteOffset: \"12\" is not an integer"},
       {[](json& d) { d["accessors"][1]["normalized"] = "yes"; }, "accessors[1].normalized: \"yes\" is not a boolean"},

@@ -414,7 +414,7 @@ TEST(Validate, SparseIndicesPastTheirBufferView) {
               "data runs past the end of bufferViews[1]: byteOffset 2 + stride 2 x 1 + element 2 bytes > byteLength 4");
 }
 
-// --- scene graph (regression, issue 9: loops, shared children and an unresolved scene baked with exit 0
+// --- scene graph (regression: loops, shared children and an unresolved scene baked with exit 0
 // and the output carried the loop)
 
 TEST(Validate, NodeLoopIsRefused) {
@@ -474,7 +474,7 @@ TEST(Validate, BadIndicesAnywhereAreFound) {
   EXPECT_EQ(f[1].reason, "unresolved reference 7 (1 nodes)");
 }
 
-// Regression (issue 9): the Khronos validator's valid.gltf (times from an accessor without a bufferView,
+// Regression: the Khronos validator's valid.gltf (times from an accessor without a bufferView,
 // all zeros) was refused although the default bake selects none of its channels.
 TEST(Validate, KeyDataFindingsRefuseOnlyWhenTheirSamplerIsBaked) {
   Gltf g = translation({0.f, 1.f, 1.f}, {0, 0, 0, 1, 2, 3, 4, 5, 6});

@@ -503,7 +503,7 @@ TEST(Write, GlbHoldsExactlyTheNewDataAndNothingOld) {
   EXPECT_EQ(j["bufferViews"][to["bufferView"].get<int>()]["byteOffset"], 16);
 }
 
-// Regression (issue 9): the replaced sampler's bytes stayed in the output when its accessors shared a
+// Regression: the replaced sampler's bytes stayed in the output when its accessors shared a
 // bufferView with a channel the bake left alone, so an output could be larger than the input plus the
 // baked samples.
 TEST(Write, DeadBytesInAViewSharedWithAnUnchangedChannelAreDropped) {
@@ -558,7 +558,7 @@ TEST(Write, DeadBytesInAViewSharedWithAnUnchangedChannelAreDropped) {
   }
 }
 
-// Regression (issue 9): as above on a real asset. BoxAnimated's view 2 holds both samplers' times; RiggedSimple's
+// Regression: as above on a real asset. BoxAnimated's view 2 holds both samplers' times; RiggedSimple's
 // view 5 the translation and the scale values. Baking the translation leaves the other channel's bytes alone.
 TEST(Write, DeadBytesOfRealAssetsSharedViewsAreDropped) {
   PINNBAKE_SKIP_UNLESS(test::have_assets(), test::assets_dir() << " absent");
@@ -897,7 +897,7 @@ TEST(Write, ExtensionsAndExtrasTinygltfDropsAreKept) {
   EXPECT_EQ(j["accessors"][j["skins"][0]["inverseBindMatrices"].get<int>()]["type"], "MAT4");
 }
 
-// Regression (issue 9): a channel whose target has no node (legal glTF; how KHR_animation_pointer channels
+// Regression: a channel whose target has no node (legal glTF; how KHR_animation_pointer channels
 // look) was written as "node": -1 and the pointer extension was dropped.
 TEST(Write, ChannelsWithoutANodeAndExtensionsUsedPassThroughVerbatim) {
   test::Gltf g = one_channel();
@@ -990,7 +990,7 @@ TEST(Write, SerializeIsWhatWriteWrites) {
   EXPECT_EQ(output_format("x.glb.bak"), "");
 }
 
-// Regression (issue 9): two inputs baked into one folder that both reference checker.png (different
+// Regression: two inputs baked into one folder that both reference checker.png (different
 // files) ended up sharing the second input's image.
 TEST(Write, ClaimsKeepOneFolderOfOutputsFromOverwritingEachOther) {
   test::TempDir dir;

@@ -109,7 +109,7 @@ TEST(Assets, ValidatorTestInputsWithErrorsAreRefusedWithOneLine) {
   EXPECT_GT(baked, 0);
 }
 
-// Regression (issue 9): valid.gltf was refused by the default bake (translations) for its scale channel's
+// Regression: valid.gltf was refused by the default bake (translations) for its scale channel's
 // all-zero times, a channel that bake does not select: an unbaked channel never makes pinnbake refuse.
 TEST(Assets, UnselectedBrokenChannelDoesNotRefuseTheFile) {
   PINNBAKE_SKIP_UNLESS(have_assets(), "no assets at " << assets_dir() << " (see /work/shared/assets/MANIFEST.md)");
@@ -123,7 +123,7 @@ TEST(Assets, UnselectedBrokenChannelDoesNotRefuseTheFile) {
   EXPECT_EQ(all.exit_code, kBadInput) << all.err;
 }
 
-// Every sample model's rotations through the rotational spring (issue 12): validator-clean, every key of
+// Every sample model's rotations through the rotational spring: validator-clean, every key of
 // every rotation track within 1e-6 rad as written (float32), STEP rotations kept as STEP, dense tracks
 // kept as their key interpolant (which passes through every key). Prints each file's bake time.
 TEST(Assets, EverySampleModelBakesRotationsWithTheRotationalSpring) {

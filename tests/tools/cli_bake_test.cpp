@@ -1,5 +1,4 @@
-// End-to-end bakes through the CLI, checked against the analytic motions of testdata/ (issue 2 + 4
-// acceptance): spring bakes hit the keys and follow the true spring between them, resample reproduces
+// End-to-end bakes through the CLI, checked against the analytic motions of testdata/: spring bakes hit the keys and follow the true spring between them, resample reproduces
 // the original curve, cubic output stays within --tolerance with fewer bytes, --keep-original keeps the
 // original animation. Every written file also passes the Khronos validator.
 #include <gtest/gtest.h>
@@ -68,7 +67,7 @@ std::vector<SpringCase> spring_cases() {
 
 class SpringBake : public ::testing::TestWithParam<SpringCase> {};
 
-// Observed (defaults as of issue 8: damping learned, convergence 1e-4, L-BFGS cap 1000; seed 1): every key
+// Observed (defaults: damping learned, convergence 1e-4, L-BFGS cap 1000; seed 1): every key
 // within 1.8e-7 of the amplitude (float32 rounding only). Between keys the worst is 0.13 % of the amplitude
 // (chain Link4, 17 keys; the key interpolant there is 1.75 %, 14x further); demo 0.12 % (Fast), spring_keys5
 // 0.068 %, spring_damped 0.054 %, spring_damped15 0.076 % (zeta 0.15 learned; 8.2 % with --learn-damping off), the
@@ -170,7 +169,7 @@ void expect_same_channel(const Loaded& in, const Loaded& baked, const gltf::Trac
   }
 }
 
-// Regression (issue 8): holds became arcs, STEP became smooth motion, constant tracks drifted.
+// Regression: holds became arcs, STEP became smooth motion, constant tracks drifted.
 TEST(HoldBake, HoldsHoldStepAndConstantTracksPassThroughBitIdentical) {
   for (const char* output : {"linear", "cubic"}) {
     SCOPED_TRACE(output);
@@ -225,7 +224,7 @@ TEST(HoldBake, StepBakeBakesTheStepTrack) {
   EXPECT_EQ(read_json(tmp / "holds.report.json")["files"][0]["nodes"][0]["status"], "ok");
 }
 
-// Regression (issue 8): BoxAnimated's box held at y = 2.52 between its two equal keys swung up to 2.92.
+// Regression: BoxAnimated's box held at y = 2.52 between its two equal keys swung up to 2.92.
 TEST(HoldBake, BoxAnimatedHoldsBetweenItsEqualKeys) {
   PINNBAKE_SKIP_UNLESS(have_assets(), "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not checked");
   const fs::path in = assets_dir() / "BoxAnimated" / "BoxAnimated.gltf";
@@ -427,14 +426,14 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
 }
 
 
-// ---- rotational springs (issue 12) on testdata/torsion.gltf.
+// ---- rotational springs on testdata/torsion.gltf.
 
-// The issue's bound for the single-axis oscillator, as played (rad).
+// The acceptance bound for the single-axis oscillator, as played (rad).
 constexpr double kTorsionSingle = 1e-3;
 // A written rotation key against the analytic truth: float32 rounding of the stored and the written
 // quaternion (rad).
 constexpr double kRotationKeyHit = 1e-6;
-// A written rotation key against the input file's key (rad): the issue's "keys exact".
+// A written rotation key against the input file's key (rad): "keys exact".
 constexpr double kRotationKeyExact = 1e-9;
 // Validator-grade unit length of every written quaternion (float32 rounding only).
 constexpr double kUnitLength = 1e-6;
@@ -476,7 +475,7 @@ void expect_torsion_baked(const std::string& output_args) {
     double worst_key = 0, worst_between = 0;
     for (int k = 0; k < m.keys.count; ++k)
       worst_key = std::max(worst_key, rotation_angle(gltf::evaluate(*t, m.keys.time(k)), vec(m.rotation(m.keys.time(k)))));
-    // Against the file's own (float32) keys the written keys are exact: the issue's 1e-9 rad. The analytic
+    // Against the file's own (float32) keys the written keys are exact: 1e-9 rad. The analytic
     // truth above is 2.9e-7 rad from them by the input's float32 storage alone.
     const gltf::Track* keyed = find_track(in, m.node, gltf::Path::rotation);
     ASSERT_NE(keyed, nullptr);
@@ -531,7 +530,7 @@ void expect_torsion_baked(const std::string& output_args) {
 TEST(RotationBake, TorsionLinearFollowsTheAnalyticRotation) { expect_torsion_baked(""); }
 TEST(RotationBake, TorsionCubicFollowsTheAnalyticRotation) { expect_torsion_baked("--output cubic --tolerance 1e-4"); }
 
-// Rotation plots (issue 12): --plots writes, per rotation track, the rotation vector about the reported
+// Rotation plots: --plots writes, per rotation track, the rotation vector about the reported
 // anchor against time per axis; its baked curves are the written samples, computed here independently
 // (log map of anchor^-1 q, by hand) from the baked file at a few samples.
 TEST(RotationBake, PlotsShowTheRotationVectorAgainstTime) {

@@ -184,7 +184,7 @@ TEST(CliOutput, OutputExtensionMustBeGlbOrGltf) {
   EXPECT_TRUE(files_in(tmp.path).empty());
 }
 
-// Regression (issue 9): a --nodes pattern matching nothing baked nothing and exited 0.
+// Regression: a --nodes pattern matching nothing baked nothing and exited 0.
 TEST(CliOutput, NodesMatchingNothingIsExitOneNamingThePattern) {
   TempDir tmp;
   const fs::path out = tmp / "a.glb";
@@ -196,7 +196,7 @@ TEST(CliOutput, NodesMatchingNothingIsExitOneNamingThePattern) {
   EXPECT_FALSE(fs::exists(out));
 }
 
-// Regression (issue 9): -o X.GLB was refused as "not .glb or .gltf".
+// Regression: -o X.GLB was refused as "not .glb or .gltf".
 TEST(CliOutput, UpperCaseExtensionIsFine) {
   TempDir tmp;
   const RunResult r = bake(quote(testdata("spring_linear.gltf").string()) + " -o " + quote((tmp / "X.GLB").string()) +
@@ -297,7 +297,7 @@ void expect_trained_fall_back(const fs::path& in, const fs::path& tmp, const std
   }
 }
 
-// Issue 9: a real divergence. Gravity 1e9 scene units/s^2 (valid, absurd) pulls the learned stiffness past
+// A real divergence. Gravity 1e9 scene units/s^2 (valid, absurd) pulls the learned stiffness past
 // omega T = 1e4 within 100 L-BFGS iterations (observed 3.3e4), from a start the pre-training check accepts.
 TEST(CliFallBack, RunawayStiffnessInTrainingKeepsTheOriginalCurve) {
   TempDir tmp;
@@ -305,7 +305,7 @@ TEST(CliFallBack, RunawayStiffnessInTrainingKeepsTheOriginalCurve) {
                            "stiffness ran away");
 }
 
-// Issue 9: a non-finite sample. Keys near FLT_MAX are a valid file; the fitted curve overshoots float32
+// A non-finite sample. Keys near FLT_MAX are a valid file; the fitted curve overshoots float32
 // between them, so its samples cannot be written and the track keeps its keys.
 TEST(CliFallBack, ACurveBeyondFloat32KeepsTheOriginalCurve) {
   TempDir tmp;

@@ -1,4 +1,4 @@
-// `pinnbake explore` (issue 11): the --quick study as CI runs it. The CSV the CLI wrote is read back
+// `pinnbake explore`: the --quick study as CI runs it. The CSV the CLI wrote is read back
 // with this file's own CSV reader and checked for its structure and for the facts that must hold:
 // exact keys miss no key by more than 1e-9 of the scene scale in any run (key velocities: of the speed
 // scale, velocity-only keys included), and 100 collocation points beat 10 on appendix A's physical keys

@@ -122,7 +122,7 @@ std::vector<double> step_value(const gltf::Track& t, double time) {
   return {t.values.begin() + static_cast<std::ptrdiff_t>(k) * c, t.values.begin() + static_cast<std::ptrdiff_t>(k + 1) * c};
 }
 
-// Regression (issue 9): playback was probed at T i / 37, which never lands on a key, so a STEP jump a frame
+// Regression: playback was probed at T i / 37, which never lands on a key, so a STEP jump a frame
 // early or late went unseen. three.js must jump exactly at every key time (float32 key times, passed
 // exactly) and hold the previous value until then.
 TEST_F(ThreePlayback, StepJumpsExactlyAtTheKeyTimes) {
@@ -177,7 +177,7 @@ void expect_three_holds(const fs::path& file, int node, double from, double to, 
   std::printf("  observed %s node %d: three.js hold off by %.2e\n", file.filename().string().c_str(), node, worst);
 }
 
-// Regression (issue 8): holds must play as holds in a viewer, LINEAR and CUBICSPLINE output alike.
+// Regression: holds must play as holds in a viewer, LINEAR and CUBICSPLINE output alike.
 TEST_F(ThreePlayback, HoldsPlayAsHolds) {
   for (const char* output : {"linear", "cubic"}) {
     SCOPED_TRACE(output);
@@ -202,7 +202,7 @@ TEST_F(ThreePlayback, HoldsPlayAsHolds) {
   expect_three_holds(out, 0, orig->times[1], orig->times[2], held, held[1]);
 }
 
-// The rotational spring as three.js plays it (issue 12): the single-axis oscillator (120 degrees) within
+// The rotational spring as three.js plays it: the single-axis oscillator (120 degrees) within
 // 1e-3 rad of the analytic rotation at any time, keys within float32 rounding; sign-flipped keys (q, -q)
 // play the same motion, without a spin.
 TEST_F(ThreePlayback, TorsionPlaysTheAnalyticRotation) {
@@ -234,9 +234,9 @@ TEST_F(ThreePlayback, TorsionPlaysTheAnalyticRotation) {
   }
 }
 
-// Regression (issue 12): holds on rotation tracks play as holds, as HoldsPlayAsHolds does for
+// Regression: holds on rotation tracks play as holds, as HoldsPlayAsHolds does for
 // translations: testdata/torsion_holds.gltf (one held key stored as -q) baked LINEAR and CUBICSPLINE, three.js
-// plays the held rotation within float32 rounding (kHeldRotation rad) and the swings within the issue's
+// plays the held rotation within float32 rounding (kHeldRotation rad) and the swings within the acceptance
 // 1e-3 rad of the analytic torsion. Observed (seed 1): hold 4.0e-9 rad LINEAR, 2.4e-14 cubic; swings 3.0e-4
 // rad LINEAR (slerp between 60 fps samples), 7.3e-5 cubic.
 constexpr double kHeldRotation = 1e-6;  // rad: a float32 quaternion's rounding is ~1e-7

@@ -1,4 +1,4 @@
-// Issue 7's rope acceptance, as three.js plays the output: the 8-node test chain (testdata/rope_chain.gltf)
+// The rope acceptance, as three.js plays the output: the 8-node test chain (testdata/rope_chain.gltf)
 // baked with --method rope, its nodes' world positions composed through the hierarchy from three.js's
 // local transforms, against the reference integrator (physics/chain.h) driven by the input's top.
 #include <gtest/gtest.h>
@@ -101,7 +101,7 @@ TEST(CliRope, InextensibleChainFollowsTheIntegratorAsThreePlaysIt) {
   expect_follows_integrator(dir, " --wave-speed inextensible", fit::kInextensibleWaveSpeed);
 }
 
-// CUBICSPLINE output (issue 7: "LINEAR at --fps or CUBICSPLINE within --tolerance"): the refined samplers,
+// CUBICSPLINE output ("LINEAR at --fps or CUBICSPLINE within --tolerance"): the refined samplers,
 // as three.js plays them, hold the same bounds; every written sampler of the chain's bones is cubic.
 TEST(CliRope, CubicOutputFollowsTheIntegratorAsThreePlaysIt) {
   PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");

@@ -1,4 +1,4 @@
-// The CLI explaining itself (issue 14): usage for no or an unknown command, the grouped `bake --help`
+// The CLI explaining itself: usage for no or an unknown command, the grouped `bake --help`
 // with defaults and ranges from the settings table, every written path printed, `diag` errors on files
 // that are not diagnostics, and `diag --png` images decoded with libpng.
 #include <gtest/gtest.h>
@@ -51,7 +51,7 @@ TEST(CliUsage, HelpIsTheUsageOnStdoutExitZero) {
   expect_usage(r.out);
 }
 
-// Each command's options are made only when that command runs (process start, issue 10): every command
+// Each command's options are made only when that command runs (process start): every command
 // must still show and accept its own, and none of another command's.
 TEST(CliUsage, EachCommandHasItsOwnOptionsAndNoneOfAnothers) {
   const std::map<std::string, std::vector<std::string>> own{
@@ -128,7 +128,7 @@ TEST(CliUsage, BakeHelpShowsEverySettingInItsGroupWithDefaultRangeAndMark) {
   EXPECT_NE(r.out.find("Options marked [per node] are settings"), std::string::npos);
 }
 
-// Issue 14: the range in an error is the range the help and the README show.
+// The range in an error is the range the help and the README show.
 TEST(CliUsage, OutOfRangeValuesQuoteTheRangeTheHelpShows) {
   TempDir dir;
   const std::string in = quote(testdata("spring_keys5.gltf").string()), out = quote((dir / "o.glb").string());

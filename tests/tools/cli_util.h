@@ -218,7 +218,7 @@ inline std::vector<Eigen::Vector3d> composed_positions(const Loaded& l, const st
   return out;
 }
 
-// Issue 7's acceptance for a chain as three.js plays it, compared at kChainFrameRate frames per second over
+// The acceptance for a chain as three.js plays it, compared at kChainFrameRate frames per second over
 // the clip: the top on its motion, every node near the reference integrator. Velocities from differences of
 // kChainVelocityStep, as the bake takes them (bake/rope.cpp).
 constexpr double kChainFrameRate = 30;

@@ -10,7 +10,7 @@ namespace pinnbake::test::cli {
 namespace {
 
 constexpr int kUsage = 1, kBadInput = 2;
-constexpr std::size_t kMaxDemoPage = 2 * 1024 * 1024;  // bytes: the bound for the demo's page
+constexpr std::size_t kMaxDemoPage = 2 * 1024 * 1024;  // bytes: the acceptance bound for the demo's page
 
 std::size_t count(const std::string& text, const std::string& what) {
   std::size_t n = 0;

@@ -95,7 +95,7 @@ std::vector<int> head_and_hair() {
   return path;
 }
 
-// Issue 7: the hair's first joint carries no keys; its head's keys move it. As three.js plays the output the
+// The hair's first joint carries no keys; its head's keys move it. As three.js plays the output the
 // top is on its world motion composed from the head's keys, and every joint on the reference integrator
 // driven by that motion with the spring's physics; the spring leaves the extension. "Tail" (nothing moves
 // it) is named in a warning and left to the viewer.

@@ -99,7 +99,7 @@ TEST(Readme, CiRunsTheReadmeTestCommand) {
   EXPECT_NE(source(".ci/run").find(blocks[1]), std::string::npos) << blocks[1];
 }
 
-// Issue 14: command 1, run in a fresh clone of this checkout's committed HEAD, configures no test or
+// Command 1, run in a fresh clone of this checkout's committed HEAD, configures no test or
 // benchmark tree, builds the CLI and nothing else, and prints every file it wrote. A whole build: the
 // ReadmeSlow suite has its own label ("slow") and timeout in tests/CMakeLists.txt.
 TEST(ReadmeSlow, CommandOneInAFreshCloneBuildsOnlyTheCliAndPrintsEveryWrittenPath) {
