@@ -15,7 +15,7 @@ option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
 # Each layer compiles as jumbo translation units of up to 4 files: the headers every file includes
 # (Eigen, nlohmann/json, tinygltf) are parsed and their templates instantiated and optimised once per
-# batch instead of once per file, about a third less compiler time (README, below the two commands).
+# batch instead of once per file, about a third less compiler time (docs/development.md, "Building").
 # 4, not 8: the same compiler time (139 s against 140 s of CPU for the CLI), but the longest batch is
 # bake's first at 22 s instead of 30 s. make starts the layers in an order that changes from one
 # configure to the next, and a 30 s batch started last ran alone on one core for most of its time.

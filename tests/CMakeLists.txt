@@ -43,7 +43,7 @@ foreach(layer core gltf nn physics fit diag bake tools)
   pinnbake_tests(${layer})
 endforeach()
 
-# The README's Slurm recipe on a real single-node cluster the script starts and stops itself (needs root,
+# The Slurm recipe of docs/cli.md on a real single-node cluster the script starts and stops itself (needs root,
 # slurm-wlm and munge from cmake/setup.sh). Skips with a message where the cluster cannot start, fails
 # there under CI=true.
 add_test(NAME slurm.shards COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/run_shards.sh $<TARGET_FILE:pinnbake>

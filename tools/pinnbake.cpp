@@ -1,5 +1,5 @@
 // The pinnbake command line: a thin layer over src/bake. Every error is one line on stderr and a
-// documented exit code (src/core/error.h, README "Exit codes").
+// documented exit code (src/core/error.h, docs/cli.md "Exit codes").
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>

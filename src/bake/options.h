@@ -1,6 +1,6 @@
 // Every bake option, its default, range and help, in ONE table. The CLI (tools/pinnbake.cpp) registers its
 // options and its grouped `bake --help` from it, the config-file and node-extras readers (bake/config.h)
-// parse with it, and `pinnbake options` prints the README's table from it: a default or a range is written
+// parse with it, and `pinnbake options` prints docs/cli.md's table from it: a default or a range is written
 // nowhere else.
 //
 // Two kinds of settings:
@@ -62,7 +62,7 @@ struct NodeSettings {
   fit::RopeSettings rope;          // physics and windows (seed, iterations and diagnostics come from `fit`)
 };
 
-// An interval of allowed values. The value check and every text that shows it (help, README table,
+// An interval of allowed values. The value check and every text that shows it (help, docs/cli.md table,
 // error messages) use the same object, so they cannot disagree.
 struct Range {
   double lo = 0, hi = 0;
@@ -120,7 +120,7 @@ struct CostLimits {
   long long html_embed_bytes = 4 << 20;
 };
 
-// One per-run limit: CLI name (without "--"), value syntax, range (the check, the help text and the README
+// One per-run limit: CLI name (without "--"), value syntax, range (the check, the help text and docs/cli.md
 // table all show this one object), meaning.
 struct LimitSpec {
   std::string name, value;

@@ -34,7 +34,7 @@
 // and channel lists are linear scans. A part per unit keeps every list a few entries long.
 //
 // OpenEXRCore, not the C++ classes (Imf): loading libOpenEXR with Iex, IlmThread and Imath is a large part
-// of every pinnbake start (bench/README.md "Process start" measures it); the tests read the files back with
+// of every pinnbake start (bench/peer.sh measures the start, bench/README.md); the tests read the files back with
 // the C++ library and exrheader, independently.
 //
 // The file is streamed a chunk at a time into an AtomicFile (core/fs.h), so the temporary-then-rename and

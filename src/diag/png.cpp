@@ -1,7 +1,7 @@
 #include "diag/png.h"
 
 // stb_image_write from Debian's libstb, which libtinygltf loads anyway: libpng was one more library for
-// every process to load (bench/README.md "Process start") for this one encoder.
+// every process to load (bench/peer.sh measures the start) for this one encoder.
 #include <stb_image_write.h>
 
 #include <algorithm>

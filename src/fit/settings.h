@@ -1,5 +1,5 @@
 // Everything a fit can be told, in physical (scene) units, with the built-in defaults. These
-// initialisers are THE defaults: the CLI help, the config-file reader and the README table all read
+// initialisers are THE defaults: the CLI help, the config-file reader and the docs/cli.md table all read
 // them from a default-constructed FitSettings (bake/options.cpp), never from a copy.
 #pragma once
 

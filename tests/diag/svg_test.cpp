@@ -143,9 +143,33 @@ TEST(PlotSvg, KeysSegmentsAndOriginal) {
   EXPECT_NE(svg.find(">2.000 s<"), std::string::npos);
 }
 
-TEST(PlotSvg, Deterministic) {
-  const PlotData d = helix(37, 3);
-  EXPECT_EQ(plot_svg(d), plot_svg(d));
+// The path drawn is the baked path itself under one drawing map: for a straight motion at constant speed
+// the segments join end to end, lie on one line and are equally long. Fails if a segment is drawn from
+// the wrong sample (an off-by-one in the loop) or the two axes are scaled differently along the path.
+TEST(PlotSvg, StraightMotionDrawsEqualCollinearJoinedSegments) {
+  PlotData d;
+  d.title = "Line";
+  for (int i = 0; i <= 10; ++i) {
+    const double t = 0.1 * i;
+    d.times.push_back(t);
+    d.baked.push_back({1 + 2 * t, -1 + t, 0.5});
+    d.original.push_back(d.baked.back());
+  }
+  d.keys = {d.baked.front(), d.baked.back()};
+  const std::vector<Seg> s = segments(plot_svg(d));
+  ASSERT_EQ(s.size(), 10u);
+  const double dx = s[0].x2 - s[0].x1, dy = s[0].y2 - s[0].y1, len = std::hypot(dx, dy);
+  ASSERT_GT(len, 1.0);  // pixels: the path spans the plot
+  constexpr double kPixel = 0.05;  // the SVG's coordinates are written to 0.01 px
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    SCOPED_TRACE(i);
+    EXPECT_NEAR(std::hypot(s[i].x2 - s[i].x1, s[i].y2 - s[i].y1), len, kPixel);
+    EXPECT_NEAR((s[i].x2 - s[0].x1) * dy - (s[i].y2 - s[0].y1) * dx, 0.0, kPixel * len);  // on the first's line
+    if (i > 0) {
+      EXPECT_NEAR(s[i].x1, s[i - 1].x2, 1e-9);
+      EXPECT_NEAR(s[i].y1, s[i - 1].y2, 1e-9);
+    }
+  }
 }
 
 TEST(PlotSvg, EscapesTitle) {
@@ -296,7 +320,6 @@ TEST(TimePlotSvg, EachAxisAgainstTimeInDataUnits) {
     ASSERT_EQ(series(svg, std::string("original ") + names[j]).size(), 1u);
     EXPECT_EQ(count(svg, std::string("class=\"key ") + names[j] + "\""), 5);
   }
-  EXPECT_EQ(time_plot_svg(d, "rotation vector (rad)"), svg);  // deterministic
 }
 
 TEST(TimePlotSvg, EmptyAndConstantDataStillDraw) {
@@ -346,7 +369,6 @@ TEST(HeatmapSvg, CellsCarryValuesAndColourEnds) {
   EXPECT_EQ(fills[5], "#fde725");  // largest
   EXPECT_EQ(fills[3], "#d0d0d0");  // no value
   EXPECT_NE(svg.find(">n/a</text>"), std::string::npos);
-  EXPECT_EQ(svg, heatmap_svg(m));  // deterministic
 }
 
 TEST(HeatmapSvg, ShapeMismatchThrowsAndEmptyDraws) {

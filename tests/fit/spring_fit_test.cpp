@@ -455,14 +455,6 @@ TEST(FitSpring, WaterfallHasTheDiagnosticShape) {
   EXPECT_DOUBLE_EQ(w.times.back(), 3);
 }
 
-TEST(FitSpring, DenseKeysUseTheInterpolant) {
-  const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
-  EXPECT_EQ(f.report.status, FitStatus::dense_keys);
-  ASSERT_TRUE(f.curve);
-  EXPECT_LE(f.report.max_key_miss, 1e-12 * 10);
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);
-}
-
 TEST(FitSpring, ThesisKeyCountsHitEveryKey) {
   for (int K : {2, 7, 31}) {
     const Fit f = fit_spring(keys_on(kAppendixA, K, 3), FitSettings{});
@@ -543,11 +535,13 @@ TEST(FitObjective, GradientMatchesFiniteDifferencesWithVelocityOnlyKeys) {
   }
 }
 
+// Keys denser than 128 intervals per clip are their own answer: the interpolant as is, every key to
+// rounding (scene scale ~6 m).
 TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
   const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
   EXPECT_EQ(f.report.status, FitStatus::dense_keys);
   ASSERT_TRUE(f.curve);
-  EXPECT_LE(f.report.max_key_miss, 1e-9 * 6);
+  EXPECT_LE(f.report.max_key_miss, 1e-12 * 10);
   EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);  // the C1 spline of keys 0.01 s apart
 }
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's Slurm recipe run for real: starts a private single-node Slurm cluster (its own munged,
+# The Slurm recipe of docs/cli.md run for real: starts a private single-node Slurm cluster (its own munged,
 # slurmctld and slurmd on free non-default ports, every file in a scratch folder), submits
 # `sbatch --wait --array=0-3` of `pinnbake bake INPUTS -o baked/ --shard $SLURM_ARRAY_TASK_ID/4`, stops
 # the daemons, and checks that the shards took disjoint shares whose union is byte for byte a one-machine
@@ -119,7 +119,7 @@ done
 [ "$state" = idle ] || unavailable "the node did not come up (state '${state:-none}'): $(tail -n 3 "$scratch/slurmd.log" | tr '\n' ' ')"
 say "cluster up: $host, ports ${ports[*]}"
 
-# The README recipe, one task per shard; each task runs in its own folder's parent (baked/ is shared).
+# The docs/cli.md recipe, one task per shard; each task runs in its own folder's parent (baked/ is shared).
 args=()
 for f in "${inputs[@]}"; do args+=("$testdata/$f"); done
 mkdir -p "$scratch/sharded" "$scratch/single"

@@ -67,11 +67,8 @@ std::vector<SpringCase> spring_cases() {
 
 class SpringBake : public ::testing::TestWithParam<SpringCase> {};
 
-// Observed (defaults: damping learned, convergence 1e-4, L-BFGS cap 1000; seed 1): every key
-// within 1.8e-7 of the amplitude (float32 rounding only). Between keys the worst is 0.13 % of the amplitude
-// (chain Link4, 17 keys; the key interpolant there is 1.75 %, 14x further); demo 0.12 % (Fast), spring_keys5
-// 0.068 %, spring_damped 0.054 %, spring_damped15 0.076 % (zeta 0.15 learned; 8.2 % with --learn-damping off), the
-// 11-key spring_linear / step / sparse and 3-key cubic files <= 0.018 % where their interpolants are >= 1.1 %.
+// These files' keys lie on springs, so the bakes take the closed-form path (the report's solver says so);
+// each case prints the errors it observed beside the key interpolant's, which the physics must beat.
 TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
   const SpringCase& c = GetParam();
   TempDir tmp;
@@ -379,7 +376,7 @@ TEST(KeepOriginal, AddsTheBakedAnimationBesideTheUnchangedOriginal) {
   expect_validator_clean(out2, in_path);
 }
 
-// The README's pipeline recipe: config defaults.method = resample, node extras method = spring on the marked
+// docs/cli.md's pipeline recipe: config defaults.method = resample, node extras method = spring on the marked
 // node only, a folder of assets baked in one run.
 TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
   TempDir tmp;
@@ -684,7 +681,7 @@ TEST(FewKeysBake, NoTurnTheKeysDoNotShowAndTheHeldParametersReported) {
     EXPECT_LT(n["max_deviation"]["fraction"].get<double>(), 0.3) << n.dump();
   }
   // The lid: within float32 rounding of the slerp between its keys as stored.
-  EXPECT_LT(report_node(rep, "FewLid2")["max_deviation"]["value"].get<double>(), 1e-3);
+  EXPECT_LT(report_node(rep, "FewLid2")["max_deviation"]["value"].get<double>(), 1e-4 * 180 / M_PI);  // 1e-4 rad, in deg
   // Stiff5: the keys sample the oscillation, which is estimated and followed.
   const nlohmann::json stiff = report_node(rep, "FewStiff5");
   EXPECT_EQ(stiff["parameters"]["omega"]["source"], "estimated");

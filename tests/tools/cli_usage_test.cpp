@@ -128,7 +128,7 @@ TEST(CliUsage, BakeHelpShowsEverySettingInItsGroupWithDefaultRangeAndMark) {
   EXPECT_NE(r.out.find("Options marked [per node] are settings"), std::string::npos);
 }
 
-// The range in an error is the range the help and the README show.
+// The range in an error is the range the help and docs/cli.md show.
 TEST(CliUsage, OutOfRangeValuesQuoteTheRangeTheHelpShows) {
   TempDir dir;
   const std::string in = quote(testdata("spring_keys5.gltf").string()), out = quote((dir / "o.glb").string());

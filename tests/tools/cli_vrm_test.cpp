@@ -133,7 +133,7 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   const auto got = world_positions(p, path);
 
   // The reference: the hair's top where the input's head puts it, the chain at its rest pose under the head at
-  // t = 0 moving with it; the spring's joint settings as the continuous rope's (README's table).
+  // t = 0 moving with it; the spring's joint settings as the continuous rope's (docs/rope.md's table).
   const physics::TopMotion motion = [&input, &path](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
     *x = composed_positions(input, path, t)[1];
     *v = (composed_positions(input, path, t + kChainVelocityStep)[1] - composed_positions(input, path, t - kChainVelocityStep)[1]) /
