@@ -108,9 +108,11 @@ pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
 # The diagnostics write and read EXR files with OpenEXRCore, OpenEXR's C library (diag/exr.h). The C++
-# library (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) cost every process 2.7 ms to load; the tests
-# read the files back with it, independently.
-pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore PkgConfig::STB)
+# library (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) is a large part of every process start to load
+# (bench/README.md); the tests read the files back with it, independently.
+# diag reads what a fit returned through fit/result.h, plain structs with no code of fit's behind them, so it
+# links the core only, not fit's solvers (nor nn or physics below them).
+pinnbake_layer(diag IO pinnbake_core Eigen3::Eigen nlohmann_json::nlohmann_json OpenEXR::OpenEXRCore PkgConfig::STB)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.

@@ -42,6 +42,8 @@ endfunction()
 foreach(layer core gltf nn physics fit diag bake tools)
   pinnbake_tests(${layer})
 endforeach()
+# The EXR test writes a real rope fit's diagnostics; the diag layer itself does not link fit.
+target_link_libraries(diag_tests PRIVATE pinnbake_fit)
 
 # The Slurm recipe of docs/cli.md on a real single-node cluster the script starts and stops itself (needs root,
 # slurm-wlm and munge from cmake/setup.sh). Skips with a message where the cluster cannot start, fails

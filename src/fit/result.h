@@ -3,6 +3,9 @@
 // Model-agnostic: parameters and loss terms are named lists, so the report, the EXR, the summary table
 // and the plots iterate over them and never name a model's fields. Physical (scene) units unless the
 // name says nondimensional.
+//
+// Plain structs only: diag reads them without linking fit (CMakeLists.txt), so nothing here may need
+// fit's compiled code but to_string(FitStatus), which diag does not call.
 #pragma once
 
 #include <cmath>
