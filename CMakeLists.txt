@@ -15,7 +15,7 @@ option(PINNBAKE_TESTS "Build the test suite" ON)
 option(PINNBAKE_BENCH "Build the benchmarks" ON)
 # Each layer compiles as jumbo translation units of up to 4 files: the headers every file includes
 # (Eigen, nlohmann/json, tinygltf) are parsed and their templates instantiated and optimised once per
-# batch instead of once per file, about a third less compiler time (README, below the two commands).
+# batch instead of once per file, about a third less compiler time (docs/development.md, "Building").
 # 4, not 8: the same compiler time (139 s against 140 s of CPU for the CLI), but the longest batch is
 # bake's first at 22 s instead of 30 s. make starts the layers in an order that changes from one
 # configure to the next, and a 30 s batch started last ran alone on one core for most of its time.
@@ -108,9 +108,11 @@ pinnbake_layer(nn pinnbake_core Eigen3::Eigen)
 pinnbake_layer(physics pinnbake_nn)
 pinnbake_layer(fit pinnbake_physics)
 # The diagnostics write and read EXR files with OpenEXRCore, OpenEXR's C library (diag/exr.h). The C++
-# library (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) cost every process 2.7 ms to load; the tests
-# read the files back with it, independently.
-pinnbake_layer(diag IO pinnbake_fit OpenEXR::OpenEXRCore PkgConfig::STB)
+# library (OpenEXR::OpenEXR, with Iex, IlmThread and Imath) is a large part of every process start to load
+# (bench/README.md); the tests read the files back with it, independently.
+# diag reads what a fit returned through fit/result.h, plain structs with no code of fit's behind them, so it
+# links the core only, not fit's solvers (nor nn or physics below them).
+pinnbake_layer(diag IO pinnbake_core Eigen3::Eigen nlohmann_json::nlohmann_json OpenEXR::OpenEXRCore PkgConfig::STB)
 # The HTML page (diag/html.h) embeds three.js from the pinned npm package cmake/setup.sh installs into
 # build/js; gzipped into a generated source at build time. Without the package (README command 1) the
 # generated source lists no modules and `--html` says what to install; re-run cmake after installing it.

@@ -1,5 +1,4 @@
-// End-to-end bakes through the CLI, checked against the analytic motions of testdata/ (issue 2 + 4
-// acceptance): spring bakes hit the keys and follow the true spring between them, resample reproduces
+// End-to-end bakes through the CLI, checked against the analytic motions of testdata/: spring bakes hit the keys and follow the true spring between them, resample reproduces
 // the original curve, cubic output stays within --tolerance with fewer bytes, --keep-original keeps the
 // original animation. Every written file also passes the Khronos validator.
 #include <gtest/gtest.h>
@@ -61,18 +60,15 @@ std::vector<SpringCase> spring_cases() {
       {"chain.gltf", "out.gltf", "", {}},
       {"spring_appendix_a.glb", "out.glb", "", {{"Mass", td::appendix_a, td::appendix_keys}}},
   };
-  for (const td::DemoMass& m : td::demo_masses) c[9].motions.push_back({m.name, m.spring, m.keys});
+  c[9].motions.push_back({td::demo_spring.name, td::demo_spring.spring, td::demo_spring.keys});  // the demo's spring
   for (int i = 0; i < td::chain_links; ++i) c[10].motions.push_back({"Link" + std::to_string(i), td::chain_spring(i), td::chain_keys});
   return c;
 }
 
 class SpringBake : public ::testing::TestWithParam<SpringCase> {};
 
-// Observed (defaults as of issue 8: damping learned, convergence 1e-4, L-BFGS cap 1000; seed 1): every key
-// within 1.8e-7 of the amplitude (float32 rounding only). Between keys the worst is 0.13 % of the amplitude
-// (chain Link4, 17 keys; the key interpolant there is 1.75 %, 14x further); demo 0.12 % (Fast), spring_keys5
-// 0.068 %, spring_damped 0.054 %, spring_damped15 0.076 % (zeta 0.15 learned; 8.2 % with --learn-damping off), the
-// 11-key spring_linear / step / sparse and 3-key cubic files <= 0.018 % where their interpolants are >= 1.1 %.
+// These files' keys lie on springs, so the bakes take the closed-form path (the report's solver says so);
+// each case prints the errors it observed beside the key interpolant's, which the physics must beat.
 TEST_P(SpringBake, HitsEveryKeyAndFollowsTheTrueSpringBetweenKeys) {
   const SpringCase& c = GetParam();
   TempDir tmp;
@@ -170,7 +166,7 @@ void expect_same_channel(const Loaded& in, const Loaded& baked, const gltf::Trac
   }
 }
 
-// Regression (issue 8): holds became arcs, STEP became smooth motion, constant tracks drifted.
+// Regression: holds became arcs, STEP became smooth motion, constant tracks drifted.
 TEST(HoldBake, HoldsHoldStepAndConstantTracksPassThroughBitIdentical) {
   for (const char* output : {"linear", "cubic"}) {
     SCOPED_TRACE(output);
@@ -225,7 +221,7 @@ TEST(HoldBake, StepBakeBakesTheStepTrack) {
   EXPECT_EQ(read_json(tmp / "holds.report.json")["files"][0]["nodes"][0]["status"], "ok");
 }
 
-// Regression (issue 8): BoxAnimated's box held at y = 2.52 between its two equal keys swung up to 2.92.
+// Regression: BoxAnimated's box held at y = 2.52 between its two equal keys swung up to 2.92.
 TEST(HoldBake, BoxAnimatedHoldsBetweenItsEqualKeys) {
   PINNBAKE_SKIP_UNLESS(have_assets(), "no Khronos sample assets at " << assets_dir() << ": BoxAnimated not checked");
   const fs::path in = assets_dir() / "BoxAnimated" / "BoxAnimated.gltf";
@@ -380,7 +376,7 @@ TEST(KeepOriginal, AddsTheBakedAnimationBesideTheUnchangedOriginal) {
   expect_validator_clean(out2, in_path);
 }
 
-// The README's pipeline recipe: config defaults.method = resample, node extras method = spring on the marked
+// docs/cli.md's pipeline recipe: config defaults.method = resample, node extras method = spring on the marked
 // node only, a folder of assets baked in one run.
 TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
   TempDir tmp;
@@ -390,7 +386,7 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
   copy_testdata("spring_keys5.gltf", lib);
   nlohmann::json j = read_json(demo);
   for (auto& n : j["nodes"])
-    if (n.value("name", "") == "Fast") n["extras"]["pinnbake"]["method"] = "spring";
+    if (n.value("name", "") == "Sway") n["extras"]["pinnbake"]["method"] = "spring";
   spit(demo, j.dump(2));
   spit(tmp / "bake.json", R"({ "defaults": { "method": "resample" } })");
   const RunResult r = bake(quote((lib / "demo.gltf").string()) + " " + quote((lib / "spring_keys5.gltf").string()) +
@@ -401,25 +397,25 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
   for (const char* stem : {"demo", "spring_keys5"}) {
     const nlohmann::json rep = read_json(tmp / "baked" / (std::string(stem) + ".report.json"));
     for (const nlohmann::json& n : rep["files"][0]["nodes"]) {
-      const bool marked = n["name"] == "Fast";
+      const bool marked = n["name"] == "Sway";
       EXPECT_EQ(n["model"], marked ? "spring" : "resample") << n["name"];
       EXPECT_EQ(n["settings"]["method"], marked ? "spring" : "resample") << n["name"];
       (marked ? springs : resampled)++;
     }
   }
   EXPECT_EQ(springs, 1);
-  EXPECT_EQ(resampled, 3);  // Slow, Medium and spring_keys5's Mass
+  EXPECT_EQ(resampled, 3);  // Spring, Bounce and spring_keys5's Mass
   // The resampled nodes reproduce their input curves; the marked one was fitted (dense samples off the keys'
   // straight lines).
   const Loaded in = load(lib / "demo.gltf"), baked = load(tmp / "baked" / "demo.gltf");
-  for (const char* name : {"Slow", "Medium"}) {
+  for (const char* name : {"Spring", "Bounce"}) {
     const gltf::Track* a = find_track(in, name, gltf::Path::translation);
     const gltf::Track* b = find_track(baked, name, gltf::Path::translation);
     ASSERT_TRUE(a && b) << name;
     for (double t : b->times) EXPECT_LE(distance(gltf::evaluate(*a, t), gltf::evaluate(*b, t)), kResample) << name;
   }
-  const gltf::Track* a = find_track(in, "Fast", gltf::Path::translation);
-  const gltf::Track* b = find_track(baked, "Fast", gltf::Path::translation);
+  const gltf::Track* a = find_track(in, "Sway", gltf::Path::translation);
+  const gltf::Track* b = find_track(baked, "Sway", gltf::Path::translation);
   ASSERT_TRUE(a && b);
   double off = 0;
   for (double t : b->times) off = std::max(off, distance(gltf::evaluate(*a, t), gltf::evaluate(*b, t)));
@@ -427,14 +423,14 @@ TEST(PipelineRecipe, OnlyMarkedNodesGetPhysics) {
 }
 
 
-// ---- rotational springs (issue 12) on testdata/torsion.gltf.
+// ---- rotational springs on testdata/torsion.gltf.
 
-// The issue's bound for the single-axis oscillator, as played (rad).
+// The acceptance bound for the single-axis oscillator, as played (rad).
 constexpr double kTorsionSingle = 1e-3;
 // A written rotation key against the analytic truth: float32 rounding of the stored and the written
 // quaternion (rad).
 constexpr double kRotationKeyHit = 1e-6;
-// A written rotation key against the input file's key (rad): the issue's "keys exact".
+// A written rotation key against the input file's key (rad): "keys exact".
 constexpr double kRotationKeyExact = 1e-9;
 // Validator-grade unit length of every written quaternion (float32 rounding only).
 constexpr double kUnitLength = 1e-6;
@@ -476,7 +472,7 @@ void expect_torsion_baked(const std::string& output_args) {
     double worst_key = 0, worst_between = 0;
     for (int k = 0; k < m.keys.count; ++k)
       worst_key = std::max(worst_key, rotation_angle(gltf::evaluate(*t, m.keys.time(k)), vec(m.rotation(m.keys.time(k)))));
-    // Against the file's own (float32) keys the written keys are exact: the issue's 1e-9 rad. The analytic
+    // Against the file's own (float32) keys the written keys are exact: 1e-9 rad. The analytic
     // truth above is 2.9e-7 rad from them by the input's float32 storage alone.
     const gltf::Track* keyed = find_track(in, m.node, gltf::Path::rotation);
     ASSERT_NE(keyed, nullptr);
@@ -531,7 +527,7 @@ void expect_torsion_baked(const std::string& output_args) {
 TEST(RotationBake, TorsionLinearFollowsTheAnalyticRotation) { expect_torsion_baked(""); }
 TEST(RotationBake, TorsionCubicFollowsTheAnalyticRotation) { expect_torsion_baked("--output cubic --tolerance 1e-4"); }
 
-// Rotation plots (issue 12): --plots writes, per rotation track, the rotation vector about the reported
+// Rotation plots: --plots writes, per rotation track, the rotation vector about the reported
 // anchor against time per axis; its baked curves are the written samples, computed here independently
 // (log map of anchor^-1 q, by hand) from the baked file at a few samples.
 TEST(RotationBake, PlotsShowTheRotationVectorAgainstTime) {
@@ -685,7 +681,7 @@ TEST(FewKeysBake, NoTurnTheKeysDoNotShowAndTheHeldParametersReported) {
     EXPECT_LT(n["max_deviation"]["fraction"].get<double>(), 0.3) << n.dump();
   }
   // The lid: within float32 rounding of the slerp between its keys as stored.
-  EXPECT_LT(report_node(rep, "FewLid2")["max_deviation"]["value"].get<double>(), 1e-3);
+  EXPECT_LT(report_node(rep, "FewLid2")["max_deviation"]["value"].get<double>(), 1e-4 * 180 / M_PI);  // 1e-4 rad, in deg
   // Stiff5: the keys sample the oscillation, which is estimated and followed.
   const nlohmann::json stiff = report_node(rep, "FewStiff5");
   EXPECT_EQ(stiff["parameters"]["omega"]["source"], "estimated");

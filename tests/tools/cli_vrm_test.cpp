@@ -95,7 +95,7 @@ std::vector<int> head_and_hair() {
   return path;
 }
 
-// Issue 7: the hair's first joint carries no keys; its head's keys move it. As three.js plays the output the
+// The hair's first joint carries no keys; its head's keys move it. As three.js plays the output the
 // top is on its world motion composed from the head's keys, and every joint on the reference integrator
 // driven by that motion with the spring's physics; the spring leaves the extension. "Tail" (nothing moves
 // it) is named in a warning and left to the viewer.
@@ -133,7 +133,7 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   const auto got = world_positions(p, path);
 
   // The reference: the hair's top where the input's head puts it, the chain at its rest pose under the head at
-  // t = 0 moving with it; the spring's joint settings as the continuous rope's (README's table).
+  // t = 0 moving with it; the spring's joint settings as the continuous rope's (docs/rope.md's table).
   const physics::TopMotion motion = [&input, &path](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
     *x = composed_positions(input, path, t)[1];
     *v = (composed_positions(input, path, t + kChainVelocityStep)[1] - composed_positions(input, path, t - kChainVelocityStep)[1]) /
