@@ -227,7 +227,9 @@ TEST(Assets, EveryTrackStaysNearItsOriginalAsThreeJsPlaysIt) {
       }
       const double bound = rotation ? std::max(20 * M_PI / 180, 0.5 * extent) : 0.5 * extent;
       EXPECT_LE(worst, bound) << t.where() << " node " << t.node << " " << prop << ": extent " << extent;
-      if (label.rfind("BoxAnimated/", 0) == 0 && rotation) EXPECT_LE(worst, 10 * M_PI / 180) << "the lid";
+      if (label.rfind("BoxAnimated/", 0) == 0 && rotation) {
+        EXPECT_LE(worst, 10 * M_PI / 180) << "the lid";
+      }
       // The report's figure is the runtime's (one clip per node and path: three blends several).
       if (per_target[{t.node, t.path}] == 1)
         for (const auto& n : rep["files"][0]["nodes"])
