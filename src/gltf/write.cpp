@@ -453,6 +453,26 @@ std::string base64(const std::vector<unsigned char>& in) {
 
 bool is_data_uri(const std::string& uri) { return uri.rfind("data:", 0) == 0; }
 
+// The bytes of images[i], an external file inside the asset's folder (load() checked the URI).
+std::string image_file(const Asset& in, std::size_t i) {
+  const fs::path file = (in.dir.empty() ? fs::path(".") : fs::path(in.dir)) / fs::path(url_decode(in.model.images[i].uri)).lexically_normal();
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) bad(in.path, "images[" + std::to_string(i) + "].uri", "file not found: " + file.string());
+  return read_file(file.string());
+}
+
+// An embedded image's mimeType: what its bytes are (PNG and JPEG signatures), else what the input declared,
+// else what its file name says.
+std::string image_mime_type(const std::string& data, const std::string& uri, const std::string& declared) {
+  if (data.rfind("\x89PNG\r\n\x1a\n", 0) == 0) return "image/png";
+  if (data.rfind("\xff\xd8\xff", 0) == 0) return "image/jpeg";
+  if (data.size() >= 12 && data.compare(0, 4, "RIFF") == 0 && data.compare(8, 4, "WEBP") == 0) return "image/webp";
+  if (!declared.empty()) return declared;
+  const std::string ext = lower(fs::path(uri).extension().string());
+  if (ext == ".ktx2") return "image/ktx2";
+  return ext == ".jpg" || ext == ".jpeg" ? "image/jpeg" : "image/png";
+}
+
 // tinygltf drops images it cannot re-encode from pixels (pinnbake never decodes them); this writer
 // keeps each image exactly as the input referenced it.
 bool keep_image_uri(const std::string*, const std::string*, const tinygltf::Image* image, bool, std::string* out_uri,
@@ -707,6 +727,24 @@ Serialized serialize(const Asset& in, const std::vector<Track>& replacements, co
       append_view(bytes, src, len, uses[k]);
       view.byteLength = bytes.size() - view.byteOffset;
     }
+    // A GLB is one file: each image the input references by a file URI moves into the BIN chunk, as a
+    // bufferView with a mimeType (glTF 2.0 3.8.4.1), so nothing beside the output is needed.
+    if (binary)
+      for (std::size_t i = 0; i < m.images.size(); ++i) {
+        auto& img = m.images[i];
+        if (img.uri.empty() || is_data_uri(img.uri) || img.bufferView >= 0) continue;
+        const std::string data = image_file(in, i);
+        while (bytes.size() % kViewAlignment) bytes.push_back(0);
+        tinygltf::BufferView view;
+        view.buffer = 0;
+        view.byteOffset = bytes.size();
+        view.byteLength = data.size();
+        bytes.insert(bytes.end(), data.begin(), data.end());
+        img.mimeType = image_mime_type(data, img.uri, img.mimeType);
+        img.uri.clear();
+        img.bufferView = static_cast<int>(kept_views.size());
+        kept_views.push_back(std::move(view));
+      }
     while (bytes.size() % kViewAlignment) bytes.push_back(0);
     m.bufferViews = std::move(kept_views);
 
@@ -765,7 +803,8 @@ std::vector<std::string> write(const Asset& in, const std::vector<Track>& replac
   std::vector<fs::path> inputs{fs::path(in.path)};
   for (const std::string& f : in.buffer_files)
     if (!f.empty()) inputs.push_back(f);
-  const bool copy_images = !same_file(in_dir.string(), out_dir.string());
+  // A GLB holds its images (serialize); a .gltf keeps referencing them, copied beside it when needed.
+  const bool copy_images = !binary && !same_file(in_dir.string(), out_dir.string());
   std::vector<std::pair<fs::path, fs::path>> image_copies;  // from, to
   std::set<std::string> image_targets;
   for (std::size_t i = 0; i < in.model.images.size(); ++i) {

@@ -7,11 +7,12 @@
 // bytes that no longer have a user (also inside a view other accessors still read, unless it has a
 // byteStride or an image reads it: the buffer never outgrows the input's plus the new data), and keeps
 // everything else: meshes, skins, materials, textures,
-// images (URIs copied beside the output when the output folder differs), cameras, extensions, extras,
-// names and all other channels with bit-identical data.
+// images, cameras, extensions, extras, names and all other channels with bit-identical data.
 //
-// The format follows the output extension: .glb single file; .gltf with a sibling OUT.bin, or data URIs
-// with embed. Every file is written to a temporary beside its target and renamed into place, so an
+// The format follows the output extension: .glb single file, every image an external file URI named
+// moved into its BIN chunk (a bufferView with a mimeType; data: URIs stay as they are); .gltf with a
+// sibling OUT.bin, or data URIs with embed, its image URIs as the input has them (the files copied beside
+// the output when the output folder differs). Every file is written to a temporary beside its target and renamed into place, so an
 // existing output is only replaced by a complete one; the input is never modified.
 #pragma once
 

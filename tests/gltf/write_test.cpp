@@ -296,7 +296,12 @@ void round_trip(const fs::path& input, Which which) {
       EXPECT_LE(len, sum + kMaxPadPerView * (j["bufferViews"].size() + 1));
       // Nor inside a view: the replaced samplers' bytes left even a view that kept channels still read.
       EXPECT_EQ(unread_view_bytes(j), 0u);
-      EXPECT_LE(len, in_buffer_bytes + baked_bytes + kMaxPadPerView * (in.model.buffers.size() + 1));
+      // A GLB also holds the images the input references by file URI.
+      std::size_t image_bytes = 0;
+      if (std::string(form.name) == "out.glb")
+        for (const auto& im : in.model.images)
+          if (!im.uri.empty() && im.uri.rfind("data:", 0) != 0) image_bytes += kMaxPadPerView + fs::file_size(fs::path(in.dir) / url_decode(im.uri));
+      EXPECT_LE(len, in_buffer_bytes + baked_bytes + image_bytes + kMaxPadPerView * (in.model.buffers.size() + 1));
     }
     const Unreferenced out_unref = unreferenced(j);
     EXPECT_EQ(out_unref.accessors, in_unref.accessors);
@@ -821,29 +826,79 @@ TEST(Write, NeverOverwritesItsInput) {
   EXPECT_EQ(test::slurp(dir / "in.bin"), bin);
 }
 
-TEST(Write, ExternalImagesAreCopiedBesideTheOutput) {
+TEST(Write, ExternalImagesAreCopiedBesideAGltfOutput) {
   const Asset in = load(test::testdata("passthrough.gltf").string());
   const std::string png = test::slurp(test::testdata("checker.png"));
   ASSERT_FALSE(png.empty());
   const Track r = resample(extract_tracks(in)[0]);
-  for (const char* name : {"a.gltf", "a.glb"}) {
-    SCOPED_TRACE(name);
-    test::TempDir dir;
-    const fs::path out = dir.path / "deeper" / name;
-    fs::create_directories(out.parent_path());
-    const auto written = write(in, {r}, out.string());
-    EXPECT_NE(std::find(written.begin(), written.end(), (out.parent_path() / "checker.png").string()), written.end());
-    EXPECT_EQ(test::slurp(out.parent_path() / "checker.png"), png);
-    const json j = json_of(out);
-    ASSERT_EQ(j["images"].size(), 1u);
-    EXPECT_EQ(j["images"][0]["uri"], "checker.png");
-    EXPECT_EQ(j["textures"], json_of(test::testdata("passthrough.gltf"))["textures"]);
-    if (test::node_tools("the Khronos validator check")) {
-      const auto rep = test::validate_with_khronos(out);
-      EXPECT_EQ(rep.errors, 0) << rep.raw;
-      EXPECT_EQ(rep.warnings, 0) << rep.raw;
-    }
+  test::TempDir dir;
+  const fs::path out = dir.path / "deeper" / "a.gltf";
+  fs::create_directories(out.parent_path());
+  const auto written = write(in, {r}, out.string());
+  EXPECT_NE(std::find(written.begin(), written.end(), (out.parent_path() / "checker.png").string()), written.end());
+  EXPECT_EQ(test::slurp(out.parent_path() / "checker.png"), png);
+  const json j = json_of(out);
+  ASSERT_EQ(j["images"].size(), 1u);
+  EXPECT_EQ(j["images"][0]["uri"], "checker.png");
+  EXPECT_EQ(j["textures"], json_of(test::testdata("passthrough.gltf"))["textures"]);
+  if (test::node_tools("the Khronos validator check")) {
+    const auto rep = test::validate_with_khronos(out);
+    EXPECT_EQ(rep.errors, 0) << rep.raw;
+    EXPECT_EQ(rep.warnings, 0) << rep.raw;
   }
+}
+
+// Regression: a .glb baked from a .gltf with external images referenced them by URI and wrote them beside
+// it, so the GLB alone (a page's embedded model, a file sent on) came out untextured.
+TEST(Write, GlbOutputHoldsExternalImagesInItsBinChunk) {
+  const Asset in = load(test::testdata("passthrough.gltf").string());
+  const std::string png = test::slurp(test::testdata("checker.png"));
+  ASSERT_FALSE(png.empty());
+  const Track r = resample(extract_tracks(in)[0]);
+  test::TempDir dir;
+  const fs::path out = dir.path / "deeper" / "a.glb";
+  fs::create_directories(out.parent_path());
+  const auto written = write(in, {r}, out.string());
+  EXPECT_EQ(written, std::vector<std::string>{out.string()});
+  EXPECT_FALSE(fs::exists(out.parent_path() / "checker.png"));
+  const json j = json_of(out);
+  ASSERT_EQ(j["images"].size(), 1u);
+  EXPECT_FALSE(j["images"][0].contains("uri"));
+  EXPECT_EQ(j["images"][0]["mimeType"], "image/png");
+  EXPECT_EQ(j["textures"], json_of(test::testdata("passthrough.gltf"))["textures"]);
+  const Asset back = load(out.string());
+  const auto& im = back.model.images[0];
+  ASSERT_GE(im.bufferView, 0);
+  const auto& v = back.model.bufferViews[static_cast<std::size_t>(im.bufferView)];
+  const auto& data = back.model.buffers[static_cast<std::size_t>(v.buffer)].data;
+  EXPECT_EQ(v.byteOffset % 4, 0u);
+  EXPECT_EQ(std::string(data.begin() + static_cast<std::ptrdiff_t>(v.byteOffset),
+                        data.begin() + static_cast<std::ptrdiff_t>(v.byteOffset + v.byteLength)),
+            png);
+  // The baked samplers still read back (the image went after every accessor's view).
+  EXPECT_EQ(extract_tracks(back).size(), extract_tracks(in).size());
+  if (test::node_tools("the Khronos validator check")) {
+    const auto rep = test::validate_with_khronos(out);
+    EXPECT_EQ(rep.errors, 0) << rep.raw;
+    EXPECT_EQ(rep.warnings, 0) << rep.raw;
+    EXPECT_EQ(rep.raw.find("\"storage\":\"external\""), std::string::npos) << "an external resource: " << rep.raw;
+  }
+}
+
+// A GLB image's mimeType says what its bytes are; an unknown signature keeps what the input declared.
+TEST(Write, EmbeddedImageMimeTypeFollowsItsBytes) {
+  test::TempDir dir;
+  test::Gltf g = one_channel();
+  g.doc["images"] = json::array({{{"uri", "a.png"}}, {{"uri", "b.png"}}, {{"uri", "c.bin"}, {"mimeType", "image/png"}}});
+  g.write_external(dir / "in.gltf");
+  test::write_bytes(dir / "a.png", "\x89PNG\r\n\x1a\nrest");
+  test::write_bytes(dir / "b.png", "\xff\xd8\xff\xe0 a JPEG named .png");
+  test::write_bytes(dir / "c.bin", "unknown");
+  write(load((dir / "in.gltf").string()), {}, (dir / "out.glb").string());
+  const json j = json_of(dir / "out.glb");
+  EXPECT_EQ(j["images"][0]["mimeType"], "image/png");
+  EXPECT_EQ(j["images"][1]["mimeType"], "image/jpeg");
+  EXPECT_EQ(j["images"][2]["mimeType"], "image/png");
 }
 
 TEST(Write, BufferViewImagesStayInTheBuffer) {
