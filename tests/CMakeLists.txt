@@ -57,7 +57,8 @@ gtest_discover_tests(tools_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY
 
 # The HTML page in a real browser (tests/js/page.test.mjs): Debian's chromium, headless, from cmake/setup.sh.
 # Skips (77) without chromium, fails there under CI=true. PINNBAKE_SCREENSHOT=FILE regenerates the README's
-# figure: `PINNBAKE_SCREENSHOT=$PWD/tests/figures/demo_page.png ctest --test-dir build -R browser.page`.
+# figure: `PINNBAKE_SCREENSHOT=$PWD/tests/figures/demo_page.png ctest --test-dir build -R browser.page` (the
+# overlay view). The textured-asset case reads PINNBAKE_ASSETS_DIR and runs the validator from PINNBAKE_JS_DIR.
 # Registered without Node too: it then says so and skips (77), or fails under CI=true.
 find_program(PINNBAKE_NODE node)
 if(PINNBAKE_NODE)
@@ -67,4 +68,4 @@ else()
     "echo 'browser.page: node not found when cmake ran (cmake/setup.sh, then re-run cmake)'; [ \"$CI\" = true ] && exit 1; exit 77")
 endif()
 set_tests_properties(browser.page PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS tools
-  ENVIRONMENT "PINNBAKE_EXE=$<TARGET_FILE:pinnbake>;PINNBAKE_TESTDATA=${CMAKE_SOURCE_DIR}/testdata")
+  ENVIRONMENT "PINNBAKE_EXE=$<TARGET_FILE:pinnbake>;PINNBAKE_TESTDATA=${CMAKE_SOURCE_DIR}/testdata;PINNBAKE_ASSETS_DIR=${PINNBAKE_ASSETS_DIR};PINNBAKE_JS_DIR=${CMAKE_BINARY_DIR}/js;PINNBAKE_JS_SCRIPTS=${CMAKE_CURRENT_SOURCE_DIR}/js")

@@ -504,9 +504,9 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
   for (NodeResult& n : result.nodes) n.spilled = {};
   spill.reset();  // the spill's space goes back before the next input of a batch
 
-  if (!options.plots.empty() || !options.html.empty()) {  // the page shows the plots too
+  if (!options.plots.empty()) {  // the page draws its own plots from the glTFs
     std::error_code ec;
-    if (!options.plots.empty()) fs::create_directories(options.plots, ec);
+    fs::create_directories(options.plots, ec);
     if (ec) fail(Exit::io, options.plots + ": cannot create the plot folder: " + ec.message());
     const std::string stem = fs::path(output).stem().string();
     std::vector<size_t> plotted;
@@ -524,15 +524,15 @@ FileResult bake_file(const std::string& input, const std::string& output, const 
     for (size_t k = 0; k < plotted.size(); ++k) {
       NodeResult& n = result.nodes[plotted[k]];
       const size_t first = static_cast<size_t>(written_index[plotted[k]]);
+      std::string svg;
       if (n.fit.method == Method::rope)
-        n.plot_svg = make_strobe(asset, tracks, n,
-                                 std::vector<gltf::Track>(replacements.begin() + static_cast<std::ptrdiff_t>(first),
-                                                          replacements.begin() + static_cast<std::ptrdiff_t>(first + n.fit.outputs.size())));
+        svg = make_strobe(asset, tracks, n,
+                          std::vector<gltf::Track>(replacements.begin() + static_cast<std::ptrdiff_t>(first),
+                                                   replacements.begin() + static_cast<std::ptrdiff_t>(first + n.fit.outputs.size())));
       else
-        n.plot_svg = make_plot(n, tracks[static_cast<size_t>(n.fit.outputs.front().track)], replacements[first]);
-      if (options.plots.empty()) continue;
+        svg = make_plot(n, tracks[static_cast<size_t>(n.fit.outputs.front().track)], replacements[first]);
       n.plot = (fs::path(options.plots) / (stem + "." + names[k] + ".svg")).string();
-      write_file_atomic(n.plot, n.plot_svg);
+      write_file_atomic(n.plot, svg);
     }
   }
 

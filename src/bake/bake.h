@@ -40,7 +40,6 @@ struct NodeResult {
   bool deviation_measured = false;
   std::string layer;                          // EXR layer, "" when none
   std::string plot;                           // SVG path, "" when none
-  std::string plot_svg;                       // the plot's text (with --plots or --html), "" when none
   // The report's waterfall and chain planes, moved into the bake's spill file as the fit finished (the
   // report keeps the rest) so a bake holds O(fits in flight) of them; no spill: they stay in the report.
   diag::SpilledPlanes spilled;

@@ -7,7 +7,6 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "diag/exr.h"
-#include "diag/png.h"
 #include "gltf/load.h"
 #include "gltf/write.h"
 
@@ -41,7 +40,7 @@ json read_json(const std::string& path) {
   }
 }
 
-// The report's entry for `s.baked` and what it names: the original (unless given), the EXR, the plots.
+// The report's entry for `s.baked` and what it names: the original (unless given), the EXR.
 void read_report(const std::string& rpath, PageSources& s) {
   const json r = read_json(rpath);
   if (!r.is_object() || !r.contains("files") || !r["files"].is_array())
@@ -61,10 +60,6 @@ void read_report(const std::string& rpath, PageSources& s) {
   if (s.original.empty() && s.file.contains("input") && s.file["input"].is_object())
     s.original = beside(s.file["input"].value("path", json()), rpath);
   s.diagnostics = beside(s.file.value("diagnostics", json()), rpath);
-  for (const json& n : s.file["nodes"]) {
-    const std::string plot = n.is_object() ? beside(n.value("plot", json()), rpath) : "";
-    s.svgs.push_back(plot.empty() ? "" : read_file(plot));
-  }
 }
 
 }  // namespace
@@ -84,7 +79,6 @@ PageSources bake_page_sources(FileResult& r) {
   s.file = file_json(r);
   s.diagnostics = r.diagnostics;
   s.losses = std::move(r.losses);
-  for (const NodeResult& n : r.nodes) s.svgs.push_back(n.plot_svg);
   return s;
 }
 
@@ -135,14 +129,13 @@ long long write_page(const PageSources& s, const std::string& page_path, long lo
   page.baked = page_model(s.baked, s.baked_glb, page_path, embed_bytes);
   if (!s.original.empty()) page.original = page_model(s.original, s.original_glb, page_path, embed_bytes);
   page.file = s.file;
-  std::map<std::string, std::string> pngs;  // EXR layer -> waterfall PNG
-  for (const diag::LayerLosses& l : s.losses) pngs[l.layer] = diag::waterfall_png(l);
+  std::map<std::string, const diag::LayerLosses*> layers;  // EXR layer name -> its losses
+  for (const diag::LayerLosses& l : s.losses) layers[l.layer] = &l;
   const json& nodes = page.file["nodes"];
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     diag::PageNode n;
-    if (i < s.svgs.size()) n.svg = s.svgs[i];
     const json layer = nodes[i].is_object() ? nodes[i].value("layer", json()) : json();
-    if (layer.is_string() && pngs.count(layer.get<std::string>())) n.png = pngs[layer.get<std::string>()];
+    if (layer.is_string() && layers.count(layer.get<std::string>())) n.losses = diag::losses_json(*layers[layer.get<std::string>()]);
     page.nodes.push_back(std::move(n));
   }
   const std::string html = diag::html_page(page);

@@ -6,9 +6,8 @@
 //   the baked glTF, the original glTF: embedded as GLB when that is at most --html-embed-bytes, else
 //     linked by their path relative to the page (the page then needs an HTTP server to load them);
 //   the table: the report's entry for the file (bake::file_json; `view` reads BAKED.report.json or --report);
-//   per node the SVG plot (a bake renders it in memory; `view` reads the file the report names, if any)
-//     and the waterfall PNG of its layer in the loss-diagnostics EXR (a bake has the layers it wrote;
-//     `view` reads the EXR the report names).
+//   per node the losses of its layer in the loss-diagnostics EXR (a bake has the layers it wrote;
+//     `view` reads the EXR the report names); the page draws the plots itself from the two glTFs.
 // Like the report, the page is reproducible but for the fits' wall-clock times in its table.
 #pragma once
 
@@ -30,11 +29,9 @@ struct PageSources {
   nlohmann::json file;                   // the report's entry for the baked file
   std::string diagnostics;               // EXR path, "" none
   std::vector<diag::LayerLosses> losses; // its layers (diag::read_loss_layers)
-  std::vector<std::string> svgs;         // per entry of file["nodes"], "" none
 };
 
-// `bake --html`: from a bake's result (FileResult::nodes' plot_svg and the page fields, which it moves
-// out of `result`). Reads nothing.
+// `bake --html`: from a bake's result (the page fields, which it moves out of `result`). Reads nothing.
 PageSources bake_page_sources(FileResult& result);
 
 // `pinnbake view BAKED [--original IN] [--report R]`: the report defaults to BAKED.report.json when it

@@ -47,6 +47,16 @@ TEST(PageGlb, IsTheGlbWriteMakes) {
   EXPECT_EQ(page_glb(demo), test::slurp(dir / "d.glb"));
 }
 
+// Regression: the page's GLB of a .gltf with an external image referenced the image by URI, which a
+// page opened from file:// cannot load (and resolved against the page's folder, not the asset's).
+TEST(PageGlb, HoldsTheImagesOfAGltf) {
+  const std::string glb = page_glb(gltf::load(test::testdata("passthrough.gltf").string()));
+  const std::string png = test::slurp(test::testdata("checker.png"));
+  ASSERT_FALSE(png.empty());
+  EXPECT_NE(glb.find(png), std::string::npos);
+  EXPECT_EQ(glb.find("checker.png"), std::string::npos);
+}
+
 TEST(ViewSources, NotGltfIsBadInputNamingTheFile) {
   test::TempDir dir;
   write_file_atomic((dir / "x.gltf").string(), "not json");
@@ -76,7 +86,6 @@ TEST(ViewSources, FindsTheReportsFilesBesideIt) {
   const std::string baked = (dir / "b.gltf").string();
   fs::copy_file(test::testdata("demo.gltf"), baked);
   fs::copy_file(test::testdata("demo.bin"), dir / "demo.bin");
-  write_file_atomic((dir / "b.A.svg").string(), "<svg/>");
   const json report = {{"files", {{{"input", {{"path", "/elsewhere/demo.gltf"}}},
                                    {"output", {{"path", "/elsewhere/b.gltf"}}},
                                    {"diagnostics", nullptr},
@@ -84,9 +93,6 @@ TEST(ViewSources, FindsTheReportsFilesBesideIt) {
   write_file_atomic((dir / "b.report.json").string(), report.dump());
   const PageSources s = view_page_sources(baked, "", "");
   EXPECT_EQ(s.file["nodes"].size(), 2u);
-  ASSERT_EQ(s.svgs.size(), 2u);
-  EXPECT_EQ(s.svgs[0], "<svg/>");
-  EXPECT_EQ(s.svgs[1], "");
   EXPECT_TRUE(s.original.empty());  // no demo.gltf beside the report
   EXPECT_TRUE(s.diagnostics.empty());
   const PageSources with = view_page_sources(baked, test::testdata("demo.gltf").string(), "");
@@ -103,7 +109,7 @@ TEST(ViewSources, NoReportGivesAnEmptyTable) {
 }
 
 // `bake --html` builds its page from memory; it gets what `view` reads back from the files that bake
-// wrote (glTFs as GLB, the EXR's layers, the plots, the report's entry), for either output format.
+// wrote (glTFs as GLB, the EXR's layers, the report's entry), for either output format.
 void expect_bake_sources_are_view_sources(const std::string& output_name, bool keep_original) {
   SCOPED_TRACE(output_name);
   test::TempDir dir;
@@ -123,7 +129,6 @@ void expect_bake_sources_are_view_sources(const std::string& output_name, bool k
   EXPECT_EQ(mem.baked_glb, files.baked_glb);
   EXPECT_EQ(mem.original_glb, files.original_glb);
   EXPECT_EQ(mem.file, files.file);
-  EXPECT_EQ(mem.svgs, files.svgs);
   ASSERT_EQ(mem.losses.size(), 3u);  // demo: three sprung nodes
   ASSERT_EQ(mem.losses.size(), files.losses.size());
   for (std::size_t i = 0; i < mem.losses.size(); ++i) {

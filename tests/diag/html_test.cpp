@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cfloat>
 #include <map>
 
 #include "core/fs.h"
@@ -29,7 +30,7 @@ json page_data(const std::string& page) {
 
 json node(const std::string& name, const std::string& status, double omega) {
   return {{"name", name}, {"node", 1}, {"path", "translation"}, {"model", "spring"}, {"status", status},
-          {"keys", 4}, {"max_key_miss", 1.5e-8}, {"rms_residual", 0.25}, {"parameters", {{"omega", {{"value", omega}}}}},
+          {"keys", 4}, {"max_key_miss", 1.5e-8}, {"rms_residual", 0.25}, {"parameters", {{"omega", {{"value", omega}, {"unit", "rad/s"}, {"source", "learned"}}}}},
           {"iterations", {{"adam", 300}, {"lbfgs", 45}}}, {"seconds", 0.125}, {"layer", "L"}};
 }
 
@@ -42,29 +43,86 @@ TEST(Base64, Rfc4648Vectors) {
   EXPECT_EQ(base64(std::string("\xff\xfe\x00\x01", 4)), "//4AAQ==");  // the top of the alphabet, and NUL
 }
 
-TEST(HtmlPage, OneRowPerNodeStatusesColouredOmegaAndIterations) {
+TEST(HtmlPage, OneRowPerNodeStatusesColouredParametersAndIterations) {
   Page p;
   p.title = "demo.glb";
   p.file = {{"input", {{"path", "demo.gltf"}}}, {"nodes", {node("Slow", "ok", 3.5), node("Fast", "missed-keys", 12.25)}}};
   const std::string page = html_page(p);
   const auto body = page.substr(page.find("<tbody>"), page.find("</tbody>") - page.find("<tbody>"));
-  EXPECT_EQ(count(body, "<tr>"), 2u);
+  EXPECT_EQ(count(body, "<tr data-row="), 2u);
   EXPECT_NE(body.find("class=\"status s-ok\" data-v=\"ok\">ok</td>"), std::string::npos);
   EXPECT_NE(body.find("class=\"status s-missed-keys\""), std::string::npos);
-  EXPECT_NE(body.find(">12.25</td>"), std::string::npos);  // omega
+  EXPECT_NE(body.find(">omega=12.25 rad/s (learned)</td>"), std::string::npos);
   EXPECT_NE(body.find(">345</td>"), std::string::npos);    // adam + lbfgs
   EXPECT_NE(body.find(">125.0</td>"), std::string::npos);  // ms
   EXPECT_NE(body.find(">1.5e-08</td>"), std::string::npos);
-  EXPECT_EQ(count(page, "<article class=\"node\">"), 2u);
+  EXPECT_EQ(count(page, "<article class=\"node\" id=\"row-"), 2u);
+  EXPECT_EQ(count(page, "<canvas class=\"plot\""), 2u);
 }
 
-TEST(HtmlPage, EmbedsPlotsAndWaterfallsAsDataUris) {
+// The table says per track how it was solved, how far it strays from the original and which physics was
+// not simply given; the header does not count kept tracks as baked.
+TEST(HtmlPage, SolverDeviationAndParametersNotGiven) {
+  json a = node("Top", "ok", 2);
+  a["solver"] = "trained";
+  a["max_deviation"] = {{"value", 0.125}, {"unit", "deg"}, {"extent", 10}, {"fraction", 0.0125}};
+  a["parameters"] = {{"omega", {{"value", 2.5}, {"unit", "rad/s"}, {"source", "learned"}}},
+                     {"zeta", {{"value", 0.25}, {"unit", ""}, {"source", "held"}, {"why", "too few keys"}}},
+                     {"mass", {{"value", 1}, {"unit", "kg"}, {"source", "given"}}}};
+  json b = node("", "kept", 1);
+  b["node"] = 7;
+  b["parameters"] = nullptr;
   Page p;
-  p.file = {{"nodes", {node("A", "ok", 1)}}};
-  p.nodes = {{"<svg xmlns=\"http://www.w3.org/2000/svg\"/>", std::string("\x89PNG\r\n", 6)}};
+  p.file = {{"nodes", {a, b}}};
   const std::string page = html_page(p);
-  EXPECT_NE(page.find("data:image/svg+xml;base64," + base64(p.nodes[0].svg) + "\""), std::string::npos);
-  EXPECT_NE(page.find("data:image/png;base64," + base64(p.nodes[0].png) + "\""), std::string::npos);
+  const auto body = page.substr(page.find("<tbody>"), page.find("</tbody>") - page.find("<tbody>"));
+  EXPECT_NE(body.find(">trained</td>"), std::string::npos);
+  EXPECT_NE(body.find(">0.125 deg (1.25 %)</td>"), std::string::npos);
+  EXPECT_NE(body.find(">omega=2.5 rad/s (learned), zeta=0.25 (held)</td>"), std::string::npos);
+  EXPECT_NE(body.find("title=\"zeta: too few keys\""), std::string::npos);
+  EXPECT_EQ(body.find("mass="), std::string::npos);
+  EXPECT_NE(body.find(">#7</td>"), std::string::npos);  // unnamed: #index, in the table and the plots' data
+  EXPECT_EQ(page_data(page)["tracks"][1]["label"], "#7");
+  EXPECT_EQ(page_data(page)["tracks"][0]["label"], "Top");
+  EXPECT_NE(page.find("2 tracks: 1 baked, 1 kept as keyed"), std::string::npos);
+}
+
+// The losses go into the page's data, a canvas per track draws them; no images are embedded per node.
+TEST(HtmlPage, LossesAreDataForTheCanvasNotImages) {
+  Page p;
+  p.file = {{"nodes", {node("A", "ok", 1), node("B", "kept", 1)}}};
+  p.nodes = {{json{{"terms", json::array({json::object(), json::object()})}, {"chain", json::array()}}}, {}};
+  const std::string page = html_page(p);
+  EXPECT_EQ(count(page, "<canvas class=\"losses\" data-row=\"0\" width=\"600\" height=\"" + std::to_string(3 * 190 + 24) + "\">"), 1u);
+  EXPECT_EQ(count(page, "<canvas class=\"losses\""), 1u);  // B has none
+  EXPECT_EQ(page_data(page)["tracks"][0]["losses"]["terms"].size(), 2u);
+  EXPECT_TRUE(page_data(page)["tracks"][1]["losses"].is_null());
+  EXPECT_EQ(page.find("data:image/"), std::string::npos);
+}
+
+// One byte per cell on whole decades, at least 6 of them: 1e-3 and 1e-1 in a [1e-7, 1e-1] scale; zero is
+// 0 and a clamped non-finite value 255; the planes inflate (zlib) to terms then chain terms.
+TEST(LossesJson, QuantisesOnWholeDecadesAndCompresses) {
+  LayerLosses l;
+  l.rows = 1;
+  l.columns = 4;
+  l.iterations = {0};
+  l.times = {0, 0.5, 1, 1.5};
+  l.terms = {{"keys", {1e-3f, 1e-1f, 0.f, FLT_MAX}, {0.25f}}};
+  l.u = {0};
+  l.chain_terms = {{"tu.x", {1.f, 10.f, 100.f, 1000.f}, {}}};
+  const json j = losses_json(l);
+  EXPECT_EQ(j["terms"][0]["lo"], -7);
+  EXPECT_EQ(j["terms"][0]["hi"], -1);
+  EXPECT_EQ(j["terms"][0]["history"], json::array({0.25}));
+  EXPECT_EQ(j["chain"][0]["lo"], -3);  // 0..3 decades widened to 6 below the top
+  EXPECT_EQ(j["chain"][0]["hi"], 3);
+  // Inflated by python's zlib (an independent inflater).
+  const test::RunResult r = test::run("python3 -c \"import sys,zlib,base64;sys.stdout.write(zlib.decompress(base64.b64decode(sys.argv[1])).hex())\" " +
+                                      test::quote(j["z"].get<std::string>()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // keys: 1 + 253 * 4/6 = 170 (0xaa), 1 + 253 = 254 (0xfe), 0, 255; chain: 1 + 253 * {3,4,5,6}/6 rounded.
+  EXPECT_EQ(r.out, "aafe00ff80aad4fe");
 }
 
 TEST(HtmlPage, MarkupInNamesCannotEscapeTheTableOrTheScript) {

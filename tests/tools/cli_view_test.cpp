@@ -19,7 +19,7 @@ std::size_t count(const std::string& text, const std::string& what) {
 }
 std::size_t table_rows(const std::string& page) {
   const auto a = page.find("<tbody>"), b = page.find("</tbody>");
-  return a == std::string::npos ? 0 : count(page.substr(a, b - a), "<tr>");
+  return a == std::string::npos ? 0 : count(page.substr(a, b - a), "<tr ");
 }
 
 class ViewTest : public ::testing::Test {
@@ -40,8 +40,9 @@ TEST_F(ViewTest, BakeHtmlWritesOnePageUnderTwoMegabytes) {
   EXPECT_LT(page.size(), kMaxDemoPage);
   const nlohmann::json report = read_json(dir / "demo.report.json");
   EXPECT_EQ(table_rows(page), report["files"][0]["nodes"].size());
-  EXPECT_EQ(count(page, "data:image/png;base64,"), 3u);       // a waterfall per spring
-  EXPECT_EQ(count(page, "data:image/svg+xml;base64,"), 3u);   // a plot per node, without --plots
+  EXPECT_EQ(count(page, "<canvas class=\"losses\""), 3u);   // a waterfall per spring
+  EXPECT_EQ(count(page, "<canvas class=\"plot\""), 3u);     // a plot per node, drawn by the page
+  EXPECT_EQ(count(page, "data:image/"), 0u);                  // no image embedded per node
   EXPECT_EQ(count(page, "\"glb\":\""), 2u);                    // original and baked embedded
   EXPECT_FALSE(fs::exists(dir / "plots"));
 }
@@ -53,8 +54,8 @@ TEST_F(ViewTest, ViewOfAnExistingBakeMatchesTheReportAndLinksOverTheLimit) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string page = slurp(dir / "page/demo.html");
   EXPECT_EQ(table_rows(page), 3u);
-  EXPECT_EQ(count(page, "data:image/png;base64,"), 3u);
-  EXPECT_EQ(count(page, "data:image/svg+xml;base64,"), 3u);  // the --plots files the report names
+  EXPECT_EQ(count(page, "<canvas class=\"losses\""), 3u);  // the EXR the report names
+  EXPECT_EQ(count(page, "<canvas class=\"plot\""), 3u);
   EXPECT_EQ(count(page, "\"glb\":\""), 2u);                   // the original: the report's input
   const RunResult linked = pinnbake("view " + quote((dir / "demo.glb").string()) + " --html-embed-bytes 0 -o " +
                                     quote((dir / "page/linked.html").string()));
