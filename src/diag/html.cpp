@@ -536,10 +536,12 @@ async function main() {
         duration = Math.max(duration, a.getClip().duration);
       }
     }
-    // One frame: the densest sampling of the clip's baked tracks (a bake writes a fixed rate).
+    // One frame: the baked tracks' sample spacing (a bake writes a fixed rate, key times added: the median).
     let fps = 0;
-    for (const t of (tracksOf.baked.size ? tracksOf.baked : tracksOf.original).values())
-      if (t.times.length > 1) fps = Math.max(fps, (t.times.length - 1) / (t.times[t.times.length - 1] - t.times[0]));
+    for (const t of (tracksOf.baked.size ? tracksOf.baked : tracksOf.original).values()) {
+      const dt = Array.from(t.times.slice(1), (x, k) => x - t.times[k]).sort((a, b) => a - b);
+      if (dt.length && dt[dt.length >> 1] > 0) fps = Math.max(fps, 1 / dt[dt.length >> 1]);
+    }
     frameStep = fps > 0 && fps < 1000 ? 1 / Math.round(fps) : 1 / 30;
     $('time').max = String(duration);
     $('time').step = String(frameStep);
