@@ -390,6 +390,9 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       }
       replacements.push_back(std::move(sampled[k].track));
     }
+    // A rope writes its chain's channels anew (no keys to meet): its keys are the top's, the unit's tracks.
+    if (n.keys == 0)
+      for (int t : f.unit.tracks) n.keys += tracks[static_cast<size_t>(t)].key_count();
     if (f.fell_back) {
       n.status = NodeStatus::fell_back;
       diagnostics.warn(where + ": " + node_label(asset, n.node) + ": " + f.message);

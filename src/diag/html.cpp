@@ -500,7 +500,7 @@ async function main() {
         const [i, property] = key.split(':');
         if (property !== 'position') continue;
         const t = track.times;
-        const samples = v.name === 'baked' && t.length > 1 ? Array.from(t) : denseTimes(t[0], t[t.length - 1], Math.max(2, 40 * t.length));
+        const samples = v.name === 'baked' && t.length > 1 ? Array.from(t) : denseTimes(t[0], t[t.length - 1], Math.min(Math.max(2, 40 * t.length), 4000));
         const g = new THREE.BufferGeometry();
         g.setAttribute('position', new THREE.Float32BufferAttribute(sampleTrack(track, samples).flat(), 3));
         const line = new THREE.Line(g, new THREE.LineBasicMaterial({ color: kColour[v.name] }));

@@ -13,12 +13,13 @@
 //   a textured asset (AnimatedCube from PINNBAKE_ASSETS_DIR, a .gltf with an external PNG): the .glb bake
 //   lists no external resource (Khronos validator) and its image decodes to the original's pixels; the
 //   page renders the texture (the colour histogram differs from the same view untextured);
+//   a skinned asset (RiggedSimple): every skin joint drawn, side by side and overlaid;
 //   a generated 100-node bake: the page is under 5 MB and draws its first frame within 5 s;
 //   `pinnbake view` of a rotation bake: finds the original through the report and loads clean.
 // Run by ctest: node page.test.mjs, with PINNBAKE_EXE, PINNBAKE_TESTDATA, PINNBAKE_ASSETS_DIR and
 // PINNBAKE_JS_DIR; CHROMIUM overrides the browser; PINNBAKE_SCREENSHOT=FILE.png also saves the overlay view
-// of the demo (the README's figure). Exit 77 (skip) without chromium, unless CI=true; the asset case
-// skips without the assets or the validator, unless CI=true.
+// of the demo (the README's figure). Exit 77 (skip) without chromium, unless CI=true; the asset cases
+// skip without the assets or the validator, unless CI=true.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { spawn, execFileSync } from 'node:child_process';
@@ -478,6 +479,43 @@ test('a textured asset: the GLB holds its image and the page shows it', { timeou
       const d = histogramDistance(textured, plain);
       console.log(`textured against untextured: histogram distance ${d.toFixed(3)}, ${textured.size} against ${plain.size} colours`);
       assert.ok(d > 0.05, `the texture does not show: histogram distance ${d}`);
+    });
+  } finally {
+    rmSync(dir, { recursive: true, force: true });
+  }
+});
+
+// A skinned asset: every joint of its skin is in the skeleton of both views and drawn where it projects,
+// side by side and overlaid (the original's pose ghosted over the baked one).
+test('a skinned asset draws its joints', { timeout: 300000 }, async (t) => {
+  const input = path.join(process.env.PINNBAKE_ASSETS_DIR ?? '', 'RiggedSimple', 'RiggedSimple.gltf');
+  if (!existsSync(input)) {
+    if (process.env.CI === 'true') assert.fail(`${input} missing`);
+    t.skip(`${input} missing`);
+    return;
+  }
+  const dir = mkdtempSync(path.join(tmpdir(), 'pinnbake-skinned-'));
+  try {
+    const page = path.join(dir, 'rigged.html');
+    execFileSync(exe, ['bake', input, '-o', path.join(dir, 'rigged.glb'), '--html', page, '-q']);
+    const joints = JSON.parse(readFileSync(input, 'utf8')).skins[0].joints;
+    await withPage(page, async ({ evaluate, send }) => {
+      await evaluate('window.pinnbake.seek(1)');
+      for (const overlay of [false, true]) {
+        await evaluate(`window.pinnbake.overlay(${overlay})`);
+        await new Promise((r) => setTimeout(r, 200));
+        const image = await screenshot(send);
+        for (const view of overlay ? ['baked'] : ['original', 'baked']) {
+          const drawn = await evaluate(`window.pinnbake.skeleton('${view}')`);
+          for (const j of joints) {
+            assert.ok(drawn.includes(j), `${view}: joint ${j} not in the skeleton`);
+            const p = await evaluate(`window.pinnbake.nodeScreen('${view}', ${j})`);
+            assert.ok(p, `${view}: joint ${j} off screen`);
+            const at = (Math.round(p.y) * image.width + Math.round(p.x)) * image.channels;
+            assert.ok(offBackground(image, at) > 60, `${view}${overlay ? ' (overlay)' : ''}: nothing drawn at joint ${j}`);
+          }
+        }
+      }
     });
   } finally {
     rmSync(dir, { recursive: true, force: true });

@@ -126,6 +126,13 @@ TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
   const nlohmann::json rep = read_json(dir / "out.report.json");
   const std::string plot = rep["files"][0]["nodes"][0]["plot"].get<std::string>();
   EXPECT_EQ(fs::path(plot).filename(), "out.RopeTop.svg");
+  // Regression: the report (and the page's table) said 0 keys for a keyed top: the chain's channels are
+  // new, the keys are the top's.
+  int top_keys = 0;
+  for (const gltf::Track& t : load(in).tracks)
+    if (t.node == 1) top_keys += t.key_count();
+  ASSERT_GT(top_keys, 0);
+  EXPECT_EQ(rep["files"][0]["nodes"][0]["keys"], top_keys);
   const std::string svg = slurp(plot);
   // Every frame's polyline: its time and world positions, read back and checked against the output.
   const Loaded out = load(dir / "out.glb");
