@@ -168,21 +168,27 @@ json rounded(double v) {
   return std::isfinite(v) ? json(std::strtod(format_number("%.4g", v).c_str(), nullptr)) : json(nullptr);
 }
 
-// One plane as bytes on its log10 scale (html.h), appended to `q`.
-json plane_json(const LayerLosses::Term& t, std::string& q) {
+// The log10 scale of a layer's planes (html.h): whole decades over every positive value of all of them.
+std::pair<int, int> decades(const std::vector<LayerLosses::Term>& terms) {
   constexpr int kMinDecades = 6, kMaxDecades = 16;
   constexpr double kSlack = 1e-6;  // a decade stored as float lies a hair off it
   int lo = 0, hi = 0;
   bool any = false;
-  for (float v : t.waterfall) {
-    if (!(v > 0) || v >= FLT_MAX) continue;
-    const double l = std::log10(static_cast<double>(v));
-    const int a = static_cast<int>(std::floor(l + kSlack)), b = static_cast<int>(std::ceil(l - kSlack));
-    lo = any ? std::min(lo, a) : a;
-    hi = any ? std::max(hi, b) : b;
-    any = true;
-  }
-  lo = std::max(std::min(lo, hi - kMinDecades), hi - kMaxDecades);
+  for (const LayerLosses::Term& t : terms)
+    for (float v : t.waterfall) {
+      if (!(v > 0) || v >= FLT_MAX) continue;
+      const double l = std::log10(static_cast<double>(v));
+      const int a = static_cast<int>(std::floor(l + kSlack)), b = static_cast<int>(std::ceil(l - kSlack));
+      lo = any ? std::min(lo, a) : a;
+      hi = any ? std::max(hi, b) : b;
+      any = true;
+    }
+  return {std::max(std::min(lo, hi - kMinDecades), hi - kMaxDecades), hi};
+}
+
+// One plane as bytes on the scale [lo, hi] (html.h), appended to `q`.
+json plane_json(const LayerLosses::Term& t, std::pair<int, int> scale, std::string& q) {
+  const auto [lo, hi] = scale;
   for (const float v : t.waterfall) {
     const double u = v > 0 ? std::clamp((std::log10(static_cast<double>(v)) - lo) / (hi - lo), 0.0, 1.0) : 0;
     q += static_cast<char>(!(v > 0) ? 0 : v >= FLT_MAX ? 255 : 1 + static_cast<int>(std::lround(253 * u)));
@@ -536,9 +542,10 @@ async function main() {
         duration = Math.max(duration, a.getClip().duration);
       }
     }
-    // One frame: the baked tracks' sample spacing (a bake writes a fixed rate, key times added: the median).
+    // One frame: the baked tracks' sample spacing (a bake writes one rate for every clip, key times added:
+    // the median; a kept STEP track's is coarser).
     let fps = 0;
-    for (const t of (tracksOf.baked.size ? tracksOf.baked : tracksOf.original).values()) {
+    for (const t of clips.flatMap((c) => c.tracks)) {
       const dt = Array.from(t.times.slice(1), (x, k) => x - t.times[k]).sort((a, b) => a - b);
       if (dt.length && dt[dt.length >> 1] > 0) fps = Math.max(fps, 1 / dt[dt.length >> 1]);
     }
@@ -591,6 +598,23 @@ async function main() {
     apply(time);
     render();
   }
+  // The clip index (of `clips`) that plays report animation `a`: its "(pinnbake)" copy when kept beside it.
+  const clipOfAnimation = (a) => {
+    const name = original?.animations[a]?.name;
+    const copy = name === undefined ? -1 : clips.findIndex((c) => c.name === name + ' (pinnbake)');
+    return copy >= 0 ? copy : a;
+  };
+  // Per report animation its tracks in both views (plots of every clip, whichever plays).
+  const rowTracks = new Map();
+  const tracksOfAnimation = (a) => {
+    if (!rowTracks.has(a)) {
+      const i = clipOfAnimation(a);
+      const o = baked ? partner(i) : clips[i];
+      rowTracks.set(a, { original: clipTracks(lib, views.original, o), baked: clipTracks(lib, views.baked, baked ? clips[i] : null),
+                         clip: i });
+    }
+    return rowTracks.get(a);
+  };
   function setPlaying(p) {
     playing = p;
     $('play').textContent = p ? 'Pause' : 'Play';
@@ -619,12 +643,16 @@ async function main() {
     v.renderer.domElement.addEventListener('mouseleave', () => placeLabel(v, v.label, -1));
   }
   document.querySelectorAll('#summary tbody tr').forEach((tr) => tr.addEventListener('click', () => {
+    const row = data.tracks[Number(tr.dataset.row)];
+    const clip = row ? clipOfAnimation(row.animation) : -1;
+    if (clip >= 0 && clip < clips.length && String(clip) !== clipSelect.value) { clipSelect.value = String(clip); selectClip(clip); }
     select(Number(tr.dataset.node));
     $('row-' + tr.dataset.row)?.scrollIntoView({ block: 'start' });
   }));
 
   // The plots, drawn when they scroll into sight (a page of many tracks stays quick to open).
-  const plots = makePlots(lib, { views, label, tracks: () => tracksOf, clipOf: () => clipOf, apply: (t) => apply(t), time: () => time });
+  const plots = makePlots(lib, { views, label, tracks: (row) => tracksOfAnimation(row.animation), current: () => Number(clipSelect.value),
+                                 clipOf: () => clipOf, apply: (t) => apply(t), time: () => time });
 
   function tick(now) {
     if (playing && duration > 0) {
@@ -878,7 +906,8 @@ function makePlots(lib, page) {
   };
   function curvePlot(canvas, row) {
     const property = kProperty[row.path];
-    const o = page.tracks().original.get(row.node + ':' + property), b = page.tracks().baked.get(row.node + ':' + property);
+    const tracks = page.tracks(row);
+    const o = tracks.original.get(row.node + ':' + property), b = tracks.baked.get(row.node + ':' + property);
     if (!o && !b) return { kind: 'none' };
     const times = b ? Array.from(b.times) : denseTimes(o.times[0], o.times[o.times.length - 1], 200);
     const key = o ? Array.from(o.times) : [];
@@ -886,7 +915,15 @@ function makePlots(lib, page) {
     let ylabel = row.path + ' (scene units)';
     if (row.path === 'rotation') {
       const q0 = (values.keys[0] ?? values.baked[0]).slice(0, 4);
-      for (const k of Object.keys(values)) values[k] = values[k].map((q) => rotationVector(q0, q));
+      // Past half a turn the vector flips to the other side; unwrapped to the nearer equivalent, so a
+      // rotation that goes on turning is drawn as one curve.
+      const unwrap = (vs) => vs.map((v) => rotationVector(q0, v)).map(function (v) {
+        const r = Math.hypot(...v), alt = r > 90 ? v.map((x) => x * (1 - 360 / r)) : v;
+        const p = this.last, pick = p && Math.hypot(...alt.map((x, k) => x - p[k])) < Math.hypot(...v.map((x, k) => x - p[k])) ? alt : v;
+        this.last = pick;
+        return pick;
+      }, {});
+      for (const k of Object.keys(values)) values[k] = unwrap(values[k]);
       ylabel = 'rotation from the first key (deg)';
     }
     const n = Math.min(3, (values.baked[0] ?? values.original[0] ?? []).length);
@@ -907,6 +944,11 @@ function makePlots(lib, page) {
     const chain = [row.node];
     const json = v.gltf.parser.json.nodes;
     for (let at = json[row.node]?.children?.[0]; at !== undefined; at = json[at].children?.[0]) chain.push(at);
+    if (page.tracks(row).clip !== page.current()) {  // the strobe plays the chain: its clip must be the one shown
+      drawPlot(canvas, { title: row.label + ' chain', subtitle: 'select its clip (or click its row) to draw the strobe',
+                         xlabel: '', ylabel: '', series: [] });
+      return { kind: 'strobe', chain: chain.length, frames: 0, clip: page.tracks(row).clip };
+    }
     const clip = page.clipOf().baked, saved = page.time();
     const frames = denseTimes(0, clip ? clip.duration : 1, 12).map((t) => {
       page.apply(t);
@@ -914,7 +956,7 @@ function makePlots(lib, page) {
     });
     const keys = [];
     const ov = page.views.original;
-    const top = page.tracks().original.get(row.node + ':position');
+    const top = page.tracks(row).original.get(row.node + ':position');
     if (ov && top) for (const t of top.times) { page.apply(t); keys.push(ov.objects.get(row.node).getWorldPosition(new THREE.Vector3())); }
     page.apply(saved);
     // Across: the horizontal world axis the chain moves along most; up: world +y (glTF's up).
@@ -1004,14 +1046,15 @@ std::string base64(std::string_view bytes) {
 json losses_json(const LayerLosses& l) {
   json terms = json::array(), chain = json::array(), times = json::array(), u = json::array();
   std::string q;  // every plane's bytes, terms then chain terms
+  const auto scale = decades(l.terms), chain_scale = decades(l.chain_terms);
   for (const LayerLosses::Term& t : l.terms) {
-    json j = plane_json(t, q);
+    json j = plane_json(t, scale, q);
     json history = json::array();
     for (float v : t.history) history.push_back(v >= FLT_MAX ? json(nullptr) : rounded(v));
     j["history"] = history;
     terms.push_back(j);
   }
-  for (const LayerLosses::Term& t : l.chain_terms) chain.push_back(plane_json(t, q));
+  for (const LayerLosses::Term& t : l.chain_terms) chain.push_back(plane_json(t, chain_scale, q));
   for (double t : l.times) times.push_back(rounded(t));
   for (double x : l.u) u.push_back(rounded(x));
   return {{"rows", l.rows}, {"columns", l.columns}, {"iterations", l.iterations}, {"times", times},

@@ -70,9 +70,10 @@ struct PageNode {
 // A layer of the loss-diagnostics EXR as the page draws it: {rows, columns, iterations, times, terms:
 // [{name, lo, hi, history}], u, chain: [{name, lo, hi}], z}. z: every plane (the terms', then the chain
 // terms'; rows x columns, or u x columns) at one byte per cell, zlib-compressed, base64: 0 no positive
-// value, 255 clamped (non-finite), else 1 + 253 (log10 v - lo) / (hi - lo) rounded, on a scale of whole
-// decades [lo, hi] that covers the plane's positive values, spans at least 6 decades (so rounding noise
-// is not stretched into a signal) and at most 16; history values to 4 digits.
+// value, 255 clamped (non-finite), else 1 + 253 (log10 v - lo) / (hi - lo) rounded, on one scale of whole
+// decades [lo, hi] for all the terms (another for the chain terms): it covers their positive values from
+// the largest down, at least 6 decades and at most 16, so a term at rounding level beside a real one
+// stays at the bottom of the scale instead of being stretched into a pattern; history values to 4 digits.
 nlohmann::json losses_json(const LayerLosses& layer);
 
 struct Page {

@@ -123,6 +123,13 @@ TEST(LossesJson, QuantisesOnWholeDecadesAndCompresses) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   // keys: 1 + 253 * 4/6 = 170 (0xaa), 1 + 253 = 254 (0xfe), 0, 255; chain: 1 + 253 * {3,4,5,6}/6 rounded.
   EXPECT_EQ(r.out, "aafe00ff80aad4fe");
+  // One scale for all terms: beside a term reaching 1e2, keys at rounding level sit at the bottom.
+  l.terms.push_back({"momentum", {1e2f, 1e1f, 1e1f, 1e1f}, {}});
+  l.terms[0].waterfall = {1e-30f, 1e-31f, 0.f, 0.f};
+  const json shared = losses_json(l);
+  EXPECT_EQ(shared["terms"][0]["hi"], 2);
+  EXPECT_EQ(shared["terms"][0]["lo"], -14);
+  EXPECT_EQ(shared["terms"][1]["lo"], -14);
 }
 
 TEST(HtmlPage, MarkupInNamesCannotEscapeTheTableOrTheScript) {
