@@ -455,20 +455,6 @@ test('a textured asset: the GLB holds its image and the page shows it', { timeou
         assert.ok(a.length > 2 && a[0] > 0, `images[${i}] does not decode`);
         assert.ok(a.length === b.length && a.every((v, k) => v === b[k]), `images[${i}] decodes to other pixels than ${json.images[i].uri}`);
       }
-      // Each GLB image decodes (by the browser's own decoder) to its original file's pixels.
-      for (let i = 0; i < images.length; ++i) {
-        const decode = (bytes) => `(async () => {
-          const a = Uint8Array.from(atob('${bytes.toString('base64')}'), (c) => c.charCodeAt(0));
-          const bitmap = await createImageBitmap(new Blob([a], { type: '${images[i].mimeType}' }),
-                                                 { colorSpaceConversion: 'none', premultiplyAlpha: 'none' });
-          const c = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
-          c.drawImage(bitmap, 0, 0);
-          return [bitmap.width, bitmap.height, ...c.getImageData(0, 0, bitmap.width, bitmap.height).data];
-        })()`;
-        const a = await evaluate(decode(images[i].bytes)), b = await evaluate(decode(originals[i]));
-        assert.ok(a.length > 2 && a[0] > 0, `images[${i}] does not decode`);
-        assert.ok(a.length === b.length && a.every((v, k) => v === b[k]), `images[${i}] decodes to other pixels than ${json.images[i].uri}`);
-      }
       await evaluate('window.pinnbake.seek(0.5)');
       await new Promise((r) => setTimeout(r, 300));
       const canvases = await evaluate('window.pinnbake.canvases()');
