@@ -147,9 +147,11 @@ class Trainer {
         col *= sw[static_cast<std::size_t>(j)];
       }
     }
-    for (int j = 0; j < n; ++j)
-      for (int o = 0; o < O; ++o)
-        Jt->col(o + O * j).tail(Q_) = sw[static_cast<std::size_t>(j)] * lr.dtheta.row(o + O * j).transpose();
+    // Without learned physics (Q_ = 0) dtheta is empty: no row of it may be taken.
+    if (Q_ > 0)
+      for (int j = 0; j < n; ++j)
+        for (int o = 0; o < O; ++o)
+          Jt->col(o + O * j).tail(Q_) = sw[static_cast<std::size_t>(j)] * lr.dtheta.row(o + O * j).transpose();
     return R.allFinite() && Jt->allFinite();
   }
 
