@@ -355,10 +355,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
         n.samples += tracks[static_cast<size_t>(o.track)].key_count();
       }
       n.status = NodeStatus::implausible;
-      const bool rotation = n.path == gltf::Path::rotation;
-      f.message = "the fitted curve moved " + format_number("%.3g", n.deviation.max * (rotation ? 180 / M_PI : 1)) +
-                  (rotation ? " degrees" : " scene units") + " (" + format_number("%.3g", 100 * n.deviation.fraction()) +
-                  " % of the track's extent) from the original between the keys, beyond --max-deviation " +
+      f.message = "the fitted curve moved " + deviation_text(n) + " from the original between the keys, beyond --max-deviation " +
                   format_number("%g", f.settings.max_deviation) + ": original curve kept" +
                   (f.message.empty() ? "" : "; " + f.message);
       diagnostics.warn(where + ": " + node_label(asset, n.node) + ": " + f.message);

@@ -15,16 +15,17 @@ namespace {
 
 json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-// The written curve's distance from the original (rotations in degrees) and as a fraction of its extent.
+// Rotations' deviations are reported in degrees, translations' in scene units.
+double deviation_scale(const NodeResult& n) { return n.path == gltf::Path::rotation ? 180 / M_PI : 1; }
+
+// The written curve's distance from the original and as a fraction of its extent.
 json deviation_json(const NodeResult& n) {
   if (!n.deviation_measured) return nullptr;
-  const bool rotation = n.path == gltf::Path::rotation;
-  const double scale = rotation ? 180 / M_PI : 1;
-  const double f = n.deviation.fraction();
+  const double scale = deviation_scale(n);
   return {{"value", finite_or_null(n.deviation.max * scale)},
-          {"unit", rotation ? "deg" : "scene units"},
+          {"unit", n.path == gltf::Path::rotation ? "deg" : "scene units"},
           {"extent", finite_or_null(n.deviation.extent * scale)},
-          {"fraction", finite_or_null(f)}};
+          {"fraction", finite_or_null(n.deviation.fraction())}};
 }
 
 json node_json(const NodeResult& n) {
@@ -106,8 +107,8 @@ struct Counts {
 
 std::string deviation_text(const NodeResult& n) {
   if (!n.deviation_measured) return "";
-  const bool rotation = n.path == gltf::Path::rotation;
-  return format_number("%.3g", n.deviation.max * (rotation ? 180 / M_PI : 1)) + (rotation ? " deg (" : " scene units (") +
+  return format_number("%.3g", n.deviation.max * deviation_scale(n)) +
+         (n.path == gltf::Path::rotation ? " deg (" : " scene units (") +
          format_number("%.3g", 100 * std::min(n.deviation.fraction(), 1e6)) + " % of the extent)";
 }
 

@@ -273,16 +273,7 @@ LeastBending least_bending(const std::vector<UnitKey>& keys, const Eigen::Vector
     key_knot.push_back(static_cast<int>(x.size()) - 1);
   }
   if (x.back() < 1) x.push_back(1);
-  const int n = static_cast<int>(x.size()) - 1;  // pieces
-  if (n < 1) {  // a single key at a single time: the straight line through it
-    lb.knots = {keys.front().tau, keys.front().tau};
-    Eigen::Matrix<double, 4, 3> c = Eigen::Matrix<double, 4, 3>::Zero();
-    c.row(0) = keys.front().y.transpose();
-    if (keys.front().has_velocity) c.row(1) = keys.front().v.transpose();
-    lb.pieces = {c};
-    lb.valid = true;
-    return lb;
-  }
+  const int n = static_cast<int>(x.size()) - 1;  // pieces: >= 1, the knots span at least [0, 1]
   // Unknowns: a, b, c, d of each piece. Rows of A x = r (targets per axis, with gravity's g tau^2 / 2 taken out).
   std::vector<Eigen::RowVectorXd> rows;
   std::vector<Eigen::RowVector3d> targets;

@@ -880,11 +880,7 @@ TEST(LossExr, OlderSinglePartLayoutIsStillRead) {
 // exrheader, Debian's openexr tool (OpenEXR's C++ library), lists every unit's part with its name and
 // channels.
 TEST(LossExr, ExrheaderListsEveryPartAndItsChannels) {
-  if (test::run("command -v exrheader").exit_code != 0) {
-    const char* ci = std::getenv("CI");
-    if (ci && std::string(ci) == "true") FAIL() << "exrheader missing in CI (cmake/setup.sh installs openexr)";
-    GTEST_SKIP() << "exrheader missing: install Debian's openexr (cmake/setup.sh)";
-  }
+  PINNBAKE_SKIP_UNLESS(test::run("command -v exrheader").exit_code == 0, "exrheader missing: install Debian's openexr (cmake/setup.sh)");
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
   fit::FitReport a = make_report(3, 5, 1.0, 2), b = make_report(2, 5, 2.0, 1);

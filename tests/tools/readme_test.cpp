@@ -105,8 +105,8 @@ TEST(Readme, CiRunsTheReadmeTestCommand) {
 TEST(ReadmeSlow, CommandOneInAFreshCloneBuildsOnlyTheCliAndPrintsEveryWrittenPath) {
   namespace fs = std::filesystem;
   const std::string src = PINNBAKE_SOURCE_DIR;
-  if (test::run("git -C " + test::quote(src) + " rev-parse --git-dir").exit_code != 0)
-    GTEST_SKIP() << src << " is not a git checkout: nothing to clone";
+  PINNBAKE_SKIP_UNLESS(test::run("git -C " + test::quote(src) + " rev-parse --git-dir").exit_code == 0,
+                       src << " is not a git checkout: nothing to clone");
   const std::vector<std::string> blocks = readme_commands();
   ASSERT_EQ(blocks.size(), 2u);
   test::TempDir dir;
