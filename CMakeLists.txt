@@ -150,8 +150,11 @@ endif()
 target_sources(pinnbake_diag PRIVATE "${three_cpp}")
 set_source_files_properties("${three_cpp}" PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)  # data, not code
 pinnbake_layer(bake IO pinnbake_gltf pinnbake_fit pinnbake_diag)
+# The thesis's parameter study and the per-node settings ranking (`pinnbake explore`): a research harness on
+# top of the pipeline, not a stage of it.
+pinnbake_layer(explore IO pinnbake_bake)
 add_library(pinnbake_lib INTERFACE)
-target_link_libraries(pinnbake_lib INTERFACE pinnbake_bake)
+target_link_libraries(pinnbake_lib INTERFACE pinnbake_explore)
 
 # The CLI parses options and prints; the work is in the layers. -O1 compiles CLI11's templates in two
 # thirds of -O3's time. An object library, so that its 20-30 s compile runs beside the layers' instead of

@@ -33,13 +33,13 @@ function(pinnbake_tests layer)
     return()
   endif()
   add_executable(${layer}_tests ${srcs})
-  target_link_libraries(${layer}_tests PRIVATE $<IF:$<STREQUAL:${layer},tools>,pinnbake_bake,pinnbake_${layer}> pinnbake_test_util GTest::gtest_main)
+  target_link_libraries(${layer}_tests PRIVATE $<IF:$<STREQUAL:${layer},tools>,pinnbake_explore,pinnbake_${layer}> pinnbake_test_util GTest::gtest_main)
   add_dependencies(${layer}_tests pinnbake pinnbake_gen_testdata)
   # Labelled by layer: CI's sanitizer pass selects the layers' own tests (`ctest -L`).
   gtest_discover_tests(${layer}_tests WORKING_DIRECTORY ${CMAKE_BINARY_DIR} DISCOVERY_TIMEOUT 60
                        TEST_FILTER "-ReadmeSlow.*" PROPERTIES TIMEOUT 600 LABELS ${layer})
 endfunction()
-foreach(layer core gltf nn physics fit diag bake tools)
+foreach(layer core gltf nn physics fit diag bake explore tools)
   pinnbake_tests(${layer})
 endforeach()
 # The EXR test writes a real rope fit's diagnostics; the diag layer itself does not link fit.

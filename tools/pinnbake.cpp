@@ -12,7 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bake/bake.h"
-#include "bake/explore.h"
+#include "explore/explore.h"
 #include "bake/page.h"
 #include "bake/report.h"
 #include "core/error.h"
@@ -118,11 +118,11 @@ struct ProgressBar {
   }
 };
 
-int run_explore(const bake::ExploreOptions& o) {
+int run_explore(const explore::ExploreOptions& o) {
   ProgressBar bar;
   bar.enabled = isatty(STDERR_FILENO);
   const std::string label = o.scene.empty() ? "explore" : o.scene;
-  const bake::ExploreSummary s = bake::explore(o, [&](int d, int t) { bar(d, t, label); });
+  const explore::ExploreSummary s = explore::explore(o, [&](int d, int t) { bar(d, t, label); });
   std::fprintf(stderr, "pinnbake explore: %d runs fitted, %d reused from %s/runs.csv\n", s.ran, s.reused, o.output.c_str());
   if (!s.ranking.empty()) std::fputs(s.ranking.c_str(), stdout);
   for (const std::string& p : s.written) std::fprintf(stderr, "  wrote %s\n", p.c_str());
@@ -196,7 +196,7 @@ std::string usage(const CLI::App& app) {
 }
 
 // explore's options; explore_texts receives each parameter's text as given.
-void add_explore_options(CLI::App* explorec, bake::ExploreOptions& eo, std::string& study,
+void add_explore_options(CLI::App* explorec, explore::ExploreOptions& eo, std::string& study,
                          std::map<std::string, std::string>& explore_texts) {
   explorec->add_option("SCENE", eo.scene, "glTF file: rank settings on its nodes' tracks instead (default: the thesis's studies)")
       ->type_name("FILE");
@@ -204,10 +204,12 @@ void add_explore_options(CLI::App* explorec, bake::ExploreOptions& eo, std::stri
       ->required()->type_name("DIR");
   explorec->add_option("--study", study, "weights (loss weights), grid (points x keys x placement x realism x mode) or all (default all)")
       ->type_name("weights|grid|all");
-  explorec->add_flag("--quick", eo.quick, "a subset of each study (a few dozen runs, for CI)");
+  explorec->add_flag("--quick", eo.quick, "a subset of each study (a few dozen runs per seed, for CI)");
+  explorec->add_flag("--network-alone", eo.network_alone,
+                     "run the network alone, the closed-form start off, as the thesis trains it (default: the path the bake takes)");
   explorec->add_option("--nodes", eo.nodes, "with SCENE: node name globs or indices (default every animated node)")
       ->delimiter(',')->type_name("GLOB,...");
-  for (const bake::ExploreSpec& e : bake::explore_specs())
+  for (const explore::ExploreSpec& e : explore::explore_specs())
     explorec->add_option("--" + e.name, explore_texts[e.name], e.help + " (default " + e.show(eo) + ", range " + e.range.text() + ")")
         ->type_name(e.value);
 }
@@ -296,7 +298,7 @@ int main_impl(int argc, char** argv) {
   viewc->add_option("--report", view_report, "the bake's JSON report (default BAKED.report.json, when it exists)")->type_name("FILE");
   viewc->add_option("-o", view_page, "the page to write")->required()->type_name("PAGE.html");
 
-  bake::ExploreOptions eo;
+  explore::ExploreOptions eo;
   std::string study = "all";
   CLI::App* explorec = app.add_subcommand("explore", "the thesis's parameter study on pinnbake's fit, or settings ranked for a node");
 
@@ -356,9 +358,9 @@ int main_impl(int argc, char** argv) {
     return run_view(view_in, view_original, view_report, view_page, o.limits.html_embed_bytes);
   }
   if (explorec->parsed()) {
-    for (const bake::ExploreSpec& e : bake::explore_specs())
+    for (const explore::ExploreSpec& e : explore::explore_specs())
       if (explorec->count("--" + e.name)) e.set(eo, explore_texts[e.name]);
-    eo.study = bake::parse_study(study);
+    eo.study = explore::parse_study(study);
     if (!eo.scene.empty() && (explorec->count("--study") || eo.quick))
       fail(Exit::usage, "explore: --study and --quick are for the thesis's studies, not with a SCENE");
     if (eo.scene.empty() && !eo.nodes.empty()) fail(Exit::usage, "explore: --nodes needs a SCENE");

@@ -7,6 +7,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "diag/exr.h"
+#include "diag/report_fields.h"
 #include "gltf/load.h"
 #include "gltf/write.h"
 
@@ -43,23 +44,23 @@ json read_json(const std::string& path) {
 // The report's entry for `s.baked` and what it names: the original (unless given), the EXR.
 void read_report(const std::string& rpath, PageSources& s) {
   const json r = read_json(rpath);
-  if (!r.is_object() || !r.contains("files") || !r["files"].is_array())
+  if (!r.is_object() || !r.contains(field::kFiles) || !r[field::kFiles].is_array())
     fail(Exit::bad_input, rpath + ": not a pinnbake report (no \"files\" list)");
   // The entry of this output; a combined report of a batch has one per input.
   const json* entry = nullptr;
-  for (const json& f : r["files"]) {
-    const json* out = f.is_object() && f.contains("output") && f["output"].is_object() ? &f["output"] : nullptr;
-    if (out && out->contains("path") && (*out)["path"].is_string() &&
-        (same_file((*out)["path"].get<std::string>(), s.baked) || beside((*out)["path"], rpath) == s.baked))
+  for (const json& f : r[field::kFiles]) {
+    const json* out = f.is_object() && f.contains(field::kOutput) && f[field::kOutput].is_object() ? &f[field::kOutput] : nullptr;
+    if (out && out->contains(field::kPath) && (*out)[field::kPath].is_string() &&
+        (same_file((*out)[field::kPath].get<std::string>(), s.baked) || beside((*out)[field::kPath], rpath) == s.baked))
       entry = &f;
   }
-  if (!entry && r["files"].size() == 1) entry = &r["files"][0];
+  if (!entry && r[field::kFiles].size() == 1) entry = &r[field::kFiles][0];
   if (!entry) fail(Exit::bad_input, rpath + ": no entry for " + s.baked);
   s.file = *entry;
-  if (!s.file.contains("nodes") || !s.file["nodes"].is_array()) fail(Exit::bad_input, rpath + ": files[].nodes is not a list");
-  if (s.original.empty() && s.file.contains("input") && s.file["input"].is_object())
-    s.original = beside(s.file["input"].value("path", json()), rpath);
-  s.diagnostics = beside(s.file.value("diagnostics", json()), rpath);
+  if (!s.file.contains(field::kNodes) || !s.file[field::kNodes].is_array()) fail(Exit::bad_input, rpath + ": files[].nodes is not a list");
+  if (s.original.empty() && s.file.contains(field::kInput) && s.file[field::kInput].is_object())
+    s.original = beside(s.file[field::kInput].value(field::kPath, json()), rpath);
+  s.diagnostics = beside(s.file.value(field::kDiagnostics, json()), rpath);
 }
 
 }  // namespace
@@ -95,7 +96,7 @@ PageSources view_page_sources(const std::string& baked, const std::string& origi
   } else if (!exists(rpath)) {
     fail(Exit::bad_input, rpath + ": no such file");
   }
-  s.file = {{"nodes", json::array()}};
+  s.file = {{field::kNodes, json::array()}};
   if (!rpath.empty()) read_report(rpath, s);
   s.baked_glb = page_glb(gltf::load(s.baked));
   if (!s.original.empty()) s.original_glb = page_glb(gltf::load(s.original));
@@ -108,8 +109,9 @@ std::string page_glb(const gltf::Asset& asset, const std::vector<gltf::Track>& r
 }
 
 diag::PageModel page_model(const std::string& gltf_path, const std::string& glb, const std::string& page_path,
-                           long long embed_bytes) {
+                           long long embed_bytes, const std::string& role, PageFile& copy) {
   diag::PageModel m;
+  copy = {};
   m.label = fs::path(gltf_path).filename().string();
   if (static_cast<long long>(glb.size()) <= embed_bytes) {
     m.glb = glb;
@@ -117,8 +119,16 @@ diag::PageModel page_model(const std::string& gltf_path, const std::string& glb,
   }
   std::error_code ec;
   const fs::path page_dir = fs::absolute(page_path, ec).parent_path();
-  m.link = fs::absolute(gltf_path, ec).lexically_relative(page_dir).generic_string();
-  if (m.link.empty()) m.link = fs::absolute(gltf_path, ec).generic_string();
+  const fs::path gltf_dir = fs::absolute(gltf_path, ec).parent_path();
+  if (fs::equivalent(page_dir, gltf_dir, ec)) {
+    m.link = fs::path(gltf_path).filename().generic_string();
+    return m;
+  }
+  // Elsewhere: a relative link would reach out of the page's folder (which a server rooted there, or a
+  // copied folder, does not have), and a .gltf's resources with it. Its one-file form goes beside the page.
+  const std::string name = fs::path(page_path).stem().string() + "." + role + ".glb";
+  copy = {(fs::path(page_path).parent_path() / name).string(), glb};
+  m.link = name;
   return m;
 }
 
@@ -126,15 +136,20 @@ long long write_page(const PageSources& s, const std::string& page_path, long lo
   require_three();
   diag::Page page;
   page.title = fs::path(s.baked).filename().string();
-  page.baked = page_model(s.baked, s.baked_glb, page_path, embed_bytes);
-  if (!s.original.empty()) page.original = page_model(s.original, s.original_glb, page_path, embed_bytes);
+  std::vector<PageFile> copies(2);
+  page.baked = page_model(s.baked, s.baked_glb, page_path, embed_bytes, "baked", copies[0]);
+  if (!s.original.empty()) page.original = page_model(s.original, s.original_glb, page_path, embed_bytes, "original", copies[1]);
+  for (const PageFile& c : copies)
+    for (const std::string& input : {s.baked, s.original})
+      if (!c.path.empty() && !input.empty() && same_file(c.path, input))
+        fail(Exit::bad_input, c.path + ": the page's copy would overwrite the input " + input + ": write the page elsewhere");
   page.file = s.file;
   std::map<std::string, const diag::LayerLosses*> layers;  // EXR layer name -> its losses
   for (const diag::LayerLosses& l : s.losses) layers[l.layer] = &l;
-  const json& nodes = page.file["nodes"];
+  const json& nodes = page.file[field::kNodes];
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     diag::PageNode n;
-    const json layer = nodes[i].is_object() ? nodes[i].value("layer", json()) : json();
+    const json layer = nodes[i].is_object() ? nodes[i].value(field::kLayer, json()) : json();
     if (layer.is_string() && layers.count(layer.get<std::string>())) n.losses = diag::losses_json(*layers[layer.get<std::string>()]);
     page.nodes.push_back(std::move(n));
   }
@@ -145,6 +160,9 @@ long long write_page(const PageSources& s, const std::string& page_path, long lo
     fs::create_directories(parent, ec);
     if (ec) fail(Exit::io, page_path + ": cannot create its folder: " + ec.message());
   }
+  // The files the page links first: a reader never finds a page whose links are missing.
+  for (const PageFile& c : copies)
+    if (!c.path.empty()) write_file_atomic(c.path, c.bytes);
   write_file_atomic(page_path, html);
   return static_cast<long long>(html.size());
 }

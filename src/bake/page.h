@@ -3,8 +3,11 @@
 // built by the one write_page() and written atomically.
 //
 // What a page shows and where it comes from:
-//   the baked glTF, the original glTF: embedded as GLB when that is at most --html-embed-bytes, else
-//     linked by their path relative to the page (the page then needs an HTTP server to load them);
+//   the baked glTF, the original glTF: embedded as GLB when that is at most --html-embed-bytes; else
+//     linked (the page then needs an HTTP server to load them): where it lies when it is in the page's
+//     folder (a .gltf's .bin and images are beside it, where its URIs name them), else its GLB form (buffers
+//     and images inside) is written beside the page as PAGE.baked.glb / PAGE.original.glb and linked by
+//     that name, so the page's folder holds everything it links;
 //   the table: the report's entry for the file (bake::file_json; `view` reads BAKED.report.json or --report);
 //   per node the losses of its layer in the loss-diagnostics EXR (a bake has the layers it wrote;
 //     `view` reads the EXR the report names); the page draws the plots itself from the two glTFs.
@@ -44,15 +47,23 @@ PageSources view_page_sources(const std::string& baked, const std::string& origi
 std::string page_glb(const gltf::Asset& asset, const std::vector<gltf::Track>& replacements = {},
                      const gltf::WriteOptions& options = {});
 
-// A glTF for the page: embedded (its GLB form `glb`) when that has at most `embed_bytes` bytes, else
-// linked by its path relative to the page's folder.
+// A file the page links, to be written beside it.
+struct PageFile {
+  std::string path, bytes;
+};
+
+// A glTF for the page: embedded (its GLB form `glb`) when that has at most `embed_bytes` bytes; else linked
+// by its file name when it lies in the page's folder, else by the name of its GLB form's copy beside the
+// page, PAGE_STEM.<role>.glb, which `copy` receives (its path empty when nothing is to be copied).
 diag::PageModel page_model(const std::string& gltf_path, const std::string& glb, const std::string& page_path,
-                           long long embed_bytes);
+                           long long embed_bytes, const std::string& role, PageFile& copy);
 
 // Error(usage) naming the fix when this pinnbake was built without three.js.
 void require_three();
 
-// Builds the page and writes it atomically to `page_path`; returns its size in bytes.
+// Builds the page and writes it atomically to `page_path`, after the copies it links (page_model), each
+// written atomically too; returns the page's size in bytes. Error(bad_input) naming both when a copy would
+// overwrite the baked or the original glTF.
 long long write_page(const PageSources& sources, const std::string& page_path, long long embed_bytes);
 
 }  // namespace pinnbake::bake

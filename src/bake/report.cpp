@@ -6,6 +6,7 @@
 
 #include "core/fs.h"
 #include "core/text.h"
+#include "diag/report_fields.h"
 
 namespace pinnbake::bake {
 
@@ -22,60 +23,60 @@ double deviation_scale(const NodeResult& n) { return n.path == gltf::Path::rotat
 json deviation_json(const NodeResult& n) {
   if (!n.deviation_measured) return nullptr;
   const double scale = deviation_scale(n);
-  return {{"value", finite_or_null(n.deviation.max * scale)},
-          {"unit", n.path == gltf::Path::rotation ? "deg" : "scene units"},
-          {"extent", finite_or_null(n.deviation.extent * scale)},
-          {"fraction", finite_or_null(n.deviation.fraction())}};
+  return {{field::kValue, finite_or_null(n.deviation.max * scale)},
+          {field::kUnit, n.path == gltf::Path::rotation ? "deg" : "scene units"},
+          {field::kExtent, finite_or_null(n.deviation.extent * scale)},
+          {field::kFraction, finite_or_null(n.deviation.fraction())}};
 }
 
 json node_json(const NodeResult& n) {
   const fit::FitReport& r = n.fit.report;
   json j = {
-      {"name", n.name},
-      {"node", n.node},
-      {"animation", n.animation},
-      {"channel", n.channel >= 0 ? json(n.channel) : json(nullptr)},
-      {"path", gltf::to_string(n.path)},
-      {"model", n.fit.model()},
-      {"mode", is_physics(n.fit.method) ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
-      {"status", to_string(n.status)},
-      {"message", n.fit.message},
-      {"keys", n.keys},
-      {"samples", n.samples},
-      {"holds", n.fit.holds},
-      {"interpolation", n.interpolation},
-      {"max_key_miss", finite_or_null(n.max_key_miss)},
-      {"rms_key_miss", finite_or_null(n.rms_key_miss)},
-      {"max_cubic_deviation", finite_or_null(n.max_cubic_deviation)},
-      {"max_deviation", deviation_json(n)},
-      {"layer", n.layer.empty() ? json(nullptr) : json(n.layer)},
-      {"plot", n.plot.empty() ? json(nullptr) : json(n.plot)},
-      {"warnings", n.fit.warnings},
-      {"settings", settings_json(n.fit.settings)},
+      {field::kName, n.name},
+      {field::kNode, n.node},
+      {field::kAnimation, n.animation},
+      {field::kChannel, n.channel >= 0 ? json(n.channel) : json(nullptr)},
+      {field::kPath, gltf::to_string(n.path)},
+      {field::kModel, n.fit.model()},
+      {field::kMode, is_physics(n.fit.method) ? json(fit::to_string(n.fit.settings.fit.keys)) : json(nullptr)},
+      {field::kStatus, to_string(n.status)},
+      {field::kMessage, n.fit.message},
+      {field::kKeys, n.keys},
+      {field::kSamples, n.samples},
+      {field::kHolds, n.fit.holds},
+      {field::kInterpolation, n.interpolation},
+      {field::kMaxKeyMiss, finite_or_null(n.max_key_miss)},
+      {field::kRmsKeyMiss, finite_or_null(n.rms_key_miss)},
+      {field::kMaxCubicDeviation, finite_or_null(n.max_cubic_deviation)},
+      {field::kMaxDeviation, deviation_json(n)},
+      {field::kLayer, n.layer.empty() ? json(nullptr) : json(n.layer)},
+      {field::kPlot, n.plot.empty() ? json(nullptr) : json(n.plot)},
+      {field::kWarnings, n.fit.warnings},
+      {field::kSettings, settings_json(n.fit.settings)},
   };
   if (n.fit.fitted()) {
-    j["max_velocity_miss"] = finite_or_null(r.max_velocity_miss);
-    j["rms_residual"] = finite_or_null(r.rms_residual);
+    j[field::kMaxVelocityMiss] = finite_or_null(r.max_velocity_miss);
+    j[field::kRmsResidual] = finite_or_null(r.rms_residual);
     json params = json::object();
     for (const fit::Parameter& p : r.parameters) {
       json v = json::array();
       for (double x : p.value) v.push_back(finite_or_null(x));
-      params[p.name] = {{"value", p.value.size() == 1 ? v[0] : v}, {"unit", p.unit}, {"learned", p.learned}, {"source", p.source}};
-      if (!p.why.empty()) params[p.name]["why"] = p.why;
+      params[p.name] = {{field::kValue, p.value.size() == 1 ? v[0] : v}, {field::kUnit, p.unit}, {field::kLearned, p.learned}, {field::kSource, p.source}};
+      if (!p.why.empty()) params[p.name][field::kWhy] = p.why;
     }
-    j["parameters"] = params;
+    j[field::kParameters] = params;
     json loss = json::object();
     for (std::size_t i = 0; i < r.final_loss.names.size(); ++i) loss[r.final_loss.names[i]] = finite_or_null(r.final_loss.values[i]);
-    j["final_loss"] = loss;
-    j["solver"] = r.solver.empty() ? json(nullptr) : json(r.solver);
+    j[field::kFinalLoss] = loss;
+    j[field::kSolver] = r.solver.empty() ? json(nullptr) : json(r.solver);
   } else {
-    j["solver"] = nullptr;
-    for (const char* k : {"max_velocity_miss", "rms_residual", "parameters", "final_loss"}) j[k] = nullptr;
+    j[field::kSolver] = nullptr;
+    for (const char* k : {field::kMaxVelocityMiss, field::kRmsResidual, field::kParameters, field::kFinalLoss}) j[k] = nullptr;
   }
-  j["iterations"] = {{"adam", r.adam_iterations}, {"lbfgs", r.lbfgs_iterations}, {"evaluations", r.evaluations}};
-  if (r.lm_iterations > 0) j["iterations"]["lm"] = r.lm_iterations;
-  if (!r.optimizer.empty()) j["optimizer"] = r.optimizer;
-  j["seconds"] = finite_or_null(r.seconds);
+  j[field::kIterations] = {{field::kAdam, r.adam_iterations}, {field::kLbfgs, r.lbfgs_iterations}, {field::kEvaluations, r.evaluations}};
+  if (r.lm_iterations > 0) j[field::kIterations][field::kLm] = r.lm_iterations;
+  if (!r.optimizer.empty()) j[field::kOptimizer] = r.optimizer;
+  j[field::kSeconds] = finite_or_null(r.seconds);
   return j;
 }
 
@@ -134,24 +135,24 @@ json file_json(const FileResult& f) {
   Counts c;
   c.add(f);
   json j = {
-      {"input", {{"path", f.input}, {"bytes", f.input_bytes}, {"sha256", f.input_sha256}}},
-      {"status", f.error == Exit::ok ? "ok" : "error"},
-      {"warnings", f.warnings},
-      {"seconds", finite_or_null(f.seconds)},
-      {"totals", c.to_json()},
+      {field::kInput, {{field::kPath, f.input}, {field::kBytes, f.input_bytes}, {field::kSha256, f.input_sha256}}},
+      {field::kStatus, f.error == Exit::ok ? "ok" : "error"},
+      {field::kWarnings, f.warnings},
+      {field::kSeconds, finite_or_null(f.seconds)},
+      {field::kTotals, c.to_json()},
   };
   if (f.error != Exit::ok) {
-    j["error"] = {{"exit_code", static_cast<int>(f.error)}, {"message", f.error_message}};
-    j["output"] = nullptr;
+    j[field::kError] = {{field::kExitCode, static_cast<int>(f.error)}, {field::kMessage, f.error_message}};
+    j[field::kOutput] = nullptr;
   } else {
     json files = json::array();
     for (const std::string& p : f.written) files.push_back(p);
-    j["output"] = {{"path", f.output}, {"bytes", f.output_bytes}, {"sha256", f.output_sha256}, {"files", files}};
+    j[field::kOutput] = {{field::kPath, f.output}, {field::kBytes, f.output_bytes}, {field::kSha256, f.output_sha256}, {field::kFiles, files}};
   }
-  j["diagnostics"] = f.diagnostics.empty() ? json(nullptr) : json(f.diagnostics);
+  j[field::kDiagnostics] = f.diagnostics.empty() ? json(nullptr) : json(f.diagnostics);
   json nodes = json::array();
   for (const NodeResult& n : f.nodes) nodes.push_back(node_json(n));
-  j["nodes"] = nodes;
+  j[field::kNodes] = nodes;
   return j;
 }
 
@@ -169,11 +170,11 @@ json report_json(const std::vector<FileResult>& files) {
     list.push_back(file_json(f));
   }
   json totals = c.to_json();
-  totals["files"] = files.size();
+  totals[field::kFiles] = files.size();
   totals["failed_files"] = failed;
   totals["output_bytes"] = bytes;
-  totals["seconds"] = finite_or_null(seconds);
-  return {{"pinnbake", PINNBAKE_VERSION}, {"schema", kReportSchema}, {"files", list}, {"totals", totals}};
+  totals[field::kSeconds] = finite_or_null(seconds);
+  return {{field::kPinnbake, PINNBAKE_VERSION}, {field::kSchema, kReportSchema}, {field::kFiles, list}, {field::kTotals, totals}};
 }
 
 void write_report(const std::string& path, const std::vector<FileResult>& files) {

@@ -667,6 +667,7 @@ std::vector<std::string> write_loss_exr(const std::string& path, const ExrHeader
       l.layer = u.name;
       l.name = u.node->name;
       l.node = u.node->node;
+      l.solver = u.node->report->solver;
       l.rows = w.rows();
       l.columns = columns;
       l.iterations = w.iterations;  // checked: exact as float
@@ -910,6 +911,7 @@ LayerLosses unit_losses(const NodeSummary& n, const ChannelPlan& plan, std::vect
   l.layer = n.layer;
   l.name = n.name;
   l.node = n.node;
+  l.solver = n.solver;
   l.rows = n.rows;
   l.columns = n.columns;
   l.iterations = n.iterations;
@@ -1114,6 +1116,11 @@ ExrSummary read_loss_exr(const std::string& path) {
   });
   s.nodes = std::move(nodes);
   return s;
+}
+
+bool closed_form(const LayerLosses& l) {
+  if (!l.solver.empty()) return l.solver == "closed-form";
+  return l.chain_terms.empty() && std::all_of(l.iterations.begin(), l.iterations.end(), [](int i) { return i == 0; });
 }
 
 std::vector<LayerLosses> read_loss_layers(const std::string& path) {

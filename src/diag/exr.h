@@ -156,6 +156,7 @@ ExrSummary read_loss_exr(const std::string& path);
 struct LayerLosses {
   std::string layer, name;
   int node = -1;
+  std::string solver;           // as NodeSummary::solver: "closed-form" (nothing trained), "trained", ...
   int rows = 0, columns = 0;
   std::vector<int> iterations;  // per row
   std::vector<double> times;    // per column, seconds
@@ -169,6 +170,13 @@ struct LayerLosses {
   std::vector<Term> chain_terms; // the tu.<term> planes, u.size() x columns (no history)
 };
 std::vector<LayerLosses> read_loss_layers(const std::string& path);
+
+// What the PNG and the page show for a fit solved in closed form instead of a waterfall (one row repeated):
+// this, then the fit's final loss per term.
+inline constexpr const char* kClosedFormText = "closed form: no training";
+// A layer of a fit that trained nothing: solved in closed form (older files without a solver: no row past
+// iteration 0).
+bool closed_form(const LayerLosses& layer);
 
 std::string sanitize_layer_name(const std::string& name);  // "Arm.L 01" -> "Arm_L_01"; empty -> "node"
 // Sanitised, unique layer (part) names for the given node names, in order.

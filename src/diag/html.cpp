@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/text.h"
+#include "diag/report_fields.h"
 #include "diag/svg.h"
 
 // libstb's deflate (stb_image_write.h defines it with its implementation only; libstb exports it).
@@ -25,6 +26,8 @@ namespace {
 constexpr const char* kBackground = "#1d2026";
 // Height in pixels of one panel of a track's loss canvas (a waterfall, the history); the script's too.
 constexpr int kLossPanel = 190;
+// A closed-form fit's loss canvas: one line of note instead of panels (closed_form_note).
+constexpr int kClosedFormNote = 40;
 
 
 // JSON inside <script>: "</" and "<!--" would end or confuse the script element; "<\/" and "<\u0021--" are
@@ -75,15 +78,15 @@ std::string number_cell(double v, const char* f) {
 }
 
 std::string node_label(const json& n) {
-  const std::string name = text_at(n, "name");
-  return name.empty() ? "#" + std::to_string(n.value("node", -1)) : name;
+  const std::string name = text_at(n, field::kName);
+  return name.empty() ? "#" + std::to_string(n.value(field::kNode, -1)) : name;
 }
 
 // The written curve's distance from the original: "0.116 deg (0.064 %)", "-" where not measured.
 std::string deviation_text(const json& n) {
-  const double v = number_at(n, {"max_deviation", "value"}), f = number_at(n, {"max_deviation", "fraction"});
+  const double v = number_at(n, {field::kMaxDeviation, field::kValue}), f = number_at(n, {field::kMaxDeviation, field::kFraction});
   if (!std::isfinite(v)) return "-";
-  const json* unit = find_path(n, {"max_deviation", "unit"});
+  const json* unit = find_path(n, {field::kMaxDeviation, field::kUnit});
   const std::string u = unit && unit->is_string() ? unit->get<std::string>() : "";
   return format_number("%.3g", v) + (u == "deg" ? " deg" : "") + (std::isfinite(f) ? " (" + format_number("%.3g", 100 * f) + " %)" : "");
 }
@@ -91,15 +94,15 @@ std::string deviation_text(const json& n) {
 // The physics that is not simply given: learned, estimated from the keys or held for want of keys, each
 // "name=value unit (source)"; the report's reason in the cell's title.
 std::pair<std::string, std::string> parameters_text(const json& n) {
-  const json* params = find_path(n, {"parameters"});
+  const json* params = find_path(n, {field::kParameters});
   std::string text, why;
   if (!params || !params->is_object()) return {"-", ""};
   for (const auto& [name, p] : params->items()) {
-    const std::string source = text_at(p, "source");
-    if (source.empty() || source == "given" || source == "measured" || !p.contains("value") || !p["value"].is_number()) continue;
-    text += (text.empty() ? "" : ", ") + name + "=" + format_number("%.4g", p["value"].get<double>()) +
-            (text_at(p, "unit").empty() ? "" : " " + text_at(p, "unit")) + " (" + source + ")";
-    if (!text_at(p, "why").empty()) why += (why.empty() ? "" : "; ") + name + ": " + text_at(p, "why");
+    const std::string source = text_at(p, field::kSource);
+    if (source.empty() || source == "given" || source == "measured" || !p.contains(field::kValue) || !p[field::kValue].is_number()) continue;
+    text += (text.empty() ? "" : ", ") + name + "=" + format_number("%.4g", p[field::kValue].get<double>()) +
+            (text_at(p, field::kUnit).empty() ? "" : " " + text_at(p, field::kUnit)) + " (" + source + ")";
+    if (!text_at(p, field::kWhy).empty()) why += (why.empty() ? "" : "; ") + name + ": " + text_at(p, field::kWhy);
   }
   return {text.empty() ? "-" : text, why};
 }
@@ -115,21 +118,30 @@ std::string table(const json& nodes) {
   out += "</tr></thead><tbody>\n";
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     const json& n = nodes[i];
-    const std::string status = text_at(n, "status");
-    const std::string solver = text_at(n, "solver").empty() ? "-" : text_at(n, "solver");
-    const double iterations = number_at(n, {"iterations", "adam"}) + number_at(n, {"iterations", "lbfgs"});
+    const std::string status = text_at(n, field::kStatus);
+    const std::string solver = text_at(n, field::kSolver).empty() ? "-" : text_at(n, field::kSolver);
+    const double iterations = number_at(n, {field::kIterations, field::kAdam}) + number_at(n, {field::kIterations, field::kLbfgs});
     const auto [params, why] = parameters_text(n);
-    const double deviation = number_at(n, {"max_deviation", "fraction"});
-    out += "<tr data-row=\"" + std::to_string(i) + "\" data-node=\"" + std::to_string(n.value("node", -1)) + "\">" +
-           cell(node_label(n), node_label(n)) + cell(text_at(n, "path"), text_at(n, "path")) +
-           cell(text_at(n, "model"), text_at(n, "model")) + cell(solver, solver) + cell(status, status, "status s-" + status) +
-           number_cell(number_at(n, {"keys"}), "%.0f") + number_cell(number_at(n, {"max_key_miss"}), "%.3g") +
+    const double deviation = number_at(n, {field::kMaxDeviation, field::kFraction});
+    out += "<tr data-row=\"" + std::to_string(i) + "\" data-node=\"" + std::to_string(n.value(field::kNode, -1)) + "\">" +
+           cell(node_label(n), node_label(n)) + cell(text_at(n, field::kPath), text_at(n, field::kPath)) +
+           cell(text_at(n, field::kModel), text_at(n, field::kModel)) + cell(solver, solver) + cell(status, status, "status s-" + status) +
+           number_cell(number_at(n, {field::kKeys}), "%.0f") + number_cell(number_at(n, {field::kMaxKeyMiss}), "%.3g") +
            cell(deviation_text(n), std::isfinite(deviation) ? format_number("%.17g", deviation) : "", "num") +
            "<td data-v=\"" + xml_escape(params) + "\"" + (why.empty() ? "" : " title=\"" + xml_escape(why) + "\"") + ">" +
-           xml_escape(params) + "</td>" + number_cell(iterations, "%.0f") + number_cell(1e3 * number_at(n, {"seconds"}), "%.1f") +
+           xml_escape(params) + "</td>" + number_cell(iterations, "%.0f") + number_cell(1e3 * number_at(n, {field::kSeconds}), "%.1f") +
            "</tr>\n";
   }
   return out + "</tbody></table>\n";
+}
+
+// A closed-form fit's losses: "closed form: no training; final loss momentum 1.2e-13, keys 0".
+std::string closed_form_note(const json& n) {
+  std::string loss;
+  if (const json* l = find_path(n, {field::kFinalLoss}); l && l->is_object())
+    for (const auto& [term, v] : l->items())
+      loss += (loss.empty() ? "" : ", ") + term + " " + (v.is_number() ? format_number("%.3g", v.get<double>()) : std::string("-"));
+  return std::string(kClosedFormText) + (loss.empty() ? "" : "; final loss " + loss);
 }
 
 std::string sections(const Page& page, const json& nodes) {
@@ -137,12 +149,18 @@ std::string sections(const Page& page, const json& nodes) {
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     const json& n = nodes[i];
     const json losses = i < page.nodes.size() ? page.nodes[i].losses : json();
-    const std::string solver = text_at(n, "solver");
+    const std::string solver = text_at(n, field::kSolver);
     out += "<article class=\"node\" id=\"row-" + std::to_string(i) + "\"><h3>" + xml_escape(node_label(n)) + " <small>" +
-           xml_escape(text_at(n, "path")) + ", " + xml_escape(text_at(n, "model")) + (solver.empty() ? "" : ", " + xml_escape(solver)) +
-           ", " + xml_escape(text_at(n, "status")) + "</small></h3><div class=\"figs\"><canvas class=\"plot\" data-row=\"" +
+           xml_escape(text_at(n, field::kPath)) + ", " + xml_escape(text_at(n, field::kModel)) + (solver.empty() ? "" : ", " + xml_escape(solver)) +
+           ", " + xml_escape(text_at(n, field::kStatus)) + "</small></h3><div class=\"figs\"><canvas class=\"plot\" data-row=\"" +
            std::to_string(i) + "\" width=\"600\" height=\"260\"></canvas>";
-    if (losses.is_object()) {
+    if (losses.is_object() && text_at(n, field::kSolver) == "closed-form") {
+      // Nothing was trained: a waterfall would be one row repeated. The note says so, with the loss.
+      const std::string note = closed_form_note(n);
+      out += "<canvas class=\"losses closed-form\" data-row=\"" + std::to_string(i) + "\" width=\"600\" height=\"" +
+             std::to_string(kClosedFormNote) + "\" data-note=\"" + xml_escape(note) + "\" aria-label=\"" + xml_escape(note) +
+             "\"></canvas>";
+    } else if (losses.is_object()) {
       const std::size_t panels = losses["terms"].size() + 1 + losses["chain"].size();
       out += "<canvas class=\"losses\" data-row=\"" + std::to_string(i) + "\" width=\"600\" height=\"" +
              std::to_string(kLossPanel * panels + 24) + "\"></canvas>";
@@ -152,15 +170,24 @@ std::string sections(const Page& page, const json& nodes) {
   return out;
 }
 
-// What the page's script needs per row, the rest of the report staying in the table.
+// What the page's script needs per row, the rest of the report staying in the table: the report's own
+// fields (field::kPageFields, under their report names; data.fields tells the script those names), the
+// row's label and its losses.
 json tracks_json(const Page& page, const json& nodes) {
   json out = json::array();
   for (std::size_t i = 0; i < nodes.size(); ++i) {
     const json& n = nodes[i];
-    out.push_back({{"label", node_label(n)}, {"node", n.value("node", -1)}, {"animation", n.value("animation", -1)},
-                   {"path", text_at(n, "path")}, {"model", text_at(n, "model")},
-                   {"losses", i < page.nodes.size() ? page.nodes[i].losses : json()}});
+    json t = {{"label", node_label(n)}, {"losses", i < page.nodes.size() ? page.nodes[i].losses : json()}};
+    for (const char* f : field::kPageFields) t[f] = n.is_object() && n.contains(f) ? n[f] : json();
+    out.push_back(std::move(t));
   }
+  return out;
+}
+
+// data.fields: the script's name for each report field it reads -> the report's name (report_fields.h).
+json page_fields() {
+  json out = json::object();
+  for (const char* f : field::kPageFields) out[f] = f;
   return out;
 }
 
@@ -242,6 +269,8 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 // plots from the glTFs' tracks and sets window.pinnbake (diag/html.h).
 constexpr const char* kScript = R"js(
 const data = JSON.parse(document.getElementById('pinnbake-data').textContent);
+// The report's names of the fields each data.tracks row holds (diag/report_fields.h): the script reads row[F.node].
+const F = data.fields;
 const api = { error: null, firstFrame: null };
 window.pinnbake = api;
 const $ = (id) => document.getElementById(id);
@@ -594,7 +623,7 @@ async function main() {
   function select(i) {
     selected = i;
     document.querySelectorAll('#summary tbody tr').forEach((tr) => tr.classList.toggle('selected', Number(tr.dataset.node) === i));
-    document.querySelectorAll('article.node').forEach((a) => a.classList.toggle('selected', data.tracks[Number(a.id.slice(4))]?.node === i));
+    document.querySelectorAll('article.node').forEach((a) => a.classList.toggle('selected', data.tracks[Number(a.id.slice(4))]?.[F.node] === i));
     apply(time);
     render();
   }
@@ -644,14 +673,14 @@ async function main() {
   }
   document.querySelectorAll('#summary tbody tr').forEach((tr) => tr.addEventListener('click', () => {
     const row = data.tracks[Number(tr.dataset.row)];
-    const clip = row ? clipOfAnimation(row.animation) : -1;
+    const clip = row ? clipOfAnimation(row[F.animation]) : -1;
     if (clip >= 0 && clip < clips.length && String(clip) !== clipSelect.value) { clipSelect.value = String(clip); selectClip(clip); }
     select(Number(tr.dataset.node));
     $('row-' + tr.dataset.row)?.scrollIntoView({ block: 'start' });
   }));
 
   // The plots, drawn when they scroll into sight (a page of many tracks stays quick to open).
-  const plots = makePlots(lib, { views, label, tracks: (row) => tracksOfAnimation(row.animation), current: () => Number(clipSelect.value),
+  const plots = makePlots(lib, { views, label, tracks: (row) => tracksOfAnimation(row[F.animation]), current: () => Number(clipSelect.value),
                                  clipOf: () => clipOf, apply: (t) => apply(t), time: () => time });
 
   function tick(now) {
@@ -811,6 +840,13 @@ async function drawLosses(canvas, row) {
   c.fillStyle = '#fff';
   c.fillRect(0, 0, W, canvas.height);
   const font = (w) => (c.font = (w ?? '') + ' 12px system-ui, "DejaVu Sans", sans-serif');
+  if (canvas.dataset.note) {  // nothing was trained: the note instead of the panels (diag/html.cpp closed_form_note)
+    font('600');
+    c.fillStyle = '#212529';
+    c.textAlign = 'left';
+    c.fillText(`${row.label}: ${canvas.dataset.note}`, 8, 24, W - 16);
+    return { closedForm: true, terms: l.terms.length, chain: l.chain.length, rows: l.rows, columns: l.columns };
+  }
   const times = l.times, t0 = times[0] ?? 0, t1 = times[times.length - 1] ?? 1;
   const X = (t) => L + (t1 > t0 ? (t - t0) / (t1 - t0) : 0) * PW;
   function axes(top, ylabel, yticks) {
@@ -905,15 +941,15 @@ function makePlots(lib, page) {
     return [r.x * k, r.y * k, r.z * k];
   };
   function curvePlot(canvas, row) {
-    const property = kProperty[row.path];
+    const property = kProperty[row[F.path]];
     const tracks = page.tracks(row);
-    const o = tracks.original.get(row.node + ':' + property), b = tracks.baked.get(row.node + ':' + property);
+    const o = tracks.original.get(row[F.node] + ':' + property), b = tracks.baked.get(row[F.node] + ':' + property);
     if (!o && !b) return { kind: 'none' };
     const times = b ? Array.from(b.times) : denseTimes(o.times[0], o.times[o.times.length - 1], 200);
     const key = o ? Array.from(o.times) : [];
     let values = { baked: b ? sampleTrack(b, times) : [], original: o ? sampleTrack(o, times) : [], keys: o ? keyValues(o) : [] };
-    let ylabel = row.path + ' (scene units)';
-    if (row.path === 'rotation') {
+    let ylabel = row[F.path] + ' (scene units)';
+    if (row[F.path] === 'rotation') {
       const q0 = (values.keys[0] ?? values.baked[0]).slice(0, 4);
       // Past half a turn the vector flips to the other side; unwrapped to the nearer equivalent, so a
       // rotation that goes on turning is drawn as one curve.
@@ -933,17 +969,17 @@ function makePlots(lib, page) {
       if (values.baked.length) series.push({ points: times.map((t, i) => [t, values.baked[i][a]]), colour: kAxis[a] });
       values.keys.forEach((v, i) => dots.push({ x: key[i], y: v[a], colour: kAxis[a] }));
     }
-    drawPlot(canvas, { title: row.label + ' ' + row.path, subtitle: row.model + ': solid baked, dashed original, dots the keys',
+    drawPlot(canvas, { title: row.label + ' ' + row[F.path], subtitle: row[F.model] + ': solid baked, dashed original, dots the keys',
                        xlabel: 'time (s)', ylabel, series, dots,
                        legend: ['x', 'y', 'z'].slice(0, n).map((t, a) => ({ text: t, colour: kAxis[a] })) });
-    return { kind: row.path, series: series.length, keys: values.keys.length, samples: times.length };
+    return { kind: row[F.path], series: series.length, keys: values.keys.length, samples: times.length };
   }
   // A rope: the chain (its top and the links below it, first child each) at 12 frames, world up upwards.
   function strobePlot(canvas, row) {
     const v = page.views.baked ?? page.views.original;
-    const chain = [row.node];
+    const chain = [row[F.node]];
     const json = v.gltf.parser.json.nodes;
-    for (let at = json[row.node]?.children?.[0]; at !== undefined; at = json[at].children?.[0]) chain.push(at);
+    for (let at = json[row[F.node]]?.children?.[0]; at !== undefined; at = json[at].children?.[0]) chain.push(at);
     if (page.tracks(row).clip !== page.current()) {  // the strobe plays the chain: its clip must be the one shown
       drawPlot(canvas, { title: row.label + ' chain', subtitle: 'select its clip (or click its row) to draw the strobe',
                          xlabel: '', ylabel: '', series: [] });
@@ -956,8 +992,8 @@ function makePlots(lib, page) {
     });
     const keys = [];
     const ov = page.views.original;
-    const top = page.tracks(row).original.get(row.node + ':position');
-    if (ov && top) for (const t of top.times) { page.apply(t); keys.push(ov.objects.get(row.node).getWorldPosition(new THREE.Vector3())); }
+    const top = page.tracks(row).original.get(row[F.node] + ':position');
+    if (ov && top) for (const t of top.times) { page.apply(t); keys.push(ov.objects.get(row[F.node]).getWorldPosition(new THREE.Vector3())); }
     page.apply(saved);
     // Across: the horizontal world axis the chain moves along most; up: world +y (glTF's up).
     const spread = (axis) => { const a = frames.flat().map((p) => p[axis]); return Math.max(...a) - Math.min(...a); };
@@ -981,7 +1017,7 @@ function makePlots(lib, page) {
       return drawing.then((d) => lossesDone.set(i, d));
     }
     try {
-      done.set(i, row.model === 'rope' ? strobePlot(canvas, row) : curvePlot(canvas, row));
+      done.set(i, row[F.model] === 'rope' ? strobePlot(canvas, row) : curvePlot(canvas, row));
     } catch (e) {
       done.set(i, { kind: 'error', message: String(e) });
       throw e;
@@ -1066,17 +1102,18 @@ std::string html_page(const Page& page) {
   for (const EmbeddedModule& m : three_modules())
     modules[m.name] = base64(std::string_view(reinterpret_cast<const char*>(m.gz), m.size));
   const json empty = json::array();
-  const json& nodes = page.file.contains("nodes") && page.file["nodes"].is_array() ? page.file["nodes"] : empty;
+  const json& nodes = page.file.contains(field::kNodes) && page.file[field::kNodes].is_array() ? page.file[field::kNodes] : empty;
   const json data = {{"modules", modules},
                      {"original", model_json(page.original)},
                      {"baked", model_json(page.baked)},
                      {"background", kBackground},
+                     {"fields", page_fields()},
                      {"tracks", tracks_json(page, nodes)}};
   // The input's file name: the bake's working folder (a CI runner's, say) means nothing to the reader.
-  const std::string input_path = page.file.contains("input") ? text_at(page.file["input"], "path") : "";
+  const std::string input_path = page.file.contains(field::kInput) ? text_at(page.file[field::kInput], field::kPath) : "";
   const std::string input = input_path.substr(input_path.find_last_of('/') + 1);
   std::size_t kept = 0;
-  for (const json& n : nodes) kept += text_at(n, "status") == "kept";
+  for (const json& n : nodes) kept += text_at(n, field::kStatus) == "kept";
   std::string out = "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" + xml_escape(page.title) +
                     "</title>\n<style>" + replace_all(kStyle, "BACKGROUND", kBackground) + "</style>\n</head>\n<body>\n";
   out += "<h1>pinnbake: " + xml_escape(page.title) + "</h1>\n<p class=\"meta\">input " + xml_escape(input.empty() ? "-" : input) +

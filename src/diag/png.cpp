@@ -3,13 +3,18 @@
 // stb_image_write from Debian's libstb, which libtinygltf loads anyway: libpng was one more library for
 // every process to load (bench/peer.sh measures the start) for this one encoder.
 #include <stb_image_write.h>
+// A header of static functions; stb_easy_font_height is not used here.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-function"
+#include <stb_easy_font.h>
+#pragma GCC diagnostic pop
 
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
-#include <map>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -24,35 +29,46 @@ namespace {
 
 using Rgb = std::array<unsigned char, 3>;
 constexpr Rgb kWhite{255, 255, 255}, kInk{40, 40, 40}, kFrame{150, 150, 150}, kGrid{225, 225, 225};
+constexpr Rgb kNote{233, 236, 239};  // the closed-form note's box
 // Okabe-Ito: distinguishable for every common colour-vision deficiency; cycled for many terms.
 constexpr Rgb kLineColours[] = {{230, 159, 0}, {86, 180, 233}, {0, 158, 115}, {213, 94, 0},
                                 {0, 114, 178}, {204, 121, 167}, {240, 228, 66}, {0, 0, 0}};
 constexpr int kMaxDecades = 16;   // colour and history scales span at most this many decades below the top
 constexpr double kDecadeSlack = 1e-6;  // log10 units: float rounding of an exact decade (float eps ~ 5e-8)
-constexpr int kFontScale = 2;     // 3x5 glyphs drawn as 6x10 pixels
-constexpr int kAdvance = 4 * kFontScale;
-constexpr int kGlyphHeight = 5 * kFontScale;
+// Labels in stb_easy_font (Debian's libstb, as the encoder): upper and lower case, digits and punctuation
+// built from one-unit strokes, drawn at kFontScale pixels per unit, so every stroke is kFontScale pixels wide.
+constexpr int kFontScale = 2;
+constexpr float kFontSpacing = -0.5f;             // units between glyphs (stb_easy_font's default: 0)
+constexpr int kGlyphHeight = 7 * kFontScale;      // cap height: a capital or a digit spans units 0-6
 constexpr int kColourBarGap = 12, kColourBarWidth = 14;
 
-// 3x5 glyphs, rows top to bottom, '#' = ink. Lower case is drawn as upper case; anything else as '?'.
-const std::map<char, const char*>& font() {
-  static const std::map<char, const char*> glyphs{
-      {' ', "..............."}, {'0', "####.##.##.####"}, {'1', ".#.##..#..#.###"}, {'2', "###..#####..###"},
-      {'3', "###..#.##..####"}, {'4', "#.##.####..#..#"}, {'5', "####..###..####"}, {'6', "####..####.####"},
-      {'7', "###..#..#.#..#."}, {'8', "####.#####.####"}, {'9', "####.####..####"}, {'A', ".#.#.#####.##.#"},
-      {'B', "##.#.###.#.###."}, {'C', ".###..#..#...##"}, {'D', "##.#.##.##.###."}, {'E', "####..##.#..###"},
-      {'F', "####..##.#..#.."}, {'G', ".###..#.##.#.##"}, {'H', "#.##.#####.##.#"},  {'I', "###.#..#..#.###"},
-      {'J', "..#..#..##.#.#."}, {'K', "#.##.###.#.##.#"}, {'L', "#..#..#..#..###"}, {'M', "#.########.##.#"},
-      {'N', "##.#.##.##.##.#"}, {'O', ".#.#.##.##.#.#."}, {'P', "##.#.###.#..#.."}, {'Q', ".#.#.##.###..##"},
-      {'R', "##.#.###.#.##.#"}, {'S', ".###...#...###."}, {'T', "###.#..#..#..#."}, {'U', "#.##.##.##.####"},
-      {'V', "#.##.##.##.#.#."}, {'W', "#.##.########.#"},  {'X', "#.##.#.#.#.##.#"}, {'Y', "#.##.#.#..#..#."},
-      {'Z', "###..#.#.#..###"}, {'.', ".............#."}, {',', "..........#.#.."}, {'-', "......###......"},
-      {'+', "....#.###.#...."}, {'_', "............###"}, {'(', "..#.#..#..#...#"}, {')', "#...#..#..#.#.."},
-      {':', "....#.....#...."}, {'=', "...###...###..."}, {'/', "..#..#.#.#..#.."}, {'^', ".#.#.#........."},
-      {'?', "###..#.##....#."}, {'[', "##.#..#..#..##."}, {']', ".##..#..#..#.##"}, {'*', "#.#.#.#.#......"},
-      {'%', "#....#.#.#....#"}, {'|', ".#..#..#..#..#."}, {'#', "#.####.####.#.#"}, {'<', "..#.#.#...#...#"},
-      {'>', "#...#...#.#.#.."}};
-  return glyphs;
+// `s` as stb_easy_font takes it: writable, NUL-terminated, printable ASCII only (it indexes its glyph table
+// by the byte; anything else, UTF-8 names included, is drawn as '?').
+std::vector<char> font_text(const std::string& s) {
+  std::vector<char> text;
+  for (char ch : s) text.push_back(ch >= 32 && ch <= 126 ? ch : '?');
+  text.push_back('\0');
+  return text;
+}
+
+// The strokes of `s` at the origin, in font units: one box (x0, y0, x1, y1) per quad stb_easy_font emits.
+std::vector<std::array<float, 4>> glyph_boxes(const std::string& s) {
+  // stb_easy_font writes 4 vertices of 16 bytes per quad.
+  std::vector<char> text = font_text(s);
+  std::vector<char> vertices(s.size() * 1024 + 64);  // a glyph has at most a dozen strokes
+  stb_easy_font_spacing(kFontSpacing);
+  const int quads = stb_easy_font_print(0, 0, text.data(), nullptr, vertices.data(), static_cast<int>(vertices.size()));
+  std::vector<std::array<float, 4>> out;
+  for (int q = 0; q < quads; ++q) {
+    float x0 = 1e30f, y0 = 1e30f, x1 = -1e30f, y1 = -1e30f;
+    for (int v = 0; v < 4; ++v) {
+      float xy[2];
+      std::memcpy(xy, vertices.data() + (4 * q + v) * 16, sizeof xy);
+      x0 = std::min(x0, xy[0]), x1 = std::max(x1, xy[0]), y0 = std::min(y0, xy[1]), y1 = std::max(y1, xy[1]);
+    }
+    out.push_back({x0, y0, x1, y1});
+  }
+  return out;
 }
 
 struct Canvas {
@@ -83,23 +99,21 @@ struct Canvas {
       rect(x, y, 2, 2, c);
     }
   }
-  // Text with its top-left corner at (x, y); returns the width drawn.
+  // Text with its top-left corner (the top of a capital) at (x, y); returns the width drawn.
   int text(int x, int y, const std::string& s, const Rgb& c) {
-    for (std::size_t i = 0; i < s.size(); ++i) {
-      char ch = s[i];
-      if (ch >= 'a' && ch <= 'z') ch = static_cast<char>(ch - 'a' + 'A');
-      auto g = font().find(ch);
-      const char* bits = g == font().end() ? font().at('?') : g->second;
-      for (int r = 0; r < 5; ++r)
-        for (int k = 0; k < 3; ++k)
-          if (bits[r * 3 + k] == '#')
-            rect(x + static_cast<int>(i) * kAdvance + k * kFontScale, y + r * kFontScale, kFontScale, kFontScale, c);
+    for (const auto& [x0, y0, x1, y1] : glyph_boxes(s)) {
+      const int px = x + static_cast<int>(std::lround(x0 * kFontScale)), py = y + static_cast<int>(std::lround(y0 * kFontScale));
+      rect(px, py, static_cast<int>(std::lround((x1 - x0) * kFontScale)), static_cast<int>(std::lround((y1 - y0) * kFontScale)), c);
     }
-    return static_cast<int>(s.size()) * kAdvance;
+    return text_width(s);
   }
   void text_right(int right, int y, const std::string& s, const Rgb& c) { text(right - text_width(s), y, s, c); }
   void text_centred(int centre, int y, const std::string& s, const Rgb& c) { text(centre - text_width(s) / 2, y, s, c); }
-  static int text_width(const std::string& s) { return static_cast<int>(s.size()) * kAdvance - kFontScale; }
+  static int text_width(const std::string& s) {
+    std::vector<char> text = font_text(s);
+    stb_easy_font_spacing(kFontSpacing);
+    return static_cast<int>(std::lround((stb_easy_font_width(text.data()) + kFontSpacing) * kFontScale));
+  }
 };
 
 std::string number_label(double v) { return format_number("%.3g", v); }
@@ -142,7 +156,7 @@ void waterfall_panel(Canvas& c, int top, const LayerLosses& l, const LayerLosses
   LogScale scale;
   for (float v : t.waterfall) scale.include(v);
   scale.finish();
-  c.text(kPlotLeft, top + 6, t.name + (chain ? " (log10: time across, u along the chain down)" : " (log10: time across, training down)"), kInk);
+  c.text(kPlotLeft, top + 4, t.name + (chain ? " (log10; time across, u down the chain)" : " (log10; time across, training down)"), kInk);
   for (int py = 0; py < kPlotHeight; ++py) {
     const std::size_t row = static_cast<std::size_t>(py) * rows / kPlotHeight;
     for (int px = 0; px < kPlotWidth; ++px) {
@@ -160,7 +174,7 @@ void waterfall_panel(Canvas& c, int top, const LayerLosses& l, const LayerLosses
     c.rect(kPlotLeft + px, y0 + kPlotHeight + 1, 1, 4, kInk);
     c.text_centred(kPlotLeft + px, y0 + kPlotHeight + 7, number_label(l.times[col]), kInk);
   }
-  c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 22, "time (s)", kInk);
+  c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 25, "time (s)", kInk);
   for (int k = 0; k <= 2; ++k) {
     const int py = k * (kPlotHeight - 1) / 2;
     const std::size_t row = static_cast<std::size_t>(py) * rows / kPlotHeight;
@@ -190,7 +204,7 @@ void history_panel(Canvas& c, int top, const LayerLosses& l) {
   for (const LayerLosses::Term& t : l.terms)
     for (float v : t.history) scale.include(v);
   scale.finish();
-  c.text(kPlotLeft, top + 6, "loss history (mean per row, log10)", kInk);
+  c.text(kPlotLeft, top + 4, "loss history (mean per row, log10)", kInk);
   c.frame(kPlotLeft, y0, kPlotWidth, kPlotHeight, kFrame);
   auto y_of = [&](double u) { return y0 + static_cast<int>(std::lround((1.0 - u) * (kPlotHeight - 2))); };
   if (!scale.empty)
@@ -206,7 +220,7 @@ void history_panel(Canvas& c, int top, const LayerLosses& l) {
     c.rect(x_of(row), y0 + kPlotHeight + 1, 1, 4, kInk);
     c.text_centred(x_of(row), y0 + kPlotHeight + 7, std::to_string(l.iterations[static_cast<std::size_t>(row)]), kInk);
   }
-  c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 22, "iteration (rows as in the waterfalls)", kInk);
+  c.text_centred(kPlotLeft + kPlotWidth / 2, y0 + kPlotHeight + 25, "iteration (rows as in the waterfalls)", kInk);
 
   int legend_y = y0;
   for (std::size_t i = 0; i < l.terms.size(); ++i) {
@@ -241,12 +255,34 @@ std::string waterfall_png(const LayerLosses& l) {
       fail(Exit::internal, who + "chain term " + t.name + " does not match the grid");
 
   const int terms = static_cast<int>(l.terms.size()), chain = static_cast<int>(l.chain_terms.size());
-  Canvas c(kPngWidth, png_height(terms, chain));
+  const bool note = closed_form(l);
+  Canvas c(kPngWidth, note ? png_closed_form_height(terms, chain) : png_height(terms, chain));
   c.text(8, 6, l.name + "  (layer " + l.layer + ", node " + std::to_string(l.node) + ")", kInk);
-  for (int i = 0; i < terms; ++i) waterfall_panel(c, kTitleHeight + i * kPanelHeight, l, l.terms[static_cast<std::size_t>(i)]);
-  history_panel(c, kTitleHeight + terms * kPanelHeight, l);
-  for (int i = 0; i < chain; ++i)
-    waterfall_panel(c, kTitleHeight + (terms + 1 + i) * kPanelHeight, l, l.chain_terms[static_cast<std::size_t>(i)], true);
+  int top = kTitleHeight;
+  if (note) {
+    // Nothing was trained: a waterfall would be its one row repeated. Say so, with the loss it has.
+    const int height = png_note_height(terms);
+    c.rect(8, top + 2, kPngWidth - 16, height - 8, kNote);
+    c.text(16, top + 8, kClosedFormText, kInk);
+    std::string line = "final loss:";
+    int y = top + 8 + kNoteLine;
+    for (int i = 0; i < terms; ++i) {
+      const LayerLosses::Term& t = l.terms[static_cast<std::size_t>(i)];
+      const float v = !t.history.empty() ? t.history.back() : t.waterfall.empty() ? 0.f : t.waterfall.back();
+      line += " " + t.name + " " + number_label(v) + (i + 1 < terms ? "," : "");
+      if ((i + 1) % kNoteTermsPerLine == 0 || i + 1 == terms) {
+        c.text(16, y, line, kInk);
+        line = "  ";
+        y += kNoteLine;
+      }
+    }
+    top += height;
+  } else {
+    for (int i = 0; i < terms; ++i) waterfall_panel(c, top + i * kPanelHeight, l, l.terms[static_cast<std::size_t>(i)]);
+    history_panel(c, top + terms * kPanelHeight, l);
+    top += (terms + 1) * kPanelHeight;
+  }
+  for (int i = 0; i < chain; ++i) waterfall_panel(c, top + i * kPanelHeight, l, l.chain_terms[static_cast<std::size_t>(i)], true);
 
   std::string bytes;
   const auto append = [](void* out, void* data, int n) { static_cast<std::string*>(out)->append(static_cast<const char*>(data), static_cast<std::size_t>(n)); };

@@ -6,7 +6,10 @@
 //   viridis - with tick labels, axis names and a colour bar in decades;
 //   the loss history: every term's mean loss per row as a line, log10 scale, with a legend;
 //   chain layers: per chain term its (t, u) map, time across and u (the chain's nodes) down.
-// 8-bit RGB through stb_image_write, deterministic bytes; labels in a built-in 3x5 bitmap font.
+// A fit solved in closed form trained nothing: instead of the waterfalls and the history (one row
+// repeated) its image holds a note saying so, with the final loss per term (png_closed_form_height).
+// 8-bit RGB through stb_image_write, deterministic bytes; labels in stb_easy_font (upper and lower case) at
+// 2 pixels per stroke.
 #pragma once
 
 #include <array>
@@ -24,10 +27,20 @@ constexpr int kPlotLeft = 88, kPlotWidth = 384;   // plot area of every panel, x
 constexpr int kPlotTop = 24, kPlotHeight = 160;   // plot area, y within its panel
 constexpr int kPanelHeight = kPlotTop + kPlotHeight + 40;
 constexpr int kTitleHeight = 24;                  // above the first panel
-constexpr int kPngWidth = kPlotLeft + kPlotWidth + 104;
+constexpr int kPngWidth = kPlotLeft + kPlotWidth + 136;
+constexpr int kNoteLine = 20;                     // a closed-form fit's note: a line of text
+constexpr int kNoteTermsPerLine = 2;              // its final loss, this many terms per line
 }  // namespace png_layout
 constexpr int png_height(int terms, int chain_terms = 0) {
   return png_layout::kTitleHeight + (terms + 1 + chain_terms) * png_layout::kPanelHeight;
+}
+// A fit solved in closed form (diag::closed_form): the title, a note "closed form: no training" with the
+// final loss per term (kNoteTermsPerLine a line), then its chain maps if any.
+constexpr int png_note_height(int terms) {
+  return 12 + (1 + (terms + png_layout::kNoteTermsPerLine - 1) / png_layout::kNoteTermsPerLine) * png_layout::kNoteLine;
+}
+constexpr int png_closed_form_height(int terms, int chain_terms = 0) {
+  return png_layout::kTitleHeight + png_note_height(terms) + chain_terms * png_layout::kPanelHeight;
 }
 
 // The PNG bytes of one layer (the HTML report embeds the same images).

@@ -19,24 +19,39 @@ using nlohmann::json;
 
 std::string demo_glb() { return page_glb(gltf::load(test::testdata("demo.gltf").string())); }
 
-// At the limit the glTF is embedded, one byte below it linked.
-TEST(PageModel, EmbedsUpToTheLimitAndLinksAbove) {
+// At the limit the glTF is embedded, one byte below it linked: from another folder by its GLB form copied
+// beside the page (a relative link out of the page's folder, and the .bin and images the .gltf's URIs name
+// relative to it, are not there for a server rooted at the page or a copied folder).
+TEST(PageModel, EmbedsUpToTheLimitAndAboveCopiesItsGlbBesideThePage) {
   test::TempDir dir;
   fs::create_directories(dir / "sub");
   const std::string page = (dir / "sub/page.html").string();
   const std::string glb = demo_glb();
   const long long n = static_cast<long long>(glb.size());
-  const diag::PageModel in = page_model(test::testdata("demo.gltf").string(), glb, page, n);
+  PageFile copy;
+  const diag::PageModel in = page_model(test::testdata("demo.gltf").string(), glb, page, n, "original", copy);
   EXPECT_EQ(in.label, "demo.gltf");
   EXPECT_EQ(in.glb, glb);
   EXPECT_EQ(in.glb.substr(0, 4), "glTF");  // the .gltf and its .bin as one GLB
   EXPECT_TRUE(in.link.empty());
-  const diag::PageModel out = page_model(test::testdata("demo.gltf").string(), glb, page, n - 1);
+  EXPECT_TRUE(copy.path.empty());
+  const diag::PageModel out = page_model(test::testdata("demo.gltf").string(), glb, page, n - 1, "original", copy);
   EXPECT_TRUE(out.glb.empty());
-  ASSERT_FALSE(out.link.empty());
-  EXPECT_TRUE(fs::path(out.link).is_relative()) << out.link;
-  EXPECT_EQ(fs::path(out.link).filename(), "demo.gltf");
-  EXPECT_TRUE(fs::equivalent(dir / "sub" / out.link, test::testdata("demo.gltf"))) << out.link;
+  EXPECT_EQ(out.link, "page.original.glb");
+  EXPECT_EQ(fs::path(copy.path), dir / "sub" / "page.original.glb");
+  EXPECT_EQ(copy.bytes, glb);
+}
+
+// A glTF in the page's folder is linked where it lies, by its file name: its .bin (and images) resolve
+// beside it as its own URIs name them; nothing is copied.
+TEST(PageModel, AGltfBesideThePageIsLinkedWhereItLies) {
+  test::TempDir dir;
+  fs::copy_file(test::testdata("demo.gltf"), dir / "demo.gltf");
+  PageFile copy;
+  const diag::PageModel m = page_model((dir / "demo.gltf").string(), demo_glb(), (dir / "p.html").string(), 0, "baked", copy);
+  EXPECT_EQ(m.link, "demo.gltf");
+  EXPECT_TRUE(m.glb.empty());
+  EXPECT_TRUE(copy.path.empty());
 }
 
 // The GLB form of a .gltf is the GLB write() makes of it: JSON and BIN chunks, the same accessors.
@@ -147,22 +162,55 @@ TEST(BakeSources, AreWhatViewReadsBack) {
   expect_bake_sources_are_view_sources("b.gltf", true);
 }
 
-// The linked branch end to end: the page names the file beside it and holds no copy of it.
-TEST(WritePage, OverTheLimitThePageLinksTheGltf) {
+// The linked branch end to end: over the limit the page links a copy of each glTF's GLB form beside it
+// (the glTFs lie in another folder), written before the page, and embeds neither; within the limit it
+// embeds them. The GLB copy is the whole asset: the checker texture the .gltf references by URI is inside.
+TEST(WritePage, OverTheLimitThePageLinksCopiesBesideIt) {
   PINNBAKE_SKIP_UNLESS(!diag::three_modules().empty(), "built without three.js");
   test::TempDir dir;
   PageSources s;
-  s.baked = test::testdata("demo.gltf").string();
-  s.baked_glb = demo_glb();
+  s.baked = test::testdata("passthrough.gltf").string();
+  s.baked_glb = page_glb(gltf::load(s.baked));
+  s.original = test::testdata("demo.gltf").string();
+  s.original_glb = demo_glb();
   s.file = {{"nodes", json::array()}};
   const std::string page = (dir / "p.html").string();
   write_page(s, page, 0);
   const std::string html = test::slurp(page);
-  const std::string link = page_model(s.baked, s.baked_glb, page, 0).link;
-  EXPECT_NE(html.find("\"link\":\"" + link + "\""), std::string::npos);
+  EXPECT_NE(html.find("\"link\":\"p.baked.glb\""), std::string::npos);
+  EXPECT_NE(html.find("\"link\":\"p.original.glb\""), std::string::npos);
   EXPECT_EQ(html.find("\"glb\":"), std::string::npos);
+  EXPECT_EQ(test::slurp(dir / "p.baked.glb"), s.baked_glb);
+  EXPECT_EQ(test::slurp(dir / "p.original.glb"), s.original_glb);
+  EXPECT_NE(test::slurp(dir / "p.baked.glb").find(test::slurp(test::testdata("checker.png"))), std::string::npos);
   write_page(s, page, 1 << 20);
   EXPECT_NE(test::slurp(page).find("\"glb\":\"" + diag::base64(s.baked_glb) + "\""), std::string::npos);
+}
+
+// The page's copy never replaces an input: an original beside the page named as the baked glTF's copy
+// would be (p.baked.glb) is exit 2 naming it, stays as it was, and the page is not written. Checking only
+// the input the copy is made of (the baked glTF, elsewhere) would overwrite the original.
+TEST(WritePage, ACopyNeverOverwritesAnInput) {
+  PINNBAKE_SKIP_UNLESS(!diag::three_modules().empty(), "built without three.js");
+  test::TempDir dir;
+  const fs::path input = dir / "p.baked.glb";
+  gltf::write(gltf::load(test::testdata("demo.gltf").string()), {}, input.string());
+  const std::string before = test::slurp(input);
+  PageSources s;
+  s.baked = test::testdata("passthrough.gltf").string();
+  s.baked_glb = page_glb(gltf::load(s.baked));
+  s.original = input.string();
+  s.original_glb = before;
+  s.file = {{"nodes", json::array()}};
+  const std::string message = test::error_message([&] { write_page(s, (dir / "p.html").string(), 0); }, Exit::bad_input);
+  EXPECT_NE(message.find(input.string()), std::string::npos) << message;
+  EXPECT_EQ(test::slurp(input), before);
+  EXPECT_FALSE(fs::exists(dir / "p.html"));
+  // Elsewhere, the same page is written, the original linked where it lies (beside the page).
+  write_page(s, (dir / "q.html").string(), 0);
+  EXPECT_EQ(test::slurp(input), before);
+  EXPECT_NE(test::slurp(dir / "q.html").find("\"link\":\"p.baked.glb\""), std::string::npos);
+  EXPECT_TRUE(fs::exists(dir / "q.baked.glb"));
 }
 
 }  // namespace

@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cfloat>
 #include <map>
 
 #include "core/fs.h"
+#include "diag/report_fields.h"
 #include "test_util.h"
 
 namespace pinnbake::diag {
@@ -98,6 +100,62 @@ TEST(HtmlPage, LossesAreDataForTheCanvasNotImages) {
   EXPECT_EQ(page_data(page)["tracks"][0]["losses"]["terms"].size(), 2u);
   EXPECT_TRUE(page_data(page)["tracks"][1]["losses"].is_null());
   EXPECT_EQ(page.find("data:image/"), std::string::npos);
+}
+
+// A fit solved in closed form trained nothing: its loss canvas is a one-line note saying so with the final
+// loss (the script draws data-note), not panels of one row repeated; a trained fit keeps its panels.
+TEST(HtmlPage, ClosedFormFitsLossesAreANote) {
+  json closed = node("Spring", "ok", 2), trained = node("Bounce", "ok", 2);
+  closed["solver"] = "closed-form";
+  closed["final_loss"] = {{"momentum", 2.5e-8}, {"keys", 0}};
+  trained["solver"] = "trained";
+  Page p;
+  p.file = {{"nodes", {closed, trained}}};
+  const json losses{{"terms", json::array({json::object(), json::object()})}, {"chain", json::array()}};
+  p.nodes = {{losses}, {losses}};
+  const std::string page = html_page(p);
+  EXPECT_EQ(count(page, "<canvas class=\"losses closed-form\" data-row=\"0\" width=\"600\" height=\"40\" "
+                        "data-note=\"closed form: no training; final loss keys 0, momentum 2.5e-08\""),
+            1u) << page.substr(page.find("<article"), 2000);
+  EXPECT_EQ(count(page, "<canvas class=\"losses\" data-row=\"1\" width=\"600\" height=\"" + std::to_string(3 * 190 + 24) + "\">"), 1u);
+  EXPECT_EQ(count(page, "closed form: no training"), 2u);  // the note and its aria-label; none for the trained fit
+  EXPECT_NE(page.find("canvas.dataset.note"), std::string::npos);  // the script draws the note
+}
+
+// The report's field names are defined once (diag/report_fields.h): the page's data gives the script the
+// names its rows are keyed by (data.fields), each row holds the report's value under that name, and the
+// script reads a row's report fields only through them (row[F.node], never row.node), naming no field the
+// data does not give. A script that spelled a field itself fails the last loop.
+TEST(HtmlPage, ScriptReadsTheReportsFieldsByTheNamesThePageGives) {
+  json n = node("Top", "ok", 2);
+  n["animation"] = 3;
+  n["solver"] = "trained";
+  Page p;
+  p.file = {{"nodes", {n}}};
+  const std::string page = html_page(p);
+  const json data = page_data(page);
+  const json& row = data["tracks"][0];
+  ASSERT_TRUE(data["fields"].is_object());
+  EXPECT_EQ(data["fields"].size(), std::size(field::kPageFields));
+  for (const char* f : field::kPageFields) {
+    EXPECT_EQ(data["fields"][f], f);
+    EXPECT_EQ(row[f], n.contains(f) ? n[f] : json()) << f;
+  }
+  EXPECT_EQ(row[field::kNode], 1);
+  EXPECT_EQ(row[field::kAnimation], 3);
+  const auto a = page.find("<script type=\"module\">");
+  ASSERT_NE(a, std::string::npos);
+  const std::string script = page.substr(a, page.find("</script>", a) - a);
+  for (const char* f : field::kPageFields)
+    for (const std::string& direct : {std::string("row.") + f, std::string("]?.") + f + " "})
+      EXPECT_EQ(script.find(direct), std::string::npos) << direct;
+  for (std::size_t at = script.find("F."); at != std::string::npos; at = script.find("F.", at + 1)) {
+    if (at > 0 && (std::isalnum(static_cast<unsigned char>(script[at - 1])) || script[at - 1] == '_')) continue;  // not F
+    std::size_t end = at + 2;
+    while (end < script.size() && (std::isalnum(static_cast<unsigned char>(script[end])) || script[end] == '_')) ++end;
+    const std::string name = script.substr(at + 2, end - at - 2);
+    EXPECT_TRUE(data["fields"].contains(name)) << "the script reads F." << name << ", which the page does not give";
+  }
 }
 
 // One byte per cell on whole decades, at least 6 of them: 1e-3 and 1e-1 in a [1e-7, 1e-1] scale; zero is

@@ -115,6 +115,54 @@ TEST(WaterfallPng, AllZeroTermIsTheBottomColourNotAnError) {
   EXPECT_EQ(plot_pixel(im, 0, 10, 10), viridis(0));
 }
 
+// A fit solved in closed form trained nothing: its PNG is the title and a note saying so with the final
+// loss, not a waterfall of one row repeated (nor a colour bar): no pixel of viridis' ends, the note's box
+// with ink on it, and a shorter image. Files without a solver attribute tell it by their rows, all at
+// iteration 0. Drawing the panels whatever the solver fails the height and colour checks.
+TEST(WaterfallPng, ClosedFormFitIsANoteNotAWaterfall) {
+  LayerLosses l = two_by_two({"keys", "momentum", "total"});
+  l.iterations = {0, 0};
+  l.solver = "closed-form";
+  for (const std::string solver : {"closed-form", ""}) {
+    SCOPED_TRACE(solver);
+    l.solver = solver;
+    const Image im = decode(waterfall_png(l));
+    EXPECT_EQ(im.width, kPngWidth);
+    EXPECT_EQ(im.height, png_closed_form_height(3));
+    EXPECT_LT(im.height, png_height(3) / 4);
+    int ink = 0, box = 0;
+    for (int y = 0; y < im.height; ++y)
+      for (int x = 0; x < im.width; ++x) {
+        const Rgb c = im.at(x, y);
+        EXPECT_NE(c, viridis(0));
+        EXPECT_NE(c, viridis(1));
+        if (y >= kTitleHeight) box += c == Rgb{233, 236, 239}, ink += c == Rgb{40, 40, 40};
+      }
+    EXPECT_GT(box, 1000);  // the note's box
+    EXPECT_GT(ink, 200);   // its two lines of text: "closed form: no training", the final loss
+  }
+  // A trained fit keeps its panels.
+  l.solver = "trained";
+  l.iterations = {0, 100};
+  EXPECT_EQ(decode(waterfall_png(l)).height, png_height(3));
+}
+
+// Labels are drawn in a font with lower case: a name in lower case is not drawn as its upper case (the
+// old 3x5 font drew both alike), and a capital is 7 strokes of 2 pixels tall.
+TEST(WaterfallPng, LabelsHaveLowerCase) {
+  LayerLosses lower = two_by_two({"a"}), upper = lower;
+  lower.name = "spring", upper.name = "SPRING";
+  const Image a = decode(waterfall_png(lower)), b = decode(waterfall_png(upper));
+  int differ = 0, top = kTitleHeight, bottom = 0;
+  for (int y = 0; y < kTitleHeight; ++y)
+    for (int x = 0; x < 70; ++x) {  // "SPRING" and "spring", not the layer that follows
+      differ += a.at(x, y) != b.at(x, y);
+      if (b.at(x, y) != Rgb{255, 255, 255}) top = std::min(top, y), bottom = std::max(bottom, y);
+    }
+  EXPECT_GT(differ, 50);
+  EXPECT_EQ(bottom - top + 1, 14);  // "SPRING": capitals only, no descender
+}
+
 TEST(WaterfallPng, InconsistentGridIsAnInternalError) {
   LayerLosses l = two_by_two({"a"});
   l.terms[0].waterfall.pop_back();

@@ -336,7 +336,10 @@ test('the demo page in headless chromium', { timeout: 300000 }, async () => {
         assert.equal(plotted[i].kind, nodes[i].path, `row ${i}'s plot`);
         assert.ok(plotted[i].keys > 0 && plotted[i].series >= 2, `row ${i}'s plot: ${JSON.stringify(plotted[i])}`);
         assert.ok(plotted[i].losses && plotted[i].losses.terms > 0, `row ${i}'s losses: ${JSON.stringify(plotted[i].losses)}`);
+        // A fit solved in closed form trained nothing: its losses are the note, not panels of one row.
+        assert.equal(plotted[i].losses.closedForm === true, nodes[i].solver === 'closed-form', `row ${i}'s losses: ${JSON.stringify(plotted[i].losses)}`);
       }
+      assert.ok(nodes.some((n) => n.solver === 'closed-form') && nodes.some((n) => n.solver === 'trained'), 'the demo has both solvers');
     });
   } finally {
     rmSync(dir, { recursive: true, force: true });

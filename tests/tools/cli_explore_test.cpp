@@ -1,4 +1,6 @@
-// `pinnbake explore`: the --quick study as CI runs it. The CSV the CLI wrote is read back
+// `pinnbake explore`: the --quick study as CI runs it, over its 3 default seeds, on the network alone (the
+// thesis's findings are about training the network; on the bake's path appendix A's physical keys are
+// answered in closed form, whatever the points), at 300 L-BFGS iterations. The CSV the CLI wrote is read back
 // with this file's own CSV reader and checked for its structure and for the facts that must hold:
 // exact keys miss no key by more than 1e-9 of the scene scale in any run (key velocities: of the speed
 // scale, velocity-only keys included), and 100 collocation points beat 10 on appendix A's physical keys
@@ -16,6 +18,8 @@ namespace pinnbake::test::cli {
 namespace {
 
 using Table = std::vector<std::map<std::string, std::string>>;
+
+const std::string kQuick = "explore --quick --network-alone --iterations 300 ";
 
 // RFC 4180: quoted fields may hold commas, quotes ("") and newlines.
 Table read_csv(const std::string& text, std::vector<std::string>* header) {
@@ -68,7 +72,7 @@ class ExploreQuick : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir;
-    run_ = new RunResult(pinnbake("explore --quick --jobs 2 -o " + quote((dir_->path / "q").string())));
+    run_ = new RunResult(pinnbake(kQuick + "--jobs 2 -o " + quote((dir_->path / "q").string())));
   }
   static void TearDownTestSuite() {
     delete run_;
@@ -86,11 +90,19 @@ TEST_F(ExploreQuick, CsvHasEverySettingAndMetricPerRun) {
   std::vector<std::string> header;
   const Table t = read_csv(slurp(out("runs.csv")), &header);
   for (const char* c : {"id", "study", "keys", "w_m", "w_e", "w_b", "collocation", "key_type", "placement", "realism",
-                        "learn_stiffness", "seed", "points", "scale", "max_error", "rms_error", "max_key_miss", "omega",
-                        "iterations", "seconds", "status"})
+                        "learn_stiffness", "baseline", "base_seed", "seed", "points", "scale", "max_error", "rms_error",
+                        "max_key_miss", "omega", "iterations", "seconds", "status"})
     EXPECT_NE(std::find(header.begin(), header.end(), c), header.end()) << c;
-  ASSERT_GE(t.size(), 24u);
-  EXPECT_LE(t.size(), 60u);
+  ASSERT_GE(t.size(), 3 * 24u);
+  EXPECT_LE(t.size(), 3 * 60u);
+  std::map<std::string, int> per_seed;
+  for (const auto& r : t) {
+    ++per_seed[r.at("base_seed")];
+    EXPECT_EQ(r.at("baseline"), "off") << r.at("id");  // --network-alone
+  }
+  EXPECT_EQ(per_seed.size(), 3u);
+  EXPECT_EQ(per_seed["1"], per_seed["2"]);
+  EXPECT_EQ(per_seed["1"], per_seed["3"]);
   EXPECT_NE(std::find(header.begin(), header.end(), "max_velocity_miss"), header.end());
   std::set<std::string> ids, studies, modes;
   for (const auto& r : t) {
@@ -178,6 +190,8 @@ TEST_F(ExploreQuick, HundredPointsBeatTenOnAppendixA) {
   const std::string findings = slurp(out("FINDINGS.md"));
   EXPECT_NE(findings.find("## 2. 10 collocation points"), std::string::npos);
   EXPECT_NE(findings.find("**Exact: keys are hit**: holds"), std::string::npos) << findings;
+  EXPECT_NE(findings.find("Path: the network alone"), std::string::npos) << findings;
+  EXPECT_NE(findings.find("Over 3 seeds (1, 2, 3)"), std::string::npos) << findings;
 }
 
 // A rerun finds every run in runs.csv and fits nothing; every file comes out byte-identical (the
@@ -185,7 +199,7 @@ TEST_F(ExploreQuick, HundredPointsBeatTenOnAppendixA) {
 TEST_F(ExploreQuick, RerunReusesEveryRow) {
   std::map<std::string, std::string> before;
   for (const auto& e : fs::directory_iterator(out(""))) before[e.path().filename().string()] = slurp(e.path());
-  const RunResult again = pinnbake("explore --quick --jobs 2 -o " + quote(out("").string()));
+  const RunResult again = pinnbake(kQuick + "--jobs 2 -o " + quote(out("").string()));
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_NE(again.err.find(" 0 runs fitted, "), std::string::npos) << again.err;
   EXPECT_GE(before.size(), 10u);
@@ -195,7 +209,7 @@ TEST_F(ExploreQuick, RerunReusesEveryRow) {
 // One job instead of two: the same rows (seconds aside) and the same figure bytes.
 TEST_F(ExploreQuick, SameRowsWhateverTheJobs) {
   const fs::path other = dir_->path / "one";
-  const RunResult r = pinnbake("explore --quick --study weights --jobs 1 -o " + quote(other.string()));
+  const RunResult r = pinnbake(kQuick + "--study weights --jobs 1 -o " + quote(other.string()));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::vector<std::string> header;
   std::map<std::string, std::map<std::string, std::string>> two;
@@ -216,7 +230,7 @@ TEST_F(ExploreQuick, SameRowsWhateverTheJobs) {
 
 TEST(CliExplore, BadOptionsAreUsageErrors) {
   TempDir dir;
-  for (const char* args : {"--jobs 999", "--study both", "--iterations 0", "--seed -1", "--nodes Slow"}) {
+  for (const char* args : {"--jobs 999", "--study both", "--iterations 0", "--seed -1", "--seeds 2", "--nodes Slow"}) {
     const RunResult r = pinnbake("explore -o " + quote(dir.path.string()) + " " + std::string(args));
     EXPECT_EQ(r.exit_code, 1) << args;
     EXPECT_TRUE(one_line(r.err)) << r.err;
@@ -225,24 +239,41 @@ TEST(CliExplore, BadOptionsAreUsageErrors) {
   EXPECT_EQ(none.exit_code, 1);
 }
 
-// Node mode on the demo's Spring node (5 keys): every setting ranked, exact runs on the keys.
-TEST(CliExplore, NodeModeRanksSettingsForTheNode) {
+// Node mode on the demo's Spring node (5 keys on one spring): every setting ranked over 3 seeds, exact runs
+// on the keys. By default on the bake's path, where keys on a spring are answered in closed form (0
+// iterations, as `bake` does); --network-alone trains the network for them, and the output says which.
+TEST(CliExplore, NodeModeRanksTheBakesPathOverSeeds) {
   TempDir dir;
-  const RunResult r = pinnbake("explore " + quote(testdata("demo.gltf").string()) + " --nodes Spring --jobs 2 --iterations 200 -o " +
-                               quote(dir.path.string()));
+  const std::string node = "explore " + quote(testdata("demo.gltf").string()) + " --nodes Spring --jobs 2 --iterations 200 ";
+  const RunResult r = pinnbake(node + "-o " + quote(dir.path.string()));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("| rank | keys |"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("Spring"), std::string::npos);
+  EXPECT_NE(r.out.find("Path: the bake's"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Over 3 seeds (1, 2, 3)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("**Ranking: "), std::string::npos) << r.out;
   std::vector<std::string> header;
   const Table t = read_csv(slurp(dir / "runs.csv"), &header);
-  EXPECT_EQ(t.size(), 18u);  // exact: 3 point counts x damping on/off; soft: also 2 key weights
+  EXPECT_EQ(t.size(), 3 * 18u);  // per seed exact: 3 point counts x damping on/off; soft: also 2 key weights
   for (const auto& row : t) {
     EXPECT_EQ(row.at("study"), "node");
     EXPECT_EQ(row.at("max_error"), "");  // no analytic truth for a user's node
+    EXPECT_EQ(row.at("baseline"), "on");
     if (row.at("keys") == "exact" && fitted(row)) {
       EXPECT_LE(number(row, "max_key_miss"), 1e-9 * number(row, "scale"));
+      EXPECT_EQ(row.at("iterations"), "0") << row.at("id");  // closed form
     }
   }
+  TempDir alone;
+  const RunResult n = pinnbake(node + "--network-alone -o " + quote(alone.path.string()));
+  ASSERT_EQ(n.exit_code, 0) << n.err;
+  EXPECT_NE(n.out.find("Path: the network alone"), std::string::npos) << n.out;
+  int trained = 0;
+  for (const auto& row : read_csv(slurp(alone / "runs.csv"), &header)) {
+    EXPECT_EQ(row.at("baseline"), "off");
+    trained += row.at("keys") == "exact" && number(row, "iterations") > 0;
+  }
+  EXPECT_EQ(trained, 3 * 6);
   const RunResult quick = pinnbake("explore " + quote(testdata("demo.gltf").string()) + " --quick -o " + quote(dir.path.string()));
   EXPECT_EQ(quick.exit_code, 1);
 }

@@ -192,12 +192,13 @@ TEST_F(DemoOutputs, DiagPngWritesADecodableWaterfallPerLayer) {
   ASSERT_EQ(png_->exit_code, 0) << png_->err;
   const std::vector<PanelRows> rows = check_pngs(exr(), png_dir(), "demo");
   ASSERT_EQ(rows.size(), 3u);
-  // Spring's keys lie on a spring: the closed form answers it untrained, so every waterfall row is the
-  // starting one. Bounce and Sway train: the loss over time changes from the first row to the last, a
-  // waterfall of more than one row.
+  // Spring's keys lie on a spring: the closed form answers it untrained, and its PNG says so (a note, no
+  // waterfall of one row repeated). Bounce and Sway train: the loss over time changes from the first row
+  // to the last, a waterfall of more than one row.
   EXPECT_EQ(rows[0].layer, "Spring");
-  EXPECT_EQ(rows[0].change, 0.0);
+  EXPECT_TRUE(rows[0].closed_form);
   for (int i : {1, 2}) {
+    EXPECT_FALSE(rows[i].closed_form) << rows[i].layer;
     EXPECT_GT(rows[i].change, 10.0) << rows[i].layer;
     std::printf("  observed %s: first and last waterfall rows differ by %.1f of 255 on average\n", rows[i].layer.c_str(), rows[i].change);
   }

@@ -40,7 +40,8 @@ TEST_F(ViewTest, BakeHtmlWritesOnePageUnderTwoMegabytes) {
   EXPECT_LT(page.size(), kMaxDemoPage);
   const nlohmann::json report = read_json(dir / "demo.report.json");
   EXPECT_EQ(table_rows(page), report["files"][0]["nodes"].size());
-  EXPECT_EQ(count(page, "<canvas class=\"losses\""), 3u);   // a waterfall per spring
+  EXPECT_EQ(count(page, "<canvas class=\"losses\""), 2u);   // a waterfall per trained spring (Bounce, Sway)
+  EXPECT_EQ(count(page, "<canvas class=\"losses closed-form\""), 1u);  // Spring, solved in closed form: a note
   EXPECT_EQ(count(page, "<canvas class=\"plot\""), 3u);     // a plot per node, drawn by the page
   EXPECT_EQ(count(page, "data:image/"), 0u);                  // no image embedded per node
   EXPECT_EQ(count(page, "\"glb\":\""), 2u);                    // original and baked embedded
@@ -54,7 +55,8 @@ TEST_F(ViewTest, ViewOfAnExistingBakeMatchesTheReportAndLinksOverTheLimit) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string page = slurp(dir / "page/demo.html");
   EXPECT_EQ(table_rows(page), 3u);
-  EXPECT_EQ(count(page, "<canvas class=\"losses\""), 3u);  // the EXR the report names
+  EXPECT_EQ(count(page, "<canvas class=\"losses"), 3u);  // the EXR the report names
+  EXPECT_EQ(count(page, "<canvas class=\"losses closed-form\""), 1u);  // Spring: a note, no training to draw
   EXPECT_EQ(count(page, "<canvas class=\"plot\""), 3u);
   EXPECT_EQ(count(page, "\"glb\":\""), 2u);                   // the original: the report's input
   const RunResult linked = pinnbake("view " + quote((dir / "demo.glb").string()) + " --html-embed-bytes 0 -o " +
@@ -62,7 +64,12 @@ TEST_F(ViewTest, ViewOfAnExistingBakeMatchesTheReportAndLinksOverTheLimit) {
   ASSERT_EQ(linked.exit_code, 0) << linked.err;
   const std::string l = slurp(dir / "page/linked.html");
   EXPECT_EQ(count(l, "\"glb\":\""), 0u);
-  EXPECT_NE(l.find("\"link\":\"../demo.glb\""), std::string::npos);
+  // The bake lies outside the page's folder: its GLB form is copied beside the page and linked there, as
+  // is the original's (testdata/demo.gltf and its .bin as one GLB); the bake itself is untouched.
+  EXPECT_NE(l.find("\"link\":\"linked.baked.glb\""), std::string::npos);
+  EXPECT_NE(l.find("\"link\":\"linked.original.glb\""), std::string::npos);
+  EXPECT_EQ(slurp(dir / "page/linked.baked.glb"), slurp(dir / "demo.glb"));
+  EXPECT_EQ(slurp(dir / "page/linked.original.glb").substr(0, 4), "glTF");
   EXPECT_EQ(pinnbake("view " + quote((dir / "demo.glb").string()) + " --html-embed-bytes -1 -o x.html").exit_code, kUsage);
 }
 

@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "bake/explore.h"
+#include "explore/explore.h"
 #include "bake/options.h"
 #include "core/fs.h"
 #include "test_util.h"
@@ -40,7 +40,7 @@ TEST(Readme, LimitsTableIsTheOneTheCodePrints) {
 }
 
 TEST(Readme, ExploreOptionsTableIsTheOneTheCodeHas) {
-  EXPECT_EQ(marked("docs/explore.md", "explore-table"), bake::explore_markdown()) << "update docs/explore.md from bake::explore_markdown()";
+  EXPECT_EQ(marked("docs/explore.md", "explore-table"), explore::explore_markdown()) << "update docs/explore.md from explore::explore_markdown()";
 }
 
 // The front door stays short.

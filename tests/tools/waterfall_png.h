@@ -35,10 +35,12 @@ inline std::vector<std::string> terms_of(const fs::path& exr, const std::string&
 
 // Per layer of a bake's EXR, its PNG decoded: the size the layout gives, not one colour, and how the total
 // panel's first (start of training) and last waterfall rows differ: the mean absolute difference of their
-// pixels' luminance (0 to 255).
+// pixels' luminance (0 to 255). A layer solved in closed form (diag --json's solver) has no waterfall: its
+// PNG is the title and the note (png_closed_form_height), the note's box behind its first line.
 struct PanelRows {
   std::string layer;
   double change = 0;
+  bool closed_form = false;
 };
 inline std::vector<PanelRows> check_pngs(const fs::path& exr, const fs::path& png_dir, const std::string& stem) {
   std::vector<PanelRows> out;
@@ -61,6 +63,13 @@ inline std::vector<PanelRows> check_pngs(const fs::path& exr, const fs::path& pn
     }
     const std::vector<std::string> terms = terms_of(exr, layer);
     EXPECT_EQ(static_cast<int>(image.width), diag::png_layout::kPngWidth);
+    if (node.value("solver", "") == "closed-form") {
+      EXPECT_EQ(static_cast<int>(image.height), diag::png_closed_form_height(static_cast<int>(terms.size())));
+      const std::size_t box = (static_cast<std::size_t>(diag::png_layout::kTitleHeight + 4) * image.width + 10) * 3;
+      EXPECT_EQ((std::array<unsigned char, 3>{rgb[box], rgb[box + 1], rgb[box + 2]}), (std::array<unsigned char, 3>{233, 236, 239}));
+      out.push_back({layer, 0, true});
+      continue;
+    }
     EXPECT_EQ(static_cast<int>(image.height), diag::png_height(static_cast<int>(terms.size())));
     std::set<std::array<unsigned char, 3>> colours;
     for (std::size_t i = 0; i + 2 < rgb.size(); i += 3) colours.insert({rgb[i], rgb[i + 1], rgb[i + 2]});

@@ -1,4 +1,4 @@
-#include "bake/explore.h"
+#include "explore/explore.h"
 
 #include <algorithm>
 #include <cctype>
@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -26,7 +27,13 @@
 #include "gltf/load.h"
 #include "gltf/validate.h"
 
-namespace pinnbake::bake {
+namespace pinnbake::explore {
+
+using bake::cli_value;
+using bake::kJobsRange;
+using bake::kMaxSeed;
+using bake::NodeSettings;
+using bake::Range;
 
 namespace {
 
@@ -49,6 +56,8 @@ constexpr double kMissFloor = 1e-16;
 // under a pixel of a 1000-pixel view of the whole motion.
 constexpr double kHitFraction = 1e-3;
 constexpr double kCheckpointSeconds = 2;          // rewrite runs.csv at most this often while running
+// A verdict over fewer seeds says little about the seed's part in it.
+constexpr double kMinSeeds = 3;
 
 const std::vector<double> kWeights{0, 1e-3, 1e-1, 1e1, 1e2};  // thesis section 2.3.1, ascending
 const std::vector<int> kPoints{1, 10, 100};
@@ -102,9 +111,10 @@ fit::FitSettings fit_settings(const ExploreRun& r) {
   s.seed = r.seed();
   s.lbfgs_iterations = r.iterations;
   s.diagnostics = false;
-  // The study measures the network as the thesis trains it: the free-oscillation baseline alone already
-  // solves its one-key problems exactly, whatever the setting under study.
-  s.baseline = false;
+  // The bake's path (the keys' free oscillation under the network where it meets them), or the network
+  // alone as the thesis trains it (--network-alone): the baseline alone already solves a problem whose
+  // keys lie on a spring, whatever the setting under study.
+  s.baseline = r.baseline;
   return s;
 }
 
@@ -288,6 +298,7 @@ const std::vector<RunColumn>& run_columns() {
       stored("realism", [](auto& r) -> auto& { return r.run.realism; }),
       stored("learn_stiffness", [](auto& r) -> auto& { return r.run.learn_stiffness; }),
       stored("learn_damping", [](auto& r) -> auto& { return r.run.learn_damping; }),
+      stored("baseline", [](auto& r) -> auto& { return r.run.baseline; }),
       stored("base_seed", [](auto& r) -> auto& { return r.run.base_seed; }),
       stored("iterations_cap", [](auto& r) -> auto& { return r.run.iterations; }),
       derived("seed", [](const ExploreRow& r) { return r.run.seed(); }),
@@ -360,35 +371,85 @@ double max_of(const std::vector<double>& v) {
 // "Soft" | "Exact", as a FINDINGS verdict starts.
 std::string mode_title(fit::KeyMode m) { return m == fit::KeyMode::soft ? "Soft" : "Exact"; }
 
-const char* verdict(bool measured, bool holds) { return !measured ? "not measured" : holds ? "holds" : "does not hold"; }
+
+// --- over the seeds -------------------------------------------------------------------------------
+
+// The base seeds the rows hold, ascending.
+std::vector<std::uint64_t> seeds_of(const std::vector<ExploreRow>& rows) {
+  std::set<std::uint64_t> s;
+  for (const ExploreRow& r : rows) s.insert(r.run.base_seed);
+  return {s.begin(), s.end()};
+}
+
+std::string seeds_text(const std::vector<std::uint64_t>& seeds) {
+  std::string out;
+  for (std::uint64_t s : seeds) out += (out.empty() ? "" : ", ") + std::to_string(s);
+  return std::to_string(seeds.size()) + (seeds.size() == 1 ? " seed (" : " seeds (") + out + ")";
+}
+
+// A figure over the seeds: "median (min to max)", or one number when they agree; "n/a" with none.
+std::string spread(std::vector<double> v) {
+  std::erase_if(v, [](double x) { return !std::isfinite(x); });
+  if (v.empty()) return "n/a";
+  const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+  if (g3(*lo) == g3(*hi)) return g3(*lo);
+  return g3(median(v)) + " (" + g3(*lo) + " to " + g3(*hi) + ")";
+}
+
+// A verdict over the seeds: one per seed (-1 not measured, 0 does not hold, 1 holds). It is stated only
+// when every seed that measured it gives it; otherwise "varies".
+std::string verdict_over(const std::vector<int>& per_seed) {
+  int measured = 0, holds = 0;
+  for (int v : per_seed) measured += v >= 0, holds += v == 1;
+  if (measured == 0) return "not measured";
+  const std::string of = " on " + std::to_string(holds) + " of " + std::to_string(measured) + " seeds";
+  if (holds == measured) return "holds" + std::string(measured == 1 ? " (one seed)" : "");
+  if (holds == 0) return "does not hold" + std::string(measured == 1 ? " (one seed)" : "");
+  return "varies (holds" + of + ")";
+}
+int seed_state(bool measured, bool holds) { return !measured ? -1 : holds ? 1 : 0; }
+
+// The path the runs took, as FINDINGS and the ranking say it.
+std::string path_text(const std::vector<ExploreRow>& rows) {
+  bool bake = false, network = false;
+  for (const ExploreRow& r : rows) (r.run.baseline ? bake : network) = true;
+  if (bake && network) return "mixed: some runs on the bake's path, some on the network alone (runs.csv `baseline`)";
+  return network ? "the network alone (`--network-alone`: the closed-form start off, as the thesis trains it)"
+                 : "the bake's (the keys' closed-form free oscillation under the network where it meets them, as `bake` "
+                   "does; `--network-alone` ranks the network alone)";
+}
 
 // --- node mode ------------------------------------------------------------------------------------
 
-std::vector<ExploreRun> node_runs(const std::string& target, std::uint64_t seed, int iterations) {
+std::vector<ExploreRun> node_runs(const std::string& target, const ExploreOptions& o) {
   std::vector<ExploreRun> out;
-  for (fit::KeyMode mode : {fit::KeyMode::exact, fit::KeyMode::soft})
-    for (double w_b : mode == fit::KeyMode::exact ? std::vector<double>{1e-1} : std::vector<double>{1e-1, 1e1})
-      for (int n : kPoints)
-        for (bool damping : {true, false}) {
-          ExploreRun r;
-          r.study = "node";
-          r.target = target;
-          r.keys = mode;
-          r.w_b = w_b;
-          r.collocation = n;
-          r.key_type = r.placement = r.realism = "file";
-          r.learn_stiffness = true;
-          r.learn_damping = damping;
-          r.base_seed = seed;
-          r.iterations = iterations;
-          out.push_back(r);
-        }
+  for (int k = 0; k < o.seeds; ++k)
+    for (fit::KeyMode mode : {fit::KeyMode::exact, fit::KeyMode::soft})
+      for (double w_b : mode == fit::KeyMode::exact ? std::vector<double>{1e-1} : std::vector<double>{1e-1, 1e1})
+        for (int n : kPoints)
+          for (bool damping : {true, false}) {
+            ExploreRun r;
+            r.study = "node";
+            r.target = target;
+            r.keys = mode;
+            r.w_b = w_b;
+            r.collocation = n;
+            r.key_type = r.placement = r.realism = "file";
+            r.learn_stiffness = true;
+            r.learn_damping = damping;
+            r.baseline = !o.network_alone;
+            r.base_seed = o.seed + static_cast<std::uint64_t>(k);
+            r.iterations = o.iterations;
+            out.push_back(r);
+          }
   return out;
 }
 
-// Hits first (every key within kHitFraction of the scale), by residual; then the misses by key miss.
-std::vector<const ExploreRow*> ranked(const std::vector<ExploreRow>& rows, const std::string& target) {
-  std::vector<const ExploreRow*> out = select(rows, [&](const ExploreRow& r) { return r.run.study == "node" && r.run.target == target; });
+// One seed's runs of a node, ranked: hits first (every key within kHitFraction of the scale), by
+// residual; then the misses by key miss.
+std::vector<const ExploreRow*> ranked(const std::vector<ExploreRow>& rows, const std::string& target, std::uint64_t seed) {
+  std::vector<const ExploreRow*> out =
+      select(rows, [&](const ExploreRow& r) { return r.run.study == "node" && r.run.target == target && r.run.base_seed == seed; });
   std::stable_sort(out.begin(), out.end(), [](const ExploreRow* a, const ExploreRow* b) {
     const bool ha = rel_miss(*a) <= kHitFraction, hb = rel_miss(*b) <= kHitFraction;
     if (ha != hb) return ha;
@@ -397,25 +458,110 @@ std::vector<const ExploreRow*> ranked(const std::vector<ExploreRow>& rows, const
   return out;
 }
 
+// A node's setting over the seeds: its row and rank on each (null and 0 where it did not fit).
+struct SettingRank {
+  std::string setting;
+  std::vector<const ExploreRow*> rows;  // per seed
+  std::vector<int> ranks;               // per seed, from 1
+  double median_rank = 0;
+  const ExploreRow& any() const {
+    for (const ExploreRow* r : rows)
+      if (r) return *r;
+    std::abort();  // a setting is listed because one of its rows ranked
+  }
+};
+
+struct NodeRanking {
+  std::vector<std::uint64_t> seeds;
+  std::vector<SettingRank> settings;  // by median rank, ties by the first seed's
+  bool same_order = true;             // every seed ranks the settings alike
+  bool same_best = true;              // every seed ranks the same setting first
+};
+
+NodeRanking rank_node(const std::vector<ExploreRow>& rows, const std::string& target) {
+  NodeRanking out;
+  std::vector<ExploreRow> mine;
+  for (const ExploreRow& r : rows)
+    if (r.run.study == "node" && r.run.target == target) mine.push_back(r);
+  out.seeds = seeds_of(mine);
+  std::map<std::string, std::size_t> at;  // setting -> index in out.settings
+  std::vector<std::vector<std::string>> orders;
+  for (std::size_t k = 0; k < out.seeds.size(); ++k) {
+    const auto r = ranked(rows, target, out.seeds[k]);
+    orders.emplace_back();
+    for (std::size_t i = 0; i < r.size(); ++i) {
+      const std::string s = r[i]->run.setting();
+      orders.back().push_back(s);
+      if (!at.count(s)) {
+        at[s] = out.settings.size();
+        out.settings.push_back({s, std::vector<const ExploreRow*>(out.seeds.size(), nullptr), std::vector<int>(out.seeds.size(), 0)});
+      }
+      out.settings[at[s]].rows[k] = r[i];
+      out.settings[at[s]].ranks[k] = static_cast<int>(i) + 1;
+    }
+  }
+  for (SettingRank& s : out.settings) {
+    std::vector<double> ranks;
+    for (int r : s.ranks) ranks.push_back(r > 0 ? r : static_cast<double>(out.settings.size()) + 1);  // unranked: last
+    s.median_rank = median(ranks);
+  }
+  std::stable_sort(out.settings.begin(), out.settings.end(),
+                   [](const SettingRank& a, const SettingRank& b) { return a.median_rank < b.median_rank; });
+  for (const auto& o : orders) {
+    out.same_order = out.same_order && o == orders.front();
+    out.same_best = out.same_best && !o.empty() && !orders.front().empty() && o.front() == orders.front().front();
+  }
+  return out;
+}
+
+std::string setting_text(const ExploreRun& r) {
+  return std::string(fit::to_string(r.keys)) + (r.keys == fit::KeyMode::soft ? " w_b " + g3(r.w_b) : "") + ", " +
+         std::to_string(r.collocation) + " points, damping " + (r.learn_damping ? "learned" : "fixed");
+}
+
 std::string ranking_text(const std::vector<ExploreRow>& rows) {
   std::vector<std::string> targets;
+  std::vector<ExploreRow> node_rows;
   for (const ExploreRow& r : rows)
-    if (r.run.study == "node" && std::find(targets.begin(), targets.end(), r.run.target) == targets.end()) targets.push_back(r.run.target);
+    if (r.run.study == "node") {
+      node_rows.push_back(r);
+      if (std::find(targets.begin(), targets.end(), r.run.target) == targets.end()) targets.push_back(r.run.target);
+    }
   std::string out;
-  char buf[256];
   for (const std::string& t : targets) {
-    out += "## " + t + "\n\nRanked: runs that hit every key (within " + g3(kHitFraction) +
-           " of the scene scale) first, by RMS momentum residual; then by worst key miss.\n\n"
-           "| rank | keys | w_b | collocation (used) | learn damping | max key miss | RMS residual | omega (rad/s) | iterations | seconds | status |\n"
-           "|---|---|---|---|---|---|---|---|---|---|---|\n";
-    int rank = 0;
-    for (const ExploreRow* r : ranked(rows, t)) {
-      std::snprintf(buf, sizeof buf, "| %d | %s | %s | %d (%d) | %s | %s | %s | %s | %d | %.2f | %s |\n", ++rank, fit::to_string(r->run.keys),
-                    r->run.keys == fit::KeyMode::soft ? g3(r->run.w_b).c_str() : "-", r->run.collocation, r->points,
-                    on_off(r->run.learn_damping).c_str(),
-                    g3(r->max_key_miss).c_str(), g3(r->rms_residual).c_str(), g3(r->omega).c_str(), r->iterations, r->seconds,
-                    r->status.c_str());
-      out += buf;
+    const NodeRanking nr = rank_node(rows, t);
+    auto per_seed = [&](const SettingRank& s, auto f) {
+      std::vector<double> v;
+      for (const ExploreRow* r : s.rows)
+        if (r) v.push_back(f(*r));
+      return spread(v);
+    };
+    out += "## " + t + "\n\nPath: " + path_text(node_rows) + ". Over " + seeds_text(nr.seeds) +
+           ". Each seed ranks its runs: those that hit every key (within " + g3(kHitFraction) +
+           " of the scene scale) first, by RMS momentum residual; then by worst key miss. Settings are listed by their "
+           "median rank; figures are the median over the seeds (min to max).\n\n";
+    out += "| rank | keys | w_b | collocation (used) | learn damping | rank per seed | max key miss | RMS residual | omega (rad/s) | iterations | "
+           "status |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for (const SettingRank& s : nr.settings) {
+      const ExploreRow& r = s.any();
+      std::string ranks, statuses;
+      std::set<std::string> seen;
+      for (std::size_t k = 0; k < s.ranks.size(); ++k) {
+        ranks += (k ? ", " : "") + (s.ranks[k] ? std::to_string(s.ranks[k]) : std::string("-"));
+        if (s.rows[k] && seen.insert(s.rows[k]->status).second) statuses += (statuses.empty() ? "" : ", ") + s.rows[k]->status;
+      }
+      out += "| " + g3(s.median_rank) + " | " + fit::to_string(r.run.keys) + " | " + (r.run.keys == fit::KeyMode::soft ? g3(r.run.w_b) : "-") +
+             " | " + std::to_string(r.run.collocation) + " (" + std::to_string(r.points) + ") | " + on_off(r.run.learn_damping) + " | " +
+             ranks + " | " + per_seed(s, [](const ExploreRow& x) { return x.max_key_miss; }) + " | " +
+             per_seed(s, [](const ExploreRow& x) { return x.rms_residual; }) + " | " + per_seed(s, [](const ExploreRow& x) { return x.omega; }) +
+             " | " + per_seed(s, [](const ExploreRow& x) { return static_cast<double>(x.iterations); }) + " | " + statuses + " |\n";
+    }
+    if (!nr.settings.empty()) {
+      const std::string best = setting_text(nr.settings.front().any().run);
+      out += std::string("\n**Ranking: ") + (nr.same_order ? "the same on every seed" : "varies") + "**" +
+             (nr.same_order ? "" : " (the seeds order the settings differently: read the ranks per seed)") + ". **Best: " +
+             (nr.same_best ? best + " on every seed" : "varies") + "**" +
+             (nr.same_best ? "" : " (lowest median rank: " + best + ")") + ".\n";
     }
     out += "\n";
   }
@@ -496,10 +642,10 @@ std::vector<Representative> representatives() {
   return out;
 }
 
-std::map<std::string, int> canonical_order(std::uint64_t seed, int iterations) {
+std::map<std::string, int> canonical_order(const ExploreOptions& o) {
   std::map<std::string, int> order;
   int i = 0;
-  for (const ExploreRun& r : plan_runs(Study::all, false, seed, iterations)) order[r.id()] = i++;
+  for (const ExploreRun& r : plan_runs(Study::all, false, o.seed, o.iterations, o.seeds, !o.network_alone)) order[r.id()] = i++;
   return order;
 }
 
@@ -522,9 +668,12 @@ const std::vector<ExploreSpec>& explore_specs() {
   static const std::vector<ExploreSpec> specs{
       {"jobs", "N", kJobsRange, "parallel runs, 0: all hardware threads",
        [](ExploreOptions& o, double x) { o.jobs = static_cast<int>(x); }, [](const ExploreOptions& o) { return std::to_string(o.jobs); }},
-      {"seed", "N", Range{0, kMaxSeed}, "base seed; each run's seed is derived from it and the run's settings",
+      {"seed", "N", Range{0, kMaxSeed}, "first base seed; each run's seed is derived from its base seed and its settings",
        [](ExploreOptions& o, double x) { o.seed = static_cast<std::uint64_t>(x); },
        [](const ExploreOptions& o) { return std::to_string(o.seed); }},
+      {"seeds", "N", Range{kMinSeeds, 100}, "base seeds (seed, seed + 1, ...): every setting runs on each; verdicts need all to agree",
+       [](ExploreOptions& o, double x) { o.seeds = static_cast<int>(x); },
+       [](const ExploreOptions& o) { return std::to_string(o.seeds); }},
       {"iterations", "N", Range{1, 100000}, "L-BFGS iteration cap per run (bake: --lbfgs-iterations)",
        [](ExploreOptions& o, double x) { o.iterations = static_cast<int>(x); },
        [](const ExploreOptions& o) { return std::to_string(o.iterations); }},
@@ -552,20 +701,37 @@ Study parse_study(const std::string& t) {
 
 // --- runs -----------------------------------------------------------------------------------------
 
-std::string ExploreRun::id() const {
+std::string ExploreRun::setting() const {
   return study + "|" + target + "|" + fit::to_string(keys) + "|" + num(w_m) + "|" + num(w_e) + "|" + num(w_b) + "|" +
          std::to_string(collocation) + "|" + key_type + "|" + placement + "|" + realism + "|" + on_off(learn_stiffness) + "|" +
-         on_off(learn_damping) + "|" + std::to_string(base_seed) + "|" + std::to_string(iterations);
+         on_off(learn_damping) + "|" + (baseline ? "bake" : "network") + "|" + std::to_string(iterations);
 }
+
+std::string ExploreRun::id() const { return setting() + "|" + std::to_string(base_seed); }
 
 std::uint64_t ExploreRun::seed() const { return fnv1a(id()) & ((1ull << 53) - 1); }
 
-std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, int iterations) {
+namespace {
+// One base seed's runs of a study (plan_runs), appended to `out`.
+void seed_runs(Study study, bool quick, const ExploreRun& base, std::vector<ExploreRun>& out);
+}  // namespace
+
+std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, int iterations, int seeds, bool baseline) {
   std::vector<ExploreRun> out;
-  ExploreRun base;
-  base.target = "appendix-a";
-  base.base_seed = seed;
-  base.iterations = iterations;
+  for (int k = 0; k < seeds; ++k) {
+    ExploreRun base;
+    base.target = "appendix-a";
+    base.base_seed = seed + static_cast<std::uint64_t>(k);
+    base.iterations = iterations;
+    base.baseline = baseline;
+    seed_runs(study, quick, base, out);
+  }
+  return out;
+}
+
+namespace {
+
+void seed_runs(Study study, bool quick, const ExploreRun& base, std::vector<ExploreRun>& out) {
   if (study != Study::grid) {
     const std::vector<double> wm = quick ? std::vector<double>{1e-3, 1e1} : kWeights;
     const std::vector<double> we = quick ? std::vector<double>{0, 1e-1} : kWeights;
@@ -598,8 +764,9 @@ std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, i
               out.push_back(r);
             }
   }
-  return out;
 }
+
+}  // namespace
 
 Eigen::Vector3d appendix_a(double t) { return kX0 * std::cos(kOmega * t) + kV0 / kOmega * std::sin(kOmega * t); }
 
@@ -676,48 +843,91 @@ std::string rows_json(const std::vector<ExploreRow>& rows) {
 std::string findings_markdown(const std::vector<ExploreRow>& rows) {
   if (!rows.empty() && std::all_of(rows.begin(), rows.end(), [](const ExploreRow& r) { return r.run.study == "node"; }))
     return "# pinnbake explore: settings ranked per node\n\n" + ranking_text(rows);
+  std::vector<ExploreRow> study_rows;
+  for (const ExploreRow& r : rows)
+    if (r.run.study != "node") study_rows.push_back(r);
+  const std::vector<std::uint64_t> seeds = seeds_of(study_rows);
+  // The rows of each seed, in the seeds' order.
+  std::vector<std::vector<ExploreRow>> by_seed(seeds.size());
+  for (const ExploreRow& r : study_rows)
+    by_seed[static_cast<std::size_t>(std::find(seeds.begin(), seeds.end(), r.run.base_seed) - seeds.begin())].push_back(r);
+  // One number per seed, then its spread.
+  auto over = [&](auto per_seed) {
+    std::vector<double> v;
+    for (const auto& rs : by_seed) v.push_back(per_seed(rs));
+    return v;
+  };
+  auto runs_per_seed = [&](auto pred) {
+    return spread(over([&](const std::vector<ExploreRow>& rs) { return static_cast<double>(select(rs, pred).size()); }));
+  };
+
   std::ostringstream o;
   o << "# pinnbake explore: the thesis's findings, measured\n\n"
+       "Path: "
+    << path_text(study_rows) << ". Over " << seeds_text(seeds)
+    << ": every setting ran once per seed (the seed sets the network's start and the perturbed and nonsensical keys). "
+       "Each figure is its median over the seeds, with the min and max over the seeds in brackets where they differ; a "
+       "verdict is stated only where every seed gives it, else it says \"varies\".\n\n"
        "Errors are against the analytic appendix-A trajectory x(t) = x0 cos t + v0 sin t over [0, 3] s "
        "(scene scale: the largest key distance from the anchor, ~5.8 m on the physical path). "
-       "Medians are over the runs named; every run is a row of runs.csv.\n\n";
+       "Medians within a seed are over the runs named; every run is a row of runs.csv.\n\n";
   std::map<std::string, int> status;
-  for (const ExploreRow& r : rows) ++status[r.run.study + " " + r.status];
-  o << "Runs:";
+  for (const ExploreRow& r : study_rows) ++status[r.run.study + " " + r.status];
+  o << "Runs (all seeds):";
   for (const auto& [k, v] : status) o << " " << k << " " << v << ";";
   o << "\n\n";
 
   // 1. Weights.
-  const auto w = select(rows, [](const ExploreRow& r) { return r.run.study == "weights"; });
+  const bool any_weights = std::any_of(study_rows.begin(), study_rows.end(), [](const ExploreRow& r) { return r.run.study == "weights"; });
   o << "## 1. Best loss weights (thesis: w_b 1e-1, w_m 1e-3, w_e 0; study 1, soft keys)\n\n";
-  if (w.empty()) {
+  if (!any_weights) {
     o << "Not measured in this run (`--study weights` or `all`).\n\n";
   } else {
-    std::vector<const ExploreRow*> sorted = w;
-    std::stable_sort(sorted.begin(), sorted.end(), [](const ExploreRow* a, const ExploreRow* b) { return a->rms_error < b->rms_error; });
-    const ExploreRow* thesis = nullptr;
-    for (const ExploreRow* r : w)
-      if (r->run.w_m == 1e-3 && r->run.w_e == 0 && r->run.w_b == 1e-1) thesis = r;
-    int rank = 0;
-    for (std::size_t i = 0; i < sorted.size(); ++i)
-      if (sorted[i] == thesis) rank = static_cast<int>(i) + 1;
-    const double best = sorted.front()->rms_error;
-    // "Holds" when the thesis's weights are within a factor 2 of the best RMS error (a factor 2 is
-    // well inside the spread of the grid, which spans decades).
-    const bool holds = thesis && thesis->rms_error <= 2 * best;
-    o << "| rank | weights | RMS error (m) | max error (m) | max key miss (m) | iterations |\n|---|---|---|---|---|---|\n";
-    for (std::size_t i = 0; i < sorted.size() && i < 5; ++i) {
-      const ExploreRow& r = *sorted[i];
-      o << "| " << i + 1 << " | " << weights_text(r.run.w_m, r.run.w_e, r.run.w_b) << " | " << g3(r.rms_error) << " | "
-        << g3(r.max_error) << " | " << g3(r.max_key_miss) << " | " << r.iterations << " |\n";
+    // Per seed: the weights ranked by RMS error; the thesis's rank; whether it is within 2x of the best (a
+    // factor 2 is well inside the spread of the grid, which spans decades).
+    std::vector<int> states;
+    std::vector<double> thesis_rank, thesis_error, best_error, capped, defined;
+    std::map<std::string, std::vector<double>> errors, max_errors, misses, ranks;  // weights -> per seed
+    std::vector<std::string> order;                                                // weights, first seen
+    for (const auto& rs : by_seed) {
+      auto w = select(rs, [](const ExploreRow& r) { return r.run.study == "weights"; });
+      std::stable_sort(w.begin(), w.end(), [](const ExploreRow* a, const ExploreRow* b) { return a->rms_error < b->rms_error; });
+      const ExploreRow* thesis = nullptr;
+      for (std::size_t i = 0; i < w.size(); ++i) {
+        const ExploreRow& r = *w[i];
+        const std::string k = weights_text(r.run.w_m, r.run.w_e, r.run.w_b);
+        if (!errors.count(k)) order.push_back(k);
+        errors[k].push_back(r.rms_error), max_errors[k].push_back(r.max_error), misses[k].push_back(r.max_key_miss);
+        ranks[k].push_back(static_cast<double>(i) + 1);
+        if (r.run.w_m == 1e-3 && r.run.w_e == 0 && r.run.w_b == 1e-1) thesis = &r, thesis_rank.push_back(static_cast<double>(i) + 1);
+      }
+      if (w.empty()) {
+        states.push_back(-1);
+        continue;
+      }
+      best_error.push_back(w.front()->rms_error);
+      thesis_error.push_back(thesis ? thesis->rms_error : NAN);
+      capped.push_back(static_cast<double>(std::count_if(w.begin(), w.end(), [](const ExploreRow* r) { return r->status == "capped"; })));
+      defined.push_back(static_cast<double>(w.size()));
+      states.push_back(seed_state(thesis != nullptr, thesis && thesis->rms_error <= 2 * w.front()->rms_error));
     }
-    if (thesis)
-      o << "| " << rank << " | thesis: " << weights_text(1e-3, 0, 1e-1) << " | " << g3(thesis->rms_error) << " | "
-        << g3(thesis->max_error) << " | " << g3(thesis->max_key_miss) << " | " << thesis->iterations << " |\n";
-    const auto capped = std::count_if(w.begin(), w.end(), [](const ExploreRow* r) { return r->status == "capped"; });
-    o << "\n**Soft: " << verdict(thesis != nullptr, holds) << "** (" << w.size() << " defined runs, " << capped
-      << " stopped by the iteration cap; thesis weights rank " << rank
-      << ", RMS error " << g3(thesis ? thesis->rms_error : NAN) << " m vs best " << g3(best) << " m; holds = within 2x of the best). "
+    std::stable_sort(order.begin(), order.end(), [&](const std::string& a, const std::string& b) { return median(ranks[a]) < median(ranks[b]); });
+    const std::string thesis_key = weights_text(1e-3, 0, 1e-1);
+    o << "Ranked by median rank over the seeds (rank 1: the lowest RMS error on that seed).\n\n"
+         "| median rank | weights | rank per seed | RMS error (m) | max error (m) | max key miss (m) |\n|---|---|---|---|---|---|\n";
+    auto line = [&](std::size_t i, const std::string& k, const std::string& label) {
+      std::string per;
+      for (double r : ranks[k]) per += (per.empty() ? "" : ", ") + g3(r);
+      o << "| " << (i ? std::to_string(i) : g3(median(ranks[k]))) << " | " << label << " | " << per << " | " << spread(errors[k]) << " | "
+        << spread(max_errors[k]) << " | " << spread(misses[k]) << " |\n";
+    };
+    for (std::size_t i = 0; i < order.size() && i < 5; ++i) line(i + 1, order[i], order[i]);
+    if (errors.count(thesis_key)) line(0, thesis_key, "thesis: " + thesis_key);
+    std::string rank_list;
+    for (double r : thesis_rank) rank_list += (rank_list.empty() ? "" : ", ") + g3(r);
+    o << "\n**Soft: " << verdict_over(states) << "** (" << spread(defined) << " defined runs per seed, " << spread(capped)
+      << " stopped by the iteration cap; thesis weights rank " << (rank_list.empty() ? "n/a" : rank_list) << " over the seeds, RMS error "
+      << spread(thesis_error) << " m vs the best " << spread(best_error) << " m; holds = within 2x of the best on the seed). "
       << "**Exact: not applicable**: w_b weighs only the soft key penalty; exact keys hold whatever the weights, "
          "so only w_m : w_e matters there. w_e is the energy residual L_e (thesis eq. 12), a real term in pinnbake.\n\n";
   }
@@ -727,26 +937,33 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
        "Over the physical runs with enough keys to identify the stiffness (3 or more key values per coordinate; see "
        "section 6) and where the point counts differ (pinnbake raises them to 8 per key interval: with 13 or more "
        "keys 10 and 100 points are the same; runs.csv `points`).\n\n";
-  o << "| keys | points | runs | median RMS error (m) | worst RMS error (m) | median seconds |\n|---|---|---|---|---|---|\n";
+  o << "| keys | points | runs per seed | median RMS error (m) | worst RMS error (m) | median seconds |\n|---|---|---|---|---|---|\n";
   std::string verdicts;
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
-    double e10 = NAN, e100 = NAN;
-    for (int n : kPoints) {
-      const auto g = select(rows, [=](const ExploreRow& r) {
+    auto group = [=](int n) {
+      return [=](const ExploreRow& r) {
         return r.run.study == "grid" && r.run.keys == m && r.run.collocation == n && r.run.realism == "physical" && identifiable(r) &&
                points_differ(r);
-      });
-      if (g.empty()) continue;
-      const double e = median(column(g, [](const ExploreRow& r) { return r.rms_error; }));
-      if (n == 10) e10 = e;
-      if (n == 100) e100 = e;
-      o << "| " << fit::to_string(m) << " | " << n << " | " << g.size() << " | " << g3(e) << " | "
-        << g3(max_of(column(g, [](const ExploreRow& r) { return r.rms_error; }))) << " | "
-        << g3(median(column(g, [](const ExploreRow& r) { return r.seconds; }))) << " |\n";
+      };
+    };
+    auto med_error = [&](int n) {
+      return over([&](const std::vector<ExploreRow>& rs) { return median(column(select(rs, group(n)), [](const ExploreRow& r) { return r.rms_error; })); });
+    };
+    for (int n : kPoints) {
+      const std::vector<double> e = med_error(n);
+      if (std::none_of(e.begin(), e.end(), [](double x) { return std::isfinite(x); })) continue;
+      o << "| " << fit::to_string(m) << " | " << n << " | " << runs_per_seed(group(n)) << " | " << spread(e) << " | "
+        << spread(over([&](const std::vector<ExploreRow>& rs) { return max_of(column(select(rs, group(n)), [](const ExploreRow& r) { return r.rms_error; })); }))
+        << " | "
+        << spread(over([&](const std::vector<ExploreRow>& rs) { return median(column(select(rs, group(n)), [](const ExploreRow& r) { return r.seconds; })); }))
+        << " |\n";
     }
-    const bool measured = std::isfinite(e10) && std::isfinite(e100);
-    verdicts += "**" + mode_title(m) + ": " + verdict(measured, e100 < e10) +
-                "** (100 points " + g3(e100) + " m vs 10 points " + g3(e10) + " m median RMS error). ";
+    const std::vector<double> e10 = med_error(10), e100 = med_error(100);
+    std::vector<int> states;
+    for (std::size_t k = 0; k < seeds.size(); ++k)
+      states.push_back(seed_state(std::isfinite(e10[k]) && std::isfinite(e100[k]), e100[k] < e10[k]));
+    verdicts += "**" + mode_title(m) + ": " + verdict_over(states) + "** (100 points " + spread(e100) + " m vs 10 points " + spread(e10) +
+                " m median RMS error; holds = 100 points lower on the seed). ";
   }
   o << "\n" << verdicts << "\n\n";
 
@@ -754,34 +971,45 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
   o << "## 3. Keys off a physical path are missed (soft) / hit (exact)\n\n"
        "Position misses over the runs with position keys, velocity misses over the runs with velocity keys (speed "
        "scale: the largest key speed).\n\n"
-       "| keys | realism | runs | median max key miss (m) | worst key miss (m) | worst / scene scale | median max velocity miss (m/s) | "
+       "| keys | realism | runs per seed | median max key miss (m) | worst key miss (m) | worst / scene scale | median max velocity miss (m/s) | "
        "worst / speed scale |\n|---|---|---|---|---|---|---|---|\n";
   verdicts.clear();
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
-    double off_median = NAN, off_velocity = NAN, worst_rel = NAN, worst_velocity = NAN;
-    bool measured = false;
-    for (const std::string& q : kRealism) {
-      const auto g = select(rows, [&](const ExploreRow& r) { return r.run.study == "grid" && r.run.keys == m && r.run.realism == q; });
-      if (g.empty()) continue;
-      const double med = median(column(g, [](const ExploreRow& r) { return r.max_key_miss; }));
-      const double rel = max_of(column(g, rel_miss)), vrel = max_of(column(g, rel_velocity_miss));
-      if (q == "nonsensical") {
-        off_median = median(column(g, rel_miss)), off_velocity = median(column(g, rel_velocity_miss));
-        measured = true;
+    std::vector<int> states;
+    std::vector<double> off_median, off_velocity, worst_rel, worst_velocity;
+    for (const auto& rs : by_seed) {
+      double om = NAN, ov = NAN, wr = NAN, wv = NAN;
+      bool measured = false;
+      for (const std::string& q : kRealism) {
+        const auto g = select(rs, [&](const ExploreRow& r) { return r.run.study == "grid" && r.run.keys == m && r.run.realism == q; });
+        if (g.empty()) continue;
+        const double rel = max_of(column(g, rel_miss)), vrel = max_of(column(g, rel_velocity_miss));
+        if (q == "nonsensical") om = median(column(g, rel_miss)), ov = median(column(g, rel_velocity_miss)), measured = true;
+        wr = std::isfinite(wr) ? std::max(wr, rel) : rel;
+        wv = std::isfinite(wv) ? std::max(wv, vrel) : vrel;
       }
-      worst_rel = std::isfinite(worst_rel) ? std::max(worst_rel, rel) : rel;
-      worst_velocity = std::isfinite(worst_velocity) ? std::max(worst_velocity, vrel) : vrel;
-      o << "| " << fit::to_string(m) << " | " << q << " | " << g.size() << " | " << g3(med) << " | "
-        << g3(max_of(column(g, [](const ExploreRow& r) { return r.max_key_miss; }))) << " | " << g3(rel) << " | "
-        << g3(median(column(g, [](const ExploreRow& r) { return r.max_velocity_miss; }))) << " | " << g3(vrel) << " |\n";
+      off_median.push_back(om), off_velocity.push_back(ov), worst_rel.push_back(wr), worst_velocity.push_back(wv);
+      states.push_back(m == fit::KeyMode::soft ? seed_state(measured, om > kHitFraction)
+                                               : seed_state(measured, wr <= 1e-9 && !(wv > 1e-9)));
+    }
+    for (const std::string& q : kRealism) {
+      auto pred = [&](const ExploreRow& r) { return r.run.study == "grid" && r.run.keys == m && r.run.realism == q; };
+      auto stat = [&](auto reduce, auto metric) {
+        return spread(over([&](const std::vector<ExploreRow>& rs) { return reduce(column(select(rs, pred), metric)); }));
+      };
+      const auto med = [](const std::vector<double>& v) { return median(v); };
+      if (std::all_of(by_seed.begin(), by_seed.end(), [&](const std::vector<ExploreRow>& rs) { return select(rs, pred).empty(); })) continue;
+      o << "| " << fit::to_string(m) << " | " << q << " | " << runs_per_seed(pred) << " | "
+        << stat(med, [](const ExploreRow& r) { return r.max_key_miss; }) << " | " << stat(max_of, [](const ExploreRow& r) { return r.max_key_miss; })
+        << " | " << stat(max_of, rel_miss) << " | " << stat(med, [](const ExploreRow& r) { return r.max_velocity_miss; }) << " | "
+        << stat(max_of, rel_velocity_miss) << " |\n";
     }
     if (m == fit::KeyMode::soft)
-      verdicts += std::string("**Soft: ") + verdict(measured, off_median > kHitFraction) + "** (nonsensical keys: median miss " +
-                  g3(off_median) + " of the scene scale, velocities " + g3(off_velocity) + " of the speed scale; holds = above " +
-                  g3(kHitFraction) + "). ";
+      verdicts += std::string("**Soft: ") + verdict_over(states) + "** (nonsensical keys: median miss " + spread(off_median) +
+                  " of the scene scale, velocities " + spread(off_velocity) + " of the speed scale; holds = above " + g3(kHitFraction) + "). ";
     else
-      verdicts += std::string("**Exact: keys are hit**: ") + verdict(measured, worst_rel <= 1e-9 && !(worst_velocity > 1e-9)) +
-                  " (worst miss " + g3(worst_rel) + " of the scene scale, velocities " + g3(worst_velocity) +
+      verdicts += std::string("**Exact: keys are hit**: ") + verdict_over(states) + " (worst miss " + spread(worst_rel) +
+                  " of the scene scale, velocities " + spread(worst_velocity) +
                   " of the speed scale, over every realism; the thesis's limitation is gone). ";
   }
   o << "\n" << verdicts << "\n\n";
@@ -791,75 +1019,95 @@ std::string findings_markdown(const std::vector<ExploreRow>& rows) {
        "Over the physical runs with 3 or more keys (where every key type identifies the stiffness). Velocity keys are "
        "velocity-only: the analytic velocity at the placement's times, no position; the spring's anchor sets the "
        "position level.\n\n"
-       "| keys | key type | runs | median RMS error (m) |\n|---|---|---|---|\n";
+       "| keys | key type | runs per seed | median RMS error (m) |\n|---|---|---|---|\n";
   verdicts.clear();
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
-    std::map<std::string, double> med;
+    std::map<std::string, std::vector<double>> med;  // key type -> per seed
     for (const std::string& t : kKeyTypes) {
-      const auto g = select(rows, [&](const ExploreRow& r) {
+      auto pred = [&](const ExploreRow& r) {
         return r.run.study == "grid" && r.run.keys == m && r.run.key_type == t && r.run.realism == "physical" && r.key_count >= 3;
-      });
-      if (g.empty()) continue;
-      med[t] = median(column(g, [](const ExploreRow& r) { return r.rms_error; }));
-      o << "| " << fit::to_string(m) << " | " << t << " | " << g.size() << " | " << g3(med[t]) << " |\n";
+      };
+      med[t] = over([&](const std::vector<ExploreRow>& rs) { return median(column(select(rs, pred), [](const ExploreRow& r) { return r.rms_error; })); });
+      if (std::none_of(med[t].begin(), med[t].end(), [](double x) { return std::isfinite(x); })) continue;
+      o << "| " << fit::to_string(m) << " | " << t << " | " << runs_per_seed(pred) << " | " << spread(med[t]) << " |\n";
     }
-    const bool measured = med.size() == kKeyTypes.size();
-    double lo = INFINITY, hi = 0;
-    for (const auto& [t, e] : med) lo = std::min(lo, e), hi = std::max(hi, e);
-    const double ratio = measured ? hi / lo : NAN;
-    // "Little effect": the medians within a factor 2 of each other.
-    verdicts += "**" + mode_title(m) + ": " + verdict(measured, ratio <= 2) + "** (position " + g3(med["position"]) + " m, velocity " +
-                g3(med["velocity"]) + " m, both " + g3(med["both"]) + " m: largest / smallest median " + g3(ratio) +
-                "; holds = within 2x). ";
+    // "Little effect": the medians within a factor 2 of each other, on the seed.
+    std::vector<int> states;
+    std::vector<double> ratio;
+    for (std::size_t k = 0; k < seeds.size(); ++k) {
+      double lo = INFINITY, hi = 0;
+      bool measured = true;
+      for (const std::string& t : kKeyTypes) {
+        const double e = med[t][k];
+        if (!std::isfinite(e)) measured = false;
+        else lo = std::min(lo, e), hi = std::max(hi, e);
+      }
+      ratio.push_back(measured ? hi / lo : NAN);
+      states.push_back(seed_state(measured, hi / lo <= 2));
+    }
+    verdicts += "**" + mode_title(m) + ": " + verdict_over(states) + "** (position " + spread(med["position"]) + " m, velocity " +
+                spread(med["velocity"]) + " m, both " + spread(med["both"]) + " m: largest / smallest median " + spread(ratio) +
+                "; holds = within 2x on the seed). ";
   }
   o << "\n" << verdicts << "\n\n";
 
   // 5. One to three position keys.
   o << "## 5. One to three position keys are reliable (met by the fit)\n\n"
-       "| keys | realism | runs | worst key miss (m) | worst / scene scale |\n|---|---|---|---|---|\n";
+       "| keys | realism | runs per seed | worst key miss (m) | worst / scene scale |\n|---|---|---|---|---|\n";
   verdicts.clear();
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
-    double worst = NAN;
-    for (const std::string& q : kRealism) {
-      const auto g = select(rows, [&](const ExploreRow& r) {
+    auto pred = [&](const std::string& q) {
+      return [&, q](const ExploreRow& r) {
         return r.run.study == "grid" && r.run.keys == m && r.run.key_type == "position" && r.key_count <= 3 && r.run.realism == q;
-      });
-      if (g.empty()) continue;
-      const double rel = max_of(column(g, rel_miss));
-      if (q != "nonsensical") worst = std::isfinite(worst) ? std::max(worst, rel) : rel;
-      o << "| " << fit::to_string(m) << " | " << q << " | " << g.size() << " | "
-        << g3(max_of(column(g, [](const ExploreRow& r) { return r.max_key_miss; }))) << " | " << g3(rel) << " |\n";
+      };
+    };
+    std::vector<double> worst(seeds.size(), NAN);
+    for (const std::string& q : kRealism) {
+      const std::vector<double> rel = over([&](const std::vector<ExploreRow>& rs) { return max_of(column(select(rs, pred(q)), rel_miss)); });
+      if (std::none_of(rel.begin(), rel.end(), [](double x) { return std::isfinite(x); })) continue;
+      if (q != "nonsensical")
+        for (std::size_t k = 0; k < seeds.size(); ++k)
+          if (std::isfinite(rel[k])) worst[k] = std::isfinite(worst[k]) ? std::max(worst[k], rel[k]) : rel[k];
+      o << "| " << fit::to_string(m) << " | " << q << " | " << runs_per_seed(pred(q)) << " | "
+        << spread(over([&](const std::vector<ExploreRow>& rs) { return max_of(column(select(rs, pred(q)), [](const ExploreRow& r) { return r.max_key_miss; })); }))
+        << " | " << spread(rel) << " |\n";
     }
-    verdicts += "**" + mode_title(m) + ": " + verdict(std::isfinite(worst), worst <= kHitFraction) +
-                "** (worst miss " + g3(worst) + " of the scene scale over 1-3 physical or perturbed position keys; holds = within " +
-                g3(kHitFraction) + "; nonsensical keys are listed, the thesis's claim is about plausible ones). ";
+    std::vector<int> states;
+    for (double w : worst) states.push_back(seed_state(std::isfinite(w), w <= kHitFraction));
+    verdicts += "**" + mode_title(m) + ": " + verdict_over(states) + "** (worst miss " + spread(worst) +
+                " of the scene scale over 1-3 physical or perturbed position keys; holds = within " + g3(kHitFraction) +
+                " on the seed; nonsensical keys are listed, the thesis's claim is about plausible ones). ";
   }
   o << "\n" << verdicts << "\n\n";
 
-  // 6. Identifiability (NOTES: only omega^2 = k/m shows in the motion, and only with enough keys).
+  // 6. Identifiability: only omega^2 = k/m shows in the motion, and only with enough keys.
   o << "## 6. Learned stiffness needs enough keys (pinnbake's finding, not the thesis's)\n\n"
-       "| keys | key values per coordinate | runs | median abs(omega - 1 rad/s) | median RMS error (m) |\n|---|---|---|---|---|\n";
+       "| keys | key values per coordinate | runs per seed | median abs(omega - 1 rad/s) | median RMS error (m) |\n|---|---|---|---|---|\n";
   verdicts.clear();
   for (fit::KeyMode m : {fit::KeyMode::soft, fit::KeyMode::exact}) {
-    double few = NAN, enough = NAN;
+    std::vector<double> few, enough;
     for (bool id : {false, true}) {
-      const auto g = select(rows, [&](const ExploreRow& r) {
+      auto pred = [&, id](const ExploreRow& r) {
         return r.run.study == "grid" && r.run.keys == m && r.run.realism == "physical" && identifiable(r) == id;
+      };
+      const std::vector<double> dw = over([&](const std::vector<ExploreRow>& rs) {
+        return median(column(select(rs, pred), [](const ExploreRow& r) { return std::abs(r.omega - kOmega); }));
       });
-      if (g.empty()) continue;
-      const double dw = median(column(g, [](const ExploreRow& r) { return std::abs(r.omega - kOmega); }));
+      if (std::none_of(dw.begin(), dw.end(), [](double x) { return std::isfinite(x); })) continue;
       (id ? enough : few) = dw;
-      o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two keys without both position and velocity)")
-        << " | " << g.size() << " | " << g3(dw) << " | " << g3(median(column(g, [](const ExploreRow& r) { return r.rms_error; }))) << " |\n";
+      o << "| " << fit::to_string(m) << " | " << (id ? ">= 3" : "< 3 (one key, or two keys without both position and velocity)") << " | "
+        << runs_per_seed(pred) << " | " << spread(dw) << " | "
+        << spread(over([&](const std::vector<ExploreRow>& rs) { return median(column(select(rs, pred), [](const ExploreRow& r) { return r.rms_error; })); }))
+        << " |\n";
     }
-    verdicts += "**" + mode_title(m) + "**: omega off by " + g3(few) + " rad/s (median) with fewer than 3 key values per coordinate, " +
-                g3(enough) + " rad/s with 3 or more. ";
+    verdicts += "**" + mode_title(m) + "**: omega off by " + spread(few) + " rad/s (median) with fewer than 3 key values per coordinate, " +
+                spread(enough) + " rad/s with 3 or more. ";
   }
   o << "\n" << verdicts
     << "With one key (x0 and v0 included) every omega has an exact solution through it, so the loss cannot tell "
-       "them apart and omega ends wherever the optimiser leaves it (all runs start at the true k / m = 100 / 100, "
-       "as the thesis's did). The thesis's Adam at a learning rate of 1e-4 barely moved its start; pinnbake's L-BFGS "
-       "does. Give a node with one key a fixed stiffness (`--learn-stiffness off --stiffness K`).\n";
+       "them apart: omega ends wherever the fit leaves it, and every run here starts at the true k / m = 100 / 100 "
+       "(as the thesis's did), so a small error with fewer than 3 key values says nothing about a real node's keys. "
+       "Give a node with one key a fixed stiffness (`--learn-stiffness off --stiffness K`).\n";
   if (std::any_of(rows.begin(), rows.end(), [](const ExploreRow& r) { return r.run.study == "node"; }))
     o << "\n# Node settings\n\n" << ranking_text(rows);
   return o.str();
@@ -872,7 +1120,7 @@ std::vector<std::pair<std::string, std::string>> heatmaps(const std::vector<Expl
   {
     diag::HeatMap m;
     m.title = "Study 1: loss weights (soft keys, appendix A)";
-    m.subtitle = "log10 RMS position error (m) vs the analytic trajectory over [0, 3] s; grey: undefined";
+    m.subtitle = "log10 RMS position error (m) vs the analytic trajectory over [0, 3] s, median over the seeds; grey: undefined";
     m.row_title = "w_m, w_e";
     m.column_title = "w_b";
     m.value_label = "log10 RMS error (m)";
@@ -881,10 +1129,10 @@ std::vector<std::pair<std::string, std::string>> heatmaps(const std::vector<Expl
       for (double we : kWeights) {
         m.rows.push_back(wlabel(wm) + ", " + wlabel(we));
         for (double b : kWeights) {
-          double v = NAN;
+          std::vector<double> v;  // one per seed: the cell is their median
           for (const ExploreRow& r : rows)
-            if (r.run.study == "weights" && fitted(r) && r.run.w_m == wm && r.run.w_e == we && r.run.w_b == b) v = std::log10(r.rms_error);
-          m.values.push_back(v);
+            if (r.run.study == "weights" && fitted(r) && r.run.w_m == wm && r.run.w_e == we && r.run.w_b == b) v.push_back(std::log10(r.rms_error));
+          m.values.push_back(median(v));
         }
       }
     if (finite_any(m.values)) out.emplace_back("weights-rms-error.svg", diag::heatmap_svg(m));
@@ -898,8 +1146,8 @@ std::vector<std::pair<std::string, std::string>> heatmaps(const std::vector<Expl
         const bool velocity = type == "velocity";
         const std::string what = velocity ? "velocity miss" : "key miss";
         m.title = "Study 2, " + k + " keys, " + type + " keys: " + (miss ? "worst " + what : std::string("RMS error"));
-        m.subtitle = miss ? "log10 (worst " + what + " / " + (velocity ? "speed" : "scene") + " scale), floored at 1e-16"
-                          : "log10 RMS position error (m) vs the analytic trajectory";
+        m.subtitle = miss ? "log10 (worst " + what + " / " + (velocity ? "speed" : "scene") + " scale), floored at 1e-16, median over the seeds"
+                          : "log10 RMS position error (m) vs the analytic trajectory, median over the seeds";
         m.row_title = "realism, points";
         m.column_title = "key placement";
         m.value_label = miss ? "log10 " + what + " / scale" : "log10 RMS error (m)";
@@ -908,12 +1156,12 @@ std::vector<std::pair<std::string, std::string>> heatmaps(const std::vector<Expl
           for (int n : kPoints) {
             m.rows.push_back(q + ", " + std::to_string(n));
             for (const std::string& p : kPlacements) {
-              double v = NAN;
+              std::vector<double> v;  // one per seed: the cell is their median
               for (const ExploreRow& r : rows)
                 if (r.run.study == "grid" && fitted(r) && r.run.keys == mode && r.run.key_type == type && r.run.realism == q &&
                     r.run.collocation == n && r.run.placement == p)
-                  v = miss ? std::log10(std::max(velocity ? rel_velocity_miss(r) : rel_miss(r), kMissFloor)) : std::log10(r.rms_error);
-              m.values.push_back(v);
+                  v.push_back(miss ? std::log10(std::max(velocity ? rel_velocity_miss(r) : rel_miss(r), kMissFloor)) : std::log10(r.rms_error));
+              m.values.push_back(median(v));
             }
           }
         if (finite_any(m.values)) out.emplace_back("grid-" + k + "-" + type + (miss ? "-key-miss.svg" : "-rms-error.svg"), diag::heatmap_svg(m));
@@ -936,16 +1184,16 @@ ExploreSummary explore(const ExploreOptions& o, const ExploreProgress& progress)
     gltf::require_valid(asset);
     const std::vector<gltf::Track> tracks = gltf::extract_tracks(asset);
     Diagnostics diag;
-    for (int i : select_tracks(asset, tracks, o.nodes, {gltf::Path::translation}, diag)) {
+    for (int i : bake::select_tracks(asset, tracks, o.nodes, {gltf::Path::translation}, diag)) {
       NodeSettings s;
       const gltf::Track& t = tracks[static_cast<std::size_t>(i)];
-      const std::string target = node_label(asset, t.node) + " " + t.where();
-      problems[target] = make_problem(asset, t, s, diag);
-      for (const ExploreRun& r : node_runs(target, o.seed, o.iterations)) plan.push_back(r);
+      const std::string target = bake::node_label(asset, t.node) + " " + t.where();
+      problems[target] = bake::make_problem(asset, t, s, diag);
+      for (const ExploreRun& r : node_runs(target, o)) plan.push_back(r);
     }
     if (plan.empty()) fail(Exit::usage, o.scene + ": no translation track with two or more keys selected");
   } else {
-    plan = plan_runs(o.study, o.quick, o.seed, o.iterations);
+    plan = plan_runs(o.study, o.quick, o.seed, o.iterations, o.seeds, !o.network_alone);
   }
 
   ExploreSummary sum;
@@ -957,7 +1205,7 @@ ExploreSummary explore(const ExploreOptions& o, const ExploreProgress& progress)
     if (done.count(r.id())) ++sum.reused;
     else todo.push_back(r);
 
-  const std::map<std::string, int> order = canonical_order(o.seed, o.iterations);
+  const std::map<std::string, int> order = canonical_order(o);
   auto sorted_rows = [&] {
     std::vector<ExploreRow> rows;
     for (const auto& [id, r] : done) rows.push_back(r);
@@ -997,22 +1245,32 @@ ExploreSummary explore(const ExploreOptions& o, const ExploreProgress& progress)
   };
   write("runs.csv", rows_csv(sum.rows));
   write("runs.json", rows_json(sum.rows));
-  write("FINDINGS.md", findings_markdown(sum.rows));
-  for (const auto& [name, svg] : heatmaps(sum.rows)) write(name, svg);
+  // The findings, figures and ranking are this plan's: rows an earlier explore left in the folder with other
+  // settings (another path, iteration cap or seeds) stay in runs.csv but are not mixed into them.
+  std::set<std::string> planned;
+  for (const ExploreRun& r : plan) planned.insert(r.id());
+  std::vector<ExploreRow> mine;
+  for (const ExploreRow& r : sum.rows)
+    if (planned.count(r.run.id())) mine.push_back(r);
+  write("FINDINGS.md", findings_markdown(mine));
+  for (const auto& [name, svg] : heatmaps(mine)) write(name, svg);
 
   // Trajectories of representative runs, fitted again (deterministic: the same row) for their curves.
   std::vector<std::pair<std::string, ExploreRun>> picks;
   if (problems.empty()) {
     for (const Representative& rep : representatives())
-      for (const ExploreRow& r : sum.rows)
+      for (const ExploreRow& r : mine)
         if (rep.pick(r.run) && fitted(r)) {
           picks.emplace_back(rep.file + "\n" + rep.title, r.run);
           break;
         }
   } else {
     for (const auto& [target, p] : problems) {
-      const auto best = ranked(sum.rows, target);
-      if (!best.empty()) picks.emplace_back("trajectory-" + file_stem(target) + ".svg\n" + target + ": best settings", best.front()->run);
+      const NodeRanking nr = rank_node(mine, target);
+      if (!nr.settings.empty())
+        picks.emplace_back("trajectory-" + file_stem(target) + ".svg\n" + target + ": best settings (seed " +
+                               std::to_string(nr.settings.front().any().run.base_seed) + ")",
+                           nr.settings.front().any().run);
     }
   }
   std::vector<std::string> svgs(picks.size());
@@ -1024,8 +1282,8 @@ ExploreSummary explore(const ExploreOptions& o, const ExploreProgress& progress)
   });
   for (std::size_t i = 0; i < picks.size(); ++i)
     if (!svgs[i].empty()) write(picks[i].first.substr(0, picks[i].first.find('\n')), svgs[i]);
-  if (!problems.empty()) sum.ranking = ranking_text(sum.rows);
+  if (!problems.empty()) sum.ranking = ranking_text(mine);
   return sum;
 }
 
-}  // namespace pinnbake::bake
+}  // namespace pinnbake::explore

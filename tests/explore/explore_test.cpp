@@ -1,16 +1,17 @@
-#include "bake/explore.h"
+#include "explore/explore.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <map>
 #include <set>
 
 #include "core/error.h"
 #include "fit/spring_fit.h"
 #include "testdata_motions.h"
 
-namespace pinnbake::bake {
+namespace pinnbake::explore {
 namespace {
 
 ExploreRun grid_run(fit::KeyMode mode, int points, const std::string& type, const std::string& place, const std::string& real) {
@@ -33,20 +34,53 @@ TEST(Explore, AppendixAIsTheAnalyticSpring) {
   }
 }
 
-// 125 weight runs and 3 x 3 x 7 x 3 x 2 = 378 grid runs, every id distinct; --quick is a subset of the
+// Per base seed 125 weight runs and 3 x 3 x 7 x 3 x 2 = 378 grid runs, every id distinct; the default
+// plan has 3 base seeds (seed, seed + 1, seed + 2), each with every setting; --quick is a subset of the
 // full plan (so a quick folder resumes into a full one).
-TEST(Explore, PlanHasTheThesisTableAndQuickIsASubset) {
-  const auto all = plan_runs(Study::all, false, 1, 1000);
-  EXPECT_EQ(all.size(), 503u);
-  EXPECT_EQ(plan_runs(Study::weights, false, 1, 1000).size(), 125u);
-  EXPECT_EQ(plan_runs(Study::grid, false, 1, 1000).size(), 378u);
+TEST(Explore, PlanHasTheThesisTableOnEverySeedAndQuickIsASubset) {
+  EXPECT_EQ(plan_runs(Study::all, false, 1, 1000, 1).size(), 503u);
+  EXPECT_EQ(plan_runs(Study::weights, false, 1, 1000, 1).size(), 125u);
+  EXPECT_EQ(plan_runs(Study::grid, false, 1, 1000, 1).size(), 378u);
+  const auto all = plan_runs(Study::all, false, 5, 1000);
+  ASSERT_EQ(all.size(), 3 * 503u);
   std::set<std::string> ids;
-  for (const ExploreRun& r : all) ids.insert(r.id());
+  std::map<std::uint64_t, std::set<std::string>> settings;  // base seed -> its settings
+  for (const ExploreRun& r : all) {
+    ids.insert(r.id());
+    settings[r.base_seed].insert(r.setting());
+    EXPECT_TRUE(r.baseline);  // the bake's path unless asked otherwise
+  }
   EXPECT_EQ(ids.size(), all.size());
-  const auto quick = plan_runs(Study::all, true, 1, 1000);
-  EXPECT_GE(quick.size(), 24u);
-  EXPECT_LE(quick.size(), 60u);
+  ASSERT_EQ(settings.size(), 3u);
+  EXPECT_EQ(settings.begin()->first, 5u);
+  EXPECT_EQ(settings[5].size(), 503u);
+  EXPECT_EQ(settings[5], settings[6]);
+  EXPECT_EQ(settings[5], settings[7]);
+  const auto quick = plan_runs(Study::all, true, 5, 1000);
+  EXPECT_GE(quick.size(), 3 * 24u);
+  EXPECT_LE(quick.size(), 3 * 60u);
   for (const ExploreRun& r : quick) EXPECT_TRUE(ids.count(r.id())) << r.id();
+  for (const ExploreRun& r : plan_runs(Study::all, true, 5, 1000, 3, false)) {
+    EXPECT_FALSE(r.baseline);
+    EXPECT_FALSE(ids.count(r.id())) << "the network alone is another setting: " << r.id();
+  }
+}
+
+// The path is the bake's unless asked otherwise: appendix A's keys lie on a spring, so the bake's path
+// answers them in closed form (no iteration, keys and path to rounding); the network alone trains. A
+// fit_settings() that dropped ExploreRun::baseline (the path) fails the first or the second half.
+TEST(Explore, BakePathIsTheClosedFormOnSpringKeysNetworkAloneTrains) {
+  ExploreRun r = grid_run(fit::KeyMode::exact, 10, "both", "3", "physical");
+  r.iterations = 50;
+  const ExploreRow bake = run_one(r);
+  ASSERT_TRUE(bake.status == "ok" || bake.status == "capped") << bake.message;
+  EXPECT_EQ(bake.iterations, 0);
+  EXPECT_LT(bake.rms_error, 1e-9);
+  r.baseline = false;
+  const ExploreRow network = run_one(r);
+  ASSERT_TRUE(network.status == "ok" || network.status == "capped") << network.message;
+  EXPECT_GT(network.iterations, 0);
+  EXPECT_NE(r.id(), grid_run(fit::KeyMode::exact, 10, "both", "3", "physical").id());
 }
 
 // The seed follows the settings (and the base seed), not the position in the plan.
@@ -208,22 +242,75 @@ TEST(Explore, CsvRoundTripsQuotesAndMissingNumbers) {
   }
 }
 
+ExploreRow weights_row(double m, double e, double b, double rms, std::uint64_t seed = 1) {
+  ExploreRow r;
+  r.run.study = "weights", r.run.target = "appendix-a";
+  r.run.w_m = m, r.run.w_e = e, r.run.w_b = b;
+  r.run.base_seed = seed;
+  r.rms_error = rms, r.max_error = 2 * rms, r.max_key_miss = 0.1, r.scale = 5.8;
+  r.status = "ok";
+  return r;
+}
+
 // FINDINGS' verdicts follow the numbers: made-up rows where the thesis's weights win and where they lose.
 TEST(Explore, FindingsVerdictsFollowTheNumbers) {
-  auto weights_row = [](double m, double e, double b, double rms) {
+  const std::string win = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.01), weights_row(1, 0, 1, 0.5)});
+  EXPECT_NE(win.find("**Soft: holds (one seed)** (2 defined runs per seed, 0 stopped by the iteration cap; thesis weights rank 1 over"),
+            std::string::npos) << win;
+  const std::string lose = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.5), weights_row(1, 0, 1, 0.01)});
+  EXPECT_NE(lose.find("**Soft: does not hold (one seed)** (2 defined runs per seed, 0 stopped by the iteration cap; thesis weights rank 2 over"),
+            std::string::npos) << lose;
+  EXPECT_NE(lose.find("## 2."), std::string::npos);
+  EXPECT_NE(lose.find("not measured"), std::string::npos);  // no grid rows
+  EXPECT_NE(lose.find("Path: the bake's"), std::string::npos);
+}
+
+// A verdict holds only when every seed gives it: the thesis's weights win on seeds 1 and 2 and lose on 3,
+// which "varies"; winning on all three "holds"; the figures are the median over the seeds (min to max).
+// A verdict taken from one seed (verdict_over() reading only the first) fails the first check.
+TEST(Explore, FindingsStateAVerdictOnlyWhenEverySeedAgrees) {
+  std::vector<ExploreRow> rows;
+  for (std::uint64_t s : {1, 2, 3}) {
+    rows.push_back(weights_row(1e-3, 0, 1e-1, s == 3 ? 0.5 : 0.01 * static_cast<double>(s), s));
+    rows.push_back(weights_row(1, 0, 1, 0.1, s));
+  }
+  const std::string varies = findings_markdown(rows);
+  EXPECT_NE(varies.find("**Soft: varies (holds on 2 of 3 seeds)**"), std::string::npos) << varies;
+  EXPECT_NE(varies.find("thesis weights rank 1, 1, 2 over the seeds"), std::string::npos) << varies;
+  EXPECT_NE(varies.find("Over 3 seeds (1, 2, 3)"), std::string::npos) << varies;
+  EXPECT_NE(varies.find("| 0.02 (0.01 to 0.5) |"), std::string::npos) << varies;  // the thesis's RMS error over the seeds
+  rows[4].rms_error = 0.03;
+  const std::string holds = findings_markdown(rows);
+  EXPECT_NE(holds.find("**Soft: holds** (2 defined runs per seed"), std::string::npos) << holds;
+  EXPECT_EQ(holds.find("Soft: varies"), std::string::npos) << holds;
+}
+
+// Node mode over seeds: settings by median rank, the ranks per seed, and a ranking verdict only when every
+// seed orders them alike. Two settings; the second seed swaps them: "varies"; then it agrees.
+TEST(Explore, NodeRankingSaysWhetherTheSeedsAgree) {
+  auto node_row = [](bool damping, std::uint64_t seed, double residual) {
     ExploreRow r;
-    r.run.study = "weights", r.run.target = "appendix-a";
-    r.run.w_m = m, r.run.w_e = e, r.run.w_b = b;
-    r.rms_error = rms, r.max_error = 2 * rms, r.max_key_miss = 0.1, r.scale = 5.8;
+    r.run.study = "node", r.run.target = "nodes[0] 'A'";
+    r.run.keys = fit::KeyMode::exact;
+    r.run.learn_stiffness = true, r.run.learn_damping = damping;
+    r.run.key_type = r.run.placement = r.run.realism = "file";
+    r.run.base_seed = seed;
+    r.scale = 1, r.max_key_miss = 1e-16, r.rms_residual = residual, r.omega = 2, r.points = 33, r.iterations = 0;
     r.status = "ok";
     return r;
   };
-  const std::string win = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.01), weights_row(1, 0, 1, 0.5)});
-  EXPECT_NE(win.find("**Soft: holds** (2 defined runs, 0 stopped by the iteration cap; thesis weights rank 1"), std::string::npos) << win;
-  const std::string lose = findings_markdown({weights_row(1e-3, 0, 1e-1, 0.5), weights_row(1, 0, 1, 0.01)});
-  EXPECT_NE(lose.find("**Soft: does not hold** (2 defined runs, 0 stopped by the iteration cap; thesis weights rank 2"), std::string::npos) << lose;
-  EXPECT_NE(lose.find("## 2."), std::string::npos);
-  EXPECT_NE(lose.find("not measured"), std::string::npos);  // no grid rows
+  std::vector<ExploreRow> rows;
+  for (std::uint64_t s : {1, 2, 3}) rows.push_back(node_row(true, s, 1e-3)), rows.push_back(node_row(false, s, s == 2 ? 1e-2 : 1e-4));
+  const std::string varies = findings_markdown(rows);
+  EXPECT_NE(varies.find("Path: the bake's"), std::string::npos) << varies;
+  EXPECT_NE(varies.find("**Ranking: varies**"), std::string::npos) << varies;
+  EXPECT_NE(varies.find("| 1 | exact | - | 100 (33) | off | 1, 2, 1 | 1e-16 | 0.0001 (0.0001 to 0.01) |"), std::string::npos) << varies;
+  EXPECT_NE(varies.find("**Best: varies**"), std::string::npos) << varies;
+  rows[3].rms_residual = 1e-4;
+  const std::string same = findings_markdown(rows);
+  EXPECT_NE(same.find("**Ranking: the same on every seed**. **Best: exact, 100 points, damping fixed on every seed**"), std::string::npos) << same;
+  for (ExploreRow& r : rows) r.run.baseline = false;
+  EXPECT_NE(findings_markdown(rows).find("Path: the network alone"), std::string::npos);
 }
 
 TEST(Explore, OptionsAreRangeChecked) {
@@ -240,4 +327,4 @@ TEST(Explore, OptionsAreRangeChecked) {
 }
 
 }  // namespace
-}  // namespace pinnbake::bake
+}  // namespace pinnbake::explore

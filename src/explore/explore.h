@@ -11,6 +11,16 @@
 //   node     the settings of study 2 that apply to real keys (points, key mode, weights, damping on/off)
 //            on one node's translation track of the user's scene, ranked by key miss and residual.
 //
+// Which fit path runs: by default the one `bake` takes (FitSettings::baseline on: the keys' closed-form
+// free oscillation under the network where it meets them, so a node whose keys lie on a spring is answered
+// in closed form with no training); with network_alone (`--network-alone`) the network alone, the
+// closed-form start off, as the thesis trains it. FINDINGS.md and the ranking say which.
+//
+// Every study runs over `seeds` base seeds (seed, seed + 1, ...; at least 3): each setting has one row per
+// seed. FINDINGS.md and the ranking give each figure as its median over the seeds with the min and max,
+// and a verdict ("holds", "does not hold", a ranking "the same on every seed") only where every seed gives
+// it; where the seeds disagree they say "varies".
+//
 // Every run is one row (ExploreRow): its settings, its error against the analytic trajectory (studies 1
 // and 2), its worst key miss, the learned omega, iterations, seconds and a status. Runs whose problem is
 // not defined (w_m = w_e = 0; w_b = 0 with soft keys) are recorded as `undefined` without fitting. The
@@ -33,7 +43,7 @@
 #include "bake/options.h"
 #include "fit/problem.h"
 
-namespace pinnbake::bake {
+namespace pinnbake::explore {
 
 enum class Study { weights, grid, all };
 
@@ -44,7 +54,9 @@ struct ExploreOptions {
   std::string scene;                 // non-empty: node mode on this glTF
   std::vector<std::string> nodes;    // node mode: name globs or indices (default every animated node)
   int jobs = 0;                      // 0: all hardware threads
-  std::uint64_t seed = 1;            // base seed
+  std::uint64_t seed = 1;            // the first base seed
+  int seeds = 3;                     // base seeds seed .. seed + seeds - 1, each a full set of runs
+  bool network_alone = false;        // false: the bake's path (closed-form start on); true: the network alone
   int iterations = fit::FitSettings{}.lbfgs_iterations;  // L-BFGS cap per run: a bake's default
   double fit_seconds = fit::FitSettings{}.max_seconds;   // wall clock per run (reaching it: not reproducible)
 };
@@ -52,7 +64,7 @@ struct ExploreOptions {
 // One option of `pinnbake explore` with its default (from ExploreOptions{}) and range.
 struct ExploreSpec {
   std::string name, value;
-  Range range;
+  bake::Range range;
   std::string help;
   std::function<void(ExploreOptions&, double)> store;  // a value already checked against `range`
   std::function<std::string(const ExploreOptions&)> show;
@@ -76,9 +88,11 @@ struct ExploreRun {
   std::string realism = "physical";  // physical | perturbed | nonsensical (node: file)
   bool learn_stiffness = false;
   bool learn_damping = false;
+  bool baseline = true;              // the bake's path: the closed-form start (FitSettings::baseline)
   std::uint64_t base_seed = 1;
   int iterations = fit::FitSettings{}.lbfgs_iterations;
 
+  std::string setting() const;       // every field but base_seed: the same setting on another seed
   std::string id() const;            // every field: the resume key
   std::uint64_t seed() const;        // the run's own seed, from id()
 };
@@ -100,8 +114,9 @@ struct ExploreRow {
   std::string message;
 };
 
-// The runs of a study, in table order.
-std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, int iterations);
+// The runs of a study, in table order: every setting on base seed `seed`, then on seed + 1, ... (`seeds`
+// of them); `baseline` as ExploreRun::baseline.
+std::vector<ExploreRun> plan_runs(Study study, bool quick, std::uint64_t seed, int iterations, int seeds = 3, bool baseline = true);
 
 // Appendix A's keys for a grid run (times; positions for key types position and both, velocities for
 // velocity and both), with the deterministic perturbation or random values of the realism classes.
@@ -118,7 +133,8 @@ std::string rows_csv(const std::vector<ExploreRow>& rows);
 std::vector<ExploreRow> parse_rows_csv(const std::string& text, const std::string& where);
 std::string rows_json(const std::vector<ExploreRow>& rows);
 
-// FINDINGS.md: each of the thesis's findings, with the measured numbers, per key mode.
+// FINDINGS.md: each of the thesis's findings, with the measured numbers (median over the seeds, min and
+// max), per key mode, and a verdict where every seed agrees ("varies" where they do not).
 std::string findings_markdown(const std::vector<ExploreRow>& rows);
 
 // Heat maps of the weights grid and of points x placement x realism: file name -> SVG.
@@ -128,9 +144,9 @@ struct ExploreSummary {
   std::vector<ExploreRow> rows;
   int ran = 0, reused = 0;
   std::vector<std::string> written;
-  std::string ranking;  // node mode: the ranked settings per node, as a text table
+  std::string ranking;  // node mode: the ranked settings per node over the seeds, as a text table
 };
 using ExploreProgress = std::function<void(int done, int total)>;
 ExploreSummary explore(const ExploreOptions& options, const ExploreProgress& progress = {});
 
-}  // namespace pinnbake::bake
+}  // namespace pinnbake::explore
