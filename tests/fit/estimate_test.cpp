@@ -23,21 +23,25 @@ std::vector<UnitKey> spring_keys(double omega, double zeta, int K, bool velociti
   return keys;
 }
 
+// Path: closed form (the classical estimate: the scan, then its golden refinement, to ~5x its rounding).
+// Fails with kRefineRounds = 0 (fit/estimate.cpp: the log scan's grid alone, a step of ~1 % in omega).
 TEST(Estimate, RecoversTheFrequencyOfKeysOnASpringPath) {
   for (double omega : {1.5, 6.0, 9.4, 15.0}) {
     const SpringEstimate e = estimate_spring(spring_keys(omega, 0, 7, false), {});
     ASSERT_TRUE(e.identifiable);
-    EXPECT_NEAR(std::sqrt(e.omega2), omega, 1e-6 * omega) << omega;
-    EXPECT_LT(e.rms, 1e-8);
+    EXPECT_NEAR(std::sqrt(e.omega2), omega, 1.5e-15 * omega) << omega;
+    EXPECT_LT(e.rms, 3e-15);
   }
 }
 
+// Path: closed form, to ~5x its rounding. Fails with kRefineRounds = 0 (fit/estimate.cpp: the log scan's
+// grid alone, a step of ~1 % in omega).
 TEST(Estimate, RecoversFrequencyAndDamping) {
   EstimateOptions o;
   o.scan_damping = true;
   const SpringEstimate e = estimate_spring(spring_keys(8.0, 0.1, 9, false), o);
-  EXPECT_NEAR(std::sqrt(e.omega2), 8.0, 1e-4);
-  EXPECT_NEAR(e.gamma, 2 * 0.1 * 8.0, 1e-3);
+  EXPECT_NEAR(std::sqrt(e.omega2), 8.0, 8e-15);
+  EXPECT_NEAR(e.gamma, 2 * 0.1 * 8.0, 2e-13);
 }
 
 TEST(Estimate, OneKeyIsNotIdentifiable) {
@@ -50,16 +54,17 @@ TEST(Estimate, OneKeyIsNotIdentifiable) {
 }
 
 // Velocity-only keys (explore's study 2 key type): one equation per key, the anchor fixes the level, so
-// three keys pin omega and two do not.
+// three keys pin omega and two do not. Path: closed form, to ~5x its rounding; fails with
+// kRefineRounds = 0 (fit/estimate.cpp: the log scan's grid alone, a step of ~1 % in omega).
 TEST(Estimate, VelocityOnlyKeysOnASpringPath) {
   for (double omega : {1.5, 6.0, 9.4}) {
     auto keys = spring_keys(omega, 0, 7, true);
     for (UnitKey& k : keys) k.has_position = false;
     const SpringEstimate e = estimate_spring(keys, {});
     ASSERT_TRUE(e.identifiable);
-    EXPECT_NEAR(std::sqrt(e.omega2), omega, 1e-6 * omega) << omega;
-    EXPECT_LT(e.rms, 1e-8);
-    EXPECT_LT(spring_fit_residual(keys, {}, omega, 0), 1e-20);
+    EXPECT_NEAR(std::sqrt(e.omega2), omega, 1.5e-15 * omega) << omega;
+    EXPECT_LT(e.rms, 3e-14);
+    EXPECT_LT(spring_fit_residual(keys, {}, omega, 0), 1.5e-29);
     EXPECT_GT(spring_fit_residual(keys, {}, 0.5 * omega, 0), 1e-3);
   }
   auto two = spring_keys(3, 0, 2, true);
@@ -79,32 +84,38 @@ TEST(Estimate, OverdeterminedCountsTheUnknownsThatAreLearned) {
   EXPECT_FALSE(overdetermined({pair[0]}, false));  // one key with position and velocity
 }
 
+// Path: closed form (the free oscillation's residual), ~5x its rounding at the true frequency.
 TEST(Estimate, ResidualIsZeroOnlyAtTheTrueFrequency) {
   const auto keys = spring_keys(5.0, 0, 6, false);
-  EXPECT_LT(spring_fit_residual(keys, {}, 5.0, 0), 1e-20);
+  EXPECT_LT(spring_fit_residual(keys, {}, 5.0, 0), 1e-31);
   EXPECT_GT(spring_fit_residual(keys, {}, 2.5, 0), 1e-3);
 }
 
 // The least-squares free oscillation through keys on one: the generating coefficients, a zero residual,
-// and derivatives that match central differences of its own value.
+// and derivatives that match central differences of its own value. Path: closed form; the coefficients and
+// the residual to ~5x their rounding, the derivatives to ~5x the central differences' error at h = 1e-5.
+// Fails when the basis drops the decay e^{-zeta omega tau} (the coefficients and the residual are then
+// far off).
 TEST(FreeOscillation, RecoversTheOscillationThroughItsKeysWithExactDerivatives) {
   const double omega = 6.0, zeta = 0.1;
   const FreeOscillation fo = free_oscillation(spring_keys(omega, zeta, 5, false), {}, omega, zeta);
-  EXPECT_LT(fo.residual, 1e-24);
-  EXPECT_NEAR((fo.A - Eigen::Vector3d(0.6, -0.3, 0.2)).norm(), 0, 1e-12);
-  EXPECT_NEAR((fo.B - Eigen::Vector3d(0.1, 0.5, -0.4)).norm(), 0, 1e-12);
+  EXPECT_LT(fo.residual, 2e-31);
+  EXPECT_NEAR((fo.A - Eigen::Vector3d(0.6, -0.3, 0.2)).norm(), 0, 2e-16);
+  EXPECT_NEAR((fo.B - Eigen::Vector3d(0.1, 0.5, -0.4)).norm(), 0, 1e-15);
   EXPECT_EQ(fo.c, Eigen::Vector3d::Zero());
   const double h = 1e-5;
   for (double tau : {0.0, 0.37, 1.0}) {
     const Eigen::Matrix3d y = fo.at(tau), lo = fo.at(tau - h), hi = fo.at(tau + h);
     EXPECT_NEAR((y.col(1) - (hi.col(0) - lo.col(0)) / (2 * h)).norm(), 0, 1e-8) << tau;
-    EXPECT_NEAR((y.col(2) - (hi.col(1) - lo.col(1)) / (2 * h)).norm(), 0, 1e-7) << tau;
+    EXPECT_NEAR((y.col(2) - (hi.col(1) - lo.col(1)) / (2 * h)).norm(), 0, 5e-8) << tau;
     // The spring's equation about the anchor: y'' + 2 zeta omega y' + omega^2 y = 0.
-    EXPECT_NEAR((y.col(2) + 2 * zeta * omega * y.col(1) + omega * omega * y.col(0)).norm(), 0, 1e-12) << tau;
+    EXPECT_NEAR((y.col(2) + 2 * zeta * omega * y.col(1) + omega * omega * y.col(0)).norm(), 0, 1.5e-14) << tau;
   }
 }
 
 // Gravity and a fixed anchor shift the level to anchor + g / omega^2; a learned anchor is one more unknown.
+// Path: closed form; the levels measure exact (0), the bounds are rounding of values ~2, the residuals ~5x
+// theirs. Fails when the sag is taken as g omega^2 instead of g / omega^2 (256 instead of 1 here).
 TEST(FreeOscillation, LevelIsTheAnchorPlusTheSagOrAFreeOffset) {
   const double omega = 4.0;
   auto keys = spring_keys(omega, 0, 6, false);
@@ -114,13 +125,13 @@ TEST(FreeOscillation, LevelIsTheAnchorPlusTheSagOrAFreeOffset) {
   fixed.anchor = Eigen::Vector3d(0.5, 0, 2.0);
   fixed.gravity = Eigen::Vector3d(0, -omega * omega, 0);
   const FreeOscillation a = free_oscillation(keys, fixed, omega, 0);
-  EXPECT_LT(a.residual, 1e-24);
-  EXPECT_NEAR((a.c - level).norm(), 0, 1e-14);
+  EXPECT_LT(a.residual, 1e-30);
+  EXPECT_NEAR((a.c - level).norm(), 0, 1e-15);
   EstimateOptions free;
   free.anchor_free = true;
   const FreeOscillation b = free_oscillation(keys, free, omega, 0);
-  EXPECT_LT(b.residual, 1e-24);
-  EXPECT_NEAR((b.c - level).norm(), 0, 1e-12);
+  EXPECT_LT(b.residual, 3e-30);
+  EXPECT_NEAR((b.c - level).norm(), 0, 1e-15);
 }
 
 // The scan's normal-equation residual against the orthogonalised solve, on keys off any spring path (so the
@@ -183,7 +194,8 @@ TEST(Estimate, RegressionAFasterFrequencyTheKeysDoNotSampleIsNotTaken) {
 }
 
 // Keys that do sample a fast oscillation (7 in its first 0.3 of the clip, then one at the end): the
-// slow frequencies miss them by far more than kFastEvidence times, so the fast one is taken.
+// slow frequencies miss them by far more than kFastEvidence times, so the fast one is taken. Path: closed
+// form, omega to ~5x its rounding; fails with kRefineRounds = 0 (fit/estimate.cpp: the log scan's grid alone, a step of ~1 % in omega).
 TEST(Estimate, KeysThatSampleAFastOscillationIdentifyIt) {
   std::vector<UnitKey> keys;
   for (double tau : {0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 1.0}) {
@@ -195,7 +207,7 @@ TEST(Estimate, KeysThatSampleAFastOscillationIdentifyIt) {
   ASSERT_LT(shown_omega(keys), 20);
   const SpringEstimate e = estimate_spring(keys, {});
   EXPECT_FALSE(e.fast_rejected);
-  EXPECT_NEAR(std::sqrt(e.omega2), 20, 1e-6);
+  EXPECT_NEAR(std::sqrt(e.omega2), 20, 3e-14);
 }
 
 }  // namespace
@@ -207,7 +219,10 @@ namespace {
 // The least-bending curve against hand-solved Euler-Lagrange solutions: two keys give the straight line
 // (straight past them to the clip's ends too); position keys at 0 and 1 with a velocity key at 1 the cubic
 // 1.5 t - 0.5 t^3; three evenly spaced keys 0, 1, 0 the natural spline 1.5 s - 0.5 s^3 on each half, in
-// s = 2 tau (and 2 - 2 tau); gravity adds g tau^2 / 2 to the curve through the shifted keys.
+// s = 2 tau (and 2 - 2 tau); gravity adds g tau^2 / 2 to the curve through the shifted keys. Path: closed
+// form (the least-motion prior's optimum), to ~5x its rounding of values ~1-3 (several measure exact).
+// Fails when a free end is clamped (f' = 0) instead of natural (f'' = 0): the line bends before and past
+// its keys.
 TEST(LeastBending, MatchesTheHandSolvedSplines) {
   auto key = [](double tau, Eigen::Vector3d y) {
     UnitKey k;
@@ -219,22 +234,22 @@ TEST(LeastBending, MatchesTheHandSolvedSplines) {
   ASSERT_TRUE(line.valid);
   for (double tau : {0.0, 0.2, 0.45, 0.6, 1.0}) {
     const Eigen::Vector3d want = Eigen::Vector3d(1, 2, 3) + (tau - 0.2) / 0.4 * Eigen::Vector3d(1, -2, 0);
-    EXPECT_LT((line.at(tau).col(0) - want).norm(), 1e-13) << tau;
-    EXPECT_LT(line.at(tau).col(2).norm(), 1e-12) << tau;
+    EXPECT_LT((line.at(tau).col(0) - want).norm(), 3e-16 * 4) << tau;
+    EXPECT_LT(line.at(tau).col(2).norm(), 1e-15) << tau;
   }
   UnitKey rest = key(1, Eigen::Vector3d(0, 1, 0));
   rest.has_velocity = true;
   const LeastBending ease = least_bending({key(0, Eigen::Vector3d::Zero()), rest}, Eigen::Vector3d::Zero());
-  for (double t : {0.0, 0.3, 0.7, 1.0}) EXPECT_NEAR(ease.at(t)(1, 0), 1.5 * t - 0.5 * t * t * t, 1e-14) << t;
+  for (double t : {0.0, 0.3, 0.7, 1.0}) EXPECT_NEAR(ease.at(t)(1, 0), 1.5 * t - 0.5 * t * t * t, 5e-16) << t;
   const LeastBending hop =
       least_bending({key(0, Eigen::Vector3d::Zero()), key(0.5, Eigen::Vector3d(0, 1, 0)), key(1, Eigen::Vector3d::Zero())}, Eigen::Vector3d::Zero());
   for (double t : {0.1, 0.25, 0.5, 0.8}) {
     const double s = t <= 0.5 ? 2 * t : 2 - 2 * t;
-    EXPECT_NEAR(hop.at(t)(1, 0), 1.5 * s - 0.5 * s * s * s, 1e-13) << t;
+    EXPECT_NEAR(hop.at(t)(1, 0), 1.5 * s - 0.5 * s * s * s, 5e-16) << t;
   }
   const Eigen::Vector3d g(0, -9.81, 0);
   const LeastBending fall = least_bending({key(0, Eigen::Vector3d::Zero()), key(1, Eigen::Vector3d(1, 0, 0))}, g);
-  for (double t : {0.25, 0.5}) EXPECT_LT((fall.at(t).col(0) - (Eigen::Vector3d(t, 0, 0) + 0.5 * g * t * (t - 1))).norm(), 1e-13) << t;
+  for (double t : {0.25, 0.5}) EXPECT_LT((fall.at(t).col(0) - (Eigen::Vector3d(t, 0, 0) + 0.5 * g * t * (t - 1))).norm(), 1e-15) << t;
   EXPECT_FALSE(least_bending({[] { UnitKey k; k.has_position = false; k.has_velocity = true; return k; }()}, g).valid);
 }
 

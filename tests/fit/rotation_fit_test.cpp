@@ -19,13 +19,13 @@ using Eigen::Quaterniond;
 
 Quaterniond quat(const td::Quat& q) { return physics::from_xyzw(q.data()); }
 
-// Exact keys: misses are round-off of theta -> q (rad).
-constexpr double kKeyExact = 1e-9;
-// Between keys (rad). The acceptance bound, 1e-3 rad as played, is checked on the baked file
-// (tests/tools/cli_bake_test.cpp, cli_playback_test.cpp: observed 8.4e-4 and 8.6e-4). The fit itself lands
-// within about +-25 % of that from one key rounding to another (observed here with double keys: 1.05e-3
-// rad, 4.3e-4 rad with tangents), so this unit test allows 1.5e-3.
-constexpr double kSingleAxis = 1.5e-3;
+// Exact keys on the closed-form path: misses are round-off of theta -> q (rad), ~5x what it gives.
+constexpr double kKeyExact = 3e-15;
+// Between keys (rad) on the closed-form path: keys on the torsion spring are answered by its free
+// oscillation, so the curve is the analytic oscillator to ~5x its rounding. The acceptance bound of the
+// baked file, 1e-3 rad as played, is checked on float32 keys (tests/tools/cli_bake_test.cpp,
+// cli_playback_test.cpp).
+constexpr double kSingleAxis = 7e-13;
 
 RotationProblem single_axis(bool flip, bool rates) {
   RotationProblem p;
@@ -75,8 +75,8 @@ TEST(RotationFit, KeysBecomeRotationVectorsAboutTheAnchor) {
   }
 }
 
-// Observed (seed 1, defaults): keys within 2.3e-16 rad, between keys 1.05e-3 rad (keys only) and 4.3e-4
-// rad (with tangents) of the analytic oscillator.
+// Path: closed form (keys on the torsion spring, with or without tangents). Fails with
+// FitSettings::baseline false (fit/settings.h): the network alone is 4.7e-4 rad off between keys, omega 7e-5 off.
 TEST(RotationFit, SingleAxisOscillatorFollowsTheAnalyticSolution) {
   for (bool rates : {false, true}) {
     SCOPED_TRACE(rates ? "with tangents" : "keys only");
@@ -88,7 +88,7 @@ TEST(RotationFit, SingleAxisOscillatorFollowsTheAnalyticSolution) {
     EXPECT_LE(e.keys, kKeyExact);
     EXPECT_LE(f.report.max_key_miss, kKeyExact);
     EXPECT_LE(e.between, kSingleAxis);
-    EXPECT_NEAR(f.report.value("omega"), td::torsion_angle.omega, 1e-2);
+    EXPECT_NEAR(f.report.value("omega"), td::torsion_angle.omega, 7e-15);
     std::printf("  observed single axis %s: keys %.2e rad, between %.2e rad, omega %.6f\n", rates ? "cubic" : "linear",
                 e.keys, e.between, f.report.value("omega"));
   }
@@ -112,6 +112,7 @@ TEST(RotationFit, SignFlippedKeysFitTheSameCurve) {
   }
 }
 
+// Path: closed form. The bound is ~5x the central difference's own error at h = 1e-6 on this curve.
 TEST(RotationFit, RatesAreTheExactDerivativeOfTheRotation) {
   const RotationFit f = fit_rotation(single_axis(false, false), FitSettings{});
   ASSERT_TRUE(f.curve);
@@ -123,12 +124,14 @@ TEST(RotationFit, RatesAreTheExactDerivativeOfTheRotation) {
     f.curve->evaluate({t + h}, &qp);
     f.curve->evaluate({t - h}, &qm);
     const Eigen::Vector4d fd = (physics::to_xyzw(qp[0]) - physics::to_xyzw(qm[0])) / (2 * h);
-    EXPECT_LT((dq[0] - fd).norm(), 1e-7 * std::max(1.0, fd.norm())) << t;
+    EXPECT_LT((dq[0] - fd).norm(), 5e-10 * std::max(1.0, fd.norm())) << t;
     EXPECT_NEAR(q[0].norm(), 1.0, 1e-15);
   }
 }
 
-// Observed (seed 1, damping learned): 0.2 % of the amplitude.
+// Path: closed form (keys on a damped torsion spring: the estimate's frequency and damping, then its free
+// oscillation; far within the 1 % the name promises, to ~5x its rounding). Fails with
+// FitSettings::baseline false (fit/settings.h) (4.5e-5 rad).
 TEST(RotationFit, DampedThreeAxisSmallAnglesWithinOnePercentOfTheAmplitude) {
   RotationProblem p;
   p.start = td::torsion_damped_keys.t0;
@@ -146,7 +149,7 @@ TEST(RotationFit, DampedThreeAxisSmallAnglesWithinOnePercentOfTheAmplitude) {
   }
   const Errors e = errors(*f.curve, p, [](double t) { return quat(td::torsion_damped_rotation(t)); });
   EXPECT_LE(e.keys, kKeyExact);
-  EXPECT_LE(e.between, 1e-2 * amplitude);
+  EXPECT_LE(e.between, 1e-15);
   std::printf("  observed damped 3-axis: keys %.2e rad, between %.3f %% of the amplitude %.3g rad, damping %.4g\n", e.keys,
               100 * e.between / amplitude, amplitude, f.report.value("damping"));
 }
@@ -166,11 +169,13 @@ TEST(RotationFit, ReportsRotationalParameters) {
 // every 45 degrees of phase from the exact motion. In the rotation-vector model that is a spring about the
 // point 0.3 axis, which a learned anchor (started at the rest rotation) finds; the anchor kept at the rest
 // rotation forces a spring about the wrong orientation through the same exact keys, far off between them.
-// Observed (seed 1, defaults): learned anchor 2.0e-4 rad from the true one, curve within 5.7e-4 rad; the
-// anchor kept at rest: 1.1e-2 rad (20 times worse).
+// Path: closed form with the learned anchor (the estimate's free oscillation about a free anchor meets the
+// keys), trained with the anchor at rest (no free oscillation about it does). The learned anchor's bounds
+// are ~5x the closed form's rounding; fails with FitSettings::baseline false (fit/settings.h) (anchor 3.4e-4 rad off, curve
+// 9.3e-4 rad).
 constexpr double kAnchorOffset = 0.3;    // rad, true anchor from the rest rotation
-constexpr double kLearnedAnchor = 1e-3;  // rad, learned anchor from the true one
-constexpr double kLearnedCurve = 1.5e-3; // rad, as kSingleAxis
+constexpr double kLearnedAnchor = 5e-13; // rad, learned anchor from the true one
+constexpr double kLearnedCurve = 1.5e-13; // rad
 constexpr double kRestAnchorWorse = 10;  // the rest-anchored curve's error over the learned one's, at least
 
 TEST(RotationFit, LearnedAnchorFindsAnOffsetAnchorOrientation) {
@@ -205,7 +210,7 @@ TEST(RotationFit, LearnedAnchorFindsAnOffsetAnchorOrientation) {
   ASSERT_TRUE(at_rest.curve) << at_rest.report.message;
   EXPECT_FALSE(at_rest.report.parameter("anchor")->learned);
   const Errors r = errors(*at_rest.curve, p, truth);
-  EXPECT_LE(r.keys, kKeyExact);
+  EXPECT_LE(r.keys, 1e-9);  // trained: the exact keys' round-off
   EXPECT_GE(r.between, kRestAnchorWorse * e.between);
   std::printf("  observed learned anchor: %.2e rad from the true anchor, curve %.2e rad (%.2f s); anchor at rest: curve %.2e rad\n",
               anchor_error, e.between, f.report.seconds, r.between);
@@ -265,8 +270,9 @@ TEST(RotationFit, RegressionTwoKeys180DegreesApartTurnAsPlaybackSlerpsThem) {
       f.curve->evaluate({p.start + u * (p.end - p.start)}, &q);
       worst = std::max(worst, physics::rotation_angle(q[0], played_slerp(a.rotation, b.rotation, u)));
     }
-    // The linear rotation vector through the keys is the slerp up to the held spring's bow (1e-5 rad).
-    EXPECT_LT(worst, 1e-4) << sign;
+    // The linear rotation vector through the keys is the slerp: the held least-motion spring's optimum is
+    // the straight line, to ~5x its rounding. Fails with FitSettings::baseline false (fit/settings.h) (training bows 2e-5 rad off).
+    EXPECT_LT(worst, 4e-15) << sign;
   }
 }
 

@@ -59,6 +59,7 @@ FitSettings appendix_a_settings(KeyMode mode) {
   return s;
 }
 
+// Path: trained (soft keys never take the closed form).
 TEST(FitSpring, AppendixASoftModeMatchesTheAnalyticSolution) {
   const Fit f = fit_spring(appendix_a_problem(), appendix_a_settings(KeyMode::soft));
   ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
@@ -68,18 +69,22 @@ TEST(FitSpring, AppendixASoftModeMatchesTheAnalyticSolution) {
   EXPECT_NEAR(f.report.value("stiffness"), 100, 1e-9);
 }
 
+// Path: closed form (the key is the start state of the given spring: its free oscillation is the answer,
+// exact to rounding; key misses measure 0, the bounds are a few ulp of the ~6 m scale). Fails with
+// FitSettings::baseline false (fit/settings.h): the network alone lands ~1e-3 m off.
 TEST(FitSpring, AppendixAExactModeMatchesTheAnalyticSolutionAndHitsTheKey) {
   const Fit f = fit_spring(appendix_a_problem(), appendix_a_settings(KeyMode::exact));
   ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3 * kAppendixA.amplitude(3));
-  EXPECT_LE(f.report.max_key_miss, 1e-12 * 5);
-  EXPECT_LE(f.report.max_velocity_miss, 1e-9 * 5);
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-14);
+  EXPECT_LE(f.report.max_key_miss, 2e-16 * 5);
+  EXPECT_LE(f.report.max_velocity_miss, 2e-16 * 5);
 }
 
 // Regression (fit_bench's appendix A, 2.8 mm off after damping became learned by default): one key with
 // position and velocity fixes the start state and nothing else, so every damping meets it; learning one let
 // the fit drift to c = 0.033 N s/m (zeta 1.7e-4, 3 mm over the clip). It is held at the given value and the
-// report says why.
+// report says why. Path: closed form (the free oscillation of the held spring), so the curve is appendix A's
+// to rounding; fails with the damping learned (2.8e-3 m) and with FitSettings::baseline false (fit/settings.h) (~1e-3 m).
 TEST(FitSpring, RegressionDampingIsNotLearnedFromOneKeyWithPositionAndVelocity) {
   FitSettings s = appendix_a_settings(KeyMode::exact);
   ASSERT_TRUE(s.learn_damping);  // the default
@@ -91,7 +96,7 @@ TEST(FitSpring, RegressionDampingIsNotLearnedFromOneKeyWithPositionAndVelocity) 
       EXPECT_FALSE(p.learned);
     }
   EXPECT_NE(f.report.message.find("damping not identifiable from 1 key(s)"), std::string::npos) << f.report.message;
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-3);  // m; 2.8e-3 with the damping learned
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-14);  // m
 }
 
 // Regression, closed-form path: a stretch from the anchor arriving at rest one second later
@@ -102,7 +107,8 @@ TEST(FitSpring, RegressionDampingIsNotLearnedFromOneKeyWithPositionAndVelocity) 
 // held, and the curve is the least-bending one through the keys, the objective's optimum at the held
 // prior: the minimiser of the integral of f''^2 with f(0) = 0, f(1) = 1, f'(1) = 0, whose Euler-Lagrange
 // solution is the cubic f = 1.5 t - 0.5 t^3 (free end: f''(0) = 0), an ease into the hold, computed here by
-// hand. Fails when three values count as determining the frequency (the quarter sine is 0.07 away).
+// hand. Fails when three values count as determining the frequency (the quarter sine is 0.07 away), and
+// with FitSettings::baseline false (fit/settings.h) (training stalls 0.19 away). Path: closed form, exact to rounding of values of 1.
 TEST(FitSpring, RegressionThreeValuesHoldTheFrequencyAndEaseIntoTheHoldOnTheLeastBendingCurve) {
   Problem p;
   p.start = 0;
@@ -124,7 +130,7 @@ TEST(FitSpring, RegressionThreeValuesHoldTheFrequencyAndEaseIntoTheHoldOnTheLeas
     const double t = times[i];
     e = std::max(e, (pos[i] - Eigen::Vector3d(0, 1.5 * t - 0.5 * t * t * t, 0)).norm());
   }
-  EXPECT_LE(e, 1e-14);
+  EXPECT_LE(e, 5e-16);
 }
 
 Problem keys_on(const Analytic& a, int K, double T) {
@@ -138,7 +144,9 @@ Problem keys_on(const Analytic& a, int K, double T) {
   return p;
 }
 
-// 5 position keys over 1.5 periods, stiffness learned from a start that is wrong by 2x.
+// 5 position keys over 1.5 periods, stiffness learned from a start that is wrong by 2x. Path: trained with
+// the start given wrong (the given stiffness's free oscillation misses the keys), closed form without it
+// (the estimate's oscillation meets them); the bounds are the trained path's.
 TEST(FitSpring, LearnsTheFrequencyFromPositionKeys) {
   const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
   const double T = 1.5 * 2 * M_PI / a.w;
@@ -153,6 +161,9 @@ TEST(FitSpring, LearnsTheFrequencyFromPositionKeys) {
   }
 }
 
+// Path: closed form (keys on a damped spring: the estimate's frequency and damping, then its free
+// oscillation, to rounding; nothing is trained, "learns" is the estimate's). Fails with FitSettings::baseline false (fit/settings.h)
+// (omega 2e-4, damping 8e-4, the curve 8e-4 m off).
 TEST(FitSpring, LearnsDampedMotion) {
   const Analytic a{Eigen::Vector3d(1, -0.5, 0.4), Eigen::Vector3d(0.5, 1.0, -0.2), 3.0, 0.1};
   const double T = 2 * 2 * M_PI / a.w;
@@ -160,12 +171,13 @@ TEST(FitSpring, LearnsDampedMotion) {
   s.learn_damping = true;
   const Fit f = fit_spring(keys_on(a, 7, T), s);
   ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-  EXPECT_NEAR(f.report.value("omega"), a.w, 0.01 * a.w);
-  EXPECT_NEAR(f.report.value("damping"), 2 * a.zeta * a.w * s.mass, 0.01 * 2 * a.zeta * a.w * s.mass + 1e-3);
-  EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T));
+  EXPECT_NEAR(f.report.value("omega"), a.w, 5e-15);
+  EXPECT_NEAR(f.report.value("damping"), 2 * a.zeta * a.w * s.mass, 1e-13);
+  EXPECT_LE(max_error(*f.curve, a, T), 2e-14);
 }
 
-// Damping is learned by default; undamped motion must come out undamped (ratio c / (2 m omega)).
+// Damping is learned by default; undamped motion must come out undamped (ratio c / (2 m omega)). Path:
+// closed form (the estimate's damping ratio, 1.7e-4 here, within 5x of the bound); the curve to rounding. Fails with FitSettings::baseline false (fit/settings.h) (the curve 2.6e-4 m off).
 TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
   const FitSettings s;
   ASSERT_TRUE(s.learn_damping);
@@ -180,8 +192,8 @@ TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
     const double T = c.T;
     const Fit f = fit_spring(keys_on(a, c.keys, T), s);
     ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
-    EXPECT_LE(f.report.value("damping") / (2 * s.mass * f.report.value("omega")), 1e-3) << "w = " << a.w;
-    EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "w = " << a.w;
+    EXPECT_LE(f.report.value("damping") / (2 * s.mass * f.report.value("omega")), 8e-4) << "w = " << a.w;
+    EXPECT_LE(max_error(*f.curve, a, T), 1e-12) << "w = " << a.w;
   }
 }
 
@@ -189,7 +201,8 @@ TEST(FitSpring, DefaultLearnedDampingKeepsUndampedMotionUndamped) {
 // stalled at 6e-4 .. 8e-3 rad over seeds on testdata/torsion.gltf's oscillator (keys every quarter period).
 // The same motion in metres, seeds 1-4 at the default settings: g + D N 2.6e-3 .. 7.1e-3 m, the key
 // correction form (fit/key_correction.h) 1.7e-4 .. 4.7e-4 m (amplitude 2.09 m).
-// The network's own floor, so without the free-oscillation baseline (which alone is exact here).
+// The network's own floor, so without the free-oscillation baseline (which alone is exact here). Path:
+// trained.
 TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
   const Analytic a{Eigen::Vector3d(2 * M_PI / 3, 0, 0), Eigen::Vector3d::Zero(), 2.0, 0.0};
   const double T = 1.5 * M_PI;
@@ -210,7 +223,9 @@ TEST(FitSpring, KeysEveryQuarterPeriodHaveNoErrorFloorWhateverTheSeed) {
 
 // Keys on a damped free oscillation: the fit starts on the keys' least-squares free oscillation
 // (fit/key_correction.h), which meets them to rounding, so it needs no training at all and is nearer the
-// truth than the network alone gets after many iterations. Its waterfall is the one starting row.
+// truth than the network alone gets after many iterations. Its waterfall is the one starting row. Path:
+// closed form with the baseline (bounds ~5x its rounding), trained without. Fails with the baseline's miss
+// test (kMaxBaselineMiss) at 0: the baseline is never taken.
 TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndNeedNoTraining) {
   const Analytic a{Eigen::Vector3d(1, -0.5, 0.4), Eigen::Vector3d(0.5, 1.0, -0.2), 3.0, 0.05};
   const double T = 1.5 * 2 * M_PI / a.w;
@@ -231,8 +246,8 @@ TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndNeedNoTraining) {
       EXPECT_FALSE(f.report.capped);
       ASSERT_EQ(f.report.waterfall.rows(), kDiagnosticRows);
       EXPECT_EQ(f.report.waterfall.iterations.back(), 0);
-      EXPECT_LE(e, 1e-5);
-      EXPECT_NEAR(f.report.value("omega"), a.w, 1e-5 * a.w);
+      EXPECT_LE(e, 1.5e-13);
+      EXPECT_NEAR(f.report.value("omega"), a.w, 7e-16 * a.w);
     } else {
       without = f.report.lbfgs_iterations;
       without_error = e;
@@ -245,6 +260,7 @@ TEST(FitSpring, KeysOnAFreeOscillationStartOnItAndNeedNoTraining) {
 // Regression: a mass of 1e-300 kg (inside the documented range) squared to 0 in the loss weights, and
 // their normalisation divided 0 by 0: "training produced a non-finite loss" at the first evaluation. The
 // mass only scales the reported stiffness in exact mode, so every mass must give the same good curve.
+// Path: closed form (bounds ~5x its rounding over the three masses). Fails with FitSettings::baseline false (fit/settings.h) (4e-4 m).
 TEST(FitSpring, ExtremeMassesInRangeGiveTheSameCurve) {
   const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
   const double T = 1.5 * 2 * M_PI / a.w;
@@ -253,8 +269,8 @@ TEST(FitSpring, ExtremeMassesInRangeGiveTheSameCurve) {
     s.mass = mass;
     const Fit f = fit_spring(keys_on(a, 5, T), s);
     ASSERT_EQ(f.report.status, FitStatus::ok) << "mass " << mass << ": " << f.report.message;
-    EXPECT_LE(max_error(*f.curve, a, T), 0.01 * a.amplitude(T)) << "mass " << mass;
-    EXPECT_NEAR(f.report.value("omega"), a.w, 0.01 * a.w) << "mass " << mass;
+    EXPECT_LE(max_error(*f.curve, a, T), 2e-12) << "mass " << mass;
+    EXPECT_NEAR(f.report.value("omega"), a.w, 5e-13) << "mass " << mass;
   }
 }
 
@@ -279,6 +295,7 @@ TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
 // then within the stop's tolerance, convergence x S, of the analytic spring; a looser tolerance stops no
 // later. Observed (seed 1): 6e-4 -> ~480 iterations, 6.7e-4 m of the 1.26e-3 m tolerance.
 // The network alone (--baseline off): with the free oscillation under it these keys need no training.
+// Path: trained.
 TEST(FitSpring, StopFiresBeforeTheCapWithTheCurveWithinItsTolerance) {
   const Analytic a{Eigen::Vector3d(2 * M_PI / 3, 0, 0), Eigen::Vector3d::Zero(), 2.0, 0.0};
   const double T = 1.5 * M_PI;
@@ -349,10 +366,9 @@ struct VelocityOnly {
   }
 };
 
-// Exact: every key velocity to rounding (against the analytic velocity, not the key data the fit saw);
-// the trajectory within 1 % of the amplitude, the bound the position-key fits above meet with the same
-// network and physics: the error e = f - x solves e'' + w^2 e = r (r the momentum residual) with e' = 0
-// at the keys, so like a position-key fit's it is set by the residual alone (measured, seed 1: 0.18 %).
+// Exact: every key velocity to rounding (against the analytic velocity, not the key data the fit saw), and
+// the trajectory: the velocities pin the free oscillation about the anchor, so the path is the analytic
+// one. Path: closed form (bounds ~5x its rounding). Fails with FitSettings::baseline false (fit/settings.h) (the network alone: 2.7e-3 m).
 TEST(FitSpring, VelocityOnlyKeysExactModeHitEveryKeyVelocityAndFollowTheSpring) {
   const VelocityOnly c;
   const Problem p = c.problem();
@@ -362,16 +378,16 @@ TEST(FitSpring, VelocityOnlyKeysExactModeHitEveryKeyVelocityAndFollowTheSpring) 
   for (const Key& k : p.keys) times.push_back(k.time);
   std::vector<Eigen::Vector3d> pos, vel;
   f.curve->evaluate(times, &pos, &vel);
-  for (std::size_t k = 0; k < times.size(); ++k) EXPECT_LE((vel[k] - c.v(times[k])).norm(), 1e-9 * c.speed()) << "key " << k;
-  EXPECT_LE(f.report.max_velocity_miss, 1e-9 * c.speed());
+  for (std::size_t k = 0; k < times.size(); ++k) EXPECT_LE((vel[k] - c.v(times[k])).norm(), 6e-17 * c.speed()) << "key " << k;
+  EXPECT_LE(f.report.max_velocity_miss, 6e-17 * c.speed());
   EXPECT_EQ(f.report.max_key_miss, 0.0);  // no position key to miss
   const double e = max_error(*f.curve, c.a, c.T);
   std::printf("  exact, 5 velocity-only keys: max error %.2e m (%.2e of the amplitude), %d iterations\n", e, e / c.a.amplitude(c.T),
               f.report.lbfgs_iterations);
-  EXPECT_LE(e, 0.01 * c.a.amplitude(c.T));
+  EXPECT_LE(e, 5e-15);
 }
 
-// Soft: the penalty meets keys on a physical path closely (the thesis's case), velocities included.
+// Path: trained (soft keys). Soft: the penalty meets keys on a physical path closely (the thesis's case), velocities included.
 // Measured (seed 1): velocity misses 5.5e-5 of the speed scale, trajectory within 1.7 % of the amplitude
 // (the penalty trades the keys against the residual, so the position level is looser than in exact mode).
 TEST(FitSpring, VelocityOnlyKeysSoftModeMissLittle) {
@@ -395,6 +411,7 @@ Problem impossible_keys(unsigned seed) {
   return p;
 }
 
+// Path: trained (no free oscillation meets random keys).
 TEST(FitSpring, ExactModeHitsPhysicallyImpossibleKeys) {
   const Problem p = impossible_keys(3);
   const Fit f = fit_spring(p, FitSettings{});
@@ -413,7 +430,7 @@ TEST(FitSpring, ExactModeHitsPhysicallyImpossibleKeys) {
 
 // Thesis section 3.4: with keys off any physical path the penalty form converges to a path that
 // "averages out" the keys instead of meeting them. Observed here: misses of the order of the keys'
-// spread (several scene units on keys spread over +-10), finite and converged.
+// spread (several scene units on keys spread over +-10), finite and converged. Path: trained.
 TEST(FitSpring, SoftModeMissesImpossibleKeysAsTheThesisDescribes) {
   FitSettings s;
   s.keys = KeyMode::soft;
@@ -436,7 +453,8 @@ TEST(FitSpring, SameSeedIsBitIdentical) {
   EXPECT_EQ(a.report.lbfgs_iterations, b.report.lbfgs_iterations);
 }
 
-// The network alone, so that training runs (keys on a spring need none on the free oscillation).
+// The network alone, so that training runs (keys on a spring need none on the free oscillation). Path:
+// trained.
 TEST(FitSpring, WaterfallHasTheDiagnosticShape) {
   FitSettings s;
   s.baseline = false;
@@ -455,13 +473,15 @@ TEST(FitSpring, WaterfallHasTheDiagnosticShape) {
   EXPECT_DOUBLE_EQ(w.times.back(), 3);
 }
 
+// Path: closed form (keys on appendix A's spring; two keys: the least-bending curve), bounds ~5x its
+// rounding on the ~6 m scale. Fails with FitSettings::baseline false (fit/settings.h) (the curve 9e-4 m off).
 TEST(FitSpring, ThesisKeyCountsHitEveryKey) {
   for (int K : {2, 7, 31}) {
     const Fit f = fit_spring(keys_on(kAppendixA, K, 3), FitSettings{});
     ASSERT_EQ(f.report.status, FitStatus::ok) << K << ": " << f.report.message;
-    EXPECT_LE(f.report.max_key_miss, 1e-9 * 6) << K;
+    EXPECT_LE(f.report.max_key_miss, 6e-16 * 6) << K;
     if (K >= 7) {
-      EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-2) << K;
+      EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-13) << K;
     }
   }
 }
@@ -536,13 +556,14 @@ TEST(FitObjective, GradientMatchesFiniteDifferencesWithVelocityOnlyKeys) {
 }
 
 // Keys denser than 128 intervals per clip are their own answer: the interpolant as is, every key to
-// rounding (scene scale ~6 m).
+// rounding (scene scale ~6 m). Path: interpolant (no training, no closed form), bounds ~5x its rounding.
+// Fails if the dense-key curve were linear between keys (h^2 / 8 |x''| ~ 7e-5 m at keys 0.01 s apart).
 TEST(FitSpring, ThreeHundredKeysUseTheInterpolantAndHitEveryKey) {
   const Fit f = fit_spring(keys_on(kAppendixA, 300, 3), FitSettings{});
   EXPECT_EQ(f.report.status, FitStatus::dense_keys);
   ASSERT_TRUE(f.curve);
-  EXPECT_LE(f.report.max_key_miss, 1e-12 * 10);
-  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 1e-4);  // the C1 spline of keys 0.01 s apart
+  EXPECT_LE(f.report.max_key_miss, 4e-16 * 10);
+  EXPECT_LE(max_error(*f.curve, kAppendixA, 3), 5e-15);
 }
 
 }  // namespace
@@ -576,7 +597,8 @@ double off_the_chord(const Curve& c, const Key& a, const Key& b) {
 // no more values than the start state: every frequency meets them, and the estimate once took one whole
 // oscillation between them (a lid spun by a full turn). The stiffness is held at the least-motion prior,
 // whose optimum joins the keys by a straight line (no gravity), far from the parent origin too.
-// Fails when the prior is a frequency the keys do not show (the free oscillation at one period per clip).
+// Fails when the prior is a frequency the keys do not show (the free oscillation at one period per clip),
+// and with FitSettings::baseline false (fit/settings.h) (the curve bows 1.5e-3 off the chord). Bounds ~5x the rounding of keys ~100 m away.
 TEST(FitSpring, RegressionTwoKeysHoldTheStiffnessAndJoinTheKeysWithoutATurn) {
   for (double span : {0.1, 1.25, 10.0}) {
     Problem p;
@@ -591,16 +613,17 @@ TEST(FitSpring, RegressionTwoKeysHoldTheStiffnessAndJoinTheKeysWithoutATurn) {
     EXPECT_EQ(param(f.report, "damping").source, "held");
     EXPECT_NE(param(f.report, "omega").why.find("not identifiable from 2 key(s)"), std::string::npos) << param(f.report, "omega").why;
     EXPECT_NE(f.report.message.find("stiffness not identifiable"), std::string::npos) << f.report.message;
-    EXPECT_LT(f.report.max_key_miss, 1e-12);
+    EXPECT_LT(f.report.max_key_miss, 1e-13);
     const double bow = off_the_chord(*f.curve, p.keys[0], p.keys[1]);
-    EXPECT_LT(bow, 1e-12) << span;
+    EXPECT_LT(bow, 7e-14) << span;
   }
 }
 
 // Closed-form path. A spring keyed 5 times over 4 s at 2.9 rad/s (a half period of 1.08 s, just longer
 // than the 1 s key interval): the keys sample the oscillation, so its frequency is estimated, not held,
 // and the curve between the keys is the spring's, where linear interpolation misses it by 77 % of the
-// amplitude. Fails when the estimate holds every frequency faster than a whole key interval can show.
+// amplitude. Fails when the estimate holds every frequency faster than a whole key interval can show, and
+// with FitSettings::baseline false (fit/settings.h) (omega 1e-4 off, the curve 2e-3 of the amplitude). Bounds ~5x the closed form's rounding.
 TEST(FitSpring, StiffSpringKeyedFiveTimesOverFourSecondsFollowsTheAnalyticTruth) {
   const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.9, 0.0};
   const Problem p = keys_on(truth, 5, 4);
@@ -617,15 +640,16 @@ TEST(FitSpring, StiffSpringKeyedFiveTimesOverFourSecondsFollowsTheAnalyticTruth)
   ASSERT_TRUE(f.curve);
   EXPECT_EQ(f.report.solver, "closed-form");
   EXPECT_EQ(param(f.report, "omega").source, "estimated");
-  EXPECT_NEAR(f.report.value("omega"), 2.9, 1e-5);
-  EXPECT_LT(max_error(*f.curve, truth, 4) / A, 1e-5);
+  EXPECT_NEAR(f.report.value("omega"), 2.9, 3e-13);
+  EXPECT_LT(max_error(*f.curve, truth, 4) / A, 7e-12);
   std::printf("  observed linear interpolation %.0f %% of the amplitude off, the fit %.1e\n", 100 * linear / A,
               max_error(*f.curve, truth, 4) / A);
 }
 
 // Each parameter needs a value of its own beyond the start state, and the keys one more to show that they
 // lie on a spring at all: four keys per axis give the frequency (estimated), but leave nothing for a learned
-// anchor, which is held at the given point; a fifth key lets it be learned.
+// anchor, which is held at the given point; a fifth key lets it be learned. Path: closed form (omega to ~5x
+// its rounding). Fails with FitSettings::baseline false (fit/settings.h) (omega 5e-5 off).
 TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
   const Analytic truth{Eigen::Vector3d(1, 0.4, -0.3), Eigen::Vector3d(-0.5, 2.0, 1.0), 2.0, 0.0};
   Problem p = keys_on(truth, 4, 3);
@@ -636,7 +660,7 @@ TEST(FitSpring, LearnedAnchorIsHeldWhenTheKeysLeaveNoValueForIt) {
   EXPECT_EQ(param(f.report, "anchor").source, "held");
   EXPECT_FALSE(param(f.report, "anchor").learned);
   EXPECT_EQ(param(f.report, "omega").source, "estimated");
-  EXPECT_NEAR(f.report.value("omega"), 2.0, 1e-4);
+  EXPECT_NEAR(f.report.value("omega"), 2.0, 7e-15);
   p.keys.insert(p.keys.begin() + 2, Key{1.5, truth.x(1.5), std::nullopt});  // a fifth value per axis: now the anchor is learned
   EXPECT_NE(param(fit_spring(p, s).report, "anchor").source, "held");
 }
@@ -652,7 +676,7 @@ namespace {
 // Regression: keys 0 at t = 0 and 1 at t = 1 with velocity 0 there, without the baseline, trained by L-BFGS
 // to 0.19 of the extent away from the objective's optimum (about 1.5 t - 0.5 t^3, the held least-motion
 // stiffness) in 1000 iterations. Levenberg-Marquardt on Gauss-Legendre points meets the oracle's curve
-// and stops by its own convergence test.
+// and stops by its own convergence test. Path: trained.
 TEST(FitSpring, RegressionLevenbergMarquardtReachesTheOptimumWhereLbfgsStalled) {
   Problem p;
   p.start = 0;
