@@ -204,7 +204,9 @@ void RopeFit(benchmark::State& state) {
 
 // Learning the wave speed and damping (fit/rope_fit.h RopeSettings::learn_*) on the same chain: keys every
 // 0.125 s from the integrator at c = 30 m/s, gamma = 2/s, the fit started at 50 m/s and 1/s. Arg: keyed, the
-// nodes below the top that carry keys (1: the bottom; 2: the middle and the bottom; 7: every one).
+// nodes below the top that carry keys (1: the bottom; 2: the middle and the bottom; 7: every one); shoot, the
+// windows' parameter start (1: the integrator's least-squares fit to the window's keys, the default; 0: the
+// previous window's values, L-BFGS moving them with the network).
 void RopeLearn(benchmark::State& state) {
   fit::RopeProblem p = rope_chain();
   fit::RopeSettings truth;
@@ -221,7 +223,10 @@ void RopeLearn(benchmark::State& state) {
     for (int i : nodes) p.keys.push_back({i, times[j], ref[j][static_cast<std::size_t>(i)]});
   fit::RopeSettings s;
   s.learn_wave_speed = s.learn_damping = true;
+  s.shoot_parameters = state.range(1) != 0;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
+  state.counters["capped"] = f.report.capped;
+  state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
   state.counters["c"] = f.report.value("wave_speed");
   state.counters["gamma"] = f.report.value("damping");
   state.counters["key_miss"] = f.report.max_key_miss;
@@ -240,7 +245,11 @@ BENCHMARK(RopeFit)
     ->Args({0, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
-BENCHMARK(RopeLearn)->ArgNames({"keyed"})->Args({1})->Args({2})->Args({7})->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(RopeLearn)
+    ->ArgNames({"keyed", "shoot"})
+    ->ArgsProduct({{1, 2, 7}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 

@@ -8,6 +8,8 @@
 #include "core/clock.h"
 #include "core/error.h"
 #include "core/text.h"
+#include "nn/optim.h"
+#include "physics/spring.h"
 
 namespace pinnbake::fit {
 
@@ -17,6 +19,9 @@ namespace {
 constexpr int kWindowGrid = 16;
 // Keys this close to a window's start (in tau) belong to the previous window's end.
 constexpr double kKeyTauEpsilon = 1e-9;
+// shoot_parameters: the forward-difference step in log c and softplus^-1 gamma, and the iteration cap.
+constexpr double kShootingStep = 1e-6;
+constexpr int kShootingIterations = 50;
 
 // The physical chain of the problem and settings, as the integrator takes it (the inextensible limit
 // through its stand-in wave speed).
@@ -332,6 +337,76 @@ std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const Ro
   return w;
 }
 
+// The learned wave speed and damping a keyed window (starting at window_start, ending at t1) starts from:
+// Levenberg-Marquardt (nn/optim.h) on the misses of the integrator's chain (physics/chain.h
+// ChainTrajectory, the baseline under the network) from the fitted `state` at t0 (kShootingHorizon before
+// the window, or the clip start) to the keys in (t0, t1], over the parameters learned (log c, softplus^-1 gamma),
+// from `now`'s values, the Jacobian by forward differences. The baseline then starts on the keys (when some
+// integrator reaches them), so the network has little to add and the window stops on its own: L-BFGS moving
+// the parameters and the network together from the previous window's values crawls (bench/README.md).
+// The step is held fixed over the solve (the trajectory's step count would jump with c and the differences
+// with it).
+RopeSettings shoot_parameters(const RopeProblem& p, const RopeSettings& now, const physics::ChainState& state, double t0, double t1) {
+  std::vector<const NodeKey*> keys;
+  const double eps = kKeyTauEpsilon * (t1 - t0);
+  std::vector<bool> keyed(p.rest.size() + 1, false);
+  for (const NodeKey& k : p.keys)
+    if (k.time > t0 + eps && k.time <= t1 + eps) {
+      keys.push_back(&k);
+      keyed[static_cast<std::size_t>(k.node)] = true;
+    }
+  const bool learn_c = now.learn_wave_speed && !now.inextensible, learn_g = now.learn_damping;
+  if (!(learn_c || learn_g) || std::find(keyed.begin() + 1, keyed.end(), false) != keyed.end()) return now;
+  physics::ChainSpec base = chain_spec(p, now);
+  if (now.inextensible) base.wave_speed = kInextensibleBaselineSpeed;  // the baseline's (damping alone learned)
+  const double lmin = *std::min_element(p.rest.begin(), p.rest.end());
+  const double S = WindowSetup::chain_length(p);
+  // Fixed while c stays below twice its start (beyond, the step shrinks with it: still stable).
+  const double step = std::min(physics::kMaxChainStep, physics::kTrajectoryStepFraction * lmin / (2 * base.wave_speed));
+  Eigen::VectorXd x(static_cast<Eigen::Index>(learn_c) + static_cast<Eigen::Index>(learn_g));
+  if (learn_c) x[0] = std::log(now.wave_speed);
+  if (learn_g) x[x.size() - 1] = physics::softplus_inverse(std::max(now.damping, 1e-3));
+  const auto spec_of = [&](const Eigen::VectorXd& v) {
+    physics::ChainSpec sp = base;
+    if (learn_c) sp.wave_speed = std::exp(v[0]);
+    if (learn_g) sp.damping = physics::softplus(v[v.size() - 1]);
+    return sp;
+  };
+  const auto misses = [&](const Eigen::VectorXd& v, Eigen::VectorXd& r) {
+    const physics::ChainSpec sp = spec_of(v);
+    if (!(sp.wave_speed > 0 && sp.wave_speed <= kMaxLearnedWaveSpeed) || !std::isfinite(sp.damping)) return false;
+    const physics::ChainTrajectory path(sp, state, p.top, t0, t1, step);
+    const auto K = 3 * static_cast<Eigen::Index>(keys.size());
+    r.resize(K);
+    for (std::size_t k = 0; k < keys.size(); ++k)
+      r.segment<3>(3 * static_cast<Eigen::Index>(k)) = (path.at(keys[k]->time, keys[k]->node).col(0) - keys[k]->position) / S;
+    return r.allFinite();
+  };
+  const nn::Residuals f = [&](const Eigen::VectorXd& v, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+    if (!misses(v, r)) return false;
+    if (!Jt) return true;
+    Jt->resize(v.size(), r.size());
+    Eigen::VectorXd rh;
+    for (Eigen::Index i = 0; i < v.size(); ++i) {
+      Eigen::VectorXd vh = v;
+      vh[i] += kShootingStep;
+      if (!misses(vh, rh)) return false;
+      Jt->row(i) = ((rh - r) / kShootingStep).transpose();
+    }
+    return true;
+  };
+  nn::LmOptions o;
+  o.max_iterations = kShootingIterations;
+  o.tolerance = 1e-10;
+  const nn::OptimResult res = nn::levenberg_marquardt(f, x, o);
+  if (res.failed() || !x.allFinite()) return now;
+  RopeSettings out = now;
+  const physics::ChainSpec sp = spec_of(x);
+  if (learn_c) out.wave_speed = sp.wave_speed;
+  if (learn_g) out.damping = sp.damping;
+  return out;
+}
+
 void check_problem(const RopeProblem& p) {
   const int N = static_cast<int>(p.rest.size()) + 1;
   if (N < 2) fail(Exit::bad_input, "rope: a chain needs at least two nodes");
@@ -535,6 +610,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   std::string why;  // of a failure, when not the loss
   const auto windows = windows_of(p, s);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
+    if (s.shoot_parameters) now = shoot_parameters(p, now, state, windows[w].first, windows[w].first + windows[w].second);
     const WindowSetup setup(p, now, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
     TrainSettings wts = window_train_settings(now, setup);
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)

@@ -87,6 +87,10 @@ struct RopeSettings {
   // bottom node alone gives the wave speed roughly and the damping not at all).
   bool learn_wave_speed = false;
   bool learn_damping = false;
+  // Learning windows with keys start their parameters at the integrator's least-squares fit to the
+  // window's keys (Levenberg-Marquardt over the learned parameters, fit/rope_fit.cpp shoot_parameters),
+  // the baseline at those values; false: at the previous window's values, as L-BFGS left them.
+  bool shoot_parameters = true;
   // soft: the keys below the top are penalties of weight w_keys against the momentum's w_momentum, as the
   // spring's soft keys (fit/settings.h) at unit mass (the rope's momentum is per unit mass); the top and each
   // window's start state stay exact.

@@ -145,33 +145,123 @@ RopeProblem keyed_by_integrator(const RopeSettings& truth, const std::vector<int
   return p;
 }
 
-// Keys on every node below the top every 0.125 s, from the integrator at c = 30 m/s and gamma = 2/s, the fit
-// started at 50 m/s and 1/s: measured 30.005 m/s and 2.005/s (the windows' values settle within 0.1 m/s
-// and 0.1/s of the truth after the first second). Fewer keyed nodes do not identify the damping (bench/README.md).
-constexpr double kLearnedWaveSpeedTolerance = 0.3;  // m/s, 1 %
-constexpr double kLearnedDampingTolerance = 0.1;    // 1/s, 5 %
+// The largest distance over nodes and 120 frames per second between the fitted chain and the integrator
+// at `truth` (the chain that generated the keys), world units.
+double distance_to(const RopeFit& fit, const RopeProblem& p, const RopeSettings& truth) {
+  std::vector<double> times;
+  const int frames = static_cast<int>(std::lround(120 * (p.end_time - p.start_time)));
+  for (int j = 0; j <= frames; ++j) times.push_back(p.start_time + (p.end_time - p.start_time) * j / frames);
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  fit.curve->evaluate(times, &pos);
+  const auto ref = integrate_rope(p, truth, times);
+  double d = 0;
+  for (std::size_t j = 0; j < times.size(); ++j)
+    for (int i = 0; i < kNodes; ++i) d = std::max(d, (pos[j][static_cast<std::size_t>(i)] - ref[j][static_cast<std::size_t>(i)]).norm());
+  return d;
+}
 
-TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
+// The learning chains below: keys every 0.125 s on every node below the top from the integrator at
+// 30 m/s, 2/s (the truth), the fit started at 50 m/s, 1/s, both learned.
+RopeSettings learning_truth() {
   RopeSettings truth;
   truth.wave_speed = 30;
   truth.damping = 2;
-  const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
+  return truth;
+}
+RopeSettings learning_fit(KeyMode keys) {
   RopeSettings s;
   s.wave_speed = 50;
   s.damping = 1;
   s.learn_wave_speed = s.learn_damping = true;
+  s.keys = keys;
+  return s;
+}
+
+// Path: learned wave speed and damping, exact keys; each window's parameters start at the integrator's
+// least-squares fit to its keys (shoot_parameters), then L-BFGS trains the network and the parameters from
+// the integrator at those values. The keys are off the start's path: the integrator at the start values
+// is 13.8 % of the chain length from the fit (checked), so keeping the start values fails every bound.
+// Independent truth: the integrator that made the keys. Measured: 30.0025 m/s, 1.9996/s, 0.0030 % of the
+// length from the truth, 740 iterations, no window capped. Fails with shoot_parameters skipped
+// (`if (s.shoot_parameters)` never taken: L-BFGS alone reaches 2.0049/s with windows at the cap).
+TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
+  const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
+  const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
   const RopeFit fit = fit_rope(p, s);
   ASSERT_TRUE(fit.curve) << fit.report.message;
   const Parameter* c = fit.report.parameter("wave_speed");
   const Parameter* g = fit.report.parameter("damping");
   ASSERT_TRUE(c && g);
-  std::printf("learned c = %.3f m/s (truth 30, start 50), gamma = %.3f /s (truth 2, start 1): %.2f s, %d its, key miss %.2g m, stretch %.2f %%\n",
-              c->value[0], g->value[0], fit.report.seconds, fit.report.lbfgs_iterations, fit.report.max_key_miss, 100 * fit.max_stretch);
+  RopeSettings start = s;
+  start.learn_wave_speed = start.learn_damping = false;
+  const double d = distance_to(fit, p, truth), off_start = distance_to(fit, p, start);
+  std::printf("learned c = %.4f m/s (truth 30, start 50), gamma = %.4f /s (truth 2, start 1): %.2f s, %d its, key miss %.2g m, "
+              "stretch %.2f %%, %.4f %% from the truth, %.2f %% from the start's integrator\n",
+              c->value[0], g->value[0], fit.report.seconds, fit.report.lbfgs_iterations, fit.report.max_key_miss, 100 * fit.max_stretch,
+              100 * d / kLength, 100 * off_start / kLength);
   EXPECT_TRUE(c->learned);
   EXPECT_TRUE(g->learned);
-  EXPECT_NEAR(c->value[0], truth.wave_speed, kLearnedWaveSpeedTolerance);
-  EXPECT_NEAR(g->value[0], truth.damping, kLearnedDampingTolerance);
+  EXPECT_NEAR(c->value[0], truth.wave_speed, 0.015);
+  EXPECT_NEAR(g->value[0], truth.damping, 0.002);
   EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_LT(d, 0.00015 * kLength);
+  EXPECT_GT(off_start, 0.05 * kLength);
+  EXPECT_FALSE(fit.report.capped);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
+}
+
+// Path: as above, with the key on node 4 at t = 1 s moved by hand 1 cm sideways, off every integrator's
+// path: the fit meets it exactly (the keys' Ansatz bends the chain to it), and the physics residual stays
+// bounded. Truth: the integrator that made the other keys; before the moved key the fit follows it, after
+// it the later keys pull the chain back. Measured: key miss 2e-16 m, 30.153 m/s, 2.027/s, momentum 7.2e-4
+// (8.1e-4 with one L-BFGS iteration per window: the network improves the Ansatz's bend only a little, and
+// the windows after the key run to the iteration cap), 0.0030 % of the length from the truth before the
+// key, 0.61 % over the clip (the key itself is 0.57 % off). Fails with shoot_parameters skipped (0.33 %
+// from the truth before the key) or with the keys left out of the Ansatz (centimetre misses).
+TEST(RopeFit, MovedKeyBendsTheChainPhysically) {
+  const RopeSettings truth = learning_truth();
+  const RopeSettings s = learning_fit(KeyMode::exact);
+  RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
+  for (NodeKey& k : p.keys)
+    if (k.node == 4 && std::abs(k.time - 1.0) < 1e-9) k.position += Eigen::Vector3d(0.01, 0, 0);
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  RopeProblem before = p;
+  before.end_time = 0.875;  // the window before the moved key's
+  const double d_before = distance_to(fit, before, truth), d = distance_to(fit, p, truth);
+  std::printf("moved key: c = %.4f, gamma = %.4f, %.2f s, %d its, key miss %.2g m, stretch %.2f %%, momentum %.3g, "
+              "%.4f %% from the truth before it, %.3f %% over the clip\n",
+              fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lbfgs_iterations,
+              fit.report.max_key_miss, 100 * fit.max_stretch, fit.report.final_loss.get("momentum"), 100 * d_before / kLength,
+              100 * d / kLength);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.75);
+  EXPECT_NEAR(fit.report.value("damping"), truth.damping, 0.14);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), 4e-3);
+  EXPECT_LT(d_before, 0.00015 * kLength);
+  EXPECT_LT(d, 0.02 * kLength);
+  EXPECT_LT(fit.max_stretch, 0.04);
+}
+
+// Path: learned parameters, soft keys (penalties; the start state and the top exact) from the truth
+// integrator on every node below the top: the soft optimum is that integrator's chain (zero residual,
+// zero miss), which the untrained start (the integrator at 50 m/s, 1/s) is not on. Measured: 29.992 m/s,
+// 2.0011/s, key miss 0.4 mm, 0.020 % of the length from the truth, 640 iterations, no window capped.
+// Fails with shoot_parameters skipped: L-BFGS alone ends at 1.16/s, 4 cm from the keys, capped.
+TEST(RopeFit, SoftKeysLearnWaveSpeedAndDamping) {
+  const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::soft);
+  const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  const double d = distance_to(fit, p, truth);
+  std::printf("soft learned: c = %.4f, gamma = %.4f, %.2f s, %d its, key miss %.2g m, stretch %.2f %%, %.4f %% from the truth\n",
+              fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lbfgs_iterations,
+              fit.report.max_key_miss, 100 * fit.max_stretch, 100 * d / kLength);
+  EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.04);
+  EXPECT_NEAR(fit.report.value("damping"), truth.damping, 0.006);
+  EXPECT_LT(fit.report.max_key_miss, 2e-3);
+  EXPECT_LT(d, 0.001 * kLength);
+  EXPECT_FALSE(fit.report.capped);
 }
 
 // The keyed-bottom chain with one key 5 cm off the free chain's path: exact mode meets it to rounding,
