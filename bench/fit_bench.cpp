@@ -233,6 +233,31 @@ void RopeLearn(benchmark::State& state) {
   state.counters["stretch_pct"] = 100 * f.max_stretch;
 }
 
+// The two rope models (fit/rope_fit.h RopeModel) on the RopeFit chain at 50 m/s, default settings, side by
+// side. Arg: model (0 segment, the default; 1 continuous). Counters: distance_pct to the integrator, stretch,
+// top_miss (the top's distance from its motion over 240 frames, m).
+void RopeModels(benchmark::State& state) {
+  const fit::RopeProblem p = rope_chain();
+  fit::RopeSettings s;
+  s.model = state.range(0) == 0 ? fit::RopeModel::segment : fit::RopeModel::continuous;
+  const fit::RopeFit f = timed_rope_fit(state, p, s);
+  state.counters["capped"] = f.report.capped;
+  state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
+  state.counters["stretch_pct"] = 100 * f.max_stretch;
+  std::vector<double> times;
+  for (int j = 0; j <= 240; ++j) times.push_back(2.0 * j / 240);
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  f.curve->evaluate(times, &pos);
+  double top = 0;
+  for (std::size_t j = 0; j < times.size(); ++j) {
+    Eigen::Vector3d x, v;
+    p.top(times[j], &x, &v);
+    top = std::max(top, (pos[j][0] - x).norm());
+  }
+  state.counters["top_miss"] = top;
+  state.counters["momentum"] = f.report.final_loss.get("momentum");
+}
+
 BENCHMARK(ToAccuracy)->Apply(Args);
 BENCHMARK(DefaultFit)->Apply(StopArgs);
 BENCHMARK(RopeFit)
@@ -245,6 +270,7 @@ BENCHMARK(RopeFit)
     ->Args({0, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
+BENCHMARK(RopeModels)->ArgNames({"model"})->Args({0})->Args({1})->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(RopeLearn)
     ->ArgNames({"keyed", "shoot"})
     ->ArgsProduct({{1, 2, 7}, {0, 1}})

@@ -324,6 +324,13 @@ std::vector<SettingSpec> make_specs() {
         n.rope_output = choice<RopeOutput>(v, {{"rotation", RopeOutput::rotation}, {"translation", RopeOutput::translation}});
       },
       [](const NodeSettings& n) { return std::string(to_string(n.rope_output)); });
+  add("rope-model", "segment|continuous", model, std::nullopt,
+      "rope: each window's network maps time to every node and segment (segment: the lumped chain's physics) or "
+      "(time, place along the chain) to the rope there (continuous: the rope PDE; exact keys only; docs/rope.md)",
+      [](NodeSettings& n, const json& v) {
+        n.rope.model = choice<fit::RopeModel>(v, {{"segment", fit::RopeModel::segment}, {"continuous", fit::RopeModel::continuous}});
+      },
+      [](const NodeSettings& n) { return std::string(fit::to_string(n.rope.model)); });
   add("wave-speed", "inextensible|M_PER_S", model, kPositive,
       "rope: wave speed c = sqrt(tension per unit strain / line density); stretch under its own weight ~ g L / c^2",
       [](NodeSettings& n, const json& v) {
@@ -436,7 +443,11 @@ void check_settings(const NodeSettings& s, const std::string& where) {
     fail(Exit::usage, where + ": w-keys cannot be 0 in soft mode (keys would be ignored)");
   if (s.method == Method::rope) {
     try {
-      fit::check_rope_settings(s.rope);
+      fit::RopeSettings r = s.rope;  // with the key settings the rope bake passes on (bake/rope.cpp)
+      r.keys = s.fit.keys;
+      r.w_keys = s.fit.w_keys;
+      r.w_momentum = s.fit.w_momentum;
+      fit::check_rope_settings(r);
     } catch (const Error& e) {
       fail(e.code(), where + ": " + e.what());
     }

@@ -8,24 +8,19 @@
 #include "core/clock.h"
 #include "core/error.h"
 #include "core/text.h"
+#include "fit/rope_continuous_fit.h"
 #include "nn/optim.h"
 #include "physics/spring.h"
 
 namespace pinnbake::fit {
 
-namespace {
+double chain_length(const RopeProblem& p) {
+  double L = 0;
+  for (double l : p.rest) L += l;
+  return L;
+}
 
-// The diagnostic grid per window (convergence, waterfall columns).
-constexpr int kWindowGrid = 16;
-// Keys this close to a window's start (in tau) belong to the previous window's end.
-constexpr double kKeyTauEpsilon = 1e-9;
-// shoot_parameters: the forward-difference step in log c and softplus^-1 gamma, and the iteration cap.
-constexpr double kShootingStep = 1e-6;
-constexpr int kShootingIterations = 50;
-
-// The physical chain of the problem and settings, as the integrator takes it (the inextensible limit
-// through its stand-in wave speed).
-physics::ChainSpec chain_spec(const RopeProblem& p, const RopeSettings& s) {
+physics::ChainSpec rope_chain_spec(const RopeProblem& p, const RopeSettings& s) {
   physics::ChainSpec spec;
   spec.rest = p.rest;
   spec.wave_speed = s.inextensible ? kInextensibleWaveSpeed : s.wave_speed;
@@ -33,6 +28,39 @@ physics::ChainSpec chain_spec(const RopeProblem& p, const RopeSettings& s) {
   spec.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]);
   return spec;
 }
+
+physics::RopeConstants rope_constants(const RopeProblem& p, const RopeSettings& s, double T, double S) {
+  physics::ChainSpec spec;
+  spec.rest = p.rest;
+  physics::RopeConstants c;
+  for (int i = 0; i < spec.nodes(); ++i) c.mu.push_back(spec.mass(i) / S);
+  for (double l : p.rest) c.rest.push_back(l / S);
+  c.inextensible = s.inextensible;
+  c.omega2 = std::pow(s.wave_speed * T / S, 2);
+  c.gamma = s.damping * T;
+  c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
+  c.constitutive_scale = s.constitutive_scale;
+  c.residual_scale = std::max(c.gravity.norm(), 1e-3);
+  c.learn_omega = s.learn_wave_speed;
+  c.learn_gamma = s.learn_damping;
+  return c;
+}
+
+std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> window_top(const RopeProblem& p, double t0, double T, const Eigen::Vector3d& center,
+                                                                            double S) {
+  return [motion = p.top, t0, T, S, center](double tau, Eigen::Vector3d* y, Eigen::Vector3d* v) {
+    Eigen::Vector3d x, xv;
+    motion(t0 + tau * T, &x, &xv);
+    *y = (x - center) / S;
+    *v = xv * (T / S);
+  };
+}
+
+namespace {
+
+// shoot_parameters: the forward-difference step in log c and softplus^-1 gamma, and the iteration cap.
+constexpr double kShootingStep = 1e-6;
+constexpr int kShootingIterations = 50;
 
 // The curve under one window's network, in the window's units (physics/rope.h): with a trajectory, the
 // integrator's chain from the window's start state (positions y, y', y'') and the tensions of its strains;
@@ -188,17 +216,16 @@ class RopeWindow final : public KeyConstraint {
 };
 
 // Everything one window's training needs, owned together so the TrainProblem's pointers stay valid.
-struct WindowSetup {
-  double t0 = 0, T = 1, S = 1;
-  Eigen::Vector3d center;
-  bool baseline = false;  // the integrator under the network (RopeSettings::baseline)
+struct WindowSetup final : RopeWindowProblem {
   physics::Rope model;
-  std::shared_ptr<RopeWindow> constraint;
-  TrainProblem problem;
 
   WindowSetup(const RopeProblem& p, const RopeSettings& s, const physics::ChainState& state, double start, double length,
               int first_column, std::vector<double>* column_times)
-      : t0(start), T(length), S(chain_length(p)), center(state.x[0]), model(constants(p, s, length, chain_length(p))) {
+      : model(rope_constants(p, s, length, chain_length(p))) {
+    t0 = start;
+    T = length;
+    S = chain_length(p);
+    center = state.x[0];
     const int N = static_cast<int>(p.rest.size()) + 1;
     const physics::RopeConstants& c = model.constants();
     WindowBaseline base;
@@ -208,8 +235,9 @@ struct WindowSetup {
     base.center = center;
     base.rest = c.rest;
     baseline = s.baseline && (p.keys.empty() || s.learn_wave_speed || s.learn_damping);
+    zero_output = baseline;
     if (baseline) {
-      physics::ChainSpec spec = chain_spec(p, s);
+      physics::ChainSpec spec = rope_chain_spec(p, s);
       if (s.inextensible) spec.wave_speed = kInextensibleBaselineSpeed;
       base.path = std::make_shared<physics::ChainTrajectory>(spec, state, p.top, t0, t0 + T);
       base.omega2 = std::pow(spec.wave_speed * T / S, 2);
@@ -257,21 +285,16 @@ struct WindowSetup {
     }
     for (std::size_t k = 0; k < later.size(); ++k) {
       kp(0, static_cast<Eigen::Index>(k + 1)) = later[k].first;
-      UnitKey u;
-      u.tau = later[k].first;
-      u.y = later[k].second.second;
-      keys[k + 1].push_back(u);
+      UnitKey key;
+      key.tau = later[k].first;
+      key.y = later[k].second.second;
+      keys[k + 1].push_back(key);
       key_node[k + 1].push_back(later[k].second.first);
     }
-    const TopMotion_t top = [motion = p.top, t0 = t0, T = T, S = S, center = center](double tau, Eigen::Vector3d* y,
-                                                                                         Eigen::Vector3d* v) {
-      Eigen::Vector3d x, xv;
-      motion(t0 + tau * T, &x, &xv);
-      *y = (x - center) / S;
-      *v = xv * (T / S);
-    };
-    constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, std::move(base), kp, keys, s.keys == KeyMode::soft);
-    constraint->key_node_ = key_node;
+    auto window = std::make_shared<RopeWindow>(N, std::move(ansatz), window_top(p, t0, T, center, S), std::move(base), kp, keys,
+                                               s.keys == KeyMode::soft);
+    window->key_node_ = key_node;
+    constraint = window;
 
     problem.model = &model;
     problem.constraint = constraint.get();
@@ -290,33 +313,12 @@ struct WindowSetup {
     // w_b T^4 / (w_m residual_scale^2).
     problem.key_weight = s.keys == KeyMode::soft ? s.w_keys / s.w_momentum * std::pow(T * T / c.residual_scale, 2) : 0;
   }
+  physics::RopeConstants resolve(const double* theta) const override { return model.resolve(theta); }
+  Eigen::MatrixXd node_residuals(const Field& field, const double* theta, const Eigen::VectorXd& tau) const override {
+    return model.node_residuals(field.evaluate(tau.transpose(), 2), theta);
+  }
   WindowSetup(const WindowSetup&) = delete;
   WindowSetup& operator=(const WindowSetup&) = delete;
-
-  using TopMotion_t = std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)>;
-
-  static double chain_length(const RopeProblem& p) {
-    double L = 0;
-    for (double l : p.rest) L += l;
-    return L;
-  }
-
-  static physics::RopeConstants constants(const RopeProblem& p, const RopeSettings& s, double T, double S) {
-    physics::ChainSpec spec;
-    spec.rest = p.rest;
-    physics::RopeConstants c;
-    for (int i = 0; i < spec.nodes(); ++i) c.mu.push_back(spec.mass(i) / S);
-    for (double l : p.rest) c.rest.push_back(l / S);
-    c.inextensible = s.inextensible;
-    c.omega2 = std::pow(s.wave_speed * T / S, 2);
-    c.gamma = s.damping * T;
-    c.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]) * (T * T / S);
-    c.constitutive_scale = s.constitutive_scale;
-    c.residual_scale = std::max(c.gravity.norm(), 1e-3);
-    c.learn_omega = s.learn_wave_speed;
-    c.learn_gamma = s.learn_damping;
-    return c;
-  }
 };
 
 // Equal windows no longer than s.window between consecutive breaks, the breaks being the clip's ends and
@@ -357,10 +359,10 @@ RopeSettings shoot_parameters(const RopeProblem& p, const RopeSettings& now, con
     }
   const bool learn_c = now.learn_wave_speed && !now.inextensible, learn_g = now.learn_damping;
   if (!(learn_c || learn_g) || std::find(keyed.begin() + 1, keyed.end(), false) != keyed.end()) return now;
-  physics::ChainSpec base = chain_spec(p, now);
+  physics::ChainSpec base = rope_chain_spec(p, now);
   if (now.inextensible) base.wave_speed = kInextensibleBaselineSpeed;  // the baseline's (damping alone learned)
   const double lmin = *std::min_element(p.rest.begin(), p.rest.end());
-  const double S = WindowSetup::chain_length(p);
+  const double S = chain_length(p);
   // Fixed while c stays below twice its start (beyond, the step shrinks with it: still stable).
   const double step = std::min(physics::kMaxChainStep, physics::kTrajectoryStepFraction * lmin / (2 * base.wave_speed));
   Eigen::VectorXd x(static_cast<Eigen::Index>(learn_c) + static_cast<Eigen::Index>(learn_g));
@@ -421,37 +423,38 @@ void check_problem(const RopeProblem& p) {
       fail(Exit::bad_input, "rope: a key on chain node " + std::to_string(k.node) + " is outside the chain or the clip");
 }
 
-TrainSettings window_train_settings(const RopeSettings& s, const WindowSetup& window) {
+TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProblem& window) {
   TrainSettings t;
   t.network = s.network;
   t.seed = s.seed;
   t.lbfgs_iterations = s.lbfgs_iterations;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
-  t.zero_output = window.baseline;  // the network starts on the window's baseline, where it has one
+  t.zero_output = window.zero_output;  // the network starts on the window's baseline, where it has one
   return t;
 }
 
 // The window's columns of the (t, u) map: the final field's per-node residuals at the window's grid (the
 // waterfall's columns), and each node key's squared miss (nondimensional, as the key term) in its column.
-void add_chain_columns(const RopeProblem& p, const WindowSetup& w, const Field& field, const double* theta, ChainMap* map) {
+void add_chain_columns(const RopeProblem& p, const RopeWindowProblem& w, const RopeWindowFit& fit, const double* theta, ChainMap* map) {
   const int N = static_cast<int>(p.rest.size()) + 1;
   if (map->terms.empty()) {
     map->terms = {"momentum", "constitutive", "keys"};
     double along = 0;
-    const double L = WindowSetup::chain_length(p);
+    const double L = chain_length(p);
     map->u.push_back(0);
     for (double l : p.rest) map->u.push_back((along += l) / L);
   }
-  const Eigen::MatrixXd grid = Eigen::VectorXd::LinSpaced(kWindowGrid, 0.0, 1.0).transpose();
-  const physics::Streams f = field.evaluate(grid, 2);
-  const Eigen::MatrixXd r = w.model.node_residuals(f, theta);
+  const Eigen::VectorXd grid = Eigen::VectorXd::LinSpaced(kWindowGrid, 0.0, 1.0);
+  const Eigen::MatrixXd r = w.node_residuals(fit.field, theta, grid);
+  std::vector<std::vector<Eigen::Vector3d>> at_grid;
+  window_nodes(fit, N, std::vector<double>(grid.data(), grid.data() + grid.size()), &at_grid, nullptr, nullptr);
   Eigen::MatrixXd keys = Eigen::MatrixXd::Zero(N, kWindowGrid);
   for (const NodeKey& k : p.keys) {
     const double at = (k.time - w.t0) / w.T * (kWindowGrid - 1);
     const long col = std::lround(at);
     if (k.time <= w.t0 || col < 0 || col >= kWindowGrid || std::abs(at - static_cast<double>(col)) > kKeyTauEpsilon * kWindowGrid) continue;
-    keys(k.node, col) += (f.value().block<3, 1>(3 * k.node, col) - (k.position - w.center) / w.S).squaredNorm();
+    keys(k.node, col) += ((at_grid[static_cast<std::size_t>(col)][static_cast<std::size_t>(k.node)] - k.position) / w.S).squaredNorm();
   }
   const int old_cols = map->columns();
   for (int j = 0; j < kWindowGrid; ++j) map->times.push_back(w.t0 + w.T * j / (kWindowGrid - 1.0));
@@ -486,6 +489,7 @@ void check_rope_settings(const RopeSettings& s) {
   if (!(s.max_seconds >= 0) || !std::isfinite(s.max_seconds)) bad("the time budget must be >= 0 s");
   if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
   if (s.learn_wave_speed && s.inextensible) bad("the inextensible limit has no wave speed to learn");
+  if (s.model == RopeModel::continuous && s.keys == KeyMode::soft) bad("the continuous rope model takes exact keys only");
   if (s.keys == KeyMode::soft && (!(s.w_keys > 0) || !std::isfinite(s.w_keys) || !(s.w_momentum > 0) || !std::isfinite(s.w_momentum)))
     bad("soft keys need w_keys > 0 and w_momentum > 0");
 }
@@ -505,29 +509,71 @@ void RopeCurve::evaluate(const std::vector<double>& times, std::vector<std::vect
     while (w + 1 < windows_.size() && times[j] > windows_[w].t0 + windows_[w].T) ++w;
     of[w].push_back(j);
   }
+  std::vector<std::vector<Eigen::Vector3d>> wp, wv;
+  std::vector<std::vector<double>> wt;
   for (std::size_t w = 0; w < windows_.size(); ++w) {
     if (of[w].empty()) continue;
     const RopeWindowFit& win = windows_[w];
-    Eigen::MatrixXd tau(1, static_cast<Eigen::Index>(of[w].size()));
-    for (std::size_t k = 0; k < of[w].size(); ++k) tau(0, static_cast<Eigen::Index>(k)) = (times[of[w][k]] - win.t0) / win.T;
-    const physics::Streams f = win.field.evaluate(tau, 1);
+    std::vector<double> tau;
+    for (std::size_t j : of[w]) tau.push_back((times[j] - win.t0) / win.T);
+    window_nodes(win, nodes_, tau, pos ? &wp : nullptr, vel ? &wv : nullptr, tension ? &wt : nullptr);
     for (std::size_t k = 0; k < of[w].size(); ++k) {
-      const auto c = static_cast<Eigen::Index>(k);
-      for (int i = 0; i < nodes_; ++i) {
-        if (pos) (*pos)[of[w][k]].push_back(win.center + win.S * f.value().block<3, 1>(3 * i, c));
-        if (vel) (*vel)[of[w][k]].push_back(f.d(0).block<3, 1>(3 * i, c) * (win.S / win.T));
-      }
-      // P_s = T_s T_w^2 / (rho S^2), physics/rope.h.
-      if (tension)
-        for (int s = 0; s + 1 < nodes_; ++s) (*tension)[of[w][k]].push_back(f.value()(3 * nodes_ + s, c) * win.S * win.S / (win.T * win.T));
+      if (pos) (*pos)[of[w][k]] = std::move(wp[k]);
+      if (vel) (*vel)[of[w][k]] = std::move(wv[k]);
+      if (tension) (*tension)[of[w][k]] = std::move(wt[k]);
     }
+  }
+}
+
+void window_nodes(const RopeWindowFit& win, int nodes, const std::vector<double>& tau, std::vector<std::vector<Eigen::Vector3d>>* pos,
+                  std::vector<std::vector<Eigen::Vector3d>>* vel, std::vector<std::vector<double>>* tension) {
+  const std::size_t m = tau.size();
+  if (pos) pos->assign(m, {});
+  if (vel) vel->assign(m, {});
+  if (tension) tension->assign(m, {});
+  // P = T T_w^2 / (rho S^2) (physics/rope.h, rope_continuous.h): tension per line density P S^2 / T_w^2.
+  const double to_tension = win.S * win.S / (win.T * win.T);
+  if (win.u.empty()) {
+    Eigen::MatrixXd pts(1, static_cast<Eigen::Index>(m));
+    for (std::size_t k = 0; k < m; ++k) pts(0, static_cast<Eigen::Index>(k)) = tau[k];
+    const physics::Streams f = win.field.evaluate(pts, 1);
+    for (std::size_t k = 0; k < m; ++k) {
+      const auto c = static_cast<Eigen::Index>(k);
+      for (int i = 0; i < nodes; ++i) {
+        if (pos) (*pos)[k].push_back(win.center + win.S * f.value().block<3, 1>(3 * i, c));
+        if (vel) (*vel)[k].push_back(f.d(0).block<3, 1>(3 * i, c) * (win.S / win.T));
+      }
+      if (tension)
+        for (int s = 0; s + 1 < nodes; ++s) (*tension)[k].push_back(f.value()(3 * nodes + s, c) * to_tension);
+    }
+    return;
+  }
+  // A (tau, u) field: per time the nodes at their u, then the segments' middles.
+  const int per = 2 * nodes - 1;
+  Eigen::MatrixXd pts(2, static_cast<Eigen::Index>(m) * per);
+  for (std::size_t k = 0; k < m; ++k)
+    for (int i = 0; i < per; ++i) {
+      const auto c = static_cast<Eigen::Index>(k) * per + i;
+      pts(0, c) = tau[k];
+      pts(1, c) = i < nodes ? win.u[static_cast<std::size_t>(i)]
+                            : (win.u[static_cast<std::size_t>(i - nodes)] + win.u[static_cast<std::size_t>(i - nodes + 1)]) / 2;
+    }
+  const physics::Streams f = win.field.evaluate(pts, 1);
+  for (std::size_t k = 0; k < m; ++k) {
+    const auto c0 = static_cast<Eigen::Index>(k) * per;
+    for (int i = 0; i < nodes; ++i) {
+      if (pos) (*pos)[k].push_back(win.center + win.S * f.value().block<3, 1>(0, c0 + i));
+      if (vel) (*vel)[k].push_back(f.d(0).block<3, 1>(0, c0 + i) * (win.S / win.T));
+    }
+    if (tension)
+      for (int s = 0; s + 1 < nodes; ++s) (*tension)[k].push_back(f.value()(3, c0 + nodes + s) * to_tension);
   }
 }
 
 std::vector<std::vector<Eigen::Vector3d>> integrate_rope(const RopeProblem& p, const RopeSettings& s,
                                                          const std::vector<double>& times) {
   std::vector<std::vector<Eigen::Vector3d>> out;
-  for (const physics::ChainState& st : physics::simulate_chain(chain_spec(p, s), p.start, p.top, p.start_time, times)) out.push_back(st.x);
+  for (const physics::ChainState& st : physics::simulate_chain(rope_chain_spec(p, s), p.start, p.top, p.start_time, times)) out.push_back(st.x);
   return out;
 }
 
@@ -578,12 +624,24 @@ double rope_lag(const std::vector<std::vector<Eigen::Vector3d>>& pos, const std:
   return shift * dt;
 }
 
+namespace {
+
+std::unique_ptr<RopeWindowProblem> window_problem(const RopeProblem& p, const RopeSettings& s, const physics::ChainState& state, double start,
+                                                  double length, int first_column, std::vector<double>* column_times) {
+  if (s.model == RopeModel::continuous) return continuous_window(p, s, state, start, length, first_column, column_times);
+  return std::make_unique<WindowSetup>(p, s, state, start, length, first_column, column_times);
+}
+
+}  // namespace
+
+const char* to_string(RopeModel m) { return m == RopeModel::continuous ? "continuous" : "segment"; }
+
 ObjectiveProbe rope_objective(const RopeProblem& p, const RopeSettings& s) {
   check_problem(p);
   check_rope_settings(s);
   std::vector<double> columns;
   const auto w = windows_of(p, s);
-  auto setup = std::make_shared<WindowSetup>(p, s, p.start, w[0].first, w[0].second, 0, &columns);
+  std::shared_ptr<RopeWindowProblem> setup = window_problem(p, s, p.start, w[0].first, w[0].second, 0, &columns);
   ObjectiveProbe probe = objective_probe(setup->problem, window_train_settings(s, *setup));
   auto f = std::move(probe.f);
   probe.f = [setup, f](const Eigen::VectorXd& x, Eigen::VectorXd* grad) { return f(x, grad); };
@@ -611,7 +669,9 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const auto windows = windows_of(p, s);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
     if (s.shoot_parameters) now = shoot_parameters(p, now, state, windows[w].first, windows[w].first + windows[w].second);
-    const WindowSetup setup(p, now, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
+    const std::unique_ptr<RopeWindowProblem> made =
+        window_problem(p, now, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
+    const RopeWindowProblem& setup = *made;
     TrainSettings wts = window_train_settings(now, setup);
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
@@ -630,18 +690,17 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
       loss_sum += l;
     }
     nn::MlpShape shape = wts.network;
-    shape.inputs = 1;
-    shape.outputs = setup.model.outputs();
+    shape.inputs = setup.problem.model->inputs();
+    shape.outputs = setup.problem.model->outputs();
     RopeWindowFit fit{setup.t0, setup.T, setup.center, setup.S,
-                      Field(nn::Mlp(shape), t.x.head(t.network_params), setup.constraint, true)};
+                      Field(nn::Mlp(shape), t.x.head(t.network_params), setup.constraint, true), setup.u};
     // The end state, carried over exactly into the next window.
-    const physics::Streams end = fit.field.evaluate(Eigen::MatrixXd::Constant(1, 1, 1.0), 1);
-    for (int i = 0; i < N; ++i) {
-      state.x[static_cast<std::size_t>(i)] = setup.center + setup.S * end.value().block<3, 1>(3 * i, 0);
-      state.v[static_cast<std::size_t>(i)] = end.d(0).block<3, 1>(3 * i, 0) * (setup.S / setup.T);
-    }
-    if (s.diagnostics) add_chain_columns(p, setup, fit.field, t.x.data() + t.network_params, &rep.chain);
-    const physics::RopeConstants learned = setup.model.resolve(t.x.data() + t.network_params);
+    std::vector<std::vector<Eigen::Vector3d>> end_x, end_v;
+    window_nodes(fit, N, {1.0}, &end_x, &end_v, nullptr);
+    state.x = end_x[0];
+    state.v = end_v[0];
+    if (s.diagnostics) add_chain_columns(p, setup, fit, t.x.data() + t.network_params, &rep.chain);
+    const physics::RopeConstants learned = setup.resolve(t.x.data() + t.network_params);
     if (s.learn_wave_speed) now.wave_speed = std::sqrt(learned.omega2) * setup.S / setup.T;
     if (s.learn_damping) now.damping = learned.gamma / setup.T;
     const bool ran_away = (s.learn_wave_speed && !(now.wave_speed > 0 && now.wave_speed <= kMaxLearnedWaveSpeed)) ||
@@ -713,7 +772,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     }
     rep.rms_key_miss = std::sqrt(sum / static_cast<double>(p.keys.size()));
   }
-  const double L = WindowSetup::chain_length(p);
+  const double L = chain_length(p);
   rep.parameters.clear();
   // The inextensible limit has no finite wave speed to report (and the report never holds a non-finite number).
   const auto source = [](bool learned) { return learned ? "learned" : "given"; };

@@ -26,6 +26,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -53,7 +54,14 @@ struct RopeProblem {
   double start_time = 0, end_time = 0;
 };
 
+// The network of a window: `segment` maps tau to every node's position and every segment's tension
+// (physics/rope.h, the lumped chain); `continuous` maps (tau, u) to the rope's position and tension at u
+// along the chain (physics/rope_continuous.h, the rope PDE; fit/rope_continuous_fit.h).
+enum class RopeModel { segment, continuous };
+const char* to_string(RopeModel m);
+
 struct RopeSettings {
+  RopeModel model = RopeModel::segment;
   double wave_speed = 50;     // m/s: sqrt(tension per unit strain / line density); stretch ~ g L / c^2
   bool inextensible = false;  // the limit c -> infinity: segments keep their rest lengths
   double damping = 1;         // 1/s
@@ -108,7 +116,13 @@ struct RopeWindowFit {
   Eigen::Vector3d center = Eigen::Vector3d::Zero();
   double S = 1;
   Field field;
+  std::vector<double> u;  // the nodes' u of a (tau, u) field (RopeModel::continuous); empty: rows per node
 };
+
+// A window's nodes at the window's unit times: positions and velocities (world units, per second) out[k][node],
+// tensions per line density of every segment (for a (tau, u) field: at the segment's middle).
+void window_nodes(const RopeWindowFit& w, int nodes, const std::vector<double>& tau, std::vector<std::vector<Eigen::Vector3d>>* pos,
+                  std::vector<std::vector<Eigen::Vector3d>>* vel, std::vector<std::vector<double>>* tension);
 
 // The fitted chain in world space.
 class RopeCurve {
@@ -146,6 +160,36 @@ std::vector<std::vector<Eigen::Vector3d>> integrate_rope(const RopeProblem& prob
 ObjectiveProbe rope_objective(const RopeProblem& problem, const RopeSettings& settings);
 
 RopeFit fit_rope(const RopeProblem& problem, const RopeSettings& settings);
+
+// One window's training problem, as fit_rope's loop trains either model (RopeSettings::model): the
+// problem's model and constraint live here.
+struct RopeWindowProblem {
+  virtual ~RopeWindowProblem() = default;
+  double t0 = 0, T = 1, S = 1;
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  bool baseline = false;     // the integrator under the network (RopeSettings::baseline)
+  bool zero_output = false;  // the network's output layer starts at zero, on the constraint's base
+  std::vector<double> u;  // RopeWindowFit::u
+  std::shared_ptr<const KeyConstraint> constraint;
+  TrainProblem problem;
+  virtual physics::RopeConstants resolve(const double* theta) const = 0;
+  // The field's squared residuals per node (rows 0 .. N-1 momentum, N .. 2N-1 constitutive, as
+  // physics::Rope::node_residuals) at the window's unit times (columns).
+  virtual Eigen::MatrixXd node_residuals(const Field& field, const double* theta, const Eigen::VectorXd& tau) const = 0;
+};
+
+// Shared by the rope models' windows.
+double chain_length(const RopeProblem& p);
+// The physical chain as the integrator takes it (the inextensible limit through its stand-in wave speed).
+physics::ChainSpec rope_chain_spec(const RopeProblem& p, const RopeSettings& s);
+// The nondimensional constants of a window of length T (physics/rope.h), S the chain length.
+physics::RopeConstants rope_constants(const RopeProblem& p, const RopeSettings& s, double T, double S);
+// The top's motion in a window's units: tau -> y, y'.
+std::function<void(double, Eigen::Vector3d*, Eigen::Vector3d*)> window_top(const RopeProblem& p, double t0, double T, const Eigen::Vector3d& center, double S);
+// Keys this close to a window's start (in tau) belong to the previous window's end.
+constexpr double kKeyTauEpsilon = 1e-9;
+// The diagnostic grid per window (convergence, waterfall columns).
+constexpr int kWindowGrid = 16;
 
 // The report's sampling of the clip for stretch and integrator distance: frames per second.
 constexpr double kRopeCheckRate = 120;

@@ -20,22 +20,28 @@ Rope::Rope(const RopeConstants& c) : c_(c) {
 
 std::vector<std::string> Rope::terms() const { return {"momentum", "constitutive"}; }
 
-int Rope::num_params() const { return (c_.learn_omega && !c_.inextensible ? 1 : 0) + (c_.learn_gamma ? 1 : 0); }
+int rope_num_params(const RopeConstants& c) { return (c.learn_omega && !c.inextensible ? 1 : 0) + (c.learn_gamma ? 1 : 0); }
 
-std::vector<double> Rope::initial_params() const {
+std::vector<double> rope_initial_params(const RopeConstants& c) {
   std::vector<double> p;
-  if (c_.learn_omega && !c_.inextensible) p.push_back(std::log(c_.omega2));
-  if (c_.learn_gamma) p.push_back(softplus_inverse(std::max(c_.gamma, 1e-3)));
+  if (c.learn_omega && !c.inextensible) p.push_back(std::log(c.omega2));
+  if (c.learn_gamma) p.push_back(softplus_inverse(std::max(c.gamma, 1e-3)));
   return p;
 }
 
-RopeConstants Rope::resolve(const double* theta) const {
-  RopeConstants k = c_;
+RopeConstants resolve_rope(const RopeConstants& c, const double* theta) {
+  RopeConstants k = c;
   int i = 0;
-  if (c_.learn_omega && !c_.inextensible) k.omega2 = std::exp(theta[i++]);
-  if (c_.learn_gamma) k.gamma = softplus(theta[i++]);
+  if (c.learn_omega && !c.inextensible) k.omega2 = std::exp(theta[i++]);
+  if (c.learn_gamma) k.gamma = softplus(theta[i++]);
   return k;
 }
+
+int Rope::num_params() const { return rope_num_params(c_); }
+
+std::vector<double> Rope::initial_params() const { return rope_initial_params(c_); }
+
+RopeConstants Rope::resolve(const double* theta) const { return resolve_rope(c_, theta); }
 
 Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
                           double* dtheta) const {
@@ -54,9 +60,7 @@ Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::ve
   const Eigen::MatrixXd& f = fs.data;
   Eigen::MatrixXd* df = dfs ? &dfs->data : nullptr;
   const RopeConstants k = resolve(theta);
-  const double inv2 = 1 / (k.residual_scale * k.residual_scale);
-  const double kc = k.constitutive_scale;
-  const double inv_omega2 = k.inextensible ? 0 : 1 / k.omega2;
+  const auto [inv2, kc, inv_omega2] = RopeFactors(k);
   const double cm = weights[0] * 2.0 / (n * S) * inv2, cc = weights[1] * 2.0 / (n * S);
   const int P0 = 3 * N;  // first tension row
 

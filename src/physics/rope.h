@@ -40,7 +40,18 @@ struct RopeConstants {
   int nodes() const { return static_cast<int>(mu.size()); }
 };
 
-// theta layout: [log omega2]? [softplus^-1 gamma]?, each present when learned.
+// theta layout: [log omega2]? [softplus^-1 gamma]?, each present when learned (both rope models).
+int rope_num_params(const RopeConstants& c);
+std::vector<double> rope_initial_params(const RopeConstants& c);
+// c with the learned values of theta.
+RopeConstants resolve_rope(const RopeConstants& c, const double* theta);
+// The residuals' factors of resolved constants k: 1 / residual_scale^2, kc, 1 / omega2 (0 inextensible).
+struct RopeFactors {
+  double inv2 = 1, kc = 1, inv_omega2 = 0;
+  explicit RopeFactors(const RopeConstants& k)
+      : inv2(1 / (k.residual_scale * k.residual_scale)), kc(k.constitutive_scale), inv_omega2(k.inextensible ? 0 : 1 / k.omega2) {}
+};
+
 class Rope final : public Model {
  public:
   explicit Rope(const RopeConstants& c);

@@ -191,6 +191,13 @@ TEST(Options, CombinationsAreChecked) {
   apply_setting(rope, "rope-learn-wave-speed", false, "--rope-learn-wave-speed");
   apply_setting(rope, "rope-learn-damping", true, "--rope-learn-damping");
   check_settings(rope, "RopeTop");
+  // The continuous rope model takes exact keys only: soft keys with it are a usage error naming the node.
+  apply_setting(rope, "rope-model", "continuous", "--rope-model");
+  EXPECT_EQ(rope.rope.model, fit::RopeModel::continuous);
+  apply_setting(rope, "keys", "soft", "--keys");
+  const std::string soft_rope = error_of([&] { check_settings(rope, "RopeTop"); });
+  EXPECT_NE(soft_rope.find("RopeTop: rope settings: the continuous rope model takes exact keys only"), std::string::npos) << soft_rope;
+  EXPECT_THROW(apply_setting(rope, "rope-model", "lumped", "--rope-model"), Error);
   check_settings(NodeSettings{}, "n");
 }
 
