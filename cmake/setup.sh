@@ -40,7 +40,7 @@ fi
 mkdir -p "$build/js"
 cp "$here/tests/js/package.json" "$build/js/package.json"
 [ -f "$here/tests/js/package-lock.json" ] && cp "$here/tests/js/package-lock.json" "$build/js/package-lock.json"
-if [ ! -d "$build/js/node_modules/gltf-validator" ] || [ ! -d "$build/js/node_modules/three" ]; then
-  echo "setup: installing gltf-validator and three into $build/js" >&2
+if [ ! -d "$build/js/node_modules/gltf-validator" ] || [ ! -d "$build/js/node_modules/three" ] || [ ! -d "$build/js/node_modules/@pixiv/three-vrm" ]; then
+  echo "setup: installing gltf-validator, three and @pixiv/three-vrm into $build/js" >&2
   (cd "$build/js" && npm install --no-audit --no-fund --loglevel=error >&2)
 fi

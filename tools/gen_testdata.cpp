@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -467,6 +468,108 @@ void vrm_head(const fs::path& dir) {
   emit(d, dir, "vrm_head", Form::separate_bin);
 }
 
+// The avatars of testdata_motions.h (vrm_avatar, vrm_avatar_colliders, vrm0_avatar): a humanoid whose head
+// turns, nods and whose hips sway, with a hair spring on the head.
+enum class AvatarKind { vrm1, vrm1_colliders, vrm0 };
+void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind) {
+  Doc d;
+  const auto vec = [](const Vec3& v) { return json::array({v[0], v[1], v[2]}); };
+  const int hips = d.add_node(json{{"name", "Hips"}, {"translation", {0, 1, 0}}});
+  const int spine = d.add_node(json{{"name", "Spine"}, {"translation", {0, 0.2, 0}}}, hips);
+  const int head = d.add_node(json{{"name", "Head"}, {"translation", {0, avatar_head[1] - 0.2, 0}}}, spine);
+  std::map<std::string, int> bones{{"hips", hips}, {"spine", spine}, {"head", head}};
+  for (const char* side : {"left", "right"}) {
+    const double x = std::string(side) == "left" ? 0.1 : -0.1;
+    const std::string S = std::string(side) == "left" ? "Left" : "Right";
+    int n = d.add_node(json{{"name", S + "UpperLeg"}, {"translation", {x, -0.05, 0}}}, hips);
+    bones[std::string(side) + "UpperLeg"] = n;
+    bones[std::string(side) + "LowerLeg"] = n = d.add_node(json{{"name", S + "LowerLeg"}, {"translation", {0, -0.45, 0}}}, n);
+    bones[std::string(side) + "Foot"] = d.add_node(json{{"name", S + "Foot"}, {"translation", {0, -0.45, 0}}}, n);
+    n = d.add_node(json{{"name", S + "UpperArm"}, {"translation", {2 * x, 0.25, 0}}}, spine);
+    bones[std::string(side) + "UpperArm"] = n;
+    bones[std::string(side) + "LowerArm"] = n = d.add_node(json{{"name", S + "LowerArm"}, {"translation", {2.5 * x, 0, 0}}}, n);
+    bones[std::string(side) + "Hand"] = d.add_node(json{{"name", S + "Hand"}, {"translation", {2.5 * x, 0, 0}}}, n);
+  }
+  std::vector<int> hair{d.add_node(json{{"name", "HairRoot"}, {"translation", vec(avatar_hair_root)}}, head)};
+  for (int i = 1; i < avatar_hair_joints; ++i)
+    hair.push_back(d.add_node(json{{"name", "HairLink" + std::to_string(i)}, {"translation", {0, -avatar_hair_segment, 0}}}, hair.back()));
+
+  // The clips: keys at avatar_key_rate over avatar_clip.
+  std::vector<double> times;
+  for (int k = 0; k <= static_cast<int>(std::lround(avatar_clip * avatar_key_rate)); ++k) times.push_back(k / avatar_key_rate);
+  const int input = d.add_floats(times, 1);
+  const auto turn = [&](const Vec3& axis, double amplitude) {
+    std::vector<double> q;
+    for (double t : times) {
+      const double a = amplitude * avatar_wave(t);
+      q.insert(q.end(), {axis[0] * std::sin(a / 2), axis[1] * std::sin(a / 2), axis[2] * std::sin(a / 2), std::cos(a / 2)});
+    }
+    return d.add_floats(q, 4);
+  };
+  std::vector<double> sway;
+  for (double t : times) sway.insert(sway.end(), {avatar_sway * avatar_wave(t), 1.0, 0.0});
+  add_animation(d, "Turn", {{head, "rotation", "LINEAR", input, turn({0, 1, 0}, avatar_turn)}});
+  add_animation(d, "Nod", {{head, "rotation", "LINEAR", input, turn({1, 0, 0}, avatar_nod)}});
+  add_animation(d, "Sway", {{hips, "translation", "LINEAR", input, d.add_floats(sway, 3)}});
+
+  auto& j = d.root();
+  if (kind == AvatarKind::vrm0) {
+    json human = json::array();
+    for (const auto& [bone, node] : bones) human.push_back(json{{"bone", bone}, {"node", node}});
+    const auto xyz = [](const Vec3& v) { return json{{"x", v[0]}, {"y", v[1]}, {"z", v[2]}}; };
+    // VRM 0.x collider offsets have z flipped against glTF's (three-vrm negates it).
+    const Vec3 offset{avatar_sphere_offset[0], avatar_sphere_offset[1], -avatar_sphere_offset[2]};
+    j["extensionsUsed"] = json::array({"VRM"});
+    j["extensions"]["VRM"] = {
+        {"specVersion", "0.0"},
+        {"meta", {{"title", stem}, {"author", "pinnbake_gen_testdata"}, {"allowedUserName", "Everyone"}, {"licenseName", "CC0"}}},
+        {"humanoid", {{"humanBones", human}}},
+        {"secondaryAnimation",
+         {{"boneGroups", json::array({json{{"comment", "Hair"},
+                                          {"stiffiness", avatar_stiffness},
+                                          {"gravityPower", avatar_gravity_power},
+                                          {"gravityDir", xyz({0, -1, 0})},
+                                          {"dragForce", avatar_drag_force},
+                                          {"hitRadius", avatar_hit_radius},
+                                          {"bones", {hair.front()}},
+                                          {"colliderGroups", {0}}}})},
+          {"colliderGroups", json::array({json{{"node", head}, {"colliders", json::array({json{{"offset", xyz(offset)}, {"radius", avatar_sphere_radius}}})}}})}}}};
+    emit(d, dir, stem, Form::separate_bin);
+    return;
+  }
+  json human = json::object();
+  for (const auto& [bone, node] : bones) human[bone] = json{{"node", node}};
+  json joints = json::array();
+  for (std::size_t i = 0; i < hair.size(); ++i) {
+    json k{{"node", hair[i]}};
+    if (i + 1 < hair.size())
+      k.update(json{{"hitRadius", avatar_hit_radius},
+                    {"stiffness", avatar_stiffness},
+                    {"gravityPower", avatar_gravity_power},
+                    {"gravityDir", {0, -1, 0}},
+                    {"dragForce", avatar_drag_force}});
+    joints.push_back(std::move(k));
+  }
+  json spring{{"name", "Hair"}, {"joints", joints}};
+  json ext{{"specVersion", "1.0"}};
+  if (kind == AvatarKind::vrm1_colliders) {
+    ext["colliders"] = json::array(
+        {json{{"node", head}, {"shape", {{"sphere", {{"offset", vec(avatar_sphere_offset)}, {"radius", avatar_sphere_radius}}}}}},
+         json{{"node", head},
+              {"shape", {{"capsule", {{"offset", vec(avatar_capsule_offset)}, {"tail", vec(avatar_capsule_tail)}, {"radius", avatar_capsule_radius}}}}}}});
+    ext["colliderGroups"] = json::array({json{{"name", "Head"}, {"colliders", {0, 1}}}});
+    spring["colliderGroups"] = {0};
+  }
+  ext["springs"] = json::array({spring});
+  j["extensionsUsed"] = json::array({"VRMC_vrm", "VRMC_springBone"});
+  j["extensions"]["VRMC_vrm"] = {
+      {"specVersion", "1.0"},
+      {"meta", {{"name", stem}, {"authors", {"pinnbake_gen_testdata"}}, {"licenseUrl", "https://vrm.dev/licenses/1.0/"}}},
+      {"humanoid", {{"humanBones", human}}}};
+  j["extensions"]["VRMC_springBone"] = ext;
+  emit(d, dir, stem, Form::separate_bin);
+}
+
 void passthrough(const fs::path& dir) {
   Doc d;
   auto& j = d.root();
@@ -707,6 +810,9 @@ int main(int argc, char** argv) {
     rope_chain(dir);
     vrm_springs(dir);
     vrm_head(dir);
+    vrm_avatar(dir, "vrm_avatar", AvatarKind::vrm1);
+    vrm_avatar(dir, "vrm_avatar_colliders", AvatarKind::vrm1_colliders);
+    vrm_avatar(dir, "vrm0_avatar", AvatarKind::vrm0);
     passthrough(dir);
     demo(dir);
     torsion(dir);

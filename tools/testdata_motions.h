@@ -142,6 +142,27 @@ inline constexpr double vrm_head_turn = 0.5;  // rad
 inline double vrm_head_yaw(double t) { return vrm_head_turn * (1 - std::cos(pi * t)) / 2; }
 inline const Vec3 vrm_hair_offset{0.0, -0.1, -0.1};
 
+// vrm_avatar (VRM 1.0), vrm_avatar_colliders (the same with a sphere and a capsule collider on the head) and
+// vrm0_avatar (VRM 0.x, extensions.VRM.secondaryAnimation, the sphere only): Hips at (0, 1, 0) > Spine >
+// Head at avatar_head above the hips, a hair of avatar_hair_joints joints avatar_hair_segment apart along -y
+// from HairRoot at avatar_hair_root on the head (the VRM 0.x group's last joint swings a 7 cm virtual tail,
+// as three-vrm gives every leaf of a bone group), the settings avatar_* on every joint that heads a bone; the
+// humanoid's required bones (limbs under Hips, unanimated). Three clips of avatar_clip seconds keyed LINEAR at
+// avatar_key_rate, still for their last avatar_settle seconds: "Turn" (head yaw avatar_turn sin^3(pi t)),
+// "Nod" (head pitch avatar_nod sin^3(pi t)), "Sway" (hips x avatar_sway sin^3(pi t)); each starts at rest.
+inline constexpr int avatar_hair_joints = 4;
+inline constexpr double avatar_hair_segment = 0.06;
+inline const Vec3 avatar_head{0.0, 0.5, 0.0};
+inline const Vec3 avatar_hair_root{0.0, 0.06, -0.13};
+inline constexpr double avatar_stiffness = 1.0, avatar_gravity_power = 0.5, avatar_drag_force = 0.4, avatar_hit_radius = 0.015;
+inline const Vec3 avatar_sphere_offset{0.0, 0.06, 0.0};  // on Head
+inline constexpr double avatar_sphere_radius = 0.12;
+inline const Vec3 avatar_capsule_offset{0.0, -0.04, -0.02}, avatar_capsule_tail{0.0, -0.2, -0.02};  // on Head
+inline constexpr double avatar_capsule_radius = 0.09;
+inline constexpr double avatar_clip = 2.5, avatar_settle = 0.5, avatar_key_rate = 60;
+inline constexpr double avatar_turn = 40 * pi / 180, avatar_nod = 25 * pi / 180, avatar_sway = 0.08;
+inline double avatar_wave(double t) { return t >= avatar_clip - avatar_settle ? 0.0 : std::pow(std::sin(pi * t), 3); }
+
 // passthrough: every channel kind the writer must carry over.
 //   Mass: translation appendix_a at passthrough_keys (LINEAR), scale 1 + passthrough_scale (LINEAR)
 //   Spinner: rotation about +Y by angle(t) (LINEAR), Spinner2: the same angle (CUBICSPLINE, exact tangents)
