@@ -22,6 +22,7 @@
 #include "gltf/evaluate.h"
 #include "gltf/extract.h"
 #include "gltf/validate.h"
+#include "bake/vrm.h"
 #include "gltf/vrm.h"
 #include "gltf/write.h"
 #include "physics/torsion.h"
@@ -180,13 +181,17 @@ struct Baked {
   std::vector<int> written_index;  // per node result: into replacements, -1 when nothing is written
   std::map<int, int> tracks_per_node;
   Diagnostics diagnostics;
-  std::set<int> baked_springs;  // VRMC_springBone springs a rope replaced: they leave the output's extension
+  std::vector<gltf::VrmSpring> springs;  // the file's VRM springs (gltf/vrm.h), when a rope asked for them
+  std::set<int> baked_springs;  // those a rope replaced (indices into springs): they leave the output's extension
 };
 
 // What the writer changes in the root extensions: the baked springs go (bake/vrm.h).
 gltf::WriteOptions write_options(const gltf::Asset& asset, const Baked& b) {
   gltf::WriteOptions wo;
-  if (!b.baked_springs.empty()) wo.root_extensions[gltf::kSpringBone] = gltf::springs_removed(asset, b.baked_springs);
+  if (!b.baked_springs.empty()) {
+    auto [name, extension] = gltf::baked_removed(asset, b.springs, b.baked_springs);
+    wo.root_extensions[name] = std::move(extension);
+  }
   return wo;
 }
 
@@ -204,10 +209,22 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   const auto settings_of = [&](int node) {
     return resolve_settings(config, asset, node, options.cli_settings, options.limits, &diagnostics.warnings);
   };
+  // The VRM springs (checked: a bad one fails the file): read when the file has them.
+  std::vector<gltf::VrmSpring>& springs = b.springs;
+  springs = gltf::read_springs(asset, diagnostics);
+  // A spring's first joint is a rope top by itself (--vrm-springs auto, the default) when --nodes names no
+  // node or names it, unless another method is set for it (on the command line, in a config file or its extras).
+  const auto vrm_top = [&](int node) {
+    if (spring_from(springs, node) == nullptr) return false;
+    const NodeSettings ns = settings_of(node);
+    const bool other = (options.cli_settings.count("method") || node_sets(config, asset, node, "method")) && ns.method != Method::rope;
+    return ns.vrm_springs && !other;
+  };
   // A node without keys is a rope top (moved by its ancestors) when its settings say so; without --nodes
   // only when its own extras or config entry names the method, not every node by a blanket --method rope.
   const RopeTopTest rope_top = [&](int node) {
-    return (!options.nodes.empty() || node_sets(config, asset, node, "method")) && settings_of(node).method == Method::rope;
+    return vrm_top(node) ||
+           ((!options.nodes.empty() || node_sets(config, asset, node, "method")) && settings_of(node).method == Method::rope);
   };
   std::vector<int> unkeyed_tops;
   const std::vector<int> selected =
@@ -225,6 +242,8 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     if (!per_node.count(node)) per_node.emplace(node, settings_of(node));
   }
   for (int node : unkeyed_tops) per_node.emplace(node, settings_of(node));
+  for (auto& [node, ns] : per_node)
+    if (vrm_top(node)) ns.method = Method::rope;
 
   // Sample budgets, checked before any fit for what is known up front (LINEAR/STEP output); cubic
   // refinement stops at the per-track budget by itself and is counted after sampling.
@@ -246,11 +265,20 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       fail(Exit::bad_input, asset.path + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
                                 std::to_string(limits.max_file_samples));
   }
-  // The VRM springs matter only to a rope: read (and checked) when some selected node asks for one.
-  std::vector<gltf::VrmSpring> springs;
-  if (std::any_of(per_node.begin(), per_node.end(), [](const auto& p) { return p.second.method == Method::rope; }))
-    springs = gltf::read_springs(asset, diagnostics);
   const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs, unkeyed_tops, &diagnostics);
+  // Every spring no unit bakes is named, with why (one its joints do not let a rope bake was named when read).
+  for (std::size_t k = 0; k < springs.size(); ++k) {
+    const gltf::VrmSpring& sp = springs[k];
+    if (!sp.bakeable || std::any_of(units.begin(), units.end(), [&](const FitUnit& u) { return u.vrm_spring == static_cast<int>(k); }))
+      continue;
+    const int top = sp.joints.front().node;
+    const NodeSettings ns = settings_of(top);
+    const char* why = !ns.vrm_springs                 ? "--vrm-springs off"
+                      : ns.method != Method::rope && per_node.count(top) ? "its first joint is baked with another --method"
+                      : !per_node.count(top) && !options.nodes.empty()   ? "--nodes does not name its first joint"
+                                                                          : "no animation moves its first joint (or its chain overlaps another rope's)";
+    diagnostics.warn(asset.path + ": " + sp.where() + ": not baked (" + why + "): left to the VRM viewer");
+  }
 
   std::vector<UnitFit> fits(units.size());
   std::vector<diag::SpilledPlanes> spilled(units.size());
@@ -404,9 +432,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     if (f.unit.vrm_spring >= 0 && !baked) unbaked_springs.insert(f.unit.vrm_spring);
     if (f.unit.vrm_spring >= 0 && baked) {
       const gltf::VrmSpring& spring = springs[static_cast<size_t>(f.unit.vrm_spring)];
-      b.baked_springs.insert(spring.index);
-      if (spring.has_colliders)
-        diagnostics.warn(asset.path + ": " + spring.where() + ": baked without its colliderGroups (a rope has no collisions)");
+      b.baked_springs.insert(f.unit.vrm_spring);
       if (spring.has_center)
         diagnostics.warn(asset.path + ": " + spring.where() + ": baked in world space (`center` is not modelled)");
     }

@@ -13,6 +13,7 @@
 #include "fit/result.h"
 #include "gltf/load.h"
 #include "gltf/track.h"
+#include "gltf/vrm.h"
 
 namespace pinnbake::bake {
 
@@ -50,7 +51,8 @@ struct FitUnit {
                                      // rope top without keys of its own (moved by its ancestors)
   std::vector<int> nodes;            // the nodes it drives, top first
   NodeSettings settings;             // the (top) node's settings
-  int vrm_spring = -1;               // a rope that is VRMC_springBone.springs[vrm_spring] (bake/vrm.h)
+  int vrm_spring = -1;               // a rope that is VRM spring vrm_spring of gltf::read_springs (bake/vrm.h)
+  std::shared_ptr<const gltf::VrmSpring> spring;  // that spring
   int animation = -1;                // the animation the unit plays in and writes to
   double start = 0, end = 0;         // its clip, s: the (first) track's key range, or for a top without keys
                                      // its animation's whole range

@@ -59,6 +59,9 @@ struct NodeSettings {
   // --method rope: the node is the top of a chain (bake/rope.h).
   std::string rope_end;            // non-empty: the chain follows this descendant where a node has several children
   RopeOutput rope_output = RopeOutput::rotation;
+  // On a VRM spring's first joint: bake the spring as a rope without --nodes or --method (auto), or leave
+  // it to the VRM viewer unless named as a rope (off).
+  bool vrm_springs = true;
   fit::RopeSettings rope;          // physics and windows (seed, iterations and diagnostics come from `fit`)
 };
 

@@ -9,7 +9,9 @@
 #include "core/text.h"
 #include "gltf/evaluate.h"
 #include "gltf/scene.h"
+#include "bake/vrm.h"
 #include "gltf/vrm.h"
+#include "physics/spring_bone.h"
 
 namespace pinnbake::bake {
 
@@ -73,6 +75,8 @@ class Scene {
   }
 
   Eigen::Vector3d position(int node, double time) const { return world(node, time).topRightCorner<3, 1>(); }
+  // A point given in `node`'s frame, in world space.
+  Eigen::Vector3d point(int node, const Eigen::Vector3d& local, double time) const { return (world(node, time) * local.homogeneous()).head<3>(); }
 
  private:
   const tinygltf::Model& model_;
@@ -85,16 +89,34 @@ Eigen::Quaterniond rotation_of(const Eigen::Matrix3d& linear) {
 }
 
 // Per chain node, its local transform at each time, from the rope's world positions.
+// A VRM 0.x leaf's virtual tail (its last point has no node: the leaf swings to point at it), and the
+// colliders the output's points are moved out of (as the VRM runtime does after each step) before the
+// bones are turned to them.
+struct ChainExtras {
+  bool has_tail = false;
+  Eigen::Vector3d tail = Eigen::Vector3d::Zero();  // in the leaf's frame
+  std::shared_ptr<const physics::SpringBoneChain> colliders;
+};
+
 class ChainOutput {
  public:
-  ChainOutput(std::shared_ptr<const Scene> scene, std::vector<int> chain, std::shared_ptr<const fit::RopeCurve> curve, RopeOutput mode)
-      : scene_(std::move(scene)), chain_(std::move(chain)), curve_(std::move(curve)), mode_(mode) {}
+  ChainOutput(std::shared_ptr<const Scene> scene, std::vector<int> chain, std::shared_ptr<const fit::RopeCurve> curve, RopeOutput mode,
+              ChainExtras extras = {})
+      : scene_(std::move(scene)), chain_(std::move(chain)), curve_(std::move(curve)), mode_(mode), extras_(std::move(extras)) {}
+
+  // The rope's points at `times` as written: moved out of the colliders.
+  std::vector<std::vector<Eigen::Vector3d>> points(const std::vector<double>& times) const {
+    std::vector<std::vector<Eigen::Vector3d>> pos;
+    curve_->evaluate(times, &pos);
+    if (extras_.colliders)
+      for (std::size_t j = 0; j < times.size(); ++j) extras_.colliders->project_out(times[j], &pos[j]);
+    return pos;
+  }
 
   // locals[time][chain index]
   std::vector<std::vector<Trs>> locals(const std::vector<double>& times) const {
-    std::vector<std::vector<Eigen::Vector3d>> pos;
-    curve_->evaluate(times, &pos);
-    const int N = static_cast<int>(chain_.size());
+    const std::vector<std::vector<Eigen::Vector3d>> pos = points(times);
+    const int N = static_cast<int>(chain_.size()), points_n = N + (extras_.has_tail ? 1 : 0);
     std::vector<std::vector<Trs>> out(times.size());
     for (std::size_t j = 0; j < times.size(); ++j) {
       const double t = times[j];
@@ -106,11 +128,11 @@ class ChainOutput {
           const Eigen::Vector4d x = parent.inverse() * pos[j][static_cast<std::size_t>(i)].homogeneous();
           p.t = x.head<3>();
         }
-        if (mode_ == RopeOutput::rotation && i + 1 < N) {
+        if (mode_ == RopeOutput::rotation && i + 1 < points_n) {
           // Swing the bone so its child points at the rope's next node, from where the node really is.
           const Eigen::Matrix4d M = parent * p.matrix();
           const Eigen::Vector3d here = M.topRightCorner<3, 1>();
-          const Eigen::Vector3d c = scene_->local(chain_[static_cast<std::size_t>(i + 1)], t).t;
+          const Eigen::Vector3d c = i + 1 < N ? scene_->local(chain_[static_cast<std::size_t>(i + 1)], t).t : extras_.tail;
           const Eigen::Vector3d u = M.topLeftCorner<3, 3>() * c;
           const Eigen::Vector3d d = pos[j][static_cast<std::size_t>(i + 1)] - here;
           if (u.norm() > 0 && d.norm() > 0) {
@@ -132,6 +154,7 @@ class ChainOutput {
   std::vector<int> chain_;
   std::shared_ptr<const fit::RopeCurve> curve_;
   RopeOutput mode_;
+  ChainExtras extras_;
 };
 
 // One chain node's channel as a TrackModel.
@@ -208,15 +231,22 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   }
   auto scene = std::make_shared<Scene>(asset, tracks, unit.animation);
   const double t0 = unit.start, t1 = unit.end;
+  const gltf::VrmSpring* spring = unit.spring.get();
+  ChainExtras extras;
+  if (spring && spring->has_virtual_tail) extras.has_tail = true, extras.tail = spring->virtual_tail;
+  // The rope's points: the chain's nodes, then a VRM 0.x leaf's virtual tail.
+  const int points_n = N + (extras.has_tail ? 1 : 0);
+  const auto point = [&](int i, double t) {
+    return i < N ? scene->position(chain[static_cast<std::size_t>(i)], t) : scene->point(chain.back(), extras.tail, t);
+  };
 
   fit::RopeProblem p;
   p.start_time = t0;
   p.end_time = t1;
-  for (int i = 0; i < N; ++i) {
-    const int node = chain[static_cast<std::size_t>(i)];
-    const Eigen::Vector3d x = scene->position(node, t0);
+  for (int i = 0; i < points_n; ++i) {
+    const Eigen::Vector3d x = point(i, t0);
     p.start.x.push_back(x);
-    p.start.v.push_back((scene->position(node, t0 + kVelocityStep) - x) / kVelocityStep);
+    p.start.v.push_back((point(i, t0 + kVelocityStep) - x) / kVelocityStep);
     if (i > 0) p.rest.push_back((x - p.start.x[static_cast<std::size_t>(i - 1)]).norm());
   }
   for (std::size_t s = 0; s < p.rest.size(); ++s)
@@ -232,6 +262,38 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
       if (t.node == chain[static_cast<std::size_t>(i)])
         for (double k : t.times)
           if (k > t0 && k <= t1) p.keys.push_back({i, k, scene->position(t.node, k)});
+  }
+
+  std::shared_ptr<physics::SpringBoneChain> bones;
+  if (spring) {
+    // The spring's stiffness (towards the rest pose in the parent's current frame), the joints' gravity
+    // beyond the settings' mean and the colliders, moving with their nodes (bake/vrm.h).
+    bones = std::make_shared<physics::SpringBoneChain>();
+    const auto& g = out.settings.rope.gravity;
+    bones->joints = vrm_joints(asset.model, *spring, Eigen::Vector3d(g[0], g[1], g[2]));
+    const int parent = gltf::parents(asset.model)[static_cast<std::size_t>(top)];
+    const auto frame_of = [scene](int node) {
+      return [scene, node](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
+        const Eigen::Matrix4d m = node >= 0 ? scene->world(node, t) : Eigen::Matrix4d::Identity();
+        *r = rotation_of(m.topLeftCorner<3, 3>());
+        *o = m.topRightCorner<3, 1>();
+      };
+    };
+    bones->top_parent = frame_of(parent);
+    for (const gltf::VrmCollider& c : spring->colliders) {
+      physics::SpringBoneCollider col;
+      col.frame = static_cast<int>(bones->frames.size());
+      bones->frames.push_back(frame_of(c.node));
+      col.capsule = c.capsule;
+      col.offset = c.offset;
+      col.tail = c.tail;
+      col.radius = c.radius;
+      bones->colliders.push_back(col);
+    }
+    p.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) {
+      bones->accelerations(t, st.x, st.v, a);
+    };
+    if (!bones->colliders.empty()) extras.colliders = bones;
   }
 
   fit::RopeSettings rs = out.settings.rope;
@@ -271,13 +333,30 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   std::string names;
   for (int n : chain) names += (names.empty() ? "" : ", ") + asset.model.nodes[static_cast<std::size_t>(n)].name;
   out.message = "chain: " + names;
-  if (unit.vrm_spring >= 0) out.message += " (extensions." + std::string(gltf::kSpringBone) + ".springs[" + std::to_string(unit.vrm_spring) + "])";
+  if (spring) out.message += " (" + spring->where() + ")";
 
   const RopeOutput mode = out.settings.rope_output;
   const gltf::Path path = mode == RopeOutput::rotation ? gltf::Path::rotation : gltf::Path::translation;
-  auto output = std::make_shared<const ChainOutput>(scene, chain, f.curve, mode);
-  // Rotation: every node but the last (its child would point nowhere); translation: every node below the top.
-  const int first = mode == RopeOutput::rotation ? 0 : 1, last = mode == RopeOutput::rotation ? N - 2 : N - 1;
+  auto output = std::make_shared<const ChainOutput>(scene, chain, f.curve, mode, extras);
+  if (extras.colliders) {
+    // How deep the fitted chain enters its colliders, and how far the output's points were moved out of
+    // them (ChainExtras), over the report's checks.
+    std::vector<double> times;
+    const int frames = std::max(2, static_cast<int>(std::ceil((t1 - t0) * fit::kRopeCheckRate)) + 1);
+    for (int j = 0; j < frames; ++j) times.push_back(t0 + (t1 - t0) * j / (frames - 1.0));
+    std::vector<std::vector<Eigen::Vector3d>> fitted;
+    f.curve->evaluate(times, &fitted);
+    double depth = 0, moved = 0;
+    for (std::size_t j = 0; j < times.size(); ++j) {
+      for (int i = 1; i < points_n; ++i) depth = std::max(depth, bones->depth(times[j], i, fitted[j][static_cast<std::size_t>(i)]));
+      moved = std::max(moved, bones->project_out(times[j], &fitted[j]));
+    }
+    out.report.parameters.push_back({"collider_depth", "depth", "m", {depth}, false, "measured"});
+    out.report.parameters.push_back({"collider_projection", "moved", "m", {moved}, false, "measured"});
+  }
+  // Rotation: every node but the last (its child would point nowhere; a virtual tail's leaf points at it);
+  // translation: every node below the top.
+  const int first = mode == RopeOutput::rotation ? 0 : 1, last = mode == RopeOutput::rotation ? points_n - 2 : N - 1;
   for (int i = first; i <= last; ++i) {
     const int node = chain[static_cast<std::size_t>(i)];
     UnitOutput o;

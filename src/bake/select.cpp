@@ -83,10 +83,16 @@ void set_chain(const gltf::Asset& asset, const std::vector<gltf::VrmSpring>& spr
   const int top = u.nodes.front();
   if (const gltf::VrmSpring* spring = spring_from(springs, top)) {
     u.nodes = spring->nodes();
-    const Eigen::Vector3d d = gltf::rest_world_matrix(asset.model, u.nodes.back()).topRightCorner<3, 1>() -
-                              gltf::rest_world_matrix(asset.model, u.nodes.front()).topRightCorner<3, 1>();
-    u.settings.rope = vrm_rope_settings(*spring, d.normalized(), u.settings.rope);
-    u.vrm_spring = spring->index;
+    // The bones' rest lengths in world space (a 0.x leaf's virtual tail the last).
+    std::vector<Eigen::Vector3d> x;
+    for (int n : u.nodes) x.push_back(gltf::rest_world_matrix(asset.model, n).topRightCorner<3, 1>());
+    if (spring->has_virtual_tail)
+      x.push_back((gltf::rest_world_matrix(asset.model, u.nodes.back()) * spring->virtual_tail.homogeneous()).head<3>());
+    std::vector<double> rest;
+    for (std::size_t i = 1; i < x.size(); ++i) rest.push_back((x[i] - x[i - 1]).norm());
+    u.settings.rope = vrm_rope_settings(*spring, rest, u.settings.rope);
+    u.vrm_spring = static_cast<int>(spring - springs.data());
+    u.spring = std::make_shared<const gltf::VrmSpring>(*spring);
   } else {
     u.nodes = rope_chain(asset, top, u.settings);
   }

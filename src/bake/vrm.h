@@ -1,25 +1,22 @@
-// A VRMC_springBone spring (gltf/vrm.h) as a rope: its joints are the chain and its joint settings become
-// the continuous rope's physics, so the bake does not depend on a frame rate the way VRM's update does.
-//
-// VRM advances each bone's tail once per frame: next = tail + (1 - d)(tail - prev) + dt (s e + p g), then
-// puts it back at the bone's length (d dragForce, s stiffness, p gravityPower, g gravityDir, e the bone's
-// rest direction turned with its parent). In velocities v = (tail - prev) / dt that is v' = (1 - d) v + F with
-// F = s e + p g: the exact one-frame step of dv/dt = a - gamma v when
-//     gamma = -f0 ln(1 - d)          (the drag per frame at f0 = 60 fps as a damping rate, 1/s)
-//     a     = F gamma / d            (the same terminal velocity F / d; F f0 when d = 0)
-// so the rope gets damping gamma and gravity a, with
-//   - the bones kept at their lengths: inextensible;
-//   - the stiffness taken as a constant pull along the chain's rest direction in world space (first joint to
-//     last at rest): exact for a straight chain whose top does not turn; a rope has no bending stiffness;
-//   - per chain one value: the mean over the joints that head a bone (the last joint's are unused);
-//   - dragForce 1 (no inertia at all) taken as kVrmMaxDrag.
-// hitRadius, colliders and `center` are not modelled (bake_asset warns for a baked spring that has them).
+// A VRM spring (gltf/vrm.h: VRMC_springBone 1.0 or VRM 0.x secondaryAnimation) as a rope: its joints are
+// the chain (a 0.x leaf's virtual tail its last point) and its joint settings the chain's physics in
+// continuous time (physics/spring_bone.h has the model): a follow-the-leader chain (each bone's tail
+// follows its head and never pulls it), per joint
+//     gamma_j = -f0 ln(1 - d_j)               the drag per frame at f0 = kVrmFrameRate as a damping rate, 1/s
+//     A_j     = (s_j e_j + p_j g_j) gamma_j / d_j   (f0 (...) when d_j = 0)
+// e_j the bone's rest direction in its parent's current frame, and the spring's colliders pushing the
+// tails out. The bones keep their lengths to within kVrmStrain (an extensible rope whose wave speed is
+// chosen per chain; the inextensible limit's stand-in would need a 20-fold finer step on short bones).
+// dragForce 1 (no inertia at all) is taken as kVrmMaxDrag. `center` is not modelled (bake_asset warns).
 #pragma once
 
 #include <Eigen/Core>
+#include <vector>
 
 #include "fit/rope_fit.h"
+#include "gltf/load.h"
 #include "gltf/vrm.h"
+#include "physics/spring_bone.h"
 
 namespace pinnbake::bake {
 
@@ -27,11 +24,22 @@ namespace pinnbake::bake {
 constexpr double kVrmFrameRate = 60;
 // The largest drag per frame taken as it is; dragForce 1 would be an infinite damping rate.
 constexpr double kVrmMaxDrag = 0.99;
+// The bones' stretch under the largest joint acceleration: the wave speed is sqrt(a l / kVrmStrain).
+constexpr double kVrmStrain = 1e-3;
 
-// `base` with the spring's damping, gravity (world space) and inextensible set; `rest_direction` is the
-// chain's unit rest direction, world space.
-fit::RopeSettings vrm_rope_settings(const gltf::VrmSpring& spring, const Eigen::Vector3d& rest_direction,
-                                    fit::RopeSettings base);
+// gamma_j and the factor gamma_j / d_j of joint j's settings.
+double vrm_damping(const gltf::VrmJoint& joint);
+double vrm_gain(const gltf::VrmJoint& joint);
+
+// `base` with the spring's physics for a chain of segments `rest` (world lengths; one per bone): follow,
+// per-node damping, the wave speed, gravity the mean of the joints' gravity accelerations.
+fit::RopeSettings vrm_rope_settings(const gltf::VrmSpring& spring, const std::vector<double>& rest, fit::RopeSettings base);
+
+// Per bone its physics/spring_bone.h joint from the asset's rest pose and the spring's settings, gravity
+// less `mean_gravity` (what the settings' gravity already applies); collider indices are into
+// spring.colliders.
+std::vector<physics::SpringBoneJoint> vrm_joints(const tinygltf::Model& model, const gltf::VrmSpring& spring,
+                                                 const Eigen::Vector3d& mean_gravity);
 
 // The spring whose first joint is `top` and that a rope can bake, or null.
 const gltf::VrmSpring* spring_from(const std::vector<gltf::VrmSpring>& springs, int top);

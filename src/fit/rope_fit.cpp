@@ -26,6 +26,9 @@ physics::ChainSpec chain_spec(const RopeProblem& p, const RopeSettings& s) {
   spec.wave_speed = s.inextensible ? kInextensibleWaveSpeed : s.wave_speed;
   spec.damping = s.damping;
   spec.gravity = Eigen::Vector3d(s.gravity[0], s.gravity[1], s.gravity[2]);
+  spec.follow = s.follow;
+  spec.node_damping = s.node_damping;
+  spec.external = p.external;
   return spec;
 }
 
@@ -39,6 +42,24 @@ struct WindowBaseline {
   double omega2 = 1;               // the integrator's (c T / S)^2: its tension per unit strain
   std::vector<double> rest;        // segment rest lengths / S
   Eigen::VectorXd static_tension;  // without a trajectory
+  // The external accelerations (RopeProblem::external) and the integrator's chain they are taken on (the
+  // baseline's path, or one of its own when the window has no baseline), or none.
+  physics::ChainForce external;
+  std::shared_ptr<const physics::ChainTrajectory> forcing_path;
+
+  // Every node's external acceleration at tau, in window units (a T^2 / S).
+  std::vector<Eigen::Vector3d> forcing(double tau, int nodes) const {
+    physics::ChainState st;
+    for (int i = 0; i < nodes; ++i) {
+      const Eigen::Matrix3d m = forcing_path->at(t0 + tau * T, i);
+      st.x.push_back(m.col(0));
+      st.v.push_back(m.col(1));
+    }
+    std::vector<Eigen::Vector3d> a;
+    external(t0 + tau * T, st, &a);
+    for (auto& ai : a) ai *= T * T / S;
+    return a;
+  }
 
   // Free node i's y, y', y'' at tau (columns).
   Eigen::Matrix3d at(double tau, int node) const {
@@ -78,7 +99,15 @@ class RopeWindow final : public KeyConstraint {
     t->n = n;
     for (const Ansatz& a : ansatz_) t->node.push_back(a.tabulate(points.row(0).transpose()));
     Eigen::MatrixXd& b = t->base;
-    b.setZero(outputs(), 3 * n);
+    // The network's rows, then (forced) 3 prescribed rows per node: its external acceleration.
+    const int A0 = outputs();
+    b.setZero(A0 + (base_.external ? 3 * N_ : 0), 3 * n);
+    if (base_.external) {
+      for (int j = 0; j < n; ++j) {
+        const std::vector<Eigen::Vector3d> a = base_.forcing(points(0, j), N_);
+        for (int i = 1; i < N_; ++i) b.block<3, 1>(A0 + 3 * i, j) = a[static_cast<std::size_t>(i)];
+      }
+    }
     for (int j = 0; j < n; ++j) {
       Eigen::Vector3d x, v;
       top_(points(0, j), &x, &v);
@@ -106,8 +135,20 @@ class RopeWindow final : public KeyConstraint {
         b(P0 + sg, n + j) = base_.omega2 * d1 / l;
         b(P0 + sg, 2 * n + j) = base_.omega2 * ((d[1].squaredNorm() - d1 * d1) / len + e.dot(d[2])) / l;
       }
+    if (base_.external && model_) {
+      // The external accelerations as the integrator's chain has them: what its (interpolated) motion
+      // needs beyond the rope's own terms, so that it is a zero of the residual. A collider's stiff
+      // contact taken on the interpolated state instead misses it by far more than the chain's physics.
+      physics::Streams f;
+      f.data = b;
+      f.n = n;
+      const std::vector<double> theta = model_->initial_params();
+      b.middleRows(A0, 3 * N_).leftCols(n) += model_->momentum_residuals(f, theta.data());
+    }
     return t;
   }
+
+  std::shared_ptr<const physics::Rope> model_;  // the window's model (forced chains: the external accelerations' consistency); outlives the setup
 
   void wrap(const Table& tt, const Eigen::MatrixXd& N, int order, physics::Streams* f) const override {
     const Tab& t = static_cast<const Tab&>(tt);
@@ -203,12 +244,18 @@ struct WindowSetup {
     base.center = center;
     base.rest = c.rest;
     baseline = s.baseline && (p.keys.empty() || s.learn_wave_speed || s.learn_damping);
-    if (baseline) {
+    if (baseline || p.external) {
       physics::ChainSpec spec = chain_spec(p, s);
       if (s.inextensible) spec.wave_speed = kInextensibleBaselineSpeed;
-      base.path = std::make_shared<physics::ChainTrajectory>(spec, state, p.top, t0, t0 + T);
+      auto path = std::make_shared<physics::ChainTrajectory>(spec, state, p.top, t0, t0 + T);
+      if (p.external) {
+        base.external = p.external;
+        base.forcing_path = path;
+      }
+      if (baseline) base.path = path;
       base.omega2 = std::pow(spec.wave_speed * T / S, 2);
-    } else {
+    }
+    if (!baseline) {
       // The static tension below each segment: the weight of the nodes under it.
       base.static_tension = Eigen::VectorXd::Zero(N - 1);
       const double g = c.gravity.norm();
@@ -267,6 +314,7 @@ struct WindowSetup {
     };
     constraint = std::make_shared<RopeWindow>(N, std::move(ansatz), top, std::move(base), kp, keys, s.keys == KeyMode::soft);
     constraint->key_node_ = key_node;
+    constraint->model_ = std::make_shared<const physics::Rope>(model);
 
     problem.model = &model;
     problem.constraint = constraint.get();
@@ -299,8 +347,12 @@ struct WindowSetup {
   static physics::RopeConstants constants(const RopeProblem& p, const RopeSettings& s, double T, double S) {
     physics::ChainSpec spec;
     spec.rest = p.rest;
+    spec.follow = s.follow;
     physics::RopeConstants c;
     for (int i = 0; i < spec.nodes(); ++i) c.mu.push_back(spec.mass(i) / S);
+    c.follow = s.follow;
+    for (double g : s.node_damping) c.node_gamma.push_back(g * T);
+    c.forced = static_cast<bool>(p.external);
     for (double l : p.rest) c.rest.push_back(l / S);
     c.inextensible = s.inextensible;
     c.omega2 = std::pow(s.wave_speed * T / S, 2);
@@ -396,6 +448,41 @@ void add_chain_columns(const RopeProblem& p, const WindowSetup& w, const Field& 
   map->planes = std::move(planes);
 }
 
+// The windows' columns (16 per window) resampled to the shared kDiagnosticColumns, each output column a copy
+// of the one nearest its time on an even grid (with that column's own time, so values and times still
+// belong together): a file's EXR parts share one grid (diag/exr.h), and a spring's waterfall has that many.
+template <class T>
+void to_shared_columns(std::vector<double>* times, std::vector<std::vector<T>>* planes) {
+  const int from = static_cast<int>(times->size()), to = kDiagnosticColumns;
+  if (from == to || from < 2) return;
+  std::vector<double> t(static_cast<std::size_t>(to));
+  std::vector<int> pick(static_cast<std::size_t>(to));
+  for (int c = 0, k = 0; c < to; ++c) {
+    t[static_cast<std::size_t>(c)] = times->front() + (times->back() - times->front()) * c / (to - 1.0);
+    while (k + 1 < from && std::abs((*times)[static_cast<std::size_t>(k + 1)] - t[static_cast<std::size_t>(c)]) <=
+                               std::abs((*times)[static_cast<std::size_t>(k)] - t[static_cast<std::size_t>(c)]))
+      ++k;
+    pick[static_cast<std::size_t>(c)] = k;
+  }
+  for (int c = 0; c < to; ++c) t[static_cast<std::size_t>(c)] = (*times)[static_cast<std::size_t>(pick[static_cast<std::size_t>(c)])];
+  for (auto& plane : *planes) {
+    const std::size_t rows = plane.size() / static_cast<std::size_t>(from);
+    std::vector<T> out(rows * static_cast<std::size_t>(to));
+    for (std::size_t r = 0; r < rows; ++r)
+      for (int c = 0; c < to; ++c) out[r * to + c] = plane[r * from + static_cast<std::size_t>(pick[static_cast<std::size_t>(c)])];
+    plane = std::move(out);
+  }
+  *times = std::move(t);
+}
+
+// The report's damping: the set (or learned) one, or the mean of the per-node values over the free nodes.
+double mean_damping(const RopeSettings& s) {
+  if (s.node_damping.size() < 2) return s.damping;
+  double sum = 0;
+  for (std::size_t i = 1; i < s.node_damping.size(); ++i) sum += s.node_damping[i];
+  return sum / static_cast<double>(s.node_damping.size() - 1);
+}
+
 }  // namespace
 
 void check_rope_settings(const RopeSettings& s) {
@@ -411,6 +498,9 @@ void check_rope_settings(const RopeSettings& s) {
   if (!(s.max_seconds >= 0) || !std::isfinite(s.max_seconds)) bad("the time budget must be >= 0 s");
   if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
   if (s.learn_wave_speed && s.inextensible) bad("the inextensible limit has no wave speed to learn");
+  for (double g : s.node_damping)
+    if (!(g >= 0) || !std::isfinite(g)) bad("damping must be >= 0");
+  if (s.learn_damping && !s.node_damping.empty()) bad("per-node damping is not learned");
   if (s.keys == KeyMode::soft && (!(s.w_keys > 0) || !std::isfinite(s.w_keys) || !(s.w_momentum > 0) || !std::isfinite(s.w_momentum)))
     bad("soft keys need w_keys > 0 and w_momentum > 0");
 }
@@ -603,6 +693,10 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     }
     fits.push_back(std::move(fit));
   }
+  if (s.diagnostics) {
+    to_shared_columns(&rep.waterfall.times, &rep.waterfall.planes);
+    to_shared_columns(&rep.chain.times, &rep.chain.planes);
+  }
   const int W = static_cast<int>(fits.size());
   for (int k = 0; k < loss_sum.size(); ++k) rep.final_loss.values.push_back(loss_sum[k] / W);
   rep.rms_residual = std::sqrt(residual2 / W);
@@ -645,7 +739,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     rep.parameters.push_back({"wave_speed", "c", "m/s", {now.wave_speed}, s.learn_wave_speed, source(s.learn_wave_speed)});
   // The last four are measured on the fitted chain, not physics the fit used.
   const std::vector<Parameter> rest_of = {
-      {"damping", "gamma", "1/s", {now.damping}, s.learn_damping, source(s.learn_damping)},
+      {"damping", "gamma", "1/s", {mean_damping(now)}, s.learn_damping, source(s.learn_damping)},
       {"gravity", "g", "m/s^2", {s.gravity[0], s.gravity[1], s.gravity[2]}, false},
       {"window", "T_w", "s", {s.window}, false},
       {"max_stretch", "stretch", "%", {100 * result.max_stretch}, false, "measured"},

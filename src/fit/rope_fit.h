@@ -51,6 +51,11 @@ struct RopeProblem {
   physics::TopMotion top;    // world motion of the top node
   std::vector<NodeKey> keys; // keys on lower nodes (strictly inside (start_time, end_time])
   double start_time = 0, end_time = 0;
+  // Accelerations added per node at a time and state (VRM's stiffness and colliders, physics/spring_bone.h),
+  // or none. The integrator takes them as they are; the PINN's momentum residual takes them at each
+  // collocation point from the window's integrator (exact where the fit sits on it, which the baseline
+  // makes the case), as prescribed rows of its streams (physics/rope.h `forced`).
+  physics::ChainForce external;
 };
 
 struct RopeSettings {
@@ -58,6 +63,10 @@ struct RopeSettings {
   bool inextensible = false;  // the limit c -> infinity: segments keep their rest lengths
   double damping = 1;         // 1/s
   std::array<double, 3> gravity{0, -9.81, 0};  // m/s^2, world space
+  // VRM's chains (physics/chain.h ChainSpec::follow): each segment pulls its lower node only; per-node
+  // damping (top first; replaces `damping`, the report's damping is their mean over the free nodes).
+  bool follow = false;
+  std::vector<double> node_damping;
   double window = 0.25;       // s, the clip is split into equal windows no longer than this
   int points = 48;            // collocation points per window (jittered)
   nn::MlpShape network{1, 16, 3, 0};  // outputs are set from the chain

@@ -9,12 +9,13 @@ namespace pinnbake::physics {
 
 double ChainSpec::mass(int i) const {
   const int S = static_cast<int>(rest.size());
+  if (follow) return i > 0 ? rest[static_cast<std::size_t>(i - 1)] : 0;
   const double left = i > 0 ? rest[static_cast<std::size_t>(i - 1)] : 0;
   const double right = i < S ? rest[static_cast<std::size_t>(i)] : 0;
   return (left + right) / 2;
 }
 
-void chain_accelerations(const ChainSpec& spec, const ChainState& s, std::vector<Eigen::Vector3d>* a) {
+void chain_accelerations(const ChainSpec& spec, double t, const ChainState& s, std::vector<Eigen::Vector3d>* a) {
   const int N = spec.nodes();
   a->assign(static_cast<std::size_t>(N), Eigen::Vector3d::Zero());
   const double c2 = spec.wave_speed * spec.wave_speed;
@@ -23,13 +24,25 @@ void chain_accelerations(const ChainSpec& spec, const ChainState& s, std::vector
     const double len = d.norm();
     const double l = spec.rest[static_cast<std::size_t>(seg)];
     // Tension per unit density along the segment: c^2 strain, times the unit direction.
-    const Eigen::Vector3d F = len > 0 ? Eigen::Vector3d(d * (c2 * (len / l - 1) / len)) : Eigen::Vector3d::Zero();
-    (*a)[static_cast<std::size_t>(seg)] += F;
+    Eigen::Vector3d F = len > 0 ? Eigen::Vector3d(d * (c2 * (len / l - 1) / len)) : Eigen::Vector3d::Zero();
+    // Following, every bone's stretch mode has the same frequency c / l and the one above drives it at
+    // resonance: the segment is critically damped along its axis (its swing is not touched).
+    if (spec.follow && len > 0) {
+      const Eigen::Vector3d e = d / len;
+      const double rate = (s.v[static_cast<std::size_t>(seg + 1)] - s.v[static_cast<std::size_t>(seg)]).dot(e);
+      F += 2 * spec.wave_speed * rate * e;
+    }
+    if (!spec.follow) (*a)[static_cast<std::size_t>(seg)] += F;
     (*a)[static_cast<std::size_t>(seg + 1)] -= F;
   }
   for (int i = 1; i < N; ++i) {
     auto& ai = (*a)[static_cast<std::size_t>(i)];
-    ai = ai / spec.mass(i) + spec.gravity - spec.damping * s.v[static_cast<std::size_t>(i)];
+    ai = ai / spec.mass(i) + spec.gravity - spec.damping_of(i) * s.v[static_cast<std::size_t>(i)];
+  }
+  if (spec.external) {
+    thread_local std::vector<Eigen::Vector3d> extra;
+    spec.external(t, s, &extra);
+    for (int i = 1; i < N; ++i) (*a)[static_cast<std::size_t>(i)] += extra[static_cast<std::size_t>(i)];
   }
   (*a)[0].setZero();
 }
@@ -42,6 +55,8 @@ void check(const ChainSpec& spec, const ChainState& s) {
     if (!(l > 0) || !std::isfinite(l)) fail(Exit::internal, "chain: segment rest lengths must be > 0");
   if (!(spec.wave_speed > 0) || !std::isfinite(spec.wave_speed) || !(spec.damping >= 0))
     fail(Exit::internal, "chain: wave speed must be > 0 and damping >= 0");
+  if (!spec.node_damping.empty() && spec.node_damping.size() != static_cast<std::size_t>(spec.nodes()))
+    fail(Exit::internal, "chain: per-node damping needs one value per node");
   if (s.x.size() != static_cast<std::size_t>(spec.nodes()) || s.v.size() != s.x.size())
     fail(Exit::internal, "chain: the state has the wrong node count");
 }
@@ -64,7 +79,7 @@ void advance(const ChainSpec& spec, ChainState& s, std::vector<Eigen::Vector3d>&
     top(tn, &s.x[0], &s.v[0]);
     // Damping makes the acceleration depend on v: the half-step velocity stands in for it (the usual
     // explicit treatment; its error is O(h gamma), far below the test tolerances at these steps).
-    chain_accelerations(spec, s, &a);
+    chain_accelerations(spec, tn, s, &a);
     for (int i = 1; i < N; ++i) s.v[static_cast<std::size_t>(i)] += 0.5 * h * a[static_cast<std::size_t>(i)];
   }
 }
@@ -78,7 +93,7 @@ std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& 
   ChainState s = start;
   top(t0, &s.x[0], &s.v[0]);
   std::vector<Eigen::Vector3d> a;
-  chain_accelerations(spec, s, &a);
+  chain_accelerations(spec, t0, s, &a);
   std::vector<ChainState> out;
   double t = t0;
   for (double target : times) {
@@ -106,7 +121,7 @@ ChainTrajectory::ChainTrajectory(const ChainSpec& spec, const ChainState& start,
   std::vector<Eigen::Vector3d> a[4], v[4];
   const auto accelerations = [&](double t, ChainState& st, std::vector<Eigen::Vector3d>* acc) {
     top(t, &st.x[0], &st.v[0]);
-    chain_accelerations(spec, st, acc);
+    chain_accelerations(spec, t, st, acc);
   };
   // Stage j >= 1 of RK4: the state at s + c h (v, a) of the previous stage.
   const auto at_stage = [&](int j, double c) {

@@ -10,6 +10,14 @@
 // and rho cancels: only c, gamma, g and the rest lengths matter. Springs pull and push (a rope under
 // compression is a spring too, as in the continuous model).
 //
+// Follow-the-leader chains (ChainSpec::follow, VRM's spring bones, physics/spring_bone.h): each segment's
+// spring acts on its lower node only (a bone's tail follows its head and never pulls it), node i's mass is
+// then its segment's rest length l_{i-1}, each segment is critically damped along its axis (2 c / l times
+// its stretch rate: the bones' stretch modes, all at c / l, would otherwise drive each other at resonance
+// down the chain; the rope residual of physics/rope.h leaves this term out, zero where the bones keep their
+// lengths), each node may have its own damping, and `external` adds
+// accelerations that depend on the time and the state (stiffness towards a rest pose, colliders).
+//
 // Velocity Verlet with a fixed step no longer than kStabilityFraction of the fastest segment's wave
 // crossing time (l / c) and no longer than max_step: the step depends on the chain, never on a frame rate.
 #pragma once
@@ -20,19 +28,26 @@
 
 namespace pinnbake::physics {
 
+struct ChainState {
+  std::vector<Eigen::Vector3d> x, v;  // per node, top first
+};
+
+// Accelerations added per node (top first; the top's entry is ignored) at time t in state s.
+using ChainForce = std::function<void(double t, const ChainState& s, std::vector<Eigen::Vector3d>* a)>;
+
 struct ChainSpec {
   std::vector<double> rest;  // segment rest lengths l_s > 0 (m), nodes - 1 of them
   double wave_speed = 50;    // c = sqrt(k / rho), m/s
   double damping = 1;        // gamma, 1/s
   Eigen::Vector3d gravity{0, -9.81, 0};
+  bool follow = false;                // each segment pulls its lower node only
+  std::vector<double> node_damping;   // per node (top first), replacing `damping` when not empty
+  ChainForce external;                // added accelerations, or none
 
   int nodes() const { return static_cast<int>(rest.size()) + 1; }
-  // Lumped mass of node i per unit line density (m).
+  // Lumped mass of node i per unit line density (m): (l_{i-1} + l_i) / 2, or l_{i-1} when following.
   double mass(int i) const;
-};
-
-struct ChainState {
-  std::vector<Eigen::Vector3d> x, v;  // per node, top first
+  double damping_of(int i) const { return node_damping.empty() ? damping : node_damping[static_cast<std::size_t>(i)]; }
 };
 
 // The top node's prescribed motion: position and velocity at time t.
@@ -43,8 +58,8 @@ constexpr double kStabilityFraction = 0.2;
 // Longest step whatever the stiffness, s: keeps the swing (~10 rad/s) resolved to ~1e-7.
 constexpr double kMaxChainStep = 1e-3;
 
-// Accelerations of every node (the top's entry is unused, set to zero).
-void chain_accelerations(const ChainSpec& spec, const ChainState& s, std::vector<Eigen::Vector3d>* a);
+// Accelerations of every node at time t (the top's entry is unused, set to zero).
+void chain_accelerations(const ChainSpec& spec, double t, const ChainState& s, std::vector<Eigen::Vector3d>* a);
 
 // The state at each of `times` (ascending, >= t0), integrated from `start` at t0. The top follows `top`.
 std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& start, const TopMotion& top, double t0,

@@ -16,6 +16,9 @@ constexpr double kMinSegment = 1e-12;
 
 Rope::Rope(const RopeConstants& c) : c_(c) {
   if (c_.nodes() < 2 || c_.rest.size() + 1 != c_.mu.size()) fail(Exit::internal, "rope: a chain needs N >= 2 nodes and N - 1 segments");
+  if (!c_.node_gamma.empty() && (c_.node_gamma.size() != c_.mu.size() || c_.learn_gamma))
+    fail(Exit::internal, "rope: per-node damping needs one value per node and is not learned");
+  if (c_.follow && c_.learn_omega) fail(Exit::internal, "rope: a following chain's wave speed is not learned");
 }
 
 std::vector<std::string> Rope::terms() const { return {"momentum", "constitutive"}; }
@@ -48,8 +51,14 @@ Eigen::MatrixXd Rope::node_residuals(const Streams& f, const double* theta) cons
   return out;
 }
 
+Eigen::MatrixXd Rope::momentum_residuals(const Streams& f, const double* theta) const {
+  Eigen::MatrixXd out;
+  residuals(f, theta, {1, 1}, nullptr, nullptr, nullptr, &out);
+  return out;
+}
+
 Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
-                           double* dtheta, Eigen::MatrixXd* per_node) const {
+                           double* dtheta, Eigen::MatrixXd* per_node, Eigen::MatrixXd* vectors) const {
   const int n = fs.n, N = c_.nodes(), S = N - 1;
   const Eigen::MatrixXd& f = fs.data;
   Eigen::MatrixXd* df = dfs ? &dfs->data : nullptr;
@@ -59,10 +68,14 @@ Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::ve
   const double inv_omega2 = k.inextensible ? 0 : 1 / k.omega2;
   const double cm = weights[0] * 2.0 / (n * S) * inv2, cc = weights[1] * 2.0 / (n * S);
   const int P0 = 3 * N;  // first tension row
+  const int A0 = 4 * N - 1;  // first external acceleration row (forced)
+  // Following: segment s's stretch damping 2 c / l_s (nondimensional 2 sqrt(omega2) / l_s) on its lower node.
+  const double kd = k.follow && !k.inextensible ? 2 * std::sqrt(k.omega2) : 0;
 
   Evaluation ev;
   ev.pointwise.setZero(2, n);
   if (per_node) per_node->setZero(2 * N, n);
+  if (vectors) vectors->setZero(3 * N, n);
   double mom = 0, con = 0, g_omega2 = 0, g_gamma = 0;
   std::vector<Eigen::Vector3d> e(static_cast<std::size_t>(S)), r(static_cast<std::size_t>(N));
   std::vector<double> len(static_cast<std::size_t>(S)), q(static_cast<std::size_t>(S));
@@ -79,9 +92,14 @@ Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::ve
     }
     double pm = 0, pc = 0;
     for (int i = 1; i < N; ++i) {
-      const Eigen::Vector3d F = P(i) * (i < S ? e[static_cast<std::size_t>(i)] : Eigen::Vector3d::Zero()) -
+      const Eigen::Vector3d F = P(i) * (i < S && !k.follow ? e[static_cast<std::size_t>(i)] : Eigen::Vector3d::Zero()) -
                                 P(i - 1) * e[static_cast<std::size_t>(i - 1)];
-      r[static_cast<std::size_t>(i)] = y2(i) + k.gamma * y1(i) - F / k.mu[static_cast<std::size_t>(i)] - k.gravity;
+      r[static_cast<std::size_t>(i)] = y2(i) + k.gamma_of(i) * y1(i) - F / k.mu[static_cast<std::size_t>(i)] - k.gravity;
+      if (k.forced) r[static_cast<std::size_t>(i)] -= f.block<3, 1>(A0 + 3 * i, j);
+      if (kd > 0) {  // the segment above critically damped along its axis (physics/chain.h, following)
+        const Eigen::Vector3d& es = e[static_cast<std::size_t>(i - 1)];
+        r[static_cast<std::size_t>(i)] += kd / k.rest[static_cast<std::size_t>(i - 1)] * (y1(i) - y1(i - 1)).dot(es) * es;
+      }
       pm += r[static_cast<std::size_t>(i)].squaredNorm();
     }
     for (int s = 0; s < S; ++s) {
@@ -89,6 +107,8 @@ Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::ve
           kc * (len[static_cast<std::size_t>(s)] / k.rest[static_cast<std::size_t>(s)] - 1 - P(s) * inv_omega2);
       pc += q[static_cast<std::size_t>(s)] * q[static_cast<std::size_t>(s)];
     }
+    if (vectors)
+      for (int i = 1; i < N; ++i) vectors->block<3, 1>(3 * i, j) = r[static_cast<std::size_t>(i)];
     if (per_node)
       for (int i = 1; i < N; ++i) {
         (*per_node)(i, j) = r[static_cast<std::size_t>(i)].squaredNorm() * inv2;
@@ -103,18 +123,29 @@ Evaluation Rope::residuals(const Streams& fs, const double* theta, const std::ve
     for (int i = 1; i < N; ++i) {
       rho[static_cast<std::size_t>(i)] = cm * r[static_cast<std::size_t>(i)];
       df->block<3, 1>(3 * i, 2 * n + j) += rho[static_cast<std::size_t>(i)];
-      df->block<3, 1>(3 * i, n + j) += k.gamma * rho[static_cast<std::size_t>(i)];
+      df->block<3, 1>(3 * i, n + j) += k.gamma_of(i) * rho[static_cast<std::size_t>(i)];
       g_gamma += rho[static_cast<std::size_t>(i)].dot(y1(i));
     }
     for (int s = 0; s < S; ++s) {
       const auto ss = static_cast<std::size_t>(s);
       // P_s e_s enters r_s with -1/mu_s (s >= 1) and r_{s+1} with +1/mu_{s+1}.
       Eigen::Vector3d a = rho[ss + 1] / k.mu[ss + 1];
-      if (s >= 1) a -= rho[ss] / k.mu[ss];
+      if (s >= 1 && !k.follow) a -= rho[ss] / k.mu[ss];
       const double kappa = cc * q[ss];
       (*df)(P0 + s, j) += a.dot(e[ss]) - kappa * kc * inv_omega2;
       if (!k.inextensible) g_omega2 += kappa * kc * P(s) * inv_omega2 * inv_omega2;
-      const Eigen::Vector3d dd = P(s) * (a - e[ss] * e[ss].dot(a)) / len[ss] + kappa * kc / k.rest[ss] * e[ss];
+      Eigen::Vector3d dd = P(s) * (a - e[ss] * e[ss].dot(a)) / len[ss] + kappa * kc / k.rest[ss] * e[ss];
+      if (kd > 0) {
+        // D = kd_s (u.e) e on node s + 1, u = y'_{s+1} - y'_s.
+        const double kds = kd / k.rest[ss];
+        const Eigen::Vector3d& rs = rho[ss + 1];
+        const Eigen::Vector3d u = y1(s + 1) - y1(s);
+        const double er = e[ss].dot(rs), w = u.dot(e[ss]);
+        df->block<3, 1>(3 * (s + 1), n + j) += kds * er * e[ss];
+        df->block<3, 1>(3 * s, n + j) -= kds * er * e[ss];
+        const Eigen::Vector3d ge = kds * (w * rs + er * u);
+        dd += (ge - e[ss] * e[ss].dot(ge)) / len[ss];
+      }
       df->block<3, 1>(3 * (s + 1), j) += dd;
       df->block<3, 1>(3 * s, j) -= dd;
     }

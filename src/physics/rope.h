@@ -16,6 +16,13 @@
 // tension holds by construction). The inextensible limit is omega2 = infinity: q_s = kc (|d_s| / l_s - 1).
 // Each term is the mean over points and over nodes (segments) of the squared residual; the momentum is
 // divided by residual_scale^2.
+// Follow-the-leader chains (VRM's spring bones, physics/chain.h ChainSpec::follow): P_i e_i leaves r_i (a
+// segment pulls its lower node only), r_i gains the stretch damping of the segment above,
+// (2 sqrt(omega2) / l_{i-1}) ((y_i' - y_{i-1}').e_{i-1}) e_{i-1} (physics/chain.h), gam is per node
+// (node_gamma), and with `forced` the streams carry,
+// after the tensions, 3 prescribed rows per node (top first) in their value block: the node's external
+// acceleration a_i (nondimensional, a T_w^2 / S) at the point, subtracted from r_i like g. They are not
+// network outputs (the constraint fills them: fit/rope_fit.cpp takes them from the window's integrator).
 #pragma once
 
 #include <Eigen/Core>
@@ -36,8 +43,12 @@ struct RopeConstants {
   double residual_scale = 1;
   bool learn_omega = false;
   bool learn_gamma = false;
+  bool follow = false;
+  std::vector<double> node_gamma;  // per node, replacing gamma when not empty (not learned)
+  bool forced = false;             // the streams' rows 4N - 1 + 3i: node i's external acceleration
 
   int nodes() const { return static_cast<int>(mu.size()); }
+  double gamma_of(int i) const { return node_gamma.empty() ? gamma : node_gamma[static_cast<std::size_t>(i)]; }
 };
 
 // theta layout: [log omega2]? [softplus^-1 gamma]?, each present when learned.
@@ -57,12 +68,15 @@ class Rope final : public Model {
   // node i (0 for the top). Columns: the points. The terms are these rows' means over nodes and points.
   Eigen::MatrixXd node_residuals(const Streams& f, const double* theta) const;
 
+  // Per point (columns) every node's momentum residual vector r_i in rows 3i .. 3i+2 (the top's zero).
+  Eigen::MatrixXd momentum_residuals(const Streams& f, const double* theta) const;
+
   RopeConstants resolve(const double* theta) const;
   const RopeConstants& constants() const { return c_; }
 
  private:
   Evaluation residuals(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
-                       double* dtheta, Eigen::MatrixXd* per_node) const;
+                       double* dtheta, Eigen::MatrixXd* per_node, Eigen::MatrixXd* vectors = nullptr) const;
   RopeConstants c_;
 };
 

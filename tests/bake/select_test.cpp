@@ -127,7 +127,9 @@ TEST(Select, ATopWithoutKeysBakesInTheAnimationOfItsAncestorOverItsWholeRange) {
   EXPECT_EQ(u.vrm_spring, 0);
   ASSERT_EQ(u.nodes.size(), static_cast<size_t>(testdata::vrm_hair_nodes));
   EXPECT_EQ(u.nodes.front(), v.node("HeadHair"));
-  EXPECT_TRUE(u.settings.rope.inextensible);  // the spring's physics
+  EXPECT_TRUE(u.settings.rope.follow);  // the spring's physics (bake/vrm.h)
+  ASSERT_NE(u.spring, nullptr);
+  EXPECT_EQ(u.spring->nodes(), u.nodes);
   EXPECT_TRUE(d.warnings.empty());
 }
 

@@ -29,56 +29,65 @@ gltf::VrmJoint joint(int node, double stiffness, double power, Eigen::Vector3d d
 
 TEST(VrmRope, DragHalfAFrameIsSixtyLnTwoPerSecond) {
   // One bone, drag 0.5 per frame: velocity halves every 1/60 s, gamma = 60 ln 2 = 41.588830833596716 /s.
-  // Stiffness 1 along the rest direction -y, gravity 2 along +x: F = (2, -1, 0) per second, and
-  // a = F gamma / d = F 83.177661667193432.
-  const auto s = vrm_rope_settings(spring({joint(0, 1, 2, {1, 0, 0}, 0.5), joint(1, 9, 9, {0, 0, 1}, 0.9)}),
-                                   Eigen::Vector3d(0, -1, 0), fit::RopeSettings{});
-  EXPECT_NEAR(s.damping, 41.588830833596716, kRounding * 41.6);
+  // Gravity 2 along +x: a = 2 gamma / d = 2 x 83.177661667193432 (the tail joint's settings are unused).
+  const auto s = vrm_rope_settings(spring({joint(0, 1, 2, {1, 0, 0}, 0.5), joint(1, 9, 9, {0, 0, 1}, 0.9)}), {0.1},
+                                   fit::RopeSettings{});
+  ASSERT_EQ(s.node_damping.size(), 2u);
+  EXPECT_NEAR(s.node_damping[1], 41.588830833596716, kRounding * 41.6);
   EXPECT_NEAR(s.gravity[0], 2 * 83.177661667193432, kRounding * 166);
-  EXPECT_NEAR(s.gravity[1], -83.177661667193432, kRounding * 83);
-  EXPECT_EQ(s.gravity[2], 0);  // the tail joint's settings are unused
-  EXPECT_TRUE(s.inextensible);
+  EXPECT_EQ(s.gravity[1], 0);
+  EXPECT_EQ(s.gravity[2], 0);
+  EXPECT_TRUE(s.follow);
+  EXPECT_FALSE(s.inextensible);
+  // The wave speed keeps the bone within kVrmStrain under the joint's largest pull (stiffness + gravity).
+  const double a = (1 + 2) * 83.177661667193432;
+  EXPECT_NEAR(s.wave_speed, std::sqrt(a * 0.1 / kVrmStrain), 1e-9 * s.wave_speed);
 }
 
 TEST(VrmRope, TheOneFrameStepOfTheMappedRateIsVrmsStep) {
-  // The property the mapping is built on: over one frame at 60 fps, dv/dt = a - gamma v takes v to
-  // (1 - d) v + F, VRM's own velocity update.
+  // The property the mapping is built on: over one frame at 60 fps, dv/dt = a - gamma v with a = F gain
+  // takes v to (1 - d) v + F, VRM's own velocity update.
   const double d = 0.4, F = 1.5, v0 = 0.7, dt = 1 / kVrmFrameRate;
-  const auto s = vrm_rope_settings(spring({joint(0, F, 0, {0, -1, 0}, d), joint(1, 0, 0, {0, -1, 0}, 0)}),
-                                   Eigen::Vector3d(0, -1, 0), fit::RopeSettings{});
-  const double a = -s.gravity[1], g = s.damping;
+  const gltf::VrmJoint j = joint(0, F, 0, {0, -1, 0}, d);
+  const double a = F * vrm_gain(j), g = vrm_damping(j);
   const double v1 = a / g + (v0 - a / g) * std::exp(-g * dt);
   EXPECT_NEAR(v1, (1 - d) * v0 + F, kRounding);
 }
 
 TEST(VrmRope, NoDragIsTheFrameRateTimesTheForceAndFullDragIsCapped) {
-  auto s = vrm_rope_settings(spring({joint(0, 0, 1, {0, 0, -1}, 0), joint(1, 0, 0, {0, -1, 0}, 0)}), Eigen::Vector3d(0, -1, 0),
-                             fit::RopeSettings{});
-  EXPECT_EQ(s.damping, 0);
-  EXPECT_EQ(s.gravity[2], -kVrmFrameRate);
-  s = vrm_rope_settings(spring({joint(0, 0, 1, {0, -1, 0}, 1), joint(1, 0, 0, {0, -1, 0}, 0)}), Eigen::Vector3d(0, -1, 0),
-                        fit::RopeSettings{});
-  EXPECT_NEAR(s.damping, -kVrmFrameRate * std::log(1 - kVrmMaxDrag), kRounding * 300);
-  EXPECT_TRUE(std::isfinite(s.gravity[1]));
+  EXPECT_EQ(vrm_damping(joint(0, 0, 1, {0, 0, -1}, 0)), 0);
+  EXPECT_EQ(vrm_gain(joint(0, 0, 1, {0, 0, -1}, 0)), kVrmFrameRate);
+  EXPECT_NEAR(vrm_damping(joint(0, 0, 1, {0, -1, 0}, 1)), -kVrmFrameRate * std::log(1 - kVrmMaxDrag), kRounding * 300);
+  EXPECT_TRUE(std::isfinite(vrm_gain(joint(0, 0, 1, {0, -1, 0}, 1))));
 }
 
-TEST(VrmRope, ChainValuesAreTheMeanOverTheBones) {
-  // Two bones with drag 0.2 and 0.6: mean 0.4; stiffness 1 and 3: mean 2; no gravity. Rest direction +z.
-  const auto s = vrm_rope_settings(
-      spring({joint(0, 1, 0, {0, -1, 0}, 0.2), joint(1, 3, 0, {0, -1, 0}, 0.6), joint(2, 0, 0, {0, -1, 0}, 0)}),
-      Eigen::Vector3d(0, 0, 1), fit::RopeSettings{});
-  const double gamma = -60 * std::log(0.6);  // 30.649537425959...
-  EXPECT_NEAR(s.damping, gamma, kRounding * 31);
-  EXPECT_NEAR(s.gravity[2], 2 * gamma / 0.4, kRounding * 160);
-  EXPECT_EQ(s.gravity[0], 0);
+// Per bone: its own damping, stiffness and gravity (less the settings' mean, which the rope applies), the
+// rest direction from its child's translation, the rest rotation from the node.
+TEST(VrmRope, JointsCarryEachBonesSettings) {
+  tinygltf::Model m;
+  m.nodes.resize(3);
+  m.nodes[0].rotation = {0, 0, std::sin(0.25), std::cos(0.25)};
+  m.nodes[1].translation = {0, 0, -0.2};
+  m.nodes[2].translation = {0.3, 0, 0};
+  const auto sp = spring({joint(0, 1, 0, {0, -1, 0}, 0.2), joint(1, 3, 1, {0, -1, 0}, 0.6), joint(2, 0, 0, {0, -1, 0}, 0)});
+  const auto s = vrm_rope_settings(sp, {0.2, 0.3}, fit::RopeSettings{});
+  const Eigen::Vector3d mean(s.gravity[0], s.gravity[1], s.gravity[2]);
+  EXPECT_NEAR(mean.y(), -0.5 * (-60 * std::log(0.4)) / 0.6, kRounding * 100);
+  const auto j = vrm_joints(m, sp, mean);
+  ASSERT_EQ(j.size(), 2u);
+  EXPECT_NEAR(j[0].damping, -60 * std::log(0.8), kRounding * 20);
+  EXPECT_NEAR(j[1].stiffness, 3 * (-60 * std::log(0.4)) / 0.6, kRounding * 500);
+  EXPECT_NEAR((j[0].gravity + mean).norm(), 0, kRounding * 100);  // joint 0 has no gravity of its own
+  EXPECT_EQ(j[0].axis, Eigen::Vector3d(0, 0, -1));
+  EXPECT_EQ(j[1].axis, Eigen::Vector3d(1, 0, 0));
+  EXPECT_NEAR(j[0].rest_local.z(), std::sin(0.25), kRounding);
 }
 
 TEST(VrmRope, OtherSettingsAreKept) {
   fit::RopeSettings base;
   base.window = 0.125;
   base.points = 20;
-  const auto s = vrm_rope_settings(spring({joint(0, 1, 0, {0, -1, 0}, 0.5), joint(1, 0, 0, {0, -1, 0}, 0)}),
-                                   Eigen::Vector3d(0, -1, 0), base);
+  const auto s = vrm_rope_settings(spring({joint(0, 1, 0, {0, -1, 0}, 0.5), joint(1, 0, 0, {0, -1, 0}, 0)}), {0.1}, base);
   EXPECT_EQ(s.window, 0.125);
   EXPECT_EQ(s.points, 20);
 }

@@ -39,7 +39,12 @@ TEST(Vrm, SpringsOfTheTestFileAreItsChainsWithTheirSettings) {
   EXPECT_EQ(s[1].nodes(), (std::vector<int>{5, 6, 7}));
   EXPECT_EQ(s[0].name, "Hair");
   EXPECT_TRUE(s[0].bakeable && s[1].bakeable);
-  EXPECT_TRUE(s[0].has_colliders);
+  // vrm_springs' one sphere collider on Anchor (offset (0, 1.5, 0.3), radius 0.1) through group 0.
+  ASSERT_EQ(s[0].colliders.size(), 1u);
+  EXPECT_EQ(s[0].colliders[0].node, 0);
+  EXPECT_FALSE(s[0].colliders[0].capsule);
+  EXPECT_EQ(s[0].colliders[0].offset, Eigen::Vector3d(0, 1.5, 0.3));
+  EXPECT_EQ(s[0].colliders[0].radius, 0.1);
   EXPECT_FALSE(s[0].has_center);
   const VrmJoint& j = s[0].joints[0];
   EXPECT_EQ(j.stiffness, testdata::vrm_stiffness);
@@ -54,6 +59,48 @@ TEST(Vrm, SpringsOfTheTestFileAreItsChainsWithTheirSettings) {
   EXPECT_EQ(t.drag_force, 0.5);
   EXPECT_EQ(t.hit_radius, 0);
   EXPECT_EQ(s[1].where(), "extensions.VRMC_springBone.springs[1]");
+}
+
+// The avatar's capsule: offset and tail in the head's frame.
+TEST(Vrm, CapsuleCollidersAreRead) {
+  Diagnostics d;
+  const std::vector<VrmSpring> s = read_springs(load(test::testdata("vrm_avatar_colliders.gltf").string()), d);
+  ASSERT_EQ(s.size(), 1u);
+  ASSERT_EQ(s[0].colliders.size(), 2u);
+  const VrmCollider& c = s[0].colliders[1];
+  EXPECT_TRUE(c.capsule);
+  EXPECT_EQ(c.offset, Eigen::Vector3d(testdata::avatar_capsule_offset[0], testdata::avatar_capsule_offset[1], testdata::avatar_capsule_offset[2]));
+  EXPECT_EQ(c.tail, Eigen::Vector3d(testdata::avatar_capsule_tail[0], testdata::avatar_capsule_tail[1], testdata::avatar_capsule_tail[2]));
+  EXPECT_EQ(c.radius, testdata::avatar_capsule_radius);
+}
+
+// VRM 0.x: the group's root and its descendants are the joints, each with the group's settings (stiffiness
+// [sic]), the leaf's virtual tail 7 cm along its translation, the colliders' z negated.
+TEST(Vrm, Vrm0BoneGroupsAreChainsFromTheirRoots) {
+  Diagnostics d;
+  const Asset a = load(test::testdata("vrm0_avatar.gltf").string());
+  const std::vector<VrmSpring> s = read_springs(a, d);
+  EXPECT_TRUE(d.warnings.empty());
+  ASSERT_EQ(s.size(), 1u);
+  EXPECT_TRUE(s[0].v0);
+  EXPECT_TRUE(s[0].bakeable);
+  EXPECT_EQ(s[0].where(), "extensions.VRM.secondaryAnimation.boneGroups[0].bones[0]");
+  ASSERT_EQ(s[0].joints.size(), static_cast<std::size_t>(testdata::avatar_hair_joints));
+  for (const VrmJoint& j : s[0].joints) {
+    EXPECT_EQ(j.stiffness, testdata::avatar_stiffness);
+    EXPECT_EQ(j.drag_force, testdata::avatar_drag_force);
+    EXPECT_EQ(j.hit_radius, testdata::avatar_hit_radius);
+  }
+  EXPECT_EQ(a.model.nodes[static_cast<std::size_t>(s[0].joints[0].node)].name, "HairRoot");
+  EXPECT_TRUE(s[0].has_virtual_tail);
+  EXPECT_NEAR((s[0].virtual_tail - Eigen::Vector3d(0, -kVrm0TailLength, 0)).norm(), 0, 1e-15);
+  ASSERT_EQ(s[0].colliders.size(), 1u);
+  EXPECT_EQ(s[0].colliders[0].radius, testdata::avatar_sphere_radius);
+  // Removing the baked root removes its group (its only root); the humanoid stays.
+  const auto [name, ext] = baked_removed(a, s, {0});
+  EXPECT_EQ(name, "VRM");
+  EXPECT_TRUE(ext["secondaryAnimation"]["boneGroups"].empty());
+  EXPECT_EQ(ext["humanoid"], a.extensions["VRM"]["humanoid"]);
 }
 
 TEST(Vrm, NoExtensionNoSprings) {

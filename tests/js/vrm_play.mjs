@@ -49,14 +49,20 @@ try {
     action.play();
   }
 
-  const out = { fps, times: [], vrm: vrm !== null, springs: springs ? springs.joints.size : 0, nodes: {}, depth: [] };
-  for (const index of objects.keys()) out.nodes[index] = [];
+  const out = { fps, times: [], vrm: vrm !== null, springs: springs ? springs.joints.size : 0, nodes: {}, rotations: {}, depth: [] };
+  for (const index of objects.keys()) out.nodes[index] = [], out.rotations[index] = [];
+  const turn = new THREE.Quaternion();
+  const scale = new THREE.Vector3();
   const where = new THREE.Vector3();
   const direction = new THREE.Vector3();
   const record = (t) => {
     gltf.scene.updateMatrixWorld(true);
     out.times.push(t);
-    for (const [index, o] of objects) out.nodes[index].push(where.setFromMatrixPosition(o.matrixWorld).toArray());
+    for (const [index, o] of objects) {
+      o.matrixWorld.decompose(where, turn, scale);
+      out.nodes[index].push(where.toArray());
+      out.rotations[index].push(turn.toArray());
+    }
     let deepest = 0;
     for (const joint of springs ? springs.joints : []) {
       if (!joint.child) where.copy(joint.initialLocalChildPosition).applyMatrix4(joint.bone.matrixWorld);

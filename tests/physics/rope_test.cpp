@@ -110,6 +110,49 @@ void check_gradients(bool inextensible) {
   }
 }
 
+// A following chain (VRM's spring bones): per-node damping, the stretch damping on each lower node, and
+// prescribed external-acceleration rows after the tensions, which the adjoint must leave alone.
+TEST(Rope, AdjointsMatchFiniteDifferencesFollowing) {
+  RopeConstants c;
+  c.mu = {0, 0.2, 0.3, 0.25};
+  c.rest = {0.2, 0.3, 0.25};
+  c.omega2 = 40;
+  c.gravity = Eigen::Vector3d(0.1, -0.5, 0.05);
+  c.constitutive_scale = 3;
+  c.residual_scale = 0.7;
+  c.follow = true;
+  c.node_gamma = {0, 0.3, 0.5, 0.9};
+  c.forced = true;
+  const Rope rope(c);
+  const int n = 4, N = 4;
+  Streams f(rope.outputs() + 3 * N, n, 1, 2);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int k = 0; k < f.data.size(); ++k) f.data(k) = u(rng);
+  const std::vector<double> w = {0.8, 1.3};
+  auto loss = [&](const Streams& s) {
+    const Evaluation e = rope.evaluate(s, nullptr, w, nullptr, nullptr);
+    return w[0] * e.terms[0] + w[1] * e.terms[1];
+  };
+  Streams df;
+  df.zero_like(f);
+  rope.evaluate(f, nullptr, w, &df, nullptr);
+  const double h = 1e-5;
+  for (int k = 0; k < f.data.size(); ++k) {
+    const int row = static_cast<int>(k % f.data.rows());
+    if (row >= rope.outputs()) continue;  // prescribed rows: no adjoint wanted
+    Streams p = f, m = f;
+    p.data(k) += h;
+    m.data(k) -= h;
+    EXPECT_LT(relative_error(df.data(k), (loss(p) - loss(m)) / (2 * h)), 1e-6) << "stream entry " << k;
+  }
+  // The forcing rows enter the residual: a node's residual vector moves by minus the change of its row.
+  const Eigen::MatrixXd r0 = rope.momentum_residuals(f, nullptr);
+  Streams g = f;
+  g.data(rope.outputs() + 3 * 2 + 1, 0) += 0.25;
+  EXPECT_NEAR(rope.momentum_residuals(g, nullptr)(3 * 2 + 1, 0) - r0(3 * 2 + 1, 0), -0.25, 1e-12);
+}
+
 TEST(Rope, AdjointsMatchFiniteDifferences) { check_gradients(false); }
 TEST(Rope, AdjointsMatchFiniteDifferencesInextensible) { check_gradients(true); }
 

@@ -7,6 +7,8 @@
 
 #include "cli_util.h"
 #include "fit/rope_fit.h"
+#include "gltf/evaluate.h"
+#include "physics/spring_bone.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -21,10 +23,11 @@ TEST(CliVrm, BakedSpringLeavesTheExtensionTheRestStays) {
   const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.gltf").string()) + " --nodes Hair --method rope");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   expect_validator_clean(dir / "out.gltf", in);
-  // The spring carried a collider group a rope does not model: said once (in the report, as -q), naming it.
+  // The unanimated Tail spring is named, with why (--nodes names Hair only).
   const json rep = read_json(dir / "out.report.json");
   const std::string warnings = rep["files"][0]["warnings"].dump();
-  EXPECT_NE(warnings.find("extensions.VRMC_springBone.springs[0]: baked without its colliderGroups"), std::string::npos) << warnings;
+  EXPECT_NE(warnings.find("extensions.VRMC_springBone.springs[1]: not baked (--nodes does not name its first joint)"), std::string::npos)
+      << warnings;
 
   const json before = read_json(in), after = read_json(dir / "out.gltf");
   const json b = spring_bone(before), a = spring_bone(after);
@@ -42,13 +45,15 @@ TEST(CliVrm, BakedSpringLeavesTheExtensionTheRestStays) {
   EXPECT_EQ(find_track(out, "Tail", gltf::Path::rotation), nullptr);
   EXPECT_NE(rep.dump().find("chain: Hair, HairLink1, HairLink2, HairLink3 (extensions.VRMC_springBone.springs[0])"), std::string::npos);
   // The joints' settings as the rope's physics (bake/vrm.h): drag 0.4 per frame at 60 fps is
-  // gamma = -60 ln 0.6; stiffness 0.5 along the rest direction -y plus gravity 1 along -y, times gamma / 0.4.
+  // gamma = -60 ln 0.6; gravity 1 along -y times gamma / 0.4 (the stiffness acts along each bone's rest
+  // direction in its parent's frame, not in `gravity`).
   const json& p = rep["files"][0]["nodes"][0]["parameters"];
   const double gamma = -60 * std::log(1 - testdata::vrm_drag_force);
   EXPECT_NEAR(p["damping"]["value"].get<double>(), gamma, 1e-12 * gamma);
-  const double g = (testdata::vrm_stiffness + testdata::vrm_gravity_power) * gamma / testdata::vrm_drag_force;
+  const double g = testdata::vrm_gravity_power * gamma / testdata::vrm_drag_force;
   EXPECT_NEAR(p["gravity"]["value"][1].get<double>(), -g, 1e-12 * g);
-  EXPECT_FALSE(p.contains("wave_speed"));  // inextensible
+  EXPECT_TRUE(p.contains("wave_speed"));  // the bones' length held by a stiff chain (bake/vrm.h)
+  EXPECT_TRUE(p.contains("collider_depth"));  // its collider is modelled
   // and the chain follows the reference integrator with that physics (% of the chain length).
   EXPECT_LE(p["integrator_distance"]["value"].get<double>(), 1.5);
 }
@@ -133,18 +138,37 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   const auto got = world_positions(p, path);
 
   // The reference: the hair's top where the input's head puts it, the chain at its rest pose under the head at
-  // t = 0 moving with it; the spring's joint settings as the continuous rope's (docs/rope.md's table).
+  // t = 0 moving with it; the spring's joint settings as the continuous model's (docs/vrm.md's table): a
+  // following chain, each bone pulled along its rest direction in its parent's frame (the head's for the
+  // first) by s gamma / d and along -y by p gamma / d.
   const physics::TopMotion motion = [&input, &path](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
     *x = composed_positions(input, path, t)[1];
     *v = (composed_positions(input, path, t + kChainVelocityStep)[1] - composed_positions(input, path, t - kChainVelocityStep)[1]) /
          (2 * kChainVelocityStep);
   };
   const int N = testdata::vrm_hair_nodes;
+  const double gamma = -60 * std::log(1 - testdata::vrm_drag_force), gain = gamma / testdata::vrm_drag_force;
+  const json& params = rep["files"][0]["nodes"][0]["parameters"];
+  auto bones = std::make_shared<physics::SpringBoneChain>();
+  for (int j = 0; j + 1 < N; ++j) {
+    physics::SpringBoneJoint b;
+    b.stiffness = testdata::vrm_stiffness * gain;
+    bones->joints.push_back(b);
+  }
+  const gltf::Track* turn = find_track(input, "Head", gltf::Path::rotation);
+  ASSERT_NE(turn, nullptr);
+  bones->top_parent = [turn](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
+    const auto q = gltf::evaluate(*turn, t);
+    *r = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized();
+    o->setZero();
+  };
   physics::ChainSpec spec;
   spec.rest.assign(N - 1, testdata::rope_segment);
-  spec.wave_speed = fit::kInextensibleWaveSpeed;
-  spec.damping = -60 * std::log(1 - testdata::vrm_drag_force);
-  spec.gravity = {0, -(testdata::vrm_stiffness + testdata::vrm_gravity_power) * spec.damping / testdata::vrm_drag_force, 0};
+  spec.wave_speed = params["wave_speed"]["value"].get<double>();
+  spec.follow = true;
+  spec.damping = gamma;
+  spec.gravity = {0, -testdata::vrm_gravity_power * gain, 0};
+  spec.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
   physics::ChainState start;
   const auto x0 = composed_positions(input, path, 0), x1 = composed_positions(input, path, kChainVelocityStep);
   for (int i = 1; i <= N; ++i) {

@@ -1,0 +1,103 @@
+#include "physics/spring_bone.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace pinnbake::physics {
+
+namespace {
+
+struct Frame {
+  Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d o = Eigen::Vector3d::Zero();
+};
+
+// The vector from a collider's shape (its centre, or the nearest point of the capsule's segment) to x.
+Eigen::Vector3d from_shape(const SpringBoneCollider& c, const Frame& f, const Eigen::Vector3d& x) {
+  const Eigen::Vector3d head = f.o + f.r * c.offset;
+  if (!c.capsule) return x - head;
+  const Eigen::Vector3d axis = f.o + f.r * c.tail - head;
+  const double L2 = axis.squaredNorm();
+  const double s = L2 > 0 ? std::clamp(axis.dot(x - head) / L2, 0.0, 1.0) : 0.0;
+  return x - (head + s * axis);
+}
+
+std::vector<Frame> frames_at(const SpringBoneChain& chain, double t) {
+  std::vector<Frame> out(chain.frames.size());
+  for (std::size_t k = 0; k < out.size(); ++k) chain.frames[k](t, &out[k].r, &out[k].o);
+  return out;
+}
+
+}  // namespace
+
+std::vector<Eigen::Vector3d> SpringBoneChain::rest_directions(double t, const std::vector<Eigen::Vector3d>& x) const {
+  Eigen::Quaterniond R = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d origin;
+  if (top_parent) top_parent(t, &R, &origin);
+  std::vector<Eigen::Vector3d> e;
+  for (std::size_t j = 0; j < joints.size(); ++j) {
+    const Eigen::Quaterniond Rj = R * joints[j].rest_local;
+    e.push_back((Rj * joints[j].axis).normalized());
+    const Eigen::Vector3d d = x[j + 1] - x[j];
+    // The bone's frame as the runtime turns it: the shortest arc from its rest direction to where it points.
+    R = d.norm() > 0 ? Eigen::Quaterniond(Eigen::Quaterniond::FromTwoVectors(e.back(), d) * Rj) : Rj;
+  }
+  return e;
+}
+
+void SpringBoneChain::accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
+                                    std::vector<Eigen::Vector3d>* a) const {
+  a->assign(x.size(), Eigen::Vector3d::Zero());
+  const std::vector<Eigen::Vector3d> e = rest_directions(t, x);
+  const std::vector<Frame> f = colliders.empty() ? std::vector<Frame>{} : frames_at(*this, t);
+  const double k = collider_stiffness, c = 2 * std::sqrt(collider_stiffness);
+  for (std::size_t j = 0; j < joints.size(); ++j) {
+    const SpringBoneJoint& J = joints[j];
+    Eigen::Vector3d& aj = (*a)[j + 1];
+    aj = J.stiffness * e[j] + J.gravity;
+    for (int ci : J.colliders) {
+      const SpringBoneCollider& col = colliders[static_cast<std::size_t>(ci)];
+      const Eigen::Vector3d d = from_shape(col, f[static_cast<std::size_t>(col.frame)], x[j + 1]);
+      const double len = d.norm(), depth = col.radius + J.hit_radius - len;
+      if (depth <= 0 || len == 0) continue;
+      const Eigen::Vector3d n = d / len;
+      aj += (k * depth - c * std::min(0.0, v[j + 1].dot(n))) * n;
+    }
+  }
+}
+
+double SpringBoneChain::depth(double t, int node, const Eigen::Vector3d& x) const {
+  if (node < 1 || node > static_cast<int>(joints.size())) return 0;
+  const SpringBoneJoint& J = joints[static_cast<std::size_t>(node - 1)];
+  if (J.colliders.empty()) return 0;
+  const std::vector<Frame> f = frames_at(*this, t);
+  double deepest = 0;
+  for (int ci : J.colliders) {
+    const SpringBoneCollider& col = colliders[static_cast<std::size_t>(ci)];
+    deepest = std::max(deepest, col.radius + J.hit_radius - from_shape(col, f[static_cast<std::size_t>(col.frame)], x).norm());
+  }
+  return deepest;
+}
+
+double SpringBoneChain::project_out(double t, std::vector<Eigen::Vector3d>* x) const {
+  if (colliders.empty()) return 0;
+  const std::vector<Frame> f = frames_at(*this, t);
+  double moved = 0;
+  for (std::size_t j = 0; j < joints.size() && j + 1 < x->size(); ++j) {
+    Eigen::Vector3d& tail = (*x)[j + 1];
+    const Eigen::Vector3d head = (*x)[j], before = tail;
+    const double length = (tail - head).norm();
+    for (int ci : joints[j].colliders) {
+      const SpringBoneCollider& col = colliders[static_cast<std::size_t>(ci)];
+      const Eigen::Vector3d d = from_shape(col, f[static_cast<std::size_t>(col.frame)], tail);
+      const double len = d.norm(), depth = col.radius + joints[j].hit_radius - len;
+      if (depth <= 0 || len == 0) continue;
+      tail += depth * d / len;
+      if ((tail - head).norm() > 0) tail = head + (tail - head).normalized() * length;
+    }
+    moved = std::max(moved, (tail - before).norm());
+  }
+  return moved;
+}
+
+}  // namespace pinnbake::physics

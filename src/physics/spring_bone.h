@@ -1,0 +1,72 @@
+// VRM spring bones (VRMC_springBone 1.0, VRM 0.x secondaryAnimation) as continuous-time forces on a chain
+// whose segments follow their heads (physics/chain.h ChainSpec::follow): what the VRM runtime's per-frame
+// update does, in accelerations.
+//
+// The runtime moves the tail of bone j (chain node j + 1, the bone from node j to node j + 1) once per
+// frame of dt: next = tail + (1 - d)(tail - prev) + dt (s e_j + p g), puts it back at the bone's length from
+// the bone's head (node j, already moved this frame), pushes it out of the colliders, then turns the bone to
+// point at it. In velocities v = (tail - prev) / dt that is v' = (1 - d) v + s e_j + p g per frame, the exact
+// one-frame step of dv/dt = A_j - gamma_j v with
+//     gamma_j = -f0 ln(1 - d)                   (f0 the frame rate the constants are read at)
+//     A_j     = (s e_j + p g) gamma_j / d       (the same terminal velocity (s e_j + p g) / d; f0 (...) at d = 0)
+// where e_j is bone j's rest direction turned with its parent's CURRENT frame: the top's parent's world
+// rotation for bone 0, bone j - 1's rotation as the runtime sets it (its rest rotation turned by the
+// shortest arc from its rest direction to where it points) for the bones below. So stiffness is a pull
+// towards the rest pose relative to the parent, which turns with the head; for a straight chain it is a
+// bending stiffness (e_j is the direction of bone j - 1).
+//
+// Colliders (spheres and capsules with their offsets in their node's frame, moving with the node) push a
+// tail out by a stiff penalty, with the normal velocity damped critically while inside (the runtime's
+// projection is inelastic): acceleration k depth n - 2 sqrt(k) (v.n) n, depth = the tail's hit radius
+// plus the collider's radius minus its distance from the shape, k = collider_stiffness. project_out() moves
+// points out of every collider as the runtime does after each step.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <functional>
+#include <vector>
+
+namespace pinnbake::physics {
+
+struct SpringBoneCollider {
+  int frame = 0;              // index into SpringBoneChain::frames: the node it is attached to
+  bool capsule = false;       // sphere: offset and radius; capsule: offset to tail, radius
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero(), tail = Eigen::Vector3d::Zero();
+  double radius = 0;
+};
+
+struct SpringBoneJoint {
+  Eigen::Quaterniond rest_local = Eigen::Quaterniond::Identity();  // the joint's rest rotation in its parent's frame
+  Eigen::Vector3d axis{0, -1, 0};  // unit: the bone's rest direction in its own frame (its tail's rest translation)
+  double stiffness = 0;            // A's stiffness part, m/s^2 along e_j: s gamma_j / d
+  Eigen::Vector3d gravity = Eigen::Vector3d::Zero();  // A's gravity part, m/s^2: p g gamma_j / d
+  double damping = 0;              // gamma_j, 1/s
+  double hit_radius = 0;           // m
+  std::vector<int> colliders;      // into SpringBoneChain::colliders
+};
+
+// A node's world frame at a time: rotation (unit quaternion) and origin.
+using NodeFrame = std::function<void(double t, Eigen::Quaterniond* rotation, Eigen::Vector3d* origin)>;
+
+struct SpringBoneChain {
+  std::vector<SpringBoneJoint> joints;  // bone j: chain node j to j + 1
+  NodeFrame top_parent;                 // the world frame of the top's parent (its rotation turns e_0)
+  std::vector<NodeFrame> frames;        // the colliders' nodes
+  std::vector<SpringBoneCollider> colliders;
+  double collider_stiffness = 1e6;      // k, 1/s^2: a tail pressed with 100 m/s^2 enters by 0.1 mm
+
+  // Per chain node (top first) the acceleration (stiffness, gravity, colliders) at t for positions x and
+  // velocities v; the top's entry is zero. The bone directions e_j: rest_directions().
+  void accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
+                     std::vector<Eigen::Vector3d>* a) const;
+  // e_j of every bone at t for positions x (unit vectors, world space).
+  std::vector<Eigen::Vector3d> rest_directions(double t, const std::vector<Eigen::Vector3d>& x) const;
+  // The deepest entry (m, >= 0) of chain node i (>= 1) into one of its bone's colliders at t.
+  double depth(double t, int node, const Eigen::Vector3d& x) const;
+  // Moves chain nodes below the top out of their colliders (each tail along the shape's normal, then back
+  // to its bone's length from its head, head first, as the runtime does); returns the largest move, m.
+  double project_out(double t, std::vector<Eigen::Vector3d>* x) const;
+};
+
+}  // namespace pinnbake::physics

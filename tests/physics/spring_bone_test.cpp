@@ -1,0 +1,113 @@
+#include "physics/spring_bone.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "physics/chain.h"
+
+namespace pinnbake::physics {
+namespace {
+
+constexpr double kRounding = 1e-12;
+
+// A straight chain hanging along -y from the origin, bones of `l`, identity rest rotations.
+SpringBoneChain straight(int bones, double stiffness) {
+  SpringBoneChain c;
+  for (int j = 0; j < bones; ++j) {
+    SpringBoneJoint J;
+    J.stiffness = stiffness;
+    c.joints.push_back(J);
+  }
+  return c;
+}
+
+NodeFrame fixed_frame(const Eigen::Quaterniond& r, const Eigen::Vector3d& o) {
+  return [r, o](double, Eigen::Quaterniond* q, Eigen::Vector3d* p) { *q = r, *p = o; };
+}
+
+// VRM's stiffness pulls towards the rest direction in the parent's current frame: the first bone's turns
+// with the top's parent, each lower bone's is the direction its parent bone points in (a straight chain).
+TEST(SpringBone, RestDirectionsTurnWithTheParentFrame) {
+  SpringBoneChain c = straight(2, 1);
+  const Eigen::Quaterniond quarter(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ()));
+  c.top_parent = fixed_frame(quarter, Eigen::Vector3d::Zero());
+  // The first bone points along +z, the second anywhere.
+  const std::vector<Eigen::Vector3d> x = {{0, 0, 0}, {0, 0, 0.1}, {0.1, 0, 0.1}};
+  const auto e = c.rest_directions(0, x);
+  EXPECT_NEAR((e[0] - Eigen::Vector3d(1, 0, 0)).norm(), 0, kRounding);  // -y turned a quarter about z
+  EXPECT_NEAR((e[1] - Eigen::Vector3d(0, 0, 1)).norm(), 0, kRounding);  // along bone 0
+}
+
+TEST(SpringBone, AccelerationsAreStiffnessAlongTheRestDirectionPlusGravity) {
+  SpringBoneChain c = straight(1, 2.5);
+  c.joints[0].gravity = {0, -1, 0};
+  std::vector<Eigen::Vector3d> a;
+  c.accelerations(0, {{0, 0, 0}, {0.1, 0, 0}}, {{0, 0, 0}, {0, 0, 0}}, &a);
+  EXPECT_EQ(a[0], Eigen::Vector3d::Zero());
+  EXPECT_NEAR((a[1] - Eigen::Vector3d(0, -3.5, 0)).norm(), 0, kRounding);
+}
+
+// Sphere: depth = radius + hit radius - distance from the offset centre (in the node's frame, moving with
+// it); the capsule measures from the nearest point of its segment.
+TEST(SpringBone, CollidersMeasureAndProjectOut) {
+  SpringBoneChain c = straight(1, 0);
+  c.joints[0].hit_radius = 0.01;
+  c.joints[0].colliders = {0, 1};
+  c.frames.push_back(fixed_frame(Eigen::Quaterniond::Identity(), Eigen::Vector3d(1, 0, 0)));
+  SpringBoneCollider sphere;
+  sphere.offset = {0, 0.5, 0};
+  sphere.radius = 0.1;
+  SpringBoneCollider capsule;
+  capsule.capsule = true;
+  capsule.offset = {0, -1, 0};
+  capsule.tail = {0, -2, 0};
+  capsule.radius = 0.2;
+  c.colliders = {sphere, capsule};
+  // 0.05 from the sphere's centre (1, 0.5, 0): 0.06 deep.
+  EXPECT_NEAR(c.depth(0, 1, Eigen::Vector3d(1.05, 0.5, 0)), 0.06, kRounding);
+  // Beside the capsule's shaft at y = -1.5, 0.1 from it: 0.11 deep; beyond its tail end, from the end.
+  EXPECT_NEAR(c.depth(0, 1, Eigen::Vector3d(1.1, -1.5, 0)), 0.11, kRounding);
+  EXPECT_NEAR(c.depth(0, 1, Eigen::Vector3d(1, -2.15, 0)), 0.06, kRounding);
+  EXPECT_EQ(c.depth(0, 1, Eigen::Vector3d(3, 0, 0)), 0);  // outside every collider
+  // Projected out along the normal (then back to the bone's length from its head, here far away).
+  std::vector<Eigen::Vector3d> x = {{1, 100, 0}, {1.05, 0.5, 0}};
+  c.project_out(0, &x);
+  EXPECT_NEAR(c.depth(0, 1, x[1]), 0, 1e-6);
+  EXPECT_NEAR((x[1] - x[0]).norm(), (Eigen::Vector3d(1.05, 0.5, 0) - x[0]).norm(), kRounding);
+  // Inside, the penalty pushes along the outward normal.
+  std::vector<Eigen::Vector3d> a;
+  c.accelerations(0, {{1, 100, 0}, {1.05, 0.5, 0}}, {{0, 0, 0}, {0, 0, 0}}, &a);
+  EXPECT_GT(a[1].x(), 0);
+  EXPECT_NEAR(a[1].x(), c.collider_stiffness * 0.06, 1e-6 * c.collider_stiffness);
+}
+
+// Following (VRM): a bone's tail never pulls its head, so a chain's upper nodes move the same whatever
+// hangs below them.
+TEST(SpringBone, AFollowingChainsLowerBonesDoNotMoveItsUpperOnes) {
+  const auto run = [](int nodes) {
+    ChainSpec spec;
+    spec.rest.assign(static_cast<std::size_t>(nodes - 1), 0.1);
+    spec.wave_speed = 30;
+    spec.follow = true;
+    spec.node_damping.assign(static_cast<std::size_t>(nodes), 20);
+    auto bones = std::make_shared<SpringBoneChain>(straight(nodes - 1, 40));
+    spec.external = [bones](double t, const ChainState& s, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, s.x, s.v, a); };
+    ChainState st;
+    for (int i = 0; i < nodes; ++i) st.x.push_back({0, -0.1 * i, 0}), st.v.push_back(Eigen::Vector3d::Zero());
+    const TopMotion top = [](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+      *x = {0.2 * std::sin(3 * t), 0, 0};
+      *v = {0.6 * std::cos(3 * t), 0, 0};
+    };
+    return simulate_chain(spec, st, top, 0, {0.5, 1.0});
+  };
+  const auto two = run(3), three = run(4);
+  for (std::size_t k = 0; k < two.size(); ++k)
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(two[k].x[static_cast<std::size_t>(i)], three[k].x[static_cast<std::size_t>(i)]) << k << " " << i;
+  // The bones hold their lengths (critically damped stretch: no ringing down the chain).
+  for (int s = 0; s < 3; ++s) EXPECT_NEAR((three[1].x[static_cast<std::size_t>(s + 1)] - three[1].x[static_cast<std::size_t>(s)]).norm(), 0.1, 0.002);
+}
+
+}  // namespace
+}  // namespace pinnbake::physics
