@@ -110,7 +110,6 @@ std::vector<VrmCollider> spring_colliders_1(const json& root, const json& spring
   return out;
 }
 
-double field(const json& o, const char* key, double fallback, const std::string& where) { return joint_number(o, key, fallback, where); }
 
 // VRM 0.x: secondaryAnimation's bone groups, each root's descendants as three-vrm walks them.
 std::vector<VrmSpring> read_springs_0(const Asset& asset, Diagnostics& diagnostics) {
@@ -138,8 +137,8 @@ std::vector<VrmSpring> read_springs_0(const Asset& asset, Diagnostics& diagnosti
       col.node = node;
       const json off = cs[c].value("offset", json::object());
       if (!off.is_object()) fail(Exit::bad_input, cat + ".offset: not an object");
-      col.offset = {field(off, "x", 0, cat + ".offset"), field(off, "y", 0, cat + ".offset"), -field(off, "z", 0, cat + ".offset")};
-      col.radius = field(cs[c], "radius", 0, cat);
+      col.offset = {joint_number(off, "x", 0, cat + ".offset"), joint_number(off, "y", 0, cat + ".offset"), -joint_number(off, "z", 0, cat + ".offset")};
+      col.radius = joint_number(cs[c], "radius", 0, cat);
       if (col.radius < 0) fail(Exit::bad_input, cat + ".radius: negative");
       group.push_back(col);
     }
@@ -154,16 +153,16 @@ std::vector<VrmSpring> read_springs_0(const Asset& asset, Diagnostics& diagnosti
     if (!b.is_object()) fail(Exit::bad_input, at + ": not an object");
     VrmJoint settings;
     settings.drag_force = 0.4;  // three-vrm's default for a missing dragForce
-    settings.stiffness = field(b, "stiffiness", settings.stiffness, at);
-    settings.gravity_power = field(b, "gravityPower", settings.gravity_power, at);
-    settings.drag_force = field(b, "dragForce", settings.drag_force, at);
-    settings.hit_radius = field(b, "hitRadius", settings.hit_radius, at);
+    settings.stiffness = joint_number(b, "stiffiness", settings.stiffness, at);
+    settings.gravity_power = joint_number(b, "gravityPower", settings.gravity_power, at);
+    settings.drag_force = joint_number(b, "dragForce", settings.drag_force, at);
+    settings.hit_radius = joint_number(b, "hitRadius", settings.hit_radius, at);
     if (settings.stiffness < 0 || settings.gravity_power < 0 || settings.hit_radius < 0)
       fail(Exit::bad_input, at + ": stiffiness, gravityPower and hitRadius must be >= 0");
     if (!(settings.drag_force >= 0 && settings.drag_force <= 1)) fail(Exit::bad_input, at + ".dragForce: outside [0, 1]");
     if (auto gd = b.find("gravityDir"); gd != b.end()) {
       if (!gd->is_object()) fail(Exit::bad_input, at + ".gravityDir: not an object");
-      settings.gravity_dir = {field(*gd, "x", 0, at + ".gravityDir"), field(*gd, "y", 0, at + ".gravityDir"), field(*gd, "z", 0, at + ".gravityDir")};
+      settings.gravity_dir = {joint_number(*gd, "x", 0, at + ".gravityDir"), joint_number(*gd, "y", 0, at + ".gravityDir"), joint_number(*gd, "z", 0, at + ".gravityDir")};
     }
     std::vector<VrmCollider> colliders;
     for (const json& gi : b.value("colliderGroups", json::array())) {
