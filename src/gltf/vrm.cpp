@@ -110,7 +110,6 @@ std::vector<VrmCollider> spring_colliders_1(const json& root, const json& spring
   return out;
 }
 
-
 // VRM 0.x: secondaryAnimation's bone groups, each root's descendants as three-vrm walks them.
 std::vector<VrmSpring> read_springs_0(const Asset& asset, Diagnostics& diagnostics) {
   const json& vrm = asset.extensions[kVrm0];
