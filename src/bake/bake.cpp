@@ -272,7 +272,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     if (!sp.bakeable || std::any_of(units.begin(), units.end(), [&](const FitUnit& u) { return u.vrm_spring == static_cast<int>(k); }))
       continue;
     const int top = sp.joints.front().node;
-    const NodeSettings ns = settings_of(top);
+    const NodeSettings ns = per_node.count(top) ? per_node.at(top) : settings_of(top);
     const char* why = !ns.vrm_springs                 ? "--vrm-springs off"
                       : ns.method != Method::rope && per_node.count(top) ? "its first joint is baked with another --method"
                       : !per_node.count(top) && !options.nodes.empty()   ? "--nodes does not name its first joint"

@@ -321,7 +321,10 @@ std::vector<SettingSpec> make_specs() {
   add("vrm-springs", "auto|off", model, std::nullopt,
       "VRM spring bones (VRMC_springBone, VRM 0.x secondaryAnimation), on a spring's first joint: auto bakes every "
       "spring as a rope (its joints the chain, its settings the physics) without --nodes; off: only those named as ropes",
-      [](NodeSettings& n, const json& v) { n.vrm_springs = choice<bool>(v, {{"auto", true}, {"off", false}}); },
+      [](NodeSettings& n, const json& v) {
+        // "off" may arrive as JSON false (the command line's and config files' on|off switches).
+        n.vrm_springs = v.is_boolean() ? v.get<bool>() : choice<bool>(v, {{"auto", true}, {"off", false}});
+      },
       [](const NodeSettings& n) { return std::string(n.vrm_springs ? "auto" : "off"); });
   add("rope-output", "rotation|translation", sampling, std::nullopt,
       "rope: per chain node its local rotation (bones swing along the rope, lengths kept) or its translation",

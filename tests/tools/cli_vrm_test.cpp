@@ -237,5 +237,30 @@ TEST(CliVrm, ExtrasMakeAJointWithoutKeysARopeTop) {
   EXPECT_EQ(spring_bone(read_json(dir / "out.gltf"))["springs"].size(), 1u);
 }
 
+// Without --nodes the springs are found by themselves (--vrm-springs auto); one that nothing moves is named
+// with why, and --vrm-springs off leaves every spring to the viewer, each named.
+TEST(CliVrm, SpringsBakeByDefaultAndEveryOneNotBakedIsNamed) {
+  TempDir dir;
+  const fs::path in = testdata("vrm_head.gltf");
+  RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "auto.gltf").string()) + " --lbfgs-iterations 50");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json rep = read_json(dir / "auto.report.json");
+  std::string warnings = rep["files"][0]["warnings"].dump();
+  EXPECT_NE(rep.dump().find("(extensions.VRMC_springBone.springs[0])"), std::string::npos);
+  EXPECT_NE(warnings.find("extensions.VRMC_springBone.springs[1]: not baked (no animation moves its first joint"), std::string::npos)
+      << warnings;
+  EXPECT_EQ(spring_bone(read_json(dir / "auto.gltf"))["springs"].size(), 1u);
+
+  r = bake(quote(in.string()) + " -o " + quote((dir / "off.gltf").string()) + " --vrm-springs off --lbfgs-iterations 50");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  rep = read_json(dir / "off.report.json");
+  warnings = rep["files"][0]["warnings"].dump();
+  for (const char* s : {"springs[0]", "springs[1]"})
+    EXPECT_NE(warnings.find(std::string("extensions.VRMC_springBone.") + s + ": not baked (--vrm-springs off)"), std::string::npos)
+        << warnings;
+  for (const json& n : rep["files"][0]["nodes"]) EXPECT_NE(n["model"], "rope") << n.dump();
+  EXPECT_EQ(spring_bone(read_json(dir / "off.gltf")), spring_bone(read_json(in)));
+}
+
 }  // namespace
 }  // namespace pinnbake::test::cli
