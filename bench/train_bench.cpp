@@ -46,7 +46,7 @@ const fit::Parameter* param(const fit::FitReport& r, const std::string& name) {
 int main(int argc, char** argv) {
   const int per_kind = argc > 1 ? std::atoi(argv[1]) : 4, rot = argc > 2 ? std::atoi(argv[2]) : 2;
   const std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
-  const fit::Optimizer optimizers[] = {fit::Optimizer::lbfgs, fit::Optimizer::lm};
+  const fit::Optimizer optimizers[] = {fit::Optimizer::varpro, fit::Optimizer::lbfgs};
   std::vector<Row> rows[2];
   std::printf("%-22s %5s %s\n", "track", "keys", "per optimiser: ms iterations distance dk dc [capped]");
   for (const corpus::Track& tr : tracks) {
@@ -79,7 +79,7 @@ int main(int argc, char** argv) {
       const fit::Optimum opt = fit::spring_optimum(keys, os);
       Row r;
       r.ms = 1e3 * rep.seconds;
-      r.iterations = rep.adam_iterations + rep.lbfgs_iterations + rep.lm_iterations;
+      r.iterations = rep.adam_iterations + rep.lbfgs_iterations + rep.lm_iterations + rep.varpro_iterations;
       r.capped = rep.capped;
       std::vector<double> times;
       for (int i = 0; i <= 400; ++i) times.push_back(sc.t0 + sc.T * i / 400.0);

@@ -206,6 +206,7 @@ void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
   into->adam_iterations += r.adam_iterations;
   into->lbfgs_iterations += r.lbfgs_iterations;
   into->lm_iterations += r.lm_iterations;
+  into->varpro_iterations += r.varpro_iterations;
   if (into->optimizer.empty()) into->optimizer = r.optimizer;
   into->evaluations += r.evaluations;
   into->seconds += r.seconds;

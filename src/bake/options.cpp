@@ -125,10 +125,16 @@ std::vector<SettingSpec> make_specs() {
   add("keys", "exact|soft", keys, std::nullopt, "exact: every key holds by construction; soft: keys are a penalty (thesis)",
       [](NodeSettings& n, const json& v) { n.fit.keys = choice<fit::KeyMode>(v, {{"exact", fit::KeyMode::exact}, {"soft", fit::KeyMode::soft}}); },
       [](const NodeSettings& n) { return std::string(fit::to_string(n.fit.keys)); });
-  add("optimizer", "lbfgs|lm", training, std::nullopt,
-      "lbfgs: L-BFGS on the mean loss; lm: Levenberg-Marquardt on Gauss-Legendre collocation (exact keys, no rest length or energy term; else L-BFGS)",
-      [](NodeSettings& n, const json& v) { n.fit.optimizer = choice<fit::Optimizer>(v, {{"lbfgs", fit::Optimizer::lbfgs}, {"lm", fit::Optimizer::lm}}); },
-      [](const NodeSettings& n) { return std::string(n.fit.optimizer == fit::Optimizer::lm ? "lm" : "lbfgs"); });
+  add("optimizer", "varpro|lbfgs|lm", training, std::nullopt,
+      "varpro: variable projection (the output layer of seeded tanh features solved exactly, stiffness, damping and a learned anchor by Gauss-Newton) "
+      "and lm: Levenberg-Marquardt over the --width x --hidden-layers network, both on Gauss-Legendre collocation, need exact keys and no rest "
+      "length or energy term (else L-BFGS); lbfgs: L-BFGS on the mean loss",
+      [](NodeSettings& n, const json& v) {
+        n.fit.optimizer = choice<fit::Optimizer>(v, {{"varpro", fit::Optimizer::varpro}, {"lbfgs", fit::Optimizer::lbfgs}, {"lm", fit::Optimizer::lm}});
+      },
+      [](const NodeSettings& n) {
+        return std::string(n.fit.optimizer == fit::Optimizer::lm ? "lm" : n.fit.optimizer == fit::Optimizer::lbfgs ? "lbfgs" : "varpro");
+      });
   add("output", "linear|cubic", sampling, std::nullopt, "linear: samples at --fps; cubic: CUBICSPLINE with exact tangents within --tolerance",
       [](NodeSettings& n, const json& v) { n.output = choice<OutputMode>(v, {{"linear", OutputMode::linear}, {"cubic", OutputMode::cubic}}); },
       [](const NodeSettings& n) { return std::string(to_string(n.output)); });

@@ -74,6 +74,7 @@ json node_json(const NodeResult& n) {
   }
   j["iterations"] = {{"adam", r.adam_iterations}, {"lbfgs", r.lbfgs_iterations}, {"evaluations", r.evaluations}};
   if (r.lm_iterations > 0) j["iterations"]["lm"] = r.lm_iterations;
+  if (r.varpro_iterations > 0) j["iterations"]["varpro"] = r.varpro_iterations;
   if (!r.optimizer.empty()) j["optimizer"] = r.optimizer;
   j["seconds"] = finite_or_null(r.seconds);
   return j;
@@ -202,7 +203,7 @@ std::string summary_table(const FileResult& f) {
     std::snprintf(line, sizeof line, "  %-24.24s %-11s %-11s %-11s %5d %7d %10s %8s %6d %7.1f  %-11s %s\n",
                   table_name(n).c_str(), gltf::to_string(n.path), n.fit.model().c_str(),
                   fitted && !r.solver.empty() ? r.solver.c_str() : "-", n.keys, n.samples,
-                  format_number("%.3g", n.max_key_miss).c_str(), moved.c_str(), r.adam_iterations + r.lbfgs_iterations + r.lm_iterations,
+                  format_number("%.3g", n.max_key_miss).c_str(), moved.c_str(), r.adam_iterations + r.lbfgs_iterations + r.lm_iterations + r.varpro_iterations,
                   1e3 * r.seconds, to_string(n.status), params.empty() ? "-" : params.c_str());
     out += line;
   }

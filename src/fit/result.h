@@ -100,7 +100,8 @@ struct FitReport {
   int adam_iterations = 0;
   int lbfgs_iterations = 0;
   int lm_iterations = 0;
-  std::string optimizer;   // the one that trained ("lbfgs", "levenberg-marquardt"); empty without training
+  int varpro_iterations = 0;
+  std::string optimizer;   // the one that trained ("variable-projection", "lbfgs", "levenberg-marquardt"); empty without training
   bool capped = false;     // training stopped at an iteration cap or the wall-clock budget (curve still used)
   bool converged = false;  // training stopped because the curve stopped moving
   int evaluations = 0;

@@ -18,10 +18,14 @@ enum class KeyMode {
 };
 const char* to_string(KeyMode);
 
-// The optimiser of the network's training (fit/train.h). lm: Levenberg-Marquardt on the residuals at
-// Gauss-Legendre collocation (kGaussPerInterval nodes or more per key interval, weighted by the rule), where
-// the loss is a plain sum of squares (exact keys, zero rest length, no energy term); elsewhere L-BFGS.
-enum class Optimizer { lbfgs, lm };
+// The optimiser of the network's training (fit/train.h). varpro (the default) and lm need the loss as a
+// plain sum of squares (exact keys, zero rest length, no energy term; elsewhere L-BFGS trains) and use
+// Gauss-Legendre collocation (kGaussPerInterval nodes or more per key interval, weighted by the rule).
+// varpro: variable projection (nn/varpro.h) on a random-feature network: one tanh layer of seeded features
+// (varpro_features()), its output layer solved exactly for every stiffness and damping, those (and a
+// learned anchor) by Gauss-Newton on the projected residual. lm: Levenberg-Marquardt over every weight of
+// the configured network. lbfgs: L-BFGS on the mean loss at linearly spaced points.
+enum class Optimizer { varpro, lbfgs, lm };
 const char* to_string(Optimizer);
 
 enum class AnchorMode {
@@ -72,8 +76,9 @@ struct FitSettings {
   int lbfgs_iterations = 1000;
   double lbfgs_tolerance = 1e-12;  // relative loss change
   int lbfgs_history = 20;
-  Optimizer optimizer = Optimizer::lbfgs;
+  Optimizer optimizer = Optimizer::varpro;
   int lm_iterations = 300;  // Levenberg-Marquardt's cap; it stops at its own convergence test first
+  int varpro_iterations = 100;  // variable projection's cap on Gauss-Newton steps; it stops at optimality first
   // The stop, in scene units (radians on rotation tracks): training ends when the curve's estimated
   // error, kRemainingPerMovement x its largest move over the last kConvergenceWindow iterations
   // (fit/train.h), is below max(stop_floor, convergence x S) twice in a row, S the keys' extent
@@ -95,7 +100,15 @@ struct FitSettings {
 // Named constants of the fitting method.
 constexpr int kCollocationPerInterval = 8;   // fewer and the net satisfies physics only at the points
 constexpr int kMaxCollocation = 1024;
-constexpr int kGaussPerInterval = 8;         // Optimizer::lm: Gauss-Legendre nodes per key interval, at least        // beyond this the keys alone define the curve
+constexpr int kGaussPerInterval = 8;         // Optimizer::lm and varpro: Gauss-Legendre nodes per key interval, at least
+// Optimizer::varpro's network: kFeaturesPerInterval tanh features per key interval, within
+// [kMinFeatures, kMaxFeatures], and kPointsPerFeature Gauss-Legendre points per feature (at least
+// `collocation`), so that the basis never outnumbers what the quadrature sees.
+constexpr int kFeaturesPerInterval = 4;
+constexpr int kMinFeatures = 32;
+constexpr int kMaxFeatures = 256;
+constexpr int kPointsPerFeature = 2;
+// beyond this the keys alone define the curve
 constexpr int kDenseKeyIntervals = kMaxCollocation / kCollocationPerInterval;
 constexpr int kDiagnosticColumns = 128;      // waterfall time grid
 constexpr int kDiagnosticRows = 64;          // waterfall rows (log-spaced iterations)

@@ -68,6 +68,10 @@ void gauss_collocation(const std::vector<UnitKey>& keys, int total, Eigen::Matri
   points = Eigen::Map<const Eigen::MatrixXd>(tau.data(), 1, static_cast<Eigen::Index>(tau.size()));
 }
 
+// Whether the loss is a plain sum of squares (the least-squares optimisers' form, fit/train.h): exact keys,
+// zero rest length, no energy term.
+bool least_squares_form(const FitSettings& s) { return s.keys == KeyMode::exact && s.rest_length == 0 && s.w_energy == 0; }
+
 // Everything a spring fit needs before training: the unit problem and the spring's constants in unit terms.
 struct Prepared {
   Scaling scaling;
@@ -211,7 +215,10 @@ struct SpringSetup {
         constraint(correction ? std::shared_ptr<KeyConstraint>(correction) : std::make_shared<Ansatz>(pr.keys, s.keys)) {
     problem.model = &model;
     problem.constraint = constraint.get();
-    if (s.optimizer == Optimizer::lm) gauss_collocation(pr.keys, pr.collocation, problem.collocation, problem.collocation_weights);
+    if (s.optimizer == Optimizer::varpro && least_squares_form(s))
+      gauss_collocation(pr.keys, std::max(pr.collocation, kPointsPerFeature * varpro_features(pr.keys)), problem.collocation,
+                        problem.collocation_weights);
+    else if (s.optimizer == Optimizer::lm) gauss_collocation(pr.keys, pr.collocation, problem.collocation, problem.collocation_weights);
     else problem.collocation = linspace_row(pr.collocation);
     problem.grid = Eigen::VectorXd::LinSpaced(kDiagnosticColumns, 0.0, 1.0).transpose();
     for (int c = 0; c < kDiagnosticColumns; ++c)
@@ -281,7 +288,7 @@ void check_settings(const FitSettings& s) {
   if (s.w_momentum == 0 && s.w_energy == 0) bad("w_momentum and w_energy cannot both be 0");
   if (s.network.inputs != 1 || s.network.outputs != 3 || s.network.width < 1 || s.network.hidden_layers < 1)
     bad("the spring network maps t to a 3D position with at least one hidden layer");
-  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0 || s.lm_iterations < 0) bad("iteration counts must be >= 0");
+  if (s.adam_iterations < 0 || s.lbfgs_iterations < 0 || s.lm_iterations < 0 || s.varpro_iterations < 0) bad("iteration counts must be >= 0");
   if (!(s.convergence >= 0 && s.convergence <= 1)) bad("convergence must be in [0, 1]");
   if (!(s.stop_floor >= 0) || !std::isfinite(s.stop_floor)) bad("stop floor must be >= 0");
 }
@@ -296,12 +303,20 @@ TrainSettings train_settings(const FitSettings& s, double extent) {
   t.lbfgs_tolerance = s.lbfgs_tolerance;
   t.lbfgs_history = s.lbfgs_history;
   t.optimizer = s.optimizer;
+  // varpro where the least-squares form holds, else L-BFGS on the configured network.
+  if (s.optimizer == Optimizer::varpro && !least_squares_form(s)) t.optimizer = Optimizer::lbfgs;
+  t.varpro_iterations = s.varpro_iterations;
   t.lm_iterations = s.lm_iterations;
   // The tolerance as a move of the unit field per window.
   t.convergence = s.convergence > 0 ? unit_tolerance(s, extent) / kRemainingPerMovement : 0;
   t.max_seconds = s.max_seconds;
   t.diagnostics = s.diagnostics;
   return t;
+}
+
+int varpro_features(const std::vector<UnitKey>& keys) {
+  const int intervals = std::max(1, static_cast<int>(keys.size()) - 1);
+  return std::clamp(kFeaturesPerInterval * intervals, kMinFeatures, kMaxFeatures);
 }
 
 Curve::Curve(Field field, Scaling scaling) : field_(std::move(field)), scaling_(scaling) {}
@@ -337,6 +352,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   const int K = static_cast<int>(pr.keys.size());
   TrainSettings ts = train_settings(s, scaling.S);
   ts.zero_output = pr.baseline != nullptr;
+  if (ts.optimizer == Optimizer::varpro) ts.network = {1, varpro_features(pr.keys), 1, 3};
   nn::MlpShape shape = ts.network;
 
   Fit result;
@@ -397,7 +413,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   // the physics than the stop asks (tests/fit/spring_fit_test.cpp KeysOnAFreeOscillation...).
   if (pr.baseline && pr.baseline_optimal && s.convergence > 0 &&
       setup.correction->baseline_correction(setup.problem.grid) <= unit_tolerance(s, scaling.S)) {
-    ts.adam_iterations = ts.lbfgs_iterations = ts.lm_iterations = 0;
+    ts.adam_iterations = ts.lbfgs_iterations = ts.lm_iterations = ts.varpro_iterations = 0;
     rep.converged = true;
   }
 
@@ -410,7 +426,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   Trained t = train(setup.problem, ts, watch);
 
   const physics::SpringConstants learned = setup.model.resolve(t.x.data() + t.network_params);
-  const bool trained = t.adam_iterations + t.lbfgs_iterations + t.lm_iterations > 0;
+  const bool trained = t.adam_iterations + t.lbfgs_iterations + t.lm_iterations + t.varpro_iterations > 0;
   rep.solver = trained ? "trained" : "closed-form";
   rep.parameters = parameters(learned, pr, s, trained);
   rep.final_loss = std::move(t.final_loss);
@@ -418,6 +434,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   rep.adam_iterations = t.adam_iterations;
   rep.lbfgs_iterations = t.lbfgs_iterations;
   rep.lm_iterations = t.lm_iterations;
+  rep.varpro_iterations = t.varpro_iterations;
   if (trained) rep.optimizer = to_string(t.optimizer);
   rep.evaluations = t.evaluations;
   rep.capped = t.capped;

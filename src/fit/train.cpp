@@ -6,9 +6,11 @@
 
 #include "core/clock.h"
 #include "core/error.h"
+#include "core/text.h"
 #include "fit/input.h"
 #include "fit/settings.h"
 #include "nn/optim.h"
+#include "nn/varpro.h"
 
 namespace pinnbake::fit {
 
@@ -25,7 +27,14 @@ void to_unit_derivatives(Eigen::MatrixXd& streams, int n, int dims, int order) {
   }
 }
 
-const char* to_string(Optimizer o) { return o == Optimizer::lm ? "levenberg-marquardt" : "lbfgs"; }
+const char* to_string(Optimizer o) {
+  switch (o) {
+    case Optimizer::varpro: return "variable-projection";
+    case Optimizer::lm: return "levenberg-marquardt";
+    case Optimizer::lbfgs: return "lbfgs";
+  }
+  return "?";
+}
 
 const char* to_string(FitStatus s) {
   switch (s) {
@@ -37,6 +46,23 @@ const char* to_string(FitStatus s) {
 }
 
 namespace {
+
+// varpro's first layer: feature i's centre xi_i = -1 + 2 (i + u_i) / W (u_i seeded in [0, 1): one centre
+// per stratum, so the features cover the clip evenly), its slope a_i = kFeatureSlope (1 + v_i) W / 2
+// (v_i seeded in [0, 1)): a transition about as wide as one to two strata, the rest of the basis's scales
+// coming from the key correction's kinks.
+constexpr double kFeatureSlope = 0.15;
+
+void feature_init(const nn::MlpShape& shape, std::uint64_t seed, Eigen::Ref<Eigen::VectorXd> p) {
+  const int W = shape.width, D = shape.inputs;
+  std::mt19937_64 g(seed);
+  for (int i = 0; i < W; ++i) {
+    const double u = uniform01(g), v = uniform01(g);
+    const double centre = -1 + 2 * (i + u) / W, slope = kFeatureSlope * (1 + v) * W / 2;
+    for (int d = 0; d < D; ++d) p[i + static_cast<Eigen::Index>(W) * d] = d == 0 ? slope : 0;
+    p[static_cast<Eigen::Index>(W) * D + i] = -slope * centre;
+  }
+}
 
 // Snapshots for the waterfall: every iteration up to here, then geometrically spaced.
 constexpr int kDenseSnapshotIterations = 16;
@@ -80,7 +106,8 @@ class Trainer {
     Eigen::VectorXd x(P_ + Q_);
     net_.init_params(s_.seed, x.head(P_));
     const nn::MlpShape& shape = net_.shape();
-    if (s_.zero_output) x.segment(P_ - shape.outputs * (shape.width + 1), shape.outputs * shape.width).setZero();
+    if (s_.optimizer == Optimizer::varpro) feature_init(shape, s_.seed, x.head(P_));
+    if (s_.zero_output || s_.optimizer == Optimizer::varpro) x.segment(P_ - shape.outputs * (shape.width + 1), shape.outputs * shape.width).setZero();
     const auto th = model_.initial_params();
     for (int i = 0; i < Q_; ++i) x[P_ + i] = th[static_cast<std::size_t>(i)];
     return x;
@@ -153,6 +180,74 @@ class Trainer {
         for (int o = 0; o < O; ++o)
           Jt->col(o + O * j).tail(Q_) = sw[static_cast<std::size_t>(j)] * lr.dtheta.row(o + O * j).transpose();
     return R.allFinite() && Jt->allFinite();
+  }
+
+  // Variable projection (TrainSettings::optimizer varpro): every layer but the last stays at x, the output
+  // layer is solved exactly for each value of the model's parameters, those by Gauss-Newton on the projected
+  // residual. The features are the last hidden layer's streams at the points (a copy of the network whose
+  // output layer is the identity) and a constant (the output bias), each through the constraint's linear map
+  // and weighed by sqrt(quadrature weight): Psi_s (n x p) per stream s. For model parameters theta the
+  // residual of output o is sum_s coef_s(theta) (g_s + Psi_s w_o) - c_o(theta) with g the field at N = 0:
+  // A = sum_s coef_s Psi_s, shared by the outputs, and Y's column o = -r(o, :) at N = 0 (nn/varpro.h).
+  nn::VarproResult varpro(Eigen::VectorXd& x, const nn::VarproOptions& vo, const std::function<bool(int)>& step) {
+    const nn::MlpShape& shape = net_.shape();
+    const int W = shape.width, O = shape.outputs, n = c_.n, m = c_.net_n, p = W + 1, S = 3;
+    const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1);
+    if (shape.hidden_layers != 1 || shape.inputs != 1) fail(Exit::internal, "train: varpro needs one hidden layer on one input");
+    // h = tanh(a xi + b), h' = a (1 - h^2), h'' = -2 a^2 h (1 - h^2) in xi; then in unit coordinates.
+    Eigen::MatrixXd Hb = Eigen::MatrixXd::Zero(p, S * m);
+    for (int i = 0; i < W; ++i) {
+      const double a = x[i], b = x[W + i];
+      for (int j = 0; j < m; ++j) {
+        const double h = std::tanh(a * c_.input(0, j) + b), q = 1 - h * h;
+        Hb(i, j) = h;
+        Hb(i, m + j) = kInputScale * a * q;
+        Hb(i, 2 * m + j) = kInputScale * kInputScale * (-2 * a * a * h * q);
+      }
+    }
+    Hb.row(W).head(m).setOnes();
+    Eigen::MatrixXd psi;
+    con_.linear_wrap(*c_.table, Hb, 2, &psi);
+    physics::Streams g;
+    con_.wrap(*c_.table, Eigen::MatrixXd::Zero(O, S * m), 2, &g);
+    Eigen::VectorXd sw(n);
+    for (int j = 0; j < n; ++j)
+      sw[j] = std::sqrt(pr_.collocation_weights.empty() ? 1.0 / n : pr_.collocation_weights[static_cast<std::size_t>(j)]);
+    std::vector<Eigen::MatrixXd> Psi(S);  // n x p, weighted
+    for (int st = 0; st < S; ++st) Psi[static_cast<std::size_t>(st)] = sw.asDiagonal() * psi.middleCols(static_cast<Eigen::Index>(st) * n, n).transpose();
+    physics::LinearResidual lr;
+    physics::Streams f = g;
+    nn::Separable sep;
+    sep.q = Q_;
+    sep.linear = [&](const Eigen::VectorXd& theta, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+      if (!model_.linear_residual(g, theta.data(), pr_.weights, &lr) || lr.coef.size() != static_cast<std::size_t>(S)) return false;
+      A = lr.coef[0] * Psi[0];
+      for (int st = 1; st < S; ++st) A += lr.coef[static_cast<std::size_t>(st)] * Psi[static_cast<std::size_t>(st)];
+      Y = -(sw.asDiagonal() * lr.r.transpose());
+      return true;
+    };
+    sep.derivative = [&](const Eigen::VectorXd& theta, const Eigen::MatrixXd& Wm, Eigen::MatrixXd& D) {
+      for (int st = 0; st < S; ++st)
+        f.block(st) = g.block(st) + Wm.transpose() * psi.middleCols(static_cast<Eigen::Index>(st) * n, n);
+      if (!model_.linear_residual(f, theta.data(), pr_.weights, &lr)) return false;
+      D.resize(static_cast<Eigen::Index>(n) * O, Q_);
+      for (int o = 0; o < O; ++o)
+        for (int j = 0; j < n; ++j) D.row(j + static_cast<Eigen::Index>(n) * o) = sw[j] * lr.dtheta.row(o + static_cast<Eigen::Index>(O) * j);
+      return true;
+    };
+    auto put = [&](const Eigen::VectorXd& theta, const Eigen::MatrixXd& Wm) {
+      Eigen::Map<Eigen::MatrixXd>(x.data() + out0, O, W) = Wm.topRows(W).transpose();
+      x.segment(out0 + static_cast<Eigen::Index>(O) * W, O) = Wm.row(W).transpose();
+      x.tail(Q_) = theta;
+    };
+    Eigen::VectorXd theta = x.tail(Q_);
+    const nn::VarproCallback callback = [&](int it, double, const Eigen::VectorXd& th, const Eigen::MatrixXd& Wm) {
+      put(th, Wm);
+      return step(it);
+    };
+    nn::VarproResult r = nn::variable_projection(sep, theta, vo, callback);
+    if (!r.failed()) put(theta, r.W);
+    return r;
   }
 
   // The mean loss terms at x, named: model terms, keys, total.
@@ -419,7 +514,34 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.evaluations += r.evaluations;
     out.failed = r.failed();
   }
-  const bool lm = s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.least_squares();
+  const bool vp = s.optimizer == Optimizer::varpro && s.varpro_iterations > 0 && trainer.least_squares();
+  if (!out.failed && !stopped && vp) {
+    out.optimizer = Optimizer::varpro;
+    nn::VarproOptions vo;
+    vo.max_iterations = s.varpro_iterations;
+    vo.tolerance = s.varpro_tolerance;
+    // The linear solve is the first iteration; the physics' Gauss-Newton steps follow.
+    const nn::VarproResult r = trainer.varpro(x, vo, [&](int) {
+      ++iteration;
+      maybe_snapshot(false);
+      if (s.max_seconds > 0 && seconds_since(started) > s.max_seconds) {
+        out.capped = stopped = true;
+        return false;
+      }
+      if (observer && !observer(iteration, x)) {
+        stopped = true;
+        return false;
+      }
+      return true;
+    });
+    ++iteration;
+    out.varpro_iterations = r.iterations + 1;
+    out.evaluations += r.evaluations;
+    out.failed = r.failed();
+    if (r.reason == nn::StopReason::iterations) out.capped = true;
+    if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
+  }
+  const bool lm = !vp && s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.least_squares();
   if (!out.failed && !stopped && lm) {
     out.optimizer = Optimizer::lm;
     nn::LmOptions lo;
@@ -435,7 +557,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     if (r.reason == nn::StopReason::iterations) out.capped = true;
     if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
   }
-  if (!out.failed && !stopped && !lm && s.lbfgs_iterations > 0) {
+  if (!out.failed && !stopped && !lm && !vp && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;
     lo.max_iterations = s.lbfgs_iterations;
     lo.history = s.lbfgs_history;

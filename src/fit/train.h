@@ -4,14 +4,19 @@
 //                + KeyConstraint (how keys enter: exact by construction, or a soft penalty)
 //                + points (collocation, diagnostic grid), all in unit coordinates
 //   train()      = Adam, then L-BFGS with a strong-Wolfe line search (or, TrainSettings::optimizer lm,
-//                  Levenberg-Marquardt on the residuals), over the network weights and the model's
+//                  Levenberg-Marquardt on the residuals; varpro: variable projection, below), over the network weights and the model's
 //                  parameters together; stops when the fitted field stops moving on the diagnostic grid,
 //                  at the optimiser's own convergence test, at the iteration caps or at the wall-clock
 //                  budget; records the waterfall snapshots.
 // Levenberg-Marquardt needs the least-squares form: the model's LinearResidual (physics/model.h) and the
 // constraint's linear_wrap (fit/constraint.h); the residual Jacobian is the network's (nn::Mlp::jacobian)
 // through the constraint's linear map, and the model's in its parameters. Without that form (soft keys,
-// a rest length, an energy term) train() uses L-BFGS. Only it weighs the points by collocation_weights.
+// a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
+// varpro keeps every layer but the last at its start (initial_point(): the first layer's tanh features
+// placed at seeded, stratified centres over the clip; see feature_init) and solves the separable problem
+// (nn/varpro.h): the residual is linear in the output layer for fixed physics, so that layer is solved
+// exactly (one QR of the features' residual images, shared by the outputs) inside every Gauss-Newton step
+// over the model's parameters; the stop is the solver's optimality test, not the field's movement.
 // The network sees xi = 2 c - 1 for every unit coordinate c (fit/input.h). A model-specific fit (the
 // spring: fit/spring_fit.h) builds the problem, calls train() and turns the result into physical units.
 //
@@ -36,6 +41,8 @@ namespace pinnbake::fit {
 struct TrainSettings {
   nn::MlpShape network;
   Optimizer optimizer = Optimizer::lbfgs;
+  int varpro_iterations = 100;     // nn::VarproOptions::max_iterations (Gauss-Newton steps in the physics)
+  double varpro_tolerance = 1e-14;  // nn::VarproOptions::tolerance
   int lm_iterations = 300;
   double lm_tolerance = 1e-12;  // nn::LmOptions::tolerance
   std::uint64_t seed = 1;
@@ -82,8 +89,9 @@ struct TrainProblem {
 struct Trained {
   Eigen::VectorXd x;
   int network_params = 0;
-  int adam_iterations = 0, lbfgs_iterations = 0, lm_iterations = 0, evaluations = 0;
-  Optimizer optimizer = Optimizer::lbfgs;  // the one that ran (lm falls back to lbfgs without the form)
+  // varpro counts its linear solve as one iteration, then one per Gauss-Newton step in the physics.
+  int adam_iterations = 0, lbfgs_iterations = 0, lm_iterations = 0, varpro_iterations = 0, evaluations = 0;
+  Optimizer optimizer = Optimizer::lbfgs;  // the one that ran (lm and varpro fall back to lbfgs without the form)
   bool failed = false;     // a non-finite loss the optimiser could not leave
   bool converged = false;  // stopped because the field stopped moving
   bool capped = false;     // stopped by an iteration cap or the wall-clock budget

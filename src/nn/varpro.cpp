@@ -1,0 +1,144 @@
+// GCC 12's AVX-512 intrinsics trip -Wmaybe-uninitialized (see nn/optim.cpp); before the first Eigen include.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+#include "nn/varpro.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+#include <cmath>
+
+namespace pinnbake::nn {
+
+namespace {
+
+constexpr double kMinColumn = 1e-8;
+
+// The linear part solved at one theta, with the factorisation Kaufman's Jacobian projects with.
+struct Point {
+  Eigen::VectorXd theta;
+  Eigen::MatrixXd A, As, Y, W, R;  // As: A column-scaled, with the ridge's rows
+  Eigen::VectorXd scale;  // column scaling of A
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr;
+  double L = 0;
+};
+
+bool evaluate(const Separable& p, const Eigen::VectorXd& theta, double ridge, Point& at) {
+  at.theta = theta;
+  if (!p.linear(theta, at.A, at.Y) || !at.A.allFinite() || !at.Y.allFinite() || at.A.rows() != at.Y.rows()) return false;
+  // Unit columns: the ridge then weighs the basis, not its units.
+  // A column that A maps to (nearly) nothing keeps the scale of kMinColumn of the largest column.
+  at.scale = at.A.colwise().norm().transpose();
+  const double largest = at.scale.size() ? at.scale.maxCoeff() : 0;
+  for (Eigen::Index i = 0; i < at.scale.size(); ++i) at.scale[i] = largest > 0 ? 1 / std::max(at.scale[i], kMinColumn * largest) : 1;
+  // A ridge on the weights (rows under A, zeros under Y): a basis that holds near-null directions of A
+  // (combinations of features that A maps to ~0) would otherwise solve them with huge cancelling weights,
+  // which the curve's evaluation elsewhere cannot reproduce.
+  const Eigen::Index m = at.A.rows(), cols = at.A.cols(), R = at.Y.cols();
+  Eigen::MatrixXd& As = at.As;
+  As.resize(m + (ridge > 0 ? cols : 0), cols);
+  As.topRows(m) = at.A * at.scale.asDiagonal();
+  Eigen::MatrixXd Ys = Eigen::MatrixXd::Zero(As.rows(), R);
+  Ys.topRows(m) = at.Y;
+  // The ridge weighs the unscaled weights (ridge x the largest column of A): in the scaled variables
+  // ridge largest S.
+  if (ridge > 0) As.bottomRows(cols) = (ridge * largest * at.scale).asDiagonal();
+  at.qr.compute(As);
+  const Eigen::MatrixXd Ws = at.qr.solve(Ys);
+  at.W = at.scale.asDiagonal() * Ws;
+  at.R.noalias() = As * Ws;
+  at.R -= Ys;
+  at.L = at.R.squaredNorm();
+  return at.W.allFinite() && std::isfinite(at.L);
+}
+
+// Kaufman's Jacobian P_perp dr/dtheta|_W at `at`, (M R) x q (M: A's rows and the ridge's). With As = Q R
+// (thin), P_perp D = D - As X, X = R^-1 R^-T As^T D: two triangular solves instead of applying Q twice.
+bool jacobian(const Separable& p, const Point& at, Eigen::MatrixXd& J) {
+  Eigen::MatrixXd D;
+  const Eigen::Index m = at.A.rows(), R = at.Y.cols(), M = at.As.rows(), cols = at.As.cols();
+  if (!p.derivative(at.theta, at.W, D) || D.rows() != m * R || D.cols() != p.q || !D.allFinite()) return false;
+  // The ridge's rows (below A) do not depend on theta: D is zero there.
+  Eigen::MatrixXd side(m, R * p.q);
+  for (Eigen::Index r = 0; r < R; ++r) side.middleCols(r * p.q, p.q) = D.middleRows(r * m, m);
+  Eigen::MatrixXd X = at.As.topRows(m).transpose() * side;
+  const auto Rt = at.qr.matrixQR().topRows(cols).template triangularView<Eigen::Upper>();
+  Rt.transpose().solveInPlace(X);
+  Rt.solveInPlace(X);
+  Eigen::MatrixXd proj = -(at.As * X);
+  proj.topRows(m) += side;
+  J.resize(M * R, p.q);
+  for (Eigen::Index r = 0; r < R; ++r) J.middleRows(r * M, M) = proj.middleCols(r * p.q, p.q);
+  return true;
+}
+
+}  // namespace
+
+bool solve_linear(const Separable& problem, const Eigen::VectorXd& theta, double ridge, Eigen::MatrixXd& W,
+                  Eigen::MatrixXd* residual) {
+  Point at;
+  if (!evaluate(problem, theta, ridge, at)) return false;
+  W = at.W;
+  if (residual) *residual = at.R;
+  return true;
+}
+
+VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, const VarproOptions& o,
+                                 const VarproCallback& callback) {
+  VarproResult res;
+  Point at, trial;
+  ++res.evaluations;
+  if (!evaluate(p, theta, o.ridge, at)) {
+    res.reason = StopReason::non_finite;
+    return res;
+  }
+  auto finish = [&](StopReason why) {
+    theta = at.theta;
+    res.W = at.W;
+    res.loss = at.L;
+    res.reason = why;
+    return res;
+  };
+  if (p.q == 0) return finish(StopReason::converged_gradient);
+  double lambda = o.initial_damping, nu = 2;
+  Eigen::MatrixXd J;
+  while (res.iterations < o.max_iterations) {
+    if (!jacobian(p, at, J)) return finish(StopReason::non_finite);
+    const Eigen::Map<const Eigen::VectorXd> r(at.R.data(), at.R.size());
+    const Eigen::VectorXd g = J.transpose() * r;
+    const Eigen::MatrixXd H = J.transpose() * J;
+    Eigen::VectorXd d = H.diagonal().cwiseSqrt();
+    const double dmax = std::max(d.maxCoeff(), 1e-300);
+    d = d.cwiseMax(1e-10 * dmax);
+    // Converged when the residual is (numerically) orthogonal to every column of the Jacobian.
+    if ((g.cwiseQuotient(d)).cwiseAbs().maxCoeff() <= o.gradient_tolerance * std::sqrt(at.L)) return finish(StopReason::converged_gradient);
+    bool accepted = false;
+    while (!accepted) {
+      Eigen::MatrixXd Hd = H;
+      Hd.diagonal() += lambda * d.cwiseProduct(d);
+      const Eigen::LDLT<Eigen::MatrixXd> ldlt(Hd);
+      const Eigen::VectorXd step = -ldlt.solve(g);
+      const double pred = -2 * g.dot(step) - step.dot(H * step);
+      ++res.evaluations;
+      const bool ok = ldlt.info() == Eigen::Success && step.allFinite() && evaluate(p, at.theta + step, o.ridge, trial);
+      const double rho = ok && pred > 0 ? (at.L - trial.L) / pred : -1;
+      if (ok && rho > 1e-4) {
+        std::swap(at, trial);
+        lambda *= std::max(1.0 / 3, 1 - std::pow(2 * rho - 1, 3));
+        nu = 2;
+        accepted = true;
+        ++res.iterations;
+        if (callback && !callback(res.iterations - 1, at.L, at.theta, at.W)) return finish(StopReason::callback);
+        if (pred <= o.tolerance * at.L) return finish(StopReason::converged_loss);
+      } else {
+        // A step the model predicts to gain nothing measurable: at the optimum to round-off.
+        if (ok && pred >= 0 && pred <= o.tolerance * at.L) return finish(StopReason::converged_loss);
+        lambda *= nu;
+        nu *= 2;
+        if (lambda > o.max_damping) return finish(StopReason::line_search);
+      }
+    }
+  }
+  return finish(StopReason::iterations);
+}
+
+}  // namespace pinnbake::nn
