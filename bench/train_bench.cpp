@@ -1,12 +1,12 @@
 // The trainers against the true optimum: bakes tools/corpus.h's tracks (keys on no single spring) with each
-// optimiser (L-BFGS, the default, and Levenberg-Marquardt, FitSettings::optimizer) and judges every fit
+// optimiser (variable projection, the default, and L-BFGS, FitSettings::optimizer) and judges every fit
 // against the oracle (fit/oracle.h) at the parameters it learned (the oracle searches its own, from there).
 //   train_bench [tracks per kind = 4] [rotation tracks per kind = 2]
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
 // count within 1e-4), and the learned stiffness's and damping's relative distance from the oracle's.
 // Rotation tracks fit the rotation vector (fit/rotation_fit.h's theta problem) with the same spring.
-// The PyTorch peer is not run here (it needs python3 with torch).
+// The PyTorch peer (keyed_pinn.py) needs python3 with torch: without it the run says so and has no peer column.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -46,6 +46,8 @@ const fit::Parameter* param(const fit::FitReport& r, const std::string& name) {
 int main(int argc, char** argv) {
   const int per_kind = argc > 1 ? std::atoi(argv[1]) : 4, rot = argc > 2 ? std::atoi(argv[2]) : 2;
   const std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
+  if (std::system("python3 -c 'import torch' >/dev/null 2>&1") != 0)
+    std::printf("PyTorch peer: skipped (python3 cannot import torch on this machine)\n");
   const fit::Optimizer optimizers[] = {fit::Optimizer::varpro, fit::Optimizer::lbfgs};
   std::vector<Row> rows[2];
   std::printf("%-22s %5s %s\n", "track", "keys", "per optimiser: ms iterations distance dk dc [capped]");

@@ -160,7 +160,9 @@ std::vector<SettingSpec> make_specs() {
       [](NodeSettings& n, const json& v) { n.step = choice<StepMode>(v, {{"keep", StepMode::keep}, {"bake", StepMode::bake}}); },
       [](const NodeSettings& n) { return std::string(to_string(n.step)); });
   add("collocation", "N", training, Range{1, fit::kMaxCollocation},
-      "physics points over the clip (raised to " + std::to_string(fit::kCollocationPerInterval) + " per key interval)",
+      "physics points over the clip: lbfgs spaces them evenly (raised to " + std::to_string(fit::kCollocationPerInterval) +
+          " per key interval); varpro and lm place Gauss-Legendre nodes in each key interval, shared out by length, at least " +
+          std::to_string(fit::kGaussPerInterval) + " per interval (varpro: and " + std::to_string(fit::kPointsPerFeature) + " per feature)",
       [](NodeSettings& n, const json& v) { n.fit.collocation = integer(v); },
       [](const NodeSettings& n) { return std::to_string(n.fit.collocation); });
   add("w-momentum", "X", training, kWeight, "weight of the momentum residual L_m (eq. 5)",

@@ -12,6 +12,8 @@ namespace pinnbake::nn {
 namespace {
 
 constexpr double kMinColumn = 1e-8;
+// A predicted reduction below this of |Y|^2 is round-off, whatever the loss (exact data: the loss -> 0).
+constexpr double kRoundOff = 1e-28;
 
 // The linear part solved at one theta, with the factorisation Kaufman's Jacobian projects with.
 struct Point {
@@ -128,10 +130,10 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
         accepted = true;
         ++res.iterations;
         if (callback && !callback(res.iterations - 1, at.L, at.theta, at.W)) return finish(StopReason::callback);
-        if (pred <= o.tolerance * at.L) return finish(StopReason::converged_loss);
+        if (pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::converged_loss);
       } else {
         // A step the model predicts to gain nothing measurable: at the optimum to round-off.
-        if (ok && pred >= 0 && pred <= o.tolerance * at.L) return finish(StopReason::converged_loss);
+        if (ok && pred >= 0 && pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::converged_loss);
         lambda *= nu;
         nu *= 2;
         if (lambda > o.max_damping) return finish(StopReason::line_search);

@@ -2,13 +2,17 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <random>
 
 #include "core/error.h"
+#include "corpus.h"
+#include "fit/oracle.h"
 #include "fit/probe_check.h"
+#include "fit/rotation_fit.h"
 
 namespace pinnbake::fit {
 namespace {
@@ -680,6 +684,120 @@ TEST(FitSpring, RegressionLevenbergMarquardtReachesTheOptimumWhereLbfgsStalled) 
   double d = 0;
   for (int i = 0; i <= 200; ++i) d = std::max(d, (sc.y(pos[static_cast<std::size_t>(i)]) - o.at(sc.tau(times[static_cast<std::size_t>(i)]))).norm());
   EXPECT_LT(d, 1e-4);
+}
+
+
+// A corpus track (tools/corpus.h) fitted with the defaults, and the oracle's setting of its fitted physics.
+struct CorpusFit {
+  Fit fit;
+  std::vector<UnitKey> keys;
+  OracleSpring spring;  // the fit's learned values, flagged learned where the fit learned them
+};
+
+CorpusFit fit_corpus_track(const corpus::Track& tr) {
+  FitSettings s;
+  s.gravity = tr.gravity;
+  if (tr.learn_anchor) s.anchor_mode = AnchorMode::learned;
+  CorpusFit out;
+  out.fit = fit_spring(tr.problem, tr.rotation ? theta_settings(s) : s);
+  if (!out.fit.curve) return out;
+  const Scaling& sc = out.fit.curve->scaling();
+  const FitReport& r = out.fit.report;
+  out.keys = unit_keys(tr.problem, sc);
+  const double omega = r.value("omega");
+  out.spring.omega2 = omega * omega * sc.T * sc.T;
+  out.spring.gamma = r.value("damping") / r.value("mass") * sc.T;
+  const Parameter* a = r.parameter("anchor");
+  out.spring.anchor = sc.y(Eigen::Vector3d(a->value[0], a->value[1], a->value[2]));
+  out.spring.gravity = Eigen::Vector3d(tr.gravity[0], tr.gravity[1], tr.gravity[2]) * (sc.T * sc.T / sc.S);
+  out.spring.learn_omega = r.parameter("omega")->source == "learned";
+  out.spring.learn_gamma = r.parameter("damping")->source == "learned";
+  out.spring.learn_anchor = a->source == "learned";
+  return out;
+}
+
+// The fit's largest distance from an oracle curve over the clip, in units of the keys' extent.
+double oracle_distance(const CorpusFit& c, const Optimum& o) {
+  const Scaling& sc = c.fit.curve->scaling();
+  std::vector<double> times;
+  for (int i = 0; i <= 400; ++i) times.push_back(sc.t0 + sc.T * i / 400.0);
+  std::vector<Eigen::Vector3d> pos;
+  c.fit.curve->evaluate(times, &pos);
+  double d = 0;
+  for (int i = 0; i <= 400; ++i) d = std::max(d, (sc.y(pos[static_cast<std::size_t>(i)]) - o.at(i / 400.0)).norm());
+  return d;
+}
+
+// Path: trained (variable projection, the default). Four tracks of every translation kind of the corpus,
+// keys on no single spring: each fit, with the defaults, lies on the optimum of its own objective at the
+// physics it learned (the oracle's curve for those values, one solve each), trained, not capped.
+// train_bench measured the first three of each kind at a median 4e-6 of the extent from the oracle's
+// optimum (its own search), worst 2e-4 (a 36-key gravity track). Fails with the ridge off
+// (nn::VarproOptions::ridge = 0: the features' near-null directions get weights of 1e13 and the key
+// correction's evaluation misses the keys by 1e-2) or with FitSettings::optimizer = Optimizer::lbfgs
+// (median 4e-4, capped fits).
+TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
+  std::vector<double> distances;
+  for (const corpus::Track& tr : corpus::tracks(4, 0)) {
+    const CorpusFit c = fit_corpus_track(tr);
+    ASSERT_TRUE(c.fit.curve) << tr.name << ": " << c.fit.report.message;
+    EXPECT_EQ(c.fit.report.solver, "trained") << tr.name;
+    EXPECT_EQ(c.fit.report.optimizer, "variable-projection") << tr.name;
+    EXPECT_FALSE(c.fit.report.capped) << tr.name;
+    EXPECT_TRUE(c.fit.report.converged) << tr.name;
+    OracleSpring fixed = c.spring;
+    fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
+    const Optimum o = spring_curve(c.keys, fixed);
+    ASSERT_TRUE(o.valid) << tr.name;
+    const double d = oracle_distance(c, o);
+    EXPECT_LT(d, 1e-3) << tr.name;
+    distances.push_back(d);
+  }
+  std::sort(distances.begin(), distances.end());
+  EXPECT_LT(distances[distances.size() / 2], 2e-5);
+}
+
+// Path: trained. The stiffness and damping the fit learns are the oracle's (its own search over them,
+// on a coarser grid to keep the test short: 1e-5 of the curve), on a damped track and a CUBICSPLINE track
+// of the corpus. Measured: both within 1e-4 relative. Fails with the ridge off (nn::VarproOptions::ridge
+// = 0: the damped track's stiffness then comes out 5e-3 off) or with the stop loosened to
+// nn::VarproOptions::tolerance = 1e-3.
+TEST(FitSpring, CorpusTracksLearnTheOraclesStiffnessAndDamping) {
+  const std::vector<corpus::Track> all = corpus::tracks(3, 0);
+  for (const char* name : {"damped-1", "cubicspline-3"}) {
+    const auto it = std::find_if(all.begin(), all.end(), [&](const corpus::Track& t) { return t.name == name; });
+    ASSERT_NE(it, all.end());
+    const CorpusFit c = fit_corpus_track(*it);
+    ASSERT_TRUE(c.fit.curve) << name;
+    ASSERT_TRUE(c.spring.learn_omega && c.spring.learn_gamma) << name;
+    OracleOptions oo;
+    oo.cells = 1024;
+    const Optimum o = spring_optimum(c.keys, c.spring, oo);
+    ASSERT_TRUE(o.valid) << name;
+    EXPECT_LT(std::abs(c.spring.omega2 / o.omega2 - 1), 5e-4) << name;
+    EXPECT_LT(std::abs(c.spring.gamma / o.gamma - 1), 5e-4) << name;
+    EXPECT_LT(oracle_distance(c, o), 5e-5) << name;
+  }
+}
+
+
+// Path: trained, the torsional spring's (fit_rotation fits this theta problem with theta_settings). The
+// corpus's rotation tracks, three per kind: each lies on the oracle's curve at its learned physics.
+// train_bench measured the first of each kind against the oracle's own search at 2e-6 to 6e-4 rad (the
+// worst, rot-hand-placed-1, with its learned stiffness 4e-4 relative off the oracle's). Fails as the
+// translation corpus test does.
+TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
+  for (const corpus::Track& tr : corpus::tracks(0, 3)) {
+    const CorpusFit c = fit_corpus_track(tr);
+    ASSERT_TRUE(c.fit.curve) << tr.name << ": " << c.fit.report.message;
+    EXPECT_EQ(c.fit.report.optimizer, "variable-projection") << tr.name;
+    EXPECT_FALSE(c.fit.report.capped) << tr.name;
+    OracleSpring fixed = c.spring;
+    fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
+    const Optimum o = spring_curve(c.keys, fixed);
+    ASSERT_TRUE(o.valid) << tr.name;
+    EXPECT_LT(oracle_distance(c, o) * c.fit.curve->scaling().S, 3e-3) << tr.name;
+  }
 }
 
 }  // namespace

@@ -1,0 +1,161 @@
+#include "nn/varpro.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace pinnbake::nn {
+namespace {
+
+// Two right-hand sides sharing one nonlinear basis: y_r(t) = w_r0 exp(-theta0 t) + w_r1 exp(-theta1 t) + w_r2
+// at m points, the classical separable exponential fit. With data from known rates and weights the
+// optimum is exact (zero residual) there.
+struct Exponentials {
+  Eigen::VectorXd t;
+  Eigen::MatrixXd data;  // m x 2
+  explicit Exponentials(const Eigen::Vector2d& rates, double noise = 0) {
+    const int m = 40;
+    t = Eigen::VectorXd::LinSpaced(m, 0, 3);
+    data.resize(m, 2);
+    for (int j = 0; j < m; ++j) {
+      data(j, 0) = 2 * std::exp(-rates[0] * t[j]) - 0.5 * std::exp(-rates[1] * t[j]) + 0.3 + noise * std::sin(7.0 * j);
+      data(j, 1) = -1 * std::exp(-rates[0] * t[j]) + 1.5 * std::exp(-rates[1] * t[j]) - 0.1 + noise * std::cos(5.0 * j);
+    }
+  }
+  Separable problem() const {
+    Separable p;
+    p.q = 2;
+    p.linear = [this](const Eigen::VectorXd& th, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+      A.resize(t.size(), 3);
+      A.col(0) = (-th[0] * t.array()).exp().matrix();
+      A.col(1) = (-th[1] * t.array()).exp().matrix();
+      A.col(2).setOnes();
+      Y = data;
+      return true;
+    };
+    p.derivative = [this](const Eigen::VectorXd& th, const Eigen::MatrixXd& W, Eigen::MatrixXd& D) {
+      const Eigen::Index m = t.size();
+      D.resize(2 * m, 2);
+      for (int r = 0; r < 2; ++r)
+        for (int i = 0; i < 2; ++i)
+          D.block(r * m, i, m, 1) = (W(i, r) * -t.array() * (-th[i] * t.array()).exp()).matrix();
+      return true;
+    };
+    return p;
+  }
+};
+
+double reduced_loss(const Separable& p, const Eigen::VectorXd& th, double ridge) {
+  Eigen::MatrixXd W, R;
+  EXPECT_TRUE(solve_linear(p, th, ridge, W, &R));
+  return R.squaredNorm();
+}
+
+// Exact data: the solver finds the rates and the weights. Fails if the Jacobian's sign or its per-column
+// stacking were wrong (Gauss-Newton then walks away from, or stalls before, the rates).
+TEST(Varpro, RecoversTheRatesAndWeightsOfExactData) {
+  const Exponentials e(Eigen::Vector2d(0.7, 3.0));
+  const Separable p = e.problem();
+  Eigen::VectorXd th(2);
+  th << 0.3, 5.0;
+  VarproOptions o;
+  o.ridge = 0;
+  const VarproResult r = variable_projection(p, th, o);
+  EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+  EXPECT_NEAR(th[0], 0.7, 1e-7);
+  EXPECT_NEAR(th[1], 3.0, 1e-7);
+  EXPECT_NEAR(r.W(0, 0), 2, 1e-6);
+  EXPECT_NEAR(r.W(1, 1), 1.5, 1e-6);
+  EXPECT_NEAR(r.W(2, 0), 0.3, 1e-6);
+  EXPECT_LT(r.iterations, 30);
+}
+
+// Noisy data: the optimum has a non-zero residual, where Kaufman's Jacobian is only approximate; the stop
+// must still be at a stationary point of the reduced loss, checked by central differences of
+// solve_linear's loss (the gradient the solver's J^T r stands for).
+TEST(Varpro, StopsWhereTheReducedLossIsStationaryByFiniteDifferences) {
+  const Exponentials e(Eigen::Vector2d(0.7, 3.0), 0.05);
+  const Separable p = e.problem();
+  Eigen::VectorXd th(2);
+  th << 0.4, 4.0;
+  const VarproOptions o;
+  const VarproResult r = variable_projection(p, th, o);
+  ASSERT_FALSE(r.failed());
+  const double L = reduced_loss(p, th, o.ridge);
+  EXPECT_NEAR(L, r.loss, 1e-12 * L);
+  for (int i = 0; i < 2; ++i) {
+    const double h = 1e-5;
+    Eigen::VectorXd a = th, b = th;
+    a[i] += h, b[i] -= h;
+    const double g = (reduced_loss(p, a, o.ridge) - reduced_loss(p, b, o.ridge)) / (2 * h);
+    EXPECT_LT(std::abs(g), 1e-6 * L) << "parameter " << i;
+  }
+  // And it is a minimum: a step off it in either direction raises the loss.
+  for (int i = 0; i < 2; ++i) {
+    Eigen::VectorXd a = th;
+    a[i] *= 1.01;
+    EXPECT_GT(reduced_loss(p, a, o.ridge), L);
+  }
+}
+
+// Without nonlinear parameters it is one exact linear solve.
+TEST(Varpro, NoNonlinearParametersIsOneLinearSolve) {
+  Separable p;
+  p.q = 0;
+  p.linear = [](const Eigen::VectorXd&, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+    A = (Eigen::MatrixXd(3, 2) << 1, 0, 0, 1, 1, 1).finished();
+    Y = (Eigen::MatrixXd(3, 1) << 1, 2, 3).finished();
+    return true;
+  };
+  p.derivative = [](const Eigen::VectorXd&, const Eigen::MatrixXd&, Eigen::MatrixXd&) { return false; };
+  Eigen::VectorXd th;
+  VarproOptions o;
+  o.ridge = 0;
+  const VarproResult r = variable_projection(p, th, o);
+  EXPECT_EQ(r.iterations, 0);
+  EXPECT_EQ(r.evaluations, 1);
+  EXPECT_NEAR(r.W(0, 0), 1, 1e-14);
+  EXPECT_NEAR(r.W(1, 0), 2, 1e-14);
+  EXPECT_NEAR(r.loss, 0, 1e-24);
+}
+
+// A basis with a column A maps to nothing and two identical columns (the key correction's constants and
+// linear functions do this to a network's features): the ridge keeps the weights bounded and the fit of
+// the data intact, where a plain solve would return huge cancelling weights or fail.
+TEST(Varpro, RidgeKeepsARedundantBasisBounded) {
+  Separable p;
+  p.q = 0;
+  p.linear = [](const Eigen::VectorXd&, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+    const Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(20, 0, 1);
+    A.resize(20, 4);
+    A.col(0) = t;
+    A.col(1) = t;
+    A.col(2).setConstant(1e-300);
+    A.col(3) = t.array().square().matrix();
+    Y = (2 * t + 3 * t.array().square().matrix()).eval();
+    return true;
+  };
+  p.derivative = [](const Eigen::VectorXd&, const Eigen::MatrixXd&, Eigen::MatrixXd&) { return false; };
+  Eigen::VectorXd th;
+  const VarproResult r = variable_projection(p, th, VarproOptions{});
+  EXPECT_LT(r.W.cwiseAbs().maxCoeff(), 10);
+  EXPECT_NEAR(r.W(0, 0) + r.W(1, 0), 2, 1e-6);
+  EXPECT_NEAR(r.W(3, 0), 3, 1e-6);
+  EXPECT_LT(r.loss, 1e-12);
+}
+
+// Non-finite evaluations are failures, not answers.
+TEST(Varpro, NonFiniteBasisFails) {
+  Separable p;
+  p.q = 0;
+  p.linear = [](const Eigen::VectorXd&, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+    A = Eigen::MatrixXd::Constant(2, 1, NAN);
+    Y = Eigen::MatrixXd::Ones(2, 1);
+    return true;
+  };
+  Eigen::VectorXd th;
+  EXPECT_TRUE(variable_projection(p, th, VarproOptions{}).failed());
+}
+
+}  // namespace
+}  // namespace pinnbake::nn
