@@ -72,7 +72,7 @@ TEST(Bake, FallBackKeepsTheOriginalCurveBitForBit) {
 TEST(Bake, AFitStoppedAtItsIterationCapIsCappedWrittenAndPassesStrict) {
   test::TempDir dir;
   BakeOptions o = quick(test::testdata("spring_keys5.gltf").string(), (dir / "out.glb").string());
-  o.cli_settings = {{"lbfgs-iterations", 3}, {"convergence", 0}};
+  o.cli_settings = {{"optimizer", "lbfgs"}, {"lbfgs-iterations", 3}, {"convergence", 0}};
   o.strict = true;
   const RunSummary s = bake_all(o);
   EXPECT_EQ(s.exit, Exit::ok);

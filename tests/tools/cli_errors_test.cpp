@@ -301,7 +301,7 @@ void expect_trained_fall_back(const fs::path& in, const fs::path& tmp, const std
 // omega T = 1e4 within 100 L-BFGS iterations (observed 3.3e4), from a start the pre-training check accepts.
 TEST(CliFallBack, RunawayStiffnessInTrainingKeepsTheOriginalCurve) {
   TempDir tmp;
-  expect_trained_fall_back(testdata("spring_linear.gltf"), tmp.path, "--gravity 1e9,0,0 --lbfgs-iterations 100",
+  expect_trained_fall_back(testdata("spring_linear.gltf"), tmp.path, "--gravity 1e9,0,0 --optimizer lbfgs --lbfgs-iterations 100",
                            "stiffness ran away");
 }
 
@@ -317,7 +317,7 @@ TEST(CliFallBack, ACurveBeyondFloat32KeepsTheOriginalCurve) {
                                 test::FLOAT, "VEC3", 4);
   g.animate(n, "translation", times, values);
   g.write_embedded(tmp / "big.gltf");
-  expect_trained_fall_back(tmp / "big.gltf", tmp.path, "--lbfgs-iterations 100", "not finite in float32");
+  expect_trained_fall_back(tmp / "big.gltf", tmp.path, "--optimizer lbfgs --lbfgs-iterations 100", "not finite in float32");
 }
 
 }  // namespace

@@ -84,16 +84,18 @@ TEST_F(DemoBake, ReportSaysHowEachCurveWasMade) {
     EXPECT_EQ(n["animation"], 0);
     EXPECT_EQ(n["model"], "spring");
     EXPECT_EQ(n["mode"], "exact");
-    EXPECT_EQ(n["status"], "ok");  // every fit stops on its own, before the L-BFGS cap
+    EXPECT_EQ(n["status"], "ok");  // every fit stops on its own, at its optimality test
     EXPECT_EQ(n["keys"].get<int>(), m.keys);
     EXPECT_EQ(n["holds"], 0);
     EXPECT_LE(n["rms_key_miss"].get<double>(), n["max_key_miss"].get<double>());
     EXPECT_LE(n["max_key_miss"].get<double>(), 1e-4);  // the built-in --key-tolerance
     EXPECT_EQ(n["solver"], m.solver);
     const bool trained = std::string(m.solver) == "trained";
-    // The closed form runs no iteration; training does (and stops before the built-in cap of 1000).
-    EXPECT_EQ(n["iterations"]["lbfgs"].get<int>() > 0, trained);
-    EXPECT_LT(n["iterations"]["lbfgs"].get<int>(), 1000);
+    // The closed form runs no iteration; training does (variable projection: a linear solve and a few
+    // Gauss-Newton steps in the physics).
+    const int iterations = n["iterations"].value("varpro", 0) + n["iterations"]["lbfgs"].get<int>();
+    EXPECT_EQ(iterations > 0, trained);
+    EXPECT_LT(iterations, 100);
     // Every node has keys enough for the frequency and the damping (>= 5 per axis): the closed form
     // estimates them, training learns them.
     for (const char* p : {"omega", "stiffness", "damping"}) EXPECT_EQ(n["parameters"][p]["source"], trained ? "learned" : "estimated") << p;
@@ -216,7 +218,7 @@ nlohmann::json reproducible(nlohmann::json j) {
 TEST_F(DemoBake, JobsAndRepeatedRunsGiveIdenticalBytes) {
   int trained = 0;
   const nlohmann::json rep = read_json(report());
-  for (const nlohmann::json& n : rep["files"][0]["nodes"]) trained += n["iterations"]["lbfgs"].get<int>() > 0;
+  for (const nlohmann::json& n : rep["files"][0]["nodes"]) trained += n["iterations"].value("varpro", 0) + n["iterations"]["lbfgs"].get<int>() > 0;
   ASSERT_GE(trained, 2);
   TempDir tmp;
   for (const char* jobs : {"1", "2"}) {
