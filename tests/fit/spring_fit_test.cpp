@@ -765,8 +765,7 @@ TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
 // Path: trained. The stiffness and damping the fit learns are the oracle's (its own search over them,
 // on a coarser grid to keep the test short: 1e-5 of the curve), on a damped track and a CUBICSPLINE track
 // of the corpus. Measured: both within 1e-4 relative. Fails with the ridge off (nn::VarproOptions::ridge
-// = 0: the damped track's stiffness then comes out 5e-3 off) or with the stop loosened to
-// nn::VarproOptions::tolerance = 1e-3.
+// = 0: the damped track's stiffness then came out 5e-3 off).
 TEST(FitSpring, CorpusTracksLearnTheOraclesStiffnessAndDamping) {
   const std::vector<corpus::Track> all = corpus::tracks(3, 0);
   for (const char* name : {"damped-1", "cubicspline-3"}) {
