@@ -75,6 +75,7 @@ json node_json(const NodeResult& n) {
   }
   j[field::kIterations] = {{field::kAdam, r.adam_iterations}, {field::kLbfgs, r.lbfgs_iterations}, {field::kEvaluations, r.evaluations}};
   if (r.lm_iterations > 0) j[field::kIterations][field::kLm] = r.lm_iterations;
+  if (r.varpro_iterations > 0) j[field::kIterations][field::kVarpro] = r.varpro_iterations;
   if (!r.optimizer.empty()) j[field::kOptimizer] = r.optimizer;
   j[field::kSeconds] = finite_or_null(r.seconds);
   return j;
@@ -203,7 +204,7 @@ std::string summary_table(const FileResult& f) {
     std::snprintf(line, sizeof line, "  %-24.24s %-11s %-11s %-11s %5d %7d %10s %8s %6d %7.1f  %-11s %s\n",
                   table_name(n).c_str(), gltf::to_string(n.path), n.fit.model().c_str(),
                   fitted && !r.solver.empty() ? r.solver.c_str() : "-", n.keys, n.samples,
-                  format_number("%.3g", n.max_key_miss).c_str(), moved.c_str(), r.adam_iterations + r.lbfgs_iterations + r.lm_iterations,
+                  format_number("%.3g", n.max_key_miss).c_str(), moved.c_str(), r.adam_iterations + r.lbfgs_iterations + r.lm_iterations + r.varpro_iterations,
                   1e3 * r.seconds, to_string(n.status), params.empty() ? "-" : params.c_str());
     out += line;
   }

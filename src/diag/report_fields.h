@@ -68,6 +68,7 @@ inline constexpr const char* kWhy = "why";
 inline constexpr const char* kAdam = "adam";
 inline constexpr const char* kLbfgs = "lbfgs";
 inline constexpr const char* kLm = "lm";
+inline constexpr const char* kVarpro = "varpro";
 inline constexpr const char* kEvaluations = "evaluations";
 
 // The node fields the page's script reads from its per-track data (diag/html.cpp tracks_json keys them by
