@@ -115,6 +115,9 @@ fit::FitSettings fit_settings(const ExploreRun& r) {
   // alone as the thesis trains it (--network-alone): the baseline alone already solves a problem whose
   // keys lie on a spring, whatever the setting under study.
   s.baseline = r.baseline;
+  // The network alone is the thesis's network and optimiser; the bake's path takes the bake's (whose
+  // trained fits are variable projection, which an L-BFGS iteration budget does not bound).
+  if (!r.baseline) s.optimizer = fit::Optimizer::lbfgs;
   return s;
 }
 
@@ -155,7 +158,7 @@ Fitted fit_run(const ExploreRun& r, const fit::Problem* given, double fit_second
   const fit::Fit f = fit::fit_spring(p, s);
   const fit::FitReport& rep = f.report;
   row.seconds = rep.seconds;
-  row.iterations = rep.adam_iterations + rep.lbfgs_iterations;
+  row.iterations = rep.adam_iterations + rep.lbfgs_iterations + rep.lm_iterations + rep.varpro_iterations;
   row.message = rep.message;
   if (rep.status == fit::FitStatus::diverged) {
     row.status = "diverged";
