@@ -480,6 +480,18 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
   // where a relative loss change would keep polishing a residual far below anything visible.
   Eigen::MatrixXd last_values = trainer.grid_values(x);
   int quiet_windows = 0;
+  // After each iteration of any optimiser: the time budget, then the observer.
+  auto within_budget = [&] {
+    if (s.max_seconds > 0 && seconds_since(started) > s.max_seconds) {
+      out.capped = stopped = true;
+      return false;
+    }
+    if (observer && !observer(iteration, x)) {
+      stopped = true;
+      return false;
+    }
+    return true;
+  };
   nn::IterationCallback callback = [&](int, double) {
     ++iteration;
     maybe_snapshot(false);
@@ -493,15 +505,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
         return false;
       }
     }
-    if (s.max_seconds > 0 && seconds_since(started) > s.max_seconds) {
-      out.capped = stopped = true;
-      return false;
-    }
-    if (observer && !observer(iteration, x)) {
-      stopped = true;
-      return false;
-    }
-    return true;
+    return within_budget();
   };
 
   if (observer && !observer(0, x)) stopped = true;
@@ -524,15 +528,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     const nn::VarproResult r = trainer.varpro(x, vo, [&](int) {
       ++iteration;
       maybe_snapshot(false);
-      if (s.max_seconds > 0 && seconds_since(started) > s.max_seconds) {
-        out.capped = stopped = true;
-        return false;
-      }
-      if (observer && !observer(iteration, x)) {
-        stopped = true;
-        return false;
-      }
-      return true;
+      return within_budget();
     });
     ++iteration;
     out.varpro_iterations = r.iterations + 1;
