@@ -85,6 +85,10 @@ class Trainer {
       : pr_(pr), s_(s), model_(*pr.model), con_(*pr.constraint), net_(s.network), P_(net_.num_params()),
         Q_(model_.num_params()) {
     init(c_, pr.collocation);
+    // The least-squares paths (residuals, varpro) weigh point j's residual by sqrt(w_j).
+    root_weights_.resize(c_.n);
+    for (int j = 0; j < c_.n; ++j)
+      root_weights_[j] = std::sqrt(pr.collocation_weights.empty() ? 1.0 / c_.n : pr.collocation_weights[static_cast<std::size_t>(j)]);
     init(g_, pr.grid);
     init(k_, con_.key_points());
     const int G = g_.n;
@@ -151,11 +155,9 @@ class Trainer {
     physics::LinearResidual lr;
     if (!model_.linear_residual(c_.f, theta, pr_.weights, &lr)) return false;
     const int n = c_.n, O = model_.outputs(), S = 3;
-    std::vector<double> sw(static_cast<std::size_t>(n));
-    for (int j = 0; j < n; ++j)
-      sw[static_cast<std::size_t>(j)] = std::sqrt(pr_.collocation_weights.empty() ? 1.0 / n : pr_.collocation_weights[static_cast<std::size_t>(j)]);
+    const Eigen::VectorXd& sw = root_weights_;
     R.resize(static_cast<Eigen::Index>(O) * n);
-    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(O) * j, O) = sw[static_cast<std::size_t>(j)] * lr.r.col(j);
+    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(O) * j, O) = sw[j] * lr.r.col(j);
     if (!Jt) return R.allFinite();
     net_.jacobian(p, c_.input, 2, jn_);
     const int m = c_.net_n;
@@ -171,21 +173,21 @@ class Trainer {
         auto col = Jt->col(o + static_cast<Eigen::Index>(O) * j).head(P_);
         col = lr.coef[0] * rows.col(j);
         for (int s = 1; s < S; ++s) col += lr.coef[static_cast<std::size_t>(s)] * rows.col(static_cast<Eigen::Index>(s) * n + j);
-        col *= sw[static_cast<std::size_t>(j)];
+        col *= sw[j];
       }
     }
     // Without learned physics (Q_ = 0) dtheta is empty: no row of it may be taken.
     if (Q_ > 0)
       for (int j = 0; j < n; ++j)
         for (int o = 0; o < O; ++o)
-          Jt->col(o + O * j).tail(Q_) = sw[static_cast<std::size_t>(j)] * lr.dtheta.row(o + O * j).transpose();
+          Jt->col(o + O * j).tail(Q_) = sw[j] * lr.dtheta.row(o + O * j).transpose();
     return R.allFinite() && Jt->allFinite();
   }
 
   // Variable projection (TrainSettings::optimizer varpro): every layer but the last stays at x, the output
   // layer is solved exactly for each value of the model's parameters, those by Gauss-Newton on the projected
-  // residual. The features are the last hidden layer's streams at the points (a copy of the network whose
-  // output layer is the identity) and a constant (the output bias), each through the constraint's linear map
+  // residual. The features are the one hidden layer's tanh and its two derivatives at the points (written out
+  // below) and a constant (the output bias), each through the constraint's linear map
   // and weighed by sqrt(quadrature weight): Psi_s (n x p) per stream s. For model parameters theta the
   // residual of output o is sum_s coef_s(theta) (g_s + Psi_s w_o) - c_o(theta) with g the field at N = 0:
   // A = sum_s coef_s Psi_s, shared by the outputs, and Y's column o = -r(o, :) at N = 0 (nn/varpro.h).
@@ -210,9 +212,7 @@ class Trainer {
     con_.linear_wrap(*c_.table, Hb, 2, &psi);
     physics::Streams g;
     con_.wrap(*c_.table, Eigen::MatrixXd::Zero(O, S * m), 2, &g);
-    Eigen::VectorXd sw(n);
-    for (int j = 0; j < n; ++j)
-      sw[j] = std::sqrt(pr_.collocation_weights.empty() ? 1.0 / n : pr_.collocation_weights[static_cast<std::size_t>(j)]);
+    const Eigen::VectorXd& sw = root_weights_;
     std::vector<Eigen::MatrixXd> Psi(S);  // n x p, weighted
     for (int st = 0; st < S; ++st) Psi[static_cast<std::size_t>(st)] = sw.asDiagonal() * psi.middleCols(static_cast<Eigen::Index>(st) * n, n).transpose();
     physics::LinearResidual lr;
@@ -372,6 +372,7 @@ class Trainer {
   nn::Mlp net_;
   int P_, Q_;
   PointSet c_, g_, k_;
+  Eigen::VectorXd root_weights_;  // sqrt of each collocation point's quadrature weight
   nn::Workspace eval_ws_;  // evaluate's, shared by the point sets
   int columns_ = 0;
   std::vector<int> column_of_;
