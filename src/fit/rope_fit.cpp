@@ -68,6 +68,8 @@ namespace {
 // shoot_parameters: the forward-difference step in log c and softplus^-1 gamma, and the iteration cap.
 constexpr double kShootingStep = 1e-6;
 constexpr int kShootingIterations = 50;
+// shoot_clip: the first span, s (a fraction of a swing: the misses stay close to linear in the values).
+constexpr double kShotFirstHorizon = 0.25;
 
 // The curve under one window's network, in the window's units (physics/rope.h): with a trajectory, the
 // integrator's chain from the window's start state (positions y, y', y'') and the tensions of its strains;
@@ -279,7 +281,7 @@ struct WindowSetup final : RopeWindowProblem {
     base.S = S;
     base.center = center;
     base.rest = c.rest;
-    baseline = s.baseline && (p.keys.empty() || s.learn_wave_speed || s.learn_damping);
+    baseline = s.baseline && (p.keys.empty() || s.learn_wave_speed || s.learn_damping || s.keyed_baseline);
     zero_output = baseline;
     if (baseline || p.external) {
       physics::ChainSpec spec = rope_chain_spec(p, s);
@@ -391,26 +393,30 @@ std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const Ro
   return w;
 }
 
-// The learned wave speed and damping a keyed window (starting at window_start, ending at t1) starts from:
-// Levenberg-Marquardt (nn/optim.h) on the misses of the integrator's chain (physics/chain.h
-// ChainTrajectory, the baseline under the network) from the fitted `state` at t0 (kShootingHorizon before
-// the window, or the clip start) to the keys in (t0, t1], over the parameters learned (log c, softplus^-1 gamma),
-// from `now`'s values, the Jacobian by forward differences. The baseline then starts on the keys (when some
-// integrator reaches them), so the network has little to add and the window stops on its own: L-BFGS moving
-// the parameters and the network together from the previous window's values crawls (bench/README.md).
-// The step is held fixed over the solve (the trajectory's step count would jump with c and the differences
-// with it).
-RopeSettings shoot_parameters(const RopeProblem& p, const RopeSettings& now, const physics::ChainState& state, double t0, double t1) {
-  std::vector<const NodeKey*> keys;
+// Whether the keys in (t0, t1] cover every node below the top.
+bool keys_cover_every_node(const RopeProblem& p, double t0, double t1) {
   const double eps = kKeyTauEpsilon * (t1 - t0);
   std::vector<bool> keyed(p.rest.size() + 1, false);
   for (const NodeKey& k : p.keys)
-    if (k.time > t0 + eps && k.time <= t1 + eps) {
-      keys.push_back(&k);
-      keyed[static_cast<std::size_t>(k.node)] = true;
-    }
+    if (k.time > t0 + eps && k.time <= t1 + eps) keyed[static_cast<std::size_t>(k.node)] = true;
+  return std::find(keyed.begin() + 1, keyed.end(), false) == keyed.end();
+}
+
+// The learned wave speed and damping that best explain the keys in (t0, t1] (on whichever nodes carry
+// them): Levenberg-Marquardt (nn/optim.h) on the misses of the integrator's chain (physics/chain.h
+// ChainTrajectory, the baseline under the network) from `state` at t0, over the parameters learned
+// (log c, softplus^-1 gamma), from `now`'s values, the Jacobian by forward differences. The baseline then
+// starts on the keys (when some integrator reaches them), so the network has little to add and the window
+// stops on its own: L-BFGS moving the parameters and the network together from the previous window's
+// values crawls (bench/README.md). The step is held fixed over the solve (the trajectory's step count
+// would jump with c and the differences with it).
+RopeSettings shoot_parameters(const RopeProblem& p, const RopeSettings& now, const physics::ChainState& state, double t0, double t1) {
+  std::vector<const NodeKey*> keys;
+  const double eps = kKeyTauEpsilon * (t1 - t0);
+  for (const NodeKey& k : p.keys)
+    if (k.time > t0 + eps && k.time <= t1 + eps) keys.push_back(&k);
   const bool learn_c = now.learn_wave_speed && !now.inextensible, learn_g = now.learn_damping;
-  if (!(learn_c || learn_g) || std::find(keyed.begin() + 1, keyed.end(), false) != keyed.end()) return now;
+  if (!(learn_c || learn_g) || keys.empty()) return now;
   physics::ChainSpec base = rope_chain_spec(p, now);
   if (now.inextensible) base.wave_speed = kInextensibleBaselineSpeed;  // the baseline's (damping alone learned)
   const double lmin = *std::min_element(p.rest.begin(), p.rest.end());
@@ -459,6 +465,19 @@ RopeSettings shoot_parameters(const RopeProblem& p, const RopeSettings& now, con
   if (learn_c) out.wave_speed = sp.wave_speed;
   if (learn_g) out.damping = sp.damping;
   return out;
+}
+
+// The learned values that best explain every key of the clip: shoot_parameters from the clip's start state
+// over the keys up to kShotFirstHorizon after the start, then over twice that span from the values found,
+// and so on to the clip's end. Over a short span the misses are nearly linear in the values even far from
+// them, and each longer span starts near its optimum, so the solve over the whole clip (the costly one)
+// takes a few iterations (bench/README.md RopeLearn).
+RopeSettings shoot_clip(const RopeProblem& p, RopeSettings now) {
+  for (double span = kShotFirstHorizon;; span *= 2) {
+    const double end = std::min(p.end_time, p.start_time + span);
+    now = shoot_parameters(p, now, p.start, p.start_time, end);
+    if (end >= p.end_time) return now;
+  }
 }
 
 void check_problem(const RopeProblem& p) {
@@ -757,12 +776,29 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   bool failed = false;
   std::string why;  // of a failure, when not the loss
   const auto windows = windows_of(p, s);
+  // Windows whose keys leave some node free (one or two keyed nodes) do not pin the parameters: a window's
+  // keys on one node are three numbers, which some wild pair of values meets exactly. Such a chain's values
+  // start at the integrator's fit to every key of the clip from its start state (shoot_clip), and those
+  // windows hold them (train the network alone, on the integrator at those values); windows whose keys
+  // cover every node still shoot and train them.
+  const auto covered = [&](std::size_t w) { return keys_cover_every_node(p, windows[w].first, windows[w].first + windows[w].second); };
+  const bool learning = (s.learn_wave_speed && !s.inextensible) || s.learn_damping;
+  bool some_partial = false;
+  for (std::size_t w = 0; w < windows.size(); ++w) some_partial = some_partial || !covered(w);
+  const bool clip_shot = s.shoot_parameters && learning && !p.keys.empty() && some_partial;
+  if (clip_shot) now = shoot_clip(p, now);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
-    if (s.shoot_parameters) now = shoot_parameters(p, now, state, windows[w].first, windows[w].first + windows[w].second);
+    if (s.shoot_parameters && covered(w)) now = shoot_parameters(p, now, state, windows[w].first, windows[w].first + windows[w].second);
+    const bool hold = clip_shot && !covered(w);
+    RopeSettings window_settings = now;
+    if (hold) {
+      window_settings.learn_wave_speed = window_settings.learn_damping = false;
+      window_settings.keyed_baseline = true;
+    }
     const std::unique_ptr<RopeWindowProblem> made =
-        window_problem(p, now, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
+        window_problem(p, window_settings, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
     const RopeWindowProblem& setup = *made;
-    TrainSettings wts = window_train_settings(now, setup);
+    TrainSettings wts = window_train_settings(window_settings, setup);
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);
@@ -791,8 +827,8 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     state.v = end_v[0];
     if (s.diagnostics) add_chain_columns(p, setup, fit, t.x.data() + t.network_params, &rep.chain);
     const physics::RopeConstants learned = setup.resolve(t.x.data() + t.network_params);
-    if (s.learn_wave_speed) now.wave_speed = std::sqrt(learned.omega2) * setup.S / setup.T;
-    if (s.learn_damping) now.damping = learned.gamma / setup.T;
+    if (s.learn_wave_speed && !hold) now.wave_speed = std::sqrt(learned.omega2) * setup.S / setup.T;
+    if (s.learn_damping && !hold) now.damping = learned.gamma / setup.T;
     const bool ran_away = (s.learn_wave_speed && !(now.wave_speed > 0 && now.wave_speed <= kMaxLearnedWaveSpeed)) ||
                           (s.learn_damping && !(now.damping >= 0 && std::isfinite(now.damping)));
     if (!failed && ran_away) {

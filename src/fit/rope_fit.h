@@ -94,6 +94,10 @@ struct RopeSettings {
   // keys' misses correct; it brings the learned values closer to the keys' (tests/fit/rope_fit_test.cpp
   // checks the learned wave speed and damping).
   bool baseline = true;
+  // The baseline under keys below the top with set physics too. fit_rope sets it for the windows that hold
+  // values fitted to the clip's keys (shoot_parameters, below): the integrator then knows the keys through
+  // its physics.
+  bool keyed_baseline = false;
   double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (larger weights trained worse)
   bool diagnostics = true;
   // Train the wave speed / damping with the networks, started from wave_speed / damping; each window starts
@@ -104,9 +108,13 @@ struct RopeSettings {
   // bottom node alone gives the wave speed roughly and the damping not at all).
   bool learn_wave_speed = false;
   bool learn_damping = false;
-  // Learning windows with keys start their parameters at the integrator's least-squares fit to the
-  // window's keys (Levenberg-Marquardt over the learned parameters, fit/rope_fit.cpp shoot_parameters),
-  // the baseline at those values; false: at the previous window's values, as L-BFGS left them.
+  // Learning windows whose keys cover every node below the top start their parameters at the integrator's
+  // least-squares fit to the window's keys (Levenberg-Marquardt over the learned parameters,
+  // fit/rope_fit.cpp shoot_parameters), the baseline at those values. A chain with windows whose keys
+  // leave some node free (keys on one or two nodes) first fits them to every key of the clip through the
+  // integrator from the clip's start (shoot_clip), and those windows hold that fit (the network trains
+  // alone, on the integrator at those values): one window's keys on one node do not pin them. false: every
+  // window starts at the previous window's values, as L-BFGS left them.
   bool shoot_parameters = true;
   // soft: the keys below the top are penalties of weight w_keys against the momentum's w_momentum, as the
   // spring's soft keys (fit/settings.h) at unit mass (the rope's momentum is per unit mass); the top and each

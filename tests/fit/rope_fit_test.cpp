@@ -194,6 +194,72 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
 }
 
+// Path: trained, learned wave speed and damping, exact keys on one or two nodes below the top (the bottom;
+// the middle and the bottom) every 0.125 s from the truth integrator, the fit started at 50 m/s, 1/s. No
+// window's keys cover every node, so the chain's values start at the integrator's least-squares fit to
+// every key of the clip from its start (shoot_clip), and every window holds them and trains the network
+// alone on the integrator at those values. Independent truth: the integrator that made the keys; the fit
+// must recover its c and gamma and follow it between the keys. Measured (bottom; middle + bottom):
+// 30.0138, 30.0127 m/s (the shooting integrator is RK4, the keys' Verlet), 2.00015, 2.00012/s, 0.012 % and 0.004 %
+// of the length from the truth, 2,040 and 1,820 iterations, no window capped. Fails with the clip's shot
+// skipped (L-BFGS moving the values from 50 m/s, 1/s: 27.2 m/s, 1.67/s, capped), with each window shooting
+// its own keys (the damping runs to 0 or 25/s, the chain stretches 23 %) or with the windows training the
+// values after the shot (they wander: 1.9915/s, twice the iterations).
+void expect_learned_from(const std::vector<int>& nodes) {
+  const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
+  const RopeProblem p = keyed_by_integrator(truth, nodes, 0.125);
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  RopeSettings start = s;
+  start.learn_wave_speed = start.learn_damping = false;
+  const double d = distance_to(fit, p, truth), off_start = distance_to(fit, p, start);
+  std::printf("keyed on %zu nodes: c = %.4f, gamma = %.5f, %.2f s, %d its, key miss %.2g m, stretch %.2f %%, %.4f %% from the truth, "
+              "%.2f %% from the start's integrator\n",
+              nodes.size(), fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lbfgs_iterations,
+              fit.report.max_key_miss, 100 * fit.max_stretch, 100 * d / kLength, 100 * off_start / kLength);
+  EXPECT_TRUE(fit.report.parameter("wave_speed")->learned);
+  EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.02);
+  EXPECT_NEAR(fit.report.value("damping"), truth.damping, 0.001);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_LT(d, 0.0003 * kLength);
+  EXPECT_GT(off_start, 0.05 * kLength);
+  EXPECT_LT(fit.max_stretch, 0.035);
+  EXPECT_FALSE(fit.report.capped);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
+}
+TEST(RopeFit, LearnsWaveSpeedAndDampingFromTheBottomsKeys) { expect_learned_from({kNodes - 1}); }
+TEST(RopeFit, LearnsWaveSpeedAndDampingFromTwoNodesKeys) { expect_learned_from({4, kNodes - 1}); }
+
+// Path: trained, as above on the bottom's keys, the one at t = 1 s moved by hand 1 cm sideways, off every
+// integrator's path. No exact truth: the key is met exactly (the Ansatz bends the chain to it), the values
+// stay near the other keys' (the clip's shot weighs all 16 keys), the chain stretches no more than the
+// unmoved one and the physics residual stays bounded. Measured: key miss 2e-16 m, 29.887 m/s, 1.9973/s,
+// stretch 3.33 %, momentum 8.3e-4, 0.59 % of the length from the truth over the clip (the key itself is
+// 0.57 % off). The windows from the moved key on run to the iteration cap (L-BFGS crawls on the bend the
+// key asks for; the all-keyed chain's moved key does the same), so the cap is not asserted here. Fails with
+// the key left out of the Ansatz (centimetre misses), with the clip's shot skipped (27.2 m/s from the bottom's
+// keys) or with each window shooting its own keys (wild values, 15-23 % stretch).
+TEST(RopeFit, MovedBottomKeyIsMet) {
+  const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
+  RopeProblem p = keyed_by_integrator(truth, {kNodes - 1}, 0.125);
+  for (NodeKey& k : p.keys)
+    if (std::abs(k.time - 1.0) < 1e-9) k.position += Eigen::Vector3d(0.01, 0, 0);
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  const double d = distance_to(fit, p, truth);
+  std::printf("moved bottom key: c = %.4f, gamma = %.4f, %.2f s, %d its, capped %d, key miss %.2g m, stretch %.2f %%, momentum %.3g, "
+              "%.3f %% from the truth\n",
+              fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lbfgs_iterations,
+              static_cast<int>(fit.report.capped), fit.report.max_key_miss, 100 * fit.max_stretch, fit.report.final_loss.get("momentum"),
+              100 * d / kLength);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.3);
+  EXPECT_NEAR(fit.report.value("damping"), truth.damping, 0.01);
+  EXPECT_LT(fit.max_stretch, 0.035);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), 2e-3);
+  EXPECT_LT(d, 0.01 * kLength);
+}
+
 // Path: as above, with the key on node 4 at t = 1 s moved by hand 1 cm sideways, off every integrator's
 // path: the fit meets it exactly (the keys' Ansatz bends the chain to it), and the physics residual stays
 // bounded. Truth: the integrator that made the other keys; before the moved key the fit follows it, after
