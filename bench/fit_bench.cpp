@@ -206,8 +206,10 @@ void RopeFit(benchmark::State& state) {
 // Learning the wave speed and damping (fit/rope_fit.h RopeSettings::learn_*) on the same chain: keys every
 // 0.125 s from the integrator at c = 30 m/s, gamma = 2/s, the fit started at 50 m/s and 1/s. Arg: keyed, the
 // nodes below the top that carry keys (1: the bottom; 2: the middle and the bottom; 7: every one); shoot, the
-// windows' parameter start (1: the integrator's least-squares fit to the window's keys, the default; 0: the
-// previous window's values, L-BFGS moving them with the network).
+// parameters' start (1, the default: the integrator's least-squares fit to each window's keys when they
+// cover every node, else to every key of the clip, held by the windows; 0: the previous window's values,
+// L-BFGS moving them with the network). Counters: distance_pct to the integrator at the learned values,
+// truth_pct to the one that made the keys.
 void RopeLearn(benchmark::State& state) {
   fit::RopeProblem p = rope_chain();
   fit::RopeSettings truth;
@@ -228,6 +230,16 @@ void RopeLearn(benchmark::State& state) {
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
+  // The distance to the integrator that made the keys (the truth), over nodes and 120 frames per second.
+  std::vector<double> frames;
+  for (int j = 0; j <= 240; ++j) frames.push_back(2.0 * j / 240);
+  std::vector<std::vector<Eigen::Vector3d>> pos;
+  f.curve->evaluate(frames, &pos);
+  const auto made = fit::integrate_rope(p, truth, frames);
+  double truth_distance = 0;
+  for (std::size_t j = 0; j < frames.size(); ++j)
+    for (std::size_t i = 0; i < pos[j].size(); ++i) truth_distance = std::max(truth_distance, (pos[j][i] - made[j][i]).norm());
+  state.counters["truth_pct"] = 100 * truth_distance / 1.75;
   state.counters["c"] = f.report.value("wave_speed");
   state.counters["gamma"] = f.report.value("damping");
   state.counters["key_miss"] = f.report.max_key_miss;
