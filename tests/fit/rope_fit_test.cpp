@@ -236,9 +236,9 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromTwoNodesKeys) { expect_learned_from({
 // unmoved one and the physics residual stays bounded. Measured: key miss 2e-16 m, 29.887 m/s, 1.9973/s,
 // stretch 3.33 %, momentum 8.3e-4, 0.59 % of the length from the truth over the clip (the key itself is
 // 0.57 % off). The windows from the moved key on run to the iteration cap (L-BFGS crawls on the bend the
-// key asks for; the all-keyed chain's moved key does the same), so the cap is not asserted here. Fails with
+// key asks for), so the cap is not asserted here. Fails with
 // the key left out of the Ansatz (centimetre misses), with the clip's shot skipped (27.2 m/s from the bottom's
-// keys) or with each window shooting its own keys (wild values, 15-23 % stretch).
+// keys) or with each window shooting its own keys (wild values: 25.5 m/s, 3.8/s at the clip end unmoved).
 TEST(RopeFit, MovedBottomKeyIsMet) {
   const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
   RopeProblem p = keyed_by_integrator(truth, {kNodes - 1}, 0.125);
