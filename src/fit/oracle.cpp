@@ -1,10 +1,11 @@
 #include "fit/oracle.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Sparse>
 #include <Eigen/SparseLU>
 #include <algorithm>
 #include <cmath>
-#include <functional>
 
 namespace pinnbake::fit {
 
@@ -72,156 +73,170 @@ int node_of(const Grid& g, double tau) {
 
 using Triplets = std::vector<Eigen::Triplet<double>>;
 
-// The optimal curve at fixed omega2, gamma on grid g; J and the solution into out.
-bool solve_fixed(const std::vector<UnitKey>& keys, const OracleSpring& sp, const Grid& g, Optimum& out) {
-  const int n = static_cast<int>(g.tau.size());
-  const int unknowns = n + (sp.learn_anchor ? 1 : 0);
-  // Residual rows: A x - b per axis (b differs by axis only in gravity: b = sqrt(w) g_axis).
-  Triplets A;
-  std::vector<double> row_weight;  // sqrt(w) per row
-  int rows = 0;
-  for (const Stretch& st : g.stretches)
-    for (int local = 0; local <= st.cells; ++local) {
-      const double w = (local == 0 || local == st.cells ? 0.5 : 1.0) * st.h, sw = std::sqrt(w);
+// The KKT system of one grid (and anchor mode): the augmented system
+//     [I A 0; A' 0 C'; 0 C 0] [s; x; mu] = [b; 0; d],   s = b - A x the weighted residual,
+// A = A2 + gamma A1 + omega2 A0 affine in the parameters (A0 the nodes' own values), C the key and
+// continuity constraints. A learned anchor is a level e added to the curve: with f = h + e and
+// e = a + g / omega2 the residual is h'' + gamma h' + omega2 h, and e enters only the position keys'
+// constraints h(tau_k) + e = y_k (a column of C, not a dense column of A); then a = e - g / omega2. Its sparsity pattern does not depend on (omega2, gamma), so the
+// fill-reducing ordering is computed once per grid and each parameter value costs one numeric factorisation.
+class Kkt {
+ public:
+  Kkt(const std::vector<UnitKey>& keys, const Grid& g, bool learn_anchor) : g_(g), learn_anchor_(learn_anchor) {
+    n_ = static_cast<int>(g.tau.size());
+    unknowns_ = n_ + (learn_anchor ? 1 : 0);
+    for (const Stretch& st : g.stretches)
+      for (int local = 0; local <= st.cells; ++local) {
+        const double w = (local == 0 || local == st.cells ? 0.5 : 1.0) * st.h, sw = std::sqrt(w);
+        const Stencil s = stencil(st, local);
+        const int i = st.first + local;
+        for (std::size_t j = 0; j < s.at.size(); ++j)
+          entries_.push_back({rows_, i + s.at[j], sw * s.d2[j], sw * s.d1[j], s.at[j] == 0 ? sw : 0.0});
+        row_weight_.push_back(sw);
+        ++rows_;
+      }
+    auto derivative_row = [&](const Stretch& st, int local, double sign) {
       const Stencil s = stencil(st, local);
-      const int i = st.first + local;
-      for (std::size_t j = 0; j < s.at.size(); ++j) {
-        double c = s.d2[j] + sp.gamma * s.d1[j];
-        if (s.at[j] == 0) c += sp.omega2;
-        if (c != 0) A.emplace_back(rows, i + s.at[j], sw * c);
-      }
-      if (sp.learn_anchor) A.emplace_back(rows, n, -sw * sp.omega2);
-      row_weight.push_back(sw);
-      ++rows;
+      for (std::size_t j = 0; j < s.at.size(); ++j)
+        if (s.d1[j] != 0) C_.emplace_back(static_cast<int>(d_.size()), st.first + local + s.at[j], sign * s.d1[j]);
+    };
+    bool any_position = false;
+    for (const UnitKey& k : keys) {
+      if (!k.has_position) continue;
+      C_.emplace_back(static_cast<int>(d_.size()), node_of(g, k.tau), 1.0);
+      if (learn_anchor) C_.emplace_back(static_cast<int>(d_.size()), n_, 1.0);
+      d_.push_back(k.y);
+      any_position = true;
     }
-  // Constraints C x = d (per axis right-hand sides).
-  Triplets C;
-  std::vector<Eigen::Vector3d> d;
-  auto derivative_row = [&](const Stretch& st, int local, double sign) {
-    const Stencil s = stencil(st, local);
-    for (std::size_t j = 0; j < s.at.size(); ++j)
-      if (s.d1[j] != 0) C.emplace_back(static_cast<int>(d.size()), st.first + local + s.at[j], sign * s.d1[j]);
-  };
-  bool any_position = false;
-  for (const UnitKey& k : keys) {
-    if (!k.has_position) continue;
-    C.emplace_back(static_cast<int>(d.size()), node_of(g, k.tau), 1.0);
-    d.push_back(k.y);
-    any_position = true;
-  }
-  // Without a position key and with a learned anchor every level is as good as any other.
-  if (!any_position && sp.learn_anchor) return false;
-  const int S = static_cast<int>(g.stretches.size());
-  for (int b = 0; b <= S; ++b) {
-    const int node = b == 0 ? 0 : g.stretches[static_cast<std::size_t>(b - 1)].first + g.stretches[static_cast<std::size_t>(b - 1)].cells;
-    const UnitKey* vk = nullptr;
-    for (const UnitKey& k : keys)
-      if (k.has_velocity && node_of(g, k.tau) == node) vk = &k;
-    if (vk) {
-      if (b > 0) {
-        derivative_row(g.stretches[static_cast<std::size_t>(b - 1)], g.stretches[static_cast<std::size_t>(b - 1)].cells, 1);
-        d.push_back(vk->v);
-      }
-      if (b < S) {
-        derivative_row(g.stretches[static_cast<std::size_t>(b)], 0, 1);
-        d.push_back(vk->v);
-      }
-    } else if (b > 0 && b < S) {  // f' continuous across the breakpoint
-      derivative_row(g.stretches[static_cast<std::size_t>(b - 1)], g.stretches[static_cast<std::size_t>(b - 1)].cells, 1);
-      derivative_row(g.stretches[static_cast<std::size_t>(b)], 0, -1);
-      d.push_back(Eigen::Vector3d::Zero());
-    }
-  }
-  const int m = static_cast<int>(d.size());
-  // The augmented system [I A 0; A' 0 C'; 0 C 0] [s; x; mu] = [b; 0; d], s = b - A x the residual.
-  const int N = rows + unknowns + m;
-  Triplets K;
-  K.reserve(rows + 2 * A.size() + 2 * C.size());
-  for (int r = 0; r < rows; ++r) K.emplace_back(r, r, 1.0);
-  for (const auto& t : A) {
-    K.emplace_back(t.row(), rows + t.col(), t.value());
-    K.emplace_back(rows + t.col(), t.row(), t.value());
-  }
-  for (const auto& t : C) {
-    K.emplace_back(rows + unknowns + t.row(), rows + t.col(), t.value());
-    K.emplace_back(rows + t.col(), rows + unknowns + t.row(), t.value());
-  }
-  Eigen::SparseMatrix<double> M(N, N);
-  M.setFromTriplets(K.begin(), K.end());
-  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
-  lu.compute(M);
-  ++out.solves;
-  if (lu.info() != Eigen::Success) return false;
-  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(N, 3);
-  // r = f'' + gamma f' + omega2 (f - a) - g: the given anchor's term moves to the right-hand side.
-  const Eigen::Vector3d c = sp.gravity + (sp.learn_anchor ? Eigen::Vector3d::Zero() : Eigen::Vector3d(sp.omega2 * sp.anchor));
-  for (int r = 0; r < rows; ++r) rhs.row(r) = row_weight[static_cast<std::size_t>(r)] * c.transpose();
-  for (int k = 0; k < m; ++k) rhs.row(rows + unknowns + k) = d[static_cast<std::size_t>(k)].transpose();
-  const Eigen::MatrixXd sol = lu.solve(rhs);
-  if (lu.info() != Eigen::Success || !sol.allFinite()) return false;
-  out.tau = g.tau;
-  out.y = sol.middleRows(rows, n).transpose();
-  out.anchor = sp.learn_anchor ? Eigen::Vector3d(sol.row(rows + n).transpose()) : sp.anchor;
-  out.omega2 = sp.omega2;
-  out.gamma = sp.gamma;
-  out.objective = sol.topRows(rows).squaredNorm();
-  out.valid = true;
-  return true;
-}
-
-// Nelder-Mead over p (dimension 1 or 2) from p0 with initial steps; returns the best point's value.
-double nelder_mead(const std::function<double(const Eigen::VectorXd&)>& f, Eigen::VectorXd& p, const Eigen::VectorXd& step,
-                   double tol, int max_evaluations) {
-  const int D = static_cast<int>(p.size());
-  std::vector<Eigen::VectorXd> x(static_cast<std::size_t>(D + 1), p);
-  std::vector<double> v(static_cast<std::size_t>(D + 1));
-  for (int i = 0; i < D; ++i) x[static_cast<std::size_t>(i + 1)][i] += step[i];
-  int evals = 0;
-  for (std::size_t i = 0; i < x.size(); ++i, ++evals) v[i] = f(x[i]);
-  std::vector<int> order(static_cast<std::size_t>(D + 1));
-  while (evals < max_evaluations) {
-    for (int i = 0; i <= D; ++i) order[static_cast<std::size_t>(i)] = i;
-    std::sort(order.begin(), order.end(), [&](int a, int b) { return v[static_cast<std::size_t>(a)] < v[static_cast<std::size_t>(b)]; });
-    const auto best = static_cast<std::size_t>(order.front()), worst = static_cast<std::size_t>(order.back());
-    const auto second = static_cast<std::size_t>(order[static_cast<std::size_t>(D - 1)]);
-    double size = 0;
-    for (int i = 0; i <= D; ++i) size = std::max(size, (x[static_cast<std::size_t>(i)] - x[best]).cwiseAbs().maxCoeff());
-    if (v[worst] - v[best] <= tol * std::abs(v[best]) + 1e-300 && size < 1e-7) break;
-    if (size < 1e-11) break;
-    Eigen::VectorXd centroid = Eigen::VectorXd::Zero(D);
-    for (int i = 0; i <= D; ++i)
-      if (static_cast<std::size_t>(i) != worst) centroid += x[static_cast<std::size_t>(i)] / D;
-    const Eigen::VectorXd xr = centroid + (centroid - x[worst]);
-    const double vr = f(xr);
-    ++evals;
-    if (vr < v[best]) {
-      const Eigen::VectorXd xe = centroid + 2 * (centroid - x[worst]);
-      const double ve = f(xe);
-      ++evals;
-      if (ve < vr) x[worst] = xe, v[worst] = ve;
-      else x[worst] = xr, v[worst] = vr;
-    } else if (vr < v[second]) {
-      x[worst] = xr, v[worst] = vr;
-    } else {
-      const Eigen::VectorXd xc = vr < v[worst] ? Eigen::VectorXd(centroid + 0.5 * (xr - centroid)) : Eigen::VectorXd(centroid + 0.5 * (x[worst] - centroid));
-      const double vc = f(xc);
-      ++evals;
-      if (vc < std::min(vr, v[worst])) {
-        x[worst] = xc, v[worst] = vc;
-      } else {
-        for (int i = 0; i <= D; ++i) {
-          const auto ii = static_cast<std::size_t>(i);
-          if (ii == best) continue;
-          x[ii] = x[best] + 0.5 * (x[ii] - x[best]);
-          v[ii] = f(x[ii]);
-          ++evals;
+    // Without a position key and with a learned anchor every level is as good as any other.
+    ok_ = any_position || !learn_anchor;
+    const int S = static_cast<int>(g.stretches.size());
+    for (int b = 0; b <= S; ++b) {
+      const int node = b == 0 ? 0 : g.stretches[static_cast<std::size_t>(b - 1)].first + g.stretches[static_cast<std::size_t>(b - 1)].cells;
+      const UnitKey* vk = nullptr;
+      for (const UnitKey& k : keys)
+        if (k.has_velocity && node_of(g, k.tau) == node) vk = &k;
+      if (vk) {
+        if (b > 0) {
+          derivative_row(g.stretches[static_cast<std::size_t>(b - 1)], g.stretches[static_cast<std::size_t>(b - 1)].cells, 1);
+          d_.push_back(vk->v);
         }
+        if (b < S) {
+          derivative_row(g.stretches[static_cast<std::size_t>(b)], 0, 1);
+          d_.push_back(vk->v);
+        }
+      } else if (b > 0 && b < S) {  // f' continuous across the breakpoint
+        derivative_row(g.stretches[static_cast<std::size_t>(b - 1)], g.stretches[static_cast<std::size_t>(b - 1)].cells, 1);
+        derivative_row(g.stretches[static_cast<std::size_t>(b)], 0, -1);
+        d_.push_back(Eigen::Vector3d::Zero());
       }
     }
+    m_ = static_cast<int>(d_.size());
   }
-  const auto best = static_cast<std::size_t>(std::min_element(v.begin(), v.end()) - v.begin());
-  p = x[best];
-  return v[best];
+
+  // Factorises the system at (omega2, gamma) and solves it; the optimum on this grid into out.
+  bool solve(const OracleSpring& sp, Optimum& out) {
+    if (!ok_) return false;
+    const int N = rows_ + unknowns_ + m_;
+    Triplets K;
+    K.reserve(static_cast<std::size_t>(rows_) + 2 * entries_.size() + 2 * C_.size());
+    for (int r = 0; r < rows_; ++r) K.emplace_back(r, r, 1.0);
+    // Every entry is written even where its value is 0 (gamma = 0), so the pattern stays the analysed one.
+    for (const Entry& e : entries_) {
+      const double v = e.a2 + sp.gamma * e.a1 + sp.omega2 * e.a0;
+      K.emplace_back(e.row, rows_ + e.col, v);
+      K.emplace_back(rows_ + e.col, e.row, v);
+    }
+    for (const auto& t : C_) {
+      K.emplace_back(rows_ + unknowns_ + t.row(), rows_ + t.col(), t.value());
+      K.emplace_back(rows_ + t.col(), rows_ + unknowns_ + t.row(), t.value());
+    }
+    Eigen::SparseMatrix<double> M(N, N);
+    M.setFromTriplets(K.begin(), K.end());
+    if (!analysed_) {
+      lu_.analyzePattern(M);
+      analysed_ = true;
+    }
+    lu_.factorize(M);
+    ++out.solves;
+    if (lu_.info() != Eigen::Success) return false;
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(N, 3);
+    // r = f'' + gamma f' + omega2 (f - a) - g: the given anchor's term and gravity move to the right-hand
+    // side (both are in the level e when the anchor is learned).
+    const Eigen::Vector3d c = learn_anchor_ ? Eigen::Vector3d::Zero() : Eigen::Vector3d(sp.gravity + sp.omega2 * sp.anchor);
+    for (int r = 0; r < rows_; ++r) rhs.row(r) = row_weight_[static_cast<std::size_t>(r)] * c.transpose();
+    for (int k = 0; k < m_; ++k) rhs.row(rows_ + unknowns_ + k) = d_[static_cast<std::size_t>(k)].transpose();
+    sol_ = lu_.solve(rhs);
+    if (lu_.info() != Eigen::Success || !sol_.allFinite()) return false;
+    const Eigen::Vector3d level = learn_anchor_ ? Eigen::Vector3d(sol_.row(rows_ + n_).transpose()) : Eigen::Vector3d::Zero();
+    anchor_ = learn_anchor_ ? Eigen::Vector3d(level - sp.gravity / sp.omega2) : sp.anchor;
+    out.tau = g_.tau;
+    out.y = sol_.middleRows(rows_, n_).transpose();
+    out.y.colwise() += level;
+    out.anchor = anchor_;
+    out.omega2 = sp.omega2;
+    out.gamma = sp.gamma;
+    out.objective = sol_.topRows(rows_).squaredNorm();
+    out.valid = true;
+    return true;
+  }
+
+  // The gradient and Hessian of the profile objective J(omega2, gamma) = min over the curve (and a learned
+  // anchor) at the point of the last solve(), with its factorisation: for each parameter p the derivative
+  // of the optimum solves the same system, [I A 0; A' 0 C'; 0 C 0] [ds; dx; dmu] = [u_p; w_p; 0] with
+  // u_p = db/dp - A_p x and w_p = -A_p' s; then dJ/dp = 2 s.u_p and, A and b being affine in the
+  // parameters, d2J/dp dq = 2 (ds_q.u_p + w_p.dx_q). Exact (no finite differences): Newton converges
+  // quadratically.
+  void derivatives(Eigen::Vector2d& grad, Eigen::Matrix2d& hess) {
+    const Eigen::MatrixXd s = sol_.topRows(rows_), x = sol_.middleRows(rows_, unknowns_);
+    Eigen::MatrixXd u[2], w[2], ds[2], dx[2];
+    for (int p = 0; p < 2; ++p) {
+      u[p] = Eigen::MatrixXd::Zero(rows_, 3);
+      w[p] = Eigen::MatrixXd::Zero(unknowns_, 3);
+      for (const Entry& e : entries_) {
+        const double a = p == 0 ? e.a0 : e.a1;  // A_omega2 = A0, A_gamma = A1
+        if (a == 0) continue;
+        u[p].row(e.row) -= a * x.row(e.col);
+        w[p].row(e.col) -= a * s.row(e.row);
+      }
+      // b's omega2 term (a given anchor): db/domega2 = sqrt(w) anchor.
+      if (p == 0 && !learn_anchor_)
+        for (int r = 0; r < rows_; ++r) u[p].row(r) += row_weight_[static_cast<std::size_t>(r)] * anchor_.transpose();
+      Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(rows_ + unknowns_ + m_, 3);
+      rhs.topRows(rows_) = u[p];
+      rhs.middleRows(rows_, unknowns_) = w[p];
+      const Eigen::MatrixXd d = lu_.solve(rhs);
+      ds[p] = d.topRows(rows_);
+      dx[p] = d.middleRows(rows_, unknowns_);
+    }
+    for (int p = 0; p < 2; ++p) {
+      grad[p] = 2 * (s.array() * u[p].array()).sum();
+      for (int q = 0; q < 2; ++q) hess(p, q) = 2 * ((ds[q].array() * u[p].array()).sum() + (w[p].array() * dx[q].array()).sum());
+    }
+    hess = 0.5 * (hess + hess.transpose()).eval();
+  }
+
+ private:
+  struct Entry {
+    int row, col;
+    double a2, a1, a0;  // sqrt(w) x (the f'' stencil, the f' stencil, the node's own value)
+  };
+  const Grid& g_;
+  bool learn_anchor_ = false, ok_ = true, analysed_ = false;
+  int n_ = 0, unknowns_ = 0, rows_ = 0, m_ = 0;
+  std::vector<Entry> entries_;
+  std::vector<double> row_weight_;  // sqrt(w) per row
+  Triplets C_;
+  std::vector<Eigen::Vector3d> d_;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu_;
+  Eigen::MatrixXd sol_;
+  Eigen::Vector3d anchor_ = Eigen::Vector3d::Zero();
+};
+
+// The optimal curve at fixed omega2, gamma on grid g.
+bool solve_fixed(const std::vector<UnitKey>& keys, const OracleSpring& sp, const Grid& g, Optimum& out) {
+  Kkt kkt(keys, g, sp.learn_anchor);
+  return kkt.solve(sp, out);
 }
 
 }  // namespace
@@ -244,60 +259,104 @@ Eigen::Vector3d Optimum::at(double t) const {
 
 namespace {
 
-// Richardson extrapolation of the grid's first-order error: 2 y(2N) - y(N) at the coarse grid's nodes (which
-// the fine grid holds as every other node of each stretch), and the same for the objective and parameters.
-Optimum richardson(const Optimum& coarse, const Optimum& fine) {
-  Optimum out = coarse;
-  if (!coarse.valid || !fine.valid) {
+// Richardson extrapolation of the grid's first- and second-order errors from grids of N, 2N and 4N cells:
+// (y(N) - 6 y(2N) + 8 y(4N)) / 3 at the coarse grid's nodes (which the finer grids hold as every second and
+// fourth node of each stretch), and the same for the objective and the anchor.
+double extrapolate(double a, double b, double c) { return (a - 6 * b + 8 * c) / 3; }
+
+Optimum richardson(const Optimum& g1, const Optimum& g2, const Optimum& g4) {
+  Optimum out = g1;
+  if (!g1.valid || !g2.valid || !g4.valid) {
     out.valid = false;
     return out;
   }
-  std::size_t f = 0;
-  for (std::size_t i = 0; i < coarse.tau.size(); ++i) {
-    while (f + 1 < fine.tau.size() && fine.tau[f] < coarse.tau[i] - 1e-13) ++f;
-    out.y.col(static_cast<Eigen::Index>(i)) = 2 * fine.y.col(static_cast<Eigen::Index>(f)) - coarse.y.col(static_cast<Eigen::Index>(i));
+  auto at = [](const Optimum& o, double tau, std::size_t& f) {
+    while (f + 1 < o.tau.size() && o.tau[f] < tau - 1e-13) ++f;
+    return o.y.col(static_cast<Eigen::Index>(f));
+  };
+  std::size_t f2 = 0, f4 = 0;
+  for (std::size_t i = 0; i < g1.tau.size(); ++i) {
+    const auto c = static_cast<Eigen::Index>(i);
+    out.y.col(c) = (g1.y.col(c) - 6 * at(g2, g1.tau[i], f2) + 8 * at(g4, g1.tau[i], f4)) / 3;
   }
-  out.objective = 2 * fine.objective - coarse.objective;
-  out.anchor = 2 * fine.anchor - coarse.anchor;
-  out.solves = coarse.solves + fine.solves;
+  out.objective = extrapolate(g1.objective, g2.objective, g4.objective);
+  out.anchor = (g1.anchor - 6 * g2.anchor + 8 * g4.anchor) / 3;
+  out.solves = g1.solves + g2.solves + g4.solves;
   return out;
 }
 
 }  // namespace
 
 Optimum spring_curve(const std::vector<UnitKey>& keys, const OracleSpring& spring, const OracleOptions& options) {
-  Optimum coarse, fine;
-  if (!solve_fixed(keys, spring, make_grid(keys, options), coarse)) coarse.valid = false;
-  if (!solve_fixed(keys, spring, make_grid(keys, options, 2), fine)) fine.valid = false;
-  return richardson(coarse, fine);
+  Optimum o[3];
+  for (int r = 0; r < 3; ++r)
+    if (!solve_fixed(keys, spring, make_grid(keys, options, 1 << r), o[r])) o[r].valid = false;
+  return richardson(o[0], o[1], o[2]);
 }
 
 namespace {
 
-// The profile objective's minimiser on one grid, from p (log omega2, sqrt gamma as learned).
-Eigen::VectorXd search(const std::vector<UnitKey>& keys, const OracleSpring& spring, const Grid& g, Eigen::VectorXd p,
-                       const Eigen::VectorXd& step, const OracleOptions& options, int& solves) {
-  auto J = [&](const Eigen::VectorXd& q) {
+// The profile objective's minimiser on one grid from p = (omega2, gamma): Newton's method with the exact
+// gradient and Hessian (Kkt::derivatives), only the learned components moving, gamma >= 0 as a bound
+// (held at 0 while the gradient pushes below it), a backtracking line search on J, each step at most a
+// factor 4 in omega2. Stops when a step moves the parameters by less than options.tolerance relative.
+Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spring, const Grid& g, Eigen::Vector2d p,
+                       const OracleOptions& options, int& solves) {
+  Kkt kkt(keys, g, spring.learn_anchor);
+  auto at = [&](const Eigen::Vector2d& q) {
     OracleSpring s = spring;
-    int i = 0;
-    if (spring.learn_omega) s.omega2 = std::exp(q[i++]);
-    if (spring.learn_gamma) s.gamma = q[i] * q[i];
-    Optimum o;
-    const bool ok = solve_fixed(keys, s, g, o);
-    solves += o.solves;
-    return ok ? o.objective : HUGE_VAL;
+    s.omega2 = q[0], s.gamma = q[1];
+    return s;
   };
-  nelder_mead(J, p, step, options.tolerance, options.max_evaluations);
-  // A restart from the point found: Nelder-Mead's simplex can collapse before the minimum.
-  nelder_mead(J, p, step * 0.02, options.tolerance, options.max_evaluations);
+  Optimum o;
+  if (!kkt.solve(at(p), o)) {
+    solves += o.solves;
+    return p;
+  }
+  double J = o.objective;
+  Eigen::Vector2d grad;
+  Eigen::Matrix2d hess;
+  for (int it = 0; it < options.max_iterations; ++it) {
+    kkt.derivatives(grad, hess);
+    bool free[2] = {spring.learn_omega, spring.learn_gamma && !(p[1] <= 0 && grad[1] > 0)};
+    for (int i = 0; i < 2; ++i)
+      if (!free[i]) hess.row(i).setZero(), hess.col(i).setZero(), hess(i, i) = 1, grad[i] = 0;
+    if (grad.squaredNorm() == 0) break;
+    // Where the Hessian is not positive definite, shifted until it is (a step toward lower J either way).
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(hess);
+    const double lo = eig.eigenvalues().minCoeff(), hi = eig.eigenvalues().maxCoeff();
+    if (lo <= 1e-12 * std::abs(hi)) hess += Eigen::Matrix2d::Identity() * (1e-6 * std::abs(hi) - lo + 1e-300);
+    Eigen::Vector2d step = -hess.ldlt().solve(grad);
+    if (step[0] != 0) step *= std::min(1.0, 3 * p[0] / std::abs(step[0]));  // omega2 stays above p / 4
+    step[0] = std::min(step[0], 3 * p[0]);
+    const double predicted = -grad.dot(step);  // first-order decrease of a full step
+    bool accepted = false;
+    Eigen::Vector2d q = p;
+    for (double t = 1; t > 1e-8; t *= 0.5) {
+      q = p + t * step;
+      q[1] = std::max(0.0, q[1]);
+      Optimum trial;
+      const bool ok = kkt.solve(at(q), trial);
+      solves += trial.solves;
+      // Within round-off of J the decrease cannot be seen: the full Newton step is taken on trust there.
+      if (ok && (trial.objective <= J - 1e-4 * t * predicted || (t == 1 && predicted <= 1e-13 * J))) {
+        J = trial.objective;
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) break;  // no lower J along the step: p is the minimum to round-off
+    const bool small = std::abs(q[0] - p[0]) <= options.tolerance * p[0] && std::abs(q[1] - p[1]) <= options.tolerance * std::max(p[1], 1e-3);
+    p = q;
+    if (small) break;
+  }
+  solves += o.solves;
   return p;
 }
 
-OracleSpring with(const OracleSpring& spring, const Eigen::VectorXd& p) {
+OracleSpring with(const OracleSpring& spring, const Eigen::Vector2d& p) {
   OracleSpring s = spring;
-  int i = 0;
-  if (spring.learn_omega) s.omega2 = std::exp(p[i++]);
-  if (spring.learn_gamma) s.gamma = p[i] * p[i];
+  s.omega2 = p[0], s.gamma = p[1];
   return s;
 }
 
@@ -305,37 +364,31 @@ OracleSpring with(const OracleSpring& spring, const Eigen::VectorXd& p) {
 
 Optimum spring_optimum(const std::vector<UnitKey>& keys, const OracleSpring& spring, const OracleOptions& options) {
   if (!spring.learn_omega && !spring.learn_gamma) return spring_curve(keys, spring, options);
-  const int D = (spring.learn_omega ? 1 : 0) + (spring.learn_gamma ? 1 : 0);
-  Eigen::VectorXd step(D);
-  int i = 0;
-  if (spring.learn_omega) step[i++] = 0.3;
-  if (spring.learn_gamma) step[i] = std::max(0.3, 0.3 * std::sqrt(spring.gamma));
   int solves = 0;
-  // The basin on a coarse grid from the given start and two multiples of it, then each grid of the
+  // The basin on a coarse grid from the given start and multiples of it, then each grid of the
   // extrapolation from there; the parameters are extrapolated like the curve.
   OracleOptions rough = options;
   rough.cells = std::max(64, options.cells / 8);
   const Grid gr = make_grid(keys, rough);
-  Eigen::VectorXd best;
+  Eigen::Vector2d best(0, 0);
   double best_v = HUGE_VAL;
-  for (double scale : {1.0, 0.5, 2.0}) {
-    Eigen::VectorXd p(D);
-    int j = 0;
-    if (spring.learn_omega) p[j++] = std::log(std::max(spring.omega2, 1e-6) * scale);
-    if (spring.learn_gamma) p[j] = std::sqrt(std::max(spring.gamma, 0.0)) * scale;
-    p = search(keys, spring, gr, p, step, options, solves);
+  for (double scale : {1.0, 0.5, 2.0, 0.25, 4.0}) {
+    Eigen::Vector2d p(std::max(spring.omega2, 1e-6), std::max(spring.gamma, 0.0));
+    if (spring.learn_omega) p[0] *= scale;
+    if (spring.learn_gamma) p[1] = p[1] * scale + (scale > 1 ? 0.1 * (scale - 1) : 0);  // a start off gamma = 0 too
+    p = search(keys, spring, gr, p, options, solves);
     Optimum o;
     solve_fixed(keys, with(spring, p), gr, o);
+    ++solves;
     if (o.valid && o.objective < best_v) best_v = o.objective, best = p;
   }
-  if (best.size() == 0) return Optimum{};
-  const Eigen::VectorXd pc = search(keys, spring, make_grid(keys, options), best, step * 0.1, options, solves);
-  const Eigen::VectorXd pf = search(keys, spring, make_grid(keys, options, 2), pc, step * 0.02, options, solves);
-  // Extrapolated in omega2 and gamma themselves (the grid's error is first order in those).
-  const OracleSpring c = with(spring, pc), f = with(spring, pf);
+  if (best_v == HUGE_VAL) return Optimum{};
+  // Each grid's minimum from the coarser one's; omega2 and gamma extrapolated like the curve.
+  Eigen::Vector2d p[3];
+  for (int r = 0; r < 3; ++r) p[r] = search(keys, spring, make_grid(keys, options, 1 << r), r == 0 ? best : p[r - 1], options, solves);
   OracleSpring r = spring;
-  r.omega2 = 2 * f.omega2 - c.omega2;
-  r.gamma = std::max(0.0, 2 * f.gamma - c.gamma);
+  r.omega2 = extrapolate(p[0][0], p[1][0], p[2][0]);
+  r.gamma = std::max(0.0, extrapolate(p[0][1], p[1][1], p[2][1]));
   Optimum out = spring_curve(keys, r, options);
   out.solves += solves;
   return out;

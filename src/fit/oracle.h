@@ -15,11 +15,16 @@
 // (omega2, gamma) the problem is linear least squares with linear constraints in the node values (and the
 // anchor when it is learned): solved as one sparse augmented system (Eigen::SparseLU), whose conditioning
 // is that of the residual operator, not its square. One grid's error is first order (the one-sided rows
-// at the breakpoints), so every answer is the Richardson extrapolation 2 y(2N) - y(N) of two grids, second
-// order: 1e-6 of the curve at the default cells on the tests' cases (tests/fit/oracle_test.cpp).
-// Learned omega2 and gamma come from Nelder-Mead on the profile objective min_f J in (log omega2, sqrt gamma),
-// started on a coarse grid from the given values and two multiples of them, refined on both grids and
-// extrapolated like the curve.
+// at the breakpoints) with a large second-order part where the keys lie far from any spring, so every
+// answer is the Richardson extrapolation (y(N) - 6 y(2N) + 8 y(4N)) / 3 of three grids, which removes both:
+// 1e-6 of the curve at the default cells on the tests' cases (tests/fit/oracle_test.cpp), and the learned
+// parameters to about 2e-5 relative on the corpus's far-off-spring tracks.
+// Learned omega2 and gamma minimise the profile objective P(omega2, gamma) = min over the curve of J by
+// Newton's method with P's exact gradient and Hessian (the optimum's derivative in each parameter solves
+// the same factorised system: variable projection with the curve solved exactly at every point), gamma >= 0
+// a bound, a backtracking line search. Started on a coarse grid from the given values and multiples of
+// them (the lowest of those minima is kept), refined on each of the three grids and extrapolated like the curve. One
+// fill-reducing ordering per grid serves every parameter value.
 //
 // The torsional spring is the same spring on the rotation vector (fit/rotation_fit.h): its unit keys go in
 // unchanged.
@@ -43,8 +48,8 @@ struct OracleSpring {
 struct OracleOptions {
   int cells = 2048;            // grid cells over [0, 1], shared out between the stretches by length
   int min_stretch_cells = 8;   // at least this many per stretch between breakpoints
-  double tolerance = 1e-12;    // Nelder-Mead: stop when the simplex's objective spread is below tol * J
-  int max_evaluations = 600;   // Nelder-Mead budget per start
+  double tolerance = 1e-9;     // the parameter search stops when a Newton step moves them less than this, relative
+  int max_iterations = 60;     // Newton steps per search
 };
 
 struct Optimum {

@@ -145,6 +145,54 @@ TEST(Oracle, LearnedParametersMinimiseTheProfileObjective) {
     }
 }
 
+// Keys far from any spring: the learned parameters' grid error is large there (a single grid's is first
+// order, two grids' extrapolation leaves a large second-order part). The three-grid extrapolation is
+// third order: each doubling of the cells moves the parameters several times less than the one before.
+TEST(Oracle, LearnedParametersConvergeWithTheGrid) {
+  const std::vector<UnitKey> keys{position(0, Eigen::Vector3d(0, 0, 0)), position(0.15, Eigen::Vector3d(1, -0.5, 0)),
+                                  position(0.3, Eigen::Vector3d(-1, 1, 0.2)), position(0.5, Eigen::Vector3d(0.8, 0.1, -1)),
+                                  position(0.62, Eigen::Vector3d(-0.6, -1, 0.5)), position(0.8, Eigen::Vector3d(0.7, 0.9, 0)),
+                                  position(1, Eigen::Vector3d(0, 0, 1))};
+  OracleSpring sp;
+  sp.omega2 = 30, sp.gamma = 1;
+  sp.learn_omega = sp.learn_gamma = true;
+  double omega2[3], gamma[3];
+  for (int i = 0; i < 3; ++i) {
+    OracleOptions o;
+    o.cells = 512 << i;
+    const Optimum opt = spring_optimum(keys, sp, o);
+    ASSERT_TRUE(opt.valid);
+    omega2[i] = opt.omega2, gamma[i] = opt.gamma;
+  }
+  const double d01 = std::abs(omega2[1] / omega2[0] - 1), d12 = std::abs(omega2[2] / omega2[1] - 1);
+  EXPECT_LT(d12, 1e-4);
+  EXPECT_LT(d12, 0.2 * d01);  // a second-order error would shrink by 1/4
+  EXPECT_NEAR(gamma[2], gamma[1], 1e-4 * std::max(gamma[1], 1.0));
+}
+
+// The search's answer does not depend on where it starts (Newton from each of the coarse grid's starts
+// reaches the same minimum; a start far off still finds it).
+TEST(Oracle, TheLearnedOptimumDoesNotDependOnTheStart) {
+  const std::vector<UnitKey> keys{position(0, Eigen::Vector3d(0, 0, 0)), position(0.2, Eigen::Vector3d(1, 0.5, 0)),
+                                  position(0.45, Eigen::Vector3d(-0.5, 1, 0.2)), position(0.6, Eigen::Vector3d(0.3, 0.1, 0)),
+                                  position(0.8, Eigen::Vector3d(0.2, -1, 0)), position(1, Eigen::Vector3d(0, 0, 1))};
+  OracleOptions fast;
+  fast.cells = 512;
+  Optimum o[3];
+  const double starts[3][2] = {{50, 1}, {20, 0}, {120, 4}};
+  for (int i = 0; i < 3; ++i) {
+    OracleSpring sp;
+    sp.omega2 = starts[i][0], sp.gamma = starts[i][1];
+    sp.learn_omega = sp.learn_gamma = true;
+    o[i] = spring_optimum(keys, sp, fast);
+    ASSERT_TRUE(o[i].valid);
+  }
+  for (int i = 1; i < 3; ++i) {
+    EXPECT_NEAR(o[i].omega2, o[0].omega2, 1e-7 * o[0].omega2) << i;
+    EXPECT_NEAR(o[i].gamma, o[0].gamma, 1e-7 * std::max(o[0].gamma, 1.0)) << i;
+  }
+}
+
 TEST(Oracle, NoPositionKeyWithALearnedAnchorIsInvalid) {
   UnitKey k;
   k.has_position = false;
