@@ -1,17 +1,38 @@
 // The trainers against the true optimum: bakes tools/corpus.h's tracks (keys on no single spring) with each
 // optimiser (variable projection, the default, and L-BFGS, FitSettings::optimizer) and judges every fit
 // against the oracle (fit/oracle.h) at the parameters it learned (the oracle searches its own, from there).
-//   train_bench [tracks per kind = 4] [rotation tracks per kind = 2]
+//   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--peer PATH] [--peer-tracks N = 2]
+//               [--peer-iters N]
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
-// count within 1e-4), and the learned stiffness's and damping's relative distance from the oracle's.
+// count within 1e-4), and the learned stiffness's and damping's relative distance from the oracle's; the
+// oracle's own seconds per track.
 // Rotation tracks fit the rotation vector (fit/rotation_fit.h's theta problem) with the same spring.
-// The PyTorch peer (keyed_pinn.py) needs python3 with torch: without it the run says so and has no peer column.
+//
+// The quadrature's share alone: every track fitted again by variable projection with the physics FIXED
+// at the oracle's optimum (stiffness, damping, anchor given, not learned), so only the curve is solved, at
+// the default collocation and at the finest (kMaxCollocation points), each against the oracle's curve at
+// those values: the distance between the discrete objective's optimum and the continuous one.
+//
+// The PyTorch peer (keyed_pinn.py, given by --peer PATH or PINNBAKE_PEER; run by PINNBAKE_PYTHON, default
+// /usr/bin/python3 with Debian's python3-torch, python3-scipy, python3-numpy: cmake/setup.sh --bench): on
+// the first --peer-tracks tracks of each translation kind whose settings are the peer's objective (mass 1,
+// anchor at the parent's origin, no gravity, learned stiffness and damping, position keys only), the track
+// written as a glTF with one LINEAR translation track and the oracle's curve as its --reference CSV; its
+// training seconds to 1e-3 of the reference beside pinnbake's varpro fit time, and their ratio. Without
+// the peer or torch the run says so and has no peer section.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <unistd.h>
 #include <vector>
 
 #include "corpus.h"
@@ -41,22 +62,138 @@ const fit::Parameter* param(const fit::FitReport& r, const std::string& name) {
   return nullptr;
 }
 
+// The oracle's spring at what a fit learned or was given, in the fit's unit problem.
+fit::OracleSpring oracle_spring(const fit::FitReport& rep, const fit::Scaling& sc, const fit::FitSettings& fs) {
+  fit::OracleSpring os;
+  const double omega = param(rep, "omega")->value[0], mass = param(rep, "mass")->value[0];
+  os.omega2 = omega * omega * sc.T * sc.T;
+  os.gamma = param(rep, "damping")->value[0] / mass * sc.T;
+  const auto& a = param(rep, "anchor")->value;
+  os.anchor = sc.y(Eigen::Vector3d(a[0], a[1], a[2]));
+  os.gravity = Eigen::Vector3d(fs.gravity[0], fs.gravity[1], fs.gravity[2]) * (sc.T * sc.T / sc.S);
+  os.learn_omega = param(rep, "omega")->source == "learned";
+  os.learn_gamma = param(rep, "damping")->source == "learned";
+  os.learn_anchor = param(rep, "anchor")->source == "learned";
+  return os;
+}
+
+// The fitted curve's largest distance from the oracle's over 401 times of the clip, in units of S; the
+// oracle's curve is in the unit problem of `sc` (a fit's scaling can depend on its anchor's mode).
+double distance(const fit::Fit& f, const fit::Optimum& opt, const fit::Scaling& sc) {
+  std::vector<double> times;
+  for (int i = 0; i <= 400; ++i) times.push_back(sc.t0 + sc.T * i / 400.0);
+  std::vector<Eigen::Vector3d> pos;
+  f.curve->evaluate(times, &pos);
+  double d = 0;
+  for (int i = 0; i <= 400; ++i) d = std::max(d, (sc.y(pos[static_cast<std::size_t>(i)]) - opt.at(i / 400.0)).norm());
+  return d;
+}
+
+// The settings with the physics fixed at the oracle's optimum (scene units).
+fit::FitSettings fixed_at(fit::FitSettings s, const fit::Optimum& opt, const fit::Scaling& sc) {
+  s.optimizer = fit::Optimizer::varpro;
+  s.stiffness = s.mass * opt.omega2 / (sc.T * sc.T);
+  s.learn_stiffness = false;
+  s.damping = s.mass * opt.gamma / sc.T;
+  s.learn_damping = false;
+  if (s.anchor_mode == fit::AnchorMode::learned) {
+    const Eigen::Vector3d a = sc.x(opt.anchor);
+    s.anchor_mode = fit::AnchorMode::point;
+    s.anchor = {a[0], a[1], a[2]};
+  }
+  s.convergence = 0;  // the discrete objective's optimum, not an early stop
+  return s;
+}
+
+std::string base64(const std::vector<unsigned char>& in) {
+  static const char* abc = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  for (std::size_t i = 0; i < in.size(); i += 3) {
+    const std::uint32_t n = (std::uint32_t{in[i]} << 16) | (i + 1 < in.size() ? std::uint32_t{in[i + 1]} << 8 : 0) |
+                            (i + 2 < in.size() ? std::uint32_t{in[i + 2]} : 0);
+    out += abc[(n >> 18) & 63];
+    out += abc[(n >> 12) & 63];
+    out += i + 1 < in.size() ? abc[(n >> 6) & 63] : '=';
+    out += i + 2 < in.size() ? abc[n & 63] : '=';
+  }
+  return out;
+}
+
+// The track as the peer reads it: one node, one LINEAR translation track, the buffer a data: URI.
+void write_peer_gltf(const fit::Problem& p, const std::string& path) {
+  std::vector<float> t, xyz;
+  for (const fit::Key& k : p.keys) {
+    t.push_back(static_cast<float>(k.time));
+    for (int a = 0; a < 3; ++a) xyz.push_back(static_cast<float>((*k.position)[a]));
+  }
+  std::vector<unsigned char> bytes(4 * (t.size() + xyz.size()));
+  std::copy_n(reinterpret_cast<const unsigned char*>(t.data()), 4 * t.size(), bytes.begin());
+  std::copy_n(reinterpret_cast<const unsigned char*>(xyz.data()), 4 * xyz.size(), bytes.begin() + static_cast<std::ptrdiff_t>(4 * t.size()));
+  std::vector<float> lo(3, HUGE_VALF), hi(3, -HUGE_VALF);
+  for (std::size_t i = 0; i < xyz.size(); ++i) lo[i % 3] = std::min(lo[i % 3], xyz[i]), hi[i % 3] = std::max(hi[i % 3], xyz[i]);
+  const nlohmann::json g = {
+      {"asset", {{"version", "2.0"}}},
+      {"scene", 0},
+      {"scenes", {{{"nodes", {0}}}}},
+      {"nodes", {{{"name", "track"}}}},
+      {"buffers", {{{"byteLength", bytes.size()}, {"uri", "data:application/octet-stream;base64," + base64(bytes)}}}},
+      {"bufferViews", {{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", 4 * t.size()}},
+                       {{"buffer", 0}, {"byteOffset", 4 * t.size()}, {"byteLength", 4 * xyz.size()}}}},
+      {"accessors", {{{"bufferView", 0}, {"componentType", 5126}, {"count", t.size()}, {"type", "SCALAR"}, {"min", {t.front()}}, {"max", {t.back()}}},
+                     {{"bufferView", 1}, {"componentType", 5126}, {"count", t.size()}, {"type", "VEC3"}, {"min", lo}, {"max", hi}}}},
+      {"animations", {{{"samplers", {{{"input", 0}, {"output", 1}, {"interpolation", "LINEAR"}}}},
+                       {"channels", {{{"sampler", 0}, {"target", {{"node", 0}, {"path", "translation"}}}}}}}}}};
+  std::ofstream(path) << g.dump();
+}
+
+struct Track {
+  const corpus::Track* track = nullptr;
+  double varpro_ms = 0;
+  fit::Scaling scaling;
+  fit::Optimum optimum;  // at learned stiffness and damping
+  bool peer_objective = false;
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  const int per_kind = argc > 1 ? std::atoi(argv[1]) : 4, rot = argc > 2 ? std::atoi(argv[2]) : 2;
+  std::vector<int> counts;
+  std::string peer = std::getenv("PINNBAKE_PEER") ? std::getenv("PINNBAKE_PEER") : "";
+  const std::string python = std::getenv("PINNBAKE_PYTHON") ? std::getenv("PINNBAKE_PYTHON") : "/usr/bin/python3";
+  int peer_tracks = 2, peer_iters = 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--peer" && i + 1 < argc) peer = argv[++i];
+    else if (a == "--peer-tracks" && i + 1 < argc) peer_tracks = std::atoi(argv[++i]);
+    else if (a == "--peer-iters" && i + 1 < argc) peer_iters = std::atoi(argv[++i]);
+    else if (!a.empty() && a[0] != '-') counts.push_back(std::atoi(a.c_str()));
+    else {
+      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--peer PATH] [--peer-tracks N] [--peer-iters N]\n");
+      return 1;
+    }
+  }
+  const int per_kind = counts.size() > 0 ? counts[0] : 4, rot = counts.size() > 1 ? counts[1] : 2;
   const std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
-  if (std::system("python3 -c 'import torch' >/dev/null 2>&1") != 0)
-    std::printf("PyTorch peer: skipped (python3 cannot import torch on this machine)\n");
+  std::string peer_missing;
+  if (peer.empty()) peer_missing = "no peer script given (--peer PATH or PINNBAKE_PEER)";
+  else if (!std::filesystem::is_regular_file(peer)) peer_missing = "no peer script at " + peer;
+  else if (std::system((python + " -c 'import torch, scipy, numpy' >/dev/null 2>&1").c_str()) != 0)
+    peer_missing = python + " cannot import torch, scipy and numpy (cmake/setup.sh --bench installs them)";
+  std::printf("%zu tracks; PyTorch peer: %s\n", tracks.size(), peer_missing.empty() ? peer.c_str() : ("UNAVAILABLE, " + peer_missing).c_str());
   const fit::Optimizer optimizers[] = {fit::Optimizer::varpro, fit::Optimizer::lbfgs};
   std::vector<Row> rows[2];
-  std::printf("%-22s %5s %s\n", "track", "keys", "per optimiser: ms iterations distance dk dc [capped]");
+  std::vector<double> oracle_s, fixed_default, fixed_fine, fixed_quadrature;
+  std::vector<Track> done;
+  std::printf("%-22s %5s %s | %s | %s\n", "track", "keys", "per optimiser: ms iterations distance dk dc [capped]", "oracle s",
+              "fixed physics: distance at default / finest collocation, default to finest");
   for (const corpus::Track& tr : tracks) {
     fit::FitSettings s;
     s.gravity = tr.gravity;
     if (tr.learn_anchor) s.anchor_mode = fit::AnchorMode::learned;
     const fit::FitSettings fs = tr.rotation ? fit::theta_settings(s) : s;
     std::printf("%-22s %5zu", tr.name.c_str(), tr.problem.keys.size());
+    Track t;
+    t.track = &tr;
     for (int o = 0; o < 2; ++o) {
       fit::FitSettings so = fs;
       so.optimizer = optimizers[o];
@@ -68,31 +205,54 @@ int main(int argc, char** argv) {
       const fit::FitReport& rep = f.report;
       const fit::Scaling sc = f.curve->scaling();
       const std::vector<fit::UnitKey> keys = fit::unit_keys(tr.problem, sc);
-      fit::OracleSpring os;
-      const double omega = param(rep, "omega")->value[0], mass = param(rep, "mass")->value[0];
-      os.omega2 = omega * omega * sc.T * sc.T;
-      os.gamma = param(rep, "damping")->value[0] / mass * sc.T;
-      const auto& a = param(rep, "anchor")->value;
-      os.anchor = sc.y(Eigen::Vector3d(a[0], a[1], a[2]));
-      os.gravity = Eigen::Vector3d(fs.gravity[0], fs.gravity[1], fs.gravity[2]) * (sc.T * sc.T / sc.S);
-      os.learn_omega = param(rep, "omega")->source == "learned";
-      os.learn_gamma = param(rep, "damping")->source == "learned";
-      os.learn_anchor = param(rep, "anchor")->source == "learned";
+      const fit::OracleSpring os = oracle_spring(rep, sc, fs);
+      const auto start = std::chrono::steady_clock::now();
       const fit::Optimum opt = fit::spring_optimum(keys, os);
+      const double oracle_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       Row r;
       r.ms = 1e3 * rep.seconds;
       r.iterations = rep.adam_iterations + rep.lbfgs_iterations + rep.lm_iterations + rep.varpro_iterations;
       r.capped = rep.capped;
-      std::vector<double> times;
-      for (int i = 0; i <= 400; ++i) times.push_back(sc.t0 + sc.T * i / 400.0);
-      std::vector<Eigen::Vector3d> pos;
-      f.curve->evaluate(times, &pos);
-      for (int i = 0; i <= 400; ++i)
-        r.distance = std::max(r.distance, (sc.y(pos[static_cast<std::size_t>(i)]) - opt.at(i / 400.0)).norm());
+      r.distance = distance(f, opt, sc);
       if (os.learn_omega) r.dk = std::abs(os.omega2 / opt.omega2 - 1);
       if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / std::max(opt.gamma, 1e-9);
       rows[o].push_back(r);
       std::printf("  %7.1f %4d %8.2e %8.1e %8.1e%s", r.ms, r.iterations, r.distance, r.dk, r.dc, r.capped ? " capped" : "");
+      if (o == 0) {
+        oracle_s.push_back(oracle_seconds);
+        t.varpro_ms = r.ms;
+        t.scaling = sc;
+        t.optimum = opt;
+        t.peer_objective = !tr.rotation && !tr.learn_anchor && tr.gravity == std::array<double, 3>{0, 0, 0} && os.learn_omega &&
+                           os.learn_gamma && fs.mass == 1 && fs.anchor_mode == fit::AnchorMode::parent_origin &&
+                           std::none_of(tr.problem.keys.begin(), tr.problem.keys.end(), [](const fit::Key& k) { return k.velocity.has_value(); });
+      }
+    }
+    std::printf(" | %6.2f |", oracle_s.empty() ? 0.0 : oracle_s.back());
+    if (t.optimum.valid) {
+      // The quadrature's share: only the curve solved, at the oracle's physics; against the oracle's
+      // curve at those values (t.optimum is spring_curve there).
+      fit::FitSettings base = fs;
+      const fit::FitSettings fixed = fixed_at(base, t.optimum, t.scaling);
+      fit::FitSettings fine = fixed;
+      fine.collocation = fit::kMaxCollocation;
+      const fit::Fit a = fit::fit_spring(tr.problem, fixed), b = fit::fit_spring(tr.problem, fine);
+      if (a.curve && b.curve) {
+        fixed_default.push_back(distance(a, t.optimum, t.scaling));
+        fixed_fine.push_back(distance(b, t.optimum, t.scaling));
+        // The two collocations' curves against each other: the quadrature's share by itself.
+        fit::Optimum fine_curve;
+        fine_curve.tau.resize(401);
+        fine_curve.y.resize(3, 401);
+        std::vector<double> times;
+        for (int i = 0; i <= 400; ++i) times.push_back(t.scaling.t0 + t.scaling.T * i / 400.0), fine_curve.tau[static_cast<std::size_t>(i)] = i / 400.0;
+        std::vector<Eigen::Vector3d> pos;
+        b.curve->evaluate(times, &pos);
+        for (int i = 0; i <= 400; ++i) fine_curve.y.col(i) = t.scaling.y(pos[static_cast<std::size_t>(i)]);
+        fixed_quadrature.push_back(distance(a, fine_curve, t.scaling));
+        std::printf(" %9.3e %9.3e %9.2e", fixed_default.back(), fixed_fine.back(), fixed_quadrature.back());
+      }
+      done.push_back(t);
     }
     std::printf("\n");
     std::fflush(stdout);
@@ -111,5 +271,67 @@ int main(int argc, char** argv) {
                 quantile(ms, 0.95), quantile(it, 0.5), quantile(it, 1), capped, quantile(d, 0.5), quantile(d, 1), within, rows[o].size(),
                 quantile(dk, 1), quantile(dc, 1));
   }
+  std::printf("oracle: %.2f s p50, %.2f s p95, %.2f s max per track\n", quantile(oracle_s, 0.5), quantile(oracle_s, 0.95), quantile(oracle_s, 1));
+  auto within = [](const std::vector<double>& v, double tol) { return std::count_if(v.begin(), v.end(), [tol](double d) { return d <= tol; }); };
+  std::printf("fixed physics, distance to the oracle's curve at its physics (units of S): default collocation p50 %.2e max %.2e, %zd/%zu "
+              "within 1e-5; finest (%d) p50 %.2e max %.2e, %zd/%zu within 1e-5; the two collocations apart (the quadrature's share) "
+              "p50 %.1e max %.1e\n",
+              quantile(fixed_default, 0.5), quantile(fixed_default, 1), within(fixed_default, 1e-5), fixed_default.size(), fit::kMaxCollocation,
+              quantile(fixed_fine, 0.5), quantile(fixed_fine, 1), within(fixed_fine, 1e-5), fixed_fine.size(), quantile(fixed_quadrature, 0.5),
+              quantile(fixed_quadrature, 1));
+
+  if (!peer_missing.empty()) {
+    std::printf("\nPyTorch peer: UNAVAILABLE (%s): no peer section\n", peer_missing.c_str());
+    return 0;
+  }
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("train_bench_peer_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  std::printf("\nPyTorch peer (%s --keys exact --reference ORACLE.csv%s), on the first %d peer-objective tracks of each kind\n", peer.c_str(),
+              peer_iters > 0 ? (" --iters " + std::to_string(peer_iters)).c_str() : "", peer_tracks);
+  std::printf("%-22s %5s %10s %12s %10s %10s %10s\n", "track", "keys", "pinnbake ms", "peer s 1e-3", "ratio", "peer iters", "peer final");
+  std::map<corpus::Kind, int> taken;
+  std::vector<double> ratios;
+  int not_reached = 0;
+  for (const Track& t : done) {
+    if (!t.peer_objective || taken[t.track->kind]++ >= peer_tracks) continue;
+    const std::string gltf = (dir / (t.track->name + ".gltf")).string(), csv = (dir / (t.track->name + ".csv")).string();
+    write_peer_gltf(t.track->problem, gltf);
+    {
+      std::ofstream ref(csv);
+      char line[160];
+      for (int i = 0; i <= 400; ++i) {
+        const Eigen::Vector3d x = t.scaling.x(t.optimum.at(i / 400.0));
+        std::snprintf(line, sizeof line, "%.17g,%.17g,%.17g,%.17g\n", t.scaling.t0 + t.scaling.T * i / 400.0, x[0], x[1], x[2]);
+        ref << line;
+      }
+    }
+    std::string cmd = python + " " + peer + " " + gltf + " --keys exact --reference " + csv;
+    if (peer_iters > 0) cmd += " --iters " + std::to_string(peer_iters);
+    FILE* p = ::popen((cmd + " 2>/dev/null").c_str(), "r");
+    std::string out;
+    char buf[4096];
+    while (p && std::fgets(buf, sizeof buf, p)) out += buf;
+    if (p) ::pclose(p);
+    nlohmann::json j = nlohmann::json::parse(out.substr(0, out.find('\n')), nullptr, false);
+    if (j.is_discarded() || !j.contains("first")) {
+      std::printf("%-22s peer failed: %s\n", t.track->name.c_str(), out.c_str());
+      continue;
+    }
+    const auto& first = j["first"]["1e-3"];
+    if (first.is_null()) {
+      ++not_reached;
+      std::printf("%-22s %5zu %10.1f %12s %10s %10d %10.2e  (not within 1e-3 in %.1f s)\n", t.track->name.c_str(), t.track->problem.keys.size(),
+                  t.varpro_ms, "-", "-", j["iters"].get<int>(), j["final_err"].get<double>(), j["train_s"].get<double>());
+    } else {
+      const double s = first["train_s"].get<double>(), ratio = s / (1e-3 * t.varpro_ms);
+      ratios.push_back(ratio);
+      std::printf("%-22s %5zu %10.1f %12.3f %9.0fx %10d %10.2e\n", t.track->name.c_str(), t.track->problem.keys.size(), t.varpro_ms, s, ratio,
+                  first["iters"].get<int>(), j["final_err"].get<double>());
+    }
+    std::fflush(stdout);
+  }
+  std::filesystem::remove_all(dir);
+  std::printf("peer: median ratio %.0fx (min %.0fx) over %zu tracks; %d tracks where the peer never came within 1e-3\n", quantile(ratios, 0.5),
+              quantile(ratios, 0), ratios.size(), not_reached);
   return 0;
 }

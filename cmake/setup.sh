@@ -3,14 +3,17 @@
 #   --runtime  the Debian packages that build the pinnbake CLI (README command 1, the demo)
 #   --tests    (default) those, plus GoogleTest, Google Benchmark, Node.js and the npm packages the
 #              conformance tests use (installed into BUILD_DIR/js, pinned in tests/js/package-lock.json)
-# Usage: cmake/setup.sh [--runtime | --tests] [BUILD_DIR]   (default: --tests build)
+#   --bench    what --tests installs, plus the PyTorch peers' Debian packages (python3-torch, python3-scipy,
+#              python3-numpy for /usr/bin/python3): bench/peer.sh and build/bench/train_bench's peer column
+# Usage: cmake/setup.sh [--runtime | --tests | --bench] [BUILD_DIR]   (default: --tests build)
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 purpose=tests
 case "${1:-}" in
   --runtime) purpose=runtime; shift ;;
   --tests) shift ;;
-  -*) echo "usage: cmake/setup.sh [--runtime | --tests] [BUILD_DIR]" >&2; exit 1 ;;
+  --bench) purpose=bench; shift ;;
+  -*) echo "usage: cmake/setup.sh [--runtime | --tests | --bench] [BUILD_DIR]" >&2; exit 1 ;;
 esac
 build=${1:-$here/build}
 
@@ -20,7 +23,8 @@ packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohman
 # fuzz target (tools/fuzz.sh); chromium: the HTML page's browser test (tests/js/page.test.mjs, headless).
 # libpng-dev: the tests decode the PNGs with libpng, independently of pinnbake's encoder; openexr: its
 # exrheader and exrinfo read the diagnostics EXRs in the tests, independently of pinnbake's OpenEXRCore.
-[ "$purpose" = tests ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev openexr nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
+[ "$purpose" != runtime ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev openexr nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
+[ "$purpose" = bench ] && packages+=(python3-torch python3-scipy python3-numpy)
 missing=()
 for p in "${packages[@]}"; do
   # nodejs may come from another repository with npm inside it: accept any installed node + npm.
@@ -35,7 +39,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
 fi
-[ "$purpose" = tests ] || exit 0
+[ "$purpose" = runtime ] && exit 0
 
 mkdir -p "$build/js"
 cp "$here/tests/js/package.json" "$build/js/package.json"
