@@ -229,14 +229,19 @@ int main(int argc, char** argv) {
       }
     }
     std::printf(" | %6.2f |", oracle_s.empty() ? 0.0 : oracle_s.back());
-    if (t.optimum.valid) {
+    if (t.optimum.valid && t.optimum.omega2 > 0) {
       // The quadrature's share: only the curve solved, at the oracle's physics; against the oracle's
       // curve at those values (t.optimum is spring_curve there).
       fit::FitSettings base = fs;
       const fit::FitSettings fixed = fixed_at(base, t.optimum, t.scaling);
       fit::FitSettings fine = fixed;
       fine.collocation = fit::kMaxCollocation;
-      const fit::Fit a = fit::fit_spring(tr.problem, fixed), b = fit::fit_spring(tr.problem, fine);
+      fit::Fit a, b;
+      try {
+        a = fit::fit_spring(tr.problem, fixed), b = fit::fit_spring(tr.problem, fine);
+      } catch (const std::exception& e) {
+        std::printf(" fixed-physics fit failed: %s", e.what());
+      }
       if (a.curve && b.curve) {
         fixed_default.push_back(distance(a, t.optimum, t.scaling));
         fixed_fine.push_back(distance(b, t.optimum, t.scaling));

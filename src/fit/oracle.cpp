@@ -169,7 +169,8 @@ class Kkt {
     sol_ = lu_.solve(rhs);
     if (lu_.info() != Eigen::Success || !sol_.allFinite()) return false;
     const Eigen::Vector3d level = learn_anchor_ ? Eigen::Vector3d(sol_.row(rows_ + n_).transpose()) : Eigen::Vector3d::Zero();
-    anchor_ = learn_anchor_ ? Eigen::Vector3d(level - sp.gravity / sp.omega2) : sp.anchor;
+    // At omega2 = 0 no anchor acts: reported as the level.
+    anchor_ = learn_anchor_ ? Eigen::Vector3d(sp.omega2 > 0 ? level - sp.gravity / sp.omega2 : level) : sp.anchor;
     out.tau = g_.tau;
     out.y = sol_.middleRows(rows_, n_).transpose();
     out.y.colwise() += level;
@@ -297,9 +298,8 @@ Optimum spring_curve(const std::vector<UnitKey>& keys, const OracleSpring& sprin
 namespace {
 
 // The profile objective's minimiser on one grid from p = (omega2, gamma): Newton's method with the exact
-// gradient and Hessian (Kkt::derivatives), only the learned components moving, gamma >= 0 as a bound
-// (held at 0 while the gradient pushes below it), a backtracking line search on J, each step at most a
-// factor 4 in omega2. Stops when a step moves the parameters by less than options.tolerance relative.
+// gradient and Hessian (Kkt::derivatives), only the learned components moving, omega2 >= 0 and gamma >= 0
+// as bounds (each held at 0 while the gradient pushes below it), a backtracking line search on J. Stops when a step moves the parameters by less than options.tolerance relative.
 Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spring, const Grid& g, Eigen::Vector2d p,
                        const OracleOptions& options, int& solves) {
   Kkt kkt(keys, g, spring.learn_anchor);
@@ -318,7 +318,7 @@ Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spr
   Eigen::Matrix2d hess;
   for (int it = 0; it < options.max_iterations; ++it) {
     kkt.derivatives(grad, hess);
-    bool free[2] = {spring.learn_omega, spring.learn_gamma && !(p[1] <= 0 && grad[1] > 0)};
+    bool free[2] = {spring.learn_omega && !(p[0] <= 0 && grad[0] > 0), spring.learn_gamma && !(p[1] <= 0 && grad[1] > 0)};
     for (int i = 0; i < 2; ++i)
       if (!free[i]) hess.row(i).setZero(), hess.col(i).setZero(), hess(i, i) = 1, grad[i] = 0;
     if (grad.squaredNorm() == 0) break;
@@ -327,14 +327,18 @@ Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spr
     const double lo = eig.eigenvalues().minCoeff(), hi = eig.eigenvalues().maxCoeff();
     if (lo <= 1e-12 * std::abs(hi)) hess += Eigen::Matrix2d::Identity() * (1e-6 * std::abs(hi) - lo + 1e-300);
     Eigen::Vector2d step = -hess.ldlt().solve(grad);
-    if (step[0] != 0) step *= std::min(1.0, 3 * p[0] / std::abs(step[0]));  // omega2 stays above p / 4
-    step[0] = std::min(step[0], 3 * p[0]);
+    // A step raises omega2 by at most a factor 4 and changes gamma by at most 3 max(gamma, 1); below 0
+    // both are projected onto the bound.
+    double scale = 1;
+    if (step[0] > 3 * std::max(p[0], 1e-3)) scale = 3 * std::max(p[0], 1e-3) / step[0];
+    if (std::abs(step[1]) > 3 * std::max(p[1], 1.0)) scale = std::min(scale, 3 * std::max(p[1], 1.0) / std::abs(step[1]));
+    step *= scale;
     const double predicted = -grad.dot(step);  // first-order decrease of a full step
     bool accepted = false;
     Eigen::Vector2d q = p;
     for (double t = 1; t > 1e-8; t *= 0.5) {
       q = p + t * step;
-      q[1] = std::max(0.0, q[1]);
+      q = q.cwiseMax(0.0);
       Optimum trial;
       const bool ok = kkt.solve(at(q), trial);
       solves += trial.solves;
@@ -346,7 +350,7 @@ Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spr
       }
     }
     if (!accepted) break;  // no lower J along the step: p is the minimum to round-off
-    const bool small = std::abs(q[0] - p[0]) <= options.tolerance * p[0] && std::abs(q[1] - p[1]) <= options.tolerance * std::max(p[1], 1e-3);
+    const bool small = std::abs(q[0] - p[0]) <= options.tolerance * std::max(p[0], 1e-3) && std::abs(q[1] - p[1]) <= options.tolerance * std::max(p[1], 1e-3);
     p = q;
     if (small) break;
   }
@@ -372,10 +376,30 @@ Optimum spring_optimum(const std::vector<UnitKey>& keys, const OracleSpring& spr
   const Grid gr = make_grid(keys, rough);
   Eigen::Vector2d best(0, 0);
   double best_v = HUGE_VAL;
+  std::vector<Eigen::Vector2d> starts;
   for (double scale : {1.0, 0.5, 2.0, 0.25, 4.0}) {
     Eigen::Vector2d p(std::max(spring.omega2, 1e-6), std::max(spring.gamma, 0.0));
     if (spring.learn_omega) p[0] *= scale;
     if (spring.learn_gamma) p[1] = p[1] * scale + (scale > 1 ? 0.1 * (scale - 1) : 0);  // a start off gamma = 0 too
+    starts.push_back(p);
+  }
+  // The profile objective has other minima (a different number of swings between keys): the lowest points
+  // of a scan over the learned parameters start searches too, so the answer is the global minimum, not
+  // the one nearest the given start.
+  if (options.scan) {
+    Kkt kkt(keys, gr, spring.learn_anchor);
+    std::vector<std::pair<double, Eigen::Vector2d>> scan;
+    for (int i = 0; i < (spring.learn_omega ? options.scan_points : 1); ++i)
+      for (double gamma : spring.learn_gamma ? std::vector<double>{0.0, 1.0, 4.0} : std::vector<double>{spring.gamma}) {
+        const Eigen::Vector2d p(spring.learn_omega ? 0.1 * std::pow(1e5, i / (options.scan_points - 1.0)) : spring.omega2, gamma);
+        Optimum o;
+        if (kkt.solve(with(spring, p), o)) scan.emplace_back(o.objective, p);
+        solves += o.solves;
+      }
+    std::sort(scan.begin(), scan.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (std::size_t i = 0; i < std::min<std::size_t>(3, scan.size()); ++i) starts.push_back(scan[i].second);
+  }
+  for (Eigen::Vector2d p : starts) {
     p = search(keys, spring, gr, p, options, solves);
     Optimum o;
     solve_fixed(keys, with(spring, p), gr, o);
@@ -389,6 +413,8 @@ Optimum spring_optimum(const std::vector<UnitKey>& keys, const OracleSpring& spr
   OracleSpring r = spring;
   r.omega2 = extrapolate(p[0][0], p[1][0], p[2][0]);
   r.gamma = std::max(0.0, extrapolate(p[0][1], p[1][1], p[2][1]));
+  // A minimum at the bound omega2 = 0 (the least-bending limit) stays there.
+  r.omega2 = std::max(0.0, r.omega2);
   Optimum out = spring_curve(keys, r, options);
   out.solves += solves;
   return out;

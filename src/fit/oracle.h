@@ -21,10 +21,11 @@
 // parameters to about 2e-5 relative on the corpus's far-off-spring tracks.
 // Learned omega2 and gamma minimise the profile objective P(omega2, gamma) = min over the curve of J by
 // Newton's method with P's exact gradient and Hessian (the optimum's derivative in each parameter solves
-// the same factorised system: variable projection with the curve solved exactly at every point), gamma >= 0
-// a bound, a backtracking line search. Started on a coarse grid from the given values and multiples of
-// them (the lowest of those minima is kept), refined on each of the three grids and extrapolated like the curve. One
-// fill-reducing ordering per grid serves every parameter value.
+// the same factorised system: variable projection with the curve solved exactly at every point), omega2 >= 0
+// and gamma >= 0 bounds, a backtracking line search. Started on a coarse grid from the given values,
+// multiples of them and the lowest points of a scan (OracleOptions::scan; the lowest of those minima is
+// kept), refined on each of the three grids and extrapolated like the curve. One fill-reducing ordering
+// per grid serves every parameter value.
 //
 // The torsional spring is the same spring on the rotation vector (fit/rotation_fit.h): its unit keys go in
 // unchanged.
@@ -50,6 +51,11 @@ struct OracleOptions {
   int min_stretch_cells = 8;   // at least this many per stretch between breakpoints
   double tolerance = 1e-9;     // the parameter search stops when a Newton step moves them less than this, relative
   int max_iterations = 60;     // Newton steps per search
+  // Learned parameters: also start from the lowest points of a scan, omega2 log-spaced over [0.1, 1e4] (x
+  // gamma in {0, 1, 4} when learned) on the coarse grid, so the answer is the global minimum; off: the
+  // minimum nearest the given start.
+  bool scan = true;
+  int scan_points = 26;
 };
 
 struct Optimum {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 
+#include "corpus.h"
 #include "fit/estimate.h"
 
 namespace pinnbake::fit {
@@ -191,6 +192,36 @@ TEST(Oracle, TheLearnedOptimumDoesNotDependOnTheStart) {
     EXPECT_NEAR(o[i].omega2, o[0].omega2, 1e-7 * o[0].omega2) << i;
     EXPECT_NEAR(o[i].gamma, o[0].gamma, 1e-7 * std::max(o[0].gamma, 1.0)) << i;
   }
+}
+
+// Regression: started at omega2 = 0 (where the fit of this track, two springs superposed, about the
+// parent's origin, stops: the minimum lies at the bound, damped least bending), the search's steps drove
+// omega2 below 0 and diverged to 1e140. The bound holds, and no admissible point nearby is lower.
+TEST(Oracle, AMinimumAtZeroStiffnessStaysAtTheBound) {
+  const corpus::Track tr = corpus::make_track(corpus::Kind::two_springs, 4, false);
+  const Scaling sc = make_scaling(tr.problem, Eigen::Vector3d::Zero());
+  const std::vector<UnitKey> keys = unit_keys(tr.problem, sc);
+  OracleSpring sp;
+  sp.omega2 = 0, sp.gamma = 2.3;
+  sp.anchor = sc.y(Eigen::Vector3d::Zero());
+  sp.learn_omega = sp.learn_gamma = true;
+  OracleOptions fast;
+  fast.cells = 512;
+  const Optimum o = spring_optimum(keys, sp, fast);
+  ASSERT_TRUE(o.valid);
+  ASSERT_TRUE(std::isfinite(o.objective));
+  EXPECT_GE(o.omega2, 0);
+  EXPECT_LT(o.omega2, 1e-6);
+  EXPECT_GT(o.gamma, 1);
+  for (double dk : {0.0, 1e-3})
+    for (double dc : {-1e-3, 0.0, 1e-3}) {
+      if (dk == 0 && dc == 0) continue;
+      OracleSpring q = sp;
+      q.learn_omega = q.learn_gamma = false;
+      q.omega2 = o.omega2 + dk;
+      q.gamma = o.gamma * (1 + dc);
+      EXPECT_GT(spring_curve(keys, q, fast).objective, o.objective) << dk << " " << dc;
+    }
 }
 
 TEST(Oracle, NoPositionKeyWithALearnedAnchorIsInvalid) {
