@@ -214,7 +214,7 @@ int main(int argc, char** argv) {
       r.iterations = rep.adam_iterations + rep.lbfgs_iterations + rep.lm_iterations + rep.varpro_iterations;
       r.capped = rep.capped;
       r.distance = distance(f, opt, sc);
-      if (os.learn_omega) r.dk = std::abs(os.omega2 / opt.omega2 - 1);
+      if (os.learn_omega) r.dk = std::abs(os.omega2 - opt.omega2) / std::max(opt.omega2, 1e-9);
       if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / std::max(opt.gamma, 1e-9);
       rows[o].push_back(r);
       std::printf("  %7.1f %4d %8.2e %8.1e %8.1e%s", r.ms, r.iterations, r.distance, r.dk, r.dc, r.capped ? " capped" : "");
