@@ -148,7 +148,7 @@ void write_peer_gltf(const fit::Problem& p, const std::string& path) {
 
 struct Track {
   const corpus::Track* track = nullptr;
-  double varpro_ms = 0;
+  double varpro_ms = 0, varpro_distance = 0;
   fit::Scaling scaling;
   fit::Optimum optimum;  // at learned stiffness and damping
   bool peer_objective = false;
@@ -221,6 +221,7 @@ int main(int argc, char** argv) {
       if (o == 0) {
         oracle_s.push_back(oracle_seconds);
         t.varpro_ms = r.ms;
+        t.varpro_distance = r.distance;
         t.scaling = sc;
         t.optimum = opt;
         t.peer_objective = !tr.rotation && !tr.learn_anchor && tr.gravity == std::array<double, 3>{0, 0, 0} && os.learn_omega &&
@@ -293,7 +294,8 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(dir);
   std::printf("\nPyTorch peer (%s --keys exact --reference ORACLE.csv%s), on the first %d peer-objective tracks of each kind\n", peer.c_str(),
               peer_iters > 0 ? (" --iters " + std::to_string(peer_iters)).c_str() : "", peer_tracks);
-  std::printf("%-22s %5s %10s %12s %10s %10s %10s\n", "track", "keys", "pinnbake ms", "peer s 1e-3", "ratio", "peer iters", "peer final");
+  std::printf("%-22s %5s %11s %13s %11s %11s %10s %12s %11s\n", "track", "keys", "pinnbake ms", "pinnbake dist", "peer s 1e-3", "ratio",
+              "peer iters", "peer s 1e-4", "peer final");
   std::map<corpus::Kind, int> taken;
   std::vector<double> ratios;
   int not_reached = 0;
@@ -323,15 +325,18 @@ int main(int argc, char** argv) {
       continue;
     }
     const auto& first = j["first"]["1e-3"];
+    const auto& tight = j["first"]["1e-4"];
+    char s4[32] = "-";
+    if (!tight.is_null()) std::snprintf(s4, sizeof s4, "%.3f", tight["train_s"].get<double>());
+    std::printf("%-22s %5zu %11.1f %13.2e", t.track->name.c_str(), t.track->problem.keys.size(), t.varpro_ms, t.varpro_distance);
     if (first.is_null()) {
       ++not_reached;
-      std::printf("%-22s %5zu %10.1f %12s %10s %10d %10.2e  (not within 1e-3 in %.1f s)\n", t.track->name.c_str(), t.track->problem.keys.size(),
-                  t.varpro_ms, "-", "-", j["iters"].get<int>(), j["final_err"].get<double>(), j["train_s"].get<double>());
+      std::printf(" %11s %11s %10d %12s %11.2e  (not within 1e-3 in %.1f s)\n", "-", "-", j["iters"].get<int>(), s4,
+                  j["final_err"].get<double>(), j["train_s"].get<double>());
     } else {
       const double s = first["train_s"].get<double>(), ratio = s / (1e-3 * t.varpro_ms);
       ratios.push_back(ratio);
-      std::printf("%-22s %5zu %10.1f %12.3f %9.0fx %10d %10.2e\n", t.track->name.c_str(), t.track->problem.keys.size(), t.varpro_ms, s, ratio,
-                  first["iters"].get<int>(), j["final_err"].get<double>());
+      std::printf(" %11.3f %10.0fx %10d %12s %11.2e\n", s, ratio, first["iters"].get<int>(), s4, j["final_err"].get<double>());
     }
     std::fflush(stdout);
   }
