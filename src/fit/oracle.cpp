@@ -297,17 +297,20 @@ Optimum spring_curve(const std::vector<UnitKey>& keys, const OracleSpring& sprin
 
 namespace {
 
+// The spring at p = (omega2, gamma).
+OracleSpring with(const OracleSpring& spring, const Eigen::Vector2d& p) {
+  OracleSpring s = spring;
+  s.omega2 = p[0], s.gamma = p[1];
+  return s;
+}
+
 // The profile objective's minimiser on one grid from p = (omega2, gamma): Newton's method with the exact
 // gradient and Hessian (Kkt::derivatives), only the learned components moving, omega2 >= 0 and gamma >= 0
 // as bounds (each held at 0 while the gradient pushes below it), a backtracking line search on J. Stops when a step moves the parameters by less than options.tolerance relative.
 Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spring, const Grid& g, Eigen::Vector2d p,
                        const OracleOptions& options, int& solves) {
   Kkt kkt(keys, g, spring.learn_anchor);
-  auto at = [&](const Eigen::Vector2d& q) {
-    OracleSpring s = spring;
-    s.omega2 = q[0], s.gamma = q[1];
-    return s;
-  };
+  const auto at = [&](const Eigen::Vector2d& q) { return with(spring, q); };
   Optimum o;
   if (!kkt.solve(at(p), o)) {
     solves += o.solves;
@@ -356,12 +359,6 @@ Eigen::Vector2d search(const std::vector<UnitKey>& keys, const OracleSpring& spr
   }
   solves += o.solves;
   return p;
-}
-
-OracleSpring with(const OracleSpring& spring, const Eigen::Vector2d& p) {
-  OracleSpring s = spring;
-  s.omega2 = p[0], s.gamma = p[1];
-  return s;
 }
 
 }  // namespace
