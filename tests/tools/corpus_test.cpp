@@ -101,6 +101,13 @@ TEST(Corpus, KeyCountsAndDurationsAreInTheDocumentedRanges) {
   EXPECT_GT(longest, 9.5);
 }
 
+// Rotation tracks' keys are rotation vectors within pi / 2 rad of the rest pose (where the rotation
+// vector is a faithful chart of the orientation), as documented.
+TEST(Corpus, RotationKeysStayWithinAQuarterTurn) {
+  for (const Track& t : tracks(0, 40))
+    for (const fit::Key& k : t.problem.keys) EXPECT_LT(k.position->norm(), M_PI / 2) << t.name;
+}
+
 // The keys lie on no single spring: the irregular gaps are irregular (not a uniform grid).
 TEST(Corpus, KeyTimesAreIrregular) {
   const Track t = make_track(Kind::hand_placed, 3, false);
