@@ -1,6 +1,7 @@
 // The trainers against the true optimum: bakes tools/corpus.h's tracks (keys on no single spring) with each
 // optimiser (variable projection, the default, and L-BFGS, FitSettings::optimizer) and judges every fit
-// against the oracle (fit/oracle.h) at the parameters it learned (the oracle searches its own, from there).
+// against the oracle (fit/oracle.h): the optimum of the same objective, whose search starts at the
+// parameters the fit learned and from a scan of its own, and keeps the lowest minimum.
 //   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--peer PATH] [--peer-tracks N = 2]
 //               [--peer-iters N]
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
