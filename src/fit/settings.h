@@ -101,10 +101,20 @@ struct FitSettings {
 constexpr int kCollocationPerInterval = 8;   // fewer and the net satisfies physics only at the points
 constexpr int kMaxCollocation = 1024;
 constexpr int kGaussPerInterval = 8;         // Optimizer::lm and varpro: Gauss-Legendre nodes per key interval, at least
-// Optimizer::varpro's network: kFeaturesPerInterval tanh features per key interval, within
+// Optimizer::varpro's network: kFeaturesPerInterval tanh features per key interval, or kFeaturesPerRadian
+// per radian of the start's oscillation over the clip (omega T) where that is more, within
 // [kMinFeatures, kMaxFeatures], and kPointsPerFeature Gauss-Legendre points per feature (at least
-// `collocation`), so that the basis never outnumbers what the quadrature sees.
+// `collocation`), so that the basis never outnumbers what the quadrature sees. Between keys the optimum
+// oscillates at about the spring's frequency: a stiff spring (omega T 59 over 31 intervals) was 2.9e-4 of
+// its amplitude from the optimum at 4 features per interval, 6e-5 at 7.
 constexpr int kFeaturesPerInterval = 4;
+constexpr double kFeaturesPerRadian = 5;
+// A learned stiffness's variable projection first scans the projected loss over omega at the start times
+// kScanFactor^(i / kScanSteps), i = -kScanSteps .. kScanSteps (the other parameters at their start), and
+// steps from the best: the reduced objective has several minima in omega (a start 2x too stiff walked
+// into the one at 1.67x), each a few percent of one step to evaluate.
+constexpr double kScanFactor = 4;
+constexpr int kScanSteps = 8;
 constexpr int kMinFeatures = 32;
 constexpr int kMaxFeatures = 256;
 constexpr int kPointsPerFeature = 2;

@@ -216,7 +216,7 @@ struct SpringSetup {
     problem.model = &model;
     problem.constraint = constraint.get();
     if (s.optimizer == Optimizer::varpro && least_squares_form(s))
-      gauss_collocation(pr.keys, std::max(pr.collocation, kPointsPerFeature * varpro_features(pr.keys)), problem.collocation,
+      gauss_collocation(pr.keys, std::max(pr.collocation, kPointsPerFeature * varpro_features(pr.keys, pr.constants.omega2)), problem.collocation,
                         problem.collocation_weights);
     else if (s.optimizer == Optimizer::lm) gauss_collocation(pr.keys, pr.collocation, problem.collocation, problem.collocation_weights);
     else problem.collocation = linspace_row(pr.collocation);
@@ -314,9 +314,10 @@ TrainSettings train_settings(const FitSettings& s, double extent) {
   return t;
 }
 
-int varpro_features(const std::vector<UnitKey>& keys) {
+int varpro_features(const std::vector<UnitKey>& keys, double omega2) {
   const int intervals = std::max(1, static_cast<int>(keys.size()) - 1);
-  return std::clamp(kFeaturesPerInterval * intervals, kMinFeatures, kMaxFeatures);
+  const int oscillation = static_cast<int>(std::ceil(kFeaturesPerRadian * std::sqrt(std::max(0.0, omega2))));
+  return std::clamp(std::max(kFeaturesPerInterval * intervals, oscillation), kMinFeatures, kMaxFeatures);
 }
 
 Curve::Curve(Field field, Scaling scaling) : field_(std::move(field)), scaling_(scaling) {}
@@ -352,7 +353,19 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   const int K = static_cast<int>(pr.keys.size());
   TrainSettings ts = train_settings(s, scaling.S);
   ts.zero_output = pr.baseline != nullptr;
-  if (ts.optimizer == Optimizer::varpro) ts.network = {1, varpro_features(pr.keys), 1, 3};
+  if (ts.optimizer == Optimizer::varpro) {
+    ts.network = {1, varpro_features(pr.keys, pr.constants.omega2), 1, 3};
+    // The model's parameters start with log omega^2 when the stiffness is learned (physics/spring.h).
+    if (c.learn_omega) {
+      const std::vector<double> start = setup.model.initial_params();
+      for (int i = -kScanSteps; i <= kScanSteps; ++i) {
+        if (i == 0) continue;
+        Eigen::VectorXd th = Eigen::Map<const Eigen::VectorXd>(start.data(), static_cast<Eigen::Index>(start.size()));
+        th[0] += 2 * std::log(kScanFactor) * i / kScanSteps;
+        ts.varpro_starts.push_back(th);
+      }
+    }
+  }
   nn::MlpShape shape = ts.network;
 
   Fit result;

@@ -213,22 +213,24 @@ class Trainer {
     physics::Streams g;
     con_.wrap(*c_.table, Eigen::MatrixXd::Zero(O, S * m), 2, &g);
     const Eigen::VectorXd& sw = root_weights_;
-    std::vector<Eigen::MatrixXd> Psi(S);  // n x p, weighted
-    for (int st = 0; st < S; ++st) Psi[static_cast<std::size_t>(st)] = sw.asDiagonal() * psi.middleCols(static_cast<Eigen::Index>(st) * n, n).transpose();
+    const Eigen::VectorXd inverse_sw = sw.cwiseInverse();  // Gauss-Legendre weights are positive
+    // Weighed in place: psi's stream st (p x n) is then Psi_st^T, the layout nn::Separable::basis takes.
+    for (int st = 0; st < S; ++st) psi.middleCols(static_cast<Eigen::Index>(st) * n, n) *= sw.asDiagonal();
     physics::LinearResidual lr;
     physics::Streams f = g;
     nn::Separable sep;
     sep.q = Q_;
-    sep.linear = [&](const Eigen::VectorXd& theta, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+    sep.terms = S;
+    sep.basis = std::move(psi);
+    sep.affine = [&](const Eigen::VectorXd& theta, Eigen::VectorXd& coef, Eigen::MatrixXd& Y) {
       if (!model_.linear_residual(g, theta.data(), pr_.weights, &lr) || lr.coef.size() != static_cast<std::size_t>(S)) return false;
-      A = lr.coef[0] * Psi[0];
-      for (int st = 1; st < S; ++st) A += lr.coef[static_cast<std::size_t>(st)] * Psi[static_cast<std::size_t>(st)];
+      coef = Eigen::Map<const Eigen::VectorXd>(lr.coef.data(), S);
       Y = -(sw.asDiagonal() * lr.r.transpose());
       return true;
     };
     sep.derivative = [&](const Eigen::VectorXd& theta, const Eigen::MatrixXd& Wm, Eigen::MatrixXd& D) {
       for (int st = 0; st < S; ++st)
-        f.block(st) = g.block(st) + Wm.transpose() * psi.middleCols(static_cast<Eigen::Index>(st) * n, n);
+        f.block(st) = g.block(st) + Wm.transpose() * sep.basis.middleCols(static_cast<Eigen::Index>(st) * n, n) * inverse_sw.asDiagonal();
       if (!model_.linear_residual(f, theta.data(), pr_.weights, &lr)) return false;
       D.resize(static_cast<Eigen::Index>(n) * O, Q_);
       for (int o = 0; o < O; ++o)
@@ -525,6 +527,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     nn::VarproOptions vo;
     vo.max_iterations = s.varpro_iterations;
     vo.tolerance = s.varpro_tolerance;
+    vo.starts = s.varpro_starts;
     // The linear solve is the first iteration; the physics' Gauss-Newton steps follow.
     const nn::VarproResult r = trainer.varpro(x, vo, [&](int) {
       ++iteration;

@@ -43,6 +43,9 @@ struct TrainSettings {
   Optimizer optimizer = Optimizer::lbfgs;
   int varpro_iterations = 100;     // nn::VarproOptions::max_iterations (Gauss-Newton steps in the physics)
   double varpro_tolerance = 1e-14;  // nn::VarproOptions::tolerance
+  // Candidate values of the model's parameters scanned before the first step (nn::VarproOptions::starts):
+  // the steps begin from the one with the smallest projected loss, the start if none is smaller.
+  std::vector<Eigen::VectorXd> varpro_starts;
   int lm_iterations = 300;
   double lm_tolerance = 1e-12;  // nn::LmOptions::tolerance
   std::uint64_t seed = 1;

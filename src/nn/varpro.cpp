@@ -15,18 +15,107 @@ constexpr double kMinColumn = 1e-8;
 // A predicted reduction below this of |Y|^2 is round-off, whatever the loss (exact data: the loss -> 0).
 constexpr double kRoundOff = 1e-28;
 
-// The linear part solved at one theta, with the factorisation Kaufman's Jacobian projects with.
+// The linear part solved at one theta, with the factorisation Kaufman's Jacobian projects with: the QR of
+// the scaled A with the ridge's rows, or (gram) the Cholesky factor of their normal matrix.
 struct Point {
   Eigen::VectorXd theta;
-  Eigen::MatrixXd A, As, Y, W, R;  // As: A column-scaled, with the ridge's rows
+  Eigen::MatrixXd A, As, Y, W, R;  // As: A column-scaled, with the ridge's rows (QR only)
   Eigen::VectorXd scale;  // column scaling of A
   Eigen::HouseholderQR<Eigen::MatrixXd> qr;
+  bool gram = false;
+  Eigen::VectorXd coef, rho;   // gram: the affine coefficients; the ridge's diagonal in the scaled variables
+  Eigen::MatrixXd At, G, B, Ws;  // gram: A^T (p x m), the scaled normal matrix, scratch, the scaled weights
+  Eigen::LLT<Eigen::MatrixXd> llt;
   double L = 0;
 };
 
+// B_s^T of the affine form (p x m).
+auto part(const Separable& sep, int s) {
+  const Eigen::Index m = sep.basis.cols() / sep.terms;
+  return sep.basis.middleCols(s * m, m);
+}
+
+// The affine form's Gram blocks B_s^T B_t: block[s][s], and block[s][t] + its transpose for s < t.
+struct Gram {
+  int S = 0;
+  Eigen::Index m = 0;
+  std::vector<std::vector<Eigen::MatrixXd>> block;
+  explicit Gram(const Separable& sep) : S(sep.terms) {
+    if (S <= 0) return;
+    m = sep.basis.cols() / S;
+    block.assign(static_cast<std::size_t>(S), std::vector<Eigen::MatrixXd>(static_cast<std::size_t>(S)));
+    for (int s = 0; s < S; ++s)
+      for (int t = s; t < S; ++t) {
+        Eigen::MatrixXd& b = block[static_cast<std::size_t>(s)][static_cast<std::size_t>(t)];
+        b.noalias() = part(sep, s) * part(sep, t).transpose();
+        if (s != t) b += b.transpose().eval();
+      }
+  }
+};
+
+// A^T at theta from the affine form (coef and Y into `at`).
+bool affine(const Separable& p, const Eigen::VectorXd& theta, Point& at) {
+  if (!p.affine(theta, at.coef, at.Y) || at.coef.size() != p.terms || !at.coef.allFinite() || !at.Y.allFinite() ||
+      at.Y.rows() != p.basis.cols() / p.terms)
+    return false;
+  at.At = at.coef[0] * part(p, 0);
+  for (int s = 1; s < p.terms; ++s) at.At += at.coef[s] * part(p, s);
+  return true;
+}
+
+// The linear part at theta by the normal equations of the scaled A with the ridge's rows (the objective of
+// evaluate's QR), from the Gram blocks; one refinement step on the explicit residual. False where the
+// normal matrix is not positive definite in floating point (the caller then takes the QR).
+bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& theta, double ridge, Point& at) {
+  at.theta = theta;
+  at.gram = true;
+  if (!affine(p, theta, at)) return false;
+  const int S = gram.S;
+  at.G = (at.coef[0] * at.coef[0]) * gram.block[0][0];
+  for (int s = 0; s < S; ++s)
+    for (int t = s; t < S; ++t)
+      if (s || t) at.G += (at.coef[s] * at.coef[t]) * gram.block[static_cast<std::size_t>(s)][static_cast<std::size_t>(t)];
+  const Eigen::VectorXd norms = at.G.diagonal().cwiseMax(0).cwiseSqrt();
+  const double largest = norms.size() ? norms.maxCoeff() : 0;
+  at.scale.resize(norms.size());
+  for (Eigen::Index i = 0; i < norms.size(); ++i) at.scale[i] = largest > 0 ? 1 / std::max(norms[i], kMinColumn * largest) : 1;
+  at.rho = ridge * largest * at.scale;
+  at.G = at.scale.asDiagonal() * at.G * at.scale.asDiagonal();
+  at.G.diagonal() += at.rho.cwiseAbs2();
+  at.llt.compute(at.G);
+  if (at.llt.info() != Eigen::Success) return false;
+  // Ws = (S A^T A S + rho^2)^-1 S A^T Y, then once more on the explicit residual's gradient.
+  at.B.noalias() = at.At * at.Y;
+  at.Ws = at.scale.asDiagonal() * at.B;
+  at.llt.solveInPlace(at.Ws);
+  const Eigen::Index m = at.At.cols(), cols = at.At.rows();
+  at.R.resize(m + (ridge > 0 ? cols : 0), at.Y.cols());
+  for (int pass = 0; pass < 2; ++pass) {
+    at.W = at.scale.asDiagonal() * at.Ws;
+    at.R.topRows(m).noalias() = at.At.transpose() * at.W;
+    at.R.topRows(m) -= at.Y;
+    if (pass == 1) break;
+    at.B.noalias() = at.At * at.R.topRows(m);
+    at.B = at.scale.asDiagonal() * at.B;
+    at.B += at.rho.cwiseAbs2().asDiagonal() * at.Ws;
+    at.llt.solveInPlace(at.B);
+    at.Ws -= at.B;
+  }
+  if (ridge > 0) at.R.bottomRows(cols) = at.rho.asDiagonal() * at.Ws;
+  at.L = at.R.squaredNorm();
+  return at.W.allFinite() && std::isfinite(at.L);
+}
+
 bool evaluate(const Separable& p, const Eigen::VectorXd& theta, double ridge, Point& at) {
   at.theta = theta;
-  if (!p.linear(theta, at.A, at.Y) || !at.A.allFinite() || !at.Y.allFinite() || at.A.rows() != at.Y.rows()) return false;
+  at.gram = false;
+  if (p.terms > 0) {
+    if (!affine(p, theta, at)) return false;
+    at.A = at.At.transpose();
+  } else if (!p.linear(theta, at.A, at.Y)) {
+    return false;
+  }
+  if (!at.A.allFinite() || !at.Y.allFinite() || at.A.rows() != at.Y.rows()) return false;
   // Unit columns: the ridge then weighs the basis, not its units.
   // A column that A maps to (nearly) nothing keeps the scale of kMinColumn of the largest column.
   at.scale = at.A.colwise().norm().transpose();
@@ -57,16 +146,26 @@ bool evaluate(const Separable& p, const Eigen::VectorXd& theta, double ridge, Po
 // (thin), P_perp D = D - As X, X = R^-1 R^-T As^T D: two triangular solves instead of applying Q twice.
 bool jacobian(const Separable& p, const Point& at, Eigen::MatrixXd& J) {
   Eigen::MatrixXd D;
-  const Eigen::Index m = at.A.rows(), R = at.Y.cols(), M = at.As.rows(), cols = at.As.cols();
+  const Eigen::Index m = at.Y.rows(), R = at.Y.cols(), M = at.R.rows(), cols = at.W.rows();
   if (!p.derivative(at.theta, at.W, D) || D.rows() != m * R || D.cols() != p.q || !D.allFinite()) return false;
   // The ridge's rows (below A) do not depend on theta: D is zero there.
   Eigen::MatrixXd side(m, R * p.q);
   for (Eigen::Index r = 0; r < R; ++r) side.middleCols(r * p.q, p.q) = D.middleRows(r * m, m);
-  Eigen::MatrixXd X = at.As.topRows(m).transpose() * side;
-  const auto Rt = at.qr.matrixQR().topRows(cols).template triangularView<Eigen::Upper>();
-  Rt.transpose().solveInPlace(X);
-  Rt.solveInPlace(X);
-  Eigen::MatrixXd proj = -(at.As * X);
+  Eigen::MatrixXd proj;
+  if (at.gram) {
+    // The same projection with As = [A S; diag(rho)] and As^T As = G = L L^T.
+    Eigen::MatrixXd X = at.scale.asDiagonal() * (at.At * side);
+    at.llt.solveInPlace(X);
+    proj.resize(M, side.cols());
+    proj.topRows(m).noalias() = -(at.At.transpose() * (at.scale.asDiagonal() * X));
+    if (M > m) proj.bottomRows(M - m) = -(at.rho.asDiagonal() * X);
+  } else {
+    Eigen::MatrixXd X = at.As.topRows(m).transpose() * side;
+    const auto Rt = at.qr.matrixQR().topRows(cols).template triangularView<Eigen::Upper>();
+    Rt.transpose().solveInPlace(X);
+    Rt.solveInPlace(X);
+    proj = -(at.As * X);
+  }
   proj.topRows(m) += side;
   J.resize(M * R, p.q);
   for (Eigen::Index r = 0; r < R; ++r) J.middleRows(r * M, M) = proj.middleCols(r * p.q, p.q);
@@ -88,11 +187,21 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
                                  const VarproCallback& callback) {
   VarproResult res;
   Point at, trial;
-  ++res.evaluations;
-  if (!evaluate(p, theta, o.ridge, at)) {
+  const Gram gram(p);
+  // The normal equations where the affine form allows, the QR where they fail (or without the form).
+  auto eval = [&](const Eigen::VectorXd& th, Point& to) {
+    ++res.evaluations;
+    return (p.terms > 0 && evaluate_gram(p, gram, th, o.ridge, to)) || evaluate(p, th, o.ridge, to);
+  };
+  if (!eval(theta, at)) {
     res.reason = StopReason::non_finite;
     return res;
   }
+  for (std::size_t i = 0; i < o.starts.size() && p.q > 0; ++i)
+    if (o.starts[i].size() == p.q && eval(o.starts[i], trial) && trial.L < at.L) {
+      std::swap(at, trial);
+      res.start = static_cast<int>(i);
+    }
   auto finish = [&](StopReason why) {
     theta = at.theta;
     res.W = at.W;
@@ -120,8 +229,7 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
       const Eigen::LDLT<Eigen::MatrixXd> ldlt(Hd);
       const Eigen::VectorXd step = -ldlt.solve(g);
       const double pred = -2 * g.dot(step) - step.dot(H * step);
-      ++res.evaluations;
-      const bool ok = ldlt.info() == Eigen::Success && step.allFinite() && evaluate(p, at.theta + step, o.ridge, trial);
+      const bool ok = ldlt.info() == Eigen::Success && step.allFinite() && eval(at.theta + step, trial);
       const double rho = ok && pred > 0 ? (at.L - trial.L) / pred : -1;
       if (ok && rho > 1e-4) {
         std::swap(at, trial);

@@ -150,15 +150,15 @@ Problem keys_on(const Analytic& a, int K, double T) {
 
 // 5 position keys over 1.5 periods, stiffness learned from a start that is wrong by 2x. Path: trained with
 // the start given wrong (the given stiffness's free oscillation misses the keys), closed form without it
-// (the estimate's oscillation meets them); the bounds are the trained path's. With L-BFGS: the default
-// variable projection's Gauss-Newton in the stiffness walks from that start into another minimum (omega
-// 3.33 for 2; a known limit of a local method on the reduced objective, open).
+// (the estimate's oscillation meets them); the bounds are the trained path's, with the default optimiser
+// (variable projection). Fails without the scan of the projected loss over omega before the first step
+// (kScanSteps 0, fit/settings.h): Gauss-Newton from 2x walks into another minimum, omega 3.33 for 2.
 TEST(FitSpring, LearnsTheFrequencyFromPositionKeys) {
   const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
   const double T = 1.5 * 2 * M_PI / a.w;
   for (bool given_wrong : {true, false}) {
     FitSettings s;
-    s.optimizer = Optimizer::lbfgs;
+    ASSERT_EQ(s.optimizer, Optimizer::varpro);
     if (given_wrong) s.stiffness = 2 * a.w * a.w;  // mass 1: k = 2 w^2
     const Fit f = fit_spring(keys_on(a, 5, T), s);
     ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;

@@ -144,6 +144,136 @@ TEST(Varpro, RidgeKeepsARedundantBasisBounded) {
   EXPECT_LT(r.loss, 1e-12);
 }
 
+// An affine basis A(theta) = e^theta0 B0 + theta1 B1 + B2 (smooth, unrelated columns), two right-hand sides.
+struct Affine {
+  Eigen::MatrixXd B[3], data;
+  Affine() {
+    const int m = 60, p = 5;
+    const Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(m, 0, 2);
+    for (int s = 0; s < 3; ++s) {
+      B[s].resize(m, p);
+      for (int i = 0; i < p; ++i) B[s].col(i) = ((1.0 + i + 0.3 * s) * t.array() + s).cos().matrix() + (0.1 * (i + s)) * t;
+    }
+    data.resize(m, 2);
+    for (int j = 0; j < m; ++j) data(j, 0) = std::sin(2.3 * t[j]) + t[j], data(j, 1) = std::exp(-t[j]) - 0.5;
+  }
+  Eigen::Vector3d coef(const Eigen::VectorXd& th) const { return Eigen::Vector3d(std::exp(th[0]), th[1], 1); }
+  // as_affine: the Gram path (nn/varpro.h); else the same A formed for the QR.
+  Separable problem(bool as_affine) const {
+    Separable p;
+    p.q = 2;
+    if (as_affine) {
+      p.terms = 3;
+      p.basis.resize(B[0].cols(), 3 * B[0].rows());
+      for (int s = 0; s < 3; ++s) p.basis.middleCols(s * B[0].rows(), B[0].rows()) = B[s].transpose();
+      p.affine = [this](const Eigen::VectorXd& th, Eigen::VectorXd& c, Eigen::MatrixXd& Y) {
+        c = coef(th);
+        Y = data;
+        return true;
+      };
+    }
+    p.linear = [this](const Eigen::VectorXd& th, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+      const Eigen::Vector3d c = coef(th);
+      A = c[0] * B[0] + c[1] * B[1] + c[2] * B[2];
+      Y = data;
+      return true;
+    };
+    p.derivative = [this](const Eigen::VectorXd& th, const Eigen::MatrixXd& W, Eigen::MatrixXd& D) {
+      const Eigen::Index m = data.rows();
+      D.resize(2 * m, 2);
+      for (int r = 0; r < 2; ++r) {
+        D.block(r * m, 0, m, 1) = std::exp(th[0]) * B[0] * W.col(r);
+        D.block(r * m, 1, m, 1) = B[1] * W.col(r);
+      }
+      return true;
+    };
+    return p;
+  }
+};
+
+// The affine form's normal equations solve the QR's problem: the same optimum, weights and loss from the
+// same start. Fails if the Gram blocks' assembly, the column scaling or the ridge in the normal matrix
+// differed from the QR's augmented rows, or if Kaufman's Jacobian through the Cholesky factor were wrong
+// (the steps would then stop elsewhere or later).
+TEST(Varpro, AffineFormSolvesTheSameProblemAsTheQr) {
+  const Affine a;
+  VarproResult r[2];
+  Eigen::VectorXd th[2];
+  for (int f = 0; f < 2; ++f) {
+    th[f] = Eigen::Vector2d(0.2, -0.4);
+    r[f] = variable_projection(a.problem(f == 1), th[f], VarproOptions{});
+    ASSERT_FALSE(r[f].failed()) << f;
+  }
+  EXPECT_NEAR(th[1][0], th[0][0], 1e-7);
+  EXPECT_NEAR(th[1][1], th[0][1], 1e-7);
+  EXPECT_LT((r[1].W - r[0].W).cwiseAbs().maxCoeff(), 1e-6 * r[0].W.cwiseAbs().maxCoeff());
+  EXPECT_NEAR(r[1].loss, r[0].loss, 1e-10 * r[0].loss);
+  // solve_linear (the QR) at the affine optimum gives the affine answer's loss.
+  EXPECT_NEAR(reduced_loss(a.problem(true), th[1], VarproOptions{}.ridge), r[1].loss, 1e-10 * r[1].loss);
+}
+
+// The redundant basis of RidgeKeepsARedundantBasisBounded in the affine form: the normal matrix is singular
+// but for the ridge's 1e-16 of its diagonal. The weights stay bounded and the data fitted (by the Cholesky
+// factor or, where it fails, the QR). Fails if a factorisation that breaks down were taken as an answer.
+TEST(Varpro, AffineFormKeepsARedundantBasisBounded) {
+  const Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(20, 0, 1);
+  Separable p;
+  p.q = 0;
+  p.terms = 2;
+  p.basis.setZero(4, 40);
+  p.basis.row(0).head(20) = t.transpose();
+  p.basis.row(1).head(20) = t.transpose();
+  p.basis.row(2).head(20).setConstant(1e-300);
+  p.basis.row(3).tail(20) = t.array().square().matrix().transpose();
+  p.affine = [t](const Eigen::VectorXd&, Eigen::VectorXd& c, Eigen::MatrixXd& Y) {
+    c = Eigen::Vector2d(1, 1);
+    Y = (2 * t + 3 * t.array().square().matrix()).eval();
+    return true;
+  };
+  p.derivative = [](const Eigen::VectorXd&, const Eigen::MatrixXd&, Eigen::MatrixXd&) { return false; };
+  Eigen::VectorXd th;
+  const VarproResult r = variable_projection(p, th, VarproOptions{});
+  ASSERT_FALSE(r.failed());
+  EXPECT_LT(r.W.cwiseAbs().maxCoeff(), 10);
+  EXPECT_NEAR(r.W(0, 0) + r.W(1, 0), 2, 1e-6);
+  EXPECT_NEAR(r.W(3, 0), 3, 1e-6);
+  EXPECT_LT(r.loss, 1e-12);
+}
+
+// One frequency fitted to cos(5 t) over 10 s: the projected loss has a minimum near every frequency, and
+// Gauss-Newton from 2 stays in its own. The candidate starts (VarproOptions::starts) put the first step in
+// the deepest basin they sample; the given start is kept where no candidate is better. Fails without the
+// scan (the fit stays near 2) or if it took a candidate with a larger loss.
+TEST(Varpro, CandidateStartsReachTheDeepestMinimum) {
+  const Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(200, 0, 10);
+  Separable p;
+  p.q = 1;
+  p.linear = [t](const Eigen::VectorXd& th, Eigen::MatrixXd& A, Eigen::MatrixXd& Y) {
+    A.resize(t.size(), 2);
+    A.col(0) = (th[0] * t.array()).cos().matrix();
+    A.col(1) = (th[0] * t.array()).sin().matrix();
+    Y = (5 * t.array()).cos().matrix();
+    return true;
+  };
+  p.derivative = [t](const Eigen::VectorXd& th, const Eigen::MatrixXd& W, Eigen::MatrixXd& D) {
+    D = (-W(0, 0) * t.array() * (th[0] * t.array()).sin() + W(1, 0) * t.array() * (th[0] * t.array()).cos()).matrix();
+    return true;
+  };
+  VarproOptions o;
+  Eigen::VectorXd local = Eigen::VectorXd::Constant(1, 2.0);
+  variable_projection(p, local, o);
+  EXPECT_GT(std::abs(local[0] - 5), 0.5) << "the test needs a start outside the optimum's basin";
+  for (double w = 1; w <= 8; w += 0.25) o.starts.push_back(Eigen::VectorXd::Constant(1, w));
+  Eigen::VectorXd th = Eigen::VectorXd::Constant(1, 2.0);
+  const VarproResult r = variable_projection(p, th, o);
+  EXPECT_NEAR(th[0], 5, 1e-8);
+  EXPECT_EQ(o.starts[static_cast<std::size_t>(r.start)][0], 5);
+  EXPECT_LT(r.loss, 1e-12);  // the ridge's share: exact data otherwise
+  // From the optimum no candidate is better: the start is kept.
+  Eigen::VectorXd at = Eigen::VectorXd::Constant(1, 5.0);
+  EXPECT_EQ(variable_projection(p, at, o).start, -1);
+}
+
 // Non-finite evaluations are failures, not answers.
 TEST(Varpro, NonFiniteBasisFails) {
   Separable p;
