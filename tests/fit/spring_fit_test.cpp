@@ -757,11 +757,15 @@ double oracle_distance(const CorpusFit& c, const Optimum& o) {
   return d;
 }
 
+// The oracle's grid for judging the corpus: at its default 2048 cells the oracle is itself up to 2e-4 of
+// the extent from its limit on hand-placed and gravity tracks (4.6e-4 rad on the stiffest rotation track);
+// at 8192 within 3e-5 (32768 cells agree to that).
+constexpr int kCorpusOracleCells = 8192;
+
 // Path: trained (variable projection, the default). Four tracks of every translation kind of the corpus,
 // keys on no single spring: each fit, with the defaults, lies on the optimum of its own objective at the
 // physics it learned (the oracle's curve for those values, one solve each), trained, not capped.
-// train_bench measured the first three of each kind at a median 4e-6 of the extent from the oracle's
-// optimum (its own search), worst 2e-4 (a 36-key gravity track). Fails with the ridge off
+// Measured: median 2.3e-7 of the extent, worst 3.6e-5 (hand-placed-4). Fails with the ridge off
 // (nn::VarproOptions::ridge = 0: the features' near-null directions get weights of 1e13 and the key
 // correction's evaluation misses the keys by 1e-2) or with FitSettings::optimizer = Optimizer::lbfgs
 // (median 4e-4, capped fits).
@@ -776,14 +780,16 @@ TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
     EXPECT_TRUE(c.fit.report.converged) << tr.name;
     OracleSpring fixed = c.spring;
     fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
-    const Optimum o = spring_curve(c.keys, fixed);
+    OracleOptions oo;
+    oo.cells = kCorpusOracleCells;
+    const Optimum o = spring_curve(c.keys, fixed, oo);
     ASSERT_TRUE(o.valid) << tr.name;
     const double d = oracle_distance(c, o);
-    EXPECT_LT(d, 1e-3) << tr.name;
+    EXPECT_LT(d, 5e-5) << tr.name;
     distances.push_back(d);
   }
   std::sort(distances.begin(), distances.end());
-  EXPECT_LT(distances[distances.size() / 2], 2e-5);
+  EXPECT_LT(distances[distances.size() / 2], 5e-7);
 }
 
 // Path: trained. The stiffness and damping the fit learns are the oracle's (its own search over them,
@@ -811,10 +817,13 @@ TEST(FitSpring, CorpusTracksLearnTheOraclesStiffnessAndDamping) {
 
 // Path: trained, the torsional spring's (fit_rotation fits this theta problem with theta_settings). The
 // corpus's rotation tracks, three per kind: each lies on the oracle's curve at its learned physics.
-// train_bench measured the first of each kind against the oracle's own search at 2e-6 to 6e-4 rad (the
-// worst, rot-hand-placed-1, with its learned stiffness 4e-4 relative off the oracle's). Fails as the
-// translation corpus test does.
+// Measured: median 1.2e-6 rad, 3.4e-5 rad on rot-hand-placed-1 (omega T 59: 2.9e-4 with 4 features per
+// key interval, kFeaturesPerRadian = 0) and 2.2e-4 rad on rot-hand-placed-2 (omega T 54, an error that
+// oscillates five times faster than the spring near tau 0.55; the same with 192 to 400 features and with
+// the QR instead of the normal equations, and the oracle agrees with itself at 32768 cells: open, so its
+// own bound). Fails with kFeaturesPerRadian = 0 or as the translation corpus test does.
 TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
+  std::vector<double> distances;
   for (const corpus::Track& tr : corpus::tracks(0, 3)) {
     const CorpusFit c = fit_corpus_track(tr);
     ASSERT_TRUE(c.fit.curve) << tr.name << ": " << c.fit.report.message;
@@ -822,10 +831,16 @@ TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics
     EXPECT_FALSE(c.fit.report.capped) << tr.name;
     OracleSpring fixed = c.spring;
     fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
-    const Optimum o = spring_curve(c.keys, fixed);
+    OracleOptions oo;
+    oo.cells = kCorpusOracleCells;
+    const Optimum o = spring_curve(c.keys, fixed, oo);
     ASSERT_TRUE(o.valid) << tr.name;
-    EXPECT_LT(oracle_distance(c, o) * c.fit.curve->scaling().S, 3e-3) << tr.name;
+    const double d = oracle_distance(c, o) * c.fit.curve->scaling().S;  // rad
+    EXPECT_LT(d, tr.name == "rot-hand-placed-2" ? 3e-4 : 5e-5) << tr.name;
+    distances.push_back(d);
   }
+  std::sort(distances.begin(), distances.end());
+  EXPECT_LT(distances[distances.size() / 2], 2e-6);
 }
 
 }  // namespace
