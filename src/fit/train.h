@@ -15,8 +15,10 @@
 // varpro keeps every layer but the last at its start (initial_point(): the first layer's tanh features
 // placed at seeded, stratified centres over the clip; see feature_init) and solves the separable problem
 // (nn/varpro.h): the residual is linear in the output layer for fixed physics, so that layer is solved
-// exactly (one QR of the features' residual images, shared by the outputs) inside every Gauss-Newton step
-// over the model's parameters; the stop is the solver's optimality test, not the field's movement.
+// exactly (the features' residual images are affine in the physics' coefficients: their Gram blocks once
+// per fit, then one Cholesky solve per parameter value, shared by the outputs) inside every Gauss-Newton
+// step over the model's parameters, after a scan of TrainSettings::varpro_starts; the stop is the solver's
+// optimality test, not the field's movement.
 // The network sees xi = 2 c - 1 for every unit coordinate c (fit/input.h). A model-specific fit (the
 // spring: fit/spring_fit.h) builds the problem, calls train() and turns the result into physical units.
 //
