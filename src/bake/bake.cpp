@@ -195,6 +195,32 @@ gltf::WriteOptions write_options(const gltf::Asset& asset, const Baked& b) {
   return wo;
 }
 
+// The config's colliders (bake/config.h) on the nodes of this file that they name, given to every rope
+// that is no VRM spring (a spring keeps its own); a warning names one whose node is not in the file when the
+// file bakes such a rope.
+void attach_colliders(const gltf::Asset& asset, const Config& config, std::vector<FitUnit>& units, Diagnostics& diagnostics) {
+  const auto plain_rope = [](const FitUnit& u) { return u.method == Method::rope && !u.spring; };
+  if (config.colliders.empty() || std::none_of(units.begin(), units.end(), plain_rope)) return;
+  std::vector<gltf::VrmCollider> found;
+  for (const ConfigCollider& c : config.colliders) {
+    const auto& nodes = asset.model.nodes;
+    const auto it = std::find_if(nodes.begin(), nodes.end(), [&](const tinygltf::Node& n) { return n.name == c.node; });
+    if (it == nodes.end()) {
+      diagnostics.warn(c.where + ": no node named '" + c.node + "' in " + asset.path + ": not used");
+      continue;
+    }
+    gltf::VrmCollider v;
+    v.node = static_cast<int>(it - nodes.begin());
+    v.capsule = c.capsule;
+    v.offset = c.offset;
+    v.tail = c.tail;
+    v.radius = c.radius;
+    found.push_back(v);
+  }
+  for (FitUnit& u : units)
+    if (plain_rope(u)) u.colliders = found;
+}
+
 // `spill`, when given, takes every fit's waterfall as the fit finishes (NodeResult::spilled); without
 // one the planes are dropped (no EXR is written).
 Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress,
@@ -265,7 +291,8 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
       fail(Exit::bad_input, asset.path + ": " + fmt_count(file_samples) + " output samples exceed --max-file-samples " +
                                 std::to_string(limits.max_file_samples));
   }
-  const std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs, unkeyed_tops, &diagnostics);
+  std::vector<FitUnit> units = make_units(asset, tracks, selected, per_node, springs, unkeyed_tops, &diagnostics);
+  attach_colliders(asset, config, units, diagnostics);
   // Every spring no unit bakes is named, with why (one its joints do not let a rope bake was named when read).
   for (std::size_t k = 0; k < springs.size(); ++k) {
     const gltf::VrmSpring& sp = springs[k];

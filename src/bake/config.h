@@ -3,8 +3,14 @@
 //   >  config "defaults"  >  built-in (bake/options.h).
 // A config file is JSON: {"defaults": {KEY: VALUE, ...}, "nodes": {"GLOB": {KEY: VALUE, ...}, ...}} with the
 // keys of the CLI's per-node options. Unknown keys and bad values are errors naming the key and the source.
+// A third key, "colliders", lists spheres and capsules attached to nodes (by name) that every rope chain
+// (--method rope) of a file is kept out of, as VRM's colliders keep a spring's (physics/spring_bone.h); the
+// shape is VRM 1.0's: [{"node": NAME, "shape": {"sphere": {"offset": [x, y, z], "radius": r}}},
+// {"node": NAME, "shape": {"capsule": {"offset": [..], "tail": [..], "radius": r}}}], offset and tail in the
+// node's frame (default [0, 0, 0]). A bad entry is Error(bad_input) naming the file and the entry.
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <utility>
 #include <vector>
@@ -16,11 +22,24 @@
 
 namespace pinnbake::bake {
 
+struct ConfigCollider {
+  std::string node;  // the name of the node it is attached to
+  bool capsule = false;
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero(), tail = Eigen::Vector3d::Zero();  // in the node's frame
+  double radius = 0;
+  std::string where;  // "FILE: colliders[k]"
+};
+
 struct Config {
   std::string path;  // "" when there is no config file
   nlohmann::json defaults = nlohmann::json::object();
   std::vector<std::pair<std::string, nlohmann::json>> nodes;  // (glob, settings) in file order
+  std::vector<ConfigCollider> colliders;                      // in file order
 };
+
+// The config's "colliders" value (from the file at `path`), checked: each a single-reason check naming the
+// entry, Error(bad_input).
+std::vector<ConfigCollider> parse_colliders(const nlohmann::json& value, const std::string& path);
 
 // Throws Error(bad_input) for unreadable JSON or a wrong shape, Error(usage) for unknown keys / bad values,
 // Error(io) when the file cannot be read.

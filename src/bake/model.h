@@ -53,6 +53,7 @@ struct FitUnit {
   NodeSettings settings;             // the (top) node's settings
   int vrm_spring = -1;               // a rope that is VRM spring vrm_spring of gltf::read_springs (bake/vrm.h)
   std::shared_ptr<const gltf::VrmSpring> spring;  // that spring
+  std::vector<gltf::VrmCollider> colliders;       // a rope's that is no VRM spring: the config's (bake/config.h)
   int animation = -1;                // the animation the unit plays in and writes to
   double start = 0, end = 0;         // its clip, s: the (first) track's key range, or for a top without keys
                                      // its animation's whole range

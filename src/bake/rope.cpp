@@ -264,14 +264,11 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
           if (k > t0 && k <= t1) p.keys.push_back({i, k, scene->position(t.node, k)});
   }
 
+  // A VRM spring's physics and colliders, or a plain rope's colliders from the config (bake/config.h).
+  const std::vector<gltf::VrmCollider>& colliders = spring ? spring->colliders : unit.colliders;
   std::shared_ptr<physics::SpringBoneChain> bones;
-  if (spring) {
-    // The spring's stiffness (towards the rest pose in the parent's current frame), the joints' gravity
-    // beyond the settings' mean and the colliders, moving with their nodes (bake/vrm.h).
+  if (spring || !colliders.empty()) {
     bones = std::make_shared<physics::SpringBoneChain>();
-    const auto& g = out.settings.rope.gravity;
-    bones->joints = vrm_joints(asset.model, *spring, Eigen::Vector3d(g[0], g[1], g[2]));
-    const int parent = gltf::parents(asset.model)[static_cast<std::size_t>(top)];
     const auto frame_of = [scene](int node) {
       return [scene, node](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
         const Eigen::Matrix4d m = node >= 0 ? scene->world(node, t) : Eigen::Matrix4d::Identity();
@@ -279,8 +276,19 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
         *o = m.topRightCorner<3, 1>();
       };
     };
-    bones->top_parent = frame_of(parent);
-    for (const gltf::VrmCollider& c : spring->colliders) {
+    if (spring) {
+      // The spring's stiffness (towards the rest pose in the parent's current frame), the joints' gravity
+      // beyond the settings' mean and the colliders, moving with their nodes (bake/vrm.h).
+      const auto& g = out.settings.rope.gravity;
+      bones->joints = vrm_joints(asset.model, *spring, Eigen::Vector3d(g[0], g[1], g[2]));
+      bones->top_parent = frame_of(gltf::parents(asset.model)[static_cast<std::size_t>(top)]);
+    } else {
+      // No stiffness, gravity or hit radius of their own: every node below the top against every collider.
+      bones->joints.resize(static_cast<std::size_t>(points_n - 1));
+      for (physics::SpringBoneJoint& j : bones->joints)
+        for (std::size_t c = 0; c < colliders.size(); ++c) j.colliders.push_back(static_cast<int>(c));
+    }
+    for (const gltf::VrmCollider& c : colliders) {
       physics::SpringBoneCollider col;
       col.frame = static_cast<int>(bones->frames.size());
       bones->frames.push_back(frame_of(c.node));
@@ -293,7 +301,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
     p.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) {
       bones->accelerations(t, st.x, st.v, a);
     };
-    if (!bones->colliders.empty()) extras.colliders = bones;
+    if (!bones->colliders.empty()) extras.colliders = p.colliders = bones;
   }
 
   fit::RopeSettings rs = out.settings.rope;
@@ -352,6 +360,9 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
       moved = std::max(moved, bones->project_out(times[j], &fitted[j]));
     }
     out.report.parameters.push_back({"collider_depth", "depth", "m", {depth}, false, "measured"});
+    if (depth > physics::kColliderTolerance)
+      out.warnings.push_back(where + ": the fitted chain enters a collider by " + format_number("%.3g", 1000 * depth) + " mm (more than " +
+                             format_number("%g", 1000 * physics::kColliderTolerance) + " mm) before the output is moved out of it");
     out.report.parameters.push_back({"collider_projection", "moved", "m", {moved}, false, "measured"});
   }
   // Rotation: every node but the last (its child would point nowhere; a virtual tail's leaf points at it);

@@ -41,6 +41,12 @@ physics::RopeConstants rope_constants(const RopeProblem& p, const RopeSettings& 
   c.follow = s.follow;
   for (double g : s.node_damping) c.node_gamma.push_back(g * T);
   c.forced = static_cast<bool>(p.external);
+  if (p.colliders) {
+    c.colliders = static_cast<int>(p.colliders->colliders.size());
+    for (std::size_t j = 0; j < p.colliders->joints.size() && j < p.rest.size(); ++j)
+      for (int k : p.colliders->joints[j].colliders)
+        c.contacts.push_back({static_cast<int>(j) + 1, k, (p.colliders->colliders[static_cast<std::size_t>(k)].radius + p.colliders->joints[j].hit_radius - physics::kColliderSlack) / S});
+  }
   for (double l : p.rest) c.rest.push_back(l / S);
   c.inextensible = s.inextensible;
   c.omega2 = std::pow(s.wave_speed * T / S, 2);
@@ -83,6 +89,7 @@ struct WindowBaseline {
   // baseline's path, or one of its own when the window has no baseline), or none.
   physics::ChainForce external;
   std::shared_ptr<const physics::ChainTrajectory> forcing_path;
+  std::shared_ptr<const physics::SpringBoneChain> colliders;  // their shapes' rows (physics/rope.h), or none
 
   // Every node's external acceleration at tau, in window units (a T^2 / S).
   std::vector<Eigen::Vector3d> forcing(double tau, int nodes) const {
@@ -137,8 +144,17 @@ class RopeWindow final : public KeyConstraint {
     for (const Ansatz& a : ansatz_) t->node.push_back(a.tabulate(points.row(0).transpose()));
     Eigen::MatrixXd& b = t->base;
     // The network's rows, then (forced) 3 prescribed rows per node: its external acceleration.
-    const int A0 = outputs();
-    b.setZero(A0 + (base_.external ? 3 * N_ : 0), 3 * n);
+    const int A0 = outputs(), C0 = A0 + (base_.external ? 3 * N_ : 0);
+    const int C = base_.colliders ? static_cast<int>(base_.colliders->colliders.size()) : 0;
+    b.setZero(C0 + 6 * C, 3 * n);
+    std::vector<Eigen::Vector3d> start, axis;
+    for (int j = 0; j < n && C > 0; ++j) {
+      base_.colliders->shapes(base_.t0 + points(0, j) * base_.T, &start, &axis);
+      for (int k = 0; k < C; ++k) {
+        b.block<3, 1>(C0 + 6 * k, j) = (start[static_cast<std::size_t>(k)] - base_.center) / base_.S;
+        b.block<3, 1>(C0 + 6 * k + 3, j) = axis[static_cast<std::size_t>(k)] / base_.S;
+      }
+    }
     if (base_.external) {
       for (int j = 0; j < n; ++j) {
         const std::vector<Eigen::Vector3d> a = base_.forcing(points(0, j), N_);
@@ -279,6 +295,7 @@ struct WindowSetup final : RopeWindowProblem {
     base.S = S;
     base.center = center;
     base.rest = c.rest;
+    if (!c.contacts.empty()) base.colliders = p.colliders;
     baseline = s.baseline && (p.keys.empty() || s.learn_wave_speed || s.learn_damping);
     zero_output = baseline;
     if (baseline || p.external) {
@@ -359,6 +376,7 @@ struct WindowSetup final : RopeWindowProblem {
     problem.grid_column.clear();
     for (int j = 0; j < kWindowGrid; ++j) problem.grid_column.push_back(first_column + j);
     problem.weights = {1, 1};
+    if (!c.contacts.empty()) problem.weights.push_back(s.collider_weight);
     // Soft: the thesis's weights on physical terms, as the spring's (fit/spring_fit.cpp) at unit mass: the
     // momentum term is |a|^2 / (residual_scale S / T^2)^2 with a the acceleration miss, the key term the
     // squared miss / S^2, so w_m |a|^2 + w_b |miss|^2 is the unit terms' sum with the key one weighted by

@@ -36,6 +36,7 @@
 #include "fit/train.h"
 #include "physics/chain.h"
 #include "physics/rope.h"
+#include "physics/spring_bone.h"
 
 namespace pinnbake::fit {
 
@@ -57,6 +58,10 @@ struct RopeProblem {
   // collocation point from the window's integrator (exact where the fit sits on it, which the baseline
   // makes the case), as prescribed rows of its streams (physics/rope.h `forced`).
   physics::ChainForce external;
+  // The colliders and hit radii (each bone's tail, node j + 1, against its joint j's colliders) the PINN's
+  // penetration term keeps the network's chain out of at the collocation points (physics/rope.h), or none.
+  // Their pushes belong in `external` too (the integrator's).
+  std::shared_ptr<const physics::SpringBoneChain> colliders;
 };
 
 // The network of a window: `segment` maps tau to every node's position and every segment's tension
@@ -94,6 +99,7 @@ struct RopeSettings {
   // keys' misses correct; it brings the learned values closer to the keys' (tests/fit/rope_fit_test.cpp
   // checks the learned wave speed and damping).
   bool baseline = true;
+  double collider_weight = physics::kColliderWeight;  // the penetration term's (physics/rope.h), with colliders
   double constitutive_scale = 10;  // kc of physics/rope.h: strain misses weighed against momentum (larger weights trained worse)
   bool diagnostics = true;
   // Train the wave speed / damping with the networks, started from wave_speed / damping; each window starts

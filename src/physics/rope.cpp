@@ -1,5 +1,6 @@
 #include "physics/rope.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
@@ -19,9 +20,15 @@ Rope::Rope(const RopeConstants& c) : c_(c) {
   if (!c_.node_gamma.empty() && (c_.node_gamma.size() != c_.mu.size() || c_.learn_gamma))
     fail(Exit::internal, "rope: per-node damping needs one value per node and is not learned");
   if (c_.follow && c_.learn_omega) fail(Exit::internal, "rope: a following chain's wave speed is not learned");
+  for (const RopeConstants::Contact& k : c_.contacts)
+    if (k.node < 1 || k.node >= c_.nodes() || k.collider < 0 || k.collider >= c_.colliders)
+      fail(Exit::internal, "rope: a collider contact names no free node or no collider");
 }
 
-std::vector<std::string> Rope::terms() const { return {"momentum", "constitutive"}; }
+std::vector<std::string> Rope::terms() const {
+  if (c_.contacts.empty()) return {"momentum", "constitutive"};
+  return {"momentum", "constitutive", "collider"};
+}
 
 int rope_num_params(const RopeConstants& c) { return (c.learn_omega && !c.inextensible ? 1 : 0) + (c.learn_gamma ? 1 : 0); }
 
@@ -48,7 +55,34 @@ RopeConstants Rope::resolve(const double* theta) const { return resolve_rope(c_,
 
 Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vector<double>& weights, Streams* dfs,
                           double* dtheta) const {
-  return residuals(fs, theta, weights, dfs, dtheta, nullptr);
+  Evaluation ev = residuals(fs, theta, weights, dfs, dtheta, nullptr);
+  if (!c_.contacts.empty()) {
+    ev.terms.push_back(weights.size() > 2 && weights[2] != 0 ? penetration(fs, weights[2], dfs, &ev.pointwise) : 0);
+  }
+  return ev;
+}
+
+double Rope::penetration(const Streams& fs, double weight, Streams* dfs, Eigen::MatrixXd* pointwise) const {
+  const int n = fs.n, C0 = c_.collider_row();
+  const Eigen::MatrixXd& f = fs.data;
+  pointwise->conservativeResize(3, n);
+  pointwise->row(2).setZero();
+  double sum = 0;
+  for (int j = 0; j < n; ++j)
+    for (const RopeConstants::Contact& k : c_.contacts) {
+      const Eigen::Vector3d y = f.block<3, 1>(3 * k.node, j);
+      const Eigen::Vector3d h = f.block<3, 1>(C0 + 6 * k.collider, j), a = f.block<3, 1>(C0 + 6 * k.collider + 3, j);
+      const double a2 = a.squaredNorm();
+      const double s = a2 > 0 ? std::clamp(a.dot(y - h) / a2, 0.0, 1.0) : 0.0;
+      const Eigen::Vector3d d = y - (h + s * a);
+      const double len = d.norm(), p = k.reach - len;
+      if (p <= 0 || len < kMinSegment) continue;
+      (*pointwise)(2, j) += p * p;
+      sum += p * p;
+      // The distance to a convex shape has the gradient d / |d| (the nearest point's own move is along the shape).
+      if (dfs) dfs->data.block<3, 1>(3 * k.node, j) -= weight * 2.0 / n * p * d / len;
+    }
+  return sum / n;
 }
 
 Eigen::MatrixXd Rope::node_residuals(const Streams& f, const double* theta) const {

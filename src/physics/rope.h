@@ -23,6 +23,18 @@
 // after the tensions, 3 prescribed rows per node (top first) in their value block: the node's external
 // acceleration a_i (nondimensional, a T_w^2 / S) at the point, subtracted from r_i like g. They are not
 // network outputs (the constraint fills them: fit/rope_fit.cpp takes them from the window's integrator).
+//
+// Colliders (VRM's, or config spheres and capsules, physics/spring_bone.h): with `colliders` > 0 the
+// streams carry, after the forcing rows (when forced), 6 prescribed rows per collider c in their value
+// block (rows C0 + 6c .. C0 + 6c + 5, C0 = collider_row()): the shape's start h_c (a sphere's centre, a
+// capsule's offset end) and its axis a_c (tail minus start; zero for a sphere), nondimensional like the
+// positions. Each contact (node i, collider c, reach r: radius + hit radius, less physics/spring_bone.h's
+// kColliderSlack, over S) adds to a third term
+//     collider      p = max(0, r - |y_i - (h_c + s a_c)|),   s in [0, 1] the nearest point of the segment
+// the mean over points of the sum over contacts of p^2 (the penetration depth per chain length, squared):
+// the network's own chain is kept out at the collocation points, not only the integrator's whose
+// accelerations the forcing rows carry. Its weight is the fit's (fit/rope_fit.h RopeSettings::collider_weight,
+// kColliderWeight below).
 #pragma once
 
 #include <Eigen/Core>
@@ -46,8 +58,15 @@ struct RopeConstants {
   bool follow = false;
   std::vector<double> node_gamma;  // per node, replacing gamma when not empty (not learned)
   bool forced = false;             // the streams' rows 4N - 1 + 3i: node i's external acceleration
+  int colliders = 0;               // prescribed shape rows per collider (above)
+  struct Contact {
+    int node = 1, collider = 0;
+    double reach = 0;  // (collider radius + the node's hit radius - a slack, fit/rope_fit.cpp) / S
+  };
+  std::vector<Contact> contacts;   // the term "collider" when not empty
 
   int nodes() const { return static_cast<int>(mu.size()); }
+  int collider_row() const { return 4 * nodes() - 1 + (forced ? 3 * nodes() : 0); }
   double gamma_of(int i) const { return node_gamma.empty() ? gamma : node_gamma[static_cast<std::size_t>(i)]; }
 };
 
@@ -63,12 +82,18 @@ struct RopeFactors {
       : inv2(1 / (k.residual_scale * k.residual_scale)), kc(k.constitutive_scale), inv_omega2(k.inextensible ? 0 : 1 / k.omega2) {}
 };
 
+// The collider term's weight against the momentum (whose unit is an acceleration miss of g): a node 1 % of
+// the chain length inside a collider at every point weighs as an acceleration miss of 10 g on every node.
+// On the trained chain keyed past a sphere (tests/fit/rope_fit_test.cpp) it leaves 1.9 mm at 1e4, 0.74 mm
+// at 1e5, 0.43 mm at 1e6 and 0.35 mm at 1e8 (the slack and what falls between the collocation points).
+constexpr double kColliderWeight = 1e6;
+
 class Rope final : public Model {
  public:
   explicit Rope(const RopeConstants& c);
   int inputs() const override { return 1; }
   int outputs() const override { return 3 * c_.nodes() + c_.nodes() - 1; }
-  std::vector<std::string> terms() const override;  // {"momentum", "constitutive"}
+  std::vector<std::string> terms() const override;  // {"momentum", "constitutive"}, then "collider" with contacts
   int num_params() const override;
   std::vector<double> initial_params() const override;
   Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
@@ -88,6 +113,8 @@ class Rope final : public Model {
  private:
   Evaluation residuals(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
                        double* dtheta, Eigen::MatrixXd* per_node, Eigen::MatrixXd* vectors = nullptr) const;
+  // The collider term at f (its pointwise row 2 of *pointwise); with dfs, adds its weighted adjoint.
+  double penetration(const Streams& f, double weight, Streams* dfs, Eigen::MatrixXd* pointwise) const;
   RopeConstants c_;
 };
 

@@ -100,4 +100,15 @@ double SpringBoneChain::project_out(double t, std::vector<Eigen::Vector3d>* x) c
   return moved;
 }
 
+void SpringBoneChain::shapes(double t, std::vector<Eigen::Vector3d>* start, std::vector<Eigen::Vector3d>* axis) const {
+  const std::vector<Frame> f = frames_at(*this, t);
+  start->clear();
+  axis->clear();
+  for (const SpringBoneCollider& c : colliders) {
+    const Frame& fr = f[static_cast<std::size_t>(c.frame)];
+    start->push_back(fr.o + fr.r * c.offset);
+    axis->push_back(c.capsule ? Eigen::Vector3d(fr.r * (c.tail - c.offset)) : Eigen::Vector3d::Zero());
+  }
+}
+
 }  // namespace pinnbake::physics

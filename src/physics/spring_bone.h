@@ -67,6 +67,18 @@ struct SpringBoneChain {
   // Moves chain nodes below the top out of their colliders (each tail along the shape's normal, then back
   // to its bone's length from its head, head first, as the runtime does); returns the largest move, m.
   double project_out(double t, std::vector<Eigen::Vector3d>* x) const;
+  // Every collider's shape at t, world space: its start (a sphere's centre, a capsule's offset end) and
+  // axis (the capsule's tail minus its start; zero for a sphere).
+  void shapes(double t, std::vector<Eigen::Vector3d>* start, std::vector<Eigen::Vector3d>* axis) const;
 };
+
+// How deep a fitted chain may enter a collider before the projection that moves the output's points out
+// (m): the bake warns beyond it (the report's collider_depth). The runtime's own deepest entry on the
+// generated avatars is ~0.01 mm; 1 mm is the scale at which a hair strand visibly sinks into a head.
+constexpr double kColliderTolerance = 1e-3;
+// The depth the PINN's penetration term lets pass (m; physics/rope.h takes the reach less this): the
+// integrator's own stiff contact enters by a / collider_stiffness (0.1 mm under 100 m/s^2), and a window that
+// sits on the integrator's chain must stay a zero of its loss.
+constexpr double kColliderSlack = 2.5e-4;
 
 }  // namespace pinnbake::physics

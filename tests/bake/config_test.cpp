@@ -67,6 +67,50 @@ TEST(Config, NoConfigMeansBuiltInDefaults) {
 
 std::string error_of(const std::function<void()>& f, Exit code) { return test::error_message(f, code); }
 
+// "colliders": VRM 1.0's collider shape on a named node; each wrong entry fails alone, naming the file and
+// the entry (exit 2: a bad config collider is bad input). Fails when a check is missing or says something else.
+TEST(Config, CollidersReadAsVrmShapesOnNamedNodes) {
+  TempDir dir;
+  const Config c = config_file(dir, R"({"colliders": [
+      {"node": "Head", "shape": {"sphere": {"offset": [0, 0.1, 0.02], "radius": 0.09}}},
+      {"node": "Arm.L", "shape": {"capsule": {"tail": [0, -0.3, 0], "radius": 0.04}}}]})");
+  ASSERT_EQ(c.colliders.size(), 2u);
+  EXPECT_EQ(c.colliders[0].node, "Head");
+  EXPECT_FALSE(c.colliders[0].capsule);
+  EXPECT_EQ(c.colliders[0].offset, Eigen::Vector3d(0, 0.1, 0.02));
+  EXPECT_EQ(c.colliders[0].radius, 0.09);
+  EXPECT_TRUE(c.colliders[1].capsule);
+  EXPECT_EQ(c.colliders[1].offset, Eigen::Vector3d::Zero());  // VRM's default
+  EXPECT_EQ(c.colliders[1].tail, Eigen::Vector3d(0, -0.3, 0));
+  EXPECT_EQ(c.colliders[1].where, (dir / "c.json").string() + ": colliders[1]");
+}
+
+TEST(Config, BadCollidersNameTheFileAndTheEntry) {
+  TempDir dir;
+  const std::string c = (dir / "c.json").string();
+  const auto error = [&](const std::string& colliders) {
+    return error_of([&] { config_file(dir, R"({"colliders": )" + colliders + "}"); }, Exit::bad_input);
+  };
+  const std::string sphere = R"("shape": {"sphere": {"radius": 0.1}})";
+  EXPECT_EQ(error(R"({"node": "Head"})"), c + R"(: colliders: expected an array of {"node", "shape"} objects, got {"node":"Head"})");
+  EXPECT_EQ(error("[3]"), c + R"(: colliders[0]: expected an object {"node": NAME, "shape": {...}}, got 3)");
+  EXPECT_EQ(error(R"([{"node": "Head", )" + sphere + R"(, "radius": 1}])"), c + R"(: colliders[0]: unknown key 'radius' (expected "node" and "shape"))");
+  EXPECT_EQ(error("[{" + sphere + "}]"), c + R"(: colliders[0]: "node" is missing (the name of the node it is attached to))");
+  EXPECT_EQ(error(R"([{"node": 4, )" + sphere + "}]"), c + ": colliders[0]: node: expected a node's name, got 4");
+  EXPECT_EQ(error(R"([{"node": "Head"}])"), c + R"(: colliders[0]: "shape" is missing ({"sphere": {...}} or {"capsule": {...}}))");
+  EXPECT_EQ(error(R"([{"node": "Head", "shape": {"plane": {}}}])"),
+            c + R"(: colliders[0]: shape: expected exactly one of "sphere" or "capsule", got {"plane":{}})");
+  EXPECT_EQ(error(R"([{"node": "Head", "shape": {"sphere": {"radius": 0.1, "tail": [0, 0, 0]}}}])"),
+            c + R"(: colliders[0]: shape.sphere: unknown key 'tail' (expected "offset", "radius"))");
+  EXPECT_EQ(error(R"([{"node": "Head", "shape": {"sphere": {"offset": [0, 1], "radius": 0.1}}}])"),
+            c + ": colliders[0]: shape.sphere.offset: expected 3 finite numbers [x, y, z], got [0,1]");
+  EXPECT_EQ(error(R"([{"node": "Head", "shape": {"capsule": {"tail": [0, "a", 0], "radius": 0.1}}}])"),
+            c + R"(: colliders[0]: shape.capsule.tail: expected 3 finite numbers [x, y, z], got [0,"a",0])");
+  EXPECT_EQ(error(R"([{"node": "Head", "shape": {"sphere": {}}}])"), c + R"(: colliders[0]: shape.sphere: "radius" is missing)");
+  EXPECT_EQ(error(R"([{"node": "Head", )" + sphere + R"(}, {"node": "Head", "shape": {"sphere": {"radius": -0.1}}}])"),
+            c + ": colliders[1]: shape.sphere.radius: expected a finite number > 0, got -0.1");
+}
+
 TEST(Config, ErrorsNameTheKeyAndWhereItCameFrom) {
   TempDir dir;
   const std::string c = (dir / "c.json").string();
@@ -75,7 +119,7 @@ TEST(Config, ErrorsNameTheKeyAndWhereItCameFrom) {
   EXPECT_EQ(error_of([&] { config_file(dir, R"({"nodes": {"Arm*": {"fps": -1}}})"); }, Exit::usage),
             c + ": nodes.Arm*: fps: -1 is out of range (0, 1000]");
   EXPECT_EQ(error_of([&] { config_file(dir, R"({"default": {}})"); }, Exit::usage),
-            c + ": unknown key 'default' (expected \"defaults\" or \"nodes\")");
+            c + ": unknown key 'default' (expected \"defaults\", \"nodes\" or \"colliders\")");
   EXPECT_NE(error_of([&] { config_file(dir, "{ nope"); }, Exit::bad_input).find(c + ": not valid JSON"), std::string::npos);
   EXPECT_NE(error_of([&] { config_file(dir, "[1]"); }, Exit::bad_input).find("expected a JSON object"), std::string::npos);
   EXPECT_NE(error_of([&] { load_config((dir / "missing.json").string()); }, Exit::io).find("missing.json"), std::string::npos);

@@ -153,6 +153,52 @@ TEST(Rope, AdjointsMatchFiniteDifferencesFollowing) {
   EXPECT_NEAR(rope.momentum_residuals(g, nullptr)(3 * 2 + 1, 0) - r0(3 * 2 + 1, 0), -0.25, 1e-12);
 }
 
+// The collider term (a sphere and a capsule as prescribed shape rows after the forcing rows): the squared
+// depth of each contact, exact, and its adjoint on the positions. Fails when the term misses the reach, the
+// capsule's nearest point or the rows' place.
+TEST(Rope, ColliderTermIsTheSquaredDepthWithItsAdjoint) {
+  RopeConstants c;
+  c.mu = {0, 0.2, 0.3};
+  c.rest = {0.2, 0.3};
+  c.omega2 = 40;
+  c.gravity = Eigen::Vector3d(0, -0.5, 0);
+  c.forced = true;
+  c.colliders = 2;
+  c.contacts = {{1, 0, 0.3}, {2, 1, 0.25}, {2, 0, 0.1}};
+  const Rope rope(c);
+  ASSERT_EQ(rope.terms().size(), 3u);
+  const int N = 3, C0 = c.collider_row();
+  ASSERT_EQ(C0, rope.outputs() + 3 * N);
+  Streams f(C0 + 12, 1, 1, 2);
+  f.value().block(3, 0, 3, 1) = Eigen::Vector3d(0.2, 0, 0);   // node 1: 0.2 from the sphere's centre, reach 0.3
+  f.value().block(6, 0, 3, 1) = Eigen::Vector3d(1, 0.15, 0);  // node 2: 0.15 above the capsule's segment, reach 0.25
+  f.value().block(C0 + 6, 0, 3, 1) = Eigen::Vector3d(0, 0, 0);   // the capsule from the origin...
+  f.value().block(C0 + 9, 0, 3, 1) = Eigen::Vector3d(2, 0, 0);   // ... along x by 2
+  const Evaluation e = rope.evaluate(f, nullptr, {0, 0, 1}, nullptr, nullptr);
+  // 0.1^2 + 0.1^2; node 2 is 1.01 from the sphere (reach 0.1): outside.
+  EXPECT_NEAR(e.terms[2], 0.02, 1e-15);
+  EXPECT_NEAR(e.pointwise(2, 0), 0.02, 1e-15);
+  const std::vector<double> w = {0.8, 1.3, 7};
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-0.01, 0.01);
+  for (int k = 0; k < f.data.size(); ++k) f.data(k) += u(rng);
+  auto loss = [&](const Streams& s) {
+    const Evaluation ev = rope.evaluate(s, nullptr, w, nullptr, nullptr);
+    return w[0] * ev.terms[0] + w[1] * ev.terms[1] + w[2] * ev.terms[2];
+  };
+  Streams df;
+  df.zero_like(f);
+  rope.evaluate(f, nullptr, w, &df, nullptr);
+  const double h = 1e-6;
+  for (int k = 0; k < f.data.size(); ++k) {
+    if (k % f.data.rows() >= rope.outputs()) continue;  // prescribed rows: no adjoint wanted
+    Streams p = f, m = f;
+    p.data(k) += h;
+    m.data(k) -= h;
+    EXPECT_LT(relative_error(df.data(k), (loss(p) - loss(m)) / (2 * h)), 1e-6) << "stream entry " << k;
+  }
+}
+
 TEST(Rope, AdjointsMatchFiniteDifferences) { check_gradients(false); }
 TEST(Rope, AdjointsMatchFiniteDifferencesInextensible) { check_gradients(true); }
 

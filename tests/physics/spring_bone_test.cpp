@@ -83,6 +83,27 @@ TEST(SpringBone, CollidersMeasureAndProjectOut) {
   EXPECT_NEAR(a[1].x(), c.collider_stiffness * 0.06, 1e-6 * c.collider_stiffness);
 }
 
+// The shapes as the PINN's collider rows take them: start and axis in world space, turned and moved with
+// the collider's node (a sphere's axis zero). Fails when the offset or tail is not turned by the frame.
+TEST(SpringBone, ShapesMoveWithTheirNodes) {
+  SpringBoneChain c = straight(1, 0);
+  c.frames.push_back(fixed_frame(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ())), Eigen::Vector3d(1, 0, 0)));
+  SpringBoneCollider sphere;
+  sphere.offset = {0, 0.5, 0};
+  SpringBoneCollider capsule;
+  capsule.capsule = true;
+  capsule.offset = {1, 0, 0};
+  capsule.tail = {1, 2, 0};
+  c.colliders = {sphere, capsule};
+  std::vector<Eigen::Vector3d> start, axis;
+  c.shapes(0, &start, &axis);
+  ASSERT_EQ(start.size(), 2u);
+  EXPECT_NEAR((start[0] - Eigen::Vector3d(0.5, 0, 0)).norm(), 0, kRounding);  // (0, 0.5, 0) turned to (-0.5, 0, 0)
+  EXPECT_EQ(axis[0], Eigen::Vector3d::Zero());
+  EXPECT_NEAR((start[1] - Eigen::Vector3d(1, 1, 0)).norm(), 0, kRounding);
+  EXPECT_NEAR((axis[1] - Eigen::Vector3d(-2, 0, 0)).norm(), 0, kRounding);
+}
+
 // Following (VRM): a bone's tail never pulls its head, so a chain's upper nodes move the same whatever
 // hangs below them.
 TEST(SpringBone, AFollowingChainsLowerBonesDoNotMoveItsUpperOnes) {

@@ -14,12 +14,35 @@
 #include "fit/rope_fit.h"
 #include "gltf/evaluate.h"
 #include "physics/chain.h"
+#include "physics/spring_bone.h"
 
 namespace pinnbake::test::cli {
 namespace {
 
 constexpr double kStretchBound = 0.035;
 constexpr double kLagBound = 0.1;  // relative
+
+// The reference's top: the input's top as glTF plays it.
+physics::TopMotion input_top(const gltf::Track& top) {
+  return [&top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    const auto a = gltf::evaluate(top, t), ahead = gltf::evaluate(top, t + kChainVelocityStep),
+               behind = gltf::evaluate(top, t - kChainVelocityStep);
+    *x = Eigen::Vector3d(a[0], a[1], a[2]);
+    *v = (Eigen::Vector3d(ahead[0], ahead[1], ahead[2]) - Eigen::Vector3d(behind[0], behind[1], behind[2])) / (2 * kChainVelocityStep);
+  };
+}
+
+// The reference's start: the chain straight and moving with the top at t = 0.
+physics::ChainState input_start(const gltf::Track& top) {
+  physics::ChainState start;
+  const auto a0 = gltf::evaluate(top, 0), a1 = gltf::evaluate(top, kChainVelocityStep);
+  const Eigen::Vector3d v0 = (Eigen::Vector3d(a1[0], a1[1], a1[2]) - Eigen::Vector3d(a0[0], a0[1], a0[2])) / kChainVelocityStep;
+  for (int i = 0; i < testdata::rope_nodes; ++i) {
+    start.x.push_back(Eigen::Vector3d(a0[0], a0[1] - testdata::rope_segment * i, a0[2]));
+    start.v.push_back(v0);
+  }
+  return start;
+}
 
 // Bakes the test chain with the extra arguments and checks the playback against the integrator at wave
 // speed c (m/s).
@@ -40,24 +63,10 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
   for (int i = 1; i <= N; ++i) chain.push_back(i);
   const auto got = world_positions(p, chain);
 
-  // The reference: the input's top as glTF plays it, the chain straight and moving with it at t = 0.
-  const physics::TopMotion motion = [top](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
-    const auto a = gltf::evaluate(*top, t), ahead = gltf::evaluate(*top, t + kChainVelocityStep),
-               behind = gltf::evaluate(*top, t - kChainVelocityStep);
-    *x = Eigen::Vector3d(a[0], a[1], a[2]);
-    *v = (Eigen::Vector3d(ahead[0], ahead[1], ahead[2]) - Eigen::Vector3d(behind[0], behind[1], behind[2])) / (2 * kChainVelocityStep);
-  };
   physics::ChainSpec spec;
   spec.rest.assign(N - 1, testdata::rope_segment);
   spec.wave_speed = c;
-  physics::ChainState start;
-  const auto a0 = gltf::evaluate(*top, 0), a1 = gltf::evaluate(*top, kChainVelocityStep);
-  const Eigen::Vector3d v0 = (Eigen::Vector3d(a1[0], a1[1], a1[2]) - Eigen::Vector3d(a0[0], a0[1], a0[2])) / kChainVelocityStep;
-  for (int i = 0; i < N; ++i) {
-    start.x.push_back(Eigen::Vector3d(a0[0], a0[1] - testdata::rope_segment * i, a0[2]));
-    start.v.push_back(v0);
-  }
-  const ChainMiss miss = chain_miss(got, 0, spec, start, motion, times);
+  const ChainMiss miss = chain_miss(got, 0, spec, input_start(*top), input_top(*top), times);
   const auto& ref = miss.reference;
   const double L = testdata::rope_segment * (N - 1), top_miss = miss.top, distance = miss.distance;
   double stretch = 0;
@@ -115,6 +124,88 @@ TEST(CliRope, CubicOutputFollowsTheIntegratorAsThreePlaysIt) {
       ++cubic;
     }
   EXPECT_EQ(cubic, testdata::rope_nodes - 1);  // every bone but the last swings
+}
+
+// A sphere riding with the top (a config collider on RopeTop, bake/config.h) where the links lag behind its
+// swing. The integrator with it (physics/spring_bone.h, the same physics) stays out and the free one passes
+// through (the sphere is in the way); the bake, as three.js plays it, follows the integrator with the sphere
+// within the acceptance bound, no played node is deeper in it than kColliderTolerance, nor is the fitted
+// chain (the report's collider_depth). Fails when the config's collider does not reach the bake's
+// integrator, its PINN or the output's projection.
+TEST(CliRope, ConfigColliderKeepsTheSwungChainOut) {
+  PINNBAKE_SKIP_UNLESS(have_node_tools(), "node or three.js missing in " << PINNBAKE_JS_DIR << ": no playback check");
+  TempDir dir;
+  const Eigen::Vector3d offset(-0.25, -1.25, 0);
+  const double radius = 0.1;
+  const nlohmann::json sphere = {{"offset", {offset.x(), offset.y(), offset.z()}}, {"radius", radius}};
+  spit(dir / "cfg.json", nlohmann::json{{"colliders", {{{"node", "RopeTop"}, {"shape", {{"sphere", sphere}}}}}}}.dump());
+  const fs::path in = testdata("rope_chain.gltf");
+  const RunResult r = bake(quote(in.string()) + " -o " + quote((dir / "out.glb").string()) + " --nodes RopeTop --method rope --config " +
+                           quote((dir / "cfg.json").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_validator_clean(dir / "out.glb", in);
+  const nlohmann::json rep = read_json(dir / "out.report.json");
+  const nlohmann::json& params = rep["files"][0]["nodes"][0]["parameters"];
+  ASSERT_TRUE(params.contains("collider_depth")) << params.dump();
+  const double fitted_depth = params["collider_depth"]["value"].get<double>();
+
+  const Loaded input = load(in);
+  const gltf::Track* top = find_track(input, "RopeTop", gltf::Path::translation);
+  ASSERT_NE(top, nullptr);
+  const int N = testdata::rope_nodes;
+  const std::vector<double> times = chain_frames(testdata::rope_clip);
+  const Playback p = play(dir / "out.glb", times);
+  ASSERT_EQ(p.times.size(), times.size());
+  std::vector<int> chain;
+  for (int i = 1; i <= N; ++i) chain.push_back(i);
+  const auto got = world_positions(p, chain);
+
+  const physics::TopMotion motion = input_top(*top);
+  auto bones = std::make_shared<physics::SpringBoneChain>();
+  bones->joints.resize(static_cast<std::size_t>(N - 1));
+  for (auto& j : bones->joints) j.colliders = {0};
+  bones->frames.push_back([motion](double t, Eigen::Quaterniond* q, Eigen::Vector3d* o) {  // RopeTop only translates
+    Eigen::Vector3d v;
+    motion(t, o, &v);
+    q->setIdentity();
+  });
+  physics::SpringBoneCollider col;
+  col.offset = offset;
+  col.radius = radius;
+  bones->colliders = {col};
+  physics::ChainSpec spec;
+  spec.rest.assign(N - 1, testdata::rope_segment);
+  const ChainMiss free = chain_miss(got, 0, spec, input_start(*top), motion, times);
+  spec.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
+  const ChainMiss miss = chain_miss(got, 0, spec, input_start(*top), motion, times);
+  const auto deepest = [&](const std::vector<std::vector<Eigen::Vector3d>>& pos) {
+    double d = 0;
+    for (std::size_t j = 0; j < times.size(); ++j)
+      for (int i = 1; i < N; ++i) d = std::max(d, bones->depth(times[j], i, pos[j][static_cast<std::size_t>(i)]));
+    return d;
+  };
+  const double L = testdata::rope_segment * (N - 1);
+  std::printf("  observed rope_chain with a sphere: free integrator %.1f mm into it, integrator %.3f mm, fitted %.3f mm, played %.3f mm; "
+              "distance %.3f %% of length (the free integrator %.2f %%)\n",
+              1000 * deepest(free.reference), 1000 * deepest(miss.reference), 1000 * fitted_depth, 1000 * deepest(got), 100 * miss.distance / L,
+              100 * free.distance / L);
+  EXPECT_GT(deepest(free.reference), 0.02);
+  EXPECT_LE(deepest(miss.reference), physics::kColliderTolerance);
+  EXPECT_GE(fitted_depth, 0);
+  EXPECT_LE(fitted_depth, physics::kColliderTolerance);
+  EXPECT_LE(deepest(got), physics::kColliderTolerance);
+  EXPECT_LE(miss.distance, kChainDistanceBound * L);
+  EXPECT_LE(miss.top, kChainTopTolerance);
+
+  // A bad entry: exit 2, one line naming the config file and the entry, nothing written.
+  spit(dir / "bad.json", R"({"colliders": [{"node": "RopeTop", "shape": {"sphere": {"radius": 0}}}]})");
+  const RunResult bad = bake(quote(in.string()) + " -o " + quote((dir / "bad.glb").string()) + " --nodes RopeTop --method rope --config " +
+                             quote((dir / "bad.json").string()));
+  EXPECT_EQ(bad.exit_code, 2) << bad.err;
+  EXPECT_TRUE(one_line(bad.err)) << bad.err;
+  EXPECT_NE(bad.err.find((dir / "bad.json").string() + ": colliders[0]: shape.sphere.radius: expected a finite number > 0, got 0"), std::string::npos)
+      << bad.err;
+  EXPECT_FALSE(fs::exists(dir / "bad.glb"));
 }
 
 TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
