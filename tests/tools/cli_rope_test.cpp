@@ -208,6 +208,22 @@ TEST(CliRope, ConfigColliderKeepsTheSwungChainOut) {
   EXPECT_FALSE(fs::exists(dir / "bad.glb"));
 }
 
+// Warnings: a fitted chain deeper in a collider than kColliderTolerance (here the bottom starts 3 mm inside
+// a sphere, and the start state is exact), and a collider on a node the file does not have, each naming
+// what it is about. Fails when either goes unsaid.
+TEST(CliRope, ColliderWarningsNameTheChainAndTheEntry) {
+  TempDir dir;
+  spit(dir / "cfg.json", R"({"colliders": [{"node": "RopeTop", "shape": {"sphere": {"offset": [0, -1.75, 0], "radius": 0.003}}},
+                                           {"node": "Nope", "shape": {"sphere": {"radius": 0.1}}}]})");
+  const fs::path in = testdata("rope_chain.gltf");
+  const RunResult r = pinnbake("bake --jobs 1 " + quote(in.string()) + " -o " + quote((dir / "out.glb").string()) +
+                                " --nodes RopeTop --method rope --config " + quote((dir / "cfg.json").string()));  // not -q: the warnings
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("'RopeTop': the fitted chain enters a collider by 3 mm (more than 1 mm)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find((dir / "cfg.json").string() + ": colliders[1]: no node named 'Nope' in " + in.string() + ": not used"), std::string::npos)
+      << r.err;
+}
+
 TEST(CliRope, StrobePlotAndChainLayerShowTheBakedChain) {
   TempDir dir;
   const fs::path in = testdata("rope_chain.gltf");
