@@ -208,8 +208,10 @@ void RopeFit(benchmark::State& state) {
 // nodes below the top that carry keys (1: the bottom; 2: the middle and the bottom; 7: every one); shoot, the
 // parameters' start (1, the default: the integrator's least-squares fit to each window's keys when they
 // cover every node, else to every key of the clip, held by the windows; 0: the previous window's values,
-// L-BFGS moving them with the network). Counters: distance_pct to the integrator at the learned values,
-// truth_pct to the one that made the keys.
+// L-BFGS moving them with the network); moved, 1: the bottom's key at t = 1 s moved by hand 1 cm sideways,
+// off every integrator's path; loss_stop, 1 (the default): keyed windows on the baseline also stop when
+// their loss stops falling (RopeSettings::keyed_loss_tolerance), 0: the field stop alone (the baseline).
+// Counters: distance_pct to the integrator at the learned values, truth_pct to the one that made the keys.
 void RopeLearn(benchmark::State& state) {
   fit::RopeProblem p = rope_chain();
   fit::RopeSettings truth;
@@ -224,9 +226,13 @@ void RopeLearn(benchmark::State& state) {
   const auto ref = fit::integrate_rope(p, truth, times);
   for (std::size_t j = 0; j < times.size(); ++j)
     for (int i : nodes) p.keys.push_back({i, times[j], ref[j][static_cast<std::size_t>(i)]});
+  if (state.range(2) != 0)
+    for (fit::NodeKey& k : p.keys)
+      if (k.node == 7 && std::abs(k.time - 1.0) < 1e-9) k.position += Eigen::Vector3d(0.01, 0, 0);
   fit::RopeSettings s;
   s.learn_wave_speed = s.learn_damping = true;
   s.shoot_parameters = state.range(1) != 0;
+  if (state.range(3) == 0) s.keyed_loss_tolerance = 1e-12;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
@@ -334,8 +340,10 @@ BENCHMARK(RopeFit)
     ->Iterations(1);
 BENCHMARK(RopeModels)->ArgNames({"model"})->Args({0})->Args({1})->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(RopeLearn)
-    ->ArgNames({"keyed", "shoot"})
-    ->ArgsProduct({{1, 2, 7}, {0, 1}})
+    ->ArgNames({"keyed", "shoot", "moved", "loss_stop"})
+    ->ArgsProduct({{1, 2, 7}, {0, 1}, {0}, {0, 1}})
+    ->Args({1, 1, 1, 0})
+    ->Args({1, 1, 1, 1})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(VrmChain)->ArgName("vrm")->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->Iterations(1);

@@ -594,6 +594,7 @@ void check_rope_settings(const RopeSettings& s) {
   if (s.lbfgs_iterations < 1) bad("iterations must be >= 1");
   if (!(s.max_seconds >= 0) || !std::isfinite(s.max_seconds)) bad("the time budget must be >= 0 s");
   if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
+  if (!(s.keyed_loss_tolerance >= 0) || !std::isfinite(s.keyed_loss_tolerance)) bad("the keyed windows' loss tolerance must be >= 0");
   if (s.learn_wave_speed && s.inextensible) bad("the inextensible limit has no wave speed to learn");
   if (s.model == RopeModel::continuous && s.keys == KeyMode::soft) bad("the continuous rope model takes exact keys only");
   for (double g : s.node_damping)
@@ -799,6 +800,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
         window_problem(p, window_settings, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
     const RopeWindowProblem& setup = *made;
     TrainSettings wts = window_train_settings(window_settings, setup);
+    if (setup.baseline && (hold || (s.shoot_parameters && covered(w)))) wts.lbfgs_tolerance = s.keyed_loss_tolerance;
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);

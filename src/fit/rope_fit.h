@@ -86,6 +86,17 @@ struct RopeSettings {
   // close to the integrator (tests/fit/rope_fit_test.cpp bounds the distance); without it they run to the
   // cap (bench/README.md).
   double convergence = 1e-5;
+  // Learning windows that start on the integrator at shot values (shoot_parameters below: the window's own
+  // or the clip's) also stop when L-BFGS's loss stops falling: less than this relative change per
+  // iteration over nn::LbfgsOptions::patience iterations (TrainSettings::lbfgs_tolerance). A key off every
+  // integrator's path leaves a physics residual the network can only shave: those windows' loss levels off
+  // within ~100 iterations, about 2 % above where 1,000 leave it, while the field keeps drifting by more
+  // than `convergence`, so they ran to the cap (tests/fit/rope_fit_test.cpp, the moved keys). Not for the
+  // other windows, whose loss falls slowly but far: without the baseline (the keyed bottom with set physics,
+  // the continuous model: 1e-4 there stretched the chain to 6 % and doubled the distance) or with values
+  // trained from the previous window's (shoot_parameters false: the values ran away, 900 % stretch); they
+  // wait for `convergence`. 1e-12: L-BFGS's own default, the field stop alone.
+  double keyed_loss_tolerance = 1e-4;
   // The integrator's chain from each window's start state under the network (its output layer starting
   // at zero), so the network learns only the PINN's difference from it. false: the static tensions alone.
   // Chains with keys below the top train without it: the integrator, unaware of the keys, rings the

@@ -234,11 +234,13 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromTwoNodesKeys) { expect_learned_from({
 // integrator's path. No exact truth: the key is met exactly (the Ansatz bends the chain to it), the values
 // stay near the other keys' (the clip's shot weighs all 16 keys), the chain stretches no more than the
 // unmoved one and the physics residual stays bounded. Measured: key miss 2e-16 m, 29.887 m/s, 1.9973/s,
-// stretch 3.33 %, momentum 8.3e-4, 0.59 % of the length from the truth over the clip (the key itself is
-// 0.57 % off). The windows from the moved key on run to the iteration cap (L-BFGS crawls on the bend the
-// key asks for), so the cap is not asserted here. Fails with
-// the key left out of the Ansatz (centimetre misses), with the clip's shot skipped (27.2 m/s from the bottom's
-// keys) or with each window shooting its own keys (wild values: 25.5 m/s, 3.8/s at the clip end unmoved).
+// stretch 3.33 %, momentum 8.2e-4, 0.59 % of the length from the truth over the clip (the key itself is
+// 0.57 % off), 2,360 iterations, no window capped: the windows from the moved key on leave a residual the
+// network only shaves, and they stop when their loss stops falling (RopeSettings::keyed_loss_tolerance).
+// Fails with the field stop alone (keyed_loss_tolerance 1e-12: those windows run to the cap, 9,340
+// iterations, momentum 8.3e-4), with the key left out of the Ansatz (centimetre misses), with the clip's
+// shot skipped (27.2 m/s from the bottom's keys) or with each window shooting its own keys (wild values:
+// 25.5 m/s, 3.8/s at the clip end unmoved).
 TEST(RopeFit, MovedBottomKeyIsMet) {
   const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
   RopeProblem p = keyed_by_integrator(truth, {kNodes - 1}, 0.125);
@@ -258,15 +260,17 @@ TEST(RopeFit, MovedBottomKeyIsMet) {
   EXPECT_LT(fit.max_stretch, 0.035);
   EXPECT_LT(fit.report.final_loss.get("momentum"), 2e-3);
   EXPECT_LT(d, 0.01 * kLength);
+  EXPECT_FALSE(fit.report.capped);
 }
 
 // Path: as above, with the key on node 4 at t = 1 s moved by hand 1 cm sideways, off every integrator's
 // path: the fit meets it exactly (the keys' Ansatz bends the chain to it), and the physics residual stays
 // bounded. Truth: the integrator that made the other keys; before the moved key the fit follows it, after
-// it the later keys pull the chain back. Measured: key miss 2e-16 m, 30.153 m/s, 2.027/s, momentum 7.2e-4
-// (8.1e-4 with one L-BFGS iteration per window: the network improves the Ansatz's bend only a little, and
-// the windows after the key run to the iteration cap), 0.0030 % of the length from the truth before the
-// key, 0.61 % over the clip (the key itself is 0.57 % off). Fails with shoot_parameters skipped (0.33 %
+// it the later keys pull the chain back. Measured: key miss 2e-16 m, 30.122 m/s, 1.9987/s, momentum 7.3e-4
+// (8.1e-4 with one L-BFGS iteration per window: the network improves the Ansatz's bend only a little; the
+// windows stop when their loss stops falling, 670 iterations, against 6,240 with the field stop alone and
+// 30.153 m/s, 2.027/s, momentum 7.2e-4), 0.0030 % of the length from the truth before the key, 0.60 %
+// over the clip (the key itself is 0.57 % off). Fails with shoot_parameters skipped (0.33 %
 // from the truth before the key) or with the keys left out of the Ansatz (centimetre misses).
 TEST(RopeFit, MovedKeyBendsTheChainPhysically) {
   const RopeSettings truth = learning_truth();
@@ -279,10 +283,11 @@ TEST(RopeFit, MovedKeyBendsTheChainPhysically) {
   RopeProblem before = p;
   before.end_time = 0.875;  // the window before the moved key's
   const double d_before = distance_to(fit, before, truth), d = distance_to(fit, p, truth);
-  std::printf("moved key: c = %.4f, gamma = %.4f, %.2f s, %d its, key miss %.2g m, stretch %.2f %%, momentum %.3g, "
+  std::printf("moved key: c = %.4f, gamma = %.4f, %.2f s, %d its, capped %d, key miss %.2g m, stretch %.2f %%, momentum %.3g, "
               "%.4f %% from the truth before it, %.3f %% over the clip\n",
               fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lbfgs_iterations,
-              fit.report.max_key_miss, 100 * fit.max_stretch, fit.report.final_loss.get("momentum"), 100 * d_before / kLength,
+              static_cast<int>(fit.report.capped), fit.report.max_key_miss, 100 * fit.max_stretch, fit.report.final_loss.get("momentum"),
+              100 * d_before / kLength,
               100 * d / kLength);
   EXPECT_LT(fit.report.max_key_miss, 1e-6);
   EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.75);
