@@ -92,10 +92,11 @@ struct RopeSettings {
   // integrator's path leaves a physics residual the network can only shave: those windows' loss levels off
   // within ~100 iterations, about 2 % above where 1,000 leave it, while the field keeps drifting by more
   // than `convergence`, so they ran to the cap (tests/fit/rope_fit_test.cpp, the moved keys). Not for the
-  // other windows, whose loss falls slowly but far: without the baseline (the keyed bottom with set physics,
-  // the continuous model: 1e-4 there stretched the chain to 6 % and doubled the distance) or with values
-  // trained from the previous window's (shoot_parameters false: the values ran away, 900 % stretch); they
-  // wait for `convergence`. 1e-12: L-BFGS's own default, the field stop alone.
+  // other windows, whose loss falls slowly but far: without the baseline (1e-4 there stretched the keyed
+  // bottom's chain with set physics to 6 %, and took the continuous model from 2.6 % to 3.6 % of the length
+  // off the integrator) or with values trained from the previous window's (shoot_parameters false: the
+  // values ran away, 900 % stretch); they wait for `convergence`. 1e-12: L-BFGS's own default, the field
+  // stop alone.
   double keyed_loss_tolerance = 1e-4;
   // The integrator's chain from each window's start state under the network (its output layer starting
   // at zero), so the network learns only the PINN's difference from it. false: the static tensions alone.

@@ -165,8 +165,8 @@ RopeSettings learning_fit(KeyMode keys) {
 // least-squares fit to its keys (shoot_parameters), then L-BFGS trains the network and the parameters from
 // the integrator at those values. The keys are off the start's path: the integrator at the start values
 // is 13.8 % of the chain length from the fit (checked), so keeping the start values fails every bound.
-// Independent truth: the integrator that made the keys. Measured: 30.0025 m/s, 1.9996/s, 0.0030 % of the
-// length from the truth, 740 iterations, no window capped. Fails with shoot_parameters skipped
+// Independent truth: the integrator that made the keys. Measured: 30.0022 m/s, 1.9994/s, 0.0030 % of the
+// length from the truth, 680 iterations, no window capped. Fails with shoot_parameters skipped
 // (`if (s.shoot_parameters)` never taken: L-BFGS alone reaches 2.0049/s with windows at the cap).
 TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
@@ -201,7 +201,7 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
 // alone on the integrator at those values. Independent truth: the integrator that made the keys; the fit
 // must recover its c and gamma and follow it between the keys. Measured (bottom; middle + bottom):
 // 30.0138, 30.0127 m/s (the shooting integrator is RK4, the keys' Verlet), 2.00015, 2.00012/s, 0.012 % and 0.004 %
-// of the length from the truth, 2,040 and 1,820 iterations, no window capped. Fails with the clip's shot
+// of the length from the truth, 1,940 and 1,600 iterations, no window capped. Fails with the clip's shot
 // skipped (L-BFGS moving the values from 50 m/s, 1/s: 27.2 m/s, 1.67/s, capped), with each window shooting
 // its own keys (the damping runs to 0 or 25/s, the chain stretches 23 %) or with the windows training the
 // values after the shot (they wander: 1.9915/s, twice the iterations).
@@ -301,7 +301,7 @@ TEST(RopeFit, MovedKeyBendsTheChainPhysically) {
 // Path: learned parameters, soft keys (penalties; the start state and the top exact) from the truth
 // integrator on every node below the top: the soft optimum is that integrator's chain (zero residual,
 // zero miss), which the untrained start (the integrator at 50 m/s, 1/s) is not on. Measured: 29.992 m/s,
-// 2.0011/s, key miss 0.4 mm, 0.020 % of the length from the truth, 640 iterations, no window capped.
+// 2.0011/s, key miss 0.4 mm, 0.020 % of the length from the truth, 340 iterations, no window capped.
 // Fails with shoot_parameters skipped: L-BFGS alone ends at 1.16/s, 4 cm from the keys, capped.
 TEST(RopeFit, SoftKeysLearnWaveSpeedAndDamping) {
   const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::soft);
