@@ -800,15 +800,15 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   // start at the integrator's fit to every key of the clip from its start state (shoot_clip), and those
   // windows hold them (train the network alone, on the integrator at those values); windows whose keys
   // cover every node still shoot and train them.
-  const auto covered = [&](std::size_t w) { return keys_cover_every_node(p, windows[w].first, windows[w].first + windows[w].second); };
+  std::vector<bool> covered(windows.size());
+  for (std::size_t w = 0; w < windows.size(); ++w) covered[w] = keys_cover_every_node(p, windows[w].first, windows[w].first + windows[w].second);
   const bool learning = (s.learn_wave_speed && !s.inextensible) || s.learn_damping;
-  bool some_partial = false;
-  for (std::size_t w = 0; w < windows.size(); ++w) some_partial = some_partial || !covered(w);
+  const bool some_partial = std::find(covered.begin(), covered.end(), false) != covered.end();
   const bool clip_shot = s.shoot_parameters && learning && !p.keys.empty() && some_partial;
   if (clip_shot) now = shoot_clip(p, now);
   for (std::size_t w = 0; w < windows.size() && !failed; ++w) {
-    if (s.shoot_parameters && covered(w)) now = shoot_parameters(p, now, state, windows[w].first, windows[w].first + windows[w].second);
-    const bool hold = clip_shot && !covered(w);
+    if (s.shoot_parameters && covered[w]) now = shoot_parameters(p, now, state, windows[w].first, windows[w].first + windows[w].second);
+    const bool hold = clip_shot && !covered[w];
     RopeSettings window_settings = now;
     if (hold) {
       window_settings.learn_wave_speed = window_settings.learn_damping = false;
@@ -818,7 +818,7 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
         window_problem(p, window_settings, state, windows[w].first, windows[w].second, static_cast<int>(columns.size()), &columns);
     const RopeWindowProblem& setup = *made;
     TrainSettings wts = window_train_settings(window_settings, setup);
-    if (setup.baseline && (hold || (s.shoot_parameters && covered(w)))) wts.lbfgs_tolerance = s.keyed_loss_tolerance;
+    if (setup.baseline && (hold || (s.shoot_parameters && covered[w]))) wts.lbfgs_tolerance = s.keyed_loss_tolerance;
     if (s.max_seconds > 0)  // what is left, shared by the windows still to train (a spent budget: one iteration each)
       wts.max_seconds = std::max((s.max_seconds - seconds_since(started)) / static_cast<double>(windows.size() - w), 1e-9);
     Trained t = train(setup.problem, wts);

@@ -757,10 +757,18 @@ double oracle_distance(const CorpusFit& c, const Optimum& o) {
   return d;
 }
 
-// The oracle's grid for judging the corpus: at its default 2048 cells the oracle is itself up to 2e-4 of
-// the extent from its limit on hand-placed and gravity tracks (4.6e-4 rad on the stiffest rotation track);
-// at 8192 within 3e-5 (32768 cells agree to that).
+// The oracle's grid for judging the corpus: finer than its default, so that the oracle's own discretisation
+// error stays well below the tests' bounds on the stiff and hand-placed tracks (32768 cells agree with 8192).
 constexpr int kCorpusOracleCells = 8192;
+
+// The oracle's curve at the physics the fit learned (kCorpusOracleCells), the truth the corpus tests judge by.
+Optimum oracle_at_learned_physics(const CorpusFit& c) {
+  OracleSpring fixed = c.spring;
+  fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
+  OracleOptions oo;
+  oo.cells = kCorpusOracleCells;
+  return spring_curve(c.keys, fixed, oo);
+}
 
 // Path: trained (variable projection, the default). Four tracks of every translation kind of the corpus,
 // keys on no single spring: each fit, with the defaults, lies on the optimum of its own objective at the
@@ -778,11 +786,7 @@ TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
     EXPECT_EQ(c.fit.report.optimizer, "variable-projection") << tr.name;
     EXPECT_FALSE(c.fit.report.capped) << tr.name;
     EXPECT_TRUE(c.fit.report.converged) << tr.name;
-    OracleSpring fixed = c.spring;
-    fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
-    OracleOptions oo;
-    oo.cells = kCorpusOracleCells;
-    const Optimum o = spring_curve(c.keys, fixed, oo);
+    const Optimum o = oracle_at_learned_physics(c);
     ASSERT_TRUE(o.valid) << tr.name;
     const double d = oracle_distance(c, o);
     EXPECT_LT(d, 5e-5) << tr.name;
@@ -829,11 +833,7 @@ TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics
     ASSERT_TRUE(c.fit.curve) << tr.name << ": " << c.fit.report.message;
     EXPECT_EQ(c.fit.report.optimizer, "variable-projection") << tr.name;
     EXPECT_FALSE(c.fit.report.capped) << tr.name;
-    OracleSpring fixed = c.spring;
-    fixed.learn_omega = fixed.learn_gamma = fixed.learn_anchor = false;
-    OracleOptions oo;
-    oo.cells = kCorpusOracleCells;
-    const Optimum o = spring_curve(c.keys, fixed, oo);
+    const Optimum o = oracle_at_learned_physics(c);
     ASSERT_TRUE(o.valid) << tr.name;
     const double d = oracle_distance(c, o) * c.fit.curve->scaling().S;  // rad
     EXPECT_LT(d, tr.name == "rot-hand-placed-2" ? 3e-4 : 5e-5) << tr.name;

@@ -44,6 +44,15 @@ physics::ChainState input_start(const gltf::Track& top) {
   return start;
 }
 
+// The test chain's nodes (1 .. rope_nodes of the file, below Anchor) at `times`, as three.js plays `glb`.
+void play_chain(const fs::path& glb, const std::vector<double>& times, std::vector<std::vector<Eigen::Vector3d>>* got) {
+  const Playback p = play(glb, times);
+  ASSERT_EQ(p.times.size(), times.size());
+  std::vector<int> chain;
+  for (int i = 1; i <= testdata::rope_nodes; ++i) chain.push_back(i);
+  *got = world_positions(p, chain);
+}
+
 // Bakes the test chain with the extra arguments and checks the playback against the integrator at wave
 // speed c (m/s).
 void expect_follows_integrator(const TempDir& dir, const std::string& args, double c) {
@@ -57,11 +66,8 @@ void expect_follows_integrator(const TempDir& dir, const std::string& args, doub
   ASSERT_NE(top, nullptr);
   const int N = testdata::rope_nodes;
   const std::vector<double> times = chain_frames(testdata::rope_clip);
-  const Playback p = play(dir / "out.glb", times);
-  ASSERT_EQ(p.times.size(), times.size());
-  std::vector<int> chain;  // nodes 1 .. N of the file, below Anchor
-  for (int i = 1; i <= N; ++i) chain.push_back(i);
-  const auto got = world_positions(p, chain);
+  std::vector<std::vector<Eigen::Vector3d>> got;
+  ASSERT_NO_FATAL_FAILURE(play_chain(dir / "out.glb", times, &got));
 
   physics::ChainSpec spec;
   spec.rest.assign(N - 1, testdata::rope_segment);
@@ -154,11 +160,8 @@ TEST(CliRope, ConfigColliderKeepsTheSwungChainOut) {
   ASSERT_NE(top, nullptr);
   const int N = testdata::rope_nodes;
   const std::vector<double> times = chain_frames(testdata::rope_clip);
-  const Playback p = play(dir / "out.glb", times);
-  ASSERT_EQ(p.times.size(), times.size());
-  std::vector<int> chain;
-  for (int i = 1; i <= N; ++i) chain.push_back(i);
-  const auto got = world_positions(p, chain);
+  std::vector<std::vector<Eigen::Vector3d>> got;
+  ASSERT_NO_FATAL_FAILURE(play_chain(dir / "out.glb", times, &got));
 
   const physics::TopMotion motion = input_top(*top);
   auto bones = std::make_shared<physics::SpringBoneChain>();
