@@ -468,15 +468,20 @@ void vrm_head(const fs::path& dir) {
   emit(d, dir, "vrm_head", Form::separate_bin);
 }
 
-// The avatars of testdata_motions.h (vrm_avatar, vrm_avatar_colliders, vrm0_avatar): a humanoid whose head
-// turns, nods and whose hips sway, with a hair spring on the head.
-enum class AvatarKind { vrm1, vrm1_colliders, vrm0 };
-void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind) {
+// The avatars of testdata_motions.h (vrm_avatar, vrm_avatar_colliders, vrm_avatar_scaled, vrm0_avatar; with
+// `center`: vrm_avatar_center, vrm0_avatar_center): a humanoid whose head turns, nods and whose hips sway, with a hair
+// spring on the head.
+enum class AvatarKind { vrm1, vrm1_colliders, vrm1_scaled, vrm0 };
+void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind, bool center = false) {
   Doc d;
-  const auto vec = [](const Vec3& v) { return json::array({v[0], v[1], v[2]}); };
   const int hips = d.add_node(json{{"name", "Hips"}, {"translation", {0, 1, 0}}});
   const int spine = d.add_node(json{{"name", "Spine"}, {"translation", {0, 0.2, 0}}}, hips);
-  const int head = d.add_node(json{{"name", "Head"}, {"translation", {0, avatar_head[1] - 0.2, 0}}}, spine);
+  // vrm_avatar_scaled: the head scaled, what hangs from it given in its scaled units (the same world pose).
+  const double hs = kind == AvatarKind::vrm1_scaled ? avatar_head_scale : 1.0;
+  json head_node{{"name", "Head"}, {"translation", {0, avatar_head[1] - 0.2, 0}}};
+  if (hs != 1) head_node["scale"] = {hs, hs, hs};
+  const int head = d.add_node(head_node, spine);
+  const auto vec = [hs](const Vec3& v) { return json::array({v[0] / hs, v[1] / hs, v[2] / hs}); };
   std::map<std::string, int> bones{{"hips", hips}, {"spine", spine}, {"head", head}};
   for (const char* side : {"left", "right"}) {
     const double x = std::string(side) == "left" ? 0.1 : -0.1;
@@ -492,7 +497,7 @@ void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind) {
   }
   std::vector<int> hair{d.add_node(json{{"name", "HairRoot"}, {"translation", vec(avatar_hair_root)}}, head)};
   for (int i = 1; i < avatar_hair_joints; ++i)
-    hair.push_back(d.add_node(json{{"name", "HairLink" + std::to_string(i)}, {"translation", {0, -avatar_hair_segment, 0}}}, hair.back()));
+    hair.push_back(d.add_node(json{{"name", "HairLink" + std::to_string(i)}, {"translation", {0, -avatar_hair_segment / hs, 0}}}, hair.back()));
 
   // The clips: keys at avatar_key_rate over avatar_clip.
   std::vector<double> times;
@@ -510,7 +515,11 @@ void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind) {
   for (double t : times) sway.insert(sway.end(), {avatar_sway * avatar_wave(t), 1.0, 0.0});
   add_animation(d, "Turn", {{head, "rotation", "LINEAR", input, turn({0, 1, 0}, avatar_turn)}});
   add_animation(d, "Nod", {{head, "rotation", "LINEAR", input, turn({1, 0, 0}, avatar_nod)}});
-  add_animation(d, "Sway", {{hips, "translation", "LINEAR", input, d.add_floats(sway, 3)}});
+  if (center)
+    add_animation(d, "Sway", {{hips, "translation", "LINEAR", input, d.add_floats(sway, 3)},
+                              {hips, "rotation", "LINEAR", input, turn({0, 1, 0}, avatar_center_yaw)}});
+  else
+    add_animation(d, "Sway", {{hips, "translation", "LINEAR", input, d.add_floats(sway, 3)}});
 
   auto& j = d.root();
   if (kind == AvatarKind::vrm0) {
@@ -534,6 +543,7 @@ void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind) {
                                           {"bones", {hair.front()}},
                                           {"colliderGroups", {0}}}})},
           {"colliderGroups", json::array({json{{"node", head}, {"colliders", json::array({json{{"offset", xyz(offset)}, {"radius", avatar_sphere_radius}}})}}})}}}};
+    if (center) j["extensions"]["VRM"]["secondaryAnimation"]["boneGroups"][0]["center"] = hips;
     emit(d, dir, stem, Form::separate_bin);
     return;
   }
@@ -551,8 +561,9 @@ void vrm_avatar(const fs::path& dir, const std::string& stem, AvatarKind kind) {
     joints.push_back(std::move(k));
   }
   json spring{{"name", "Hair"}, {"joints", joints}};
+  if (center) spring["center"] = hips;
   json ext{{"specVersion", "1.0"}};
-  if (kind == AvatarKind::vrm1_colliders) {
+  if (kind == AvatarKind::vrm1_colliders || kind == AvatarKind::vrm1_scaled) {
     ext["colliders"] = json::array(
         {json{{"node", head}, {"shape", {{"sphere", {{"offset", vec(avatar_sphere_offset)}, {"radius", avatar_sphere_radius}}}}}},
          json{{"node", head},
@@ -813,6 +824,9 @@ int main(int argc, char** argv) {
     vrm_avatar(dir, "vrm_avatar", AvatarKind::vrm1);
     vrm_avatar(dir, "vrm_avatar_colliders", AvatarKind::vrm1_colliders);
     vrm_avatar(dir, "vrm0_avatar", AvatarKind::vrm0);
+    vrm_avatar(dir, "vrm_avatar_scaled", AvatarKind::vrm1_scaled);
+    vrm_avatar(dir, "vrm_avatar_center", AvatarKind::vrm1, true);
+    vrm_avatar(dir, "vrm0_avatar_center", AvatarKind::vrm0, true);
     passthrough(dir);
     demo(dir);
     torsion(dir);

@@ -150,6 +150,12 @@ inline const Vec3 vrm_hair_offset{0.0, -0.1, -0.1};
 // humanoid's required bones (limbs under Hips, unanimated). Three clips of avatar_clip seconds keyed LINEAR at
 // avatar_key_rate, still for their last avatar_settle seconds: "Turn" (head yaw avatar_turn sin^3(pi t)),
 // "Nod" (head pitch avatar_nod sin^3(pi t)), "Sway" (hips x avatar_sway sin^3(pi t)); each starts at rest.
+// vrm_avatar_scaled: vrm_avatar_colliders with Head scaled avatar_head_scale and the hair's translations and
+// the colliders' offsets and tails given in its scaled units (the same world pose; the radii are not scaled:
+// three-vrm takes them as they are).
+// vrm_avatar_center and vrm0_avatar_center: vrm_avatar and vrm0_avatar with the spring's `center` on Hips,
+// their Sway turning the hips too (yaw avatar_center_yaw sin^3(pi t)): the hair then moves with the hips,
+// which a world-space bake does not do.
 inline constexpr int avatar_hair_joints = 4;
 inline constexpr double avatar_hair_segment = 0.06;
 inline const Vec3 avatar_head{0.0, 0.5, 0.0};
@@ -161,6 +167,8 @@ inline const Vec3 avatar_capsule_offset{0.0, -0.04, -0.02}, avatar_capsule_tail{
 inline constexpr double avatar_capsule_radius = 0.09;
 inline constexpr double avatar_clip = 2.5, avatar_settle = 0.5, avatar_key_rate = 60;
 inline constexpr double avatar_turn = 40 * pi / 180, avatar_nod = 25 * pi / 180, avatar_sway = 0.08;
+inline constexpr double avatar_center_yaw = 90 * pi / 180;
+inline constexpr double avatar_head_scale = 2;
 inline double avatar_wave(double t) { return t >= avatar_clip - avatar_settle ? 0.0 : std::pow(std::sin(pi * t), 3); }
 
 // passthrough: every channel kind the writer must carry over.

@@ -458,10 +458,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
     const bool baked = !f.fell_back && f.fitted();
     if (f.unit.vrm_spring >= 0 && !baked) unbaked_springs.insert(f.unit.vrm_spring);
     if (f.unit.vrm_spring >= 0 && baked) {
-      const gltf::VrmSpring& spring = springs[static_cast<size_t>(f.unit.vrm_spring)];
       b.baked_springs.insert(f.unit.vrm_spring);
-      if (spring.has_center)
-        diagnostics.warn(asset.path + ": " + spring.where() + ": baked in world space (`center` is not modelled)");
     }
     n.fit = std::move(f);
     b.nodes.push_back(std::move(n));

@@ -282,6 +282,8 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
       const auto& g = out.settings.rope.gravity;
       bones->joints = vrm_joints(asset.model, *spring, Eigen::Vector3d(g[0], g[1], g[2]));
       bones->top_parent = frame_of(gltf::parents(asset.model)[static_cast<std::size_t>(top)]);
+      // A center keeps the tails in its space (inertia relative to it; physics/spring_bone.h).
+      if (spring->center >= 0) bones->center = [scene, c = spring->center](double t) { return scene->world(c, t); };
     } else {
       // No stiffness, gravity or hit radius of their own: every node below the top against every collider.
       bones->joints.resize(static_cast<std::size_t>(points_n - 1));

@@ -7,7 +7,8 @@
 // e_j the bone's rest direction in its parent's current frame, and the spring's colliders pushing the
 // tails out. The bones keep their lengths to within kVrmStrain (an extensible rope whose wave speed is
 // chosen per chain; the inextensible limit's stand-in would need a 20-fold finer step on short bones).
-// dragForce 1 (no inertia at all) is taken as kVrmMaxDrag. `center` is not modelled (bake_asset warns).
+// dragForce 1 (no inertia at all) is taken as kVrmMaxDrag. A spring's `center` measures the inertia in that
+// node's space (the drag on the velocity relative to it and its frame's acceleration, physics/spring_bone.h).
 #pragma once
 
 #include <Eigen/Core>

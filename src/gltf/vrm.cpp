@@ -178,7 +178,9 @@ std::vector<VrmSpring> read_springs_0(const Asset& asset, Diagnostics& diagnosti
       spring.index = static_cast<int>(g);
       spring.root = static_cast<int>(k);
       spring.name = b.value("comment", json("")).is_string() ? b.value("comment", std::string()) : std::string();
-      spring.has_center = b.contains("center") && b["center"].is_number_integer() && b["center"].get<long long>() >= 0;
+      // three-vrm takes threeNodes[center]: -1 (UniVRM's "none") or any index without a node is no center.
+      if (auto c = b.find("center"); c != b.end() && c->is_number_integer() && c->get<long long>() >= 0 && c->get<long long>() < node_count)
+        spring.center = c->get<int>();
       spring.colliders = colliders;
       const std::string where = asset.path + ": " + spring.where();
       int node = node_index(bones[k], node_count, where);
@@ -232,7 +234,7 @@ std::vector<VrmSpring> read_springs(const Asset& asset, Diagnostics& diagnostics
     if (!s.is_object()) fail(Exit::bad_input, where + ": not an object");
     if (auto n = s.find("name"); n != s.end() && n->is_string()) spring.name = n->get<std::string>();
     spring.colliders = spring_colliders_1(root, s, colliders, prefix + "extensions." + kSpringBone, where);
-    spring.has_center = s.contains("center");
+    if (auto c = s.find("center"); c != s.end()) spring.center = node_index(*c, node_count, where + ".center");
     auto joints = s.find("joints");
     bool skipped = false;
     if (joints == s.end() || !joints->is_array()) fail(Exit::bad_input, where + ".joints: not an array");

@@ -1,17 +1,19 @@
 // VRM spring bones as chains of nodes, and the extension with the baked ones taken out: VRMC_springBone
 // (VRM 1.0) springs, or, in a file without it, VRM 0.x's extensions.VRM.secondaryAnimation boneGroups (as
 // three-vrm reads them: each of a group's `bones` is a root whose descendants are joints, each a bone to its
-// first child, the group's stiffiness [sic], gravityPower, gravityDir, dragForce and hitRadius on every
-// joint, the leaf swinging a virtual tail 7 cm along its own translation; a root whose descendants branch is
-// not offered, with a warning). Colliders (1.0: colliders[] spheres and capsules through colliderGroups;
-// 0.x: colliderGroups' spheres on their node, offset z negated as three-vrm does) are resolved per spring. Each spring's joints[] is a chain, head first; joint j's settings drive the bone from
-// joints[j] to joints[j + 1] (the last joint is only a tail, its settings unused), as the extension's
-// README says. Missing settings take the extension schema's defaults.
+// first child, the group's stiffiness [sic], gravityPower, gravityDir, dragForce, hitRadius and center on
+// every joint, the leaf swinging a virtual tail 7 cm along its own translation; a root whose descendants
+// branch is not offered, with a warning; a group's `center` that names no node, -1 in UniVRM's files, is
+// none). Colliders (1.0: colliders[] spheres and capsules through colliderGroups; 0.x: colliderGroups'
+// spheres on their node, offset z negated as three-vrm does) are resolved per spring. Each spring's
+// joints[] is a chain, head first; joint j's settings drive the bone from joints[j] to joints[j + 1] (the
+// last joint is only a tail, its settings unused), as the extension's README says. Missing settings take
+// the extension schema's defaults.
 //
-// What this reads is checked: a joint naming no node, a setting that is not a number (gravityDir: not
-// three numbers) or out of the schema's range (hitRadius, stiffness, gravityPower >= 0, dragForce in
-// [0, 1]), or joints[j + 1] that is not a descendant of joints[j] is Error(bad_input) naming
-// "IN: extensions.VRMC_springBone.springs[i].joints[j]...". Valid VRM that a chain cannot bake is a
+// What this reads is checked: a joint or a 1.0 spring's center naming no node, a setting that is not a
+// number (gravityDir: not three numbers) or out of the schema's range (hitRadius, stiffness, gravityPower
+// >= 0, dragForce in [0, 1]), or joints[j + 1] that is not a descendant of joints[j] is Error(bad_input)
+// naming "IN: extensions.VRMC_springBone.springs[i].joints[j]...". Valid VRM that a chain cannot bake is a
 // warning with the same name and the spring is not offered (bakeable = false): fewer than two joints, or
 // joints[j + 1] below joints[j] but not its child (the spec skips the nodes in between; a rope writes
 // every chain node).
@@ -57,7 +59,7 @@ struct VrmSpring {
   std::string name;
   std::vector<VrmJoint> joints;
   bool bakeable = false;          // a parent-child path of at least two nodes (0.x: one joint and its tail)
-  bool has_center = false;        // `center` set: VRM evaluates inertia in that node's space
+  int center = -1;                // `center`: the node whose space VRM keeps the tails in (inertia there), or -1
   std::vector<VrmCollider> colliders;  // of its collider groups
   // 0.x: the leaf's virtual tail in its frame (kVrm0TailLength along its translation); the chain's last
   // joint then swings too.

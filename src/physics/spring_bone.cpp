@@ -1,5 +1,6 @@
 #include "physics/spring_bone.h"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 
@@ -51,10 +52,11 @@ void SpringBoneChain::accelerations(double t, const std::vector<Eigen::Vector3d>
   const std::vector<Eigen::Vector3d> e = rest_directions(t, x);
   const std::vector<Frame> f = colliders.empty() ? std::vector<Frame>{} : frames_at(*this, t);
   const double k = collider_stiffness, c = 2 * std::sqrt(collider_stiffness);
+  if (center) center_accelerations(t, x, v, a);
   for (std::size_t j = 0; j < joints.size(); ++j) {
     const SpringBoneJoint& J = joints[j];
     Eigen::Vector3d& aj = (*a)[j + 1];
-    aj = J.stiffness * e[j] + J.gravity;
+    aj += J.stiffness * e[j] + J.gravity;
     for (int ci : J.colliders) {
       const SpringBoneCollider& col = colliders[static_cast<std::size_t>(ci)];
       const Eigen::Vector3d d = from_shape(col, f[static_cast<std::size_t>(col.frame)], x[j + 1]);
@@ -63,6 +65,22 @@ void SpringBoneChain::accelerations(double t, const std::vector<Eigen::Vector3d>
       const Eigen::Vector3d n = d / len;
       aj += (k * depth - c * std::min(0.0, v[j + 1].dot(n))) * n;
     }
+  }
+}
+
+void SpringBoneChain::center_accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
+                                           std::vector<Eigen::Vector3d>* a) const {
+  a->assign(x.size(), Eigen::Vector3d::Zero());
+  if (!center) return;
+  const double h = kCenterStep;
+  const Eigen::Matrix4d before = center(t - h), now = center(t), after = center(t + h);
+  const Eigen::Matrix4d rate = (after - before) / (2 * h), accel = (after - 2 * now + before) / (h * h);
+  const Eigen::Matrix4d inverse = now.inverse();
+  const Eigen::Matrix3d coriolis = 2 * rate.topLeftCorner<3, 3>() * inverse.topLeftCorner<3, 3>();
+  for (std::size_t j = 0; j < joints.size() && j + 1 < x.size(); ++j) {
+    const Eigen::Vector4d y = inverse * x[j + 1].homogeneous();
+    const Eigen::Vector3d carried = (rate * y).head<3>(), relative = v[j + 1] - carried;
+    (*a)[j + 1] = joints[j].damping * carried + (accel * y).head<3>() + coriolis * relative;
   }
 }
 

@@ -15,6 +15,19 @@
 // towards the rest pose relative to the parent, which turns with the head; for a straight chain it is a
 // bending stiffness (e_j is the direction of bone j - 1).
 //
+// A `center` (VRM's spring.center / boneGroups' center: a node, e.g. the hips) keeps the tails' current
+// and previous positions in that node's space: the runtime's inertia term (1 - d)(tail - prev) is taken
+// there, while stiffness, gravity, the length constraint and the colliders act in world space as without
+// it. With y = C^-1 x (C the center's world matrix) the frame step is y' += C^-1 dt (s e_j + p g) on
+// (1 - d) y', whose limit as dt -> 0 is y'' = C^-1 A_j - gamma_j y'; in world space
+//     x'' = A_j - gamma_j (v - C' y) + C'' y + 2 C'_lin C_lin^-1 (v - C' y)
+// (C' y the velocity the center's motion gives the point x, the rest the frame's acceleration and Coriolis
+// terms): a tail at rest in the center's space moves with it and the drag acts on the velocity relative
+// to it. The chain's own damping supplies -gamma_j v; accelerations() adds the rest. C' and C'' are
+// central differences of C with step kCenterStep: glTF interpolates an animation piecewise, so the
+// center's velocity jumps at its keys and each jump's impulse is spread over 2 kCenterStep (well inside one
+// runtime frame) with its total kept.
+//
 // Colliders (spheres and capsules with their offsets in their node's frame, moving with the node) push a
 // tail out by a stiff penalty, with the normal velocity damped critically while inside (the runtime's
 // projection is inelastic): acceleration k depth n - 2 sqrt(k) (v.n) n, depth = the tail's hit radius
@@ -48,6 +61,12 @@ struct SpringBoneJoint {
 
 // A node's world frame at a time: rotation (unit quaternion) and origin.
 using NodeFrame = std::function<void(double t, Eigen::Quaterniond* rotation, Eigen::Vector3d* origin)>;
+// A node's world matrix at a time.
+using NodeMatrix = std::function<Eigen::Matrix4d(double t)>;
+
+// The step of the central differences that give the center's velocity and acceleration, s (half a frame
+// of the VRM runtime at 60 frames/s).
+constexpr double kCenterStep = 1.0 / 120;
 
 struct SpringBoneChain {
   std::vector<SpringBoneJoint> joints;  // bone j: chain node j to j + 1
@@ -55,8 +74,14 @@ struct SpringBoneChain {
   std::vector<NodeFrame> frames;        // the colliders' nodes
   std::vector<SpringBoneCollider> colliders;
   double collider_stiffness = 1e6;      // k, 1/s^2: a tail pressed with 100 m/s^2 enters by 0.1 mm
+  NodeMatrix center;                    // the center's world matrix, or none (inertia in world space)
 
-  // Per chain node (top first) the acceleration (stiffness, gravity, colliders) at t for positions x and
+  // Per chain node (top first) the acceleration the center's motion adds at t (the drag on the velocity
+  // relative to the center, the frame's acceleration and Coriolis terms); zero without a center.
+  void center_accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
+                            std::vector<Eigen::Vector3d>* a) const;
+
+  // Per chain node (top first) the acceleration (stiffness, gravity, colliders, the center's terms) at t for positions x and
   // velocities v; the top's entry is zero. The bone directions e_j: rest_directions().
   void accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
                      std::vector<Eigen::Vector3d>* a) const;

@@ -45,7 +45,7 @@ TEST(Vrm, SpringsOfTheTestFileAreItsChainsWithTheirSettings) {
   EXPECT_FALSE(s[0].colliders[0].capsule);
   EXPECT_EQ(s[0].colliders[0].offset, Eigen::Vector3d(0, 1.5, 0.3));
   EXPECT_EQ(s[0].colliders[0].radius, 0.1);
-  EXPECT_FALSE(s[0].has_center);
+  EXPECT_EQ(s[0].center, -1);
   const VrmJoint& j = s[0].joints[0];
   EXPECT_EQ(j.stiffness, testdata::vrm_stiffness);
   EXPECT_EQ(j.gravity_power, testdata::vrm_gravity_power);
@@ -103,6 +103,28 @@ TEST(Vrm, Vrm0BoneGroupsAreChainsFromTheirRoots) {
   EXPECT_EQ(ext["humanoid"], a.extensions["VRM"]["humanoid"]);
 }
 
+// `center`: 1.0's spring.center and a 0.x group's center name the node the tails are kept in (Hips in the
+// generated avatars); a 0.x group's -1 (UniVRM's "none") is none, as three-vrm reads it.
+TEST(Vrm, CenterIsTheNodeOfTheSpringsSpace) {
+  for (const char* file : {"vrm_avatar_center.gltf", "vrm0_avatar_center.gltf"}) {
+    SCOPED_TRACE(file);
+    Diagnostics d;
+    const Asset a = load(test::testdata(file).string());
+    const std::vector<VrmSpring> s = read_springs(a, d);
+    ASSERT_EQ(s.size(), 1u);
+    ASSERT_GE(s[0].center, 0);
+    EXPECT_EQ(a.model.nodes[static_cast<std::size_t>(s[0].center)].name, "Hips");
+  }
+  Diagnostics d;
+  EXPECT_EQ(read_springs(load(test::testdata("vrm0_avatar.gltf").string()), d)[0].center, -1);
+  test::TempDir dir;
+  json j = json::parse(test::slurp(test::testdata("vrm0_avatar_center.gltf")));
+  j["extensions"]["VRM"]["secondaryAnimation"]["boneGroups"][0]["center"] = -1;
+  fs::copy_file(test::testdata("vrm0_avatar_center.bin"), dir / "vrm0_avatar_center.bin");
+  std::ofstream(dir / "in.gltf") << j.dump();
+  EXPECT_EQ(read_springs(load((dir / "in.gltf").string()), d)[0].center, -1);
+}
+
 TEST(Vrm, NoExtensionNoSprings) {
   Diagnostics d;
   EXPECT_TRUE(read_springs(load(test::testdata("rope_chain.gltf").string()), d).empty());
@@ -146,6 +168,8 @@ TEST(Vrm, BadSpringsAreOneLineErrorsNamingTheJoint) {
       {"not a path: upwards", [](json& j) { joints(j, 0)[1]["node"] = 0; }, "springs[0].joints[1]: nodes[0] is not a descendant"},
       {"joints not an array", [](json& j) { j["extensions"]["VRMC_springBone"]["springs"][0]["joints"] = 3; },
        "springs[0].joints: not an array"},
+      {"center naming no node", [](json& j) { j["extensions"]["VRMC_springBone"]["springs"][1]["center"] = 99; },
+       "extensions.VRMC_springBone.springs[1].center: not a node index"},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.what);

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <memory>
 #include <numbers>
 
 #include "physics/chain.h"
@@ -128,6 +130,96 @@ TEST(SpringBone, AFollowingChainsLowerBonesDoNotMoveItsUpperOnes) {
     for (int i = 0; i < 3; ++i) EXPECT_EQ(two[k].x[static_cast<std::size_t>(i)], three[k].x[static_cast<std::size_t>(i)]) << k << " " << i;
   // The bones hold their lengths (critically damped stretch: no ringing down the chain).
   for (int s = 0; s < 3; ++s) EXPECT_NEAR((three[1].x[static_cast<std::size_t>(s + 1)] - three[1].x[static_cast<std::size_t>(s)]).norm(), 0.1, 0.002);
+}
+
+// A center that turns about z and moves in the xy plane, smoothly (its central differences are close).
+Eigen::Matrix4d moving_center(double t) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.8 * std::sin(3 * t), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  m.topRightCorner<3, 1>() = Eigen::Vector3d(0.3 * std::sin(2 * t), 0.1 * t * t, 0);
+  return m;
+}
+
+// With a center, a tail at rest in the center's space is carried by it: the center's terms less the drag
+// the chain applies (-gamma v) are that point's acceleration (the frame's acceleration, centripetal
+// included), whatever gamma.
+TEST(SpringBone, CenterCarriesATailAtRestInItsSpace) {
+  SpringBoneChain c = straight(1, 0);
+  c.joints[0].damping = 7;
+  c.center = moving_center;
+  const Eigen::Vector3d y(0.1, -0.2, 0.05);
+  const auto x = [&](double t) { return Eigen::Vector3d((moving_center(t) * y.homogeneous()).head<3>()); };
+  const double t = 0.4, e = 1e-4;
+  const Eigen::Vector3d v = (x(t + e) - x(t - e)) / (2 * e), truth = (x(t + e) - 2 * x(t) + x(t - e)) / (e * e);
+  std::vector<Eigen::Vector3d> a;
+  c.center_accelerations(t, {Eigen::Vector3d::Zero(), x(t)}, {Eigen::Vector3d::Zero(), v}, &a);
+  EXPECT_EQ(a[0], Eigen::Vector3d::Zero());
+  EXPECT_LT((a[1] - 7 * v - truth).norm(), 1e-3 * truth.norm()) << a[1].transpose() << " vs " << (truth + 7 * v).transpose();
+  // accelerations() includes them.
+  std::vector<Eigen::Vector3d> all;
+  c.accelerations(t, {Eigen::Vector3d::Zero(), x(t)}, {Eigen::Vector3d::Zero(), v}, &all);
+  EXPECT_NEAR((all[1] - a[1]).norm(), 0, kRounding);
+}
+
+// The runtime's step (three-vrm's: tails kept in the center's space, verlet there, stiffness and the length
+// constraint in world space), with its per-frame drag and pull rescaled so that every rate is the same
+// physics (drag 1 - (1 - d)^(f0 / f), pull (s e + p g) d_f / d), converges to the continuous model as the
+// frame rate f rises: the error shrinks with the step.
+TEST(SpringBone, CenterChainConvergesToTheRuntimeStep) {
+  const double f0 = 60, d = 0.4, s = 1, p = 0.5, l = 0.1, T = 1.5;
+  const double gamma = -f0 * std::log1p(-d), gain = gamma / d;
+  const Eigen::Vector3d g(0, -1, 0);
+  auto bones = std::make_shared<SpringBoneChain>(straight(1, s * gain));
+  bones->joints[0].damping = gamma;
+  bones->joints[0].gravity = p * gain * g;
+  bones->center = moving_center;
+  bones->top_parent = [](double t, Eigen::Quaterniond* q, Eigen::Vector3d* o) {
+    const Eigen::Matrix4d m = moving_center(t);
+    *q = Eigen::Quaterniond(Eigen::Matrix3d(m.topLeftCorner<3, 3>()));
+    *o = m.topRightCorner<3, 1>();
+  };
+  const TopMotion top = [](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = moving_center(t).topRightCorner<3, 1>();
+    *v = (moving_center(t + 1e-6).topRightCorner<3, 1>() - moving_center(t - 1e-6).topRightCorner<3, 1>()) / 2e-6;
+  };
+  // The tail starts at rest in the center's space, 0.8 rad off its rest direction (-y in the center's frame).
+  const Eigen::Vector3d y0 = l * Eigen::Vector3d(std::sin(0.8), -std::cos(0.8), 0);
+  const auto carried = [&](double t) { return Eigen::Vector3d((moving_center(t) * y0.homogeneous()).head<3>()); };
+  ChainSpec spec;
+  spec.rest = {l};
+  spec.follow = true;
+  spec.gravity.setZero();
+  spec.node_damping = {gamma, gamma};
+  spec.wave_speed = std::sqrt((s + p) * gain * l / 1e-6);  // stretch ~1e-6 of the bone: below the steps' error
+  spec.external = [bones](double t, const ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
+  ChainState st;
+  st.x = {Eigen::Vector3d::Zero(), y0};
+  st.v = {Eigen::Vector3d::Zero(), (carried(1e-6) - carried(-1e-6)) / 2e-6};
+  top(0, &st.x[0], &st.v[0]);
+  const Eigen::Vector3d continuous = simulate_chain(spec, st, top, 0, {T})[0].x[1];
+
+  const auto runtime = [&](double f) {
+    const double dt = 1 / f, df = 1 - std::pow(1 - d, f0 / f);
+    Eigen::Vector3d cur = y0, prev = y0;  // center space
+    const int frames = static_cast<int>(std::lround(T * f));
+    Eigen::Vector3d world;
+    for (int k = 1; k <= frames; ++k) {
+      const Eigen::Matrix4d C = moving_center(k * dt);
+      const Eigen::Vector3d head = C.topRightCorner<3, 1>(), e = C.topLeftCorner<3, 3>() * Eigen::Vector3d(0, -1, 0);
+      world = (C * (cur + (1 - df) * (cur - prev)).homogeneous()).head<3>() + dt * (s * e + p * g) * df / d;
+      world = head + (world - head).normalized() * l;
+      prev = cur;
+      cur = (C.inverse() * world.homogeneous()).head<3>();
+    }
+    return world;
+  };
+  const double e60 = (runtime(60) - continuous).norm(), e240 = (runtime(240) - continuous).norm(), e960 = (runtime(960) - continuous).norm();
+  std::printf("  observed: tail from the continuous model at 60 / 240 / 960 frames/s: %.3g / %.3g / %.3g m; from where the center "
+              "carries its start: %.3g m\n",
+              e60, e240, e960, (carried(T) - continuous).norm());
+  EXPECT_LT(e240, e60 / 2);
+  EXPECT_LT(e960, e240 / 2);
+  EXPECT_LT(e960, 0.01 * l);
 }
 
 }  // namespace

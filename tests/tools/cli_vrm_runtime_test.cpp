@@ -1,8 +1,9 @@
 // The VRM runtime as the oracle: three-vrm (@pixiv/three-vrm, tests/js/vrm_play.mjs) plays the generated
 // avatars (testdata/vrm_avatar*.gltf, vrm0_avatar.gltf: a hair spring on a head that turns +-40 degrees,
-// nods, and on hips that sway) at 60 fps with its spring bones; pinnbake bakes them with the defaults (the
-// springs found by themselves) and three.js plays the bake (the same script: the springs have left the
-// extension, so nothing simulates them again). Every hair joint must be within max(3 %, twice the runtime's
+// nods, and on hips that sway; vrm_avatar_scaled.gltf the colliders' avatar under a head scaled 2) at 60
+// fps with its spring bones; pinnbake bakes them with the defaults (the springs found by themselves) and
+// three.js plays the bake (the same script: the springs have left the extension, so nothing simulates them
+// again). Every hair joint must be within max(3 %, twice the runtime's
 // own 30-vs-60 fps spread) of the chain length of three-vrm at 60 fps, and no joint deeper in a collider than
 // the runtime's deepest plus 2 mm.
 #include <gtest/gtest.h>
@@ -11,6 +12,7 @@
 #include <cmath>
 
 #include "cli_util.h"
+#include "gltf/scene.h"
 #include "gltf/vrm.h"
 
 namespace pinnbake::test::cli {
@@ -47,8 +49,10 @@ double hair_distance(const json& a, const json& b, const std::vector<int>& hair,
 }
 
 // The deepest entry of the hair's joints below the root into the head's colliders in a play, as three-vrm
-// measures it (the joint's hit radius; sphere: from the offset centre, capsule: from its segment).
-double deepest(const json& play, const std::vector<int>& hair, int head, const std::vector<gltf::VrmCollider>& colliders, double hit) {
+// measures it (the joint's hit radius; sphere: from the offset centre, capsule: from its segment; offsets
+// through the head's scale, `scale` its world scale at rest: no clip animates a scale, radii unscaled).
+double deepest(const json& play, const std::vector<int>& hair, int head, const std::vector<gltf::VrmCollider>& colliders, double hit,
+               const Eigen::Vector3d& scale) {
   double out = 0;
   for (std::size_t k = 0; k < play["times"].size(); ++k) {
     const auto q = play["rotations"][std::to_string(head)][k].get<std::vector<double>>();
@@ -56,10 +60,10 @@ double deepest(const json& play, const std::vector<int>& hair, int head, const s
     const Eigen::Vector3d o = at(play, head, k);
     for (const gltf::VrmCollider& c : colliders)
       for (std::size_t i = 1; i < hair.size(); ++i) {
-        const Eigen::Vector3d x = at(play, hair[i], k), a = o + r * c.offset;
+        const Eigen::Vector3d x = at(play, hair[i], k), a = o + r * scale.cwiseProduct(c.offset);
         Eigen::Vector3d d = x - a;
         if (c.capsule) {
-          const Eigen::Vector3d axis = o + r * c.tail - a;
+          const Eigen::Vector3d axis = o + r * scale.cwiseProduct(c.tail) - a;
           d = x - (a + std::clamp(axis.dot(x - a) / axis.squaredNorm(), 0.0, 1.0) * axis);
         }
         out = std::max(out, c.radius + hit - d.norm());
@@ -102,6 +106,7 @@ TEST_P(CliVrmRuntime, BakedSpringsPlayAsThreeVrmPlaysTheOriginal) {
 
   const double L = testdata::avatar_hair_segment * (testdata::avatar_hair_joints - 1);
   const int head = node_index(input, "Head");
+  const Eigen::Vector3d head_scale = gltf::rest_world_matrix(input.asset.model, head).topLeftCorner<3, 3>().colwise().norm();
   for (int clip = 0; clip < 3; ++clip) {
     SCOPED_TRACE("clip " + input.asset.model.animations[static_cast<std::size_t>(clip)].name);
     const json runtime = vrm_play(in, 60, clip), slow = vrm_play(in, 30, clip), fast = vrm_play(in, 120, clip);
@@ -119,8 +124,8 @@ TEST_P(CliVrmRuntime, BakedSpringsPlayAsThreeVrmPlaysTheOriginal) {
     };
     for (std::size_t k = 0; k < runtime["times"].size(); ++k) swing = std::max(swing, (in_head(k) - in_head(0)).norm());
     const double bound = std::max(0.03, 2 * spread / L);
-    const double depth_runtime = deepest(runtime, hair, head, springs[0].colliders, testdata::avatar_hit_radius);
-    const double depth_baked = deepest(baked, hair, head, springs[0].colliders, testdata::avatar_hit_radius);
+    const double depth_runtime = deepest(runtime, hair, head, springs[0].colliders, testdata::avatar_hit_radius, head_scale);
+    const double depth_baked = deepest(baked, hair, head, springs[0].colliders, testdata::avatar_hit_radius, head_scale);
     std::printf("  observed %s clip %d: bake %.2f %% of the chain length from three-vrm at 60 fps (bound %.2f %%); runtime "
                 "30-vs-60 fps %.2f %%, 60-vs-120 %.2f %%; tip swings %.1f %% in the head's frame; deepest collider entry: runtime "
                 "%.2f mm, bake %.2f mm\n",
@@ -133,6 +138,64 @@ TEST_P(CliVrmRuntime, BakedSpringsPlayAsThreeVrmPlaysTheOriginal) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Avatars, CliVrmRuntime, ::testing::Values("vrm_avatar", "vrm_avatar_colliders", "vrm0_avatar"));
+
+// A spring with `center` on the hips (testdata/vrm_avatar_center.gltf, vrm0_avatar_center.gltf): three-vrm
+// keeps the tails in the hips' space, so when the hips sway and turn the hair moves with them. The bake
+// must play as three-vrm does (the same bound as above) and, in Sway, differ from the same file baked
+// without `center` (world space) by several times that bound: a bake that ignores `center` fails here.
+class CliVrmCenter : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(CliVrmCenter, BakedCenterSpringPlaysAsThreeVrm) {
+  PINNBAKE_SKIP_UNLESS(have_three_vrm(), "node, three.js or @pixiv/three-vrm missing in " << PINNBAKE_JS_DIR << ": no runtime comparison");
+  TempDir dir;
+  const std::string name = std::string(GetParam()) + ".gltf";
+  const fs::path in = testdata(name), out = dir / "out.gltf", world = dir / "world" / name, world_out = dir / "world_out.gltf";
+  fs::create_directories(world.parent_path());
+  copy_testdata(name, world.parent_path());
+  json stripped = read_json(world);
+  json& ext = stripped["extensions"];
+  if (ext.contains("VRMC_springBone")) {
+    ASSERT_TRUE(ext["VRMC_springBone"]["springs"][0].contains("center"));
+    ext["VRMC_springBone"]["springs"][0].erase("center");
+  } else {
+    ASSERT_TRUE(ext["VRM"]["secondaryAnimation"]["boneGroups"][0].contains("center"));
+    ext["VRM"]["secondaryAnimation"]["boneGroups"][0].erase("center");
+  }
+  spit(world, stripped.dump());
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.err.find("center"), std::string::npos) << r.err;  // modelled: no warning
+  expect_validator_clean(out, in);
+  const RunResult w = bake(quote(world.string()) + " -o " + quote(world_out.string()));
+  ASSERT_EQ(w.exit_code, 0) << w.err;
+
+  const Loaded input = load(in);
+  Diagnostics diag;
+  const std::vector<gltf::VrmSpring> springs = gltf::read_springs(input.asset, diag);
+  ASSERT_EQ(springs.size(), 1u);
+  EXPECT_EQ(springs[0].center, node_index(input, "Hips"));
+  const std::vector<int> hair = springs[0].nodes();
+  const double L = testdata::avatar_hair_segment * (testdata::avatar_hair_joints - 1);
+  for (int clip = 0; clip < 3; ++clip) {
+    const std::string clip_name = input.asset.model.animations[static_cast<std::size_t>(clip)].name;
+    SCOPED_TRACE("clip " + clip_name);
+    const json runtime = vrm_play(in, 60, clip), slow = vrm_play(in, 30, clip), baked = vrm_play(out, 60, clip),
+               worldly = vrm_play(world_out, 60, clip);
+    ASSERT_TRUE(runtime.contains("times") && baked.contains("times") && slow.contains("times") && worldly.contains("times"));
+    EXPECT_EQ(baked["springs"].get<int>(), 0);
+    const double spread = hair_distance(slow, runtime, hair, 2), distance = hair_distance(runtime, baked, hair, 1);
+    const double apart = hair_distance(worldly, baked, hair, 1);
+    const double bound = std::max(0.03, 2 * spread / L);
+    std::printf("  observed %s clip %d: bake %.2f %% of the chain length from three-vrm at 60 fps (bound %.2f %%); runtime "
+                "30-vs-60 fps %.2f %%; world-space bake %.2f %% from the bake with center\n",
+                GetParam(), clip, 100 * distance / L, 100 * bound, 100 * spread / L, 100 * apart / L);
+    EXPECT_LE(distance, bound * L);
+    // The hips sway and turn only in Sway: there `center` carries the hair with them.
+    if (clip_name == "Sway") EXPECT_GT(apart, 3 * bound * L);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Avatars, CliVrmCenter, ::testing::Values("vrm_avatar_center", "vrm0_avatar_center"));
 
 }  // namespace
 }  // namespace pinnbake::test::cli
