@@ -128,7 +128,9 @@ class ChainOutput {
           const Eigen::Vector4d x = parent.inverse() * pos[j][static_cast<std::size_t>(i)].homogeneous();
           p.t = x.head<3>();
         }
-        if (mode_ == RopeOutput::rotation && i + 1 < points_n) {
+        // A VRM 0.x leaf swings to its virtual tail in either mode (the runtime turns it; translations
+        // alone would leave it at rest).
+        if ((mode_ == RopeOutput::rotation || i == N - 1) && i + 1 < points_n) {
           // Swing the bone so its child points at the rope's next node, from where the node really is.
           const Eigen::Matrix4d M = parent * p.matrix();
           const Eigen::Vector3d here = M.topRightCorner<3, 1>();
@@ -269,12 +271,9 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   std::shared_ptr<physics::SpringBoneChain> bones;
   if (spring || !colliders.empty()) {
     bones = std::make_shared<physics::SpringBoneChain>();
-    const auto frame_of = [scene](int node) {
-      return [scene, node](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
-        const Eigen::Matrix4d m = node >= 0 ? scene->world(node, t) : Eigen::Matrix4d::Identity();
-        *r = rotation_of(m.topLeftCorner<3, 3>());
-        *o = m.topRightCorner<3, 1>();
-      };
+    // Full world matrices: scale moves the colliders' offsets and turns the rest directions (three-vrm).
+    const auto frame_of = [scene](int node) -> physics::NodeTransform {
+      return [scene, node](double t) -> Eigen::Matrix4d { return node >= 0 ? scene->world(node, t) : Eigen::Matrix4d::Identity(); };
     };
     if (spring) {
       // The spring's stiffness (towards the rest pose in the parent's current frame), the joints' gravity
@@ -283,7 +282,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
       bones->joints = vrm_joints(asset.model, *spring, Eigen::Vector3d(g[0], g[1], g[2]));
       bones->top_parent = frame_of(gltf::parents(asset.model)[static_cast<std::size_t>(top)]);
       // A center keeps the tails in its space (inertia relative to it; physics/spring_bone.h).
-      if (spring->center >= 0) bones->center = [scene, c = spring->center](double t) { return scene->world(c, t); };
+      if (spring->center >= 0) bones->center = frame_of(spring->center);
     } else {
       // No stiffness, gravity or hit radius of their own: every node below the top against every collider.
       bones->joints.resize(static_cast<std::size_t>(points_n - 1));
@@ -346,7 +345,6 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   if (spring) out.message += " (" + spring->where() + ")";
 
   const RopeOutput mode = out.settings.rope_output;
-  const gltf::Path path = mode == RopeOutput::rotation ? gltf::Path::rotation : gltf::Path::translation;
   auto output = std::make_shared<const ChainOutput>(scene, chain, f.curve, mode, extras);
   if (extras.colliders) {
     // How deep the fitted chain enters its colliders, and how far the output's points were moved out of
@@ -368,12 +366,17 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
     out.report.parameters.push_back({"collider_projection", "moved", "m", {moved}, false, "measured"});
   }
   // Rotation: every node but the last (its child would point nowhere; a virtual tail's leaf points at it);
-  // translation: every node below the top.
-  const int first = mode == RopeOutput::rotation ? 0 : 1, last = mode == RopeOutput::rotation ? points_n - 2 : N - 1;
-  for (int i = first; i <= last; ++i) {
+  // translation: every node below the top, and a virtual tail's leaf's rotation too.
+  std::vector<std::pair<int, RopeOutput>> channels;
+  if (mode == RopeOutput::rotation)
+    for (int i = 0; i + 1 < points_n; ++i) channels.emplace_back(i, mode);
+  else
+    for (int i = 1; i < points_n; ++i) channels.emplace_back(std::min(i, N - 1), i < N ? mode : RopeOutput::rotation);
+  for (const auto& [i, channel] : channels) {
     const int node = chain[static_cast<std::size_t>(i)];
+    const gltf::Path path = channel == RopeOutput::rotation ? gltf::Path::rotation : gltf::Path::translation;
     UnitOutput o;
-    o.model = std::make_shared<RopeChannel>(output, i, mode);
+    o.model = std::make_shared<RopeChannel>(output, i, channel);
     for (std::size_t k = 0; k < tracks.size(); ++k)
       if (tracks[k].animation == unit.animation && tracks[k].node == node && tracks[k].path == path) o.track = static_cast<int>(k);
     if (o.track < 0) {
@@ -382,7 +385,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
       o.added.node = node;
       o.added.path = path;
       o.added.interpolation = gltf::Interpolation::linear;
-      o.added.components = mode == RopeOutput::rotation ? 4 : 3;
+      o.added.components = channel == RopeOutput::rotation ? 4 : 3;
       // The top's keys where it has them (so cubic refinement starts from them), else the clip's ends.
       o.added.times = unit.tracks.empty() ? std::vector<double>{t0, t1} : tracks[static_cast<std::size_t>(unit.tracks.front())].times;
     }

@@ -50,6 +50,8 @@ std::vector<physics::SpringBoneJoint> vrm_joints(const tinygltf::Model& model, c
     physics::SpringBoneJoint b;
     const auto& r = model.nodes[static_cast<std::size_t>(joint.node)].rotation;
     if (r.size() == 4) b.rest_local = Eigen::Quaterniond(r[3], r[0], r[1], r[2]).normalized();
+    const auto& sc = model.nodes[static_cast<std::size_t>(joint.node)].scale;
+    if (sc.size() == 3) b.rest_scale = Eigen::Vector3d(sc[0], sc[1], sc[2]);
     const Eigen::Vector3d child = j + 1 < spring.joints.size() ? translation(spring.joints[j + 1].node) : spring.virtual_tail;
     b.axis = child.norm() > 0 ? Eigen::Vector3d(child.normalized()) : Eigen::Vector3d(0, -1, 0);
     b.damping = vrm_damping(joint);

@@ -8,16 +8,15 @@ namespace pinnbake::physics {
 
 namespace {
 
-struct Frame {
-  Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d o = Eigen::Vector3d::Zero();
-};
+using Frame = Eigen::Matrix4d;
+
+Eigen::Vector3d apply(const Frame& f, const Eigen::Vector3d& p) { return (f * p.homogeneous()).head<3>(); }
 
 // The vector from a collider's shape (its centre, or the nearest point of the capsule's segment) to x.
 Eigen::Vector3d from_shape(const SpringBoneCollider& c, const Frame& f, const Eigen::Vector3d& x) {
-  const Eigen::Vector3d head = f.o + f.r * c.offset;
+  const Eigen::Vector3d head = apply(f, c.offset);
   if (!c.capsule) return x - head;
-  const Eigen::Vector3d axis = f.o + f.r * c.tail - head;
+  const Eigen::Vector3d axis = apply(f, c.tail) - head;
   const double L2 = axis.squaredNorm();
   const double s = L2 > 0 ? std::clamp(axis.dot(x - head) / L2, 0.0, 1.0) : 0.0;
   return x - (head + s * axis);
@@ -25,23 +24,24 @@ Eigen::Vector3d from_shape(const SpringBoneCollider& c, const Frame& f, const Ei
 
 std::vector<Frame> frames_at(const SpringBoneChain& chain, double t) {
   std::vector<Frame> out(chain.frames.size());
-  for (std::size_t k = 0; k < out.size(); ++k) chain.frames[k](t, &out[k].r, &out[k].o);
+  for (std::size_t k = 0; k < out.size(); ++k) out[k] = chain.frames[k](t);
   return out;
 }
 
 }  // namespace
 
 std::vector<Eigen::Vector3d> SpringBoneChain::rest_directions(double t, const std::vector<Eigen::Vector3d>& x) const {
-  Eigen::Quaterniond R = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d origin;
-  if (top_parent) top_parent(t, &R, &origin);
+  Eigen::Matrix3d M = top_parent ? Eigen::Matrix3d(top_parent(t).topLeftCorner<3, 3>()) : Eigen::Matrix3d::Identity();
   std::vector<Eigen::Vector3d> e;
   for (std::size_t j = 0; j < joints.size(); ++j) {
-    const Eigen::Quaterniond Rj = R * joints[j].rest_local;
-    e.push_back((Rj * joints[j].axis).normalized());
-    const Eigen::Vector3d d = x[j + 1] - x[j];
-    // The bone's frame as the runtime turns it: the shortest arc from its rest direction to where it points.
-    R = d.norm() > 0 ? Eigen::Quaterniond(Eigen::Quaterniond::FromTwoVectors(e.back(), d) * Rj) : Rj;
+    const SpringBoneJoint& J = joints[j];
+    const Eigen::Matrix3d R = M * J.rest_local.toRotationMatrix(), rest = R * J.rest_scale.asDiagonal();
+    e.push_back((rest * J.axis).normalized());
+    // The bone's frame as the runtime turns it: its rest rotation, then the shortest arc (in its rest
+    // frame) from its rest direction to where it points, then its scale.
+    const Eigen::Vector3d d = rest.inverse() * (x[j + 1] - x[j]);
+    const Eigen::Matrix3d swing = d.norm() > 0 ? Eigen::Quaterniond::FromTwoVectors(J.axis, d).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    M = R * swing * J.rest_scale.asDiagonal();
   }
   return e;
 }
@@ -124,8 +124,8 @@ void SpringBoneChain::shapes(double t, std::vector<Eigen::Vector3d>* start, std:
   axis->clear();
   for (const SpringBoneCollider& c : colliders) {
     const Frame& fr = f[static_cast<std::size_t>(c.frame)];
-    start->push_back(fr.o + fr.r * c.offset);
-    axis->push_back(c.capsule ? Eigen::Vector3d(fr.r * (c.tail - c.offset)) : Eigen::Vector3d::Zero());
+    start->push_back(apply(fr, c.offset));
+    axis->push_back(c.capsule ? Eigen::Vector3d(fr.topLeftCorner<3, 3>() * (c.tail - c.offset)) : Eigen::Vector3d::Zero());
   }
 }
 

@@ -28,6 +28,12 @@
 // center's velocity jumps at its keys and each jump's impulse is spread over 2 kCenterStep (well inside one
 // runtime frame) with its total kept.
 //
+// Node scale (as three-vrm): a collider's offset and a capsule's tail go through its node's full world
+// matrix (scale included), its radius and the joints' hit radii are taken as they are; the rest direction
+// e_j goes through the full matrices too (the parent's world matrix times the joint's rest rotation and
+// scale), and each bone's frame below is its parent's matrix times its rest rotation, the swing and its rest
+// scale. The bones' lengths are their world lengths (the chain's, physics/chain.h).
+//
 // Colliders (spheres and capsules with their offsets in their node's frame, moving with the node) push a
 // tail out by a stiff penalty, with the normal velocity damped critically while inside (the runtime's
 // projection is inelastic): acceleration k depth n - 2 sqrt(k) (v.n) n, depth = the tail's hit radius
@@ -38,6 +44,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <functional>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace pinnbake::physics {
@@ -51,6 +59,7 @@ struct SpringBoneCollider {
 
 struct SpringBoneJoint {
   Eigen::Quaterniond rest_local = Eigen::Quaterniond::Identity();  // the joint's rest rotation in its parent's frame
+  Eigen::Vector3d rest_scale = Eigen::Vector3d::Ones();            // the joint's rest scale
   Eigen::Vector3d axis{0, -1, 0};  // unit: the bone's rest direction in its own frame (its tail's rest translation)
   double stiffness = 0;            // A's stiffness part, m/s^2 along e_j: s gamma_j / d
   Eigen::Vector3d gravity = Eigen::Vector3d::Zero();  // A's gravity part, m/s^2: p g gamma_j / d
@@ -59,10 +68,35 @@ struct SpringBoneJoint {
   std::vector<int> colliders;      // into SpringBoneChain::colliders
 };
 
-// A node's world frame at a time: rotation (unit quaternion) and origin.
+// A node's rigid world frame at a time: rotation (unit quaternion) and origin.
 using NodeFrame = std::function<void(double t, Eigen::Quaterniond* rotation, Eigen::Vector3d* origin)>;
-// A node's world matrix at a time.
-using NodeMatrix = std::function<Eigen::Matrix4d(double t)>;
+
+// A node's world matrix at a time (scale included), made from a function of t that returns it or from a
+// NodeFrame-like function that gives a rigid frame; empty: none.
+class NodeTransform {
+ public:
+  NodeTransform() = default;
+  template <class F>
+    requires std::is_invocable_r_v<Eigen::Matrix4d, F, double>
+  NodeTransform(F f) : f_(std::move(f)) {}  // NOLINT: converting, as std::function
+  template <class F>
+    requires std::is_invocable_v<F, double, Eigen::Quaterniond*, Eigen::Vector3d*>
+  NodeTransform(F f)  // NOLINT
+      : f_([f = std::move(f)](double t) {
+          Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
+          Eigen::Vector3d o = Eigen::Vector3d::Zero();
+          f(t, &r, &o);
+          Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+          m.topLeftCorner<3, 3>() = r.normalized().toRotationMatrix();
+          m.topRightCorner<3, 1>() = o;
+          return m;
+        }) {}
+  explicit operator bool() const { return static_cast<bool>(f_); }
+  Eigen::Matrix4d operator()(double t) const { return f_(t); }
+
+ private:
+  std::function<Eigen::Matrix4d(double)> f_;
+};
 
 // The step of the central differences that give the center's velocity and acceleration, s (half a frame
 // of the VRM runtime at 60 frames/s).
@@ -70,11 +104,11 @@ constexpr double kCenterStep = 1.0 / 120;
 
 struct SpringBoneChain {
   std::vector<SpringBoneJoint> joints;  // bone j: chain node j to j + 1
-  NodeFrame top_parent;                 // the world frame of the top's parent (its rotation turns e_0)
-  std::vector<NodeFrame> frames;        // the colliders' nodes
+  NodeTransform top_parent;             // the world matrix of the top's parent (it turns e_0), or identity
+  std::vector<NodeTransform> frames;    // the colliders' nodes
   std::vector<SpringBoneCollider> colliders;
   double collider_stiffness = 1e6;      // k, 1/s^2: a tail pressed with 100 m/s^2 enters by 0.1 mm
-  NodeMatrix center;                    // the center's world matrix, or none (inertia in world space)
+  NodeTransform center;                 // the center's world matrix, or none (inertia in world space)
 
   // Per chain node (top first) the acceleration the center's motion adds at t (the drag on the velocity
   // relative to the center, the frame's acceleration and Coriolis terms); zero without a center.

@@ -62,11 +62,12 @@ TEST(VrmRope, NoDragIsTheFrameRateTimesTheForceAndFullDragIsCapped) {
 }
 
 // Per bone: its own damping, stiffness and gravity (less the settings' mean, which the rope applies), the
-// rest direction from its child's translation, the rest rotation from the node.
+// rest direction from its child's translation, the rest rotation and scale from the node.
 TEST(VrmRope, JointsCarryEachBonesSettings) {
   tinygltf::Model m;
   m.nodes.resize(3);
   m.nodes[0].rotation = {0, 0, std::sin(0.25), std::cos(0.25)};
+  m.nodes[1].scale = {1, 2, 0.5};
   m.nodes[1].translation = {0, 0, -0.2};
   m.nodes[2].translation = {0.3, 0, 0};
   const auto sp = spring({joint(0, 1, 0, {0, -1, 0}, 0.2), joint(1, 3, 1, {0, -1, 0}, 0.6), joint(2, 0, 0, {0, -1, 0}, 0)});
@@ -81,6 +82,9 @@ TEST(VrmRope, JointsCarryEachBonesSettings) {
   EXPECT_EQ(j[0].axis, Eigen::Vector3d(0, 0, -1));
   EXPECT_EQ(j[1].axis, Eigen::Vector3d(1, 0, 0));
   EXPECT_NEAR(j[0].rest_local.z(), std::sin(0.25), kRounding);
+  // The node's scale (the runtime's bone frames carry it).
+  EXPECT_EQ(j[0].rest_scale, Eigen::Vector3d::Ones());
+  EXPECT_EQ(j[1].rest_scale, Eigen::Vector3d(1, 2, 0.5));
 }
 
 TEST(VrmRope, OtherSettingsAreKept) {

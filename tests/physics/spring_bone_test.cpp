@@ -132,6 +132,44 @@ TEST(SpringBone, AFollowingChainsLowerBonesDoNotMoveItsUpperOnes) {
   for (int s = 0; s < 3; ++s) EXPECT_NEAR((three[1].x[static_cast<std::size_t>(s + 1)] - three[1].x[static_cast<std::size_t>(s)]).norm(), 0.1, 0.002);
 }
 
+// Node scale, as three-vrm takes it: a collider's offset and a capsule's tail go through its node's world
+// matrix, the radius does not scale; the rest direction goes through the parent's full matrix (a direction
+// (1, -1, 0) under a y scale of 2 points along (1, -2, 0)), and a scaled bone's frame passes its scale on.
+TEST(SpringBone, ScaleMovesOffsetsAndTurnsRestDirectionsNotRadii) {
+  SpringBoneChain c = straight(2, 0);
+  c.joints[0].colliders = {0};
+  c.joints[0].axis = Eigen::Vector3d(1, -1, 0).normalized();
+  c.joints[1].rest_scale = {1, 1, 3};
+  c.joints[1].axis = Eigen::Vector3d(0, -1, 1).normalized();
+  Eigen::Matrix4d scaled = Eigen::Matrix4d::Identity();
+  scaled.diagonal().head<3>() = Eigen::Vector3d(2, 2, 2);
+  scaled.topRightCorner<3, 1>() = Eigen::Vector3d(1, 0, 0);
+  c.frames.push_back([scaled](double) { return scaled; });
+  SpringBoneCollider capsule;
+  capsule.capsule = true;
+  capsule.offset = {0, 0.5, 0};
+  capsule.tail = {0, 0.5, 1};
+  capsule.radius = 0.2;
+  c.colliders = {capsule};
+  // The capsule runs from (1, 1, 0) to (1, 1, 2), radius 0.2.
+  EXPECT_NEAR(c.depth(0, 1, Eigen::Vector3d(1, 1.1, 1.5)), 0.1, kRounding);
+  EXPECT_NEAR(c.depth(0, 1, Eigen::Vector3d(1, 1, 2.15)), 0.05, kRounding);
+  std::vector<Eigen::Vector3d> start, axis;
+  c.shapes(0, &start, &axis);
+  EXPECT_NEAR((start[0] - Eigen::Vector3d(1, 1, 0)).norm(), 0, kRounding);
+  EXPECT_NEAR((axis[0] - Eigen::Vector3d(0, 0, 2)).norm(), 0, kRounding);
+
+  Eigen::Matrix4d parent = Eigen::Matrix4d::Identity();
+  parent(1, 1) = 2;
+  c.top_parent = [parent](double) { return parent; };
+  // Bone 0 where it rests; bone 1 anywhere: its rest direction is its axis through bone 0's frame (the
+  // parent's y scale of 2) and its own z scale of 3: (0, -2, 3).
+  const Eigen::Vector3d e0 = Eigen::Vector3d(1, -2, 0).normalized();
+  const auto e = c.rest_directions(0, {Eigen::Vector3d::Zero(), 0.1 * e0, 0.1 * e0 + Eigen::Vector3d(0.1, 0, 0)});
+  EXPECT_NEAR((e[0] - e0).norm(), 0, kRounding);
+  EXPECT_NEAR((e[1] - Eigen::Vector3d(0, -2, 3).normalized()).norm(), 0, kRounding);
+}
+
 // A center that turns about z and moves in the xy plane, smoothly (its central differences are close).
 Eigen::Matrix4d moving_center(double t) {
   Eigen::Matrix4d m = Eigen::Matrix4d::Identity();

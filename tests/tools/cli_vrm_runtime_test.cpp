@@ -137,7 +137,47 @@ TEST_P(CliVrmRuntime, BakedSpringsPlayAsThreeVrmPlaysTheOriginal) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Avatars, CliVrmRuntime, ::testing::Values("vrm_avatar", "vrm_avatar_colliders", "vrm0_avatar"));
+INSTANTIATE_TEST_SUITE_P(Avatars, CliVrmRuntime, ::testing::Values("vrm_avatar", "vrm_avatar_colliders", "vrm_avatar_scaled", "vrm0_avatar"));
+
+// A VRM 0.x leaf swings its virtual tail (7 cm, no node): with --rope-output translation the bake writes the
+// chain's translations and the leaf's rotation too, so the tail points where three-vrm's does. Without the
+// leaf's rotation it stays at rest under its parent and the tail misses by the leaf's swing.
+TEST(CliVrmRuntimeLeaf, TranslationOutputTurnsTheVrm0LeafAsThreeVrm) {
+  PINNBAKE_SKIP_UNLESS(have_three_vrm(), "node, three.js or @pixiv/three-vrm missing in " << PINNBAKE_JS_DIR << ": no runtime comparison");
+  TempDir dir;
+  const fs::path in = testdata("vrm0_avatar.gltf"), out = dir / "out.gltf";
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --rope-output translation");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_validator_clean(out, in);
+  const Loaded input = load(in);
+  Diagnostics diag;
+  const std::vector<gltf::VrmSpring> springs = gltf::read_springs(input.asset, diag);
+  ASSERT_EQ(springs.size(), 1u);
+  ASSERT_TRUE(springs[0].has_virtual_tail);
+  const std::vector<int> hair = springs[0].nodes();
+  const double L = testdata::avatar_hair_segment * (testdata::avatar_hair_joints - 1);
+  const auto tail = [&](const json& play, std::size_t k) {
+    const auto q = play["rotations"][std::to_string(hair.back())][k].get<std::vector<double>>();
+    return Eigen::Vector3d(at(play, hair.back(), k) + Eigen::Quaterniond(q[3], q[0], q[1], q[2]) * springs[0].virtual_tail);
+  };
+  for (int clip = 0; clip < 3; ++clip) {
+    SCOPED_TRACE("clip " + input.asset.model.animations[static_cast<std::size_t>(clip)].name);
+    const json runtime = vrm_play(in, 60, clip), slow = vrm_play(in, 30, clip), baked = vrm_play(out, 60, clip);
+    ASSERT_TRUE(runtime.contains("times") && baked.contains("times") && slow.contains("times"));
+    double miss = 0, spread = 0, swing = 0;
+    for (std::size_t k = 0; k < runtime["times"].size(); ++k) {
+      miss = std::max(miss, (tail(runtime, k) - tail(baked, k)).norm());
+      if (k % 2 == 0) spread = std::max(spread, (tail(runtime, k) - tail(slow, k / 2)).norm());
+      swing = std::max(swing, (tail(runtime, k) - tail(runtime, 0)).norm());
+    }
+    const double bound = std::max(0.03, 2 * spread / L);
+    std::printf("  observed clip %d: the leaf's virtual tail %.2f %% of the chain length from three-vrm's (bound %.2f %%); joints %.2f %%\n",
+                clip, 100 * miss / L, 100 * bound, 100 * hair_distance(runtime, baked, hair, 1) / L);
+    EXPECT_LE(miss, bound * L);
+    EXPECT_LE(hair_distance(runtime, baked, hair, 1), bound * L);
+    EXPECT_GT(swing, 0.1 * L);
+  }
+}
 
 // A spring with `center` on the hips (testdata/vrm_avatar_center.gltf, vrm0_avatar_center.gltf): three-vrm
 // keeps the tails in the hips' space, so when the hips sway and turn the hair moves with them. The bake
