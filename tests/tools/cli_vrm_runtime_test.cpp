@@ -72,6 +72,18 @@ double deepest(const json& play, const std::vector<int>& hair, int head, const s
   return out;
 }
 
+// Bakes `in` into `out` (the defaults, then `options`), checks the output with the validator and returns the
+// input's springs; `err`: the bake's stderr.
+std::vector<gltf::VrmSpring> bake_avatar(const fs::path& in, const fs::path& out, const std::string& options = "", std::string* err = nullptr) {
+  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + options);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  if (err) *err = r.err;
+  if (r.exit_code != 0) return {};
+  expect_validator_clean(out, in);
+  Diagnostics diag;
+  return gltf::read_springs(load(in).asset, diag);
+}
+
 class CliVrmRuntime : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(CliVrmRuntime, BakedSpringsPlayAsThreeVrmPlaysTheOriginal) {
@@ -79,14 +91,9 @@ TEST_P(CliVrmRuntime, BakedSpringsPlayAsThreeVrmPlaysTheOriginal) {
   TempDir dir;
   const fs::path in = testdata(std::string(GetParam()) + ".gltf"), out = dir / "out.gltf";
   // The defaults: no --nodes, no --method; the spring is found and baked by itself.
-  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()));
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  expect_validator_clean(out, in);
-
-  const Loaded input = load(in);
-  Diagnostics diag;
-  const std::vector<gltf::VrmSpring> springs = gltf::read_springs(input.asset, diag);
+  const std::vector<gltf::VrmSpring> springs = bake_avatar(in, out);
   ASSERT_EQ(springs.size(), 1u);
+  const Loaded input = load(in);
   const std::vector<int> hair = springs[0].nodes();
   ASSERT_EQ(static_cast<int>(hair.size()), testdata::avatar_hair_joints);
   const json rep = read_json(dir / "out.report.json");
@@ -146,13 +153,9 @@ TEST(CliVrmRuntimeLeaf, TranslationOutputTurnsTheVrm0LeafAsThreeVrm) {
   PINNBAKE_SKIP_UNLESS(have_three_vrm(), "node, three.js or @pixiv/three-vrm missing in " << PINNBAKE_JS_DIR << ": no runtime comparison");
   TempDir dir;
   const fs::path in = testdata("vrm0_avatar.gltf"), out = dir / "out.gltf";
-  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --rope-output translation");
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  expect_validator_clean(out, in);
-  const Loaded input = load(in);
-  Diagnostics diag;
-  const std::vector<gltf::VrmSpring> springs = gltf::read_springs(input.asset, diag);
+  const std::vector<gltf::VrmSpring> springs = bake_avatar(in, out, " --rope-output translation");
   ASSERT_EQ(springs.size(), 1u);
+  const Loaded input = load(in);
   ASSERT_TRUE(springs[0].has_virtual_tail);
   const std::vector<int> hair = springs[0].nodes();
   const double L = testdata::avatar_hair_segment * (testdata::avatar_hair_joints - 1);
@@ -202,17 +205,12 @@ TEST_P(CliVrmCenter, BakedCenterSpringPlaysAsThreeVrm) {
     ext["VRM"]["secondaryAnimation"]["boneGroups"][0].erase("center");
   }
   spit(world, stripped.dump());
-  const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()));
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(r.err.find("center"), std::string::npos) << r.err;  // modelled: no warning
-  expect_validator_clean(out, in);
-  const RunResult w = bake(quote(world.string()) + " -o " + quote(world_out.string()));
-  ASSERT_EQ(w.exit_code, 0) << w.err;
-
-  const Loaded input = load(in);
-  Diagnostics diag;
-  const std::vector<gltf::VrmSpring> springs = gltf::read_springs(input.asset, diag);
+  std::string err;
+  const std::vector<gltf::VrmSpring> springs = bake_avatar(in, out, "", &err);
   ASSERT_EQ(springs.size(), 1u);
+  EXPECT_EQ(err.find("center"), std::string::npos) << err;  // modelled: no warning
+  ASSERT_EQ(bake_avatar(world, world_out).size(), 1u);
+  const Loaded input = load(in);
   EXPECT_EQ(springs[0].center, node_index(input, "Hips"));
   const std::vector<int> hair = springs[0].nodes();
   const double L = testdata::avatar_hair_segment * (testdata::avatar_hair_joints - 1);
