@@ -115,8 +115,8 @@ struct SpringBoneChain {
   void center_accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
                             std::vector<Eigen::Vector3d>* a) const;
 
-  // Per chain node (top first) the acceleration (stiffness, gravity, colliders, the center's terms) at t for positions x and
-  // velocities v; the top's entry is zero. The bone directions e_j: rest_directions().
+  // Per chain node (top first) the acceleration (stiffness, gravity, colliders, the center's terms) at t for
+  // positions x and velocities v; the top's entry is zero. The bone directions e_j: rest_directions().
   void accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
                      std::vector<Eigen::Vector3d>* a) const;
   // e_j of every bone at t for positions x (unit vectors, world space).
