@@ -184,6 +184,7 @@ fit::RopeFit timed_rope_fit(benchmark::State& state, const fit::RopeProblem& p, 
   }
   state.counters["fit_ms"] = 1e3 * fit_s / runs;
   state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
+  state.counters["lm_iters"] = f.report.lm_iterations;
   return f;
 }
 
@@ -210,7 +211,8 @@ void RopeFit(benchmark::State& state) {
 // cover every node, else to every key of the clip, held by the windows; 0: the previous window's values,
 // L-BFGS moving them with the network); moved, 1: the bottom's key at t = 1 s moved by hand 1 cm sideways,
 // off every integrator's path; loss_stop, 1 (the default): keyed windows on the baseline also stop when
-// their loss stops falling (RopeSettings::keyed_loss_tolerance), 0: the field stop alone (the baseline).
+// their loss stops falling (RopeSettings::keyed_loss_tolerance), 0: the field stop alone (the baseline);
+// opt, the windows' optimiser (RopeSettings::optimizer): 0 L-BFGS, 1 Levenberg-Marquardt.
 // Counters: distance_pct to the integrator at the learned values, truth_pct to the one that made the keys.
 void RopeLearn(benchmark::State& state) {
   fit::RopeProblem p = rope_chain();
@@ -233,6 +235,7 @@ void RopeLearn(benchmark::State& state) {
   s.learn_wave_speed = s.learn_damping = true;
   s.shoot_parameters = state.range(1) != 0;
   if (state.range(3) == 0) s.keyed_loss_tolerance = 1e-12;
+  s.optimizer = state.range(4) != 0 ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
@@ -253,12 +256,15 @@ void RopeLearn(benchmark::State& state) {
 }
 
 // The two rope models (fit/rope_fit.h RopeModel) on the RopeFit chain at 50 m/s, default settings, side by
-// side. Arg: model (0 segment, the default; 1 continuous). Counters: distance_pct to the integrator, stretch,
-// top_miss (the top's distance from its motion over 240 frames, m).
+// side. Args: model (0 segment, the default; 1 continuous), opt (the windows' optimiser: 0 L-BFGS, the
+// default, 1 Levenberg-Marquardt), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0 the default). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
+// its motion over 240 frames, m).
 void RopeModels(benchmark::State& state) {
   const fit::RopeProblem p = rope_chain();
   fit::RopeSettings s;
   s.model = state.range(0) == 0 ? fit::RopeModel::segment : fit::RopeModel::continuous;
+  s.optimizer = state.range(1) != 0 ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
+  if (state.range(2) > 0) s.lm_tolerance = std::pow(10.0, -static_cast<double>(state.range(2)));
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
@@ -338,12 +344,18 @@ BENCHMARK(RopeFit)
     ->Args({0, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
-BENCHMARK(RopeModels)->ArgNames({"model"})->Args({0})->Args({1})->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(RopeModels)
+    ->ArgNames({"model", "opt", "tol"})
+    ->ArgsProduct({{0, 1}, {0, 1}, {0}})
+    ->ArgsProduct({{1}, {1}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 BENCHMARK(RopeLearn)
-    ->ArgNames({"keyed", "shoot", "moved", "loss_stop"})
-    ->ArgsProduct({{1, 2, 7}, {0, 1}, {0}, {0, 1}})
-    ->Args({1, 1, 1, 0})
-    ->Args({1, 1, 1, 1})
+    ->ArgNames({"keyed", "shoot", "moved", "loss_stop", "opt"})
+    ->ArgsProduct({{1, 2, 7}, {0, 1}, {0}, {0, 1}, {0}})
+    ->Args({7, 1, 0, 1, 1})
+    ->Args({1, 1, 1, 0, 0})
+    ->Args({1, 1, 1, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(VrmChain)->ArgName("vrm")->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->Iterations(1);

@@ -86,6 +86,18 @@ void Ansatz::wrap(const Tabulated& t, const Eigen::MatrixXd& N, int order, Eigen
   }
 }
 
+void Ansatz::linear_wrap(const Tabulated& t, const Eigen::Ref<const Eigen::MatrixXd>& N, int order, Eigen::Ref<Eigen::MatrixXd> f) {
+  const int n = t.n;
+  const auto D = t.D.row(0).transpose().asDiagonal();
+  const auto D1 = t.D.row(1).transpose().asDiagonal();
+  f.middleCols(0, n) = N.middleCols(0, n) * D;
+  f.middleCols(n, n) = N.middleCols(0, n) * D1 + N.middleCols(n, n) * D;
+  if (order == 2) {
+    const auto D2 = t.D.row(2).transpose().asDiagonal();
+    f.middleCols(2 * n, n) = N.middleCols(0, n) * D2 + 2 * (N.middleCols(n, n) * D1) + N.middleCols(2 * n, n) * D;
+  }
+}
+
 void Ansatz::adjoint(const Tabulated& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN) {
   const int n = t.n;
   dN->resize(3, (1 + order) * n);

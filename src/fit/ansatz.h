@@ -46,6 +46,8 @@ class Ansatz final : public KeyConstraint {
 
   // f = g + D N with derivatives, for streams of order 1 (f, f') or 2 (f, f', f'').
   static void wrap(const Tabulated& t, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f);
+  // D N with derivatives (wrap's part linear in N) for any number of rows of N, into f (same shape).
+  static void linear_wrap(const Tabulated& t, const Eigen::Ref<const Eigen::MatrixXd>& N, int order, Eigen::Ref<Eigen::MatrixXd> f);
   // dL/dN from dL/df (both 3 x (1 + order) n).
   static void adjoint(const Tabulated& t, const Eigen::MatrixXd& df, int order, Eigen::MatrixXd* dN);
 

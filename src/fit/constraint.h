@@ -37,7 +37,9 @@ class KeyConstraint {
   virtual void adjoint(const Table& t, const physics::Streams& df, Eigen::MatrixXd* dN) const = 0;
   // The linear part of wrap (f minus its value at N = 0) for any number of rows of N (e.g. one per
   // network parameter and output: the Jacobian, fit/train.h's Gauss-Newton), into *f (rows x (1 + order) n
-  // for one input dimension). False: the constraint does not offer it (then no Gauss-Newton).
+  // for one input dimension). A constraint whose map differs by output row takes N's rows in one block per
+  // output (rows [o R, (o + 1) R) for output o, R = N.rows() / outputs(): the Jacobian's layout, row
+  // p + P o). False: the constraint does not offer it (then no Gauss-Newton).
   virtual bool linear_wrap(const Table&, const Eigen::MatrixXd&, int, Eigen::MatrixXd*) const { return false; }
 
   // The keys: their points (dims x K) and the loss of the fitted streams f (order 1) at those points.

@@ -106,8 +106,13 @@ class ContinuousWindow final : public KeyConstraint {
   // Everything per point is a function of (tau, u) the window set up.
   using PointStreams = std::function<void(double tau, double u, Eigen::Matrix<double, 4, kStreams>* base, Eigen::Matrix<double, kStreams, 1>* D)>;
 
-  ContinuousWindow(PointStreams at, Eigen::MatrixXd key_points, std::vector<Eigen::Vector3d> key_y, std::vector<Eigen::Vector3d> key_v)
-      : at_(std::move(at)), key_points_(std::move(key_points)), key_y_(std::move(key_y)), key_v_(std::move(key_v)) {}
+  // The colliders' shapes at tau in window units (starts, axes; physics/rope_continuous.h), when the window has contacts.
+  using Shapes = std::function<void(double tau, std::vector<Eigen::Vector3d>* start, std::vector<Eigen::Vector3d>* axis)>;
+
+  ContinuousWindow(PointStreams at, Eigen::MatrixXd key_points, std::vector<Eigen::Vector3d> key_y, std::vector<Eigen::Vector3d> key_v,
+                   Shapes shapes = {}, int colliders = 0)
+      : at_(std::move(at)), key_points_(std::move(key_points)), key_y_(std::move(key_y)), key_v_(std::move(key_v)),
+        shapes_(std::move(shapes)), colliders_(colliders) {}
 
   int dims() const override { return 2; }
   int outputs() const override { return 4; }
@@ -117,14 +122,25 @@ class ContinuousWindow final : public KeyConstraint {
     auto t = std::make_unique<Tab>();
     const int n = static_cast<int>(points.cols());
     t->n = n;
-    t->base.setZero(4, kStreams * n);
+    // With contacts, the prescribed rows after the network's: u, then each collider's shape.
+    const int C0 = physics::ContinuousRope::collider_row();
+    t->base.setZero(shapes_ ? C0 + 6 * colliders_ : 4, kStreams * n);
     t->D.setZero(kStreams, n);
     t->E.setZero(kStreams, n);
     Eigen::Matrix<double, 4, kStreams> b;
     Eigen::Matrix<double, kStreams, 1> d;
+    std::vector<Eigen::Vector3d> start, axis;
     for (int j = 0; j < n; ++j) {
+      if (shapes_) {
+        t->base(physics::ContinuousRope::kPlaceRow, j) = points(1, j);
+        shapes_(points(0, j), &start, &axis);
+        for (int c = 0; c < colliders_; ++c) {
+          t->base.block<3, 1>(C0 + 6 * c, j) = start[static_cast<std::size_t>(c)];
+          t->base.block<3, 1>(C0 + 6 * c + 3, j) = axis[static_cast<std::size_t>(c)];
+        }
+      }
       at_(points(0, j), points(1, j), &b, &d);
-      for (int s = 0; s < kStreams; ++s) t->base.col(static_cast<Eigen::Index>(s) * n + j) = b.col(s);
+      for (int s = 0; s < kStreams; ++s) t->base.block<4, 1>(0, static_cast<Eigen::Index>(s) * n + j) = b.col(s);
       t->D.col(j) = d;
       t->E(kV, j) = 1 - points(1, j);
       t->E(kU, j) = -1;
@@ -153,6 +169,30 @@ class ContinuousWindow final : public KeyConstraint {
         fv(kUU) += m(kUU) * nv(kV) + 2 * m(kU) * nv(kU) + m(kV) * nv(kUU);
       }
     }
+  }
+
+  // wrap's part linear in N, per output row block (fit/constraint.h): the position rows' multiplier D, the tension's E.
+  bool linear_wrap(const Table& tt, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f) const override {
+    const Tab& t = static_cast<const Tab&>(tt);
+    const int n = t.n, S = 1 + 2 * order;
+    if (N.rows() % 4 != 0 || N.cols() < static_cast<Eigen::Index>(S) * n) return false;
+    const Eigen::Index R = N.rows() / 4;
+    f->resize(N.rows(), static_cast<Eigen::Index>(S) * n);
+    for (int r = 0; r < 4; ++r) {
+      const Eigen::MatrixXd& M = r < 3 ? t.D : t.E;
+      const auto Nb = N.middleRows(r * R, R);
+      auto Fb = f->middleRows(r * R, R);
+      const auto m = [&](int s) { return M.row(s).transpose().asDiagonal(); };
+      const auto nv = [&](int s) { return Nb.middleCols(static_cast<Eigen::Index>(s) * n, n); };
+      auto fv = [&](int s) { return Fb.middleCols(static_cast<Eigen::Index>(s) * n, n); };
+      fv(kV) = nv(kV) * m(kV);
+      fv(kT) = nv(kV) * m(kT) + nv(kT) * m(kV);
+      fv(kU) = nv(kV) * m(kU) + nv(kU) * m(kV);
+      if (order < 2) continue;
+      fv(kTT) = nv(kV) * m(kTT) + 2 * (nv(kT) * m(kT)) + nv(kTT) * m(kV);
+      fv(kUU) = nv(kV) * m(kUU) + 2 * (nv(kU) * m(kU)) + nv(kUU) * m(kV);
+    }
+    return true;
   }
 
   void adjoint(const Table& tt, const physics::Streams& df, Eigen::MatrixXd* dN) const override {
@@ -198,6 +238,8 @@ class ContinuousWindow final : public KeyConstraint {
   PointStreams at_;
   Eigen::MatrixXd key_points_;
   std::vector<Eigen::Vector3d> key_y_, key_v_;
+  Shapes shapes_;
+  int colliders_ = 0;
 };
 
 // The power of (1 - u) that fades the top's motion beyond its cubic within a window into the chain.
@@ -349,7 +391,16 @@ struct ContinuousSetup final : RopeWindowProblem {
       ky.push_back(keyed[k].second);
       kv.push_back(Eigen::Vector3d::Zero());
     }
-    constraint = std::make_shared<ContinuousWindow>(std::move(at), kp, ky, kv);
+    ContinuousWindow::Shapes shapes;
+    if (!c.contacts.empty()) {
+      shapes = [bones = p.colliders, t0 = t0, T = T, S = S, center = center](double tau, std::vector<Eigen::Vector3d>* start,
+                                                                              std::vector<Eigen::Vector3d>* axis) {
+        bones->shapes(t0 + tau * T, start, axis);
+        for (auto& x : *start) x = (x - center) / S;
+        for (auto& a : *axis) a /= S;
+      };
+    }
+    constraint = std::make_shared<ContinuousWindow>(std::move(at), kp, ky, kv, std::move(shapes), c.colliders);
 
     problem.model = &model;
     problem.constraint = constraint.get();
@@ -368,6 +419,7 @@ struct ContinuousSetup final : RopeWindowProblem {
     }
     problem.column_times = *column_times;
     problem.weights = {1, 1};
+    if (!c.contacts.empty()) problem.weights.push_back(s.collider_weight);
   }
 
   physics::RopeConstants resolve(const double* theta) const override { return model.resolve(theta); }

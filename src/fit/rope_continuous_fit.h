@@ -19,6 +19,10 @@
 //     free end's tension zero.
 // The start state carried into the next window is the nodes' (positions and velocities at tau = 1): exact
 // at the nodes, the splines in between. Soft keys are not offered (check_rope_settings).
+// Colliders (RopeProblem::colliders): the table fills the prescribed rows physics/rope_continuous.h reads
+// after the network's (each point's u, every collider's shape at the point's time), the contacts and the
+// term's weight as the segment model's (RopeSettings::collider_weight). The external accelerations
+// (RopeProblem::external) are not in the continuous residual.
 #pragma once
 
 #include <memory>

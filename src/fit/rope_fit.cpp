@@ -222,6 +222,20 @@ class RopeWindow final : public KeyConstraint {
     for (int b = 0; b <= order; ++b) f->data.block(3 * N_, b * n, N_ - 1, n) += N.block(3 * N_, b * n, N_ - 1, n);
   }
 
+  // Per output row block (constraint.h): the top's rows 0 (prescribed), a free node's its Ansatz's D N, a
+  // tension's N itself.
+  bool linear_wrap(const Table& tt, const Eigen::MatrixXd& N, int order, Eigen::MatrixXd* f) const override {
+    const Tab& t = static_cast<const Tab&>(tt);
+    const int n = t.n, cols = (1 + order) * n, O = outputs();
+    if (N.rows() % O != 0 || N.cols() < cols) return false;
+    const Eigen::Index R = N.rows() / O;
+    f->setZero(N.rows(), cols);
+    for (int o = 3; o < 3 * N_; ++o)
+      Ansatz::linear_wrap(t.node[static_cast<std::size_t>(o / 3 - 1)], N.block(o * R, 0, R, cols), order, f->middleRows(o * R, R));
+    f->bottomRows(R * (N_ - 1)) = N.bottomRows(R * (N_ - 1)).leftCols(cols);
+    return true;
+  }
+
   void adjoint(const Table& tt, const physics::Streams& df, Eigen::MatrixXd* dN) const override {
     const Tab& t = static_cast<const Tab&>(tt);
     const int n = t.n, order = df.order, cols = (1 + order) * n;
@@ -517,6 +531,9 @@ TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProbl
   t.network = s.network;
   t.seed = s.seed;
   t.lbfgs_iterations = s.lbfgs_iterations;
+  t.optimizer = s.optimizer;
+  t.lm_iterations = s.lm_iterations;
+  t.lm_tolerance = s.lm_tolerance;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
   t.zero_output = window.zero_output;  // the network starts on the window's baseline, where it has one
@@ -609,7 +626,9 @@ void check_rope_settings(const RopeSettings& s) {
   if (!(s.window > 0) || !std::isfinite(s.window)) bad("window must be > 0");
   if (s.points < 4 || s.points > kMaxCollocation) bad("points must be in [4, " + std::to_string(kMaxCollocation) + "]");
   if (s.network.width < 1 || s.network.hidden_layers < 1) bad("the network needs at least one hidden layer");
-  if (s.lbfgs_iterations < 1) bad("iterations must be >= 1");
+  if (s.lbfgs_iterations < 1 || s.lm_iterations < 1) bad("iterations must be >= 1");
+  if (s.optimizer == Optimizer::varpro) bad("variable projection is not for ropes (lm or lbfgs)");
+  if (!(s.lm_tolerance >= 0) || !std::isfinite(s.lm_tolerance)) bad("the Levenberg-Marquardt tolerance must be >= 0");
   if (!(s.max_seconds >= 0) || !std::isfinite(s.max_seconds)) bad("the time budget must be >= 0 s");
   if (!(s.constitutive_scale > 0)) bad("constitutive scale must be > 0");
   if (!(s.keyed_loss_tolerance >= 0) || !std::isfinite(s.keyed_loss_tolerance)) bad("the keyed windows' loss tolerance must be >= 0");
@@ -826,7 +845,9 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     rep.capped = rep.capped || t.capped;
     rep.adam_iterations += t.adam_iterations;
     rep.lbfgs_iterations += t.lbfgs_iterations;
+    rep.lm_iterations += t.lm_iterations;
     rep.evaluations += t.evaluations;
+    rep.optimizer = to_string(t.optimizer);
     residual2 += t.rms_residual * t.rms_residual;
     const Eigen::Map<const Eigen::VectorXd> l(t.final_loss.values.data(), static_cast<Eigen::Index>(t.final_loss.values.size()));
     if (w == 0) {

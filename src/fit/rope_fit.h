@@ -84,6 +84,15 @@ struct RopeSettings {
   int points = 48;            // collocation points per window (jittered)
   nn::MlpShape network{1, 16, 3, 0};  // outputs are set from the chain
   std::uint64_t seed = 1;
+  // The windows' optimiser: lm, Levenberg-Marquardt on the model's least-squares form (physics/model.h
+  // LeastSquares: every term of both rope models is a sum of squares), stopping on its optimality test
+  // (lm_tolerance) or the field's movement; lbfgs, L-BFGS on the mean loss, stopping on the field's movement
+  // or a loss plateau (keyed_loss_tolerance). Soft keys (a penalty outside the form) train with L-BFGS.
+  Optimizer optimizer = Optimizer::lbfgs;
+  int lm_iterations = 100;      // per window
+  // nn::LmOptions::tolerance: a window stops when a step's predicted reduction (the Gauss-Newton
+  // decrement: the gradient in the Gauss-Newton metric) falls below this fraction of its loss.
+  double lm_tolerance = 1e-4;
   int lbfgs_iterations = 1000;  // per window
   double max_seconds = 60;      // s, wall clock for the whole chain (0: none); each window gets an equal share of what is left
   // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop: the

@@ -147,6 +147,50 @@ class Trainer {
            con_.linear_wrap(*c_.table, Eigen::MatrixXd::Zero(1, 3 * c_.net_n), 2, &probe);
   }
 
+  // Whether the general least-squares form exists here (exact keys, the model's LeastSquares, a linear map
+  // of the constraint): Levenberg-Marquardt then runs on general_residuals.
+  bool general_least_squares() {
+    if (pr_.key_weight > 0) return false;
+    const Eigen::VectorXd x = initial_point();
+    evaluate(x.head(P_), c_, 2);
+    Eigen::MatrixXd probe;
+    return model_.least_squares(c_.f, x.data() + P_, pr_.weights, &ls_) &&
+           con_.linear_wrap(*c_.table, Eigen::MatrixXd::Zero(model_.outputs(), c_.f.count() * c_.net_n), 2, &probe);
+  }
+
+  // The weighted residuals sqrt(w_j) r(k, j) of the model's LeastSquares at x (row k + rows j), and with Jt
+  // their transposed Jacobian: per point the stream blocks times the network's Jacobian through the
+  // constraint's linear map (the streams of point j only depend on the network at point j and the keys),
+  // and the parameters' block.
+  bool general_residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
+    const auto p = x.head(P_);
+    evaluate(p, c_, 2);
+    if (!model_.least_squares(c_.f, x.data() + P_, pr_.weights, &ls_)) return false;
+    const int n = c_.n, rows = ls_.rows, O = model_.outputs(), S = c_.f.count(), D = model_.inputs(), K = O * S;
+    const Eigen::VectorXd& sw = root_weights_;
+    R.resize(static_cast<Eigen::Index>(rows) * n);
+    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(rows) * j, rows) = sw[j] * ls_.r.col(j);
+    if (!Jt) return R.allFinite();
+    net_.jacobian(p, c_.input, 2, jn_);
+    const int m = c_.net_n;
+    Eigen::Map<Eigen::MatrixXd> JN(jn_.data(), static_cast<Eigen::Index>(O) * P_, static_cast<Eigen::Index>(S) * m);
+    for (int i = 0; i < D; ++i) {
+      JN.middleCols(static_cast<Eigen::Index>(1 + i) * m, m) *= kInputScale;
+      JN.middleCols(static_cast<Eigen::Index>(1 + D + i) * m, m) *= kInputScale * kInputScale;
+    }
+    if (!con_.linear_wrap(*c_.table, JN, 2, &jf_)) return false;
+    Jt->resize(P_ + Q_, static_cast<Eigen::Index>(rows) * n);
+    Eigen::MatrixXd F(P_, K);  // point j's stream derivatives, column o + O s
+    for (int j = 0; j < n; ++j) {
+      for (int st = 0; st < S; ++st)
+        for (int o = 0; o < O; ++o) F.col(o + O * st) = jf_.col(static_cast<Eigen::Index>(st) * n + j).segment(static_cast<Eigen::Index>(o) * P_, P_);
+      const auto cols = static_cast<Eigen::Index>(rows) * j;
+      Jt->block(0, cols, P_, rows).noalias() = sw[j] * F * ls_.dstreams.middleCols(static_cast<Eigen::Index>(K) * j, K).transpose();
+      if (Q_ > 0) Jt->block(P_, cols, Q_, rows) = sw[j] * ls_.dtheta.middleRows(cols, rows).transpose();
+    }
+    return R.allFinite() && Jt->allFinite();
+  }
+
   // The weighted residuals sqrt(w_j) r(:, j) at x (o + outputs j), and with Jt their transposed Jacobian.
   bool residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
     const auto p = x.head(P_);
@@ -381,6 +425,7 @@ class Trainer {
   std::vector<double> value_weights_;
   std::vector<std::string> names_;
   Eigen::MatrixXd jn_, jf_;  // the network's Jacobian and its image under the constraint (residuals)
+  physics::LeastSquares ls_;  // general_residuals'
   Eigen::VectorXd last_x_;  // the point of the last objective call and its model terms
   std::vector<double> last_terms_;
 };
@@ -452,6 +497,10 @@ ObjectiveProbe objective_probe(const TrainProblem& problem, const TrainSettings&
     if (grad) *grad = g;
     return v;
   };
+  if (trainer->general_least_squares())
+    probe.residuals = [held_problem, held, trainer](const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
+      return trainer->general_residuals(x, R, Jt);
+    };
   return probe;
 }
 
@@ -541,14 +590,15 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     if (r.reason == nn::StopReason::iterations) out.capped = true;
     if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
   }
-  const bool lm = !vp && s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.least_squares();
+  const bool linear_lm = !vp && s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.least_squares();
+  const bool lm = linear_lm || (!vp && s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.general_least_squares());
   if (!out.failed && !stopped && lm) {
     out.optimizer = Optimizer::lm;
     nn::LmOptions lo;
     lo.max_iterations = s.lm_iterations;
     lo.tolerance = s.lm_tolerance;
     const nn::Residuals residuals = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
-      return trainer.residuals(xx, r, Jt);
+      return linear_lm ? trainer.residuals(xx, r, Jt) : trainer.general_residuals(xx, r, Jt);
     };
     const nn::OptimResult r = nn::levenberg_marquardt(residuals, x, lo, callback);
     out.lm_iterations = r.iterations;

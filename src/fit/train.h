@@ -8,10 +8,13 @@
 //                  parameters together; stops when the fitted field stops moving on the diagnostic grid,
 //                  at the optimiser's own convergence test, at the iteration caps or at the wall-clock
 //                  budget; records the waterfall snapshots.
-// Levenberg-Marquardt needs the least-squares form: the model's LinearResidual (physics/model.h) and the
-// constraint's linear_wrap (fit/constraint.h); the residual Jacobian is the network's (nn::Mlp::jacobian)
-// through the constraint's linear map, and the model's in its parameters. Without that form (soft keys,
-// a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
+// Levenberg-Marquardt needs a least-squares form: the model's LinearResidual (physics/model.h) or its
+// general LeastSquares (per point the residual vector and its Jacobian blocks in the streams at that point
+// and in the parameters: the rope models), and the constraint's linear_wrap (fit/constraint.h); the
+// residual Jacobian is the network's (nn::Mlp::jacobian) through the constraint's linear map, times the
+// model's stream blocks, and the model's in its parameters. Its stop is nn::levenberg_marquardt's optimality
+// test (the predicted reduction of a step relative to the loss, TrainSettings::lm_tolerance) besides the
+// field's movement. Without either form (soft keys, a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
 // varpro keeps every layer but the last at its start (initial_point(): the first layer's tanh features
 // placed at seeded, stratified centres over the clip; see feature_init) and solves the separable problem
 // (nn/varpro.h): the residual is linear in the output layer for fixed physics, so that layer is solved
@@ -115,6 +118,9 @@ struct ObjectiveProbe {
   Eigen::VectorXd x0;
   int network_params = 0;
   std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd* grad)> f;
+  // Where the model offers the general least-squares form (physics/model.h LeastSquares): the residuals
+  // Levenberg-Marquardt takes (|R|^2 = f's loss) and, with Jt, their transposed Jacobian; else empty.
+  std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt)> residuals;
 };
 
 // The network's initial weights followed by the model's initial parameters.

@@ -66,6 +66,21 @@ struct LinearResidual {
   Eigen::MatrixXd dtheta;    // (outputs n) x num_params: d r(o, j) / d theta in row o + outputs j
 };
 
+// The general (nonlinear) least-squares form of a model's whole weighted loss, for Gauss-Newton training
+// (fit/train.h, Optimizer::lm): per point j a residual vector r(:, j) of `rows` entries with
+//     sum_i weights[i] term_i = mean_j |r(:, j)|^2
+// (each term's weight, mean over nodes and scale folded into its rows), and its Jacobian blocks: with
+// respect to the network outputs' streams at the same point (a small dense block per point; the
+// prescribed rows after the outputs are not differentiated) and to the model's parameters theta.
+struct LeastSquares {
+  int rows = 0;              // residuals per point
+  Eigen::MatrixXd r;         // rows x n
+  // rows x (K n), K = outputs * count(): point j's block is columns [j K, (j + 1) K), its column o + outputs s
+  // the derivative with respect to f_s(o, j) (stream s, output row o).
+  Eigen::MatrixXd dstreams;
+  Eigen::MatrixXd dtheta;    // (rows n) x num_params: d r(k, j) / d theta in row k + rows j
+};
+
 class Model {
  public:
   virtual ~Model() = default;
@@ -86,6 +101,9 @@ class Model {
   virtual bool linear_residual(const Streams&, const double*, const std::vector<double>&, LinearResidual*) const {
     return false;
   }
+  // The LeastSquares of the weighted loss at f (order 2); false when the loss is not a sum of squares of
+  // smooth residuals (the default).
+  virtual bool least_squares(const Streams&, const double*, const std::vector<double>&, LeastSquares*) const { return false; }
 };
 
 }  // namespace pinnbake::physics

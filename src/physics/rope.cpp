@@ -85,6 +85,107 @@ double Rope::penetration(const Streams& fs, double weight, Streams* dfs, Eigen::
   return sum / n;
 }
 
+bool Rope::least_squares(const Streams& fs, const double* theta, const std::vector<double>& weights, LeastSquares* ls) const {
+  if (fs.order < 2 || fs.dims != 1) return false;
+  const int n = fs.n, N = c_.nodes(), S = N - 1, O = outputs(), K = O * fs.count();
+  const Eigen::MatrixXd& f = fs.data;
+  const RopeConstants k = resolve(theta);
+  const auto [inv2, kc, inv_omega2] = RopeFactors(k);
+  const double wm = std::sqrt(weights[0] * inv2 / S), wc = std::sqrt(weights[1] / S);
+  const double wp = weights.size() > 2 ? std::sqrt(weights[2]) : 0;
+  const int P0 = 3 * N, A0 = 4 * N - 1, C0 = c_.collider_row();
+  const int Q0 = 3 * S, X0 = 4 * S;  // first constitutive row, first contact row
+  const int R = X0 + static_cast<int>(c_.contacts.size());
+  const bool learn_omega = c_.learn_omega && !c_.inextensible;
+  const int gamma_param = learn_omega ? 1 : 0;
+  const double kd = k.follow && !k.inextensible ? 2 * std::sqrt(k.omega2) : 0;
+  ls->rows = R;
+  ls->r.setZero(R, n);
+  ls->dstreams.setZero(R, static_cast<Eigen::Index>(K) * n);
+  ls->dtheta.setZero(static_cast<Eigen::Index>(R) * n, num_params());
+  const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+  std::vector<Eigen::Vector3d> e(static_cast<std::size_t>(S));
+  std::vector<Eigen::Matrix3d> E(static_cast<std::size_t>(S));  // d e_s / d d_s = (I - e e^T) / |d_s|
+  std::vector<double> len(static_cast<std::size_t>(S));
+  for (int j = 0; j < n; ++j) {
+    auto J = ls->dstreams.middleCols(static_cast<Eigen::Index>(j) * K, K);
+    // The column of stream st of output row o; a node's 3 rows are adjacent.
+    auto col = [&](int o, int st) { return o + O * st; };
+    auto add = [&](int row, int node, int st, const Eigen::Matrix3d& M) { J.block<3, 3>(row, col(3 * node, st)) += M; };
+    auto y = [&](int i) { return f.block<3, 1>(3 * i, j); };
+    auto y1 = [&](int i) { return f.block<3, 1>(3 * i, n + j); };
+    auto y2 = [&](int i) { return f.block<3, 1>(3 * i, 2 * n + j); };
+    for (int s = 0; s < S; ++s) {
+      const auto ss = static_cast<std::size_t>(s);
+      const Eigen::Vector3d d = y(s + 1) - y(s);
+      len[ss] = std::max(d.norm(), kMinSegment);
+      e[ss] = d / len[ss];
+      E[ss] = (I - e[ss] * e[ss].transpose()) / len[ss];
+    }
+    for (int i = 1; i < N; ++i) {
+      const auto ii = static_cast<std::size_t>(i);
+      const int b = 3 * (i - 1);
+      const double mu = k.mu[ii];
+      // F = P_i e_i - P_{i-1} e_{i-1} enters r as - F / mu.
+      const double Pl = f(P0 + i - 1, j);
+      Eigen::Vector3d r = y2(i) + k.gamma_of(i) * y1(i) + Pl * e[ii - 1] / mu - k.gravity;
+      add(b, i, 2, I);
+      add(b, i, 1, k.gamma_of(i) * I);
+      J.block<3, 1>(b, col(P0 + i - 1, 0)) += e[ii - 1] / mu;
+      add(b, i, 0, Pl / mu * E[ii - 1]);
+      add(b, i - 1, 0, -Pl / mu * E[ii - 1]);
+      if (i < S && !k.follow) {
+        const double Pi = f(P0 + i, j);
+        r -= Pi * e[ii] / mu;
+        J.block<3, 1>(b, col(P0 + i, 0)) -= e[ii] / mu;
+        add(b, i + 1, 0, -Pi / mu * E[ii]);
+        add(b, i, 0, Pi / mu * E[ii]);
+      }
+      if (k.forced) r -= f.block<3, 1>(A0 + 3 * i, j);
+      if (kd > 0) {  // c ((y_i' - y_{i-1}').e) e, e = e_{i-1}, c = kd / l_{i-1}
+        const double cd = kd / k.rest[ii - 1];
+        const Eigen::Vector3d& es = e[ii - 1];
+        const Eigen::Vector3d u = y1(i) - y1(i - 1);
+        const double w = u.dot(es);
+        r += cd * w * es;
+        const Eigen::Matrix3d du = cd * es * es.transpose();
+        add(b, i, 1, du);
+        add(b, i - 1, 1, -du);
+        const Eigen::Matrix3d dd = cd * (es * u.transpose() + w * I) * E[ii - 1];
+        add(b, i, 0, dd);
+        add(b, i - 1, 0, -dd);
+      }
+      ls->r.block<3, 1>(b, j) = wm * r;
+      J.middleRows(b, 3) *= wm;
+      if (c_.learn_gamma)
+        ls->dtheta.block<3, 1>(static_cast<Eigen::Index>(R) * j + b, gamma_param) = wm * y1(i) * sigmoid(theta[gamma_param]);
+    }
+    for (int s = 0; s < S; ++s) {
+      const auto ss = static_cast<std::size_t>(s);
+      const double P = f(P0 + s, j), l = k.rest[ss];
+      ls->r(Q0 + s, j) = wc * kc * (len[ss] / l - 1 - P * inv_omega2);
+      J.block<1, 3>(Q0 + s, col(3 * (s + 1), 0)) += wc * kc / l * e[ss].transpose();
+      J.block<1, 3>(Q0 + s, col(3 * s, 0)) -= wc * kc / l * e[ss].transpose();
+      J(Q0 + s, col(P0 + s, 0)) -= wc * kc * inv_omega2;
+      if (learn_omega) ls->dtheta(static_cast<Eigen::Index>(R) * j + Q0 + s, 0) = wc * kc * P * inv_omega2;  // d / d log omega2
+    }
+    for (std::size_t c = 0; c < c_.contacts.size(); ++c) {
+      const RopeConstants::Contact& ct = c_.contacts[c];
+      const Eigen::Vector3d h = f.block<3, 1>(C0 + 6 * ct.collider, j), a = f.block<3, 1>(C0 + 6 * ct.collider + 3, j);
+      const double a2 = a.squaredNorm();
+      const double s = a2 > 0 ? std::clamp(a.dot(y(ct.node) - h) / a2, 0.0, 1.0) : 0.0;
+      const Eigen::Vector3d d = y(ct.node) - (h + s * a);
+      const double dist = d.norm(), p = ct.reach - dist;
+      if (p <= 0 || dist < kMinSegment) continue;
+      const int row = X0 + static_cast<int>(c);
+      ls->r(row, j) = wp * p;
+      // As penetration(): the distance to a convex shape has the gradient d / |d|.
+      J.block<1, 3>(row, col(3 * ct.node, 0)) -= wp / dist * d.transpose();
+    }
+  }
+  return ls->r.allFinite() && ls->dstreams.allFinite();
+}
+
 Eigen::MatrixXd Rope::node_residuals(const Streams& f, const double* theta) const {
   Eigen::MatrixXd out;
   residuals(f, theta, {1, 1}, nullptr, nullptr, &out);

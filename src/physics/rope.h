@@ -98,6 +98,10 @@ class Rope final : public Model {
   std::vector<double> initial_params() const override;
   Evaluation evaluate(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
                       double* dtheta) const override;
+  // Every term is a sum of squares: per point the free nodes' momentum vectors (3 (N - 1) rows, scaled by
+  // sqrt(w_0 / ((N - 1) residual_scale^2))), the segments' constitutive misses (N - 1 rows, sqrt(w_1 / (N - 1)))
+  // and, with contacts, each contact's depth max(0, r - |y - nearest|) (one row each, sqrt(w_2)).
+  bool least_squares(const Streams& f, const double* theta, const std::vector<double>& weights, LeastSquares* ls) const override;
 
   // Per point, each node's squared residuals as the terms weigh them: rows 0 .. N-1 the momentum of node i
   // (divided by residual_scale^2; 0 for the top), rows N .. 2N-1 the constitutive miss of the segment above

@@ -31,4 +31,29 @@ inline double worst_gradient_error(const ObjectiveProbe& probe) {
   return worst;
 }
 
+// The least-squares form of a probe (ObjectiveProbe::residuals) at a point moved off the start: the worst of
+// | |R|^2 - f | / f, |2 J^T R - grad f| / |grad f| and, along `directions` seeded directions v, the
+// Jacobian's J v against central differences of R (relative to |J v|). INFINITY without the form.
+inline double worst_residual_error(const ObjectiveProbe& probe, int directions = 6) {
+  if (!probe.residuals) return INFINITY;
+  Eigen::VectorXd x = probe.x0;
+  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 0.05 * std::sin(1.7 * static_cast<double>(i) + 0.3);
+  Eigen::VectorXd R, g, Rp, Rm;
+  Eigen::MatrixXd Jt;
+  if (!probe.residuals(x, R, &Jt)) return INFINITY;
+  const double loss = probe.f(x, &g);
+  double worst = std::abs(R.squaredNorm() - loss) / loss;
+  worst = std::max(worst, (2 * Jt * R - g).norm() / g.norm());
+  for (int d = 0; d < directions; ++d) {
+    Eigen::VectorXd v(x.size());
+    for (Eigen::Index i = 0; i < x.size(); ++i) v[i] = std::sin(2.3 * static_cast<double>(i) * (d + 1) + 0.7 * d);
+    const double h = 1e-6;
+    probe.residuals(x + h * v, Rp, nullptr);
+    probe.residuals(x - h * v, Rm, nullptr);
+    const Eigen::VectorXd Jv = Jt.transpose() * v;
+    worst = std::max(worst, ((Rp - Rm) / (2 * h) - Jv).norm() / Jv.norm());
+  }
+  return worst;
+}
+
 }  // namespace pinnbake::fit::test

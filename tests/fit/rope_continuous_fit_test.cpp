@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "core/error.h"
 #include "fit/probe_check.h"
@@ -30,6 +32,18 @@ TEST(RopeContinuousFit, ObjectiveGradientMatchesFiniteDifferences) {
   const ObjectiveProbe probe = rope_objective(p, s);
   ASSERT_EQ(probe.x0.size(), probe.network_params + 2);
   EXPECT_LT(test::worst_gradient_error(probe), 1e-6);
+}
+
+// The continuous windows' Levenberg-Marquardt residuals (physics::ContinuousRope::least_squares through the
+// window's linear map, dims 2): |R|^2 is the objective, 2 J^T R its gradient, J the residuals' derivative.
+// Fails when D or E's streams are mapped wrong in ContinuousWindow::linear_wrap or the u derivatives are not
+// scaled to unit coordinates.
+TEST(RopeContinuousFit, LeastSquaresResidualsMatchTheObjective) {
+  RopeProblem p = test_chain();
+  p.keys = {{kNodes - 1, 0.25, Eigen::Vector3d(0.01, 0.26, 0.002)}, {3, 0.25, Eigen::Vector3d(0.02, 1.25, 0)}};
+  RopeSettings s = continuous();
+  s.learn_wave_speed = s.learn_damping = true;
+  EXPECT_LT(test::worst_residual_error(rope_objective(p, s)), 1e-6);
 }
 
 struct Measured {
@@ -94,6 +108,35 @@ TEST(RopeContinuousFit, KeyedBottomMeetsItsKeys) {
   ASSERT_TRUE(fit.curve) << fit.report.message;
   std::printf("continuous keyed: key miss %.2g m, stretch %.2f %%, distance %.2f %%, %.2f s\n", fit.report.max_key_miss, 100 * fit.max_stretch,
               100 * fit.integrator_distance / kLength, fit.report.seconds);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+}
+
+// The continuous model's penetration term on the segment model's collider chain (tests/fit/rope_fit_test.cpp
+// TrainedChainStaysOutOfACollider, keyed past a sphere): without the term the nodes' way to the key passes
+// 42 mm into the sphere; with it they keep less than half of that depth, the key exact. Not the segment
+// model's kColliderTolerance: the continuous windows between keys train poorly (docs/rope.md) and every one
+// stops at its cap, where the depth left swings with the weight (0 to 27 mm over 3e4 .. 5e5). Fails when the
+// term is not in the continuous residual, its place or shape rows are not filled at the collocation points,
+// or its gradient has the wrong sign.
+TEST(RopeContinuousFit, TrainedChainStaysOutOfACollider) {
+  std::shared_ptr<physics::SpringBoneChain> bones;
+  const RopeProblem p = test::keyed_past_a_sphere(&bones);
+  RopeSettings off = continuous();
+  off.collider_weight = 0;
+  off.diagnostics = false;
+  const RopeFit free = fit_rope(p, off);
+  ASSERT_TRUE(free.curve) << free.report.message;
+  RopeSettings s = continuous();
+  s.diagnostics = false;
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  std::printf("continuous keyed past a sphere: without the term %.1f mm into it, with %.3f mm; key miss %.2g m, %d + %d its, capped %d, %.2f s\n",
+              1000 * test::deepest(free, p, *bones), 1000 * test::deepest(fit, p, *bones), fit.report.max_key_miss,
+              fit.report.lbfgs_iterations, fit.report.lm_iterations, fit.report.capped, fit.report.seconds);
+  EXPECT_GT(test::deepest(free, p, *bones), 0.02);
+  EXPECT_LT(test::deepest(fit, p, *bones), 0.5 * test::deepest(free, p, *bones));
+  const std::vector<std::string>& terms = fit.report.final_loss.names;
+  EXPECT_NE(std::find(terms.begin(), terms.end(), "collider"), terms.end());
   EXPECT_LT(fit.report.max_key_miss, 1e-6);
 }
 

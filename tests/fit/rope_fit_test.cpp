@@ -37,6 +37,22 @@ TEST(RopeFit, ObjectiveGradientMatchesFiniteDifferences) {
 
 // With the wave speed and damping learned and keys below the top (exact and soft): every coordinate, the
 // two physical parameters last.
+// The windows' Levenberg-Marquardt residuals (physics::Rope::least_squares through the window's linear map
+// and the network's Jacobian, fit/train.cpp): their squared norm is the objective, 2 J^T R its gradient, and J
+// the residuals' derivative, with a key below the top and the learned parameters.
+// Fails when a free node's Ansatz, a tension row or the top's prescribed rows are mapped wrong, or a stream
+// block is taken from the wrong column.
+TEST(RopeFit, LeastSquaresResidualsMatchTheObjective) {
+  RopeProblem p = test_chain();
+  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
+  RopeSettings s;
+  s.points = 8;
+  s.learn_wave_speed = s.learn_damping = true;
+  EXPECT_LT(test::worst_residual_error(rope_objective(p, s)), 1e-6);
+  s.keys = KeyMode::soft;  // a penalty outside the form: no residuals
+  EXPECT_FALSE(rope_objective(p, s).residuals);
+}
+
 TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
   RopeProblem p = test_chain();
   p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
@@ -395,50 +411,13 @@ TEST(RopeFit, TimeBudgetCoversTheWholeChain) {
     for (const Eigen::Vector3d& x : frame) EXPECT_TRUE(x.allFinite());
 }
 
-// A 3-node rope hanging from a fixed top, its bottom keyed up and to the side at 0.5 s (so the windows
-// train: no integrator under them), and a sphere on the way there that the chain at rest (the integrator's,
-// which does not know the key) never touches: only the PINN's penetration term keeps the trained chain out.
-RopeProblem keyed_past_a_sphere(std::shared_ptr<physics::SpringBoneChain>* bones) {
-  RopeProblem p;
-  p.rest = {0.25, 0.25};
-  for (int i = 0; i < 3; ++i) p.start.x.push_back(Eigen::Vector3d(0, -0.25 * i, 0)), p.start.v.push_back(Eigen::Vector3d::Zero());
-  p.top = [](double, Eigen::Vector3d* x, Eigen::Vector3d* v) { x->setZero(), v->setZero(); };
-  p.start_time = 0;
-  p.end_time = 1;
-  p.keys = {{2, 0.5, Eigen::Vector3d(0.3, -0.3, 0)}};
-  auto b = std::make_shared<physics::SpringBoneChain>();
-  b->joints.resize(2);
-  b->frames.push_back([](double, Eigen::Quaterniond* r, Eigen::Vector3d* o) { r->setIdentity(), o->setZero(); });
-  physics::SpringBoneCollider sphere;
-  sphere.offset = Eigen::Vector3d(0.15, -0.45, 0);
-  sphere.radius = 0.06;
-  b->colliders = {sphere};
-  for (auto& j : b->joints) j.colliders = {0};
-  p.external = [b](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { b->accelerations(t, st.x, st.v, a); };
-  p.colliders = b;
-  *bones = b;
-  return p;
-}
-
-// The deepest entry of a fitted chain's nodes into the colliders over the clip (240 frames).
-double deepest(const RopeFit& fit, const RopeProblem& p, const physics::SpringBoneChain& bones) {
-  std::vector<double> times;
-  for (int j = 0; j <= 240; ++j) times.push_back(p.start_time + (p.end_time - p.start_time) * j / 240);
-  std::vector<std::vector<Eigen::Vector3d>> pos;
-  fit.curve->evaluate(times, &pos);
-  double d = 0;
-  for (std::size_t j = 0; j < times.size(); ++j)
-    for (int i = 1; i < static_cast<int>(pos[j].size()); ++i) d = std::max(d, bones.depth(times[j], i, pos[j][static_cast<std::size_t>(i)]));
-  return d;
-}
-
 // The trained path: without the penetration term (weight 0) the bottom's way to its key passes 5.5 cm
 // into the sphere; with it the chain stays within kColliderTolerance of it (measured 0.43 mm: the slack
 // plus what falls between the collocation points), the key still exact. Fails when the term is not in the
 // residual, has the wrong sign or gradient, or its shape rows are not filled at the collocation points.
 TEST(RopeFit, TrainedChainStaysOutOfACollider) {
   std::shared_ptr<physics::SpringBoneChain> bones;
-  const RopeProblem p = keyed_past_a_sphere(&bones);
+  const RopeProblem p = test::keyed_past_a_sphere(&bones);
   RopeSettings off;
   off.collider_weight = 0;
   const RopeFit free = fit_rope(p, off);
@@ -451,11 +430,11 @@ TEST(RopeFit, TrainedChainStaysOutOfACollider) {
   for (const auto& x : integrate_rope(p, s, {0.25, 0.5, 1.0}))
     for (int i = 1; i < 3; ++i) ref_depth = std::max(ref_depth, bones->depth(0, i, x[static_cast<std::size_t>(i)]));
   std::printf("keyed past a sphere: without the term %.1f mm into it, with %.3f mm; integrator %.3f mm; key miss %.2g m, %d its\n",
-              1000 * deepest(free, p, *bones), 1000 * deepest(fit, p, *bones), 1000 * ref_depth, fit.report.max_key_miss,
+              1000 * test::deepest(free, p, *bones), 1000 * test::deepest(fit, p, *bones), 1000 * ref_depth, fit.report.max_key_miss,
               fit.report.lbfgs_iterations);
   EXPECT_LE(ref_depth, 0);
-  EXPECT_GT(deepest(free, p, *bones), 0.02);
-  EXPECT_LE(deepest(fit, p, *bones), physics::kColliderTolerance);
+  EXPECT_GT(test::deepest(free, p, *bones), 0.02);
+  EXPECT_LE(test::deepest(fit, p, *bones), physics::kColliderTolerance);
   const std::vector<std::string>& terms = fit.report.final_loss.names;
   EXPECT_NE(std::find(terms.begin(), terms.end(), "collider"), terms.end());  // the term is reported
   EXPECT_LT(fit.report.max_key_miss, 1e-6);

@@ -199,6 +199,105 @@ TEST(Rope, ColliderTermIsTheSquaredDepthWithItsAdjoint) {
   }
 }
 
+// The least-squares form (physics/model.h LeastSquares): its mean squared residual is the weighted loss, and
+// its Jacobian blocks are the residuals' derivatives with respect to every output stream and theta. Fails
+// when a row's scale, a coupling through a segment's direction, the stretch damping, a contact's depth or a
+// parameter's chain rule is wrong, or when a prescribed row is taken for an output.
+void check_least_squares(RopeConstants c, const std::vector<double>& w, double spread, std::uint64_t seed) {
+  const Rope rope(c);
+  const int n = 3, O = rope.outputs();
+  const int rows = c.collider_row() + 6 * c.colliders;
+  Streams f(rows, n, 1, 2);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-spread, spread);
+  for (int k = 0; k < f.data.size(); ++k) f.data(k) += u(rng);
+  std::vector<double> theta = rope.initial_params();
+  for (double& t : theta) t += 0.3;
+  const std::vector<double> w_eval = w;
+  auto loss = [&](const Streams& s, const std::vector<double>& th) {
+    const Evaluation e = rope.evaluate(s, th.data(), w_eval, nullptr, nullptr);
+    double l = 0;
+    for (std::size_t i = 0; i < e.terms.size(); ++i) l += w[i] * e.terms[i];
+    return l;
+  };
+  LeastSquares ls;
+  ASSERT_TRUE(rope.least_squares(f, theta.data(), w, &ls));
+  ASSERT_EQ(ls.r.cols(), n);
+  EXPECT_NEAR(ls.r.colwise().squaredNorm().mean(), loss(f, theta), 1e-12 * std::max(1.0, loss(f, theta)));
+  const int K = 3 * O, R = ls.rows;
+  const double h = 1e-6;
+  LeastSquares lp, lm;
+  for (int st = 0; st < 3; ++st)
+    for (int o = 0; o < O; ++o)
+      for (int j = 0; j < n; ++j) {
+        Streams p = f, m = f;
+        p.block(st)(o, j) += h;
+        m.block(st)(o, j) -= h;
+        rope.least_squares(p, theta.data(), w, &lp);
+        rope.least_squares(m, theta.data(), w, &lm);
+        const Eigen::VectorXd fd = (lp.r.col(j) - lm.r.col(j)) / (2 * h);
+        const Eigen::VectorXd an = ls.dstreams.col(static_cast<Eigen::Index>(j) * K + o + O * st);
+        EXPECT_LT((fd - an).norm(), 1e-6 * std::max(1.0, fd.norm())) << "stream " << st << " row " << o << " point " << j;
+        // Other points do not see this entry.
+        for (int q = 0; q < n; ++q)
+          if (q != j) EXPECT_LT((lp.r.col(q) - lm.r.col(q)).norm(), 1e-14);
+      }
+  ASSERT_EQ(static_cast<int>(ls.dtheta.cols()), static_cast<int>(theta.size()));
+  for (std::size_t i = 0; i < theta.size(); ++i) {
+    auto tp = theta, tm = theta;
+    tp[i] += h;
+    tm[i] -= h;
+    rope.least_squares(f, tp.data(), w, &lp);
+    rope.least_squares(f, tm.data(), w, &lm);
+    for (int j = 0; j < n; ++j) {
+      const Eigen::VectorXd fd = (lp.r.col(j) - lm.r.col(j)) / (2 * h);
+      const Eigen::VectorXd an = ls.dtheta.middleRows(static_cast<Eigen::Index>(R) * j, R).col(static_cast<Eigen::Index>(i));
+      EXPECT_LT((fd - an).norm(), 1e-6 * std::max(1.0, fd.norm())) << "theta " << i << " point " << j;
+    }
+  }
+}
+
+RopeConstants least_squares_chain() {
+  RopeConstants c;
+  c.mu = {0.1, 0.2, 0.25, 0.1};
+  c.rest = {0.2, 0.3, 0.25};
+  c.omega2 = 40;
+  c.gamma = 0.3;
+  c.gravity = Eigen::Vector3d(0.1, -0.5, 0.05);
+  c.constitutive_scale = 3;
+  c.residual_scale = 0.7;
+  c.learn_omega = true;
+  c.learn_gamma = true;
+  return c;
+}
+
+TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferences) { check_least_squares(least_squares_chain(), {0.8, 1.3}, 1, 5); }
+
+TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesInextensible) {
+  RopeConstants c = least_squares_chain();
+  c.inextensible = true;
+  check_least_squares(c, {0.8, 1.3}, 1, 6);
+}
+
+TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesFollowing) {
+  RopeConstants c = least_squares_chain();
+  c.learn_omega = c.learn_gamma = false;
+  c.follow = true;
+  c.node_gamma = {0, 0.3, 0.5, 0.9};
+  c.forced = true;
+  check_least_squares(c, {0.8, 1.3}, 1, 7);
+}
+
+// Contacts: the chain placed inside the shapes (a sphere at the origin, a capsule along x) so every contact
+// penetrates; their rows are the depths.
+TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesColliders) {
+  RopeConstants c = least_squares_chain();
+  c.forced = true;
+  c.colliders = 2;
+  c.contacts = {{1, 0, 0.9}, {2, 1, 0.8}, {3, 0, 0.7}, {3, 1, 0.01}};
+  check_least_squares(c, {0.8, 1.3, 7}, 0.2, 8);
+}
+
 TEST(Rope, AdjointsMatchFiniteDifferences) { check_gradients(false); }
 TEST(Rope, AdjointsMatchFiniteDifferencesInextensible) { check_gradients(true); }
 
