@@ -257,7 +257,7 @@ void RopeLearn(benchmark::State& state) {
 
 // The two rope models (fit/rope_fit.h RopeModel) on the RopeFit chain at 50 m/s, default settings, side by
 // side. Args: model (0 segment, the default; 1 continuous), opt (the windows' optimiser: 0 L-BFGS, the
-// default, 1 Levenberg-Marquardt), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0 the default). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
+// default, 1 Levenberg-Marquardt), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0 the default, 1e-2). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
 // its motion over 240 frames, m).
 void RopeModels(benchmark::State& state) {
   const fit::RopeProblem p = rope_chain();
@@ -347,7 +347,8 @@ BENCHMARK(RopeFit)
 BENCHMARK(RopeModels)
     ->ArgNames({"model", "opt", "tol"})
     ->ArgsProduct({{0, 1}, {0, 1}, {0}})
-    ->ArgsProduct({{1}, {1}, {1, 2}})
+    ->ArgsProduct({{0, 1}, {1}, {4}})
+    ->Args({1, 1, 1})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(RopeLearn)

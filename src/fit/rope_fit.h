@@ -91,8 +91,11 @@ struct RopeSettings {
   Optimizer optimizer = Optimizer::lbfgs;
   int lm_iterations = 100;      // per window
   // nn::LmOptions::tolerance: a window stops when a step's predicted reduction (the Gauss-Newton
-  // decrement: the gradient in the Gauss-Newton metric) falls below this fraction of its loss.
-  double lm_tolerance = 1e-4;
+  // decrement: the gradient in the Gauss-Newton metric) falls below this fraction of its loss. The
+  // segment windows start on the integrator's chain, where one or two steps take the loss to its floor:
+  // 1e-4 then polished that floor for ~28 iterations per window for the same chain (bench/README.md
+  // RopeModels).
+  double lm_tolerance = 1e-2;
   int lbfgs_iterations = 1000;  // per window
   double max_seconds = 60;      // s, wall clock for the whole chain (0: none); each window gets an equal share of what is left
   // Per window: stop when the unit field moves less than this. Not the spring's error-tolerance stop: the

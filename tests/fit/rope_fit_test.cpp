@@ -440,6 +440,39 @@ TEST(RopeFit, TrainedChainStaysOutOfACollider) {
   EXPECT_LT(fit.report.max_key_miss, 1e-6);
 }
 
+// Levenberg-Marquardt on the rope's least-squares form (RopeSettings::optimizer lm) trains the windows
+// of a 3-node chain swinging from its top for 0.5 s (two windows on the integrator's chain) to the chain
+// L-BFGS reaches: the report names it, no L-BFGS iteration runs, every window ends on the optimality test
+// before its cap (measured: 4 iterations in all, the same 0.0095 % from the integrator and momentum loss
+// as L-BFGS's 80), the chain stays on the integrator. Fails when the trainer does not take the form (then
+// L-BFGS runs), a window caps, or the Jacobian is wrong enough to stall the steps.
+TEST(RopeFit, LevenbergMarquardtWindowsTrainTheChain) {
+  RopeProblem p;
+  p.rest = {0.25, 0.25};
+  for (int i = 0; i < 3; ++i) p.start.x.push_back(Eigen::Vector3d(0, -0.25 * i, 0)), p.start.v.push_back(Eigen::Vector3d::Zero());
+  p.top = [](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = Eigen::Vector3d(0.25 * (1 - std::cos(M_PI * t)), 0, 0);
+    *v = Eigen::Vector3d(0.25 * M_PI * std::sin(M_PI * t), 0, 0);
+  };
+  p.end_time = 0.5;
+  RopeSettings s;
+  s.diagnostics = false;
+  const RopeFit reference = fit_rope(p, s);
+  s.optimizer = Optimizer::lm;
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  std::printf("lm swinging 3-node chain: %d lm its, capped %d, %.2f s, distance %.4f %% (L-BFGS %.4f %%, %d its), momentum %.3g (%.3g)\n",
+              fit.report.lm_iterations, fit.report.capped, fit.report.seconds, 100 * fit.integrator_distance / 0.5,
+              100 * reference.integrator_distance / 0.5, reference.report.lbfgs_iterations, fit.report.final_loss.get("momentum"),
+              reference.report.final_loss.get("momentum"));
+  EXPECT_EQ(fit.report.optimizer, "levenberg-marquardt");
+  EXPECT_EQ(reference.report.optimizer, "lbfgs");
+  EXPECT_EQ(fit.report.lbfgs_iterations, 0);
+  EXPECT_GT(fit.report.lm_iterations, 0);
+  EXPECT_FALSE(fit.report.capped);
+  EXPECT_LT(fit.integrator_distance, 2 * reference.integrator_distance + 1e-5);
+}
+
 TEST(RopeFit, LagOfAShiftedCopy) {
   // The bottom is the top delayed by 0.25 s: the lag is 0.25 s.
   std::vector<double> times;
