@@ -3,11 +3,17 @@
 // against the oracle (fit/oracle.h): the optimum of the same objective, whose search starts at the
 // parameters the fit learned and from a scan of its own, and keeps the lowest minimum.
 //   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--peer PATH] [--peer-tracks N = 2]
-//               [--peer-iters N]
+//               [--peer-iters N] [--time R]
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
 // count within 1e-4), and the learned stiffness's and damping's relative distance from the oracle's; the
 // oracle's own seconds per track.
+// --time R: only the default trainer's fit time, each track fitted R times (the per-track minimum, which
+// the machine's other load inflates least), with a digest of each fit's result (iterations, the curve at
+// 401 times and the parameters, bit for bit) so two builds run side by side can show they fit the same
+// curves; no oracle, L-BFGS or peer. Per track: ms, iterations, digest; then p50 / p95 overall and the
+// median per key-count band.
+//
 // Rotation tracks fit the rotation vector (fit/rotation_fit.h's theta problem) with the same spring.
 //
 // The quadrature's share alone: every track fitted again by variable projection with the physics FIXED
@@ -147,6 +153,72 @@ void write_peer_gltf(const fit::Problem& p, const std::string& path) {
   std::ofstream(path) << g.dump();
 }
 
+// FNV-1a over the bytes of the fit's result: what a change of the trainer's machinery must leave as it was.
+std::uint64_t digest(const fit::Fit& f) {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  auto add = [&](const void* p, std::size_t n) {
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (std::size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 0x100000001b3ull;
+  };
+  const fit::FitReport& rep = f.report;
+  const int it[] = {rep.adam_iterations, rep.lbfgs_iterations, rep.lm_iterations, rep.varpro_iterations};
+  add(it, sizeof it);
+  for (const fit::Parameter& p : rep.parameters) add(p.value.data(), p.value.size() * sizeof(double));
+  if (f.curve) {
+    const fit::Scaling sc = f.curve->scaling();
+    std::vector<double> times;
+    for (int i = 0; i <= 400; ++i) times.push_back(sc.t0 + sc.T * i / 400.0);
+    std::vector<Eigen::Vector3d> pos, vel;
+    f.curve->evaluate(times, &pos, &vel);
+    for (std::size_t i = 0; i < pos.size(); ++i) add(pos[i].data(), 3 * sizeof(double)), add(vel[i].data(), 3 * sizeof(double));
+  }
+  for (const auto& plane : rep.waterfall.planes) add(plane.data(), plane.size() * sizeof(float));
+  for (int i : rep.waterfall.iterations) add(&i, sizeof i);
+  for (const auto& row : rep.waterfall.history) add(row.data(), row.size() * sizeof(double));
+  add(rep.final_loss.values.data(), rep.final_loss.values.size() * sizeof(double));
+  add(&rep.rms_residual, sizeof rep.rms_residual);
+  return h;
+}
+
+fit::FitSettings track_settings(const corpus::Track& tr) {
+  fit::FitSettings s;
+  s.gravity = tr.gravity;
+  if (tr.learn_anchor) s.anchor_mode = fit::AnchorMode::learned;
+  return tr.rotation ? fit::theta_settings(s) : s;
+}
+
+// --time R (see the top of the file).
+int time_only(const std::vector<corpus::Track>& tracks, int repeat) {
+  std::vector<double> ms;
+  std::map<int, std::vector<double>> band;  // by (keys - 1) / 10
+  std::uint64_t all = 0xcbf29ce484222325ull;
+  std::printf("%-22s %5s %9s %5s %s\n", "track", "keys", "ms (min)", "it", "digest");
+  for (const corpus::Track& tr : tracks) {
+    const fit::FitSettings fs = track_settings(tr);
+    double best = HUGE_VAL;
+    std::uint64_t h = 0;
+    int iterations = 0;
+    for (int r = 0; r < repeat; ++r) {
+      const fit::Fit f = fit::fit_spring(tr.problem, fs);
+      best = std::min(best, 1e3 * f.report.seconds);
+      const std::uint64_t d = digest(f);
+      if (r > 0 && d != h) std::printf("%s: fit %d differs from fit 1\n", tr.name.c_str(), r + 1);
+      h = d;
+      iterations = f.report.varpro_iterations + f.report.lbfgs_iterations;
+    }
+    all = (all ^ h) * 0x100000001b3ull;
+    ms.push_back(best);
+    const int keys = static_cast<int>(tr.problem.keys.size());
+    band[(keys - 1) / 10].push_back(best);
+    std::printf("%-22s %5d %9.3f %5d %016llx\n", tr.name.c_str(), keys, best, iterations, static_cast<unsigned long long>(h));
+    std::fflush(stdout);
+  }
+  std::printf("\nfit ms (per-track min of %d): p50 %.2f p95 %.2f max %.2f; corpus digest %016llx\n", repeat, quantile(ms, 0.5),
+              quantile(ms, 0.95), quantile(ms, 1), static_cast<unsigned long long>(all));
+  for (const auto& [b, v] : band) std::printf("  %d-%d keys: p50 %.2f ms over %zu tracks\n", 10 * b + 1, 10 * b + 10, quantile(v, 0.5), v.size());
+  return 0;
+}
+
 struct Track {
   const corpus::Track* track = nullptr;
   double varpro_ms = 0, varpro_distance = 0;
@@ -161,20 +233,22 @@ int main(int argc, char** argv) {
   std::vector<int> counts;
   std::string peer = std::getenv("PINNBAKE_PEER") ? std::getenv("PINNBAKE_PEER") : "";
   const std::string python = std::getenv("PINNBAKE_PYTHON") ? std::getenv("PINNBAKE_PYTHON") : "/usr/bin/python3";
-  int peer_tracks = 2, peer_iters = 0;
+  int peer_tracks = 2, peer_iters = 0, repeat = 0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--peer" && i + 1 < argc) peer = argv[++i];
     else if (a == "--peer-tracks" && i + 1 < argc) peer_tracks = std::atoi(argv[++i]);
     else if (a == "--peer-iters" && i + 1 < argc) peer_iters = std::atoi(argv[++i]);
+    else if (a == "--time" && i + 1 < argc) repeat = std::max(1, std::atoi(argv[++i]));
     else if (!a.empty() && a[0] != '-') counts.push_back(std::atoi(a.c_str()));
     else {
-      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--peer PATH] [--peer-tracks N] [--peer-iters N]\n");
+      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--peer PATH] [--peer-tracks N] [--peer-iters N] [--time R]\n");
       return 1;
     }
   }
   const int per_kind = counts.size() > 0 ? counts[0] : 4, rot = counts.size() > 1 ? counts[1] : 2;
   const std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
+  if (repeat > 0) return time_only(tracks, repeat);
   std::string peer_missing;
   if (peer.empty()) peer_missing = "no peer script given (--peer PATH or PINNBAKE_PEER)";
   else if (!std::filesystem::is_regular_file(peer)) peer_missing = "no peer script at " + peer;
@@ -188,10 +262,7 @@ int main(int argc, char** argv) {
   std::printf("%-22s %5s %s | %s | %s\n", "track", "keys", "per optimiser: ms iterations distance dk dc [capped]", "oracle s",
               "fixed physics: distance at default / finest collocation, default to finest");
   for (const corpus::Track& tr : tracks) {
-    fit::FitSettings s;
-    s.gravity = tr.gravity;
-    if (tr.learn_anchor) s.anchor_mode = fit::AnchorMode::learned;
-    const fit::FitSettings fs = tr.rotation ? fit::theta_settings(s) : s;
+    const fit::FitSettings fs = track_settings(tr);
     std::printf("%-22s %5zu", tr.name.c_str(), tr.problem.keys.size());
     Track t;
     t.track = &tr;

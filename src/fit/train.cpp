@@ -74,6 +74,9 @@ struct PointSet {
   std::unique_ptr<KeyConstraint::Table> table;
   nn::Workspace ws;           // a training forward's, kept for backward
   Eigen::MatrixXd evaluated;  // the network's outputs when only evaluated
+  // Variable projection's evaluations: its own, keeping the hidden layer (fixed while the output layer is
+  // solved), so a waterfall row or loss costs one product instead of a forward pass.
+  nn::Workspace memo;
   physics::Streams f, df;
   int n = 0;      // points
   int net_n = 0;  // points the network sees (KeyConstraint::network_points)
@@ -91,6 +94,8 @@ class Trainer {
       root_weights_[j] = std::sqrt(pr.collocation_weights.empty() ? 1.0 / c_.n : pr.collocation_weights[static_cast<std::size_t>(j)]);
     init(g_, pr.grid);
     init(k_, con_.key_points());
+    if (s.optimizer == Optimizer::varpro)
+      for (PointSet* ps : {&c_, &g_, &k_}) ps->memo.keep_hidden = true;
     const int G = g_.n;
     columns_ = static_cast<int>(pr.column_times.size());
     column_of_.resize(static_cast<std::size_t>(G));
@@ -340,7 +345,7 @@ class Trainer {
     wrap(ps, ps.ws.out, order);
   }
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
-    net_.evaluate(p, ps.input, order, eval_ws_, ps.evaluated);
+    net_.evaluate(p, ps.input, order, ps.memo.keep_hidden ? ps.memo : eval_ws_, ps.evaluated);
     wrap(ps, ps.evaluated, order);
   }
   void wrap(PointSet& ps, Eigen::MatrixXd& net_out, int order) const {
