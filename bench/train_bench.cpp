@@ -9,10 +9,13 @@
 // count within 1e-4), and the learned stiffness's and damping's relative distance from the oracle's; the
 // oracle's own seconds per track.
 // --time R: only the default trainer's fit time, each track fitted R times (the per-track minimum, which
-// the machine's other load inflates least), with a digest of each fit's result (iterations, the curve at
+// the machine's other load inflates least; wall clock as the report gives it, and this thread's CPU time), with a digest of each fit's result (iterations, the curve at
 // 401 times and the parameters, bit for bit) so two builds run side by side can show they fit the same
 // curves; no oracle, L-BFGS or peer. Per track: ms, iterations, digest; then p50 / p95 overall and the
 // median per key-count band.
+//
+// The heap is kept as the CLI keeps it (keep_heap, core/parallel.h), so a fit's matrices do not come back
+// as fresh pages at every fit.
 //
 // Rotation tracks fit the rotation vector (fit/rotation_fit.h's theta problem) with the same spring.
 //
@@ -37,11 +40,14 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <numeric>
+#include <ctime>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <unistd.h>
 #include <vector>
 
+#include "core/parallel.h"
 #include "corpus.h"
 #include "fit/oracle.h"
 #include "fit/rotation_fit.h"
@@ -180,6 +186,13 @@ std::uint64_t digest(const fit::Fit& f) {
   return h;
 }
 
+// This thread's CPU time: a fit's cost without the time other processes take the core from it.
+double thread_cpu_ms() {
+  timespec t{};
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
 fit::FitSettings track_settings(const corpus::Track& tr) {
   fit::FitSettings s;
   s.gravity = tr.gravity;
@@ -189,17 +202,20 @@ fit::FitSettings track_settings(const corpus::Track& tr) {
 
 // --time R (see the top of the file).
 int time_only(const std::vector<corpus::Track>& tracks, int repeat) {
-  std::vector<double> ms;
+  std::vector<double> ms, cpu;
   std::map<int, std::vector<double>> band;  // by (keys - 1) / 10
   std::uint64_t all = 0xcbf29ce484222325ull;
-  std::printf("%-22s %5s %9s %5s %s\n", "track", "keys", "ms (min)", "it", "digest");
+  std::printf("%-22s %5s %9s %9s %5s %s\n", "track", "keys", "wall ms", "CPU ms", "it", "digest");
   for (const corpus::Track& tr : tracks) {
     const fit::FitSettings fs = track_settings(tr);
     double best = HUGE_VAL;
     std::uint64_t h = 0;
     int iterations = 0;
+    double best_cpu = HUGE_VAL;
     for (int r = 0; r < repeat; ++r) {
+      const double cpu0 = thread_cpu_ms();
       const fit::Fit f = fit::fit_spring(tr.problem, fs);
+      best_cpu = std::min(best_cpu, thread_cpu_ms() - cpu0);
       best = std::min(best, 1e3 * f.report.seconds);
       const std::uint64_t d = digest(f);
       if (r > 0 && d != h) std::printf("%s: fit %d differs from fit 1\n", tr.name.c_str(), r + 1);
@@ -208,14 +224,18 @@ int time_only(const std::vector<corpus::Track>& tracks, int repeat) {
     }
     all = (all ^ h) * 0x100000001b3ull;
     ms.push_back(best);
+    cpu.push_back(best_cpu);
     const int keys = static_cast<int>(tr.problem.keys.size());
-    band[(keys - 1) / 10].push_back(best);
-    std::printf("%-22s %5d %9.3f %5d %016llx\n", tr.name.c_str(), keys, best, iterations, static_cast<unsigned long long>(h));
+    band[(keys - 1) / 10].push_back(best_cpu);
+    std::printf("%-22s %5d %9.3f %9.3f %5d %016llx\n", tr.name.c_str(), keys, best, best_cpu, iterations, static_cast<unsigned long long>(h));
     std::fflush(stdout);
   }
-  std::printf("\nfit ms (per-track min of %d): p50 %.2f p95 %.2f max %.2f; corpus digest %016llx\n", repeat, quantile(ms, 0.5),
-              quantile(ms, 0.95), quantile(ms, 1), static_cast<unsigned long long>(all));
-  for (const auto& [b, v] : band) std::printf("  %d-%d keys: p50 %.2f ms over %zu tracks\n", 10 * b + 1, 10 * b + 10, quantile(v, 0.5), v.size());
+  std::printf("\nfit ms (per-track min of %d): wall p50 %.2f p95 %.2f max %.2f; thread CPU p50 %.2f p95 %.2f max %.2f, total %.0f; "
+              "corpus digest %016llx\n",
+              repeat, quantile(ms, 0.5), quantile(ms, 0.95), quantile(ms, 1), quantile(cpu, 0.5), quantile(cpu, 0.95), quantile(cpu, 1),
+              std::accumulate(cpu.begin(), cpu.end(), 0.0), static_cast<unsigned long long>(all));
+  for (const auto& [b, v] : band)
+    std::printf("  %d-%d keys: thread CPU p50 %.2f ms over %zu tracks\n", 10 * b + 1, 10 * b + 10, quantile(v, 0.5), v.size());
   return 0;
 }
 
@@ -230,6 +250,7 @@ struct Track {
 }  // namespace
 
 int main(int argc, char** argv) {
+  pinnbake::keep_heap();  // the bake's malloc policy (tools/pinnbake.cpp): the fits' times are the bake's
   std::vector<int> counts;
   std::string peer = std::getenv("PINNBAKE_PEER") ? std::getenv("PINNBAKE_PEER") : "";
   const std::string python = std::getenv("PINNBAKE_PYTHON") ? std::getenv("PINNBAKE_PYTHON") : "/usr/bin/python3";

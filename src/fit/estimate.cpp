@@ -3,6 +3,8 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <array>
+#include <cstdint>
+#include <iterator>
 #include <cmath>
 #include <functional>
 
@@ -172,6 +174,148 @@ double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOpti
   return std::max(0.0, bb - projected);
 }
 
+namespace {
+
+// Cephes' sin and cos: pi / 4 in three parts (the first two with trailing zero bits, so y * DP1 and y * DP2
+// are exact for the octant counts of |x| < 1e5) and the minimax polynomials on [-pi/4, pi/4].
+constexpr double kFourOverPi = 1.27323954473516268615;
+constexpr double kDP1 = 7.85398125648498535156e-1, kDP2 = 3.77489470793079817668e-8, kDP3 = 2.69515142907905952645e-15;
+constexpr double kSin[] = {1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
+                           -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1};
+constexpr double kCos[] = {-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
+                           2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2};
+// Below this ratio of a pivot to its column's squared norm the exact scan's dependence test (kDependent^2)
+// is near enough that the two computations could disagree on it.
+constexpr double kNearDependent = 1e6 * kDependent * kDependent;
+// sin_cos's range.
+constexpr double kMaxAngle = 1e5;
+// The bound's safety factor over unit round-off per row and per pivot's loss of accuracy.
+constexpr double kBoundFactor = 64 * 2.220446049250313e-16;
+
+}  // namespace
+
+void sin_cos(const double* x, double* s, double* c, int n) {
+  for (int i = 0; i < n; ++i) {
+    const double ax = std::abs(x[i]);
+    auto q = static_cast<std::int64_t>(ax * kFourOverPi);
+    q += q & 1;  // the even octant count: z in [-pi/4, pi/4]
+    const double y = static_cast<double>(q);
+    const double z = ((ax - y * kDP1) - y * kDP2) - y * kDP3, zz = z * z;
+    const double ps = z + z * zz * (((((kSin[0] * zz + kSin[1]) * zz + kSin[2]) * zz + kSin[3]) * zz + kSin[4]) * zz + kSin[5]);
+    const double pc = 1 - 0.5 * zz + zz * zz * (((((kCos[0] * zz + kCos[1]) * zz + kCos[2]) * zz + kCos[3]) * zz + kCos[4]) * zz + kCos[5]);
+    const int octant = static_cast<int>(q & 7);  // 0, 2, 4 or 6
+    const bool swap = (octant & 2) != 0;
+    const double sv = swap ? pc : ps, cv = swap ? ps : pc;
+    const double sin_sign = ((octant & 4) != 0) != (x[i] < 0) ? -1.0 : 1.0;
+    const double cos_sign = (((octant >> 1) ^ (octant >> 2)) & 1) != 0 ? -1.0 : 1.0;
+    s[i] = sin_sign * sv;
+    c[i] = cos_sign * cv;
+  }
+}
+
+namespace {
+
+// The keys as spring_scan_value's vectorised sums read them: times and values of the position keys and of
+// the velocity keys, one array per axis.
+struct ScanKeys {
+  using Column = Eigen::ArrayXd;
+  Column tp, y[3], tv, v[3];
+  double latest = 0;  // the largest |tau|
+  explicit ScanKeys(const std::vector<UnitKey>& keys) {
+    for (const UnitKey& k : keys) latest = std::max(latest, std::abs(k.tau));
+    int np = 0, nv = 0;
+    for (const UnitKey& k : keys) np += k.has_position, nv += k.has_velocity;
+    tp.resize(np), tv.resize(nv);
+    for (int a = 0; a < 3; ++a) y[a].resize(np), v[a].resize(nv);
+    int i = 0, j = 0;
+    for (const UnitKey& k : keys) {
+      if (k.has_position) {
+        tp[i] = k.tau;
+        for (int a = 0; a < 3; ++a) y[a][i] = k.y[a];
+        ++i;
+      }
+      if (k.has_velocity) {
+        tv[j] = k.tau;
+        for (int a = 0; a < 3; ++a) v[a][j] = k.v[a];
+        ++j;
+      }
+    }
+  }
+};
+
+// Per-trial arrays, sized once per scan.
+struct ScanScratch {
+  Eigen::ArrayXd arg, e, ec, es, b, a0, a1;
+};
+
+// e^{-decay tau} cos(omega_d tau) and its sine over the times t, into w.ec and w.es.
+void oscillation(const Trial& trial, const Eigen::ArrayXd& t, ScanScratch& w) {
+  w.arg = trial.omega_d * t;
+  w.ec.resize(t.size()), w.es.resize(t.size());
+  sin_cos(w.arg.data(), w.es.data(), w.ec.data(), static_cast<int>(t.size()));
+  if (trial.decay != 0) {
+    w.e = -trial.decay * t;
+    w.e = w.e.exp();
+    w.ec *= w.e, w.es *= w.e;
+  }
+}
+
+ScanValue scan_value(const ScanKeys& sk, const EstimateOptions& o, double omega, double zeta, ScanScratch& w) {
+  const int n = o.anchor_free ? 3 : 2;
+  const Trial trial(o, omega, zeta);
+  if (!(trial.omega_d * sk.latest < kMaxAngle)) return {NAN, NAN};
+  // The normal equations' sums: columns e cos, e sin, the level's 1 (0 on velocity rows); targets b.
+  double G[3][3] = {}, H[3][3] = {}, bb = 0;
+  oscillation(trial, sk.tp, w);
+  G[0][0] = w.ec.square().sum(), G[1][0] = (w.ec * w.es).sum(), G[1][1] = w.es.square().sum();
+  G[2][0] = w.ec.sum(), G[2][1] = w.es.sum(), G[2][2] = static_cast<double>(sk.tp.size());
+  for (int a = 0; a < 3; ++a) {
+    if (o.anchor_free) w.b = sk.y[a];
+    else w.b = sk.y[a] - trial.offset[a];
+    H[0][a] = (w.ec * w.b).sum(), H[1][a] = (w.es * w.b).sum(), H[2][a] = w.b.sum();
+    bb += w.b.square().sum();
+  }
+  if (sk.tv.size()) {
+    oscillation(trial, sk.tv, w);
+    w.a0 = -trial.decay * w.ec - trial.omega_d * w.es;
+    w.a1 = -trial.decay * w.es + trial.omega_d * w.ec;
+    G[0][0] += w.a0.square().sum(), G[1][0] += (w.a0 * w.a1).sum(), G[1][1] += w.a1.square().sum();
+    for (int a = 0; a < 3; ++a) {
+      H[0][a] += (w.a0 * sk.v[a]).sum(), H[1][a] += (w.a1 * sk.v[a]).sum();
+      bb += sk.v[a].square().sum();
+    }
+  }
+  const auto rows = static_cast<double>(sk.tp.size() + sk.tv.size());
+  double L[3][3] = {}, z[3][3] = {};
+  double projected = 0, loss = 1;
+  for (int j = 0; j < n; ++j) {
+    double d = G[j][j];
+    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
+    if (!(d > kNearDependent * G[j][j])) return {NAN, NAN};
+    loss = std::max(loss, G[j][j] / d);
+    L[j][j] = std::sqrt(d);
+    for (int i = j + 1; i < n; ++i) {
+      double v = G[i][j];
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
+      L[i][j] = v / L[j][j];
+    }
+    for (int a = 0; a < 3; ++a) {
+      double zj = H[j][a];
+      for (int k = 0; k < j; ++k) zj -= L[j][k] * z[k][a];
+      z[j][a] = zj / L[j][j];
+      projected += z[j][a] * z[j][a];
+    }
+  }
+  return {std::max(0.0, bb - projected), kBoundFactor * (rows + 8) * loss * (bb + projected)};
+}
+
+}  // namespace
+
+ScanValue spring_scan_value(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
+  ScanScratch w;
+  return scan_value(ScanKeys(keys), o, omega, zeta, w);
+}
+
 int key_equations(const std::vector<UnitKey>& keys) { return equations(keys); }
 
 double shown_omega(const std::vector<UnitKey>& keys) {
@@ -214,18 +358,40 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
     return std::isnan(r) ? spring_fit_residual(keys, o, omega, zeta) : r;
   };
   const double step = std::log(max_omega / kMinOmega) / (kOmegaSamples - 1);
+  // Every trial's residual by spring_scan_value, then the exact residual (`trial`) only where the bounds
+  // leave a trial a chance of being the best of `any` or of `shown`: in scan order, so the choice (the
+  // first smallest exact residual) is the exact scan's.
+  struct Sample {
+    double omega, zeta;
+    ScanValue v;
+  };
+  const ScanKeys scan_keys(keys);
+  ScanScratch scratch;
+  std::vector<Sample> samples;
+  samples.reserve(static_cast<std::size_t>(kOmegaSamples) * (o.scan_damping ? std::size(kZetaGrid) : 1));
   for (int i = 0; i < kOmegaSamples; ++i) {
     const double omega = kMinOmega * std::exp(step * i);
-    const auto take = [&](double zeta) {
-      const double r = trial(omega, zeta);
-      any.take(r, omega, zeta);
-      if (omega <= shown_limit) shown.take(r, omega, zeta);
-    };
+    const auto take = [&](double zeta) { samples.push_back({omega, zeta, scan_value(scan_keys, o, omega, zeta, scratch)}); };
     if (o.scan_damping) {
       for (double zeta : kZetaGrid) take(zeta);
     } else {
       take(zeta_of(omega));
     }
+  }
+  double ceiling_any = INFINITY, ceiling_shown = INFINITY;  // no exact residual of the set's best lies above
+  for (const Sample& s : samples)
+    if (!std::isnan(s.v.residual)) {
+      ceiling_any = std::min(ceiling_any, s.v.residual + s.v.bound);
+      if (s.omega <= shown_limit) ceiling_shown = std::min(ceiling_shown, s.v.residual + s.v.bound);
+    }
+  for (const Sample& s : samples) {
+    const bool shown_set = s.omega <= shown_limit;
+    const bool uncertain = std::isnan(s.v.residual);
+    const double floor = s.v.residual - s.v.bound;
+    if (!uncertain && floor > ceiling_any && (!shown_set || floor > ceiling_shown)) continue;
+    const double r = trial(s.omega, s.zeta);
+    any.take(r, s.omega, s.zeta);
+    if (shown_set) shown.take(r, s.omega, s.zeta);
   }
   Best chosen = any;
   if (o.prefer_shown && any.omega > shown_limit && std::isfinite(shown.r)) {

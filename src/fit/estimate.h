@@ -94,6 +94,23 @@ double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptio
 // (the scan then asks spring_fit_residual).
 double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 
+// sin and cos of x[0 .. n-1] into s and c, for the scan's thousands of trials: Cephes' polynomials on
+// [-pi/4, pi/4] after a three-part Cody-Waite reduction, branch-free so the compiler vectorises the loop
+// (libm's sincos is a call per angle). Within 2 ulp of libm's for |x| < 1e5 (the scan's angles are below
+// its Nyquist rate times the clip), not bit-identical to it.
+void sin_cos(const double* x, double* s, double* c, int n);
+
+// spring_scan_residual's value from sin_cos and a vectorised exp, with a bound on how far it can lie from
+// spring_scan_residual's own value (`bound`: from the round-off of both, grown with the normal matrix's
+// pivots' loss of accuracy). The scan takes it for every trial and recomputes exactly only the trials that
+// the bounds cannot rule out as the best, so it chooses the trial the exact scan would. residual NaN where
+// the columns come near free_oscillation's dependence test (the exact scan may fall back to
+// spring_fit_residual there): such a trial is always recomputed.
+struct ScanValue {
+  double residual = 0, bound = 0;
+};
+ScanValue spring_scan_value(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
+
 // The least-bending curve through the keys over the unit clip [0, 1]: per axis the minimiser of the
 // integral of (f'' - g)^2 subject to the keys' positions and velocities, which is the spring objective's
 // optimum as the stiffness goes to 0 without damping (the least-motion prior, kLeastMotionOmega). Its
