@@ -216,26 +216,28 @@ void sin_cos(const double* x, double* s, double* c, int n) {
 namespace {
 
 // The keys as spring_scan_value's vectorised sums read them: times and values of the position keys and of
-// the velocity keys, one array per axis.
+// the velocity keys, one array per axis, each padded with zeros to whole lanes (mask: 1 on a key's row).
+constexpr int kLane = 8;
+using Lane = Eigen::Array<double, kLane, 1>;
 struct ScanKeys {
   using Column = Eigen::ArrayXd;
-  Column tp, y[3], tv, v[3];
-  double latest = 0;  // the largest |tau|
+  Column tp, y[3], mp, tv, v[3], mv;
+  int np = 0, nv = 0;  // position and velocity rows
+  double latest = 0;   // the largest |tau|
   explicit ScanKeys(const std::vector<UnitKey>& keys) {
-    for (const UnitKey& k : keys) latest = std::max(latest, std::abs(k.tau));
-    int np = 0, nv = 0;
-    for (const UnitKey& k : keys) np += k.has_position, nv += k.has_velocity;
-    tp.resize(np), tv.resize(nv);
-    for (int a = 0; a < 3; ++a) y[a].resize(np), v[a].resize(nv);
+    for (const UnitKey& k : keys) latest = std::max(latest, std::abs(k.tau)), np += k.has_position, nv += k.has_velocity;
+    const auto padded = [](int n) { return (n + kLane - 1) / kLane * kLane; };
+    tp.setZero(padded(np)), mp.setZero(padded(np)), tv.setZero(padded(nv)), mv.setZero(padded(nv));
+    for (int a = 0; a < 3; ++a) y[a].setZero(padded(np)), v[a].setZero(padded(nv));
     int i = 0, j = 0;
     for (const UnitKey& k : keys) {
       if (k.has_position) {
-        tp[i] = k.tau;
+        tp[i] = k.tau, mp[i] = 1;
         for (int a = 0; a < 3; ++a) y[a][i] = k.y[a];
         ++i;
       }
       if (k.has_velocity) {
-        tv[j] = k.tau;
+        tv[j] = k.tau, mv[j] = 1;
         for (int a = 0; a < 3; ++a) v[a][j] = k.v[a];
         ++j;
       }
@@ -245,47 +247,62 @@ struct ScanKeys {
 
 // Per-trial arrays, sized once per scan.
 struct ScanScratch {
-  Eigen::ArrayXd arg, e, ec, es, b, a0, a1;
+  Eigen::ArrayXd arg, e, ec, es;
 };
 
-// e^{-decay tau} cos(omega_d tau) and its sine over the times t, into w.ec and w.es.
-void oscillation(const Trial& trial, const Eigen::ArrayXd& t, ScanScratch& w) {
+// e^{-decay tau} cos(omega_d tau) and its sine over the times t, zero off the mask, into w.ec and w.es.
+void oscillation(const Trial& trial, const Eigen::ArrayXd& t, const Eigen::ArrayXd& mask, ScanScratch& w) {
   w.arg = trial.omega_d * t;
   w.ec.resize(t.size()), w.es.resize(t.size());
   sin_cos(w.arg.data(), w.es.data(), w.ec.data(), static_cast<int>(t.size()));
   if (trial.decay != 0) {
     w.e = -trial.decay * t;
-    w.e = w.e.exp();
-    w.ec *= w.e, w.es *= w.e;
+    w.e = w.e.exp() * mask;
+  } else {
+    w.e = mask;
   }
+  w.ec *= w.e, w.es *= w.e;
 }
 
 ScanValue scan_value(const ScanKeys& sk, const EstimateOptions& o, double omega, double zeta, ScanScratch& w) {
   const int n = o.anchor_free ? 3 : 2;
   const Trial trial(o, omega, zeta);
   if (!(trial.omega_d * sk.latest < kMaxAngle)) return {NAN, NAN};
-  // The normal equations' sums: columns e cos, e sin, the level's 1 (0 on velocity rows); targets b.
+  // The normal equations' sums, a lane of partial sums each: columns e cos, e sin, the level's 1 (0 on
+  // velocity rows); targets b.
   double G[3][3] = {}, H[3][3] = {}, bb = 0;
-  oscillation(trial, sk.tp, w);
-  G[0][0] = w.ec.square().sum(), G[1][0] = (w.ec * w.es).sum(), G[1][1] = w.es.square().sum();
-  G[2][0] = w.ec.sum(), G[2][1] = w.es.sum(), G[2][2] = static_cast<double>(sk.tp.size());
-  for (int a = 0; a < 3; ++a) {
-    if (o.anchor_free) w.b = sk.y[a];
-    else w.b = sk.y[a] - trial.offset[a];
-    H[0][a] = (w.ec * w.b).sum(), H[1][a] = (w.es * w.b).sum(), H[2][a] = w.b.sum();
-    bb += w.b.square().sum();
-  }
-  if (sk.tv.size()) {
-    oscillation(trial, sk.tv, w);
-    w.a0 = -trial.decay * w.ec - trial.omega_d * w.es;
-    w.a1 = -trial.decay * w.es + trial.omega_d * w.ec;
-    G[0][0] += w.a0.square().sum(), G[1][0] += (w.a0 * w.a1).sum(), G[1][1] += w.a1.square().sum();
+  Lane g00 = Lane::Zero(), g10 = Lane::Zero(), g11 = Lane::Zero(), g20 = Lane::Zero(), g21 = Lane::Zero(), sq = Lane::Zero();
+  Lane h[3][3];
+  for (auto& row : h)
+    for (Lane& l : row) l.setZero();
+  oscillation(trial, sk.tp, sk.mp, w);
+  for (Eigen::Index c = 0; c < sk.tp.size(); c += kLane) {
+    const Eigen::Map<const Lane> ec(w.ec.data() + c), es(w.es.data() + c), m(sk.mp.data() + c);
+    g00 += ec * ec, g10 += ec * es, g11 += es * es, g20 += ec, g21 += es;
     for (int a = 0; a < 3; ++a) {
-      H[0][a] += (w.a0 * sk.v[a]).sum(), H[1][a] += (w.a1 * sk.v[a]).sum();
-      bb += sk.v[a].square().sum();
+      const Eigen::Map<const Lane> y(sk.y[a].data() + c);
+      const Lane b = o.anchor_free ? Lane(y) : Lane((y - trial.offset[a]) * m);
+      h[0][a] += ec * b, h[1][a] += es * b, h[2][a] += b, sq += b * b;
     }
   }
-  const auto rows = static_cast<double>(sk.tp.size() + sk.tv.size());
+  if (sk.nv) {
+    oscillation(trial, sk.tv, sk.mv, w);
+    for (Eigen::Index c = 0; c < sk.tv.size(); c += kLane) {
+      const Eigen::Map<const Lane> ec(w.ec.data() + c), es(w.es.data() + c);
+      const Lane a0 = -trial.decay * ec - trial.omega_d * es, a1 = -trial.decay * es + trial.omega_d * ec;
+      g00 += a0 * a0, g10 += a0 * a1, g11 += a1 * a1;
+      for (int a = 0; a < 3; ++a) {
+        const Eigen::Map<const Lane> v(sk.v[a].data() + c);
+        h[0][a] += a0 * v, h[1][a] += a1 * v, sq += v * v;
+      }
+    }
+  }
+  G[0][0] = g00.sum(), G[1][0] = g10.sum(), G[1][1] = g11.sum(), G[2][0] = g20.sum(), G[2][1] = g21.sum();
+  G[2][2] = sk.np;
+  for (int i = 0; i < 3; ++i)
+    for (int a = 0; a < 3; ++a) H[i][a] = h[i][a].sum();
+  bb = sq.sum();
+  const auto rows = static_cast<double>(sk.np + sk.nv);
   double L[3][3] = {}, z[3][3] = {};
   double projected = 0, loss = 1;
   for (int j = 0; j < n; ++j) {

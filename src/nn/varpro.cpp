@@ -5,6 +5,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
 
 namespace pinnbake::nn {
@@ -12,6 +13,7 @@ namespace pinnbake::nn {
 namespace {
 
 constexpr double kMinColumn = 1e-8;
+constexpr Eigen::Index kPanel = 8;  // columns of A^T per panel when forming it from the affine form
 // A predicted reduction below this of |Y|^2 is round-off, whatever the loss (exact data: the loss -> 0).
 constexpr double kRoundOff = 1e-28;
 
@@ -58,8 +60,16 @@ bool affine(const Separable& p, const Eigen::VectorXd& theta, Point& at) {
   if (!p.affine(theta, at.coef, at.Y) || at.coef.size() != p.terms || !at.coef.allFinite() || !at.Y.allFinite() ||
       at.Y.rows() != p.basis.cols() / p.terms)
     return false;
-  at.At = at.coef[0] * part(p, 0);
-  for (int s = 1; s < p.terms; ++s) at.At += at.coef[s] * part(p, s);
+  // By column panels, so a panel of A^T stays in L1 across the terms (each element's operations as in
+  // whole-matrix passes, so the same bits).
+  const Eigen::Index m = p.basis.cols() / p.terms, rows = p.basis.rows();
+  at.At.resize(rows, m);
+  for (Eigen::Index j = 0; j < m; j += kPanel) {
+    const Eigen::Index w = std::min(kPanel, m - j);
+    auto panel = at.At.middleCols(j, w);
+    panel = at.coef[0] * part(p, 0).middleCols(j, w);
+    for (int s = 1; s < p.terms; ++s) panel += at.coef[s] * part(p, s).middleCols(j, w);
+  }
   return true;
 }
 

@@ -157,6 +157,51 @@ TEST(Estimate, ScanResidualMatchesTheOrthogonalisedSolve) {
       }
 }
 
+// sin_cos against libm over the scan's range of angles, both signs, octant boundaries included: within
+// 2 ulp of 1 (the values are at most 1 in magnitude).
+TEST(Estimate, SinCosMatchesLibm) {
+  std::vector<double> x;
+  for (int i = -20000; i <= 20000; ++i) x.push_back(i * 0.0123456789);
+  for (int k = -400; k <= 400; ++k) x.push_back(k * M_PI / 4), x.push_back(std::nextafter(k * M_PI / 4, 1e9));
+  for (double v : {1e-300, 0.0, 1e4 + 0.5, 9.9e4}) x.push_back(v), x.push_back(-v);
+  std::vector<double> s(x.size()), c(x.size());
+  sin_cos(x.data(), s.data(), c.data(), static_cast<int>(x.size()));
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    ASSERT_NEAR(s[i], std::sin(x[i]), 4.5e-16) << x[i];
+    ASSERT_NEAR(c[i], std::cos(x[i]), 4.5e-16) << x[i];
+  }
+}
+
+// The vectorised scan value lies within its bound of the exact scan's residual, and the bound is tight
+// enough (a millionth of the residual) to leave the scan little to recompute; near a dependent column it declines (NaN) so the exact
+// scan decides.
+TEST(Estimate, ScanValueIsWithinItsBoundOfTheScanResidual) {
+  std::vector<UnitKey> keys = spring_keys(5.0, 0.05, 9, true);
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    keys[k].y += Eigen::Vector3d(0.05 * std::sin(7.0 * k), 0.03 * k, -0.02);
+    keys[k].has_velocity = k % 3 == 0;
+    keys[k].has_position = k != 4;
+  }
+  for (bool anchor_free : {false, true})
+    for (double omega : {0.1, 0.3, 2.0, 5.5, 20.0, 300.0})
+      for (double zeta : {0.0, 0.1, 0.7, 0.99}) {
+        EstimateOptions o;
+        o.anchor_free = anchor_free;
+        o.anchor = Eigen::Vector3d(0.1, -0.2, 0.05);
+        o.gravity = Eigen::Vector3d(0, -0.5, 0);
+        const double exact = spring_scan_residual(keys, o, omega, zeta);
+        const ScanValue v = spring_scan_value(keys, o, omega, zeta);
+        if (std::isnan(v.residual)) continue;
+        ASSERT_FALSE(std::isnan(exact));
+        const std::string what = "anchor free " + std::to_string(anchor_free) + " omega " + std::to_string(omega) + " zeta " + std::to_string(zeta);
+        EXPECT_LE(std::abs(v.residual - exact), v.bound) << what;
+        EXPECT_LE(v.bound, 1e-6 * std::max(exact, 1e-3)) << what;  // neighbouring scan samples differ by far more
+      }
+  std::vector<UnitKey> one(1);
+  one[0].y = Eigen::Vector3d(1, 2, 3);
+  EXPECT_TRUE(std::isnan(spring_scan_value(one, {}, 2.0, 0.0).residual));
+}
+
 // A column the others span (one key at tau = 0: its sine column is zero) is solve_trial's to handle.
 TEST(Estimate, ScanResidualLeavesDependentColumnsToTheSolve) {
   std::vector<UnitKey> keys(1);
