@@ -25,8 +25,8 @@ struct Point {
   Eigen::VectorXd scale;  // column scaling of A
   Eigen::HouseholderQR<Eigen::MatrixXd> qr;
   bool gram = false;
-  Eigen::VectorXd coef, rho;   // gram: the affine coefficients; the ridge's diagonal in the scaled variables
-  Eigen::MatrixXd At, G, B, Ws;  // gram: A^T (p x m), the scaled normal matrix, scratch, the scaled weights
+  Eigen::VectorXd coef, rho, norms;  // gram: the affine coefficients; the ridge's diagonal in the scaled variables; A's column norms
+  Eigen::MatrixXd At, G, B, Ws;  // gram: A^T (p x m), the scaled normal matrix (lower triangle), scratch, the scaled weights
   Eigen::LLT<Eigen::MatrixXd> llt;
   double L = 0;
 };
@@ -81,16 +81,27 @@ bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& 
   at.gram = true;
   if (!affine(p, theta, at)) return false;
   const int S = gram.S;
-  at.G = (at.coef[0] * at.coef[0]) * gram.block[0][0];
-  for (int s = 0; s < S; ++s)
-    for (int t = s; t < S; ++t)
-      if (s || t) at.G += (at.coef[s] * at.coef[t]) * gram.block[static_cast<std::size_t>(s)][static_cast<std::size_t>(t)];
-  const Eigen::VectorXd norms = at.G.diagonal().cwiseMax(0).cwiseSqrt();
+  // Only the lower triangle: the Cholesky factorisation reads no other part of G. Column by column, each
+  // element's operations those of whole-matrix passes (the same bits), the column in L1 across the terms.
+  const Eigen::Index cols = p.basis.rows();
+  if (at.G.rows() != cols || at.G.cols() != cols) at.G.setZero(cols, cols);  // the upper triangle stays 0
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    auto g = at.G.col(j).tail(cols - j);
+    g = (at.coef[0] * at.coef[0]) * gram.block[0][0].col(j).tail(cols - j);
+    for (int s = 0; s < S; ++s)
+      for (int t = s; t < S; ++t)
+        if (s || t) g += (at.coef[s] * at.coef[t]) * gram.block[static_cast<std::size_t>(s)][static_cast<std::size_t>(t)].col(j).tail(cols - j);
+  }
+  at.norms = at.G.diagonal().cwiseMax(0).cwiseSqrt();
+  const Eigen::VectorXd& norms = at.norms;
   const double largest = norms.size() ? norms.maxCoeff() : 0;
   at.scale.resize(norms.size());
   for (Eigen::Index i = 0; i < norms.size(); ++i) at.scale[i] = largest > 0 ? 1 / std::max(norms[i], kMinColumn * largest) : 1;
   at.rho = ridge * largest * at.scale;
-  at.G = at.scale.asDiagonal() * at.G * at.scale.asDiagonal();
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    auto g = at.G.col(j).tail(cols - j).array();
+    g = (at.scale.tail(cols - j).array() * g) * at.scale[j];
+  }
   at.G.diagonal() += at.rho.cwiseAbs2();
   at.llt.compute(at.G);
   if (at.llt.info() != Eigen::Success) return false;
@@ -98,7 +109,7 @@ bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& 
   at.B.noalias() = at.At * at.Y;
   at.Ws = at.scale.asDiagonal() * at.B;
   at.llt.solveInPlace(at.Ws);
-  const Eigen::Index m = at.At.cols(), cols = at.At.rows();
+  const Eigen::Index m = at.At.cols();
   at.R.resize(m + (ridge > 0 ? cols : 0), at.Y.cols());
   for (int pass = 0; pass < 2; ++pass) {
     at.W = at.scale.asDiagonal() * at.Ws;
