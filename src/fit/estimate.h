@@ -87,16 +87,16 @@ FreeOscillation free_oscillation(const std::vector<UnitKey>& keys, const Estimat
 // Residual sum of squares of the least-squares fit at one trial, for tests and the refinement.
 double spring_fit_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 
-// The same residual by the normal equations of the trial's <= 3 columns (Cholesky), for the scan's thousands
-// of trials: no design matrix or orthogonalisation, ~2x cheaper. Squaring the condition number costs digits
+// The same residual by the normal equations of the trial's <= 3 columns (Cholesky), for the scan's trials
+// that spring_scan_value's bounds do not rule out: no design matrix or orthogonalisation, ~2x cheaper. Squaring the condition number costs digits
 // only near an exact fit, where the scan's neighbouring samples differ by far more; the refinement after the
 // scan uses spring_fit_residual. NaN when a column depends on the ones before it by free_oscillation's test
 // (the scan then asks spring_fit_residual).
 double spring_scan_residual(const std::vector<UnitKey>& keys, const EstimateOptions& options, double omega, double zeta);
 
 // sin and cos of x[0 .. n-1] into s and c, for the scan's thousands of trials: Cephes' polynomials on
-// [-pi/4, pi/4] after a three-part Cody-Waite reduction, branch-free so the compiler vectorises the loop
-// (libm's sincos is a call per angle). Within 2 ulp of libm's for |x| < 1e5 (the scan's angles are below
+// [-pi/4, pi/4] after a three-part Cody-Waite reduction, branch-free (libm's sincos is a call
+// per angle, with its rounding-mode switches). Within 2 ulp of libm's for |x| < 1e5 (the scan's angles are below
 // its Nyquist rate times the clip), not bit-identical to it.
 void sin_cos(const double* x, double* s, double* c, int n);
 
