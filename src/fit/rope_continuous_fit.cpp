@@ -393,10 +393,10 @@ struct ContinuousSetup final : RopeWindowProblem {
     }
     ContinuousWindow::Shapes shapes;
     if (!c.contacts.empty()) {
-      shapes = [bones = p.colliders, t0 = t0, T = T, S = S, center = center](double tau, std::vector<Eigen::Vector3d>* start,
+      shapes = [bones = p.colliders, t0 = t0, T = T, S = S, center = center](double tau, std::vector<Eigen::Vector3d>* origin,
                                                                               std::vector<Eigen::Vector3d>* axis) {
-        bones->shapes(t0 + tau * T, start, axis);
-        for (auto& x : *start) x = (x - center) / S;
+        bones->shapes(t0 + tau * T, origin, axis);
+        for (auto& x : *origin) x = (x - center) / S;
         for (auto& a : *axis) a /= S;
       };
     }
