@@ -2,12 +2,17 @@
 // optimiser (variable projection, the default, and L-BFGS, FitSettings::optimizer) and judges every fit
 // against the oracle (fit/oracle.h): the optimum of the same objective, whose search starts at the
 // parameters the fit learned and from a scan of its own, and keeps the lowest minimum.
-//   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--peer PATH] [--peer-tracks N = 2]
-//               [--peer-iters N]
+//   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--only NAME[,NAME...]] [--peer PATH]
+//               [--peer-tracks N = 2] [--peer-iters N]
+// --only keeps the tracks whose name contains one of the comma-separated strings (e.g. --only hand-placed).
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
-// count within 1e-4), and the learned stiffness's and damping's relative distance from the oracle's; the
-// oracle's own seconds per track.
+// count within 1e-4), the learned stiffness's distance from the oracle's relative to it (dk), and the
+// learned damping's distance from the oracle's as a fraction of critical damping 2 omega (dc: a relative
+// measure is ill-posed where the oracle's damping is near 0, as on the undamped hand-placed tracks); the
+// oracle's own seconds per track. The oracle's search runs on its default grid; the curve it is judged
+// against is then solved at the optimum's physics on kOracleCurveCells (the default grid's curve is
+// 1.6e-4 off on the stiffest rotation tracks, omega T near 70).
 // Rotation tracks fit the rotation vector (fit/rotation_fit.h's theta problem) with the same spring.
 //
 // The quadrature's share alone: every track fitted again by variable projection with the physics FIXED
@@ -44,6 +49,21 @@
 namespace {
 
 using namespace pinnbake;
+
+// The oracle curve's grid (fit/oracle.h OracleOptions::cells): 32768 cells agree with it to 1e-7 of the
+// extent on the corpus's stiffest tracks, where the default 2048 are up to 1.6e-4 off.
+constexpr int kOracleCurveCells = 8192;
+
+// Whether a track's name contains one of the comma-separated strings (all when there are none).
+bool selected(const std::string& name, const std::string& only) {
+  if (only.empty()) return true;
+  for (std::size_t at = 0; at <= only.size();) {
+    const std::size_t end = std::min(only.find(',', at), only.size());
+    if (end > at && name.find(only.substr(at, end - at)) != std::string::npos) return true;
+    at = end + 1;
+  }
+  return false;
+}
 
 struct Row {
   double ms = 0, distance = 0, dk = 0, dc = 0;
@@ -162,19 +182,22 @@ int main(int argc, char** argv) {
   std::string peer = std::getenv("PINNBAKE_PEER") ? std::getenv("PINNBAKE_PEER") : "";
   const std::string python = std::getenv("PINNBAKE_PYTHON") ? std::getenv("PINNBAKE_PYTHON") : "/usr/bin/python3";
   int peer_tracks = 2, peer_iters = 0;
+  std::string only;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--peer" && i + 1 < argc) peer = argv[++i];
     else if (a == "--peer-tracks" && i + 1 < argc) peer_tracks = std::atoi(argv[++i]);
     else if (a == "--peer-iters" && i + 1 < argc) peer_iters = std::atoi(argv[++i]);
+    else if (a == "--only" && i + 1 < argc) only = argv[++i];
     else if (!a.empty() && a[0] != '-') counts.push_back(std::atoi(a.c_str()));
     else {
-      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--peer PATH] [--peer-tracks N] [--peer-iters N]\n");
+      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--only NAME,...] [--peer PATH] [--peer-tracks N] [--peer-iters N]\n");
       return 1;
     }
   }
   const int per_kind = counts.size() > 0 ? counts[0] : 4, rot = counts.size() > 1 ? counts[1] : 2;
-  const std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
+  std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
+  std::erase_if(tracks, [&](const corpus::Track& t) { return !selected(t.name, only); });
   std::string peer_missing;
   if (peer.empty()) peer_missing = "no peer script given (--peer PATH or PINNBAKE_PEER)";
   else if (!std::filesystem::is_regular_file(peer)) peer_missing = "no peer script at " + peer;
@@ -208,7 +231,16 @@ int main(int argc, char** argv) {
       const std::vector<fit::UnitKey> keys = fit::unit_keys(tr.problem, sc);
       const fit::OracleSpring os = oracle_spring(rep, sc, fs);
       const auto start = std::chrono::steady_clock::now();
-      const fit::Optimum opt = fit::spring_optimum(keys, os);
+      fit::Optimum opt = fit::spring_optimum(keys, os);
+      if (opt.valid) {
+        fit::OracleSpring at = os;
+        at.omega2 = opt.omega2, at.gamma = opt.gamma, at.anchor = opt.anchor;
+        at.learn_omega = at.learn_gamma = at.learn_anchor = false;
+        fit::OracleOptions fine;
+        fine.cells = kOracleCurveCells;
+        const fit::Optimum curve = fit::spring_curve(keys, at, fine);
+        if (curve.valid) opt.tau = curve.tau, opt.y = curve.y, opt.objective = curve.objective;
+      }
       const double oracle_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       Row r;
       r.ms = 1e3 * rep.seconds;
@@ -216,7 +248,7 @@ int main(int argc, char** argv) {
       r.capped = rep.capped;
       r.distance = distance(f, opt, sc);
       if (os.learn_omega) r.dk = std::abs(os.omega2 - opt.omega2) / std::max(opt.omega2, 1e-9);
-      if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / std::max(opt.gamma, 1e-9);
+      if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / (2 * std::sqrt(std::max(opt.omega2, 1e-9)));
       rows[o].push_back(r);
       std::printf("  %7.1f %4d %8.2e %8.1e %8.1e%s", r.ms, r.iterations, r.distance, r.dk, r.dc, r.capped ? " capped" : "");
       if (o == 0) {

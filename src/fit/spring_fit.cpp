@@ -344,10 +344,28 @@ ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& setti
   return probe;
 }
 
+namespace {
+
+// The settings of a refit of a trained varpro fit whose learned physics `k` (unit terms) asks for a
+// larger basis than the one it was trained with: the stiffness (and the damping) start where the first fit
+// ended, the damping at least kRefitZeta of critical, so the basis is sized by the stiffness the keys
+// show and the damping is not started in the softplus's flat tail (physics/spring.h), where its steps
+// vanish: hand-placed-23 of tools/corpus.h walked from the estimate's omega T 0.8 to 16.9 with 48
+// features and left its damping at 1e-28 (the oracle's: 0.197, 6e-3 of critical; the curve 1.1e-3 off).
+FitSettings refit_settings(FitSettings s, const physics::SpringConstants& k, const Scaling& scaling) {
+  const double omega = std::sqrt(k.omega2);
+  s.stiffness = s.mass * k.omega2 / (scaling.T * scaling.T);
+  if (s.learn_damping) s.damping = s.mass * std::max(k.gamma, kRefitZeta * 2 * omega) / scaling.T;
+  return s;
+}
+
+}  // namespace
+
 Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& observer) {
   const auto started = Clock::now();
-  const SpringSetup setup(problem, s);
-  const Prepared& pr = setup.pr;
+  auto first = std::make_unique<const SpringSetup>(problem, s);
+  const SpringSetup* setup_ptr = first.get();
+  const Prepared& pr = first->pr;
   const Scaling& scaling = pr.scaling;
   const physics::SpringConstants& c = pr.constants;
   const int K = static_cast<int>(pr.keys.size());
@@ -357,7 +375,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     ts.network = {1, varpro_features(pr.keys, pr.constants.omega2), 1, 3};
     // The model's parameters start with log omega^2 when the stiffness is learned (physics/spring.h).
     if (c.learn_omega) {
-      const std::vector<double> start = setup.model.initial_params();
+      const std::vector<double> start = setup_ptr->model.initial_params();
       for (int i = -kScanSteps; i <= kScanSteps; ++i) {
         if (i == 0) continue;
         Eigen::VectorXd th = Eigen::Map<const Eigen::VectorXd>(start.data(), static_cast<Eigen::Index>(start.size()));
@@ -413,7 +431,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
     rep.message = std::to_string(K) + " keys: denser than " + std::to_string(kDenseKeyIntervals) +
                   " intervals per clip, the key interpolant is used as is";
     const nn::Mlp net(shape);
-    result.curve = std::make_shared<Curve>(Field(net, Eigen::VectorXd::Zero(net.num_params()), setup.constraint, false), scaling);
+    result.curve = std::make_shared<Curve>(Field(net, Eigen::VectorXd::Zero(net.num_params()), setup_ptr->constraint, false), scaling);
     finish_keys(*result.curve);
     rep.seconds = seconds_since(started);
     return result;
@@ -425,20 +443,54 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   // spring at the starting constants or the objective's optimum, so no training could bring it closer to
   // the physics than the stop asks (tests/fit/spring_fit_test.cpp KeysOnAFreeOscillation...).
   if (pr.baseline && pr.baseline_optimal && s.convergence > 0 &&
-      setup.correction->baseline_correction(setup.problem.grid) <= unit_tolerance(s, scaling.S)) {
+      setup_ptr->correction->baseline_correction(setup_ptr->problem.grid) <= unit_tolerance(s, scaling.S)) {
     ts.adam_iterations = ts.lbfgs_iterations = ts.lm_iterations = ts.varpro_iterations = 0;
     rep.converged = true;
   }
 
-  const nn::Mlp net(shape);
+  nn::Mlp net(shape);
   TrainObserver watch;
   if (observer)
     watch = [&](int iteration, const Eigen::VectorXd& x) {
-      return observer(iteration, Curve(Field(net, x.head(net.num_params()), setup.constraint, true), scaling));
+      return observer(iteration, Curve(Field(net, x.head(net.num_params()), setup_ptr->constraint, true), scaling));
     };
-  Trained t = train(setup.problem, ts, watch);
+  Trained t = train(setup_ptr->problem, ts, watch);
 
-  const physics::SpringConstants learned = setup.model.resolve(t.x.data() + t.network_params);
+  // The basis's adequacy for what was learned: the width is set by the start's stiffness, and a fit that
+  // learned a stiffer spring than its start (the classical estimate sees keys far off any spring as a soft
+  // one) was solved on a basis too coarse for its own answer. Such a fit is trained again on the basis its
+  // learned stiffness asks for, from its learned physics (refit_settings), and that one is the answer (its
+  // waterfall is the refit's; the iterations count both).
+  std::unique_ptr<const SpringSetup> second;
+  if (ts.optimizer == Optimizer::varpro && c.learn_omega && t.varpro_iterations > 1 && !t.failed && !t.capped) {
+    const physics::SpringConstants k = setup_ptr->model.resolve(t.x.data() + t.network_params);
+    const double left = s.max_seconds > 0 ? s.max_seconds - seconds_since(started) : 1;  // s; 0: no budget
+    if (std::isfinite(k.omega2) && std::sqrt(k.omega2) <= kMaxOmegaT && left > 0 &&
+        varpro_features(pr.keys, k.omega2) > kRefitGrowth * ts.network.width) {
+      second = std::make_unique<const SpringSetup>(problem, refit_settings(s, k, scaling));
+      TrainSettings ts2 = ts;
+      ts2.network = {1, varpro_features(pr.keys, k.omega2), 1, 3};
+      ts2.varpro_starts.clear();  // started at a minimum: no scan
+      ts2.zero_output = second->pr.baseline != nullptr;
+      if (s.max_seconds > 0) ts2.max_seconds = left;
+      const nn::Mlp net2(ts2.network);
+      const SpringSetup* was = setup_ptr;
+      const nn::Mlp net1 = net;
+      setup_ptr = second.get();  // the observer's curves are the refit's from here
+      net = net2;
+      Trained t2 = train(setup_ptr->problem, ts2, watch);
+      if (t2.failed) {  // the first fit stands
+        setup_ptr = was;
+        net = net1;
+      } else {
+        t2.varpro_iterations += t.varpro_iterations;  // the report counts both fits' work
+        t2.evaluations += t.evaluations;
+        t = std::move(t2);
+      }
+    }
+  }
+
+  const physics::SpringConstants learned = setup_ptr->model.resolve(t.x.data() + t.network_params);
   const bool trained = t.adam_iterations + t.lbfgs_iterations + t.lm_iterations + t.varpro_iterations > 0;
   rep.solver = trained ? "trained" : "closed-form";
   rep.parameters = parameters(learned, pr, s, trained);
@@ -453,7 +505,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   rep.capped = t.capped;
   rep.converged = rep.converged || t.converged;
   rep.waterfall = std::move(t.waterfall);
-  result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup.constraint, true), scaling);
+  result.curve = std::make_shared<Curve>(Field(net, t.x.head(t.network_params), setup_ptr->constraint, true), scaling);
   finish_keys(*result.curve);
 
   std::string why;

@@ -772,8 +772,8 @@ Optimum oracle_at_learned_physics(const CorpusFit& c) {
 
 // Path: trained (variable projection, the default). Four tracks of every translation kind of the corpus,
 // keys on no single spring: each fit, with the defaults, lies on the optimum of its own objective at the
-// physics it learned (the oracle's curve for those values, one solve each), trained, not capped.
-// Measured: median 2.3e-7 of the extent, worst 3.6e-5 (hand-placed-4). Fails with the ridge off
+// physics it learned (the oracle's curve for those values, one solve each), trained, not capped, every
+// one within the corpus's acceptance of 1e-4 of the extent. Fails with the ridge off
 // (nn::VarproOptions::ridge = 0: the features' near-null directions get weights of 1e13 and the key
 // correction's evaluation misses the keys by 1e-2) or with FitSettings::optimizer = Optimizer::lbfgs
 // (median 4e-4, capped fits).
@@ -820,12 +820,11 @@ TEST(FitSpring, CorpusTracksLearnTheOraclesStiffnessAndDamping) {
 
 
 // Path: trained, the torsional spring's (fit_rotation fits this theta problem with theta_settings). The
-// corpus's rotation tracks, three per kind: each lies on the oracle's curve at its learned physics.
-// Measured: median 1.2e-6 rad, 3.4e-5 rad on rot-hand-placed-1 (omega T 59: 2.9e-4 with 4 features per
-// key interval, kFeaturesPerRadian = 0) and 2.2e-4 rad on rot-hand-placed-2 (omega T 54, an error that
-// oscillates five times faster than the spring near tau 0.55; the same with 192 to 400 features and with
-// the QR instead of the normal equations, and the oracle agrees with itself at 32768 cells: open, so its
-// own bound). Fails with kFeaturesPerRadian = 0 or as the translation corpus test does.
+// corpus's rotation tracks, three per kind: each lies on the oracle's curve at its learned physics, within
+// the acceptance of 1e-4 rad. rot-hand-placed-1 (omega T 59) is 2.9e-4 rad off with 4 features per key
+// interval (kFeaturesPerRadian = 0); rot-hand-placed-2 (omega T 54, estimated softer) was 2.2e-4 rad off,
+// an error oscillating between its keys, on the basis its start asked for (without the refit, fit_spring).
+// Fails with kFeaturesPerRadian = 0, without the refit, or as the translation corpus test does.
 TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
   std::vector<double> distances;
   for (const corpus::Track& tr : corpus::tracks(0, 3)) {
@@ -836,11 +835,44 @@ TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics
     const Optimum o = oracle_at_learned_physics(c);
     ASSERT_TRUE(o.valid) << tr.name;
     const double d = oracle_distance(c, o) * c.fit.curve->scaling().S;  // rad
-    EXPECT_LT(d, tr.name == "rot-hand-placed-2" ? 3e-4 : 5e-5) << tr.name;
+    EXPECT_LT(d, 1e-4) << tr.name;
     distances.push_back(d);
   }
   std::sort(distances.begin(), distances.end());
   EXPECT_LT(distances[distances.size() / 2], 2e-6);
+}
+
+// Regression, path: trained. hand-placed-23 of the corpus (13 keys at random positions): the classical
+// estimate sees a soft spring (omega T 0.8) and the fit learns omega T 16.9. Trained only on the 48
+// features its start asked for, it left its damping in the softplus's tail (1e-28; the oracle's 0.197, 6e-3
+// of critical) and lay 1.1e-3 of the extent off the oracle's optimum. Now refit on the basis its learned
+// stiffness asks for (kRefitGrowth), the damping restarted at kRefitZeta of critical: the curve within 1e-4
+// of the oracle's optimum (the oracle's own search over stiffness and damping), the stiffness within 1e-3
+// relative, the damping within 1e-3 of critical damping (relative to the oracle's damping is ill-posed
+// near 0). Fails without the refit or with kRefitZeta = 0 (the damping then stays in the tail).
+TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSizedForIt) {
+  const std::vector<corpus::Track> all = corpus::tracks(23, 0);
+  const auto it = std::find_if(all.begin(), all.end(), [](const corpus::Track& t) { return t.name == "hand-placed-23"; });
+  ASSERT_NE(it, all.end());
+  const CorpusFit c = fit_corpus_track(*it);
+  ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
+  EXPECT_EQ(c.fit.report.solver, "trained");
+  EXPECT_EQ(c.fit.report.optimizer, "variable-projection");
+  EXPECT_FALSE(c.fit.report.capped);
+  ASSERT_TRUE(c.spring.learn_omega && c.spring.learn_gamma);
+  const Optimum best = spring_optimum(c.keys, c.spring);
+  ASSERT_TRUE(best.valid);
+  // The oracle's curve at its optimum's physics on the corpus grid (its search's grid is coarser).
+  OracleSpring at = c.spring;
+  at.omega2 = best.omega2, at.gamma = best.gamma;
+  at.learn_omega = at.learn_gamma = at.learn_anchor = false;
+  OracleOptions oo;
+  oo.cells = kCorpusOracleCells;
+  const Optimum o = spring_curve(c.keys, at, oo);
+  ASSERT_TRUE(o.valid);
+  EXPECT_LT(oracle_distance(c, o), 1e-4);
+  EXPECT_LT(std::abs(c.spring.omega2 / best.omega2 - 1), 1e-3);
+  EXPECT_LT(std::abs(c.spring.gamma - best.gamma) / (2 * std::sqrt(best.omega2)), 1e-3);
 }
 
 }  // namespace
