@@ -8,11 +8,11 @@
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
 // count within 1e-4), the learned stiffness's distance from the oracle's relative to it (dk), and the
-// learned damping's distance from the oracle's as a fraction of critical damping 2 omega (dc: a relative
-// measure is ill-posed where the oracle's damping is near 0, as on the undamped hand-placed tracks); the
+// learned damping's distance from the oracle's as a fraction of critical damping 2 omega, or of
+// kDampingFloor where that is larger (dc: a relative measure is ill-posed where the oracle's damping is
+// near 0, as on the undamped hand-placed tracks); the
 // oracle's own seconds per track. The oracle's search runs on its default grid; the curve it is judged
-// against is then solved at the optimum's physics on kOracleCurveCells (the default grid's curve is
-// 1.6e-4 off on the stiffest rotation tracks, omega T near 70).
+// against is then solved at the optimum's physics on kOracleCurveCells.
 // Rotation tracks fit the rotation vector (fit/rotation_fit.h's theta problem) with the same spring.
 //
 // The quadrature's share alone: every track fitted again by variable projection with the physics FIXED
@@ -50,9 +50,15 @@ namespace {
 
 using namespace pinnbake;
 
-// The oracle curve's grid (fit/oracle.h OracleOptions::cells): 32768 cells agree with it to 1e-7 of the
-// extent on the corpus's stiffest tracks, where the default 2048 are up to 1.6e-4 off.
+// The oracle curve's grid (fit/oracle.h OracleOptions::cells): 32768 cells move a fit's distance from it
+// by under 1e-6 of the extent on the corpus's stiffest tracks, where the default 2048 cells' curve is over
+// 1e-4 off (rot-hand-placed-13, omega T 70).
 constexpr int kOracleCurveCells = 8192;
+
+// dc's floor, in unit damping (c / m) T: critical damping 2 omega T goes to 0 with the stiffness (the
+// corpus has optima at omega = 0), so the damping difference is measured against the larger of it and 1,
+// the damping that decays a motion by e^-1/2 over the clip.
+constexpr double kDampingFloor = 1;
 
 // Whether a track's name contains one of the comma-separated strings (all when there are none).
 bool selected(const std::string& name, const std::string& only) {
@@ -248,7 +254,7 @@ int main(int argc, char** argv) {
       r.capped = rep.capped;
       r.distance = distance(f, opt, sc);
       if (os.learn_omega) r.dk = std::abs(os.omega2 - opt.omega2) / std::max(opt.omega2, 1e-9);
-      if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / (2 * std::sqrt(std::max(opt.omega2, 1e-9)));
+      if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / std::max(2 * std::sqrt(std::max(opt.omega2, 0.0)), kDampingFloor);
       rows[o].push_back(r);
       std::printf("  %7.1f %4d %8.2e %8.1e %8.1e%s", r.ms, r.iterations, r.distance, r.dk, r.dc, r.capped ? " capped" : "");
       if (o == 0) {

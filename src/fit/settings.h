@@ -117,12 +117,12 @@ constexpr double kScanFactor = 4;
 constexpr int kScanSteps = 8;
 // A trained varpro fit whose learned stiffness asks for more than kRefitGrowth times the features it had
 // (its start, the classical estimate, was softer) is trained again on the basis sized by what it learned,
-// from there, its damping started at least kRefitZeta of critical (fit/spring_fit.cpp refit_settings).
-// 1.25: a basis within a quarter of its size has the accuracy of the sized one (the error falls about as
-// W^-3 at fixed omega); 0.05 of critical: a start there reached the oracle's damping on every corpus track
-// whose first fit ended at 1e-28 (the softplus's tail), and a damping whose optimum is 0 leaves it in a step.
+// from there, after a scan of its damping at kRefitZetas of critical (fit/spring_fit.cpp refit_starts).
+// 1.25: a basis within a quarter of its size has about the accuracy of the sized one (the error falls
+// about as W^-3 at fixed omega). The dampings: a decade apart from near 0 to 0.05 of critical, where the
+// corpus's off-spring optima lie (0 to 0.02), so one of them starts near the optimum's basin.
 constexpr double kRefitGrowth = 1.25;
-constexpr double kRefitZeta = 0.05;
+constexpr double kRefitZetas[] = {0.002, 0.01, 0.05};
 constexpr int kMinFeatures = 32;
 constexpr int kMaxFeatures = 256;
 constexpr int kPointsPerFeature = 2;

@@ -347,16 +347,29 @@ ObjectiveProbe spring_objective(const Problem& problem, const FitSettings& setti
 namespace {
 
 // The settings of a refit of a trained varpro fit whose learned physics `k` (unit terms) asks for a
-// larger basis than the one it was trained with: the stiffness (and the damping) start where the first fit
-// ended, the damping at least kRefitZeta of critical, so the basis is sized by the stiffness the keys
-// show and the damping is not started in the softplus's flat tail (physics/spring.h), where its steps
-// vanish: hand-placed-23 of tools/corpus.h walked from the estimate's omega T 0.8 to 16.9 with 48
-// features and left its damping at 1e-28 (the oracle's: 0.197, 6e-3 of critical; the curve 1.1e-3 off).
+// larger basis than the one it was trained with: the stiffness and the damping start where the first fit
+// ended, so the basis is sized by the stiffness the keys show.
 FitSettings refit_settings(FitSettings s, const physics::SpringConstants& k, const Scaling& scaling) {
-  const double omega = std::sqrt(k.omega2);
   s.stiffness = s.mass * k.omega2 / (scaling.T * scaling.T);
-  if (s.learn_damping) s.damping = s.mass * std::max(k.gamma, kRefitZeta * 2 * omega) / scaling.T;
+  if (s.learn_damping) s.damping = s.mass * k.gamma / scaling.T;
   return s;
+}
+
+// The refit's candidate starts (TrainSettings::varpro_starts): the learned physics with the damping at
+// each of kRefitZetas of critical. A damping the first fit left in the softplus's flat tail (physics/
+// spring.h) has vanishing steps there: hand-placed-23 of tools/corpus.h walked from the estimate's omega T
+// 0.8 to 16.9 on 48 features and left its damping at 1e-28 (the oracle's: 0.197, 6e-3 of critical; the
+// curve 1.1e-3 off). The scan keeps the learned start where it is lowest (an optimum at 0 damping).
+std::vector<Eigen::VectorXd> refit_starts(const physics::Spring& model, const physics::SpringConstants& k) {
+  std::vector<Eigen::VectorXd> out;
+  if (!k.learn_gamma) return out;
+  const std::vector<double> start = model.initial_params();
+  for (double zeta : kRefitZetas) {
+    Eigen::VectorXd th = Eigen::Map<const Eigen::VectorXd>(start.data(), static_cast<Eigen::Index>(start.size()));
+    th[k.learn_omega ? 1 : 0] = physics::softplus_inverse(zeta * 2 * std::sqrt(k.omega2));
+    out.push_back(th);
+  }
+  return out;
 }
 
 }  // namespace
@@ -470,7 +483,7 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
       second = std::make_unique<const SpringSetup>(problem, refit_settings(s, k, scaling));
       TrainSettings ts2 = ts;
       ts2.network = {1, varpro_features(pr.keys, k.omega2), 1, 3};
-      ts2.varpro_starts.clear();  // started at a minimum: no scan
+      ts2.varpro_starts = refit_starts(second->model, second->pr.constants);
       ts2.zero_output = second->pr.baseline != nullptr;
       if (s.max_seconds > 0) ts2.max_seconds = left;
       const nn::Mlp net2(ts2.network);

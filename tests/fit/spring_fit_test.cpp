@@ -846,10 +846,10 @@ TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics
 // estimate sees a soft spring (omega T 0.8) and the fit learns omega T 16.9. Trained only on the 48
 // features its start asked for, it left its damping in the softplus's tail (1e-28; the oracle's 0.197, 6e-3
 // of critical) and lay 1.1e-3 of the extent off the oracle's optimum. Now refit on the basis its learned
-// stiffness asks for (kRefitGrowth), the damping restarted at kRefitZeta of critical: the curve within 1e-4
+// stiffness asks for (kRefitGrowth), after a scan of its damping (kRefitZetas): the curve within 1e-4
 // of the oracle's optimum (the oracle's own search over stiffness and damping), the stiffness within 1e-3
 // relative, the damping within 1e-3 of critical damping (relative to the oracle's damping is ill-posed
-// near 0). Fails without the refit or with kRefitZeta = 0 (the damping then stays in the tail).
+// near 0). Fails without the refit or without its damping scan (the damping then stays in the tail).
 TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSizedForIt) {
   const std::vector<corpus::Track> all = corpus::tracks(23, 0);
   const auto it = std::find_if(all.begin(), all.end(), [](const corpus::Track& t) { return t.name == "hand-placed-23"; });
