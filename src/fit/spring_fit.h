@@ -57,9 +57,10 @@ void check_settings(const FitSettings& settings);
 // The trainer's settings from a fit's settings (network, optimisers, stops) for keys of extent S
 // (Scaling::S, scene units): the stop's scene-unit tolerance becomes a move of the unit field.
 TrainSettings train_settings(const FitSettings& settings, double extent);
-// Optimizer::varpro's network width for these keys and the start's (omega T)^2: kFeaturesPerInterval per
-// key interval or kFeaturesPerRadian per radian of omega T, the larger, clamped to [kMinFeatures,
-// kMaxFeatures] (fit/settings.h).
+// Optimizer::varpro's network width for these keys and (omega T)^2: kFeaturesPerInterval per key interval
+// or kFeaturesPerRadian per radian of omega T, the larger, clamped to [kMinFeatures, kMaxFeatures]
+// (fit/settings.h). fit_spring sizes the basis by the start's stiffness, and trains again on the basis
+// sized by the learned one when that is more than kRefitGrowth times as wide.
 int varpro_features(const std::vector<UnitKey>& keys, double omega2);
 
 // The free-oscillation baseline (FitSettings::baseline) is used when it misses the keys by at most this:

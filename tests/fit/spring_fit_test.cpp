@@ -849,7 +849,7 @@ TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics
 // stiffness asks for (kRefitGrowth), after a scan of its damping (kRefitZetas): the curve within 1e-4
 // of the oracle's optimum (the oracle's own search over stiffness and damping), the stiffness within 1e-3
 // relative, the damping within 1e-3 of critical damping (relative to the oracle's damping is ill-posed
-// near 0). Fails without the refit or without its damping scan (the damping then stays in the tail).
+// near 0). Fails without the refit (1.1e-3, the damping 6e-3 of critical off).
 TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSizedForIt) {
   const std::vector<corpus::Track> all = corpus::tracks(23, 0);
   const auto it = std::find_if(all.begin(), all.end(), [](const corpus::Track& t) { return t.name == "hand-placed-23"; });
