@@ -167,23 +167,30 @@ class Trainer {
   // their transposed Jacobian: per point the stream blocks times the network's Jacobian through the
   // constraint's linear map (the streams of point j only depend on the network at point j and the keys),
   // and the parameters' block.
-  bool general_residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
-    const auto p = x.head(P_);
-    evaluate(p, c_, 2);
-    if (!model_.least_squares(c_.f, x.data() + P_, pr_.weights, &ls_)) return false;
-    const int n = c_.n, rows = ls_.rows, O = model_.outputs(), S = c_.f.count(), D = model_.inputs(), K = O * S;
-    const Eigen::VectorXd& sw = root_weights_;
-    R.resize(static_cast<Eigen::Index>(rows) * n);
-    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(rows) * j, rows) = sw[j] * ls_.r.col(j);
-    if (!Jt) return R.allFinite();
+  // jf_ = the network's Jacobian in its weights p at the points c_ (evaluated there), per stream in unit
+  // coordinates (the input map's scale applied), through the constraint's linear map.
+  bool wrapped_jacobian(const Eigen::Ref<const Eigen::VectorXd>& p) {
     net_.jacobian(p, c_.input, 2, jn_);
-    const int m = c_.net_n;
+    const int m = c_.net_n, O = model_.outputs(), D = model_.inputs(), S = c_.f.count();
+    // Viewed as (O P) x (S m): row p + P o is parameter p's derivative of output o's streams (nn/mlp.h).
     Eigen::Map<Eigen::MatrixXd> JN(jn_.data(), static_cast<Eigen::Index>(O) * P_, static_cast<Eigen::Index>(S) * m);
     for (int i = 0; i < D; ++i) {
       JN.middleCols(static_cast<Eigen::Index>(1 + i) * m, m) *= kInputScale;
       JN.middleCols(static_cast<Eigen::Index>(1 + D + i) * m, m) *= kInputScale * kInputScale;
     }
-    if (!con_.linear_wrap(*c_.table, JN, 2, &jf_)) return false;
+    return con_.linear_wrap(*c_.table, JN, 2, &jf_);
+  }
+
+  bool general_residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
+    const auto p = x.head(P_);
+    evaluate(p, c_, 2);
+    if (!model_.least_squares(c_.f, x.data() + P_, pr_.weights, &ls_)) return false;
+    const int n = c_.n, rows = ls_.rows, O = model_.outputs(), S = c_.f.count(), K = O * S;
+    const Eigen::VectorXd& sw = root_weights_;
+    R.resize(static_cast<Eigen::Index>(rows) * n);
+    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(rows) * j, rows) = sw[j] * ls_.r.col(j);
+    if (!Jt) return R.allFinite();
+    if (!wrapped_jacobian(p)) return false;
     Jt->resize(P_ + Q_, static_cast<Eigen::Index>(rows) * n);
     Eigen::MatrixXd F(P_, K);  // point j's stream derivatives, column o + O s
     for (int j = 0; j < n; ++j) {
@@ -208,13 +215,7 @@ class Trainer {
     R.resize(static_cast<Eigen::Index>(O) * n);
     for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(O) * j, O) = sw[j] * lr.r.col(j);
     if (!Jt) return R.allFinite();
-    net_.jacobian(p, c_.input, 2, jn_);
-    const int m = c_.net_n;
-    // Viewed as (O P) x (S m): row p + P o is parameter p's derivative of output o's streams (nn/mlp.h).
-    Eigen::Map<Eigen::MatrixXd> JN(jn_.data(), static_cast<Eigen::Index>(O) * P_, static_cast<Eigen::Index>(S) * m);
-    JN.middleCols(m, m) *= kInputScale;
-    JN.middleCols(2 * m, m) *= kInputScale * kInputScale;
-    if (!con_.linear_wrap(*c_.table, JN, 2, &jf_)) return false;
+    if (!wrapped_jacobian(p)) return false;
     Jt->resize(P_ + Q_, static_cast<Eigen::Index>(O) * n);
     for (int o = 0; o < O; ++o) {
       const auto rows = jf_.middleRows(static_cast<Eigen::Index>(o) * P_, P_);

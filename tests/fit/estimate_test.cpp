@@ -134,15 +134,22 @@ TEST(FreeOscillation, LevelIsTheAnchorPlusTheSagOrAFreeOffset) {
   EXPECT_NEAR((b.c - level).norm(), 0, 1e-15);
 }
 
+// n keys of spring_keys moved off its path, a velocity on every velocity_every-th, key no_position without
+// its position: the scan's exact and fast residuals see every key kind.
+std::vector<UnitKey> mixed_keys_off_the_path(int n, int velocity_every, int no_position) {
+  std::vector<UnitKey> keys = spring_keys(5.0, 0.05, n, true);
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    keys[k].y += Eigen::Vector3d(0.05 * std::sin(7.0 * k), 0.03 * k, -0.02);
+    keys[k].has_velocity = k % static_cast<std::size_t>(velocity_every) == 0;
+    keys[k].has_position = k != static_cast<std::size_t>(no_position);
+  }
+  return keys;
+}
+
 // The scan's normal-equation residual against the orthogonalised solve, on keys off any spring path (so the
 // residuals are far from zero) with positions, velocities, a fixed or free anchor, gravity and damping.
 TEST(Estimate, ScanResidualMatchesTheOrthogonalisedSolve) {
-  std::vector<UnitKey> keys = spring_keys(5.0, 0.05, 6, true);
-  for (std::size_t k = 0; k < keys.size(); ++k) {
-    keys[k].y += Eigen::Vector3d(0.05 * std::sin(7.0 * k), 0.03 * k, -0.02);  // off the path
-    keys[k].has_velocity = k % 2 == 0;
-    keys[k].has_position = k != 3;
-  }
+  const std::vector<UnitKey> keys = mixed_keys_off_the_path(6, 2, 3);
   for (bool anchor_free : {false, true})
     for (double omega : {0.3, 2.0, 5.5, 20.0})
       for (double zeta : {0.0, 0.1, 0.7}) {
@@ -176,12 +183,7 @@ TEST(Estimate, SinCosMatchesLibm) {
 // enough (a millionth of the residual) to leave the scan little to recompute; near a dependent column it declines (NaN) so the exact
 // scan decides.
 TEST(Estimate, ScanValueIsWithinItsBoundOfTheScanResidual) {
-  std::vector<UnitKey> keys = spring_keys(5.0, 0.05, 9, true);
-  for (std::size_t k = 0; k < keys.size(); ++k) {
-    keys[k].y += Eigen::Vector3d(0.05 * std::sin(7.0 * k), 0.03 * k, -0.02);
-    keys[k].has_velocity = k % 3 == 0;
-    keys[k].has_position = k != 4;
-  }
+  const std::vector<UnitKey> keys = mixed_keys_off_the_path(9, 3, 4);
   for (bool anchor_free : {false, true})
     for (double omega : {0.1, 0.3, 2.0, 5.5, 20.0, 300.0})
       for (double zeta : {0.0, 0.1, 0.7, 0.99}) {

@@ -65,18 +65,24 @@ TEST(Rope, FreeFallWithDampingHasZeroMomentumResidual) {
 
 double relative_error(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-8}); }
 
-void check_gradients(bool inextensible) {
+// A 4-node chain with every setting away from its default, both parameters learned.
+RopeConstants test_constants() {
   RopeConstants c;
   c.mu = {0.1, 0.2, 0.25, 0.1};
   c.rest = {0.2, 0.3, 0.25};
   c.omega2 = 40;
-  c.inextensible = inextensible;
   c.gamma = 0.3;
   c.gravity = Eigen::Vector3d(0.1, -0.5, 0.05);
   c.constitutive_scale = 3;
   c.residual_scale = 0.7;
   c.learn_omega = true;
   c.learn_gamma = true;
+  return c;
+}
+
+void check_gradients(bool inextensible) {
+  RopeConstants c = test_constants();
+  c.inextensible = inextensible;
   const Rope rope(c);
   const int n = 5;
   Streams f(rope.outputs(), n, 1, 2);
@@ -257,30 +263,16 @@ void check_least_squares(RopeConstants c, const std::vector<double>& w, double s
   }
 }
 
-RopeConstants least_squares_chain() {
-  RopeConstants c;
-  c.mu = {0.1, 0.2, 0.25, 0.1};
-  c.rest = {0.2, 0.3, 0.25};
-  c.omega2 = 40;
-  c.gamma = 0.3;
-  c.gravity = Eigen::Vector3d(0.1, -0.5, 0.05);
-  c.constitutive_scale = 3;
-  c.residual_scale = 0.7;
-  c.learn_omega = true;
-  c.learn_gamma = true;
-  return c;
-}
-
-TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferences) { check_least_squares(least_squares_chain(), {0.8, 1.3}, 1, 5); }
+TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferences) { check_least_squares(test_constants(), {0.8, 1.3}, 1, 5); }
 
 TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesInextensible) {
-  RopeConstants c = least_squares_chain();
+  RopeConstants c = test_constants();
   c.inextensible = true;
   check_least_squares(c, {0.8, 1.3}, 1, 6);
 }
 
 TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesFollowing) {
-  RopeConstants c = least_squares_chain();
+  RopeConstants c = test_constants();
   c.learn_omega = c.learn_gamma = false;
   c.follow = true;
   c.node_gamma = {0, 0.3, 0.5, 0.9};
@@ -291,7 +283,7 @@ TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesFollowing) {
 // Contacts: the chain placed inside the shapes (a sphere at the origin, a capsule along x) so every contact
 // penetrates; their rows are the depths.
 TEST(Rope, LeastSquaresFormMatchesLossAndFiniteDifferencesColliders) {
-  RopeConstants c = least_squares_chain();
+  RopeConstants c = test_constants();
   c.forced = true;
   c.colliders = 2;
   c.contacts = {{1, 0, 0.9}, {2, 1, 0.8}, {3, 0, 0.7}, {3, 1, 0.01}};
