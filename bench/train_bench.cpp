@@ -54,6 +54,7 @@
 
 #include "core/parallel.h"
 #include "corpus.h"
+#include "fit/interpolant.h"
 #include "fit/oracle.h"
 #include "fit/rotation_fit.h"
 #include "fit/spring_fit.h"
@@ -66,6 +67,9 @@ using namespace pinnbake;
 // by under 1e-6 of the extent on the corpus's stiffest tracks, where the default 2048 cells' curve is over
 // 1e-4 off (rot-hand-placed-13, omega T 70).
 constexpr int kOracleCurveCells = 8192;
+
+// pinnbake's fits of a peer track timed, besides the corpus run's.
+constexpr int kPeerRefits = 3;
 
 // dc's floor, in unit damping (c / m) T: critical damping 2 omega T goes to 0 with the stiffness (the
 // corpus has optima at omega = 0), so the damping difference is measured against the larger of it and 1,
@@ -93,6 +97,14 @@ double quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
   return v[static_cast<std::size_t>(std::min<double>(static_cast<double>(v.size()) - 1, std::floor(q * static_cast<double>(v.size()))))];
+}
+
+// The median (the mean of the middle two for an even count).
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 const fit::Parameter* param(const fit::FitReport& r, const std::string& name) {
@@ -425,24 +437,49 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(dir);
   std::printf("\nPyTorch peer (%s --keys exact --reference ORACLE.csv%s), on the first %d peer-objective tracks of each kind\n", peer.c_str(),
               peer_iters > 0 ? (" --iters " + std::to_string(peer_iters)).c_str() : "", peer_tracks);
-  std::printf("%-22s %5s %11s %13s %11s %11s %10s %12s %11s\n", "track", "keys", "pinnbake ms", "pinnbake dist", "peer s 1e-3", "ratio",
-              "peer iters", "peer s 1e-4", "peer final");
+  std::printf("%-22s %5s %11s %13s %9s %11s %11s %10s %12s %11s %11s\n", "track", "keys", "pinnbake ms", "pinnbake dist", "spline",
+              "peer s 1e-3", "ratio", "peer iters", "peer s 1e-4", "ratio 1e-4", "peer final");
   std::map<corpus::Kind, int> taken;
-  std::vector<double> ratios;
-  int not_reached = 0;
+  // Per track the ratio at 1e-3 and at 1e-4; where the peer never got there, the lower bound its whole
+  // training time gives (so a median over them is a lower bound of the true median).
+  struct PeerRow {
+    double ratio3 = 0, ratio4 = 0;
+    bool reached3 = false, reached4 = false, spline_within = false;
+  };
+  std::vector<PeerRow> peer_rows;
   for (const Track& t : done) {
     if (!t.peer_objective || taken[t.track->kind]++ >= peer_tracks) continue;
     const std::string gltf = (dir / (t.track->name + ".gltf")).string(), csv = (dir / (t.track->name + ".csv")).string();
     write_peer_gltf(t.track->problem, gltf);
+    // The reference as the peer reads it, and the peer's start without its network: the natural cubic
+    // spline through the keys as the glTF holds them (float), in the peer's measure (its largest distance
+    // from the reference over the reference's times, over the reference's largest |position|). Where that
+    // is already within 1e-3, the peer's time to 1e-3 is its first check's, not training's.
+    std::vector<fit::UnitKey> keys;
+    for (const fit::Key& k : t.track->problem.keys) {
+      fit::UnitKey u;
+      u.tau = static_cast<float>(k.time);
+      u.y = k.position->cast<float>().cast<double>();
+      keys.push_back(u);
+    }
+    const fit::KeyInterpolant spline(keys);
+    Eigen::VectorXd times(401);
+    std::vector<Eigen::Vector3d> ref;
     {
-      std::ofstream ref(csv);
+      std::ofstream out(csv);
       char line[160];
       for (int i = 0; i <= 400; ++i) {
-        const Eigen::Vector3d x = t.scaling.x(t.optimum.at(i / 400.0));
-        std::snprintf(line, sizeof line, "%.17g,%.17g,%.17g,%.17g\n", t.scaling.t0 + t.scaling.T * i / 400.0, x[0], x[1], x[2]);
-        ref << line;
+        times[i] = t.scaling.t0 + t.scaling.T * i / 400.0;
+        ref.push_back(t.scaling.x(t.optimum.at(i / 400.0)));
+        std::snprintf(line, sizeof line, "%.17g,%.17g,%.17g,%.17g\n", times[i], ref.back()[0], ref.back()[1], ref.back()[2]);
+        out << line;
       }
     }
+    const Eigen::MatrixXd g = spline.values(spline.weights(times));
+    double amp = 0, off = 0;
+    for (int i = 0; i <= 400; ++i) amp = std::max(amp, ref[static_cast<std::size_t>(i)].norm());
+    for (int i = 0; i <= 400; ++i) off = std::max(off, (g.col(i) - ref[static_cast<std::size_t>(i)]).norm());
+    const double spline_distance = off / std::max(amp, 1e-300);
     std::string cmd = python + " " + peer + " " + gltf + " --keys exact --reference " + csv;
     if (peer_iters > 0) cmd += " --iters " + std::to_string(peer_iters);
     FILE* p = ::popen((cmd + " 2>/dev/null").c_str(), "r");
@@ -455,24 +492,56 @@ int main(int argc, char** argv) {
       std::printf("%-22s peer failed: %s\n", t.track->name.c_str(), out.c_str());
       continue;
     }
-    const auto& first = j["first"]["1e-3"];
-    const auto& tight = j["first"]["1e-4"];
-    char s4[32] = "-";
-    if (!tight.is_null()) std::snprintf(s4, sizeof s4, "%.3f", tight["train_s"].get<double>());
-    std::printf("%-22s %5zu %11.1f %13.2e", t.track->name.c_str(), t.track->problem.keys.size(), t.varpro_ms, t.varpro_distance);
-    if (first.is_null()) {
-      ++not_reached;
-      std::printf(" %11s %11s %10d %12s %11.2e  (not within 1e-3 in %.1f s)\n", "-", "-", j["iters"].get<int>(), s4,
-                  j["final_err"].get<double>(), j["train_s"].get<double>());
-    } else {
-      const double s = first["train_s"].get<double>(), ratio = s / (1e-3 * t.varpro_ms);
-      ratios.push_back(ratio);
-      std::printf(" %11.3f %10.0fx %10d %12s %11.2e\n", s, ratio, first["iters"].get<int>(), s4, j["final_err"].get<double>());
-    }
+    PeerRow row;
+    row.spline_within = spline_distance <= 1e-3;
+    // pinnbake's fit time as the report gives it, the least of kPeerRefits fits (the peer's own time is
+    // its training's alone, undisturbed by evaluations; the least of a few fits is what other load on
+    // the machine inflates least).
+    double fit_ms = t.varpro_ms;
+    for (int r = 0; r < kPeerRefits; ++r) fit_ms = std::min(fit_ms, 1e3 * fit::fit_spring(t.track->problem, track_settings(*t.track)).report.seconds);
+    const double total = j["train_s"].get<double>(), ms = 1e-3 * fit_ms;
+    auto level = [&](const nlohmann::json& first, double& ratio, bool& reached) {
+      reached = !first.is_null();
+      ratio = (reached ? first["train_s"].get<double>() : total) / ms;
+      char cell[2][32];
+      if (reached) {
+        std::snprintf(cell[0], sizeof cell[0], "%.3f", first["train_s"].get<double>());
+        std::snprintf(cell[1], sizeof cell[1], "%.0fx", ratio);
+      } else {
+        std::snprintf(cell[0], sizeof cell[0], "never");
+        std::snprintf(cell[1], sizeof cell[1], "> %.0fx", ratio);
+      }
+      return std::array<std::string, 2>{cell[0], cell[1]};
+    };
+    const auto c3 = level(j["first"]["1e-3"], row.ratio3, row.reached3);
+    const auto c4 = level(j["first"]["1e-4"], row.ratio4, row.reached4);
+    std::printf("%-22s %5zu %11.1f %13.2e %9.1e %11s %11s %10d %12s %11s %11.2e%s\n", t.track->name.c_str(), t.track->problem.keys.size(),
+                fit_ms, t.varpro_distance, spline_distance, c3[0].c_str(), c3[1].c_str(), j["iters"].get<int>(), c4[0].c_str(),
+                c4[1].c_str(), j["final_err"].get<double>(), row.reached3 ? "" : ("  (peer trained " + std::to_string(total) + " s)").c_str());
     std::fflush(stdout);
+    peer_rows.push_back(row);
   }
   std::filesystem::remove_all(dir);
-  std::printf("peer: median ratio %.0fx (min %.0fx) over %zu tracks; %d tracks where the peer never came within 1e-3\n", quantile(ratios, 0.5),
-              quantile(ratios, 0), ratios.size(), not_reached);
+  // Medians: of the ratios where the peer got there, and of all (the never-reached at their lower bounds,
+  // so a lower bound of the median), over every track and over the tracks whose spline alone is not
+  // within 1e-3 (where the peer's time is its training's).
+  auto summary = [&](const char* what, bool (*keep)(const PeerRow&)) {
+    std::vector<double> reached3, all3, all4;
+    int never3 = 0;
+    for (const PeerRow& r : peer_rows) {
+      if (!keep(r)) continue;
+      all3.push_back(r.ratio3);
+      all4.push_back(r.ratio4);
+      if (r.reached3) reached3.push_back(r.ratio3);
+      else ++never3;
+    }
+    if (all3.empty()) return;
+    std::printf("peer, %s (%zu): to 1e-3 median %.0fx over the %zu reached (min %.0fx), %d never; counting those at their "
+                "lower bounds median >= %.0fx; to 1e-4 median >= %.0fx\n",
+                what, all3.size(), median(reached3), reached3.size(), quantile(reached3, 0), never3, median(all3),
+                median(all4));
+  };
+  summary("every track", [](const PeerRow&) { return true; });
+  summary("tracks whose spline is not within 1e-3", [](const PeerRow& r) { return !r.spline_within; });
   return 0;
 }

@@ -286,11 +286,7 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
       // Past the clip's ends the center keeps its end velocity: glTF holds the end pose, and that stop
       // would enter the central differences as a kick the runtime never sees inside the clip.
       if (spring->center >= 0)
-        bones->center = [scene, c = spring->center, t0, t1](double t) -> Eigen::Matrix4d {
-          const double s = std::clamp(t, t0, t1), e = t < t0 ? kVelocityStep : -kVelocityStep;
-          const Eigen::Matrix4d m = scene->world(c, s);
-          return t == s ? m : Eigen::Matrix4d(m + (t - s) / e * (scene->world(c, s + e) - m));
-        };
+        bones->center = physics::continued_past_ends(frame_of(spring->center), t0, t1, kVelocityStep);
     } else {
       // No stiffness, gravity or hit radius of their own: every node below the top against every collider.
       bones->joints.resize(static_cast<std::size_t>(points_n - 1));

@@ -68,6 +68,14 @@ void SpringBoneChain::accelerations(double t, const std::vector<Eigen::Vector3d>
   }
 }
 
+NodeTransform continued_past_ends(NodeTransform c, double t0, double t1, double step) {
+  return [c = std::move(c), t0, t1, step](double t) -> Eigen::Matrix4d {
+    const double s = std::clamp(t, t0, t1), e = t < t0 ? step : -step;
+    const Eigen::Matrix4d m = c(s);
+    return t == s ? m : Eigen::Matrix4d(m + (t - s) / e * (c(s + e) - m));
+  };
+}
+
 void SpringBoneChain::center_accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
                                            std::vector<Eigen::Vector3d>* a) const {
   a->assign(x.size(), Eigen::Vector3d::Zero());

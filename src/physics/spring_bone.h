@@ -102,6 +102,11 @@ class NodeTransform {
 // of the VRM runtime at 60 frames/s).
 constexpr double kCenterStep = 1.0 / 120;
 
+// c held inside [t0, t1] and continued past each end at its end velocity (a one-sided difference over
+// `step`, s, inward). A clip's center holds its end pose outside the clip, and that stop would enter
+// center_accelerations()' central differences near the ends as a kick the runtime never sees inside it.
+NodeTransform continued_past_ends(NodeTransform c, double t0, double t1, double step);
+
 struct SpringBoneChain {
   std::vector<SpringBoneJoint> joints;  // bone j: chain node j to j + 1
   NodeTransform top_parent;             // the world matrix of the top's parent (it turns e_0), or identity

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -197,6 +198,37 @@ TEST(SpringBone, CenterCarriesATailAtRestInItsSpace) {
   std::vector<Eigen::Vector3d> all;
   c.accelerations(t, {Eigen::Vector3d::Zero(), x(t)}, {Eigen::Vector3d::Zero(), v}, &all);
   EXPECT_NEAR((all[1] - a[1]).norm(), 0, kRounding);
+}
+
+// A center that moves uniformly through a clip and holds its end pose outside it (as glTF does) gave
+// the chain an acceleration kick of |v| / kCenterStep at the clip's ends, where the central differences
+// reach past them; continued at its end velocities it gives the mid-clip value there too.
+TEST(SpringBone, RegressionCenterHeldPastTheClipKickedTheChainAtItsEnds) {
+  const double t0 = 0.5, t1 = 2, e = 1e-6;
+  const Eigen::Vector3d velocity(0.6, -0.2, 0.3), y(0.1, -0.2, 0.05);
+  const NodeTransform held = [&](double t) -> Eigen::Matrix4d {
+    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+    m.topRightCorner<3, 1>() = std::clamp(t, t0, t1) * velocity;
+    return m;
+  };
+  SpringBoneChain c = straight(1, 0);
+  c.joints[0].damping = 3;
+  // A tail at rest in the center's space: carried at the center's velocity, so only the drag term acts.
+  const auto at = [&](double t) {
+    const Eigen::Vector3d x = (held(t) * y.homogeneous()).head<3>();
+    std::vector<Eigen::Vector3d> a;
+    c.center_accelerations(t, {Eigen::Vector3d::Zero(), x}, {Eigen::Vector3d::Zero(), velocity}, &a);
+    return Eigen::Vector3d(a[1]);
+  };
+  c.center = continued_past_ends(held, t0, t1, e);
+  const Eigen::Vector3d mid = at(1);
+  EXPECT_LT((mid - 3 * velocity).norm(), 1e-9);
+  EXPECT_LT((at(t0) - mid).norm(), 1e-6) << at(t0).transpose();
+  EXPECT_LT((at(t1) - mid).norm(), 1e-6) << at(t1).transpose();
+  // The held pose alone: the kick this guards against.
+  c.center = held;
+  EXPECT_GT((at(t0) - mid).norm(), 0.5 * velocity.norm() / kCenterStep);
+  EXPECT_GT((at(t1) - mid).norm(), 0.5 * velocity.norm() / kCenterStep);
 }
 
 // The runtime's step (three-vrm's: tails kept in the center's space, verlet there, stiffness and the length

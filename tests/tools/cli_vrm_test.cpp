@@ -151,15 +151,15 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   const json& params = rep["files"][0]["nodes"][0]["parameters"];
   auto bones = std::make_shared<physics::SpringBoneChain>();
   for (int j = 0; j + 1 < N; ++j) {
-    physics::SpringBoneJoint b;
-    b.stiffness = testdata::vrm_stiffness * gain;
-    bones->joints.push_back(b);
+    physics::SpringBoneJoint joint;
+    joint.stiffness = testdata::vrm_stiffness * gain;
+    bones->joints.push_back(joint);
   }
   const gltf::Track* turn = find_track(input, "Head", gltf::Path::rotation);
   ASSERT_NE(turn, nullptr);
-  bones->top_parent = [turn](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
+  bones->top_parent = [turn](double t, Eigen::Quaterniond* rotation, Eigen::Vector3d* o) {
     const auto q = gltf::evaluate(*turn, t);
-    *r = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized();
+    *rotation = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized();
     o->setZero();
   };
   physics::ChainSpec spec;
@@ -168,7 +168,7 @@ TEST(CliVrm, HairMovedOnlyByItsHeadFollowsTheIntegratorAsThreePlaysIt) {
   spec.follow = true;
   spec.damping = gamma;
   spec.gravity = {0, -testdata::vrm_gravity_power * gain, 0};
-  spec.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
+  spec.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* acc) { bones->accelerations(t, st.x, st.v, acc); };
   physics::ChainState start;
   const auto x0 = composed_positions(input, path, 0), x1 = composed_positions(input, path, kChainVelocityStep);
   for (int i = 1; i <= N; ++i) {
