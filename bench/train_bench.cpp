@@ -34,8 +34,11 @@
 // the first --peer-tracks tracks of each translation kind whose settings are the peer's objective (mass 1,
 // anchor at the parent's origin, no gravity, learned stiffness and damping, position keys only), the track
 // written as a glTF with one LINEAR translation track and the oracle's curve as its --reference CSV; its
-// training seconds to 1e-3 of the reference beside pinnbake's varpro fit time, and their ratio. Without
-// the peer or torch the run says so and has no peer section.
+// training seconds to 1e-3 and 1e-4 of the reference beside pinnbake's varpro fit time, and their ratios
+// (where the peer never gets there, the lower bound its whole training gives), with the keys' natural
+// spline's distance from the reference in the peer's measure (where the spline alone is within 1e-3, the
+// peer's time to 1e-3 is its first check's); medians over every track and over those whose spline is not
+// within 1e-3. Without the peer or torch the run says so and has no peer section.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
