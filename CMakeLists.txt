@@ -64,6 +64,13 @@ add_compile_options(-Wall -Wextra -Wshadow)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
   add_compile_options(-Wno-array-bounds -Wno-maybe-uninitialized -Wno-uninitialized -Wno-restrict)
 endif()
+# GCC 12's basic-block SLP vectorizer drops the rounding of double -> float -> double round trips it packs
+# (two adjacent doubles each rounded to float32, as the sampler does to times and values a glTF will hold:
+# they come back unrounded; tests/gltf/track_test.cpp). A miscompile, not a choice of precision: off for
+# GCC 12. The loop vectorizer is unaffected and stays on.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  add_compile_options(-fno-tree-slp-vectorize)
+endif()
 if(PINNBAKE_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -229,7 +229,9 @@ TEST_P(CliVrmCenter, BakedCenterSpringPlaysAsThreeVrm) {
                 GetParam(), clip, 100 * distance / L, 100 * bound, 100 * spread / L, 100 * apart / L);
     EXPECT_LE(distance, bound * L);
     // The hips sway and turn only in Sway: there `center` carries the hair with them.
-    if (clip_name == "Sway") EXPECT_GT(apart, 3 * bound * L);
+    if (clip_name == "Sway") {
+      EXPECT_GT(apart, 3 * bound * L);
+    }
   }
 }
 
