@@ -212,7 +212,9 @@ void RopeFit(benchmark::State& state) {
 // L-BFGS moving them with the network); moved, 1: the bottom's key at t = 1 s moved by hand 1 cm sideways,
 // off every integrator's path; loss_stop, 1 (the default): keyed windows on the baseline also stop when
 // their loss stops falling (RopeSettings::keyed_loss_tolerance), 0: the field stop alone (the baseline);
-// opt, the windows' optimiser (RopeSettings::optimizer): 0 L-BFGS, 1 Levenberg-Marquardt.
+// opt, the windows' optimiser (RopeSettings::optimizer): 0 L-BFGS, 1 Levenberg-Marquardt on the exact normal
+// equations (RopeSettings::lm_cg_iterations 0), 2 Levenberg-Marquardt as a trust region with Steihaug's
+// conjugate gradients (lm's default).
 // Counters: distance_pct to the integrator at the learned values, truth_pct to the one that made the keys.
 void RopeLearn(benchmark::State& state) {
   fit::RopeProblem p = rope_chain();
@@ -236,6 +238,7 @@ void RopeLearn(benchmark::State& state) {
   s.shoot_parameters = state.range(1) != 0;
   if (state.range(3) == 0) s.keyed_loss_tolerance = 1e-12;
   s.optimizer = state.range(4) != 0 ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
+  if (state.range(4) == 1) s.lm_cg_iterations = 0;  // the exact normal equations
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
@@ -257,16 +260,19 @@ void RopeLearn(benchmark::State& state) {
 
 // The two rope models (fit/rope_fit.h RopeModel) on the RopeFit chain at 50 m/s, default settings, side by
 // side. Args: model (0 segment, the default; 1 continuous), opt (the windows' optimiser: 0 L-BFGS, the
-// default, 1 Levenberg-Marquardt), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0 the default, 1e-2). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
+// default, 1 Levenberg-Marquardt on the exact normal equations, 2 its trust-region form with Steihaug's
+// conjugate gradients, lm's default), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0 the default, 1e-2). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
 // its motion over 240 frames, m).
 void RopeModels(benchmark::State& state) {
   const fit::RopeProblem p = rope_chain();
   fit::RopeSettings s;
   s.model = state.range(0) == 0 ? fit::RopeModel::segment : fit::RopeModel::continuous;
   s.optimizer = state.range(1) != 0 ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
+  if (state.range(1) == 1) s.lm_cg_iterations = 0;  // the exact normal equations
   if (state.range(2) > 0) s.lm_tolerance = std::pow(10.0, -static_cast<double>(state.range(2)));
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
+  state.counters["evals"] = f.report.evaluations;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
   state.counters["stretch_pct"] = 100 * f.max_stretch;
   std::vector<double> times;
@@ -346,7 +352,7 @@ BENCHMARK(RopeFit)
     ->Iterations(1);
 BENCHMARK(RopeModels)
     ->ArgNames({"model", "opt", "tol"})
-    ->ArgsProduct({{0, 1}, {0, 1}, {0}})
+    ->ArgsProduct({{0, 1}, {0, 1, 2}, {0}})
     ->ArgsProduct({{0, 1}, {1}, {4}})
     ->Args({1, 1, 1})
     ->Unit(benchmark::kMillisecond)
@@ -355,6 +361,8 @@ BENCHMARK(RopeLearn)
     ->ArgNames({"keyed", "shoot", "moved", "loss_stop", "opt"})
     ->ArgsProduct({{1, 2, 7}, {0, 1}, {0}, {0, 1}, {0}})
     ->Args({7, 1, 0, 1, 1})
+    ->ArgsProduct({{1, 2, 7}, {1}, {0}, {1}, {2}})
+    ->Args({1, 1, 1, 1, 2})
     ->Args({1, 1, 1, 0, 0})
     ->Args({1, 1, 1, 1, 0})
     ->Unit(benchmark::kMillisecond)

@@ -41,6 +41,10 @@ class KeyConstraint {
   // output (rows [o R, (o + 1) R) for output o, R = N.rows() / outputs(): the Jacobian's layout, row
   // p + P o). False: the constraint does not offer it (then no Gauss-Newton).
   virtual bool linear_wrap(const Table&, const Eigen::MatrixXd&, int, Eigen::MatrixXd*) const { return false; }
+  // True when f at a point depends on N at that point alone and the network sees just the points
+  // (network_points is the identity): the adjoint then keeps the points apart too, and the trainer's
+  // Gauss-Newton Jacobian is taken point by point from it (fit/train.h) instead of through linear_wrap.
+  virtual bool pointwise() const { return false; }
 
   // The keys: their points (dims x K) and the loss of the fitted streams f (order 1) at those points.
   virtual const Eigen::MatrixXd& key_points() const = 0;

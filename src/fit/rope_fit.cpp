@@ -236,6 +236,10 @@ class RopeWindow final : public KeyConstraint {
     return true;
   }
 
+  // Each node's Ansatz scales its streams point by point (D and its derivatives at that tau); the top's
+  // rows ignore N and the tensions take it as it is.
+  bool pointwise() const override { return true; }
+
   void adjoint(const Table& tt, const physics::Streams& df, Eigen::MatrixXd* dN) const override {
     const Tab& t = static_cast<const Tab&>(tt);
     const int n = t.n, order = df.order, cols = (1 + order) * n;
@@ -534,6 +538,8 @@ TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProbl
   t.optimizer = s.optimizer;
   t.lm_iterations = s.lm_iterations;
   t.lm_tolerance = s.lm_tolerance;
+  t.lm_cg_iterations = s.lm_cg_iterations;
+  t.lm_cg_tolerance = s.lm_cg_tolerance;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
   t.zero_output = window.zero_output;  // the network starts on the window's baseline, where it has one

@@ -190,17 +190,50 @@ class Trainer {
     R.resize(static_cast<Eigen::Index>(rows) * n);
     for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(rows) * j, rows) = sw[j] * ls_.r.col(j);
     if (!Jt) return R.allFinite();
-    if (!wrapped_jacobian(p)) return false;
     Jt->resize(P_ + Q_, static_cast<Eigen::Index>(rows) * n);
-    Eigen::MatrixXd F(P_, K);  // point j's stream derivatives, column o + O s
-    for (int j = 0; j < n; ++j) {
-      for (int st = 0; st < S; ++st)
-        for (int o = 0; o < O; ++o) F.col(o + O * st) = jf_.col(static_cast<Eigen::Index>(st) * n + j).segment(static_cast<Eigen::Index>(o) * P_, P_);
-      const auto cols = static_cast<Eigen::Index>(rows) * j;
-      Jt->block(0, cols, P_, rows).noalias() = sw[j] * F * ls_.dstreams.middleCols(static_cast<Eigen::Index>(K) * j, K).transpose();
-      if (Q_ > 0) Jt->block(P_, cols, Q_, rows) = sw[j] * ls_.dtheta.middleRows(cols, rows).transpose();
+    if (con_.pointwise() && c_.net_n == n) {
+      pointwise_jacobian(p, Jt->topRows(P_));
+    } else {
+      if (!wrapped_jacobian(p)) return false;
+      Eigen::MatrixXd F(P_, K);  // point j's stream derivatives, column o + O s
+      for (int j = 0; j < n; ++j) {
+        for (int st = 0; st < S; ++st)
+          for (int o = 0; o < O; ++o) F.col(o + O * st) = jf_.col(static_cast<Eigen::Index>(st) * n + j).segment(static_cast<Eigen::Index>(o) * P_, P_);
+        const auto cols = static_cast<Eigen::Index>(rows) * j;
+        Jt->block(0, cols, P_, rows).noalias() = sw[j] * F * ls_.dstreams.middleCols(static_cast<Eigen::Index>(K) * j, K).transpose();
+      }
     }
+    if (Q_ > 0)
+      for (int j = 0; j < n; ++j) {
+        const auto cols = static_cast<Eigen::Index>(rows) * j;
+        Jt->block(P_, cols, Q_, rows) = sw[j] * ls_.dtheta.middleRows(cols, rows).transpose();
+      }
     return R.allFinite() && Jt->allFinite();
+  }
+
+  // The network rows of general_residuals' Jt for a pointwise constraint (fit/constraint.h): each residual
+  // row k's stream derivatives at every point, weighed, are one adjoint through the constraint (the
+  // trainer's backward, for one row at a time), and point j's rows are then the network's
+  // vector-Jacobian products with those seeds at j (nn::Mlp::jacobian_products). No full network Jacobian
+  // (parameters x outputs x streams x points: 39 MB for a rope window) is formed.
+  void pointwise_jacobian(const Eigen::Ref<const Eigen::VectorXd>& p, Eigen::Ref<Eigen::MatrixXd> Jt) {
+    const int n = c_.n, rows = ls_.rows, O = model_.outputs(), S = c_.f.count(), K = O * S;
+    seeds_.resize(K, static_cast<Eigen::Index>(rows) * n);
+    for (int k = 0; k < rows; ++k) {
+      row_df_.zero_like(c_.f);
+      for (int j = 0; j < n; ++j)
+        for (int st = 0; st < S; ++st)
+          for (int o = 0; o < O; ++o)
+            row_df_.data(o, static_cast<Eigen::Index>(st) * n + j) =
+                root_weights_[j] * ls_.dstreams(k, static_cast<Eigen::Index>(K) * j + o + O * st);
+      con_.adjoint(*c_.table, row_df_, &row_dn_);
+      to_unit_derivatives(row_dn_, n, model_.inputs(), row_df_.order);
+      for (int j = 0; j < n; ++j)
+        for (int st = 0; st < S; ++st)
+          seeds_.block(static_cast<Eigen::Index>(O) * st, static_cast<Eigen::Index>(rows) * j + k, O, 1) =
+              row_dn_.col(static_cast<Eigen::Index>(st) * n + j);
+    }
+    net_.jacobian_products(p, c_.input, 2, seeds_, Jt);
   }
 
   // The weighted residuals sqrt(w_j) r(:, j) at x (o + outputs j), and with Jt their transposed Jacobian.
@@ -432,6 +465,8 @@ class Trainer {
   std::vector<std::string> names_;
   Eigen::MatrixXd jn_, jf_;  // the network's Jacobian and its image under the constraint (residuals)
   physics::LeastSquares ls_;  // general_residuals'
+  physics::Streams row_df_;   // pointwise_jacobian's: one residual row's adjoint, its image, the seeds
+  Eigen::MatrixXd row_dn_, seeds_;
   Eigen::VectorXd last_x_;  // the point of the last objective call and its model terms
   std::vector<double> last_terms_;
 };
@@ -603,6 +638,14 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     nn::LmOptions lo;
     lo.max_iterations = s.lm_iterations;
     lo.tolerance = s.lm_tolerance;
+    lo.cg_iterations = s.lm_cg_iterations;
+    lo.cg_tolerance = s.lm_cg_tolerance;
+    if (lo.cg_iterations > 0) {
+      lo.blocks = trainer.net().neuron_blocks();
+      std::vector<int> physics(static_cast<std::size_t>(problem.model->num_params()));
+      for (std::size_t i = 0; i < physics.size(); ++i) physics[i] = out.network_params + static_cast<int>(i);
+      if (!physics.empty()) lo.blocks.push_back(std::move(physics));
+    }
     const nn::Residuals residuals = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
       return linear_lm ? trainer.residuals(xx, r, Jt) : trainer.general_residuals(xx, r, Jt);
     };

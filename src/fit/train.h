@@ -12,9 +12,13 @@
 // general LeastSquares (per point the residual vector and its Jacobian blocks in the streams at that point
 // and in the parameters: the rope models), and the constraint's linear_wrap (fit/constraint.h); the
 // residual Jacobian is the network's (nn::Mlp::jacobian) through the constraint's linear map, times the
-// model's stream blocks, and the model's in its parameters. Its stop is nn::levenberg_marquardt's optimality
-// test (the predicted reduction of a step relative to the loss, TrainSettings::lm_tolerance) besides the
-// field's movement. Without either form (soft keys, a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
+// model's stream blocks, and the model's in its parameters; for a pointwise constraint (fit/constraint.h:
+// the rope's windows) it is taken point by point instead, each residual row's stream derivatives pulled
+// back through the constraint's adjoint and through the network by nn::Mlp::jacobian_products, without the
+// full network Jacobian. Its stop is nn::levenberg_marquardt's optimality test (the predicted reduction of
+// a step relative to the loss, TrainSettings::lm_tolerance) besides the field's movement; with
+// TrainSettings::lm_cg_iterations > 0 its trust-region form (Steihaug's conjugate gradients, preconditioned
+// per neuron: nn::Mlp::neuron_blocks, and the model's parameters as one block). Without either form (soft keys, a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
 // varpro keeps every layer but the last at its start (initial_point(): the first layer's tanh features
 // placed at seeded, stratified centres over the clip; see feature_init) and solves the separable problem
 // (nn/varpro.h): the residual is linear in the output layer for fixed physics, so that layer is solved
@@ -53,6 +57,8 @@ struct TrainSettings {
   std::vector<Eigen::VectorXd> varpro_starts;
   int lm_iterations = 300;
   double lm_tolerance = 1e-12;  // nn::LmOptions::tolerance
+  int lm_cg_iterations = 0;      // nn::LmOptions::cg_iterations (0: the exact normal equations)
+  double lm_cg_tolerance = 1e-2;  // nn::LmOptions::cg_tolerance
   std::uint64_t seed = 1;
   int adam_iterations = 0;
   double adam_learning_rate = 1e-3;

@@ -686,12 +686,47 @@ double Mlp::flops(int n, int order, bool with_backward) const {
   return 2.0 * (fwd + (with_backward ? bwd : 0.0));
 }
 
+std::vector<std::vector<int>> Mlp::neuron_blocks() const {
+  std::vector<std::vector<int>> blocks;
+  int at = 0, fan_in = shape_.inputs;
+  for (int l = 0; l <= shape_.hidden_layers; ++l) {
+    const int fo = l == shape_.hidden_layers ? shape_.outputs : shape_.width;
+    for (int i = 0; i < fo; ++i) {
+      std::vector<int> b;
+      for (int k = 0; k < fan_in; ++k) b.push_back(at + i + fo * k);  // W_l(i, k), column-major
+      b.push_back(at + fo * fan_in + i);                              // b_l(i)
+      blocks.push_back(std::move(b));
+    }
+    at += fo * fan_in + fo;
+    fan_in = fo;
+  }
+  return blocks;
+}
+
 void Mlp::jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
                    Eigen::MatrixXd& J) const {
   check(params, x, order, "jacobian");
-  const int D = shape_.inputs, O = shape_.outputs, H = shape_.hidden_layers, S = 1 + D * order, C = O * S;
+  const int O = shape_.outputs, S = 1 + shape_.inputs * order, C = O * S;
   const Eigen::Index N = x.cols();
-  J.setZero(num_params_, static_cast<Eigen::Index>(C) * N);
+  // One unit seed per (output, stream) at every point, then the columns into jacobian's layout.
+  Eigen::MatrixXd seeds(C, static_cast<Eigen::Index>(C) * N), Jt(num_params_, static_cast<Eigen::Index>(C) * N);
+  for (Eigen::Index j = 0; j < N; ++j) seeds.middleCols(j * C, C).setIdentity();
+  jacobian_products(params, x, order, seeds, Jt);
+  J.resize(num_params_, static_cast<Eigen::Index>(C) * N);
+  for (Eigen::Index j = 0; j < N; ++j)
+    for (int s = 0; s < S; ++s)
+      for (int o = 0; o < O; ++o) J.col((s * N + j) * O + o) = Jt.col(j * C + o + O * s);
+}
+
+void Mlp::jacobian_products(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
+                            int order, const Eigen::Ref<const Eigen::MatrixXd>& seeds, Eigen::Ref<Eigen::MatrixXd> Jt) const {
+  check(params, x, order, "jacobian_products");
+  const int D = shape_.inputs, O = shape_.outputs, H = shape_.hidden_layers, S = 1 + D * order;
+  const Eigen::Index N = x.cols();
+  if (seeds.rows() != static_cast<Eigen::Index>(O) * S || N == 0 || seeds.cols() % N != 0)
+    fail(Exit::internal, "nn: Mlp::jacobian_products: seeds must be (outputs * streams) x (R * points)");
+  const Eigen::Index R = seeds.cols() / N;
+  if (Jt.rows() != num_params_ || Jt.cols() != seeds.cols()) fail(Exit::internal, "nn: Mlp::jacobian_products: Jt must be num_params x seeds' columns");
   // Per layer: the offset of W in params, its fan-in and fan-out.
   std::vector<int> off, fin, fout;
   int at = 0, fan_in = D;
@@ -708,7 +743,6 @@ void Mlp::jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen:
   // first three derivatives at Z[l]'s value column.
   std::vector<Eigen::MatrixXd> A(u(H + 1)), Z(u(H)), T(u(H));
   std::vector<Eigen::MatrixXd> abar(u(S)), zbar(u(S));
-  Eigen::MatrixXd Jp(num_params_, C);
   for (Eigen::Index j = 0; j < N; ++j) {
     A[0].setZero(D, S);
     A[0].col(0) = x.col(j);
@@ -730,16 +764,16 @@ void Mlp::jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen:
           a.col(1 + D + i) = T[u(l)].col(2).cwiseProduct(Z[u(l)].col(1 + i).cwiseAbs2()) + T[u(l)].col(1).cwiseProduct(Z[u(l)].col(1 + D + i));
       }
     }
-    // Reverse with the seeds c = o + O s; the last layer is linear.
-    Jp.setZero();
-    for (int st = 0; st < S; ++st) abar[u(st)].setZero(fin[u(H)], C);
-    for (int s = 0; s < S; ++s)
-      for (int o = 0; o < O; ++o) {
-        const int c = o + O * s;
-        for (int k = 0; k < fin[u(H)]; ++k) Jp(off[u(H)] + k * O + o, c) = A[u(H)](k, s);
-        if (s == 0) Jp(off[u(H)] + O * fin[u(H)] + o, c) = 1;
-        abar[u(s)].col(c) = W(H).row(o).transpose();
-      }
+    // Reverse from point j's seeds (seed row o + O s: output o's stream s); the last layer is linear.
+    auto Jp = Jt.middleCols(j * R, R);
+    const auto seed = seeds.middleCols(j * R, R);
+    for (int k = 0; k < fin[u(H)]; ++k) {
+      auto block = Jp.middleRows(off[u(H)] + k * O, O);
+      block = A[u(H)](k, 0) * seed.topRows(O);
+      for (int s = 1; s < S; ++s) block += A[u(H)](k, s) * seed.middleRows(static_cast<Eigen::Index>(O) * s, O);
+    }
+    Jp.middleRows(off[u(H)] + O * fin[u(H)], O) = seed.topRows(O);
+    for (int s = 0; s < S; ++s) abar[u(s)].noalias() = W(H).transpose() * seed.middleRows(static_cast<Eigen::Index>(O) * s, O);
     for (int l = H - 1; l >= 0; --l) {
       const auto s1 = T[u(l)].col(1).array(), s2 = T[u(l)].col(2).array(), s3 = T[u(l)].col(3).array();
       zbar[0] = abar[0].array().colwise() * s1;
@@ -758,15 +792,14 @@ void Mlp::jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen:
       const int fo = fout[u(l)];
       for (int k = 0; k < fin[u(l)]; ++k) {
         auto block = Jp.middleRows(off[u(l)] + k * fo, fo);
-        for (int st = 0; st < S; ++st)
+        block = A[u(l)](k, 0) * zbar[0];
+        for (int st = 1; st < S; ++st)
           if (A[u(l)](k, st) != 0) block += A[u(l)](k, st) * zbar[u(st)];
       }
       Jp.middleRows(off[u(l)] + fo * fin[u(l)], fo) = zbar[0];
       if (l > 0)
         for (int st = 0; st < S; ++st) abar[u(st)].noalias() = W(l).transpose() * zbar[u(st)];
     }
-    for (int s = 0; s < S; ++s)
-      for (int o = 0; o < O; ++o) J.col((s * N + j) * O + o) = Jp.col(o + O * s);
   }
 }
 

@@ -66,6 +66,18 @@ class Mlp {
   // row p + num_params o). For Gauss-Newton training (fit/train.h); the generic path, any shape.
   void jacobian(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x, int order,
                 Eigen::MatrixXd& J) const;
+  // Per point j the products of its Jacobian's transpose with R seeds: seeds is (outputs * S) x (R N), point
+  // j's seeds in columns [j R, (j + 1) R), row o + outputs s the weight on out(o, s N + j); Jt is
+  // num_params x (R N) (sized by the caller), column j R + r = sum_c d out_c(j) / d params * seeds(c, j R + r). One reverse pass
+  // per point with R seeds: a least-squares model with fewer residuals per point than outputs * S (the
+  // rope: 28 against 93) gets its residual Jacobian without the full one (jacobian is this with unit seeds).
+  void jacobian_products(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
+                         int order, const Eigen::Ref<const Eigen::MatrixXd>& seeds, Eigen::Ref<Eigen::MatrixXd> Jt) const;
+
+  // Per neuron (every layer, the outputs' too) the parameter indices it owns: its incoming weights and its
+  // bias. A block preconditioner's blocks (nn::LmOptions::blocks): the Gauss-Newton matrix couples a
+  // neuron's weights through its shared inputs more than it couples different neurons.
+  std::vector<std::vector<int>> neuron_blocks() const;
 
   // Multiply-add count of one forward (+ backward) pass over n points at the given order, for the
   // benchmark's GFLOP/s (2 FLOP per multiply-add).

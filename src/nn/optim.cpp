@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include <Eigen/Cholesky>
 
@@ -338,8 +339,256 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
   return r;
 }
 
+namespace {
+
+// The block-Jacobi preconditioner of J^T J (LmOptions::blocks): per block the Cholesky factor of its
+// diagonal block, with a ridge of kPreconditionRidge of the block's largest diagonal entry, so a block no
+// residual sees (a hidden layer behind a zero output layer) stays invertible and its directions get no
+// weight in the trust region's norm.
+constexpr double kPreconditionRidge = 1e-10;
+// Trust-region constants (Nocedal & Wright, algorithm 4.1): a step is accepted when the loss falls by more
+// than kAcceptRatio of the model's prediction; the radius shrinks to kShrink of the step below
+// kShrinkRatio and doubles (to kMaxGrowth of the step) above kGrowRatio when the step reached it.
+constexpr double kAcceptRatio = 1e-4;
+constexpr double kShrinkRatio = 0.25;
+constexpr double kShrink = 0.25;
+constexpr double kGrowRatio = 0.75;
+constexpr double kGrow = 2;
+// Columns of Jt per chunk of the preconditioner's and the conjugate gradients' passes: 64 columns of a
+// thousand weights are ~0.5 MB, within the L2 cache.
+constexpr Eigen::Index kChunk = 64;
+// A trust radius this far below the full Gauss-Newton path's length admits no step (StopReason::line_search).
+constexpr double kMinRadius = 1e-16;
+
+struct BlockPreconditioner {
+  std::vector<std::vector<int>> blocks;
+  std::vector<Eigen::MatrixXd> grams;  // each block's rows of J J^T, with the ridge
+  std::vector<Eigen::LLT<Eigen::MatrixXd>> factors;
+  Eigen::VectorXd diagonal;  // J J^T's diagonal (with the ridge) for the parameters in no block, else 0
+
+  void build(const Eigen::MatrixXd& Jt, const std::vector<std::vector<int>>& given) {
+    const Eigen::Index P = Jt.rows();
+    blocks = given;
+    const Eigen::VectorXd d = Jt.rowwise().squaredNorm();
+    const double ridge = kPreconditionRidge * std::max(d.maxCoeff(), 1e-300);
+    diagonal = d.array() + ridge;
+    grams.clear(), factors.clear();
+    for (const auto& b : blocks) {
+      grams.emplace_back(Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(b.size()), static_cast<Eigen::Index>(b.size())));
+      for (int i : b) diagonal[i] = 0;
+    }
+    // A block's rows of Jt are strided in memory: gathered from a cache-sized chunk of columns at a time.
+    Eigen::MatrixXd rows;
+    for (Eigen::Index c0 = 0; c0 < Jt.cols(); c0 += kChunk) {
+      const auto chunk = Jt.middleCols(c0, std::min<Eigen::Index>(kChunk, Jt.cols() - c0));
+      for (std::size_t k = 0; k < blocks.size(); ++k) {
+        const auto& b = blocks[k];
+        rows.resize(static_cast<Eigen::Index>(b.size()), chunk.cols());
+        for (std::size_t i = 0; i < b.size(); ++i) rows.row(static_cast<Eigen::Index>(i)) = chunk.row(b[i]);
+        grams[k].noalias() += rows * rows.transpose();
+      }
+    }
+    for (auto& G : grams) {
+      G.diagonal().array() += ridge;
+      factors.emplace_back(G);
+    }
+  }
+  // y = M^-1 v.
+  void solve(const Eigen::VectorXd& v, Eigen::VectorXd& y) const {
+    y = (diagonal.array() > 0).select(v.cwiseQuotient(diagonal), 0.0);
+    Eigen::VectorXd part;
+    for (std::size_t k = 0; k < blocks.size(); ++k) {
+      gather(blocks[k], v, part);
+      part = factors[k].solve(part);
+      for (std::size_t i = 0; i < blocks[k].size(); ++i) y[blocks[k][i]] = part[static_cast<Eigen::Index>(i)];
+    }
+  }
+  // v' M v: the square of the trust region's norm.
+  double norm2(const Eigen::VectorXd& v) const {
+    double sum = v.cwiseAbs2().dot(diagonal);
+    Eigen::VectorXd part;
+    for (std::size_t k = 0; k < blocks.size(); ++k) {
+      gather(blocks[k], v, part);
+      sum += part.dot(grams[k] * part);
+    }
+    return std::max(sum, 0.0);
+  }
+  double norm(const Eigen::VectorXd& v) const { return std::sqrt(norm2(v)); }
+  static void gather(const std::vector<int>& b, const Eigen::VectorXd& v, Eigen::VectorXd& part) {
+    part.resize(static_cast<Eigen::Index>(b.size()));
+    for (std::size_t i = 0; i < b.size(); ++i) part[static_cast<Eigen::Index>(i)] = v[b[i]];
+  }
+};
+
+// Steihaug's conjugate gradients on the Gauss-Newton model m(p) = g'p + p'Bp/2 (g = J r, B = J J^T for
+// Jt = J), preconditioned by M: the iterates z_0 = 0, z_1, ... have growing M-norms (Steihaug 1983), so the
+// step for any trust radius is where that one path leaves the ball, or its end: a rejected step costs one
+// residual evaluation, not another solve. The path ends at the relative residual `tolerance` (interior: the
+// model's minimiser to that tolerance), at `cap` iterations, or on a direction without curvature.
+struct SteihaugPath {
+  std::vector<Eigen::VectorXd> z;  // the iterates, z[0] = 0
+  std::vector<double> norm;        // their M-norms
+  bool interior = false;
+  int products = 0;  // CG iterations run
+
+  void run(const Eigen::MatrixXd& Jt, const Eigen::VectorXd& g, const BlockPreconditioner& M, int cap, double tolerance) {
+    const Eigen::Index P = Jt.rows();
+    Eigen::VectorXd zz = Eigen::VectorXd::Zero(P), res = g, y, dir, u, Bd;
+    z.assign(1, zz);
+    norm.assign(1, 0.0);
+    interior = false;
+    products = 0;
+    M.solve(res, y);
+    dir = -y;
+    double ry = res.dot(y);
+    const double stop = tolerance * g.norm();
+    while (!(interior = res.norm() <= stop) && products < cap) {
+      // Bd = Jt Jt^T dir in one pass over Jt, a cache-sized chunk of columns at a time: the products
+      // are bound by reading Jt, and two whole passes read it twice.
+      Bd.setZero(P);
+      double dBd = 0;
+      for (Eigen::Index c0 = 0; c0 < Jt.cols(); c0 += kChunk) {
+        const auto chunk = Jt.middleCols(c0, std::min<Eigen::Index>(kChunk, Jt.cols() - c0));
+        u.noalias() = chunk.transpose() * dir;
+        dBd += u.squaredNorm();
+        Bd.noalias() += chunk * u;
+      }
+      if (!(dBd > 0) || !(ry > 0)) break;
+      ++products;
+      const double alpha = ry / dBd;
+      zz += alpha * dir;
+      res += alpha * Bd;
+      z.push_back(zz);
+      norm.push_back(M.norm(zz));
+      M.solve(res, y);
+      const double ry_next = res.dot(y);
+      dir = -y + (ry_next / ry) * dir;
+      ry = ry_next;
+    }
+  }
+
+  // The step for trust radius `radius`: the path's end if inside, else the point on the segment that
+  // leaves the ball with M-norm `radius`; *boundary says which.
+  Eigen::VectorXd step(double radius, const BlockPreconditioner& M, bool* boundary) const {
+    *boundary = false;
+    std::size_t k = 1;
+    while (k < z.size() && norm[k] <= radius) ++k;
+    if (k == z.size()) return z.back();
+    *boundary = true;
+    // ||a + t e||_M^2 = q0 + q1 t + q2 t^2 on the segment, from its values at t = 0, 1/2, 1; the crossing
+    // of radius^2 in [0, 1] (q is convex and below it at 0, above at 1).
+    const Eigen::VectorXd a = z[k - 1], e = z[k] - z[k - 1];
+    const double q0 = norm[k - 1] * norm[k - 1], q_half = M.norm2(a + 0.5 * e), q_one = norm[k] * norm[k];
+    const double q2 = 2 * (q_one - 2 * q_half + q0), q1 = q_one - q0 - q2, c = q0 - radius * radius;
+    const double disc = std::max(q1 * q1 - 4 * q2 * c, 0.0);
+    // The root of q2 t^2 + q1 t + c = 0 in [0, 1] with c <= 0, in the form without cancellation.
+    double t = q1 >= 0 ? -2 * c / (q1 + std::sqrt(disc)) : (std::sqrt(disc) - q1) / (2 * q2);
+    if (!std::isfinite(t)) t = 0;
+    return a + std::clamp(t, 0.0, 1.0) * e;
+  }
+};
+
+// LmOptions::cg_iterations > 0: the trust-region form of Levenberg-Marquardt with Steihaug's truncated
+// conjugate gradients for the step (Nocedal & Wright, algorithms 4.1 and 7.2).
+OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const LmOptions& o, const IterationCallback& callback) {
+  OptimResult res;
+  Eigen::VectorXd r, r_trial, g, Jstep, trial, step;
+  Eigen::MatrixXd Jt;
+  ++res.evaluations;
+  if (!f(x, r, &Jt) || !r.allFinite()) {  // f says false for a non-finite Jacobian (Residuals)
+    res.reason = StopReason::non_finite;
+    return res;
+  }
+  double L = r.squaredNorm();
+  // No radius at first: the windows this trains start near a minimum, where the Gauss-Newton step itself
+  // is the step to take; the first rejection or partial success sets one from the step's length.
+  double radius = HUGE_VAL;
+  int quiet = 0;
+  BlockPreconditioner M;
+  SteihaugPath path;
+  while (res.iterations < o.max_iterations) {
+    g.noalias() = Jt * r;
+    M.build(Jt, o.blocks);
+    path.run(Jt, g, M, o.cg_iterations, o.cg_tolerance);
+    const double full = path.norm.back();
+    // The optimality test, at x itself: the model's minimiser along the path (the Gauss-Newton step to
+    // cg_tolerance, or as far as cg_iterations took it) predicts less than `tolerance` of the loss. The
+    // step is still taken if it lowers the loss, then the solver stops.
+    Jstep.noalias() = Jt.transpose() * path.z.back();
+    const bool optimal = L - (r + Jstep).squaredNorm() <= o.tolerance * L;
+    if (optimal) radius = HUGE_VAL;
+    for (bool accepted = false; !accepted;) {
+      bool boundary = false;
+      step = path.step(radius, M, &boundary);
+      const double length = boundary ? radius : M.norm(step);
+      Jstep.noalias() = Jt.transpose() * step;
+      const double pred = L - (r + Jstep).squaredNorm();
+      if (!(pred > 0)) {  // no step down the path predicts a reduction: the gradient vanishes to round-off
+        res.loss = L;
+        res.reason = StopReason::converged_gradient;
+        return res;
+      }
+      trial = x + step;
+      ++res.evaluations;
+      const bool ok = step.allFinite() && f(trial, r_trial, nullptr) && r_trial.allFinite();
+      const double L_trial = ok ? r_trial.squaredNorm() : HUGE_VAL;
+      const double rho = (L - L_trial) / pred;
+      if (optimal) {
+        if (ok && rho > kAcceptRatio) {
+          x = trial;
+          L = L_trial;
+          ++res.iterations;
+          if (callback && !callback(res.iterations - 1, L)) {
+            res.loss = L;
+            res.reason = StopReason::callback;
+            return res;
+          }
+        }
+        res.loss = L;
+        res.reason = StopReason::converged_loss;
+        return res;
+      }
+      if (!std::isfinite(radius)) radius = length;
+      if (!(rho >= kShrinkRatio)) radius = kShrink * length;
+      else if (rho > kGrowRatio && boundary) radius *= kGrow;
+      if (ok && rho > kAcceptRatio) {
+        x = trial;
+        const double drop = L - L_trial;
+        L = L_trial;
+        accepted = true;
+        quiet = drop <= o.tolerance * L ? quiet + 1 : 0;
+      } else if (radius <= kMinRadius * full) {
+        res.loss = L;
+        res.reason = StopReason::line_search;
+        return res;
+      }
+    }
+    ++res.iterations;
+    res.loss = L;
+    ++res.evaluations;
+    if (!f(x, r, &Jt) || !r.allFinite()) {  // f says false for a non-finite Jacobian (Residuals)
+      res.reason = StopReason::non_finite;
+      return res;
+    }
+    if (callback && !callback(res.iterations - 1, L)) {
+      res.reason = StopReason::callback;
+      return res;
+    }
+    if (quiet >= o.patience) {
+      res.reason = StopReason::converged_loss;
+      return res;
+    }
+  }
+  res.reason = StopReason::iterations;
+  res.loss = L;
+  return res;
+}
+
+}  // namespace
+
 OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const LmOptions& o,
                                 const IterationCallback& callback) {
+  if (o.cg_iterations > 0) return steihaug_gauss_newton(f, x, o, callback);
   OptimResult res;
   Eigen::VectorXd r, r_trial;
   Eigen::MatrixXd Jt;

@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace pinnbake::nn {
 
@@ -59,6 +60,18 @@ struct LmOptions {
   int patience = 3;
   double initial_damping = 1e-3;  // relative to diag(J^T J)
   double max_damping = 1e16;      // beyond it no step can be found (StopReason::line_search)
+  // 0: each step solves the damped normal equations exactly (a Cholesky factorisation per damping).
+  // > 0: the trust-region form instead, its step by Steihaug's truncated conjugate gradients on the
+  // Gauss-Newton model (products with J and J^T only, at most cg_iterations of them per Jacobian, to a
+  // residual of cg_tolerance of the gradient), preconditioned by the Gram blocks of `blocks` (index sets of
+  // parameters, e.g. one per neuron: its incoming weights and bias) and J^T J's diagonal elsewhere; a
+  // rejected step shortens the same path, so no solve is repeated. No normal matrix is formed or factored,
+  // which for a thousand weights and residuals costs far more than the products. The stop is the same
+  // optimality test on a step inside the radius (the model's minimiser): its predicted reduction below
+  // `tolerance` of |r|^2.
+  int cg_iterations = 0;
+  double cg_tolerance = 1e-2;
+  std::vector<std::vector<int>> blocks;
 };
 
 OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const LmOptions& options,

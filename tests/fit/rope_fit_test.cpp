@@ -211,6 +211,39 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
 }
 
+// Path: as the test above with the windows trained by Levenberg-Marquardt (RopeSettings::optimizer lm,
+// its default trust-region steps by Steihaug's conjugate gradients): the values are learned as closely, no
+// L-BFGS iteration runs and no window caps: each stops when the Gauss-Newton step at its point predicts
+// less than RopeSettings::lm_tolerance of its loss, after a few steps (measured: 54 iterations for the 16
+// windows, 30.0034 m/s, 1.99978/s). Fails when the trainer leaves the least-squares form (L-BFGS runs), a
+// window runs to its cap, or the Jacobian (taken point by point through the window's map) is wrong enough
+// to stall or misdirect the steps (the values then miss the truth).
+TEST(RopeFit, LevenbergMarquardtLearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
+  // Iterations per window well below RopeSettings::lm_iterations (100): the windows stop on the test.
+  constexpr int kLmItersPerWindow = 10;
+  constexpr int kWindows = 16;  // 2 s of keys every 0.125 s
+  const RopeSettings truth = learning_truth();
+  RopeSettings s = learning_fit(KeyMode::exact);
+  s.optimizer = Optimizer::lm;
+  const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  const double d = distance_to(fit, p, truth);
+  std::printf("lm learned c = %.4f m/s, gamma = %.5f /s: %.2f s, %d lm its, capped %d, %.4f %% from the truth\n",
+              fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lm_iterations,
+              fit.report.capped, 100 * d / kLength);
+  EXPECT_EQ(fit.report.optimizer, "levenberg-marquardt");
+  EXPECT_EQ(fit.report.lbfgs_iterations, 0);
+  EXPECT_GT(fit.report.lm_iterations, 0);
+  EXPECT_LT(fit.report.lm_iterations, kLmItersPerWindow * kWindows);
+  EXPECT_FALSE(fit.report.capped);
+  EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.015);
+  EXPECT_NEAR(fit.report.value("damping"), truth.damping, 0.002);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_LT(d, 0.00015 * kLength);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
+}
+
 // Path: trained, learned wave speed and damping, exact keys on one or two nodes below the top (the bottom;
 // the middle and the bottom) every 0.125 s from the truth integrator, the fit started at 50 m/s, 1/s. No
 // window's keys cover every node, so the chain's values start at the integrator's least-squares fit to

@@ -495,5 +495,34 @@ TEST(Mlp, JacobianContractsToTheBackwardGradient) {
   }
 }
 
+// Each column of jacobian_products is the gradient backward gives for an adjoint that is that column's
+// seeds at its own point and zero at every other: a seed applied at the wrong point, stream or output
+// moves that column away from the backward gradient.
+TEST(Mlp, JacobianProductsArePerPointBackwardGradients) {
+  constexpr int kSeeds = 2;
+  for (const Case& c : kCases) {
+    const Mlp net({c.inputs, c.width, c.hidden, 3});
+    for (int order = 0; order <= 2; ++order) {
+      const Eigen::VectorXd p = test_params(net, 81 + order, true);
+      const int n = 4, S = 1 + c.inputs * order;
+      const Eigen::MatrixXd x = random_x(c.inputs, n, 82 + order);
+      const Eigen::MatrixXd seeds = random_x(3 * S, kSeeds * n, 83 + order);
+      Eigen::MatrixXd Jt(net.num_params(), kSeeds * n);
+      net.jacobian_products(p, x, order, seeds, Jt);
+      Workspace ws;
+      net.forward(p, x, order, ws);
+      for (int j = 0; j < n; ++j)
+        for (int r = 0; r < kSeeds; ++r) {
+          ws.d_out.setZero(3, S * n);
+          for (int s = 0; s < S; ++s) ws.d_out.col(s * n + j) = seeds.col(kSeeds * j + r).segment(3 * s, 3);
+          Eigen::VectorXd g = Eigen::VectorXd::Zero(net.num_params());
+          net.backward(p, ws, g);
+          EXPECT_LE((Jt.col(kSeeds * j + r) - g).cwiseAbs().maxCoeff(), 1e-11 * (1 + g.cwiseAbs().maxCoeff()))
+              << "width " << c.width << " depth " << c.hidden << " D " << c.inputs << " order " << order << " point " << j;
+        }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::nn

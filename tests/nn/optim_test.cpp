@@ -396,5 +396,70 @@ TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
   }
 }
 
+// The trust-region form (LmOptions::cg_iterations > 0, Steihaug's conjugate gradients for the step) on the
+// same Rosenbrock residuals, with the diagonal preconditioner and with one block over both parameters:
+// it must reach (1, 1), stop on an optimality test (not the cap, not a collapsed radius), and rerun
+// bit for bit. Fails if the path's steps are not descent steps (the radius collapses: line_search), if
+// the preconditioner's solve is wrong (the steps stall far from (1, 1)) or if the stop never fires.
+TEST(LevenbergMarquardt, TrustRegionConjugateGradientsReachRosenbrocksMinimum) {
+  const Residuals f = [](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+    r.resize(2);
+    r << 10 * (x[1] - x[0] * x[0]), 1 - x[0];
+    if (Jt) {
+      Jt->resize(2, 2);
+      *Jt << -20 * x[0], -1, 10, 0;
+    }
+    return true;
+  };
+  for (const std::vector<std::vector<int>>& blocks : {std::vector<std::vector<int>>{}, std::vector<std::vector<int>>{{0, 1}}}) {
+    LmOptions o;
+    o.cg_iterations = 2;
+    o.blocks = blocks;
+    Eigen::VectorXd x(2), again(2);
+    x << -1.2, 1;
+    again = x;
+    const OptimResult r = levenberg_marquardt(f, x, o);
+    levenberg_marquardt(f, again, o);
+    EXPECT_NEAR(x[0], 1, 1e-10) << blocks.size();
+    EXPECT_NEAR(x[1], 1, 1e-10) << blocks.size();
+    // converged_gradient: at the minimum no step predicts a reduction at all (the gradient is round-off).
+    EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+    EXPECT_LT(r.iterations, 100) << blocks.size();
+    EXPECT_EQ(x[0], again[0]);
+    EXPECT_EQ(x[1], again[1]);
+  }
+}
+
+// On a linear least-squares problem with as many conjugate-gradient products as parameters, the path's end
+// is the normal equations' solution (to rounding): one step reaches the minimum and the next test stops.
+// With blocks that split the parameters unevenly the preconditioned path must reach the same point. Fails
+// if the predicted reduction is not the model's (the stop fires early or never) or the blocks' gather and
+// scatter mix up parameters.
+TEST(LevenbergMarquardt, TrustRegionConjugateGradientsSolveLinearLeastSquares) {
+  Eigen::MatrixXd A(12, 5);
+  for (int i = 0; i < A.size(); ++i) A.data()[i] = std::sin(1.7 * i * i + 0.3);
+  Eigen::VectorXd b(12);
+  for (int i = 0; i < 12; ++i) b[i] = std::cos(0.9 * i);
+  const Residuals f = [&](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+    r = A * x - b;
+    if (Jt) *Jt = A.transpose();
+    return true;
+  };
+  const Eigen::VectorXd best = A.colPivHouseholderQr().solve(b);
+  for (const std::vector<std::vector<int>>& blocks :
+       {std::vector<std::vector<int>>{}, std::vector<std::vector<int>>{{3, 0}, {4, 1, 2}}, std::vector<std::vector<int>>{{2}}}) {
+    LmOptions o;
+    o.cg_iterations = 5;
+    o.cg_tolerance = 1e-12;
+    o.blocks = blocks;
+    Eigen::VectorXd x = Eigen::VectorXd::Zero(5);
+    const OptimResult r = levenberg_marquardt(f, x, o);
+    EXPECT_NEAR((A * x - b).squaredNorm(), (A * best - b).squaredNorm(), 1e-12) << blocks.size();
+    EXPECT_LE((x - best).cwiseAbs().maxCoeff(), 1e-8) << blocks.size();
+    EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+    EXPECT_LE(r.iterations, 2) << blocks.size();
+  }
+}
+
 }  // namespace
 }  // namespace pinnbake::nn
