@@ -538,7 +538,10 @@ TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProbl
   t.optimizer = s.optimizer;
   t.lm_iterations = s.lm_iterations;
   t.lm_tolerance = s.lm_tolerance;
-  t.lm_cg_iterations = s.lm_cg_iterations;
+  // The continuous windows keep the exact normal equations (576 x 660, cheap enough): they do not start
+  // near a minimum, and the trust-region steps stalled there far off (6-14 % of the length from the
+  // integrator against 2.5 %, bench/README.md RopeModels).
+  t.lm_cg_iterations = s.model == RopeModel::continuous ? 0 : s.lm_cg_iterations;
   t.lm_cg_tolerance = s.lm_cg_tolerance;
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;

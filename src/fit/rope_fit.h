@@ -88,9 +88,10 @@ struct RopeSettings {
   // LeastSquares: every term of both rope models is a sum of squares), stopping on its optimality test
   // (lm_tolerance) or the field's movement; lbfgs, L-BFGS on the mean loss, stopping on the field's movement
   // or a loss plateau (keyed_loss_tolerance). Soft keys (a penalty outside the form) train with L-BFGS.
-  // L-BFGS stays the default: lm's trust-region steps (lm_cg_iterations) take a segment chain in ~4 times
-  // L-BFGS's CPU and a learning chain in 3-6 times (bench/README.md RopeModels, RopeLearn), over the
-  // 0.5 s per 2 s chain the learning chains must meet.
+  // L-BFGS stays the default: lm takes a segment chain in ~15 times L-BFGS's CPU and a learning chain in
+  // 4-15 times (bench/README.md RopeModels, RopeLearn), over the 0.5 s per 2 s chain they must meet, and
+  // its windows end on its loss-plateau rule (nn::LmOptions::patience), not on the Gauss-Newton test: at
+  // their loss floor the Gauss-Newton step still predicts 2-5 % of the loss and the steps fall short of it.
   Optimizer optimizer = Optimizer::lbfgs;
   int lm_iterations = 100;      // per window
   // nn::LmOptions::tolerance: a window stops when a step's predicted reduction (the Gauss-Newton
@@ -99,12 +100,11 @@ struct RopeSettings {
   // 1e-4 then polished that floor for ~28 iterations per window for the same chain (bench/README.md
   // RopeModels).
   double lm_tolerance = 1e-2;
-  // lm's steps: > 0, the trust-region form with Steihaug's conjugate gradients (nn::LmOptions::cg_iterations,
-  // at most this many products with the Jacobian per step, preconditioned per neuron), its stop the
-  // Gauss-Newton step's predicted reduction at the current point; 0, the exact damped normal equations. A
-  // segment window's system is 1,344 residuals by 1,103 weights: forming and factoring its normal matrix
-  // cost ~100 ms per step where 20 products cost ~10 (bench/README.md RopeModels); more products buy
-  // little (50: the same momentum loss to 3 %, 1.4x the time).
+  // lm's steps on the segment model: > 0, the trust-region form with Steihaug's conjugate gradients
+  // (nn::LmOptions::cg_iterations: at most this many products with the Jacobian per step, preconditioned
+  // per neuron); 0, the exact damped normal equations (the continuous model's always). A segment window's
+  // system is 1,344 residuals by 1,103 weights: forming and factoring its normal matrix cost ~150 ms per
+  // step where 20 products cost ~10 (bench/README.md RopeModels).
   int lm_cg_iterations = 20;
   double lm_cg_tolerance = 1e-2;  // nn::LmOptions::cg_tolerance
   int lbfgs_iterations = 1000;  // per window

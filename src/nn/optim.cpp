@@ -357,6 +357,8 @@ constexpr double kGrow = 2;
 // Columns of Jt per chunk of the preconditioner's and the conjugate gradients' passes: 64 columns of a
 // thousand weights are ~0.5 MB, within the L2 cache.
 constexpr Eigen::Index kChunk = 64;
+// The optimality test's path: at most this many times LmOptions::cg_iterations products (see the solver).
+constexpr int kConfirmProducts = 5;
 // A trust radius this far below the full Gauss-Newton path's length admits no step (StopReason::line_search).
 constexpr double kMinRadius = 1e-16;
 
@@ -515,7 +517,15 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
     // cg_tolerance, or as far as cg_iterations took it) predicts less than `tolerance` of the loss. The
     // step is still taken if it lowers the loss, then the solver stops.
     Jstep.noalias() = Jt.transpose() * path.z.back();
-    const bool optimal = L - (r + Jstep).squaredNorm() <= o.tolerance * L;
+    bool optimal = L - (r + Jstep).squaredNorm() <= o.tolerance * L;
+    if (optimal && !path.interior) {
+      // A path cut by its cap predicts less than the Gauss-Newton step would: before it may stop the
+      // solver, it is run on (kConfirmProducts times the cap) to the model's minimiser and tested again.
+      path.run(Jt, g, M, kConfirmProducts * o.cg_iterations, o.cg_tolerance);
+      Jstep.noalias() = Jt.transpose() * path.z.back();
+      optimal = L - (r + Jstep).squaredNorm() <= o.tolerance * L;
+    }
+    optimal = optimal && path.interior;
     if (optimal) radius = HUGE_VAL;
     for (bool accepted = false; !accepted;) {
       bool boundary = false;

@@ -66,9 +66,10 @@ struct LmOptions {
   // residual of cg_tolerance of the gradient), preconditioned by the Gram blocks of `blocks` (index sets of
   // parameters, e.g. one per neuron: its incoming weights and bias) and J^T J's diagonal elsewhere; a
   // rejected step shortens the same path, so no solve is repeated. No normal matrix is formed or factored,
-  // which for a thousand weights and residuals costs far more than the products. The stop is the same
-  // optimality test on a step inside the radius (the model's minimiser): its predicted reduction below
-  // `tolerance` of |r|^2.
+  // which for a thousand weights and residuals costs far more than the products. Its optimality test is
+  // taken at the current point on the model's minimiser (the path run to cg_tolerance; a path its cap cut
+  // short that passes is run on to five times the cap first, as a truncated path under-predicts): its
+  // predicted reduction below `tolerance` of |r|^2. The `patience` rule holds as above.
   int cg_iterations = 0;
   double cg_tolerance = 1e-2;
   std::vector<std::vector<int>> blocks;

@@ -213,11 +213,11 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
 
 // Path: as the test above with the windows trained by Levenberg-Marquardt (RopeSettings::optimizer lm,
 // its default trust-region steps by Steihaug's conjugate gradients): the values are learned as closely, no
-// L-BFGS iteration runs and no window caps: each stops when the Gauss-Newton step at its point predicts
-// less than RopeSettings::lm_tolerance of its loss, after a few steps (measured: 54 iterations for the 16
-// windows, 30.0034 m/s, 1.99978/s). Fails when the trainer leaves the least-squares form (L-BFGS runs), a
-// window runs to its cap, or the Jacobian (taken point by point through the window's map) is wrong enough
-// to stall or misdirect the steps (the values then miss the truth).
+// L-BFGS iteration runs and no window caps: each ends on lm's own stop after a few steps (measured: 86
+// iterations for the 16 windows, 30.0034 m/s, 1.99983/s, 0.0030 % from the truth). Fails when the trainer
+// leaves the least-squares form (L-BFGS runs), a window runs to its cap, or the Jacobian (taken point by
+// point through the window's map) is wrong enough to stall or misdirect the steps (the values then miss
+// the truth).
 TEST(RopeFit, LevenbergMarquardtLearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   // Iterations per window well below RopeSettings::lm_iterations (100): the windows stop on the test.
   constexpr int kLmItersPerWindow = 10;
@@ -475,8 +475,8 @@ TEST(RopeFit, TrainedChainStaysOutOfACollider) {
 
 // Levenberg-Marquardt on the rope's least-squares form (RopeSettings::optimizer lm) trains the windows
 // of a 3-node chain swinging from its top for 0.5 s (two windows on the integrator's chain) to the chain
-// L-BFGS reaches: the report names it, no L-BFGS iteration runs, every window ends on the optimality test
-// before its cap (measured: 4 iterations in all, the same 0.0095 % from the integrator and momentum loss
+// L-BFGS reaches: the report names it, no L-BFGS iteration runs, every window ends on lm's own stop
+// before its cap (measured: 6 iterations in all, the same 0.0095 % from the integrator and momentum loss
 // as L-BFGS's 80), the chain stays on the integrator. Fails when the trainer does not take the form (then
 // L-BFGS runs), a window caps, or the Jacobian is wrong enough to stall the steps.
 TEST(RopeFit, LevenbergMarquardtWindowsTrainTheChain) {
