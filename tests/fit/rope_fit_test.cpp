@@ -211,6 +211,39 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
 }
 
+// Path: as the test above with the windows trained by Levenberg-Marquardt (RopeSettings::optimizer lm,
+// its default trust-region steps by Steihaug's conjugate gradients): the values are learned as closely, no
+// L-BFGS iteration runs and no window caps: each ends on lm's own stop after a few steps (measured: 86
+// iterations for the 16 windows, 30.0034 m/s, 1.99983/s, 0.0030 % from the truth). Fails when the trainer
+// leaves the least-squares form (L-BFGS runs), a window runs to its cap, or the Jacobian (taken point by
+// point through the window's map) is wrong enough to stall or misdirect the steps (the values then miss
+// the truth).
+TEST(RopeFit, LevenbergMarquardtLearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
+  // Iterations per window well below RopeSettings::lm_iterations (100): the windows stop on the test.
+  constexpr int kLmItersPerWindow = 10;
+  constexpr int kWindows = 16;  // 2 s of keys every 0.125 s
+  const RopeSettings truth = learning_truth();
+  RopeSettings s = learning_fit(KeyMode::exact);
+  s.optimizer = Optimizer::lm;
+  const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
+  const RopeFit fit = fit_rope(p, s);
+  ASSERT_TRUE(fit.curve) << fit.report.message;
+  const double d = distance_to(fit, p, truth);
+  std::printf("lm learned c = %.4f m/s, gamma = %.5f /s: %.2f s, %d lm its, capped %d, %.4f %% from the truth\n",
+              fit.report.value("wave_speed"), fit.report.value("damping"), fit.report.seconds, fit.report.lm_iterations,
+              fit.report.capped, 100 * d / kLength);
+  EXPECT_EQ(fit.report.optimizer, "levenberg-marquardt");
+  EXPECT_EQ(fit.report.lbfgs_iterations, 0);
+  EXPECT_GT(fit.report.lm_iterations, 0);
+  EXPECT_LT(fit.report.lm_iterations, kLmItersPerWindow * kWindows);
+  EXPECT_FALSE(fit.report.capped);
+  EXPECT_NEAR(fit.report.value("wave_speed"), truth.wave_speed, 0.015);
+  EXPECT_NEAR(fit.report.value("damping"), truth.damping, 0.002);
+  EXPECT_LT(fit.report.max_key_miss, 1e-6);
+  EXPECT_LT(d, 0.00015 * kLength);
+  EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
+}
+
 // Path: trained, learned wave speed and damping, exact keys on one or two nodes below the top (the bottom;
 // the middle and the bottom) every 0.125 s from the truth integrator, the fit started at 50 m/s, 1/s. No
 // window's keys cover every node, so the chain's values start at the integrator's least-squares fit to
@@ -442,8 +475,8 @@ TEST(RopeFit, TrainedChainStaysOutOfACollider) {
 
 // Levenberg-Marquardt on the rope's least-squares form (RopeSettings::optimizer lm) trains the windows
 // of a 3-node chain swinging from its top for 0.5 s (two windows on the integrator's chain) to the chain
-// L-BFGS reaches: the report names it, no L-BFGS iteration runs, every window ends on the optimality test
-// before its cap (measured: 4 iterations in all, the same 0.0095 % from the integrator and momentum loss
+// L-BFGS reaches: the report names it, no L-BFGS iteration runs, every window ends on lm's own stop
+// before its cap (measured: 6 iterations in all, the same 0.0095 % from the integrator and momentum loss
 // as L-BFGS's 80), the chain stays on the integrator. Fails when the trainer does not take the form (then
 // L-BFGS runs), a window caps, or the Jacobian is wrong enough to stall the steps.
 TEST(RopeFit, LevenbergMarquardtWindowsTrainTheChain) {
