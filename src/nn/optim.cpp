@@ -369,7 +369,6 @@ struct BlockPreconditioner {
   Eigen::VectorXd diagonal;  // J J^T's diagonal (with the ridge) for the parameters in no block, else 0
 
   void build(const Eigen::MatrixXd& Jt, const std::vector<std::vector<int>>& given) {
-    const Eigen::Index P = Jt.rows();
     blocks = given;
     const Eigen::VectorXd d = Jt.rowwise().squaredNorm();
     const double ridge = kPreconditionRidge * std::max(d.maxCoeff(), 1e-300);
