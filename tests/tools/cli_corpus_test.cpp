@@ -38,11 +38,7 @@ struct Group {
   std::vector<corpus::Track> tracks;
 };
 
-// volatile: GCC 12 at -O3 was seen to fold this double -> float -> double round trip away.
-float f32(double x) {
-  volatile float f = static_cast<float>(x);
-  return f;
-}
+float f32(double x) { return static_cast<float>(x); }
 
 // A glTF with one node per track (named as it), each animated on translation or rotation in a clip of its
 // own (a clip spans its longest track: a shorter one would hold its end pose there, another objective);
