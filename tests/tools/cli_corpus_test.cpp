@@ -8,7 +8,7 @@
 // oracle's. Path: trained (variable projection), checked per node in the report.
 #include <gtest/gtest.h>
 
-#include <cstring>
+#include <algorithm>
 
 #include "../../tools/corpus.h"
 #include "cli_util.h"
@@ -22,7 +22,7 @@ namespace {
 // The corpus's acceptance: in units of a track's extent S (fit/problem.h Scaling), radians on rotations.
 constexpr double kAcceptance = 1e-4;
 // Cubic output within this of the fitted curve (scene units, radians): far below the acceptance on the
-// smallest extent here (0.1 m), so what three plays is the fit.
+// smallest extent here (0.26 rad), so what three plays is the fit.
 constexpr double kOutputTolerance = 1e-6;
 // The oracle's curve grid: its default (2048 cells) is itself up to 1.6e-4 off on the stiffest tracks.
 constexpr int kOracleCells = 8192;
