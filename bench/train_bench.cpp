@@ -346,12 +346,9 @@ int main(int argc, char** argv) {
       const auto start = std::chrono::steady_clock::now();
       fit::Optimum opt = fit::spring_optimum(keys, os);
       if (opt.valid) {
-        fit::OracleSpring at = os;
-        at.omega2 = opt.omega2, at.gamma = opt.gamma, at.anchor = opt.anchor;
-        at.learn_omega = at.learn_gamma = at.learn_anchor = false;
         fit::OracleOptions fine;
         fine.cells = kOracleCurveCells;
-        const fit::Optimum curve = fit::spring_curve(keys, at, fine);
+        const fit::Optimum curve = fit::spring_curve_at(keys, os, opt, fine);
         if (curve.valid) opt.tau = curve.tau, opt.y = curve.y, opt.objective = curve.objective;
       }
       const double oracle_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

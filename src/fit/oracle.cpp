@@ -417,4 +417,11 @@ Optimum spring_optimum(const std::vector<UnitKey>& keys, const OracleSpring& spr
   return out;
 }
 
+Optimum spring_curve_at(const std::vector<UnitKey>& keys, const OracleSpring& spring, const Optimum& optimum, const OracleOptions& options) {
+  OracleSpring at = spring;
+  at.omega2 = optimum.omega2, at.gamma = optimum.gamma, at.anchor = optimum.anchor;
+  at.learn_omega = at.learn_gamma = at.learn_anchor = false;
+  return spring_curve(keys, at, options);
+}
+
 }  // namespace pinnbake::fit

@@ -74,5 +74,8 @@ struct Optimum {
 Optimum spring_curve(const std::vector<UnitKey>& keys, const OracleSpring& spring, const OracleOptions& options = {});
 // The optimum over the learned parameters too (learn_omega, learn_gamma, learn_anchor).
 Optimum spring_optimum(const std::vector<UnitKey>& keys, const OracleSpring& spring, const OracleOptions& options = {});
+// The optimal curve at an optimum's stiffness, damping and anchor, held fixed, on `options`' grid: the
+// curve of a search made on a coarser grid (spring's gravity as given).
+Optimum spring_curve_at(const std::vector<UnitKey>& keys, const OracleSpring& spring, const Optimum& optimum, const OracleOptions& options);
 
 }  // namespace pinnbake::fit

@@ -489,6 +489,28 @@ struct SteihaugPath {
   }
 };
 
+// Both forms' end of an accepted step: the residuals and Jacobian at the new point, the callback, the
+// patience rule. True: stop, with res.reason set.
+bool next_iteration(const Residuals& f, const Eigen::VectorXd& x, double L, int quiet, const LmOptions& o,
+                    const IterationCallback& callback, Eigen::VectorXd& r, Eigen::MatrixXd& Jt, OptimResult& res) {
+  ++res.iterations;
+  res.loss = L;
+  ++res.evaluations;
+  if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
+    res.reason = StopReason::non_finite;
+    return true;
+  }
+  if (callback && !callback(res.iterations - 1, L)) {
+    res.reason = StopReason::callback;
+    return true;
+  }
+  if (quiet >= o.patience) {
+    res.reason = StopReason::converged_loss;
+    return true;
+  }
+  return false;
+}
+
 // LmOptions::cg_iterations > 0: the trust-region form of Levenberg-Marquardt with Steihaug's truncated
 // conjugate gradients for the step (Nocedal & Wright, algorithms 4.1 and 7.2).
 OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const LmOptions& o, const IterationCallback& callback) {
@@ -572,21 +594,7 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
         return res;
       }
     }
-    ++res.iterations;
-    res.loss = L;
-    ++res.evaluations;
-    if (!f(x, r, &Jt) || !r.allFinite()) {  // f says false for a non-finite Jacobian (Residuals)
-      res.reason = StopReason::non_finite;
-      return res;
-    }
-    if (callback && !callback(res.iterations - 1, L)) {
-      res.reason = StopReason::callback;
-      return res;
-    }
-    if (quiet >= o.patience) {
-      res.reason = StopReason::converged_loss;
-      return res;
-    }
+    if (next_iteration(f, x, L, quiet, o, callback, r, Jt, res)) return res;
   }
   res.reason = StopReason::iterations;
   res.loss = L;
@@ -657,21 +665,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
         }
       }
     }
-    ++res.iterations;
-    res.loss = L;
-    ++res.evaluations;
-    if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
-      res.reason = StopReason::non_finite;
-      return res;
-    }
-    if (callback && !callback(res.iterations - 1, L)) {
-      res.reason = StopReason::callback;
-      return res;
-    }
-    if (quiet >= o.patience) {
-      res.reason = StopReason::converged_loss;
-      return res;
-    }
+    if (next_iteration(f, x, L, quiet, o, callback, r, Jt, res)) return res;
   }
   res.reason = StopReason::iterations;
   res.loss = L;

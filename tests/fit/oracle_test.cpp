@@ -109,6 +109,25 @@ TEST(Oracle, StiffnessToZeroMatchesLeastBending) {
 
 // Off any spring: the grid's error is O(h^2), so doubling the cells moves the curve by about 3/4 of its
 // error; both stay far below the 1e-4 the trained fits are judged at.
+// spring_curve_at is spring_curve at the optimum's parameters, held fixed: the same solve, bit for bit.
+TEST(Oracle, CurveAtAnOptimumIsTheCurveAtItsParameters) {
+  std::vector<UnitKey> keys(4);
+  for (int k = 0; k < 4; ++k) keys[static_cast<std::size_t>(k)].tau = k / 3.0, keys[static_cast<std::size_t>(k)].y = Eigen::Vector3d(k * k, 1 - k, 0.5 * k);
+  OracleSpring s;
+  s.learn_omega = s.learn_gamma = s.learn_anchor = true;
+  Optimum optimum;
+  optimum.omega2 = 7, optimum.gamma = 0.3, optimum.anchor = Eigen::Vector3d(0.1, -0.2, 0.3);
+  OracleSpring fixed;
+  fixed.omega2 = 7, fixed.gamma = 0.3, fixed.anchor = optimum.anchor;
+  OracleOptions o;
+  o.cells = 256;
+  const Optimum a = spring_curve_at(keys, s, optimum, o), b = spring_curve(keys, fixed, o);
+  ASSERT_TRUE(a.valid && b.valid);
+  EXPECT_EQ(a.y, b.y);
+  EXPECT_EQ(a.omega2, 7);
+  EXPECT_LT((a.anchor - optimum.anchor).norm(), 1e-15);  // a given anchor comes back through the extrapolation
+}
+
 TEST(Oracle, TheGridConvergesOffASpring) {
   const std::vector<UnitKey> keys{position(0, Eigen::Vector3d(0, 0, 0)), position(0.3, Eigen::Vector3d(1, 0.5, 0)),
                                   position(0.45, Eigen::Vector3d(-0.5, 1, 0.2)), position(0.8, Eigen::Vector3d(0.2, -1, 0)),

@@ -863,12 +863,9 @@ TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSized
   const Optimum best = spring_optimum(c.keys, c.spring);
   ASSERT_TRUE(best.valid);
   // The oracle's curve at its optimum's physics on the corpus grid (its search's grid is coarser).
-  OracleSpring at = c.spring;
-  at.omega2 = best.omega2, at.gamma = best.gamma;
-  at.learn_omega = at.learn_gamma = at.learn_anchor = false;
   OracleOptions oo;
   oo.cells = kCorpusOracleCells;
-  const Optimum o = spring_curve(c.keys, at, oo);
+  const Optimum o = spring_curve_at(c.keys, c.spring, best, oo);
   ASSERT_TRUE(o.valid);
   EXPECT_LT(oracle_distance(c, o), 1e-4);
   EXPECT_LT(std::abs(c.spring.omega2 / best.omega2 - 1), 1e-3);

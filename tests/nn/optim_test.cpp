@@ -353,10 +353,9 @@ TEST(Optim, RerunsAreBitIdentical) {
 namespace pinnbake::nn {
 namespace {
 
-// Rosenbrock as residuals r = (10 (x1 - x0^2), 1 - x0): a zero-residual problem Gauss-Newton solves to the
-// rounding; LM must reach (1, 1) and stop by its own test, far below its cap.
-TEST(LevenbergMarquardt, RosenbrockResidualsReachOneOneAndConverge) {
-  const Residuals f = [](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+// Rosenbrock as residuals r = (10 (x1 - x0^2), 1 - x0), minimum 0 at (1, 1).
+Residuals rosenbrock() {
+  return [](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
     r.resize(2);
     r << 10 * (x[1] - x[0] * x[0]), 1 - x[0];
     if (Jt) {
@@ -365,6 +364,29 @@ TEST(LevenbergMarquardt, RosenbrockResidualsReachOneOneAndConverge) {
     }
     return true;
   };
+}
+
+// A linear least-squares problem A x = b of `rows` residuals in 5 parameters.
+struct Linear {
+  Eigen::MatrixXd A;
+  Eigen::VectorXd b;
+  explicit Linear(int rows) : A(rows, 5), b(rows) {
+    for (int i = 0; i < A.size(); ++i) A.data()[i] = std::sin(1.7 * i * i + 0.3);  // i^2: an arithmetic progression would give rank 2
+    for (int i = 0; i < rows; ++i) b[i] = std::cos(0.9 * i);
+  }
+  Residuals residuals() const {
+    return [this](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+      r = A * x - b;
+      if (Jt) *Jt = A.transpose();
+      return true;
+    };
+  }
+};
+
+// Rosenbrock as residuals r = (10 (x1 - x0^2), 1 - x0): a zero-residual problem Gauss-Newton solves to the
+// rounding; LM must reach (1, 1) and stop by its own test, far below its cap.
+TEST(LevenbergMarquardt, RosenbrockResidualsReachOneOneAndConverge) {
+  const Residuals f = rosenbrock();
   Eigen::VectorXd x(2);
   x << -1.2, 1;
   const OptimResult r = levenberg_marquardt(f, x, LmOptions{});
@@ -378,15 +400,10 @@ TEST(LevenbergMarquardt, RosenbrockResidualsReachOneOneAndConverge) {
 // a wide one): the minimiser is the normal equations' solution, in a few steps.
 TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
   for (int rows : {12, 3}) {
-    Eigen::MatrixXd A(rows, 5);
-    for (int i = 0; i < A.size(); ++i) A.data()[i] = std::sin(1.7 * i * i + 0.3);  // i^2: an arithmetic progression would give rank 2
-    Eigen::VectorXd b(rows);
-    for (int i = 0; i < rows; ++i) b[i] = std::cos(0.9 * i);
-    const Residuals f = [&](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
-      r = A * x - b;
-      if (Jt) *Jt = A.transpose();
-      return true;
-    };
+    const Linear problem(rows);
+    const Eigen::MatrixXd& A = problem.A;
+    const Eigen::VectorXd& b = problem.b;
+    const Residuals f = problem.residuals();
     Eigen::VectorXd x = Eigen::VectorXd::Zero(5);
     const OptimResult r = levenberg_marquardt(f, x, LmOptions{});
     // The minimum-residual value (for the wide case: any exact solution has residual 0).
@@ -402,15 +419,7 @@ TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
 // bit for bit. Fails if the path's steps are not descent steps (the radius collapses: line_search), if
 // the preconditioner's solve is wrong (the steps stall far from (1, 1)) or if the stop never fires.
 TEST(LevenbergMarquardt, TrustRegionConjugateGradientsReachRosenbrocksMinimum) {
-  const Residuals f = [](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
-    r.resize(2);
-    r << 10 * (x[1] - x[0] * x[0]), 1 - x[0];
-    if (Jt) {
-      Jt->resize(2, 2);
-      *Jt << -20 * x[0], -1, 10, 0;
-    }
-    return true;
-  };
+  const Residuals f = rosenbrock();
   for (const std::vector<std::vector<int>>& blocks : {std::vector<std::vector<int>>{}, std::vector<std::vector<int>>{{0, 1}}}) {
     LmOptions o;
     o.cg_iterations = 2;
@@ -436,15 +445,10 @@ TEST(LevenbergMarquardt, TrustRegionConjugateGradientsReachRosenbrocksMinimum) {
 // if the predicted reduction is not the model's (the stop fires early or never) or the blocks' gather and
 // scatter mix up parameters.
 TEST(LevenbergMarquardt, TrustRegionConjugateGradientsSolveLinearLeastSquares) {
-  Eigen::MatrixXd A(12, 5);
-  for (int i = 0; i < A.size(); ++i) A.data()[i] = std::sin(1.7 * i * i + 0.3);
-  Eigen::VectorXd b(12);
-  for (int i = 0; i < 12; ++i) b[i] = std::cos(0.9 * i);
-  const Residuals f = [&](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
-    r = A * x - b;
-    if (Jt) *Jt = A.transpose();
-    return true;
-  };
+  const Linear problem(12);
+  const Eigen::MatrixXd& A = problem.A;
+  const Eigen::VectorXd& b = problem.b;
+  const Residuals f = problem.residuals();
   const Eigen::VectorXd best = A.colPivHouseholderQr().solve(b);
   for (const std::vector<std::vector<int>>& blocks :
        {std::vector<std::vector<int>>{}, std::vector<std::vector<int>>{{3, 0}, {4, 1, 2}}, std::vector<std::vector<int>>{{2}}}) {

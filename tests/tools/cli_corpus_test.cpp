@@ -188,12 +188,9 @@ TEST_F(CliCorpus, ThreePlaysTrainedCorpusTracksOnTheOracleOptimum) {
       os.gravity = Eigen::Vector3d(tr.gravity[0], tr.gravity[1], tr.gravity[2]) * (sc.T * sc.T / sc.S);
       const fit::Optimum best = fit::spring_optimum(keys, os);
       ASSERT_TRUE(best.valid);
-      fit::OracleSpring at = os;
-      at.omega2 = best.omega2, at.gamma = best.gamma, at.anchor = best.anchor;
-      at.learn_omega = at.learn_gamma = at.learn_anchor = false;
       fit::OracleOptions fine;
       fine.cells = kOracleCells;
-      const fit::Optimum curve = fit::spring_curve(keys, at, fine);
+      const fit::Optimum curve = fit::spring_curve_at(keys, os, best, fine);
       ASSERT_TRUE(curve.valid);
       // The learned physics against the oracle's (an optimum at zero stiffness: the stiffness's distance
       // from it relative to 1).
