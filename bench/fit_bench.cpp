@@ -155,7 +155,8 @@ void StopArgs(benchmark::internal::Benchmark* b) {
 // The rope acceptance chain: 8 nodes 0.25 m apart hanging along -y, the top on
 // x = 0.25 (1 - cos(pi t)) over 2 s, default rope settings; one default fit per iteration. Args: c (m/s, 0 the
 // inextensible limit), base (1: the integrator baseline, the default; 0: without it, as before the
-// speed work), its (L-BFGS cap per window; 0: the default).
+// speed work), its (L-BFGS cap per window; 0: the default), lbfgs (1: the windows by L-BFGS,
+// RopeSettings::optimizer lbfgs; 0: the default, Gauss-Newton on the output layer where there is a baseline).
 fit::RopeProblem rope_chain() {
   fit::RopeProblem p;
   p.rest.assign(7, 0.25);
@@ -171,7 +172,8 @@ fit::RopeProblem rope_chain() {
   return p;
 }
 
-// One fit_rope per benchmark iteration; counters fit_ms (thread CPU per fit) and lbfgs_iters.
+// One fit_rope per benchmark iteration; counters fit_ms (thread CPU per fit), lbfgs_iters, lm_iters, windows
+// and optimal (the windows that stopped on lm's optimality test).
 fit::RopeFit timed_rope_fit(benchmark::State& state, const fit::RopeProblem& p, const fit::RopeSettings& s) {
   double fit_s = 0;
   int runs = 0;
@@ -185,6 +187,8 @@ fit::RopeFit timed_rope_fit(benchmark::State& state, const fit::RopeProblem& p, 
   state.counters["fit_ms"] = 1e3 * fit_s / runs;
   state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
   state.counters["lm_iters"] = f.report.lm_iterations;
+  state.counters["optimal"] = f.optimal_windows;
+  state.counters["windows"] = f.windows;
   return f;
 }
 
@@ -195,6 +199,7 @@ void RopeFit(benchmark::State& state) {
   else s.inextensible = true;
   s.baseline = state.range(1) != 0;
   if (state.range(2) > 0) s.lbfgs_iterations = static_cast<int>(state.range(2));
+  if (state.range(3) != 0) s.optimizer = fit::Optimizer::lbfgs;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["evals"] = f.report.evaluations;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
@@ -212,9 +217,10 @@ void RopeFit(benchmark::State& state) {
 // L-BFGS moving them with the network); moved, 1: the bottom's key at t = 1 s moved by hand 1 cm sideways,
 // off every integrator's path; loss_stop, 1 (the default): keyed windows on the baseline also stop when
 // their loss stops falling (RopeSettings::keyed_loss_tolerance), 0: the field stop alone (the baseline);
-// opt, the windows' optimiser (RopeSettings::optimizer): 0 L-BFGS, 1 Levenberg-Marquardt on the exact normal
-// equations (RopeSettings::lm_cg_iterations 0), 2 Levenberg-Marquardt as a trust region with Steihaug's
-// conjugate gradients (lm's default).
+// opt, the windows' optimiser (RopeSettings::optimizer): 0 L-BFGS, 1 Levenberg-Marquardt over every weight on
+// the exact normal equations (RopeSettings::lm_output_layer false, lm_cg_iterations 0), 2 the same as a
+// trust region with Steihaug's conjugate gradients, 3 Gauss-Newton on the output layer and the physics
+// (lm_output_layer, the default).
 // Counters: distance_pct to the integrator at the learned values, truth_pct to the one that made the keys.
 void RopeLearn(benchmark::State& state) {
   fit::RopeProblem p = rope_chain();
@@ -238,7 +244,8 @@ void RopeLearn(benchmark::State& state) {
   s.shoot_parameters = state.range(1) != 0;
   if (state.range(3) == 0) s.keyed_loss_tolerance = 1e-12;
   s.optimizer = state.range(4) != 0 ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
-  if (state.range(4) == 1) s.lm_cg_iterations = 0;  // the exact normal equations
+  if (state.range(4) == 1 || state.range(4) == 3) s.lm_cg_iterations = 0;  // the exact normal equations
+  s.lm_output_layer = state.range(4) == 3;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
   state.counters["distance_pct"] = 100 * f.integrator_distance / 1.75;
@@ -259,16 +266,19 @@ void RopeLearn(benchmark::State& state) {
 }
 
 // The two rope models (fit/rope_fit.h RopeModel) on the RopeFit chain at 50 m/s, default settings, side by
-// side. Args: model (0 segment, the default; 1 continuous), opt (the windows' optimiser: 0 L-BFGS, the
-// default, 1 Levenberg-Marquardt on the exact normal equations, 2 its trust-region form with Steihaug's
-// conjugate gradients, lm's default), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0 the default, 1e-2). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
+// side. Args: model (0 segment, the default; 1 continuous), opt (the windows' optimiser: 0 L-BFGS, 1
+// Levenberg-Marquardt over every weight on the exact normal equations, 2 the same as a trust region with
+// Steihaug's conjugate gradients, 3 Gauss-Newton on the output layer, RopeSettings::lm_output_layer, the
+// default; the continuous windows train by L-BFGS under it), tol (lm: RopeSettings::lm_tolerance 10^-tol; 0
+// the default, 1e-2). Counters: distance_pct to the integrator, stretch, top_miss (the top's distance from
 // its motion over 240 frames, m).
 void RopeModels(benchmark::State& state) {
   const fit::RopeProblem p = rope_chain();
   fit::RopeSettings s;
   s.model = state.range(0) == 0 ? fit::RopeModel::segment : fit::RopeModel::continuous;
   s.optimizer = state.range(1) != 0 ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
-  if (state.range(1) == 1) s.lm_cg_iterations = 0;  // the exact normal equations
+  if (state.range(1) == 1 || state.range(1) == 3) s.lm_cg_iterations = 0;  // the exact normal equations
+  s.lm_output_layer = state.range(1) == 3;
   if (state.range(2) > 0) s.lm_tolerance = std::pow(10.0, -static_cast<double>(state.range(2)));
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped;
@@ -292,8 +302,9 @@ void RopeModels(benchmark::State& state) {
 // A VRM hair: 4 joints 0.06 m apart hanging from a head that turns +-40 degrees about +y (sin^3(pi t), 2 s,
 // then 0.5 s still), VRM settings stiffness 1, gravityPower 0.5, dragForce 0.4 as bake/vrm.h maps them: a
 // following chain with the spring-bone forces (physics/spring_bone.h), the wave speed that holds its bones.
-// Arg vrm: 1 that model, 0 the plain inextensible rope with the same damping and gravity (the rope as it
-// baked a spring before, for the cost side by side).
+// Args: vrm, 1 that model, 0 the plain inextensible rope with the same damping and gravity (the rope as it
+// baked a spring before, for the cost side by side); lbfgs, 1 the windows by L-BFGS (RopeSettings::optimizer
+// lbfgs), 0 the default.
 void VrmChain(benchmark::State& state) {
   const double l = 0.06, d = 0.4, gamma = -60 * std::log1p(-d), gain = gamma / d;
   const Eigen::Vector3d root(0, 0.06, -0.13);  // in the head's frame, the head at (0, 1.5, 0)
@@ -332,6 +343,7 @@ void VrmChain(benchmark::State& state) {
   } else {
     s.inextensible = true;
   }
+  if (state.range(1) != 0) s.optimizer = fit::Optimizer::lbfgs;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped ? 1 : 0;
   state.counters["distance_pct"] = 100 * f.integrator_distance / (3 * l);
@@ -341,18 +353,21 @@ void VrmChain(benchmark::State& state) {
 BENCHMARK(ToAccuracy)->Apply(Args);
 BENCHMARK(DefaultFit)->Apply(StopArgs);
 BENCHMARK(RopeFit)
-    ->ArgNames({"c", "base", "its"})
-    ->Args({50, 0, 0})
-    ->Args({50, 1, 0})
-    ->Args({150, 0, 0})
-    ->Args({150, 1, 0})
-    ->Args({0, 0, 0})
-    ->Args({0, 1, 0})
+    ->ArgNames({"c", "base", "its", "lbfgs"})
+    ->Args({50, 0, 0, 0})
+    ->Args({50, 1, 0, 0})
+    ->Args({50, 1, 0, 1})
+    ->Args({150, 0, 0, 0})
+    ->Args({150, 1, 0, 0})
+    ->Args({150, 1, 0, 1})
+    ->Args({0, 0, 0, 0})
+    ->Args({0, 1, 0, 0})
+    ->Args({0, 1, 0, 1})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 BENCHMARK(RopeModels)
     ->ArgNames({"model", "opt", "tol"})
-    ->ArgsProduct({{0, 1}, {0, 1, 2}, {0}})
+    ->ArgsProduct({{0, 1}, {0, 1, 2, 3}, {0}})
     ->ArgsProduct({{0, 1}, {1}, {4}})
     ->Args({1, 1, 1})
     ->Unit(benchmark::kMillisecond)
@@ -361,13 +376,14 @@ BENCHMARK(RopeLearn)
     ->ArgNames({"keyed", "shoot", "moved", "loss_stop", "opt"})
     ->ArgsProduct({{1, 2, 7}, {0, 1}, {0}, {0, 1}, {0}})
     ->Args({7, 1, 0, 1, 1})
-    ->ArgsProduct({{1, 2, 7}, {1}, {0}, {1}, {2}})
+    ->ArgsProduct({{1, 2, 7}, {1}, {0}, {1}, {2, 3}})
     ->Args({1, 1, 1, 1, 2})
+    ->Args({1, 1, 1, 1, 3})
     ->Args({1, 1, 1, 0, 0})
     ->Args({1, 1, 1, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
-BENCHMARK(VrmChain)->ArgName("vrm")->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(VrmChain)->ArgNames({"vrm", "lbfgs"})->ArgsProduct({{1, 0}, {0, 1}})->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 

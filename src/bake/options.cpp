@@ -128,8 +128,8 @@ std::vector<SettingSpec> make_specs() {
   add("optimizer", "varpro|lbfgs|lm", training, std::nullopt,
       "varpro: variable projection (the output layer of seeded tanh features solved exactly, stiffness, damping and a learned anchor by Gauss-Newton) "
       "and lm: Levenberg-Marquardt over the --width x --hidden-layers network, both on Gauss-Legendre collocation, need exact keys and no rest "
-      "length or energy term (else L-BFGS); lbfgs: L-BFGS on the mean loss; rope chains train their windows by L-BFGS, "
-      "or with lm by Levenberg-Marquardt on the rope's least-squares form (docs/rope.md)",
+      "length or energy term (else L-BFGS); lbfgs: L-BFGS on the mean loss; rope chains train their windows by Gauss-Newton "
+      "on the output layer of the rope's least-squares form (varpro and lm), or with lbfgs by L-BFGS (docs/rope.md)",
       [](NodeSettings& n, const json& v) {
         n.fit.optimizer = choice<fit::Optimizer>(v, {{"varpro", fit::Optimizer::varpro}, {"lbfgs", fit::Optimizer::lbfgs}, {"lm", fit::Optimizer::lm}});
       },

@@ -312,8 +312,9 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
   fit::RopeSettings rs = out.settings.rope;
   rs.seed = out.settings.fit.seed;
   rs.lbfgs_iterations = out.settings.fit.lbfgs_iterations;
-  // lm: Levenberg-Marquardt on the rope's least-squares form; varpro (the springs' default) and lbfgs: L-BFGS.
-  rs.optimizer = out.settings.fit.optimizer == fit::Optimizer::lm ? fit::Optimizer::lm : fit::Optimizer::lbfgs;
+  // lbfgs: L-BFGS; varpro (the springs' default) and lm: the rope's default, Gauss-Newton on the output layer
+  // of the rope's least-squares form (fit/rope_fit.h RopeSettings::optimizer).
+  rs.optimizer = out.settings.fit.optimizer == fit::Optimizer::lbfgs ? fit::Optimizer::lbfgs : fit::Optimizer::lm;
   rs.max_seconds = out.settings.fit.max_seconds;
   rs.diagnostics = out.settings.fit.diagnostics;
   rs.baseline = out.settings.fit.baseline;

@@ -535,7 +535,10 @@ TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProbl
   t.network = s.network;
   t.seed = s.seed;
   t.lbfgs_iterations = s.lbfgs_iterations;
-  t.optimizer = s.optimizer;
+  // lm_output_layer: the segment model's windows on the integrator's chain; the others by L-BFGS
+  // (fit/rope_fit.h RopeSettings::lm_output_layer).
+  const bool random_features = s.optimizer == Optimizer::lm && s.lm_output_layer;
+  t.optimizer = random_features && (s.model == RopeModel::continuous || !window.baseline) ? Optimizer::lbfgs : s.optimizer;
   t.lm_iterations = s.lm_iterations;
   t.lm_tolerance = s.lm_tolerance;
   // The continuous windows keep the exact normal equations (576 x 660, cheap enough): they do not start
@@ -543,6 +546,8 @@ TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProbl
   // integrator against 2.5 %, bench/README.md RopeModels).
   t.lm_cg_iterations = s.model == RopeModel::continuous ? 0 : s.lm_cg_iterations;
   t.lm_cg_tolerance = s.lm_cg_tolerance;
+  t.lm_output_layer = s.lm_output_layer;
+  if (t.lm_output_layer) t.lm_cg_iterations = 0;  // a few hundred variables: the exact normal equations
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
   t.zero_output = window.zero_output;  // the network starts on the window's baseline, where it has one
@@ -852,6 +857,8 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     Trained t = train(setup.problem, wts);
     failed = t.failed;
     rep.capped = rep.capped || t.capped;
+    ++result.windows;
+    result.optimal_windows += t.optimal ? 1 : 0;
     rep.adam_iterations += t.adam_iterations;
     rep.lbfgs_iterations += t.lbfgs_iterations;
     rep.lm_iterations += t.lm_iterations;

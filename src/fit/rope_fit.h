@@ -84,15 +84,26 @@ struct RopeSettings {
   int points = 48;            // collocation points per window (jittered)
   nn::MlpShape network{1, 16, 3, 0};  // outputs are set from the chain
   std::uint64_t seed = 1;
-  // The windows' optimiser: lm, Levenberg-Marquardt on the model's least-squares form (physics/model.h
-  // LeastSquares: every term of both rope models is a sum of squares), stopping on its optimality test
-  // (lm_tolerance) or the field's movement; lbfgs, L-BFGS on the mean loss, stopping on the field's movement
-  // or a loss plateau (keyed_loss_tolerance). Soft keys (a penalty outside the form) train with L-BFGS.
-  // L-BFGS stays the default: lm takes a segment chain in ~15 times L-BFGS's CPU and a learning chain in
-  // 4-15 times (bench/README.md RopeModels, RopeLearn), over the 0.5 s per 2 s chain they must meet, and
-  // its windows end on its loss-plateau rule (nn::LmOptions::patience), not on the Gauss-Newton test: at
-  // their loss floor the Gauss-Newton step still predicts 2-5 % of the loss and the steps fall short of it.
-  Optimizer optimizer = Optimizer::lbfgs;
+  // The windows' optimiser: lm (the default), Levenberg-Marquardt on the model's least-squares form
+  // (physics/model.h LeastSquares: every term of both rope models is a sum of squares), stopping on its
+  // optimality test (lm_tolerance) or the field's movement; lbfgs, L-BFGS on the mean loss, stopping on the
+  // field's movement or a loss plateau (keyed_loss_tolerance). Soft keys (a penalty outside the form) train
+  // with L-BFGS. With lm_output_layer (the default) lm is Gauss-Newton on the output layer and the learned
+  // physics only (below); every default segment window then ends on the optimality test after 2-6 steps, at
+  // L-BFGS's distance from the integrator and its learned values, in 1.3-3.5 times its CPU and within the
+  // 0.5 s per 2 s chain (bench/README.md RopeModels, RopeLearn). Over every weight (lm_output_layer false)
+  // it took 4-18 times L-BFGS's CPU and its windows ended on the loss-plateau rule (nn::LmOptions::patience),
+  // not on the test: at their loss floor the Gauss-Newton step still predicted 2-5 % of the loss.
+  Optimizer optimizer = Optimizer::lm;
+  // lm trains the output layer and the learned physics only, the hidden layers held at their seeded start
+  // as random features (TrainSettings::lm_output_layer: the features' significant directions, exact damped
+  // normal equations whatever lm_cg_iterations): a window on the integrator's chain (`baseline` below)
+  // learns only a small correction, which those features carry. The other windows train by L-BFGS under
+  // this setting: those without the baseline (keys below the top with set physics: the network learns the
+  // whole motion there, and the features alone stretched the keyed-bottom chain of
+  // tests/fit/rope_fit_test.cpp to 6.9 % against L-BFGS's 2.8 %) and the continuous model's (its (tau, u)
+  // network has two inputs).
+  bool lm_output_layer = true;
   int lm_iterations = 100;      // per window
   // nn::LmOptions::tolerance: a window stops when a step's predicted reduction (the Gauss-Newton
   // decrement: the gradient in the Gauss-Newton metric) falls below this fraction of its loss. The
@@ -100,7 +111,7 @@ struct RopeSettings {
   // 1e-4 then polished that floor for ~28 iterations per window for the same chain (bench/README.md
   // RopeModels).
   double lm_tolerance = 1e-2;
-  // lm's steps on the segment model: > 0, the trust-region form with Steihaug's conjugate gradients
+  // lm's steps on the segment model over every weight: > 0, the trust-region form with Steihaug's conjugate gradients
   // (nn::LmOptions::cg_iterations: at most this many products with the Jacobian per step, preconditioned
   // per neuron); 0, the exact damped normal equations (the continuous model's always). A segment window's
   // system is 1,344 residuals by 1,103 weights: forming and factoring its normal matrix cost ~150 ms per
@@ -204,6 +215,8 @@ struct RopeFit {
   double integrator_distance = 0;   // max over nodes and frames of |x - x_ref|, world units
   double integrator_lag = 0;        // (see rope_lag) of the integrator
   double lag = 0;                   // of the fit
+  int windows = 0;                  // trained
+  int optimal_windows = 0;          // of them, stopped on lm's optimality test (Trained::optimal)
 };
 
 // The bottom's lag behind the top: the time shift (s) that best aligns the bottom's sideways motion with

@@ -1,5 +1,6 @@
 #include "fit/train.h"
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -63,6 +64,15 @@ void feature_init(const nn::MlpShape& shape, std::uint64_t seed, Eigen::Ref<Eige
     p[static_cast<Eigen::Index>(W) * D + i] = -slope * centre;
   }
 }
+
+// lm_output_layer keeps the last hidden layer's directions (singular vectors of its streams at the points)
+// above this fraction of the largest: the rope's random tanh features are nearly polynomials, their singular
+// values falling by about 10^1.5 per direction, and the rest cannot move the field.
+constexpr double kFeatureTolerance = 1e-9;
+// ... and starts its damping here (nn::LmOptions::initial_damping), not at 1e-3: the windows start near
+// their minimum, where the Gauss-Newton step is the step to take (1e-3 cut the learning windows' steps
+// short: 43 iterations for 16 windows of the bottom-keyed chain against 32, bench/fit_bench.cpp RopeLearn).
+constexpr double kOutputLayerDamping = 1e-7;
 
 // Snapshots for the waterfall: every iteration up to here, then geometrically spaced.
 constexpr int kDenseSnapshotIterations = 16;
@@ -181,14 +191,158 @@ class Trainer {
     return con_.linear_wrap(*c_.table, JN, 2, &jf_);
   }
 
+  // The weighted residuals of the model's LeastSquares at x into R (ls_ keeps their blocks).
+  bool point_residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R) {
+    evaluate(x.head(P_), c_, 2);
+    if (!model_.least_squares(c_.f, x.data() + P_, pr_.weights, &ls_)) return false;
+    const int n = c_.n, rows = ls_.rows;
+    R.resize(static_cast<Eigen::Index>(rows) * n);
+    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(rows) * j, rows) = root_weights_[j] * ls_.r.col(j);
+    return true;
+  }
+
+  // TrainSettings::lm_output_layer: the output layer's weights and bias start here in x (then the model's
+  // parameters).
+  Eigen::Index output_layer_start() const {
+    const nn::MlpShape& shape = net_.shape();
+    return P_ - static_cast<Eigen::Index>(shape.outputs) * (shape.width + 1);
+  }
+
+  // lm_output_layer's variables z = (C, theta): the output layer (O x (W + 1), weights then the bias
+  // column) is W0 + C B^T, W0 its start, B = U_r S_r^-1 from the SVD U S V^T of the last hidden layer's
+  // streams at the collocation points, r its directions above kFeatureTolerance of the largest (C is
+  // O x r, column-major); theta the model's parameters. The hidden layers are fixed, so the features are:
+  // taken once, at x.
+  Eigen::VectorXd start_output_layer(const Eigen::VectorXd& x) {
+    const nn::MlpShape& shape = net_.shape();
+    const int n = c_.net_n, S = c_.f.count(), O = shape.outputs, W = shape.width;
+    const Eigen::Index at = output_layer_start();
+    // Streams of the features at the points (row W the bias's: 1, then 0): the network without its output
+    // layer ends in the last hidden layer's pre-activations a (its parameters are x's first `at`), and the
+    // features are tanh(a), with h' = (1 - h^2) a', h'' = (1 - h^2) a'' - 2 h (1 - h^2) a'^2 in the input.
+    const nn::Mlp inner(nn::MlpShape{shape.inputs, W, shape.hidden_layers - 1, W});
+    nn::Workspace ws;
+    Eigen::MatrixXd a;
+    inner.evaluate(x.head(at), c_.input, 2, ws, a);
+    Eigen::MatrixXd H(W + 1, static_cast<Eigen::Index>(S) * n);
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < W; ++i) {
+        const double h = std::tanh(a(i, j)), d1 = a(i, n + j), q = 1 - h * h;
+        H(i, j) = h;
+        H(i, n + j) = q * d1;
+        H(i, 2 * n + j) = q * a(i, 2 * n + j) - 2 * h * q * d1 * d1;
+      }
+      H(W, j) = 1;
+      H(W, n + j) = H(W, 2 * n + j) = 0;
+    }
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(H, Eigen::ComputeThinU);
+    const Eigen::VectorXd& sv = svd.singularValues();
+    int r = 0;
+    while (r < sv.size() && sv[r] > kFeatureTolerance * sv[0]) ++r;
+    basis_ = svd.matrixU().leftCols(r) * sv.head(r).cwiseInverse().asDiagonal();
+    features_ = basis_.transpose() * H;  // the reduced features' streams (orthonormal rows)
+    start_ = x;
+    return Eigen::VectorXd::Zero(static_cast<Eigen::Index>(O) * r + Q_);
+  }
+  // start_output_layer's features need one input and at least two hidden layers.
+  bool output_layer_supported() const { return net_.shape().inputs == 1 && net_.shape().hidden_layers >= 2 && c_.f.count() == 3; }
+  int feature_rank() const { return static_cast<int>(basis_.cols()); }
+  // Whether output_layer_residuals takes its pointwise form.
+  bool pointwise() const { return con_.pointwise() && c_.net_n == c_.n; }
+
+  // x of lm_output_layer's z (start_output_layer).
+  void expand(const Eigen::VectorXd& z, Eigen::VectorXd& x) const {
+    const int O = model_.outputs(), W = net_.shape().width, r = feature_rank();
+    x = start_;
+    const Eigen::Map<const Eigen::MatrixXd> C(z.data(), O, r);
+    Eigen::Map<Eigen::MatrixXd>(x.data() + output_layer_start(), O, W + 1).noalias() += C * basis_.transpose();
+    x.tail(Q_) = z.tail(Q_);
+  }
+
+  // general_residuals in lm_output_layer's variables z: the Jacobian's rows are C's, then the model's
+  // parameters'. For a pointwise constraint each point's rows are its residual rows' stream seeds
+  // (pointwise_seeds) times the fixed reduced features: d r / d C(o, k) = sum_s seed(o, s) f_k^(s), without
+  // a reverse pass; else the full Jacobian's output-layer rows times B.
+  bool output_layer_residuals(const Eigen::VectorXd& z, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
+    expand(z, x_);
+    const int n = c_.n, O = model_.outputs(), S = c_.f.count(), W = net_.shape().width, r = feature_rank();
+    const Eigen::Index F = static_cast<Eigen::Index>(O) * r + Q_;
+    if (!(con_.pointwise() && c_.net_n == n)) {
+      if (!general_residuals(x_, R, Jt ? &full_jt_ : nullptr)) return false;
+      if (!Jt) return true;
+      Jt->setZero(F, full_jt_.cols());
+      for (int k = 0; k < r; ++k)
+        for (int i = 0; i <= W; ++i)
+          Jt->middleRows(static_cast<Eigen::Index>(O) * k, O) += basis_(i, k) * full_jt_.middleRows(output_layer_start() + static_cast<Eigen::Index>(O) * i, O);
+      Jt->bottomRows(Q_) = full_jt_.bottomRows(Q_);
+      return true;
+    }
+    if (!point_residuals(x_, R)) return false;
+    if (!Jt) return R.allFinite();
+    pointwise_seeds();
+    const int rows = ls_.rows;
+    Jt->resize(F, static_cast<Eigen::Index>(rows) * n);
+    Eigen::VectorXd f(S);
+    for (int j = 0; j < n; ++j) {
+      const auto cols = static_cast<Eigen::Index>(rows) * j;
+      for (int k = 0; k < r; ++k) {
+        for (int st = 0; st < S; ++st) f[st] = features_(k, static_cast<Eigen::Index>(st) * n + j);
+        // Column by column: each a contiguous run of O rows per feature (seeds_' row o + O s: output o's stream s).
+        for (int c = 0; c < rows; ++c) {
+          const double* seed = seeds_.col(cols + c).data();
+          double* out = Jt->col(cols + c).data() + static_cast<Eigen::Index>(O) * k;
+          for (int o = 0; o < O; ++o) out[o] = f[0] * seed[o];
+          for (int st = 1; st < S; ++st)
+            for (int o = 0; o < O; ++o) out[o] += f[st] * seed[o + static_cast<Eigen::Index>(O) * st];
+        }
+      }
+      if (Q_ > 0) Jt->block(F - Q_, cols, Q_, rows) = root_weights_[j] * ls_.dtheta.middleRows(cols, rows).transpose();
+    }
+    return R.allFinite() && (Jt->array() * 0.0).sum() == 0;  // finite (nn/optim.cpp all_finite)
+  }
+
+  // J^T J from output_layer_residuals' pointwise Jt (nn::LmOptions::gram): residual row k of every point
+  // sees the same few outputs (a node's momentum its neighbours' positions and two tensions), so each row
+  // kind's columns (n of them) add their Gram only on the rows of the outputs they touch, read off Jt
+  // itself (exact zeros elsewhere) and the physics' rows: a rope window's Gram in an eighth of a dense
+  // rank update's work.
+  void output_layer_gram(const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G) {
+    const int n = c_.n, rows = ls_.rows, O = model_.outputs(), r = feature_rank();
+    const Eigen::Index F = Jt.rows();
+    G.setZero(F, F);
+    // touched(o, k): some point's row k has a nonzero in output o's rows.
+    Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic> touched = Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic>::Constant(O, rows, false);
+    for (Eigen::Index c = 0; c < Jt.cols(); ++c) {
+      const double* col = Jt.col(c).data();
+      auto t = touched.col(c % rows);
+      for (int f = 0; f < r; ++f)
+        for (int o = 0; o < O; ++o) t[o] = t[o] || col[o + static_cast<Eigen::Index>(O) * f] != 0;
+    }
+    std::vector<Eigen::Index> idx;
+    for (int k = 0; k < rows; ++k) {
+      idx.clear();
+      for (int o = 0; o < O; ++o)
+        if (touched(o, k))
+          for (int f = 0; f < r; ++f) idx.push_back(o + static_cast<Eigen::Index>(O) * f);
+      for (Eigen::Index q = F - Q_; q < F; ++q) idx.push_back(q);
+      std::sort(idx.begin(), idx.end());  // so the part's lower triangle lands in G's
+      const auto m = static_cast<Eigen::Index>(idx.size());
+      gather_.resize(m, n);
+      for (int j = 0; j < n; ++j)
+        for (Eigen::Index a = 0; a < m; ++a) gather_(a, j) = Jt(idx[static_cast<std::size_t>(a)], static_cast<Eigen::Index>(rows) * j + k);
+      part_.setZero(m, m);
+      part_.selfadjointView<Eigen::Lower>().rankUpdate(gather_);
+      for (Eigen::Index b = 0; b < m; ++b)
+        for (Eigen::Index a = b; a < m; ++a) G(idx[static_cast<std::size_t>(a)], idx[static_cast<std::size_t>(b)]) += part_(a, b);
+    }
+    G = G.selfadjointView<Eigen::Lower>();
+  }
+
   bool general_residuals(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
     const auto p = x.head(P_);
-    evaluate(p, c_, 2);
-    if (!model_.least_squares(c_.f, x.data() + P_, pr_.weights, &ls_)) return false;
+    if (!point_residuals(x, R)) return false;
     const int n = c_.n, rows = ls_.rows, O = model_.outputs(), S = c_.f.count(), K = O * S;
     const Eigen::VectorXd& sw = root_weights_;
-    R.resize(static_cast<Eigen::Index>(rows) * n);
-    for (int j = 0; j < n; ++j) R.segment(static_cast<Eigen::Index>(rows) * j, rows) = sw[j] * ls_.r.col(j);
     if (!Jt) return R.allFinite();
     Jt->resize(P_ + Q_, static_cast<Eigen::Index>(rows) * n);
     if (con_.pointwise() && c_.net_n == n) {
@@ -217,6 +371,12 @@ class Trainer {
   // vector-Jacobian products with those seeds at j (nn::Mlp::jacobian_products). No full network Jacobian
   // (parameters x outputs x streams x points: 39 MB for a rope window) is formed.
   void pointwise_jacobian(const Eigen::Ref<const Eigen::VectorXd>& p, Eigen::Ref<Eigen::MatrixXd> Jt) {
+    pointwise_seeds();
+    net_.jacobian_products(p, c_.input, 2, seeds_, Jt);
+  }
+
+  // pointwise_jacobian's seeds_ (K x (rows n): point j's row k in column rows j + k) for the residuals in ls_.
+  void pointwise_seeds() {
     const int n = c_.n, rows = ls_.rows, O = model_.outputs(), S = c_.f.count(), K = O * S;
     seeds_.resize(K, static_cast<Eigen::Index>(rows) * n);
     for (int k = 0; k < rows; ++k) {
@@ -233,7 +393,6 @@ class Trainer {
           seeds_.block(static_cast<Eigen::Index>(O) * st, static_cast<Eigen::Index>(rows) * j + k, O, 1) =
               row_dn_.col(static_cast<Eigen::Index>(st) * n + j);
     }
-    net_.jacobian_products(p, c_.input, 2, seeds_, Jt);
   }
 
   // The weighted residuals sqrt(w_j) r(:, j) at x (o + outputs j), and with Jt their transposed Jacobian.
@@ -467,6 +626,9 @@ class Trainer {
   physics::LeastSquares ls_;  // general_residuals'
   physics::Streams row_df_;   // pointwise_jacobian's: one residual row's adjoint, its image, the seeds
   Eigen::MatrixXd row_dn_, seeds_;
+  // lm_output_layer's (start_output_layer): B, the reduced features, the start, z's x, the full Jacobian.
+  Eigen::MatrixXd basis_, features_, full_jt_, gather_, part_;
+  Eigen::VectorXd start_, x_;
   Eigen::VectorXd last_x_;  // the point of the last objective call and its model terms
   std::vector<double> last_terms_;
 };
@@ -646,15 +808,42 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
       for (std::size_t i = 0; i < physics.size(); ++i) physics[i] = out.network_params + static_cast<int>(i);
       if (!physics.empty()) lo.blocks.push_back(std::move(physics));
     }
-    const nn::Residuals residuals = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
-      return linear_lm ? trainer.residuals(xx, r, Jt) : trainer.general_residuals(xx, r, Jt);
-    };
-    const nn::OptimResult r = nn::levenberg_marquardt(residuals, x, lo, callback);
+    nn::OptimResult r;
+    if (s.lm_output_layer && !linear_lm && trainer.output_layer_supported()) {
+      // The output layer (in the features' directions) and the physics only; the hidden layers stay at x's.
+      Eigen::VectorXd z = trainer.start_output_layer(x);
+      lo.initial_damping = kOutputLayerDamping;
+      const int O = problem.model->outputs(), rank = trainer.feature_rank();
+      if (lo.cg_iterations > 0) {  // one block per output (its row of C), and the physics'
+        lo.blocks.assign(static_cast<std::size_t>(O), {});
+        for (int k = 0; k < rank; ++k)
+          for (int o = 0; o < O; ++o) lo.blocks[static_cast<std::size_t>(o)].push_back(o + O * k);
+        std::vector<int> physics;
+        for (Eigen::Index i = static_cast<Eigen::Index>(O) * rank; i < z.size(); ++i) physics.push_back(static_cast<int>(i));
+        if (!physics.empty()) lo.blocks.push_back(std::move(physics));
+      }
+      const nn::Residuals residuals = [&](const Eigen::VectorXd& zz, Eigen::VectorXd& rr, Eigen::MatrixXd* Jt) {
+        return trainer.output_layer_residuals(zz, rr, Jt);
+      };
+      if (lo.cg_iterations == 0 && trainer.pointwise())
+        lo.gram = [&](const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G) { trainer.output_layer_gram(Jt, G); };
+      r = nn::levenberg_marquardt(residuals, z, lo, [&](int i, double L) {
+        trainer.expand(z, x);  // the callback reads the new iterate from x
+        return callback(i, L);
+      });
+      trainer.expand(z, x);
+    } else {
+      const nn::Residuals residuals = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& rr, Eigen::MatrixXd* Jt) {
+        return linear_lm ? trainer.residuals(xx, rr, Jt) : trainer.general_residuals(xx, rr, Jt);
+      };
+      r = nn::levenberg_marquardt(residuals, x, lo, callback);
+    }
     out.lm_iterations = r.iterations;
     out.evaluations += r.evaluations;
     out.failed = r.failed();
     if (r.reason == nn::StopReason::iterations) out.capped = true;
-    if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
+    out.optimal = r.reason == nn::StopReason::optimal;
+    if (out.optimal || r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
   }
   if (!out.failed && !stopped && !lm && !vp && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;

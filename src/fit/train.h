@@ -18,7 +18,8 @@
 // full network Jacobian. Its stop is nn::levenberg_marquardt's optimality test (the predicted reduction of
 // a step relative to the loss, TrainSettings::lm_tolerance) besides the field's movement; with
 // TrainSettings::lm_cg_iterations > 0 its trust-region form (Steihaug's conjugate gradients, preconditioned
-// per neuron: nn::Mlp::neuron_blocks, and the model's parameters as one block). Without either form (soft keys, a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
+// per neuron: nn::Mlp::neuron_blocks, and the model's parameters as one block). With TrainSettings::lm_output_layer
+// only the output layer and the model's parameters train (the rope's windows on their integrator baseline). Without either form (soft keys, a rest length, an energy term) train() uses L-BFGS. Only lm and varpro weigh the points by collocation_weights.
 // varpro keeps every layer but the last at its start (initial_point(): the first layer's tanh features
 // placed at seeded, stratified centres over the clip; see feature_init) and solves the separable problem
 // (nn/varpro.h): the residual is linear in the output layer for fixed physics, so that layer is solved
@@ -59,6 +60,13 @@ struct TrainSettings {
   double lm_tolerance = 1e-12;  // nn::LmOptions::tolerance
   int lm_cg_iterations = 0;      // nn::LmOptions::cg_iterations (0: the exact normal equations)
   double lm_cg_tolerance = 1e-2;  // nn::LmOptions::cg_tolerance
+  // lm on the general least-squares form: only the output layer and the model's parameters train, every
+  // hidden layer keeps its start (random features). The output layer is taken in the significant singular
+  // directions of the last hidden layer's streams at the collocation points; its Jacobian is, per point,
+  // the residual rows' stream seeds times those fixed features (no reverse pass), and for a pointwise
+  // constraint the Gauss-Newton matrix is summed per residual row over the outputs it sees
+  // (nn::LmOptions::gram). Needs one input and two hidden layers or more (else lm over every weight).
+  bool lm_output_layer = false;
   std::uint64_t seed = 1;
   int adam_iterations = 0;
   double adam_learning_rate = 1e-3;
@@ -107,7 +115,8 @@ struct Trained {
   int adam_iterations = 0, lbfgs_iterations = 0, lm_iterations = 0, varpro_iterations = 0, evaluations = 0;
   Optimizer optimizer = Optimizer::lbfgs;  // the one that ran (lm and varpro fall back to lbfgs without the form)
   bool failed = false;     // a non-finite loss the optimiser could not leave
-  bool converged = false;  // stopped because the field stopped moving
+  bool converged = false;  // stopped because the field stopped moving (or lm and varpro on their own tests)
+  bool optimal = false;    // lm stopped on its optimality test (nn::StopReason::optimal)
   bool capped = false;     // stopped by an iteration cap or the wall-clock budget
   Losses final_loss;
   double rms_residual = 0;

@@ -33,6 +33,9 @@ constexpr double kBacktrack = 0.5;
 constexpr double kMinBracket = 1e-14;
 
 bool finite(double f, const Eigen::VectorXd& g) { return std::isfinite(f) && g.allFinite(); }
+// Whether every entry is finite: x * 0 is 0 for finite x and NaN otherwise, and the sum vectorises where
+// Eigen's allFinite (a comparison per entry) took ~15 % of a rope window's Gauss-Newton steps.
+bool all_finite(const Eigen::MatrixXd& m) { return (m.array() * 0.0).sum() == 0; }
 
 struct Trial {
   double a = 0, f = 0, d = 0;  // step, loss, directional derivative
@@ -187,6 +190,7 @@ const char* to_string(StopReason r) {
     case StopReason::line_search: return "line_search";
     case StopReason::non_finite: return "non_finite";
     case StopReason::callback: return "callback";
+    case StopReason::optimal: return "optimal";
   }
   return "unknown";
 }
@@ -496,7 +500,7 @@ bool next_iteration(const Residuals& f, const Eigen::VectorXd& x, double L, int 
   ++res.iterations;
   res.loss = L;
   ++res.evaluations;
-  if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
+  if (!f(x, r, &Jt) || !r.allFinite() || !all_finite(Jt)) {
     res.reason = StopReason::non_finite;
     return true;
   }
@@ -576,7 +580,7 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
           }
         }
         res.loss = L;
-        res.reason = StopReason::converged_loss;
+        res.reason = StopReason::optimal;
         return res;
       }
       if (!std::isfinite(radius)) radius = length;
@@ -610,7 +614,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
   Eigen::VectorXd r, r_trial;
   Eigen::MatrixXd Jt;
   ++res.evaluations;
-  if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
+  if (!f(x, r, &Jt) || !r.allFinite() || !all_finite(Jt)) {
     res.reason = StopReason::non_finite;
     return res;
   }
@@ -618,30 +622,50 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
   double lambda = o.initial_damping, nu = 2;
   int quiet = 0;
   const Eigen::Index P = Jt.rows(), M = Jt.cols();
-  Eigen::MatrixXd Js, G;
-  Eigen::VectorXd d, rhs;
+  // Kept across iterations: a window's matrices are megabytes, and fresh ones are fresh pages to fault in.
+  Eigen::MatrixXd Js, G, A;
+  Eigen::VectorXd d, rhs, step, Jstep, trial;
   while (res.iterations < o.max_iterations) {
     // Marquardt scaling: unit columns of J (parameters no residual sees keep a unit scale).
     d = Jt.rowwise().squaredNorm();
     const double floor = std::max(d.maxCoeff(), 1e-300) * 1e-14;
     d = d.cwiseMax(floor).cwiseSqrt().cwiseInverse();
-    Js = d.asDiagonal() * Jt;
     const bool dual = M <= P;
-    if (dual) G.noalias() = Js.transpose() * Js;
-    else G.noalias() = Js * Js.transpose();
-    if (!dual) rhs.noalias() = -(Js * r);
-    bool accepted = false;
+    if (dual) {
+      Js = d.asDiagonal() * Jt;
+      G.noalias() = Js.transpose() * Js;
+    } else {
+      // D J J^T D from symmetric rank updates of the unscaled Jt (half a product's work, no scaled copy),
+      // kChunk columns at a time: Eigen's packing buffers for a whole Jacobian are fresh pages per call.
+      if (o.gram) {
+        o.gram(Jt, G);
+      } else {
+        G.setZero(P, P);
+        for (Eigen::Index c0 = 0; c0 < M; c0 += kChunk)
+          G.selfadjointView<Eigen::Lower>().rankUpdate(Jt.middleCols(c0, std::min<Eigen::Index>(kChunk, M - c0)));
+        G = G.selfadjointView<Eigen::Lower>();
+      }
+      G.array() *= (d * d.transpose()).array();
+      rhs.noalias() = Jt * r;
+      rhs = -d.cwiseProduct(rhs);
+    }
+    bool accepted = false, optimal = false;  // optimal: the accepted step passed the optimality test
     double pred = 0;
     while (!accepted) {
-      Eigen::MatrixXd A = G;
+      A = G;
       A.diagonal().array() += lambda;
       const Eigen::LLT<Eigen::MatrixXd> llt(A);
-      Eigen::VectorXd step;  // in the scaled variables
-      if (dual) step = -(Js * llt.solve(r));
-      else step = llt.solve(rhs);
-      const Eigen::VectorXd Jstep = Js.transpose() * step;
+      // The step in the scaled variables.
+      if (dual) {
+        step.noalias() = Js * llt.solve(r);
+        step = -step;
+        Jstep.noalias() = Js.transpose() * step;
+      } else {
+        step = llt.solve(rhs);
+        Jstep.noalias() = Jt.transpose() * d.cwiseProduct(step);
+      }
       pred = L - (r + Jstep).squaredNorm();
-      const Eigen::VectorXd trial = x + d.cwiseProduct(step);
+      trial = x + d.cwiseProduct(step);
       ++res.evaluations;
       const bool ok = llt.info() == Eigen::Success && step.allFinite() && f(trial, r_trial, nullptr) && r_trial.allFinite();
       const double L_trial = ok ? r_trial.squaredNorm() : HUGE_VAL;
@@ -654,7 +678,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
         nu = 2;
         accepted = true;
         quiet = drop <= o.tolerance * L ? quiet + 1 : 0;
-        if (pred <= o.tolerance * L && rho > 0.25) quiet = o.patience;
+        optimal = pred <= o.tolerance * L && rho > 0.25;
       } else {
         lambda *= nu;
         nu *= 2;
@@ -664,6 +688,12 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
           return res;
         }
       }
+    }
+    if (optimal) {  // the step passed the optimality test: no Jacobian is needed at the new point
+      ++res.iterations;
+      res.loss = L;
+      res.reason = callback && !callback(res.iterations - 1, L) ? StopReason::callback : StopReason::optimal;
+      return res;
     }
     if (next_iteration(f, x, L, quiet, o, callback, r, Jt, res)) return res;
   }

@@ -34,7 +34,9 @@ struct LbfgsOptions {
   int max_line_search_evaluations = 25;
 };
 
-enum class StopReason { iterations, converged_loss, converged_gradient, line_search, non_finite, callback };
+// optimal: Levenberg-Marquardt's optimality test (LmOptions::tolerance on a step's predicted reduction);
+// converged_loss: a loss plateau (the relative-change and patience rules).
+enum class StopReason { iterations, converged_loss, converged_gradient, line_search, non_finite, callback, optimal };
 const char* to_string(StopReason);
 
 struct OptimResult {
@@ -52,8 +54,9 @@ using Residuals = std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& 
 // Levenberg-Marquardt with Marquardt's scaling (the damping scaled by diag(J^T J)) and Nielsen's damping
 // schedule; each step solves the damped normal equations in whichever is smaller, the parameters or the
 // residuals (then as J^T (J J^T + lambda)^-1 r). Stops when converged: an accepted step whose predicted
-// reduction of |r|^2 is at most `tolerance` of |r|^2 (and which the model predicted well), or
-// `patience` accepted steps in a row that each lowered |r|^2 by at most that; else at the cap.
+// reduction of |r|^2 is at most `tolerance` of |r|^2 (and which the model predicted well: StopReason::optimal),
+// or `patience` accepted steps in a row that each lowered |r|^2 by at most that (converged_loss); else at
+// the cap.
 struct LmOptions {
   int max_iterations = 300;
   double tolerance = 1e-12;
@@ -73,6 +76,9 @@ struct LmOptions {
   int cg_iterations = 0;
   double cg_tolerance = 1e-2;
   std::vector<std::vector<int>> blocks;
+  // The exact form's J^T J (P x P, both triangles) from Jt, by a caller that knows where Jt is zero (a model
+  // whose residual rows each see a few outputs); empty: one dense symmetric rank update of Jt.
+  std::function<void(const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G)> gram;
 };
 
 OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const LmOptions& options,

@@ -528,6 +528,7 @@ TEST(LossExr, RopeChainLayerIsTheFieldsResidualOverTimeAndU) {
   };
   p.end_time = 0.5;
   fit::RopeSettings s;
+  s.optimizer = fit::Optimizer::lbfgs;
   s.lbfgs_iterations = 60;  // a rough field has residuals worth comparing
   s.wave_speed = 20;
   const fit::RopeFit f = fit::fit_rope(p, s);

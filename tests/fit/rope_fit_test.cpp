@@ -179,12 +179,12 @@ RopeSettings learning_fit(KeyMode keys) {
 }
 
 // Path: learned wave speed and damping, exact keys; each window's parameters start at the integrator's
-// least-squares fit to its keys (shoot_parameters), then L-BFGS trains the network and the parameters from
-// the integrator at those values. The keys are off the start's path: the integrator at the start values
+// least-squares fit to its keys (shoot_parameters), then the window (by default Gauss-Newton on the output
+// layer, RopeSettings::lm_output_layer) trains the network and the parameters from the integrator at those
+// values. The keys are off the start's path: the integrator at the start values
 // is 13.8 % of the chain length from the fit (checked), so keeping the start values fails every bound.
-// Independent truth: the integrator that made the keys. Measured: 30.0022 m/s, 1.9994/s, 0.0030 % of the
-// length from the truth, 680 iterations, no window capped. Fails with shoot_parameters skipped
-// (`if (s.shoot_parameters)` never taken: L-BFGS alone reaches 2.0049/s with windows at the cap).
+// Independent truth: the integrator that made the keys. Fails with shoot_parameters skipped
+// (`if (s.shoot_parameters)` never taken: L-BFGS alone reached 2.0049/s with windows at the cap).
 TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   const RopeSettings truth = learning_truth(), s = learning_fit(KeyMode::exact);
   const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
@@ -211,8 +211,33 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
 }
 
-// Path: as the test above with the windows trained by Levenberg-Marquardt (RopeSettings::optimizer lm,
-// its default trust-region steps by Steihaug's conjugate gradients): the values are learned as closely, no
+// The default windows (RopeSettings::optimizer lm with lm_output_layer: Gauss-Newton on the output layer
+// and the learned physics) end because they converged: on the optimality test (the step's predicted
+// reduction below lm_tolerance of the loss), not at a cap, a time budget or the loss-plateau rule, on the
+// swinging chain and on the learning chain keyed on every node. Every window says so
+// (RopeFit::optimal_windows), no L-BFGS iteration runs, and the steps are few. Fails when the trainer
+// leaves the form (L-BFGS runs), or a window ends otherwise: a wrong Jacobian or Gram (its sparse
+// assembly dropping a term) keeps the prediction off the actual reduction, and the steps stall.
+TEST(RopeFit, DefaultWindowsStopOnTheOptimalityTest) {
+  for (bool learning : {false, true}) {
+    const RopeProblem p = learning ? keyed_by_integrator(learning_truth(), {1, 2, 3, 4, 5, 6, 7}, 0.125) : test_chain();
+    const RopeSettings s = learning ? learning_fit(KeyMode::exact) : RopeSettings{};
+    const RopeFit fit = fit_rope(p, s);
+    ASSERT_TRUE(fit.curve) << fit.report.message;
+    std::printf("default windows%s: %d of %d on the optimality test, %d lm its, %d lbfgs its, %.3f s\n", learning ? " (learning)" : "",
+                fit.optimal_windows, fit.windows, fit.report.lm_iterations, fit.report.lbfgs_iterations, fit.report.seconds);
+    EXPECT_EQ(fit.report.optimizer, "levenberg-marquardt") << learning;
+    EXPECT_EQ(fit.report.lbfgs_iterations, 0) << learning;
+    EXPECT_GT(fit.windows, 0) << learning;
+    EXPECT_EQ(fit.optimal_windows, fit.windows) << learning;
+    EXPECT_LE(fit.report.lm_iterations, 10 * fit.windows) << learning;
+    EXPECT_FALSE(fit.report.capped) << learning;
+  }
+}
+
+// Path: as the test above with the windows trained by Levenberg-Marquardt over every weight
+// (RopeSettings::optimizer lm, lm_output_layer false, its trust-region steps by Steihaug's conjugate
+// gradients): the values are learned as closely, no
 // L-BFGS iteration runs and no window caps: each ends on lm's own stop after a few steps (measured: 86
 // iterations for the 16 windows, 30.0034 m/s, 1.99983/s, 0.0030 % from the truth). Fails when the trainer
 // leaves the least-squares form (L-BFGS runs), a window runs to its cap, or the Jacobian (taken point by
@@ -225,6 +250,7 @@ TEST(RopeFit, LevenbergMarquardtLearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
   const RopeSettings truth = learning_truth();
   RopeSettings s = learning_fit(KeyMode::exact);
   s.optimizer = Optimizer::lm;
+  s.lm_output_layer = false;
   const RopeProblem p = keyed_by_integrator(truth, {1, 2, 3, 4, 5, 6, 7}, 0.125);
   const RopeFit fit = fit_rope(p, s);
   ASSERT_TRUE(fit.curve) << fit.report.message;
@@ -418,6 +444,7 @@ TEST(RopeFit, RejectsBadSettings) {
 // Regression: the rope reported `ok` although every window ran to its iteration cap.
 TEST(RopeFit, ReportsCappedWhenAWindowRunsToItsIterationCap) {
   RopeSettings s;
+  s.optimizer = Optimizer::lbfgs;
   s.lbfgs_iterations = 5;
   s.convergence = 0;
   s.diagnostics = false;
@@ -436,8 +463,8 @@ TEST(RopeFit, TimeBudgetCoversTheWholeChain) {
   const RopeFit fit = fit_rope(test_chain(), s);
   ASSERT_TRUE(fit.curve);
   EXPECT_TRUE(fit.report.capped);
-  EXPECT_GE(fit.report.lbfgs_iterations, 8);
-  EXPECT_LT(fit.report.lbfgs_iterations, 8 * 10);
+  EXPECT_GE(fit.report.lbfgs_iterations + fit.report.lm_iterations, 8);
+  EXPECT_LT(fit.report.lbfgs_iterations + fit.report.lm_iterations, 8 * 10);
   std::vector<std::vector<Eigen::Vector3d>> pos;
   fit.curve->evaluate({0.0, 1.0, 2.0}, &pos);
   for (const auto& frame : pos)
@@ -473,7 +500,8 @@ TEST(RopeFit, TrainedChainStaysOutOfACollider) {
   EXPECT_LT(fit.report.max_key_miss, 1e-6);
 }
 
-// Levenberg-Marquardt on the rope's least-squares form (RopeSettings::optimizer lm) trains the windows
+// Levenberg-Marquardt over every weight (RopeSettings::optimizer lm, lm_output_layer false) on the rope's
+// least-squares form trains the windows
 // of a 3-node chain swinging from its top for 0.5 s (two windows on the integrator's chain) to the chain
 // L-BFGS reaches: the report names it, no L-BFGS iteration runs, every window ends on lm's own stop
 // before its cap (measured: 6 iterations in all, the same 0.0095 % from the integrator and momentum loss
@@ -490,8 +518,10 @@ TEST(RopeFit, LevenbergMarquardtWindowsTrainTheChain) {
   p.end_time = 0.5;
   RopeSettings s;
   s.diagnostics = false;
+  s.optimizer = Optimizer::lbfgs;
   const RopeFit reference = fit_rope(p, s);
   s.optimizer = Optimizer::lm;
+  s.lm_output_layer = false;
   const RopeFit fit = fit_rope(p, s);
   ASSERT_TRUE(fit.curve) << fit.report.message;
   std::printf("lm swinging 3-node chain: %d lm its, capped %d, %.2f s, distance %.4f %% (L-BFGS %.4f %%, %d its), momentum %.3g (%.3g)\n",

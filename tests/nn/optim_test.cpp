@@ -413,6 +413,22 @@ TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
   }
 }
 
+// The exact form's optimality test: on a linear problem with a residual left at its minimum, the step after
+// the first predicts almost nothing, and the solver must say it stopped on that test (StopReason::optimal),
+// not on the loss plateau (converged_loss: `patience` steps, here out of reach). Fails if the test is not
+// taken, or taken but reported as the plateau.
+TEST(LevenbergMarquardt, ExactStepsStopOnTheOptimalityTest) {
+  const Linear problem(12);
+  const Residuals f = problem.residuals();
+  LmOptions o;
+  o.tolerance = 1e-6;
+  o.patience = 100;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(5);
+  const OptimResult r = levenberg_marquardt(f, x, o);
+  EXPECT_EQ(r.reason, StopReason::optimal) << to_string(r.reason);
+  EXPECT_LE(r.iterations, 5);
+}
+
 // The trust-region form (LmOptions::cg_iterations > 0, Steihaug's conjugate gradients for the step) on the
 // same Rosenbrock residuals, with the diagonal preconditioner and with one block over both parameters:
 // it must reach (1, 1), stop on an optimality test (not the cap, not a collapsed radius), and rerun
@@ -432,7 +448,7 @@ TEST(LevenbergMarquardt, TrustRegionConjugateGradientsReachRosenbrocksMinimum) {
     EXPECT_NEAR(x[0], 1, 1e-10) << blocks.size();
     EXPECT_NEAR(x[1], 1, 1e-10) << blocks.size();
     // converged_gradient: at the minimum no step predicts a reduction at all (the gradient is round-off).
-    EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+    EXPECT_TRUE(r.reason == StopReason::optimal || r.reason == StopReason::converged_gradient) << to_string(r.reason);
     EXPECT_LT(r.iterations, 100) << blocks.size();
     EXPECT_EQ(x[0], again[0]);
     EXPECT_EQ(x[1], again[1]);
@@ -460,7 +476,7 @@ TEST(LevenbergMarquardt, TrustRegionConjugateGradientsSolveLinearLeastSquares) {
     const OptimResult r = levenberg_marquardt(f, x, o);
     EXPECT_NEAR((A * x - b).squaredNorm(), (A * best - b).squaredNorm(), 1e-12) << blocks.size();
     EXPECT_LE((x - best).cwiseAbs().maxCoeff(), 1e-8) << blocks.size();
-    EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+    EXPECT_TRUE(r.reason == StopReason::optimal || r.reason == StopReason::converged_gradient) << to_string(r.reason);
     EXPECT_LE(r.iterations, 2) << blocks.size();
   }
 }
