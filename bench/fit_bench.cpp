@@ -20,6 +20,7 @@
 #include <limits>
 #include <vector>
 
+#include "core/parallel.h"
 #include "fit/rope_fit.h"
 #include "fit/spring_fit.h"
 #include "physics/spring_bone.h"
@@ -442,4 +443,13 @@ BENCHMARK(Springs256)->ArgNames({"stop", "baseline"})->Args({0, 0})->Args({1, 0}
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// The bake's malloc policy (tools/pinnbake.cpp, core/parallel.h keep_heap): the fits' times are the bake's.
+// Without it a Gauss-Newton rope window's fresh matrices were fresh pages to fault in, twice its time.
+int main(int argc, char** argv) {
+  pinnbake::keep_heap();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -89,11 +89,12 @@ struct RopeSettings {
   // optimality test (lm_tolerance) or the field's movement; lbfgs, L-BFGS on the mean loss, stopping on the
   // field's movement or a loss plateau (keyed_loss_tolerance). Soft keys (a penalty outside the form) train
   // with L-BFGS. With lm_output_layer (the default) lm is Gauss-Newton on the output layer and the learned
-  // physics only (below); every default segment window then ends on the optimality test after 2-6 steps, at
-  // L-BFGS's distance from the integrator and its learned values, in 1.3-3.5 times its CPU and within the
-  // 0.5 s per 2 s chain (bench/README.md RopeModels, RopeLearn). Over every weight (lm_output_layer false)
-  // it took 4-18 times L-BFGS's CPU and its windows ended on the loss-plateau rule (nn::LmOptions::patience),
-  // not on the test: at their loss floor the Gauss-Newton step still predicted 2-5 % of the loss.
+  // physics only (below); the default windows of the benchmarks' and tests' plain and learning chains then
+  // end on the optimality test after 2-6 steps, at L-BFGS's distance from the integrator and its learned
+  // values, in 0.6-1.7 times its CPU and within the 0.5 s per 2 s chain (bench/README.md RopeFit,
+  // RopeModels, RopeLearn). Over every weight (lm_output_layer false) it took 5-25 times L-BFGS's CPU and
+  // its windows ended on the loss-plateau rule (nn::LmOptions::patience), not on the test: at their loss
+  // floor the Gauss-Newton step still predicted 2-5 % of the loss.
   Optimizer optimizer = Optimizer::lm;
   // lm trains the output layer and the learned physics only, the hidden layers held at their seeded start
   // as random features (TrainSettings::lm_output_layer: the features' significant directions, exact damped
