@@ -54,6 +54,8 @@ nlohmann::json diag_json(const diag::ExrSummary& s) {
                      {"params", n.params},
                      {"counts", n.counts},
                      {"solver", n.solver},
+                     {"optimizer", n.optimizer},
+                     {"stop", n.stop},
                      {"max_deviation", n.deviation},
                      {"model", n.model},
                      {"status", n.status}});

@@ -184,7 +184,7 @@ class StitchedCurve final : public TrackModel {
 };
 
 // The report of a stitched fit: the longest stretch's parameters, losses and waterfall; misses, iterations
-// and time over every stretch; capped or dense when any stretch was.
+// and time over every stretch; capped or dense when any stretch was; the least converged stretch's stop.
 void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
   // Every stretch's own note (a held parameter, say) once, the longest's first.
   if (!r.message.empty() && into->message.find(r.message) == std::string::npos)
@@ -208,6 +208,8 @@ void merge_report(fit::FitReport* into, const fit::FitReport& r, bool longest) {
   into->lm_iterations += r.lm_iterations;
   into->varpro_iterations += r.varpro_iterations;
   if (into->optimizer.empty()) into->optimizer = r.optimizer;
+  into->stop = fit::least_converged(into->stop, r.stop);
+  into->windows.insert(into->windows.end(), r.windows.begin(), r.windows.end());
   into->evaluations += r.evaluations;
   into->seconds += r.seconds;
   into->capped = into->capped || r.capped;

@@ -77,6 +77,13 @@ json node_json(const NodeResult& n) {
   if (r.lm_iterations > 0) j[field::kIterations][field::kLm] = r.lm_iterations;
   if (r.varpro_iterations > 0) j[field::kIterations][field::kVarpro] = r.varpro_iterations;
   if (!r.optimizer.empty()) j[field::kOptimizer] = r.optimizer;
+  j[field::kStop] = r.stop.empty() ? json(nullptr) : json(r.stop);
+  if (!r.windows.empty()) {
+    json windows = json::array();
+    for (const fit::WindowStop& w : r.windows)
+      windows.push_back({{field::kStart, w.start}, {field::kEnd, w.end}, {field::kIterations, w.iterations}, {field::kStop, w.stop}});
+    j[field::kWindows] = std::move(windows);
+  }
   j[field::kSeconds] = finite_or_null(r.seconds);
   return j;
 }

@@ -14,6 +14,8 @@
 //                 pinnbakeStatus       string       the unit's status as the report names it ("ok", ...)
 //                 pinnbakeSolver       string       how the curve was made: "closed-form", "trained", "interpolant"
 //                 pinnbakeCounts       string       "adam=.. lbfgs=.. evals=.." (no wall time: bytes reproducible)
+//                 pinnbakeOptimizer    string       the optimiser that trained, as the report names it; "" untrained
+//                 pinnbakeStop         string       why training ended, as the report's "stop"; "" untrained
 //                 pinnbakeDeviation    string       the written curve against the original: "0.116 deg (0.0643 %
 //                                                   of the extent)"; "" where not measured
 //                 pinnbakeParams       string       "omega=.. k=.. m=.. c=.. anchor=x,y,z L0=.."
@@ -534,6 +536,8 @@ void add_part(const WriteStream& s, exr_context_t ctx, const Unit& u, int column
   set_string(s, ctx, part, "pinnbakeStatus", u.node->status);
   set_string(s, ctx, part, "pinnbakeSolver", r.solver);
   set_string(s, ctx, part, "pinnbakeCounts", counts_string(r));
+  set_string(s, ctx, part, "pinnbakeOptimizer", r.optimizer);
+  set_string(s, ctx, part, "pinnbakeStop", r.stop);
   set_string(s, ctx, part, "pinnbakeDeviation", u.node->deviation);
   set_string(s, ctx, part, "pinnbakeParams", params_string(r));
   set_floats(s, ctx, part, "pinnbakeIterations", std::vector<float>(r.waterfall.iterations.begin(), r.waterfall.iterations.end()));
@@ -990,6 +994,8 @@ void read_parts(ExrFile& f, const std::string& path, ExrSummary& s, F& on_unit) 
     for (float t : float_vector(f, p, path, "pinnbakeTimes")) n.times.push_back(t);
     n.params = string_attr(f, p, "pinnbakeParams");
     n.counts = string_attr(f, p, "pinnbakeCounts");
+    n.optimizer = string_attr(f, p, "pinnbakeOptimizer");
+    n.stop = string_attr(f, p, "pinnbakeStop");
     n.solver = string_attr(f, p, "pinnbakeSolver");
     n.deviation = string_attr(f, p, "pinnbakeDeviation");
     n.model = string_attr(f, p, "pinnbakeModel");

@@ -130,6 +130,7 @@ struct NodeSummary {
   std::string counts;         // "adam=... lbfgs=... evals=..." as written (no wall time: reproducible bytes)
   std::string model, status;  // as the report names them
   std::string solver;          // "closed-form", "trained", "interpolant" ("" in files of the single-part layout)
+  std::string optimizer, stop; // as the report names them ("" untrained, and in files written before them)
   std::string deviation;       // the written curve against the original, as written ("" where not measured)
   // Chain units (tu.<term>): per term its largest value over (t, u) and where.
   struct ChainWorst {

@@ -54,6 +54,8 @@ inline constexpr const char* kFinalLoss = "final_loss";
 inline constexpr const char* kSolver = "solver";
 inline constexpr const char* kIterations = "iterations";
 inline constexpr const char* kOptimizer = "optimizer";
+inline constexpr const char* kStop = "stop";        // fit/result.h kStops
+inline constexpr const char* kWindows = "windows";  // a chain's training windows
 
 // Inside "max_deviation".
 inline constexpr const char* kValue = "value";
@@ -70,6 +72,9 @@ inline constexpr const char* kLbfgs = "lbfgs";
 inline constexpr const char* kLm = "lm";
 inline constexpr const char* kVarpro = "varpro";
 inline constexpr const char* kEvaluations = "evaluations";
+// Inside each of "windows" (kIterations and kStop too).
+inline constexpr const char* kStart = "start";
+inline constexpr const char* kEnd = "end";
 
 // The node fields the page's script reads from its per-track data (diag/html.cpp tracks_json keys them by
 // these names and emits this list into the page as data.fields: the script reads row[F.node], never

@@ -79,6 +79,41 @@ struct ChainMap {
 enum class FitStatus { ok, diverged, dense_keys };
 const char* to_string(FitStatus);
 
+// FitReport::stop, how training ended (docs/report.md), from the most converged to the least:
+inline constexpr const char* kStopOptimality = "optimality";  // the Gauss-Newton model predicts no further reduction worth a step
+inline constexpr const char* kStopGradient = "gradient";      // the gradient vanished
+inline constexpr const char* kStopField = "field";            // the curve stopped moving (TrainSettings::convergence)
+inline constexpr const char* kStopPlateau = "plateau";        // the loss stopped falling
+inline constexpr const char* kStopObserver = "observer";      // the caller stopped it
+inline constexpr const char* kStopLineSearch = "line-search"; // no step lowered the loss
+inline constexpr const char* kStopIterations = "iterations";  // the iteration cap
+inline constexpr const char* kStopBudget = "time-budget";     // the wall-clock budget
+inline constexpr const char* kStopNonFinite = "non-finite";   // a non-finite loss the optimiser could not leave
+inline constexpr const char* kStops[] = {kStopOptimality, kStopGradient, kStopField,      kStopPlateau, kStopObserver,
+                                         kStopLineSearch, kStopIterations, kStopBudget, kStopNonFinite};
+
+// Of two stops, the later in kStops (an empty one, no training, yields to the other; a name not in kStops
+// counts as the least converged).
+inline std::string least_converged(const std::string& a, const std::string& b) {
+  auto rank = [](const std::string& s) {
+    if (s.empty()) return -1;
+    int i = 0;
+    for (const char* k : kStops) {
+      if (s == k) return i;
+      ++i;
+    }
+    return i;
+  };
+  return rank(b) > rank(a) ? b : a;
+}
+
+// One time window of a chain model's training (the rope's, fit/rope_fit.h).
+struct WindowStop {
+  double start = 0, end = 0;  // seconds
+  int iterations = 0;         // of its optimiser
+  std::string stop;           // as FitReport::stop
+};
+
 struct FitReport {
   FitStatus status = FitStatus::ok;
   std::string message;  // why, when status != ok
@@ -104,6 +139,10 @@ struct FitReport {
   std::string optimizer;   // the one that trained ("variable-projection", "lbfgs", "levenberg-marquardt"); empty without training
   bool capped = false;     // training stopped at an iteration cap or the wall-clock budget (curve still used)
   bool converged = false;  // training stopped because the curve stopped moving
+  // How training ended (kStops above); empty without training. A chain's: its least converged window's
+  // (the latest of kStops among `windows`), each window's in `windows`.
+  std::string stop;
+  std::vector<WindowStop> windows;
   int evaluations = 0;
   double seconds = 0;
 

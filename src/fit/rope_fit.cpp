@@ -852,6 +852,8 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     Trained t = train(setup.problem, wts);
     failed = t.failed;
     rep.capped = rep.capped || t.capped;
+    rep.windows.push_back({setup.t0, setup.t0 + setup.T, t.adam_iterations + t.lbfgs_iterations + t.lm_iterations, t.stop});
+    rep.stop = least_converged(rep.stop, t.stop);
     rep.adam_iterations += t.adam_iterations;
     rep.lbfgs_iterations += t.lbfgs_iterations;
     rep.lm_iterations += t.lm_iterations;

@@ -513,7 +513,10 @@ Fit fit_spring(const Problem& problem, const FitSettings& s, const FitObserver& 
   rep.lbfgs_iterations = t.lbfgs_iterations;
   rep.lm_iterations = t.lm_iterations;
   rep.varpro_iterations = t.varpro_iterations;
-  if (trained) rep.optimizer = to_string(t.optimizer);
+  if (trained) {
+    rep.optimizer = to_string(t.optimizer);
+    rep.stop = t.stop;
+  }
   rep.evaluations = t.evaluations;
   rep.capped = t.capped;
   rep.converged = rep.converged || t.converged;

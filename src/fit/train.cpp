@@ -47,6 +47,20 @@ const char* to_string(FitStatus s) {
 
 namespace {
 
+// The report's name of an optimiser's stop (fit/result.h kStops); a callback's stop is named where it is made.
+const char* stop_name(nn::StopReason r) {
+  switch (r) {
+    case nn::StopReason::iterations: return kStopIterations;
+    case nn::StopReason::plateau: return kStopPlateau;
+    case nn::StopReason::optimality: return kStopOptimality;
+    case nn::StopReason::converged_gradient: return kStopGradient;
+    case nn::StopReason::line_search: return kStopLineSearch;
+    case nn::StopReason::non_finite: return kStopNonFinite;
+    case nn::StopReason::callback: return kStopObserver;
+  }
+  return kStopObserver;
+}
+
 // varpro's first layer: feature i's centre xi_i = -1 + 2 (i + u_i) / W (u_i seeded in [0, 1): one centre
 // per stratum, so the features cover the clip evenly), its slope a_i = kFeatureSlope (1 + v_i) W / 2
 // (v_i seeded in [0, 1)): a transition about as wide as one to two strata, the rest of the basis's scales
@@ -577,10 +591,12 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
   auto within_budget = [&] {
     if (s.max_seconds > 0 && seconds_since(started) > s.max_seconds) {
       out.capped = stopped = true;
+      out.stop = kStopBudget;
       return false;
     }
     if (observer && !observer(iteration, x)) {
       stopped = true;
+      out.stop = kStopObserver;
       return false;
     }
     return true;
@@ -595,13 +611,25 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
       quiet_windows = moved < s.convergence ? quiet_windows + 1 : 0;
       if (quiet_windows >= kConvergenceWindows) {
         out.converged = stopped = true;
+        out.stop = kStopField;
         return false;
       }
     }
     return within_budget();
   };
 
-  if (observer && !observer(0, x)) stopped = true;
+  if (observer && !observer(0, x)) {
+    stopped = true;
+    out.stop = kStopObserver;
+  }
+  // An optimiser's own reason; a callback's stop already named its reason (field, budget, observer).
+  auto ended = [&](const nn::OptimResult& r) {
+    if (r.reason != nn::StopReason::callback) out.stop = stop_name(r.reason);
+    if (r.reason == nn::StopReason::iterations) out.capped = true;
+    if (r.reason == nn::StopReason::plateau || r.reason == nn::StopReason::optimality ||
+        r.reason == nn::StopReason::converged_gradient)
+      out.converged = true;
+  };
   if (!stopped && s.adam_iterations > 0) {
     nn::AdamOptions ao;
     ao.iterations = s.adam_iterations;
@@ -610,6 +638,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.adam_iterations = r.iterations;
     out.evaluations += r.evaluations;
     out.failed = r.failed();
+    if (r.reason != nn::StopReason::callback) out.stop = stop_name(r.reason);
   }
   const bool vp = s.optimizer == Optimizer::varpro && s.varpro_iterations > 0 && trainer.least_squares();
   if (!out.failed && !stopped && vp) {
@@ -628,8 +657,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.varpro_iterations = r.iterations + 1;
     out.evaluations += r.evaluations;
     out.failed = r.failed();
-    if (r.reason == nn::StopReason::iterations) out.capped = true;
-    if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
+    ended(r);
   }
   const bool linear_lm = !vp && s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.least_squares();
   const bool lm = linear_lm || (!vp && s.optimizer == Optimizer::lm && s.lm_iterations > 0 && trainer.general_least_squares());
@@ -653,8 +681,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.lm_iterations = r.iterations;
     out.evaluations += r.evaluations;
     out.failed = r.failed();
-    if (r.reason == nn::StopReason::iterations) out.capped = true;
-    if (r.reason == nn::StopReason::converged_loss || r.reason == nn::StopReason::converged_gradient) out.converged = true;
+    ended(r);
   }
   if (!out.failed && !stopped && !lm && !vp && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;
@@ -665,6 +692,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.lbfgs_iterations = r.iterations;
     out.evaluations += r.evaluations;
     out.failed = r.failed();
+    if (r.reason != nn::StopReason::callback) out.stop = stop_name(r.reason);
     if (r.reason == nn::StopReason::iterations) out.capped = true;
   }
   maybe_snapshot(true);

@@ -109,6 +109,10 @@ struct Trained {
   bool failed = false;     // a non-finite loss the optimiser could not leave
   bool converged = false;  // stopped because the field stopped moving
   bool capped = false;     // stopped by an iteration cap or the wall-clock budget
+  // How training ended (FitReport::stop names them, docs/report.md): the last optimiser's reason
+  // (optimality, gradient, plateau, iterations, line-search, non-finite), or the trainer's own stop
+  // (field: the curve stopped moving; time-budget; observer). Empty when no optimiser ran.
+  std::string stop;
   Losses final_loss;
   double rms_residual = 0;
   Waterfall waterfall;  // empty without diagnostics

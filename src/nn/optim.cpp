@@ -182,7 +182,8 @@ class LineSearch {
 const char* to_string(StopReason r) {
   switch (r) {
     case StopReason::iterations: return "iterations";
-    case StopReason::converged_loss: return "converged_loss";
+    case StopReason::plateau: return "plateau";
+    case StopReason::optimality: return "optimality";
     case StopReason::converged_gradient: return "converged_gradient";
     case StopReason::line_search: return "line_search";
     case StopReason::non_finite: return "non_finite";
@@ -330,7 +331,7 @@ OptimResult lbfgs(const Objective& fun, Eigen::VectorXd& x, const LbfgsOptions& 
     quiet = std::abs(f_old - f) <= o.relative_tolerance * std::max({std::abs(f_old), std::abs(f), 1e-300}) ? quiet + 1
                                                                                                            : 0;
     if (quiet >= o.patience) {
-      r.reason = StopReason::converged_loss;
+      r.reason = StopReason::plateau;
       break;
     }
   }
@@ -350,6 +351,9 @@ constexpr double kPreconditionRidge = 1e-10;
 // than kAcceptRatio of the model's prediction; the radius shrinks to kShrink of the step below
 // kShrinkRatio and doubles (to kMaxGrowth of the step) above kGrowRatio when the step reached it.
 constexpr double kAcceptRatio = 1e-4;
+// The exact form's optimality test counts a step only where the model predicted it this well (actual over
+// predicted reduction): a small prediction the loss did not follow is no evidence of a minimum.
+constexpr double kWellPredicted = 0.25;
 constexpr double kShrinkRatio = 0.25;
 constexpr double kShrink = 0.25;
 constexpr double kGrowRatio = 0.75;
@@ -489,23 +493,28 @@ struct SteihaugPath {
   }
 };
 
-// Both forms' end of an accepted step: the residuals and Jacobian at the new point, the callback, the
-// patience rule. True: stop, with res.reason set.
-bool next_iteration(const Residuals& f, const Eigen::VectorXd& x, double L, int quiet, const LmOptions& o,
+// Both forms' end of an accepted step: the callback, the optimality test the step passed (`optimal`: no
+// Jacobian is needed after it), the residuals and Jacobian at the new point, the patience rule. True: stop,
+// with res.reason set.
+bool next_iteration(const Residuals& f, const Eigen::VectorXd& x, double L, int quiet, bool optimal, const LmOptions& o,
                     const IterationCallback& callback, Eigen::VectorXd& r, Eigen::MatrixXd& Jt, OptimResult& res) {
   ++res.iterations;
   res.loss = L;
+  if (callback && !callback(res.iterations - 1, L)) {
+    res.reason = StopReason::callback;
+    return true;
+  }
+  if (optimal) {
+    res.reason = StopReason::optimality;
+    return true;
+  }
   ++res.evaluations;
   if (!f(x, r, &Jt) || !r.allFinite() || !Jt.allFinite()) {
     res.reason = StopReason::non_finite;
     return true;
   }
-  if (callback && !callback(res.iterations - 1, L)) {
-    res.reason = StopReason::callback;
-    return true;
-  }
   if (quiet >= o.patience) {
-    res.reason = StopReason::converged_loss;
+    res.reason = StopReason::plateau;
     return true;
   }
   return false;
@@ -576,7 +585,7 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
           }
         }
         res.loss = L;
-        res.reason = StopReason::converged_loss;
+        res.reason = StopReason::optimality;
         return res;
       }
       if (!std::isfinite(radius)) radius = length;
@@ -594,7 +603,7 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
         return res;
       }
     }
-    if (next_iteration(f, x, L, quiet, o, callback, r, Jt, res)) return res;
+    if (next_iteration(f, x, L, quiet, false, o, callback, r, Jt, res)) return res;
   }
   res.reason = StopReason::iterations;
   res.loss = L;
@@ -630,7 +639,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
     if (dual) G.noalias() = Js.transpose() * Js;
     else G.noalias() = Js * Js.transpose();
     if (!dual) rhs.noalias() = -(Js * r);
-    bool accepted = false;
+    bool accepted = false, optimal = false;
     double pred = 0;
     while (!accepted) {
       Eigen::MatrixXd A = G;
@@ -646,7 +655,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
       const bool ok = llt.info() == Eigen::Success && step.allFinite() && f(trial, r_trial, nullptr) && r_trial.allFinite();
       const double L_trial = ok ? r_trial.squaredNorm() : HUGE_VAL;
       const double rho = pred > 0 ? (L - L_trial) / pred : -1;
-      if (ok && rho > 1e-4) {
+      if (ok && rho > kAcceptRatio) {
         x = trial;
         const double drop = L - L_trial;
         L = L_trial;
@@ -654,7 +663,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
         nu = 2;
         accepted = true;
         quiet = drop <= o.tolerance * L ? quiet + 1 : 0;
-        if (pred <= o.tolerance * L && rho > 0.25) quiet = o.patience;
+        optimal = pred <= o.tolerance * L && rho > kWellPredicted;
       } else {
         lambda *= nu;
         nu *= 2;
@@ -665,7 +674,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
         }
       }
     }
-    if (next_iteration(f, x, L, quiet, o, callback, r, Jt, res)) return res;
+    if (next_iteration(f, x, L, quiet, optimal, o, callback, r, Jt, res)) return res;
   }
   res.reason = StopReason::iterations;
   res.loss = L;

@@ -34,7 +34,11 @@ struct LbfgsOptions {
   int max_line_search_evaluations = 25;
 };
 
-enum class StopReason { iterations, converged_loss, converged_gradient, line_search, non_finite, callback };
+// plateau: the loss stopped falling (`patience` iterations in a row within the tolerance); optimality: the
+// Gauss-Newton model's predicted reduction fell below the tolerance of the loss (Levenberg-Marquardt, variable
+// projection: a converged least-squares fit); converged_gradient: the gradient vanished (to the tolerance, or
+// to round-off where no step predicts a reduction).
+enum class StopReason { iterations, plateau, optimality, converged_gradient, line_search, non_finite, callback };
 const char* to_string(StopReason);
 
 struct OptimResult {
@@ -52,8 +56,9 @@ using Residuals = std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& 
 // Levenberg-Marquardt with Marquardt's scaling (the damping scaled by diag(J^T J)) and Nielsen's damping
 // schedule; each step solves the damped normal equations in whichever is smaller, the parameters or the
 // residuals (then as J^T (J J^T + lambda)^-1 r). Stops when converged: an accepted step whose predicted
-// reduction of |r|^2 is at most `tolerance` of |r|^2 (and which the model predicted well), or
-// `patience` accepted steps in a row that each lowered |r|^2 by at most that; else at the cap.
+// reduction of |r|^2 is at most `tolerance` of |r|^2 (and which the model predicted well:
+// StopReason::optimality), or `patience` accepted steps in a row that each lowered |r|^2 by at most that
+// (StopReason::plateau); else at the cap.
 struct LmOptions {
   int max_iterations = 300;
   double tolerance = 1e-12;

@@ -259,10 +259,10 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
         accepted = true;
         ++res.iterations;
         if (callback && !callback(res.iterations - 1, at.L, at.theta, at.W)) return finish(StopReason::callback);
-        if (pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::converged_loss);
+        if (pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::optimality);
       } else {
         // A step the model predicts to gain nothing measurable: at the optimum to round-off.
-        if (ok && pred >= 0 && pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::converged_loss);
+        if (ok && pred >= 0 && pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::optimality);
         lambda *= nu;
         nu *= 2;
         if (lambda > o.max_damping) return finish(StopReason::line_search);

@@ -245,6 +245,24 @@ TEST(Model, ASpringWithAHoldIsStitchedFromStretchesAndTheHold) {
   EXPECT_NEAR(rates[4], 0.0, 1e-3);
 }
 
+// A stitched fit reports how its stretches' training ended: here every stretch trains (no stop, so no
+// closed form) to its cap of 3 L-BFGS iterations.
+TEST(Model, AStitchedFitReportsItsStretchesStop) {
+  gltf::Asset asset;
+  asset.model.nodes.resize(1);
+  const std::vector<gltf::Track> tracks = {track_of({0, 1, 0.5, 1, 1, 1, 0, 0.4, 0.1})};
+  NodeSettings s;
+  s.fit.optimizer = fit::Optimizer::lbfgs;
+  s.fit.lbfgs_iterations = 3;
+  s.fit.convergence = 0;
+  const UnitFit f = fit_unit(asset, tracks, track_unit(tracks[0], 0, s));
+  ASSERT_FALSE(f.fell_back) << f.message;
+  EXPECT_EQ(f.holds, 1);
+  EXPECT_EQ(f.report.lbfgs_iterations, 2 * 3);
+  EXPECT_EQ(f.report.stop, fit::kStopIterations);
+  EXPECT_TRUE(f.report.windows.empty());
+}
+
 TEST(Model, StrictFailsOnMissedKeysAndFallBacksOnly) {
   EXPECT_FALSE(strict_failure(NodeStatus::ok));
   EXPECT_FALSE(strict_failure(NodeStatus::capped));

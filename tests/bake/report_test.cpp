@@ -89,5 +89,37 @@ TEST(Report, ParametersSayHowTheyWereMadeAndTheDeviationIsInDegreesForRotations)
   EXPECT_NE(table.find("1 implausible"), std::string::npos) << table;
 }
 
+// How training ended: null untrained; the optimiser and its stop for a trained fit; a chain's windows in
+// order, each with its times, iterations and stop.
+TEST(Report, StopSaysWhyTrainingEndedAndAChainListsItsWindows) {
+  FileResult f;
+  f.nodes = {node("lid", 0, NodeStatus::ok), node("arm", 1, NodeStatus::ok), node("hair", 2, NodeStatus::capped)};
+  f.nodes[0].fit.report.solver = "closed-form";
+  fit::FitReport& arm = f.nodes[1].fit.report;
+  arm.solver = "trained";
+  arm.optimizer = "variable-projection";
+  arm.stop = fit::kStopOptimality;
+  arm.varpro_iterations = 7;
+  f.nodes[2].fit.method = Method::rope;
+  fit::FitReport& hair = f.nodes[2].fit.report;
+  hair.solver = "trained";
+  hair.optimizer = "lbfgs";
+  hair.windows = {{0, 0.25, 40, fit::kStopField}, {0.25, 0.5, 1000, fit::kStopIterations}};
+  hair.stop = fit::kStopIterations;
+  const nlohmann::json j = report_json({f});
+  const nlohmann::json& n = j["files"][0]["nodes"];
+  EXPECT_TRUE(n[0]["stop"].is_null());
+  EXPECT_FALSE(n[0].contains("optimizer"));
+  EXPECT_FALSE(n[0].contains("windows"));
+  EXPECT_EQ(n[1]["stop"], "optimality");
+  EXPECT_EQ(n[1]["optimizer"], "variable-projection");
+  EXPECT_EQ(n[1]["iterations"]["varpro"], 7);
+  EXPECT_FALSE(n[1].contains("windows"));
+  EXPECT_EQ(n[2]["stop"], "iterations");
+  ASSERT_EQ(n[2]["windows"].size(), 2u);
+  EXPECT_EQ(n[2]["windows"][0], (nlohmann::json{{"start", 0.0}, {"end", 0.25}, {"iterations", 40}, {"stop", "field"}}));
+  EXPECT_EQ(n[2]["windows"][1], (nlohmann::json{{"start", 0.25}, {"end", 0.5}, {"iterations", 1000}, {"stop", "iterations"}}));
+}
+
 }  // namespace
 }  // namespace pinnbake::bake

@@ -48,6 +48,8 @@ fit::FitReport make_report(int rows, int cols, double base, int peak_col) {
   r.adam_iterations = 300;
   r.lbfgs_iterations = 40;
   r.evaluations = 412;
+  r.optimizer = "lbfgs";
+  r.stop = base < 5 ? "plateau" : "iterations";  // per report, so a reader that mixes up parts shows
   r.seconds = 1.5;
   fit::Waterfall& w = r.waterfall;
   w.terms = {"momentum", "energy", "keys", "total"};
@@ -210,6 +212,8 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
       EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeParams").value(), "omega=2 k=4 m=1 c=0.5 anchor=0,1,2 L0=0.25");
       EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeCounts").value(), "adam=300 lbfgs=40 evals=412");
       EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeModel").value(), "spring");
+      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeOptimizer").value(), "lbfgs");
+      EXPECT_EQ(u.typedAttribute<Imf::StringAttribute>("pinnbakeStop").value(), p == 0 ? "plateau" : "iterations");
       EXPECT_EQ(u.find("pinnbakeU"), u.end());  // not a chain
     }
     EXPECT_EQ(f.header(0).typedAttribute<Imf::FloatVectorAttribute>("pinnbakeIterations").value(), (std::vector<float>{0, 4, 16}));
@@ -248,6 +252,9 @@ TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   EXPECT_EQ(na.status, "ok");
   EXPECT_EQ(nb.status, "capped");
   EXPECT_EQ(nb.model, "spring");
+  EXPECT_EQ(na.optimizer, "lbfgs");
+  EXPECT_EQ(na.stop, "plateau");
+  EXPECT_EQ(nb.stop, "iterations");
   // final_loss: the node's own last history row (row 2 for a, not the repeated row 4).
   EXPECT_EQ(na.final_loss.get("momentum"), static_cast<float>(1.0 + 2));
   EXPECT_EQ(na.final_loss.get("energy"), static_cast<float>(1.0 + 2 + 0.5));

@@ -73,6 +73,26 @@ TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
 // mean squared strain miss. The windows without the baseline reach 2.3e-4 and 1.0e-3 (bench/README.md).
 constexpr double kMaxMomentumLoss = 1e-4, kMaxConstitutiveLoss = 1e-4;
 
+// The report's windows: equal windows no longer than RopeSettings::window that tile the clip in order, each
+// trained, none stopped by its cap or the budget, and the chain's stop their least converged one.
+void expect_windows_reported(const FitReport& r, const RopeProblem& p, const RopeSettings& s) {
+  const double clip = p.end_time - p.start_time;
+  const auto count = static_cast<std::size_t>(std::ceil(clip / s.window - 1e-9));
+  ASSERT_EQ(r.windows.size(), count);
+  std::string least;
+  for (std::size_t w = 0; w < count; ++w) {
+    const WindowStop& ws = r.windows[w];
+    EXPECT_NEAR(ws.start, p.start_time + clip * static_cast<double>(w) / static_cast<double>(count), 1e-12) << w;
+    EXPECT_NEAR(ws.end, p.start_time + clip * static_cast<double>(w + 1) / static_cast<double>(count), 1e-12) << w;
+    EXPECT_GT(ws.iterations, 0) << w;
+    EXPECT_NE(std::find(std::begin(kStops), std::end(kStops), ws.stop), std::end(kStops)) << w << ": " << ws.stop;
+    EXPECT_NE(ws.stop, kStopIterations) << w;
+    EXPECT_NE(ws.stop, kStopBudget) << w;
+    least = least_converged(least, ws.stop);
+  }
+  EXPECT_EQ(r.stop, least);
+}
+
 void expect_acceptance(const RopeProblem& p, const RopeSettings& s) {
   const RopeFit fit = fit_rope(p, s);
   ASSERT_TRUE(fit.curve) << fit.report.message;
@@ -99,6 +119,7 @@ void expect_acceptance(const RopeProblem& p, const RopeSettings& s) {
   EXPECT_LT(fit.report.final_loss.get("momentum"), kMaxMomentumLoss);
   EXPECT_LT(fit.report.final_loss.get("constitutive"), kMaxConstitutiveLoss);
   EXPECT_FALSE(fit.report.capped);
+  expect_windows_reported(fit.report, p, s);
 }
 
 // Figures measured at the defaults (1 core): c = 50 m/s 0.030 % of the length, c = 150 m/s 0.011 %,
@@ -425,6 +446,12 @@ TEST(RopeFit, ReportsCappedWhenAWindowRunsToItsIterationCap) {
   ASSERT_TRUE(fit.curve);
   EXPECT_TRUE(fit.report.capped);
   EXPECT_EQ(fit.report.lbfgs_iterations, 8 * 5);  // 8 windows of 0.25 s
+  ASSERT_EQ(fit.report.windows.size(), 8u);
+  for (const WindowStop& w : fit.report.windows) {
+    EXPECT_EQ(w.iterations, 5);
+    EXPECT_EQ(w.stop, kStopIterations);
+  }
+  EXPECT_EQ(fit.report.stop, kStopIterations);
 }
 
 // The wall-clock budget is the whole chain's: spent, every later window still trains (one iteration), so
@@ -438,6 +465,7 @@ TEST(RopeFit, TimeBudgetCoversTheWholeChain) {
   EXPECT_TRUE(fit.report.capped);
   EXPECT_GE(fit.report.lbfgs_iterations, 8);
   EXPECT_LT(fit.report.lbfgs_iterations, 8 * 10);
+  EXPECT_EQ(fit.report.stop, kStopBudget);
   std::vector<std::vector<Eigen::Vector3d>> pos;
   fit.curve->evaluate({0.0, 1.0, 2.0}, &pos);
   for (const auto& frame : pos)

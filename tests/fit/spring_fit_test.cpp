@@ -122,6 +122,7 @@ TEST(FitSpring, RegressionThreeValuesHoldTheFrequencyAndEaseIntoTheHoldOnTheLeas
   const Fit f = fit_spring(p, FitSettings{});
   ASSERT_EQ(f.report.status, FitStatus::ok) << f.report.message;
   EXPECT_EQ(f.report.solver, "closed-form");
+  EXPECT_EQ(f.report.stop, "");  // nothing trained
   EXPECT_EQ(f.report.value("damping"), 0.0);
   EXPECT_EQ(f.report.parameter("omega")->source, "held");
   EXPECT_EQ(f.report.parameter("damping")->source, "held");
@@ -282,7 +283,8 @@ TEST(FitSpring, ExtremeMassesInRangeGiveTheSameCurve) {
   }
 }
 
-// The trainer's stop reasons reach the report: the bake calls a capped fit "capped".
+// The trainer's stop reasons reach the report: the bake calls a capped fit "capped", and the report's
+// `stop` names why it ended (the cap; nothing, for the closed form).
 TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
   const Analytic a{Eigen::Vector3d(1, 0.5, -0.3), Eigen::Vector3d(0.2, 1.4, 0.6), 2.0, 0.0};
   FitSettings s;
@@ -293,11 +295,15 @@ TEST(FitSpring, ReportsAFitStoppedAtItsIterationCap) {
   EXPECT_TRUE(capped.report.capped);
   EXPECT_FALSE(capped.report.converged);
   EXPECT_EQ(capped.report.lbfgs_iterations, 3);
+  EXPECT_EQ(capped.report.stop, kStopIterations);
   s.lbfgs_iterations = 100000;
   s.convergence = 1e-2;
   const Fit converged = fit_spring(keys_on(a, 5, 1.5 * M_PI), s);
   EXPECT_FALSE(converged.report.capped);
   EXPECT_TRUE(converged.report.converged);
+  // These keys lie on a spring: with a stop that allows it they are answered in closed form, untrained.
+  EXPECT_EQ(converged.report.solver, "closed-form");
+  EXPECT_EQ(converged.report.stop, "");
 }
 
 // The convergence stop: a well-posed track (7 keys over 1.5 periods) stops before the cap, and the curve is
@@ -786,6 +792,8 @@ TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
     EXPECT_EQ(c.fit.report.optimizer, "variable-projection") << tr.name;
     EXPECT_FALSE(c.fit.report.capped) << tr.name;
     EXPECT_TRUE(c.fit.report.converged) << tr.name;
+    // It ended because the Gauss-Newton model predicted nothing more (or no gradient was left).
+    EXPECT_TRUE(c.fit.report.stop == kStopOptimality || c.fit.report.stop == kStopGradient) << tr.name << ": " << c.fit.report.stop;
     const Optimum o = oracle_at_learned_physics(c);
     ASSERT_TRUE(o.valid) << tr.name;
     const double d = oracle_distance(c, o);

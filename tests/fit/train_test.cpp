@@ -248,6 +248,42 @@ TEST(Train, IterationCapIsReported) {
   EXPECT_EQ(t.lbfgs_iterations, 7);
   EXPECT_TRUE(t.capped);
   EXPECT_FALSE(t.converged);
+  EXPECT_EQ(t.stop, kStopIterations);
+}
+
+// Each way training ends is named, by the optimiser's reason or the trainer's own stop: the field's
+// convergence, the time budget, the observer; and without an optimiser, nothing.
+TEST(Train, StopIsNamedByWhatEndedTraining) {
+  const Decay model(1.0);
+  const Ansatz ansatz(decay_keys(2.0), KeyMode::exact);
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 8, 2, 3};
+  s.lbfgs_iterations = 100000;
+  s.convergence = 1e-3;
+  EXPECT_EQ(train(decay_problem(model, ansatz), s).stop, kStopField);
+  s.convergence = 0;
+  s.lbfgs_tolerance = 1e-3;
+  EXPECT_EQ(train(decay_problem(model, ansatz), s).stop, kStopPlateau);
+  s.lbfgs_tolerance = 0;
+  s.max_seconds = 1e-9;
+  const Trained budget = train(decay_problem(model, ansatz), s);
+  EXPECT_EQ(budget.stop, kStopBudget);
+  EXPECT_TRUE(budget.capped);
+  s.max_seconds = 0;
+  EXPECT_EQ(train(decay_problem(model, ansatz), s, [](int it, const Eigen::VectorXd&) { return it < 3; }).stop, kStopObserver);
+  s.lbfgs_iterations = 0;
+  EXPECT_EQ(train(decay_problem(model, ansatz), s).stop, "");
+}
+
+// A chain's stop is its least converged window's, in kStops' order; no training yields to any.
+TEST(Train, LeastConvergedOfTwoStopsIsTheLaterInTheirOrder) {
+  EXPECT_EQ(least_converged("", kStopOptimality), kStopOptimality);
+  EXPECT_EQ(least_converged(kStopOptimality, ""), kStopOptimality);
+  EXPECT_EQ(least_converged(kStopOptimality, kStopField), kStopField);
+  EXPECT_EQ(least_converged(kStopPlateau, kStopField), kStopPlateau);
+  EXPECT_EQ(least_converged(kStopIterations, kStopPlateau), kStopIterations);
+  EXPECT_EQ(least_converged(kStopBudget, kStopNonFinite), kStopNonFinite);
+  EXPECT_EQ(least_converged(kStopNonFinite, "unknown"), "unknown");
 }
 
 // zero_output: the network starts at N = 0 (only its last layer's weights are zero, so it still

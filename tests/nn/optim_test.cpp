@@ -174,7 +174,7 @@ TEST(Lbfgs, StopsOnRelativeToleranceAfterPatience) {
       losses.push_back(loss);
       return true;
     });
-    ASSERT_EQ(r.reason, StopReason::converged_loss) << "patience " << patience;
+    ASSERT_EQ(r.reason, StopReason::plateau) << "patience " << patience;
     int quiet = 0, expected_stop = -1;
     for (std::size_t k = 1; k < losses.size() && expected_stop < 0; ++k) {
       const double a = losses[k - 1], b = losses[k];
@@ -410,6 +410,9 @@ TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
     const Eigen::VectorXd best = A.completeOrthogonalDecomposition().solve(b);
     EXPECT_NEAR((A * x - b).squaredNorm(), (A * best - b).squaredNorm(), 1e-12) << rows;
     EXPECT_NE(r.reason, StopReason::iterations) << rows;
+    // Over-determined, the minimum's residual is not zero: the model predicts the loss exactly, so the
+    // step after the minimum's is the optimality test's, not the patience rule's.
+    if (rows == 12) EXPECT_EQ(r.reason, StopReason::optimality) << to_string(r.reason);
   }
 }
 
@@ -432,7 +435,7 @@ TEST(LevenbergMarquardt, TrustRegionConjugateGradientsReachRosenbrocksMinimum) {
     EXPECT_NEAR(x[0], 1, 1e-10) << blocks.size();
     EXPECT_NEAR(x[1], 1, 1e-10) << blocks.size();
     // converged_gradient: at the minimum no step predicts a reduction at all (the gradient is round-off).
-    EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+    EXPECT_TRUE(r.reason == StopReason::optimality || r.reason == StopReason::converged_gradient) << to_string(r.reason);
     EXPECT_LT(r.iterations, 100) << blocks.size();
     EXPECT_EQ(x[0], again[0]);
     EXPECT_EQ(x[1], again[1]);
@@ -460,7 +463,7 @@ TEST(LevenbergMarquardt, TrustRegionConjugateGradientsSolveLinearLeastSquares) {
     const OptimResult r = levenberg_marquardt(f, x, o);
     EXPECT_NEAR((A * x - b).squaredNorm(), (A * best - b).squaredNorm(), 1e-12) << blocks.size();
     EXPECT_LE((x - best).cwiseAbs().maxCoeff(), 1e-8) << blocks.size();
-    EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+    EXPECT_TRUE(r.reason == StopReason::optimality || r.reason == StopReason::converged_gradient) << to_string(r.reason);
     EXPECT_LE(r.iterations, 2) << blocks.size();
   }
 }

@@ -61,7 +61,7 @@ TEST(Varpro, RecoversTheRatesAndWeightsOfExactData) {
   VarproOptions o;
   o.ridge = 0;
   const VarproResult r = variable_projection(p, th, o);
-  EXPECT_TRUE(r.reason == StopReason::converged_loss || r.reason == StopReason::converged_gradient) << to_string(r.reason);
+  EXPECT_TRUE(r.reason == StopReason::optimality || r.reason == StopReason::converged_gradient) << to_string(r.reason);
   EXPECT_NEAR(th[0], 0.7, 1e-7);
   EXPECT_NEAR(th[1], 3.0, 1e-7);
   EXPECT_NEAR(r.W(0, 0), 2, 1e-6);

@@ -169,6 +169,7 @@ TEST_F(CliCorpus, ThreePlaysTrainedCorpusTracksOnTheOracleOptimum) {
       EXPECT_EQ(node["status"], "ok");
       EXPECT_EQ(node["solver"], "trained");
       EXPECT_EQ(node["optimizer"], "variable-projection");
+      EXPECT_TRUE(node["stop"] == "optimality" || node["stop"] == "gradient") << node["stop"];
       // The oracle: its own search from the keys as written over what the fit learned (a parameter the keys
       // cannot identify is held, fit/estimate.h, and the report says so), then its curve on the fine grid.
       const nlohmann::json& params = node["parameters"];

@@ -7,6 +7,7 @@
 #include <png.h>
 
 #include <regex>
+#include <set>
 #include <sstream>
 
 #include "cli_util.h"
@@ -97,6 +98,22 @@ TEST(CliRope, TestChainFollowsTheIntegratorAsThreePlaysIt) {
   // The report lists the chain; the bytes do not depend on --jobs.
   const nlohmann::json rep = read_json(dir / "out.report.json");
   EXPECT_NE(rep.dump().find("RopeTop, RopeLink1, RopeLink2, RopeLink3, RopeLink4, RopeLink5, RopeLink6, RopeLink7"), std::string::npos);
+  // Each of its nodes says how the chain's windows ended: 8 of 0.25 s over the 2 s clip, in order, none
+  // at a cap; the chain's stop is one of theirs.
+  for (const nlohmann::json& node : rep["files"][0]["nodes"]) {
+    if (node["model"] != "rope") continue;
+    ASSERT_EQ(node["windows"].size(), 8u) << node.dump();
+    std::set<std::string> stops;
+    for (std::size_t w = 0; w < 8; ++w) {
+      const nlohmann::json& win = node["windows"][w];
+      EXPECT_NEAR(win["start"].get<double>(), 0.25 * static_cast<double>(w), 1e-9);
+      EXPECT_NEAR(win["end"].get<double>(), 0.25 * static_cast<double>(w + 1), 1e-9);
+      EXPECT_GT(win["iterations"].get<int>(), 0);
+      EXPECT_NE(win["stop"], "iterations");
+      stops.insert(win["stop"].get<std::string>());
+    }
+    EXPECT_TRUE(stops.count(node["stop"].get<std::string>())) << node["stop"];
+  }
   const RunResult again = pinnbake("bake -q --jobs 1 " + quote(in.string()) + " -o " + quote((dir / "again.glb").string()) +
                                    " --nodes RopeTop --method rope");
   ASSERT_EQ(again.exit_code, 0) << again.err;
