@@ -5,7 +5,7 @@
 //   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--only NAME[,NAME...]] [--peer PATH]
 //               [--peer-tracks N = 2] [--peer-iters N] [--time R]
 // --only keeps the tracks whose name contains one of the comma-separated strings (e.g. --only hand-placed).
-// Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, the
+// Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, why the fits ended (the report's stop), the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
 // count within 1e-4), the learned stiffness's distance from the oracle's relative to it (dk), and the
 // learned damping's distance from the oracle's as a fraction of critical damping 2 omega, or of
@@ -94,6 +94,7 @@ struct Row {
   double ms = 0, distance = 0, dk = 0, dc = 0;
   int iterations = 0;
   bool capped = false;
+  std::string stop;  // the report's: why training ended ("" in closed form)
 };
 
 double quantile(std::vector<double> v, double q) {
@@ -356,6 +357,7 @@ int main(int argc, char** argv) {
       r.ms = 1e3 * rep.seconds;
       r.iterations = rep.adam_iterations + rep.lbfgs_iterations + rep.lm_iterations + rep.varpro_iterations;
       r.capped = rep.capped;
+      r.stop = rep.stop.empty() ? "closed-form" : rep.stop;
       r.distance = distance(f, opt, sc);
       if (os.learn_omega) r.dk = std::abs(os.omega2 - opt.omega2) / std::max(opt.omega2, 1e-9);
       if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / std::max(2 * std::sqrt(std::max(opt.omega2, 0.0)), kDampingFloor);
@@ -419,6 +421,13 @@ int main(int argc, char** argv) {
     std::printf("%-22s %8.1f %8.1f %7.0f %7.0f %6d %9.2e %9.2e %4d/%-3zu %9.1e %9.1e\n", fit::to_string(optimizers[o]), quantile(ms, 0.5),
                 quantile(ms, 0.95), quantile(it, 0.5), quantile(it, 1), capped, quantile(d, 0.5), quantile(d, 1), within, rows[o].size(),
                 quantile(dk, 1), quantile(dc, 1));
+  }
+  for (int o = 0; o < 2; ++o) {  // why each fit ended, as the report says
+    std::map<std::string, int> stops;
+    for (const Row& r : rows[o]) ++stops[r.stop];
+    std::printf("%s stops:", fit::to_string(optimizers[o]));
+    for (const auto& [why, n] : stops) std::printf(" %s %d", why.c_str(), n);
+    std::printf("\n");
   }
   std::printf("oracle: %.2f s p50, %.2f s p95, %.2f s max per track\n", quantile(oracle_s, 0.5), quantile(oracle_s, 0.95), quantile(oracle_s, 1));
   auto within = [](const std::vector<double>& v, double tol) { return std::count_if(v.begin(), v.end(), [tol](double d) { return d <= tol; }); };
