@@ -362,7 +362,10 @@ int main(int argc, char** argv) {
       if (os.learn_omega) r.dk = std::abs(os.omega2 - opt.omega2) / std::max(opt.omega2, 1e-9);
       if (os.learn_gamma) r.dc = std::abs(os.gamma - opt.gamma) / std::max(2 * std::sqrt(std::max(opt.omega2, 0.0)), kDampingFloor);
       rows[o].push_back(r);
-      std::printf("  %7.1f %4d %8.2e %8.1e %8.1e%s", r.ms, r.iterations, r.distance, r.dk, r.dc, r.capped ? " capped" : "");
+      // The stop when it is not the converged one's (optimality, field) or the cap's (capped says so).
+      const bool plain = r.stop == fit::kStopOptimality || r.stop == fit::kStopField || r.stop == fit::kStopIterations;
+      std::printf("  %7.1f %4d %8.2e %8.1e %8.1e%s%s%s", r.ms, r.iterations, r.distance, r.dk, r.dc, r.capped ? " capped" : "",
+                  plain ? "" : " ", plain ? "" : r.stop.c_str());
       if (o == 0) {
         oracle_s.push_back(oracle_seconds);
         t.varpro_ms = r.ms;
