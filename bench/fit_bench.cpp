@@ -20,6 +20,7 @@
 #include <limits>
 #include <vector>
 
+#include "fit/estimate.h"
 #include "fit/rope_fit.h"
 #include "fit/spring_fit.h"
 #include "physics/spring_bone.h"
@@ -421,6 +422,28 @@ void Springs256(benchmark::State& state) {
     state.counters["mean_rel_err"] = mean;
   }
 }
+// The classical estimate (fit/estimate.h) alone, damping scanned: `keys` keys at irregular unit times on no
+// single spring (two superposed), as the trained fits' estimate sees them; CPU per estimate.
+void Estimate(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  std::vector<fit::UnitKey> keys(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const double tau = (i + 0.3 * std::sin(1.7 * i * i)) / (n - 1.0 + 0.3);
+    keys[static_cast<std::size_t>(i)].tau = i == 0 ? 0 : tau;
+    keys[static_cast<std::size_t>(i)].y = Eigen::Vector3d(std::cos(7 * tau) + 0.3 * std::sin(19 * tau), 0.5 * std::sin(7 * tau), 0.1 * tau);
+  }
+  fit::EstimateOptions o;
+  o.scan_damping = true;
+  double omega2 = 0;
+  for (auto _ : state) {
+    const fit::SpringEstimate e = fit::estimate_spring(keys, o);
+    omega2 = e.omega2;
+    benchmark::DoNotOptimize(omega2);
+  }
+  state.counters["omega"] = std::sqrt(omega2);
+}
+BENCHMARK(Estimate)->ArgName("keys")->Arg(5)->Arg(8)->Arg(16)->Arg(32)->Unit(benchmark::kMicrosecond);
+
 // baseline:0 the fit before the free-oscillation baseline (fit/key_correction.h), baseline:1 the default.
 BENCHMARK(Springs256)->ArgNames({"stop", "baseline"})->Args({0, 0})->Args({1, 0})->Args({1, 1})->Args({60, 0})->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 

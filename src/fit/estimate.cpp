@@ -215,94 +215,34 @@ void sin_cos(const double* x, double* s, double* c, int n) {
 
 namespace {
 
-// The keys as spring_scan_value's vectorised sums read them: times and values of the position keys and of
-// the velocity keys, one array per axis, each padded with zeros to whole lanes (mask: 1 on a key's row).
+// The trials spring_scan_value's vectorised sums take at once, one per lane.
 constexpr int kLane = 8;
 using Lane = Eigen::Array<double, kLane, 1>;
+// The keys as those sums read them: times and values of the position keys and of the velocity keys, one
+// array per axis.
 struct ScanKeys {
-  using Column = Eigen::ArrayXd;
-  Column tp, y[3], mp, tv, v[3], mv;
+  std::vector<double> tp, y[3], tv, v[3];
   int np = 0, nv = 0;  // position and velocity rows
   double latest = 0;   // the largest |tau|
   explicit ScanKeys(const std::vector<UnitKey>& keys) {
-    for (const UnitKey& k : keys) latest = std::max(latest, std::abs(k.tau)), np += k.has_position, nv += k.has_velocity;
-    const auto padded = [](int n) { return (n + kLane - 1) / kLane * kLane; };
-    tp.setZero(padded(np)), mp.setZero(padded(np)), tv.setZero(padded(nv)), mv.setZero(padded(nv));
-    for (int a = 0; a < 3; ++a) y[a].setZero(padded(np)), v[a].setZero(padded(nv));
-    int i = 0, j = 0;
     for (const UnitKey& k : keys) {
+      latest = std::max(latest, std::abs(k.tau));
       if (k.has_position) {
-        tp[i] = k.tau, mp[i] = 1;
-        for (int a = 0; a < 3; ++a) y[a][i] = k.y[a];
-        ++i;
+        tp.push_back(k.tau);
+        for (int a = 0; a < 3; ++a) y[a].push_back(k.y[a]);
       }
       if (k.has_velocity) {
-        tv[j] = k.tau, mv[j] = 1;
-        for (int a = 0; a < 3; ++a) v[a][j] = k.v[a];
-        ++j;
+        tv.push_back(k.tau);
+        for (int a = 0; a < 3; ++a) v[a].push_back(k.v[a]);
       }
     }
+    np = static_cast<int>(tp.size()), nv = static_cast<int>(tv.size());
   }
 };
 
-// Per-trial arrays, sized once per scan.
-struct ScanScratch {
-  Eigen::ArrayXd arg, e, ec, es;
-};
-
-// e^{-decay tau} cos(omega_d tau) and its sine over the times t, zero off the mask, into w.ec and w.es.
-void oscillation(const Trial& trial, const Eigen::ArrayXd& t, const Eigen::ArrayXd& mask, ScanScratch& w) {
-  w.arg = trial.omega_d * t;
-  w.ec.resize(t.size()), w.es.resize(t.size());
-  sin_cos(w.arg.data(), w.es.data(), w.ec.data(), static_cast<int>(t.size()));
-  if (trial.decay != 0) {
-    w.e = -trial.decay * t;
-    w.e = w.e.exp() * mask;
-  } else {
-    w.e = mask;
-  }
-  w.ec *= w.e, w.es *= w.e;
-}
-
-ScanValue scan_value(const ScanKeys& sk, const EstimateOptions& o, double omega, double zeta, ScanScratch& w) {
-  const int n = o.anchor_free ? 3 : 2;
-  const Trial trial(o, omega, zeta);
-  if (!(trial.omega_d * sk.latest < kMaxAngle)) return {NAN, NAN};
-  // The normal equations' sums, a lane of partial sums each: columns e cos, e sin, the level's 1 (0 on
-  // velocity rows); targets b.
-  double G[3][3] = {}, H[3][3] = {}, bb = 0;
-  Lane g00 = Lane::Zero(), g10 = Lane::Zero(), g11 = Lane::Zero(), g20 = Lane::Zero(), g21 = Lane::Zero(), sq = Lane::Zero();
-  Lane h[3][3];
-  for (auto& row : h)
-    for (Lane& l : row) l.setZero();
-  oscillation(trial, sk.tp, sk.mp, w);
-  for (Eigen::Index c = 0; c < sk.tp.size(); c += kLane) {
-    const Eigen::Map<const Lane> ec(w.ec.data() + c), es(w.es.data() + c), m(sk.mp.data() + c);
-    g00 += ec * ec, g10 += ec * es, g11 += es * es, g20 += ec, g21 += es;
-    for (int a = 0; a < 3; ++a) {
-      const Eigen::Map<const Lane> y(sk.y[a].data() + c);
-      const Lane b = o.anchor_free ? Lane(y) : Lane((y - trial.offset[a]) * m);
-      h[0][a] += ec * b, h[1][a] += es * b, h[2][a] += b, sq += b * b;
-    }
-  }
-  if (sk.nv) {
-    oscillation(trial, sk.tv, sk.mv, w);
-    for (Eigen::Index c = 0; c < sk.tv.size(); c += kLane) {
-      const Eigen::Map<const Lane> ec(w.ec.data() + c), es(w.es.data() + c);
-      const Lane a0 = -trial.decay * ec - trial.omega_d * es, a1 = -trial.decay * es + trial.omega_d * ec;
-      g00 += a0 * a0, g10 += a0 * a1, g11 += a1 * a1;
-      for (int a = 0; a < 3; ++a) {
-        const Eigen::Map<const Lane> v(sk.v[a].data() + c);
-        h[0][a] += a0 * v, h[1][a] += a1 * v, sq += v * v;
-      }
-    }
-  }
-  G[0][0] = g00.sum(), G[1][0] = g10.sum(), G[1][1] = g11.sum(), G[2][0] = g20.sum(), G[2][1] = g21.sum();
-  G[2][2] = sk.np;
-  for (int i = 0; i < 3; ++i)
-    for (int a = 0; a < 3; ++a) H[i][a] = h[i][a].sum();
-  bb = sq.sum();
-  const auto rows = static_cast<double>(sk.np + sk.nv);
+// A trial's value from its normal equations' sums (G lower triangle, H per axis, bb the targets' squares)
+// by Cholesky on its n columns, with the bound on its distance from spring_scan_residual's.
+ScanValue solve_sums(const double (&G)[3][3], const double (&H)[3][3], double bb, int rows, int n) {
   double L[3][3] = {}, z[3][3] = {};
   double projected = 0, loss = 1;
   for (int j = 0; j < n; ++j) {
@@ -326,11 +266,71 @@ ScanValue scan_value(const ScanKeys& sk, const EstimateOptions& o, double omega,
   return {std::max(0.0, bb - projected), kBoundFactor * (rows + 8) * loss * (bb + projected)};
 }
 
+// The values of `count` <= kLane trials (omega[i], zeta[i]) at once, a trial per lane: the normal
+// equations' sums run down the keys with every lane a trial's, so a trial costs its share of one pass
+// over the keys. A pass per trial with the keys in the lanes paid for padded lanes and for sums across
+// lanes, which for the few keys most tracks have cost more than the sums themselves. The columns (e cos,
+// e sin, the level's 1; 0 on velocity rows) are the same numbers either way; only the order of the sums
+// differs, which the bound covers.
+void scan_values(const ScanKeys& sk, const EstimateOptions& o, const double* omega, const double* zeta, int count, ScanValue* out) {
+  const int n = o.anchor_free ? 3 : 2;
+  Lane decay, wd, offset[3];
+  bool in_range[kLane];
+  for (int l = 0; l < kLane; ++l) {
+    const int i = std::min(l, count - 1);  // unused lanes repeat the last trial
+    const Trial trial(o, omega[i], zeta[i]);
+    in_range[l] = trial.omega_d * sk.latest < kMaxAngle;
+    decay[l] = trial.decay;
+    wd[l] = in_range[l] ? trial.omega_d : 0;  // sin_cos's range; such a trial's value is NaN below
+    for (int a = 0; a < 3; ++a) offset[a][l] = trial.offset[a];
+  }
+  Lane g00 = Lane::Zero(), g10 = Lane::Zero(), g11 = Lane::Zero(), g20 = Lane::Zero(), g21 = Lane::Zero(), sq = Lane::Zero();
+  Lane h[3][3];
+  for (auto& row : h)
+    for (Lane& l : row) l.setZero();
+  Lane arg, sn, cs, ec, es;
+  const auto columns = [&](double tau) {
+    arg = wd * tau;
+    sin_cos(arg.data(), sn.data(), cs.data(), kLane);
+    const Lane e = (-decay * tau).exp();
+    ec = e * cs, es = e * sn;
+  };
+  for (int k = 0; k < sk.np; ++k) {
+    columns(sk.tp[k]);
+    g00 += ec * ec, g10 += ec * es, g11 += es * es, g20 += ec, g21 += es;
+    for (int a = 0; a < 3; ++a) {
+      const Lane b = o.anchor_free ? Lane::Constant(sk.y[a][k]) : Lane(sk.y[a][k] - offset[a]);
+      h[0][a] += ec * b, h[1][a] += es * b, h[2][a] += b, sq += b * b;
+    }
+  }
+  for (int k = 0; k < sk.nv; ++k) {
+    columns(sk.tv[k]);
+    const Lane a0 = -decay * ec - wd * es, a1 = -decay * es + wd * ec;
+    g00 += a0 * a0, g10 += a0 * a1, g11 += a1 * a1;
+    for (int a = 0; a < 3; ++a) {
+      const double v = sk.v[a][k];
+      h[0][a] += a0 * v, h[1][a] += a1 * v, sq += v * v;
+    }
+  }
+  for (int l = 0; l < count; ++l) {
+    if (!in_range[l]) {
+      out[l] = {NAN, NAN};
+      continue;
+    }
+    const double G[3][3] = {{g00[l], 0, 0}, {g10[l], g11[l], 0}, {g20[l], g21[l], static_cast<double>(sk.np)}};
+    double H[3][3];
+    for (int i = 0; i < 3; ++i)
+      for (int a = 0; a < 3; ++a) H[i][a] = h[i][a][l];
+    out[l] = solve_sums(G, H, sq[l], sk.np + sk.nv, n);
+  }
+}
+
 }  // namespace
 
 ScanValue spring_scan_value(const std::vector<UnitKey>& keys, const EstimateOptions& o, double omega, double zeta) {
-  ScanScratch w;
-  return scan_value(ScanKeys(keys), o, omega, zeta, w);
+  ScanValue v;
+  scan_values(ScanKeys(keys), o, &omega, &zeta, 1, &v);
+  return v;
 }
 
 int key_equations(const std::vector<UnitKey>& keys) { return equations(keys); }
@@ -382,18 +382,24 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
     double omega, zeta;
     ScanValue v;
   };
-  const ScanKeys scan_keys(keys);
-  ScanScratch scratch;
   std::vector<Sample> samples;
   samples.reserve(static_cast<std::size_t>(kOmegaSamples) * (o.scan_damping ? std::size(kZetaGrid) : 1));
   for (int i = 0; i < kOmegaSamples; ++i) {
     const double omega = kMinOmega * std::exp(step * i);
-    const auto take = [&](double zeta) { samples.push_back({omega, zeta, scan_value(scan_keys, o, omega, zeta, scratch)}); };
     if (o.scan_damping) {
-      for (double zeta : kZetaGrid) take(zeta);
+      for (double zeta : kZetaGrid) samples.push_back({omega, zeta, {}});
     } else {
-      take(zeta_of(omega));
+      samples.push_back({omega, zeta_of(omega), {}});
     }
+  }
+  const ScanKeys scan_keys(keys);
+  for (std::size_t at = 0; at < samples.size(); at += kLane) {
+    const int count = static_cast<int>(std::min<std::size_t>(kLane, samples.size() - at));
+    double omega[kLane], zeta[kLane];
+    for (int l = 0; l < count; ++l) omega[l] = samples[at + l].omega, zeta[l] = samples[at + l].zeta;
+    ScanValue v[kLane];
+    scan_values(scan_keys, o, omega, zeta, count, v);
+    for (int l = 0; l < count; ++l) samples[at + l].v = v[l];
   }
   double ceiling_any = INFINITY, ceiling_shown = INFINITY;  // no exact residual of the set's best lies above
   for (const Sample& s : samples)
