@@ -240,54 +240,33 @@ struct ScanKeys {
   }
 };
 
-// A trial's value from its normal equations' sums (G lower triangle, H per axis, bb the targets' squares)
-// by Cholesky on its n columns, with the bound on its distance from spring_scan_residual's.
-ScanValue solve_sums(const double (&G)[3][3], const double (&H)[3][3], double bb, int rows, int n) {
-  double L[3][3] = {}, z[3][3] = {};
-  double projected = 0, loss = 1;
-  for (int j = 0; j < n; ++j) {
-    double d = G[j][j];
-    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
-    if (!(d > kNearDependent * G[j][j])) return {NAN, NAN};
-    loss = std::max(loss, G[j][j] / d);
-    L[j][j] = std::sqrt(d);
-    for (int i = j + 1; i < n; ++i) {
-      double v = G[i][j];
-      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
-      L[i][j] = v / L[j][j];
-    }
-    for (int a = 0; a < 3; ++a) {
-      double zj = H[j][a];
-      for (int k = 0; k < j; ++k) zj -= L[j][k] * z[k][a];
-      z[j][a] = zj / L[j][j];
-      projected += z[j][a] * z[j][a];
-    }
-  }
-  return {std::max(0.0, bb - projected), kBoundFactor * (rows + 8) * loss * (bb + projected)};
-}
-
 // The values of `count` <= kLane trials (omega[i], zeta[i]) at once, a trial per lane: the normal
-// equations' sums run down the keys with every lane a trial's, so a trial costs its share of one pass
-// over the keys. A pass per trial with the keys in the lanes paid for padded lanes and for sums across
-// lanes, which for the few keys most tracks have cost more than the sums themselves. The columns (e cos,
-// e sin, the level's 1; 0 on velocity rows) are the same numbers either way; only the order of the sums
-// differs, which the bound covers.
+// equations' sums run down the keys with every lane a trial's, and each lane's Cholesky on its n <= 3
+// columns runs beside the others', so a trial costs its share of one pass over the keys. A pass per
+// trial with the keys in the lanes paid for padded lanes and for sums across lanes, which for the few keys
+// most tracks have cost more than the sums themselves. The columns (e cos, e sin, the level's 1; 0 on
+// velocity rows) are the same numbers either way; only the order of the sums differs, which the bound
+// covers.
 void scan_values(const ScanKeys& sk, const EstimateOptions& o, const double* omega, const double* zeta, int count, ScanValue* out) {
   const int n = o.anchor_free ? 3 : 2;
-  Lane decay, wd, offset[3];
-  bool in_range[kLane];
+  Lane w, z;
   for (int l = 0; l < kLane; ++l) {
     const int i = std::min(l, count - 1);  // unused lanes repeat the last trial
-    const Trial trial(o, omega[i], zeta[i]);
-    in_range[l] = trial.omega_d * sk.latest < kMaxAngle;
-    decay[l] = trial.decay;
-    wd[l] = in_range[l] ? trial.omega_d : 0;  // sin_cos's range; such a trial's value is NaN below
-    for (int a = 0; a < 3; ++a) offset[a][l] = trial.offset[a];
+    w[l] = omega[i], z[l] = zeta[i];
   }
-  Lane g00 = Lane::Zero(), g10 = Lane::Zero(), g11 = Lane::Zero(), g20 = Lane::Zero(), g21 = Lane::Zero(), sq = Lane::Zero();
-  Lane h[3][3];
-  for (auto& row : h)
-    for (Lane& l : row) l.setZero();
+  // Trial's numbers, lane by lane.
+  const Lane decay = z * w;
+  const Lane damped = w * (1 - z * z).max(0.0).sqrt();
+  using Mask = Eigen::Array<bool, kLane, 1>;
+  const Mask in_range = damped * sk.latest < kMaxAngle;
+  const Lane wd = in_range.select(damped, 0.0);  // sin_cos's range; such a trial's value is NaN below
+  Lane offset[3];
+  for (int a = 0; a < 3; ++a) offset[a] = o.anchor[a] + o.gravity[a] / (w * w);
+
+  Lane G[3][3], H[3][3], sq = Lane::Zero();
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) G[i][j].setZero(), H[i][j].setZero();
+  G[2][2].setConstant(sk.np);
   Lane arg, sn, cs, ec, es;
   const auto columns = [&](double tau) {
     arg = wd * tau;
@@ -296,33 +275,48 @@ void scan_values(const ScanKeys& sk, const EstimateOptions& o, const double* ome
     ec = e * cs, es = e * sn;
   };
   for (int k = 0; k < sk.np; ++k) {
-    columns(sk.tp[k]);
-    g00 += ec * ec, g10 += ec * es, g11 += es * es, g20 += ec, g21 += es;
+    columns(sk.tp[static_cast<std::size_t>(k)]);
+    G[0][0] += ec * ec, G[1][0] += ec * es, G[1][1] += es * es, G[2][0] += ec, G[2][1] += es;
     for (int a = 0; a < 3; ++a) {
-      const Lane b = o.anchor_free ? Lane::Constant(sk.y[a][k]) : Lane(sk.y[a][k] - offset[a]);
-      h[0][a] += ec * b, h[1][a] += es * b, h[2][a] += b, sq += b * b;
+      const double y = sk.y[a][static_cast<std::size_t>(k)];
+      const Lane b = o.anchor_free ? Lane::Constant(y) : Lane(y - offset[a]);
+      H[0][a] += ec * b, H[1][a] += es * b, H[2][a] += b, sq += b * b;
     }
   }
   for (int k = 0; k < sk.nv; ++k) {
-    columns(sk.tv[k]);
+    columns(sk.tv[static_cast<std::size_t>(k)]);
     const Lane a0 = -decay * ec - wd * es, a1 = -decay * es + wd * ec;
-    g00 += a0 * a0, g10 += a0 * a1, g11 += a1 * a1;
+    G[0][0] += a0 * a0, G[1][0] += a0 * a1, G[1][1] += a1 * a1;
     for (int a = 0; a < 3; ++a) {
-      const double v = sk.v[a][k];
-      h[0][a] += a0 * v, h[1][a] += a1 * v, sq += v * v;
+      const double v = sk.v[a][static_cast<std::size_t>(k)];
+      H[0][a] += a0 * v, H[1][a] += a1 * v, sq += v * v;
     }
   }
-  for (int l = 0; l < count; ++l) {
-    if (!in_range[l]) {
-      out[l] = {NAN, NAN};
-      continue;
+
+  // Cholesky of G, the targets' projections onto its columns, per lane.
+  Lane L[3][3], Z[3][3], projected = Lane::Zero(), loss = Lane::Ones();
+  Mask valid = in_range;
+  for (int j = 0; j < n; ++j) {
+    Lane d = G[j][j];
+    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
+    valid = valid && d > kNearDependent * G[j][j];
+    loss = loss.max(G[j][j] / d);
+    L[j][j] = d.sqrt();
+    for (int i = j + 1; i < n; ++i) {
+      Lane v = G[i][j];
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
+      L[i][j] = v / L[j][j];
     }
-    const double G[3][3] = {{g00[l], 0, 0}, {g10[l], g11[l], 0}, {g20[l], g21[l], static_cast<double>(sk.np)}};
-    double H[3][3];
-    for (int i = 0; i < 3; ++i)
-      for (int a = 0; a < 3; ++a) H[i][a] = h[i][a][l];
-    out[l] = solve_sums(G, H, sq[l], sk.np + sk.nv, n);
+    for (int a = 0; a < 3; ++a) {
+      Lane zj = H[j][a];
+      for (int k = 0; k < j; ++k) zj -= L[j][k] * Z[k][a];
+      Z[j][a] = zj / L[j][j];
+      projected += Z[j][a] * Z[j][a];
+    }
   }
+  const Lane residual = (sq - projected).max(0.0);
+  const Lane bound = kBoundFactor * (sk.np + sk.nv + 8) * loss * (sq + projected);
+  for (int l = 0; l < count; ++l) out[l] = valid[l] ? ScanValue{residual[l], bound[l]} : ScanValue{NAN, NAN};
 }
 
 }  // namespace
