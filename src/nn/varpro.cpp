@@ -16,6 +16,12 @@ constexpr double kMinColumn = 1e-8;
 constexpr Eigen::Index kPanel = 8;  // columns of A^T per panel when forming it from the affine form
 // A predicted reduction below this of |Y|^2 is round-off, whatever the loss (exact data: the loss -> 0).
 constexpr double kRoundOff = 1e-28;
+// A reduction below this of L + |Y|^2 is one the loss's own evaluation cannot resolve (a sum of squares of
+// a few hundred residuals, each the difference of A W and Y, which cancel): where no step down the model
+// realises a predicted reduction that small, the fit is at its optimum to round-off, not stuck. Where the
+// loss is nearly all of |Y|^2 (gravity's forcing, which no curve through the keys meets) the tolerance's
+// share of the loss lies below that resolution.
+constexpr double kEvaluationFloor = 1e-12;
 
 // The linear part solved at one theta, with the factorisation Kaufman's Jacobian projects with: the QR of
 // the scaled A with the ridge's rows, or (gram) the Cholesky factor of their normal matrix.
@@ -265,7 +271,8 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
         if (ok && pred >= 0 && pred <= o.tolerance * at.L + kRoundOff * at.Y.squaredNorm()) return finish(StopReason::optimality);
         lambda *= nu;
         nu *= 2;
-        if (lambda > o.max_damping) return finish(StopReason::line_search);
+        if (lambda > o.max_damping)
+          return finish(pred >= 0 && pred <= kEvaluationFloor * (at.L + at.Y.squaredNorm()) ? StopReason::optimality : StopReason::line_search);
       }
     }
   }

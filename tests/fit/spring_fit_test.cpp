@@ -804,6 +804,23 @@ TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
   EXPECT_LT(distances[distances.size() / 2], 5e-7);
 }
 
+// Path: trained. Regression: gravity tracks whose loss is nearly all of |Y|^2 (the forcing no curve
+// through the keys meets) end where no step realises the model's last predicted reduction, a few 1e-13 of
+// the loss, below what the loss's own evaluation resolves; the report called that a line search's
+// failure though the fit lies on the oracle's curve. Fails with nn/varpro.cpp's kEvaluationFloor at 0.
+TEST(FitSpring, RegressionAFitAtItsOptimumToRoundOffWasReportedAsAFailedLineSearch) {
+  const std::vector<corpus::Track> all = corpus::tracks(10, 0);
+  const auto it = std::find_if(all.begin(), all.end(), [](const corpus::Track& t) { return t.name == "gravity-9"; });
+  ASSERT_NE(it, all.end());
+  const CorpusFit c = fit_corpus_track(*it);
+  ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
+  EXPECT_EQ(c.fit.report.optimizer, "variable-projection");
+  EXPECT_EQ(c.fit.report.stop, kStopOptimality);
+  const Optimum o = oracle_at_learned_physics(c);
+  ASSERT_TRUE(o.valid);
+  EXPECT_LT(oracle_distance(c, o), 1e-6);
+}
+
 // Path: trained. The stiffness and damping the fit learns are the oracle's (its own search over them,
 // on a coarser grid to keep the test short: 1e-5 of the curve), on a damped track and a CUBICSPLINE track
 // of the corpus. Measured: both within 1e-4 relative. Fails with the ridge off (nn::VarproOptions::ridge
