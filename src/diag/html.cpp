@@ -110,7 +110,7 @@ std::pair<std::string, std::string> parameters_text(const json& n) {
 constexpr const char* kColumns[][2] = {
     {"node", "node"},     {"path", "path"},         {"model", "model"},         {"solver", "solver"},
     {"status", "status"}, {"keys", "keys"},         {"key_miss", "key miss"},   {"deviation", "deviation from original"},
-    {"parameters", "parameters"}, {"iterations", "iterations"}, {"ms", "time (ms)"}};
+    {"parameters", "parameters"}, {"iterations", "iterations"}, {"stop", "stop"}, {"ms", "time (ms)"}};
 
 std::string table(const json& nodes) {
   std::string out = "<table id=\"summary\"><thead><tr>";
@@ -120,7 +120,13 @@ std::string table(const json& nodes) {
     const json& n = nodes[i];
     const std::string status = text_at(n, field::kStatus);
     const std::string solver = text_at(n, field::kSolver).empty() ? "-" : text_at(n, field::kSolver);
-    const double iterations = number_at(n, {field::kIterations, field::kAdam}) + number_at(n, {field::kIterations, field::kLbfgs});
+    // Every optimiser's (a missing one is 0).
+    double iterations = 0;
+    for (const char* k : {field::kAdam, field::kLbfgs, field::kLm, field::kVarpro}) {
+      const double v = number_at(n, {field::kIterations, k});
+      if (std::isfinite(v)) iterations += v;
+    }
+    const std::string stop = text_at(n, field::kStop).empty() ? "-" : text_at(n, field::kStop);
     const auto [params, why] = parameters_text(n);
     const double deviation = number_at(n, {field::kMaxDeviation, field::kFraction});
     out += "<tr data-row=\"" + std::to_string(i) + "\" data-node=\"" + std::to_string(n.value(field::kNode, -1)) + "\">" +
@@ -129,7 +135,8 @@ std::string table(const json& nodes) {
            number_cell(number_at(n, {field::kKeys}), "%.0f") + number_cell(number_at(n, {field::kMaxKeyMiss}), "%.3g") +
            cell(deviation_text(n), std::isfinite(deviation) ? format_number("%.17g", deviation) : "", "num") +
            "<td data-v=\"" + xml_escape(params) + "\"" + (why.empty() ? "" : " title=\"" + xml_escape(why) + "\"") + ">" +
-           xml_escape(params) + "</td>" + number_cell(iterations, "%.0f") + number_cell(1e3 * number_at(n, {field::kSeconds}), "%.1f") +
+           xml_escape(params) + "</td>" + number_cell(iterations, "%.0f") + cell(stop, stop) +
+           number_cell(1e3 * number_at(n, {field::kSeconds}), "%.1f") +
            "</tr>\n";
   }
   return out + "</tbody></table>\n";

@@ -48,7 +48,10 @@ TEST(Base64, Rfc4648Vectors) {
 TEST(HtmlPage, OneRowPerNodeStatusesColouredParametersAndIterations) {
   Page p;
   p.title = "demo.glb";
-  p.file = {{"input", {{"path", "demo.gltf"}}}, {"nodes", {node("Slow", "ok", 3.5), node("Fast", "missed-keys", 12.25)}}};
+  json trained = node("Fast", "missed-keys", 12.25);
+  trained["iterations"] = {{"adam", 0}, {"lbfgs", 0}, {"varpro", 7}, {"evaluations", 40}};
+  trained["stop"] = "optimality";
+  p.file = {{"input", {{"path", "demo.gltf"}}}, {"nodes", {node("Slow", "ok", 3.5), trained}}};
   const std::string page = html_page(p);
   const auto body = page.substr(page.find("<tbody>"), page.find("</tbody>") - page.find("<tbody>"));
   EXPECT_EQ(count(body, "<tr data-row="), 2u);
@@ -56,6 +59,9 @@ TEST(HtmlPage, OneRowPerNodeStatusesColouredParametersAndIterations) {
   EXPECT_NE(body.find("class=\"status s-missed-keys\""), std::string::npos);
   EXPECT_NE(body.find(">omega=12.25 rad/s (learned)</td>"), std::string::npos);
   EXPECT_NE(body.find(">345</td>"), std::string::npos);    // adam + lbfgs
+  EXPECT_NE(body.find(">7</td>"), std::string::npos);      // variable projection's
+  EXPECT_NE(body.find("data-v=\"optimality\">optimality</td>"), std::string::npos);
+  EXPECT_EQ(count(body, "data-v=\"-\">-</td>"), 3u);  // both rows' solver (none given) and Slow's stop (none)
   EXPECT_NE(body.find(">125.0</td>"), std::string::npos);  // ms
   EXPECT_NE(body.find(">1.5e-08</td>"), std::string::npos);
   EXPECT_EQ(count(page, "<article class=\"node\" id=\"row-"), 2u);

@@ -264,6 +264,7 @@ test('the demo page in headless chromium', { timeout: 300000 }, async () => {
       assert.deepEqual(rows.map((r) => r.node), nodes.map((n) => n.name));
       assert.deepEqual(rows.map((r) => r.status), nodes.map((n) => n.status));
       assert.deepEqual(rows.map((r) => r.solver), nodes.map((n) => n.solver ?? '-'));
+      assert.deepEqual(rows.map((r) => r.stop), nodes.map((n) => n.stop ?? '-'));
       assert.ok(rows.every((r) => r.deviation !== undefined && r.parameters !== undefined));
 
       // Both views render, mid-animation.
