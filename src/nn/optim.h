@@ -78,6 +78,9 @@ struct LmOptions {
   int cg_iterations = 0;
   double cg_tolerance = 1e-2;
   std::vector<std::vector<int>> blocks;
+  // The exact form's J^T J (P x P, both triangles) from Jt, by a caller that knows where Jt is zero (a model
+  // whose residual rows each see a few outputs); empty: one dense symmetric rank update of Jt.
+  std::function<void(const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G)> gram;
 };
 
 OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const LmOptions& options,

@@ -416,6 +416,22 @@ TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
   }
 }
 
+// The exact form's optimality test: on a linear problem with a residual left at its minimum, the step after
+// the first predicts almost nothing, and the solver must say it stopped on that test (StopReason::optimality),
+// not on the loss plateau (StopReason::plateau: `patience` steps, here out of reach). Fails if the test is not
+// taken, or taken but reported as the plateau.
+TEST(LevenbergMarquardt, ExactStepsStopOnTheOptimalityTest) {
+  const Linear problem(12);
+  const Residuals f = problem.residuals();
+  LmOptions o;
+  o.tolerance = 1e-6;
+  o.patience = 100;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(5);
+  const OptimResult r = levenberg_marquardt(f, x, o);
+  EXPECT_EQ(r.reason, StopReason::optimality) << to_string(r.reason);
+  EXPECT_LE(r.iterations, 5);
+}
+
 // The trust-region form (LmOptions::cg_iterations > 0, Steihaug's conjugate gradients for the step) on the
 // same Rosenbrock residuals, with the diagonal preconditioner and with one block over both parameters:
 // it must reach (1, 1), stop on an optimality test (not the cap, not a collapsed radius), and rerun
