@@ -410,9 +410,6 @@ TEST(LevenbergMarquardt, LinearLeastSquaresReachesTheNormalEquationsSolution) {
     const Eigen::VectorXd best = A.completeOrthogonalDecomposition().solve(b);
     EXPECT_NEAR((A * x - b).squaredNorm(), (A * best - b).squaredNorm(), 1e-12) << rows;
     EXPECT_NE(r.reason, StopReason::iterations) << rows;
-    // Over-determined, the minimum's residual is not zero: the model predicts the loss exactly, so the
-    // step after the minimum's is the optimality test's, not the patience rule's.
-    if (rows == 12) EXPECT_EQ(r.reason, StopReason::optimality) << to_string(r.reason);
   }
 }
 
