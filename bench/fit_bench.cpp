@@ -16,6 +16,7 @@
 
 #include <time.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -189,8 +190,9 @@ fit::RopeFit timed_rope_fit(benchmark::State& state, const fit::RopeProblem& p, 
   state.counters["fit_ms"] = 1e3 * fit_s / runs;
   state.counters["lbfgs_iters"] = f.report.lbfgs_iterations;
   state.counters["lm_iters"] = f.report.lm_iterations;
-  state.counters["optimal"] = f.optimal_windows;
-  state.counters["windows"] = f.windows;
+  state.counters["optimal"] = static_cast<double>(
+      std::count_if(f.report.windows.begin(), f.report.windows.end(), [](const fit::WindowStop& w) { return w.stop == fit::kStopOptimality; }));
+  state.counters["windows"] = static_cast<double>(f.report.windows.size());
   return f;
 }
 

@@ -547,7 +547,6 @@ TrainSettings window_train_settings(const RopeSettings& s, const RopeWindowProbl
   t.lm_cg_iterations = s.model == RopeModel::continuous ? 0 : s.lm_cg_iterations;
   t.lm_cg_tolerance = s.lm_cg_tolerance;
   t.lm_output_layer = s.lm_output_layer;
-  if (t.lm_output_layer) t.lm_cg_iterations = 0;  // a few hundred variables: the exact normal equations
   t.convergence = s.convergence;
   t.diagnostics = s.diagnostics;
   t.zero_output = window.zero_output;  // the network starts on the window's baseline, where it has one
@@ -857,8 +856,6 @@ RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
     Trained t = train(setup.problem, wts);
     failed = t.failed;
     rep.capped = rep.capped || t.capped;
-    ++result.windows;
-    result.optimal_windows += t.optimal ? 1 : 0;
     rep.windows.push_back({setup.t0, setup.t0 + setup.T, t.adam_iterations + t.lbfgs_iterations + t.lm_iterations, t.stop});
     rep.stop = least_converged(rep.stop, t.stop);
     rep.adam_iterations += t.adam_iterations;

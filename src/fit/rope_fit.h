@@ -216,8 +216,6 @@ struct RopeFit {
   double integrator_distance = 0;   // max over nodes and frames of |x - x_ref|, world units
   double integrator_lag = 0;        // (see rope_lag) of the integrator
   double lag = 0;                   // of the fit
-  int windows = 0;                  // trained
-  int optimal_windows = 0;          // of them, stopped on lm's optimality test (Trained::optimal)
 };
 
 // The bottom's lag behind the top: the time shift (s) that best aligns the bottom's sideways motion with

@@ -281,7 +281,7 @@ class Trainer {
     expand(z, x_);
     const int n = c_.n, O = model_.outputs(), S = c_.f.count(), W = net_.shape().width, r = feature_rank();
     const Eigen::Index F = static_cast<Eigen::Index>(O) * r + Q_;
-    if (!(con_.pointwise() && c_.net_n == n)) {
+    if (!pointwise()) {
       if (!general_residuals(x_, R, Jt ? &full_jt_ : nullptr)) return false;
       if (!Jt) return true;
       Jt->setZero(F, full_jt_.cols());
@@ -312,7 +312,7 @@ class Trainer {
       }
       if (Q_ > 0) Jt->block(F - Q_, cols, Q_, rows) = root_weights_[j] * ls_.dtheta.middleRows(cols, rows).transpose();
     }
-    return R.allFinite() && (Jt->array() * 0.0).sum() == 0;  // finite (nn/optim.cpp all_finite)
+    return R.allFinite();
   }
 
   // J^T J from output_layer_residuals' pointwise Jt (nn::LmOptions::gram): residual row k of every point
@@ -359,7 +359,7 @@ class Trainer {
     const Eigen::VectorXd& sw = root_weights_;
     if (!Jt) return R.allFinite();
     Jt->resize(P_ + Q_, static_cast<Eigen::Index>(rows) * n);
-    if (con_.pointwise() && c_.net_n == n) {
+    if (pointwise()) {
       pointwise_jacobian(p, Jt->topRows(P_));
     } else {
       if (!wrapped_jacobian(p)) return false;
@@ -376,7 +376,7 @@ class Trainer {
         const auto cols = static_cast<Eigen::Index>(rows) * j;
         Jt->block(P_, cols, Q_, rows) = sw[j] * ls_.dtheta.middleRows(cols, rows).transpose();
       }
-    return R.allFinite() && Jt->allFinite();
+    return R.allFinite();
   }
 
   // The network rows of general_residuals' Jt for a pointwise constraint (fit/constraint.h): each residual
@@ -437,7 +437,7 @@ class Trainer {
       for (int j = 0; j < n; ++j)
         for (int o = 0; o < O; ++o)
           Jt->col(o + O * j).tail(Q_) = sw[j] * lr.dtheta.row(o + O * j).transpose();
-    return R.allFinite() && Jt->allFinite();
+    return R.allFinite();
   }
 
   // Variable projection (TrainSettings::optimizer varpro): every layer but the last stays at x, the output
@@ -828,32 +828,16 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     nn::LmOptions lo;
     lo.max_iterations = s.lm_iterations;
     lo.tolerance = s.lm_tolerance;
-    lo.cg_iterations = s.lm_cg_iterations;
-    lo.cg_tolerance = s.lm_cg_tolerance;
-    if (lo.cg_iterations > 0) {
-      lo.blocks = trainer.net().neuron_blocks();
-      std::vector<int> physics(static_cast<std::size_t>(problem.model->num_params()));
-      for (std::size_t i = 0; i < physics.size(); ++i) physics[i] = out.network_params + static_cast<int>(i);
-      if (!physics.empty()) lo.blocks.push_back(std::move(physics));
-    }
     nn::OptimResult r;
     if (s.lm_output_layer && !linear_lm && trainer.output_layer_supported()) {
       // The output layer (in the features' directions) and the physics only; the hidden layers stay at x's.
+      // A few hundred variables: the exact normal equations, whatever lm_cg_iterations says.
       Eigen::VectorXd z = trainer.start_output_layer(x);
       lo.initial_damping = kOutputLayerDamping;
-      const int O = problem.model->outputs(), rank = trainer.feature_rank();
-      if (lo.cg_iterations > 0) {  // one block per output (its row of C), and the physics'
-        lo.blocks.assign(static_cast<std::size_t>(O), {});
-        for (int k = 0; k < rank; ++k)
-          for (int o = 0; o < O; ++o) lo.blocks[static_cast<std::size_t>(o)].push_back(o + O * k);
-        std::vector<int> physics;
-        for (Eigen::Index i = static_cast<Eigen::Index>(O) * rank; i < z.size(); ++i) physics.push_back(static_cast<int>(i));
-        if (!physics.empty()) lo.blocks.push_back(std::move(physics));
-      }
       const nn::Residuals residuals = [&](const Eigen::VectorXd& zz, Eigen::VectorXd& rr, Eigen::MatrixXd* Jt) {
         return trainer.output_layer_residuals(zz, rr, Jt);
       };
-      if (lo.cg_iterations == 0 && trainer.pointwise())
+      if (trainer.pointwise())
         lo.gram = [&](const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G) { trainer.output_layer_gram(Jt, G); };
       r = nn::levenberg_marquardt(residuals, z, lo, [&](int i, double L) {
         trainer.expand(z, x);  // the callback reads the new iterate from x
@@ -861,6 +845,14 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
       });
       trainer.expand(z, x);
     } else {
+      lo.cg_iterations = s.lm_cg_iterations;
+      lo.cg_tolerance = s.lm_cg_tolerance;
+      if (lo.cg_iterations > 0) {
+        lo.blocks = trainer.net().neuron_blocks();
+        std::vector<int> physics(static_cast<std::size_t>(problem.model->num_params()));
+        for (std::size_t i = 0; i < physics.size(); ++i) physics[i] = out.network_params + static_cast<int>(i);
+        if (!physics.empty()) lo.blocks.push_back(std::move(physics));
+      }
       const nn::Residuals residuals = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& rr, Eigen::MatrixXd* Jt) {
         return linear_lm ? trainer.residuals(xx, rr, Jt) : trainer.general_residuals(xx, rr, Jt);
       };
@@ -870,7 +862,6 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.evaluations += r.evaluations;
     out.failed = r.failed();
     ended(r);
-    out.optimal = r.reason == nn::StopReason::optimality;
   }
   if (!out.failed && !stopped && !lm && !vp && s.lbfgs_iterations > 0) {
     nn::LbfgsOptions lo;

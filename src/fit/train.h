@@ -65,7 +65,8 @@ struct TrainSettings {
   // directions of the last hidden layer's streams at the collocation points; its Jacobian is, per point,
   // the residual rows' stream seeds times those fixed features (no reverse pass), and for a pointwise
   // constraint the Gauss-Newton matrix is summed per residual row over the outputs it sees
-  // (nn::LmOptions::gram). Needs one input and two hidden layers or more (else lm over every weight).
+  // (nn::LmOptions::gram); its steps solve the exact damped normal equations (a few hundred variables),
+  // whatever lm_cg_iterations says. Needs one input and two hidden layers or more (else lm over every weight).
   bool lm_output_layer = false;
   std::uint64_t seed = 1;
   int adam_iterations = 0;
@@ -116,7 +117,6 @@ struct Trained {
   Optimizer optimizer = Optimizer::lbfgs;  // the one that ran (lm and varpro fall back to lbfgs without the form)
   bool failed = false;     // a non-finite loss the optimiser could not leave
   bool converged = false;  // stopped because the field stopped moving (or lm and varpro on their own tests)
-  bool optimal = false;    // lm stopped on its optimality test (nn::StopReason::optimality)
   bool capped = false;     // stopped by an iteration cap or the wall-clock budget
   // How training ended (FitReport::stop names them, docs/report.md): the last optimiser's reason
   // (optimality, gradient, plateau, iterations, line-search, non-finite), or the trainer's own stop

@@ -530,7 +530,7 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
   Eigen::VectorXd r, r_trial, g, Jstep, trial, step;
   Eigen::MatrixXd Jt;
   ++res.evaluations;
-  if (!f(x, r, &Jt) || !r.allFinite()) {  // f says false for a non-finite Jacobian (Residuals)
+  if (!f(x, r, &Jt) || !r.allFinite() || !all_finite(Jt)) {
     res.reason = StopReason::non_finite;
     return res;
   }

@@ -50,7 +50,8 @@ struct OptimResult {
 };
 
 // A sum of squares: fills r (the residuals) at x and, when Jt is non-null, Jt = (d r / d x)^T (params x
-// residuals). Returns false where it cannot evaluate (a non-finite value counts as that too).
+// residuals). Returns false where it cannot evaluate; the optimiser itself takes non-finite values in r or
+// Jt as that.
 using Residuals = std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt)>;
 
 // Levenberg-Marquardt with Marquardt's scaling (the damping scaled by diag(J^T J)) and Nielsen's damping

@@ -236,7 +236,7 @@ TEST(RopeFit, LearnsWaveSpeedAndDampingFromKeysBelowTheTop) {
 // and the learned physics) end because they converged: on the optimality test (the step's predicted
 // reduction below lm_tolerance of the loss), not at a cap, a time budget or the loss-plateau rule, on the
 // swinging chain and on the learning chain keyed on every node. Every window says so
-// (RopeFit::optimal_windows), no L-BFGS iteration runs, and the steps are few. Fails when the trainer
+// (the report's windows), no L-BFGS iteration runs, and the steps are few. Fails when the trainer
 // leaves the form (L-BFGS runs), or a window ends otherwise: a wrong Jacobian or Gram (its sparse
 // assembly dropping a term) keeps the prediction off the actual reduction, and the steps stall.
 TEST(RopeFit, DefaultWindowsStopOnTheOptimalityTest) {
@@ -245,13 +245,16 @@ TEST(RopeFit, DefaultWindowsStopOnTheOptimalityTest) {
     const RopeSettings s = learning ? learning_fit(KeyMode::exact) : RopeSettings{};
     const RopeFit fit = fit_rope(p, s);
     ASSERT_TRUE(fit.curve) << fit.report.message;
+    const auto& ws = fit.report.windows;
+    const auto windows = static_cast<int>(ws.size());
+    const auto optimal = static_cast<int>(std::count_if(ws.begin(), ws.end(), [](const WindowStop& w) { return w.stop == kStopOptimality; }));
     std::printf("default windows%s: %d of %d on the optimality test, %d lm its, %d lbfgs its, %.3f s\n", learning ? " (learning)" : "",
-                fit.optimal_windows, fit.windows, fit.report.lm_iterations, fit.report.lbfgs_iterations, fit.report.seconds);
+                optimal, windows, fit.report.lm_iterations, fit.report.lbfgs_iterations, fit.report.seconds);
     EXPECT_EQ(fit.report.optimizer, "levenberg-marquardt") << learning;
     EXPECT_EQ(fit.report.lbfgs_iterations, 0) << learning;
-    EXPECT_GT(fit.windows, 0) << learning;
-    EXPECT_EQ(fit.optimal_windows, fit.windows) << learning;
-    EXPECT_LE(fit.report.lm_iterations, 10 * fit.windows) << learning;
+    EXPECT_GT(windows, 0) << learning;
+    EXPECT_EQ(optimal, windows) << learning;
+    EXPECT_LE(fit.report.lm_iterations, 10 * windows) << learning;
     EXPECT_FALSE(fit.report.capped) << learning;
   }
 }

@@ -6,7 +6,9 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <optional>
 #include <random>
+#include <string>
 
 #include "core/error.h"
 #include "corpus.h"
@@ -729,6 +731,13 @@ struct CorpusFit {
   OracleSpring spring;  // the fit's learned values, flagged learned where the fit learned them
 };
 
+// The corpus track `name` among the first `per_kind` translation tracks of each kind; none when absent.
+std::optional<corpus::Track> corpus_track(int per_kind, const std::string& name) {
+  for (corpus::Track& t : corpus::tracks(per_kind, 0))
+    if (t.name == name) return std::move(t);
+  return std::nullopt;
+}
+
 CorpusFit fit_corpus_track(const corpus::Track& tr) {
   FitSettings s;
   s.gravity = tr.gravity;
@@ -809,10 +818,9 @@ TEST(FitSpring, CorpusTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics) {
 // the loss, below what the loss's own evaluation resolves; the report called that a line search's
 // failure though the fit lies on the oracle's curve. Fails with nn/varpro.cpp's kEvaluationFloor at 0.
 TEST(FitSpring, RegressionAFitAtItsOptimumToRoundOffWasReportedAsAFailedLineSearch) {
-  const std::vector<corpus::Track> all = corpus::tracks(10, 0);
-  const auto it = std::find_if(all.begin(), all.end(), [](const corpus::Track& t) { return t.name == "gravity-9"; });
-  ASSERT_NE(it, all.end());
-  const CorpusFit c = fit_corpus_track(*it);
+  const auto track = corpus_track(10, "gravity-9");
+  ASSERT_TRUE(track);
+  const CorpusFit c = fit_corpus_track(*track);
   ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
   EXPECT_EQ(c.fit.report.optimizer, "variable-projection");
   EXPECT_EQ(c.fit.report.stop, kStopOptimality);
@@ -826,11 +834,10 @@ TEST(FitSpring, RegressionAFitAtItsOptimumToRoundOffWasReportedAsAFailedLineSear
 // of the corpus. Measured: both within 1e-4 relative. Fails with the ridge off (nn::VarproOptions::ridge
 // = 0: the damped track's stiffness then came out 5e-3 off).
 TEST(FitSpring, CorpusTracksLearnTheOraclesStiffnessAndDamping) {
-  const std::vector<corpus::Track> all = corpus::tracks(3, 0);
   for (const char* name : {"damped-1", "cubicspline-3"}) {
-    const auto it = std::find_if(all.begin(), all.end(), [&](const corpus::Track& t) { return t.name == name; });
-    ASSERT_NE(it, all.end());
-    const CorpusFit c = fit_corpus_track(*it);
+    const auto track = corpus_track(3, name);
+    ASSERT_TRUE(track) << name;
+    const CorpusFit c = fit_corpus_track(*track);
     ASSERT_TRUE(c.fit.curve) << name;
     ASSERT_TRUE(c.spring.learn_omega && c.spring.learn_gamma) << name;
     OracleOptions oo;
@@ -876,10 +883,9 @@ TEST(FitSpring, CorpusRotationTracksTrainOntoTheOracleCurveOfTheirLearnedPhysics
 // relative, the damping within 1e-3 of critical damping (relative to the oracle's damping is ill-posed
 // near 0). Fails without the refit (1.1e-3, the damping 6e-3 of critical off).
 TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSizedForIt) {
-  const std::vector<corpus::Track> all = corpus::tracks(23, 0);
-  const auto it = std::find_if(all.begin(), all.end(), [](const corpus::Track& t) { return t.name == "hand-placed-23"; });
-  ASSERT_NE(it, all.end());
-  const CorpusFit c = fit_corpus_track(*it);
+  const auto track = corpus_track(23, "hand-placed-23");
+  ASSERT_TRUE(track);
+  const CorpusFit c = fit_corpus_track(*track);
   ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
   EXPECT_EQ(c.fit.report.solver, "trained");
   EXPECT_EQ(c.fit.report.optimizer, "variable-projection");
