@@ -249,7 +249,8 @@ int time_only(const std::vector<corpus::Track>& tracks, int repeat) {
   std::uint64_t all = 0xcbf29ce484222325ull;
   std::printf("%-22s %5s %9s %9s %5s %s\n", "track", "keys", "wall ms", "CPU ms", "it", "digest");
   for (const corpus::Track& tr : tracks) {
-    const fit::FitSettings fs = track_settings(tr);
+    fit::FitSettings fs = track_settings(tr);
+    if (std::getenv("NODIAG")) fs.diagnostics = false;
     double best = HUGE_VAL;
     std::uint64_t h = 0;
     int iterations = 0;
@@ -296,7 +297,7 @@ int main(int argc, char** argv) {
   std::vector<int> counts;
   std::string peer = std::getenv("PINNBAKE_PEER") ? std::getenv("PINNBAKE_PEER") : "";
   const std::string python = std::getenv("PINNBAKE_PYTHON") ? std::getenv("PINNBAKE_PYTHON") : "/usr/bin/python3";
-  int peer_tracks = 2, peer_iters = 0, repeat = 0;
+  int peer_tracks = 2, peer_iters = 0, repeat = 0, sparse = 0;
   std::string only;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -305,14 +306,15 @@ int main(int argc, char** argv) {
     else if (a == "--peer-iters" && i + 1 < argc) peer_iters = std::atoi(argv[++i]);
     else if (a == "--time" && i + 1 < argc) repeat = std::max(1, std::atoi(argv[++i]));
     else if (a == "--only" && i + 1 < argc) only = argv[++i];
+    else if (a == "--sparse" && i + 1 < argc) sparse = std::atoi(argv[++i]);
     else if (!a.empty() && a[0] != '-') counts.push_back(std::atoi(a.c_str()));
     else {
-      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--only NAME,...] [--peer PATH] [--peer-tracks N] [--peer-iters N] [--time R]\n");
+      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--only NAME,...] [--peer PATH] [--peer-tracks N] [--peer-iters N] [--time R] [--sparse N]\n");
       return 1;
     }
   }
   const int per_kind = counts.size() > 0 ? counts[0] : 4, rot = counts.size() > 1 ? counts[1] : 2;
-  std::vector<corpus::Track> tracks = corpus::tracks(per_kind, rot);
+  std::vector<corpus::Track> tracks = sparse > 0 ? corpus::sparse_tracks(sparse) : corpus::tracks(per_kind, rot);
   std::erase_if(tracks, [&](const corpus::Track& t) { return !selected(t.name, only); });
   if (repeat > 0) return time_only(tracks, repeat);
   std::string peer_missing;

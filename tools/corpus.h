@@ -93,14 +93,20 @@ inline std::vector<double> key_times(Rng& r, int keys, double duration) {
   return t;
 }
 
-inline Track make_track(Kind kind, std::uint64_t seed, bool rotation) {
+// The ranges a track's key count and duration are drawn from.
+struct Shape {
+  int min_keys = 3, max_keys = 40;
+  double min_duration = 0.5, max_duration = 10;
+};
+
+inline Track make_track(Kind kind, std::uint64_t seed, bool rotation, const Shape& shape = {}) {
   Rng r(seed * 0x100000001B3ull + static_cast<std::uint64_t>(kind) + (rotation ? 977 : 0));
   Track tr;
   tr.kind = kind;
   tr.rotation = rotation;
   tr.name = std::string(rotation ? "rot-" : "") + to_string(kind) + "-" + std::to_string(seed);
-  const double duration = r.uniform(0.5, 10);
-  const int keys = r.integer(3, 40);
+  const double duration = r.uniform(shape.min_duration, shape.max_duration);
+  const int keys = r.integer(shape.min_keys, shape.max_keys);
   // Rotation vectors stay below pi / 2 rad from the rest pose; positions are in metres, around an offset.
   const double amplitude = rotation ? r.uniform(0.1, 0.7) : r.uniform(0.05, 3);
   const Eigen::Vector3d offset = rotation ? Eigen::Vector3d::Zero() : r.vec(2);
@@ -142,6 +148,18 @@ inline std::vector<Track> tracks(int count, int rotation_count) {
     for (int s = 1; s <= count; ++s) out.push_back(make_track(k, static_cast<std::uint64_t>(s), false));
   for (Kind k : {Kind::two_springs, Kind::hand_placed, Kind::damped, Kind::cubicspline})
     for (int s = 1; s <= rotation_count; ++s) out.push_back(make_track(k, static_cast<std::uint64_t>(s), true));
+  return out;
+}
+
+// What animators key: two springs superposed, 6 to 8 keys at irregular times over 2 to 3.5 s (the
+// corpus's two-springs kind spans 3 to 40 keys over 0.5 to 10 s). Named sparse-two-springs-<seed>.
+constexpr Shape kSparseShape{6, 8, 2.0, 3.5};
+inline std::vector<Track> sparse_tracks(int count) {
+  std::vector<Track> out;
+  for (int s = 1; s <= count; ++s) {
+    out.push_back(make_track(Kind::two_springs, static_cast<std::uint64_t>(s), false, kSparseShape));
+    out.back().name = "sparse-" + out.back().name;
+  }
   return out;
 }
 

@@ -222,7 +222,7 @@ void attach_colliders(const gltf::Asset& asset, const Config& config, std::vecto
 }
 
 // `spill`, when given, takes every fit's waterfall as the fit finishes (NodeResult::spilled); without
-// one the planes are dropped (no EXR is written).
+// one no EXR is written and the fits record no waterfall.
 Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Config& config, const Progress& progress,
                  diag::PlaneSpill* spill = nullptr) {
   Baked b;
@@ -233,7 +233,10 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
 
   Diagnostics& diagnostics = b.diagnostics;
   const auto settings_of = [&](int node) {
-    return resolve_settings(config, asset, node, options.cli_settings, options.limits, &diagnostics.warnings);
+    NodeSettings s = resolve_settings(config, asset, node, options.cli_settings, options.limits, &diagnostics.warnings);
+    // Nothing would read the waterfall: the fits skip its rows (a fifth of a sparse track's fit).
+    if (!spill) s.fit.diagnostics = false;
+    return s;
   };
   // The VRM springs (checked: a bad one fails the file): read when the file has them.
   std::vector<gltf::VrmSpring>& springs = b.springs;

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <mutex>
 #include <string>
 
 #include "core/clock.h"
@@ -23,9 +25,13 @@ Eigen::MatrixXd linspace_row(int n) {
 }
 
 // Gauss-Legendre nodes and weights on [-1, 1] (Newton on the Legendre polynomial from Tricomi's guess).
-void gauss_legendre(int q, std::vector<double>& x, std::vector<double>& w) {
-  x.assign(static_cast<std::size_t>(q), 0);
-  w.assign(static_cast<std::size_t>(q), 0);
+struct GaussRule {
+  std::vector<double> x, w;
+};
+GaussRule compute_gauss_legendre(int q) {
+  GaussRule r;
+  r.x.assign(static_cast<std::size_t>(q), 0);
+  r.w.assign(static_cast<std::size_t>(q), 0);
   for (int i = 0; i < q; ++i) {
     double z = std::cos(M_PI * (i + 0.75) / (q + 0.5)), dp = 1;
     for (int it = 0; it < 100; ++it) {
@@ -40,9 +46,20 @@ void gauss_legendre(int q, std::vector<double>& x, std::vector<double>& w) {
       z -= dz;
       if (std::abs(dz) < 1e-16) break;
     }
-    x[static_cast<std::size_t>(q - 1 - i)] = z;
-    w[static_cast<std::size_t>(q - 1 - i)] = 2 / ((1 - z * z) * dp * dp);
+    r.x[static_cast<std::size_t>(q - 1 - i)] = z;
+    r.w[static_cast<std::size_t>(q - 1 - i)] = 2 / ((1 - z * z) * dp * dp);
   }
+  return r;
+}
+// Each rule computed once per process: Newton runs to its iteration cap where the step settles at
+// round-off instead of below 1e-16, q^2 work per node that every fit of a bake would repeat.
+const GaussRule& gauss_legendre(int q) {
+  static std::mutex mutex;
+  static std::map<int, GaussRule> rules;
+  const std::lock_guard<std::mutex> lock(mutex);
+  auto it = rules.find(q);
+  if (it == rules.end()) it = rules.emplace(q, compute_gauss_legendre(q)).first;
+  return it->second;  // std::map nodes stay where they are
 }
 
 // Optimizer::lm's collocation: Gauss-Legendre nodes in each stretch between 0, the key times and 1, about
@@ -55,14 +72,14 @@ void gauss_collocation(const std::vector<UnitKey>& keys, int total, Eigen::Matri
   for (const UnitKey& k : keys) bp.push_back(std::clamp(k.tau, 0.0, 1.0));
   std::sort(bp.begin(), bp.end());
   bp.erase(std::unique(bp.begin(), bp.end(), [](double a, double b) { return b - a < 1e-12; }), bp.end());
-  std::vector<double> tau, x, w;
+  std::vector<double> tau;
   weights.clear();
   for (std::size_t s = 0; s + 1 < bp.size(); ++s) {
     const double L = bp[s + 1] - bp[s];
-    gauss_legendre(std::max(kGaussPerInterval, static_cast<int>(std::ceil(L * total))), x, w);
-    for (std::size_t i = 0; i < x.size(); ++i) {
-      tau.push_back(bp[s] + L * (x[i] + 1) / 2);
-      weights.push_back(L * w[i] / 2);
+    const GaussRule& rule = gauss_legendre(std::max(kGaussPerInterval, static_cast<int>(std::ceil(L * total))));
+    for (std::size_t i = 0; i < rule.x.size(); ++i) {
+      tau.push_back(bp[s] + L * (rule.x[i] + 1) / 2);
+      weights.push_back(L * rule.w[i] / 2);
     }
   }
   points = Eigen::Map<const Eigen::MatrixXd>(tau.data(), 1, static_cast<Eigen::Index>(tau.size()));

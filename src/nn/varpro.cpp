@@ -22,6 +22,9 @@ constexpr double kRoundOff = 1e-28;
 // loss is nearly all of |Y|^2 (gravity's forcing, which no curve through the keys meets) the tolerance's
 // share of the loss lies below that resolution.
 constexpr double kEvaluationFloor = 1e-12;
+// The structured secant term is left out of a step's model where it outweighs J^T J along the last step
+// by more than this (VarproOptions::secant).
+constexpr double kSecantDominance = 10;
 
 // The linear part solved at one theta, with the factorisation Kaufman's Jacobian projects with: the QR of
 // the scaled A with the ridge's rows, or (gram) the Cholesky factor of their normal matrix.
@@ -238,13 +241,39 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
   };
   if (p.q == 0) return finish(StopReason::converged_gradient);
   double lambda = o.initial_damping, nu = 2;
-  Eigen::MatrixXd J;
+  Eigen::MatrixXd J, J_last;
+  // The second-order part of the projected loss's Hessian, sum_i r_i d2r_i, by a structured secant (see
+  // the header): 0 until the first accepted step, used while it predicts the steps better than J^T J.
+  Eigen::MatrixXd Sm = Eigen::MatrixXd::Zero(p.q, p.q);
+  bool augmented = false;
+  Eigen::VectorXd g_last, step_last;
+  double pred_gn_last = 0, pred_aug_last = 0, actual_last = 0;
   while (res.iterations < o.max_iterations) {
     if (!jacobian(p, at, J)) return finish(StopReason::non_finite);
     const Eigen::Map<const Eigen::VectorXd> r(at.R.data(), at.R.size());
     const Eigen::VectorXd g = J.transpose() * r;
-    const Eigen::MatrixXd H = J.transpose() * J;
-    Eigen::VectorXd d = H.diagonal().cwiseSqrt();
+    const Eigen::MatrixXd JtJ = J.transpose() * J;
+    if (o.secant && g_last.size() == p.q) {
+      // Dennis, Gay and Welsch's update (NL2SOL): S s = y# with y# = (J - J_last)^T r, symmetric, the least
+      // change in the metric of the gradient's change y, S first sized down where it overshoots y#.
+      const Eigen::VectorXd y = g - g_last, ys = (J - J_last).transpose() * r;
+      const double sy = step_last.dot(y), sSs = step_last.dot(Sm * step_last);
+      if (sy > 0) {
+        const double tau = sSs != 0 ? std::min(1.0, std::abs(step_last.dot(ys)) / std::abs(sSs)) : 1.0;
+        Sm *= tau;
+        const Eigen::VectorXd v = ys - Sm * step_last;
+        Sm += (v * y.transpose() + y * v.transpose()) / sy - (step_last.dot(v) / (sy * sy)) * (y * y.transpose());
+      }
+      // The model that predicted the last step's reduction better makes the next step.
+      // Not where the secant term outweighs J^T J by kSecantDominance along the step: a parameter whose
+      // influence vanishes (the damping running into the softplus's flat tail, optimum at 0) has curvature
+      // there that shortens the steps to constant ones in the parameter, where Gauss-Newton's long step
+      // reaches the flat tail at once (gravity-27 of tools/corpus.h took three times the iterations).
+      augmented = std::abs(actual_last - pred_aug_last) < std::abs(actual_last - pred_gn_last) &&
+                  step_last.dot(Sm * step_last) <= kSecantDominance * step_last.dot(JtJ * step_last);
+    }
+    const Eigen::MatrixXd H = augmented ? Eigen::MatrixXd(JtJ + Sm) : JtJ;
+    Eigen::VectorXd d = JtJ.diagonal().cwiseSqrt();
     const double dmax = std::max(d.maxCoeff(), 1e-300);
     d = d.cwiseMax(1e-10 * dmax);
     // Converged when the residual is (numerically) orthogonal to every column of the Jacobian.
@@ -256,9 +285,17 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
       const Eigen::LDLT<Eigen::MatrixXd> ldlt(Hd);
       const Eigen::VectorXd step = -ldlt.solve(g);
       const double pred = -2 * g.dot(step) - step.dot(H * step);
-      const bool ok = ldlt.info() == Eigen::Success && step.allFinite() && eval(at.theta + step, trial);
+      const bool ok = ldlt.info() == Eigen::Success && ldlt.isPositive() && step.allFinite() && eval(at.theta + step, trial);
       const double rho = ok && pred > 0 ? (at.L - trial.L) / pred : -1;
       if (ok && rho > 1e-4) {
+        if (o.secant) {
+          g_last = g;
+          J_last = J;
+          step_last = step;
+          actual_last = at.L - trial.L;
+          pred_gn_last = -2 * g.dot(step) - step.dot(JtJ * step);
+          pred_aug_last = pred_gn_last - step.dot(Sm * step);
+        }
         std::swap(at, trial);
         lambda *= std::max(1.0 / 3, 1 - std::pow(2 * rho - 1, 3));
         nu = 2;

@@ -20,8 +20,14 @@
 // distance from the oracle, tests/fit/spring_fit_test.cpp). Separable::affine then stands for `linear`.
 // Before the first step the solver can scan candidate starts (VarproOptions::starts) and begin from the one
 // with the smallest projected loss (the given theta first, so a tie keeps it): a local method on a
-// reduced objective with several minima then starts in the deepest basin the candidates sample. Stops when converged: an accepted step whose predicted reduction of
-// |r|^2 is at most `tolerance` of |r|^2, or whose scaled gradient |J^T r| / (|J| |r|) is at most
+// reduced objective with several minima then starts in the deepest basin the candidates sample.
+// The steps' model is J^T J plus, with `secant`, the second-order part sum_i r_i d2r_i / dtheta2 that
+// Gauss-Newton leaves out, built up from the steps by Dennis, Gay and Welsch's structured secant update
+// (NL2SOL, ACM TOMS 1981), each step taken on the model that predicted the last step's reduction better:
+// where keys lie on no single spring the projected residual stays large and its curvature is not J^T J's,
+// and plain Gauss-Newton zig-zags down a curved valley at a linear rate (sparse-two-springs-15 of
+// tools/corpus.h ran into the iteration cap). Stops when converged: an accepted step whose predicted
+// reduction of |r|^2 is at most `tolerance` of |r|^2, or whose scaled gradient |J^T r| / (|J| |r|) is at most
 // `gradient_tolerance`; else at the cap (StopReason::iterations). Deterministic, single-threaded.
 #pragma once
 
@@ -55,6 +61,7 @@ struct VarproOptions {
   double initial_damping = 1e-6;      // relative to diag(J^T J)
   double max_damping = 1e12;
   std::vector<Eigen::VectorXd> starts;  // candidate starts scanned before the first step (see above)
+  bool secant = true;                   // the structured secant term in the steps' model (see above)
 };
 
 struct VarproResult : OptimResult {

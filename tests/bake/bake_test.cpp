@@ -270,6 +270,34 @@ TEST(Bake, FitsHandTheirWaterfallsToASpillThatNeverShowsInAFolder) {
   }
 }
 
+// Without an EXR nothing reads the training waterfall: the fits record none, and what they bake is the
+// same, byte for byte, with the same iterations and stops.
+TEST(Bake, WithoutDiagnosticsTheFitsRecordNoWaterfallAndBakeTheSameBytes) {
+  test::TempDir dir;
+  const std::string in = test::testdata("demo.gltf").string();
+  const BakeOptions with = quick(in, (dir / "with.glb").string());
+  BakeOptions without = quick(in, (dir / "without.glb").string());
+  without.no_diagnostics = true;
+  const RunSummary a = bake_all(with), b = bake_all(without);
+  ASSERT_EQ(a.exit, Exit::ok);
+  ASSERT_EQ(b.exit, Exit::ok);
+  EXPECT_EQ(read_file(with.output), read_file(without.output));
+  const std::vector<NodeResult>& na = a.files.at(0).nodes;
+  const std::vector<NodeResult>& nb = b.files.at(0).nodes;
+  ASSERT_EQ(na.size(), nb.size());
+  int trained = 0;
+  for (std::size_t i = 0; i < na.size(); ++i) {
+    const fit::FitReport& ra = na[i].fit.report;
+    const fit::FitReport& rb = nb[i].fit.report;
+    EXPECT_EQ(rb.waterfall.rows(), 0) << na[i].name;
+    EXPECT_EQ(ra.varpro_iterations + ra.lbfgs_iterations + ra.lm_iterations, rb.varpro_iterations + rb.lbfgs_iterations + rb.lm_iterations)
+        << na[i].name;
+    EXPECT_EQ(ra.stop, rb.stop) << na[i].name;
+    if (ra.waterfall.rows() > 0) ++trained;
+  }
+  EXPECT_GT(trained, 0);  // the demo trains: the comparison covers the recording
+}
+
 // The EXR cannot be renamed into place (its path is a folder): an I/O error, and neither the spill nor
 // the EXR's temporary is left behind.
 TEST(Bake, AFailedDiagnosticsWriteLeavesNoSpillOrTemporary) {

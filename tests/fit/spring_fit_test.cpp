@@ -829,6 +829,31 @@ TEST(FitSpring, RegressionAFitAtItsOptimumToRoundOffWasReportedAsAFailedLineSear
   EXPECT_LT(oracle_distance(c, o), 1e-6);
 }
 
+// Path: trained. Regression: six keys of two springs superposed (what animators key) leave a large
+// projected residual, whose curvature Gauss-Newton's J^T J misses: the steps zig-zagged down a curved
+// valley at a linear rate and the fit stopped at the iteration cap, `capped`. With the secant term
+// (nn::VarproOptions::secant) it ends on the optimality test, on the oracle's curve and at the oracle's
+// own stiffness and damping. Fails with VarproOptions::secant off (capped at 100 steps).
+TEST(FitSpring, RegressionSixKeysOffAnySpringZigZaggedToTheIterationCap) {
+  const std::vector<corpus::Track> sparse = corpus::sparse_tracks(15);
+  const corpus::Track& track = sparse.back();
+  ASSERT_EQ(track.name, "sparse-two-springs-15");
+  const CorpusFit c = fit_corpus_track(track);
+  ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
+  EXPECT_EQ(c.fit.report.optimizer, "variable-projection");
+  EXPECT_FALSE(c.fit.report.capped);
+  EXPECT_EQ(c.fit.report.stop, kStopOptimality);
+  EXPECT_LE(c.fit.report.varpro_iterations, 20);
+  const Optimum at_learned = oracle_at_learned_physics(c);
+  ASSERT_TRUE(at_learned.valid);
+  EXPECT_LT(oracle_distance(c, at_learned), 5e-6);
+  ASSERT_TRUE(c.spring.learn_omega && c.spring.learn_gamma);
+  const Optimum o = spring_optimum(c.keys, c.spring);
+  ASSERT_TRUE(o.valid);
+  EXPECT_LT(std::abs(c.spring.omega2 / o.omega2 - 1), 1e-3);
+  EXPECT_LT(std::abs(c.spring.gamma / o.gamma - 1), 1e-3);
+}
+
 // Path: trained. The stiffness and damping the fit learns are the oracle's (its own search over them,
 // on a coarser grid to keep the test short: 1e-5 of the curve), on a damped track and a CUBICSPLINE track
 // of the corpus. Measured: both within 1e-4 relative. Fails with the ridge off (nn::VarproOptions::ridge

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 namespace pinnbake::nn {
 namespace {
@@ -95,6 +96,37 @@ TEST(Varpro, StopsWhereTheReducedLossIsStationaryByFiniteDifferences) {
     Eigen::VectorXd a = th;
     a[i] *= 1.01;
     EXPECT_GT(reduced_loss(p, a, o.ridge), L);
+  }
+}
+
+// Data far from any two exponentials: the projected residual stays large, its curvature is not J^T J's
+// and Gauss-Newton converges only linearly. The structured secant term (VarproOptions::secant) reaches the
+// same stationary point, judged by finite differences of the reduced loss, in a fraction of the steps.
+// Fails if the secant update's sign or its model choice were wrong (then it is no faster, or stalls).
+TEST(Varpro, SecantTermConvergesWhereALargeResidualSlowsGaussNewton) {
+  const Exponentials e(Eigen::Vector2d(0.7, 3.0), 0.4);
+  const Separable p = e.problem();
+  VarproResult r[2];
+  Eigen::VectorXd th[2];
+  for (int secant = 0; secant < 2; ++secant) {
+    th[secant] = Eigen::Vector2d(0.4, 4.0);
+    VarproOptions o;
+    o.secant = secant == 1;
+    o.max_iterations = 1000;
+    r[secant] = variable_projection(p, th[secant], o);
+    ASSERT_FALSE(r[secant].failed()) << secant;
+    std::printf("  secant %d: %d iterations, theta %.9f %.9f\n", secant, r[secant].iterations, th[secant][0], th[secant][1]);
+  }
+  EXPECT_TRUE(r[1].reason == StopReason::optimality || r[1].reason == StopReason::converged_gradient);
+  EXPECT_LT(2 * r[1].iterations, r[0].iterations);
+  EXPECT_LT((th[1] - th[0]).norm(), 1e-5);  // a flat valley: the stop leaves theta to about 1e-6
+  const double L = reduced_loss(p, th[1], VarproOptions().ridge);
+  for (int i = 0; i < 2; ++i) {
+    const double h = 1e-5;
+    Eigen::VectorXd a = th[1], b = th[1];
+    a[i] += h, b[i] -= h;
+    const double g = (reduced_loss(p, a, VarproOptions().ridge) - reduced_loss(p, b, VarproOptions().ridge)) / (2 * h);
+    EXPECT_LT(std::abs(g), 1e-6 * L) << "parameter " << i;
   }
 }
 
