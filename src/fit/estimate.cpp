@@ -14,6 +14,11 @@ namespace {
 
 constexpr double kMinOmega = 0.1;  // rad per clip: slower motion is a straight line over the clip
 constexpr int kOmegaSamples = 600;  // log scan
+// ... thinned to this spacing (rad per clip) where it is finer: a free oscillation's fit to the keys
+// changes with omega through its phase over the clip (omega tau, tau <= 1), so its residual's basins are
+// as wide in omega at any frequency, and the log scan's spacing there (its step times omega, about this
+// near omega 10 on most clips) resolves them at high frequencies already.
+constexpr double kOmegaSpacing = 0.1;
 constexpr double kZetaGrid[] = {0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9};  // <= kMaxZeta
 constexpr int kRefineRounds = 3;
 
@@ -359,8 +364,9 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
   // The scan's best overall and its best at or below the fastest frequency the keys show.
   struct Best {
     double r = INFINITY, omega = kMinOmega, zeta = 0;
-    void take(double r2, double w, double z) {
-      if (r2 < r) r = r2, omega = w, zeta = z;
+    int index = -1;  // on the scan's grid
+    void take(double r2, double w, double z, int i) {
+      if (r2 < r) r = r2, omega = w, zeta = z, index = i;
     }
   } any, shown;
   const double shown_limit = shown_omega(keys);
@@ -369,47 +375,72 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
     return std::isnan(r) ? spring_fit_residual(keys, o, omega, zeta) : r;
   };
   const double step = std::log(max_omega / kMinOmega) / (kOmegaSamples - 1);
-  // Every trial's residual by spring_scan_value, then the exact residual (`trial`) only where the bounds
-  // leave a trial a chance of being the best of `any` or of `shown`: in scan order, so the choice (the
-  // first smallest exact residual) is the exact scan's.
+  // The log scan's frequencies: grid(i) = kMinOmega e^{step i}. The first pass takes those at least
+  // kOmegaSpacing apart; the second the whole grid between the first pass's neighbours of its choices (of
+  // `any` and of `shown`), so the choice and its refinement's bracket are the whole grid's wherever its
+  // best lies in the basin the first pass found. (A first pass alone left keys on a spring with a sample
+  // of nonzero damping off their frequency, from which the alternating refinement did not get back.)
+  const auto grid = [&](int i) { return kMinOmega * std::exp(step * i); };
+  std::vector<int> first{0};
+  for (int i = 1; i < kOmegaSamples; ++i)
+    if (i == kOmegaSamples - 1 || grid(i) - grid(first.back()) >= kOmegaSpacing) first.push_back(i);
+  const ScanKeys scan_keys(keys);
+  // One pass over grid frequencies (each with the zeta grid, or its zeta): every trial's residual by
+  // scan_values, then the exact residual (`trial`) only where the bounds leave a trial a chance of beating
+  // the best so far of `any` or of `shown`: in scan order, so the choice (the first smallest exact
+  // residual) is the exact scan's.
   struct Sample {
+    int index;
     double omega, zeta;
     ScanValue v;
   };
-  std::vector<Sample> samples;
-  samples.reserve(static_cast<std::size_t>(kOmegaSamples) * (o.scan_damping ? std::size(kZetaGrid) : 1));
-  for (int i = 0; i < kOmegaSamples; ++i) {
-    const double omega = kMinOmega * std::exp(step * i);
-    if (o.scan_damping) {
-      for (double zeta : kZetaGrid) samples.push_back({omega, zeta, {}});
-    } else {
-      samples.push_back({omega, zeta_of(omega), {}});
+  const auto pass = [&](const std::vector<int>& indices) {
+    std::vector<Sample> samples;
+    samples.reserve(indices.size() * (o.scan_damping ? std::size(kZetaGrid) : 1));
+    for (int i : indices) {
+      const double omega = grid(i);
+      if (o.scan_damping) {
+        for (double zeta : kZetaGrid) samples.push_back({i, omega, zeta, {}});
+      } else {
+        samples.push_back({i, omega, zeta_of(omega), {}});
+      }
     }
-  }
-  const ScanKeys scan_keys(keys);
-  for (std::size_t at = 0; at < samples.size(); at += kLane) {
-    const int count = static_cast<int>(std::min<std::size_t>(kLane, samples.size() - at));
-    double omega[kLane], zeta[kLane];
-    for (int l = 0; l < count; ++l) omega[l] = samples[at + l].omega, zeta[l] = samples[at + l].zeta;
-    ScanValue v[kLane];
-    scan_values(scan_keys, o, omega, zeta, count, v);
-    for (int l = 0; l < count; ++l) samples[at + l].v = v[l];
-  }
-  double ceiling_any = INFINITY, ceiling_shown = INFINITY;  // no exact residual of the set's best lies above
-  for (const Sample& s : samples)
-    if (!std::isnan(s.v.residual)) {
-      ceiling_any = std::min(ceiling_any, s.v.residual + s.v.bound);
-      if (s.omega <= shown_limit) ceiling_shown = std::min(ceiling_shown, s.v.residual + s.v.bound);
+    for (std::size_t at = 0; at < samples.size(); at += kLane) {
+      const int count = static_cast<int>(std::min<std::size_t>(kLane, samples.size() - at));
+      double omega[kLane], zeta[kLane];
+      for (int l = 0; l < count; ++l) omega[l] = samples[at + l].omega, zeta[l] = samples[at + l].zeta;
+      ScanValue v[kLane];
+      scan_values(scan_keys, o, omega, zeta, count, v);
+      for (int l = 0; l < count; ++l) samples[at + l].v = v[l];
     }
-  for (const Sample& s : samples) {
-    const bool shown_set = s.omega <= shown_limit;
-    const bool uncertain = std::isnan(s.v.residual);
-    const double floor = s.v.residual - s.v.bound;
-    if (!uncertain && floor > ceiling_any && (!shown_set || floor > ceiling_shown)) continue;
-    const double r = trial(s.omega, s.zeta);
-    any.take(r, s.omega, s.zeta);
-    if (shown_set) shown.take(r, s.omega, s.zeta);
+    double ceiling_any = any.r, ceiling_shown = shown.r;  // no exact residual of the set's best lies above
+    for (const Sample& s : samples)
+      if (!std::isnan(s.v.residual)) {
+        ceiling_any = std::min(ceiling_any, s.v.residual + s.v.bound);
+        if (s.omega <= shown_limit) ceiling_shown = std::min(ceiling_shown, s.v.residual + s.v.bound);
+      }
+    for (const Sample& s : samples) {
+      const bool shown_set = s.omega <= shown_limit;
+      const bool uncertain = std::isnan(s.v.residual);
+      const double floor = s.v.residual - s.v.bound;
+      if (!uncertain && floor > ceiling_any && (!shown_set || floor > ceiling_shown)) continue;
+      const double r = trial(s.omega, s.zeta);
+      any.take(r, s.omega, s.zeta, s.index);
+      if (shown_set) shown.take(r, s.omega, s.zeta, s.index);
+    }
+  };
+  pass(first);
+  std::vector<int> second;
+  for (const Best* b : {&any, &shown}) {
+    if (b->index < 0) continue;
+    const auto at = std::lower_bound(first.begin(), first.end(), b->index);
+    const int lo = at == first.begin() ? 0 : *(at - 1), hi = at + 1 < first.end() ? *(at + 1) : kOmegaSamples - 1;
+    for (int i = lo + 1; i < hi; ++i)
+      if (!std::binary_search(first.begin(), first.end(), i)) second.push_back(i);
   }
+  std::sort(second.begin(), second.end());
+  second.erase(std::unique(second.begin(), second.end()), second.end());
+  pass(second);
   Best chosen = any;
   if (o.prefer_shown && any.omega > shown_limit && std::isfinite(shown.r)) {
     const double rms_any = std::sqrt(any.r / rows), rms_shown = std::sqrt(shown.r / rows);

@@ -101,6 +101,16 @@ struct PointSet {
   // Variable projection's evaluations: its own, keeping the hidden layer (fixed while the output layer is
   // solved), so a waterfall row or loss costs one product instead of a forward pass.
   nn::Workspace memo;
+  // Variable projection's evaluations once its hidden layer is fixed: the field is affine in the output
+  // layer, f = g0 + Psi^T W (Psi: the features through the constraint's linear map, p x (order + 1) n;
+  // g0: the field at N = 0), so an evaluation is one product instead of the output layer and the
+  // constraint's wrap. For the hidden-layer parameters and the order it was built at.
+  struct Linear {
+    int order = -1;
+    Eigen::VectorXd hidden;
+    Eigen::MatrixXd psi;
+    physics::Streams g0;
+  } linear;
   physics::Streams f, df;
   int n = 0;      // points
   int net_n = 0;  // points the network sees (KeyConstraint::network_points)
@@ -449,25 +459,13 @@ class Trainer {
   // A = sum_s coef_s Psi_s, shared by the outputs, and Y's column o = -r(o, :) at N = 0 (nn/varpro.h).
   nn::VarproResult varpro(Eigen::VectorXd& x, const nn::VarproOptions& vo, const std::function<bool(int)>& step) {
     const nn::MlpShape& shape = net_.shape();
-    const int W = shape.width, O = shape.outputs, n = c_.n, m = c_.net_n, p = W + 1, S = 3;
+    const int W = shape.width, O = shape.outputs, n = c_.n, S = 3;
     const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1);
     if (shape.hidden_layers != 1 || shape.inputs != 1) fail(Exit::internal, "train: varpro needs one hidden layer on one input");
-    // h = tanh(a xi + b), h' = a (1 - h^2), h'' = -2 a^2 h (1 - h^2) in xi; then in unit coordinates.
-    Eigen::MatrixXd Hb = Eigen::MatrixXd::Zero(p, S * m);
-    for (int i = 0; i < W; ++i) {
-      const double a = x[i], b = x[W + i];
-      for (int j = 0; j < m; ++j) {
-        const double h = std::tanh(a * c_.input(0, j) + b), q = 1 - h * h;
-        Hb(i, j) = h;
-        Hb(i, m + j) = kInputScale * a * q;
-        Hb(i, 2 * m + j) = kInputScale * kInputScale * (-2 * a * a * h * q);
-      }
-    }
-    Hb.row(W).head(m).setOnes();
-    Eigen::MatrixXd psi;
-    con_.linear_wrap(*c_.table, Hb, 2, &psi);
-    physics::Streams g;
-    con_.wrap(*c_.table, Eigen::MatrixXd::Zero(O, S * m), 2, &g);
+    use_linear_fields();
+    if (!build_linear(x, c_, 2)) fail(Exit::internal, "train: varpro needs a constraint with a linear map");
+    Eigen::MatrixXd psi = c_.linear.psi;
+    const physics::Streams& g = c_.linear.g0;
     const Eigen::VectorXd& sw = root_weights_;
     const Eigen::VectorXd inverse_sw = sw.cwiseInverse();  // Gauss-Legendre weights are positive
     // Weighed in place: psi's stream st (p x n) is then Psi_st^T, the layout nn::Separable::basis takes.
@@ -507,6 +505,9 @@ class Trainer {
     if (!r.failed()) put(theta, r.W);
     return r;
   }
+
+  // Evaluations by PointSet::Linear from here on (variable projection's: its hidden layer stays fixed).
+  void use_linear_fields() { linear_fields_ = true; }
 
   // The mean loss terms at x, named: model terms, keys, total.
   Losses losses_at(const Eigen::VectorXd& x) {
@@ -596,8 +597,59 @@ class Trainer {
     wrap(ps, ps.ws.out, order);
   }
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
+    if (linear_fields_ && linear_evaluate(p, ps, order)) return;
     net_.evaluate(p, ps.input, order, ps.memo.keep_hidden ? ps.memo : eval_ws_, ps.evaluated);
     wrap(ps, ps.evaluated, order);
+  }
+
+  // The one hidden layer's features at ps and their derivatives in unit coordinates, and the output bias's
+  // 1: (W + 1) x ((order + 1) net_n), from the hidden layer of p. h = tanh(a xi + b), h' = a (1 - h^2),
+  // h'' = -2 a^2 h (1 - h^2) in xi.
+  Eigen::MatrixXd features(const Eigen::Ref<const Eigen::VectorXd>& p, const PointSet& ps, int order) const {
+    const int W = net_.shape().width, m = ps.net_n;
+    Eigen::MatrixXd Hb = Eigen::MatrixXd::Zero(W + 1, (order + 1) * m);
+    const auto xi = ps.input.row(0).array();
+    for (int i = 0; i < W; ++i) {
+      const double a = p[i], b = p[W + i];
+      // tanh z = 1 - 2 / (e^2z + 1), by the vectorised exp (std::tanh, one call per value, cost as much
+      // as the rest of a sparse track's features); exact at the saturated ends (e^2z = 0 or inf).
+      const Eigen::ArrayXd h = 1 - 2 / ((2 * (a * xi + b)).exp() + 1), q = 1 - h * h;
+      Hb.row(i).head(m) = h.transpose();
+      if (order >= 1) Hb.row(i).segment(m, m) = (kInputScale * a * q).transpose();
+      if (order >= 2) Hb.row(i).segment(2 * m, m) = (kInputScale * kInputScale * (-2 * a * a) * h * q).transpose();
+    }
+    Hb.row(W).head(m).setOnes();
+    return Hb;
+  }
+
+  // ps.linear for the hidden layer of p at this order (kept where it was built for them); false where the
+  // constraint has no linear map.
+  bool build_linear(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
+    PointSet::Linear& l = ps.linear;
+    const auto hidden = p.head(2 * net_.shape().width);
+    if (l.order == order && l.hidden.size() == hidden.size() && l.hidden == hidden) return true;
+    l.order = -1;
+    if (!con_.linear_wrap(*ps.table, features(p, ps, order), order, &l.psi)) return false;
+    con_.wrap(*ps.table, Eigen::MatrixXd::Zero(net_.shape().outputs, (order + 1) * ps.net_n), order, &l.g0);
+    l.hidden = hidden;
+    l.order = order;
+    return true;
+  }
+
+  // PointSet::Linear's evaluation (variable projection's network: one hidden layer on one input); false
+  // where the constraint has no linear map (the caller then evaluates the network).
+  bool linear_evaluate(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
+    if (!build_linear(p, ps, order)) return false;
+    const nn::MlpShape& shape = net_.shape();
+    const int W = shape.width, O = shape.outputs;
+    const PointSet::Linear& l = ps.linear;
+    const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1);
+    Eigen::MatrixXd Wt(O, W + 1);  // the output layer, a row per output
+    Wt.leftCols(W) = Eigen::Map<const Eigen::MatrixXd>(p.data() + out0, O, W);
+    Wt.col(W) = p.segment(out0 + static_cast<Eigen::Index>(O) * W, O);
+    ps.f = l.g0;
+    ps.f.data.noalias() += Wt * l.psi;  // the streams side by side in both
+    return true;
   }
   void wrap(PointSet& ps, Eigen::MatrixXd& net_out, int order) const {
     to_unit_derivatives(net_out, ps.net_n, model_.inputs(), order);
@@ -631,6 +683,7 @@ class Trainer {
   int P_, Q_;
   PointSet c_, g_, k_;
   Eigen::VectorXd root_weights_;  // sqrt of each collocation point's quadrature weight
+  bool linear_fields_ = false;    // evaluations by PointSet::Linear (variable projection's, once it runs)
   nn::Workspace eval_ws_;  // evaluate's, shared by the point sets
   int columns_ = 0;
   std::vector<int> column_of_;
@@ -741,6 +794,8 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
       last_snapshot = iteration;
     }
   };
+  const bool vp = s.optimizer == Optimizer::varpro && s.varpro_iterations > 0 && trainer.least_squares();
+  if (vp) trainer.use_linear_fields();  // the start's rows too: one set of features per point set
   maybe_snapshot(true);
 
   nn::Objective objective = [&](const Eigen::VectorXd& xx, Eigen::VectorXd& g) { return trainer.objective(xx, g); };
@@ -802,7 +857,6 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     out.failed = r.failed();
     if (r.reason != nn::StopReason::callback) out.stop = stop_name(r.reason);
   }
-  const bool vp = s.optimizer == Optimizer::varpro && s.varpro_iterations > 0 && trainer.least_squares();
   if (!out.failed && !stopped && vp) {
     out.optimizer = Optimizer::varpro;
     nn::VarproOptions vo;

@@ -114,18 +114,21 @@ bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& 
   at.G.diagonal() += at.rho.cwiseAbs2();
   at.llt.compute(at.G);
   if (at.llt.info() != Eigen::Success) return false;
-  // Ws = (S A^T A S + rho^2)^-1 S A^T Y, then once more on the explicit residual's gradient.
-  at.B.noalias() = at.At * at.Y;
+  // Ws = (S A^T A S + rho^2)^-1 S A^T Y, then once more on the explicit residual's gradient. The products
+  // a right-hand side at a time: for the few of them (the outputs) Eigen's matrix-vector kernel is
+  // faster than its packed matrix product.
+  at.B.resize(at.At.rows(), at.Y.cols());
+  for (Eigen::Index o = 0; o < at.Y.cols(); ++o) at.B.col(o).noalias() = at.At * at.Y.col(o);
   at.Ws = at.scale.asDiagonal() * at.B;
   at.llt.solveInPlace(at.Ws);
   const Eigen::Index m = at.At.cols();
   at.R.resize(m + (ridge > 0 ? cols : 0), at.Y.cols());
   for (int pass = 0; pass < 2; ++pass) {
     at.W = at.scale.asDiagonal() * at.Ws;
-    at.R.topRows(m).noalias() = at.At.transpose() * at.W;
+    for (Eigen::Index o = 0; o < at.W.cols(); ++o) at.R.col(o).head(m).noalias() = at.At.transpose() * at.W.col(o);
     at.R.topRows(m) -= at.Y;
     if (pass == 1) break;
-    at.B.noalias() = at.At * at.R.topRows(m);
+    for (Eigen::Index o = 0; o < at.W.cols(); ++o) at.B.col(o).noalias() = at.At * at.R.col(o).head(m);
     at.B = at.scale.asDiagonal() * at.B;
     at.B += at.rho.cwiseAbs2().asDiagonal() * at.Ws;
     at.llt.solveInPlace(at.B);
