@@ -467,7 +467,6 @@ class Trainer {
     Eigen::MatrixXd psi = c_.linear.psi;
     const physics::Streams& g = c_.linear.g0;
     const Eigen::VectorXd& sw = root_weights_;
-    const Eigen::VectorXd inverse_sw = sw.cwiseInverse();  // Gauss-Legendre weights are positive
     // Weighed in place: psi's stream st (p x n) is then Psi_st^T, the layout nn::Separable::basis takes.
     for (int st = 0; st < S; ++st) psi.middleCols(static_cast<Eigen::Index>(st) * n, n) *= sw.asDiagonal();
     physics::LinearResidual lr;
@@ -483,8 +482,8 @@ class Trainer {
       return true;
     };
     sep.derivative = [&](const Eigen::VectorXd& theta, const Eigen::MatrixXd& Wm, Eigen::MatrixXd& D) {
-      for (int st = 0; st < S; ++st)
-        f.block(st) = g.block(st) + Wm.transpose() * sep.basis.middleCols(static_cast<Eigen::Index>(st) * n, n) * inverse_sw.asDiagonal();
+      f.data = g.data;  // the field at W: c_.linear's evaluation (the unweighted features)
+      f.data.noalias() += Wm.transpose() * c_.linear.psi;
       if (!model_.linear_residual(f, theta.data(), pr_.weights, &lr)) return false;
       D.resize(static_cast<Eigen::Index>(n) * O, Q_);
       for (int o = 0; o < O; ++o)

@@ -187,10 +187,14 @@ bool jacobian(const Separable& p, const Point& at, Eigen::MatrixXd& J) {
   Eigen::MatrixXd proj;
   if (at.gram) {
     // The same projection with As = [A S; diag(rho)] and As^T As = G = L L^T.
-    Eigen::MatrixXd X = at.scale.asDiagonal() * (at.At * side);
+    // A column at a time, as evaluate_gram's products.
+    Eigen::MatrixXd X(at.At.rows(), side.cols());
+    for (Eigen::Index c = 0; c < side.cols(); ++c) X.col(c).noalias() = at.At * side.col(c);
+    X = at.scale.asDiagonal() * X;
     at.llt.solveInPlace(X);
     proj.resize(M, side.cols());
-    proj.topRows(m).noalias() = -(at.At.transpose() * (at.scale.asDiagonal() * X));
+    const Eigen::MatrixXd SX = at.scale.asDiagonal() * X;
+    for (Eigen::Index c = 0; c < side.cols(); ++c) proj.col(c).head(m).noalias() = -(at.At.transpose() * SX.col(c));
     if (M > m) proj.bottomRows(M - m) = -(at.rho.asDiagonal() * X);
   } else {
     Eigen::MatrixXd X = at.As.topRows(m).transpose() * side;
