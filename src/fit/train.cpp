@@ -770,6 +770,14 @@ ObjectiveProbe objective_probe(const TrainProblem& problem, const TrainSettings&
     probe.residuals = [held_problem, held, trainer](const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
       return trainer->general_residuals(x, R, Jt);
     };
+  if (trainer->general_least_squares() && trainer->output_layer_supported()) {
+    probe.z0 = trainer->start_output_layer(probe.x0);
+    probe.output_layer_residuals = [held_problem, held, trainer](const Eigen::VectorXd& z, Eigen::VectorXd& R, Eigen::MatrixXd* Jt) {
+      return trainer->output_layer_residuals(z, R, Jt);
+    };
+    if (trainer->pointwise())
+      probe.output_layer_gram = [held_problem, held, trainer](const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G) { trainer->output_layer_gram(Jt, G); };
+  }
   return probe;
 }
 

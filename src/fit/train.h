@@ -140,6 +140,14 @@ struct ObjectiveProbe {
   // Where the model offers the general least-squares form (physics/model.h LeastSquares): the residuals
   // Levenberg-Marquardt takes (|R|^2 = f's loss) and, with Jt, their transposed Jacobian; else empty.
   std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& R, Eigen::MatrixXd* Jt)> residuals;
+  // Where TrainSettings::lm_output_layer's form applies (one input, two or more hidden layers, the
+  // general least-squares form): its variables' start z0 (the output layer in the features' directions at
+  // x0, then the model's parameters), its residuals and transposed Jacobian, and the normal matrix the
+  // optimiser is given from that Jacobian (nn::LmOptions::gram: summed per residual row over the outputs it
+  // touches; empty where the optimiser forms J^T J densely); else all empty.
+  Eigen::VectorXd z0;
+  std::function<bool(const Eigen::VectorXd& z, Eigen::VectorXd& R, Eigen::MatrixXd* Jt)> output_layer_residuals;
+  std::function<void(const Eigen::MatrixXd& Jt, Eigen::MatrixXd& G)> output_layer_gram;
 };
 
 // The network's initial weights followed by the model's initial parameters.

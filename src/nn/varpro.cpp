@@ -279,7 +279,7 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
       augmented = std::abs(actual_last - pred_aug_last) < std::abs(actual_last - pred_gn_last) &&
                   step_last.dot(Sm * step_last) <= kSecantDominance * step_last.dot(JtJ * step_last);
     }
-    const Eigen::MatrixXd H = augmented ? Eigen::MatrixXd(JtJ + Sm) : JtJ;
+    Eigen::MatrixXd H = augmented ? Eigen::MatrixXd(JtJ + Sm) : JtJ;
     Eigen::VectorXd d = JtJ.diagonal().cwiseSqrt();
     const double dmax = std::max(d.maxCoeff(), 1e-300);
     d = d.cwiseMax(1e-10 * dmax);
@@ -290,6 +290,13 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
       Eigen::MatrixXd Hd = H;
       Hd.diagonal() += lambda * d.cwiseProduct(d);
       const Eigen::LDLT<Eigen::MatrixXd> ldlt(Hd);
+      if (augmented && (ldlt.info() != Eigen::Success || !ldlt.isPositive())) {
+        // The secant term made the damped model indefinite (after a long step its update can): this
+        // iteration is Gauss-Newton's, whose model is positive definite, at the same damping.
+        augmented = false;
+        H = JtJ;
+        continue;
+      }
       const Eigen::VectorXd step = -ldlt.solve(g);
       const double pred = -2 * g.dot(step) - step.dot(H * step);
       const bool ok = ldlt.info() == Eigen::Success && ldlt.isPositive() && step.allFinite() && eval(at.theta + step, trial);

@@ -53,6 +53,47 @@ TEST(RopeFit, LeastSquaresResidualsMatchTheObjective) {
   EXPECT_FALSE(rope_objective(p, s).residuals);
 }
 
+// The output-layer Gauss-Newton's form (TrainSettings::lm_output_layer, the windows' default): its
+// residuals' Jacobian against central differences, and the normal matrix the optimiser is given, summed per
+// residual row over the outputs the row touches, against J^T J formed densely from the same Jacobian, away
+// from the start and with the wave speed and damping learned and a key below the top. Fails if a row's
+// outputs were missed (their blocks of G then stay 0) or a block landed in the wrong place.
+TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
+  RopeProblem p = test_chain();
+  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
+  RopeSettings s;
+  s.points = 8;
+  s.learn_wave_speed = s.learn_damping = true;
+  const ObjectiveProbe probe = rope_objective(p, s);
+  ASSERT_TRUE(probe.output_layer_residuals);
+  ASSERT_TRUE(probe.output_layer_gram);
+  Eigen::VectorXd z = probe.z0;
+  for (Eigen::Index k = 0; k < z.size(); ++k) z[k] += 0.05 * std::sin(1.3 * k + 0.2);
+  Eigen::VectorXd R;
+  Eigen::MatrixXd Jt;
+  ASSERT_TRUE(probe.output_layer_residuals(z, R, &Jt));
+  ASSERT_EQ(Jt.rows(), z.size());
+  ASSERT_EQ(Jt.cols(), R.size());
+  for (int d = 0; d < 6; ++d) {  // directional derivatives, as test::worst_residual_error takes them
+    Eigen::VectorXd v(z.size()), Rp, Rm;
+    for (Eigen::Index i = 0; i < z.size(); ++i) v[i] = std::sin(2.3 * static_cast<double>(i) * (d + 1) + 0.7 * d);
+    // Larger than the weights' step: a unit of z moves the residuals far more than a weight does, so
+    // round-off over h dominates below 1e-5.
+    const double h = 1e-4;
+    ASSERT_TRUE(probe.output_layer_residuals(z + h * v, Rp, nullptr));
+    ASSERT_TRUE(probe.output_layer_residuals(z - h * v, Rm, nullptr));
+    const Eigen::VectorXd Jv = Jt.transpose() * v;
+    EXPECT_LT(((Rp - Rm) / (2 * h) - Jv).norm() / Jv.norm(), 1e-6) << "direction " << d;
+  }
+  Eigen::MatrixXd G;
+  probe.output_layer_gram(Jt, G);
+  const Eigen::MatrixXd dense = Jt * Jt.transpose();
+  ASSERT_EQ(G.rows(), dense.rows());
+  ASSERT_EQ(G.cols(), dense.cols());
+  EXPECT_LT((G - dense).cwiseAbs().maxCoeff(), 1e-12 * dense.cwiseAbs().maxCoeff());
+  EXPECT_EQ((G.array() != 0).count(), (dense.array() != 0).count());  // the same nonzero pattern
+}
+
 TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
   RopeProblem p = test_chain();
   p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};

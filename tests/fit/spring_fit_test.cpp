@@ -854,6 +854,23 @@ TEST(FitSpring, RegressionSixKeysOffAnySpringZigZaggedToTheIterationCap) {
   EXPECT_LT(std::abs(c.spring.gamma / o.gamma - 1), 1e-3);
 }
 
+// Path: trained. Regression: after a long step (the stiffness running to its optimum at 0) the secant
+// term's update made the damped model indefinite; every damping of it was then rejected until the cap on
+// the damping, and the fit ended there, reported `optimality`, with its damping 0.1 of critical off the
+// oracle's and the curve 9e-4 of the extent off the oracle's optimum. Such an iteration is Gauss-Newton's
+// now (nn/varpro.cpp). Fails without that fallback.
+TEST(FitSpring, RegressionAnIndefiniteSecantModelStoppedTheFitOffTheOptimum) {
+  const std::vector<corpus::Track> sparse = corpus::sparse_tracks(9);
+  const corpus::Track& track = sparse.back();
+  ASSERT_EQ(track.name, "sparse-two-springs-9");
+  const CorpusFit c = fit_corpus_track(track);
+  ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
+  EXPECT_TRUE(c.fit.report.stop == kStopOptimality || c.fit.report.stop == kStopGradient) << c.fit.report.stop;
+  const Optimum o = spring_optimum(c.keys, c.spring);
+  ASSERT_TRUE(o.valid);
+  EXPECT_LT(oracle_distance(c, o), 1e-6);
+}
+
 // Path: trained. The stiffness and damping the fit learns are the oracle's (its own search over them,
 // on a coarser grid to keep the test short: 1e-5 of the curve), on a damped track and a CUBICSPLINE track
 // of the corpus. Measured: both within 1e-4 relative. Fails with the ridge off (nn::VarproOptions::ridge
