@@ -3,8 +3,10 @@
 // against the oracle (fit/oracle.h): the optimum of the same objective, whose search starts at the
 // parameters the fit learned and from a scan of its own, and keeps the lowest minimum.
 //   train_bench [tracks per kind = 4] [rotation tracks per kind = 2] [--only NAME[,NAME...]] [--peer PATH]
-//               [--peer-tracks N = 2] [--peer-iters N] [--time R]
+//               [--peer-tracks N = 2] [--peer-iters N] [--time R [--no-diagnostics]] [--sparse N]
 // --only keeps the tracks whose name contains one of the comma-separated strings (e.g. --only hand-placed).
+// --sparse N: instead of the corpus, N tracks of what animators key (tools/corpus.h sparse_tracks: two
+// springs superposed, 6 to 8 keys over 2 to 3.5 s), every one a peer-objective track.
 // Per optimiser: fit time (the report's seconds; median, p95), iterations (median, max), fits capped, why the fits ended (the report's stop), the
 // curve's largest distance from the oracle's over the clip in units of the keys' extent S (median, max,
 // count within 1e-4), the learned stiffness's distance from the oracle's relative to it (dk), and the
@@ -16,7 +18,8 @@
 // --time R: only the default trainer's fit time, each track fitted R times (the per-track minimum, which
 // the machine's other load inflates least; wall clock as the report gives it, and this thread's CPU time), with a digest of each fit's result (iterations, the curve at
 // 401 times and the parameters, bit for bit) so two builds run side by side can show they fit the same
-// curves; no oracle, L-BFGS or peer. Per track: ms, iterations, digest; then p50 / p95 overall and the
+// curves; no oracle, L-BFGS or peer. With --no-diagnostics the fits record no waterfall, as a bake without
+// an EXR (`pinnbake --no-diagnostics`) fits them. Per track: ms, iterations, digest; then p50 / p95 overall and the
 // median per key-count band.
 //
 // The heap is kept as the CLI keeps it (keep_heap, core/parallel.h), so a fit's matrices do not come back
@@ -243,14 +246,14 @@ fit::FitSettings track_settings(const corpus::Track& tr) {
 }
 
 // --time R (see the top of the file).
-int time_only(const std::vector<corpus::Track>& tracks, int repeat) {
+int time_only(const std::vector<corpus::Track>& tracks, int repeat, bool diagnostics) {
   std::vector<double> ms, cpu;
   std::map<int, std::vector<double>> band;  // by (keys - 1) / 10
   std::uint64_t all = 0xcbf29ce484222325ull;
   std::printf("%-22s %5s %9s %9s %5s %s\n", "track", "keys", "wall ms", "CPU ms", "it", "digest");
   for (const corpus::Track& tr : tracks) {
     fit::FitSettings fs = track_settings(tr);
-    if (std::getenv("NODIAG")) fs.diagnostics = false;
+    fs.diagnostics = diagnostics;
     double best = HUGE_VAL;
     std::uint64_t h = 0;
     int iterations = 0;
@@ -298,6 +301,7 @@ int main(int argc, char** argv) {
   std::string peer = std::getenv("PINNBAKE_PEER") ? std::getenv("PINNBAKE_PEER") : "";
   const std::string python = std::getenv("PINNBAKE_PYTHON") ? std::getenv("PINNBAKE_PYTHON") : "/usr/bin/python3";
   int peer_tracks = 2, peer_iters = 0, repeat = 0, sparse = 0;
+  bool diagnostics = true;
   std::string only;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -307,16 +311,17 @@ int main(int argc, char** argv) {
     else if (a == "--time" && i + 1 < argc) repeat = std::max(1, std::atoi(argv[++i]));
     else if (a == "--only" && i + 1 < argc) only = argv[++i];
     else if (a == "--sparse" && i + 1 < argc) sparse = std::atoi(argv[++i]);
+    else if (a == "--no-diagnostics") diagnostics = false;
     else if (!a.empty() && a[0] != '-') counts.push_back(std::atoi(a.c_str()));
     else {
-      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--only NAME,...] [--peer PATH] [--peer-tracks N] [--peer-iters N] [--time R] [--sparse N]\n");
+      std::fprintf(stderr, "usage: train_bench [tracks per kind] [rotation tracks per kind] [--only NAME,...] [--peer PATH] [--peer-tracks N] [--peer-iters N] [--time R [--no-diagnostics]] [--sparse N]\n");
       return 1;
     }
   }
   const int per_kind = counts.size() > 0 ? counts[0] : 4, rot = counts.size() > 1 ? counts[1] : 2;
   std::vector<corpus::Track> tracks = sparse > 0 ? corpus::sparse_tracks(sparse) : corpus::tracks(per_kind, rot);
   std::erase_if(tracks, [&](const corpus::Track& t) { return !selected(t.name, only); });
-  if (repeat > 0) return time_only(tracks, repeat);
+  if (repeat > 0) return time_only(tracks, repeat, diagnostics);
   std::string peer_missing;
   if (peer.empty()) peer_missing = "no peer script given (--peer PATH or PINNBAKE_PEER)";
   else if (!std::filesystem::is_regular_file(peer)) peer_missing = "no peer script at " + peer;

@@ -98,9 +98,6 @@ struct PointSet {
   std::unique_ptr<KeyConstraint::Table> table;
   nn::Workspace ws;           // a training forward's, kept for backward
   Eigen::MatrixXd evaluated;  // the network's outputs when only evaluated
-  // Variable projection's evaluations: its own, keeping the hidden layer (fixed while the output layer is
-  // solved), so a waterfall row or loss costs one product instead of a forward pass.
-  nn::Workspace memo;
   // Variable projection's evaluations once its hidden layer is fixed: the field is affine in the output
   // layer, f = g0 + Psi^T W (Psi: the features through the constraint's linear map, p x (order + 1) n;
   // g0: the field at N = 0), so an evaluation is one product instead of the output layer and the
@@ -128,8 +125,6 @@ class Trainer {
       root_weights_[j] = std::sqrt(pr.collocation_weights.empty() ? 1.0 / c_.n : pr.collocation_weights[static_cast<std::size_t>(j)]);
     init(g_, pr.grid);
     init(k_, con_.key_points());
-    if (s.optimizer == Optimizer::varpro)
-      for (PointSet* ps : {&c_, &g_, &k_}) ps->memo.keep_hidden = true;
     const int G = g_.n;
     columns_ = static_cast<int>(pr.column_times.size());
     column_of_.resize(static_cast<std::size_t>(G));
@@ -597,7 +592,7 @@ class Trainer {
   }
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
     if (linear_fields_ && linear_evaluate(p, ps, order)) return;
-    net_.evaluate(p, ps.input, order, ps.memo.keep_hidden ? ps.memo : eval_ws_, ps.evaluated);
+    net_.evaluate(p, ps.input, order, eval_ws_, ps.evaluated);
     wrap(ps, ps.evaluated, order);
   }
 

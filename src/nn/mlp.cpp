@@ -624,32 +624,12 @@ void Mlp::evaluate(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen:
   // Every block is a whole kEvalBlock points (the last padded with copies of its last point), so the
   // workspace keeps one size and is never reallocated between blocks or calls.
   ensure(ws.block, shape_.inputs, kEvalBlock);
-  // The memo: the generic path's last layer is the same product whether its input streams were just
-  // computed or kept, so a hit is bit-identical to recomputing.
-  const bool memo = ws.keep_hidden && !fast::applies(shape_);
-  const int fan_last = shape_.hidden_layers == 0 ? shape_.inputs : shape_.width;
-  const Eigen::Index hidden_count = num_params_ - static_cast<Eigen::Index>(shape_.outputs) * (fan_last + 1);
-  const auto hidden = params.head(hidden_count);
-  const bool hit = memo && ws.hidden_order == order && ws.hidden_x.rows() == x.rows() && ws.hidden_x.cols() == x.cols() &&
-                   ws.hidden_x == x && ws.hidden_params.size() == hidden_count && ws.hidden_params == hidden;
-  if (memo && !hit) ws.hidden.resize(static_cast<std::size_t>((N + kEvalBlock - 1) / kEvalBlock));
-  const int last = shape_.hidden_layers;  // generic path: the last layer's inputs are cache[last]
-  for (Eigen::Index j0 = 0, blk = 0; j0 < N; j0 += kEvalBlock, ++blk) {
+  for (Eigen::Index j0 = 0; j0 < N; j0 += kEvalBlock) {
     const Eigen::Index cnt = std::min<Eigen::Index>(kEvalBlock, N - j0);
-    if (hit) {
-      generic::output_layer(shape_, params.data() + hidden_count, ws.hidden[static_cast<std::size_t>(blk)], kEvalBlock, ws);
-    } else {
-      ws.block.leftCols(cnt) = x.middleCols(j0, cnt);
-      for (Eigen::Index j = cnt; j < kEvalBlock; ++j) ws.block.col(j) = x.col(j0 + cnt - 1);
-      run_forward(params.data(), ws.block, order, ws);
-      if (memo) ws.hidden[static_cast<std::size_t>(blk)] = ws.cache[static_cast<std::size_t>(last)];
-    }
+    ws.block.leftCols(cnt) = x.middleCols(j0, cnt);
+    for (Eigen::Index j = cnt; j < kEvalBlock; ++j) ws.block.col(j) = x.col(j0 + cnt - 1);
+    run_forward(params.data(), ws.block, order, ws);
     for (Eigen::Index s = 0; s < S; ++s) out.middleCols(s * N + j0, cnt) = ws.out.middleCols(s * kEvalBlock, cnt);
-  }
-  if (memo && !hit) {
-    ws.hidden_params = hidden;
-    ws.hidden_x = x;
-    ws.hidden_order = order;
   }
   ws.n = ws.order = ws.streams = 0;
 }

@@ -54,9 +54,7 @@ class Mlp {
   // kEvalBlock points at a time, so ws stays ~70 KB at the thesis size whatever N, where a forward keeps
   // ~6 KB per point (and each fresh page of it costs a page fault). Bit-identical to forward on the
   // width-16 fast path; on the generic path Eigen may order a product's sums differently (last bits).
-  // Leaves ws unusable by backward until the next forward. With ws.keep_hidden (generic path) the last
-  // layer's inputs are kept per block and reused, bit for bit, by the next call at the same points, order
-  // and parameters of every layer but the last (a solver that changes only the output layer).
+  // Leaves ws unusable by backward until the next forward.
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& params, const Eigen::Ref<const Eigen::MatrixXd>& x,
                 int order, Workspace& ws, Eigen::MatrixXd& out) const;
 
@@ -106,13 +104,6 @@ struct Workspace {
   std::vector<Eigen::MatrixXd> cache;
   std::vector<Eigen::MatrixXd> scratch;
   Eigen::MatrixXd block;  // evaluate: one block of input points, the last one padded
-  // evaluate's memo (off by default): per block the last layer's input streams, and the points, order and
-  // hidden-layer parameters they belong to.
-  bool keep_hidden = false;
-  std::vector<Eigen::MatrixXd> hidden;
-  Eigen::VectorXd hidden_params;
-  Eigen::MatrixXd hidden_x;
-  int hidden_order = -1;
 
   auto stream(int s) { return out.middleCols(static_cast<Eigen::Index>(s) * n, n); }
   auto d_stream(int s) { return d_out.middleCols(static_cast<Eigen::Index>(s) * n, n); }

@@ -401,41 +401,6 @@ TEST(Mlp, EvaluateGivesForwardsOutputsInBlocks) {
       }
 }
 
-// keep_hidden: a call that changes only the last layer reuses the kept hidden streams and gives the bits a
-// fresh workspace gives; a change of a hidden parameter, of the points or of the order recomputes them (a
-// stale memo would return the old hidden layer's outputs).
-TEST(Mlp, EvaluateKeepsTheHiddenLayerWhileOnlyTheOutputLayerChanges) {
-  const Mlp net({1, 40, 1, 3});
-  const int N = 3 * kEvalBlock + 5;
-  Eigen::VectorXd p = test_params(net, 5, true);
-  const Eigen::MatrixXd x = random_x(1, N, 6), y = random_x(1, N, 7);
-  const Eigen::Index out0 = net.num_params() - 3 * (40 + 1);
-  Workspace memo;
-  memo.keep_hidden = true;
-  const auto fresh = [&](const Eigen::MatrixXd& at, int order) {
-    Workspace ws;
-    Eigen::MatrixXd got;
-    net.evaluate(p, at, order, ws, got);
-    return got;
-  };
-  Eigen::MatrixXd got;
-  net.evaluate(p, x, 2, memo, got);
-  EXPECT_EQ(got, fresh(x, 2));
-  for (int step = 0; step < 3; ++step) {
-    p.tail(net.num_params() - out0) *= 1.5;  // the output layer only: a hit
-    p[out0 + step] += 0.25;
-    net.evaluate(p, x, 2, memo, got);
-    EXPECT_EQ(got, fresh(x, 2)) << "output-layer change " << step;
-  }
-  p[3] += 0.5;  // a hidden weight
-  net.evaluate(p, x, 2, memo, got);
-  EXPECT_EQ(got, fresh(x, 2)) << "hidden change";
-  net.evaluate(p, y, 2, memo, got);
-  EXPECT_EQ(got, fresh(y, 2)) << "other points";
-  net.evaluate(p, y, 1, memo, got);
-  EXPECT_EQ(got, fresh(y, 1)) << "other order";
-}
-
 TEST(Mlp, EvaluateKeepsItsWorkspaceSmallAndLeavesNoBackward) {
   const Mlp net({1, 16, 5, 3});
   const Eigen::VectorXd p = test_params(net, 4, true);
