@@ -245,7 +245,7 @@ void add_bake_options(CLI::App* bakec, bake::BakeOptions& o, std::string& shard,
   bakec->add_option("--report", o.report, "JSON report path (default OUT.report.json; several inputs: one combined report)")
       ->type_name("FILE")->group(diagnostics);
   bakec->add_option("--diagnostics", o.diagnostics, "EXR loss diagnostics path (default OUT.loss.exr)")->type_name("FILE")->group(diagnostics);
-  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics")->group(diagnostics);
+  bakec->add_flag("--no-diagnostics", o.no_diagnostics, "do not write the EXR diagnostics (the fits then record no training waterfall)")->group(diagnostics);
   bakec->add_option("--html", o.html, "self-contained HTML page: both animations in 3D, the summary table, plots and waterfalls")
       ->type_name("PAGE.html")->group(diagnostics);
   bakec->add_option("--plots", o.plots, "folder for an SVG plot per baked translation track (its path) and fitted rotation track (angle against time)")->type_name("DIR")->group(diagnostics);

@@ -234,7 +234,7 @@ Baked bake_asset(const gltf::Asset& asset, const BakeOptions& options, const Con
   Diagnostics& diagnostics = b.diagnostics;
   const auto settings_of = [&](int node) {
     NodeSettings s = resolve_settings(config, asset, node, options.cli_settings, options.limits, &diagnostics.warnings);
-    // Nothing would read the waterfall: the fits skip its rows (a fifth of a sparse track's fit).
+    // Nothing would read the waterfall: the fits skip its rows.
     if (!spill) s.fit.diagnostics = false;
     return s;
   };
