@@ -51,8 +51,8 @@ GaussRule compute_gauss_legendre(int q) {
   }
   return r;
 }
-// Each rule computed once per process: Newton runs to its iteration cap where the step settles at
-// round-off instead of below 1e-16, q^2 work per node that every fit of a bake would repeat.
+// Each rule computed once per process: a rule is a few Newton steps of q terms per node, q^2 work that
+// every fit of a bake would repeat for the same few orders.
 const GaussRule& gauss_legendre(int q) {
   static std::mutex mutex;
   static std::map<int, GaussRule> rules;
