@@ -16,6 +16,19 @@ using test::kLength;
 using test::kNodes;
 using test::test_chain;
 
+// The test chain with a key below the top, and settings that learn its wave speed and damping on few points.
+RopeProblem keyed_below_top() {
+  RopeProblem p = test_chain();
+  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
+  return p;
+}
+RopeSettings learning_settings() {
+  RopeSettings s;
+  s.points = 8;
+  s.learn_wave_speed = s.learn_damping = true;
+  return s;
+}
+
 TEST(RopeFit, ObjectiveGradientMatchesFiniteDifferences) {
   RopeSettings s;
   s.points = 8;
@@ -43,11 +56,8 @@ TEST(RopeFit, ObjectiveGradientMatchesFiniteDifferences) {
 // Fails when a free node's Ansatz, a tension row or the top's prescribed rows are mapped wrong, or a stream
 // block is taken from the wrong column.
 TEST(RopeFit, LeastSquaresResidualsMatchTheObjective) {
-  RopeProblem p = test_chain();
-  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
-  RopeSettings s;
-  s.points = 8;
-  s.learn_wave_speed = s.learn_damping = true;
+  RopeProblem p = keyed_below_top();
+  RopeSettings s = learning_settings();
   EXPECT_LT(test::worst_residual_error(rope_objective(p, s)), 1e-6);
   s.keys = KeyMode::soft;  // a penalty outside the form: no residuals
   EXPECT_FALSE(rope_objective(p, s).residuals);
@@ -59,11 +69,8 @@ TEST(RopeFit, LeastSquaresResidualsMatchTheObjective) {
 // from the start and with the wave speed and damping learned and a key below the top. Fails if a row's
 // outputs were missed (their blocks of G then stay 0) or a block landed in the wrong place.
 TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
-  RopeProblem p = test_chain();
-  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
-  RopeSettings s;
-  s.points = 8;
-  s.learn_wave_speed = s.learn_damping = true;
+  RopeProblem p = keyed_below_top();
+  RopeSettings s = learning_settings();
   const ObjectiveProbe probe = rope_objective(p, s);
   ASSERT_TRUE(probe.output_layer_residuals);
   ASSERT_TRUE(probe.output_layer_gram);
@@ -95,11 +102,8 @@ TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
 }
 
 TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
-  RopeProblem p = test_chain();
-  p.keys = {{kNodes - 1, 0.2, Eigen::Vector3d(0.01, 0.26, 0.002)}};
-  RopeSettings s;
-  s.points = 8;
-  s.learn_wave_speed = s.learn_damping = true;
+  RopeProblem p = keyed_below_top();
+  RopeSettings s = learning_settings();
   for (KeyMode mode : {KeyMode::exact, KeyMode::soft}) {
     s.keys = mode;
     const ObjectiveProbe probe = rope_objective(p, s);

@@ -738,6 +738,9 @@ std::optional<corpus::Track> corpus_track(int per_kind, const std::string& name)
   return std::nullopt;
 }
 
+// tools/corpus.h's sparse track of this seed (sparse-two-springs-<seed>).
+corpus::Track sparse_track(int seed) { return corpus::sparse_tracks(seed).back(); }
+
 CorpusFit fit_corpus_track(const corpus::Track& tr) {
   FitSettings s;
   s.gravity = tr.gravity;
@@ -835,8 +838,7 @@ TEST(FitSpring, RegressionAFitAtItsOptimumToRoundOffWasReportedAsAFailedLineSear
 // (nn::VarproOptions::secant) it ends on the optimality test, on the oracle's curve and at the oracle's
 // own stiffness and damping. Fails with VarproOptions::secant off (capped at 100 steps).
 TEST(FitSpring, RegressionSixKeysOffAnySpringZigZaggedToTheIterationCap) {
-  const std::vector<corpus::Track> sparse = corpus::sparse_tracks(15);
-  const corpus::Track& track = sparse.back();
+  const corpus::Track track = sparse_track(15);
   ASSERT_EQ(track.name, "sparse-two-springs-15");
   const CorpusFit c = fit_corpus_track(track);
   ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
@@ -860,8 +862,7 @@ TEST(FitSpring, RegressionSixKeysOffAnySpringZigZaggedToTheIterationCap) {
 // oracle's and the curve 9e-4 of the extent off the oracle's optimum. Such an iteration is Gauss-Newton's
 // now (nn/varpro.cpp). Fails without that fallback.
 TEST(FitSpring, RegressionAnIndefiniteSecantModelStoppedTheFitOffTheOptimum) {
-  const std::vector<corpus::Track> sparse = corpus::sparse_tracks(9);
-  const corpus::Track& track = sparse.back();
+  const corpus::Track track = sparse_track(9);
   ASSERT_EQ(track.name, "sparse-two-springs-9");
   const CorpusFit c = fit_corpus_track(track);
   ASSERT_TRUE(c.fit.curve) << c.fit.report.message;
