@@ -21,6 +21,16 @@ constexpr int kOmegaSamples = 600;  // log scan
 constexpr double kOmegaSpacing = 0.1;
 constexpr double kZetaGrid[] = {0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9};  // <= kMaxZeta
 constexpr int kRefineRounds = 3;
+// The refinement's minimisations (brent below): their tolerance in log omega and zeta (relative to
+// 1 + |x|), and a cap on the evaluations. Where the keys' best residual (RMS, unit positions) is above
+// kPreciseRms the estimate only starts training, which moves it far more than kStartTolerance; at or below
+// it the keys may lie on a spring (the closed form answers keys within the stop's tolerance, 6e-4 of the
+// extent by default) and the refinement is redone to round-off. Round-off tolerance everywhere costs
+// as many evaluations as golden sections: the bracket can only close on noise.
+constexpr double kStartTolerance = 1e-9;
+constexpr double kPreciseTolerance = 1e-15;
+constexpr double kPreciseRms = 1e-2;
+constexpr int kBrentIterations = 100;
 
 int equations(const std::vector<UnitKey>& keys) {
   int e = 0;
@@ -28,17 +38,53 @@ int equations(const std::vector<UnitKey>& keys) {
   return e;
 }
 
-double golden(const std::function<double(double)>& f, double a, double b, int iterations = 60) {
-  const double r = 0.5 * (std::sqrt(5.0) - 1);
-  double c = b - r * (b - a), d = a + r * (b - a), fc = f(c), fd = f(d);
-  for (int i = 0; i < iterations; ++i) {
-    if (fc < fd) {
-      b = d, d = c, fd = fc, c = b - r * (b - a), fc = f(c);
+// Brent's minimisation on [a, b] to the tolerance tol (golden sections with parabolic steps; Brent,
+// "Algorithms for Minimization without Derivatives", 1973, ch. 5): the best point found once the bracket
+// is within about 4 tol (1 + |x|) of it. Keys on a spring make the residual a parabola about its minimum
+// at 0, where the parabolic steps land on the minimum to round-off.
+double brent(const std::function<double(double)>& f, double a, double b, double tol) {
+  const double c = 0.5 * (3 - std::sqrt(5.0));
+  double x = a + c * (b - a), w = x, v = x, fx = f(x), fw = fx, fv = fx, d = 0, e = 0;
+  for (int it = 0; it < kBrentIterations; ++it) {
+    const double m = 0.5 * (a + b), tol1 = tol * (1 + std::abs(x)), tol2 = 2 * tol1;
+    if (std::abs(x - m) <= tol2 - 0.5 * (b - a)) break;
+    bool parabolic = false;
+    if (std::abs(e) > tol1) {
+      // The parabola through (v, fv), (w, fw), (x, fx): its vertex at x + p / q.
+      const double r = (x - w) * (fx - fv);
+      double q = (x - v) * (fx - fw), p = (x - v) * q - (x - w) * r;
+      q = 2 * (q - r);
+      if (q > 0) p = -p;
+      else q = -q;
+      const double last = e;
+      e = d;
+      // Taken where it falls inside the bracket and moves less than half the step before last.
+      if (std::abs(p) < std::abs(0.5 * q * last) && p > q * (a - x) && p < q * (b - x)) {
+        d = p / q;
+        const double u = x + d;
+        if (u - a < tol2 || b - u < tol2) d = x < m ? tol1 : -tol1;
+        parabolic = true;
+      }
+    }
+    if (!parabolic) {
+      e = (x < m ? b : a) - x;
+      d = c * e;
+    }
+    const double u = x + (std::abs(d) >= tol1 ? d : (d > 0 ? tol1 : -tol1));
+    const double fu = f(u);
+    if (fu <= fx) {
+      (u < x ? b : a) = x;
+      v = w, fv = fw, w = x, fw = fx, x = u, fx = fu;
     } else {
-      a = c, c = d, fc = fd, d = a + r * (b - a), fd = f(d);
+      (u < x ? a : b) = u;
+      if (fu <= fw || w == x) {
+        v = w, fv = fw, w = u, fw = fu;
+      } else if (fu <= fv || v == x || v == w) {
+        v = u, fv = fu;
+      }
     }
   }
-  return fc < fd ? c : d;
+  return x;
 }
 
 // A column this much shorter than itself after removing the earlier ones is dependent on them.
@@ -449,25 +495,31 @@ SpringEstimate estimate_spring(const std::vector<UnitKey>& keys, const EstimateO
       est.fast_rejected = true;
     }
   }
-  double best_omega = chosen.omega, best_zeta = chosen.zeta;
   // The refinement stays on the side of shown_omega the choice was made on.
   const double refine_cap = est.fast_rejected ? std::log(shown_limit) : HUGE_VAL;
-  // Refine on the log scale around the best sample, then zeta, alternately.
-  for (int round = 0; round < kRefineRounds; ++round) {
-    const double lw = std::log(best_omega);
-    const double lo = lw - step, hi = std::min(lw + step, refine_cap);
-    const double zeta_now = best_zeta;
-    best_omega = std::exp(golden(
-        [&](double l) {
-          const double w = std::exp(l);
-          return spring_fit_residual(keys, o, w, o.scan_damping ? zeta_now : zeta_of(w));
-        },
-        lo, hi));
-    if (o.scan_damping) best_zeta = golden([&](double z) { return spring_fit_residual(keys, o, best_omega, z); }, 0, kMaxZeta);
-    else best_zeta = zeta_of(best_omega);
-    if (!o.scan_damping) break;
-  }
-  const double best = spring_fit_residual(keys, o, best_omega, best_zeta);
+  // Refine on the log scale around the best sample, then zeta, alternately, to the tolerance tol.
+  double best_omega = chosen.omega, best_zeta = chosen.zeta;
+  const auto refine = [&](double tol) {
+    best_omega = chosen.omega, best_zeta = chosen.zeta;
+    for (int round = 0; round < kRefineRounds; ++round) {
+      const double lw = std::log(best_omega);
+      const double lo = lw - step, hi = std::min(lw + step, refine_cap);
+      const double zeta_now = best_zeta;
+      best_omega = std::exp(brent(
+          [&](double l) {
+            const double w = std::exp(l);
+            return spring_fit_residual(keys, o, w, o.scan_damping ? zeta_now : zeta_of(w));
+          },
+          lo, hi, tol));
+      if (o.scan_damping) best_zeta = brent([&](double z) { return spring_fit_residual(keys, o, best_omega, z); }, 0, kMaxZeta, tol);
+      else best_zeta = zeta_of(best_omega);
+      if (!o.scan_damping) break;
+    }
+    return spring_fit_residual(keys, o, best_omega, best_zeta);
+  };
+  double best = refine(kStartTolerance);
+  // Keys near a spring may be answered by its closed form: that one is refined to round-off.
+  if (std::sqrt(best / rows) <= kPreciseRms) best = refine(kPreciseTolerance);
   est.omega2 = best_omega * best_omega;
   est.gamma = 2 * best_zeta * best_omega;
   est.rms = std::sqrt(best / rows);

@@ -4,7 +4,8 @@
 //     y(tau) = c + e^{-zeta omega tau} (A cos(omega_d tau) + B sin(omega_d tau)),  omega_d = omega sqrt(1 - zeta^2)
 // (c = anchor + g / omega^2, or free per axis when the anchor is learned), key positions and key
 // velocities each giving equations (a velocity-only key: one); the trial with the smallest residual wins after a log scan of omega (and a grid of zeta)
-// and a golden-section refinement. All in the unit problem (fit/problem.h).
+// and a refinement by Brent's minimisation (to round-off where the keys lie near a spring). All in the
+// unit problem (fit/problem.h).
 #pragma once
 
 #include <Eigen/Core>

@@ -515,13 +515,16 @@ class Trainer {
       evaluate(p, c_, 2);
       terms = model_.evaluate(c_.f, x.data() + P_, value_weights_, nullptr, nullptr).terms;
     }
-    const physics::Evaluation t{terms, {}};
-    const double Lb = key_loss(p, nullptr);
+    return losses_from(terms, key_loss(p, nullptr));
+  }
+
+  // The named losses of the model's mean terms and the keys' loss Lb.
+  Losses losses_from(const std::vector<double>& terms, double Lb) const {
     Losses l;
     l.names = names_;
     double total = 0;
-    for (std::size_t i = 0; i < t.terms.size(); ++i) {
-      const double v = pr_.weights[i] > 0 || i == 0 ? t.terms[i] : 0;
+    for (std::size_t i = 0; i < terms.size(); ++i) {
+      const double v = pr_.weights[i] > 0 || i == 0 ? terms[i] : 0;
       l.values.push_back(v);
       total += pr_.weights[i] * v;
     }
@@ -530,37 +533,72 @@ class Trainer {
     return l;
   }
 
-  // One waterfall row at x.
-  void snapshot(const Eigen::VectorXd& x, int iteration, Waterfall& wf) {
-    const auto p = x.head(P_);
-    evaluate(p, g_, 2);
-    const physics::Evaluation t = model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr);
-    const int terms = static_cast<int>(t.terms.size());
-    if (wf.planes.empty()) {
-      wf.terms = names_;
-      wf.planes.resize(static_cast<std::size_t>(terms + 2));
+  // The waterfall from the snapshots taken (at iterations[i], the point xs[i]): log-spaced rows over the
+  // iterations run, each the latest snapshot at or before its target iteration (a short training repeats
+  // rows; their iteration labels say so). Only the snapshots some row shows are evaluated, and those that
+  // share variable projection's hidden layer in one product per point set: a fit's rows cost about what
+  // one row did each.
+  // With the last snapshot at the final point, its row's losses and grid residual are the final ones: *rms
+  // takes that residual's rms (grid_rms_residual's).
+  Waterfall waterfall(const std::vector<int>& iterations, const std::vector<Eigen::VectorXd>& xs, int total_iterations,
+                      const std::vector<double>& times, double* rms) {
+    const int snaps = static_cast<int>(iterations.size());
+    std::vector<int> picks;  // per row, the snapshot shown
+    for (int r = 0; r < kDiagnosticRows; ++r) {
+      const double target = std::pow(total_iterations + 1.0, static_cast<double>(r) / (kDiagnosticRows - 1)) - 1;
+      int pick = 0;
+      for (int i = 0; i < snaps; ++i)
+        if (iterations[static_cast<std::size_t>(i)] <= target + 1e-9) pick = i;
+      picks.push_back(r == kDiagnosticRows - 1 ? snaps - 1 : pick);
     }
-    // Per column: each term's pointwise sum, then the key misses.
-    Eigen::MatrixXd col = Eigen::MatrixXd::Zero(terms + 1, columns_);
-    for (int j = 0; j < g_.n; ++j) col.col(column_of_[static_cast<std::size_t>(j)]).head(terms) += t.pointwise.col(j);
-    std::vector<double> misses;
-    key_loss(p, nullptr, &misses);
-    const Eigen::MatrixXd& kp = con_.key_points();
-    for (std::size_t k = 0; k < misses.size(); ++k) {
-      const double tau = std::clamp(kp(0, static_cast<Eigen::Index>(k)), 0.0, 1.0);
-      col(terms, std::lround(tau * (columns_ - 1))) += misses[k];
-    }
-    for (int c = 0; c < columns_; ++c) {
-      double total = 0;
-      for (int i = 0; i < terms; ++i) {
-        wf.planes[static_cast<std::size_t>(i)].push_back(static_cast<float>(col(i, c)));
-        total += pr_.weights[static_cast<std::size_t>(i)] * col(i, c);
+    std::vector<int> shown = picks;  // ascending: the targets are
+    shown.erase(std::unique(shown.begin(), shown.end()), shown.end());
+    std::vector<const Eigen::VectorXd*> at;
+    for (int i : shown) at.push_back(&xs[static_cast<std::size_t>(i)]);
+    std::vector<physics::Streams> grid, points, keys;
+    evaluate_many(at, g_, 2, grid);
+    evaluate_many(at, c_, 2, points);
+    evaluate_many(at, k_, 1, keys);
+    Waterfall wf;
+    wf.terms = names_;
+    wf.times = times;
+    std::vector<std::vector<std::vector<float>>> planes(shown.size());  // per shown snapshot, per plane: columns
+    std::vector<std::vector<double>> history(shown.size());
+    for (std::size_t i = 0; i < shown.size(); ++i) {
+      const double* theta = at[i]->data() + P_;
+      const physics::Evaluation t = model_.evaluate(grid[i], theta, value_weights_, nullptr, nullptr);
+      const int terms = static_cast<int>(t.terms.size());
+      // Per column: each term's pointwise sum, then the key misses.
+      Eigen::MatrixXd col = Eigen::MatrixXd::Zero(terms + 1, columns_);
+      for (int j = 0; j < g_.n; ++j) col.col(column_of_[static_cast<std::size_t>(j)]).head(terms) += t.pointwise.col(j);
+      std::vector<double> misses;
+      const double Lb = con_.key_loss(keys[i], pr_.key_weight, nullptr, &misses);
+      const Eigen::MatrixXd& kp = con_.key_points();
+      for (std::size_t k = 0; k < misses.size(); ++k) {
+        const double tau = std::clamp(kp(0, static_cast<Eigen::Index>(k)), 0.0, 1.0);
+        col(terms, std::lround(tau * (columns_ - 1))) += misses[k];
       }
-      wf.planes[static_cast<std::size_t>(terms)].push_back(static_cast<float>(col(terms, c)));
-      wf.planes[static_cast<std::size_t>(terms + 1)].push_back(static_cast<float>(total + pr_.key_weight * col(terms, c)));
+      planes[i].resize(static_cast<std::size_t>(terms + 2));
+      for (int c = 0; c < columns_; ++c) {
+        double total = 0;
+        for (int j = 0; j < terms; ++j) {
+          planes[i][static_cast<std::size_t>(j)].push_back(static_cast<float>(col(j, c)));
+          total += pr_.weights[static_cast<std::size_t>(j)] * col(j, c);
+        }
+        planes[i][static_cast<std::size_t>(terms)].push_back(static_cast<float>(col(terms, c)));
+        planes[i][static_cast<std::size_t>(terms + 1)].push_back(static_cast<float>(total + pr_.key_weight * col(terms, c)));
+      }
+      history[i] = losses_from(model_.evaluate(points[i], theta, value_weights_, nullptr, nullptr).terms, Lb).values;
+      if (i + 1 == shown.size()) *rms = std::sqrt(t.pointwise.row(0).sum() / g_.n);
     }
-    wf.iterations.push_back(iteration);
-    wf.history.push_back(losses_at(x).values);
+    wf.planes.resize(planes.empty() ? 0 : planes[0].size());
+    for (int pick : picks) {
+      const std::size_t i = static_cast<std::size_t>(std::lower_bound(shown.begin(), shown.end(), pick) - shown.begin());
+      wf.iterations.push_back(iterations[static_cast<std::size_t>(pick)]);
+      wf.history.push_back(history[i]);
+      for (std::size_t t = 0; t < wf.planes.size(); ++t) wf.planes[t].insert(wf.planes[t].end(), planes[i][t].begin(), planes[i][t].end());
+    }
+    return wf;
   }
 
   // The unit field on the diagnostic grid, for the convergence test.
@@ -645,6 +683,38 @@ class Trainer {
     ps.f.data.noalias() += Wt * l.psi;  // the streams side by side in both
     return true;
   }
+  // The fields at ps of each of xs into out[i]: where variable projection's hidden layer is theirs, one
+  // product of their output layers stacked (a product per point is mostly packing psi), otherwise one
+  // evaluation each.
+  void evaluate_many(const std::vector<const Eigen::VectorXd*>& xs, PointSet& ps, int order, std::vector<physics::Streams>& out) {
+    out.assign(xs.size(), physics::Streams());
+    const nn::MlpShape& shape = net_.shape();
+    const int W = shape.width, O = shape.outputs;
+    const auto hidden = [&](std::size_t i) { return xs[i]->head(2 * W); };
+    bool shared = linear_fields_ && !xs.empty() && build_linear(xs[0]->head(P_), ps, order);
+    for (std::size_t i = 1; shared && i < xs.size(); ++i) shared = hidden(i) == hidden(0);
+    if (!shared) {
+      for (std::size_t i = 0; i < xs.size(); ++i) {
+        evaluate(xs[i]->head(P_), ps, order);
+        out[i] = ps.f;
+      }
+      return;
+    }
+    const PointSet::Linear& l = ps.linear;
+    const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1), S = static_cast<Eigen::Index>(xs.size());
+    Eigen::MatrixXd Wt(O * S, W + 1);  // the output layers, a row per output, snapshot by snapshot
+    for (Eigen::Index i = 0; i < S; ++i) {
+      const Eigen::VectorXd& x = *xs[static_cast<std::size_t>(i)];
+      Wt.block(O * i, 0, O, W) = Eigen::Map<const Eigen::MatrixXd>(x.data() + out0, O, W);
+      Wt.block(O * i, W, O, 1) = x.segment(out0 + static_cast<Eigen::Index>(O) * W, O);
+    }
+    const Eigen::MatrixXd F = Wt * l.psi;
+    for (Eigen::Index i = 0; i < S; ++i) {
+      physics::Streams& f = out[static_cast<std::size_t>(i)];
+      f = l.g0;
+      f.data += F.middleRows(O * i, O);
+    }
+  }
   void wrap(PointSet& ps, Eigen::MatrixXd& net_out, int order) const {
     to_unit_derivatives(net_out, ps.net_n, model_.inputs(), order);
     con_.wrap(*ps.table, net_out, order, &ps.f);
@@ -693,29 +763,6 @@ class Trainer {
   Eigen::VectorXd last_x_;  // the point of the last objective call and its model terms
   std::vector<double> last_terms_;
 };
-
-// Rows of the final waterfall: log-spaced over the iterations run, each the latest snapshot at or before
-// its target iteration (a short training repeats rows; their iteration labels say so).
-Waterfall resample_rows(const Waterfall& snaps, int total_iterations, const std::vector<double>& times) {
-  Waterfall out;
-  out.terms = snaps.terms;
-  out.times = times;
-  out.planes.resize(snaps.planes.size());
-  const int cols = static_cast<int>(times.size());
-  for (int r = 0; r < kDiagnosticRows; ++r) {
-    const double target = std::pow(total_iterations + 1.0, static_cast<double>(r) / (kDiagnosticRows - 1)) - 1;
-    int pick = 0;
-    for (int i = 0; i < snaps.rows(); ++i)
-      if (snaps.iterations[static_cast<std::size_t>(i)] <= target + 1e-9) pick = i;
-    if (r == kDiagnosticRows - 1) pick = snaps.rows() - 1;
-    out.iterations.push_back(snaps.iterations[static_cast<std::size_t>(pick)]);
-    out.history.push_back(snaps.history[static_cast<std::size_t>(pick)]);
-    const auto from = static_cast<std::ptrdiff_t>(pick) * cols;
-    for (std::size_t t = 0; t < snaps.planes.size(); ++t)
-      out.planes[t].insert(out.planes[t].end(), snaps.planes[t].begin() + from, snaps.planes[t].begin() + from + cols);
-  }
-  return out;
-}
 
 void check_problem(const TrainProblem& pr) {
   if (!pr.model || !pr.constraint) fail(Exit::internal, "train: no model or constraint");
@@ -787,12 +834,19 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
   Eigen::VectorXd& x = out.x;
   x = trainer.initial_point();
 
-  Waterfall snaps;
+  // The waterfall's snapshots: the points only, its rows evaluated once training ends.
+  std::vector<int> snap_iterations;
+  std::vector<Eigen::VectorXd> snap_points;
   int iteration = 0, last_snapshot = -1;
   auto maybe_snapshot = [&](bool force) {
-    if (!s.diagnostics || iteration == last_snapshot) return;
+    if (!s.diagnostics) return;
+    if (iteration == last_snapshot) {
+      if (force) snap_points.back() = x;  // an optimiser may end off its last callback's point
+      return;
+    }
     if (force || iteration <= kDenseSnapshotIterations || iteration >= last_snapshot * kSnapshotGrowth) {
-      trainer.snapshot(x, iteration, snaps);
+      snap_iterations.push_back(iteration);
+      snap_points.push_back(x);
       last_snapshot = iteration;
     }
   };
@@ -933,9 +987,15 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
   }
   maybe_snapshot(true);
 
-  out.final_loss = trainer.losses_at(x);
-  out.rms_residual = trainer.grid_rms_residual(x);
-  if (s.diagnostics && snaps.rows() > 0) out.waterfall = resample_rows(snaps, iteration, problem.column_times);
+  if (!snap_points.empty()) {
+    // The last snapshot is x (forced above): its row holds the final losses.
+    out.waterfall = trainer.waterfall(snap_iterations, snap_points, iteration, problem.column_times, &out.rms_residual);
+    out.final_loss.names = out.waterfall.terms;
+    out.final_loss.values = out.waterfall.history.back();
+  } else {
+    out.final_loss = trainer.losses_at(x);
+    out.rms_residual = trainer.grid_rms_residual(x);
+  }
   return out;
 }
 

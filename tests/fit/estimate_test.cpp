@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 namespace pinnbake::fit {
 namespace {
@@ -23,7 +24,7 @@ std::vector<UnitKey> spring_keys(double omega, double zeta, int K, bool velociti
   return keys;
 }
 
-// Path: closed form (the classical estimate: the scan, then its golden refinement, to ~5x its rounding).
+// Path: closed form (the classical estimate: the scan, then its refinement to round-off, to ~5x its rounding).
 // Fails with kRefineRounds = 0 (fit/estimate.cpp: the log scan's grid alone, a step of ~1 % in omega).
 TEST(Estimate, RecoversTheFrequencyOfKeysOnASpringPath) {
   for (double omega : {1.5, 6.0, 9.4, 15.0}) {
@@ -32,6 +33,32 @@ TEST(Estimate, RecoversTheFrequencyOfKeysOnASpringPath) {
     EXPECT_NEAR(std::sqrt(e.omega2), omega, 1.5e-15 * omega) << omega;
     EXPECT_LT(e.rms, 3e-15);
   }
+}
+
+// Keys on no single spring (two superposed, at irregular times): the estimate only starts training, and its
+// refinement stops at kStartTolerance. Its residual is still the local minimum's: a grid 1e-5 wide around
+// it (omega relative, zeta absolute) finds none lower beyond round-off. Path: the estimate (a trained
+// fit's start). Fails with kStartTolerance 1e-6 (fit/estimate.cpp).
+TEST(Estimate, KeysOnNoSpringAreRefinedToTheResidualsMinimum) {
+  std::vector<UnitKey> keys = spring_keys(5.0, 0.05, 7, false);
+  const std::vector<UnitKey> second = spring_keys(13.0, 0.0, 7, false);
+  const double taus[] = {0, 0.13, 0.31, 0.42, 0.66, 0.81, 1};
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    keys[k].tau = taus[k];
+    keys[k].y = keys[k].y + 0.4 * second[k].y;
+  }
+  EstimateOptions o;
+  o.scan_damping = true;
+  const SpringEstimate e = estimate_spring(keys, o);
+  const double omega = std::sqrt(e.omega2), zeta = e.gamma / (2 * omega);
+  const double at = spring_fit_residual(keys, o, omega, zeta);
+  ASSERT_GT(std::sqrt(at / 7), 1e-2);  // off any spring: the start's refinement, not the precise one
+  double lowest = at;
+  for (int i = -50; i <= 50; ++i)
+    for (int j = -50; j <= 50; ++j)
+      lowest = std::min(lowest, spring_fit_residual(keys, o, omega * (1 + 2e-7 * i), std::max(0.0, zeta + 2e-7 * j)));
+  std::printf("  residual %.17g, the grid's lowest %.3g below\n", at, (at - lowest) / at);
+  EXPECT_LE(at - lowest, 1e-12 * at);
 }
 
 // Path: closed form, to ~5x its rounding. Fails with kRefineRounds = 0 (fit/estimate.cpp: the log scan's

@@ -9,6 +9,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <set>
 
 #include "fit/ansatz.h"
 #include "fit/key_correction.h"
@@ -49,6 +51,34 @@ class Decay final : public physics::Model {
 
  private:
   double lambda0_;
+};
+
+// The decay with its least-squares form (r = y' + lambda y: stream coefficients lambda, 1, 0), so that
+// variable projection trains it.
+class LinearDecay final : public physics::Model {
+ public:
+  explicit LinearDecay(double lambda0) : decay_(lambda0) {}
+  int inputs() const override { return 1; }
+  int outputs() const override { return 3; }
+  std::vector<std::string> terms() const override { return decay_.terms(); }
+  int num_params() const override { return 1; }
+  std::vector<double> initial_params() const override { return decay_.initial_params(); }
+  physics::Evaluation evaluate(const physics::Streams& f, const double* theta, const std::vector<double>& w,
+                               physics::Streams* df, double* dtheta) const override {
+    return decay_.evaluate(f, theta, w, df, dtheta);
+  }
+  bool linear_residual(const physics::Streams& f, const double* theta, const std::vector<double>& w,
+                       physics::LinearResidual* out) const override {
+    const double lambda = std::exp(theta[0]), s = std::sqrt(w[0]);
+    out->coef = {s * lambda, s, 0};
+    out->r = s * (f.d(0) + lambda * f.value());
+    const Eigen::MatrixXd d = s * lambda * f.value();  // d r / d theta
+    out->dtheta = Eigen::Map<const Eigen::VectorXd>(d.data(), d.size());
+    return true;
+  }
+
+ private:
+  Decay decay_;
 };
 
 // y_t + a y_u = 0 over (t, u), a fixed; one output.
@@ -120,7 +150,7 @@ class SoftField final : public KeyConstraint {
   Eigen::RowVectorXd values_;
 };
 
-TrainProblem decay_problem(const Decay& model, const KeyConstraint& ansatz) {
+TrainProblem decay_problem(const physics::Model& model, const KeyConstraint& ansatz) {
   TrainProblem p;
   p.model = &model;
   p.constraint = &ansatz;
@@ -234,6 +264,43 @@ TEST(Train, WaterfallNamesTheModelsTerms) {
   EXPECT_EQ(w.columns(), 16);
   EXPECT_EQ(w.history.back(), t.final_loss.values);
   EXPECT_LT(w.history.back()[0], w.history.front()[0]);
+}
+
+// Variable projection's waterfall rows are evaluated once training ends, the snapshots sharing its hidden
+// layer in one product: each row's total is the objective (the network's own forward, another path) at
+// the point the observer saw at the row's iteration. Path: trained (varpro).
+TEST(Train, VarproWaterfallRowsAreTheLossesAtTheirIterations) {
+  const LinearDecay model(0.4);  // the keys' decay is 1.6
+  const KeyCorrection correction(decay_keys(1.6));
+  TrainSettings s;
+  s.network = nn::MlpShape{1, 12, 1, 3};
+  s.optimizer = Optimizer::varpro;
+  s.convergence = 0;
+  std::map<int, Eigen::VectorXd> seen;
+  const TrainObserver watch = [&](int iteration, const Eigen::VectorXd& x) {
+    seen[iteration] = x;
+    return true;
+  };
+  const TrainProblem p = decay_problem(model, correction);
+  const Trained t = train(p, s, watch);
+  ASSERT_FALSE(t.failed);
+  ASSERT_EQ(t.optimizer, Optimizer::varpro);
+  const Waterfall& w = t.waterfall;
+  ASSERT_EQ(w.rows(), kDiagnosticRows);
+  std::set<int> distinct(w.iterations.begin(), w.iterations.end());
+  ASSERT_GE(distinct.size(), 4u);  // several snapshots in the one product
+  const ObjectiveProbe probe = objective_probe(p, s);
+  for (int r = 0; r < w.rows(); ++r) {
+    const int it = w.iterations[static_cast<std::size_t>(r)];
+    const Eigen::VectorXd& x = r + 1 == w.rows() ? t.x : seen.at(it);
+    // The two evaluations of the field agree to its round-off: the residual's to ~1e-14 of it absolute,
+    // the total's relative error growing as the loss falls.
+    const double total = probe.f(x, nullptr);
+    EXPECT_NEAR(w.history[static_cast<std::size_t>(r)].back(), total, 2e-11 * total + 1e-14 * std::sqrt(total))
+        << "row " << r << ", iteration " << it;
+  }
+  EXPECT_LT(w.history.back().back(), 1e-3 * w.history.front().back());
+  EXPECT_EQ(w.history.back(), t.final_loss.values);
 }
 
 TEST(Train, IterationCapIsReported) {
