@@ -83,9 +83,10 @@ bool affine(const Separable& p, const Eigen::VectorXd& theta, Point& at) {
 }
 
 // The linear part at theta by the normal equations of the scaled A with the ridge's rows (the objective of
-// evaluate's QR), from the Gram blocks; one refinement step on the explicit residual. False where the
+// evaluate's QR), from the Gram blocks; with `refine`, one refinement step on the explicit residual (the
+// loss without it is as good for ranking starts, and the step is a third of the work). False where the
 // normal matrix is not positive definite in floating point (the caller then takes the QR).
-bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& theta, double ridge, Point& at) {
+bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& theta, double ridge, Point& at, bool refine = true) {
   at.theta = theta;
   at.gram = true;
   if (!affine(p, theta, at)) return false;
@@ -127,7 +128,7 @@ bool evaluate_gram(const Separable& p, const Gram& gram, const Eigen::VectorXd& 
     at.W = at.scale.asDiagonal() * at.Ws;
     for (Eigen::Index o = 0; o < at.W.cols(); ++o) at.R.col(o).head(m).noalias() = at.At.transpose() * at.W.col(o);
     at.R.topRows(m) -= at.Y;
-    if (pass == 1) break;
+    if (pass == 1 || !refine) break;
     for (Eigen::Index o = 0; o < at.W.cols(); ++o) at.B.col(o).noalias() = at.At * at.R.col(o).head(m);
     at.B = at.scale.asDiagonal() * at.B;
     at.B += at.rho.cwiseAbs2().asDiagonal() * at.Ws;
@@ -225,20 +226,30 @@ VarproResult variable_projection(const Separable& p, Eigen::VectorXd& theta, con
   VarproResult res;
   Point at, trial;
   const Gram gram(p);
-  // The normal equations where the affine form allows, the QR where they fail (or without the form).
-  auto eval = [&](const Eigen::VectorXd& th, Point& to) {
+  // The normal equations where the affine form allows, the QR where they fail (or without the form);
+  // `rough`: without the normal equations' refinement step.
+  auto eval = [&](const Eigen::VectorXd& th, Point& to, bool rough = false) {
     ++res.evaluations;
-    return (p.terms > 0 && evaluate_gram(p, gram, th, o.ridge, to)) || evaluate(p, th, o.ridge, to);
+    return (p.terms > 0 && evaluate_gram(p, gram, th, o.ridge, to, !rough)) || evaluate(p, th, o.ridge, to);
   };
-  if (!eval(theta, at)) {
+  // The start: theta or the start of o.starts with the least loss, ranked roughly, then evaluated in full.
+  const Eigen::VectorXd* start = &theta;
+  if (p.q > 0 && !o.starts.empty()) {
+    if (!eval(theta, at, true)) {
+      res.reason = StopReason::non_finite;
+      return res;
+    }
+    for (std::size_t i = 0; i < o.starts.size(); ++i)
+      if (o.starts[i].size() == p.q && eval(o.starts[i], trial, true) && trial.L < at.L) {
+        std::swap(at, trial);
+        start = &o.starts[i];
+        res.start = static_cast<int>(i);
+      }
+  }
+  if (!eval(*start, at)) {
     res.reason = StopReason::non_finite;
     return res;
   }
-  for (std::size_t i = 0; i < o.starts.size() && p.q > 0; ++i)
-    if (o.starts[i].size() == p.q && eval(o.starts[i], trial) && trial.L < at.L) {
-      std::swap(at, trial);
-      res.start = static_cast<int>(i);
-    }
   auto finish = [&](StopReason why) {
     theta = at.theta;
     res.W = at.W;

@@ -20,7 +20,9 @@
 // distance from the oracle, tests/fit/spring_fit_test.cpp). Separable::affine then stands for `linear`.
 // Before the first step the solver can scan candidate starts (VarproOptions::starts) and begin from the one
 // with the smallest projected loss (the given theta first, so a tie keeps it): a local method on a
-// reduced objective with several minima then starts in the deepest basin the candidates sample.
+// reduced objective with several minima then starts in the deepest basin the candidates sample. In the
+// affine form the candidates are ranked without the refinement step, and only the one taken is solved in
+// full (the step is a third of a solve; ranking basins needs no more than the normal equations give).
 // The steps' model is J^T J plus, with `secant`, the second-order part sum_i r_i d2r_i / dtheta2 that
 // Gauss-Newton leaves out, built up from the steps by Dennis, Gay and Welsch's structured secant update
 // (NL2SOL, ACM TOMS 1981), each step taken on the model that predicted the last step's reduction better:

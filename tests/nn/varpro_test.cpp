@@ -244,6 +244,42 @@ TEST(Varpro, AffineFormSolvesTheSameProblemAsTheQr) {
   EXPECT_NEAR(reduced_loss(a.problem(true), th[1], VarproOptions{}.ridge), r[1].loss, 1e-10 * r[1].loss);
 }
 
+// The affine form ranks its candidate starts by the normal equations without their refinement step, then
+// evaluates the one it takes in full: it takes the start whose loss by the QR (solve_linear) is least, or
+// keeps the given one where none is lower, and ends where the QR form ends from the same starts. Fails if
+// the rough ranking picked another start than the QR's losses do.
+TEST(Varpro, AffineFormTakesTheCandidateStartTheQrRanksFirst) {
+  const Affine a;
+  const double ridge = VarproOptions{}.ridge;
+  VarproOptions o;
+  for (const Eigen::Vector2d& c : {Eigen::Vector2d(0.9, 0.6), Eigen::Vector2d(-0.3, 0.3), Eigen::Vector2d(0.0, 0.05), Eigen::Vector2d(0.5, -0.2)})
+    o.starts.push_back(c);
+  // From a start that candidates beat, then from the optimum it reaches, which none does.
+  Eigen::VectorXd given = Eigen::Vector2d(0.2, -0.4);
+  for (int pass = 0; pass < 2; ++pass) {
+    int best = -1;
+    double least = reduced_loss(a.problem(false), given, ridge);
+    for (std::size_t i = 0; i < o.starts.size(); ++i) {
+      const double l = reduced_loss(a.problem(false), o.starts[i], ridge);
+      if (l < least) least = l, best = static_cast<int>(i);
+    }
+    ASSERT_EQ(best < 0, pass == 1) << best;
+    VarproResult r[2];
+    Eigen::VectorXd th[2];
+    for (int f = 0; f < 2; ++f) {
+      th[f] = given;
+      r[f] = variable_projection(a.problem(f == 1), th[f], o);
+      ASSERT_FALSE(r[f].failed()) << f;
+    }
+    EXPECT_EQ(r[1].start, best) << pass;
+    EXPECT_EQ(r[0].start, best) << pass;
+    EXPECT_NEAR(th[1][0], th[0][0], 1e-7);
+    EXPECT_NEAR(th[1][1], th[0][1], 1e-7);
+    EXPECT_NEAR(r[1].loss, r[0].loss, 1e-10 * r[0].loss);
+    given = th[1];
+  }
+}
+
 // The redundant basis of RidgeKeepsARedundantBasisBounded in the affine form: the normal matrix is singular
 // but for the ridge's 1e-16 of its diagonal. The weights stay bounded and the data fitted (by the Cholesky
 // factor or, where it fails, the QR). Fails if a factorisation that breaks down were taken as an answer.
