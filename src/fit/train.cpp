@@ -170,14 +170,15 @@ class Trainer {
     return loss + pr_.key_weight * Lb;
   }
 
-  // Whether the least-squares form exists here (exact keys with a linear map, a linear residual).
+  // Whether the least-squares form exists here (exact keys with a linear map, a linear residual). The
+  // form's existence is the model's and the constraint's, not the field's: asked of zero streams.
   bool least_squares() {
     if (pr_.key_weight > 0 || model_.inputs() != 1) return false;
-    const Eigen::VectorXd x = initial_point();
-    evaluate(x.head(P_), c_, 2);
+    const std::vector<double> theta = model_.initial_params();
+    const physics::Streams zero(model_.outputs(), c_.n, model_.inputs(), 2);
     physics::LinearResidual lr;
     Eigen::MatrixXd probe;
-    return model_.linear_residual(c_.f, x.data() + P_, pr_.weights, &lr) &&
+    return model_.linear_residual(zero, theta.data(), pr_.weights, &lr) &&
            con_.linear_wrap(*c_.table, Eigen::MatrixXd::Zero(1, 3 * c_.net_n), 2, &probe);
   }
 
