@@ -537,10 +537,9 @@ class Trainer {
   // The waterfall from the snapshots taken (at iterations[i], the point xs[i]): log-spaced rows over the
   // iterations run, each the latest snapshot at or before its target iteration (a short training repeats
   // rows; their iteration labels say so). Only the snapshots some row shows are evaluated, and those that
-  // share variable projection's hidden layer in one product per point set: a fit's rows cost about what
-  // one row did each.
-  // With the last snapshot at the final point, its row's losses and grid residual are the final ones: *rms
-  // takes that residual's rms (grid_rms_residual's).
+  // share variable projection's hidden layer in one product per point set (a product per row was mostly
+  // Eigen packing the features). The last snapshot is the final point: *rms takes its grid residual's rms
+  // (grid_rms_residual's), and its row's losses are the final ones.
   Waterfall waterfall(const std::vector<int>& iterations, const std::vector<Eigen::VectorXd>& xs, int total_iterations,
                       const std::vector<double>& times, double* rms) {
     const int snaps = static_cast<int>(iterations.size());
@@ -685,8 +684,7 @@ class Trainer {
     return true;
   }
   // The fields at ps of each of xs into out[i]: where variable projection's hidden layer is theirs, one
-  // product of their output layers stacked (a product per point is mostly packing psi), otherwise one
-  // evaluation each.
+  // product of their output layers stacked, otherwise one evaluation each.
   void evaluate_many(const std::vector<const Eigen::VectorXd*>& xs, PointSet& ps, int order, std::vector<physics::Streams>& out) {
     out.assign(xs.size(), physics::Streams());
     const nn::MlpShape& shape = net_.shape();
