@@ -36,7 +36,7 @@ TEST(Estimate, RecoversTheFrequencyOfKeysOnASpringPath) {
 }
 
 // Keys on no single spring (two superposed, at irregular times): the estimate only starts training, and its
-// refinement stops at kStartTolerance. Its residual is still the local minimum's: a grid 1e-5 wide around
+// refinement stops at kStartTolerance. Its residual is still the local minimum's: a grid +-1e-5 around
 // it (omega relative, zeta absolute) finds none lower beyond round-off. Path: the estimate (a trained
 // fit's start). Fails with kStartTolerance 1e-6 (fit/estimate.cpp).
 TEST(Estimate, KeysOnNoSpringAreRefinedToTheResidualsMinimum) {
