@@ -589,7 +589,7 @@ class Trainer {
         planes[i][static_cast<std::size_t>(terms + 1)].push_back(static_cast<float>(total + pr_.key_weight * col(terms, c)));
       }
       history[i] = losses_from(model_.evaluate(points[i], theta, value_weights_, nullptr, nullptr).terms, Lb).values;
-      if (i + 1 == shown.size()) *rms = std::sqrt(t.pointwise.row(0).sum() / g_.n);
+      if (i + 1 == shown.size()) *rms = grid_rms(t);
     }
     wf.planes.resize(planes.empty() ? 0 : planes[0].size());
     for (int pick : picks) {
@@ -609,11 +609,13 @@ class Trainer {
 
   double grid_rms_residual(const Eigen::VectorXd& x) {
     evaluate(x.head(P_), g_, 2);
-    const physics::Evaluation t = model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr);
-    return std::sqrt(t.pointwise.row(0).sum() / g_.n);
+    return grid_rms(model_.evaluate(g_.f, x.data() + P_, value_weights_, nullptr, nullptr));
   }
 
  private:
+  // The rms of the main residual over the diagnostic grid, from the model's evaluation there.
+  double grid_rms(const physics::Evaluation& t) const { return std::sqrt(t.pointwise.row(0).sum() / g_.n); }
+
   void init(PointSet& ps, const Eigen::MatrixXd& points) {
     ps.n = static_cast<int>(points.cols());
     const Eigen::MatrixXd net_points = con_.network_points(points);
@@ -672,16 +674,20 @@ class Trainer {
   // where the constraint has no linear map (the caller then evaluates the network).
   bool linear_evaluate(const Eigen::Ref<const Eigen::VectorXd>& p, PointSet& ps, int order) {
     if (!build_linear(p, ps, order)) return false;
-    const nn::MlpShape& shape = net_.shape();
-    const int W = shape.width, O = shape.outputs;
     const PointSet::Linear& l = ps.linear;
-    const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1);
-    Eigen::MatrixXd Wt(O, W + 1);  // the output layer, a row per output
-    Wt.leftCols(W) = Eigen::Map<const Eigen::MatrixXd>(p.data() + out0, O, W);
-    Wt.col(W) = p.segment(out0 + static_cast<Eigen::Index>(O) * W, O);
+    Eigen::MatrixXd Wt(net_.shape().outputs, net_.shape().width + 1);
+    output_rows(p.data(), Wt);
     ps.f = l.g0;
     ps.f.data.noalias() += Wt * l.psi;  // the streams side by side in both
     return true;
+  }
+  // The output layer of the parameters p (variable projection's network: one hidden layer), a row per
+  // output: its weights, then its bias.
+  void output_rows(const double* p, Eigen::Ref<Eigen::MatrixXd> rows) const {
+    const int W = net_.shape().width, O = net_.shape().outputs;
+    const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1);
+    rows.leftCols(W) = Eigen::Map<const Eigen::MatrixXd>(p + out0, O, W);
+    rows.col(W) = Eigen::Map<const Eigen::VectorXd>(p + out0 + static_cast<Eigen::Index>(O) * W, O);
   }
   // The fields at ps of each of xs into out[i]: where variable projection's hidden layer is theirs, one
   // product of their output layers stacked, otherwise one evaluation each.
@@ -700,13 +706,9 @@ class Trainer {
       return;
     }
     const PointSet::Linear& l = ps.linear;
-    const Eigen::Index out0 = P_ - static_cast<Eigen::Index>(O) * (W + 1), S = static_cast<Eigen::Index>(xs.size());
-    Eigen::MatrixXd Wt(O * S, W + 1);  // the output layers, a row per output, snapshot by snapshot
-    for (Eigen::Index i = 0; i < S; ++i) {
-      const Eigen::VectorXd& x = *xs[static_cast<std::size_t>(i)];
-      Wt.block(O * i, 0, O, W) = Eigen::Map<const Eigen::MatrixXd>(x.data() + out0, O, W);
-      Wt.block(O * i, W, O, 1) = x.segment(out0 + static_cast<Eigen::Index>(O) * W, O);
-    }
+    const Eigen::Index S = static_cast<Eigen::Index>(xs.size());
+    Eigen::MatrixXd Wt(O * S, W + 1);  // the output layers, snapshot by snapshot
+    for (Eigen::Index i = 0; i < S; ++i) output_rows(xs[static_cast<std::size_t>(i)]->data(), Wt.middleRows(O * i, O));
     const Eigen::MatrixXd F = Wt * l.psi;
     for (Eigen::Index i = 0; i < S; ++i) {
       physics::Streams& f = out[static_cast<std::size_t>(i)];

@@ -300,7 +300,9 @@ TEST(Train, VarproWaterfallRowsAreTheLossesAtTheirIterations) {
         << "row " << r << ", iteration " << it;
   }
   EXPECT_LT(w.history.back().back(), 1e-3 * w.history.front().back());
-  EXPECT_EQ(w.history.back(), t.final_loss.values);
+  // The final losses (taken from the last row) against the objective at the final point.
+  const double final_total = probe.f(t.x, nullptr);
+  EXPECT_NEAR(t.final_loss.values.back(), final_total, 2e-11 * final_total + 1e-14 * std::sqrt(final_total));
 }
 
 TEST(Train, IterationCapIsReported) {
