@@ -250,7 +250,8 @@ class RopeWindow final : public KeyConstraint {
       Ansatz::adjoint(t.node[static_cast<std::size_t>(i - 1)], dfi, order, &dNi);
       dN->middleRows(3 * i, 3) = dNi;
     }
-    dN->bottomRows(N_ - 1) = df.data.bottomRows(N_ - 1);
+    // The tensions' rows, not the streams' last: forced chains and colliders put prescribed rows after them.
+    dN->bottomRows(N_ - 1) = df.data.middleRows(3 * N_, N_ - 1);
   }
 
   const Eigen::MatrixXd& key_points() const override { return key_points_; }

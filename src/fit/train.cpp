@@ -347,6 +347,9 @@ class Trainer {
       for (Eigen::Index q = F - Q_; q < F; ++q) idx.push_back(q);
       std::sort(idx.begin(), idx.end());  // so the part's lower triangle lands in G's
       const auto m = static_cast<Eigen::Index>(idx.size());
+      // A row kind that touches nothing (a collider out of reach, nothing learned) adds nothing; Eigen's
+      // rank update of an empty block reads through a null pointer.
+      if (m == 0) continue;
       gather_.resize(m, n);
       for (int j = 0; j < n; ++j)
         for (Eigen::Index a = 0; a < m; ++a) gather_(a, j) = Jt(idx[static_cast<std::size_t>(a)], static_cast<Eigen::Index>(rows) * j + k);

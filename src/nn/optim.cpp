@@ -649,7 +649,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
         o.gram(Jt, G);
       } else {
         G.setZero(P, P);
-        for (Eigen::Index c0 = 0; c0 < M; c0 += kChunk)
+        for (Eigen::Index c0 = 0; c0 < M && P > 0; c0 += kChunk)  // no rank update of an empty block
           G.selfadjointView<Eigen::Lower>().rankUpdate(Jt.middleCols(c0, std::min<Eigen::Index>(kChunk, M - c0)));
         G = G.selfadjointView<Eigen::Lower>();
       }

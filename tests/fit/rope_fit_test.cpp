@@ -63,19 +63,11 @@ TEST(RopeFit, LeastSquaresResidualsMatchTheObjective) {
   EXPECT_FALSE(rope_objective(p, s).residuals);
 }
 
-// The output-layer Gauss-Newton's form (TrainSettings::lm_output_layer, the windows' default): its
+// The output-layer Gauss-Newton's form (TrainSettings::lm_output_layer, the windows' default) at z: its
 // residuals' Jacobian against central differences, and the normal matrix the optimiser is given, summed per
-// residual row over the outputs the row touches, against J^T J formed densely from the same Jacobian, away
-// from the start and with the wave speed and damping learned and a key below the top. Fails if a row's
-// outputs were missed (their blocks of G then stay 0) or a block landed in the wrong place.
-TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
-  RopeProblem p = keyed_below_top();
-  RopeSettings s = learning_settings();
-  const ObjectiveProbe probe = rope_objective(p, s);
-  ASSERT_TRUE(probe.output_layer_residuals);
-  ASSERT_TRUE(probe.output_layer_gram);
-  Eigen::VectorXd z = probe.z0;
-  for (Eigen::Index k = 0; k < z.size(); ++k) z[k] += 0.05 * std::sin(1.3 * k + 0.2);
+// residual row over the outputs the row touches, against J^T J formed densely from the same Jacobian. Fails
+// if a row's outputs were missed (their blocks of G then stay 0) or a block landed in the wrong place.
+void expect_gram_is_the_dense_one(const ObjectiveProbe& probe, const Eigen::VectorXd& z) {
   Eigen::VectorXd R;
   Eigen::MatrixXd Jt;
   ASSERT_TRUE(probe.output_layer_residuals(z, R, &Jt));
@@ -99,6 +91,57 @@ TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
   ASSERT_EQ(G.cols(), dense.cols());
   EXPECT_LT((G - dense).cwiseAbs().maxCoeff(), 1e-12 * dense.cwiseAbs().maxCoeff());
   EXPECT_EQ((G.array() != 0).count(), (dense.array() != 0).count());  // the same nonzero pattern
+}
+
+Eigen::VectorXd away_from_the_start(const ObjectiveProbe& probe) {
+  Eigen::VectorXd z = probe.z0;
+  for (Eigen::Index k = 0; k < z.size(); ++k) z[k] += 0.05 * std::sin(1.3 * k + 0.2);
+  return z;
+}
+
+// Away from the start, with the wave speed and damping learned and a key below the top.
+TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
+  RopeProblem p = keyed_below_top();
+  RopeSettings s = learning_settings();
+  const ObjectiveProbe probe = rope_objective(p, s);
+  ASSERT_TRUE(probe.output_layer_residuals);
+  ASSERT_TRUE(probe.output_layer_gram);
+  expect_gram_is_the_dense_one(probe, away_from_the_start(probe));
+}
+
+// Regression (found by the fuzzer under UBSan): a collider the chain never reaches gives its contact row
+// an all-zero Jacobian, and with no physical parameter learned that row kind touches no column of the
+// normal matrix; its rank update then ran on an empty block (Eigen reads through a null pointer there).
+// Not in the RopeFit suite, which the sanitizer build leaves out for its slow fits: this one is cheap.
+TEST(RopeGram, ColliderOutOfReachWithNothingLearned) {
+  std::shared_ptr<physics::SpringBoneChain> bones;
+  RopeProblem p = test::keyed_past_a_sphere(&bones);
+  bones->colliders[0].offset = Eigen::Vector3d(10, 10, 10);
+  p.keys.clear();
+  RopeSettings s;
+  s.points = 8;
+  s.learn_wave_speed = s.learn_damping = false;
+  const ObjectiveProbe probe = rope_objective(p, s);
+  ASSERT_TRUE(probe.output_layer_residuals);
+  ASSERT_TRUE(probe.output_layer_gram);
+  expect_gram_is_the_dense_one(probe, away_from_the_start(probe));
+}
+
+// Regression: the window's adjoint took the tensions' gradient from the streams' last rows, which on a
+// forced chain (VRM's spring bones: their accelerations) or one with colliders are prescribed rows after
+// the tensions, so the tensions' gradient was zero and the gradient far off the differences. A
+// forced chain keyed past a sphere, its wave speed and damping learned: the gradient, the least-squares
+// form and the output layer's normal matrix against central differences. Cheap, so not in the RopeFit
+// suite the sanitizer build leaves out.
+TEST(RopeWindowAdjoint, ForcedChainWithAColliderHasTheTensionsGradient) {
+  std::shared_ptr<physics::SpringBoneChain> bones;
+  const RopeProblem p = test::keyed_past_a_sphere(&bones);
+  ASSERT_TRUE(p.external);
+  const ObjectiveProbe probe = rope_objective(p, learning_settings());
+  EXPECT_LT(test::worst_gradient_error(probe), 1e-5);
+  EXPECT_LT(test::worst_residual_error(probe), 1e-6);
+  ASSERT_TRUE(probe.output_layer_gram);
+  expect_gram_is_the_dense_one(probe, away_from_the_start(probe));
 }
 
 TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
