@@ -57,7 +57,13 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
                           double* dtheta) const {
   Evaluation ev = residuals(fs, theta, weights, dfs, dtheta, nullptr);
   if (!c_.contacts.empty()) {
-    ev.terms.push_back(weights.size() > 2 && weights[2] != 0 ? penetration(fs, weights[2], dfs, &ev.pointwise) : 0);
+    if (weights.size() > 2 && weights[2] != 0) {
+      ev.terms.push_back(penetration(fs, weights[2], dfs, &ev.pointwise));
+    } else {  // a row per term all the same: the waterfall reads one per term
+      ev.terms.push_back(0);
+      ev.pointwise.conservativeResize(3, fs.n);
+      ev.pointwise.row(2).setZero();
+    }
   }
   return ev;
 }

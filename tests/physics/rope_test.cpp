@@ -205,6 +205,28 @@ TEST(Rope, ColliderTermIsTheSquaredDepthWithItsAdjoint) {
   }
 }
 
+// Regression (ASan, the collider test's chain with the term's weight 0): the pointwise rows stopped at two
+// when the collider term was off, and the waterfall, which reads one row per term, read past them.
+TEST(Rope, ColliderTermOffStillHasItsPointwiseRow) {
+  RopeConstants c;
+  c.mu = {0, 0.2, 0.3};
+  c.rest = {0.2, 0.3};
+  c.omega2 = 40;
+  c.colliders = 1;
+  c.contacts = {{1, 0, 0.3}};
+  const Rope rope(c);
+  Streams f(c.collider_row() + 6, 4, 1, 2);
+  f.value().block(3, 0, 3, 4).colwise() = Eigen::Vector3d(0.2, 0, 0);  // inside the sphere's reach
+  for (const std::vector<double>& w : {std::vector<double>{1, 1, 0}, std::vector<double>{1, 1}, std::vector<double>{1, 1, 2}}) {
+    const Evaluation e = rope.evaluate(f, nullptr, w, nullptr, nullptr);
+    ASSERT_EQ(e.terms.size(), 3u);
+    ASSERT_EQ(e.pointwise.rows(), 3);
+    ASSERT_EQ(e.pointwise.cols(), 4);
+    // Off: the term and its row are zero; on: 0.1^2 at every point.
+    EXPECT_NEAR(e.pointwise.row(2).sum(), w.size() > 2 && w[2] != 0 ? 4 * 0.01 : 0.0, 1e-15) << w.size();
+  }
+}
+
 // The least-squares form (physics/model.h LeastSquares): its mean squared residual is the weighted loss, and
 // its Jacobian blocks are the residuals' derivatives with respect to every output stream and theta. Fails
 // when a row's scale, a coupling through a segment's direction, the stretch damping, a contact's depth or a
