@@ -112,8 +112,7 @@ TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
 // Regression (found by the fuzzer under UBSan): a collider the chain never reaches gives its contact row
 // an all-zero Jacobian, and with no physical parameter learned that row kind touches no column of the
 // normal matrix; its rank update then ran on an empty block (Eigen reads through a null pointer there).
-// Not in the RopeFit suite, which the sanitizer build leaves out for its slow fits: this one is cheap.
-TEST(RopeGram, ColliderOutOfReachWithNothingLearned) {
+TEST(RopeFit, NormalMatrixWithAColliderOutOfReachAndNothingLearned) {
   std::shared_ptr<physics::SpringBoneChain> bones;
   RopeProblem p = test::keyed_past_a_sphere(&bones);
   bones->colliders[0].offset = Eigen::Vector3d(10, 10, 10);
@@ -131,9 +130,8 @@ TEST(RopeGram, ColliderOutOfReachWithNothingLearned) {
 // forced chain (VRM's spring bones: their accelerations) or one with colliders are prescribed rows after
 // the tensions, so the tensions' gradient was zero and the gradient far off the differences. A
 // forced chain keyed past a sphere, its wave speed and damping learned: the gradient, the least-squares
-// form and the output layer's normal matrix against central differences. Cheap, so not in the RopeFit
-// suite the sanitizer build leaves out.
-TEST(RopeWindowAdjoint, ForcedChainWithAColliderHasTheTensionsGradient) {
+// form and the output layer's normal matrix against central differences.
+TEST(RopeFit, ForcedChainWithAColliderHasTheTensionsGradient) {
   std::shared_ptr<physics::SpringBoneChain> bones;
   const RopeProblem p = test::keyed_past_a_sphere(&bones);
   ASSERT_TRUE(p.external);
