@@ -571,6 +571,7 @@ class Trainer {
       const double* theta = at[i]->data() + P_;
       const physics::Evaluation t = model_.evaluate(grid[i], theta, value_weights_, nullptr, nullptr);
       const int terms = static_cast<int>(t.terms.size());
+      if (t.pointwise.rows() != terms || t.pointwise.cols() != g_.n) fail(Exit::internal, "train: the model's pointwise residuals are not a row per term");
       // Per column: each term's pointwise sum, then the key misses.
       Eigen::MatrixXd col = Eigen::MatrixXd::Zero(terms + 1, columns_);
       for (int j = 0; j < g_.n; ++j) col.col(column_of_[static_cast<std::size_t>(j)]).head(terms) += t.pointwise.col(j);
