@@ -57,13 +57,10 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
                           double* dtheta) const {
   Evaluation ev = residuals(fs, theta, weights, dfs, dtheta, nullptr);
   if (!c_.contacts.empty()) {
-    if (weights.size() > 2 && weights[2] != 0) {
-      ev.terms.push_back(penetration(fs, weights[2], dfs, &ev.pointwise));
-    } else {  // a row per term all the same: the waterfall reads one per term
-      ev.terms.push_back(0);
-      ev.pointwise.conservativeResize(3, fs.n);
-      ev.pointwise.row(2).setZero();
-    }
+    // A row per term, the term off or not: the waterfall reads one per term.
+    ev.pointwise.conservativeResize(3, fs.n);
+    ev.pointwise.row(2).setZero();
+    ev.terms.push_back(weights.size() > 2 && weights[2] != 0 ? penetration(fs, weights[2], dfs, &ev.pointwise) : 0);
   }
   return ev;
 }
@@ -71,8 +68,6 @@ Evaluation Rope::evaluate(const Streams& fs, const double* theta, const std::vec
 double Rope::penetration(const Streams& fs, double weight, Streams* dfs, Eigen::MatrixXd* pointwise) const {
   const int n = fs.n, C0 = c_.collider_row();
   const Eigen::MatrixXd& f = fs.data;
-  pointwise->conservativeResize(3, n);
-  pointwise->row(2).setZero();
   double sum = 0;
   for (int j = 0; j < n; ++j)
     for (const RopeConstants::Contact& k : c_.contacts) {

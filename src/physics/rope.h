@@ -117,7 +117,8 @@ class Rope final : public Model {
  private:
   Evaluation residuals(const Streams& f, const double* theta, const std::vector<double>& weights, Streams* df,
                        double* dtheta, Eigen::MatrixXd* per_node, Eigen::MatrixXd* vectors = nullptr) const;
-  // The collider term at f (its pointwise row 2 of *pointwise); with dfs, adds its weighted adjoint.
+  // The collider term at f, adding each point's to row 2 of *pointwise (3 rows, row 2 zero on entry); with
+  // dfs, adds its weighted adjoint.
   double penetration(const Streams& f, double weight, Streams* dfs, Eigen::MatrixXd* pointwise) const;
   RopeConstants c_;
 };

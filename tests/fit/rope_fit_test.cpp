@@ -63,11 +63,16 @@ TEST(RopeFit, LeastSquaresResidualsMatchTheObjective) {
   EXPECT_FALSE(rope_objective(p, s).residuals);
 }
 
-// The output-layer Gauss-Newton's form (TrainSettings::lm_output_layer, the windows' default) at z: its
-// residuals' Jacobian against central differences, and the normal matrix the optimiser is given, summed per
-// residual row over the outputs the row touches, against J^T J formed densely from the same Jacobian. Fails
-// if a row's outputs were missed (their blocks of G then stay 0) or a block landed in the wrong place.
-void expect_gram_is_the_dense_one(const ObjectiveProbe& probe, const Eigen::VectorXd& z) {
+// The output-layer Gauss-Newton's form (TrainSettings::lm_output_layer, the windows' default) away from its
+// start: its residuals' Jacobian against central differences, and the normal matrix the optimiser is given,
+// summed per residual row over the outputs the row touches, against J^T J formed densely from the same
+// Jacobian. Fails if a row's outputs were missed (their blocks of G then stay 0) or a block landed in the
+// wrong place.
+void expect_gram_is_the_dense_one(const ObjectiveProbe& probe) {
+  ASSERT_TRUE(probe.output_layer_residuals);
+  ASSERT_TRUE(probe.output_layer_gram);
+  Eigen::VectorXd z = probe.z0;
+  for (Eigen::Index k = 0; k < z.size(); ++k) z[k] += 0.05 * std::sin(1.3 * k + 0.2);
   Eigen::VectorXd R;
   Eigen::MatrixXd Jt;
   ASSERT_TRUE(probe.output_layer_residuals(z, R, &Jt));
@@ -93,20 +98,9 @@ void expect_gram_is_the_dense_one(const ObjectiveProbe& probe, const Eigen::Vect
   EXPECT_EQ((G.array() != 0).count(), (dense.array() != 0).count());  // the same nonzero pattern
 }
 
-Eigen::VectorXd away_from_the_start(const ObjectiveProbe& probe) {
-  Eigen::VectorXd z = probe.z0;
-  for (Eigen::Index k = 0; k < z.size(); ++k) z[k] += 0.05 * std::sin(1.3 * k + 0.2);
-  return z;
-}
-
-// Away from the start, with the wave speed and damping learned and a key below the top.
+// With the wave speed and damping learned and a key below the top.
 TEST(RopeFit, OutputLayerNormalMatrixIsTheDenseOne) {
-  RopeProblem p = keyed_below_top();
-  RopeSettings s = learning_settings();
-  const ObjectiveProbe probe = rope_objective(p, s);
-  ASSERT_TRUE(probe.output_layer_residuals);
-  ASSERT_TRUE(probe.output_layer_gram);
-  expect_gram_is_the_dense_one(probe, away_from_the_start(probe));
+  expect_gram_is_the_dense_one(rope_objective(keyed_below_top(), learning_settings()));
 }
 
 // Regression (found by the fuzzer under UBSan): a collider the chain never reaches gives its contact row
@@ -120,10 +114,7 @@ TEST(RopeFit, NormalMatrixWithAColliderOutOfReachAndNothingLearned) {
   RopeSettings s;
   s.points = 8;
   s.learn_wave_speed = s.learn_damping = false;
-  const ObjectiveProbe probe = rope_objective(p, s);
-  ASSERT_TRUE(probe.output_layer_residuals);
-  ASSERT_TRUE(probe.output_layer_gram);
-  expect_gram_is_the_dense_one(probe, away_from_the_start(probe));
+  expect_gram_is_the_dense_one(rope_objective(p, s));
 }
 
 // Regression: the window's adjoint took the tensions' gradient from the streams' last rows, which on a
@@ -138,8 +129,7 @@ TEST(RopeFit, ForcedChainWithAColliderHasTheTensionsGradient) {
   const ObjectiveProbe probe = rope_objective(p, learning_settings());
   EXPECT_LT(test::worst_gradient_error(probe), 1e-5);
   EXPECT_LT(test::worst_residual_error(probe), 1e-6);
-  ASSERT_TRUE(probe.output_layer_gram);
-  expect_gram_is_the_dense_one(probe, away_from_the_start(probe));
+  expect_gram_is_the_dense_one(probe);
 }
 
 TEST(RopeFit, ObjectiveGradientWithLearnedParametersMatchesFiniteDifferences) {
