@@ -943,6 +943,7 @@ Trained train(const TrainProblem& problem, const TrainSettings& settings, const 
     nn::LmOptions lo;
     lo.max_iterations = s.lm_iterations;
     lo.tolerance = s.lm_tolerance;
+    lo.zero_loss = kRoundoffLoss;
     nn::OptimResult r;
     if (s.lm_output_layer && !linear_lm && trainer.output_layer_supported()) {
       // The output layer (in the features' directions) and the physics only; the hidden layers stay at x's.

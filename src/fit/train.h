@@ -93,6 +93,12 @@ constexpr int kConvergenceWindows = 2;
 // move suggests. 6 keeps the true error within the stop's tolerance on the tests' spring and torsion fits
 // (tests/fit/spring_fit_test.cpp, rotation_fit_test.cpp) and on bench/springs256.h (bench/fit_bench.cpp).
 constexpr double kRemainingPerMovement = 6;
+// nn::LmOptions::zero_loss of every Levenberg-Marquardt fit. The models' losses are nondimensional (a
+// residual of 1 is the size of its physics' own terms), and rounding leaves residuals of about 1e-16 of
+// that: this is their mean square at 1e-14, a hundred times rounding and far below anything the field
+// shows. A window that starts on its integrator's chain starts there, and its steps at that floor found
+// nothing to lower while their predictions stayed at a fifth of the loss.
+constexpr double kRoundoffLoss = 1e-28;
 
 struct TrainProblem {
   const physics::Model* model = nullptr;

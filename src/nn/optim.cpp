@@ -535,6 +535,11 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
     return res;
   }
   double L = r.squaredNorm();
+  if (L <= o.zero_loss) {
+    res.loss = L;
+    res.reason = StopReason::optimality;
+    return res;
+  }
   // No radius at first: the windows this trains start near a minimum, where the Gauss-Newton step itself
   // is the step to take; the first rejection or partial success sets one from the step's length.
   double radius = HUGE_VAL;
@@ -606,7 +611,7 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
         return res;
       }
     }
-    if (next_iteration(f, x, L, quiet, false, o, callback, r, Jt, res)) return res;
+    if (next_iteration(f, x, L, quiet, L <= o.zero_loss, o, callback, r, Jt, res)) return res;
   }
   res.reason = StopReason::iterations;
   res.loss = L;
@@ -627,6 +632,11 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
     return res;
   }
   double L = r.squaredNorm();
+  if (L <= o.zero_loss) {
+    res.loss = L;
+    res.reason = StopReason::optimality;
+    return res;
+  }
   double lambda = o.initial_damping, nu = 2;
   int quiet = 0;
   const Eigen::Index P = Jt.rows(), M = Jt.cols();
@@ -686,7 +696,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
         nu = 2;
         accepted = true;
         quiet = drop <= o.tolerance * L ? quiet + 1 : 0;
-        optimal = pred <= o.tolerance * L && rho > kWellPredicted;
+        optimal = (pred <= o.tolerance * L && rho > kWellPredicted) || L <= o.zero_loss;
       } else {
         lambda *= nu;
         nu *= 2;

@@ -58,12 +58,16 @@ using Residuals = std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& 
 // schedule; each step solves the damped normal equations in whichever is smaller, the parameters or the
 // residuals (then as J^T (J J^T + lambda)^-1 r). Stops when converged: an accepted step whose predicted
 // reduction of |r|^2 is at most `tolerance` of |r|^2 (and which the model predicted well:
-// StopReason::optimality), or `patience` accepted steps in a row that each lowered |r|^2 by at most that
-// (StopReason::plateau); else at the cap.
+// StopReason::optimality, as is a point where |r|^2 is at most `zero_loss`), or `patience` accepted steps
+// in a row that each lowered |r|^2 by at most that (StopReason::plateau); else at the cap.
 struct LmOptions {
   int max_iterations = 300;
   double tolerance = 1e-12;
   int patience = 3;
+  // |r|^2 at or below this is a zero of the residual up to rounding: a start or a step there is optimal
+  // (StopReason::optimality). The relative tests cannot see it: at rounding's floor the model's predicted
+  // reduction is noise of the size of the loss itself, and the steps only shuffle that noise.
+  double zero_loss = 0;
   double initial_damping = 1e-3;  // relative to diag(J^T J)
   double max_damping = 1e16;      // beyond it no step can be found (StopReason::line_search)
   // 0: each step solves the damped normal equations exactly (a Cholesky factorisation per damping).

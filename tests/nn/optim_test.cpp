@@ -4,6 +4,8 @@
 
 #include <Eigen/QR>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -427,6 +429,59 @@ TEST(LevenbergMarquardt, ExactStepsStopOnTheOptimalityTest) {
   const OptimResult r = levenberg_marquardt(f, x, o);
   EXPECT_EQ(r.reason, StopReason::optimality) << to_string(r.reason);
   EXPECT_LE(r.iterations, 5);
+}
+
+// A zero-residual problem whose residuals carry rounding's noise: r = A (x - x*) + eta(x), eta of 1e-17 per
+// entry drawn from x's bits (as a computed residual's last digits depend on its inputs'), so that at x* the
+// loss is ~1e-33 and the Gauss-Newton model predicts reductions the noise never gives.
+struct NoisyZero {
+  Linear linear{12};
+  Eigen::VectorXd star = Eigen::VectorXd::LinSpaced(5, -1, 1);
+  Residuals residuals() const {
+    return [this](const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* Jt) {
+      std::uint64_t h = 1469598103934665603ull;
+      for (Eigen::Index i = 0; i < x.size(); ++i) {
+        std::uint64_t bits;
+        std::memcpy(&bits, &x[i], sizeof bits);
+        h = (h ^ bits) * 1099511628211ull;
+      }
+      r = linear.A * (x - star);
+      for (Eigen::Index i = 0; i < r.size(); ++i) {
+        h = (h ^ static_cast<std::uint64_t>(i)) * 1099511628211ull;
+        r[i] += 1e-17 * (static_cast<double>(h >> 11) / 9007199254740992.0 - 0.5);
+      }
+      if (Jt) *Jt = linear.A.transpose();
+      return true;
+    };
+  }
+};
+
+// LmOptions::zero_loss, in both forms: a start at rounding's floor is optimal as it stands (no step, x kept),
+// and a start away from it stops on the step that reaches it. Regression: the spring-bone windows start on
+// their integrator's chain, at that floor, and took 3-6 steps each that lowered nothing, ending on the plateau
+// rule or a rejected step. Fails if the floor is not tested at the start or after a step.
+TEST(LevenbergMarquardt, ALossAtRoundingsFloorIsOptimal) {
+  const NoisyZero problem;
+  const Residuals f = problem.residuals();
+  for (int cg : {0, 5}) {
+    LmOptions o;
+    o.cg_iterations = cg;
+    o.zero_loss = 1e-28;
+    Eigen::VectorXd x = problem.star;
+    OptimResult r = levenberg_marquardt(f, x, o);
+    EXPECT_EQ(r.reason, StopReason::optimality) << cg << ": " << to_string(r.reason);
+    EXPECT_EQ(r.iterations, 0) << cg;
+    EXPECT_EQ(x, problem.star) << cg;
+    EXPECT_LE(r.loss, 1e-28) << cg;
+
+    x = Eigen::VectorXd::Zero(5);
+    r = levenberg_marquardt(f, x, o);
+    EXPECT_EQ(r.reason, StopReason::optimality) << cg << ": " << to_string(r.reason);
+    // The exact form's damping starts at 1e-3 of diag(J^T J) and shrinks by at most 3x per step.
+    EXPECT_LE(r.iterations, cg > 0 ? 2 : 8) << cg;
+    EXPECT_LE(r.loss, 1e-28) << cg;
+    EXPECT_LT((x - problem.star).norm(), 1e-12) << cg;
+  }
 }
 
 // The trust-region form (LmOptions::cg_iterations > 0, Steihaug's conjugate gradients for the step) on the
