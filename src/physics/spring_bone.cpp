@@ -10,6 +10,10 @@ namespace {
 
 using Frame = Eigen::Matrix4d;
 
+// 1 + cos of the arc below which swing() leaves Rodrigues' formula (its 1 / (1 + c) loses the digits) for
+// Eigen's construction of an arc about a normal of the start.
+constexpr double kAntiparallel = 1e-6;
+
 Eigen::Vector3d apply(const Frame& f, const Eigen::Vector3d& p) { return (f * p.homogeneous()).head<3>(); }
 
 // The vector from a collider's shape (its centre, or the nearest point of the capsule's segment) to x.
@@ -22,35 +26,72 @@ Eigen::Vector3d from_shape(const SpringBoneCollider& c, const Frame& f, const Ei
   return x - (head + s * axis);
 }
 
+void frames_at(const SpringBoneChain& chain, double t, std::vector<Frame>* out) {
+  out->resize(chain.frames.size());
+  for (std::size_t k = 0; k < out->size(); ++k) (*out)[k] = chain.frames[k](t);
+}
+
 std::vector<Frame> frames_at(const SpringBoneChain& chain, double t) {
-  std::vector<Frame> out(chain.frames.size());
-  for (std::size_t k = 0; k < out.size(); ++k) out[k] = chain.frames[k](t);
+  std::vector<Frame> out;
+  frames_at(chain, t, &out);
   return out;
+}
+
+// A vector along A^-1 b (a positive multiple of it; zero where b is): the rows of A^-1 are the cross
+// products of A's columns over det A, and only the direction is wanted.
+Eigen::Vector3d along(const Eigen::Matrix3d& A, const Eigen::Vector3d& b) {
+  const Eigen::Vector3d c12 = A.col(1).cross(A.col(2)), c20 = A.col(2).cross(A.col(0)), c01 = A.col(0).cross(A.col(1));
+  const Eigen::Vector3d d(c12.dot(b), c20.dot(b), c01.dot(b));
+  return A.col(0).dot(c12) < 0 ? Eigen::Vector3d(-d) : d;
+}
+
+// The rotation of the shortest arc from unit a to the direction of d (Rodrigues' formula with the cross
+// product v = a x d^ and cosine c: c I + [v]x + v v^T / (1 + c)); identity for d = 0, and Eigen's
+// construction where d points back along a and the arc's axis is any normal of a.
+Eigen::Matrix3d swing(const Eigen::Vector3d& a, const Eigen::Vector3d& d) {
+  const double n = d.norm();
+  if (!(n > 0)) return Eigen::Matrix3d::Identity();
+  const Eigen::Vector3d b = d / n, v = a.cross(b);
+  const double c = a.dot(b);
+  if (c < -1 + kAntiparallel) return Eigen::Quaterniond::FromTwoVectors(a, d).toRotationMatrix();
+  Eigen::Matrix3d R = (v / (1 + c)) * v.transpose();
+  R.diagonal().array() += c;
+  R(0, 1) -= v.z(), R(1, 0) += v.z();
+  R(0, 2) += v.y(), R(2, 0) -= v.y();
+  R(1, 2) -= v.x(), R(2, 1) += v.x();
+  return R;
 }
 
 }  // namespace
 
 std::vector<Eigen::Vector3d> SpringBoneChain::rest_directions(double t, const std::vector<Eigen::Vector3d>& x) const {
-  Eigen::Matrix3d M = top_parent ? Eigen::Matrix3d(top_parent(t).topLeftCorner<3, 3>()) : Eigen::Matrix3d::Identity();
   std::vector<Eigen::Vector3d> e;
+  rest_directions(t, x, &e);
+  return e;
+}
+
+void SpringBoneChain::rest_directions(double t, const std::vector<Eigen::Vector3d>& x, std::vector<Eigen::Vector3d>* e) const {
+  Eigen::Matrix3d M = top_parent ? Eigen::Matrix3d(top_parent(t).topLeftCorner<3, 3>()) : Eigen::Matrix3d::Identity();
+  e->resize(joints.size());
   for (std::size_t j = 0; j < joints.size(); ++j) {
     const SpringBoneJoint& J = joints[j];
     const Eigen::Matrix3d R = M * J.rest_local.toRotationMatrix(), rest = R * J.rest_scale.asDiagonal();
-    e.push_back((rest * J.axis).normalized());
+    (*e)[j] = (rest * J.axis).normalized();
+    if (j + 1 == joints.size()) break;  // the last bone's frame turns no bone below it
     // The bone's frame as the runtime turns it: its rest rotation, then the shortest arc (in its rest
     // frame) from its rest direction to where it points, then its scale.
-    const Eigen::Vector3d d = rest.inverse() * (x[j + 1] - x[j]);
-    const Eigen::Matrix3d swing = d.norm() > 0 ? Eigen::Quaterniond::FromTwoVectors(J.axis, d).toRotationMatrix() : Eigen::Matrix3d::Identity();
-    M = R * swing * J.rest_scale.asDiagonal();
+    M = R * swing(J.axis, along(rest, x[j + 1] - x[j])) * J.rest_scale.asDiagonal();
   }
-  return e;
 }
 
 void SpringBoneChain::accelerations(double t, const std::vector<Eigen::Vector3d>& x, const std::vector<Eigen::Vector3d>& v,
                                     std::vector<Eigen::Vector3d>* a) const {
   a->assign(x.size(), Eigen::Vector3d::Zero());
-  const std::vector<Eigen::Vector3d> e = rest_directions(t, x);
-  const std::vector<Frame> f = colliders.empty() ? std::vector<Frame>{} : frames_at(*this, t);
+  // Called at every stage of the integrator's steps: kept buffers, not fresh vectors per call.
+  thread_local std::vector<Eigen::Vector3d> e;
+  rest_directions(t, x, &e);
+  thread_local std::vector<Frame> f;
+  if (!colliders.empty()) frames_at(*this, t, &f);
   const double k = collider_stiffness, c = 2 * std::sqrt(collider_stiffness);
   if (center) center_accelerations(t, x, v, a);
   for (std::size_t j = 0; j < joints.size(); ++j) {

@@ -126,6 +126,7 @@ struct SpringBoneChain {
                      std::vector<Eigen::Vector3d>* a) const;
   // e_j of every bone at t for positions x (unit vectors, world space).
   std::vector<Eigen::Vector3d> rest_directions(double t, const std::vector<Eigen::Vector3d>& x) const;
+  void rest_directions(double t, const std::vector<Eigen::Vector3d>& x, std::vector<Eigen::Vector3d>* e) const;
   // The deepest entry (m, >= 0) of chain node i (>= 1) into one of its bone's colliders at t.
   double depth(double t, int node, const Eigen::Vector3d& x) const;
   // Moves chain nodes below the top out of their colliders (each tail along the shape's normal, then back

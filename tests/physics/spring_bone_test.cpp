@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <numbers>
 
@@ -169,6 +170,73 @@ TEST(SpringBone, ScaleMovesOffsetsAndTurnsRestDirectionsNotRadii) {
   const auto e = c.rest_directions(0, {Eigen::Vector3d::Zero(), 0.1 * e0, 0.1 * e0 + Eigen::Vector3d(0.1, 0, 0)});
   EXPECT_NEAR((e[0] - e0).norm(), 0, kRounding);
   EXPECT_NEAR((e[1] - Eigen::Vector3d(0, -2, 3).normalized()).norm(), 0, kRounding);
+}
+
+// The frames' chain of rest_directions() against the definition written with Eigen's own pieces (the rest
+// frame's inverse, the shortest arc by Quaternion::FromTwoVectors), on bones with turned rest rotations and
+// scales (one mirrored: det < 0), pointing anywhere, all but straight back along their rest direction
+// (1 + cos 1e-9 and 1e-5, each side of where the arc leaves Rodrigues' formula), at rest and at a right
+// angle. (Straight back the arc's axis is any normal, chosen by rounding: the test below.) Fails if the
+// arc's sign or its nearly antiparallel case, the inverse's direction (a mirrored frame) or the frames'
+// order is wrong.
+TEST(SpringBone, RestDirectionsMatchTheFramesDefinition) {
+  const auto reference = [](const SpringBoneChain& c, const std::vector<Eigen::Vector3d>& x) {
+    Eigen::Matrix3d M = Eigen::Matrix3d(c.top_parent(0).topLeftCorner<3, 3>());
+    std::vector<Eigen::Vector3d> e;
+    for (std::size_t j = 0; j < c.joints.size(); ++j) {
+      const SpringBoneJoint& J = c.joints[j];
+      const Eigen::Matrix3d R = M * J.rest_local.toRotationMatrix(), rest = R * J.rest_scale.asDiagonal();
+      e.push_back((rest * J.axis).normalized());
+      const Eigen::Vector3d d = rest.inverse() * (x[j + 1] - x[j]);
+      const Eigen::Matrix3d swing = d.norm() > 0 ? Eigen::Quaterniond::FromTwoVectors(J.axis, d).toRotationMatrix() : Eigen::Matrix3d::Identity();
+      M = R * swing * J.rest_scale.asDiagonal();
+    }
+    return e;
+  };
+  SpringBoneChain c = straight(6, 1);
+  for (std::size_t j = 0; j < c.joints.size(); ++j) {
+    const double a = 0.3 + 0.7 * static_cast<double>(j);
+    c.joints[j].rest_local = Eigen::Quaterniond(Eigen::AngleAxisd(a, Eigen::Vector3d(std::sin(a), 1, std::cos(2 * a)).normalized()));
+    c.joints[j].rest_scale = Eigen::Vector3d(1 + 0.1 * static_cast<double>(j), 1, j == 2 ? -0.8 : 1.2);
+    c.joints[j].axis = Eigen::Vector3d(0.2, -1, 0.1 * static_cast<double>(j)).normalized();
+  }
+  Eigen::Matrix4d parent = Eigen::Matrix4d::Identity();
+  parent.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX()).toRotationMatrix() * 1.5;
+  c.top_parent = [parent](double) { return parent; };
+  // Each bone's tail along d in its rest frame: d = rest_j * (its direction), built top down from the
+  // reference's own frames so that the cases are taken where intended.
+  const std::vector<std::function<Eigen::Vector3d(const Eigen::Vector3d&)>> in_rest = {
+      [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(axis + Eigen::Vector3d(0.3, 0.2, -0.4)); },  // anywhere
+      [](const Eigen::Vector3d& axis) { return axis; },                                                   // at rest
+      [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(axis.cross(Eigen::Vector3d::UnitZ())); },  // a right angle
+      [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(-axis + 4.5e-3 * axis.unitOrthogonal()); },  // 1 + cos ~ 1e-5
+      [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(-axis + 4.5e-5 * axis.unitOrthogonal()); },  // 1 + cos ~ 1e-9
+      [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(axis + Eigen::Vector3d(0.1, 0, 0.2)); },
+  };
+  // Near straight back the arc turns the bones below it by rounding over (1 + cos), in either
+  // construction: bone 4 sits below the 1e-5 arc, bone 5 below the 1e-9 one.
+  const double tolerance[] = {kRounding, kRounding, kRounding, kRounding, 1e-11, 1e-6};
+  std::vector<Eigen::Vector3d> x = {Eigen::Vector3d(0.1, 0.2, 0.3)};
+  Eigen::Matrix3d M = Eigen::Matrix3d(parent.topLeftCorner<3, 3>());
+  for (std::size_t j = 0; j < c.joints.size(); ++j) {
+    const SpringBoneJoint& J = c.joints[j];
+    const Eigen::Matrix3d R = M * J.rest_local.toRotationMatrix(), rest = R * J.rest_scale.asDiagonal();
+    const Eigen::Vector3d d = in_rest[j](J.axis);
+    x.push_back(x.back() + 0.05 * rest * d);
+    M = R * Eigen::Quaterniond::FromTwoVectors(J.axis, d).toRotationMatrix() * J.rest_scale.asDiagonal();
+  }
+  const std::vector<Eigen::Vector3d> e = c.rest_directions(0, x), want = reference(c, x);
+  ASSERT_EQ(e.size(), want.size());
+  for (std::size_t j = 0; j < e.size(); ++j) EXPECT_NEAR((e[j] - want[j]).norm(), 0, tolerance[j]) << j;
+}
+
+// A bone turned straight back along its rest direction: the shortest arc is a half turn about some normal
+// of it, and whichever it is, the bone below rests along the turned bone.
+TEST(SpringBone, RestDirectionsBelowABoneTurnedStraightBack) {
+  const SpringBoneChain c = straight(2, 1);
+  const std::vector<Eigen::Vector3d> e = c.rest_directions(0, {Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 0.1, 0), Eigen::Vector3d(0, 0.2, 0)});
+  EXPECT_NEAR((e[0] - Eigen::Vector3d(0, -1, 0)).norm(), 0, kRounding);
+  EXPECT_NEAR((e[1] - Eigen::Vector3d(0, 1, 0)).norm(), 0, kRounding);
 }
 
 // A center that turns about z and moves in the xy plane, smoothly (its central differences are close).
