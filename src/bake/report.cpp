@@ -74,8 +74,8 @@ json node_json(const NodeResult& n) {
     for (const char* k : {field::kMaxVelocityMiss, field::kRmsResidual, field::kParameters, field::kFinalLoss}) j[k] = nullptr;
   }
   j[field::kIterations] = {{field::kAdam, r.adam_iterations}, {field::kLbfgs, r.lbfgs_iterations}, {field::kEvaluations, r.evaluations}};
-  if (r.lm_iterations > 0) j[field::kIterations][field::kLm] = r.lm_iterations;
-  if (r.varpro_iterations > 0) j[field::kIterations][field::kVarpro] = r.varpro_iterations;
+  if (r.lm_iterations > 0 || r.trained_by(fit::Optimizer::lm)) j[field::kIterations][field::kLm] = r.lm_iterations;
+  if (r.varpro_iterations > 0 || r.trained_by(fit::Optimizer::varpro)) j[field::kIterations][field::kVarpro] = r.varpro_iterations;
   if (!r.optimizer.empty()) j[field::kOptimizer] = r.optimizer;
   j[field::kStop] = r.stop.empty() ? json(nullptr) : json(r.stop);
   if (!r.windows.empty()) {

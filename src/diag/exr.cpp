@@ -135,8 +135,8 @@ std::string params_string(const fit::FitReport& r) {
 
 std::string counts_string(const fit::FitReport& r) {
   return "adam=" + std::to_string(r.adam_iterations) + " lbfgs=" + std::to_string(r.lbfgs_iterations) +
-         (r.lm_iterations > 0 ? " lm=" + std::to_string(r.lm_iterations) : std::string()) +
-         (r.varpro_iterations > 0 ? " varpro=" + std::to_string(r.varpro_iterations) : std::string()) + " evals=" + std::to_string(r.evaluations);  // no seconds: the file must be byte-identical between runs
+         (r.lm_iterations > 0 || r.trained_by(fit::Optimizer::lm) ? " lm=" + std::to_string(r.lm_iterations) : std::string()) +
+         (r.varpro_iterations > 0 || r.trained_by(fit::Optimizer::varpro) ? " varpro=" + std::to_string(r.varpro_iterations) : std::string()) + " evals=" + std::to_string(r.evaluations);  // no seconds: the file must be byte-identical between runs
 }
 
 std::string attr_name(const std::string& layer, const char* what) { return "pinnbake." + layer + "." + what; }

@@ -14,6 +14,8 @@
 #include <utility>
 #include <vector>
 
+#include "fit/settings.h"
+
 namespace pinnbake::fit {
 
 // One physical parameter of a fitted model, as reported.
@@ -148,6 +150,10 @@ struct FitReport {
 
   Waterfall waterfall;  // empty when diagnostics were not requested
   ChainMap chain;       // empty but for chain models with diagnostics
+
+  // Whether o trained the fit (its name is `optimizer`). The report and the EXR header give its count then,
+  // 0 included (a window that starts at its optimum takes no step), and the others' only where they ran.
+  bool trained_by(Optimizer o) const { return optimizer == to_string(o); }
 
   const Parameter* parameter(std::string_view name) const {
     for (const Parameter& p : parameters)

@@ -26,7 +26,15 @@ const char* to_string(KeyMode);
 // learned anchor) by Gauss-Newton on the projected residual. lm: Levenberg-Marquardt over every weight of
 // the configured network. lbfgs: L-BFGS on the mean loss at linearly spaced points.
 enum class Optimizer { varpro, lbfgs, lm };
-const char* to_string(Optimizer);
+// The report's and the EXR header's name (inline: the diagnostics layer names it without the fit library).
+inline const char* to_string(Optimizer o) {
+  switch (o) {
+    case Optimizer::varpro: return "variable-projection";
+    case Optimizer::lm: return "levenberg-marquardt";
+    case Optimizer::lbfgs: return "lbfgs";
+  }
+  return "?";
+}
 
 enum class AnchorMode {
   parent_origin,  // the thesis's spring anchor: the origin of the node's parent space

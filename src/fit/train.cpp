@@ -28,15 +28,6 @@ void to_unit_derivatives(Eigen::MatrixXd& streams, int n, int dims, int order) {
   }
 }
 
-const char* to_string(Optimizer o) {
-  switch (o) {
-    case Optimizer::varpro: return "variable-projection";
-    case Optimizer::lm: return "levenberg-marquardt";
-    case Optimizer::lbfgs: return "lbfgs";
-  }
-  return "?";
-}
-
 const char* to_string(FitStatus s) {
   switch (s) {
     case FitStatus::ok: return "ok";

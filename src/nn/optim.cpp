@@ -496,6 +496,18 @@ struct SteihaugPath {
   }
 };
 
+// LmOptions::zero_loss at the start, from the residuals alone: a start there needs no Jacobian (a window
+// on its integrator's chain). An evaluation that fails is left to the one with the Jacobian to report.
+bool starts_at_zero(const Residuals& f, const Eigen::VectorXd& x, const LmOptions& o, OptimResult& res) {
+  if (!(o.zero_loss > 0)) return false;
+  Eigen::VectorXd r;
+  ++res.evaluations;
+  if (!f(x, r, nullptr) || !r.allFinite() || !(r.squaredNorm() <= o.zero_loss)) return false;
+  res.loss = r.squaredNorm();
+  res.reason = StopReason::optimality;
+  return true;
+}
+
 // Both forms' end of an accepted step: the callback, the optimality test the step passed (`optimal`: no
 // Jacobian is needed after it), the residuals and Jacobian at the new point, the patience rule. True: stop,
 // with res.reason set.
@@ -527,6 +539,7 @@ bool next_iteration(const Residuals& f, const Eigen::VectorXd& x, double L, int 
 // conjugate gradients for the step (Nocedal & Wright, algorithms 4.1 and 7.2).
 OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const LmOptions& o, const IterationCallback& callback) {
   OptimResult res;
+  if (starts_at_zero(f, x, o, res)) return res;
   Eigen::VectorXd r, r_trial, g, Jstep, trial, step;
   Eigen::MatrixXd Jt;
   ++res.evaluations;
@@ -535,11 +548,6 @@ OptimResult steihaug_gauss_newton(const Residuals& f, Eigen::VectorXd& x, const 
     return res;
   }
   double L = r.squaredNorm();
-  if (L <= o.zero_loss) {
-    res.loss = L;
-    res.reason = StopReason::optimality;
-    return res;
-  }
   // No radius at first: the windows this trains start near a minimum, where the Gauss-Newton step itself
   // is the step to take; the first rejection or partial success sets one from the step's length.
   double radius = HUGE_VAL;
@@ -624,6 +632,7 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
                                 const IterationCallback& callback) {
   if (o.cg_iterations > 0) return steihaug_gauss_newton(f, x, o, callback);
   OptimResult res;
+  if (starts_at_zero(f, x, o, res)) return res;
   Eigen::VectorXd r, r_trial;
   Eigen::MatrixXd Jt;
   ++res.evaluations;
@@ -632,11 +641,6 @@ OptimResult levenberg_marquardt(const Residuals& f, Eigen::VectorXd& x, const Lm
     return res;
   }
   double L = r.squaredNorm();
-  if (L <= o.zero_loss) {
-    res.loss = L;
-    res.reason = StopReason::optimality;
-    return res;
-  }
   double lambda = o.initial_damping, nu = 2;
   int quiet = 0;
   const Eigen::Index P = Jt.rows(), M = Jt.cols();

@@ -89,6 +89,30 @@ TEST(Report, ParametersSayHowTheyWereMadeAndTheDeviationIsInDegreesForRotations)
   EXPECT_NE(table.find("1 implausible"), std::string::npos) << table;
 }
 
+// The optimiser that ran says how far even when it took no step: a spring-bone chain whose windows start
+// at their optimum (Levenberg-Marquardt, 0 iterations, stop optimality) has iterations.lm 0, not no lm.
+TEST(Report, AnOptimiserThatTookNoStepReportsZeroIterations) {
+  FileResult f;
+  f.nodes = {node("hair", 0, NodeStatus::ok), node("arm", 1, NodeStatus::ok)};
+  f.nodes[0].fit.method = Method::rope;
+  fit::FitReport& hair = f.nodes[0].fit.report;
+  hair.solver = "trained";
+  hair.optimizer = "levenberg-marquardt";
+  hair.windows = {{0, 0.25, 0, fit::kStopOptimality}};
+  hair.stop = fit::kStopOptimality;
+  f.nodes[1].fit.report.solver = "trained";
+  f.nodes[1].fit.report.optimizer = "lbfgs";
+  f.nodes[1].fit.report.lbfgs_iterations = 12;
+  const nlohmann::json j = report_json({f});
+  const nlohmann::json& n = j["files"][0]["nodes"];
+  ASSERT_TRUE(n[0]["iterations"].contains("lm"));
+  EXPECT_EQ(n[0]["iterations"]["lm"], 0);
+  EXPECT_FALSE(n[0]["iterations"].contains("varpro"));
+  EXPECT_FALSE(n[1]["iterations"].contains("lm"));
+  EXPECT_FALSE(n[1]["iterations"].contains("varpro"));
+  EXPECT_EQ(n[1]["iterations"]["lbfgs"], 12);
+}
+
 // How training ended: null untrained; the optimiser and its stop for a trained fit; a chain's windows in
 // order, each with its times, iterations and stop.
 TEST(Report, StopSaysWhyTrainingEndedAndAChainListsItsWindows) {

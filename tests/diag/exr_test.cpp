@@ -160,6 +160,20 @@ TEST(SanitizeLayerName, Cases) {
   EXPECT_EQ(longname.find_first_not_of('a'), std::string::npos);
 }
 
+// pinnbakeCounts names the optimiser that trained the unit with its count, 0 included: a chain whose
+// windows start at their optimum (Levenberg-Marquardt, no step) says lm=0, as the report's iterations.lm.
+TEST(LossExr, CountsNameTheOptimiserThatTookNoStep) {
+  TempDir dir;
+  const std::string path = (dir / "loss.exr").string();
+  fit::FitReport r = make_report(3, 5, 1.0, 2);
+  r.adam_iterations = r.lbfgs_iterations = 0;
+  r.optimizer = "levenberg-marquardt";
+  r.evaluations = 10;
+  write_loss_exr(path, make_header(), {{"Hair", 3, &r, "rope", "ok"}});
+  Imf::MultiPartInputFile f(path.c_str());
+  EXPECT_EQ(f.header(0).typedAttribute<Imf::StringAttribute>("pinnbakeCounts").value(), "adam=0 lbfgs=0 lm=0 evals=10");
+}
+
 TEST(LossExr, TwoNodesClashingNamesRoundTrip) {
   TempDir dir;
   const std::string path = (dir / "loss.exr").string();
