@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <numbers>
 
@@ -213,9 +214,11 @@ TEST(SpringBone, RestDirectionsMatchTheFramesDefinition) {
       [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(-axis + 4.5e-5 * axis.unitOrthogonal()); },  // 1 + cos ~ 1e-9
       [](const Eigen::Vector3d& axis) { return Eigen::Vector3d(axis + Eigen::Vector3d(0.1, 0, 0.2)); },
   };
-  // Near straight back the arc turns the bones below it by rounding over (1 + cos), in either
-  // construction: bone 4 sits below the 1e-5 arc, bone 5 below the 1e-9 one.
-  const double tolerance[] = {kRounding, kRounding, kRounding, kRounding, 1e-11, 1e-6};
+  // Near straight back the arc turns the bones below it by rounding over (1 + cos), in either construction
+  // and as each compiler contracts it: bone 4 sits below the 1e-5 arc, bone 5 below the 1e-9 one. Ten
+  // times that bound.
+  constexpr double kEps = std::numeric_limits<double>::epsilon();
+  const double tolerance[] = {kRounding, kRounding, kRounding, kRounding, 10 * kEps / 1e-5, 10 * kEps / 1e-9};
   std::vector<Eigen::Vector3d> x = {Eigen::Vector3d(0.1, 0.2, 0.3)};
   Eigen::Matrix3d M = Eigen::Matrix3d(parent.topLeftCorner<3, 3>());
   for (std::size_t j = 0; j < c.joints.size(); ++j) {
