@@ -25,7 +25,7 @@
 #include "fit/estimate.h"
 #include "fit/rope_fit.h"
 #include "fit/spring_fit.h"
-#include "physics/spring_bone.h"
+#include "fit/rope_chain.h"
 #include "springs256.h"
 
 namespace {
@@ -303,50 +303,15 @@ void RopeModels(benchmark::State& state) {
   state.counters["momentum"] = f.report.final_loss.get("momentum");
 }
 
-// A VRM hair: 4 joints 0.06 m apart hanging from a head that turns +-40 degrees about +y (sin^3(pi t), 2 s,
-// then 0.5 s still), VRM settings stiffness 1, gravityPower 0.5, dragForce 0.4 as bake/vrm.h maps them: a
-// following chain with the spring-bone forces (physics/spring_bone.h), the wave speed that holds its bones.
-// Args: vrm, 1 that model, 0 the plain inextensible rope with the same damping and gravity (the rope as it
+// A VRM hair on a turning head over 2.5 s (tests/fit/rope_chain.h turning_hair: 4 joints 0.06 m apart,
+// stiffness 1, gravityPower 0.5, dragForce 0.4 as bake/vrm.h maps them).
+// Args: vrm, 1 the spring-bone model, 0 the plain inextensible rope with the same damping and gravity (the rope as it
 // baked a spring before, for the cost side by side); lbfgs, 1 the windows by L-BFGS (RopeSettings::optimizer
 // lbfgs), 0 the default.
 void VrmChain(benchmark::State& state) {
-  const double l = 0.06, d = 0.4, gamma = -60 * std::log1p(-d), gain = gamma / d;
-  const Eigen::Vector3d root(0, 0.06, -0.13);  // in the head's frame, the head at (0, 1.5, 0)
-  const auto turn = [](double t) { return t >= 2 ? 0.0 : 40 * M_PI / 180 * std::pow(std::sin(M_PI * t), 3); };
-  fit::RopeProblem p;
-  p.rest.assign(3, l);
-  for (int i = 0; i < 4; ++i) {
-    p.start.x.push_back(Eigen::Vector3d(0, 1.5, 0) + root + Eigen::Vector3d(0, -l * i, 0));
-    p.start.v.push_back(Eigen::Vector3d::Zero());
-  }
-  const auto at = [=](double t) { return Eigen::Vector3d(Eigen::Vector3d(0, 1.5, 0) + Eigen::AngleAxisd(turn(t), Eigen::Vector3d::UnitY()) * root); };
-  p.top = [at](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
-    *x = at(t);
-    *v = (at(t + 1e-6) - at(t - 1e-6)) / 2e-6;
-  };
-  p.end_time = 2.5;
   fit::RopeSettings s;
-  s.damping = gamma;
-  s.gravity = {0, -0.5 * gain, 0};
-  if (state.range(0)) {
-    auto bones = std::make_shared<physics::SpringBoneChain>();
-    for (int j = 0; j < 3; ++j) {
-      physics::SpringBoneJoint b;
-      b.stiffness = gain;
-      b.damping = gamma;
-      bones->joints.push_back(b);
-    }
-    bones->top_parent = [turn](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
-      *r = Eigen::Quaterniond(Eigen::AngleAxisd(turn(t), Eigen::Vector3d::UnitY()));
-      *o = Eigen::Vector3d(0, 1.5, 0);
-    };
-    p.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
-    s.follow = true;
-    s.node_damping.assign(4, gamma);
-    s.wave_speed = std::sqrt((gain + 0.5 * gain) * l / 1e-3);
-  } else {
-    s.inextensible = true;
-  }
+  const fit::RopeProblem p = fit::test::turning_hair(2.5, state.range(0) != 0, &s);
+  const double l = p.rest[0];
   if (state.range(1) != 0) s.optimizer = fit::Optimizer::lbfgs;
   const fit::RopeFit f = timed_rope_fit(state, p, s);
   state.counters["capped"] = f.report.capped ? 1 : 0;

@@ -1,4 +1,5 @@
-// Shared by the rope fit tests: the rope acceptance chain, and a chain keyed past a collider.
+// Shared by the rope fit tests (and bench/fit_bench.cpp): the rope acceptance chain, a VRM hair on a turning
+// head, and a chain keyed past a collider.
 #pragma once
 
 #include <Eigen/Core>
@@ -31,6 +32,50 @@ inline RopeProblem test_chain(double amplitude = 0.25) {
   };
   p.start_time = 0;
   p.end_time = 2;
+  return p;
+}
+
+// A VRM hair as bake/vrm.h maps one: 3 bones 6 cm long from a head at (0, 1.5, 0) turning +-40 degrees about
+// +y (sin^3(pi t) over 2 s, then still) until end_time; stiffness 1, gravityPower 0.5, dragForce 0.4 into
+// *s. spring_bones: a following chain with the spring-bone forces (physics/spring_bone.h) and the wave
+// speed that holds its bones; else the plain inextensible rope with the same damping and gravity.
+inline RopeProblem turning_hair(double end_time, bool spring_bones, RopeSettings* s) {
+  const double l = 0.06, drag = 0.4, gamma = -60 * std::log1p(-drag), gain = gamma / drag;
+  const Eigen::Vector3d head(0, 1.5, 0), root(0, 0.06, -0.13);  // the root in the head's frame
+  const auto turn = [](double t) { return t >= 2 ? 0.0 : 40 * M_PI / 180 * std::pow(std::sin(M_PI * t), 3); };
+  RopeProblem p;
+  p.rest.assign(3, l);
+  for (int i = 0; i < 4; ++i) {
+    p.start.x.push_back(head + root + Eigen::Vector3d(0, -l * i, 0));
+    p.start.v.push_back(Eigen::Vector3d::Zero());
+  }
+  const auto at = [=](double t) { return Eigen::Vector3d(head + Eigen::AngleAxisd(turn(t), Eigen::Vector3d::UnitY()) * root); };
+  p.top = [at](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
+    *x = at(t);
+    *v = (at(t + 1e-6) - at(t - 1e-6)) / 2e-6;
+  };
+  p.end_time = end_time;
+  s->damping = gamma;
+  s->gravity = {0, -0.5 * gain, 0};
+  if (!spring_bones) {
+    s->inextensible = true;
+    return p;
+  }
+  auto bones = std::make_shared<physics::SpringBoneChain>();
+  for (int j = 0; j < 3; ++j) {
+    physics::SpringBoneJoint b;
+    b.stiffness = gain;
+    b.damping = gamma;
+    bones->joints.push_back(b);
+  }
+  bones->top_parent = [turn, head](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
+    *r = Eigen::Quaterniond(Eigen::AngleAxisd(turn(t), Eigen::Vector3d::UnitY()));
+    *o = head;
+  };
+  p.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
+  s->follow = true;
+  s->node_damping.assign(4, gamma);
+  s->wave_speed = std::sqrt(1.5 * gain * l / 1e-3);
   return p;
 }
 

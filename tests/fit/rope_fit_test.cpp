@@ -8,7 +8,6 @@
 #include "core/error.h"
 #include "fit/probe_check.h"
 #include "fit/rope_chain.h"
-#include "physics/spring_bone.h"
 
 namespace pinnbake::fit {
 namespace {
@@ -644,45 +643,6 @@ TEST(RopeFit, LevenbergMarquardtWindowsTrainTheChain) {
   EXPECT_LT(fit.integrator_distance, 2 * reference.integrator_distance + 1e-5);
 }
 
-// A VRM hair as bake/vrm.h maps one (as bench/fit_bench.cpp VrmChain, over 1 s): 3 bones 6 cm long from a
-// head turning 40 degrees and back, stiffness 1, gravityPower 0.5, dragForce 0.4; a following chain with the
-// spring-bone forces, unkeyed.
-RopeProblem turning_hair(RopeSettings* s) {
-  const double l = 0.06, drag = 0.4, gamma = -60 * std::log1p(-drag), gain = gamma / drag;
-  const Eigen::Vector3d head(0, 1.5, 0), root(0, 0.06, -0.13);
-  const auto turn = [](double t) { return 40 * M_PI / 180 * std::pow(std::sin(M_PI * t), 3); };
-  RopeProblem p;
-  p.rest.assign(3, l);
-  for (int i = 0; i < 4; ++i) {
-    p.start.x.push_back(head + root + Eigen::Vector3d(0, -l * i, 0));
-    p.start.v.push_back(Eigen::Vector3d::Zero());
-  }
-  const auto at = [=](double t) { return Eigen::Vector3d(head + Eigen::AngleAxisd(turn(t), Eigen::Vector3d::UnitY()) * root); };
-  p.top = [at](double t, Eigen::Vector3d* x, Eigen::Vector3d* v) {
-    *x = at(t);
-    *v = (at(t + 1e-6) - at(t - 1e-6)) / 2e-6;
-  };
-  p.end_time = 1;
-  auto bones = std::make_shared<physics::SpringBoneChain>();
-  for (int j = 0; j < 3; ++j) {
-    physics::SpringBoneJoint b;
-    b.stiffness = gain;
-    b.damping = gamma;
-    bones->joints.push_back(b);
-  }
-  bones->top_parent = [turn, head](double t, Eigen::Quaterniond* r, Eigen::Vector3d* o) {
-    *r = Eigen::Quaterniond(Eigen::AngleAxisd(turn(t), Eigen::Vector3d::UnitY()));
-    *o = head;
-  };
-  p.external = [bones](double t, const physics::ChainState& st, std::vector<Eigen::Vector3d>* a) { bones->accelerations(t, st.x, st.v, a); };
-  s->damping = gamma;
-  s->gravity = {0, -0.5 * gain, 0};
-  s->follow = true;
-  s->node_damping.assign(4, gamma);
-  s->wave_speed = std::sqrt(1.5 * gain * l / 1e-3);
-  return p;
-}
-
 // Regression: the default windows of a spring-bone chain start on their integrator's chain, a zero of
 // their residual up to rounding (a loss of ~1e-33), where the Gauss-Newton model's predictions are
 // rounding's noise: each window took 3-6 steps that lowered nothing and ended on the plateau rule or a
@@ -691,7 +651,7 @@ RopeProblem turning_hair(RopeSettings* s) {
 // interpolation of it. Fails if the floor is not tested (steps run, windows end otherwise).
 TEST(RopeFit, SpringBoneWindowsOnTheirIntegratorNeedNoStep) {
   RopeSettings s;
-  const RopeProblem p = turning_hair(&s);
+  const RopeProblem p = test::turning_hair(1, true, &s);
   const RopeFit fit = fit_rope(p, s);
   ASSERT_TRUE(fit.curve) << fit.report.message;
   std::printf("turning hair: %d lm its, %.4f %% of its length from the integrator, stretch %.3f %%\n", fit.report.lm_iterations,
