@@ -508,6 +508,12 @@ std::vector<LimitSpec> make_limits() {
   l.push_back({"fit-seconds", "S", Range{0, kMaxFitSeconds, true}, false,
                "wall clock per fit; then the best curve so far is used (status capped)",
                [](CostLimits& c, double x) { c.fit_seconds = x; }, [](const CostLimits& c) { return fmt(c.fit_seconds); }});
+  l.push_back({"max-chain-seconds", "S", Range{0, fit::kMaxRopeClip, true}, false,
+               "rope and spring-bone chains: a clip longer than this is an error (exit 2); a chain is simulated over all of it",
+               [](CostLimits& c, double x) { c.max_chain_seconds = x; }, [](const CostLimits& c) { return fmt(c.max_chain_seconds); }});
+  l.push_back({"max-rope-windows", "N", Range{1, fit::kMaxRopeWindows}, true,
+               "rope and spring-bone chains: more training windows (clip / --rope-window, split at keys) is an error (exit 2)",
+               [](CostLimits& c, double x) { c.max_rope_windows = x; }, [](const CostLimits& c) { return fmt(c.max_rope_windows); }});
   l.push_back({"max-width", "N", Range{1, kMaxWidth}, true, "cap on --width from node extras and config (lowered, with a warning)",
                [](CostLimits& c, double x) { c.max_width = static_cast<int>(x); },
                [](const CostLimits& c) { return std::to_string(c.max_width); }});
@@ -562,6 +568,8 @@ void cap_settings(NodeSettings& s, const CostLimits& limits, const std::string& 
       *c.value = c.cap;
     }
   s.fit.max_seconds = limits.fit_seconds;
+  s.max_chain_seconds = limits.max_chain_seconds;
+  s.max_rope_windows = limits.max_rope_windows;
 }
 
 void check_cli_caps(const std::map<std::string, json>& cli, const CostLimits& limits) {

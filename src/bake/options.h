@@ -63,6 +63,9 @@ struct NodeSettings {
   // it to the VRM viewer unless named as a rope (off).
   bool vrm_springs = true;
   fit::RopeSettings rope;          // physics and windows (seed, iterations and diagnostics come from `fit`)
+  // Per-run limits (CostLimits), copied in by cap_settings like fit.max_seconds: no node sets them.
+  double max_chain_seconds = 600;
+  double max_rope_windows = 10000;
 };
 
 // An interval of allowed values. The value check and every text that shows it (help, docs/cli.md table,
@@ -115,6 +118,10 @@ struct CostLimits {
   long long max_samples = 1000000;        // output samples (keys) per track
   long long max_file_samples = 10000000;  // output samples per input file, all tracks together
   double fit_seconds = fit::FitSettings{}.max_seconds;  // wall clock per fit (fit::FitSettings::max_seconds)
+  // A rope or spring-bone chain is integrated over its whole clip and trained window by window, so its
+  // time and memory grow with the clip and with clip / --rope-window (a few ms and about 100 KB a window).
+  double max_chain_seconds = NodeSettings{}.max_chain_seconds;  // s, a chain's clip
+  double max_rope_windows = NodeSettings{}.max_rope_windows;    // windows per chain
   int max_width = 64;
   int max_layers = 8;
   int max_iterations = 10000;  // Adam and L-BFGS, each

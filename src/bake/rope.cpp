@@ -232,8 +232,12 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
     out.warnings.push_back(where + ": --method rope on a node without children: resampled");
     return out;
   }
-  auto scene = std::make_shared<Scene>(asset, tracks, unit.animation);
   const double t0 = unit.start, t1 = unit.end;
+  // Before anything is integrated: a chain's cost grows with its clip (bake/options.h CostLimits).
+  if (t1 - t0 > out.settings.max_chain_seconds)
+    fail(Exit::bad_input, where + ": a chain over " + format_number("%g", t1 - t0) + " s exceeds --max-chain-seconds " +
+                              format_number("%g", out.settings.max_chain_seconds));
+  auto scene = std::make_shared<Scene>(asset, tracks, unit.animation);
   const gltf::VrmSpring* spring = unit.spring.get();
   ChainExtras extras;
   if (spring && spring->has_virtual_tail) extras.has_tail = true, extras.tail = spring->virtual_tail;
@@ -335,6 +339,11 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
         *learn = false;
       }
   }
+  const double windows = fit::rope_window_count(p, rs);
+  if (windows > out.settings.max_rope_windows)
+    fail(Exit::bad_input, where + ": " + format_number("%.12g", windows) + " windows of --rope-window " +
+                              format_number("%g", rs.window) + " s exceed --max-rope-windows " +
+                              format_number("%.12g", out.settings.max_rope_windows));
   fit::RopeFit f = fit::fit_rope(p, rs);
   out.report = std::move(f.report);
   for (const auto& [name, why] : held)

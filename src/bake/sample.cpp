@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #include "gltf/evaluate.h"
 #include "physics/torsion.h"
@@ -56,7 +58,7 @@ double value_distance(gltf::Path path, const double* a, const double* b, int n) 
 
 Deviation measure_deviation(const gltf::Track& original, const gltf::Track& written) {
   const size_t c = static_cast<size_t>(original.components);
-  const std::vector<double> times = sample_times(original.times, kDeviationFps);
+  const std::vector<double> times = sample_times(original.times, deviation_fps(original.times));
   std::vector<double> a(times.size() * c), b(c);
   Deviation d;
   for (size_t i = 0; i < times.size(); ++i) {
@@ -79,11 +81,15 @@ std::vector<double> sample_times(const std::vector<double>& key_times, double fp
   std::vector<std::pair<double, bool>> all;
   for (double t : key_times) all.emplace_back(t, true);
   const double gap = kMinFrameGap / fps;
-  const long long k0 = static_cast<long long>(std::ceil(t0 * fps - kMinFrameGap));
-  const long long k1 = static_cast<long long>(std::floor(t1 * fps + kMinFrameGap));
+  // Frame numbers stay doubles: a key time far from 0 (glTF allows up to FLT_MAX seconds) puts them past
+  // what a long long holds, even when the range itself has few frames.
+  const double f0 = std::ceil(t0 * fps - kMinFrameGap), f1 = std::floor(t1 * fps + kMinFrameGap);
+  const double frames = f1 >= f0 ? f1 - f0 + 1 : 0;
+  if (!(frames <= kMaxSampleFrames))
+    throw std::length_error("sample_times: " + std::to_string(frames) + " frames exceed kMaxSampleFrames");
   size_t next_key = 0;
-  for (long long k = k0; k <= k1; ++k) {
-    const double t = static_cast<double>(k) / fps;
+  for (long long k = 0; k < static_cast<long long>(frames); ++k) {
+    const double t = (f0 + static_cast<double>(k)) / fps;
     if (t < t0 || t > t1) continue;
     while (next_key < key_times.size() && key_times[next_key] < t - gap) ++next_key;
     if (next_key < key_times.size() && std::abs(key_times[next_key] - t) <= gap) continue;
@@ -91,6 +97,11 @@ std::vector<double> sample_times(const std::vector<double>& key_times, double fp
   }
   std::sort(all.begin(), all.end());
   return float_distinct(all);
+}
+
+double deviation_fps(const std::vector<double>& key_times) {
+  const double range = key_times.back() - key_times.front();
+  return range * kDeviationFps <= kMaxDeviationFrames ? kDeviationFps : kMaxDeviationFrames / range;
 }
 
 Sampled sample_track(const gltf::Track& original, const TrackModel& model, const NodeSettings& settings,

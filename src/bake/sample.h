@@ -17,8 +17,10 @@
 namespace pinnbake::bake {
 
 // Frame grid k / fps within [front, back] of the key times, merged with them (frames closer than
-// kMinFrameGap / fps to a key are dropped), float32-distinct.
+// kMinFrameGap / fps to a key are dropped), float32-distinct. The caller bounds the frames: more than
+// kMaxSampleFrames throws std::length_error (the bake checks --max-samples before it samples).
 std::vector<double> sample_times(const std::vector<double>& key_times, double fps);
+constexpr double kMaxSampleFrames = 1e12;
 
 struct Sampled {
   gltf::Track track;          // the replacement (animation/channel/sampler/node/path copied from the original)
@@ -33,10 +35,12 @@ struct Sampled {
 double value_distance(gltf::Path path, const double* a, const double* b, int components);
 
 // How far a written track strays from the original curve it replaces, both as glTF plays them (spec
-// evaluation) at kDeviationFps frames over the original's key range and at every key time: `max` is the
-// largest value_distance (scene units; radians on rotations), `extent` the original curve's own size, the
-// largest distance between two of those samples (of at most kExtentSamples, evenly taken). A fit that
-// meets the keys and swings wildly between them has a large max against its extent.
+// evaluation) at kDeviationFps frames over the original's key range (deviation_fps: fewer on a range
+// longer than kMaxDeviationFrames frames, so a track keyed over days costs what one of hours does) and at
+// every key time: `max` is the largest value_distance (scene units; radians on rotations), `extent` the
+// original curve's own size, the largest distance between two of those samples (of at most
+// kExtentSamples, evenly taken). A fit that meets the keys and swings wildly between them has a large max
+// against its extent.
 struct Deviation {
   double max = 0, extent = 0;
   // max / extent; 0 for a curve that does not move (extent 0) and is not moved.
@@ -45,6 +49,9 @@ struct Deviation {
 Deviation measure_deviation(const gltf::Track& original, const gltf::Track& written);
 constexpr double kDeviationFps = 60;   // playback rate of the viewers the check stands for
 constexpr int kExtentSamples = 256;    // samples of the original whose pairwise distances give its extent
+constexpr double kMaxDeviationFrames = 1e6;  // frames: the check's cost per track, 4.6 hours at kDeviationFps
+// The frame rate measure_deviation samples a track at: kDeviationFps, or kMaxDeviationFrames over its range.
+double deviation_fps(const std::vector<double>& key_times);
 
 // `max_samples` bounds the cubic knots: refinement stops there (and at kMaxCubicDepth halvings of a key
 // interval, and at kMinCubicInterval), leaving max_deviation above the tolerance; the caller reports that.

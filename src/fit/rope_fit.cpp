@@ -415,16 +415,27 @@ struct WindowSetup final : RopeWindowProblem {
 // Equal windows no longer than s.window between consecutive breaks, the breaks being the clip's ends and
 // every key time: a key then ends its window, which gives the chain the whole window to reach it (a key in
 // mid-window pulls the chain within a fraction of a window and stretches it far more).
-std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const RopeSettings& s) {
+std::vector<double> window_breaks(const RopeProblem& p) {
   std::vector<double> breaks = {p.start_time, p.end_time};
   for (const NodeKey& k : p.keys) breaks.push_back(k.time);
   std::sort(breaks.begin(), breaks.end());
+  return breaks;
+}
+
+// Windows of break interval D: counted in double, so a window far shorter than the clip overflows no int.
+double windows_in(double D, double eps, double window) { return D <= eps ? 0 : std::max(1.0, std::ceil(D / window - 1e-9)); }
+
+std::vector<std::pair<double, double>> windows_of(const RopeProblem& p, const RopeSettings& s) {
+  const double count = rope_window_count(p, s);
+  if (!(count <= kMaxRopeWindows))
+    fail(Exit::bad_input, "rope: " + format_number("%.12g", count) + " windows of " + format_number("%g", s.window) +
+                              " s exceed " + format_number("%g", kMaxRopeWindows));
+  const std::vector<double> breaks = window_breaks(p);
   const double eps = kKeyTauEpsilon * (p.end_time - p.start_time);
   std::vector<std::pair<double, double>> w;
   for (std::size_t b = 0; b + 1 < breaks.size(); ++b) {
     const double D = breaks[b + 1] - breaks[b];
-    if (D <= eps) continue;
-    const int n = std::max(1, static_cast<int>(std::ceil(D / s.window - 1e-9)));
+    const int n = static_cast<int>(windows_in(D, eps, s.window));
     for (int i = 0; i < n; ++i) w.push_back({breaks[b] + D * i / n, D / n});
   }
   return w;
@@ -523,6 +534,9 @@ void check_problem(const RopeProblem& p) {
   for (double l : p.rest)
     if (!(l > 0) || !std::isfinite(l)) fail(Exit::bad_input, "rope: a chain segment has zero length");
   if (!(p.end_time > p.start_time)) fail(Exit::bad_input, "rope: empty clip");
+  if (!(p.end_time - p.start_time <= kMaxRopeClip))
+    fail(Exit::bad_input, "rope: a clip of " + format_number("%g", p.end_time - p.start_time) + " s is longer than " +
+                              format_number("%g", kMaxRopeClip) + " s");
   if (p.start.x.size() != static_cast<std::size_t>(N) || p.start.v.size() != p.start.x.size())
     fail(Exit::internal, "rope: the start state has the wrong node count");
   if (!p.top) fail(Exit::internal, "rope: no top motion");
@@ -807,6 +821,14 @@ ObjectiveProbe rope_objective(const RopeProblem& p, const RopeSettings& s) {
   auto f = std::move(probe.f);
   probe.f = [setup, f](const Eigen::VectorXd& x, Eigen::VectorXd* grad) { return f(x, grad); };
   return probe;
+}
+
+double rope_window_count(const RopeProblem& p, const RopeSettings& s) {
+  const std::vector<double> breaks = window_breaks(p);
+  const double eps = kKeyTauEpsilon * (p.end_time - p.start_time);
+  double count = 0;
+  for (std::size_t b = 0; b + 1 < breaks.size(); ++b) count += windows_in(breaks[b + 1] - breaks[b], eps, s.window);
+  return count;
 }
 
 RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {

@@ -231,6 +231,15 @@ ObjectiveProbe rope_objective(const RopeProblem& problem, const RopeSettings& se
 
 RopeFit fit_rope(const RopeProblem& problem, const RopeSettings& settings);
 
+// The windows fit_rope splits the clip into: equal windows no longer than settings.window between
+// consecutive breaks (the clip's ends and every key time). A double, so an absurd count is not an overflow.
+double rope_window_count(const RopeProblem& problem, const RopeSettings& settings);
+// What fit_rope accepts (Error bad_input beyond): the chain is integrated over its whole clip and every
+// window is a fit, so both bound its time and memory (the bake's --max-chain-seconds and
+// --max-rope-windows are lower).
+constexpr double kMaxRopeClip = 1e6;      // s
+constexpr double kMaxRopeWindows = 1e7;   // windows per chain
+
 // One window's training problem, as fit_rope's loop trains either model (RopeSettings::model): the
 // problem's model and constraint live here.
 struct RopeWindowProblem {

@@ -157,6 +157,22 @@ TEST(Bake, SampleBudgetsAreCheckedBeforeFitting) {
   EXPECT_EQ(r.nodes[0].samples, 600001);
 }
 
+// The chains' limits reach the rope fit from the run's CostLimits (bake/rope.cpp checks them).
+TEST(Bake, ChainLimitsComeFromTheRun) {
+  test::TempDir dir;
+  const std::string in = test::testdata("rope_chain.gltf").string();
+  BakeOptions o = quick(in, (dir / "out.glb").string());
+  o.cli_settings = {{"method", "rope"}};
+  o.limits.max_chain_seconds = 1.5;
+  EXPECT_EQ(test::error_message([&] { bake_file(in, o.output, o, Config{}); }, Exit::bad_input),
+            in + ": nodes[1] 'RopeTop': a chain over 2 s exceeds --max-chain-seconds 1.5");
+  o.limits = CostLimits{};
+  o.limits.max_rope_windows = 3;
+  EXPECT_EQ(test::error_message([&] { bake_file(in, o.output, o, Config{}); }, Exit::bad_input),
+            in + ": nodes[1] 'RopeTop': 8 windows of --rope-window 0.25 s exceed --max-rope-windows 3");
+  EXPECT_FALSE(fs::exists(dir / "out.glb"));
+}
+
 // Regression: 1e-12 from node extras wrote 49,153 keys for a 4-key track and said ok.
 TEST(Bake, UnreachableCubicToleranceIsToleranceNotMetWithItsDeviation) {
   test::TempDir dir;

@@ -60,6 +60,23 @@ TEST(Rope, RotationOutputKeepsBoneLengths) {
   }
 }
 
+// Regression (hostile input): a clip of 2e21 s, or a --rope-window of 1e-9 s from a node's extras, was
+// integrated and trained until memory ran out. The per-run limits are checked before anything is integrated.
+TEST(Rope, ChainsPastTheCostLimitsAreBadInput) {
+  const Chain c;
+  NodeSettings s;
+  s.max_chain_seconds = 1;
+  EXPECT_EQ(test::error_message([&] { quick_fit(c, RopeOutput::rotation, s); }, Exit::bad_input),
+            c.asset.path + ": nodes[1] 'RopeTop': a chain over 2 s exceeds --max-chain-seconds 1");
+  s = NodeSettings{};
+  s.max_rope_windows = 7;  // 2 s in windows of 0.25 s
+  EXPECT_EQ(test::error_message([&] { quick_fit(c, RopeOutput::rotation, s); }, Exit::bad_input),
+            c.asset.path + ": nodes[1] 'RopeTop': 8 windows of --rope-window 0.25 s exceed --max-rope-windows 7");
+  s.max_rope_windows = 8;
+  s.max_chain_seconds = 2;
+  EXPECT_FALSE(quick_fit(c, RopeOutput::rotation, s).fell_back);
+}
+
 // Translation output: every node below the top, in its parent's space (the parent unanimated in rotation).
 TEST(Rope, TranslationOutputPutsNodesOnTheRope) {
   const Chain c;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <stdexcept>
 
 #include "gltf/evaluate.h"
 
@@ -53,6 +54,58 @@ TEST(SampleTimes, StrictlyIncreasingInFloat32) {
   // Keys closer than float32 resolution at t = 1000 s collapse to one time.
   const std::vector<double> t = sample_times({1000.0, 1000.00001, 1001.0}, 60);
   for (size_t i = 1; i < t.size(); ++i) EXPECT_LT(static_cast<float>(t[i - 1]), static_cast<float>(t[i]));
+}
+
+// Regression (fuzz): frame numbers were cast to long long, which a key time past 1.5e17 s at 60 fps
+// overflows (undefined) though its range has one frame. They stay doubles now.
+TEST(SampleTimes, AKeyBeyondALongLongsFramesIsItsOwnSample) {
+  const std::vector<double> t = sample_times({1e30}, 60);
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0], static_cast<double>(static_cast<float>(1e30)));
+}
+
+TEST(SampleTimes, MoreFramesThanTheBoundAreRefused) {
+  EXPECT_THROW(sample_times({0, kMaxSampleFrames / 60 * 2}, 60), std::length_error);
+  EXPECT_NO_THROW(sample_times({0, 1}, 60));
+}
+
+TEST(DeviationFps, SixtyUpToTheFrameBudgetThenTheBudgetOverTheRange) {
+  EXPECT_EQ(deviation_fps({0, 3600}), kDeviationFps);
+  EXPECT_EQ(deviation_fps({5, 16005}), kDeviationFps);  // 960,000 frames
+  EXPECT_EQ(deviation_fps({0, 20000}), kMaxDeviationFrames / 20000);
+  EXPECT_EQ(deviation_fps({10, 10 + 1e9}), kMaxDeviationFrames / 1e9);
+}
+
+gltf::Track polyline(std::vector<double> times, std::vector<double> values) {
+  gltf::Track t;
+  t.animation = t.channel = t.sampler = t.node = 0;
+  t.times = std::move(times);
+  t.values = std::move(values);
+  return t;
+}
+
+// Keys at 0 and 2 s, and the written curve through them with a bump of (-1, 0.5, 0) at the 1 s frame:
+// the bump's length is the max (linear interpolation at a key is exact), the keys' distance the extent.
+TEST(MeasureDeviation, ABumpBetweenTheKeysIsTheMaxAndTheKeysTheExtent) {
+  const gltf::Track original = polyline({0, 2}, {0, 0, 0, 2, 0, 0});
+  const gltf::Track written = polyline({0, 1, 2}, {0, 0, 0, 0, 0.5, 0, 2, 0, 0});
+  const Deviation d = measure_deviation(original, written);
+  EXPECT_EQ(d.max, std::sqrt(1.25));
+  EXPECT_EQ(d.extent, 2);
+  EXPECT_EQ(measure_deviation(original, original).max, 0);
+}
+
+// Regression (fuzz): keys 1e21 s apart asked for 6e22 frames at 60 fps and cast that to long long; on x86
+// the frame loop then ran no frame, so the check saw the keys alone and the bump not at all. A range that
+// long is sampled at kMaxDeviationFrames frames.
+TEST(MeasureDeviation, KeysFarApartAreMeasuredBetweenThem) {
+  const double s = 5e20;
+  const gltf::Track original = polyline({0, 2 * s}, {0, 0, 0, 2, 0, 0});
+  const gltf::Track written = polyline({0, s, 2 * s}, {0, 0, 0, 0, 0.5, 0, 2, 0, 0});
+  const Deviation d = measure_deviation(original, written);
+  // The frame nearest the bump is within float32 rounding of it (the frames are written as float32).
+  EXPECT_NEAR(d.max, std::sqrt(1.25), 1e-6);
+  EXPECT_EQ(d.extent, 2);
 }
 
 TEST(SampleTrack, LinearWritesTheModelAtTheFrames) {

@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "fit/probe_check.h"
 #include "fit/rope_chain.h"
+#include "test_util.h"
 
 namespace pinnbake::fit {
 namespace {
@@ -539,6 +540,32 @@ TEST(RopeFit, RejectsBadSettings) {
   s.learn_wave_speed = false;
   s.learn_damping = true;
   EXPECT_NO_THROW(check_rope_settings(s));
+}
+
+// Breaks at the clip's ends and at each key time; windows no longer than 0.25 s between them.
+TEST(RopeFit, WindowsSplitTheClipAtKeys) {
+  RopeProblem p = test_chain();
+  RopeSettings s;
+  s.window = 0.25;
+  EXPECT_EQ(rope_window_count(p, s), 8);
+  p.keys.push_back({kNodes - 1, 0.3, Eigen::Vector3d::Zero()});
+  p.keys.push_back({2, 0.3, Eigen::Vector3d::Zero()});  // the same break twice
+  EXPECT_EQ(rope_window_count(p, s), 2 + 7);            // 0.3 s, then 1.7 s
+  s.window = 1e-300;                                    // counted in double: no overflow
+  EXPECT_GT(rope_window_count(p, s), 1e300);
+}
+
+// Regression (hostile input): a clip of 2e21 s, or --rope-window 1e-9 on a 2 s clip, cast frame and window
+// counts to int (undefined) and, where they fitted, integrated and trained until memory ran out (13 GB in a
+// minute). fit_rope refuses them before any work; the bake's limits are lower (bake/options.h CostLimits).
+TEST(RopeFit, AClipOrWindowCountPastTheLimitsIsBadInput) {
+  RopeProblem p = test_chain();
+  RopeSettings s;
+  p.end_time = 2 * kMaxRopeClip;
+  EXPECT_EQ(pinnbake::test::error_message([&] { fit_rope(p, s); }, Exit::bad_input), "rope: a clip of 2e+06 s is longer than 1e+06 s");
+  p = test_chain();
+  s.window = 1e-9;
+  EXPECT_EQ(pinnbake::test::error_message([&] { fit_rope(p, s); }, Exit::bad_input), "rope: 2000000000 windows of 1e-09 s exceed 1e+07");
 }
 
 // Regression: the rope reported `ok` although every window ran to its iteration cap.
