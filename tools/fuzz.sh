@@ -21,7 +21,7 @@ for f in "${seeds[@]}"; do cp "$f" "$corpus/seed-$(sha256sum "$f" | cut -c1-16)"
 # Self-contained (buffers inlined), named <stem>.m<N>: a later run writes the same names again.
 "$build/pinnbake_mutations" "$corpus" "${seeds[@]}" 2>/dev/null
 # -timeout: a hang, not a slow input. Under the sanitizers and coverage one input of long rotation tracks
-# (100,000 samples, the harness's file cap) takes tens of seconds, twice as long on a loaded CI machine:
+# (25,000 samples, the harness's file cap) takes seconds, several times as long on a loaded CI machine:
 # a tighter timeout reports it as a crash.
 ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   "$build/pinnbake_fuzz" -max_total_time="$seconds" -timeout=90 -rss_limit_mb=2560 -max_len=1048576 \

@@ -17,12 +17,16 @@ pinnbake::bake::BakeOptions options(bool cubic) {
   pinnbake::bake::BakeOptions o;
   o.paths = {"all"};
   o.jobs = 1;
-  o.limits.max_samples = 20000;
-  o.limits.max_file_samples = 100000;
+  // Cubic refinement of a wild curve runs to the sample budget, at a hundred times the release build's
+  // cost under the sanitizers: these keep every input within seconds.
+  o.limits.max_samples = 4000;
+  o.limits.max_file_samples = 25000;
   o.limits.max_width = 8;
   o.limits.max_layers = 2;
   o.limits.max_iterations = 20;
   o.limits.fit_seconds = 1;
+  o.limits.max_chain_seconds = 20;  // a chain's integration grows with its clip, whatever the budget
+  o.limits.max_rope_windows = 100;
   o.cli_settings = {{"width", 4}, {"hidden-layers", 1}, {"lbfgs-iterations", 10}, {"collocation", 16}};
   if (cubic) o.cli_settings["output"] = "cubic";
   return o;

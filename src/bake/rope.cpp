@@ -344,7 +344,12 @@ UnitFit fit_rope_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& 
     fail(Exit::bad_input, where + ": " + format_number("%.12g", windows) + " windows of --rope-window " +
                               format_number("%g", rs.window) + " s exceed --max-rope-windows " +
                               format_number("%.12g", out.settings.max_rope_windows));
-  fit::RopeFit f = fit::fit_rope(p, rs);
+  fit::RopeFit f;
+  try {
+    f = fit::fit_rope(p, rs);
+  } catch (const Error& e) {  // the fit's refusals name no file or node
+    fail(e.code(), where + ": " + e.what());
+  }
   out.report = std::move(f.report);
   for (const auto& [name, why] : held)
     for (fit::Parameter& param : out.report.parameters)

@@ -131,10 +131,14 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
   std::vector<std::pair<double, bool>> keys;
   for (double k : original.times) keys.emplace_back(k, true);
   std::vector<double> knots = float_distinct(keys);
+  // A Hermite piece depends on its two knots alone, so a piece within tolerance (or that may not be split)
+  // stays settled and is never tested again: each pass tests and evaluates only the new pieces and knots.
+  std::vector<double> values, rates, mid_values, mid_rates;
+  model.evaluate(knots, &values, &rates);
+  std::vector<char> settled(knots.size() - 1, 0);
   std::vector<double> test_times, want, got(static_cast<size_t>(c));
+  const auto cz = static_cast<size_t>(c);
   for (int pass = 0;; ++pass) {
-    std::vector<double> values, rates;
-    model.evaluate(knots, &values, &rates);
     if (!all_finite(values) || !all_finite(rates)) {
       out.finite = false;
       return out;
@@ -145,38 +149,65 @@ Sampled sample_track(const gltf::Track& original, const TrackModel& model, const
     t.in_tangents = t.out_tangents;
     test_times.clear();
     for (size_t i = 0; i + 1 < knots.size(); ++i)
-      for (int j = 1; j <= kCubicTestPoints; ++j)
-        test_times.push_back(knots[i] + (knots[i + 1] - knots[i]) * j / (kCubicTestPoints + 1));
+      if (!settled[i])
+        for (int j = 1; j <= kCubicTestPoints; ++j)
+          test_times.push_back(knots[i] + (knots[i + 1] - knots[i]) * j / (kCubicTestPoints + 1));
+    if (test_times.empty()) break;
     model.evaluate(test_times, &want, nullptr);
     if (!all_finite(want)) {
       out.finite = false;
       return out;
     }
-    std::vector<double> next;
-    out.max_deviation = 0;
-    // Each pass halves an interval at most once, so the pass count is every piece's depth bound.
+    // Each pass halves a piece at most once, so the pass count is every piece's depth bound.
     const bool deeper = pass < kMaxCubicDepth;
     long long budget = max_samples - static_cast<long long>(knots.size());  // new knots this pass may add
+    std::vector<double> mids;
+    std::vector<size_t> split;  // pieces halved this pass, ascending
+    size_t s = 0;               // test point index
     for (size_t i = 0; i + 1 < knots.size(); ++i) {
+      if (settled[i]) continue;
       double worst = 0;
-      for (int j = 0; j < kCubicTestPoints; ++j) {
-        const size_t s = i * kCubicTestPoints + static_cast<size_t>(j);
+      for (int j = 0; j < kCubicTestPoints; ++j, ++s) {
         gltf::evaluate(t, test_times[s], got.data());
-        worst = std::max(worst, value_distance(t.path, got.data(), &want[s * static_cast<size_t>(c)], c));
+        worst = std::max(worst, value_distance(t.path, got.data(), &want[s * cz], c));
       }
-      next.push_back(knots[i]);
       const double mid = gltf::as_float32(0.5 * (knots[i] + knots[i + 1]));
       const bool can_split = knots[i + 1] - knots[i] > kMinCubicInterval && mid > knots[i] && mid < knots[i + 1];
       if (worst > settings.tolerance && can_split && deeper && budget > 0) {
-        next.push_back(mid);
+        mids.push_back(mid);
+        split.push_back(i);
         --budget;
       } else {
+        settled[i] = 1;
         out.max_deviation = std::max(out.max_deviation, worst);
       }
     }
-    next.push_back(knots.back());
-    if (next.size() == knots.size()) break;
-    knots = std::move(next);
+    if (mids.empty()) break;
+    model.evaluate(mids, &mid_values, &mid_rates);
+    // Merge the halves in: knot i of a split piece is followed by its mid, both halves unsettled.
+    std::vector<double> k2, v2, r2;
+    std::vector<char> s2;
+    k2.reserve(knots.size() + mids.size());
+    size_t m = 0;
+    for (size_t i = 0; i < knots.size(); ++i) {
+      k2.push_back(knots[i]);
+      v2.insert(v2.end(), values.begin() + i * cz, values.begin() + (i + 1) * cz);
+      r2.insert(r2.end(), rates.begin() + i * cz, rates.begin() + (i + 1) * cz);
+      if (i + 1 == knots.size()) break;
+      if (m < split.size() && split[m] == i) {
+        k2.push_back(mids[m]);
+        v2.insert(v2.end(), mid_values.begin() + m * cz, mid_values.begin() + (m + 1) * cz);
+        r2.insert(r2.end(), mid_rates.begin() + m * cz, mid_rates.begin() + (m + 1) * cz);
+        s2.insert(s2.end(), {0, 0});
+        ++m;
+      } else {
+        s2.push_back(settled[i]);
+      }
+    }
+    knots = std::move(k2);
+    values = std::move(v2);
+    rates = std::move(r2);
+    settled = std::move(s2);
   }
   return out;
 }

@@ -831,10 +831,23 @@ double rope_window_count(const RopeProblem& p, const RopeSettings& s) {
   return count;
 }
 
+double rope_integration_steps(const RopeProblem& p, const RopeSettings& s) {
+  const physics::ChainSpec spec = rope_chain_spec(p, s);
+  const double lmin = *std::min_element(p.rest.begin(), p.rest.end());
+  const double h = std::min(physics::kMaxChainStep, physics::kTrajectoryStepFraction * lmin / spec.wave_speed);
+  return (p.end_time - p.start_time) / h * spec.nodes();
+}
+
 RopeFit fit_rope(const RopeProblem& p, const RopeSettings& s) {
   const auto started = Clock::now();
   check_problem(p);
   check_rope_settings(s);
+  const double steps = rope_integration_steps(p, s);
+  if (!(steps <= kMaxRopeStepNodes))
+    fail(Exit::bad_input, "rope: " + format_number("%g", p.end_time - p.start_time) + " s at wave speed " +
+                              format_number("%g", rope_chain_spec(p, s).wave_speed) + " m/s is " + format_number("%.3g", steps) +
+                              " integration steps x nodes, more than " + format_number("%g", kMaxRopeStepNodes) +
+                              " (the wave speed sets the step)");
   const int N = static_cast<int>(p.rest.size()) + 1;
   RopeFit result;
   FitReport& rep = result.report;

@@ -239,6 +239,11 @@ double rope_window_count(const RopeProblem& problem, const RopeSettings& setting
 // --max-rope-windows are lower).
 constexpr double kMaxRopeClip = 1e6;      // s
 constexpr double kMaxRopeWindows = 1e7;   // windows per chain
+// The integrator's steps over the clip times the nodes, at physics/chain.h's trajectory step (which the
+// wave speed sets): the fitted curve keeps each window's table (72 bytes an entry), and no --fit-seconds
+// bounds the integration: 10 c n / l a second of clip for n nodes, wave speed c and shortest segment l.
+double rope_integration_steps(const RopeProblem& problem, const RopeSettings& settings);
+constexpr double kMaxRopeStepNodes = 5e7;  // 3.6 GB of tables
 
 // One window's training problem, as fit_rope's loop trains either model (RopeSettings::model): the
 // problem's model and constraint live here.

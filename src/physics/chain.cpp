@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "core/error.h"
+#include "core/text.h"
 
 namespace pinnbake::physics {
 
@@ -113,7 +115,14 @@ ChainTrajectory::ChainTrajectory(const ChainSpec& spec, const ChainState& start,
   if (!(t1 > t0)) fail(Exit::internal, "chain: a trajectory needs t1 > t0");
   const double lmin = *std::min_element(spec.rest.begin(), spec.rest.end());
   const double hmax = std::min(max_step, kTrajectoryStepFraction * lmin / spec.wave_speed);
-  steps_ = static_cast<int>(std::max(1.0, std::ceil((t1 - t0) / hmax - 1e-9)));
+  const double steps = std::max(1.0, std::ceil((t1 - t0) / hmax - 1e-9));
+  if (!(steps * nodes_ <= kMaxTrajectoryEntries))
+    fail(Exit::bad_input, "chain: " + format_number("%.6g", steps) + " steps of " + format_number("%.3g", hmax) +
+                              " s over " + std::to_string(nodes_) + " nodes (wave speed " +
+                              format_number("%g", spec.wave_speed) + " m/s, shortest segment " + format_number("%g", lmin) +
+                              " m, " + format_number("%g", t1 - t0) + " s) exceed " +
+                              format_number("%g", kMaxTrajectoryEntries) + " table entries");
+  steps_ = static_cast<int>(steps);
   h_ = (t1 - t0) / steps_;
   table_.resize(static_cast<std::size_t>(steps_ + 1) * static_cast<std::size_t>(nodes_) * 9);
   const auto N = static_cast<std::size_t>(nodes_);

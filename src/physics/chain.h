@@ -77,6 +77,9 @@ std::vector<ChainState> simulate_chain(const ChainSpec& spec, const ChainState& 
 // coarser step leaves the baseline's error to the network, and the inextensible fit then needs several
 // times the iterations.
 constexpr double kTrajectoryStepFraction = 0.1;
+// Table entries (steps x nodes, 72 bytes each) a trajectory may hold: 720 MB. Beyond is Error bad_input
+// (a wave speed far above the chain's, or a long window), checked before anything is allocated.
+constexpr double kMaxTrajectoryEntries = 1e7;
 class ChainTrajectory {
  public:
   ChainTrajectory(const ChainSpec& spec, const ChainState& start, const TopMotion& top, double t0, double t1,

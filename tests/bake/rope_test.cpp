@@ -61,7 +61,7 @@ TEST(Rope, RotationOutputKeepsBoneLengths) {
 }
 
 // Regression (hostile input): a clip of 2e21 s, or a --rope-window of 1e-9 s from a node's extras, was
-// integrated and trained until memory ran out. The per-run limits are checked before anything is integrated.
+// integrated and trained until memory ran out; a wave speed of 1e7 m/s ended in an internal error. The per-run limits are checked before anything is integrated.
 TEST(Rope, ChainsPastTheCostLimitsAreBadInput) {
   const Chain c;
   NodeSettings s;
@@ -75,6 +75,11 @@ TEST(Rope, ChainsPastTheCostLimitsAreBadInput) {
   s.max_rope_windows = 8;
   s.max_chain_seconds = 2;
   EXPECT_FALSE(quick_fit(c, RopeOutput::rotation, s).fell_back);
+  // The fit's own refusals name the file and the chain.
+  s.rope.wave_speed = 1e7;
+  EXPECT_EQ(test::error_message([&] { quick_fit(c, RopeOutput::rotation, s); }, Exit::bad_input),
+            c.asset.path + ": nodes[1] 'RopeTop': rope: 2 s at wave speed 1e+07 m/s is 6.4e+09 integration steps x nodes, "
+                           "more than 5e+07 (the wave speed sets the step)");
 }
 
 // Translation output: every node below the top, in its parent's space (the parent unanimated in rotation).

@@ -557,7 +557,8 @@ TEST(RopeFit, WindowsSplitTheClipAtKeys) {
 
 // Regression (hostile input): a clip of 2e21 s, or --rope-window 1e-9 on a 2 s clip, cast frame and window
 // counts to int (undefined) and, where they fitted, integrated and trained until memory ran out (13 GB in a
-// minute). fit_rope refuses them before any work; the bake's limits are lower (bake/options.h CostLimits).
+// minute); a wave speed of 1e7 m/s ended in std::bad_alloc. fit_rope refuses them before any work; the
+// bake's limits on the first two are lower (bake/options.h CostLimits).
 TEST(RopeFit, AClipOrWindowCountPastTheLimitsIsBadInput) {
   RopeProblem p = test_chain();
   RopeSettings s;
@@ -566,6 +567,13 @@ TEST(RopeFit, AClipOrWindowCountPastTheLimitsIsBadInput) {
   p = test_chain();
   s.window = 1e-9;
   EXPECT_EQ(pinnbake::test::error_message([&] { fit_rope(p, s); }, Exit::bad_input), "rope: 2000000000 windows of 1e-09 s exceed 1e+07");
+  // 8 nodes at 50 m/s on 0.25 m segments: steps of 0.1 l / c = 5e-4 s, 4,000 over the 2 s clip; the step
+  // shrinks with the wave speed.
+  s = RopeSettings{};
+  EXPECT_DOUBLE_EQ(rope_integration_steps(p, s), 4000.0 * kNodes);
+  s.wave_speed = 1e7;
+  EXPECT_EQ(pinnbake::test::error_message([&] { fit_rope(p, s); }, Exit::bad_input),
+            "rope: 2 s at wave speed 1e+07 m/s is 6.4e+09 integration steps x nodes, more than 5e+07 (the wave speed sets the step)");
 }
 
 // Regression: the rope reported `ok` although every window ran to its iteration cap.

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "core/error.h"
+
 namespace pinnbake::physics {
 namespace {
 
@@ -131,6 +133,24 @@ TEST(Chain, TrajectoryFollowsTheHarmonicOscillatorBetweenSteps) {
     // The acceleration comes from position differences over h^2: rounding (1e-16 / h^2) dominates.
     EXPECT_NEAR(m(1, 2), A * omega * omega * c, 1e-8 * A * omega * omega) << t;
     EXPECT_EQ(m(0, 0), 0);
+  }
+}
+
+// Regression (hostile input): a rope's wave speed of 1e7 m/s asked the table for 8e8 entries and ended in
+// std::bad_alloc (exit 5). It is refused before anything is allocated.
+TEST(Chain, ATrajectoryPastTheTableBoundIsBadInput) {
+  ChainState st;
+  st.x = {Eigen::Vector3d::Zero(), Eigen::Vector3d(0, -1, 0)};
+  st.v.assign(2, Eigen::Vector3d::Zero());
+  // 2 nodes, steps of 0.1 l / c = 1e-4 s: kMaxTrajectoryEntries / 2 steps fill the table; twice that is refused.
+  const double T = kMaxTrajectoryEntries / 2 * 1e-4;
+  const ChainSpec s = chain(2, 1.0, 1000.0, 0);
+  try {
+    ChainTrajectory(s, st, kFixedAtOrigin, 0, 2 * T);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), Exit::bad_input);
+    EXPECT_STREQ(e.what(), "chain: 1e+07 steps of 0.0001 s over 2 nodes (wave speed 1000 m/s, shortest segment 1 m, 1000 s) exceed 1e+07 table entries");
   }
 }
 
