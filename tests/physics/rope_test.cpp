@@ -268,7 +268,8 @@ void check_least_squares(RopeConstants c, const std::vector<double>& w, double s
         EXPECT_LT((fd - an).norm(), 1e-6 * std::max(1.0, fd.norm())) << "stream " << st << " row " << o << " point " << j;
         // Other points do not see this entry.
         for (int q = 0; q < n; ++q) {
-          if (q != j) EXPECT_LT((lp.r.col(q) - lm.r.col(q)).norm(), 1e-14);
+          if (q == j) continue;
+          EXPECT_LT((lp.r.col(q) - lm.r.col(q)).norm(), 1e-14);
         }
       }
   ASSERT_EQ(static_cast<int>(ls.dtheta.cols()), static_cast<int>(theta.size()));
