@@ -119,7 +119,8 @@ struct CostLimits {
   long long max_file_samples = 10000000;  // output samples per input file, all tracks together
   double fit_seconds = fit::FitSettings{}.max_seconds;  // wall clock per fit (fit::FitSettings::max_seconds)
   // A rope or spring-bone chain is integrated over its whole clip and trained window by window, so its
-  // time and memory grow with the clip and with clip / --rope-window (a few ms and about 100 KB a window).
+  // time and memory grow with the clip and with clip / --rope-window (each window is a fit that keeps its
+  // tables until the chain is sampled).
   double max_chain_seconds = NodeSettings{}.max_chain_seconds;  // s, a chain's clip
   double max_rope_windows = NodeSettings{}.max_rope_windows;    // windows per chain
   int max_width = 64;

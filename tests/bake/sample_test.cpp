@@ -145,6 +145,34 @@ TEST(SampleTrack, CubicStaysWithinToleranceWithFarFewerKnots) {
   for (double k : orig.times) EXPECT_NE(std::find(out.track.times.begin(), out.track.times.end(), k), out.track.times.end());
 }
 
+// Counts the times it is evaluated at.
+class Counted final : public TrackModel {
+ public:
+  mutable long long points = 0;
+  int components() const override { return 3; }
+  void evaluate(const std::vector<double>& times, std::vector<double>* v, std::vector<double>* r) const override {
+    points += static_cast<long long>(times.size());
+    Analytic().evaluate(times, v, r);
+  }
+};
+
+// A Hermite piece depends on its two knots alone, so refinement tests each piece once: the first knots,
+// each split's mid, and kCubicTestPoints per piece ever made (the first ones and two per split). Retesting
+// every piece every pass costs a factor of the pass count more.
+TEST(SampleTrack, CubicRefinementTestsEachPieceOnce) {
+  const gltf::Track orig = keys_at({0, 1, 2, 3});
+  NodeSettings s;
+  s.output = OutputMode::cubic;
+  s.tolerance = 1e-7;
+  const Counted model;
+  const Sampled out = sample_track(orig, model, s, false);
+  ASSERT_TRUE(out.finite);
+  const long long first = 4, splits = out.track.key_count() - first;
+  ASSERT_GT(splits, 100);
+  EXPECT_EQ(model.points, first + splits + kCubicTestPoints * (first - 1 + 2 * splits));
+  EXPECT_LE(out.max_deviation, s.tolerance);
+}
+
 TEST(SampleTrack, StepStaysStepWhenResampled) {
   const gltf::Track orig = keys_at({0, 0.5, 1}, gltf::Interpolation::step);
   class Original final : public TrackModel {
