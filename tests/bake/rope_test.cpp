@@ -61,7 +61,8 @@ TEST(Rope, RotationOutputKeepsBoneLengths) {
 }
 
 // Regression (hostile input): a clip of 2e21 s, or a --rope-window of 1e-9 s from a node's extras, was
-// integrated and trained until memory ran out; a wave speed of 1e7 m/s ended in an internal error. The per-run limits are checked before anything is integrated.
+// integrated and trained until memory ran out; a wave speed of 1e7 m/s ended in an internal error. The
+// per-run limits are checked before anything is integrated.
 TEST(Rope, ChainsPastTheCostLimitsAreBadInput) {
   const Chain c;
   NodeSettings s;
