@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <map>
 #include <optional>
 #include <set>
 
@@ -45,12 +46,17 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
                                Diagnostics& diagnostics, const RopeTopTest& rope_top, std::vector<int>* unkeyed_tops) {
   std::vector<int> out;
   std::vector<bool> used(selectors.size(), false);
+  std::map<gltf::Path, int> other_paths;  // chosen nodes' tracks that --paths leaves out, per path
   for (size_t i = 0; i < tracks.size(); ++i) {
     const gltf::Track& t = tracks[i];
     bool chosen = selectors.empty();
     for (size_t s = 0; s < selectors.size(); ++s)
       if (matches(selectors[s], asset, t.node)) chosen = used[s] = true;
-    if (!chosen || std::find(paths.begin(), paths.end(), t.path) == paths.end()) continue;
+    if (!chosen) continue;
+    if (std::find(paths.begin(), paths.end(), t.path) == paths.end()) {
+      ++other_paths[t.path];
+      continue;
+    }
     if (t.key_count() < 2) {
       diagnostics.warn(asset.path + ": " + t.where() + ": " + node_label(asset, t.node) +
                        " has a single key: nothing to interpolate, left unchanged");
@@ -73,6 +79,21 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
   }
   for (size_t s = 0; s < selectors.size(); ++s)
     if (!used[s]) fail(Exit::usage, asset.path + ": --nodes " + selectors[s] + ": matches no animated node");
+  // An animated file that bakes nothing because of the default --paths (translation) would otherwise say
+  // only "0 tracks": name what it animates and how to bake it.
+  if (out.empty() && !other_paths.empty() && (!unkeyed_tops || unkeyed_tops->empty())) {
+    std::string kept;
+    int count = 0;
+    for (const auto& [path, n] : other_paths) {
+      kept += std::string(kept.empty() ? "" : ", ") + gltf::to_string(path) + " " + std::to_string(n);
+      count += n;
+    }
+    std::string asked;
+    for (gltf::Path p : paths) asked += std::string(asked.empty() ? "" : ",") + gltf::to_string(p);
+    diagnostics.warn(asset.path + ": nothing baked: --paths " + asked + " selects none of its " +
+                     std::to_string(count) + (count == 1 ? " track" : " tracks") + " (" + kept +
+                     "), left unchanged; --paths all bakes every path");
+  }
   return out;
 }
 

@@ -37,6 +37,24 @@ TEST(Select, AllPathsAndGlobs) {
   EXPECT_EQ(all, (std::vector<std::string>{"Spinner/rotation", "Spinner2/rotation", "Morph/weights"}));
 }
 
+// Regression: a file animating rotations alone (Khronos' AnimatedCube) baked "0 tracks" with the default
+// --paths translation and no word on why.
+TEST(Select, NothingSelectedForThePathsNamesWhatTheFileAnimates) {
+  Passthrough p;
+  Diagnostics d;
+  EXPECT_TRUE(select_tracks(p.asset, p.tracks, {"Spin*", "Morph"}, parse_paths({"translation", "scale"}), d).empty());
+  ASSERT_EQ(d.warnings.size(), 1u);
+  EXPECT_EQ(d.warnings[0], p.asset.path + ": nothing baked: --paths translation,scale selects none of its 3 tracks "
+                           "(rotation 2, weights 1), left unchanged; --paths all bakes every path");
+  Diagnostics one;
+  EXPECT_TRUE(select_tracks(p.asset, p.tracks, {"Spinner"}, parse_paths({"weights"}), one).empty());
+  ASSERT_EQ(one.warnings.size(), 1u);
+  EXPECT_NE(one.warnings[0].find("selects none of its 1 track (rotation 1)"), std::string::npos) << one.warnings[0];
+  Diagnostics some;  // a track baked: the paths left out are the user's choice, not worth a word
+  EXPECT_EQ(select_tracks(p.asset, p.tracks, {}, parse_paths({"weights"}), some).size(), 1u);
+  EXPECT_TRUE(some.warnings.empty());
+}
+
 // Regression: a --nodes pattern matching nothing was a warning and an exit-0 bake of nothing.
 TEST(Select, ByIndexAndASelectorMatchingNothingIsAUsageError) {
   Passthrough p;
