@@ -23,7 +23,10 @@ packages=(build-essential cmake pkg-config libtinygltf-dev libeigen3-dev nlohman
 # fuzz target (tools/fuzz.sh); chromium: the HTML page's browser test (tests/js/page.test.mjs, headless).
 # libpng-dev: the tests decode the PNGs with libpng, independently of pinnbake's encoder; openexr: its
 # exrheader and exrinfo read the diagnostics EXRs in the tests, independently of pinnbake's OpenEXRCore.
-[ "$purpose" != runtime ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev openexr nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium)
+# blender and python3-numpy: Blender plays the baked files (tests/blender/playback.py); its glTF importer
+# needs numpy, which Debian's blender package does not depend on.
+[ "$purpose" != runtime ] && packages+=(libgtest-dev libbenchmark-dev libpng-dev openexr nodejs npm slurm-wlm munge clang libclang-rt-14-dev chromium
+                                       blender python3-numpy)
 [ "$purpose" = bench ] && packages+=(python3-torch python3-scipy python3-numpy)
 missing=()
 for p in "${packages[@]}"; do

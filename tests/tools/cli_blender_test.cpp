@@ -1,0 +1,186 @@
+// Baked files played by Blender (Debian 12's Blender 3.4 and its bundled glTF importer, headless, run by
+// tests/blender/playback.py): every animated node must be where the glTF spec evaluation (gltf::evaluate)
+// of the same file puts it, within float32 precision. Covers the spring's LINEAR output (.glb), the torsion
+// spring's rotations, resampled rotation / scale / morph weights, and what Blender does with CUBICSPLINE
+// output (it ignores the tangents: docs/cli.md says so and this file measures it).
+#include <gtest/gtest.h>
+
+#include "cli_util.h"
+
+namespace pinnbake::test::cli {
+namespace {
+
+// Blender keeps keyframes (times in frames) and F-curve results in float32 and composes the world
+// matrices the script reads back: 1e-5 relative to the value (at least 1 scene unit) leaves room for a few
+// roundings of 6e-8 each.
+constexpr double kBlenderRel = 1e-5;
+// Blender interpolates a quaternion's components linearly between keys (the matrix normalises it) where
+// glTF slerps: between two keys theta rad apart the two part by up to about theta^3 / 250 rad (1e-5 rad at
+// theta = 0.14). The bakes here write 60 fps samples of slow swings, keys a few hundredths of a rad apart.
+constexpr double kBlenderAngle = 1e-5;  // rad
+constexpr int kSampleTimes = 37;        // per clip; t = T i / 37 rarely lands on a key
+
+bool have_blender() { return std::system("command -v blender >/dev/null 2>&1") == 0; }
+
+struct BlenderPlayback {
+  double fps = 0;
+  nlohmann::json nodes;  // node name -> {translation, rotation, scale, weights}: one entry per time
+};
+
+BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& times) {
+  std::string list;
+  for (double t : times) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", t);
+    list += (list.empty() ? "" : ",") + std::string(buf);
+  }
+  const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "playback.py";
+  const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) +
+                          " -- " + quote(fs::absolute(file).string()) + " " + list);
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  BlenderPlayback p;
+  const std::string tag = "PINNBAKE_JSON ";
+  const std::size_t at = r.out.find(tag);
+  if (at == std::string::npos) {
+    ADD_FAILURE() << "playback.py printed no JSON: " << r.out << r.err;
+    return p;
+  }
+  const std::size_t end = r.out.find('\n', at);
+  const nlohmann::json j = nlohmann::json::parse(r.out.substr(at + tag.size(), end - at - tag.size()), nullptr, false);
+  if (j.is_discarded()) {
+    ADD_FAILURE() << "playback.py printed bad JSON: " << r.out;
+    return p;
+  }
+  p.fps = j["fps"].get<double>();
+  p.nodes = j["nodes"];
+  return p;
+}
+
+const char* property(gltf::Path p) {
+  switch (p) {
+    case gltf::Path::translation: return "translation";
+    case gltf::Path::rotation: return "rotation";
+    case gltf::Path::scale: return "scale";
+    case gltf::Path::weights: return "weights";
+  }
+  return "";
+}
+
+// The worst distance, over `times`, between Blender's playback of `file` and the spec evaluation of every
+// one of its tracks: relative to the value's size for vectors, the angle (rad) for rotations.
+struct Worst {
+  double vector = 0, angle = 0;
+  int compared = 0;
+};
+
+Worst blender_against_spec(const fs::path& file, const std::vector<double>& times) {
+  const Loaded l = load(file);
+  EXPECT_FALSE(l.tracks.empty());
+  const BlenderPlayback p = blender_play(file, times);
+  Worst w;
+  for (const gltf::Track& t : l.tracks) {
+    const std::string name = l.asset.model.nodes.at(static_cast<size_t>(t.node)).name;
+    SCOPED_TRACE(file.filename().string() + " " + t.where() + " '" + name + "' " + gltf::to_string(t.path));
+    if (!p.nodes.contains(name)) {
+      ADD_FAILURE() << "Blender has no object named '" << name << "'";
+      continue;
+    }
+    const nlohmann::json& got = p.nodes[name][property(t.path)];
+    if (got.size() != times.size()) {
+      ADD_FAILURE() << got.size() << " samples for " << times.size() << " times";
+      continue;
+    }
+    for (size_t i = 0; i < times.size(); ++i) {
+      const std::vector<double> want = gltf::evaluate(t, times[i]);
+      const std::vector<double> g = got[i].get<std::vector<double>>();
+      EXPECT_EQ(g.size(), want.size()) << "t = " << times[i];
+      if (t.path == gltf::Path::rotation) {
+        w.angle = std::max(w.angle, rotation_angle(g, want));
+      } else {
+        double scale = 1;
+        for (double x : want) scale = std::max(scale, std::abs(x));
+        w.vector = std::max(w.vector, distance(g, want) / scale);
+      }
+      ++w.compared;
+    }
+  }
+  return w;
+}
+
+// T i / 37 over the longest track, and a quarter second past its end (both players hold the last value).
+std::vector<double> sample_times(const fs::path& file) {
+  double end = 0;
+  for (const gltf::Track& t : load(file).tracks) end = std::max(end, t.times.back());
+  std::vector<double> times;
+  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(end * i / kSampleTimes);
+  times.push_back(end + 0.25);
+  return times;
+}
+
+void expect_blender_plays_spec(const fs::path& file) {
+  const Worst w = blender_against_spec(file, sample_times(file));
+  EXPECT_GT(w.compared, 0);
+  EXPECT_LE(w.vector, kBlenderRel) << file;
+  EXPECT_LE(w.angle, kBlenderAngle) << file;
+  std::printf("  observed %s: Blender vs spec, worst %.2e relative, %.2e rad over %d samples\n",
+              file.filename().string().c_str(), w.vector, w.angle, w.compared);
+}
+
+class Blender : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    PINNBAKE_SKIP_UNLESS(have_blender(), "blender not found (cmake/setup.sh installs it): no Blender playback check");
+  }
+  TempDir tmp_;
+};
+
+TEST_F(Blender, PlaysTheSpringsLinearOutput) {
+  const fs::path out = tmp_ / "demo.glb";
+  const RunResult r = bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_blender_plays_spec(out);
+}
+
+TEST_F(Blender, PlaysTheTorsionSpringsRotations) {
+  const fs::path out = tmp_ / "torsion.glb";
+  const RunResult r = bake(quote(testdata("torsion.gltf").string()) + " -o " + quote(out.string()) + " --paths rotation");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(load(out).tracks.at(0).path, gltf::Path::rotation);
+  expect_blender_plays_spec(out);
+}
+
+TEST_F(Blender, PlaysResampledRotationScaleAndWeights) {
+  const fs::path out = tmp_ / "passthrough.glb";
+  const RunResult r = bake(quote(testdata("passthrough.gltf").string()) + " -o " + quote(out.string()) +
+                           " --method resample --paths all");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::set<gltf::Path> paths;
+  for (const gltf::Track& t : load(out).tracks) paths.insert(t.path);
+  ASSERT_EQ(paths.size(), 4u);
+  expect_blender_plays_spec(out);
+}
+
+// Blender 3.4's importer keeps a CUBICSPLINE sampler's values and drops its tangents (AUTO Bezier handles
+// instead): the knots play exactly, the curve between them is Blender's own. Measured here so the docs'
+// advice (LINEAR output, the default, for Blender) is checked, and so a Blender that honours the tangents
+// shows up as this test failing.
+TEST_F(Blender, PlaysCubicOutputsKnotsButNotItsTangents) {
+  const fs::path out = tmp_ / "keys5.glb";
+  const RunResult r = bake(quote(testdata("spring_keys5.gltf").string()) + " -o " + quote(out.string()) + " --output cubic");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Loaded l = load(out);
+  ASSERT_EQ(l.tracks.size(), 1u);
+  const gltf::Track& t = l.tracks[0];
+  ASSERT_EQ(t.interpolation, gltf::Interpolation::cubic);
+  const Worst knots = blender_against_spec(out, t.times);
+  EXPECT_LE(knots.vector, kBlenderRel);
+  std::vector<double> mids;
+  for (int k = 1; k < t.key_count(); ++k) mids.push_back((t.times[k - 1] + t.times[k]) / 2);
+  const Worst between = blender_against_spec(out, mids);
+  EXPECT_GT(between.vector, 100 * kBlenderRel) << "Blender now plays the tangents: docs/cli.md's advice is stale";
+  std::printf("  observed %s: Blender at %d knots %.2e, at the %zu mid-knots %.2e relative (tangents ignored)\n",
+              out.filename().string().c_str(), t.key_count(), knots.vector, mids.size(), between.vector);
+}
+
+}  // namespace
+}  // namespace pinnbake::test::cli
