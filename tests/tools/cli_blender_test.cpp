@@ -1,8 +1,8 @@
 // Baked files played by Blender (Debian 12's Blender 3.4 and its bundled glTF importer, headless, run by
 // tests/blender/playback.py): every animated node must be where the glTF spec evaluation (gltf::evaluate)
 // of the same file puts it, within float32 precision. Covers the spring's LINEAR output (.glb), the torsion
-// spring's rotations, resampled rotation / scale / morph weights, and what Blender does with CUBICSPLINE
-// output (it ignores the tangents: docs/cli.md says so and this file measures it).
+// spring's rotations, a rope's chain of rotations, resampled rotation / scale / morph weights, and what
+// Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so, this file measures it).
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
@@ -157,6 +157,19 @@ TEST_F(Blender, PlaysResampledRotationScaleAndWeights) {
   std::set<gltf::Path> paths;
   for (const gltf::Track& t : load(out).tracks) paths.insert(t.path);
   ASSERT_EQ(paths.size(), 4u);
+  expect_blender_plays_spec(out);
+}
+
+// A rope's bake turns every chain node in its parent's space: Blender must compose the hierarchy as the
+// spec does (the local transforms are read back from its world matrices).
+TEST_F(Blender, PlaysARopesRotationsDownItsChain) {
+  const fs::path out = tmp_ / "rope.glb";
+  const RunResult r = bake(quote(testdata("rope_chain.gltf").string()) + " -o " + quote(out.string()) +
+                           " --nodes RopeTop --method rope");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  int rotations = 0;
+  for (const gltf::Track& t : load(out).tracks) rotations += t.path == gltf::Path::rotation;
+  ASSERT_GE(rotations, 3);
   expect_blender_plays_spec(out);
 }
 
