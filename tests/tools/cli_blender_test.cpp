@@ -28,15 +28,9 @@ struct BlenderPlayback {
 };
 
 BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& times) {
-  std::string list;
-  for (double t : times) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.17g", t);
-    list += (list.empty() ? "" : ",") + std::string(buf);
-  }
   const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "playback.py";
   const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) +
-                          " -- " + quote(fs::absolute(file).string()) + " " + list);
+                          " -- " + quote(fs::absolute(file).string()) + " " + time_list(times));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   BlenderPlayback p;
   const std::string tag = "PINNBAKE_JSON ";
@@ -54,16 +48,6 @@ BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& ti
   p.fps = j["fps"].get<double>();
   p.nodes = j["nodes"];
   return p;
-}
-
-const char* property(gltf::Path p) {
-  switch (p) {
-    case gltf::Path::translation: return "translation";
-    case gltf::Path::rotation: return "rotation";
-    case gltf::Path::scale: return "scale";
-    case gltf::Path::weights: return "weights";
-  }
-  return "";
 }
 
 // The worst distance, over `times`, between Blender's playback of `file` and the spec evaluation of every
@@ -85,7 +69,7 @@ Worst blender_against_spec(const fs::path& file, const std::vector<double>& time
       ADD_FAILURE() << "Blender has no object named '" << name << "'";
       continue;
     }
-    const nlohmann::json& got = p.nodes[name][property(t.path)];
+    const nlohmann::json& got = p.nodes[name][player_property(t.path)];
     if (got.size() != times.size()) {
       ADD_FAILURE() << got.size() << " samples for " << times.size() << " times";
       continue;

@@ -15,16 +15,6 @@ namespace {
 constexpr double kPlaybackRel = 1e-5;
 constexpr int kSampleTimes = 37;  // per clip; t = T i / 37 rarely lands on a 60 fps frame
 
-const char* three_property(gltf::Path p) {
-  switch (p) {
-    case gltf::Path::translation: return "translation";
-    case gltf::Path::rotation: return "rotation";
-    case gltf::Path::scale: return "scale";
-    case gltf::Path::weights: return "weights";
-  }
-  return "";
-}
-
 // Plays `file` with three and compares every track of it with the spec evaluation at the same times.
 void expect_three_matches_spec(const fs::path& file) {
   const Loaded l = load(file);
@@ -43,7 +33,7 @@ void expect_three_matches_spec(const fs::path& file) {
     SCOPED_TRACE(file.filename().string() + " " + t.where() + " " + gltf::to_string(t.path));
     const std::string key = std::to_string(t.node);
     ASSERT_TRUE(p.nodes.contains(key)) << "three has no object for node " << t.node;
-    const nlohmann::json& got = p.nodes[key][three_property(t.path)];
+    const nlohmann::json& got = p.nodes[key][player_property(t.path)];
     ASSERT_EQ(got.size(), times.size());
     for (size_t i = 0; i < times.size(); ++i) {
       const std::vector<double> want = gltf::evaluate(t, times[i]);

@@ -156,13 +156,30 @@ struct Playback {
   nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
 };
 
-inline Playback play(const fs::path& file, const std::vector<double>& times) {
+// "T0,T1,...", each time to the last bit: the players' command line.
+inline std::string time_list(const std::vector<double>& times) {
   std::string list;
   for (double t : times) {
     char buf[32];
     std::snprintf(buf, sizeof buf, "%.17g", t);
     list += (list.empty() ? "" : ",") + std::string(buf);
   }
+  return list;
+}
+
+// The players' name of a channel path, as the JSON of tests/js/playback.mjs and tests/blender/playback.py keys it.
+inline const char* player_property(gltf::Path p) {
+  switch (p) {
+    case gltf::Path::translation: return "translation";
+    case gltf::Path::rotation: return "rotation";
+    case gltf::Path::scale: return "scale";
+    case gltf::Path::weights: return "weights";
+  }
+  return "";
+}
+
+inline Playback play(const fs::path& file, const std::vector<double>& times) {
+  const std::string list = time_list(times);
   const auto script = fs::path(PINNBAKE_JS_SCRIPTS) / "playback.mjs";
   const RunResult r = run("PINNBAKE_JS_DIR=" + quote(PINNBAKE_JS_DIR) + " node " + quote(script.string()) + " " +
                           quote(fs::absolute(file).string()) + " " + list);
