@@ -24,7 +24,7 @@ bool have_blender() { return std::system("command -v blender >/dev/null 2>&1") =
 
 struct BlenderPlayback {
   double fps = 0;
-  nlohmann::json nodes;  // node name -> {translation, rotation, scale, weights}: one entry per time
+  nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
 };
 
 BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& times) {
@@ -63,13 +63,13 @@ Worst blender_against_spec(const fs::path& file, const std::vector<double>& time
   const BlenderPlayback p = blender_play(file, times);
   Worst w;
   for (const gltf::Track& t : l.tracks) {
-    const std::string name = l.asset.model.nodes.at(static_cast<size_t>(t.node)).name;
-    SCOPED_TRACE(file.filename().string() + " " + t.where() + " '" + name + "' " + gltf::to_string(t.path));
-    if (!p.nodes.contains(name)) {
-      ADD_FAILURE() << "Blender has no object named '" << name << "'";
+    const std::string key = std::to_string(t.node);
+    SCOPED_TRACE(file.filename().string() + " " + t.where() + " node " + key + " " + gltf::to_string(t.path));
+    if (!p.nodes.contains(key)) {
+      ADD_FAILURE() << "Blender made no object for node " << key;
       continue;
     }
-    const nlohmann::json& got = p.nodes[name][player_property(t.path)];
+    const nlohmann::json& got = p.nodes[key][player_property(t.path)];
     if (got.size() != times.size()) {
       ADD_FAILURE() << got.size() << " samples for " << times.size() << " times";
       continue;
@@ -155,6 +155,22 @@ TEST_F(Blender, PlaysARopesRotationsDownItsChain) {
   for (const gltf::Track& t : load(out).tracks) rotations += t.path == gltf::Path::rotation;
   ASSERT_GE(rotations, 3);
   expect_blender_plays_spec(out);
+}
+
+// Khronos samples by others, baked with every path: Blender plays each as the spec does. Each has one
+// animation (Blender plays the first) and no skin (joints become bones, which the script does not read).
+TEST_F(Blender, PlaysBakedKhronosSamples) {
+  PINNBAKE_SKIP_UNLESS(have_assets(), "no Khronos sample assets at " << assets_dir() << ": none played in Blender");
+  for (const char* sample : {"BoxAnimated/BoxAnimated.gltf", "AnimatedCube/AnimatedCube.gltf",
+                             "AnimatedTriangle/AnimatedTriangle.gltf", "AnimatedMorphCube/AnimatedMorphCube.gltf"}) {
+    SCOPED_TRACE(sample);
+    const fs::path in = assets_dir() / sample;
+    PINNBAKE_SKIP_UNLESS(fs::exists(in), in << " missing");
+    const fs::path out = tmp_ / (in.stem().string() + ".glb");
+    const RunResult r = bake(quote(in.string()) + " -o " + quote(out.string()) + " --paths all");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    expect_blender_plays_spec(out);
+  }
 }
 
 // Blender 3.4's importer keeps a CUBICSPLINE sampler's values and drops its tangents (AUTO Bezier handles
