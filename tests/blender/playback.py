@@ -25,27 +25,27 @@ argv = sys.argv[sys.argv.index("--") + 1:]
 path = argv[0]
 times = [float(s) for s in argv[1].split(",") if s] if len(argv) > 1 else []
 
-# The glTF node index of each object the importer makes: it names objects after their node, mesh or index,
-# renaming duplicates, so names cannot be mapped back. Objects are made in one place (a node's "vnode" id is
-# its index; the importer's own extra nodes have string ids).
-from io_scene_gltf2.blender.imp.gltf2_blender_node import BlenderNode
+# The importer's own model of the file: which object or bone each glTF node became and the axis correction
+# it gave it. It names objects after their node, mesh or index (renaming duplicates) and turns joints into
+# bones along their own axes, so neither names nor matrices map back without it.
+from io_scene_gltf2.blender.imp.gltf2_blender_gltf import BlenderGlTF
+from io_scene_gltf2.blender.imp.gltf2_blender_vnode import VNode
 
-node_objects = {}
-make_object = BlenderNode.create_object
+imported = []
+create = BlenderGlTF.create
 
 
-def recorded(gltf, vnode_id):
-    obj = make_object(gltf, vnode_id)
-    if isinstance(vnode_id, int):
-        node_objects[vnode_id] = obj
-    return obj
+def recorded(gltf):
+    imported.append(gltf)
+    return create(gltf)
 
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
-BlenderNode.create_object = staticmethod(recorded)
+BlenderGlTF.create = staticmethod(recorded)
 result = bpy.ops.import_scene.gltf(filepath=path)
-if "FINISHED" not in result:
+if "FINISHED" not in result or not imported:
     sys.exit(2)
+gltf = imported[0]
 scene = bpy.context.scene
 fps = scene.render.fps / scene.render.fps_base
 
@@ -53,19 +53,39 @@ fps = scene.render.fps / scene.render.fps_base
 to_blender = Matrix(((1, 0, 0, 0), (0, 0, -1, 0), (0, 1, 0, 0), (0, 0, 0, 1)))
 to_gltf = to_blender.inverted()
 
-out = {str(i): {"translation": [], "rotation": [], "scale": [], "weights": []} for i in node_objects}
+parent_of = {}
+for i, node in enumerate(gltf.data.nodes):
+    for child in node.children or []:
+        parent_of[child] = i
+nodes = [i for i in gltf.vnodes if isinstance(i, int) and gltf.vnodes[i].type in (VNode.Object, VNode.Bone)]
+
+
+def world(i):
+    """Node i's evaluated world matrix in glTF's axes: Blender's frame of it, less the importer's correction."""
+    v = gltf.vnodes[i]
+    if v.type == VNode.Bone:
+        arma = gltf.vnodes[v.bone_arma].blender_object
+        frame = arma.matrix_world @ arma.pose.bones[v.blender_bone_name].matrix
+    else:
+        frame = v.blender_object.matrix_world
+    return to_gltf @ frame @ v.rotation_before.to_matrix().to_4x4().inverted() @ to_blender
+
+
+out = {str(i): {"translation": [], "rotation": [], "scale": [], "weights": []} for i in nodes}
 for t in times:
     frame = t * fps
     whole = math.floor(frame)
     scene.frame_set(int(whole), subframe=frame - whole)
-    for i, o in node_objects.items():
-        world = to_gltf @ o.matrix_world @ to_blender
-        parent = to_gltf @ o.parent.matrix_world @ to_blender if o.parent else Matrix.Identity(4)
-        loc, rot, scale = (parent.inverted() @ world).decompose()
+    worlds = {i: world(i) for i in nodes}
+    for i in nodes:
+        parent = worlds.get(parent_of.get(i), Matrix.Identity(4))
+        loc, rot, scale = (parent.inverted() @ worlds[i]).decompose()
         entry = out[str(i)]
         entry["translation"].append(list(loc))
         entry["rotation"].append([rot.x, rot.y, rot.z, rot.w])
         entry["scale"].append(list(scale))
-        keys = o.data.shape_keys.key_blocks if o.type == "MESH" and o.data.shape_keys else []
+        v = gltf.vnodes[i]
+        obj = v.blender_object if v.type == VNode.Object else None
+        keys = obj.data.shape_keys.key_blocks if obj and obj.type == "MESH" and obj.data.shape_keys else []
         entry["weights"].append([k.value for k in list(keys)[1:]])
 print("PINNBAKE_JSON " + json.dumps({"fps": fps, "times": times, "nodes": out}))

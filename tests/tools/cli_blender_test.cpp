@@ -1,8 +1,9 @@
 // Baked files played by Blender (Debian 12's Blender 3.4 and its bundled glTF importer, headless, run by
 // tests/blender/playback.py): every animated node must be where the glTF spec evaluation (gltf::evaluate)
 // of the same file puts it, within float32 precision. Covers the spring's LINEAR output (.glb), the torsion
-// spring's rotations, a rope's chain of rotations, resampled rotation / scale / morph weights, and what
-// Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so, this file measures it).
+// spring's rotations, a rope's and a VRM spring's chains of rotations, resampled rotation / scale / morph
+// weights, baked Khronos samples (skinned joints among them), and what Blender does with CUBICSPLINE output
+// (it ignores the tangents: docs/cli.md says so, this file measures it).
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
@@ -51,7 +52,7 @@ BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& ti
 }
 
 // The worst distance, over `times`, between Blender's playback of `file` and the spec evaluation of every
-// one of its tracks: relative to the value's size for vectors, the angle (rad) for rotations.
+// track of its first animation: relative to the value's size for vectors, the angle (rad) for rotations.
 struct Worst {
   double vector = 0, angle = 0;
   int compared = 0;
@@ -63,6 +64,7 @@ Worst blender_against_spec(const fs::path& file, const std::vector<double>& time
   const BlenderPlayback p = blender_play(file, times);
   Worst w;
   for (const gltf::Track& t : l.tracks) {
+    if (t.animation != 0) continue;  // Blender plays the first clip and stashes the others
     const std::string key = std::to_string(t.node);
     SCOPED_TRACE(file.filename().string() + " " + t.where() + " node " + key + " " + gltf::to_string(t.path));
     if (!p.nodes.contains(key)) {
@@ -157,12 +159,28 @@ TEST_F(Blender, PlaysARopesRotationsDownItsChain) {
   expect_blender_plays_spec(out);
 }
 
-// Khronos samples by others, baked with every path: Blender plays each as the spec does. Each has one
-// animation (Blender plays the first) and no skin (joints become bones, which the script does not read).
+// A VRM avatar's hair spring baked into its first clip (the head turning): four links in a chain under the
+// head, each turned in its parent's space, played as the spec composes them.
+TEST_F(Blender, PlaysABakedVrmSpringInTheFirstClip) {
+  const fs::path out = tmp_ / "avatar.glb";
+  const RunResult r = bake(quote(testdata("vrm_avatar.gltf").string()) + " -o " + quote(out.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  int hair = 0;
+  const Loaded l = load(out);
+  for (const gltf::Track& t : l.tracks)
+    hair += t.animation == 0 && t.path == gltf::Path::rotation &&
+            l.asset.model.nodes.at(static_cast<size_t>(t.node)).name.rfind("Hair", 0) == 0;
+  ASSERT_GE(hair, 3);
+  expect_blender_plays_spec(out);
+}
+
+// Khronos samples by others, baked with every path: Blender plays each as the spec does, skinned joints
+// (SimpleSkin, RiggedSimple: the importer makes them bones along their own axes) included.
 TEST_F(Blender, PlaysBakedKhronosSamples) {
   PINNBAKE_SKIP_UNLESS(have_assets(), "no Khronos sample assets at " << assets_dir() << ": none played in Blender");
   for (const char* sample : {"BoxAnimated/BoxAnimated.gltf", "AnimatedCube/AnimatedCube.gltf",
-                             "AnimatedTriangle/AnimatedTriangle.gltf", "AnimatedMorphCube/AnimatedMorphCube.gltf"}) {
+                             "AnimatedTriangle/AnimatedTriangle.gltf", "AnimatedMorphCube/AnimatedMorphCube.gltf",
+                             "SimpleSkin/SimpleSkin.gltf", "RiggedSimple/RiggedSimple.gltf"}) {
     SCOPED_TRACE(sample);
     const fs::path in = assets_dir() / sample;
     PINNBAKE_SKIP_UNLESS(fs::exists(in), in << " missing");
