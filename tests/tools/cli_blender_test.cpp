@@ -120,11 +120,14 @@ class Blender : public ::testing::Test {
   TempDir tmp_;
 };
 
-TEST_F(Blender, PlaysTheSpringsLinearOutput) {
-  const fs::path out = tmp_ / "demo.glb";
-  const RunResult r = bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out.string()));
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  expect_blender_plays_spec(out);
+TEST_F(Blender, PlaysTheSpringsLinearOutputGlbAndGltfWithBin) {
+  for (const char* name : {"demo.glb", "demo.gltf"}) {
+    const fs::path out = tmp_ / name;
+    const RunResult r = bake(quote(testdata("demo.gltf").string()) + " -o " + quote(out.string()));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    expect_blender_plays_spec(out);
+  }
+  EXPECT_TRUE(fs::exists(tmp_ / "demo.bin"));
 }
 
 TEST_F(Blender, PlaysTheTorsionSpringsRotations) {
