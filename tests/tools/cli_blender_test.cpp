@@ -17,7 +17,8 @@ namespace {
 constexpr double kBlenderRel = 1e-5;
 // Blender interpolates a quaternion's components linearly between keys (the matrix normalises it) where
 // glTF slerps: between two keys theta rad apart the two part by up to about theta^3 / 250 rad (1e-5 rad at
-// theta = 0.14). The bakes here write 60 fps samples of slow swings, keys a few hundredths of a rad apart.
+// theta = 0.14). The bakes here write 60 fps samples; the fastest, AnimatedTriangle's full turn in 1 s,
+// has them about 0.1 rad apart.
 constexpr double kBlenderAngle = 1e-5;  // rad
 constexpr int kSampleTimes = 37;        // per clip; t = T i / 37 rarely lands on a key
 
@@ -51,13 +52,13 @@ BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& ti
   return p;
 }
 
-// The worst distance, over `times`, between Blender's playback of `file` and the spec evaluation of every
-// track of its first animation: relative to the value's size for vectors, the angle (rad) for rotations.
 struct Worst {
   double vector = 0, angle = 0;
   int compared = 0;
 };
 
+// The worst distance, over `times`, between Blender's playback of `file` and the spec evaluation of every
+// track of its first animation: relative to the value's size for vectors, the angle (rad) for rotations.
 Worst blender_against_spec(const fs::path& file, const std::vector<double>& times) {
   const Loaded l = load(file);
   EXPECT_FALSE(l.tracks.empty());
