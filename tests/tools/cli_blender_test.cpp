@@ -72,7 +72,7 @@ Worst blender_against_spec(const fs::path& file, const std::vector<double>& time
       ADD_FAILURE() << "Blender made no object for node " << key;
       continue;
     }
-    const nlohmann::json& got = p.nodes[key][player_property(t.path)];
+    const nlohmann::json& got = p.nodes[key][gltf::to_string(t.path)];
     if (got.size() != times.size()) {
       ADD_FAILURE() << got.size() << " samples for " << times.size() << " times";
       continue;

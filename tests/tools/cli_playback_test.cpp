@@ -33,7 +33,7 @@ void expect_three_matches_spec(const fs::path& file) {
     SCOPED_TRACE(file.filename().string() + " " + t.where() + " " + gltf::to_string(t.path));
     const std::string key = std::to_string(t.node);
     ASSERT_TRUE(p.nodes.contains(key)) << "three has no object for node " << t.node;
-    const nlohmann::json& got = p.nodes[key][player_property(t.path)];
+    const nlohmann::json& got = p.nodes[key][gltf::to_string(t.path)];
     ASSERT_EQ(got.size(), times.size());
     for (size_t i = 0; i < times.size(); ++i) {
       const std::vector<double> want = gltf::evaluate(t, times[i]);

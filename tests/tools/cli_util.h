@@ -167,17 +167,6 @@ inline std::string time_list(const std::vector<double>& times) {
   return list;
 }
 
-// The players' name of a channel path, as the JSON of tests/js/playback.mjs and tests/blender/playback.py keys it.
-inline const char* player_property(gltf::Path p) {
-  switch (p) {
-    case gltf::Path::translation: return "translation";
-    case gltf::Path::rotation: return "rotation";
-    case gltf::Path::scale: return "scale";
-    case gltf::Path::weights: return "weights";
-  }
-  return "";
-}
-
 inline Playback play(const fs::path& file, const std::vector<double>& times) {
   const std::string list = time_list(times);
   const auto script = fs::path(PINNBAKE_JS_SCRIPTS) / "playback.mjs";
