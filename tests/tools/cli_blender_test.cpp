@@ -20,7 +20,6 @@ constexpr double kBlenderRel = 1e-5;
 // theta = 0.14). The bakes here write 60 fps samples; the fastest, AnimatedTriangle's full turn in 1 s,
 // has them about 0.1 rad apart.
 constexpr double kBlenderAngle = 1e-5;  // rad
-constexpr int kSampleTimes = 37;        // per clip; t = T i / 37 rarely lands on a key
 
 bool have_blender() { return std::system("command -v blender >/dev/null 2>&1") == 0; }
 
@@ -57,10 +56,10 @@ struct Worst {
   int compared = 0;
 };
 
-// The worst distance, over `times`, between Blender's playback of `file` and the spec evaluation of every
-// track of its first animation: relative to the value's size for vectors, the angle (rad) for rotations.
-Worst blender_against_spec(const fs::path& file, const std::vector<double>& times) {
-  const Loaded l = load(file);
+// The worst distance, over `times`, between Blender's playback of `file` (loaded as `l`) and the spec
+// evaluation of every track of its first animation: relative to the value's size for vectors, the angle
+// (rad) for rotations.
+Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vector<double>& times) {
   EXPECT_FALSE(l.tracks.empty());
   const BlenderPlayback p = blender_play(file, times);
   Worst w;
@@ -94,18 +93,9 @@ Worst blender_against_spec(const fs::path& file, const std::vector<double>& time
   return w;
 }
 
-// T i / 37 over the longest track, and a quarter second past its end (both players hold the last value).
-std::vector<double> sample_times(const fs::path& file) {
-  double end = 0;
-  for (const gltf::Track& t : load(file).tracks) end = std::max(end, t.times.back());
-  std::vector<double> times;
-  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(end * i / kSampleTimes);
-  times.push_back(end + 0.25);
-  return times;
-}
-
 void expect_blender_plays_spec(const fs::path& file) {
-  const Worst w = blender_against_spec(file, sample_times(file));
+  const Loaded l = load(file);
+  const Worst w = blender_against_spec(file, l, playback_times(l.tracks));
   EXPECT_GT(w.compared, 0);
   EXPECT_LE(w.vector, kBlenderRel) << file;
   EXPECT_LE(w.angle, kBlenderAngle) << file;
@@ -207,11 +197,11 @@ TEST_F(Blender, PlaysCubicOutputsKnotsButNotItsTangents) {
   ASSERT_EQ(l.tracks.size(), 1u);
   const gltf::Track& t = l.tracks[0];
   ASSERT_EQ(t.interpolation, gltf::Interpolation::cubic);
-  const Worst knots = blender_against_spec(out, t.times);
+  const Worst knots = blender_against_spec(out, l, t.times);
   EXPECT_LE(knots.vector, kBlenderRel);
   std::vector<double> mids;
   for (int k = 1; k < t.key_count(); ++k) mids.push_back((t.times[k - 1] + t.times[k]) / 2);
-  const Worst between = blender_against_spec(out, mids);
+  const Worst between = blender_against_spec(out, l, mids);
   EXPECT_GT(between.vector, 100 * kBlenderRel) << "Blender now plays the tangents: docs/cli.md's advice is stale";
   std::printf("  observed %s: Blender at %d knots %.2e, at the %zu mid-knots %.2e relative (tangents ignored)\n",
               out.filename().string().c_str(), t.key_count(), knots.vector, mids.size(), between.vector);

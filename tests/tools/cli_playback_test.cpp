@@ -13,18 +13,12 @@ namespace {
 // three keeps keys and results in Float32Arrays: 1e-5 relative to the value (at least 1 scene unit)
 // leaves room for a few float32 roundings (6e-8 each) of the interpolation.
 constexpr double kPlaybackRel = 1e-5;
-constexpr int kSampleTimes = 37;  // per clip; t = T i / 37 rarely lands on a 60 fps frame
 
 // Plays `file` with three and compares every track of it with the spec evaluation at the same times.
 void expect_three_matches_spec(const fs::path& file) {
   const Loaded l = load(file);
   ASSERT_FALSE(l.tracks.empty());
-  // Every clip plays from 0; sample up to a little past the longest one (both clamp at the end).
-  double end = 0;
-  for (const gltf::Track& t : l.tracks) end = std::max(end, t.times.back());
-  std::vector<double> times;
-  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(end * i / kSampleTimes);
-  times.push_back(end + 0.25);
+  const std::vector<double> times = playback_times(l.tracks);
   const Playback p = play(file, times);
   ASSERT_EQ(p.times.size(), times.size());
   int compared = 0;
@@ -155,7 +149,7 @@ TEST_F(ThreePlayback, StepJumpsExactlyAtTheKeyTimes) {
 void expect_three_holds(const fs::path& file, int node, double from, double to, const std::vector<double>& value,
                         double extent) {
   std::vector<double> times;
-  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(from + (to - from) * i / kSampleTimes);
+  for (int i = 0; i <= kPlaybackSamples; ++i) times.push_back(from + (to - from) * i / kPlaybackSamples);
   const Playback p = play(file, times);
   const std::string key = std::to_string(node);
   ASSERT_TRUE(p.nodes.contains(key)) << "three has no object for node " << node;
@@ -237,7 +231,7 @@ TEST_F(ThreePlayback, RotationHoldsPlayAsHolds) {
   std::vector<double> times;
   constexpr int kDense = 400;
   for (int i = 0; i <= kDense; ++i) times.push_back(key_times.back() * i / kDense);
-  for (int i = 0; i <= kSampleTimes; ++i) times.push_back(from + (to - from) * i / kSampleTimes);
+  for (int i = 0; i <= kPlaybackSamples; ++i) times.push_back(from + (to - from) * i / kPlaybackSamples);
   const Loaded in = load(testdata("torsion_holds.gltf"));
   const gltf::Track* track = find_track(in, "HeldTurn", gltf::Path::rotation);
   ASSERT_NE(track, nullptr);

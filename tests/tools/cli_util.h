@@ -18,6 +18,7 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
+#include "core/text.h"
 #include "gltf/evaluate.h"
 #include "gltf/extract.h"
 #include "gltf/load.h"
@@ -159,12 +160,20 @@ struct Playback {
 // "T0,T1,...", each time to the last bit: the players' command line.
 inline std::string time_list(const std::vector<double>& times) {
   std::string list;
-  for (double t : times) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.17g", t);
-    list += (list.empty() ? "" : ",") + std::string(buf);
-  }
+  for (double t : times) list += (list.empty() ? "" : ",") + format_number("%.17g", t);
   return list;
+}
+
+// Where the players are probed: T i / kPlaybackSamples for i = 0 .. kPlaybackSamples, T the end of the longest
+// track (every clip plays from 0), and a quarter second past it (the players hold the last value).
+constexpr int kPlaybackSamples = 37;  // t = T i / 37 rarely lands on a 60 fps frame or a key
+inline std::vector<double> playback_times(const std::vector<gltf::Track>& tracks) {
+  double end = 0;
+  for (const gltf::Track& t : tracks) end = std::max(end, t.times.back());
+  std::vector<double> times;
+  for (int i = 0; i <= kPlaybackSamples; ++i) times.push_back(end * i / kPlaybackSamples);
+  times.push_back(end + 0.25);
+  return times;
 }
 
 inline Playback play(const fs::path& file, const std::vector<double>& times) {
