@@ -333,8 +333,10 @@ TrainSettings train_settings(const FitSettings& s, double extent) {
 
 int varpro_features(const std::vector<UnitKey>& keys, double omega2) {
   const int intervals = std::max(1, static_cast<int>(keys.size()) - 1);
-  const int oscillation = static_cast<int>(std::ceil(kFeaturesPerRadian * std::sqrt(std::max(0.0, omega2))));
-  return std::clamp(std::max(kFeaturesPerInterval * intervals, oscillation), kMinFeatures, kMaxFeatures);
+  // In double until clamped: a hostile stiffness (fuzz: omega T 3e11) overflowed the cast to int.
+  const double oscillation = std::ceil(kFeaturesPerRadian * std::sqrt(std::max(0.0, omega2)));
+  const double wanted = std::max(static_cast<double>(kFeaturesPerInterval) * intervals, oscillation);
+  return static_cast<int>(std::clamp(wanted, static_cast<double>(kMinFeatures), static_cast<double>(kMaxFeatures)));
 }
 
 Curve::Curve(Field field, Scaling scaling) : field_(std::move(field)), scaling_(scaling) {}

@@ -948,3 +948,14 @@ TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSized
 
 }  // namespace
 }  // namespace pinnbake::fit
+
+namespace pinnbake::fit {
+namespace {
+// Regression (fuzz, UBSan): a stiffness asking for 3e11 features overflowed the cast to int.
+TEST(VarproFeatures, AHugeStiffnessAsksForTheMostFeatures) {
+  const std::vector<UnitKey> keys(2);
+  EXPECT_EQ(varpro_features(keys, 1e24), kMaxFeatures);
+  EXPECT_EQ(varpro_features(keys, 0), kMinFeatures);
+}
+}  // namespace
+}  // namespace pinnbake::fit
