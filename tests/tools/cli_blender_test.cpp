@@ -1,12 +1,13 @@
 // Baked files played by Blender (Debian 12's Blender 3.4 and its bundled glTF importer, headless, run by
-// tests/blender/playback.py): every animated node must be where the glTF spec evaluation (gltf::evaluate)
-// of the same file puts it, within float32 precision. Covers the spring's LINEAR output (.glb), the torsion
+// tests/blender/playback.py): every node must be where the glTF spec evaluation (gltf::evaluate) of the
+// same file puts it, within float32 precision, the still ones (a camera among them) at their own transform. Covers the spring's LINEAR output (.glb), the torsion
 // spring's rotations, a rope's and a VRM spring's chains of rotations, resampled rotation / scale / morph
 // weights, baked Khronos samples (skinned joints among them), and what Blender does with CUBICSPLINE output
 // (it ignores the tangents: docs/cli.md says so, this file measures it).
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
+#include "gltf/scene.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -54,11 +55,36 @@ BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& ti
 struct Worst {
   double vector = 0, angle = 0;
   int compared = 0;
+  int still = 0;  // of them, samples of a path the first clip leaves at the node's own transform
+  std::set<int> nodes;  // the nodes compared
 };
 
+void add_sample(gltf::Path path, const std::vector<double>& got, const std::vector<double>& want, Worst* w) {
+  EXPECT_EQ(got.size(), want.size());
+  if (path == gltf::Path::rotation) {
+    w->angle = std::max(w->angle, rotation_angle(got, want));
+  } else {
+    double scale = 1;
+    for (double x : want) scale = std::max(scale, std::abs(x));
+    w->vector = std::max(w->vector, distance(got, want) / scale);
+  }
+  ++w->compared;
+}
+
+// A node's own translation, rotation (x, y, z, w) or scale, from its matrix or TRS as glTF composes it.
+std::vector<double> rest_value(const tinygltf::Node& node, gltf::Path path) {
+  const Eigen::Matrix4d m = gltf::local_matrix(node);
+  const Eigen::Matrix3d a = m.topLeftCorner<3, 3>();
+  const Eigen::Vector3d s = a.colwise().norm();
+  if (path == gltf::Path::translation) return {m(0, 3), m(1, 3), m(2, 3)};
+  if (path == gltf::Path::scale) return {s.x(), s.y(), s.z()};
+  const Eigen::Quaterniond q(a * s.cwiseInverse().asDiagonal());
+  return {q.x(), q.y(), q.z(), q.w()};
+}
+
 // The worst distance, over `times`, between Blender's playback of `file` (loaded as `l`) and the spec
-// evaluation of every track of its first animation: relative to the value's size for vectors, the angle
-// (rad) for rotations.
+// evaluation of every track of its first animation, and the node's own transform on every path that clip
+// leaves alone: relative to the value's size for vectors, the angle (rad) for rotations.
 Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vector<double>& times) {
   EXPECT_FALSE(l.tracks.empty());
   const BlenderPlayback p = blender_play(file, times);
@@ -77,30 +103,41 @@ Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vec
       continue;
     }
     for (size_t i = 0; i < times.size(); ++i) {
-      const std::vector<double> want = gltf::evaluate(t, times[i]);
-      const std::vector<double> g = got[i].get<std::vector<double>>();
-      EXPECT_EQ(g.size(), want.size()) << "t = " << times[i];
-      if (t.path == gltf::Path::rotation) {
-        w.angle = std::max(w.angle, rotation_angle(g, want));
-      } else {
-        double scale = 1;
-        for (double x : want) scale = std::max(scale, std::abs(x));
-        w.vector = std::max(w.vector, distance(g, want) / scale);
+      SCOPED_TRACE("t = " + std::to_string(times[i]));
+      add_sample(t.path, got[i].get<std::vector<double>>(), gltf::evaluate(t, times[i]), &w);
+    }
+    w.nodes.insert(t.node);
+  }
+  // Every other node and path Blender made (a camera and joints among them, each given its own axis
+  // correction by the importer) stays at the node's own transform.
+  std::set<std::pair<int, gltf::Path>> animated;
+  for (const gltf::Track& t : l.tracks)
+    if (t.animation == 0) animated.emplace(t.node, t.path);
+  for (const auto& [key, paths] : p.nodes.items()) {
+    const int node = std::stoi(key);
+    for (gltf::Path path : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale}) {
+      if (animated.count({node, path})) continue;
+      SCOPED_TRACE(file.filename().string() + " still node " + key + " " + gltf::to_string(path));
+      const std::vector<double> want = rest_value(l.asset.model.nodes.at(static_cast<size_t>(node)), path);
+      for (const nlohmann::json& got : paths[gltf::to_string(path)]) {
+        add_sample(path, got.get<std::vector<double>>(), want, &w);
+        ++w.still;
+        w.nodes.insert(node);
       }
-      ++w.compared;
     }
   }
   return w;
 }
 
-void expect_blender_plays_spec(const fs::path& file) {
+Worst expect_blender_plays_spec(const fs::path& file) {
   const Loaded l = load(file);
   const Worst w = blender_against_spec(file, l, playback_times(l.tracks));
-  EXPECT_GT(w.compared, 0);
+  EXPECT_GT(w.compared, w.still);
   EXPECT_LE(w.vector, kBlenderRel) << file;
   EXPECT_LE(w.angle, kBlenderAngle) << file;
-  std::printf("  observed %s: Blender vs spec, worst %.2e relative, %.2e rad over %d samples\n",
-              file.filename().string().c_str(), w.vector, w.angle, w.compared);
+  std::printf("  observed %s: Blender vs spec, worst %.2e relative, %.2e rad over %d samples (%d of still paths)\n",
+              file.filename().string().c_str(), w.vector, w.angle, w.compared, w.still);
+  return w;
 }
 
 class Blender : public ::testing::Test {
@@ -137,7 +174,8 @@ TEST_F(Blender, PlaysResampledRotationScaleAndWeights) {
   std::set<gltf::Path> paths;
   for (const gltf::Track& t : load(out).tracks) paths.insert(t.path);
   ASSERT_EQ(paths.size(), 4u);
-  expect_blender_plays_spec(out);
+  // The still camera too: the importer turns camera objects by their own correction, which the script undoes.
+  EXPECT_EQ(expect_blender_plays_spec(out).nodes.count(node_index(load(out), "Camera")), 1u);
 }
 
 // A rope's bake turns every chain node in its parent's space: Blender must compose the hierarchy as the
