@@ -88,11 +88,14 @@ std::vector<int> select_tracks(const gltf::Asset& asset, const std::vector<gltf:
       kept += std::string(kept.empty() ? "" : ", ") + gltf::to_string(path) + " " + std::to_string(n);
       count += n;
     }
-    std::string asked;
+    std::string asked, chosen;
     for (gltf::Path p : paths) asked += std::string(asked.empty() ? "" : ",") + gltf::to_string(p);
-    diagnostics.warn(asset.path + ": nothing baked: --paths " + asked + " selects none of its " +
-                     std::to_string(count) + (count == 1 ? " track" : " tracks") + " (" + kept +
-                     "), left unchanged; --paths all bakes every path");
+    for (const std::string& s : selectors) chosen += std::string(chosen.empty() ? "" : ",") + s;
+    // With --nodes the count is of the chosen nodes' tracks, not the file's: say whose.
+    const std::string whose = selectors.empty() ? "" : " of --nodes " + chosen;
+    diagnostics.warn(asset.path + ": nothing baked: --paths " + asked + " selects none of " +
+                     (selectors.empty() ? "its " : "the ") + std::to_string(count) + (count == 1 ? " track" : " tracks") +
+                     whose + " (" + kept + "), left unchanged; --paths all bakes every path");
   }
   return out;
 }

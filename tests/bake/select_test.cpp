@@ -44,12 +44,15 @@ TEST(Select, NothingSelectedForThePathsNamesWhatTheFileAnimates) {
   Diagnostics d;
   EXPECT_TRUE(select_tracks(p.asset, p.tracks, {"Spin*", "Morph"}, parse_paths({"translation", "scale"}), d).empty());
   ASSERT_EQ(d.warnings.size(), 1u);
-  EXPECT_EQ(d.warnings[0], p.asset.path + ": nothing baked: --paths translation,scale selects none of its 3 tracks "
-                           "(rotation 2, weights 1), left unchanged; --paths all bakes every path");
+  // With --nodes the count is the chosen nodes' (the file animates 5 tracks), and the message says so.
+  ASSERT_EQ(p.tracks.size(), 5u);
+  EXPECT_EQ(d.warnings[0], p.asset.path + ": nothing baked: --paths translation,scale selects none of the 3 tracks "
+                           "of --nodes Spin*,Morph (rotation 2, weights 1), left unchanged; --paths all bakes every path");
   Diagnostics one;
   EXPECT_TRUE(select_tracks(p.asset, p.tracks, {"Spinner"}, parse_paths({"weights"}), one).empty());
   ASSERT_EQ(one.warnings.size(), 1u);
-  EXPECT_NE(one.warnings[0].find("selects none of its 1 track (rotation 1)"), std::string::npos) << one.warnings[0];
+  EXPECT_NE(one.warnings[0].find("selects none of the 1 track of --nodes Spinner (rotation 1)"), std::string::npos)
+      << one.warnings[0];
   Diagnostics some;  // a track baked: the paths left out are the user's choice, not worth a word
   EXPECT_EQ(select_tracks(p.asset, p.tracks, {}, parse_paths({"weights"}), some).size(), 1u);
   EXPECT_TRUE(some.warnings.empty());
