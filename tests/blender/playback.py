@@ -1,11 +1,13 @@
 # Plays a glTF file in Blender (its bundled glTF importer, headless) and prints, for each sample time, every
 # imported object's local position, rotation, scale and morph weights in glTF's axes, as JSON on stdout
 # after a "PINNBAKE_JSON " prefix (Blender prints its own lines around it):
-#   blender -b --factory-startup --python-exit-code 2 --python playback.py -- FILE T0,T1,...
+#   blender -b --factory-startup --python-exit-code 2 --python playback.py -- FILE T0,T1,... [ANIMATION]
 #   -> {"fps": 24, "times": [...], "nodes": {"<node index>": {"translation": [[x,y,z], ...],
 #       "rotation": [[x,y,z,w], ...], "scale": [[x,y,z], ...], "weights": [[...], ...]}}}
-# Blender plays the file's first animation (the importer makes it the active action and stashes the others
-# muted), from frame t * fps, as an artist opens it. The local transform is read from the evaluated world
+# Blender plays the file's first animation as an artist opens it (the importer makes it the active action
+# and stashes the others as muted NLA tracks named after their animation), from frame t * fps. ANIMATION
+# (a glTF animation index, default 0) plays another: its NLA track's actions made active, as the importer's
+# own restore_animation does. The local transform is read from the evaluated world
 # matrices (the parent's inverse times the child's), converted back from Blender's Z-up to glTF's Y-up, so the
 # importer's own axis conversions are undone rather than trusted.
 import json
@@ -24,10 +26,12 @@ if "bool" not in numpy.__dict__:
 argv = sys.argv[sys.argv.index("--") + 1:]
 path = argv[0]
 times = [float(s) for s in argv[1].split(",") if s] if len(argv) > 1 else []
+animation = int(argv[2]) if len(argv) > 2 else 0
 
 # The importer's own model of the file: which object or bone each glTF node became and the axis correction
 # it gave it. It names objects after their node, mesh or index (renaming duplicates) and turns joints into
 # bones along their own axes, so neither names nor matrices map back without it.
+from io_scene_gltf2.blender.imp.gltf2_blender_animation import BlenderAnimation
 from io_scene_gltf2.blender.imp.gltf2_blender_gltf import BlenderGlTF
 from io_scene_gltf2.blender.imp.gltf2_blender_vnode import VNode
 
@@ -46,6 +50,10 @@ result = bpy.ops.import_scene.gltf(filepath=path)
 if "FINISHED" not in result or not imported:
     sys.exit(2)
 gltf = imported[0]
+if animation != 0:
+    if animation >= len(gltf.data.animations or []):
+        sys.exit(2)
+    BlenderAnimation.restore_animation(gltf, gltf.data.animations[animation].track_name)
 scene = bpy.context.scene
 fps = scene.render.fps / scene.render.fps_base
 

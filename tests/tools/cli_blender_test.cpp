@@ -29,10 +29,12 @@ struct BlenderPlayback {
   nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
 };
 
-BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& times) {
+// Blender's playback of `file`'s animation `animation` at `times`.
+BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& times, int animation) {
   const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "playback.py";
   const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) +
-                          " -- " + quote(fs::absolute(file).string()) + " " + time_list(times));
+                          " -- " + quote(fs::absolute(file).string()) + " " + time_list(times) + " " +
+                          std::to_string(animation));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   BlenderPlayback p;
   const std::string tag = "PINNBAKE_JSON ";
@@ -55,7 +57,7 @@ BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& ti
 struct Worst {
   double vector = 0, angle = 0;
   int compared = 0;
-  int still = 0;  // of them, samples of a path the first clip leaves at the node's own transform
+  int still = 0;  // of them, samples of a path the clip leaves at the node's own transform
   std::set<int> nodes;  // the nodes compared
 };
 
@@ -82,17 +84,19 @@ std::vector<double> rest_value(const tinygltf::Node& node, gltf::Path path) {
   return {q.x(), q.y(), q.z(), q.w()};
 }
 
-// The worst distance, over `times`, between Blender's playback of `file` (loaded as `l`) and the spec
-// evaluation of every track of its first animation, and the node's own transform on every path that clip
-// leaves alone: relative to the value's size for vectors, the angle (rad) for rotations.
-Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vector<double>& times) {
+// The worst distance, over `times`, between Blender's playback of `file`'s animation `animation` (the file
+// loaded as `l`) and the spec evaluation of every track of that clip, and the node's own transform on every
+// path the clip leaves alone: relative to the value's size for vectors, the angle (rad) for rotations.
+// Adds to `*out`.
+void blender_against_spec(const fs::path& file, const Loaded& l, const std::vector<double>& times, int animation, Worst* out) {
   EXPECT_FALSE(l.tracks.empty());
-  const BlenderPlayback p = blender_play(file, times);
-  Worst w;
+  const BlenderPlayback p = blender_play(file, times, animation);
+  Worst& w = *out;
   for (const gltf::Track& t : l.tracks) {
-    if (t.animation != 0) continue;  // Blender plays the first clip and stashes the others
+    if (t.animation != animation) continue;
     const std::string key = std::to_string(t.node);
-    SCOPED_TRACE(file.filename().string() + " " + t.where() + " node " + key + " " + gltf::to_string(t.path));
+    SCOPED_TRACE(file.filename().string() + " animation " + std::to_string(animation) + " " + t.where() + " node " + key +
+                 " " + gltf::to_string(t.path));
     if (!p.nodes.contains(key)) {
       ADD_FAILURE() << "Blender made no object for node " << key;
       continue;
@@ -109,15 +113,19 @@ Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vec
     w.nodes.insert(t.node);
   }
   // Every other node and path Blender made (a camera and joints among them, each given its own axis
-  // correction by the importer) stays at the node's own transform.
+  // correction by the importer) stays at the node's own transform. In the first clip only: a clip made
+  // active later leaves what it does not animate where the clip before it put it (Blender keeps the last
+  // evaluated value of a property no action drives), where glTF players reset it.
+  if (animation != 0) return;
   std::set<std::pair<int, gltf::Path>> animated;
   for (const gltf::Track& t : l.tracks)
-    if (t.animation == 0) animated.emplace(t.node, t.path);
+    if (t.animation == animation) animated.emplace(t.node, t.path);
   for (const auto& [key, paths] : p.nodes.items()) {
     const int node = std::stoi(key);
     for (gltf::Path path : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale}) {
       if (animated.count({node, path})) continue;
-      SCOPED_TRACE(file.filename().string() + " still node " + key + " " + gltf::to_string(path));
+      SCOPED_TRACE(file.filename().string() + " animation " + std::to_string(animation) + " still node " + key + " " +
+                   gltf::to_string(path));
       const std::vector<double> want = rest_value(l.asset.model.nodes.at(static_cast<size_t>(node)), path);
       for (const nlohmann::json& got : paths[gltf::to_string(path)]) {
         add_sample(path, got.get<std::vector<double>>(), want, &w);
@@ -126,17 +134,29 @@ Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vec
       }
     }
   }
+}
+Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vector<double>& times) {
+  Worst w;
+  blender_against_spec(file, l, times, 0, &w);
   return w;
 }
 
+// Every clip of `file`, one Blender run each, at its own tracks' probe times.
 Worst expect_blender_plays_spec(const fs::path& file) {
   const Loaded l = load(file);
-  const Worst w = blender_against_spec(file, l, playback_times(l.tracks));
+  Worst w;
+  const int clips = static_cast<int>(l.asset.model.animations.size());
+  for (int a = 0; a < clips; ++a) {
+    std::vector<gltf::Track> clip;
+    for (const gltf::Track& t : l.tracks)
+      if (t.animation == a) clip.push_back(t);
+    if (!clip.empty()) blender_against_spec(file, l, playback_times(clip), a, &w);
+  }
   EXPECT_GT(w.compared, w.still);
   EXPECT_LE(w.vector, kBlenderRel) << file;
   EXPECT_LE(w.angle, kBlenderAngle) << file;
-  std::printf("  observed %s: Blender vs spec, worst %.2e relative, %.2e rad over %d samples (%d of still paths)\n",
-              file.filename().string().c_str(), w.vector, w.angle, w.compared, w.still);
+  std::printf("  observed %s: Blender vs spec, worst %.2e relative, %.2e rad over %d samples in %d clips (%d of still paths)\n",
+              file.filename().string().c_str(), w.vector, w.angle, w.compared, clips, w.still);
   return w;
 }
 
@@ -191,19 +211,35 @@ TEST_F(Blender, PlaysARopesRotationsDownItsChain) {
   expect_blender_plays_spec(out);
 }
 
-// A VRM avatar's hair spring baked into its first clip (the head turning): four links in a chain under the
-// head, each turned in its parent's space, played as the spec composes them.
-TEST_F(Blender, PlaysABakedVrmSpringInTheFirstClip) {
+// A VRM avatar's hair spring baked into each of its clips (the head turning, nodding; the hips swaying):
+// four links in a chain under the head, each turned in its parent's space, played as the spec composes them.
+TEST_F(Blender, PlaysABakedVrmSpringInEveryClip) {
   const fs::path out = tmp_ / "avatar.glb";
   const RunResult r = bake(quote(testdata("vrm_avatar.gltf").string()) + " -o " + quote(out.string()));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  int hair = 0;
   const Loaded l = load(out);
+  ASSERT_EQ(l.asset.model.animations.size(), 3u);
+  std::vector<int> hair(3, 0);
   for (const gltf::Track& t : l.tracks)
-    hair += t.animation == 0 && t.path == gltf::Path::rotation &&
-            l.asset.model.nodes.at(static_cast<size_t>(t.node)).name.rfind("Hair", 0) == 0;
-  ASSERT_GE(hair, 3);
+    hair.at(static_cast<size_t>(t.animation)) += t.path == gltf::Path::rotation &&
+                                                 l.asset.model.nodes.at(static_cast<size_t>(t.node)).name.rfind("Hair", 0) == 0;
+  for (int h : hair) ASSERT_GE(h, 3);
   expect_blender_plays_spec(out);
+}
+
+// Two clips baked, and the original kept beside the bake as a clip of its own (--keep-original): Blender
+// stashes every clip but the first, and each plays as the spec does once made active.
+TEST_F(Blender, PlaysEveryClipOfAMultiClipBakeAndTheKeptOriginal) {
+  for (const char* extra : {"", " --keep-original"}) {
+    SCOPED_TRACE(extra);
+    const fs::path out = tmp_ / "multi.glb";
+    const RunResult r = bake(quote(testdata("multi_anim.glb").string()) + " -o " + quote(out.string()) + extra);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Loaded l = load(out);
+    ASSERT_EQ(l.asset.model.animations.size(), *extra ? 4u : 2u);
+    const Worst w = expect_blender_plays_spec(out);
+    EXPECT_GE(w.nodes.size(), 2u);
+  }
 }
 
 // Khronos samples by others, baked with every path: Blender plays each as the spec does, skinned joints
