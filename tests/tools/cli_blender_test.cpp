@@ -7,7 +7,6 @@
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
-#include "gltf/scene.h"
 
 namespace pinnbake::test::cli {
 namespace {
@@ -73,16 +72,6 @@ void add_sample(gltf::Path path, const std::vector<double>& got, const std::vect
   ++w->compared;
 }
 
-// A node's own translation, rotation (x, y, z, w) or scale, from its matrix or TRS as glTF composes it.
-std::vector<double> rest_value(const tinygltf::Node& node, gltf::Path path) {
-  const Eigen::Matrix4d m = gltf::local_matrix(node);
-  const Eigen::Matrix3d a = m.topLeftCorner<3, 3>();
-  const Eigen::Vector3d s = a.colwise().norm();
-  if (path == gltf::Path::translation) return {m(0, 3), m(1, 3), m(2, 3)};
-  if (path == gltf::Path::scale) return {s.x(), s.y(), s.z()};
-  const Eigen::Quaterniond q(a * s.cwiseInverse().asDiagonal());
-  return {q.x(), q.y(), q.z(), q.w()};
-}
 
 // The worst distance, over `times`, between Blender's playback of `file`'s animation `animation` (the file
 // loaded as `l`) and the spec evaluation of every track of that clip, and the node's own transform on every

@@ -1,6 +1,6 @@
 // Baked files played by an independent player: three.js (GLTFLoader + AnimationMixer, run in Node by
-// tests/js/playback.mjs) must put every animated node where the glTF spec evaluation (gltf::evaluate)
-// of the same file says, within float32 precision. Covers LINEAR and CUBICSPLINE output, .glb and .gltf
+// tests/js/playback.mjs) must put every node where the glTF spec evaluation (gltf::evaluate) of the same
+// file says (the still ones at their own transform), within float32 precision. Covers LINEAR and CUBICSPLINE output, .glb and .gltf
 // with a sibling .bin, clips that start after 0, rotation / scale / weights channels, and STEP probed exactly
 // at and just before its key times.
 #include <gtest/gtest.h>
@@ -14,7 +14,8 @@ namespace {
 // leaves room for a few float32 roundings (6e-8 each) of the interpolation.
 constexpr double kPlaybackRel = 1e-5;
 
-// Plays `file` with three and compares every track of it with the spec evaluation at the same times.
+// Plays `file` with three and compares every track of it with the spec evaluation at the same times, and
+// every node's other paths with its own transform.
 void expect_three_matches_spec(const fs::path& file) {
   const Loaded l = load(file);
   ASSERT_FALSE(l.tracks.empty());
@@ -43,9 +44,31 @@ void expect_three_matches_spec(const fs::path& file) {
       ++compared;
     }
   }
+  // Every node and path no clip animates stays at the node's own transform.
+  std::set<std::pair<int, gltf::Path>> animated;
+  for (const gltf::Track& t : l.tracks) animated.emplace(t.node, t.path);
+  int still = 0;
+  for (const auto& [key, paths] : p.nodes.items()) {
+    const int node = std::stoi(key);
+    for (gltf::Path path : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale}) {
+      if (animated.count({node, path})) continue;
+      SCOPED_TRACE(file.filename().string() + " still node " + key + " " + gltf::to_string(path));
+      const std::vector<double> want = rest_value(l.asset.model.nodes.at(static_cast<size_t>(node)), path);
+      for (const nlohmann::json& got : paths[gltf::to_string(path)]) {
+        const std::vector<double> g = got.get<std::vector<double>>();
+        ASSERT_EQ(g.size(), want.size());
+        double scale = 1;
+        for (double x : want) scale = std::max(scale, std::abs(x));
+        const double d = path == gltf::Path::rotation ? rotation_angle(g, want) : distance(g, want) / scale;
+        worst = std::max(worst, d);
+        EXPECT_LE(d, kPlaybackRel);
+        ++still;
+      }
+    }
+  }
   EXPECT_GT(compared, 0);
-  std::printf("  observed %s: three.js vs spec, worst %.2e relative over %d samples\n", file.filename().string().c_str(),
-              worst, compared);
+  std::printf("  observed %s: three.js vs spec, worst %.2e relative over %d samples, and %d of still paths\n",
+              file.filename().string().c_str(), worst, compared, still);
 }
 
 class ThreePlayback : public ::testing::Test {

@@ -22,6 +22,7 @@
 #include "gltf/evaluate.h"
 #include "gltf/extract.h"
 #include "gltf/load.h"
+#include "gltf/scene.h"
 #include "physics/chain.h"
 #include "test_util.h"
 #include "../../tools/testdata_motions.h"
@@ -71,6 +72,17 @@ inline const gltf::Track* find_track(const Loaded& l, int node, gltf::Path path,
 }
 inline const gltf::Track* find_track(const Loaded& l, const std::string& name, gltf::Path path, int animation = -1) {
   return find_track(l, node_index(l, name), path, animation);
+}
+
+// A node's own translation, rotation (x, y, z, w) or scale, from its matrix or TRS as glTF composes it.
+inline std::vector<double> rest_value(const tinygltf::Node& node, gltf::Path path) {
+  const Eigen::Matrix4d m = gltf::local_matrix(node);
+  const Eigen::Matrix3d a = m.topLeftCorner<3, 3>();
+  const Eigen::Vector3d s = a.colwise().norm();
+  if (path == gltf::Path::translation) return {m(0, 3), m(1, 3), m(2, 3)};
+  if (path == gltf::Path::scale) return {s.x(), s.y(), s.z()};
+  const Eigen::Quaterniond q(a * s.cwiseInverse().asDiagonal());
+  return {q.x(), q.y(), q.z(), q.w()};
 }
 
 inline double distance(const std::vector<double>& a, const std::vector<double>& b) {
