@@ -17,9 +17,10 @@ std::string plural(std::size_t n, const char* word) {
   return std::to_string(n) + " " + word + (n == 1 ? "" : "s");
 }
 
-// Fixed-width column: pads `s` to `width`, or leaves it whole when longer (a table never hides data).
+// Fixed-width column: pads `s` to `width`, or leaves it whole when longer (a table never hides data),
+// then still a space from the next column.
 std::string col(const std::string& s, std::size_t width, bool right = false) {
-  if (s.size() >= width) return s;
+  if (s.size() >= width) return right ? " " + s : s + " ";
   const std::string pad(width - s.size(), ' ');
   return right ? pad + s : s + pad;
 }

@@ -84,6 +84,23 @@ void expect_spring_summary(const TrackSummary& t, const testdata::Spring& s, con
   EXPECT_EQ(t.max, hi);
 }
 
+// Regression: a column wider than its width (a long node name, Blender's frame-1 start time 0.0416667)
+// ran into the next one ("0.0416667 .. 2.04167[0, 0]").
+TEST(Inspect, AnOverfullColumnStillLeavesASpace) {
+  Gltf g;
+  const int n = g.node({{"name", "AVeryLongNodeNameIndeed"}});
+  const int in = g.times({1 / 24.f, 49 / 24.f});
+  const int out = g.accessor(g.view_of(std::vector<float>{0, 0, 0, 0, 1, 0}), test::FLOAT, "VEC3", 2);
+  g.animate(n, "translation", in, out);
+  test::TempDir dir;
+  g.write_glb(dir / "a.glb");
+  const Asset a = load((dir / "a.glb").string());
+  const std::string text = to_text(inspect(a, extract_tracks(a)));
+  EXPECT_NE(text.find("  0 AVeryLongNodeNameIndeed translation  LINEAR           2  0.0416667 .. 2.04167 [0, 0] [0, 1] [0, 0]\n"),
+            std::string::npos)
+      << text;
+}
+
 TEST(Inspect, TestdataFiles) {
   {
     const Asset a = load(test::testdata("spring_linear.gltf").string());
