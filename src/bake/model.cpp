@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "bake/problem.h"
 #include "bake/rope.h"
 #include "bake/sample.h"
 #include "core/error.h"
+#include "core/text.h"
 #include "fit/rotation_fit.h"
 #include "fit/spring_fit.h"
 #include "gltf/evaluate.h"
@@ -351,7 +353,7 @@ fit::FitSettings stop_settings(const NodeSettings& s) {
 UnitFit fit_spring_unit(const gltf::Asset& asset, const gltf::Track& track, const std::vector<Hold>& holds, UnitFit out) {
   Diagnostics d;
   const fit::Problem problem = make_problem(asset, track, out.settings, d);
-  out.warnings = std::move(d.warnings);
+  out.warnings.insert(out.warnings.end(), d.warnings.begin(), d.warnings.end());
   const fit::FitSettings settings = stop_settings(out.settings);
   return fit_stitched(track, holds, problem, std::move(out),
                       [&](const fit::Problem& sub) { return stretch_fit<SpringCurve>(fit::fit_spring(sub, settings)); });
@@ -427,6 +429,19 @@ bool is_constant(const gltf::Track& track, double tolerance) {
   return steepest * longest <= tolerance;
 }
 
+double sampled_rate(const gltf::Track& track) {
+  const int n = track.key_count();
+  if (n < kSampledMinKeys) return 0;
+  const double t0 = track.times.front(), dt = (track.times.back() - t0) / (n - 1);
+  if (!(dt > 0) || dt * kSampledMinRate > 1) return 0;
+  for (int k = 0; k < n; ++k) {
+    const double t = track.times[static_cast<size_t>(k)];
+    const double slack = kSampledEvenness * dt + 2 * std::abs(t) * std::numeric_limits<float>::epsilon();
+    if (std::abs(t - (t0 + k * dt)) > slack) return 0;
+  }
+  return 1 / dt;
+}
+
 UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& tracks, const FitUnit& unit) {
   UnitFit out;
   out.unit = unit;
@@ -473,6 +488,14 @@ UnitFit fit_unit(const gltf::Asset& asset, const std::vector<gltf::Track>& track
       f.message = f.report.message + "; the input sampler is kept as it is";
       for (UnitOutput& o : f.outputs) o.model.reset();
     }
+    // What Blender's exporter writes by default. The fit through such keys is the sampled curve, reported
+    // "ok" with a tiny `moved`: say why, and what to export instead.
+    if (const double rate = sampled_rate(track); rate > 0 && !f.kept)
+      f.warnings.push_back(asset.path + ": " + track.where() + ": " + std::to_string(track.key_count()) + " keys at " +
+                           format_number("%.4g", rate) + " per second, evenly spaced: sampled, not keyed (an "
+                           "exporter's default, or motion capture), they leave the physics nothing to add between "
+                           "them; export the animator's keys (Blender: Always Sample Animations off) or leave the "
+                           "node out (--nodes)");
     return f;
   }
   out.method = Method::resample;

@@ -200,6 +200,50 @@ TEST(Model, ConstantTracksNeverMove) {
   EXPECT_FALSE(is_constant(moving, 1e-4));
 }
 
+// Key times as an exporter stores them: frame / fps in float32, from frame `first`.
+gltf::Track sampled(int keys, double fps, int first = 1) {
+  gltf::Track t;
+  t.node = 0;
+  for (int k = 0; k < keys; ++k) {
+    const double time = static_cast<float>((first + k) / fps);
+    t.times.push_back(time);
+    t.values.insert(t.values.end(), {0.0, std::sin(2 * time), 0.3 * time});
+  }
+  return t;
+}
+
+TEST(Model, SampledKeysAreEvenAndAtAFrameRateOrFaster) {
+  EXPECT_NEAR(sampled_rate(sampled(49, 24)), 24, 1e-4);  // Blender's default export of frames 1 to 49
+  EXPECT_NEAR(sampled_rate(sampled(kSampledMinKeys, 24)), 24, 1e-4);
+  EXPECT_EQ(sampled_rate(sampled(kSampledMinKeys - 1, 24)), 0);
+  EXPECT_NEAR(sampled_rate(sampled(300, 120)), 120, 1e-3);
+  EXPECT_EQ(sampled_rate(sampled(49, 12)), 0);  // keys on twos: slower than any frame rate
+  // An hour into the clip float32 times are 2.4e-4 s apart, a seventieth of a frame at 60 fps: still even.
+  EXPECT_NEAR(sampled_rate(sampled(61, 60, 60 * 3600)), 60, 0.01);
+  gltf::Track moved = sampled(49, 24);
+  moved.times[20] += 0.25 / 24;  // a key a quarter frame off the grid: keyed, not sampled
+  EXPECT_EQ(sampled_rate(moved), 0);
+  gltf::Track still = sampled(1, 24);
+  still.times.assign(kSampledMinKeys, 1.0);  // no interval
+  EXPECT_EQ(sampled_rate(still), 0);
+}
+
+// The spring fitted through sampled keys says they are sampled; one through keyed keys says nothing.
+TEST(Model, ASpringThroughSampledKeysWarnsThatTheyAreSampled) {
+  gltf::Asset asset;
+  asset.path = "sampled.gltf";
+  asset.model.nodes.resize(1);
+  const std::vector<gltf::Track> tracks = {sampled(49, 24), sampled(6, 24)};
+  const UnitFit f = fit_unit(asset, tracks, track_unit(tracks[0], 0, NodeSettings{}));
+  ASSERT_EQ(f.method, Method::spring);
+  ASSERT_EQ(f.warnings.size(), 1u);
+  EXPECT_EQ(f.warnings[0].rfind("sampled.gltf: animations[-1].channels[-1]: 49 keys at 24 per second, evenly spaced: "
+                                "sampled, not keyed", 0),
+            0u)
+      << f.warnings[0];
+  EXPECT_TRUE(fit_unit(asset, tracks, track_unit(tracks[1], 1, NodeSettings{})).warnings.empty());
+}
+
 TEST(Model, StepAndConstantTracksAreKeptUnlessStepBakeIsAsked) {
   gltf::Asset asset;
   asset.model.nodes.resize(1);

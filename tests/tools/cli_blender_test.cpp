@@ -2,8 +2,9 @@
 // tests/blender/playback.py): every node must be where the glTF spec evaluation (gltf::evaluate) of the
 // same file puts it, within float32 precision, the still ones (a camera among them) at their own transform. Covers the spring's LINEAR output (.glb), the torsion
 // spring's rotations, a rope's and a VRM spring's chains of rotations, resampled rotation / scale / morph
-// weights, baked Khronos samples (skinned joints among them), and what Blender does with CUBICSPLINE output
-// (it ignores the tangents: docs/cli.md says so, this file measures it).
+// weights, baked Khronos samples (skinned joints among them), an animator's keys exported by Blender's own
+// exporter, and what Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so,
+// this file measures it).
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
@@ -246,6 +247,59 @@ TEST_F(Blender, PlaysBakedKhronosSamples) {
     ASSERT_EQ(r.exit_code, 0) << r.err;
     expect_blender_plays_spec(out);
   }
+}
+
+// An animator's five keys exported by Blender's own exporter (tests/blender/export_keys.py) and baked.
+// With the exporter's defaults it writes a key at every frame: the bake says they are sampled. With
+// sampling off the keyframes go out as CUBICSPLINE keys with their handles as tangents: the bake trains a
+// spring through them, meets the heights the animator set in Blender at their frames, and plays back in
+// Blender as the spec evaluates it.
+TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
+  const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "export_keys.py";
+  const auto blender_export = [&](const fs::path& out, const char* mode) {
+    const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) + " -- " +
+                            quote(out.string()) + " " + mode);
+    ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  };
+  // export_keys.py's keys: frames at 24 fps, Blender Z heights (glTF Y).
+  const std::vector<std::pair<int, double>> keys = {{1, 0.0}, {13, 1.0}, {25, -0.6}, {37, 0.3}, {49, 0.0}};
+  const auto warnings = [](const fs::path& report) {
+    const nlohmann::json rep = read_json(report);
+    std::string all;
+    for (const auto& w : rep["files"][0]["warnings"]) all += w.get<std::string>() + "\n";
+    return all;
+  };
+
+  const fs::path sampled = tmp_ / "sampled.glb";
+  blender_export(sampled, "sampled");
+  ASSERT_EQ(load(sampled).tracks.at(0).key_count(), 49);
+  ASSERT_EQ(bake(quote(sampled.string()) + " -o " + quote((tmp_ / "sampled_out.glb").string())).exit_code, 0);
+  EXPECT_NE(warnings(tmp_ / "sampled_out.report.json").find("49 keys at 24 per second, evenly spaced: sampled, not keyed"),
+            std::string::npos);
+
+  const fs::path keyed = tmp_ / "keyed.glb";
+  blender_export(keyed, "keys");
+  const gltf::Track in = load(keyed).tracks.at(0);
+  ASSERT_EQ(in.interpolation, gltf::Interpolation::cubic);
+  ASSERT_EQ(in.key_count(), 5);
+  const fs::path out = tmp_ / "keyed_out.glb";
+  ASSERT_EQ(bake(quote(keyed.string()) + " -o " + quote(out.string())).exit_code, 0);
+  EXPECT_EQ(warnings(tmp_ / "keyed_out.report.json"), "");
+  const nlohmann::json node = read_json(tmp_ / "keyed_out.report.json")["files"][0]["nodes"][0];
+  EXPECT_EQ(node["solver"], "trained");
+  EXPECT_EQ(node["status"], "ok");
+  const Loaded baked = load(out);
+  const gltf::Track& t = baked.tracks.at(0);
+  double worst = 0;
+  for (const auto& [frame, height] : keys) {
+    const std::vector<double> got = gltf::evaluate(t, frame / 24.0);
+    worst = std::max(worst, distance(got, {0.0, height, 0.0}));
+  }
+  // float32 key times and values, Blender's and the output's.
+  EXPECT_LE(worst, 1e-6);
+  expect_blender_plays_spec(out);
+  std::printf("  observed Blender's 5 keys baked: heights at their frames within %.2e, moved %.3g of the extent\n", worst,
+              node["max_deviation"]["fraction"].get<double>());
 }
 
 // Blender 3.4's importer keeps a CUBICSPLINE sampler's values and drops its tangents (AUTO Bezier handles
