@@ -252,11 +252,11 @@ TEST_F(Blender, PlaysBakedKhronosSamples) {
 // An animator's five keys exported by Blender's own exporter (tests/blender/export_keys.py) and baked.
 // With the exporter's defaults it writes a key at every frame: the bake says they are sampled. With
 // sampling off the keyframes go out as CUBICSPLINE keys with their handles as tangents: the bake trains a
-// spring through them, meets the heights the animator set in Blender at their frames, and plays back in
-// Blender as the spec evaluates it.
+// spring through them, meets the heights (and, keyed as rotations, the angles) the animator set in Blender
+// at their frames, and plays back in Blender as the spec evaluates it.
 TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
   const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "export_keys.py";
-  const auto blender_export = [&](const fs::path& out, const char* mode) {
+  const auto blender_export = [&](const fs::path& out, const std::string& mode) {
     const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) + " -- " +
                             quote(out.string()) + " " + mode);
     ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
@@ -300,6 +300,26 @@ TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
   expect_blender_plays_spec(out);
   std::printf("  observed Blender's 5 keys baked: heights at their frames within %.2e, moved %.3g of the extent\n", worst,
               node["max_deviation"]["fraction"].get<double>());
+
+  // The same keys as rotations about X, baked by the torsion spring through the exporter's quaternion
+  // keys and tangents.
+  const fs::path turned = tmp_ / "turned.glb";
+  blender_export(turned, "keys rotation");
+  ASSERT_EQ(load(turned).tracks.at(0).path, gltf::Path::rotation);
+  const fs::path turned_out = tmp_ / "turned_out.glb";
+  ASSERT_EQ(bake(quote(turned.string()) + " -o " + quote(turned_out.string()) + " --paths rotation").exit_code, 0);
+  EXPECT_EQ(warnings(tmp_ / "turned_out.report.json"), "");
+  EXPECT_EQ(read_json(tmp_ / "turned_out.report.json")["files"][0]["nodes"][0]["solver"], "trained");
+  const Loaded turned_baked = load(turned_out);
+  const gltf::Track& r = turned_baked.tracks.at(0);
+  double angle = 0;
+  for (const auto& [frame, degrees] : std::vector<std::pair<int, double>>{{1, 0}, {13, 60}, {25, -30}, {37, 10}, {49, 0}}) {
+    const double a = degrees * M_PI / 180;
+    angle = std::max(angle, rotation_angle(gltf::evaluate(r, frame / 24.0), {std::sin(a / 2), 0, 0, std::cos(a / 2)}));
+  }
+  EXPECT_LE(angle, 1e-6);  // rad: float32 quaternions, Blender's and the output's
+  expect_blender_plays_spec(turned_out);
+  std::printf("  observed Blender's 5 turns baked: angles at their frames within %.2e rad\n", angle);
 }
 
 // Blender 3.4's importer keeps a CUBICSPLINE sampler's values and drops its tangents (AUTO Bezier handles
