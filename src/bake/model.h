@@ -77,9 +77,10 @@ bool is_constant(const gltf::Track& track, double tolerance);
 // and at least kSampledMinRate per second, as Blender writes by default ("Always Sample Animations": a key
 // at every frame). A spring fitted through such keys can add nothing between them. Returns the keys per
 // second, or 0 when the keys do not look sampled. Even: every key time within kSampledEvenness of the
-// interval (plus two float32 roundings of the time) of its place on the even grid from the first key to the last.
+// interval (plus two float32 roundings of the time) of its place on the even grid from the first key to
+// the last.
 constexpr int kSampledMinKeys = 8;
-constexpr double kSampledMinRate = 23.9;   // keys per second: film's 24 fps and every faster rate
+constexpr double kSampledMinRate = 23.9;   // keys per second: film's 24 and 23.976 fps, and every faster rate
 constexpr double kSampledEvenness = 1e-3;  // of the interval
 double sampled_rate(const gltf::Track& track);
 

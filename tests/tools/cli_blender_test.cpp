@@ -1,10 +1,10 @@
 // Baked files played by Blender (Debian 12's Blender 3.4 and its bundled glTF importer, headless, run by
-// tests/blender/playback.py): every node must be where the glTF spec evaluation (gltf::evaluate) of the
-// same file puts it, within float32 precision, the still ones (a camera among them) at their own transform. Covers the spring's LINEAR output (.glb), the torsion
-// spring's rotations, a rope's and a VRM spring's chains of rotations, resampled rotation / scale / morph
-// weights, baked Khronos samples (skinned joints among them), an animator's keys exported by Blender's own
-// exporter, and what Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so,
-// this file measures it).
+// tests/blender/playback.py), every clip: every node must be where the glTF spec evaluation
+// (gltf::evaluate) of the same file puts it, within float32 precision, the still ones (a camera among them)
+// at their own transform. Covers the spring's LINEAR output (.glb), the torsion spring's rotations, a
+// rope's and a VRM spring's chains of rotations, resampled rotation / scale / morph weights, baked Khronos
+// samples (skinned joints among them), an animator's keys exported by Blender's own exporter, and what
+// Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so, this file measures it).
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
