@@ -7,9 +7,9 @@
 # Blender plays the file's first animation as an artist opens it (the importer makes it the active action
 # and stashes the others as muted NLA tracks named after their animation), from frame t * fps. ANIMATION
 # (a glTF animation index, default 0) plays another: its NLA track's actions made active, as the importer's
-# own restore_animation does. The local transform is read from the evaluated world
-# matrices (the parent's inverse times the child's), converted back from Blender's Z-up to glTF's Y-up, so the
-# importer's own axis conversions are undone rather than trusted.
+# own restore_animation does. The local transform is read from the evaluated world matrices (the parent's
+# inverse times the child's), converted back from Blender's Z-up to glTF's Y-up, so the importer's own axis
+# conversions are undone rather than trusted.
 import json
 import math
 import sys

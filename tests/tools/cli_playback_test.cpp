@@ -1,8 +1,8 @@
 // Baked files played by an independent player: three.js (GLTFLoader + AnimationMixer, run in Node by
 // tests/js/playback.mjs) must put every node where the glTF spec evaluation (gltf::evaluate) of the same
-// file says (the still ones at their own transform), within float32 precision. Covers LINEAR and CUBICSPLINE output, .glb and .gltf
-// with a sibling .bin, clips that start after 0, rotation / scale / weights channels, and STEP probed exactly
-// at and just before its key times.
+// file says (the still ones at their own transform), within float32 precision. Covers LINEAR and
+// CUBICSPLINE output, .glb and .gltf with a sibling .bin, clips that start after 0, rotation / scale /
+// weights channels, and STEP probed exactly at and just before its key times.
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
