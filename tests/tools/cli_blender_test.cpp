@@ -3,8 +3,9 @@
 // (gltf::evaluate) of the same file puts it, within float32 precision, the still ones (a camera among them)
 // at their own transform. Covers the spring's LINEAR output (.glb), the torsion spring's rotations, a
 // rope's and a VRM spring's chains of rotations, resampled rotation / scale / morph weights, baked Khronos
-// samples (skinned joints among them), an animator's keys exported by Blender's own exporter, and what
-// Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so, this file measures it).
+// samples (skinned joints among them), an animator's keys and a rigged tail exported by Blender's own
+// exporter, and what Blender does with CUBICSPLINE output (it ignores the tangents: docs/cli.md says so,
+// this file measures it).
 #include <gtest/gtest.h>
 
 #include "cli_util.h"
@@ -320,6 +321,41 @@ TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
   EXPECT_LE(angle, 1e-6);  // rad: float32 quaternions, Blender's and the output's
   expect_blender_plays_spec(turned_out);
   std::printf("  observed Blender's 5 turns baked: angles at their frames within %.2e rad\n", angle);
+}
+
+// A tail rigged in Blender (tests/blender/export_chain.py: four bones, the root's location keyed), exported
+// by Blender's exporter and baked as a rope from its root: the bones swing, and Blender plays the bake back
+// (joints as bones along their own axes) as the spec composes it. The keys are gentle: moved 0.5 m the tail
+// whips over its root, turning up to about 26 rad/s, and Blender's lerp of quaternion components then parts
+// from glTF's slerp by 3.5e-4 rad between the 60 fps samples (kBlenderAngle's comment).
+TEST_F(Blender, ABoneChainRiggedInBlenderBakesAsARopeAndPlaysBack) {
+  const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "export_chain.py";
+  const fs::path rig = tmp_ / "tail.glb";
+  const RunResult e = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) + " -- " +
+                          quote(rig.string()));
+  ASSERT_EQ(e.exit_code, 0) << e.out << e.err;
+  const fs::path out = tmp_ / "tail_out.glb";
+  const RunResult r = bake(quote(rig.string()) + " -o " + quote(out.string()) + " --nodes Tail0 --method rope");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json node = read_json(tmp_ / "tail_out.report.json")["files"][0]["nodes"][0];
+  EXPECT_EQ(node["model"], "rope");
+  EXPECT_EQ(node["status"], "ok");
+  const Loaded l = load(out);
+  int swinging = 0;
+  double least = 1e9;
+  // Each bone turns towards its child; the leaf Tail3 has none to turn to.
+  for (const std::string name : {"Tail0", "Tail1", "Tail2"}) {
+    const gltf::Track* t = find_track(l, name, gltf::Path::rotation);
+    ASSERT_NE(t, nullptr) << name;
+    double swing = 0;
+    for (double time : playback_times({*t}))
+      swing = std::max(swing, rotation_angle(gltf::evaluate(*t, time), gltf::evaluate(*t, t->times.front())));
+    swinging += swing > 0.1;  // rad: the root moves 0.1 m sideways under 0.9 m of tail
+    least = std::min(least, swing);
+  }
+  EXPECT_EQ(swinging, 3);
+  expect_blender_plays_spec(out);
+  std::printf("  observed Blender's rigged tail baked as a rope: every bone swings at least %.3f rad\n", least);
 }
 
 // Blender 3.4's importer keeps a CUBICSPLINE sampler's values and drops its tangents (AUTO Bezier handles
