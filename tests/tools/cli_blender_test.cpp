@@ -326,8 +326,8 @@ TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
 // A tail rigged in Blender (tests/blender/export_chain.py: four bones, the root's location keyed), exported
 // by Blender's exporter and baked as a rope from its root: the bones swing, and Blender plays the bake back
 // (joints as bones along their own axes) as the spec composes it. The keys are gentle: moved 0.5 m the tail
-// whips over its root, turning up to about 26 rad/s, and Blender's lerp of quaternion components then parts
-// from glTF's slerp by 3.5e-4 rad between the 60 fps samples (kBlenderAngle's comment).
+// whips up over its root, and between 60 fps samples of turns that fast Blender's lerp of quaternion
+// components parts from glTF's slerp by more than kBlenderAngle (its comment gives the estimate).
 TEST_F(Blender, ABoneChainRiggedInBlenderBakesAsARopeAndPlaysBack) {
   const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "export_chain.py";
   const fs::path rig = tmp_ / "tail.glb";
