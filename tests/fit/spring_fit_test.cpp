@@ -946,16 +946,12 @@ TEST(FitSpring, RegressionHandPlacedTrackStifferThanItsStartIsRefitOnABasisSized
   EXPECT_LT(std::abs(c.spring.gamma - best.gamma) / (2 * std::sqrt(best.omega2)), 1e-3);
 }
 
-}  // namespace
-}  // namespace pinnbake::fit
-
-namespace pinnbake::fit {
-namespace {
 // Regression (fuzz, UBSan): a stiffness asking for 3e11 features overflowed the cast to int.
 TEST(VarproFeatures, AHugeStiffnessAsksForTheMostFeatures) {
   const std::vector<UnitKey> keys(2);
   EXPECT_EQ(varpro_features(keys, 1e24), kMaxFeatures);
   EXPECT_EQ(varpro_features(keys, 0), kMinFeatures);
 }
+
 }  // namespace
 }  // namespace pinnbake::fit

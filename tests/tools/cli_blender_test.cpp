@@ -25,6 +25,12 @@ constexpr double kBlenderAngle = 1e-5;  // rad
 
 bool have_blender() { return std::system("command -v blender >/dev/null 2>&1") == 0; }
 
+// Headless Blender running tests/blender/SCRIPT with ARGS after its "--".
+RunResult run_blender(const char* script, const std::string& args) {
+  return run("blender -b --factory-startup --python-exit-code 2 --python " +
+             quote((fs::path(PINNBAKE_BLENDER_SCRIPTS) / script).string()) + " -- " + args);
+}
+
 struct BlenderPlayback {
   double fps = 0;
   nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
@@ -32,10 +38,8 @@ struct BlenderPlayback {
 
 // Blender's playback of `file`'s animation `animation` at `times`.
 BlenderPlayback blender_play(const fs::path& file, const std::vector<double>& times, int animation) {
-  const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "playback.py";
-  const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) +
-                          " -- " + quote(fs::absolute(file).string()) + " " + time_list(times) + " " +
-                          std::to_string(animation));
+  const RunResult r =
+      run_blender("playback.py", quote(fs::absolute(file).string()) + " " + time_list(times) + " " + std::to_string(animation));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   BlenderPlayback p;
   const std::string tag = "PINNBAKE_JSON ";
@@ -64,16 +68,10 @@ struct Worst {
 
 void add_sample(gltf::Path path, const std::vector<double>& got, const std::vector<double>& want, Worst* w) {
   EXPECT_EQ(got.size(), want.size());
-  if (path == gltf::Path::rotation) {
-    w->angle = std::max(w->angle, rotation_angle(got, want));
-  } else {
-    double scale = 1;
-    for (double x : want) scale = std::max(scale, std::abs(x));
-    w->vector = std::max(w->vector, distance(got, want) / scale);
-  }
+  double& worst = path == gltf::Path::rotation ? w->angle : w->vector;
+  worst = std::max(worst, playback_distance(path, got, want));
   ++w->compared;
 }
-
 
 // The worst distance, over `times`, between Blender's playback of `file`'s animation `animation` (the file
 // loaded as `l`) and the spec evaluation of every track of that clip, and the node's own transform on every
@@ -111,20 +109,13 @@ void blender_against_spec(const fs::path& file, const Loaded& l, const std::vect
   std::set<std::pair<int, gltf::Path>> animated;
   for (const gltf::Track& t : l.tracks)
     if (t.animation == animation) animated.emplace(t.node, t.path);
-  for (const auto& [key, paths] : p.nodes.items()) {
-    const int node = std::stoi(key);
-    for (gltf::Path path : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale}) {
-      if (animated.count({node, path})) continue;
-      SCOPED_TRACE(file.filename().string() + " animation " + std::to_string(animation) + " still node " + key + " " +
-                   gltf::to_string(path));
-      const std::vector<double> want = rest_value(l.asset.model.nodes.at(static_cast<size_t>(node)), path);
-      for (const nlohmann::json& got : paths[gltf::to_string(path)]) {
-        add_sample(path, got.get<std::vector<double>>(), want, &w);
-        ++w.still;
-        w.nodes.insert(node);
-      }
-    }
-  }
+  SCOPED_TRACE(file.filename().string());
+  for_each_still_sample(l, p.nodes, animated, [&](int node, gltf::Path path, const std::vector<double>& got,
+                                                  const std::vector<double>& want) {
+    add_sample(path, got, want, &w);
+    ++w.still;
+    w.nodes.insert(node);
+  });
 }
 Worst blender_against_spec(const fs::path& file, const Loaded& l, const std::vector<double>& times) {
   Worst w;
@@ -256,10 +247,8 @@ TEST_F(Blender, PlaysBakedKhronosSamples) {
 // spring through them, meets the heights (and, keyed as rotations, the angles) the animator set in Blender
 // at their frames, and plays back in Blender as the spec evaluates it.
 TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
-  const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "export_keys.py";
   const auto blender_export = [&](const fs::path& out, const std::string& mode) {
-    const RunResult r = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) + " -- " +
-                            quote(out.string()) + " " + mode);
+    const RunResult r = run_blender("export_keys.py", quote(out.string()) + " " + mode);
     ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   };
   // export_keys.py's keys: frames at 24 fps, Blender Z heights (glTF Y).
@@ -329,10 +318,8 @@ TEST_F(Blender, AnAnimatorsKeysExportedByBlenderBakeAndPlayBack) {
 // whips up over its root, and between 60 fps samples of turns that fast Blender's lerp of quaternion
 // components parts from glTF's slerp by more than kBlenderAngle (its comment gives the estimate).
 TEST_F(Blender, ABoneChainRiggedInBlenderBakesAsARopeAndPlaysBack) {
-  const auto script = fs::path(PINNBAKE_BLENDER_SCRIPTS) / "export_chain.py";
   const fs::path rig = tmp_ / "tail.glb";
-  const RunResult e = run("blender -b --factory-startup --python-exit-code 2 --python " + quote(script.string()) + " -- " +
-                          quote(rig.string()));
+  const RunResult e = run_blender("export_chain.py", quote(rig.string()));
   ASSERT_EQ(e.exit_code, 0) << e.out << e.err;
   const fs::path out = tmp_ / "tail_out.glb";
   const RunResult r = bake(quote(rig.string()) + " -o " + quote(out.string()) + " --nodes Tail0 --method rope");

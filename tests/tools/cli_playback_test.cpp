@@ -48,24 +48,15 @@ void expect_three_matches_spec(const fs::path& file) {
   std::set<std::pair<int, gltf::Path>> animated;
   for (const gltf::Track& t : l.tracks) animated.emplace(t.node, t.path);
   int still = 0;
-  for (const auto& [key, paths] : p.nodes.items()) {
-    const int node = std::stoi(key);
-    for (gltf::Path path : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale}) {
-      if (animated.count({node, path})) continue;
-      SCOPED_TRACE(file.filename().string() + " still node " + key + " " + gltf::to_string(path));
-      const std::vector<double> want = rest_value(l.asset.model.nodes.at(static_cast<size_t>(node)), path);
-      for (const nlohmann::json& got : paths[gltf::to_string(path)]) {
-        const std::vector<double> g = got.get<std::vector<double>>();
-        ASSERT_EQ(g.size(), want.size());
-        double scale = 1;
-        for (double x : want) scale = std::max(scale, std::abs(x));
-        const double d = path == gltf::Path::rotation ? rotation_angle(g, want) : distance(g, want) / scale;
-        worst = std::max(worst, d);
-        EXPECT_LE(d, kPlaybackRel);
-        ++still;
-      }
-    }
-  }
+  SCOPED_TRACE(file.filename().string());
+  for_each_still_sample(l, p.nodes, animated, [&](int, gltf::Path path, const std::vector<double>& got,
+                                                  const std::vector<double>& want) {
+    ASSERT_EQ(got.size(), want.size());
+    const double d = playback_distance(path, got, want);
+    worst = std::max(worst, d);
+    EXPECT_LE(d, kPlaybackRel);
+    ++still;
+  });
   EXPECT_GT(compared, 0);
   std::printf("  observed %s: three.js vs spec, worst %.2e relative over %d samples, and %d of still paths\n",
               file.filename().string().c_str(), worst, compared, still);

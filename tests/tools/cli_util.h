@@ -169,6 +169,32 @@ struct Playback {
   nlohmann::json nodes;  // "<node index>" -> {translation, rotation, scale, weights}: one entry per time
 };
 
+// A player's distance from the spec: the angle (rad) for rotations, else relative to the value's size (at
+// least 1 scene unit).
+inline double playback_distance(gltf::Path path, const std::vector<double>& got, const std::vector<double>& want) {
+  if (path == gltf::Path::rotation) return rotation_angle(got, want);
+  double scale = 1;
+  for (double x : want) scale = std::max(scale, std::abs(x));
+  return distance(got, want) / scale;
+}
+
+// Every node and path a player reports (`nodes`: "<node index>" -> {path: [one sample per time]}) that no
+// (node, path) in `animated` drives must stay at the node's own transform: calls add(node, path, got, want)
+// for each of those samples.
+template <class Add>
+void for_each_still_sample(const Loaded& l, const nlohmann::json& nodes, const std::set<std::pair<int, gltf::Path>>& animated,
+                           Add add) {
+  for (const auto& [key, paths] : nodes.items()) {
+    const int node = std::stoi(key);
+    for (gltf::Path path : {gltf::Path::translation, gltf::Path::rotation, gltf::Path::scale}) {
+      if (animated.count({node, path})) continue;
+      SCOPED_TRACE("still node " + key + " " + gltf::to_string(path));
+      const std::vector<double> want = rest_value(l.asset.model.nodes.at(static_cast<size_t>(node)), path);
+      for (const nlohmann::json& got : paths[gltf::to_string(path)]) add(node, path, got.get<std::vector<double>>(), want);
+    }
+  }
+}
+
 // "T0,T1,...", each time to the last bit: the players' command line.
 inline std::string time_list(const std::vector<double>& times) {
   std::string list;
